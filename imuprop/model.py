@@ -1,0 +1,432 @@
+"""Frozen data model shared by every stage of imuprop.
+
+Conventions (see the README's table; they hold for every array here):
+
+* time: ``int64`` nanoseconds, arrays named ``t_ns``;
+* angular rate: rad/s, ``(N, 3) float64``, body frame b unless stated;
+* orientation: unit Hamilton quaternion q_ib, scalar first ``(w, x, y, z)``,
+  mapping body coordinates to world coordinates, p_i = R(q_ib) · p_b;
+* Euler angles: ZYX, R = Rz(yaw)·Ry(pitch)·Rx(roll), stored ``(roll, pitch, yaw)``.
+
+Arrays are stored read-only so that a frozen dataclass really is immutable.
+Constructors check dtype and shape and raise :class:`~imuprop.errors.InputError`
+with a message naming what was expected and what was found.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from imuprop.errors import InputError
+
+IntArray = NDArray[np.int64]
+FloatArray = NDArray[np.float64]
+
+SCHEMA_VERSION = 1
+
+
+def _frozen(array: NDArray[Any]) -> NDArray[Any]:
+    # A read-only view: no copy, and the caller's own array keeps its flags.
+    view = np.ascontiguousarray(array).view()
+    view.flags.writeable = False
+    return view
+
+
+def as_time_ns(values: Any, name: str = "t_ns") -> IntArray:
+    """Check and freeze a 1-D int64 nanosecond time array.
+
+    Args:
+        values: array-like of integers; floats are refused because they would
+            have lost nanoseconds already.
+        name: field name used in the error message.
+
+    Returns:
+        A read-only ``(N,) int64`` array.
+    """
+    array = np.asarray(values)
+    if array.ndim != 1:
+        raise InputError(f"{name}: expected a 1-D array of int64 nanoseconds, found shape {array.shape}")
+    if array.size and not np.issubdtype(array.dtype, np.integer):
+        raise InputError(f"{name}: expected int64 nanoseconds, found dtype {array.dtype}")
+    return _frozen(array.astype(np.int64, copy=False))
+
+
+def as_float_array(values: Any, width: int | None, name: str, length: int | None = None) -> FloatArray:
+    """Check and freeze a float64 array of shape ``(N,)`` or ``(N, width)``."""
+    array = np.asarray(values, dtype=np.float64)
+    expected = (length if length is not None else "N",) + ((width,) if width is not None else ())
+    ndim = 1 if width is None else 2
+    if array.ndim != ndim or (width is not None and array.shape[1] != width):
+        raise InputError(f"{name}: expected shape {expected}, found {array.shape}")
+    if length is not None and array.shape[0] != length:
+        raise InputError(f"{name}: expected {length} rows to match t_ns, found {array.shape[0]}")
+    return _frozen(array)
+
+
+@dataclass(frozen=True)
+class Event:
+    """Something worth telling the user about, over a time interval.
+
+    Attributes:
+        kind: short tag, e.g. ``gap``, ``duplicate``, ``backwards``, ``nonfinite``,
+            ``saturation``, ``units``, ``gimbal_lock``, ``truncated``, ``corrupt``.
+        t0_ns: start of the interval, int64 ns (same clock as the stream).
+        t1_ns: end of the interval, int64 ns, ``>= t0_ns``.
+        detail: one human sentence.
+        data: machine-readable extras (counts, indices, values); JSON-safe scalars.
+    """
+
+    kind: str
+    t0_ns: int
+    t1_ns: int
+    detail: str
+    data: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "t0_ns", int(self.t0_ns))
+        object.__setattr__(self, "t1_ns", int(self.t1_ns))
+        if self.t1_ns < self.t0_ns:
+            raise InputError(f"event {self.kind}: expected t1_ns >= t0_ns, found {self.t0_ns} > {self.t1_ns}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """The DESIGN §5 event object: kind, t0_ns, t1_ns, detail (and data when present)."""
+        out: dict[str, Any] = {"kind": self.kind, "t0_ns": self.t0_ns, "t1_ns": self.t1_ns, "detail": self.detail}
+        if self.data:
+            out["data"] = dict(self.data)
+        return out
+
+
+@dataclass(frozen=True)
+class OrientationSeries:
+    """A sampled orientation q_ib(t), e.g. a ground truth or an onboard estimate.
+
+    Attributes:
+        t_ns: ``(M,) int64`` strictly increasing sample times.
+        quat_wxyz: ``(M, 4) float64`` unit quaternions q_ib, scalar first.
+        source: where it came from (file path, ``topic``, ``LOG:orientation``).
+        skipped_nonfinite: rows dropped by the reader because they held NaN/inf.
+    """
+
+    t_ns: IntArray
+    quat_wxyz: FloatArray
+    source: str
+    skipped_nonfinite: int = 0
+
+    def __post_init__(self) -> None:
+        t_ns = as_time_ns(self.t_ns, f"{self.source}: reference t_ns")
+        quat = as_float_array(self.quat_wxyz, 4, f"{self.source}: reference quat_wxyz", t_ns.size)
+        if t_ns.size == 0:
+            raise InputError(f"{self.source}: expected at least one reference orientation, found none")
+        if t_ns.size > 1 and not np.all(np.diff(t_ns) > 0):
+            bad = int(np.argmax(np.diff(t_ns) <= 0)) + 1
+            raise InputError(
+                f"{self.source}: expected strictly increasing reference times, "
+                f"found t_ns[{bad}]={t_ns[bad]} after {t_ns[bad - 1]}"
+            )
+        object.__setattr__(self, "t_ns", t_ns)
+        object.__setattr__(self, "quat_wxyz", quat)
+
+    def __len__(self) -> int:
+        return int(self.t_ns.size)
+
+
+@dataclass(frozen=True)
+class GyroStream:
+    """A gyroscope stream as read from a log.
+
+    ``t_ns`` is as recorded: readers do not sort or drop anything. The timing
+    stage (:mod:`imuprop.timing`) checks it and repairs it by an explicit policy;
+    integration requires ``t_ns`` strictly increasing and finite rates.
+
+    Attributes:
+        t_ns: ``(N,) int64`` sample times from ``time_source``.
+        omega_b: ``(N, 3) float64`` angular rate in rad/s. Body frame by convention;
+            a log whose rates are world-frame rates is integrated with
+            ``omega_frame="world"``, the array is the same.
+        source: path of the log.
+        format: ``csv``, ``ros1``, ``ros2``, ``mcap`` or ``sim``.
+        topic: topic or channel name, ``None`` for tables.
+        frame_id: the messages' ``header.frame_id`` when there is one.
+        time_source: ``header`` (message stamps), ``log`` (record time) or ``file``.
+        reference: an orientation carried by the log itself, when valid.
+        accel: ``(N, 3) float64`` specific force in m/s² when the log has it.
+        alt_t_ns: ``(N,) int64`` the other clock (record time when reading header
+            stamps and vice versa), kept so the transport delay can be inspected.
+        events: anomalies found while reading (``truncated``, ``corrupt``, ``units``).
+        meta: reader-specific facts for ``imuprop info`` (columns, units, counts).
+    """
+
+    t_ns: IntArray
+    omega_b: FloatArray
+    source: str
+    format: str
+    topic: str | None = None
+    frame_id: str | None = None
+    time_source: str = "file"
+    reference: OrientationSeries | None = None
+    accel: FloatArray | None = None
+    alt_t_ns: IntArray | None = None
+    events: tuple[Event, ...] = ()
+    meta: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        t_ns = as_time_ns(self.t_ns, f"{self.source}: t_ns")
+        object.__setattr__(self, "t_ns", t_ns)
+        object.__setattr__(self, "omega_b", as_float_array(self.omega_b, 3, f"{self.source}: omega_b", t_ns.size))
+        if self.accel is not None:
+            object.__setattr__(self, "accel", as_float_array(self.accel, 3, f"{self.source}: accel", t_ns.size))
+        if self.alt_t_ns is not None:
+            alt = as_time_ns(self.alt_t_ns, f"{self.source}: alt_t_ns")
+            if alt.size != t_ns.size:
+                raise InputError(f"{self.source}: alt_t_ns: expected {t_ns.size} stamps, found {alt.size}")
+            object.__setattr__(self, "alt_t_ns", alt)
+        object.__setattr__(self, "events", tuple(self.events))
+
+    def __len__(self) -> int:
+        return int(self.t_ns.size)
+
+    def replace(self, **changes: Any) -> GyroStream:
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """The orientation one integration run produced.
+
+    Attributes:
+        t_ns: ``(N,) int64`` the stream's sample times.
+        quat_wxyz: ``(N, 4) float64`` q_ib at each sample, scalar first. For the
+            matrix and Euler methods this is the state converted to a quaternion;
+            for the quaternion method it is the state itself (its norm may drift
+            from 1 when re-normalisation is off).
+        method: ``quat``, ``matrix`` or ``euler``.
+        solver: ``exp``, ``rk4`` or ``forward``.
+        omega_model: ``zoh``, ``linear`` or ``cubic``.
+        omega_frame: ``body`` or ``world``.
+        renormalize: the policy used (``every``, ``never`` or an interval ``N``).
+        norm_error: ``(N,)`` ‖q‖ − 1 of the state before any re-normalisation at
+            that sample (quaternion method), else ``None``.
+        orthogonality_error: ``(N,)`` ‖RᵀR − I‖_F of the state (matrix method).
+        det_error: ``(N,)`` det R − 1 of the state (matrix method).
+        euler_rpy_rad: ``(N, 3)`` the integrated (roll, pitch, yaw) state in rad,
+            not wrapped (Euler method), else ``None``.
+        events: events produced while integrating (``gimbal_lock``).
+        samples_per_s: integration throughput measured for this run.
+    """
+
+    t_ns: IntArray
+    quat_wxyz: FloatArray
+    method: str
+    solver: str
+    omega_model: str
+    omega_frame: str = "body"
+    renormalize: str = "every"
+    norm_error: FloatArray | None = None
+    orthogonality_error: FloatArray | None = None
+    det_error: FloatArray | None = None
+    euler_rpy_rad: FloatArray | None = None
+    events: tuple[Event, ...] = ()
+    samples_per_s: float = float("nan")
+
+    def __post_init__(self) -> None:
+        t_ns = as_time_ns(self.t_ns, "trajectory t_ns")
+        object.__setattr__(self, "t_ns", t_ns)
+        n = t_ns.size
+        object.__setattr__(self, "quat_wxyz", as_float_array(self.quat_wxyz, 4, "trajectory quat_wxyz", n))
+        for name in ("norm_error", "orthogonality_error", "det_error"):
+            value = getattr(self, name)
+            if value is not None:
+                object.__setattr__(self, name, as_float_array(value, None, f"trajectory {name}", n))
+        if self.euler_rpy_rad is not None:
+            object.__setattr__(self, "euler_rpy_rad", as_float_array(self.euler_rpy_rad, 3, "trajectory euler", n))
+        object.__setattr__(self, "events", tuple(self.events))
+
+    def __len__(self) -> int:
+        return int(self.t_ns.size)
+
+    @property
+    def label(self) -> str:
+        """``method/solver/omega`` as used in tables and entity paths."""
+        return f"{self.method}/{self.solver}/{self.omega_model}"
+
+
+# --- report (DESIGN §5, schema_version 1) ---------------------------------------
+
+
+@dataclass(frozen=True)
+class InputInfo:
+    """Where the stream came from: ``input`` block of the report."""
+
+    path: str
+    format: str
+    topic: str | None
+    time_source: str
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class StreamSummary:
+    """The ``stream`` block of the report: what the raw stream looked like."""
+
+    samples: int
+    t0_ns: int
+    t1_ns: int
+    duration_s: float
+    rate_hz: float
+    dt_min_ns: int
+    dt_median_ns: int
+    dt_max_ns: int
+    gaps: int = 0
+    duplicates: int = 0
+    backwards: int = 0
+    nonfinite: int = 0
+    saturated: int = 0
+    extra: Mapping[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {
+            "samples": self.samples,
+            "t0_ns": self.t0_ns,
+            "t1_ns": self.t1_ns,
+            "duration_s": self.duration_s,
+            "rate_hz": self.rate_hz,
+            "dt_ns": {"min": self.dt_min_ns, "median": self.dt_median_ns, "max": self.dt_max_ns},
+            "gaps": self.gaps,
+            "duplicates": self.duplicates,
+            "backwards": self.backwards,
+            "nonfinite": self.nonfinite,
+            "saturated": self.saturated,
+        }
+        out.update(self.extra)
+        return out
+
+
+@dataclass(frozen=True)
+class BiasInfo:
+    """The ``bias`` block: which bias was subtracted from ω and why."""
+
+    mode: str
+    rad_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    still_intervals_ns: tuple[tuple[int, int], ...] = ()
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "mode": self.mode,
+            "rad_s": [float(v) for v in self.rad_s],
+            "still_intervals_ns": [[int(a), int(b)] for a, b in self.still_intervals_ns],
+        }
+
+
+@dataclass(frozen=True)
+class ReferenceInfo:
+    """The ``reference`` block: what the drift was measured against."""
+
+    source: str
+    samples: int
+    skipped_nonfinite: int = 0
+    outside_span: int = 0
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class Drift:
+    """Geodesic error of a run against a reference or another run, in degrees.
+
+    ``against`` names what it was measured against: ``reference`` or the label of
+    the run used as the yardstick (``run:quat/exp/cubic``).
+    """
+
+    against: str
+    final_deg: float
+    max_deg: float
+    rms_deg: float
+    rate_deg_per_min: float
+    extra: Mapping[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {
+            "against": self.against,
+            "final_deg": self.final_deg,
+            "max_deg": self.max_deg,
+            "rms_deg": self.rms_deg,
+            "rate_deg_per_min": self.rate_deg_per_min,
+        }
+        out.update(self.extra)
+        return out
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """One entry of ``runs``: a trajectory summarised."""
+
+    method: str
+    solver: str
+    omega: str
+    samples_per_s: float
+    final_quat_wxyz: tuple[float, float, float, float]
+    drift: Drift | None
+    max_norm_error: float | None = None
+    max_orthogonality_error: float | None = None
+    events: tuple[Event, ...] = ()
+    extra: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def label(self) -> str:
+        return f"{self.method}/{self.solver}/{self.omega}"
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {
+            "method": self.method,
+            "solver": self.solver,
+            "omega": self.omega,
+            "samples_per_s": self.samples_per_s,
+            "final_quat_wxyz": [float(v) for v in self.final_quat_wxyz],
+            "drift": self.drift.to_dict() if self.drift is not None else None,
+            "numerical": {
+                "max_norm_error": self.max_norm_error,
+                "max_orthogonality_error": self.max_orthogonality_error,
+            },
+            "events": [e.to_dict() for e in self.events],
+        }
+        out.update(self.extra)
+        return out
+
+
+@dataclass(frozen=True)
+class Report:
+    """Everything one command found, in the DESIGN §5 schema (version 1)."""
+
+    input: InputInfo
+    stream: StreamSummary
+    bias: BiasInfo
+    reference: ReferenceInfo | None
+    runs: tuple[RunResult, ...]
+    events: tuple[Event, ...] = ()
+    extra: Mapping[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        from imuprop import __version__
+
+        out: dict[str, Any] = {
+            "schema_version": SCHEMA_VERSION,
+            "imuprop_version": __version__,
+            "input": self.input.to_dict(),
+            "stream": self.stream.to_dict(),
+            "bias": self.bias.to_dict(),
+            "reference": self.reference.to_dict() if self.reference is not None else None,
+            "runs": [r.to_dict() for r in self.runs],
+            "events": [e.to_dict() for e in self.events],
+        }
+        out.update(self.extra)
+        return out

@@ -1,0 +1,26 @@
+"""Shared fixtures.
+
+Real recordings live in ``../shared/realdata`` beside the checkout. Tests that
+need them use the ``realdata`` fixture: they skip with a reason where the folder
+is absent, unless ``IMUPROP_REQUIRE_REALDATA=1`` (set by ``.ci/run``), in which
+case a missing folder is a failure.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+REALDATA = Path(__file__).resolve().parents[1].parent / "shared" / "realdata"
+
+
+@pytest.fixture(scope="session")
+def realdata() -> Path:
+    """The real-recordings folder, or a skip (a failure when it is required)."""
+    if REALDATA.is_dir():
+        return REALDATA
+    if os.environ.get("IMUPROP_REQUIRE_REALDATA") == "1":
+        pytest.fail(f"IMUPROP_REQUIRE_REALDATA=1 but {REALDATA} is missing")
+    pytest.skip(f"real recordings not found at {REALDATA}")
