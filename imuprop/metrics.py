@@ -1,0 +1,219 @@
+"""Drift metrics: how far a run is from a reference or from another run.
+
+All errors compare two orientation series sample by sample. With q_est the
+run's q_ib and q_ref the yardstick's, the **error rotation** is taken in the
+world frame,
+
+    δ = q_est ⊗ q_ref⁻¹,    so that    q_est = δ ⊗ q_ref,
+
+and is summarised three ways (angles in rad here, degrees in reports):
+
+* **total**: the geodesic angle of δ, 2·atan2(‖vec δ‖, |w_δ|), the same as
+  :func:`imuprop.so3.geodesic_angle` (q_ref, q_est);
+* **heading** (yaw): the signed angle ψ of the *twist* of δ about the world
+  vertical z in the swing–twist decomposition δ = s ⊗ t, t = (cos ψ/2, 0, 0,
+  sin ψ/2), ψ = 2·atan2(z_δ, w_δ) wrapped to (−π, π]. Positive ψ means the run
+  is turned counter-clockwise about +z (seen from above) relative to the
+  yardstick;
+* **tilt** (roll/pitch): the angle θ of the *swing* s, a rotation about a
+  horizontal axis, θ = 2·atan2(√(x_δ² + y_δ²), √(w_δ² + z_δ²)). It equals the
+  angle between the world vertical as each orientation sees it in body
+  coordinates, ∠(R_estᵀ·z, R_refᵀ·z): the part of the error an accelerometer
+  would observe, whatever the heading.
+
+The three satisfy cos(total/2) = cos(tilt/2)·cos(heading/2). The world z axis
+is taken as vertical (z up, as in EuRoC's Vicon frame, ENU and the simulated
+motions); where the yardstick's world frame has another vertical the split is
+about its z axis all the same.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from imuprop import so3
+from imuprop.errors import ReferenceDataError
+from imuprop.model import Drift, Event, Trajectory
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+# Accuracy order of each ω model (DESIGN §2: the ω model sets the order).
+_OMEGA_ORDER = {"cubic": 4, "linear": 2, "zoh": 1}
+_SOLVER_ORDER = {"exp": 2, "rk4": 2, "forward": 0}
+# Euler angles lose accuracy near their singularity; the other two never do.
+_METHOD_ORDER = {"quat": 2, "matrix": 1, "euler": 0}
+
+
+@dataclass(frozen=True)
+class AttitudeError:
+    """Per-sample error of one orientation series against another, in rad.
+
+    Attributes:
+        total_rad: ``(N,)`` geodesic angle in [0, π].
+        tilt_rad: ``(N,)`` swing angle about a horizontal axis, in [0, π].
+        heading_rad: ``(N,)`` signed twist about the world vertical, in (−π, π].
+    """
+
+    total_rad: FloatArray
+    tilt_rad: FloatArray
+    heading_rad: FloatArray
+
+
+def attitude_error(q_est_wxyz: ArrayLike, q_ref_wxyz: ArrayLike) -> AttitudeError:
+    """Total, tilt and heading error of ``q_est`` against ``q_ref`` (module docstring).
+
+    Args:
+        q_est_wxyz: ``(N, 4)`` the run's q_ib; need not be exactly unit.
+        q_ref_wxyz: ``(N, 4)`` the yardstick's q_ib; NaN rows give NaN errors.
+
+    Returns:
+        The three ``(N,)`` error angles in rad.
+    """
+    delta = so3.quat_multiply(q_est_wxyz, so3.quat_conjugate(q_ref_wxyz))
+    w, x, y, z = delta[..., 0], delta[..., 1], delta[..., 2], delta[..., 3]
+    total = 2.0 * np.arctan2(np.sqrt(x * x + y * y + z * z), np.abs(w))
+    tilt = 2.0 * np.arctan2(np.hypot(x, y), np.hypot(w, z))
+    heading = np.angle(np.exp(2j * np.arctan2(z, w)))
+    return AttitudeError(total, tilt, heading)
+
+
+def _summary(error_deg: FloatArray, signed_final: bool = False) -> dict[str, float]:
+    final = float(error_deg[-1])
+    return {
+        "final_deg": final if signed_final else abs(final),
+        "max_deg": float(np.max(np.abs(error_deg))),
+        "rms_deg": float(np.sqrt(np.mean(error_deg**2))),
+    }
+
+
+def drift(error: AttitudeError, t_ns: IntArray, against: str) -> Drift:
+    """Summarise per-sample errors into the report's ``drift`` block.
+
+    Only samples where the yardstick is defined (finite error) count.
+    ``rate_deg_per_min`` is the final total error divided by the time from the
+    first to the last counted sample. ``extra`` holds ``tilt`` and ``heading``
+    blocks (``final_deg``, ``max_deg``, ``rms_deg``; the heading's ``final_deg``
+    is signed, its ``max_deg`` is of the magnitude), ``samples`` and
+    ``duration_s`` of the counted span.
+
+    Args:
+        error: from :func:`attitude_error`.
+        t_ns: ``(N,)`` the samples' times.
+        against: ``reference`` or ``run:LABEL``.
+
+    Raises:
+        ReferenceDataError: no sample has a finite error.
+    """
+    ok = np.isfinite(error.total_rad)
+    if not np.any(ok):
+        raise ReferenceDataError(f"drift against {against}: expected overlapping samples, found none")
+    t = t_ns[ok]
+    total = _summary(np.degrees(error.total_rad[ok]))
+    minutes = float(t[-1] - t[0]) / 60e9
+    return Drift(
+        against=against,
+        final_deg=total["final_deg"],
+        max_deg=total["max_deg"],
+        rms_deg=total["rms_deg"],
+        rate_deg_per_min=total["final_deg"] / minutes if minutes > 0 else float("nan"),
+        extra={
+            "tilt": _summary(np.degrees(error.tilt_rad[ok])),
+            "heading": _summary(np.degrees(error.heading_rad[ok]), signed_final=True),
+            "samples": int(np.count_nonzero(ok)),
+            "duration_s": float(t[-1] - t[0]) * 1e-9,
+        },
+    )
+
+
+def accuracy_rank(method: str, solver: str, omega: str) -> tuple[int, int, int]:
+    """A sort key: larger means a formulation expected to be more accurate.
+
+    The ω model's order comes first (it sets the accuracy order, DESIGN §2),
+    then the solver (forward Euler is first order whatever ω does), then the
+    method (the Euler-angle ODE degrades near pitch ±90°; matrix and quaternion
+    do not, the quaternion state needing no re-orthogonalisation).
+    """
+    return (_OMEGA_ORDER.get(omega, 0), _SOLVER_ORDER.get(solver, 0), _METHOD_ORDER.get(method, 0))
+
+
+def most_accurate(trajectories: Sequence[Trajectory]) -> int:
+    """Index of the run used as the yardstick when there is no reference (first of equals)."""
+    if not trajectories:
+        raise ValueError("expected at least one trajectory")
+    keys = [accuracy_rank(t.method, t.solver, t.omega_model) for t in trajectories]
+    return max(range(len(keys)), key=lambda i: (keys[i], -i))
+
+
+def numerical_drift(trajectory: Trajectory) -> dict[str, float | None]:
+    """Largest departure of the integrated state from its manifold.
+
+    Returns:
+        ``max_norm_error`` (max |‖q‖ − 1|, quaternion state) and
+        ``max_orthogonality_error`` (max ‖RᵀR − I‖_F, matrix state); ``None``
+        where the method has no such state.
+    """
+    norm = trajectory.norm_error
+    orth = trajectory.orthogonality_error
+    return {
+        "max_norm_error": None if norm is None or norm.size == 0 else float(np.max(np.abs(norm))),
+        "max_orthogonality_error": None if orth is None or orth.size == 0 else float(np.max(np.abs(orth))),
+    }
+
+
+def gimbal_departures(euler: Trajectory, baseline: Trajectory) -> tuple[Event, ...]:
+    """The Euler run's ``gimbal_lock`` events, each with how far it left the baseline.
+
+    For every such event of ``euler`` the geodesic angle between the two runs
+    (same time stamps) is measured at the last sample before the event starts,
+    at the first sample after it ends, and at its largest from then until the
+    next event starts (or the run ends). ``data`` gains ``departure_before_deg``,
+    ``departure_after_deg``, ``departure_max_after_deg`` and ``against``
+    (the baseline's label); a growth from before to after is what the pass
+    through the singularity cost. Other events are returned unchanged.
+
+    Args:
+        euler: a run of the Euler-angle method.
+        baseline: a run of another method over the same ``t_ns``.
+    """
+    if euler.t_ns.shape != baseline.t_ns.shape or not np.array_equal(euler.t_ns, baseline.t_ns):
+        raise ValueError("expected two runs over the same time stamps")
+    angle = np.degrees(so3.geodesic_angle(baseline.quat_wxyz, euler.quat_wxyz))
+    t = euler.t_ns
+    locks = [e for e in euler.events if e.kind == "gimbal_lock"]
+    starts = sorted(e.t0_ns for e in locks)
+    out: list[Event] = []
+    for event in euler.events:
+        if event.kind != "gimbal_lock":
+            out.append(event)
+            continue
+        i_before = max(int(np.searchsorted(t, event.t0_ns, side="left")) - 1, 0)
+        i_after = min(int(np.searchsorted(t, event.t1_ns, side="right")), t.size - 1)
+        later = [s for s in starts if s > event.t1_ns]
+        i_end = int(np.searchsorted(t, later[0], side="left")) if later else t.size
+        i_end = max(i_end, i_after + 1)
+        data: dict[str, Any] = dict(event.data)
+        data.update(
+            against=f"run:{baseline.label}",
+            departure_before_deg=float(angle[i_before]),
+            departure_after_deg=float(angle[i_after]),
+            departure_max_after_deg=float(np.max(angle[i_after:i_end])),
+        )
+        out.append(Event(event.kind, event.t0_ns, event.t1_ns, event.detail, data))
+    return tuple(out)
+
+
+__all__ = [
+    "AttitudeError",
+    "accuracy_rank",
+    "attitude_error",
+    "drift",
+    "gimbal_departures",
+    "most_accurate",
+    "numerical_drift",
+]

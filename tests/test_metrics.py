@@ -1,0 +1,171 @@
+"""Drift metrics: the tilt/heading split against scipy, drift summaries in closed form."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from imuprop import so3
+from imuprop.errors import ReferenceDataError
+from imuprop.metrics import (
+    accuracy_rank,
+    attitude_error,
+    drift,
+    gimbal_departures,
+    most_accurate,
+    numerical_drift,
+)
+from imuprop.model import Event, Trajectory
+
+Z = np.array([0.0, 0.0, 1.0])
+
+
+def _wxyz(r: Rotation) -> np.ndarray:
+    return so3.xyzw_to_wxyz(r.as_quat())
+
+
+def test_pure_heading_error_has_no_tilt() -> None:
+    ref = Rotation.random(50, random_state=1)
+    psi = np.linspace(-3.0, 3.0, 50)
+    est = Rotation.from_rotvec(psi[:, None] * Z) * ref  # turned about the world vertical
+    err = attitude_error(_wxyz(est), _wxyz(ref))
+    np.testing.assert_allclose(err.heading_rad, psi, atol=1e-12)
+    np.testing.assert_allclose(err.tilt_rad, 0.0, atol=1e-12)
+    np.testing.assert_allclose(err.total_rad, np.abs(psi), atol=1e-12)
+
+
+def test_body_roll_of_a_level_orientation_is_pure_tilt() -> None:
+    yaw = np.linspace(-3.0, 3.0, 40)
+    ref = Rotation.from_euler("z", yaw[:, None])
+    roll = np.linspace(-1.5, 1.5, 40)
+    est = ref * Rotation.from_euler("x", roll[:, None])  # rolled in the body frame
+    err = attitude_error(_wxyz(est), _wxyz(ref))
+    np.testing.assert_allclose(err.tilt_rad, np.abs(roll), atol=1e-12)
+    np.testing.assert_allclose(err.heading_rad, 0.0, atol=1e-12)
+
+
+def test_split_matches_an_independent_swing_twist_with_scipy() -> None:
+    rng = np.random.default_rng(7)
+    ref = Rotation.random(200, random_state=2)
+    # Errors up to ~100°, the range drift really reaches.
+    delta = Rotation.from_rotvec(rng.normal(size=(200, 3)) * 0.6)
+    est = delta * ref
+    err = attitude_error(_wxyz(est), _wxyz(ref))
+
+    # total: the magnitude of R_ref⁻¹ R_est
+    np.testing.assert_allclose(err.total_rad, (ref.inv() * est).magnitude(), atol=1e-12)
+    # tilt: the angle between the world vertical seen in the body by each
+    z_est = est.inv().apply(Z)
+    z_ref = ref.inv().apply(Z)
+    tilt = np.arccos(np.clip(np.sum(z_est * z_ref, axis=1), -1.0, 1.0))
+    np.testing.assert_allclose(err.tilt_rad, tilt, atol=1e-7)
+    # heading: δ with its minimal swing taking z to δz removed is a rotation about z
+    dz = delta.apply(Z)
+    axis = np.cross(Z, dz)
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    swing = Rotation.from_rotvec(axis * np.arccos(np.clip(dz[:, 2], -1, 1))[:, None])
+    twist = (swing.inv() * delta).as_rotvec()
+    np.testing.assert_allclose(twist[:, :2], 0.0, atol=1e-9)
+    np.testing.assert_allclose(err.heading_rad, twist[:, 2], atol=1e-9)
+    # and the identity cos(total/2) = cos(tilt/2)·cos(heading/2)
+    np.testing.assert_allclose(
+        np.cos(err.total_rad / 2), np.cos(err.tilt_rad / 2) * np.cos(err.heading_rad / 2), atol=1e-12
+    )
+
+
+def test_error_ignores_quaternion_sign_and_scale() -> None:
+    ref = Rotation.random(20, random_state=3)
+    est = Rotation.from_rotvec([0.1, -0.2, 0.3]) * ref
+    q = _wxyz(est)
+    base = attitude_error(q, _wxyz(ref))
+    scaled = attitude_error(-1.001 * q, _wxyz(ref))
+    for a, b in zip(
+        (base.total_rad, base.tilt_rad, base.heading_rad),
+        (scaled.total_rad, scaled.tilt_rad, scaled.heading_rad),
+        strict=True,
+    ):
+        np.testing.assert_allclose(a, b, atol=1e-12)
+
+
+def test_drift_of_a_linearly_growing_heading_error() -> None:
+    # ψ(t) = r·t over 0..30 s sampled at 10 Hz, NaN (no reference) for the last 5 samples.
+    rate = np.radians(2.0)  # rad/s
+    t_ns = np.arange(0, 306, dtype=np.int64) * 100_000_000
+    ref = np.tile([1.0, 0.0, 0.0, 0.0], (t_ns.size, 1))
+    ref[301:] = np.nan
+    psi = rate * t_ns * 1e-9
+    est = so3.quat_exp(psi[:, None] * Z)
+    d = drift(attitude_error(est, ref), t_ns, "reference")
+    counted = np.degrees(psi[:301])
+    assert d.against == "reference"
+    assert d.final_deg == pytest.approx(60.0)
+    assert d.max_deg == pytest.approx(60.0)
+    assert d.rms_deg == pytest.approx(np.sqrt(np.mean(counted**2)))
+    assert d.rate_deg_per_min == pytest.approx(120.0)  # 60° in 30 s
+    assert d.extra["heading"]["final_deg"] == pytest.approx(60.0)
+    assert d.extra["tilt"]["max_deg"] == pytest.approx(0.0, abs=1e-9)
+    assert d.extra["samples"] == 301
+    assert d.extra["duration_s"] == pytest.approx(30.0)
+    # a clockwise drift keeps its sign in the heading's final value only
+    d_neg = drift(attitude_error(so3.quat_conjugate(est), ref), t_ns, "reference")
+    assert d_neg.extra["heading"]["final_deg"] == pytest.approx(-60.0)
+    assert d_neg.extra["heading"]["max_deg"] == pytest.approx(60.0)
+    assert d_neg.final_deg == pytest.approx(60.0)
+
+
+def test_drift_without_overlap_is_a_reference_error() -> None:
+    t_ns = np.arange(3, dtype=np.int64)
+    nan = np.full((3, 4), np.nan)
+    with pytest.raises(ReferenceDataError, match="overlapping"):
+        drift(attitude_error(nan, nan), t_ns, "reference")
+
+
+def test_most_accurate_prefers_the_higher_order_formulation() -> None:
+    def traj(label: str) -> Trajectory:
+        m, s, o = label.split("/")
+        return Trajectory(np.arange(2, dtype=np.int64), np.tile([1.0, 0, 0, 0], (2, 1)), m, s, o)
+
+    runs = [traj("euler/rk4/cubic"), traj("matrix/exp/linear"), traj("quat/exp/cubic"), traj("matrix/rk4/cubic")]
+    assert runs[most_accurate(runs)].label == "quat/exp/cubic"
+    assert accuracy_rank("quat", "forward", "cubic") < accuracy_rank("euler", "rk4", "cubic")
+    assert accuracy_rank("quat", "exp", "zoh") < accuracy_rank("euler", "rk4", "linear")
+    # first of equals
+    assert most_accurate([traj("quat/exp/linear"), traj("quat/rk4/linear")]) == 0
+
+
+def test_numerical_drift_reports_what_the_state_has() -> None:
+    t = np.arange(3, dtype=np.int64)
+    q = np.tile([1.0, 0, 0, 0], (3, 1))
+    quat = Trajectory(t, q, "quat", "exp", "linear", norm_error=np.array([0.0, -3e-9, 1e-9]))
+    assert numerical_drift(quat) == {"max_norm_error": pytest.approx(3e-9), "max_orthogonality_error": None}
+    euler = Trajectory(t, q, "euler", "rk4", "linear")
+    assert numerical_drift(euler) == {"max_norm_error": None, "max_orthogonality_error": None}
+
+
+def test_gimbal_departures_measure_the_jump_across_each_event() -> None:
+    t_ns = np.arange(100, dtype=np.int64) * 10
+    base = np.tile([1.0, 0.0, 0.0, 0.0], (100, 1))
+    # The Euler run is 0.1° off before the first event, 5° after it, 7° after the second.
+    angle = np.where(t_ns < 300, 0.1, np.where(t_ns < 700, 5.0, 7.0))
+    angle[50:60] = 9.0  # worst between the two events
+    est = so3.quat_exp(np.radians(angle)[:, None] * np.array([1.0, 0.0, 0.0]))
+    events = (
+        Event("gimbal_lock", 250, 290, "pitch within 1° of 90°"),
+        Event("gimbal_lock", 650, 690, "pitch within 1° of -90°", {"pitch_deg": -89.5}),
+        Event("gap", 800, 810, "not a singularity"),
+    )
+    euler = Trajectory(t_ns, est, "euler", "rk4", "cubic", events=events)
+    quat = Trajectory(t_ns, base, "quat", "exp", "cubic")
+    out = gimbal_departures(euler, quat)
+    assert [e.kind for e in out] == ["gimbal_lock", "gimbal_lock", "gap"]
+    first, second = out[0].data, out[1].data
+    assert first["against"] == "run:quat/exp/cubic"
+    assert first["departure_before_deg"] == pytest.approx(0.1)
+    assert first["departure_after_deg"] == pytest.approx(5.0)
+    assert first["departure_max_after_deg"] == pytest.approx(9.0)
+    assert second["departure_before_deg"] == pytest.approx(5.0)
+    assert second["departure_after_deg"] == pytest.approx(7.0)
+    assert second["departure_max_after_deg"] == pytest.approx(7.0)
+    assert second["pitch_deg"] == -89.5  # the integrator's own data is kept
+    assert out[2] == events[2]
