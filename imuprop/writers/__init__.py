@@ -1,0 +1,57 @@
+"""Writers: one module per output format, chosen by the output path's suffix.
+
+Each module provides ``write(path: Path, result: PipelineResult) -> None``.
+Trajectory formats (CSV, TUM, Parquet) write one file per run: the path as
+given when there is one run, ``<stem>.<method>-<solver>-<omega><suffix>``
+beside it when there are several.
+"""
+
+from __future__ import annotations
+
+import importlib
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from imuprop.errors import OutputError
+
+if TYPE_CHECKING:
+    from imuprop.pipeline import PipelineResult
+
+WRITERS: dict[str, str] = {
+    ".csv": "imuprop.writers.csv",
+    ".tum": "imuprop.writers.tum",
+    ".parquet": "imuprop.writers.parquet",
+    ".json": "imuprop.writers.report",
+    ".rrd": "imuprop.writers.rerun",
+}
+
+
+def check_output(path: str | Path) -> Path:
+    """Validate an output path's suffix and folder before any work is done."""
+    path = Path(path)
+    if path.suffix.lower() not in WRITERS:
+        raise OutputError(f"{path}: unknown output suffix {path.suffix or '(none)'!r}; expected one of {', '.join(WRITERS)}")
+    if not path.parent.exists():
+        raise OutputError(f"{path}: folder {path.parent} does not exist")
+    return path
+
+
+def write(path: str | Path, result: PipelineResult) -> list[Path]:
+    """Write ``result`` to ``path`` in the format its suffix names; returns the files written."""
+    path = check_output(path)
+    module = importlib.import_module(WRITERS[path.suffix.lower()])
+    try:
+        written: list[Path] = module.write(path, result)
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot write: {exc.strerror or exc}") from None
+    return written
+
+
+def run_paths(path: Path, labels: list[str]) -> list[Path]:
+    """One output path per run label (see the module docstring)."""
+    if len(labels) == 1:
+        return [path]
+    return [path.with_name(f"{path.stem}.{label.replace('/', '-')}{path.suffix}") for label in labels]
+
+
+__all__ = ["WRITERS", "check_output", "run_paths", "write"]

@@ -1,0 +1,540 @@
+"""CSV/TSV gyro logs: columns and units recognised from the header alone.
+
+Recognised layouts (names are matched case-insensitively, units read from
+``[...]``, ``(...)`` or a ``_unit`` suffix):
+
+* EuRoC/ASL: ``#timestamp [ns],w_RS_S_x [rad s^-1],…,a_RS_S_x [m s^-2],…``
+* x-io: ``Time (s),Gyroscope X (deg/s),…,Accelerometer X (g),…``
+* ``rostopic echo -p``: ``%time,field.header.stamp,…,field.angular_velocity.x,…``
+* generic: time ``t``/``time``/``timestamp``/``stamp`` (``t_ns``, ``time [s]`` …),
+  gyro ``gx,gy,gz`` / ``wx,wy,wz`` / ``gyro_x`` / ``omega_x`` / ``angular_velocity_x`` …,
+  optional accelerometer and quaternion columns (``qw,qx,qy,qz`` in any order,
+  ``q_RS_w``, ``W,X,Y,Z`` …), the latter becoming the stream's reference.
+
+Units come from the header; otherwise from ``--gyro-unit``/``--time-unit``;
+otherwise the reader stops and asks. Time is parsed from its decimal text
+straight to int64 nanoseconds, never through float.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass
+from decimal import Decimal, InvalidOperation
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from imuprop.errors import InputError, UnitsError
+from imuprop.model import Event, GyroStream, OrientationSeries
+from imuprop.readers import ReadOptions
+
+StrArray = NDArray[np.str_]
+
+_SNIFF_BYTES = 65536
+_G = 9.80665  # standard gravity, m/s² per g
+
+TIME_SCALE_DIGITS = {"s": 9, "ms": 6, "us": 3, "ns": 0}
+GYRO_TO_RAD_S = {"rad/s": 1.0, "deg/s": float(np.pi / 180.0)}
+
+_TIME_UNIT_ALIASES = {
+    "s": "s", "sec": "s", "secs": "s", "second": "s", "seconds": "s",
+    "ms": "ms", "msec": "ms", "millisecond": "ms", "milliseconds": "ms",
+    "us": "us", "µs": "us", "μs": "us", "usec": "us", "microsecond": "us", "microseconds": "us",
+    "ns": "ns", "nsec": "ns", "nanosecond": "ns", "nanoseconds": "ns",
+}  # fmt: skip
+_GYRO_UNIT_ALIASES = {
+    "rad/s": "rad/s", "rad s^-1": "rad/s", "rad*s^-1": "rad/s", "rad_s": "rad/s", "rads": "rad/s",
+    "rad/sec": "rad/s", "rps": "rad/s", "radps": "rad/s", "rad.s^-1": "rad/s", "rad s-1": "rad/s",
+    "deg/s": "deg/s", "deg s^-1": "deg/s", "deg_s": "deg/s", "dps": "deg/s", "°/s": "deg/s",
+    "deg/sec": "deg/s", "degps": "deg/s", "degrees/s": "deg/s", "deg s-1": "deg/s",
+}  # fmt: skip
+_ACCEL_UNIT_ALIASES = {
+    "m/s^2": 1.0, "m s^-2": 1.0, "m/s2": 1.0, "m_s2": 1.0, "mps2": 1.0, "m s-2": 1.0, "m/s²": 1.0,
+    "g": _G,
+}  # fmt: skip
+
+_BRACKET_UNIT = re.compile(r"^(?P<base>.*?)\s*(?:\[(?P<u1>[^\]]*)\]|\((?P<u2>[^)]*)\))\s*$")
+_SUFFIX_UNITS = (
+    ("_rad_s", "rad/s"), ("_rads", "rad/s"), ("_deg_s", "deg/s"), ("_dps", "deg/s"),
+    ("_m_s2", "m/s^2"), ("_mps2", "m/s^2"), ("_ns", "ns"), ("_us", "us"), ("_ms", "ms"), ("_s", "s"),
+)  # fmt: skip
+_TIME_BASES = {"t", "time", "timestamp", "stamp", "ts", "%time", "field.header.stamp", "header.stamp", "time_stamp"}
+_AXIS = r"[ _.\-]?(?P<axis>[xyz])"
+_GYRO_NAME = re.compile(
+    r"^(?:g|w|omega|gyr|gyro|gyroscope|rate|ang_vel|angvel|angular_velocity|angular_rate|"
+    r"field\.angular_velocity|w_rs_s|omega_b|gyro_b)" + _AXIS + r"$"
+)
+_ACCEL_NAME = re.compile(
+    r"^(?:a|acc|accel|accelerometer|linear_acceleration|field\.linear_acceleration|a_rs_s|acc_b)" + _AXIS + r"$"
+)
+_QUAT_NAME = re.compile(
+    r"^(?:q|quat|quaternion|orientation|field\.orientation|q_rs|opt_q|q_ib|true_q)[ _.\-]?(?P<axis>[wxyz])$"
+)
+
+
+@dataclass(frozen=True)
+class Column:
+    """A header cell split into its base name and the unit it states (if any)."""
+
+    index: int
+    name: str
+    base: str
+    unit: str | None
+
+
+@dataclass(frozen=True)
+class TableHeader:
+    """What the first lines of a table say: delimiter, column names, where data starts."""
+
+    path: Path
+    delimiter: str | None
+    columns: tuple[Column, ...]
+    has_header: bool
+    data_line: int
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """The header's column names as written (``colN`` for a file without a header)."""
+        return tuple(c.name for c in self.columns)
+
+
+def split_unit(name: str) -> tuple[str, str | None]:
+    """``"Gyroscope X (deg/s)"`` → ``("gyroscope x", "deg/s")``; base lower-cased, ``#`` removed."""
+    text = name.strip().lstrip("#").strip()
+    m = _BRACKET_UNIT.match(text)
+    if m:
+        unit = (m.group("u1") if m.group("u1") is not None else m.group("u2")).strip()
+        return m.group("base").strip().lower(), unit.lower() or None
+    low = text.lower()
+    for suffix, unit in _SUFFIX_UNITS:
+        if low.endswith(suffix) and len(low) > len(suffix):
+            return low[: -len(suffix)], unit
+    return low, None
+
+
+def _read_head(path: Path) -> str:
+    try:
+        raw = path.read_bytes()[:_SNIFF_BYTES] if path.stat().st_size <= _SNIFF_BYTES else _read_prefix(path)
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    if b"\x00" in raw:
+        raise InputError(f"{path}: expected a text table, found binary data (NUL bytes)")
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        if exc.start >= len(raw) - 4:  # a multi-byte character cut by the sniff window
+            return raw[: exc.start].decode("utf-8")
+        raise InputError(f"{path}: expected UTF-8 text, found undecodable bytes at offset {exc.start}") from None
+
+
+def _read_prefix(path: Path) -> bytes:
+    with path.open("rb") as fh:
+        return fh.read(_SNIFF_BYTES)
+
+
+def _detect_delimiter(line: str) -> str | None:
+    counts = {d: line.count(d) for d in (",", ";", "\t")}
+    best = max(counts, key=lambda d: counts[d])
+    if counts[best] > 0:
+        return best
+    return None  # whitespace (or a single column)
+
+
+def _split(line: str, delimiter: str | None) -> list[str]:
+    return [f.strip() for f in (line.split(delimiter) if delimiter is not None else line.split())]
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def read_header(path: Path, delimiter: str | None = None) -> TableHeader:
+    """Sniff a table's delimiter and header from its first lines.
+
+    Args:
+        path: the file.
+        delimiter: force ``,`` ``;`` ``\\t`` or ``" "`` (whitespace); ``None`` detects.
+
+    Raises:
+        InputError: empty, binary, or a header with no data rows.
+    """
+    text = _read_head(path)
+    lines = text.splitlines()
+    first = next((i for i, ln in enumerate(lines) if ln.strip()), None)
+    if first is None:
+        raise InputError(f"{path}: expected a header line and data rows, found an empty file")
+    sep = _detect_delimiter(lines[first]) if delimiter is None else (None if delimiter.isspace() else delimiter)
+    cells = _split(lines[first], sep)
+    has_header = not all(_is_number(c) for c in cells if c)
+    if has_header:
+        columns = tuple(Column(i, c, *split_unit(c)) for i, c in enumerate(cells))
+        data_line = first + 1
+    else:
+        columns = tuple(Column(i, f"col{i}", f"col{i}", None) for i in range(len(cells)))
+        data_line = first
+    if not any(ln.strip() for ln in lines[data_line:]):
+        raise InputError(f"{path}: expected data rows after the header, found none (columns: {', '.join(c.name for c in columns)})")
+    return TableHeader(path, sep, columns, has_header, data_line)
+
+
+def load_columns(header: TableHeader, indices: Sequence[int]) -> list[StrArray]:
+    """The text of the chosen columns, one ``(M,)`` str array each, for every data row.
+
+    Comment lines (``#``) and blank lines after the header are skipped.
+
+    Raises:
+        InputError: a row with a different number of fields (its line number named).
+    """
+    path = header.path
+    if header.delimiter is not None:
+        return _load_columns_arrow(header, indices)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{path}: expected UTF-8 text, found undecodable bytes at offset {exc.start}") from None
+    rows: list[list[str]] = []
+    width = len(header.columns)
+    for lineno, line in enumerate(text.splitlines()[header.data_line :], start=header.data_line + 1):
+        if not line.strip() or line.lstrip().startswith("#"):
+            continue
+        fields = line.split()
+        if len(fields) != width:
+            raise InputError(f"{path}: line {lineno}: expected {width} fields, found {len(fields)}")
+        rows.append(fields)
+    table = np.array(rows, dtype=str).reshape(-1, width)
+    return [table[:, i] for i in indices]
+
+
+def _load_columns_arrow(header: TableHeader, indices: Sequence[int]) -> list[StrArray]:
+    import pyarrow as pa
+    from pyarrow import csv
+
+    names = [f"c{i}" for i in range(len(header.columns))]
+    wanted = [names[i] for i in indices]
+    try:
+        table = csv.read_csv(
+            header.path,
+            read_options=csv.ReadOptions(skip_rows=header.data_line, column_names=names, block_size=1 << 22),
+            parse_options=csv.ParseOptions(delimiter=header.delimiter or ",", ignore_empty_lines=True),
+            convert_options=csv.ConvertOptions(
+                column_types=dict.fromkeys(wanted, pa.string()),
+                include_columns=wanted,
+                strings_can_be_null=False,
+                quoted_strings_can_be_null=False,
+            ),
+        )
+    except pa.ArrowInvalid as exc:
+        msg = str(exc).splitlines()[0]
+        raise InputError(f"{header.path}: expected {len(names)} fields per row as in the header, {msg}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"{header.path}: cannot read the table: {exc}") from None
+    out: list[StrArray] = []
+    for name in wanted:
+        col = table.column(name).to_numpy(zero_copy_only=False)
+        out.append(np.char.strip(col.astype(str)))
+    return out
+
+
+def parse_float(values: StrArray, path: Path, column: str) -> NDArray[np.float64]:
+    """Parse a text column to float64; empty cells become NaN (reported later as non-finite).
+
+    Raises:
+        InputError: a cell that is not a number (its row named).
+    """
+    cells = np.where(values == "", "nan", values)
+    try:
+        return cells.astype(np.float64)
+    except ValueError:
+        bad = next(i for i, v in enumerate(cells) if not _is_number(v))
+        raise InputError(f"{path}: column {column!r}: expected numbers, found {cells[bad]!r} in data row {bad + 1}") from None
+
+
+def parse_time_ns(values: StrArray, unit: str, path: Path, column: str) -> NDArray[np.int64]:
+    """Parse decimal time text in ``unit`` (s, ms, us, ns) exactly to int64 ns.
+
+    Digits beyond a nanosecond are rounded half up. Exponent notation is parsed
+    exactly too (through :class:`decimal.Decimal`, row by row).
+
+    Raises:
+        InputError: an empty or non-numeric cell (its row named), or a value out of range.
+    """
+    digits = TIME_SCALE_DIGITS[unit]
+    text = np.char.strip(values)
+    negative = np.char.startswith(text, "-")
+    body = np.char.lstrip(text, "+-")
+    has_exp = np.char.find(np.char.lower(body), "e") >= 0
+    ip, _, fp = (np.char.partition(body, ".")[..., k] for k in range(3))
+    ok = (np.char.isdigit(ip) | ((ip == "") & (fp != ""))) & (np.char.isdigit(fp) | (fp == ""))
+    bad = ~ok & ~has_exp
+    if np.any(bad):
+        i = int(np.argmax(bad))
+        raise InputError(f"{path}: time column {column!r}: expected a number, found {values[i]!r} in data row {i + 1}")
+    ip = np.where(ip == "", "0", ip)
+    padded = np.char.ljust(fp, digits + 1, "0")
+    whole = np.char.add(ip, np.array([s[:digits] for s in padded]) if digits else "")
+    try:
+        t_ns = whole.astype(np.int64)
+    except (ValueError, OverflowError):
+        raise InputError(f"{path}: time column {column!r}: values out of the int64 nanosecond range") from None
+    round_up = np.array([s[digits] >= "5" for s in padded]) if padded.size else np.zeros(0, bool)
+    t_ns = t_ns + round_up
+    t_ns = np.where(negative, -t_ns, t_ns)
+    for i in np.flatnonzero(has_exp):
+        t_ns[i] = _decimal_to_ns(str(values[i]), digits, path, column, int(i))
+    return t_ns.astype(np.int64)
+
+
+def _decimal_to_ns(text: str, digits: int, path: Path, column: str, row: int) -> int:
+    try:
+        value = Decimal(text.strip()).scaleb(digits)
+    except InvalidOperation:
+        raise InputError(f"{path}: time column {column!r}: expected a number, found {text!r} in data row {row + 1}") from None
+    if not value.is_finite():
+        raise InputError(f"{path}: time column {column!r}: expected a finite time, found {text!r} in data row {row + 1}")
+    return int(value.to_integral_value())
+
+
+def _pick(header: TableHeader, spec: str, what: str) -> Column:
+    """A column named by the user: exact name, base name, or 0-based index."""
+    for c in header.columns:
+        if spec in (c.name, c.name.lstrip("#").strip()) or spec.lower() == c.base:
+            return c
+    if spec.isdigit() and int(spec) < len(header.columns):
+        return header.columns[int(spec)]
+    raise InputError(f"{header.path}: {what} {spec!r} not found; columns: {', '.join(header.names)}")
+
+
+def _axis_columns(header: TableHeader, pattern: re.Pattern[str], axes: str) -> list[Column] | None:
+    found: dict[str, Column] = {}
+    for c in header.columns:
+        m = pattern.match(c.base)
+        if m and m.group("axis") not in found:
+            found[m.group("axis")] = c
+    if all(a in found for a in axes):
+        return [found[a] for a in axes]
+    return None
+
+
+def quaternion_columns(header: TableHeader) -> list[Column] | None:
+    """The w, x, y, z quaternion columns named in the header, in that order, if all four are there.
+
+    Recognises ``qw…qz`` / ``q_w`` / ``q_RS_w`` / ``opt_qw`` / ``orientation_w`` in any
+    order, and bare ``W,X,Y,Z`` (any order).
+    """
+    cols = _axis_columns(header, _QUAT_NAME, "wxyz")
+    if cols is not None:
+        return cols
+    bare = {c.base: c for c in header.columns if c.base in ("w", "x", "y", "z")}
+    if len(bare) == 4:
+        return [bare[a] for a in "wxyz"]
+    return None
+
+
+def time_column(header: TableHeader, spec: str | None) -> Column:
+    """The time column: named by ``spec`` or recognised by name."""
+    if spec is not None:
+        return _pick(header, spec, "time column")
+    for c in header.columns:
+        if c.base in _TIME_BASES:
+            return c
+    raise InputError(
+        f"{header.path}: no time column recognised (expected t, time, timestamp or --time-col); "
+        f"columns: {', '.join(header.names)}"
+    )
+
+
+def resolve_time_unit(header: TableHeader, col: Column, option: str | None) -> str:
+    """The time unit from the header, else ``option``, else an error asking for ``--time-unit``."""
+    if col.unit is not None:
+        unit = _TIME_UNIT_ALIASES.get(col.unit)
+        if unit is None:
+            raise UnitsError(f"{header.path}: time column {col.name!r}: unknown unit {col.unit!r}; expected s, ms, us or ns")
+        if option is not None and _TIME_UNIT_ALIASES.get(option, option) != unit:
+            raise UnitsError(
+                f"{header.path}: --time-unit {option} contradicts the header's {col.name!r}; drop one of them"
+            )
+        return unit
+    if option is None:
+        raise UnitsError(
+            f"{header.path}: time column {col.name!r} states no unit; pass --time-unit s|ms|us|ns"
+        )
+    unit = _TIME_UNIT_ALIASES.get(option.lower())
+    if unit is None:
+        raise UnitsError(f"--time-unit {option}: expected s, ms, us or ns")
+    return unit
+
+
+def resolve_gyro_unit(header: TableHeader, cols: Sequence[Column], option: str | None) -> tuple[str, str]:
+    """The gyro unit and where it came from (``header`` or ``option``)."""
+    stated = {c.unit for c in cols}
+    if None not in stated:
+        units = {_GYRO_UNIT_ALIASES.get(u or "") for u in stated}
+        if None in units or len(units) != 1:
+            raise UnitsError(
+                f"{header.path}: gyro columns state units {sorted(u or '' for u in stated)}; expected one of rad/s, deg/s"
+            )
+        unit = units.pop()
+        assert unit is not None
+        if option is not None and _GYRO_UNIT_ALIASES.get(option, option) != unit:
+            raise UnitsError(f"{header.path}: --gyro-unit {option} contradicts the header, which says {unit}")
+        return unit, "header"
+    if option is None:
+        raise UnitsError(
+            f"{header.path}: gyro columns {', '.join(c.name for c in cols)} state no unit; pass --gyro-unit rad/s|deg/s"
+        )
+    unit = _GYRO_UNIT_ALIASES.get(option.lower())
+    if unit is None:
+        raise UnitsError(f"--gyro-unit {option}: expected rad/s or deg/s")
+    return unit, "option"
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Which columns hold what, and in which units."""
+
+    header: TableHeader
+    time: Column
+    time_unit: str
+    gyro: list[Column]
+    gyro_unit: str
+    gyro_unit_from: str
+    accel: list[Column] | None
+    accel_scale: float | None
+    quat: list[Column] | None
+
+
+def recognise(header: TableHeader, options: ReadOptions) -> Layout:
+    """Find the time, gyro, accelerometer and quaternion columns and their units.
+
+    Raises:
+        InputError: no gyro columns recognised (the columns seen are listed).
+        UnitsError: a unit missing from both the header and the options.
+    """
+    tcol = time_column(header, options.time_col)
+    if options.gyro_cols is not None:
+        gyro = [_pick(header, s, "gyro column") for s in options.gyro_cols]
+    else:
+        found = _axis_columns(header, _GYRO_NAME, "xyz")
+        if found is None:
+            raise InputError(
+                f"{header.path}: no gyro columns recognised (expected e.g. gx,gy,gz / wx,wy,wz / gyro_x… or "
+                f"--gyro-cols X,Y,Z); columns: {', '.join(header.names)}"
+            )
+        gyro = found
+    time_unit = resolve_time_unit(header, tcol, options.time_unit)
+    gyro_unit, source = resolve_gyro_unit(header, gyro, options.gyro_unit)
+    accel = _axis_columns(header, _ACCEL_NAME, "xyz")
+    scale = None
+    if accel is not None:
+        units = {c.unit for c in accel}
+        scale = _ACCEL_UNIT_ALIASES.get(units.pop() or "") if len(units) == 1 else None
+    return Layout(header, tcol, time_unit, gyro, gyro_unit, source, accel, scale, quaternion_columns(header))
+
+
+def orientation_from_columns(
+    t_ns: NDArray[np.int64], quat_text: Sequence[StrArray], path: Path, names: Sequence[str], source: str
+) -> OrientationSeries | None:
+    """An :class:`OrientationSeries` from w, x, y, z text columns; NaN rows skipped and counted.
+
+    Rows whose quaternion is not unit to 1e-3 are refused (the file is not a
+    quaternion in the stated order), rather than normalised silently.
+    """
+    quat = np.stack([parse_float(v, path, n) for v, n in zip(quat_text, names, strict=True)], axis=1)
+    finite = np.all(np.isfinite(quat), axis=1)
+    if not np.any(finite):
+        return None
+    norm = np.linalg.norm(quat[finite], axis=1)
+    off = np.abs(norm - 1.0) > 1e-3
+    if np.any(off):
+        i = int(np.flatnonzero(finite)[np.argmax(off)])
+        raise InputError(
+            f"{path}: quaternion columns {', '.join(names)}: expected unit quaternions, found norm "
+            f"{norm[np.argmax(off)]:.6g} in data row {i + 1}"
+        )
+    q = quat[finite] / norm[:, None]
+    t = t_ns[finite]
+    # Stamps as recorded may repeat or step back; a reference needs them strictly
+    # increasing, so it keeps the first row of each stamp in time order.
+    order = np.argsort(t, kind="stable")
+    keep = np.ones(order.size, dtype=bool)
+    keep[1:] = np.diff(t[order]) > 0
+    idx = order[keep]
+    return OrientationSeries(t[idx], q[idx], source=source, skipped_nonfinite=int(np.count_nonzero(~finite)))
+
+
+def read(path: Path, options: ReadOptions) -> GyroStream:
+    """Read a gyro table (see the module docstring for the layouts recognised)."""
+    header = read_header(path, options.delimiter)
+    lay = recognise(header, options)
+    cols = [lay.time, *lay.gyro, *(lay.accel or []), *(lay.quat or [])]
+    text = load_columns(header, [c.index for c in cols])
+    if text[0].size == 0:
+        raise InputError(f"{path}: expected data rows after the header, found none")
+    t_ns = parse_time_ns(text[0], lay.time_unit, path, lay.time.name)
+    omega = np.stack([parse_float(text[1 + k], path, lay.gyro[k].name) for k in range(3)], axis=1)
+    omega *= GYRO_TO_RAD_S[lay.gyro_unit]
+    accel = None
+    events: list[Event] = []
+    if lay.accel is not None:
+        accel = np.stack([parse_float(text[4 + k], path, lay.accel[k].name) for k in range(3)], axis=1)
+        scale = lay.accel_scale
+        if scale is None:
+            # No unit stated: |a| at rest is ~1 in g and ~9.8 in m/s².
+            med = float(np.nanmedian(np.linalg.norm(accel, axis=1)))
+            scale = _G if med < 3.0 else 1.0
+            events.append(
+                Event("units", int(t_ns[0]), int(t_ns[0]), f"accelerometer unit not stated; median |a| = {med:.3g}, "
+                      f"read as {'g' if scale == _G else 'm/s^2'}", {"median_norm": med})
+            )
+        accel = accel * scale
+    reference = None
+    if lay.quat is not None:
+        n0 = 1 + 3 + (3 if lay.accel is not None else 0)
+        names = [c.name for c in lay.quat]
+        reference = orientation_from_columns(t_ns, text[n0 : n0 + 4], path, names, source=f"{path}:{','.join(names)}")
+    meta: dict[str, Any] = {
+        "columns": list(header.names),
+        "delimiter": header.delimiter or "whitespace",
+        "time_column": lay.time.name,
+        "time_unit": lay.time_unit,
+        "gyro_columns": [c.name for c in lay.gyro],
+        "gyro_unit": lay.gyro_unit,
+        "gyro_unit_from": lay.gyro_unit_from,
+        "accel_columns": [c.name for c in lay.accel] if lay.accel else None,
+        "quaternion_columns": [c.name for c in lay.quat] if lay.quat else None,
+    }
+    return GyroStream(
+        t_ns=t_ns,
+        omega_b=omega,
+        source=str(path),
+        format="csv",
+        time_source="file",
+        reference=reference,
+        accel=accel,
+        events=tuple(events),
+        meta=meta,
+    )
+
+
+def describe(path: Path, options: ReadOptions) -> dict[str, Any]:
+    """Columns and units recognised, for ``imuprop info``."""
+    header = read_header(path, options.delimiter)
+    lay = recognise(header, options)
+    return {
+        "format": "csv",
+        "columns": list(header.names),
+        "delimiter": header.delimiter or "whitespace",
+        "has_header": header.has_header,
+        "time": {"column": lay.time.name, "unit": lay.time_unit},
+        "gyro": {"columns": [c.name for c in lay.gyro], "unit": lay.gyro_unit, "unit_from": lay.gyro_unit_from},
+        "accel": [c.name for c in lay.accel] if lay.accel else None,
+        "quaternion": [c.name for c in lay.quat] if lay.quat else None,
+    }

@@ -1,0 +1,55 @@
+"""Gyro logs written out (what ``imuprop simulate`` produces), keyed by suffix.
+
+``.csv`` is written here: ``t_ns,wx_rad_s,wy_rad_s,wz_rad_s[,qw,qx,qy,qz]``, the
+quaternion columns holding the true q_ib so that the log is its own reference.
+``.bag``, ``.mcap`` and ROS 2 bag directories are written by
+:mod:`imuprop.writers.bag`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from imuprop.errors import OutputError
+from imuprop.model import GyroStream
+
+CSV_GYRO_HEADER = ["t_ns", "wx_rad_s", "wy_rad_s", "wz_rad_s"]
+CSV_QUAT_HEADER = ["qw", "qx", "qy", "qz"]
+
+
+def write_csv_log(path: Path, stream: GyroStream) -> None:
+    """Write a stream (and its reference at the same stamps, if it has one) as CSV."""
+    names = list(CSV_GYRO_HEADER)
+    floats = [stream.omega_b]
+    if stream.reference is not None:
+        ref = stream.reference
+        if ref.t_ns.shape != stream.t_ns.shape or not np.array_equal(ref.t_ns, stream.t_ns):
+            raise OutputError(f"{path}: the reference must share the gyro stamps to be written beside them")
+        names += CSV_QUAT_HEADER
+        floats.append(ref.quat_wxyz)
+    body = np.hstack(floats)
+    with path.open("w", encoding="utf-8", newline="") as fh:
+        fh.write(",".join(names) + "\n")
+        for t, row in zip(stream.t_ns.tolist(), body.tolist(), strict=True):
+            fh.write(f"{t}," + ",".join(repr(v) for v in row) + "\n")
+
+
+def write_log(path: str | Path, stream: GyroStream) -> Path:
+    """Write ``stream`` as a log file whose format the suffix names (``.csv``, ``.bag``, ``.mcap``, a folder)."""
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix == ".csv":
+        if not path.parent.exists():
+            raise OutputError(f"{path}: folder {path.parent} does not exist")
+        try:
+            write_csv_log(path, stream)
+        except OSError as exc:
+            raise OutputError(f"{path}: cannot write: {exc.strerror or exc}") from None
+        return path
+    if suffix in (".bag", ".mcap", ".db3", ""):
+        from imuprop.writers import bag
+
+        return bag.write_log(path, stream)  # type: ignore[no-any-return]
+    raise OutputError(f"{path}: unknown log suffix {suffix!r}; expected .csv, .bag, .mcap or a ROS 2 bag folder")

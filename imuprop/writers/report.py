@@ -1,0 +1,35 @@
+"""The JSON report (DESIGN §5, schema_version 1). NaN and infinities are written as null."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from imuprop.model import Report
+    from imuprop.pipeline import PipelineResult
+
+
+def _clean(value: Any) -> Any:
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _clean(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_clean(v) for v in value]
+    if hasattr(value, "item"):  # numpy scalar
+        return _clean(value.item())
+    return value
+
+
+def dumps(report: Report) -> str:
+    """The report as strict JSON text."""
+    return json.dumps(_clean(report.to_dict()), indent=2, allow_nan=False) + "\n"
+
+
+def write(path: Path, result: PipelineResult) -> list[Path]:
+    """Write ``result.report``."""
+    path.write_text(dumps(result.report), encoding="utf-8")
+    return [path]

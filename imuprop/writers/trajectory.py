@@ -1,0 +1,58 @@
+"""Per-sample columns shared by the trajectory writers (CSV, TUM, Parquet).
+
+Columns, for one run: ``t_ns`` (int64), ``qw, qx, qy, qz`` (q_ib, scalar first),
+``roll_deg, pitch_deg, yaw_deg`` (ZYX, see :mod:`imuprop.so3`), ``near_gimbal_lock``
+(1 inside the run's gimbal-lock intervals, where roll and yaw are ill-defined) and
+``error_deg`` (geodesic error against the drift yardstick, when there is one).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from imuprop import so3
+from imuprop.model import Trajectory
+
+
+@dataclass(frozen=True)
+class TrajectoryColumns:
+    """The per-sample columns of one run, ready to write."""
+
+    t_ns: NDArray[np.int64]
+    quat_wxyz: NDArray[np.float64]
+    rpy_deg: NDArray[np.float64]
+    near_gimbal_lock: NDArray[np.int8]
+    error_deg: NDArray[np.float64] | None
+
+
+def euler_rpy_rad(traj: Trajectory) -> NDArray[np.float64]:
+    """(roll, pitch, yaw) rad per sample: the Euler method's own state wrapped to (−π, π], else from q."""
+    if traj.euler_rpy_rad is not None:
+        rpy = np.array(traj.euler_rpy_rad, dtype=np.float64)
+        rpy[:, [0, 2]] = np.angle(np.exp(1j * rpy[:, [0, 2]]))
+        return rpy
+    return so3.quat_to_euler_zyx(traj.quat_wxyz)
+
+
+def gimbal_mask(traj: Trajectory) -> NDArray[np.int8]:
+    """1 where a sample lies inside one of the run's ``gimbal_lock`` events, else 0."""
+    mask = np.zeros(traj.t_ns.size, dtype=np.int8)
+    for e in traj.events:
+        if e.kind == "gimbal_lock":
+            mask[(traj.t_ns >= e.t0_ns) & (traj.t_ns <= e.t1_ns)] = 1
+    return mask
+
+
+def columns(traj: Trajectory, error_deg: NDArray[np.float64] | None) -> TrajectoryColumns:
+    """Gather the columns of one run."""
+    return TrajectoryColumns(traj.t_ns, traj.quat_wxyz, np.degrees(euler_rpy_rad(traj)), gimbal_mask(traj), error_deg)
+
+
+def format_seconds(t_ns: NDArray[np.int64]) -> list[str]:
+    """Exact decimal seconds with 9 decimals from int64 ns (no float rounding)."""
+    sign = np.where(t_ns < 0, "-", "")
+    sec, frac = np.divmod(np.abs(t_ns), 1_000_000_000)
+    return [f"{s}{a}.{b:09d}" for s, a, b in zip(sign, sec.tolist(), frac.tolist(), strict=True)]

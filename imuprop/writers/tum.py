@@ -1,0 +1,34 @@
+"""TUM trajectories: ``t_s tx ty tz qx qy qz qw`` per line, space separated.
+
+Positions are 0 (a gyro gives orientation only). Seconds are written with 9
+decimals from the integer nanoseconds, so every stamp survives; quaternions are
+scalar last as the format (and evo) expects, with 17 significant digits.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from imuprop.writers import run_paths
+from imuprop.writers.trajectory import format_seconds
+
+if TYPE_CHECKING:
+    from imuprop.pipeline import PipelineResult
+
+
+def write(path: Path, result: PipelineResult) -> list[Path]:
+    """Write every run of ``result`` (see :func:`imuprop.writers.run_paths`)."""
+    paths = run_paths(path, [r.trajectory.label for r in result.runs])
+    for p, run in zip(paths, result.runs, strict=True):
+        traj = run.trajectory
+        seconds = format_seconds(traj.t_ns)
+        q = traj.quat_wxyz
+        quat = [np.char.mod("%.17g", q[:, k]) for k in (1, 2, 3, 0)]
+        with p.open("w", encoding="utf-8") as fh:
+            fh.write(f"# imuprop {traj.label}: t_s tx ty tz qx qy qz qw (q_ib, body to world)\n")
+            for i, t in enumerate(seconds):
+                fh.write(f"{t} 0 0 0 {quat[0][i]} {quat[1][i]} {quat[2][i]} {quat[3][i]}\n")
+    return paths
