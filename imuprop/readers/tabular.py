@@ -254,7 +254,7 @@ def parse_float(values: StrArray, path: Path, column: str) -> NDArray[np.float64
         return cells.astype(np.float64)
     except ValueError:
         bad = next(i for i, v in enumerate(cells) if not _is_number(v))
-        raise InputError(f"{path}: column {column!r}: expected numbers, found {cells[bad]!r} in data row {bad + 1}") from None
+        raise InputError(f"{path}: column {column!r}: expected numbers, found {str(cells[bad])!r} in data row {bad + 1}") from None
 
 
 def parse_time_ns(values: StrArray, unit: str, path: Path, column: str) -> NDArray[np.int64]:
@@ -276,8 +276,9 @@ def parse_time_ns(values: StrArray, unit: str, path: Path, column: str) -> NDArr
     bad = ~ok & ~has_exp
     if np.any(bad):
         i = int(np.argmax(bad))
-        raise InputError(f"{path}: time column {column!r}: expected a number, found {values[i]!r} in data row {i + 1}")
-    ip = np.where(ip == "", "0", ip)
+        raise InputError(f"{path}: time column {column!r}: expected a number, found {str(values[i])!r} in data row {i + 1}")
+    ip = np.where((ip == "") | has_exp, "0", ip)
+    fp = np.where(has_exp, "", fp)
     padded = np.char.ljust(fp, digits + 1, "0")
     whole = np.char.add(ip, np.array([s[:digits] for s in padded]) if digits else "")
     try:

@@ -1,0 +1,252 @@
+"""The ``imuprop`` command line: a thin click layer over the library.
+
+Exit codes: 0 success; 1 an :class:`~imuprop.errors.ImuPropError` (one line on
+stderr, no traceback); 2 bad usage (click's own).
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, TypeVar
+
+import click
+
+from imuprop import __version__
+from imuprop.errors import ImuPropError
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+class ImuPropGroup(click.Group):
+    """A group whose commands turn :class:`ImuPropError` into a one-line exit 1."""
+
+    def invoke(self, ctx: click.Context) -> Any:
+        try:
+            return super().invoke(ctx)
+        except ImuPropError as exc:
+            raise click.ClickException(str(exc)) from None
+
+
+def _stack(*decorators: Callable[[F], F]) -> Callable[[F], F]:
+    def apply(f: F) -> F:
+        for d in reversed(decorators):
+            f = d(f)
+        return f
+
+    return apply
+
+
+def _triple(_ctx: click.Context, _param: click.Parameter, value: str | None) -> tuple[str, str, str] | None:
+    if value is None:
+        return None
+    parts = tuple(p.strip() for p in value.split(","))
+    if len(parts) != 3 or not all(parts):
+        raise click.BadParameter(f"expected three comma-separated columns X,Y,Z, found {value!r}")
+    return parts  # type: ignore[return-value]
+
+
+read_options = _stack(
+    click.option("--topic", help="IMU topic or channel (chosen automatically when there is only one)."),
+    click.option(
+        "--time-source",
+        type=click.Choice(["header", "log"]),
+        default="header",
+        show_default=True,
+        help="Message header stamps, or the bag's record time.",
+    ),
+    click.option("--time-col", help="CSV: the time column, by name or 0-based index."),
+    click.option("--gyro-cols", callback=_triple, help="CSV: the gyro columns X,Y,Z, by name or index."),
+    click.option("--gyro-unit", type=click.Choice(["rad/s", "deg/s"]), help="CSV: gyro unit when the header does not say."),
+    click.option("--time-unit", type=click.Choice(["s", "ms", "us", "ns"]), help="CSV: time unit when the header does not say."),
+    click.option("--delimiter", help="CSV delimiter (default: detect , ; tab or whitespace)."),
+)
+
+timing_options = _stack(
+    click.option("--gap-factor", type=float, default=None, help="A gap is dt above this × the median dt."),
+    click.option("--on-backwards", type=click.Choice(["auto", "sort", "drop", "error"]), default=None),
+    click.option("--on-duplicate", type=click.Choice(["drop", "average", "error"]), default=None),
+    click.option("--on-nonfinite", type=click.Choice(["drop", "error"]), default=None),
+    click.option("--on-gap", type=click.Choice(["bridge", "split", "error"]), default=None),
+)
+
+integration_options = _stack(
+    click.option("--method", type=click.Choice(["quat", "matrix", "euler"]), default=None, help="Kinematics ODE."),
+    click.option("--solver", type=click.Choice(["exp", "rk4", "forward"]), default=None, help="Step of one interval."),
+    click.option("--omega", type=click.Choice(["zoh", "linear", "cubic"]), default=None, help="ω between samples."),
+    click.option("--omega-frame", type=click.Choice(["body", "world"]), default="body", show_default=True),
+    click.option("--bias", default="none", show_default=True, help="none, static, fit or X,Y,Z in rad/s."),
+    click.option(
+        "--initial",
+        default="auto",
+        show_default=True,
+        help="auto (the reference's first sample, else identity), identity, reference or ROLL,PITCH,YAW in degrees.",
+    ),
+    click.option("--renormalize", default="every", show_default=True, help="every, never or every N samples."),
+    click.option("--gimbal-margin", type=float, default=1.0, show_default=True, help="Euler singularity margin, degrees."),
+)
+
+reference_options = _stack(
+    click.option("--reference", "reference", help="Reference orientation: a topic in the log or a file."),
+    click.option("--reference-cols", help="Reference CSV quaternion columns W,X,Y,Z."),
+    click.option("--reference-time-col", help="Reference CSV time column."),
+    click.option("--time-offset", type=float, default=0.0, show_default=True, help="Seconds added to reference stamps."),
+)
+
+
+def _read(log: str, kw: dict[str, Any]) -> Any:
+    import imuprop
+
+    return imuprop.read(
+        log,
+        topic=kw.get("topic"),
+        time_source=kw.get("time_source", "header"),
+        time_col=kw.get("time_col"),
+        gyro_cols=kw.get("gyro_cols"),
+        gyro_unit=kw.get("gyro_unit"),
+        time_unit=kw.get("time_unit"),
+        delimiter=kw.get("delimiter"),
+        progress=sys.stderr.isatty(),
+    )
+
+
+def _policy(kw: dict[str, Any]) -> Any:
+    from imuprop.timing import TimingPolicy
+
+    changes = {
+        k: kw[k] for k in ("gap_factor", "on_backwards", "on_duplicate", "on_nonfinite", "on_gap") if kw.get(k) is not None
+    }
+    return TimingPolicy(**changes)
+
+
+def _bias(text: str) -> str | tuple[float, float, float]:
+    if text in ("none", "static", "fit"):
+        return text
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != 3:
+        raise click.BadParameter(f"expected none, static, fit or X,Y,Z in rad/s, found {text!r}", param_hint="--bias")
+    return values  # type: ignore[return-value]
+
+
+def _param_value(text: str) -> Any:
+    """``3`` → 3.0, ``1,0,0`` → [1.0, 0.0, 0.0], anything else stays text."""
+    parts = [p.strip() for p in text.split(",")]
+    try:
+        numbers = [float(p) for p in parts]
+    except ValueError:
+        return text.strip()
+    return numbers if len(numbers) > 1 else numbers[0]
+
+
+def _run_spec(kw: dict[str, Any]) -> Any:
+    from imuprop import integrate as integ
+    from imuprop.pipeline import RunSpec
+
+    method = kw.get("method") or integ.DEFAULT_METHOD
+    solver = kw.get("solver") or integ.default_solver(method)
+    omega = kw.get("omega") or integ.DEFAULT_OMEGA
+    return RunSpec(method, solver, omega)
+
+
+def _reference(log: str, stream: Any, kw: dict[str, Any]) -> Any:
+    if not kw.get("reference"):
+        return None
+    from imuprop.reference import load_reference
+
+    return load_reference(
+        kw["reference"],
+        log=log,
+        columns=kw.get("reference_cols"),
+        time_col=kw.get("reference_time_col"),
+        topic_options={"time_source": kw.get("time_source", "header")},
+    )
+
+
+def _pipeline(log: str, kw: dict[str, Any], runs: list[Any]) -> Any:
+    from imuprop.pipeline import run
+
+    stream = _read(log, kw)
+    return run(
+        stream,
+        runs=runs,
+        reference=_reference(log, stream, kw),
+        bias=_bias(kw["bias"]),
+        initial=kw["initial"],
+        omega_frame=kw["omega_frame"],
+        renormalize=kw["renormalize"],
+        gimbal_margin_deg=kw["gimbal_margin"],
+        time_offset_ns=round(kw.get("time_offset", 0.0) * 1e9),
+        policy=_policy(kw),
+    )
+
+
+@click.group(cls=ImuPropGroup, context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 110})
+@click.version_option(__version__, prog_name="imuprop")
+def cli() -> None:
+    """Turn recorded gyroscope streams into orientation, and say how far it drifts."""
+
+
+@cli.command()
+@click.argument("log", type=click.Path(exists=True, path_type=str))
+@click.option("-o", "--output", "outputs", multiple=True, required=True, help="Output file; its suffix picks the format.")
+@click.option("--report", "report_path", type=click.Path(dir_okay=False, path_type=str), help="Also write the JSON report.")
+@read_options
+@timing_options
+@integration_options
+@reference_options
+def integrate(log: str, outputs: tuple[str, ...], report_path: str | None, **kw: Any) -> None:
+    """Integrate one run and write it (.csv .tum .parquet .json .rrd)."""
+    from imuprop import writers
+
+    for out in (*outputs, *([report_path] if report_path else [])):
+        writers.check_output(out)
+    result = _pipeline(log, kw, [_run_spec(kw)])
+    for out in outputs:
+        for path in writers.write(out, result):
+            click.echo(f"wrote {path}", err=True)
+    if report_path:
+        writers.write(report_path, result)
+        click.echo(f"wrote {report_path}", err=True)
+    run = result.runs[0].result
+    q = run.final_quat_wxyz
+    line = f"{run.label}: {len(result.stream)} samples, final q_wxyz = [{q[0]:.6f}, {q[1]:.6f}, {q[2]:.6f}, {q[3]:.6f}]"
+    if run.drift is not None:
+        line += f", final error {run.drift.final_deg:.4g}° (max {run.drift.max_deg:.4g}°) against {run.drift.against}"
+    click.echo(line)
+
+
+@cli.command()
+@click.argument("motion")
+@click.option("-o", "--output", required=True, type=click.Path(path_type=str), help=".csv, .bag, .mcap or a ROS 2 bag folder.")
+@click.option("--rate", "rate_hz", type=float, default=200.0, show_default=True, help="Sample rate, Hz.")
+@click.option("--duration", "duration_s", type=float, default=10.0, show_default=True, help="Length, seconds.")
+@click.option("--param", "params", multiple=True, help="Motion parameter KEY=VALUE (repeatable); lists as a,b,c.")
+def simulate(motion: str, output: str, rate_hz: float, duration_s: float, params: tuple[str, ...]) -> None:
+    """Write a synthetic log of MOTION with its true orientation beside it."""
+    from imuprop import simulate as sim
+    from imuprop.writers.logfile import write_log
+
+    if motion not in sim.MOTIONS:
+        raise click.BadParameter(f"unknown motion {motion!r}; expected one of {', '.join(sim.MOTIONS)}", param_hint="MOTION")
+    values: dict[str, Any] = {}
+    for item in params:
+        key, sep, text = item.partition("=")
+        if not sep:
+            raise click.BadParameter(f"expected KEY=VALUE, found {item!r}", param_hint="--param")
+        values[key.strip().replace("-", "_")] = _param_value(text)
+    m = sim.motion(motion, rate_hz=rate_hz, duration_s=duration_s, **values)
+    path = write_log(output, sim.to_stream(m, source=output))
+    click.echo(f"wrote {path}: {motion}, {len(m)} samples at {rate_hz:g} Hz, {duration_s:g} s")
+
+
+def main() -> None:
+    """Console-script entry point."""
+    cli(prog_name="imuprop")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()
