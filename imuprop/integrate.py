@@ -1,14 +1,33 @@
 """Orientation propagation: the public entry point :func:`integrate`.
 
-(Implementation lands with the integrators; this module fixes the interface.)
+Three formulations of the same kinematics (DESIGN conventions, ``docs/kinematics.md``):
+
+* ``quat``: q̇ = ½ q ⊗ (0, ω_b) = ½ (0, ω_i) ⊗ q;
+* ``matrix``: Ṙ = R·S(ω_b) = S(ω_i)·R;
+* ``euler``: ZYX (roll, pitch, yaw) rates ė = E_b(e)·ω_b = E_i(e)·ω_i.
+
+Each is stepped by a solver (``exp``, ``rk4``, ``forward``) under an assumption on
+how ω varies between samples (``zoh``, ``linear``, ``cubic``). The sequential
+loops live in :mod:`imuprop.kernels` (numba); that module is imported on the
+first integration only, so importing :mod:`imuprop` stays fast.
 """
 
 from __future__ import annotations
 
+import time
+from collections.abc import Sequence
 from enum import StrEnum
 from typing import Any
 
-from imuprop.model import GyroStream, Trajectory
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from imuprop import so3
+from imuprop.errors import ConfigError, TimingError
+from imuprop.model import Event, GyroStream, Trajectory
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
 
 
 class Method(StrEnum):
@@ -35,6 +54,320 @@ class OmegaModel(StrEnum):
     CUBIC = "cubic"
 
 
-def integrate(stream: GyroStream, **options: Any) -> Trajectory:
-    """Integrate ``stream.omega_b`` to orientation."""
-    raise NotImplementedError
+DEFAULT_METHOD = Method.QUAT
+DEFAULT_SOLVER = Solver.EXP
+DEFAULT_OMEGA = OmegaModel.LINEAR
+
+
+def default_solver(method: str) -> str:
+    """The default solver of a method: ``exp`` where it exists, ``rk4`` for ``euler``."""
+    m = _parse(Method, method, "--method")
+    return Solver.RK4.value if m is Method.EULER else DEFAULT_SOLVER.value
+
+
+def _is_valid(method: Method, solver: Solver, omega: OmegaModel) -> bool:
+    if method is Method.EULER and solver is Solver.EXP:
+        return False
+    # Forward Euler evaluates ω only at t_k: every ω model would give the same run.
+    return not (solver is Solver.FORWARD and omega is not OmegaModel.ZOH)
+
+
+VALID_COMBINATIONS: tuple[tuple[str, str, str], ...] = tuple(
+    (m.value, s.value, o.value) for m in Method for s in Solver for o in OmegaModel if _is_valid(m, s, o)
+)
+"""Every (method, solver, ω model) that :func:`integrate` accepts."""
+
+
+def _parse(enum: type[StrEnum], value: Any, option: str) -> Any:
+    try:
+        return enum(str(value).strip().lower())
+    except ValueError:
+        names = "|".join(e.value for e in enum)
+        raise ConfigError(f"{option} {value!r}: unknown; expected {names}") from None
+
+
+def parse_renormalize(value: str | int) -> int:
+    """``every`` → 1, ``never`` → 0, ``N`` (a positive integer) → N: steps between re-normalisations."""
+    text = str(value).strip().lower()
+    if text == "every":
+        return 1
+    if text == "never":
+        return 0
+    try:
+        every = int(text)
+    except ValueError:
+        every = -1
+    if every < 1:
+        raise ConfigError(f"--renormalize {value!r}: expected every, never or a positive integer N")
+    return every
+
+
+def check_stream(t_ns: IntArray, omega: FloatArray, source: str) -> None:
+    """Raise :class:`TimingError` naming the first sample that cannot be integrated.
+
+    Integration needs at least two samples, strictly increasing ``t_ns`` and
+    finite rates; the timing stage normally repairs the stream before.
+    """
+    if t_ns.size < 2:
+        raise TimingError(f"{source}: expected at least 2 gyro samples to integrate, found {t_ns.size}")
+    dt = np.diff(t_ns)
+    if np.any(dt <= 0):
+        i = int(np.argmax(dt <= 0)) + 1
+        raise TimingError(
+            f"{source}: expected strictly increasing timestamps, found t_ns[{i}]={t_ns[i]} after {t_ns[i - 1]}"
+        )
+    finite = np.isfinite(omega).all(axis=1)
+    if not finite.all():
+        i = int(np.argmin(finite))
+        raise TimingError(f"{source}: expected finite angular rates, found {omega[i].tolist()} at sample {i}")
+
+
+def _initial_quat(initial: ArrayLike | None) -> FloatArray:
+    if initial is None:
+        return np.array([1.0, 0.0, 0.0, 0.0])
+    q = np.asarray(initial, dtype=np.float64).reshape(-1)
+    if q.shape != (4,) or not np.all(np.isfinite(q)) or np.linalg.norm(q) == 0.0:
+        raise ConfigError(
+            f"initial orientation: expected a finite non-zero (w, x, y, z) quaternion, found {q.tolist()}"
+        )
+    out: FloatArray = np.ascontiguousarray(q / np.linalg.norm(q))
+    return out
+
+
+def _bias(bias: ArrayLike | None) -> FloatArray | None:
+    if bias is None:
+        return None
+    b = np.asarray(bias, dtype=np.float64).reshape(-1)
+    if b.shape != (3,) or not np.all(np.isfinite(b)):
+        raise ConfigError(f"bias: expected three finite rad/s values, found {np.asarray(bias).tolist()}")
+    return b
+
+
+def pitch_of_quat(quat_wxyz: FloatArray) -> FloatArray:
+    """ZYX pitch in rad ``(N,)`` of ``(N, 4)`` quaternions (not necessarily unit)."""
+    q = quat_wxyz
+    n2 = np.einsum("ij,ij->i", q, q)
+    sin_p = 2.0 * (q[:, 0] * q[:, 2] - q[:, 1] * q[:, 3]) / n2
+    pitch: FloatArray = np.arcsin(np.clip(sin_p, -1.0, 1.0))
+    return pitch
+
+
+def gimbal_intervals(
+    pitch_rad: ArrayLike, t_ns: ArrayLike, margin_deg: float = 1.0, *, action: str = "", **data: Any
+) -> list[Event]:
+    """Intervals where the ZYX Euler angles are near their singularity, |cos β| < sin(margin).
+
+    Args:
+        pitch_rad: ``(N,)`` pitch β in rad (any unwrapped value).
+        t_ns: ``(N,)`` int64 sample times.
+        margin_deg: distance from ±90° pitch, in degrees, that counts as locked.
+        action: what the integrator did there, stored as ``data["action"]``.
+        **data: further JSON-safe entries added to every event's data.
+
+    Returns:
+        One ``gimbal_lock`` event per maximal run of samples inside the margin,
+        t0_ns/t1_ns the first and last such sample, with ``min_abs_cos_pitch``,
+        ``t_min_ns`` (where it is reached), ``samples`` and the first/last indices.
+    """
+    beta = np.asarray(pitch_rad, dtype=np.float64)
+    t = np.asarray(t_ns, dtype=np.int64)
+    if not 0.0 < margin_deg < 90.0:
+        raise ConfigError(f"--gimbal-margin {margin_deg}: expected degrees in (0, 90)")
+    abs_cos = np.abs(np.cos(beta))
+    inside = abs_cos < np.sin(np.radians(margin_deg))
+    if not inside.any():
+        return []
+    edges = np.diff(inside.astype(np.int8), prepend=np.int8(0), append=np.int8(0))
+    starts = np.flatnonzero(edges == 1)
+    stops = np.flatnonzero(edges == -1) - 1
+    events = []
+    for i0, i1 in zip(starts.tolist(), stops.tolist(), strict=True):
+        j = i0 + int(np.argmin(abs_cos[i0 : i1 + 1]))
+        info: dict[str, Any] = {
+            "min_abs_cos_pitch": float(abs_cos[j]),
+            "t_min_ns": int(t[j]),
+            "samples": i1 - i0 + 1,
+            "index0": i0,
+            "index1": i1,
+            "margin_deg": float(margin_deg),
+        }
+        if action:
+            info["action"] = action
+        info.update(data)
+        detail = (
+            f"pitch within {margin_deg:g}° of ±90° for {i1 - i0 + 1} samples "
+            f"(min |cos pitch| {abs_cos[j]:.3g}): roll and yaw are ill-defined here"
+        )
+        if action:
+            detail += f"; {action}"
+        events.append(Event("gimbal_lock", int(t[i0]), int(t[i1]), detail, info))
+    return events
+
+
+def departure_after_events(euler_traj: Trajectory, quat_traj: Trajectory) -> list[dict[str, Any]]:
+    """How far an Euler-method run departs from a quaternion (or matrix) run around each gimbal event.
+
+    Both runs must share ``t_ns``. For every ``gimbal_lock`` event of
+    ``euler_traj``: the geodesic angle in degrees between the two runs at the
+    last sample before the event (``before_deg``), at the first sample after it
+    (``after_deg``), its increase (``jump_deg``), the largest value from the
+    event's start until the next event or the end (``max_after_deg``), and at
+    the end of that stretch (``end_deg``).
+    """
+    if euler_traj.t_ns.shape != quat_traj.t_ns.shape or not np.array_equal(euler_traj.t_ns, quat_traj.t_ns):
+        raise ConfigError("departure_after_events: expected two runs over the same samples")
+    angle = np.degrees(so3.geodesic_angle(euler_traj.quat_wxyz, quat_traj.quat_wxyz))
+    events = [e for e in euler_traj.events if e.kind == "gimbal_lock"]
+    n = angle.size
+    out = []
+    for idx, e in enumerate(events):
+        i0 = int(np.searchsorted(euler_traj.t_ns, e.t0_ns, side="left"))
+        i1 = int(np.searchsorted(euler_traj.t_ns, e.t1_ns, side="right")) - 1
+        stop = n - 1
+        if idx + 1 < len(events):
+            stop = int(np.searchsorted(euler_traj.t_ns, events[idx + 1].t0_ns, side="left")) - 1
+        before = float(angle[max(i0 - 1, 0)])
+        after = float(angle[min(i1 + 1, n - 1)])
+        out.append(
+            {
+                "t0_ns": e.t0_ns,
+                "t1_ns": e.t1_ns,
+                "against": quat_traj.label,
+                "before_deg": before,
+                "after_deg": after,
+                "jump_deg": after - before,
+                "max_after_deg": float(angle[i0 : stop + 1].max()),
+                "end_deg": float(angle[stop]),
+            }
+        )
+    return out
+
+
+def _run_kernel(kernel: Any, n: int, args: Sequence[Any], outs: Sequence[FloatArray]) -> float:
+    """Run ``kernel(*args, *outs)``; returns samples per second of the compiled loop alone.
+
+    A two-sample call first compiles the kernel or loads it from numba's cache,
+    so the timing below is the loop, not the compiler.
+    """
+    t_small, w_small = args[0][:2], args[1][:2]
+    kernel(t_small, w_small, *args[2:], *(o[:2] for o in outs))
+    start = time.perf_counter()
+    kernel(*args, *outs)
+    elapsed = time.perf_counter() - start
+    return n / elapsed if elapsed > 0 else float("inf")
+
+
+def integrate(
+    stream: GyroStream,
+    *,
+    method: str = DEFAULT_METHOD,
+    solver: str = DEFAULT_SOLVER,
+    omega: str = DEFAULT_OMEGA,
+    omega_frame: str = "body",
+    bias: ArrayLike | None = None,
+    initial: ArrayLike | None = None,
+    renormalize: str | int = "every",
+    gimbal_margin_deg: float = 1.0,
+) -> Trajectory:
+    """Integrate ``stream.omega_b`` to orientation.
+
+    Args:
+        stream: ``t_ns`` strictly increasing, ``omega_b`` finite rad/s ``(N, 3)``.
+        method: ``quat``, ``matrix`` or ``euler``.
+        solver: ``exp`` (not with ``euler``), ``rk4`` or ``forward`` (``zoh`` only).
+        omega: ω between samples: ``zoh``, ``linear`` or ``cubic``.
+        omega_frame: ``body`` (ω_b, the default) or ``world`` (the array holds ω_i).
+        bias: ``(3,)`` rad/s subtracted from every rate, or ``None``.
+        initial: ``(4,)`` wxyz initial orientation q_ib(t_0); ``None`` is identity.
+        renormalize: ``every``, ``never`` or N (every N-th step) for the quaternion
+            norm / matrix orthonormality; no effect on ``euler``.
+        gimbal_margin_deg: |cos pitch| < sin(margin) is reported as gimbal lock.
+
+    Returns:
+        The trajectory at every sample of the stream, numerical-drift arrays,
+        Euler state (``euler`` method) and ``gimbal_lock`` events.
+
+    Raises:
+        ConfigError: an unknown name or an invalid combination.
+        TimingError: timestamps not strictly increasing, or non-finite rates.
+    """
+    m = _parse(Method, method, "--method")
+    s = _parse(Solver, solver, "--solver")
+    o = _parse(OmegaModel, omega, "--omega")
+    frame = str(omega_frame).strip().lower()
+    if frame not in ("body", "world"):
+        raise ConfigError(f"--omega-frame {omega_frame!r}: unknown; expected body|world")
+    if m is Method.EULER and s is Solver.EXP:
+        raise ConfigError(
+            "--solver exp is undefined for --method euler (Euler angles have no exponential map); use rk4 or forward"
+        )
+    if s is Solver.FORWARD and o is not OmegaModel.ZOH:
+        raise ConfigError(
+            f"--solver forward evaluates ω only at each interval's start, so --omega {o} would change nothing; "
+            "use --omega zoh"
+        )
+    every = parse_renormalize(renormalize)
+    q0 = _initial_quat(initial)
+    b = _bias(bias)
+
+    t_ns = np.ascontiguousarray(stream.t_ns, dtype=np.int64)
+    w = np.ascontiguousarray(stream.omega_b, dtype=np.float64)
+    check_stream(t_ns, w, stream.source)
+    if b is not None:
+        w = w - b
+    n = t_ns.size
+
+    from imuprop import kernels as kn
+
+    model = {OmegaModel.ZOH: kn.ZOH, OmegaModel.LINEAR: kn.LINEAR, OmegaModel.CUBIC: kn.CUBIC}[o]
+    fr = kn.BODY if frame == "body" else kn.WORLD
+    norm_error: FloatArray | None = None
+    if m is Method.QUAT:
+        quat = np.empty((n, 4))
+        norm_error = np.empty(n)
+        if s is Solver.EXP:
+            rate = _run_kernel(kn.quat_exp, n, (t_ns, w, q0, model, fr, every), (quat, norm_error))
+        else:
+            sv = kn.RK4 if s is Solver.RK4 else kn.FORWARD
+            rate = _run_kernel(kn.quat_ode, n, (t_ns, w, q0, model, fr, every, sv), (quat, norm_error))
+        pitch = pitch_of_quat(quat)
+    else:
+        raise ConfigError(f"--method {m}: not available yet; expected quat")
+
+    events = gimbal_intervals(
+        pitch,
+        t_ns,
+        gimbal_margin_deg,
+        action=f"the {m} run is unaffected; only the Euler angles written from it are ill-defined",
+        method=m.value,
+    )
+    return Trajectory(
+        t_ns=stream.t_ns,
+        quat_wxyz=quat,
+        method=m.value,
+        solver=s.value,
+        omega_model=o.value,
+        omega_frame=frame,
+        renormalize=str(renormalize),
+        norm_error=norm_error,
+        events=tuple(events),
+        samples_per_s=rate,
+    )
+
+
+__all__ = [
+    "DEFAULT_METHOD",
+    "DEFAULT_OMEGA",
+    "DEFAULT_SOLVER",
+    "VALID_COMBINATIONS",
+    "Method",
+    "OmegaModel",
+    "Solver",
+    "check_stream",
+    "default_solver",
+    "departure_after_events",
+    "gimbal_intervals",
+    "integrate",
+    "parse_renormalize",
+    "pitch_of_quat",
+]

@@ -1,0 +1,314 @@
+"""Synthetic gyro logs with analytic truth.
+
+Every motion is a closed-form orientation q_ib(τ) together with its closed-form
+derivative q̇(τ); the gyro rate is the analytic body rate
+
+    ω_b = 2 · vec(q* ⊗ q̇)
+
+so the truth is never obtained by integrating anything. Common parameters of
+every motion (see :func:`motion`):
+
+* ``bias_rad_s`` ``(3,)`` added to the gyro rates (the truth is unchanged);
+* ``still_s``: the log starts with this many seconds at rest, the motion
+  starts after it (static-bias estimation needs a still period);
+* ``noise_rad_s``: standard deviation of white Gaussian noise added per axis;
+* ``jitter``: sample spacing drawn uniformly in ``dt·[1 − jitter, 1 + jitter]``
+  (``0`` gives uniform spacing);
+* ``seed``: seeds noise and jitter;
+* ``frame``: ``body`` writes ω_b, ``world`` writes ω_i = R_ib · ω_b;
+* ``initial_rpy_deg``: (roll, pitch, yaw) of the initial orientation in
+  degrees; the truth is q(τ) = q_0 ⊗ m(τ) with m(0) = identity for every motion
+  but ``euler-sine`` and ``gimbal-pass``, whose Euler angles are the motion.
+* ``t0_ns``: first timestamp.
+
+The log spans ``duration_s`` seconds in total (still period included) with
+samples at ``rate_hz``; timestamps are integer nanoseconds and the truth is
+evaluated at exactly those instants.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from imuprop import so3
+from imuprop.errors import ConfigError
+from imuprop.model import GyroStream, OrientationSeries
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+# A motion: (τ seconds since the motion started (M,), its parameters) → (q (M, 4), q̇ (M, 4)).
+MotionFn = Callable[[FloatArray, Mapping[str, Any]], tuple[FloatArray, FloatArray]]
+
+
+@dataclass(frozen=True)
+class SimulatedMotion:
+    """A synthetic gyro log and its true orientation.
+
+    Attributes:
+        name: motion name (a key of :data:`MOTIONS`).
+        t_ns: ``(N,) int64`` sample times.
+        omega_b: ``(N, 3) float64`` gyro rates in rad/s, bias and noise included;
+            world-frame rates ω_i when ``omega_frame == "world"``.
+        quat_wxyz: ``(N, 4) float64`` true q_ib at each sample.
+        omega_frame: ``body`` or ``world``.
+        params: every parameter used (defaults filled in) plus facts of the
+            motion (e.g. ``t_cross_ns`` for ``gimbal-pass``); JSON-safe.
+    """
+
+    name: str
+    t_ns: IntArray
+    omega_b: FloatArray
+    quat_wxyz: FloatArray
+    omega_frame: str
+    params: dict[str, Any] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return int(self.t_ns.size)
+
+
+@dataclass(frozen=True)
+class MotionSpec:
+    """A registered motion: its closed form, its own parameters and a one-line description."""
+
+    fn: MotionFn
+    defaults: Mapping[str, Any]
+    description: str
+    # True when initial_rpy_deg is folded into the motion's own Euler angles.
+    euler_initial: bool = False
+
+
+COMMON_DEFAULTS: Mapping[str, Any] = {
+    "bias_rad_s": (0.0, 0.0, 0.0),
+    "still_s": 0.0,
+    "noise_rad_s": 0.0,
+    "jitter": 0.0,
+    "seed": 0,
+    "frame": "body",
+    "initial_rpy_deg": (0.0, 0.0, 0.0),
+    "t0_ns": 0,
+}
+
+
+def _vec3(value: Any, name: str) -> FloatArray:
+    try:
+        v = np.asarray(value, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        raise ConfigError(f"simulate {name}: expected three numbers, found {value!r}") from None
+    if v.shape != (3,) or not np.all(np.isfinite(v)):
+        raise ConfigError(f"simulate {name}: expected three finite numbers, found {value!r}")
+    return v
+
+
+def _pure(v: FloatArray) -> FloatArray:
+    return np.concatenate([np.zeros((*v.shape[:-1], 1)), v], axis=-1)
+
+
+# --- motions -------------------------------------------------------------------
+
+
+def _constant(tau: FloatArray, p: Mapping[str, Any]) -> tuple[FloatArray, FloatArray]:
+    """m(τ) = exp(a·r·τ): rotation at ``rate_rad_s`` about the fixed body axis a."""
+    axis = _vec3(p["axis"], "axis")
+    norm = float(np.linalg.norm(axis))
+    if norm == 0.0:
+        raise ConfigError("simulate constant: expected a non-zero axis, found (0, 0, 0)")
+    omega = axis / norm * float(p["rate_rad_s"])
+    q = so3.quat_exp(tau[:, None] * omega)
+    # d/dτ exp(ωτ) = exp(ωτ) ⊗ (0, ω/2)
+    qdot = so3.quat_multiply(q, _pure(0.5 * np.broadcast_to(omega, (tau.size, 3))))
+    return q, qdot
+
+
+def _coning(tau: FloatArray, p: Mapping[str, Any]) -> tuple[FloatArray, FloatArray]:
+    """Classic coning: m(τ) = (cos(β/2), sin(β/2)·cos Ωτ, sin(β/2)·sin Ωτ, 0).
+
+    The rotation axis lies in the x-y plane and turns at Ω about z while the
+    angle β stays fixed; ω_b has a constant part along z and a rotating part
+    in x-y, so consecutive rates do not commute (the coning error).
+    """
+    # The body z axis is tilted by β from the world z axis and sweeps a cone of half-angle β.
+    beta = math.radians(float(p["half_angle_deg"]))
+    big_omega = float(p["coning_rate_rad_s"])
+    c, s = math.cos(0.5 * beta), math.sin(0.5 * beta)
+    ph = big_omega * tau
+    zero = np.zeros_like(tau)
+    q = np.stack([np.full_like(tau, c), s * np.cos(ph), s * np.sin(ph), zero], axis=-1)
+    qdot = np.stack([zero, -s * big_omega * np.sin(ph), s * big_omega * np.cos(ph), zero], axis=-1)
+    return q, qdot
+
+
+def _euler_quat_and_rate(e: FloatArray, edot: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Quaternion of ZYX angles e = (α, β, γ) ``(M, 3)`` and its derivative q̇ = ½ q ⊗ (0, ω_b) from their rates."""
+    q = so3.euler_zyx_to_quat(e)
+    sa, ca = np.sin(e[:, 0]), np.cos(e[:, 0])
+    sb, cb = np.sin(e[:, 1]), np.cos(e[:, 1])
+    ad, bd, gd = edot[:, 0], edot[:, 1], edot[:, 2]
+    # ω_b = E_b⁻¹ · ė, E_b⁻¹ = [[1, 0, −sβ], [0, cα, sα·cβ], [0, −sα, cα·cβ]] (defined at every β).
+    omega = np.stack([ad - sb * gd, ca * bd + sa * cb * gd, -sa * bd + ca * cb * gd], axis=-1)
+    return q, 0.5 * so3.quat_multiply(q, _pure(omega))
+
+
+def _sines(tau: FloatArray, p: Mapping[str, Any]) -> tuple[FloatArray, FloatArray]:
+    amp = np.radians(_vec3(p["amplitude_deg"], "amplitude_deg"))
+    freq = _vec3(p["frequency_hz"], "frequency_hz")
+    phase = np.radians(_vec3(p["phase_deg"], "phase_deg"))
+    offset = np.radians(_vec3(p["initial_rpy_deg"], "initial_rpy_deg"))
+    w = 2.0 * np.pi * freq
+    arg = tau[:, None] * w + phase
+    e = offset + amp * (np.sin(arg) - np.sin(phase))
+    edot = amp * w * np.cos(arg)
+    return e, edot
+
+
+def _euler_sine(tau: FloatArray, p: Mapping[str, Any]) -> tuple[FloatArray, FloatArray]:
+    """Roll, pitch and yaw each a sinusoid about ``initial_rpy_deg`` (offset so e(0) = initial)."""
+    e, edot = _sines(tau, p)
+    return _euler_quat_and_rate(e, edot)
+
+
+def _gimbal_pass(tau: FloatArray, p: Mapping[str, Any]) -> tuple[FloatArray, FloatArray]:
+    """Pitch ramps at ``pitch_rate_deg_s`` through +90° at ``cross_s``; roll and yaw wobble."""
+    e, edot = _sines(tau, p)
+    rate = math.radians(float(p["pitch_rate_deg_s"]))
+    # β(τ) = π/2 + rate·(τ − cross_s), the pitch sinusoid of _sines is not used.
+    e[:, 1] = 0.5 * np.pi + rate * (tau - float(p["cross_s"]))
+    edot[:, 1] = rate
+    return _euler_quat_and_rate(e, edot)
+
+
+def _still(tau: FloatArray, p: Mapping[str, Any]) -> tuple[FloatArray, FloatArray]:
+    """No motion at all: the gyro reads only its bias and noise."""
+    q = np.zeros((tau.size, 4))
+    q[:, 0] = 1.0
+    return q, np.zeros((tau.size, 4))
+
+
+MOTIONS: dict[str, MotionSpec] = {
+    "constant": MotionSpec(
+        _constant,
+        {"axis": (0.0, 0.0, 1.0), "rate_rad_s": 1.0},
+        "constant rate_rad_s about a fixed body axis",
+    ),
+    "coning": MotionSpec(
+        _coning,
+        {"half_angle_deg": 10.0, "coning_rate_rad_s": 2.0 * np.pi},
+        "coning: rotation by half_angle_deg about an axis turning in x-y at coning_rate_rad_s",
+    ),
+    "euler-sine": MotionSpec(
+        _euler_sine,
+        # 60 s at 200 Hz with peak |ω| ≈ 7.1 rad/s: the motion the accuracy figures are quoted on.
+        {"amplitude_deg": (47.0, 29.0, 70.0), "frequency_hz": (0.9, 0.7, 0.5), "phase_deg": (0.0, 30.0, 60.0)},
+        "roll, pitch and yaw each a sinusoid (amplitude_deg, frequency_hz, phase_deg)",
+        euler_initial=True,
+    ),
+    "gimbal-pass": MotionSpec(
+        _gimbal_pass,
+        {
+            "pitch_rate_deg_s": 20.0,
+            "cross_s": 4.5,
+            "amplitude_deg": (10.0, 0.0, 15.0),
+            "frequency_hz": (0.3, 0.0, 0.2),
+            "phase_deg": (0.0, 0.0, 0.0),
+        },
+        "pitch ramps through +90° at cross_s (stored as t_cross_ns) while roll and yaw wobble",
+        euler_initial=True,
+    ),
+    "still": MotionSpec(_still, {}, "at rest: the gyro reads bias and noise only"),
+}
+
+
+def _timestamps(n: int, rate_hz: float, jitter: float, t0_ns: int, rng: np.random.Generator) -> IntArray:
+    dt_ns = 1e9 / rate_hz
+    if jitter == 0.0:
+        offsets = np.rint(np.arange(n) * dt_ns).astype(np.int64)
+    else:
+        steps = np.rint(dt_ns * rng.uniform(1.0 - jitter, 1.0 + jitter, size=n - 1)).astype(np.int64)
+        offsets = np.concatenate([[0], np.cumsum(np.maximum(steps, 1))])
+    out: IntArray = np.int64(t0_ns) + offsets
+    return out
+
+
+def motion(name: str, *, rate_hz: float = 200.0, duration_s: float = 10.0, **params: Any) -> SimulatedMotion:
+    """Simulate a motion (a key of :data:`MOTIONS`).
+
+    Args:
+        name: ``constant``, ``coning``, ``euler-sine``, ``gimbal-pass`` or ``still``.
+        rate_hz: nominal sample rate in Hz.
+        duration_s: length of the log in seconds, the still period included.
+        **params: the common parameters (module docstring) and the motion's own
+            (``MOTIONS[name].defaults``).
+
+    Returns:
+        The samples, the truth and the parameters used.
+
+    Raises:
+        ConfigError: unknown motion or parameter, or a value out of range.
+    """
+    spec = MOTIONS.get(name)
+    if spec is None:
+        raise ConfigError(f"simulate: unknown motion {name!r}; expected one of {', '.join(MOTIONS)}")
+    known = {**COMMON_DEFAULTS, **spec.defaults}
+    unknown = sorted(set(params) - set(known))
+    if unknown:
+        raise ConfigError(f"simulate {name}: unknown parameter(s) {', '.join(unknown)}; expected {', '.join(known)}")
+    p: dict[str, Any] = {**known, **params}
+    if not (math.isfinite(rate_hz) and rate_hz > 0 and math.isfinite(duration_s) and duration_s > 0):
+        raise ConfigError(f"simulate {name}: expected positive rate and duration, found {rate_hz} Hz, {duration_s} s")
+    jitter = float(p["jitter"])
+    if not 0.0 <= jitter < 1.0:
+        raise ConfigError(f"simulate {name}: expected 0 <= jitter < 1, found {jitter}")
+    if p["frame"] not in ("body", "world"):
+        raise ConfigError(f"simulate {name}: expected frame body or world, found {p['frame']!r}")
+    still_s = float(p["still_s"])
+    if still_s < 0:
+        raise ConfigError(f"simulate {name}: expected still_s >= 0, found {still_s}")
+
+    jitter_rng, noise_rng = np.random.default_rng(int(p["seed"])).spawn(2)
+    n = max(2, round(duration_s * rate_hz) + 1)
+    t_ns = _timestamps(n, float(rate_hz), jitter, int(p["t0_ns"]), jitter_rng)
+    # Seconds since the motion starts, from integer differences (exact to ~1e-16 relative).
+    since_start = (t_ns - t_ns[0]).astype(np.float64) * 1e-9 - still_s
+    resting = since_start < 0.0
+    tau = np.maximum(since_start, 0.0)
+    m, mdot = spec.fn(tau, p)
+    mdot = np.where(resting[:, None], 0.0, mdot)
+    omega_b = 2.0 * so3.quat_multiply(so3.quat_conjugate(m), mdot)[:, 1:] / np.sum(m * m, axis=1, keepdims=True)
+    if spec.euler_initial:
+        q = so3.quat_canonical(m)
+    else:
+        q0 = so3.euler_zyx_to_quat(np.radians(_vec3(p["initial_rpy_deg"], "initial_rpy_deg")))
+        q = so3.quat_canonical(so3.quat_multiply(q0, m))
+    rates = so3.rotate(q, omega_b) if p["frame"] == "world" else omega_b
+    rates = rates + _vec3(p["bias_rad_s"], "bias_rad_s")
+    noise = float(p["noise_rad_s"])
+    if noise > 0:
+        rates = rates + noise_rng.normal(0.0, noise, size=rates.shape)
+
+    out_params = {k: (list(v) if isinstance(v, tuple | list | np.ndarray) else v) for k, v in p.items()}
+    out_params.update(rate_hz=float(rate_hz), duration_s=float(duration_s))
+    if name == "gimbal-pass":
+        out_params["t_cross_ns"] = int(t_ns[0] + round((still_s + float(p["cross_s"])) * 1e9))
+    return SimulatedMotion(name, t_ns, rates, q, str(p["frame"]), out_params)
+
+
+def to_stream(m: SimulatedMotion, source: str = "sim") -> GyroStream:
+    """The simulated log as a :class:`GyroStream` (format ``sim``) carrying its truth as reference."""
+    return GyroStream(
+        t_ns=m.t_ns,
+        omega_b=m.omega_b,
+        source=source,
+        format="sim",
+        time_source="file",
+        reference=OrientationSeries(m.t_ns, m.quat_wxyz, source=source),
+        meta={"motion": m.name, "omega_frame": m.omega_frame, "params": dict(m.params)},
+    )
+
+
+__all__ = ["MOTIONS", "MotionSpec", "SimulatedMotion", "motion", "to_stream"]
