@@ -143,12 +143,12 @@ def _param_value(text: str) -> Any:
 
 
 def _run_spec(kw: dict[str, Any]) -> Any:
-    from imuprop import integrate as integ
+    from imuprop.integrate import DEFAULT_METHOD, DEFAULT_OMEGA, default_solver
     from imuprop.pipeline import RunSpec
 
-    method = kw.get("method") or integ.DEFAULT_METHOD
-    solver = kw.get("solver") or integ.default_solver(method)
-    omega = kw.get("omega") or integ.DEFAULT_OMEGA
+    method = kw.get("method") or DEFAULT_METHOD
+    solver = kw.get("solver") or default_solver(method)
+    omega = kw.get("omega") or DEFAULT_OMEGA
     return RunSpec(method, solver, omega)
 
 

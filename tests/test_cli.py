@@ -1,0 +1,150 @@
+"""The command line end to end: simulate → integrate → CSV/TUM/JSON, and its error contract."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from imuprop import so3
+from imuprop.cli import cli
+
+REPORT_KEYS = {"schema_version", "imuprop_version", "input", "stream", "bias", "reference", "runs", "events"}
+
+
+def invoke(*args: str) -> tuple[int, str, str]:
+    result = CliRunner().invoke(cli, list(args), catch_exceptions=False)
+    return result.exit_code, result.stdout, result.stderr
+
+
+@pytest.fixture
+def constant_log(tmp_path: Path) -> Path:
+    path = tmp_path / "constant.csv"
+    code, _, err = invoke(
+        "simulate", "constant", "-o", str(path), "--rate", "100", "--duration", "3",
+        "--param", "axis=1,2,2", "--param", "rate_rad_s=0.9",
+    )
+    assert code == 0, err
+    return path
+
+
+def closed_form(t_ns: np.ndarray) -> np.ndarray:
+    axis = np.array([1.0, 2.0, 2.0]) / 3.0
+    return so3.quat_exp((t_ns - t_ns[0])[:, None] * 1e-9 * 0.9 * axis)
+
+
+def test_simulate_integrate_writes_csv_tum_and_report(constant_log: Path, tmp_path: Path) -> None:
+    out_csv, out_tum, out_json = tmp_path / "o.csv", tmp_path / "o.tum", tmp_path / "o.json"
+    code, stdout, err = invoke(
+        "integrate", str(constant_log), "-o", str(out_csv), "-o", str(out_tum), "--report", str(out_json),
+        "--method", "quat", "--solver", "exp", "--omega", "linear",
+    )
+    assert code == 0, err
+    assert "quat/exp/linear" in stdout
+
+    header = out_csv.read_text().splitlines()[0].split(",")
+    assert header[:8] == ["t_ns", "qw", "qx", "qy", "qz", "roll_deg", "pitch_deg", "yaw_deg"]
+    rows = np.loadtxt(out_csv, delimiter=",", skiprows=1, dtype=str)
+    t_ns = rows[:, 0].astype(np.int64)
+    assert t_ns.size == 301
+    np.testing.assert_array_equal(t_ns, np.rint(np.arange(301) * 1e7).astype(np.int64))
+    quat = rows[:, 1:5].astype(float)
+    # A constant rate is integrated exactly by the exponential: float64 rounding only.
+    assert np.max(so3.geodesic_angle(quat, closed_form(t_ns))) < 1e-12
+    rpy = np.radians(rows[:, 5:8].astype(float))
+    assert np.max(so3.geodesic_angle(so3.euler_zyx_to_quat(rpy), quat)) < 1e-12
+
+    tum = out_tum.read_text().splitlines()
+    body = [ln for ln in tum if not ln.startswith("#")]
+    assert len(body) == 301
+    fields = body[-1].split(" ")
+    assert len(fields) == 8
+    sec, frac = fields[0].split(".")
+    assert len(frac) == 9
+    assert int(sec) * 10**9 + int(frac) == t_ns[-1]
+    assert fields[1:4] == ["0", "0", "0"]
+    np.testing.assert_array_equal([float(v) for v in fields[4:]], quat[-1][[1, 2, 3, 0]])
+
+    report = json.loads(out_json.read_text())
+    assert REPORT_KEYS <= set(report)
+    assert report["schema_version"] == 1
+    assert report["input"]["format"] == "csv"
+    assert report["stream"]["samples"] == 301
+    assert report["stream"]["dt_ns"]["median"] == 10_000_000
+    run = report["runs"][0]
+    assert (run["method"], run["solver"], run["omega"]) == ("quat", "exp", "linear")
+    np.testing.assert_allclose(run["final_quat_wxyz"], quat[-1], rtol=0, atol=1e-15)
+    assert run["drift"]["against"] == "reference"
+    assert run["drift"]["max_deg"] < 1e-9
+
+
+def test_initial_orientation_option(constant_log: Path, tmp_path: Path) -> None:
+    out = tmp_path / "o.csv"
+    code, _, err = invoke("integrate", str(constant_log), "-o", str(out), "--initial", "10,-20,30")
+    assert code == 0, err
+    q = np.loadtxt(out, delimiter=",", skiprows=1, usecols=(1, 2, 3, 4))
+    q0 = so3.euler_zyx_to_quat(np.radians([10.0, -20.0, 30.0]))
+    assert so3.geodesic_angle(q[0], q0) < 1e-15
+    # q(t) = q0 ⊗ exp(ω_b t): body rates act on the right
+    expected = so3.quat_multiply(q0, closed_form(np.rint(np.arange(301) * 1e7))[-1])
+    assert so3.geodesic_angle(q[-1], expected) < 1e-12
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        (b"", "empty file"),
+        (b"t_ns,gx_rad_s,gy_rad_s,gz_rad_s\n", "found none"),
+        (b"foo,bar\n1,2\n", "columns: foo, bar"),
+        (b"t_ns,gx_rad_s,gy_rad_s,gz_rad_s\n1,0,0,0\n2,zero,0,0\n", "expected numbers"),
+        (bytes(range(256)) * 8, "binary"),
+    ],
+)
+def test_bad_input_exits_1_with_one_line(tmp_path: Path, content: bytes, message: str) -> None:
+    path = tmp_path / "bad.csv"
+    path.write_bytes(content)
+    code, _, err = invoke("integrate", str(path), "-o", str(tmp_path / "out.csv"))
+    assert code == 1
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith("Error: ")
+    assert str(path) in lines[0]
+    assert message in lines[0]
+    assert "Traceback" not in err
+
+
+def test_unknown_output_suffix_is_refused_before_reading(constant_log: Path, tmp_path: Path) -> None:
+    code, _, err = invoke("integrate", str(constant_log), "-o", str(tmp_path / "out.xyz"))
+    assert code == 1
+    assert "unknown output suffix '.xyz'" in err
+
+
+def test_usage_errors_exit_2(constant_log: Path) -> None:
+    code, _, err = invoke("integrate", str(constant_log), "-o", "x.csv", "--method", "nope")
+    assert code == 2
+    assert "nope" in err
+    code, _, _ = invoke("integrate", str(constant_log))
+    assert code == 2
+
+
+def test_console_script_runs_as_a_process(constant_log: Path, tmp_path: Path) -> None:
+    out = tmp_path / "p.csv"
+    proc = subprocess.run(
+        [sys.executable, "-m", "imuprop.cli", "integrate", str(constant_log), "-o", str(out)],
+        capture_output=True, text=True, check=False,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert out.read_text().count("\n") == 302
+    bad = tmp_path / "bad.csv"
+    bad.write_text("")
+    proc = subprocess.run(
+        [sys.executable, "-m", "imuprop.cli", "integrate", str(bad), "-o", str(out)],
+        capture_output=True, text=True, check=False,
+    )
+    assert proc.returncode == 1
+    assert proc.stderr.count("\n") == 1
