@@ -167,43 +167,31 @@ def numerical_drift(trajectory: Trajectory) -> dict[str, float | None]:
 
 
 def gimbal_departures(euler: Trajectory, baseline: Trajectory) -> tuple[Event, ...]:
-    """The Euler run's ``gimbal_lock`` events, each with how far it left the baseline.
+    """The Euler run's events, each ``gimbal_lock`` one with how far it left the baseline.
 
-    For every such event of ``euler`` the geodesic angle between the two runs
-    (same time stamps) is measured at the last sample before the event starts,
-    at the first sample after it ends, and at its largest from then until the
-    next event starts (or the run ends). ``data`` gains ``departure_before_deg``,
-    ``departure_after_deg``, ``departure_max_after_deg`` and ``against``
-    (the baseline's label); a growth from before to after is what the pass
-    through the singularity cost. Other events are returned unchanged.
+    The figures are :func:`imuprop.integrate.departure_after_events`'s, merged
+    into each event's ``data``: ``before_deg`` (geodesic angle between the runs
+    at the last sample before the event), ``after_deg`` (first sample after
+    it), ``jump_deg`` (their difference: what the pass through the singularity
+    cost), ``max_after_deg`` and ``end_deg`` (largest, and last, until the next
+    event or the end), and ``against`` (the baseline's label). Other events are
+    returned unchanged.
 
     Args:
         euler: a run of the Euler-angle method.
         baseline: a run of another method over the same ``t_ns``.
     """
-    if euler.t_ns.shape != baseline.t_ns.shape or not np.array_equal(euler.t_ns, baseline.t_ns):
-        raise ValueError("expected two runs over the same time stamps")
-    angle = np.degrees(so3.geodesic_angle(baseline.quat_wxyz, euler.quat_wxyz))
-    t = euler.t_ns
-    locks = [e for e in euler.events if e.kind == "gimbal_lock"]
-    starts = sorted(e.t0_ns for e in locks)
+    from imuprop.integrate import departure_after_events
+
+    figures = iter(departure_after_events(euler, baseline))
     out: list[Event] = []
     for event in euler.events:
         if event.kind != "gimbal_lock":
             out.append(event)
             continue
-        i_before = max(int(np.searchsorted(t, event.t0_ns, side="left")) - 1, 0)
-        i_after = min(int(np.searchsorted(t, event.t1_ns, side="right")), t.size - 1)
-        later = [s for s in starts if s > event.t1_ns]
-        i_end = int(np.searchsorted(t, later[0], side="left")) if later else t.size
-        i_end = max(i_end, i_after + 1)
+        found = next(figures)
         data: dict[str, Any] = dict(event.data)
-        data.update(
-            against=f"run:{baseline.label}",
-            departure_before_deg=float(angle[i_before]),
-            departure_after_deg=float(angle[i_after]),
-            departure_max_after_deg=float(np.max(angle[i_after:i_end])),
-        )
+        data.update({k: v for k, v in found.items() if k not in ("t0_ns", "t1_ns")})
         out.append(Event(event.kind, event.t0_ns, event.t1_ns, event.detail, data))
     return tuple(out)
 

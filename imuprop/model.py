@@ -317,13 +317,16 @@ class BiasInfo:
     mode: str
     rad_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
     still_intervals_ns: tuple[tuple[int, int], ...] = ()
+    extra: Mapping[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
-        return {
+        out: dict[str, Any] = {
             "mode": self.mode,
             "rad_s": [float(v) for v in self.rad_s],
             "still_intervals_ns": [[int(a), int(b)] for a, b in self.still_intervals_ns],
         }
+        out.update(self.extra)
+        return out
 
 
 @dataclass(frozen=True)

@@ -160,12 +160,14 @@ def test_gimbal_departures_measure_the_jump_across_each_event() -> None:
     out = gimbal_departures(euler, quat)
     assert [e.kind for e in out] == ["gimbal_lock", "gimbal_lock", "gap"]
     first, second = out[0].data, out[1].data
-    assert first["against"] == "run:quat/exp/cubic"
-    assert first["departure_before_deg"] == pytest.approx(0.1)
-    assert first["departure_after_deg"] == pytest.approx(5.0)
-    assert first["departure_max_after_deg"] == pytest.approx(9.0)
-    assert second["departure_before_deg"] == pytest.approx(5.0)
-    assert second["departure_after_deg"] == pytest.approx(7.0)
-    assert second["departure_max_after_deg"] == pytest.approx(7.0)
+    assert first["against"] == "quat/exp/cubic"
+    assert first["before_deg"] == pytest.approx(0.1)
+    assert first["after_deg"] == pytest.approx(5.0)
+    assert first["jump_deg"] == pytest.approx(4.9)
+    assert first["max_after_deg"] == pytest.approx(9.0)
+    assert second["before_deg"] == pytest.approx(5.0)
+    assert second["after_deg"] == pytest.approx(7.0)
+    assert second["max_after_deg"] == pytest.approx(7.0)
+    assert second["end_deg"] == pytest.approx(7.0)
     assert second["pitch_deg"] == -89.5  # the integrator's own data is kept
     assert out[2] == events[2]

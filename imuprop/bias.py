@@ -1,0 +1,311 @@
+"""Gyro bias: still-interval detection, the static estimate, and a fit to a reference.
+
+A gyro's bias b is the rate it reads when not rotating; ω_true = ω_measured − b.
+
+* :func:`detect_still` finds intervals where the sensor does not rotate, from
+  the gyro alone or from the gyro and accelerometer together;
+* :func:`static_bias` is the mean gyro reading over those intervals;
+* :func:`fit_bias` is the constant b whose integration is closest to a
+  reference orientation (least squares on the geodesic error, Gauss–Newton);
+* :func:`parse_bias` reads the ``--bias none|static|fit|X,Y,Z`` option.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from imuprop import so3
+from imuprop.errors import ConfigError, InputError, ReferenceDataError
+from imuprop.model import BiasInfo, GyroStream
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+BIAS_MODES = ("none", "static", "fit")
+
+
+@dataclass(frozen=True)
+class StillConfig:
+    """Thresholds of :func:`detect_still`.
+
+    Both signals are first smoothed by a moving mean over ``smooth_s`` (so that
+    motor vibration and white noise, which average out, do not count as
+    motion); a sample is still when, over the ``window_s`` centred on it, the
+    smoothed signals barely move.
+
+    Attributes:
+        window_s: length of the window judged, s.
+        smooth_s: length of the moving mean applied first, s.
+        gyro_std_max: largest standard deviation of the smoothed ω per axis, rad/s.
+        gyro_mean_max: largest ‖mean ω‖, rad/s: a constant rate larger than
+            this is a rotation, not a bias (MEMS biases are ≲ 0.1 rad/s).
+        accel_std_max: largest standard deviation of the smoothed specific force
+            per axis, m/s² (a constant rotation tilts gravity in the body frame).
+        min_duration_s: shortest interval reported, s.
+    """
+
+    window_s: float = 1.0
+    smooth_s: float = 0.1
+    gyro_std_max: float = 0.01
+    gyro_mean_max: float = 0.15
+    accel_std_max: float = 0.1
+    min_duration_s: float = 0.5
+
+
+def _window_mean(t_ns: IntArray, x: FloatArray, half_ns: int) -> FloatArray:
+    """Mean of ``x`` ``(N, k)`` over the samples within ±``half_ns`` of each sample."""
+    lo = np.searchsorted(t_ns, t_ns - half_ns, side="left")
+    hi = np.searchsorted(t_ns, t_ns + half_ns, side="right")
+    csum = np.concatenate([np.zeros((1, x.shape[1])), np.cumsum(x, axis=0)])
+    out: FloatArray = (csum[hi] - csum[lo]) / (hi - lo)[:, None]
+    return out
+
+
+def _window_std(t_ns: IntArray, x: FloatArray, half_ns: int) -> FloatArray:
+    # Centre first: the running sums of squares would otherwise cancel badly.
+    xc = x - x.mean(axis=0)
+    mean = _window_mean(t_ns, xc, half_ns)
+    var = _window_mean(t_ns, xc * xc, half_ns) - mean * mean
+    return np.sqrt(np.maximum(var, 0.0))
+
+
+def still_mask(
+    t_ns: IntArray, omega_b: FloatArray, accel: FloatArray | None = None, config: StillConfig | None = None
+) -> NDArray[np.bool_]:
+    """Which samples are still, by the criteria of :class:`StillConfig`.
+
+    Samples closer than half a window plus half a smoothing length to either
+    end of the log are never still: their window is incomplete.
+
+    Args:
+        t_ns: ``(N,)`` strictly increasing sample times.
+        omega_b: ``(N, 3)`` gyro rates, rad/s (bias included).
+        accel: ``(N, 3)`` specific force, m/s², or ``None``.
+        config: thresholds.
+
+    Returns:
+        ``(N,)`` bool.
+    """
+    cfg = config or StillConfig()
+    half_s = round(cfg.smooth_s * 0.5e9)
+    half_w = round(cfg.window_s * 0.5e9)
+    finite = np.all(np.isfinite(omega_b), axis=1)
+    if accel is not None:
+        finite &= np.all(np.isfinite(accel), axis=1)
+    omega = np.where(finite[:, None], omega_b, 0.0)
+    smooth = _window_mean(t_ns, omega, half_s)
+    still = np.all(_window_std(t_ns, smooth, half_w) <= cfg.gyro_std_max, axis=1)
+    still &= np.linalg.norm(_window_mean(t_ns, smooth, half_w), axis=1) <= cfg.gyro_mean_max
+    if accel is not None:
+        a = _window_mean(t_ns, np.where(finite[:, None], accel, 0.0), half_s)
+        still &= np.all(_window_std(t_ns, a, half_w) <= cfg.accel_std_max, axis=1)
+    # A window holding a non-finite sample or an incomplete window judges nothing.
+    bad = _window_mean(t_ns, (~finite).astype(np.float64)[:, None], half_w + half_s)[:, 0] > 0
+    margin = half_w + half_s
+    inside = (t_ns - t_ns[0] >= margin) & (t_ns[-1] - t_ns >= margin)
+    mask: NDArray[np.bool_] = still & ~bad & inside
+    return mask
+
+
+def detect_still(
+    t_ns: IntArray, omega_b: FloatArray, accel: FloatArray | None = None, config: StillConfig | None = None
+) -> tuple[tuple[int, int], ...]:
+    """Still intervals ``((t0_ns, t1_ns), ...)`` (inclusive), in time order.
+
+    Runs of still samples (:func:`still_mask`) become intervals; a run is split
+    where consecutive samples are more than half a window apart (a gap), and
+    runs shorter than ``min_duration_s`` are dropped.
+    """
+    cfg = config or StillConfig()
+    mask = still_mask(t_ns, omega_b, accel, cfg)
+    if not np.any(mask):
+        return ()
+    idx = np.flatnonzero(mask)
+    max_step = cfg.window_s * 0.5e9
+    breaks = np.flatnonzero((np.diff(idx) > 1) | (np.diff(t_ns[idx]) > max_step))
+    starts = np.concatenate([[idx[0]], idx[breaks + 1]])
+    ends = np.concatenate([idx[breaks], [idx[-1]]])
+    min_ns = cfg.min_duration_s * 1e9
+    return tuple(
+        (int(t_ns[a]), int(t_ns[b])) for a, b in zip(starts, ends, strict=True) if t_ns[b] - t_ns[a] >= min_ns
+    )
+
+
+def static_bias(stream: GyroStream, config: StillConfig | None = None) -> BiasInfo:
+    """Bias = mean gyro reading over the still intervals of the stream.
+
+    The accelerometer is used for detection when the stream has one.
+
+    Raises:
+        InputError: no still interval found (the thresholds are named).
+    """
+    cfg = config or StillConfig()
+    intervals = detect_still(stream.t_ns, stream.omega_b, stream.accel, cfg)
+    if not intervals:
+        sensors = "gyro and accelerometer" if stream.accel is not None else "gyro"
+        raise InputError(
+            f"{stream.source}: --bias static: expected a still interval of at least {cfg.min_duration_s:g} s "
+            f"(smoothed {sensors} steady over {cfg.window_s:g} s), found none; use --bias fit with a reference or X,Y,Z"
+        )
+    inside = np.zeros(len(stream), dtype=bool)
+    for t0, t1 in intervals:
+        inside |= (stream.t_ns >= t0) & (stream.t_ns <= t1)
+    bias = stream.omega_b[inside].mean(axis=0)
+    return BiasInfo(
+        mode="static",
+        rad_s=(float(bias[0]), float(bias[1]), float(bias[2])),
+        still_intervals_ns=intervals,
+    )
+
+
+def _rate_initial_guess(
+    t_ns: IntArray, omega_b: FloatArray, reference_wxyz: FloatArray, omega_frame: str
+) -> FloatArray:
+    """A linear first estimate: mean of (measured − reference) rate over consecutive reference samples."""
+    ok = np.isfinite(reference_wxyz[:, 0])
+    pair = ok[:-1] & ok[1:]
+    if not np.any(pair):
+        return np.zeros(3)
+    q0, q1 = reference_wxyz[:-1][pair], reference_wxyz[1:][pair]
+    dt = np.diff(t_ns)[pair].astype(np.float64) * 1e-9
+    rot_b = so3.quat_log(so3.quat_multiply(so3.quat_conjugate(q0), q1))  # body-frame rotation vector
+    rot = so3.rotate(q0, rot_b) if omega_frame == "world" else rot_b
+    # Midpoint-rate measurement over each interval, weighted by its length.
+    meas = 0.5 * (omega_b[:-1][pair] + omega_b[1:][pair]) * dt[:, None]
+    return np.asarray((meas - rot).sum(axis=0) / dt.sum(), dtype=np.float64)
+
+
+def fit_bias(
+    stream: GyroStream,
+    reference_wxyz: FloatArray,
+    *,
+    initial_wxyz: ArrayLike,
+    method: str = "quat",
+    solver: str = "exp",
+    omega: str = "cubic",
+    omega_frame: str = "body",
+    start_rad_s: ArrayLike | None = None,
+    max_iterations: int = 20,
+    tol_rad_s: float = 1e-12,
+) -> BiasInfo:
+    """The constant bias minimising Σ‖log(q_ref⁻¹ ⊗ q(b))‖² over the reference's samples.
+
+    q(b) is the integrator's own result for ω − b (``imuprop.integrate`` with
+    the given method, solver and ω model), so the fit is exact for the
+    discretisation used. Gauss–Newton on the 3 components, with the Jacobian by
+    forward differences of the integrator (the residual is smooth and close to
+    linear in b) and a step-halving line search; it starts from the mean
+    difference between measured and reference rates.
+
+    Args:
+        stream: a repaired stream (strictly increasing, finite).
+        reference_wxyz: ``(N, 4)`` the reference at ``stream.t_ns``, NaN rows
+            outside its span (see :func:`imuprop.pipeline.associate`).
+        initial_wxyz: ``(4,)`` orientation at ``stream.t_ns[0]``.
+        method: integration method used for the fit.
+        solver: its solver.
+        omega: its ω model.
+        omega_frame: ``body`` or ``world``.
+        start_rad_s: first guess instead of the rate-difference estimate.
+        max_iterations: Gauss–Newton iterations at most.
+        tol_rad_s: stop when a step is smaller than this.
+
+    Returns:
+        ``BiasInfo(mode="fit")`` with ``extra``: ``iterations``, ``rms_deg``
+        (RMS geodesic error at the fitted bias), ``samples``.
+
+    Raises:
+        ReferenceDataError: fewer than 2 reference samples overlap the stream.
+    """
+    from imuprop.integrate import integrate
+
+    ok = np.isfinite(reference_wxyz[:, 0])
+    n_ok = int(np.count_nonzero(ok))
+    if n_ok < 2:
+        raise ReferenceDataError(
+            f"{stream.source}: --bias fit: expected at least 2 reference samples inside the gyro span, found {n_ok}"
+        )
+    ref = reference_wxyz[ok]
+    q0 = np.asarray(initial_wxyz, dtype=np.float64)
+
+    def residual(b: FloatArray) -> FloatArray:
+        traj = integrate(
+            stream, method=method, solver=solver, omega=omega, omega_frame=omega_frame, bias=b, initial=q0
+        )
+        r = so3.quat_log(so3.quat_multiply(so3.quat_conjugate(ref), traj.quat_wxyz[ok]))
+        return np.asarray(r.reshape(-1), dtype=np.float64)
+
+    b = (
+        _rate_initial_guess(stream.t_ns, stream.omega_b, reference_wxyz, omega_frame)
+        if start_rad_s is None
+        else np.asarray(start_rad_s, dtype=np.float64).reshape(3)
+    )
+    r = residual(b)
+    cost = float(r @ r)
+    h = 1e-6  # rad/s: ~1e-5 rad over 10 s, far above round-off and well inside the linear range
+    iterations = 0
+    for iterations in range(1, max_iterations + 1):  # noqa: B007 (reported below)
+        jac = np.stack([(residual(b + h * e) - r) / h for e in np.eye(3)], axis=1)
+        step = np.linalg.lstsq(jac, -r, rcond=None)[0]
+        for _ in range(30):
+            r_new = residual(b + step)
+            cost_new = float(r_new @ r_new)
+            if cost_new <= cost:
+                break
+            step = 0.5 * step
+        else:
+            break  # no descent along the step: b is at the minimum to round-off
+        b, r, cost = b + step, r_new, cost_new
+        if float(np.linalg.norm(step)) < tol_rad_s:
+            break
+    rms_deg = float(np.degrees(np.sqrt(cost / n_ok)))
+    return BiasInfo(
+        mode="fit",
+        rad_s=(float(b[0]), float(b[1]), float(b[2])),
+        extra={"iterations": iterations, "rms_deg": rms_deg, "samples": n_ok, "fit_run": f"{method}/{solver}/{omega}"},
+    )
+
+
+def parse_bias(text: str) -> str | FloatArray:
+    """Read ``--bias``: ``none``, ``static``, ``fit`` or ``X,Y,Z`` in rad/s.
+
+    Returns:
+        The mode name, or the given ``(3,)`` bias.
+
+    Raises:
+        ConfigError: anything else.
+    """
+    value = text.strip().lower()
+    if value in BIAS_MODES:
+        return value
+    parts = [p.strip() for p in value.split(",")]
+    try:
+        vec = np.array([float(p) for p in parts], dtype=np.float64)
+    except ValueError:
+        vec = np.zeros(0)
+    if vec.shape != (3,) or not np.all(np.isfinite(vec)):
+        raise ConfigError(f"--bias {text}: expected none, static, fit or X,Y,Z in rad/s")
+    return vec
+
+
+def given_bias(bias: ArrayLike) -> BiasInfo:
+    """``BiasInfo`` for a bias given by the user, rad/s ``(3,)``."""
+    vec = np.asarray(bias, dtype=np.float64).reshape(-1)
+    if vec.shape != (3,) or not np.all(np.isfinite(vec)):
+        raise ConfigError(f"bias: expected 3 finite values in rad/s, found {vec.tolist()}")
+    return BiasInfo(mode="given", rad_s=(float(vec[0]), float(vec[1]), float(vec[2])))
+
+
+__all__ = [
+    "BIAS_MODES",
+    "StillConfig",
+    "detect_still",
+    "fit_bias",
+    "given_bias",
+    "parse_bias",
+    "static_bias",
+    "still_mask",
+]
