@@ -192,7 +192,7 @@ def cli() -> None:
 
 @cli.command()
 @click.argument("log", type=click.Path(exists=True, path_type=str))
-@click.option("-o", "--output", "outputs", multiple=True, required=True, help="Output file; its suffix picks the format.")
+@click.option("-o", "--output", "outputs", multiple=True, help="Output file (repeatable); its suffix picks the format.")
 @click.option("--report", "report_path", type=click.Path(dir_okay=False, path_type=str), help="Also write the JSON report.")
 @read_options
 @timing_options
@@ -202,6 +202,8 @@ def integrate(log: str, outputs: tuple[str, ...], report_path: str | None, **kw:
     """Integrate one run and write it (.csv .tum .parquet .json .rrd)."""
     from imuprop import writers
 
+    if not outputs and not report_path:
+        raise click.UsageError("expected at least one -o OUT or --report FILE.json")
     for out in (*outputs, *([report_path] if report_path else [])):
         writers.check_output(out)
     result = _pipeline(log, kw, [_run_spec(kw)])

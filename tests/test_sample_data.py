@@ -1,0 +1,77 @@
+"""sample_data/ is what imuprop's own commands generate, and the README's quick start runs on it."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shlex
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from imuprop import so3
+
+ROOT = Path(__file__).resolve().parents[1]
+SAMPLE = ROOT / "sample_data"
+LOGS = ["constant", "coning", "euler_sine", "gimbal_pass", "biased_still_start"]
+IMUPROP = f"{sys.executable} -m imuprop.cli"
+
+
+@pytest.fixture(scope="module")
+def regenerated(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("regenerated")
+    subprocess.run(
+        ["bash", str(SAMPLE / "regenerate.sh"), str(out)],
+        check=True, capture_output=True, env={**os.environ, "IMUPROP": IMUPROP},
+    )
+    return out
+
+
+@pytest.mark.parametrize("log", LOGS)
+def test_logs_regenerate_byte_for_byte(regenerated: Path, log: str) -> None:
+    assert (regenerated / f"{log}.csv").read_bytes() == (SAMPLE / f"{log}.csv").read_bytes()
+
+
+@pytest.mark.parametrize("log", LOGS)
+def test_expected_reports_still_hold(regenerated: Path, log: str) -> None:
+    committed = json.loads((SAMPLE / "expected" / f"{log}.json").read_text())
+    fresh = json.loads((regenerated / "expected" / f"{log}.json").read_text())
+    assert fresh["stream"] == committed["stream"]
+    for old, new in zip(committed["runs"], fresh["runs"], strict=True):
+        assert (new["method"], new["solver"], new["omega"]) == (old["method"], old["solver"], old["omega"])
+        assert so3.geodesic_angle(old["final_quat_wxyz"], new["final_quat_wxyz"]) < 1e-12
+        assert new["drift"]["max_deg"] == pytest.approx(old["drift"]["max_deg"], rel=1e-6, abs=1e-12)
+        assert [e["kind"] for e in new["events"]] == [e["kind"] for e in old["events"]]
+
+
+@pytest.mark.parametrize("log", LOGS)
+def test_expected_final_orientation_is_close_to_the_truth(log: str) -> None:
+    report = json.loads((SAMPLE / "expected" / f"{log}.json").read_text())
+    truth_last = np.loadtxt(SAMPLE / f"{log}.csv", delimiter=",", skiprows=1)[-1, 4:8]
+    error_deg = np.degrees(so3.geodesic_angle(report["runs"][0]["final_quat_wxyz"], truth_last))
+    assert error_deg == pytest.approx(report["runs"][0]["drift"]["final_deg"], rel=1e-9, abs=1e-12)
+    if log == "biased_still_start":
+        assert error_deg > 1.0  # an uncorrected bias of ~0.014 rad/s over 12 s
+    else:
+        assert error_deg < 1e-2  # discretisation error of the default scheme at 200 Hz
+
+
+def quick_start_commands() -> list[str]:
+    readme = (ROOT / "README.md").read_text()
+    block = readme.split("## Quick start", 1)[1].split("```sh", 1)[1].split("```", 1)[0]
+    return [ln.strip() for ln in block.splitlines() if ln.strip().startswith("imuprop ")]
+
+
+def test_readme_quick_start_runs_verbatim(tmp_path: Path) -> None:
+    commands = quick_start_commands()
+    assert len(commands) >= 3
+    for command in commands:
+        command = re.sub(r"/tmp/", f"{tmp_path}/", command)
+        args = shlex.split(command)[1:]
+        proc = subprocess.run([sys.executable, "-m", "imuprop.cli", *args], cwd=ROOT, capture_output=True, text=True,
+                              check=False)
+        assert proc.returncode == 0, f"{command}: {proc.stderr}"
