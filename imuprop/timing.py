@@ -1,23 +1,109 @@
 """Timestamp and data-quality checks, and the policies that repair them.
 
-(First version: summary statistics and a strict check. Detection of every
-anomaly kind and the repair policies land with the timing work.)
+Detection (:func:`detect`) looks at the raw stream, exactly as read, and turns
+every anomaly into an :class:`~imuprop.model.Event`:
+
+* ``gap``: an interval longer than ``gap_factor`` × the median interval (the
+  median of the positive intervals). The default factor 5 is above the spacing
+  of jittery logs that only drop the odd sample (the x-io table runs at 10 ms
+  with intervals up to 30 ms) and below real outages (the AR.Drone bag stops
+  for 120 ms … 1 s at 20 ms).
+* ``duplicate``: a sample whose timestamp an earlier sample already had (in a
+  stream that never steps backwards, dt = 0). One event per group of equal
+  stamps; ``count`` is the number of surplus samples, ``values_equal`` says
+  whether they repeat the same rates.
+* ``backwards``: dt < 0. One event per run of consecutive backward steps;
+  ``count`` is the number of steps.
+* ``nonfinite``: rows of ω holding NaN or ±inf; one event per run of rows.
+* ``saturation``: samples pinned at an axis's full scale (see
+  :func:`saturation_runs`); one event per run, ``count`` samples.
+* ``units``: |ω| statistics that do not fit the unit the reader assumed (see
+  :func:`units_check`).
+* ``jitter``: one event when more than 1 % of the intervals lie more than 5 %
+  from the median; the dt percentiles are in its data and in
+  ``StreamSummary.extra["jitter"]`` (:func:`jitter_stats`).
+
+Repair (:func:`repair`) applies :class:`TimingPolicy` in a fixed order —
+non-finite rows, backward steps, duplicates, then gaps, which are found again
+on the repaired stream because dropping rows can open new ones — and records
+on each event what was done (``action``) and to how many samples
+(``samples_touched``). :func:`summarize` counts the events into the report's
+``stream`` block and lists the repairs in ``extra["repairs"]``.
+
+An ``error`` policy raises :class:`~imuprop.errors.TimingError` naming the
+first offending sample by its index in the stream as read and its timestamp.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import itertools
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
-from imuprop.errors import TimingError
-from imuprop.model import Event, GyroStream, StreamSummary
+from imuprop.errors import ConfigError, TimingError
+from imuprop.model import Event, GyroStream, StreamSummary, Trajectory
+
+IntArray = NDArray[np.int64]
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+BACKWARDS_POLICIES = ("auto", "sort", "drop", "error")
+DUPLICATE_POLICIES = ("drop", "average", "error")
+NONFINITE_POLICIES = ("drop", "error")
+GAP_POLICIES = ("bridge", "split", "error")
+
+# Above this 99th percentile of |ω| a stream cannot be rad/s: 35 rad/s is just
+# over 2000 deg/s, the largest full scale of common MEMS gyros. Real rad/s logs
+# stay well below it (the sparkfun bag, which saturates, has p99 18.5 rad/s),
+# while deg/s numbers of ordinary motion read 57× larger (the x-io table: p99
+# 201 deg/s). A percentile, not the maximum, so a few spikes cannot trigger it.
+UNITS_P99_LIMIT_RAD_S = 35.0
+DEG = math.pi / 180.0
+
+# Saturation: samples within this fraction of an axis's largest |ω| sit at the
+# level (one LSB of a 12-bit or finer converter, so the +full-scale and
+# −full-scale codes count as one level) ...
+SATURATION_LEVEL_TOL = 1e-3
+# ... and the band this far below the level must hold no more samples than the
+# level itself: clipping piles samples up at full scale, a free signal thins out
+# towards its extreme (a sinusoid has ~5× more samples in the band than at its crest).
+SATURATION_BAND = 0.02
+SATURATION_MIN_SAMPLES = 2
+
+# Jitter is reported when more than JITTER_FRACTION of the intervals lie more
+# than JITTER_REL from the median.
+JITTER_REL = 0.05
+JITTER_FRACTION = 0.01
+JITTER_PERCENTILES = (1, 5, 50, 95, 99)
 
 
 @dataclass(frozen=True)
 class TimingPolicy:
-    """How anomalies are repaired (see the README's data-quality section)."""
+    """How anomalies are repaired.
+
+    Attributes:
+        gap_factor: an interval longer than this × the median interval is a gap.
+        on_backwards: ``auto``, ``sort``, ``drop`` or ``error``. ``sort`` orders
+            the samples by timestamp (stable). ``drop`` removes every sample
+            earlier than one already seen. ``auto`` sorts only when the samples
+            were recorded in order and only their stamps step back: the stream
+            has a record clock (``alt_t_ns`` of a stream read with header
+            stamps) that never decreases, and every backward step is shorter
+            than ``gap_factor`` × the median interval (a longer step is a clock
+            jump that sorting would interleave). Otherwise ``auto`` is ``error``.
+        on_duplicate: ``drop`` (keep the first of each group of equal stamps),
+            ``average`` (one sample with the mean rates) or ``error``.
+        on_nonfinite: ``drop`` the rows or ``error``.
+        on_gap: ``bridge`` (integrate across with the ω model; the interval is
+            flagged), ``split`` (integrate each segment between gaps separately,
+            re-initialised from the reference where there is one, see
+            :func:`segments`) or ``error``.
+    """
 
     gap_factor: float = 5.0
     on_backwards: str = "auto"
@@ -25,15 +111,364 @@ class TimingPolicy:
     on_nonfinite: str = "drop"
     on_gap: str = "bridge"
 
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.gap_factor) and self.gap_factor > 1.0):
+            raise ConfigError(f"--gap-factor {self.gap_factor}: expected a number > 1")
+        for option, value, allowed in (
+            ("--on-backwards", self.on_backwards, BACKWARDS_POLICIES),
+            ("--on-duplicate", self.on_duplicate, DUPLICATE_POLICIES),
+            ("--on-nonfinite", self.on_nonfinite, NONFINITE_POLICIES),
+            ("--on-gap", self.on_gap, GAP_POLICIES),
+        ):
+            if value not in allowed:
+                raise ConfigError(f"{option} {value}: expected one of {', '.join(allowed)}")
+
+
+# --- small array helpers ---------------------------------------------------------
+
+
+def _runs(mask: BoolArray) -> tuple[IntArray, IntArray]:
+    """Start and end (exclusive) indices of the runs of True in a 1-D mask."""
+    padded = np.concatenate(([False], mask, [False])).astype(np.int8)
+    edges = np.diff(padded)
+    return np.flatnonzero(edges == 1).astype(np.int64), np.flatnonzero(edges == -1).astype(np.int64)
+
+
+def median_dt_ns(t_ns: IntArray) -> int:
+    """Median of the positive intervals of ``t_ns`` in ns (0 when there is none)."""
+    dt = np.diff(t_ns)
+    dt = dt[dt > 0]
+    return int(np.median(dt)) if dt.size else 0
+
+
+def _take(stream: GyroStream, index: IntArray | slice) -> GyroStream:
+    """The stream restricted to ``index`` (every per-sample array alike)."""
+    return stream.replace(
+        t_ns=stream.t_ns[index],
+        omega_b=stream.omega_b[index],
+        accel=None if stream.accel is None else stream.accel[index],
+        alt_t_ns=None if stream.alt_t_ns is None else stream.alt_t_ns[index],
+    )
+
+
+def _sample(stream: GyroStream, index: int) -> str:
+    return f"sample {index} (t_ns={int(stream.t_ns[index])})"
+
+
+# --- statistics --------------------------------------------------------------------
+
+
+def jitter_stats(t_ns: IntArray) -> dict[str, Any]:
+    """Percentiles of the positive sample intervals.
+
+    Args:
+        t_ns: ``(N,) int64`` sample times.
+
+    Returns:
+        JSON-safe dict: ``intervals`` (number of positive intervals), ``p1_ns`` …
+        ``p99_ns`` (percentiles, rounded to ns), ``mean_ns``, ``std_ns`` and
+        ``off_median_fraction``, the fraction of intervals more than 5 % away
+        from the median. Empty intervals give zeros.
+    """
+    steps = np.diff(np.asarray(t_ns, dtype=np.int64))
+    dt = steps[steps > 0].astype(np.float64)
+    out: dict[str, Any] = {"intervals": int(dt.size)}
+    if dt.size == 0:
+        out.update({f"p{p}_ns": 0 for p in JITTER_PERCENTILES})
+        out.update(mean_ns=0.0, std_ns=0.0, off_median_fraction=0.0)
+        return out
+    pct = np.percentile(dt, JITTER_PERCENTILES)
+    out.update({f"p{p}_ns": round(float(v)) for p, v in zip(JITTER_PERCENTILES, pct, strict=True)})
+    med = float(np.median(dt))
+    out["mean_ns"] = float(np.mean(dt))
+    out["std_ns"] = float(np.std(dt))
+    out["off_median_fraction"] = float(np.count_nonzero(np.abs(dt - med) > JITTER_REL * med) / dt.size)
+    return out
+
+
+def saturation_runs(omega_b: FloatArray) -> list[tuple[int, int, int, float]]:
+    """Runs of samples pinned at an axis's full scale.
+
+    An axis is taken as clipped at level L, its largest |ω|, when at least two
+    samples lie within 0.1 % of L (so the +full-scale and −full-scale codes of
+    a 12-bit or finer converter count as one level), those samples are fewer
+    than half of all, and the band [0.98 L, L) below holds no more samples than
+    the level: clipping piles samples up at the full scale, a free signal thins
+    out towards its extreme. A stream constant on an axis is not clipped.
+
+    Args:
+        omega_b: ``(N, 3)`` rates; non-finite entries are ignored.
+
+    Returns:
+        ``(start, stop, axis, level)`` per run of consecutive pinned samples,
+        ``stop`` exclusive, ``level`` the largest |ω| in rad/s on that axis.
+    """
+    out: list[tuple[int, int, int, float]] = []
+    mag = np.abs(np.asarray(omega_b, dtype=np.float64))
+    mag = np.where(np.isfinite(mag), mag, 0.0)
+    n = mag.shape[0]
+    for axis in range(mag.shape[1] if mag.ndim == 2 else 0):
+        a = mag[:, axis]
+        level = float(a.max()) if n else 0.0
+        if level <= 0.0:
+            continue
+        pinned = a >= level * (1.0 - SATURATION_LEVEL_TOL)
+        at = int(np.count_nonzero(pinned))
+        if at < SATURATION_MIN_SAMPLES or 2 * at >= n:
+            continue
+        band = int(np.count_nonzero(a >= level * (1.0 - SATURATION_BAND))) - at
+        if band > at:
+            continue
+        starts, stops = _runs(pinned)
+        out.extend((int(s), int(e), axis, level) for s, e in zip(starts, stops, strict=True))
+    return sorted(out)
+
+
+def units_check(stream: GyroStream) -> Event | None:
+    """A ``units`` event when |ω| does not fit the unit the reader assumed.
+
+    The statistic is the 99th percentile of |ω| over finite rows. Above 35 rad/s
+    (2000 deg/s, the largest common gyro full scale) the numbers cannot be rad/s:
+    a stream labelled rad/s is flagged as probably deg/s (a stream the reader
+    converted from deg/s is flagged too: its numbers fit neither). A deg/s
+    label on rad/s numbers makes the rates 57× too small, which magnitudes
+    alone cannot tell from slow motion; it is not checked.
+
+    The label is ``stream.meta["gyro_unit"]`` when the reader recorded one,
+    else rad/s (sensor_msgs/Imu and simulated streams).
+    """
+    omega = stream.omega_b
+    finite = np.all(np.isfinite(omega), axis=1)
+    if np.count_nonzero(finite) < 2:
+        return None
+    norm = np.linalg.norm(omega[finite], axis=1)
+    p50, p99 = (float(v) for v in np.percentile(norm, [50, 99]))
+    if p99 <= UNITS_P99_LIMIT_RAD_S:
+        return None
+    label = str(stream.meta.get("gyro_unit", "rad/s"))
+    raw_p99 = p99 / DEG if label == "deg/s" else p99
+    suspected = "deg/s" if label == "rad/s" else "unknown"
+    advice = f"; as deg/s it would be {p99 * DEG:.3g} rad/s" if suspected == "deg/s" else ""
+    detail = (
+        f"{stream.source}: 99th percentile of |ω| is {raw_p99:.4g} {label}, above the {UNITS_P99_LIMIT_RAD_S:g} rad/s "
+        f"(2000 deg/s) no common gyro exceeds; the rates look like {suspected}{advice}"
+    )
+    data = {
+        "label": label,
+        "suspected": suspected,
+        "p50_abs_omega_rad_s": p50,
+        "p99_abs_omega_rad_s": p99,
+        "max_abs_omega_rad_s": float(norm.max()),
+        "limit_rad_s": UNITS_P99_LIMIT_RAD_S,
+        "count": 1,
+    }
+    return Event("units", int(stream.t_ns[0]), int(stream.t_ns[-1]), detail, data)
+
+
+# --- detection ------------------------------------------------------------------------
+
+
+def _raw(index_of: IntArray | None, i: int) -> int:
+    return int(index_of[i]) if index_of is not None else int(i)
+
+
+def _gap_events(stream: GyroStream, median_ns: int, factor: float, index_of: IntArray | None = None) -> list[Event]:
+    t = stream.t_ns
+    if median_ns <= 0 or t.size < 2:
+        return []
+    dt = np.diff(t)
+    idx = np.flatnonzero(dt > factor * median_ns) + 1
+    events = []
+    for i in idx.tolist():
+        d = int(dt[i - 1])
+        raw_i = _raw(index_of, i)
+        events.append(
+            Event(
+                "gap",
+                int(t[i - 1]),
+                int(t[i]),
+                f"no sample for {d * 1e-9:.6g} s before sample {raw_i}: {d / median_ns:.3g} × the median interval "
+                f"{median_ns * 1e-6:.4g} ms",
+                {
+                    "index": raw_i,
+                    "dt_ns": d,
+                    "median_dt_ns": median_ns,
+                    "factor": d / median_ns,
+                    "missing": max(round(d / median_ns) - 1, 0),
+                    "count": 1,
+                },
+            )
+        )
+    return events
+
+
+def _duplicate_events(stream: GyroStream, index_of: IntArray | None = None) -> list[Event]:
+    t, omega = stream.t_ns, stream.omega_b
+    if t.size < 2:
+        return []
+    dt = np.diff(t)
+    # Monotonic streams have their duplicates adjacent (dt = 0); otherwise group equal stamps.
+    order = np.arange(t.size) if not np.any(dt < 0) else np.argsort(t, kind="stable")
+    ts = t[order]
+    same = ts[1:] == ts[:-1]
+    if not np.any(same):
+        return []
+    starts, stops = _runs(same)
+    events = []
+    for s, e in zip(starts, stops, strict=True):
+        members = np.sort(order[s : e + 1])  # the whole group, positions in `stream`
+        rows = omega[members]
+        equal = bool(np.all(rows == rows[0]))
+        count = int(e - s)
+        stamp = int(ts[s])
+        raw = [_raw(index_of, int(i)) for i in members]
+        events.append(
+            Event(
+                "duplicate",
+                stamp,
+                stamp,
+                f"{count + 1} samples share t_ns={stamp} (samples {', '.join(map(str, raw[:4]))}"
+                f"{', …' if len(raw) > 4 else ''}), {'same' if equal else 'different'} rates",
+                {"index": raw[1], "first_index": raw[0], "count": count, "values_equal": equal},
+            )
+        )
+    return events
+
+
+def _backwards_events(stream: GyroStream, index_of: IntArray | None = None) -> list[Event]:
+    t = stream.t_ns
+    if t.size < 2:
+        return []
+    dt = np.diff(t)
+    starts, stops = _runs(dt < 0)
+    events = []
+    for s, e in zip(starts, stops, strict=True):
+        i0, i1 = int(s) + 1, int(e) + 1  # samples i0 .. i1-1 each step back from the one before
+        t_hi = int(t[i0 - 1])
+        t_lo = int(t[i0:i1].min())
+        back = t_hi - t_lo
+        raw, prev = _raw(index_of, i0), _raw(index_of, i0 - 1)
+        events.append(
+            Event(
+                "backwards",
+                t_lo,
+                t_hi,
+                f"sample {raw} (t_ns={int(t[i0])}) is {back * 1e-9:.6g} s earlier than sample {prev}"
+                + (f", and {i1 - i0 - 1} more step(s) back after it" if i1 - i0 > 1 else ""),
+                {"index": raw, "previous_index": prev, "step_ns": int(dt[s]), "back_ns": back, "count": int(e - s)},
+            )
+        )
+    return events
+
+
+def _nonfinite_events(stream: GyroStream, index_of: IntArray | None = None) -> list[Event]:
+    bad = ~np.all(np.isfinite(stream.omega_b), axis=1)
+    starts, stops = _runs(bad)
+    t = stream.t_ns
+    events = []
+    for s, e in zip(starts.tolist(), stops.tolist(), strict=True):
+        first, last = _raw(index_of, s), _raw(index_of, e - 1)
+        events.append(
+            Event(
+                "nonfinite",
+                int(t[s:e].min()),
+                int(t[s:e].max()),
+                f"samples {first}..{last} ({e - s}) hold non-finite rates",
+                {"index": first, "count": e - s},
+            )
+        )
+    return events
+
+
+def _saturation_events(stream: GyroStream) -> list[Event]:
+    t = stream.t_ns
+    events = []
+    for s, e, axis, level in saturation_runs(stream.omega_b):
+        values = stream.omega_b[s:e, axis]
+        events.append(
+            Event(
+                "saturation",
+                int(t[s:e].min()),
+                int(t[s:e].max()),
+                f"axis {'xyz'[axis]} pinned at {float(values[0]):+.6g} rad/s (full scale ±{level:.6g}) for "
+                f"{e - s} sample(s) from sample {s}",
+                {
+                    "index": s,
+                    "axis": "xyz"[axis],
+                    "level_rad_s": level,
+                    "value_rad_s": float(values[0]),
+                    "count": e - s,
+                },
+            )
+        )
+    return events
+
+
+def _jitter_event(stream: GyroStream, stats: dict[str, Any]) -> Event | None:
+    if stats["intervals"] == 0 or stats["off_median_fraction"] <= JITTER_FRACTION:
+        return None
+    med = stats["p50_ns"]
+    detail = (
+        f"{100 * stats['off_median_fraction']:.3g} % of intervals are more than {100 * JITTER_REL:g} % from the median "
+        f"{med * 1e-6:.4g} ms (p1 {stats['p1_ns'] * 1e-6:.4g} ms, p99 {stats['p99_ns'] * 1e-6:.4g} ms)"
+    )
+    return Event("jitter", int(stream.t_ns.min()), int(stream.t_ns.max()), detail, {**stats, "count": 1})
+
+
+def detect(stream: GyroStream, policy: TimingPolicy | None = None) -> list[Event]:
+    """Every timing and data-quality anomaly of the raw stream, in a fixed kind order.
+
+    Args:
+        stream: as read (nothing sorted or dropped).
+        policy: supplies ``gap_factor``; defaults to :class:`TimingPolicy`.
+
+    Returns:
+        Events of kinds ``gap``, ``duplicate``, ``backwards``, ``nonfinite``,
+        ``saturation``, ``units`` and ``jitter`` (module docstring). Each has
+        ``data["index"]`` (first offending sample, raw index; not for units and
+        jitter) and ``data["count"]``.
+    """
+    policy = policy or TimingPolicy()
+    events = _gap_events(stream, median_dt_ns(stream.t_ns), policy.gap_factor)
+    events += _duplicate_events(stream)
+    events += _backwards_events(stream)
+    events += _nonfinite_events(stream)
+    events += _saturation_events(stream)
+    units = units_check(stream)
+    if units is not None:
+        events.append(units)
+    jitter = _jitter_event(stream, jitter_stats(stream.t_ns))
+    if jitter is not None:
+        events.append(jitter)
+    return events
+
+
+# --- summary -----------------------------------------------------------------------------
+
 
 def summarize(stream: GyroStream, events: tuple[Event, ...] | list[Event] = ()) -> StreamSummary:
-    """The report's ``stream`` block for the raw stream and the events found on it."""
+    """The report's ``stream`` block for the raw stream and the events found on it.
+
+    Counts are sums of ``data["count"]`` over the events of each kind: gaps and
+    backward steps are counted per interval, duplicates, non-finite and
+    saturated samples per sample. ``dt_median_ns`` and ``rate_hz`` use the
+    positive intervals; ``dt_min_ns`` may be negative. ``extra`` holds
+    ``jitter`` (:func:`jitter_stats`) and ``repairs``: per kind and action, how
+    many events and samples a repair touched.
+    """
     t = stream.t_ns
     dt = np.diff(t) if t.size > 1 else np.zeros(1, dtype=np.int64)
-    median = int(np.median(dt))
+    median = median_dt_ns(t)
     counts: dict[str, int] = {}
+    repairs: dict[tuple[str, str], dict[str, Any]] = {}
     for e in events:
         counts[e.kind] = counts.get(e.kind, 0) + int(e.data.get("count", 1))
+        action = e.data.get("action")
+        if action is not None and action != "kept":
+            blank = {"kind": e.kind, "action": action, "events": 0, "samples": 0}
+            rec = repairs.setdefault((e.kind, str(action)), blank)
+            rec["events"] += 1
+            rec["samples"] += int(e.data.get("samples_touched", 0))
     return StreamSummary(
         samples=int(t.size),
         t0_ns=int(t[0]) if t.size else 0,
@@ -48,21 +483,282 @@ def summarize(stream: GyroStream, events: tuple[Event, ...] | list[Event] = ()) 
         backwards=counts.get("backwards", 0),
         nonfinite=counts.get("nonfinite", 0),
         saturated=counts.get("saturation", 0),
+        extra={"jitter": jitter_stats(t), "repairs": list(repairs.values())},
     )
 
 
+_KIND_ORDER = ("gap", "duplicate", "backwards", "nonfinite", "saturation", "units", "jitter")
+_SIZE_KEY = {"gap": "dt_ns", "duplicate": "count", "backwards": "back_ns", "nonfinite": "count", "saturation": "count"}
+
+
+def summary_lines(events: Iterable[Event], limit: int = 3, t0_ns: int | None = None) -> list[str]:
+    """A short text summary: one line per kind, then its ``limit`` largest events.
+
+    Args:
+        events: events of any kinds (reader events included).
+        limit: how many of each kind to list, largest first (gaps by length,
+            backward steps by how far back, the rest by sample count).
+        t0_ns: when given, times are printed relative to it in seconds.
+
+    Returns:
+        Lines without trailing newlines; empty when there are no events.
+    """
+    by_kind: dict[str, list[Event]] = {}
+    for e in events:
+        by_kind.setdefault(e.kind, []).append(e)
+    kinds = [k for k in _KIND_ORDER if k in by_kind] + sorted(k for k in by_kind if k not in _KIND_ORDER)
+
+    def when(t: int) -> str:
+        return f"+{(t - t0_ns) * 1e-9:.3f} s" if t0_ns is not None else f"t_ns={t}"
+
+    lines = []
+    for kind in kinds:
+        group = by_kind[kind]
+        total = sum(int(e.data.get("count", 1)) for e in group)
+        head = f"{kind}: {len(group)} event(s)"
+        if kind == "gap":
+            head += f", {sum(int(e.data.get('dt_ns', e.t1_ns - e.t0_ns)) for e in group) * 1e-9:.4g} s without samples"
+        elif total != len(group):
+            head += f", {total} {'steps' if kind == 'backwards' else 'samples'}"
+        actions = sorted({str(e.data["action"]) for e in group if "action" in e.data} - {"kept"})
+        if actions:
+            head += f" ({', '.join(actions)})"
+        lines.append(head)
+        key = _SIZE_KEY.get(kind)
+        ranked = sorted(group, key=lambda e: -int(e.data.get(key, 0))) if key else group
+        for e in ranked[:limit]:
+            lines.append(f"  {when(e.t0_ns)}: {e.detail}")
+        if len(group) > limit:
+            lines.append(f"  … and {len(group) - limit} more")
+    return lines
+
+
+# --- repair --------------------------------------------------------------------------------
+
+
+def _mark(event: Event, action: str, touched: int, **more: Any) -> Event:
+    return replace(event, data={**event.data, "action": action, "samples_touched": int(touched), **more})
+
+
+def _auto_sort_refusal(stream: GyroStream, worst_back_ns: int, median_ns: int, policy: TimingPolicy) -> str | None:
+    """Why ``auto`` must not sort this stream, or ``None`` when it may."""
+    if stream.time_source == "log":
+        return "the record time itself steps back"
+    if stream.alt_t_ns is None:
+        return "the log has no record time to confirm the samples were recorded in order"
+    if np.any(np.diff(stream.alt_t_ns) < 0):
+        return "the record time steps back too"
+    if median_ns > 0 and worst_back_ns > policy.gap_factor * median_ns:
+        return f"a step back of {worst_back_ns * 1e-9:.6g} s is a clock jump, not reordering"
+    return None
+
+
+# Each step takes the stream left by the previous one and `index_of`, the raw
+# index of each of its samples, and returns both updated with its events.
+_Step = tuple[GyroStream, IntArray, list[Event]]
+
+
+def _repair_nonfinite(raw: GyroStream, cur: GyroStream, index_of: IntArray, policy: TimingPolicy) -> _Step:
+    events = _nonfinite_events(cur, index_of)
+    if not events:
+        return cur, index_of, []
+    if policy.on_nonfinite == "error":
+        first = int(events[0].data["index"])
+        values = ", ".join(f"{float(v):g}" for v in raw.omega_b[first])
+        raise TimingError(
+            f"{raw.source}: {_sample(raw, first)} has non-finite rates ({values}); expected finite values "
+            "(--on-nonfinite drop removes such rows)"
+        )
+    keep = np.flatnonzero(np.all(np.isfinite(cur.omega_b), axis=1))
+    return _take(cur, keep), index_of[keep], [_mark(e, "dropped", int(e.data["count"])) for e in events]
+
+
+def _repair_backwards(
+    raw: GyroStream, cur: GyroStream, index_of: IntArray, policy: TimingPolicy, median_ns: int
+) -> _Step:
+    events = _backwards_events(cur, index_of)
+    if not events:
+        return cur, index_of, []
+    first, prev = int(events[0].data["index"]), int(events[0].data["previous_index"])
+    where = f"{_sample(raw, first)} is earlier than sample {prev} (t_ns={int(raw.t_ns[prev])})"
+    mode = policy.on_backwards
+    if mode == "auto":
+        why = _auto_sort_refusal(cur, max(int(e.data["back_ns"]) for e in events), median_ns, policy)
+        if why is not None:
+            raise TimingError(
+                f"{raw.source}: {where}; not sorted automatically because {why}; choose --on-backwards sort|drop"
+            )
+        mode = "sort"
+    if mode == "error":
+        raise TimingError(f"{raw.source}: {where}; expected non-decreasing timestamps (--on-backwards error)")
+    if mode == "sort":
+        order = np.argsort(cur.t_ns, kind="stable")
+        touched_raw = index_of[order != np.arange(order.size)]
+        action = "sorted"
+    else:
+        keep_mask = cur.t_ns >= np.maximum.accumulate(cur.t_ns)
+        touched_raw = index_of[~keep_mask]
+        order = np.flatnonzero(keep_mask)
+        action = "dropped"
+    # Each touched sample is booked on the latest backward step at or before it (raw order).
+    step_at = np.array([int(e.data["index"]) for e in events], dtype=np.int64)
+    owner = np.clip(np.searchsorted(step_at, touched_raw, side="right") - 1, 0, len(events) - 1)
+    touched = np.bincount(owner, minlength=len(events))
+    marked = [_mark(e, action, int(n)) for e, n in zip(events, touched, strict=True)]
+    return _take(cur, order), index_of[order], marked
+
+
+def _repair_duplicates(raw: GyroStream, cur: GyroStream, index_of: IntArray, policy: TimingPolicy) -> _Step:
+    events = _duplicate_events(cur, index_of)
+    if not events:
+        return cur, index_of, []
+    if policy.on_duplicate == "error":
+        first = min(int(e.data["index"]) for e in events)
+        raise TimingError(
+            f"{raw.source}: {_sample(raw, first)} repeats the timestamp of an earlier sample; expected strictly "
+            "increasing timestamps (--on-duplicate drop|average)"
+        )
+    # `cur` is non-decreasing here: groups of equal stamps are adjacent.
+    head = np.flatnonzero(np.concatenate(([True], np.diff(cur.t_ns) != 0)))
+    if policy.on_duplicate == "average":
+        sizes = np.diff(np.append(head, len(cur)))[:, None]
+        cur = cur.replace(
+            t_ns=cur.t_ns[head],
+            omega_b=np.add.reduceat(cur.omega_b, head, axis=0) / sizes,
+            accel=None if cur.accel is None else np.add.reduceat(cur.accel, head, axis=0) / sizes,
+            alt_t_ns=None if cur.alt_t_ns is None else cur.alt_t_ns[head],
+        )
+        marked = [_mark(e, "averaged", int(e.data["count"]) + 1) for e in events]
+    else:
+        cur = _take(cur, head)
+        marked = [_mark(e, "dropped", int(e.data["count"])) for e in events]
+    return cur, index_of[head], marked
+
+
+def _repair_gaps(
+    raw: GyroStream, cur: GyroStream, index_of: IntArray, policy: TimingPolicy, median_ns: int
+) -> list[Event]:
+    gaps = _gap_events(cur, median_ns, policy.gap_factor, index_of)
+    if gaps and policy.on_gap == "error":
+        g = gaps[0].data
+        raise TimingError(
+            f"{raw.source}: {_sample(raw, int(g['index']))} follows the previous sample after "
+            f"{g['dt_ns'] * 1e-9:.6g} s, {g['factor']:.3g} × the median interval (--gap-factor "
+            f"{policy.gap_factor:g}); expected no gaps (--on-gap bridge|split)"
+        )
+    in_raw = {(e.t0_ns, e.t1_ns) for e in _gap_events(raw, median_ns, policy.gap_factor)}
+    action = "split" if policy.on_gap == "split" else "bridged"
+    return [_mark(e, action, 0, **({} if (e.t0_ns, e.t1_ns) in in_raw else {"opened_by_repair": True})) for e in gaps]
+
+
 def repair(stream: GyroStream, policy: TimingPolicy | None = None, **_: Any) -> tuple[GyroStream, list[Event]]:
-    """Check the stream and repair it by ``policy``; returns the stream and the events."""
+    """Detect anomalies and repair the stream by ``policy``.
+
+    Steps, in order: non-finite rows, backward steps, duplicates, gaps. Each
+    step looks at the stream the previous steps left (the raw stream unless an
+    earlier step removed rows: a dropped NaN row can take a backward step with
+    it, dropping can open a gap); sample indices in events and errors are
+    always those of the stream as read. Every event returned carries
+    ``action`` (``dropped``, ``sorted``, ``averaged``, ``bridged``, ``split``
+    or ``kept``) and ``samples_touched``; gaps opened by dropping rows carry
+    ``opened_by_repair``. Saturation, units and jitter are reported, not repaired.
+
+    Args:
+        stream: as read.
+        policy: defaults to :class:`TimingPolicy`.
+
+    Returns:
+        The repaired stream (strictly increasing ``t_ns``, finite ω; gaps are
+        still in it and flagged) and the events.
+
+    Raises:
+        TimingError: an ``error`` policy met its anomaly (the message names the
+            first offending sample and its timestamp), or fewer than 2 samples
+            remain.
+    """
+    policy = policy or TimingPolicy()
     if len(stream) < 2:
         raise TimingError(f"{stream.source}: expected at least 2 gyro samples, found {len(stream)}")
-    dt = np.diff(stream.t_ns)
-    if np.any(dt <= 0):
-        i = int(np.argmax(dt <= 0)) + 1
-        raise TimingError(
-            f"{stream.source}: expected strictly increasing timestamps, found t_ns[{i}]={stream.t_ns[i]} "
-            f"after {stream.t_ns[i - 1]}"
-        )
-    if not np.all(np.isfinite(stream.omega_b)):
-        i = int(np.argmax(~np.all(np.isfinite(stream.omega_b), axis=1)))
-        raise TimingError(f"{stream.source}: expected finite rates, found non-finite omega at sample {i}")
-    return stream, []
+    median_ns = median_dt_ns(stream.t_ns)
+    cur, index_of = stream, np.arange(len(stream), dtype=np.int64)
+    cur, index_of, out = _repair_nonfinite(stream, cur, index_of, policy)
+    cur, index_of, events = _repair_backwards(stream, cur, index_of, policy, median_ns)
+    out += events
+    cur, index_of, events = _repair_duplicates(stream, cur, index_of, policy)
+    out += events
+    out += _repair_gaps(stream, cur, index_of, policy, median_ns)
+    units = units_check(stream)
+    jitter = _jitter_event(stream, jitter_stats(stream.t_ns))
+    out += [_mark(e, "kept", 0) for e in (*_saturation_events(stream), units, jitter) if e is not None]
+    if len(cur) < 2:
+        raise TimingError(f"{stream.source}: expected at least 2 gyro samples after repair, found {len(cur)}")
+    rank = {k: i for i, k in enumerate(_KIND_ORDER)}
+    out.sort(key=lambda e: (rank.get(e.kind, len(rank)), e.t0_ns))
+    return cur, out
+
+
+def segments(stream: GyroStream, events: Iterable[Event]) -> list[slice]:
+    """The runs of samples between gaps, as slices of ``stream``.
+
+    Args:
+        stream: the repaired stream (strictly increasing ``t_ns``).
+        events: events of that stream; only ``gap`` events are used, each
+            splitting before the first sample at or after its ``t1_ns``.
+
+    Returns:
+        Consecutive slices covering the whole stream; one slice when there is no
+        gap. A segment may hold a single sample (between two gaps).
+    """
+    t = stream.t_ns
+    at = {int(np.searchsorted(t, e.t1_ns, side="left")) for e in events if e.kind == "gap"}
+    bounds = [0, *sorted(at - {0, int(t.size)}), int(t.size)]
+    return [slice(a, b) for a, b in itertools.pairwise(bounds) if b > a]
+
+
+def join_trajectories(parts: Sequence[Trajectory]) -> Trajectory:
+    """Concatenate the trajectories of consecutive segments into one.
+
+    Per-sample arrays are concatenated (an array present in one part must be
+    present in all), events are collected and ``samples_per_s`` is the total
+    sample count over the total integration time.
+    """
+    if not parts:
+        raise ValueError("join_trajectories: expected at least one trajectory")
+    if len(parts) == 1:
+        return parts[0]
+    first = parts[0]
+
+    def cat(name: str) -> FloatArray | None:
+        arrays = [getattr(p, name) for p in parts]
+        if all(a is None for a in arrays):
+            return None
+        return np.concatenate([np.asarray(a) for a in arrays])
+
+    seconds = sum(len(p) / p.samples_per_s for p in parts if p.samples_per_s > 0)
+    total = sum(len(p) for p in parts)
+    return replace(
+        first,
+        t_ns=np.concatenate([p.t_ns for p in parts]),
+        quat_wxyz=np.concatenate([p.quat_wxyz for p in parts]),
+        norm_error=cat("norm_error"),
+        orthogonality_error=cat("orthogonality_error"),
+        det_error=cat("det_error"),
+        euler_rpy_rad=cat("euler_rpy_rad"),
+        events=tuple(e for p in parts for e in p.events),
+        samples_per_s=total / seconds if seconds > 0 else float("nan"),
+    )
+
+
+__all__ = [
+    "TimingPolicy",
+    "detect",
+    "jitter_stats",
+    "join_trajectories",
+    "median_dt_ns",
+    "repair",
+    "saturation_runs",
+    "segments",
+    "summarize",
+    "summary_lines",
+    "units_check",
+]
