@@ -44,7 +44,7 @@ def _triple(_ctx: click.Context, _param: click.Parameter, value: str | None) -> 
     parts = tuple(p.strip() for p in value.split(","))
     if len(parts) != 3 or not all(parts):
         raise click.BadParameter(f"expected three comma-separated columns X,Y,Z, found {value!r}")
-    return parts  # type: ignore[return-value]
+    return parts
 
 
 read_options = _stack(
@@ -129,7 +129,7 @@ def _bias(text: str) -> str | tuple[float, float, float]:
         values = ()
     if len(values) != 3:
         raise click.BadParameter(f"expected none, static, fit or X,Y,Z in rad/s, found {text!r}", param_hint="--bias")
-    return values  # type: ignore[return-value]
+    return values
 
 
 def _param_value(text: str) -> Any:

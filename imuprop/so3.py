@@ -60,7 +60,8 @@ def quat_conjugate(q: ArrayLike) -> FloatArray:
 def quat_normalize(q: ArrayLike) -> FloatArray:
     """Scale ``(..., 4)`` quaternions to unit norm."""
     q = _f64(q)
-    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+    out: FloatArray = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    return out
 
 
 def quat_canonical(q: ArrayLike) -> FloatArray:
@@ -212,7 +213,8 @@ def geodesic_angle(q_a: ArrayLike, q_b: ArrayLike) -> FloatArray:
     (unlike acos of a dot product). Inputs need not be exactly unit.
     """
     d = quat_multiply(quat_conjugate(q_a), q_b)
-    return 2.0 * np.arctan2(np.linalg.norm(d[..., 1:], axis=-1), np.abs(d[..., 0]))
+    out: FloatArray = 2.0 * np.arctan2(np.linalg.norm(d[..., 1:], axis=-1), np.abs(d[..., 0]))
+    return out
 
 
 def rotate(q: ArrayLike, v: ArrayLike) -> FloatArray:

@@ -286,11 +286,10 @@ def parse_time_ns(values: StrArray, unit: str, path: Path, column: str) -> NDArr
     except (ValueError, OverflowError):
         raise InputError(f"{path}: time column {column!r}: values out of the int64 nanosecond range") from None
     round_up = np.array([s[digits] >= "5" for s in padded]) if padded.size else np.zeros(0, bool)
-    t_ns = t_ns + round_up
-    t_ns = np.where(negative, -t_ns, t_ns)
-    for i in np.flatnonzero(has_exp):
-        t_ns[i] = _decimal_to_ns(str(values[i]), digits, path, column, int(i))
-    return t_ns.astype(np.int64)
+    out: NDArray[np.int64] = np.where(negative, -(t_ns + round_up), t_ns + round_up).astype(np.int64)
+    for i in np.flatnonzero(has_exp).tolist():
+        out[i] = _decimal_to_ns(str(values[i]), digits, path, column, i)
+    return out
 
 
 def _decimal_to_ns(text: str, digits: int, path: Path, column: str, row: int) -> int:
