@@ -28,7 +28,7 @@ from imuprop.model import (
     RunResult,
     Trajectory,
 )
-from imuprop.timing import TimingPolicy, repair, summarize
+from imuprop.timing import TimingPolicy, integrate_segments, repair, segments, summarize
 
 FloatArray = NDArray[np.float64]
 
@@ -185,15 +185,20 @@ def run(
             f"gyro log spans {repaired.t_ns[0]}..{repaired.t_ns[-1]} ns: no overlap"
         )
     q0 = _initial(initial, ref_wxyz)
+    # --on-gap split: each segment between gaps is integrated on its own (timing.integrate_segments).
+    parts = segments(repaired, events) if (policy or TimingPolicy()).on_gap == "split" else [slice(0, len(repaired))]
     trajectories = [
-        integrate(
+        integrate_segments(
             repaired,
+            parts,
+            integrate,
+            q0,
+            ref_wxyz,
             method=s.method,
             solver=s.solver,
             omega=s.omega,
             omega_frame=omega_frame,
             bias=bias_vec,
-            initial=q0,
             renormalize=renormalize,
             gimbal_margin_deg=gimbal_margin_deg,
         )

@@ -38,13 +38,14 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
+from imuprop import so3
 from imuprop.errors import ConfigError, TimingError
 from imuprop.model import Event, GyroStream, StreamSummary, Trajectory
 
@@ -141,8 +142,8 @@ def median_dt_ns(t_ns: IntArray) -> int:
     return int(np.median(dt)) if dt.size else 0
 
 
-def _take(stream: GyroStream, index: IntArray | slice) -> GyroStream:
-    """The stream restricted to ``index`` (every per-sample array alike)."""
+def take(stream: GyroStream, index: IntArray | slice) -> GyroStream:
+    """The stream restricted to ``index`` (an index array or slice; every per-sample array alike)."""
     return stream.replace(
         t_ns=stream.t_ns[index],
         omega_b=stream.omega_b[index],
@@ -570,7 +571,7 @@ def _repair_nonfinite(raw: GyroStream, cur: GyroStream, index_of: IntArray, poli
             "(--on-nonfinite drop removes such rows)"
         )
     keep = np.flatnonzero(np.all(np.isfinite(cur.omega_b), axis=1))
-    return _take(cur, keep), index_of[keep], [_mark(e, "dropped", int(e.data["count"])) for e in events]
+    return take(cur, keep), index_of[keep], [_mark(e, "dropped", int(e.data["count"])) for e in events]
 
 
 def _repair_backwards(
@@ -605,7 +606,7 @@ def _repair_backwards(
     owner = np.clip(np.searchsorted(step_at, touched_raw, side="right") - 1, 0, len(events) - 1)
     touched = np.bincount(owner, minlength=len(events))
     marked = [_mark(e, action, int(n)) for e, n in zip(events, touched, strict=True)]
-    return _take(cur, order), index_of[order], marked
+    return take(cur, order), index_of[order], marked
 
 
 def _repair_duplicates(raw: GyroStream, cur: GyroStream, index_of: IntArray, policy: TimingPolicy) -> _Step:
@@ -630,7 +631,7 @@ def _repair_duplicates(raw: GyroStream, cur: GyroStream, index_of: IntArray, pol
         )
         marked = [_mark(e, "averaged", int(e.data["count"]) + 1) for e in events]
     else:
-        cur = _take(cur, head)
+        cur = take(cur, head)
         marked = [_mark(e, "dropped", int(e.data["count"])) for e in events]
     return cur, index_of[head], marked
 
@@ -749,9 +750,72 @@ def join_trajectories(parts: Sequence[Trajectory]) -> Trajectory:
     )
 
 
+def _one_sample(stream: GyroStream, quat_wxyz: FloatArray, options: dict[str, Any]) -> Trajectory:
+    """The trajectory of a lone sample between two gaps: its initial orientation."""
+    method = str(options.get("method", "quat"))
+    zero = np.zeros(1)
+    return Trajectory(
+        t_ns=stream.t_ns,
+        quat_wxyz=quat_wxyz[None, :],
+        method=method,
+        solver=str(options.get("solver", "exp")),
+        omega_model=str(options.get("omega", "linear")),
+        omega_frame=str(options.get("omega_frame", "body")),
+        renormalize=str(options.get("renormalize", "every")),
+        norm_error=zero if method == "quat" else None,
+        orthogonality_error=zero if method == "matrix" else None,
+        det_error=zero if method == "matrix" else None,
+        euler_rpy_rad=so3.quat_to_euler_zyx(quat_wxyz)[None, :] if method == "euler" else None,
+    )
+
+
+def integrate_segments(
+    stream: GyroStream,
+    parts: Sequence[slice],
+    integrate: Callable[..., Trajectory],
+    initial: ArrayLike,
+    reference_wxyz: FloatArray | None = None,
+    **options: Any,
+) -> Trajectory:
+    """Integrate each segment on its own (``--on-gap split``) and join the results.
+
+    The first segment starts from ``initial``. Each later one starts from the
+    reference at its first sample where the reference has a value there, else
+    from the orientation the previous segment ended with (no rotation is
+    assumed across the gap; the gap event says so).
+
+    Args:
+        stream: the repaired stream.
+        parts: slices of ``stream`` from :func:`segments`.
+        integrate: the integrator, called as ``integrate(segment, initial=q, **options)``.
+        initial: ``(4,)`` wxyz orientation at the first sample.
+        reference_wxyz: ``(N, 4)`` the reference at every sample of ``stream``,
+            NaN where it has none, or ``None``.
+        **options: passed to ``integrate`` (method, solver, omega, …).
+
+    Returns:
+        One trajectory over the whole stream.
+    """
+    out: list[Trajectory] = []
+    q = np.asarray(initial, dtype=np.float64)
+    for k, part in enumerate(parts):
+        if k > 0:
+            start = int(part.start or 0)
+            if reference_wxyz is not None and np.all(np.isfinite(reference_wxyz[start])):
+                q = reference_wxyz[start]
+            else:
+                q = out[-1].quat_wxyz[-1]
+            q = q / np.linalg.norm(q)
+        whole = part.start in (0, None) and part.stop is not None and part.stop >= len(stream)
+        seg = stream if whole else take(stream, part)
+        out.append(integrate(seg, initial=q, **options) if len(seg) > 1 else _one_sample(seg, q, options))
+    return join_trajectories(out)
+
+
 __all__ = [
     "TimingPolicy",
     "detect",
+    "integrate_segments",
     "jitter_stats",
     "join_trajectories",
     "median_dt_ns",
@@ -760,5 +824,6 @@ __all__ = [
     "segments",
     "summarize",
     "summary_lines",
+    "take",
     "units_check",
 ]
