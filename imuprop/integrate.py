@@ -243,7 +243,29 @@ def departure_after_events(euler_traj: Trajectory, quat_traj: Trajectory) -> lis
     return out
 
 
-def _run_kernel(kernel: Any, n: int, args: Sequence[Any], outs: Sequence[FloatArray]) -> float:
+_FLAG_ACTION = "the run itself is unaffected; the Euler angles written from it are ill-defined here"
+
+
+def _euler_events(
+    pitch: FloatArray, t_ns: IntArray, margin_deg: float, floored: NDArray[np.uint8], floor: float
+) -> list[Event]:
+    events = gimbal_intervals(pitch, t_ns, margin_deg, method=Method.EULER.value)
+    out = []
+    for e in events:
+        i0, i1 = int(e.data["index0"]), int(e.data["index1"])
+        # A step's floor flag is stored at its end sample: the steps into, through and out of the interval.
+        hits = int(floored[i0 : min(i1 + 2, floored.size)].sum())
+        action = (
+            "the Euler-rate ODE was integrated through it unchanged (1/cos pitch as computed"
+            + (f"; |cos pitch| floored at {floor:g} in {hits} steps" if hits else "")
+            + "); expect it to depart from the quaternion and matrix runs from here"
+        )
+        data = {**e.data, "action": action, "floored_steps": hits}
+        out.append(Event(e.kind, e.t0_ns, e.t1_ns, f"{e.detail}; {action}", data))
+    return out
+
+
+def _run_kernel(kernel: Any, n: int, args: Sequence[Any], outs: Sequence[NDArray[Any]]) -> float:
     """Run ``kernel(*args, *outs)``; returns samples per second of the compiled loop alone.
 
     A two-sample call first compiles the kernel or loads it from numba's cache,
@@ -322,25 +344,31 @@ def integrate(
     model = {OmegaModel.ZOH: kn.ZOH, OmegaModel.LINEAR: kn.LINEAR, OmegaModel.CUBIC: kn.CUBIC}[o]
     fr = kn.BODY if frame == "body" else kn.WORLD
     norm_error: FloatArray | None = None
+    orth_error: FloatArray | None = None
+    det_error: FloatArray | None = None
+    euler: FloatArray | None = None
+    sv = {Solver.EXP: kn.EXP, Solver.RK4: kn.RK4, Solver.FORWARD: kn.FORWARD}[s]
+    quat = np.empty((n, 4))
     if m is Method.QUAT:
-        quat = np.empty((n, 4))
         norm_error = np.empty(n)
         if s is Solver.EXP:
             rate = _run_kernel(kn.quat_exp, n, (t_ns, w, q0, model, fr, every), (quat, norm_error))
         else:
-            sv = kn.RK4 if s is Solver.RK4 else kn.FORWARD
             rate = _run_kernel(kn.quat_ode, n, (t_ns, w, q0, model, fr, every, sv), (quat, norm_error))
-        pitch = pitch_of_quat(quat)
+        events = gimbal_intervals(pitch_of_quat(quat), t_ns, gimbal_margin_deg, action=_FLAG_ACTION, method=m.value)
+    elif m is Method.MATRIX:
+        orth_error = np.empty(n)
+        det_error = np.empty(n)
+        args = (t_ns, w, q0, model, fr, every, sv)
+        rate = _run_kernel(kn.matrix_integrate, n, args, (quat, orth_error, det_error))
+        events = gimbal_intervals(pitch_of_quat(quat), t_ns, gimbal_margin_deg, action=_FLAG_ACTION, method=m.value)
     else:
-        raise ConfigError(f"--method {m}: not available yet; expected quat")
+        euler = np.empty((n, 3))
+        floored = np.empty(n, dtype=np.uint8)
+        e0 = np.ascontiguousarray(so3.quat_to_euler_zyx(q0))
+        rate = _run_kernel(kn.euler_integrate, n, (t_ns, w, e0, model, fr, sv), (euler, quat, floored))
+        events = _euler_events(euler[:, 1], t_ns, gimbal_margin_deg, floored, kn.COS_PITCH_FLOOR)
 
-    events = gimbal_intervals(
-        pitch,
-        t_ns,
-        gimbal_margin_deg,
-        action=f"the {m} run is unaffected; only the Euler angles written from it are ill-defined",
-        method=m.value,
-    )
     return Trajectory(
         t_ns=stream.t_ns,
         quat_wxyz=quat,
@@ -350,6 +378,9 @@ def integrate(
         omega_frame=frame,
         renormalize=str(renormalize),
         norm_error=norm_error,
+        orthogonality_error=orth_error,
+        det_error=det_error,
+        euler_rpy_rad=euler,
         events=tuple(events),
         samples_per_s=rate,
     )

@@ -51,7 +51,7 @@ IntArray = NDArray[np.int64]
 
 ZOH, LINEAR, CUBIC = 0, 1, 2
 BODY, WORLD = 0, 1
-RK4, FORWARD = 0, 1
+RK4, FORWARD, EXP = 0, 1, 2
 
 # sin(x)/x and (1 − cos x)/x² use their Taylor series below this angle (rad).
 _SMALL = 1e-4
@@ -256,15 +256,301 @@ def quat_ode(
         out_q[k + 1, 0], out_q[k + 1, 1], out_q[k + 1, 2], out_q[k + 1, 3] = qw, qx, qy, qz
 
 
+# --- rotation matrix --------------------------------------------------------------
+
+
+@_jit
+def _rodrigues(x: float, y: float, z: float, out: FloatArray) -> None:
+    """Exp(S(θ)) = I + A·S(θ) + B·(θθᵀ − ‖θ‖²·I), A = sin t / t, B = (1 − cos t)/t², into ``out`` (3, 3)."""
+    t2 = x * x + y * y + z * z
+    if t2 < _SMALL * _SMALL:
+        a = 1.0 - t2 / 6.0 + t2 * t2 / 120.0
+        b = 0.5 - t2 / 24.0 + t2 * t2 / 720.0
+    else:
+        t = math.sqrt(t2)
+        a = math.sin(t) / t
+        b = (1.0 - math.cos(t)) / t2
+    out[0, 0] = 1.0 + b * (x * x - t2)
+    out[0, 1] = -a * z + b * x * y
+    out[0, 2] = a * y + b * x * z
+    out[1, 0] = a * z + b * x * y
+    out[1, 1] = 1.0 + b * (y * y - t2)
+    out[1, 2] = -a * x + b * y * z
+    out[2, 0] = -a * y + b * x * z
+    out[2, 1] = a * x + b * y * z
+    out[2, 2] = 1.0 + b * (z * z - t2)
+
+
+@_jit
+def _matmul(a: FloatArray, b: FloatArray, out: FloatArray) -> None:
+    for i in range(3):
+        a0, a1, a2 = a[i, 0], a[i, 1], a[i, 2]
+        for j in range(3):
+            out[i, j] = a0 * b[0, j] + a1 * b[1, j] + a2 * b[2, j]
+
+
+@_jit
+def _axpy(r: FloatArray, h: float, d: FloatArray, out: FloatArray) -> None:
+    """Out = r + h·d for (3, 3) arrays (out may be r)."""
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = r[i, j] + h * d[i, j]
+
+
+@_jit
+def _skew_rate(r: FloatArray, x: float, y: float, z: float, frame: int, out: FloatArray) -> None:
+    """Ṙ = R·S(ω) (body) or S(ω)·R (world) into ``out``."""
+    if frame == BODY:
+        for i in range(3):
+            r0, r1, r2 = r[i, 0], r[i, 1], r[i, 2]
+            out[i, 0] = r1 * z - r2 * y
+            out[i, 1] = r2 * x - r0 * z
+            out[i, 2] = r0 * y - r1 * x
+    else:
+        for j in range(3):
+            r0, r1, r2 = r[0, j], r[1, j], r[2, j]
+            out[0, j] = y * r2 - z * r1
+            out[1, j] = z * r0 - x * r2
+            out[2, j] = x * r1 - y * r0
+
+
+@_jit
+def _orth_error(r: FloatArray) -> float:
+    """‖RᵀR − I‖_F."""
+    acc = 0.0
+    for i in range(3):
+        for j in range(3):
+            g = r[0, i] * r[0, j] + r[1, i] * r[1, j] + r[2, i] * r[2, j]
+            if i == j:
+                g -= 1.0
+            acc += g * g
+    return math.sqrt(acc)
+
+
+@_jit
+def _det(r: FloatArray) -> float:
+    d: float = (
+        r[0, 0] * (r[1, 1] * r[2, 2] - r[1, 2] * r[2, 1])
+        - r[0, 1] * (r[1, 0] * r[2, 2] - r[1, 2] * r[2, 0])
+        + r[0, 2] * (r[1, 0] * r[2, 1] - r[1, 1] * r[2, 0])
+    )
+    return d
+
+
+@_jit
+def _matrix_to_quat(r: FloatArray) -> tuple[float, float, float, float]:
+    """Unit quaternion (w ≥ 0) of a (nearly) orthonormal R, Shepperd's branch choice."""
+    tr = r[0, 0] + r[1, 1] + r[2, 2]
+    if tr >= r[0, 0] and tr >= r[1, 1] and tr >= r[2, 2]:
+        w, x, y, z = 1.0 + tr, r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]
+    elif r[0, 0] >= r[1, 1] and r[0, 0] >= r[2, 2]:
+        w, x, y, z = r[2, 1] - r[1, 2], 1.0 + r[0, 0] - r[1, 1] - r[2, 2], r[0, 1] + r[1, 0], r[0, 2] + r[2, 0]
+    elif r[1, 1] >= r[2, 2]:
+        w, x, y, z = r[0, 2] - r[2, 0], r[0, 1] + r[1, 0], 1.0 - r[0, 0] + r[1, 1] - r[2, 2], r[1, 2] + r[2, 1]
+    else:
+        w, x, y, z = r[1, 0] - r[0, 1], r[0, 2] + r[2, 0], r[1, 2] + r[2, 1], 1.0 - r[0, 0] - r[1, 1] + r[2, 2]
+    norm = math.sqrt(w * w + x * x + y * y + z * z)
+    if w < 0.0:
+        norm = -norm
+    return w / norm, x / norm, y / norm, z / norm
+
+
+@_jit
+def _quat_to_matrix(w: float, x: float, y: float, z: float, out: FloatArray) -> None:
+    out[0, 0] = 1.0 - 2.0 * (y * y + z * z)
+    out[0, 1] = 2.0 * (x * y - w * z)
+    out[0, 2] = 2.0 * (x * z + w * y)
+    out[1, 0] = 2.0 * (x * y + w * z)
+    out[1, 1] = 1.0 - 2.0 * (x * x + z * z)
+    out[1, 2] = 2.0 * (y * z - w * x)
+    out[2, 0] = 2.0 * (x * z - w * y)
+    out[2, 1] = 2.0 * (y * z + w * x)
+    out[2, 2] = 1.0 - 2.0 * (x * x + y * y)
+
+
+@_jit
+def _orthonormalize(r: FloatArray, tmp: FloatArray, tmp2: FloatArray, err: float) -> None:
+    """Replace R by its polar factor R·(RᵀR)^(−½) (Newton–Schulz: R ← ½·R·(3I − RᵀR)), in place.
+
+    Newton–Schulz converges quadratically when ‖RᵀR − I‖ < 1; a state further
+    off is first projected through its quaternion.
+    """
+    if err > 0.5:
+        w, x, y, z = _matrix_to_quat(r)
+        _quat_to_matrix(w, x, y, z, r)
+        err = _orth_error(r)
+    for _ in range(6):
+        if err < 1e-15:
+            return
+        for i in range(3):
+            for j in range(3):
+                g = r[0, i] * r[0, j] + r[1, i] * r[1, j] + r[2, i] * r[2, j]
+                tmp[i, j] = (1.5 if i == j else 0.0) - 0.5 * g
+        _matmul(r, tmp, tmp2)
+        r[:, :] = tmp2
+        err = _orth_error(r)
+
+
+@_jit
+def _matrix_outputs(k: int, r: FloatArray, out_q: FloatArray, out_orth: FloatArray, out_det: FloatArray) -> float:
+    err = _orth_error(r)
+    out_orth[k] = err
+    out_det[k] = _det(r) - 1.0
+    out_q[k, 0], out_q[k, 1], out_q[k, 2], out_q[k, 3] = _matrix_to_quat(r)
+    return err
+
+
+@_jit
+def matrix_integrate(
+    t_ns: IntArray, w: FloatArray, q0: FloatArray, model: int, frame: int, every: int, solver: int,
+    out_q: FloatArray, out_orth: FloatArray, out_det: FloatArray,
+) -> None:  # fmt: skip
+    """Rotation-matrix integrator: Rodrigues exponential, RK4 or forward Euler on Ṙ = R·S(ω) / S(ω)·R.
+
+    Args:
+        t_ns: ``(N,)`` strictly increasing ns.
+        w: ``(N, 3)`` rad/s.
+        q0: ``(4,)`` initial wxyz, turned into R_0.
+        model: ZOH, LINEAR or CUBIC.
+        frame: BODY or WORLD.
+        every: re-orthonormalise after every ``every``-th step; 0 never.
+        solver: EXP, RK4 or FORWARD.
+        out_q: ``(N, 4)`` the state as a unit quaternion.
+        out_orth: ``(N,)`` ‖RᵀR − I‖_F before re-orthonormalisation.
+        out_det: ``(N,)`` det R − 1 before re-orthonormalisation.
+    """
+    n = t_ns.size
+    sign = 1.0 if frame == BODY else -1.0
+    r = np.empty((3, 3))
+    e = np.empty((3, 3))
+    tmp = np.empty((3, 3))
+    k1 = np.empty((3, 3))
+    k2 = np.empty((3, 3))
+    k3 = np.empty((3, 3))
+    k4 = np.empty((3, 3))
+    _quat_to_matrix(q0[0], q0[1], q0[2], q0[3], r)
+    _matrix_outputs(0, r, out_q, out_orth, out_det)
+    for k in range(n - 1):
+        h = (t_ns[k + 1] - t_ns[k]) * 1e-9
+        if solver == EXP:
+            x, y, z = _rotvec(t_ns, w, k, model, sign)
+            _rodrigues(x, y, z, e)
+            if frame == BODY:
+                _matmul(r, e, tmp)
+            else:
+                _matmul(e, r, tmp)
+            r[:, :] = tmp
+        elif solver == FORWARD:
+            _skew_rate(r, w[k, 0], w[k, 1], w[k, 2], frame, k1)
+            _axpy(r, h, k1, r)
+        else:
+            ax, ay, az, mx, my, mz, bx, by, bz = _rates3(t_ns, w, k, model)
+            _skew_rate(r, ax, ay, az, frame, k1)
+            _axpy(r, 0.5 * h, k1, tmp)
+            _skew_rate(tmp, mx, my, mz, frame, k2)
+            _axpy(r, 0.5 * h, k2, tmp)
+            _skew_rate(tmp, mx, my, mz, frame, k3)
+            _axpy(r, h, k3, tmp)
+            _skew_rate(tmp, bx, by, bz, frame, k4)
+            h6 = h / 6.0
+            for i in range(3):
+                for j in range(3):
+                    r[i, j] += h6 * (k1[i, j] + 2.0 * (k2[i, j] + k3[i, j]) + k4[i, j])
+        err = _matrix_outputs(k + 1, r, out_q, out_orth, out_det)
+        if _renorm_due(k + 1, every):
+            _orthonormalize(r, tmp, e, err)
+
+
+# --- Euler angles (ZYX) -------------------------------------------------------------
+
+
+@_jit
+def _euler_rate(
+    a: float, b: float, g: float, x: float, y: float, z: float, frame: int
+) -> tuple[float, float, float, bool]:
+    """(α̇, β̇, γ̇) = E_b(α, β)·ω_b or E_i(β, γ)·ω_i; the flag says |cos β| was floored."""
+    cb = math.cos(b)
+    floored = abs(cb) < COS_PITCH_FLOOR
+    if floored:
+        cb = math.copysign(COS_PITCH_FLOOR, cb)
+    sb = math.sin(b)
+    if frame == BODY:
+        sa, ca = math.sin(a), math.cos(a)
+        u = sa * y + ca * z
+        return x + sb / cb * u, ca * y - sa * z, u / cb, floored
+    sg, cg = math.sin(g), math.cos(g)
+    u = cg * x + sg * y
+    return u / cb, -sg * x + cg * y, sb / cb * u + z, floored
+
+
+@_jit
+def _euler_outputs(k: int, a: float, b: float, g: float, out_e: FloatArray, out_q: FloatArray) -> None:
+    out_e[k, 0], out_e[k, 1], out_e[k, 2] = a, b, g
+    cr, sr = math.cos(0.5 * a), math.sin(0.5 * a)
+    cp, sp = math.cos(0.5 * b), math.sin(0.5 * b)
+    cy, sy = math.cos(0.5 * g), math.sin(0.5 * g)
+    out_q[k, 0] = cy * cp * cr + sy * sp * sr
+    out_q[k, 1] = cy * cp * sr - sy * sp * cr
+    out_q[k, 2] = cy * sp * cr + sy * cp * sr
+    out_q[k, 3] = sy * cp * cr - cy * sp * sr
+
+
+@_jit
+def euler_integrate(
+    t_ns: IntArray, w: FloatArray, e0: FloatArray, model: int, frame: int, solver: int,
+    out_e: FloatArray, out_q: FloatArray, out_floored: NDArray[np.uint8],
+) -> None:  # fmt: skip
+    """ZYX Euler-rate ODE stepped by RK4 or forward Euler; it keeps going through gimbal lock.
+
+    Args:
+        t_ns: ``(N,)`` strictly increasing ns.
+        w: ``(N, 3)`` rad/s.
+        e0: ``(3,)`` initial (roll, pitch, yaw) rad.
+        model: ZOH, LINEAR or CUBIC.
+        frame: BODY (E_b) or WORLD (E_i).
+        solver: RK4 or FORWARD.
+        out_e: ``(N, 3)`` the unwrapped state.
+        out_q: ``(N, 4)`` the state as a quaternion.
+        out_floored: ``(N,)`` 1 where a stage of the step ending there hit |cos β| < COS_PITCH_FLOOR.
+    """
+    n = t_ns.size
+    a, b, g = e0[0], e0[1], e0[2]
+    _euler_outputs(0, a, b, g, out_e, out_q)
+    out_floored[0] = 0
+    for k in range(n - 1):
+        h = (t_ns[k + 1] - t_ns[k]) * 1e-9
+        if solver == FORWARD:
+            da, db, dg, f1 = _euler_rate(a, b, g, w[k, 0], w[k, 1], w[k, 2], frame)
+            a, b, g = a + h * da, b + h * db, g + h * dg
+            floored = f1
+        else:
+            ax, ay, az, mx, my, mz, bx, by, bz = _rates3(t_ns, w, k, model)
+            hh = 0.5 * h
+            a1, b1, g1, f1 = _euler_rate(a, b, g, ax, ay, az, frame)
+            a2, b2, g2, f2 = _euler_rate(a + hh * a1, b + hh * b1, g + hh * g1, mx, my, mz, frame)
+            a3, b3, g3, f3 = _euler_rate(a + hh * a2, b + hh * b2, g + hh * g2, mx, my, mz, frame)
+            a4, b4, g4, f4 = _euler_rate(a + h * a3, b + h * b3, g + h * g3, bx, by, bz, frame)
+            h6 = h / 6.0
+            a += h6 * (a1 + 2.0 * (a2 + a3) + a4)
+            b += h6 * (b1 + 2.0 * (b2 + b3) + b4)
+            g += h6 * (g1 + 2.0 * (g2 + g3) + g4)
+            floored = f1 or f2 or f3 or f4
+        out_floored[k + 1] = 1 if floored else 0
+        _euler_outputs(k + 1, a, b, g, out_e, out_q)
+
+
 __all__ = [
     "BODY",
     "COS_PITCH_FLOOR",
     "CUBIC",
+    "EXP",
     "FORWARD",
     "LINEAR",
     "RK4",
     "WORLD",
     "ZOH",
+    "euler_integrate",
+    "matrix_integrate",
     "quat_exp",
     "quat_ode",
 ]

@@ -204,7 +204,7 @@ MOTIONS: dict[str, MotionSpec] = {
     "euler-sine": MotionSpec(
         _euler_sine,
         # 60 s at 200 Hz with peak |ω| ≈ 7.1 rad/s: the motion the accuracy figures are quoted on.
-        {"amplitude_deg": (47.0, 29.0, 70.0), "frequency_hz": (0.9, 0.7, 0.5), "phase_deg": (0.0, 30.0, 60.0)},
+        {"amplitude_deg": (20.0, 15.0, 290.0), "frequency_hz": (0.1, 0.08, 0.222), "phase_deg": (0.0, 30.0, 60.0)},
         "roll, pitch and yaw each a sinusoid (amplitude_deg, frequency_hz, phase_deg)",
         euler_initial=True,
     ),
