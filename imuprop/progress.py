@@ -1,0 +1,96 @@
+"""A progress bar for long reads: drawn on a terminal only, and only after about a second.
+
+Piped or redirected output (``stderr`` not a terminal) never sees it, so logs
+and test output stay clean. Readers use it as::
+
+    with Progress(total_steps, "reading /imu", enabled=options.progress) as bar:
+        for piece in pieces:
+            bar.advance()
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from types import TracebackType
+from typing import TextIO
+
+#: Seconds a read must have lasted before the bar appears.
+DELAY_S = 1.0
+_REFRESH_S = 0.1
+_WIDTH = 30
+
+
+class Progress:
+    """Count steps of a long operation and draw a bar on a terminal.
+
+    Args:
+        total: expected number of steps (``advance`` calls); at least 1.
+        label: shown before the bar.
+        enabled: ``False`` makes every call a no-op.
+        stream: where to draw (``sys.stderr`` by default).
+        delay_s: seconds before the bar first appears.
+    """
+
+    def __init__(
+        self,
+        total: int,
+        label: str,
+        enabled: bool = True,
+        stream: TextIO | None = None,
+        delay_s: float = DELAY_S,
+    ) -> None:
+        self.total = max(int(total), 1)
+        self.label = label
+        self.stream = stream if stream is not None else sys.stderr
+        self.enabled = bool(enabled) and _is_terminal(self.stream)
+        self.delay_s = delay_s
+        self.done = 0
+        self.drawn = False
+        self._start = time.monotonic()
+        self._last = 0.0
+
+    def __enter__(self) -> Progress:
+        self._start = time.monotonic()
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        if self.drawn:
+            if exc_type is None:
+                self.done = self.total
+                self._draw(time.monotonic())
+            self.stream.write("\n")
+            self.stream.flush()
+
+    def advance(self, steps: int = 1) -> None:
+        """Count ``steps`` more and redraw at most every 0.1 s."""
+        self.done += steps
+        if not self.enabled:
+            return
+        now = time.monotonic()
+        if now - self._start >= self.delay_s and now - self._last >= _REFRESH_S:
+            self._draw(now)
+
+    def _draw(self, now: float) -> None:
+        self._last = now
+        self.drawn = True
+        frac = min(self.done / self.total, 1.0)
+        fill = round(frac * _WIDTH)
+        elapsed = now - self._start
+        self.stream.write(f"\r{self.label} [{'#' * fill}{'.' * (_WIDTH - fill)}] {frac:4.0%} {elapsed:5.1f} s")
+        self.stream.flush()
+
+
+def _is_terminal(stream: TextIO) -> bool:
+    try:
+        return bool(stream.isatty())
+    except (AttributeError, ValueError):
+        return False
+
+
+__all__ = ["DELAY_S", "Progress"]

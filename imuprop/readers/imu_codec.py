@@ -1,0 +1,693 @@
+"""Vectorised decoding of ``sensor_msgs/Imu`` payloads, CDR (ROS 2) and ROS 1.
+
+``sensor_msgs/Imu`` has one variable-length field, ``header.frame_id``; what
+follows it is 37 float64 (orientation 4, its covariance 9, angular velocity 3,
+its covariance 9, linear acceleration 3, its covariance 9), always the last
+296 bytes of the serialised message. Payloads are grouped by length and every
+group is read through one numpy view.
+
+Layouts (byte offsets into the payload):
+
+* ROS 1: ``seq`` u32 @0, ``stamp.sec`` i32 @4 (signed, as rosbags reads it), ``stamp.nsec`` u32 @8,
+  ``frame_id`` length n u32 @12 (no terminator), n bytes @16, then the tail;
+  total ``16 + n + 296``.
+* CDR: encapsulation ``00 01`` (little endian) or ``00 00`` (big endian) and two
+  option bytes, then (offsets relative to byte 4) ``stamp.sec`` i32 @0,
+  ``stamp.nanosec`` u32 @4, length n u32 @8 (including the NUL), n bytes @12,
+  padding to a multiple of 8, then the tail; total ``4 + align8(12 + n) + 296``.
+
+A payload whose length does not match what its own ``frame_id`` length implies,
+or whose encapsulation is anything else, is handed to the rosbags deserializer
+(``deserialize``); the result is then identical to what that deserializer
+gives, bit for bit, for every payload. Payloads even the deserializer refuses
+are reported in :attr:`ImuArrays.failed`, never silently dropped.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
+from numpy.typing import NDArray
+
+from imuprop.errors import ConfigError, InputError
+from imuprop.model import Event, GyroStream, OrientationSeries
+
+IMU_TYPES = frozenset({"sensor_msgs/msg/Imu", "sensor_msgs/Imu"})
+ROS1_IMU_MD5 = "6a62c6daae103f4ff57a132d6f95cec2"
+TAIL_BYTES = 296
+_U8 = NDArray[np.uint8]
+_I64 = NDArray[np.int64]
+_F64 = NDArray[np.float64]
+
+Deserialize = Callable[[bytes], Any]
+
+
+@dataclass
+class ImuArrays:
+    """Decoded ``sensor_msgs/Imu`` fields, one row per decoded message, in input order.
+
+    Attributes:
+        index: ``(N,) int64`` position of each row in the input payload list.
+        stamp_ns: ``(N,) int64`` header stamp, sec·10⁹ + nanosec, exact.
+        quat_wxyz: ``(N, 4) float64`` orientation, scalar first (the message is xyzw).
+        orientation_cov0: ``(N,) float64`` ``orientation_covariance[0]`` (−1: no orientation).
+        omega: ``(N, 3) float64`` ``angular_velocity`` in rad/s.
+        accel: ``(N, 3) float64`` ``linear_acceleration`` in m/s².
+        frame_index: ``(N,) int32`` index into ``frame_ids``.
+        frame_ids: distinct ``header.frame_id`` values, in order of first appearance.
+        failed: ``(K,) int64`` input positions no decoder could read.
+        failed_reasons: one short reason per entry of ``failed``.
+        slow: how many payloads went through the deserializer.
+    """
+
+    index: _I64
+    stamp_ns: _I64
+    quat_wxyz: _F64
+    orientation_cov0: _F64
+    omega: _F64
+    accel: _F64
+    frame_index: NDArray[np.int32]
+    frame_ids: list[str] = field(default_factory=list)
+    failed: _I64 = field(default_factory=lambda: np.zeros(0, np.int64))
+    failed_reasons: list[str] = field(default_factory=list)
+    slow: int = 0
+
+    def __len__(self) -> int:
+        return int(self.index.size)
+
+    @classmethod
+    def empty(cls) -> ImuArrays:
+        """No rows."""
+        return cls(
+            np.zeros(0, np.int64),
+            np.zeros(0, np.int64),
+            np.zeros((0, 4)),
+            np.zeros(0),
+            np.zeros((0, 3)),
+            np.zeros((0, 3)),
+            np.zeros(0, np.int32),
+        )
+
+
+def _u32(buf: _U8, pos: _I64, big: bool = False) -> _I64:
+    """Gather one u32 at each byte offset ``pos``."""
+    if pos.size == 0:
+        return np.zeros(0, np.int64)
+    view = sliding_window_view(buf, 4)[pos]
+    return view.view(">u4" if big else "<u4")[:, 0].astype(np.int64)
+
+
+def _stamp(buf: _U8, pos: _I64, signed_sec: bool, big: bool) -> _I64:
+    rows = sliding_window_view(buf, 8)[pos]
+    order = ">" if big else "<"
+    sec = rows[:, :4].copy().view(f"{order}{'i4' if signed_sec else 'u4'}")[:, 0].astype(np.int64)
+    nsec = rows[:, 4:].copy().view(f"{order}u4")[:, 0].astype(np.int64)
+    return sec * 1_000_000_000 + nsec
+
+
+def _frame_ids(buf: _U8, pos: _I64, lengths: _I64, names: dict[bytes, int]) -> NDArray[np.int32]:
+    """Index of each message's frame_id in ``names`` (extended in place)."""
+    out = np.empty(pos.size, np.int32)
+    for n in np.unique(lengths):
+        sel = np.flatnonzero(lengths == n)
+        rows = np.zeros((sel.size, 0), np.uint8) if n == 0 else sliding_window_view(buf, int(n))[pos[sel]]
+        if rows.shape[0] and np.all(rows == rows[0]):
+            uniq, inverse = rows[:1], np.zeros(sel.size, np.int64)
+        else:
+            uniq, inverse = np.unique(rows, axis=0, return_inverse=True)
+        codes = np.array([names.setdefault(bytes(u), len(names)) for u in uniq], np.int32)
+        out[sel] = codes[inverse.reshape(-1)]
+    return out
+
+
+def _tail(buf: _U8, start: _I64, big: bool) -> _F64:
+    rows = sliding_window_view(buf, TAIL_BYTES)[start]
+    values = rows.view(">f8" if big else "<f8")
+    return values.astype(np.float64) if big else values
+
+
+def _fast(buf: _U8, starts: _I64, lengths: _I64, encoding: str) -> tuple[_I64, _I64, _F64, _I64, _I64]:
+    """Positions that fit the layout and their stamps, tails and frame_id slices."""
+    ok_all: list[_I64] = []
+    stamp_all: list[_I64] = []
+    tail_all: list[_F64] = []
+    name_pos: list[_I64] = []
+    name_len: list[_I64] = []
+    small = lengths >= (16 + TAIL_BYTES if encoding == "ros1" else 20 + TAIL_BYTES)
+    if encoding == "ros1":
+        cand = np.flatnonzero(small)
+        s = starts[cand]
+        n = _u32(buf, s + 12)
+        fits = lengths[cand] == 16 + n + TAIL_BYTES
+        sel, s, n = cand[fits], s[fits], n[fits]
+        if sel.size:
+            ok_all.append(sel)
+            stamp_all.append(_stamp(buf, s + 4, signed_sec=True, big=False))
+            tail_all.append(_tail(buf, s + lengths[sel] - TAIL_BYTES, big=False))
+            name_pos.append(s + 16)
+            name_len.append(n)
+    else:
+        cand = np.flatnonzero(small)
+        head = sliding_window_view(buf, 2)[starts[cand]] if cand.size else np.zeros((0, 2), np.uint8)
+        for big, marker in ((False, 1), (True, 0)):
+            part = cand[(head[:, 0] == 0) & (head[:, 1] == marker)]
+            if part.size == 0:
+                continue
+            s = starts[part]
+            n = _u32(buf, s + 12, big=big)
+            body = 12 + n
+            fits = (n >= 1) & (lengths[part] == 4 + (body + 7) // 8 * 8 + TAIL_BYTES)
+            sel, s, n = part[fits], s[fits], n[fits]
+            if sel.size:
+                ok_all.append(sel)
+                stamp_all.append(_stamp(buf, s + 4, signed_sec=True, big=big))
+                tail_all.append(_tail(buf, s + lengths[sel] - TAIL_BYTES, big=big))
+                name_pos.append(s + 16)
+                name_len.append(n - 1)  # without the NUL
+    if not ok_all:
+        z = np.zeros(0, np.int64)
+        return z, z, np.zeros((0, 37)), z, z
+    return (
+        np.concatenate(ok_all),
+        np.concatenate(stamp_all),
+        np.concatenate(tail_all),
+        np.concatenate(name_pos),
+        np.concatenate(name_len),
+    )
+
+
+def _vec(v: Any) -> list[float]:
+    return [float(v.x), float(v.y), float(v.z)]
+
+
+_SlowRow = tuple[int, int, list[float], int]
+
+
+def _slow(
+    data: _U8, starts: _I64, lengths: _I64, rows: _I64, *, deserialize: Deserialize | None, names: dict[bytes, int]
+) -> tuple[list[int], list[str], list[_SlowRow]]:
+    """Decode payloads one by one with the deserializer: failed rows, reasons, decoded rows."""
+    failed: list[int] = []
+    reasons: list[str] = []
+    out: list[_SlowRow] = []
+    for s, n, i in zip(starts.tolist(), lengths.tolist(), rows.tolist(), strict=True):
+        if deserialize is None:
+            failed.append(i)
+            reasons.append(f"{n}-byte payload does not fit the sensor_msgs/Imu layout")
+            continue
+        try:
+            msg = deserialize(data[s : s + n].tobytes())
+            stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+            o = msg.orientation
+            values = [
+                float(o.x), float(o.y), float(o.z), float(o.w),
+                *map(float, msg.orientation_covariance),
+                *_vec(msg.angular_velocity),
+                *map(float, msg.angular_velocity_covariance),
+                *_vec(msg.linear_acceleration),
+                *map(float, msg.linear_acceleration_covariance),
+            ]  # fmt: skip
+            if len(values) != 37:
+                raise ValueError(f"expected 37 values, found {len(values)}")
+            code = names.setdefault(str(msg.header.frame_id).encode(), len(names))
+        except Exception as exc:  # any decoder failure is reported per message
+            failed.append(i)
+            reasons.append(f"{type(exc).__name__}: {exc}")
+            continue
+        out.append((i, stamp, values, code))
+    return failed, reasons, out
+
+
+def decode_imu(
+    buf: _U8 | bytes | bytearray | memoryview,
+    starts: Sequence[int] | _I64,
+    lengths: Sequence[int] | _I64,
+    encoding: str,
+    deserialize: Deserialize | None = None,
+    *,
+    trust_layout: bool = True,
+) -> ImuArrays:
+    """Decode many ``sensor_msgs/Imu`` payloads held in one buffer.
+
+    Args:
+        buf: bytes holding the payloads.
+        starts: ``(N,)`` byte offset of each payload in ``buf``.
+        lengths: ``(N,)`` byte length of each payload.
+        encoding: ``cdr`` (ROS 2, either byte order) or ``ros1``.
+        deserialize: decodes one payload into a message object (rosbags'
+            ``deserialize_cdr``/``deserialize_ros1`` bound to the type); used
+            for payloads that do not fit the fixed layout.
+        trust_layout: ``False`` sends every payload to ``deserialize`` (for a
+            type whose definition differs from the standard one).
+
+    Returns:
+        The decoded rows in input order, with the positions that failed.
+    """
+    if encoding not in ("cdr", "ros1"):
+        raise ValueError(f"encoding: expected cdr or ros1, found {encoding!r}")
+    data = np.frombuffer(buf, np.uint8) if not isinstance(buf, np.ndarray) else buf
+    starts_a = np.asarray(starts, np.int64)
+    lengths_a = np.asarray(lengths, np.int64)
+    total = starts_a.size
+    names: dict[bytes, int] = {}
+    if trust_layout and total:
+        ok, stamp, tail, npos, nlen = _fast(data, starts_a, lengths_a, encoding)
+    else:
+        z = np.zeros(0, np.int64)
+        ok, stamp, tail, npos, nlen = z, z, np.zeros((0, 37)), z, z
+    frame = _frame_ids(data, npos, nlen, names) if ok.size else np.zeros(0, np.int32)
+    rest = np.setdiff1d(np.arange(total, dtype=np.int64), ok, assume_unique=True)
+    failed, reasons, slow_rows = _slow(
+        data, starts_a[rest], lengths_a[rest], rest, deserialize=deserialize, names=names
+    )
+    if slow_rows:
+        idx = np.array([r[0] for r in slow_rows], np.int64)
+        ok = np.concatenate([ok, idx])
+        stamp = np.concatenate([stamp, np.array([r[1] for r in slow_rows], np.int64)])
+        tail = np.concatenate([tail, np.array([r[2] for r in slow_rows], np.float64)])
+        frame = np.concatenate([frame, np.array([r[3] for r in slow_rows], np.int32)])
+    order = np.argsort(ok, kind="stable")
+    ok, stamp, tail, frame = ok[order], stamp[order], tail[order], frame[order]
+    frame_ids = [b.decode("utf-8", "replace") for b in names]
+    # Renumber frame ids in order of first appearance in the output.
+    if frame.size:
+        _, first = np.unique(frame, return_index=True)
+        appearance = np.unique(frame)[np.argsort(first)]
+        remap = np.empty(len(names), np.int32)
+        remap[appearance] = np.arange(appearance.size, dtype=np.int32)
+        frame = remap[frame]
+        frame_ids = [frame_ids[k] for k in appearance.tolist()]
+    else:
+        frame_ids = []
+    return ImuArrays(
+        index=ok,
+        stamp_ns=stamp,
+        quat_wxyz=np.ascontiguousarray(tail[:, [3, 0, 1, 2]]),
+        orientation_cov0=np.ascontiguousarray(tail[:, 4]),
+        omega=np.ascontiguousarray(tail[:, 13:16]),
+        accel=np.ascontiguousarray(tail[:, 25:28]),
+        frame_index=frame.astype(np.int32),
+        frame_ids=frame_ids,
+        failed=np.array(failed, np.int64),
+        failed_reasons=reasons,
+        slow=len(slow_rows),
+    )
+
+
+def concat(parts: Sequence[ImuArrays], offsets: Sequence[int]) -> ImuArrays:
+    """Join decoded batches; ``offsets[k]`` is added to batch k's input positions."""
+    if not parts:
+        return ImuArrays.empty()
+    names: dict[str, int] = {}
+    frames = []
+    for p in parts:
+        codes = np.array([names.setdefault(f, len(names)) for f in p.frame_ids], np.int32)
+        frames.append(codes[p.frame_index] if p.frame_index.size else np.zeros(0, np.int32))
+    return ImuArrays(
+        index=np.concatenate([p.index + o for p, o in zip(parts, offsets, strict=True)]),
+        stamp_ns=np.concatenate([p.stamp_ns for p in parts]),
+        quat_wxyz=np.concatenate([p.quat_wxyz for p in parts]),
+        orientation_cov0=np.concatenate([p.orientation_cov0 for p in parts]),
+        omega=np.concatenate([p.omega for p in parts]),
+        accel=np.concatenate([p.accel for p in parts]),
+        frame_index=np.concatenate(frames),
+        frame_ids=list(names),
+        failed=np.concatenate([p.failed + o for p, o in zip(parts, offsets, strict=True)]),
+        failed_reasons=[r for p in parts for r in p.failed_reasons],
+        slow=sum(p.slow for p in parts),
+    )
+
+
+# --- what every container reader shares ------------------------------------------
+
+DEFAULT_ROS2_STORE = "ROS2_HUMBLE"
+DEFAULT_ROS1_STORE = "ROS1_NOETIC"
+#: ‖q‖ must be within this of 1 for ``Imu.orientation`` to count as a reference.
+UNIT_NORM_TOLERANCE = 1e-3
+
+
+@dataclass
+class RawBatch:
+    """Raw payloads of one topic from one piece of a container (a chunk, a query batch).
+
+    Attributes:
+        buf: ``uint8`` buffer holding the payloads.
+        starts: ``(N,) int64`` payload offsets in ``buf``.
+        lengths: ``(N,) int64`` payload lengths.
+        log_ns: ``(N,) int64`` record (log) time of each message.
+    """
+
+    buf: _U8
+    starts: _I64
+    lengths: _I64
+    log_ns: _I64
+
+    def payload(self, i: int) -> bytes:
+        """Payload ``i`` as bytes."""
+        return self.buf[self.starts[i] : self.starts[i] + self.lengths[i]].tobytes()
+
+
+@dataclass(frozen=True)
+class TopicInfo:
+    """A topic (ROS) or channel (MCAP) as listed by a container.
+
+    Attributes:
+        name: topic name.
+        msgtype: normalised message type, e.g. ``sensor_msgs/msg/Imu``.
+        count: messages.
+        t0_ns: first record time, when known.
+        t1_ns: last record time, when known.
+        encoding: ``cdr``, ``ros1`` or what the container says.
+    """
+
+    name: str
+    msgtype: str
+    count: int
+    t0_ns: int | None = None
+    t1_ns: int | None = None
+    encoding: str = "cdr"
+
+    @property
+    def is_imu(self) -> bool:
+        """Whether the messages are ``sensor_msgs/Imu``."""
+        return self.msgtype in IMU_TYPES
+
+    @property
+    def rate_hz(self) -> float:
+        """Mean rate over the record times, NaN when unknown."""
+        if self.t0_ns is None or self.t1_ns is None or self.count < 2 or self.t1_ns <= self.t0_ns:
+            return float("nan")
+        return (self.count - 1) * 1e9 / (self.t1_ns - self.t0_ns)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-safe summary."""
+        return {"name": self.name, "type": self.msgtype, "count": self.count, "encoding": self.encoding}
+
+
+def _topic_line(t: TopicInfo) -> str:
+    rate = t.rate_hz
+    return f"{t.name} ({t.count} messages, {rate:.1f} Hz)" if np.isfinite(rate) else f"{t.name} ({t.count} messages)"
+
+
+def choose_imu_topic(source: str, topics: Sequence[TopicInfo], wanted: str | None) -> TopicInfo:
+    """The IMU topic to read: ``wanted``, or the only ``sensor_msgs/Imu`` topic.
+
+    Raises:
+        InputError: ``wanted`` is absent or not an IMU topic, there is no IMU
+            topic, or there are several and ``wanted`` is ``None`` (the message
+            lists them with counts and rates).
+    """
+    imu = [t for t in topics if t.is_imu]
+    if wanted is not None:
+        match = [t for t in topics if t.name == wanted]
+        if not match:
+            listed = ", ".join(_topic_line(t) for t in (imu or topics)) or "none"
+            raise InputError(f"{source}: expected topic {wanted!r}, found {listed}")
+        if not match[0].is_imu:
+            raise InputError(f"{source}: topic {wanted}: expected sensor_msgs/Imu, found {match[0].msgtype}")
+        return match[0]
+    if not imu:
+        listed = ", ".join(f"{t.name} [{t.msgtype}]" for t in topics) or "no topics at all"
+        raise InputError(f"{source}: expected a sensor_msgs/Imu topic, found {listed}")
+    if len(imu) > 1:
+        listed = ", ".join(_topic_line(t) for t in imu)
+        raise InputError(f"{source}: found {len(imu)} sensor_msgs/Imu topics: {listed}; choose one with --topic")
+    return imu[0]
+
+
+def check_time_source(time_source: str) -> None:
+    """Refuse anything but ``header`` and ``log``."""
+    if time_source not in ("header", "log"):
+        raise ConfigError(f"--time-source: expected header or log, found {time_source!r}")
+
+
+def make_deserializer(
+    msgtype: str, encoding: str, definition: str = "", definition_format: str = "", *, ros1: bool = False
+) -> tuple[Deserialize, str]:
+    """A function decoding one payload of ``msgtype``, and the type source used.
+
+    Args:
+        msgtype: normalised type name (``pkg/msg/Name``).
+        encoding: ``cdr`` or ``ros1``.
+        definition: the definition text embedded in the log, if any.
+        definition_format: ``msg`` or ``idl``.
+        ros1: the default type store is ROS 1 Noetic rather than ROS 2 Humble.
+
+    Returns:
+        ``(deserialize, source)`` with ``source`` ``embedded`` or the default store's name.
+    """
+    from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
+
+    source = "embedded"
+    store = None
+    if definition:
+        try:
+            if definition_format == "idl":
+                types = get_types_from_idl(definition)
+            else:
+                types = get_types_from_msg(definition, msgtype)
+            store = get_typestore(Stores.EMPTY)
+            store.register(types)
+            store.get_msgdef(msgtype)
+        except Exception:
+            store = None
+    if store is None:
+        source = DEFAULT_ROS1_STORE if ros1 else DEFAULT_ROS2_STORE
+        store = get_typestore(getattr(Stores, source))
+    if encoding == "ros1":
+        return (lambda raw: store.deserialize_ros1(raw, msgtype)), source
+    return (lambda raw: store.deserialize_cdr(raw, msgtype)), source
+
+
+def decode_batches(
+    batches: Sequence[RawBatch], encoding: str, deserialize: Deserialize | None, trust_layout: bool = True
+) -> tuple[ImuArrays, _I64, _I64]:
+    """Decode batches in order; returns the rows, their log times and the failed rows' log times."""
+    parts: list[ImuArrays] = []
+    offsets: list[int] = []
+    logs: list[_I64] = []
+    failed_logs: list[_I64] = []
+    offset = 0
+    for b in batches:
+        part = decode_imu(b.buf, b.starts, b.lengths, encoding, deserialize, trust_layout=trust_layout)
+        parts.append(part)
+        offsets.append(offset)
+        logs.append(b.log_ns[part.index])
+        failed_logs.append(b.log_ns[part.failed])
+        offset += int(b.starts.size)
+    arrays = concat(parts, offsets)
+    empty = np.zeros(0, np.int64)
+    return (
+        arrays,
+        np.concatenate(logs) if logs else empty,
+        np.concatenate(failed_logs) if failed_logs else empty,
+    )
+
+
+def failed_event(topic: str, failed_log_ns: _I64, reasons: Sequence[str]) -> Event:
+    """One ``corrupt`` event for the messages no decoder could read."""
+    n = int(failed_log_ns.size)
+    return Event(
+        "corrupt",
+        int(failed_log_ns.min()),
+        int(failed_log_ns.max()),
+        f"{n} message(s) of {topic} could not be decoded and were skipped "
+        f"(record times {int(failed_log_ns.min())}..{int(failed_log_ns.max())} ns; first: {reasons[0]})",
+        {"count": n, "topic": topic},
+    )
+
+
+def valid_orientation(arrays: ImuArrays) -> NDArray[np.bool_]:
+    """Rows whose ``Imu.orientation`` is a usable orientation.
+
+    Valid means ``orientation_covariance[0] != -1``, not all zeros, finite and of
+    unit norm within :data:`UNIT_NORM_TOLERANCE`.
+    """
+    q = arrays.quat_wxyz
+    norm = np.linalg.norm(q, axis=1) if q.size else np.zeros(0)
+    valid: NDArray[np.bool_] = (
+        (arrays.orientation_cov0 != -1.0)
+        & np.all(np.isfinite(q), axis=1)
+        & np.any(q != 0.0, axis=1)
+        & (np.abs(norm - 1.0) <= UNIT_NORM_TOLERANCE)
+    )
+    return valid
+
+
+def assemble_stream(
+    source: str,
+    *,
+    fmt: str,
+    topic: str,
+    arrays: ImuArrays,
+    log_ns: _I64,
+    time_source: str,
+    events: Sequence[Event] = (),
+    meta: dict[str, Any] | None = None,
+) -> GyroStream:
+    """The :class:`~imuprop.model.GyroStream` of decoded IMU rows.
+
+    ``t_ns`` is the header stamp (``time_source="header"``) or the record time
+    (``"log"``), the other clock goes to ``alt_t_ns``. The log's own orientation
+    becomes the reference on the valid rows whose time keeps increasing.
+    """
+    check_time_source(time_source)
+    if len(arrays) == 0:
+        raise InputError(f"{source}: topic {topic}: expected sensor_msgs/Imu messages, found none readable")
+    t_ns, alt = (arrays.stamp_ns, log_ns) if time_source == "header" else (log_ns, arrays.stamp_ns)
+    meta = dict(meta or {})
+    meta["frame_ids"] = list(arrays.frame_ids)
+    if len(arrays.frame_ids) > 1:
+        counts = np.bincount(arrays.frame_index, minlength=len(arrays.frame_ids))
+        meta["frame_id_counts"] = {f: int(c) for f, c in zip(arrays.frame_ids, counts, strict=True)}
+    meta["decoded_by_deserializer"] = arrays.slow
+    valid = valid_orientation(arrays)
+    reference = None
+    meta["orientation_valid"] = int(np.count_nonzero(valid))
+    if np.any(valid) and np.all(arrays.quat_wxyz[valid] == np.array([1.0, 0.0, 0.0, 0.0])):
+        # A driver that computes no orientation but fills in the identity: a
+        # placeholder, not an estimate (the sparkfun_razor recording does this).
+        meta["orientation_placeholder"] = "identity"
+        valid = np.zeros_like(valid)
+    if np.any(valid):
+        rows = np.flatnonzero(valid)
+        tv = t_ns[rows]
+        running = np.maximum.accumulate(tv)
+        keep = np.ones(rows.size, bool)
+        keep[1:] = tv[1:] > running[:-1]
+        if np.count_nonzero(~keep):
+            meta["orientation_out_of_order"] = int(np.count_nonzero(~keep))
+        rows = rows[keep]
+        q = arrays.quat_wxyz[rows]
+        q = q / np.linalg.norm(q, axis=1, keepdims=True)
+        reference = OrientationSeries(t_ns[rows], q, f"{source}:{topic}:orientation")
+    return GyroStream(
+        t_ns=t_ns,
+        omega_b=arrays.omega,
+        source=source,
+        format=fmt,
+        topic=topic,
+        frame_id=arrays.frame_ids[arrays.frame_index[0]] if arrays.frame_ids else None,
+        time_source=time_source,
+        reference=reference,
+        accel=arrays.accel,
+        alt_t_ns=alt,
+        events=tuple(events),
+        meta=meta,
+    )
+
+
+ORIENTATION_TYPES = frozenset(
+    {
+        "geometry_msgs/msg/PoseStamped",
+        "geometry_msgs/msg/QuaternionStamped",
+        "nav_msgs/msg/Odometry",
+        "sensor_msgs/msg/Imu",
+        "geometry_msgs/msg/PoseWithCovarianceStamped",
+        "geometry_msgs/msg/TransformStamped",
+    }
+)
+
+
+def orientation_of(msg: Any, msgtype: str) -> tuple[int, tuple[float, float, float, float]]:
+    """Header stamp (ns) and orientation (w, x, y, z) of one orientation-carrying message."""
+    if msgtype == "geometry_msgs/msg/QuaternionStamped":
+        q = msg.quaternion
+    elif msgtype in ("nav_msgs/msg/Odometry", "geometry_msgs/msg/PoseWithCovarianceStamped"):
+        q = msg.pose.pose.orientation
+    elif msgtype == "geometry_msgs/msg/TransformStamped":
+        q = msg.transform.rotation
+    elif msgtype == "sensor_msgs/msg/Imu":
+        q = msg.orientation
+    else:
+        q = msg.pose.orientation
+    stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+    return stamp, (float(q.w), float(q.x), float(q.y), float(q.z))
+
+
+def orientation_series(
+    source: str,
+    *,
+    topic: TopicInfo,
+    batches: Sequence[RawBatch],
+    deserialize: Deserialize,
+    time_source: str,
+) -> OrientationSeries:
+    """An :class:`~imuprop.model.OrientationSeries` from a pose/quaternion/odometry/IMU topic.
+
+    Rows that are not finite unit quaternions (or, for IMU, not valid
+    orientations) are skipped and counted in ``skipped_nonfinite``; rows whose
+    time does not increase are refused with an error naming the first one.
+    """
+    check_time_source(time_source)
+    if topic.msgtype not in ORIENTATION_TYPES:
+        kinds = ", ".join(sorted(ORIENTATION_TYPES))
+        raise InputError(f"{source}: topic {topic.name}: expected one of {kinds}, found {topic.msgtype}")
+    times: list[int] = []
+    quats: list[tuple[float, float, float, float]] = []
+    failed = 0
+    for b in batches:
+        for i in range(b.starts.size):
+            try:
+                msg = deserialize(b.payload(i))
+                stamp, q = orientation_of(msg, topic.msgtype)
+            except Exception:
+                failed += 1
+                continue
+            if topic.msgtype == "sensor_msgs/msg/Imu" and float(msg.orientation_covariance[0]) == -1.0:
+                q = (0.0, 0.0, 0.0, 0.0)
+            times.append(stamp if time_source == "header" else int(b.log_ns[i]))
+            quats.append(q)
+    if failed:
+        raise InputError(f"{source}: topic {topic.name}: {failed} message(s) could not be decoded")
+    t = np.array(times, np.int64)
+    qa = np.array(quats, np.float64).reshape(-1, 4)
+    norm = np.linalg.norm(qa, axis=1)
+    ok = np.all(np.isfinite(qa), axis=1) & (np.abs(norm - 1.0) <= UNIT_NORM_TOLERANCE)
+    if not np.any(ok):
+        raise InputError(f"{source}: topic {topic.name}: expected unit quaternions, found none valid in {t.size}")
+    skipped = int(np.count_nonzero(~ok))
+    return OrientationSeries(t[ok], qa[ok] / norm[ok, None], f"{source}:{topic.name}", skipped_nonfinite=skipped)
+
+
+def read_orientation_topic(path: Any, topic: str, **options: Any) -> OrientationSeries:
+    """Read an orientation topic of any bag or MCAP as an :class:`~imuprop.model.OrientationSeries`.
+
+    Args:
+        path: ``.bag``, ``.db3``, ROS 2 bag directory or ``.mcap``.
+        topic: a PoseStamped, QuaternionStamped, Odometry or Imu topic.
+        **options: fields of :class:`~imuprop.readers.ReadOptions` (``time_source``).
+    """
+    from pathlib import Path
+
+    from imuprop.readers import ReadOptions, find_reader
+
+    p = Path(path)
+    module = find_reader(p).load()
+    if not hasattr(module, "read_orientation"):
+        raise InputError(f"{p}: expected a bag or MCAP file to read topic {topic} from, found a table")
+    return module.read_orientation(p, topic, ReadOptions(**options))  # type: ignore[no-any-return]
+
+
+__all__ = [
+    "IMU_TYPES",
+    "ORIENTATION_TYPES",
+    "ROS1_IMU_MD5",
+    "TAIL_BYTES",
+    "ImuArrays",
+    "RawBatch",
+    "TopicInfo",
+    "assemble_stream",
+    "choose_imu_topic",
+    "concat",
+    "decode_batches",
+    "decode_imu",
+    "make_deserializer",
+    "orientation_series",
+    "read_orientation_topic",
+    "valid_orientation",
+]

@@ -1,0 +1,425 @@
+"""Standalone MCAP files of either ROS profile (``ros2msg``/``cdr`` and ``ros1msg``/``ros1``).
+
+The mcap library reads the summary (schemas, channels, chunk indexes,
+statistics). Each chunk holding the chosen channel is read once, its CRC
+checked, decompressed, and its messages located from the chunk's message
+index and cut out with numpy. A file without a summary (cut short) or
+without indexes is walked record by record instead; what cannot be read is
+reported as a ``truncated`` or ``corrupt`` event. ROS 2 bags with MCAP storage
+use the same machinery (see :mod:`imuprop.readers.rosbag`).
+"""
+
+from __future__ import annotations
+
+import io
+import mmap
+import zlib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
+from numpy.typing import NDArray
+
+from imuprop.errors import InputError
+from imuprop.model import Event, GyroStream, OrientationSeries
+from imuprop.progress import Progress
+from imuprop.readers import ReadOptions
+from imuprop.readers.imu_codec import (
+    RawBatch,
+    TopicInfo,
+    assemble_stream,
+    check_time_source,
+    choose_imu_topic,
+    decode_batches,
+    failed_event,
+    make_deserializer,
+    orientation_series,
+)
+
+_U8 = NDArray[np.uint8]
+_I64 = NDArray[np.int64]
+_OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK, _OP_MSGINDEX = 0x03, 0x04, 0x05, 0x06, 0x07
+_MAGIC = b"\x89MCAP0\r\n"
+#: message encodings this reader decodes, and the payload layout each one means.
+ENCODINGS = {"cdr": "cdr", "ros1": "ros1"}
+
+
+@dataclass
+class Channel:
+    """An MCAP channel with its schema."""
+
+    id: int
+    topic: str
+    encoding: str
+    schema_name: str
+    schema_encoding: str
+    schema_data: str
+
+
+@dataclass
+class McapIndex:
+    """What the summary (or a walk through the file) says about an MCAP file."""
+
+    path: Path
+    data: Any
+    channels: dict[int, Channel]
+    chunks: list[Any]  # mcap.records.ChunkIndex
+    counts: dict[int, int]
+    events: list[Event] = field(default_factory=list)
+    # Messages found by walking the file: channel → [(log_ns, payload)]
+    walked: dict[int, list[tuple[int, bytes]]] | None = None
+    profile: str = ""
+
+
+def _msgtype(ch: Channel) -> str:
+    from rosbags.typesys.msg import normalize_msgtype
+
+    return normalize_msgtype(ch.schema_name) if ch.schema_name else "?"
+
+
+def _channel(ch: Any, schemas: dict[int, Any]) -> Channel:
+    schema = schemas.get(ch.schema_id)
+    return Channel(
+        ch.id,
+        ch.topic,
+        ch.message_encoding,
+        schema.name if schema else "",
+        schema.encoding if schema else "",
+        bytes(schema.data).decode("utf-8", "replace") if schema else "",
+    )
+
+
+def open_index(path: Path) -> McapIndex:
+    """Open an MCAP file: summary when present, else a walk through its records.
+
+    Raises:
+        InputError: not an MCAP file, or nothing readable in it.
+    """
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+
+    try:
+        f = path.open("rb")
+    except OSError as exc:
+        raise InputError(f"{path}: cannot open the MCAP file: {exc.strerror}") from None
+    with f:
+        head = f.read(8)
+        if head != _MAGIC:
+            raise InputError(f"{path}: expected an MCAP file starting with the MCAP magic, found {head[:8]!r}")
+        data = mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
+        f.seek(0)
+        summary = None
+        problem = ""
+        try:
+            reader = make_reader(f)
+            profile = reader.get_header().profile
+            summary = reader.get_summary()
+        except (McapError, EOFError, ValueError, KeyError, OSError, UnicodeDecodeError, AssertionError) as exc:
+            problem = f"{type(exc).__name__}: {exc}"
+            profile = ""
+    if summary is not None and summary.chunk_indexes:
+        channels = {cid: _channel(ch, summary.schemas) for cid, ch in summary.channels.items()}
+        counts = dict(summary.statistics.channel_message_counts) if summary.statistics else {}
+        chunks = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+        return McapIndex(path, data, channels, chunks, counts, profile=profile)
+    return _walk(path, data, problem, profile)
+
+
+def _walk(path: Path, data: Any, problem: str, profile: str) -> McapIndex:
+    """Read every record in order; stop at the first damaged one with an event."""
+    from mcap.exceptions import McapError
+    from mcap.records import Channel as ChannelRecord
+    from mcap.records import Chunk, DataEnd, Footer, Message, Schema
+    from mcap.stream_reader import StreamReader, breakup_chunk
+
+    schemas: dict[int, Any] = {}
+    raw_channels: dict[int, Any] = {}
+    walked: dict[int, list[tuple[int, bytes]]] = {}
+    events: list[Event] = []
+    stream = io.BytesIO(data)
+    last_t = 0
+    complete = False
+
+    def take(records: Any) -> None:
+        nonlocal last_t
+        for r in records:
+            if isinstance(r, Schema):
+                schemas[r.id] = r
+            elif isinstance(r, ChannelRecord):
+                raw_channels[r.id] = r
+            elif isinstance(r, Message):
+                walked.setdefault(r.channel_id, []).append((r.log_time, bytes(r.data)))
+                last_t = max(last_t, r.log_time)
+
+    try:
+        for record in StreamReader(stream, skip_magic=False).records:
+            if isinstance(record, Chunk):
+                where = stream.tell()
+                try:
+                    take(breakup_chunk(record, validate_crc=True))
+                except (McapError, ValueError, EOFError, KeyError, RuntimeError) as exc:
+                    events.append(
+                        Event(
+                            "corrupt",
+                            record.message_start_time,
+                            record.message_end_time,
+                            f"{path}: chunk ending at byte {where} is damaged ({type(exc).__name__}: {exc}); "
+                            f"its messages (record times {record.message_start_time}..{record.message_end_time} ns) "
+                            "were skipped",
+                            {"byte": where},
+                        )
+                    )
+            elif isinstance(record, DataEnd | Footer):
+                complete = True
+                break
+            else:
+                take([record])
+    except (McapError, EOFError, ValueError, KeyError, OSError, UnicodeDecodeError, AssertionError) as exc:
+        count = sum(len(v) for v in walked.values())
+        events.append(
+            Event(
+                "truncated",
+                last_t,
+                last_t,
+                f"{path} is cut short or damaged at byte {stream.tell()} of {len(data)} "
+                f"({type(exc).__name__}: {exc}); the {count} message(s) before it were read, the rest is missing",
+                {"byte": stream.tell(), "file_size": len(data)},
+            )
+        )
+    if not complete and not events:
+        events.append(Event("truncated", last_t, last_t, f"{path} has no summary and no end record ({problem})"))
+    channels = {cid: _channel(ch, schemas) for cid, ch in raw_channels.items()}
+    if not channels:
+        detail = "; ".join(e.detail for e in events) or problem or "no channel records"
+        raise InputError(f"{path}: expected MCAP channels, found none readable ({detail})")
+    counts = {cid: len(v) for cid, v in walked.items()}
+    return McapIndex(path, data, channels, [], counts, events, walked, profile)
+
+
+def topics(index: McapIndex) -> list[TopicInfo]:
+    """One entry per topic (channels of the same topic are merged)."""
+    per: dict[str, list[Any]] = {}
+    for ch in index.channels.values():
+        entry = per.setdefault(ch.topic, [_msgtype(ch), 0, None, None, ch.encoding])
+        entry[1] += int(index.counts.get(ch.id, 0))
+        if index.walked is not None:
+            times = [t for t, _ in index.walked.get(ch.id, [])]
+            spans = [(min(times), max(times))] if times else []
+        else:
+            spans = [
+                (c.message_start_time, c.message_end_time) for c in index.chunks if ch.id in c.message_index_offsets
+            ]
+        for lo, hi in spans:
+            entry[2] = lo if entry[2] is None else min(entry[2], lo)
+            entry[3] = hi if entry[3] is None else max(entry[3], hi)
+    return [TopicInfo(n, t, c, t0, t1, e) for n, (t, c, t0, t1, e) in sorted(per.items())]
+
+
+def _u(buf: _U8, pos: _I64, width: int) -> _I64:
+    kind = {2: "<u2", 4: "<u4", 8: "<u8"}[width]
+    return sliding_window_view(buf, width)[pos].copy().view(kind)[:, 0].astype(np.int64)
+
+
+def _chunk_records(index: McapIndex, chunk: Any) -> _U8:
+    """The decompressed, CRC-checked records of a chunk."""
+    data = index.data
+    pos = chunk.chunk_start_offset
+    if data[pos] != _OP_CHUNK:
+        raise ValueError(f"no chunk record at byte {pos}")
+    p = pos + 9
+    uncompressed_size = int.from_bytes(data[p + 16 : p + 24], "little")
+    crc = int.from_bytes(data[p + 24 : p + 28], "little")
+    clen = int.from_bytes(data[p + 28 : p + 32], "little")
+    compression = bytes(data[p + 32 : p + 32 + clen]).decode()
+    p += 32 + clen
+    rlen = int.from_bytes(data[p : p + 8], "little")
+    if p + 8 + rlen > len(data):
+        raise ValueError(f"chunk at byte {pos} runs past the end of the file")
+    raw = memoryview(data)[p + 8 : p + 8 + rlen]
+    if compression == "":
+        out: Any = raw
+    elif compression == "zstd":
+        import zstandard
+
+        out = zstandard.ZstdDecompressor().decompress(raw, max_output_size=uncompressed_size)
+    elif compression == "lz4":
+        import lz4.frame  # type: ignore[import-untyped]
+
+        out = lz4.frame.decompress(bytes(raw))
+    else:
+        raise ValueError(f"unknown chunk compression {compression!r}")
+    if len(out) != uncompressed_size:
+        raise ValueError(f"chunk expands to {len(out)} bytes, its header says {uncompressed_size}")
+    if crc and zlib.crc32(out) != crc:
+        raise ValueError("CRC mismatch")
+    return np.frombuffer(out, np.uint8)
+
+
+def _message_index(index: McapIndex, offset: int, channel_id: int) -> tuple[_I64, _I64]:
+    data = index.data
+    if data[offset] != _OP_MSGINDEX:
+        raise ValueError(f"no message index record at byte {offset}")
+    if int.from_bytes(data[offset + 9 : offset + 11], "little") != channel_id:
+        raise ValueError(f"message index at byte {offset} is for another channel")
+    n = int.from_bytes(data[offset + 11 : offset + 15], "little")
+    pairs = np.frombuffer(data, "<u8", n // 8, offset + 15).reshape(-1, 2)
+    return pairs[:, 0].astype(np.int64), pairs[:, 1].astype(np.int64)
+
+
+def _scan_records(buf: _U8, ids: set[int]) -> tuple[_I64, _I64]:
+    """Log times and offsets of the messages of ``ids`` in a chunk without a usable index."""
+    raw = buf.tobytes()
+    pos, end = 0, len(raw)
+    times: list[int] = []
+    offs: list[int] = []
+    while pos + 9 <= end:
+        op = raw[pos]
+        length = int.from_bytes(raw[pos + 1 : pos + 9], "little")
+        if op == _OP_MESSAGE and int.from_bytes(raw[pos + 9 : pos + 11], "little") in ids:
+            times.append(int.from_bytes(raw[pos + 15 : pos + 23], "little"))
+            offs.append(pos)
+        pos += 9 + length
+    return np.array(times, np.int64), np.array(offs, np.int64)
+
+
+def topic_batches(index: McapIndex, topic: str, progress: bool = False) -> tuple[list[RawBatch], list[Event]]:
+    """Raw payloads of ``topic``, chunk by chunk in file order (messages by offset inside a chunk)."""
+    ids = {c.id for c in index.channels.values() if c.topic == topic}
+    events: list[Event] = []
+    batches: list[RawBatch] = []
+    if index.walked is not None:
+        rows = [m for cid in sorted(ids) for m in index.walked.get(cid, [])]
+        if rows:
+            lengths = np.fromiter((len(p) for _, p in rows), np.int64, len(rows))
+            starts = np.zeros(len(rows), np.int64)
+            np.cumsum(lengths[:-1], out=starts[1:])
+            buf = np.frombuffer(b"".join(p for _, p in rows), np.uint8)
+            batches.append(RawBatch(buf, starts, lengths, np.array([t for t, _ in rows], np.int64)))
+        return batches, events
+    wanted = [c for c in index.chunks if ids & c.message_index_offsets.keys() or not c.message_index_offsets]
+    with Progress(len(wanted), topic, progress) as bar:
+        for chunk in wanted:
+            bar.advance()
+            n_expected = 0
+            try:
+                buf = _chunk_records(index, chunk)
+                parts = [
+                    _message_index(index, chunk.message_index_offsets[cid], cid)
+                    for cid in sorted(ids & chunk.message_index_offsets.keys())
+                ]
+                if parts:
+                    log_ns = np.concatenate([p[0] for p in parts])
+                    offsets = np.concatenate([p[1] for p in parts])
+                else:
+                    log_ns, offsets = _scan_records(buf, ids)
+                n_expected = int(offsets.size)
+            except (ValueError, KeyError, IndexError, OSError, RuntimeError) as exc:
+                events.append(
+                    Event(
+                        "corrupt",
+                        chunk.message_start_time,
+                        chunk.message_end_time,
+                        f"{index.path}: chunk at byte {chunk.chunk_start_offset} is damaged ({exc}); its messages "
+                        f"of {topic} (record times {chunk.message_start_time}..{chunk.message_end_time} ns) "
+                        "were skipped",
+                        {"byte": chunk.chunk_start_offset},
+                    )
+                )
+                continue
+            order = np.argsort(offsets, kind="stable")
+            log_ns, offsets = log_ns[order], offsets[order]
+            ok = (offsets >= 0) & (offsets + 31 <= buf.size)
+            length = np.zeros(offsets.size, np.int64)
+            if np.any(ok):
+                o = offsets[ok]
+                length[ok] = _u(buf, o + 1, 8)
+                good = (buf[o] == _OP_MESSAGE) & np.isin(_u(buf, o + 9, 2), list(ids))
+                good &= (length[ok] >= 22) & (o + 9 + length[ok] <= buf.size)
+                good &= _u(buf, o + 15, 8) == log_ns[ok]
+                ok[np.flatnonzero(ok)] = good
+            if not np.all(ok):
+                bad = log_ns[~ok]
+                events.append(
+                    Event(
+                        "corrupt",
+                        int(bad.min()),
+                        int(bad.max()),
+                        f"{index.path}: chunk at byte {chunk.chunk_start_offset}: {bad.size} of {n_expected} message "
+                        f"record(s) of {topic} do not match the message index and were skipped",
+                        {"byte": chunk.chunk_start_offset, "count": int(bad.size)},
+                    )
+                )
+            batches.append(RawBatch(buf, offsets[ok] + 31, length[ok] - 22, log_ns[ok]))
+    return batches, events
+
+
+def _channel_of(index: McapIndex, topic: str) -> Channel:
+    ch = next(c for c in index.channels.values() if c.topic == topic)
+    if ch.encoding not in ENCODINGS:
+        raise InputError(f"{index.path}: topic {topic}: expected message encoding cdr or ros1, found {ch.encoding!r}")
+    return ch
+
+
+def _deserializer(ch: Channel) -> tuple[Any, str]:
+    ros1 = ch.encoding == "ros1"
+    fmt = "idl" if ch.schema_encoding == "ros2idl" else "msg"
+    text = ch.schema_data if ch.schema_encoding in ("ros2msg", "ros2idl", "ros1msg") else ""
+    return make_deserializer(_msgtype(ch), ENCODINGS[ch.encoding], text, fmt, ros1=ros1)
+
+
+def read(path: Path, options: ReadOptions) -> GyroStream:
+    """The IMU stream of a standalone MCAP file (either ROS profile).
+
+    Raises:
+        InputError: not an MCAP file, an undecodable message encoding, no or
+            several IMU topics, nothing readable.
+    """
+    check_time_source(options.time_source)
+    index = open_index(path)
+    chosen = choose_imu_topic(str(path), topics(index), options.topic)
+    ch = _channel_of(index, chosen.name)
+    des, types = _deserializer(ch)
+    batches, events = topic_batches(index, chosen.name, options.progress)
+    arrays, log_ns, failed = decode_batches(batches, ENCODINGS[ch.encoding], des)
+    all_events = [*index.events, *events]
+    if failed.size:
+        all_events.append(failed_event(chosen.name, failed, arrays.failed_reasons))
+    meta = {"types": types, "profile": index.profile, "encoding": ch.encoding, "messages_listed": chosen.count}
+    return assemble_stream(
+        str(path),
+        fmt="mcap",
+        topic=chosen.name,
+        arrays=arrays,
+        log_ns=log_ns,
+        time_source=options.time_source,
+        events=all_events,
+        meta=meta,
+    )
+
+
+def read_orientation(path: Path, topic: str, options: ReadOptions) -> OrientationSeries:
+    """An orientation topic (PoseStamped, QuaternionStamped, Odometry, Imu) of an MCAP file."""
+    index = open_index(path)
+    info = next((t for t in topics(index) if t.name == topic), None)
+    if info is None:
+        raise InputError(f"{path}: expected topic {topic!r}, found {', '.join(t.name for t in topics(index))}")
+    des, _ = _deserializer(_channel_of(index, topic))
+    batches, _ = topic_batches(index, topic, options.progress)
+    return orientation_series(str(path), topic=info, batches=batches, deserialize=des, time_source=options.time_source)
+
+
+def describe(path: Path, options: ReadOptions) -> dict[str, Any]:
+    """Topics of an MCAP file (name, type, count, encoding), for ``imuprop info``."""
+    index = open_index(path)
+    return {
+        "path": str(path),
+        "format": "mcap",
+        "profile": index.profile,
+        "topics": [{**t.to_dict(), "t0_ns": t.t0_ns, "t1_ns": t.t1_ns, "is_imu": t.is_imu} for t in topics(index)],
+        "events": [e.to_dict() for e in index.events],
+    }
+
+
+__all__ = ["describe", "open_index", "read", "read_orientation", "topic_batches", "topics"]

@@ -1,0 +1,667 @@
+"""ROS 1 bags (``.bag``) and ROS 2 bags (``metadata.yaml`` + sqlite3 or MCAP, or a bare ``.db3``).
+
+ROS 1: the file is walked record by record (bag header, chunks, the index
+records after each chunk, connections, chunk infos); only chunks holding the
+chosen topic are decompressed, and inside a chunk the messages are located
+from the index records and cut out with numpy. A bag cut short or damaged is
+read up to the damage: every intact chunk is kept and the rest is reported as
+a ``truncated`` or ``corrupt`` event. ROS 2: rosbags opens the bag (metadata,
+topics, embedded definitions); sqlite3 payloads are fetched in batches from
+rosbags' own database connection, MCAP files go through
+:mod:`imuprop.readers.mcap`. Types without an embedded definition are decoded
+with the ROS 2 Humble type store (``sensor_msgs/Imu`` is the same in every
+distribution).
+"""
+
+from __future__ import annotations
+
+import bz2
+import itertools
+import mmap
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
+from numpy.typing import NDArray
+
+from imuprop.errors import InputError
+from imuprop.model import Event, GyroStream, OrientationSeries
+from imuprop.progress import Progress
+from imuprop.readers import ReadOptions
+from imuprop.readers.imu_codec import (
+    ROS1_IMU_MD5,
+    RawBatch,
+    TopicInfo,
+    assemble_stream,
+    check_time_source,
+    choose_imu_topic,
+    decode_batches,
+    failed_event,
+    make_deserializer,
+    orientation_series,
+)
+
+_U8 = NDArray[np.uint8]
+_I64 = NDArray[np.int64]
+_OP_MSG, _OP_BAGHEADER, _OP_IDX, _OP_CHUNK, _OP_CHUNKINFO, _OP_CONN = 2, 3, 4, 5, 6, 7
+_MAGIC = b"#ROSBAG V2.0\n"
+_SQL_BATCH = 65536
+
+
+# --- ROS 1 ----------------------------------------------------------------------
+
+
+@dataclass
+class _Conn:
+    conn: int
+    topic: str
+    msgtype: str
+    md5sum: str
+    definition: str
+
+
+@dataclass
+class _Chunk:
+    pos: int
+    data_start: int
+    data_len: int
+    compression: str
+    size: int
+    index: dict[int, tuple[_I64, _I64]] = field(default_factory=dict)  # conn → (log_ns, offsets)
+    indexed: bool = False
+
+
+@dataclass
+class _Ros1Bag:
+    path: Path
+    data: mmap.mmap | bytes
+    conns: dict[int, _Conn]
+    chunks: list[_Chunk]
+    events: list[Event]
+    complete: bool  # the index section was found and read
+
+
+def _fields(raw: bytes | memoryview, where: str) -> dict[str, bytes]:
+    out: dict[str, bytes] = {}
+    pos, n = 0, len(raw)
+    while pos < n:
+        if pos + 4 > n:
+            raise ValueError(f"{where}: header field size cut off")
+        size = int.from_bytes(raw[pos : pos + 4], "little")
+        pos += 4
+        if pos + size > n:
+            raise ValueError(f"{where}: header field of {size} bytes runs past its header")
+        name, sep, value = bytes(raw[pos : pos + size]).partition(b"=")
+        if not sep:
+            raise ValueError(f"{where}: header field without '='")
+        out[name.decode("latin-1")] = value
+        pos += size
+    return out
+
+
+def _record(buf: Any, pos: int, end: int) -> tuple[dict[str, bytes], int, int, int]:
+    """Header fields, data start, data length and the next position of the record at ``pos``."""
+    if pos + 4 > end:
+        raise EOFError(f"record header length at byte {pos}")
+    hlen = int.from_bytes(buf[pos : pos + 4], "little")
+    if pos + 8 + hlen > end:
+        raise EOFError(f"record header of {hlen} bytes at byte {pos}")
+    fields = _fields(memoryview(buf)[pos + 4 : pos + 4 + hlen], f"byte {pos}")
+    dpos = pos + 4 + hlen
+    dlen = int.from_bytes(buf[dpos : dpos + 4], "little")
+    if dpos + 4 + dlen > end:
+        raise EOFError(f"record data of {dlen} bytes at byte {dpos + 4}")
+    return fields, dpos + 4, dlen, dpos + 4 + dlen
+
+
+def _u32f(fields: dict[str, bytes], name: str) -> int:
+    return int.from_bytes(fields[name][:4], "little")
+
+
+def _conn_from(fields: dict[str, bytes], data: bytes | memoryview) -> _Conn:
+    from rosbags.typesys.msg import normalize_msgtype
+
+    info = _fields(data, "connection")
+    topic = fields.get("topic", info.get("topic", b"")).decode()
+    return _Conn(
+        _u32f(fields, "conn"),
+        topic,
+        normalize_msgtype(info["type"].decode()),
+        info.get("md5sum", b"").decode(),
+        info.get("message_definition", b"").decode(),
+    )
+
+
+_IDX_DTYPE = np.dtype([("sec", "<u4"), ("nsec", "<u4"), ("off", "<u4")])
+
+
+def _take(
+    data: Any, pos: int, size: int, *, index_pos: int, conns: dict[int, _Conn], chunks: list[_Chunk], complete: bool
+) -> tuple[int, bool]:
+    """Read the top-level record at ``pos`` into ``conns``/``chunks``; the next position and completeness."""
+    start = pos
+    fields, dstart, dlen, pos = _record(data, pos, size)
+    op = fields.get("op", b"\xff")[0]
+    if op == _OP_CHUNK:
+        chunks.append(_Chunk(start, dstart, dlen, fields["compression"].decode(), _u32f(fields, "size")))
+    elif op == _OP_IDX:
+        if not chunks:
+            raise ValueError("index record before any chunk")
+        count = _u32f(fields, "count")
+        if count * 12 != dlen:
+            raise ValueError(f"index record of {count} entries has {dlen} bytes")
+        entries = np.frombuffer(data, _IDX_DTYPE, count, dstart)
+        log_ns = entries["sec"].astype(np.int64) * 1_000_000_000 + entries["nsec"]
+        chunks[-1].index[_u32f(fields, "conn")] = (log_ns, entries["off"].astype(np.int64))
+        chunks[-1].indexed = True
+    elif op == _OP_CONN:
+        c = _conn_from(fields, memoryview(data)[dstart : dstart + dlen])
+        conns.setdefault(c.conn, c)
+        complete = complete or start >= index_pos > 0
+    elif op == _OP_CHUNKINFO:
+        complete = True
+    return pos, complete
+
+
+def _open_ros1(path: Path) -> _Ros1Bag:
+    try:
+        f = path.open("rb")
+    except OSError as exc:
+        raise InputError(f"{path}: cannot open the bag: {exc.strerror}") from None
+    with f:
+        size = path.stat().st_size
+        if size == 0:
+            raise InputError(f"{path}: expected a ROS 1 bag, found an empty file")
+        data: mmap.mmap | bytes = mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
+    if data[: len(_MAGIC)] != _MAGIC:
+        found = bytes(data[:13]).split(b"\n")[0][:20]
+        raise InputError(f"{path}: expected a ROS 1 bag starting with '#ROSBAG V2.0', found {found!r}")
+    events: list[Event] = []
+    conns: dict[int, _Conn] = {}
+    chunks: list[_Chunk] = []
+    pos = len(_MAGIC)
+    complete = False
+    try:
+        fields, _, _, pos = _record(data, pos, size)
+    except (EOFError, ValueError) as exc:
+        raise InputError(f"{path}: expected a bag header record, found a damaged one ({exc})") from None
+    if fields.get("op") != bytes([_OP_BAGHEADER]):
+        raise InputError(f"{path}: expected a bag header record after the magic line, found another record")
+    index_pos = int.from_bytes(fields.get("index_pos", b"\0" * 8)[:8], "little")
+    while pos < size:
+        start = pos
+        try:
+            pos, complete = _take(data, pos, size, index_pos=index_pos, conns=conns, chunks=chunks, complete=complete)
+        except EOFError as exc:
+            events.append(
+                Event(
+                    "truncated",
+                    0,
+                    0,
+                    f"{path} ends at byte {size} inside a record starting at byte {start} ({exc}); "
+                    f"the {len(chunks)} chunk(s) before it were read, the rest of the bag is missing",
+                    {"byte": start, "file_size": size},
+                )
+            )
+            break
+        except (ValueError, KeyError, IndexError) as exc:
+            events.append(
+                Event(
+                    "corrupt",
+                    0,
+                    0,
+                    f"{path}: damaged record at byte {start} ({exc}); reading stopped there, "
+                    f"the {len(chunks)} chunk(s) before it were read",
+                    {"byte": start},
+                )
+            )
+            break
+    return _Ros1Bag(path, data, conns, chunks, events, complete)
+
+
+def _decompress(bag: _Ros1Bag, chunk: _Chunk) -> _U8:
+    raw = memoryview(bag.data)[chunk.data_start : chunk.data_start + chunk.data_len]
+    if chunk.compression == "none":
+        out: Any = raw
+    elif chunk.compression == "bz2":
+        out = bz2.decompress(raw)
+    elif chunk.compression == "lz4":
+        import lz4.frame  # type: ignore[import-untyped]
+
+        out = lz4.frame.decompress(bytes(raw))
+    else:
+        raise ValueError(f"unknown chunk compression {chunk.compression!r}")
+    if len(out) != chunk.size:
+        raise ValueError(f"chunk expands to {len(out)} bytes, its header says {chunk.size}")
+    return np.frombuffer(out, np.uint8)
+
+
+def _scan_chunk(buf: _U8) -> Iterator[tuple[int, dict[str, bytes], int, int]]:
+    """``(op, fields, data start, data length)`` of every record inside a chunk (slow path)."""
+    pos, end = 0, buf.size
+    raw = buf.tobytes()
+    while pos < end:
+        fields, dstart, dlen, pos = _record(raw, pos, end)
+        yield fields.get("op", b"\xff")[0], fields, dstart, dlen
+
+
+def _u32_at(buf: _U8, pos: _I64) -> _I64:
+    return sliding_window_view(buf, 4)[pos].copy().view("<u4")[:, 0].astype(np.int64)
+
+
+# In a message record the header is conn (4+9 bytes), op (4+4) and time (4+13) in
+# any order: 38 bytes, with the op field at one of these offsets.
+_MSG_HEADER_LEN = 38
+_OP_FIELD = np.frombuffer(b"\x04\x00\x00\x00op=\x02", np.uint8)
+_OP_OFFSETS = (0, 13, 17, 30)
+
+
+def _locate(buf: _U8, offsets: _I64) -> tuple[_I64, _I64, NDArray[np.bool_]]:
+    """Payload starts and lengths of the message records at ``offsets``; the mask of those verified."""
+    n = offsets.size
+    ok = offsets + 8 + _MSG_HEADER_LEN <= buf.size
+    starts = np.zeros(n, np.int64)
+    lengths = np.zeros(n, np.int64)
+    if not np.any(ok):
+        return starts, lengths, ok
+    off = offsets[ok]
+    hlen = _u32_at(buf, off)
+    header = sliding_window_view(buf, _MSG_HEADER_LEN)[off + 4]
+    is_msg = np.zeros(off.size, bool)
+    for k in _OP_OFFSETS:
+        is_msg |= np.all(header[:, k : k + 8] == _OP_FIELD, axis=1)
+    good = (hlen == _MSG_HEADER_LEN) & is_msg
+    dlen = np.where(good, _u32_at(buf, np.where(good, off + 4 + _MSG_HEADER_LEN, 0)), 0)
+    good &= off + 8 + _MSG_HEADER_LEN + dlen <= buf.size
+    sub = np.flatnonzero(ok)
+    starts[sub] = off + 8 + _MSG_HEADER_LEN
+    lengths[sub] = dlen
+    ok[sub] = good
+    return starts, lengths, ok
+
+
+def _ros1_topics(bag: _Ros1Bag) -> list[TopicInfo]:
+    per: dict[str, list[Any]] = {}
+    for c in bag.conns.values():
+        entry = per.setdefault(c.topic, [c.msgtype, 0, None, None])
+        for chunk in bag.chunks:
+            if c.conn in chunk.index:
+                log_ns = chunk.index[c.conn][0]
+                entry[1] += int(log_ns.size)
+                if log_ns.size:
+                    lo, hi = int(log_ns.min()), int(log_ns.max())
+                    entry[2] = lo if entry[2] is None else min(entry[2], lo)
+                    entry[3] = hi if entry[3] is None else max(entry[3], hi)
+    return [TopicInfo(name, t, n, t0, t1, "ros1") for name, (t, n, t0, t1) in sorted(per.items())]
+
+
+def _ros1_batches(bag: _Ros1Bag, conn_ids: set[int], progress: bool, label: str) -> tuple[list[RawBatch], list[Event]]:
+    """Raw payloads of the connections ``conn_ids``, chunk by chunk in file order."""
+    batches: list[RawBatch] = []
+    events: list[Event] = []
+    wanted = [c for c in bag.chunks if not c.indexed or conn_ids & c.index.keys()]
+    with Progress(len(wanted), label, progress) as bar:
+        for chunk in wanted:
+            bar.advance()
+            counts = {k: int(v[0].size) for k, v in chunk.index.items() if k in conn_ids}
+            try:
+                buf = _decompress(bag, chunk)
+            except (OSError, ValueError, EOFError, RuntimeError) as exc:
+                lost = sum(counts.values())
+                times = np.concatenate([chunk.index[k][0] for k in counts]) if counts else np.zeros(1, np.int64)
+                events.append(
+                    Event(
+                        "corrupt",
+                        int(times.min()),
+                        int(times.max()),
+                        f"{bag.path}: chunk at byte {chunk.pos} cannot be decompressed ({exc}); "
+                        f"its {lost if chunk.indexed else 'unknown number of'} message(s) of {label} "
+                        f"(record times {int(times.min())}..{int(times.max())} ns) were skipped",
+                        {"byte": chunk.pos, "count": lost},
+                    )
+                )
+                continue
+            if chunk.indexed:
+                batch = _indexed_batch(
+                    buf, index=[chunk.index[k] for k in counts], bag=bag, chunk=chunk, label=label, events=events
+                )
+            else:
+                batch = _scanned_batch(buf, bag=bag, chunk=chunk, conn_ids=conn_ids, label=label, events=events)
+            if batch is not None:
+                batches.append(batch)
+    return batches, events
+
+
+def _indexed_batch(
+    buf: _U8, *, index: Sequence[tuple[_I64, _I64]], bag: _Ros1Bag, chunk: _Chunk, label: str, events: list[Event]
+) -> RawBatch | None:
+    if not index:
+        return None
+    log_ns = np.concatenate([i[0] for i in index])
+    offsets = np.concatenate([i[1] for i in index])
+    order = np.argsort(offsets, kind="stable")  # file order inside the chunk
+    log_ns, offsets = log_ns[order], offsets[order]
+    starts, lengths, ok = _locate(buf, offsets)
+    if not np.all(ok):
+        # Not a plain message record: parse those few one by one, as the format allows.
+        raw = buf.tobytes()
+        for i in np.flatnonzero(~ok).tolist():
+            pos = int(offsets[i])
+            try:
+                while True:
+                    fields, dstart, dlen, pos = _record(raw, pos, buf.size)
+                    if fields.get("op", b"\xff")[0] != _OP_CONN:
+                        break
+                if fields.get("op", b"\xff")[0] != _OP_MSG:
+                    raise ValueError("index points at a record that is not a message")
+                starts[i], lengths[i], ok[i] = dstart, dlen, True
+            except (EOFError, ValueError, KeyError, IndexError):
+                continue
+    if not np.all(ok):
+        bad = log_ns[~ok]
+        events.append(
+            Event(
+                "corrupt",
+                int(bad.min()),
+                int(bad.max()),
+                f"{bag.path}: chunk at byte {chunk.pos}: {bad.size} message record(s) of {label} are damaged "
+                f"(record times {int(bad.min())}..{int(bad.max())} ns) and were skipped",
+                {"byte": chunk.pos, "count": int(bad.size)},
+            )
+        )
+    return RawBatch(buf, starts[ok], lengths[ok], log_ns[ok])
+
+
+def _scanned_batch(
+    buf: _U8, *, bag: _Ros1Bag, chunk: _Chunk, conn_ids: set[int], label: str, events: list[Event]
+) -> RawBatch | None:
+    """A chunk without index records (the bag was cut after it): walk its records."""
+    starts: list[int] = []
+    lengths: list[int] = []
+    logs: list[int] = []
+    try:
+        for op, fields, dstart, dlen in _scan_chunk(buf):
+            if op == _OP_CONN:
+                c = _conn_from(fields, buf[dstart : dstart + dlen].tobytes())
+                bag.conns.setdefault(c.conn, c)
+            elif op == _OP_MSG and _u32f(fields, "conn") in conn_ids:
+                t = fields["time"]
+                starts.append(dstart)
+                lengths.append(dlen)
+                logs.append(int.from_bytes(t[:4], "little") * 1_000_000_000 + int.from_bytes(t[4:8], "little"))
+    except (EOFError, ValueError, KeyError, IndexError) as exc:
+        events.append(
+            Event(
+                "corrupt",
+                logs[-1] if logs else 0,
+                logs[-1] if logs else 0,
+                f"{bag.path}: chunk at byte {chunk.pos} is damaged after {len(starts)} message(s) of {label} ({exc}); "
+                "the rest of the chunk was skipped",
+                {"byte": chunk.pos},
+            )
+        )
+    if not starts:
+        return None
+    return RawBatch(buf, np.array(starts, np.int64), np.array(lengths, np.int64), np.array(logs, np.int64))
+
+
+def _ros1_prepare(bag: _Ros1Bag) -> None:
+    """Learn the connections of a bag cut before its index section from its chunks."""
+    if bag.complete and bag.conns:
+        return
+    for chunk in bag.chunks:
+        try:
+            buf = _decompress(bag, chunk)
+            for op, fields, dstart, dlen in _scan_chunk(buf):
+                if op == _OP_CONN:
+                    c = _conn_from(fields, buf[dstart : dstart + dlen].tobytes())
+                    bag.conns.setdefault(c.conn, c)
+        except (OSError, ValueError, EOFError, RuntimeError, KeyError, IndexError):
+            continue
+    if not bag.conns:
+        detail = "; ".join(e.detail for e in bag.events) or "no connection records"
+        raise InputError(f"{bag.path}: expected connection records describing the topics, found none ({detail})")
+
+
+def _ros1_deserializer(conn: _Conn) -> tuple[Any, str, bool]:
+    des, source = make_deserializer(conn.msgtype, "ros1", conn.definition, "msg", ros1=True)
+    return des, source, conn.md5sum in ("", ROS1_IMU_MD5)
+
+
+# --- ROS 2 ----------------------------------------------------------------------
+
+
+def _ros2_open(path: Path) -> Any:
+    from rosbags.rosbag2 import Reader
+    from rosbags.rosbag2.errors import ReaderError
+
+    try:
+        reader = Reader(path)
+        reader.open()
+    except (ReaderError, FileNotFoundError, KeyError, TypeError, ValueError) as exc:
+        what = "ROS 2 bag directory" if path.is_dir() else "ROS 2 sqlite3 bag (.db3)"
+        msg = str(exc.args[0]) if exc.args else type(exc).__name__
+        raise InputError(f"{path}: expected a readable {what}, found a problem: {msg}") from None
+    except Exception as exc:
+        raise InputError(f"{path}: cannot open the ROS 2 bag: {type(exc).__name__}: {exc}") from None
+    return reader
+
+
+def _ros2_storages(reader: Any) -> list[Any]:
+    storage = reader.storage
+    return list(getattr(storage, "storages", [storage]))
+
+
+def _ros2_topics(reader: Any) -> list[TopicInfo]:
+    out = []
+    for name, info in sorted(reader.topics.items()):
+        t0 = t1 = None
+        for storage in _ros2_storages(reader):
+            db = getattr(storage, "dbconn", None)
+            if db is None:
+                continue
+            ids = [c.id for c in storage.connections if c.topic == name]
+            if not ids:
+                continue
+            row = db.execute(
+                f"SELECT MIN(timestamp), MAX(timestamp) FROM messages WHERE topic_id IN ({','.join('?' * len(ids))})",
+                ids,
+            ).fetchone()
+            if row and row[0] is not None:
+                t0 = row[0] if t0 is None else min(t0, row[0])
+                t1 = row[1] if t1 is None else max(t1, row[1])
+        if t0 is None and reader.message_count:
+            t0, t1 = reader.start_time, reader.end_time - 1
+        out.append(TopicInfo(name, info.msgtype or "?", int(info.msgcount), t0, t1, "cdr"))
+    return out
+
+
+def _sqlite_batches(path: Path, reader: Any, topic: str, progress: bool) -> tuple[list[RawBatch], list[Event]]:
+    import apsw
+
+    batches: list[RawBatch] = []
+    events: list[Event] = []
+    per_message_zstd = reader.compression_mode == "message"
+    total = sum(int(c.msgcount) for c in reader.connections if c.topic == topic)
+    with Progress(max(total // _SQL_BATCH, 1), topic, progress) as bar:
+        for storage in _ros2_storages(reader):
+            ids = [c.id for c in storage.connections if c.topic == topic]
+            if not ids:
+                continue
+            query = f"SELECT timestamp, data FROM messages WHERE topic_id IN ({','.join('?' * len(ids))}) ORDER BY id"
+            try:
+                cursor = iter(storage.dbconn.execute(query, ids))
+                while rows := list(itertools.islice(cursor, _SQL_BATCH)):
+                    bar.advance()
+                    log_ns = np.fromiter((r[0] for r in rows), np.int64, len(rows))
+                    if per_message_zstd:
+                        from backports import zstd
+
+                        datas = [zstd.decompress(r[1]) for r in rows]
+                    else:
+                        datas = [r[1] for r in rows]
+                    lengths = np.fromiter(map(len, datas), np.int64, len(rows))
+                    starts = np.zeros(len(rows), np.int64)
+                    np.cumsum(lengths[:-1], out=starts[1:])
+                    buf = np.frombuffer(b"".join(datas), np.uint8)
+                    del rows, datas
+                    batches.append(RawBatch(buf, starts, lengths, log_ns))
+            except apsw.Error as exc:
+                read = sum(b.starts.size for b in batches)
+                raise InputError(
+                    f"{path}: the sqlite3 database {Path(storage.path).name} is damaged after {read} "
+                    f"message(s) of {topic}: {exc}"
+                ) from None
+    return batches, events
+
+
+def _ros2_batches(path: Path, reader: Any, topic: str, progress: bool) -> tuple[list[RawBatch], list[Event]]:
+    storages = _ros2_storages(reader)
+    if all(getattr(s, "dbconn", None) is not None for s in storages):
+        return _sqlite_batches(path, reader, topic, progress)
+    import imuprop.readers.mcap as mcap_reader
+
+    batches: list[RawBatch] = []
+    events: list[Event] = []
+    if reader.compression_mode:
+        mode = reader.compression_mode
+        raise InputError(f"{path}: expected uncompressed MCAP storage files, found {mode} compression")
+    for storage in storages:
+        index = mcap_reader.open_index(Path(storage.path))
+        b, e = mcap_reader.topic_batches(index, topic, progress)
+        batches += b
+        events += index.events + e
+    return batches, events
+
+
+def _ros2_connection(path: Path, reader: Any, topic: str) -> Any:
+    conns = [c for c in reader.connections if c.topic == topic]
+    if not conns:
+        raise InputError(f"{path}: expected topic {topic!r}, found {', '.join(sorted(reader.topics)) or 'none'}")
+    conn = conns[0]
+    fmt = getattr(conn.msgdef.format, "name", "NONE").lower()
+    text = conn.msgdef.data if fmt in ("msg", "idl") else ""
+    return conn, text, fmt
+
+
+# --- the reader interface ---------------------------------------------------------
+
+
+def _is_ros1(path: Path) -> bool:
+    return path.is_file() and path.suffix.lower() == ".bag"
+
+
+def read(path: Path, options: ReadOptions) -> GyroStream:
+    """The IMU stream of a ROS 1 bag, ROS 2 bag directory or bare ``.db3``.
+
+    Args:
+        path: the bag.
+        options: ``topic``, ``time_source`` and ``progress`` apply.
+
+    Returns:
+        The stream in recorded order with header stamps (or record times) in
+        ``t_ns``, the other clock in ``alt_t_ns`` and events for damaged parts.
+
+    Raises:
+        InputError: not a bag, no (or several) IMU topics, nothing readable.
+    """
+    check_time_source(options.time_source)
+    source = str(path)
+    if _is_ros1(path):
+        bag = _open_ros1(path)
+        _ros1_prepare(bag)
+        chosen = choose_imu_topic(source, _ros1_topics(bag), options.topic)
+        conns = [c for c in bag.conns.values() if c.topic == chosen.name]
+        des, types, trusted = _ros1_deserializer(conns[0])
+        batches, events = _ros1_batches(bag, {c.conn for c in conns}, options.progress, chosen.name)
+        arrays, log_ns, failed = decode_batches(batches, "ros1", des, trusted)
+        all_events = [*bag.events, *events]
+        fmt = "ros1"
+        meta: dict[str, Any] = {"types": types, "md5sum": conns[0].md5sum}
+    else:
+        reader = _ros2_open(path)
+        try:
+            chosen = choose_imu_topic(source, _ros2_topics(reader), options.topic)
+            _conn, text, dfmt = _ros2_connection(path, reader, chosen.name)
+            des, types = make_deserializer(chosen.msgtype, "cdr", text, dfmt)
+            batches, all_events = _ros2_batches(path, reader, chosen.name, options.progress)
+            arrays, log_ns, failed = decode_batches(batches, "cdr", des)
+        finally:
+            reader.close()
+        fmt = "ros2"
+        meta = {"types": types}
+    if failed.size:
+        all_events.append(failed_event(chosen.name, failed, arrays.failed_reasons))
+    meta["messages_listed"] = chosen.count
+    return assemble_stream(
+        source,
+        fmt=fmt,
+        topic=chosen.name,
+        arrays=arrays,
+        log_ns=log_ns,
+        time_source=options.time_source,
+        events=all_events,
+        meta=meta,
+    )
+
+
+def read_orientation(path: Path, topic: str, options: ReadOptions) -> OrientationSeries:
+    """An orientation topic (PoseStamped, QuaternionStamped, Odometry, Imu) of a bag.
+
+    Args:
+        path: ROS 1 bag, ROS 2 bag directory or ``.db3``.
+        topic: the topic name.
+        options: ``time_source`` (``header`` stamps or ``log`` record times).
+    """
+    source = str(path)
+    if _is_ros1(path):
+        bag = _open_ros1(path)
+        _ros1_prepare(bag)
+        info = next((t for t in _ros1_topics(bag) if t.name == topic), None)
+        if info is None:
+            raise InputError(f"{path}: expected topic {topic!r}, found {', '.join(t.name for t in _ros1_topics(bag))}")
+        conns = [c for c in bag.conns.values() if c.topic == topic]
+        des, _, _ = _ros1_deserializer(conns[0])
+        batches, _ = _ros1_batches(bag, {c.conn for c in conns}, options.progress, topic)
+        return orientation_series(source, topic=info, batches=batches, deserialize=des, time_source=options.time_source)
+    reader = _ros2_open(path)
+    try:
+        info = next((t for t in _ros2_topics(reader) if t.name == topic), None)
+        if info is None:
+            raise InputError(f"{path}: expected topic {topic!r}, found {', '.join(sorted(reader.topics))}")
+        _, text, dfmt = _ros2_connection(path, reader, topic)
+        des, _ = make_deserializer(info.msgtype, "cdr", text, dfmt)
+        batches, _ = _ros2_batches(path, reader, topic, options.progress)
+    finally:
+        reader.close()
+    return orientation_series(source, topic=info, batches=batches, deserialize=des, time_source=options.time_source)
+
+
+def describe(path: Path, options: ReadOptions) -> dict[str, Any]:
+    """Topics of a bag (name, type, count, encoding), for ``imuprop info``."""
+    if _is_ros1(path):
+        bag = _open_ros1(path)
+        _ros1_prepare(bag)
+        topics = _ros1_topics(bag)
+        fmt = "ros1"
+        events = [e.to_dict() for e in bag.events]
+    else:
+        reader = _ros2_open(path)
+        try:
+            topics = _ros2_topics(reader)
+        finally:
+            reader.close()
+        fmt = "ros2"
+        events = []
+    return {
+        "path": str(path),
+        "format": fmt,
+        "topics": [{**t.to_dict(), "t0_ns": t.t0_ns, "t1_ns": t.t1_ns, "is_imu": t.is_imu} for t in topics],
+        "events": events,
+    }
+
+
+__all__ = ["describe", "read", "read_orientation"]
