@@ -70,7 +70,7 @@ def test_policy_rejects_unknown_choices() -> None:
         TimingPolicy(on_gap="nope")
     with pytest.raises(ConfigError, match="--on-backwards"):
         TimingPolicy(on_backwards="reverse")
-    with pytest.raises(ConfigError, match="--gap-factor 0.5"):
+    with pytest.raises(ConfigError, match=r"--gap-factor 0\.5"):
         TimingPolicy(gap_factor=0.5)
 
 
@@ -357,8 +357,10 @@ def test_summary_lines_list_the_largest_of_each_kind(clean: GyroStream) -> None:
     _, events = repair(s)
     lines = summary_lines(events, limit=2, t0_ns=int(clean.t_ns[0]))
     assert lines[0].startswith("gap: 4 event(s), 0.69 s without samples (bridged)")
-    assert "+1.990 s" in lines[1] and "0.31 s" in lines[1]
-    assert "+2.990 s" in lines[2] and "0.21 s" in lines[2]
+    assert "+1.990 s" in lines[1]
+    assert "0.31 s" in lines[1]
+    assert "+2.990 s" in lines[2]
+    assert "0.21 s" in lines[2]
     assert lines[3] == "  … and 2 more"
     assert lines[4].startswith("nonfinite: 1 event(s) (dropped)")
     assert len(lines) == 6
@@ -371,7 +373,8 @@ def test_report_block_is_json_and_counts_match_events(clean: GyroStream) -> None
     s = with_samples(s, s.t_ns, omega)
     _, events = repair(s)
     block = json.loads(json.dumps(summarize(s, events).to_dict()))
-    assert block["duplicates"] == 4 and block["nonfinite"] == 1
+    assert block["duplicates"] == 4
+    assert block["nonfinite"] == 1
     assert {(r["kind"], r["action"], r["samples"]) for r in block["repairs"]} == {
         ("duplicate", "dropped", 4),
         ("nonfinite", "dropped", 1),

@@ -61,8 +61,10 @@ def test_ardrone_gaps_up_to_one_second(ardrone: GyroStream, realdata: Path) -> N
     longest = max(e.data["dt_ns"] for e in gaps)
     assert 0.99e9 < longest < 1.01e9  # README: gaps up to 1.0 s
     assert all(e.data["factor"] > 5 for e in gaps)
-    assert not by_kind(events, "saturation") and not by_kind(events, "units")
-    assert not by_kind(events, "duplicate") and not by_kind(events, "backwards")
+    assert not by_kind(events, "saturation")
+    assert not by_kind(events, "units")
+    assert not by_kind(events, "duplicate")
+    assert not by_kind(events, "backwards")
     summary = summarize(ardrone, events)
     assert summary.gaps == len(gaps)
     assert summary.rate_hz == pytest.approx(50.0, rel=0.01)  # README: 50 Hz
