@@ -12,7 +12,9 @@ A gyro's bias b is the rate it reads when not rotating; ω_true = ω_measured �
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -187,6 +189,7 @@ def fit_bias(
     solver: str = "exp",
     omega: str = "cubic",
     omega_frame: str = "body",
+    parts: Sequence[slice] | None = None,
     start_rad_s: ArrayLike | None = None,
     max_iterations: int = 20,
     tol_rad_s: float = 1e-12,
@@ -209,6 +212,8 @@ def fit_bias(
         solver: its solver.
         omega: its ω model.
         omega_frame: ``body`` or ``world``.
+        parts: segments integrated on their own (``--on-gap split``, see
+            :func:`imuprop.timing.integrate_segments`); ``None`` is one segment.
         start_rad_s: first guess instead of the rate-difference estimate.
         max_iterations: Gauss–Newton iterations at most.
         tol_rad_s: stop when a step is smaller than this.
@@ -221,6 +226,7 @@ def fit_bias(
         ReferenceDataError: fewer than 2 reference samples overlap the stream.
     """
     from imuprop.integrate import integrate
+    from imuprop.timing import integrate_segments
 
     ok = np.isfinite(reference_wxyz[:, 0])
     n_ok = int(np.count_nonzero(ok))
@@ -232,9 +238,11 @@ def fit_bias(
     q0 = np.asarray(initial_wxyz, dtype=np.float64)
 
     def residual(b: FloatArray) -> FloatArray:
-        traj = integrate(
-            stream, method=method, solver=solver, omega=omega, omega_frame=omega_frame, bias=b, initial=q0
-        )
+        options: dict[str, Any] = {"method": method, "solver": solver, "omega": omega, "omega_frame": omega_frame}
+        if parts is not None and len(parts) > 1:
+            traj = integrate_segments(stream, parts, integrate, q0, reference_wxyz, bias=b, **options)
+        else:
+            traj = integrate(stream, bias=b, initial=q0, **options)
         r = so3.quat_log(so3.quat_multiply(so3.quat_conjugate(ref), traj.quat_wxyz[ok]))
         return np.asarray(r.reshape(-1), dtype=np.float64)
 

@@ -337,9 +337,17 @@ class ReferenceInfo:
     samples: int
     skipped_nonfinite: int = 0
     outside_span: int = 0
+    extra: Mapping[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        out: dict[str, Any] = {
+            "source": self.source,
+            "samples": self.samples,
+            "skipped_nonfinite": self.skipped_nonfinite,
+            "outside_span": self.outside_span,
+        }
+        out.update(self.extra)
+        return out
 
 
 @dataclass(frozen=True)

@@ -1,24 +1,46 @@
-"""The whole flow, as plain functions: stream → timing → bias → runs → drift → report.
+"""The whole flow, as plain functions: stream → timing → reference → bias → runs → drift → report.
 
 :func:`run` is what ``imuprop integrate``, ``compare`` and ``view`` call; it
 returns the trajectories and per-sample errors beside the :class:`Report`, so
 that writers (files, Rerun) need not compute anything again.
+
+Association and alignment, precisely:
+
+* the reference is slerped at every gyro timestamp inside its span (its
+  stamps shifted by ``time_offset_ns``); samples outside the span, and samples
+  inside an interval between reference rows longer than
+  :data:`REFERENCE_GAP_FACTOR` × its median spacing (where rows were missing or
+  skipped as non-finite), get no reference value and are counted;
+* ``align="initial"`` starts every run from the reference at the first gyro
+  sample that has a reference value, and integrates from that sample on (the
+  samples before it are excluded and counted); ``align="none"`` integrates
+  the whole stream from ``initial``.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from imuprop import so3
+from imuprop.bias import fit_bias, given_bias, parse_bias, static_bias
 from imuprop.errors import ConfigError, ReferenceDataError
-from imuprop.integrate import integrate
+from imuprop.integrate import (
+    DEFAULT_METHOD,
+    DEFAULT_OMEGA,
+    VALID_COMBINATIONS,
+    Method,
+    default_solver,
+    integrate,
+)
+from imuprop.metrics import AttitudeError, attitude_error, drift, gimbal_departures, most_accurate, numerical_drift
 from imuprop.model import (
     BiasInfo,
-    Drift,
     Event,
     GyroStream,
     InputInfo,
@@ -28,9 +50,14 @@ from imuprop.model import (
     RunResult,
     Trajectory,
 )
-from imuprop.timing import TimingPolicy, integrate_segments, repair, segments, summarize
+from imuprop.timing import TimingPolicy, integrate_segments, repair, segments, summarize, take
 
 FloatArray = NDArray[np.float64]
+
+REFERENCE_GAP_FACTOR = 1.5
+"""An interval between reference rows longer than this × their median spacing is a hole, not slerped across."""
+
+ALIGN_MODES = ("auto", "initial", "none")
 
 
 @dataclass(frozen=True)
@@ -48,11 +75,49 @@ class RunSpec:
 
     @classmethod
     def parse(cls, text: str) -> RunSpec:
-        """Parse ``method/solver/omega`` (e.g. ``quat/exp/cubic``)."""
-        parts = text.strip().split("/")
-        if len(parts) != 3 or not all(parts):
+        """Parse ``method/solver/omega`` (e.g. ``quat/exp/cubic``).
+
+        ``method`` or ``method/solver`` alone take the integrator's defaults
+        for what is left out (:func:`imuprop.integrate.default_solver`,
+        :data:`imuprop.integrate.DEFAULT_OMEGA`).
+        """
+        parts = [p.strip().lower() for p in text.strip().split("/")]
+        if not 1 <= len(parts) <= 3 or not all(parts):
             raise ConfigError(f"run {text!r}: expected METHOD/SOLVER/OMEGA such as quat/exp/cubic")
+        if parts[0] not in tuple(m.value for m in Method):
+            raise ConfigError(f"run {text!r}: unknown method {parts[0]!r}; expected quat, matrix or euler")
+        if len(parts) == 1:
+            parts.append(default_solver(parts[0]))
+        if len(parts) == 2:
+            parts.append(DEFAULT_OMEGA.value)
         return cls(*parts)
+
+
+DEFAULT_RUN = RunSpec(DEFAULT_METHOD.value, default_solver(DEFAULT_METHOD.value), DEFAULT_OMEGA.value)
+"""What ``imuprop integrate`` runs unless told otherwise."""
+
+DEFAULT_RUNS: tuple[RunSpec, ...] = tuple(
+    RunSpec(m.value, default_solver(m.value), DEFAULT_OMEGA.value) for m in Method
+)
+"""What ``imuprop compare`` runs unless ``--runs`` says otherwise: every method, its default solver and ω model."""
+
+
+def parse_runs(text: str) -> tuple[RunSpec, ...]:
+    """Read ``--runs``: comma-separated specs (see :meth:`RunSpec.parse`), ``default`` or ``all``.
+
+    ``all`` is every valid (method, solver, ω model) combination.
+    """
+    out: list[RunSpec] = []
+    for item in (p.strip() for p in text.split(",")):
+        if item == "default":
+            out.extend(DEFAULT_RUNS)
+        elif item == "all":
+            out.extend(RunSpec(*c) for c in VALID_COMBINATIONS)
+        elif item:
+            out.append(RunSpec.parse(item))
+    if not out:
+        raise ConfigError(f"--runs {text!r}: expected METHOD[/SOLVER[/OMEGA]],... or default or all")
+    return tuple(dict.fromkeys(out))
 
 
 @dataclass(frozen=True)
@@ -61,16 +126,24 @@ class RunOutput:
 
     ``error_deg`` is ``(N,)`` against what ``result.drift.against`` names, NaN
     where that yardstick has no value (outside the reference's span).
+    ``error`` holds the same error in rad split into tilt and heading
+    (:func:`imuprop.metrics.attitude_error`).
     """
 
     trajectory: Trajectory
     result: RunResult
     error_deg: FloatArray | None
+    error: AttitudeError | None = None
 
 
 @dataclass(frozen=True)
 class PipelineResult:
-    """Everything one command computed."""
+    """Everything one command computed.
+
+    ``stream`` is the repaired stream the runs were integrated over: with
+    ``align="initial"`` it starts at the first sample the reference covers.
+    ``reference_wxyz`` is the reference at its samples (NaN where it has none).
+    """
 
     stream: GyroStream
     runs: tuple[RunOutput, ...]
@@ -80,10 +153,21 @@ class PipelineResult:
     report: Report
 
 
-def associate(reference: OrientationSeries, t_ns: NDArray[np.int64], time_offset_ns: int = 0) -> FloatArray:
-    """The reference slerped at ``t_ns`` ``(N,)``; rows outside its span are NaN ``(N, 4)``.
+def associate(
+    reference: OrientationSeries,
+    t_ns: NDArray[np.int64],
+    time_offset_ns: int = 0,
+    max_gap_ns: int | None = None,
+) -> FloatArray:
+    """The reference slerped at ``t_ns`` ``(N,)``; rows it does not cover are NaN ``(N, 4)``.
 
-    ``time_offset_ns`` is added to the reference's stamps before interpolation.
+    Args:
+        reference: the orientation series.
+        t_ns: ``(N,)`` times to evaluate it at.
+        time_offset_ns: added to the reference's stamps before interpolation.
+        max_gap_ns: times inside an interval between two reference rows longer
+            than this are not covered (NaN) unless they fall on a row; ``None``
+            slerps across any interval.
     """
     t_ref = reference.t_ns + np.int64(time_offset_ns)
     out = np.full((t_ns.size, 4), np.nan)
@@ -98,24 +182,22 @@ def associate(reference: OrientationSeries, t_ns: NDArray[np.int64], time_offset
     lo = hi - 1
     # Fractions from integer differences: exact at every sample, no float epoch.
     u = (tq - t_ref[lo]).astype(np.float64) / (t_ref[hi] - t_ref[lo]).astype(np.float64)
-    out[inside] = so3.quat_slerp(reference.quat_wxyz[lo], reference.quat_wxyz[hi], u)
+    values = so3.quat_slerp(reference.quat_wxyz[lo], reference.quat_wxyz[hi], u)
+    if max_gap_ns is not None:
+        hole = ((t_ref[hi] - t_ref[lo]) > max_gap_ns) & (tq != t_ref[lo]) & (tq != t_ref[hi])
+        values[hole] = np.nan
+    out[inside] = values
     return out
 
 
-def _drift(error_rad: FloatArray, t_ns: NDArray[np.int64], against: str) -> Drift:
-    ok = np.isfinite(error_rad)
-    if not np.any(ok):
-        raise ReferenceDataError(f"drift against {against}: no sample overlaps")
-    e_deg = np.degrees(error_rad[ok])
-    t = t_ns[ok]
-    minutes = float(t[-1] - t[0]) / 60e9
-    return Drift(
-        against=against,
-        final_deg=float(e_deg[-1]),
-        max_deg=float(e_deg.max()),
-        rms_deg=float(np.sqrt(np.mean(e_deg**2))),
-        rate_deg_per_min=float(e_deg[-1] / minutes) if minutes > 0 else float("nan"),
-    )
+def reference_gap_ns(reference: OrientationSeries, factor: float = REFERENCE_GAP_FACTOR) -> int | None:
+    """The interval between reference rows beyond which :func:`associate` does not slerp.
+
+    ``factor`` × the median spacing of the rows; ``None`` for fewer than 3 rows.
+    """
+    if len(reference) < 3:
+        return None
+    return int(factor * float(np.median(np.diff(reference.t_ns))))
 
 
 def _initial(initial: str | ArrayLike, reference_wxyz: FloatArray | None) -> FloatArray:
@@ -125,7 +207,8 @@ def _initial(initial: str | ArrayLike, reference_wxyz: FloatArray | None) -> Flo
         if initial in ("reference", "auto"):
             if reference_wxyz is None or not np.any(np.isfinite(reference_wxyz[:, 0])):
                 raise ConfigError("--initial reference: expected a reference overlapping the log, found none")
-            return reference_wxyz[int(np.argmax(np.isfinite(reference_wxyz[:, 0])))]
+            q_ref: FloatArray = reference_wxyz[int(np.argmax(np.isfinite(reference_wxyz[:, 0])))]
+            return q_ref
         try:
             return so3.euler_zyx_to_quat(so3.parse_rpy_deg(initial))
         except ValueError as exc:
@@ -136,60 +219,155 @@ def _initial(initial: str | ArrayLike, reference_wxyz: FloatArray | None) -> Flo
     return so3.quat_normalize(q)
 
 
+def _align_mode(align: str, initial: str | ArrayLike, has_reference: bool) -> str:
+    """``initial`` or ``none``, from ``--align`` and ``--initial`` (contradictions are errors)."""
+    mode = str(align).strip().lower()
+    if mode not in ALIGN_MODES:
+        raise ConfigError(f"--align {align!r}: expected initial or none")
+    name = initial.strip().lower() if isinstance(initial, str) else None
+    explicit = name not in ("auto", "reference")
+    if mode == "none":
+        if name == "reference":
+            raise ConfigError("--initial reference contradicts --align none; drop one of them")
+        return "none"
+    if mode == "initial" and explicit and has_reference:
+        raise ConfigError(
+            f"--initial {initial if name else 'quaternion'} contradicts --align initial (start from the reference); "
+            "pass --align none to start from it"
+        )
+    return "initial" if has_reference and not explicit else "none"
+
+
+def _bias(
+    bias: str | ArrayLike,
+    *,
+    repaired: GyroStream,
+    work: GyroStream,
+    reference_wxyz: FloatArray | None,
+    q0: FloatArray,
+    omega_frame: str,
+    parts: Sequence[slice],
+) -> BiasInfo:
+    choice = parse_bias(bias) if isinstance(bias, str) else np.asarray(bias, dtype=np.float64)
+    if isinstance(choice, str):
+        if choice == "none":
+            return BiasInfo(mode="none")
+        if choice == "static":
+            # Rest before the reference starts counts too: the whole stream is searched.
+            return static_bias(repaired)
+        if reference_wxyz is None:
+            raise ConfigError("--bias fit: expected a reference to fit against (--reference), found none")
+        return fit_bias(work, reference_wxyz, initial_wxyz=q0, omega_frame=omega_frame, parts=parts)
+    return given_bias(choice)
+
+
+def _associate(
+    ref: OrientationSeries, repaired: GyroStream, time_offset_ns: int
+) -> tuple[FloatArray, ReferenceInfo]:
+    """The reference at every sample of the stream, and the report's ``reference`` block."""
+    gap_ns = reference_gap_ns(ref)
+    full_ref = associate(ref, repaired.t_ns, time_offset_ns, gap_ns)
+    covered = np.isfinite(full_ref[:, 0])
+    t_ref0, t_ref1 = int(ref.t_ns[0]) + time_offset_ns, int(ref.t_ns[-1]) + time_offset_ns
+    if not np.any(covered):
+        shift = f" (shifted by {time_offset_ns} ns)" if time_offset_ns else ""
+        raise ReferenceDataError(
+            f"{ref.source}: expected a reference overlapping the gyro log; reference spans "
+            f"{t_ref0}..{t_ref1} ns{shift}, gyro log {repaired.source} spans "
+            f"{repaired.t_ns[0]}..{repaired.t_ns[-1]} ns"
+        )
+    in_span = (repaired.t_ns >= t_ref0) & (repaired.t_ns <= t_ref1)
+    info = ReferenceInfo(
+        source=ref.source,
+        samples=len(ref),
+        skipped_nonfinite=ref.skipped_nonfinite,
+        outside_span=int(np.count_nonzero(~in_span)),
+        extra={
+            "inside_gaps": int(np.count_nonzero(in_span & ~covered)),
+            "associated": int(np.count_nonzero(covered)),
+            "max_gap_ns": gap_ns,
+            "time_offset_ns": int(time_offset_ns),
+        },
+    )
+    return full_ref, info
+
+
 def run(
     stream: GyroStream,
     *,
-    runs: Sequence[RunSpec | str] = ("quat/exp/linear",),
+    runs: Sequence[RunSpec | str] = (DEFAULT_RUN,),
     reference: OrientationSeries | None = None,
     bias: str | ArrayLike = "none",
     initial: str | ArrayLike = "auto",
+    align: str = "auto",
     omega_frame: str = "body",
     renormalize: str = "every",
     gimbal_margin_deg: float = 1.0,
     time_offset_ns: int = 0,
     policy: TimingPolicy | None = None,
 ) -> PipelineResult:
-    """Repair the stream, subtract the bias, integrate every run and measure drift.
+    """Repair the stream, associate the reference, estimate the bias, integrate every run, measure drift.
 
     Args:
         stream: as read.
-        runs: run specs or ``method/solver/omega`` strings.
+        runs: run specs or ``method[/solver[/omega]]`` strings.
         reference: orientation to measure drift against; defaults to the
             stream's own valid reference.
-        bias: ``none`` or a rad/s ``(3,)`` bias subtracted from ω.
-        initial: ``auto`` (the reference's first overlapping sample, else
-            identity), ``identity``, ``reference``, ``"ROLL,PITCH,YAW"`` in degrees
-            or a wxyz quaternion.
+        bias: ``none``, ``static`` (mean over still intervals), ``fit`` (fitted
+            to the reference, :func:`imuprop.bias.fit_bias`), ``"X,Y,Z"`` or a
+            ``(3,)`` bias in rad/s, subtracted from ω.
+        initial: ``auto`` (the reference where there is one, else identity),
+            ``identity``, ``reference``, ``"ROLL,PITCH,YAW"`` in degrees or a
+            wxyz quaternion.
+        align: ``initial`` (start at the first sample the reference covers, from
+            its orientation there), ``none`` (the whole stream from
+            ``initial``) or ``auto`` (``initial`` when there is a reference and
+            ``initial`` is ``auto``/``reference``).
         omega_frame: ``body`` or ``world``.
         renormalize: ``every``, ``never`` or an interval N.
         gimbal_margin_deg: Euler singularity margin.
         time_offset_ns: added to the reference's stamps.
         policy: timing repair policy.
+
+    Raises:
+        ReferenceDataError: the reference does not overlap the stream.
+        ConfigError: contradicting or unknown options.
     """
     specs = [RunSpec.parse(r) if isinstance(r, str) else r for r in runs]
     if not specs:
         raise ConfigError("expected at least one run")
-    repaired, events = repair(stream, policy or TimingPolicy())
+    pol = policy or TimingPolicy()
+    repaired, events = repair(stream, pol)
     summary = summarize(stream, events)
-    if isinstance(bias, str):
-        if bias != "none":
-            raise ConfigError(f"--bias {bias}: not available yet; expected none or X,Y,Z in rad/s")
-        bias_vec = np.zeros(3)
-    else:
-        bias_vec = np.asarray(bias, dtype=np.float64).reshape(3)
     ref = reference if reference is not None else repaired.reference
-    ref_wxyz = associate(ref, repaired.t_ns, time_offset_ns) if ref is not None else None
-    if ref is not None and ref_wxyz is not None and not np.any(np.isfinite(ref_wxyz[:, 0])):
+    mode = _align_mode(align, initial, ref is not None)
+
+    full_ref, ref_info = _associate(ref, repaired, time_offset_ns) if ref is not None else (None, None)
+    if mode == "initial":
+        assert full_ref is not None
+        k0 = int(np.argmax(np.isfinite(full_ref[:, 0])))
+        work = take(repaired, slice(k0, None)) if k0 else repaired
+        ref_wxyz: FloatArray | None = full_ref[k0:]
+        q0 = so3.quat_normalize(full_ref[k0])
+    else:
+        k0 = 0
+        work, ref_wxyz = repaired, full_ref
+        q0 = _initial(initial, None)
+    if len(work) < 2:
         raise ReferenceDataError(
-            f"{ref.source}: reference spans {ref.t_ns[0]}..{ref.t_ns[-1]} ns, "
-            f"gyro log spans {repaired.t_ns[0]}..{repaired.t_ns[-1]} ns: no overlap"
+            f"{stream.source}: expected at least 2 gyro samples from the first one the reference covers, "
+            f"found {len(work)}"
         )
-    q0 = _initial(initial, ref_wxyz)
+
     # --on-gap split: each segment between gaps is integrated on its own (timing.integrate_segments).
-    parts = segments(repaired, events) if (policy or TimingPolicy()).on_gap == "split" else [slice(0, len(repaired))]
+    parts = segments(work, events) if pol.on_gap == "split" else [slice(0, len(work))]
+    bias_info = _bias(
+        bias, repaired=repaired, work=work, reference_wxyz=ref_wxyz, q0=q0, omega_frame=omega_frame, parts=parts
+    )
+    bias_vec = np.array(bias_info.rad_s, dtype=np.float64)
     trajectories = [
         integrate_segments(
-            repaired,
+            work,
             parts,
             integrate,
             q0,
@@ -204,53 +382,92 @@ def run(
         )
         for s in specs
     ]
+    trajectories = _with_departures(trajectories)
+
+    yard_q: FloatArray | None = ref_wxyz
+    against: str | None = "reference" if ref_wxyz is not None else None
+    yard_index: int | None = None
+    if ref_wxyz is None and len(trajectories) > 1:
+        yard_index = most_accurate(trajectories)
+        yard_q = trajectories[yard_index].quat_wxyz
+        against = f"run:{trajectories[yard_index].label}"
+
     outputs = []
-    for traj in trajectories:
-        if ref_wxyz is not None:
-            err = so3.geodesic_angle(traj.quat_wxyz, ref_wxyz)
-            drift: Drift | None = _drift(err, traj.t_ns, "reference")
-        elif len(trajectories) > 1:
-            yard = trajectories[0]
-            err = so3.geodesic_angle(traj.quat_wxyz, yard.quat_wxyz)
-            drift = _drift(err, traj.t_ns, f"run:{yard.label}")
-        else:
-            err, drift = None, None
+    for i, traj in enumerate(trajectories):
+        err = attitude_error(traj.quat_wxyz, yard_q) if yard_q is not None and against is not None else None
+        numerical = numerical_drift(traj)
         result = RunResult(
             method=traj.method,
             solver=traj.solver,
             omega=traj.omega_model,
             samples_per_s=traj.samples_per_s,
             final_quat_wxyz=tuple(float(v) for v in traj.quat_wxyz[-1]),  # type: ignore[arg-type]
-            drift=drift,
-            max_norm_error=None if traj.norm_error is None else float(np.max(np.abs(traj.norm_error))),
-            max_orthogonality_error=(
-                None if traj.orthogonality_error is None else float(np.max(traj.orthogonality_error))
-            ),
+            drift=drift(err, traj.t_ns, against) if err is not None and against is not None else None,
+            max_norm_error=numerical["max_norm_error"],
+            max_orthogonality_error=numerical["max_orthogonality_error"],
             events=traj.events,
+            extra={"yardstick": True} if i == yard_index else {},
         )
-        outputs.append(RunOutput(traj, result, None if err is None else np.degrees(err)))
-    ref_info = None
-    if ref is not None and ref_wxyz is not None:
-        ref_info = ReferenceInfo(
-            source=ref.source,
-            samples=len(ref),
-            skipped_nonfinite=ref.skipped_nonfinite,
-            outside_span=int(np.count_nonzero(~np.isfinite(ref_wxyz[:, 0]))),
-        )
+        outputs.append(RunOutput(traj, result, None if err is None else np.degrees(err.total_rad), err))
+
     all_events: list[Event] = [*stream.events, *events]
     for traj in trajectories:
         all_events.extend(traj.events)
+    extra: dict[str, Any] = {
+        "alignment": {
+            "mode": mode,
+            "t_ns": int(work.t_ns[0]),
+            "quat_wxyz": [float(v) for v in q0],
+            "excluded_before": k0,
+        },
+        "drift_against": against,
+    }
+    if yard_index is not None:
+        extra["drift_note"] = (
+            f"no reference: every run is compared against the most accurate one, {trajectories[yard_index].label} "
+            "(highest-order ω model and solver); these figures are differences between methods, not errors"
+        )
     report = Report(
         input=InputInfo(stream.source, stream.format, stream.topic, stream.time_source),
         stream=summary,
-        bias=BiasInfo(mode="none" if isinstance(bias, str) else "given", rad_s=tuple(bias_vec)),  # type: ignore[arg-type]
+        bias=bias_info,
         reference=ref_info,
         runs=tuple(o.result for o in outputs),
         events=tuple(all_events),
+        extra=extra,
     )
-    return PipelineResult(repaired, tuple(outputs), ref, ref_wxyz, bias_vec, report)
+    return PipelineResult(work, tuple(outputs), ref, ref_wxyz, bias_vec, report)
 
 
-def compare(stream: GyroStream, **options: object) -> Report:
-    """:func:`run` and return only the report."""
-    return run(stream, **options).report  # type: ignore[arg-type]
+def _with_departures(trajectories: list[Trajectory]) -> list[Trajectory]:
+    """Euler runs with each gimbal-lock event measured against the most accurate other run."""
+    others = [t for t in trajectories if t.method != Method.EULER.value]
+    if not others:
+        return trajectories
+    baseline = others[most_accurate(others)]
+    return [
+        dataclasses.replace(t, events=gimbal_departures(t, baseline)) if t.method == Method.EULER.value else t
+        for t in trajectories
+    ]
+
+
+def compare(stream: GyroStream, **options: Any) -> Report:
+    """:func:`run` over :data:`DEFAULT_RUNS` (unless ``runs`` is given) and return only the report."""
+    options.setdefault("runs", DEFAULT_RUNS)
+    return run(stream, **options).report
+
+
+__all__ = [
+    "ALIGN_MODES",
+    "DEFAULT_RUN",
+    "DEFAULT_RUNS",
+    "REFERENCE_GAP_FACTOR",
+    "PipelineResult",
+    "RunOutput",
+    "RunSpec",
+    "associate",
+    "compare",
+    "parse_runs",
+    "reference_gap_ns",
+    "run",
+]

@@ -208,7 +208,7 @@ def load_reference(
     if log is not None and stream_format(Path(log)) in ("ros1", "ros2", "mcap") and not path.exists():
         from imuprop.readers.imu_codec import read_orientation_topic
 
-        return read_orientation_topic(log, text, **dict(topic_options or {}))  # type: ignore[no-any-return]
+        return read_orientation_topic(log, text, **dict(topic_options or {}))
     if path.exists():
         raise InputError(
             f"{path}: reference: expected a table (EuRoC, CSV with quaternion columns, TUM) or a topic of the log, "

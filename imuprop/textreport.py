@@ -1,0 +1,203 @@
+"""The text ``imuprop compare`` prints: an aligned table of runs and a short summary.
+
+The table has one row per run: drift against the yardstick (final, max and
+RMS geodesic error in degrees, rate in deg/min, largest tilt error, final
+signed heading error), numerical drift (largest |‖q‖ − 1| or ‖RᵀR − I‖_F of
+the state), gimbal-lock events (for Euler runs with the largest jump in
+departure from the baseline across one), and integration throughput.
+
+The summary states what was compared against what, the bias used, the run that
+drifts least, and says plainly when the drift is large enough to be a bias or
+setup problem rather than a property of the method.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+from imuprop.metrics import accuracy_rank
+from imuprop.model import Report, RunResult
+
+LARGE_DRIFT_DEG = 10.0
+"""A final error beyond this is not integration error: the summary warns about it."""
+
+
+def _num(value: float | None, digits: int = 3) -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "-"
+    if value == 0.0:
+        return "0"
+    if 10.0 ** (-digits) <= abs(value) < 1e5:
+        return f"{value:.{digits}f}"
+    return f"{value:.2e}"
+
+
+def _rate(samples_per_s: float) -> str:
+    if not math.isfinite(samples_per_s):
+        return "-"
+    if samples_per_s >= 1e6:
+        return f"{samples_per_s / 1e6:.1f} M"
+    return f"{samples_per_s / 1e3:.0f} k"
+
+
+def _gimbal(run: RunResult) -> str:
+    locks = [e for e in run.events if e.kind == "gimbal_lock"]
+    if not locks:
+        return "0"
+    jumps = [float(e.data["jump_deg"]) for e in locks if "jump_deg" in e.data]
+    if not jumps:
+        return str(len(locks))
+    worst = max(jumps, key=abs)
+    return f"{len(locks)} ({worst:+.3g}°)"
+
+
+def _numerical(run: RunResult) -> str:
+    values = [v for v in (run.max_norm_error, run.max_orthogonality_error) if v is not None]
+    return _num(max(values), 2) if values else "-"
+
+
+def _align(rows: Sequence[Sequence[str]], left: int = 1) -> list[str]:
+    """Columns padded to their widest cell; the first ``left`` columns left-aligned, the rest right."""
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    out = []
+    for row in rows:
+        cells = [c.ljust(w) if i < left else c.rjust(w) for i, (c, w) in enumerate(zip(row, widths, strict=True))]
+        out.append("  ".join(cells).rstrip())
+    return out
+
+
+def format_table(report: Report) -> str:
+    """The aligned table: one row per run (module docstring), header first."""
+    header = [
+        "run",
+        "final°",
+        "max°",
+        "rms°",
+        "°/min",
+        "tilt max°",
+        "heading°",
+        "numerical",
+        "gimbal",
+        "samples/s",
+    ]
+    rows: list[list[str]] = [header]
+    for run in report.runs:
+        d = run.drift
+        label = run.label + (" *" if run.extra.get("yardstick") else "")
+        if d is None:
+            drift_cells = ["-"] * 6
+        else:
+            tilt: dict[str, Any] = dict(d.extra.get("tilt", {}))
+            heading: dict[str, Any] = dict(d.extra.get("heading", {}))
+            drift_cells = [
+                _num(d.final_deg),
+                _num(d.max_deg),
+                _num(d.rms_deg),
+                _num(d.rate_deg_per_min),
+                _num(tilt.get("max_deg")),
+                _num(heading.get("final_deg")),
+            ]
+        rows.append([label, *drift_cells, _numerical(run), _gimbal(run), _rate(run.samples_per_s)])
+    return "\n".join(_align(rows))
+
+
+def _worst_final(report: Report) -> RunResult | None:
+    with_drift = [r for r in report.runs if r.drift is not None]
+    return max(with_drift, key=lambda r: r.drift.final_deg if r.drift else 0.0) if with_drift else None
+
+
+def _best(report: Report) -> RunResult | None:
+    with_drift = [r for r in report.runs if r.drift is not None and not r.extra.get("yardstick")]
+
+    def key(r: RunResult) -> tuple[float, tuple[int, int, int]]:
+        # Equal to the 4 digits shown: the formulation expected to be more accurate wins.
+        shown = float(f"{r.drift.max_deg:.4g}") if r.drift else 0.0
+        rank = accuracy_rank(r.method, r.solver, r.omega)
+        return shown, (-rank[0], -rank[1], -rank[2])
+
+    return min(with_drift, key=key) if with_drift else None
+
+
+def _bias_line(report: Report) -> str:
+    b = report.bias
+    vec = "(" + ", ".join(f"{v:.6g}" for v in b.rad_s) + ") rad/s"
+    if b.mode == "none":
+        return "bias: none subtracted (--bias none)"
+    if b.mode == "static":
+        seconds = sum(t1 - t0 for t0, t1 in b.still_intervals_ns) * 1e-9
+        n = len(b.still_intervals_ns)
+        return f"bias: static {vec}, the mean over {n} still interval{'s' if n != 1 else ''} ({seconds:.1f} s)"
+    if b.mode == "fit":
+        rms = b.extra.get("rms_deg")
+        tail = f", RMS error {rms:.3g}° over {b.extra.get('samples')} samples" if rms is not None else ""
+        return f"bias: fitted to the reference {vec}{tail}"
+    return f"bias: {b.mode} {vec}"
+
+
+def format_summary(report: Report) -> str:
+    """A few lines: what against what, the bias, the best run, and warnings that must not be missed."""
+    lines: list[str] = []
+    s = report.stream
+    lines.append(f"{report.input.path}: {s.samples} samples over {s.duration_s:.1f} s at {s.rate_hz:.4g} Hz")
+    ref = report.reference
+    if ref is not None:
+        extra = dict(ref.extra)
+        parts = [f"{extra.get('associated', '?')} gyro samples compared", f"{ref.outside_span} outside its span"]
+        if extra.get("inside_gaps"):
+            parts.append(f"{extra['inside_gaps']} in its gaps")
+        if ref.skipped_nonfinite:
+            parts.append(f"{ref.skipped_nonfinite} non-finite rows skipped")
+        if extra.get("time_offset_ns"):
+            parts.append(f"shifted by {extra['time_offset_ns'] * 1e-9:.6g} s")
+        lines.append(f"reference: {ref.source} ({', '.join(parts)})")
+    elif report.extra.get("drift_note"):
+        lines.append(str(report.extra["drift_note"]))
+    else:
+        lines.append("no reference and a single run: no drift figures")
+    lines.append(_bias_line(report))
+    best = _best(report)
+    if best is not None and best.drift is not None:
+        d = best.drift
+        lines.append(
+            f"least drift: {best.label}, max {d.max_deg:.3g}°, final {d.final_deg:.3g}° "
+            f"over {d.extra.get('duration_s', float('nan')):.1f} s against {d.against}"
+        )
+    lines.extend(_warnings(report))
+    return "\n".join(lines)
+
+
+def _warnings(report: Report) -> list[str]:
+    worst = _worst_final(report)
+    if worst is None or worst.drift is None or worst.drift.final_deg <= LARGE_DRIFT_DEG:
+        return []
+    d = worst.drift
+    duration = float(d.extra.get("duration_s", float("nan")))
+    off = (
+        f"{worst.label} ends {d.final_deg:.1f}° off {d.against} after {duration:.1f} s "
+        f"({d.rate_deg_per_min:.1f}°/min)"
+    )
+    if d.against != "reference":
+        return [f"WARNING: {off}: the methods disagree; check the rates, units and --omega-frame"]
+    if report.bias.mode == "none":
+        return [
+            f"WARNING: {off} with no bias correction.",
+            "WARNING: a constant gyro bias is the usual cause: rerun with --bias fit (fitted to the reference) "
+            "or --bias static (mean over still intervals).",
+        ]
+    return [
+        f"WARNING: {off} even with bias {report.bias.mode}: check --time-offset, the reference's frame "
+        "and its quaternion order (--reference-cols W,X,Y,Z)."
+    ]
+
+
+def format_compare(report: Report) -> str:
+    """The table, a blank line, then the summary: what ``imuprop compare`` prints."""
+    note = ""
+    if any(r.extra.get("yardstick") for r in report.runs):
+        note = "\n* the yardstick the others are measured against"
+    return f"{format_table(report)}{note}\n\n{format_summary(report)}"
+
+
+__all__ = ["LARGE_DRIFT_DEG", "format_compare", "format_summary", "format_table"]
