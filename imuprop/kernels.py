@@ -53,8 +53,11 @@ ZOH, LINEAR, CUBIC = 0, 1, 2
 BODY, WORLD = 0, 1
 RK4, FORWARD, EXP = 0, 1, 2
 
-# sin(x)/x and (1 − cos x)/x² use their Taylor series below this angle (rad).
-_SMALL = 1e-4
+# Taylor coefficients: _Cn = 1/n! (cosine terms), _Sn = 1/n! (sine terms).
+_C2, _C4, _C6, _C8 = 1.0 / 2, 1.0 / 24, 1.0 / 720, 1.0 / 40320
+_C10, _C12, _C14, _C16 = 1.0 / 3628800, 1.0 / 479001600, 1.0 / 87178291200, 1.0 / 20922789888000
+_S3, _S5, _S7, _S9 = 1.0 / 6, 1.0 / 120, 1.0 / 5040, 1.0 / 362880
+_S11, _S13, _S15 = 1.0 / 39916800, 1.0 / 6227020800, 1.0 / 1307674368000
 # 1/cos β in the Euler-rate matrices is evaluated with |cos β| at least this, so the run stays finite.
 COS_PITCH_FLOOR = 1e-12
 _GAUSS = math.sqrt(3.0) / 6.0
@@ -149,9 +152,18 @@ def _rates3(t_ns: IntArray, w: FloatArray, k: int, model: int) -> tuple[float, .
 
 @_jit
 def _qexp(x: float, y: float, z: float) -> tuple[float, float, float, float]:
+    """(cos(t/2), sin(t/2)/t · θ), t = ‖θ‖.
+
+    Below t = 0.5 rad (100 rad/s at 200 Hz) both factors are Horner polynomials
+    in u = t²/4 whose truncation error is below 1e-19: no sqrt, sin or cos in
+    the common case, which is what makes the loop fast.
+    """
     t2 = x * x + y * y + z * z
-    if t2 < _SMALL * _SMALL:
-        return 1.0 - t2 / 8.0 + t2 * t2 / 384.0, (0.5 - t2 / 48.0) * x, (0.5 - t2 / 48.0) * y, (0.5 - t2 / 48.0) * z
+    if t2 < 0.25:
+        u = 0.25 * t2
+        c = 1.0 - u * (_C2 - u * (_C4 - u * (_C6 - u * (_C8 - u * (_C10 - u * (_C12 - u * _C14))))))
+        k = 0.5 * (1.0 - u * (_S3 - u * (_S5 - u * (_S7 - u * (_S9 - u * (_S11 - u * _S13))))))
+        return c, k * x, k * y, k * z
     t = math.sqrt(t2)
     k = math.sin(0.5 * t) / t
     return math.cos(0.5 * t), k * x, k * y, k * z
@@ -182,8 +194,16 @@ def _qdot(
 
 
 @_jit
-def _renorm_due(k: int, every: int) -> bool:
-    return every > 0 and k % every == 0
+def _inv_sqrt(n2: float) -> float:
+    """1/√n2; near 1 by one Newton step, 1 − δ/2 with δ = n2 − 1 (error 3δ²/8 < 1e-16 for |δ| < 1e-8).
+
+    The state's norm is on the loop's critical path: a multiply-add is much
+    quicker than a square root and a division there.
+    """
+    d = n2 - 1.0
+    if abs(d) < 1e-8:
+        return 1.0 - 0.5 * d
+    return 1.0 / math.sqrt(n2)
 
 
 @_jit
@@ -208,6 +228,7 @@ def quat_exp(
     qw, qx, qy, qz = q0[0], q0[1], q0[2], q0[3]
     out_q[0, 0], out_q[0, 1], out_q[0, 2], out_q[0, 3] = qw, qx, qy, qz
     out_norm_err[0] = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz) - 1.0
+    left = every  # steps until the next re-normalisation (a countdown: no division in the loop)
     for k in range(n - 1):
         x, y, z = _rotvec(t_ns, w, k, model, sign)
         ew, ex, ey, ez = _qexp(x, y, z)
@@ -215,10 +236,13 @@ def quat_exp(
             qw, qx, qy, qz = _qmul(qw, qx, qy, qz, ew, ex, ey, ez)
         else:
             qw, qx, qy, qz = _qmul(ew, ex, ey, ez, qw, qx, qy, qz)
-        norm = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-        out_norm_err[k + 1] = norm - 1.0
-        if _renorm_due(k + 1, every):
-            qw, qx, qy, qz = qw / norm, qx / norm, qy / norm, qz / norm
+        n2 = qw * qw + qx * qx + qy * qy + qz * qz
+        out_norm_err[k + 1] = math.sqrt(n2) - 1.0
+        left -= 1
+        if left == 0:
+            left = every
+            f = _inv_sqrt(n2)
+            qw, qx, qy, qz = qw * f, qx * f, qy * f, qz * f
         out_q[k + 1, 0], out_q[k + 1, 1], out_q[k + 1, 2], out_q[k + 1, 3] = qw, qx, qy, qz
 
 
@@ -232,6 +256,7 @@ def quat_ode(
     qw, qx, qy, qz = q0[0], q0[1], q0[2], q0[3]
     out_q[0, 0], out_q[0, 1], out_q[0, 2], out_q[0, 3] = qw, qx, qy, qz
     out_norm_err[0] = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz) - 1.0
+    left = every  # steps until the next re-normalisation (a countdown: no division in the loop)
     for k in range(n - 1):
         h = (t_ns[k + 1] - t_ns[k]) * 1e-9
         if solver == FORWARD:
@@ -249,10 +274,13 @@ def quat_ode(
             qx += h6 * (k1x + 2.0 * (k2x + k3x) + k4x)
             qy += h6 * (k1y + 2.0 * (k2y + k3y) + k4y)
             qz += h6 * (k1z + 2.0 * (k2z + k3z) + k4z)
-        norm = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-        out_norm_err[k + 1] = norm - 1.0
-        if _renorm_due(k + 1, every):
-            qw, qx, qy, qz = qw / norm, qx / norm, qy / norm, qz / norm
+        n2 = qw * qw + qx * qx + qy * qy + qz * qz
+        out_norm_err[k + 1] = math.sqrt(n2) - 1.0
+        left -= 1
+        if left == 0:
+            left = every
+            f = _inv_sqrt(n2)
+            qw, qx, qy, qz = qw * f, qx * f, qy * f, qz * f
         out_q[k + 1, 0], out_q[k + 1, 1], out_q[k + 1, 2], out_q[k + 1, 3] = qw, qx, qy, qz
 
 
@@ -263,9 +291,10 @@ def quat_ode(
 def _rodrigues(x: float, y: float, z: float, out: FloatArray) -> None:
     """Exp(S(θ)) = I + A·S(θ) + B·(θθᵀ − ‖θ‖²·I), A = sin t / t, B = (1 − cos t)/t², into ``out`` (3, 3)."""
     t2 = x * x + y * y + z * z
-    if t2 < _SMALL * _SMALL:
-        a = 1.0 - t2 / 6.0 + t2 * t2 / 120.0
-        b = 0.5 - t2 / 24.0 + t2 * t2 / 720.0
+    if t2 < 0.25:
+        # Horner polynomials in t², truncation error below 1e-20 (see _qexp).
+        a = 1.0 - t2 * (_S3 - t2 * (_S5 - t2 * (_S7 - t2 * (_S9 - t2 * (_S11 - t2 * (_S13 - t2 * _S15))))))
+        b = 0.5 - t2 * (_C4 - t2 * (_C6 - t2 * (_C8 - t2 * (_C10 - t2 * (_C12 - t2 * (_C14 - t2 * _C16))))))
     else:
         t = math.sqrt(t2)
         a = math.sin(t) / t
@@ -430,6 +459,7 @@ def matrix_integrate(
     k4 = np.empty((3, 3))
     _quat_to_matrix(q0[0], q0[1], q0[2], q0[3], r)
     _matrix_outputs(0, r, out_q, out_orth, out_det)
+    left = every
     for k in range(n - 1):
         h = (t_ns[k + 1] - t_ns[k]) * 1e-9
         if solver == EXP:
@@ -457,7 +487,9 @@ def matrix_integrate(
                 for j in range(3):
                     r[i, j] += h6 * (k1[i, j] + 2.0 * (k2[i, j] + k3[i, j]) + k4[i, j])
         err = _matrix_outputs(k + 1, r, out_q, out_orth, out_det)
-        if _renorm_due(k + 1, every):
+        left -= 1
+        if left == 0:
+            left = every
             _orthonormalize(r, tmp, e, err)
 
 
