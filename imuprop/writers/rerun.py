@@ -65,6 +65,9 @@ _AXIS_LENGTH = 0.8
 _RUN_COLORS = ((230, 120, 40), (60, 160, 230), (120, 200, 80), (200, 90, 200), (230, 200, 60), (90, 210, 200))
 _REFERENCE_COLOR = (220, 220, 220)
 _AXIS_COLORS = ((230, 80, 80), (80, 200, 80), (90, 130, 240))
+# A fixed camera: the default one re-frames the scene as the body turns, which
+# would hide the rotation it is meant to show.
+_EYE = rrb.EyeControls3D(kind="Orbital", position=(1.8, -2.2, 1.3), look_target=(0.0, 0.0, 0.0), eye_up=(0.0, 0.0, 1.0))
 _EVENT_LEVELS = {
     "gap": "WARN",
     "duplicate": "WARN",
@@ -349,7 +352,12 @@ def blueprint(result: PipelineResult) -> rrb.Blueprint:
     names = run_names([o.trajectory.label for o in result.runs])
     ref = [f"+ world/{REFERENCE}/**"] if result.reference_wxyz is not None else []
     views: list[rrb.View] = [
-        rrb.Spatial3DView(origin="world", contents=[f"+ world/{name}/**", *ref], name=o.trajectory.label)
+        rrb.Spatial3DView(
+            origin="world",
+            contents=[f"+ world/{name}/**", *ref],
+            name=o.trajectory.label,
+            eye_controls=_EYE,
+        )
         for name, o in zip(names, result.runs, strict=True)
     ]
     if not views:

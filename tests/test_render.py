@@ -1,0 +1,160 @@
+"""Screenshots rendered by Rerun's own viewer, headless (Vulkan, software rendering where there is no GPU).
+
+Where Vulkan is missing the tests skip, unless ``IMUPROP_REQUIRE_RENDERER=1`` (set by
+``.ci/run``, which installs ``mesa-vulkan-drivers``): then they fail.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from imuprop import render
+from imuprop import simulate as sim
+from imuprop.errors import ConfigError, OutputError
+from imuprop.pipeline import PipelineResult, run
+from imuprop.writers import rerun as rrw
+
+RUN = "quat/exp/linear"
+STILL_S = 3.0
+
+
+@pytest.fixture(autouse=True)
+def _private_dirs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Keep rerun's and Mesa's config, caches and analytics out of the home directory."""
+    for var in ("HOME", "XDG_CONFIG_HOME", "XDG_DATA_HOME", "XDG_CACHE_HOME", "XDG_STATE_HOME"):
+        folder = tmp_path / "env" / var.lower()
+        folder.mkdir(parents=True)
+        monkeypatch.setenv(var, str(folder))
+
+
+def _require_renderer() -> None:
+    problem = render.renderer_problem()
+    if problem is None:
+        return
+    if os.environ.get("IMUPROP_REQUIRE_RENDERER") == "1":
+        pytest.fail(f"IMUPROP_REQUIRE_RENDERER=1 but {problem}")
+    pytest.skip(f"headless renderer unavailable: {problem}")
+
+
+def _result() -> PipelineResult:
+    """Still for 3 s, then a constant 1 rad/s yaw for 5 s, at 50 Hz, with its truth as reference."""
+    m = sim.motion("constant", rate_hz=50.0, duration_s=8.0, still_s=STILL_S)
+    return run(sim.to_stream(m, source="spin.csv"), runs=[RUN])
+
+
+def _pixels(path: Path) -> np.ndarray:
+    with Image.open(path) as img:
+        return np.asarray(img.convert("RGB"), dtype=np.int16)
+
+
+def _body_mask(rgb: np.ndarray) -> np.ndarray:
+    """Pixels of the first run's orange body (230, 120, 40), shaded: red well above green above blue."""
+    r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
+    return (r > 90) & (r - g > 40) & (g - b > 25)
+
+
+def _changed(a: np.ndarray, b: np.ndarray) -> float:
+    """Fraction of pixels whose colour differs by more than 24 levels on some channel."""
+    return float(np.mean(np.abs(a - b).max(axis=-1) > 24))
+
+
+@pytest.fixture(scope="module")
+def shots(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    _require_renderer()
+    folder = tmp_path_factory.mktemp("shots")
+    env = {var: str(folder / var.lower()) for var in ("HOME", "XDG_CONFIG_HOME", "XDG_DATA_HOME", "XDG_CACHE_HOME")}
+    saved = {var: os.environ.get(var) for var in env}
+    os.environ.update(env)
+    try:
+        rrd = folder / "spin.rrd"
+        rrw.save(rrd, _result())
+        names = {"still_a": 1.0, "still_b": 2.5, "turn_a": 5.0, "turn_b": 6.5}
+        paths = {k: folder / f"{k}.png" for k in names}
+        shown = render.screenshots(rrd, [(paths[k], t) for k, t in names.items()], view=RUN)
+        assert shown == list(names.values())
+        paths["whole"] = folder / "whole.png"
+        assert render.screenshot(rrd, paths["whole"]) == pytest.approx(8.0)
+    finally:
+        for var, value in saved.items():
+            if value is None:
+                os.environ.pop(var, None)
+            else:
+                os.environ[var] = value
+    return paths
+
+
+def test_whole_viewer_picture_is_not_blank(shots: dict[str, Path]) -> None:
+    rgb = _pixels(shots["whole"])
+    assert rgb.shape == (render.WINDOW_SIZE[1], render.WINDOW_SIZE[0], 3)
+    assert rgb.std() > 10.0
+    packed = (rgb[..., 0].astype(np.int32) << 16) | (rgb[..., 1].astype(np.int32) << 8) | rgb[..., 2]
+    assert len(np.unique(packed)) > 200
+    assert _body_mask(rgb).mean() > 0.002
+
+
+def test_view_picture_shows_the_body(shots: dict[str, Path]) -> None:
+    rgb = _pixels(shots["turn_a"])
+    assert 0.2 * render.WINDOW_SIZE[0] < rgb.shape[1] < render.WINDOW_SIZE[0]
+    assert rgb.std() > 10.0
+    assert 0.01 < _body_mask(rgb).mean() < 0.5
+
+
+def test_still_body_renders_the_same_at_two_times(shots: dict[str, Path]) -> None:
+    a, b = _pixels(shots["still_a"]), _pixels(shots["still_b"])
+    assert a.shape == b.shape
+    assert _changed(a, b) < 0.001
+
+
+def test_rotating_body_renders_differently_at_two_times(shots: dict[str, Path]) -> None:
+    a, b = _pixels(shots["turn_a"]), _pixels(shots["turn_b"])
+    assert _changed(a, b) > 0.01
+    ma, mb = _body_mask(a), _body_mask(b)
+    overlap = np.logical_and(ma, mb).sum() / np.logical_or(ma, mb).sum()
+    assert overlap < 0.9
+    # 1.5 rad of yaw moves the body's outline, not its size on screen much.
+    assert 0.5 < ma.sum() / mb.sum() < 2.0
+
+
+def test_missing_vulkan_is_an_error_saying_what_to_install(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(render.sys, "platform", "linux")
+    monkeypatch.setattr(render, "VULKAN_ICD_DIRS", (str(tmp_path / "icd.d"),))
+    monkeypatch.delenv("VK_ICD_FILENAMES", raising=False)
+    monkeypatch.delenv("VK_DRIVER_FILES", raising=False)
+    rrd = tmp_path / "x.rrd"
+    rrw.save(rrd, _result())
+    with pytest.raises(OutputError) as info:
+        render.screenshot(rrd, tmp_path / "x.png")
+    message = str(info.value)
+    assert "\n" not in message
+    assert "apt-get install mesa-vulkan-drivers" in message
+    assert not (tmp_path / "x.png").exists()
+
+
+def test_missing_recording_is_an_error(tmp_path: Path) -> None:
+    with pytest.raises(OutputError, match="no such file"):
+        render.screenshot(tmp_path / "none.rrd", tmp_path / "x.png")
+
+
+def test_time_outside_the_recording_is_refused(tmp_path: Path) -> None:
+    _require_renderer()
+    rrd = tmp_path / "x.rrd"
+    rrw.save(rrd, _result())
+    with pytest.raises(ConfigError, match=r"--at 9: expected seconds within 0\.\.8 of x\.rrd"):
+        render.screenshot(rrd, tmp_path / "x.png", at_s=9.0)
+    assert not (tmp_path / "x.png").exists()
+
+
+def test_view_screenshot_without_save_leaves_only_the_picture(tmp_path: Path) -> None:
+    _require_renderer()
+    outcome = rrw.view(_result(), screenshot=tmp_path / "v.png", at_s=4.0)
+    assert outcome.saved is None
+    assert outcome.port is None
+    assert sorted(p.name for p in tmp_path.iterdir() if p.is_file()) == ["v.png"]
+    with Image.open(io.BytesIO((tmp_path / "v.png").read_bytes())) as img:
+        assert img.size == render.WINDOW_SIZE
