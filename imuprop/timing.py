@@ -17,7 +17,8 @@ every anomaly into an :class:`~imuprop.model.Event`:
 * ``nonfinite``: rows of ω holding NaN or ±inf; one event per run of rows.
 * ``saturation``: samples pinned at an axis's full scale (see
   :func:`saturation_runs`); one event per run, ``count`` samples.
-* ``units``: |ω| statistics that do not fit the unit the reader assumed (see
+* ``units``: rates that do not fit the unit the reader assumed: |ω| too large
+  for rad/s, or too small for the tilt the accelerometer sees (see
   :func:`units_check`).
 * ``jitter``: one event when more than 1 % of the intervals lie more than 5 %
   from the median; the dt percentiles are in its data and in
@@ -65,6 +66,18 @@ GAP_POLICIES = ("bridge", "split", "error")
 # 201 deg/s). A percentile, not the maximum, so a few spikes cannot trigger it.
 UNITS_P99_LIMIT_RAD_S = 35.0
 DEG = math.pi / 180.0
+
+# The tilt test of units_check: gravity directions from 0.5 s windows whose
+# samples all read |a| within 5 % of g; pairs tilting more than 10°; flagged
+# when the gyro shows under a fifth of that rotation over at least 3 pairs
+# (rad/s numbers read as deg/s show 1/57; the x-io table read right shows 1.09).
+STANDARD_GRAVITY = 9.80665
+TILT_WINDOW_NS = 500_000_000
+TILT_STATIC_TOL = 0.05
+TILT_MIN_DEG = 10.0
+TILT_MIN_PAIRS = 3
+TILT_LAGS = (1, 2, 4, 8, 16)
+TILT_RATIO_LIMIT = 0.2
 
 # Saturation: samples within this fraction of an axis's largest |ω| sit at the
 # level (one LSB of a 12-bit or finer converter, so the +full-scale and
@@ -225,15 +238,70 @@ def saturation_runs(omega_b: FloatArray) -> list[tuple[int, int, int, float]]:
     return sorted(out)
 
 
+def tilt_consistency(t_ns: IntArray, omega_b: FloatArray, accel: FloatArray) -> dict[str, Any] | None:
+    """How much rotation the gyro shows for the tilt the accelerometer sees.
+
+    The stream is cut into 0.5 s windows; a window whose every sample has
+    |a| within 5 % of g gives a gravity direction. Between two such windows
+    (1, 2, 4, 8 or 16 still windows apart) the tilt angle θ can be no
+    larger than the gyro's path length L = ∫|ω| dt (rotation about the vertical
+    adds to L, never to θ). Pairs with θ > 10° give ratios L/θ: about 1 or more
+    when the rates are in the unit claimed, about 1/57 when rad/s numbers were
+    read as deg/s.
+
+    Args:
+        t_ns: ``(N,)`` strictly increasing stamps.
+        omega_b: ``(N, 3)`` rates in rad/s.
+        accel: ``(N, 3)`` specific force in m/s².
+
+    Returns:
+        ``{"pairs": int, "median_ratio": float}`` over the pairs with θ > 10°,
+        or ``None`` when the stamps are not increasing or no pair qualifies.
+    """
+    n = t_ns.size
+    if n < 3 or np.any(np.diff(t_ns) <= 0):
+        return None
+    a = np.where(np.isfinite(accel), accel, np.nan)
+    static = np.abs(np.linalg.norm(a, axis=1) - STANDARD_GRAVITY) < TILT_STATIC_TOL * STANDARD_GRAVITY
+    window = (t_ns - t_ns[0]) // TILT_WINDOW_NS
+    starts = np.flatnonzero(np.concatenate(([True], np.diff(window) != 0)))
+    sizes = np.diff(np.append(starts, n))
+    ok = (np.minimum.reduceat(static.astype(np.int8), starts) == 1) & (sizes >= 3)
+    k = np.flatnonzero(ok)
+    if k.size < 2:
+        return None
+    mean_a = np.add.reduceat(np.where(static[:, None], a, 0.0), starts, axis=0)[k]
+    g = mean_a / np.linalg.norm(mean_a, axis=1, keepdims=True)
+    rate = np.linalg.norm(np.where(np.isfinite(omega_b), omega_b, 0.0), axis=1)
+    path = np.concatenate(([0.0], np.cumsum(rate[:-1] * np.diff(t_ns) * 1e-9)))[(starts + sizes // 2)[k]]
+    # Still windows 1, 2, 4 … 16 apart: slow tilting needs a few windows to pass 10°.
+    theta_all, length_all = [], []
+    for lag in TILT_LAGS:
+        if lag >= k.size:
+            break
+        theta_all.append(np.arccos(np.clip(np.sum(g[lag:] * g[:-lag], axis=1), -1.0, 1.0)))
+        length_all.append(path[lag:] - path[:-lag])
+    theta, length = np.concatenate(theta_all), np.concatenate(length_all)
+    sel = theta > np.radians(TILT_MIN_DEG)
+    if not np.any(sel):
+        return None
+    return {"pairs": int(np.count_nonzero(sel)), "median_ratio": float(np.median(length[sel] / theta[sel]))}
+
+
 def units_check(stream: GyroStream) -> Event | None:
     """A ``units`` event when |ω| does not fit the unit the reader assumed.
 
-    The statistic is the 99th percentile of |ω| over finite rows. Above 35 rad/s
-    (2000 deg/s, the largest common gyro full scale) the numbers cannot be rad/s:
-    a stream labelled rad/s is flagged as probably deg/s (a stream the reader
-    converted from deg/s is flagged too: its numbers fit neither). A deg/s
-    label on rad/s numbers makes the rates 57× too small, which magnitudes
-    alone cannot tell from slow motion; it is not checked.
+    Two independent tests:
+
+    * too large: the 99th percentile of |ω| over finite rows above 35 rad/s
+      (2000 deg/s, the largest common gyro full scale) cannot be rad/s; a stream
+      labelled rad/s is flagged as probably deg/s (one the reader converted from
+      deg/s is flagged too: its numbers fit neither unit).
+    * too small, when the stream has an accelerometer: the gyro shows less
+      than a fifth of the rotation the accelerometer's tilt needs (median over
+      at least 3 window pairs, :func:`tilt_consistency`); a stream labelled deg/s
+      is flagged as probably rad/s. Magnitudes alone cannot tell rad/s numbers
+      read as deg/s from slow motion; without an accelerometer it is not checked.
 
     The label is ``stream.meta["gyro_unit"]`` when the reader recorded one,
     else rad/s (sensor_msgs/Imu and simulated streams).
@@ -242,28 +310,40 @@ def units_check(stream: GyroStream) -> Event | None:
     finite = np.all(np.isfinite(omega), axis=1)
     if np.count_nonzero(finite) < 2:
         return None
+    label = str(stream.meta.get("gyro_unit", "rad/s"))
     norm = np.linalg.norm(omega[finite], axis=1)
     p50, p99 = (float(v) for v in np.percentile(norm, [50, 99]))
-    if p99 <= UNITS_P99_LIMIT_RAD_S:
-        return None
-    label = str(stream.meta.get("gyro_unit", "rad/s"))
-    raw_p99 = p99 / DEG if label == "deg/s" else p99
-    suspected = "deg/s" if label == "rad/s" else "unknown"
-    advice = f"; as deg/s it would be {p99 * DEG:.3g} rad/s" if suspected == "deg/s" else ""
-    detail = (
-        f"{stream.source}: 99th percentile of |ω| is {raw_p99:.4g} {label}, above the {UNITS_P99_LIMIT_RAD_S:g} rad/s "
-        f"(2000 deg/s) no common gyro exceeds; the rates look like {suspected}{advice}"
-    )
-    data = {
+    data: dict[str, Any] = {
         "label": label,
-        "suspected": suspected,
         "p50_abs_omega_rad_s": p50,
         "p99_abs_omega_rad_s": p99,
         "max_abs_omega_rad_s": float(norm.max()),
         "limit_rad_s": UNITS_P99_LIMIT_RAD_S,
         "count": 1,
     }
-    return Event("units", int(stream.t_ns[0]), int(stream.t_ns[-1]), detail, data)
+    t0, t1 = int(stream.t_ns.min()), int(stream.t_ns.max())
+    if p99 > UNITS_P99_LIMIT_RAD_S:
+        raw_p99 = p99 / DEG if label == "deg/s" else p99
+        suspected = "deg/s" if label == "rad/s" else "unknown"
+        advice = f"; as deg/s it would be {p99 * DEG:.3g} rad/s" if suspected == "deg/s" else ""
+        detail = (
+            f"{stream.source}: 99th percentile of |ω| is {raw_p99:.4g} {label}, above the "
+            f"{UNITS_P99_LIMIT_RAD_S:g} rad/s (2000 deg/s) no common gyro exceeds; the rates look like "
+            f"{suspected}{advice}"
+        )
+        return Event("units", t0, t1, detail, {**data, "suspected": suspected, "test": "p99"})
+    if stream.accel is None:
+        return None
+    tilt = tilt_consistency(stream.t_ns, omega, stream.accel)
+    if tilt is None or tilt["pairs"] < TILT_MIN_PAIRS or tilt["median_ratio"] >= TILT_RATIO_LIMIT:
+        return None
+    suspected = "rad/s" if label == "deg/s" else "unknown"
+    detail = (
+        f"{stream.source}: the gyro turns {tilt['median_ratio']:.3g} × the tilt the accelerometer sees "
+        f"(median of {tilt['pairs']} still-window pairs; at least 1 expected); the rates are too small"
+        + ("; the numbers look like rad/s read as deg/s (57.3× too small)" if suspected == "rad/s" else "")
+    )
+    return Event("units", t0, t1, detail, {**data, **tilt, "suspected": suspected, "test": "tilt"})
 
 
 # --- detection ------------------------------------------------------------------------
@@ -825,5 +905,6 @@ __all__ = [
     "summarize",
     "summary_lines",
     "take",
+    "tilt_consistency",
     "units_check",
 ]

@@ -328,6 +328,21 @@ def test_deg_per_s_numbers_labelled_rad_per_s_are_flagged() -> None:
     assert "look like deg/s" in units[0].detail
 
 
+def test_rad_per_s_numbers_labelled_deg_per_s_are_too_small_for_the_tilt() -> None:
+    m = sim.motion("coning", rate_hz=200.0, duration_s=20.0)
+    # At rest but for rotation, the accelerometer reads gravity in body axes: a_b = R_ibᵀ · (0, 0, g).
+    accel = so3.rotate(so3.quat_conjugate(m.quat_wxyz), np.array([0.0, 0.0, 9.80665]))
+    ok = GyroStream(m.t_ns, m.omega_b, "ok.csv", "csv", accel=accel, meta={"gyro_unit": "deg/s"})
+    assert not any(e.kind == "units" for e in detect(ok))
+    # What a reader produces from rad/s numbers under a deg/s header: rates 57.3× too small.
+    small = GyroStream(m.t_ns, m.omega_b * np.pi / 180, "small.csv", "csv", accel=accel, meta={"gyro_unit": "deg/s"})
+    units = [e for e in detect(small) if e.kind == "units"]
+    assert len(units) == 1
+    assert units[0].data["suspected"] == "rad/s"
+    assert units[0].data["test"] == "tilt"
+    assert units[0].data["median_ratio"] < 0.2
+
+
 # --- jitter and the summary ----------------------------------------------------------------------------
 
 

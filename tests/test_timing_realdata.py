@@ -11,7 +11,7 @@ from click.testing import CliRunner
 import imuprop
 from imuprop.cli import cli
 from imuprop.model import Event, GyroStream
-from imuprop.timing import TimingPolicy, detect, repair, summarize
+from imuprop.timing import TimingPolicy, detect, repair, summarize, tilt_consistency
 
 pytestmark = pytest.mark.realdata
 
@@ -124,6 +124,29 @@ def test_xio_deg_per_s_read_as_rad_per_s_is_flagged(realdata: Path, tmp_path: Pa
     assert units[0].data["p99_abs_omega_rad_s"] > 150  # README: |ω| up to 365 deg/s
     # Read with its real unit, the same numbers raise nothing.
     assert not by_kind(detect(imuprop.read(realdata / XIO)), "units")
+
+
+def test_xio_rad_per_s_numbers_under_a_deg_per_s_header_are_flagged(realdata: Path, tmp_path: Path) -> None:
+    xio = realdata / XIO
+    header = xio.read_text(encoding="utf-8").partition("\n")[0]
+    table = np.loadtxt(xio, delimiter=",", skiprows=1)
+    table[:, 1:4] = np.radians(table[:, 1:4])  # the numbers now rad/s, the header still says deg/s
+    mislabelled = tmp_path / "sensor_data_radnumbers.csv"
+    with mislabelled.open("w", encoding="utf-8") as fh:
+        fh.write(header + "\n")
+        for row in table.tolist():
+            fh.write(",".join(repr(v) for v in row) + "\n")
+    units = by_kind(detect(imuprop.read(mislabelled)), "units")
+    assert len(units) == 1
+    assert units[0].data["suspected"] == "rad/s"
+    # Read right, the gyro turns at least as far as the accelerometer tilts (path length ≥ angle);
+    # read as deg/s, every path length shrinks by exactly π/180.
+    right = imuprop.read(xio)
+    assert right.accel is not None
+    expected = tilt_consistency(right.t_ns, right.omega_b, right.accel)
+    assert expected is not None
+    assert expected["median_ratio"] > 1.0
+    assert units[0].data["median_ratio"] == pytest.approx(expected["median_ratio"] * np.pi / 180, rel=1e-6)
 
 
 def test_clean_recordings_have_no_gap_or_units_events(realdata: Path) -> None:
