@@ -131,9 +131,7 @@ def detect_still(
     starts = np.concatenate([[idx[0]], idx[breaks + 1]])
     ends = np.concatenate([idx[breaks], [idx[-1]]])
     min_ns = cfg.min_duration_s * 1e9
-    return tuple(
-        (int(t_ns[a]), int(t_ns[b])) for a, b in zip(starts, ends, strict=True) if t_ns[b] - t_ns[a] >= min_ns
-    )
+    return tuple((int(t_ns[a]), int(t_ns[b])) for a, b in zip(starts, ends, strict=True) if t_ns[b] - t_ns[a] >= min_ns)
 
 
 def static_bias(stream: GyroStream, config: StillConfig | None = None) -> BiasInfo:

@@ -261,9 +261,7 @@ def _bias(
     return given_bias(choice)
 
 
-def _associate(
-    ref: OrientationSeries, repaired: GyroStream, time_offset_ns: int
-) -> tuple[FloatArray, ReferenceInfo]:
+def _associate(ref: OrientationSeries, repaired: GyroStream, time_offset_ns: int) -> tuple[FloatArray, ReferenceInfo]:
     """The reference at every sample of the stream, and the report's ``reference`` block."""
     gap_ns = reference_gap_ns(ref)
     full_ref = associate(ref, repaired.t_ns, time_offset_ns, gap_ns)

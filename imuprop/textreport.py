@@ -175,8 +175,7 @@ def _warnings(report: Report) -> list[str]:
     d = worst.drift
     duration = float(d.extra.get("duration_s", float("nan")))
     off = (
-        f"{worst.label} ends {d.final_deg:.1f}° off {d.against} after {duration:.1f} s "
-        f"({d.rate_deg_per_min:.1f}°/min)"
+        f"{worst.label} ends {d.final_deg:.1f}° off {d.against} after {duration:.1f} s ({d.rate_deg_per_min:.1f}°/min)"
     )
     if d.against != "reference":
         return [f"WARNING: {off}: the methods disagree; check the rates, units and --omega-frame"]

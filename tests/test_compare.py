@@ -1,0 +1,320 @@
+"""compare: runs against a reference (simulated truth, EuRoC ground truth), bias modes, the text report."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+import imuprop
+from imuprop import simulate, so3
+from imuprop.errors import ConfigError, ReferenceDataError
+from imuprop.model import GyroStream, OrientationSeries
+from imuprop.pipeline import DEFAULT_RUNS, RunSpec, parse_runs, run
+from imuprop.reference import load_reference, read_reference_file
+from imuprop.textreport import format_compare, format_table
+
+BIAS = np.array([-0.0022, 0.0207, 0.0758])  # rad/s: the EuRoC excerpt's, documented
+SEC = 1_000_000_000
+
+
+def _sim(name: str = "euler-sine", **kw: object) -> tuple[simulate.SimulatedMotion, GyroStream]:
+    m = simulate.motion(name, **kw)  # type: ignore[arg-type]
+    return m, simulate.to_stream(m)
+
+
+def test_default_runs_are_every_method_with_its_default_solver() -> None:
+    from imuprop.integrate import DEFAULT_OMEGA, default_solver
+
+    assert [r.method for r in DEFAULT_RUNS] == ["quat", "matrix", "euler"]
+    for r in DEFAULT_RUNS:
+        assert r.solver == default_solver(r.method)
+        assert r.omega == DEFAULT_OMEGA
+    assert parse_runs("quat/exp/cubic, euler") == (
+        RunSpec("quat", "exp", "cubic"),
+        RunSpec("euler", default_solver("euler"), DEFAULT_OMEGA),
+    )
+    assert parse_runs("default") == DEFAULT_RUNS
+    with pytest.raises(ConfigError, match="unknown method"):
+        parse_runs("quaternion/exp/cubic")
+
+
+def test_drift_figures_match_an_independent_computation() -> None:
+    m, stream = _sim(duration_s=10.0)
+    result = run(stream, runs=["quat/exp/linear"])
+    out = result.runs[0]
+    # scipy: the magnitude of R_true⁻¹·R_run at every sample
+    est = Rotation.from_quat(so3.wxyz_to_xyzw(out.trajectory.quat_wxyz))
+    true = Rotation.from_quat(so3.wxyz_to_xyzw(m.quat_wxyz))
+    err = np.degrees((true.inv() * est).magnitude())
+    d = out.result.drift
+    assert d is not None
+    assert d.against == "reference"
+    assert d.final_deg == pytest.approx(err[-1], rel=1e-6)
+    assert d.max_deg == pytest.approx(err.max(), rel=1e-6)
+    assert d.rms_deg == pytest.approx(np.sqrt(np.mean(err**2)), rel=1e-6)
+    assert d.rate_deg_per_min == pytest.approx(err[-1] / (10.0 / 60.0), rel=1e-6)
+    np.testing.assert_allclose(out.error_deg, err, rtol=1e-6, atol=1e-12)
+
+
+def test_constant_rate_is_integrated_exactly() -> None:
+    # A constant ω: the exponential update is the exact solution, the error is round-off.
+    _, stream = _sim("constant", duration_s=20.0, axis=(0.3, -0.5, 0.8), rate_rad_s=2.0)
+    d = run(stream, runs=["quat/exp/zoh"]).runs[0].result.drift
+    assert d is not None
+    assert d.max_deg < 1e-9
+
+
+@pytest.mark.parametrize(("spec", "order"), [("quat/exp/zoh", 1), ("quat/exp/linear", 2), ("quat/exp/cubic", 4)])
+def test_best_run_error_is_its_discretisation_error(spec: str, order: int) -> None:
+    # Halving the step divides the error by 2^order, the ω model's order (DESIGN §2, §7).
+    errors = []
+    for rate in (200.0, 400.0):
+        _, stream = _sim(duration_s=20.0, rate_hz=rate)
+        d = run(stream, runs=[spec]).runs[0].result.drift
+        assert d is not None
+        errors.append(d.max_deg)
+    assert errors[0] / errors[1] == pytest.approx(2.0**order, rel=0.15)
+
+
+def test_fit_bias_in_the_pipeline_recovers_the_injected_bias() -> None:
+    m, stream = _sim(duration_s=10.0, bias_rad_s=BIAS)
+    result = run(stream, runs=["quat/exp/cubic", "euler/rk4/cubic"], bias="fit")
+    assert result.report.bias.mode == "fit"
+    np.testing.assert_allclose(result.report.bias.rad_s, BIAS, atol=1e-6)
+    np.testing.assert_array_equal(result.bias_rad_s, result.report.bias.rad_s)
+    for o in result.runs:
+        assert o.result.drift is not None
+        assert o.result.drift.max_deg < 1e-4
+    report = result.report.to_dict()
+    assert report["bias"]["samples"] == len(m)
+    assert report["bias"]["fit_run"] == "quat/exp/cubic"
+
+
+def test_static_bias_in_the_pipeline_and_its_intervals() -> None:
+    m, stream = _sim("coning", duration_s=8.0, still_s=3.0, bias_rad_s=BIAS)
+    report = run(stream, bias="static").report.to_dict()
+    assert report["bias"]["mode"] == "static"
+    np.testing.assert_allclose(report["bias"]["rad_s"], BIAS, atol=1e-12)
+    ((t0, t1),) = report["bias"]["still_intervals_ns"]
+    assert m.t_ns[0] <= t0 < t1 < m.t_ns[0] + 3 * SEC
+
+
+def test_given_bias_string_and_none_differ_by_the_bias() -> None:
+    _, stream = _sim(duration_s=10.0, bias_rad_s=BIAS)
+    given = run(stream, bias="-0.0022,0.0207,0.0758").runs[0].result.drift
+    none = run(stream, bias="none").runs[0].result.drift
+    assert given is not None
+    assert none is not None
+    assert given.max_deg < 0.01
+    assert none.final_deg > 20.0  # |b|·t ≈ 0.079 rad/s · 10 s
+
+
+def test_alignment_starts_at_the_first_covered_sample() -> None:
+    m, stream = _sim(duration_s=6.0)
+    late = m.t_ns >= m.t_ns[0] + 2 * SEC
+    ref = OrientationSeries(m.t_ns[late], m.quat_wxyz[late], source="truth")
+    result = run(stream, runs=["quat/exp/cubic"], reference=ref)
+    k0 = int(np.argmax(late))
+    assert len(result.stream) == len(m) - k0
+    assert result.stream.t_ns[0] == m.t_ns[k0]
+    np.testing.assert_allclose(result.runs[0].trajectory.quat_wxyz[0], m.quat_wxyz[k0], atol=1e-15)
+    report = result.report.to_dict()
+    assert report["reference"]["outside_span"] == k0
+    assert report["alignment"] == {
+        "mode": "initial",
+        "t_ns": int(m.t_ns[k0]),
+        "quat_wxyz": [float(v) for v in m.quat_wxyz[k0]],
+        "excluded_before": k0,
+    }
+    assert report["runs"][0]["drift"]["max_deg"] < 1e-5
+    # --align none starts the whole stream from --initial: rolled 30° from the truth's identity start,
+    # the run is q0 ⊗ q_true(t), so the error is q0 itself: 30° of tilt at every sample
+    assert m.quat_wxyz[0] == pytest.approx([1.0, 0.0, 0.0, 0.0])
+    unaligned = run(stream, runs=["quat/exp/cubic"], reference=ref, align="none", initial="30,0,0")
+    assert len(unaligned.stream) == len(m)
+    drift = unaligned.runs[0].result.drift
+    assert drift is not None
+    assert drift.final_deg == pytest.approx(30.0, abs=1e-6)
+    assert drift.max_deg == pytest.approx(30.0, abs=1e-6)
+    assert drift.extra["tilt"]["max_deg"] == pytest.approx(30.0, abs=1e-6)
+    assert drift.extra["heading"]["max_deg"] == pytest.approx(0.0, abs=1e-6)
+    with pytest.raises(ConfigError, match="contradicts --align initial"):
+        run(stream, reference=ref, align="initial", initial="10,0,0")
+
+
+def test_time_offset_shifts_the_reference() -> None:
+    m, stream = _sim(duration_s=5.0)
+    shifted = OrientationSeries(m.t_ns + 100 * SEC, m.quat_wxyz, source="late.csv")
+    with pytest.raises(ReferenceDataError, match=r"late.csv: expected a reference overlapping the gyro log"):
+        run(stream, reference=shifted)
+    d = run(stream, runs=["quat/exp/cubic"], reference=shifted, time_offset_ns=-100 * SEC).runs[0].result.drift
+    same = run(stream, runs=["quat/exp/cubic"]).runs[0].result.drift
+    assert d == same
+
+
+def test_reference_nan_rows_are_counted_and_not_slerped_across(tmp_path: Path) -> None:
+    m, stream = _sim(duration_s=4.0, rate_hz=200.0)
+    # A 50 Hz reference file with a NaN hole of three rows in it.
+    idx = np.arange(0, len(m), 4)
+    lines = ["t_ns,qw,qx,qy,qz"]
+    hole = {40, 41, 42}
+    for j, i in enumerate(idx):
+        q = m.quat_wxyz[i].tolist() if j not in hole else ["nan"] * 4
+        lines.append(",".join([str(int(m.t_ns[i])), *map(str, q)]))
+    path = tmp_path / "ref.csv"
+    path.write_text("\n".join(lines) + "\n")
+    ref = read_reference_file(path)
+    assert ref.skipped_nonfinite == 3
+    result = run(stream, runs=["quat/exp/cubic"], reference=ref)
+    info = result.report.to_dict()["reference"]
+    assert info["skipped_nonfinite"] == 3
+    # gyro samples strictly between rows 39 and 43 of the reference: 4·4 − 1
+    assert info["inside_gaps"] == 15
+    assert info["outside_span"] == len(m) - 1 - idx[-1]
+    err = result.runs[0].error_deg
+    assert err is not None
+    assert np.count_nonzero(np.isnan(err)) == 15 + info["outside_span"]
+    # everywhere else the error is the one against the same rows without the hole
+    full = OrientationSeries(m.t_ns[idx], m.quat_wxyz[idx], source="rows")
+    err_full = run(stream, runs=["quat/exp/cubic"], reference=full).runs[0].error_deg
+    assert err_full is not None
+    ok = ~np.isnan(err)
+    assert np.count_nonzero(np.isnan(err_full)) == info["outside_span"]
+    np.testing.assert_allclose(err[ok], err_full[ok], rtol=1e-9, atol=1e-12)
+
+
+def test_quaternion_order_named_in_the_header_gives_the_same_comparison(tmp_path: Path) -> None:
+    m, stream = _sim(duration_s=4.0)
+    path = tmp_path / "ref.csv"
+    rows = [f"{int(t)},{q[1]!r},{q[3]!r},{q[0]!r},{q[2]!r}" for t, q in zip(m.t_ns, m.quat_wxyz.tolist(), strict=True)]
+    path.write_text("\n".join(["t_ns,qx,qz,qw,qy", *rows]) + "\n")
+    from_file = run(stream, runs=DEFAULT_RUNS, reference=read_reference_file(path))
+    from_truth = run(stream, runs=DEFAULT_RUNS)
+    for a, b in zip(from_file.runs, from_truth.runs, strict=True):
+        assert a.error_deg is not None
+        assert b.error_deg is not None
+        np.testing.assert_allclose(a.error_deg, b.error_deg, rtol=1e-9, atol=1e-12)
+
+
+def test_without_a_reference_runs_are_measured_against_the_most_accurate() -> None:
+    _, stream = _sim("gimbal-pass", duration_s=10.0)
+    stream = stream.replace(reference=None)
+    result = run(stream, runs=[*DEFAULT_RUNS, RunSpec("quat", "exp", "cubic")])
+    report = result.report.to_dict()
+    assert report["reference"] is None
+    assert report["drift_against"] == "run:quat/exp/cubic"
+    assert "no reference" in report["drift_note"]
+    yard = [r for r in report["runs"] if r.get("yardstick")]
+    assert [f"{r['method']}/{r['solver']}/{r['omega']}" for r in yard] == ["quat/exp/cubic"]
+    assert all(r["drift"]["against"] == "run:quat/exp/cubic" for r in report["runs"])
+    # the Euler run's pass through pitch 90° is measured against the best non-Euler run
+    euler = next(r for r in report["runs"] if r["method"] == "euler")
+    locks = [e for e in euler["events"] if e["kind"] == "gimbal_lock"]
+    assert len(locks) == 1
+    assert locks[0]["data"]["against"] == "quat/exp/cubic"
+    assert locks[0]["data"]["after_deg"] >= locks[0]["data"]["before_deg"]
+    text = format_compare(result.report)
+    assert "no reference: every run is compared against the most accurate one, quat/exp/cubic" in text
+    assert "quat/exp/cubic *" in text
+
+
+def test_table_is_aligned_and_a_large_uncorrected_drift_is_flagged() -> None:
+    _, stream = _sim(duration_s=30.0, bias_rad_s=BIAS)
+    report = run(stream, runs=DEFAULT_RUNS).report
+    table = format_table(report).splitlines()
+    assert len(table) == 1 + len(DEFAULT_RUNS)
+    assert len({len(line) for line in table}) == 1  # right-aligned to one width
+    for line, r in zip(table[1:], report.runs, strict=True):
+        assert line.startswith(r.label)
+        assert r.drift is not None
+        assert f"{r.drift.final_deg:.3f}" in line
+    text = format_compare(report)
+    assert "WARNING" in text
+    assert "with no bias correction" in text
+    assert "--bias fit" in text
+    fitted = format_compare(run(stream, runs=DEFAULT_RUNS, bias="fit").report)
+    assert "WARNING" not in fitted
+    assert "bias: fitted to the reference" in fitted
+
+
+# --- the EuRoC excerpt against its 200 Hz ground truth ------------------------------------------
+
+EUROC = "euroc-v1_02"
+Euroc = tuple[GyroStream, OrientationSeries, np.ndarray]
+
+
+@pytest.fixture(scope="module")
+def euroc(realdata: Path) -> Euroc:
+    stream = imuprop.read(realdata / EUROC / "imu_excerpt/mav0/imu0/data.csv")
+    gt_path = realdata / EUROC / "groundtruth/V102_groundtruth.csv"
+    ref = load_reference(gt_path, log=stream)
+    gt = np.loadtxt(gt_path, delimiter=",", comments="#")
+    return stream, ref, gt[0, 11:14]  # the ground truth's own gyro bias b_w_RS_S at its start
+
+
+@pytest.mark.realdata
+def test_euroc_fitted_bias_stays_within_045_deg(euroc: Euroc) -> None:
+    stream, ref, gt_bias = euroc
+    result = run(stream, runs=DEFAULT_RUNS, reference=ref, bias="fit")
+    quat = result.runs[0].result
+    assert quat.method == "quat"
+    assert quat.drift is not None
+    assert quat.drift.extra["duration_s"] == pytest.approx(39.0, abs=0.1)  # the ~39 s overlap
+    assert 0.3 < quat.drift.max_deg <= 0.45  # a constant fitted bias reaches ~0.42° (issue 5)
+    # the fitted bias is close to the ground truth's own estimate
+    np.testing.assert_allclose(result.report.bias.rad_s, gt_bias, atol=5e-4)
+
+
+@pytest.mark.realdata
+def test_euroc_ground_truth_bias_ends_within_half_a_degree(
+    euroc: Euroc,
+) -> None:
+    stream, ref, gt_bias = euroc
+    text = ",".join(repr(float(v)) for v in gt_bias)
+    report = run(stream, runs=DEFAULT_RUNS, reference=ref, bias=text).report
+    assert report.bias.mode == "given"
+    for r in report.runs:
+        assert r.drift is not None
+        # README: ends 0.41° off after 39 s, stays within 0.61°
+        assert r.drift.final_deg < 0.5
+        assert r.drift.max_deg < 0.65
+
+
+@pytest.mark.realdata
+def test_euroc_without_bias_is_105_deg_off_and_says_so(
+    euroc: Euroc,
+) -> None:
+    stream, ref, _ = euroc
+    report = run(stream, runs=DEFAULT_RUNS, reference=ref, bias="none").report
+    for r in report.runs:
+        assert r.drift is not None
+        assert r.drift.final_deg == pytest.approx(105.0, abs=3.0)
+    text = format_compare(report)
+    warning = [line for line in text.splitlines() if line.startswith("WARNING")]
+    assert warning
+    assert "104.5° off reference after 39.0 s" in warning[0]
+    assert "no bias correction" in warning[0]
+
+
+@pytest.mark.realdata
+def test_euroc_through_a_tum_reference_gives_the_same_numbers(tmp_path: Path, realdata: Path, euroc: Euroc) -> None:
+    stream, ref, _ = euroc
+    # TUM from the ground truth's own text: t in seconds, position, then qx qy qz qw.
+    lines = ["# timestamp tx ty tz qx qy qz qw"]
+    for row in (realdata / EUROC / "groundtruth/V102_groundtruth.csv").read_text().splitlines()[1:]:
+        c = [v.strip() for v in row.split(",")]
+        t = int(c[0])
+        lines.append(f"{t // SEC}.{t % SEC:09d} {c[1]} {c[2]} {c[3]} {c[5]} {c[6]} {c[7]} {c[4]}")
+    tum = tmp_path / "V102.tum"
+    tum.write_text("\n".join(lines) + "\n")
+    tum_ref = load_reference(tum, log=stream)
+    np.testing.assert_array_equal(tum_ref.t_ns, ref.t_ns)
+    np.testing.assert_array_equal(tum_ref.quat_wxyz, ref.quat_wxyz)
+    for bias in ("fit", "none"):
+        a = run(stream, runs=DEFAULT_RUNS, reference=ref, bias=bias).report.to_dict()
+        b = run(stream, runs=DEFAULT_RUNS, reference=tum_ref, bias=bias).report.to_dict()
+        assert [r["drift"] for r in a["runs"]] == [{**r["drift"]} for r in b["runs"]]
+        assert a["bias"]["rad_s"] == b["bias"]["rad_s"]
