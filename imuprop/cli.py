@@ -64,11 +64,33 @@ read_options = _stack(
 )
 
 timing_options = _stack(
-    click.option("--gap-factor", type=float, default=None, help="A gap is dt above this × the median dt."),
-    click.option("--on-backwards", type=click.Choice(["auto", "sort", "drop", "error"]), default=None),
-    click.option("--on-duplicate", type=click.Choice(["drop", "average", "error"]), default=None),
-    click.option("--on-nonfinite", type=click.Choice(["drop", "error"]), default=None),
-    click.option("--on-gap", type=click.Choice(["bridge", "split", "error"]), default=None),
+    click.option("--gap-factor", type=float, default=None, help="A gap is dt above this × the median dt [default: 5]."),
+    click.option(
+        "--on-backwards",
+        type=click.Choice(["auto", "sort", "drop", "error"]),
+        default=None,
+        help="Timestamps stepping back. auto [default]: sort when the record time shows the samples arrived in "
+        "order and no step back exceeds the gap threshold, else error.",
+    ),
+    click.option(
+        "--on-duplicate",
+        type=click.Choice(["drop", "average", "error"]),
+        default=None,
+        help="Samples sharing a timestamp: keep the first [default], average them, or error.",
+    ),
+    click.option(
+        "--on-nonfinite",
+        type=click.Choice(["drop", "error"]),
+        default=None,
+        help="Rows with NaN or inf rates [default: drop].",
+    ),
+    click.option(
+        "--on-gap",
+        type=click.Choice(["bridge", "split", "error"]),
+        default=None,
+        help="bridge [default]: integrate across with the ω model; split: restart each segment from the "
+        "reference where there is one.",
+    ),
 )
 
 integration_options = _stack(
