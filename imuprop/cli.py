@@ -244,6 +244,24 @@ def integrate(log: str, outputs: tuple[str, ...], report_path: str | None, **kw:
 
 
 @cli.command()
+@click.argument("log", type=click.Path(exists=True, path_type=str))
+@click.option(
+    "--json",
+    "json_path",
+    type=click.Path(dir_okay=False, allow_dash=True, path_type=str),
+    help="Write the JSON (the stream block per IMU topic) to FILE, or - for stdout.",
+)
+@read_options
+def info(log: str, json_path: str | None, **kw: Any) -> None:
+    """What is in LOG: topics, types and counts; for each IMU stream its rate, gaps and |ω| range."""
+    from imuprop.info import run_info
+
+    options = {k: v for k, v in kw.items() if v is not None and k not in ("topic", "time_source")}
+    tty = sys.stderr.isatty()
+    run_info(log, topic=kw.get("topic"), time_source=kw["time_source"], json_path=json_path, progress=tty, **options)
+
+
+@cli.command()
 @click.argument("motion")
 @click.option("-o", "--output", required=True, type=click.Path(path_type=str), help=".csv, .bag, .mcap or a ROS 2 bag folder.")
 @click.option("--rate", "rate_hz", type=float, default=200.0, show_default=True, help="Sample rate, Hz.")

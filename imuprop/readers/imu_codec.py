@@ -25,7 +25,7 @@ are reported in :attr:`ImuArrays.failed`, never silently dropped.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -463,22 +463,81 @@ def make_deserializer(
     return (lambda raw: store.deserialize_cdr(raw, msgtype)), source
 
 
+def compact(batch: RawBatch) -> RawBatch:
+    """The same payloads copied into a buffer of their own (payloads of one length side by side).
+
+    A chunk's buffer also holds other topics (images); compacting lets it go at once.
+    """
+    n = batch.starts.size
+    if n == 0:
+        return RawBatch(np.zeros(0, np.uint8), batch.starts, batch.lengths, batch.log_ns)
+    pieces: list[_U8] = []
+    starts = np.empty(n, np.int64)
+    offset = 0
+    for length in np.unique(batch.lengths).tolist():
+        sel = np.flatnonzero(batch.lengths == length)
+        if length:
+            pieces.append(sliding_window_view(batch.buf, length)[batch.starts[sel]].reshape(-1))
+        starts[sel] = offset + np.arange(sel.size, dtype=np.int64) * length
+        offset += sel.size * length
+    buf = np.concatenate(pieces) if pieces else np.zeros(0, np.uint8)
+    return RawBatch(buf, starts, batch.lengths.copy(), batch.log_ns.copy())
+
+
+def merge(batches: Sequence[RawBatch]) -> RawBatch:
+    """One batch holding ``batches`` in order."""
+    if len(batches) == 1:
+        return batches[0]
+    shifts = np.cumsum([0] + [b.buf.size for b in batches[:-1]])
+    return RawBatch(
+        np.concatenate([b.buf for b in batches]),
+        np.concatenate([b.starts + k for b, k in zip(batches, shifts, strict=True)]),
+        np.concatenate([b.lengths for b in batches]),
+        np.concatenate([b.log_ns for b in batches]),
+    )
+
+
+#: Messages decoded per numpy pass; smaller batches (chunks) are joined up to this.
+DECODE_GROUP = 65536
+
+
 def decode_batches(
-    batches: Sequence[RawBatch], encoding: str, deserialize: Deserialize | None, trust_layout: bool = True
+    batches: Iterable[RawBatch], encoding: str, deserialize: Deserialize | None, trust_layout: bool = True
 ) -> tuple[ImuArrays, _I64, _I64]:
-    """Decode batches in order; returns the rows, their log times and the failed rows' log times."""
+    """Decode batches in order; returns the rows, their log times and the failed rows' log times.
+
+    Batches are consumed one at a time: each is compacted (so a chunk's buffer is
+    released at once) and decoded in groups of about :data:`DECODE_GROUP` messages.
+    """
     parts: list[ImuArrays] = []
     offsets: list[int] = []
     logs: list[_I64] = []
     failed_logs: list[_I64] = []
     offset = 0
-    for b in batches:
+    pending: list[RawBatch] = []
+    waiting = 0
+
+    def flush() -> None:
+        nonlocal offset, waiting
+        b = merge(pending)
+        pending.clear()
+        waiting = 0
         part = decode_imu(b.buf, b.starts, b.lengths, encoding, deserialize, trust_layout=trust_layout)
         parts.append(part)
         offsets.append(offset)
         logs.append(b.log_ns[part.index])
         failed_logs.append(b.log_ns[part.failed])
         offset += int(b.starts.size)
+
+    for batch in batches:
+        if batch.starts.size == 0:
+            continue
+        pending.append(compact(batch))
+        waiting += int(batch.starts.size)
+        if waiting >= DECODE_GROUP:
+            flush()
+    if pending:
+        flush()
     arrays = concat(parts, offsets)
     empty = np.zeros(0, np.int64)
     return (
@@ -613,7 +672,7 @@ def orientation_series(
     source: str,
     *,
     topic: TopicInfo,
-    batches: Sequence[RawBatch],
+    batches: Iterable[RawBatch],
     deserialize: Deserialize,
     time_source: str,
 ) -> OrientationSeries:

@@ -14,6 +14,7 @@ from __future__ import annotations
 import io
 import mmap
 import zlib
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -284,11 +285,15 @@ def _scan_records(buf: _U8, ids: set[int]) -> tuple[_I64, _I64]:
     return np.array(times, np.int64), np.array(offs, np.int64)
 
 
-def topic_batches(index: McapIndex, topic: str, progress: bool = False) -> tuple[list[RawBatch], list[Event]]:
-    """Raw payloads of ``topic``, chunk by chunk in file order (messages by offset inside a chunk)."""
+def topic_batches(
+    index: McapIndex, topic: str, progress: bool = False, events: list[Event] | None = None
+) -> Iterator[RawBatch]:
+    """Raw payloads of ``topic``, chunk by chunk in file order (messages by offset inside a chunk).
+
+    Damaged chunks are skipped with an event appended to ``events``.
+    """
     ids = {c.id for c in index.channels.values() if c.topic == topic}
-    events: list[Event] = []
-    batches: list[RawBatch] = []
+    events = events if events is not None else []
     if index.walked is not None:
         rows = [m for cid in sorted(ids) for m in index.walked.get(cid, [])]
         if rows:
@@ -296,8 +301,8 @@ def topic_batches(index: McapIndex, topic: str, progress: bool = False) -> tuple
             starts = np.zeros(len(rows), np.int64)
             np.cumsum(lengths[:-1], out=starts[1:])
             buf = np.frombuffer(b"".join(p for _, p in rows), np.uint8)
-            batches.append(RawBatch(buf, starts, lengths, np.array([t for t, _ in rows], np.int64)))
-        return batches, events
+            yield RawBatch(buf, starts, lengths, np.array([t for t, _ in rows], np.int64))
+        return
     wanted = [c for c in index.chunks if ids & c.message_index_offsets.keys() or not c.message_index_offsets]
     with Progress(len(wanted), topic, progress) as bar:
         for chunk in wanted:
@@ -351,8 +356,7 @@ def topic_batches(index: McapIndex, topic: str, progress: bool = False) -> tuple
                         {"byte": chunk.chunk_start_offset, "count": int(bad.size)},
                     )
                 )
-            batches.append(RawBatch(buf, offsets[ok] + 31, length[ok] - 22, log_ns[ok]))
-    return batches, events
+            yield RawBatch(buf, offsets[ok] + 31, length[ok] - 22, log_ns[ok])
 
 
 def _channel_of(index: McapIndex, topic: str) -> Channel:
@@ -381,9 +385,9 @@ def read(path: Path, options: ReadOptions) -> GyroStream:
     chosen = choose_imu_topic(str(path), topics(index), options.topic)
     ch = _channel_of(index, chosen.name)
     des, types = _deserializer(ch)
-    batches, events = topic_batches(index, chosen.name, options.progress)
+    all_events = list(index.events)
+    batches = topic_batches(index, chosen.name, options.progress, all_events)
     arrays, log_ns, failed = decode_batches(batches, ENCODINGS[ch.encoding], des)
-    all_events = [*index.events, *events]
     if failed.size:
         all_events.append(failed_event(chosen.name, failed, arrays.failed_reasons))
     meta = {"types": types, "profile": index.profile, "encoding": ch.encoding, "messages_listed": chosen.count}
@@ -406,7 +410,7 @@ def read_orientation(path: Path, topic: str, options: ReadOptions) -> Orientatio
     if info is None:
         raise InputError(f"{path}: expected topic {topic!r}, found {', '.join(t.name for t in topics(index))}")
     des, _ = _deserializer(_channel_of(index, topic))
-    batches, _ = topic_batches(index, topic, options.progress)
+    batches = topic_batches(index, topic, options.progress)
     return orientation_series(str(path), topic=info, batches=batches, deserialize=des, time_source=options.time_source)
 
 

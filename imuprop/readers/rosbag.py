@@ -298,10 +298,10 @@ def _ros1_topics(bag: _Ros1Bag) -> list[TopicInfo]:
     return [TopicInfo(name, t, n, t0, t1, "ros1") for name, (t, n, t0, t1) in sorted(per.items())]
 
 
-def _ros1_batches(bag: _Ros1Bag, conn_ids: set[int], progress: bool, label: str) -> tuple[list[RawBatch], list[Event]]:
-    """Raw payloads of the connections ``conn_ids``, chunk by chunk in file order."""
-    batches: list[RawBatch] = []
-    events: list[Event] = []
+def _ros1_batches(
+    bag: _Ros1Bag, conn_ids: set[int], progress: bool, label: str, events: list[Event]
+) -> Iterator[RawBatch]:
+    """Raw payloads of the connections ``conn_ids``, chunk by chunk in file order; problems go to ``events``."""
     wanted = [c for c in bag.chunks if not c.indexed or conn_ids & c.index.keys()]
     with Progress(len(wanted), label, progress) as bar:
         for chunk in wanted:
@@ -331,8 +331,7 @@ def _ros1_batches(bag: _Ros1Bag, conn_ids: set[int], progress: bool, label: str)
             else:
                 batch = _scanned_batch(buf, bag=bag, chunk=chunk, conn_ids=conn_ids, label=label, events=events)
             if batch is not None:
-                batches.append(batch)
-    return batches, events
+                yield batch
 
 
 def _indexed_batch(
@@ -455,11 +454,12 @@ def _ros2_storages(reader: Any) -> list[Any]:
     return list(getattr(storage, "storages", [storage]))
 
 
-def _ros2_topics(reader: Any) -> list[TopicInfo]:
+def _ros2_topics(reader: Any, times: bool = True) -> list[TopicInfo]:
+    """Topics of an open ROS 2 bag; ``times`` adds each topic's first and last record time (a query each)."""
     out = []
     for name, info in sorted(reader.topics.items()):
         t0 = t1 = None
-        for storage in _ros2_storages(reader):
+        for storage in _ros2_storages(reader) if times else ():
             db = getattr(storage, "dbconn", None)
             if db is None:
                 continue
@@ -473,17 +473,16 @@ def _ros2_topics(reader: Any) -> list[TopicInfo]:
             if row and row[0] is not None:
                 t0 = row[0] if t0 is None else min(t0, row[0])
                 t1 = row[1] if t1 is None else max(t1, row[1])
-        if t0 is None and reader.message_count:
+        if t0 is None and reader.message_count and times:
             t0, t1 = reader.start_time, reader.end_time - 1
         out.append(TopicInfo(name, info.msgtype or "?", int(info.msgcount), t0, t1, "cdr"))
     return out
 
 
-def _sqlite_batches(path: Path, reader: Any, topic: str, progress: bool) -> tuple[list[RawBatch], list[Event]]:
+def _sqlite_batches(path: Path, reader: Any, topic: str, progress: bool) -> Iterator[RawBatch]:
     import apsw
 
-    batches: list[RawBatch] = []
-    events: list[Event] = []
+    read = 0
     per_message_zstd = reader.compression_mode == "message"
     total = sum(int(c.msgcount) for c in reader.connections if c.topic == topic)
     with Progress(max(total // _SQL_BATCH, 1), topic, progress) as bar:
@@ -496,45 +495,42 @@ def _sqlite_batches(path: Path, reader: Any, topic: str, progress: bool) -> tupl
                 cursor = iter(storage.dbconn.execute(query, ids))
                 while rows := list(itertools.islice(cursor, _SQL_BATCH)):
                     bar.advance()
-                    log_ns = np.fromiter((r[0] for r in rows), np.int64, len(rows))
+                    stamps, blobs = zip(*rows, strict=True)
+                    log_ns = np.array(stamps, np.int64)
                     if per_message_zstd:
                         from backports import zstd
 
-                        datas = [zstd.decompress(r[1]) for r in rows]
+                        datas = [zstd.decompress(b) for b in blobs]
                     else:
-                        datas = [r[1] for r in rows]
+                        datas = list(blobs)
                     lengths = np.fromiter(map(len, datas), np.int64, len(rows))
                     starts = np.zeros(len(rows), np.int64)
                     np.cumsum(lengths[:-1], out=starts[1:])
                     buf = np.frombuffer(b"".join(datas), np.uint8)
-                    del rows, datas
-                    batches.append(RawBatch(buf, starts, lengths, log_ns))
+                    del rows, datas, blobs
+                    read += len(starts)
+                    yield RawBatch(buf, starts, lengths, log_ns)
             except apsw.Error as exc:
-                read = sum(b.starts.size for b in batches)
                 raise InputError(
                     f"{path}: the sqlite3 database {Path(storage.path).name} is damaged after {read} "
                     f"message(s) of {topic}: {exc}"
                 ) from None
-    return batches, events
 
 
-def _ros2_batches(path: Path, reader: Any, topic: str, progress: bool) -> tuple[list[RawBatch], list[Event]]:
+def _ros2_batches(path: Path, reader: Any, topic: str, progress: bool, events: list[Event]) -> Iterator[RawBatch]:
     storages = _ros2_storages(reader)
     if all(getattr(s, "dbconn", None) is not None for s in storages):
-        return _sqlite_batches(path, reader, topic, progress)
+        yield from _sqlite_batches(path, reader, topic, progress)
+        return
     import imuprop.readers.mcap as mcap_reader
 
-    batches: list[RawBatch] = []
-    events: list[Event] = []
     if reader.compression_mode:
         mode = reader.compression_mode
         raise InputError(f"{path}: expected uncompressed MCAP storage files, found {mode} compression")
     for storage in storages:
         index = mcap_reader.open_index(Path(storage.path))
-        b, e = mcap_reader.topic_batches(index, topic, progress)
-        batches += b
-        events += index.events + e
-    return batches, events
+        events += index.events
+        yield from mcap_reader.topic_batches(index, topic, progress, events)
 
 
 def _ros2_connection(path: Path, reader: Any, topic: str) -> Any:
@@ -576,18 +572,22 @@ def read(path: Path, options: ReadOptions) -> GyroStream:
         chosen = choose_imu_topic(source, _ros1_topics(bag), options.topic)
         conns = [c for c in bag.conns.values() if c.topic == chosen.name]
         des, types, trusted = _ros1_deserializer(conns[0])
-        batches, events = _ros1_batches(bag, {c.conn for c in conns}, options.progress, chosen.name)
+        all_events = list(bag.events)
+        batches = _ros1_batches(bag, {c.conn for c in conns}, options.progress, chosen.name, all_events)
         arrays, log_ns, failed = decode_batches(batches, "ros1", des, trusted)
-        all_events = [*bag.events, *events]
         fmt = "ros1"
         meta: dict[str, Any] = {"types": types, "md5sum": conns[0].md5sum}
     else:
         reader = _ros2_open(path)
         try:
-            chosen = choose_imu_topic(source, _ros2_topics(reader), options.topic)
+            listed = _ros2_topics(reader, times=False)
+            if options.topic is None and sum(t.is_imu for t in listed) > 1:
+                listed = _ros2_topics(reader)  # the error names each topic's rate
+            chosen = choose_imu_topic(source, listed, options.topic)
             _conn, text, dfmt = _ros2_connection(path, reader, chosen.name)
             des, types = make_deserializer(chosen.msgtype, "cdr", text, dfmt)
-            batches, all_events = _ros2_batches(path, reader, chosen.name, options.progress)
+            all_events = []
+            batches = _ros2_batches(path, reader, chosen.name, options.progress, all_events)
             arrays, log_ns, failed = decode_batches(batches, "cdr", des)
         finally:
             reader.close()
@@ -625,7 +625,7 @@ def read_orientation(path: Path, topic: str, options: ReadOptions) -> Orientatio
             raise InputError(f"{path}: expected topic {topic!r}, found {', '.join(t.name for t in _ros1_topics(bag))}")
         conns = [c for c in bag.conns.values() if c.topic == topic]
         des, _, _ = _ros1_deserializer(conns[0])
-        batches, _ = _ros1_batches(bag, {c.conn for c in conns}, options.progress, topic)
+        batches = _ros1_batches(bag, {c.conn for c in conns}, options.progress, topic, [])
         return orientation_series(source, topic=info, batches=batches, deserialize=des, time_source=options.time_source)
     reader = _ros2_open(path)
     try:
@@ -634,10 +634,10 @@ def read_orientation(path: Path, topic: str, options: ReadOptions) -> Orientatio
             raise InputError(f"{path}: expected topic {topic!r}, found {', '.join(sorted(reader.topics))}")
         _, text, dfmt = _ros2_connection(path, reader, topic)
         des, _ = make_deserializer(info.msgtype, "cdr", text, dfmt)
-        batches, _ = _ros2_batches(path, reader, topic, options.progress)
+        batches = _ros2_batches(path, reader, topic, options.progress, [])
+        return orientation_series(source, topic=info, batches=batches, deserialize=des, time_source=options.time_source)
     finally:
         reader.close()
-    return orientation_series(source, topic=info, batches=batches, deserialize=des, time_source=options.time_source)
 
 
 def describe(path: Path, options: ReadOptions) -> dict[str, Any]:

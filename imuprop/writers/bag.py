@@ -81,9 +81,12 @@ def _tails(topic: ImuTopic) -> NDArray[np.float64]:
     tail = np.zeros((n, 37))
     tail[:, 4] = -1.0
     if topic.truth is not None:
-        from imuprop.pipeline import associate
+        if np.array_equal(topic.truth.t_ns, s.t_ns):
+            q = np.asarray(topic.truth.quat_wxyz)
+        else:
+            from imuprop.pipeline import associate
 
-        q = associate(topic.truth, s.t_ns)
+            q = associate(topic.truth, s.t_ns)
         ok = np.isfinite(q[:, 0])
         tail[ok, 0:3] = q[ok, 1:4]
         tail[ok, 3] = q[ok, 0]

@@ -1,0 +1,132 @@
+"""Reader throughput: imuprop's bag/MCAP readers against rosbags' AnyReader + deserialize.
+
+    python benchmarks/bench_readers.py [--messages 200000] [--image-bytes 307200] [--image-every 200]
+
+Writes one log per format into a temporary folder (an IMU topic plus an image
+topic interleaved), then reads the IMU topic end to end (file → t_ns, ω) twice
+in separate processes: with ``imuprop.read`` and with rosbags' ``AnyReader``
+deserialising every message, the baseline. Prints messages/s of both, their
+ratio and each process's peak resident memory.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+FORMATS = {"ros1": "log.bag", "ros2-sqlite3": "sqlite3", "ros2-mcap": "mcapbag", "mcap": "log.mcap"}
+
+
+def _write(folder: Path, n: int, image_bytes: int, every: int) -> dict[str, Path]:
+    import numpy as np
+
+    from imuprop.model import GyroStream
+    from imuprop.writers.bag import FillerTopic, ImuTopic, write_bag
+
+    rng = np.random.default_rng(0)
+    t = 1_700_000_000_000_000_000 + np.arange(n, dtype=np.int64) * 2_500_000
+    stream = GyroStream(
+        t_ns=t, omega_b=rng.normal(size=(n, 3)), source="bench", format="sim", frame_id="imu_link", alt_t_ns=t + 777
+    )
+    filler = FillerTopic("/camera/image_raw", image_bytes, every)
+    paths = {}
+    for fmt, name in FORMATS.items():
+        path = folder / name
+        storage = "mcap" if fmt == "ros2-mcap" else "sqlite3"
+        start = time.perf_counter()
+        write_bag(path, [ImuTopic("/imu/data", stream)], filler=filler, storage=storage, compression="none")
+        print(f"wrote {fmt:13s} in {time.perf_counter() - start:5.1f} s", file=sys.stderr)
+        paths[fmt] = path
+    return paths
+
+
+def _measure(which: str, path: str) -> None:
+    """Run in a child process: read, print JSON with seconds, messages and peak RSS."""
+    import resource
+
+    import numpy as np
+
+    start = time.perf_counter()
+    if which == "imuprop":
+        import imuprop
+
+        stream = imuprop.read(path, topic="/imu/data")
+        n, check = len(stream), float(stream.omega_b.sum())
+    else:
+        from rosbags.highlevel import AnyReader
+        from rosbags.typesys import Stores, get_typestore
+
+        p = Path(path)
+        mcap_alone = p.suffix == ".mcap"
+        if mcap_alone:
+            # AnyReader opens bags only; a standalone MCAP goes through rosbags' ROS 2 reader.
+            from rosbags.rosbag2 import Reader
+
+            store = get_typestore(Stores.ROS2_HUMBLE)
+            with Reader(p) as reader:
+                conns = [c for c in reader.connections if c.topic == "/imu/data"]
+                t_ns, omega = [], []
+                for conn, _, raw in reader.messages(conns):
+                    m = store.deserialize_cdr(raw, conn.msgtype)
+                    t_ns.append(m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec)
+                    omega.append((m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z))
+        else:
+            with AnyReader([p], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
+                conns = [c for c in reader.connections if c.topic == "/imu/data"]
+                t_ns, omega = [], []
+                for conn, _, raw in reader.messages(conns):
+                    m = reader.deserialize(raw, conn.msgtype)
+                    t_ns.append(m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec)
+                    omega.append((m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z))
+        arr = np.array(omega)
+        np.array(t_ns, np.int64)
+        n, check = len(arr), float(arr.sum())
+    seconds = time.perf_counter() - start
+    rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(json.dumps({"seconds": seconds, "messages": n, "check": check, "rss_mb": rss_mb}))
+
+
+def _child(which: str, path: Path) -> dict[str, float]:
+    out = subprocess.run(
+        [sys.executable, __file__, "--child", which, str(path)], check=True, capture_output=True, text=True
+    )
+    return json.loads(out.stdout.strip().splitlines()[-1])  # type: ignore[no-any-return]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--messages", type=int, default=200_000)
+    parser.add_argument("--image-bytes", type=int, default=640 * 480)
+    parser.add_argument("--image-every", type=int, default=200)
+    parser.add_argument("--child", nargs=2, help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.child:
+        _measure(*args.child)
+        return
+    with tempfile.TemporaryDirectory() as tmp:
+        paths = _write(Path(tmp), args.messages, args.image_bytes, args.image_every)
+        print(
+            f"{args.messages} IMU messages, one {args.image_bytes}-byte image every {args.image_every}\n"
+            f"{'format':13s} {'imuprop msg/s':>14s} {'baseline msg/s':>15s} {'ratio':>6s} "
+            f"{'imuprop RSS':>12s} {'baseline RSS':>13s}"
+        )
+        for fmt, path in paths.items():
+            ours = _child("imuprop", path)
+            base = _child("baseline", path)
+            if ours["messages"] != base["messages"] or ours["check"] != base["check"]:
+                raise SystemExit(f"{fmt}: imuprop and the baseline disagree: {ours} vs {base}")
+            r_ours = ours["messages"] / ours["seconds"]
+            r_base = base["messages"] / base["seconds"]
+            print(
+                f"{fmt:13s} {r_ours:14,.0f} {r_base:15,.0f} {r_ours / r_base:5.1f}x "
+                f"{ours['rss_mb']:9.0f} MB {base['rss_mb']:10.0f} MB"
+            )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,242 @@
+"""``imuprop info``: what a log holds, as a human table or as JSON.
+
+For bags and MCAP files: every topic with its type and count, and for each
+``sensor_msgs/Imu`` topic the DESIGN §5 ``stream`` block (rate, dt range,
+duration, gap/duplicate/backwards/non-finite/saturated counts from
+:func:`imuprop.timing.detect`), the |ω| range, whether the log's own
+orientation is a valid reference, the frame ids and the transport delay
+(record time − header stamp). For tables: the columns and the units
+recognised, and the same stream block.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from imuprop.errors import OutputError
+from imuprop.model import SCHEMA_VERSION, GyroStream
+
+
+def _stream_entry(stream: GyroStream) -> dict[str, Any]:
+    from imuprop import timing
+
+    events = timing.detect(stream)
+    block = timing.summarize(stream, events).to_dict()
+    rate = np.linalg.norm(stream.omega_b, axis=1)
+    finite = rate[np.isfinite(rate)]
+    entry: dict[str, Any] = {
+        "topic": stream.topic,
+        "time_source": stream.time_source,
+        "stream": block,
+        "omega_abs_rad_s": {
+            "min": float(finite.min()) if finite.size else None,
+            "max": float(finite.max()) if finite.size else None,
+        },
+        "accel": stream.accel is not None,
+        "reference": None,
+        "frame_id": stream.frame_id,
+        "events": [e.to_dict() for e in (*stream.events, *events)],
+    }
+    meta = dict(stream.meta)
+    if "frame_ids" in meta:
+        entry["frame_ids"] = meta["frame_ids"]
+    if stream.reference is not None:
+        entry["reference"] = {"source": stream.reference.source, "samples": len(stream.reference)}
+    elif "orientation_placeholder" in meta:
+        entry["reference_absent_because"] = f"orientation is a constant {meta['orientation_placeholder']} placeholder"
+    elif "orientation_valid" in meta:
+        entry["reference_absent_because"] = "no valid orientation (covariance[0] = -1, all zeros or not unit norm)"
+    if stream.alt_t_ns is not None and len(stream):
+        delay = stream.alt_t_ns - stream.t_ns if stream.time_source == "header" else stream.t_ns - stream.alt_t_ns
+        entry["record_minus_header_ns"] = {
+            "min": int(delay.min()),
+            "median": int(np.median(delay)),
+            "max": int(delay.max()),
+        }
+    return entry
+
+
+def build_info(
+    path: str | Path, *, topic: str | None = None, time_source: str = "header", **options: Any
+) -> dict[str, Any]:
+    """Everything ``imuprop info`` shows, JSON-safe.
+
+    Args:
+        path: any log imuprop reads.
+        topic: only this IMU topic (bags, MCAP); default every IMU topic.
+        time_source: ``header`` or ``log``.
+        **options: further :class:`~imuprop.readers.ReadOptions` fields (CSV options, ``progress``).
+
+    Returns:
+        ``schema_version``, ``imuprop_version``, ``input``, ``topics`` (bags),
+        ``table`` (CSV), ``streams`` (one entry per IMU topic, each with its
+        §5 ``stream`` block), ``stream`` (the block itself when there is one
+        stream) and ``events`` (container damage).
+    """
+    from imuprop import __version__
+    from imuprop.readers import describe, find_reader, read
+
+    p = Path(path)
+    spec = find_reader(p)
+    described = describe(p, topic=topic, time_source=time_source, **options)
+    fmt = described.get("format", spec.format)
+    out: dict[str, Any] = {
+        "schema_version": SCHEMA_VERSION,
+        "imuprop_version": __version__,
+        "input": {"path": str(p), "format": fmt, "topic": topic, "time_source": time_source},
+    }
+    streams: list[dict[str, Any]] = []
+    if "topics" in described:
+        topics = described["topics"]
+        out["topics"] = [
+            {k: t[k] for k in ("name", "type", "count", "encoding")} | {"rate_hz": _rate(t)} for t in topics
+        ]
+        names = [t["name"] for t in topics if t["is_imu"]]
+        if topic is not None:
+            names = [topic]
+        for name in names:
+            streams.append(_stream_entry(read(p, topic=name, time_source=time_source, **options)))
+        out["events"] = described.get("events", [])
+    else:
+        out["table"] = described
+        streams.append(_stream_entry(read(p, time_source=time_source, **options)))
+        out["events"] = []
+    out["streams"] = streams
+    if len(streams) == 1:
+        out["stream"] = streams[0]["stream"]
+        out["input"]["topic"] = streams[0]["topic"]
+    return out
+
+
+def _rate(t: dict[str, Any]) -> float | None:
+    t0, t1, n = t.get("t0_ns"), t.get("t1_ns"), t.get("count", 0)
+    if t0 is None or t1 is None or n < 2 or t1 <= t0:
+        return None
+    return float((n - 1) * 1e9 / (t1 - t0))
+
+
+def _fmt_ms(ns: float) -> str:
+    return f"{ns * 1e-6:.3f} ms"
+
+
+def render(info: dict[str, Any]) -> str:
+    """The human table of :func:`build_info`'s result."""
+    lines = [f"{info['input']['path']}  ({info['input']['format']})"]
+    lines += _render_container(info)
+    for s in info["streams"]:
+        lines += _render_stream(s)
+    return "\n".join(lines) + "\n"
+
+
+def _render_container(info: dict[str, Any]) -> list[str]:
+    lines: list[str] = []
+    if "topics" in info:
+        width = max([len("topic"), *(len(t["name"]) for t in info["topics"])])
+        twidth = max([len("type"), *(len(t["type"]) for t in info["topics"])])
+        lines.append(f"  {'topic':<{width}}  {'type':<{twidth}}  {'count':>8}  {'rate':>9}")
+        for t in info["topics"]:
+            rate = f"{t['rate_hz']:.1f} Hz" if t["rate_hz"] is not None else "-"
+            lines.append(f"  {t['name']:<{width}}  {t['type']:<{twidth}}  {t['count']:>8}  {rate:>9}")
+    if "table" in info:
+        table = info["table"]
+        lines.append(f"  columns: {', '.join(map(str, table.get('columns', [])))}")
+        time = table.get("time", {})
+        gyro = table.get("gyro", {})
+        lines.append(f"  time: {time.get('column')} [{time.get('unit')}]")
+        lines.append(
+            f"  gyro: {', '.join(map(str, gyro.get('columns', [])))} [{gyro.get('unit')}"
+            + (f", from {gyro['unit_from']}]" if gyro.get("unit_from") else "]")
+        )
+        for key in ("accel", "quaternion"):
+            if table.get(key):
+                lines.append(f"  {key}: {', '.join(map(str, table[key]))}")
+    for e in info.get("events", []):
+        lines.append(f"  ! {e['kind']}: {e['detail']}")
+    return lines
+
+
+def _render_stream(s: dict[str, Any]) -> list[str]:
+    lines: list[str] = []
+    b = s["stream"]
+    dt = b["dt_ns"]
+    lines.append("")
+    lines.append(f"IMU {s['topic'] or '(table)'}  (time source: {s['time_source']})")
+    lines.append(f"  samples      {b['samples']} over {b['duration_s']:.3f} s, t0 {b['t0_ns']} ns")
+    lines.append(
+        f"  rate         {b['rate_hz']:.3f} Hz (dt median {_fmt_ms(dt['median'])}, "
+        f"min {_fmt_ms(dt['min'])}, max {_fmt_ms(dt['max'])})"
+    )
+    lines.append(
+        f"  anomalies    gaps {b['gaps']}, duplicates {b['duplicates']}, backwards {b['backwards']}, "
+        f"non-finite {b['nonfinite']}, saturated {b['saturated']}"
+    )
+    w = s["omega_abs_rad_s"]
+    if w["max"] is not None:
+        lines.append(f"  |omega|      {w['min']:.6g} .. {w['max']:.6g} rad/s")
+    if s.get("frame_ids"):
+        lines.append(f"  frame_id     {', '.join(repr(f) for f in s['frame_ids'])}")
+    if "record_minus_header_ns" in s:
+        d = s["record_minus_header_ns"]
+        lines.append(f"  record-stamp {_fmt_ms(d['median'])} median (min {_fmt_ms(d['min'])}, max {_fmt_ms(d['max'])})")
+    if s["reference"] is not None:
+        lines.append(f"  reference    orientation present, {s['reference']['samples']} valid samples")
+    else:
+        lines.append(
+            f"  reference    none{': ' + s['reference_absent_because'] if 'reference_absent_because' in s else ''}"
+        )
+    kinds: dict[str, int] = {}
+    for e in s["events"]:
+        kinds[e["kind"]] = kinds.get(e["kind"], 0) + 1
+    if kinds:
+        lines.append("  events       " + ", ".join(f"{k} ×{n}" for k, n in kinds.items()))
+        for e in s["events"][:5]:
+            lines.append(f"    {e['kind']}: {e['detail']}")
+    return lines
+
+
+def _json_safe(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, float) and not np.isfinite(value):
+        return None
+    return value
+
+
+def run_info(
+    log: str | Path,
+    *,
+    topic: str | None = None,
+    time_source: str = "header",
+    json_path: str | None = None,
+    **options: Any,
+) -> dict[str, Any]:
+    """``imuprop info``: print the table, or write the JSON to ``json_path`` (``-`` for stdout).
+
+    Returns:
+        The information written (see :func:`build_info`).
+    """
+    info = build_info(log, topic=topic, time_source=time_source, **options)
+    if json_path is None:
+        sys.stdout.write(render(info))
+        return info
+    text = json.dumps(_json_safe(info), indent=2, allow_nan=False) + "\n"
+    if json_path == "-":
+        sys.stdout.write(text)
+    else:
+        try:
+            Path(json_path).write_text(text, encoding="utf-8")
+        except OSError as exc:
+            raise OutputError(f"{json_path}: cannot write the JSON: {exc.strerror or exc}") from None
+    return info
+
+
+__all__ = ["build_info", "render", "run_info"]
