@@ -113,7 +113,19 @@ reference_options = _stack(
     click.option("--reference", "reference", help="Reference orientation: a topic in the log or a file."),
     click.option("--reference-cols", help="Reference CSV quaternion columns W,X,Y,Z."),
     click.option("--reference-time-col", help="Reference CSV time column."),
+    click.option(
+        "--reference-time-unit",
+        type=click.Choice(["s", "ms", "us", "ns"]),
+        help="Reference CSV time unit when its header does not say (integer stamps ≥ 1e17 are read as ns).",
+    ),
     click.option("--time-offset", type=float, default=0.0, show_default=True, help="Seconds added to reference stamps."),
+    click.option(
+        "--align",
+        type=click.Choice(["initial", "none"]),
+        default=None,
+        help="initial [default with a reference]: start at the first sample the reference covers, from its "
+        "orientation there; none: integrate the whole log from --initial.",
+    ),
 )
 
 
@@ -182,8 +194,10 @@ def _reference(log: str, stream: Any, kw: dict[str, Any]) -> Any:
     return load_reference(
         kw["reference"],
         log=log,
+        stream=stream,
         columns=kw.get("reference_cols"),
         time_col=kw.get("reference_time_col"),
+        time_unit=kw.get("reference_time_unit"),
         topic_options={"time_source": kw.get("time_source", "header")},
     )
 
@@ -202,6 +216,7 @@ def _pipeline(log: str, kw: dict[str, Any], runs: list[Any]) -> Any:
         renormalize=kw["renormalize"],
         gimbal_margin_deg=kw["gimbal_margin"],
         time_offset_ns=round(kw.get("time_offset", 0.0) * 1e9),
+        align=kw.get("align") or "auto",
         policy=_policy(kw),
     )
 
@@ -241,6 +256,45 @@ def integrate(log: str, outputs: tuple[str, ...], report_path: str | None, **kw:
     if run.drift is not None:
         line += f", final error {run.drift.final_deg:.4g}° (max {run.drift.max_deg:.4g}°) against {run.drift.against}"
     click.echo(line)
+
+
+@cli.command()
+@click.argument("log", type=click.Path(exists=True, path_type=str))
+@click.option(
+    "--runs",
+    default="default",
+    show_default=True,
+    help="METHOD[/SOLVER[/OMEGA]],… to run; default: every method with its default solver and ω model; "
+    "all: every valid combination.",
+)
+@click.option("--report", "report_path", type=click.Path(dir_okay=False, path_type=str), help="Write the JSON report.")
+@click.option("--rrd", "rrd_path", type=click.Path(dir_okay=False, path_type=str), help="Write a Rerun recording.")
+@read_options
+@timing_options
+@integration_options
+@reference_options
+def compare(log: str, runs: str, report_path: str | None, rrd_path: str | None, **kw: Any) -> None:
+    """Run several integrations of LOG side by side and print how far each drifts."""
+    from imuprop import writers
+    from imuprop.pipeline import parse_runs
+    from imuprop.textreport import format_compare
+
+    if any(kw.get(k) for k in ("method", "solver", "omega")):
+        raise click.UsageError(
+            "compare takes --runs METHOD/SOLVER/OMEGA,…; --method, --solver and --omega are for integrate"
+        )
+    for out, suffix, option in ((report_path, ".json", "--report"), (rrd_path, ".rrd", "--rrd")):
+        if out and not out.lower().endswith(suffix):
+            raise click.BadParameter(f"expected a {suffix} file, found {out!r}", param_hint=option)
+    outputs = [p for p in (report_path, rrd_path) if p]
+    for out in outputs:
+        writers.check_output(out)
+    specs = list(parse_runs(runs))
+    result = _pipeline(log, kw, specs)
+    click.echo(format_compare(result.report))
+    for out in outputs:
+        for path in writers.write(out, result):
+            click.echo(f"wrote {path}", err=True)
 
 
 @cli.command()

@@ -1,0 +1,131 @@
+"""The compiled building blocks against numpy/scipy, and where numba keeps its cache."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.linalg import polar
+from scipy.spatial.transform import Rotation
+
+from imuprop import kernels as kn
+from imuprop import so3
+
+# Around the switch from the polynomial to sin/cos (0.5 rad) and at the extremes.
+ANGLES = [0.0, 1e-12, 1e-6, 1e-3, 0.1, 0.4999999, 0.5, 0.5000001, 1.0, 3.0, 3.14159, 6.0]
+
+
+@pytest.mark.parametrize("angle", ANGLES)
+def test_quaternion_exponential(angle: float) -> None:
+    axis = np.array([0.48, -0.6, 0.64])
+    v = angle * axis
+    got = np.array(kn._qexp(*v))
+    expected = np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * axis])
+    np.testing.assert_allclose(got, expected, rtol=0, atol=3e-16)
+
+
+@pytest.mark.parametrize("angle", ANGLES)
+def test_rodrigues_matches_scipy(angle: float) -> None:
+    v = angle * np.array([0.48, -0.6, 0.64])
+    out = np.empty((3, 3))
+    kn._rodrigues(*v, out)
+    np.testing.assert_allclose(out, Rotation.from_rotvec(v).as_matrix(), rtol=0, atol=1e-15)
+
+
+def test_matrix_to_quaternion_and_back() -> None:
+    rots = Rotation.random(200, random_state=3)
+    mats = rots.as_matrix()
+    # Include half turns about each axis, where the trace-based formula alone fails.
+    mats = np.concatenate([mats, Rotation.from_rotvec(np.pi * np.eye(3)).as_matrix()])
+    for m in mats:
+        q = np.array(kn._matrix_to_quat(np.ascontiguousarray(m)))
+        assert q[0] >= 0.0
+        assert so3.geodesic_angle(q, so3.matrix_to_quat(m)) < 1e-15
+        back = np.empty((3, 3))
+        kn._quat_to_matrix(*q, back)
+        np.testing.assert_allclose(back, m, atol=1e-15)
+
+
+@pytest.mark.parametrize("size", [1e-9, 1e-4, 0.02, 0.9])
+def test_orthonormalize_is_the_polar_factor(size: float) -> None:
+    rng = np.random.default_rng(4)
+    r = Rotation.random(random_state=5).as_matrix() + size * rng.normal(size=(3, 3))
+    expected, _ = polar(r)
+    got = np.ascontiguousarray(r)
+    err = kn._orth_error(got)
+    kn._orthonormalize(got, np.empty((3, 3)), np.empty((3, 3)), err)
+    assert kn._orth_error(got) < 1e-15
+    assert abs(kn._det(got) - 1.0) < 1e-15
+    if err <= 0.5:  # beyond that the state is first projected through its quaternion
+        np.testing.assert_allclose(got, expected, atol=1e-14)
+
+
+def test_cubic_weights_reproduce_cubics_on_uneven_nodes() -> None:
+    nodes = np.array([-0.013, 0.0, 0.0041, 0.011])
+    coef = np.array([0.7, -2.0, 30.0, 500.0])
+    for x in (0.0, 0.001, 0.0041 * (0.5 - np.sqrt(3) / 6), 0.003):
+        weights = np.array(kn._lagrange4(*nodes, x))
+        assert weights @ np.polyval(coef, nodes) == pytest.approx(np.polyval(coef, x), rel=1e-13)
+        assert weights.sum() == pytest.approx(1.0, abs=1e-14)
+
+
+def test_euler_rates_invert_the_rate_map() -> None:
+    # ė = E_b·ω_b inverts ω_b = E_b⁻¹·ė, and ė = E_i·ω_i inverts DESIGN's ω_i = M·ė.
+    a, b, g = 0.3, -0.7, 2.1
+    edot = np.array([0.2, -0.5, 1.1])
+    sa, ca, sb, cb, sg, cg = np.sin(a), np.cos(a), np.sin(b), np.cos(b), np.sin(g), np.cos(g)
+    omega_b = np.array([[1, 0, -sb], [0, ca, sa * cb], [0, -sa, ca * cb]]) @ edot
+    omega_i = np.array([[cb * cg, -sg, 0], [cb * sg, cg, 0], [-sb, 0, 1]]) @ edot
+    np.testing.assert_allclose(so3.rotate(so3.euler_zyx_to_quat([a, b, g]), omega_b), omega_i, atol=1e-15)
+    np.testing.assert_allclose(kn._euler_rate(a, b, g, *omega_b, kn.BODY)[:3], edot, atol=1e-15)
+    np.testing.assert_allclose(kn._euler_rate(a, b, g, *omega_i, kn.WORLD)[:3], edot, atol=1e-15)
+    *rates, floored = kn._euler_rate(0.1, np.pi / 2, 0.0, 0.1, 0.2, 0.3, kn.BODY)
+    assert floored
+    assert np.all(np.isfinite(rates))
+
+
+_PROBE = """
+import json, os, sys
+from pathlib import Path
+import numpy as np
+real_access = os.access
+if sys.argv[1] == "readonly":
+    os.access = lambda p, mode, **kw: False if Path(p).name == "imuprop" else real_access(p, mode, **kw)
+import imuprop.kernels as kn
+from numba.core import config
+t = np.array([0, 1000], dtype=np.int64)
+kn.quat_exp(t, np.zeros((2, 3)), np.array([1.0, 0, 0, 0]), 0, 0, 1, np.empty((2, 4)), np.empty(2))
+print(json.dumps({"env": os.environ.get("NUMBA_CACHE_DIR"), "config": config.CACHE_DIR,
+                  "hits": sum(kn.quat_exp.stats.cache_hits.values())}))
+"""
+
+
+def _probe(mode: str, env: dict[str, str]) -> dict[str, object]:
+    out = subprocess.run([sys.executable, "-c", _PROBE, mode], env=env, capture_output=True, text=True, check=True)
+    result: dict[str, object] = json.loads(out.stdout.strip().splitlines()[-1])
+    return result
+
+
+def test_cache_goes_to_the_user_cache_when_the_package_is_read_only(tmp_path: Path) -> None:
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    env["XDG_CACHE_HOME"] = str(tmp_path)
+    expected = str(tmp_path / "imuprop" / "numba")
+    first = _probe("readonly", env)
+    assert first["env"] == expected
+    assert first["config"] == expected
+    assert first["hits"] == 0
+    assert any((tmp_path / "imuprop" / "numba").rglob("kernels.quat_exp-*.nbi"))
+    second = _probe("readonly", env)
+    assert second["hits"] == 1  # loaded from that cache, not compiled again
+
+
+def test_a_cache_dir_the_user_chose_is_kept(tmp_path: Path) -> None:
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "mine"), XDG_CACHE_HOME=str(tmp_path / "xdg"))
+    result = _probe("readonly", env)
+    assert result["config"] == str(tmp_path / "mine")
+    assert not (tmp_path / "xdg").exists()
