@@ -41,7 +41,7 @@ def main() -> None:
 
     with tempfile.TemporaryDirectory() as tmp:
         for label, max_rows in (
-            (f"write .rrd, 3D decimated above {rrw.MAX_TRANSFORMS}", rrw.MAX_TRANSFORMS),
+            (f"write .rrd, orientation decimated above {rrw.MAX_TRANSFORMS}", rrw.MAX_TRANSFORMS),
             ("write .rrd, no decimation", max(n, 1)),
         ):
             path = Path(tmp) / "bench.rrd"

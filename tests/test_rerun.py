@@ -252,7 +252,9 @@ def test_a_run_event_is_marked_on_that_run_only(tmp_path: Path, result: Pipeline
     assert sum(tx.startswith("gimbal_lock ") for tx in texts) == 1
 
 
-def test_decimation_above_the_stated_count_but_never_of_drift_or_events(tmp_path: Path, result: PipelineResult) -> None:
+def test_decimation_of_orientation_above_the_stated_count_never_of_rates_drift_or_events(
+    tmp_path: Path, result: PipelineResult
+) -> None:
     n = len(result.stream)
     path = tmp_path / "small.rrd"
     layout = rrw.save(path, result, max_transforms=300)
@@ -265,9 +267,16 @@ def test_decimation_above_the_stated_count_but_never_of_drift_or_events(tmp_path
         np.testing.assert_array_equal(t, result.stream.t_ns[keep])
         np.testing.assert_array_equal(xyzw, so3.wxyz_to_xyzw(out.trajectory.quat_wxyz[keep]).astype(np.float32))
         assert t[-1] == result.stream.t_ns[-1]
+        # The Euler plots show the same orientation rows as the 3D view.
+        t_e, rpy = _rows(chunks[f"plots/euler/{name}"], "Scalars:scalars", 3)
+        np.testing.assert_array_equal(t_e, result.stream.t_ns[keep])
+        np.testing.assert_allclose(rpy, np.degrees(so3.quat_to_euler_zyx(out.trajectory.quat_wxyz[keep])), atol=1e-9)
         assert len(_rows(chunks[f"plots/drift/{name}"], "Scalars:scalars", 1)[0]) == n
         assert len(_rows(chunks[f"plots/drift/{name}/events"], "Scalars:scalars", 1)[0]) == len(result.report.events)
     assert len(_texts(chunks["events"], "TextLog:text")[0]) == len(result.report.events)
+    np.testing.assert_array_equal(_rows(chunks["plots/gyro"], "Scalars:scalars", 3)[1], result.stream.omega_b)
+    t_ref, _ = _rows(chunks["world/reference"], "Transform3D:quaternion", 4)
+    np.testing.assert_array_equal(t_ref, result.stream.t_ns[keep])
 
 
 def test_no_decimation_at_or_below_the_count() -> None:

@@ -17,9 +17,11 @@ Entities (``<run>`` is the run label with ``/`` replaced by ``_``, e.g. ``quat_e
 * ``plots/drift/<run>/events``: one marker per event, on the drift curve;
 * ``events``: one text-log row per report event, at its start time.
 
-Only the 3D transforms are decimated, and only above :data:`MAX_TRANSFORMS` samples
-per entity: every k-th sample is kept with k = ⌈N / MAX_TRANSFORMS⌉, plus the last
-sample. Plots, drift and events are written in full.
+Only orientation rows — the 3D transforms and the Euler-angle plots, which show
+the same rows so that the 3D view and the angles agree while scrubbing — are
+decimated, and only above :data:`MAX_TRANSFORMS` samples: every k-th sample is kept
+with k = ⌈N / MAX_TRANSFORMS⌉, plus the last sample. ω, drift and events are never
+decimated. (10⁶ samples at 1 kHz keep 100 Hz of orientation.)
 
 This module and :mod:`imuprop.render` are the only ones that import rerun-sdk.
 """
@@ -54,7 +56,7 @@ APPLICATION_ID = "imuprop"
 TIMELINE_STAMP = "stamp"
 TIMELINE_ELAPSED = "elapsed"
 MAX_TRANSFORMS = 100_000
-"""Per entity, the number of 3D transform rows above which they are decimated."""
+"""Per entity, the number of orientation rows (3D transforms, Euler plots) above which they are decimated."""
 
 REFERENCE = "reference"
 
@@ -87,8 +89,9 @@ class RecordingLayout:
 
     Attributes:
         runs: entity name of each run, in the result's order (``quat_exp_linear``).
-        transform_rows: ``world/...`` entity path → number of transform rows written.
-        stride: the decimation step k used for the 3D transforms (1: none).
+        transform_rows: ``world/...`` entity path → number of transform rows written
+            (the ``plots/euler/...`` entities have the same counts).
+        stride: the decimation step k of the orientation rows (1: none).
         drift_rows: ``plots/drift/<run>`` → number of drift samples written.
         event_rows: number of rows in the ``events`` text log.
     """
@@ -217,7 +220,7 @@ def log_result(
     Args:
         rec: the recording stream (its sink already set).
         result: what :func:`imuprop.pipeline.run` returned.
-        max_transforms: decimation threshold for the 3D transforms, per entity.
+        max_transforms: decimation threshold of the orientation rows, per entity.
 
     Returns:
         The layout written (entity names and row counts).
@@ -259,8 +262,8 @@ def log_result(
         _log_series(
             rec,
             f"plots/euler/{REFERENCE}",
-            t_ns[ok],
-            _euler_deg(result.reference_wxyz[ok]),
+            t_ns[ref_keep],
+            _euler_deg(result.reference_wxyz[ref_keep]),
             t0_ns=t0_ns,
             names=["reference roll (deg)", "reference pitch (deg)", "reference yaw (deg)"],
             colors=_AXIS_COLORS,
@@ -276,8 +279,8 @@ def log_result(
         _log_series(
             rec,
             f"plots/euler/{name}",
-            traj.t_ns,
-            _euler_deg(traj.quat_wxyz),
+            traj.t_ns[keep],
+            _euler_deg(traj.quat_wxyz[keep]),
             t0_ns=t0_ns,
             names=[f"{traj.label} roll (deg)", f"{traj.label} pitch (deg)", f"{traj.label} yaw (deg)"],
             colors=_AXIS_COLORS,
@@ -577,7 +580,7 @@ def view(
             was asked for.
         screenshot: render the recording headless to this PNG (see :mod:`imuprop.render`).
         at_s: time of the screenshot in seconds since the first sample (default: the end).
-        max_transforms: decimation threshold of the 3D transforms.
+        max_transforms: decimation threshold of the orientation rows.
         folder: where the recording goes when nothing else was asked for and there is
             no display (default: the current folder).
     """
