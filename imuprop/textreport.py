@@ -103,21 +103,24 @@ def format_table(report: Report) -> str:
     return "\n".join(_align(rows))
 
 
+def _rank_key(r: RunResult, figure: float) -> tuple[float, tuple[int, int, int]]:
+    # Figures equal to the 4 digits shown: the formulation expected to be more accurate comes first.
+    rank = accuracy_rank(r.method, r.solver, r.omega)
+    return float(f"{figure:.4g}"), (-rank[0], -rank[1], -rank[2])
+
+
 def _worst_final(report: Report) -> RunResult | None:
     with_drift = [r for r in report.runs if r.drift is not None]
-    return max(with_drift, key=lambda r: r.drift.final_deg if r.drift else 0.0) if with_drift else None
+    if not with_drift:
+        return None
+    return min(with_drift, key=lambda r: _rank_key(r, -r.drift.final_deg if r.drift else 0.0))
 
 
 def _best(report: Report) -> RunResult | None:
     with_drift = [r for r in report.runs if r.drift is not None and not r.extra.get("yardstick")]
-
-    def key(r: RunResult) -> tuple[float, tuple[int, int, int]]:
-        # Equal to the 4 digits shown: the formulation expected to be more accurate wins.
-        shown = float(f"{r.drift.max_deg:.4g}") if r.drift else 0.0
-        rank = accuracy_rank(r.method, r.solver, r.omega)
-        return shown, (-rank[0], -rank[1], -rank[2])
-
-    return min(with_drift, key=key) if with_drift else None
+    if not with_drift:
+        return None
+    return min(with_drift, key=lambda r: _rank_key(r, r.drift.max_deg if r.drift else 0.0))
 
 
 def _bias_line(report: Report) -> str:

@@ -1,0 +1,107 @@
+"""`imuprop compare` on the command line: table, JSON report, recording, and the error contract."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner, Result
+
+from imuprop import simulate
+from imuprop.cli import cli
+from imuprop.writers.logfile import write_log
+
+BIAS = np.array([0.004, -0.012, 0.031])  # rad/s
+
+
+def _compare(*args: str | Path) -> Result:
+    return CliRunner().invoke(cli, ["compare", *map(str, args)], catch_exceptions=False)
+
+
+@pytest.fixture
+def log(tmp_path: Path) -> Path:
+    """A biased euler-sine log whose CSV carries its true orientation (so it is its own reference)."""
+    m = simulate.motion("euler-sine", duration_s=8.0, bias_rad_s=BIAS)
+    return write_log(tmp_path / "sine.csv", simulate.to_stream(m, source=str(tmp_path / "sine.csv")))
+
+
+def test_compare_fits_the_bias_and_writes_the_report(tmp_path: Path, log: Path) -> None:
+    report_path = tmp_path / "report.json"
+    res = _compare(log, "--reference", log, "--bias", "fit", "--report", report_path)
+    assert res.exit_code == 0, res.output
+    lines = res.stdout.splitlines()
+    assert lines[0].split()[:2] == ["run", "final°"]
+    assert [ln.split()[0] for ln in lines[1:4]] == ["quat/exp/linear", "matrix/exp/linear", "euler/rk4/linear"]
+    assert "bias: fitted to the reference" in res.stdout
+    report = json.loads(report_path.read_text())
+    assert report["schema_version"] == 1
+    assert report["bias"]["mode"] == "fit"
+    np.testing.assert_allclose(report["bias"]["rad_s"], BIAS, atol=1e-6)
+    assert report["reference"]["source"].startswith(f"{log}:")  # the log's own quaternion columns
+    assert [r["drift"]["against"] for r in report["runs"]] == ["reference"] * 3
+    assert all(r["drift"]["max_deg"] < 0.05 for r in report["runs"])
+
+
+def test_compare_without_bias_correction_warns(log: Path) -> None:
+    res = _compare(log, "--reference", log, "--runs", "quat/exp/cubic")
+    assert res.exit_code == 0, res.output
+    warning = [ln for ln in res.stdout.splitlines() if ln.startswith("WARNING")]
+    assert len(warning) == 2
+    assert "with no bias correction" in warning[0]
+    assert "--bias fit" in warning[1]
+
+
+def test_compare_without_reference_uses_the_most_accurate_run(tmp_path: Path) -> None:
+    m = simulate.motion("euler-sine", duration_s=4.0)
+    log = write_log(tmp_path / "gyro.csv", simulate.to_stream(m).replace(reference=None))
+    res = _compare(log, "--runs", "quat/exp/zoh,quat/rk4/cubic,euler/rk4/linear")
+    assert res.exit_code == 0, res.output
+    assert "quat/rk4/cubic *" in res.stdout
+    assert "no reference: every run is compared against the most accurate one, quat/rk4/cubic" in res.stdout
+
+
+def test_compare_writes_a_recording(tmp_path: Path, log: Path) -> None:
+    rrd = tmp_path / "out.rrd"
+    res = _compare(log, "--reference", log, "--bias", "0.004,-0.012,0.031", "--rrd", rrd)
+    assert res.exit_code == 0, res.output
+    assert rrd.stat().st_size > 0
+
+
+def test_compare_error_contract(tmp_path: Path, log: Path) -> None:
+    res = _compare(log, "--reference", log, "--time-offset", "1000")
+    assert res.exit_code == 1
+    assert res.stderr.count("\n") == 1
+    assert "expected a reference overlapping the gyro log" in res.stderr
+    res = _compare(log, "--runs", "quaternion")
+    assert res.exit_code == 1
+    assert "unknown method 'quaternion'" in res.stderr
+    res = _compare(log, "--method", "quat")
+    assert res.exit_code == 2
+    res = _compare(log, "--report", tmp_path / "report.txt")
+    assert res.exit_code == 2
+    res = _compare(log, "--reference", log, "--initial", "0,10,0", "--align", "initial")
+    assert res.exit_code == 1
+    assert "--align none" in res.stderr
+
+
+@pytest.mark.realdata
+def test_compare_euroc_excerpt_with_fitted_bias(realdata: Path, tmp_path: Path) -> None:
+    euroc = realdata / "euroc-v1_02"
+    report_path = tmp_path / "euroc.json"
+    res = _compare(
+        euroc / "imu_excerpt/mav0/imu0/data.csv",
+        "--reference",
+        euroc / "groundtruth/V102_groundtruth.csv",
+        "--bias",
+        "fit",
+        "--report",
+        report_path,
+    )
+    assert res.exit_code == 0, res.output
+    report = json.loads(report_path.read_text())
+    quat = report["runs"][0]
+    assert quat["method"] == "quat"
+    assert quat["drift"]["max_deg"] <= 0.45
+    assert report["reference"]["outside_span"] == 200  # the first second precedes the ground truth
