@@ -209,13 +209,22 @@ def topics(index: McapIndex) -> list[TopicInfo]:
             times = [t for t, _ in index.walked.get(ch.id, [])]
             spans = [(min(times), max(times))] if times else []
         else:
-            spans = [
-                (c.message_start_time, c.message_end_time) for c in index.chunks if ch.id in c.message_index_offsets
-            ]
+            spans = [_span(index, c, ch.id) for c in index.chunks if ch.id in c.message_index_offsets]
         for lo, hi in spans:
             entry[2] = lo if entry[2] is None else min(entry[2], lo)
             entry[3] = hi if entry[3] is None else max(entry[3], hi)
     return [TopicInfo(n, t, c, t0, t1, e) for n, (t, c, t0, t1, e) in sorted(per.items())]
+
+
+def _span(index: McapIndex, chunk: Any, channel_id: int) -> tuple[int, int]:
+    """First and last log time of a channel in a chunk, from its message index (the chunk's span if unreadable)."""
+    try:
+        log_ns, _ = _message_index(index, chunk.message_index_offsets[channel_id], channel_id)
+        if log_ns.size:
+            return int(log_ns.min()), int(log_ns.max())
+    except (ValueError, IndexError):
+        pass
+    return chunk.message_start_time, chunk.message_end_time
 
 
 def _u(buf: _U8, pos: _I64, width: int) -> _I64:

@@ -462,6 +462,12 @@ def _ros2_topics(reader: Any, times: bool = True) -> list[TopicInfo]:
         for storage in _ros2_storages(reader) if times else ():
             db = getattr(storage, "dbconn", None)
             if db is None:
+                import imuprop.readers.mcap as mcap_reader
+
+                for t in mcap_reader.topics(mcap_reader.open_index(Path(storage.path))):
+                    if t.name == name and t.t0_ns is not None and t.t1_ns is not None:
+                        t0 = t.t0_ns if t0 is None else min(t0, t.t0_ns)
+                        t1 = t.t1_ns if t1 is None else max(t1, t.t1_ns)
                 continue
             ids = [c.id for c in storage.connections if c.topic == name]
             if not ids:

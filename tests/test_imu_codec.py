@@ -1,0 +1,234 @@
+"""The vectorised sensor_msgs/Imu codec against rosbags' own serializer and deserializer."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from rosbags.typesys import Stores, get_typestore
+
+from imuprop.readers.imu_codec import (
+    ImuArrays,
+    RawBatch,
+    compact,
+    decode_batches,
+    decode_imu,
+    valid_orientation,
+)
+from imuprop.writers.bag import encode_imu
+
+IMU = "sensor_msgs/msg/Imu"
+ROS2 = get_typestore(Stores.ROS2_HUMBLE)
+ROS1 = get_typestore(Stores.ROS1_NOETIC)
+
+
+def _message(store, i: int, frame_id: str, rng: np.random.Generator):
+    t = store.types
+    header_kw = {"stamp": t["builtin_interfaces/msg/Time"](sec=int(1_600_000_000 + i), nanosec=int(i * 7919 % 10**9))}
+    if store is ROS1:
+        header_kw["seq"] = i
+    vec = t["geometry_msgs/msg/Vector3"]
+    q = rng.normal(size=4)
+    return t[IMU](
+        header=t["std_msgs/msg/Header"](frame_id=frame_id, **header_kw),
+        orientation=t["geometry_msgs/msg/Quaternion"](x=q[0], y=q[1], z=q[2], w=q[3]),
+        orientation_covariance=rng.normal(size=9),
+        angular_velocity=vec(*rng.normal(size=3) * 10),
+        angular_velocity_covariance=rng.normal(size=9),
+        linear_acceleration=vec(*rng.normal(size=3)),
+        linear_acceleration_covariance=rng.normal(size=9),
+    )
+
+
+def _payloads(encoding: str, frame_ids: list[str], seed: int = 0) -> tuple[list[bytes], list]:
+    rng = np.random.default_rng(seed)
+    store = ROS1 if encoding == "ros1" else ROS2
+    msgs = [_message(store, i, f, rng) for i, f in enumerate(frame_ids)]
+    if encoding == "ros1":
+        raw = [bytes(ROS1.serialize_ros1(m, IMU)) for m in msgs]
+    else:
+        raw = [bytes(ROS2.serialize_cdr(m, IMU, little_endian=encoding == "cdr_le")) for m in msgs]
+    return raw, msgs
+
+
+def _deserializer(encoding: str):
+    if encoding == "ros1":
+        return lambda b: ROS1.deserialize_ros1(b, IMU)
+    return lambda b: ROS2.deserialize_cdr(b, IMU)
+
+
+def _expected(raw: list[bytes], encoding: str) -> dict[str, np.ndarray]:
+    des = _deserializer(encoding)
+    msgs = [des(b) for b in raw]
+    return {
+        "stamp_ns": np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in msgs], np.int64),
+        "quat_wxyz": np.array([[m.orientation.w, m.orientation.x, m.orientation.y, m.orientation.z] for m in msgs]),
+        "omega": np.array([[m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z] for m in msgs]),
+        "accel": np.array([[m.linear_acceleration.x, m.linear_acceleration.y, m.linear_acceleration.z] for m in msgs]),
+        "orientation_cov0": np.array([m.orientation_covariance[0] for m in msgs]),
+        "frames": [m.header.frame_id for m in msgs],
+    }
+
+
+def _decode(raw: list[bytes], encoding: str, **kw) -> ImuArrays:
+    lengths = np.array([len(b) for b in raw], np.int64)
+    starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
+    enc = "ros1" if encoding == "ros1" else "cdr"
+    return decode_imu(b"".join(raw), starts, lengths, enc, _deserializer(encoding), **kw)
+
+
+def _assert_equal(out: ImuArrays, exp: dict[str, np.ndarray]) -> None:
+    for key in ("stamp_ns", "quat_wxyz", "omega", "accel", "orientation_cov0"):
+        got = getattr(out, key)
+        assert got.dtype == exp[key].dtype
+        # Bit for bit: compare the bytes, so that -0.0 and NaN payloads count too.
+        assert got.tobytes() == np.ascontiguousarray(exp[key]).tobytes(), key
+    assert [out.frame_ids[k] for k in out.frame_index] == exp["frames"]
+
+
+FRAMES = ["", "i", "im", "imu", "imu_", "imu_l", "imu_li", "imu_lin", "imu_link", "base_link/imu_0123", "é"]
+
+
+@pytest.mark.parametrize("encoding", ["cdr_le", "cdr_be", "ros1"])
+def test_mixed_frame_id_lengths_decode_exactly_as_rosbags(encoding: str) -> None:
+    raw, _ = _payloads(encoding, FRAMES * 3)
+    out = _decode(raw, encoding)
+    assert out.slow == 0, "every standard payload takes the vectorised path"
+    assert out.failed.size == 0
+    assert np.array_equal(out.index, np.arange(len(raw)))
+    _assert_equal(out, _expected(raw, encoding))
+    assert out.frame_ids == FRAMES  # first-appearance order
+
+
+@pytest.mark.parametrize("encoding", ["cdr_le", "cdr_be", "ros1"])
+def test_payloads_off_the_layout_go_to_the_deserializer(encoding: str) -> None:
+    raw, _ = _payloads(encoding, ["imu"] * 6)
+    if encoding == "ros1":
+        # Any change of length breaks ROS 1's exact size: the deserializer refuses it too.
+        raw[2] = raw[2] + b"\0"
+        out = _decode(raw, encoding)
+        assert out.failed.tolist() == [2]
+        assert "size mismatch" in out.failed_reasons[0]
+        keep = [b for i, b in enumerate(raw) if i != 2]
+        _assert_equal(out, _expected(keep, encoding))
+    else:
+        # CDR may carry up to 3 bytes of trailing padding; rosbags accepts it.
+        raw[2] = raw[2] + b"\0\0"
+        out = _decode(raw, encoding)
+        assert out.slow == 1
+        assert out.failed.size == 0
+        _assert_equal(out, _expected(raw, encoding))
+
+
+def test_unknown_encapsulation_is_not_guessed() -> None:
+    raw, _ = _payloads("cdr_le", ["imu"] * 3)
+    raw[1] = b"\x00\x03" + raw[1][2:]  # PL_CDR_LE: not the plain layout
+    out = _decode(raw, "cdr_le")
+    assert out.index.tolist() == [0, 2]
+    assert out.failed.tolist() == [1]
+    assert "encapsulation" in out.failed_reasons[0]
+
+
+def test_trust_layout_false_uses_only_the_deserializer() -> None:
+    raw, _ = _payloads("ros1", FRAMES)
+    out = _decode(raw, "ros1", trust_layout=False)
+    assert out.slow == len(raw)
+    _assert_equal(out, _expected(raw, "ros1"))
+
+
+def test_without_a_deserializer_misfits_are_reported_not_dropped() -> None:
+    raw, _ = _payloads("cdr_le", ["imu"] * 3)
+    raw[0] = raw[0][:-8]
+    lengths = np.array([len(b) for b in raw])
+    starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+    out = decode_imu(b"".join(raw), starts, lengths, "cdr", None)
+    assert out.index.tolist() == [1, 2]
+    assert out.failed.tolist() == [0]
+
+
+@pytest.mark.parametrize("encoding", ["cdr_le", "cdr_be", "ros1"])
+def test_encoder_writes_what_rosbags_serializes(encoding: str) -> None:
+    raw, msgs = _payloads(encoding, FRAMES)
+    stamp = np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in msgs], np.int64)
+    tail = np.array(
+        [
+            [m.orientation.x, m.orientation.y, m.orientation.z, m.orientation.w, *m.orientation_covariance]
+            + [m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z, *m.angular_velocity_covariance]
+            + [m.linear_acceleration.x, m.linear_acceleration.y, m.linear_acceleration.z]
+            + list(m.linear_acceleration_covariance)
+            for m in msgs
+        ]
+    )
+    enc = "ros1" if encoding == "ros1" else "cdr"
+    ours = list(encode_imu(stamp, tail, FRAMES, enc, big_endian=encoding == "cdr_be"))
+    assert ours == raw
+
+
+def test_batches_are_compacted_and_grouped_without_changing_a_row() -> None:
+    raw, _ = _payloads("cdr_le", FRAMES * 2)
+    filler = b"\xee" * 1000  # another topic's bytes between the payloads
+    buf = b""
+    starts, lengths = [], []
+    for b in raw:
+        buf += filler
+        starts.append(len(buf))
+        lengths.append(len(b))
+        buf += b
+    whole = RawBatch(
+        np.frombuffer(buf, np.uint8),
+        np.array(starts, np.int64),
+        np.array(lengths, np.int64),
+        np.arange(len(raw), dtype=np.int64) * 10,
+    )
+    small = compact(whole)
+    assert small.buf.size == sum(lengths)
+    assert [small.payload(i) for i in range(len(raw))] == raw
+    split = [
+        RawBatch(whole.buf, whole.starts[a:b], whole.lengths[a:b], whole.log_ns[a:b]) for a, b in ((0, 5), (5, 22))
+    ]
+    out, log_ns, failed = decode_batches(split, "cdr", _deserializer("cdr_le"))
+    _assert_equal(out, _expected(raw, "cdr_le"))
+    assert log_ns.tolist() == list(range(0, 10 * len(raw), 10))
+    assert failed.size == 0
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    frames=st.lists(st.text(max_size=12), min_size=1, max_size=8),
+    big=st.booleans(),
+    stamp=st.integers(min_value=-(2**31) * 10**9, max_value=(2**31 - 1) * 10**9),
+    values=st.lists(st.floats(allow_nan=True, allow_infinity=True, width=64), min_size=37, max_size=37),
+)
+def test_any_frame_id_and_values_round_trip_bit_for_bit(frames, big, stamp, values) -> None:
+    stamps = np.full(len(frames), stamp, np.int64)
+    tail = np.tile(np.array(values, np.float64), (len(frames), 1))
+    raw = list(encode_imu(stamps, tail, frames, "cdr", big_endian=big))
+    out = _decode(raw, "cdr_be" if big else "cdr_le")
+    assert out.slow == 0
+    _assert_equal(out, _expected(raw, "cdr_le"))
+
+
+def test_valid_orientation_rules() -> None:
+    q = np.array(
+        [
+            [1.0, 0.0, 0.0, 0.0],  # valid
+            [0.0, 0.0, 0.0, 0.0],  # all zeros: the phidgets driver's "none"
+            [0.5, 0.5, 0.5, 0.5],  # valid, covariance[0] = -1 says "no orientation"
+            [0.5, 0.5, 0.5, 0.6],  # not unit
+            [np.nan, 0.0, 0.0, 1.0],  # not finite
+            [0.7071, 0.7071, 0.0, 0.0],  # unit within 1e-3
+        ]
+    )
+    cov0 = np.array([0.0, 0.0, -1.0, 0.0, 0.0, 0.01])
+    n = len(q)
+    arrays = ImuArrays(
+        np.arange(n),
+        np.arange(n),
+        q,
+        cov0,
+        np.zeros((n, 3)),
+        np.zeros((n, 3)),
+        np.zeros(n, np.int32),
+    )
+    assert valid_orientation(arrays).tolist() == [True, False, False, False, False, True]

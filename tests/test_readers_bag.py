@@ -1,0 +1,470 @@
+"""ROS 1 and ROS 2 bag readers: round trips through rosbags' writers, checked against rosbags' deserializer."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import Stores, get_typestore
+
+import imuprop
+from imuprop.errors import ConfigError, ImuPropError, InputError
+from imuprop.model import GyroStream, OrientationSeries
+from imuprop.readers.imu_codec import read_orientation_topic
+from imuprop.writers.bag import FillerTopic, ImuTopic, write_bag
+
+T0 = 1_700_000_000_123_456_789
+
+
+def _stream(n: int = 400, seed: int = 0, dt_ns: int = 5_000_000, delay_ns: int = 1_234) -> GyroStream:
+    rng = np.random.default_rng(seed)
+    t = T0 + np.arange(n, dtype=np.int64) * dt_ns
+    return GyroStream(
+        t_ns=t,
+        omega_b=rng.normal(size=(n, 3)) * 3,
+        source="test",
+        format="sim",
+        frame_id="imu_link",
+        accel=rng.normal(size=(n, 3)),
+        alt_t_ns=t + delay_ns + rng.integers(0, 1000, n),
+    )
+
+
+def _truth(stream: GyroStream, seed: int = 1) -> OrientationSeries:
+    q = np.random.default_rng(seed).normal(size=(len(stream), 4))
+    return OrientationSeries(stream.t_ns, q / np.linalg.norm(q, axis=1, keepdims=True), "truth")
+
+
+def rosbags_view(path: Path, topic: str) -> dict[str, np.ndarray]:
+    """The independent decoding: rosbags' AnyReader and its deserializer, message by message."""
+    rows = []
+    with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
+        conns = [c for c in reader.connections if c.topic == topic]
+        for conn, log_ns, raw in reader.messages(conns):
+            m = reader.deserialize(raw, conn.msgtype)
+            rows.append((m, log_ns))
+    return {
+        "t_ns": np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m, _ in rows], np.int64),
+        "log_ns": np.array([t for _, t in rows], np.int64),
+        "omega": np.array([[m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z] for m, _ in rows]),
+        "accel": np.array(
+            [[m.linear_acceleration.x, m.linear_acceleration.y, m.linear_acceleration.z] for m, _ in rows]
+        ),
+        "quat_wxyz": np.array([[m.orientation.w, m.orientation.x, m.orientation.y, m.orientation.z] for m, _ in rows]),
+        "frames": [m.header.frame_id for m, _ in rows],
+    }
+
+
+def assert_matches_rosbags(stream: GyroStream, ref: dict[str, np.ndarray]) -> None:
+    assert np.array_equal(stream.t_ns, ref["t_ns"])
+    assert np.array_equal(stream.alt_t_ns, ref["log_ns"])
+    assert stream.omega_b.tobytes() == ref["omega"].tobytes()
+    assert stream.accel is not None
+    assert stream.accel.tobytes() == ref["accel"].tobytes()
+
+
+FORMATS = {
+    "ros1-none": ("log.bag", {"compression": "none"}),
+    "ros1-bz2": ("log.bag", {"compression": "bz2"}),
+    "ros1-lz4": ("log.bag", {"compression": "lz4"}),
+    "ros2-sqlite3": ("bag", {"storage": "sqlite3"}),
+    "ros2-mcap": ("bag", {"storage": "mcap"}),
+    "ros2-sqlite3-big-endian": ("bag", {"storage": "sqlite3", "big_endian": True}),
+}
+
+
+@pytest.mark.parametrize("kind", FORMATS)
+def test_round_trip_equals_rosbags_deserializer(tmp_path: Path, kind: str) -> None:
+    name, kw = FORMATS[kind]
+    stream = _stream()
+    frames = ["imu" + "x" * (i % 13) for i in range(len(stream))]  # mixed frame_id lengths
+    path = write_bag(
+        tmp_path / name,
+        [ImuTopic("/imu/data", stream, _truth(stream), frames)],
+        filler=FillerTopic(payload_bytes=5000, every=7),
+        chunk_bytes=64 * 1024,
+        **kw,
+    )
+    got = imuprop.read(path)
+    ref = rosbags_view(path, "/imu/data")
+    assert len(got) == len(stream)
+    assert_matches_rosbags(got, ref)
+    # And both equal what was written.
+    assert np.array_equal(got.t_ns, stream.t_ns)
+    assert got.omega_b.tobytes() == stream.omega_b.tobytes()
+    assert got.meta["decoded_by_deserializer"] == 0
+    assert got.meta["frame_ids"] == sorted(set(frames), key=frames.index)
+    assert got.frame_id == "imu"
+    assert got.format == ("ros1" if name.endswith(".bag") else "ros2")
+    assert got.topic == "/imu/data"
+    assert got.events == ()
+    # The truth written as Imu.orientation comes back as the reference.
+    assert got.reference is not None
+    assert np.allclose(got.reference.quat_wxyz, ref["quat_wxyz"], atol=1e-15, rtol=0)
+    assert np.array_equal(got.reference.t_ns, stream.t_ns)
+
+
+def test_bare_db3_reads_like_its_directory(tmp_path: Path) -> None:
+    stream = _stream()
+    folder = write_bag(tmp_path / "bag", stream)
+    (db3,) = folder.glob("*.db3")
+    alone = tmp_path / "alone.db3"
+    shutil.copy(db3, alone)
+    a, b = imuprop.read(folder), imuprop.read(alone)
+    assert np.array_equal(a.t_ns, b.t_ns)
+    assert a.omega_b.tobytes() == b.omega_b.tobytes()
+    assert b.format == "ros2"
+
+
+def test_time_source_log_swaps_the_clocks(tmp_path: Path) -> None:
+    stream = _stream()
+    path = write_bag(tmp_path / "log.bag", stream)
+    header = imuprop.read(path)
+    log = imuprop.read(path, time_source="log")
+    assert np.array_equal(log.t_ns, stream.alt_t_ns)
+    assert np.array_equal(log.alt_t_ns, stream.t_ns)
+    assert log.time_source == "log"
+    assert header.time_source == "header"
+    with pytest.raises(ConfigError, match="--time-source"):
+        imuprop.read(path, time_source="wall")
+
+
+def test_no_orientation_marker_gives_no_reference(tmp_path: Path) -> None:
+    path = write_bag(tmp_path / "log.bag", _stream())  # no truth: covariance[0] = -1, zeros
+    got = imuprop.read(path)
+    assert got.reference is None
+    assert got.meta["orientation_valid"] == 0
+
+
+def test_readers_do_not_sort_or_drop(tmp_path: Path) -> None:
+    stream = _stream(n=50)
+    t = stream.t_ns.copy()
+    t[[10, 11]] = t[[11, 10]]  # a swapped pair
+    t[30] = t[29]  # a duplicate stamp
+    messy = stream.replace(t_ns=t)
+    for name, kw in (("log.bag", {}), ("bag", {"storage": "sqlite3"}), ("mbag", {"storage": "mcap"})):
+        got = imuprop.read(write_bag(tmp_path / name, messy, **kw))
+        assert np.array_equal(got.t_ns, t), name
+        assert got.omega_b.tobytes() == stream.omega_b.tobytes()
+
+
+def _two_imus(tmp_path: Path, name: str, **kw) -> Path:
+    a, b = _stream(n=200, seed=1), _stream(n=100, seed=2, dt_ns=10_000_000)
+    return write_bag(tmp_path / name, [ImuTopic("/imu/a", a), ImuTopic("/imu/b", b)], **kw)
+
+
+@pytest.mark.parametrize(
+    ("name", "kw"), [("log.bag", {}), ("bag", {"storage": "sqlite3"}), ("mb", {"storage": "mcap"})]
+)
+def test_several_imu_topics_are_listed_and_topic_selects(tmp_path: Path, name: str, kw: dict) -> None:
+    path = _two_imus(tmp_path, name, **kw)
+    with pytest.raises(InputError) as err:
+        imuprop.read(path)
+    text = str(err.value)
+    assert "/imu/a (200 messages, 200.0 Hz)" in text
+    assert "/imu/b (100 messages, 100.0 Hz)" in text
+    assert "--topic" in text
+    got = imuprop.read(path, topic="/imu/b")
+    assert len(got) == 100
+    assert got.omega_b.tobytes() == _stream(n=100, seed=2, dt_ns=10_000_000).omega_b.tobytes()
+    with pytest.raises(InputError, match="/imu/c"):
+        imuprop.read(path, topic="/imu/c")
+
+
+def test_several_imu_topics_exit_1_from_the_command_line(tmp_path: Path) -> None:
+    from click.testing import CliRunner
+
+    from imuprop.cli import cli
+
+    path = _two_imus(tmp_path, "log.bag")
+    out = tmp_path / "run.csv"
+    result = CliRunner().invoke(cli, ["integrate", str(path), "-o", str(out)])
+    assert result.exit_code == 1
+    assert "/imu/a" in result.output and "/imu/b" in result.output
+    assert "Traceback" not in result.output
+    assert not out.exists()
+    ok = CliRunner().invoke(cli, ["integrate", str(path), "-o", str(out), "--topic", "/imu/b"])
+    assert ok.exit_code == 0, ok.output
+    assert "100 samples" in ok.output
+    # info describes every IMU topic instead of choosing one.
+    both = CliRunner().invoke(cli, ["info", str(path)])
+    assert both.exit_code == 0, both.output
+    assert "IMU /imu/a" in both.output and "IMU /imu/b" in both.output
+
+
+# --- orientation topics -------------------------------------------------------------
+
+
+def _pose_bag(tmp_path: Path, ros1: bool) -> tuple[Path, np.ndarray, np.ndarray]:
+    store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
+    t = store.types
+    rng = np.random.default_rng(5)
+    q = rng.normal(size=(20, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    stamps = T0 + np.arange(20, dtype=np.int64) * 50_000_000
+
+    def header(i: int):
+        kw = {"seq": i} if ros1 else {}
+        stamp = t["builtin_interfaces/msg/Time"](sec=int(stamps[i] // 10**9), nanosec=int(stamps[i] % 10**9))
+        return t["std_msgs/msg/Header"](stamp=stamp, frame_id="map", **kw)
+
+    def quat(i: int):
+        return t["geometry_msgs/msg/Quaternion"](x=q[i, 1], y=q[i, 2], z=q[i, 3], w=q[i, 0])
+
+    pose_type, qs_type = "geometry_msgs/msg/PoseStamped", "geometry_msgs/msg/QuaternionStamped"
+    msgs = []
+    for i in range(20):
+        pose = t["geometry_msgs/msg/Pose"](
+            position=t["geometry_msgs/msg/Point"](x=0.0, y=0.0, z=0.0), orientation=quat(i)
+        )
+        msgs.append(("/pose", pose_type, t[pose_type](header=header(i), pose=pose)))
+        msgs.append(("/q", qs_type, t[qs_type](header=header(i), quaternion=quat(i))))
+    if ros1:
+        from rosbags.rosbag1 import Writer as Writer1
+
+        path = tmp_path / "poses.bag"
+        with Writer1(path) as w:
+            conns = {n: w.add_connection(n, ty, typestore=store) for n, ty in (("/pose", pose_type), ("/q", qs_type))}
+            for k, (n, ty, m) in enumerate(msgs):
+                w.write(conns[n], int(stamps[k // 2]) + 99, bytes(store.serialize_ros1(m, ty)))
+    else:
+        from rosbags.rosbag2 import Writer as Writer2
+
+        path = tmp_path / "poses"
+        with Writer2(path, version=9) as w:
+            conns = {n: w.add_connection(n, ty, typestore=store) for n, ty in (("/pose", pose_type), ("/q", qs_type))}
+            for k, (n, ty, m) in enumerate(msgs):
+                w.write(conns[n], int(stamps[k // 2]) + 99, bytes(store.serialize_cdr(m, ty)))
+    return path, stamps, q
+
+
+@pytest.mark.parametrize("ros1", [True, False])
+def test_read_orientation_topics(tmp_path: Path, ros1: bool) -> None:
+    path, stamps, q = _pose_bag(tmp_path, ros1)
+    for topic in ("/pose", "/q"):
+        series = read_orientation_topic(path, topic)
+        assert np.array_equal(series.t_ns, stamps)
+        assert np.allclose(series.quat_wxyz, q, atol=1e-15, rtol=0)
+        assert series.source.endswith(topic)
+    by_log = read_orientation_topic(path, "/q", time_source="log")
+    assert np.array_equal(by_log.t_ns, stamps + 99)
+    with pytest.raises(InputError, match="/nope"):
+        read_orientation_topic(path, "/nope")
+
+
+def test_read_orientation_from_imu_skips_invalid_rows(tmp_path: Path) -> None:
+    stream = _stream(n=30)
+    truth = _truth(stream)
+    path = write_bag(tmp_path / "log.bag", [ImuTopic("/imu", stream, truth)])
+    series = read_orientation_topic(path, "/imu")
+    assert np.allclose(series.quat_wxyz, truth.quat_wxyz, atol=1e-15, rtol=0)
+    assert series.skipped_nonfinite == 0
+    with pytest.raises(InputError, match="no valid|none valid"):
+        read_orientation_topic(write_bag(tmp_path / "none.bag", stream, topic="/imu"), "/imu")
+
+
+# --- bad input ----------------------------------------------------------------------
+
+
+def _bag(tmp_path: Path, compression: str = "bz2", n: int = 3000) -> tuple[Path, GyroStream]:
+    stream = _stream(n=n)
+    return write_bag(tmp_path / "log.bag", stream, compression=compression, chunk_bytes=32 * 1024), stream
+
+
+@pytest.mark.parametrize("compression", ["none", "bz2"])
+def test_ros1_cut_mid_chunk_keeps_every_intact_chunk(tmp_path: Path, compression: str) -> None:
+    path, stream = _bag(tmp_path, compression)
+    data = path.read_bytes()
+    cut = tmp_path / "cut.bag"
+    cut.write_bytes(data[: len(data) * 3 // 5])
+    got = imuprop.read(cut)
+    kinds = [e.kind for e in got.events]
+    assert "truncated" in kinds
+    n = len(got)
+    assert 0 < n < len(stream)
+    # What was read is exactly the first n messages, nothing reordered or altered.
+    assert np.array_equal(got.t_ns, stream.t_ns[:n])
+    assert got.omega_b.tobytes() == stream.omega_b[:n].tobytes()
+    detail = next(e.detail for e in got.events if e.kind == "truncated")
+    assert str(cut) in detail
+    assert "byte" in detail
+
+
+def test_ros1_flipped_bytes_in_a_compressed_chunk(tmp_path: Path) -> None:
+    path, stream = _bag(tmp_path, "bz2")
+    data = bytearray(path.read_bytes())
+    # Damage the middle of the file: inside some bz2 chunk's data.
+    mid = len(data) // 2
+    for k in range(16):
+        data[mid + k] ^= 0xFF
+    bad = tmp_path / "flipped.bag"
+    bad.write_bytes(bytes(data))
+    got = imuprop.read(bad)
+    corrupt = [e for e in got.events if e.kind == "corrupt"]
+    assert len(corrupt) == 1
+    skipped = int(corrupt[0].data["count"])
+    assert skipped > 0
+    assert len(got) + skipped == len(stream)
+    # Every kept sample is an original one, in order.
+    idx = np.searchsorted(stream.t_ns, got.t_ns)
+    assert np.array_equal(stream.t_ns[idx], got.t_ns)
+    assert got.omega_b.tobytes() == stream.omega_b[idx].tobytes()
+    assert np.all(np.diff(idx) > 0)
+    # The event's interval covers the samples that are missing.
+    missing = np.setdiff1d(stream.alt_t_ns, got.alt_t_ns)
+    assert corrupt[0].t0_ns == missing.min()
+    assert corrupt[0].t1_ns == missing.max()
+
+
+def test_ros1_damaged_record_lengths_stop_with_an_event(tmp_path: Path) -> None:
+    path, stream = _bag(tmp_path, "none")
+    data = bytearray(path.read_bytes())
+    # The first chunk record starts after the 4096-byte bag header; overwrite its header length.
+    pos = 13 + 4096 + 4
+    data[pos : pos + 4] = (10**9).to_bytes(4, "little")
+    bad = tmp_path / "broken.bag"
+    bad.write_bytes(bytes(data))
+    with pytest.raises(InputError) as err:
+        imuprop.read(bad)
+    assert str(bad) in str(err.value)
+
+
+@pytest.mark.parametrize(
+    ("content", "match"),
+    [(b"", "empty"), (b"#ROSBAG V1.2\n" + b"\0" * 100, "ROSBAG V2.0"), (b"not a bag at all", "ROSBAG V2.0")],
+)
+def test_not_a_ros1_bag(tmp_path: Path, content: bytes, match: str) -> None:
+    bad = tmp_path / "x.bag"
+    bad.write_bytes(content)
+    with pytest.raises(InputError, match=match) as err:
+        imuprop.read(bad)
+    assert str(bad) in str(err.value)
+
+
+def test_ros2_missing_metadata_yaml(tmp_path: Path) -> None:
+    folder = write_bag(tmp_path / "bag", _stream())
+    (folder / "metadata.yaml").unlink()
+    with pytest.raises(InputError, match="metadata.yaml"):
+        imuprop.read(folder)
+
+
+def test_directory_that_is_not_a_bag(tmp_path: Path) -> None:
+    folder = tmp_path / "photos"
+    folder.mkdir()
+    (folder / "metadata.yaml").write_text("just: some yaml\n")
+    with pytest.raises(InputError) as err:
+        imuprop.read(folder)
+    assert str(folder) in str(err.value)
+    (folder / "metadata.yaml").write_text("rosbag2_bagfile_information: [unclosed\n")
+    with pytest.raises(InputError):
+        imuprop.read(folder)
+
+
+def test_ros2_missing_storage_file(tmp_path: Path) -> None:
+    folder = write_bag(tmp_path / "bag", _stream())
+    for db in folder.glob("*.db3"):
+        db.unlink()
+    with pytest.raises(InputError, match="missing"):
+        imuprop.read(folder)
+
+
+def test_truncated_db3_exits_with_a_message(tmp_path: Path) -> None:
+    folder = write_bag(tmp_path / "bag", _stream(n=3000))
+    (db,) = folder.glob("*.db3")
+    data = db.read_bytes()
+    db.write_bytes(data[: len(data) // 2])
+    try:
+        got = imuprop.read(folder)
+    except ImuPropError as exc:
+        assert str(folder) in str(exc)
+    else:  # sqlite may still read the first pages: then nothing may be silently lost
+        assert len(got) == 3000 or any(e.kind in ("truncated", "corrupt") for e in got.events)
+
+
+def test_cli_reports_bad_bags_in_one_line(tmp_path: Path) -> None:
+    from click.testing import CliRunner
+
+    from imuprop.cli import cli
+
+    bad = tmp_path / "x.bag"
+    bad.write_bytes(b"garbage")
+    result = CliRunner().invoke(cli, ["info", str(bad)])
+    assert result.exit_code == 1
+    assert "Traceback" not in result.output
+    assert str(bad) in result.output
+
+
+# --- the real recordings --------------------------------------------------------------
+
+
+def test_realdata_same_recording_across_formats(realdata: Path) -> None:
+    r1 = realdata / "ros1-imu_tools"
+    r2 = realdata / "ros2-imu_tools"
+    pairs = [
+        (r1 / "phidgets_imu_upside_down.bag", r2 / "phidgets_imu_upside_down_mcap"),
+        (
+            r1 / "phidgets_imu_upside_down.bag",
+            r2 / "phidgets_imu_upside_down_mcap" / "phidgets_imu_upside_down_mcap.mcap",
+        ),
+        (r1 / "ardrone_imu.bag", r2 / "ardrone_imu_sqlite3"),
+        (r1 / "ardrone_imu.bag", r2 / "ardrone_imu_sqlite3" / "ardrone_imu_sqlite3.db3"),
+    ]
+    for a, b in pairs:
+        sa, sb = imuprop.read(a), imuprop.read(b)
+        assert np.array_equal(sa.t_ns, sb.t_ns), b
+        assert sa.omega_b.tobytes() == sb.omega_b.tobytes(), b
+        assert np.array_equal(sa.alt_t_ns, sb.alt_t_ns), b
+
+
+@pytest.mark.parametrize(
+    ("name", "topic", "count", "rate_hz", "duration_s"),
+    [
+        ("phidgets_imu_upside_down.bag", "/imu/data_raw", 13964, 250.0, 56.2),
+        ("sparkfun_razor.bag", "/imu/data_raw", 2144, 69.0, 31.0),
+        ("ardrone_imu.bag", "/ardrone/imu", 4308, 50.0, 92.4),
+    ],
+)
+def test_realdata_counts_and_rates(
+    realdata: Path, name: str, topic: str, count: int, rate_hz: float, duration_s: float
+) -> None:
+    path = realdata / "ros1-imu_tools" / name
+    got = imuprop.read(path)
+    assert got.topic == topic
+    assert len(got) == count
+    dt = np.diff(got.t_ns)
+    assert 1e9 / np.median(dt) == pytest.approx(rate_hz, rel=0.01)
+    assert (got.t_ns[-1] - got.t_ns[0]) * 1e-9 == pytest.approx(duration_s, abs=0.1)
+    assert got.events == ()
+    ref = rosbags_view(path, topic)
+    assert_matches_rosbags(got, ref)
+
+
+def test_realdata_ardrone_gaps_and_reference(realdata: Path) -> None:
+    got = imuprop.read(realdata / "ros1-imu_tools" / "ardrone_imu.bag")
+    assert np.diff(got.t_ns).max() == pytest.approx(1.0e9, rel=0.01)  # gaps up to 1.0 s
+    assert np.linalg.norm(got.omega_b, axis=1).max() == pytest.approx(23.6, abs=0.15)
+    # The drone's onboard estimate is a valid orientation and becomes the reference.
+    assert got.reference is not None
+    assert len(got.reference) == len(got)
+
+
+def test_realdata_sparkfun_full_scale_arrives_intact(realdata: Path) -> None:
+    got = imuprop.read(realdata / "ros1-imu_tools" / "sparkfun_razor.bag")
+    assert np.abs(got.omega_b).max() == pytest.approx(39.785, abs=5e-4)
+    assert np.count_nonzero(np.isclose(np.abs(got.omega_b), 39.785, atol=2e-3)) >= 2
+    # Its orientation is a constant identity placeholder: not a reference.
+    assert got.reference is None
+    assert got.meta["orientation_placeholder"] == "identity"
+
+
+def test_realdata_phidgets_zero_orientation_is_no_reference(realdata: Path) -> None:
+    for path in (
+        realdata / "ros1-imu_tools" / "phidgets_imu_upside_down.bag",
+        realdata / "ros2-imu_tools" / "phidgets_imu_upside_down_mcap",
+    ):
+        got = imuprop.read(path)
+        assert got.reference is None
+        assert got.meta["orientation_valid"] == 0
