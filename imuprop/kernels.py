@@ -60,6 +60,8 @@ _S3, _S5, _S7, _S9 = 1.0 / 6, 1.0 / 120, 1.0 / 5040, 1.0 / 362880
 _S11, _S13, _S15 = 1.0 / 39916800, 1.0 / 6227020800, 1.0 / 1307674368000
 # 1/cos β in the Euler-rate matrices is evaluated with |cos β| at least this, so the run stays finite.
 COS_PITCH_FLOOR = 1e-12
+# The cubic ω model uses the first-order hold on intervals whose nodes are spaced more unevenly than this.
+CUBIC_SPREAD = 4
 _GAUSS = math.sqrt(3.0) / 6.0
 _MAGNUS = math.sqrt(3.0) / 12.0
 
@@ -107,6 +109,25 @@ def _cubic_at(t_ns: IntArray, w: FloatArray, k: int, u1: float, u2: float) -> tu
 
 
 @_jit
+def _cubic_ok(t_ns: IntArray, k: int) -> bool:
+    """False where the four cubic nodes of interval k are spaced more unevenly than 1:CUBIC_SPREAD.
+
+    A cubic through two close pairs either side of a gap takes its slopes from
+    the close pairs and bulges across the gap by the noise those slopes carry;
+    there the first-order hold is the honest assumption.
+    """
+    n = t_ns.size
+    if n < 4:
+        return False
+    s = min(max(k - 1, 0), n - 4)
+    d0 = t_ns[s + 1] - t_ns[s]
+    d1 = t_ns[s + 2] - t_ns[s + 1]
+    d2 = t_ns[s + 3] - t_ns[s + 2]
+    ok: bool = max(d0, d1, d2) <= CUBIC_SPREAD * min(d0, d1, d2)
+    return ok
+
+
+@_jit
 def _rotvec(t_ns: IntArray, w: FloatArray, k: int, model: int, sign: float) -> tuple[float, float, float]:
     """Rotation vector θ of interval [t_k, t_k+1] for the ω model (Magnus, with its commutator).
 
@@ -116,7 +137,7 @@ def _rotvec(t_ns: IntArray, w: FloatArray, k: int, model: int, sign: float) -> t
     h = (t_ns[k + 1] - t_ns[k]) * 1e-9
     if model == ZOH:
         return h * w[k, 0], h * w[k, 1], h * w[k, 2]
-    if model == LINEAR or t_ns.size < 4:
+    if model == LINEAR or not _cubic_ok(t_ns, k):
         ax, ay, az = w[k, 0], w[k, 1], w[k, 2]
         bx, by, bz = w[k + 1, 0], w[k + 1, 1], w[k + 1, 2]
         c = sign * h * h / 12.0
@@ -141,7 +162,7 @@ def _rates3(t_ns: IntArray, w: FloatArray, k: int, model: int) -> tuple[float, .
     if model == ZOH:
         return ax, ay, az, ax, ay, az, ax, ay, az
     bx, by, bz = w[k + 1, 0], w[k + 1, 1], w[k + 1, 2]
-    if model == LINEAR or t_ns.size < 4:
+    if model == LINEAR or not _cubic_ok(t_ns, k):
         return ax, ay, az, 0.5 * (ax + bx), 0.5 * (ay + by), 0.5 * (az + bz), bx, by, bz
     mx, my, mz, _, _, _ = _cubic_at(t_ns, w, k, 0.5, 0.5)
     return ax, ay, az, mx, my, mz, bx, by, bz
@@ -575,6 +596,7 @@ __all__ = [
     "BODY",
     "COS_PITCH_FLOOR",
     "CUBIC",
+    "CUBIC_SPREAD",
     "EXP",
     "FORWARD",
     "LINEAR",

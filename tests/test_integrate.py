@@ -404,3 +404,21 @@ def test_short_streams_fall_back_below_four_samples() -> None:
     m = motion("constant", rate_hz=10.0, duration_s=0.2)
     assert len(m) == 3
     assert _max_error(m, ("quat", "exp", "cubic")) < 1e-14
+
+
+def test_cubic_uses_the_first_order_hold_across_gaps() -> None:
+    m = motion("coning", rate_hz=200.0, duration_s=4.0, noise_rad_s=0.003, seed=1)
+    keep = np.ones(len(m), dtype=bool)
+    keep[300:400] = False  # a 0.5 s hole: samples 299 and 400 become neighbours
+    stream = GyroStream(m.t_ns[keep], m.omega_b[keep], "gappy.csv", "csv")
+    lin = integrate(stream, omega="linear").quat_wxyz
+    cub = integrate(stream, omega="cubic").quat_wxyz
+
+    def step(q: np.ndarray, k: int) -> np.ndarray:
+        return so3.quat_multiply(so3.quat_conjugate(q[k]), q[k + 1])
+
+    # The gap interval (k = 299) and its neighbours, whose node sets straddle it, are linear.
+    for k in (298, 299, 300):
+        assert so3.geodesic_angle(step(lin, k), step(cub, k)) < 1e-15
+    # Elsewhere the cubic is used.
+    assert so3.geodesic_angle(step(lin, 100), step(cub, 100)) > 1e-9
