@@ -200,15 +200,14 @@ def reference_gap_ns(reference: OrientationSeries, factor: float = REFERENCE_GAP
     return int(factor * float(np.median(np.diff(reference.t_ns))))
 
 
-def _initial(initial: str | ArrayLike, reference_wxyz: FloatArray | None) -> FloatArray:
+def _initial(initial: str | ArrayLike) -> FloatArray:
+    """The orientation at the first sample when no reference aligns the runs."""
     if isinstance(initial, str):
-        if initial == "identity" or (initial == "auto" and reference_wxyz is None):
+        name = initial.strip().lower()
+        if name in ("identity", "auto"):
             return np.array([1.0, 0.0, 0.0, 0.0])
-        if initial in ("reference", "auto"):
-            if reference_wxyz is None or not np.any(np.isfinite(reference_wxyz[:, 0])):
-                raise ConfigError("--initial reference: expected a reference overlapping the log, found none")
-            q_ref: FloatArray = reference_wxyz[int(np.argmax(np.isfinite(reference_wxyz[:, 0])))]
-            return q_ref
+        if name == "reference":
+            raise ConfigError("--initial reference: expected a reference overlapping the log, found none")
         try:
             return so3.euler_zyx_to_quat(so3.parse_rpy_deg(initial))
         except ValueError as exc:
@@ -350,7 +349,7 @@ def run(
     else:
         k0 = 0
         work, ref_wxyz = repaired, full_ref
-        q0 = _initial(initial, None)
+        q0 = _initial(initial)
     if len(work) < 2:
         raise ReferenceDataError(
             f"{stream.source}: expected at least 2 gyro samples from the first one the reference covers, "
