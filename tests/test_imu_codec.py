@@ -153,10 +153,14 @@ def test_encoder_writes_what_rosbags_serializes(encoding: str) -> None:
     stamp = np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in msgs], np.int64)
     tail = np.array(
         [
-            [m.orientation.x, m.orientation.y, m.orientation.z, m.orientation.w, *m.orientation_covariance]
-            + [m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z, *m.angular_velocity_covariance]
-            + [m.linear_acceleration.x, m.linear_acceleration.y, m.linear_acceleration.z]
-            + list(m.linear_acceleration_covariance)
+            [
+                *(m.orientation.x, m.orientation.y, m.orientation.z, m.orientation.w),
+                *m.orientation_covariance,
+                *(m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z),
+                *m.angular_velocity_covariance,
+                *(m.linear_acceleration.x, m.linear_acceleration.y, m.linear_acceleration.z),
+                *m.linear_acceleration_covariance,
+            ]
             for m in msgs
         ]
     )

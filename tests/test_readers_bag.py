@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import re
 import shutil
 from pathlib import Path
 
@@ -183,7 +185,8 @@ def test_several_imu_topics_exit_1_from_the_command_line(tmp_path: Path) -> None
     out = tmp_path / "run.csv"
     result = CliRunner().invoke(cli, ["integrate", str(path), "-o", str(out)])
     assert result.exit_code == 1
-    assert "/imu/a" in result.output and "/imu/b" in result.output
+    assert "/imu/a" in result.output
+    assert "/imu/b" in result.output
     assert "Traceback" not in result.output
     assert not out.exists()
     ok = CliRunner().invoke(cli, ["integrate", str(path), "-o", str(out), "--topic", "/imu/b"])
@@ -192,7 +195,8 @@ def test_several_imu_topics_exit_1_from_the_command_line(tmp_path: Path) -> None
     # info describes every IMU topic instead of choosing one.
     both = CliRunner().invoke(cli, ["info", str(path)])
     assert both.exit_code == 0, both.output
-    assert "IMU /imu/a" in both.output and "IMU /imu/b" in both.output
+    assert "IMU /imu/a" in both.output
+    assert "IMU /imu/b" in both.output
 
 
 # --- orientation topics -------------------------------------------------------------
@@ -262,7 +266,7 @@ def test_read_orientation_from_imu_skips_invalid_rows(tmp_path: Path) -> None:
     series = read_orientation_topic(path, "/imu")
     assert np.allclose(series.quat_wxyz, truth.quat_wxyz, atol=1e-15, rtol=0)
     assert series.skipped_nonfinite == 0
-    with pytest.raises(InputError, match="no valid|none valid"):
+    with pytest.raises(InputError, match=r"no valid|none valid"):
         read_orientation_topic(write_bag(tmp_path / "none.bag", stream, topic="/imu"), "/imu")
 
 
@@ -320,7 +324,7 @@ def test_ros1_flipped_bytes_in_a_compressed_chunk(tmp_path: Path) -> None:
 
 
 def test_ros1_damaged_record_lengths_stop_with_an_event(tmp_path: Path) -> None:
-    path, stream = _bag(tmp_path, "none")
+    path, _ = _bag(tmp_path, "none")
     data = bytearray(path.read_bytes())
     # The first chunk record starts after the 4096-byte bag header; overwrite its header length.
     pos = 13 + 4096 + 4
@@ -347,7 +351,7 @@ def test_not_a_ros1_bag(tmp_path: Path, content: bytes, match: str) -> None:
 def test_ros2_missing_metadata_yaml(tmp_path: Path) -> None:
     folder = write_bag(tmp_path / "bag", _stream())
     (folder / "metadata.yaml").unlink()
-    with pytest.raises(InputError, match="metadata.yaml"):
+    with pytest.raises(InputError, match=r"metadata\.yaml"):
         imuprop.read(folder)
 
 
@@ -376,11 +380,15 @@ def test_truncated_db3_exits_with_a_message(tmp_path: Path) -> None:
     (db,) = folder.glob("*.db3")
     data = db.read_bytes()
     db.write_bytes(data[: len(data) // 2])
-    try:
+    # sqlite reads the pages it has or refuses: either an error naming the bag or, if
+    # it reads anything, nothing may be silently lost.
+    got = None
+    with contextlib.suppress(ImuPropError):
         got = imuprop.read(folder)
-    except ImuPropError as exc:
-        assert str(folder) in str(exc)
-    else:  # sqlite may still read the first pages: then nothing may be silently lost
+    if got is None:
+        with pytest.raises(ImuPropError, match=re.escape(str(folder))):
+            imuprop.read(folder)
+    else:
         assert len(got) == 3000 or any(e.kind in ("truncated", "corrupt") for e in got.events)
 
 
@@ -427,7 +435,7 @@ def test_realdata_same_recording_across_formats(realdata: Path) -> None:
         ("ardrone_imu.bag", "/ardrone/imu", 4308, 50.0, 92.4),
     ],
 )
-def test_realdata_counts_and_rates(
+def test_realdata_counts_and_rates(  # noqa: PLR0917
     realdata: Path, name: str, topic: str, count: int, rate_hz: float, duration_s: float
 ) -> None:
     path = realdata / "ros1-imu_tools" / name
