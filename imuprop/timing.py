@@ -148,6 +148,17 @@ def _runs(mask: BoolArray) -> tuple[IntArray, IntArray]:
     return np.flatnonzero(edges == 1).astype(np.int64), np.flatnonzero(edges == -1).astype(np.int64)
 
 
+def finite_rows(values: FloatArray) -> BoolArray:
+    """``(N,)`` True where every entry of the ``(N, k)`` row is finite."""
+    # A row sum is non-finite whenever an entry is; only those rows need a closer look
+    # (a sum can also overflow to inf with all entries finite).
+    ok: BoolArray = np.isfinite(values.sum(axis=1))
+    suspect = np.flatnonzero(~ok)
+    if suspect.size:
+        ok[suspect] = np.all(np.isfinite(values[suspect]), axis=1)
+    return ok
+
+
 def median_dt_ns(t_ns: IntArray) -> int:
     """Median of the positive intervals of ``t_ns`` in ns (0 when there is none)."""
     dt = np.diff(t_ns)
@@ -185,7 +196,7 @@ def jitter_stats(t_ns: IntArray) -> dict[str, Any]:
         from the median. Empty intervals give zeros.
     """
     steps = np.diff(np.asarray(t_ns, dtype=np.int64))
-    dt = steps[steps > 0].astype(np.float64)
+    dt: IntArray = steps[steps > 0].astype(np.int64, copy=False)
     out: dict[str, Any] = {"intervals": int(dt.size)}
     if dt.size == 0:
         out.update({f"p{p}_ns": 0 for p in JITTER_PERCENTILES})
@@ -193,10 +204,14 @@ def jitter_stats(t_ns: IntArray) -> dict[str, Any]:
         return out
     pct = np.percentile(dt, JITTER_PERCENTILES)
     out.update({f"p{p}_ns": round(float(v)) for p, v in zip(JITTER_PERCENTILES, pct, strict=True)})
-    med = float(np.median(dt))
-    out["mean_ns"] = float(np.mean(dt))
-    out["std_ns"] = float(np.std(dt))
-    out["off_median_fraction"] = float(np.count_nonzero(np.abs(dt - med) > JITTER_REL * med) / dt.size)
+    med = float(pct[JITTER_PERCENTILES.index(50)])
+    mean = float(dt.mean())
+    out["mean_ns"] = mean
+    # Two-pass variance on int64 deviations from the rounded mean: exact enough, no float copy.
+    dev = dt - np.int64(round(mean))
+    out["std_ns"] = math.sqrt(max(float(np.dot(dev, dev)) / dt.size - (mean - round(mean)) ** 2, 0.0))
+    lo, hi = med * (1.0 - JITTER_REL), med * (1.0 + JITTER_REL)
+    out["off_median_fraction"] = float(np.count_nonzero((dt < lo) | (dt > hi)) / dt.size)
     return out
 
 
@@ -293,7 +308,8 @@ def units_check(stream: GyroStream) -> Event | None:
 
     Two independent tests:
 
-    * too large: the 99th percentile of |ω| over finite rows above 35 rad/s
+    * too large: the 99th percentile of |ω| over finite rows (the sample at
+      that rank, no interpolation) above 35 rad/s
       (2000 deg/s, the largest common gyro full scale) cannot be rad/s; a stream
       labelled rad/s is flagged as probably deg/s (one the reader converted from
       deg/s is flagged too: its numbers fit neither unit).
@@ -307,17 +323,19 @@ def units_check(stream: GyroStream) -> Event | None:
     else rad/s (sensor_msgs/Imu and simulated streams).
     """
     omega = stream.omega_b
-    finite = np.all(np.isfinite(omega), axis=1)
+    finite = finite_rows(omega)
     if np.count_nonzero(finite) < 2:
         return None
     label = str(stream.meta.get("gyro_unit", "rad/s"))
-    norm = np.linalg.norm(omega[finite], axis=1)
-    p50, p99 = (float(v) for v in np.percentile(norm, [50, 99]))
+    rows = omega if finite.all() else omega[finite]
+    # Order statistics of |ω|² (inverted_cdf picks samples, so the square root commutes).
+    squared = np.einsum("ij,ij->i", rows, rows)
+    p50, p99, top = (math.sqrt(float(v)) for v in np.quantile(squared, [0.5, 0.99, 1.0], method="inverted_cdf"))
     data: dict[str, Any] = {
         "label": label,
         "p50_abs_omega_rad_s": p50,
         "p99_abs_omega_rad_s": p99,
-        "max_abs_omega_rad_s": float(norm.max()),
+        "max_abs_omega_rad_s": top,
         "limit_rad_s": UNITS_P99_LIMIT_RAD_S,
         "count": 1,
     }
@@ -443,7 +461,7 @@ def _backwards_events(stream: GyroStream, index_of: IntArray | None = None) -> l
 
 
 def _nonfinite_events(stream: GyroStream, index_of: IntArray | None = None) -> list[Event]:
-    bad = ~np.all(np.isfinite(stream.omega_b), axis=1)
+    bad = ~finite_rows(stream.omega_b)
     starts, stops = _runs(bad)
     t = stream.t_ns
     events = []
@@ -650,7 +668,7 @@ def _repair_nonfinite(raw: GyroStream, cur: GyroStream, index_of: IntArray, poli
             f"{raw.source}: {_sample(raw, first)} has non-finite rates ({values}); expected finite values "
             "(--on-nonfinite drop removes such rows)"
         )
-    keep = np.flatnonzero(np.all(np.isfinite(cur.omega_b), axis=1))
+    keep = np.flatnonzero(finite_rows(cur.omega_b))
     return take(cur, keep), index_of[keep], [_mark(e, "dropped", int(e.data["count"])) for e in events]
 
 

@@ -323,7 +323,7 @@ def test_deg_per_s_numbers_labelled_rad_per_s_are_flagged() -> None:
     assert len(units) == 1
     u = units[0].data
     assert u["suspected"] == "deg/s"
-    p99 = float(np.percentile(np.linalg.norm(np.degrees(m.omega_b), axis=1), 99))
+    p99 = float(np.quantile(np.linalg.norm(np.degrees(m.omega_b), axis=1), 0.99, method="inverted_cdf"))
     assert u["p99_abs_omega_rad_s"] == pytest.approx(p99, rel=1e-12)
     assert "look like deg/s" in units[0].detail
 
