@@ -300,6 +300,66 @@ def compare(log: str, runs: str, report_path: str | None, rrd_path: str | None, 
 @cli.command()
 @click.argument("log", type=click.Path(exists=True, path_type=str))
 @click.option(
+    "--runs",
+    default=None,
+    help="METHOD[/SOLVER[/OMEGA]],… as for compare; default: compare's runs, or the one run that "
+    "--method/--solver/--omega name.",
+)
+@click.option(
+    "--save", "save_path", type=click.Path(dir_okay=False, path_type=str), help="Write the recording to FILE.rrd."
+)
+@click.option(
+    "--spawn/--no-spawn",
+    default=None,
+    help="Open a Rerun viewer; default: when there is a display and neither --save nor --screenshot is given.",
+)
+@click.option(
+    "--screenshot",
+    "screenshot_path",
+    type=click.Path(dir_okay=False, path_type=str),
+    help="Render the recording with Rerun's viewer, headless, to FILE.png.",
+)
+@click.option(
+    "--at", "at_s", type=float, default=None, help="Screenshot time, seconds since the first sample [default: the end]."
+)
+@click.option(
+    "--max-transforms",
+    type=click.IntRange(min=1),
+    default=100_000,
+    show_default=True,
+    help="Orientation rows (3D, Euler plots) are decimated above this many samples; rates, drift and events never.",
+)
+@read_options
+@timing_options
+@integration_options
+@reference_options
+def view(log: str, runs: str | None, **kw: Any) -> None:
+    """Show LOG in Rerun: every run beside the reference in 3D, drift, Euler angles, ω and events."""
+    from imuprop.pipeline import parse_runs
+    from imuprop.writers import rerun as rerun_writer
+
+    save_path, screenshot_path, spawn = kw.pop("save_path"), kw.pop("screenshot_path"), kw.pop("spawn")
+    at_s, max_transforms = kw.pop("at_s"), kw.pop("max_transforms")
+    if at_s is not None and not screenshot_path:
+        raise click.UsageError("--at needs --screenshot FILE.png")
+    save_to = Path(save_path) if save_path else None
+    screenshot = Path(screenshot_path) if screenshot_path else None
+    rerun_writer.check_view_outputs(save_to, screenshot, spawn_viewer=spawn)
+    if runs is None and any(kw.get(k) for k in ("method", "solver", "omega")):
+        specs = [_run_spec(kw)]
+    else:
+        specs = list(parse_runs(runs or "default"))
+    result = _pipeline(log, kw, specs)
+    outcome = rerun_writer.view(
+        result, save_to=save_to, spawn_viewer=spawn, screenshot=screenshot, at_s=at_s, max_transforms=max_transforms
+    )
+    for line in outcome.messages:
+        click.echo(line, err=True)
+
+
+@cli.command()
+@click.argument("log", type=click.Path(exists=True, path_type=str))
+@click.option(
     "--json",
     "json_path",
     type=click.Path(dir_okay=False, allow_dash=True, path_type=str),

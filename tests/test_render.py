@@ -158,3 +158,23 @@ def test_view_screenshot_without_save_leaves_only_the_picture(tmp_path: Path) ->
     assert sorted(p.name for p in tmp_path.iterdir() if p.is_file()) == ["v.png"]
     with Image.open(io.BytesIO((tmp_path / "v.png").read_bytes())) as img:
         assert img.size == render.WINDOW_SIZE
+
+
+def test_cli_view_screenshot_at_a_time(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from click.testing import CliRunner
+
+    from imuprop.cli import cli
+
+    _require_renderer()
+    monkeypatch.chdir(tmp_path)
+    log, png = tmp_path / "spin.csv", tmp_path / "spin.png"
+    runner = CliRunner()
+    done = runner.invoke(cli, ["simulate", "constant", "-o", str(log), "--rate", "50", "--duration", "4"])
+    assert done.exit_code == 0, done.stderr
+    done = runner.invoke(cli, ["view", str(log), "--runs", RUN, "--screenshot", str(png), "--at", "1.5"])
+    assert done.exit_code == 0, done.stderr
+    assert done.stderr.strip() == f"wrote {png}"
+    rgb = _pixels(png)
+    assert rgb.shape == (render.WINDOW_SIZE[1], render.WINDOW_SIZE[0], 3)
+    assert _body_mask(rgb).mean() > 0.002
+    assert sorted(p.name for p in tmp_path.iterdir() if p.is_file()) == ["spin.csv", "spin.png"]

@@ -560,6 +560,33 @@ class ViewOutcome:
     messages: tuple[str, ...]
 
 
+def check_view_outputs(
+    save_to: Path | None = None,
+    screenshot: Path | None = None,
+    *,
+    spawn_viewer: bool | None = None,
+) -> None:
+    """Refuse, before any work is done, what :func:`view` could not deliver.
+
+    Raises:
+        OutputError: a wrong suffix, a missing folder, or ``spawn_viewer=True`` without a display.
+    """
+    for given, suffix, option in ((save_to, ".rrd", "--save"), (screenshot, ".png", "--screenshot")):
+        if given is None:
+            continue
+        path = Path(given)
+        if path.suffix.lower() != suffix:
+            found = path.suffix or "(none)"
+            raise OutputError(f"{path}: expected a {suffix} file for {option}, found suffix {found!r}")
+        if not path.parent.is_dir():
+            raise OutputError(f"{path}: folder {path.parent} does not exist")
+    if spawn_viewer and not display_available():
+        raise OutputError(
+            "rerun viewer: expected a display ($DISPLAY or $WAYLAND_DISPLAY), found none; "
+            "use --save FILE.rrd and open it with `rerun FILE.rrd` where there is one"
+        )
+
+
 def view(
     result: PipelineResult,
     *,
@@ -584,13 +611,11 @@ def view(
         folder: where the recording goes when nothing else was asked for and there is
             no display (default: the current folder).
     """
+    check_view_outputs(save_to, screenshot, spawn_viewer=spawn_viewer)
     messages: list[str] = []
     saved: Path | None = None
     if save_to is not None:
         save_to = Path(save_to)
-        if save_to.suffix.lower() != ".rrd":
-            found = save_to.suffix or "(none)"
-            raise OutputError(f"{save_to}: expected a .rrd file for --save, found suffix {found!r}")
         save(save_to, result, max_transforms=max_transforms)
         saved = save_to
         messages.append(f"wrote {save_to}")

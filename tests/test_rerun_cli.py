@@ -1,0 +1,162 @@
+"""Rerun output from the command line (integrate -o .rrd, compare --rrd, view) and on a real recording."""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pytest
+from click.testing import CliRunner
+from rerun.chunk import RrdReader
+
+from imuprop import so3
+from imuprop.cli import cli
+
+
+@pytest.fixture(autouse=True)
+def _private_dirs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Keep rerun's config, caches and analytics out of the home directory."""
+    for var in ("HOME", "XDG_CONFIG_HOME", "XDG_DATA_HOME", "XDG_CACHE_HOME", "XDG_STATE_HOME"):
+        folder = tmp_path / "env" / var.lower()
+        folder.mkdir(parents=True)
+        monkeypatch.setenv(var, str(folder))
+
+
+def invoke(*args: str) -> tuple[int, str, str]:
+    result = CliRunner().invoke(cli, list(args), catch_exceptions=False)
+    return result.exit_code, result.stdout, result.stderr
+
+
+@pytest.fixture
+def log(tmp_path: Path) -> Path:
+    """3 s of a constant 0.9 rad/s about (1, 2, 2)/3 at 100 Hz, with its truth columns."""
+    path = tmp_path / "constant.csv"
+    code, _, err = invoke(
+        "simulate", "constant", "-o", str(path), "--rate", "100", "--duration", "3",
+        "--param", "axis=1,2,2", "--param", "rate_rad_s=0.9",
+    )  # fmt: skip
+    assert code == 0, err
+    return path
+
+
+def _temporal(path: Path) -> dict[str, list[pa.RecordBatch]]:
+    out: dict[str, list[pa.RecordBatch]] = defaultdict(list)
+    for chunk in RrdReader(path).stream().to_chunks():
+        if not chunk.is_static and not chunk.entity_path.startswith("/__"):
+            out[chunk.entity_path.lstrip("/")].append(chunk.to_record_batch())
+    return out
+
+
+def _column(batches: list[pa.RecordBatch], column: str, width: int) -> tuple[np.ndarray, np.ndarray]:
+    t = np.concatenate([b.column("stamp").cast(pa.int64()).to_numpy() for b in batches])
+    values = []
+    for b in batches:
+        flat = b.column(column).flatten()  # one list per row
+        if pa.types.is_fixed_size_list(flat.type):  # quaternions: a fixed-size list of 4
+            flat = flat.flatten()
+        values.append(flat.to_numpy(zero_copy_only=False).reshape(-1, width))
+    v = np.concatenate(values)
+    order = np.argsort(t, kind="stable")
+    return t[order], v[order]
+
+
+def _closed_form(t_ns: np.ndarray) -> np.ndarray:
+    axis = np.array([1.0, 2.0, 2.0]) / 3.0
+    return so3.quat_exp((t_ns - t_ns[0])[:, None] * 1e-9 * 0.9 * axis)
+
+
+def test_integrate_o_rrd_holds_the_closed_form_motion(log: Path, tmp_path: Path) -> None:
+    out = tmp_path / "run.rrd"
+    code, _, err = invoke("integrate", str(log), "-o", str(out), "--method", "quat", "--solver", "exp",
+                          "--omega", "linear")  # fmt: skip
+    assert code == 0, err
+    assert f"wrote {out}" in err
+    t, xyzw = _column(_temporal(out)["world/quat_exp_linear"], "Transform3D:quaternion", 4)
+    np.testing.assert_array_equal(t, np.arange(301) * 10_000_000)
+    wxyz = so3.xyzw_to_wxyz(xyzw.astype(np.float64))
+    # float32 storage: the angle to the exact rotation is at the float32 resolution.
+    assert np.max(so3.geodesic_angle(wxyz, _closed_form(t))) < 1e-6
+
+
+def test_compare_rrd_has_every_run_and_its_drift(log: Path, tmp_path: Path) -> None:
+    out = tmp_path / "cmp.rrd"
+    code, _, err = invoke("compare", str(log), "--runs", "quat/exp/linear,quat/forward/zoh", "--reference",
+                          str(log), "--rrd", str(out))  # fmt: skip
+    assert code == 0, err
+    chunks = _temporal(out)
+    assert {"world/quat_exp_linear", "world/quat_forward_zoh", "world/reference"} <= set(chunks)
+    _, exact = _column(chunks["plots/drift/quat_exp_linear"], "Scalars:scalars", 1)
+    _, forward = _column(chunks["plots/drift/quat_forward_zoh"], "Scalars:scalars", 1)
+    assert len(exact) == len(forward) == 301
+    assert exact.max() < 1e-9  # the exponential is exact for a constant rate
+    assert forward[-1, 0] > 1e-3  # forward Euler drifts off it
+
+
+def test_view_save_writes_the_file(log: Path, tmp_path: Path) -> None:
+    out = tmp_path / "view.rrd"
+    code, _, err = invoke("view", str(log), "--runs", "quat/exp/linear", "--save", str(out))
+    assert code == 0, err
+    assert err.strip() == f"wrote {out}"
+    assert "world/quat_exp_linear" in _temporal(out)
+
+
+def test_view_without_display_saves_beside_and_says_how_to_open(
+    log: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    code, _, err = invoke("view", str(log), "--runs", "quat/exp/linear")
+    assert code == 0, err
+    assert (work / "constant.rrd").is_file()
+    assert f"rerun {work / 'constant.rrd'}" in err
+
+
+@pytest.mark.parametrize(
+    ("args", "code", "message"),
+    [
+        (["--save", "x.png"], 1, "expected a .rrd file for --save"),
+        (["--screenshot", "x.jpg"], 1, "expected a .png file for --screenshot"),
+        (["--save", "missing/x.rrd"], 1, "does not exist"),
+        (["--spawn"], 1, "expected a display"),
+        (["--at", "1"], 2, "--at needs --screenshot"),
+    ],
+)
+def test_view_refuses_before_any_work(
+    log: Path, tmp_path: Path, *, monkeypatch: pytest.MonkeyPatch, args: list[str], code: int, message: str
+) -> None:
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.chdir(tmp_path)
+    got, _, err = invoke("view", str(log), *args)
+    assert got == code
+    assert message in err
+    if code == 1:
+        assert len(err.strip().splitlines()) == 1
+    assert sorted(p.name for p in tmp_path.iterdir() if p.suffix in (".rrd", ".png")) == []
+
+
+@pytest.mark.realdata
+def test_real_deg_s_table_reaches_rerun_in_rad_s_with_every_event(realdata: Path, tmp_path: Path) -> None:
+    import imuprop
+    from imuprop.pipeline import run
+    from imuprop.writers import rerun as rrw
+
+    path = realdata / "x-io-fusion" / "sensor_data.csv"
+    raw = np.loadtxt(path, delimiter=",", skiprows=1, usecols=(0, 1, 2, 3))
+    result = run(imuprop.read(str(path)), runs=["quat/exp/linear"])
+    out = tmp_path / "xio.rrd"
+    layout = rrw.save(out, result)
+    chunks = _temporal(out)
+    t, omega = _column(chunks["plots/gyro"], "Scalars:scalars", 3)
+    assert len(t) == len(result.stream) == 13_514  # the README's row count, no repair needed
+    np.testing.assert_allclose(omega, np.radians(raw[:, 1:4]), rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose((t - t[0]) * 1e-9, raw[:, 0] - raw[0, 0], atol=1e-9)
+    assert np.abs(omega).max() > np.radians(300)  # |ω| up to 365 deg/s
+    n_events = sum(len(b) for b in chunks.get("events", []))
+    assert n_events == layout.event_rows == len(result.report.events)
+    assert layout.transform_rows["world/quat_exp_linear"] == 13_514
