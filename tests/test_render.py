@@ -178,3 +178,43 @@ def test_cli_view_screenshot_at_a_time(tmp_path: Path, monkeypatch: pytest.Monke
     assert rgb.shape == (render.WINDOW_SIZE[1], render.WINDOW_SIZE[0], 3)
     assert _body_mask(rgb).mean() > 0.002
     assert sorted(p.name for p in tmp_path.iterdir() if p.is_file()) == ["spin.csv", "spin.png"]
+
+
+def test_spawned_viewer_receives_the_recording_and_its_blueprint(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import signal
+    import time
+
+    import psutil
+    from rerun.experimental import ViewerClient
+
+    _require_renderer()
+    # The viewer imuprop spawns, made headless by a wrapper so that it runs without a display.
+    real = rrw.rerun_executable()
+    wrapper = tmp_path / "rerun-headless"
+    wrapper.write_text(f'#!/bin/sh\nexec "{real}" --headless --hide-welcome-screen "$@"\n')
+    wrapper.chmod(0o755)
+    monkeypatch.setenv("RERUN_CLI_PATH", str(wrapper))
+    monkeypatch.setenv("DISPLAY", ":imuprop-test")
+    monkeypatch.setenv("WGPU_BACKEND", "vulkan")
+    viewer = rrw.spawn(_result())
+    try:
+        client = ViewerClient.connect(f"rerun+http://127.0.0.1:{viewer.port}/proxy")
+        deadline = time.monotonic() + 30
+        state = client.get_state()
+        while not (state.recordings and state.views) and time.monotonic() < deadline:
+            time.sleep(0.2)
+            state = client.get_state()
+        assert len(state.recordings) == 1
+        timelines = {t.name: t for t in state.recordings[0].timelines}
+        assert set(timelines) >= {"stamp", "elapsed"}
+        assert timelines["elapsed"].end == 8_000_000_000
+        assert RUN in {v.name for v in state.views}
+        # It listens on the loopback address only.
+        listening = [c.laddr for c in psutil.Process(viewer.pid).net_connections("tcp") if c.status == "LISTEN"]
+        assert listening
+        assert {addr.ip for addr in listening} == {"127.0.0.1"}
+        assert viewer.port in {addr.port for addr in listening}
+    finally:
+        os.kill(viewer.pid, signal.SIGTERM)

@@ -479,13 +479,21 @@ def viewer_env() -> dict[str, str]:
     return env
 
 
-def spawn(result: PipelineResult, *, max_transforms: int = MAX_TRANSFORMS, timeout_s: float = 20.0) -> int:
+@dataclass(frozen=True)
+class SpawnedViewer:
+    """A viewer process :func:`spawn` started: it listens on 127.0.0.1:``port``."""
+
+    port: int
+    pid: int
+
+
+def spawn(result: PipelineResult, *, max_transforms: int = MAX_TRANSFORMS, timeout_s: float = 20.0) -> SpawnedViewer:
     """Open a native viewer (listening on 127.0.0.1 only) and stream ``result`` to it.
 
-    The viewer keeps running after imuprop exits.
+    The viewer keeps running after imuprop exits (it has a session of its own).
 
     Returns:
-        The port the viewer listens on.
+        The viewer's port and process id.
 
     Raises:
         OutputError: no display, or the viewer did not start.
@@ -513,7 +521,7 @@ def spawn(result: PipelineResult, *, max_transforms: int = MAX_TRANSFORMS, timeo
         rec.flush()
     finally:
         rec.disconnect()
-    return port
+    return SpawnedViewer(port, proc.pid)
 
 
 def wait_for_port(port: int, proc: subprocess.Popen[Any], timeout_s: float) -> None:
@@ -639,7 +647,7 @@ def view(
         want_spawn = saved is None and shot is None and display_available()
     port: int | None = None
     if want_spawn:
-        port = spawn(result, max_transforms=max_transforms)
+        port = spawn(result, max_transforms=max_transforms).port
         messages.append(f"streamed the recording to a Rerun viewer on 127.0.0.1:{port}")
     elif saved is None and shot is None:
         saved = default_save_path(result, folder)
