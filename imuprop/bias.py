@@ -190,16 +190,17 @@ def fit_bias(
     parts: Sequence[slice] | None = None,
     start_rad_s: ArrayLike | None = None,
     max_iterations: int = 20,
-    tol_rad_s: float = 1e-12,
+    tol_rad_s: float = 1e-11,
 ) -> BiasInfo:
     """The constant bias minimising Σ‖log(q_ref⁻¹ ⊗ q(b))‖² over the reference's samples.
 
     q(b) is the integrator's own result for ω − b (``imuprop.integrate`` with
     the given method, solver and ω model), so the fit is exact for the
     discretisation used. Gauss–Newton on the 3 components, with the Jacobian by
-    forward differences of the integrator (the residual is smooth and close to
-    linear in b) and a step-halving line search; it starts from the mean
-    difference between measured and reference rates.
+    forward differences of the integrator, reused while it keeps lowering the
+    cost (the residual is smooth and close to linear in b), and a step-halving
+    line search; it starts from the mean difference between measured and
+    reference rates.
 
     Args:
         stream: a repaired stream (strictly increasing, finite).
@@ -232,17 +233,22 @@ def fit_bias(
         raise ReferenceDataError(
             f"{stream.source}: --bias fit: expected at least 2 reference samples inside the gyro span, found {n_ok}"
         )
-    ref = reference_wxyz[ok]
+    ref_inv = so3.quat_conjugate(reference_wxyz[ok])
     q0 = np.asarray(initial_wxyz, dtype=np.float64)
+    options: dict[str, Any] = {"method": method, "solver": solver, "omega": omega, "omega_frame": omega_frame}
 
     def residual(b: FloatArray) -> FloatArray:
-        options: dict[str, Any] = {"method": method, "solver": solver, "omega": omega, "omega_frame": omega_frame}
         if parts is not None and len(parts) > 1:
             traj = integrate_segments(stream, parts, integrate, q0, reference_wxyz, bias=b, **options)
         else:
             traj = integrate(stream, bias=b, initial=q0, **options)
-        r = so3.quat_log(so3.quat_multiply(so3.quat_conjugate(ref), traj.quat_wxyz[ok]))
+        r = so3.quat_log(so3.quat_multiply(ref_inv, traj.quat_wxyz[ok]))
         return np.asarray(r.reshape(-1), dtype=np.float64)
+
+    h = 1e-6  # rad/s: ~1e-5 rad over 10 s, far above round-off and well inside the linear range
+
+    def jacobian(b: FloatArray, r: FloatArray) -> FloatArray:
+        return np.stack([(residual(b + h * e) - r) / h for e in np.eye(3)], axis=1)
 
     b = (
         _rate_initial_guess(stream.t_ns, stream.omega_b, reference_wxyz, omega_frame)
@@ -251,20 +257,28 @@ def fit_bias(
     )
     r = residual(b)
     cost = float(r @ r)
-    h = 1e-6  # rad/s: ~1e-5 rad over 10 s, far above round-off and well inside the linear range
+    # The residual is nearly linear in b, so the Jacobian is kept while steps keep
+    # lowering the cost (a chord method: one integration per step instead of four)
+    # and computed again at the current b when a step fails to.
+    jac, fresh = jacobian(b, r), True
     iterations = 0
-    for iterations in range(1, max_iterations + 1):  # noqa: B007 (reported below)
-        jac = np.stack([(residual(b + h * e) - r) / h for e in np.eye(3)], axis=1)
+    while iterations < max_iterations:
+        iterations += 1
         step = np.linalg.lstsq(jac, -r, rcond=None)[0]
+        r_new = residual(b + step)
+        cost_new = float(r_new @ r_new)
+        if cost_new > cost and not fresh:
+            jac, fresh = jacobian(b, r), True
+            continue
         for _ in range(30):
-            r_new = residual(b + step)
-            cost_new = float(r_new @ r_new)
             if cost_new <= cost:
                 break
             step = 0.5 * step
+            r_new = residual(b + step)
+            cost_new = float(r_new @ r_new)
         else:
             break  # no descent along the step: b is at the minimum to round-off
-        b, r, cost = b + step, r_new, cost_new
+        b, r, cost, fresh = b + step, r_new, cost_new, False
         if float(np.linalg.norm(step)) < tol_rad_s:
             break
     rms_deg = float(np.degrees(np.sqrt(cost / n_ok)))
