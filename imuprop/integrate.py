@@ -246,6 +246,18 @@ def departure_after_events(euler_traj: Trajectory, quat_traj: Trajectory) -> lis
 _FLAG_ACTION = "the run itself is unaffected; the Euler angles written from it are ill-defined here"
 
 
+def _flag_euler_output(quat: FloatArray, t_ns: IntArray, margin_deg: float, method: Method) -> list[Event]:
+    """Gimbal intervals of the Euler angles written from a quaternion or matrix run."""
+    if not 0.0 < margin_deg < 90.0:
+        raise ConfigError(f"--gimbal-margin {margin_deg}: expected degrees in (0, 90)")
+    # |cos β| < sin(margin) ⇔ |sin β| > cos(margin); sin β = 2(wy − xz)/‖q‖². A cheap screen first:
+    # most logs never come near, and the full pitch array is only needed when they do.
+    sin_p = 2.0 * (quat[:, 0] * quat[:, 2] - quat[:, 1] * quat[:, 3])
+    if not np.any(np.abs(sin_p) > 0.999 * np.cos(np.radians(margin_deg))):
+        return []
+    return gimbal_intervals(pitch_of_quat(quat), t_ns, margin_deg, action=_FLAG_ACTION, method=method.value)
+
+
 def _euler_events(
     pitch: FloatArray, t_ns: IntArray, margin_deg: float, floored: NDArray[np.uint8], floor: float
 ) -> list[Event]:
@@ -355,13 +367,13 @@ def integrate(
             rate = _run_kernel(kn.quat_exp, n, (t_ns, w, q0, model, fr, every), (quat, norm_error))
         else:
             rate = _run_kernel(kn.quat_ode, n, (t_ns, w, q0, model, fr, every, sv), (quat, norm_error))
-        events = gimbal_intervals(pitch_of_quat(quat), t_ns, gimbal_margin_deg, action=_FLAG_ACTION, method=m.value)
+        events = _flag_euler_output(quat, t_ns, gimbal_margin_deg, m)
     elif m is Method.MATRIX:
         orth_error = np.empty(n)
         det_error = np.empty(n)
         args = (t_ns, w, q0, model, fr, every, sv)
         rate = _run_kernel(kn.matrix_integrate, n, args, (quat, orth_error, det_error))
-        events = gimbal_intervals(pitch_of_quat(quat), t_ns, gimbal_margin_deg, action=_FLAG_ACTION, method=m.value)
+        events = _flag_euler_output(quat, t_ns, gimbal_margin_deg, m)
     else:
         euler = np.empty((n, 3))
         floored = np.empty(n, dtype=np.uint8)

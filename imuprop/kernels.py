@@ -66,12 +66,14 @@ _GAUSS = math.sqrt(3.0) / 6.0
 _MAGNUS = math.sqrt(3.0) / 12.0
 
 _jit = numba.njit(cache=True, fastmath=False, nogil=True)
+# Helpers are inlined at numba's IR level: left to LLVM they stay calls, which halves the loops' speed.
+_inline = numba.njit(cache=True, fastmath=False, nogil=True, inline="always")
 
 
 # --- ω between samples ------------------------------------------------------------
 
 
-@_jit
+@_inline
 def _lagrange4(x0: float, x1: float, x2: float, x3: float, x: float) -> tuple[float, float, float, float]:
     """Lagrange weights at x of the cubic through the nodes x0..x3 (any spacing)."""
     d0, d1, d2, d3 = x - x0, x - x1, x - x2, x - x3
@@ -82,7 +84,7 @@ def _lagrange4(x0: float, x1: float, x2: float, x3: float, x: float) -> tuple[fl
     return l0, l1, l2, l3
 
 
-@_jit
+@_inline
 def _cubic_at(t_ns: IntArray, w: FloatArray, k: int, u1: float, u2: float) -> tuple[float, ...]:
     """ω at t_k + u1·h and t_k + u2·h from the cubic through samples k−1..k+2.
 
@@ -108,7 +110,7 @@ def _cubic_at(t_ns: IntArray, w: FloatArray, k: int, u1: float, u2: float) -> tu
     return ax, ay, az, bx, by, bz
 
 
-@_jit
+@_inline
 def _cubic_ok(t_ns: IntArray, k: int) -> bool:
     """False where the four cubic nodes of interval k are spaced more unevenly than 1:CUBIC_SPREAD.
 
@@ -127,7 +129,7 @@ def _cubic_ok(t_ns: IntArray, k: int) -> bool:
     return ok
 
 
-@_jit
+@_inline
 def _rotvec(t_ns: IntArray, w: FloatArray, k: int, model: int, sign: float) -> tuple[float, float, float]:
     """Rotation vector θ of interval [t_k, t_k+1] for the ω model (Magnus, with its commutator).
 
@@ -155,7 +157,7 @@ def _rotvec(t_ns: IntArray, w: FloatArray, k: int, model: int, sign: float) -> t
     )
 
 
-@_jit
+@_inline
 def _rates3(t_ns: IntArray, w: FloatArray, k: int, model: int) -> tuple[float, ...]:
     """ω at the start, middle and end of interval k (the RK4 stage times), 9 numbers."""
     ax, ay, az = w[k, 0], w[k, 1], w[k, 2]
@@ -171,7 +173,7 @@ def _rates3(t_ns: IntArray, w: FloatArray, k: int, model: int) -> tuple[float, .
 # --- quaternion -------------------------------------------------------------------
 
 
-@_jit
+@_inline
 def _qexp(x: float, y: float, z: float) -> tuple[float, float, float, float]:
     """(cos(t/2), sin(t/2)/t · θ), t = ‖θ‖.
 
@@ -190,7 +192,7 @@ def _qexp(x: float, y: float, z: float) -> tuple[float, float, float, float]:
     return math.cos(0.5 * t), k * x, k * y, k * z
 
 
-@_jit
+@_inline
 def _qmul(
     aw: float, ax: float, ay: float, az: float, bw: float, bx: float, by: float, bz: float
 ) -> tuple[float, float, float, float]:
@@ -202,7 +204,7 @@ def _qmul(
     )
 
 
-@_jit
+@_inline
 def _qdot(
     qw: float, qx: float, qy: float, qz: float, x: float, y: float, z: float, frame: int
 ) -> tuple[float, float, float, float]:
@@ -214,7 +216,7 @@ def _qdot(
     return 0.5 * dw, 0.5 * dx, 0.5 * dy, 0.5 * dz
 
 
-@_jit
+@_inline
 def _inv_sqrt(n2: float) -> float:
     """1/√n2; near 1 by one Newton step, 1 − δ/2 with δ = n2 − 1 (error 3δ²/8 < 1e-16 for |δ| < 1e-8).
 
@@ -308,7 +310,7 @@ def quat_ode(
 # --- rotation matrix --------------------------------------------------------------
 
 
-@_jit
+@_inline
 def _rodrigues(x: float, y: float, z: float, out: FloatArray) -> None:
     """Exp(S(θ)) = I + A·S(θ) + B·(θθᵀ − ‖θ‖²·I), A = sin t / t, B = (1 − cos t)/t², into ``out`` (3, 3)."""
     t2 = x * x + y * y + z * z
@@ -331,7 +333,7 @@ def _rodrigues(x: float, y: float, z: float, out: FloatArray) -> None:
     out[2, 2] = 1.0 + b * (z * z - t2)
 
 
-@_jit
+@_inline
 def _matmul(a: FloatArray, b: FloatArray, out: FloatArray) -> None:
     for i in range(3):
         a0, a1, a2 = a[i, 0], a[i, 1], a[i, 2]
@@ -339,7 +341,7 @@ def _matmul(a: FloatArray, b: FloatArray, out: FloatArray) -> None:
             out[i, j] = a0 * b[0, j] + a1 * b[1, j] + a2 * b[2, j]
 
 
-@_jit
+@_inline
 def _axpy(r: FloatArray, h: float, d: FloatArray, out: FloatArray) -> None:
     """Out = r + h·d for (3, 3) arrays (out may be r)."""
     for i in range(3):
@@ -347,7 +349,7 @@ def _axpy(r: FloatArray, h: float, d: FloatArray, out: FloatArray) -> None:
             out[i, j] = r[i, j] + h * d[i, j]
 
 
-@_jit
+@_inline
 def _skew_rate(r: FloatArray, x: float, y: float, z: float, frame: int, out: FloatArray) -> None:
     """Ṙ = R·S(ω) (body) or S(ω)·R (world) into ``out``."""
     if frame == BODY:
@@ -364,7 +366,7 @@ def _skew_rate(r: FloatArray, x: float, y: float, z: float, frame: int, out: Flo
             out[2, j] = x * r1 - y * r0
 
 
-@_jit
+@_inline
 def _orth_error(r: FloatArray) -> float:
     """‖RᵀR − I‖_F."""
     acc = 0.0
@@ -377,7 +379,7 @@ def _orth_error(r: FloatArray) -> float:
     return math.sqrt(acc)
 
 
-@_jit
+@_inline
 def _det(r: FloatArray) -> float:
     d: float = (
         r[0, 0] * (r[1, 1] * r[2, 2] - r[1, 2] * r[2, 1])
@@ -387,7 +389,7 @@ def _det(r: FloatArray) -> float:
     return d
 
 
-@_jit
+@_inline
 def _matrix_to_quat(r: FloatArray) -> tuple[float, float, float, float]:
     """Unit quaternion (w ≥ 0) of a (nearly) orthonormal R, Shepperd's branch choice."""
     tr = r[0, 0] + r[1, 1] + r[2, 2]
@@ -405,7 +407,7 @@ def _matrix_to_quat(r: FloatArray) -> tuple[float, float, float, float]:
     return w / norm, x / norm, y / norm, z / norm
 
 
-@_jit
+@_inline
 def _quat_to_matrix(w: float, x: float, y: float, z: float, out: FloatArray) -> None:
     out[0, 0] = 1.0 - 2.0 * (y * y + z * z)
     out[0, 1] = 2.0 * (x * y - w * z)
@@ -441,7 +443,7 @@ def _orthonormalize(r: FloatArray, tmp: FloatArray, tmp2: FloatArray, err: float
         err = _orth_error(r)
 
 
-@_jit
+@_inline
 def _matrix_outputs(k: int, r: FloatArray, out_q: FloatArray, out_orth: FloatArray, out_det: FloatArray) -> float:
     err = _orth_error(r)
     out_orth[k] = err
@@ -517,7 +519,7 @@ def matrix_integrate(
 # --- Euler angles (ZYX) -------------------------------------------------------------
 
 
-@_jit
+@_inline
 def _euler_rate(
     a: float, b: float, g: float, x: float, y: float, z: float, frame: int
 ) -> tuple[float, float, float, bool]:
@@ -536,7 +538,7 @@ def _euler_rate(
     return u / cb, -sg * x + cg * y, sb / cb * u + z, floored
 
 
-@_jit
+@_inline
 def _euler_outputs(k: int, a: float, b: float, g: float, out_e: FloatArray, out_q: FloatArray) -> None:
     out_e[k, 0], out_e[k, 1], out_e[k, 2] = a, b, g
     cr, sr = math.cos(0.5 * a), math.sin(0.5 * a)
