@@ -160,3 +160,32 @@ def test_real_deg_s_table_reaches_rerun_in_rad_s_with_every_event(realdata: Path
     n_events = sum(len(b) for b in chunks.get("events", []))
     assert n_events == layout.event_rows == len(result.report.events)
     assert layout.transform_rows["world/quat_exp_linear"] == 13_514
+
+
+@pytest.mark.realdata
+def test_euroc_recording_shows_the_ground_truth_and_sub_degree_drift(realdata: Path, tmp_path: Path) -> None:
+    import imuprop
+    from imuprop.pipeline import run
+    from imuprop.reference import load_reference
+    from imuprop.writers import rerun as rrw
+
+    base = realdata / "euroc-v1_02" / "imu_excerpt" / "mav0"
+    stream = imuprop.read(str(base / "imu0" / "data.csv"))
+    reference = load_reference(base / "gt0" / "data.csv", log=stream.source)
+    gt = np.loadtxt(base / "gt0" / "data.csv", delimiter=",", comments="#", usecols=(0, 11, 12, 13))
+    # The ground truth's own gyro bias (README: within 0.61° of the truth over the 39 s overlap).
+    result = run(stream, runs=["quat/exp/linear"], reference=reference, bias=tuple(gt[0, 1:4]))
+    out = tmp_path / "euroc.rrd"
+    layout = rrw.save(out, result)
+    assert result.reference_wxyz is not None
+    covered = np.isfinite(result.reference_wxyz[:, 0])
+    assert 0.9 * 39 < covered.sum() / 200 < 40  # ~39 s of the 40 s excerpt overlap, at 200 Hz
+    chunks = _temporal(out)
+    t_ref, ref_xyzw = _column(chunks["world/reference"], "Transform3D:quaternion", 4)
+    np.testing.assert_array_equal(t_ref, result.stream.t_ns[covered])
+    assert layout.transform_rows["world/reference"] == covered.sum()
+    # EuRoC's q_RS is w-first; the recording holds it scalar last.
+    np.testing.assert_array_equal(ref_xyzw, so3.wxyz_to_xyzw(result.reference_wxyz[covered]).astype(np.float32))
+    t_d, drift = _column(chunks["plots/drift/quat_exp_linear"], "Scalars:scalars", 1)
+    np.testing.assert_array_equal(t_d, result.stream.t_ns[covered])
+    assert 0.05 < drift.max() < 0.7
