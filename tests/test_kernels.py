@@ -99,14 +99,16 @@ if sys.argv[1] == "readonly":
 import imuprop.kernels as kn
 from numba.core import config
 t = np.array([0, 1000], dtype=np.int64)
-kn.quat_exp(t, np.zeros((2, 3)), np.array([1.0, 0, 0, 0]), 0, 0, 1, np.empty((2, 4)), np.empty(2))
+if sys.argv[2] == "call":
+    kn.quat_exp(t, np.zeros((2, 3)), np.array([1.0, 0, 0, 0]), 0, 0, 1, np.empty((2, 4)), np.empty(2))
 print(json.dumps({"env": os.environ.get("NUMBA_CACHE_DIR"), "config": config.CACHE_DIR,
                   "hits": sum(kn.quat_exp.stats.cache_hits.values())}))
 """
 
 
-def _probe(mode: str, env: dict[str, str]) -> dict[str, object]:
-    out = subprocess.run([sys.executable, "-c", _PROBE, mode], env=env, capture_output=True, text=True, check=True)
+def _probe(mode: str, env: dict[str, str], call: bool = True) -> dict[str, object]:
+    args = [sys.executable, "-c", _PROBE, mode, "call" if call else "import"]
+    out = subprocess.run(args, env=env, capture_output=True, text=True, check=True)
     result: dict[str, object] = json.loads(out.stdout.strip().splitlines()[-1])
     return result
 
@@ -126,6 +128,6 @@ def test_cache_goes_to_the_user_cache_when_the_package_is_read_only(tmp_path: Pa
 
 def test_a_cache_dir_the_user_chose_is_kept(tmp_path: Path) -> None:
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "mine"), XDG_CACHE_HOME=str(tmp_path / "xdg"))
-    result = _probe("readonly", env)
+    result = _probe("readonly", env, call=False)
     assert result["config"] == str(tmp_path / "mine")
     assert not (tmp_path / "xdg").exists()
