@@ -264,7 +264,8 @@ def fit_bias(
     iterations = 0
     while iterations < max_iterations:
         iterations += 1
-        step = np.linalg.lstsq(jac, -r, rcond=None)[0]
+        # Normal equations: 3 × 3, and J's columns are far from parallel.
+        step = np.linalg.solve(jac.T @ jac, -(jac.T @ r))
         r_new = residual(b + step)
         cost_new = float(r_new @ r_new)
         if cost_new > cost and not fresh:
