@@ -108,25 +108,29 @@ def compile_times() -> tuple[dict[str, float], dict[str, float]]:
     return runs[0], runs[1]
 
 
-def measure(stream: GyroStream, combo: tuple[str, str, str], repeat: int) -> tuple[float, float, float]:
-    """(kernel samples/s, integrate() samples/s, peak bytes allocated by integrate()), best of ``repeat``."""
+def measure(stream: GyroStream, combo: tuple[str, str, str], repeat: int) -> tuple[float, float, float, float]:
+    """Best of ``repeat``: kernel samples/s, integrate() samples/s (wall clock, then CPU time), peak bytes.
+
+    CPU time is the fair figure on a machine shared with other work: wall-clock rates fall with the load.
+    """
     method, solver, omega = combo
     integrate(
         GyroStream(stream.t_ns[:10], stream.omega_b[:10], "warm", "sim"), method=method, solver=solver, omega=omega
     )
-    kernel, total, peak = 0.0, 0.0, 0
+    kernel, total, cpu, peak = 0.0, 0.0, 0.0, 0
     for _ in range(repeat):
         tracemalloc.start()
         tracemalloc.reset_peak()
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         traj = integrate(stream, method=method, solver=solver, omega=omega)
-        elapsed = time.perf_counter() - t0
+        elapsed, cpu_s = time.perf_counter() - t0, time.process_time() - c0
+        cpu = max(cpu, len(stream) / cpu_s)
         peak = max(peak, tracemalloc.get_traced_memory()[1])
         tracemalloc.stop()
         kernel = max(kernel, traj.samples_per_s)
         total = max(total, len(stream) / elapsed)
         del traj
-    return kernel, total, float(peak)
+    return kernel, total, cpu, float(peak)
 
 
 def main() -> None:
@@ -151,11 +155,15 @@ def main() -> None:
     n_py = min(args.python_samples, args.samples)
     t_list = stream.t_ns[:n_py].tolist()
     w_list = [tuple(r) for r in stream.omega_b[:n_py].tolist()]
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     python_loop(t_list, w_list)
     py_rate = n_py / (time.perf_counter() - t0)
+    py_cpu = n_py / (time.process_time() - c0)
     io_bytes_in = stream.t_ns.nbytes + stream.omega_b.nbytes
-    print(f"\nbaseline: pure-Python quaternion exp + zoh loop, {n_py} samples: {py_rate / 1e6:.3f} M samples/s")
+    print(
+        f"\nbaseline: pure-Python quaternion exp + zoh loop, {n_py} samples: {py_rate / 1e6:.3f} M samples/s "
+        f"(wall), {py_cpu / 1e6:.3f} M/s (CPU time)"
+    )
     print(f"{args.samples} samples of varied motion, best of {args.repeat}")
     print(
         f"{'method/solver/omega':22s} {'loop M/s':>9s} {'×python':>8s} {'call M/s':>9s} {'×python':>8s} "
