@@ -410,11 +410,8 @@ def save(
         raise OutputError(f"{path}: folder {path.parent} does not exist")
     if path.is_dir():
         raise OutputError(f"{path}: expected a file path for the .rrd recording, found a folder")
-    try:
-        with path.open("ab"):
-            pass
-    except OSError as exc:
-        raise OutputError(f"{path}: cannot write the recording: {exc.strerror or exc}") from None
+    if not os.access(path if path.exists() else path.parent, os.W_OK):
+        raise OutputError(f"{path}: cannot write the recording: permission denied")
     rec = new_recording(result, recording_id)
     try:
         rec.save(path, default_blueprint=blueprint(result))
