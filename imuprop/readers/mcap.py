@@ -250,14 +250,8 @@ def _chunk_records(index: McapIndex, chunk: Any) -> _U8:
     raw = memoryview(data)[p + 8 : p + 8 + rlen]
     if compression == "":
         out: Any = raw
-    elif compression == "zstd":
-        import zstandard
-
-        out = zstandard.ZstdDecompressor().decompress(raw, max_output_size=uncompressed_size)
-    elif compression == "lz4":
-        import lz4.frame  # type: ignore[import-untyped]
-
-        out = lz4.frame.decompress(bytes(raw))
+    elif compression in ("zstd", "lz4"):
+        out = _decompress(compression, raw, uncompressed_size)
     else:
         raise ValueError(f"unknown chunk compression {compression!r}")
     if len(out) != uncompressed_size:
@@ -265,6 +259,19 @@ def _chunk_records(index: McapIndex, chunk: Any) -> _U8:
     if crc and zlib.crc32(out) != crc:
         raise ValueError("CRC mismatch")
     return np.frombuffer(out, np.uint8)
+
+
+def _decompress(compression: str, raw: memoryview, size: int) -> bytes:
+    try:
+        if compression == "zstd":
+            import zstandard
+
+            return zstandard.ZstdDecompressor().decompress(raw, max_output_size=size)
+        import lz4.frame  # type: ignore[import-untyped]
+
+        return bytes(lz4.frame.decompress(bytes(raw)))
+    except Exception as exc:  # the libraries' own error classes: damaged data
+        raise ValueError(f"{compression} data damaged: {exc}") from None
 
 
 def _message_index(index: McapIndex, offset: int, channel_id: int) -> tuple[_I64, _I64]:

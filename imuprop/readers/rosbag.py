@@ -231,7 +231,10 @@ def _decompress(bag: _Ros1Bag, chunk: _Chunk) -> _U8:
     elif chunk.compression == "lz4":
         import lz4.frame  # type: ignore[import-untyped]
 
-        out = lz4.frame.decompress(bytes(raw))
+        try:
+            out = lz4.frame.decompress(bytes(raw))
+        except Exception as exc:  # lz4's own error classes: damaged data
+            raise ValueError(f"lz4 data damaged: {exc}") from None
     else:
         raise ValueError(f"unknown chunk compression {chunk.compression!r}")
     if len(out) != chunk.size:
