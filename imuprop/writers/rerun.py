@@ -122,7 +122,7 @@ def run_names(labels: Sequence[str]) -> tuple[str, ...]:
 
 
 def decimation(n: int, max_rows: int = MAX_TRANSFORMS) -> NDArray[np.int64]:
-    """Indices of the 3D transform rows kept out of ``n`` samples.
+    """Indices of the orientation rows (3D transforms, Euler plots) kept out of ``n`` samples.
 
     All of them when ``n <= max_rows``; otherwise every k-th, k = ⌈n / max_rows⌉,
     and the last sample, so that the final orientation is always shown.
