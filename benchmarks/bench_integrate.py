@@ -167,21 +167,23 @@ def main() -> None:
     print(f"{args.samples} samples of varied motion, best of {args.repeat}")
     print(
         f"{'method/solver/omega':22s} {'loop M/s':>9s} {'×python':>8s} {'call M/s':>9s} {'×python':>8s} "
-        f"{'peak MB':>8s} {'÷(in+out)':>9s}  target"
+        f"{'cpu M/s':>8s} {'×python':>8s} {'peak MB':>8s} {'÷(in+out)':>9s}  target (on the CPU rate)"
     )
     for combo in VALID_COMBINATIONS:
-        kernel, total, peak = measure(stream, combo, args.repeat)
+        kernel, total, cpu, peak = measure(stream, combo, args.repeat)
         method = combo[0]
         out_bytes = args.samples * (32 + (8 if method == "quat" else 16 if method == "matrix" else 25))
         target = TARGETS.get(combo)
-        verdict = "" if target is None else f"≥ {target / 1e6:.0f} M/s {'met' if kernel >= target else 'MISSED'}"
+        verdict = "" if target is None else f"≥ {target / 1e6:.0f} M/s {'met' if cpu >= target else 'MISSED'}"
         print(
             f"{'/'.join(combo):22s} {kernel / 1e6:9.2f} {kernel / py_rate:8.0f} {total / 1e6:9.2f} "
-            f"{total / py_rate:8.0f} {peak / 1e6:8.0f} {peak / (io_bytes_in + out_bytes):9.2f}  {verdict}"
+            f"{total / py_rate:8.0f} {cpu / 1e6:8.2f} {cpu / py_cpu:8.0f} {peak / 1e6:8.0f} "
+            f"{peak / (io_bytes_in + out_bytes):9.2f}  {verdict}"
         )
     print(
-        "\npeak MB: memory integrate() allocated (tracemalloc), its own output included; "
-        "÷(in+out): that peak over the input arrays plus the trajectory's arrays."
+        "\nloop: the compiled loop alone, wall clock; call: the whole integrate() call, wall clock; cpu: that call"
+        " on CPU time (the fair figure on a shared machine).\npeak MB: memory integrate() allocated (tracemalloc),"
+        " its own output included; ÷(in+out): that peak over the input arrays plus the trajectory's arrays."
     )
 
 
