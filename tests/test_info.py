@@ -1,0 +1,156 @@
+"""``imuprop info``: the topic table and the §5 stream block, for bags, MCAP and CSV."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from imuprop.cli import cli
+from imuprop.info import build_info, render
+from imuprop.model import GyroStream
+from imuprop.progress import Progress
+from imuprop.writers.bag import FillerTopic, ImuTopic, write_bag
+
+STREAM_KEYS = {
+    "samples",
+    "t0_ns",
+    "t1_ns",
+    "duration_s",
+    "rate_hz",
+    "dt_ns",
+    "gaps",
+    "duplicates",
+    "backwards",
+    "nonfinite",
+    "saturated",
+}
+
+
+def _gappy(n: int = 1000) -> GyroStream:
+    t = 10**18 + np.arange(n, dtype=np.int64) * 5_000_000
+    t[500:] += 1_000_000_000  # one 1 s gap
+    omega = np.zeros((n, 3))
+    omega[:, 2] = np.linspace(0.5, 2.0, n)
+    return GyroStream(t_ns=t, omega_b=omega, source="t", format="sim", frame_id="imu", alt_t_ns=t + 2_000_000)
+
+
+def test_bag_info_json_block_from_the_command_line(tmp_path: Path) -> None:
+    path = write_bag(
+        tmp_path / "log.bag", [ImuTopic("/imu", _gappy())], filler=FillerTopic(payload_bytes=100, every=10)
+    )
+    out = tmp_path / "info.json"
+    result = CliRunner().invoke(cli, ["info", str(path), "--json", str(out)])
+    assert result.exit_code == 0, result.output
+    info = json.loads(out.read_text())
+    assert info["schema_version"] == 1
+    assert info["input"] == {"path": str(path), "format": "ros1", "topic": "/imu", "time_source": "header"}
+    assert {t["name"]: (t["type"], t["count"]) for t in info["topics"]} == {
+        "/imu": ("sensor_msgs/msg/Imu", 1000),
+        "/camera/image_raw": ("sensor_msgs/msg/Image", 100),
+    }
+    block = info["stream"]
+    assert set(block) >= STREAM_KEYS
+    assert block["samples"] == 1000
+    assert block["dt_ns"] == {"min": 5_000_000, "median": 5_000_000, "max": 1_005_000_000}
+    assert block["rate_hz"] == pytest.approx(200.0)
+    assert block["gaps"] == 1
+    assert block["duration_s"] == pytest.approx(999 * 0.005 + 1.0)
+    entry = info["streams"][0]
+    assert entry["omega_abs_rad_s"]["min"] == pytest.approx(0.5)
+    assert entry["omega_abs_rad_s"]["max"] == pytest.approx(2.0)
+    assert entry["reference"] is None
+    assert entry["record_minus_header_ns"]["median"] == 2_000_000
+
+
+def test_json_to_stdout_and_the_table(tmp_path: Path) -> None:
+    path = write_bag(tmp_path / "log.mcap", _gappy())
+    result = CliRunner().invoke(cli, ["info", str(path), "--json", "-"])
+    assert result.exit_code == 0, result.output
+    assert json.loads(result.output)["stream"]["gaps"] == 1
+    table = CliRunner().invoke(cli, ["info", str(path), "--time-source", "log"])
+    assert table.exit_code == 0, table.output
+    assert "/imu/data" in table.output
+    assert "gaps 1" in table.output
+    assert "time source: log" in table.output
+
+
+def test_several_imu_topics_each_get_a_block(tmp_path: Path) -> None:
+    a, b = _gappy(300), _gappy(200)
+    path = write_bag(tmp_path / "bag", [ImuTopic("/a", a), ImuTopic("/b", b)])
+    info = build_info(path)
+    assert [s["topic"] for s in info["streams"]] == ["/a", "/b"]
+    assert [s["stream"]["samples"] for s in info["streams"]] == [300, 200]
+    assert "stream" not in info  # no single block when there are several
+    only = build_info(path, topic="/b")
+    assert only["stream"]["samples"] == 200
+
+
+def test_realdata_bags_and_csv(realdata: Path) -> None:
+    info = build_info(realdata / "ros1-imu_tools" / "ardrone_imu.bag")
+    assert {t["name"] for t in info["topics"]} == {"/ardrone/imu", "/ardrone/mag"}
+    block = info["stream"]
+    assert block["samples"] == 4308
+    assert block["rate_hz"] == pytest.approx(50.0, rel=0.01)
+    assert block["gaps"] > 0
+    assert block["dt_ns"]["max"] == pytest.approx(1.0e9, rel=0.01)
+    assert info["streams"][0]["reference"]["samples"] == 4308
+    phidgets = build_info(realdata / "ros2-imu_tools" / "phidgets_imu_upside_down_mcap")
+    assert phidgets["stream"]["samples"] == 13964
+    assert phidgets["streams"][0]["reference"] is None
+    sparkfun = build_info(realdata / "ros1-imu_tools" / "sparkfun_razor.bag")
+    assert sparkfun["stream"]["saturated"] > 0
+    assert sparkfun["streams"][0]["omega_abs_rad_s"]["max"] > 39.785
+    csv = build_info(realdata / "x-io-fusion" / "sensor_data.csv")
+    assert csv["input"]["format"] == "csv"
+    assert csv["table"]["gyro"]["unit"] == "deg/s"
+    assert csv["stream"]["samples"] == 13514
+    text = render(csv)
+    assert "Gyroscope X (deg/s)" in text
+    assert "deg/s" in text
+
+
+def test_info_errors_exit_1(tmp_path: Path) -> None:
+    folder = tmp_path / "empty"
+    folder.mkdir()
+    result = CliRunner().invoke(cli, ["info", str(folder)])
+    assert result.exit_code == 1
+    assert "metadata.yaml" in result.output
+    assert "Traceback" not in result.output
+
+
+class _Tty:
+    def __init__(self, tty: bool) -> None:
+        self.tty = tty
+        self.text = ""
+
+    def isatty(self) -> bool:
+        return self.tty
+
+    def write(self, s: str) -> int:
+        self.text += s
+        return len(s)
+
+    def flush(self) -> None:
+        pass
+
+
+def test_progress_only_on_a_terminal_and_only_after_the_delay() -> None:
+    piped = _Tty(False)
+    with Progress(10, "read", stream=piped, delay_s=0.0) as bar:
+        for _ in range(10):
+            bar.advance()
+    assert piped.text == ""
+    quick = _Tty(True)
+    with Progress(10, "read", stream=quick, delay_s=60.0) as bar:
+        bar.advance()
+    assert quick.text == ""
+    slow = _Tty(True)
+    with Progress(4, "read", stream=slow, delay_s=0.0) as bar:
+        bar.advance()
+    assert "read [" in slow.text
+    assert slow.text.rstrip().endswith("s")
+    assert "100%" in slow.text  # completed on exit
