@@ -23,6 +23,7 @@ class ImuPropGroup(click.Group):
     """A group whose commands turn :class:`ImuPropError` into a one-line exit 1."""
 
     def invoke(self, ctx: click.Context) -> Any:
+        """Run the command; an ImuPropError becomes click's one-line error."""
         try:
             return super().invoke(ctx)
         except ImuPropError as exc:
@@ -58,8 +59,12 @@ read_options = _stack(
     ),
     click.option("--time-col", help="CSV: the time column, by name or 0-based index."),
     click.option("--gyro-cols", callback=_triple, help="CSV: the gyro columns X,Y,Z, by name or index."),
-    click.option("--gyro-unit", type=click.Choice(["rad/s", "deg/s"]), help="CSV: gyro unit when the header does not say."),
-    click.option("--time-unit", type=click.Choice(["s", "ms", "us", "ns"]), help="CSV: time unit when the header does not say."),
+    click.option(
+        "--gyro-unit", type=click.Choice(["rad/s", "deg/s"]), help="CSV: gyro unit when the header does not say."
+    ),
+    click.option(
+        "--time-unit", type=click.Choice(["s", "ms", "us", "ns"]), help="CSV: time unit when the header does not say."
+    ),
     click.option("--delimiter", help="CSV delimiter (default: detect , ; tab or whitespace)."),
 )
 
@@ -106,7 +111,9 @@ integration_options = _stack(
         help="auto (the reference's first sample, else identity), identity, reference or ROLL,PITCH,YAW in degrees.",
     ),
     click.option("--renormalize", default="every", show_default=True, help="every, never or every N samples."),
-    click.option("--gimbal-margin", type=float, default=1.0, show_default=True, help="Euler singularity margin, degrees."),
+    click.option(
+        "--gimbal-margin", type=float, default=1.0, show_default=True, help="Euler singularity margin, degrees."
+    ),
 )
 
 reference_options = _stack(
@@ -118,7 +125,9 @@ reference_options = _stack(
         type=click.Choice(["s", "ms", "us", "ns"]),
         help="Reference CSV time unit when its header does not say (integer stamps ≥ 1e17 are read as ns).",
     ),
-    click.option("--time-offset", type=float, default=0.0, show_default=True, help="Seconds added to reference stamps."),
+    click.option(
+        "--time-offset", type=float, default=0.0, show_default=True, help="Seconds added to reference stamps."
+    ),
     click.option(
         "--align",
         type=click.Choice(["initial", "none"]),
@@ -149,7 +158,9 @@ def _policy(kw: dict[str, Any]) -> Any:
     from imuprop.timing import TimingPolicy
 
     changes = {
-        k: kw[k] for k in ("gap_factor", "on_backwards", "on_duplicate", "on_nonfinite", "on_gap") if kw.get(k) is not None
+        k: kw[k]
+        for k in ("gap_factor", "on_backwards", "on_duplicate", "on_nonfinite", "on_gap")
+        if kw.get(k) is not None
     }
     return TimingPolicy(**changes)
 
@@ -230,7 +241,12 @@ def cli() -> None:
 @cli.command()
 @click.argument("log", type=click.Path(exists=True, path_type=str))
 @click.option("-o", "--output", "outputs", multiple=True, help="Output file (repeatable); its suffix picks the format.")
-@click.option("--report", "report_path", type=click.Path(dir_okay=False, path_type=str), help="Also write the JSON report.")
+@click.option(
+    "--report",
+    "report_path",
+    type=click.Path(dir_okay=False, allow_dash=True, path_type=str),
+    help="Also write the JSON report (- for stdout).",
+)
 @read_options
 @timing_options
 @integration_options
@@ -241,21 +257,31 @@ def integrate(log: str, outputs: tuple[str, ...], report_path: str | None, **kw:
 
     if not outputs and not report_path:
         raise click.UsageError("expected at least one -o OUT or --report FILE.json")
-    for out in (*outputs, *([report_path] if report_path else [])):
+    for out in (*outputs, *([report_path] if report_path and report_path != "-" else [])):
         writers.check_output(out)
     result = _pipeline(log, kw, [_run_spec(kw)])
     for out in outputs:
         for path in writers.write(out, result):
             click.echo(f"wrote {path}", err=True)
     if report_path:
-        writers.write(report_path, result)
-        click.echo(f"wrote {report_path}", err=True)
+        _write_report(report_path, result)
     run = result.runs[0].result
     q = run.final_quat_wxyz
     line = f"{run.label}: {len(result.stream)} samples, final q_wxyz = [{q[0]:.6f}, {q[1]:.6f}, {q[2]:.6f}, {q[3]:.6f}]"
     if run.drift is not None:
         line += f", final error {run.drift.final_deg:.4g}° (max {run.drift.max_deg:.4g}°) against {run.drift.against}"
-    click.echo(line)
+    click.echo(line, err=report_path == "-")
+
+
+def _write_report(report_path: str, result: Any) -> None:
+    from imuprop import writers
+    from imuprop.writers.report import dumps
+
+    if report_path == "-":
+        click.echo(dumps(result.report), nl=False)
+    else:
+        writers.write(report_path, result)
+        click.echo(f"wrote {report_path}", err=True)
 
 
 @cli.command()
@@ -267,7 +293,12 @@ def integrate(log: str, outputs: tuple[str, ...], report_path: str | None, **kw:
     help="METHOD[/SOLVER[/OMEGA]],… to run; default: every method with its default solver and ω model; "
     "all: every valid combination.",
 )
-@click.option("--report", "report_path", type=click.Path(dir_okay=False, path_type=str), help="Write the JSON report.")
+@click.option(
+    "--report",
+    "report_path",
+    type=click.Path(dir_okay=False, allow_dash=True, path_type=str),
+    help="Write the JSON report (- for stdout, the table then goes to stderr).",
+)
 @click.option("--rrd", "rrd_path", type=click.Path(dir_okay=False, path_type=str), help="Write a Rerun recording.")
 @read_options
 @timing_options
@@ -284,16 +315,18 @@ def compare(log: str, runs: str, report_path: str | None, rrd_path: str | None, 
             "compare takes --runs METHOD/SOLVER/OMEGA,…; --method, --solver and --omega are for integrate"
         )
     for out, suffix, option in ((report_path, ".json", "--report"), (rrd_path, ".rrd", "--rrd")):
-        if out and not out.lower().endswith(suffix):
+        if out and out != "-" and not out.lower().endswith(suffix):
             raise click.BadParameter(f"expected a {suffix} file, found {out!r}", param_hint=option)
-    outputs = [p for p in (report_path, rrd_path) if p]
-    for out in outputs:
-        writers.check_output(out)
+    for out in (report_path, rrd_path):
+        if out and out != "-":
+            writers.check_output(out)
     specs = list(parse_runs(runs))
     result = _pipeline(log, kw, specs)
-    click.echo(format_compare(result.report))
-    for out in outputs:
-        for path in writers.write(out, result):
+    click.echo(format_compare(result.report), err=report_path == "-")
+    if report_path:
+        _write_report(report_path, result)
+    if rrd_path:
+        for path in writers.write(rrd_path, result):
             click.echo(f"wrote {path}", err=True)
 
 
@@ -377,17 +410,30 @@ def info(log: str, json_path: str | None, **kw: Any) -> None:
 
 @cli.command()
 @click.argument("motion")
-@click.option("-o", "--output", required=True, type=click.Path(path_type=str), help=".csv, .bag, .mcap or a ROS 2 bag folder.")
+@click.option(
+    "-o", "--output", required=True, type=click.Path(path_type=str), help=".csv, .bag, .mcap or a ROS 2 bag folder."
+)
 @click.option("--rate", "rate_hz", type=float, default=200.0, show_default=True, help="Sample rate, Hz.")
 @click.option("--duration", "duration_s", type=float, default=10.0, show_default=True, help="Length, seconds.")
 @click.option("--param", "params", multiple=True, help="Motion parameter KEY=VALUE (repeatable); lists as a,b,c.")
-def simulate(motion: str, output: str, rate_hz: float, duration_s: float, params: tuple[str, ...]) -> None:
+@click.option(
+    "--storage",
+    type=click.Choice(["sqlite3", "mcap"]),
+    default="sqlite3",
+    show_default=True,
+    help="Storage of a ROS 2 bag folder (an OUT without suffix).",
+)
+def simulate(
+    motion: str, output: str, *, rate_hz: float, duration_s: float, params: tuple[str, ...], storage: str
+) -> None:
     """Write a synthetic log of MOTION with its true orientation beside it."""
     from imuprop import simulate as sim
     from imuprop.writers.logfile import write_log
 
     if motion not in sim.MOTIONS:
-        raise click.BadParameter(f"unknown motion {motion!r}; expected one of {', '.join(sim.MOTIONS)}", param_hint="MOTION")
+        raise click.BadParameter(
+            f"unknown motion {motion!r}; expected one of {', '.join(sim.MOTIONS)}", param_hint="MOTION"
+        )
     values: dict[str, Any] = {}
     for item in params:
         key, sep, text = item.partition("=")
@@ -395,7 +441,7 @@ def simulate(motion: str, output: str, rate_hz: float, duration_s: float, params
             raise click.BadParameter(f"expected KEY=VALUE, found {item!r}", param_hint="--param")
         values[key.strip().replace("-", "_")] = _param_value(text)
     m = sim.motion(motion, rate_hz=rate_hz, duration_s=duration_s, **values)
-    path = write_log(output, sim.to_stream(m, source=output))
+    path = write_log(output, sim.to_stream(m, source=output), storage=storage)
     click.echo(f"wrote {path}: {motion}, {len(m)} samples at {rate_hz:g} Hz, {duration_s:g} s")
 
 

@@ -270,6 +270,7 @@ class InputInfo:
     time_source: str
 
     def to_dict(self) -> dict[str, Any]:
+        """This block as JSON-safe dict, keys as in DESIGN §5."""
         return dataclasses.asdict(self)
 
 
@@ -293,6 +294,7 @@ class StreamSummary:
     extra: Mapping[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
+        """This block as JSON-safe dict, keys as in DESIGN §5."""
         out: dict[str, Any] = {
             "samples": self.samples,
             "t0_ns": self.t0_ns,
@@ -320,6 +322,7 @@ class BiasInfo:
     extra: Mapping[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
+        """This block as JSON-safe dict, keys as in DESIGN §5."""
         out: dict[str, Any] = {
             "mode": self.mode,
             "rad_s": [float(v) for v in self.rad_s],
@@ -340,6 +343,7 @@ class ReferenceInfo:
     extra: Mapping[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
+        """This block as JSON-safe dict, keys as in DESIGN §5."""
         out: dict[str, Any] = {
             "source": self.source,
             "samples": self.samples,
@@ -366,6 +370,7 @@ class Drift:
     extra: Mapping[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
+        """This block as JSON-safe dict, keys as in DESIGN §5."""
         out: dict[str, Any] = {
             "against": self.against,
             "final_deg": self.final_deg,
@@ -394,9 +399,11 @@ class RunResult:
 
     @property
     def label(self) -> str:
+        """``method/solver/omega``."""
         return f"{self.method}/{self.solver}/{self.omega}"
 
     def to_dict(self) -> dict[str, Any]:
+        """This block as JSON-safe dict, keys as in DESIGN §5."""
         out: dict[str, Any] = {
             "method": self.method,
             "solver": self.solver,
@@ -427,6 +434,7 @@ class Report:
     extra: Mapping[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
+        """This block as JSON-safe dict, keys as in DESIGN §5."""
         from imuprop import __version__
 
         out: dict[str, Any] = {

@@ -26,8 +26,18 @@ def invoke(*args: str) -> tuple[int, str, str]:
 def constant_log(tmp_path: Path) -> Path:
     path = tmp_path / "constant.csv"
     code, _, err = invoke(
-        "simulate", "constant", "-o", str(path), "--rate", "100", "--duration", "3",
-        "--param", "axis=1,2,2", "--param", "rate_rad_s=0.9",
+        "simulate",
+        "constant",
+        "-o",
+        str(path),
+        "--rate",
+        "100",
+        "--duration",
+        "3",
+        "--param",
+        "axis=1,2,2",
+        "--param",
+        "rate_rad_s=0.9",
     )
     assert code == 0, err
     return path
@@ -41,8 +51,20 @@ def closed_form(t_ns: np.ndarray) -> np.ndarray:
 def test_simulate_integrate_writes_csv_tum_and_report(constant_log: Path, tmp_path: Path) -> None:
     out_csv, out_tum, out_json = tmp_path / "o.csv", tmp_path / "o.tum", tmp_path / "o.json"
     code, stdout, err = invoke(
-        "integrate", str(constant_log), "-o", str(out_csv), "-o", str(out_tum), "--report", str(out_json),
-        "--method", "quat", "--solver", "exp", "--omega", "linear",
+        "integrate",
+        str(constant_log),
+        "-o",
+        str(out_csv),
+        "-o",
+        str(out_tum),
+        "--report",
+        str(out_json),
+        "--method",
+        "quat",
+        "--solver",
+        "exp",
+        "--omega",
+        "linear",
     )
     assert code == 0, err
     assert "quat/exp/linear" in stdout
@@ -71,7 +93,7 @@ def test_simulate_integrate_writes_csv_tum_and_report(constant_log: Path, tmp_pa
     np.testing.assert_array_equal([float(v) for v in fields[4:]], quat[-1][[1, 2, 3, 0]])
 
     report = json.loads(out_json.read_text())
-    assert REPORT_KEYS <= set(report)
+    assert set(report) >= REPORT_KEYS
     assert report["schema_version"] == 1
     assert report["input"]["format"] == "csv"
     assert report["stream"]["samples"] == 301
@@ -136,7 +158,9 @@ def test_console_script_runs_as_a_process(constant_log: Path, tmp_path: Path) ->
     out = tmp_path / "p.csv"
     proc = subprocess.run(
         [sys.executable, "-m", "imuprop.cli", "integrate", str(constant_log), "-o", str(out)],
-        capture_output=True, text=True, check=False,
+        capture_output=True,
+        text=True,
+        check=False,
     )
     assert proc.returncode == 0, proc.stderr
     assert out.read_text().count("\n") == 302
@@ -144,7 +168,9 @@ def test_console_script_runs_as_a_process(constant_log: Path, tmp_path: Path) ->
     bad.write_text("")
     proc = subprocess.run(
         [sys.executable, "-m", "imuprop.cli", "integrate", str(bad), "-o", str(out)],
-        capture_output=True, text=True, check=False,
+        capture_output=True,
+        text=True,
+        check=False,
     )
     assert proc.returncode == 1
     assert proc.stderr.count("\n") == 1

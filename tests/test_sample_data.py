@@ -26,7 +26,9 @@ def regenerated(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("regenerated")
     subprocess.run(
         ["bash", str(SAMPLE / "regenerate.sh"), str(out)],
-        check=True, capture_output=True, env={**os.environ, "IMUPROP": IMUPROP},
+        check=True,
+        capture_output=True,
+        env={**os.environ, "IMUPROP": IMUPROP},
     )
     return out
 
@@ -70,8 +72,8 @@ def test_readme_quick_start_runs_verbatim(tmp_path: Path) -> None:
     commands = quick_start_commands()
     assert len(commands) >= 3
     for command in commands:
-        command = re.sub(r"/tmp/", f"{tmp_path}/", command)
-        args = shlex.split(command)[1:]
-        proc = subprocess.run([sys.executable, "-m", "imuprop.cli", *args], cwd=ROOT, capture_output=True, text=True,
-                              check=False)
+        args = shlex.split(re.sub(r"/tmp/", f"{tmp_path}/", command))[1:]
+        proc = subprocess.run(
+            [sys.executable, "-m", "imuprop.cli", *args], cwd=ROOT, capture_output=True, text=True, check=False
+        )
         assert proc.returncode == 0, f"{command}: {proc.stderr}"

@@ -48,7 +48,9 @@ def test_hamilton_basis_products() -> None:
 
 def test_conjugate_is_inverse() -> None:
     q = random_quats(100)
-    np.testing.assert_allclose(so3.quat_multiply(q, so3.quat_conjugate(q)), np.tile([1.0, 0, 0, 0], (100, 1)), atol=1e-15)
+    np.testing.assert_allclose(
+        so3.quat_multiply(q, so3.quat_conjugate(q)), np.tile([1.0, 0, 0, 0], (100, 1)), atol=1e-15
+    )
 
 
 @pytest.mark.parametrize("rotvecs", [np.random.default_rng(RNG_SEED).normal(size=(300, 3)) * 2.0, EDGE_ROTVECS])
@@ -85,9 +87,7 @@ def test_euler_zyx_matches_scipy_intrinsic_zyx() -> None:
     rpy = so3.quat_to_euler_zyx(q)
     ypr = scipy_rot(q).as_euler("ZYX")
     np.testing.assert_allclose(rpy[:, ::-1], ypr, atol=1e-12)
-    np.testing.assert_allclose(
-        so3.quat_to_matrix(so3.euler_zyx_to_quat(rpy)), so3.euler_zyx_to_matrix(rpy), atol=1e-14
-    )
+    np.testing.assert_allclose(so3.quat_to_matrix(so3.euler_zyx_to_quat(rpy)), so3.euler_zyx_to_matrix(rpy), atol=1e-14)
     np.testing.assert_allclose(so3.euler_zyx_to_matrix(rpy), Rotation.from_euler("ZYX", ypr).as_matrix(), atol=1e-14)
 
 

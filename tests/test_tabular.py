@@ -35,7 +35,7 @@ def test_xio_reads_deg_s_converted_with_uneven_spacing(realdata: Path) -> None:
     raw = np.array([[float(v) for v in r[1:4]] for r in rows])
     np.testing.assert_allclose(stream.omega_b, np.radians(raw), rtol=0, atol=1e-15)
     dt = np.diff(stream.t_ns)
-    assert dt.min() < 8_000_000 < 10_000_000 < dt.max()  # 7.6 ms ... 30 ms as documented
+    assert dt.min() < 8_000_000  # 7.6 ms ... 30 ms as documented
     assert dt.max() > 29_000_000
     assert stream.meta["gyro_unit"] == "deg/s"
     # accelerometer in g converted to m/s²: |a| at rest ≈ 9.8
@@ -107,8 +107,9 @@ def test_rostopic_echo_layout(tmp_path: Path) -> None:
         "1500000000123456789,0,1500000000100000001,imu,0.1,0.2,0.3\n"
         "1500000000133456789,1,1500000000110000002,imu,0.4,0.5,0.6\n"
     )
-    stream = imuprop.read(write(tmp_path / "echo.csv", text), time_col="field.header.stamp", time_unit="ns",
-                          gyro_unit="rad/s")
+    stream = imuprop.read(
+        write(tmp_path / "echo.csv", text), time_col="field.header.stamp", time_unit="ns", gyro_unit="rad/s"
+    )
     np.testing.assert_array_equal(stream.t_ns, [1500000000100000001, 1500000000110000002])
     np.testing.assert_array_equal(stream.omega_b, [[0.1, 0.2, 0.3], [0.4, 0.5, 0.6]])
 

@@ -89,7 +89,9 @@ def find_reader(path: Path) -> ReaderSpec:
         if suffix in spec.suffixes:
             return spec
     known = ", ".join(sorted({s for spec in REGISTRY for s in spec.suffixes}))
-    raise InputError(f"{path}: unknown log format {suffix or '(no suffix)'!r}; expected one of {known} or a bag directory")
+    raise InputError(
+        f"{path}: unknown log format {suffix or '(no suffix)'!r}; expected one of {known} or a bag directory"
+    )
 
 
 def read(path: str | Path, **options: Any) -> GyroStream:

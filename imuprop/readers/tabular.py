@@ -157,7 +157,7 @@ def _is_number(text: str) -> bool:
 
 
 def read_header(path: Path, delimiter: str | None = None) -> TableHeader:
-    """Sniff a table's delimiter and header from its first lines.
+    r"""Sniff a table's delimiter and header from its first lines.
 
     Args:
         path: the file.
@@ -181,7 +181,9 @@ def read_header(path: Path, delimiter: str | None = None) -> TableHeader:
         columns = tuple(Column(i, f"col{i}", f"col{i}", None) for i in range(len(cells)))
         data_line = first
     if not any(ln.strip() for ln in lines[data_line:]):
-        raise InputError(f"{path}: expected data rows after the header, found none (columns: {', '.join(c.name for c in columns)})")
+        raise InputError(
+            f"{path}: expected data rows after the header, found none (columns: {', '.join(c.name for c in columns)})"
+        )
     return TableHeader(path, sep, columns, has_header, data_line)
 
 
@@ -254,7 +256,9 @@ def parse_float(values: StrArray, path: Path, column: str) -> NDArray[np.float64
         return cells.astype(np.float64)
     except ValueError:
         bad = next(i for i, v in enumerate(cells) if not _is_number(v))
-        raise InputError(f"{path}: column {column!r}: expected numbers, found {str(cells[bad])!r} in data row {bad + 1}") from None
+        raise InputError(
+            f"{path}: column {column!r}: expected numbers, found {str(cells[bad])!r} in data row {bad + 1}"
+        ) from None
 
 
 def parse_time_ns(values: StrArray, unit: str, path: Path, column: str) -> NDArray[np.int64]:
@@ -276,7 +280,9 @@ def parse_time_ns(values: StrArray, unit: str, path: Path, column: str) -> NDArr
     bad = ~ok & ~has_exp
     if np.any(bad):
         i = int(np.argmax(bad))
-        raise InputError(f"{path}: time column {column!r}: expected a number, found {str(values[i])!r} in data row {i + 1}")
+        raise InputError(
+            f"{path}: time column {column!r}: expected a number, found {str(values[i])!r} in data row {i + 1}"
+        )
     ip = np.where((ip == "") | has_exp, "0", ip)
     fp = np.where(has_exp, "", fp)
     padded = np.char.ljust(fp, digits + 1, "0")
@@ -296,9 +302,13 @@ def _decimal_to_ns(text: str, digits: int, path: Path, column: str, row: int) ->
     try:
         value = Decimal(text.strip()).scaleb(digits)
     except InvalidOperation:
-        raise InputError(f"{path}: time column {column!r}: expected a number, found {text!r} in data row {row + 1}") from None
+        raise InputError(
+            f"{path}: time column {column!r}: expected a number, found {text!r} in data row {row + 1}"
+        ) from None
     if not value.is_finite():
-        raise InputError(f"{path}: time column {column!r}: expected a finite time, found {text!r} in data row {row + 1}")
+        raise InputError(
+            f"{path}: time column {column!r}: expected a finite time, found {text!r} in data row {row + 1}"
+        )
     return int(value.to_integral_value())
 
 
@@ -356,16 +366,16 @@ def resolve_time_unit(header: TableHeader, col: Column, option: str | None) -> s
     if col.unit is not None:
         unit = _TIME_UNIT_ALIASES.get(col.unit)
         if unit is None:
-            raise UnitsError(f"{header.path}: time column {col.name!r}: unknown unit {col.unit!r}; expected s, ms, us or ns")
+            raise UnitsError(
+                f"{header.path}: time column {col.name!r}: unknown unit {col.unit!r}; expected s, ms, us or ns"
+            )
         if option is not None and _TIME_UNIT_ALIASES.get(option, option) != unit:
             raise UnitsError(
                 f"{header.path}: --time-unit {option} contradicts the header's {col.name!r}; drop one of them"
             )
         return unit
     if option is None:
-        raise UnitsError(
-            f"{header.path}: time column {col.name!r} states no unit; pass --time-unit s|ms|us|ns"
-        )
+        raise UnitsError(f"{header.path}: time column {col.name!r} states no unit; pass --time-unit s|ms|us|ns")
     unit = _TIME_UNIT_ALIASES.get(option.lower())
     if unit is None:
         raise UnitsError(f"--time-unit {option}: expected s, ms, us or ns")
@@ -379,7 +389,8 @@ def resolve_gyro_unit(header: TableHeader, cols: Sequence[Column], option: str |
         units = {_GYRO_UNIT_ALIASES.get(u or "") for u in stated}
         if None in units or len(units) != 1:
             raise UnitsError(
-                f"{header.path}: gyro columns state units {sorted(u or '' for u in stated)}; expected one of rad/s, deg/s"
+                f"{header.path}: gyro columns state units {sorted(u or '' for u in stated)}; "
+                "expected one of rad/s, deg/s"
             )
         unit = units.pop()
         assert unit is not None
@@ -491,8 +502,13 @@ def read(path: Path, options: ReadOptions) -> GyroStream:
             med = float(np.nanmedian(np.linalg.norm(accel, axis=1)))
             scale = _G if med < 3.0 else 1.0
             events.append(
-                Event("units", int(t_ns[0]), int(t_ns[0]), f"accelerometer unit not stated; median |a| = {med:.3g}, "
-                      f"read as {'g' if scale == _G else 'm/s^2'}", {"median_norm": med})
+                Event(
+                    "units",
+                    int(t_ns[0]),
+                    int(t_ns[0]),
+                    f"accelerometer unit not stated; median |a| = {med:.3g}, read as {'g' if scale == _G else 'm/s^2'}",
+                    {"median_norm": med},
+                )
             )
         accel = accel * scale
     reference = None

@@ -30,7 +30,9 @@ def check_output(path: str | Path) -> Path:
     """Validate an output path's suffix and folder before any work is done."""
     path = Path(path)
     if path.suffix.lower() not in WRITERS:
-        raise OutputError(f"{path}: unknown output suffix {path.suffix or '(none)'!r}; expected one of {', '.join(WRITERS)}")
+        raise OutputError(
+            f"{path}: unknown output suffix {path.suffix or '(none)'!r}; expected one of {', '.join(WRITERS)}"
+        )
     if not path.parent.exists():
         raise OutputError(f"{path}: folder {path.parent} does not exist")
     return path

@@ -36,8 +36,16 @@ def write_csv_log(path: Path, stream: GyroStream) -> None:
             fh.write(f"{t}," + ",".join(repr(v) for v in row) + "\n")
 
 
-def write_log(path: str | Path, stream: GyroStream) -> Path:
-    """Write ``stream`` as a log file whose format the suffix names (``.csv``, ``.bag``, ``.mcap``, a folder)."""
+def write_log(path: str | Path, stream: GyroStream, *, storage: str = "sqlite3") -> Path:
+    """Write ``stream`` as a log whose format the suffix names.
+
+    Args:
+        path: ``.csv``, ``.bag`` (ROS 1), ``.mcap`` (standalone, ROS 2 profile) or a
+            path without suffix (a ROS 2 bag directory).
+        stream: the samples; its reference, if any, is written as the truth
+            (CSV quaternion columns, or the Imu messages' orientation field).
+        storage: ROS 2 bag storage, ``sqlite3`` or ``mcap``.
+    """
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix == ".csv":
@@ -48,8 +56,8 @@ def write_log(path: str | Path, stream: GyroStream) -> Path:
         except OSError as exc:
             raise OutputError(f"{path}: cannot write: {exc.strerror or exc}") from None
         return path
-    if suffix in (".bag", ".mcap", ".db3", ""):
-        from imuprop.writers import bag
+    if suffix in (".bag", ".mcap", ""):
+        from imuprop.writers.bag import write_bag
 
-        return bag.write_log(path, stream)  # type: ignore[no-any-return]
+        return write_bag(path, stream, truth=stream.reference, storage=storage)
     raise OutputError(f"{path}: unknown log suffix {suffix!r}; expected .csv, .bag, .mcap or a ROS 2 bag folder")
