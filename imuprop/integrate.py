@@ -250,12 +250,16 @@ def _flag_euler_output(quat: FloatArray, t_ns: IntArray, margin_deg: float, meth
     """Gimbal intervals of the Euler angles written from a quaternion or matrix run."""
     if not 0.0 < margin_deg < 90.0:
         raise ConfigError(f"--gimbal-margin {margin_deg}: expected degrees in (0, 90)")
-    # |cos β| < sin(margin) ⇔ |sin β| > cos(margin); sin β = 2(wy − xz)/‖q‖². A cheap screen first:
-    # most logs never come near, and the full pitch array is only needed when they do.
-    sin_p = 2.0 * (quat[:, 0] * quat[:, 2] - quat[:, 1] * quat[:, 3])
+    from imuprop import kernels as kn
+
+    # |cos β| < sin(margin) ⇔ |sin β| > cos(margin): a one-pass screen first, as most logs never come
+    # near and the pitch angles are only needed when they do.
+    sin_p = np.empty(quat.shape[0])
+    kn.sin_pitch(quat, sin_p)
     if not np.any(np.abs(sin_p) > 0.999 * np.cos(np.radians(margin_deg))):
         return []
-    return gimbal_intervals(pitch_of_quat(quat), t_ns, margin_deg, action=_FLAG_ACTION, method=method.value)
+    pitch = np.arcsin(np.clip(sin_p, -1.0, 1.0))
+    return gimbal_intervals(pitch, t_ns, margin_deg, action=_FLAG_ACTION, method=method.value)
 
 
 def _euler_events(

@@ -594,6 +594,14 @@ def euler_integrate(
         _euler_outputs(k + 1, a, b, g, out_e, out_q)
 
 
+@_jit
+def sin_pitch(quat_wxyz: FloatArray, out: FloatArray) -> None:
+    """ZYX sin(pitch) = 2(wy − xz)/‖q‖² of ``(N, 4)`` quaternions into ``(N,)``, in one pass."""
+    for k in range(quat_wxyz.shape[0]):
+        w, x, y, z = quat_wxyz[k, 0], quat_wxyz[k, 1], quat_wxyz[k, 2], quat_wxyz[k, 3]
+        out[k] = 2.0 * (w * y - x * z) / (w * w + x * x + y * y + z * z)
+
+
 __all__ = [
     "BODY",
     "COS_PITCH_FLOOR",
@@ -609,4 +617,5 @@ __all__ = [
     "matrix_integrate",
     "quat_exp",
     "quat_ode",
+    "sin_pitch",
 ]
