@@ -56,7 +56,7 @@ class OmegaModel(StrEnum):
 
 DEFAULT_METHOD = Method.QUAT
 DEFAULT_SOLVER = Solver.EXP
-DEFAULT_OMEGA = OmegaModel.LINEAR
+DEFAULT_OMEGA = OmegaModel.CUBIC
 
 
 def default_solver(method: str) -> str:

@@ -33,7 +33,7 @@ def test_compare_fits_the_bias_and_writes_the_report(tmp_path: Path, log: Path) 
     assert res.exit_code == 0, res.output
     lines = res.stdout.splitlines()
     assert lines[0].split()[:2] == ["run", "final°"]
-    assert [ln.split()[0] for ln in lines[1:4]] == ["quat/exp/linear", "matrix/exp/linear", "euler/rk4/linear"]
+    assert [ln.split()[0] for ln in lines[1:4]] == ["quat/exp/cubic", "matrix/exp/cubic", "euler/rk4/cubic"]
     assert "bias: fitted to the reference" in res.stdout
     report = json.loads(report_path.read_text())
     assert report["schema_version"] == 1

@@ -13,6 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import imuprop
+
 from imuprop import so3
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -38,6 +40,18 @@ def test_logs_regenerate_byte_for_byte(regenerated: Path, log: str) -> None:
     assert (regenerated / f"{log}.csv").read_bytes() == (SAMPLE / f"{log}.csv").read_bytes()
 
 
+@pytest.mark.parametrize("container", ["coning.bag", "coning.mcap"])
+def test_bag_and_mcap_samples_hold_the_csv_samples(regenerated: Path, container: str) -> None:
+    csv = imuprop.read(SAMPLE / "coning.csv")
+    for folder in (SAMPLE, regenerated):
+        stream = imuprop.read(folder / container)
+        np.testing.assert_array_equal(stream.t_ns, csv.t_ns)
+        np.testing.assert_array_equal(stream.omega_b, csv.omega_b)
+        assert stream.reference is not None
+        assert csv.reference is not None
+        np.testing.assert_array_equal(stream.reference.quat_wxyz, csv.reference.quat_wxyz)
+
+
 @pytest.mark.parametrize("log", LOGS)
 def test_expected_reports_still_hold(regenerated: Path, log: str) -> None:
     committed = json.loads((SAMPLE / "expected" / f"{log}.json").read_text())
@@ -59,7 +73,7 @@ def test_expected_final_orientation_is_close_to_the_truth(log: str) -> None:
     if log == "biased_still_start":
         assert error_deg > 1.0  # an uncorrected bias of ~0.014 rad/s over 12 s
     else:
-        assert error_deg < 1e-2  # discretisation error of the default scheme at 200 Hz
+        assert error_deg < 1e-5  # discretisation error of the default (fourth-order) scheme at 200 Hz
 
 
 def quick_start_commands() -> list[str]:
