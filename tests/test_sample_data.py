@@ -14,7 +14,6 @@ import numpy as np
 import pytest
 
 import imuprop
-
 from imuprop import so3
 
 ROOT = Path(__file__).resolve().parents[1]
