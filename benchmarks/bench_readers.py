@@ -49,11 +49,19 @@ def _measure(which: str, path: str) -> None:
     """Run in a child process: read, print JSON with seconds, messages and peak RSS."""
     import resource
 
+    # Libraries are imported before the clock starts, on both sides: the figure is file → arrays.
+    import mcap.reader  # noqa: F401
     import numpy as np
+    import rosbags.highlevel
+    import rosbags.rosbag2
+    import rosbags.typesys  # noqa: F401
+
+    import imuprop
+    import imuprop.readers.mcap
+    import imuprop.readers.rosbag
 
     start = time.perf_counter()
     if which == "imuprop":
-        import imuprop
 
         stream = imuprop.read(path, topic="/imu/data")
         n, check = len(stream), float(stream.omega_b.sum())
