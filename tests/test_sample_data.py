@@ -90,3 +90,14 @@ def test_readme_quick_start_runs_verbatim(tmp_path: Path) -> None:
             [sys.executable, "-m", "imuprop.cli", *args], cwd=ROOT, capture_output=True, text=True, check=False
         )
         assert proc.returncode == 0, f"{command}: {proc.stderr}"
+
+
+def test_readme_python_example_runs(monkeypatch: pytest.MonkeyPatch) -> None:
+    readme = (ROOT / "README.md").read_text()
+    code = readme.split("## Python API", 1)[1].split("```python", 1)[1].split("```", 1)[0]
+    monkeypatch.chdir(ROOT)
+    namespace: dict[str, object] = {}
+    exec(compile(code, "README.md", "exec"), namespace)
+    report = namespace["report"]
+    assert [r.label for r in report.runs] == ["quat/exp/cubic", "euler/rk4/linear"]  # type: ignore[attr-defined]
+    assert report.runs[0].drift.max_deg < 1e-5  # type: ignore[attr-defined]
