@@ -191,3 +191,26 @@ def test_bad_input_is_a_one_line_input_error(tmp_path: Path, content: bytes, mes
         imuprop.read(path)
     assert "\n" not in str(info.value)
     assert str(path) in str(info.value)
+
+
+def test_spreadsheet_quirks_bom_quotes_and_comments(tmp_path: Path) -> None:
+    text = (
+        "# exported 2026-12-01 by a logger\n"
+        "# units in the header\n"
+        '"t_ns","gx_rad_s","gy_rad_s","gz_rad_s"\n'
+        "0,0.1,0.2,0.3\n"
+        "# sensor re-armed here\n"
+        "5,0.4,0.5,0.6\n"
+    )
+    path = tmp_path / "excel.csv"
+    path.write_bytes(b"\xef\xbb\xbf" + text.encode())
+    stream = imuprop.read(path)
+    np.testing.assert_array_equal(stream.t_ns, [0, 5])
+    np.testing.assert_array_equal(stream.omega_b, [[0.1, 0.2, 0.3], [0.4, 0.5, 0.6]])
+    assert stream.meta["columns"] == ["t_ns", "gx_rad_s", "gy_rad_s", "gz_rad_s"]
+
+
+def test_comment_lines_in_a_whitespace_table(tmp_path: Path) -> None:
+    path = write(tmp_path / "log.txt", "# a comment\ntime_ms gx_dps gy_dps gz_dps\n0 1 2 3\n# gap\n10 4 5 6\n")
+    stream = imuprop.read(path)
+    np.testing.assert_array_equal(stream.t_ns, [0, 10_000_000])

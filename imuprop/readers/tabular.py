@@ -18,6 +18,7 @@ straight to int64 nanoseconds, never through float.
 
 from __future__ import annotations
 
+import csv
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -124,10 +125,10 @@ def _read_head(path: Path) -> str:
     if b"\x00" in raw:
         raise InputError(f"{path}: expected a text table, found binary data (NUL bytes)")
     try:
-        return raw.decode("utf-8")
+        return raw.decode("utf-8-sig")  # spreadsheet exports start with a byte-order mark
     except UnicodeDecodeError as exc:
         if exc.start >= len(raw) - 4:  # a multi-byte character cut by the sniff window
-            return raw[: exc.start].decode("utf-8")
+            return raw[: exc.start].decode("utf-8-sig")
         raise InputError(f"{path}: expected UTF-8 text, found undecodable bytes at offset {exc.start}") from None
 
 
@@ -145,7 +146,10 @@ def _detect_delimiter(line: str) -> str | None:
 
 
 def _split(line: str, delimiter: str | None) -> list[str]:
-    return [f.strip() for f in (line.split(delimiter) if delimiter is not None else line.split())]
+    if delimiter is None:
+        return [f.strip().strip('"') for f in line.split()]
+    # The csv module unquotes "Gyro X, rad/s"-style cells that hold the delimiter.
+    return [f.strip() for f in next(csv.reader([line], delimiter=delimiter, skipinitialspace=True))]
 
 
 def _is_number(text: str) -> bool:
@@ -168,10 +172,20 @@ def read_header(path: Path, delimiter: str | None = None) -> TableHeader:
     """
     text = _read_head(path)
     lines = text.splitlines()
-    first = next((i for i, ln in enumerate(lines) if ln.strip()), None)
-    if first is None:
+    content = [i for i, ln in enumerate(lines) if ln.strip()]
+    if not content:
         raise InputError(f"{path}: expected a header line and data rows, found an empty file")
+    first = content[0]
     sep = _detect_delimiter(lines[first]) if delimiter is None else (None if delimiter.isspace() else delimiter)
+    # Leading "# ..." lines are comments unless they have the table's shape (EuRoC's "#timestamp,..." header).
+    for k, i in enumerate(content[:-1]):
+        nxt = lines[content[k + 1]]
+        if not lines[i].lstrip().startswith("#") or len(_split(lines[i], sep)) == len(_split(nxt, sep)):
+            first = i
+            break
+        first = content[k + 1]
+        if delimiter is None:
+            sep = _detect_delimiter(nxt)
     cells = _split(lines[first], sep)
     has_header = not all(_is_number(c) for c in cells if c)
     if has_header:
@@ -199,7 +213,7 @@ def load_columns(header: TableHeader, indices: Sequence[int]) -> list[StrArray]:
     if header.delimiter is not None:
         return _load_columns_arrow(header, indices)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")
     except UnicodeDecodeError as exc:
         raise InputError(f"{path}: expected UTF-8 text, found undecodable bytes at offset {exc.start}") from None
     rows: list[list[str]] = []
@@ -215,18 +229,25 @@ def load_columns(header: TableHeader, indices: Sequence[int]) -> list[StrArray]:
     return [table[:, i] for i in indices]
 
 
+def _skip_comment_rows(row: Any) -> str:
+    """pyarrow's handler for rows with the wrong field count: ``#`` comment lines are skipped, others are errors."""
+    return "skip" if str(row.text).lstrip().startswith("#") else "error"
+
+
 def _load_columns_arrow(header: TableHeader, indices: Sequence[int]) -> list[StrArray]:
     import pyarrow as pa
-    from pyarrow import csv
+    from pyarrow import csv as pa_csv
 
     names = [f"c{i}" for i in range(len(header.columns))]
     wanted = [names[i] for i in indices]
     try:
-        table = csv.read_csv(
+        table = pa_csv.read_csv(
             header.path,
-            read_options=csv.ReadOptions(skip_rows=header.data_line, column_names=names, block_size=1 << 22),
-            parse_options=csv.ParseOptions(delimiter=header.delimiter or ",", ignore_empty_lines=True),
-            convert_options=csv.ConvertOptions(
+            read_options=pa_csv.ReadOptions(skip_rows=header.data_line, column_names=names, block_size=1 << 22),
+            parse_options=pa_csv.ParseOptions(
+                delimiter=header.delimiter or ",", ignore_empty_lines=True, invalid_row_handler=_skip_comment_rows
+            ),
+            convert_options=pa_csv.ConvertOptions(
                 column_types=dict.fromkeys(wanted, pa.string()),
                 include_columns=wanted,
                 strings_can_be_null=False,
