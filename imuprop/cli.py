@@ -258,7 +258,7 @@ def integrate(log: str, outputs: tuple[str, ...], report_path: str | None, **kw:
     if not outputs and not report_path:
         raise click.UsageError("expected at least one -o OUT or --report FILE.json")
     for out in (*outputs, *([report_path] if report_path and report_path != "-" else [])):
-        writers.check_output(out)
+        writers.check_output(out, inputs=(log, kw.get("reference")))
     result = _pipeline(log, kw, [_run_spec(kw)])
     for out in outputs:
         for path in writers.write(out, result):
@@ -319,7 +319,7 @@ def compare(log: str, runs: str, report_path: str | None, rrd_path: str | None, 
             raise click.BadParameter(f"expected a {suffix} file, found {out!r}", param_hint=option)
     for out in (report_path, rrd_path):
         if out and out != "-":
-            writers.check_output(out)
+            writers.check_output(out, inputs=(log, kw.get("reference")))
     specs = list(parse_runs(runs))
     result = _pipeline(log, kw, specs)
     click.echo(format_compare(result.report), err=report_path == "-")

@@ -174,3 +174,35 @@ def test_console_script_runs_as_a_process(constant_log: Path, tmp_path: Path) ->
     )
     assert proc.returncode == 1
     assert proc.stderr.count("\n") == 1
+
+
+def test_output_onto_the_input_log_is_refused(constant_log: Path) -> None:
+    before = constant_log.read_bytes()
+    code, _, err = invoke("integrate", str(constant_log), "-o", str(constant_log))
+    assert code == 1
+    assert "refusing to overwrite the input" in err
+    assert constant_log.read_bytes() == before
+
+
+def test_unwritable_recording_is_a_one_line_error(constant_log: Path, tmp_path: Path) -> None:
+    target = tmp_path / "ro"
+    target.mkdir()
+    (target / "x.rrd").mkdir()  # a folder where the file should go
+    code, _, err = invoke("integrate", str(constant_log), "-o", str(target / "x.rrd"))
+    assert code == 1
+    assert len(err.strip().splitlines()) == 1
+    assert "Traceback" not in err
+
+
+def test_view_default_save_path_never_overwrites(tmp_path: Path) -> None:
+    from types import SimpleNamespace
+
+    from imuprop.writers.rerun import default_save_path
+
+    result = SimpleNamespace(stream=SimpleNamespace(source=str(tmp_path / "flight.bag")))
+    first = default_save_path(result, tmp_path)  # type: ignore[arg-type]
+    assert first == tmp_path / "flight.rrd"
+    first.write_bytes(b"keep")
+    second = default_save_path(result, tmp_path)  # type: ignore[arg-type]
+    assert second == tmp_path / "flight-1.rrd"
+    assert first.read_bytes() == b"keep"

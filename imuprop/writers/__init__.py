@@ -9,6 +9,7 @@ beside it when there are several.
 from __future__ import annotations
 
 import importlib
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -26,9 +27,25 @@ WRITERS: dict[str, str] = {
 }
 
 
-def check_output(path: str | Path) -> Path:
-    """Validate an output path's suffix and folder before any work is done."""
+def check_output(path: str | Path, *, inputs: Sequence[str | Path | None] = ()) -> Path:
+    """Validate an output path before any work is done.
+
+    Args:
+        path: the output file.
+        inputs: files or bag folders the command reads; an output that is one of
+            them, or lies inside one, is refused rather than overwriting data.
+
+    Raises:
+        OutputError: unknown suffix, missing folder, or an input in the way.
+    """
     path = Path(path)
+    target = path.resolve()
+    for given in inputs:
+        if given is None:
+            continue
+        source = Path(given).resolve()
+        if target == source or source in target.parents:
+            raise OutputError(f"{path}: refusing to overwrite the input {given}; choose another output path")
     if path.suffix.lower() not in WRITERS:
         raise OutputError(
             f"{path}: unknown output suffix {path.suffix or '(none)'!r}; expected one of {', '.join(WRITERS)}"

@@ -41,9 +41,14 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import NDArray
+
+# The SDK's own warnings would follow imuprop's one-line errors; a RUST_LOG the user set still wins.
+# It must be set before the SDK is imported, which starts its logger.
+os.environ.setdefault("RUST_LOG", "error")
+
 import rerun as rr
 import rerun.blueprint as rrb
-from numpy.typing import NDArray
 
 from imuprop import so3
 from imuprop.errors import OutputError
@@ -417,6 +422,8 @@ def save(
         rec.save(path, default_blueprint=blueprint(result))
         layout = log_result(rec, result, max_transforms=max_transforms)
         rec.flush()
+    except RuntimeError as exc:  # the SDK reports sink failures (no space, unwritable file) this way
+        raise OutputError(f"{path}: cannot write the recording: {' '.join(str(exc).split())}") from None
     finally:
         # Closing the sink writes the file's footer (its chunk manifest).
         rec.disconnect()
@@ -543,9 +550,21 @@ def wait_for_port(port: int, proc: subprocess.Popen[Any], timeout_s: float) -> N
 
 
 def default_save_path(result: PipelineResult, folder: Path | None = None) -> Path:
-    """Where ``imuprop view`` saves the recording when there is no display: ``<log name>.rrd``."""
+    """Where ``imuprop view`` saves the recording when there is no display.
+
+    ``<log name>.rrd`` in ``folder`` (default: the current one), or
+    ``<log name>-N.rrd`` with the first N that names no existing file: a
+    default never overwrites anything.
+    """
     name = Path(result.stream.source).name or "imuprop"
-    return (folder or Path.cwd()) / f"{Path(name).stem or name}.rrd"
+    stem = Path(name).stem or name
+    base = folder or Path.cwd()
+    path = base / f"{stem}.rrd"
+    n = 1
+    while path.exists():
+        path = base / f"{stem}-{n}.rrd"
+        n += 1
+    return path
 
 
 @dataclass(frozen=True)
@@ -635,7 +654,7 @@ def view(
             import tempfile
 
             with tempfile.TemporaryDirectory(prefix="imuprop-") as tmp:
-                rrd = Path(tmp) / "recording.rrd"
+                rrd = Path(tmp) / f"{Path(result.stream.source).stem or 'imuprop'}.rrd"
                 save(rrd, result, max_transforms=max_transforms)
                 render_screenshot(rrd, shot, at_s=at_s)
         messages.append(f"wrote {shot}")
