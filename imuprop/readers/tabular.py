@@ -230,7 +230,7 @@ def load_columns(header: TableHeader, indices: Sequence[int]) -> list[StrArray]:
 
 
 def _skip_comment_rows(row: Any) -> str:
-    """pyarrow's handler for rows with the wrong field count: ``#`` comment lines are skipped, others are errors."""
+    """Handle pyarrow's rows with the wrong field count: ``#`` comment lines are skipped, others are errors."""
     return "skip" if str(row.text).lstrip().startswith("#") else "error"
 
 
