@@ -126,7 +126,11 @@ reference_options = _stack(
         help="Reference CSV time unit when its header does not say (integer stamps ≥ 1e17 are read as ns).",
     ),
     click.option(
-        "--time-offset", type=float, default=0.0, show_default=True, help="Seconds added to reference stamps."
+        "--time-offset",
+        default="0",
+        show_default=True,
+        help="Seconds added to the reference's stamps (decimal, read to the ns): a reference stamped 0.25 s "
+        "after the gyro for the same instant needs -0.25.",
     ),
     click.option(
         "--align",
@@ -214,7 +218,7 @@ def _reference(log: str, stream: Any, kw: dict[str, Any]) -> Any:
 
 
 def _pipeline(log: str, kw: dict[str, Any], runs: list[Any]) -> Any:
-    from imuprop.pipeline import run
+    from imuprop.pipeline import parse_time_offset_ns, run
 
     stream = _read(log, kw)
     return run(
@@ -226,7 +230,7 @@ def _pipeline(log: str, kw: dict[str, Any], runs: list[Any]) -> Any:
         omega_frame=kw["omega_frame"],
         renormalize=kw["renormalize"],
         gimbal_margin_deg=kw["gimbal_margin"],
-        time_offset_ns=round(kw.get("time_offset", 0.0) * 1e9),
+        time_offset_ns=parse_time_offset_ns(kw.get("time_offset") or "0"),
         align=kw.get("align") or "auto",
         policy=_policy(kw),
     )

@@ -22,6 +22,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
+from decimal import ROUND_HALF_UP, Context, Decimal, InvalidOperation
 from typing import Any
 
 import numpy as np
@@ -58,6 +59,48 @@ REFERENCE_GAP_FACTOR = 1.5
 """An interval between reference rows longer than this × their median spacing is a hole, not slerped across."""
 
 ALIGN_MODES = ("auto", "initial", "none")
+
+_INT64 = np.iinfo(np.int64)
+
+
+def parse_time_offset_ns(text: str) -> int:
+    """Read ``--time-offset``: decimal seconds, exactly to int64 nanoseconds.
+
+    The text is parsed as a decimal (never through float seconds, which would
+    lose nanoseconds beyond ~10⁷ s); digits beyond a nanosecond round half away
+    from zero. Exponent notation (``1.5e-3``) is accepted.
+
+    Raises:
+        ConfigError: not a finite number, or outside the int64 nanosecond range.
+    """
+    try:
+        value = Decimal(str(text).strip())
+    except InvalidOperation:
+        value = Decimal("NaN")
+    if not value.is_finite():
+        raise ConfigError(f"--time-offset {text}: expected a finite number of seconds such as -0.25")
+    # More than 10¹¹ s (a few thousand years) can only overflow; checked before scaling the exponent.
+    ns = 0 if value.is_zero() else None
+    if ns is None and value.adjusted() <= 11:
+        ctx = Context(prec=len(value.as_tuple().digits) + 12, rounding=ROUND_HALF_UP)
+        ns = int(value.scaleb(9, context=ctx).to_integral_value(context=ctx))
+    if ns is None or not _INT64.min <= ns <= _INT64.max:
+        raise ConfigError(
+            f"--time-offset {text}: expected seconds within ±{_INT64.max / 1e9:.4g} (the int64 nanosecond range)"
+        )
+    return ns
+
+
+def _check_offset(time_offset_ns: object) -> int:
+    if isinstance(time_offset_ns, bool) or not isinstance(time_offset_ns, (int, np.integer)):
+        raise ConfigError(
+            f"time_offset_ns: expected an integer number of nanoseconds, found {time_offset_ns!r} "
+            "(parse_time_offset_ns reads seconds from text)"
+        )
+    off = int(time_offset_ns)
+    if not _INT64.min <= off <= _INT64.max:
+        raise ConfigError(f"time_offset_ns: expected a value in the int64 range, found {off}")
+    return off
 
 
 @dataclass(frozen=True)
@@ -169,7 +212,14 @@ def associate(
             than this are not covered (NaN) unless they fall on a row; ``None``
             slerps across any interval.
     """
-    t_ref = reference.t_ns + np.int64(time_offset_ns)
+    off = _check_offset(time_offset_ns)
+    lo_ns, hi_ns = int(reference.t_ns[0]) + off, int(reference.t_ns[-1]) + off
+    if lo_ns < _INT64.min or hi_ns > _INT64.max:
+        raise ConfigError(
+            f"{reference.source}: a time offset of {off} ns moves the reference stamps {reference.t_ns[0]}.."
+            f"{reference.t_ns[-1]} outside the int64 nanosecond range"
+        )
+    t_ref = reference.t_ns + np.int64(off)
     out = np.full((t_ns.size, 4), np.nan)
     inside = (t_ns >= t_ref[0]) & (t_ns <= t_ref[-1])
     if not np.any(inside):
@@ -262,6 +312,7 @@ def _bias(
 
 def _associate(ref: OrientationSeries, repaired: GyroStream, time_offset_ns: int) -> tuple[FloatArray, ReferenceInfo]:
     """The reference at every sample of the stream, and the report's ``reference`` block."""
+    time_offset_ns = _check_offset(time_offset_ns)
     gap_ns = reference_gap_ns(ref)
     full_ref = associate(ref, repaired.t_ns, time_offset_ns, gap_ns)
     covered = np.isfinite(full_ref[:, 0])
@@ -465,6 +516,7 @@ __all__ = [
     "associate",
     "compare",
     "parse_runs",
+    "parse_time_offset_ns",
     "reference_gap_ns",
     "run",
 ]

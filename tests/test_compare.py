@@ -12,7 +12,7 @@ import imuprop
 from imuprop import simulate, so3
 from imuprop.errors import ConfigError, ReferenceDataError
 from imuprop.model import GyroStream, OrientationSeries
-from imuprop.pipeline import DEFAULT_RUNS, RunSpec, parse_runs, run
+from imuprop.pipeline import DEFAULT_RUNS, RunSpec, parse_runs, parse_time_offset_ns, run
 from imuprop.reference import load_reference, read_reference_file
 from imuprop.textreport import format_compare, format_table
 
@@ -153,6 +153,33 @@ def test_time_offset_shifts_the_reference() -> None:
     d = run(stream, runs=["quat/exp/cubic"], reference=shifted, time_offset_ns=-100 * SEC).runs[0].result.drift
     same = run(stream, runs=["quat/exp/cubic"]).runs[0].result.drift
     assert d == same
+
+
+def test_time_offset_text_is_read_exactly_to_the_nanosecond() -> None:
+    # 1234567890.123456789 s is not a float64: through float seconds it would end in ...456717 or so.
+    assert parse_time_offset_ns("1234567890.123456789") == 1_234_567_890_123_456_789
+    assert parse_time_offset_ns("-0.25") == -250_000_000
+    assert parse_time_offset_ns(" +1.5e-3 ") == 1_500_000
+    assert parse_time_offset_ns("0.0000000015") == 2  # half a nanosecond rounds away from zero
+    assert parse_time_offset_ns("-0.0000000015") == -2
+    assert parse_time_offset_ns("0") == 0
+    assert parse_time_offset_ns("9.223372036854775807") == 9_223_372_037  # seconds, not ns
+    assert parse_time_offset_ns("9223372036.854775807") == np.iinfo(np.int64).max
+    for bad in ("nan", "inf", "-inf", "1e30", "9223372036.854775808", "1e999999999", "", "1,5", "0x10", "s"):
+        with pytest.raises(ConfigError, match="--time-offset"):
+            parse_time_offset_ns(bad)
+
+
+def test_a_time_offset_that_leaves_the_int64_range_is_an_error_not_a_wraparound() -> None:
+    m, stream = _sim(duration_s=2.0, t0_ns=2 * 10**18)
+    ref = OrientationSeries(m.t_ns, m.quat_wxyz, source="truth.csv")
+    # 2e18 + 8e18 wraps to about -8.4e18 in int64 arithmetic
+    with pytest.raises(ConfigError, match=r"truth.csv: a time offset of 8000000000000000000 ns moves"):
+        run(stream, reference=ref, time_offset_ns=8 * 10**18)
+    with pytest.raises(ConfigError, match="expected a value in the int64 range"):
+        run(stream, reference=ref, time_offset_ns=2**63)
+    with pytest.raises(ConfigError, match="expected an integer number of nanoseconds"):
+        run(stream, reference=ref, time_offset_ns=0.5)  # type: ignore[arg-type]
 
 
 def test_reference_nan_rows_are_counted_and_not_slerped_across(tmp_path: Path) -> None:

@@ -86,6 +86,36 @@ def test_compare_error_contract(tmp_path: Path, log: Path) -> None:
     assert "--align none" in res.stderr
 
 
+@pytest.mark.parametrize("offset", ["nan", "inf", "1e30", "ten"])
+def test_a_bad_time_offset_is_one_line_exit_1(log: Path, offset: str) -> None:
+    res = _compare(log, "--reference", log, "--time-offset", offset)
+    assert res.exit_code == 1
+    assert res.stderr.count("\n") == 1
+    assert f"--time-offset {offset}: expected" in res.stderr
+
+
+def test_time_offset_shifts_the_reference_by_the_exact_nanoseconds(tmp_path: Path) -> None:
+    # The reference file is stamped 1234567890.123456789 s after the gyro for the same instant
+    # (in float64 seconds that is only good to ~240 ns).
+    shift_ns = 1_234_567_890_123_456_789
+    m = simulate.motion("euler-sine", duration_s=3.0)
+    log = write_log(tmp_path / "gyro.csv", simulate.to_stream(m).replace(reference=None))
+    pairs = zip(m.t_ns, m.quat_wxyz.tolist(), strict=True)
+    rows = [f"{int(t) + shift_ns},{q[0]!r},{q[1]!r},{q[2]!r},{q[3]!r}" for t, q in pairs]
+    ref = tmp_path / "ref.csv"
+    ref.write_text("\n".join(["t_ns,qw,qx,qy,qz", *rows]) + "\n")
+    report_path = tmp_path / "r.json"
+    offset = "-1234567890.123456789"
+    res = _compare(log, "--reference", ref, "--runs", "quat", "--time-offset", offset, "--report", report_path)
+    assert res.exit_code == 0, res.output
+    report = json.loads(report_path.read_text())
+    assert report["reference"]["time_offset_ns"] == -shift_ns
+    # every gyro sample falls on a reference row: nothing outside, nothing interpolated
+    assert report["reference"]["outside_span"] == 0
+    assert report["reference"]["associated"] == len(m)
+    assert report["runs"][0]["drift"]["max_deg"] < 1e-5
+
+
 @pytest.mark.realdata
 def test_compare_euroc_excerpt_with_fitted_bias(realdata: Path, tmp_path: Path) -> None:
     euroc = realdata / "euroc-v1_02"
