@@ -192,13 +192,9 @@ def _param_value(text: str) -> Any:
 
 
 def _run_spec(kw: dict[str, Any]) -> Any:
-    from imuprop.integrate import DEFAULT_METHOD, DEFAULT_OMEGA, default_solver
     from imuprop.pipeline import RunSpec
 
-    method = kw.get("method") or DEFAULT_METHOD
-    solver = kw.get("solver") or default_solver(method)
-    omega = kw.get("omega") or DEFAULT_OMEGA
-    return RunSpec(method, solver, omega)
+    return RunSpec.with_defaults(kw.get("method"), kw.get("solver"), kw.get("omega"))
 
 
 def _reference(log: str, stream: Any, kw: dict[str, Any]) -> Any:

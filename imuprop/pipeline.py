@@ -36,6 +36,8 @@ from imuprop.integrate import (
     DEFAULT_OMEGA,
     VALID_COMBINATIONS,
     Method,
+    OmegaModel,
+    Solver,
     default_solver,
     integrate,
 )
@@ -103,6 +105,16 @@ def _check_offset(time_offset_ns: object) -> int:
     return off
 
 
+def default_omega(solver: str) -> str:
+    """The ω model a solver gets when none is named.
+
+    :data:`imuprop.integrate.DEFAULT_OMEGA` (cubic), except ``zoh`` for
+    ``forward``: forward Euler reads ω only at each interval's start, where
+    every ω model agrees, so the integrator accepts only ``zoh`` with it.
+    """
+    return OmegaModel.ZOH.value if solver == Solver.FORWARD.value else DEFAULT_OMEGA.value
+
+
 @dataclass(frozen=True)
 class RunSpec:
     """One (method, solver, ω model) combination to run."""
@@ -120,28 +132,33 @@ class RunSpec:
     def parse(cls, text: str) -> RunSpec:
         """Parse ``method/solver/omega`` (e.g. ``quat/exp/cubic``).
 
-        ``method`` or ``method/solver`` alone take the integrator's defaults
-        for what is left out (:func:`imuprop.integrate.default_solver`,
-        :data:`imuprop.integrate.DEFAULT_OMEGA`).
+        ``method`` or ``method/solver`` alone take the defaults for what is
+        left out (:meth:`with_defaults`): ``quat/forward`` is ``quat/forward/zoh``.
         """
         parts = [p.strip().lower() for p in text.strip().split("/")]
         if not 1 <= len(parts) <= 3 or not all(parts):
             raise ConfigError(f"run {text!r}: expected METHOD/SOLVER/OMEGA such as quat/exp/cubic")
         if parts[0] not in tuple(m.value for m in Method):
             raise ConfigError(f"run {text!r}: unknown method {parts[0]!r}; expected quat, matrix or euler")
-        if len(parts) == 1:
-            parts.append(default_solver(parts[0]))
-        if len(parts) == 2:
-            parts.append(DEFAULT_OMEGA.value)
-        return cls(*parts)
+        return cls.with_defaults(*parts)
+
+    @classmethod
+    def with_defaults(cls, method: str | None = None, solver: str | None = None, omega: str | None = None) -> RunSpec:
+        """The run that ``--method``, ``--solver`` and ``--omega`` name, defaults for those not given.
+
+        The method defaults to :data:`imuprop.integrate.DEFAULT_METHOD`, the
+        solver to the method's (:func:`imuprop.integrate.default_solver`), the ω
+        model to :func:`default_omega` of the solver.
+        """
+        m = method or DEFAULT_METHOD.value
+        s = solver or default_solver(m)
+        return cls(m, s, omega or default_omega(s))
 
 
-DEFAULT_RUN = RunSpec(DEFAULT_METHOD.value, default_solver(DEFAULT_METHOD.value), DEFAULT_OMEGA.value)
+DEFAULT_RUN = RunSpec.with_defaults()
 """What ``imuprop integrate`` runs unless told otherwise."""
 
-DEFAULT_RUNS: tuple[RunSpec, ...] = tuple(
-    RunSpec(m.value, default_solver(m.value), DEFAULT_OMEGA.value) for m in Method
-)
+DEFAULT_RUNS: tuple[RunSpec, ...] = tuple(RunSpec.with_defaults(m.value) for m in Method)
 """What ``imuprop compare`` runs unless ``--runs`` says otherwise: every method, its default solver and ω model."""
 
 
@@ -374,7 +391,9 @@ def run(
         omega_frame: ``body`` or ``world``.
         renormalize: ``every``, ``never`` or an interval N.
         gimbal_margin_deg: Euler singularity margin.
-        time_offset_ns: added to the reference's stamps.
+        time_offset_ns: added to the reference's stamps: a reference stamped
+            0.25 s after the gyro for the same instant needs ``-250_000_000``
+            (:func:`parse_time_offset_ns` reads it from seconds text).
         policy: timing repair policy.
 
     Raises:
@@ -515,6 +534,7 @@ __all__ = [
     "RunSpec",
     "associate",
     "compare",
+    "default_omega",
     "parse_runs",
     "parse_time_offset_ns",
     "reference_gap_ns",

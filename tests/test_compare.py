@@ -41,6 +41,22 @@ def test_default_runs_are_every_method_with_its_default_solver() -> None:
         parse_runs("quaternion/exp/cubic")
 
 
+def test_forward_euler_defaults_to_the_zero_order_hold() -> None:
+    # Forward Euler reads ω only at each interval's start, so every ω model gives the same step:
+    # the integrator accepts zoh only, and a spec that names no ω model must not pick cubic.
+    assert RunSpec.parse("quat/forward") == RunSpec("quat", "forward", "zoh")
+    assert RunSpec.with_defaults(solver="forward") == RunSpec("quat", "forward", "zoh")
+    assert RunSpec.with_defaults("euler", "forward") == RunSpec("euler", "forward", "zoh")
+    assert RunSpec.with_defaults("matrix") == RunSpec("matrix", "exp", "cubic")
+    assert RunSpec.with_defaults(solver="rk4") == RunSpec("quat", "rk4", "cubic")
+    assert RunSpec.parse("quat/forward/cubic") == RunSpec("quat", "forward", "cubic")  # named: kept, and refused
+    _, stream = _sim("constant", duration_s=2.0, rate_hz=100.0, rate_rad_s=0.5)
+    result = run(stream, runs=["quat/forward", "matrix/forward"])
+    assert [o.trajectory.label for o in result.runs] == ["quat/forward/zoh", "matrix/forward/zoh"]
+    with pytest.raises(ConfigError, match="would change nothing"):
+        run(stream, runs=["quat/forward/cubic"])
+
+
 def test_drift_figures_match_an_independent_computation() -> None:
     m, stream = _sim(duration_s=10.0)
     result = run(stream, runs=["quat/exp/linear"])

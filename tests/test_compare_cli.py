@@ -86,6 +86,16 @@ def test_compare_error_contract(tmp_path: Path, log: Path) -> None:
     assert "--align none" in res.stderr
 
 
+def test_forward_solver_alone_runs_with_the_zero_order_hold(tmp_path: Path, log: Path) -> None:
+    out = tmp_path / "forward.csv"
+    res = CliRunner().invoke(cli, ["integrate", str(log), "--solver", "forward", "-o", str(out)])
+    assert res.exit_code == 0, res.output
+    assert res.stdout.startswith("quat/forward/zoh: ")
+    res = _compare(log, "--runs", "quat/forward,euler/forward")
+    assert res.exit_code == 0, res.output
+    assert [ln.split()[0] for ln in res.stdout.splitlines()[1:3]] == ["quat/forward/zoh", "euler/forward/zoh"]
+
+
 @pytest.mark.parametrize("offset", ["nan", "inf", "1e30", "ten"])
 def test_a_bad_time_offset_is_one_line_exit_1(log: Path, offset: str) -> None:
     res = _compare(log, "--reference", log, "--time-offset", offset)
