@@ -7,7 +7,7 @@ A gyro's bias b is the rate it reads when not rotating; ω_true = ω_measured �
 * :func:`static_bias` is the mean gyro reading over those intervals;
 * :func:`fit_bias` is the constant b whose integration is closest to a
   reference orientation (least squares on the geodesic error, Gauss–Newton);
-* :func:`parse_bias` reads the ``--bias none|static|fit|X,Y,Z`` option.
+* :func:`parse_bias` reads the ``--bias none|static|fit|X,Y,Z`` option (text or a vector).
 """
 
 from __future__ import annotations
@@ -290,33 +290,43 @@ def fit_bias(
     )
 
 
-def parse_bias(text: str) -> str | FloatArray:
-    """Read ``--bias``: ``none``, ``static``, ``fit`` or ``X,Y,Z`` in rad/s.
+def parse_bias(value: str | ArrayLike) -> str | FloatArray:
+    """Read a bias choice: ``none``, ``static``, ``fit``, ``"X,Y,Z"`` or a ``(3,)`` vector, in rad/s.
+
+    The one parser of ``--bias`` and of the library's ``bias=`` arguments: text
+    is what the command line passes through unchanged.
 
     Returns:
-        The mode name, or the given ``(3,)`` bias.
+        The mode name, or the given bias as a ``(3,)`` float64 array.
 
     Raises:
-        ConfigError: anything else.
+        ConfigError: anything else (a wrong count, non-finite or non-numeric values).
     """
-    value = text.strip().lower()
-    if value in BIAS_MODES:
-        return value
-    parts = [p.strip() for p in value.split(",")]
+    if isinstance(value, str):
+        name = value.strip().lower()
+        if name in BIAS_MODES:
+            return name
+        try:
+            vec = np.array([float(p) for p in name.split(",")], dtype=np.float64)
+        except ValueError:
+            vec = np.zeros(0)
+        if vec.shape != (3,) or not np.all(np.isfinite(vec)):
+            raise ConfigError(f"--bias {value}: expected none, static, fit or X,Y,Z in rad/s")
+        return vec
     try:
-        vec = np.array([float(p) for p in parts], dtype=np.float64)
-    except ValueError:
-        vec = np.zeros(0)
+        vec = np.asarray(value, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        raise ConfigError(f"bias: expected none, static, fit or 3 values in rad/s, found {value!r}") from None
     if vec.shape != (3,) or not np.all(np.isfinite(vec)):
-        raise ConfigError(f"--bias {text}: expected none, static, fit or X,Y,Z in rad/s")
+        raise ConfigError(f"bias: expected 3 finite values in rad/s, found {vec.tolist()}")
     return vec
 
 
-def given_bias(bias: ArrayLike) -> BiasInfo:
-    """``BiasInfo`` for a bias given by the user, rad/s ``(3,)``."""
-    vec = np.asarray(bias, dtype=np.float64).reshape(-1)
-    if vec.shape != (3,) or not np.all(np.isfinite(vec)):
-        raise ConfigError(f"bias: expected 3 finite values in rad/s, found {vec.tolist()}")
+def given_bias(bias: str | ArrayLike) -> BiasInfo:
+    """``BiasInfo`` for a bias given by the user, ``"X,Y,Z"`` or ``(3,)`` in rad/s (see :func:`parse_bias`)."""
+    vec = parse_bias(bias)
+    if isinstance(vec, str):
+        raise ConfigError(f"bias: expected X,Y,Z in rad/s, found the mode {vec!r}")
     return BiasInfo(mode="given", rad_s=(float(vec[0]), float(vec[1]), float(vec[2])))
 
 

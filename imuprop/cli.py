@@ -169,18 +169,6 @@ def _policy(kw: dict[str, Any]) -> Any:
     return TimingPolicy(**changes)
 
 
-def _bias(text: str) -> str | tuple[float, float, float]:
-    if text in ("none", "static", "fit"):
-        return text
-    try:
-        values = tuple(float(v) for v in text.split(","))
-    except ValueError:
-        values = ()
-    if len(values) != 3:
-        raise click.BadParameter(f"expected none, static, fit or X,Y,Z in rad/s, found {text!r}", param_hint="--bias")
-    return values
-
-
 def _param_value(text: str) -> Any:
     """``3`` → 3.0, ``1,0,0`` → [1.0, 0.0, 0.0], anything else stays text."""
     parts = [p.strip() for p in text.split(",")]
@@ -221,7 +209,7 @@ def _pipeline(log: str, kw: dict[str, Any], runs: list[Any]) -> Any:
         stream,
         runs=runs,
         reference=_reference(log, stream, kw),
-        bias=_bias(kw["bias"]),
+        bias=kw["bias"],
         initial=kw["initial"],
         omega_frame=kw["omega_frame"],
         renormalize=kw["renormalize"],

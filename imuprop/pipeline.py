@@ -314,7 +314,7 @@ def _bias(
     omega_frame: str,
     parts: Sequence[slice],
 ) -> BiasInfo:
-    choice = parse_bias(bias) if isinstance(bias, str) else np.asarray(bias, dtype=np.float64)
+    choice = parse_bias(bias)
     if isinstance(choice, str):
         if choice == "none":
             return BiasInfo(mode="none")

@@ -122,6 +122,17 @@ def test_parse_bias() -> None:
         with pytest.raises(ConfigError, match="--bias"):
             parse_bias(bad)
     assert given_bias([1, 2, 3]).to_dict() == {"mode": "given", "rad_s": [1.0, 2.0, 3.0], "still_intervals_ns": []}
+    assert given_bias("1,2,3") == given_bias((1.0, 2.0, 3.0))
+
+
+def test_parse_bias_is_the_one_check_of_vectors_too() -> None:
+    np.testing.assert_array_equal(parse_bias((0.1, -0.2, 0.3)), [0.1, -0.2, 0.3])
+    np.testing.assert_array_equal(parse_bias(np.array([[1.0, 2.0, 3.0]])), [1.0, 2.0, 3.0])
+    for bad in ([0.1, 0.2], [1.0, np.inf, 0.0], [[1.0, 2.0], [3.0, 4.0]], object()):
+        with pytest.raises(ConfigError, match=r"^bias: expected"):
+            parse_bias(bad)  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match="found the mode 'static'"):
+        given_bias("static")
 
 
 @pytest.mark.realdata

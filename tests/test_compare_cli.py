@@ -96,6 +96,18 @@ def test_forward_solver_alone_runs_with_the_zero_order_hold(tmp_path: Path, log:
     assert [ln.split()[0] for ln in res.stdout.splitlines()[1:3]] == ["quat/forward/zoh", "euler/forward/zoh"]
 
 
+@pytest.mark.parametrize("text", ["0.1,0.2", "1,2,nan", "median", "1;2;3"])
+def test_bad_bias_text_gets_the_library_parsers_message(log: Path, text: str) -> None:
+    from imuprop.bias import parse_bias
+    from imuprop.errors import ConfigError
+
+    with pytest.raises(ConfigError) as expected:
+        parse_bias(text)
+    res = _compare(log, "--reference", log, "--bias", text)
+    assert res.exit_code == 1
+    assert res.stderr == f"Error: {expected.value}\n"
+
+
 @pytest.mark.parametrize("offset", ["nan", "inf", "1e30", "ten"])
 def test_a_bad_time_offset_is_one_line_exit_1(log: Path, offset: str) -> None:
     res = _compare(log, "--reference", log, "--time-offset", offset)
