@@ -386,14 +386,25 @@ def view(log: str, runs: str | None, **kw: Any) -> None:
     type=click.Path(dir_okay=False, allow_dash=True, path_type=str),
     help="Write the JSON (the stream block per IMU topic) to FILE, or - for stdout.",
 )
+@click.option(
+    "--gap-factor", type=float, default=None, help="A gap is dt above this × the median dt [default: 5], as integrate."
+)
 @read_options
-def info(log: str, json_path: str | None, **kw: Any) -> None:
+def info(log: str, json_path: str | None, gap_factor: float | None, **kw: Any) -> None:
     """What is in LOG: topics, types and counts; for each IMU stream its rate, gaps and |ω| range."""
     from imuprop.info import run_info
 
     options = {k: v for k, v in kw.items() if v is not None and k not in ("topic", "time_source")}
     tty = sys.stderr.isatty()
-    run_info(log, topic=kw.get("topic"), time_source=kw["time_source"], json_path=json_path, progress=tty, **options)
+    run_info(
+        log,
+        topic=kw.get("topic"),
+        time_source=kw["time_source"],
+        gap_factor=gap_factor,
+        json_path=json_path,
+        progress=tty,
+        **options,
+    )
 
 
 @cli.command()

@@ -19,13 +19,17 @@ from typing import Any
 import numpy as np
 
 from imuprop.errors import OutputError
-from imuprop.model import SCHEMA_VERSION, GyroStream
+from imuprop.model import SCHEMA_VERSION, Event, GyroStream
+
+#: Events of each kind listed in the table, largest first.
+EVENTS_PER_KIND = 3
 
 
-def _stream_entry(stream: GyroStream) -> dict[str, Any]:
+def _stream_entry(stream: GyroStream, gap_factor: float | None = None) -> dict[str, Any]:
     from imuprop import timing
 
-    events = timing.detect(stream)
+    policy = timing.TimingPolicy() if gap_factor is None else timing.TimingPolicy(gap_factor=gap_factor)
+    events = timing.detect(stream, policy)
     block = timing.summarize(stream, events).to_dict()
     rate = np.linalg.norm(stream.omega_b, axis=1)
     finite = rate[np.isfinite(rate)]
@@ -37,6 +41,7 @@ def _stream_entry(stream: GyroStream) -> dict[str, Any]:
             "min": float(finite.min()) if finite.size else None,
             "max": float(finite.max()) if finite.size else None,
         },
+        "gap_factor": policy.gap_factor,
         "accel": stream.accel is not None,
         "reference": None,
         "frame_id": stream.frame_id,
@@ -62,14 +67,21 @@ def _stream_entry(stream: GyroStream) -> dict[str, Any]:
 
 
 def build_info(
-    path: str | Path, *, topic: str | None = None, time_source: str = "header", **options: Any
+    path: str | Path,
+    *,
+    topic: str | None = None,
+    time_source: str | None = None,
+    gap_factor: float | None = None,
+    **options: Any,
 ) -> dict[str, Any]:
     """Everything ``imuprop info`` shows, JSON-safe.
 
     Args:
         path: any log imuprop reads.
         topic: only this IMU topic (bags, MCAP); default every IMU topic.
-        time_source: ``header`` or ``log``.
+        time_source: ``header`` or ``log`` (bags, MCAP); ``None`` is the default, ``header``.
+        gap_factor: a gap is an interval above this × the median interval, as
+            for ``integrate --gap-factor``; ``None`` is :class:`~imuprop.timing.TimingPolicy`'s default.
         **options: further :class:`~imuprop.readers.ReadOptions` fields (CSV options, ``progress``).
 
     Returns:
@@ -83,41 +95,35 @@ def build_info(
 
     p = Path(path)
     spec = find_reader(p)
-    described = describe(p, topic=topic, time_source=time_source, **options)
+    if time_source is not None:
+        options["time_source"] = time_source
+    described = describe(p, topic=topic, **options)
     fmt = described.get("format", spec.format)
     out: dict[str, Any] = {
         "schema_version": SCHEMA_VERSION,
         "imuprop_version": __version__,
-        "input": {"path": str(p), "format": fmt, "topic": topic, "time_source": time_source},
+        "input": {"path": str(p), "format": fmt, "topic": topic, "time_source": time_source or "header"},
     }
     streams: list[dict[str, Any]] = []
     if "topics" in described:
         topics = described["topics"]
-        out["topics"] = [
-            {k: t[k] for k in ("name", "type", "count", "encoding")} | {"rate_hz": _rate(t)} for t in topics
-        ]
+        out["topics"] = [{k: t[k] for k in ("name", "type", "count", "encoding", "rate_hz")} for t in topics]
         names = [t["name"] for t in topics if t["is_imu"]]
         if topic is not None:
             names = [topic]
         for name in names:
-            streams.append(_stream_entry(read(p, topic=name, time_source=time_source, **options)))
+            streams.append(_stream_entry(read(p, topic=name, **options), gap_factor))
         out["events"] = described.get("events", [])
     else:
         out["table"] = described
-        streams.append(_stream_entry(read(p, time_source=time_source, **options)))
+        streams.append(_stream_entry(read(p, **options), gap_factor))
         out["events"] = []
     out["streams"] = streams
     if len(streams) == 1:
         out["stream"] = streams[0]["stream"]
         out["input"]["topic"] = streams[0]["topic"]
+        out["input"]["time_source"] = streams[0]["time_source"]
     return out
-
-
-def _rate(t: dict[str, Any]) -> float | None:
-    t0, t1, n = t.get("t0_ns"), t.get("t1_ns"), t.get("count", 0)
-    if t0 is None or t1 is None or n < 2 or t1 <= t0:
-        return None
-    return float((n - 1) * 1e9 / (t1 - t0))
 
 
 def _fmt_ms(ns: float) -> str:
@@ -189,33 +195,22 @@ def _render_stream(s: dict[str, Any]) -> list[str]:
         lines.append(
             f"  reference    none{': ' + s['reference_absent_because'] if 'reference_absent_because' in s else ''}"
         )
-    kinds: dict[str, int] = {}
-    for e in s["events"]:
-        kinds[e["kind"]] = kinds.get(e["kind"], 0) + 1
-    if kinds:
-        lines.append("  events       " + ", ".join(f"{k} ×{n}" for k, n in kinds.items()))
-        for e in s["events"][:5]:
-            lines.append(f"    {e['kind']}: {e['detail']}")
+    from imuprop.timing import summary_lines
+
+    events = [Event(e["kind"], e["t0_ns"], e["t1_ns"], e["detail"], e.get("data", {})) for e in s["events"]]
+    summary = summary_lines(events, limit=EVENTS_PER_KIND, t0_ns=b["t0_ns"] if b["samples"] else None)
+    if summary:
+        lines.append(f"  events       (gap factor {s['gap_factor']:g}; the largest {EVENTS_PER_KIND} of each kind)")
+        lines += [f"    {line}" for line in summary]
     return lines
-
-
-def _json_safe(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {str(k): _json_safe(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_json_safe(v) for v in value]
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, float) and not np.isfinite(value):
-        return None
-    return value
 
 
 def run_info(
     log: str | Path,
     *,
     topic: str | None = None,
-    time_source: str = "header",
+    time_source: str | None = None,
+    gap_factor: float | None = None,
     json_path: str | None = None,
     **options: Any,
 ) -> dict[str, Any]:
@@ -224,11 +219,13 @@ def run_info(
     Returns:
         The information written (see :func:`build_info`).
     """
-    info = build_info(log, topic=topic, time_source=time_source, **options)
+    from imuprop.writers.report import json_safe
+
+    info = build_info(log, topic=topic, time_source=time_source, gap_factor=gap_factor, **options)
     if json_path is None:
         sys.stdout.write(render(info))
         return info
-    text = json.dumps(_json_safe(info), indent=2, allow_nan=False) + "\n"
+    text = json.dumps(json_safe(info), indent=2, allow_nan=False) + "\n"
     if json_path == "-":
         sys.stdout.write(text)
     else:

@@ -154,3 +154,60 @@ def test_progress_only_on_a_terminal_and_only_after_the_delay() -> None:
     assert "read [" in slow.text
     assert slow.text.rstrip().endswith("s")
     assert "100%" in slow.text  # completed on exit
+
+
+def _many_gaps(n: int = 2000) -> GyroStream:
+    """Seven 0.1 s gaps early on, then one 1.0 s gap near the end (5 ms sampling)."""
+    t = 10**18 + np.arange(n, dtype=np.int64) * 5_000_000
+    for k in range(7):
+        t[100 * (k + 1) :] += 100_000_000
+    t[1800:] += 1_000_000_000
+    omega = np.zeros((n, 3))
+    omega[:, 0] = 0.1
+    return GyroStream(t_ns=t, omega_b=omega, source="t", format="sim", frame_id="imu", alt_t_ns=t + 1000)
+
+
+def test_table_lists_the_largest_events_of_each_kind(tmp_path: Path) -> None:
+    path = write_bag(tmp_path / "log.bag", _many_gaps())
+    result = CliRunner().invoke(cli, ["info", str(path)])
+    assert result.exit_code == 0, result.output
+    lines = result.output.splitlines()
+    head = next(i for i, line in enumerate(lines) if line.strip().startswith("gap: 8 event(s)"))
+    listed = lines[head + 1 : head + 4]
+    # Largest first: the 1.0 s gap (before sample 1800), then two of the 0.1 s ones.
+    assert "no sample for 1.005 s before sample 1800" in listed[0]
+    assert all("no sample for 0.105 s" in line for line in listed[1:])
+    assert lines[head + 4].strip() == "… and 5 more"
+    # Times relative to the first sample: the big gap starts 1799 × 5 ms + 7 × 0.1 s in.
+    assert listed[0].strip().startswith("+9.695 s:")
+
+
+def test_gap_factor_is_the_same_option_as_for_integrate(tmp_path: Path) -> None:
+    t = 10**18 + np.arange(400, dtype=np.int64) * 5_000_000
+    t[200:] += 15_000_000  # one 20 ms interval: 4 × the median
+    stream = GyroStream(t_ns=t, omega_b=np.zeros((400, 3)), source="t", format="sim", alt_t_ns=t)
+    path = write_bag(tmp_path / "log.bag", stream)
+    default = json.loads(CliRunner().invoke(cli, ["info", str(path), "--json", "-"]).output)
+    assert default["stream"]["gaps"] == 0
+    assert default["streams"][0]["gap_factor"] == 5.0
+    result = CliRunner().invoke(cli, ["info", str(path), "--gap-factor", "3", "--json", "-"])
+    assert result.exit_code == 0, result.output
+    tight = json.loads(result.output)
+    assert tight["stream"]["gaps"] == 1
+    assert tight["streams"][0]["gap_factor"] == 3.0
+    gap = next(e for e in tight["streams"][0]["events"] if e["kind"] == "gap")
+    assert (gap["t0_ns"], gap["t1_ns"]) == (int(t[199]), int(t[200]))
+    bad = CliRunner().invoke(cli, ["info", str(path), "--gap-factor", "0.5"])
+    assert bad.exit_code == 1
+    assert "--gap-factor" in bad.output
+
+
+def test_topic_rates_in_the_table_are_the_topic_info_rates(tmp_path: Path) -> None:
+    from imuprop.readers.imu_codec import TopicInfo
+
+    path = write_bag(tmp_path / "log.mcap", _gappy())
+    info = build_info(path)
+    (topic,) = info["topics"]
+    n, t = info["stream"]["samples"], _gappy().alt_t_ns
+    assert topic["rate_hz"] == TopicInfo("x", "y", n, int(t[0]), int(t[-1])).rate_hz
+    assert topic["rate_hz"] == pytest.approx((n - 1) * 1e9 / (t[-1] - t[0]))

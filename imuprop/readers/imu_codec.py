@@ -387,6 +387,17 @@ class TopicInfo:
         """JSON-safe summary."""
         return {"name": self.name, "type": self.msgtype, "count": self.count, "encoding": self.encoding}
 
+    def describe(self) -> dict[str, Any]:
+        """:meth:`to_dict` with the record-time span, the mean rate (``None`` when unknown) and ``is_imu``."""
+        rate = self.rate_hz
+        return {
+            **self.to_dict(),
+            "t0_ns": self.t0_ns,
+            "t1_ns": self.t1_ns,
+            "rate_hz": rate if np.isfinite(rate) else None,
+            "is_imu": self.is_imu,
+        }
+
 
 def _topic_line(t: TopicInfo) -> str:
     rate = t.rate_hz

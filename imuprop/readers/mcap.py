@@ -437,7 +437,7 @@ def describe(path: Path, options: ReadOptions) -> dict[str, Any]:
         "path": str(path),
         "format": "mcap",
         "profile": index.profile,
-        "topics": [{**t.to_dict(), "t0_ns": t.t0_ns, "t1_ns": t.t1_ns, "is_imu": t.is_imu} for t in topics(index)],
+        "topics": [t.describe() for t in topics(index)],
         "events": [e.to_dict() for e in index.events],
     }
 

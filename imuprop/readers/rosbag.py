@@ -668,7 +668,7 @@ def describe(path: Path, options: ReadOptions) -> dict[str, Any]:
     return {
         "path": str(path),
         "format": fmt,
-        "topics": [{**t.to_dict(), "t0_ns": t.t0_ns, "t1_ns": t.t1_ns, "is_imu": t.is_imu} for t in topics],
+        "topics": [t.describe() for t in topics],
         "events": events,
     }
 

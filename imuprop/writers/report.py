@@ -12,21 +12,22 @@ if TYPE_CHECKING:
     from imuprop.pipeline import PipelineResult
 
 
-def _clean(value: Any) -> Any:
+def json_safe(value: Any) -> Any:
+    """``value`` with NaN and infinities as ``None``, numpy scalars as Python ones and keys as text."""
     if isinstance(value, float):
         return value if math.isfinite(value) else None
     if isinstance(value, dict):
-        return {k: _clean(v) for k, v in value.items()}
+        return {str(k): json_safe(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_clean(v) for v in value]
+        return [json_safe(v) for v in value]
     if hasattr(value, "item"):  # numpy scalar
-        return _clean(value.item())
+        return json_safe(value.item())
     return value
 
 
 def dumps(report: Report) -> str:
     """The report as strict JSON text."""
-    return json.dumps(_clean(report.to_dict()), indent=2, allow_nan=False) + "\n"
+    return json.dumps(json_safe(report.to_dict()), indent=2, allow_nan=False) + "\n"
 
 
 def write(path: Path, result: PipelineResult) -> list[Path]:
