@@ -20,9 +20,10 @@ Association and alignment, precisely:
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from decimal import ROUND_HALF_UP, Context, Decimal, InvalidOperation
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -267,8 +268,15 @@ def reference_gap_ns(reference: OrientationSeries, factor: float = REFERENCE_GAP
     return int(factor * float(np.median(np.diff(reference.t_ns))))
 
 
-def _initial(initial: str | ArrayLike) -> FloatArray:
-    """The orientation at the first sample when no reference aligns the runs."""
+def parse_initial(initial: str | ArrayLike) -> FloatArray:
+    """The orientation at the first sample when no reference aligns the runs, wxyz ``(4,)``.
+
+    ``initial`` is ``--initial``'s text (``identity``, ``auto`` — identity
+    here —, ``"ROLL,PITCH,YAW"`` in degrees) or a wxyz quaternion (normalised).
+
+    Raises:
+        ConfigError: ``reference`` (there is none to start from), or anything else.
+    """
     if isinstance(initial, str):
         name = initial.strip().lower()
         if name in ("identity", "auto"):
@@ -357,11 +365,45 @@ def _associate(ref: OrientationSeries, repaired: GyroStream, time_offset_ns: int
     return full_ref, info
 
 
+def resolve_reference(reference: OrientationSeries | str | Path | None, stream: GyroStream) -> OrientationSeries | None:
+    """``reference`` as a series: a path or topic is loaded, ``None`` is the stream's own valid orientation.
+
+    A string or path goes through :func:`imuprop.reference.load_reference` with
+    the stream's log (``stream.source``) for topic references, read with the
+    stream's own time source.
+    """
+    if reference is None:
+        return stream.reference
+    if isinstance(reference, OrientationSeries):
+        return reference
+    if not isinstance(reference, (str, Path)):
+        raise ConfigError(
+            f"reference: expected an OrientationSeries, a file or a topic of {stream.source}, "
+            f"found {type(reference).__name__}"
+        )
+    from imuprop.reference import load_reference
+
+    topic_options = {"time_source": stream.time_source} if stream.time_source in ("header", "log") else None
+    return load_reference(reference, log=stream.source, stream=stream, topic_options=topic_options)
+
+
+def _timing_policy(policy: TimingPolicy | Mapping[str, Any] | None) -> TimingPolicy:
+    if policy is None:
+        return TimingPolicy()
+    if isinstance(policy, TimingPolicy):
+        return policy
+    names = {f.name for f in dataclasses.fields(TimingPolicy)}
+    unknown = sorted(set(policy) - names)
+    if unknown:
+        raise ConfigError(f"policy: unknown field(s) {', '.join(unknown)}; expected {', '.join(sorted(names))}")
+    return TimingPolicy(**policy)
+
+
 def run(
     stream: GyroStream,
     *,
-    runs: Sequence[RunSpec | str] = (DEFAULT_RUN,),
-    reference: OrientationSeries | None = None,
+    runs: Sequence[RunSpec | str] | str = (DEFAULT_RUN,),
+    reference: OrientationSeries | str | Path | None = None,
     bias: str | ArrayLike = "none",
     initial: str | ArrayLike = "auto",
     align: str = "auto",
@@ -369,15 +411,17 @@ def run(
     renormalize: str = "every",
     gimbal_margin_deg: float = 1.0,
     time_offset_ns: int = 0,
-    policy: TimingPolicy | None = None,
+    policy: TimingPolicy | Mapping[str, Any] | None = None,
 ) -> PipelineResult:
     """Repair the stream, associate the reference, estimate the bias, integrate every run, measure drift.
 
     Args:
         stream: as read.
-        runs: run specs or ``method[/solver[/omega]]`` strings.
-        reference: orientation to measure drift against; defaults to the
-            stream's own valid reference.
+        runs: run specs or ``method[/solver[/omega]]`` strings, or ``--runs``
+            text (:func:`parse_runs`).
+        reference: orientation to measure drift against: a series, a file
+            or a topic of the stream's log (:func:`resolve_reference`);
+            defaults to the stream's own valid reference.
         bias: ``none``, ``static`` (mean over still intervals), ``fit`` (fitted
             to the reference, :func:`imuprop.bias.fit_bias`), ``"X,Y,Z"`` or a
             ``(3,)`` bias in rad/s, subtracted from ω.
@@ -394,19 +438,25 @@ def run(
         time_offset_ns: added to the reference's stamps: a reference stamped
             0.25 s after the gyro for the same instant needs ``-250_000_000``
             (:func:`parse_time_offset_ns` reads it from seconds text).
-        policy: timing repair policy.
+        policy: timing repair policy, or its fields by name
+            (``{"on_gap": "split", "gap_factor": 3}``).
 
     Raises:
         ReferenceDataError: the reference does not overlap the stream.
         ConfigError: contradicting or unknown options.
     """
-    specs = [RunSpec.parse(r) if isinstance(r, str) else r for r in runs]
+    specs = (
+        list(parse_runs(runs))
+        if isinstance(runs, str)
+        else [RunSpec.parse(r) if isinstance(r, str) else r for r in runs]
+    )
     if not specs:
         raise ConfigError("expected at least one run")
-    pol = policy or TimingPolicy()
+    pol = _timing_policy(policy)
+    loaded = resolve_reference(reference, stream)
     repaired, events = repair(stream, pol)
     summary = summarize(stream, events)
-    ref = reference if reference is not None else repaired.reference
+    ref = loaded if reference is not None else repaired.reference
     mode = _align_mode(align, initial, ref is not None)
 
     full_ref, ref_info = _associate(ref, repaired, time_offset_ns) if ref is not None else (None, None)
@@ -419,7 +469,7 @@ def run(
     else:
         k0 = 0
         work, ref_wxyz = repaired, full_ref
-        q0 = _initial(initial)
+        q0 = parse_initial(initial)
     if len(work) < 2:
         raise ReferenceDataError(
             f"{stream.source}: expected at least 2 gyro samples from the first one the reference covers, "
@@ -519,7 +569,12 @@ def _with_departures(trajectories: list[Trajectory]) -> list[Trajectory]:
 
 
 def compare(stream: GyroStream, **options: Any) -> Report:
-    """:func:`run` over :data:`DEFAULT_RUNS` (unless ``runs`` is given) and return only the report."""
+    """:func:`run` over :data:`DEFAULT_RUNS` (unless ``runs`` is given) and return only the report.
+
+    Options take the command line's words as well as objects:
+    ``reference="gt.csv"`` or a topic, ``bias="static"`` or ``"0.1,0,0"``,
+    ``initial="10,0,0"``, ``runs="quat,euler/rk4/linear"``, ``policy={"on_gap": "split"}``.
+    """
     options.setdefault("runs", DEFAULT_RUNS)
     return run(stream, **options).report
 
@@ -535,8 +590,10 @@ __all__ = [
     "associate",
     "compare",
     "default_omega",
+    "parse_initial",
     "parse_runs",
     "parse_time_offset_ns",
     "reference_gap_ns",
+    "resolve_reference",
     "run",
 ]

@@ -242,6 +242,49 @@ def test_quaternion_order_named_in_the_header_gives_the_same_comparison(tmp_path
         np.testing.assert_allclose(a.error_deg, b.error_deg, rtol=1e-9, atol=1e-12)
 
 
+def test_compare_takes_the_command_lines_words(tmp_path: Path) -> None:
+    m, stream = _sim(duration_s=6.0, still_s=2.0, bias_rad_s=BIAS)
+    path = tmp_path / "truth.csv"
+    pairs = zip(m.t_ns, m.quat_wxyz.tolist(), strict=True)
+    path.write_text(
+        "\n".join(["t_ns,qw,qx,qy,qz", *(f"{int(t)},{q[0]!r},{q[1]!r},{q[2]!r},{q[3]!r}" for t, q in pairs)])
+    )
+    by_series = imuprop.compare(stream, reference=read_reference_file(path), bias="static", runs="quat,euler")
+    for ref in (str(path), path):
+        by_name = imuprop.compare(stream, reference=ref, bias="static", runs="quat,euler")
+        assert by_name.reference is not None
+        assert by_name.reference.source == str(path)
+        assert [r.drift for r in by_name.runs] == [r.drift for r in by_series.runs]
+    assert [r.label for r in by_series.runs] == ["quat/exp/cubic", "euler/rk4/cubic"]
+    np.testing.assert_allclose(by_series.bias.rad_s, BIAS, atol=1e-12)  # the still start gives it exactly
+    # without a reference: the initial orientation as text, a given bias as text, the policy by its fields
+    m, moving = _sim(duration_s=6.0, bias_rad_s=BIAS)  # no still start: ω jumps where the motion starts
+    bare = moving.replace(reference=None)
+    report = imuprop.compare(
+        bare, runs="quat", initial="30,0,0", bias="-0.0022,0.0207,0.0758", policy={"on_gap": "split"}
+    )
+    q_end = so3.quat_multiply(so3.euler_zyx_to_quat(np.radians([30.0, 0.0, 0.0])), m.quat_wxyz[-1])
+    assert so3.geodesic_angle(np.array(report.runs[0].final_quat_wxyz), q_end) < 1e-6
+    with pytest.raises(ConfigError, match="policy: unknown field"):
+        imuprop.compare(bare, policy={"on_gaps": "split"})
+    with pytest.raises(ConfigError, match="reference: expected an OrientationSeries, a file or a topic"):
+        imuprop.compare(bare, reference=m.quat_wxyz)
+
+
+def test_a_topic_of_the_streams_own_bag_is_a_reference(tmp_path: Path) -> None:
+    from imuprop.writers.bag import write_log
+
+    m, stream = _sim("coning", duration_s=3.0)
+    bag = write_log(tmp_path / "coning.bag", stream.replace(source=str(tmp_path / "coning.bag")))
+    from_bag = imuprop.read(bag)
+    report = imuprop.compare(from_bag, reference="/imu/data", runs="quat")
+    assert report.reference is not None
+    assert report.reference.source == f"{bag}:/imu/data"
+    assert report.reference.samples == len(m)
+    assert report.runs[0].drift is not None
+    assert report.runs[0].drift.max_deg < 1e-5
+
+
 def test_without_a_reference_runs_are_measured_against_the_most_accurate() -> None:
     _, stream = _sim("gimbal-pass", duration_s=10.0)
     stream = stream.replace(reference=None)
