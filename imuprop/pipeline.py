@@ -456,6 +456,8 @@ def run(
     loaded = resolve_reference(reference, stream)
     repaired, events = repair(stream, pol)
     summary = summarize(stream, events)
+    # The report says by which rules the stream was repaired, beside what the repairs touched.
+    summary = dataclasses.replace(summary, extra={**summary.extra, "policy": dataclasses.asdict(pol)})
     ref = loaded if reference is not None else repaired.reference
     mode = _align_mode(align, initial, ref is not None)
 

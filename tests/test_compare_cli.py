@@ -44,6 +44,33 @@ def test_compare_fits_the_bias_and_writes_the_report(tmp_path: Path, log: Path) 
     assert all(r["drift"]["max_deg"] < 0.05 for r in report["runs"])
 
 
+def test_the_report_records_the_timing_policy(tmp_path: Path, log: Path) -> None:
+    default, chosen = tmp_path / "default.json", tmp_path / "chosen.json"
+    assert _compare(log, "--runs", "quat", "--report", default).exit_code == 0
+    res = _compare(
+        log, "--runs", "quat", "--report", chosen, "--gap-factor", "3", "--on-gap", "split",
+        "--on-duplicate", "average", "--on-nonfinite", "error", "--on-backwards", "drop",
+    )  # fmt: skip
+    assert res.exit_code == 0, res.output
+    from imuprop.timing import TimingPolicy
+
+    expected = TimingPolicy()
+    assert json.loads(default.read_text())["stream"]["policy"] == {
+        "gap_factor": expected.gap_factor,
+        "on_backwards": expected.on_backwards,
+        "on_duplicate": expected.on_duplicate,
+        "on_nonfinite": expected.on_nonfinite,
+        "on_gap": expected.on_gap,
+    }
+    assert json.loads(chosen.read_text())["stream"]["policy"] == {
+        "gap_factor": 3.0,
+        "on_backwards": "drop",
+        "on_duplicate": "average",
+        "on_nonfinite": "error",
+        "on_gap": "split",
+    }
+
+
 def test_compare_without_bias_correction_warns(log: Path) -> None:
     res = _compare(log, "--reference", log, "--runs", "quat/exp/cubic")
     assert res.exit_code == 0, res.output
