@@ -253,12 +253,9 @@ def integrate(log: str, outputs: tuple[str, ...], report_path: str | None, **kw:
             click.echo(f"wrote {path}", err=True)
     if report_path:
         _write_report(report_path, result)
-    run = result.runs[0].result
-    q = run.final_quat_wxyz
-    line = f"{run.label}: {len(result.stream)} samples, final q_wxyz = [{q[0]:.6f}, {q[1]:.6f}, {q[2]:.6f}, {q[3]:.6f}]"
-    if run.drift is not None:
-        line += f", final error {run.drift.final_deg:.4g}° (max {run.drift.max_deg:.4g}°) against {run.drift.against}"
-    click.echo(line, err=report_path == "-")
+    from imuprop.textreport import format_integrate
+
+    click.echo(format_integrate(result), err=report_path == "-")
 
 
 def _write_report(report_path: str, result: Any) -> None:

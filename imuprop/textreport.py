@@ -6,19 +6,25 @@ signed heading error), numerical drift (largest |‖q‖ − 1| or ‖RᵀR − 
 the state), gimbal-lock events (for Euler runs with the largest jump in
 departure from the baseline across one), and integration throughput.
 
-The summary states what was compared against what, the bias used, the run that
-drifts least, and says plainly when the drift is large enough to be a bias or
-setup problem rather than a property of the method.
+The summary states the stream's data quality (gaps, duplicates, backward steps,
+non-finite and saturated samples, unit doubts, jitter: the largest few of each
+and how they were repaired), what was compared against what, the bias used, the
+run that drifts least, and says plainly when the drift is large enough to be a
+bias or setup problem rather than a property of the method.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from imuprop.metrics import accuracy_rank
-from imuprop.model import Report, RunResult
+from imuprop.model import Event, Report, RunResult
+from imuprop.timing import summary_lines
+
+if TYPE_CHECKING:
+    from imuprop.pipeline import PipelineResult
 
 LARGE_DRIFT_DEG = 10.0
 """A final error beyond this is not integration error: the summary warns about it."""
@@ -139,11 +145,30 @@ def _bias_line(report: Report) -> str:
     return f"bias: {b.mode} {vec}"
 
 
+def stream_events(report: Report) -> list[Event]:
+    """The report's events about the data (reader and timing checks), without the runs' own (gimbal lock)."""
+    run_kinds = {e.kind for r in report.runs for e in r.events}
+    return [e for e in report.events if e.kind not in run_kinds]
+
+
+def data_quality_lines(report: Report, limit: int = 3) -> list[str]:
+    """``data quality:`` and, per kind of anomaly, a line with its count and repair and its ``limit`` largest.
+
+    Times are seconds since the first sample (:func:`imuprop.timing.summary_lines`).
+    A clean stream gets one line saying so.
+    """
+    lines = summary_lines(stream_events(report), limit=limit, t0_ns=report.stream.t0_ns)
+    if not lines:
+        return ["data quality: no gaps, duplicates, backward steps, non-finite or saturated samples"]
+    return ["data quality:", *(f"  {line}" for line in lines)]
+
+
 def format_summary(report: Report) -> str:
-    """A few lines: what against what, the bias, the best run, and warnings that must not be missed."""
+    """A few lines: the stream and its data quality, what against what, the bias, the best run, and warnings."""
     lines: list[str] = []
     s = report.stream
     lines.append(f"{report.input.path}: {s.samples} samples over {s.duration_s:.1f} s at {s.rate_hz:.4g} Hz")
+    lines.extend(data_quality_lines(report))
     ref = report.reference
     if ref is not None:
         extra = dict(ref.extra)
@@ -202,4 +227,30 @@ def format_compare(report: Report) -> str:
     return f"{format_table(report)}{note}\n\n{format_summary(report)}"
 
 
-__all__ = ["LARGE_DRIFT_DEG", "format_compare", "format_summary", "format_table"]
+def format_integrate(result: PipelineResult) -> str:
+    """What ``imuprop integrate`` prints: the run's final orientation and error, then any data-quality findings.
+
+    The first line names the run, the samples integrated, the final q_wxyz and,
+    with a yardstick, the final and largest error. Anomalies of the stream
+    follow, the largest of each kind (:func:`data_quality_lines`); a clean
+    stream adds nothing.
+    """
+    run = result.runs[0].result
+    q = run.final_quat_wxyz
+    line = f"{run.label}: {len(result.stream)} samples, final q_wxyz = [{q[0]:.6f}, {q[1]:.6f}, {q[2]:.6f}, {q[3]:.6f}]"
+    if run.drift is not None:
+        line += f", final error {run.drift.final_deg:.4g}° (max {run.drift.max_deg:.4g}°) against {run.drift.against}"
+    if not stream_events(result.report):
+        return line
+    return "\n".join([line, *data_quality_lines(result.report, limit=1)])
+
+
+__all__ = [
+    "LARGE_DRIFT_DEG",
+    "data_quality_lines",
+    "format_compare",
+    "format_integrate",
+    "format_summary",
+    "format_table",
+    "stream_events",
+]

@@ -326,6 +326,29 @@ def test_table_is_aligned_and_a_large_uncorrected_drift_is_flagged() -> None:
     assert "bias: fitted to the reference" in fitted
 
 
+def test_the_compare_text_lists_the_streams_anomalies_but_not_the_runs_events() -> None:
+    m, stream = _sim("gimbal-pass", duration_s=6.0)
+    keep = np.r_[0:400, 460 : len(m)]  # 60 samples of 200 Hz missing: a 0.305 s gap after 1.995 s
+    dup = np.r_[keep[:700], keep[699], keep[700:]]  # and sample 699 of those left, twice
+    gappy = stream.replace(t_ns=stream.t_ns[dup], omega_b=stream.omega_b[dup])
+    report = run(gappy, runs=["quat/exp/cubic", "euler/rk4/cubic"]).report
+    assert any(e.kind == "gimbal_lock" for r in report.runs for e in r.events)
+    text = format_compare(report).splitlines()
+    start = text.index("data quality:")
+    section = text[start + 1 : start + 5]
+    duplicate = next(e for e in report.events if e.kind == "duplicate")
+    assert duplicate.t0_ns == m.t_ns[keep[699]]
+    assert section == [
+        "  gap: 1 event(s), 0.305 s without samples (bridged)",
+        "    +1.995 s: no sample for 0.305 s before sample 400: 61 × the median interval 5 ms",
+        "  duplicate: 1 event(s) (dropped)",
+        f"    +{(m.t_ns[keep[699]] - m.t_ns[0]) * 1e-9:.3f} s: {duplicate.detail}",
+    ]
+    assert not any("gimbal" in line for line in text[start:])  # the Euler run's events are in its table row
+    clean = format_compare(run(stream, runs=["quat"]).report).splitlines()
+    assert "data quality: no gaps, duplicates, backward steps, non-finite or saturated samples" in clean
+
+
 # --- the EuRoC excerpt against its 200 Hz ground truth ------------------------------------------
 
 EUROC = "euroc-v1_02"

@@ -11,6 +11,7 @@ from click.testing import CliRunner, Result
 
 from imuprop import simulate
 from imuprop.cli import cli
+from imuprop.model import OrientationSeries
 from imuprop.writers.logfile import write_log
 
 BIAS = np.array([0.004, -0.012, 0.031])  # rad/s
@@ -163,6 +164,53 @@ def test_time_offset_shifts_the_reference_by_the_exact_nanoseconds(tmp_path: Pat
     assert report["reference"]["outside_span"] == 0
     assert report["reference"]["associated"] == len(m)
     assert report["runs"][0]["drift"]["max_deg"] < 1e-5
+
+
+def test_integrate_says_what_it_bridged_and_nothing_more_on_a_clean_log(tmp_path: Path) -> None:
+    m = simulate.motion("coning", duration_s=6.0)
+    stream = simulate.to_stream(m)
+    keep = np.r_[0:400, 460 : len(m)]
+    clean = write_log(tmp_path / "clean.csv", stream)
+    assert stream.reference is not None
+    truth = OrientationSeries(stream.t_ns[keep], stream.reference.quat_wxyz[keep], source="truth")
+    cut = stream.replace(t_ns=stream.t_ns[keep], omega_b=stream.omega_b[keep], reference=truth)
+    gappy = write_log(tmp_path / "gappy.csv", cut)
+    res = CliRunner().invoke(cli, ["integrate", str(clean), "-o", str(tmp_path / "c.csv")])
+    assert res.exit_code == 0, res.output
+    assert len(res.stdout.splitlines()) == 1
+    res = CliRunner().invoke(cli, ["integrate", str(gappy), "-o", str(tmp_path / "g.csv")])
+    assert res.exit_code == 0, res.output
+    assert res.stdout.splitlines()[1:] == [
+        "data quality:",
+        "  gap: 1 event(s), 0.305 s without samples (bridged)",
+        "    +1.995 s: no sample for 0.305 s before sample 400: 61 × the median interval 5 ms",
+    ]
+
+
+def _events(report_path: Path, kind: str) -> list[dict[str, object]]:
+    return [e for e in json.loads(report_path.read_text())["events"] if e["kind"] == kind]
+
+
+@pytest.mark.realdata
+def test_real_gaps_and_saturation_are_printed(realdata: Path, tmp_path: Path) -> None:
+    bags = realdata / "ros1-imu_tools"
+    report_path = tmp_path / "ardrone.json"
+    res = _compare(bags / "ardrone_imu.bag", "--runs", "quat", "--report", report_path)
+    assert res.exit_code == 0, res.output
+    gaps = _events(report_path, "gap")
+    longest = max(gaps, key=lambda e: e["data"]["dt_ns"])  # type: ignore[index]
+    assert longest["data"]["dt_ns"] == pytest.approx(1.0e9, rel=0.01)  # type: ignore[index]  # "gaps up to 1.0 s"
+    assert f"  gap: {len(gaps)} event(s)" in res.stdout
+    assert f": {longest['detail']}" in res.stdout  # the largest first
+    report_path = tmp_path / "sparkfun.json"
+    res = CliRunner().invoke(
+        cli, ["integrate", str(bags / "sparkfun_razor.bag"), "--report", str(report_path)], catch_exceptions=False
+    )
+    assert res.exit_code == 0, res.output
+    saturated = _events(report_path, "saturation")
+    assert saturated
+    assert f"  saturation: {len(saturated)} event(s)" in res.stdout
+    assert "full scale ±39.785" in res.stdout  # the sensor's documented full scale
 
 
 @pytest.mark.realdata
