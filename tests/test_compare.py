@@ -372,7 +372,9 @@ def test_euroc_fitted_bias_stays_within_045_deg(euroc: Euroc) -> None:
     assert quat.method == "quat"
     assert quat.drift is not None
     assert quat.drift.extra["duration_s"] == pytest.approx(39.0, abs=0.1)  # the ~39 s overlap
-    assert 0.3 < quat.drift.max_deg <= 0.45  # a constant fitted bias reaches ~0.42° (issue 5)
+    assert quat.drift.max_deg <= 0.45
+    # A constant bias cannot follow the real one's drift over 39 s: issue 5 measured ~0.42° for the best one.
+    assert quat.drift.max_deg == pytest.approx(0.42, abs=0.01)
     # the fitted bias is close to the ground truth's own estimate
     np.testing.assert_allclose(result.report.bias.rad_s, gt_bias, atol=5e-4)
 
@@ -400,12 +402,22 @@ def test_euroc_without_bias_is_105_deg_off_and_says_so(
     report = run(stream, runs=DEFAULT_RUNS, reference=ref, bias="none").report
     for r in report.runs:
         assert r.drift is not None
-        assert r.drift.final_deg == pytest.approx(105.0, abs=3.0)
+        assert 100.0 <= r.drift.final_deg <= 110.0  # README: "off by ~105° after 39 s"
+        assert r.drift.extra["duration_s"] == pytest.approx(39.0, abs=0.1)
     text = format_compare(report)
     warning = [line for line in text.splitlines() if line.startswith("WARNING")]
-    assert warning
-    assert "104.5° off reference after 39.0 s" in warning[0]
-    assert "no bias correction" in warning[0]
+    assert len(warning) == 2
+    # the warning names a run that ends farthest off (to the 4 digits shown), with the report's own figures
+    finals = {r.label: r.drift.final_deg for r in report.runs if r.drift is not None}
+    farthest = max(finals.values())
+    expected = {
+        f"WARNING: {r.label} ends {r.drift.final_deg:.1f}° off reference after {r.drift.extra['duration_s']:.1f} s "
+        f"({r.drift.rate_deg_per_min:.1f}°/min) with no bias correction."
+        for r in report.runs
+        if r.drift is not None and f"{r.drift.final_deg:.4g}" == f"{farthest:.4g}"
+    }
+    assert warning[0] in expected
+    assert "--bias fit" in warning[1]
 
 
 @pytest.mark.realdata

@@ -90,11 +90,37 @@ def test_compare_without_reference_uses_the_most_accurate_run(tmp_path: Path) ->
     assert "no reference: every run is compared against the most accurate one, quat/rk4/cubic" in res.stdout
 
 
-def test_compare_writes_a_recording(tmp_path: Path, log: Path) -> None:
-    rrd = tmp_path / "out.rrd"
-    res = _compare(log, "--reference", log, "--bias", "0.004,-0.012,0.031", "--rrd", rrd)
+def test_compare_writes_a_recording(tmp_path: Path, log: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import pyarrow as pa
+    from rerun.chunk import RrdReader
+
+    for var in ("HOME", "XDG_CONFIG_HOME", "XDG_DATA_HOME", "XDG_CACHE_HOME", "XDG_STATE_HOME"):
+        (tmp_path / var).mkdir()
+        monkeypatch.setenv(var, str(tmp_path / var))
+    rrd, report_path = tmp_path / "out.rrd", tmp_path / "report.json"
+    res = _compare(log, "--reference", log, "--bias", "0.004,-0.012,0.031", "--rrd", rrd, "--report", report_path)
     assert res.exit_code == 0, res.output
-    assert rrd.stat().st_size > 0
+    report = json.loads(report_path.read_text())
+    drift: dict[str, list[tuple[int, float]]] = {}
+    entities = set()
+    for chunk in RrdReader(rrd).stream().to_chunks():
+        path = chunk.entity_path.lstrip("/")
+        entities.add(path)
+        batch = chunk.to_record_batch()
+        if path.startswith("plots/drift/") and "Scalars:scalars" in batch.schema.names:
+            values = batch.column("Scalars:scalars").flatten()
+            if pa.types.is_fixed_size_list(values.type) or pa.types.is_list(values.type):
+                values = values.flatten()
+            stamps = batch.column("stamp").cast(pa.int64()).to_numpy().tolist()
+            drift.setdefault(path, []).extend(zip(stamps, values.to_numpy(zero_copy_only=False).tolist(), strict=True))
+    names = [f"{r['method']}_{r['solver']}_{r['omega']}" for r in report["runs"]]
+    assert names == ["quat_exp_cubic", "matrix_exp_cubic", "euler_rk4_cubic"]
+    for name, r in zip(names, report["runs"], strict=True):
+        assert {f"world/{name}", f"plots/drift/{name}"} <= entities
+        series = [v for _, v in sorted(drift[f"plots/drift/{name}"])]
+        assert len(series) == report["stream"]["samples"]  # every sample has a reference value here
+        assert max(series) == pytest.approx(r["drift"]["max_deg"], rel=1e-12)
+        assert series[-1] == pytest.approx(r["drift"]["final_deg"], rel=1e-12)
 
 
 def test_compare_error_contract(tmp_path: Path, log: Path) -> None:
