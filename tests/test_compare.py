@@ -95,6 +95,39 @@ def test_best_run_error_is_its_discretisation_error(spec: str, order: int) -> No
     assert errors[0] / errors[1] == pytest.approx(2.0**order, rel=0.15)
 
 
+@pytest.mark.parametrize(("spec", "order"), [("quat/exp/zoh", 1), ("quat/exp/linear", 2), ("quat/exp/cubic", 4)])
+def test_the_error_against_the_truth_is_the_distance_to_the_converged_solution(spec: str, order: int) -> None:
+    # The same scheme at 16× the rate is off the true solution by 16^-order of the 200 Hz error, so the 200 Hz
+    # run's distance to it is its error against the closed-form truth to within that fraction.
+    m, stream = _sim(duration_s=20.0, rate_hz=200.0)
+    fine_m, fine = _sim(duration_s=20.0, rate_hz=3200.0)
+    idx = np.searchsorted(fine_m.t_ns, m.t_ns)
+    np.testing.assert_array_equal(fine_m.t_ns[idx], m.t_ns)
+    coarse = run(stream, runs=[spec]).runs[0]
+    converged = run(fine, runs=[spec]).runs[0].trajectory.quat_wxyz[idx]
+    assert coarse.result.drift is not None
+    to_converged = float(np.degrees(so3.geodesic_angle(coarse.trajectory.quat_wxyz, converged)).max())
+    assert abs(to_converged / coarse.result.drift.max_deg - 1.0) <= 1.5 * 16.0**-order
+
+
+def test_zero_order_hold_error_matches_an_independent_scipy_integration() -> None:
+    # ω_k held over [t_k, t_k+1] has the exact step exp(ω_k·dt_k): composed with scipy, one step at a time.
+    m, stream = _sim(duration_s=20.0, rate_hz=200.0)
+    d = run(stream, runs=["quat/exp/zoh"]).runs[0].result.drift
+    assert d is not None
+    steps = Rotation.from_rotvec(m.omega_b[:-1] * (np.diff(m.t_ns) * 1e-9)[:, None])
+    r = Rotation.from_quat(so3.wxyz_to_xyzw(m.quat_wxyz[0]))
+    held = [r]
+    for k in range(len(steps)):
+        r = r * steps[k]
+        held.append(r)
+    truth = Rotation.from_quat(so3.wxyz_to_xyzw(m.quat_wxyz))
+    err = np.degrees((truth.inv() * Rotation.concatenate(held)).magnitude())
+    assert d.max_deg == pytest.approx(err.max(), rel=1e-9)
+    assert d.final_deg == pytest.approx(err[-1], rel=1e-9)
+    assert d.max_deg > 1.0  # first order at 200 Hz: far above round-off (DESIGN §7: 1.89° over 60 s)
+
+
 def test_fit_bias_in_the_pipeline_recovers_the_injected_bias() -> None:
     m, stream = _sim(duration_s=10.0, bias_rad_s=BIAS)
     result = run(stream, runs=["quat/exp/cubic", "euler/rk4/cubic"], bias="fit")

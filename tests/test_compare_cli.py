@@ -239,6 +239,103 @@ def test_real_gaps_and_saturation_are_printed(realdata: Path, tmp_path: Path) ->
     assert "full scale ±39.785" in res.stdout  # the sensor's documented full scale
 
 
+def test_world_frame_rates_through_the_command_line(tmp_path: Path) -> None:
+    log = tmp_path / "world.csv"
+    made = CliRunner().invoke(
+        cli, ["simulate", "coning", "-o", str(log), "--duration", "4", "--param", "frame=world",
+              "--param", "bias_rad_s=0.004,-0.012,0.031"],
+    )  # fmt: skip
+    assert made.exit_code == 0, made.output
+    world, body, fitted = tmp_path / "world.json", tmp_path / "body.json", tmp_path / "fitted.json"
+    given = ",".join(map(str, BIAS))
+    res = _compare(log, "--reference", log, "--omega-frame", "world", "--bias", given, "--report", world)
+    assert res.exit_code == 0, res.output
+    assert all(r["drift"]["max_deg"] < 1e-5 for r in json.loads(world.read_text())["runs"])
+    # the same rates taken as body rates: the coning body is tilted from the world axes, so ω_b ≠ ω_i
+    assert _compare(log, "--reference", log, "--bias", given, "--report", body).exit_code == 0
+    assert all(r["drift"]["max_deg"] > 1.0 for r in json.loads(body.read_text())["runs"])
+    # the fit integrates in the world frame too and finds the world-frame bias that was added
+    res = _compare(log, "--reference", log, "--omega-frame", "world", "--bias", "fit", "--report", fitted)
+    assert res.exit_code == 0, res.output
+    np.testing.assert_allclose(json.loads(fitted.read_text())["bias"]["rad_s"], BIAS, atol=1e-6)
+
+
+def _odometry_bag(path: Path, m: simulate.SimulatedMotion, every: int) -> None:
+    """A ROS 1 bag written with rosbags: /imu (no orientation) and /odom, the truth at every ``every``-th stamp."""
+    from rosbags.rosbag1 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS1_NOETIC)
+    t = store.types
+
+    def header(i: int, k: int) -> object:
+        stamp = t["builtin_interfaces/msg/Time"](sec=int(m.t_ns[i] // 10**9), nanosec=int(m.t_ns[i] % 10**9))
+        return t["std_msgs/msg/Header"](seq=k, stamp=stamp, frame_id="odom")
+
+    def vec(v: np.ndarray) -> object:
+        return t["geometry_msgs/msg/Vector3"](x=float(v[0]), y=float(v[1]), z=float(v[2]))
+
+    imu_type, odom_type = "sensor_msgs/msg/Imu", "nav_msgs/msg/Odometry"
+    no_orientation = np.zeros(9)
+    no_orientation[0] = -1.0
+    with Writer(path) as w:
+        imu = w.add_connection("/imu", imu_type, typestore=store)
+        odom = w.add_connection("/odom", odom_type, typestore=store)
+        for i in range(len(m)):
+            msg = t[imu_type](
+                header=header(i, i),
+                orientation=t["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=0.0),
+                orientation_covariance=no_orientation,
+                angular_velocity=vec(m.omega_b[i]),
+                angular_velocity_covariance=np.zeros(9),
+                linear_acceleration=vec(np.zeros(3)),
+                linear_acceleration_covariance=np.zeros(9),
+            )
+            w.write(imu, int(m.t_ns[i]) + 1000, bytes(store.serialize_ros1(msg, imu_type)))
+            if i % every:
+                continue
+            q = m.quat_wxyz[i]
+            pose = t["geometry_msgs/msg/Pose"](
+                position=t["geometry_msgs/msg/Point"](x=0.0, y=0.0, z=0.0),
+                orientation=t["geometry_msgs/msg/Quaternion"](x=q[1], y=q[2], z=q[3], w=q[0]),
+            )
+            twist = t["geometry_msgs/msg/Twist"](linear=vec(np.zeros(3)), angular=vec(np.zeros(3)))
+            msg = t[odom_type](
+                header=header(i, i // every),
+                child_frame_id="base_link",
+                pose=t["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=np.zeros(36)),
+                twist=t["geometry_msgs/msg/TwistWithCovariance"](twist=twist, covariance=np.zeros(36)),
+            )
+            w.write(odom, int(m.t_ns[i]) + 2000, bytes(store.serialize_ros1(msg, odom_type)))
+
+
+def test_an_odometry_topic_is_the_reference(tmp_path: Path) -> None:
+    m = simulate.motion("euler-sine", duration_s=4.0, bias_rad_s=BIAS)
+    bag = tmp_path / "odom.bag"
+    _odometry_bag(bag, m, every=4)  # 50 Hz odometry beside the 200 Hz gyro
+    # the same rows as a CSV file: read by another path, they must give the same comparison
+    rows = np.arange(0, len(m), 4)
+    table = tmp_path / "odom.csv"
+    lines = [f"{int(m.t_ns[i])},{','.join(repr(float(v)) for v in m.quat_wxyz[i])}" for i in rows]
+    table.write_text("\n".join(["t_ns,qw,qx,qy,qz", *lines]) + "\n")
+    reports = {}
+    for name, ref in (("topic", "/odom"), ("file", table)):
+        report_path = tmp_path / f"{name}.json"
+        res = _compare(bag, "--topic", "/imu", "--reference", ref, "--bias", "fit", "--report", report_path)
+        assert res.exit_code == 0, res.output
+        reports[name] = json.loads(report_path.read_text())
+    report = reports["topic"]
+    assert report["input"]["topic"] == "/imu"
+    assert report["reference"]["source"] == f"{bag}:/odom"
+    assert report["reference"]["samples"] == rows.size
+    assert report["reference"]["outside_span"] == len(m) - 1 - rows[-1]
+    assert report["bias"] == reports["file"]["bias"]
+    assert [r["drift"] for r in report["runs"]] == [r["drift"] for r in reports["file"]["runs"]]
+    # slerp between rows 20 ms apart misses the motion's curvature: the fit lands near, not on, the bias
+    np.testing.assert_allclose(report["bias"]["rad_s"], BIAS, atol=1e-4)
+    assert all(r["drift"]["max_deg"] < 0.05 for r in report["runs"])
+
+
 @pytest.mark.realdata
 def test_compare_euroc_excerpt_with_fitted_bias(realdata: Path, tmp_path: Path) -> None:
     euroc = realdata / "euroc-v1_02"
