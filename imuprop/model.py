@@ -111,12 +111,14 @@ class OrientationSeries:
         quat_wxyz: ``(M, 4) float64`` unit quaternions q_ib, scalar first.
         source: where it came from (file path, ``topic``, ``LOG:orientation``).
         skipped_nonfinite: rows dropped by the reader because they held NaN/inf.
+        events: damage found while reading it (``truncated``, ``corrupt``), on the series' clock.
     """
 
     t_ns: IntArray
     quat_wxyz: FloatArray
     source: str
     skipped_nonfinite: int = 0
+    events: tuple[Event, ...] = ()
 
     def __post_init__(self) -> None:
         t_ns = as_time_ns(self.t_ns, f"{self.source}: reference t_ns")
@@ -131,6 +133,7 @@ class OrientationSeries:
             )
         object.__setattr__(self, "t_ns", t_ns)
         object.__setattr__(self, "quat_wxyz", quat)
+        object.__setattr__(self, "events", tuple(self.events))
 
     def __len__(self) -> int:
         return int(self.t_ns.size)

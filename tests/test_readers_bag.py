@@ -317,23 +317,109 @@ def test_ros1_flipped_bytes_in_a_compressed_chunk(tmp_path: Path) -> None:
     assert np.array_equal(stream.t_ns[idx], got.t_ns)
     assert got.omega_b.tobytes() == stream.omega_b[idx].tobytes()
     assert np.all(np.diff(idx) > 0)
-    # The event's interval covers the samples that are missing.
+    # The event's record times are those of the samples that are missing ...
     missing = np.setdiff1d(stream.alt_t_ns, got.alt_t_ns)
-    assert corrupt[0].t0_ns == missing.min()
-    assert corrupt[0].t1_ns == missing.max()
+    assert corrupt[0].data["log_t0_ns"] == missing.min()
+    assert corrupt[0].data["log_t1_ns"] == missing.max()
+    # ... and its interval is on the stream's clock (header stamps): inside the hole,
+    # within the transport delay's spread (1000 ns) of the missing stamps.
+    lost = np.flatnonzero(np.isin(stream.alt_t_ns, missing))
+    k = int(np.searchsorted(got.t_ns, stream.t_ns[lost[0]]))
+    assert got.t_ns[k - 1] < corrupt[0].t0_ns <= corrupt[0].t1_ns < got.t_ns[k]
+    assert abs(corrupt[0].t0_ns - stream.t_ns[lost[0]]) <= 1000
+    assert abs(corrupt[0].t1_ns - stream.t_ns[lost[-1]]) <= 1000
+    # Read on the record clock, the interval is the missing record times exactly.
+    by_log = next(e for e in imuprop.read(bad, time_source="log").events if e.kind == "corrupt")
+    assert (by_log.t0_ns, by_log.t1_ns) == (missing.min(), missing.max())
 
 
-def test_ros1_damaged_record_lengths_stop_with_an_event(tmp_path: Path) -> None:
-    path, _ = _bag(tmp_path, "none")
+def _ros1_chunks(path: Path) -> list:
+    """The bag's chunk infos as rosbags reads them: position, record-time span and per-connection counts."""
+    from rosbags.rosbag1 import Reader as Reader1
+
+    with Reader1(path) as reader:
+        return list(reader.chunk_infos)
+
+
+def _damage_header_length(path: Path, chunk: int, out: Path, cut_index: bool = False) -> tuple[Path, object]:
+    """Overwrite the header length of chunk ``chunk`` (its first 4 bytes) with 10^9; optionally cut the index off."""
+    infos = _ros1_chunks(path)
     data = bytearray(path.read_bytes())
-    # The first chunk record starts after the 4096-byte bag header; overwrite its header length.
-    pos = 13 + 4096 + 4
+    pos = infos[chunk].pos
     data[pos : pos + 4] = (10**9).to_bytes(4, "little")
-    bad = tmp_path / "broken.bag"
-    bad.write_bytes(bytes(data))
-    with pytest.raises(InputError) as err:
-        imuprop.read(bad)
-    assert str(bad) in str(err.value)
+    if cut_index:
+        data = data[: infos[-1].pos + 1]  # the last chunk cut short, the index section gone
+    out.write_bytes(bytes(data))
+    return out, infos[chunk]
+
+
+@pytest.mark.parametrize("cut_index", [False, True], ids=["with-index", "index-cut-off"])
+def test_ros1_damage_mid_bag_keeps_every_chunk_after_it(tmp_path: Path, cut_index: bool) -> None:
+    path, stream = _bag(tmp_path, "bz2", n=4000)
+    infos = _ros1_chunks(path)
+    assert len(infos) >= 6
+    bad, info = _damage_header_length(path, 3, tmp_path / "bad.bag", cut_index)
+    got = imuprop.read(bad)
+    # rosbags reports a chunk's end time exclusive (the last record time + 1).
+    in_chunk = (stream.alt_t_ns >= info.start_time) & (stream.alt_t_ns < info.end_time)
+    keep = ~in_chunk
+    if cut_index:
+        keep &= stream.alt_t_ns < infos[-1].start_time  # the last chunk is cut short
+    assert np.array_equal(got.t_ns, stream.t_ns[keep])
+    assert got.omega_b.tobytes() == stream.omega_b[keep].tobytes()
+    (corrupt,) = [e for e in got.events if e.kind == "corrupt"]
+    assert corrupt.data["byte"] == info.pos
+    assert corrupt.data["resumed_at"] == infos[4].pos
+    assert f"byte {info.pos}" in corrupt.detail
+    if cut_index:
+        assert corrupt.data["count"] is None  # nothing says how many messages the chunk held
+        assert "unknown number" in corrupt.detail
+        # Placed after the last intact chunk's last record, on the stamp clock.
+        k = int(np.flatnonzero(in_chunk)[0])
+        assert corrupt.data["log_t0_ns"] == stream.alt_t_ns[k - 1]
+        assert corrupt.t0_ns == stream.t_ns[k - 1]
+        assert [e.kind for e in got.events].count("truncated") == 1
+    else:
+        assert corrupt.data["count"] == int(np.count_nonzero(in_chunk)) == sum(info.connection_counts.values())
+        assert (corrupt.data["log_t0_ns"], corrupt.data["log_t1_ns"]) == (info.start_time, info.end_time - 1)
+        # On the header clock: inside the hole the chunk left.
+        k = int(np.flatnonzero(in_chunk)[0])
+        assert stream.t_ns[k - 1] < corrupt.t0_ns <= corrupt.t1_ns < stream.t_ns[k + int(in_chunk.sum())]
+        assert got.events == (corrupt,)
+        assert got.meta["messages_listed"] == len(stream)
+
+
+def test_ros1_damaged_first_chunk_loses_that_chunk_only(tmp_path: Path) -> None:
+    path, stream = _bag(tmp_path, "none")
+    bad, info = _damage_header_length(path, 0, tmp_path / "broken.bag")
+    got = imuprop.read(bad)
+    lost = sum(info.connection_counts.values())
+    assert np.array_equal(got.t_ns, stream.t_ns[lost:])
+    (corrupt,) = got.events
+    assert corrupt.kind == "corrupt"
+    assert corrupt.data["count"] == lost
+    assert str(bad) in corrupt.detail
+    # The lost messages come before every sample read: the event sits at the stream's start.
+    assert corrupt.t0_ns == corrupt.t1_ns == got.t_ns[0]
+    assert corrupt.data["log_t0_ns"] == stream.alt_t_ns[0]
+
+
+def test_realdata_phidgets_damaged_chunk_3_of_10(realdata: Path, tmp_path: Path) -> None:
+    path = realdata / "ros1-imu_tools" / "phidgets_imu_upside_down.bag"
+    infos = _ros1_chunks(path)
+    assert len(infos) == 10
+    bad, info = _damage_header_length(path, 2, tmp_path / "phidgets.bag")
+    whole = imuprop.read(path)
+    got = imuprop.read(bad)
+    imu_conn = next(c for c, n in info.connection_counts.items() if n and c == 0)
+    lost = info.connection_counts[imu_conn]
+    assert len(got) == 13964 - lost  # 12457: only chunk 3 is lost, the 7 after it are read
+    kept = (whole.alt_t_ns < info.start_time) | (whole.alt_t_ns >= info.end_time)
+    assert np.array_equal(got.t_ns, whole.t_ns[kept])
+    assert got.omega_b.tobytes() == whole.omega_b[kept].tobytes()
+    (corrupt,) = got.events
+    assert corrupt.data["count"] == lost
+    assert whole.t_ns[0] < corrupt.t0_ns <= corrupt.t1_ns < whole.t_ns[-1]
 
 
 @pytest.mark.parametrize(
@@ -476,3 +562,223 @@ def test_realdata_phidgets_zero_orientation_is_no_reference(realdata: Path) -> N
         got = imuprop.read(path)
         assert got.reference is None
         assert got.meta["orientation_valid"] == 0
+
+
+# --- counts against what the bag lists; reference topics; bags without definitions ---------
+
+
+def _delete_rows(db: Path, topic: str, every: int) -> int:
+    """Delete every ``every``-th message row of ``topic``; how many were deleted."""
+    import sqlite3
+
+    with sqlite3.connect(db) as con:
+        (tid,) = con.execute("SELECT id FROM topics WHERE name = ?", (topic,)).fetchone()
+        ids = [r[0] for r in con.execute("SELECT id FROM messages WHERE topic_id = ? ORDER BY id", (tid,))]
+        gone = ids[::every]
+        con.executemany("DELETE FROM messages WHERE id = ?", [(i,) for i in gone])
+    return len(gone)
+
+
+def test_ros2_rows_missing_from_the_database_are_reported(tmp_path: Path) -> None:
+    stream = _stream(n=900)
+    folder = write_bag(tmp_path / "bag", stream)
+    (db,) = folder.glob("*.db3")
+    gone = _delete_rows(db, "/imu/data", 3)
+    assert gone == 300
+    got = imuprop.read(folder)
+    assert len(got) == 600
+    (short,) = got.events
+    assert short.kind == "truncated"
+    assert short.data["count"] == 300
+    assert short.data["listed"] == 900
+    assert "metadata.yaml lists 900 message(s) of /imu/data, 600 were found" in short.detail
+    assert got.t_ns[0] <= short.t0_ns <= short.t1_ns <= got.t_ns[-1]
+
+
+def test_realdata_ardrone_sqlite_with_a_third_of_the_rows_deleted(realdata: Path, tmp_path: Path) -> None:
+    folder = tmp_path / "ardrone"
+    shutil.copytree(realdata / "ros2-imu_tools" / "ardrone_imu_sqlite3", folder)
+    (db,) = folder.glob("*.db3")
+    gone = _delete_rows(db, "/ardrone/imu", 3)
+    got = imuprop.read(folder)
+    assert len(got) == 4308 - gone == 2872
+    (short,) = [e for e in got.events if e.kind == "truncated"]
+    assert short.data["count"] == gone
+    assert got.meta["messages_listed"] == 4308
+
+
+def test_ros2_mcap_storage_listing_more_than_it_holds(tmp_path: Path) -> None:
+    folder = write_bag(tmp_path / "bag", _stream(n=300), storage="mcap")
+    meta = folder / "metadata.yaml"
+    text = meta.read_text()
+    assert text.count("message_count: 300") == 3  # the bag's, the file's and the topic's totals
+    meta.write_text(text.replace("message_count: 300", "message_count: 310"))
+    got = imuprop.read(folder)
+    assert len(got) == 300
+    (short,) = got.events
+    assert (short.kind, short.data["count"]) == ("truncated", 10)
+
+
+def test_complete_bags_have_no_count_event(tmp_path: Path) -> None:
+    for name, kw in (("log.bag", {}), ("bag", {"storage": "sqlite3"}), ("mb", {"storage": "mcap"})):
+        got = imuprop.read(write_bag(tmp_path / name, _stream(n=300), **kw))
+        assert got.events == (), name
+        assert got.meta["messages_listed"] == 300, name
+
+
+ODOM = "nav_msgs/msg/Odometry"
+
+
+def _odometry(store, i: int, stamp_ns: int, q: np.ndarray, ros1: bool):
+    t = store.types
+    header = t["std_msgs/msg/Header"](
+        stamp=t["builtin_interfaces/msg/Time"](sec=stamp_ns // 10**9, nanosec=stamp_ns % 10**9),
+        frame_id="odom",
+        **({"seq": i} if ros1 else {}),
+    )
+    pose = t["geometry_msgs/msg/Pose"](
+        position=t["geometry_msgs/msg/Point"](x=float(i), y=0.0, z=0.0),
+        orientation=t["geometry_msgs/msg/Quaternion"](x=q[1], y=q[2], z=q[3], w=q[0]),
+    )
+    twist = t["geometry_msgs/msg/Twist"](
+        linear=t["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0),
+        angular=t["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0),
+    )
+    return t[ODOM](
+        header=header,
+        child_frame_id="base_link",
+        pose=t["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=np.zeros(36)),
+        twist=t["geometry_msgs/msg/TwistWithCovariance"](twist=twist, covariance=np.zeros(36)),
+    )
+
+
+def _odometry_log(tmp_path: Path, kind: str, n: int = 600) -> tuple[Path, np.ndarray, np.ndarray]:
+    """``n`` Odometry messages on /odom in a ROS 1 bag (many chunks), ROS 2 sqlite bag or ROS 2 MCAP file."""
+    ros1 = kind == "ros1"
+    store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
+    rng = np.random.default_rng(11)
+    q = rng.normal(size=(n, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    stamps = T0 + np.arange(n, dtype=np.int64) * 20_000_000
+    msgs = [_odometry(store, i, int(stamps[i]), q[i], ros1) for i in range(n)]
+    if ros1:
+        from rosbags.rosbag1 import Writer as Writer1
+
+        path = tmp_path / "odom.bag"
+        writer = Writer1(path)
+        writer.chunk_threshold = 16 * 1024
+        with writer:
+            conn = writer.add_connection("/odom", ODOM, typestore=store)
+            for i, m in enumerate(msgs):
+                writer.write(conn, int(stamps[i]) + 500, bytes(store.serialize_ros1(m, ODOM)))
+    elif kind == "sqlite3":
+        from rosbags.rosbag2 import Writer as Writer2
+
+        path = tmp_path / "odom"
+        with Writer2(path, version=9) as w:
+            conn = w.add_connection("/odom", ODOM, typestore=store)
+            for i, m in enumerate(msgs):
+                w.write(conn, int(stamps[i]) + 500, bytes(store.serialize_cdr(m, ODOM)))
+    else:
+        from mcap.writer import Writer as McapWriter
+
+        path = tmp_path / "odom.mcap"
+        text, _ = store.generate_msgdef(ODOM, ros_version=2)
+        with path.open("wb") as f:
+            w = McapWriter(f, chunk_size=16 * 1024)
+            w.start(profile="ros2", library="test")
+            channel = w.register_channel("/odom", "cdr", w.register_schema(ODOM, "ros2msg", text.encode()))
+            for i, m in enumerate(msgs):
+                w.add_message(channel, int(stamps[i]) + 500, bytes(store.serialize_cdr(m, ODOM)), int(stamps[i]) + 500)
+            w.finish()
+    return path, stamps, q
+
+
+@pytest.mark.parametrize("kind", ["ros1", "sqlite3", "mcap"])
+def test_odometry_reference_topic(tmp_path: Path, kind: str) -> None:
+    path, stamps, q = _odometry_log(tmp_path, kind)
+    series = read_orientation_topic(path, "/odom")
+    assert np.array_equal(series.t_ns, stamps)
+    assert np.allclose(series.quat_wxyz, q, atol=1e-15, rtol=0)
+    assert series.events == ()
+    assert np.array_equal(read_orientation_topic(path, "/odom", time_source="log").t_ns, stamps + 500)
+
+
+def test_damaged_reference_topic_keeps_its_events_ros1(tmp_path: Path) -> None:
+    path, stamps, _q = _odometry_log(tmp_path, "ros1")
+    bad, info = _damage_header_length(path, 2, tmp_path / "bad.bag")
+    series = read_orientation_topic(bad, "/odom")
+    lost = sum(info.connection_counts.values())
+    kept = (stamps + 500 < info.start_time) | (stamps + 500 >= info.end_time)
+    assert np.array_equal(series.t_ns, stamps[kept])
+    assert len(series) == len(stamps) - lost
+    (corrupt,) = series.events
+    assert corrupt.kind == "corrupt"
+    assert corrupt.data["count"] == lost
+    # On the series' clock (header stamps: record time − 500 ns).
+    assert (corrupt.t0_ns, corrupt.t1_ns) == (info.start_time - 500, info.end_time - 1 - 500)
+
+
+def test_damaged_reference_topic_keeps_its_events_mcap(tmp_path: Path) -> None:
+    from mcap.reader import make_reader
+
+    path, stamps, _q = _odometry_log(tmp_path, "mcap")
+    with path.open("rb") as f:
+        summary = make_reader(f).get_summary()
+    chunk = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)[3]
+    data = bytearray(path.read_bytes())
+    end = chunk.chunk_start_offset + chunk.chunk_length
+    data[end - 100 : end - 92] = bytes(b ^ 0x5A for b in data[end - 100 : end - 92])
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(data))
+    series = read_orientation_topic(bad, "/odom", time_source="log")
+    (corrupt,) = series.events
+    assert corrupt.kind == "corrupt"
+    missing = np.setdiff1d(stamps + 500, series.t_ns)
+    assert corrupt.data["count"] == missing.size > 0
+    assert (corrupt.t0_ns, corrupt.t1_ns) == (missing.min(), missing.max())
+    assert len(series) + corrupt.data["count"] == len(stamps)
+
+
+def test_reference_topic_rows_missing_from_sqlite(tmp_path: Path) -> None:
+    path, stamps, _q = _odometry_log(tmp_path, "sqlite3")
+    (db,) = path.glob("*.db3")
+    gone = _delete_rows(db, "/odom", 4)
+    series = read_orientation_topic(path, "/odom")
+    assert len(series) == len(stamps) - gone
+    (short,) = series.events
+    assert (short.kind, short.data["count"], short.data["listed"]) == ("truncated", gone, len(stamps))
+
+
+def test_ros2_bag_without_definitions_reads_with_the_humble_store(tmp_path: Path) -> None:
+    import sqlite3
+
+    stream = _stream(n=200)
+    folder = write_bag(tmp_path / "bag", stream)
+    (db,) = folder.glob("*.db3")
+    with sqlite3.connect(db) as con:
+        con.execute("DELETE FROM message_definitions")
+        # One payload off the fixed layout (CDR trailing padding): only a type store can decode it.
+        con.execute(
+            "UPDATE messages SET data = CAST(data || x'0000' AS BLOB) WHERE id = (SELECT MIN(id) + 7 FROM messages)"
+        )
+    got = imuprop.read(folder)
+    assert got.meta["types"] == "ROS2_HUMBLE"
+    assert got.meta["decoded_by_deserializer"] == 1
+    assert np.array_equal(got.t_ns, stream.t_ns)
+    assert got.omega_b.tobytes() == stream.omega_b.tobytes()
+    # With the definitions in place the same bag says so.
+    assert imuprop.read(write_bag(tmp_path / "again", stream)).meta["types"] == "embedded"
+
+
+def test_ros2_odometry_without_definitions_reads_with_the_humble_store(tmp_path: Path) -> None:
+    import sqlite3
+
+    path, stamps, q = _odometry_log(tmp_path, "sqlite3")
+    (db,) = path.glob("*.db3")
+    with sqlite3.connect(db) as con:
+        assert con.execute("SELECT COUNT(*) FROM message_definitions").fetchone()[0] > 0
+        con.execute("DELETE FROM message_definitions")
+    series = read_orientation_topic(path, "/odom")
+    assert np.array_equal(series.t_ns, stamps)
+    assert np.allclose(series.quat_wxyz, q, atol=1e-15, rtol=0)

@@ -193,8 +193,14 @@ def test_flipped_bytes_in_a_chunk_skip_that_chunk_with_an_event(tmp_path: Path, 
     assert np.array_equal(stream.t_ns[idx], got.t_ns)
     assert got.omega_b.tobytes() == stream.omega_b[idx].tobytes()
     missing = np.setdiff1d(stream.alt_t_ns, got.alt_t_ns)
-    assert corrupt[0].t0_ns <= missing.min()
-    assert corrupt[0].t1_ns >= missing.max()
+    # The message index outside the chunk still says how many of the topic's messages it held, and when.
+    assert len(got) + corrupt[0].data["count"] == len(stream)
+    assert (corrupt[0].data["log_t0_ns"], corrupt[0].data["log_t1_ns"]) == (missing.min(), missing.max())
+    # On the stream's clock (header stamps) the interval lies inside the hole it left.
+    k = int(np.searchsorted(got.t_ns, corrupt[0].t0_ns))
+    assert got.t_ns[k - 1] < corrupt[0].t0_ns <= corrupt[0].t1_ns < got.t_ns[k]
+    by_log = next(e for e in imuprop.read(bad, time_source="log").events if e.kind == "corrupt")
+    assert (by_log.t0_ns, by_log.t1_ns) == (missing.min(), missing.max())
 
 
 def test_not_an_mcap_file(tmp_path: Path) -> None:

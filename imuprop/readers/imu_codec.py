@@ -430,9 +430,9 @@ def choose_imu_topic(source: str, topics: Sequence[TopicInfo], wanted: str | Non
     return imu[0]
 
 
-def check_time_source(time_source: str) -> None:
-    """Refuse anything but ``header`` and ``log``."""
-    if time_source not in ("header", "log"):
+def check_time_source(time_source: str | None) -> None:
+    """Refuse anything but ``header``, ``log`` and ``None`` (the default, ``header``)."""
+    if time_source not in ("header", "log", None):
         raise ConfigError(f"--time-source: expected header or log, found {time_source!r}")
 
 
@@ -558,17 +558,145 @@ def decode_batches(
     )
 
 
+def damage_event(kind: str, detail: str, log_t0_ns: int | None, log_t1_ns: int | None = None, **data: Any) -> Event:
+    """A ``truncated`` or ``corrupt`` event over an interval of record (log) times.
+
+    The record times are kept in ``data`` (``log_t0_ns``, ``log_t1_ns``);
+    :func:`on_stream_clock` moves ``t0_ns``/``t1_ns`` to the clock of the stream
+    read. ``None`` means the time is not known: the event is then placed inside
+    the stream's span by :func:`on_stream_clock`.
+
+    Args:
+        kind: ``truncated`` or ``corrupt``.
+        detail: one sentence naming the file, what was skipped and where.
+        log_t0_ns: first record time affected.
+        log_t1_ns: last record time affected (``log_t0_ns`` when ``None``).
+        **data: JSON-safe extras, e.g. ``byte``, ``count``, ``topic``.
+    """
+    t1 = log_t0_ns if log_t1_ns is None else log_t1_ns
+    t0 = 0 if log_t0_ns is None else int(log_t0_ns)
+    t1 = t0 if t1 is None else max(int(t1), t0)
+    extra = {"log_t0_ns": log_t0_ns if log_t0_ns is None else t0, "log_t1_ns": None if log_t0_ns is None else t1}
+    return Event(kind, t0, t1, detail, {**extra, **data})
+
+
+def on_stream_clock(events: Iterable[Event], log_ns: _I64, t_ns: _I64) -> list[Event]:
+    """Events from :func:`damage_event` moved from record times to the clock of ``t_ns``.
+
+    A record time T becomes T minus the transport delay (record time − stamp)
+    of the last message recorded at or before T (the first message when none
+    is), so an event between two messages lands between their stamps; the
+    result is clipped to the span of ``t_ns``. Other events pass unchanged.
+
+    Args:
+        events: events of any kind.
+        log_ns: ``(N,) int64`` record time of each message read.
+        t_ns: ``(N,) int64`` the same messages on the stream's clock.
+    """
+    out = []
+    order = np.argsort(log_ns, kind="stable") if log_ns.size else np.zeros(0, np.int64)
+    log_sorted = log_ns[order]
+    delay = log_sorted - t_ns[order]
+    lo, hi = (int(t_ns.min()), int(t_ns.max())) if t_ns.size else (0, 0)
+
+    def move(t: int) -> int:
+        k = max(int(np.searchsorted(log_sorted, t, side="right")) - 1, 0)
+        return min(max(t - int(delay[k]), lo), hi)
+
+    for e in events:
+        if "log_t0_ns" not in e.data or not log_ns.size:
+            out.append(e)
+            continue
+        t0_log, t1_log = e.data["log_t0_ns"], e.data["log_t1_ns"]
+        if t0_log is None:
+            # Unknown time: at the end for a cut-off file, else at the start.
+            t0 = t1 = hi if e.kind == "truncated" else lo
+        else:
+            t0, t1 = move(int(t0_log)), move(int(t1_log))
+        out.append(Event(e.kind, t0, max(t0, t1), e.detail, e.data))
+    return out
+
+
 def failed_event(topic: str, failed_log_ns: _I64, reasons: Sequence[str]) -> Event:
     """One ``corrupt`` event for the messages no decoder could read."""
     n = int(failed_log_ns.size)
-    return Event(
+    lo, hi = int(failed_log_ns.min()), int(failed_log_ns.max())
+    return damage_event(
         "corrupt",
-        int(failed_log_ns.min()),
-        int(failed_log_ns.max()),
         f"{n} message(s) of {topic} could not be decoded and were skipped "
-        f"(record times {int(failed_log_ns.min())}..{int(failed_log_ns.max())} ns; first: {reasons[0]})",
-        {"count": n, "topic": topic},
+        f"(record times {lo}..{hi} ns; first: {reasons[0]})",
+        lo,
+        hi,
+        count=n,
+        topic=topic,
     )
+
+
+def shortfall_event(
+    source: str, topic: str, *, listed: int | None, read: int, accounted: int, where: str, log_ns: _I64
+) -> Event | None:
+    """A ``truncated`` event when fewer messages were found than the container lists.
+
+    Args:
+        source: the file.
+        topic: the topic read.
+        listed: messages of ``topic`` the container's own listing states
+            (``None`` when it states none: nothing to compare).
+        read: messages found (decoded or failed to decode).
+        accounted: messages already reported lost by other events.
+        where: what listed them, e.g. ``metadata.yaml`` or ``the summary statistics``.
+        log_ns: record times of the messages found (the event spans them).
+    """
+    if listed is None or read + accounted >= listed:
+        return None
+    missing = listed - read - accounted
+    lo, hi = (int(log_ns.min()), int(log_ns.max())) if log_ns.size else (None, None)
+    return damage_event(
+        "truncated",
+        f"{source}: {where} lists {listed} message(s) of {topic}, {read} were found"
+        + (f" and {accounted} reported damaged" if accounted else "")
+        + f"; {missing} are missing from the file (where in the recording is not known)",
+        lo,
+        hi,
+        count=missing,
+        listed=listed,
+        topic=topic,
+    )
+
+
+def reported_lost(events: Iterable[Event]) -> int:
+    """Messages already counted as lost by ``truncated``/``corrupt`` events (``data["count"]``)."""
+    return sum(int(e.data.get("count") or 0) for e in events if e.kind in ("truncated", "corrupt"))
+
+
+def decompress(compression: str, raw: memoryview | bytes, size: int) -> bytes | memoryview:
+    """A chunk's data expanded: ``none``/``""`` as is, ``bz2``, ``lz4`` (frame) or ``zstd``.
+
+    Raises:
+        ValueError: unknown compression, damaged data, or not ``size`` bytes once expanded.
+    """
+    if compression not in ("", "none", "bz2", "lz4", "zstd"):
+        raise ValueError(f"unknown chunk compression {compression!r}")
+    try:
+        if compression in ("", "none"):
+            out: bytes | memoryview = raw
+        elif compression == "bz2":
+            import bz2
+
+            out = bz2.decompress(raw)
+        elif compression == "lz4":
+            import lz4.frame  # type: ignore[import-untyped]
+
+            out = bytes(lz4.frame.decompress(bytes(raw)))
+        else:
+            import zstandard
+
+            out = zstandard.ZstdDecompressor().decompress(raw, max_output_size=size)
+    except Exception as exc:  # the libraries' own error classes (and OSError from bz2): damaged data
+        raise ValueError(f"{compression} data damaged: {exc}") from None
+    if len(out) != size:
+        raise ValueError(f"chunk expands to {len(out)} bytes, its header says {size}")
+    return out
 
 
 def valid_orientation(arrays: ImuArrays) -> NDArray[np.bool_]:
@@ -588,6 +716,30 @@ def valid_orientation(arrays: ImuArrays) -> NDArray[np.bool_]:
     return valid
 
 
+#: ``--gyro-unit`` values a bag or MCAP stream accepts, and their factor to rad/s.
+GYRO_UNITS = {"rad/s": 1.0, "deg/s": float(np.pi / 180.0)}
+
+
+def _gyro_unit(source: str, topic: str, unit: str | None, t_ns: _I64) -> tuple[float, dict[str, Any], list[Event]]:
+    """Scale, meta entries and events for a ``--gyro-unit`` given to a ROS stream (rad/s by convention)."""
+    if unit is None:
+        return 1.0, {"gyro_unit": "rad/s", "gyro_unit_from": "convention"}, []
+    if unit not in GYRO_UNITS:
+        raise ConfigError(f"--gyro-unit {unit}: expected one of {', '.join(GYRO_UNITS)}")
+    meta = {"gyro_unit": unit, "gyro_unit_from": "option"}
+    if unit == "rad/s":
+        return 1.0, meta, []
+    event = Event(
+        "units",
+        int(t_ns.min()),
+        int(t_ns.max()),
+        f"{source}: topic {topic}: angular_velocity read as {unit} (--gyro-unit) and converted to rad/s, "
+        "overriding the sensor_msgs/Imu convention of rad/s",
+        {"unit": unit, "convention": "rad/s", "from": "option", "scale_to_rad_s": GYRO_UNITS[unit], "count": 1},
+    )
+    return GYRO_UNITS[unit], meta, [event]
+
+
 def assemble_stream(
     source: str,
     *,
@@ -595,21 +747,68 @@ def assemble_stream(
     topic: str,
     arrays: ImuArrays,
     log_ns: _I64,
-    time_source: str,
+    time_source: str | None,
     events: Sequence[Event] = (),
     meta: dict[str, Any] | None = None,
+    failed_log_ns: _I64 | None = None,
+    listed: int | None = None,
+    listed_by: str = "the container",
+    gyro_unit: str | None = None,
 ) -> GyroStream:
     """The :class:`~imuprop.model.GyroStream` of decoded IMU rows.
 
-    ``t_ns`` is the header stamp (``time_source="header"``) or the record time
-    (``"log"``), the other clock goes to ``alt_t_ns``. The log's own orientation
-    becomes the reference on the valid rows whose time keeps increasing.
+    ``t_ns`` is the header stamp (``time_source="header"``, the default) or the
+    record time (``"log"``), the other clock goes to ``alt_t_ns``. The log's own
+    orientation becomes the reference on the valid rows whose time keeps
+    increasing. Reader events (:func:`damage_event`) are moved to the stream's
+    clock; messages that failed to decode get a ``corrupt`` event; fewer
+    messages than ``listed`` (decoded, failed or already reported lost) get a
+    ``truncated`` event. ``gyro_unit`` ``deg/s`` overrides the rad/s convention:
+    the rates are converted and a ``units`` event says so.
+
+    Args:
+        source: the file.
+        fmt: ``ros1``, ``ros2`` or ``mcap``.
+        topic: the topic read.
+        arrays: the decoded rows.
+        log_ns: ``(N,) int64`` record time of each row.
+        time_source: ``header``, ``log`` or ``None`` (``header``).
+        events: reader events (damage), on record times.
+        meta: reader facts kept in the stream's ``meta``.
+        failed_log_ns: record times of the messages no decoder could read.
+        listed: messages of ``topic`` the container lists (``None``: it lists none).
+        listed_by: what lists them, for the event's sentence.
+        gyro_unit: ``--gyro-unit`` (``None``: rad/s by convention).
     """
+    time_source = time_source or "header"
     check_time_source(time_source)
+    failed = failed_log_ns if failed_log_ns is not None else np.zeros(0, np.int64)
+    events = list(events)
+    lost = reported_lost(events)
+    if failed.size:
+        events.append(failed_event(topic, failed, arrays.failed_reasons))
     if len(arrays) == 0:
         raise InputError(f"{source}: topic {topic}: expected sensor_msgs/Imu messages, found none readable")
+    read = len(arrays) + int(failed.size)
+    short = shortfall_event(
+        source,
+        topic,
+        listed=listed,
+        read=read,
+        accounted=lost,
+        where=listed_by,
+        log_ns=np.concatenate([log_ns, failed]),
+    )
+    if short is not None:
+        events.append(short)
     t_ns, alt = (arrays.stamp_ns, log_ns) if time_source == "header" else (log_ns, arrays.stamp_ns)
+    events = on_stream_clock(events, log_ns, t_ns)
     meta = dict(meta or {})
+    if listed is not None:
+        meta["messages_listed"] = int(listed)
+    scale, unit_meta, unit_events = _gyro_unit(source, topic, gyro_unit, t_ns)
+    meta.update(unit_meta)
+    events += unit_events
     meta["frame_ids"] = list(arrays.frame_ids)
     if len(arrays.frame_ids) > 1:
         counts = np.bincount(arrays.frame_index, minlength=len(arrays.frame_ids))
@@ -637,7 +836,7 @@ def assemble_stream(
         reference = OrientationSeries(t_ns[rows], q, f"{source}:{topic}:orientation")
     return GyroStream(
         t_ns=t_ns,
-        omega_b=arrays.omega,
+        omega_b=arrays.omega * scale if scale != 1.0 else arrays.omega,
         source=source,
         format=fmt,
         topic=topic,
@@ -685,19 +884,26 @@ def orientation_series(
     topic: TopicInfo,
     batches: Iterable[RawBatch],
     deserialize: Deserialize,
-    time_source: str,
+    time_source: str | None,
+    events: Sequence[Event] = (),
+    listed_by: str = "the container",
 ) -> OrientationSeries:
     """An :class:`~imuprop.model.OrientationSeries` from a pose/quaternion/odometry/IMU topic.
 
     Rows that are not finite unit quaternions (or, for IMU, not valid
     orientations) are skipped and counted in ``skipped_nonfinite``; rows whose
     time does not increase are refused with an error naming the first one.
+    ``events`` (the reader's damage events; a list the reader may still extend
+    while ``batches`` are consumed) are carried on the series' clock, with a
+    ``truncated`` event when fewer messages were found than ``topic.count``.
     """
     check_time_source(time_source)
+    header = (time_source or "header") == "header"
     if topic.msgtype not in ORIENTATION_TYPES:
         kinds = ", ".join(sorted(ORIENTATION_TYPES))
         raise InputError(f"{source}: topic {topic.name}: expected one of {kinds}, found {topic.msgtype}")
     times: list[int] = []
+    logs: list[int] = []
     quats: list[tuple[float, float, float, float]] = []
     failed = 0
     for b in batches:
@@ -710,18 +916,33 @@ def orientation_series(
                 continue
             if topic.msgtype == "sensor_msgs/msg/Imu" and float(msg.orientation_covariance[0]) == -1.0:
                 q = (0.0, 0.0, 0.0, 0.0)
-            times.append(stamp if time_source == "header" else int(b.log_ns[i]))
+            logs.append(int(b.log_ns[i]))
+            times.append(stamp if header else logs[-1])
             quats.append(q)
     if failed:
         raise InputError(f"{source}: topic {topic.name}: {failed} message(s) could not be decoded")
     t = np.array(times, np.int64)
+    log_ns = np.array(logs, np.int64)
+    found = list(events)
+    short = shortfall_event(
+        source, topic.name, listed=topic.count, read=t.size, accounted=reported_lost(found), where=listed_by,
+        log_ns=log_ns,
+    )  # fmt: skip
+    if short is not None:
+        found.append(short)
     qa = np.array(quats, np.float64).reshape(-1, 4)
     norm = np.linalg.norm(qa, axis=1)
     ok = np.all(np.isfinite(qa), axis=1) & (np.abs(norm - 1.0) <= UNIT_NORM_TOLERANCE)
     if not np.any(ok):
         raise InputError(f"{source}: topic {topic.name}: expected unit quaternions, found none valid in {t.size}")
     skipped = int(np.count_nonzero(~ok))
-    return OrientationSeries(t[ok], qa[ok] / norm[ok, None], f"{source}:{topic.name}", skipped_nonfinite=skipped)
+    return OrientationSeries(
+        t[ok],
+        qa[ok] / norm[ok, None],
+        f"{source}:{topic.name}",
+        skipped_nonfinite=skipped,
+        events=tuple(on_stream_clock(found, log_ns, t)),
+    )
 
 
 def read_orientation_topic(path: Any, topic: str, **options: Any) -> OrientationSeries:
@@ -754,9 +975,12 @@ __all__ = [
     "assemble_stream",
     "choose_imu_topic",
     "concat",
+    "damage_event",
     "decode_batches",
     "decode_imu",
+    "decompress",
     "make_deserializer",
+    "on_stream_clock",
     "orientation_series",
     "read_orientation_topic",
     "valid_orientation",

@@ -33,8 +33,9 @@ from imuprop.readers.imu_codec import (
     assemble_stream,
     check_time_source,
     choose_imu_topic,
+    damage_event,
     decode_batches,
-    failed_event,
+    decompress,
     make_deserializer,
     orientation_series,
 )
@@ -72,6 +73,8 @@ class McapIndex:
     # Messages found by walking the file: channel → [(log_ns, payload)]
     walked: dict[int, list[tuple[int, bytes]]] | None = None
     profile: str = ""
+    #: ``counts`` come from the summary's statistics record (else from what was read).
+    counted: bool = False
 
 
 def _msgtype(ch: Channel) -> str:
@@ -124,7 +127,7 @@ def open_index(path: Path) -> McapIndex:
         channels = {cid: _channel(ch, summary.schemas) for cid, ch in summary.channels.items()}
         counts = dict(summary.statistics.channel_message_counts) if summary.statistics else {}
         chunks = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
-        return McapIndex(path, data, channels, chunks, counts, profile=profile)
+        return McapIndex(path, data, channels, chunks, counts, profile=profile, counted=summary.statistics is not None)
     return _walk(path, data, problem, profile)
 
 
@@ -161,15 +164,15 @@ def _walk(path: Path, data: Any, problem: str, profile: str) -> McapIndex:
                 try:
                     take(breakup_chunk(record, validate_crc=True))
                 except (McapError, ValueError, EOFError, KeyError, RuntimeError) as exc:
+                    t0, t1 = record.message_start_time, record.message_end_time
                     events.append(
-                        Event(
+                        damage_event(
                             "corrupt",
-                            record.message_start_time,
-                            record.message_end_time,
                             f"{path}: chunk ending at byte {where} is damaged ({type(exc).__name__}: {exc}); "
-                            f"its messages (record times {record.message_start_time}..{record.message_end_time} ns) "
-                            "were skipped",
-                            {"byte": where},
+                            f"its messages (record times {t0}..{t1} ns) were skipped",
+                            t0,
+                            t1,
+                            byte=where,
                         )
                     )
             elif isinstance(record, DataEnd | Footer):
@@ -180,17 +183,17 @@ def _walk(path: Path, data: Any, problem: str, profile: str) -> McapIndex:
     except (McapError, EOFError, ValueError, KeyError, OSError, UnicodeDecodeError, AssertionError) as exc:
         count = sum(len(v) for v in walked.values())
         events.append(
-            Event(
+            damage_event(
                 "truncated",
-                last_t,
-                last_t,
                 f"{path} is cut short or damaged at byte {stream.tell()} of {len(data)} "
                 f"({type(exc).__name__}: {exc}); the {count} message(s) before it were read, the rest is missing",
-                {"byte": stream.tell(), "file_size": len(data)},
+                last_t or None,
+                byte=stream.tell(),
+                file_size=len(data),
             )
         )
     if not complete and not events:
-        events.append(Event("truncated", last_t, last_t, f"{path} has no summary and no end record ({problem})"))
+        events.append(damage_event("truncated", f"{path} has no summary and no end record ({problem})", last_t or None))
     channels = {cid: _channel(ch, schemas) for cid, ch in raw_channels.items()}
     if not channels:
         detail = "; ".join(e.detail for e in events) or problem or "no channel records"
@@ -248,30 +251,10 @@ def _chunk_records(index: McapIndex, chunk: Any) -> _U8:
     if p + 8 + rlen > len(data):
         raise ValueError(f"chunk at byte {pos} runs past the end of the file")
     raw = memoryview(data)[p + 8 : p + 8 + rlen]
-    if compression == "":
-        out: Any = raw
-    elif compression in ("zstd", "lz4"):
-        out = _decompress(compression, raw, uncompressed_size)
-    else:
-        raise ValueError(f"unknown chunk compression {compression!r}")
-    if len(out) != uncompressed_size:
-        raise ValueError(f"chunk expands to {len(out)} bytes, its header says {uncompressed_size}")
+    out = decompress(compression, raw, uncompressed_size)
     if crc and zlib.crc32(out) != crc:
         raise ValueError("CRC mismatch")
     return np.frombuffer(out, np.uint8)
-
-
-def _decompress(compression: str, raw: memoryview, size: int) -> bytes:
-    try:
-        if compression == "zstd":
-            import zstandard
-
-            return zstandard.ZstdDecompressor().decompress(raw, max_output_size=size)
-        import lz4.frame  # type: ignore[import-untyped]
-
-        return bytes(lz4.frame.decompress(bytes(raw)))
-    except Exception as exc:  # the libraries' own error classes: damaged data
-        raise ValueError(f"{compression} data damaged: {exc}") from None
 
 
 def _message_index(index: McapIndex, offset: int, channel_id: int) -> tuple[_I64, _I64]:
@@ -283,6 +266,25 @@ def _message_index(index: McapIndex, offset: int, channel_id: int) -> tuple[_I64
     n = int.from_bytes(data[offset + 11 : offset + 15], "little")
     pairs = np.frombuffer(data, "<u8", n // 8, offset + 15).reshape(-1, 2)
     return pairs[:, 0].astype(np.int64), pairs[:, 1].astype(np.int64)
+
+
+def _indexed_span(index: McapIndex, chunk: Any, ids: set[int]) -> tuple[int | None, int, int]:
+    """Messages of ``ids`` in a chunk and their first and last record times.
+
+    From the message indexes, which lie outside the chunk; ``None`` and the
+    chunk's span when they are unreadable.
+    """
+    try:
+        parts = [
+            _message_index(index, chunk.message_index_offsets[c], c)[0]
+            for c in ids & chunk.message_index_offsets.keys()
+        ]
+    except (ValueError, IndexError):
+        return None, chunk.message_start_time, chunk.message_end_time
+    log_ns = np.concatenate(parts) if parts else np.zeros(0, np.int64)
+    if not log_ns.size:
+        return 0, chunk.message_start_time, chunk.message_end_time
+    return int(log_ns.size), int(log_ns.min()), int(log_ns.max())
 
 
 def _scan_records(buf: _U8, ids: set[int]) -> tuple[_I64, _I64]:
@@ -337,15 +339,18 @@ def topic_batches(
                     log_ns, offsets = _scan_records(buf, ids)
                 n_expected = int(offsets.size)
             except (ValueError, KeyError, IndexError, OSError, RuntimeError) as exc:
+                lost, t0, t1 = _indexed_span(index, chunk, ids)
                 events.append(
-                    Event(
+                    damage_event(
                         "corrupt",
-                        chunk.message_start_time,
-                        chunk.message_end_time,
-                        f"{index.path}: chunk at byte {chunk.chunk_start_offset} is damaged ({exc}); its messages "
-                        f"of {topic} (record times {chunk.message_start_time}..{chunk.message_end_time} ns) "
-                        "were skipped",
-                        {"byte": chunk.chunk_start_offset},
+                        f"{index.path}: chunk at byte {chunk.chunk_start_offset} is damaged ({exc}); its "
+                        f"{'unknown number of' if lost is None else lost} message(s) of {topic} "
+                        f"(record times {t0}..{t1} ns) were skipped",
+                        t0,
+                        t1,
+                        byte=chunk.chunk_start_offset,
+                        count=lost,
+                        topic=topic,
                     )
                 )
                 continue
@@ -363,13 +368,15 @@ def topic_batches(
             if not np.all(ok):
                 bad = log_ns[~ok]
                 events.append(
-                    Event(
+                    damage_event(
                         "corrupt",
-                        int(bad.min()),
-                        int(bad.max()),
                         f"{index.path}: chunk at byte {chunk.chunk_start_offset}: {bad.size} of {n_expected} message "
                         f"record(s) of {topic} do not match the message index and were skipped",
-                        {"byte": chunk.chunk_start_offset, "count": int(bad.size)},
+                        int(bad.min()),
+                        int(bad.max()),
+                        byte=chunk.chunk_start_offset,
+                        count=int(bad.size),
+                        topic=topic,
                     )
                 )
             yield RawBatch(buf, offsets[ok] + 31, length[ok] - 22, log_ns[ok])
@@ -404,9 +411,6 @@ def read(path: Path, options: ReadOptions) -> GyroStream:
     all_events = list(index.events)
     batches = topic_batches(index, chosen.name, options.progress, all_events)
     arrays, log_ns, failed = decode_batches(batches, ENCODINGS[ch.encoding], des)
-    if failed.size:
-        all_events.append(failed_event(chosen.name, failed, arrays.failed_reasons))
-    meta = {"types": types, "profile": index.profile, "encoding": ch.encoding, "messages_listed": chosen.count}
     return assemble_stream(
         str(path),
         fmt="mcap",
@@ -415,7 +419,11 @@ def read(path: Path, options: ReadOptions) -> GyroStream:
         log_ns=log_ns,
         time_source=options.time_source,
         events=all_events,
-        meta=meta,
+        meta={"types": types, "profile": index.profile, "encoding": ch.encoding},
+        failed_log_ns=failed,
+        listed=chosen.count if index.counted else None,
+        listed_by="the summary statistics",
+        gyro_unit=options.gyro_unit,
     )
 
 
@@ -426,8 +434,19 @@ def read_orientation(path: Path, topic: str, options: ReadOptions) -> Orientatio
     if info is None:
         raise InputError(f"{path}: expected topic {topic!r}, found {', '.join(t.name for t in topics(index))}")
     des, _ = _deserializer(_channel_of(index, topic))
-    batches = topic_batches(index, topic, options.progress)
-    return orientation_series(str(path), topic=info, batches=batches, deserialize=des, time_source=options.time_source)
+    events = list(index.events)
+    batches = topic_batches(index, topic, options.progress, events)
+    if not index.counted:
+        info = TopicInfo(info.name, info.msgtype, 0, info.t0_ns, info.t1_ns, info.encoding)  # nothing to compare
+    return orientation_series(
+        str(path),
+        topic=info,
+        batches=batches,
+        deserialize=des,
+        time_source=options.time_source,
+        events=events,
+        listed_by="the summary statistics",
+    )
 
 
 def describe(path: Path, options: ReadOptions) -> dict[str, Any]:

@@ -15,7 +15,6 @@ distribution).
 
 from __future__ import annotations
 
-import bz2
 import itertools
 import mmap
 from collections.abc import Iterator, Sequence
@@ -38,8 +37,9 @@ from imuprop.readers.imu_codec import (
     assemble_stream,
     check_time_source,
     choose_imu_topic,
+    damage_event,
     decode_batches,
-    failed_event,
+    decompress,
     make_deserializer,
     orientation_series,
 )
@@ -74,14 +74,75 @@ class _Chunk:
     indexed: bool = False
 
 
+@dataclass(frozen=True)
+class _ChunkInfo:
+    """A chunk-info record of the index section: where a chunk is and what it holds."""
+
+    pos: int
+    t0_ns: int
+    t1_ns: int
+    counts: dict[int, int]  # conn → messages
+
+
+@dataclass
+class _Damage:
+    """A byte range of the bag that could not be read."""
+
+    kind: str  # truncated | corrupt
+    byte0: int
+    byte1: int  # where reading resumed, or the file size
+    reason: str
+    lost: list[_ChunkInfo]  # chunks the index section places in the range
+    before_ns: int | None  # last record time of the last intact chunk before it
+
+
 @dataclass
 class _Ros1Bag:
     path: Path
     data: mmap.mmap | bytes
     conns: dict[int, _Conn]
     chunks: list[_Chunk]
-    events: list[Event]
+    damage: list[_Damage]
     complete: bool  # the index section was found and read
+    infos: list[_ChunkInfo] = field(default_factory=list)
+
+    def listed(self, conn_ids: set[int]) -> int | None:
+        """Messages of ``conn_ids`` the index section lists (``None`` without one)."""
+        if not self.complete:
+            return None
+        return sum(n for info in self.infos for c, n in info.counts.items() if c in conn_ids)
+
+    def events(self, conn_ids: set[int] | None, label: str) -> list[Event]:
+        """One event per damaged range that touches ``conn_ids`` (every connection when ``None``)."""
+        return [e for d in self.damage if (e := _damage_event(self, d, conn_ids, label)) is not None]
+
+
+def _damage_event(bag: _Ros1Bag, d: _Damage, conn_ids: set[int] | None, label: str) -> Event | None:
+    ids = set(bag.conns) if conn_ids is None else conn_ids
+    known = bag.complete
+    lost = sum(n for info in d.lost for c, n in info.counts.items() if c in ids) if known else None
+    if lost == 0:
+        return None  # the index section says no message of these connections was there
+    if d.lost:
+        t0, t1 = min(i.t0_ns for i in d.lost), max(i.t1_ns for i in d.lost)
+    else:
+        t0 = t1 = d.before_ns  # type: ignore[assignment]
+    what = f"{lost} message(s) of {label}" if lost is not None else f"an unknown number of messages of {label}"
+    if d.kind == "truncated":
+        detail = (
+            f"{bag.path} ends at byte {d.byte1} inside a record starting at byte {d.byte0} ({d.reason}); "
+            f"the chunks before it were read, the rest of the bag is missing"
+            + (f" ({what})" if lost is not None else "")
+        )
+    else:
+        resumed = f"reading resumed at byte {d.byte1}" if d.byte1 < len(bag.data) else "nothing after it was readable"
+        detail = (
+            f"{bag.path}: damaged record at byte {d.byte0} ({d.reason}); bytes {d.byte0}..{d.byte1} were skipped, "
+            f"{resumed}; {what} lost"
+        )
+    return damage_event(
+        d.kind, detail, t0, t1, byte=d.byte0, resumed_at=d.byte1, count=lost, chunks_lost=len(d.lost) if known else None
+    )
 
 
 def _fields(raw: bytes | memoryview, where: str) -> dict[str, bytes]:
@@ -138,10 +199,12 @@ def _conn_from(fields: dict[str, bytes], data: bytes | memoryview) -> _Conn:
 _IDX_DTYPE = np.dtype([("sec", "<u4"), ("nsec", "<u4"), ("off", "<u4")])
 
 
-def _take(
-    data: Any, pos: int, size: int, *, index_pos: int, conns: dict[int, _Conn], chunks: list[_Chunk], complete: bool
-) -> tuple[int, bool]:
-    """Read the top-level record at ``pos`` into ``conns``/``chunks``; the next position and completeness."""
+def _time(raw: bytes) -> int:
+    return int.from_bytes(raw[:4], "little") * 1_000_000_000 + int.from_bytes(raw[4:8], "little")
+
+
+def _take(data: Any, pos: int, size: int, *, conns: dict[int, _Conn], chunks: list[_Chunk]) -> tuple[int, int]:
+    """Read the top-level record at ``pos`` into ``conns``/``chunks``; its op and the next position."""
     start = pos
     fields, dstart, dlen, pos = _record(data, pos, size)
     op = fields.get("op", b"\xff")[0]
@@ -160,10 +223,75 @@ def _take(
     elif op == _OP_CONN:
         c = _conn_from(fields, memoryview(data)[dstart : dstart + dlen])
         conns.setdefault(c.conn, c)
-        complete = complete or start >= index_pos > 0
-    elif op == _OP_CHUNKINFO:
-        complete = True
-    return pos, complete
+    return op, pos
+
+
+def _chunk_info(fields: dict[str, bytes], data: bytes | memoryview) -> _ChunkInfo:
+    n = _u32f(fields, "count")
+    if len(data) != 8 * n:
+        raise ValueError(f"chunk info of {n} connections has {len(data)} bytes")
+    pairs = np.frombuffer(data, "<u4").reshape(-1, 2)
+    return _ChunkInfo(
+        int.from_bytes(fields["chunk_pos"][:8], "little"),
+        _time(fields["start_time"]),
+        _time(fields["end_time"]),
+        {int(c): int(k) for c, k in pairs.tolist()},
+    )
+
+
+def _read_index_section(
+    data: Any, index_pos: int, size: int, chunk_count: int
+) -> tuple[dict[int, _Conn], list[_ChunkInfo], bool]:
+    """Connections and chunk infos after ``index_pos``; whether the section was read whole."""
+    conns: dict[int, _Conn] = {}
+    infos: list[_ChunkInfo] = []
+    if not 0 < index_pos < size:
+        return conns, infos, False
+    pos = index_pos
+    try:
+        while pos < size:
+            fields, dstart, dlen, pos = _record(data, pos, size)
+            op = fields.get("op", b"\xff")[0]
+            body = memoryview(data)[dstart : dstart + dlen]
+            if op == _OP_CONN:
+                c = _conn_from(fields, body)
+                conns.setdefault(c.conn, c)
+            elif op == _OP_CHUNKINFO:
+                infos.append(_chunk_info(fields, body))
+            else:
+                raise ValueError(f"record op {op} in the index section")
+    except (EOFError, ValueError, KeyError, IndexError):
+        return conns, infos, False
+    infos.sort(key=lambda i: i.pos)
+    return conns, infos, len(infos) == chunk_count and bool(conns)
+
+
+#: Bytes a chunk record's header may hold before its op field (compression=… and size=… fields).
+_CHUNK_OP_REACH = 64
+_CHUNK_OP = b"\x04\x00\x00\x00op=\x05"
+
+
+def _next_chunk(data: Any, after: int, end: int, infos: list[_ChunkInfo]) -> int | None:
+    """Where the next readable chunk record after byte ``after`` starts (``None``: none).
+
+    From the index section's chunk infos when there are any, else by looking for
+    the ``op=5`` field of a chunk record header and parsing the record around it.
+    """
+    known = [i.pos for i in infos if after < i.pos < end]
+    if infos:
+        return min(known) if known else None
+    find = data.find
+    q = find(_CHUNK_OP, after + 1, end)
+    while q >= 0:
+        for s in range(max(after + 1, q - _CHUNK_OP_REACH), q - 3):
+            try:
+                fields, _, _, _ = _record(data, s, end)
+            except (EOFError, ValueError, KeyError, IndexError):
+                continue
+            if fields.get("op") == bytes([_OP_CHUNK]) and "size" in fields and "compression" in fields:
+                return s
+        q = find(_CHUNK_OP, q + 1, end)
+    return None
 
 
 def _open_ros1(path: Path) -> _Ros1Bag:
@@ -179,67 +307,57 @@ def _open_ros1(path: Path) -> _Ros1Bag:
     if data[: len(_MAGIC)] != _MAGIC:
         found = bytes(data[:13]).split(b"\n")[0][:20]
         raise InputError(f"{path}: expected a ROS 1 bag starting with '#ROSBAG V2.0', found {found!r}")
-    events: list[Event] = []
-    conns: dict[int, _Conn] = {}
-    chunks: list[_Chunk] = []
-    pos = len(_MAGIC)
-    complete = False
     try:
-        fields, _, _, pos = _record(data, pos, size)
+        fields, _, _, pos = _record(data, len(_MAGIC), size)
     except (EOFError, ValueError) as exc:
         raise InputError(f"{path}: expected a bag header record, found a damaged one ({exc})") from None
     if fields.get("op") != bytes([_OP_BAGHEADER]):
         raise InputError(f"{path}: expected a bag header record after the magic line, found another record")
     index_pos = int.from_bytes(fields.get("index_pos", b"\0" * 8)[:8], "little")
-    while pos < size:
+    chunk_count = int.from_bytes(fields.get("chunk_count", b"\0" * 4)[:4], "little")
+    conns, infos, complete = _read_index_section(data, index_pos, size, chunk_count)
+    bag = _Ros1Bag(path, data, conns, [], [], complete, infos if complete else [])
+    _walk(bag, pos, index_pos if complete else size)
+    return bag
+
+
+def _walk(bag: _Ros1Bag, pos: int, end: int) -> None:
+    """Read the chunk and index records from ``pos`` to ``end``; damaged ranges are skipped and recorded.
+
+    After a damaged record, reading resumes at the next chunk (see
+    :func:`_next_chunk`), so one bad record costs only the chunk it is in.
+    """
+    data, chunks = bag.data, bag.chunks
+    while pos < end:
         start = pos
         try:
-            pos, complete = _take(data, pos, size, index_pos=index_pos, conns=conns, chunks=chunks, complete=complete)
-        except EOFError as exc:
-            events.append(
-                Event(
-                    "truncated",
-                    0,
-                    0,
-                    f"{path} ends at byte {size} inside a record starting at byte {start} ({exc}); "
-                    f"the {len(chunks)} chunk(s) before it were read, the rest of the bag is missing",
-                    {"byte": start, "file_size": size},
-                )
-            )
-            break
-        except (ValueError, KeyError, IndexError) as exc:
-            events.append(
-                Event(
-                    "corrupt",
-                    0,
-                    0,
-                    f"{path}: damaged record at byte {start} ({exc}); reading stopped there, "
-                    f"the {len(chunks)} chunk(s) before it were read",
-                    {"byte": start},
-                )
-            )
-            break
-    return _Ros1Bag(path, data, conns, chunks, events, complete)
+            op, pos = _take(data, pos, end, conns=bag.conns, chunks=chunks)
+            if op == _OP_CHUNKINFO and not bag.complete:
+                break  # the index section of a bag whose header does not point to it
+        except (EOFError, ValueError, KeyError, IndexError) as exc:
+            resume = _next_chunk(data, start, end, bag.infos)
+            cut = isinstance(exc, EOFError) and resume is None
+            before = [c for c in chunks if c.indexed and c.pos < start and c.index]
+            last_ns = max(int(v[0].max()) for v in before[-1].index.values() if v[0].size) if before else None
+            lost = [i for i in bag.infos if start <= i.pos < (resume if resume is not None else end)]
+            kind = "truncated" if cut else "corrupt"
+            bag.damage.append(_Damage(kind, start, resume or len(data), str(exc), lost, last_ns))
+            if chunks and chunks[-1].pos < start and not bag.complete:
+                chunks[-1].indexed = False  # its index records may be what is damaged: walk the chunk itself
+            if resume is None:
+                break
+            pos = resume
+    if bag.complete:
+        # A chunk whose index records disagree with its chunk info is walked instead.
+        listed = {i.pos: {k: n for k, n in i.counts.items() if n} for i in bag.infos}
+        for c in chunks:
+            if c.indexed and {k: int(v[0].size) for k, v in c.index.items()} != listed.get(c.pos):
+                c.indexed = False
 
 
 def _decompress(bag: _Ros1Bag, chunk: _Chunk) -> _U8:
     raw = memoryview(bag.data)[chunk.data_start : chunk.data_start + chunk.data_len]
-    if chunk.compression == "none":
-        out: Any = raw
-    elif chunk.compression == "bz2":
-        out = bz2.decompress(raw)
-    elif chunk.compression == "lz4":
-        import lz4.frame  # type: ignore[import-untyped]
-
-        try:
-            out = lz4.frame.decompress(bytes(raw))
-        except Exception as exc:  # lz4's own error classes: damaged data
-            raise ValueError(f"lz4 data damaged: {exc}") from None
-    else:
-        raise ValueError(f"unknown chunk compression {chunk.compression!r}")
-    if len(out) != chunk.size:
-        raise ValueError(f"chunk expands to {len(out)} bytes, its header says {chunk.size}")
-    return np.frombuffer(out, np.uint8)
+    return np.frombuffer(decompress(chunk.compression, raw, chunk.size), np.uint8)
 
 
 def _scan_chunk(buf: _U8) -> Iterator[tuple[int, dict[str, bytes], int, int]]:
@@ -287,13 +405,17 @@ def _locate(buf: _U8, offsets: _I64) -> tuple[_I64, _I64, NDArray[np.bool_]]:
 
 
 def _ros1_topics(bag: _Ros1Bag) -> list[TopicInfo]:
+    """Topics with their counts (from the index section when it was read, else from the chunks' indexes)."""
     per: dict[str, list[Any]] = {}
     for c in bag.conns.values():
         entry = per.setdefault(c.topic, [c.msgtype, 0, None, None])
+        listed = bag.listed({c.conn})
+        if listed is not None:
+            entry[1] += listed
         for chunk in bag.chunks:
             if c.conn in chunk.index:
                 log_ns = chunk.index[c.conn][0]
-                entry[1] += int(log_ns.size)
+                entry[1] += int(log_ns.size) if listed is None else 0
                 if log_ns.size:
                     lo, hi = int(log_ns.min()), int(log_ns.max())
                     entry[2] = lo if entry[2] is None else min(entry[2], lo)
@@ -313,17 +435,19 @@ def _ros1_batches(
             try:
                 buf = _decompress(bag, chunk)
             except (OSError, ValueError, EOFError, RuntimeError) as exc:
-                lost = sum(counts.values())
-                times = np.concatenate([chunk.index[k][0] for k in counts]) if counts else np.zeros(1, np.int64)
+                lost: int | None = sum(counts.values()) if chunk.indexed else None
+                times = np.concatenate([chunk.index[k][0] for k in counts]) if counts else np.zeros(0, np.int64)
+                t0, t1 = (int(times.min()), int(times.max())) if times.size else (None, None)
                 events.append(
-                    Event(
+                    damage_event(
                         "corrupt",
-                        int(times.min()),
-                        int(times.max()),
                         f"{bag.path}: chunk at byte {chunk.pos} cannot be decompressed ({exc}); "
-                        f"its {lost if chunk.indexed else 'unknown number of'} message(s) of {label} "
-                        f"(record times {int(times.min())}..{int(times.max())} ns) were skipped",
-                        {"byte": chunk.pos, "count": lost},
+                        f"its {'unknown number of' if lost is None else lost} message(s) of {label} "
+                        f"(record times {t0}..{t1} ns) were skipped",
+                        t0,
+                        t1,
+                        byte=chunk.pos,
+                        count=lost,
                     )
                 )
                 continue
@@ -365,13 +489,14 @@ def _indexed_batch(
     if not np.all(ok):
         bad = log_ns[~ok]
         events.append(
-            Event(
+            damage_event(
                 "corrupt",
-                int(bad.min()),
-                int(bad.max()),
                 f"{bag.path}: chunk at byte {chunk.pos}: {bad.size} message record(s) of {label} are damaged "
                 f"(record times {int(bad.min())}..{int(bad.max())} ns) and were skipped",
-                {"byte": chunk.pos, "count": int(bad.size)},
+                int(bad.min()),
+                int(bad.max()),
+                byte=chunk.pos,
+                count=int(bad.size),
             )
         )
     return RawBatch(buf, starts[ok], lengths[ok], log_ns[ok])
@@ -393,16 +518,15 @@ def _scanned_batch(
                 t = fields["time"]
                 starts.append(dstart)
                 lengths.append(dlen)
-                logs.append(int.from_bytes(t[:4], "little") * 1_000_000_000 + int.from_bytes(t[4:8], "little"))
+                logs.append(_time(t))
     except (EOFError, ValueError, KeyError, IndexError) as exc:
         events.append(
-            Event(
+            damage_event(
                 "corrupt",
-                logs[-1] if logs else 0,
-                logs[-1] if logs else 0,
                 f"{bag.path}: chunk at byte {chunk.pos} is damaged after {len(starts)} message(s) of {label} ({exc}); "
                 "the rest of the chunk was skipped",
-                {"byte": chunk.pos},
+                logs[-1] if logs else None,
+                byte=chunk.pos,
             )
         )
     if not starts:
@@ -424,7 +548,7 @@ def _ros1_prepare(bag: _Ros1Bag) -> None:
         except (OSError, ValueError, EOFError, RuntimeError, KeyError, IndexError):
             continue
     if not bag.conns:
-        detail = "; ".join(e.detail for e in bag.events) or "no connection records"
+        detail = "; ".join(d.reason for d in bag.damage) or "no connection records"
         raise InputError(f"{bag.path}: expected connection records describing the topics, found none ({detail})")
 
 
@@ -564,11 +688,12 @@ def read(path: Path, options: ReadOptions) -> GyroStream:
 
     Args:
         path: the bag.
-        options: ``topic``, ``time_source`` and ``progress`` apply.
+        options: ``topic``, ``time_source``, ``gyro_unit`` and ``progress`` apply.
 
     Returns:
         The stream in recorded order with header stamps (or record times) in
-        ``t_ns``, the other clock in ``alt_t_ns`` and events for damaged parts.
+        ``t_ns``, the other clock in ``alt_t_ns`` and events for damaged parts
+        and for messages the bag lists but does not hold.
 
     Raises:
         InputError: not a bag, no (or several) IMU topics, nothing readable.
@@ -580,19 +705,20 @@ def read(path: Path, options: ReadOptions) -> GyroStream:
         _ros1_prepare(bag)
         chosen = choose_imu_topic(source, _ros1_topics(bag), options.topic)
         conns = [c for c in bag.conns.values() if c.topic == chosen.name]
+        ids = {c.conn for c in conns}
         des, types, trusted = _ros1_deserializer(conns[0])
-        all_events = list(bag.events)
-        batches = _ros1_batches(bag, {c.conn for c in conns}, options.progress, chosen.name, all_events)
+        all_events = bag.events(ids, chosen.name)
+        batches = _ros1_batches(bag, ids, options.progress, chosen.name, all_events)
         arrays, log_ns, failed = decode_batches(batches, "ros1", des, trusted)
-        fmt = "ros1"
+        fmt, listed, listed_by = "ros1", bag.listed(ids), "the bag's index"
         meta: dict[str, Any] = {"types": types, "md5sum": conns[0].md5sum}
     else:
         reader = _ros2_open(path)
         try:
-            listed = _ros2_topics(reader, times=False)
-            if options.topic is None and sum(t.is_imu for t in listed) > 1:
-                listed = _ros2_topics(reader)  # the error names each topic's rate
-            chosen = choose_imu_topic(source, listed, options.topic)
+            topics = _ros2_topics(reader, times=False)
+            if options.topic is None and sum(t.is_imu for t in topics) > 1:
+                topics = _ros2_topics(reader)  # the error names each topic's rate
+            chosen = choose_imu_topic(source, topics, options.topic)
             _conn, text, dfmt = _ros2_connection(path, reader, chosen.name)
             des, types = make_deserializer(chosen.msgtype, "cdr", text, dfmt)
             all_events = []
@@ -600,11 +726,8 @@ def read(path: Path, options: ReadOptions) -> GyroStream:
             arrays, log_ns, failed = decode_batches(batches, "cdr", des)
         finally:
             reader.close()
-        fmt = "ros2"
+        fmt, listed, listed_by = "ros2", chosen.count, _ros2_lister(path)
         meta = {"types": types}
-    if failed.size:
-        all_events.append(failed_event(chosen.name, failed, arrays.failed_reasons))
-    meta["messages_listed"] = chosen.count
     return assemble_stream(
         source,
         fmt=fmt,
@@ -614,7 +737,15 @@ def read(path: Path, options: ReadOptions) -> GyroStream:
         time_source=options.time_source,
         events=all_events,
         meta=meta,
+        failed_log_ns=failed,
+        listed=listed,
+        listed_by=listed_by,
+        gyro_unit=options.gyro_unit,
     )
+
+
+def _ros2_lister(path: Path) -> str:
+    return "metadata.yaml" if path.is_dir() else "the database's topics table"
 
 
 def read_orientation(path: Path, topic: str, options: ReadOptions) -> OrientationSeries:
@@ -624,6 +755,9 @@ def read_orientation(path: Path, topic: str, options: ReadOptions) -> Orientatio
         path: ROS 1 bag, ROS 2 bag directory or ``.db3``.
         topic: the topic name.
         options: ``time_source`` (``header`` stamps or ``log`` record times).
+
+    Returns:
+        The series, with the bag's damage events for this topic on its clock.
     """
     source = str(path)
     if _is_ros1(path):
@@ -633,9 +767,21 @@ def read_orientation(path: Path, topic: str, options: ReadOptions) -> Orientatio
         if info is None:
             raise InputError(f"{path}: expected topic {topic!r}, found {', '.join(t.name for t in _ros1_topics(bag))}")
         conns = [c for c in bag.conns.values() if c.topic == topic]
+        ids = {c.conn for c in conns}
         des, _, _ = _ros1_deserializer(conns[0])
-        batches = _ros1_batches(bag, {c.conn for c in conns}, options.progress, topic, [])
-        return orientation_series(source, topic=info, batches=batches, deserialize=des, time_source=options.time_source)
+        events = bag.events(ids, topic)
+        batches = _ros1_batches(bag, ids, options.progress, topic, events)
+        if bag.listed(ids) is None:
+            info = TopicInfo(info.name, info.msgtype, 0, info.t0_ns, info.t1_ns, info.encoding)  # nothing to compare
+        return orientation_series(
+            source,
+            topic=info,
+            batches=batches,
+            deserialize=des,
+            time_source=options.time_source,
+            events=events,
+            listed_by="the bag's index",
+        )
     reader = _ros2_open(path)
     try:
         info = next((t for t in _ros2_topics(reader) if t.name == topic), None)
@@ -643,20 +789,29 @@ def read_orientation(path: Path, topic: str, options: ReadOptions) -> Orientatio
             raise InputError(f"{path}: expected topic {topic!r}, found {', '.join(sorted(reader.topics))}")
         _, text, dfmt = _ros2_connection(path, reader, topic)
         des, _ = make_deserializer(info.msgtype, "cdr", text, dfmt)
-        batches = _ros2_batches(path, reader, topic, options.progress, [])
-        return orientation_series(source, topic=info, batches=batches, deserialize=des, time_source=options.time_source)
+        found: list[Event] = []
+        batches = _ros2_batches(path, reader, topic, options.progress, found)
+        return orientation_series(
+            source,
+            topic=info,
+            batches=batches,
+            deserialize=des,
+            time_source=options.time_source,
+            events=found,
+            listed_by=_ros2_lister(path),
+        )
     finally:
         reader.close()
 
 
 def describe(path: Path, options: ReadOptions) -> dict[str, Any]:
-    """Topics of a bag (name, type, count, encoding), for ``imuprop info``."""
+    """Topics of a bag (name, type, count, encoding, span, rate), for ``imuprop info``."""
     if _is_ros1(path):
         bag = _open_ros1(path)
         _ros1_prepare(bag)
         topics = _ros1_topics(bag)
         fmt = "ros1"
-        events = [e.to_dict() for e in bag.events]
+        events = [e.to_dict() for e in bag.events(None, "any topic")]
     else:
         reader = _ros2_open(path)
         try:
