@@ -53,14 +53,15 @@ read_options = _stack(
     click.option(
         "--time-source",
         type=click.Choice(["header", "log"]),
-        default="header",
-        show_default=True,
-        help="Message header stamps, or the bag's record time.",
+        default=None,
+        help="Bags, MCAP: message header stamps [default], or the record time.",
     ),
     click.option("--time-col", help="CSV: the time column, by name or 0-based index."),
     click.option("--gyro-cols", callback=_triple, help="CSV: the gyro columns X,Y,Z, by name or index."),
     click.option(
-        "--gyro-unit", type=click.Choice(["rad/s", "deg/s"]), help="CSV: gyro unit when the header does not say."
+        "--gyro-unit",
+        type=click.Choice(["rad/s", "deg/s"]),
+        help="Gyro unit. CSV: when the header does not say. Bags, MCAP (rad/s by ROS convention): deg/s converts.",
     ),
     click.option(
         "--time-unit", type=click.Choice(["s", "ms", "us", "ns"]), help="CSV: time unit when the header does not say."
@@ -148,7 +149,7 @@ def _read(log: str, kw: dict[str, Any]) -> Any:
     return imuprop.read(
         log,
         topic=kw.get("topic"),
-        time_source=kw.get("time_source", "header"),
+        time_source=kw.get("time_source"),
         time_col=kw.get("time_col"),
         gyro_cols=kw.get("gyro_cols"),
         gyro_unit=kw.get("gyro_unit"),
@@ -197,7 +198,7 @@ def _reference(log: str, stream: Any, kw: dict[str, Any]) -> Any:
         columns=kw.get("reference_cols"),
         time_col=kw.get("reference_time_col"),
         time_unit=kw.get("reference_time_unit"),
-        topic_options={"time_source": kw.get("time_source", "header")},
+        topic_options={"time_source": kw.get("time_source")},
     )
 
 

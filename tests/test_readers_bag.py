@@ -782,3 +782,95 @@ def test_ros2_odometry_without_definitions_reads_with_the_humble_store(tmp_path:
     series = read_orientation_topic(path, "/odom")
     assert np.array_equal(series.t_ns, stamps)
     assert np.allclose(series.quat_wxyz, q, atol=1e-15, rtol=0)
+
+
+# --- options that do not apply to the format ---------------------------------------------
+
+
+@pytest.mark.parametrize(("name", "kw"), [("log.bag", {}), ("bag", {"storage": "sqlite3"}), ("log.mcap", {})])
+def test_gyro_unit_deg_s_converts_a_bag_and_says_so(tmp_path: Path, name: str, kw: dict) -> None:
+    from imuprop import timing
+
+    rng = np.random.default_rng(4)
+    base = _stream(n=600)
+    deg = base.replace(omega_b=rng.uniform(-300.0, 300.0, size=(600, 3)))  # deg/s numbers in a rad/s field
+    path = write_bag(tmp_path / name, deg, **kw)
+    as_is = imuprop.read(path)
+    assert as_is.meta["gyro_unit"] == "rad/s"
+    assert as_is.meta["gyro_unit_from"] == "convention"
+    flagged = [e for e in timing.detect(as_is) if e.kind == "units"]
+    assert flagged
+    assert flagged[0].data["suspected"] == "deg/s"
+    fixed = imuprop.read(path, gyro_unit="deg/s")
+    assert np.array_equal(fixed.omega_b, deg.omega_b * (np.pi / 180.0))
+    assert fixed.meta["gyro_unit"] == "deg/s"
+    assert fixed.meta["gyro_unit_from"] == "option"
+    (override,) = fixed.events
+    assert override.kind == "units"
+    assert "overriding the sensor_msgs/Imu convention of rad/s" in override.detail
+    assert (override.t0_ns, override.t1_ns) == (int(fixed.t_ns[0]), int(fixed.t_ns[-1]))
+    assert not [e for e in timing.detect(fixed) if e.kind == "units"]
+    same = imuprop.read(path, gyro_unit="rad/s")
+    assert same.omega_b.tobytes() == as_is.omega_b.tobytes()
+    assert same.events == ()
+    with pytest.raises(ConfigError, match="--gyro-unit"):
+        imuprop.read(path, gyro_unit="rpm")
+
+
+@pytest.mark.parametrize(
+    ("option", "flag"),
+    [
+        ({"time_col": "t"}, "--time-col"),
+        ({"gyro_cols": ("a", "b", "c")}, "--gyro-cols"),
+        ({"time_unit": "ms"}, "--time-unit"),
+        ({"delimiter": ";"}, "--delimiter"),
+    ],
+)
+def test_csv_options_on_a_bag_are_refused(tmp_path: Path, option: dict, flag: str) -> None:
+    from imuprop.readers import describe
+
+    for name, kw in (("log.bag", {}), ("bag", {"storage": "sqlite3"}), ("log.mcap", {})):
+        path = write_bag(tmp_path / f"{flag[2:]}-{name}", _stream(n=50), **kw)
+        with pytest.raises(ConfigError, match=re.escape(flag)) as err:
+            imuprop.read(path, **option)
+        assert str(path) in str(err.value)
+        with pytest.raises(ConfigError, match=re.escape(flag)):
+            describe(path, **option)
+
+
+def _csv(tmp_path: Path) -> Path:
+    path = tmp_path / "log.csv"
+    t = np.arange(100) * 0.005
+    rows = "\n".join(f"{v:.3f},0.1,0.2,0.3" for v in t)
+    path.write_text("time_s,gx_rad_s,gy_rad_s,gz_rad_s\n" + rows + "\n")
+    return path
+
+
+def test_bag_options_on_a_csv_are_refused(tmp_path: Path) -> None:
+    from click.testing import CliRunner
+
+    from imuprop.cli import cli
+
+    path = _csv(tmp_path)
+    assert len(imuprop.read(path)) == 100  # the time-source default is not an option given
+    assert len(imuprop.read(path, time_source=None)) == 100
+    for option, flag in (({"topic": "/imu"}, "--topic"), ({"time_source": "log"}, "--time-source")):
+        with pytest.raises(ConfigError, match=re.escape(flag)) as err:
+            imuprop.read(path, **option)
+        assert str(path) in str(err.value)
+    with pytest.raises(ConfigError, match="--topic, --time-source apply to bag and MCAP logs only"):
+        imuprop.read(path, topic="/imu", time_source="header")
+    out = tmp_path / "out.csv"
+    ok = CliRunner().invoke(cli, ["integrate", str(path), "-o", str(out)])
+    assert ok.exit_code == 0, ok.output
+    refused = CliRunner().invoke(cli, ["integrate", str(path), "-o", str(tmp_path / "x.csv"), "--time-source", "log"])
+    assert refused.exit_code == 1
+    assert "--time-source applies to bag and MCAP logs only" in refused.output
+    assert "Traceback" not in refused.output
+    info = CliRunner().invoke(cli, ["info", str(path), "--topic", "/imu"])
+    assert info.exit_code == 1
+    assert "--topic" in info.output
+    bag = write_bag(tmp_path / "log.bag", _stream(n=50))
+    refused = CliRunner().invoke(cli, ["info", str(bag), "--delimiter", ";"])
+    assert refused.exit_code == 1
+    assert "--delimiter applies to CSV logs only" in refused.output

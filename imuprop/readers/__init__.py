@@ -19,7 +19,7 @@ from pathlib import Path
 from types import ModuleType
 from typing import Any
 
-from imuprop.errors import InputError
+from imuprop.errors import ConfigError, InputError
 from imuprop.model import GyroStream
 
 
@@ -29,17 +29,20 @@ class ReadOptions:
 
     Attributes:
         topic: the IMU topic or channel (bags, MCAP); ``None`` picks the only one.
-        time_source: ``header`` (message stamps) or ``log`` (record time).
+        time_source: ``header`` (message stamps) or ``log`` (record time), bags
+            and MCAP only; ``None`` (not given) is ``header``.
         time_col: CSV column holding time, by name or 0-based index.
         gyro_cols: CSV columns holding ω x, y, z, by name or index.
-        gyro_unit: ``rad/s`` or ``deg/s`` for CSV files whose header does not say.
+        gyro_unit: ``rad/s`` or ``deg/s``: for CSV files whose header does not
+            say; for bags and MCAP (rad/s by ROS convention) ``deg/s`` converts
+            and is reported as a ``units`` event.
         time_unit: ``s``, ``ms``, ``us`` or ``ns`` for CSV files whose header does not say.
         delimiter: CSV delimiter; ``None`` detects ``,`` ``;`` tab or whitespace.
         progress: show a progress bar on a terminal for long reads.
     """
 
     topic: str | None = None
-    time_source: str = "header"
+    time_source: str | None = None
     time_col: str | None = None
     gyro_cols: tuple[str, str, str] | None = None
     gyro_unit: str | None = None
@@ -106,13 +109,45 @@ def read(path: str | Path, **options: Any) -> GyroStream:
         The stream as recorded (see :class:`~imuprop.model.GyroStream`).
     """
     path = Path(path)
-    return find_reader(path).load().read(path, ReadOptions(**options))  # type: ignore[no-any-return]
+    spec = find_reader(path)
+    return spec.load().read(path, check_options(path, spec, ReadOptions(**options)))  # type: ignore[no-any-return]
 
 
 def describe(path: str | Path, **options: Any) -> dict[str, Any]:
     """What a log holds, for ``imuprop info`` (JSON-safe)."""
     path = Path(path)
-    return find_reader(path).load().describe(path, ReadOptions(**options))  # type: ignore[no-any-return]
+    spec = find_reader(path)
+    return spec.load().describe(path, check_options(path, spec, ReadOptions(**options)))  # type: ignore[no-any-return]
 
 
-__all__ = ["REGISTRY", "ReadOptions", "ReaderSpec", "describe", "find_reader", "read"]
+#: Options that mean something only for tables, and only for bags and MCAP files.
+TABLE_OPTIONS = {
+    "time_col": "--time-col",
+    "gyro_cols": "--gyro-cols",
+    "time_unit": "--time-unit",
+    "delimiter": "--delimiter",
+}
+CONTAINER_OPTIONS = {"topic": "--topic", "time_source": "--time-source"}
+
+
+def check_options(path: Path, spec: ReaderSpec, options: ReadOptions) -> ReadOptions:
+    """``options``, refused when one given does not apply to the format of ``path``.
+
+    Raises:
+        ConfigError: a CSV option (``--time-col``, ``--gyro-cols``, ``--time-unit``,
+            ``--delimiter``) for a bag or MCAP file, or a bag option (``--topic``,
+            ``--time-source``) for a table.
+    """
+    table = spec.format == "csv"
+    wrong = TABLE_OPTIONS if not table else CONTAINER_OPTIONS
+    given = [flag for name, flag in wrong.items() if getattr(options, name) is not None]
+    if given:
+        kind = "bag and MCAP" if table else "CSV"
+        raise ConfigError(
+            f"{path}: {', '.join(given)} {'applies' if len(given) == 1 else 'apply'} to {kind} logs only; "
+            f"this is a {'table' if table else spec.format} log"
+        )
+    return options
+
+
+__all__ = ["REGISTRY", "ReadOptions", "ReaderSpec", "check_options", "describe", "find_reader", "read"]
