@@ -112,6 +112,8 @@ class OrientationSeries:
         source: where it came from (file path, ``topic``, ``LOG:orientation``).
         skipped_nonfinite: rows dropped by the reader because they held NaN/inf.
         events: damage found while reading it (``truncated``, ``corrupt``), on the series' clock.
+        dropped_duplicates: rows dropped by the reader because an earlier row had the same stamp.
+        unsorted: places where the rows as stored stepped back in time (the reader sorted them).
     """
 
     t_ns: IntArray
@@ -119,6 +121,8 @@ class OrientationSeries:
     source: str
     skipped_nonfinite: int = 0
     events: tuple[Event, ...] = ()
+    dropped_duplicates: int = 0
+    unsorted: int = 0
 
     def __post_init__(self) -> None:
         t_ns = as_time_ns(self.t_ns, f"{self.source}: reference t_ns")

@@ -360,6 +360,8 @@ def _associate(ref: OrientationSeries, repaired: GyroStream, time_offset_ns: int
             "associated": int(np.count_nonzero(covered)),
             "max_gap_ns": gap_ns,
             "time_offset_ns": int(time_offset_ns),
+            "dropped_duplicates": ref.dropped_duplicates,
+            "unsorted": ref.unsorted,
         },
     )
     return full_ref, info

@@ -177,6 +177,11 @@ def format_summary(report: Report) -> str:
             parts.append(f"{extra['inside_gaps']} in its gaps")
         if ref.skipped_nonfinite:
             parts.append(f"{ref.skipped_nonfinite} non-finite rows skipped")
+        if extra.get("dropped_duplicates"):
+            parts.append(f"{extra['dropped_duplicates']} rows repeating a stamp dropped")
+        if extra.get("unsorted"):
+            steps = int(extra["unsorted"])
+            parts.append(f"rows sorted by time ({steps} step{'s' if steps != 1 else ''} back)")
         if extra.get("time_offset_ns"):
             parts.append(f"shifted by {extra['time_offset_ns'] * 1e-9:.6g} s")
         lines.append(f"reference: {ref.source} ({', '.join(parts)})")

@@ -114,6 +114,42 @@ def test_nan_rows_are_skipped_and_counted(tmp_path: Path, truth: tuple[np.ndarra
     np.testing.assert_allclose(ref.quat_wxyz, q[keep], atol=1e-15)
 
 
+def test_repeated_and_out_of_order_stamps_are_counted(tmp_path: Path, truth: tuple[np.ndarray, np.ndarray]) -> None:
+    t_ns, q = truth
+    rows = _rows(t_ns, q, "wxyz")
+    # rows 10 and 11 swapped (one step back), row 30 written twice, and row 40 again with another orientation
+    rows[10], rows[11] = rows[11], rows[10]
+    flipped = _rows(t_ns[40:41], -q[40:41], "wxyz")[0]
+    stored = [*rows[:31], rows[30], *rows[31:41], flipped, *rows[41:]]
+    path = tmp_path / "ref.csv"
+    path.write_text("\n".join(["t_ns,qw,qx,qy,qz", *stored]) + "\n")
+    ref = read_reference_file(path)
+    assert ref.unsorted == 1
+    assert ref.dropped_duplicates == 2
+    np.testing.assert_array_equal(ref.t_ns, t_ns)
+    np.testing.assert_allclose(ref.quat_wxyz, q, atol=1e-15)  # the first row of each stamp is kept
+    clean = tmp_path / "clean.csv"
+    clean.write_text("\n".join(["t_ns,qw,qx,qy,qz", *_rows(t_ns, q, "wxyz")]) + "\n")
+    assert (read_reference_file(clean).unsorted, read_reference_file(clean).dropped_duplicates) == (0, 0)
+
+
+def test_the_report_and_its_text_say_what_the_reference_reader_dropped(tmp_path: Path) -> None:
+    from imuprop.pipeline import run
+    from imuprop.textreport import format_summary
+
+    m = simulate.motion("euler-sine", rate_hz=100.0, duration_s=3.0)
+    rows = _rows(m.t_ns, m.quat_wxyz, "wxyz")
+    path = tmp_path / "ref.csv"
+    path.write_text("\n".join(["t_ns,qw,qx,qy,qz", rows[0], *rows, rows[5], rows[-1]]) + "\n")
+    report = run(simulate.to_stream(m).replace(reference=None), reference=read_reference_file(path)).report
+    block = report.to_dict()["reference"]
+    assert (block["dropped_duplicates"], block["unsorted"]) == (3, 1)
+    assert block["samples"] == len(m)
+    text = format_summary(report)
+    assert "3 rows repeating a stamp dropped" in text
+    assert "rows sorted by time (1 step back)" in text
+
+
 def test_a_file_of_nan_orientations_is_an_error(tmp_path: Path) -> None:
     path = tmp_path / "ref.csv"
     path.write_text("t [ns],qw,qx,qy,qz\n1,nan,nan,nan,nan\n2,nan,0,0,0\n")

@@ -477,7 +477,10 @@ def orientation_from_columns(
     """An :class:`OrientationSeries` from w, x, y, z text columns; NaN rows skipped and counted.
 
     Rows whose quaternion is not unit to 1e-3 are refused (the file is not a
-    quaternion in the stated order), rather than normalised silently.
+    quaternion in the stated order), rather than normalised silently. Rows are
+    put in time order and the first of each stamp kept; how many places stepped
+    back and how many rows repeated a stamp are counted (``unsorted``,
+    ``dropped_duplicates``).
     """
     quat = np.stack([parse_float(v, path, n) for v, n in zip(quat_text, names, strict=True)], axis=1)
     finite = np.all(np.isfinite(quat), axis=1)
@@ -499,7 +502,14 @@ def orientation_from_columns(
     keep = np.ones(order.size, dtype=bool)
     keep[1:] = np.diff(t[order]) > 0
     idx = order[keep]
-    return OrientationSeries(t[idx], q[idx], source=source, skipped_nonfinite=int(np.count_nonzero(~finite)))
+    return OrientationSeries(
+        t[idx],
+        q[idx],
+        source=source,
+        skipped_nonfinite=int(np.count_nonzero(~finite)),
+        dropped_duplicates=int(order.size - idx.size),
+        unsorted=int(np.count_nonzero(np.diff(t) < 0)),
+    )
 
 
 def read(path: Path, options: ReadOptions) -> GyroStream:
