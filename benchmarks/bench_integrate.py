@@ -6,8 +6,9 @@ Run from the repository root:
     python benchmarks/bench_integrate.py --samples 1000000 --repeat 1
 
 For every valid combination it prints the compiled loop's rate (``Trajectory.samples_per_s``), the
-rate of the whole ``integrate()`` call (allocation, checks and the gimbal scan included), both as
-multiples of a pure-Python quaternion-exponential loop timed here on fewer samples, and the peak
+rate of the whole ``integrate()`` call (allocation, checks and the gimbal scan included) and its
+share of the loop's rate, both rates as multiples of a pure-Python quaternion-exponential loop
+timed here on fewer samples, and the peak
 memory ``integrate()`` allocated as a multiple of its input and output arrays. Numba compile time is
 measured in fresh processes with an empty cache (first run) and again with that cache filled.
 """
@@ -81,13 +82,15 @@ t0 = time.perf_counter()
 import imuprop.kernels as kn
 out = {"import numba + kernels": time.perf_counter() - t0}
 t = np.array([0, 1000, 2000, 3000], dtype=np.int64)
-w = np.zeros((4, 3)); q0 = np.array([1.0, 0, 0, 0]); e0 = np.zeros(3)
+w = np.zeros((4, 3)); b = np.zeros(3); q0 = np.array([1.0, 0, 0, 0]); e0 = np.zeros(3)
+runs = np.empty((4, 2), dtype=np.int64)
 calls = {
-    "quat_exp": lambda: kn.quat_exp(t, w, q0, 0, 0, 1, np.empty((4, 4)), np.empty(4)),
-    "quat_ode": lambda: kn.quat_ode(t, w, q0, 0, 0, 1, 0, np.empty((4, 4)), np.empty(4)),
-    "matrix_integrate": lambda: kn.matrix_integrate(t, w, q0, 0, 0, 1, 0, np.empty((4, 4)), np.empty(4), np.empty(4)),
-    "euler_integrate": lambda: kn.euler_integrate(t, w, e0, 0, 0, 0, np.empty((4, 3)), np.empty((4, 4)),
-                                                  np.empty(4, dtype=np.uint8)),
+    "quat_exp_run": lambda: kn.quat_exp_run(t, w, b, q0, 0, 0, 1, 0.9, np.empty((4, 4)), np.empty(4), runs),
+    "quat_ode_run": lambda: kn.quat_ode_run(t, w, b, q0, 0, 0, 1, 0, 0.9, np.empty((4, 4)), np.empty(4), runs),
+    "matrix_integrate_run": lambda: kn.matrix_integrate_run(t, w, b, q0, 0, 0, 1, 0, 0.9, np.empty((4, 4)),
+                                                            np.empty(4), np.empty(4), runs),
+    "euler_integrate_run": lambda: kn.euler_integrate_run(t, w, b, e0, 0, 0, 0, 0.9, np.empty((4, 3)),
+                                                          np.empty((4, 4)), np.empty(4, dtype=np.uint8), runs),
 }
 for name, call in calls.items():
     t0 = time.perf_counter(); call(); out[name] = time.perf_counter() - t0
@@ -112,24 +115,27 @@ def measure(stream: GyroStream, combo: tuple[str, str, str], repeat: int) -> tup
     """Best of ``repeat``: kernel samples/s, integrate() samples/s (wall clock, then CPU time), peak bytes.
 
     CPU time is the fair figure on a machine shared with other work: wall-clock rates fall with the load.
+    The peak is taken in one more call of its own: tracing allocations slows Python code down.
     """
     method, solver, omega = combo
     integrate(
         GyroStream(stream.t_ns[:10], stream.omega_b[:10], "warm", "sim"), method=method, solver=solver, omega=omega
     )
-    kernel, total, cpu, peak = 0.0, 0.0, 0.0, 0
+    kernel, total, cpu = 0.0, 0.0, 0.0
     for _ in range(repeat):
-        tracemalloc.start()
-        tracemalloc.reset_peak()
         t0, c0 = time.perf_counter(), time.process_time()
         traj = integrate(stream, method=method, solver=solver, omega=omega)
         elapsed, cpu_s = time.perf_counter() - t0, time.process_time() - c0
         cpu = max(cpu, len(stream) / cpu_s)
-        peak = max(peak, tracemalloc.get_traced_memory()[1])
-        tracemalloc.stop()
         kernel = max(kernel, traj.samples_per_s)
         total = max(total, len(stream) / elapsed)
         del traj
+    tracemalloc.start()
+    tracemalloc.reset_peak()
+    traj = integrate(stream, method=method, solver=solver, omega=omega)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    del traj
     return kernel, total, cpu, float(peak)
 
 
@@ -167,7 +173,7 @@ def main() -> None:
     print(f"{args.samples} samples of varied motion, best of {args.repeat}")
     print(
         f"{'method/solver/omega':22s} {'loop M/s':>9s} {'×python':>8s} {'call M/s':>9s} {'×python':>8s} "
-        f"{'cpu M/s':>8s} {'×python':>8s} {'peak MB':>8s} {'÷(in+out)':>9s}  target (on the CPU rate)"
+        f"{'÷loop':>6s} {'cpu M/s':>8s} {'×python':>8s} {'peak MB':>8s} {'÷(in+out)':>9s}  target (on the CPU rate)"
     )
     for combo in VALID_COMBINATIONS:
         kernel, total, cpu, peak = measure(stream, combo, args.repeat)
@@ -177,11 +183,12 @@ def main() -> None:
         verdict = "" if target is None else f"≥ {target / 1e6:.0f} M/s {'met' if cpu >= target else 'MISSED'}"
         print(
             f"{'/'.join(combo):22s} {kernel / 1e6:9.2f} {kernel / py_rate:8.0f} {total / 1e6:9.2f} "
-            f"{total / py_rate:8.0f} {cpu / 1e6:8.2f} {cpu / py_cpu:8.0f} {peak / 1e6:8.0f} "
+            f"{total / py_rate:8.0f} {total / kernel:6.2f} {cpu / 1e6:8.2f} {cpu / py_cpu:8.0f} {peak / 1e6:8.0f} "
             f"{peak / (io_bytes_in + out_bytes):9.2f}  {verdict}"
         )
     print(
-        "\nloop: the compiled loop alone, wall clock; call: the whole integrate() call, wall clock; cpu: that call"
+        "\nloop: the compiled loop alone, wall clock; call: the whole integrate() call, wall clock (÷loop: its share"
+        " of the loop's rate); cpu: that call"
         " on CPU time (the fair figure on a shared machine).\npeak MB: memory integrate() allocated (tracemalloc),"
         " its own output included; ÷(in+out): that peak over the input arrays plus the trajectory's arrays."
     )

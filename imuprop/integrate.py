@@ -14,6 +14,7 @@ first integration only, so importing :mod:`imuprop` stays fast.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
 from enum import StrEnum
@@ -152,6 +153,11 @@ def pitch_of_quat(quat_wxyz: FloatArray) -> FloatArray:
     return pitch
 
 
+def _check_margin(margin_deg: float) -> None:
+    if not 0.0 < margin_deg < 90.0:
+        raise ConfigError(f"--gimbal-margin {margin_deg}: expected degrees in (0, 90)")
+
+
 def gimbal_intervals(
     pitch_rad: ArrayLike, t_ns: ArrayLike, margin_deg: float = 1.0, *, action: str = "", **data: Any
 ) -> list[Event]:
@@ -171,21 +177,34 @@ def gimbal_intervals(
     """
     beta = np.asarray(pitch_rad, dtype=np.float64)
     t = np.asarray(t_ns, dtype=np.int64)
-    if not 0.0 < margin_deg < 90.0:
-        raise ConfigError(f"--gimbal-margin {margin_deg}: expected degrees in (0, 90)")
-    abs_cos = np.abs(np.cos(beta))
-    inside = abs_cos < np.sin(np.radians(margin_deg))
-    if not inside.any():
+    return _gimbal_events(np.arange(beta.size), beta, t, margin_deg, action=action, data=data)
+
+
+def _gimbal_events(
+    idx: IntArray, pitch: FloatArray, t_ns: IntArray, margin_deg: float, *, action: str, data: dict[str, Any]
+) -> list[Event]:
+    """:func:`gimbal_intervals` over the samples ``idx`` (increasing) of a run, ``pitch`` at those samples.
+
+    Samples left out are taken to be outside the margin: a run inside it is
+    contiguous in the run's own indices.
+    """
+    _check_margin(margin_deg)
+    abs_cos = np.abs(np.cos(pitch))
+    inside = np.flatnonzero(abs_cos < np.sin(np.radians(margin_deg)))
+    if inside.size == 0:
         return []
-    edges = np.diff(inside.astype(np.int8), prepend=np.int8(0), append=np.int8(0))
-    starts = np.flatnonzero(edges == 1)
-    stops = np.flatnonzero(edges == -1) - 1
+    sample = idx[inside]
+    breaks = np.flatnonzero(np.diff(sample) != 1)
+    firsts = np.concatenate([[0], breaks + 1]).tolist()
+    lasts = np.concatenate([breaks, [inside.size - 1]]).tolist()
     events = []
-    for i0, i1 in zip(starts.tolist(), stops.tolist(), strict=True):
-        j = i0 + int(np.argmin(abs_cos[i0 : i1 + 1]))
+    for a, b in zip(firsts, lasts, strict=True):
+        at = inside[a : b + 1]
+        j = int(at[int(np.argmin(abs_cos[at]))])
+        i0, i1 = int(sample[a]), int(sample[b])
         info: dict[str, Any] = {
             "min_abs_cos_pitch": float(abs_cos[j]),
-            "t_min_ns": int(t[j]),
+            "t_min_ns": int(t_ns[idx[j]]),
             "samples": i1 - i0 + 1,
             "index0": i0,
             "index1": i1,
@@ -200,7 +219,7 @@ def gimbal_intervals(
         )
         if action:
             detail += f"; {action}"
-        events.append(Event("gimbal_lock", int(t[i0]), int(t[i1]), detail, info))
+        events.append(Event("gimbal_lock", int(t_ns[i0]), int(t_ns[i1]), detail, info))
     return events
 
 
@@ -244,28 +263,63 @@ def departure_after_events(euler_traj: Trajectory, quat_traj: Trajectory) -> lis
 
 
 _FLAG_ACTION = "the run itself is unaffected; the Euler angles written from it are ill-defined here"
+# Runs of screened samples the kernels record; more than this are found again by one pass over the output.
+_MAX_RUNS = 1 << 16
 
 
-def _flag_euler_output(quat: FloatArray, t_ns: IntArray, margin_deg: float, method: Method) -> list[Event]:
-    """Gimbal intervals of the Euler angles written from a quaternion or matrix run."""
-    if not 0.0 < margin_deg < 90.0:
-        raise ConfigError(f"--gimbal-margin {margin_deg}: expected degrees in (0, 90)")
+def _screen(margin_deg: float) -> float:
+    """The kernels' gimbal screen: |cos β| < sin(margin) ⇔ |sin β| > cos(margin), loosened by 0.1 %.
+
+    Every sample inside the margin passes the screen whatever the rounding, so
+    the events built on the screened runs alone are the events of the whole run.
+    """
+    return 0.999 * math.cos(math.radians(margin_deg))
+
+
+def _screened_samples(n_runs: int, recorded: IntArray, quat: FloatArray, margin_deg: float) -> IntArray:
+    """Indices of the samples that passed a kernel's screen, from the runs it recorded.
+
+    When there were more runs than the kernel could hold, the screen is run
+    again over the whole output (one compiled pass).
+    """
     from imuprop import kernels as kn
 
-    # |cos β| < sin(margin) ⇔ |sin β| > cos(margin): a one-pass screen first, as most logs never come
-    # near and the pitch angles are only needed when they do.
-    sin_p = np.empty(quat.shape[0])
-    kn.sin_pitch(quat, sin_p)
-    if not np.any(np.abs(sin_p) > 0.999 * np.cos(np.radians(margin_deg))):
+    if n_runs > recorded.shape[0]:
+        sin_p = np.empty(quat.shape[0])
+        kn.sin_pitch(quat, sin_p)
+        found: IntArray = np.flatnonzero(np.abs(sin_p) > _screen(margin_deg))
+        return found
+    runs = recorded[:n_runs]
+    lengths = runs[:, 1] - runs[:, 0] + 1
+    # The concatenated ranges runs[i, 0] .. runs[i, 1].
+    shift = np.repeat(runs[:, 0] - (np.cumsum(lengths) - lengths), lengths)
+    samples: IntArray = np.arange(int(lengths.sum()), dtype=np.int64) + shift
+    return samples
+
+
+def _flag_euler_output(
+    quat: FloatArray, t_ns: IntArray, margin_deg: float, method: Method, samples: IntArray
+) -> list[Event]:
+    """Gimbal intervals of the Euler angles written from a quaternion or matrix run, on the screened samples."""
+    from imuprop import kernels as kn
+
+    if samples.size == 0:
         return []
+    sin_p = np.empty(samples.size)
+    kn.sin_pitch(np.ascontiguousarray(quat[samples]), sin_p)
     pitch = np.arcsin(np.clip(sin_p, -1.0, 1.0))
-    return gimbal_intervals(pitch, t_ns, margin_deg, action=_FLAG_ACTION, method=method.value)
+    return _gimbal_events(samples, pitch, t_ns, margin_deg, action=_FLAG_ACTION, data={"method": method.value})
 
 
 def _euler_events(
-    pitch: FloatArray, t_ns: IntArray, margin_deg: float, floored: NDArray[np.uint8], floor: float
+    euler: FloatArray, t_ns: IntArray, margin_deg: float, floored: NDArray[np.uint8], samples: IntArray
 ) -> list[Event]:
-    events = gimbal_intervals(pitch, t_ns, margin_deg, method=Method.EULER.value)
+    from imuprop.kernels import COS_PITCH_FLOOR
+
+    if samples.size == 0:
+        return []
+    pitch = euler[samples, 1]
+    events = _gimbal_events(samples, pitch, t_ns, margin_deg, action="", data={"method": Method.EULER.value})
     out = []
     for e in events:
         i0, i1 = int(e.data["index0"]), int(e.data["index1"])
@@ -273,7 +327,7 @@ def _euler_events(
         hits = int(floored[i0 : min(i1 + 2, floored.size)].sum())
         action = (
             "the Euler-rate ODE was integrated through it unchanged (1/cos pitch as computed"
-            + (f"; |cos pitch| floored at {floor:g} in {hits} steps" if hits else "")
+            + (f"; |cos pitch| floored at {COS_PITCH_FLOOR:g} in {hits} steps" if hits else "")
             + "); expect it to depart from the quaternion and matrix runs from here"
         )
         data = {**e.data, "action": action, "floored_steps": hits}
@@ -281,18 +335,44 @@ def _euler_events(
     return out
 
 
-def _run_kernel(kernel: Any, n: int, args: Sequence[Any], outs: Sequence[NDArray[Any]]) -> float:
-    """Run ``kernel(*args, *outs)``; returns samples per second of the compiled loop alone.
+def _run_kernel(
+    kernel: Any, n: int, args: Sequence[Any], outs: Sequence[NDArray[Any]], runs: IntArray
+) -> tuple[float, int, int]:
+    """Run ``kernel(*args, *outs, runs)``.
 
     A two-sample call first compiles the kernel or loads it from numba's cache,
-    so the timing below is the loop, not the compiler.
+    so the rate measured is the loop, not the compiler.
+
+    Returns:
+        (samples per second of the compiled loop alone, first sample failing the
+        kernel's checks or −1, number of screened runs).
     """
     t_small, w_small = args[0][:2], args[1][:2]
-    kernel(t_small, w_small, *args[2:], *(o[:2] for o in outs))
+    kernel(t_small, w_small, *args[2:], *(o[:2] for o in outs), runs)
     start = time.perf_counter()
-    kernel(*args, *outs)
+    bad, n_runs = kernel(*args, *outs, runs)
     elapsed = time.perf_counter() - start
-    return n / elapsed if elapsed > 0 else float("inf")
+    return (n / elapsed if elapsed > 0 else float("inf")), int(bad), int(n_runs)
+
+
+def _parse_run(method: str, solver: str, omega: str, omega_frame: str) -> tuple[Method, Solver, OmegaModel, str]:
+    """The run's method, solver, ω model and frame, or the ConfigError saying what is wrong."""
+    m = _parse(Method, method, "--method")
+    s = _parse(Solver, solver, "--solver")
+    o = _parse(OmegaModel, omega, "--omega")
+    frame = str(omega_frame).strip().lower()
+    if frame not in ("body", "world"):
+        raise ConfigError(f"--omega-frame {omega_frame!r}: unknown; expected body|world")
+    if m is Method.EULER and s is Solver.EXP:
+        raise ConfigError(
+            "--solver exp is undefined for --method euler (Euler angles have no exponential map); use rk4 or forward"
+        )
+    if s is Solver.FORWARD and o is not OmegaModel.ZOH:
+        raise ConfigError(
+            f"--solver forward evaluates ω only at each interval's start, so --omega {o} would change nothing; "
+            "use --omega zoh"
+        )
+    return m, s, o, frame
 
 
 def integrate(
@@ -329,61 +409,62 @@ def integrate(
         ConfigError: an unknown name or an invalid combination.
         TimingError: timestamps not strictly increasing, or non-finite rates.
     """
-    m = _parse(Method, method, "--method")
-    s = _parse(Solver, solver, "--solver")
-    o = _parse(OmegaModel, omega, "--omega")
-    frame = str(omega_frame).strip().lower()
-    if frame not in ("body", "world"):
-        raise ConfigError(f"--omega-frame {omega_frame!r}: unknown; expected body|world")
-    if m is Method.EULER and s is Solver.EXP:
-        raise ConfigError(
-            "--solver exp is undefined for --method euler (Euler angles have no exponential map); use rk4 or forward"
-        )
-    if s is Solver.FORWARD and o is not OmegaModel.ZOH:
-        raise ConfigError(
-            f"--solver forward evaluates ω only at each interval's start, so --omega {o} would change nothing; "
-            "use --omega zoh"
-        )
+    m, s, o, frame = _parse_run(method, solver, omega, omega_frame)
     every = parse_renormalize(renormalize)
+    _check_margin(gimbal_margin_deg)
     q0 = _initial_quat(initial)
     b = _bias(bias)
 
     t_ns = np.ascontiguousarray(stream.t_ns, dtype=np.int64)
     w = np.ascontiguousarray(stream.omega_b, dtype=np.float64)
-    check_stream(t_ns, w, stream.source)
-    if b is not None:
-        w = w - b
     n = t_ns.size
+    if n < 2:
+        check_stream(t_ns, w, stream.source)
 
     from imuprop import kernels as kn
 
     model = {OmegaModel.ZOH: kn.ZOH, OmegaModel.LINEAR: kn.LINEAR, OmegaModel.CUBIC: kn.CUBIC}[o]
     fr = kn.BODY if frame == "body" else kn.WORLD
+    sv = {Solver.EXP: kn.EXP, Solver.RK4: kn.RK4, Solver.FORWARD: kn.FORWARD}[s]
+    bias_arr = np.zeros(3) if b is None else np.ascontiguousarray(b)
+    screen = _screen(gimbal_margin_deg)
+    runs_buf = np.empty((_MAX_RUNS, 2), dtype=np.int64)
     norm_error: FloatArray | None = None
     orth_error: FloatArray | None = None
     det_error: FloatArray | None = None
     euler: FloatArray | None = None
-    sv = {Solver.EXP: kn.EXP, Solver.RK4: kn.RK4, Solver.FORWARD: kn.FORWARD}[s]
+    floored: NDArray[np.uint8] | None = None
+    # The kernels check the stream, subtract the bias and screen for gimbal lock in their one pass.
     quat = np.empty((n, 4))
     if m is Method.QUAT:
         norm_error = np.empty(n)
         if s is Solver.EXP:
-            rate = _run_kernel(kn.quat_exp, n, (t_ns, w, q0, model, fr, every), (quat, norm_error))
+            args: tuple[Any, ...] = (t_ns, w, bias_arr, q0, model, fr, every, screen)
+            rate, bad, n_runs = _run_kernel(kn.quat_exp_run, n, args, (quat, norm_error), runs_buf)
         else:
-            rate = _run_kernel(kn.quat_ode, n, (t_ns, w, q0, model, fr, every, sv), (quat, norm_error))
-        events = _flag_euler_output(quat, t_ns, gimbal_margin_deg, m)
+            args = (t_ns, w, bias_arr, q0, model, fr, every, sv, screen)
+            rate, bad, n_runs = _run_kernel(kn.quat_ode_run, n, args, (quat, norm_error), runs_buf)
     elif m is Method.MATRIX:
         orth_error = np.empty(n)
         det_error = np.empty(n)
-        args = (t_ns, w, q0, model, fr, every, sv)
-        rate = _run_kernel(kn.matrix_integrate, n, args, (quat, orth_error, det_error))
-        events = _flag_euler_output(quat, t_ns, gimbal_margin_deg, m)
+        args = (t_ns, w, bias_arr, q0, model, fr, every, sv, screen)
+        rate, bad, n_runs = _run_kernel(kn.matrix_integrate_run, n, args, (quat, orth_error, det_error), runs_buf)
     else:
         euler = np.empty((n, 3))
         floored = np.empty(n, dtype=np.uint8)
         e0 = np.ascontiguousarray(so3.quat_to_euler_zyx(q0))
-        rate = _run_kernel(kn.euler_integrate, n, (t_ns, w, e0, model, fr, sv), (euler, quat, floored))
-        events = _euler_events(euler[:, 1], t_ns, gimbal_margin_deg, floored, kn.COS_PITCH_FLOOR)
+        args = (t_ns, w, bias_arr, e0, model, fr, sv, screen)
+        rate, bad, n_runs = _run_kernel(kn.euler_integrate_run, n, args, (euler, quat, floored), runs_buf)
+    if bad >= 0:
+        check_stream(t_ns, w, stream.source)  # names the first offending sample, as before integration
+        raise TimingError(f"{stream.source}: expected increasing timestamps and finite rates, not so at sample {bad}")
+
+    screened = _screened_samples(n_runs, runs_buf, quat, gimbal_margin_deg)
+    events = (
+        _flag_euler_output(quat, t_ns, gimbal_margin_deg, m, screened)
+        if euler is None or floored is None
+        else _euler_events(euler, t_ns, gimbal_margin_deg, floored, screened)
+    )
 
     return Trajectory(
         t_ns=stream.t_ns,
