@@ -206,3 +206,43 @@ def test_view_default_save_path_never_overwrites(tmp_path: Path) -> None:
     second = default_save_path(result, tmp_path)  # type: ignore[arg-type]
     assert second == tmp_path / "flight-1.rrd"
     assert first.read_bytes() == b"keep"
+
+
+@pytest.mark.parametrize(
+    ("method", "columns"), [("quat", ["norm_error"]), ("matrix", ["orthogonality_error", "det_error"])]
+)
+def test_numerical_drift_columns_follow_the_method(
+    constant_log: Path, tmp_path: Path, method: str, columns: list[str]
+) -> None:
+    import pyarrow.parquet as pq
+
+    out_csv, out_pq = tmp_path / "o.csv", tmp_path / "o.parquet"
+    code, _, err = invoke(
+        "integrate",
+        str(constant_log),
+        "-o",
+        str(out_csv),
+        "-o",
+        str(out_pq),
+        "--method",
+        method,
+        "--solver",
+        "forward",
+        "--renormalize",
+        "never",
+    )
+    assert code == 0, err
+    header = out_csv.read_text().splitlines()[0].split(",")
+    assert header[-len(columns) :] == columns
+    table = pq.read_table(out_pq)
+    first = np.asarray(table.column(columns[0]))
+    # Forward Euler leaves the manifold by a known amount each step: ‖q‖ grows by √(1 + (|ω|h/2)²).
+    h, w = 0.01, 0.9
+    if method == "quat":
+        expected = (1 + (w * h / 2) ** 2) ** (np.arange(first.size) / 2) - 1
+        np.testing.assert_allclose(first, expected, rtol=1e-9, atol=1e-15)
+    else:
+        assert first[0] == 0.0
+        assert np.all(np.diff(first[1:]) > 0)  # the matrix drifts off SO(3) monotonically
+    csv_values = np.loadtxt(out_csv, delimiter=",", skiprows=1, usecols=header.index(columns[0]))
+    np.testing.assert_array_equal(csv_values, first)

@@ -105,7 +105,13 @@ def test_entity_paths(rrd: Path, result: PipelineResult) -> None:
     names = ["quat_exp_linear", "quat_rk4_linear", "quat_forward_zoh"]
     expected = {"plots/gyro", "world/reference", "plots/euler/reference", "events"}
     for n in names:
-        expected |= {f"world/{n}", f"plots/euler/{n}", f"plots/drift/{n}", f"plots/drift/{n}/events"}
+        expected |= {
+            f"world/{n}",
+            f"plots/euler/{n}",
+            f"plots/drift/{n}",
+            f"plots/drift/{n}/events",
+            f"plots/numerical/{n}",
+        }
     temporal = {k for k in _chunks(rrd) if not k.endswith("!static") and not k.startswith("__")}
     assert temporal == expected
 
@@ -167,6 +173,15 @@ def test_reference_rows_only_where_it_covers_the_log(tmp_path: Path, result: Pip
     np.testing.assert_array_equal(t_d, stream.t_ns[covered])
     assert res.runs[0].error_deg is not None
     np.testing.assert_array_equal(drift[:, 0], res.runs[0].error_deg[covered])
+
+
+def test_numerical_drift_series_is_the_trajectory_norm_error(rrd: Path, result: PipelineResult) -> None:
+    chunks = _chunks(rrd)
+    for name, out in zip(("quat_exp_linear", "quat_rk4_linear", "quat_forward_zoh"), result.runs, strict=True):
+        t, values = _rows(chunks[f"plots/numerical/{name}"], "Scalars:scalars", 1)
+        assert out.trajectory.norm_error is not None
+        np.testing.assert_array_equal(t, out.trajectory.t_ns)  # never decimated
+        np.testing.assert_array_equal(values[:, 0], out.trajectory.norm_error)
 
 
 def test_drift_series_is_the_geodesic_error_in_degrees(rrd: Path, result: PipelineResult) -> None:
@@ -350,7 +365,12 @@ def test_single_run_without_reference_has_no_drift(tmp_path: Path) -> None:
     layout = rrw.save(path, res)
     assert layout.drift_rows == {}
     keys = {k for k in _chunks(path) if not k.endswith("!static") and not k.startswith("__")}
-    assert keys == {"plots/gyro", "world/quat_exp_linear", "plots/euler/quat_exp_linear"}
+    assert keys == {
+        "plots/gyro",
+        "world/quat_exp_linear",
+        "plots/euler/quat_exp_linear",
+        "plots/numerical/quat_exp_linear",
+    }
 
 
 def test_entity_names_from_labels() -> None:

@@ -1,4 +1,8 @@
-"""CSV trajectories: ``t_ns,qw,qx,qy,qz,roll_deg,pitch_deg,yaw_deg,near_gimbal_lock[,error_deg]``.
+"""CSV trajectories: ``t_ns,qw,qx,qy,qz,roll_deg,pitch_deg,yaw_deg,near_gimbal_lock[,error_deg][,numerical…]``.
+
+The numerical columns are ``norm_error`` (quaternion method) or
+``orthogonality_error,det_error`` (matrix method); see
+:func:`imuprop.writers.trajectory.numerical_columns`.
 
 Floats are written with 17 significant digits, so they read back bit for bit;
 ``t_ns`` is the exact integer.
@@ -26,6 +30,7 @@ def write_columns(path: Path, cols: TrajectoryColumns) -> None:
     floats = [cols.quat_wxyz, cols.rpy_deg]
     if cols.error_deg is not None:
         names.append("error_deg")
+    names += list(cols.numerical)
     with path.open("w", encoding="utf-8", newline="") as fh:
         fh.write(",".join(names) + "\n")
         block = 65536
@@ -39,6 +44,7 @@ def write_columns(path: Path, cols: TrajectoryColumns) -> None:
             ]
             if cols.error_deg is not None:
                 parts.append(np.char.mod("%.17g", cols.error_deg[sl]))
+            parts += [np.char.mod("%.17g", v[sl]) for v in cols.numerical.values()]
             lines = parts[0]
             for p in parts[1:]:
                 lines = np.char.add(np.char.add(lines, ","), p)

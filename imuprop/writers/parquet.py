@@ -30,6 +30,7 @@ def write(path: Path, result: PipelineResult) -> list[Path]:
         }
         if cols.error_deg is not None:
             data["error_deg"] = pa.array(cols.error_deg)
+        data.update({name: pa.array(values) for name, values in cols.numerical.items()})
         meta = {"method": traj.method, "solver": traj.solver, "omega": traj.omega_model, "frame": "q_ib body->world"}
         table = pa.table(data).replace_schema_metadata({"imuprop": json.dumps(meta)})
         pq.write_table(table, p)

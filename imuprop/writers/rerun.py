@@ -13,6 +13,8 @@ Entities (``<run>`` is the run label with ``/`` replaced by ``_``, e.g. ``quat_e
   sample times where the reference covers them;
 * ``plots/euler/<run>``, ``plots/euler/reference``: (roll, pitch, yaw) in degrees, ZYX;
 * ``plots/gyro``: ω_b per axis in rad/s as recorded (before bias subtraction);
+* ``plots/numerical/<run>``: ‖q‖ − 1, or ‖RᵀR − I‖_F and det R − 1, per sample
+  (never decimated; absent for the Euler method);
 * ``plots/drift/<run>``: geodesic error in degrees against what the report names;
 * ``plots/drift/<run>/events``: one marker per event, on the drift curve;
 * ``events``: one text-log row per report event, at its start time.
@@ -53,6 +55,7 @@ import rerun.blueprint as rrb
 from imuprop import so3
 from imuprop.errors import OutputError
 from imuprop.model import Event
+from imuprop.writers.trajectory import numerical_columns
 
 if TYPE_CHECKING:
     from imuprop.pipeline import PipelineResult
@@ -290,6 +293,17 @@ def log_result(
             names=[f"{traj.label} roll (deg)", f"{traj.label} pitch (deg)", f"{traj.label} yaw (deg)"],
             colors=_AXIS_COLORS,
         )
+        numerical = numerical_columns(traj)
+        if numerical:
+            _log_series(
+                rec,
+                f"plots/numerical/{name}",
+                traj.t_ns,
+                np.stack(list(numerical.values()), axis=1),
+                t0_ns=t0_ns,
+                names=[f"{traj.label} {key}" for key in numerical],
+                colors=_AXIS_COLORS[: len(numerical)],
+            )
         if out.error_deg is None:
             continue
         against = out.result.drift.against if out.result.drift is not None else "reference"
@@ -376,6 +390,10 @@ def blueprint(result: PipelineResult) -> rrb.Blueprint:
     plots += [
         rrb.TimeSeriesView(origin="plots/euler", name="roll, pitch, yaw (deg)"),
         rrb.TimeSeriesView(origin="plots/gyro", name="ω_b (rad/s)"),
+    ]
+    if any(o.trajectory.method != "euler" for o in result.runs):
+        plots.append(rrb.TimeSeriesView(origin="plots/numerical", name="numerical drift (‖q‖−1, RᵀR−I, det R−1)"))
+    plots += [
         rrb.TextLogView(origin="events", name="events"),
     ]
     return rrb.Blueprint(

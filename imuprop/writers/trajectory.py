@@ -2,8 +2,9 @@
 
 Columns, for one run: ``t_ns`` (int64), ``qw, qx, qy, qz`` (q_ib, scalar first),
 ``roll_deg, pitch_deg, yaw_deg`` (ZYX, see :mod:`imuprop.so3`), ``near_gimbal_lock``
-(1 inside the run's gimbal-lock intervals, where roll and yaw are ill-defined) and
-``error_deg`` (geodesic error against the drift yardstick, when there is one).
+(1 inside the run's gimbal-lock intervals, where roll and yaw are ill-defined),
+``error_deg`` (geodesic error against the drift yardstick, when there is one) and
+the method's numerical drift per sample (:func:`numerical_columns`).
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ class TrajectoryColumns:
     rpy_deg: NDArray[np.float64]
     near_gimbal_lock: NDArray[np.int8]
     error_deg: NDArray[np.float64] | None
+    numerical: dict[str, NDArray[np.float64]]
 
 
 def euler_rpy_rad(traj: Trajectory) -> NDArray[np.float64]:
@@ -46,9 +48,25 @@ def gimbal_mask(traj: Trajectory) -> NDArray[np.int8]:
     return mask
 
 
+def numerical_columns(traj: Trajectory) -> dict[str, NDArray[np.float64]]:
+    """The state's departure from its manifold per sample, before any re-normalisation there.
+
+    ``norm_error`` = ‖q‖ − 1 (quaternion method); ``orthogonality_error`` = ‖RᵀR − I‖_F
+    and ``det_error`` = det R − 1 (matrix method); nothing for the Euler method,
+    whose state (three angles) cannot leave its manifold.
+    """
+    out: dict[str, NDArray[np.float64]] = {}
+    for name in ("norm_error", "orthogonality_error", "det_error"):
+        value = getattr(traj, name)
+        if value is not None:
+            out[name] = np.asarray(value, dtype=np.float64)
+    return out
+
+
 def columns(traj: Trajectory, error_deg: NDArray[np.float64] | None) -> TrajectoryColumns:
     """Gather the columns of one run."""
-    return TrajectoryColumns(traj.t_ns, traj.quat_wxyz, np.degrees(euler_rpy_rad(traj)), gimbal_mask(traj), error_deg)
+    rpy_deg = np.degrees(euler_rpy_rad(traj))
+    return TrajectoryColumns(traj.t_ns, traj.quat_wxyz, rpy_deg, gimbal_mask(traj), error_deg, numerical_columns(traj))
 
 
 def format_seconds(t_ns: NDArray[np.int64]) -> list[str]:
