@@ -14,7 +14,9 @@ mkdir -p "$out/expected"
 "${imuprop[@]}" simulate gimbal-pass -o "$out/gimbal_pass.csv" --rate 200 --duration 9
 "${imuprop[@]}" simulate euler-sine -o "$out/biased_still_start.csv" --rate 200 --duration 12 \
   --param still_s=2 --param bias_rad_s=0.004,-0.011,0.0075 --param noise_rad_s=0.002 --param seed=7
-# The coning log again in the two robot containers, for the bag and MCAP quick start.
+# The coning log again in the two robot containers, for the bag and MCAP quick start
+# (the bag writer never overwrites, so the old files go first).
+rm -f "$out/coning.bag" "$out/coning.mcap"
 "${imuprop[@]}" simulate coning -o "$out/coning.bag" --rate 200 --duration 5
 "${imuprop[@]}" simulate coning -o "$out/coning.mcap" --rate 200 --duration 5
 

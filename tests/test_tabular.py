@@ -181,6 +181,7 @@ def test_time_parsing_is_exact() -> None:
         (b"t_ns,gx_rad_s,gy_rad_s,gz_rad_s\n1,0.1,0.2,0.3\n2,0.1,oops,0.3\n", "gy_rad_s.*'oops'.*row 2"),
         (b"t_ns,gx_rad_s,gy_rad_s,gz_rad_s\n1,0.1,0.2,0.3\nabc,0.1,0.2,0.3\n", "time column 't_ns'.*'abc'"),
         (b"t_ns,gx_rad_s,gy_rad_s,gz_rad_s\n1,0.1,0.2,0.3\n2,0.1\n", "expected 4 fields"),
+        (b"t_s,gx_rad_s,gy_rad_s,gz_rad_s\n1,0.1,0.2,0.3\n1e30,0.1,0.2,0.3\n", "outside the int64 ns range"),
         (b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR\x00\x00", "binary"),
     ],
 )

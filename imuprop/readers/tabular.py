@@ -330,7 +330,12 @@ def _decimal_to_ns(text: str, digits: int, path: Path, column: str, row: int) ->
         raise InputError(
             f"{path}: time column {column!r}: expected a finite time, found {text!r} in data row {row + 1}"
         )
-    return int(value.to_integral_value())
+    ns = int(value.to_integral_value())
+    if not -(2**63) <= ns < 2**63:
+        raise InputError(
+            f"{path}: time column {column!r}: {text!r} in data row {row + 1} is outside the int64 ns range"
+        )
+    return ns
 
 
 def _pick(header: TableHeader, spec: str, what: str) -> Column:
