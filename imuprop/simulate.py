@@ -11,6 +11,9 @@ every motion (see :func:`motion`):
 * ``bias_rad_s`` ``(3,)`` added to the gyro rates (the truth is unchanged);
 * ``still_s``: the log starts with this many seconds at rest, the motion
   starts after it (static-bias estimation needs a still period);
+* ``ramp_s``: after the still period the motion is eased in over this many
+  seconds instead of starting with a step in ω (see below); ``None`` (the
+  default) is :data:`DEFAULT_RAMP_S` when ``still_s > 0`` and 0 otherwise;
 * ``noise_rad_s``: standard deviation of white Gaussian noise added per axis;
 * ``jitter``: sample spacing drawn uniformly in ``dt·[1 − jitter, 1 + jitter]``
   (``0`` gives uniform spacing);
@@ -24,6 +27,21 @@ every motion (see :func:`motion`):
 The log spans ``duration_s`` seconds in total (still period included) with
 samples at ``rate_hz``; timestamps are integer nanoseconds and the truth is
 evaluated at exactly those instants.
+
+The ease-in is a time warp: with τ the time since the still period ended and
+R = ``ramp_s``, the truth is q(s(τ)) with
+
+    ṡ(τ) = ψ(τ/R),  ψ(x) = 350x⁴ − 1344x⁵ + 1960x⁶ − 1280x⁷ + 315x⁸  (0 ≤ x ≤ 1),
+
+s(τ) = R·(70x⁵ − 224x⁶ + 280x⁷ − 160x⁸ + 35x⁹), and s(τ) = τ, ṡ = 1 from τ = R
+on. ψ and its first three derivatives are 0 at x = 0 and match 1, 0, 0, 0 at
+x = 1, so the rate ω = ṡ · ω_motion(s) and its first three derivatives are
+continuous where the motion starts and where the ramp ends: the cubic ω model
+keeps its fourth order across the start, where a step would cost it. ψ has
+mean 1 over the ramp (it peaks at 1.79 at x = 5/9, playing the motion faster
+for a while to catch up), so s(R) = R: from the end of the ramp the motion is
+exactly the unwarped one on the same clock (``t_cross_ns`` of ``gimbal-pass``
+does not move). The truth stays closed form: q̇ = dq/ds · ṡ.
 """
 
 from __future__ import annotations
@@ -84,9 +102,13 @@ class MotionSpec:
     euler_initial: bool = False
 
 
+DEFAULT_RAMP_S = 0.5
+"""Ease-in after a still start, s: short enough that still detection sees the step from rest (a 1 s window)."""
+
 COMMON_DEFAULTS: Mapping[str, Any] = {
     "bias_rad_s": (0.0, 0.0, 0.0),
     "still_s": 0.0,
+    "ramp_s": None,
     "noise_rad_s": 0.0,
     "jitter": 0.0,
     "seed": 0,
@@ -108,6 +130,39 @@ def _vec3(value: Any, name: str) -> FloatArray:
 
 def _pure(v: FloatArray) -> FloatArray:
     return np.concatenate([np.zeros((*v.shape[:-1], 1)), v], axis=-1)
+
+
+# --- the ease-in after a still start -----------------------------------------------
+
+# ψ(x) = ṡ and Σ(x) = s/R on the ramp, coefficients from x⁰ up (module docstring).
+_RAMP_RATE = np.array([0.0, 0.0, 0.0, 0.0, 350.0, -1344.0, 1960.0, -1280.0, 315.0])
+_RAMP_WARP = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 70.0, -224.0, 280.0, -160.0, 35.0])
+
+
+def time_warp(tau: FloatArray, ramp_s: float) -> tuple[FloatArray, FloatArray]:
+    """The ease-in s(τ) and ṡ(τ) ``(M,)`` of τ seconds since the motion started (module docstring)."""
+    tau = np.asarray(tau, dtype=np.float64)
+    if ramp_s <= 0.0:
+        return tau, np.ones_like(tau)
+    x = np.clip(tau / ramp_s, 0.0, 1.0)
+    on_ramp = tau < ramp_s
+    s = np.where(on_ramp, ramp_s * np.polynomial.polynomial.polyval(x, _RAMP_WARP), tau)
+    sdot = np.where(on_ramp, np.polynomial.polynomial.polyval(x, _RAMP_RATE), 1.0)
+    return s, sdot
+
+
+def _unwarp(s_target: float, ramp_s: float) -> float:
+    """τ with s(τ) = s_target (s is increasing): bisection on the ramp, the identity after it."""
+    if s_target >= ramp_s or ramp_s <= 0.0:
+        return s_target
+    lo, hi = 0.0, ramp_s
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        if ramp_s * float(np.polynomial.polynomial.polyval(mid / ramp_s, _RAMP_WARP)) < s_target:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
 
 
 # --- motions -------------------------------------------------------------------
@@ -267,8 +322,15 @@ def motion(name: str, *, rate_hz: float = 200.0, duration_s: float = 10.0, **par
     if p["frame"] not in ("body", "world"):
         raise ConfigError(f"simulate {name}: expected frame body or world, found {p['frame']!r}")
     still_s = float(p["still_s"])
-    if still_s < 0:
+    if not still_s >= 0:
         raise ConfigError(f"simulate {name}: expected still_s >= 0, found {still_s}")
+    try:
+        ramp_s = (DEFAULT_RAMP_S if still_s > 0 else 0.0) if p["ramp_s"] is None else float(p["ramp_s"])
+    except (TypeError, ValueError):
+        ramp_s = math.nan
+    if not (math.isfinite(ramp_s) and ramp_s >= 0):
+        raise ConfigError(f"simulate {name}: expected ramp_s >= 0 seconds, found {p['ramp_s']!r}")
+    p["ramp_s"] = ramp_s
 
     jitter_rng, noise_rng = np.random.default_rng(int(p["seed"])).spawn(2)
     n = max(2, round(duration_s * rate_hz) + 1)
@@ -276,9 +338,9 @@ def motion(name: str, *, rate_hz: float = 200.0, duration_s: float = 10.0, **par
     # Seconds since the motion starts, from integer differences (exact to ~1e-16 relative).
     since_start = (t_ns - t_ns[0]).astype(np.float64) * 1e-9 - still_s
     resting = since_start < 0.0
-    tau = np.maximum(since_start, 0.0)
-    m, mdot = spec.fn(tau, p)
-    mdot = np.where(resting[:, None], 0.0, mdot)
+    warped, sdot = time_warp(np.maximum(since_start, 0.0), ramp_s)
+    m, mdot = spec.fn(warped, p)
+    mdot = np.where(resting[:, None], 0.0, mdot * sdot[:, None])  # dq/dτ = dq/ds · ṡ
     omega_b = 2.0 * so3.quat_multiply(so3.quat_conjugate(m), mdot)[:, 1:] / np.sum(m * m, axis=1, keepdims=True)
     if spec.euler_initial:
         q = so3.quat_canonical(m)
@@ -294,7 +356,7 @@ def motion(name: str, *, rate_hz: float = 200.0, duration_s: float = 10.0, **par
     out_params = {k: (list(v) if isinstance(v, tuple | list | np.ndarray) else v) for k, v in p.items()}
     out_params.update(rate_hz=float(rate_hz), duration_s=float(duration_s))
     if name == "gimbal-pass":
-        out_params["t_cross_ns"] = int(t_ns[0] + round((still_s + float(p["cross_s"])) * 1e9))
+        out_params["t_cross_ns"] = int(t_ns[0] + round((still_s + _unwarp(float(p["cross_s"]), ramp_s)) * 1e9))
     return SimulatedMotion(name, t_ns, rates, q, str(p["frame"]), out_params)
 
 
@@ -311,4 +373,4 @@ def to_stream(m: SimulatedMotion, source: str = "sim") -> GyroStream:
     )
 
 
-__all__ = ["MOTIONS", "MotionSpec", "SimulatedMotion", "motion", "to_stream"]
+__all__ = ["DEFAULT_RAMP_S", "MOTIONS", "MotionSpec", "SimulatedMotion", "motion", "time_warp", "to_stream"]

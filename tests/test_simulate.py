@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from imuprop import so3
+from imuprop import integrate, so3
+from imuprop.bias import static_bias
 from imuprop.errors import ConfigError
-from imuprop.simulate import MOTIONS, motion, to_stream
+from imuprop.simulate import DEFAULT_RAMP_S, MOTIONS, motion, time_warp, to_stream
 
 
 def _midpoint_rates(t_ns: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -129,3 +130,101 @@ def test_to_stream_carries_the_truth() -> None:
 def test_bad_parameters_are_config_errors(name: str, params: dict[str, object]) -> None:
     with pytest.raises(ConfigError):
         motion(name, duration_s=1.0, **params)
+
+
+# --- the ease-in after a still start ---------------------------------------------
+
+
+def test_ramp_default_and_the_warp_closed_form() -> None:
+    m = motion("coning", duration_s=4.0, still_s=1.0)
+    assert m.params["ramp_s"] == DEFAULT_RAMP_S
+    assert motion("coning", duration_s=1.0).params["ramp_s"] == 0.0
+    # s(τ) is the integral of ṡ(τ), ṡ is C³ at both ends of the ramp, and s(R) = R.
+    ramp = 0.8
+    tau = np.linspace(0.0, 2.0 * ramp, 16001)
+    s, sdot = time_warp(tau, ramp)
+    trapezoid = np.concatenate([[0.0], np.cumsum(0.5 * (sdot[1:] + sdot[:-1]) * np.diff(tau))])
+    np.testing.assert_allclose(s, trapezoid, atol=1e-7)
+    assert s[8000] == pytest.approx(ramp, abs=1e-15)
+    np.testing.assert_array_equal(s[tau >= ramp], tau[tau >= ramp])
+    h = 1e-3
+    for edge, value in ((0.0, 0.0), (ramp, 1.0)):
+        # One-sided differences from the ramp side: value, and three derivatives vanishing to O(h).
+        x = edge + (h if edge == 0.0 else -h) * np.arange(5)
+        v = time_warp(x, ramp)[1]
+        assert v[0] == pytest.approx(value, abs=1e-15)
+        for order in (1, 2, 3):
+            assert abs(np.diff(v, order)[0] / h**order) < 1e5 * h ** (4 - order)
+    assert 1.7 < sdot.max() < 1.8
+    assert sdot.min() >= 0.0
+
+
+def test_ramp_rates_are_the_derivative_of_the_truth_and_the_motion_keeps_its_clock() -> None:
+    still, ramp = 1.0, 0.5
+    m = motion("euler-sine", rate_hz=20_000.0, duration_s=3.0, still_s=still)
+    fd = _midpoint_rates(m.t_ns, m.quat_wxyz)
+    mean = 0.5 * (m.omega_b[:-1] + m.omega_b[1:])
+    assert np.abs(fd - mean).max() < 1e-5 * np.abs(m.omega_b).max() ** 2
+    # ω is continuous: no step where the motion starts (changes per 50 µs below 100 rad/s² · 50 µs), as a
+    # step there would be.
+    assert np.abs(np.diff(m.omega_b, axis=0)).max() < 5e-3
+    step = motion("euler-sine", rate_hz=20_000.0, duration_s=3.0, still_s=still, ramp_s=0.0)
+    assert np.abs(np.diff(step.omega_b, axis=0)).max() > 1.0
+    # After the ramp the motion is the one without a still start, on the same clock.
+    plain = motion("euler-sine", rate_hz=20_000.0, duration_s=3.0 - still)
+    after = (m.t_ns - m.t_ns[0]) >= (still + ramp) * 1e9
+    shift = int(still * 20_000)
+    same = np.flatnonzero(after) - shift
+    np.testing.assert_allclose(m.omega_b[after], plain.omega_b[same], atol=1e-12)
+    assert so3.geodesic_angle(m.quat_wxyz[after], plain.quat_wxyz[same]).max() < 1e-12
+
+
+def test_ramp_zero_is_the_step_and_bad_ramps_are_config_errors() -> None:
+    step = motion("constant", duration_s=3.0, still_s=1.0, ramp_s=0.0)
+    k = int(np.argmax((step.t_ns - step.t_ns[0]) >= 1_000_000_000))
+    np.testing.assert_allclose(step.omega_b[k], [0.0, 0.0, 1.0])
+    np.testing.assert_allclose(step.omega_b[k - 1], 0.0)
+    for bad in (-0.1, float("nan"), "soon"):
+        with pytest.raises(ConfigError, match="ramp_s"):
+            motion("constant", duration_s=2.0, still_s=1.0, ramp_s=bad)
+
+
+def test_gimbal_pass_inside_the_ramp_is_where_t_cross_says() -> None:
+    m = motion("gimbal-pass", rate_hz=1000.0, duration_s=4.0, still_s=0.5, ramp_s=3.0, cross_s=2.0)
+    pitch = np.degrees(so3.quat_to_euler_zyx(m.quat_wxyz)[:, 1])
+    i = int(np.argmax(pitch))
+    assert pitch[i] > 89.9
+    assert abs(int(m.t_ns[i]) - m.params["t_cross_ns"]) <= 1_000_000
+    assert m.params["t_cross_ns"] > 2_500_000_000  # the ramp starts slowly: the crossing comes later
+
+
+@pytest.mark.parametrize("name", ["coning", "euler-sine"])
+def test_cubic_keeps_its_fourth_order_across_a_still_start(name: str) -> None:
+    def error(rate_hz: float, **kw: object) -> float:
+        m = motion(name, rate_hz=rate_hz, duration_s=4.0, still_s=1.0, **kw)
+        traj = integrate(to_stream(m), omega="cubic", initial=m.quat_wxyz[0])
+        return float(so3.geodesic_angle(traj.quat_wxyz, m.quat_wxyz).max())
+
+    errors = np.array([error(r) for r in (100.0, 200.0, 400.0)])
+    np.testing.assert_allclose(np.log2(errors[:-1] / errors[1:]), 4.0, atol=0.4)
+    # A step in ω where the motion starts makes every ω model first order there.
+    steps = np.array([error(r, ramp_s=0.0) for r in (100.0, 200.0)])
+    np.testing.assert_allclose(np.log2(steps[0] / steps[1]), 1.0, atol=0.2)
+    assert steps[1] > 1000 * errors[1]
+
+
+def test_static_bias_over_a_still_start_recovers_the_injected_bias() -> None:
+    bias = np.array([0.012, -0.021, 0.0304])
+    m = motion("euler-sine", duration_s=8.0, still_s=2.0, bias_rad_s=bias)
+    info = static_bias(to_stream(m))
+    np.testing.assert_allclose(info.rad_s, bias, atol=1e-6)
+    ((_, t1),) = info.still_intervals_ns
+    assert t1 < m.t_ns[0] + 2_000_000_000  # only samples at rest
+    # The default run corrected by it follows the truth across the start of the motion; across a step
+    # in ω it would be a tenth of a degree off from there on.
+    traj = integrate(to_stream(m), bias=info.rad_s, initial=m.quat_wxyz[0])
+    assert np.degrees(so3.geodesic_angle(traj.quat_wxyz, m.quat_wxyz).max()) < 1e-4
+    step = motion("euler-sine", duration_s=8.0, still_s=2.0, bias_rad_s=bias, ramp_s=0.0)
+    np.testing.assert_allclose(static_bias(to_stream(step)).rad_s, bias, atol=1e-6)
+    traj = integrate(to_stream(step), bias=info.rad_s, initial=step.quat_wxyz[0])
+    assert np.degrees(so3.geodesic_angle(traj.quat_wxyz, step.quat_wxyz)[-1]) > 0.1
