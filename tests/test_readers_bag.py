@@ -874,3 +874,24 @@ def test_bag_options_on_a_csv_are_refused(tmp_path: Path) -> None:
     refused = CliRunner().invoke(cli, ["info", str(bag), "--delimiter", ";"])
     assert refused.exit_code == 1
     assert "--delimiter applies to CSV logs only" in refused.output
+
+
+def test_ros1_damaged_message_in_an_uncompressed_chunk(tmp_path: Path) -> None:
+    # Uncompressed chunks are located together in one pass: the damage must still be pinned to its chunk.
+    path, stream = _bag(tmp_path, "none")
+    infos = _ros1_chunks(path)
+    data = bytearray(path.read_bytes())
+    at = data.find(b"\x04\x00\x00\x00op=\x02", infos[2].pos + 100)
+    data[at + 7] = 0x09  # the record's op is no longer "message"
+    bad = tmp_path / "bad.bag"
+    bad.write_bytes(bytes(data))
+    got = imuprop.read(bad)
+    (corrupt,) = got.events
+    assert corrupt.kind == "corrupt"
+    assert corrupt.data["count"] == 1
+    assert corrupt.data["byte"] == infos[2].pos
+    assert len(got) == len(stream) - 1
+    missing = np.setdiff1d(stream.alt_t_ns, got.alt_t_ns)
+    assert corrupt.data["log_t0_ns"] == missing[0]
+    idx = np.searchsorted(stream.t_ns, got.t_ns)
+    assert got.omega_b.tobytes() == stream.omega_b[idx].tobytes()

@@ -345,6 +345,8 @@ class RawBatch:
     starts: _I64
     lengths: _I64
     log_ns: _I64
+    #: ``buf`` holds these payloads and nothing else (no other topics to let go of).
+    dense: bool = False
 
     def payload(self, i: int) -> bytes:
         """Payload ``i`` as bytes."""
@@ -510,6 +512,8 @@ def merge(batches: Sequence[RawBatch]) -> RawBatch:
 
 #: Messages decoded per numpy pass; smaller batches (chunks) are joined up to this.
 DECODE_GROUP = 65536
+#: Dense batches (:attr:`RawBatch.dense`) of at least this many messages are decoded without joining.
+DENSE_GROUP = 4096
 
 
 def decode_batches(
@@ -543,9 +547,10 @@ def decode_batches(
     for batch in batches:
         if batch.starts.size == 0:
             continue
-        pending.append(compact(batch))
+        pending.append(batch if batch.dense else compact(batch))
         waiting += int(batch.starts.size)
-        if waiting >= DECODE_GROUP:
+        # A dense batch of a few thousand messages is decoded as it is: joining costs a copy.
+        if waiting >= DECODE_GROUP or (batch.dense and waiting >= DENSE_GROUP):
             flush()
     if pending:
         flush()

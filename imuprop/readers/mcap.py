@@ -16,6 +16,7 @@ import mmap
 import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -75,6 +76,11 @@ class McapIndex:
     profile: str = ""
     #: ``counts`` come from the summary's statistics record (else from what was read).
     counted: bool = False
+
+    @cached_property
+    def whole(self) -> _U8:
+        """The file as one ``uint8`` buffer (a view of the mapping)."""
+        return np.frombuffer(self.data, np.uint8)
 
 
 def _msgtype(ch: Channel) -> str:
@@ -235,8 +241,14 @@ def _u(buf: _U8, pos: _I64, width: int) -> _I64:
     return sliding_window_view(buf, width)[pos].copy().view(kind)[:, 0].astype(np.int64)
 
 
-def _chunk_records(index: McapIndex, chunk: Any) -> _U8:
-    """The decompressed, CRC-checked records of a chunk."""
+def _chunk_records(index: McapIndex, chunk: Any, crc_ahead: dict[int, Any] | None = None) -> tuple[_U8, int, int]:
+    """The CRC-checked records of a chunk: a buffer and where in it they start and end.
+
+    An uncompressed chunk's records are a view of the file (the buffer is the
+    whole file), a compressed one's a buffer of its own. ``crc_ahead`` maps a
+    chunk's offset to the future CRC of its records when one is being computed
+    already (:func:`_crc_ahead`).
+    """
     data = index.data
     pos = chunk.chunk_start_offset
     if data[pos] != _OP_CHUNK:
@@ -252,9 +264,12 @@ def _chunk_records(index: McapIndex, chunk: Any) -> _U8:
         raise ValueError(f"chunk at byte {pos} runs past the end of the file")
     raw = memoryview(data)[p + 8 : p + 8 + rlen]
     out = decompress(compression, raw, uncompressed_size)
-    if crc and zlib.crc32(out) != crc:
+    ahead = (crc_ahead or {}).pop(pos, None) if out is raw else None
+    if crc and (ahead.result() if ahead is not None else zlib.crc32(out)) != crc:
         raise ValueError("CRC mismatch")
-    return np.frombuffer(out, np.uint8)
+    if out is raw:
+        return index.whole, p + 8, p + 8 + rlen
+    return np.frombuffer(out, np.uint8), 0, len(out)
 
 
 def _message_index(index: McapIndex, offset: int, channel_id: int) -> tuple[_I64, _I64]:
@@ -322,12 +337,13 @@ def topic_batches(
             yield RawBatch(buf, starts, lengths, np.array([t for t, _ in rows], np.int64))
         return
     wanted = [c for c in index.chunks if ids & c.message_index_offsets.keys() or not c.message_index_offsets]
-    with Progress(len(wanted), topic, progress) as bar:
+    group = _Group()
+    pool, crc_ahead = _crc_ahead(index, wanted)
+    with pool, Progress(len(wanted), topic, progress) as bar:
         for chunk in wanted:
             bar.advance()
-            n_expected = 0
             try:
-                buf = _chunk_records(index, chunk)
+                buf, base, end = _chunk_records(index, chunk, crc_ahead)
                 parts = [
                     _message_index(index, chunk.message_index_offsets[cid], cid)
                     for cid in sorted(ids & chunk.message_index_offsets.keys())
@@ -336,8 +352,7 @@ def topic_batches(
                     log_ns = np.concatenate([p[0] for p in parts])
                     offsets = np.concatenate([p[1] for p in parts])
                 else:
-                    log_ns, offsets = _scan_records(buf, ids)
-                n_expected = int(offsets.size)
+                    log_ns, offsets = _scan_records(buf[base:end], ids)
             except (ValueError, KeyError, IndexError, OSError, RuntimeError) as exc:
                 lost, t0, t1 = _indexed_span(index, chunk, ids)
                 events.append(
@@ -354,32 +369,96 @@ def topic_batches(
                     )
                 )
                 continue
-            order = np.argsort(offsets, kind="stable")
-            log_ns, offsets = log_ns[order], offsets[order]
-            ok = (offsets >= 0) & (offsets + 31 <= buf.size)
-            length = np.zeros(offsets.size, np.int64)
-            if np.any(ok):
-                o = offsets[ok]
-                length[ok] = _u(buf, o + 1, 8)
-                good = (buf[o] == _OP_MESSAGE) & np.isin(_u(buf, o + 9, 2), list(ids))
-                good &= (length[ok] >= 22) & (o + 9 + length[ok] <= buf.size)
-                good &= _u(buf, o + 15, 8) == log_ns[ok]
-                ok[np.flatnonzero(ok)] = good
-            if not np.all(ok):
-                bad = log_ns[~ok]
-                events.append(
-                    damage_event(
-                        "corrupt",
-                        f"{index.path}: chunk at byte {chunk.chunk_start_offset}: {bad.size} of {n_expected} message "
-                        f"record(s) of {topic} do not match the message index and were skipped",
-                        int(bad.min()),
-                        int(bad.max()),
-                        byte=chunk.chunk_start_offset,
-                        count=int(bad.size),
-                        topic=topic,
+            if buf is not group.buf and group.size:  # a buffer of its own: what was grouped goes first
+                yield group.batch(index, ids, topic, events)
+                group = _Group()
+            group.add(buf, chunk, offsets, log_ns, base=base, end=end)
+            if buf is not index.whole or group.size >= _LOCATE_GROUP:
+                yield group.batch(index, ids, topic, events)
+                group = _Group()
+    if group.size:
+        yield group.batch(index, ids, topic, events)
+
+
+#: Messages of uncompressed chunks located in one numpy pass.
+_LOCATE_GROUP = 65536
+
+
+def _crc_ahead(index: McapIndex, chunks: list[Any]) -> tuple[Any, dict[int, Any]]:
+    """A one-thread pool computing the CRCs of the uncompressed chunks among ``chunks``, in order.
+
+    zlib lets go of the interpreter while it sums a large buffer, so the sums
+    (a pass over every byte of the file, images included) run beside the
+    decoding instead of before it.
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
+    pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mcap-crc")
+    data = index.data
+    jobs: dict[int, Any] = {}
+    for c in chunks:
+        pos = c.chunk_start_offset
+        written = int.from_bytes(data[pos + 33 : pos + 37], "little") if pos + 37 <= len(data) else 0
+        if written and c.compression == "" and c.compressed_size == c.uncompressed_size:  # 0: no CRC written
+            end = c.chunk_start_offset + c.chunk_length
+            start = end - c.compressed_size
+            if 0 <= start <= end <= len(data):
+                jobs[c.chunk_start_offset] = pool.submit(zlib.crc32, memoryview(data)[start:end])
+    return pool, jobs
+
+
+@dataclass
+class _Group:
+    """Message records of chunks sharing one buffer (the file, for uncompressed chunks)."""
+
+    buf: Any = None
+    offsets: list[_I64] = field(default_factory=list)
+    log_ns: list[_I64] = field(default_factory=list)
+    limit: list[_I64] = field(default_factory=list)
+    chunks: list[Any] = field(default_factory=list)
+    size: int = 0
+
+    def add(self, buf: _U8, chunk: Any, offsets: _I64, log_ns: _I64, *, base: int, end: int) -> None:
+        order = np.argsort(offsets, kind="stable")
+        self.buf = buf
+        self.offsets.append(offsets[order] + base)
+        self.log_ns.append(log_ns[order])
+        self.limit.append(np.full(offsets.size, end, np.int64))
+        self.chunks.append(chunk)
+        self.size += int(offsets.size)
+
+    def batch(self, index: McapIndex, ids: set[int], topic: str, events: list[Event]) -> RawBatch:
+        """The verified payloads; records that do not match the message index are reported per chunk."""
+        buf = self.buf
+        offsets, log_ns, limit = np.concatenate(self.offsets), np.concatenate(self.log_ns), np.concatenate(self.limit)
+        ok = (offsets >= 0) & (offsets + 31 <= limit)
+        length = np.zeros(offsets.size, np.int64)
+        if np.any(ok):
+            o = offsets[ok]
+            length[ok] = _u(buf, o + 1, 8)
+            good = (buf[o] == _OP_MESSAGE) & np.isin(_u(buf, o + 9, 2), list(ids))
+            good &= (length[ok] >= 22) & (o + 9 + length[ok] <= limit[ok])
+            good &= _u(buf, o + 15, 8) == log_ns[ok]
+            ok[np.flatnonzero(ok)] = good
+        if not np.all(ok):
+            sizes = np.cumsum([0] + [x.size for x in self.offsets])
+            for k, chunk in enumerate(self.chunks):
+                bad = log_ns[sizes[k] : sizes[k + 1]][~ok[sizes[k] : sizes[k + 1]]]
+                if bad.size:
+                    events.append(
+                        damage_event(
+                            "corrupt",
+                            f"{index.path}: chunk at byte {chunk.chunk_start_offset}: {bad.size} of "
+                            f"{sizes[k + 1] - sizes[k]} message record(s) of {topic} do not match the message "
+                            "index and were skipped",
+                            int(bad.min()),
+                            int(bad.max()),
+                            byte=chunk.chunk_start_offset,
+                            count=int(bad.size),
+                            topic=topic,
+                        )
                     )
-                )
-            yield RawBatch(buf, offsets[ok] + 31, length[ok] - 22, log_ns[ok])
+        return RawBatch(buf, offsets[ok] + 31, length[ok] - 22, log_ns[ok])
 
 
 def _channel_of(index: McapIndex, topic: str) -> Channel:

@@ -49,6 +49,8 @@ _I64 = NDArray[np.int64]
 _OP_MSG, _OP_BAGHEADER, _OP_IDX, _OP_CHUNK, _OP_CHUNKINFO, _OP_CONN = 2, 3, 4, 5, 6, 7
 _MAGIC = b"#ROSBAG V2.0\n"
 _SQL_BATCH = 65536
+#: Row ids per aggregated query: results of a few MB stay in cache (16 k rows read ~1.5x faster than 64 k).
+_SQL_RANGE = 16384
 
 
 # --- ROS 1 ----------------------------------------------------------------------
@@ -380,10 +382,13 @@ _OP_FIELD = np.frombuffer(b"\x04\x00\x00\x00op=\x02", np.uint8)
 _OP_OFFSETS = (0, 13, 17, 30)
 
 
-def _locate(buf: _U8, offsets: _I64) -> tuple[_I64, _I64, NDArray[np.bool_]]:
-    """Payload starts and lengths of the message records at ``offsets``; the mask of those verified."""
+def _locate(buf: _U8, offsets: _I64, limit: _I64) -> tuple[_I64, _I64, NDArray[np.bool_]]:
+    """Payload starts and lengths of the message records at ``offsets``; the mask of those verified.
+
+    ``limit`` is where each record's chunk ends: a record must lie before it.
+    """
     n = offsets.size
-    ok = offsets + 8 + _MSG_HEADER_LEN <= buf.size
+    ok = offsets + 8 + _MSG_HEADER_LEN <= limit
     starts = np.zeros(n, np.int64)
     lengths = np.zeros(n, np.int64)
     if not np.any(ok):
@@ -396,7 +401,7 @@ def _locate(buf: _U8, offsets: _I64) -> tuple[_I64, _I64, NDArray[np.bool_]]:
         is_msg |= np.all(header[:, k : k + 8] == _OP_FIELD, axis=1)
     good = (hlen == _MSG_HEADER_LEN) & is_msg
     dlen = np.where(good, _u32_at(buf, np.where(good, off + 4 + _MSG_HEADER_LEN, 0)), 0)
-    good &= off + 8 + _MSG_HEADER_LEN + dlen <= buf.size
+    good &= off + 8 + _MSG_HEADER_LEN + dlen <= limit[ok]
     sub = np.flatnonzero(ok)
     starts[sub] = off + 8 + _MSG_HEADER_LEN
     lengths[sub] = dlen
@@ -423,20 +428,61 @@ def _ros1_topics(bag: _Ros1Bag) -> list[TopicInfo]:
     return [TopicInfo(name, t, n, t0, t1, "ros1") for name, (t, n, t0, t1) in sorted(per.items())]
 
 
+@dataclass
+class _Located:
+    """Message records of one or more chunks sharing a buffer, waiting to be located."""
+
+    offsets: list[_I64] = field(default_factory=list)  # record offsets in the buffer
+    log_ns: list[_I64] = field(default_factory=list)
+    limit: list[_I64] = field(default_factory=list)  # end of each record's chunk in the buffer
+    chunks: list[_Chunk] = field(default_factory=list)
+    size: int = 0
+
+    def add(self, chunk: _Chunk, index: Sequence[tuple[_I64, _I64]], base: int, end: int) -> None:
+        log_ns = np.concatenate([i[0] for i in index])
+        offsets = np.concatenate([i[1] for i in index])
+        order = np.argsort(offsets, kind="stable")  # file order inside the chunk
+        self.offsets.append(offsets[order] + base)
+        self.log_ns.append(log_ns[order])
+        self.limit.append(np.full(offsets.size, end, np.int64))
+        self.chunks.append(chunk)
+        self.size += int(offsets.size)
+
+
+#: Messages of uncompressed chunks located in one numpy pass.
+_LOCATE_GROUP = 65536
+
+
 def _ros1_batches(
     bag: _Ros1Bag, conn_ids: set[int], progress: bool, label: str, events: list[Event]
 ) -> Iterator[RawBatch]:
-    """Raw payloads of the connections ``conn_ids``, chunk by chunk in file order; problems go to ``events``."""
+    """Raw payloads of the connections ``conn_ids``, chunk by chunk in file order; problems go to ``events``.
+
+    Uncompressed chunks are views of the file: their messages are located
+    together, many chunks in one pass over the file's buffer.
+    """
     wanted = [c for c in bag.chunks if not c.indexed or conn_ids & c.index.keys()]
+    whole = np.frombuffer(bag.data, np.uint8)
+    group = _Located()
     with Progress(len(wanted), label, progress) as bar:
         for chunk in wanted:
             bar.advance()
-            counts = {k: int(v[0].size) for k, v in chunk.index.items() if k in conn_ids}
+            index = [v for k, v in chunk.index.items() if k in conn_ids]
+            if chunk.indexed and chunk.compression == "none" and chunk.data_len == chunk.size:
+                if index:
+                    group.add(chunk, index, chunk.data_start, chunk.data_start + chunk.data_len)
+                if group.size >= _LOCATE_GROUP:
+                    yield from _indexed_batch(whole, group, bag=bag, label=label, events=events)
+                    group = _Located()
+                continue
+            if group.size:  # keep file order: what was grouped goes first
+                yield from _indexed_batch(whole, group, bag=bag, label=label, events=events)
+                group = _Located()
             try:
                 buf = _decompress(bag, chunk)
             except (OSError, ValueError, EOFError, RuntimeError) as exc:
-                lost: int | None = sum(counts.values()) if chunk.indexed else None
-                times = np.concatenate([chunk.index[k][0] for k in counts]) if counts else np.zeros(0, np.int64)
+                lost: int | None = sum(int(v[0].size) for v in index) if chunk.indexed else None
+                times = np.concatenate([v[0] for v in index]) if index else np.zeros(0, np.int64)
                 t0, t1 = (int(times.min()), int(times.max())) if times.size else (None, None)
                 events.append(
                     damage_event(
@@ -452,33 +498,30 @@ def _ros1_batches(
                 )
                 continue
             if chunk.indexed:
-                batch = _indexed_batch(
-                    buf, index=[chunk.index[k] for k in counts], bag=bag, chunk=chunk, label=label, events=events
-                )
+                if index:
+                    one = _Located()
+                    one.add(chunk, index, 0, buf.size)
+                    yield from _indexed_batch(buf, one, bag=bag, label=label, events=events)
             else:
                 batch = _scanned_batch(buf, bag=bag, chunk=chunk, conn_ids=conn_ids, label=label, events=events)
-            if batch is not None:
-                yield batch
+                if batch is not None:
+                    yield batch
+    if group.size:
+        yield from _indexed_batch(whole, group, bag=bag, label=label, events=events)
 
 
-def _indexed_batch(
-    buf: _U8, *, index: Sequence[tuple[_I64, _I64]], bag: _Ros1Bag, chunk: _Chunk, label: str, events: list[Event]
-) -> RawBatch | None:
-    if not index:
-        return None
-    log_ns = np.concatenate([i[0] for i in index])
-    offsets = np.concatenate([i[1] for i in index])
-    order = np.argsort(offsets, kind="stable")  # file order inside the chunk
-    log_ns, offsets = log_ns[order], offsets[order]
-    starts, lengths, ok = _locate(buf, offsets)
+def _indexed_batch(buf: _U8, group: _Located, *, bag: _Ros1Bag, label: str, events: list[Event]) -> Iterator[RawBatch]:
+    offsets = np.concatenate(group.offsets)
+    log_ns = np.concatenate(group.log_ns)
+    limit = np.concatenate(group.limit)
+    starts, lengths, ok = _locate(buf, offsets, limit)
     if not np.all(ok):
         # Not a plain message record: parse those few one by one, as the format allows.
-        raw = buf.tobytes()
         for i in np.flatnonzero(~ok).tolist():
-            pos = int(offsets[i])
+            pos, end = int(offsets[i]), int(limit[i])
             try:
                 while True:
-                    fields, dstart, dlen, pos = _record(raw, pos, buf.size)
+                    fields, dstart, dlen, pos = _record(buf, pos, end)
                     if fields.get("op", b"\xff")[0] != _OP_CONN:
                         break
                 if fields.get("op", b"\xff")[0] != _OP_MSG:
@@ -487,19 +530,23 @@ def _indexed_batch(
             except (EOFError, ValueError, KeyError, IndexError):
                 continue
     if not np.all(ok):
-        bad = log_ns[~ok]
-        events.append(
-            damage_event(
-                "corrupt",
-                f"{bag.path}: chunk at byte {chunk.pos}: {bad.size} message record(s) of {label} are damaged "
-                f"(record times {int(bad.min())}..{int(bad.max())} ns) and were skipped",
-                int(bad.min()),
-                int(bad.max()),
-                byte=chunk.pos,
-                count=int(bad.size),
+        sizes = np.cumsum([0] + [o.size for o in group.offsets])
+        for k, chunk in enumerate(group.chunks):
+            bad = log_ns[sizes[k] : sizes[k + 1]][~ok[sizes[k] : sizes[k + 1]]]
+            if not bad.size:
+                continue
+            events.append(
+                damage_event(
+                    "corrupt",
+                    f"{bag.path}: chunk at byte {chunk.pos}: {bad.size} message record(s) of {label} are damaged "
+                    f"(record times {int(bad.min())}..{int(bad.max())} ns) and were skipped",
+                    int(bad.min()),
+                    int(bad.max()),
+                    byte=chunk.pos,
+                    count=int(bad.size),
+                )
             )
-        )
-    return RawBatch(buf, starts[ok], lengths[ok], log_ns[ok])
+    yield RawBatch(buf, starts[ok], lengths[ok], log_ns[ok])
 
 
 def _scanned_batch(
@@ -558,6 +605,204 @@ def _ros1_deserializer(conn: _Conn) -> tuple[Any, str, bool]:
 
 
 # --- ROS 2 ----------------------------------------------------------------------
+
+
+@dataclass
+class _Sqlite:
+    """One sqlite3 storage file opened directly, without counting its rows."""
+
+    path: Path
+    db: Any  # apsw.Connection
+    topic_ids: dict[str, list[int]]
+
+
+@dataclass
+class _SqliteBag:
+    """A ROS 2 sqlite3 bag (directory or bare ``.db3``) on the fast path.
+
+    Opened here rather than by rosbags, whose reader counts every topic's rows
+    (a scan of the whole table) before the first message is read.
+    """
+
+    path: Path
+    files: list[_Sqlite]
+    topics: list[TopicInfo]  # counts from metadata.yaml; 0 for a bare .db3 (nothing lists them)
+    definitions: dict[str, tuple[str, str]]  # msgtype → (text, msg|idl)
+    listed: bool
+
+    def close(self) -> None:
+        for f in self.files:
+            f.db.close()
+
+    def detailed(self, topic: TopicInfo) -> TopicInfo:
+        """``topic`` with its record-time span (and its count, when nothing lists it): a scan of the table."""
+        count, t0, t1 = 0, None, None
+        for f in self.files:
+            ids = f.topic_ids.get(topic.name, [])
+            if ids:
+                marks = ",".join("?" * len(ids))
+                query = f"SELECT COUNT(*), MIN(timestamp), MAX(timestamp) FROM messages WHERE topic_id IN ({marks})"
+                n, lo, hi = f.db.execute(query, ids).fetchone()
+                count += int(n)
+                if lo is not None:
+                    t0 = int(lo) if t0 is None else min(t0, int(lo))
+                    t1 = int(hi) if t1 is None else max(t1, int(hi))
+        return TopicInfo(topic.name, topic.msgtype, topic.count if self.listed else count, t0, t1, "cdr")
+
+
+def _sqlite_metadata(path: Path) -> tuple[list[Path], dict[str, TopicInfo]] | None:
+    """Storage files and listed topics of an uncompressed sqlite3 bag directory (``None``: anything else)."""
+    from ruamel.yaml import YAML
+
+    topics: dict[str, TopicInfo] = {}
+    try:
+        info = YAML(typ="safe").load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+        plain = (info.get("compression_mode") or "none").lower() == "none"
+        if info["storage_identifier"] != "sqlite3" or int(info["version"]) > 9 or not plain:
+            return None
+        files = [path / Path(str(x)).name for x in info["relative_file_paths"]]
+        for t in info["topics_with_message_count"]:
+            meta = t["topic_metadata"]
+            if meta["serialization_format"] != "cdr":
+                return None
+            name = meta["name"]
+            count = int(t["message_count"]) + (topics[name].count if name in topics else 0)
+            topics[name] = TopicInfo(name, normalize_type(meta["type"]), count, encoding="cdr")
+    except Exception:
+        return None
+    return files, topics
+
+
+def _sqlite_file(file: Path, topics: dict[str, TopicInfo] | None, definitions: dict[str, tuple[str, str]]) -> _Sqlite:
+    """Open one storage file; its topics go into ``topics`` (when given) and its definitions into ``definitions``.
+
+    Raises:
+        ValueError: not the usual layout (rosbags' reader is then asked instead).
+    """
+    import apsw
+
+    if not file.is_file():
+        raise ValueError("missing storage file")
+    db = apsw.Connection(f"file:{file}?immutable=1", flags=apsw.SQLITE_OPEN_READONLY | apsw.SQLITE_OPEN_URI)
+    out = _Sqlite(file, db, {})
+    try:
+        tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+        encoding = db.execute("PRAGMA encoding").fetchone()
+        if not {"messages", "topics"} <= tables or encoding is None or encoding[0] != "UTF-8":
+            raise ValueError("not the usual layout")
+        for tid, name, msgtype, fmt in db.execute("SELECT id, name, type, serialization_format FROM topics"):
+            if fmt != "cdr":
+                raise ValueError("not cdr")
+            out.topic_ids.setdefault(name, []).append(int(tid))
+            if topics is not None and name not in topics:
+                topics[name] = TopicInfo(name, normalize_type(msgtype), 0, encoding="cdr")
+        if "message_definitions" in tables:
+            query = "SELECT topic_type, encoding, encoded_message_definition FROM message_definitions"
+            for msgtype, encoding, text in db.execute(query):
+                if text and encoding in ("ros2msg", "ros2idl"):
+                    definitions.setdefault(normalize_type(msgtype), (text, encoding[4:]))
+    except BaseException:
+        db.close()
+        raise
+    return out
+
+
+def _sqlite_fast(path: Path) -> _SqliteBag | None:
+    """Open an uncompressed sqlite3 bag directly; ``None`` when rosbags' reader should (anything unusual).
+
+    Everything refused here (compression, other storage, old schemas, damaged
+    metadata) goes to rosbags' reader, which reads it or says what is wrong.
+    """
+    if path.is_dir():
+        found = _sqlite_metadata(path)
+        if found is None:
+            return None
+        files, topics = found
+    else:
+        files, topics = [path], {}
+    opened: list[_Sqlite] = []
+    definitions: dict[str, tuple[str, str]] = {}
+    try:
+        for file in files:
+            opened.append(_sqlite_file(file, None if path.is_dir() else topics, definitions))
+    except Exception:
+        for f in opened:
+            f.db.close()
+        return None
+    return _SqliteBag(path, opened, sorted(topics.values(), key=lambda t: t.name), definitions, path.is_dir())
+
+
+def normalize_type(msgtype: str) -> str:
+    """``pkg/msg/Name`` for ``pkg/Name`` or ``pkg/msg/Name``."""
+    from rosbags.typesys.msg import normalize_msgtype
+
+    return str(normalize_msgtype(msgtype))
+
+
+#: The query plan the aggregated read relies on: a scan of a rowid range, in rowid order.
+_ROWID_RANGE = "USING INTEGER PRIMARY KEY"
+
+
+def _sqlite_dense_batches(bag: _SqliteBag, topic: str, progress: bool) -> Iterator[RawBatch]:
+    """The topic's payloads, :data:`_SQL_RANGE` row ids at a time, each range fetched as one blob.
+
+    sqlite concatenates the payloads (and hex-encodes their lengths and record
+    times) itself, so no Python object is made per message. The rows of a
+    range come in row-id order, which the query plan is checked for.
+    """
+    import apsw
+
+    read = 0
+    for f in bag.files:
+        ids = f.topic_ids.get(topic, [])
+        if not ids:
+            continue
+        marks = ",".join("?" * len(ids))
+        query = (
+            "SELECT CAST(group_concat(data, '') AS BLOB), "
+            "CAST(group_concat(printf('%016x', length(CAST(data AS BLOB))), '') AS BLOB), "
+            "CAST(group_concat(printf('%016x', timestamp), '') AS BLOB) "
+            f"FROM messages WHERE id >= ? AND id < ? AND topic_id IN ({marks})"
+        )
+        try:
+            plan = " ".join(str(r[-1]) for r in f.db.execute(f"EXPLAIN QUERY PLAN {query}", [0, 1, *ids]))
+            if _ROWID_RANGE not in plan:
+                raise InputError(f"{f.path}: unexpected query plan for reading messages in order: {plan}")
+            lo, hi = f.db.execute("SELECT MIN(id), MAX(id) FROM messages").fetchone()
+            if lo is None:
+                continue
+            starts_at = range(int(lo), int(hi) + 1, _SQL_RANGE)
+            with Progress(len(starts_at), topic, progress) as bar:
+                for first in starts_at:
+                    bar.advance()
+                    blob, lengths_hex, times_hex = f.db.execute(query, [first, first + _SQL_RANGE, *ids]).fetchone()
+                    if blob is None:
+                        continue
+                    lengths = np.frombuffer(bytes.fromhex(lengths_hex.decode("ascii")), ">i8").astype(np.int64)
+                    log_ns = np.frombuffer(bytes.fromhex(times_hex.decode("ascii")), ">i8").astype(np.int64)
+                    buf = np.frombuffer(blob, np.uint8)
+                    if lengths.size != log_ns.size or int(lengths.sum()) != buf.size:
+                        raise InputError(f"{f.path}: message rows {first}.. do not add up: {lengths.size} lengths")
+                    starts = np.zeros(lengths.size, np.int64)
+                    np.cumsum(lengths[:-1], out=starts[1:])
+                    read += int(lengths.size)
+                    yield RawBatch(buf, starts, lengths, log_ns, dense=True)
+        except apsw.Error as exc:
+            raise InputError(
+                f"{bag.path}: the sqlite3 database {f.path.name} is damaged after {read} message(s) of {topic}: {exc}"
+            ) from None
+
+
+def _sqlite_fast_read(bag: _SqliteBag, options: ReadOptions) -> tuple[Any, ...]:
+    """``chosen, arrays, log_ns, failed, types`` of the IMU topic of a bag opened by :func:`_sqlite_fast`."""
+    topics = bag.topics
+    if options.topic is None and sum(t.is_imu for t in topics) > 1:
+        topics = [bag.detailed(t) if t.is_imu else t for t in topics]  # the error names each one's rate
+    chosen = choose_imu_topic(str(bag.path), topics, options.topic)
+    text, dfmt = bag.definitions.get(chosen.msgtype, ("", ""))
+    des, types = make_deserializer(chosen.msgtype, "cdr", text, dfmt)
+    arrays, log_ns, failed = decode_batches(_sqlite_dense_batches(bag, chosen.name, options.progress), "cdr", des)
+    return chosen, arrays, log_ns, failed, types
 
 
 def _ros2_open(path: Path) -> Any:
@@ -712,6 +957,14 @@ def read(path: Path, options: ReadOptions) -> GyroStream:
         arrays, log_ns, failed = decode_batches(batches, "ros1", des, trusted)
         fmt, listed, listed_by = "ros1", bag.listed(ids), "the bag's index"
         meta: dict[str, Any] = {"types": types, "md5sum": conns[0].md5sum}
+    elif (fast := _sqlite_fast(path)) is not None:
+        try:
+            chosen, arrays, log_ns, failed, types = _sqlite_fast_read(fast, options)
+        finally:
+            fast.close()
+        all_events = []
+        fmt, listed, listed_by = "ros2", chosen.count if fast.listed else None, "metadata.yaml"
+        meta = {"types": types}
     else:
         reader = _ros2_open(path)
         try:
