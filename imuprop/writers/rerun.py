@@ -392,7 +392,9 @@ def blueprint(result: PipelineResult) -> rrb.Blueprint:
         rrb.TimeSeriesView(origin="plots/gyro", name="ω_b (rad/s)"),
     ]
     if any(o.trajectory.method != "euler" for o in result.runs):
-        plots.append(rrb.TimeSeriesView(origin="plots/numerical", name="numerical drift (‖q‖−1, RᵀR−I, det R−1)"))
+        plots.append(
+            rrb.TimeSeriesView(origin="plots/numerical", name="numerical drift (|q|-1, |R^T R - I|, det R - 1)")
+        )
     plots += [
         rrb.TextLogView(origin="events", name="events"),
     ]
