@@ -118,6 +118,34 @@ COMMON_DEFAULTS: Mapping[str, Any] = {
 }
 
 
+# A log longer than this is almost surely a typo (and would not fit in memory as text).
+MAX_SAMPLES = 50_000_000
+
+
+def _typed(motion_name: str, key: str, value: Any, default: Any) -> Any:
+    """A parameter checked against the type of its default (vector, integer, number or text)."""
+    where = f"simulate {motion_name}: {key}"
+    if isinstance(default, tuple):
+        return tuple(_vec3(value, key).tolist())
+    if isinstance(default, str):
+        if not isinstance(value, str):
+            raise ConfigError(f"{where}: expected text, found {value!r}")
+        return value
+    if default is None:  # optional number (ramp_s): checked where it is used
+        return value
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{where}: expected a number, found {value!r}") from None
+    if not math.isfinite(number):
+        raise ConfigError(f"{where}: expected a finite number, found {value!r}")
+    if isinstance(default, int):
+        if number != int(number):
+            raise ConfigError(f"{where}: expected a whole number, found {value!r}")
+        return int(number)
+    return number
+
+
 def _vec3(value: Any, name: str) -> FloatArray:
     try:
         v = np.asarray(value, dtype=np.float64).reshape(-1)
@@ -290,6 +318,42 @@ def _timestamps(n: int, rate_hz: float, jitter: float, t0_ns: int, rng: np.rando
     return out
 
 
+def _check_common(name: str, p: dict[str, Any], rate_hz: float, duration_s: float) -> None:
+    """Range checks of the common parameters; fills in the default ``ramp_s``.
+
+    Raises:
+        ConfigError: a value out of range, naming the parameter.
+    """
+    if not (math.isfinite(rate_hz) and rate_hz > 0 and math.isfinite(duration_s) and duration_s > 0):
+        raise ConfigError(f"simulate {name}: expected positive rate and duration, found {rate_hz} Hz, {duration_s} s")
+    if duration_s * rate_hz > MAX_SAMPLES:
+        raise ConfigError(
+            f"simulate {name}: {duration_s:g} s at {rate_hz:g} Hz is {duration_s * rate_hz:.3g} samples; "
+            f"expected at most {MAX_SAMPLES:.0e}"
+        )
+    if not p["noise_rad_s"] >= 0:
+        raise ConfigError(f"simulate {name}: expected noise_rad_s >= 0, found {p['noise_rad_s']}")
+    if p["seed"] < 0:
+        raise ConfigError(f"simulate {name}: expected a seed >= 0, found {p['seed']}")
+    if not -(2**62) <= p["t0_ns"] <= 2**62:
+        raise ConfigError(f"simulate {name}: expected |t0_ns| <= 2^62 so stamps fit int64, found {p['t0_ns']}")
+    jitter = float(p["jitter"])
+    if not 0.0 <= jitter < 1.0:
+        raise ConfigError(f"simulate {name}: expected 0 <= jitter < 1, found {jitter}")
+    if p["frame"] not in ("body", "world"):
+        raise ConfigError(f"simulate {name}: expected frame body or world, found {p['frame']!r}")
+    still_s = float(p["still_s"])
+    if not still_s >= 0:
+        raise ConfigError(f"simulate {name}: expected still_s >= 0, found {still_s}")
+    try:
+        ramp_s = (DEFAULT_RAMP_S if still_s > 0 else 0.0) if p["ramp_s"] is None else float(p["ramp_s"])
+    except (TypeError, ValueError):
+        ramp_s = math.nan
+    if not (math.isfinite(ramp_s) and ramp_s >= 0):
+        raise ConfigError(f"simulate {name}: expected ramp_s >= 0 seconds, found {p['ramp_s']!r}")
+    p["ramp_s"] = ramp_s
+
+
 def motion(name: str, *, rate_hz: float = 200.0, duration_s: float = 10.0, **params: Any) -> SimulatedMotion:
     """Simulate a motion (a key of :data:`MOTIONS`).
 
@@ -313,24 +377,9 @@ def motion(name: str, *, rate_hz: float = 200.0, duration_s: float = 10.0, **par
     unknown = sorted(set(params) - set(known))
     if unknown:
         raise ConfigError(f"simulate {name}: unknown parameter(s) {', '.join(unknown)}; expected {', '.join(known)}")
-    p: dict[str, Any] = {**known, **params}
-    if not (math.isfinite(rate_hz) and rate_hz > 0 and math.isfinite(duration_s) and duration_s > 0):
-        raise ConfigError(f"simulate {name}: expected positive rate and duration, found {rate_hz} Hz, {duration_s} s")
-    jitter = float(p["jitter"])
-    if not 0.0 <= jitter < 1.0:
-        raise ConfigError(f"simulate {name}: expected 0 <= jitter < 1, found {jitter}")
-    if p["frame"] not in ("body", "world"):
-        raise ConfigError(f"simulate {name}: expected frame body or world, found {p['frame']!r}")
-    still_s = float(p["still_s"])
-    if not still_s >= 0:
-        raise ConfigError(f"simulate {name}: expected still_s >= 0, found {still_s}")
-    try:
-        ramp_s = (DEFAULT_RAMP_S if still_s > 0 else 0.0) if p["ramp_s"] is None else float(p["ramp_s"])
-    except (TypeError, ValueError):
-        ramp_s = math.nan
-    if not (math.isfinite(ramp_s) and ramp_s >= 0):
-        raise ConfigError(f"simulate {name}: expected ramp_s >= 0 seconds, found {p['ramp_s']!r}")
-    p["ramp_s"] = ramp_s
+    p: dict[str, Any] = {**known, **{k: _typed(name, k, v, known[k]) for k, v in params.items()}}
+    _check_common(name, p, rate_hz, duration_s)
+    jitter, still_s, ramp_s = float(p["jitter"]), float(p["still_s"]), float(p["ramp_s"])
 
     jitter_rng, noise_rng = np.random.default_rng(int(p["seed"])).spawn(2)
     n = max(2, round(duration_s * rate_hz) + 1)

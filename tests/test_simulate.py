@@ -228,3 +228,28 @@ def test_static_bias_over_a_still_start_recovers_the_injected_bias() -> None:
     np.testing.assert_allclose(static_bias(to_stream(step)).rad_s, bias, atol=1e-6)
     traj = integrate(to_stream(step), bias=info.rad_s, initial=step.quat_wxyz[0])
     assert np.degrees(so3.geodesic_angle(traj.quat_wxyz, step.quat_wxyz)[-1]) > 0.1
+
+
+@pytest.mark.parametrize(
+    ("name", "params", "message"),
+    [
+        ("constant", {"seed": "abc"}, "seed: expected a number"),
+        ("constant", {"rate_rad_s": "abc"}, "rate_rad_s: expected a number"),
+        ("constant", {"jitter": "abc"}, "jitter: expected a number"),
+        ("coning", {"half_angle_deg": "abc"}, "half_angle_deg: expected a number"),
+        ("constant", {"still_s": "abc"}, "still_s: expected a number"),
+        ("constant", {"t0_ns": 1.5e30}, "t0_ns"),
+        ("constant", {"seed": 1.5}, "whole number"),
+        ("constant", {"noise_rad_s": -1.0}, "noise_rad_s >= 0"),
+        ("constant", {"axis": [1.0, 2.0]}, "three"),
+        ("constant", {"frame": 3.0}, "expected text"),
+    ],
+)
+def test_bad_parameter_values_name_the_parameter(name: str, params: dict[str, object], message: str) -> None:
+    with pytest.raises(ConfigError, match=message):
+        motion(name, rate_hz=100.0, duration_s=1.0, **params)
+
+
+def test_absurd_length_is_refused_before_allocating() -> None:
+    with pytest.raises(ConfigError, match="samples"):
+        motion("constant", rate_hz=1e12, duration_s=10.0)
