@@ -5,8 +5,11 @@
 Writes one log per format into a temporary folder (an IMU topic plus an image
 topic interleaved), then reads the IMU topic end to end (file → t_ns, ω) twice
 in separate processes: with ``imuprop.read`` and with rosbags' ``AnyReader``
-deserialising every message, the baseline. Prints messages/s of both, their
-ratio and each process's peak resident memory.
+deserialising every message, the baseline. Prints messages/s of both (wall
+clock, and CPU time of the process: on a shared machine the wall clock also
+measures the neighbours), their ratio, each process's peak resident memory and
+whether the targets are met: at least 4x the baseline in every format, and at
+least 1 M messages/s for ROS 2 sqlite3 and both MCAP forms.
 """
 
 from __future__ import annotations
@@ -20,6 +23,9 @@ import time
 from pathlib import Path
 
 FORMATS = {"ros1": "log.bag", "ros2-sqlite3": "sqlite3", "ros2-mcap": "mcapbag", "mcap": "log.mcap"}
+TARGET_RATIO = 4.0
+#: messages/s imuprop must reach, per format (none for ROS 1).
+TARGET_RATE = {"ros2-sqlite3": 1e6, "ros2-mcap": 1e6, "mcap": 1e6}
 
 
 def _write(folder: Path, n: int, image_bytes: int, every: int) -> dict[str, Path]:
@@ -61,8 +67,8 @@ def _measure(which: str, path: str) -> None:
     import imuprop.readers.rosbag
 
     start = time.perf_counter()
+    cpu_start = time.process_time()
     if which == "imuprop":
-
         stream = imuprop.read(path, topic="/imu/data")
         n, check = len(stream), float(stream.omega_b.sum())
     else:
@@ -95,8 +101,9 @@ def _measure(which: str, path: str) -> None:
         np.array(t_ns, np.int64)
         n, check = len(arr), float(arr.sum())
     seconds = time.perf_counter() - start
+    cpu = time.process_time() - cpu_start
     rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    print(json.dumps({"seconds": seconds, "messages": n, "check": check, "rss_mb": rss_mb}))
+    print(json.dumps({"seconds": seconds, "cpu": cpu, "messages": n, "check": check, "rss_mb": rss_mb}))
 
 
 def _child(which: str, path: Path) -> dict[str, float]:
@@ -119,9 +126,10 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         paths = _write(Path(tmp), args.messages, args.image_bytes, args.image_every)
         print(
-            f"{args.messages} IMU messages, one {args.image_bytes}-byte image every {args.image_every}\n"
+            f"{args.messages} IMU messages, one {args.image_bytes}-byte image every {args.image_every}; "
+            f"targets: >= {TARGET_RATIO:g}x the baseline, >= 1 M msg/s for ROS 2 sqlite3 and MCAP\n"
             f"{'format':13s} {'imuprop msg/s':>14s} {'baseline msg/s':>15s} {'ratio':>6s} "
-            f"{'imuprop RSS':>12s} {'baseline RSS':>13s}"
+            f"{'cpu msg/s':>10s} {'cpu base':>10s} {'ratio':>6s} {'imuprop RSS':>12s} {'baseline RSS':>13s}  verdict"
         )
         for fmt, path in paths.items():
             ours = _child("imuprop", path)
@@ -130,9 +138,18 @@ def main() -> None:
                 raise SystemExit(f"{fmt}: imuprop and the baseline disagree: {ours} vs {base}")
             r_ours = ours["messages"] / ours["seconds"]
             r_base = base["messages"] / base["seconds"]
+            c_ours = ours["messages"] / ours["cpu"]
+            c_base = base["messages"] / base["cpu"]
+            missed = []
+            if r_ours / r_base < TARGET_RATIO:
+                missed.append(f"ratio < {TARGET_RATIO:g}x")
+            if r_ours < TARGET_RATE.get(fmt, 0.0):
+                missed.append(f"< {TARGET_RATE[fmt] / 1e6:g} M msg/s")
             print(
                 f"{fmt:13s} {r_ours:14,.0f} {r_base:15,.0f} {r_ours / r_base:5.1f}x "
-                f"{ours['rss_mb']:9.0f} MB {base['rss_mb']:10.0f} MB"
+                f"{c_ours:10,.0f} {c_base:10,.0f} {c_ours / c_base:5.1f}x "
+                f"{ours['rss_mb']:9.0f} MB {base['rss_mb']:10.0f} MB  "
+                + ("met" if not missed else "missed: " + ", ".join(missed))
             )
 
 
