@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from imuprop import so3
+from imuprop.bias import parse_bias
 from imuprop.errors import ConfigError, TimingError
 from imuprop.model import Event, GyroStream, Trajectory
 
@@ -123,9 +124,25 @@ def check_stream(t_ns: IntArray, omega: FloatArray, source: str) -> None:
         raise TimingError(f"{source}: expected finite angular rates, found {omega[i].tolist()} at sample {i}")
 
 
-def _initial_quat(initial: ArrayLike | None) -> FloatArray:
-    if initial is None:
-        return np.array([1.0, 0.0, 0.0, 0.0])
+def parse_initial(initial: str | ArrayLike) -> FloatArray:
+    """The orientation at the first sample when no reference aligns the runs, wxyz ``(4,)``.
+
+    ``initial`` is ``--initial``'s text (``identity``, ``auto`` — identity
+    here —, ``"ROLL,PITCH,YAW"`` in degrees) or a wxyz quaternion (normalised).
+
+    Raises:
+        ConfigError: ``reference`` (there is none to start from), or anything else.
+    """
+    if isinstance(initial, str):
+        name = initial.strip().lower()
+        if name in ("identity", "auto"):
+            return np.array([1.0, 0.0, 0.0, 0.0])
+        if name == "reference":
+            raise ConfigError("--initial reference: expected a reference overlapping the log, found none")
+        try:
+            return so3.euler_zyx_to_quat(so3.parse_rpy_deg(initial))
+        except ValueError as exc:
+            raise ConfigError(f"--initial: {exc} (or identity|reference)") from None
     q = np.asarray(initial, dtype=np.float64).reshape(-1)
     if q.shape != (4,) or not np.all(np.isfinite(q)) or np.linalg.norm(q) == 0.0:
         raise ConfigError(
@@ -135,13 +152,22 @@ def _initial_quat(initial: ArrayLike | None) -> FloatArray:
     return out
 
 
-def _bias(bias: ArrayLike | None) -> FloatArray | None:
+def _initial_quat(initial: str | ArrayLike | None) -> FloatArray:
+    return np.array([1.0, 0.0, 0.0, 0.0]) if initial is None else parse_initial(initial)
+
+
+def _bias(bias: str | ArrayLike | None) -> FloatArray | None:
     if bias is None:
         return None
-    b = np.asarray(bias, dtype=np.float64).reshape(-1)
-    if b.shape != (3,) or not np.all(np.isfinite(b)):
-        raise ConfigError(f"bias: expected three finite rad/s values, found {np.asarray(bias).tolist()}")
-    return b
+    choice = parse_bias(bias)
+    if isinstance(choice, str):
+        if choice == "none":
+            return None
+        raise ConfigError(
+            f"bias {choice!r}: estimating a bias needs the whole stream and a reference or still intervals; "
+            f"use imuprop.compare(..., bias={choice!r}) or give X,Y,Z in rad/s"
+        )
+    return choice
 
 
 def pitch_of_quat(quat_wxyz: FloatArray) -> FloatArray:
@@ -382,8 +408,8 @@ def integrate(
     solver: str = DEFAULT_SOLVER,
     omega: str = DEFAULT_OMEGA,
     omega_frame: str = "body",
-    bias: ArrayLike | None = None,
-    initial: ArrayLike | None = None,
+    bias: str | ArrayLike | None = None,
+    initial: str | ArrayLike | None = None,
     renormalize: str | int = "every",
     gimbal_margin_deg: float = 1.0,
 ) -> Trajectory:
@@ -395,8 +421,11 @@ def integrate(
         solver: ``exp`` (not with ``euler``), ``rk4`` or ``forward`` (``zoh`` only).
         omega: ω between samples: ``zoh``, ``linear`` or ``cubic``.
         omega_frame: ``body`` (ω_b, the default) or ``world`` (the array holds ω_i).
-        bias: ``(3,)`` rad/s subtracted from every rate, or ``None``.
-        initial: ``(4,)`` wxyz initial orientation q_ib(t_0); ``None`` is identity.
+        bias: ``(3,)`` rad/s (or ``"X,Y,Z"`` text) subtracted from every rate, or
+            ``None``/``"none"``; estimated biases (``static``, ``fit``) need
+            :func:`imuprop.compare`, which sees the whole stream.
+        initial: ``(4,)`` wxyz initial orientation q_ib(t_0), ``"ROLL,PITCH,YAW"`` in
+            degrees or ``"identity"``; ``None`` is identity.
         renormalize: ``every``, ``never`` or N (every N-th step) for the quaternion
             norm / matrix orthonormality; no effect on ``euler``.
         gimbal_margin_deg: |cos pitch| < sin(margin) is reported as gimbal lock.

@@ -41,6 +41,7 @@ from imuprop.integrate import (
     Solver,
     default_solver,
     integrate,
+    parse_initial,
 )
 from imuprop.metrics import AttitudeError, attitude_error, drift, gimbal_departures, most_accurate, numerical_drift
 from imuprop.model import (
@@ -266,31 +267,6 @@ def reference_gap_ns(reference: OrientationSeries, factor: float = REFERENCE_GAP
     if len(reference) < 3:
         return None
     return int(factor * float(np.median(np.diff(reference.t_ns))))
-
-
-def parse_initial(initial: str | ArrayLike) -> FloatArray:
-    """The orientation at the first sample when no reference aligns the runs, wxyz ``(4,)``.
-
-    ``initial`` is ``--initial``'s text (``identity``, ``auto`` — identity
-    here —, ``"ROLL,PITCH,YAW"`` in degrees) or a wxyz quaternion (normalised).
-
-    Raises:
-        ConfigError: ``reference`` (there is none to start from), or anything else.
-    """
-    if isinstance(initial, str):
-        name = initial.strip().lower()
-        if name in ("identity", "auto"):
-            return np.array([1.0, 0.0, 0.0, 0.0])
-        if name == "reference":
-            raise ConfigError("--initial reference: expected a reference overlapping the log, found none")
-        try:
-            return so3.euler_zyx_to_quat(so3.parse_rpy_deg(initial))
-        except ValueError as exc:
-            raise ConfigError(f"--initial: {exc} (or identity|reference)") from None
-    q = np.asarray(initial, dtype=np.float64)
-    if q.shape != (4,):
-        raise ConfigError(f"initial orientation: expected a (w, x, y, z) quaternion, found shape {q.shape}")
-    return so3.quat_normalize(q)
 
 
 def _align_mode(align: str, initial: str | ArrayLike, has_reference: bool) -> str:
@@ -531,7 +507,7 @@ def run(
         )
         outputs.append(RunOutput(traj, result, None if err is None else np.degrees(err.total_rad), err))
 
-    all_events: list[Event] = [*stream.events, *events]
+    all_events: list[Event] = [*stream.events, *events, *(ref.events if ref is not None else ())]
     for traj in trajectories:
         all_events.extend(traj.events)
     extra: dict[str, Any] = {

@@ -422,3 +422,19 @@ def test_cubic_uses_the_first_order_hold_across_gaps() -> None:
         assert so3.geodesic_angle(step(lin, k), step(cub, k)) < 1e-15
     # Elsewhere the cubic is used.
     assert so3.geodesic_angle(step(lin, 100), step(cub, 100)) > 1e-9
+
+
+def test_integrate_takes_the_command_line_words_for_initial_and_bias() -> None:
+    from imuprop.errors import ConfigError
+    from imuprop.simulate import motion, to_stream
+
+    stream = to_stream(motion("constant", rate_hz=100.0, duration_s=1.0, bias_rad_s=(0.1, 0.0, 0.0)))
+    by_text = integrate(stream, initial="10,0,0", bias="0.1,0,0")
+    q0 = so3.euler_zyx_to_quat(np.radians([10.0, 0.0, 0.0]))
+    by_value = integrate(stream, initial=q0, bias=np.array([0.1, 0.0, 0.0]))
+    np.testing.assert_array_equal(by_text.quat_wxyz, by_value.quat_wxyz)
+    assert np.array_equal(integrate(stream, initial="identity").quat_wxyz, integrate(stream).quat_wxyz)
+    with pytest.raises(ConfigError, match="static"):
+        integrate(stream, bias="static")
+    with pytest.raises(ConfigError, match="--initial"):
+        integrate(stream, initial="sideways")
