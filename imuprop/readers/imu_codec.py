@@ -93,91 +93,97 @@ class ImuArrays:
         )
 
 
-def _u32(buf: _U8, pos: _I64, big: bool = False) -> _I64:
-    """Gather one u32 at each byte offset ``pos``."""
+#: Doubles of the 37-double tail kept in :class:`ImuArrays`: orientation xyzw and
+#: ``orientation_covariance[0]`` (0-4), angular velocity (13-15), linear acceleration (25-27).
+_KEPT = np.array([0, 1, 2, 3, 4, 13, 14, 15, 25, 26, 27])
+#: Byte ranges of the tail read by the fixed-layout decoder, as ``(offset, doubles)``.
+_TAIL_PIECES = ((0, 5), (13 * 8, 3), (25 * 8, 3))
+
+
+def _gather(buf: _U8, pos: _I64, width: int) -> _U8:
+    """``(N, width)`` bytes starting at each offset ``pos`` (a copy of only those bytes)."""
     if pos.size == 0:
-        return np.zeros(0, np.int64)
-    view = sliding_window_view(buf, 4)[pos]
-    return view.view(">u4" if big else "<u4")[:, 0].astype(np.int64)
+        return np.zeros((0, width), np.uint8)
+    return sliding_window_view(buf, width)[pos]
 
 
-def _stamp(buf: _U8, pos: _I64, signed_sec: bool, big: bool) -> _I64:
-    rows = sliding_window_view(buf, 8)[pos]
-    order = ">" if big else "<"
-    sec = rows[:, :4].copy().view(f"{order}{'i4' if signed_sec else 'u4'}")[:, 0].astype(np.int64)
-    nsec = rows[:, 4:].copy().view(f"{order}u4")[:, 0].astype(np.int64)
-    return sec * 1_000_000_000 + nsec
+def _fields(buf: _U8, starts: _I64, lengths: _I64, big: bool) -> _F64:
+    """``(N, 11)`` float64: the :data:`_KEPT` doubles of each payload's tail."""
+    tail = starts + lengths - TAIL_BYTES
+    kind = ">f8" if big else "<f8"
+    out = np.empty((starts.size, 11))
+    col = 0
+    for offset, n in _TAIL_PIECES:
+        out[:, col : col + n] = _gather(buf, tail + offset, 8 * n).view(kind)
+        col += n
+    return out
 
 
 def _frame_ids(buf: _U8, pos: _I64, lengths: _I64, names: dict[bytes, int]) -> NDArray[np.int32]:
     """Index of each message's frame_id in ``names`` (extended in place)."""
     out = np.empty(pos.size, np.int32)
-    for n in np.unique(lengths):
-        sel = np.flatnonzero(lengths == n)
-        rows = np.zeros((sel.size, 0), np.uint8) if n == 0 else sliding_window_view(buf, int(n))[pos[sel]]
-        if rows.shape[0] and np.all(rows == rows[0]):
-            uniq, inverse = rows[:1], np.zeros(sel.size, np.int64)
+    if pos.size == 0:
+        return out
+    lo, hi = int(lengths.min()), int(lengths.max())
+    for n in [lo] if lo == hi else np.unique(lengths).tolist():
+        sel = None if lo == hi else np.flatnonzero(lengths == n)
+        at = pos if sel is None else pos[sel]
+        rows = np.zeros((at.size, 0), np.uint8) if n == 0 else _gather(buf, at, int(n))
+        if rows.shape[0] and np.array_equal(rows, np.broadcast_to(rows[0], rows.shape)):
+            uniq, inverse = rows[:1], np.zeros(at.size, np.int64)
         else:
             uniq, inverse = np.unique(rows, axis=0, return_inverse=True)
         codes = np.array([names.setdefault(bytes(u), len(names)) for u in uniq], np.int32)
-        out[sel] = codes[inverse.reshape(-1)]
+        if sel is None:
+            out[:] = codes[inverse.reshape(-1)]
+        else:
+            out[sel] = codes[inverse.reshape(-1)]
     return out
 
 
-def _tail(buf: _U8, start: _I64, big: bool) -> _F64:
-    rows = sliding_window_view(buf, TAIL_BYTES)[start]
-    values = rows.view(">f8" if big else "<f8")
-    return values.astype(np.float64) if big else values
+def _fast(
+    buf: _U8, starts: _I64, lengths: _I64, encoding: str
+) -> tuple[_I64, _I64, _F64, _I64, _I64]:
+    """Positions that fit the layout (ascending) and their stamps, kept tail doubles and frame_id slices.
 
-
-def _fast(buf: _U8, starts: _I64, lengths: _I64, encoding: str) -> tuple[_I64, _I64, _F64, _I64, _I64]:
-    """Positions that fit the layout and their stamps, tails and frame_id slices."""
-    ok_all: list[_I64] = []
-    stamp_all: list[_I64] = []
-    tail_all: list[_F64] = []
-    name_pos: list[_I64] = []
-    name_len: list[_I64] = []
-    small = lengths >= (16 + TAIL_BYTES if encoding == "ros1" else 20 + TAIL_BYTES)
-    if encoding == "ros1":
-        cand = np.flatnonzero(small)
-        s = starts[cand]
-        n = _u32(buf, s + 12)
-        fits = lengths[cand] == 16 + n + TAIL_BYTES
-        sel, s, n = cand[fits], s[fits], n[fits]
-        if sel.size:
-            ok_all.append(sel)
-            stamp_all.append(_stamp(buf, s + 4, signed_sec=True, big=False))
-            tail_all.append(_tail(buf, s + lengths[sel] - TAIL_BYTES, big=False))
-            name_pos.append(s + 16)
-            name_len.append(n)
+    The first 16 bytes of every payload (ROS 1: seq, sec, nsec, frame_id
+    length; CDR: encapsulation, sec, nanosec, frame_id length) are read in one
+    gather; of the tail only the :data:`_KEPT` doubles are read.
+    """
+    ros1 = encoding == "ros1"
+    cand = np.flatnonzero(lengths >= (16 + TAIL_BYTES if ros1 else 20 + TAIL_BYTES))
+    whole = cand.size == starts.size
+    s_c = starts if whole else starts[cand]
+    l_c = lengths if whole else lengths[cand]
+    head = _gather(buf, s_c, 16)
+    words = head.view("<u4")  # (N, 4)
+    if ros1:
+        big = np.zeros(cand.size, bool)
+        n = words[:, 3].astype(np.int64)
+        fits = l_c == 16 + n + TAIL_BYTES
     else:
-        cand = np.flatnonzero(small)
-        head = sliding_window_view(buf, 2)[starts[cand]] if cand.size else np.zeros((0, 2), np.uint8)
-        for big, marker in ((False, 1), (True, 0)):
-            part = cand[(head[:, 0] == 0) & (head[:, 1] == marker)]
-            if part.size == 0:
-                continue
-            s = starts[part]
-            n = _u32(buf, s + 12, big=big)
-            body = 12 + n
-            fits = (n >= 1) & (lengths[part] == 4 + (body + 7) // 8 * 8 + TAIL_BYTES)
-            sel, s, n = part[fits], s[fits], n[fits]
-            if sel.size:
-                ok_all.append(sel)
-                stamp_all.append(_stamp(buf, s + 4, signed_sec=True, big=big))
-                tail_all.append(_tail(buf, s + lengths[sel] - TAIL_BYTES, big=big))
-                name_pos.append(s + 16)
-                name_len.append(n - 1)  # without the NUL
-    if not ok_all:
-        z = np.zeros(0, np.int64)
-        return z, z, np.zeros((0, 37)), z, z
-    return (
-        np.concatenate(ok_all),
-        np.concatenate(stamp_all),
-        np.concatenate(tail_all),
-        np.concatenate(name_pos),
-        np.concatenate(name_len),
-    )
+        marker = head[:, 0].astype(np.int32) * 256 + head[:, 1]  # 00 01: little endian, 00 00: big endian
+        big = marker == 0
+        n = words[:, 3].astype(np.int64)
+        if np.any(big):
+            n[big] = head[big][:, 12:16].copy().view(">u4")[:, 0]
+        fits = ((marker == 1) | big) & (n >= 1) & (l_c == 4 + (12 + n + 7) // 8 * 8 + TAIL_BYTES)
+    if not np.all(fits):
+        keep = np.flatnonzero(fits)
+        cand, s_c, l_c, head, words, n, big = (
+            cand[keep], s_c[keep], l_c[keep], head[keep], words[keep], n[keep], big[keep]
+        )
+    sec = words[:, 1].view("<i4").astype(np.int64)  # the same offsets in both layouts
+    nsec = words[:, 2].astype(np.int64)
+    values = _fields(buf, s_c, l_c, big=False)
+    if np.any(big):
+        rows = np.flatnonzero(big)
+        be = head[rows][:, 4:12].copy().view(">u4")
+        sec[rows] = be[:, 0].view(">i4").astype(np.int64)
+        nsec[rows] = be[:, 1].astype(np.int64)
+        values[rows] = _fields(buf, s_c[rows], l_c[rows], big=True)
+    stamp = sec * 1_000_000_000 + nsec
+    return cand, stamp, values, s_c + 16, n if ros1 else n - 1  # CDR lengths count the NUL
 
 
 def _vec(v: Any) -> list[float]:
@@ -258,39 +264,43 @@ def decode_imu(
         ok, stamp, tail, npos, nlen = _fast(data, starts_a, lengths_a, encoding)
     else:
         z = np.zeros(0, np.int64)
-        ok, stamp, tail, npos, nlen = z, z, np.zeros((0, 37)), z, z
-    frame = _frame_ids(data, npos, nlen, names) if ok.size else np.zeros(0, np.int32)
-    rest = np.setdiff1d(np.arange(total, dtype=np.int64), ok, assume_unique=True)
-    failed, reasons, slow_rows = _slow(
-        data, starts_a[rest], lengths_a[rest], rest, deserialize=deserialize, names=names
-    )
+        ok, stamp, tail, npos, nlen = z, z, np.zeros((0, _KEPT.size)), z, z
+    frame = _frame_ids(data, npos, nlen, names)
+    slow_rows: list[_SlowRow] = []
+    failed: list[int] = []
+    reasons: list[str] = []
+    if ok.size < total:
+        rest = np.setdiff1d(np.arange(total, dtype=np.int64), ok, assume_unique=True)
+        failed, reasons, slow_rows = _slow(
+            data, starts_a[rest], lengths_a[rest], rest, deserialize=deserialize, names=names
+        )
     if slow_rows:
         idx = np.array([r[0] for r in slow_rows], np.int64)
         ok = np.concatenate([ok, idx])
         stamp = np.concatenate([stamp, np.array([r[1] for r in slow_rows], np.int64)])
-        tail = np.concatenate([tail, np.array([r[2] for r in slow_rows], np.float64)])
+        tail = np.concatenate([tail, np.array([r[2] for r in slow_rows], np.float64)[:, _KEPT]])
         frame = np.concatenate([frame, np.array([r[3] for r in slow_rows], np.int32)])
-    order = np.argsort(ok, kind="stable")
-    ok, stamp, tail, frame = ok[order], stamp[order], tail[order], frame[order]
+        order = np.argsort(ok, kind="stable")
+        ok, stamp, tail, frame = ok[order], stamp[order], tail[order], frame[order]
     frame_ids = [b.decode("utf-8", "replace") for b in names]
     # Renumber frame ids in order of first appearance in the output.
-    if frame.size:
+    if len(names) > 1 and frame.size:
         _, first = np.unique(frame, return_index=True)
         appearance = np.unique(frame)[np.argsort(first)]
         remap = np.empty(len(names), np.int32)
         remap[appearance] = np.arange(appearance.size, dtype=np.int32)
         frame = remap[frame]
         frame_ids = [frame_ids[k] for k in appearance.tolist()]
-    else:
+    elif not frame.size:
         frame_ids = []
     return ImuArrays(
         index=ok,
         stamp_ns=stamp,
-        quat_wxyz=np.ascontiguousarray(tail[:, [3, 0, 1, 2]]),
+        quat_wxyz=tail[:, [3, 0, 1, 2]],
         orientation_cov0=np.ascontiguousarray(tail[:, 4]),
-        omega=np.ascontiguousarray(tail[:, 13:16]),
-        accel=np.ascontiguousarray(tail[:, 25:28]),
-        frame_index=frame.astype(np.int32),
+        omega=np.ascontiguousarray(tail[:, 5:8]),
+        accel=np.ascontiguousarray(tail[:, 8:11]),
+        frame_index=frame.astype(np.int32, copy=False),
         frame_ids=frame_ids,
         failed=np.array(failed, np.int64),
         failed_reasons=reasons,
@@ -347,6 +357,8 @@ class RawBatch:
     log_ns: _I64
     #: ``buf`` holds these payloads and nothing else (no other topics to let go of).
     dense: bool = False
+    #: ``buf`` is a view of the mapped file: decoded where it lies, never copied (nothing to let go of).
+    mapped: bool = False
 
     def payload(self, i: int) -> bytes:
         """Payload ``i`` as bytes."""
@@ -522,7 +534,9 @@ def decode_batches(
     """Decode batches in order; returns the rows, their log times and the failed rows' log times.
 
     Batches are consumed one at a time: each is compacted (so a chunk's buffer is
-    released at once) and decoded in groups of about :data:`DECODE_GROUP` messages.
+    released at once) and decoded in groups of about :data:`DECODE_GROUP` messages;
+    a batch that is a view of a mapped file (:attr:`RawBatch.mapped`) is decoded
+    where it lies, without a copy.
     """
     parts: list[ImuArrays] = []
     offsets: list[int] = []
@@ -546,6 +560,12 @@ def decode_batches(
 
     for batch in batches:
         if batch.starts.size == 0:
+            continue
+        if batch.mapped:
+            if pending:
+                flush()
+            pending.append(batch)
+            flush()
             continue
         pending.append(batch if batch.dense else compact(batch))
         waiting += int(batch.starts.size)
