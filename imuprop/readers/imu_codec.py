@@ -96,27 +96,29 @@ class ImuArrays:
 #: Doubles of the 37-double tail kept in :class:`ImuArrays`: orientation xyzw and
 #: ``orientation_covariance[0]`` (0-4), angular velocity (13-15), linear acceleration (25-27).
 _KEPT = np.array([0, 1, 2, 3, 4, 13, 14, 15, 25, 26, 27])
-#: Byte ranges of the tail read by the fixed-layout decoder, as ``(offset, doubles)``.
-_TAIL_PIECES = ((0, 5), (13 * 8, 3), (25 * 8, 3))
+#: Bytes of the tail read by the fixed-layout decoder: up to the end of the linear acceleration.
+_TAIL_READ = 28 * 8
 
 
-def _gather(buf: _U8, pos: _I64, width: int) -> _U8:
-    """``(N, width)`` bytes starting at each offset ``pos`` (a copy of only those bytes)."""
+def gather_rows(buf: _U8, pos: _I64, width: int) -> _U8:
+    """``(N, width)`` bytes starting at each offset ``pos`` (a copy of only those bytes).
+
+    The buffer is viewed as overlapping ``width``-byte items, one per byte
+    offset, so numpy copies each row as one item (about twice as fast as
+    indexing a sliding window view row by row).
+    """
     if pos.size == 0:
         return np.zeros((0, width), np.uint8)
-    return sliding_window_view(buf, width)[pos]
+    if not buf.flags.c_contiguous:
+        return sliding_window_view(buf, width)[pos]
+    items = np.ndarray((buf.size - width + 1,), np.dtype((np.void, width)), buffer=buf, strides=(1,))
+    return items[pos].view(np.uint8).reshape(-1, width)
 
 
 def _fields(buf: _U8, starts: _I64, lengths: _I64, big: bool) -> _F64:
     """``(N, 11)`` float64: the :data:`_KEPT` doubles of each payload's tail."""
-    tail = starts + lengths - TAIL_BYTES
-    kind = ">f8" if big else "<f8"
-    out = np.empty((starts.size, 11))
-    col = 0
-    for offset, n in _TAIL_PIECES:
-        out[:, col : col + n] = _gather(buf, tail + offset, 8 * n).view(kind)
-        col += n
-    return out
+    doubles = gather_rows(buf, starts + lengths - TAIL_BYTES, _TAIL_READ).view(">f8" if big else "<f8")
+    return doubles[:, _KEPT].astype(np.float64, copy=False)
 
 
 def _frame_ids(buf: _U8, pos: _I64, lengths: _I64, names: dict[bytes, int]) -> NDArray[np.int32]:
@@ -128,7 +130,7 @@ def _frame_ids(buf: _U8, pos: _I64, lengths: _I64, names: dict[bytes, int]) -> N
     for n in [lo] if lo == hi else np.unique(lengths).tolist():
         sel = None if lo == hi else np.flatnonzero(lengths == n)
         at = pos if sel is None else pos[sel]
-        rows = np.zeros((at.size, 0), np.uint8) if n == 0 else _gather(buf, at, int(n))
+        rows = np.zeros((at.size, 0), np.uint8) if n == 0 else gather_rows(buf, at, int(n))
         if rows.shape[0] and np.array_equal(rows, np.broadcast_to(rows[0], rows.shape)):
             uniq, inverse = rows[:1], np.zeros(at.size, np.int64)
         else:
@@ -155,7 +157,7 @@ def _fast(
     whole = cand.size == starts.size
     s_c = starts if whole else starts[cand]
     l_c = lengths if whole else lengths[cand]
-    head = _gather(buf, s_c, 16)
+    head = gather_rows(buf, s_c, 16)
     words = head.view("<u4")  # (N, 4)
     if ros1:
         big = np.zeros(cand.size, bool)
@@ -1004,6 +1006,7 @@ __all__ = [
     "decode_batches",
     "decode_imu",
     "decompress",
+    "gather_rows",
     "make_deserializer",
     "on_stream_clock",
     "orientation_series",

@@ -21,7 +21,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.lib.stride_tricks import sliding_window_view
 from numpy.typing import NDArray
 
 from imuprop.errors import InputError
@@ -37,6 +36,7 @@ from imuprop.readers.imu_codec import (
     damage_event,
     decode_batches,
     decompress,
+    gather_rows,
     make_deserializer,
     orientation_series,
 )
@@ -236,18 +236,13 @@ def _span(index: McapIndex, chunk: Any, channel_id: int) -> tuple[int, int]:
     return chunk.message_start_time, chunk.message_end_time
 
 
-def _u(buf: _U8, pos: _I64, width: int) -> _I64:
-    kind = {2: "<u2", 4: "<u4", 8: "<u8"}[width]
-    return sliding_window_view(buf, width)[pos].copy().view(kind)[:, 0].astype(np.int64)
-
-
-def _chunk_records(index: McapIndex, chunk: Any, crc_ahead: dict[int, Any] | None = None) -> tuple[_U8, int, int]:
-    """The CRC-checked records of a chunk: a buffer and where in it they start and end.
+def _chunk_records(index: McapIndex, chunk: Any) -> tuple[_U8, int, int, int]:
+    """A chunk's records: a buffer, where in it they start and end, and the CRC still to check.
 
     An uncompressed chunk's records are a view of the file (the buffer is the
-    whole file), a compressed one's a buffer of its own. ``crc_ahead`` maps a
-    chunk's offset to the future CRC of its records when one is being computed
-    already (:func:`_crc_ahead`).
+    whole file) and its CRC (0: none written) is returned to be checked against
+    :class:`_CrcAhead`'s sum; a compressed one is expanded into a buffer of its
+    own and checked here (0 is returned).
     """
     data = index.data
     pos = chunk.chunk_start_offset
@@ -262,14 +257,14 @@ def _chunk_records(index: McapIndex, chunk: Any, crc_ahead: dict[int, Any] | Non
     rlen = int.from_bytes(data[p : p + 8], "little")
     if p + 8 + rlen > len(data):
         raise ValueError(f"chunk at byte {pos} runs past the end of the file")
-    raw = memoryview(data)[p + 8 : p + 8 + rlen]
-    out = decompress(compression, raw, uncompressed_size)
-    ahead = (crc_ahead or {}).pop(pos, None) if out is raw else None
-    if crc and (ahead.result() if ahead is not None else zlib.crc32(out)) != crc:
+    if compression in ("", "none"):
+        if rlen != uncompressed_size:
+            raise ValueError(f"chunk holds {rlen} bytes, its header says {uncompressed_size}")
+        return index.whole, p + 8, p + 8 + rlen, crc
+    out = decompress(compression, memoryview(data)[p + 8 : p + 8 + rlen], uncompressed_size)
+    if crc and zlib.crc32(out) != crc:
         raise ValueError("CRC mismatch")
-    if out is raw:
-        return index.whole, p + 8, p + 8 + rlen
-    return np.frombuffer(out, np.uint8), 0, len(out)
+    return np.frombuffer(out, np.uint8), 0, len(out), 0
 
 
 def _message_index(index: McapIndex, offset: int, channel_id: int) -> tuple[_I64, _I64]:
@@ -323,7 +318,13 @@ def topic_batches(
 ) -> Iterator[RawBatch]:
     """Raw payloads of ``topic``, chunk by chunk in file order (messages by offset inside a chunk).
 
-    Damaged chunks are skipped with an event appended to ``events``.
+    Uncompressed chunks are not copied: their messages are located in the file's
+    mapping, many chunks in one pass, and yielded as one :attr:`RawBatch.mapped`
+    batch; the CRC of their records is summed by a thread alongside (see
+    :class:`_CrcAhead`) and checked before the batch is yielded. Once a batch has
+    been consumed its pages are handed back to the page cache, so the mapping
+    never holds much of the file in memory. Damaged chunks are skipped with an
+    event appended to ``events``.
     """
     ids = {c.id for c in index.channels.values() if c.topic == topic}
     events = events if events is not None else []
@@ -338,73 +339,157 @@ def topic_batches(
         return
     wanted = [c for c in index.chunks if ids & c.message_index_offsets.keys() or not c.message_index_offsets]
     group = _Group()
-    pool, crc_ahead = _crc_ahead(index, wanted)
-    with pool, Progress(len(wanted), topic, progress) as bar:
-        for chunk in wanted:
-            bar.advance()
-            try:
-                buf, base, end = _chunk_records(index, chunk, crc_ahead)
-                parts = [
-                    _message_index(index, chunk.message_index_offsets[cid], cid)
-                    for cid in sorted(ids & chunk.message_index_offsets.keys())
-                ]
-                if parts:
-                    log_ns = np.concatenate([p[0] for p in parts])
-                    offsets = np.concatenate([p[1] for p in parts])
-                else:
-                    log_ns, offsets = _scan_records(buf[base:end], ids)
-            except (ValueError, KeyError, IndexError, OSError, RuntimeError) as exc:
-                lost, t0, t1 = _indexed_span(index, chunk, ids)
-                events.append(
-                    damage_event(
-                        "corrupt",
-                        f"{index.path}: chunk at byte {chunk.chunk_start_offset} is damaged ({exc}); its "
-                        f"{'unknown number of' if lost is None else lost} message(s) of {topic} "
-                        f"(record times {t0}..{t1} ns) were skipped",
-                        t0,
-                        t1,
-                        byte=chunk.chunk_start_offset,
-                        count=lost,
-                        topic=topic,
-                    )
-                )
-                continue
-            if buf is not group.buf and group.size:  # a buffer of its own: what was grouped goes first
-                yield group.batch(index, ids, topic, events)
-                group = _Group()
-            group.add(buf, chunk, offsets, log_ns, base=base, end=end)
-            if buf is not index.whole or group.size >= _LOCATE_GROUP:
-                yield group.batch(index, ids, topic, events)
-                group = _Group()
-    if group.size:
-        yield group.batch(index, ids, topic, events)
+    sums = _CrcAhead(index, wanted)
+    try:
+        with Progress(len(wanted), topic, progress) as bar:
+            for chunk in wanted:
+                bar.advance()
+                try:
+                    buf, base, end, crc = _chunk_records(index, chunk)
+                    parts = [
+                        _message_index(index, chunk.message_index_offsets[cid], cid)
+                        for cid in sorted(ids & chunk.message_index_offsets.keys())
+                    ]
+                    if parts:
+                        log_ns = np.concatenate([p[0] for p in parts])
+                        offsets = np.concatenate([p[1] for p in parts])
+                    else:
+                        if crc and sums.result(chunk.chunk_start_offset, base, end) != crc:
+                            raise ValueError("CRC mismatch")
+                        crc = 0
+                        log_ns, offsets = _scan_records(buf[base:end], ids)
+                except (ValueError, KeyError, IndexError, OSError, RuntimeError) as exc:
+                    events.append(_damaged(index, chunk, ids, topic, str(exc)))
+                    continue
+                if buf is not index.whole:  # a buffer of its own: what was grouped goes first
+                    if group.size:
+                        yield from _yield_group(index, group, sums, ids=ids, topic=topic, events=events)
+                        group = _Group()
+                    one = _Group()
+                    one.add(buf, chunk, offsets, log_ns, base=base, end=end, crc=0)
+                    yield one.batch(index, ids, topic, events, sums)
+                    continue
+                group.add(buf, chunk, offsets, log_ns, base=base, end=end, crc=crc)
+                if group.size >= _LOCATE_GROUP or group.span >= _GROUP_BYTES:
+                    yield from _yield_group(index, group, sums, ids=ids, topic=topic, events=events)
+                    group = _Group()
+        if group.size:
+            yield from _yield_group(index, group, sums, ids=ids, topic=topic, events=events)
+    finally:
+        sums.close()
 
 
-#: Messages of uncompressed chunks located in one numpy pass.
+#: Messages of uncompressed chunks located in one numpy pass, at most.
 _LOCATE_GROUP = 65536
+#: Bytes of the file one such pass spans, at most (bounds what the mapping holds in memory).
+_GROUP_BYTES = 16 << 20
+#: How far ahead of the last batch consumed the CRC thread may read.
+_CRC_LEAD_BYTES = 32 << 20
 
 
-def _crc_ahead(index: McapIndex, chunks: list[Any]) -> tuple[Any, dict[int, Any]]:
-    """A one-thread pool computing the CRCs of the uncompressed chunks among ``chunks``, in order.
+def _damaged(index: McapIndex, chunk: Any, ids: set[int], topic: str, why: str) -> Event:
+    lost, t0, t1 = _indexed_span(index, chunk, ids)
+    return damage_event(
+        "corrupt",
+        f"{index.path}: chunk at byte {chunk.chunk_start_offset} is damaged ({why}); its "
+        f"{'unknown number of' if lost is None else lost} message(s) of {topic} "
+        f"(record times {t0}..{t1} ns) were skipped",
+        t0,
+        t1,
+        byte=chunk.chunk_start_offset,
+        count=lost,
+        topic=topic,
+    )
+
+
+def _yield_group(
+    index: McapIndex, group: _Group, sums: _CrcAhead, *, ids: set[int], topic: str, events: list[Event]
+) -> Iterator[RawBatch]:
+    """The group's batch; once it has been consumed, the group's pages go back to the page cache."""
+    batch = group.batch(index, ids, topic, events, sums)
+    if batch.starts.size:
+        yield batch
+    first, last = group.chunks[0], group.chunks[-1]
+    sums.release(first.chunk_start_offset, last.chunk_start_offset + last.chunk_length)
+
+
+class _CrcAhead:
+    """A thread summing the CRCs of the uncompressed chunks among ``chunks``, in file order.
 
     zlib lets go of the interpreter while it sums a large buffer, so the sums
-    (a pass over every byte of the file, images included) run beside the
-    decoding instead of before it.
+    (a pass over every byte of the chunks, images included) run beside the
+    decoding instead of before it. The thread stays at most
+    :data:`_CRC_LEAD_BYTES` ahead of what :meth:`release` handed back, so the
+    file's mapping never holds much more than that in memory.
     """
-    from concurrent.futures import ThreadPoolExecutor
 
-    pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mcap-crc")
-    data = index.data
-    jobs: dict[int, Any] = {}
-    for c in chunks:
-        pos = c.chunk_start_offset
-        written = int.from_bytes(data[pos + 33 : pos + 37], "little") if pos + 37 <= len(data) else 0
-        if written and c.compression == "" and c.compressed_size == c.uncompressed_size:  # 0: no CRC written
+    def __init__(self, index: McapIndex, chunks: list[Any]) -> None:
+        import threading
+
+        self._data = index.data
+        self._jobs: list[tuple[int, int, int]] = []
+        for c in chunks:
             end = c.chunk_start_offset + c.chunk_length
             start = end - c.compressed_size
-            if 0 <= start <= end <= len(data):
-                jobs[c.chunk_start_offset] = pool.submit(zlib.crc32, memoryview(data)[start:end])
-    return pool, jobs
+            if c.compression in ("", "none") and 0 <= start <= end <= len(self._data):
+                self._jobs.append((c.chunk_start_offset, start, end))
+        self._ranges = {pos: (start, end) for pos, start, end in self._jobs}
+        self._sums: dict[int, int] = {}
+        self._released = self._jobs[0][1] if self._jobs else 0
+        self._stop = False
+        self._cv = threading.Condition()
+        self._thread = threading.Thread(target=self._run, name="mcap-crc", daemon=True)
+        if self._jobs:
+            self._thread.start()
+
+    def _run(self) -> None:
+        view = memoryview(self._data)
+        try:
+            for pos, start, end in self._jobs:
+                with self._cv:
+                    self._cv.wait_for(lambda s=start: self._stop or s - self._released < _CRC_LEAD_BYTES)  # type: ignore[misc]
+                    if self._stop:
+                        return
+                value = zlib.crc32(view[start:end])
+                with self._cv:
+                    self._sums[pos] = value
+                    self._cv.notify_all()
+        finally:
+            view.release()
+            with self._cv:
+                self._stop = True
+                self._cv.notify_all()
+
+    def result(self, pos: int, start: int, end: int) -> int:
+        """The CRC of bytes ``start..end``, the records of the chunk at byte ``pos``.
+
+        Summed here when the thread was not asked for that range (a chunk index
+        that disagrees with the chunk's own header).
+        """
+        if self._ranges.get(pos) != (start, end):
+            return zlib.crc32(memoryview(self._data)[start:end])
+        with self._cv:
+            self._cv.wait_for(lambda: pos in self._sums or self._stop)
+            value = self._sums.pop(pos, None)
+        return zlib.crc32(memoryview(self._data)[start:end]) if value is None else value
+
+    def release(self, start: int, end: int) -> None:
+        """Bytes ``start..end`` of the file are no longer needed: drop them from memory, let the thread go on."""
+        page = mmap.PAGESIZE
+        lo, hi = -(-start // page) * page, end // page * page
+        if hi > lo and isinstance(self._data, mmap.mmap):
+            self._data.madvise(mmap.MADV_DONTNEED, lo, hi - lo)
+        with self._cv:
+            self._released = max(self._released, end)
+            self._cv.notify_all()
+
+    def close(self) -> None:
+        """Stop the thread (a reader that stops early leaves no work behind)."""
+        with self._cv:
+            self._stop = True
+            self._cv.notify_all()
+        if self._thread.is_alive():
+            self._thread.join()
 
 
 @dataclass
@@ -416,30 +501,53 @@ class _Group:
     log_ns: list[_I64] = field(default_factory=list)
     limit: list[_I64] = field(default_factory=list)
     chunks: list[Any] = field(default_factory=list)
+    crcs: list[int] = field(default_factory=list)
+    ranges: list[tuple[int, int]] = field(default_factory=list)
     size: int = 0
+    span: int = 0
 
-    def add(self, buf: _U8, chunk: Any, offsets: _I64, log_ns: _I64, *, base: int, end: int) -> None:
-        order = np.argsort(offsets, kind="stable")
+    def add(self, buf: _U8, chunk: Any, offsets: _I64, log_ns: _I64, *, base: int, end: int, crc: int) -> None:
+        order = None if offsets.size < 2 or np.all(offsets[1:] > offsets[:-1]) else np.argsort(offsets, kind="stable")
         self.buf = buf
-        self.offsets.append(offsets[order] + base)
-        self.log_ns.append(log_ns[order])
+        self.offsets.append((offsets if order is None else offsets[order]) + base)
+        self.log_ns.append(log_ns if order is None else log_ns[order])
         self.limit.append(np.full(offsets.size, end, np.int64))
         self.chunks.append(chunk)
+        self.crcs.append(crc)
+        self.ranges.append((base, end))
         self.size += int(offsets.size)
+        self.span = chunk.chunk_start_offset + chunk.chunk_length - self.chunks[0].chunk_start_offset
 
-    def batch(self, index: McapIndex, ids: set[int], topic: str, events: list[Event]) -> RawBatch:
-        """The verified payloads; records that do not match the message index are reported per chunk."""
+    def batch(
+        self, index: McapIndex, ids: set[int], topic: str, events: list[Event], sums: _CrcAhead
+    ) -> RawBatch:
+        """The verified payloads; chunks failing their CRC and records not matching the index are reported."""
+        for k, (chunk, crc, (start, end)) in enumerate(zip(self.chunks, self.crcs, self.ranges, strict=True)):
+            if crc and sums.result(chunk.chunk_start_offset, start, end) != crc:
+                events.append(_damaged(index, chunk, ids, topic, "CRC mismatch"))
+                self.offsets[k] = self.offsets[k][:0]
+                self.log_ns[k] = self.log_ns[k][:0]
+                self.limit[k] = self.limit[k][:0]
         buf = self.buf
+        mapped = buf is index.whole
         offsets, log_ns, limit = np.concatenate(self.offsets), np.concatenate(self.log_ns), np.concatenate(self.limit)
         ok = (offsets >= 0) & (offsets + 31 <= limit)
         length = np.zeros(offsets.size, np.int64)
         if np.any(ok):
-            o = offsets[ok]
-            length[ok] = _u(buf, o + 1, 8)
-            good = (buf[o] == _OP_MESSAGE) & np.isin(_u(buf, o + 9, 2), list(ids))
-            good &= (length[ok] >= 22) & (o + 9 + length[ok] <= limit[ok])
-            good &= _u(buf, o + 15, 8) == log_ns[ok]
-            ok[np.flatnonzero(ok)] = good
+            all_ok = bool(np.all(ok))
+            o = offsets if all_ok else offsets[ok]
+            head = gather_rows(buf, o, 31)
+            n = head[:, 1:9].copy().view("<u8")[:, 0].astype(np.int64)
+            channel = head[:, 9:11].copy().view("<u2")[:, 0]
+            t = head[:, 15:23].copy().view("<u8")[:, 0].astype(np.int64)
+            good = (head[:, 0] == _OP_MESSAGE) & (n >= 22)
+            good &= channel == next(iter(ids)) if len(ids) == 1 else np.isin(channel, list(ids))
+            good &= (o + 9 + n <= (limit if all_ok else limit[ok])) & (t == (log_ns if all_ok else log_ns[ok]))
+            if all_ok:
+                length, ok = n, good
+            else:
+                length[ok] = n
+                ok[np.flatnonzero(ok)] = good
         if not np.all(ok):
             sizes = np.cumsum([0] + [x.size for x in self.offsets])
             for k, chunk in enumerate(self.chunks):
@@ -458,7 +566,8 @@ class _Group:
                             topic=topic,
                         )
                     )
-        return RawBatch(buf, offsets[ok] + 31, length[ok] - 22, log_ns[ok])
+            return RawBatch(buf, offsets[ok] + 31, length[ok] - 22, log_ns[ok], mapped=mapped)
+        return RawBatch(buf, offsets + 31, length - 22, log_ns, mapped=mapped)
 
 
 def _channel_of(index: McapIndex, topic: str) -> Channel:
