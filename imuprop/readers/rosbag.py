@@ -746,51 +746,124 @@ _ROWID_RANGE = "USING INTEGER PRIMARY KEY"
 def _sqlite_dense_batches(bag: _SqliteBag, topic: str, progress: bool) -> Iterator[RawBatch]:
     """The topic's payloads, :data:`_SQL_RANGE` row ids at a time, each range fetched as one blob.
 
-    sqlite concatenates the payloads (and hex-encodes their lengths and record
-    times) itself, so no Python object is made per message. The rows of a
-    range come in row-id order, which the query plan is checked for.
+    sqlite concatenates the payloads (and hex-encodes their record times)
+    itself, so no Python object is made per message. The rows of a range come
+    in row-id order, which the query plan is checked for. When every payload of
+    a range has the length of the topic's first one (one ``frame_id``, the usual
+    case) the lengths are not fetched at all; a range that holds other lengths
+    is fetched again with them. The queries run in a thread (sqlite lets go of
+    the interpreter while it works), one range ahead of the decoding.
     """
     import apsw
 
+    try:
+        spans = [f.db.execute("SELECT MIN(id), MAX(id) FROM messages").fetchone() for f in bag.files]
+    except apsw.Error as exc:
+        raise InputError(f"{bag.path}: the sqlite3 database is damaged: {exc}") from None
+    total = sum((hi - lo) // _SQL_RANGE + 1 for lo, hi in spans if lo is not None)
+    results, stop, worker = _fetcher(bag, topic, spans)
     read = 0
-    for f in bag.files:
-        ids = f.topic_ids.get(topic, [])
-        if not ids:
-            continue
-        marks = ",".join("?" * len(ids))
-        query = (
-            "SELECT CAST(group_concat(data, '') AS BLOB), "
-            "CAST(group_concat(printf('%016x', length(CAST(data AS BLOB))), '') AS BLOB), "
-            "CAST(group_concat(printf('%016x', timestamp), '') AS BLOB) "
-            f"FROM messages WHERE id >= ? AND id < ? AND topic_id IN ({marks})"
-        )
-        try:
-            plan = " ".join(str(r[-1]) for r in f.db.execute(f"EXPLAIN QUERY PLAN {query}", [0, 1, *ids]))
-            if _ROWID_RANGE not in plan:
-                raise InputError(f"{f.path}: unexpected query plan for reading messages in order: {plan}")
-            lo, hi = f.db.execute("SELECT MIN(id), MAX(id) FROM messages").fetchone()
-            if lo is None:
+    try:
+        with Progress(total, topic, progress) as bar:
+            while True:
+                item = results.get()
+                if item[0] == "done":
+                    return
+                if item[0] == "error":
+                    raise InputError(
+                        f"{bag.path}: the sqlite3 database {item[1]} is damaged after {read} message(s) of {topic}: "
+                        f"{item[2]}"
+                    ) from None
+                if item[0] == "raise":
+                    raise item[1]
+                bar.advance()
+                _, f, first, buf, lengths, log_ns = item
+                if lengths.size != log_ns.size or int(lengths.sum()) != buf.size:
+                    raise InputError(f"{f.path}: message rows {first}.. do not add up: {lengths.size} lengths")
+                starts = np.zeros(lengths.size, np.int64)
+                np.cumsum(lengths[:-1], out=starts[1:])
+                read += int(lengths.size)
+                yield RawBatch(buf, starts, lengths, log_ns, dense=True)
+    finally:
+        stop.set()
+        worker.join()
+
+
+def _fetcher(bag: _SqliteBag, topic: str, spans: list[tuple[Any, Any]]) -> tuple[Any, Any, Any]:
+    """A started thread putting :func:`_sqlite_ranges` results on a queue: the queue, its stop flag, the thread."""
+    import queue
+    import threading
+
+    import apsw
+
+    results: queue.Queue[tuple[Any, ...]] = queue.Queue(maxsize=2)
+    stop = threading.Event()
+
+    def put(item: tuple[Any, ...]) -> bool:
+        while not stop.is_set():
+            try:
+                results.put(item, timeout=0.1)
+                return True
+            except queue.Full:
                 continue
-            starts_at = range(int(lo), int(hi) + 1, _SQL_RANGE)
-            with Progress(len(starts_at), topic, progress) as bar:
-                for first in starts_at:
-                    bar.advance()
-                    blob, lengths_hex, times_hex = f.db.execute(query, [first, first + _SQL_RANGE, *ids]).fetchone()
-                    if blob is None:
-                        continue
-                    lengths = np.frombuffer(bytes.fromhex(lengths_hex.decode("ascii")), ">i8").astype(np.int64)
-                    log_ns = np.frombuffer(bytes.fromhex(times_hex.decode("ascii")), ">i8").astype(np.int64)
-                    buf = np.frombuffer(blob, np.uint8)
-                    if lengths.size != log_ns.size or int(lengths.sum()) != buf.size:
-                        raise InputError(f"{f.path}: message rows {first}.. do not add up: {lengths.size} lengths")
-                    starts = np.zeros(lengths.size, np.int64)
-                    np.cumsum(lengths[:-1], out=starts[1:])
-                    read += int(lengths.size)
-                    yield RawBatch(buf, starts, lengths, log_ns, dense=True)
+        return False
+
+    def fetch() -> None:
+        name = ""
+        try:
+            for f, (lo, hi) in zip(bag.files, spans, strict=True):
+                name = f.path.name
+                for item in _sqlite_ranges(f, topic, lo, hi):
+                    if not put(("batch", f, *item)):
+                        return
+            put(("done",))
         except apsw.Error as exc:
-            raise InputError(
-                f"{bag.path}: the sqlite3 database {f.path.name} is damaged after {read} message(s) of {topic}: {exc}"
-            ) from None
+            put(("error", name, exc))
+        except BaseException as exc:  # handed to the reading thread, which raises it
+            put(("raise", exc))
+
+    worker = threading.Thread(target=fetch, name="sqlite-fetch", daemon=True)
+    worker.start()
+    return results, stop, worker
+
+
+def _sqlite_ranges(f: _Sqlite, topic: str, lo: int | None, hi: int) -> Iterator[tuple[int, _U8, _I64, _I64]]:
+    """``(first row id, payloads, lengths, record times)`` of the topic's rows, range by range."""
+    ids = f.topic_ids.get(topic, [])
+    if not ids:
+        return
+    marks = ",".join("?" * len(ids))
+    where = f"FROM messages WHERE id >= ? AND id < ? AND topic_id IN ({marks})"
+    times = "CAST(group_concat(printf('%016x', timestamp), '') AS BLOB)"
+    lengths_hex = "CAST(group_concat(printf('%016x', length(CAST(data AS BLOB))), '') AS BLOB)"
+    general = f"SELECT CAST(group_concat(data, '') AS BLOB), {lengths_hex}, {times} {where}"
+    other_lengths = "sum(length(CAST(data AS BLOB)) != ?)"
+    fixed = f"SELECT CAST(group_concat(data, '') AS BLOB), {times}, count(*), {other_lengths} {where}"
+    plan = " ".join(str(r[-1]) for r in f.db.execute(f"EXPLAIN QUERY PLAN {general}", [0, 1, *ids]))
+    if _ROWID_RANGE not in plan:
+        raise InputError(f"{f.path}: unexpected query plan for reading messages in order: {plan}")
+    if lo is None:
+        return
+    row = f.db.execute(f"SELECT length(CAST(data AS BLOB)) FROM messages WHERE topic_id IN ({marks}) LIMIT 1", ids)
+    first_length = next(iter(row), (None,))[0]
+    for first in range(int(lo), int(hi) + 1, _SQL_RANGE):
+        args = [first, first + _SQL_RANGE, *ids]
+        blob = None
+        if first_length is not None:
+            blob, times_hex, count, other = f.db.execute(fixed, [first_length, *args]).fetchone()
+            if blob is not None and not other:
+                lengths = np.full(int(count), int(first_length), np.int64)
+        if blob is None or other:
+            blob, lengths_text, times_hex = f.db.execute(general, args).fetchone()
+            if blob is None:
+                continue
+            lengths = _hex_i64(lengths_text)
+        yield first, np.frombuffer(blob, np.uint8), lengths, _hex_i64(times_hex)
+
+
+def _hex_i64(text: bytes) -> _I64:
+    """Big-endian 16-digit hex numbers, concatenated, as ``int64``."""
+    return np.frombuffer(bytes.fromhex(text.decode("ascii")), ">i8").astype(np.int64)
 
 
 def _sqlite_fast_read(bag: _SqliteBag, options: ReadOptions) -> tuple[Any, ...]:
