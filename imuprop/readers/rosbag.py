@@ -673,17 +673,22 @@ def _sqlite_metadata(path: Path) -> tuple[list[Path], dict[str, TopicInfo]] | No
     return files, topics
 
 
+def _sqlite_connect(file: Path) -> Any:
+    """A read-only connection to a storage file that nothing writes to any more."""
+    import apsw
+
+    return apsw.Connection(f"file:{file}?immutable=1", flags=apsw.SQLITE_OPEN_READONLY | apsw.SQLITE_OPEN_URI)
+
+
 def _sqlite_file(file: Path, topics: dict[str, TopicInfo] | None, definitions: dict[str, tuple[str, str]]) -> _Sqlite:
     """Open one storage file; its topics go into ``topics`` (when given) and its definitions into ``definitions``.
 
     Raises:
         ValueError: not the usual layout (rosbags' reader is then asked instead).
     """
-    import apsw
-
     if not file.is_file():
         raise ValueError("missing storage file")
-    db = apsw.Connection(f"file:{file}?immutable=1", flags=apsw.SQLITE_OPEN_READONLY | apsw.SQLITE_OPEN_URI)
+    db = _sqlite_connect(file)
     out = _Sqlite(file, db, {})
     try:
         tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
@@ -751,87 +756,73 @@ def _sqlite_dense_batches(bag: _SqliteBag, topic: str, progress: bool) -> Iterat
     in row-id order, which the query plan is checked for. When every payload of
     a range has the length of the topic's first one (one ``frame_id``, the usual
     case) the lengths are not fetched at all; a range that holds other lengths
-    is fetched again with them. The queries run in a thread (sqlite lets go of
-    the interpreter while it works), one range ahead of the decoding.
+    is fetched again with them. The queries run in :data:`_SQL_THREADS` threads
+    with a connection each (sqlite lets go of the interpreter while it works),
+    ahead of the decoding; the ranges are yielded in order.
     """
     import apsw
 
+    jobs: list[tuple[_SqlQueries, int]] = []
     try:
-        spans = [f.db.execute("SELECT MIN(id), MAX(id) FROM messages").fetchone() for f in bag.files]
+        for f in bag.files:
+            queries = _sql_queries(f, topic)
+            if queries is not None:
+                jobs += [(queries, first) for first in range(queries.lo, queries.hi + 1, _SQL_RANGE)]
     except apsw.Error as exc:
         raise InputError(f"{bag.path}: the sqlite3 database is damaged: {exc}") from None
-    total = sum((hi - lo) // _SQL_RANGE + 1 for lo, hi in spans if lo is not None)
-    results, stop, worker = _fetcher(bag, topic, spans)
+    threads = min(_SQL_THREADS, len(jobs))
+    workers = [_SqlWorker(jobs[k::threads], own_connection=k > 0) for k in range(threads)]
     read = 0
     try:
-        with Progress(total, topic, progress) as bar:
-            while True:
-                item = results.get()
-                if item[0] == "done":
-                    return
+        with Progress(len(jobs), topic, progress) as bar:
+            for k, (queries, first) in enumerate(jobs):
+                bar.advance()
+                item = workers[k % threads].results.get()
                 if item[0] == "error":
                     raise InputError(
-                        f"{bag.path}: the sqlite3 database {item[1]} is damaged after {read} message(s) of {topic}: "
-                        f"{item[2]}"
+                        f"{bag.path}: the sqlite3 database {queries.file.path.name} is damaged after {read} "
+                        f"message(s) of {topic}: {item[1]}"
                     ) from None
                 if item[0] == "raise":
                     raise item[1]
-                bar.advance()
-                _, f, first, buf, lengths, log_ns = item
+                buf, lengths, log_ns = item[1:]
+                if buf is None:
+                    continue
                 if lengths.size != log_ns.size or int(lengths.sum()) != buf.size:
-                    raise InputError(f"{f.path}: message rows {first}.. do not add up: {lengths.size} lengths")
+                    raise InputError(
+                        f"{queries.file.path}: message rows {first}.. do not add up: {lengths.size} lengths"
+                    )
                 starts = np.zeros(lengths.size, np.int64)
                 np.cumsum(lengths[:-1], out=starts[1:])
                 read += int(lengths.size)
                 yield RawBatch(buf, starts, lengths, log_ns, dense=True)
     finally:
-        stop.set()
-        worker.join()
+        for w in workers:
+            w.close()
 
 
-def _fetcher(bag: _SqliteBag, topic: str, spans: list[tuple[Any, Any]]) -> tuple[Any, Any, Any]:
-    """A started thread putting :func:`_sqlite_ranges` results on a queue: the queue, its stop flag, the thread."""
-    import queue
-    import threading
-
-    import apsw
-
-    results: queue.Queue[tuple[Any, ...]] = queue.Queue(maxsize=2)
-    stop = threading.Event()
-
-    def put(item: tuple[Any, ...]) -> bool:
-        while not stop.is_set():
-            try:
-                results.put(item, timeout=0.1)
-                return True
-            except queue.Full:
-                continue
-        return False
-
-    def fetch() -> None:
-        name = ""
-        try:
-            for f, (lo, hi) in zip(bag.files, spans, strict=True):
-                name = f.path.name
-                for item in _sqlite_ranges(f, topic, lo, hi):
-                    if not put(("batch", f, *item)):
-                        return
-            put(("done",))
-        except apsw.Error as exc:
-            put(("error", name, exc))
-        except BaseException as exc:  # handed to the reading thread, which raises it
-            put(("raise", exc))
-
-    worker = threading.Thread(target=fetch, name="sqlite-fetch", daemon=True)
-    worker.start()
-    return results, stop, worker
+#: Threads querying a sqlite3 bag at once.
+_SQL_THREADS = 2
 
 
-def _sqlite_ranges(f: _Sqlite, topic: str, lo: int | None, hi: int) -> Iterator[tuple[int, _U8, _I64, _I64]]:
-    """``(first row id, payloads, lengths, record times)`` of the topic's rows, range by range."""
+@dataclass(frozen=True)
+class _SqlQueries:
+    """The queries reading one topic of one storage file, range by range."""
+
+    file: _Sqlite
+    ids: list[int]
+    general: str  # payloads, their lengths and record times
+    fixed: str  # payloads of one length (the first argument), record times, count, rows of other lengths
+    first_length: int | None
+    lo: int
+    hi: int
+
+
+def _sql_queries(f: _Sqlite, topic: str) -> _SqlQueries | None:
+    """The queries for ``topic`` in ``f`` (``None``: no rows of it); the query plan is checked."""
     ids = f.topic_ids.get(topic, [])
     if not ids:
-        return
+        return None
     marks = ",".join("?" * len(ids))
     where = f"FROM messages WHERE id >= ? AND id < ? AND topic_id IN ({marks})"
     times = "CAST(group_concat(printf('%016x', timestamp), '') AS BLOB)"
@@ -842,23 +833,78 @@ def _sqlite_ranges(f: _Sqlite, topic: str, lo: int | None, hi: int) -> Iterator[
     plan = " ".join(str(r[-1]) for r in f.db.execute(f"EXPLAIN QUERY PLAN {general}", [0, 1, *ids]))
     if _ROWID_RANGE not in plan:
         raise InputError(f"{f.path}: unexpected query plan for reading messages in order: {plan}")
+    lo, hi = f.db.execute("SELECT MIN(id), MAX(id) FROM messages").fetchone()
     if lo is None:
-        return
+        return None
     row = f.db.execute(f"SELECT length(CAST(data AS BLOB)) FROM messages WHERE topic_id IN ({marks}) LIMIT 1", ids)
     first_length = next(iter(row), (None,))[0]
-    for first in range(int(lo), int(hi) + 1, _SQL_RANGE):
-        args = [first, first + _SQL_RANGE, *ids]
-        blob = None
-        if first_length is not None:
-            blob, times_hex, count, other = f.db.execute(fixed, [first_length, *args]).fetchone()
-            if blob is not None and not other:
-                lengths = np.full(int(count), int(first_length), np.int64)
-        if blob is None or other:
-            blob, lengths_text, times_hex = f.db.execute(general, args).fetchone()
-            if blob is None:
+    return _SqlQueries(f, ids, general, fixed, first_length, int(lo), int(hi))
+
+
+def _sql_range(db: Any, q: _SqlQueries, first: int) -> tuple[_U8 | None, _I64, _I64]:
+    """Payloads, lengths and record times of the topic's rows with ids ``first`` .. ``first + _SQL_RANGE - 1``."""
+    args = [first, first + _SQL_RANGE, *q.ids]
+    if q.first_length is not None:
+        blob, times_hex, count, other = db.execute(q.fixed, [q.first_length, *args]).fetchone()
+        if blob is not None and not other:
+            lengths = np.full(int(count), int(q.first_length), np.int64)
+            return np.frombuffer(blob, np.uint8), lengths, _hex_i64(times_hex)
+    blob, lengths_text, times_hex = db.execute(q.general, args).fetchone()
+    if blob is None:
+        return None, np.zeros(0, np.int64), np.zeros(0, np.int64)
+    return np.frombuffer(blob, np.uint8), _hex_i64(lengths_text), _hex_i64(times_hex)
+
+
+class _SqlWorker:
+    """A thread running :func:`_sql_range` for its jobs in order, one result per job on :attr:`results`."""
+
+    def __init__(self, jobs: list[tuple[_SqlQueries, int]], *, own_connection: bool) -> None:
+        import queue
+        import threading
+
+        self.results: queue.Queue[tuple[Any, ...]] = queue.Queue(maxsize=2)
+        self._stop = threading.Event()
+        self._jobs = jobs
+        self._own = own_connection
+        self._thread = threading.Thread(target=self._run, name="sqlite-fetch", daemon=True)
+        self._thread.start()
+
+    def _put(self, item: tuple[Any, ...]) -> bool:
+        import queue
+
+        while not self._stop.is_set():
+            try:
+                self.results.put(item, timeout=0.1)
+                return True
+            except queue.Full:
                 continue
-            lengths = _hex_i64(lengths_text)
-        yield first, np.frombuffer(blob, np.uint8), lengths, _hex_i64(times_hex)
+        return False
+
+    def _run(self) -> None:
+        import apsw
+
+        opened: dict[Path, Any] = {}
+        try:
+            for q, first in self._jobs:
+                db = q.file.db
+                if self._own:
+                    if q.file.path not in opened:
+                        opened[q.file.path] = _sqlite_connect(q.file.path)
+                    db = opened[q.file.path]
+                if not self._put(("batch", *_sql_range(db, q, first))):
+                    return
+        except apsw.Error as exc:
+            self._put(("error", exc))
+        except BaseException as exc:  # handed to the reading thread, which raises it
+            self._put(("raise", exc))
+        finally:
+            for db in opened.values():
+                db.close()
+
+    def close(self) -> None:
+        """Stop and wait for the thread."""
+        self._stop.set()
+        self._thread.join()
 
 
 def _hex_i64(text: bytes) -> _I64:
