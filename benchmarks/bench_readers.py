@@ -7,15 +7,18 @@ topic interleaved), then reads the IMU topic end to end (file → t_ns, ω) twic
 in separate processes: with ``imuprop.read`` and with rosbags' ``AnyReader``
 deserialising every message, the baseline. Prints messages/s of both (wall
 clock, and CPU time of the process: on a shared machine the wall clock also
-measures the neighbours), their ratio, each process's peak resident memory and
-whether the targets are met: at least 4x the baseline in every format, and at
-least 1 M messages/s for ROS 2 sqlite3 and both MCAP forms.
+measures the neighbours), their ratio, each process's peak resident memory
+and, in the "(file)" column, how much of imuprop's is still mapped pages of the
+log itself when it ends (page cache, not allocations); and whether the targets
+are met: at least 4x the baseline in every format, and at least 1 M messages/s
+for ROS 2 sqlite3 and both MCAP forms.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -48,13 +51,12 @@ def _write(folder: Path, n: int, image_bytes: int, every: int) -> dict[str, Path
         write_bag(path, [ImuTopic("/imu/data", stream)], filler=filler, storage=storage, compression="none")
         print(f"wrote {fmt:13s} in {time.perf_counter() - start:5.1f} s", file=sys.stderr)
         paths[fmt] = path
+    os.sync()  # the kernel writing the new files back to disk would slow whichever reader runs meanwhile
     return paths
 
 
 def _measure(which: str, path: str) -> None:
     """Run in a child process: read, print JSON with seconds, messages and peak RSS."""
-    import resource
-
     # Libraries are imported before the clock starts, on both sides: the figure is file → arrays.
     import mcap.reader  # noqa: F401
     import numpy as np
@@ -102,8 +104,12 @@ def _measure(which: str, path: str) -> None:
         n, check = len(arr), float(arr.sum())
     seconds = time.perf_counter() - start
     cpu = time.process_time() - cpu_start
-    rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    print(json.dumps({"seconds": seconds, "cpu": cpu, "messages": n, "check": check, "rss_mb": rss_mb}))
+    # VmHWM, not ru_maxrss: Linux carries the parent's peak over into a child's ru_maxrss across exec.
+    status = dict(line.split(":", 1) for line in Path("/proc/self/status").read_text().splitlines() if ":" in line)
+    rss_mb = int(status["VmHWM"].split()[0]) / 1024 if "VmHWM" in status else 0.0
+    file_mb = int(status["RssFile"].split()[0]) / 1024 if "RssFile" in status else 0.0
+    out = {"seconds": seconds, "cpu": cpu, "messages": n, "check": check, "rss_mb": rss_mb, "file_mb": file_mb}
+    print(json.dumps(out))
 
 
 def _child(which: str, path: Path) -> dict[str, float]:
@@ -129,7 +135,8 @@ def main() -> None:
             f"{args.messages} IMU messages, one {args.image_bytes}-byte image every {args.image_every}; "
             f"targets: >= {TARGET_RATIO:g}x the baseline, >= 1 M msg/s for ROS 2 sqlite3 and MCAP\n"
             f"{'format':13s} {'imuprop msg/s':>14s} {'baseline msg/s':>15s} {'ratio':>6s} "
-            f"{'cpu msg/s':>10s} {'cpu base':>10s} {'ratio':>6s} {'imuprop RSS':>12s} {'baseline RSS':>13s}  verdict"
+            f"{'cpu msg/s':>10s} {'cpu base':>10s} {'ratio':>6s} {'imuprop RSS':>12s} {'(file)':>8s} "
+            f"{'baseline RSS':>13s}  verdict"
         )
         for fmt, path in paths.items():
             ours = _child("imuprop", path)
@@ -148,7 +155,7 @@ def main() -> None:
             print(
                 f"{fmt:13s} {r_ours:14,.0f} {r_base:15,.0f} {r_ours / r_base:5.1f}x "
                 f"{c_ours:10,.0f} {c_base:10,.0f} {c_ours / c_base:5.1f}x "
-                f"{ours['rss_mb']:9.0f} MB {base['rss_mb']:10.0f} MB  "
+                f"{ours['rss_mb']:9.0f} MB {ours['file_mb']:5.0f} MB {base['rss_mb']:10.0f} MB  "
                 + ("met" if not missed else "missed: " + ", ".join(missed))
             )
 
