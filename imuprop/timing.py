@@ -613,7 +613,7 @@ def summary_lines(events: Iterable[Event], limit: int = 3, t0_ns: int | None = N
     lines = []
     for kind in kinds:
         group = by_kind[kind]
-        total = sum(int(e.data.get("count", 1)) for e in group)
+        total = sum(int(1 if e.data.get("count") is None else e.data["count"]) for e in group)
         head = f"{kind}: {len(group)} event(s)"
         if kind == "gap":
             head += f", {sum(int(e.data.get('dt_ns', e.t1_ns - e.t0_ns)) for e in group) * 1e-9:.4g} s without samples"

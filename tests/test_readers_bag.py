@@ -297,6 +297,27 @@ def test_ros1_cut_mid_chunk_keeps_every_intact_chunk(tmp_path: Path, compression
     assert "byte" in detail
 
 
+@pytest.mark.parametrize("compression", ["none", "lz4"])
+def test_ros1_cut_bag_summarises_and_info_runs(tmp_path: Path, compression: str) -> None:
+    from click.testing import CliRunner
+
+    from imuprop.cli import cli
+    from imuprop.timing import summary_lines
+
+    path, _ = _bag(tmp_path, compression)
+    data = path.read_bytes()
+    cut = tmp_path / "cut.bag"
+    cut.write_bytes(data[: len(data) // 2])
+    got = imuprop.read(cut)
+    (trunc,) = [e for e in got.events if e.kind == "truncated"]
+    # Without the index section nobody knows how many messages were lost: no count at all.
+    assert "count" not in trunc.data
+    assert summary_lines(got.events)[0] == "truncated: 1 event(s)"
+    result = CliRunner().invoke(cli, ["info", str(cut)])
+    assert result.exit_code == 0, result.output
+    assert "truncated" in result.output
+
+
 def test_ros1_flipped_bytes_in_a_compressed_chunk(tmp_path: Path) -> None:
     path, stream = _bag(tmp_path, "bz2")
     data = bytearray(path.read_bytes())
@@ -372,7 +393,7 @@ def test_ros1_damage_mid_bag_keeps_every_chunk_after_it(tmp_path: Path, cut_inde
     assert corrupt.data["resumed_at"] == infos[4].pos
     assert f"byte {info.pos}" in corrupt.detail
     if cut_index:
-        assert corrupt.data["count"] is None  # nothing says how many messages the chunk held
+        assert "count" not in corrupt.data  # nothing says how many messages the chunk held
         assert "unknown number" in corrupt.detail
         # Placed after the last intact chunk's last record, on the stamp clock.
         k = int(np.flatnonzero(in_chunk)[0])

@@ -598,13 +598,15 @@ def damage_event(kind: str, detail: str, log_t0_ns: int | None, log_t1_ns: int |
         detail: one sentence naming the file, what was skipped and where.
         log_t0_ns: first record time affected.
         log_t1_ns: last record time affected (``log_t0_ns`` when ``None``).
-        **data: JSON-safe extras, e.g. ``byte``, ``count``, ``topic``.
+        **data: JSON-safe extras, e.g. ``byte``, ``count``, ``topic``; extras
+            given as ``None`` (not known) are left out, so a ``count`` present
+            is always an int.
     """
     t1 = log_t0_ns if log_t1_ns is None else log_t1_ns
     t0 = 0 if log_t0_ns is None else int(log_t0_ns)
     t1 = t0 if t1 is None else max(int(t1), t0)
     extra = {"log_t0_ns": log_t0_ns if log_t0_ns is None else t0, "log_t1_ns": None if log_t0_ns is None else t1}
-    return Event(kind, t0, t1, detail, {**extra, **data})
+    return Event(kind, t0, t1, detail, {**extra, **{k: v for k, v in data.items() if v is not None}})
 
 
 def on_stream_clock(events: Iterable[Event], log_ns: _I64, t_ns: _I64) -> list[Event]:
