@@ -164,6 +164,34 @@ def test_cut_short_keeps_every_intact_chunk(tmp_path: Path, compression: str) ->
     assert got.omega_b.tobytes() == stream.omega_b[:n].tobytes()
 
 
+def _top_level_records(data: bytes) -> list[tuple[int, int, int]]:
+    """(opcode, offset, length) of each record outside chunks, from the MCAP framing."""
+    pos, out = 8, []
+    while pos + 9 <= len(data):
+        op, length = data[pos], struct.unpack_from("<Q", data, pos + 1)[0]
+        out.append((op, pos, length))
+        pos += 9 + length
+    return out
+
+
+@pytest.mark.parametrize(("compression", "profile"), [("none", "ros2"), ("zstd", "ros2"), ("none", "ros1")])
+def test_cut_inside_a_message_index_is_a_truncation(tmp_path: Path, compression: str, profile: str) -> None:
+    stream = _stream(n=4000)
+    path = write_bag(tmp_path / "log.mcap", stream, compression=compression, profile=profile, chunk_bytes=32 * 1024)
+    data = path.read_bytes()
+    _op, start, length = next(r for r in _top_level_records(data) if r[0] == 0x07)  # the first message index
+    for cut_at in (start + 3, start + 9 + 2, start + 9 + 4 + 3, start + 9 + length - 5):
+        cut = tmp_path / f"cut{cut_at}.mcap"
+        cut.write_bytes(data[:cut_at])
+        got = imuprop.read(cut)
+        (truncated,) = [e for e in got.events if e.kind == "truncated"]
+        assert str(cut) in truncated.detail
+        # The chunk before the index is whole: its messages are the stream's first ones.
+        n = len(got)
+        assert 0 < n < len(stream)
+        assert np.array_equal(got.t_ns, stream.t_ns[:n])
+
+
 def _chunk_offsets(path: Path) -> list[tuple[int, int]]:
     from mcap.reader import make_reader
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import io
 import mmap
+import struct
 import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -110,6 +111,8 @@ def open_index(path: Path) -> McapIndex:
     from mcap.exceptions import McapError
     from mcap.reader import make_reader
 
+    read_errors = (McapError, EOFError, ValueError, KeyError, OSError, UnicodeDecodeError, AssertionError, struct.error)
+
     try:
         f = path.open("rb")
     except OSError as exc:
@@ -126,7 +129,7 @@ def open_index(path: Path) -> McapIndex:
             reader = make_reader(f)
             profile = reader.get_header().profile
             summary = reader.get_summary()
-        except (McapError, EOFError, ValueError, KeyError, OSError, UnicodeDecodeError, AssertionError) as exc:
+        except read_errors as exc:
             problem = f"{type(exc).__name__}: {exc}"
             profile = ""
     if summary is not None and summary.chunk_indexes:
@@ -143,6 +146,9 @@ def _walk(path: Path, data: Any, problem: str, profile: str) -> McapIndex:
     from mcap.records import Channel as ChannelRecord
     from mcap.records import Chunk, DataEnd, Footer, Message, Schema
     from mcap.stream_reader import StreamReader, breakup_chunk
+
+    # struct.error: a record cut inside its fixed-size fields (e.g. a message index).
+    read_errors = (McapError, EOFError, ValueError, KeyError, OSError, UnicodeDecodeError, AssertionError, struct.error)
 
     schemas: dict[int, Any] = {}
     raw_channels: dict[int, Any] = {}
@@ -169,7 +175,7 @@ def _walk(path: Path, data: Any, problem: str, profile: str) -> McapIndex:
                 where = stream.tell()
                 try:
                     take(breakup_chunk(record, validate_crc=True))
-                except (McapError, ValueError, EOFError, KeyError, RuntimeError) as exc:
+                except (*read_errors, RuntimeError) as exc:
                     t0, t1 = record.message_start_time, record.message_end_time
                     events.append(
                         damage_event(
@@ -186,7 +192,7 @@ def _walk(path: Path, data: Any, problem: str, profile: str) -> McapIndex:
                 break
             else:
                 take([record])
-    except (McapError, EOFError, ValueError, KeyError, OSError, UnicodeDecodeError, AssertionError) as exc:
+    except read_errors as exc:
         count = sum(len(v) for v in walked.values())
         events.append(
             damage_event(
