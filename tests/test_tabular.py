@@ -180,7 +180,7 @@ def test_time_parsing_is_exact() -> None:
         (b"t_ns,a,b,c\n1,2,3,4\n", "no gyro columns recognised.*columns: t_ns, a, b, c"),
         (b"t_ns,gx_rad_s,gy_rad_s,gz_rad_s\n1,0.1,0.2,0.3\n2,0.1,oops,0.3\n", "gy_rad_s.*'oops'.*row 2"),
         (b"t_ns,gx_rad_s,gy_rad_s,gz_rad_s\n1,0.1,0.2,0.3\nabc,0.1,0.2,0.3\n", "time column 't_ns'.*'abc'"),
-        (b"t_ns,gx_rad_s,gy_rad_s,gz_rad_s\n1,0.1,0.2,0.3\n2,0.1\n", "expected 4 fields"),
+        (b"t_ns,gx_rad_s,gy_rad_s,gz_rad_s\n1,0.1,0.2,0.3\n2,0.1\n3,0.1,0.2,0.3\n", "line 3: expected 4 fields"),
         (b"t_s,gx_rad_s,gy_rad_s,gz_rad_s\n1,0.1,0.2,0.3\n1e30,0.1,0.2,0.3\n", "outside the int64 ns range"),
         (b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR\x00\x00", "binary"),
     ],
@@ -215,3 +215,53 @@ def test_comment_lines_in_a_whitespace_table(tmp_path: Path) -> None:
     path = write(tmp_path / "log.txt", "# a comment\ntime_ms gx_dps gy_dps gz_dps\n0 1 2 3\n# gap\n10 4 5 6\n")
     stream = imuprop.read(path)
     np.testing.assert_array_equal(stream.t_ns, [0, 10_000_000])
+
+
+def test_cut_short_last_line_is_dropped_with_an_event(tmp_path: Path) -> None:
+    path = write(tmp_path / "cut.csv", "t_ns,gx_rad_s,gy_rad_s,gz_rad_s\n0,0.1,0.2,0.3\n5,0.4,0.5,0.6\n10,0.7")
+    stream = imuprop.read(path)
+    np.testing.assert_array_equal(stream.t_ns, [0, 5])
+    (event,) = stream.events
+    assert event.kind == "truncated"
+    assert event.data["line"] == 4
+
+
+def test_a_short_row_inside_the_table_is_refused_with_its_line(tmp_path: Path) -> None:
+    path = write(tmp_path / "bad.csv", "t_ns,gx_rad_s,gy_rad_s,gz_rad_s\n0,0.1,0.2,0.3\n5,0.4\n10,0.7,0.8,0.9\n")
+    with pytest.raises(InputError, match=r"line 3: expected 4 fields as in the header, found 2"):
+        imuprop.read(path)
+
+
+@pytest.mark.parametrize(
+    ("header", "message"),
+    [
+        ("t_ns,gx_rad_s,gy_rad_s,gz_rad_s,wx_rad_s,wy_rad_s,wz_rad_s", "several column sets.*--gyro-cols"),
+        ("t_ns,timestamp_ns,gx_rad_s,gy_rad_s,gz_rad_s", "several columns could be the time.*--time-col"),
+    ],
+)
+def test_ambiguous_columns_are_refused_not_guessed(tmp_path: Path, header: str, message: str) -> None:
+    width = header.count(",") + 1
+    path = write(tmp_path / "amb.csv", header + "\n" + ",".join(["1"] * width) + "\n" + ",".join(["2"] * width) + "\n")
+    with pytest.raises(InputError, match=message):
+        imuprop.read(path)
+
+
+def test_same_gyro_column_three_times_is_refused(tmp_path: Path) -> None:
+    path = write(tmp_path / "log.csv", "t_ns,gx_rad_s,gy_rad_s,gz_rad_s\n0,1,2,3\n1,1,2,3\n")
+    with pytest.raises(InputError, match="three different columns"):
+        imuprop.read(path, gyro_cols=("1", "1", "1"))
+
+
+@pytest.mark.parametrize("delimiter", ["", ",,", "ab"])
+def test_bad_delimiter_option(tmp_path: Path, delimiter: str) -> None:
+    from imuprop.errors import ConfigError
+
+    path = write(tmp_path / "log.csv", "t_ns,gx_rad_s,gy_rad_s,gz_rad_s\n0,1,2,3\n1,1,2,3\n")
+    with pytest.raises(ConfigError, match="--delimiter"):
+        imuprop.read(path, delimiter=delimiter)
+
+
+def test_named_delimiters(tmp_path: Path) -> None:
+    path = write(tmp_path / "log.tsv", "t_ns\tgx_rad_s\tgy_rad_s\tgz_rad_s\n0\t1\t2\t3\n1\t1\t2\t3\n")
+    assert len(imuprop.read(path, delimiter="tab")) == 2
+    assert len(imuprop.read(path, delimiter="\\t")) == 2

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from imuprop.errors import InputError, UnitsError
+from imuprop.errors import ConfigError, InputError, UnitsError
 from imuprop.model import Event, GyroStream, OrientationSeries
 from imuprop.readers import ReadOptions
 
@@ -160,6 +160,18 @@ def _is_number(text: str) -> bool:
     return True
 
 
+def _delimiter_option(text: str) -> str | None:
+    """``--delimiter``: one character, ``tab`` (or a typed backslash-t), ``space``/``whitespace`` (runs of blanks)."""
+    named = {"tab": "\t", "\\t": "\t", "space": None, "whitespace": None}
+    if text.lower() in named:
+        return named[text.lower()]
+    if text.isspace() and text:
+        return None if text != "\t" else "\t"
+    if len(text) != 1 or text in "\"\r\n":
+        raise ConfigError(f"--delimiter {text!r}: expected one character, tab or whitespace")
+    return text
+
+
 def read_header(path: Path, delimiter: str | None = None) -> TableHeader:
     r"""Sniff a table's delimiter and header from its first lines.
 
@@ -176,7 +188,7 @@ def read_header(path: Path, delimiter: str | None = None) -> TableHeader:
     if not content:
         raise InputError(f"{path}: expected a header line and data rows, found an empty file")
     first = content[0]
-    sep = _detect_delimiter(lines[first]) if delimiter is None else (None if delimiter.isspace() else delimiter)
+    sep = _detect_delimiter(lines[first]) if delimiter is None else _delimiter_option(delimiter)
     # Leading "# ..." lines are comments unless they have the table's shape (EuRoC's "#timestamp,..." header).
     for k, i in enumerate(content[:-1]):
         nxt = lines[content[k + 1]]
@@ -201,51 +213,104 @@ def read_header(path: Path, delimiter: str | None = None) -> TableHeader:
     return TableHeader(path, sep, columns, has_header, data_line)
 
 
+@dataclass(frozen=True)
+class Columns:
+    """The text of the chosen columns, and the partial last row dropped, if any.
+
+    Attributes:
+        text: one ``(M,)`` str array per chosen column, for every data row.
+        partial_last: ``(line number, text)`` of a final line cut short (a logger
+            stopped mid-write), which is dropped rather than refusing the table.
+    """
+
+    text: list[StrArray]
+    partial_last: tuple[int, str] | None = None
+
+
 def load_columns(header: TableHeader, indices: Sequence[int]) -> list[StrArray]:
     """The text of the chosen columns, one ``(M,)`` str array each, for every data row.
 
     Comment lines (``#``) and blank lines after the header are skipped.
 
     Raises:
-        InputError: a row with a different number of fields (its line number named).
+        InputError: a row with a different number of fields (its line number named),
+            including a cut-short last row (see :func:`load_table_columns` to drop it).
+    """
+    cols = load_table_columns(header, indices)
+    if cols.partial_last is not None:
+        line, text = cols.partial_last
+        width = len(header.columns)
+        raise InputError(f"{header.path}: line {line}: expected {width} fields, found a cut-short row {text[:40]!r}")
+    return cols.text
+
+
+def load_table_columns(header: TableHeader, indices: Sequence[int]) -> Columns:
+    """Like :func:`load_columns`, but a cut-short *last* row is dropped and returned, not refused.
+
+    Raises:
+        InputError: any other row with a different number of fields (its line named).
     """
     path = header.path
+    width = len(header.columns)
     if header.delimiter is not None:
-        return _load_columns_arrow(header, indices)
+        data, bad = _load_columns_arrow(header, indices)
+        if not bad:
+            return Columns(data)
+    else:
+        bad = []
+        rows: list[list[str]] = []
+        for line in _read_lines(path)[header.data_line :]:
+            if not line.strip() or line.lstrip().startswith("#"):
+                continue
+            fields = line.split()
+            if len(fields) != width:
+                bad.append(line)
+                continue
+            rows.append(fields)
+        table = np.array(rows, dtype=str).reshape(-1, width)
+        data = [table[:, i] for i in indices]
+    if not bad:
+        return Columns(data)
+    lines = _read_lines(path)  # only now: the line numbers are wanted for the message
+    last = max((i for i, ln in enumerate(lines) if ln.strip()), default=-1)
+    if len(bad) == 1 and last >= 0 and bad[0].strip() == lines[last].strip():
+        return Columns(data, (last + 1, lines[last]))
+    first = bad[0].strip()
+    lineno = next((i + 1 for i in range(header.data_line, len(lines)) if lines[i].strip() == first), 0)
+    found = len(_split(first, header.delimiter))
+    raise InputError(f"{path}: line {lineno}: expected {width} fields as in the header, found {found}: {first[:40]!r}")
+
+
+def _read_lines(path: Path) -> list[str]:
     try:
-        text = path.read_text(encoding="utf-8-sig")
+        return path.read_text(encoding="utf-8-sig").splitlines()
     except UnicodeDecodeError as exc:
         raise InputError(f"{path}: expected UTF-8 text, found undecodable bytes at offset {exc.start}") from None
-    rows: list[list[str]] = []
-    width = len(header.columns)
-    for lineno, line in enumerate(text.splitlines()[header.data_line :], start=header.data_line + 1):
-        if not line.strip() or line.lstrip().startswith("#"):
-            continue
-        fields = line.split()
-        if len(fields) != width:
-            raise InputError(f"{path}: line {lineno}: expected {width} fields, found {len(fields)}")
-        rows.append(fields)
-    table = np.array(rows, dtype=str).reshape(-1, width)
-    return [table[:, i] for i in indices]
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read: {exc.strerror or exc}") from None
 
 
-def _skip_comment_rows(row: Any) -> str:
-    """Handle pyarrow's rows with the wrong field count: ``#`` comment lines are skipped, others are errors."""
-    return "skip" if str(row.text).lstrip().startswith("#") else "error"
-
-
-def _load_columns_arrow(header: TableHeader, indices: Sequence[int]) -> list[StrArray]:
+def _load_columns_arrow(header: TableHeader, indices: Sequence[int]) -> tuple[list[StrArray], list[str]]:
+    """The chosen columns by pyarrow, and the text of rows with the wrong field count (comments skipped)."""
     import pyarrow as pa
     from pyarrow import csv as pa_csv
 
+    bad: list[str] = []
+
+    def invalid_row(row: Any) -> str:
+        text = str(row.text)
+        if not text.lstrip().startswith("#"):
+            bad.append(text)
+        return "skip"
+
     names = [f"c{i}" for i in range(len(header.columns))]
-    wanted = [names[i] for i in indices]
+    wanted = list(dict.fromkeys(names[i] for i in indices))
     try:
         table = pa_csv.read_csv(
             header.path,
             read_options=pa_csv.ReadOptions(skip_rows=header.data_line, column_names=names, block_size=1 << 22),
             parse_options=pa_csv.ParseOptions(
-                delimiter=header.delimiter or ",", ignore_empty_lines=True, invalid_row_handler=_skip_comment_rows
+                delimiter=header.delimiter or ",", ignore_empty_lines=True, invalid_row_handler=invalid_row
             ),
             convert_options=pa_csv.ConvertOptions(
                 column_types=dict.fromkeys(wanted, pa.string()),
@@ -256,14 +321,13 @@ def _load_columns_arrow(header: TableHeader, indices: Sequence[int]) -> list[Str
         )
     except pa.ArrowInvalid as exc:
         msg = str(exc).splitlines()[0]
+        if "UTF8" in msg or "utf8" in msg.lower():
+            raise InputError(f"{header.path}: expected UTF-8 text, found invalid bytes ({msg})") from None
         raise InputError(f"{header.path}: expected {len(names)} fields per row as in the header, {msg}") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(f"{header.path}: cannot read the table: {exc}") from None
-    out: list[StrArray] = []
-    for name in wanted:
-        col = table.column(name).to_numpy(zero_copy_only=False)
-        out.append(np.char.strip(col.astype(str)))
-    return out
+    by_name = {name: np.char.strip(table.column(name).to_numpy(zero_copy_only=False).astype(str)) for name in wanted}
+    return [by_name[names[i]] for i in indices], bad
 
 
 def parse_float(values: StrArray, path: Path, column: str) -> NDArray[np.float64]:
@@ -348,15 +412,24 @@ def _pick(header: TableHeader, spec: str, what: str) -> Column:
     raise InputError(f"{header.path}: {what} {spec!r} not found; columns: {', '.join(header.names)}")
 
 
-def _axis_columns(header: TableHeader, pattern: re.Pattern[str], axes: str) -> list[Column] | None:
-    found: dict[str, Column] = {}
+def _axis_columns(header: TableHeader, pattern: re.Pattern[str], axes: str, what: str = "") -> list[Column] | None:
+    """The columns of the one name family (``gx…``, ``gyro_x…``) that has every axis.
+
+    Raises:
+        InputError: two families have every axis (``gx,gy,gz`` and ``wx,wy,wz``):
+            which one is meant is the user's call (``what`` names the option).
+    """
+    families: dict[str, dict[str, Column]] = {}
     for c in header.columns:
         m = pattern.match(c.base)
-        if m and m.group("axis") not in found:
-            found[m.group("axis")] = c
-    if all(a in found for a in axes):
-        return [found[a] for a in axes]
-    return None
+        if m:
+            family = c.base[: m.start("axis")] + "*" + c.base[m.end("axis") :]
+            families.setdefault(family, {}).setdefault(m.group("axis"), c)
+    complete = [f for f in families.values() if all(a in f for a in axes)]
+    if len(complete) > 1 and what:
+        sets = "; ".join(",".join(f[a].name for a in axes) for f in complete)
+        raise InputError(f"{header.path}: several column sets could be the {what}s ({sets}); name one with --{what}s")
+    return [complete[0][a] for a in axes] if complete else None
 
 
 def quaternion_columns(header: TableHeader) -> list[Column] | None:
@@ -378,9 +451,14 @@ def time_column(header: TableHeader, spec: str | None) -> Column:
     """The time column: named by ``spec`` or recognised by name."""
     if spec is not None:
         return _pick(header, spec, "time column")
-    for c in header.columns:
-        if c.base in _TIME_BASES:
-            return c
+    found = [c for c in header.columns if c.base in _TIME_BASES]
+    if len(found) > 1:
+        raise InputError(
+            f"{header.path}: several columns could be the time ({', '.join(c.name for c in found)}); "
+            "name one with --time-col"
+        )
+    if found:
+        return found[0]
     raise InputError(
         f"{header.path}: no time column recognised (expected t, time, timestamp or --time-col); "
         f"columns: {', '.join(header.names)}"
@@ -458,8 +536,12 @@ def recognise(header: TableHeader, options: ReadOptions) -> Layout:
     tcol = time_column(header, options.time_col)
     if options.gyro_cols is not None:
         gyro = [_pick(header, s, "gyro column") for s in options.gyro_cols]
+        if len({c.index for c in gyro}) != 3:
+            raise InputError(
+                f"{header.path}: --gyro-cols {','.join(options.gyro_cols)}: expected three different columns"
+            )
     else:
-        found = _axis_columns(header, _GYRO_NAME, "xyz")
+        found = _axis_columns(header, _GYRO_NAME, "xyz", "gyro-col")
         if found is None:
             raise InputError(
                 f"{header.path}: no gyro columns recognised (expected e.g. gx,gy,gz / wx,wy,wz / gyro_x… or "
@@ -522,7 +604,8 @@ def read(path: Path, options: ReadOptions) -> GyroStream:
     header = read_header(path, options.delimiter)
     lay = recognise(header, options)
     cols = [lay.time, *lay.gyro, *(lay.accel or []), *(lay.quat or [])]
-    text = load_columns(header, [c.index for c in cols])
+    loaded = load_table_columns(header, [c.index for c in cols])
+    text = loaded.text
     if text[0].size == 0:
         raise InputError(f"{path}: expected data rows after the header, found none")
     t_ns = parse_time_ns(text[0], lay.time_unit, path, lay.time.name)
@@ -530,6 +613,18 @@ def read(path: Path, options: ReadOptions) -> GyroStream:
     omega *= GYRO_TO_RAD_S[lay.gyro_unit]
     accel = None
     events: list[Event] = []
+    if loaded.partial_last is not None:
+        line, row = loaded.partial_last
+        t_last = int(t_ns[-1]) if t_ns.size else 0
+        events.append(
+            Event(
+                "truncated",
+                t_last,
+                t_last,
+                f"the last line ({line}) was cut short and is dropped: {row[:40]!r}",
+                {"line": line, "count": 1},
+            )
+        )
     if lay.accel is not None:
         accel = np.stack([parse_float(text[4 + k], path, lay.accel[k].name) for k in range(3)], axis=1)
         scale = lay.accel_scale
