@@ -916,3 +916,34 @@ def test_ros1_damaged_message_in_an_uncompressed_chunk(tmp_path: Path) -> None:
     assert corrupt.data["log_t0_ns"] == missing[0]
     idx = np.searchsorted(stream.t_ns, got.t_ns)
     assert got.omega_b.tobytes() == stream.omega_b[idx].tobytes()
+
+
+@pytest.mark.parametrize(
+    "damage",
+    [
+        "UPDATE messages SET timestamp = CAST(x'8e41' AS TEXT) WHERE id = 5",  # text that is not UTF-8
+        "UPDATE topics SET name = CAST(x'2f8eff' AS TEXT)",
+    ],
+    ids=["timestamp", "topic-name"],
+)
+@pytest.mark.parametrize("command", ["info", "integrate"])
+def test_damaged_sqlite_text_is_one_line_error(tmp_path: Path, damage: str, command: str) -> None:
+    import sqlite3
+
+    from click.testing import CliRunner
+
+    from imuprop.cli import cli
+
+    folder = write_bag(tmp_path / "bag", _stream(n=300))
+    (db,) = folder.glob("*.db3")
+    with contextlib.closing(sqlite3.connect(db)) as con:
+        con.execute(damage)
+        con.commit()
+    args = [command, str(folder)] + (["-o", str(tmp_path / "o.csv")] if command == "integrate" else [])
+    result = CliRunner().invoke(cli, args)
+    assert "Traceback" not in result.output
+    assert not isinstance(result.exception, UnicodeDecodeError), result.exception
+    if result.exit_code != 0:
+        assert result.exit_code == 1
+        assert str(folder) in result.output
+        assert len(result.output.strip().splitlines()) == 1

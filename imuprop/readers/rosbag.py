@@ -15,12 +15,13 @@ distribution).
 
 from __future__ import annotations
 
+import functools
 import itertools
 import mmap
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar, cast
 
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
@@ -46,6 +47,7 @@ from imuprop.readers.imu_codec import (
 
 _U8 = NDArray[np.uint8]
 _I64 = NDArray[np.int64]
+_F = TypeVar("_F", bound=Callable[..., Any])
 _OP_MSG, _OP_BAGHEADER, _OP_IDX, _OP_CHUNK, _OP_CHUNKINFO, _OP_CONN = 2, 3, 4, 5, 6, 7
 _MAGIC = b"#ROSBAG V2.0\n"
 _SQL_BATCH = 65536
@@ -940,6 +942,31 @@ def _ros2_open(path: Path) -> Any:
     return reader
 
 
+def _damage_as_input_error(func: _F) -> _F:
+    """``func(path, ...)`` with errors of damaged storage as one-line InputErrors naming ``path``.
+
+    A damaged sqlite3 database raises sqlite's own errors, or UnicodeDecodeError
+    where a text column holds bytes that are not UTF-8, from any query.
+    """
+
+    @functools.wraps(func)
+    def guarded(path: Path, *args: Any, **kwargs: Any) -> Any:
+        import sqlite3
+
+        import apsw
+
+        try:
+            return func(path, *args, **kwargs)
+        except (apsw.Error, sqlite3.Error) as exc:
+            raise InputError(
+                f"{path}: expected a readable sqlite3 database, found it damaged ({type(exc).__name__}: {exc})"
+            ) from None
+        except UnicodeDecodeError as exc:
+            raise InputError(f"{path}: expected UTF-8 text in the bag's records, found {exc.reason} ({exc})") from None
+
+    return cast(_F, guarded)
+
+
 def _ros2_storages(reader: Any) -> list[Any]:
     storage = reader.storage
     return list(getattr(storage, "storages", [storage]))
@@ -1047,6 +1074,7 @@ def _is_ros1(path: Path) -> bool:
     return path.is_file() and path.suffix.lower() == ".bag"
 
 
+@_damage_as_input_error
 def read(path: Path, options: ReadOptions) -> GyroStream:
     """The IMU stream of a ROS 1 bag, ROS 2 bag directory or bare ``.db3``.
 
@@ -1120,6 +1148,7 @@ def _ros2_lister(path: Path) -> str:
     return "metadata.yaml" if path.is_dir() else "the database's topics table"
 
 
+@_damage_as_input_error
 def read_orientation(path: Path, topic: str, options: ReadOptions) -> OrientationSeries:
     """An orientation topic (PoseStamped, QuaternionStamped, Odometry, Imu) of a bag.
 
@@ -1176,6 +1205,7 @@ def read_orientation(path: Path, topic: str, options: ReadOptions) -> Orientatio
         reader.close()
 
 
+@_damage_as_input_error
 def describe(path: Path, options: ReadOptions) -> dict[str, Any]:
     """Topics of a bag (name, type, count, encoding, span, rate), for ``imuprop info``."""
     if _is_ros1(path):
