@@ -171,12 +171,17 @@ def _policy(kw: dict[str, Any]) -> Any:
 
 
 def _param_value(text: str) -> Any:
-    """``3`` → 3.0, ``1,0,0`` → [1.0, 0.0, 0.0], anything else stays text."""
+    """``3`` → 3, ``0.5`` → 0.5, ``1,0,0`` → [1, 0, 0], anything else stays text."""
     parts = [p.strip() for p in text.split(",")]
-    try:
-        numbers = [float(p) for p in parts]
-    except ValueError:
-        return text.strip()
+    numbers: list[int | float] = []
+    for p in parts:
+        try:
+            numbers.append(int(p))  # exact: a nanosecond stamp must not pass through float
+        except ValueError:
+            try:
+                numbers.append(float(p))
+            except ValueError:
+                return text.strip()
     return numbers if len(numbers) > 1 else numbers[0]
 
 
@@ -416,12 +421,11 @@ def info(log: str, json_path: str | None, gap_factor: float | None, **kw: Any) -
 @click.option(
     "--storage",
     type=click.Choice(["sqlite3", "mcap"]),
-    default="sqlite3",
-    show_default=True,
-    help="Storage of a ROS 2 bag folder (an OUT without suffix).",
+    default=None,
+    help="Storage of a ROS 2 bag folder (an OUT without suffix; default sqlite3).",
 )
 def simulate(
-    motion: str, output: str, *, rate_hz: float, duration_s: float, params: tuple[str, ...], storage: str
+    motion: str, output: str, *, rate_hz: float, duration_s: float, params: tuple[str, ...], storage: str | None
 ) -> None:
     """Write a synthetic log of MOTION with its true orientation beside it."""
     from imuprop import simulate as sim
@@ -438,7 +442,11 @@ def simulate(
             raise click.BadParameter(f"expected KEY=VALUE, found {item!r}", param_hint="--param")
         values[key.strip().replace("-", "_")] = _param_value(text)
     m = sim.motion(motion, rate_hz=rate_hz, duration_s=duration_s, **values)
-    path = write_log(output, sim.to_stream(m, source=output), storage=storage)
+    if storage is not None and Path(output).suffix:
+        raise click.BadParameter(
+            f"applies to a ROS 2 bag folder (OUT without suffix), not {output!r}", param_hint="--storage"
+        )
+    path = write_log(output, sim.to_stream(m, source=output), storage=storage or "sqlite3")
     click.echo(f"wrote {path}: {motion}, {len(m)} samples at {rate_hz:g} Hz, {duration_s:g} s")
 
 

@@ -101,7 +101,8 @@ def parse_renormalize(value: str | int) -> int:
         every = -1
     if every < 1:
         raise ConfigError(f"--renormalize {value!r}: expected every, never or a positive integer N")
-    return every
+    # Beyond any log's length N means never; capping keeps it an int64 for the kernels.
+    return min(every, 2**62)
 
 
 def check_stream(t_ns: IntArray, omega: FloatArray, source: str) -> None:

@@ -133,6 +133,8 @@ def _typed(motion_name: str, key: str, value: Any, default: Any) -> Any:
         return value
     if default is None:  # optional number (ramp_s): checked where it is used
         return value
+    if isinstance(default, int) and isinstance(value, int | np.integer) and not isinstance(value, bool):
+        return int(value)  # exact, even beyond 2**53
     try:
         number = float(value)
     except (TypeError, ValueError):
@@ -142,6 +144,8 @@ def _typed(motion_name: str, key: str, value: Any, default: Any) -> Any:
     if isinstance(default, int):
         if number != int(number):
             raise ConfigError(f"{where}: expected a whole number, found {value!r}")
+        if abs(number) > 2**53:
+            raise ConfigError(f"{where}: {value!r} is beyond float precision; give it as an integer")
         return int(number)
     return number
 
@@ -326,6 +330,11 @@ def _check_common(name: str, p: dict[str, Any], rate_hz: float, duration_s: floa
     """
     if not (math.isfinite(rate_hz) and rate_hz > 0 and math.isfinite(duration_s) and duration_s > 0):
         raise ConfigError(f"simulate {name}: expected positive rate and duration, found {rate_hz} Hz, {duration_s} s")
+    if duration_s * rate_hz < 1:
+        raise ConfigError(
+            f"simulate {name}: {duration_s:g} s at {rate_hz:g} Hz is less than one sample interval; "
+            "expected at least two samples"
+        )
     if duration_s * rate_hz > MAX_SAMPLES:
         raise ConfigError(
             f"simulate {name}: {duration_s:g} s at {rate_hz:g} Hz is {duration_s * rate_hz:.3g} samples; "

@@ -246,3 +246,45 @@ def test_numerical_drift_columns_follow_the_method(
         assert np.all(np.diff(first[1:]) > 0)  # the matrix drifts off SO(3) monotonically
     csv_values = np.loadtxt(out_csv, delimiter=",", skiprows=1, usecols=header.index(columns[0]))
     np.testing.assert_array_equal(csv_values, first)
+
+
+def test_hard_link_to_the_input_is_refused(constant_log: Path, tmp_path: Path) -> None:
+    import os
+
+    link = tmp_path / "same.csv"
+    os.link(constant_log, link)
+    before = constant_log.read_bytes()
+    code, _, err = invoke("integrate", str(constant_log), "-o", str(link))
+    assert code == 1
+    assert "refusing to overwrite the input" in err
+    assert constant_log.read_bytes() == before
+
+
+def test_simulate_keeps_integer_stamps_exact(tmp_path: Path) -> None:
+    out = tmp_path / "epoch.csv"
+    code, _, err = invoke("simulate", "coning", "-o", str(out), "--duration", "0.1", "--param", "t0_ns=1700000000123456789")
+    assert code == 0, err
+    first = out.read_text().splitlines()[1].split(",")[0]
+    assert first == "1700000000123456789"
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["--rate", "1e-9"],
+        ["--duration", "1e-9"],
+        ["--storage", "mcap"],
+    ],
+)
+def test_simulate_refuses_degenerate_requests(tmp_path: Path, args: list[str]) -> None:
+    code, _, err = invoke("simulate", "constant", "-o", str(tmp_path / "x.csv"), *args)
+    assert code in (1, 2)
+    assert "Traceback" not in err
+    assert not (tmp_path / "x.csv").exists()
+
+
+def test_huge_renormalize_interval_means_never(constant_log: Path, tmp_path: Path) -> None:
+    a, b = tmp_path / "a.csv", tmp_path / "b.csv"
+    assert invoke("integrate", str(constant_log), "-o", str(a), "--renormalize", "99999999999999999999999")[0] == 0
+    assert invoke("integrate", str(constant_log), "-o", str(b), "--renormalize", "never")[0] == 0
+    assert a.read_text() == b.read_text()

@@ -9,6 +9,7 @@ beside it when there are several.
 from __future__ import annotations
 
 import importlib
+import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -44,7 +45,8 @@ def check_output(path: str | Path, *, inputs: Sequence[str | Path | None] = ()) 
         if given is None:
             continue
         source = Path(given).resolve()
-        if target == source or source in target.parents:
+        same_file = target.exists() and source.exists() and os.path.samefile(target, source)  # hard links too
+        if same_file or target == source or source in target.parents:
             raise OutputError(f"{path}: refusing to overwrite the input {given}; choose another output path")
     if path.suffix.lower() not in WRITERS:
         raise OutputError(
