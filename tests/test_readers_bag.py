@@ -947,3 +947,29 @@ def test_damaged_sqlite_text_is_one_line_error(tmp_path: Path, damage: str, comm
         assert result.exit_code == 1
         assert str(folder) in result.output
         assert len(result.output.strip().splitlines()) == 1
+
+
+def test_metadata_yaml_not_utf8_names_the_byte(tmp_path: Path) -> None:
+    folder = write_bag(tmp_path / "bag", _stream(n=50))
+    meta = folder / "metadata.yaml"
+    text = meta.read_bytes()
+    at = text.index(b"storage_identifier")
+    meta.write_bytes(text[:at] + b"\xff" + text[at:])
+    with pytest.raises(InputError, match=r"expected UTF-8 text in metadata.yaml, found byte 0xff") as err:
+        imuprop.read(folder)
+    assert str(folder) in str(err.value)
+
+
+def test_metadata_yaml_missing_key_is_named(tmp_path: Path) -> None:
+    folder = write_bag(tmp_path / "bag", _stream(n=50))
+    meta = folder / "metadata.yaml"
+    lines = meta.read_text().splitlines(keepends=True)
+    # Drop the bag-level starting_time (two-space indent) and its value line.
+    k = lines.index("  starting_time:\n")
+    meta.write_text("".join(lines[:k] + lines[k + 2 :]))
+    from imuprop.readers import ReadOptions
+    from imuprop.readers.rosbag import describe
+
+    # describe() opens the bag through rosbags, which needs the key (reading does not).
+    with pytest.raises(InputError, match=r"expected the key 'starting_time' in metadata.yaml, found it missing"):
+        describe(folder, ReadOptions())

@@ -18,6 +18,7 @@ from __future__ import annotations
 import functools
 import itertools
 import mmap
+import re
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -926,6 +927,16 @@ def _sqlite_fast_read(bag: _SqliteBag, options: ReadOptions) -> tuple[Any, ...]:
     return chosen, arrays, log_ns, failed, types
 
 
+def _bad_utf8_yaml(path: Path) -> bool:
+    try:
+        (path / "metadata.yaml").read_bytes().decode("utf-8")
+    except UnicodeDecodeError:
+        return True
+    except OSError:
+        return False
+    return False
+
+
 def _ros2_open(path: Path) -> Any:
     from rosbags.rosbag2 import Reader
     from rosbags.rosbag2.errors import ReaderError
@@ -933,9 +944,20 @@ def _ros2_open(path: Path) -> Any:
     try:
         reader = Reader(path)
         reader.open()
-    except (ReaderError, FileNotFoundError, KeyError, TypeError, ValueError) as exc:
+    except UnicodeDecodeError as exc:
+        where = "metadata.yaml" if _bad_utf8_yaml(path) else "the bag's database"
+        raise InputError(
+            f"{path}: expected UTF-8 text in {where}, found byte 0x{exc.object[exc.start]:02x} "
+            f"at position {exc.start} ({exc.reason})"
+        ) from None
+    except KeyError as exc:
+        key = exc.args[0] if exc.args else "?"
+        raise InputError(f"{path}: expected the key {key!r} in metadata.yaml, found it missing") from None
+    except (ReaderError, FileNotFoundError, TypeError, ValueError) as exc:
         what = "ROS 2 bag directory" if path.is_dir() else "ROS 2 sqlite3 bag (.db3)"
-        msg = str(exc.args[0]) if exc.args else type(exc).__name__
+        msg = str(exc) or type(exc).__name__
+        if missing := re.search(r"metadata key is missing KeyError\((.+?)\)", msg):
+            raise InputError(f"{path}: expected the key {missing[1]} in metadata.yaml, found it missing") from None
         raise InputError(f"{path}: expected a readable {what}, found a problem: {msg}") from None
     except Exception as exc:
         raise InputError(f"{path}: cannot open the ROS 2 bag: {type(exc).__name__}: {exc}") from None
