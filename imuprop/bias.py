@@ -22,6 +22,7 @@ from numpy.typing import ArrayLike, NDArray
 from imuprop import so3
 from imuprop.errors import ConfigError, InputError, ReferenceDataError
 from imuprop.model import BiasInfo, GyroStream
+from imuprop.timing import IMPLAUSIBLE_RATE_RAD_S
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -300,7 +301,8 @@ def parse_bias(value: str | ArrayLike) -> str | FloatArray:
         The mode name, or the given bias as a ``(3,)`` float64 array.
 
     Raises:
-        ConfigError: anything else (a wrong count, non-finite or non-numeric values).
+        ConfigError: anything else (a wrong count, non-finite or non-numeric
+            values, or a value beyond ±10⁴ rad/s, which no gyro measures).
     """
     if isinstance(value, str):
         name = value.strip().lower()
@@ -312,13 +314,22 @@ def parse_bias(value: str | ArrayLike) -> str | FloatArray:
             vec = np.zeros(0)
         if vec.shape != (3,) or not np.all(np.isfinite(vec)):
             raise ConfigError(f"--bias {value}: expected none, static, fit or X,Y,Z in rad/s")
-        return vec
+        return _in_range(vec, f"--bias {value}")
     try:
         vec = np.asarray(value, dtype=np.float64).reshape(-1)
     except (TypeError, ValueError):
         raise ConfigError(f"bias: expected none, static, fit or 3 values in rad/s, found {value!r}") from None
     if vec.shape != (3,) or not np.all(np.isfinite(vec)):
         raise ConfigError(f"bias: expected 3 finite values in rad/s, found {vec.tolist()}")
+    return _in_range(vec, "bias")
+
+
+def _in_range(vec: FloatArray, what: str) -> FloatArray:
+    """``vec`` when every entry is within the rates a gyro can measure (±10⁴ rad/s), else ConfigError."""
+    if np.any(np.abs(vec) > IMPLAUSIBLE_RATE_RAD_S):
+        raise ConfigError(
+            f"{what}: expected each value within ±{IMPLAUSIBLE_RATE_RAD_S:g} rad/s, found {vec.tolist()}"
+        )
     return vec
 
 

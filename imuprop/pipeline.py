@@ -31,7 +31,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from imuprop import so3
 from imuprop.bias import fit_bias, given_bias, parse_bias, static_bias
-from imuprop.errors import ConfigError, ReferenceDataError
+from imuprop.errors import ConfigError, InputError, ReferenceDataError
 from imuprop.integrate import (
     DEFAULT_METHOD,
     DEFAULT_OMEGA,
@@ -479,6 +479,8 @@ def run(
         )
         for s in specs
     ]
+    for traj in trajectories:
+        _check_finite(traj, work, bias_vec)
     trajectories = _with_departures(trajectories)
 
     yard_q: FloatArray | None = ref_wxyz
@@ -534,6 +536,21 @@ def run(
         extra=extra,
     )
     return PipelineResult(work, tuple(outputs), ref, ref_wxyz, bias_vec, report)
+
+
+def _check_finite(traj: Trajectory, work: GyroStream, bias_vec: FloatArray) -> None:
+    """Raise InputError when the run's orientation is not finite: NaN must never read as a small drift."""
+    bad = np.flatnonzero(~np.all(np.isfinite(traj.quat_wxyz), axis=1))
+    if bad.size == 0:
+        return
+    k = int(bad[0])
+    i = min(int(np.searchsorted(work.t_ns, traj.t_ns[k])), len(work) - 1)
+    with np.errstate(over="ignore", invalid="ignore"):
+        rate = float(np.linalg.norm(work.omega_b[max(i - 1, 0)] - bias_vec))
+    raise InputError(
+        f"{work.source}: run {traj.label} became non-finite at t_ns={int(traj.t_ns[k])} (sample {i}, |omega - bias| "
+        f"= {rate:.6g} rad/s); expected rates and bias a gyro can measure"
+    )
 
 
 def _with_departures(trajectories: list[Trajectory]) -> list[Trajectory]:

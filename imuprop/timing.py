@@ -15,6 +15,11 @@ every anomaly into an :class:`~imuprop.model.Event`:
 * ``backwards``: dt < 0. One event per run of consecutive backward steps;
   ``count`` is the number of steps.
 * ``nonfinite``: rows of ω holding NaN or ±inf; one event per run of rows.
+* ``implausible``: finite rows with an axis beyond ±10⁴ rad/s
+  (:data:`IMPLAUSIBLE_RATE_RAD_S`); one event per run of rows. Such a number is
+  a corrupted sample (a flipped exponent bit), not a rotation, and integrating
+  it overflows the whole trajectory to NaN. They are repaired by the non-finite
+  policy (``--on-nonfinite drop|error``) exactly like NaN rows.
 * ``saturation``: samples pinned at an axis's full scale (see
   :func:`saturation_runs`); one event per run, ``count`` samples.
 * ``units``: rates that do not fit the unit the reader assumed: |ω| too large
@@ -58,6 +63,11 @@ BACKWARDS_POLICIES = ("auto", "sort", "drop", "error")
 DUPLICATE_POLICIES = ("drop", "average", "error")
 NONFINITE_POLICIES = ("drop", "error")
 GAP_POLICIES = ("bridge", "split", "error")
+
+# No gyro measures 10⁴ rad/s (573 000 deg/s): the largest MEMS full scales are
+# 4000 deg/s = 70 rad/s. The bound stays far above them even for deg/s numbers
+# read as rad/s (which the units check reports), so only corrupted values cross it.
+IMPLAUSIBLE_RATE_RAD_S = 1.0e4
 
 # Above this 99th percentile of |ω| a stream cannot be rad/s: 35 rad/s is just
 # over 2000 deg/s, the largest full scale of common MEMS gyros. Real rad/s logs
@@ -157,6 +167,29 @@ def finite_rows(values: FloatArray) -> BoolArray:
     if suspect.size:
         ok[suspect] = np.all(np.isfinite(values[suspect]), axis=1)
     return ok
+
+
+def plausible_rows(values: FloatArray) -> BoolArray:
+    """``(N,)`` True where every entry of the ``(N, 3)`` rate row is finite and within ±10⁴ rad/s."""
+    with np.errstate(invalid="ignore"):
+        big = np.abs(values) > IMPLAUSIBLE_RATE_RAD_S
+    ok: BoolArray = finite_rows(values) & ~np.any(big, axis=1)
+    return ok
+
+
+def abs_omega_range(omega_b: FloatArray) -> tuple[float, float] | None:
+    """Smallest and largest |ω| in rad/s over the finite rows of ``(N, 3)`` rates, without overflow.
+
+    ``None`` when no row is finite. A norm of 1e200 rad/s is returned as such,
+    not as inf (each row is scaled by its largest entry before squaring).
+    """
+    rows = omega_b[finite_rows(omega_b)]
+    if rows.shape[0] == 0:
+        return None
+    scale = np.max(np.abs(rows), axis=1)
+    safe = np.where(scale > 0.0, scale, 1.0)
+    norm = scale * np.linalg.norm(rows / safe[:, None], axis=1)
+    return float(norm.min()), float(norm.max())
 
 
 def median_dt_ns(t_ns: IntArray) -> int:
@@ -287,7 +320,8 @@ def tilt_consistency(t_ns: IntArray, omega_b: FloatArray, accel: FloatArray) -> 
         return None
     mean_a = np.add.reduceat(np.where(static[:, None], a, 0.0), starts, axis=0)[k]
     g = mean_a / np.linalg.norm(mean_a, axis=1, keepdims=True)
-    rate = np.linalg.norm(np.where(np.isfinite(omega_b), omega_b, 0.0), axis=1)
+    # Non-finite and implausible entries (corrupted values, not rotation) count as rest.
+    rate = np.linalg.norm(np.where(np.abs(omega_b) <= IMPLAUSIBLE_RATE_RAD_S, omega_b, 0.0), axis=1)
     path = np.concatenate(([0.0], np.cumsum(rate[:-1] * np.diff(t_ns) * 1e-9)))[(starts + sizes // 2)[k]]
     # Still windows 1, 2, 4 … 16 apart: slow tilting needs a few windows to pass 10°.
     theta_all, length_all = [], []
@@ -323,7 +357,7 @@ def units_check(stream: GyroStream) -> Event | None:
     else rad/s (sensor_msgs/Imu and simulated streams).
     """
     omega = stream.omega_b
-    finite = finite_rows(omega)
+    finite = plausible_rows(omega)  # corrupted values are the implausible events' business
     if np.count_nonzero(finite) < 2:
         return None
     label = str(stream.meta.get("gyro_unit", "rad/s"))
@@ -479,6 +513,27 @@ def _nonfinite_events(stream: GyroStream, index_of: IntArray | None = None) -> l
     return events
 
 
+def _implausible_events(stream: GyroStream, index_of: IntArray | None = None) -> list[Event]:
+    bad = finite_rows(stream.omega_b) & ~plausible_rows(stream.omega_b)
+    starts, stops = _runs(bad)
+    t = stream.t_ns
+    events = []
+    for s, e in zip(starts.tolist(), stops.tolist(), strict=True):
+        first, last = _raw(index_of, s), _raw(index_of, e - 1)
+        peak = float(np.max(np.abs(stream.omega_b[s:e])))
+        events.append(
+            Event(
+                "implausible",
+                int(t[s:e].min()),
+                int(t[s:e].max()),
+                f"samples {first}..{last} ({e - s}) hold rates up to {peak:.6g} rad/s, beyond the "
+                f"±{IMPLAUSIBLE_RATE_RAD_S:g} rad/s any gyro can measure (corrupted values)",
+                {"index": first, "count": e - s, "max_abs_rad_s": peak, "limit_rad_s": IMPLAUSIBLE_RATE_RAD_S},
+            )
+        )
+    return events
+
+
 def _saturation_events(stream: GyroStream) -> list[Event]:
     t = stream.t_ns
     events = []
@@ -523,7 +578,7 @@ def detect(stream: GyroStream, policy: TimingPolicy | None = None) -> list[Event
 
     Returns:
         Events of kinds ``gap``, ``duplicate``, ``backwards``, ``nonfinite``,
-        ``saturation``, ``units`` and ``jitter`` (module docstring). Each has
+        ``implausible``, ``saturation``, ``units`` and ``jitter`` (module docstring). Each has
         ``data["index"]`` (first offending sample, raw index; not for units and
         jitter) and ``data["count"]``.
     """
@@ -532,6 +587,7 @@ def detect(stream: GyroStream, policy: TimingPolicy | None = None) -> list[Event
     events += _duplicate_events(stream)
     events += _backwards_events(stream)
     events += _nonfinite_events(stream)
+    events += _implausible_events(stream)
     events += _saturation_events(stream)
     units = units_check(stream)
     if units is not None:
@@ -582,12 +638,23 @@ def summarize(stream: GyroStream, events: tuple[Event, ...] | list[Event] = ()) 
         backwards=counts.get("backwards", 0),
         nonfinite=counts.get("nonfinite", 0),
         saturated=counts.get("saturation", 0),
-        extra={"jitter": jitter_stats(t), "repairs": list(repairs.values())},
+        extra={
+            "jitter": jitter_stats(t),
+            "repairs": list(repairs.values()),
+            "implausible": counts.get("implausible", 0),
+        },
     )
 
 
-_KIND_ORDER = ("gap", "duplicate", "backwards", "nonfinite", "saturation", "units", "jitter")
-_SIZE_KEY = {"gap": "dt_ns", "duplicate": "count", "backwards": "back_ns", "nonfinite": "count", "saturation": "count"}
+_KIND_ORDER = ("gap", "duplicate", "backwards", "nonfinite", "implausible", "saturation", "units", "jitter")
+_SIZE_KEY = {
+    "gap": "dt_ns",
+    "duplicate": "count",
+    "backwards": "back_ns",
+    "nonfinite": "count",
+    "implausible": "count",
+    "saturation": "count",
+}
 
 
 def summary_lines(events: Iterable[Event], limit: int = 3, t0_ns: int | None = None) -> list[str]:
@@ -658,17 +725,20 @@ _Step = tuple[GyroStream, IntArray, list[Event]]
 
 
 def _repair_nonfinite(raw: GyroStream, cur: GyroStream, index_of: IntArray, policy: TimingPolicy) -> _Step:
-    events = _nonfinite_events(cur, index_of)
+    # Implausibly large rates are corrupted values like NaN rows and follow the same policy.
+    events = _nonfinite_events(cur, index_of) + _implausible_events(cur, index_of)
     if not events:
         return cur, index_of, []
     if policy.on_nonfinite == "error":
-        first = int(events[0].data["index"])
+        first = min(int(e.data["index"]) for e in events)
         values = ", ".join(f"{float(v):g}" for v in raw.omega_b[first])
+        what = "non-finite" if not np.all(np.isfinite(raw.omega_b[first])) else "implausible"
         raise TimingError(
-            f"{raw.source}: {_sample(raw, first)} has non-finite rates ({values}); expected finite values "
-            "(--on-nonfinite drop removes such rows)"
+            f"{raw.source}: {_sample(raw, first)} has {what} rates ({values}); expected finite values within "
+            f"±{IMPLAUSIBLE_RATE_RAD_S:g} rad/s (--on-nonfinite drop removes such rows)"
         )
-    keep = np.flatnonzero(finite_rows(cur.omega_b))
+    events.sort(key=lambda e: int(e.data["index"]))
+    keep = np.flatnonzero(plausible_rows(cur.omega_b))
     return take(cur, keep), index_of[keep], [_mark(e, "dropped", int(e.data["count"])) for e in events]
 
 

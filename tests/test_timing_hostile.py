@@ -1,0 +1,112 @@
+"""Corrupted and misleading input: implausible rates, clock jumps, rates and stamps in the wrong unit."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from imuprop.bias import parse_bias
+from imuprop.cli import cli
+from imuprop.errors import ConfigError, InputError, TimingError
+from imuprop.model import GyroStream
+from imuprop.timing import IMPLAUSIBLE_RATE_RAD_S, TimingPolicy, abs_omega_range, detect, repair
+
+DT_NS = 5_000_000
+OMEGA = np.array([0.1, 0.2, 0.3])  # rad/s, constant: the orientation after T s is exp(T·ω) exactly
+
+
+def constant_csv(path: Path, n: int = 200, spike: tuple[int, float] | None = None) -> Path:
+    """A CSV of ``n`` samples at 200 Hz of constant ω, one cell of row ``spike[0]`` replaced by ``spike[1]``."""
+    lines = ["t_ns,wx_rad_s,wy_rad_s,wz_rad_s"]
+    for k in range(n):
+        wx = spike[1] if spike is not None and k == spike[0] else OMEGA[0]
+        lines.append(f"{k * DT_NS},{float(wx)!r},{float(OMEGA[1])!r},{float(OMEGA[2])!r}")
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def stream_with(omega_b: np.ndarray, t_ns: np.ndarray | None = None) -> GyroStream:
+    n = omega_b.shape[0]
+    t = np.arange(n, dtype=np.int64) * DT_NS if t_ns is None else t_ns
+    return GyroStream(t_ns=t, omega_b=omega_b, source="s.csv", format="csv")
+
+
+# --- implausible rates -----------------------------------------------------------------
+
+
+@pytest.mark.parametrize("value", [1e200, 1e160, -5e4])
+def test_an_implausible_rate_is_an_event_and_dropped_like_a_nonfinite_one(value: float) -> None:
+    omega = np.tile(OMEGA, (200, 1))
+    omega[50, 0] = value
+    events = [e for e in detect(stream_with(omega)) if e.kind == "implausible"]
+    assert len(events) == 1
+    assert events[0].data["index"] == 50
+    assert events[0].data["count"] == 1
+    assert events[0].data["max_abs_rad_s"] == abs(value)
+    repaired, marked = repair(stream_with(omega))
+    assert len(repaired) == 199
+    assert 50 * DT_NS not in repaired.t_ns
+    assert [e.data["action"] for e in marked if e.kind == "implausible"] == ["dropped"]
+    with pytest.raises(TimingError, match=r"sample 50 \(t_ns=250000000\).*implausible"):
+        repair(stream_with(omega), TimingPolicy(on_nonfinite="error"))
+
+
+def test_rates_of_a_fast_gyro_in_deg_s_read_as_rad_s_are_not_implausible() -> None:
+    # 4000 deg/s, the largest MEMS full scale, misread as rad/s: a units matter, not corruption.
+    omega = np.tile(OMEGA, (200, 1))
+    omega[::2, 2] = 4000.0
+    assert IMPLAUSIBLE_RATE_RAD_S > 4000.0
+    assert not [e for e in detect(stream_with(omega)) if e.kind == "implausible"]
+
+
+def test_the_omega_range_includes_a_huge_finite_sample_without_overflow() -> None:
+    omega = np.tile(OMEGA, (5, 1))
+    omega[2] = [1e200, 1e200, 0.0]
+    omega[3] = [np.nan, 0.0, 0.0]
+    lo, hi = abs_omega_range(omega)  # type: ignore[misc]
+    assert lo == pytest.approx(float(np.linalg.norm(OMEGA)), rel=1e-15)
+    assert hi == pytest.approx(1e200 * np.sqrt(2.0), rel=1e-15)
+
+
+def test_integrate_with_a_spike_ends_where_the_clean_stream_minus_that_sample_ends(tmp_path: Path) -> None:
+    spiked = constant_csv(tmp_path / "spike.csv", spike=(100, 1e160))
+    out, report = tmp_path / "out.csv", tmp_path / "r.json"
+    result = CliRunner().invoke(cli, ["integrate", str(spiked), "-o", str(out), "--report", str(report)])
+    assert result.exit_code == 0, result.output
+    doc = json.loads(report.read_text())
+    q = np.array(doc["runs"][0]["final_quat_wxyz"])
+    assert np.all(np.isfinite(q))
+    # The dropped sample is bridged by its neighbours' constant ω: still exp(T·ω) over 199 intervals.
+    half = 0.5 * OMEGA * 199 * DT_NS * 1e-9
+    angle = float(np.linalg.norm(half))
+    expect = np.concatenate(([np.cos(angle)], np.sin(angle) * half / angle))
+    assert np.allclose(q, expect, atol=1e-12)
+    assert [e["kind"] for e in doc["events"]].count("implausible") == 1
+    assert "implausible" in result.output
+
+
+def test_a_bias_beyond_any_gyro_range_is_refused() -> None:
+    with pytest.raises(ConfigError, match="within ±10000 rad/s"):
+        parse_bias("1e300,0,0")
+    with pytest.raises(ConfigError, match="within ±10000 rad/s"):
+        parse_bias(np.array([0.0, -2e4, 0.0]))
+    assert np.array_equal(parse_bias("0.1,0,-0.2"), [0.1, 0.0, -0.2])
+
+
+def test_a_trajectory_gone_non_finite_is_an_error_not_a_small_drift() -> None:
+    from imuprop.integrate import integrate
+    from imuprop.pipeline import _check_finite
+
+    stream = stream_with(np.tile(OMEGA, (50, 1)))
+    traj = integrate(stream)
+    _check_finite(traj, stream, np.zeros(3))  # a finite run passes
+    quat = traj.quat_wxyz.copy()
+    quat[30:] = np.nan
+    broken = dataclasses.replace(traj, quat_wxyz=quat)
+    with pytest.raises(InputError, match=r"non-finite at t_ns=150000000 \(sample 30, \|omega - bias\| = 0.374166"):
+        _check_finite(broken, stream, np.zeros(3))
