@@ -973,3 +973,26 @@ def test_metadata_yaml_missing_key_is_named(tmp_path: Path) -> None:
     # describe() opens the bag through rosbags, which needs the key (reading does not).
     with pytest.raises(InputError, match=r"expected the key 'starting_time' in metadata.yaml, found it missing"):
         describe(folder, ReadOptions())
+
+
+def test_ros2_mcap_folder_cut_short_recovers_like_the_lone_file(tmp_path: Path) -> None:
+    from imuprop.readers import ReadOptions
+    from imuprop.readers.rosbag import describe
+
+    stream = _stream(n=12000)  # several of the storage's 1 MB chunks
+    folder = write_bag(tmp_path / "bag", stream, storage="mcap")
+    (mcap,) = folder.glob("*.mcap")
+    data = mcap.read_bytes()
+    mcap.write_bytes(data[: len(data) // 2])  # what a recorder killed mid-write leaves
+    got = imuprop.read(folder)
+    alone = imuprop.read(mcap)
+    n = len(got)
+    assert 0 < n < len(stream)
+    assert n == len(alone)
+    assert np.array_equal(got.t_ns, stream.t_ns[:n])
+    assert got.omega_b.tobytes() == stream.omega_b[:n].tobytes()
+    assert [e.kind for e in got.events if e.kind == "truncated"] == ["truncated"]
+    desc = describe(folder, ReadOptions())
+    assert desc["path"] == str(folder)
+    assert [t["count"] for t in desc["topics"] if t["name"] == "/imu/data"] == [n]
+    assert any(e["kind"] == "truncated" for e in desc["events"])

@@ -927,6 +927,26 @@ def _sqlite_fast_read(bag: _SqliteBag, options: ReadOptions) -> tuple[Any, ...]:
     return chosen, arrays, log_ns, failed, types
 
 
+def _lone_mcap_storage(path: Path) -> Path | None:
+    """The one MCAP storage file of a ROS 2 bag directory, or ``None``.
+
+    From metadata.yaml when it is readable, else the directory's only ``.mcap``
+    file (a recorder that crashed leaves the metadata unwritten or stale).
+    """
+    from ruamel.yaml import YAML
+
+    if not path.is_dir():
+        return None
+    try:
+        info = YAML(typ="safe").load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+        if info["storage_identifier"] != "mcap" or (info.get("compression_mode") or "none").lower() != "none":
+            return None
+        files = [path / Path(str(x)).name for x in info["relative_file_paths"]]
+    except Exception:
+        files = sorted(path.glob("*.mcap"))
+    return files[0] if len(files) == 1 and files[0].is_file() else None
+
+
 def _bad_utf8_yaml(path: Path) -> bool:
     try:
         (path / "metadata.yaml").read_bytes().decode("utf-8")
@@ -1135,7 +1155,14 @@ def read(path: Path, options: ReadOptions) -> GyroStream:
         fmt, listed, listed_by = "ros2", chosen.count if fast.listed else None, "metadata.yaml"
         meta = {"types": types}
     else:
-        reader = _ros2_open(path)
+        try:
+            reader = _ros2_open(path)
+        except InputError:
+            if (lone := _lone_mcap_storage(path)) is None:
+                raise
+            import imuprop.readers.mcap as mcap_reader
+
+            return mcap_reader.read(lone, options)  # recovers what a cut or unindexed file holds
         try:
             topics = _ros2_topics(reader, times=False)
             if options.topic is None and sum(t.is_imu for t in topics) > 1:
@@ -1205,7 +1232,14 @@ def read_orientation(path: Path, topic: str, options: ReadOptions) -> Orientatio
             events=events,
             listed_by="the bag's index",
         )
-    reader = _ros2_open(path)
+    try:
+        reader = _ros2_open(path)
+    except InputError:
+        if (lone := _lone_mcap_storage(path)) is None:
+            raise
+        import imuprop.readers.mcap as mcap_reader
+
+        return mcap_reader.read_orientation(lone, topic, options)
     try:
         info = next((t for t in _ros2_topics(reader) if t.name == topic), None)
         if info is None:
@@ -1237,7 +1271,14 @@ def describe(path: Path, options: ReadOptions) -> dict[str, Any]:
         fmt = "ros1"
         events = [e.to_dict() for e in bag.events(None, "any topic")]
     else:
-        reader = _ros2_open(path)
+        try:
+            reader = _ros2_open(path)
+        except InputError:
+            if (lone := _lone_mcap_storage(path)) is None:
+                raise
+            import imuprop.readers.mcap as mcap_reader
+
+            return {**mcap_reader.describe(lone, options), "path": str(path), "format": "ros2"}
         try:
             topics = _ros2_topics(reader)
         finally:
