@@ -996,3 +996,18 @@ def test_ros2_mcap_folder_cut_short_recovers_like_the_lone_file(tmp_path: Path) 
     assert desc["path"] == str(folder)
     assert [t["count"] for t in desc["topics"] if t["name"] == "/imu/data"] == [n]
     assert any(e["kind"] == "truncated" for e in desc["events"])
+
+
+@pytest.mark.parametrize("name", ["log.bag", "log.mcap", "bag"])
+def test_all_header_stamps_equal_suggests_the_record_time(tmp_path: Path, name: str) -> None:
+    from dataclasses import replace
+
+    from imuprop.errors import TimingError
+
+    good = _stream(n=200)
+    zero = replace(good, t_ns=np.zeros(200, np.int64))  # a driver that never sets the header
+    path = write_bag(tmp_path / name, zero)
+    with pytest.raises(TimingError, match=r"all 200 samples sharing one header stamp \(t_ns=0\).*--time-source log"):
+        imuprop.read(path)
+    by_log = imuprop.read(path, time_source="log")
+    assert np.array_equal(by_log.t_ns, good.alt_t_ns)

@@ -33,7 +33,7 @@ import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 from numpy.typing import NDArray
 
-from imuprop.errors import ConfigError, InputError
+from imuprop.errors import ConfigError, InputError, TimingError
 from imuprop.model import Event, GyroStream, OrientationSeries
 
 IMU_TYPES = frozenset({"sensor_msgs/msg/Imu", "sensor_msgs/Imu"})
@@ -831,6 +831,13 @@ def assemble_stream(
     if short is not None:
         events.append(short)
     t_ns, alt = (arrays.stamp_ns, log_ns) if time_source == "header" else (log_ns, arrays.stamp_ns)
+    if time_source == "header" and t_ns.size > 1 and t_ns.min() == t_ns.max() and log_ns.min() != log_ns.max():
+        # A driver that never fills in the header: nothing to integrate over on that clock.
+        raise TimingError(
+            f"{source}: topic {topic}: expected header stamps that advance, found all {t_ns.size} samples "
+            f"sharing one header stamp (t_ns={int(t_ns[0])}) while their record times span "
+            f"{(int(log_ns.max()) - int(log_ns.min())) * 1e-9:.3f} s; use --time-source log for the record times"
+        )
     events = on_stream_clock(events, log_ns, t_ns)
     meta = dict(meta or {})
     if listed is not None:
