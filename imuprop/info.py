@@ -108,7 +108,7 @@ def build_info(
     if "topics" in described:
         topics = described["topics"]
         out["topics"] = [{k: t[k] for k in ("name", "type", "count", "encoding", "rate_hz")} for t in topics]
-        names = [t["name"] for t in topics if t["is_imu"]]
+        names = [t["name"] for t in topics if t["is_imu"] and t["count"] != 0]  # empty ones stay listed
         if topic is not None:
             names = [topic]
         for name in names:

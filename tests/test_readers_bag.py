@@ -1011,3 +1011,36 @@ def test_all_header_stamps_equal_suggests_the_record_time(tmp_path: Path, name: 
         imuprop.read(path)
     by_log = imuprop.read(path, time_source="log")
     assert np.array_equal(by_log.t_ns, good.alt_t_ns)
+
+
+def _with_empty_imu_topic(src: Path, dst: Path) -> Path:
+    """A copy of ROS 1 bag ``src`` with an extra sensor_msgs/Imu connection ``/imu`` that holds no message."""
+    from rosbags.rosbag1 import Reader, Writer
+
+    store = get_typestore(Stores.ROS1_NOETIC)
+    with Reader(src) as reader, Writer(dst) as writer:
+        writer.add_connection("/imu", "sensor_msgs/msg/Imu", typestore=store)
+        out = {c.id: writer.add_connection(c.topic, c.msgtype, typestore=store) for c in reader.connections}
+        for conn, t, raw in reader.messages():
+            writer.write(out[conn.id], t, raw)
+    return dst
+
+
+def test_an_empty_imu_topic_is_listed_but_not_chosen(tmp_path: Path) -> None:
+    from click.testing import CliRunner
+
+    from imuprop.cli import cli
+
+    stream = _stream(n=300)
+    bag = _with_empty_imu_topic(write_bag(tmp_path / "one.bag", stream, topic="/other"), tmp_path / "two.bag")
+    got = imuprop.read(bag)
+    assert got.topic == "/other"
+    assert np.array_equal(got.t_ns, stream.t_ns)
+    result = CliRunner().invoke(cli, ["info", str(bag)])
+    assert result.exit_code == 0, result.output
+    listed = {line.split()[0]: line.split()[2] for line in result.output.splitlines() if line.startswith("  /")}
+    assert listed == {"/imu": "0", "/other": "300"}
+    assert "IMU /other" in result.output
+    assert "IMU /imu " not in result.output
+    with pytest.raises(InputError, match="found none readable"):
+        imuprop.read(bag, topic="/imu")  # asked for by name, it is still read (and found empty)

@@ -421,7 +421,7 @@ def _topic_line(t: TopicInfo) -> str:
 
 
 def choose_imu_topic(source: str, topics: Sequence[TopicInfo], wanted: str | None) -> TopicInfo:
-    """The IMU topic to read: ``wanted``, or the only ``sensor_msgs/Imu`` topic.
+    """The IMU topic to read: ``wanted``, or the only ``sensor_msgs/Imu`` topic holding messages.
 
     Raises:
         InputError: ``wanted`` is absent or not an IMU topic, there is no IMU
@@ -429,6 +429,8 @@ def choose_imu_topic(source: str, topics: Sequence[TopicInfo], wanted: str | Non
             lists them with counts and rates).
     """
     imu = [t for t in topics if t.is_imu]
+    if wanted is None and any(t.count for t in imu):
+        imu = [t for t in imu if t.count]  # a topic advertised but never published is no candidate
     if wanted is not None:
         match = [t for t in topics if t.name == wanted]
         if not match:
