@@ -327,9 +327,7 @@ def parse_bias(value: str | ArrayLike) -> str | FloatArray:
 def _in_range(vec: FloatArray, what: str) -> FloatArray:
     """``vec`` when every entry is within the rates a gyro can measure (±10⁴ rad/s), else ConfigError."""
     if np.any(np.abs(vec) > IMPLAUSIBLE_RATE_RAD_S):
-        raise ConfigError(
-            f"{what}: expected each value within ±{IMPLAUSIBLE_RATE_RAD_S:g} rad/s, found {vec.tolist()}"
-        )
+        raise ConfigError(f"{what}: expected each value within ±{IMPLAUSIBLE_RATE_RAD_S:g} rad/s, found {vec.tolist()}")
     return vec
 
 

@@ -215,6 +215,10 @@ class PipelineResult:
     report: Report
 
 
+# A reference this many times sparser than the gyro is compared at its own rows only.
+SPARSE_REFERENCE_FACTOR = 4.0
+
+
 def associate(
     reference: OrientationSeries,
     t_ns: NDArray[np.int64],
@@ -311,6 +315,42 @@ def _bias(
     return given_bias(choice)
 
 
+def reference_stamp_samples(
+    reference: OrientationSeries, t_ns: NDArray[np.int64], time_offset_ns: int = 0
+) -> NDArray[np.bool_] | None:
+    """For a sparse reference, the gyro samples drift is measured at; ``None`` for a dense one.
+
+    A reference whose median row spacing is more than :data:`SPARSE_REFERENCE_FACTOR`
+    × the gyro's median interval is slerped across spans in which the true motion
+    is not a great-circle arc, so the slerped values between its rows are not the
+    truth and would show as error of an exact integration. Drift is then measured
+    only at the gyro sample nearest each reference row, when it lies within half a
+    gyro interval of the row (there the slerp spans at most that half interval).
+
+    Args:
+        reference: its stamps ``t_ns`` (before ``time_offset_ns``).
+        t_ns: ``(N,)`` strictly increasing gyro times.
+        time_offset_ns: added to the reference's stamps.
+
+    Returns:
+        ``(N,)`` mask, or ``None`` when the reference is dense or has fewer than 2 rows.
+    """
+    if len(reference) < 2 or t_ns.size < 2:
+        return None
+    gyro_dt = float(np.median(np.diff(t_ns)))
+    ref_dt = float(np.median(np.diff(reference.t_ns)))
+    if not ref_dt > SPARSE_REFERENCE_FACTOR * gyro_dt:
+        return None
+    t_ref = reference.t_ns + np.int64(time_offset_ns)
+    t_ref = t_ref[(t_ref >= t_ns[0]) & (t_ref <= t_ns[-1])]
+    hi = np.clip(np.searchsorted(t_ns, t_ref), 1, t_ns.size - 1)
+    nearest = np.where(t_ns[hi] - t_ref < t_ref - t_ns[hi - 1], hi, hi - 1)
+    close = np.abs(t_ns[nearest] - t_ref).astype(np.float64) <= 0.5 * gyro_dt
+    mask = np.zeros(t_ns.size, dtype=np.bool_)
+    mask[nearest[close]] = True
+    return mask
+
+
 def _associate(ref: OrientationSeries, repaired: GyroStream, time_offset_ns: int) -> tuple[FloatArray, ReferenceInfo]:
     """The reference at every sample of the stream, and the report's ``reference`` block."""
     time_offset_ns = _check_offset(time_offset_ns)
@@ -326,6 +366,7 @@ def _associate(ref: OrientationSeries, repaired: GyroStream, time_offset_ns: int
             f"{repaired.t_ns[0]}..{repaired.t_ns[-1]} ns"
         )
     in_span = (repaired.t_ns >= t_ref0) & (repaired.t_ns <= t_ref1)
+    at_stamps = reference_stamp_samples(ref, repaired.t_ns, time_offset_ns)
     info = ReferenceInfo(
         source=ref.source,
         samples=len(ref),
@@ -338,6 +379,11 @@ def _associate(ref: OrientationSeries, repaired: GyroStream, time_offset_ns: int
             "time_offset_ns": int(time_offset_ns),
             "dropped_duplicates": ref.dropped_duplicates,
             "unsorted": ref.unsorted,
+            "drift_at": "gyro_samples" if at_stamps is None else "reference_stamps",
+            "drift_samples": int(np.count_nonzero(covered if at_stamps is None else at_stamps & covered)),
+            "spacing_ratio": float(np.median(np.diff(ref.t_ns))) / max(float(np.median(np.diff(repaired.t_ns))), 1.0)
+            if len(ref) > 1
+            else None,
         },
     )
     return full_ref, info
@@ -491,9 +537,11 @@ def run(
         yard_q = trajectories[yard_index].quat_wxyz
         against = f"run:{trajectories[yard_index].label}"
 
+    stamps = reference_stamp_samples(ref, repaired.t_ns, time_offset_ns) if ref is not None else None
     outputs = []
     for i, traj in enumerate(trajectories):
         err = attitude_error(traj.quat_wxyz, yard_q) if yard_q is not None and against is not None else None
+        measured = err if err is None or stamps is None or ref_wxyz is None else _at(err, stamps[k0:])
         numerical = numerical_drift(traj)
         result = RunResult(
             method=traj.method,
@@ -501,7 +549,7 @@ def run(
             omega=traj.omega_model,
             samples_per_s=traj.samples_per_s,
             final_quat_wxyz=tuple(float(v) for v in traj.quat_wxyz[-1]),  # type: ignore[arg-type]
-            drift=drift(err, traj.t_ns, against) if err is not None and against is not None else None,
+            drift=drift(measured, traj.t_ns, against) if measured is not None and against is not None else None,
             max_norm_error=numerical["max_norm_error"],
             max_orthogonality_error=numerical["max_orthogonality_error"],
             events=traj.events,
@@ -536,6 +584,11 @@ def run(
         extra=extra,
     )
     return PipelineResult(work, tuple(outputs), ref, ref_wxyz, bias_vec, report)
+
+
+def _at(err: AttitudeError, mask: NDArray[np.bool_]) -> AttitudeError:
+    """``err`` with the samples outside ``mask`` set to NaN (not counted by :func:`drift`)."""
+    return AttitudeError(*(np.where(mask, a, np.nan) for a in (err.total_rad, err.tilt_rad, err.heading_rad)))
 
 
 def _check_finite(traj: Trajectory, work: GyroStream, bias_vec: FloatArray) -> None:

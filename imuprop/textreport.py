@@ -172,7 +172,8 @@ def format_summary(report: Report) -> str:
     ref = report.reference
     if ref is not None:
         extra = dict(ref.extra)
-        parts = [f"{extra.get('associated', '?')} gyro samples compared", f"{ref.outside_span} outside its span"]
+        compared = "in its span" if extra.get("drift_at") == "reference_stamps" else "compared"
+        parts = [f"{extra.get('associated', '?')} gyro samples {compared}", f"{ref.outside_span} outside its span"]
         if extra.get("inside_gaps"):
             parts.append(f"{extra['inside_gaps']} in its gaps")
         if ref.skipped_nonfinite:
@@ -185,6 +186,12 @@ def format_summary(report: Report) -> str:
         if extra.get("time_offset_ns"):
             parts.append(f"shifted by {extra['time_offset_ns'] * 1e-9:.6g} s")
         lines.append(f"reference: {ref.source} ({', '.join(parts)})")
+        if extra.get("drift_at") == "reference_stamps":
+            lines.append(
+                f"the reference is sparse (rows {extra.get('spacing_ratio', 0):.3g}× further apart than gyro "
+                f"samples): drift is measured at the {extra.get('drift_samples', '?')} gyro samples on its rows, "
+                "not against its slerp between them"
+            )
     elif report.extra.get("drift_note"):
         lines.append(str(report.extra["drift_note"]))
     else:
