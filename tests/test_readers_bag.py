@@ -1044,3 +1044,34 @@ def test_an_empty_imu_topic_is_listed_but_not_chosen(tmp_path: Path) -> None:
     assert "IMU /imu " not in result.output
     with pytest.raises(InputError, match="found none readable"):
         imuprop.read(bag, topic="/imu")  # asked for by name, it is still read (and found empty)
+
+
+def _active_bag(tmp_path: Path, stream: GyroStream, cut_in_chunk: bool) -> Path:
+    """What a ROS 1 recorder that crashed leaves: header index_pos 0, no index section, maybe a partial chunk."""
+    path = write_bag(tmp_path / "full.bag", stream, compression="none", chunk_bytes=32 * 1024)
+    data = bytearray(path.read_bytes())
+    at = data.index(b"index_pos=") + len(b"index_pos=")
+    data[at : at + 8] = bytes(8)
+    chunks = [info.pos for info in _ros1_chunks(path)]
+    end = chunks[-1] + (500 if cut_in_chunk else 0)
+    active = tmp_path / "rec_2024.bag.active"
+    active.write_bytes(bytes(data[:end]))
+    return active
+
+
+@pytest.mark.parametrize("cut_in_chunk", [False, True], ids=["between-chunks", "inside-a-chunk"])
+def test_bag_active_is_read_as_an_unfinished_ros1_bag(tmp_path: Path, cut_in_chunk: bool) -> None:
+    from imuprop.readers import find_reader
+
+    stream = _stream(n=3000)
+    active = _active_bag(tmp_path, stream, cut_in_chunk)
+    assert find_reader(active).format == "ros1"
+    got = imuprop.read(active)
+    n = len(got)
+    assert 0 < n < len(stream)
+    assert np.array_equal(got.t_ns, stream.t_ns[:n])
+    assert got.omega_b.tobytes() == stream.omega_b[:n].tobytes()
+    (trunc,) = [e for e in got.events if e.kind == "truncated"]
+    assert str(active) in trunc.detail
+    assert "count" not in trunc.data  # nothing lists what the recorder had not written
+    assert trunc.t0_ns == got.t_ns[-1]  # placed after the last message read

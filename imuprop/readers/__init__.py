@@ -67,7 +67,8 @@ class ReaderSpec:
 
 REGISTRY: tuple[ReaderSpec, ...] = (
     ReaderSpec("imuprop.readers.tabular", "csv", (".csv", ".tsv", ".txt", ".dat")),
-    ReaderSpec("imuprop.readers.rosbag", "ros1", (".bag",)),
+    # .bag.active: what a ROS 1 recorder that crashed leaves, without its index section.
+    ReaderSpec("imuprop.readers.rosbag", "ros1", (".bag", ".bag.active")),
     ReaderSpec("imuprop.readers.rosbag", "ros2", (".db3",), directory=True),
     ReaderSpec("imuprop.readers.mcap", "mcap", (".mcap",)),
 )
@@ -88,8 +89,9 @@ def find_reader(path: Path) -> ReaderSpec:
             f"{path}: expected a file or a ROS 2 bag directory with metadata.yaml, found a directory without one"
         )
     suffix = path.suffix.lower()
+    name = path.name.lower()
     for spec in REGISTRY:
-        if suffix in spec.suffixes:
+        if suffix in spec.suffixes or any(name.endswith(s) for s in spec.suffixes if s.count(".") > 1):
             return spec
     known = ", ".join(sorted({s for spec in REGISTRY for s in spec.suffixes}))
     raise InputError(

@@ -48,6 +48,7 @@ from imuprop.readers.imu_codec import (
 
 _U8 = NDArray[np.uint8]
 _I64 = NDArray[np.int64]
+_NO_INDEX = "no index section"
 _F = TypeVar("_F", bound=Callable[..., Any])
 _OP_MSG, _OP_BAGHEADER, _OP_IDX, _OP_CHUNK, _OP_CHUNKINFO, _OP_CONN = 2, 3, 4, 5, 6, 7
 _MAGIC = b"#ROSBAG V2.0\n"
@@ -133,7 +134,12 @@ def _damage_event(bag: _Ros1Bag, d: _Damage, conn_ids: set[int] | None, label: s
     else:
         t0 = t1 = d.before_ns  # type: ignore[assignment]
     what = f"{lost} message(s) of {label}" if lost is not None else f"an unknown number of messages of {label}"
-    if d.kind == "truncated":
+    if d.reason == _NO_INDEX:
+        detail = (
+            f"{bag.path} has no index section (its recording was not closed); every chunk in it was read, "
+            f"messages recorded after the last one are missing"
+        )
+    elif d.kind == "truncated":
         detail = (
             f"{bag.path} ends at byte {d.byte1} inside a record starting at byte {d.byte0} ({d.reason}); "
             f"the chunks before it were read, the rest of the bag is missing"
@@ -322,12 +328,19 @@ def _open_ros1(path: Path) -> _Ros1Bag:
     chunk_count = int.from_bytes(fields.get("chunk_count", b"\0" * 4)[:4], "little")
     conns, infos, complete = _read_index_section(data, index_pos, size, chunk_count)
     bag = _Ros1Bag(path, data, conns, [], [], complete, infos if complete else [])
-    _walk(bag, pos, index_pos if complete else size)
+    if not _walk(bag, pos, index_pos if complete else size) and not complete and not bag.damage:
+        # No index section at all, yet every record whole: a recorder stopped between two
+        # chunks (a .bag.active). What it had not yet written is lost, how much is unknown.
+        with_index = [c for c in bag.chunks if c.index]
+        last = [int(v[0].max()) for v in with_index[-1].index.values() if v[0].size] if with_index else []
+        bag.damage.append(_Damage("truncated", size, size, _NO_INDEX, [], max(last) if last else None))
     return bag
 
 
-def _walk(bag: _Ros1Bag, pos: int, end: int) -> None:
+def _walk(bag: _Ros1Bag, pos: int, end: int) -> bool:
     """Read the chunk and index records from ``pos`` to ``end``; damaged ranges are skipped and recorded.
+
+    Returns whether an index section the header does not point to was reached.
 
     After a damaged record, reading resumes at the next chunk (see
     :func:`_next_chunk`), so one bad record costs only the chunk it is in.
@@ -338,7 +351,7 @@ def _walk(bag: _Ros1Bag, pos: int, end: int) -> None:
         try:
             op, pos = _take(data, pos, end, conns=bag.conns, chunks=chunks)
             if op == _OP_CHUNKINFO and not bag.complete:
-                break  # the index section of a bag whose header does not point to it
+                return True  # the index section of a bag whose header does not point to it
         except (EOFError, ValueError, KeyError, IndexError) as exc:
             resume = _next_chunk(data, start, end, bag.infos)
             cut = isinstance(exc, EOFError) and resume is None
@@ -358,6 +371,7 @@ def _walk(bag: _Ros1Bag, pos: int, end: int) -> None:
         for c in chunks:
             if c.indexed and {k: int(v[0].size) for k, v in c.index.items()} != listed.get(c.pos):
                 c.indexed = False
+    return False
 
 
 def _decompress(bag: _Ros1Bag, chunk: _Chunk) -> _U8:
@@ -1113,7 +1127,7 @@ def _ros2_connection(path: Path, reader: Any, topic: str) -> Any:
 
 
 def _is_ros1(path: Path) -> bool:
-    return path.is_file() and path.suffix.lower() == ".bag"
+    return path.is_file() and (path.suffix.lower() == ".bag" or path.name.lower().endswith(".bag.active"))
 
 
 @_damage_as_input_error
