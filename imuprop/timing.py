@@ -192,6 +192,14 @@ def abs_omega_range(omega_b: FloatArray) -> tuple[float, float] | None:
     return float(norm.min()), float(norm.max())
 
 
+def in_time_order(t_ns: IntArray) -> IntArray:
+    """``t_ns`` itself when it never decreases, else its values sorted (the stream's clock in time order)."""
+    if t_ns.size < 2 or not np.any(t_ns[1:] < t_ns[:-1]):
+        return t_ns
+    out: IntArray = np.sort(t_ns, kind="stable")
+    return out
+
+
 def median_dt_ns(t_ns: IntArray) -> int:
     """Median of the positive intervals of ``t_ns`` in ns (0 when there is none)."""
     dt = np.diff(t_ns)
@@ -583,7 +591,8 @@ def detect(stream: GyroStream, policy: TimingPolicy | None = None) -> list[Event
         jitter) and ``data["count"]``.
     """
     policy = policy or TimingPolicy()
-    events = _gap_events(stream, median_dt_ns(stream.t_ns), policy.gap_factor)
+    ordered = in_time_order(stream.t_ns)
+    events = _gap_events(stream, median_dt_ns(ordered), policy.gap_factor)
     events += _duplicate_events(stream)
     events += _backwards_events(stream)
     events += _nonfinite_events(stream)
@@ -592,7 +601,7 @@ def detect(stream: GyroStream, policy: TimingPolicy | None = None) -> list[Event
     units = units_check(stream)
     if units is not None:
         events.append(units)
-    jitter = _jitter_event(stream, jitter_stats(stream.t_ns))
+    jitter = _jitter_event(stream, jitter_stats(ordered))
     if jitter is not None:
         events.append(jitter)
     return events
@@ -606,12 +615,16 @@ def summarize(stream: GyroStream, events: tuple[Event, ...] | list[Event] = ()) 
 
     Counts are sums of ``data["count"]`` over the events of each kind: gaps and
     backward steps are counted per interval, duplicates, non-finite and
-    saturated samples per sample. ``dt_median_ns`` and ``rate_hz`` use the
-    positive intervals; ``dt_min_ns`` may be negative. ``extra`` holds
+    saturated samples per sample. The span (``t0_ns``, ``t1_ns``,
+    ``duration_s``), ``rate_hz``, the ``dt`` statistics and ``jitter`` describe
+    the samples in time order (sorted when the raw stream steps back, so they
+    do not depend on the row order; ``extra["time_order"]`` says ``sorted``
+    then, else ``as read``); the anomaly counts are of the raw stream.
+    ``dt_median_ns`` and ``rate_hz`` use the positive intervals. ``extra`` holds
     ``jitter`` (:func:`jitter_stats`) and ``repairs``: per kind and action, how
     many events and samples a repair touched.
     """
-    t = stream.t_ns
+    t = in_time_order(stream.t_ns)
     dt = np.diff(t) if t.size > 1 else np.zeros(1, dtype=np.int64)
     median = median_dt_ns(t)
     counts: dict[str, int] = {}
@@ -642,6 +655,7 @@ def summarize(stream: GyroStream, events: tuple[Event, ...] | list[Event] = ()) 
             "jitter": jitter_stats(t),
             "repairs": list(repairs.values()),
             "implausible": counts.get("implausible", 0),
+            "time_order": "as read" if t is stream.t_ns else "sorted",
         },
     )
 
@@ -848,7 +862,8 @@ def repair(stream: GyroStream, policy: TimingPolicy | None = None, **_: Any) -> 
     policy = policy or TimingPolicy()
     if len(stream) < 2:
         raise TimingError(f"{stream.source}: expected at least 2 gyro samples, found {len(stream)}")
-    median_ns = median_dt_ns(stream.t_ns)
+    ordered = in_time_order(stream.t_ns)
+    median_ns = median_dt_ns(ordered)
     cur, index_of = stream, np.arange(len(stream), dtype=np.int64)
     cur, index_of, out = _repair_nonfinite(stream, cur, index_of, policy)
     cur, index_of, events = _repair_backwards(stream, cur, index_of, policy, median_ns)
@@ -857,7 +872,7 @@ def repair(stream: GyroStream, policy: TimingPolicy | None = None, **_: Any) -> 
     out += events
     out += _repair_gaps(stream, cur, index_of, policy, median_ns)
     units = units_check(stream)
-    jitter = _jitter_event(stream, jitter_stats(stream.t_ns))
+    jitter = _jitter_event(stream, jitter_stats(ordered))
     out += [_mark(e, "kept", 0) for e in (*_saturation_events(stream), units, jitter) if e is not None]
     if len(cur) < 2:
         raise TimingError(f"{stream.source}: expected at least 2 gyro samples after repair, found {len(cur)}")

@@ -110,3 +110,26 @@ def test_a_trajectory_gone_non_finite_is_an_error_not_a_small_drift() -> None:
     broken = dataclasses.replace(traj, quat_wxyz=quat)
     with pytest.raises(InputError, match=r"non-finite at t_ns=150000000 \(sample 30, \|omega - bias\| = 0.374166"):
         _check_finite(broken, stream, np.zeros(3))
+
+
+# --- the stream block of a reordered stream --------------------------------------------
+
+
+def test_the_stream_block_of_a_shuffled_stream_describes_it_in_time_order(tmp_path: Path) -> None:
+    rng = np.random.default_rng(7)
+    order = rng.permutation(200)
+    rows = ["t_ns,wx_rad_s,wy_rad_s,wz_rad_s"] + [f"{k * DT_NS},0.1,0.2,0.3" for k in order.tolist()]
+    (tmp_path / "shuffled.csv").write_text("\n".join(rows) + "\n")
+    report = tmp_path / "r.json"
+    args = ["integrate", str(tmp_path / "shuffled.csv"), "-o", str(tmp_path / "o.csv"), "--report", str(report)]
+    result = CliRunner().invoke(cli, [*args, "--on-backwards", "sort"])
+    assert result.exit_code == 0, result.output
+    doc = json.loads(report.read_text())
+    s = doc["stream"]
+    assert (s["t0_ns"], s["t1_ns"], s["samples"]) == (0, 199 * DT_NS, 200)
+    assert s["rate_hz"] == pytest.approx(200.0, rel=1e-12)
+    assert s["dt_ns"] == {"min": DT_NS, "median": DT_NS, "max": DT_NS}
+    assert s["time_order"] == "sorted"
+    assert s["backwards"] == int(np.count_nonzero(np.diff(order) < 0))
+    assert "jitter" not in [e["kind"] for e in doc["events"]]
+    assert "+-" not in result.output
