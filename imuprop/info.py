@@ -112,7 +112,15 @@ def build_info(
         if topic is not None:
             names = [topic]
         for name in names:
-            streams.append(_stream_entry(read(p, topic=name, **options), gap_factor))
+            stream = read(p, topic=name, **options)
+            streams.append(_stream_entry(stream, gap_factor))
+            n_read = int(stream.meta.get("messages_read", 0))
+            for t, d in zip(out["topics"], topics, strict=True):
+                if t["name"] == name and n_read > int(t["count"] or 0):
+                    # A stale listing counts fewer (see its event): show what was read, and its rate.
+                    t["count"] = n_read
+                    span = (d["t1_ns"] - d["t0_ns"]) if d["t0_ns"] is not None and d["t1_ns"] is not None else 0
+                    t["rate_hz"] = (n_read - 1) * 1e9 / span if span > 0 else None
         out["events"] = described.get("events", [])
     else:
         out["table"] = described

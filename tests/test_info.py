@@ -211,3 +211,26 @@ def test_topic_rates_in_the_table_are_the_topic_info_rates(tmp_path: Path) -> No
     n, t = info["stream"]["samples"], _gappy().alt_t_ns
     assert topic["rate_hz"] == TopicInfo("x", "y", n, int(t[0]), int(t[-1])).rate_hz
     assert topic["rate_hz"] == pytest.approx((n - 1) * 1e9 / (t[-1] - t[0]))
+
+
+@pytest.mark.parametrize("listed", [300, 900])
+def test_stale_metadata_count_is_flagged_and_the_count_read_shown(tmp_path: Path, listed: int) -> None:
+    n, dt_ns = 601, 5_000_000
+    t = np.arange(n, dtype=np.int64) * dt_ns
+    stream = GyroStream(t_ns=t, omega_b=np.ones((n, 3)), source="test", format="sim", alt_t_ns=t + 1000)
+    folder = write_bag(tmp_path / "bag", stream)
+    meta = folder / "metadata.yaml"
+    text = meta.read_text()
+    assert text.count(f"message_count: {n}") >= 1
+    meta.write_text(text.replace(f"message_count: {n}", f"message_count: {listed}"))
+    info = build_info(folder)
+    (topic,) = info["topics"]
+    kinds = [e["kind"] for e in info["streams"][0]["events"]]
+    if listed < n:
+        assert topic["count"] == n  # what the file holds, not the stale listing
+        assert topic["rate_hz"] == pytest.approx(1e9 / dt_ns)
+        assert "listing" in kinds
+    else:
+        assert topic["count"] == listed  # the listing stands; the shortfall is an event
+        assert "truncated" in kinds
+        assert "listing" not in kinds

@@ -666,7 +666,10 @@ def failed_event(topic: str, failed_log_ns: _I64, reasons: Sequence[str]) -> Eve
 def shortfall_event(
     source: str, topic: str, *, listed: int | None, read: int, accounted: int, where: str, log_ns: _I64
 ) -> Event | None:
-    """A ``truncated`` event when fewer messages were found than the container lists.
+    """A ``truncated`` event for messages the container lists but lacks, ``listing`` for a surplus.
+
+    More messages than listed means a stale listing (e.g. a metadata.yaml
+    written before the recording ended); the count read is the true one.
 
     Args:
         source: the file.
@@ -678,10 +681,21 @@ def shortfall_event(
         where: what listed them, e.g. ``metadata.yaml`` or ``the summary statistics``.
         log_ns: record times of the messages found (the event spans them).
     """
-    if listed is None or read + accounted >= listed:
+    if listed is None or (listed <= read + accounted and read <= listed):
         return None
-    missing = listed - read - accounted
     lo, hi = (int(log_ns.min()), int(log_ns.max())) if log_ns.size else (None, None)
+    if read > listed:
+        return damage_event(
+            "listing",
+            f"{source}: {where} lists {listed} message(s) of {topic}, but {read} were read; "
+            f"the listing is out of date and the count read is the one used",
+            lo,
+            hi,
+            listed=listed,
+            read=read,
+            topic=topic,
+        )
+    missing = listed - read - accounted
     return damage_event(
         "truncated",
         f"{source}: {where} lists {listed} message(s) of {topic}, {read} were found"
@@ -821,6 +835,8 @@ def assemble_stream(
     if len(arrays) == 0:
         raise InputError(f"{source}: topic {topic}: expected sensor_msgs/Imu messages, found none readable")
     read = len(arrays) + int(failed.size)
+    meta = dict(meta or {})
+    meta["messages_read"] = read
     short = shortfall_event(
         source,
         topic,
@@ -841,7 +857,6 @@ def assemble_stream(
             f"{(int(log_ns.max()) - int(log_ns.min())) * 1e-9:.3f} s; use --time-source log for the record times"
         )
     events = on_stream_clock(events, log_ns, t_ns)
-    meta = dict(meta or {})
     if listed is not None:
         meta["messages_listed"] = int(listed)
     scale, unit_meta, unit_events = _gyro_unit(source, topic, gyro_unit, t_ns)
