@@ -69,6 +69,11 @@ GAP_POLICIES = ("bridge", "split", "error")
 # read as rad/s (which the units check reports), so only corrupted values cross it.
 IMPLAUSIBLE_RATE_RAD_S = 1.0e4
 
+# A gap longer than this is a clock jump (a stamp source switching from time since
+# boot to epoch time, say), not an outage: bridging it would integrate the ω model
+# across hours or decades. --on-gap bridge refuses it; split integrates either side.
+CLOCK_JUMP_NS = 3_600_000_000_000
+
 # Above this 99th percentile of |ω| a stream cannot be rad/s: 35 rad/s is just
 # over 2000 deg/s, the largest full scale of common MEMS gyros. Real rad/s logs
 # stay well below it (the sparkfun bag, which saturates, has p99 18.5 rad/s),
@@ -124,7 +129,8 @@ class TimingPolicy:
             ``average`` (one sample with the mean rates) or ``error``.
         on_nonfinite: ``drop`` the rows or ``error``.
         on_gap: ``bridge`` (integrate across with the ω model; the interval is
-            flagged), ``split`` (integrate each segment between gaps separately,
+            flagged; a gap over an hour, :data:`CLOCK_JUMP_NS`, is a clock jump
+            and an error), ``split`` (integrate each segment between gaps separately,
             re-initialised from the reference where there is one, see
             :func:`segments`) or ``error``.
     """
@@ -828,6 +834,14 @@ def _repair_gaps(
             f"{raw.source}: {_sample(raw, int(g['index']))} follows the previous sample after "
             f"{g['dt_ns'] * 1e-9:.6g} s, {g['factor']:.3g} × the median interval (--gap-factor "
             f"{policy.gap_factor:g}); expected no gaps (--on-gap bridge|split)"
+        )
+    jumps = [e for e in gaps if int(e.data["dt_ns"]) > CLOCK_JUMP_NS]
+    if jumps and policy.on_gap == "bridge":
+        g = jumps[0].data
+        raise TimingError(
+            f"{raw.source}: {_sample(raw, int(g['index']))} follows the previous sample after "
+            f"{g['dt_ns'] * 1e-9:.6g} s, a clock jump (a gap over {CLOCK_JUMP_NS * 1e-9:g} s) that bridging "
+            "would integrate across; expected a continuous clock (--on-gap split integrates each side separately)"
         )
     in_raw = {(e.t0_ns, e.t1_ns) for e in _gap_events(raw, median_ns, policy.gap_factor)}
     action = "split" if policy.on_gap == "split" else "bridged"

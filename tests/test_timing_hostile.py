@@ -133,3 +133,28 @@ def test_the_stream_block_of_a_shuffled_stream_describes_it_in_time_order(tmp_pa
     assert s["backwards"] == int(np.count_nonzero(np.diff(order) < 0))
     assert "jitter" not in [e["kind"] for e in doc["events"]]
     assert "+-" not in result.output
+
+
+# --- clock jumps ---------------------------------------------------------------------------
+
+
+def test_a_forward_clock_jump_is_refused_by_bridge_and_split_by_split(tmp_path: Path) -> None:
+    t = np.arange(60, dtype=np.int64) * DT_NS
+    t[20:] += 1_700_000_000 * 1_000_000_000  # stamps since boot, then epoch time
+    stream = stream_with(np.tile(OMEGA, (60, 1)), t)
+    with pytest.raises(TimingError, match=r"sample 20 \(t_ns=1700000000100000000\).*clock jump.*--on-gap split"):
+        repair(stream)
+    repaired, events = repair(stream, TimingPolicy(on_gap="split"))
+    assert len(repaired) == 60
+    assert [(e.data["index"], e.data["action"]) for e in events if e.kind == "gap"] == [(20, "split")]
+    # An ordinary outage of a second is still bridged.
+    t2 = np.arange(60, dtype=np.int64) * DT_NS
+    t2[20:] += 1_000_000_000
+    _, events = repair(stream_with(np.tile(OMEGA, (60, 1)), t2))
+    assert [e.data["action"] for e in events if e.kind == "gap"] == ["bridged"]
+    path = tmp_path / "jump.csv"
+    path.write_text("t_ns,wx_rad_s,wy_rad_s,wz_rad_s\n" + "".join(f"{v},0.1,0.2,0.3\n" for v in t.tolist()))
+    result = CliRunner().invoke(cli, ["integrate", str(path), "-o", str(tmp_path / "o.csv")])
+    assert result.exit_code == 1
+    assert "clock jump" in result.output
+    assert "Traceback" not in result.output
