@@ -186,6 +186,7 @@ def test_cut_inside_a_message_index_is_a_truncation(tmp_path: Path, compression:
         got = imuprop.read(cut)
         (truncated,) = [e for e in got.events if e.kind == "truncated"]
         assert str(cut) in truncated.detail
+        assert "(error:" not in truncated.detail  # struct's bare class name says nothing
         # The chunk before the index is whole: its messages are the stream's first ones.
         n = len(got)
         assert 0 < n < len(stream)

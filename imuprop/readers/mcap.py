@@ -194,11 +194,12 @@ def _walk(path: Path, data: Any, problem: str, profile: str) -> McapIndex:
                 take([record])
     except read_errors as exc:
         count = sum(len(v) for v in walked.values())
+        why = "a record cut short" if isinstance(exc, struct.error) else type(exc).__name__
         events.append(
             damage_event(
                 "truncated",
                 f"{path} is cut short or damaged at byte {stream.tell()} of {len(data)} "
-                f"({type(exc).__name__}: {exc}); the {count} message(s) before it were read, the rest is missing",
+                f"({why}: {exc}); the {count} message(s) before it were read, the rest is missing",
                 last_t or None,
                 byte=stream.tell(),
                 file_size=len(data),
