@@ -943,10 +943,10 @@ def test_damaged_sqlite_text_is_one_line_error(tmp_path: Path, damage: str, comm
     result = CliRunner().invoke(cli, args)
     assert "Traceback" not in result.output
     assert not isinstance(result.exception, UnicodeDecodeError), result.exception
-    if result.exit_code != 0:
-        assert result.exit_code == 1
-        assert str(folder) in result.output
-        assert len(result.output.strip().splitlines()) == 1
+    # Refused in one line naming the bag: neither a traceback nor a stream with a wrong (zero) record time.
+    assert result.exit_code == 1, result.output
+    assert str(folder) in result.output
+    assert len(result.output.strip().splitlines()) == 1
 
 
 def test_metadata_yaml_not_utf8_names_the_byte(tmp_path: Path) -> None:

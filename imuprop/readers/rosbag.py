@@ -938,7 +938,30 @@ def _sqlite_fast_read(bag: _SqliteBag, options: ReadOptions) -> tuple[Any, ...]:
     text, dfmt = bag.definitions.get(chosen.msgtype, ("", ""))
     des, types = make_deserializer(chosen.msgtype, "cdr", text, dfmt)
     arrays, log_ns, failed = decode_batches(_sqlite_dense_batches(bag, chosen.name, options.progress), "cdr", des)
+    if np.any(log_ns == 0) or np.any(failed == 0):
+        _check_timestamp_column(bag, chosen.name)
     return chosen, arrays, log_ns, failed, types
+
+
+def _check_timestamp_column(bag: _SqliteBag, topic: str) -> None:
+    """Refuse record times that are not integers (the fast queries read them as 0).
+
+    Raises:
+        InputError: a row of ``topic`` whose timestamp is text, a blob or null.
+    """
+    for f in bag.files:
+        ids = f.topic_ids.get(topic, [])
+        if not ids:
+            continue
+        query = (
+            "SELECT id, typeof(timestamp) FROM messages "
+            f"WHERE topic_id IN ({','.join('?' * len(ids))}) AND typeof(timestamp) NOT IN ('integer', 'real') LIMIT 1"
+        )
+        for row_id, kind in f.db.execute(query, ids):
+            raise InputError(
+                f"{bag.path}: expected integer record times in {f.path.name}, found a {kind} timestamp "
+                f"in message row {row_id} of {topic}"
+            )
 
 
 def _lone_mcap_storage(path: Path) -> Path | None:
