@@ -996,6 +996,11 @@ def test_ros2_mcap_folder_cut_short_recovers_like_the_lone_file(tmp_path: Path) 
     assert desc["path"] == str(folder)
     assert [t["count"] for t in desc["topics"] if t["name"] == "/imu/data"] == [n]
     assert any(e["kind"] == "truncated" for e in desc["events"])
+    # A recorder that crashed before writing metadata.yaml leaves the .mcap alone in its directory.
+    (folder / "metadata.yaml").unlink()
+    bare = imuprop.read(folder)
+    assert np.array_equal(bare.t_ns, got.t_ns)
+    assert [e.kind for e in bare.events if e.kind == "truncated"] == ["truncated"]
 
 
 @pytest.mark.parametrize("name", ["log.bag", "log.mcap", "bag"])

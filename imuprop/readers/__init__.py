@@ -83,7 +83,8 @@ def find_reader(path: Path) -> ReaderSpec:
     if not path.exists():
         raise InputError(f"{path}: no such file or directory")
     if path.is_dir():
-        if (path / "metadata.yaml").is_file():
+        # One .mcap without metadata.yaml: a ROS 2 recorder that crashed before writing it.
+        if (path / "metadata.yaml").is_file() or len(list(path.glob("*.mcap"))) == 1:
             return next(s for s in REGISTRY if s.directory)
         raise InputError(
             f"{path}: expected a file or a ROS 2 bag directory with metadata.yaml, found a directory without one"
