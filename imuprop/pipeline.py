@@ -502,6 +502,8 @@ def run(
             f"found {len(work)}"
         )
 
+    stamps = _drift_samples(ref, ref_wxyz, repaired.t_ns, time_offset_ns, k0=k0, aligned=mode == "initial")
+
     # --on-gap split: each segment between gaps is integrated on its own (timing.integrate_segments).
     parts = segments(work, events) if pol.on_gap == "split" else [slice(0, len(work))]
     bias_info = _bias(
@@ -537,11 +539,10 @@ def run(
         yard_q = trajectories[yard_index].quat_wxyz
         against = f"run:{trajectories[yard_index].label}"
 
-    stamps = reference_stamp_samples(ref, repaired.t_ns, time_offset_ns) if ref is not None else None
     outputs = []
     for i, traj in enumerate(trajectories):
         err = attitude_error(traj.quat_wxyz, yard_q) if yard_q is not None and against is not None else None
-        measured = err if err is None or stamps is None or ref_wxyz is None else _at(err, stamps[k0:])
+        measured = err if err is None or stamps is None or ref_wxyz is None else _at(err, stamps)
         numerical = numerical_drift(traj)
         result = RunResult(
             method=traj.method,
@@ -584,6 +585,40 @@ def run(
         extra=extra,
     )
     return PipelineResult(work, tuple(outputs), ref, ref_wxyz, bias_vec, report)
+
+
+MIN_COMPARED = 2
+
+
+def _drift_samples(
+    ref: OrientationSeries | None,
+    ref_wxyz: FloatArray | None,
+    t_ns: NDArray[np.int64],
+    time_offset_ns: int,
+    *,
+    k0: int,
+    aligned: bool,
+) -> NDArray[np.bool_] | None:
+    """The work stream's samples drift is measured at when the reference is sparse (else ``None``).
+
+    Raises:
+        ReferenceDataError: drift could be measured at fewer than 2 samples besides the alignment one.
+    """
+    if ref is None or ref_wxyz is None:
+        return None
+    full = reference_stamp_samples(ref, t_ns, time_offset_ns)
+    stamps = None if full is None else full[k0:]
+    rows = np.isfinite(ref_wxyz[:, 0])
+    if stamps is not None:
+        rows &= stamps
+    if aligned:
+        rows[0] = False  # the run starts from the reference there: its error is 0 by construction
+    if np.count_nonzero(rows) < MIN_COMPARED:
+        raise ReferenceDataError(
+            f"{ref.source}: expected the reference at {MIN_COMPARED} or more gyro samples besides the alignment one, "
+            f"found {int(np.count_nonzero(rows))}; a drift measured there would say nothing"
+        )
+    return stamps
 
 
 def _at(err: AttitudeError, mask: NDArray[np.bool_]) -> AttitudeError:

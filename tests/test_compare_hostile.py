@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from imuprop import simulate
+from imuprop.errors import ReferenceDataError
 from imuprop.model import GyroStream
 from imuprop.pipeline import run
 from imuprop.reference import load_reference
@@ -51,3 +52,22 @@ def test_a_sparse_reference_is_compared_at_its_own_rows(tmp_path: Path, coning: 
     assert da.max_deg <= db.max_deg
     assert da.final_deg == pytest.approx(db.final_deg, rel=1e-9, abs=1e-12)
     assert "drift is measured at the 21 gyro samples on its rows" in format_compare(a)
+
+
+@pytest.mark.parametrize("rows", [[0], [0, 999]])
+def test_a_reference_of_one_comparison_or_none_is_an_error(tmp_path: Path, coning: tuple, rows: list[int]) -> None:
+    m, stream = coning
+    ref = load_reference(tum_file(tmp_path / "few.tum", m.t_ns[rows], m.quat_wxyz[rows]), log=stream)
+    with pytest.raises(ReferenceDataError, match=f"besides the alignment one, found {len(rows) - 1}"):
+        run(stream, reference=ref)
+
+
+def test_three_reference_rows_give_two_comparisons(tmp_path: Path, coning: tuple) -> None:
+    m, stream = coning
+    rows = [0, 400, 999]
+    ref = load_reference(tum_file(tmp_path / "three.tum", m.t_ns[rows], m.quat_wxyz[rows]), log=stream)
+    report = run(stream, reference=ref).report
+    assert report.reference is not None
+    assert report.reference.extra["drift_samples"] == 3
+    assert report.runs[0].drift is not None
+    assert report.runs[0].drift.max_deg < 1e-4
