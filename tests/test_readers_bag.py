@@ -1080,3 +1080,19 @@ def test_bag_active_is_read_as_an_unfinished_ros1_bag(tmp_path: Path, cut_in_chu
     assert str(active) in trunc.detail
     assert "count" not in trunc.data  # nothing lists what the recorder had not written
     assert trunc.t0_ns == got.t_ns[-1]  # placed after the last message read
+
+
+def test_metadata_yaml_syntax_error_names_the_line(tmp_path: Path) -> None:
+    folder = write_bag(tmp_path / "bag", _stream(n=50))
+    meta = folder / "metadata.yaml"
+    lines = meta.read_text().splitlines(keepends=True)
+    k = next(i for i, line in enumerate(lines) if line.startswith("  storage_identifier:"))
+    lines[k] = " " + lines[k]  # one space too many: breaks the block mapping
+    meta.write_text("".join(lines))
+    with pytest.raises(InputError) as err:
+        imuprop.read(folder)
+    message = str(err.value)
+    assert message.startswith(f"{folder}: expected metadata.yaml in valid YAML, found a syntax error at line")
+    assert f"line {k + 1}," in message
+    assert "\n" not in message
+    assert len(message) < 300

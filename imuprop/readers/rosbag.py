@@ -1015,6 +1015,13 @@ def _ros2_open(path: Path) -> Any:
         msg = str(exc) or type(exc).__name__
         if missing := re.search(r"metadata key is missing KeyError\((.+?)\)", msg):
             raise InputError(f"{path}: expected the key {missing[1]} in metadata.yaml, found it missing") from None
+        yaml_error = exc.__context__
+        if msg.startswith("Could not load YAML") and getattr(yaml_error, "problem", None):
+            mark = getattr(yaml_error, "problem_mark", None)
+            where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+            problem = getattr(yaml_error, "problem", "")
+            found = f"a syntax error{where} ({problem})"
+            raise InputError(f"{path}: expected metadata.yaml in valid YAML, found {found}") from None
         raise InputError(f"{path}: expected a readable {what}, found a problem: {msg}") from None
     except Exception as exc:
         raise InputError(f"{path}: cannot open the ROS 2 bag: {type(exc).__name__}: {exc}") from None
