@@ -24,7 +24,8 @@ every anomaly into an :class:`~imuprop.model.Event`:
   :func:`saturation_runs`); one event per run, ``count`` samples.
 * ``units``: rates that do not fit the unit the reader assumed: |ω| too large
   for rad/s, or too small for the tilt the accelerometer sees (see
-  :func:`units_check`).
+  :func:`units_check`); or a median sample rate outside 0.1 Hz … 100 kHz,
+  stamps in another unit than the one read (:func:`rate_check`).
 * ``jitter``: one event when more than 1 % of the intervals lie more than 5 %
   from the median; the dt percentiles are in its data and in
   ``StreamSummary.extra["jitter"]`` (:func:`jitter_stats`).
@@ -73,6 +74,11 @@ IMPLAUSIBLE_RATE_RAD_S = 1.0e4
 # boot to epoch time, say), not an outage: bridging it would integrate the ω model
 # across hours or decades. --on-gap bridge refuses it; split integrates either side.
 CLOCK_JUMP_NS = 3_600_000_000_000
+
+# A median sample rate outside this band is not an IMU's: the stamps are in
+# another unit than the one read (ns read as s gives 2e-7 Hz for 200 Hz data).
+RATE_PLAUSIBLE_HZ = (0.1, 100_000.0)
+_TIME_UNITS_S = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 
 # Above this 99th percentile of |ω| a stream cannot be rad/s: 35 rad/s is just
 # over 2000 deg/s, the largest full scale of common MEMS gyros. Real rad/s logs
@@ -412,6 +418,40 @@ def units_check(stream: GyroStream) -> Event | None:
     return Event("units", t0, t1, detail, {**data, **tilt, "suspected": suspected, "test": "tilt"})
 
 
+def rate_check(stream: GyroStream) -> Event | None:
+    """A ``units`` event (``test: rate``) when the median sample rate is outside 0.1 Hz … 100 kHz.
+
+    The evidence is the median interval and rate; when the reader recorded the
+    time unit (``meta["time_unit"]``), ``likely_unit`` names the unit that
+    would put the rate nearest 200 Hz among those giving 1 Hz … 10 kHz.
+    """
+    median = median_dt_ns(in_time_order(stream.t_ns))
+    if median <= 0:
+        return None
+    rate = 1e9 / median
+    lo, hi = RATE_PLAUSIBLE_HZ
+    if lo <= rate <= hi:
+        return None
+    label = str(stream.meta.get("time_unit", ""))
+    likely: str | None = None
+    if label in _TIME_UNITS_S:
+        fits = {
+            u: rate * _TIME_UNITS_S[label] / scale
+            for u, scale in _TIME_UNITS_S.items()
+            if u != label and 1.0 <= rate * _TIME_UNITS_S[label] / scale <= 10_000.0
+        }
+        if fits:
+            likely = min(fits, key=lambda u: abs(math.log(fits[u] / 200.0)))
+    detail = (
+        f"{stream.source}: the median interval {median * 1e-9:.6g} s gives {rate:.4g} Hz, outside the "
+        f"{lo:g} Hz … {hi:g} Hz of any IMU; the timestamps are probably not in the unit read"
+        + (f" ({label}); they look like {likely}" if likely else "")
+    )
+    data = {"test": "rate", "median_dt_ns": median, "rate_hz": rate, "label": label or None, "count": 1}
+    data["suspected"] = likely
+    return Event("units", int(stream.t_ns.min()), int(stream.t_ns.max()), detail, data)
+
+
 # --- detection ------------------------------------------------------------------------
 
 
@@ -604,9 +644,9 @@ def detect(stream: GyroStream, policy: TimingPolicy | None = None) -> list[Event
     events += _nonfinite_events(stream)
     events += _implausible_events(stream)
     events += _saturation_events(stream)
-    units = units_check(stream)
-    if units is not None:
-        events.append(units)
+    for check in (units_check(stream), rate_check(stream)):
+        if check is not None:
+            events.append(check)
     jitter = _jitter_event(stream, jitter_stats(ordered))
     if jitter is not None:
         events.append(jitter)
@@ -887,7 +927,8 @@ def repair(stream: GyroStream, policy: TimingPolicy | None = None, **_: Any) -> 
     out += _repair_gaps(stream, cur, index_of, policy, median_ns)
     units = units_check(stream)
     jitter = _jitter_event(stream, jitter_stats(ordered))
-    out += [_mark(e, "kept", 0) for e in (*_saturation_events(stream), units, jitter) if e is not None]
+    kept = (*_saturation_events(stream), units, rate_check(stream), jitter)
+    out += [_mark(e, "kept", 0) for e in kept if e is not None]
     if len(cur) < 2:
         raise TimingError(f"{stream.source}: expected at least 2 gyro samples after repair, found {len(cur)}")
     rank = {k: i for i, k in enumerate(_KIND_ORDER)}

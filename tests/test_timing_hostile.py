@@ -158,3 +158,31 @@ def test_a_forward_clock_jump_is_refused_by_bridge_and_split_by_split(tmp_path: 
     assert result.exit_code == 1
     assert "clock jump" in result.output
     assert "Traceback" not in result.output
+
+
+# --- timestamps in the wrong unit ----------------------------------------------------------
+
+
+@pytest.mark.parametrize(("unit", "likely"), [("s", "ns"), ("ms", "ns"), ("ns", "ms")])
+def test_a_sample_rate_no_imu_has_is_a_units_event(tmp_path: Path, unit: str, likely: str) -> None:
+    # 200 Hz stamps in ns under a header naming s or ms; under "ns", 5 ms stamps written as 5 (200 MHz).
+    stamps = [k * DT_NS if unit != "ns" else k * 5 for k in range(100)]
+    rows = [f"time [{unit}],wx_rad_s,wy_rad_s,wz_rad_s"] + [f"{v},0.1,0.2,0.3" for v in stamps]
+    path = tmp_path / f"in_{unit}.csv"
+    path.write_text("\n".join(rows) + "\n")
+    report = tmp_path / "r.json"
+    result = CliRunner().invoke(cli, ["integrate", str(path), "-o", str(tmp_path / "o.csv"), "--report", str(report)])
+    assert result.exit_code == 0, result.output
+    units = [e for e in json.loads(report.read_text())["events"] if e["kind"] == "units"]
+    assert len(units) == 1
+    data = units[0]["data"]
+    assert data["test"] == "rate"
+    expected_hz = {"s": 1e9 / 5e15, "ms": 1e9 / 5e12, "ns": 2e8}[unit]
+    assert data["rate_hz"] == pytest.approx(expected_hz, rel=1e-12)
+    assert data["suspected"] == likely
+
+
+def test_an_ordinary_rate_is_no_units_event() -> None:
+    for dt in (10_000_000_000, 10_000):  # 0.1 Hz and 100 kHz, the band's edges
+        t = np.arange(50, dtype=np.int64) * dt
+        assert not [e for e in detect(stream_with(np.tile(OMEGA, (50, 1)), t)) if e.kind == "units"]
