@@ -192,9 +192,13 @@ def _run_spec(kw: dict[str, Any]) -> Any:
 
 
 def _reference(log: str, stream: Any, kw: dict[str, Any]) -> Any:
+    from imuprop.reference import check_reference_options, load_reference
+
     if not kw.get("reference"):
+        check_reference_options(
+            None, kw.get("reference_cols"), kw.get("reference_time_col"), kw.get("reference_time_unit")
+        )
         return None
-    from imuprop.reference import load_reference
 
     return load_reference(
         kw["reference"],

@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from imuprop.errors import InputError, ReferenceDataError, UnitsError
+from imuprop.errors import ConfigError, InputError, ReferenceDataError, UnitsError
 from imuprop.model import GyroStream, OrientationSeries
 from imuprop.readers import find_reader, tabular
 
@@ -156,6 +156,31 @@ def _same_path(a: str | Path, b: str | Path) -> bool:
         return False
 
 
+def check_reference_options(
+    reference: str | Path | None,
+    columns: str | Sequence[str] | None = None,
+    time_col: str | None = None,
+    time_unit: str | None = None,
+) -> None:
+    """ConfigError when options that describe a reference file are given without ``--reference``.
+
+    They would otherwise be ignored silently (the log's own orientation is used as read).
+    """
+    if reference:
+        return
+    given = [
+        name
+        for name, value in (
+            ("--reference-cols", columns),
+            ("--reference-time-col", time_col),
+            ("--reference-time-unit", time_unit),
+        )
+        if value
+    ]
+    if given:
+        raise ConfigError(f"{', '.join(given)}: expected together with --reference REF, which is not given")
+
+
 def load_reference(
     spec: str | Path,
     *,
@@ -192,6 +217,8 @@ def load_reference(
     if log is None and stream is not None:
         log = stream.source
     cols = [c.strip() for c in columns.split(",")] if isinstance(columns, str) else columns
+    if cols is not None and (len(cols) != 4 or not all(cols)):
+        raise ConfigError(f"--reference-cols {','.join(cols)}: expected 4 column names W,X,Y,Z, found {len(cols)}")
     text = str(spec)
     path = Path(text)
     if log is not None and _same_path(text, log) and cols is None and time_col is None:
@@ -227,4 +254,4 @@ def stream_format(path: Path) -> str:
         return "csv" if path.is_file() else "unknown"
 
 
-__all__ = ["load_reference", "read_reference_file", "stream_format"]
+__all__ = ["check_reference_options", "load_reference", "read_reference_file", "stream_format"]
