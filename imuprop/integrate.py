@@ -125,6 +125,10 @@ def check_stream(t_ns: IntArray, omega: FloatArray, source: str) -> None:
         raise TimingError(f"{source}: expected finite angular rates, found {omega[i].tolist()} at sample {i}")
 
 
+MAX_INITIAL_DEG = 360_000.0
+"""Largest |angle| ``--initial`` accepts, in degrees (a thousand turns)."""
+
+
 def parse_initial(initial: str | ArrayLike) -> FloatArray:
     """The orientation at the first sample when no reference aligns the runs, wxyz ``(4,)``.
 
@@ -141,9 +145,17 @@ def parse_initial(initial: str | ArrayLike) -> FloatArray:
         if name == "reference":
             raise ConfigError("--initial reference: expected a reference overlapping the log, found none")
         try:
-            return so3.euler_zyx_to_quat(so3.parse_rpy_deg(initial))
+            rpy = np.asarray(so3.parse_rpy_deg(initial), dtype=np.float64)
         except ValueError as exc:
             raise ConfigError(f"--initial: {exc} (or identity|reference)") from None
+        # Beyond a thousand turns an angle has lost its degrees to rounding (1e300° is no angle at all).
+        rpy_deg = np.degrees(rpy)
+        if not np.all(np.isfinite(rpy)) or np.any(np.abs(rpy_deg) > MAX_INITIAL_DEG):
+            raise ConfigError(
+                f"--initial {initial}: expected angles within ±{MAX_INITIAL_DEG:g}° (roll, pitch, yaw), "
+                f"found {', '.join(f'{v:g}' for v in rpy_deg)}"
+            )
+        return so3.euler_zyx_to_quat(rpy)
     q = np.asarray(initial, dtype=np.float64).reshape(-1)
     if q.shape != (4,) or not np.all(np.isfinite(q)) or np.linalg.norm(q) == 0.0:
         raise ConfigError(

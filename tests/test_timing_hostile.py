@@ -186,3 +186,21 @@ def test_an_ordinary_rate_is_no_units_event() -> None:
     for dt in (10_000_000_000, 10_000):  # 0.1 Hz and 100 kHz, the band's edges
         t = np.arange(50, dtype=np.int64) * dt
         assert not [e for e in detect(stream_with(np.tile(OMEGA, (50, 1)), t)) if e.kind == "units"]
+
+
+# --- the initial orientation -----------------------------------------------------------------
+
+
+@pytest.mark.parametrize("text", ["1e300,0,0", "0,-360001,0", "0,0,4e5"])
+def test_absurd_initial_angles_are_refused(text: str) -> None:
+    from imuprop.integrate import parse_initial
+
+    with pytest.raises(ConfigError, match=r"--initial .*: expected angles within ±360000°"):
+        parse_initial(text)
+
+
+def test_a_thousand_turns_is_still_the_same_orientation() -> None:
+    from imuprop.integrate import parse_initial
+
+    a, b = parse_initial("10,20,359990"), parse_initial("10,20,-10")
+    assert abs(float(np.dot(a, b))) == pytest.approx(1.0, abs=1e-9)
