@@ -31,15 +31,14 @@ def _stream_entry(stream: GyroStream, gap_factor: float | None = None) -> dict[s
     policy = timing.TimingPolicy() if gap_factor is None else timing.TimingPolicy(gap_factor=gap_factor)
     events = timing.detect(stream, policy)
     block = timing.summarize(stream, events).to_dict()
-    rate = np.linalg.norm(stream.omega_b, axis=1)
-    finite = rate[np.isfinite(rate)]
+    omega_range = timing.abs_omega_range(stream.omega_b)  # every finite row, spikes included
     entry: dict[str, Any] = {
         "topic": stream.topic,
         "time_source": stream.time_source,
         "stream": block,
         "omega_abs_rad_s": {
-            "min": float(finite.min()) if finite.size else None,
-            "max": float(finite.max()) if finite.size else None,
+            "min": omega_range[0] if omega_range else None,
+            "max": omega_range[1] if omega_range else None,
         },
         "gap_factor": policy.gap_factor,
         "accel": stream.accel is not None,

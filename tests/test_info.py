@@ -234,3 +234,15 @@ def test_stale_metadata_count_is_flagged_and_the_count_read_shown(tmp_path: Path
         assert topic["count"] == listed  # the listing stands; the shortfall is an event
         assert "truncated" in kinds
         assert "listing" not in kinds
+
+
+def test_omega_range_includes_a_wild_spike(tmp_path: Path) -> None:
+    path = tmp_path / "spike.csv"
+    rows = ["t_ns,gx_rad_s,gy_rad_s,gz_rad_s"] + [f"{i * 5_000_000},0.1,0.2,0.2" for i in range(50)]
+    rows[20] = "95000000,1e200,0,0"
+    path.write_text("\n".join(rows) + "\n")
+    result = CliRunner().invoke(cli, ["info", str(path), "--json", "-"])
+    assert result.exit_code == 0, result.output
+    entry = json.loads(result.stdout)["streams"][0]
+    assert entry["omega_abs_rad_s"]["max"] == 1e200
+    assert entry["omega_abs_rad_s"]["min"] == pytest.approx(0.3)
