@@ -262,7 +262,9 @@ def test_hard_link_to_the_input_is_refused(constant_log: Path, tmp_path: Path) -
 
 def test_simulate_keeps_integer_stamps_exact(tmp_path: Path) -> None:
     out = tmp_path / "epoch.csv"
-    code, _, err = invoke("simulate", "coning", "-o", str(out), "--duration", "0.1", "--param", "t0_ns=1700000000123456789")
+    code, _, err = invoke(
+        "simulate", "coning", "-o", str(out), "--duration", "0.1", "--param", "t0_ns=1700000000123456789"
+    )
     assert code == 0, err
     first = out.read_text().splitlines()[1].split(",")[0]
     assert first == "1700000000123456789"
