@@ -24,3 +24,14 @@ def realdata() -> Path:
     if os.environ.get("IMUPROP_REQUIRE_REALDATA") == "1":
         pytest.fail(f"IMUPROP_REQUIRE_REALDATA=1 but {REALDATA} is missing")
     pytest.skip(f"real recordings not found at {REALDATA}")
+
+
+@pytest.fixture
+def private_home(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """HOME and the XDG folders inside ``tmp_path``: rerun's and Mesa's config, caches and
+    analytics stay out of the user's home directory."""
+    for var in ("HOME", "XDG_CONFIG_HOME", "XDG_DATA_HOME", "XDG_CACHE_HOME", "XDG_STATE_HOME"):
+        folder = tmp_path / "env" / var.lower()
+        folder.mkdir(parents=True)
+        monkeypatch.setenv(var, str(folder))
+    return tmp_path / "env"

@@ -27,12 +27,8 @@ RUNS = ("quat/exp/linear", "quat/rk4/linear", "quat/forward/zoh")
 
 
 @pytest.fixture(autouse=True)
-def _private_dirs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """Keep rerun's config, caches and analytics out of the home directory."""
-    for var in ("HOME", "XDG_CONFIG_HOME", "XDG_DATA_HOME", "XDG_CACHE_HOME", "XDG_STATE_HOME"):
-        folder = tmp_path / "env" / var.lower()
-        folder.mkdir(parents=True)
-        monkeypatch.setenv(var, str(folder))
+def _private_dirs(private_home: Path) -> None:
+    """Every test here runs with rerun's (and Mesa's) folders in tmp_path."""
 
 
 def _gappy_result(runs: tuple[str, ...] = RUNS) -> PipelineResult:
