@@ -638,7 +638,11 @@ def detect(stream: GyroStream, policy: TimingPolicy | None = None) -> list[Event
     """
     policy = policy or TimingPolicy()
     ordered = in_time_order(stream.t_ns)
-    events = _gap_events(stream, median_dt_ns(ordered), policy.gap_factor)
+    # Gaps are intervals of the clock, so they are looked for in time order (a shuffled or
+    # back-stepping log has no gap where its rows merely jump forward); indices stay raw.
+    order = None if ordered is stream.t_ns else np.argsort(stream.t_ns, kind="stable")
+    in_order = stream if order is None else take(stream, order)
+    events = _gap_events(in_order, median_dt_ns(ordered), policy.gap_factor, index_of=order)
     events += _duplicate_events(stream)
     events += _backwards_events(stream)
     events += _nonfinite_events(stream)

@@ -443,3 +443,20 @@ def test_split_handles_a_lone_sample_between_two_gaps(clean: GyroStream) -> None
     assert len(q) == len(s)
     assert float(so3.geodesic_angle(q[300], q[299])) < 1e-9
     assert float(so3.geodesic_angle(q[301], q[300])) < 1e-9
+
+
+def test_detect_finds_no_gap_in_a_shuffled_but_dense_stream() -> None:
+    rng = np.random.default_rng(4)
+    t = np.arange(200, dtype=np.int64) * 5_000_000
+    perm = rng.permutation(200)
+    stream = GyroStream(t_ns=t[perm], omega_b=np.zeros((200, 3)), source="shuffled", format="sim")
+    kinds = [e.kind for e in detect(stream)]
+    assert "gap" not in kinds
+    assert "backwards" in kinds
+    # A real hole in the clock is still a gap, reported at its raw index.
+    t2 = np.concatenate([t[:100], t[100:] + 1_000_000_000])
+    stream2 = GyroStream(t_ns=t2[perm], omega_b=np.zeros((200, 3)), source="shuffled", format="sim")
+    (gap,) = [e for e in detect(stream2) if e.kind == "gap"]
+    assert gap.t0_ns == t2[99]
+    assert gap.t1_ns == t2[100]
+    assert stream2.t_ns[gap.data["index"]] == t2[100]
