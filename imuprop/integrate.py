@@ -183,15 +183,6 @@ def _bias(bias: str | ArrayLike | None) -> FloatArray | None:
     return choice
 
 
-def pitch_of_quat(quat_wxyz: FloatArray) -> FloatArray:
-    """ZYX pitch in rad ``(N,)`` of ``(N, 4)`` quaternions (not necessarily unit)."""
-    q = quat_wxyz
-    n2 = np.einsum("ij,ij->i", q, q)
-    sin_p = 2.0 * (q[:, 0] * q[:, 2] - q[:, 1] * q[:, 3]) / n2
-    pitch: FloatArray = np.arcsin(np.clip(sin_p, -1.0, 1.0))
-    return pitch
-
-
 def _check_margin(margin_deg: float) -> None:
     if not 0.0 < margin_deg < 90.0:
         raise ConfigError(f"--gimbal-margin {margin_deg}: expected degrees in (0, 90)")
@@ -539,5 +530,4 @@ __all__ = [
     "gimbal_intervals",
     "integrate",
     "parse_renormalize",
-    "pitch_of_quat",
 ]

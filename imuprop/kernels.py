@@ -464,16 +464,6 @@ def quat_exp(
     quat_exp_run(t_ns, w, np.zeros(3), q0, model, frame, every, SCREEN_OFF, out_q, out_norm_err, no_runs)
 
 
-@_jit
-def quat_ode(
-    t_ns: IntArray, w: FloatArray, q0: FloatArray, model: int, frame: int, every: int, solver: int,
-    out_q: FloatArray, out_norm_err: FloatArray,
-) -> None:  # fmt: skip
-    """:func:`quat_ode_run` without bias and screen, on a stream already checked (outputs as there)."""
-    no_runs = np.empty((0, 2), np.int64)
-    quat_ode_run(t_ns, w, np.zeros(3), q0, model, frame, every, solver, SCREEN_OFF, out_q, out_norm_err, no_runs)
-
-
 # --- rotation matrix --------------------------------------------------------------
 
 
@@ -705,17 +695,6 @@ def matrix_integrate_run(  # noqa: PLR0912, PLR0915 (one loop body: see _BLOCK o
     return -1, n_runs
 
 
-@_jit
-def matrix_integrate(
-    t_ns: IntArray, w: FloatArray, q0: FloatArray, model: int, frame: int, every: int, solver: int,
-    out_q: FloatArray, out_orth: FloatArray, out_det: FloatArray,
-) -> None:  # fmt: skip
-    """:func:`matrix_integrate_run` without bias and screen, on a stream already checked (outputs as there)."""
-    no_runs = np.empty((0, 2), np.int64)
-    matrix_integrate_run(t_ns, w, np.zeros(3), q0, model, frame, every, solver, SCREEN_OFF, out_q, out_orth, out_det,
-                         no_runs)  # fmt: skip
-
-
 # --- Euler angles (ZYX) -------------------------------------------------------------
 
 
@@ -872,17 +851,6 @@ def euler_integrate_run(
 
 
 @_jit
-def euler_integrate(
-    t_ns: IntArray, w: FloatArray, e0: FloatArray, model: int, frame: int, solver: int,
-    out_e: FloatArray, out_q: FloatArray, out_floored: NDArray[np.uint8],
-) -> None:  # fmt: skip
-    """:func:`euler_integrate_run` without bias and screen, on a stream already checked (outputs as there)."""
-    no_runs = np.empty((0, 2), np.int64)
-    euler_integrate_run(t_ns, w, np.zeros(3), e0, model, frame, solver, SCREEN_OFF, out_e, out_q, out_floored,
-                        no_runs)  # fmt: skip
-
-
-@_jit
 def sin_pitch(quat_wxyz: FloatArray, out: FloatArray) -> None:
     """ZYX sin(pitch) = 2(wy − xz)/‖q‖² of ``(N, 4)`` quaternions into ``(N,)``, in one pass."""
     for k in range(quat_wxyz.shape[0]):
@@ -902,13 +870,10 @@ __all__ = [
     "SCREEN_OFF",
     "WORLD",
     "ZOH",
-    "euler_integrate",
     "euler_integrate_run",
-    "matrix_integrate",
     "matrix_integrate_run",
     "quat_exp",
     "quat_exp_run",
-    "quat_ode",
     "quat_ode_run",
     "sin_pitch",
 ]
