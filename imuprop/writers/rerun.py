@@ -55,7 +55,7 @@ import rerun.blueprint as rrb
 from imuprop import so3
 from imuprop.errors import OutputError
 from imuprop.model import Event
-from imuprop.writers.trajectory import numerical_columns
+from imuprop.writers.trajectory import euler_rpy_rad, numerical_columns
 
 if TYPE_CHECKING:
     from imuprop.pipeline import PipelineResult
@@ -288,7 +288,7 @@ def log_result(
             rec,
             f"plots/euler/{name}",
             traj.t_ns[keep],
-            _euler_deg(traj.quat_wxyz[keep]),
+            np.degrees(euler_rpy_rad(traj)[keep]),  # the Euler method's own angles, as the CSV writes them
             t0_ns=t0_ns,
             names=[f"{traj.label} roll (deg)", f"{traj.label} pitch (deg)", f"{traj.label} yaw (deg)"],
             colors=_AXIS_COLORS,
