@@ -9,11 +9,13 @@ from hypothesis import strategies as st
 from rosbags.typesys import Stores, get_typestore
 
 from imuprop.readers.imu_codec import (
+    Deserializer,
     ImuArrays,
     RawBatch,
     compact,
     decode_batches,
     decode_imu,
+    gather_rows,
     valid_orientation,
 )
 from imuprop.writers.bag import encode_imu
@@ -236,3 +238,38 @@ def test_valid_orientation_rules() -> None:
         np.zeros(n, np.int32),
     )
     assert valid_orientation(arrays).tolist() == [True, False, False, False, False, True]
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    size=st.integers(min_value=1, max_value=400),
+    width=st.integers(min_value=1, max_value=40),
+    first=st.integers(min_value=0, max_value=50),
+    step=st.integers(min_value=0, max_value=60),
+    count=st.integers(min_value=1, max_value=12),
+    shuffle=st.booleans(),
+)
+def test_gather_rows_equals_slicing_each_row(*, size, width, first, step, count, shuffle) -> None:
+    # Evenly spaced offsets take the strided view, any others the copy: both must equal plain slicing.
+    buf = np.random.default_rng(size).integers(0, 256, size, dtype=np.uint8)
+    pos = first + step * np.arange(count, dtype=np.int64)
+    if shuffle:
+        pos = np.random.default_rng(count).permutation(pos)
+    pos = pos[pos + width <= size]
+    rows = gather_rows(buf, pos, width)
+    assert rows.shape == (pos.size, width)
+    assert [r.tobytes() for r in rows] == [buf[p : p + width].tobytes() for p in pos.tolist()]
+
+
+def test_deserializer_names_its_source_and_falls_back_from_a_bad_definition() -> None:
+    msg = _message(ROS2, 3, "imu", np.random.default_rng(0))
+    raw = bytes(ROS2.serialize_cdr(msg, IMU))
+    definition = ROS2.generate_msgdef(IMU)[0]
+    good = Deserializer(IMU, "cdr", definition, "msg")
+    assert good.source == "embedded"
+    assert good(raw).angular_velocity.x == msg.angular_velocity.x
+    bad = Deserializer(IMU, "cdr", "this is not a message definition ][", "msg")
+    assert bad.source == "ROS2_HUMBLE"
+    assert bad(raw).header.stamp.nanosec == msg.header.stamp.nanosec
+    assert Deserializer(IMU, "cdr").source == "ROS2_HUMBLE"
+    assert Deserializer(IMU, "ros1", ros1=True).source == "ROS1_NOETIC"

@@ -922,9 +922,11 @@ def test_ros1_damaged_message_in_an_uncompressed_chunk(tmp_path: Path) -> None:
     "damage",
     [
         "UPDATE messages SET timestamp = CAST(x'8e41' AS TEXT) WHERE id = 5",  # text that is not UTF-8
+        "UPDATE messages SET timestamp = 12.5 WHERE id = 5",  # a real: no exact ns to read
+        "UPDATE messages SET timestamp = x'0102' WHERE id = 5",
         "UPDATE topics SET name = CAST(x'2f8eff' AS TEXT)",
     ],
-    ids=["timestamp", "topic-name"],
+    ids=["timestamp", "real-timestamp", "blob-timestamp", "topic-name"],
 )
 @pytest.mark.parametrize("command", ["info", "integrate"])
 def test_damaged_sqlite_text_is_one_line_error(tmp_path: Path, damage: str, command: str) -> None:

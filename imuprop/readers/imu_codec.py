@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from numpy.lib.stride_tricks import sliding_window_view
+from numpy.lib.stride_tricks import as_strided, sliding_window_view
 from numpy.typing import NDArray
 
 from imuprop.errors import ConfigError, InputError, TimingError
@@ -93,32 +93,55 @@ class ImuArrays:
         )
 
 
-#: Doubles of the 37-double tail kept in :class:`ImuArrays`: orientation xyzw and
-#: ``orientation_covariance[0]`` (0-4), angular velocity (13-15), linear acceleration (25-27).
-_KEPT = np.array([0, 1, 2, 3, 4, 13, 14, 15, 25, 26, 27])
+#: Doubles of the 37-double tail kept in :class:`ImuArrays`, in its column order: orientation
+#: w then x y z (the message is xyzw), ``orientation_covariance[0]``, angular velocity (13-15),
+#: linear acceleration (25-27).
+_KEPT = np.array([3, 0, 1, 2, 4, 13, 14, 15, 25, 26, 27])
 #: Bytes of the tail read by the fixed-layout decoder: up to the end of the linear acceleration.
 _TAIL_READ = 28 * 8
 
 
 def gather_rows(buf: _U8, pos: _I64, width: int) -> _U8:
-    """``(N, width)`` bytes starting at each offset ``pos`` (a copy of only those bytes).
+    """``(N, width)`` read-only bytes starting at each offset ``pos``.
 
-    The buffer is viewed as overlapping ``width``-byte items, one per byte
-    offset, so numpy copies each row as one item (about twice as fast as
-    indexing a sliding window view row by row).
+    Evenly spaced offsets (payloads of one length side by side, the usual
+    case) give a strided view of ``buf``, no copy. Otherwise only those bytes
+    are copied: the buffer is viewed as overlapping ``width``-byte items, one
+    per byte offset, so numpy copies each row as one item (about twice as fast
+    as indexing a sliding window view row by row).
     """
     if pos.size == 0:
         return np.zeros((0, width), np.uint8)
+    first, step = int(pos[0]), int(pos[1] - pos[0]) if pos.size > 1 else width
+    last = first + (pos.size - 1) * step
+    if step >= 0 and first >= 0 and last + width <= buf.size and _evenly_spaced(pos, first, step):
+        byte = buf.strides[0]
+        return as_strided(buf[first:], shape=(pos.size, width), strides=(step * byte, byte), writeable=False)
     if not buf.flags.c_contiguous:
         return sliding_window_view(buf, width)[pos]
     items = np.ndarray((buf.size - width + 1,), np.dtype((np.void, width)), buffer=buf, strides=(1,))
     return items[pos].view(np.uint8).reshape(-1, width)
 
 
+def _evenly_spaced(pos: _I64, first: int, step: int) -> bool:
+    """``pos == first + step * arange(N)``, checked without building the progression."""
+    if pos.size <= 2:
+        return True
+    d = np.diff(pos)
+    return bool(d.min() == step and d.max() == step) and int(pos[0]) == first
+
+
 def _fields(buf: _U8, starts: _I64, lengths: _I64, big: bool) -> _F64:
-    """``(N, 11)`` float64: the :data:`_KEPT` doubles of each payload's tail."""
+    """``(N, 11)`` float64: the :data:`_KEPT` doubles of each payload's tail, in that order."""
     doubles = gather_rows(buf, starts + lengths - TAIL_BYTES, _TAIL_READ).view(">f8" if big else "<f8")
-    return doubles[:, _KEPT].astype(np.float64, copy=False)
+    out = np.empty((doubles.shape[0], _KEPT.size))
+    # Runs of neighbouring doubles copied as slices (a fancy index of the strided rows costs twice as much).
+    out[:, 0] = doubles[:, 3]
+    out[:, 1:4] = doubles[:, 0:3]
+    out[:, 4] = doubles[:, 4]
+    out[:, 5:8] = doubles[:, 13:16]
+    out[:, 8:11] = doubles[:, 25:28]
+    return out
 
 
 def _frame_ids(buf: _U8, pos: _I64, lengths: _I64, names: dict[bytes, int]) -> NDArray[np.int32]:
@@ -298,10 +321,10 @@ def decode_imu(
     return ImuArrays(
         index=ok,
         stamp_ns=stamp,
-        quat_wxyz=tail[:, [3, 0, 1, 2]],
-        orientation_cov0=np.ascontiguousarray(tail[:, 4]),
-        omega=np.ascontiguousarray(tail[:, 5:8]),
-        accel=np.ascontiguousarray(tail[:, 8:11]),
+        quat_wxyz=tail[:, 0:4],  # views of one array: concat() lays each out on its own
+        orientation_cov0=tail[:, 4],
+        omega=tail[:, 5:8],
+        accel=tail[:, 8:11],
         frame_index=frame.astype(np.int32, copy=False),
         frame_ids=frame_ids,
         failed=np.array(failed, np.int64),
@@ -454,10 +477,39 @@ def check_time_source(time_source: str | None) -> None:
         raise ConfigError(f"--time-source: expected header or log, found {time_source!r}")
 
 
-def make_deserializer(
-    msgtype: str, encoding: str, definition: str = "", definition_format: str = "", *, ros1: bool = False
-) -> tuple[Deserialize, str]:
-    """A function decoding one payload of ``msgtype``, and the type source used.
+def _resolvable(types: Any, msgtype: str) -> bool:
+    """Every message type ``msgtype`` refers to (itself included) is defined in ``types``.
+
+    Checked on the parsed definitions, without compiling them (which costs tens of ms);
+    the two types every store has (``builtin_interfaces`` Time and Duration) count as defined.
+    """
+    from rosbags.typesys import Stores, get_typestore
+    from rosbags.typesys.base import Nodetype  # type: ignore[attr-defined]
+
+    seen: set[str] = set(get_typestore(Stores.EMPTY).fielddefs)
+    todo = [msgtype]
+    while todo:
+        name = todo.pop()
+        if name in seen:
+            continue
+        if name not in types:
+            return False
+        seen.add(name)
+        for _field, desc in types[name][1]:
+            node, arg = desc
+            while node in (Nodetype.ARRAY, Nodetype.SEQUENCE):
+                node, arg = arg[0]
+            if node == Nodetype.NAME:
+                todo.append(str(arg))
+    return True
+
+
+class Deserializer:
+    """rosbags' deserializer for one message type, built when first called.
+
+    Building it (parsing the log's definitions, compiling the type, or loading
+    a default type store) costs tens of milliseconds, and payloads that fit the
+    fixed layout never need it.
 
     Args:
         msgtype: normalised type name (``pkg/msg/Name``).
@@ -465,31 +517,66 @@ def make_deserializer(
         definition: the definition text embedded in the log, if any.
         definition_format: ``msg`` or ``idl``.
         ros1: the default type store is ROS 1 Noetic rather than ROS 2 Humble.
-
-    Returns:
-        ``(deserialize, source)`` with ``source`` ``embedded`` or the default store's name.
     """
-    from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 
-    source = "embedded"
-    store = None
-    if definition:
-        try:
-            if definition_format == "idl":
-                types = get_types_from_idl(definition)
-            else:
-                types = get_types_from_msg(definition, msgtype)
-            store = get_typestore(Stores.EMPTY)
-            store.register(types)
-            store.get_msgdef(msgtype)
-        except Exception:
-            store = None
-    if store is None:
-        source = DEFAULT_ROS1_STORE if ros1 else DEFAULT_ROS2_STORE
-        store = get_typestore(getattr(Stores, source))
-    if encoding == "ros1":
-        return (lambda raw: store.deserialize_ros1(raw, msgtype)), source
-    return (lambda raw: store.deserialize_cdr(raw, msgtype)), source
+    def __init__(
+        self, msgtype: str, encoding: str, definition: str = "", definition_format: str = "", *, ros1: bool = False
+    ) -> None:
+        self.msgtype = msgtype
+        self.encoding = encoding
+        self._definition = definition
+        self._format = definition_format
+        self._default = DEFAULT_ROS1_STORE if ros1 else DEFAULT_ROS2_STORE
+        self._types: dict[str, Any] | None = None
+        self._parsed = False
+        self._decode: Deserialize | None = None
+
+    def _embedded(self) -> dict[str, Any] | None:
+        """The log's definitions parsed (once), ``None`` when absent, unreadable or lacking the type."""
+        if not self._parsed:
+            self._parsed = True
+            if self._definition:
+                from rosbags.typesys import get_types_from_idl, get_types_from_msg
+
+                try:
+                    if self._format == "idl":
+                        types = get_types_from_idl(self._definition)
+                    else:
+                        types = get_types_from_msg(self._definition, self.msgtype)
+                except Exception:
+                    types = None
+                self._types = dict(types) if types and _resolvable(types, self.msgtype) else None
+        return self._types
+
+    @property
+    def source(self) -> str:
+        """``embedded`` (the log's own definitions) or the name of the default type store used."""
+        return "embedded" if self._embedded() is not None else self._default
+
+    def _build(self) -> Deserialize:
+        from rosbags.typesys import Stores, get_typestore
+
+        store = None
+        types = self._embedded()
+        if types is not None:
+            try:
+                store = get_typestore(Stores.EMPTY)
+                store.register(types)
+                store.get_msgdef(self.msgtype)
+            except Exception:
+                store, self._types = None, None
+        if store is None:
+            store = get_typestore(getattr(Stores, self._default))
+        msgtype = self.msgtype
+        if self.encoding == "ros1":
+            return lambda raw: store.deserialize_ros1(raw, msgtype)
+        return lambda raw: store.deserialize_cdr(raw, msgtype)
+
+    def __call__(self, raw: bytes) -> Any:
+        """One payload decoded into rosbags' message object."""
+        if self._decode is None:
+            self._decode = self._build()
+        return self._decode(raw)
 
 
 def compact(batch: RawBatch) -> RawBatch:
@@ -1022,6 +1109,7 @@ __all__ = [
     "ORIENTATION_TYPES",
     "ROS1_IMU_MD5",
     "TAIL_BYTES",
+    "Deserializer",
     "ImuArrays",
     "RawBatch",
     "TopicInfo",
@@ -1033,7 +1121,6 @@ __all__ = [
     "decode_imu",
     "decompress",
     "gather_rows",
-    "make_deserializer",
     "on_stream_clock",
     "orientation_series",
     "read_orientation_topic",

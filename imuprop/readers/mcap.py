@@ -29,6 +29,7 @@ from imuprop.model import Event, GyroStream, OrientationSeries
 from imuprop.progress import Progress
 from imuprop.readers import ReadOptions
 from imuprop.readers.imu_codec import (
+    Deserializer,
     RawBatch,
     TopicInfo,
     assemble_stream,
@@ -38,7 +39,6 @@ from imuprop.readers.imu_codec import (
     decode_batches,
     decompress,
     gather_rows,
-    make_deserializer,
     orientation_series,
 )
 
@@ -584,11 +584,11 @@ def _channel_of(index: McapIndex, topic: str) -> Channel:
     return ch
 
 
-def _deserializer(ch: Channel) -> tuple[Any, str]:
+def _deserializer(ch: Channel) -> Deserializer:
     ros1 = ch.encoding == "ros1"
     fmt = "idl" if ch.schema_encoding == "ros2idl" else "msg"
     text = ch.schema_data if ch.schema_encoding in ("ros2msg", "ros2idl", "ros1msg") else ""
-    return make_deserializer(_msgtype(ch), ENCODINGS[ch.encoding], text, fmt, ros1=ros1)
+    return Deserializer(_msgtype(ch), ENCODINGS[ch.encoding], text, fmt, ros1=ros1)
 
 
 def read(path: Path, options: ReadOptions) -> GyroStream:
@@ -602,7 +602,7 @@ def read(path: Path, options: ReadOptions) -> GyroStream:
     index = open_index(path)
     chosen = choose_imu_topic(str(path), topics(index), options.topic)
     ch = _channel_of(index, chosen.name)
-    des, types = _deserializer(ch)
+    des = _deserializer(ch)
     all_events = list(index.events)
     batches = topic_batches(index, chosen.name, options.progress, all_events)
     arrays, log_ns, failed = decode_batches(batches, ENCODINGS[ch.encoding], des)
@@ -614,7 +614,7 @@ def read(path: Path, options: ReadOptions) -> GyroStream:
         log_ns=log_ns,
         time_source=options.time_source,
         events=all_events,
-        meta={"types": types, "profile": index.profile, "encoding": ch.encoding},
+        meta={"types": des.source, "profile": index.profile, "encoding": ch.encoding},
         failed_log_ns=failed,
         listed=chosen.count if index.counted else None,
         listed_by="the summary statistics",
@@ -628,7 +628,7 @@ def read_orientation(path: Path, topic: str, options: ReadOptions) -> Orientatio
     info = next((t for t in topics(index) if t.name == topic), None)
     if info is None:
         raise InputError(f"{path}: expected topic {topic!r}, found {', '.join(t.name for t in topics(index))}")
-    des, _ = _deserializer(_channel_of(index, topic))
+    des = _deserializer(_channel_of(index, topic))
     events = list(index.events)
     batches = topic_batches(index, topic, options.progress, events)
     if not index.counted:
