@@ -455,11 +455,27 @@ def test_not_a_ros1_bag(tmp_path: Path, content: bytes, match: str) -> None:
     assert str(bad) in str(err.value)
 
 
-def test_ros2_missing_metadata_yaml(tmp_path: Path) -> None:
-    folder = write_bag(tmp_path / "bag", _stream())
+def test_ros2_missing_metadata_yaml_reads_the_lone_db3(tmp_path: Path) -> None:
+    from imuprop.readers import ReadOptions
+    from imuprop.readers.rosbag import describe
+
+    # rosbag2 writes metadata.yaml when the recording ends: a crashed recorder leaves the .db3 alone.
+    stream = _stream()
+    folder = write_bag(tmp_path / "bag", stream)
     (folder / "metadata.yaml").unlink()
-    with pytest.raises(InputError, match=r"metadata\.yaml"):
+    (db,) = folder.glob("*.db3")
+    got = imuprop.read(folder)
+    assert got.source == str(db)
+    assert np.array_equal(got.t_ns, stream.t_ns)
+    assert got.omega_b.tobytes() == stream.omega_b.tobytes()
+    desc = describe(folder, ReadOptions())
+    assert desc["path"] == str(folder)
+    assert [t["count"] for t in desc["topics"] if t["name"] == "/imu/data"] == [len(stream)]
+    # Two storage files and nothing saying how they go together: refused, naming metadata.yaml.
+    shutil.copy(db, folder / "second.db3")
+    with pytest.raises(InputError, match=r"metadata\.yaml") as err:
         imuprop.read(folder)
+    assert str(folder) in str(err.value)
 
 
 def test_directory_that_is_not_a_bag(tmp_path: Path) -> None:

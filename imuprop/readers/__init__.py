@@ -83,11 +83,14 @@ def find_reader(path: Path) -> ReaderSpec:
     if not path.exists():
         raise InputError(f"{path}: no such file or directory")
     if path.is_dir():
-        # One .mcap without metadata.yaml: a ROS 2 recorder that crashed before writing it.
-        if (path / "metadata.yaml").is_file() or len(list(path.glob("*.mcap"))) == 1:
+        # One .mcap or .db3 without metadata.yaml: a ROS 2 recorder that crashed before writing it.
+        storages = [*path.glob("*.mcap"), *path.glob("*.db3")]
+        if (path / "metadata.yaml").is_file() or len(storages) == 1:
             return next(s for s in REGISTRY if s.directory)
+        holding = f" and {len(storages)} storage files to join" if storages else ""
         raise InputError(
             f"{path}: expected a file or a ROS 2 bag directory with metadata.yaml, found a directory without one"
+            + holding
         )
     suffix = path.suffix.lower()
     name = path.name.lower()

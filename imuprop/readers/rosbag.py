@@ -666,11 +666,9 @@ class _SqliteBag:
 
 def _sqlite_metadata(path: Path) -> tuple[list[Path], dict[str, TopicInfo]] | None:
     """Storage files and listed topics of an uncompressed sqlite3 bag directory (``None``: anything else)."""
-    from ruamel.yaml import YAML
-
     topics: dict[str, TopicInfo] = {}
     try:
-        info = YAML(typ="safe").load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+        info = _load_metadata(path)
         plain = (info.get("compression_mode") or "none").lower() == "none"
         if info["storage_identifier"] != "sqlite3" or int(info["version"]) > 9 or not plain:
             return None
@@ -1005,23 +1003,41 @@ def _refuse_timestamps(bag: Path, file: Path, ids: list[int], topic: str, first:
     raise InputError(f"{bag}: the record times of message rows {first}.. of {topic} could not be read")
 
 
-def _lone_mcap_storage(path: Path) -> Path | None:
-    """The one MCAP storage file of a ROS 2 bag directory, or ``None``.
+def _load_metadata(path: Path) -> dict[str, Any]:
+    """``rosbag2_bagfile_information`` of a bag directory's metadata.yaml (libyaml's parser when present).
 
-    From metadata.yaml when it is readable, else the directory's only ``.mcap``
-    file (a recorder that crashed leaves the metadata unwritten or stale).
+    Raises:
+        Exception: whatever the file or the parser raises (callers that can do without it catch it).
     """
-    from ruamel.yaml import YAML
+    import yaml
 
+    loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+    info = yaml.load((path / "metadata.yaml").read_text(), Loader=loader)["rosbag2_bagfile_information"]
+    if not isinstance(info, dict):
+        raise TypeError("rosbag2_bagfile_information is not a mapping")
+    return info
+
+
+def _lone_storage(path: Path) -> Path | None:
+    """The one storage file of a ROS 2 bag directory that is read on its own, or ``None``.
+
+    An MCAP file: from metadata.yaml when it is readable, else the directory's
+    only ``.mcap`` (a recorder that crashed leaves the metadata unwritten or
+    stale; the MCAP reader recovers what a cut file holds). A ``.db3``: the
+    directory's only one when there is no metadata.yaml at all (sqlite3 keeps
+    its rows intact; a damaged metadata.yaml is reported instead).
+    """
     if not path.is_dir():
         return None
     try:
-        info = YAML(typ="safe").load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+        info = _load_metadata(path)
         if info["storage_identifier"] != "mcap" or (info.get("compression_mode") or "none").lower() != "none":
             return None
         files = [path / Path(str(x)).name for x in info["relative_file_paths"]]
     except Exception:
         files = sorted(path.glob("*.mcap"))
+        if not files and not (path / "metadata.yaml").exists():
+            files = sorted(path.glob("*.db3"))
     return files[0] if len(files) == 1 and files[0].is_file() else None
 
 
@@ -1240,8 +1256,10 @@ def read(path: Path, options: ReadOptions) -> GyroStream:
         try:
             reader = _ros2_open(path)
         except InputError:
-            if (lone := _lone_mcap_storage(path)) is None:
+            if (lone := _lone_storage(path)) is None:
                 raise
+            if lone.suffix == ".db3":
+                return read(lone, options)
             import imuprop.readers.mcap as mcap_reader
 
             return mcap_reader.read(lone, options)  # recovers what a cut or unindexed file holds
@@ -1317,8 +1335,10 @@ def read_orientation(path: Path, topic: str, options: ReadOptions) -> Orientatio
     try:
         reader = _ros2_open(path)
     except InputError:
-        if (lone := _lone_mcap_storage(path)) is None:
+        if (lone := _lone_storage(path)) is None:
             raise
+        if lone.suffix == ".db3":
+            return read_orientation(lone, topic, options)
         import imuprop.readers.mcap as mcap_reader
 
         return mcap_reader.read_orientation(lone, topic, options)
@@ -1356,8 +1376,10 @@ def describe(path: Path, options: ReadOptions) -> dict[str, Any]:
         try:
             reader = _ros2_open(path)
         except InputError:
-            if (lone := _lone_mcap_storage(path)) is None:
+            if (lone := _lone_storage(path)) is None:
                 raise
+            if lone.suffix == ".db3":
+                return {**describe(lone, options), "path": str(path)}
             import imuprop.readers.mcap as mcap_reader
 
             return {**mcap_reader.describe(lone, options), "path": str(path), "format": "ros2"}
