@@ -63,6 +63,7 @@ def _measure(which: str, path: str) -> None:
     import rosbags.highlevel
     import rosbags.rosbag2
     import rosbags.typesys  # noqa: F401
+    import yaml  # noqa: F401
 
     import imuprop
     import imuprop.readers.mcap

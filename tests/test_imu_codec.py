@@ -228,15 +228,7 @@ def test_valid_orientation_rules() -> None:
     )
     cov0 = np.array([0.0, 0.0, -1.0, 0.0, 0.0, 0.01])
     n = len(q)
-    arrays = ImuArrays(
-        np.arange(n),
-        np.arange(n),
-        q,
-        cov0,
-        np.zeros((n, 3)),
-        np.zeros((n, 3)),
-        np.zeros(n, np.int32),
-    )
+    arrays = ImuArrays(np.arange(n), np.arange(n), np.column_stack([q, cov0, np.zeros((n, 6))]), np.zeros(n, np.int32))
     assert valid_orientation(arrays).tolist() == [True, False, False, False, False, True]
 
 

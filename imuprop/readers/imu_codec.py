@@ -53,10 +53,8 @@ class ImuArrays:
     Attributes:
         index: ``(N,) int64`` position of each row in the input payload list.
         stamp_ns: ``(N,) int64`` header stamp, sec·10⁹ + nanosec, exact.
-        quat_wxyz: ``(N, 4) float64`` orientation, scalar first (the message is xyzw).
-        orientation_cov0: ``(N,) float64`` ``orientation_covariance[0]`` (−1: no orientation).
-        omega: ``(N, 3) float64`` ``angular_velocity`` in rad/s.
-        accel: ``(N, 3) float64`` ``linear_acceleration`` in m/s².
+        values: ``(N, 11) float64`` the kept doubles of each message, in the
+            order of :data:`_KEPT`; read them through the properties below.
         frame_index: ``(N,) int32`` index into ``frame_ids``.
         frame_ids: distinct ``header.frame_id`` values, in order of first appearance.
         failed: ``(K,) int64`` input positions no decoder could read.
@@ -66,10 +64,7 @@ class ImuArrays:
 
     index: _I64
     stamp_ns: _I64
-    quat_wxyz: _F64
-    orientation_cov0: _F64
-    omega: _F64
-    accel: _F64
+    values: _F64
     frame_index: NDArray[np.int32]
     frame_ids: list[str] = field(default_factory=list)
     failed: _I64 = field(default_factory=lambda: np.zeros(0, np.int64))
@@ -79,18 +74,30 @@ class ImuArrays:
     def __len__(self) -> int:
         return int(self.index.size)
 
+    @property
+    def quat_wxyz(self) -> _F64:
+        """``(N, 4)`` orientation, scalar first (the message is xyzw)."""
+        return self.values[:, 0:4]
+
+    @property
+    def orientation_cov0(self) -> _F64:
+        """``(N,)`` ``orientation_covariance[0]`` (−1: no orientation)."""
+        return self.values[:, 4]
+
+    @property
+    def omega(self) -> _F64:
+        """``(N, 3)`` ``angular_velocity`` in rad/s."""
+        return self.values[:, 5:8]
+
+    @property
+    def accel(self) -> _F64:
+        """``(N, 3)`` ``linear_acceleration`` in m/s²."""
+        return self.values[:, 8:11]
+
     @classmethod
     def empty(cls) -> ImuArrays:
         """No rows."""
-        return cls(
-            np.zeros(0, np.int64),
-            np.zeros(0, np.int64),
-            np.zeros((0, 4)),
-            np.zeros(0),
-            np.zeros((0, 3)),
-            np.zeros((0, 3)),
-            np.zeros(0, np.int32),
-        )
+        return cls(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, _KEPT.size)), np.zeros(0, np.int32))
 
 
 #: Doubles of the 37-double tail kept in :class:`ImuArrays`, in its column order: orientation
@@ -321,10 +328,7 @@ def decode_imu(
     return ImuArrays(
         index=ok,
         stamp_ns=stamp,
-        quat_wxyz=tail[:, 0:4],  # views of one array: concat() lays each out on its own
-        orientation_cov0=tail[:, 4],
-        omega=tail[:, 5:8],
-        accel=tail[:, 8:11],
+        values=tail,
         frame_index=frame.astype(np.int32, copy=False),
         frame_ids=frame_ids,
         failed=np.array(failed, np.int64),
@@ -345,10 +349,7 @@ def concat(parts: Sequence[ImuArrays], offsets: Sequence[int]) -> ImuArrays:
     return ImuArrays(
         index=np.concatenate([p.index + o for p, o in zip(parts, offsets, strict=True)]),
         stamp_ns=np.concatenate([p.stamp_ns for p in parts]),
-        quat_wxyz=np.concatenate([p.quat_wxyz for p in parts]),
-        orientation_cov0=np.concatenate([p.orientation_cov0 for p in parts]),
-        omega=np.concatenate([p.omega for p in parts]),
-        accel=np.concatenate([p.accel for p in parts]),
+        values=np.concatenate([p.values for p in parts]),
         frame_index=np.concatenate(frames),
         frame_ids=list(names),
         failed=np.concatenate([p.failed + o for p, o in zip(parts, offsets, strict=True)]),
@@ -619,37 +620,61 @@ DECODE_GROUP = 65536
 DENSE_GROUP = 4096
 
 
+@dataclass
+class DecodedBatch:
+    """One batch decoded (:func:`decode_batch`).
+
+    Attributes:
+        arrays: the decoded rows; ``index`` and ``failed`` count payloads of this batch.
+        log_ns: ``(N,) int64`` record time of each decoded row.
+        failed_log_ns: ``(K,) int64`` record time of each payload no decoder could read.
+        size: payloads in the batch.
+    """
+
+    arrays: ImuArrays
+    log_ns: _I64
+    failed_log_ns: _I64
+    size: int
+
+
+def decode_batch(
+    batch: RawBatch, encoding: str, deserialize: Deserialize | None, trust_layout: bool = True
+) -> DecodedBatch:
+    """Decode one batch's payloads (:func:`decode_imu`), keeping each row's record time."""
+    part = decode_imu(batch.buf, batch.starts, batch.lengths, encoding, deserialize, trust_layout=trust_layout)
+    return DecodedBatch(part, batch.log_ns[part.index], batch.log_ns[part.failed], int(batch.starts.size))
+
+
 def decode_batches(
-    batches: Iterable[RawBatch], encoding: str, deserialize: Deserialize | None, trust_layout: bool = True
+    batches: Iterable[RawBatch | DecodedBatch],
+    encoding: str,
+    deserialize: Deserialize | None,
+    trust_layout: bool = True,
 ) -> tuple[ImuArrays, _I64, _I64]:
     """Decode batches in order; returns the rows, their log times and the failed rows' log times.
 
     Batches are consumed one at a time: each is compacted (so a chunk's buffer is
     released at once) and decoded in groups of about :data:`DECODE_GROUP` messages;
     a batch that is a view of a mapped file (:attr:`RawBatch.mapped`) is decoded
-    where it lies, without a copy.
+    where it lies, without a copy. Batches already decoded (by a reader that
+    decodes in its own threads) are joined as they are.
     """
-    parts: list[ImuArrays] = []
-    offsets: list[int] = []
-    logs: list[_I64] = []
-    failed_logs: list[_I64] = []
-    offset = 0
+    parts: list[DecodedBatch] = []
     pending: list[RawBatch] = []
     waiting = 0
 
     def flush() -> None:
-        nonlocal offset, waiting
-        b = merge(pending)
+        nonlocal waiting
+        parts.append(decode_batch(merge(pending), encoding, deserialize, trust_layout))
         pending.clear()
         waiting = 0
-        part = decode_imu(b.buf, b.starts, b.lengths, encoding, deserialize, trust_layout=trust_layout)
-        parts.append(part)
-        offsets.append(offset)
-        logs.append(b.log_ns[part.index])
-        failed_logs.append(b.log_ns[part.failed])
-        offset += int(b.starts.size)
 
     for batch in batches:
+        if isinstance(batch, DecodedBatch):
+            if pending:
+                flush()
+            parts.append(batch)
+            continue
         if batch.starts.size == 0:
             continue
         if batch.mapped:
@@ -665,12 +690,13 @@ def decode_batches(
             flush()
     if pending:
         flush()
-    arrays = concat(parts, offsets)
+    offsets = np.cumsum([0] + [p.size for p in parts[:-1]]).tolist()
+    arrays = concat([p.arrays for p in parts], offsets)
     empty = np.zeros(0, np.int64)
     return (
         arrays,
-        np.concatenate(logs) if logs else empty,
-        np.concatenate(failed_logs) if failed_logs else empty,
+        np.concatenate([p.log_ns for p in parts]) if parts else empty,
+        np.concatenate([p.failed_log_ns for p in parts]) if parts else empty,
     )
 
 
@@ -838,13 +864,9 @@ def valid_orientation(arrays: ImuArrays) -> NDArray[np.bool_]:
     unit norm within :data:`UNIT_NORM_TOLERANCE`.
     """
     q = arrays.quat_wxyz
-    norm = np.linalg.norm(q, axis=1) if q.size else np.zeros(0)
-    valid: NDArray[np.bool_] = (
-        (arrays.orientation_cov0 != -1.0)
-        & np.all(np.isfinite(q), axis=1)
-        & np.any(q != 0.0, axis=1)
-        & (np.abs(norm - 1.0) <= UNIT_NORM_TOLERANCE)
-    )
+    # ‖q‖ within the tolerance of 1 also rules out all zeros, NaN and inf (their norm compares false).
+    norm = np.sqrt(np.einsum("ij,ij->i", q, q))
+    valid: NDArray[np.bool_] = (arrays.orientation_cov0 != -1.0) & (np.abs(norm - 1.0) <= UNIT_NORM_TOLERANCE)
     return valid
 
 
@@ -1109,6 +1131,7 @@ __all__ = [
     "ORIENTATION_TYPES",
     "ROS1_IMU_MD5",
     "TAIL_BYTES",
+    "DecodedBatch",
     "Deserializer",
     "ImuArrays",
     "RawBatch",
@@ -1117,6 +1140,7 @@ __all__ = [
     "choose_imu_topic",
     "concat",
     "damage_event",
+    "decode_batch",
     "decode_batches",
     "decode_imu",
     "decompress",

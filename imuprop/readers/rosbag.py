@@ -34,6 +34,7 @@ from imuprop.progress import Progress
 from imuprop.readers import ReadOptions
 from imuprop.readers.imu_codec import (
     ROS1_IMU_MD5,
+    DecodedBatch,
     Deserializer,
     RawBatch,
     TopicInfo,
@@ -41,6 +42,7 @@ from imuprop.readers.imu_codec import (
     check_time_source,
     choose_imu_topic,
     damage_event,
+    decode_batch,
     decode_batches,
     decompress,
     orientation_series,
@@ -767,17 +769,20 @@ def normalize_type(msgtype: str) -> str:
 _ROWID_RANGE = "USING INTEGER PRIMARY KEY"
 
 
-def _sqlite_dense_batches(bag: _SqliteBag, topic: str, progress: bool) -> Iterator[RawBatch]:
-    """The topic's payloads, :data:`_SQL_RANGE` row ids at a time, each range fetched as one blob.
+def _sqlite_decoded(
+    bag: _SqliteBag, topic: str, progress: bool, decode: Callable[[RawBatch], DecodedBatch]
+) -> Iterator[DecodedBatch]:
+    """The topic's messages decoded, :data:`_SQL_RANGE` row ids at a time, each range fetched as one blob.
 
-    sqlite concatenates the payloads (and hex-encodes their record times)
-    itself, so no Python object is made per message. The rows of a range come
-    in row-id order, which the query plan is checked for. When every payload of
-    a range has the length of the topic's first one (one ``frame_id``, the usual
-    case) the lengths are not fetched at all; a range that holds other lengths
-    is fetched again with them. The queries run in :data:`_SQL_THREADS` threads
-    with a connection each (sqlite lets go of the interpreter while it works),
-    ahead of the decoding; the ranges are yielded in order.
+    sqlite concatenates the payloads (and writes their record times as
+    decimal text) itself, so no Python object is made per message. The rows of
+    a range come in row-id order, which the query plan is checked for. When
+    every payload of a range has the length of the topic's first one (one
+    ``frame_id``, the usual case) the lengths are not fetched at all; a range
+    that holds other lengths is fetched again with them. :data:`_SQL_THREADS`
+    threads, with a connection each, query and ``decode`` ranges in turn (sqlite
+    and numpy's loops let go of the interpreter while they work); the ranges
+    are yielded in order.
     """
     import apsw
 
@@ -790,41 +795,55 @@ def _sqlite_dense_batches(bag: _SqliteBag, topic: str, progress: bool) -> Iterat
     except apsw.Error as exc:
         raise InputError(f"{bag.path}: the sqlite3 database is damaged: {exc}") from None
     threads = min(_SQL_THREADS, len(jobs))
-    workers = [_SqlWorker(jobs[k::threads], own_connection=k > 0) for k in range(threads)]
+
+    def work(db: Any, q: _SqlQueries, first: int) -> DecodedBatch | None:
+        batch = _range_batch(bag, q, first, topic, _sql_range(db, q, first))
+        return None if batch is None else decode(batch)
+
+    workers = [_SqlWorker(jobs[k::threads], work, own_connection=k > 0) for k in range(threads)]
     read = 0
     try:
         with Progress(len(jobs), topic, progress) as bar:
-            for k, (queries, first) in enumerate(jobs):
+            for k, (queries, _first) in enumerate(jobs):
                 bar.advance()
-                item = workers[k % threads].results.get()
-                if item[0] == "error":
+                kind, value = workers[k % threads].results.get()
+                if kind == "error":
                     raise InputError(
                         f"{bag.path}: the sqlite3 database {queries.file.path.name} is damaged after {read} "
-                        f"message(s) of {topic}: {item[1]}"
+                        f"message(s) of {topic}: {value}"
                     ) from None
-                if item[0] == "raise":
-                    raise item[1]
-                buf, lengths_or_text, times_text, count = item[1:]
-                if buf is None:
-                    continue
-                log_ns = _decimal_i64(times_text, count)
-                if log_ns is None:
-                    _refuse_timestamps(bag.path, queries.file.path, queries.ids, topic, first)
-                lengths = (
-                    lengths_or_text if isinstance(lengths_or_text, np.ndarray) else _decimal_i64(lengths_or_text, count)
-                )
-                if lengths is None or log_ns is None or int(lengths.sum()) != buf.size:
-                    raise InputError(
-                        f"{queries.file.path}: message rows {first}.. of {topic} do not add up: "
-                        f"{count} rows, {buf.size} bytes of payload"
-                    )
-                starts = np.zeros(lengths.size, np.int64)
-                np.cumsum(lengths[:-1], out=starts[1:])
-                read += int(lengths.size)
-                yield RawBatch(buf, starts, lengths, log_ns, dense=True)
+                if kind == "raise":
+                    raise value
+                if value is not None:
+                    read += value.size
+                    yield value
     finally:
         for w in workers:
             w.close()
+
+
+def _range_batch(
+    bag: _SqliteBag, q: _SqlQueries, first: int, topic: str, fetched: tuple[Any, ...]
+) -> RawBatch | None:
+    """The payloads :func:`_sql_range` fetched as a batch (``None``: the range holds none of the topic).
+
+    Raises:
+        InputError: record times that are not integers, or lengths that do not add up.
+    """
+    buf, lengths_or_text, times_text, count = fetched
+    if buf is None:
+        return None
+    log_ns = _decimal_i64(times_text, count)
+    if log_ns is None:
+        _refuse_timestamps(bag.path, q.file.path, q.ids, topic, first)
+    lengths = lengths_or_text if isinstance(lengths_or_text, np.ndarray) else _decimal_i64(lengths_or_text, count)
+    if lengths is None or log_ns is None or int(lengths.sum()) != buf.size:
+        raise InputError(
+            f"{q.file.path}: message rows {first}.. of {topic} do not add up: {count} rows, {buf.size} bytes of payload"
+        )
+    starts = np.zeros(lengths.size, np.int64)
+    np.cumsum(lengths[:-1], out=starts[1:])
+    return RawBatch(buf, starts, lengths, log_ns, dense=True)
 
 
 #: Threads querying a sqlite3 bag at once.
@@ -860,7 +879,8 @@ def _sql_queries(f: _Sqlite, topic: str) -> _SqlQueries | None:
     plan = " ".join(str(r[-1]) for r in f.db.execute(f"EXPLAIN QUERY PLAN {general}", [0, 1, *ids]))
     if _ROWID_RANGE not in plan:
         raise InputError(f"{f.path}: unexpected query plan for reading messages in order: {plan}")
-    lo, hi = f.db.execute("SELECT MIN(id), MAX(id) FROM messages").fetchone()
+    # Two subqueries: sqlite finds a lone MIN or MAX of the rowid in the b-tree, both together by a scan.
+    lo, hi = f.db.execute("SELECT (SELECT MIN(id) FROM messages), (SELECT MAX(id) FROM messages)").fetchone()
     if lo is None:
         return None
     row = f.db.execute(f"SELECT length(CAST(data AS BLOB)) FROM messages WHERE topic_id IN ({marks}) LIMIT 1", ids)
@@ -886,33 +906,40 @@ def _sql_range(db: Any, q: _SqlQueries, first: int) -> tuple[_U8 | None, _I64 | 
 
 
 def _decimal_i64(text: bytes, count: int) -> _I64 | None:
-    """``count`` comma-separated decimal integers as ``int64``; ``None`` when the text is anything else."""
-    import warnings
+    """``count`` comma-separated decimal integers as ``int64``; ``None`` when the text is anything else.
 
+    numpy stops at the first thing that is not an integer (numpy 2 raises,
+    older versions warn and return what came before): the count tells.
+    """
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("error", DeprecationWarning)  # numpy < 2 warns where 2 raises
-            values = np.fromstring(text, dtype=np.int64, sep=",")
-    except (ValueError, DeprecationWarning):
+        values = np.fromstring(text, dtype=np.int64, sep=",")
+    except ValueError:
         return None
     return values if values.size == count else None
 
 
 class _SqlWorker:
-    """A thread running :func:`_sql_range` for its jobs in order, one result per job on :attr:`results`."""
+    """A thread running ``work(connection, queries, first)`` for its jobs in order, one result each on :attr:`results`.
 
-    def __init__(self, jobs: list[tuple[_SqlQueries, int]], *, own_connection: bool) -> None:
+    Results are ``("batch", value)``, or ``("error", exc)`` for a sqlite error and
+    ``("raise", exc)`` for any other, after which the thread stops.
+    """
+
+    def __init__(
+        self, jobs: list[tuple[_SqlQueries, int]], work: Callable[..., Any], *, own_connection: bool
+    ) -> None:
         import queue
         import threading
 
-        self.results: queue.Queue[tuple[Any, ...]] = queue.Queue(maxsize=2)
+        self.results: queue.Queue[tuple[str, Any]] = queue.Queue(maxsize=2)
         self._stop = threading.Event()
         self._jobs = jobs
+        self._work = work
         self._own = own_connection
         self._thread = threading.Thread(target=self._run, name="sqlite-fetch", daemon=True)
         self._thread.start()
 
-    def _put(self, item: tuple[Any, ...]) -> bool:
+    def _put(self, item: tuple[str, Any]) -> bool:
         import queue
 
         while not self._stop.is_set():
@@ -934,7 +961,7 @@ class _SqlWorker:
                     if q.file.path not in opened:
                         opened[q.file.path] = _sqlite_connect(q.file.path)
                     db = opened[q.file.path]
-                if not self._put(("batch", *_sql_range(db, q, first))):
+                if not self._put(("batch", self._work(db, q, first))):
                     return
         except apsw.Error as exc:
             self._put(("error", exc))
@@ -958,7 +985,8 @@ def _sqlite_fast_read(bag: _SqliteBag, options: ReadOptions) -> tuple[Any, ...]:
     chosen = choose_imu_topic(str(bag.path), topics, options.topic)
     text, dfmt = bag.definitions.get(chosen.msgtype, ("", ""))
     des = Deserializer(chosen.msgtype, "cdr", text, dfmt)
-    arrays, log_ns, failed = decode_batches(_sqlite_dense_batches(bag, chosen.name, options.progress), "cdr", des)
+    batches = _sqlite_decoded(bag, chosen.name, options.progress, lambda b: decode_batch(b, "cdr", des))
+    arrays, log_ns, failed = decode_batches(batches, "cdr", des)
     return chosen, arrays, log_ns, failed, des.source
 
 
