@@ -1,11 +1,13 @@
 """Reader throughput: imuprop's bag/MCAP readers against rosbags' AnyReader + deserialize.
 
-    python benchmarks/bench_readers.py [--messages 200000] [--image-bytes 307200] [--image-every 200]
+    python benchmarks/bench_readers.py [--messages 200000] [--image-bytes 307200] [--image-every 200] [--repeat 3]
 
 Writes one log per format into a temporary folder (an IMU topic plus an image
-topic interleaved), then reads the IMU topic end to end (file → t_ns, ω) twice
-in separate processes: with ``imuprop.read`` and with rosbags' ``AnyReader``
-deserialising every message, the baseline. Prints messages/s of both (wall
+topic interleaved), then reads the IMU topic end to end (file → t_ns, ω) in
+fresh processes, ``--repeat`` times each: with ``imuprop.read`` and with
+rosbags' ``AnyReader`` deserialising every message, the baseline. Of each
+side the run of median wall time is reported ("spread": slowest over fastest
+run, how noisy the machine was). Prints messages/s of both (wall
 clock, and CPU time of the process: on a shared machine the wall clock also
 measures the neighbours), their ratio, each process's peak resident memory
 and, in the "(file)" column, how much of imuprop's is still mapped pages of the
@@ -120,11 +122,20 @@ def _child(which: str, path: Path) -> dict[str, float]:
     return json.loads(out.stdout.strip().splitlines()[-1])  # type: ignore[no-any-return]
 
 
+def _median_run(which: str, path: Path, repeat: int) -> dict[str, float]:
+    """``repeat`` fresh processes; the run of median wall time (its CPU time and memory with it)."""
+    runs = sorted((_child(which, path) for _ in range(repeat)), key=lambda r: r["seconds"])
+    out = dict(runs[len(runs) // 2])
+    out["spread"] = runs[-1]["seconds"] / runs[0]["seconds"]
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--messages", type=int, default=200_000)
     parser.add_argument("--image-bytes", type=int, default=640 * 480)
     parser.add_argument("--image-every", type=int, default=200)
+    parser.add_argument("--repeat", type=int, default=3, help="processes per side and format (median taken)")
     parser.add_argument("--child", nargs=2, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
@@ -137,11 +148,11 @@ def main() -> None:
             f"targets: >= {TARGET_RATIO:g}x the baseline, >= 1 M msg/s for ROS 2 sqlite3 and MCAP\n"
             f"{'format':13s} {'imuprop msg/s':>14s} {'baseline msg/s':>15s} {'ratio':>6s} "
             f"{'cpu msg/s':>10s} {'cpu base':>10s} {'ratio':>6s} {'imuprop RSS':>12s} {'(file)':>8s} "
-            f"{'baseline RSS':>13s}  verdict"
+            f"{'baseline RSS':>13s} {'spread':>7s}  verdict"
         )
         for fmt, path in paths.items():
-            ours = _child("imuprop", path)
-            base = _child("baseline", path)
+            ours = _median_run("imuprop", path, args.repeat)
+            base = _median_run("baseline", path, args.repeat)
             if ours["messages"] != base["messages"] or ours["check"] != base["check"]:
                 raise SystemExit(f"{fmt}: imuprop and the baseline disagree: {ours} vs {base}")
             r_ours = ours["messages"] / ours["seconds"]
@@ -156,7 +167,8 @@ def main() -> None:
             print(
                 f"{fmt:13s} {r_ours:14,.0f} {r_base:15,.0f} {r_ours / r_base:5.1f}x "
                 f"{c_ours:10,.0f} {c_base:10,.0f} {c_ours / c_base:5.1f}x "
-                f"{ours['rss_mb']:9.0f} MB {ours['file_mb']:5.0f} MB {base['rss_mb']:10.0f} MB  "
+                f"{ours['rss_mb']:9.0f} MB {ours['file_mb']:5.0f} MB {base['rss_mb']:10.0f} MB "
+                f"{ours['spread']:6.2f}x  "
                 + ("met" if not missed else "missed: " + ", ".join(missed))
             )
 
