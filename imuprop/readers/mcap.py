@@ -14,7 +14,6 @@ from __future__ import annotations
 import io
 import mmap
 import struct
-import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -23,6 +22,11 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+try:  # zlib-ng sums CRC-32 (the same polynomial) six times as fast as zlib
+    from zlib_ng.zlib_ng import crc32
+except ImportError:  # pragma: no cover - a platform without its wheels
+    from zlib import crc32
 
 from imuprop.errors import InputError
 from imuprop.model import Event, GyroStream, OrientationSeries
@@ -269,7 +273,7 @@ def _chunk_records(index: McapIndex, chunk: Any) -> tuple[_U8, int, int, int]:
             raise ValueError(f"chunk holds {rlen} bytes, its header says {uncompressed_size}")
         return index.whole, p + 8, p + 8 + rlen, crc
     out = decompress(compression, memoryview(data)[p + 8 : p + 8 + rlen], uncompressed_size)
-    if crc and zlib.crc32(out) != crc:
+    if crc and crc32(out) != crc:
         raise ValueError("CRC mismatch")
     return np.frombuffer(out, np.uint8), 0, len(out), 0
 
@@ -423,7 +427,7 @@ def _yield_group(
 class _CrcAhead:
     """A thread summing the CRCs of the uncompressed chunks among ``chunks``, in file order.
 
-    zlib lets go of the interpreter while it sums a large buffer, so the sums
+    crc32 lets go of the interpreter while it sums a large buffer, so the sums
     (a pass over every byte of the chunks, images included) run beside the
     decoding instead of before it. The thread stays at most
     :data:`_CRC_LEAD_BYTES` ahead of what :meth:`release` handed back, so the
@@ -457,7 +461,7 @@ class _CrcAhead:
                     self._cv.wait_for(lambda s=start: self._stop or s - self._released < _CRC_LEAD_BYTES)  # type: ignore[misc]
                     if self._stop:
                         return
-                value = zlib.crc32(view[start:end])
+                value = crc32(view[start:end])
                 with self._cv:
                     self._sums[pos] = value
                     self._cv.notify_all()
@@ -474,11 +478,11 @@ class _CrcAhead:
         that disagrees with the chunk's own header).
         """
         if self._ranges.get(pos) != (start, end):
-            return zlib.crc32(memoryview(self._data)[start:end])
+            return crc32(memoryview(self._data)[start:end])
         with self._cv:
             self._cv.wait_for(lambda: pos in self._sums or self._stop)
             value = self._sums.pop(pos, None)
-        return zlib.crc32(memoryview(self._data)[start:end]) if value is None else value
+        return crc32(memoryview(self._data)[start:end]) if value is None else value
 
     def release(self, start: int, end: int) -> None:
         """Bytes ``start..end`` of the file are no longer needed: drop them from memory, let the thread go on."""
