@@ -594,7 +594,7 @@ def compact(batch: RawBatch) -> RawBatch:
     for length in np.unique(batch.lengths).tolist():
         sel = np.flatnonzero(batch.lengths == length)
         if length:
-            pieces.append(sliding_window_view(batch.buf, length)[batch.starts[sel]].reshape(-1))
+            pieces.append(gather_rows(batch.buf, batch.starts[sel], length).reshape(-1))
         starts[sel] = offset + np.arange(sel.size, dtype=np.int64) * length
         offset += sel.size * length
     buf = np.concatenate(pieces) if pieces else np.zeros(0, np.uint8)
@@ -825,6 +825,21 @@ def shortfall_event(
 def reported_lost(events: Iterable[Event]) -> int:
     """Messages already counted as lost by ``truncated``/``corrupt`` events (``data["count"]``)."""
     return sum(int(e.data.get("count") or 0) for e in events if e.kind in ("truncated", "corrupt"))
+
+
+def release_pages(data: Any, start: int, end: int) -> None:
+    """Unmap the whole pages of bytes ``start..end`` of a file mapping (they stay in the page cache).
+
+    A reader that has copied what it needs out of that part of the file calls
+    this, so the mapping does not keep the file resident; touching the bytes
+    again maps them again. Anything but an :class:`mmap.mmap` is left alone.
+    """
+    import mmap
+
+    page = mmap.PAGESIZE
+    lo, hi = -(-start // page) * page, end // page * page
+    if hi > lo and isinstance(data, mmap.mmap):
+        data.madvise(mmap.MADV_DONTNEED, lo, hi - lo)
 
 
 def decompress(compression: str, raw: memoryview | bytes, size: int) -> bytes | memoryview:
@@ -1148,5 +1163,6 @@ __all__ = [
     "on_stream_clock",
     "orientation_series",
     "read_orientation_topic",
+    "release_pages",
     "valid_orientation",
 ]

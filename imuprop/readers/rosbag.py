@@ -25,7 +25,6 @@ from pathlib import Path
 from typing import Any, TypeVar, cast
 
 import numpy as np
-from numpy.lib.stride_tricks import sliding_window_view
 from numpy.typing import NDArray
 
 from imuprop.errors import InputError
@@ -45,7 +44,9 @@ from imuprop.readers.imu_codec import (
     decode_batch,
     decode_batches,
     decompress,
+    gather_rows,
     orientation_series,
+    release_pages,
 )
 
 _U8 = NDArray[np.uint8]
@@ -391,13 +392,13 @@ def _scan_chunk(buf: _U8) -> Iterator[tuple[int, dict[str, bytes], int, int]]:
 
 
 def _u32_at(buf: _U8, pos: _I64) -> _I64:
-    return sliding_window_view(buf, 4)[pos].copy().view("<u4")[:, 0].astype(np.int64)
+    return np.ascontiguousarray(gather_rows(buf, pos, 4)).view("<u4")[:, 0].astype(np.int64)
 
 
 # In a message record the header is conn (4+9 bytes), op (4+4) and time (4+13) in
 # any order: 38 bytes, with the op field at one of these offsets.
 _MSG_HEADER_LEN = 38
-_OP_FIELD = np.frombuffer(b"\x04\x00\x00\x00op=\x02", np.uint8)
+_OP_FIELD = int.from_bytes(b"\x04\x00\x00\x00op=\x02", "little")
 _OP_OFFSETS = (0, 13, 17, 30)
 
 
@@ -414,10 +415,9 @@ def _locate(buf: _U8, offsets: _I64, limit: _I64) -> tuple[_I64, _I64, NDArray[n
         return starts, lengths, ok
     off = offsets[ok]
     hlen = _u32_at(buf, off)
-    header = sliding_window_view(buf, _MSG_HEADER_LEN)[off + 4]
     is_msg = np.zeros(off.size, bool)
-    for k in _OP_OFFSETS:
-        is_msg |= np.all(header[:, k : k + 8] == _OP_FIELD, axis=1)
+    for k in _OP_OFFSETS:  # the 8 bytes of a field compared as one integer
+        is_msg |= np.ascontiguousarray(gather_rows(buf, off + 4 + k, 8)).view("<u8")[:, 0] == _OP_FIELD
     good = (hlen == _MSG_HEADER_LEN) & is_msg
     dlen = np.where(good, _u32_at(buf, np.where(good, off + 4 + _MSG_HEADER_LEN, 0)), 0)
     good &= off + 8 + _MSG_HEADER_LEN + dlen <= limit[ok]
@@ -467,9 +467,16 @@ class _Located:
         self.chunks.append(chunk)
         self.size += int(offsets.size)
 
+    @property
+    def span(self) -> int:
+        """Bytes of the file from the first chunk's data to the last one's end."""
+        return self.chunks[-1].data_start + self.chunks[-1].data_len - self.chunks[0].data_start if self.chunks else 0
 
-#: Messages of uncompressed chunks located in one numpy pass.
+
+#: Messages of uncompressed chunks located in one numpy pass, at most.
 _LOCATE_GROUP = 65536
+#: Bytes of the file one such pass spans, at most (bounds what the mapping holds in memory).
+_GROUP_BYTES = 16 << 20
 
 
 def _ros1_batches(
@@ -490,12 +497,12 @@ def _ros1_batches(
             if chunk.indexed and chunk.compression == "none" and chunk.data_len == chunk.size:
                 if index:
                     group.add(chunk, index, chunk.data_start, chunk.data_start + chunk.data_len)
-                if group.size >= _LOCATE_GROUP:
-                    yield from _indexed_batch(whole, group, bag=bag, label=label, events=events)
+                if group.size >= _LOCATE_GROUP or group.span >= _GROUP_BYTES:
+                    yield from _mapped_group(whole, group, bag=bag, label=label, events=events)
                     group = _Located()
                 continue
             if group.size:  # keep file order: what was grouped goes first
-                yield from _indexed_batch(whole, group, bag=bag, label=label, events=events)
+                yield from _mapped_group(whole, group, bag=bag, label=label, events=events)
                 group = _Located()
             try:
                 buf = _decompress(bag, chunk)
@@ -526,7 +533,21 @@ def _ros1_batches(
                 if batch is not None:
                     yield batch
     if group.size:
-        yield from _indexed_batch(whole, group, bag=bag, label=label, events=events)
+        yield from _mapped_group(whole, group, bag=bag, label=label, events=events)
+
+
+def _mapped_group(
+    whole: _U8, group: _Located, *, bag: _Ros1Bag, label: str, events: list[Event]
+) -> Iterator[RawBatch]:
+    """:func:`_indexed_batch` of uncompressed chunks read in the file's mapping, whose pages are let go after.
+
+    The batch is not :attr:`RawBatch.mapped`, so it is compacted (copied) as soon
+    as it is taken; when the consumer asks for the next one, the group's part of
+    the mapping is no longer needed.
+    """
+    yield from _indexed_batch(whole, group, bag=bag, label=label, events=events)
+    first, last = group.chunks[0], group.chunks[-1]
+    release_pages(bag.data, first.data_start, last.data_start + last.data_len)
 
 
 def _indexed_batch(buf: _U8, group: _Located, *, bag: _Ros1Bag, label: str, events: list[Event]) -> Iterator[RawBatch]:
