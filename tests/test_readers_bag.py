@@ -297,6 +297,70 @@ def test_ros1_cut_mid_chunk_keeps_every_intact_chunk(tmp_path: Path, compression
     assert "byte" in detail
 
 
+def _chunk_record_length(data: bytes, pos: int) -> int:
+    """Bytes of the ROS 1 record at ``pos``: header length, header, data length, data."""
+    hlen = int.from_bytes(data[pos : pos + 4], "little")
+    return 8 + hlen + int.from_bytes(data[pos + 4 + hlen : pos + 8 + hlen], "little")
+
+
+@pytest.mark.parametrize("compression", ["none", "bz2", "lz4"])
+@pytest.mark.parametrize("fraction", [0.2, 0.55, 0.9])
+def test_ros1_cut_inside_the_last_chunk_recovers_its_intact_start(
+    tmp_path: Path, compression: str, fraction: float
+) -> None:
+    # A recorder killed mid-write: the file ends inside its last chunk. The complete records
+    # before the cut are intact messages; they are read, and the event says how many.
+    path, stream = _bag(tmp_path, compression)
+    infos = _ros1_chunks(path)
+    data = path.read_bytes()
+    last = infos[-1]
+    length = _chunk_record_length(data, last.pos)
+    cut = tmp_path / "cut.bag"
+    cut.write_bytes(data[: last.pos + int(length * fraction)])
+    got = imuprop.read(cut)
+    before = sum(sum(i.connection_counts.values()) for i in infos[:-1])
+    n = len(got)
+    assert before <= n < len(stream)
+    assert np.array_equal(got.t_ns, stream.t_ns[:n])
+    assert got.omega_b.tobytes() == stream.omega_b[:n].tobytes()
+    assert np.array_equal(got.alt_t_ns, stream.alt_t_ns[:n])
+    (trunc,) = [e for e in got.events if e.kind == "truncated"]
+    assert trunc.data["recovered"] == n - before
+    assert trunc.data["byte"] == last.pos
+    assert f"{n - before} message(s)" in trunc.detail
+    if compression == "none":
+        # An uncompressed chunk holds its records as they are: all but the one cut are read.
+        held = sum(last.connection_counts.values())
+        assert n - before >= int(held * fraction) - 2
+    # The time of the event is the last message read, on the stream's clock.
+    assert trunc.t0_ns == got.t_ns[-1]
+
+
+@pytest.mark.parametrize("compression", ["none", "lz4", "bz2"])
+def test_ros1_bag_of_one_cut_chunk_is_read_up_to_the_cut(tmp_path: Path, compression: str) -> None:
+    # Small recordings have a single chunk, holding the connection records too: before, a cut
+    # anywhere in it left nothing to read.
+    stream = _stream(n=300)
+    path = write_bag(tmp_path / "one.bag", stream, compression=compression, chunk_bytes=1 << 20)
+    infos = _ros1_chunks(path)
+    assert len(infos) == 1
+    data = path.read_bytes()
+    cut = tmp_path / "cut.bag"
+    cut.write_bytes(data[: infos[0].pos + _chunk_record_length(data, infos[0].pos) * 3 // 4])
+    if compression == "bz2":
+        # bz2 expands in 900 kB blocks: nothing of a cut one can be read, and the error says so.
+        with pytest.raises(InputError, match=re.escape(str(cut)) + r".*ends inside this bz2 chunk, 0 of its"):
+            imuprop.read(cut)
+        return
+    got = imuprop.read(cut)
+    n = len(got)
+    # LZ4 frames expand block by block (64 kB here): what the complete blocks hold is read.
+    assert (0.7 if compression == "none" else 0.4) * len(stream) < n < len(stream)
+    assert got.omega_b.tobytes() == stream.omega_b[:n].tobytes()
+    (trunc,) = [e for e in got.events if e.kind == "truncated"]
+    assert trunc.data["recovered"] == n
+
+
 @pytest.mark.parametrize("compression", ["none", "lz4"])
 def test_ros1_cut_bag_summarises_and_info_runs(tmp_path: Path, compression: str) -> None:
     from click.testing import CliRunner

@@ -872,6 +872,48 @@ def decompress(compression: str, raw: memoryview | bytes, size: int) -> bytes | 
     return out
 
 
+#: Bytes fed to a streaming decompressor at a time when expanding a cut chunk.
+_PREFIX_STEP = 1 << 16
+
+
+def decompress_prefix(compression: str, raw: memoryview | bytes) -> bytes | memoryview:
+    """As much of a cut chunk's data as its intact start expands to.
+
+    ``raw`` is the start of a chunk's data (the file ended inside it). A
+    streaming decompressor is fed it piece by piece, and whatever came out
+    before the input ran out, or before a piece failed, is returned: possibly
+    nothing. The caller keeps only the complete records of it.
+
+    Raises:
+        ValueError: unknown compression.
+    """
+    if compression in ("", "none"):
+        return raw
+    decoder: Any
+    if compression == "bz2":
+        import bz2
+
+        decoder = bz2.BZ2Decompressor()
+    elif compression == "lz4":
+        import lz4.frame
+
+        decoder = lz4.frame.LZ4FrameDecompressor()
+    elif compression == "zstd":
+        import zstandard
+
+        decoder = zstandard.ZstdDecompressor().decompressobj()
+    else:
+        raise ValueError(f"unknown chunk compression {compression!r}")
+    out: list[bytes] = []
+    view = memoryview(raw)
+    for k in range(0, len(view), _PREFIX_STEP):
+        try:
+            out.append(bytes(decoder.decompress(view[k : k + _PREFIX_STEP])))
+        except Exception:  # damaged from here on (or the end of the frame): keep what came before
+            break
+    return b"".join(out)
+
+
 def valid_orientation(arrays: ImuArrays) -> NDArray[np.bool_]:
     """Rows whose ``Imu.orientation`` is a usable orientation.
 
@@ -1159,6 +1201,7 @@ __all__ = [
     "decode_batches",
     "decode_imu",
     "decompress",
+    "decompress_prefix",
     "gather_rows",
     "on_stream_clock",
     "orientation_series",

@@ -44,6 +44,7 @@ from imuprop.readers.imu_codec import (
     decode_batch,
     decode_batches,
     decompress,
+    decompress_prefix,
     gather_rows,
     orientation_series,
     release_pages,
@@ -81,6 +82,9 @@ class _Chunk:
     size: int
     index: dict[int, tuple[_I64, _I64]] = field(default_factory=dict)  # conn → (log_ns, offsets)
     indexed: bool = False
+    #: The file ends inside this chunk: ``data_len`` is what is there, ``prefix`` what of it expands.
+    cut: bool = False
+    prefix: _U8 | None = None
 
 
 @dataclass(frozen=True)
@@ -103,6 +107,8 @@ class _Damage:
     reason: str
     lost: list[_ChunkInfo]  # chunks the index section places in the range
     before_ns: int | None  # last record time of the last intact chunk before it
+    #: Messages per connection read from the intact start of a chunk the end of the file cut.
+    recovered: dict[int, int] | None = None
 
 
 @dataclass
@@ -142,6 +148,14 @@ def _damage_event(bag: _Ros1Bag, d: _Damage, conn_ids: set[int] | None, label: s
             f"{bag.path} has no index section (its recording was not closed); every chunk in it was read, "
             f"messages recorded after the last one are missing"
         )
+    elif d.kind == "truncated" and d.recovered is not None:
+        recovered = sum(n for c, n in d.recovered.items() if c in ids)
+        detail = (
+            f"{bag.path} ends at byte {d.byte1} inside a chunk starting at byte {d.byte0} ({d.reason}); "
+            f"{recovered} message(s) of {label} were read from its intact start (ROS 1 chunks carry no "
+            "checksum to confirm them), the rest of the bag is missing"
+        )
+        return damage_event(d.kind, detail, t0, t1, byte=d.byte0, resumed_at=d.byte1, count=lost, recovered=recovered)
     elif d.kind == "truncated":
         detail = (
             f"{bag.path} ends at byte {d.byte1} inside a record starting at byte {d.byte0} ({d.reason}); "
@@ -362,7 +376,18 @@ def _walk(bag: _Ros1Bag, pos: int, end: int) -> bool:
             last_ns = max(int(v[0].max()) for v in before[-1].index.values() if v[0].size) if before else None
             lost = [i for i in bag.infos if start <= i.pos < (resume if resume is not None else end)]
             kind = "truncated" if cut else "corrupt"
-            bag.damage.append(_Damage(kind, start, resume or len(data), str(exc), lost, last_ns))
+            damage = _Damage(kind, start, resume or len(data), str(exc), lost, last_ns)
+            if cut and (chunk := _cut_chunk(bag, start, end)) is not None:
+                expanded = 0 if chunk.prefix is None else chunk.prefix.size
+                damage.reason += (
+                    f"; the file ends inside this {chunk.compression} chunk, {expanded} of its {chunk.size} bytes "
+                    "could be read"
+                )
+                chunks.append(chunk)
+                damage.recovered = {k: int(v[0].size) for k, v in chunk.index.items()}
+                times = [int(v[0].max()) for v in chunk.index.values() if v[0].size]
+                damage.before_ns = max(times) if times else last_ns
+            bag.damage.append(damage)
             if chunks and chunks[-1].pos < start and not bag.complete:
                 chunks[-1].indexed = False  # its index records may be what is damaged: walk the chunk itself
             if resume is None:
@@ -378,17 +403,62 @@ def _walk(bag: _Ros1Bag, pos: int, end: int) -> bool:
 
 
 def _decompress(bag: _Ros1Bag, chunk: _Chunk) -> _U8:
+    if chunk.prefix is not None:
+        return chunk.prefix
     raw = memoryview(bag.data)[chunk.data_start : chunk.data_start + chunk.data_len]
     return np.frombuffer(decompress(chunk.compression, raw, chunk.size), np.uint8)
 
 
-def _scan_chunk(buf: _U8) -> Iterator[tuple[int, dict[str, bytes], int, int]]:
-    """``(op, fields, data start, data length)`` of every record inside a chunk (slow path)."""
+def _cut_chunk(bag: _Ros1Bag, pos: int, end: int) -> _Chunk | None:
+    """The chunk record at ``pos`` that the end of the file cut, indexed from its complete records.
+
+    Its data is what the file holds of it, expanded as far as it goes
+    (:func:`decompress_prefix`); the records up to the first incomplete one are
+    read (connections join ``bag.conns``, messages make the chunk's index).
+    ``None``: not a chunk, or cut inside its own header.
+    """
+    data = bag.data
+    if pos + 4 > end:
+        return None
+    hlen = int.from_bytes(data[pos : pos + 4], "little")
+    dstart = pos + 8 + hlen
+    if dstart > end:
+        return None
+    try:
+        fields = _fields(memoryview(data)[pos + 4 : pos + 4 + hlen], f"byte {pos}")
+        compression = fields["compression"].decode()
+        if fields.get("op") != bytes([_OP_CHUNK]):
+            return None
+        chunk = _Chunk(pos, dstart, end - dstart, compression, _u32f(fields, "size"), cut=True)
+        raw = memoryview(data)[dstart:end]
+        chunk.prefix = np.frombuffer(decompress_prefix(compression, raw), np.uint8)
+    except (KeyError, ValueError, UnicodeDecodeError):
+        return None
+    found: dict[int, tuple[list[int], list[int]]] = {}
+    try:
+        for op, fields, dstart_k, dlen, at in _records(chunk.prefix):
+            if op == _OP_CONN:
+                c = _conn_from(fields, chunk.prefix[dstart_k : dstart_k + dlen].tobytes())
+                bag.conns.setdefault(c.conn, c)
+            elif op == _OP_MSG:
+                times, offsets = found.setdefault(_u32f(fields, "conn"), ([], []))
+                times.append(_time(fields["time"]))
+                offsets.append(at)
+    except (EOFError, ValueError, KeyError, IndexError):
+        pass  # the cut (or damage just before it): what came before is kept
+    chunk.index = {k: (np.array(t, np.int64), np.array(o, np.int64)) for k, (t, o) in found.items()}
+    chunk.indexed = True
+    return chunk
+
+
+def _records(buf: _U8) -> Iterator[tuple[int, dict[str, bytes], int, int, int]]:
+    """``(op, fields, data start, data length, record start)`` of every record inside a chunk (slow path)."""
     pos, end = 0, buf.size
     raw = buf.tobytes()
     while pos < end:
+        at = pos
         fields, dstart, dlen, pos = _record(raw, pos, end)
-        yield fields.get("op", b"\xff")[0], fields, dstart, dlen
+        yield fields.get("op", b"\xff")[0], fields, dstart, dlen, at
 
 
 def _u32_at(buf: _U8, pos: _I64) -> _I64:
@@ -597,7 +667,7 @@ def _scanned_batch(
     lengths: list[int] = []
     logs: list[int] = []
     try:
-        for op, fields, dstart, dlen in _scan_chunk(buf):
+        for op, fields, dstart, dlen, _ in _records(buf):
             if op == _OP_CONN:
                 c = _conn_from(fields, buf[dstart : dstart + dlen].tobytes())
                 bag.conns.setdefault(c.conn, c)
@@ -628,7 +698,7 @@ def _ros1_prepare(bag: _Ros1Bag) -> None:
     for chunk in bag.chunks:
         try:
             buf = _decompress(bag, chunk)
-            for op, fields, dstart, dlen in _scan_chunk(buf):
+            for op, fields, dstart, dlen, _ in _records(buf):
                 if op == _OP_CONN:
                     c = _conn_from(fields, buf[dstart : dstart + dlen].tobytes())
                     bag.conns.setdefault(c.conn, c)
