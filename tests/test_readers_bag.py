@@ -1042,7 +1042,7 @@ def test_metadata_yaml_not_utf8_names_the_byte(tmp_path: Path) -> None:
     assert str(folder) in str(err.value)
 
 
-def test_metadata_yaml_missing_key_is_named(tmp_path: Path) -> None:
+def test_metadata_yaml_missing_key_is_named_where_it_is_needed(tmp_path: Path) -> None:
     folder = write_bag(tmp_path / "bag", _stream(n=50))
     meta = folder / "metadata.yaml"
     lines = meta.read_text().splitlines(keepends=True)
@@ -1052,7 +1052,15 @@ def test_metadata_yaml_missing_key_is_named(tmp_path: Path) -> None:
     from imuprop.readers import ReadOptions
     from imuprop.readers.rosbag import describe
 
-    # describe() opens the bag through rosbags, which needs the key (reading does not).
+    # Neither reading nor describing an uncompressed sqlite3 bag needs the key: both go on.
+    assert [t["count"] for t in describe(folder, ReadOptions())["topics"]] == [50]
+    assert len(imuprop.read(folder)) == 50
+    # A compressed bag is opened by rosbags, which needs it: the missing key is named.
+    text = meta.read_text().replace("compression_mode: ''", "compression_mode: file")
+    text = text.replace("compression_format: ''", "compression_format: zstd")
+    assert "compression_mode: file" in text
+    assert "compression_format: zstd" in text
+    meta.write_text(text)
     with pytest.raises(InputError, match=r"expected the key 'starting_time' in metadata.yaml, found it missing"):
         describe(folder, ReadOptions())
 

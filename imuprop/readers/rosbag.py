@@ -1491,6 +1491,13 @@ def describe(path: Path, options: ReadOptions) -> dict[str, Any]:
         topics = _ros1_topics(bag)
         fmt = "ros1"
         events = [e.to_dict() for e in bag.events(None, "any topic")]
+    elif (fast := _sqlite_fast(path)) is not None:
+        try:
+            topics = [fast.detailed(t) for t in fast.topics]
+        finally:
+            fast.close()
+        fmt = "ros2"
+        events = []
     else:
         try:
             reader = _ros2_open(path)
