@@ -145,78 +145,358 @@ def open_index(path: Path) -> McapIndex:
 
 
 def _walk(path: Path, data: Any, problem: str, profile: str) -> McapIndex:
-    """Read every record in order; stop at the first damaged one with an event."""
+    """Read every record in order; stop at the first damaged one with an event.
+
+    Whole chunks are expanded, their CRC checked and their records read; a
+    damaged chunk is skipped with a ``corrupt`` event. When the file ends inside
+    a chunk (a recorder killed mid-write), the complete records of the part
+    present are kept (see :func:`_cut_chunk`) and a ``truncated`` event says
+    how many messages were recovered and what is missing.
+    """
     from mcap.exceptions import McapError
-    from mcap.records import Channel as ChannelRecord
-    from mcap.records import Chunk, DataEnd, Footer, Message, Schema
-    from mcap.stream_reader import StreamReader, breakup_chunk
+    from mcap.records import Chunk, DataEnd, Footer
+    from mcap.stream_reader import StreamReader
 
     # struct.error: a record cut inside its fixed-size fields (e.g. a message index).
     read_errors = (McapError, EOFError, ValueError, KeyError, OSError, UnicodeDecodeError, AssertionError, struct.error)
 
-    schemas: dict[int, Any] = {}
-    raw_channels: dict[int, Any] = {}
-    walked: dict[int, list[tuple[int, bytes]]] = {}
+    found = _Found()
     events: list[Event] = []
     stream = io.BytesIO(data)
-    last_t = 0
     complete = False
-
-    def take(records: Any) -> None:
-        nonlocal last_t
-        for r in records:
-            if isinstance(r, Schema):
-                schemas[r.id] = r
-            elif isinstance(r, ChannelRecord):
-                raw_channels[r.id] = r
-            elif isinstance(r, Message):
-                walked.setdefault(r.channel_id, []).append((r.log_time, bytes(r.data)))
-                last_t = max(last_t, r.log_time)
+    start = len(_MAGIC)  # where the record being read begins
 
     try:
-        for record in StreamReader(stream, skip_magic=False).records:
+        for record in StreamReader(stream, skip_magic=False, emit_chunks=True).records:
             if isinstance(record, Chunk):
-                where = stream.tell()
                 try:
-                    take(breakup_chunk(record, validate_crc=True))
-                except (*read_errors, RuntimeError) as exc:
+                    found.take(_chunk_content(record))
+                except ValueError as exc:
                     t0, t1 = record.message_start_time, record.message_end_time
                     events.append(
                         damage_event(
                             "corrupt",
-                            f"{path}: chunk ending at byte {where} is damaged ({type(exc).__name__}: {exc}); "
+                            f"{path}: chunk at byte {start} is damaged ({exc}); "
                             f"its messages (record times {t0}..{t1} ns) were skipped",
                             t0,
                             t1,
-                            byte=where,
+                            byte=start,
                         )
                     )
             elif isinstance(record, DataEnd | Footer):
                 complete = True
                 break
             else:
-                take([record])
+                found.take([record])
+            start = stream.tell()
     except read_errors as exc:
-        count = sum(len(v) for v in walked.values())
-        why = "a record cut short" if isinstance(exc, struct.error) else type(exc).__name__
-        events.append(
-            damage_event(
-                "truncated",
-                f"{path} is cut short or damaged at byte {stream.tell()} of {len(data)} "
-                f"({why}: {exc}); the {count} message(s) before it were read, the rest is missing",
-                last_t or None,
-                byte=stream.tell(),
-                file_size=len(data),
+        count = sum(len(v) for v in found.walked.values())
+        at = _failing_record(data, start)
+        if _ends_inside_chunk(data, at):
+            cut = _cut_chunk(data, at)
+            found.take(cut.records)
+            events.append(_cut_chunk_event(path, len(data), at, cut, before=count, last_ns=found.last_t or None))
+        else:
+            why = "a record cut short" if isinstance(exc, struct.error) else type(exc).__name__
+            events.append(
+                damage_event(
+                    "truncated",
+                    f"{path} is cut short or damaged at byte {stream.tell()} of {len(data)} "
+                    f"({why}: {exc}); the {count} message(s) before it were read, the rest is missing",
+                    found.last_t or None,
+                    byte=stream.tell(),
+                    file_size=len(data),
+                )
             )
-        )
     if not complete and not events:
-        events.append(damage_event("truncated", f"{path} has no summary and no end record ({problem})", last_t or None))
-    channels = {cid: _channel(ch, schemas) for cid, ch in raw_channels.items()}
+        events.append(
+            damage_event("truncated", f"{path} has no summary and no end record ({problem})", found.last_t or None)
+        )
+    channels = {cid: _channel(ch, found.schemas) for cid, ch in found.channels.items()}
     if not channels:
         detail = "; ".join(e.detail for e in events) or problem or "no channel records"
         raise InputError(f"{path}: expected MCAP channels, found none readable ({detail})")
-    counts = {cid: len(v) for cid, v in walked.items()}
-    return McapIndex(path, data, channels, [], counts, events, walked, profile)
+    counts = {cid: len(v) for cid, v in found.walked.items()}
+    return McapIndex(path, data, channels, [], counts, events, found.walked, profile)
+
+
+@dataclass
+class _Found:
+    """What a walk through an MCAP file has read so far."""
+
+    schemas: dict[int, Any] = field(default_factory=dict)  # id → mcap.records.Schema
+    channels: dict[int, Any] = field(default_factory=dict)  # id → mcap.records.Channel
+    #: channel id → [(log_ns, payload)], in file order
+    walked: dict[int, list[tuple[int, bytes]]] = field(default_factory=dict)
+    #: the latest record time (ns) of the messages read, 0 before any
+    last_t: int = 0
+
+    def take(self, records: Any) -> None:
+        """Keep the Schema, Channel and Message records among ``records`` (mcap.records objects)."""
+        from mcap.records import Channel as ChannelRecord
+        from mcap.records import Message, Schema
+
+        for r in records:
+            if isinstance(r, Schema):
+                self.schemas[r.id] = r
+            elif isinstance(r, ChannelRecord):
+                self.channels[r.id] = r
+            elif isinstance(r, Message):
+                self.walked.setdefault(r.channel_id, []).append((r.log_time, bytes(r.data)))
+                self.last_t = max(self.last_t, r.log_time)
+
+
+#: Opcodes of the records the mcap library's stream reader reads; it passes over any other unseen.
+_READ_OPS = range(0x01, 0x10)
+#: Compressed bytes handed to a decoder at a time when expanding what is left of a cut chunk: few, so that the
+#: call that raises on damaged data takes little output with it, and no single call expands into much.
+_PIECE = 1 << 10
+
+
+@dataclass
+class _CutChunk:
+    """What could be read of a chunk the file ends inside."""
+
+    #: The complete Schema, Channel and Message records of the part present, in order.
+    records: list[Any]
+    #: The chunk header's first and last message record times (ns), ``None`` when the header is cut.
+    log_t0_ns: int | None = None
+    log_t1_ns: int | None = None
+    #: Why nothing was recovered, when that is known before the records are read ("" otherwise).
+    why_none: str = ""
+
+    @property
+    def messages(self) -> int:
+        """How many Message records were recovered."""
+        from mcap.records import Message
+
+        return sum(isinstance(r, Message) for r in self.records)
+
+
+def _failing_record(data: Any, start: int) -> int:
+    """Where the record the stream reader failed on begins.
+
+    That is ``start`` (the end of the last record it returned) unless records
+    it passes over unseen (opcodes it does not know) lie in between.
+    """
+    pos, size = start, len(data)
+    while pos + 9 <= size and data[pos] not in _READ_OPS:
+        end = pos + 9 + int.from_bytes(data[pos + 1 : pos + 9], "little")
+        if end > size:
+            break
+        pos = end
+    return pos
+
+
+def _ends_inside_chunk(data: Any, pos: int) -> bool:
+    """Whether a chunk record begins at byte ``pos`` and the file ends before its last byte."""
+    size = len(data)
+    if pos >= size or data[pos] != _OP_CHUNK:
+        return False
+    return pos + 9 > size or pos + 9 + int.from_bytes(data[pos + 1 : pos + 9], "little") > size
+
+
+def _chunk_content(chunk: Any) -> list[Any]:
+    """The Schema, Channel and Message records of a whole chunk, its CRC checked.
+
+    Raises:
+        ValueError: unknown compression, damaged compressed data, a CRC
+            mismatch, or a record cut short or running past the chunk's end.
+    """
+    out = bytes(decompress(chunk.compression, chunk.data, chunk.uncompressed_size))
+    if chunk.uncompressed_crc and crc32(out) != chunk.uncompressed_crc:
+        raise ValueError("CRC mismatch")
+    records, end = _inner_records(out)
+    if end != len(out):
+        raise ValueError(f"the record at byte {end} of its {len(out)} bytes runs past its end")
+    return records
+
+
+def _cut_chunk(data: Any, start: int) -> _CutChunk:
+    """The complete records at the head of a chunk that the file ends inside.
+
+    Reads the chunk's header from the file (``data``, the mapping; ``start``
+    the chunk's first byte), takes the bytes of its records that are present
+    and, when they are compressed, expands as much of them as the decoder can;
+    then keeps every record that lies whole inside that prefix. No CRC can be
+    checked: it covers the whole chunk.
+    """
+    size = len(data)
+    head = start + 9
+    fixed = head + 32  # after the two times, the uncompressed size, the CRC and the compression name's length
+    if fixed > size:
+        return _CutChunk([], why_none="the file ends inside the chunk's header")
+    t0 = int.from_bytes(data[head : head + 8], "little")
+    t1 = int.from_bytes(data[head + 8 : head + 16], "little")
+    usize = int.from_bytes(data[head + 16 : head + 24], "little")
+    name_end = fixed + int.from_bytes(data[head + 28 : fixed], "little")
+    if name_end + 8 > size:
+        return _CutChunk([], t0, t1, "the file ends inside the chunk's header")
+    try:
+        compression = data[fixed:name_end].decode()
+    except UnicodeDecodeError:
+        return _CutChunk([], t0, t1, f"its compression name {data[fixed:name_end]!r} is not text")
+    body = name_end + 8
+    raw = data[body : min(body + int.from_bytes(data[name_end:body], "little"), size)]
+    if compression in ("", "none"):
+        prefix = raw
+    elif compression in ("lz4", "zstd", "bz2"):
+        prefix = _expand_prefix(compression, raw, usize)
+    else:
+        return _CutChunk([], t0, t1, f"its compression {compression!r} is not one this reader expands")
+    records, _ = _inner_records(prefix)
+    return _CutChunk(records, t0, t1)
+
+
+def _expand_prefix(compression: str, raw: bytes, size: int) -> bytes:
+    """As much of ``raw`` (the head of a compressed chunk's records) expanded as the decoder allows.
+
+    The decoder is fed :data:`_PIECE` bytes at a time and what it returned
+    before it ran out of input or raised (on damaged data) is kept, at most
+    ``size`` bytes (the chunk header's uncompressed size), so a damaged header
+    or crafted data cannot make it expand without bound.
+    """
+    if compression == "zstd":
+        import zstandard
+
+        zstd = zstandard.ZstdDecompressor().decompressobj()
+
+        def feed(piece: bytes, room: int) -> bytes:  # no cap on zstd's object: the caller trims
+            return zstd.decompress(piece)
+
+    else:
+        if compression == "lz4":
+            import lz4.frame  # type: ignore[import-untyped]
+
+            dec: Any = lz4.frame.LZ4FrameDecompressor()
+        else:
+            import bz2
+
+            dec = bz2.BZ2Decompressor()
+
+        def feed(piece: bytes, room: int) -> bytes:
+            return bytes(dec.decompress(piece, max_length=room))  # at most what is still wanted
+
+    out = bytearray()
+    try:
+        for k in range(0, len(raw), _PIECE):
+            out += feed(raw[k : k + _PIECE], size - len(out))
+            if len(out) >= size:
+                break
+    except Exception:  # the libraries' own error classes (and EOFError past a frame's end): the usable prefix ends
+        pass
+    return bytes(out[:size])
+
+
+class _Fields:
+    """The little-endian fields of one record's body, read in order."""
+
+    def __init__(self, body: bytes) -> None:
+        self.body = body
+        self.pos = 0
+
+    def take(self, n: int) -> bytes:
+        """The next ``n`` bytes.
+
+        Raises:
+            ValueError: fewer than ``n`` are left.
+        """
+        if self.pos + n > len(self.body):
+            raise ValueError("a field runs past the end of its record")
+        self.pos += n
+        return self.body[self.pos - n : self.pos]
+
+    def uint(self, n: int) -> int:
+        """The next ``n``-byte unsigned integer."""
+        return int.from_bytes(self.take(n), "little")
+
+    def text(self) -> str:
+        """The next string (u32 byte length, then UTF-8)."""
+        return self.take(self.uint(4)).decode()
+
+
+def _inner_record(op: int, body: bytes) -> Any:
+    """A Schema, Channel or Message record from its body; ``None`` for other opcodes.
+
+    Raises:
+        ValueError: a field runs past the body, or a string is not UTF-8.
+    """
+    from mcap.records import Channel as ChannelRecord
+    from mcap.records import Message, Schema
+
+    f = _Fields(body)
+    if op == _OP_SCHEMA:
+        return Schema(id=f.uint(2), name=f.text(), encoding=f.text(), data=f.take(f.uint(4)))
+    if op == _OP_CHANNEL:
+        cid, sid, topic, encoding = f.uint(2), f.uint(2), f.text(), f.text()
+        meta = _Fields(f.take(f.uint(4)))
+        metadata = {}
+        while meta.pos < len(meta.body):
+            key = meta.text()
+            metadata[key] = meta.text()
+        return ChannelRecord(id=cid, schema_id=sid, topic=topic, message_encoding=encoding, metadata=metadata)
+    if op == _OP_MESSAGE:
+        cid, seq, log_ns, publish_ns = f.uint(2), f.uint(4), f.uint(8), f.uint(8)
+        return Message(channel_id=cid, sequence=seq, log_time=log_ns, publish_time=publish_ns, data=body[22:])
+    return None
+
+
+def _inner_records(buf: bytes) -> tuple[list[Any], int]:
+    """The records of a chunk's (expanded) records section, up to the first one not whole in ``buf``.
+
+    Returns:
+        The Schema, Channel and Message records (other opcodes are passed over
+        by their length), and the byte of ``buf`` where reading stopped
+        (``len(buf)`` when every record was whole).
+    """
+    records: list[Any] = []
+    pos, end = 0, len(buf)
+    while pos + 9 <= end:
+        nxt = pos + 9 + int.from_bytes(buf[pos + 1 : pos + 9], "little")
+        if nxt > end:
+            break
+        try:
+            record = _inner_record(buf[pos], buf[pos + 9 : nxt])
+        except ValueError:
+            break
+        if record is not None:
+            records.append(record)
+        pos = nxt
+    return records, pos
+
+
+def _cut_chunk_event(path: Path, size: int, start: int, cut: _CutChunk, *, before: int, last_ns: int | None) -> Event:
+    """The ``truncated`` event of a file of ``size`` bytes ending inside the chunk at byte ``start``.
+
+    Args:
+        path: the file.
+        size: its length in bytes, where it is cut.
+        start: the chunk's first byte.
+        cut: what was recovered of the chunk.
+        before: messages read before the chunk.
+        last_ns: the latest record time read, the chunk's recovered messages included (``None``: none).
+    """
+    n = cut.messages
+    if cut.why_none:
+        what = f"{cut.why_none}, so none of its messages could be recovered"
+    else:
+        what = f"{n} message(s) were recovered from its intact part without a CRC check (the CRC spans the whole chunk)"
+    span = "" if cut.log_t1_ns is None else f" (record times up to {cut.log_t1_ns} ns)"
+    detail = (
+        f"{path} is cut at byte {size} inside the chunk starting at byte {start}: {what}; the rest of the chunk{span} "
+        f"is missing; the {before} message(s) before the chunk were read"
+    )
+    lost_from = last_ns if n or cut.log_t0_ns is None else cut.log_t0_ns
+    return damage_event(
+        "truncated",
+        detail,
+        lost_from,
+        cut.log_t1_ns,
+        byte=size,
+        file_size=size,
+        recovered=n,
+        chunk_start=start,
+    )
 
 
 def topics(index: McapIndex) -> list[TopicInfo]:
