@@ -11,7 +11,10 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+import numpy as np
 import pytest
+
+from imuprop.model import GyroStream
 
 REALDATA = Path(__file__).resolve().parents[1].parent / "shared" / "realdata"
 
@@ -35,3 +38,36 @@ def private_home(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
         folder.mkdir(parents=True)
         monkeypatch.setenv(var, str(folder))
     return tmp_path / "env"
+
+
+def synthetic_stream(
+    n: int,
+    seed: int,
+    *,
+    t0_ns: int,
+    dt_ns: int,
+    frame_id: str,
+    omega_scale: float = 1.0,
+    delay_ns: int = 500,
+    delay_jitter_ns: int = 0,
+) -> GyroStream:
+    """A gyro stream of ``n`` seeded random samples for writing logs in tests.
+
+    ``t_ns`` advances by ``dt_ns`` from ``t0_ns``; ω and the accelerometer are
+    standard normal (ω times ``omega_scale``); the record times ``alt_t_ns``
+    follow the stamps by ``delay_ns`` plus up to ``delay_jitter_ns`` of seeded jitter.
+    """
+    rng = np.random.default_rng(seed)
+    t = t0_ns + np.arange(n, dtype=np.int64) * dt_ns
+    omega = rng.normal(size=(n, 3)) * omega_scale
+    accel = rng.normal(size=(n, 3))
+    jitter = rng.integers(0, delay_jitter_ns, n) if delay_jitter_ns else 0
+    return GyroStream(
+        t_ns=t,
+        omega_b=omega,
+        source="test",
+        format="sim",
+        frame_id=frame_id,
+        accel=accel,
+        alt_t_ns=t + delay_ns + jitter,
+    )

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import synthetic_stream
 
 import imuprop
 from imuprop.errors import InputError
@@ -24,17 +25,7 @@ ONE_CHUNK = 1 << 24  # larger than any file written here: the writer flushes one
 
 
 def _stream(n: int = 4000, seed: int = 5) -> GyroStream:
-    rng = np.random.default_rng(seed)
-    t = T0 + np.arange(n, dtype=np.int64) * 4_000_000
-    return GyroStream(
-        t_ns=t,
-        omega_b=rng.normal(size=(n, 3)),
-        source="test",
-        format="sim",
-        frame_id="imu",
-        accel=rng.normal(size=(n, 3)),
-        alt_t_ns=t + 500,  # record times rise with the stamps
-    )
+    return synthetic_stream(n, seed, t0_ns=T0, dt_ns=4_000_000, frame_id="imu")  # record times rise with the stamps
 
 
 @dataclass

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import synthetic_stream
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
@@ -22,16 +23,8 @@ T0 = 1_700_000_000_123_456_789
 
 
 def _stream(n: int = 400, seed: int = 0, dt_ns: int = 5_000_000, delay_ns: int = 1_234) -> GyroStream:
-    rng = np.random.default_rng(seed)
-    t = T0 + np.arange(n, dtype=np.int64) * dt_ns
-    return GyroStream(
-        t_ns=t,
-        omega_b=rng.normal(size=(n, 3)) * 3,
-        source="test",
-        format="sim",
-        frame_id="imu_link",
-        accel=rng.normal(size=(n, 3)),
-        alt_t_ns=t + delay_ns + rng.integers(0, 1000, n),
+    return synthetic_stream(
+        n, seed, t0_ns=T0, dt_ns=dt_ns, frame_id="imu_link", omega_scale=3, delay_ns=delay_ns, delay_jitter_ns=1000
     )
 
 

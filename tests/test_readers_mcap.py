@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import synthetic_stream
 from rosbags.typesys import Stores, get_typestore
 
 import imuprop
@@ -22,17 +23,7 @@ ROS2 = get_typestore(Stores.ROS2_HUMBLE)
 
 
 def _stream(n: int = 500, seed: int = 3) -> GyroStream:
-    rng = np.random.default_rng(seed)
-    t = T0 + np.arange(n, dtype=np.int64) * 4_000_000
-    return GyroStream(
-        t_ns=t,
-        omega_b=rng.normal(size=(n, 3)),
-        source="test",
-        format="sim",
-        frame_id="imu",
-        accel=rng.normal(size=(n, 3)),
-        alt_t_ns=t + 500 + rng.integers(0, 300, n),
-    )
+    return synthetic_stream(n, seed, t0_ns=T0, dt_ns=4_000_000, frame_id="imu", delay_jitter_ns=300)
 
 
 def mcap_view(path: Path, topic: str) -> dict[str, np.ndarray]:

@@ -872,46 +872,60 @@ def decompress(compression: str, raw: memoryview | bytes, size: int) -> bytes | 
     return out
 
 
-#: Bytes fed to a streaming decompressor at a time when expanding a cut chunk.
-_PREFIX_STEP = 1 << 16
+#: Compressed bytes handed to a decoder at a time when expanding what is left of a cut chunk: few, so that
+#: the call that raises on damaged data takes little output with it, and no single call expands into much.
+_PREFIX_STEP = 1 << 10
 
 
-def decompress_prefix(compression: str, raw: memoryview | bytes) -> bytes | memoryview:
-    """As much of a cut chunk's data as its intact start expands to.
+def decompress_prefix(compression: str, raw: memoryview | bytes, size: int) -> bytes | memoryview:
+    """As much of a cut chunk's data as its intact start expands to, at most ``size`` bytes.
 
-    ``raw`` is the start of a chunk's data (the file ended inside it). A
-    streaming decompressor is fed it piece by piece, and whatever came out
-    before the input ran out, or before a piece failed, is returned: possibly
-    nothing. The caller keeps only the complete records of it.
+    ``raw`` is the start of a chunk's data (the file ended inside it);
+    ``size`` is the chunk header's expanded size, so a damaged header or
+    crafted data cannot make it expand without bound. A streaming decoder is
+    fed :data:`_PREFIX_STEP` bytes at a time, and what it gave before it ran
+    out of input or raised (damaged data) is returned: possibly nothing. The
+    caller keeps only the complete records of it.
 
     Raises:
-        ValueError: unknown compression.
+        ValueError: a compression other than ``none``/``""``, ``bz2``, ``lz4`` or ``zstd``.
     """
     if compression in ("", "none"):
-        return raw
-    decoder: Any
-    if compression == "bz2":
-        import bz2
-
-        decoder = bz2.BZ2Decompressor()
-    elif compression == "lz4":
-        import lz4.frame
-
-        decoder = lz4.frame.LZ4FrameDecompressor()
-    elif compression == "zstd":
+        return raw[:size]
+    feed: Callable[[bytes, int], bytes]
+    if compression == "zstd":
         import zstandard
 
-        decoder = zstandard.ZstdDecompressor().decompressobj()
+        zstd = zstandard.ZstdDecompressor().decompressobj()
+
+        def feed(piece: bytes, room: int) -> bytes:  # zstd's object takes no cap: the result is trimmed
+            return bytes(zstd.decompress(piece))
+
+    elif compression in ("lz4", "bz2"):
+        if compression == "lz4":
+            import lz4.frame
+
+            dec: Any = lz4.frame.LZ4FrameDecompressor()
+        else:
+            import bz2
+
+            dec = bz2.BZ2Decompressor()
+
+        def feed(piece: bytes, room: int) -> bytes:
+            return bytes(dec.decompress(piece, max_length=room))
+
     else:
         raise ValueError(f"unknown chunk compression {compression!r}")
-    out: list[bytes] = []
+    out = bytearray()
     view = memoryview(raw)
-    for k in range(0, len(view), _PREFIX_STEP):
-        try:
-            out.append(bytes(decoder.decompress(view[k : k + _PREFIX_STEP])))
-        except Exception:  # damaged from here on (or the end of the frame): keep what came before
-            break
-    return b"".join(out)
+    try:
+        for k in range(0, len(view), _PREFIX_STEP):
+            out += feed(bytes(view[k : k + _PREFIX_STEP]), size - len(out))
+            if len(out) >= size:
+                break
+    except Exception:  # the libraries' own error classes (and EOFError past a frame's end): the prefix ends
+        pass
+    return bytes(out[:size])
 
 
 def valid_orientation(arrays: ImuArrays) -> NDArray[np.bool_]:

@@ -42,8 +42,10 @@ from imuprop.readers.imu_codec import (
     damage_event,
     decode_batches,
     decompress,
+    decompress_prefix,
     gather_rows,
     orientation_series,
+    release_pages,
 )
 
 _U8 = NDArray[np.uint8]
@@ -248,9 +250,6 @@ class _Found:
 
 #: Opcodes of the records the mcap library's stream reader reads; it passes over any other unseen.
 _READ_OPS = range(0x01, 0x10)
-#: Compressed bytes handed to a decoder at a time when expanding what is left of a cut chunk: few, so that the
-#: call that raises on damaged data takes little output with it, and no single call expands into much.
-_PIECE = 1 << 10
 
 
 @dataclass
@@ -338,54 +337,12 @@ def _cut_chunk(data: Any, start: int) -> _CutChunk:
         return _CutChunk([], t0, t1, f"its compression name {data[fixed:name_end]!r} is not text")
     body = name_end + 8
     raw = data[body : min(body + int.from_bytes(data[name_end:body], "little"), size)]
-    if compression in ("", "none"):
-        prefix = raw
-    elif compression in ("lz4", "zstd", "bz2"):
-        prefix = _expand_prefix(compression, raw, usize)
-    else:
+    try:
+        prefix = bytes(decompress_prefix(compression, raw, len(raw) if compression in ("", "none") else usize))
+    except ValueError:
         return _CutChunk([], t0, t1, f"its compression {compression!r} is not one this reader expands")
     records, _ = _inner_records(prefix)
     return _CutChunk(records, t0, t1)
-
-
-def _expand_prefix(compression: str, raw: bytes, size: int) -> bytes:
-    """As much of ``raw`` (the head of a compressed chunk's records) expanded as the decoder allows.
-
-    The decoder is fed :data:`_PIECE` bytes at a time and what it returned
-    before it ran out of input or raised (on damaged data) is kept, at most
-    ``size`` bytes (the chunk header's uncompressed size), so a damaged header
-    or crafted data cannot make it expand without bound.
-    """
-    if compression == "zstd":
-        import zstandard
-
-        zstd = zstandard.ZstdDecompressor().decompressobj()
-
-        def feed(piece: bytes, room: int) -> bytes:  # no cap on zstd's object: the caller trims
-            return zstd.decompress(piece)
-
-    else:
-        if compression == "lz4":
-            import lz4.frame  # type: ignore[import-untyped]
-
-            dec: Any = lz4.frame.LZ4FrameDecompressor()
-        else:
-            import bz2
-
-            dec = bz2.BZ2Decompressor()
-
-        def feed(piece: bytes, room: int) -> bytes:
-            return bytes(dec.decompress(piece, max_length=room))  # at most what is still wanted
-
-    out = bytearray()
-    try:
-        for k in range(0, len(raw), _PIECE):
-            out += feed(raw[k : k + _PIECE], size - len(out))
-            if len(out) >= size:
-                break
-    except Exception:  # the libraries' own error classes (and EOFError past a frame's end): the usable prefix ends
-        pass
-    return bytes(out[:size])
 
 
 class _Fields:
@@ -766,10 +723,7 @@ class _CrcAhead:
 
     def release(self, start: int, end: int) -> None:
         """Bytes ``start..end`` of the file are no longer needed: drop them from memory, let the thread go on."""
-        page = mmap.PAGESIZE
-        lo, hi = -(-start // page) * page, end // page * page
-        if hi > lo and isinstance(self._data, mmap.mmap):
-            self._data.madvise(mmap.MADV_DONTNEED, lo, hi - lo)
+        release_pages(self._data, start, end)
         with self._cv:
             self._released = max(self._released, end)
             self._cv.notify_all()

@@ -431,7 +431,7 @@ def _cut_chunk(bag: _Ros1Bag, pos: int, end: int) -> _Chunk | None:
             return None
         chunk = _Chunk(pos, dstart, end - dstart, compression, _u32f(fields, "size"), cut=True)
         raw = memoryview(data)[dstart:end]
-        chunk.prefix = np.frombuffer(decompress_prefix(compression, raw), np.uint8)
+        chunk.prefix = np.frombuffer(decompress_prefix(compression, raw, chunk.size), np.uint8)
     except (KeyError, ValueError, UnicodeDecodeError):
         return None
     found: dict[int, tuple[list[int], list[int]]] = {}
