@@ -320,7 +320,7 @@ def test_ros1_cut_inside_the_last_chunk_recovers_its_intact_start(
     (trunc,) = [e for e in got.events if e.kind == "truncated"]
     assert trunc.data["recovered"] == n - before
     assert trunc.data["byte"] == last.pos
-    assert f"{n - before} message(s)" in trunc.detail
+    assert (f"{n - before} message(s)" if n > before else "no message of /imu/data could be read") in trunc.detail
     if compression == "none":
         # An uncompressed chunk holds its records as they are: all but the one cut are read.
         held = sum(last.connection_counts.values())

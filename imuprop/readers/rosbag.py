@@ -150,10 +150,15 @@ def _damage_event(bag: _Ros1Bag, d: _Damage, conn_ids: set[int] | None, label: s
         )
     elif d.kind == "truncated" and d.recovered is not None:
         recovered = sum(n for c, n in d.recovered.items() if c in ids)
+        kept = (
+            f"{recovered} message(s) of {label} were read from its intact start (ROS 1 chunks carry no "
+            "checksum to confirm them)"
+            if recovered
+            else f"no message of {label} could be read from it"
+        )
         detail = (
             f"{bag.path} ends at byte {d.byte1} inside a chunk starting at byte {d.byte0} ({d.reason}); "
-            f"{recovered} message(s) of {label} were read from its intact start (ROS 1 chunks carry no "
-            "checksum to confirm them), the rest of the bag is missing"
+            f"{kept}; the rest of the bag is missing"
         )
         return damage_event(d.kind, detail, t0, t1, byte=d.byte0, resumed_at=d.byte1, count=lost, recovered=recovered)
     elif d.kind == "truncated":
