@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import re
 import shutil
+import sqlite3
 from pathlib import Path
 
 import numpy as np
@@ -863,6 +864,26 @@ def test_ros2_bag_without_definitions_reads_with_the_humble_store(tmp_path: Path
     assert got.omega_b.tobytes() == stream.omega_b.tobytes()
     # With the definitions in place the same bag says so.
     assert imuprop.read(write_bag(tmp_path / "again", stream)).meta["types"] == "embedded"
+
+
+def test_sqlite_payloads_off_the_layout_in_every_query_thread(tmp_path: Path) -> None:
+    # Ranges are decoded in several threads; the deserializer they share is built once, from the
+    # bag's own definitions, and every payload it decodes lands in its place.
+    from imuprop.readers import rosbag
+
+    stream = _stream(n=3 * rosbag._SQL_RANGE)
+    folder = write_bag(tmp_path / "bag", stream)
+    (db,) = folder.glob("*.db3")
+    with contextlib.closing(sqlite3.connect(db)) as con:
+        con.execute("UPDATE messages SET data = CAST(data || x'0000' AS BLOB) WHERE id % 997 = 0")
+        con.commit()
+        padded = con.execute("SELECT COUNT(*) FROM messages WHERE id % 997 = 0").fetchone()[0]
+    got = imuprop.read(folder)
+    assert padded > 40
+    assert got.meta["decoded_by_deserializer"] == padded
+    assert got.meta["types"] == "embedded"
+    assert np.array_equal(got.t_ns, stream.t_ns)
+    assert got.omega_b.tobytes() == stream.omega_b.tobytes()
 
 
 def test_ros2_odometry_without_definitions_reads_with_the_humble_store(tmp_path: Path) -> None:

@@ -25,6 +25,7 @@ are reported in :attr:`ImuArrays.failed`, never silently dropped.
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -531,9 +532,15 @@ class Deserializer:
         self._types: dict[str, Any] | None = None
         self._parsed = False
         self._decode: Deserialize | None = None
+        self._lock = threading.Lock()  # the sqlite3 reader decodes in several threads
 
     def _embedded(self) -> dict[str, Any] | None:
         """The log's definitions parsed (once), ``None`` when absent, unreadable or lacking the type."""
+        with self._lock:
+            return self._parse()
+
+    def _parse(self) -> dict[str, Any] | None:
+        """:meth:`_embedded` for a caller holding the lock."""
         if not self._parsed:
             self._parsed = True
             if self._definition:
@@ -558,7 +565,7 @@ class Deserializer:
         from rosbags.typesys import Stores, get_typestore
 
         store = None
-        types = self._embedded()
+        types = self._parse()
         if types is not None:
             try:
                 store = get_typestore(Stores.EMPTY)
@@ -576,7 +583,9 @@ class Deserializer:
     def __call__(self, raw: bytes) -> Any:
         """One payload decoded into rosbags' message object."""
         if self._decode is None:
-            self._decode = self._build()
+            with self._lock:
+                if self._decode is None:
+                    self._decode = self._build()
         return self._decode(raw)
 
 
