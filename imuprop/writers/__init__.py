@@ -28,16 +28,25 @@ WRITERS: dict[str, str] = {
 }
 
 
-def check_output(path: str | Path, *, inputs: Sequence[str | Path | None] = ()) -> Path:
+def check_output(
+    path: str | Path,
+    *,
+    inputs: Sequence[str | Path | None] = (),
+    suffixes: Sequence[str] | None = None,
+    option: str = "the output",
+) -> Path:
     """Validate an output path before any work is done.
 
     Args:
         path: the output file.
         inputs: files or bag folders the command reads; an output that is one of
             them, or lies inside one, is refused rather than overwriting data.
+        suffixes: the suffixes allowed (default: every writer's).
+        option: what the path was given for, in the message about a wrong suffix.
 
     Raises:
-        OutputError: unknown suffix, missing folder, or an input in the way.
+        OutputError: a wrong suffix, a missing folder, a folder where the file
+            should be, no permission to write, or an input in the way.
     """
     path = Path(path)
     target = path.resolve()
@@ -48,12 +57,18 @@ def check_output(path: str | Path, *, inputs: Sequence[str | Path | None] = ()) 
         same_file = target.exists() and source.exists() and os.path.samefile(target, source)  # hard links too
         if same_file or target == source or source in target.parents:
             raise OutputError(f"{path}: refusing to overwrite the input {given}; choose another output path")
-    if path.suffix.lower() not in WRITERS:
-        raise OutputError(
-            f"{path}: unknown output suffix {path.suffix or '(none)'!r}; expected one of {', '.join(WRITERS)}"
-        )
-    if not path.parent.exists():
+    allowed = tuple(WRITERS) if suffixes is None else tuple(suffixes)
+    if path.suffix.lower() not in allowed:
+        found = path.suffix or "(none)"
+        if len(allowed) == 1:
+            raise OutputError(f"{path}: expected a {allowed[0]} file for {option}, found suffix {found!r}")
+        raise OutputError(f"{path}: unknown output suffix {found!r}; expected one of {', '.join(allowed)}")
+    if not path.parent.is_dir():
         raise OutputError(f"{path}: folder {path.parent} does not exist")
+    if path.is_dir():
+        raise OutputError(f"{path}: expected a file path for {option}, found a folder")
+    if not os.access(path if path.exists() else path.parent, os.W_OK):
+        raise OutputError(f"{path}: cannot write {option}: permission denied")
     return path
 
 

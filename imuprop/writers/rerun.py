@@ -55,6 +55,7 @@ import rerun.blueprint as rrb
 from imuprop import so3
 from imuprop.errors import OutputError
 from imuprop.model import Event
+from imuprop.writers import check_output
 from imuprop.writers.trajectory import euler_rpy_rad, numerical_columns
 
 if TYPE_CHECKING:
@@ -430,13 +431,7 @@ def save(
     Raises:
         OutputError: the folder is missing or the file cannot be written.
     """
-    path = Path(path)
-    if not path.parent.is_dir():
-        raise OutputError(f"{path}: folder {path.parent} does not exist")
-    if path.is_dir():
-        raise OutputError(f"{path}: expected a file path for the .rrd recording, found a folder")
-    if not os.access(path if path.exists() else path.parent, os.W_OK):
-        raise OutputError(f"{path}: cannot write the recording: permission denied")
+    path = check_output(path, suffixes=(".rrd",), option="the recording")
     rec = new_recording(result, recording_id)
     try:
         rec.save(path, default_blueprint=blueprint(result))
@@ -616,14 +611,8 @@ def check_view_outputs(
         OutputError: a wrong suffix, a missing folder, or ``spawn_viewer=True`` without a display.
     """
     for given, suffix, option in ((save_to, ".rrd", "--save"), (screenshot, ".png", "--screenshot")):
-        if given is None:
-            continue
-        path = Path(given)
-        if path.suffix.lower() != suffix:
-            found = path.suffix or "(none)"
-            raise OutputError(f"{path}: expected a {suffix} file for {option}, found suffix {found!r}")
-        if not path.parent.is_dir():
-            raise OutputError(f"{path}: folder {path.parent} does not exist")
+        if given is not None:
+            check_output(given, suffixes=(suffix,), option=option)
     if spawn_viewer and not display_available():
         raise OutputError(
             "rerun viewer: expected a display ($DISPLAY or $WAYLAND_DISPLAY), found none; "
