@@ -69,7 +69,8 @@ def _measure(which: str, path: str) -> None:
 
     import imuprop
     import imuprop.readers.mcap
-    import imuprop.readers.rosbag
+    import imuprop.readers.ros1
+    import imuprop.readers.ros2
 
     start = time.perf_counter()
     cpu_start = time.process_time()

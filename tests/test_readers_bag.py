@@ -515,7 +515,7 @@ def test_not_a_ros1_bag(tmp_path: Path, content: bytes, match: str) -> None:
 
 def test_ros2_missing_metadata_yaml_reads_the_lone_db3(tmp_path: Path) -> None:
     from imuprop.readers import ReadOptions
-    from imuprop.readers.rosbag import describe
+    from imuprop.readers.ros2 import describe
 
     # rosbag2 writes metadata.yaml when the recording ends: a crashed recorder leaves the .db3 alone.
     stream = _stream()
@@ -869,9 +869,9 @@ def test_ros2_bag_without_definitions_reads_with_the_humble_store(tmp_path: Path
 def test_sqlite_payloads_off_the_layout_in_every_query_thread(tmp_path: Path) -> None:
     # Ranges are decoded in several threads; the deserializer they share is built once, from the
     # bag's own definitions, and every payload it decodes lands in its place.
-    from imuprop.readers import rosbag
+    from imuprop.readers import ros2
 
-    stream = _stream(n=3 * rosbag._SQL_RANGE)
+    stream = _stream(n=3 * ros2._SQL_RANGE)
     folder = write_bag(tmp_path / "bag", stream)
     (db,) = folder.glob("*.db3")
     with contextlib.closing(sqlite3.connect(db)) as con:
@@ -1064,7 +1064,7 @@ def test_metadata_yaml_missing_key_is_named_where_it_is_needed(tmp_path: Path) -
     k = lines.index("  starting_time:\n")
     meta.write_text("".join(lines[:k] + lines[k + 2 :]))
     from imuprop.readers import ReadOptions
-    from imuprop.readers.rosbag import describe
+    from imuprop.readers.ros2 import describe
 
     # Neither reading nor describing an uncompressed sqlite3 bag needs the key: both go on.
     assert [t["count"] for t in describe(folder, ReadOptions())["topics"]] == [50]
@@ -1081,7 +1081,7 @@ def test_metadata_yaml_missing_key_is_named_where_it_is_needed(tmp_path: Path) -
 
 def test_ros2_mcap_folder_cut_short_recovers_like_the_lone_file(tmp_path: Path) -> None:
     from imuprop.readers import ReadOptions
-    from imuprop.readers.rosbag import describe
+    from imuprop.readers.ros2 import describe
 
     stream = _stream(n=12000)  # several of the storage's 1 MB chunks
     folder = write_bag(tmp_path / "bag", stream, storage="mcap")

@@ -68,8 +68,8 @@ class ReaderSpec:
 REGISTRY: tuple[ReaderSpec, ...] = (
     ReaderSpec("imuprop.readers.tabular", "csv", (".csv", ".tsv", ".txt", ".dat")),
     # .bag.active: what a ROS 1 recorder that crashed leaves, without its index section.
-    ReaderSpec("imuprop.readers.rosbag", "ros1", (".bag", ".bag.active")),
-    ReaderSpec("imuprop.readers.rosbag", "ros2", (".db3",), directory=True),
+    ReaderSpec("imuprop.readers.ros1", "ros1", (".bag", ".bag.active")),
+    ReaderSpec("imuprop.readers.ros2", "ros2", (".db3",), directory=True),
     ReaderSpec("imuprop.readers.mcap", "mcap", (".mcap",)),
 )
 

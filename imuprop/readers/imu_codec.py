@@ -25,10 +25,11 @@ are reported in :attr:`ImuArrays.failed`, never silently dropped.
 
 from __future__ import annotations
 
+import functools
 import threading
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypeVar, cast
 
 import numpy as np
 from numpy.lib.stride_tricks import as_strided, sliding_window_view
@@ -45,6 +46,7 @@ _I64 = NDArray[np.int64]
 _F64 = NDArray[np.float64]
 
 Deserialize = Callable[[bytes], Any]
+_F = TypeVar("_F", bound=Callable[..., Any])
 
 
 @dataclass
@@ -937,6 +939,32 @@ def decompress_prefix(compression: str, raw: memoryview | bytes, size: int) -> b
     return bytes(out[:size])
 
 
+def damage_as_input_error(func: _F) -> _F:
+    """``func(path, ...)`` with errors of damaged storage as one-line InputErrors naming ``path``.
+
+    A damaged sqlite3 database raises sqlite's own errors, from any query; text
+    that is not UTF-8 (a sqlite3 column, a ROS 1 header field) raises
+    UnicodeDecodeError.
+    """
+
+    @functools.wraps(func)
+    def guarded(path: Any, *args: Any, **kwargs: Any) -> Any:
+        import sqlite3
+
+        import apsw
+
+        try:
+            return func(path, *args, **kwargs)
+        except (apsw.Error, sqlite3.Error) as exc:
+            raise InputError(
+                f"{path}: expected a readable sqlite3 database, found it damaged ({type(exc).__name__}: {exc})"
+            ) from None
+        except UnicodeDecodeError as exc:
+            raise InputError(f"{path}: expected UTF-8 text in the bag's records, found {exc.reason} ({exc})") from None
+
+    return cast(_F, guarded)
+
+
 def valid_orientation(arrays: ImuArrays) -> NDArray[np.bool_]:
     """Rows whose ``Imu.orientation`` is a usable orientation.
 
@@ -1219,6 +1247,7 @@ __all__ = [
     "assemble_stream",
     "choose_imu_topic",
     "concat",
+    "damage_as_input_error",
     "damage_event",
     "decode_batch",
     "decode_batches",

@@ -6,7 +6,7 @@ checked, decompressed, and its messages located from the chunk's message
 index and cut out with numpy. A file without a summary (cut short) or
 without indexes is walked record by record instead; what cannot be read is
 reported as a ``truncated`` or ``corrupt`` event. ROS 2 bags with MCAP storage
-use the same machinery (see :mod:`imuprop.readers.rosbag`).
+use the same machinery (see :mod:`imuprop.readers.ros2`).
 """
 
 from __future__ import annotations

@@ -1,0 +1,784 @@
+"""ROS 2 bags: a folder with ``metadata.yaml`` and sqlite3 or MCAP storage, or a bare ``.db3``.
+
+An uncompressed sqlite3 bag is opened directly and read in ranges of row ids,
+sqlite concatenating each range's payloads, the ranges queried and decoded in
+a few threads. Anything else (compressed bags, MCAP storage, old schemas) is
+opened by rosbags' reader: sqlite3 payloads are then fetched in batches from
+its connection, MCAP files go through :mod:`imuprop.readers.mcap`. A folder
+without metadata.yaml (a recorder that died before writing it) is read from
+its one storage file. Types without an embedded definition are decoded with
+the ROS 2 Humble type store (``sensor_msgs/Imu`` is the same in every
+distribution).
+"""
+
+from __future__ import annotations
+
+import itertools
+import re
+import sys
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from imuprop.errors import InputError
+from imuprop.model import Event, GyroStream, OrientationSeries
+from imuprop.progress import Progress
+from imuprop.readers import ReadOptions
+from imuprop.readers.imu_codec import (
+    DecodedBatch,
+    Deserializer,
+    RawBatch,
+    TopicInfo,
+    assemble_stream,
+    check_time_source,
+    choose_imu_topic,
+    damage_as_input_error,
+    decode_batch,
+    decode_batches,
+    orientation_series,
+)
+
+_U8 = NDArray[np.uint8]
+_I64 = NDArray[np.int64]
+_SQL_BATCH = 65536
+#: Row ids per aggregated query: results of a few MB stay in cache (16 k rows read ~1.5x faster than 64 k).
+_SQL_RANGE = 16384
+
+@dataclass
+class _Sqlite:
+    """One sqlite3 storage file opened directly, without counting its rows."""
+
+    path: Path
+    db: Any  # apsw.Connection
+    topic_ids: dict[str, list[int]]
+
+
+@dataclass
+class _SqliteBag:
+    """A ROS 2 sqlite3 bag (directory or bare ``.db3``) on the fast path.
+
+    Opened here rather than by rosbags, whose reader counts every topic's rows
+    (a scan of the whole table) before the first message is read.
+    """
+
+    path: Path
+    files: list[_Sqlite]
+    topics: list[TopicInfo]  # counts from metadata.yaml; 0 for a bare .db3 (nothing lists them)
+    definitions: dict[str, tuple[str, str]]  # msgtype → (text, msg|idl)
+    listed: bool
+
+    def close(self) -> None:
+        for f in self.files:
+            f.db.close()
+
+    def detailed(self, topic: TopicInfo) -> TopicInfo:
+        """``topic`` with its record-time span (and its count, when nothing lists it): a scan of the table."""
+        count, t0, t1 = 0, None, None
+        for f in self.files:
+            ids = f.topic_ids.get(topic.name, [])
+            if ids:
+                n, lo, hi = _topic_span(self.path, f.path, f.db, ids, topic.name)
+                count += n
+                if lo is not None and hi is not None:
+                    t0 = lo if t0 is None else min(t0, lo)
+                    t1 = hi if t1 is None else max(t1, hi)
+        return TopicInfo(topic.name, topic.msgtype, topic.count if self.listed else count, t0, t1, "cdr")
+
+
+def _sqlite_metadata(path: Path) -> tuple[list[Path], dict[str, TopicInfo]] | None:
+    """Storage files and listed topics of an uncompressed sqlite3 bag directory (``None``: anything else)."""
+    topics: dict[str, TopicInfo] = {}
+    try:
+        info = _load_metadata(path)
+        plain = (info.get("compression_mode") or "none").lower() == "none"
+        if info["storage_identifier"] != "sqlite3" or int(info["version"]) > 9 or not plain:
+            return None
+        files = [path / Path(str(x)).name for x in info["relative_file_paths"]]
+        for t in info["topics_with_message_count"]:
+            meta = t["topic_metadata"]
+            if meta["serialization_format"] != "cdr":
+                return None
+            name = meta["name"]
+            count = int(t["message_count"]) + (topics[name].count if name in topics else 0)
+            topics[name] = TopicInfo(name, normalize_type(meta["type"]), count, encoding="cdr")
+    except Exception:
+        return None
+    return files, topics
+
+
+def _sqlite_connect(file: Path) -> Any:
+    """A read-only connection to a storage file that nothing writes to any more."""
+    import apsw
+
+    db = apsw.Connection(f"file:{file}?immutable=1", flags=apsw.SQLITE_OPEN_READONLY | apsw.SQLITE_OPEN_URI)
+    # Pages read through a mapping rather than copied into sqlite's cache: a quarter less time per scan.
+    db.execute(f"PRAGMA mmap_size = {_SQL_MMAP_BYTES}")
+    return db
+
+
+#: Bytes of a storage file sqlite may map at once.
+_SQL_MMAP_BYTES = 1 << 40
+
+
+def _sqlite_file(file: Path, topics: dict[str, TopicInfo] | None, definitions: dict[str, tuple[str, str]]) -> _Sqlite:
+    """Open one storage file; its topics go into ``topics`` (when given) and its definitions into ``definitions``.
+
+    Raises:
+        ValueError: not the usual layout (rosbags' reader is then asked instead).
+    """
+    if not file.is_file():
+        raise ValueError("missing storage file")
+    db = _sqlite_connect(file)
+    out = _Sqlite(file, db, {})
+    try:
+        tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+        encoding = db.execute("PRAGMA encoding").fetchone()
+        if not {"messages", "topics"} <= tables or encoding is None or encoding[0] != "UTF-8":
+            raise ValueError("not the usual layout")
+        for tid, name, msgtype, fmt in db.execute("SELECT id, name, type, serialization_format FROM topics"):
+            if fmt != "cdr":
+                raise ValueError("not cdr")
+            out.topic_ids.setdefault(name, []).append(int(tid))
+            if topics is not None and name not in topics:
+                topics[name] = TopicInfo(name, normalize_type(msgtype), 0, encoding="cdr")
+        if "message_definitions" in tables:
+            query = "SELECT topic_type, encoding, encoded_message_definition FROM message_definitions"
+            for msgtype, encoding, text in db.execute(query):
+                if text and encoding in ("ros2msg", "ros2idl"):
+                    definitions.setdefault(normalize_type(msgtype), (text, encoding[4:]))
+    except BaseException:
+        db.close()
+        raise
+    return out
+
+
+def _sqlite_fast(path: Path) -> _SqliteBag | None:
+    """Open an uncompressed sqlite3 bag directly; ``None`` when rosbags' reader should (anything unusual).
+
+    Everything refused here (compression, other storage, old schemas, damaged
+    metadata) goes to rosbags' reader, which reads it or says what is wrong.
+    """
+    if path.is_dir():
+        found = _sqlite_metadata(path)
+        if found is None:
+            return None
+        files, topics = found
+    else:
+        files, topics = [path], {}
+    opened: list[_Sqlite] = []
+    definitions: dict[str, tuple[str, str]] = {}
+    try:
+        for file in files:
+            opened.append(_sqlite_file(file, None if path.is_dir() else topics, definitions))
+    except Exception:
+        for f in opened:
+            f.db.close()
+        return None
+    return _SqliteBag(path, opened, sorted(topics.values(), key=lambda t: t.name), definitions, path.is_dir())
+
+
+def normalize_type(msgtype: str) -> str:
+    """``pkg/msg/Name`` for ``pkg/Name`` or ``pkg/msg/Name``."""
+    from rosbags.typesys.msg import normalize_msgtype
+
+    return str(normalize_msgtype(msgtype))
+
+
+#: The query plan the aggregated read relies on: a scan of a rowid range, in rowid order.
+_ROWID_RANGE = "USING INTEGER PRIMARY KEY"
+
+
+def _sqlite_decoded(
+    bag: _SqliteBag, topic: str, progress: bool, decode: Callable[[RawBatch], DecodedBatch]
+) -> Iterator[DecodedBatch]:
+    """The topic's messages decoded, :data:`_SQL_RANGE` row ids at a time, each range fetched as one blob.
+
+    sqlite concatenates the payloads (and writes their record times as
+    decimal text) itself, so no Python object is made per message. The rows of
+    a range come in row-id order, which the query plan is checked for. When
+    every payload of a range has the length of the topic's first one (one
+    ``frame_id``, the usual case) the lengths are not fetched at all; a range
+    that holds other lengths is fetched again with them. :data:`_SQL_THREADS`
+    threads, with a connection each, query and ``decode`` ranges in turn (sqlite
+    and numpy's loops let go of the interpreter while they work); the ranges
+    are yielded in order.
+    """
+    import apsw
+
+    jobs: list[tuple[_SqlQueries, int]] = []
+    try:
+        for f in bag.files:
+            queries = _sql_queries(f, topic)
+            if queries is not None:
+                jobs += [(queries, first) for first in range(queries.lo, queries.hi + 1, _SQL_RANGE)]
+    except apsw.Error as exc:
+        raise InputError(f"{bag.path}: the sqlite3 database is damaged: {exc}") from None
+    threads = min(_SQL_THREADS, len(jobs))
+
+    def work(db: Any, q: _SqlQueries, first: int) -> DecodedBatch | None:
+        batch = _range_batch(bag, q, first, topic, _sql_range(db, q, first))
+        return None if batch is None else decode(batch)
+
+    workers = [_SqlWorker(jobs[k::threads], work, own_connection=k > 0) for k in range(threads)]
+    read = 0
+    try:
+        with Progress(len(jobs), topic, progress) as bar:
+            for k, (queries, _first) in enumerate(jobs):
+                bar.advance()
+                kind, value = workers[k % threads].results.get()
+                if kind == "error":
+                    raise InputError(
+                        f"{bag.path}: the sqlite3 database {queries.file.path.name} is damaged after {read} "
+                        f"message(s) of {topic}: {value}"
+                    ) from None
+                if kind == "raise":
+                    raise value
+                if value is not None:
+                    read += value.size
+                    yield value
+    finally:
+        for w in workers:
+            w.close()
+
+
+def _range_batch(
+    bag: _SqliteBag, q: _SqlQueries, first: int, topic: str, fetched: tuple[Any, ...]
+) -> RawBatch | None:
+    """The payloads :func:`_sql_range` fetched as a batch (``None``: the range holds none of the topic).
+
+    Raises:
+        InputError: record times that are not integers, or lengths that do not add up.
+    """
+    buf, lengths_or_text, times_text, count = fetched
+    if buf is None:
+        return None
+    log_ns = _decimal_i64(times_text, count)
+    if log_ns is None:
+        _refuse_timestamps(bag.path, q.file.path, q.ids, topic, first)
+    lengths = lengths_or_text if isinstance(lengths_or_text, np.ndarray) else _decimal_i64(lengths_or_text, count)
+    if lengths is None or log_ns is None or int(lengths.sum()) != buf.size:
+        raise InputError(
+            f"{q.file.path}: message rows {first}.. of {topic} do not add up: {count} rows, {buf.size} bytes of payload"
+        )
+    starts = np.zeros(lengths.size, np.int64)
+    np.cumsum(lengths[:-1], out=starts[1:])
+    return RawBatch(buf, starts, lengths, log_ns, dense=True)
+
+
+#: Threads querying a sqlite3 bag at once.
+_SQL_THREADS = 2
+
+
+@dataclass(frozen=True)
+class _SqlQueries:
+    """The queries reading one topic of one storage file, range by range."""
+
+    file: _Sqlite
+    ids: list[int]
+    general: str  # payloads, their lengths and record times
+    fixed: str  # payloads of one length (the first argument), record times, count, rows of other lengths
+    first_length: int | None
+    lo: int
+    hi: int
+
+
+def _sql_queries(f: _Sqlite, topic: str) -> _SqlQueries | None:
+    """The queries for ``topic`` in ``f`` (``None``: no rows of it); the query plan is checked."""
+    ids = f.topic_ids.get(topic, [])
+    if not ids:
+        return None
+    marks = ",".join("?" * len(ids))
+    where = f"FROM messages WHERE id >= ? AND id < ? AND topic_id IN ({marks})"
+    # Decimal text, parsed by numpy: cheaper in sqlite than printf() and exact for int64.
+    times = "CAST(group_concat(timestamp) AS BLOB)"
+    lengths_text = "CAST(group_concat(length(CAST(data AS BLOB))) AS BLOB)"
+    general = f"SELECT CAST(group_concat(data, '') AS BLOB), {lengths_text}, {times}, count(*) {where}"
+    other_lengths = "sum(length(CAST(data AS BLOB)) != ?)"
+    fixed = f"SELECT CAST(group_concat(data, '') AS BLOB), {times}, count(*), {other_lengths} {where}"
+    plan = " ".join(str(r[-1]) for r in f.db.execute(f"EXPLAIN QUERY PLAN {general}", [0, 1, *ids]))
+    if _ROWID_RANGE not in plan:
+        raise InputError(f"{f.path}: unexpected query plan for reading messages in order: {plan}")
+    # Two subqueries: sqlite finds a lone MIN or MAX of the rowid in the b-tree, both together by a scan.
+    lo, hi = f.db.execute("SELECT (SELECT MIN(id) FROM messages), (SELECT MAX(id) FROM messages)").fetchone()
+    if lo is None:
+        return None
+    row = f.db.execute(f"SELECT length(CAST(data AS BLOB)) FROM messages WHERE topic_id IN ({marks}) LIMIT 1", ids)
+    first_length = next(iter(row), (None,))[0]
+    return _SqlQueries(f, ids, general, fixed, first_length, int(lo), int(hi))
+
+
+def _sql_range(db: Any, q: _SqlQueries, first: int) -> tuple[_U8 | None, _I64 | bytes, bytes, int]:
+    """Payloads, lengths (decimal text when not all alike) and record times (decimal text) of a range of rows.
+
+    The range is the topic's rows with ids ``first`` .. ``first + _SQL_RANGE - 1``;
+    the last item is their count.
+    """
+    args = [first, first + _SQL_RANGE, *q.ids]
+    if q.first_length is not None:
+        blob, times_text, count, other = db.execute(q.fixed, [q.first_length, *args]).fetchone()
+        if blob is not None and not other:
+            return np.frombuffer(blob, np.uint8), np.full(int(count), int(q.first_length), np.int64), times_text, count
+    blob, lengths_text, times_text, count = db.execute(q.general, args).fetchone()
+    if blob is None:
+        return None, np.zeros(0, np.int64), b"", 0
+    return np.frombuffer(blob, np.uint8), lengths_text, times_text, count
+
+
+def _decimal_i64(text: bytes, count: int) -> _I64 | None:
+    """``count`` comma-separated decimal integers as ``int64``; ``None`` when the text is anything else.
+
+    numpy stops at the first thing that is not an integer (numpy 2 raises,
+    older versions warn and return what came before): the count tells.
+    """
+    try:
+        values = np.fromstring(text, dtype=np.int64, sep=",")
+    except ValueError:
+        return None
+    return values if values.size == count else None
+
+
+class _SqlWorker:
+    """A thread running ``work(connection, queries, first)`` for its jobs in order, one result each on :attr:`results`.
+
+    Results are ``("batch", value)``, or ``("error", exc)`` for a sqlite error and
+    ``("raise", exc)`` for any other, after which the thread stops.
+    """
+
+    def __init__(
+        self, jobs: list[tuple[_SqlQueries, int]], work: Callable[..., Any], *, own_connection: bool
+    ) -> None:
+        import queue
+        import threading
+
+        self.results: queue.Queue[tuple[str, Any]] = queue.Queue(maxsize=2)
+        self._stop = threading.Event()
+        self._jobs = jobs
+        self._work = work
+        self._own = own_connection
+        self._thread = threading.Thread(target=self._run, name="sqlite-fetch", daemon=True)
+        self._thread.start()
+
+    def _put(self, item: tuple[str, Any]) -> bool:
+        import queue
+
+        while not self._stop.is_set():
+            try:
+                self.results.put(item, timeout=0.1)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    def _run(self) -> None:
+        import apsw
+
+        opened: dict[Path, Any] = {}
+        try:
+            for q, first in self._jobs:
+                db = q.file.db
+                if self._own:
+                    if q.file.path not in opened:
+                        opened[q.file.path] = _sqlite_connect(q.file.path)
+                    db = opened[q.file.path]
+                if not self._put(("batch", self._work(db, q, first))):
+                    return
+        except apsw.Error as exc:
+            self._put(("error", exc))
+        except BaseException as exc:  # handed to the reading thread, which raises it
+            self._put(("raise", exc))
+        finally:
+            for db in opened.values():
+                db.close()
+
+    def close(self) -> None:
+        """Stop and wait for the thread."""
+        self._stop.set()
+        self._thread.join()
+
+
+def _sqlite_fast_read(bag: _SqliteBag, options: ReadOptions) -> tuple[Any, ...]:
+    """``chosen, arrays, log_ns, failed, types`` of the IMU topic of a bag opened by :func:`_sqlite_fast`."""
+    topics = bag.topics
+    if options.topic is None and sum(t.is_imu for t in topics) > 1:
+        topics = [bag.detailed(t) if t.is_imu else t for t in topics]  # the error names each one's rate
+    chosen = choose_imu_topic(str(bag.path), topics, options.topic)
+    text, dfmt = bag.definitions.get(chosen.msgtype, ("", ""))
+    des = Deserializer(chosen.msgtype, "cdr", text, dfmt)
+    batches = _sqlite_decoded(bag, chosen.name, options.progress, lambda b: decode_batch(b, "cdr", des))
+    arrays, log_ns, failed = decode_batches(batches, "cdr", des)
+    return chosen, arrays, log_ns, failed, des.source
+
+
+def _topic_span(bag: Path, file: Path, db: Any, ids: list[int], topic: str) -> tuple[int, int | None, int | None]:
+    """Rows of ``topic`` in one storage file, and their first and last record time (a scan of the table).
+
+    Raises:
+        InputError: a record time that is not an integer.
+    """
+    query = (
+        "SELECT COUNT(*), MIN(timestamp), MAX(timestamp), SUM(typeof(timestamp) != 'integer') "
+        f"FROM messages WHERE topic_id IN ({','.join('?' * len(ids))})"
+    )
+    n, lo, hi, odd = db.execute(query, ids).fetchone()
+    if odd:
+        _refuse_timestamps(bag, file, ids, topic)
+    return int(n), None if lo is None else int(lo), None if hi is None else int(hi)
+
+
+def _refuse_timestamps(bag: Path, file: Path, ids: list[int], topic: str, first: int | None = None) -> None:
+    """Name the first row of ``topic`` in ``file`` (of the range from row ``first``) whose record time is no integer.
+
+    Raises:
+        InputError: such a row (a text, blob or real timestamp), or none found
+            though the record times could not be read.
+    """
+    span = "" if first is None else "id >= ? AND id < ? AND "
+    query = (
+        f"SELECT id, typeof(timestamp) FROM messages WHERE {span}"
+        f"topic_id IN ({','.join('?' * len(ids))}) AND typeof(timestamp) != 'integer' LIMIT 1"
+    )
+    db = _sqlite_connect(file)  # the bag's own connection may be busy in a query thread
+    try:
+        found = db.execute(query, ([] if first is None else [first, first + _SQL_RANGE]) + ids).fetchall()
+    finally:
+        db.close()
+    for row_id, kind in found:
+        raise InputError(
+            f"{bag}: expected integer record times in {file.name}, found a {kind} timestamp "
+            f"in message row {row_id} of {topic}"
+        )
+    raise InputError(f"{bag}: the record times of message rows {first}.. of {topic} could not be read")
+
+
+def _load_metadata(path: Path) -> dict[str, Any]:
+    """``rosbag2_bagfile_information`` of a bag directory's metadata.yaml (libyaml's parser when present).
+
+    Raises:
+        Exception: whatever the file or the parser raises (callers that can do without it catch it).
+    """
+    import yaml
+
+    loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+    info = yaml.load((path / "metadata.yaml").read_text(), Loader=loader)["rosbag2_bagfile_information"]
+    if not isinstance(info, dict):
+        raise TypeError("rosbag2_bagfile_information is not a mapping")
+    return info
+
+
+def _lone_storage(path: Path) -> Path | None:
+    """The one storage file of a ROS 2 bag directory that is read on its own, or ``None``.
+
+    An MCAP file: from metadata.yaml when it is readable, else the directory's
+    only ``.mcap`` (a recorder that crashed leaves the metadata unwritten or
+    stale; the MCAP reader recovers what a cut file holds). A ``.db3``: the
+    directory's only one when there is no metadata.yaml at all (sqlite3 keeps
+    its rows intact; a damaged metadata.yaml is reported instead).
+    """
+    if not path.is_dir():
+        return None
+    try:
+        info = _load_metadata(path)
+        if info["storage_identifier"] != "mcap" or (info.get("compression_mode") or "none").lower() != "none":
+            return None
+        files = [path / Path(str(x)).name for x in info["relative_file_paths"]]
+    except Exception:
+        files = sorted(path.glob("*.mcap"))
+        if not files and not (path / "metadata.yaml").exists():
+            files = sorted(path.glob("*.db3"))
+    return files[0] if len(files) == 1 and files[0].is_file() else None
+
+
+def _open_or_lone(path: Path) -> Any:
+    """The bag opened by rosbags' reader, or the :class:`~pathlib.Path` of the one storage file to read alone.
+
+    Raises:
+        InputError: rosbags cannot open the bag and no lone storage file stands in for it.
+    """
+    try:
+        return _ros2_open(path)
+    except InputError:
+        if (lone := _lone_storage(path)) is None:
+            raise
+        return lone
+
+
+def _lone_reader(lone: Path) -> ModuleType:
+    """The module reading a lone storage file: this one for a ``.db3``, the MCAP reader for an ``.mcap``.
+
+    The MCAP reader recovers what a cut or unindexed file holds.
+    """
+    import imuprop.readers.mcap as mcap_reader
+
+    return sys.modules[__name__] if lone.suffix == ".db3" else mcap_reader
+
+
+def _bad_utf8_yaml(path: Path) -> bool:
+    try:
+        (path / "metadata.yaml").read_bytes().decode("utf-8")
+    except UnicodeDecodeError:
+        return True
+    except OSError:
+        return False
+    return False
+
+
+def _ros2_open(path: Path) -> Any:
+    from rosbags.rosbag2 import Reader
+    from rosbags.rosbag2.errors import ReaderError
+
+    try:
+        reader = Reader(path)
+        reader.open()
+    except UnicodeDecodeError as exc:
+        where = "metadata.yaml" if _bad_utf8_yaml(path) else "the bag's database"
+        raise InputError(
+            f"{path}: expected UTF-8 text in {where}, found byte 0x{exc.object[exc.start]:02x} "
+            f"at position {exc.start} ({exc.reason})"
+        ) from None
+    except KeyError as exc:
+        key = exc.args[0] if exc.args else "?"
+        raise InputError(f"{path}: expected the key {key!r} in metadata.yaml, found it missing") from None
+    except (ReaderError, FileNotFoundError, TypeError, ValueError) as exc:
+        what = "ROS 2 bag directory" if path.is_dir() else "ROS 2 sqlite3 bag (.db3)"
+        msg = str(exc) or type(exc).__name__
+        if missing := re.search(r"metadata key is missing KeyError\((.+?)\)", msg):
+            raise InputError(f"{path}: expected the key {missing[1]} in metadata.yaml, found it missing") from None
+        yaml_error = exc.__context__
+        if msg.startswith("Could not load YAML") and getattr(yaml_error, "problem", None):
+            mark = getattr(yaml_error, "problem_mark", None)
+            where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+            problem = getattr(yaml_error, "problem", "")
+            found = f"a syntax error{where} ({problem})"
+            raise InputError(f"{path}: expected metadata.yaml in valid YAML, found {found}") from None
+        raise InputError(f"{path}: expected a readable {what}, found a problem: {msg}") from None
+    except Exception as exc:
+        raise InputError(f"{path}: cannot open the ROS 2 bag: {type(exc).__name__}: {exc}") from None
+    return reader
+
+
+def _ros2_storages(reader: Any) -> list[Any]:
+    storage = reader.storage
+    return list(getattr(storage, "storages", [storage]))
+
+
+def _ros2_topics(reader: Any, times: bool = True) -> list[TopicInfo]:
+    """Topics of an open ROS 2 bag; ``times`` adds each topic's first and last record time (a query each)."""
+    out = []
+    for name, info in sorted(reader.topics.items()):
+        t0 = t1 = None
+        for storage in _ros2_storages(reader) if times else ():
+            db = getattr(storage, "dbconn", None)
+            if db is None:
+                import imuprop.readers.mcap as mcap_reader
+
+                for t in mcap_reader.topics(mcap_reader.open_index(Path(storage.path))):
+                    if t.name == name and t.t0_ns is not None and t.t1_ns is not None:
+                        t0 = t.t0_ns if t0 is None else min(t0, t.t0_ns)
+                        t1 = t.t1_ns if t1 is None else max(t1, t.t1_ns)
+                continue
+            ids = [c.id for c in storage.connections if c.topic == name]
+            if not ids:
+                continue
+            _, lo, hi = _topic_span(Path(reader.path), Path(storage.path), db, ids, name)
+            if lo is not None and hi is not None:
+                t0 = lo if t0 is None else min(t0, lo)
+                t1 = hi if t1 is None else max(t1, hi)
+        if t0 is None and reader.message_count and times:
+            t0, t1 = reader.start_time, reader.end_time - 1
+        out.append(TopicInfo(name, info.msgtype or "?", int(info.msgcount), t0, t1, "cdr"))
+    return out
+
+
+def _sqlite_batches(path: Path, reader: Any, topic: str, progress: bool) -> Iterator[RawBatch]:
+    import apsw
+
+    read = 0
+    per_message_zstd = reader.compression_mode == "message"
+    total = sum(int(c.msgcount) for c in reader.connections if c.topic == topic)
+    with Progress(max(total // _SQL_BATCH, 1), topic, progress) as bar:
+        for storage in _ros2_storages(reader):
+            ids = [c.id for c in storage.connections if c.topic == topic]
+            if not ids:
+                continue
+            query = f"SELECT timestamp, data FROM messages WHERE topic_id IN ({','.join('?' * len(ids))}) ORDER BY id"
+            try:
+                cursor = iter(storage.dbconn.execute(query, ids))
+                while rows := list(itertools.islice(cursor, _SQL_BATCH)):
+                    bar.advance()
+                    stamps, blobs = zip(*rows, strict=True)
+                    log_ns = np.array(stamps, np.int64)
+                    if per_message_zstd:
+                        from backports import zstd
+
+                        datas = [zstd.decompress(b) for b in blobs]
+                    else:
+                        datas = list(blobs)
+                    lengths = np.fromiter(map(len, datas), np.int64, len(rows))
+                    starts = np.zeros(len(rows), np.int64)
+                    np.cumsum(lengths[:-1], out=starts[1:])
+                    buf = np.frombuffer(b"".join(datas), np.uint8)
+                    del rows, datas, blobs
+                    read += len(starts)
+                    yield RawBatch(buf, starts, lengths, log_ns)
+            except apsw.Error as exc:
+                raise InputError(
+                    f"{path}: the sqlite3 database {Path(storage.path).name} is damaged after {read} "
+                    f"message(s) of {topic}: {exc}"
+                ) from None
+
+
+def _ros2_batches(path: Path, reader: Any, topic: str, progress: bool, events: list[Event]) -> Iterator[RawBatch]:
+    storages = _ros2_storages(reader)
+    if all(getattr(s, "dbconn", None) is not None for s in storages):
+        yield from _sqlite_batches(path, reader, topic, progress)
+        return
+    import imuprop.readers.mcap as mcap_reader
+
+    if reader.compression_mode:
+        mode = reader.compression_mode
+        raise InputError(f"{path}: expected uncompressed MCAP storage files, found {mode} compression")
+    for storage in storages:
+        index = mcap_reader.open_index(Path(storage.path))
+        events += index.events
+        yield from mcap_reader.topic_batches(index, topic, progress, events)
+
+
+def _ros2_connection(path: Path, reader: Any, topic: str) -> Any:
+    conns = [c for c in reader.connections if c.topic == topic]
+    if not conns:
+        raise InputError(f"{path}: expected topic {topic!r}, found {', '.join(sorted(reader.topics)) or 'none'}")
+    conn = conns[0]
+    fmt = getattr(conn.msgdef.format, "name", "NONE").lower()
+    text = conn.msgdef.data if fmt in ("msg", "idl") else ""
+    return conn, text, fmt
+
+
+
+# --- the reader interface ---------------------------------------------------------
+
+
+@damage_as_input_error
+def read(path: Path, options: ReadOptions) -> GyroStream:
+    """The IMU stream of a ROS 2 bag directory or bare ``.db3``.
+
+    Args:
+        path: the bag.
+        options: ``topic``, ``time_source``, ``gyro_unit`` and ``progress`` apply.
+
+    Returns:
+        The stream in recorded order with header stamps (or record times) in
+        ``t_ns``, the other clock in ``alt_t_ns`` and events for damaged parts
+        and for messages the bag lists but does not hold.
+
+    Raises:
+        InputError: not a bag, no (or several) IMU topics, nothing readable.
+    """
+    check_time_source(options.time_source)
+    source = str(path)
+    events: list[Event] = []
+    if (fast := _sqlite_fast(path)) is not None:
+        try:
+            chosen, arrays, log_ns, failed, types = _sqlite_fast_read(fast, options)
+        finally:
+            fast.close()
+        listed, listed_by = chosen.count if fast.listed else None, "metadata.yaml"
+        meta: dict[str, Any] = {"types": types}
+    else:
+        reader = _open_or_lone(path)
+        if isinstance(reader, Path):
+            return _lone_reader(reader).read(reader, options)  # type: ignore[no-any-return]
+        try:
+            topics = _ros2_topics(reader, times=False)
+            if options.topic is None and sum(t.is_imu for t in topics) > 1:
+                topics = _ros2_topics(reader)  # the error names each topic's rate
+            chosen = choose_imu_topic(source, topics, options.topic)
+            _conn, text, dfmt = _ros2_connection(path, reader, chosen.name)
+            des = Deserializer(chosen.msgtype, "cdr", text, dfmt)
+            batches = _ros2_batches(path, reader, chosen.name, options.progress, events)
+            arrays, log_ns, failed = decode_batches(batches, "cdr", des)
+        finally:
+            reader.close()
+        listed, listed_by = chosen.count, _ros2_lister(path)
+        meta = {"types": des.source}
+    return assemble_stream(
+        source,
+        fmt="ros2",
+        topic=chosen.name,
+        arrays=arrays,
+        log_ns=log_ns,
+        time_source=options.time_source,
+        events=events,
+        meta=meta,
+        failed_log_ns=failed,
+        listed=listed,
+        listed_by=listed_by,
+        gyro_unit=options.gyro_unit,
+    )
+
+
+def _ros2_lister(path: Path) -> str:
+    return "metadata.yaml" if path.is_dir() else "the database's topics table"
+
+
+@damage_as_input_error
+def read_orientation(path: Path, topic: str, options: ReadOptions) -> OrientationSeries:
+    """An orientation topic (PoseStamped, QuaternionStamped, Odometry, Imu) of a ROS 2 bag.
+
+    Args:
+        path: a ROS 2 bag directory or ``.db3``.
+        topic: the topic name.
+        options: ``time_source`` (``header`` stamps or ``log`` record times).
+
+    Returns:
+        The series, with the bag's damage events for this topic on its clock.
+    """
+    source = str(path)
+    reader = _open_or_lone(path)
+    if isinstance(reader, Path):
+        return _lone_reader(reader).read_orientation(reader, topic, options)  # type: ignore[no-any-return]
+    try:
+        info = next((t for t in _ros2_topics(reader) if t.name == topic), None)
+        if info is None:
+            raise InputError(f"{path}: expected topic {topic!r}, found {', '.join(sorted(reader.topics))}")
+        _, text, dfmt = _ros2_connection(path, reader, topic)
+        des = Deserializer(info.msgtype, "cdr", text, dfmt)
+        found: list[Event] = []
+        batches = _ros2_batches(path, reader, topic, options.progress, found)
+        return orientation_series(
+            source,
+            topic=info,
+            batches=batches,
+            deserialize=des,
+            time_source=options.time_source,
+            events=found,
+            listed_by=_ros2_lister(path),
+        )
+    finally:
+        reader.close()
+
+
+@damage_as_input_error
+def describe(path: Path, options: ReadOptions) -> dict[str, Any]:
+    """Topics of a ROS 2 bag (name, type, count, encoding, span, rate), for ``imuprop info``."""
+    if (fast := _sqlite_fast(path)) is not None:
+        try:
+            topics = [fast.detailed(t) for t in fast.topics]
+        finally:
+            fast.close()
+    else:
+        reader = _open_or_lone(path)
+        if isinstance(reader, Path):
+            return {**_lone_reader(reader).describe(reader, options), "path": str(path), "format": "ros2"}
+        try:
+            topics = _ros2_topics(reader)
+        finally:
+            reader.close()
+    return {"path": str(path), "format": "ros2", "topics": [t.describe() for t in topics], "events": []}
+
+
+__all__ = ["describe", "read", "read_orientation"]
