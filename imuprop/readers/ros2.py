@@ -319,13 +319,16 @@ def _sql_range(db: Any, q: _SqlQueries, first: int) -> tuple[_U8 | None, _I64 | 
     the last item is their count.
     """
     args = [first, first + _SQL_RANGE, *q.ids]
+    none = None, np.zeros(0, np.int64), b"", 0
     if q.first_length is not None:
         blob, times_text, count, other = db.execute(q.fixed, [q.first_length, *args]).fetchone()
-        if blob is not None and not other:
+        if blob is None:
+            return none  # no row of the topic in the range (other topics fill it): no second query
+        if not other:
             return np.frombuffer(blob, np.uint8), np.full(int(count), int(q.first_length), np.int64), times_text, count
     blob, lengths_text, times_text, count = db.execute(q.general, args).fetchone()
     if blob is None:
-        return None, np.zeros(0, np.int64), b"", 0
+        return none
     return np.frombuffer(blob, np.uint8), lengths_text, times_text, count
 
 
