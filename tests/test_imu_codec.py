@@ -265,3 +265,80 @@ def test_deserializer_names_its_source_and_falls_back_from_a_bad_definition() ->
     assert bad(raw).header.stamp.nanosec == msg.header.stamp.nanosec
     assert Deserializer(IMU, "cdr").source == "ROS2_HUMBLE"
     assert Deserializer(IMU, "ros1", ros1=True).source == "ROS1_NOETIC"
+
+
+_SWAPPED = """std_msgs/Header header
+geometry_msgs/Quaternion orientation
+float64[9] orientation_covariance
+geometry_msgs/Vector3 linear_acceleration
+float64[9] linear_acceleration_covariance
+geometry_msgs/Vector3 angular_velocity
+float64[9] angular_velocity_covariance
+"""
+
+
+_STANDARD_ORDER = [
+    "std_msgs/Header header",
+    "geometry_msgs/Quaternion orientation",
+    "float64[9] orientation_covariance",
+    "geometry_msgs/Vector3 angular_velocity",
+    "float64[9] angular_velocity_covariance",
+    "geometry_msgs/Vector3 linear_acceleration",
+    "float64[9] linear_acceleration_covariance",
+]
+
+
+def _custom_store(definition: str):
+    from rosbags.typesys import get_types_from_msg
+
+    store = get_typestore(Stores.EMPTY)
+    store.register({k: v for k, v in ROS2.fielddefs.items() if k != IMU})
+    store.register(get_types_from_msg(definition, IMU))
+    return store
+
+
+def test_standard_layout_is_trusted_only_for_the_standard_definition() -> None:
+    humble = ROS2.generate_msgdef(IMU)[0]
+    noetic = ROS1.generate_msgdef(IMU, ros_version=1)[0]
+    assert Deserializer(IMU, "cdr", humble, "msg").standard_layout()
+    assert Deserializer(IMU, "ros1", noetic, "msg", ros1=True).standard_layout()
+    assert Deserializer(IMU, "cdr").standard_layout()  # no definition: the default store's, the standard one
+    swapped = _custom_store(_SWAPPED).generate_msgdef(IMU)[0]
+    assert not Deserializer(IMU, "cdr", swapped, "msg").standard_layout()
+    in_order = "\n".join(sorted(_SWAPPED.splitlines(), key=_STANDARD_ORDER.index))
+    assert Deserializer(IMU, "cdr", _custom_store(in_order).generate_msgdef(IMU)[0], "msg").standard_layout()
+    narrow = _custom_store(in_order.replace("float64[9] angular_velocity_cov", "float32[9] angular_velocity_cov"))
+    assert not Deserializer(IMU, "cdr", narrow.generate_msgdef(IMU)[0], "msg").standard_layout()
+    # A ROS 1 header in a CDR log is not the layout either.
+    assert not Deserializer(IMU, "cdr", noetic, "msg").standard_layout()
+
+
+def test_a_definition_with_swapped_fields_is_decoded_by_its_own_definition() -> None:
+    # Same byte size as the standard Imu, angular velocity and acceleration swapped: the fixed
+    # layout would read the accelerations as rates. Every payload goes to the deserializer instead.
+    store = _custom_store(_SWAPPED)
+    rng = np.random.default_rng(4)
+    t = store.types
+    raw = []
+    for i in range(20):
+        w, a = rng.normal(size=3), rng.normal(size=3)
+        msg = t[IMU](
+            header=t["std_msgs/msg/Header"](stamp=t["builtin_interfaces/msg/Time"](sec=i, nanosec=7), frame_id="imu"),
+            orientation=t["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
+            orientation_covariance=np.zeros(9),
+            linear_acceleration=t["geometry_msgs/msg/Vector3"](x=a[0], y=a[1], z=a[2]),
+            linear_acceleration_covariance=np.zeros(9),
+            angular_velocity=t["geometry_msgs/msg/Vector3"](x=w[0], y=w[1], z=w[2]),
+            angular_velocity_covariance=np.zeros(9),
+        )
+        raw.append(bytes(store.serialize_cdr(msg, IMU)))
+    des = Deserializer(IMU, "cdr", store.generate_msgdef(IMU)[0], "msg")
+    lengths = np.array([len(r) for r in raw])
+    starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+    batch = RawBatch(np.frombuffer(b"".join(raw), np.uint8), starts, lengths, np.arange(20, dtype=np.int64))
+    out, _, failed = decode_batches([batch], "cdr", des)
+    expected = np.array([[m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z] for m in map(des, raw)])
+    assert failed.size == 0
+    assert out.slow == 20
+    assert out.omega.tobytes() == expected.tobytes()
+    assert np.array_equal(out.stamp_ns, np.arange(20) * 1_000_000_000 + 7)

@@ -508,6 +508,61 @@ def _resolvable(types: Any, msgtype: str) -> bool:
     return True
 
 
+#: The fields (name, type) of sensor_msgs/Imu and the types it holds, as the fixed layout reads them.
+_STANDARD_FIELDS = {
+    "sensor_msgs/msg/Imu": (
+        ("header", "std_msgs/msg/Header"),
+        ("orientation", "geometry_msgs/msg/Quaternion"),
+        ("orientation_covariance", "float64[9]"),
+        ("angular_velocity", "geometry_msgs/msg/Vector3"),
+        ("angular_velocity_covariance", "float64[9]"),
+        ("linear_acceleration", "geometry_msgs/msg/Vector3"),
+        ("linear_acceleration_covariance", "float64[9]"),
+    ),
+    "geometry_msgs/msg/Quaternion": (("x", "float64"), ("y", "float64"), ("z", "float64"), ("w", "float64")),
+    "geometry_msgs/msg/Vector3": (("x", "float64"), ("y", "float64"), ("z", "float64")),
+    "builtin_interfaces/msg/Time": (("sec", "int32"), ("nanosec", "uint32")),
+}
+#: std_msgs/Header per encoding (ROS 1's has a sequence number first).
+_STANDARD_HEADER = {
+    "cdr": (("stamp", "builtin_interfaces/msg/Time"), ("frame_id", "string")),
+    "ros1": (("seq", "uint32"), ("stamp", "builtin_interfaces/msg/Time"), ("frame_id", "string")),
+}
+
+
+def _type_name(desc: Any) -> str:
+    """A parsed field type as text: ``float64``, ``string<=8``, ``pkg/msg/Name``, ``float64[9]``, ``uint8[]``."""
+    from rosbags.typesys.base import Nodetype  # type: ignore[attr-defined]
+
+    node, arg = desc
+    if node == Nodetype.BASE:
+        name, bound = arg
+        return f"{name}<={bound}" if bound else str(name)
+    if node == Nodetype.NAME:
+        return str(arg)
+    inner, size = arg
+    return f"{_type_name(inner)}[{size if node == Nodetype.ARRAY else ''}]"
+
+
+def _standard_imu(types: dict[str, Any], msgtype: str, encoding: str) -> bool:
+    """Whether parsed definitions give ``msgtype`` exactly the layout of the standard ``sensor_msgs/Imu``.
+
+    Field names count too: a definition that swaps two fields of one size would
+    otherwise be read with the wrong values in them.
+    """
+    expected = {**_STANDARD_FIELDS, "std_msgs/msg/Header": _STANDARD_HEADER[encoding]}
+    names = {"sensor_msgs/msg/Imu": msgtype}
+    for canonical, fields in expected.items():
+        name = names.get(canonical, canonical)
+        if name not in types:
+            if canonical == "builtin_interfaces/msg/Time":
+                continue  # every type store has it
+            return False
+        if tuple((f, _type_name(d)) for f, d in types[name][1]) != fields:
+            return False
+    return True
+
+
 class Deserializer:
     """rosbags' deserializer for one message type, built when first called.
 
@@ -534,6 +589,7 @@ class Deserializer:
         self._types: dict[str, Any] | None = None
         self._parsed = False
         self._decode: Deserialize | None = None
+        self._standard: bool | None = None
         self._lock = threading.Lock()  # the sqlite3 reader decodes in several threads
 
     def _embedded(self) -> dict[str, Any] | None:
@@ -557,6 +613,13 @@ class Deserializer:
                     types = None
                 self._types = dict(types) if types and _resolvable(types, self.msgtype) else None
         return self._types
+
+    def standard_layout(self) -> bool:
+        """Whether the fixed layout may be trusted: no readable definition in the log, or the standard one."""
+        if self._standard is None:
+            types = self._embedded()
+            self._standard = types is None or _standard_imu(types, self.msgtype, self.encoding)
+        return self._standard
 
     @property
     def source(self) -> str:
@@ -651,7 +714,13 @@ class DecodedBatch:
 def decode_batch(
     batch: RawBatch, encoding: str, deserialize: Deserialize | None, trust_layout: bool = True
 ) -> DecodedBatch:
-    """Decode one batch's payloads (:func:`decode_imu`), keeping each row's record time."""
+    """Decode one batch's payloads (:func:`decode_imu`), keeping each row's record time.
+
+    A :class:`Deserializer` whose log defines the type otherwise than the
+    standard ``sensor_msgs/Imu`` decodes every payload itself.
+    """
+    if trust_layout and isinstance(deserialize, Deserializer) and not deserialize.standard_layout():
+        trust_layout = False
     part = decode_imu(batch.buf, batch.starts, batch.lengths, encoding, deserialize, trust_layout=trust_layout)
     return DecodedBatch(part, batch.log_ns[part.index], batch.log_ns[part.failed], int(batch.starts.size))
 
@@ -847,9 +916,12 @@ def release_pages(data: Any, start: int, end: int) -> None:
     """
     import mmap
 
+    if not isinstance(data, mmap.mmap):
+        return
     page = mmap.PAGESIZE
+    start, end = max(start, 0), min(end, len(data))  # a damaged index may point anywhere
     lo, hi = -(-start // page) * page, end // page * page
-    if hi > lo and isinstance(data, mmap.mmap):
+    if hi > lo:
         data.madvise(mmap.MADV_DONTNEED, lo, hi - lo)
 
 
