@@ -17,6 +17,7 @@ from rosbags.typesys import Stores, get_typestore
 import imuprop
 from imuprop.errors import ConfigError, ImuPropError, InputError
 from imuprop.model import GyroStream, OrientationSeries
+from imuprop.readers import ros2
 from imuprop.readers.imu_codec import read_orientation_topic
 from imuprop.writers.bag import FillerTopic, ImuTopic, write_bag
 
@@ -869,8 +870,6 @@ def test_ros2_bag_without_definitions_reads_with_the_humble_store(tmp_path: Path
 def test_sqlite_payloads_off_the_layout_in_every_query_thread(tmp_path: Path) -> None:
     # Ranges are decoded in several threads; the deserializer they share is built once, from the
     # bag's own definitions, and every payload it decodes lands in its place.
-    from imuprop.readers import ros2
-
     stream = _stream(n=3 * ros2._SQL_RANGE)
     folder = write_bag(tmp_path / "bag", stream)
     (db,) = folder.glob("*.db3")
@@ -1200,3 +1199,116 @@ def test_metadata_yaml_syntax_error_names_the_line(tmp_path: Path) -> None:
     assert f"line {k + 1}," in message
     assert "\n" not in message
     assert len(message) < 300
+
+
+def _loosen(con: sqlite3.Connection) -> None:
+    """Drop the NOT NULL and INTEGER constraints of the messages table (what a damaged file may hold)."""
+    con.executescript(
+        """
+        CREATE TABLE m2(id INTEGER PRIMARY KEY, topic_id INTEGER, timestamp, data);
+        INSERT INTO m2 SELECT id, topic_id, timestamp, data FROM messages;
+        DROP TABLE messages; ALTER TABLE m2 RENAME TO messages;
+        """
+    )
+
+
+def _edited_db3(tmp_path: Path, n: int, *sql: str, loosen: bool = False) -> tuple[Path, GyroStream]:
+    stream = _stream(n=n)
+    folder = write_bag(tmp_path / "bag", stream)
+    (db,) = folder.glob("*.db3")
+    with contextlib.closing(sqlite3.connect(db)) as con:
+        if loosen:
+            _loosen(con)
+        for statement in sql:
+            con.execute(statement)
+        con.commit()
+    return db, stream
+
+
+@pytest.mark.parametrize(
+    "ids",
+    [
+        "UPDATE messages SET id = 4611686018427387904 WHERE id = (SELECT MAX(id) FROM messages)",  # a huge hole
+        "UPDATE messages SET id = id + 9223372036854770000",  # ids up to 2^63 - 1 - a few thousand
+        "UPDATE messages SET id = -id",  # negative ids, in reverse order of the rows
+    ],
+    ids=["huge-gap", "near-int64-max", "negative"],
+)
+def test_sqlite_row_ids_anywhere_in_int64(tmp_path: Path, ids: str) -> None:
+    # Ranges start at rows that exist, and end inside int64: holes and extreme ids cost nothing.
+    db, stream = _edited_db3(tmp_path, 2000, ids)
+    got = imuprop.read(db)
+    assert len(got) == len(stream)
+    order = np.argsort(-np.arange(len(stream))) if "-id" in ids else np.arange(len(stream))
+    assert got.omega_b.tobytes() == stream.omega_b[order].tobytes()
+
+
+def test_sqlite_rows_without_a_payload_are_refused_wherever_they_fall(tmp_path: Path) -> None:
+    # A whole range of NULL payloads used to vanish without a word (group_concat passes over NULLs).
+    n = ros2._SQL_RANGE + 3000
+    db, _ = _edited_db3(tmp_path, n, f"UPDATE messages SET data = NULL WHERE id > {ros2._SQL_RANGE}", loosen=True)
+    with pytest.raises(InputError, match=rf"found NULL in message row {ros2._SQL_RANGE + 1} of"):
+        imuprop.read(db)
+    db, _ = _edited_db3(tmp_path / "one", 3000, "UPDATE messages SET data = NULL WHERE id = 100", loosen=True)
+    with pytest.raises(InputError, match=r"found NULL in message row 100 of"):
+        imuprop.read(db)
+
+
+def test_sqlite_null_and_comma_timestamps_do_not_shift_record_times(tmp_path: Path) -> None:
+    # One NULL drops a value from the decimal list and '5,6' adds one: counting them is not enough.
+    db, _ = _edited_db3(
+        tmp_path,
+        3000,
+        "UPDATE messages SET timestamp = NULL WHERE id = 100",
+        "UPDATE messages SET timestamp = '5,6' WHERE id = 200",
+        loosen=True,
+    )
+    with pytest.raises(InputError, match=r"found a null timestamp in message row 100 of /imu/data"):
+        imuprop.read(db)
+    with pytest.raises(InputError, match=r"found a null timestamp in message row 100 of /imu/data"):
+        imuprop.read(db, time_source="log")
+
+
+def test_sqlite_rows_still_in_the_write_ahead_log_are_read(tmp_path: Path) -> None:
+    # A recorder in WAL mode that stopped before checkpointing leaves its last rows in x.db3-wal.
+    import pickle
+    import subprocess
+    import sys
+
+    stream = _stream(n=3000)
+    folder = write_bag(tmp_path / "bag", stream)
+    (db,) = folder.glob("*.db3")
+    (folder / "metadata.yaml").unlink()
+    with contextlib.closing(sqlite3.connect(db)) as con:
+        con.execute("PRAGMA journal_mode=WAL")
+        rows = con.execute("SELECT id, topic_id, timestamp, data FROM messages WHERE id > 2000").fetchall()
+        con.execute("DELETE FROM messages WHERE id > 2000")
+        con.commit()
+        con.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+    saved = tmp_path / "rows.pkl"
+    saved.write_bytes(pickle.dumps(rows))
+    writer = (
+        "import os, pickle, sqlite3, sys\n"
+        "c = sqlite3.connect(sys.argv[1]); c.execute('PRAGMA wal_autocheckpoint=0')\n"
+        "c.executemany('INSERT INTO messages VALUES (?,?,?,?)', pickle.load(open(sys.argv[2], 'rb'))); c.commit()\n"
+        "os._exit(0)\n"  # dies without closing: no checkpoint
+    )
+    subprocess.run([sys.executable, "-c", writer, str(db), str(saved)], check=True)
+    assert (folder / f"{db.name}-wal").stat().st_size > 0
+    for target in (folder, db):
+        got = imuprop.read(target)
+        assert np.array_equal(got.t_ns, stream.t_ns)
+        assert got.omega_b.tobytes() == stream.omega_b.tobytes()
+
+
+def test_metadata_listing_a_storage_file_twice_reads_it_once(tmp_path: Path) -> None:
+    stream = _stream(n=500)
+    folder = write_bag(tmp_path / "bag", stream)
+    meta = folder / "metadata.yaml"
+    (db,) = folder.glob("*.db3")
+    text = meta.read_text()
+    line = f"  - {db.name}\n"
+    assert line in text
+    meta.write_text(text.replace(line, line + line, 1))
+    got = imuprop.read(folder)
+    assert np.array_equal(got.t_ns, stream.t_ns)

@@ -98,7 +98,8 @@ def _sqlite_metadata(path: Path) -> tuple[list[Path], dict[str, TopicInfo]] | No
         plain = (info.get("compression_mode") or "none").lower() == "none"
         if info["storage_identifier"] != "sqlite3" or int(info["version"]) > 9 or not plain:
             return None
-        files = [path / Path(str(x)).name for x in info["relative_file_paths"]]
+        # Listed twice, a file would be read twice.
+        files = list(dict.fromkeys(path / Path(str(x)).name for x in info["relative_file_paths"]))
         for t in info["topics_with_message_count"]:
             meta = t["topic_metadata"]
             if meta["serialization_format"] != "cdr":
@@ -112,10 +113,17 @@ def _sqlite_metadata(path: Path) -> tuple[list[Path], dict[str, TopicInfo]] | No
 
 
 def _sqlite_connect(file: Path) -> Any:
-    """A read-only connection to a storage file that nothing writes to any more."""
+    """A read-only connection to a storage file that nothing writes to any more.
+
+    Opened as immutable (no locking, no journal) unless a write-ahead log lies
+    beside it: a recorder stopped before checkpointing leaves its last rows
+    there, and an immutable connection would not see them.
+    """
     import apsw
 
-    db = apsw.Connection(f"file:{file}?immutable=1", flags=apsw.SQLITE_OPEN_READONLY | apsw.SQLITE_OPEN_URI)
+    wal = file.with_name(file.name + "-wal")
+    uri = f"file:{file}?mode=ro" if wal.is_file() and wal.stat().st_size else f"file:{file}?immutable=1"
+    db = apsw.Connection(uri, flags=apsw.SQLITE_OPEN_READONLY | apsw.SQLITE_OPEN_URI)
     # Pages read through a mapping rather than copied into sqlite's cache: a quarter less time per scan.
     db.execute(f"PRAGMA mmap_size = {_SQL_MMAP_BYTES}")
     return db
@@ -210,25 +218,25 @@ def _sqlite_decoded(
     """
     import apsw
 
-    jobs: list[tuple[_SqlQueries, int]] = []
+    jobs: list[tuple[_SqlQueries, int, int]] = []
     try:
         for f in bag.files:
             queries = _sql_queries(f, topic)
             if queries is not None:
-                jobs += [(queries, first) for first in range(queries.lo, queries.hi + 1, _SQL_RANGE)]
+                jobs += [(queries, first, last) for first, last in _id_ranges(f.db, queries.lo, queries.hi)]
     except apsw.Error as exc:
         raise InputError(f"{bag.path}: the sqlite3 database is damaged: {exc}") from None
     threads = min(_SQL_THREADS, len(jobs))
 
-    def work(db: Any, q: _SqlQueries, first: int) -> DecodedBatch | None:
-        batch = _range_batch(bag, q, first, topic, _sql_range(db, q, first))
+    def work(db: Any, q: _SqlQueries, first: int, last: int) -> DecodedBatch | None:
+        batch = _range_batch(bag, q, (first, last), topic, _sql_range(db, q, first, last))
         return None if batch is None else decode(batch)
 
     workers = [_SqlWorker(jobs[k::threads], work, own_connection=k > 0) for k in range(threads)]
     read = 0
     try:
         with Progress(len(jobs), topic, progress) as bar:
-            for k, (queries, _first) in enumerate(jobs):
+            for k, (queries, _first, _last) in enumerate(jobs):
                 bar.advance()
                 kind, value = workers[k % threads].results.get()
                 if kind == "error":
@@ -246,24 +254,47 @@ def _sqlite_decoded(
             w.close()
 
 
+def _id_ranges(db: Any, lo: int, hi: int) -> list[tuple[int, int]]:
+    """Row-id ranges ``(first, last)`` of at most :data:`_SQL_RANGE` ids covering the rows from ``lo`` to ``hi``.
+
+    Each range starts at a row that exists (sqlite finds the next one in the
+    b-tree), so holes in the ids cost nothing, however large.
+    """
+    out: list[tuple[int, int]] = []
+    first: int | None = lo
+    while first is not None:
+        last = min(first + _SQL_RANGE - 1, hi)
+        out.append((first, last))
+        if last >= hi:
+            break
+        first = db.execute("SELECT MIN(id) FROM messages WHERE id > ?", [last]).fetchone()[0]
+    return out
+
+
 def _range_batch(
-    bag: _SqliteBag, q: _SqlQueries, first: int, topic: str, fetched: tuple[Any, ...]
+    bag: _SqliteBag, q: _SqlQueries, span: tuple[int, int], topic: str, fetched: _Fetched
 ) -> RawBatch | None:
     """The payloads :func:`_sql_range` fetched as a batch (``None``: the range holds none of the topic).
 
     Raises:
-        InputError: record times that are not integers, or lengths that do not add up.
+        InputError: a record time that is not an integer, a row without a
+            payload, or lengths that do not add up.
     """
-    buf, lengths_or_text, times_text, count = fetched
+    if fetched.odd_times:
+        _refuse_timestamps(bag.path, q.file.path, q.ids, topic, span)
+    if fetched.nulls:
+        _refuse_null_payload(bag.path, q.file.path, q.ids, topic, span)
+    buf, lengths_or_text, times_text, count = fetched.blob, fetched.lengths, fetched.times, fetched.count
     if buf is None:
         return None
     log_ns = _decimal_i64(times_text, count)
     if log_ns is None:
-        _refuse_timestamps(bag.path, q.file.path, q.ids, topic, first)
+        _refuse_timestamps(bag.path, q.file.path, q.ids, topic, span)
     lengths = lengths_or_text if isinstance(lengths_or_text, np.ndarray) else _decimal_i64(lengths_or_text, count)
     if lengths is None or log_ns is None or int(lengths.sum()) != buf.size:
         raise InputError(
-            f"{q.file.path}: message rows {first}.. of {topic} do not add up: {count} rows, {buf.size} bytes of payload"
+            f"{q.file.path}: message rows {span[0]}..{span[1]} of {topic} do not add up: {count} rows, "
+            f"{buf.size} bytes of payload"
         )
     starts = np.zeros(lengths.size, np.int64)
     np.cumsum(lengths[:-1], out=starts[1:])
@@ -293,13 +324,15 @@ def _sql_queries(f: _Sqlite, topic: str) -> _SqlQueries | None:
     if not ids:
         return None
     marks = ",".join("?" * len(ids))
-    where = f"FROM messages WHERE id >= ? AND id < ? AND topic_id IN ({marks})"
+    where = f"FROM messages WHERE id >= ? AND id <= ? AND topic_id IN ({marks})"
     # Decimal text, parsed by numpy: cheaper in sqlite than printf() and exact for int64.
     times = "CAST(group_concat(timestamp) AS BLOB)"
     lengths_text = "CAST(group_concat(length(CAST(data AS BLOB))) AS BLOB)"
-    general = f"SELECT CAST(group_concat(data, '') AS BLOB), {lengths_text}, {times}, count(*) {where}"
+    # group_concat passes over NULLs, and text would be read as digits: both are counted to be refused.
+    checks = "count(*), count(*) - count(data), sum(typeof(timestamp) != 'integer')"
+    general = f"SELECT CAST(group_concat(data, '') AS BLOB), {lengths_text}, {times}, {checks} {where}"
     other_lengths = "sum(length(CAST(data AS BLOB)) != ?)"
-    fixed = f"SELECT CAST(group_concat(data, '') AS BLOB), {times}, count(*), {other_lengths} {where}"
+    fixed = f"SELECT CAST(group_concat(data, '') AS BLOB), {times}, {checks}, {other_lengths} {where}"
     plan = " ".join(str(r[-1]) for r in f.db.execute(f"EXPLAIN QUERY PLAN {general}", [0, 1, *ids]))
     if _ROWID_RANGE not in plan:
         raise InputError(f"{f.path}: unexpected query plan for reading messages in order: {plan}")
@@ -312,24 +345,34 @@ def _sql_queries(f: _Sqlite, topic: str) -> _SqlQueries | None:
     return _SqlQueries(f, ids, general, fixed, first_length, int(lo), int(hi))
 
 
-def _sql_range(db: Any, q: _SqlQueries, first: int) -> tuple[_U8 | None, _I64 | bytes, bytes, int]:
-    """Payloads, lengths (decimal text when not all alike) and record times (decimal text) of a range of rows.
+@dataclass(frozen=True)
+class _Fetched:
+    """What one range query returned."""
 
-    The range is the topic's rows with ids ``first`` .. ``first + _SQL_RANGE - 1``;
-    the last item is their count.
-    """
-    args = [first, first + _SQL_RANGE, *q.ids]
-    none = None, np.zeros(0, np.int64), b"", 0
+    blob: _U8 | None  # the payloads, concatenated (None: no payload in the range)
+    lengths: _I64 | bytes  # each payload's length, or their decimal text when not all alike
+    times: bytes  # record times, decimal text
+    count: int  # rows of the topic in the range
+    nulls: int  # rows without a payload
+    odd_times: int  # rows whose record time is not an integer
+
+
+def _sql_range(db: Any, q: _SqlQueries, first: int, last: int) -> _Fetched:
+    """Payloads, lengths and record times of the topic's rows with ids ``first`` .. ``last``."""
+    args = [first, last, *q.ids]
     if q.first_length is not None:
-        blob, times_text, count, other = db.execute(q.fixed, [q.first_length, *args]).fetchone()
-        if blob is None:
-            return none  # no row of the topic in the range (other topics fill it): no second query
-        if not other:
-            return np.frombuffer(blob, np.uint8), np.full(int(count), int(q.first_length), np.int64), times_text, count
-    blob, lengths_text, times_text, count = db.execute(q.general, args).fetchone()
-    if blob is None:
-        return none
-    return np.frombuffer(blob, np.uint8), lengths_text, times_text, count
+        blob, times, count, nulls, odd, other = db.execute(q.fixed, [q.first_length, *args]).fetchone()
+        if not count:
+            return _Fetched(None, np.zeros(0, np.int64), b"", 0, 0, 0)  # other topics fill the range
+        if not other and not nulls:
+            lengths = np.full(int(count), int(q.first_length), np.int64)
+            return _Fetched(_frombuffer(blob), lengths, times or b"", int(count), 0, int(odd or 0))
+    blob, lengths_text, times, count, nulls, odd = db.execute(q.general, args).fetchone()
+    return _Fetched(_frombuffer(blob), lengths_text or b"", times or b"", int(count), int(nulls), int(odd or 0))
+
+
+def _frombuffer(blob: bytes | None) -> _U8 | None:
+    return None if blob is None else np.frombuffer(blob, np.uint8)
 
 
 def _decimal_i64(text: bytes, count: int) -> _I64 | None:
@@ -346,14 +389,15 @@ def _decimal_i64(text: bytes, count: int) -> _I64 | None:
 
 
 class _SqlWorker:
-    """A thread running ``work(connection, queries, first)`` for its jobs in order, one result each on :attr:`results`.
+    """A thread running ``work(connection, queries, first, last)`` for its jobs in order.
 
-    Results are ``("batch", value)``, or ``("error", exc)`` for a sqlite error and
-    ``("raise", exc)`` for any other, after which the thread stops.
+    Each job's result goes on :attr:`results`: ``("batch", value)``, or
+    ``("error", exc)`` for a sqlite error and ``("raise", exc)`` for any
+    other, after which the thread stops.
     """
 
     def __init__(
-        self, jobs: list[tuple[_SqlQueries, int]], work: Callable[..., Any], *, own_connection: bool
+        self, jobs: list[tuple[_SqlQueries, int, int]], work: Callable[..., Any], *, own_connection: bool
     ) -> None:
         import queue
         import threading
@@ -382,13 +426,13 @@ class _SqlWorker:
 
         opened: dict[Path, Any] = {}
         try:
-            for q, first in self._jobs:
+            for q, first, last in self._jobs:
                 db = q.file.db
                 if self._own:
                     if q.file.path not in opened:
                         opened[q.file.path] = _sqlite_connect(q.file.path)
                     db = opened[q.file.path]
-                if not self._put(("batch", self._work(db, q, first))):
+                if not self._put(("batch", self._work(db, q, first, last))):
                     return
         except apsw.Error as exc:
             self._put(("error", exc))
@@ -433,29 +477,45 @@ def _topic_span(bag: Path, file: Path, db: Any, ids: list[int], topic: str) -> t
     return int(n), None if lo is None else int(lo), None if hi is None else int(hi)
 
 
-def _refuse_timestamps(bag: Path, file: Path, ids: list[int], topic: str, first: int | None = None) -> None:
-    """Name the first row of ``topic`` in ``file`` (of the range from row ``first``) whose record time is no integer.
-
-    Raises:
-        InputError: such a row (a text, blob or real timestamp), or none found
-            though the record times could not be read.
-    """
-    span = "" if first is None else "id >= ? AND id < ? AND "
+def _first_row(file: Path, ids: list[int], condition: str, span: tuple[int, int] | None) -> list[tuple[Any, ...]]:
+    """``(id, typeof(timestamp))`` of the first row of topics ``ids`` in ``file`` (in ``span``) where ``condition``."""
+    within = "" if span is None else "id >= ? AND id <= ? AND "
     query = (
-        f"SELECT id, typeof(timestamp) FROM messages WHERE {span}"
-        f"topic_id IN ({','.join('?' * len(ids))}) AND typeof(timestamp) != 'integer' LIMIT 1"
+        f"SELECT id, typeof(timestamp) FROM messages WHERE {within}"
+        f"topic_id IN ({','.join('?' * len(ids))}) AND {condition} ORDER BY id LIMIT 1"
     )
     db = _sqlite_connect(file)  # the bag's own connection may be busy in a query thread
     try:
-        found = db.execute(query, ([] if first is None else [first, first + _SQL_RANGE]) + ids).fetchall()
+        return list(db.execute(query, [*(span or ()), *ids]).fetchall())
     finally:
         db.close()
-    for row_id, kind in found:
+
+
+def _refuse_timestamps(bag: Path, file: Path, ids: list[int], topic: str, span: tuple[int, int] | None = None) -> None:
+    """Name the first row of ``topic`` in ``file`` (of rows ``span``) whose record time is not an integer.
+
+    Raises:
+        InputError: such a row (a text, blob, real or NULL timestamp), or none
+            found though the record times could not be read.
+    """
+    for row_id, kind in _first_row(file, ids, "typeof(timestamp) != 'integer'", span):
         raise InputError(
             f"{bag}: expected integer record times in {file.name}, found a {kind} timestamp "
             f"in message row {row_id} of {topic}"
         )
-    raise InputError(f"{bag}: the record times of message rows {first}.. of {topic} could not be read")
+    where = "" if span is None else f" in rows {span[0]}..{span[1]}"
+    raise InputError(f"{bag}: the record times of {topic}{where} could not be read")
+
+
+def _refuse_null_payload(bag: Path, file: Path, ids: list[int], topic: str, span: tuple[int, int]) -> None:
+    """Name the first row of ``topic`` in ``file`` (of rows ``span``) that holds no payload.
+
+    Raises:
+        InputError: always.
+    """
+    rows = _first_row(file, ids, "data IS NULL", span)
+    where = f"message row {rows[0][0]}" if rows else f"rows {span[0]}..{span[1]}"
+    raise InputError(f"{bag}: expected a payload in every message of {topic}, found NULL in {where} of {file.name}")
 
 
 def _load_metadata(path: Path) -> dict[str, Any]:
