@@ -342,3 +342,48 @@ def test_a_definition_with_swapped_fields_is_decoded_by_its_own_definition() -> 
     assert out.slow == 20
     assert out.omega.tobytes() == expected.tobytes()
     assert np.array_equal(out.stamp_ns, np.arange(20) * 1_000_000_000 + 7)
+
+
+@pytest.mark.parametrize("compression", ["bz2", "lz4", "zstd"])
+def test_a_chunk_expanding_past_its_header_is_refused_without_expanding_it(compression: str) -> None:
+    import bz2
+
+    import lz4.frame
+    import zstandard
+
+    from imuprop.readers.imu_codec import MAX_CHUNK_BYTES, decompress
+
+    zeros = bytes(50_000_000)  # 50 MB of zeros: a few kB compressed
+    packed = {
+        "bz2": bz2.compress(zeros),
+        "lz4": lz4.frame.compress(zeros),
+        "zstd": zstandard.ZstdCompressor().compress(zeros),
+    }[compression]
+    assert len(packed) < 300_000
+    with pytest.raises(ValueError, match=r"expands to more than 100 bytes, its header says 100"):
+        decompress(compression, packed, 100)
+    with pytest.raises(ValueError, match=r"more than the \d+ a chunk may"):
+        decompress(compression, packed, MAX_CHUNK_BYTES + 1)
+    assert decompress(compression, packed, len(zeros)) == zeros
+
+
+@pytest.mark.parametrize("compression", ["bz2", "lz4", "zstd"])
+def test_a_cut_chunk_expands_to_at_most_the_cap(compression: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    import bz2
+
+    import lz4.frame
+    import zstandard
+
+    from imuprop.readers import imu_codec
+
+    data = np.random.default_rng(0).integers(0, 4, 8_000_000, dtype=np.uint8).tobytes()
+    packed = {
+        "bz2": bz2.compress(data),
+        "lz4": lz4.frame.compress(data),
+        "zstd": zstandard.ZstdCompressor().compress(data),
+    }[compression]
+    cut = packed[: len(packed) * 3 // 4]
+    monkeypatch.setattr(imu_codec, "MAX_CHUNK_BYTES", 1 << 20)
+    out = imu_codec.decompress_prefix(compression, cut, 2**40)  # a header claiming a terabyte
+    assert 0 < len(out) <= 1 << 20
+    assert data.startswith(bytes(out))

@@ -925,33 +925,50 @@ def release_pages(data: Any, start: int, end: int) -> None:
         data.madvise(mmap.MADV_DONTNEED, lo, hi - lo)
 
 
+#: Bytes a chunk may expand to: a header claiming more is damaged or hostile (a chunk is normally a few MB).
+MAX_CHUNK_BYTES = 256 << 20
+
+
 def decompress(compression: str, raw: memoryview | bytes, size: int) -> bytes | memoryview:
     """A chunk's data expanded: ``none``/``""`` as is, ``bz2``, ``lz4`` (frame) or ``zstd``.
 
+    The decoders never produce more than ``size`` + 1 bytes, so a small
+    hostile chunk cannot expand into gigabytes.
+
     Raises:
-        ValueError: unknown compression, damaged data, or not ``size`` bytes once expanded.
+        ValueError: unknown compression, damaged data, a ``size`` above
+            :data:`MAX_CHUNK_BYTES`, or not ``size`` bytes once expanded.
     """
     if compression not in ("", "none", "bz2", "lz4", "zstd"):
         raise ValueError(f"unknown chunk compression {compression!r}")
+    if compression not in ("", "none") and size > MAX_CHUNK_BYTES:
+        raise ValueError(f"its header says it expands to {size} bytes, more than the {MAX_CHUNK_BYTES} a chunk may")
     try:
         if compression in ("", "none"):
             out: bytes | memoryview = raw
         elif compression == "bz2":
             import bz2
 
-            out = bz2.decompress(raw)
+            out = bz2.BZ2Decompressor().decompress(raw, max_length=size + 1)
         elif compression == "lz4":
             import lz4.frame  # type: ignore[import-untyped]
 
-            out = bytes(lz4.frame.decompress(bytes(raw)))
+            out = bytes(lz4.frame.LZ4FrameDecompressor().decompress(bytes(raw), max_length=size + 1))
         else:
             import zstandard
 
-            out = zstandard.ZstdDecompressor().decompress(raw, max_output_size=size)
+            reader = zstandard.ZstdDecompressor().stream_reader(raw)
+            pieces: list[bytes] = []
+            got = 0
+            while got <= size and (piece := reader.read(size + 1 - got)):
+                pieces.append(piece)
+                got += len(piece)
+            out = b"".join(pieces)
     except Exception as exc:  # the libraries' own error classes (and OSError from bz2): damaged data
         raise ValueError(f"{compression} data damaged: {exc}") from None
     if len(out) != size:
-        raise ValueError(f"chunk expands to {len(out)} bytes, its header says {size}")
+        found = len(out) if len(out) <= size else f"more than {size}"
+        raise ValueError(f"chunk expands to {found} bytes, its header says {size}")
     return out
 
 
@@ -964,8 +981,9 @@ def decompress_prefix(compression: str, raw: memoryview | bytes, size: int) -> b
     """As much of a cut chunk's data as its intact start expands to, at most ``size`` bytes.
 
     ``raw`` is the start of a chunk's data (the file ended inside it);
-    ``size`` is the chunk header's expanded size, so a damaged header or
-    crafted data cannot make it expand without bound. A streaming decoder is
+    ``size`` is the chunk header's expanded size (at most
+    :data:`MAX_CHUNK_BYTES` is taken), so a damaged header or crafted data
+    cannot make it expand without bound. A streaming decoder is
     fed :data:`_PREFIX_STEP` bytes at a time, and what it gave before it ran
     out of input or raised (damaged data) is returned: possibly nothing. The
     caller keeps only the complete records of it.
@@ -975,6 +993,7 @@ def decompress_prefix(compression: str, raw: memoryview | bytes, size: int) -> b
     """
     if compression in ("", "none"):
         return raw[:size]
+    size = min(size, MAX_CHUNK_BYTES)
     feed: Callable[[bytes, int], bytes]
     if compression == "zstd":
         import zstandard
@@ -1308,6 +1327,7 @@ def read_orientation_topic(path: Any, topic: str, **options: Any) -> Orientation
 
 __all__ = [
     "IMU_TYPES",
+    "MAX_CHUNK_BYTES",
     "ORIENTATION_TYPES",
     "ROS1_IMU_MD5",
     "TAIL_BYTES",

@@ -449,7 +449,11 @@ def _records(buf: _U8) -> Iterator[tuple[int, dict[str, bytes], int, int, int]]:
     while pos < end:
         at = pos
         fields, dstart, dlen, pos = _record(raw, pos, end)
-        yield fields.get("op", b"\xff")[0], fields, dstart, dlen, at
+        op = fields.get("op", b"")
+        if len(op) != 1:
+            # Every record names its op: past here is not records (zeros a crash left, say).
+            raise ValueError(f"record at byte {at} of the chunk has no op field")
+        yield op[0], fields, dstart, dlen, at
 
 
 def _u32_at(buf: _U8, pos: _I64) -> _I64:
