@@ -1312,3 +1312,32 @@ def test_metadata_listing_a_storage_file_twice_reads_it_once(tmp_path: Path) -> 
     meta.write_text(text.replace(line, line + line, 1))
     got = imuprop.read(folder)
     assert np.array_equal(got.t_ns, stream.t_ns)
+
+
+@pytest.mark.parametrize("compression", ["none", "lz4"])
+def test_ros1_index_listing_a_record_twice_reads_the_chunk_itself(tmp_path: Path, compression: str) -> None:
+    import struct
+
+    path, stream = _bag(tmp_path, compression, n=400)
+    data = bytearray(path.read_bytes())
+    pos = 13 + 4 + struct.unpack_from("<I", data, 13)[0]  # after the bag header's header
+    pos += 4 + struct.unpack_from("<I", data, pos)[0]  # and its data
+    while True:  # the first index-data record: overwrite entry 11 with entry 10 (time and offset)
+        hlen = struct.unpack_from("<I", data, pos)[0]
+        dlen = struct.unpack_from("<I", data, pos + 4 + hlen)[0]
+        if b"op=\x04" in bytes(data[pos + 4 : pos + 4 + hlen]):
+            start = pos + 8 + hlen
+            entries = np.frombuffer(bytes(data[start : start + dlen]), "<u4").reshape(-1, 3).copy()
+            entries[11] = entries[10]
+            data[start : start + dlen] = entries.tobytes()
+            break
+        pos += 8 + hlen + dlen
+    bad = tmp_path / "doubled.bag"
+    bad.write_bytes(bytes(data))
+    got = imuprop.read(bad)
+    # Every message once, in order, as written: the index was not trusted for that chunk.
+    assert np.array_equal(got.t_ns, stream.t_ns)
+    assert got.omega_b.tobytes() == stream.omega_b.tobytes()
+    (event,) = got.events
+    assert event.kind == "corrupt"
+    assert "lists a message record twice" in event.detail

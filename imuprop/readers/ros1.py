@@ -522,15 +522,20 @@ class _Located:
     chunks: list[_Chunk] = field(default_factory=list)
     size: int = 0
 
-    def add(self, chunk: _Chunk, index: Sequence[tuple[_I64, _I64]], base: int, end: int) -> None:
+    def add(self, chunk: _Chunk, index: Sequence[tuple[_I64, _I64]], base: int, end: int) -> bool:
+        """Add a chunk's indexed records; ``False`` (nothing added) when its index lists one record twice."""
         log_ns = np.concatenate([i[0] for i in index])
         offsets = np.concatenate([i[1] for i in index])
         order = np.argsort(offsets, kind="stable")  # file order inside the chunk
-        self.offsets.append(offsets[order] + base)
+        ordered = offsets[order]
+        if ordered.size > 1 and bool(np.any(ordered[1:] == ordered[:-1])):
+            return False
+        self.offsets.append(ordered + base)
         self.log_ns.append(log_ns[order])
         self.limit.append(np.full(offsets.size, end, np.int64))
         self.chunks.append(chunk)
         self.size += int(offsets.size)
+        return True
 
     @property
     def span(self) -> int:
@@ -559,9 +564,8 @@ def _ros1_batches(
         for chunk in wanted:
             bar.advance()
             index = [v for k, v in chunk.index.items() if k in conn_ids]
-            if chunk.indexed and chunk.compression == "none" and chunk.data_len == chunk.size:
-                if index:
-                    group.add(chunk, index, chunk.data_start, chunk.data_start + chunk.data_len)
+            mapped = chunk.indexed and chunk.compression == "none" and chunk.data_len == chunk.size
+            if mapped and (not index or group.add(chunk, index, chunk.data_start, chunk.data_start + chunk.data_len)):
                 if group.size >= _LOCATE_GROUP or group.span >= _GROUP_BYTES:
                     yield from _mapped_group(whole, group, bag=bag, label=label, events=events)
                     group = _Located()
@@ -588,17 +592,31 @@ def _ros1_batches(
                     )
                 )
                 continue
-            if chunk.indexed:
+            one = _Located()
+            if chunk.indexed and (not index or one.add(chunk, index, 0, buf.size)):
                 if index:
-                    one = _Located()
-                    one.add(chunk, index, 0, buf.size)
                     yield from _indexed_batch(buf, one, bag=bag, label=label, events=events)
-            else:
-                batch = _scanned_batch(buf, bag=bag, chunk=chunk, conn_ids=conn_ids, label=label, events=events)
-                if batch is not None:
-                    yield batch
+                continue
+            if chunk.indexed:
+                events.append(_doubled_index_event(bag, chunk, index, label))
+            batch = _scanned_batch(buf, bag=bag, chunk=chunk, conn_ids=conn_ids, label=label, events=events)
+            if batch is not None:
+                yield batch
     if group.size:
         yield from _mapped_group(whole, group, bag=bag, label=label, events=events)
+
+
+def _doubled_index_event(bag: _Ros1Bag, chunk: _Chunk, index: Sequence[tuple[_I64, _I64]], label: str) -> Event:
+    times = np.concatenate([v[0] for v in index])
+    return damage_event(
+        "corrupt",
+        f"{bag.path}: chunk at byte {chunk.pos}: its index lists a message record twice, so the chunk's "
+        f"records of {label} were read one by one instead",
+        int(times.min()),
+        int(times.max()),
+        byte=chunk.pos,
+        count=0,
+    )
 
 
 def _mapped_group(
