@@ -1341,3 +1341,16 @@ def test_ros1_index_listing_a_record_twice_reads_the_chunk_itself(tmp_path: Path
     (event,) = got.events
     assert event.kind == "corrupt"
     assert "lists a message record twice" in event.detail
+
+
+def test_rosbags_path_refuses_null_payloads_and_text_times(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # Compressed and unusual sqlite3 bags are read through rosbags' connection, row by row.
+    monkeypatch.setattr(ros2, "_sqlite_fast", lambda path: None)
+    db, stream = _edited_db3(tmp_path, 300)
+    assert imuprop.read(db).omega_b.tobytes() == stream.omega_b.tobytes()
+    db, _ = _edited_db3(tmp_path / "null", 300, "UPDATE messages SET data = NULL WHERE id = 7", loosen=True)
+    with pytest.raises(InputError, match=r"found no payload \(NULL\) in message 7 of"):
+        imuprop.read(db)
+    db, _ = _edited_db3(tmp_path / "text", 300, "UPDATE messages SET timestamp = 'x' WHERE id = 9", loosen=True)
+    with pytest.raises(InputError, match=r"found a str record time 'x' in message 9 of"):
+        imuprop.read(db)

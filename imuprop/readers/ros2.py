@@ -674,6 +674,14 @@ def _sqlite_batches(path: Path, reader: Any, topic: str, progress: bool) -> Iter
                 while rows := list(itertools.islice(cursor, _SQL_BATCH)):
                     bar.advance()
                     stamps, blobs = zip(*rows, strict=True)
+                    if not all(type(t) is int for t in stamps) or any(b is None for b in blobs):
+                        k = next(k for k, (t, b) in enumerate(rows) if type(t) is not int or b is None)
+                        t, b = rows[k]
+                        found = "no payload (NULL)" if b is None else f"a {type(t).__name__} record time {t!r}"
+                        raise InputError(
+                            f"{path}: expected an integer record time and a payload in every message of {topic}, "
+                            f"found {found} in message {read + k + 1} of {Path(storage.path).name}"
+                        )
                     log_ns = np.array(stamps, np.int64)
                     if per_message_zstd:
                         from backports import zstd
