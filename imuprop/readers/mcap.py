@@ -11,6 +11,7 @@ use the same machinery (see :mod:`imuprop.readers.ros2`).
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import mmap
 import struct
@@ -516,12 +517,21 @@ def _chunk_records(index: McapIndex, chunk: Any) -> tuple[_U8, int, int, int]:
 
 
 def _message_index(index: McapIndex, offset: int, channel_id: int) -> tuple[_I64, _I64]:
+    """Log times (ns) and record offsets a message index record at byte ``offset`` lists.
+
+    Raises:
+        ValueError: no message index of ``channel_id`` lies whole in the file at ``offset``.
+    """
     data = index.data
-    if data[offset] != _OP_MSGINDEX:
+    if not 0 <= offset <= len(data) - 15 or data[offset] != _OP_MSGINDEX:
         raise ValueError(f"no message index record at byte {offset}")
     if int.from_bytes(data[offset + 9 : offset + 11], "little") != channel_id:
         raise ValueError(f"message index at byte {offset} is for another channel")
     n = int.from_bytes(data[offset + 11 : offset + 15], "little")
+    if n % 16:
+        raise ValueError(f"message index at byte {offset} lists {n} bytes of entries, not whole 16-byte entries")
+    if 6 + n > int.from_bytes(data[offset + 1 : offset + 9], "little"):
+        raise ValueError(f"message index at byte {offset} lists {n} bytes of entries, more than its record holds")
     pairs = np.frombuffer(data, "<u8", n // 8, offset + 15).reshape(-1, 2)
     return pairs[:, 0].astype(np.int64), pairs[:, 1].astype(np.int64)
 
@@ -572,7 +582,10 @@ def topic_batches(
     :class:`_CrcAhead`) and checked before the batch is yielded. Once a batch has
     been consumed its pages are handed back to the page cache, so the mapping
     never holds much of the file in memory. Damaged chunks are skipped with an
-    event appended to ``events``.
+    event appended to ``events``. A chunk whose message index cannot be trusted
+    (unreadable, an entry listed twice, entries not matching the records) has
+    its records read instead, with a ``corrupt`` event; so has a chunk index
+    entry of the summary that disagrees with the chunk record it points to.
     """
     ids = {c.id for c in index.channels.values() if c.topic == topic}
     events = events if events is not None else []
@@ -590,18 +603,14 @@ def topic_batches(
     sums = _CrcAhead(index, wanted)
     try:
         with Progress(len(wanted), topic, progress) as bar:
-            for chunk in wanted:
+            for listed in wanted:
                 bar.advance()
+                chunk = listed
                 try:
+                    chunk = _checked_entry(index, listed, topic, events)
                     buf, base, end, crc = _chunk_records(index, chunk)
-                    parts = [
-                        _message_index(index, chunk.message_index_offsets[cid], cid)
-                        for cid in sorted(ids & chunk.message_index_offsets.keys())
-                    ]
-                    if parts:
-                        log_ns = np.concatenate([p[0] for p in parts])
-                        offsets = np.concatenate([p[1] for p in parts])
-                    else:
+                    log_ns, offsets, distrust = _listed(index, chunk, ids)
+                    if log_ns is None:  # no message index at all (they are optional): the records say
                         if crc and sums.result(chunk.chunk_start_offset, base, end) != crc:
                             raise ValueError("CRC mismatch")
                         crc = 0
@@ -614,10 +623,10 @@ def topic_batches(
                         yield from _yield_group(index, group, sums, ids=ids, topic=topic, events=events)
                         group = _Group()
                     one = _Group()
-                    one.add(buf, chunk, offsets, log_ns, base=base, end=end, crc=0)
+                    one.add(buf, chunk, offsets, log_ns, base=base, end=end, crc=0, distrust=distrust)
                     yield one.batch(index, ids, topic, events, sums)
                     continue
-                group.add(buf, chunk, offsets, log_ns, base=base, end=end, crc=crc)
+                group.add(buf, chunk, offsets, log_ns, base=base, end=end, crc=crc, distrust=distrust)
                 if group.size >= _LOCATE_GROUP or group.span >= _GROUP_BYTES:
                     yield from _yield_group(index, group, sums, ids=ids, topic=topic, events=events)
                     group = _Group()
@@ -625,6 +634,100 @@ def topic_batches(
             yield from _yield_group(index, group, sums, ids=ids, topic=topic, events=events)
     finally:
         sums.close()
+
+
+def _checked_entry(index: McapIndex, listed: Any, topic: str, events: list[Event]) -> Any:
+    """The chunk index entry to read a chunk by: the summary's, or one from the chunk's own header.
+
+    Checked here, as the chunk is read, rather than all at once beforehand:
+    touching every chunk's header first would map a page (and the kernel's
+    read-ahead) of each into memory. A ``corrupt`` event says when the
+    summary's entry was replaced.
+
+    Raises:
+        ValueError: no whole chunk record where the summary's entry says one starts.
+    """
+    entry, why = _usable_entry(index, listed)
+    if why:
+        events.append(
+            damage_event(
+                "corrupt",
+                f"{index.path}: the summary's chunk index entry for the chunk at byte "
+                f"{listed.chunk_start_offset} disagrees with the file ({why}); the chunk's own header was "
+                "used instead",
+                entry.message_start_time,
+                entry.message_end_time,
+                byte=listed.chunk_start_offset,
+                topic=topic,
+            )
+        )
+    return entry
+
+
+def _usable_entry(index: McapIndex, chunk: Any) -> tuple[Any, str]:
+    """The chunk index entry to read a chunk by, and what was wrong with the summary's (``""``: nothing).
+
+    The entry is checked against the chunk record it points to. When its
+    lengths disagree with the record's (one running past the end of the file,
+    say), an entry rebuilt from the record's own header is returned instead.
+
+    Raises:
+        ValueError: no chunk record lies whole in the file where the entry says one starts.
+    """
+    data, size, pos = index.data, len(index.data), chunk.chunk_start_offset
+    if not len(_MAGIC) <= pos <= size - 9 or data[pos] != _OP_CHUNK:
+        raise ValueError(f"no chunk record at byte {pos} of the {size}-byte file")
+    own = 9 + int.from_bytes(data[pos + 1 : pos + 9], "little")
+    if pos + own > size:
+        raise ValueError(f"its record of {own} bytes runs past the end of the {size}-byte file")
+    p = pos + 9
+    name_end = p + 32 + int.from_bytes(data[p + 28 : p + 32], "little")
+    if name_end + 8 > pos + own:
+        raise ValueError(f"its header runs past its own {own}-byte record")
+    rlen = int.from_bytes(data[name_end : name_end + 8], "little")
+    if name_end + 8 + rlen > pos + own:
+        raise ValueError(f"its header gives {rlen} bytes of records, more than its {own}-byte record holds")
+    if own == chunk.chunk_length and rlen == chunk.compressed_size:
+        return chunk, ""
+    try:
+        compression = bytes(data[p + 32 : name_end]).decode()
+    except UnicodeDecodeError:
+        raise ValueError(f"its compression name {bytes(data[p + 32 : name_end])!r} is not text") from None
+    entry = dataclasses.replace(
+        chunk,
+        chunk_length=own,
+        compressed_size=rlen,
+        uncompressed_size=int.from_bytes(data[p + 16 : p + 24], "little"),
+        compression=compression,
+        message_start_time=int.from_bytes(data[p : p + 8], "little"),
+        message_end_time=int.from_bytes(data[p + 8 : p + 16], "little"),
+    )
+    return entry, (
+        f"it gives the chunk {chunk.chunk_length} bytes with {chunk.compressed_size} of records, "
+        f"the chunk record holds {own} with {rlen}"
+    )
+
+
+def _listed(index: McapIndex, chunk: Any, ids: set[int]) -> tuple[_I64 | None, _I64, str]:
+    """What a chunk's message indexes list for ``ids``: log times (ns) and offsets in its records.
+
+    Returns:
+        The log times (``None`` when the chunk has no message index at all),
+        the offsets, and why the indexes cannot be trusted (``""`` when they
+        can be read; an unreadable one leaves both arrays empty).
+    """
+    parts = []
+    for cid in sorted(ids & chunk.message_index_offsets.keys()):
+        try:
+            parts.append(_message_index(index, chunk.message_index_offsets[cid], cid))
+        except (ValueError, IndexError) as exc:
+            empty = np.zeros(0, np.int64)
+            return empty, empty, f"the message index of channel {cid} is unreadable: {exc}"
+    if not parts:
+        return None, np.zeros(0, np.int64), ""
+    if len(parts) == 1:
+        return parts[0][0], parts[0][1], ""
+    return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts]), ""
 
 
 #: Messages of uncompressed chunks located in one numpy pass, at most.
@@ -667,8 +770,12 @@ class _CrcAhead:
     crc32 lets go of the interpreter while it sums a large buffer, so the sums
     (a pass over every byte of the chunks, images included) run beside the
     decoding instead of before it. The thread stays at most
-    :data:`_CRC_LEAD_BYTES` ahead of what :meth:`release` handed back, so the
-    file's mapping never holds much more than that in memory.
+    :data:`_CRC_LEAD_BYTES` ahead of the end of what :meth:`release` handed
+    back, so the file's mapping never holds much more than that in memory;
+    except that it may always go as far as the chunk :meth:`result` waits for,
+    so that the reader never waits on a chunk the thread is not allowed to sum
+    (the chunks wanted can lie far apart, with unwanted ones between that are
+    never released).
     """
 
     def __init__(self, index: McapIndex, chunks: list[Any]) -> None:
@@ -683,7 +790,8 @@ class _CrcAhead:
                 self._jobs.append((c.chunk_start_offset, start, end))
         self._ranges = {pos: (start, end) for pos, start, end in self._jobs}
         self._sums: dict[int, int] = {}
-        self._released = self._jobs[0][1] if self._jobs else 0
+        #: The thread sums no chunk starting the lead or more past this byte.
+        self._floor = self._jobs[0][1] if self._jobs else 0
         self._stop = False
         self._cv = threading.Condition()
         self._thread = threading.Thread(target=self._run, name="mcap-crc", daemon=True)
@@ -695,7 +803,7 @@ class _CrcAhead:
         try:
             for pos, start, end in self._jobs:
                 with self._cv:
-                    self._cv.wait_for(lambda s=start: self._stop or s - self._released < _CRC_LEAD_BYTES)  # type: ignore[misc]
+                    self._cv.wait_for(lambda s=start: self._stop or s - self._floor < _CRC_LEAD_BYTES)  # type: ignore[misc]
                     if self._stop:
                         return
                 value = crc32(view[start:end])
@@ -717,6 +825,9 @@ class _CrcAhead:
         if self._ranges.get(pos) != (start, end):
             return crc32(memoryview(self._data)[start:end])
         with self._cv:
+            if start - self._floor >= _CRC_LEAD_BYTES:  # needed now, yet past the lead: let the thread reach it
+                self._floor = start - _CRC_LEAD_BYTES + 1
+                self._cv.notify_all()
             self._cv.wait_for(lambda: pos in self._sums or self._stop)
             value = self._sums.pop(pos, None)
         return crc32(memoryview(self._data)[start:end]) if value is None else value
@@ -725,7 +836,7 @@ class _CrcAhead:
         """Bytes ``start..end`` of the file are no longer needed: drop them from memory, let the thread go on."""
         release_pages(self._data, start, end)
         with self._cv:
-            self._released = max(self._released, end)
+            self._floor = max(self._floor, end)
             self._cv.notify_all()
 
     def close(self) -> None:
@@ -748,71 +859,167 @@ class _Group:
     chunks: list[Any] = field(default_factory=list)
     crcs: list[int] = field(default_factory=list)
     ranges: list[tuple[int, int]] = field(default_factory=list)
+    #: Per chunk, why its message index cannot be trusted ("" when it can so far).
+    distrust: list[str] = field(default_factory=list)
     size: int = 0
     span: int = 0
 
-    def add(self, buf: _U8, chunk: Any, offsets: _I64, log_ns: _I64, *, base: int, end: int, crc: int) -> None:
-        order = None if offsets.size < 2 or np.all(offsets[1:] > offsets[:-1]) else np.argsort(offsets, kind="stable")
+    def add(
+        self, buf: _U8, chunk: Any, offsets: _I64, log_ns: _I64, *, base: int, end: int, crc: int, distrust: str = ""
+    ) -> None:
+        """Add a chunk whose records are bytes ``base..end`` of ``buf``.
+
+        Args:
+            buf: the buffer holding the chunk's records.
+            chunk: its chunk index entry.
+            offsets: where the index says its messages of the topic start, from ``base``.
+            log_ns: their log times (ns), as the index lists them.
+            base: first byte of its records in ``buf``.
+            end: the byte after them.
+            crc: the CRC of its records still to check (0: none).
+            distrust: why its message index cannot be trusted ("" when nothing is known against it);
+                an index listing one offset twice cannot be either.
+        """
+        if offsets.size >= 2 and not np.all(offsets[1:] > offsets[:-1]):
+            order = np.argsort(offsets, kind="stable")
+            offsets, log_ns = offsets[order], log_ns[order]
+            twice = int(np.count_nonzero(offsets[1:] == offsets[:-1]))
+            if twice and not distrust:
+                distrust = f"{twice} of its {offsets.size} entries repeat an offset listed already"
         self.buf = buf
-        self.offsets.append((offsets if order is None else offsets[order]) + base)
-        self.log_ns.append(log_ns if order is None else log_ns[order])
+        self.offsets.append(offsets + base)
+        self.log_ns.append(log_ns)
         self.limit.append(np.full(offsets.size, end, np.int64))
         self.chunks.append(chunk)
         self.crcs.append(crc)
         self.ranges.append((base, end))
+        self.distrust.append(distrust)
         self.size += int(offsets.size)
         self.span = chunk.chunk_start_offset + chunk.chunk_length - self.chunks[0].chunk_start_offset
 
-    def batch(
-        self, index: McapIndex, ids: set[int], topic: str, events: list[Event], sums: _CrcAhead
-    ) -> RawBatch:
-        """The verified payloads; chunks failing their CRC and records not matching the index are reported."""
+    def batch(self, index: McapIndex, ids: set[int], topic: str, events: list[Event], sums: _CrcAhead) -> RawBatch:
+        """The verified payloads; chunks failing their CRC are reported and skipped.
+
+        A chunk whose message index cannot be trusted, or lists a record that is
+        not there (another opcode, channel or log time, or not whole), has its
+        records read instead of its index, with a ``corrupt`` event.
+        """
         for k, (chunk, crc, (start, end)) in enumerate(zip(self.chunks, self.crcs, self.ranges, strict=True)):
             if crc and sums.result(chunk.chunk_start_offset, start, end) != crc:
                 events.append(_damaged(index, chunk, ids, topic, "CRC mismatch"))
                 self.offsets[k] = self.offsets[k][:0]
                 self.log_ns[k] = self.log_ns[k][:0]
                 self.limit[k] = self.limit[k][:0]
+                self.distrust[k] = ""  # nothing in it is read
         buf = self.buf
         mapped = buf is index.whole
         offsets, log_ns, limit = np.concatenate(self.offsets), np.concatenate(self.log_ns), np.concatenate(self.limit)
-        ok = (offsets >= 0) & (offsets + 31 <= limit)
-        length = np.zeros(offsets.size, np.int64)
-        if np.any(ok):
-            all_ok = bool(np.all(ok))
-            o = offsets if all_ok else offsets[ok]
-            head = gather_rows(buf, o, 31)
-            n = head[:, 1:9].copy().view("<u8")[:, 0].astype(np.int64)
-            channel = head[:, 9:11].copy().view("<u2")[:, 0]
-            t = head[:, 15:23].copy().view("<u8")[:, 0].astype(np.int64)
-            good = (head[:, 0] == _OP_MESSAGE) & (n >= 22)
-            good &= channel == next(iter(ids)) if len(ids) == 1 else np.isin(channel, list(ids))
-            good &= (o + 9 + n <= (limit if all_ok else limit[ok])) & (t == (log_ns if all_ok else log_ns[ok]))
-            if all_ok:
-                length, ok = n, good
-            else:
-                length[ok] = n
-                ok[np.flatnonzero(ok)] = good
-        if not np.all(ok):
-            sizes = np.cumsum([0] + [x.size for x in self.offsets])
-            for k, chunk in enumerate(self.chunks):
-                bad = log_ns[sizes[k] : sizes[k + 1]][~ok[sizes[k] : sizes[k + 1]]]
-                if bad.size:
-                    events.append(
-                        damage_event(
-                            "corrupt",
-                            f"{index.path}: chunk at byte {chunk.chunk_start_offset}: {bad.size} of "
-                            f"{sizes[k + 1] - sizes[k]} message record(s) of {topic} do not match the message "
-                            "index and were skipped",
-                            int(bad.min()),
-                            int(bad.max()),
-                            byte=chunk.chunk_start_offset,
-                            count=int(bad.size),
-                            topic=topic,
-                        )
+        ok, length = _locate(buf, offsets, log_ns, limit, ids)
+        if not any(self.distrust) and np.all(ok):
+            return RawBatch(buf, offsets + 31, length - 22, log_ns, mapped=mapped)
+        sizes = np.cumsum([0] + [x.size for x in self.offsets])
+        misses = [int(np.count_nonzero(~ok[sizes[k] : sizes[k + 1]])) for k in range(len(self.chunks))]
+        redo = [k for k, why in enumerate(self.distrust) if why or misses[k]]
+        for k in redo:
+            start, end = self.ranges[k]
+            why = self.distrust[k] or f"{misses[k]} of its {self.offsets[k].size} entries do not match the records"
+            found_ns, found = _scan_records(buf[start:end], ids)
+            listed_at = (self.log_ns[k], self.offsets[k] - start)
+            events.append(_reread(index, self.chunks[k], topic, why=why, listed=listed_at, found=(found_ns, found)))
+            self.offsets[k], self.log_ns[k] = found + start, found_ns
+            self.limit[k] = np.full(found.size, end, np.int64)
+        offsets, log_ns, limit = np.concatenate(self.offsets), np.concatenate(self.log_ns), np.concatenate(self.limit)
+        ok, length = _locate(buf, offsets, log_ns, limit, ids)
+        sizes = np.cumsum([0] + [x.size for x in self.offsets])
+        for k in redo:  # the chunks read by their records: what is still not a whole message record
+            bad = log_ns[sizes[k] : sizes[k + 1]][~ok[sizes[k] : sizes[k + 1]]]
+            if bad.size:
+                chunk = self.chunks[k]
+                events.append(
+                    damage_event(
+                        "corrupt",
+                        f"{index.path}: chunk at byte {chunk.chunk_start_offset}: {bad.size} of the "
+                        f"{sizes[k + 1] - sizes[k]} message record(s) of {topic} read from its records are not "
+                        "whole and were skipped",
+                        int(bad.min()),
+                        int(bad.max()),
+                        byte=chunk.chunk_start_offset,
+                        count=int(bad.size),
+                        topic=topic,
                     )
-            return RawBatch(buf, offsets[ok] + 31, length[ok] - 22, log_ns[ok], mapped=mapped)
-        return RawBatch(buf, offsets + 31, length - 22, log_ns, mapped=mapped)
+                )
+        return RawBatch(buf, offsets[ok] + 31, length[ok] - 22, log_ns[ok], mapped=mapped)
+
+
+def _locate(buf: _U8, offsets: _I64, log_ns: _I64, limit: _I64, ids: set[int]) -> tuple[NDArray[np.bool_], _I64]:
+    """Which listed message records are there, and their record lengths.
+
+    Args:
+        buf: the buffer of the records.
+        offsets: where each listed record starts in ``buf``.
+        log_ns: the log time (ns) each is listed with.
+        limit: the end of the records each must lie inside.
+        ids: the channels wanted.
+
+    Returns:
+        Per entry, whether a whole message record of ``ids`` with that log time
+        starts there, and its record length (0 where there is none).
+    """
+    ok = (offsets >= 0) & (offsets + 31 <= limit)
+    length = np.zeros(offsets.size, np.int64)
+    if np.any(ok):
+        all_ok = bool(np.all(ok))
+        o = offsets if all_ok else offsets[ok]
+        head = gather_rows(buf, o, 31)
+        n = head[:, 1:9].copy().view("<u8")[:, 0].astype(np.int64)
+        channel = head[:, 9:11].copy().view("<u2")[:, 0]
+        t = head[:, 15:23].copy().view("<u8")[:, 0].astype(np.int64)
+        good = (head[:, 0] == _OP_MESSAGE) & (n >= 22)
+        good &= channel == next(iter(ids)) if len(ids) == 1 else np.isin(channel, list(ids))
+        good &= (o + 9 + n <= (limit if all_ok else limit[ok])) & (t == (log_ns if all_ok else log_ns[ok]))
+        if all_ok:
+            length, ok = n, good
+        else:
+            length[ok] = n
+            ok[np.flatnonzero(ok)] = good
+    return ok, length
+
+
+def _reread(
+    index: McapIndex, chunk: Any, topic: str, *, why: str, listed: tuple[_I64, _I64], found: tuple[_I64, _I64]
+) -> Event:
+    """The ``corrupt`` event of a chunk whose records were read because its message index was inconsistent.
+
+    Args:
+        index: the file.
+        chunk: the chunk's index entry.
+        topic: the topic read.
+        why: what was wrong with the message index.
+        listed: log times (ns) and offsets (in the chunk's records) its message index lists.
+        found: log times (ns) and offsets of the message records of ``topic`` read from the chunk.
+    """
+    (listed_ns, listed_at), (found_ns, found_at) = listed, found
+    right = np.zeros(found_at.size, bool)
+    if listed_at.size and found_at.size:
+        unique, first = np.unique(listed_at, return_index=True)
+        k = np.minimum(np.searchsorted(unique, found_at), unique.size - 1)
+        right = (unique[k] == found_at) & (listed_ns[first[k]] == found_ns)
+    wrong = int(found_at.size - np.count_nonzero(right))
+    times = np.concatenate([found_ns, listed_ns])
+    t0, t1 = (int(times.min()), int(times.max())) if times.size else (chunk.message_start_time, chunk.message_end_time)
+    return damage_event(
+        "corrupt",
+        f"{index.path}: chunk at byte {chunk.chunk_start_offset}: its message index of {topic} is inconsistent "
+        f"({why}), so its records were read instead: {found_at.size} message(s) of {topic} where the index has "
+        f"{listed_at.size} entries, {wrong} of those messages listed wrongly or not at all",
+        t0,
+        t1,
+        byte=chunk.chunk_start_offset,
+        topic=topic,
+        records_read=int(found_at.size),
+        index_entries=int(listed_at.size),
+        misindexed=wrong,
+    )
 
 
 def _channel_of(index: McapIndex, topic: str) -> Channel:
