@@ -410,6 +410,8 @@ def _inner_records(buf: bytes) -> tuple[list[Any], int]:
     records: list[Any] = []
     pos, end = 0, len(buf)
     while pos + 9 <= end:
+        if buf[pos] == 0:
+            break  # opcode 0 is reserved: past here is not records (zeros a crash left, say)
         nxt = pos + 9 + int.from_bytes(buf[pos + 1 : pos + 9], "little")
         if nxt > end:
             break
