@@ -1269,8 +1269,8 @@ def test_sqlite_null_and_comma_timestamps_do_not_shift_record_times(tmp_path: Pa
         imuprop.read(db, time_source="log")
 
 
-def test_sqlite_rows_still_in_the_write_ahead_log_are_read(tmp_path: Path) -> None:
-    # A recorder in WAL mode that stopped before checkpointing leaves its last rows in x.db3-wal.
+def _bag_with_rows_in_its_wal(tmp_path: Path, *, metadata: bool) -> tuple[Path, Path, GyroStream]:
+    """A bag whose recorder, in WAL mode, stopped before checkpointing: its last 1000 rows are in x.db3-wal."""
     import pickle
     import subprocess
     import sys
@@ -1278,7 +1278,8 @@ def test_sqlite_rows_still_in_the_write_ahead_log_are_read(tmp_path: Path) -> No
     stream = _stream(n=3000)
     folder = write_bag(tmp_path / "bag", stream)
     (db,) = folder.glob("*.db3")
-    (folder / "metadata.yaml").unlink()
+    if not metadata:
+        (folder / "metadata.yaml").unlink()
     with contextlib.closing(sqlite3.connect(db)) as con:
         con.execute("PRAGMA journal_mode=WAL")
         rows = con.execute("SELECT id, topic_id, timestamp, data FROM messages WHERE id > 2000").fetchall()
@@ -1295,6 +1296,12 @@ def test_sqlite_rows_still_in_the_write_ahead_log_are_read(tmp_path: Path) -> No
     )
     subprocess.run([sys.executable, "-c", writer, str(db), str(saved)], check=True)
     assert (folder / f"{db.name}-wal").stat().st_size > 0
+    return folder, db, stream
+
+
+@pytest.mark.parametrize("metadata", [False, True], ids=["crashed", "with-metadata"])
+def test_sqlite_rows_still_in_the_write_ahead_log_are_read(tmp_path: Path, metadata: bool) -> None:
+    folder, db, stream = _bag_with_rows_in_its_wal(tmp_path, metadata=metadata)
     for target in (folder, db):
         got = imuprop.read(target)
         assert np.array_equal(got.t_ns, stream.t_ns)
@@ -1354,3 +1361,13 @@ def test_rosbags_path_refuses_null_payloads_and_text_times(tmp_path: Path, monke
     db, _ = _edited_db3(tmp_path / "text", 300, "UPDATE messages SET timestamp = 'x' WHERE id = 9", loosen=True)
     with pytest.raises(InputError, match=r"found a str record time 'x' in message 9 of"):
         imuprop.read(db)
+
+
+def test_rosbags_path_refuses_rows_it_cannot_see_in_a_write_ahead_log(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # rosbags' reader (compressed or unusual bags) opens the database immutable: the log's rows would be lost.
+    folder, _, _ = _bag_with_rows_in_its_wal(tmp_path, metadata=True)
+    monkeypatch.setattr(ros2, "_sqlite_fast", lambda path: None)
+    with pytest.raises(InputError, match=r"found bag\.db3-wal, which rosbags' reader .* does not read"):
+        imuprop.read(folder)

@@ -121,12 +121,27 @@ def _sqlite_connect(file: Path) -> Any:
     """
     import apsw
 
-    wal = file.with_name(file.name + "-wal")
-    uri = f"file:{file}?mode=ro" if wal.is_file() and wal.stat().st_size else f"file:{file}?immutable=1"
+    wal = _write_ahead_log(file)
+    uri = f"file:{file}?mode=ro" if wal is not None else f"file:{file}?immutable=1"
     db = apsw.Connection(uri, flags=apsw.SQLITE_OPEN_READONLY | apsw.SQLITE_OPEN_URI)
+    if wal is not None:
+        try:
+            db.execute("PRAGMA schema_version").fetchall()  # reads the log's index
+        except apsw.Error as exc:
+            db.close()
+            raise InputError(
+                f"{file}: expected to read the rows in its write-ahead log {wal.name}, found that sqlite cannot "
+                f"without writing {file.name}-shm beside it ({exc}); copy the bag to a writable folder"
+            ) from None
     # Pages read through a mapping rather than copied into sqlite's cache: a quarter less time per scan.
     db.execute(f"PRAGMA mmap_size = {_SQL_MMAP_BYTES}")
     return db
+
+
+def _write_ahead_log(file: Path) -> Path | None:
+    """The non-empty ``-wal`` file beside a storage file (rows a recorder had not yet checkpointed), if any."""
+    wal = file.with_name(file.name + "-wal")
+    return wal if wal.is_file() and wal.stat().st_size > 0 else None
 
 
 #: Bytes of a storage file sqlite may map at once.
@@ -183,9 +198,11 @@ def _sqlite_fast(path: Path) -> _SqliteBag | None:
     try:
         for file in files:
             opened.append(_sqlite_file(file, None if path.is_dir() else topics, definitions))
-    except Exception:
+    except Exception as exc:
         for f in opened:
             f.db.close()
+        if isinstance(exc, InputError):
+            raise  # a write-ahead log that cannot be read: rosbags' reader would not see its rows either
         return None
     return _SqliteBag(path, opened, sorted(topics.values(), key=lambda t: t.name), definitions, path.is_dir())
 
@@ -563,11 +580,20 @@ def _open_or_lone(path: Path) -> Any:
         InputError: rosbags cannot open the bag and no lone storage file stands in for it.
     """
     try:
-        return _ros2_open(path)
+        reader = _ros2_open(path)
     except InputError:
         if (lone := _lone_storage(path)) is None:
             raise
         return lone
+    files = [path] if path.is_file() else sorted(path.glob("*.db3"))
+    if wal := next((w for f in files if (w := _write_ahead_log(f)) is not None), None):
+        reader.close()
+        raise InputError(
+            f"{path}: expected a bag without rows in a write-ahead log, found {wal.name}, which rosbags' reader "
+            "(used for compressed or unusual bags) does not read; checkpoint it first "
+            f"(sqlite3 {wal.name[:-4]} 'PRAGMA wal_checkpoint')"
+        )
+    return reader
 
 
 def _lone_reader(lone: Path) -> ModuleType:
