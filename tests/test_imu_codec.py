@@ -387,3 +387,16 @@ def test_a_cut_chunk_expands_to_at_most_the_cap(compression: str, monkeypatch: p
     out = imu_codec.decompress_prefix(compression, cut, 2**40)  # a header claiming a terabyte
     assert 0 < len(out) <= 1 << 20
     assert data.startswith(bytes(out))
+
+
+def test_bz2_data_of_several_streams_expands_through_all_of_them() -> None:
+    import bz2
+
+    from imuprop.readers.imu_codec import decompress, decompress_prefix
+
+    rng = np.random.default_rng(1)
+    a, b = rng.integers(0, 8, 60_000, dtype=np.uint8).tobytes(), rng.integers(0, 8, 50_000, dtype=np.uint8).tobytes()
+    packed = bz2.compress(a) + bz2.compress(b)  # what rosbags' reader and bz2.decompress accept
+    assert decompress("bz2", packed, len(a) + len(b)) == a + b
+    assert decompress_prefix("bz2", packed, 1 << 20) == a + b
+    assert decompress_prefix("bz2", packed[: len(bz2.compress(a)) + 10], 1 << 20) == a  # cut in the second

@@ -925,6 +925,29 @@ def release_pages(data: Any, start: int, end: int) -> None:
         data.madvise(mmap.MADV_DONTNEED, lo, hi - lo)
 
 
+class _Bz2Streams:
+    """A bz2 decoder that goes on through one stream after another (bz2's own stops after the first)."""
+
+    def __init__(self) -> None:
+        import bz2
+
+        self._new = bz2.BZ2Decompressor
+        self._dec = bz2.BZ2Decompressor()
+
+    def decompress(self, data: bytes, max_length: int) -> bytes:
+        """At most ``max_length`` bytes of what ``data`` (the next input) expands to."""
+        out = b""
+        while True:
+            if self._dec.eof:
+                data, self._dec = self._dec.unused_data + data, self._new()
+            if not data and not out:
+                return out
+            out += self._dec.decompress(data, max_length=max_length - len(out))
+            data = b""
+            if not self._dec.eof or not self._dec.unused_data or len(out) >= max_length:
+                return out
+
+
 #: Bytes a chunk may expand to: a header claiming more is damaged or hostile (a chunk is normally a few MB).
 MAX_CHUNK_BYTES = 256 << 20
 
@@ -947,9 +970,7 @@ def decompress(compression: str, raw: memoryview | bytes, size: int) -> bytes | 
         if compression in ("", "none"):
             out: bytes | memoryview = raw
         elif compression == "bz2":
-            import bz2
-
-            out = bz2.BZ2Decompressor().decompress(raw, max_length=size + 1)
+            out = _Bz2Streams().decompress(bytes(raw), size + 1)
         elif compression == "lz4":
             import lz4.frame  # type: ignore[import-untyped]
 
@@ -1009,9 +1030,7 @@ def decompress_prefix(compression: str, raw: memoryview | bytes, size: int) -> b
 
             dec: Any = lz4.frame.LZ4FrameDecompressor()
         else:
-            import bz2
-
-            dec = bz2.BZ2Decompressor()
+            dec = _Bz2Streams()
 
         def feed(piece: bytes, room: int) -> bytes:
             return bytes(dec.decompress(piece, max_length=room))

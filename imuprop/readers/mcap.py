@@ -373,6 +373,11 @@ class _Fields:
         return self.take(self.uint(4)).decode()
 
 
+#: The only records a chunk holds (MCAP specification): Schema, Channel and Message. A walk through a
+#: chunk stops at anything else, so filler cannot make it step through millions of empty records.
+_CHUNK_OPS = frozenset({_OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE})
+
+
 def _inner_record(op: int, body: bytes) -> Any:
     """A Schema, Channel or Message record from its body; ``None`` for other opcodes.
 
@@ -410,8 +415,8 @@ def _inner_records(buf: bytes) -> tuple[list[Any], int]:
     records: list[Any] = []
     pos, end = 0, len(buf)
     while pos + 9 <= end:
-        if buf[pos] == 0:
-            break  # opcode 0 is reserved: past here is not records (zeros a crash left, say)
+        if buf[pos] not in _CHUNK_OPS:
+            break  # past here is not a chunk's records (zeros a crash left, say)
         nxt = pos + 9 + int.from_bytes(buf[pos + 1 : pos + 9], "little")
         if nxt > end:
             break
@@ -565,6 +570,8 @@ def _scan_records(buf: _U8, ids: set[int]) -> tuple[_I64, _I64]:
     offs: list[int] = []
     while pos + 9 <= end:
         op = raw[pos]
+        if op not in _CHUNK_OPS:
+            break  # past here is not a chunk's records: what came before is kept, the CRC vouched for it
         length = int.from_bytes(raw[pos + 1 : pos + 9], "little")
         if op == _OP_MESSAGE and int.from_bytes(raw[pos + 9 : pos + 11], "little") in ids:
             times.append(int.from_bytes(raw[pos + 15 : pos + 23], "little"))

@@ -450,9 +450,10 @@ def _records(buf: _U8) -> Iterator[tuple[int, dict[str, bytes], int, int, int]]:
         at = pos
         fields, dstart, dlen, pos = _record(raw, pos, end)
         op = fields.get("op", b"")
-        if len(op) != 1:
-            # Every record names its op: past here is not records (zeros a crash left, say).
-            raise ValueError(f"record at byte {at} of the chunk has no op field")
+        if len(op) != 1 or op[0] not in (_OP_MSG, _OP_CONN):
+            # A chunk holds messages and connections only: past here is not records (zeros a crash
+            # left, or filler that would make the walk step through millions of them).
+            raise ValueError(f"record at byte {at} of the chunk is neither a message nor a connection")
         yield op[0], fields, dstart, dlen, at
 
 
