@@ -464,3 +464,39 @@ def test_the_only_chunk_starting_outside_the_file_is_a_one_line_error(tmp_path: 
     assert result.exit_code == 1
     assert isinstance(result.exception, SystemExit)
     assert "Traceback" not in result.output
+
+
+def test_one_topic_on_channels_of_different_definitions_is_refused(tmp_path: Path) -> None:
+    # One decoder serves a topic: channels that define its type differently (fields swapped here)
+    # would have half the messages read with the wrong layout.
+    from mcap.writer import Writer
+
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    imu = "sensor_msgs/msg/Imu"
+    standard = store.generate_msgdef(imu)[0]
+    swapped = standard.replace("angular_velocity\n", "tmp_vector\n").replace(
+        "linear_acceleration\n", "angular_velocity\n"
+    ).replace("tmp_vector\n", "linear_acceleration\n")
+    assert swapped != standard
+    path = tmp_path / "two.mcap"
+    with path.open("wb") as f:
+        w = Writer(f)
+        w.start(profile="ros2")
+        for k, text in enumerate((standard, swapped)):
+            sid = w.register_schema(imu, "ros2msg", text.encode())
+            cid = w.register_channel("/imu", "cdr", sid)
+            msg = store.types[imu](
+                header=store.types["std_msgs/msg/Header"](
+                    stamp=store.types["builtin_interfaces/msg/Time"](sec=k, nanosec=0), frame_id="imu"
+                ),
+                orientation=store.types["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
+                orientation_covariance=np.zeros(9),
+                angular_velocity=store.types["geometry_msgs/msg/Vector3"](x=1.0, y=2.0, z=3.0),
+                angular_velocity_covariance=np.zeros(9),
+                linear_acceleration=store.types["geometry_msgs/msg/Vector3"](x=4.0, y=5.0, z=6.0),
+                linear_acceleration_covariance=np.zeros(9),
+            )
+            w.add_message(cid, k, bytes(store.serialize_cdr(msg, imu)), k)
+        w.finish()
+    with pytest.raises(InputError, match=r"topic /imu: expected its 2 channels to share one message definition"):
+        imuprop.read(path)

@@ -1032,7 +1032,20 @@ def _reread(
 
 
 def _channel_of(index: McapIndex, topic: str) -> Channel:
-    ch = next(c for c in index.channels.values() if c.topic == topic)
+    """The channel of ``topic`` (all its channels, when several, must share one encoding and schema).
+
+    Raises:
+        InputError: channels that define the topic's type differently (one decoder cannot read them all),
+            or an encoding this reader does not decode.
+    """
+    chs = [c for c in index.channels.values() if c.topic == topic]
+    ch = chs[0]
+    kinds = {(c.encoding, c.schema_encoding, c.schema_data) for c in chs}
+    if len(kinds) > 1:
+        raise InputError(
+            f"{index.path}: topic {topic}: expected its {len(chs)} channels to share one message definition, "
+            f"found {len(kinds)} different ones"
+        )
     if ch.encoding not in ENCODINGS:
         raise InputError(f"{index.path}: topic {topic}: expected message encoding cdr or ros1, found {ch.encoding!r}")
     return ch

@@ -723,7 +723,19 @@ def _ros1_prepare(bag: _Ros1Bag) -> None:
         raise InputError(f"{bag.path}: expected connection records describing the topics, found none ({detail})")
 
 
-def _ros1_deserializer(conn: _Conn) -> tuple[Deserializer, bool]:
+def _ros1_deserializer(path: Path, conns: Sequence[_Conn]) -> tuple[Deserializer, bool]:
+    """The deserializer of a topic's connections and whether the fixed layout may be trusted.
+
+    Raises:
+        InputError: connections that define the topic's type differently (one decoder cannot read them all).
+    """
+    kinds = {c.md5sum or c.definition for c in conns}  # the md5 sums the definition up, when there is one
+    if len(kinds) > 1:
+        raise InputError(
+            f"{path}: topic {conns[0].topic}: expected its {len(conns)} connections to share one message "
+            f"definition, found {len(kinds)} different ones"
+        )
+    conn = conns[0]
     return Deserializer(conn.msgtype, "ros1", conn.definition, "msg", ros1=True), conn.md5sum in ("", ROS1_IMU_MD5)
 
 
@@ -753,7 +765,7 @@ def read(path: Path, options: ReadOptions) -> GyroStream:
     chosen = choose_imu_topic(str(path), _ros1_topics(bag), options.topic)
     conns = [c for c in bag.conns.values() if c.topic == chosen.name]
     ids = {c.conn for c in conns}
-    des, trusted = _ros1_deserializer(conns[0])
+    des, trusted = _ros1_deserializer(path, conns)
     events = bag.events(ids, chosen.name)
     batches = _ros1_batches(bag, ids, options.progress, chosen.name, events)
     arrays, log_ns, failed = decode_batches(batches, "ros1", des, trusted)
@@ -792,7 +804,7 @@ def read_orientation(path: Path, topic: str, options: ReadOptions) -> Orientatio
         raise InputError(f"{path}: expected topic {topic!r}, found {', '.join(t.name for t in _ros1_topics(bag))}")
     conns = [c for c in bag.conns.values() if c.topic == topic]
     ids = {c.conn for c in conns}
-    des, _ = _ros1_deserializer(conns[0])
+    des, _ = _ros1_deserializer(path, conns)
     events = bag.events(ids, topic)
     batches = _ros1_batches(bag, ids, options.progress, topic, events)
     if bag.listed(ids) is None:
