@@ -500,3 +500,27 @@ def test_one_topic_on_channels_of_different_definitions_is_refused(tmp_path: Pat
         w.finish()
     with pytest.raises(InputError, match=r"topic /imu: expected its 2 channels to share one message definition"):
         imuprop.read(path)
+
+
+def test_a_summary_listing_a_chunk_twice_reads_it_once(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import mcap.reader
+
+    from imuprop.writers.bag import ImuTopic, write_bag
+
+    stream = synthetic_stream(3000, 17, t0_ns=1_650_000_000_000_000_017, dt_ns=4_000_000, frame_id="imu")
+    path = write_bag(tmp_path / "log.mcap", [ImuTopic("/imu", stream)], chunk_bytes=32 << 10)
+    real = mcap.reader.SeekingReader.get_summary
+
+    def doubled(self: Any) -> Any:  # the summary as a damaged file would give it: one chunk listed twice
+        summary = real(self)
+        assert summary is not None
+        assert len(summary.chunk_indexes) > 2
+        summary.chunk_indexes = [*summary.chunk_indexes, summary.chunk_indexes[1]]
+        return summary
+
+    monkeypatch.setattr(mcap.reader.SeekingReader, "get_summary", doubled)
+    got = imuprop.read(path)
+    assert np.array_equal(got.t_ns, stream.t_ns)
+    assert got.omega_b.tobytes() == stream.omega_b.tobytes()
+    (event,) = got.events
+    assert (event.kind, "lists 1 chunk(s) more than once" in event.detail) == ("corrupt", True)

@@ -142,8 +142,22 @@ def open_index(path: Path) -> McapIndex:
     if summary is not None and summary.chunk_indexes:
         channels = {cid: _channel(ch, summary.schemas) for cid, ch in summary.channels.items()}
         counts = dict(summary.statistics.channel_message_counts) if summary.statistics else {}
-        chunks = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
-        return McapIndex(path, data, channels, chunks, counts, profile=profile, counted=summary.statistics is not None)
+        # A summary listing one chunk twice would have its messages read twice.
+        unique = {c.chunk_start_offset: c for c in summary.chunk_indexes}
+        chunks = sorted(unique.values(), key=lambda c: c.chunk_start_offset)
+        index = McapIndex(path, data, channels, chunks, counts, profile=profile, counted=summary.statistics is not None)
+        if len(unique) < len(summary.chunk_indexes):
+            extra = len(summary.chunk_indexes) - len(unique)
+            index.events.append(
+                damage_event(
+                    "corrupt",
+                    f"{path}: the summary lists {extra} chunk(s) more than once; each chunk was read once",
+                    None,
+                    byte=0,
+                    count=0,
+                )
+            )
+        return index
     return _walk(path, data, problem, profile)
 
 
