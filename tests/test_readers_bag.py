@@ -6,6 +6,7 @@ import contextlib
 import re
 import shutil
 import sqlite3
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -1321,26 +1322,50 @@ def test_metadata_listing_a_storage_file_twice_reads_it_once(tmp_path: Path) -> 
     assert np.array_equal(got.t_ns, stream.t_ns)
 
 
-@pytest.mark.parametrize("compression", ["none", "lz4"])
-def test_ros1_index_listing_a_record_twice_reads_the_chunk_itself(tmp_path: Path, compression: str) -> None:
+def _edit_first_index(path: Path, out: Path, edit: Callable[[np.ndarray], None]) -> Path:
+    """``path`` with the entries (sec, nsec, offset) of its first index-data record changed by ``edit``."""
     import struct
 
-    path, stream = _bag(tmp_path, compression, n=400)
     data = bytearray(path.read_bytes())
     pos = 13 + 4 + struct.unpack_from("<I", data, 13)[0]  # after the bag header's header
     pos += 4 + struct.unpack_from("<I", data, pos)[0]  # and its data
-    while True:  # the first index-data record: overwrite entry 11 with entry 10 (time and offset)
+    while True:
         hlen = struct.unpack_from("<I", data, pos)[0]
         dlen = struct.unpack_from("<I", data, pos + 4 + hlen)[0]
         if b"op=\x04" in bytes(data[pos + 4 : pos + 4 + hlen]):
             start = pos + 8 + hlen
             entries = np.frombuffer(bytes(data[start : start + dlen]), "<u4").reshape(-1, 3).copy()
-            entries[11] = entries[10]
+            edit(entries)
             data[start : start + dlen] = entries.tobytes()
             break
         pos += 8 + hlen + dlen
-    bad = tmp_path / "doubled.bag"
-    bad.write_bytes(bytes(data))
+    out.write_bytes(bytes(data))
+    return out
+
+
+def test_ros1_index_entry_at_the_connection_record_is_not_a_second_copy(tmp_path: Path) -> None:
+    # An entry may point at the connection record just before its message; one that leads to a
+    # message another entry names is damage: the message it stood for is reported lost, none doubled.
+    path, stream = _bag(tmp_path, "none", n=400)
+
+    def at_connection(entries: np.ndarray) -> None:
+        entries[5, 2] = 0
+
+    got = imuprop.read(_edit_first_index(path, tmp_path / "bad.bag", at_connection))
+    assert np.array_equal(got.t_ns, np.delete(stream.t_ns, 5))
+    assert got.omega_b.tobytes() == np.delete(stream.omega_b, 5, axis=0).tobytes()
+    (event,) = got.events
+    assert (event.kind, event.data["count"]) == ("corrupt", 1)
+
+
+@pytest.mark.parametrize("compression", ["none", "lz4"])
+def test_ros1_index_listing_a_record_twice_reads_the_chunk_itself(tmp_path: Path, compression: str) -> None:
+    path, stream = _bag(tmp_path, compression, n=400)
+
+    def doubled(entries: np.ndarray) -> None:
+        entries[11] = entries[10]
+
+    bad = _edit_first_index(path, tmp_path / "doubled.bag", doubled)
     got = imuprop.read(bad)
     # Every message once, in order, as written: the index was not trusted for that chunk.
     assert np.array_equal(got.t_ns, stream.t_ns)

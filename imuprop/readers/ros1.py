@@ -640,7 +640,10 @@ def _indexed_batch(buf: _U8, group: _Located, *, bag: _Ros1Bag, label: str, even
     limit = np.concatenate(group.limit)
     starts, lengths, ok = _locate(buf, offsets, limit)
     if not np.all(ok):
-        # Not a plain message record: parse those few one by one, as the format allows.
+        # Not a plain message record: parse those few one by one, as the format allows (an entry may
+        # point at the connection record written just before its message). An entry that leads to a
+        # message another entry already names is damage, not a second copy of it.
+        taken = set(starts[ok].tolist())
         for i in np.flatnonzero(~ok).tolist():
             pos, end = int(offsets[i]), int(limit[i])
             try:
@@ -648,9 +651,10 @@ def _indexed_batch(buf: _U8, group: _Located, *, bag: _Ros1Bag, label: str, even
                     fields, dstart, dlen, pos = _record(buf, pos, end)
                     if fields.get("op", b"\xff")[0] != _OP_CONN:
                         break
-                if fields.get("op", b"\xff")[0] != _OP_MSG:
-                    raise ValueError("index points at a record that is not a message")
+                if fields.get("op", b"\xff")[0] != _OP_MSG or dstart in taken:
+                    raise ValueError("index points at a record that is not a message of its own")
                 starts[i], lengths[i], ok[i] = dstart, dlen, True
+                taken.add(dstart)
             except (EOFError, ValueError, KeyError, IndexError):
                 continue
     if not np.all(ok):
