@@ -400,3 +400,57 @@ def test_bz2_data_of_several_streams_expands_through_all_of_them() -> None:
     assert decompress("bz2", packed, len(a) + len(b)) == a + b
     assert decompress_prefix("bz2", packed, 1 << 20) == a + b
     assert decompress_prefix("bz2", packed[: len(bz2.compress(a)) + 10], 1 << 20) == a  # cut in the second
+
+
+def _rosidl(types: dict[str, list[tuple[str, str]]]) -> str:
+    """IDL as rosidl generates it and rosbag2 embeds it: a section per type, with comments and includes."""
+    sections = []
+    for name, fields in types.items():
+        pkg, _, leaf = name.split("/")
+        members = "\n".join(f"      {kind} {field};" for kind, field in fields)
+        sections.append(
+            "=" * 80 + f"\nIDL: {name}\n// generated from rosidl_adapter/resource/msg.idl.em\n"
+            f'#include "builtin_interfaces/msg/Time.idl"\n\nmodule {pkg} {{\n  module msg {{\n'
+            f"    typedef double double__9[9];\n    struct {leaf} {{\n{members}\n    }};\n  }};\n}};\n"
+        )
+    return "".join(sections)
+
+
+def _idl_imu(order: list[str]) -> str:
+    imu_fields = {
+        "header": "std_msgs::msg::Header",
+        "orientation": "geometry_msgs::msg::Quaternion",
+        "orientation_covariance": "double__9",
+        "angular_velocity": "geometry_msgs::msg::Vector3",
+        "angular_velocity_covariance": "double__9",
+        "linear_acceleration": "geometry_msgs::msg::Vector3",
+        "linear_acceleration_covariance": "double__9",
+    }
+    return _rosidl(
+        {
+            IMU: [(imu_fields[f], f) for f in order],
+            "std_msgs/msg/Header": [("builtin_interfaces::msg::Time", "stamp"), ("string", "frame_id")],
+            "geometry_msgs/msg/Quaternion": [("double", c) for c in "xyzw"],
+            "geometry_msgs/msg/Vector3": [("double", c) for c in "xyz"],
+            "builtin_interfaces/msg/Time": [("int32", "sec"), ("uint32", "nanosec")],
+        }
+    )
+
+
+def test_rosidl_definitions_are_read_and_checked_like_msg_ones() -> None:
+    # rosbags' IDL parser takes no comments or includes: the sections are parsed without them, so an
+    # IDL schema is the log's own definition (a standard one keeps the fast layout, a swapped one not).
+    names = [line.split()[1] for line in _STANDARD_ORDER]
+    standard = Deserializer(IMU, "cdr", _idl_imu(names), "idl")
+    assert standard.source == "embedded"
+    assert standard.standard_layout()
+    swapped = names.copy()
+    swapped[3], swapped[5] = swapped[5], swapped[3]
+    custom = Deserializer(IMU, "cdr", _idl_imu(swapped), "idl")
+    assert custom.source == "embedded"
+    assert not custom.standard_layout()
+    msg = _message(ROS2, 2, "imu", np.random.default_rng(3))
+    raw = bytes(ROS2.serialize_cdr(msg, IMU))
+    # Decoded by the swapped definition, the standard message's acceleration lands in angular_velocity.
+    assert custom(raw).angular_velocity.x == msg.linear_acceleration.x
+    assert standard(raw).angular_velocity.x == msg.angular_velocity.x

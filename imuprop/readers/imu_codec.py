@@ -563,6 +563,23 @@ def _standard_imu(types: dict[str, Any], msgtype: str, encoding: str) -> bool:
     return True
 
 
+def _idl_types(text: str, parse: Callable[[str], Any]) -> dict[str, Any]:
+    """Types of an IDL definition as rosbag2 embeds it: one section per type, each parsed on its own.
+
+    rosidl-generated IDL opens with ``//`` comments and ``#include`` lines, which
+    rosbags' parser does not take; they carry nothing the layout needs.
+    """
+    import re
+
+    types: dict[str, Any] = {}
+    for section in re.split(r"^=+\n(?:IDL: .*\n)?", text, flags=re.MULTILINE):
+        lines = section.splitlines()
+        body = "\n".join(x for x in lines if not x.startswith("#include") and not x.lstrip().startswith("//"))
+        if body.strip():
+            types.update(parse(body))
+    return types
+
+
 class Deserializer:
     """rosbags' deserializer for one message type, built when first called.
 
@@ -606,7 +623,7 @@ class Deserializer:
 
                 try:
                     if self._format == "idl":
-                        types = get_types_from_idl(self._definition)
+                        types = _idl_types(self._definition, get_types_from_idl)
                     else:
                         types = get_types_from_msg(self._definition, self.msgtype)
                 except Exception:
