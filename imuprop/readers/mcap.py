@@ -418,29 +418,36 @@ def _inner_record(op: int, body: bytes) -> Any:
     return None
 
 
+def _record_spans(buf: bytes) -> Iterator[tuple[int, int, int]]:
+    """``(opcode, start, end)`` of each record of a chunk's records section, in order.
+
+    Stops at the first record not whole in ``buf`` or of an opcode a chunk
+    cannot hold (past it is not a chunk's records: zeros a crash left, filler).
+    """
+    pos, size = 0, len(buf)
+    while pos + 9 <= size and buf[pos] in _CHUNK_OPS:
+        nxt = pos + 9 + int.from_bytes(buf[pos + 1 : pos + 9], "little")
+        if nxt > size:
+            return
+        yield buf[pos], pos, nxt
+        pos = nxt
+
+
 def _inner_records(buf: bytes) -> tuple[list[Any], int]:
     """The records of a chunk's (expanded) records section, up to the first one not whole in ``buf``.
 
     Returns:
-        The Schema, Channel and Message records (other opcodes are passed over
-        by their length), and the byte of ``buf`` where reading stopped
-        (``len(buf)`` when every record was whole).
+        The Schema, Channel and Message records (:func:`_record_spans`), and the
+        byte of ``buf`` where reading stopped (``len(buf)`` when every record was whole).
     """
     records: list[Any] = []
-    pos, end = 0, len(buf)
-    while pos + 9 <= end:
-        if buf[pos] not in _CHUNK_OPS:
-            break  # past here is not a chunk's records (zeros a crash left, say)
-        nxt = pos + 9 + int.from_bytes(buf[pos + 1 : pos + 9], "little")
-        if nxt > end:
-            break
+    pos = 0
+    for op, start, end in _record_spans(buf):
         try:
-            record = _inner_record(buf[pos], buf[pos + 9 : nxt])
+            records.append(_inner_record(op, buf[start + 9 : end]))
         except ValueError:
             break
-        if record is not None:
-            records.append(record)
-        pos = nxt
+        pos = end
     return records, pos
 
 
@@ -577,20 +584,17 @@ def _indexed_span(index: McapIndex, chunk: Any, ids: set[int]) -> tuple[int | No
 
 
 def _scan_records(buf: _U8, ids: set[int]) -> tuple[_I64, _I64]:
-    """Log times and offsets of the messages of ``ids`` in a chunk without a usable index."""
+    """Log times and offsets of the messages of ``ids`` in a chunk without a usable index.
+
+    What comes before a record that is not whole or foreign is kept: the chunk's CRC vouched for it.
+    """
     raw = buf.tobytes()
-    pos, end = 0, len(raw)
     times: list[int] = []
     offs: list[int] = []
-    while pos + 9 <= end:
-        op = raw[pos]
-        if op not in _CHUNK_OPS:
-            break  # past here is not a chunk's records: what came before is kept, the CRC vouched for it
-        length = int.from_bytes(raw[pos + 1 : pos + 9], "little")
-        if op == _OP_MESSAGE and int.from_bytes(raw[pos + 9 : pos + 11], "little") in ids:
-            times.append(int.from_bytes(raw[pos + 15 : pos + 23], "little"))
-            offs.append(pos)
-        pos += 9 + length
+    for op, start, _ in _record_spans(raw):
+        if op == _OP_MESSAGE and int.from_bytes(raw[start + 9 : start + 11], "little") in ids:
+            times.append(int.from_bytes(raw[start + 15 : start + 23], "little"))
+            offs.append(start)
     return np.array(times, np.int64), np.array(offs, np.int64)
 
 
