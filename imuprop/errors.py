@@ -2,19 +2,35 @@
 
 Every error a user can cause (a bad file, a bad option, data that cannot be
 integrated) is an :class:`ImuPropError`. Its message is a single line that
-names the file or option, what was expected and what was found. The command
+names the file or parameter, what was expected and what was found. The command
 line prints it and exits with status 1; anything else escaping is a bug.
+
+The library names its own parameters, never command-line flags. An error about
+one parameter carries its name in :attr:`ImuPropError.param`, and its message
+starts with that name (``on_gap 'error': ...``); the command line swaps that
+leading name for the flag (``--on-gap error: ...``). This module imports
+nothing, so that importing it costs nothing.
 """
 
 from __future__ import annotations
 
 
 class ImuPropError(Exception):
-    """Base class of every error imuprop raises on purpose."""
+    """Base class of every error imuprop raises on purpose.
 
-    def __init__(self, message: str) -> None:
+    Attributes:
+        param: the library parameter the error is about (``on_gap``,
+            ``time_offset_ns``), or ``None`` when it is about data. When set, the
+            message starts with it.
+    """
+
+    def __init__(self, message: str, *, param: str | None = None) -> None:
         # One line, always: the CLI prints the message as is.
-        super().__init__(" ".join(str(message).split()))
+        text = " ".join(str(message).split())
+        if param is not None and not text.startswith(param):
+            raise ValueError(f"an error about {param!r} must start with its name, found {text!r}")
+        self.param = param
+        super().__init__(text)
 
 
 class InputError(ImuPropError):
@@ -47,6 +63,6 @@ __all__ = [
     "InputError",
     "OutputError",
     "ReferenceDataError",
-        "TimingError",
+    "TimingError",
     "UnitsError",
 ]
