@@ -42,7 +42,7 @@ def main() -> None:
 
     from imuprop import simulate, so3
     from imuprop.bias import detect_still, fit_bias
-    from imuprop.integrate import integrate
+    from imuprop.integration import integrate
     from imuprop.metrics import attitude_error
     from imuprop.model import OrientationSeries
     from imuprop.pipeline import DEFAULT_RUNS, associate, run

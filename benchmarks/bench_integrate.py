@@ -28,7 +28,7 @@ import tracemalloc
 import numpy as np
 
 from imuprop import integrate
-from imuprop.integrate import VALID_COMBINATIONS
+from imuprop.integration import VALID_COMBINATIONS
 from imuprop.model import GyroStream
 from imuprop.simulate import motion
 

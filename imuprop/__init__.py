@@ -11,14 +11,17 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-__version__ = "0.1.0"
-
-# Imported eagerly on purpose: the submodule ``imuprop.integrate`` would otherwise
-# shadow the function of the same name once loaded. It imports numba lazily.
-from imuprop.integrate import integrate
+from imuprop._version import __version__
 
 if TYPE_CHECKING:
-    from imuprop.model import GyroStream, Report
+    from imuprop.model import GyroStream, Report, Trajectory
+
+
+def integrate(stream: GyroStream, **options: Any) -> Trajectory:
+    """Integrate one run over a stream (see :func:`imuprop.integration.integrate`)."""
+    from imuprop.integration import integrate as _integrate
+
+    return _integrate(stream, **options)
 
 
 def read(path: str, **options: Any) -> GyroStream:

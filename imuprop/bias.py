@@ -195,7 +195,7 @@ def fit_bias(
 ) -> BiasInfo:
     """The constant bias minimising Σ‖log(q_ref⁻¹ ⊗ q(b))‖² over the reference's samples.
 
-    q(b) is the integrator's own result for ω − b (``imuprop.integrate`` with
+    q(b) is the integrator's own result for ω − b (``imuprop.integration`` with
     the given method, solver and ω model), so the fit is exact for the
     discretisation used. Gauss–Newton on the 3 components, with the Jacobian by
     forward differences of the integrator, reused while it keeps lowering the
@@ -225,7 +225,7 @@ def fit_bias(
     Raises:
         ReferenceDataError: fewer than 2 reference samples overlap the stream.
     """
-    from imuprop.integrate import integrate
+    from imuprop.integration import integrate
     from imuprop.timing import integrate_segments
 
     ok = np.isfinite(reference_wxyz[:, 0])

@@ -13,7 +13,7 @@ from typing import Any, TypeVar
 
 import click
 
-from imuprop import __version__
+from imuprop._version import __version__
 from imuprop.errors import ImuPropError
 
 F = TypeVar("F", bound=Callable[..., Any])

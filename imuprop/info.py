@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from imuprop._version import __version__
 from imuprop.errors import OutputError
 from imuprop.model import SCHEMA_VERSION, Event, GyroStream
 
@@ -89,7 +90,6 @@ def build_info(
         §5 ``stream`` block), ``stream`` (the block itself when there is one
         stream) and ``events`` (container damage).
     """
-    from imuprop import __version__
     from imuprop.readers import describe, find_reader, read
 
     p = Path(path)

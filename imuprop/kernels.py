@@ -12,7 +12,7 @@ bias as they read ω, check that timestamps increase and rates are finite
 singularity, recording the runs of samples near it (:data:`SCREEN_OFF` turns
 the screen off). They return ``(first_bad_sample or -1, number of runs)``.
 
-Importing this module imports numba; :mod:`imuprop.integrate` imports it only
+Importing this module imports numba; :mod:`imuprop.integration` imports it only
 when an integration actually runs.
 """
 

@@ -169,7 +169,7 @@ def numerical_drift(trajectory: Trajectory) -> dict[str, float | None]:
 def gimbal_departures(euler: Trajectory, baseline: Trajectory) -> tuple[Event, ...]:
     """The Euler run's events, each ``gimbal_lock`` one with how far it left the baseline.
 
-    The figures are :func:`imuprop.integrate.departure_after_events`'s, merged
+    The figures are :func:`imuprop.integration.departure_after_events`'s, merged
     into each event's ``data``: ``before_deg`` (geodesic angle between the runs
     at the last sample before the event), ``after_deg`` (first sample after
     it), ``jump_deg`` (their difference: what the pass through the singularity
@@ -181,7 +181,7 @@ def gimbal_departures(euler: Trajectory, baseline: Trajectory) -> tuple[Event, .
         euler: a run of the Euler-angle method.
         baseline: a run of another method over the same ``t_ns``.
     """
-    from imuprop.integrate import departure_after_events
+    from imuprop.integration import departure_after_events
 
     figures = iter(departure_after_events(euler, baseline))
     out: list[Event] = []

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from imuprop._version import __version__
 from imuprop.errors import InputError
 
 IntArray = NDArray[np.int64]
@@ -442,8 +443,6 @@ class Report:
 
     def to_dict(self) -> dict[str, Any]:
         """This block as JSON-safe dict, keys as in DESIGN §5."""
-        from imuprop import __version__
-
         out: dict[str, Any] = {
             "schema_version": SCHEMA_VERSION,
             "imuprop_version": __version__,

@@ -32,7 +32,7 @@ from numpy.typing import ArrayLike, NDArray
 from imuprop import so3
 from imuprop.bias import fit_bias, given_bias, parse_bias, static_bias
 from imuprop.errors import ConfigError, InputError, ReferenceDataError
-from imuprop.integrate import (
+from imuprop.integration import (
     DEFAULT_METHOD,
     DEFAULT_OMEGA,
     VALID_COMBINATIONS,
@@ -110,7 +110,7 @@ def _check_offset(time_offset_ns: object) -> int:
 def default_omega(solver: str) -> str:
     """The ω model a solver gets when none is named.
 
-    :data:`imuprop.integrate.DEFAULT_OMEGA` (cubic), except ``zoh`` for
+    :data:`imuprop.integration.DEFAULT_OMEGA` (cubic), except ``zoh`` for
     ``forward``: forward Euler reads ω only at each interval's start, where
     every ω model agrees, so the integrator accepts only ``zoh`` with it.
     """
@@ -148,8 +148,8 @@ class RunSpec:
     def with_defaults(cls, method: str | None = None, solver: str | None = None, omega: str | None = None) -> RunSpec:
         """The run that ``--method``, ``--solver`` and ``--omega`` name, defaults for those not given.
 
-        The method defaults to :data:`imuprop.integrate.DEFAULT_METHOD`, the
-        solver to the method's (:func:`imuprop.integrate.default_solver`), the ω
+        The method defaults to :data:`imuprop.integration.DEFAULT_METHOD`, the
+        solver to the method's (:func:`imuprop.integration.default_solver`), the ω
         model to :func:`default_omega` of the solver.
         """
         m = method or DEFAULT_METHOD.value

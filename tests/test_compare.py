@@ -26,7 +26,7 @@ def _sim(name: str = "euler-sine", **kw: object) -> tuple[simulate.SimulatedMoti
 
 
 def test_default_runs_are_every_method_with_its_default_solver() -> None:
-    from imuprop.integrate import DEFAULT_OMEGA, default_solver
+    from imuprop.integration import DEFAULT_OMEGA, default_solver
 
     assert [r.method for r in DEFAULT_RUNS] == ["quat", "matrix", "euler"]
     for r in DEFAULT_RUNS:

@@ -8,7 +8,7 @@ from scipy.spatial.transform import Rotation
 
 from imuprop import integrate, so3
 from imuprop.errors import ConfigError, TimingError
-from imuprop.integrate import (
+from imuprop.integration import (
     VALID_COMBINATIONS,
     default_solver,
     departure_after_events,

@@ -11,12 +11,12 @@ import pytest
 from imuprop import integrate, so3
 from imuprop import kernels as kn
 from imuprop.errors import TimingError
-from imuprop.integrate import gimbal_intervals
+from imuprop.integration import gimbal_intervals
 from imuprop.model import GyroStream
 from imuprop.simulate import motion, to_stream
 
 # The module itself: the package's ``integrate`` attribute is the function.
-integrate_module = importlib.import_module("imuprop.integrate")
+integrate_module = importlib.import_module("imuprop.integration")
 COMBOS = [("quat", "exp", "cubic"), ("quat", "rk4", "linear"), ("matrix", "rk4", "cubic"), ("euler", "rk4", "cubic")]
 
 

@@ -10,7 +10,7 @@ import pytest
 from imuprop import simulate as sim
 from imuprop import so3
 from imuprop.errors import ConfigError, TimingError
-from imuprop.integrate import integrate
+from imuprop.integration import integrate
 from imuprop.model import GyroStream
 from imuprop.pipeline import run
 from imuprop.timing import (

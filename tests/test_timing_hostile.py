@@ -99,7 +99,7 @@ def test_a_bias_beyond_any_gyro_range_is_refused() -> None:
 
 
 def test_a_trajectory_gone_non_finite_is_an_error_not_a_small_drift() -> None:
-    from imuprop.integrate import integrate
+    from imuprop.integration import integrate
     from imuprop.pipeline import _check_finite
 
     stream = stream_with(np.tile(OMEGA, (50, 1)))
@@ -193,14 +193,14 @@ def test_an_ordinary_rate_is_no_units_event() -> None:
 
 @pytest.mark.parametrize("text", ["1e300,0,0", "0,-360001,0", "0,0,4e5"])
 def test_absurd_initial_angles_are_refused(text: str) -> None:
-    from imuprop.integrate import parse_initial
+    from imuprop.integration import parse_initial
 
     with pytest.raises(ConfigError, match=r"--initial .*: expected angles within ±360000°"):
         parse_initial(text)
 
 
 def test_a_thousand_turns_is_still_the_same_orientation() -> None:
-    from imuprop.integrate import parse_initial
+    from imuprop.integration import parse_initial
 
     a, b = parse_initial("10,20,359990"), parse_initial("10,20,-10")
     assert abs(float(np.dot(a, b))) == pytest.approx(1.0, abs=1e-9)
