@@ -6,7 +6,7 @@ A biased coning log at 200 Hz with its truth at 100 Hz as the reference (so
 association slerps between rows). Each stage is timed (best of 3) beside an
 in-run baseline and printed with the ratio:
 
-* association (``pipeline.associate``) against scipy's ``Slerp``;
+* association (``reference.associate``) against scipy's ``Slerp``;
 * the tilt/heading error split (``metrics.attitude_error``) against scipy's
   ``(R_ref⁻¹·R).magnitude()`` (the total angle only);
 * the bias fit (``bias.fit_bias``) and still detection against one
@@ -45,7 +45,9 @@ def main() -> None:
     from imuprop.integration import integrate
     from imuprop.metrics import attitude_error
     from imuprop.model import OrientationSeries
-    from imuprop.pipeline import DEFAULT_RUNS, associate, run
+    from imuprop.options import DEFAULT_RUNS
+    from imuprop.pipeline import run
+    from imuprop.reference import associate
 
     n = args.samples
     m = simulate.motion("coning", rate_hz=200.0, duration_s=(n - 1) / 200.0, bias_rad_s=(0.002, -0.01, 0.03))

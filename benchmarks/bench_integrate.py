@@ -28,8 +28,8 @@ import tracemalloc
 import numpy as np
 
 from imuprop import integrate
-from imuprop.integration import VALID_COMBINATIONS
 from imuprop.model import GyroStream
+from imuprop.options import VALID_COMBINATIONS
 from imuprop.simulate import motion
 
 TARGETS = {("quat", "exp", "zoh"): 30e6, ("quat", "exp", "cubic"): 10e6, ("euler", "rk4", "zoh"): 5e6}

@@ -16,7 +16,8 @@ from collections.abc import Callable
 import numpy as np
 
 from imuprop.model import GyroStream
-from imuprop.timing import TimingPolicy, detect, repair
+from imuprop.options import TimingPolicy
+from imuprop.quality import detect, repair
 
 
 def best_of(fn: Callable[[], object], repeat: int = 3) -> float:

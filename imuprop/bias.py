@@ -7,27 +7,29 @@ A gyro's bias b is the rate it reads when not rotating; ω_true = ω_measured �
 * :func:`static_bias` is the mean gyro reading over those intervals;
 * :func:`fit_bias` is the constant b whose integration is closest to a
   reference orientation (least squares on the geodesic error, Gauss–Newton);
-* :func:`parse_bias` reads the ``--bias none|static|fit|X,Y,Z`` option (text or a vector).
+* :func:`estimate` is the bias stage of the pipeline: the chosen one of these.
+
+Choices are read by :func:`imuprop.options.parse_bias`.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from imuprop import so3
 from imuprop.errors import ConfigError, InputError, ReferenceDataError
+from imuprop.integration import integrate
 from imuprop.model import BiasInfo, GyroStream
-from imuprop.timing import IMPLAUSIBLE_RATE_RAD_S
+from imuprop.options import DEFAULT_OMEGA, BiasMode, OmegaFrame, RunSpec, parse_bias
+from imuprop.reference import Alignment
+from imuprop.segments import integrate_segments
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
-
-BIAS_MODES = ("none", "static", "fit")
 
 
 @dataclass(frozen=True)
@@ -148,8 +150,8 @@ def static_bias(stream: GyroStream, config: StillConfig | None = None) -> BiasIn
     if not intervals:
         sensors = "gyro and accelerometer" if stream.accel is not None else "gyro"
         raise InputError(
-            f"{stream.source}: --bias static: expected a still interval of at least {cfg.min_duration_s:g} s "
-            f"(smoothed {sensors} steady over {cfg.window_s:g} s), found none; use --bias fit with a reference or X,Y,Z"
+            f"{stream.source}: bias='static': expected a still interval of at least {cfg.min_duration_s:g} s "
+            f"(smoothed {sensors} steady over {cfg.window_s:g} s), found none; use bias='fit' with a reference or X,Y,Z"
         )
     inside = np.zeros(len(stream), dtype=bool)
     for t0, t1 in intervals:
@@ -186,8 +188,8 @@ def fit_bias(
     initial_wxyz: ArrayLike,
     method: str = "quat",
     solver: str = "exp",
-    omega: str = "cubic",
-    omega_frame: str = "body",
+    omega: str = DEFAULT_OMEGA,
+    omega_frame: str = OmegaFrame.BODY,
     parts: Sequence[slice] | None = None,
     start_rad_s: ArrayLike | None = None,
     max_iterations: int = 20,
@@ -206,43 +208,42 @@ def fit_bias(
     Args:
         stream: a repaired stream (strictly increasing, finite).
         reference_wxyz: ``(N, 4)`` the reference at ``stream.t_ns``, NaN rows
-            outside its span (see :func:`imuprop.pipeline.associate`).
+            outside its span (see :func:`imuprop.reference.associate`).
         initial_wxyz: ``(4,)`` orientation at ``stream.t_ns[0]``.
         method: integration method used for the fit.
         solver: its solver.
         omega: its ω model.
         omega_frame: ``body`` or ``world``.
-        parts: segments integrated on their own (``--on-gap split``, see
-            :func:`imuprop.timing.integrate_segments`); ``None`` is one segment.
+        parts: segments integrated on their own (``on_gap='split'``, see
+            :func:`imuprop.segments.integrate_segments`); ``None`` is one segment.
         start_rad_s: first guess instead of the rate-difference estimate.
         max_iterations: Gauss–Newton iterations at most.
         tol_rad_s: stop when a step is smaller than this.
 
     Returns:
-        ``BiasInfo(mode="fit")`` with ``extra``: ``iterations``, ``rms_deg``
+        ``BiasInfo(mode="fit")`` with ``iterations``, ``rms_deg``
         (RMS geodesic error at the fitted bias), ``samples``.
 
     Raises:
         ReferenceDataError: fewer than 2 reference samples overlap the stream.
     """
-    from imuprop.integration import integrate
-    from imuprop.timing import integrate_segments
-
     ok = np.isfinite(reference_wxyz[:, 0])
     n_ok = int(np.count_nonzero(ok))
     if n_ok < 2:
         raise ReferenceDataError(
-            f"{stream.source}: --bias fit: expected at least 2 reference samples inside the gyro span, found {n_ok}"
+            f"{stream.source}: bias='fit': expected at least 2 reference samples inside the gyro span, found {n_ok}"
         )
     ref_inv = so3.quat_conjugate(reference_wxyz[ok])
     q0 = np.asarray(initial_wxyz, dtype=np.float64)
-    options: dict[str, Any] = {"method": method, "solver": solver, "omega": omega, "omega_frame": omega_frame}
+    spec = RunSpec(method, solver, omega)
 
     def residual(b: FloatArray) -> FloatArray:
         if parts is not None and len(parts) > 1:
-            traj = integrate_segments(stream, parts, integrate, q0, reference_wxyz, bias=b, **options)
+            traj = integrate_segments(stream, parts, q0, reference_wxyz, spec=spec, omega_frame=omega_frame, bias=b)
         else:
-            traj = integrate(stream, bias=b, initial=q0, **options)
+            traj = integrate(
+                stream, bias=b, initial=q0, method=method, solver=solver, omega=omega, omega_frame=omega_frame
+            )
         r = so3.quat_log(so3.quat_multiply(ref_inv, traj.quat_wxyz[ok]))
         return np.asarray(r.reshape(-1), dtype=np.float64)
 
@@ -287,65 +288,62 @@ def fit_bias(
     return BiasInfo(
         mode="fit",
         rad_s=(float(b[0]), float(b[1]), float(b[2])),
-        extra={"iterations": iterations, "rms_deg": rms_deg, "samples": n_ok, "fit_run": f"{method}/{solver}/{omega}"},
+        iterations=iterations,
+        rms_deg=rms_deg,
+        samples=n_ok,
+        fit_run=spec.label,
     )
-
-
-def parse_bias(value: str | ArrayLike) -> str | FloatArray:
-    """Read a bias choice: ``none``, ``static``, ``fit``, ``"X,Y,Z"`` or a ``(3,)`` vector, in rad/s.
-
-    The one parser of ``--bias`` and of the library's ``bias=`` arguments: text
-    is what the command line passes through unchanged.
-
-    Returns:
-        The mode name, or the given bias as a ``(3,)`` float64 array.
-
-    Raises:
-        ConfigError: anything else (a wrong count, non-finite or non-numeric
-            values, or a value beyond ±10⁴ rad/s, which no gyro measures).
-    """
-    if isinstance(value, str):
-        name = value.strip().lower()
-        if name in BIAS_MODES:
-            return name
-        try:
-            vec = np.array([float(p) for p in name.split(",")], dtype=np.float64)
-        except ValueError:
-            vec = np.zeros(0)
-        if vec.shape != (3,) or not np.all(np.isfinite(vec)):
-            raise ConfigError(f"--bias {value}: expected none, static, fit or X,Y,Z in rad/s")
-        return _in_range(vec, f"--bias {value}")
-    try:
-        vec = np.asarray(value, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError):
-        raise ConfigError(f"bias: expected none, static, fit or 3 values in rad/s, found {value!r}") from None
-    if vec.shape != (3,) or not np.all(np.isfinite(vec)):
-        raise ConfigError(f"bias: expected 3 finite values in rad/s, found {vec.tolist()}")
-    return _in_range(vec, "bias")
-
-
-def _in_range(vec: FloatArray, what: str) -> FloatArray:
-    """``vec`` when every entry is within the rates a gyro can measure (±10⁴ rad/s), else ConfigError."""
-    if np.any(np.abs(vec) > IMPLAUSIBLE_RATE_RAD_S):
-        raise ConfigError(f"{what}: expected each value within ±{IMPLAUSIBLE_RATE_RAD_S:g} rad/s, found {vec.tolist()}")
-    return vec
 
 
 def given_bias(bias: str | ArrayLike) -> BiasInfo:
     """``BiasInfo`` for a bias given by the user, ``"X,Y,Z"`` or ``(3,)`` in rad/s (see :func:`parse_bias`)."""
     vec = parse_bias(bias)
-    if isinstance(vec, str):
-        raise ConfigError(f"bias: expected X,Y,Z in rad/s, found the mode {vec!r}")
+    if isinstance(vec, BiasMode):
+        raise ConfigError(f"bias: expected X,Y,Z in rad/s, found the mode {vec.value!r}", param="bias")
     return BiasInfo(mode="given", rad_s=(float(vec[0]), float(vec[1]), float(vec[2])))
 
 
+def estimate(
+    bias: str | ArrayLike,
+    *,
+    repaired: GyroStream,
+    alignment: Alignment,
+    omega_frame: str = OmegaFrame.BODY,
+    parts: Sequence[slice] | None = None,
+) -> BiasInfo:
+    """The bias stage: ``none``, ``static`` (over the whole repaired stream), ``fit`` or a given ``X,Y,Z``.
+
+    Args:
+        bias: the choice, as :func:`imuprop.options.parse_bias` reads it.
+        repaired: the repaired stream; rest before the reference starts counts
+            for ``static`` too, so the whole stream is searched.
+        alignment: what is integrated and the reference there (``fit`` needs one).
+        omega_frame: ``body`` or ``world``.
+        parts: segments integrated on their own (``on_gap="split"``).
+
+    Raises:
+        ConfigError: ``fit`` without a reference.
+    """
+    choice_ = parse_bias(bias)
+    if not isinstance(choice_, BiasMode):
+        return given_bias(choice_)
+    if choice_ is BiasMode.NONE:
+        return BiasInfo(mode="none")
+    if choice_ is BiasMode.STATIC:
+        return static_bias(repaired)
+    if alignment.reference_wxyz is None:
+        raise ConfigError("bias 'fit': expected a reference to fit against, found none", param="bias")
+    return fit_bias(
+        alignment.work, alignment.reference_wxyz, initial_wxyz=alignment.q0_wxyz, omega_frame=omega_frame, parts=parts
+    )
+
+
 __all__ = [
-    "BIAS_MODES",
     "StillConfig",
     "detect_still",
+    "estimate",
     "fit_bias",
     "given_bias",
-    "parse_bias",
     "static_bias",
     "still_mask",
 ]

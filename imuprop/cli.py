@@ -6,8 +6,13 @@ stderr, no traceback); 2 bad usage (click's own).
 
 from __future__ import annotations
 
+import json
+import re
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import contextmanager
+from dataclasses import fields
+from enum import StrEnum
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -15,19 +20,80 @@ import click
 
 from imuprop._version import __version__
 from imuprop.errors import ImuPropError
+from imuprop.options import (
+    DEFAULT_GIMBAL_MARGIN_DEG,
+    DEFAULT_RENORMALIZE,
+    AlignMode,
+    Method,
+    OmegaFrame,
+    OmegaModel,
+    Solver,
+    TimeSource,
+    TimingPolicy,
+)
 
 F = TypeVar("F", bound=Callable[..., Any])
 
+# ``name='value'`` or ``name=value`` where the library names one of its parameters in a message.
+_PARAM_VALUE = re.compile(r"\b([a-z][a-z0-9_]*)=(?:'([^']*)'|([^\s,;)]+))")
 
-class ImuPropGroup(click.Group):
-    """A group whose commands turn :class:`ImuPropError` into a one-line exit 1."""
+
+def flag_message(exc: ImuPropError, flags: Mapping[str, str]) -> str:
+    """The error's message with the library's parameter names spelled as the command line's flags.
+
+    The leading parameter (or comma-separated parameters before the first
+    colon) and every ``name='value'`` mention whose name ``flags`` knows are
+    rewritten: ``on_gap 'error': …`` becomes ``--on-gap error: …``.
+    """
+    text = str(exc)
+    if exc.param is not None:
+        head, sep, rest = text.partition(":")
+        names = [n.strip() for n in head.split(",")]
+        if sep and len(names) > 1 and all(n in flags for n in names):
+            text = ", ".join(flags[n] for n in names) + sep + rest
+        elif exc.param in flags:
+            lead = re.match(rf"{re.escape(exc.param)}(?: '([^']*)')?", text)
+            if lead is not None:
+                value = f" {lead.group(1)}" if lead.group(1) is not None else ""
+                text = flags[exc.param] + value + text[lead.end() :]
+
+    def spell(m: re.Match[str]) -> str:
+        flag = flags.get(m.group(1))
+        return m.group(0) if flag is None else f"{flag} {m.group(2) if m.group(2) is not None else m.group(3)}"
+
+    return _PARAM_VALUE.sub(spell, text)
+
+
+class ImuPropCommand(click.Command):
+    """A command that turns :class:`ImuPropError` into a one-line exit 1 naming its own flags."""
 
     def invoke(self, ctx: click.Context) -> Any:
         """Run the command; an ImuPropError becomes click's one-line error."""
         try:
             return super().invoke(ctx)
         except ImuPropError as exc:
-            raise click.ClickException(str(exc)) from None
+            flags = {p.name: max(p.opts, key=len) for p in self.params if isinstance(p, click.Option) and p.name}
+            raise click.ClickException(flag_message(exc, flags | getattr(exc, "flags", {}))) from None
+
+
+class ImuPropGroup(click.Group):
+    """The ``imuprop`` group: every command is an :class:`ImuPropCommand`."""
+
+    command_class = ImuPropCommand
+
+
+@contextmanager
+def _named(**flags: str) -> Iterator[None]:
+    """Errors raised inside name these library parameters by these flags (``columns`` is ``--reference-cols``)."""
+    try:
+        yield
+    except ImuPropError as exc:
+        exc.flags = {**getattr(exc, "flags", {}), **flags}  # type: ignore[attr-defined]
+        raise
+
+
+def _choice(enum: type[StrEnum]) -> click.Choice[str]:
+    return click.Choice([e.value for e in enum])
 
 
 def _stack(*decorators: Callable[[F], F]) -> Callable[[F], F]:
@@ -52,7 +118,7 @@ read_options = _stack(
     click.option("--topic", help="IMU topic or channel (chosen automatically when there is only one)."),
     click.option(
         "--time-source",
-        type=click.Choice(["header", "log"]),
+        type=_choice(TimeSource),
         default=None,
         help="Bags, MCAP: message header stamps [default], or the record time.",
     ),
@@ -69,41 +135,25 @@ read_options = _stack(
     click.option("--delimiter", help="CSV delimiter (default: detect , ; tab or whitespace)."),
 )
 
-timing_options = _stack(
-    click.option("--gap-factor", type=float, default=None, help="A gap is dt above this × the median dt [default: 5]."),
-    click.option(
-        "--on-backwards",
-        type=click.Choice(["auto", "sort", "drop", "error"]),
-        default=None,
-        help="Timestamps stepping back. auto [default]: sort when the record time shows the samples arrived in "
-        "order and no step back exceeds the gap threshold, else error.",
-    ),
-    click.option(
-        "--on-duplicate",
-        type=click.Choice(["drop", "average", "error"]),
-        default=None,
-        help="Samples sharing a timestamp: keep the first [default], average them, or error.",
-    ),
-    click.option(
-        "--on-nonfinite",
-        type=click.Choice(["drop", "error"]),
-        default=None,
-        help="Rows with NaN or inf rates [default: drop].",
-    ),
-    click.option(
-        "--on-gap",
-        type=click.Choice(["bridge", "split", "error"]),
-        default=None,
-        help="bridge [default]: integrate across with the ω model; split: restart each segment from the "
-        "reference where there is one.",
-    ),
-)
+
+def _policy_option(name: str) -> Callable[[F], F]:
+    """The click option of one :class:`TimingPolicy` field: its choices, default and help come from the field."""
+    f = next(f for f in fields(TimingPolicy) if f.name == name)
+    default = f.default
+    kind: Any = float if name == "gap_factor" else _choice(type(default))  # type: ignore[arg-type]
+    shown = default.value if isinstance(default, StrEnum) else default
+    return click.option(
+        "--" + name.replace("_", "-"), type=kind, default=None, help=f"{f.metadata['help']} [default: {shown}]"
+    )
+
+
+timing_options = _stack(*(_policy_option(f.name) for f in fields(TimingPolicy)))
 
 integration_options = _stack(
-    click.option("--method", type=click.Choice(["quat", "matrix", "euler"]), default=None, help="Kinematics ODE."),
-    click.option("--solver", type=click.Choice(["exp", "rk4", "forward"]), default=None, help="Step of one interval."),
-    click.option("--omega", type=click.Choice(["zoh", "linear", "cubic"]), default=None, help="ω between samples."),
-    click.option("--omega-frame", type=click.Choice(["body", "world"]), default="body", show_default=True),
+    click.option("--method", type=_choice(Method), default=None, help="Kinematics ODE."),
+    click.option("--solver", type=_choice(Solver), default=None, help="Step of one interval."),
+    click.option("--omega", type=_choice(OmegaModel), default=None, help="ω between samples."),
+    click.option("--omega-frame", type=_choice(OmegaFrame), default=OmegaFrame.BODY.value, show_default=True),
     click.option("--bias", default="none", show_default=True, help="none, static, fit or X,Y,Z in rad/s."),
     click.option(
         "--initial",
@@ -111,9 +161,16 @@ integration_options = _stack(
         show_default=True,
         help="auto (the reference's first sample, else identity), identity, reference or ROLL,PITCH,YAW in degrees.",
     ),
-    click.option("--renormalize", default="every", show_default=True, help="every, never or every N samples."),
     click.option(
-        "--gimbal-margin", type=float, default=1.0, show_default=True, help="Euler singularity margin, degrees."
+        "--renormalize", default=DEFAULT_RENORMALIZE, show_default=True, help="every, never or every N samples."
+    ),
+    click.option(
+        "--gimbal-margin",
+        "gimbal_margin_deg",
+        type=float,
+        default=DEFAULT_GIMBAL_MARGIN_DEG,
+        show_default=True,
+        help="Euler singularity margin, degrees.",
     ),
 )
 
@@ -135,7 +192,7 @@ reference_options = _stack(
     ),
     click.option(
         "--align",
-        type=click.Choice(["initial", "none"]),
+        type=click.Choice([AlignMode.INITIAL.value, AlignMode.NONE.value]),
         default=None,
         help="initial [default with a reference]: start at the first sample the reference covers, from its "
         "orientation there; none: integrate the whole log from --initial.",
@@ -159,15 +216,8 @@ def _read(log: str, kw: dict[str, Any]) -> Any:
     )
 
 
-def _policy(kw: dict[str, Any]) -> Any:
-    from imuprop.timing import TimingPolicy
-
-    changes = {
-        k: kw[k]
-        for k in ("gap_factor", "on_backwards", "on_duplicate", "on_nonfinite", "on_gap")
-        if kw.get(k) is not None
-    }
-    return TimingPolicy(**changes)
+def _policy(kw: dict[str, Any]) -> TimingPolicy:
+    return TimingPolicy.from_options({f.name: kw.get(f.name) for f in fields(TimingPolicy)})
 
 
 def _param_value(text: str) -> Any:
@@ -186,7 +236,7 @@ def _param_value(text: str) -> Any:
 
 
 def _run_spec(kw: dict[str, Any]) -> Any:
-    from imuprop.pipeline import RunSpec
+    from imuprop.options import RunSpec
 
     return RunSpec.with_defaults(kw.get("method"), kw.get("solver"), kw.get("omega"))
 
@@ -194,25 +244,26 @@ def _run_spec(kw: dict[str, Any]) -> Any:
 def _reference(log: str, stream: Any, kw: dict[str, Any]) -> Any:
     from imuprop.reference import check_reference_options, load_reference
 
-    if not kw.get("reference"):
-        check_reference_options(
-            None, kw.get("reference_cols"), kw.get("reference_time_col"), kw.get("reference_time_unit")
+    with _named(columns="--reference-cols", time_col="--reference-time-col", time_unit="--reference-time-unit"):
+        if not kw.get("reference"):
+            check_reference_options(
+                None, kw.get("reference_cols"), kw.get("reference_time_col"), kw.get("reference_time_unit")
+            )
+            return None
+        return load_reference(
+            kw["reference"],
+            log=log,
+            stream=stream,
+            columns=kw.get("reference_cols"),
+            time_col=kw.get("reference_time_col"),
+            time_unit=kw.get("reference_time_unit"),
+            topic_options={"time_source": kw.get("time_source")},
         )
-        return None
-
-    return load_reference(
-        kw["reference"],
-        log=log,
-        stream=stream,
-        columns=kw.get("reference_cols"),
-        time_col=kw.get("reference_time_col"),
-        time_unit=kw.get("reference_time_unit"),
-        topic_options={"time_source": kw.get("time_source")},
-    )
 
 
 def _pipeline(log: str, kw: dict[str, Any], runs: list[Any]) -> Any:
-    from imuprop.pipeline import parse_time_offset_ns, run
+    from imuprop.options import parse_time_offset_ns
+    from imuprop.pipeline import run
 
     stream = _read(log, kw)
     return run(
@@ -223,7 +274,7 @@ def _pipeline(log: str, kw: dict[str, Any], runs: list[Any]) -> Any:
         initial=kw["initial"],
         omega_frame=kw["omega_frame"],
         renormalize=kw["renormalize"],
-        gimbal_margin_deg=kw["gimbal_margin"],
+        gimbal_margin_deg=kw["gimbal_margin_deg"],
         time_offset_ns=parse_time_offset_ns(kw.get("time_offset") or "0"),
         align=kw.get("align") or "auto",
         policy=_policy(kw),
@@ -302,7 +353,7 @@ def _write_report(report_path: str, result: Any) -> None:
 def compare(log: str, runs: str, report_path: str | None, rrd_path: str | None, **kw: Any) -> None:
     """Run several integrations of LOG side by side and print how far each drifts."""
     from imuprop import writers
-    from imuprop.pipeline import parse_runs
+    from imuprop.options import parse_runs
     from imuprop.textreport import format_compare
 
     if any(kw.get(k) for k in ("method", "solver", "omega")):
@@ -363,7 +414,7 @@ def compare(log: str, runs: str, report_path: str | None, rrd_path: str | None, 
 @reference_options
 def view(log: str, runs: str | None, **kw: Any) -> None:
     """Show LOG in Rerun: every run beside the reference in 3D, drift, Euler angles, ω and events."""
-    from imuprop.pipeline import parse_runs
+    from imuprop.options import parse_runs
     from imuprop.writers import rerun as rerun_writer
 
     save_path, screenshot_path, spawn = kw.pop("save_path"), kw.pop("screenshot_path"), kw.pop("spawn")
@@ -399,19 +450,32 @@ def view(log: str, runs: str | None, **kw: Any) -> None:
 @read_options
 def info(log: str, json_path: str | None, gap_factor: float | None, **kw: Any) -> None:
     """What is in LOG: topics, types and counts; for each IMU stream its rate, gaps and |ω| range."""
-    from imuprop.info import run_info
+    from imuprop import writers
+    from imuprop.info import build_info, render
+    from imuprop.writers.report import json_safe
 
+    if json_path and json_path != "-":
+        writers.check_output(json_path, inputs=(log,), suffixes=(".json",), option="--json")
     options = {k: v for k, v in kw.items() if v is not None and k not in ("topic", "time_source")}
-    tty = sys.stderr.isatty()
-    run_info(
+    found = build_info(
         log,
         topic=kw.get("topic"),
         time_source=kw["time_source"],
         gap_factor=gap_factor,
-        json_path=json_path,
-        progress=tty,
+        progress=sys.stderr.isatty(),
         **options,
     )
+    if json_path is None:
+        click.echo(render(found), nl=False)
+        return
+    text = json.dumps(json_safe(found), indent=2, allow_nan=False) + "\n"
+    if json_path == "-":
+        click.echo(text, nl=False)
+        return
+    try:
+        Path(json_path).write_text(text, encoding="utf-8")
+    except OSError as exc:
+        raise click.ClickException(f"{json_path}: cannot write the JSON: {exc.strerror or exc}") from None
 
 
 @cli.command()

@@ -3,7 +3,7 @@
 For bags and MCAP files: every topic with its type and count, and for each
 ``sensor_msgs/Imu`` topic the DESIGN §5 ``stream`` block (rate, dt range,
 duration, gap/duplicate/backwards/non-finite/saturated counts from
-:func:`imuprop.timing.detect`), the |ω| range, whether the log's own
+:func:`imuprop.quality.detect`), the |ω| range, whether the log's own
 orientation is a valid reference, the frame ids and the transport delay
 (record time − header stamp). For tables: the columns and the units
 recognised, and the same stream block.
@@ -11,28 +11,26 @@ recognised, and the same stream block.
 
 from __future__ import annotations
 
-import json
-import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from imuprop import quality
 from imuprop._version import __version__
-from imuprop.errors import OutputError
 from imuprop.model import SCHEMA_VERSION, Event, GyroStream
+from imuprop.options import TimingPolicy
+from imuprop.quality import summary_lines
 
 #: Events of each kind listed in the table, largest first.
 EVENTS_PER_KIND = 3
 
 
 def _stream_entry(stream: GyroStream, gap_factor: float | None = None) -> dict[str, Any]:
-    from imuprop import timing
-
-    policy = timing.TimingPolicy() if gap_factor is None else timing.TimingPolicy(gap_factor=gap_factor)
-    events = timing.detect(stream, policy)
-    block = timing.summarize(stream, events).to_dict()
-    omega_range = timing.abs_omega_range(stream.omega_b)  # every finite row, spikes included
+    policy = TimingPolicy() if gap_factor is None else TimingPolicy(gap_factor=gap_factor)
+    events = quality.detect(stream, policy)
+    block = quality.summarize(stream, events).to_dict()
+    omega_range = quality.abs_omega_range(stream.omega_b)  # every finite row, spikes included
     entry: dict[str, Any] = {
         "topic": stream.topic,
         "time_source": stream.time_source,
@@ -81,7 +79,7 @@ def build_info(
         topic: only this IMU topic (bags, MCAP); default every IMU topic.
         time_source: ``header`` or ``log`` (bags, MCAP); ``None`` is the default, ``header``.
         gap_factor: a gap is an interval above this × the median interval, as
-            for ``integrate --gap-factor``; ``None`` is :class:`~imuprop.timing.TimingPolicy`'s default.
+            for ``integrate --gap-factor``; ``None`` is :class:`~imuprop.options.TimingPolicy`'s default.
         **options: further :class:`~imuprop.readers.ReadOptions` fields (CSV options, ``progress``).
 
     Returns:
@@ -202,8 +200,6 @@ def _render_stream(s: dict[str, Any]) -> list[str]:
         lines.append(
             f"  reference    none{': ' + s['reference_absent_because'] if 'reference_absent_because' in s else ''}"
         )
-    from imuprop.timing import summary_lines
-
     events = [Event(e["kind"], e["t0_ns"], e["t1_ns"], e["detail"], e.get("data", {})) for e in s["events"]]
     summary = summary_lines(events, limit=EVENTS_PER_KIND, t0_ns=b["t0_ns"] if b["samples"] else None)
     if summary:
@@ -212,35 +208,4 @@ def _render_stream(s: dict[str, Any]) -> list[str]:
     return lines
 
 
-def run_info(
-    log: str | Path,
-    *,
-    topic: str | None = None,
-    time_source: str | None = None,
-    gap_factor: float | None = None,
-    json_path: str | None = None,
-    **options: Any,
-) -> dict[str, Any]:
-    """``imuprop info``: print the table, or write the JSON to ``json_path`` (``-`` for stdout).
-
-    Returns:
-        The information written (see :func:`build_info`).
-    """
-    from imuprop.writers.report import json_safe
-
-    info = build_info(log, topic=topic, time_source=time_source, gap_factor=gap_factor, **options)
-    if json_path is None:
-        sys.stdout.write(render(info))
-        return info
-    text = json.dumps(json_safe(info), indent=2, allow_nan=False) + "\n"
-    if json_path == "-":
-        sys.stdout.write(text)
-    else:
-        try:
-            Path(json_path).write_text(text, encoding="utf-8")
-        except OSError as exc:
-            raise OutputError(f"{json_path}: cannot write the JSON: {exc.strerror or exc}") from None
-    return info
-
-
-__all__ = ["build_info", "render", "run_info"]
+__all__ = ["build_info", "render"]

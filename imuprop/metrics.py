@@ -29,21 +29,23 @@ about its z axis all the same.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from imuprop import so3
 from imuprop.errors import ReferenceDataError
-from imuprop.model import Drift, Event, Trajectory
+from imuprop.gimbal import gimbal_departures
+from imuprop.model import Drift, RunResult, Trajectory
+from imuprop.options import Method
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
-# Accuracy order of each ω model (DESIGN §2: the ω model sets the order).
+# Accuracy order of each ω model (the ω model sets the order, docs/kinematics.md).
 _OMEGA_ORDER = {"cubic": 4, "linear": 2, "zoh": 1}
 _SOLVER_ORDER = {"exp": 2, "rk4": 2, "forward": 0}
 # Euler angles lose accuracy near their singularity; the other two never do.
@@ -97,7 +99,7 @@ def drift(error: AttitudeError, t_ns: IntArray, against: str) -> Drift:
 
     Only samples where the yardstick is defined (finite error) count.
     ``rate_deg_per_min`` is the final total error divided by the time from the
-    first to the last counted sample. ``extra`` holds ``tilt`` and ``heading``
+    first to the last counted sample. ``tilt`` and ``heading`` hold
     blocks (``final_deg``, ``max_deg``, ``rms_deg``; the heading's ``final_deg``
     is signed, its ``max_deg`` is of the magnitude), ``samples`` and
     ``duration_s`` of the counted span.
@@ -122,19 +124,17 @@ def drift(error: AttitudeError, t_ns: IntArray, against: str) -> Drift:
         max_deg=total["max_deg"],
         rms_deg=total["rms_deg"],
         rate_deg_per_min=total["final_deg"] / minutes if minutes > 0 else float("nan"),
-        extra={
-            "tilt": _summary(np.degrees(error.tilt_rad[ok])),
-            "heading": _summary(np.degrees(error.heading_rad[ok]), signed_final=True),
-            "samples": int(np.count_nonzero(ok)),
-            "duration_s": float(t[-1] - t[0]) * 1e-9,
-        },
+        tilt=_summary(np.degrees(error.tilt_rad[ok])),
+        heading=_summary(np.degrees(error.heading_rad[ok]), signed_final=True),
+        samples=int(np.count_nonzero(ok)),
+        duration_s=float(t[-1] - t[0]) * 1e-9,
     )
 
 
 def accuracy_rank(method: str, solver: str, omega: str) -> tuple[int, int, int]:
     """A sort key: larger means a formulation expected to be more accurate.
 
-    The ω model's order comes first (it sets the accuracy order, DESIGN §2),
+    The ω model's order comes first (it sets the accuracy order),
     then the solver (forward Euler is first order whatever ω does), then the
     method (the Euler-angle ODE degrades near pitch ±90°; matrix and quaternion
     do not, the quaternion state needing no re-orthogonalisation).
@@ -166,42 +166,117 @@ def numerical_drift(trajectory: Trajectory) -> dict[str, float | None]:
     }
 
 
-def gimbal_departures(euler: Trajectory, baseline: Trajectory) -> tuple[Event, ...]:
-    """The Euler run's events, each ``gimbal_lock`` one with how far it left the baseline.
+def with_departures(trajectories: Sequence[Trajectory]) -> list[Trajectory]:
+    """Euler runs with each gimbal-lock event measured against the most accurate other run."""
+    others = [t for t in trajectories if t.method != Method.EULER]
+    if not others:
+        return list(trajectories)
+    baseline = others[most_accurate(others)]
+    return [
+        dataclasses.replace(t, events=gimbal_departures(t, baseline)) if t.method == Method.EULER else t
+        for t in trajectories
+    ]
 
-    The figures are :func:`imuprop.integration.departure_after_events`'s, merged
-    into each event's ``data``: ``before_deg`` (geodesic angle between the runs
-    at the last sample before the event), ``after_deg`` (first sample after
-    it), ``jump_deg`` (their difference: what the pass through the singularity
-    cost), ``max_after_deg`` and ``end_deg`` (largest, and last, until the next
-    event or the end), and ``against`` (the baseline's label). Other events are
-    returned unchanged.
+
+@dataclass(frozen=True)
+class RunOutput:
+    """A run's trajectory, its summary and its per-sample error in degrees.
+
+    ``error_deg`` is ``(N,)`` against what ``result.drift.against`` names, NaN
+    where that yardstick has no value (outside the reference's span).
+    ``error`` holds the same error in rad split into tilt and heading
+    (:func:`attitude_error`).
+    """
+
+    trajectory: Trajectory
+    result: RunResult
+    error_deg: FloatArray | None
+    error: AttitudeError | None = None
+
+
+@dataclass(frozen=True)
+class Scoring:
+    """The scoring stage's result.
+
+    Attributes:
+        runs: every run with its summary and error, in the order given.
+        against: ``reference``, ``run:LABEL`` or ``None`` (one run, no reference).
+        yardstick: index of the run the others were measured against, without a reference.
+        note: what the figures mean when they are differences between methods.
+    """
+
+    runs: tuple[RunOutput, ...]
+    against: str | None
+    yardstick: int | None = None
+    note: str | None = None
+
+
+def _masked(err: AttitudeError, mask: NDArray[np.bool_]) -> AttitudeError:
+    """``err`` with the samples outside ``mask`` set to NaN (not counted by :func:`drift`)."""
+    return AttitudeError(*(np.where(mask, a, np.nan) for a in (err.total_rad, err.tilt_rad, err.heading_rad)))
+
+
+def score(
+    trajectories: Sequence[Trajectory],
+    reference_wxyz: FloatArray | None,
+    drift_mask: NDArray[np.bool_] | None = None,
+) -> Scoring:
+    """Measure every run's drift and numerical drift: the scoring stage.
+
+    Against the reference where there is one (at ``drift_mask``'s samples for a
+    sparse reference), else against the most accurate run
+    (:func:`most_accurate`) when there are several; Euler runs' gimbal events
+    gain their departure figures (:func:`with_departures`).
 
     Args:
-        euler: a run of the Euler-angle method.
-        baseline: a run of another method over the same ``t_ns``.
+        trajectories: runs over the same samples.
+        reference_wxyz: ``(N, 4)`` the reference at those samples, NaN where it has none.
+        drift_mask: ``(N,)`` the samples drift is measured at, or ``None`` for all.
     """
-    from imuprop.integration import departure_after_events
-
-    figures = iter(departure_after_events(euler, baseline))
-    out: list[Event] = []
-    for event in euler.events:
-        if event.kind != "gimbal_lock":
-            out.append(event)
-            continue
-        found = next(figures)
-        data: dict[str, Any] = dict(event.data)
-        data.update({k: v for k, v in found.items() if k not in ("t0_ns", "t1_ns")})
-        out.append(Event(event.kind, event.t0_ns, event.t1_ns, event.detail, data))
-    return tuple(out)
+    runs = with_departures(trajectories)
+    yard_q, against, yard_index, note = reference_wxyz, "reference" if reference_wxyz is not None else None, None, None
+    if reference_wxyz is None and len(runs) > 1:
+        yard_index = most_accurate(runs)
+        yard_q, against = runs[yard_index].quat_wxyz, f"run:{runs[yard_index].label}"
+        note = (
+            f"no reference: every run is compared against the most accurate one, {runs[yard_index].label} "
+            "(highest-order ω model and solver); these figures are differences between methods, not errors"
+        )
+    outputs = []
+    for i, traj in enumerate(runs):
+        err = attitude_error(traj.quat_wxyz, yard_q) if yard_q is not None else None
+        measured = err if err is None or drift_mask is None or reference_wxyz is None else _masked(err, drift_mask)
+        numerical = numerical_drift(traj)
+        result = RunResult(
+            method=traj.method,
+            solver=traj.solver,
+            omega=traj.omega_model,
+            samples_per_s=traj.samples_per_s,
+            final_quat_wxyz=(
+                float(traj.quat_wxyz[-1, 0]),
+                float(traj.quat_wxyz[-1, 1]),
+                float(traj.quat_wxyz[-1, 2]),
+                float(traj.quat_wxyz[-1, 3]),
+            ),
+            drift=drift(measured, traj.t_ns, against) if measured is not None and against is not None else None,
+            max_norm_error=numerical["max_norm_error"],
+            max_orthogonality_error=numerical["max_orthogonality_error"],
+            events=traj.events,
+            yardstick=i == yard_index,
+        )
+        outputs.append(RunOutput(traj, result, None if err is None else np.degrees(err.total_rad), err))
+    return Scoring(tuple(outputs), against, yard_index, note)
 
 
 __all__ = [
     "AttitudeError",
+    "RunOutput",
+    "Scoring",
     "accuracy_rank",
     "attitude_error",
     "drift",
-    "gimbal_departures",
     "most_accurate",
     "numerical_drift",
+    "score",
+    "with_departures",
 ]

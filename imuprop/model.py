@@ -96,7 +96,7 @@ class Event:
             raise InputError(f"event {self.kind}: expected t1_ns >= t0_ns, found {self.t0_ns} > {self.t1_ns}")
 
     def to_dict(self) -> dict[str, Any]:
-        """The DESIGN §5 event object: kind, t0_ns, t1_ns, detail (and data when present)."""
+        """The report's event object: kind, t0_ns, t1_ns, detail (and data when present)."""
         out: dict[str, Any] = {"kind": self.kind, "t0_ns": self.t0_ns, "t1_ns": self.t1_ns, "detail": self.detail}
         if self.data:
             out["data"] = dict(self.data)
@@ -149,7 +149,7 @@ class GyroStream:
     """A gyroscope stream as read from a log.
 
     ``t_ns`` is as recorded: readers do not sort or drop anything. The timing
-    stage (:mod:`imuprop.timing`) checks it and repairs it by an explicit policy;
+    stage (:mod:`imuprop.quality`) checks it and repairs it by an explicit policy;
     integration requires ``t_ns`` strictly increasing and finite rates.
 
     Attributes:
@@ -265,7 +265,7 @@ class Trajectory:
         return f"{self.method}/{self.solver}/{self.omega_model}"
 
 
-# --- report (DESIGN §5, schema_version 1) ---------------------------------------
+# --- report (schema_version 1, described in docs/design.md) -----------------------
 
 
 @dataclass(frozen=True)
@@ -278,13 +278,28 @@ class InputInfo:
     time_source: str
 
     def to_dict(self) -> dict[str, Any]:
-        """This block as JSON-safe dict, keys as in DESIGN §5."""
+        """This block as a JSON-safe dict, keys as in ``docs/design.md``."""
         return dataclasses.asdict(self)
+
+
+def _without_none(items: dict[str, Any]) -> dict[str, Any]:
+    """Optional report entries are left out rather than written as null."""
+    return {k: v for k, v in items.items() if v is not None}
 
 
 @dataclass(frozen=True)
 class StreamSummary:
-    """The ``stream`` block of the report: what the raw stream looked like."""
+    """The ``stream`` block of the report: what the raw stream looked like.
+
+    Attributes:
+        jitter: the dt percentiles and the share of intervals off the median
+            (:func:`imuprop.quality.jitter_stats`).
+        repairs: per (kind, action), how many events and samples a repair touched.
+        implausible: samples beyond the rates a gyro can measure.
+        time_order: ``as read``, or ``sorted`` when the statistics are of the
+            samples sorted by time because the raw stream steps back.
+        policy: the repair policy's fields, when a policy was applied.
+    """
 
     samples: int
     t0_ns: int
@@ -299,10 +314,14 @@ class StreamSummary:
     backwards: int = 0
     nonfinite: int = 0
     saturated: int = 0
-    extra: Mapping[str, Any] = field(default_factory=dict)
+    jitter: Mapping[str, Any] = field(default_factory=dict)
+    repairs: tuple[Mapping[str, Any], ...] = ()
+    implausible: int = 0
+    time_order: str = "as read"
+    policy: Mapping[str, Any] | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        """This block as JSON-safe dict, keys as in DESIGN §5."""
+        """This block as a JSON-safe dict, keys as in ``docs/design.md``."""
         out: dict[str, Any] = {
             "samples": self.samples,
             "t0_ns": self.t0_ns,
@@ -315,51 +334,84 @@ class StreamSummary:
             "backwards": self.backwards,
             "nonfinite": self.nonfinite,
             "saturated": self.saturated,
+            "jitter": dict(self.jitter),
+            "repairs": [dict(r) for r in self.repairs],
+            "implausible": self.implausible,
+            "time_order": self.time_order,
         }
-        out.update(self.extra)
-        return out
+        return out | _without_none({"policy": None if self.policy is None else dict(self.policy)})
 
 
 @dataclass(frozen=True)
 class BiasInfo:
-    """The ``bias`` block: which bias was subtracted from ω and why."""
+    """The ``bias`` block: which bias was subtracted from ω and why.
+
+    Attributes:
+        mode: ``none``, ``static``, ``fit`` or ``given``.
+        rad_s: the bias, rad/s, body frame.
+        still_intervals_ns: ``static``: the still intervals it was averaged over.
+        iterations: ``fit``: Gauss–Newton iterations.
+        rms_deg: ``fit``: RMS geodesic error at the fitted bias, degrees.
+        samples: ``fit``: reference samples the fit used.
+        fit_run: ``fit``: the ``method/solver/omega`` integrated by the fit.
+    """
 
     mode: str
     rad_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
     still_intervals_ns: tuple[tuple[int, int], ...] = ()
-    extra: Mapping[str, Any] = field(default_factory=dict)
+    iterations: int | None = None
+    rms_deg: float | None = None
+    samples: int | None = None
+    fit_run: str | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        """This block as JSON-safe dict, keys as in DESIGN §5."""
+        """This block as a JSON-safe dict, keys as in ``docs/design.md``."""
         out: dict[str, Any] = {
             "mode": self.mode,
             "rad_s": [float(v) for v in self.rad_s],
             "still_intervals_ns": [[int(a), int(b)] for a, b in self.still_intervals_ns],
         }
-        out.update(self.extra)
-        return out
+        fit = {"iterations": self.iterations, "rms_deg": self.rms_deg, "samples": self.samples, "fit_run": self.fit_run}
+        return out | _without_none(fit)
 
 
 @dataclass(frozen=True)
 class ReferenceInfo:
-    """The ``reference`` block: what the drift was measured against."""
+    """The ``reference`` block: what the drift was measured against.
+
+    Attributes:
+        source: file or topic.
+        samples: rows of the series.
+        skipped_nonfinite: rows the reader dropped as non-finite.
+        outside_span: gyro samples outside the reference's span.
+        inside_gaps: gyro samples inside a hole between reference rows.
+        associated: gyro samples with a reference value.
+        max_gap_ns: the interval between rows beyond which it is not slerped.
+        time_offset_ns: added to the reference's stamps.
+        dropped_duplicates: rows the reader dropped for a repeated stamp.
+        unsorted: places where the rows as stored stepped back in time.
+        drift_at: ``gyro_samples``, or ``reference_stamps`` for a sparse reference.
+        drift_samples: samples the drift is measured at.
+        spacing_ratio: median reference spacing over the median gyro spacing.
+    """
 
     source: str
     samples: int
     skipped_nonfinite: int = 0
     outside_span: int = 0
-    extra: Mapping[str, Any] = field(default_factory=dict)
+    inside_gaps: int = 0
+    associated: int = 0
+    max_gap_ns: int | None = None
+    time_offset_ns: int = 0
+    dropped_duplicates: int = 0
+    unsorted: int = 0
+    drift_at: str = "gyro_samples"
+    drift_samples: int = 0
+    spacing_ratio: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        """This block as JSON-safe dict, keys as in DESIGN §5."""
-        out: dict[str, Any] = {
-            "source": self.source,
-            "samples": self.samples,
-            "skipped_nonfinite": self.skipped_nonfinite,
-            "outside_span": self.outside_span,
-        }
-        out.update(self.extra)
-        return out
+        """This block as a JSON-safe dict, keys as in ``docs/design.md``."""
+        return dataclasses.asdict(self)
 
 
 @dataclass(frozen=True)
@@ -367,7 +419,10 @@ class Drift:
     """Geodesic error of a run against a reference or another run, in degrees.
 
     ``against`` names what it was measured against: ``reference`` or the label of
-    the run used as the yardstick (``run:quat/exp/cubic``).
+    the run used as the yardstick (``run:quat/exp/cubic``). ``tilt`` and
+    ``heading`` hold the same figures for the two parts of the error
+    (:func:`imuprop.metrics.attitude_error`); ``samples`` and ``duration_s``
+    are what it was measured over.
     """
 
     against: str
@@ -375,24 +430,25 @@ class Drift:
     max_deg: float
     rms_deg: float
     rate_deg_per_min: float
-    extra: Mapping[str, Any] = field(default_factory=dict)
+    tilt: Mapping[str, float] = field(default_factory=dict)
+    heading: Mapping[str, float] = field(default_factory=dict)
+    samples: int = 0
+    duration_s: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
-        """This block as JSON-safe dict, keys as in DESIGN §5."""
-        out: dict[str, Any] = {
-            "against": self.against,
-            "final_deg": self.final_deg,
-            "max_deg": self.max_deg,
-            "rms_deg": self.rms_deg,
-            "rate_deg_per_min": self.rate_deg_per_min,
-        }
-        out.update(self.extra)
+        """This block as a JSON-safe dict, keys as in ``docs/design.md``."""
+        out = dataclasses.asdict(self)
+        out["tilt"], out["heading"] = dict(self.tilt), dict(self.heading)
         return out
 
 
 @dataclass(frozen=True)
 class RunResult:
-    """One entry of ``runs``: a trajectory summarised."""
+    """One entry of ``runs``: a trajectory summarised.
+
+    ``yardstick`` marks the run the others were measured against when there is
+    no reference.
+    """
 
     method: str
     solver: str
@@ -403,7 +459,7 @@ class RunResult:
     max_norm_error: float | None = None
     max_orthogonality_error: float | None = None
     events: tuple[Event, ...] = ()
-    extra: Mapping[str, Any] = field(default_factory=dict)
+    yardstick: bool = False
 
     @property
     def label(self) -> str:
@@ -411,7 +467,7 @@ class RunResult:
         return f"{self.method}/{self.solver}/{self.omega}"
 
     def to_dict(self) -> dict[str, Any]:
-        """This block as JSON-safe dict, keys as in DESIGN §5."""
+        """This block as a JSON-safe dict, keys as in ``docs/design.md``."""
         out: dict[str, Any] = {
             "method": self.method,
             "solver": self.solver,
@@ -425,13 +481,46 @@ class RunResult:
             },
             "events": [e.to_dict() for e in self.events],
         }
-        out.update(self.extra)
+        if self.yardstick:
+            out["yardstick"] = True
         return out
 
 
 @dataclass(frozen=True)
+class AlignmentInfo:
+    """The ``alignment`` block: where and from which orientation the runs started.
+
+    Attributes:
+        mode: ``initial`` (from the reference) or ``none`` (from ``initial``).
+        t_ns: the first integrated sample's time.
+        quat_wxyz: the orientation there, q_ib, scalar first.
+        excluded_before: samples before it that were not integrated.
+    """
+
+    mode: str
+    t_ns: int
+    quat_wxyz: tuple[float, float, float, float]
+    excluded_before: int = 0
+
+    def to_dict(self) -> dict[str, Any]:
+        """This block as a JSON-safe dict."""
+        return {
+            "mode": self.mode,
+            "t_ns": self.t_ns,
+            "quat_wxyz": list(self.quat_wxyz),
+            "excluded_before": self.excluded_before,
+        }
+
+
+@dataclass(frozen=True)
 class Report:
-    """Everything one command found, in the DESIGN §5 schema (version 1)."""
+    """Everything one command found, in the report schema of ``docs/design.md`` (version 1).
+
+    Attributes:
+        alignment: where the runs started.
+        drift_against: ``reference``, ``run:LABEL`` (the yardstick) or ``None``.
+        drift_note: what the drift figures mean when they are not errors.
+    """
 
     input: InputInfo
     stream: StreamSummary
@@ -439,10 +528,12 @@ class Report:
     reference: ReferenceInfo | None
     runs: tuple[RunResult, ...]
     events: tuple[Event, ...] = ()
-    extra: Mapping[str, Any] = field(default_factory=dict)
+    alignment: AlignmentInfo | None = None
+    drift_against: str | None = None
+    drift_note: str | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        """This block as JSON-safe dict, keys as in DESIGN §5."""
+        """The whole report as a JSON-safe dict."""
         out: dict[str, Any] = {
             "schema_version": SCHEMA_VERSION,
             "imuprop_version": __version__,
@@ -453,5 +544,9 @@ class Report:
             "runs": [r.to_dict() for r in self.runs],
             "events": [e.to_dict() for e in self.events],
         }
-        out.update(self.extra)
+        if self.alignment is not None:
+            out["alignment"] = self.alignment.to_dict()
+        out["drift_against"] = self.drift_against
+        if self.drift_note is not None:
+            out["drift_note"] = self.drift_note
         return out

@@ -18,19 +18,39 @@ Rows whose quaternion is not finite are skipped and counted in
 interpolated across them silently (association reports samples outside the
 reference's span as such). Tables are parsed by :mod:`imuprop.readers.tabular`,
 so time columns are read from their decimal text straight to int64 ns.
+
+Association and alignment (the pipeline's ``align`` stage, :func:`align`):
+
+* the reference is slerped at every gyro timestamp inside its span (its
+  stamps shifted by ``time_offset_ns``); samples outside the span, and samples
+  inside an interval between reference rows longer than
+  :data:`REFERENCE_GAP_FACTOR` × its median spacing (where rows were missing or
+  skipped as non-finite), get no reference value and are counted;
+* ``align="initial"`` starts every run from the reference at the first gyro
+  sample that has a reference value, and integrates from that sample on (the
+  samples before it are excluded and counted); ``align="none"`` integrates
+  the whole stream from ``initial``.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
+from imuprop import so3
 from imuprop.errors import ConfigError, InputError, ReferenceDataError, UnitsError
-from imuprop.model import GyroStream, OrientationSeries
+from imuprop.model import GyroStream, OrientationSeries, ReferenceInfo
+from imuprop.options import AlignMode, check_time_offset_ns, choice, parse_initial
+from imuprop.quality import take
 from imuprop.readers import find_reader, tabular
+
+FloatArray = NDArray[np.float64]
+_INT64 = np.iinfo(np.int64)
 
 # TUM columns: t tx ty tz qx qy qz qw; the quaternion as w, x, y, z.
 _TUM_QUAT = (7, 4, 5, 6)
@@ -73,15 +93,14 @@ def _time_unit(header: tabular.TableHeader, col: tabular.Column, text: np.ndarra
     sample = text[: min(text.size, 1000)]
     if sample.size and all(v.isdigit() for v in sample) and int(sample[0]) >= _NS_MAGNITUDE:
         return "ns"
-    raise UnitsError(
-        f"{header.path}: reference time column {col.name!r} states no unit; pass --reference-time-unit s|ms|us|ns"
-    )
+    raise UnitsError(f"{header.path}: reference time column {col.name!r} states no unit; pass time_unit='s|ms|us|ns'")
 
 
 def _columns(header: tabular.TableHeader, names: Sequence[str]) -> list[tabular.Column]:
     if len(names) != 4:
         raise InputError(
-            f"{header.path}: --reference-cols: expected 4 columns W,X,Y,Z (in w, x, y, z order), found {len(names)}"
+            f"{header.path}: columns={','.join(names)}: expected 4 columns W,X,Y,Z (in w, x, y, z order), "
+            f"found {len(names)}"
         )
     return [tabular._pick(header, n.strip(), "reference column") for n in names]
 
@@ -129,7 +148,7 @@ def read_reference_file(
             found = tabular.quaternion_columns(header)
             if found is None:
                 raise ReferenceDataError(
-                    f"{p}: expected quaternion columns (qw,qx,qy,qz / q_RS_w… / W,X,Y,Z, or --reference-cols W,X,Y,Z), "
+                    f"{p}: expected quaternion columns (qw,qx,qy,qz / q_RS_w… / W,X,Y,Z, or columns='W,X,Y,Z'), "
                     f"found columns {', '.join(header.names)}"
                 )
             qcols = found
@@ -162,7 +181,7 @@ def check_reference_options(
     time_col: str | None = None,
     time_unit: str | None = None,
 ) -> None:
-    """ConfigError when options that describe a reference file are given without ``--reference``.
+    """ConfigError when options that describe a reference file are given without a reference.
 
     They would otherwise be ignored silently (the log's own orientation is used as read).
     """
@@ -171,14 +190,16 @@ def check_reference_options(
     given = [
         name
         for name, value in (
-            ("--reference-cols", columns),
-            ("--reference-time-col", time_col),
-            ("--reference-time-unit", time_unit),
+            ("columns", columns),
+            ("time_col", time_col),
+            ("time_unit", time_unit),
         )
         if value
     ]
     if given:
-        raise ConfigError(f"{', '.join(given)}: expected together with --reference REF, which is not given")
+        raise ConfigError(
+            f"{', '.join(given)}: expected together with reference=REF, which is not given", param=given[0]
+        )
 
 
 def load_reference(
@@ -191,7 +212,7 @@ def load_reference(
     time_unit: str | None = None,
     topic_options: Mapping[str, Any] | None = None,
 ) -> OrientationSeries:
-    """Resolve ``--reference REF`` to an orientation series.
+    """Resolve a reference (a file, a topic or the log itself) to an orientation series.
 
     ``spec`` is taken, in this order, as: the log itself (same path as the
     log), a file on disk, or a topic of the log (bags and MCAP only).
@@ -218,7 +239,9 @@ def load_reference(
         log = stream.source
     cols = [c.strip() for c in columns.split(",")] if isinstance(columns, str) else columns
     if cols is not None and (len(cols) != 4 or not all(cols)):
-        raise ConfigError(f"--reference-cols {','.join(cols)}: expected 4 column names W,X,Y,Z, found {len(cols)}")
+        raise ConfigError(
+            f"columns {','.join(cols)}: expected 4 column names W,X,Y,Z, found {len(cols)}", param="columns"
+        )
     text = str(spec)
     path = Path(text)
     if log is not None and _same_path(text, log) and cols is None and time_col is None:
@@ -227,7 +250,7 @@ def load_reference(
         if stream is None and path.is_file() and stream_format(path) == "csv":
             return read_reference_file(path, time_unit=time_unit)
         raise ReferenceDataError(
-            f"{log}: --reference is the log itself, expected quaternion columns or a valid "
+            f"{log}: the reference is the log itself, expected quaternion columns or a valid "
             "orientation field in it, found none"
         )
     if path.is_file() and stream_format(path) == "csv":
@@ -254,4 +277,293 @@ def stream_format(path: Path) -> str:
         return "csv" if path.is_file() else "unknown"
 
 
-__all__ = ["check_reference_options", "load_reference", "read_reference_file", "stream_format"]
+# --- association: the reference at the gyro's samples ------------------------------
+
+REFERENCE_GAP_FACTOR = 1.5
+"""An interval between reference rows longer than this × their median spacing is a hole, not slerped across."""
+
+# A reference this many times sparser than the gyro is compared at its own rows only.
+SPARSE_REFERENCE_FACTOR = 4.0
+
+MIN_COMPARED = 2
+
+
+def associate(
+    reference: OrientationSeries,
+    t_ns: NDArray[np.int64],
+    time_offset_ns: int = 0,
+    max_gap_ns: int | None = None,
+) -> FloatArray:
+    """The reference slerped at ``t_ns`` ``(N,)``; rows it does not cover are NaN ``(N, 4)``.
+
+    Args:
+        reference: the orientation series.
+        t_ns: ``(N,)`` times to evaluate it at.
+        time_offset_ns: added to the reference's stamps before interpolation.
+        max_gap_ns: times inside an interval between two reference rows longer
+            than this are not covered (NaN) unless they fall on a row; ``None``
+            slerps across any interval.
+    """
+    off = check_time_offset_ns(time_offset_ns)
+    lo_ns, hi_ns = int(reference.t_ns[0]) + off, int(reference.t_ns[-1]) + off
+    if lo_ns < _INT64.min or hi_ns > _INT64.max:
+        raise ConfigError(
+            f"{reference.source}: a time offset of {off} ns moves the reference stamps {reference.t_ns[0]}.."
+            f"{reference.t_ns[-1]} outside the int64 nanosecond range"
+        )
+    t_ref = reference.t_ns + np.int64(off)
+    out = np.full((t_ns.size, 4), np.nan)
+    inside = (t_ns >= t_ref[0]) & (t_ns <= t_ref[-1])
+    if not np.any(inside):
+        return out
+    tq = t_ns[inside]
+    hi = np.clip(np.searchsorted(t_ref, tq, side="left"), 1, max(t_ref.size - 1, 1))
+    if t_ref.size == 1:
+        out[inside] = reference.quat_wxyz[0]
+        return out
+    lo = hi - 1
+    # Fractions from integer differences: exact at every sample, no float epoch.
+    u = (tq - t_ref[lo]).astype(np.float64) / (t_ref[hi] - t_ref[lo]).astype(np.float64)
+    values = so3.quat_slerp(reference.quat_wxyz[lo], reference.quat_wxyz[hi], u)
+    if max_gap_ns is not None:
+        hole = ((t_ref[hi] - t_ref[lo]) > max_gap_ns) & (tq != t_ref[lo]) & (tq != t_ref[hi])
+        values[hole] = np.nan
+    out[inside] = values
+    return out
+
+
+def reference_gap_ns(reference: OrientationSeries, factor: float = REFERENCE_GAP_FACTOR) -> int | None:
+    """The interval between reference rows beyond which :func:`associate` does not slerp.
+
+    ``factor`` × the median spacing of the rows; ``None`` for fewer than 3 rows.
+    """
+    if len(reference) < 3:
+        return None
+    return int(factor * float(np.median(np.diff(reference.t_ns))))
+
+
+def reference_stamp_samples(
+    reference: OrientationSeries, t_ns: NDArray[np.int64], time_offset_ns: int = 0
+) -> NDArray[np.bool_] | None:
+    """For a sparse reference, the gyro samples drift is measured at; ``None`` for a dense one.
+
+    A reference whose median row spacing is more than :data:`SPARSE_REFERENCE_FACTOR`
+    × the gyro's median interval is slerped across spans in which the true motion
+    is not a great-circle arc, so the slerped values between its rows are not the
+    truth and would show as error of an exact integration. Drift is then measured
+    only at the gyro sample nearest each reference row, when it lies within half a
+    gyro interval of the row (there the slerp spans at most that half interval).
+
+    Args:
+        reference: its stamps ``t_ns`` (before ``time_offset_ns``).
+        t_ns: ``(N,)`` strictly increasing gyro times.
+        time_offset_ns: added to the reference's stamps.
+
+    Returns:
+        ``(N,)`` mask, or ``None`` when the reference is dense or has fewer than 2 rows.
+    """
+    if len(reference) < 2 or t_ns.size < 2:
+        return None
+    gyro_dt = float(np.median(np.diff(t_ns)))
+    ref_dt = float(np.median(np.diff(reference.t_ns)))
+    if not ref_dt > SPARSE_REFERENCE_FACTOR * gyro_dt:
+        return None
+    t_ref = reference.t_ns + np.int64(time_offset_ns)
+    t_ref = t_ref[(t_ref >= t_ns[0]) & (t_ref <= t_ns[-1])]
+    hi = np.clip(np.searchsorted(t_ns, t_ref), 1, t_ns.size - 1)
+    nearest = np.where(t_ns[hi] - t_ref < t_ref - t_ns[hi - 1], hi, hi - 1)
+    close = np.abs(t_ns[nearest] - t_ref).astype(np.float64) <= 0.5 * gyro_dt
+    mask = np.zeros(t_ns.size, dtype=np.bool_)
+    mask[nearest[close]] = True
+    return mask
+
+
+def associate_stream(
+    ref: OrientationSeries, repaired: GyroStream, time_offset_ns: int
+) -> tuple[FloatArray, ReferenceInfo]:
+    """The reference at every sample of the stream, and the report's ``reference`` block."""
+    time_offset_ns = check_time_offset_ns(time_offset_ns)
+    gap_ns = reference_gap_ns(ref)
+    full_ref = associate(ref, repaired.t_ns, time_offset_ns, gap_ns)
+    covered = np.isfinite(full_ref[:, 0])
+    t_ref0, t_ref1 = int(ref.t_ns[0]) + time_offset_ns, int(ref.t_ns[-1]) + time_offset_ns
+    if not np.any(covered):
+        shift = f" (shifted by {time_offset_ns} ns)" if time_offset_ns else ""
+        raise ReferenceDataError(
+            f"{ref.source}: expected a reference overlapping the gyro log; reference spans "
+            f"{t_ref0}..{t_ref1} ns{shift}, gyro log {repaired.source} spans "
+            f"{repaired.t_ns[0]}..{repaired.t_ns[-1]} ns"
+        )
+    in_span = (repaired.t_ns >= t_ref0) & (repaired.t_ns <= t_ref1)
+    at_stamps = reference_stamp_samples(ref, repaired.t_ns, time_offset_ns)
+    info = ReferenceInfo(
+        source=ref.source,
+        samples=len(ref),
+        skipped_nonfinite=ref.skipped_nonfinite,
+        outside_span=int(np.count_nonzero(~in_span)),
+        inside_gaps=int(np.count_nonzero(in_span & ~covered)),
+        associated=int(np.count_nonzero(covered)),
+        max_gap_ns=gap_ns,
+        time_offset_ns=int(time_offset_ns),
+        dropped_duplicates=ref.dropped_duplicates,
+        unsorted=ref.unsorted,
+        drift_at="gyro_samples" if at_stamps is None else "reference_stamps",
+        drift_samples=int(np.count_nonzero(covered if at_stamps is None else at_stamps & covered)),
+        spacing_ratio=float(np.median(np.diff(ref.t_ns))) / max(float(np.median(np.diff(repaired.t_ns))), 1.0)
+        if len(ref) > 1
+        else None,
+    )
+    return full_ref, info
+
+
+def drift_samples(
+    ref: OrientationSeries | None,
+    ref_wxyz: FloatArray | None,
+    t_ns: NDArray[np.int64],
+    time_offset_ns: int,
+    *,
+    k0: int,
+    aligned: bool,
+) -> NDArray[np.bool_] | None:
+    """The work stream's samples drift is measured at when the reference is sparse (else ``None``).
+
+    Raises:
+        ReferenceDataError: drift could be measured at fewer than 2 samples besides the alignment one.
+    """
+    if ref is None or ref_wxyz is None:
+        return None
+    full = reference_stamp_samples(ref, t_ns, time_offset_ns)
+    stamps = None if full is None else full[k0:]
+    rows = np.isfinite(ref_wxyz[:, 0])
+    if stamps is not None:
+        rows &= stamps
+    if aligned:
+        rows[0] = False  # the run starts from the reference there: its error is 0 by construction
+    if np.count_nonzero(rows) < MIN_COMPARED:
+        raise ReferenceDataError(
+            f"{ref.source}: expected the reference at {MIN_COMPARED} or more gyro samples besides the alignment one, "
+            f"found {int(np.count_nonzero(rows))}; a drift measured there would say nothing"
+        )
+    return stamps
+
+
+def resolve_reference(reference: OrientationSeries | str | Path | None, stream: GyroStream) -> OrientationSeries | None:
+    """``reference`` as a series: a path or topic is loaded, ``None`` is the stream's own valid orientation.
+
+    A string or path goes through :func:`imuprop.reference.load_reference` with
+    the stream's log (``stream.source``) for topic references, read with the
+    stream's own time source.
+    """
+    if reference is None:
+        return stream.reference
+    if isinstance(reference, OrientationSeries):
+        return reference
+    if not isinstance(reference, (str, Path)):
+        raise ConfigError(
+            f"reference: expected an OrientationSeries, a file or a topic of {stream.source}, "
+            f"found {type(reference).__name__}"
+        )
+    topic_options = {"time_source": stream.time_source} if stream.time_source in ("header", "log") else None
+    return load_reference(reference, log=stream.source, stream=stream, topic_options=topic_options)
+
+
+def align_mode(align: str, initial: str | ArrayLike, has_reference: bool) -> AlignMode:
+    """``initial`` or ``none``, from ``align`` and ``initial`` (contradictions are errors)."""
+    mode = choice(AlignMode, align, "align")
+    name = initial.strip().lower() if isinstance(initial, str) else None
+    explicit = name not in ("auto", "reference")
+    if mode is AlignMode.NONE:
+        if name == "reference":
+            raise ConfigError("initial 'reference' contradicts align='none'; drop one of them", param="initial")
+        return AlignMode.NONE
+    if mode is AlignMode.INITIAL and explicit and has_reference:
+        raise ConfigError(
+            f"initial {initial if name else 'quaternion'} contradicts align='initial' (start from the reference); "
+            "pass align='none' to start from it",
+            param="initial",
+        )
+    return AlignMode.INITIAL if has_reference and not explicit else AlignMode.NONE
+
+
+@dataclass(frozen=True)
+class Alignment:
+    """The alignment stage's result: what is integrated, from where, against what.
+
+    Attributes:
+        mode: ``initial`` (the runs start from the reference) or ``none``.
+        work: the stream integrated; with ``initial`` it starts at the first
+            sample the reference covers.
+        excluded_before: samples of the repaired stream before ``work`` starts.
+        q0_wxyz: ``(4,)`` the orientation at ``work``'s first sample.
+        reference: the series, or ``None``.
+        reference_wxyz: ``(len(work), 4)`` the reference at ``work``'s samples,
+            NaN where it has none, or ``None``.
+        info: the report's ``reference`` block, or ``None``.
+        drift_mask: ``(len(work),)`` for a sparse reference, the samples drift is
+            measured at; ``None`` when it is measured wherever the reference has a value.
+    """
+
+    mode: AlignMode
+    work: GyroStream
+    excluded_before: int
+    q0_wxyz: FloatArray
+    reference: OrientationSeries | None = None
+    reference_wxyz: FloatArray | None = None
+    info: ReferenceInfo | None = None
+    drift_mask: NDArray[np.bool_] | None = None
+
+
+def align(
+    repaired: GyroStream,
+    reference: OrientationSeries | None,
+    *,
+    align: str = AlignMode.AUTO,
+    initial: str | ArrayLike = "auto",
+    time_offset_ns: int = 0,
+) -> Alignment:
+    """Associate the reference with the repaired stream and choose where the runs start.
+
+    ``align="initial"`` starts every run from the reference at the first gyro
+    sample that has a reference value, and integrates from that sample on;
+    ``align="none"`` integrates the whole stream from ``initial``; ``auto`` is
+    ``initial`` when there is a reference and ``initial`` is ``auto`` or
+    ``reference``.
+
+    Raises:
+        ReferenceDataError: the reference does not overlap the stream, or too
+            few samples would be left to integrate or to measure drift at.
+        ConfigError: ``align`` and ``initial`` contradict each other.
+    """
+    mode = align_mode(align, initial, reference is not None)
+    if reference is None:
+        return Alignment(mode, repaired, 0, parse_initial(initial))
+    full_ref, info = associate_stream(reference, repaired, time_offset_ns)
+    k0 = int(np.argmax(np.isfinite(full_ref[:, 0]))) if mode is AlignMode.INITIAL else 0
+    work = take(repaired, slice(k0, None)) if k0 else repaired
+    q0 = so3.quat_normalize(full_ref[k0]) if mode is AlignMode.INITIAL else parse_initial(initial)
+    if len(work) < 2:
+        raise ReferenceDataError(
+            f"{repaired.source}: expected at least 2 gyro samples from the first one the reference covers, "
+            f"found {len(work)}"
+        )
+    mask = drift_samples(
+        reference, full_ref[k0:], repaired.t_ns, time_offset_ns, k0=k0, aligned=mode is AlignMode.INITIAL
+    )
+    return Alignment(mode, work, k0, q0, reference, full_ref[k0:], info, mask)
+
+
+__all__ = [
+    "REFERENCE_GAP_FACTOR",
+    "Alignment",
+    "align",
+    "align_mode",
+    "associate",
+    "associate_stream",
+    "check_reference_options",
+    "load_reference",
+    "read_reference_file",
+    "reference_gap_ns",
+    "reference_stamp_samples",
+    "resolve_reference",
+    "stream_format",
+]

@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Any
 
 from imuprop.metrics import accuracy_rank
 from imuprop.model import Event, Report, RunResult
-from imuprop.timing import summary_lines
+from imuprop.quality import summary_lines
 
 if TYPE_CHECKING:
     from imuprop.pipeline import PipelineResult
@@ -91,12 +91,12 @@ def format_table(report: Report) -> str:
     rows: list[list[str]] = [header]
     for run in report.runs:
         d = run.drift
-        label = run.label + (" *" if run.extra.get("yardstick") else "")
+        label = run.label + (" *" if run.yardstick else "")
         if d is None:
             drift_cells = ["-"] * 6
         else:
-            tilt: dict[str, Any] = dict(d.extra.get("tilt", {}))
-            heading: dict[str, Any] = dict(d.extra.get("heading", {}))
+            tilt: dict[str, Any] = dict(d.tilt)
+            heading: dict[str, Any] = dict(d.heading)
             drift_cells = [
                 _num(d.final_deg),
                 _num(d.max_deg),
@@ -123,7 +123,7 @@ def _worst_final(report: Report) -> RunResult | None:
 
 
 def _best(report: Report) -> RunResult | None:
-    with_drift = [r for r in report.runs if r.drift is not None and not r.extra.get("yardstick")]
+    with_drift = [r for r in report.runs if r.drift is not None and not r.yardstick]
     if not with_drift:
         return None
     return min(with_drift, key=lambda r: _rank_key(r, r.drift.max_deg if r.drift else 0.0))
@@ -139,8 +139,8 @@ def _bias_line(report: Report) -> str:
         n = len(b.still_intervals_ns)
         return f"bias: static {vec}, the mean over {n} still interval{'s' if n != 1 else ''} ({seconds:.1f} s)"
     if b.mode == "fit":
-        rms = b.extra.get("rms_deg")
-        tail = f", RMS error {rms:.3g}° over {b.extra.get('samples')} samples" if rms is not None else ""
+        rms = b.rms_deg
+        tail = f", RMS error {rms:.3g}° over {b.samples} samples" if rms is not None else ""
         return f"bias: fitted to the reference {vec}{tail}"
     return f"bias: {b.mode} {vec}"
 
@@ -154,7 +154,7 @@ def stream_events(report: Report) -> list[Event]:
 def data_quality_lines(report: Report, limit: int = 3) -> list[str]:
     """``data quality:`` and, per kind of anomaly, a line with its count and repair and its ``limit`` largest.
 
-    Times are seconds since the first sample (:func:`imuprop.timing.summary_lines`).
+    Times are seconds since the first sample (:func:`imuprop.quality.summary_lines`).
     A clean stream gets one line saying so.
     """
     lines = summary_lines(stream_events(report), limit=limit, t0_ns=report.stream.t0_ns)
@@ -171,29 +171,28 @@ def format_summary(report: Report) -> str:
     lines.extend(data_quality_lines(report))
     ref = report.reference
     if ref is not None:
-        extra = dict(ref.extra)
-        compared = "in its span" if extra.get("drift_at") == "reference_stamps" else "compared"
-        parts = [f"{extra.get('associated', '?')} gyro samples {compared}", f"{ref.outside_span} outside its span"]
-        if extra.get("inside_gaps"):
-            parts.append(f"{extra['inside_gaps']} in its gaps")
+        compared = "in its span" if ref.drift_at == "reference_stamps" else "compared"
+        parts = [f"{ref.associated} gyro samples {compared}", f"{ref.outside_span} outside its span"]
+        if ref.inside_gaps:
+            parts.append(f"{ref.inside_gaps} in its gaps")
         if ref.skipped_nonfinite:
             parts.append(f"{ref.skipped_nonfinite} non-finite rows skipped")
-        if extra.get("dropped_duplicates"):
-            parts.append(f"{extra['dropped_duplicates']} rows repeating a stamp dropped")
-        if extra.get("unsorted"):
-            steps = int(extra["unsorted"])
+        if ref.dropped_duplicates:
+            parts.append(f"{ref.dropped_duplicates} rows repeating a stamp dropped")
+        if ref.unsorted:
+            steps = ref.unsorted
             parts.append(f"rows sorted by time ({steps} step{'s' if steps != 1 else ''} back)")
-        if extra.get("time_offset_ns"):
-            parts.append(f"shifted by {extra['time_offset_ns'] * 1e-9:.6g} s")
+        if ref.time_offset_ns:
+            parts.append(f"shifted by {ref.time_offset_ns * 1e-9:.6g} s")
         lines.append(f"reference: {ref.source} ({', '.join(parts)})")
-        if extra.get("drift_at") == "reference_stamps":
+        if ref.drift_at == "reference_stamps":
             lines.append(
-                f"the reference is sparse (rows {extra.get('spacing_ratio', 0):.3g}× further apart than gyro "
-                f"samples): drift is measured at the {extra.get('drift_samples', '?')} gyro samples on its rows, "
+                f"the reference is sparse (rows {ref.spacing_ratio or 0:.3g}× further apart than gyro "
+                f"samples): drift is measured at the {ref.drift_samples} gyro samples on its rows, "
                 "not against its slerp between them"
             )
-    elif report.extra.get("drift_note"):
-        lines.append(str(report.extra["drift_note"]))
+    elif report.drift_note:
+        lines.append(report.drift_note)
     else:
         lines.append("no reference and a single run: no drift figures")
     lines.append(_bias_line(report))
@@ -202,7 +201,7 @@ def format_summary(report: Report) -> str:
         d = best.drift
         lines.append(
             f"least drift: {best.label}, max {d.max_deg:.3g}°, final {d.final_deg:.3g}° "
-            f"over {d.extra.get('duration_s', float('nan')):.1f} s against {d.against}"
+            f"over {d.duration_s:.1f} s against {d.against}"
         )
     lines.extend(_warnings(report))
     return "\n".join(lines)
@@ -213,7 +212,7 @@ def _warnings(report: Report) -> list[str]:
     if worst is None or worst.drift is None or worst.drift.final_deg <= LARGE_DRIFT_DEG:
         return []
     d = worst.drift
-    duration = float(d.extra.get("duration_s", float("nan")))
+    duration = d.duration_s
     off = (
         f"{worst.label} ends {d.final_deg:.1f}° off {d.against} after {duration:.1f} s ({d.rate_deg_per_min:.1f}°/min)"
     )
@@ -234,7 +233,7 @@ def _warnings(report: Report) -> list[str]:
 def format_compare(report: Report) -> str:
     """The table, a blank line, then the summary: what ``imuprop compare`` prints."""
     note = ""
-    if any(r.extra.get("yardstick") for r in report.runs):
+    if any(r.yardstick for r in report.runs):
         note = "\n* the yardstick the others are measured against"
     return f"{format_table(report)}{note}\n\n{format_summary(report)}"
 

@@ -9,9 +9,10 @@ import pytest
 
 import imuprop
 from imuprop import simulate, so3
-from imuprop.bias import StillConfig, detect_still, fit_bias, given_bias, parse_bias, static_bias
+from imuprop.bias import StillConfig, detect_still, fit_bias, given_bias, static_bias
 from imuprop.errors import ConfigError, InputError, ReferenceDataError
-from imuprop.pipeline import associate
+from imuprop.options import parse_bias
+from imuprop.reference import associate
 
 BIAS = np.array([0.012, -0.021, 0.0304])  # rad/s, of the size real MEMS gyros show
 G = 9.81
@@ -74,7 +75,7 @@ def test_still_intervals_split_at_a_gap() -> None:
 
 def test_static_bias_without_rest_says_so() -> None:
     m = simulate.motion("coning", duration_s=5.0, bias_rad_s=BIAS)
-    with pytest.raises(InputError, match=r"sim: --bias static: expected a still interval"):
+    with pytest.raises(InputError, match=r"sim: bias='static': expected a still interval"):
         static_bias(simulate.to_stream(m))
     # and a window longer than the log judges nothing either
     m = simulate.motion("still", duration_s=1.0)
@@ -90,8 +91,8 @@ def test_fit_recovers_an_injected_bias_to_1e6(name: str, frame: str) -> None:
     info = fit_bias(stream, ref, initial_wxyz=m.quat_wxyz[0], omega="cubic", omega_frame=frame)
     assert info.mode == "fit"
     np.testing.assert_allclose(info.rad_s, BIAS, atol=1e-6)
-    assert info.extra["rms_deg"] < 1e-4
-    assert info.extra["samples"] == len(m)
+    assert info.rms_deg < 1e-4
+    assert info.samples == len(m)
 
 
 def test_fit_converges_from_a_poor_start_and_over_part_of_the_log() -> None:
@@ -102,7 +103,7 @@ def test_fit_converges_from_a_poor_start_and_over_part_of_the_log() -> None:
     ref[1500:] = np.nan  # the reference ends early
     info = fit_bias(stream, ref, initial_wxyz=m.quat_wxyz[0], start_rad_s=(0.3, -0.3, 0.2))
     np.testing.assert_allclose(info.rad_s, BIAS, atol=1e-6)
-    assert info.extra["samples"] == 1500
+    assert info.samples == 1500
 
 
 def test_fit_without_overlap_is_a_reference_error() -> None:
@@ -119,7 +120,7 @@ def test_parse_bias() -> None:
     assert parse_bias("fit") == "fit"
     np.testing.assert_array_equal(parse_bias("-0.0022, 0.0207,7.58e-2"), [-0.0022, 0.0207, 0.0758])
     for bad in ("0.1,0.2", "a,b,c", "1,2,nan", "median"):
-        with pytest.raises(ConfigError, match="--bias"):
+        with pytest.raises(ConfigError, match="bias"):
             parse_bias(bad)
     assert given_bias([1, 2, 3]).to_dict() == {"mode": "given", "rad_s": [1.0, 2.0, 3.0], "still_intervals_ns": []}
     assert given_bias("1,2,3") == given_bias((1.0, 2.0, 3.0))

@@ -12,7 +12,8 @@ import imuprop
 from imuprop import simulate, so3
 from imuprop.errors import ConfigError, ReferenceDataError
 from imuprop.model import GyroStream, OrientationSeries
-from imuprop.pipeline import DEFAULT_RUNS, RunSpec, parse_runs, parse_time_offset_ns, run
+from imuprop.options import DEFAULT_RUNS, RunSpec, parse_runs, parse_time_offset_ns
+from imuprop.pipeline import run
 from imuprop.reference import load_reference, read_reference_file
 from imuprop.textreport import format_compare, format_table
 
@@ -26,7 +27,7 @@ def _sim(name: str = "euler-sine", **kw: object) -> tuple[simulate.SimulatedMoti
 
 
 def test_default_runs_are_every_method_with_its_default_solver() -> None:
-    from imuprop.integration import DEFAULT_OMEGA, default_solver
+    from imuprop.options import DEFAULT_OMEGA, default_solver
 
     assert [r.method for r in DEFAULT_RUNS] == ["quat", "matrix", "euler"]
     for r in DEFAULT_RUNS:
@@ -188,9 +189,9 @@ def test_alignment_starts_at_the_first_covered_sample() -> None:
     assert drift is not None
     assert drift.final_deg == pytest.approx(30.0, abs=1e-6)
     assert drift.max_deg == pytest.approx(30.0, abs=1e-6)
-    assert drift.extra["tilt"]["max_deg"] == pytest.approx(30.0, abs=1e-6)
-    assert drift.extra["heading"]["max_deg"] == pytest.approx(0.0, abs=1e-6)
-    with pytest.raises(ConfigError, match="contradicts --align initial"):
+    assert drift.tilt["max_deg"] == pytest.approx(30.0, abs=1e-6)
+    assert drift.heading["max_deg"] == pytest.approx(0.0, abs=1e-6)
+    with pytest.raises(ConfigError, match="contradicts align='initial'"):
         run(stream, reference=ref, align="initial", initial="10,0,0")
 
 
@@ -215,7 +216,7 @@ def test_time_offset_text_is_read_exactly_to_the_nanosecond() -> None:
     assert parse_time_offset_ns("9.223372036854775807") == 9_223_372_037  # seconds, not ns
     assert parse_time_offset_ns("9223372036.854775807") == np.iinfo(np.int64).max
     for bad in ("nan", "inf", "-inf", "1e30", "9223372036.854775808", "1e999999999", "", "1,5", "0x10", "s"):
-        with pytest.raises(ConfigError, match="--time-offset"):
+        with pytest.raises(ConfigError, match="time_offset"):
             parse_time_offset_ns(bad)
 
 
@@ -404,7 +405,7 @@ def test_euroc_fitted_bias_stays_within_045_deg(euroc: Euroc) -> None:
     quat = result.runs[0].result
     assert quat.method == "quat"
     assert quat.drift is not None
-    assert quat.drift.extra["duration_s"] == pytest.approx(39.0, abs=0.1)  # the ~39 s overlap
+    assert quat.drift.duration_s == pytest.approx(39.0, abs=0.1)  # the ~39 s overlap
     assert quat.drift.max_deg <= 0.45
     # A constant bias cannot follow the real one's drift over 39 s: issue 5 measured ~0.42° for the best one.
     assert quat.drift.max_deg == pytest.approx(0.42, abs=0.01)
@@ -436,7 +437,7 @@ def test_euroc_without_bias_is_105_deg_off_and_says_so(
     for r in report.runs:
         assert r.drift is not None
         assert 100.0 <= r.drift.final_deg <= 110.0  # README: "off by ~105° after 39 s"
-        assert r.drift.extra["duration_s"] == pytest.approx(39.0, abs=0.1)
+        assert r.drift.duration_s == pytest.approx(39.0, abs=0.1)
     text = format_compare(report)
     warning = [line for line in text.splitlines() if line.startswith("WARNING")]
     assert len(warning) == 2
@@ -444,7 +445,7 @@ def test_euroc_without_bias_is_105_deg_off_and_says_so(
     finals = {r.label: r.drift.final_deg for r in report.runs if r.drift is not None}
     farthest = max(finals.values())
     expected = {
-        f"WARNING: {r.label} ends {r.drift.final_deg:.1f}° off reference after {r.drift.extra['duration_s']:.1f} s "
+        f"WARNING: {r.label} ends {r.drift.final_deg:.1f}° off reference after {r.drift.duration_s:.1f} s "
         f"({r.drift.rate_deg_per_min:.1f}°/min) with no bias correction."
         for r in report.runs
         if r.drift is not None and f"{r.drift.final_deg:.4g}" == f"{farthest:.4g}"

@@ -53,7 +53,7 @@ def test_the_report_records_the_timing_policy(tmp_path: Path, log: Path) -> None
         "--on-duplicate", "average", "--on-nonfinite", "error", "--on-backwards", "drop",
     )  # fmt: skip
     assert res.exit_code == 0, res.output
-    from imuprop.timing import TimingPolicy
+    from imuprop.options import TimingPolicy
 
     expected = TimingPolicy()
     assert json.loads(default.read_text())["stream"]["policy"] == {
@@ -152,14 +152,15 @@ def test_forward_solver_alone_runs_with_the_zero_order_hold(tmp_path: Path, log:
 
 @pytest.mark.parametrize("text", ["0.1,0.2", "1,2,nan", "median", "1;2;3"])
 def test_bad_bias_text_gets_the_library_parsers_message(log: Path, text: str) -> None:
-    from imuprop.bias import parse_bias
     from imuprop.errors import ConfigError
+    from imuprop.options import parse_bias
 
     with pytest.raises(ConfigError) as expected:
         parse_bias(text)
     res = _compare(log, "--reference", log, "--bias", text)
     assert res.exit_code == 1
-    assert res.stderr == f"Error: {expected.value}\n"
+    # The CLI says the library's message with the parameter spelled as its flag.
+    assert res.stderr == f"Error: --{expected.value}\n"
 
 
 @pytest.mark.parametrize("offset", ["nan", "inf", "1e30", "ten"])

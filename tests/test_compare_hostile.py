@@ -40,10 +40,10 @@ def test_a_sparse_reference_is_compared_at_its_own_rows(tmp_path: Path, coning: 
     a = run(stream, reference=sparse).report
     b = run(stream, reference=dense).report
     assert b.reference is not None
-    assert b.reference.extra["drift_at"] == "gyro_samples"
+    assert b.reference.drift_at == "gyro_samples"
     assert a.reference is not None
-    assert a.reference.extra["drift_at"] == "reference_stamps"
-    assert a.reference.extra["drift_samples"] == len(m.t_ns[::every])
+    assert a.reference.drift_at == "reference_stamps"
+    assert a.reference.drift_samples == len(m.t_ns[::every])
     da, db = a.runs[0].drift, b.runs[0].drift
     assert da is not None
     assert db is not None
@@ -68,6 +68,6 @@ def test_three_reference_rows_give_two_comparisons(tmp_path: Path, coning: tuple
     ref = load_reference(tum_file(tmp_path / "three.tum", m.t_ns[rows], m.quat_wxyz[rows]), log=stream)
     report = run(stream, reference=ref).report
     assert report.reference is not None
-    assert report.reference.extra["drift_samples"] == 3
+    assert report.reference.drift_samples == 3
     assert report.runs[0].drift is not None
     assert report.runs[0].drift.max_deg < 1e-4

@@ -8,14 +8,9 @@ from scipy.spatial.transform import Rotation
 
 from imuprop import integrate, so3
 from imuprop.errors import ConfigError, TimingError
-from imuprop.integration import (
-    VALID_COMBINATIONS,
-    default_solver,
-    departure_after_events,
-    gimbal_intervals,
-    parse_renormalize,
-)
+from imuprop.gimbal import departure_after_events, gimbal_intervals
 from imuprop.model import GyroStream, Trajectory
+from imuprop.options import VALID_COMBINATIONS, default_solver, parse_renormalize
 from imuprop.simulate import SimulatedMotion, motion, to_stream
 
 EXPECTED_ORDER = {"zoh": 1.0, "linear": 2.0, "cubic": 4.0}
@@ -436,5 +431,5 @@ def test_integrate_takes_the_command_line_words_for_initial_and_bias() -> None:
     assert np.array_equal(integrate(stream, initial="identity").quat_wxyz, integrate(stream).quat_wxyz)
     with pytest.raises(ConfigError, match="static"):
         integrate(stream, bias="static")
-    with pytest.raises(ConfigError, match="--initial"):
+    with pytest.raises(ConfigError, match="initial"):
         integrate(stream, initial="sideways")

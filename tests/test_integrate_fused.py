@@ -11,12 +11,12 @@ import pytest
 from imuprop import integrate, so3
 from imuprop import kernels as kn
 from imuprop.errors import TimingError
-from imuprop.integration import gimbal_intervals
+from imuprop.gimbal import gimbal_intervals
 from imuprop.model import GyroStream
 from imuprop.simulate import motion, to_stream
 
 # The module itself: the package's ``integrate`` attribute is the function.
-integrate_module = importlib.import_module("imuprop.integration")
+gimbal = importlib.import_module("imuprop.gimbal")
 COMBOS = [("quat", "exp", "cubic"), ("quat", "rk4", "linear"), ("matrix", "rk4", "cubic"), ("euler", "rk4", "cubic")]
 
 
@@ -82,7 +82,7 @@ def test_screened_events_are_the_events_of_the_whole_run(method: str, monkeypatc
         assert ours.data["index0"] == full.data["index0"]
         assert ours.data["min_abs_cos_pitch"] == pytest.approx(full.data["min_abs_cos_pitch"], rel=1e-6, abs=1e-15)
     # More screened runs than the kernel records: found again over the whole output, same events.
-    monkeypatch.setattr(integrate_module, "_MAX_RUNS", 1)
+    monkeypatch.setattr(gimbal, "MAX_SCREENED_RUNS", 1)
     again = integrate(stream, method=method, solver=solver, omega="cubic", gimbal_margin_deg=2.0)
     assert again.events == traj.events
 

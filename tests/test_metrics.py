@@ -8,11 +8,11 @@ from scipy.spatial.transform import Rotation
 
 from imuprop import so3
 from imuprop.errors import ReferenceDataError
+from imuprop.gimbal import gimbal_departures
 from imuprop.metrics import (
     accuracy_rank,
     attitude_error,
     drift,
-    gimbal_departures,
     most_accurate,
     numerical_drift,
 )
@@ -103,14 +103,14 @@ def test_drift_of_a_linearly_growing_heading_error() -> None:
     assert d.max_deg == pytest.approx(60.0)
     assert d.rms_deg == pytest.approx(np.sqrt(np.mean(counted**2)))
     assert d.rate_deg_per_min == pytest.approx(120.0)  # 60° in 30 s
-    assert d.extra["heading"]["final_deg"] == pytest.approx(60.0)
-    assert d.extra["tilt"]["max_deg"] == pytest.approx(0.0, abs=1e-9)
-    assert d.extra["samples"] == 301
-    assert d.extra["duration_s"] == pytest.approx(30.0)
+    assert d.heading["final_deg"] == pytest.approx(60.0)
+    assert d.tilt["max_deg"] == pytest.approx(0.0, abs=1e-9)
+    assert d.samples == 301
+    assert d.duration_s == pytest.approx(30.0)
     # a clockwise drift keeps its sign in the heading's final value only
     d_neg = drift(attitude_error(so3.quat_conjugate(est), ref), t_ns, "reference")
-    assert d_neg.extra["heading"]["final_deg"] == pytest.approx(-60.0)
-    assert d_neg.extra["heading"]["max_deg"] == pytest.approx(60.0)
+    assert d_neg.heading["final_deg"] == pytest.approx(-60.0)
+    assert d_neg.heading["max_deg"] == pytest.approx(60.0)
     assert d_neg.final_deg == pytest.approx(60.0)
 
 

@@ -362,7 +362,7 @@ def test_ros1_cut_bag_summarises_and_info_runs(tmp_path: Path, compression: str)
     from click.testing import CliRunner
 
     from imuprop.cli import cli
-    from imuprop.timing import summary_lines
+    from imuprop.quality import summary_lines
 
     path, _ = _bag(tmp_path, compression)
     data = path.read_bytes()
@@ -904,7 +904,7 @@ def test_ros2_odometry_without_definitions_reads_with_the_humble_store(tmp_path:
 
 @pytest.mark.parametrize(("name", "kw"), [("log.bag", {}), ("bag", {"storage": "sqlite3"}), ("log.mcap", {})])
 def test_gyro_unit_deg_s_converts_a_bag_and_says_so(tmp_path: Path, name: str, kw: dict) -> None:
-    from imuprop import timing
+    from imuprop import quality as timing
 
     rng = np.random.default_rng(4)
     base = _stream(n=600)

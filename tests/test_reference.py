@@ -74,7 +74,7 @@ def test_columns_named_by_option(tmp_path: Path, truth: tuple[np.ndarray, np.nda
     path.write_text("\n".join(["when,a,b,c,d", *rows]) + "\n")
     with pytest.raises(ReferenceDataError, match=r"expected quaternion columns .* found columns when, a, b, c, d"):
         read_reference_file(path)
-    with pytest.raises(UnitsError, match="--reference-time-unit"):
+    with pytest.raises(UnitsError, match=r"time_unit='s\|ms\|us\|ns'"):
         read_reference_file(path, cols=["d", "c", "a", "b"], time_col="when")
     ref = read_reference_file(path, cols=["d", "c", "a", "b"], time_col="when", time_unit="us")
     np.testing.assert_allclose(ref.quat_wxyz, q, atol=1e-15)

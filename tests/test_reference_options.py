@@ -33,7 +33,7 @@ def test_reference_options_without_a_reference_are_refused(tmp_path: Path, optio
 def test_reference_options_with_a_reference_pass() -> None:
     check_reference_options("gt.csv", "qw,qx,qy,qz", "t", "ns")
     check_reference_options(None)
-    with pytest.raises(ConfigError, match="--reference-cols, --reference-time-unit: expected together"):
+    with pytest.raises(ConfigError, match="columns, time_unit: expected together"):
         check_reference_options(None, "qw,qx,qy,qz", None, "ns")
 
 

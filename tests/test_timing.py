@@ -12,17 +12,17 @@ from imuprop import so3
 from imuprop.errors import ConfigError, TimingError
 from imuprop.integration import integrate
 from imuprop.model import GyroStream
+from imuprop.options import TimingPolicy
 from imuprop.pipeline import run
-from imuprop.timing import (
-    TimingPolicy,
+from imuprop.quality import (
     detect,
     jitter_stats,
     repair,
     saturation_runs,
-    segments,
     summarize,
     summary_lines,
 )
+from imuprop.segments import segments
 
 RATE_HZ = 100.0
 DT_NS = 10_000_000  # 1 / RATE_HZ, exact: simulate's stamps are rint(k · dt)
@@ -61,16 +61,16 @@ def test_clean_stream_has_no_events_and_repair_changes_nothing(clean: GyroStream
     assert (s.gaps, s.duplicates, s.backwards, s.nonfinite, s.saturated) == (0, 0, 0, 0, 0)
     assert s.dt_median_ns == DT_NS
     assert s.rate_hz == pytest.approx(RATE_HZ, rel=1e-12)
-    assert s.extra["jitter"]["off_median_fraction"] == 0.0
-    assert s.extra["repairs"] == []
+    assert s.jitter["off_median_fraction"] == 0.0
+    assert s.repairs == ()
 
 
 def test_policy_rejects_unknown_choices() -> None:
-    with pytest.raises(ConfigError, match="--on-gap nope: expected one of bridge, split, error"):
+    with pytest.raises(ConfigError, match="on_gap nope: expected one of bridge, split, error"):
         TimingPolicy(on_gap="nope")
-    with pytest.raises(ConfigError, match="--on-backwards"):
+    with pytest.raises(ConfigError, match="on_backwards"):
         TimingPolicy(on_backwards="reverse")
-    with pytest.raises(ConfigError, match=r"--gap-factor 0\.5"):
+    with pytest.raises(ConfigError, match=r"gap_factor 0\.5"):
         TimingPolicy(gap_factor=0.5)
 
 
@@ -146,7 +146,7 @@ def test_dropped_duplicates_give_the_clean_stream_and_its_integration(clean: Gyr
     assert np.array_equal(repaired.t_ns, clean.t_ns)
     assert np.array_equal(repaired.omega_b, clean.omega_b)
     assert [e.data["samples_touched"] for e in events] == [1, 1, 2]
-    assert summarize(s, events).extra["repairs"] == [
+    assert list(summarize(s, events).repairs) == [
         {"kind": "duplicate", "action": "dropped", "events": 3, "samples": 4}
     ]
     a = integrate(repaired, method="quat", solver="exp", omega="cubic")
@@ -206,10 +206,10 @@ def test_auto_refuses_without_a_record_clock(clean: GyroStream) -> None:
     with pytest.raises(
         TimingError,
         match=rf"sample 401 \(t_ns={int(clean.t_ns[400])}\) is earlier than sample 400.*"
-        r"no record time.*--on-backwards sort\|drop",
+        r"no record time.*on_backwards='sort\|drop'",
     ):
         repair(s)
-    with pytest.raises(TimingError, match=r"sample 401 .*--on-backwards error"):
+    with pytest.raises(TimingError, match=r"sample 401 .*on_backwards='error'"):
         repair(s, TimingPolicy(on_backwards="error"))
     repaired, _ = repair(s, TimingPolicy(on_backwards="sort"))
     assert np.array_equal(repaired.t_ns, clean.t_ns)

@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from imuprop.bias import parse_bias
 from imuprop.cli import cli
 from imuprop.errors import ConfigError, InputError, TimingError
 from imuprop.model import GyroStream
-from imuprop.timing import IMPLAUSIBLE_RATE_RAD_S, TimingPolicy, abs_omega_range, detect, repair
+from imuprop.options import IMPLAUSIBLE_RATE_RAD_S, TimingPolicy, parse_bias
+from imuprop.quality import abs_omega_range, detect, repair
 
 DT_NS = 5_000_000
 OMEGA = np.array([0.1, 0.2, 0.3])  # rad/s, constant: the orientation after T s is exp(T·ω) exactly
@@ -100,7 +100,7 @@ def test_a_bias_beyond_any_gyro_range_is_refused() -> None:
 
 def test_a_trajectory_gone_non_finite_is_an_error_not_a_small_drift() -> None:
     from imuprop.integration import integrate
-    from imuprop.pipeline import _check_finite
+    from imuprop.segments import check_finite as _check_finite
 
     stream = stream_with(np.tile(OMEGA, (50, 1)))
     traj = integrate(stream)
@@ -142,7 +142,7 @@ def test_a_forward_clock_jump_is_refused_by_bridge_and_split_by_split(tmp_path: 
     t = np.arange(60, dtype=np.int64) * DT_NS
     t[20:] += 1_700_000_000 * 1_000_000_000  # stamps since boot, then epoch time
     stream = stream_with(np.tile(OMEGA, (60, 1)), t)
-    with pytest.raises(TimingError, match=r"sample 20 \(t_ns=1700000000100000000\).*clock jump.*--on-gap split"):
+    with pytest.raises(TimingError, match=r"sample 20 \(t_ns=1700000000100000000\).*clock jump.*on_gap='split'"):
         repair(stream)
     repaired, events = repair(stream, TimingPolicy(on_gap="split"))
     assert len(repaired) == 60
@@ -193,14 +193,14 @@ def test_an_ordinary_rate_is_no_units_event() -> None:
 
 @pytest.mark.parametrize("text", ["1e300,0,0", "0,-360001,0", "0,0,4e5"])
 def test_absurd_initial_angles_are_refused(text: str) -> None:
-    from imuprop.integration import parse_initial
+    from imuprop.options import parse_initial
 
-    with pytest.raises(ConfigError, match=r"--initial .*: expected angles within ±360000°"):
+    with pytest.raises(ConfigError, match=r"initial .*: expected angles within ±360000°"):
         parse_initial(text)
 
 
 def test_a_thousand_turns_is_still_the_same_orientation() -> None:
-    from imuprop.integration import parse_initial
+    from imuprop.options import parse_initial
 
     a, b = parse_initial("10,20,359990"), parse_initial("10,20,-10")
     assert abs(float(np.dot(a, b))) == pytest.approx(1.0, abs=1e-9)

@@ -11,7 +11,8 @@ from click.testing import CliRunner
 import imuprop
 from imuprop.cli import cli
 from imuprop.model import Event, GyroStream
-from imuprop.timing import TimingPolicy, detect, repair, summarize, tilt_consistency
+from imuprop.options import TimingPolicy
+from imuprop.quality import detect, repair, summarize, tilt_consistency
 
 pytestmark = pytest.mark.realdata
 
@@ -106,7 +107,7 @@ def test_xio_csv_reports_jitter_but_no_gap(realdata: Path) -> None:
     assert summary.rate_hz == pytest.approx(99.2, abs=0.1)
     assert 7.5e6 < summary.dt_min_ns < 7.7e6
     assert 29.9e6 < summary.dt_max_ns < 30.5e6
-    jitter = summary.extra["jitter"]
+    jitter = summary.jitter
     assert jitter["p1_ns"] < 0.8 * jitter["p50_ns"]
     assert jitter["off_median_fraction"] > 0.01
 

@@ -3,7 +3,7 @@
 Each reader module provides two functions:
 
 * ``read(path: Path, options: ReadOptions) -> GyroStream`` — the gyro stream as
-  recorded (no sorting, no dropping: :mod:`imuprop.timing` does that by policy);
+  recorded (no sorting, no dropping: :mod:`imuprop.quality` does that by policy);
 * ``describe(path: Path, options: ReadOptions) -> dict`` — what is in the file
   for ``imuprop info`` (JSON-safe).
 

@@ -84,7 +84,7 @@ def _tails(topic: ImuTopic) -> NDArray[np.float64]:
         if np.array_equal(topic.truth.t_ns, s.t_ns):
             q = np.asarray(topic.truth.quat_wxyz)
         else:
-            from imuprop.pipeline import associate
+            from imuprop.reference import associate
 
             q = associate(topic.truth, s.t_ns)
         ok = np.isfinite(q[:, 0])

@@ -1,4 +1,4 @@
-"""Timestamp and data-quality checks, and the policies that repair them.
+"""Timestamp and data-quality checks, and the repairs their policies ask for.
 
 Detection (:func:`detect`) looks at the raw stream, exactly as read, and turns
 every anomaly into an :class:`~imuprop.model.Event`:
@@ -28,14 +28,14 @@ every anomaly into an :class:`~imuprop.model.Event`:
   stamps in another unit than the one read (:func:`rate_check`).
 * ``jitter``: one event when more than 1 % of the intervals lie more than 5 %
   from the median; the dt percentiles are in its data and in
-  ``StreamSummary.extra["jitter"]`` (:func:`jitter_stats`).
+  ``StreamSummary.jitter`` (:func:`jitter_stats`).
 
 Repair (:func:`repair`) applies :class:`TimingPolicy` in a fixed order —
 non-finite rows, backward steps, duplicates, then gaps, which are found again
 on the repaired stream because dropping rows can open new ones — and records
 on each event what was done (``action``) and to how many samples
 (``samples_touched``). :func:`summarize` counts the events into the report's
-``stream`` block and lists the repairs in ``extra["repairs"]``.
+``stream`` block and lists the repairs in ``repairs``.
 
 An ``error`` policy raises :class:`~imuprop.errors.TimingError` naming the
 first offending sample by its index in the stream as read and its timestamp.
@@ -43,32 +43,21 @@ first offending sample by its index in the stream as read and its timestamp.
 
 from __future__ import annotations
 
-import itertools
 import math
-from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass, replace
+from collections.abc import Iterable
+from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
-from imuprop import so3
-from imuprop.errors import ConfigError, TimingError
-from imuprop.model import Event, GyroStream, StreamSummary, Trajectory
+from imuprop.errors import TimingError
+from imuprop.model import Event, GyroStream, StreamSummary
+from imuprop.options import IMPLAUSIBLE_RATE_RAD_S, TimingPolicy
 
 IntArray = NDArray[np.int64]
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
-
-BACKWARDS_POLICIES = ("auto", "sort", "drop", "error")
-DUPLICATE_POLICIES = ("drop", "average", "error")
-NONFINITE_POLICIES = ("drop", "error")
-GAP_POLICIES = ("bridge", "split", "error")
-
-# No gyro measures 10⁴ rad/s (573 000 deg/s): the largest MEMS full scales are
-# 4000 deg/s = 70 rad/s. The bound stays far above them even for deg/s numbers
-# read as rad/s (which the units check reports), so only corrupted values cross it.
-IMPLAUSIBLE_RATE_RAD_S = 1.0e4
 
 # A gap longer than this is a clock jump (a stamp source switching from time since
 # boot to epoch time, say), not an outage: bridging it would integrate the ω model
@@ -115,49 +104,6 @@ SATURATION_MIN_SAMPLES = 2
 JITTER_REL = 0.05
 JITTER_FRACTION = 0.01
 JITTER_PERCENTILES = (1, 5, 50, 95, 99)
-
-
-@dataclass(frozen=True)
-class TimingPolicy:
-    """How anomalies are repaired.
-
-    Attributes:
-        gap_factor: an interval longer than this × the median interval is a gap.
-        on_backwards: ``auto``, ``sort``, ``drop`` or ``error``. ``sort`` orders
-            the samples by timestamp (stable). ``drop`` removes every sample
-            earlier than one already seen. ``auto`` sorts only when the samples
-            were recorded in order and only their stamps step back: the stream
-            has a record clock (``alt_t_ns`` of a stream read with header
-            stamps) that never decreases, and every backward step is shorter
-            than ``gap_factor`` × the median interval (a longer step is a clock
-            jump that sorting would interleave). Otherwise ``auto`` is ``error``.
-        on_duplicate: ``drop`` (keep the first of each group of equal stamps),
-            ``average`` (one sample with the mean rates) or ``error``.
-        on_nonfinite: ``drop`` the rows or ``error``.
-        on_gap: ``bridge`` (integrate across with the ω model; the interval is
-            flagged; a gap over an hour, :data:`CLOCK_JUMP_NS`, is a clock jump
-            and an error), ``split`` (integrate each segment between gaps separately,
-            re-initialised from the reference where there is one, see
-            :func:`segments`) or ``error``.
-    """
-
-    gap_factor: float = 5.0
-    on_backwards: str = "auto"
-    on_duplicate: str = "drop"
-    on_nonfinite: str = "drop"
-    on_gap: str = "bridge"
-
-    def __post_init__(self) -> None:
-        if not (math.isfinite(self.gap_factor) and self.gap_factor > 1.0):
-            raise ConfigError(f"--gap-factor {self.gap_factor}: expected a number > 1")
-        for option, value, allowed in (
-            ("--on-backwards", self.on_backwards, BACKWARDS_POLICIES),
-            ("--on-duplicate", self.on_duplicate, DUPLICATE_POLICIES),
-            ("--on-nonfinite", self.on_nonfinite, NONFINITE_POLICIES),
-            ("--on-gap", self.on_gap, GAP_POLICIES),
-        ):
-            if value not in allowed:
-                raise ConfigError(f"{option} {value}: expected one of {', '.join(allowed)}")
 
 
 # --- small array helpers ---------------------------------------------------------
@@ -668,11 +614,11 @@ def summarize(stream: GyroStream, events: tuple[Event, ...] | list[Event] = ()) 
     saturated samples per sample. The span (``t0_ns``, ``t1_ns``,
     ``duration_s``), ``rate_hz``, the ``dt`` statistics and ``jitter`` describe
     the samples in time order (sorted when the raw stream steps back, so they
-    do not depend on the row order; ``extra["time_order"]`` says ``sorted``
-    then, else ``as read``); the anomaly counts are of the raw stream.
-    ``dt_median_ns`` and ``rate_hz`` use the positive intervals. ``extra`` holds
-    ``jitter`` (:func:`jitter_stats`) and ``repairs``: per kind and action, how
-    many events and samples a repair touched.
+    do not depend on the row order; ``time_order`` says ``sorted`` then, else
+    ``as read``); the anomaly counts are of the raw stream. ``dt_median_ns`` and
+    ``rate_hz`` use the positive intervals. ``jitter`` is :func:`jitter_stats`'s,
+    and ``repairs`` says per kind and action how many events and samples a
+    repair touched.
     """
     t = in_time_order(stream.t_ns)
     dt = np.diff(t) if t.size > 1 else np.zeros(1, dtype=np.int64)
@@ -701,12 +647,10 @@ def summarize(stream: GyroStream, events: tuple[Event, ...] | list[Event] = ()) 
         backwards=counts.get("backwards", 0),
         nonfinite=counts.get("nonfinite", 0),
         saturated=counts.get("saturation", 0),
-        extra={
-            "jitter": jitter_stats(t),
-            "repairs": list(repairs.values()),
-            "implausible": counts.get("implausible", 0),
-            "time_order": "as read" if t is stream.t_ns else "sorted",
-        },
+        jitter=jitter_stats(t),
+        repairs=tuple(repairs.values()),
+        implausible=counts.get("implausible", 0),
+        time_order="as read" if t is stream.t_ns else "sorted",
     )
 
 
@@ -799,7 +743,7 @@ def _repair_nonfinite(raw: GyroStream, cur: GyroStream, index_of: IntArray, poli
         what = "non-finite" if not np.all(np.isfinite(raw.omega_b[first])) else "implausible"
         raise TimingError(
             f"{raw.source}: {_sample(raw, first)} has {what} rates ({values}); expected finite values within "
-            f"±{IMPLAUSIBLE_RATE_RAD_S:g} rad/s (--on-nonfinite drop removes such rows)"
+            f"±{IMPLAUSIBLE_RATE_RAD_S:g} rad/s (on_nonfinite='drop' removes such rows)"
         )
     events.sort(key=lambda e: int(e.data["index"]))
     keep = np.flatnonzero(plausible_rows(cur.omega_b))
@@ -814,16 +758,16 @@ def _repair_backwards(
         return cur, index_of, []
     first, prev = int(events[0].data["index"]), int(events[0].data["previous_index"])
     where = f"{_sample(raw, first)} is earlier than sample {prev} (t_ns={int(raw.t_ns[prev])})"
-    mode = policy.on_backwards
+    mode: str = policy.on_backwards
     if mode == "auto":
         why = _auto_sort_refusal(cur, max(int(e.data["back_ns"]) for e in events), median_ns, policy)
         if why is not None:
             raise TimingError(
-                f"{raw.source}: {where}; not sorted automatically because {why}; choose --on-backwards sort|drop"
+                f"{raw.source}: {where}; not sorted automatically because {why}; choose on_backwards='sort|drop'"
             )
         mode = "sort"
     if mode == "error":
-        raise TimingError(f"{raw.source}: {where}; expected non-decreasing timestamps (--on-backwards error)")
+        raise TimingError(f"{raw.source}: {where}; expected non-decreasing timestamps (on_backwards='error')")
     if mode == "sort":
         order = np.argsort(cur.t_ns, kind="stable")
         touched_raw = index_of[order != np.arange(order.size)]
@@ -849,7 +793,7 @@ def _repair_duplicates(raw: GyroStream, cur: GyroStream, index_of: IntArray, pol
         first = min(int(e.data["index"]) for e in events)
         raise TimingError(
             f"{raw.source}: {_sample(raw, first)} repeats the timestamp of an earlier sample; expected strictly "
-            "increasing timestamps (--on-duplicate drop|average)"
+            "increasing timestamps (on_duplicate='drop|average')"
         )
     # `cur` is non-decreasing here: groups of equal stamps are adjacent.
     head = np.flatnonzero(np.concatenate(([True], np.diff(cur.t_ns) != 0)))
@@ -876,8 +820,8 @@ def _repair_gaps(
         g = gaps[0].data
         raise TimingError(
             f"{raw.source}: {_sample(raw, int(g['index']))} follows the previous sample after "
-            f"{g['dt_ns'] * 1e-9:.6g} s, {g['factor']:.3g} × the median interval (--gap-factor "
-            f"{policy.gap_factor:g}); expected no gaps (--on-gap bridge|split)"
+            f"{g['dt_ns'] * 1e-9:.6g} s, {g['factor']:.3g} × the median interval (gap_factor="
+            f"{policy.gap_factor:g}); expected no gaps (on_gap='bridge|split')"
         )
     jumps = [e for e in gaps if int(e.data["dt_ns"]) > CLOCK_JUMP_NS]
     if jumps and policy.on_gap == "bridge":
@@ -885,7 +829,7 @@ def _repair_gaps(
         raise TimingError(
             f"{raw.source}: {_sample(raw, int(g['index']))} follows the previous sample after "
             f"{g['dt_ns'] * 1e-9:.6g} s, a clock jump (a gap over {CLOCK_JUMP_NS * 1e-9:g} s) that bridging "
-            "would integrate across; expected a continuous clock (--on-gap split integrates each side separately)"
+            "would integrate across; expected a continuous clock (on_gap='split' integrates each side separately)"
         )
     in_raw = {(e.t0_ns, e.t1_ns) for e in _gap_events(raw, median_ns, policy.gap_factor)}
     action = "split" if policy.on_gap == "split" else "bridged"
@@ -940,130 +884,42 @@ def repair(stream: GyroStream, policy: TimingPolicy | None = None, **_: Any) -> 
     return cur, out
 
 
-def segments(stream: GyroStream, events: Iterable[Event]) -> list[slice]:
-    """The runs of samples between gaps, as slices of ``stream``.
+@dataclass(frozen=True)
+class Prepared:
+    """The quality stage's result.
 
-    Args:
-        stream: the repaired stream (strictly increasing ``t_ns``).
-        events: events of that stream; only ``gap`` events are used, each
-            splitting before the first sample at or after its ``t1_ns``.
-
-    Returns:
-        Consecutive slices covering the whole stream; one slice when there is no
-        gap. A segment may hold a single sample (between two gaps).
+    Attributes:
+        stream: the repaired stream (strictly increasing ``t_ns``, finite rates).
+        events: every anomaly found, each saying what its repair did.
+        summary: the report's ``stream`` block of the raw stream, with the policy.
     """
-    t = stream.t_ns
-    at = {int(np.searchsorted(t, e.t1_ns, side="left")) for e in events if e.kind == "gap"}
-    bounds = [0, *sorted(at - {0, int(t.size)}), int(t.size)]
-    return [slice(a, b) for a, b in itertools.pairwise(bounds) if b > a]
+
+    stream: GyroStream
+    events: tuple[Event, ...]
+    summary: StreamSummary
 
 
-def join_trajectories(parts: Sequence[Trajectory]) -> Trajectory:
-    """Concatenate the trajectories of consecutive segments into one.
+def prepare(stream: GyroStream, policy: TimingPolicy | None = None) -> Prepared:
+    """Check the raw stream and repair it by ``policy``: the quality stage.
 
-    Per-sample arrays are concatenated (an array present in one part must be
-    present in all), events are collected and ``samples_per_s`` is the total
-    sample count over the total integration time.
+    Raises:
+        TimingError: an ``error`` policy met its anomaly.
     """
-    if not parts:
-        raise ValueError("join_trajectories: expected at least one trajectory")
-    if len(parts) == 1:
-        return parts[0]
-    first = parts[0]
-
-    def cat(name: str) -> FloatArray | None:
-        arrays = [getattr(p, name) for p in parts]
-        if all(a is None for a in arrays):
-            return None
-        return np.concatenate([np.asarray(a) for a in arrays])
-
-    seconds = sum(len(p) / p.samples_per_s for p in parts if p.samples_per_s > 0)
-    total = sum(len(p) for p in parts)
-    return replace(
-        first,
-        t_ns=np.concatenate([p.t_ns for p in parts]),
-        quat_wxyz=np.concatenate([p.quat_wxyz for p in parts]),
-        norm_error=cat("norm_error"),
-        orthogonality_error=cat("orthogonality_error"),
-        det_error=cat("det_error"),
-        euler_rpy_rad=cat("euler_rpy_rad"),
-        events=tuple(e for p in parts for e in p.events),
-        samples_per_s=total / seconds if seconds > 0 else float("nan"),
-    )
-
-
-def _one_sample(stream: GyroStream, quat_wxyz: FloatArray, options: dict[str, Any]) -> Trajectory:
-    """The trajectory of a lone sample between two gaps: its initial orientation."""
-    method = str(options.get("method", "quat"))
-    zero = np.zeros(1)
-    return Trajectory(
-        t_ns=stream.t_ns,
-        quat_wxyz=quat_wxyz[None, :],
-        method=method,
-        solver=str(options.get("solver", "exp")),
-        omega_model=str(options.get("omega", "linear")),
-        omega_frame=str(options.get("omega_frame", "body")),
-        renormalize=str(options.get("renormalize", "every")),
-        norm_error=zero if method == "quat" else None,
-        orthogonality_error=zero if method == "matrix" else None,
-        det_error=zero if method == "matrix" else None,
-        euler_rpy_rad=so3.quat_to_euler_zyx(quat_wxyz)[None, :] if method == "euler" else None,
-    )
-
-
-def integrate_segments(
-    stream: GyroStream,
-    parts: Sequence[slice],
-    integrate: Callable[..., Trajectory],
-    initial: ArrayLike,
-    reference_wxyz: FloatArray | None = None,
-    **options: Any,
-) -> Trajectory:
-    """Integrate each segment on its own (``--on-gap split``) and join the results.
-
-    The first segment starts from ``initial``. Each later one starts from the
-    reference at its first sample where the reference has a value there, else
-    from the orientation the previous segment ended with (no rotation is
-    assumed across the gap; the gap event says so).
-
-    Args:
-        stream: the repaired stream.
-        parts: slices of ``stream`` from :func:`segments`.
-        integrate: the integrator, called as ``integrate(segment, initial=q, **options)``.
-        initial: ``(4,)`` wxyz orientation at the first sample.
-        reference_wxyz: ``(N, 4)`` the reference at every sample of ``stream``,
-            NaN where it has none, or ``None``.
-        **options: passed to ``integrate`` (method, solver, omega, …).
-
-    Returns:
-        One trajectory over the whole stream.
-    """
-    out: list[Trajectory] = []
-    q = np.asarray(initial, dtype=np.float64)
-    for k, part in enumerate(parts):
-        if k > 0:
-            start = int(part.start or 0)
-            if reference_wxyz is not None and np.all(np.isfinite(reference_wxyz[start])):
-                q = reference_wxyz[start]
-            else:
-                q = out[-1].quat_wxyz[-1]
-            q = q / np.linalg.norm(q)
-        whole = part.start in (0, None) and part.stop is not None and part.stop >= len(stream)
-        seg = stream if whole else take(stream, part)
-        out.append(integrate(seg, initial=q, **options) if len(seg) > 1 else _one_sample(seg, q, options))
-    return join_trajectories(out)
+    policy = policy or TimingPolicy()
+    repaired, events = repair(stream, policy)
+    summary = replace(summarize(stream, events), policy=asdict(policy))
+    return Prepared(repaired, tuple(events), summary)
 
 
 __all__ = [
+    "Prepared",
     "TimingPolicy",
     "detect",
-    "integrate_segments",
     "jitter_stats",
-    "join_trajectories",
     "median_dt_ns",
+    "prepare",
     "repair",
     "saturation_runs",
-    "segments",
     "summarize",
     "summary_lines",
     "take",

@@ -1,0 +1,539 @@
+"""Every choice imuprop offers, defined once: enums, their defaults and their parsers.
+
+The library's functions and the command line (``click.Choice`` built from
+these enums) share them, so a default or a spelling cannot drift apart. Text
+is parsed here, case-insensitively; an unknown value is a
+:class:`~imuprop.errors.ConfigError` naming the parameter (``method``,
+``on_gap``) and the values it accepts.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+from decimal import ROUND_HALF_UP, Context, Decimal, InvalidOperation
+from enum import StrEnum
+from typing import Any, TypeVar
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from imuprop import so3
+from imuprop.errors import ConfigError
+
+FloatArray = NDArray[np.float64]
+E = TypeVar("E", bound=StrEnum)
+
+
+class Method(StrEnum):
+    """Which kinematics ODE is integrated."""
+
+    QUAT = "quat"
+    MATRIX = "matrix"
+    EULER = "euler"
+
+
+class Solver(StrEnum):
+    """How one interval of the ODE is stepped."""
+
+    EXP = "exp"
+    RK4 = "rk4"
+    FORWARD = "forward"
+
+
+class OmegaModel(StrEnum):
+    """How ω is assumed to vary between samples."""
+
+    ZOH = "zoh"
+    LINEAR = "linear"
+    CUBIC = "cubic"
+
+
+class OmegaFrame(StrEnum):
+    """The frame the logged rates are resolved in."""
+
+    BODY = "body"
+    WORLD = "world"
+
+
+class BiasMode(StrEnum):
+    """How the gyro bias is found (a given ``X,Y,Z`` vector is the fourth way, ``given``)."""
+
+    NONE = "none"
+    STATIC = "static"
+    FIT = "fit"
+
+
+class AlignMode(StrEnum):
+    """Where the runs start: at the reference (``initial``), from ``initial`` (``none``), or chosen (``auto``)."""
+
+    AUTO = "auto"
+    INITIAL = "initial"
+    NONE = "none"
+
+
+class TimeSource(StrEnum):
+    """Which clock of a bag or MCAP log stamps the samples."""
+
+    HEADER = "header"
+    LOG = "log"
+
+
+class OnBackwards(StrEnum):
+    """Repair of timestamps that step back (see :class:`TimingPolicy`)."""
+
+    AUTO = "auto"
+    SORT = "sort"
+    DROP = "drop"
+    ERROR = "error"
+
+
+class OnDuplicate(StrEnum):
+    """Repair of samples sharing a timestamp."""
+
+    DROP = "drop"
+    AVERAGE = "average"
+    ERROR = "error"
+
+
+class OnNonfinite(StrEnum):
+    """Repair of rows with NaN or inf rates."""
+
+    DROP = "drop"
+    ERROR = "error"
+
+
+class OnGap(StrEnum):
+    """What integration does across a gap."""
+
+    BRIDGE = "bridge"
+    SPLIT = "split"
+    ERROR = "error"
+
+
+DEFAULT_METHOD = Method.QUAT
+DEFAULT_SOLVER = Solver.EXP
+DEFAULT_OMEGA = OmegaModel.CUBIC
+DEFAULT_GIMBAL_MARGIN_DEG = 1.0
+DEFAULT_RENORMALIZE = "every"
+
+
+def choice(enum: type[E], value: object, param: str) -> E:
+    """``value`` as a member of ``enum`` (text is stripped and lower-cased).
+
+    Raises:
+        ConfigError: not one of the enum's values; the message starts with ``param``.
+    """
+    if isinstance(value, enum):
+        return value
+    try:
+        return enum(str(value).strip().lower())
+    except ValueError:
+        names = "|".join(e.value for e in enum)
+        raise ConfigError(f"{param} {value!r}: unknown; expected {names}", param=param) from None
+
+
+def default_solver(method: str) -> Solver:
+    """The default solver of a method: ``exp`` where it exists, ``rk4`` for ``euler``."""
+    return Solver.RK4 if choice(Method, method, "method") is Method.EULER else DEFAULT_SOLVER
+
+
+def default_omega(solver: str) -> OmegaModel:
+    """The ω model a solver gets when none is named.
+
+    :data:`DEFAULT_OMEGA` (cubic), except ``zoh`` for ``forward``: forward Euler
+    reads ω only at each interval's start, where every ω model agrees, so the
+    integrator accepts only ``zoh`` with it.
+    """
+    return OmegaModel.ZOH if choice(Solver, solver, "solver") is Solver.FORWARD else DEFAULT_OMEGA
+
+
+def combination_error(method: Method, solver: Solver, omega: OmegaModel) -> str | None:
+    """Why (method, solver, ω model) cannot be integrated, or ``None`` when it can."""
+    if method is Method.EULER and solver is Solver.EXP:
+        return "solver 'exp' is undefined for method='euler' (Euler angles have no exponential map); use rk4 or forward"
+    if solver is Solver.FORWARD and omega is not OmegaModel.ZOH:
+        # Forward Euler evaluates ω only at t_k: every ω model would give the same run.
+        return (
+            f"solver 'forward' evaluates ω only at each interval's start, so omega '{omega}' would change nothing; "
+            "use omega='zoh'"
+        )
+    return None
+
+
+VALID_COMBINATIONS: tuple[tuple[str, str, str], ...] = tuple(
+    (m.value, s.value, o.value)
+    for m in Method
+    for s in Solver
+    for o in OmegaModel
+    if combination_error(m, s, o) is None
+)
+"""Every (method, solver, ω model) that the integrator accepts."""
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One (method, solver, ω model) combination to run."""
+
+    method: str
+    solver: str
+    omega: str
+
+    @property
+    def label(self) -> str:
+        """``method/solver/omega``."""
+        return f"{self.method}/{self.solver}/{self.omega}"
+
+    @classmethod
+    def parse(cls, text: str) -> RunSpec:
+        """Parse ``method/solver/omega`` (e.g. ``quat/exp/cubic``).
+
+        ``method`` or ``method/solver`` alone take the defaults for what is
+        left out (:meth:`with_defaults`): ``quat/forward`` is ``quat/forward/zoh``.
+        """
+        parts = [p.strip().lower() for p in text.strip().split("/")]
+        if not 1 <= len(parts) <= 3 or not all(parts):
+            raise ConfigError(f"runs {text!r}: expected METHOD/SOLVER/OMEGA such as quat/exp/cubic", param="runs")
+        if parts[0] not in tuple(m.value for m in Method):
+            raise ConfigError(
+                f"runs {text!r}: unknown method {parts[0]!r}; expected quat, matrix or euler", param="runs"
+            )
+        return cls.with_defaults(*parts)
+
+    @classmethod
+    def with_defaults(cls, method: str | None = None, solver: str | None = None, omega: str | None = None) -> RunSpec:
+        """The run that ``method``, ``solver`` and ``omega`` name, defaults for those not given.
+
+        The method defaults to :data:`DEFAULT_METHOD`, the solver to the
+        method's (:func:`default_solver`), the ω model to :func:`default_omega`
+        of the solver.
+        """
+        m = method or DEFAULT_METHOD.value
+        s = solver or default_solver(m).value
+        return cls(m, s, omega or default_omega(s).value)
+
+
+DEFAULT_RUN = RunSpec.with_defaults()
+"""What ``imuprop integrate`` runs unless told otherwise."""
+
+DEFAULT_RUNS: tuple[RunSpec, ...] = tuple(RunSpec.with_defaults(m.value) for m in Method)
+"""What ``imuprop compare`` runs unless ``runs`` says otherwise: every method, its default solver and ω model."""
+
+
+def parse_runs(text: str) -> tuple[RunSpec, ...]:
+    """Read a runs list: comma-separated specs (see :meth:`RunSpec.parse`), ``default`` or ``all``.
+
+    ``all`` is every valid (method, solver, ω model) combination.
+    """
+    out: list[RunSpec] = []
+    for item in (p.strip() for p in text.split(",")):
+        if item == "default":
+            out.extend(DEFAULT_RUNS)
+        elif item == "all":
+            out.extend(RunSpec(*c) for c in VALID_COMBINATIONS)
+        elif item:
+            out.append(RunSpec.parse(item))
+    if not out:
+        raise ConfigError(f"runs {text!r}: expected METHOD[/SOLVER[/OMEGA]],... or default or all", param="runs")
+    return tuple(dict.fromkeys(out))
+
+
+def run_specs(runs: RunSpec | str | tuple[RunSpec | str, ...] | list[RunSpec | str]) -> tuple[RunSpec, ...]:
+    """Runs given as specs, ``method[/solver[/omega]]`` strings, or runs-list text (:func:`parse_runs`)."""
+    if isinstance(runs, RunSpec):
+        return (runs,)
+    if isinstance(runs, str):
+        return parse_runs(runs)
+    specs = tuple(RunSpec.parse(r) if isinstance(r, str) else r for r in runs)
+    if not specs:
+        raise ConfigError("runs: expected at least one run", param="runs")
+    return specs
+
+
+def parse_renormalize(value: str | int) -> int:
+    """``every`` → 1, ``never`` → 0, ``N`` (a positive integer) → N: steps between re-normalisations."""
+    text = str(value).strip().lower()
+    if text == "every":
+        return 1
+    if text == "never":
+        return 0
+    try:
+        every = int(text)
+    except ValueError:
+        every = -1
+    if every < 1:
+        raise ConfigError(f"renormalize {value!r}: expected every, never or a positive integer N", param="renormalize")
+    # Beyond any log's length N means never; capping keeps it an int64 for the kernels.
+    return min(every, 2**62)
+
+
+def check_gimbal_margin(margin_deg: float) -> float:
+    """``margin_deg`` when it lies in (0, 90) degrees, else ConfigError."""
+    if not 0.0 < margin_deg < 90.0:
+        raise ConfigError(f"gimbal_margin_deg {margin_deg}: expected degrees in (0, 90)", param="gimbal_margin_deg")
+    return float(margin_deg)
+
+
+IMPLAUSIBLE_RATE_RAD_S = 1.0e4
+"""No gyro measures 10⁴ rad/s (573 000 deg/s): the largest MEMS full scales are 4000 deg/s = 70 rad/s.
+
+The bound stays far above them even for deg/s numbers read as rad/s (which the
+units check reports), so only corrupted values cross it.
+"""
+
+
+def parse_bias(value: str | ArrayLike) -> BiasMode | FloatArray:
+    """Read a bias choice: ``none``, ``static``, ``fit``, ``"X,Y,Z"`` or a ``(3,)`` vector, in rad/s.
+
+    Returns:
+        The mode, or the given bias as a ``(3,)`` float64 array.
+
+    Raises:
+        ConfigError: anything else (a wrong count, non-finite or non-numeric
+            values, or a value beyond ±10⁴ rad/s, which no gyro measures).
+    """
+    if isinstance(value, str):
+        name = value.strip().lower()
+        if name in tuple(BiasMode):
+            return BiasMode(name)
+        try:
+            vec = np.array([float(p) for p in name.split(",")], dtype=np.float64)
+        except ValueError:
+            vec = np.zeros(0)
+        if vec.shape != (3,) or not np.all(np.isfinite(vec)):
+            raise ConfigError(f"bias {value}: expected none, static, fit or X,Y,Z in rad/s", param="bias")
+        return _rate_in_range(vec, f"bias {value}")
+    try:
+        vec = np.asarray(value, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        raise ConfigError(
+            f"bias: expected none, static, fit or 3 values in rad/s, found {value!r}", param="bias"
+        ) from None
+    if vec.shape != (3,) or not np.all(np.isfinite(vec)):
+        raise ConfigError(f"bias: expected 3 finite values in rad/s, found {vec.tolist()}", param="bias")
+    return _rate_in_range(vec, "bias")
+
+
+def _rate_in_range(vec: FloatArray, what: str) -> FloatArray:
+    """``vec`` when every entry is within the rates a gyro can measure (±10⁴ rad/s), else ConfigError."""
+    if np.any(np.abs(vec) > IMPLAUSIBLE_RATE_RAD_S):
+        raise ConfigError(
+            f"{what}: expected each value within ±{IMPLAUSIBLE_RATE_RAD_S:g} rad/s, found {vec.tolist()}",
+            param="bias",
+        )
+    return vec
+
+
+MAX_INITIAL_DEG = 360_000.0
+"""Largest |angle| ``initial`` accepts, in degrees (a thousand turns)."""
+
+
+def parse_initial(initial: str | ArrayLike) -> FloatArray:
+    """The orientation at the first sample when no reference aligns the runs, wxyz ``(4,)``.
+
+    ``initial`` is text (``identity``, ``auto`` — identity here —,
+    ``"ROLL,PITCH,YAW"`` in degrees, ZYX) or a wxyz quaternion (normalised).
+
+    Raises:
+        ConfigError: ``reference`` (there is none to start from), or anything else.
+    """
+    if isinstance(initial, str):
+        name = initial.strip().lower()
+        if name in ("identity", "auto"):
+            return np.array([1.0, 0.0, 0.0, 0.0])
+        if name == "reference":
+            raise ConfigError(
+                "initial 'reference': expected a reference overlapping the log, found none", param="initial"
+            )
+        try:
+            rpy = np.asarray(so3.parse_rpy_deg(initial), dtype=np.float64)
+        except ValueError as exc:
+            raise ConfigError(f"initial: {exc} (or identity|reference)", param="initial") from None
+        # Beyond a thousand turns an angle has lost its degrees to rounding (1e300° is no angle at all).
+        rpy_deg = np.degrees(rpy)
+        if not np.all(np.isfinite(rpy)) or np.any(np.abs(rpy_deg) > MAX_INITIAL_DEG):
+            raise ConfigError(
+                f"initial {initial}: expected angles within ±{MAX_INITIAL_DEG:g}° (roll, pitch, yaw), "
+                f"found {', '.join(f'{v:g}' for v in rpy_deg)}",
+                param="initial",
+            )
+        return so3.euler_zyx_to_quat(rpy)
+    q = np.asarray(initial, dtype=np.float64).reshape(-1)
+    if q.shape != (4,) or not np.all(np.isfinite(q)) or np.linalg.norm(q) == 0.0:
+        raise ConfigError(
+            f"initial: expected a finite non-zero (w, x, y, z) quaternion, found {q.tolist()}", param="initial"
+        )
+    out: FloatArray = np.ascontiguousarray(q / np.linalg.norm(q))
+    return out
+
+
+_INT64 = np.iinfo(np.int64)
+
+
+def parse_time_offset_ns(text: str) -> int:
+    """Read a time offset given in decimal seconds, exactly to int64 nanoseconds.
+
+    The text is parsed as a decimal (never through float seconds, which would
+    lose nanoseconds beyond ~10⁷ s); digits beyond a nanosecond round half away
+    from zero. Exponent notation (``1.5e-3``) is accepted.
+
+    Raises:
+        ConfigError: not a finite number, or outside the int64 nanosecond range
+            (the message names ``time_offset``).
+    """
+    try:
+        value = Decimal(str(text).strip())
+    except InvalidOperation:
+        value = Decimal("NaN")
+    if not value.is_finite():
+        raise ConfigError(f"time_offset {text}: expected a finite number of seconds such as -0.25", param="time_offset")
+    # More than 10¹¹ s (a few thousand years) can only overflow; checked before scaling the exponent.
+    ns = 0 if value.is_zero() else None
+    if ns is None and value.adjusted() <= 11:
+        ctx = Context(prec=len(value.as_tuple().digits) + 12, rounding=ROUND_HALF_UP)
+        ns = int(value.scaleb(9, context=ctx).to_integral_value(context=ctx))
+    if ns is None or not _INT64.min <= ns <= _INT64.max:
+        raise ConfigError(
+            f"time_offset {text}: expected seconds within ±{_INT64.max / 1e9:.4g} (the int64 nanosecond range)",
+            param="time_offset",
+        )
+    return ns
+
+
+def check_time_offset_ns(time_offset_ns: object) -> int:
+    """``time_offset_ns`` as an int when it is an integer in the int64 range, else ConfigError."""
+    if isinstance(time_offset_ns, bool) or not isinstance(time_offset_ns, (int, np.integer)):
+        raise ConfigError(
+            f"time_offset_ns: expected an integer number of nanoseconds, found {time_offset_ns!r} "
+            "(parse_time_offset_ns reads seconds from text)",
+            param="time_offset_ns",
+        )
+    off = int(time_offset_ns)
+    if not _INT64.min <= off <= _INT64.max:
+        raise ConfigError(f"time_offset_ns: expected a value in the int64 range, found {off}", param="time_offset_ns")
+    return off
+
+
+@dataclass(frozen=True)
+class TimingPolicy:
+    """How anomalies of the timestamps and rates are repaired.
+
+    The field names are the command line's option names (``on_gap`` is
+    ``--on-gap``), and each field's ``metadata["help"]`` its help text, so the
+    policy is spelled out once.
+
+    Attributes:
+        gap_factor: an interval longer than this × the median interval is a gap.
+        on_backwards: ``auto``, ``sort``, ``drop`` or ``error``. ``sort`` orders
+            the samples by timestamp (stable). ``drop`` removes every sample
+            earlier than one already seen. ``auto`` sorts only when the samples
+            were recorded in order and only their stamps step back: the stream
+            has a record clock (``alt_t_ns`` of a stream read with header
+            stamps) that never decreases, and every backward step is shorter
+            than ``gap_factor`` × the median interval (a longer step is a clock
+            jump that sorting would interleave). Otherwise ``auto`` is ``error``.
+        on_duplicate: ``drop`` (keep the first of each group of equal stamps),
+            ``average`` (one sample with the mean rates) or ``error``.
+        on_nonfinite: ``drop`` the rows or ``error``.
+        on_gap: ``bridge`` (integrate across with the ω model; the interval is
+            flagged; a gap over an hour is a clock jump and an error), ``split``
+            (integrate each segment between gaps separately, re-initialised from
+            the reference where there is one) or ``error``.
+    """
+
+    gap_factor: float = field(default=5.0, metadata={"help": "A gap is dt above this × the median dt."})
+    on_backwards: OnBackwards = field(
+        default=OnBackwards.AUTO,
+        metadata={
+            "help": "Timestamps stepping back. auto: sort when the record time shows the samples arrived in order "
+            "and no step back exceeds the gap threshold, else error."
+        },
+    )
+    on_duplicate: OnDuplicate = field(
+        default=OnDuplicate.DROP,
+        metadata={"help": "Samples sharing a timestamp: keep the first (drop), average them, or error."},
+    )
+    on_nonfinite: OnNonfinite = field(default=OnNonfinite.DROP, metadata={"help": "Rows with NaN or inf rates."})
+    on_gap: OnGap = field(
+        default=OnGap.BRIDGE,
+        metadata={
+            "help": "bridge: integrate across with the ω model; split: restart each segment from the reference "
+            "where there is one."
+        },
+    )
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.gap_factor, (int, float)) and math.isfinite(self.gap_factor) and self.gap_factor > 1):
+            raise ConfigError(f"gap_factor {self.gap_factor}: expected a number > 1", param="gap_factor")
+        for f in fields(self):
+            if f.name != "gap_factor":
+                # Strings become members here, so a policy built from text compares by identity later.
+                object.__setattr__(self, f.name, _policy_choice(f.type, getattr(self, f.name), f.name))
+
+    @classmethod
+    def from_options(cls, options: dict[str, Any] | None) -> TimingPolicy:
+        """A policy from its fields by name; ``None`` values take the defaults; unknown names are refused."""
+        given = {k: v for k, v in (options or {}).items() if v is not None}
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(given) - names)
+        if unknown:
+            raise ConfigError(
+                f"policy: unknown field(s) {', '.join(unknown)}; expected {', '.join(sorted(names))}", param="policy"
+            )
+        return cls(**given)
+
+
+_POLICY_ENUMS: dict[str, type[StrEnum]] = {
+    "OnBackwards": OnBackwards,
+    "OnDuplicate": OnDuplicate,
+    "OnNonfinite": OnNonfinite,
+    "OnGap": OnGap,
+}
+
+
+def _policy_choice(type_name: object, value: object, name: str) -> StrEnum:
+    enum = _POLICY_ENUMS[str(type_name)]
+    try:
+        return enum(str(value))
+    except ValueError:
+        allowed = ", ".join(e.value for e in enum)
+        raise ConfigError(f"{name} {value}: expected one of {allowed}", param=name) from None
+
+
+__all__ = [
+    "DEFAULT_GIMBAL_MARGIN_DEG",
+    "DEFAULT_METHOD",
+    "DEFAULT_OMEGA",
+    "DEFAULT_RENORMALIZE",
+    "DEFAULT_RUN",
+    "DEFAULT_RUNS",
+    "DEFAULT_SOLVER",
+    "IMPLAUSIBLE_RATE_RAD_S",
+    "MAX_INITIAL_DEG",
+    "VALID_COMBINATIONS",
+    "AlignMode",
+    "BiasMode",
+    "Method",
+    "OmegaFrame",
+    "OmegaModel",
+    "OnBackwards",
+    "OnDuplicate",
+    "OnGap",
+    "OnNonfinite",
+    "RunSpec",
+    "Solver",
+    "TimeSource",
+    "TimingPolicy",
+    "check_gimbal_margin",
+    "check_time_offset_ns",
+    "choice",
+    "combination_error",
+    "default_omega",
+    "default_solver",
+    "parse_bias",
+    "parse_initial",
+    "parse_renormalize",
+    "parse_runs",
+    "parse_time_offset_ns",
+    "run_specs",
+]
