@@ -14,7 +14,7 @@ Choices are read by :func:`imuprop.options.parse_bias`.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -181,6 +181,50 @@ def _rate_initial_guess(
     return np.asarray((meas - rot).sum(axis=0) / dt.sum(), dtype=np.float64)
 
 
+def _gauss_newton(
+    residual: Callable[[FloatArray], FloatArray], b0: FloatArray, *, max_iterations: int, tol: float
+) -> tuple[FloatArray, float, int]:
+    """Minimise ‖residual(b)‖² over a 3-vector b from ``b0``: (b, cost, iterations).
+
+    The Jacobian is by forward differences, reused while steps keep lowering
+    the cost, with a step-halving line search.
+    """
+    h = 1e-6  # rad/s: ~1e-5 rad over 10 s, far above round-off and well inside the linear range
+
+    def jacobian(b: FloatArray, r: FloatArray) -> FloatArray:
+        return np.stack([(residual(b + h * e) - r) / h for e in np.eye(3)], axis=1)
+
+    b = b0
+    r = residual(b)
+    cost = float(r @ r)
+    # The residual is nearly linear in b, so the Jacobian is kept while steps keep
+    # lowering the cost (a chord method: one integration per step instead of four)
+    # and computed again at the current b when a step fails to.
+    jac, fresh = jacobian(b, r), True
+    iterations = 0
+    while iterations < max_iterations:
+        iterations += 1
+        # Normal equations: 3 × 3, and J's columns are far from parallel.
+        step = np.linalg.solve(jac.T @ jac, -(jac.T @ r))
+        r_new = residual(b + step)
+        cost_new = float(r_new @ r_new)
+        if cost_new > cost and not fresh:
+            jac, fresh = jacobian(b, r), True
+            continue
+        for _ in range(30):
+            if cost_new <= cost:
+                break
+            step = 0.5 * step
+            r_new = residual(b + step)
+            cost_new = float(r_new @ r_new)
+        else:
+            break  # no descent along the step: b is at the minimum to round-off
+        b, r, cost, fresh = b + step, r_new, cost_new, False
+        if float(np.linalg.norm(step)) < tol:
+            break
+    return b, cost, iterations
+
+
 def fit_bias(
     stream: GyroStream,
     reference_wxyz: FloatArray,
@@ -247,43 +291,12 @@ def fit_bias(
         r = so3.quat_log(so3.quat_multiply(ref_inv, traj.quat_wxyz[ok]))
         return np.asarray(r.reshape(-1), dtype=np.float64)
 
-    h = 1e-6  # rad/s: ~1e-5 rad over 10 s, far above round-off and well inside the linear range
-
-    def jacobian(b: FloatArray, r: FloatArray) -> FloatArray:
-        return np.stack([(residual(b + h * e) - r) / h for e in np.eye(3)], axis=1)
-
-    b = (
+    b0 = (
         _rate_initial_guess(stream.t_ns, stream.omega_b, reference_wxyz, omega_frame)
         if start_rad_s is None
         else np.asarray(start_rad_s, dtype=np.float64).reshape(3)
     )
-    r = residual(b)
-    cost = float(r @ r)
-    # The residual is nearly linear in b, so the Jacobian is kept while steps keep
-    # lowering the cost (a chord method: one integration per step instead of four)
-    # and computed again at the current b when a step fails to.
-    jac, fresh = jacobian(b, r), True
-    iterations = 0
-    while iterations < max_iterations:
-        iterations += 1
-        # Normal equations: 3 × 3, and J's columns are far from parallel.
-        step = np.linalg.solve(jac.T @ jac, -(jac.T @ r))
-        r_new = residual(b + step)
-        cost_new = float(r_new @ r_new)
-        if cost_new > cost and not fresh:
-            jac, fresh = jacobian(b, r), True
-            continue
-        for _ in range(30):
-            if cost_new <= cost:
-                break
-            step = 0.5 * step
-            r_new = residual(b + step)
-            cost_new = float(r_new @ r_new)
-        else:
-            break  # no descent along the step: b is at the minimum to round-off
-        b, r, cost, fresh = b + step, r_new, cost_new, False
-        if float(np.linalg.norm(step)) < tol_rad_s:
-            break
+    b, cost, iterations = _gauss_newton(residual, b0, max_iterations=max_iterations, tol=tol_rad_s)
     rms_deg = float(np.degrees(np.sqrt(cost / n_ok)))
     return BiasInfo(
         mode="fit",

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -114,6 +115,69 @@ def _parse_run(method: str, solver: str, omega: str, omega_frame: str) -> tuple[
     return m, s, o, frame.value
 
 
+@dataclass
+class _KernelOutput:
+    """What one kernel run wrote and returned (see :func:`_run_kernel`)."""
+
+    quat: FloatArray
+    runs: IntArray
+    rate: float = float("nan")
+    bad: int = -1
+    n_runs: int = 0
+    norm_error: FloatArray | None = None
+    orth_error: FloatArray | None = None
+    det_error: FloatArray | None = None
+    euler: FloatArray | None = None
+    floored: NDArray[np.uint8] | None = None
+
+
+def _run_method(
+    m: Method,
+    s: Solver,
+    o: OmegaModel,
+    frame: str,
+    *,
+    t_ns: IntArray,
+    w: FloatArray,
+    bias_arr: FloatArray,
+    q0: FloatArray,
+    every: int,
+    screen: float,
+) -> _KernelOutput:
+    """Allocate the outputs of the method's kernel and run it over the whole stream.
+
+    The kernels check the stream, subtract the bias and screen for gimbal lock in their one pass.
+    """
+    from imuprop import kernels as kn
+
+    model = {OmegaModel.ZOH: kn.ZOH, OmegaModel.LINEAR: kn.LINEAR, OmegaModel.CUBIC: kn.CUBIC}[o]
+    fr = kn.BODY if frame == OmegaFrame.BODY else kn.WORLD
+    sv = {Solver.EXP: kn.EXP, Solver.RK4: kn.RK4, Solver.FORWARD: kn.FORWARD}[s]
+    n = t_ns.size
+    out = _KernelOutput(np.empty((n, 4)), np.empty((gimbal.MAX_SCREENED_RUNS, 2), dtype=np.int64))
+    if m is Method.QUAT:
+        out.norm_error = np.empty(n)
+        outs: tuple[NDArray[Any], ...] = (out.quat, out.norm_error)
+        if s is Solver.EXP:
+            args: tuple[Any, ...] = (t_ns, w, bias_arr, q0, model, fr, every, screen)
+            out.rate, out.bad, out.n_runs = _run_kernel(kn.quat_exp_run, n, args, outs, out.runs)
+        else:
+            args = (t_ns, w, bias_arr, q0, model, fr, every, sv, screen)
+            out.rate, out.bad, out.n_runs = _run_kernel(kn.quat_ode_run, n, args, outs, out.runs)
+    elif m is Method.MATRIX:
+        out.orth_error, out.det_error = np.empty(n), np.empty(n)
+        args = (t_ns, w, bias_arr, q0, model, fr, every, sv, screen)
+        outs = (out.quat, out.orth_error, out.det_error)
+        out.rate, out.bad, out.n_runs = _run_kernel(kn.matrix_integrate_run, n, args, outs, out.runs)
+    else:
+        out.euler, out.floored = np.empty((n, 3)), np.empty(n, dtype=np.uint8)
+        e0 = np.ascontiguousarray(so3.quat_to_euler_zyx(q0))
+        args = (t_ns, w, bias_arr, e0, model, fr, sv, screen)
+        outs = (out.euler, out.quat, out.floored)
+        out.rate, out.bad, out.n_runs = _run_kernel(kn.euler_integrate_run, n, args, outs, out.runs)
+    return out
+
+
 def integrate(
     stream: GyroStream,
     *,
@@ -163,45 +227,26 @@ def integrate(
     if n < 2:
         check_stream(t_ns, w, stream.source)
 
-    from imuprop import kernels as kn
-
-    model = {OmegaModel.ZOH: kn.ZOH, OmegaModel.LINEAR: kn.LINEAR, OmegaModel.CUBIC: kn.CUBIC}[o]
-    fr = kn.BODY if frame == "body" else kn.WORLD
-    sv = {Solver.EXP: kn.EXP, Solver.RK4: kn.RK4, Solver.FORWARD: kn.FORWARD}[s]
     bias_arr = np.zeros(3) if b is None else np.ascontiguousarray(b)
-    screen = gimbal.screen_threshold(gimbal_margin_deg)
-    runs_buf = np.empty((gimbal.MAX_SCREENED_RUNS, 2), dtype=np.int64)
-    norm_error: FloatArray | None = None
-    orth_error: FloatArray | None = None
-    det_error: FloatArray | None = None
-    euler: FloatArray | None = None
-    floored: NDArray[np.uint8] | None = None
-    # The kernels check the stream, subtract the bias and screen for gimbal lock in their one pass.
-    quat = np.empty((n, 4))
-    if m is Method.QUAT:
-        norm_error = np.empty(n)
-        if s is Solver.EXP:
-            args: tuple[Any, ...] = (t_ns, w, bias_arr, q0, model, fr, every, screen)
-            rate, bad, n_runs = _run_kernel(kn.quat_exp_run, n, args, (quat, norm_error), runs_buf)
-        else:
-            args = (t_ns, w, bias_arr, q0, model, fr, every, sv, screen)
-            rate, bad, n_runs = _run_kernel(kn.quat_ode_run, n, args, (quat, norm_error), runs_buf)
-    elif m is Method.MATRIX:
-        orth_error = np.empty(n)
-        det_error = np.empty(n)
-        args = (t_ns, w, bias_arr, q0, model, fr, every, sv, screen)
-        rate, bad, n_runs = _run_kernel(kn.matrix_integrate_run, n, args, (quat, orth_error, det_error), runs_buf)
-    else:
-        euler = np.empty((n, 3))
-        floored = np.empty(n, dtype=np.uint8)
-        e0 = np.ascontiguousarray(so3.quat_to_euler_zyx(q0))
-        args = (t_ns, w, bias_arr, e0, model, fr, sv, screen)
-        rate, bad, n_runs = _run_kernel(kn.euler_integrate_run, n, args, (euler, quat, floored), runs_buf)
-    if bad >= 0:
+    out = _run_method(
+        m,
+        s,
+        o,
+        frame,
+        t_ns=t_ns,
+        w=w,
+        bias_arr=bias_arr,
+        q0=q0,
+        every=every,
+        screen=gimbal.screen_threshold(gimbal_margin_deg),
+    )
+    if out.bad >= 0:
         check_stream(t_ns, w, stream.source)  # names the first offending sample, as before integration
-        raise TimingError(f"{stream.source}: expected increasing timestamps and finite rates, not so at sample {bad}")
-
-    screened = gimbal.screened_samples(n_runs, runs_buf, quat, gimbal_margin_deg)
+        raise TimingError(
+            f"{stream.source}: expected increasing timestamps and finite rates, not so at sample {out.bad}"
+        )
+    quat, euler, floored = out.quat, out.euler, out.floored
+    screened = gimbal.screened_samples(out.n_runs, out.runs, quat, gimbal_margin_deg)
     events = (
         gimbal.flag_euler_output(quat, t_ns, gimbal_margin_deg, m, screened)
         if euler is None or floored is None
@@ -216,12 +261,12 @@ def integrate(
         omega_model=o.value,
         omega_frame=frame,
         renormalize=str(renormalize),
-        norm_error=norm_error,
-        orthogonality_error=orth_error,
-        det_error=det_error,
+        norm_error=out.norm_error,
+        orthogonality_error=out.orth_error,
+        det_error=out.det_error,
         euler_rpy_rad=euler,
         events=tuple(events),
-        samples_per_s=rate,
+        samples_per_s=out.rate,
     )
 
 

@@ -4,7 +4,8 @@ The library's functions and the command line (``click.Choice`` built from
 these enums) share them, so a default or a spelling cannot drift apart. Text
 is parsed here, case-insensitively; an unknown value is a
 :class:`~imuprop.errors.ConfigError` naming the parameter (``method``,
-``on_gap``) and the values it accepts.
+``on_gap``) and the values it accepts. numpy is imported only by the parsers
+that need it, so the command line can build its options without it.
 """
 
 from __future__ import annotations
@@ -13,15 +14,16 @@ import math
 from dataclasses import dataclass, field, fields
 from decimal import ROUND_HALF_UP, Context, Decimal, InvalidOperation
 from enum import StrEnum
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
-import numpy as np
-from numpy.typing import ArrayLike, NDArray
-
-from imuprop import so3
 from imuprop.errors import ConfigError
 
-FloatArray = NDArray[np.float64]
+if TYPE_CHECKING:
+    import numpy as np
+    from numpy.typing import ArrayLike, NDArray
+
+    FloatArray = NDArray[np.float64]
+
 E = TypeVar("E", bound=StrEnum)
 
 
@@ -292,6 +294,8 @@ def parse_bias(value: str | ArrayLike) -> BiasMode | FloatArray:
         ConfigError: anything else (a wrong count, non-finite or non-numeric
             values, or a value beyond ±10⁴ rad/s, which no gyro measures).
     """
+    import numpy as np
+
     if isinstance(value, str):
         name = value.strip().lower()
         if name in tuple(BiasMode):
@@ -316,6 +320,8 @@ def parse_bias(value: str | ArrayLike) -> BiasMode | FloatArray:
 
 def _rate_in_range(vec: FloatArray, what: str) -> FloatArray:
     """``vec`` when every entry is within the rates a gyro can measure (±10⁴ rad/s), else ConfigError."""
+    import numpy as np
+
     if np.any(np.abs(vec) > IMPLAUSIBLE_RATE_RAD_S):
         raise ConfigError(
             f"{what}: expected each value within ±{IMPLAUSIBLE_RATE_RAD_S:g} rad/s, found {vec.tolist()}",
@@ -337,6 +343,10 @@ def parse_initial(initial: str | ArrayLike) -> FloatArray:
     Raises:
         ConfigError: ``reference`` (there is none to start from), or anything else.
     """
+    import numpy as np
+
+    from imuprop import so3
+
     if isinstance(initial, str):
         name = initial.strip().lower()
         if name in ("identity", "auto"):
@@ -367,7 +377,8 @@ def parse_initial(initial: str | ArrayLike) -> FloatArray:
     return out
 
 
-_INT64 = np.iinfo(np.int64)
+# The int64 range, without numpy.
+_INT64_MIN, _INT64_MAX = -(2**63), 2**63 - 1
 
 
 def parse_time_offset_ns(text: str) -> int:
@@ -392,9 +403,9 @@ def parse_time_offset_ns(text: str) -> int:
     if ns is None and value.adjusted() <= 11:
         ctx = Context(prec=len(value.as_tuple().digits) + 12, rounding=ROUND_HALF_UP)
         ns = int(value.scaleb(9, context=ctx).to_integral_value(context=ctx))
-    if ns is None or not _INT64.min <= ns <= _INT64.max:
+    if ns is None or not _INT64_MIN <= ns <= _INT64_MAX:
         raise ConfigError(
-            f"time_offset {text}: expected seconds within ±{_INT64.max / 1e9:.4g} (the int64 nanosecond range)",
+            f"time_offset {text}: expected seconds within ±{_INT64_MAX / 1e9:.4g} (the int64 nanosecond range)",
             param="time_offset",
         )
     return ns
@@ -402,6 +413,8 @@ def parse_time_offset_ns(text: str) -> int:
 
 def check_time_offset_ns(time_offset_ns: object) -> int:
     """``time_offset_ns`` as an int when it is an integer in the int64 range, else ConfigError."""
+    import numpy as np
+
     if isinstance(time_offset_ns, bool) or not isinstance(time_offset_ns, (int, np.integer)):
         raise ConfigError(
             f"time_offset_ns: expected an integer number of nanoseconds, found {time_offset_ns!r} "
@@ -409,7 +422,7 @@ def check_time_offset_ns(time_offset_ns: object) -> int:
             param="time_offset_ns",
         )
     off = int(time_offset_ns)
-    if not _INT64.min <= off <= _INT64.max:
+    if not _INT64_MIN <= off <= _INT64_MAX:
         raise ConfigError(f"time_offset_ns: expected a value in the int64 range, found {off}", param="time_offset_ns")
     return off
 
