@@ -9,12 +9,13 @@ beside it when there are several.
 from __future__ import annotations
 
 import importlib
-import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from imuprop import outputs
 from imuprop.errors import OutputError
+from imuprop.outputs import run_paths
 
 if TYPE_CHECKING:
     from imuprop.pipeline import PipelineResult
@@ -35,12 +36,11 @@ def check_output(
     suffixes: Sequence[str] | None = None,
     option: str = "the output",
 ) -> Path:
-    """Validate an output path before any work is done.
+    """Validate an output path before any work is done (see :func:`imuprop.outputs.check_output`).
 
     Args:
         path: the output file.
-        inputs: files or bag folders the command reads; an output that is one of
-            them, or lies inside one, is refused rather than overwriting data.
+        inputs: files or bag folders the command reads, never to be overwritten.
         suffixes: the suffixes allowed (default: every writer's).
         option: what the path was given for, in the message about a wrong suffix.
 
@@ -48,28 +48,8 @@ def check_output(
         OutputError: a wrong suffix, a missing folder, a folder where the file
             should be, no permission to write, or an input in the way.
     """
-    path = Path(path)
-    target = path.resolve()
-    for given in inputs:
-        if given is None:
-            continue
-        source = Path(given).resolve()
-        same_file = target.exists() and source.exists() and os.path.samefile(target, source)  # hard links too
-        if same_file or target == source or source in target.parents:
-            raise OutputError(f"{path}: refusing to overwrite the input {given}; choose another output path")
     allowed = tuple(WRITERS) if suffixes is None else tuple(suffixes)
-    if path.suffix.lower() not in allowed:
-        found = path.suffix or "(none)"
-        if len(allowed) == 1:
-            raise OutputError(f"{path}: expected a {allowed[0]} file for {option}, found suffix {found!r}")
-        raise OutputError(f"{path}: unknown output suffix {found!r}; expected one of {', '.join(allowed)}")
-    if not path.parent.is_dir():
-        raise OutputError(f"{path}: folder {path.parent} does not exist")
-    if path.is_dir():
-        raise OutputError(f"{path}: expected a file path for {option}, found a folder")
-    if not os.access(path if path.exists() else path.parent, os.W_OK):
-        raise OutputError(f"{path}: cannot write {option}: permission denied")
-    return path
+    return outputs.check_output(path, suffixes=allowed, inputs=inputs, option=option)
 
 
 def write(path: str | Path, result: PipelineResult) -> list[Path]:
@@ -81,13 +61,6 @@ def write(path: str | Path, result: PipelineResult) -> list[Path]:
     except OSError as exc:
         raise OutputError(f"{path}: cannot write: {exc.strerror or exc}") from None
     return written
-
-
-def run_paths(path: Path, labels: list[str]) -> list[Path]:
-    """One output path per run label (see the module docstring)."""
-    if len(labels) == 1:
-        return [path]
-    return [path.with_name(f"{path.stem}.{label.replace('/', '-')}{path.suffix}") for label in labels]
 
 
 __all__ = ["WRITERS", "check_output", "run_paths", "write"]

@@ -2,7 +2,7 @@
 
 The numerical columns are ``norm_error`` (quaternion method) or
 ``orthogonality_error,det_error`` (matrix method); see
-:func:`imuprop.writers.trajectory.numerical_columns`.
+:func:`imuprop.columns.numerical_columns`.
 
 Floats are written with 17 significant digits, so they read back bit for bit;
 ``t_ns`` is the exact integer.
@@ -15,8 +15,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from imuprop.columns import TrajectoryColumns, columns
 from imuprop.writers import run_paths
-from imuprop.writers.trajectory import TrajectoryColumns, columns
 
 if TYPE_CHECKING:
     from imuprop.pipeline import PipelineResult

@@ -6,8 +6,8 @@ import json
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from imuprop.columns import columns
 from imuprop.writers import run_paths
-from imuprop.writers.trajectory import columns
 
 if TYPE_CHECKING:
     from imuprop.pipeline import PipelineResult

@@ -53,10 +53,10 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from imuprop import so3
+from imuprop.columns import euler_rpy_rad, numerical_columns
 from imuprop.errors import OutputError
 from imuprop.model import Event
 from imuprop.writers import check_output
-from imuprop.writers.trajectory import euler_rpy_rad, numerical_columns
 
 if TYPE_CHECKING:
     from imuprop.pipeline import PipelineResult

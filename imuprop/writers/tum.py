@@ -12,8 +12,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from imuprop.columns import format_seconds
 from imuprop.writers import run_paths
-from imuprop.writers.trajectory import format_seconds
 
 if TYPE_CHECKING:
     from imuprop.pipeline import PipelineResult

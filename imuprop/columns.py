@@ -1,4 +1,6 @@
-"""Per-sample columns shared by the trajectory writers (CSV, TUM, Parquet).
+"""Per-sample columns of a run, shared by the trajectory writers (CSV, TUM, Parquet) and the Rerun recording.
+
+Pure maths over a :class:`~imuprop.model.Trajectory`: nothing is written here.
 
 Columns, for one run: ``t_ns`` (int64), ``qw, qx, qy, qz`` (q_ib, scalar first),
 ``roll_deg, pitch_deg, yaw_deg`` (ZYX, see :mod:`imuprop.so3`), ``near_gimbal_lock``
