@@ -37,7 +37,7 @@ def _write(folder: Path, n: int, image_bytes: int, every: int) -> dict[str, Path
     import numpy as np
 
     from imuprop.model import GyroStream
-    from imuprop.writers.bag import FillerTopic, ImuTopic, write_bag
+    from imuprop.simulate.bag import FillerTopic, ImuTopic, write_bag
 
     rng = np.random.default_rng(0)
     t = 1_700_000_000_000_000_000 + np.arange(n, dtype=np.int64) * 2_500_000

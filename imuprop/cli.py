@@ -433,7 +433,7 @@ def simulate(
 ) -> None:
     """Write a synthetic log of MOTION with its true orientation beside it."""
     from imuprop import simulate as sim
-    from imuprop.writers.logfile import write_log
+    from imuprop.simulate.logs import write_log
 
     if motion not in sim.MOTIONS:
         raise click.BadParameter(

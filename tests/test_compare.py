@@ -305,7 +305,7 @@ def test_compare_takes_the_command_lines_words(tmp_path: Path) -> None:
 
 
 def test_a_topic_of_the_streams_own_bag_is_a_reference(tmp_path: Path) -> None:
-    from imuprop.writers.bag import write_log
+    from imuprop.simulate.bag import write_log
 
     m, stream = _sim("coning", duration_s=3.0)
     bag = write_log(tmp_path / "coning.bag", stream.replace(source=str(tmp_path / "coning.bag")))

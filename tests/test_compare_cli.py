@@ -12,7 +12,7 @@ from click.testing import CliRunner, Result
 from imuprop import simulate
 from imuprop.cli import cli
 from imuprop.model import OrientationSeries
-from imuprop.writers.logfile import write_log
+from imuprop.simulate.logs import write_log
 
 BIAS = np.array([0.004, -0.012, 0.031])  # rad/s
 

@@ -18,7 +18,7 @@ from imuprop.readers.imu_codec import (
     gather_rows,
     valid_orientation,
 )
-from imuprop.writers.bag import encode_imu
+from imuprop.simulate.bag import encode_imu
 
 IMU = "sensor_msgs/msg/Imu"
 ROS2 = get_typestore(Stores.ROS2_HUMBLE)

@@ -13,7 +13,7 @@ from imuprop.cli import cli
 from imuprop.info import build_info, render
 from imuprop.model import GyroStream
 from imuprop.progress import Progress
-from imuprop.writers.bag import FillerTopic, ImuTopic, write_bag
+from imuprop.simulate.bag import FillerTopic, ImuTopic, write_bag
 
 STREAM_KEYS = {
     "samples",

@@ -505,7 +505,7 @@ def test_one_topic_on_channels_of_different_definitions_is_refused(tmp_path: Pat
 def test_a_summary_listing_a_chunk_twice_reads_it_once(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     import mcap.reader
 
-    from imuprop.writers.bag import ImuTopic, write_bag
+    from imuprop.simulate.bag import ImuTopic, write_bag
 
     stream = synthetic_stream(3000, 17, t0_ns=1_650_000_000_000_000_017, dt_ns=4_000_000, frame_id="imu")
     path = write_bag(tmp_path / "log.mcap", [ImuTopic("/imu", stream)], chunk_bytes=32 << 10)

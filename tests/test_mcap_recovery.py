@@ -18,7 +18,7 @@ from conftest import synthetic_stream
 import imuprop
 from imuprop.errors import InputError
 from imuprop.model import Event, GyroStream
-from imuprop.writers.bag import ImuTopic, write_bag
+from imuprop.simulate.bag import ImuTopic, write_bag
 
 T0 = 1_650_000_000_000_000_017
 ONE_CHUNK = 1 << 24  # larger than any file written here: the writer flushes one chunk at the end

@@ -20,7 +20,7 @@ from imuprop.errors import ConfigError, ImuPropError, InputError
 from imuprop.model import GyroStream, OrientationSeries
 from imuprop.readers import ros2
 from imuprop.readers.imu_codec import read_orientation_topic
-from imuprop.writers.bag import FillerTopic, ImuTopic, write_bag
+from imuprop.simulate.bag import FillerTopic, ImuTopic, write_bag
 
 T0 = 1_700_000_000_123_456_789
 

@@ -3,7 +3,7 @@
 ``.csv`` is written here: ``t_ns,wx_rad_s,wy_rad_s,wz_rad_s[,qw,qx,qy,qz]``, the
 quaternion columns holding the true q_ib so that the log is its own reference.
 ``.bag``, ``.mcap`` and ROS 2 bag directories are written by
-:mod:`imuprop.writers.bag`.
+:mod:`imuprop.simulate.bag`.
 """
 
 from __future__ import annotations
@@ -57,7 +57,7 @@ def write_log(path: str | Path, stream: GyroStream, *, storage: str = "sqlite3")
             raise OutputError(f"{path}: cannot write: {exc.strerror or exc}") from None
         return path
     if suffix in (".bag", ".mcap", ""):
-        from imuprop.writers.bag import write_bag
+        from imuprop.simulate.bag import write_bag
 
         return write_bag(path, stream, truth=stream.reference, storage=storage)
     raise OutputError(f"{path}: unknown log suffix {suffix!r}; expected .csv, .bag, .mcap or a ROS 2 bag folder")
