@@ -14,9 +14,9 @@ import tempfile
 import time
 from pathlib import Path
 
+from imuprop import rerun as rrw
 from imuprop import simulate as sim
 from imuprop.pipeline import run
-from imuprop.writers import rerun as rrw
 
 
 def main() -> None:

@@ -6,6 +6,7 @@ stderr, no traceback); 2 bad usage (click's own).
 
 from __future__ import annotations
 
+import os
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -363,8 +364,11 @@ def compare(log: str, runs: str, report_path: str | None, rrd_path: str | None, 
 @reference_options
 def view(log: str, runs: str | None, **kw: Any) -> None:
     """Show LOG in Rerun: every run beside the reference in 3D, drift, Euler angles, ω and events."""
+    # The Rerun SDK's warnings would follow imuprop's one-line errors (a RUST_LOG the user
+    # set wins); its logger reads this when the SDK is first imported, just below.
+    os.environ.setdefault("RUST_LOG", "error")
+    from imuprop import rerun as rerun_view
     from imuprop.pipeline import parse_runs
-    from imuprop.writers import rerun as rerun_writer
 
     save_path, screenshot_path, spawn = kw.pop("save_path"), kw.pop("screenshot_path"), kw.pop("spawn")
     at_s, max_transforms = kw.pop("at_s"), kw.pop("max_transforms")
@@ -372,13 +376,13 @@ def view(log: str, runs: str | None, **kw: Any) -> None:
         raise click.UsageError("--at needs --screenshot FILE.png")
     save_to = Path(save_path) if save_path else None
     screenshot = Path(screenshot_path) if screenshot_path else None
-    rerun_writer.check_view_outputs(save_to, screenshot, spawn_viewer=spawn)
+    rerun_view.check_view_outputs(save_to, screenshot, spawn_viewer=spawn)
     if runs is None and any(kw.get(k) for k in ("method", "solver", "omega")):
         specs = [_run_spec(kw)]
     else:
         specs = list(parse_runs(runs or "default"))
     result = _pipeline(log, kw, specs)
-    outcome = rerun_writer.view(
+    outcome = rerun_view.view(
         result, save_to=save_to, spawn_viewer=spawn, screenshot=screenshot, at_s=at_s, max_transforms=max_transforms
     )
     for line in outcome.messages:

@@ -197,7 +197,7 @@ def test_unwritable_recording_is_a_one_line_error(constant_log: Path, tmp_path: 
 def test_view_default_save_path_never_overwrites(tmp_path: Path) -> None:
     from types import SimpleNamespace
 
-    from imuprop.writers.rerun import default_save_path
+    from imuprop.rerun import default_save_path
 
     result = SimpleNamespace(stream=SimpleNamespace(source=str(tmp_path / "flight.bag")))
     first = default_save_path(result, tmp_path)  # type: ignore[arg-type]

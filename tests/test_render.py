@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from imuprop import render
+from imuprop import rerun as rrw
 from imuprop import simulate as sim
 from imuprop.errors import ConfigError, OutputError
 from imuprop.pipeline import PipelineResult, run
-from imuprop.writers import rerun as rrw
+from imuprop.rerun import render
 
 RUN = "quat/exp/linear"
 STILL_S = 3.0

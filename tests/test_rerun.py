@@ -16,12 +16,14 @@ from hypothesis import strategies as st
 from rerun.chunk import RrdReader
 from scipy.spatial.transform import Rotation
 
+from imuprop import rerun as rrw
 from imuprop import simulate as sim
 from imuprop import so3
 from imuprop.errors import ImuPropError, OutputError
 from imuprop.model import Event, OrientationSeries
 from imuprop.pipeline import PipelineResult, run
-from imuprop.writers import rerun as rrw
+from imuprop.rerun import command as rerun_command
+from imuprop.rerun import viewer as rerun_viewer
 
 RUNS = ("quat/exp/linear", "quat/rk4/linear", "quat/forward/zoh")
 
@@ -410,7 +412,7 @@ def test_view_save_needs_rrd_suffix(tmp_path: Path, result: PipelineResult) -> N
 def _no_display(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
-    monkeypatch.setattr(rrw.sys, "platform", "linux")
+    monkeypatch.setattr(rerun_viewer.sys, "platform", "linux")
 
 
 def test_spawn_without_display_says_how_to_save(monkeypatch: pytest.MonkeyPatch, result: PipelineResult) -> None:
@@ -437,7 +439,7 @@ def test_view_save_writes_only_the_file(
 ) -> None:
     monkeypatch.setenv("DISPLAY", ":99")  # a display would exist, but --save alone does not spawn
     called: list[Any] = []
-    monkeypatch.setattr(rrw, "spawn", lambda *a, **k: called.append(a))
+    monkeypatch.setattr(rerun_command, "spawn", lambda *a, **k: called.append(a))
     outcome = rrw.view(result, save_to=tmp_path / "v.rrd")
     assert outcome.saved == tmp_path / "v.rrd"
     assert called == []

@@ -139,8 +139,8 @@ def test_view_refuses_before_any_work(
 @pytest.mark.realdata
 def test_real_deg_s_table_reaches_rerun_in_rad_s_with_every_event(realdata: Path, tmp_path: Path) -> None:
     import imuprop
+    from imuprop import rerun as rrw
     from imuprop.pipeline import run
-    from imuprop.writers import rerun as rrw
 
     path = realdata / "x-io-fusion" / "sensor_data.csv"
     raw = np.loadtxt(path, delimiter=",", skiprows=1, usecols=(0, 1, 2, 3))
@@ -161,9 +161,9 @@ def test_real_deg_s_table_reaches_rerun_in_rad_s_with_every_event(realdata: Path
 @pytest.mark.realdata
 def test_euroc_recording_shows_the_ground_truth_and_sub_degree_drift(realdata: Path, tmp_path: Path) -> None:
     import imuprop
+    from imuprop import rerun as rrw
     from imuprop.pipeline import run
     from imuprop.reference import load_reference
-    from imuprop.writers import rerun as rrw
 
     base = realdata / "euroc-v1_02" / "imu_excerpt" / "mav0"
     stream = imuprop.read(str(base / "imu0" / "data.csv"))

@@ -25,7 +25,7 @@ WRITERS: dict[str, str] = {
     ".tum": "imuprop.writers.tum",
     ".parquet": "imuprop.writers.parquet",
     ".json": "imuprop.writers.report",
-    ".rrd": "imuprop.writers.rerun",
+    ".rrd": "imuprop.writers.rrd",
 }
 
 

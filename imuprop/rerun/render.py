@@ -20,7 +20,8 @@ from pathlib import Path
 from typing import IO, Any
 
 from imuprop.errors import ConfigError, OutputError
-from imuprop.writers.rerun import TIMELINE_ELAPSED, free_port, rerun_executable, viewer_env, wait_for_port
+from imuprop.rerun.layout import TIMELINE_ELAPSED
+from imuprop.rerun.viewer import free_port, viewer_command, viewer_env, wait_for_port
 
 WINDOW_SIZE = (1400, 900)
 """Viewer size in logical points; the PNG has this many pixels."""
@@ -90,18 +91,9 @@ def _start_viewer(rrd: Path, window_size: tuple[int, int], log: IO[bytes]) -> tu
     port = free_port()
     env = viewer_env()
     env.setdefault("WGPU_BACKEND", "vulkan")
-    cmd = [
-        rerun_executable(),
-        "--headless",
-        "--bind",
-        "127.0.0.1",
-        "--port",
-        str(port),
-        "--hide-welcome-screen",
-        "--window-size",
-        f"{window_size[0]}x{window_size[1]}",
-        str(rrd),
-    ]
+    cmd = viewer_command(
+        port, "--headless", "--hide-welcome-screen", "--window-size", f"{window_size[0]}x{window_size[1]}", str(rrd)
+    )
     proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT, env=env)
     return proc, port
 
@@ -158,7 +150,7 @@ def screenshot(
     """Render ``rrd`` to ``png`` with the headless viewer.
 
     Args:
-        rrd: a recording written by :func:`imuprop.writers.rerun.save`.
+        rrd: a recording written by :func:`imuprop.rerun.recording.save`.
         png: the picture to write.
         at_s: seconds since the first sample (the ``elapsed`` timeline); default the end.
         view: the name of one view to capture (e.g. a run label), default the whole viewer.
@@ -190,7 +182,7 @@ def screenshots(
     still streaming into the viewer is not caught half drawn.
 
     Args:
-        rrd: a recording written by :func:`imuprop.writers.rerun.save`.
+        rrd: a recording written by :func:`imuprop.rerun.recording.save`.
         shots: ``(png path, seconds since the first sample or None for the end)`` pairs.
         view: as :func:`screenshot`.
         window_size: as :func:`screenshot`.
