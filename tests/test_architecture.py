@@ -81,7 +81,12 @@ def test_the_cli_spells_library_parameters_as_its_flags(message: str, param: str
     from imuprop.cli import flag_message
     from imuprop.errors import ConfigError
 
-    flags = {"on_gap": "--on-gap", "bias": "--bias", "columns": "--reference-cols", "time_unit": "--reference-time-unit"}
+    flags = {
+        "on_gap": "--on-gap",
+        "bias": "--bias",
+        "columns": "--reference-cols",
+        "time_unit": "--reference-time-unit",
+    }
     assert expected in flag_message(ConfigError(message, param=param), flags)
 
 
