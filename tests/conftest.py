@@ -10,11 +10,17 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING, TypeAlias, TypedDict, cast
 
 import numpy as np
 import pytest
 
 from imuprop.model import GyroStream
+
+if TYPE_CHECKING:
+    from rosbags.typesys.stores import ros1_noetic, ros2_humble
+
+    ImuMessage: TypeAlias = ros1_noetic.sensor_msgs__msg__Imu | ros2_humble.sensor_msgs__msg__Imu
 
 REALDATA = Path(__file__).resolve().parents[1].parent / "shared" / "realdata"
 
@@ -71,3 +77,22 @@ def synthetic_stream(
         accel=accel,
         alt_t_ns=t + delay_ns + jitter,
     )
+
+
+class BagOptions(TypedDict, total=False):
+    """The keyword options of ``write_bag`` that tests choose per case."""
+
+    storage: str
+    profile: str
+    compression: str
+    big_endian: bool
+
+
+def as_imu_message(message: object) -> ImuMessage:
+    """A deserialized message known to be a sensor_msgs/Imu, typed as one.
+
+    rosbags' deserializers return ``object``. The message is an instance of the
+    ROS 1 (Noetic) or ROS 2 (Humble) class, or, from ``AnyReader`` on a ROS 1 bag,
+    of a class built from the bag's own definition, which has the same fields.
+    """
+    return cast("ImuMessage", message)

@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import TYPE_CHECKING, TypedDict
+
 import numpy as np
 import pytest
+from conftest import as_imu_message
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from numpy.typing import NDArray
 from rosbags.typesys import Stores, get_typestore
 
 from imuprop.readers.imu_codec import (
@@ -20,19 +25,24 @@ from imuprop.readers.imu_codec import (
 )
 from imuprop.writers.bag import encode_imu
 
+if TYPE_CHECKING:
+    from conftest import ImuMessage
+    from rosbags.typesys.store import MsgType, Typestore
+
 IMU = "sensor_msgs/msg/Imu"
 ROS2 = get_typestore(Stores.ROS2_HUMBLE)
 ROS1 = get_typestore(Stores.ROS1_NOETIC)
 
 
-def _message(store, i: int, frame_id: str, rng: np.random.Generator):
+def _message(store: Typestore, i: int, frame_id: str, rng: np.random.Generator) -> ImuMessage:
     t = store.types
-    header_kw = {"stamp": t["builtin_interfaces/msg/Time"](sec=int(1_600_000_000 + i), nanosec=int(i * 7919 % 10**9))}
+    stamp = t["builtin_interfaces/msg/Time"](sec=int(1_600_000_000 + i), nanosec=int(i * 7919 % 10**9))
+    header_kw: dict[str, MsgType | int] = {"stamp": stamp}
     if store is ROS1:
         header_kw["seq"] = i
     vec = t["geometry_msgs/msg/Vector3"]
     q = rng.normal(size=4)
-    return t[IMU](
+    msg = t[IMU](
         header=t["std_msgs/msg/Header"](frame_id=frame_id, **header_kw),
         orientation=t["geometry_msgs/msg/Quaternion"](x=q[0], y=q[1], z=q[2], w=q[3]),
         orientation_covariance=rng.normal(size=9),
@@ -41,9 +51,10 @@ def _message(store, i: int, frame_id: str, rng: np.random.Generator):
         linear_acceleration=vec(*rng.normal(size=3)),
         linear_acceleration_covariance=rng.normal(size=9),
     )
+    return as_imu_message(msg)
 
 
-def _payloads(encoding: str, frame_ids: list[str], seed: int = 0) -> tuple[list[bytes], list]:
+def _payloads(encoding: str, frame_ids: list[str], seed: int = 0) -> tuple[list[bytes], list[ImuMessage]]:
     rng = np.random.default_rng(seed)
     store = ROS1 if encoding == "ros1" else ROS2
     msgs = [_message(store, i, f, rng) for i, f in enumerate(frame_ids)]
@@ -54,15 +65,26 @@ def _payloads(encoding: str, frame_ids: list[str], seed: int = 0) -> tuple[list[
     return raw, msgs
 
 
-def _deserializer(encoding: str):
+def _deserializer(encoding: str) -> Callable[[bytes], object]:
     if encoding == "ros1":
         return lambda b: ROS1.deserialize_ros1(b, IMU)
     return lambda b: ROS2.deserialize_cdr(b, IMU)
 
 
-def _expected(raw: list[bytes], encoding: str) -> dict[str, np.ndarray]:
+class Expected(TypedDict):
+    """The fields rosbags' deserializer finds in each payload, one row per payload."""
+
+    stamp_ns: NDArray[np.int64]
+    quat_wxyz: NDArray[np.float64]
+    omega: NDArray[np.float64]
+    accel: NDArray[np.float64]
+    orientation_cov0: NDArray[np.float64]
+    frames: list[str]
+
+
+def _expected(raw: list[bytes], encoding: str) -> Expected:
     des = _deserializer(encoding)
-    msgs = [des(b) for b in raw]
+    msgs = [as_imu_message(des(b)) for b in raw]
     return {
         "stamp_ns": np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in msgs], np.int64),
         "quat_wxyz": np.array([[m.orientation.w, m.orientation.x, m.orientation.y, m.orientation.z] for m in msgs]),
@@ -73,14 +95,14 @@ def _expected(raw: list[bytes], encoding: str) -> dict[str, np.ndarray]:
     }
 
 
-def _decode(raw: list[bytes], encoding: str, **kw) -> ImuArrays:
+def _decode(raw: list[bytes], encoding: str, **kw: bool) -> ImuArrays:
     lengths = np.array([len(b) for b in raw], np.int64)
     starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
     enc = "ros1" if encoding == "ros1" else "cdr"
     return decode_imu(b"".join(raw), starts, lengths, enc, _deserializer(encoding), **kw)
 
 
-def _assert_equal(out: ImuArrays, exp: dict[str, np.ndarray]) -> None:
+def _assert_equal(out: ImuArrays, exp: Expected) -> None:
     for key in ("stamp_ns", "quat_wxyz", "omega", "accel", "orientation_cov0"):
         got = getattr(out, key)
         assert got.dtype == exp[key].dtype
@@ -206,7 +228,9 @@ def test_batches_are_compacted_and_grouped_without_changing_a_row() -> None:
     stamp=st.integers(min_value=-(2**31) * 10**9, max_value=(2**31 - 1) * 10**9),
     values=st.lists(st.floats(allow_nan=True, allow_infinity=True, width=64), min_size=37, max_size=37),
 )
-def test_any_frame_id_and_values_round_trip_bit_for_bit(frames, big, stamp, values) -> None:
+def test_any_frame_id_and_values_round_trip_bit_for_bit(
+    frames: list[str], big: bool, stamp: int, values: list[float]
+) -> None:
     stamps = np.full(len(frames), stamp, np.int64)
     tail = np.tile(np.array(values, np.float64), (len(frames), 1))
     raw = list(encode_imu(stamps, tail, frames, "cdr", big_endian=big))
@@ -241,7 +265,9 @@ def test_valid_orientation_rules() -> None:
     count=st.integers(min_value=1, max_value=12),
     shuffle=st.booleans(),
 )
-def test_gather_rows_equals_slicing_each_row(*, size, width, first, step, count, shuffle) -> None:
+def test_gather_rows_equals_slicing_each_row(
+    *, size: int, width: int, first: int, step: int, count: int, shuffle: bool
+) -> None:
     # Evenly spaced offsets take the strided view, any others the copy: both must equal plain slicing.
     buf = np.random.default_rng(size).integers(0, 256, size, dtype=np.uint8)
     pos = first + step * np.arange(count, dtype=np.int64)
@@ -288,7 +314,7 @@ _STANDARD_ORDER = [
 ]
 
 
-def _custom_store(definition: str):
+def _custom_store(definition: str) -> Typestore:
     from rosbags.typesys import get_types_from_msg
 
     store = get_typestore(Stores.EMPTY)
@@ -348,7 +374,7 @@ def test_a_definition_with_swapped_fields_is_decoded_by_its_own_definition() -> 
 def test_a_chunk_expanding_past_its_header_is_refused_without_expanding_it(compression: str) -> None:
     import bz2
 
-    import lz4.frame
+    import lz4.frame  # type: ignore[import-untyped]
     import zstandard
 
     from imuprop.readers.imu_codec import MAX_CHUNK_BYTES, decompress

@@ -8,10 +8,12 @@ import shutil
 import sqlite3
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, TypedDict, Unpack
 
 import numpy as np
 import pytest
-from conftest import synthetic_stream
+from conftest import BagOptions, as_imu_message, synthetic_stream
+from numpy.typing import NDArray
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
@@ -21,6 +23,10 @@ from imuprop.model import GyroStream, OrientationSeries
 from imuprop.readers import ros2
 from imuprop.readers.imu_codec import read_orientation_topic
 from imuprop.writers.bag import FillerTopic, ImuTopic, write_bag
+
+if TYPE_CHECKING:
+    from rosbags.rosbag1.reader import ChunkInfo
+    from rosbags.typesys.store import MsgType, Typestore
 
 T0 = 1_700_000_000_123_456_789
 
@@ -36,13 +42,24 @@ def _truth(stream: GyroStream, seed: int = 1) -> OrientationSeries:
     return OrientationSeries(stream.t_ns, q / np.linalg.norm(q, axis=1, keepdims=True), "truth")
 
 
-def rosbags_view(path: Path, topic: str) -> dict[str, np.ndarray]:
+class RosbagsView(TypedDict):
+    """A topic's sensor_msgs/Imu fields as rosbags decodes them, one row per message."""
+
+    t_ns: NDArray[np.int64]
+    log_ns: NDArray[np.int64]
+    omega: NDArray[np.float64]
+    accel: NDArray[np.float64]
+    quat_wxyz: NDArray[np.float64]
+    frames: list[str]
+
+
+def rosbags_view(path: Path, topic: str) -> RosbagsView:
     """The independent decoding: rosbags' AnyReader and its deserializer, message by message."""
     rows = []
     with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
         conns = [c for c in reader.connections if c.topic == topic]
         for conn, log_ns, raw in reader.messages(conns):
-            m = reader.deserialize(raw, conn.msgtype)
+            m = as_imu_message(reader.deserialize(raw, conn.msgtype))
             rows.append((m, log_ns))
     return {
         "t_ns": np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m, _ in rows], np.int64),
@@ -56,15 +73,16 @@ def rosbags_view(path: Path, topic: str) -> dict[str, np.ndarray]:
     }
 
 
-def assert_matches_rosbags(stream: GyroStream, ref: dict[str, np.ndarray]) -> None:
+def assert_matches_rosbags(stream: GyroStream, ref: RosbagsView) -> None:
     assert np.array_equal(stream.t_ns, ref["t_ns"])
+    assert stream.alt_t_ns is not None
     assert np.array_equal(stream.alt_t_ns, ref["log_ns"])
     assert stream.omega_b.tobytes() == ref["omega"].tobytes()
     assert stream.accel is not None
     assert stream.accel.tobytes() == ref["accel"].tobytes()
 
 
-FORMATS = {
+FORMATS: dict[str, tuple[str, BagOptions]] = {
     "ros1-none": ("log.bag", {"compression": "none"}),
     "ros1-bz2": ("log.bag", {"compression": "bz2"}),
     "ros1-lz4": ("log.bag", {"compression": "lz4"}),
@@ -122,6 +140,8 @@ def test_time_source_log_swaps_the_clocks(tmp_path: Path) -> None:
     path = write_bag(tmp_path / "log.bag", stream)
     header = imuprop.read(path)
     log = imuprop.read(path, time_source="log")
+    assert stream.alt_t_ns is not None
+    assert log.alt_t_ns is not None
     assert np.array_equal(log.t_ns, stream.alt_t_ns)
     assert np.array_equal(log.alt_t_ns, stream.t_ns)
     assert log.time_source == "log"
@@ -143,13 +163,18 @@ def test_readers_do_not_sort_or_drop(tmp_path: Path) -> None:
     t[[10, 11]] = t[[11, 10]]  # a swapped pair
     t[30] = t[29]  # a duplicate stamp
     messy = stream.replace(t_ns=t)
-    for name, kw in (("log.bag", {}), ("bag", {"storage": "sqlite3"}), ("mbag", {"storage": "mcap"})):
+    cases: tuple[tuple[str, BagOptions], ...] = (
+        ("log.bag", {}),
+        ("bag", {"storage": "sqlite3"}),
+        ("mbag", {"storage": "mcap"}),
+    )
+    for name, kw in cases:
         got = imuprop.read(write_bag(tmp_path / name, messy, **kw))
         assert np.array_equal(got.t_ns, t), name
         assert got.omega_b.tobytes() == stream.omega_b.tobytes()
 
 
-def _two_imus(tmp_path: Path, name: str, **kw) -> Path:
+def _two_imus(tmp_path: Path, name: str, **kw: Unpack[BagOptions]) -> Path:
     a, b = _stream(n=200, seed=1), _stream(n=100, seed=2, dt_ns=10_000_000)
     return write_bag(tmp_path / name, [ImuTopic("/imu/a", a), ImuTopic("/imu/b", b)], **kw)
 
@@ -157,7 +182,7 @@ def _two_imus(tmp_path: Path, name: str, **kw) -> Path:
 @pytest.mark.parametrize(
     ("name", "kw"), [("log.bag", {}), ("bag", {"storage": "sqlite3"}), ("mb", {"storage": "mcap"})]
 )
-def test_several_imu_topics_are_listed_and_topic_selects(tmp_path: Path, name: str, kw: dict) -> None:
+def test_several_imu_topics_are_listed_and_topic_selects(tmp_path: Path, name: str, kw: BagOptions) -> None:
     path = _two_imus(tmp_path, name, **kw)
     with pytest.raises(InputError) as err:
         imuprop.read(path)
@@ -206,12 +231,12 @@ def _pose_bag(tmp_path: Path, ros1: bool) -> tuple[Path, np.ndarray, np.ndarray]
     q /= np.linalg.norm(q, axis=1, keepdims=True)
     stamps = T0 + np.arange(20, dtype=np.int64) * 50_000_000
 
-    def header(i: int):
+    def header(i: int) -> MsgType:
         kw = {"seq": i} if ros1 else {}
         stamp = t["builtin_interfaces/msg/Time"](sec=int(stamps[i] // 10**9), nanosec=int(stamps[i] % 10**9))
         return t["std_msgs/msg/Header"](stamp=stamp, frame_id="map", **kw)
 
-    def quat(i: int):
+    def quat(i: int) -> MsgType:
         return t["geometry_msgs/msg/Quaternion"](x=q[i, 1], y=q[i, 2], z=q[i, 3], w=q[i, 0])
 
     pose_type, qs_type = "geometry_msgs/msg/PoseStamped", "geometry_msgs/msg/QuaternionStamped"
@@ -234,10 +259,10 @@ def _pose_bag(tmp_path: Path, ros1: bool) -> tuple[Path, np.ndarray, np.ndarray]
         from rosbags.rosbag2 import Writer as Writer2
 
         path = tmp_path / "poses"
-        with Writer2(path, version=9) as w:
-            conns = {n: w.add_connection(n, ty, typestore=store) for n, ty in (("/pose", pose_type), ("/q", qs_type))}
+        with Writer2(path, version=9) as w2:
+            conns = {n: w2.add_connection(n, ty, typestore=store) for n, ty in (("/pose", pose_type), ("/q", qs_type))}
             for k, (n, ty, m) in enumerate(msgs):
-                w.write(conns[n], int(stamps[k // 2]) + 99, bytes(store.serialize_cdr(m, ty)))
+                w2.write(conns[n], int(stamps[k // 2]) + 99, bytes(store.serialize_cdr(m, ty)))
     return path, stamps, q
 
 
@@ -319,6 +344,8 @@ def test_ros1_cut_inside_the_last_chunk_recovers_its_intact_start(
     assert before <= n < len(stream)
     assert np.array_equal(got.t_ns, stream.t_ns[:n])
     assert got.omega_b.tobytes() == stream.omega_b[:n].tobytes()
+    assert got.alt_t_ns is not None
+    assert stream.alt_t_ns is not None
     assert np.array_equal(got.alt_t_ns, stream.alt_t_ns[:n])
     (trunc,) = [e for e in got.events if e.kind == "truncated"]
     assert trunc.data["recovered"] == n - before
@@ -398,6 +425,8 @@ def test_ros1_flipped_bytes_in_a_compressed_chunk(tmp_path: Path) -> None:
     assert np.array_equal(stream.t_ns[idx], got.t_ns)
     assert got.omega_b.tobytes() == stream.omega_b[idx].tobytes()
     assert np.all(np.diff(idx) > 0)
+    assert stream.alt_t_ns is not None
+    assert got.alt_t_ns is not None
     # The event's record times are those of the samples that are missing ...
     missing = np.setdiff1d(stream.alt_t_ns, got.alt_t_ns)
     assert corrupt[0].data["log_t0_ns"] == missing.min()
@@ -414,7 +443,7 @@ def test_ros1_flipped_bytes_in_a_compressed_chunk(tmp_path: Path) -> None:
     assert (by_log.t0_ns, by_log.t1_ns) == (missing.min(), missing.max())
 
 
-def _ros1_chunks(path: Path) -> list:
+def _ros1_chunks(path: Path) -> list[ChunkInfo]:
     """The bag's chunk infos as rosbags reads them: position, record-time span and per-connection counts."""
     from rosbags.rosbag1 import Reader as Reader1
 
@@ -422,7 +451,7 @@ def _ros1_chunks(path: Path) -> list:
         return list(reader.chunk_infos)
 
 
-def _damage_header_length(path: Path, chunk: int, out: Path, cut_index: bool = False) -> tuple[Path, object]:
+def _damage_header_length(path: Path, chunk: int, out: Path, cut_index: bool = False) -> tuple[Path, ChunkInfo]:
     """Overwrite the header length of chunk ``chunk`` (its first 4 bytes) with 10^9; optionally cut the index off."""
     infos = _ros1_chunks(path)
     data = bytearray(path.read_bytes())
@@ -441,6 +470,7 @@ def test_ros1_damage_mid_bag_keeps_every_chunk_after_it(tmp_path: Path, cut_inde
     assert len(infos) >= 6
     bad, info = _damage_header_length(path, 3, tmp_path / "bad.bag", cut_index)
     got = imuprop.read(bad)
+    assert stream.alt_t_ns is not None
     # rosbags reports a chunk's end time exclusive (the last record time + 1).
     in_chunk = (stream.alt_t_ns >= info.start_time) & (stream.alt_t_ns < info.end_time)
     keep = ~in_chunk
@@ -482,6 +512,7 @@ def test_ros1_damaged_first_chunk_loses_that_chunk_only(tmp_path: Path) -> None:
     assert str(bad) in corrupt.detail
     # The lost messages come before every sample read: the event sits at the stream's start.
     assert corrupt.t0_ns == corrupt.t1_ns == got.t_ns[0]
+    assert stream.alt_t_ns is not None
     assert corrupt.data["log_t0_ns"] == stream.alt_t_ns[0]
 
 
@@ -495,6 +526,7 @@ def test_realdata_phidgets_damaged_chunk_3_of_10(realdata: Path, tmp_path: Path)
     imu_conn = next(c for c, n in info.connection_counts.items() if n and c == 0)
     lost = info.connection_counts[imu_conn]
     assert len(got) == 13964 - lost  # 12457: only chunk 3 is lost, the 7 after it are read
+    assert whole.alt_t_ns is not None
     kept = (whole.alt_t_ns < info.start_time) | (whole.alt_t_ns >= info.end_time)
     assert np.array_equal(got.t_ns, whole.t_ns[kept])
     assert got.omega_b.tobytes() == whole.omega_b[kept].tobytes()
@@ -607,6 +639,8 @@ def test_realdata_same_recording_across_formats(realdata: Path) -> None:
         sa, sb = imuprop.read(a), imuprop.read(b)
         assert np.array_equal(sa.t_ns, sb.t_ns), b
         assert sa.omega_b.tobytes() == sb.omega_b.tobytes(), b
+        assert sa.alt_t_ns is not None
+        assert sb.alt_t_ns is not None
         assert np.array_equal(sa.alt_t_ns, sb.alt_t_ns), b
 
 
@@ -717,7 +751,12 @@ def test_ros2_mcap_storage_listing_more_than_it_holds(tmp_path: Path) -> None:
 
 
 def test_complete_bags_have_no_count_event(tmp_path: Path) -> None:
-    for name, kw in (("log.bag", {}), ("bag", {"storage": "sqlite3"}), ("mb", {"storage": "mcap"})):
+    cases: tuple[tuple[str, BagOptions], ...] = (
+        ("log.bag", {}),
+        ("bag", {"storage": "sqlite3"}),
+        ("mb", {"storage": "mcap"}),
+    )
+    for name, kw in cases:
         got = imuprop.read(write_bag(tmp_path / name, _stream(n=300), **kw))
         assert got.events == (), name
         assert got.meta["messages_listed"] == 300, name
@@ -726,7 +765,7 @@ def test_complete_bags_have_no_count_event(tmp_path: Path) -> None:
 ODOM = "nav_msgs/msg/Odometry"
 
 
-def _odometry(store, i: int, stamp_ns: int, q: np.ndarray, ros1: bool):
+def _odometry(store: Typestore, i: int, stamp_ns: int, q: np.ndarray, ros1: bool) -> MsgType:
     t = store.types
     header = t["std_msgs/msg/Header"](
         stamp=t["builtin_interfaces/msg/Time"](sec=stamp_ns // 10**9, nanosec=stamp_ns % 10**9),
@@ -782,12 +821,12 @@ def _odometry_log(tmp_path: Path, kind: str, n: int = 600) -> tuple[Path, np.nda
         path = tmp_path / "odom.mcap"
         text, _ = store.generate_msgdef(ODOM, ros_version=2)
         with path.open("wb") as f:
-            w = McapWriter(f, chunk_size=16 * 1024)
-            w.start(profile="ros2", library="test")
-            channel = w.register_channel("/odom", "cdr", w.register_schema(ODOM, "ros2msg", text.encode()))
+            mw = McapWriter(f, chunk_size=16 * 1024)
+            mw.start(profile="ros2", library="test")
+            channel = mw.register_channel("/odom", "cdr", mw.register_schema(ODOM, "ros2msg", text.encode()))
             for i, m in enumerate(msgs):
-                w.add_message(channel, int(stamps[i]) + 500, bytes(store.serialize_cdr(m, ODOM)), int(stamps[i]) + 500)
-            w.finish()
+                mw.add_message(channel, int(stamps[i]) + 500, bytes(store.serialize_cdr(m, ODOM)), int(stamps[i]) + 500)
+            mw.finish()  # type: ignore[no-untyped-call]
     return path, stamps, q
 
 
@@ -822,6 +861,7 @@ def test_damaged_reference_topic_keeps_its_events_mcap(tmp_path: Path) -> None:
     path, stamps, _q = _odometry_log(tmp_path, "mcap")
     with path.open("rb") as f:
         summary = make_reader(f).get_summary()
+    assert summary is not None
     chunk = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)[3]
     data = bytearray(path.read_bytes())
     end = chunk.chunk_start_offset + chunk.chunk_length
@@ -903,7 +943,7 @@ def test_ros2_odometry_without_definitions_reads_with_the_humble_store(tmp_path:
 
 
 @pytest.mark.parametrize(("name", "kw"), [("log.bag", {}), ("bag", {"storage": "sqlite3"}), ("log.mcap", {})])
-def test_gyro_unit_deg_s_converts_a_bag_and_says_so(tmp_path: Path, name: str, kw: dict) -> None:
+def test_gyro_unit_deg_s_converts_a_bag_and_says_so(tmp_path: Path, name: str, kw: BagOptions) -> None:
     from imuprop import timing
 
     rng = np.random.default_rng(4)
@@ -941,10 +981,11 @@ def test_gyro_unit_deg_s_converts_a_bag_and_says_so(tmp_path: Path, name: str, k
         ({"delimiter": ";"}, "--delimiter"),
     ],
 )
-def test_csv_options_on_a_bag_are_refused(tmp_path: Path, option: dict, flag: str) -> None:
+def test_csv_options_on_a_bag_are_refused(tmp_path: Path, option: dict[str, Any], flag: str) -> None:
     from imuprop.readers import describe
 
-    for name, kw in (("log.bag", {}), ("bag", {"storage": "sqlite3"}), ("log.mcap", {})):
+    cases: tuple[tuple[str, BagOptions], ...] = (("log.bag", {}), ("bag", {"storage": "sqlite3"}), ("log.mcap", {}))
+    for name, kw in cases:
         path = write_bag(tmp_path / f"{flag[2:]}-{name}", _stream(n=50), **kw)
         with pytest.raises(ConfigError, match=re.escape(flag)) as err:
             imuprop.read(path, **option)
@@ -1006,6 +1047,8 @@ def test_ros1_damaged_message_in_an_uncompressed_chunk(tmp_path: Path) -> None:
     assert corrupt.data["count"] == 1
     assert corrupt.data["byte"] == infos[2].pos
     assert len(got) == len(stream) - 1
+    assert stream.alt_t_ns is not None
+    assert got.alt_t_ns is not None
     missing = np.setdiff1d(stream.alt_t_ns, got.alt_t_ns)
     assert corrupt.data["log_t0_ns"] == missing[0]
     idx = np.searchsorted(stream.t_ns, got.t_ns)
@@ -1119,6 +1162,7 @@ def test_all_header_stamps_equal_suggests_the_record_time(tmp_path: Path, name: 
     with pytest.raises(TimingError, match=r"all 200 samples sharing one header stamp \(t_ns=0\).*--time-source log"):
         imuprop.read(path)
     by_log = imuprop.read(path, time_source="log")
+    assert good.alt_t_ns is not None
     assert np.array_equal(by_log.t_ns, good.alt_t_ns)
 
 

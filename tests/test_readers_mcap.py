@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import struct
 from pathlib import Path
+from typing import TypedDict
 
 import numpy as np
 import pytest
-from conftest import synthetic_stream
+from conftest import BagOptions, as_imu_message, synthetic_stream
+from numpy.typing import NDArray
 from rosbags.typesys import Stores, get_typestore
 
 import imuprop
@@ -26,7 +28,17 @@ def _stream(n: int = 500, seed: int = 3) -> GyroStream:
     return synthetic_stream(n, seed, t0_ns=T0, dt_ns=4_000_000, frame_id="imu", delay_jitter_ns=300)
 
 
-def mcap_view(path: Path, topic: str) -> dict[str, np.ndarray]:
+class McapView(TypedDict):
+    """A channel's sensor_msgs/Imu fields as rosbags decodes them, one row per message."""
+
+    t_ns: NDArray[np.int64]
+    log_ns: NDArray[np.int64]
+    omega: NDArray[np.float64]
+    accel: NDArray[np.float64]
+    frames: list[str]
+
+
+def mcap_view(path: Path, topic: str) -> McapView:
     """Independent decoding: the mcap library's reader and rosbags' deserializer, message by message."""
     from mcap.reader import make_reader
 
@@ -35,9 +47,9 @@ def mcap_view(path: Path, topic: str) -> dict[str, np.ndarray]:
         reader = make_reader(f)
         for schema, channel, message in reader.iter_messages(topics=[topic], log_time_order=False):
             if channel.message_encoding == "ros1":
-                m = ROS1.deserialize_ros1(message.data, IMU)
+                m = as_imu_message(ROS1.deserialize_ros1(message.data, IMU))
             else:
-                m = ROS2.deserialize_cdr(message.data, IMU)
+                m = as_imu_message(ROS2.deserialize_cdr(message.data, IMU))
             assert schema is not None
             rows.append((m, message.log_time))
     return {
@@ -51,7 +63,7 @@ def mcap_view(path: Path, topic: str) -> dict[str, np.ndarray]:
     }
 
 
-CASES = {
+CASES: dict[str, BagOptions] = {
     "ros2-zstd": {"profile": "ros2", "compression": "zstd"},
     "ros2-lz4": {"profile": "ros2", "compression": "lz4"},
     "ros2-none-big-endian": {"profile": "ros2", "compression": "none", "big_endian": True},
@@ -74,6 +86,7 @@ def test_round_trip_equals_the_deserializer(tmp_path: Path, case: str) -> None:
     got = imuprop.read(path)
     ref = mcap_view(path, "/imu")
     assert np.array_equal(got.t_ns, ref["t_ns"])
+    assert got.alt_t_ns is not None
     assert np.array_equal(got.alt_t_ns, ref["log_ns"])
     assert got.omega_b.tobytes() == ref["omega"].tobytes()
     assert got.accel is not None
@@ -95,6 +108,7 @@ def test_reference_from_orientation_and_time_source(tmp_path: Path) -> None:
     q /= np.linalg.norm(q, axis=1, keepdims=True)
     path = write_bag(tmp_path / "log.mcap", stream, truth=OrientationSeries(stream.t_ns, q, "truth"))
     got = imuprop.read(path, time_source="log")
+    assert stream.alt_t_ns is not None
     assert np.array_equal(got.t_ns, stream.alt_t_ns)
     assert got.reference is not None
     assert np.array_equal(got.reference.t_ns, stream.alt_t_ns)
@@ -123,7 +137,7 @@ def _foreign_mcap(path: Path, encoding: str) -> Path:
         cid = w.register_channel("/imu", encoding, sid)
         for i in range(5):
             w.add_message(cid, T0 + i, b'{"x": 1}', T0 + i)
-        w.finish()
+        w.finish()  # type: ignore[no-untyped-call]
     return path
 
 
@@ -212,6 +226,8 @@ def test_flipped_bytes_in_a_chunk_skip_that_chunk_with_an_event(tmp_path: Path, 
     idx = np.searchsorted(stream.t_ns, got.t_ns)
     assert np.array_equal(stream.t_ns[idx], got.t_ns)
     assert got.omega_b.tobytes() == stream.omega_b[idx].tobytes()
+    assert stream.alt_t_ns is not None
+    assert got.alt_t_ns is not None
     missing = np.setdiff1d(stream.alt_t_ns, got.alt_t_ns)
     # The message index outside the chunk still says how many of the topic's messages it held, and when.
     assert len(got) + corrupt[0].data["count"] == len(stream)
