@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, TypeAlias, TypedDict, cast
 
 import numpy as np
 import pytest
+from numpy.typing import ArrayLike
 
 from imuprop.model import GyroStream
 
@@ -86,6 +87,19 @@ class BagOptions(TypedDict, total=False):
     profile: str
     compression: str
     big_endian: bool
+
+
+class IntegrateOptions(TypedDict, total=False):
+    """The keyword options of ``integrate`` that tests choose per case."""
+
+    method: str
+    solver: str
+    omega: str
+    omega_frame: str
+    bias: str | ArrayLike | None
+    initial: str | ArrayLike | None
+    renormalize: str | int
+    gimbal_margin_deg: float
 
 
 def as_imu_message(message: object) -> ImuMessage:

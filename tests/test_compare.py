@@ -72,6 +72,7 @@ def test_drift_figures_match_an_independent_computation() -> None:
     assert d.max_deg == pytest.approx(err.max(), rel=1e-6)
     assert d.rms_deg == pytest.approx(np.sqrt(np.mean(err**2)), rel=1e-6)
     assert d.rate_deg_per_min == pytest.approx(err[-1] / (10.0 / 60.0), rel=1e-6)
+    assert out.error_deg is not None
     np.testing.assert_allclose(out.error_deg, err, rtol=1e-6, atol=1e-12)
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TypeAlias
 
 import numpy as np
 import pytest
@@ -26,13 +27,16 @@ def tum_file(path: Path, t_ns: np.ndarray, quat_wxyz: np.ndarray) -> Path:
     return path
 
 
+Coning: TypeAlias = tuple[simulate.SimulatedMotion, GyroStream]
+
+
 @pytest.fixture(scope="module")
-def coning() -> tuple[simulate.SimulatedMotion, GyroStream]:
+def coning() -> Coning:
     m = simulate.motion("coning", rate_hz=200.0, duration_s=5.0)
     return m, simulate.to_stream(m)
 
 
-def test_a_sparse_reference_is_compared_at_its_own_rows(tmp_path: Path, coning: tuple) -> None:
+def test_a_sparse_reference_is_compared_at_its_own_rows(tmp_path: Path, coning: Coning) -> None:
     m, stream = coning
     every = 50  # 4 Hz against 200 Hz gyro samples
     sparse = load_reference(tum_file(tmp_path / "sparse.tum", m.t_ns[::every], m.quat_wxyz[::every]), log=stream)
@@ -55,14 +59,14 @@ def test_a_sparse_reference_is_compared_at_its_own_rows(tmp_path: Path, coning: 
 
 
 @pytest.mark.parametrize("rows", [[0], [0, 999]])
-def test_a_reference_of_one_comparison_or_none_is_an_error(tmp_path: Path, coning: tuple, rows: list[int]) -> None:
+def test_a_reference_of_one_comparison_or_none_is_an_error(tmp_path: Path, coning: Coning, rows: list[int]) -> None:
     m, stream = coning
     ref = load_reference(tum_file(tmp_path / "few.tum", m.t_ns[rows], m.quat_wxyz[rows]), log=stream)
     with pytest.raises(ReferenceDataError, match=f"besides the alignment one, found {len(rows) - 1}"):
         run(stream, reference=ref)
 
 
-def test_three_reference_rows_give_two_comparisons(tmp_path: Path, coning: tuple) -> None:
+def test_three_reference_rows_give_two_comparisons(tmp_path: Path, coning: Coning) -> None:
     m, stream = coning
     rows = [0, 400, 999]
     ref = load_reference(tum_file(tmp_path / "three.tum", m.t_ns[rows], m.quat_wxyz[rows]), log=stream)

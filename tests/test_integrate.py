@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+from typing import TypedDict, Unpack
+
 import numpy as np
 import pytest
+from conftest import IntegrateOptions
+from numpy.typing import ArrayLike
 from scipy.spatial.transform import Rotation
 
 from imuprop import integrate, so3
@@ -21,7 +25,16 @@ from imuprop.simulate import SimulatedMotion, motion, to_stream
 EXPECTED_ORDER = {"zoh": 1.0, "linear": 2.0, "cubic": 4.0}
 
 
-def _run(m: SimulatedMotion, combo: tuple[str, str, str], **kw: object) -> Trajectory:
+class RunOptions(TypedDict, total=False):
+    """The options of ``integrate`` besides those ``_run`` sets from the motion and the combination."""
+
+    omega_frame: str
+    bias: str | ArrayLike | None
+    renormalize: str | int
+    gimbal_margin_deg: float
+
+
+def _run(m: SimulatedMotion, combo: tuple[str, str, str], **kw: Unpack[RunOptions]) -> Trajectory:
     method, solver, omega = combo
     return integrate(
         to_stream(m),
@@ -29,11 +42,11 @@ def _run(m: SimulatedMotion, combo: tuple[str, str, str], **kw: object) -> Traje
         solver=solver,
         omega=omega,
         initial=m.quat_wxyz[0],
-        **kw,  # type: ignore[arg-type]
+        **kw,
     )
 
 
-def _max_error(m: SimulatedMotion, combo: tuple[str, str, str], **kw: object) -> float:
+def _max_error(m: SimulatedMotion, combo: tuple[str, str, str], **kw: Unpack[RunOptions]) -> float:
     return float(so3.geodesic_angle(_run(m, combo, **kw).quat_wxyz, m.quat_wxyz).max())
 
 
@@ -366,7 +379,7 @@ def test_departure_needs_the_same_samples() -> None:
 
 def test_bad_options() -> None:
     s = to_stream(motion("constant", duration_s=1.0))
-    bad: list[dict[str, object]] = [
+    bad: list[IntegrateOptions] = [
         {"method": "spin"},
         {"solver": "leapfrog"},
         {"omega": "spline"},
@@ -380,7 +393,7 @@ def test_bad_options() -> None:
     ]
     for kw in bad:
         with pytest.raises(ConfigError):
-            integrate(s, **kw)  # type: ignore[arg-type]
+            integrate(s, **kw)
     with pytest.raises(ConfigError, match="euler"):
         integrate(s, method="euler", solver="exp")
 

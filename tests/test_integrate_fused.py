@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import IntegrateOptions
 
 from imuprop import integrate, so3
 from imuprop import kernels as kn
@@ -26,7 +27,7 @@ def test_bad_samples_past_the_first_block_are_named(combo: tuple[str, str, str])
     t = np.arange(n, dtype=np.int64) * 5_000_000
     w = np.full((n, 3), 0.1)
     method, solver, omega = combo
-    kw = {"method": method, "solver": solver, "omega": omega}
+    kw: IntegrateOptions = {"method": method, "solver": solver, "omega": omega}
     w_bad = w.copy()
     w_bad[2 * kn._BLOCK + 3, 2] = np.inf
     with pytest.raises(TimingError, match=rf"found \[0.1, 0.1, inf\] at sample {2 * kn._BLOCK + 3}$"):
@@ -49,7 +50,7 @@ def test_bias_subtracted_in_the_loop_is_the_subtraction(combo: tuple[str, str, s
     bias = np.array([0.0123, -0.0456, 0.00789])
     m = motion("euler-sine", duration_s=4.0, bias_rad_s=bias, jitter=0.2, seed=4, noise_rad_s=0.001)
     method, solver, omega = combo
-    kw = {"method": method, "solver": solver, "omega": omega, "initial": m.quat_wxyz[0]}
+    kw: IntegrateOptions = {"method": method, "solver": solver, "omega": omega, "initial": m.quat_wxyz[0]}
     inside = integrate(to_stream(m), bias=bias, **kw)
     before = integrate(GyroStream(m.t_ns, m.omega_b - bias, "sim", "sim"), **kw)
     np.testing.assert_array_equal(inside.quat_wxyz, before.quat_wxyz)

@@ -33,7 +33,7 @@ def test_quaternion_exponential(angle: float) -> None:
 def test_rodrigues_matches_scipy(angle: float) -> None:
     v = angle * np.array([0.48, -0.6, 0.64])
     out = np.empty((3, 3))
-    kn._rodrigues(*v, out)
+    kn._rodrigues(v[0], v[1], v[2], out)
     np.testing.assert_allclose(out, Rotation.from_rotvec(v).as_matrix(), rtol=0, atol=1e-15)
 
 
@@ -47,7 +47,7 @@ def test_matrix_to_quaternion_and_back() -> None:
         assert q[0] >= 0.0
         assert so3.geodesic_angle(q, so3.matrix_to_quat(m)) < 1e-15
         back = np.empty((3, 3))
-        kn._quat_to_matrix(*q, back)
+        kn._quat_to_matrix(q[0], q[1], q[2], q[3], back)
         np.testing.assert_allclose(back, m, atol=1e-15)
 
 
@@ -69,7 +69,7 @@ def test_cubic_weights_reproduce_cubics_on_uneven_nodes() -> None:
     nodes = np.array([-0.013, 0.0, 0.0041, 0.011])
     coef = np.array([0.7, -2.0, 30.0, 500.0])
     for x in (0.0, 0.001, 0.0041 * (0.5 - np.sqrt(3) / 6), 0.003):
-        weights = np.array(kn._lagrange4(*nodes, x))
+        weights = np.array(kn._lagrange4(nodes[0], nodes[1], nodes[2], nodes[3], x))
         assert weights @ np.polyval(coef, nodes) == pytest.approx(np.polyval(coef, x), rel=1e-13)
         assert weights.sum() == pytest.approx(1.0, abs=1e-14)
 
@@ -82,8 +82,12 @@ def test_euler_rates_invert_the_rate_map() -> None:
     omega_b = np.array([[1, 0, -sb], [0, ca, sa * cb], [0, -sa, ca * cb]]) @ edot
     omega_i = np.array([[cb * cg, -sg, 0], [cb * sg, cg, 0], [-sb, 0, 1]]) @ edot
     np.testing.assert_allclose(so3.rotate(so3.euler_zyx_to_quat([a, b, g]), omega_b), omega_i, atol=1e-15)
-    np.testing.assert_allclose(kn._euler_rate(a, b, g, *omega_b, kn.BODY)[:3], edot, atol=1e-15)
-    np.testing.assert_allclose(kn._euler_rate(a, b, g, *omega_i, kn.WORLD)[:3], edot, atol=1e-15)
+    np.testing.assert_allclose(
+        kn._euler_rate(a, b, g, omega_b[0], omega_b[1], omega_b[2], kn.BODY)[:3], edot, atol=1e-15
+    )
+    np.testing.assert_allclose(
+        kn._euler_rate(a, b, g, omega_i[0], omega_i[1], omega_i[2], kn.WORLD)[:3], edot, atol=1e-15
+    )
     *rates, floored = kn._euler_rate(0.1, np.pi / 2, 0.0, 0.1, 0.2, 0.3, kn.BODY)
     assert floored
     assert np.all(np.isfinite(rates))

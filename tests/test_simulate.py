@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -127,7 +129,7 @@ def test_to_stream_carries_the_truth() -> None:
         ("constant", {"bias_rad_s": (1, 2)}),
     ],
 )
-def test_bad_parameters_are_config_errors(name: str, params: dict[str, object]) -> None:
+def test_bad_parameters_are_config_errors(name: str, params: dict[str, Any]) -> None:
     with pytest.raises(ConfigError):
         motion(name, duration_s=1.0, **params)
 
@@ -150,7 +152,7 @@ def test_ramp_default_and_the_warp_closed_form() -> None:
     h = 1e-3
     for edge, value in ((0.0, 0.0), (ramp, 1.0)):
         # One-sided differences from the ramp side: value, and three derivatives vanishing to O(h).
-        x = edge + (h if edge == 0.0 else -h) * np.arange(5)
+        x = edge + (h if edge == 0.0 else -h) * np.arange(5.0)
         v = time_warp(x, ramp)[1]
         assert v[0] == pytest.approx(value, abs=1e-15)
         for order in (1, 2, 3):

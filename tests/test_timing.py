@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Iterable
 
 import numpy as np
 import pytest
@@ -11,7 +12,7 @@ from imuprop import simulate as sim
 from imuprop import so3
 from imuprop.errors import ConfigError, TimingError
 from imuprop.integration import integrate
-from imuprop.model import GyroStream
+from imuprop.model import Event, GyroStream
 from imuprop.pipeline import run
 from imuprop.timing import (
     TimingPolicy,
@@ -40,7 +41,7 @@ def with_samples(stream: GyroStream, t_ns: np.ndarray, omega_b: np.ndarray, **mo
     return GyroStream(t_ns=t_ns, omega_b=omega_b, source=stream.source, format="csv", **more)  # type: ignore[arg-type]
 
 
-def kinds(events: list) -> dict[str, int]:
+def kinds(events: Iterable[Event]) -> dict[str, int]:
     out: dict[str, int] = {}
     for e in events:
         out[e.kind] = out.get(e.kind, 0) + 1
