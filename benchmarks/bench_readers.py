@@ -25,7 +25,16 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING, TypeAlias, cast
+
+if TYPE_CHECKING:
+    from rosbags.typesys.stores import ros1_noetic, ros2_humble
+
+    ImuMessage: TypeAlias = ros1_noetic.sensor_msgs__msg__Imu | ros2_humble.sensor_msgs__msg__Imu
+    #: rosbags' deserializers return ``object``; on the IMU topic it is a sensor_msgs/Imu.
+    DeserializeImu: TypeAlias = Callable[[bytes, str], ImuMessage]
 
 FORMATS = {"ros1": "log.bag", "ros2-sqlite3": "sqlite3", "ros2-mcap": "mcapbag", "mcap": "log.mcap"}
 TARGET_RATIO = 4.0
@@ -91,16 +100,18 @@ def _measure(which: str, path: str) -> None:
             with Reader(p) as reader:
                 conns = [c for c in reader.connections if c.topic == "/imu/data"]
                 t_ns, omega = [], []
+                deserialize = cast("DeserializeImu", store.deserialize_cdr)
                 for conn, _, raw in reader.messages(conns):
-                    m = store.deserialize_cdr(raw, conn.msgtype)
+                    m = deserialize(raw, conn.msgtype)
                     t_ns.append(m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec)
                     omega.append((m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z))
         else:
             with AnyReader([p], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
                 conns = [c for c in reader.connections if c.topic == "/imu/data"]
                 t_ns, omega = [], []
+                deserialize = cast("DeserializeImu", reader.deserialize)
                 for conn, _, raw in reader.messages(conns):
-                    m = reader.deserialize(raw, conn.msgtype)
+                    m = deserialize(raw, conn.msgtype)
                     t_ns.append(m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec)
                     omega.append((m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z))
         arr = np.array(omega)

@@ -89,6 +89,19 @@ class BagOptions(TypedDict, total=False):
     big_endian: bool
 
 
+class ReadKeywords(TypedDict, total=False):
+    """The keyword options of ``imuprop.read`` that tests choose per case."""
+
+    topic: str | None
+    time_source: str | None
+    time_col: str | None
+    gyro_cols: tuple[str, str, str] | None
+    gyro_unit: str | None
+    time_unit: str | None
+    delimiter: str | None
+    progress: bool
+
+
 class IntegrateOptions(TypedDict, total=False):
     """The keyword options of ``integrate`` that tests choose per case."""
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
@@ -13,6 +14,9 @@ from imuprop import simulate
 from imuprop.cli import cli
 from imuprop.model import OrientationSeries
 from imuprop.writers.logfile import write_log
+
+if TYPE_CHECKING:
+    from rosbags.typesys.store import MsgType
 
 BIAS = np.array([0.004, -0.012, 0.031])  # rad/s
 
@@ -268,11 +272,11 @@ def _odometry_bag(path: Path, m: simulate.SimulatedMotion, every: int) -> None:
     store = get_typestore(Stores.ROS1_NOETIC)
     t = store.types
 
-    def header(i: int, k: int) -> object:
+    def header(i: int, k: int) -> MsgType:
         stamp = t["builtin_interfaces/msg/Time"](sec=int(m.t_ns[i] // 10**9), nanosec=int(m.t_ns[i] % 10**9))
         return t["std_msgs/msg/Header"](seq=k, stamp=stamp, frame_id="odom")
 
-    def vec(v: np.ndarray) -> object:
+    def vec(v: np.ndarray) -> MsgType:
         return t["geometry_msgs/msg/Vector3"](x=float(v[0]), y=float(v[1]), z=float(v[2]))
 
     imu_type, odom_type = "sensor_msgs/msg/Imu", "nav_msgs/msg/Odometry"

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import json
 from pathlib import Path
 
@@ -122,8 +123,9 @@ def test_info_errors_exit_1(tmp_path: Path) -> None:
     assert "Traceback" not in result.output
 
 
-class _Tty:
+class _Tty(io.StringIO):
     def __init__(self, tty: bool) -> None:
+        super().__init__()
         self.tty = tty
         self.text = ""
 
@@ -209,6 +211,7 @@ def test_topic_rates_in_the_table_are_the_topic_info_rates(tmp_path: Path) -> No
     info = build_info(path)
     (topic,) = info["topics"]
     n, t = info["stream"]["samples"], _gappy().alt_t_ns
+    assert t is not None
     assert topic["rate_hz"] == TopicInfo("x", "y", n, int(t[0]), int(t[-1])).rate_hz
     assert topic["rate_hz"] == pytest.approx((n - 1) * 1e9 / (t[-1] - t[0]))
 

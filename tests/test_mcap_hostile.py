@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from conftest import synthetic_stream
+from conftest import as_imu_message, synthetic_stream
 from rosbags.typesys import Stores, get_typestore
 
 import imuprop
@@ -92,7 +92,7 @@ def _write(
             if i == images_after:
                 for k in range(images):
                     writer.add_message(cam, log_ns + k, image, log_ns + k)
-        writer.finish()
+        writer.finish()  # type: ignore[no-untyped-call]
     return path
 
 
@@ -220,6 +220,7 @@ def test_imu_chunks_far_apart_are_read_whole(tmp_path: Path) -> None:
     assert got.events == ()
     by_log = _within_timeout(lambda: imuprop.read(path, time_source="log"))
     assert by_log.alt_t_ns is not None
+    assert stream.alt_t_ns is not None
     assert np.array_equal(by_log.t_ns, stream.alt_t_ns)
 
 
@@ -304,7 +305,7 @@ def _mcap_library_view(path: Path) -> _Rows:
     with path.open("rb") as f:
         for _schema, channel, message in make_reader(f).iter_messages(topics=["/imu"], log_time_order=False):
             assert channel.topic == "/imu"
-            m = ROS2.deserialize_cdr(bytes(message.data), IMU)
+            m = as_imu_message(ROS2.deserialize_cdr(bytes(message.data), IMU))
             t_ns.append(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec)
             log_ns.append(message.log_time)
             omega.append([m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z])
@@ -497,7 +498,7 @@ def test_one_topic_on_channels_of_different_definitions_is_refused(tmp_path: Pat
                 linear_acceleration_covariance=np.zeros(9),
             )
             w.add_message(cid, k, bytes(store.serialize_cdr(msg, imu)), k)
-        w.finish()
+        w.finish()  # type: ignore[no-untyped-call]
     with pytest.raises(InputError, match=r"topic /imu: expected its 2 channels to share one message definition"):
         imuprop.read(path)
 

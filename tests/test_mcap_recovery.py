@@ -91,7 +91,7 @@ def _decodable(chunk: Chunk, present: bytes) -> int:
     if chunk.compression == "":
         return len(present)
     if chunk.compression == "lz4":
-        import lz4.frame
+        import lz4.frame  # type: ignore[import-untyped]
 
         return min(len(lz4.frame.LZ4FrameDecompressor().decompress(present)), chunk.uncompressed_size)
     import zstandard
@@ -141,6 +141,7 @@ def test_cut_inside_the_only_chunk_keeps_its_intact_messages(tmp_path: Path, com
     assert f"cut at byte {cut_at} inside the chunk starting at byte {chunk.start}" in event.detail
     assert f"{n} message(s) were recovered" in event.detail
     assert "without a CRC check" in event.detail
+    assert stream.alt_t_ns is not None
     # What is missing comes after the last message recovered: on the stream's clock, its end.
     assert event.data["log_t0_ns"] == stream.alt_t_ns[n - 1]
     assert event.t0_ns == event.t1_ns == got.t_ns[-1]

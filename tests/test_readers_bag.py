@@ -8,11 +8,11 @@ import shutil
 import sqlite3
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, TypedDict, Unpack
+from typing import TYPE_CHECKING, TypedDict, Unpack
 
 import numpy as np
 import pytest
-from conftest import BagOptions, as_imu_message, synthetic_stream
+from conftest import BagOptions, ReadKeywords, as_imu_message, synthetic_stream
 from numpy.typing import NDArray
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
@@ -981,7 +981,7 @@ def test_gyro_unit_deg_s_converts_a_bag_and_says_so(tmp_path: Path, name: str, k
         ({"delimiter": ";"}, "--delimiter"),
     ],
 )
-def test_csv_options_on_a_bag_are_refused(tmp_path: Path, option: dict[str, Any], flag: str) -> None:
+def test_csv_options_on_a_bag_are_refused(tmp_path: Path, option: ReadKeywords, flag: str) -> None:
     from imuprop.readers import describe
 
     cases: tuple[tuple[str, BagOptions], ...] = (("log.bag", {}), ("bag", {"storage": "sqlite3"}), ("log.mcap", {}))
@@ -1010,7 +1010,11 @@ def test_bag_options_on_a_csv_are_refused(tmp_path: Path) -> None:
     path = _csv(tmp_path)
     assert len(imuprop.read(path)) == 100  # the time-source default is not an option given
     assert len(imuprop.read(path, time_source=None)) == 100
-    for option, flag in (({"topic": "/imu"}, "--topic"), ({"time_source": "log"}, "--time-source")):
+    cases: tuple[tuple[ReadKeywords, str], ...] = (
+        ({"topic": "/imu"}, "--topic"),
+        ({"time_source": "log"}, "--time-source"),
+    )
+    for option, flag in cases:
         with pytest.raises(ConfigError, match=re.escape(flag)) as err:
             imuprop.read(path, **option)
         assert str(path) in str(err.value)

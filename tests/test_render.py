@@ -8,10 +8,12 @@ from __future__ import annotations
 
 import io
 import os
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from numpy.typing import NDArray
 from PIL import Image
 
 from imuprop import render
@@ -44,18 +46,18 @@ def _result() -> PipelineResult:
     return run(sim.to_stream(m, source="spin.csv"), runs=[RUN])
 
 
-def _pixels(path: Path) -> np.ndarray:
+def _pixels(path: Path) -> NDArray[np.int16]:
     with Image.open(path) as img:
         return np.asarray(img.convert("RGB"), dtype=np.int16)
 
 
-def _body_mask(rgb: np.ndarray) -> np.ndarray:
+def _body_mask(rgb: NDArray[np.int16]) -> NDArray[np.bool_]:
     """Pixels of the first run's orange body (230, 120, 40), shaded: red well above green above blue."""
     r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
     return (r > 90) & (r - g > 40) & (g - b > 25)
 
 
-def _changed(a: np.ndarray, b: np.ndarray) -> float:
+def _changed(a: NDArray[np.int16], b: NDArray[np.int16]) -> float:
     """Fraction of pixels whose colour differs by more than 24 levels on some channel."""
     return float(np.mean(np.abs(a - b).max(axis=-1) > 24))
 
@@ -118,7 +120,7 @@ def test_rotating_body_renders_differently_at_two_times(shots: dict[str, Path]) 
 
 
 def test_missing_vulkan_is_an_error_saying_what_to_install(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(render.sys, "platform", "linux")
+    monkeypatch.setattr(sys, "platform", "linux")
     monkeypatch.setattr(render, "VULKAN_ICD_DIRS", (str(tmp_path / "icd.d"),))
     monkeypatch.delenv("VK_ICD_FILENAMES", raising=False)
     monkeypatch.delenv("VK_DRIVER_FILES", raising=False)

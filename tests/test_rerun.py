@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import subprocess
+import sys
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
@@ -410,7 +411,7 @@ def test_view_save_needs_rrd_suffix(tmp_path: Path, result: PipelineResult) -> N
 def _no_display(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
-    monkeypatch.setattr(rrw.sys, "platform", "linux")
+    monkeypatch.setattr(sys, "platform", "linux")
 
 
 def test_spawn_without_display_says_how_to_save(monkeypatch: pytest.MonkeyPatch, result: PipelineResult) -> None:

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from conftest import as_imu_message
 
 import imuprop
 from imuprop.cli import cli
@@ -32,7 +33,7 @@ def deserialized(path: Path, topic: str) -> tuple[np.ndarray, np.ndarray]:
     with AnyReader([path], default_typestore=get_typestore(Stores.ROS1_NOETIC)) as reader:
         conns = [c for c in reader.connections if c.topic == topic]
         for conn, _, raw in reader.messages(connections=conns):
-            msg = reader.deserialize(raw, conn.msgtype)
+            msg = as_imu_message(reader.deserialize(raw, conn.msgtype))
             stamps.append(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
             omega.append((msg.angular_velocity.x, msg.angular_velocity.y, msg.angular_velocity.z))
     return np.array(stamps, dtype=np.int64), np.array(omega)
