@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from numpy.typing import NDArray
 
 import imuprop
 from imuprop import simulate, so3
@@ -17,7 +18,7 @@ BIAS = np.array([0.012, -0.021, 0.0304])  # rad/s, of the size real MEMS gyros s
 G = 9.81
 
 
-def _gravity_in_body(quat_wxyz: np.ndarray) -> np.ndarray:
+def _gravity_in_body(quat_wxyz: NDArray[np.float64]) -> NDArray[np.float64]:
     """Specific force of a body that only rotates: R_ibᵀ·(0, 0, g)."""
     return so3.rotate(so3.quat_conjugate(quat_wxyz), np.array([0.0, 0.0, G]))
 

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from numpy.typing import NDArray
 
 from imuprop import so3
 from imuprop.cli import cli
@@ -43,7 +44,7 @@ def constant_log(tmp_path: Path) -> Path:
     return path
 
 
-def closed_form(t_ns: np.ndarray) -> np.ndarray:
+def closed_form(t_ns: NDArray[np.int64]) -> NDArray[np.float64]:
     axis = np.array([1.0, 2.0, 2.0]) / 3.0
     return so3.quat_exp((t_ns - t_ns[0])[:, None] * 1e-9 * 0.9 * axis)
 

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 import imuprop
@@ -386,7 +387,7 @@ def test_the_compare_text_lists_the_streams_anomalies_but_not_the_runs_events() 
 # --- the EuRoC excerpt against its 200 Hz ground truth ------------------------------------------
 
 EUROC = "euroc-v1_02"
-Euroc = tuple[GyroStream, OrientationSeries, np.ndarray]
+Euroc = tuple[GyroStream, OrientationSeries, NDArray[np.float64]]
 
 
 @pytest.fixture(scope="module")

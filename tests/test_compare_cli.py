@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pytest
 from click.testing import CliRunner, Result
+from numpy.typing import NDArray
 
 from imuprop import simulate
 from imuprop.cli import cli
@@ -276,7 +277,7 @@ def _odometry_bag(path: Path, m: simulate.SimulatedMotion, every: int) -> None:
         stamp = t["builtin_interfaces/msg/Time"](sec=int(m.t_ns[i] // 10**9), nanosec=int(m.t_ns[i] % 10**9))
         return t["std_msgs/msg/Header"](seq=k, stamp=stamp, frame_id="odom")
 
-    def vec(v: np.ndarray) -> MsgType:
+    def vec(v: NDArray[np.float64]) -> MsgType:
         return t["geometry_msgs/msg/Vector3"](x=float(v[0]), y=float(v[1]), z=float(v[2]))
 
     imu_type, odom_type = "sensor_msgs/msg/Imu", "nav_msgs/msg/Odometry"

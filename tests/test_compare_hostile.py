@@ -7,6 +7,7 @@ from typing import TypeAlias
 
 import numpy as np
 import pytest
+from numpy.typing import NDArray
 
 from imuprop import simulate
 from imuprop.errors import ReferenceDataError
@@ -18,7 +19,7 @@ from imuprop.textreport import format_compare
 SEC = 1_000_000_000
 
 
-def tum_file(path: Path, t_ns: np.ndarray, quat_wxyz: np.ndarray) -> Path:
+def tum_file(path: Path, t_ns: NDArray[np.int64], quat_wxyz: NDArray[np.float64]) -> Path:
     """A TUM file (t in s, position, qx qy qz qw) of the given rows."""
     lines = ["# timestamp tx ty tz qx qy qz qw"]
     for t, q in zip(t_ns.tolist(), quat_wxyz, strict=True):

@@ -7,7 +7,7 @@ from typing import TypedDict, Unpack
 import numpy as np
 import pytest
 from conftest import IntegrateOptions
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
 from imuprop import integrate, so3
@@ -427,7 +427,7 @@ def test_cubic_uses_the_first_order_hold_across_gaps() -> None:
     lin = integrate(stream, omega="linear").quat_wxyz
     cub = integrate(stream, omega="cubic").quat_wxyz
 
-    def step(q: np.ndarray, k: int) -> np.ndarray:
+    def step(q: NDArray[np.float64], k: int) -> NDArray[np.float64]:
         return so3.quat_multiply(so3.quat_conjugate(q[k]), q[k + 1])
 
     # The gap interval (k = 299) and its neighbours, whose node sets straddle it, are linear.

@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 from conftest import as_imu_message, synthetic_stream
+from numpy.typing import NDArray
 from rosbags.typesys import Stores, get_typestore
 
 import imuprop
@@ -166,10 +167,10 @@ def _within_timeout(call: Callable[[], Any]) -> Any:
 class _Rows:
     """Messages as a reader independent of imuprop decodes them."""
 
-    t_ns: np.ndarray
-    log_ns: np.ndarray
-    omega: np.ndarray
-    accel: np.ndarray
+    t_ns: NDArray[np.int64]
+    log_ns: NDArray[np.int64]
+    omega: NDArray[np.float64]
+    accel: NDArray[np.float64]
 
 
 def _written(stream: GyroStream) -> _Rows:

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import synthetic_stream
+from numpy.typing import NDArray
 
 import imuprop
 from imuprop.errors import InputError
@@ -39,7 +40,7 @@ class Chunk:
     uncompressed_size: int
     log_t0_ns: int
     #: where each message record ends in the uncompressed records, in file order
-    message_ends: np.ndarray
+    message_ends: NDArray[np.int64]
 
 
 def _chunks(path: Path) -> list[Chunk]:

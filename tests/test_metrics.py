@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 from imuprop import so3
@@ -21,7 +22,7 @@ from imuprop.model import Event, Trajectory
 Z = np.array([0.0, 0.0, 1.0])
 
 
-def _wxyz(r: Rotation) -> np.ndarray:
+def _wxyz(r: Rotation) -> NDArray[np.float64]:
     return so3.xyzw_to_wxyz(r.as_quat())
 
 

@@ -223,7 +223,7 @@ def test_several_imu_topics_exit_1_from_the_command_line(tmp_path: Path) -> None
 # --- orientation topics -------------------------------------------------------------
 
 
-def _pose_bag(tmp_path: Path, ros1: bool) -> tuple[Path, np.ndarray, np.ndarray]:
+def _pose_bag(tmp_path: Path, ros1: bool) -> tuple[Path, NDArray[np.int64], NDArray[np.float64]]:
     store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
     t = store.types
     rng = np.random.default_rng(5)
@@ -765,7 +765,7 @@ def test_complete_bags_have_no_count_event(tmp_path: Path) -> None:
 ODOM = "nav_msgs/msg/Odometry"
 
 
-def _odometry(store: Typestore, i: int, stamp_ns: int, q: np.ndarray, ros1: bool) -> MsgType:
+def _odometry(store: Typestore, i: int, stamp_ns: int, q: NDArray[np.float64], ros1: bool) -> MsgType:
     t = store.types
     header = t["std_msgs/msg/Header"](
         stamp=t["builtin_interfaces/msg/Time"](sec=stamp_ns // 10**9, nanosec=stamp_ns % 10**9),
@@ -788,7 +788,7 @@ def _odometry(store: Typestore, i: int, stamp_ns: int, q: np.ndarray, ros1: bool
     )
 
 
-def _odometry_log(tmp_path: Path, kind: str, n: int = 600) -> tuple[Path, np.ndarray, np.ndarray]:
+def _odometry_log(tmp_path: Path, kind: str, n: int = 600) -> tuple[Path, NDArray[np.int64], NDArray[np.float64]]:
     """``n`` Odometry messages on /odom in a ROS 1 bag (many chunks), ROS 2 sqlite bag or ROS 2 MCAP file."""
     ros1 = kind == "ros1"
     store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
@@ -1370,7 +1370,7 @@ def test_metadata_listing_a_storage_file_twice_reads_it_once(tmp_path: Path) -> 
     assert np.array_equal(got.t_ns, stream.t_ns)
 
 
-def _edit_first_index(path: Path, out: Path, edit: Callable[[np.ndarray], None]) -> Path:
+def _edit_first_index(path: Path, out: Path, edit: Callable[[NDArray[np.uint32]], None]) -> Path:
     """``path`` with the entries (sec, nsec, offset) of its first index-data record changed by ``edit``."""
     import struct
 
@@ -1396,7 +1396,7 @@ def test_ros1_index_entry_at_the_connection_record_is_not_a_second_copy(tmp_path
     # message another entry names is damage: the message it stood for is reported lost, none doubled.
     path, stream = _bag(tmp_path, "none", n=400)
 
-    def at_connection(entries: np.ndarray) -> None:
+    def at_connection(entries: NDArray[np.uint32]) -> None:
         entries[5, 2] = 0
 
     got = imuprop.read(_edit_first_index(path, tmp_path / "bad.bag", at_connection))
@@ -1410,7 +1410,7 @@ def test_ros1_index_entry_at_the_connection_record_is_not_a_second_copy(tmp_path
 def test_ros1_index_listing_a_record_twice_reads_the_chunk_itself(tmp_path: Path, compression: str) -> None:
     path, stream = _bag(tmp_path, compression, n=400)
 
-    def doubled(entries: np.ndarray) -> None:
+    def doubled(entries: NDArray[np.uint32]) -> None:
         entries[11] = entries[10]
 
     bad = _edit_first_index(path, tmp_path / "doubled.bag", doubled)

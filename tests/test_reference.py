@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TypeAlias
 
 import numpy as np
 import pytest
+from numpy.typing import NDArray
 
 import imuprop
 from imuprop import simulate
@@ -13,25 +15,27 @@ from imuprop.errors import InputError, ReferenceDataError, UnitsError
 from imuprop.reference import load_reference, read_reference_file
 
 T0_NS = 1_403_715_524_907_143_168  # a EuRoC epoch stamp: not representable in float64
+#: the simulated motion's stamps and its orientations (w, x, y, z)
+Truth: TypeAlias = tuple[NDArray[np.int64], NDArray[np.float64]]
 
 
 @pytest.fixture
-def truth() -> tuple[np.ndarray, np.ndarray]:
+def truth() -> Truth:
     m = simulate.motion("euler-sine", rate_hz=50.0, duration_s=2.0, t0_ns=T0_NS)
     return m.t_ns, m.quat_wxyz
 
 
-def _rows(t_ns: np.ndarray, q: np.ndarray, order: str, t_text: list[str] | None = None) -> list[str]:
+def _rows(t_ns: NDArray[np.int64], q: NDArray[np.float64], order: str, t_text: list[str] | None = None) -> list[str]:
     idx = {"w": 0, "x": 1, "y": 2, "z": 3}
     times = t_text if t_text is not None else [str(int(t)) for t in t_ns]
     return [",".join([t, *(repr(float(qi[idx[a]])) for a in order)]) for t, qi in zip(times, q, strict=True)]
 
 
-def _seconds(t_ns: np.ndarray) -> list[str]:
+def _seconds(t_ns: NDArray[np.int64]) -> list[str]:
     return [f"{int(t) // 10**9}.{int(t) % 10**9:09d}" for t in t_ns]
 
 
-def test_euroc_ground_truth_layout(tmp_path: Path, truth: tuple[np.ndarray, np.ndarray]) -> None:
+def test_euroc_ground_truth_layout(tmp_path: Path, truth: Truth) -> None:
     t_ns, q = truth
     header = (
         "#timestamp, p_RS_R_x [m], p_RS_R_y [m], p_RS_R_z [m], q_RS_w [], q_RS_x [], q_RS_y [], q_RS_z [], "
@@ -48,7 +52,7 @@ def test_euroc_ground_truth_layout(tmp_path: Path, truth: tuple[np.ndarray, np.n
     assert ref.source == str(path)
 
 
-def test_quaternion_order_named_in_the_header(tmp_path: Path, truth: tuple[np.ndarray, np.ndarray]) -> None:
+def test_quaternion_order_named_in_the_header(tmp_path: Path, truth: Truth) -> None:
     t_ns, q = truth
     path = tmp_path / "ref.csv"
     path.write_text("\n".join(["t_ns,qx,qz,qw,qy", *_rows(t_ns, q, "xzwy")]) + "\n")
@@ -57,7 +61,7 @@ def test_quaternion_order_named_in_the_header(tmp_path: Path, truth: tuple[np.nd
     np.testing.assert_array_equal(ref.t_ns, t_ns)
 
 
-def test_bare_wxyz_columns_with_seconds(tmp_path: Path, truth: tuple[np.ndarray, np.ndarray]) -> None:
+def test_bare_wxyz_columns_with_seconds(tmp_path: Path, truth: Truth) -> None:
     t_ns, q = truth
     path = tmp_path / "ref.csv"
     rows = [r.replace(",", ";") for r in _rows(t_ns, q, "zyxw", _seconds(t_ns))]
@@ -67,7 +71,7 @@ def test_bare_wxyz_columns_with_seconds(tmp_path: Path, truth: tuple[np.ndarray,
     np.testing.assert_allclose(ref.quat_wxyz, q, atol=1e-15)
 
 
-def test_columns_named_by_option(tmp_path: Path, truth: tuple[np.ndarray, np.ndarray]) -> None:
+def test_columns_named_by_option(tmp_path: Path, truth: Truth) -> None:
     t_ns, q = truth
     path = tmp_path / "ref.csv"
     rows = _rows(t_ns, q, "yzxw", [str((int(t) - T0_NS) // 1000) for t in t_ns])
@@ -86,7 +90,7 @@ def test_columns_named_by_option(tmp_path: Path, truth: tuple[np.ndarray, np.nda
 
 
 @pytest.mark.parametrize("comment", ["", "# timestamp tx ty tz qx qy qz qw\n"])
-def test_tum(tmp_path: Path, truth: tuple[np.ndarray, np.ndarray], comment: str) -> None:
+def test_tum(tmp_path: Path, truth: Truth, comment: str) -> None:
     t_ns, q = truth
     pairs = zip(_seconds(t_ns), q.tolist(), strict=True)
     lines = [f"{s} 0.1 0.2 0.3 {qi[1]!r} {qi[2]!r} {qi[3]!r} {qi[0]!r}" for s, qi in pairs]
@@ -97,7 +101,7 @@ def test_tum(tmp_path: Path, truth: tuple[np.ndarray, np.ndarray], comment: str)
     np.testing.assert_allclose(ref.quat_wxyz, q, atol=1e-15)
 
 
-def test_nan_rows_are_skipped_and_counted(tmp_path: Path, truth: tuple[np.ndarray, np.ndarray]) -> None:
+def test_nan_rows_are_skipped_and_counted(tmp_path: Path, truth: Truth) -> None:
     t_ns, q = truth
     rows = _rows(t_ns, q, "wxyz")
     bad = [3, 4, 5, 40]
@@ -114,7 +118,7 @@ def test_nan_rows_are_skipped_and_counted(tmp_path: Path, truth: tuple[np.ndarra
     np.testing.assert_allclose(ref.quat_wxyz, q[keep], atol=1e-15)
 
 
-def test_repeated_and_out_of_order_stamps_are_counted(tmp_path: Path, truth: tuple[np.ndarray, np.ndarray]) -> None:
+def test_repeated_and_out_of_order_stamps_are_counted(tmp_path: Path, truth: Truth) -> None:
     t_ns, q = truth
     rows = _rows(t_ns, q, "wxyz")
     # rows 10 and 11 swapped (one step back), row 30 written twice, and row 40 again with another orientation
@@ -157,7 +161,7 @@ def test_a_file_of_nan_orientations_is_an_error(tmp_path: Path) -> None:
         read_reference_file(path)
 
 
-def test_the_log_itself_as_reference(tmp_path: Path, truth: tuple[np.ndarray, np.ndarray]) -> None:
+def test_the_log_itself_as_reference(tmp_path: Path, truth: Truth) -> None:
     t_ns, q = truth
     path = tmp_path / "log.csv"
     pairs = zip(t_ns, q.tolist(), strict=True)

@@ -9,6 +9,7 @@ import numpy as np
 import pyarrow as pa
 import pytest
 from click.testing import CliRunner
+from numpy.typing import NDArray
 from rerun.chunk import RrdReader
 
 from imuprop import so3
@@ -58,7 +59,7 @@ def _column(batches: list[pa.RecordBatch], column: str, width: int) -> tuple[np.
     return t[order], v[order]
 
 
-def _closed_form(t_ns: np.ndarray) -> np.ndarray:
+def _closed_form(t_ns: NDArray[np.int64]) -> NDArray[np.float64]:
     axis = np.array([1.0, 2.0, 2.0]) / 3.0
     return so3.quat_exp((t_ns - t_ns[0])[:, None] * 1e-9 * 0.9 * axis)
 

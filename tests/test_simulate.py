@@ -6,6 +6,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 from imuprop import integrate, so3
@@ -14,7 +15,7 @@ from imuprop.errors import ConfigError
 from imuprop.simulate import DEFAULT_RAMP_S, MOTIONS, motion, time_warp, to_stream
 
 
-def _midpoint_rates(t_ns: np.ndarray, q: np.ndarray) -> np.ndarray:
+def _midpoint_rates(t_ns: NDArray[np.int64], q: NDArray[np.float64]) -> NDArray[np.float64]:
     """Rotation vector of each interval divided by its length: ≈ ω at the midpoint (error O(h²))."""
     d = so3.quat_log(so3.quat_multiply(so3.quat_conjugate(q[:-1]), q[1:]))
     return d / (np.diff(t_ns) * 1e-9)[:, None]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 from imuprop import so3
@@ -11,11 +12,11 @@ from imuprop import so3
 RNG_SEED = 20261212
 
 
-def random_quats(n: int, seed: int = RNG_SEED) -> np.ndarray:
+def random_quats(n: int, seed: int = RNG_SEED) -> NDArray[np.float64]:
     return so3.xyzw_to_wxyz(Rotation.random(n, random_state=seed).as_quat())
 
 
-def scipy_rot(q_wxyz: np.ndarray) -> Rotation:
+def scipy_rot(q_wxyz: NDArray[np.float64]) -> Rotation:
     return Rotation.from_quat(so3.wxyz_to_xyzw(q_wxyz))
 
 
@@ -54,14 +55,14 @@ def test_conjugate_is_inverse() -> None:
 
 
 @pytest.mark.parametrize("rotvecs", [np.random.default_rng(RNG_SEED).normal(size=(300, 3)) * 2.0, EDGE_ROTVECS])
-def test_exp_matches_scipy_from_rotvec(rotvecs: np.ndarray) -> None:
+def test_exp_matches_scipy_from_rotvec(rotvecs: NDArray[np.float64]) -> None:
     q = so3.quat_exp(rotvecs)
     np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-15)
     np.testing.assert_allclose(so3.quat_to_matrix(q), Rotation.from_rotvec(rotvecs).as_matrix(), atol=1e-14)
 
 
 @pytest.mark.parametrize("rotvecs", [np.random.default_rng(7).uniform(-1.8, 1.8, size=(300, 3)), EDGE_ROTVECS])
-def test_log_inverts_exp_and_matches_scipy(rotvecs: np.ndarray) -> None:
+def test_log_inverts_exp_and_matches_scipy(rotvecs: NDArray[np.float64]) -> None:
     q = so3.quat_exp(rotvecs)
     got = so3.quat_log(q)
     expected = Rotation.from_quat(so3.wxyz_to_xyzw(q)).as_rotvec()

@@ -7,6 +7,7 @@ from collections.abc import Iterable
 
 import numpy as np
 import pytest
+from numpy.typing import NDArray
 
 from imuprop import simulate as sim
 from imuprop import so3
@@ -37,7 +38,9 @@ def clean() -> GyroStream:
     return sim.to_stream(m, source="clean.csv")
 
 
-def with_samples(stream: GyroStream, t_ns: np.ndarray, omega_b: np.ndarray, **more: object) -> GyroStream:
+def with_samples(
+    stream: GyroStream, t_ns: NDArray[np.int64], omega_b: NDArray[np.float64], **more: object
+) -> GyroStream:
     return GyroStream(t_ns=t_ns, omega_b=omega_b, source=stream.source, format="csv", **more)  # type: ignore[arg-type]
 
 
@@ -119,7 +122,7 @@ def test_segments_cut_at_each_gap(clean: GyroStream) -> None:
 # --- duplicates ---------------------------------------------------------------------------
 
 
-def _with_duplicates(clean: GyroStream) -> tuple[GyroStream, np.ndarray]:
+def _with_duplicates(clean: GyroStream) -> tuple[GyroStream, NDArray[np.int64]]:
     """Copies of samples 100 (once) and 300 (twice), and a second reading at 200's stamp."""
     idx = np.r_[0:101, 100, 101:201, 200, 201:301, 300, 300, 301 : len(clean)]
     t = clean.t_ns[idx]

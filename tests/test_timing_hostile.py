@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from numpy.typing import NDArray
 
 from imuprop.bias import parse_bias
 from imuprop.cli import cli
@@ -30,7 +31,7 @@ def constant_csv(path: Path, n: int = 200, spike: tuple[int, float] | None = Non
     return path
 
 
-def stream_with(omega_b: np.ndarray, t_ns: np.ndarray | None = None) -> GyroStream:
+def stream_with(omega_b: NDArray[np.float64], t_ns: NDArray[np.int64] | None = None) -> GyroStream:
     n = omega_b.shape[0]
     t = np.arange(n, dtype=np.int64) * DT_NS if t_ns is None else t_ns
     return GyroStream(t_ns=t, omega_b=omega_b, source="s.csv", format="csv")

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 from conftest import as_imu_message
+from numpy.typing import NDArray
 
 import imuprop
 from imuprop.cli import cli
@@ -24,7 +25,7 @@ def by_kind(events: list[Event], kind: str) -> list[Event]:
     return [e for e in events if e.kind == kind]
 
 
-def deserialized(path: Path, topic: str) -> tuple[np.ndarray, np.ndarray]:
+def deserialized(path: Path, topic: str) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
     """Header stamps and angular velocity by rosbags' own deserializer, message by message."""
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
