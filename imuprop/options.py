@@ -455,19 +455,19 @@ class TimingPolicy:
     """
 
     gap_factor: float = field(default=5.0, metadata={"help": "A gap is dt above this × the median dt."})
-    on_backwards: OnBackwards = field(
+    on_backwards: OnBackwards | str = field(
         default=OnBackwards.AUTO,
         metadata={
             "help": "Timestamps stepping back. auto: sort when the record time shows the samples arrived in order "
             "and no step back exceeds the gap threshold, else error."
         },
     )
-    on_duplicate: OnDuplicate = field(
+    on_duplicate: OnDuplicate | str = field(
         default=OnDuplicate.DROP,
         metadata={"help": "Samples sharing a timestamp: keep the first (drop), average them, or error."},
     )
-    on_nonfinite: OnNonfinite = field(default=OnNonfinite.DROP, metadata={"help": "Rows with NaN or inf rates."})
-    on_gap: OnGap = field(
+    on_nonfinite: OnNonfinite | str = field(default=OnNonfinite.DROP, metadata={"help": "Rows with NaN or inf rates."})
+    on_gap: OnGap | str = field(
         default=OnGap.BRIDGE,
         metadata={
             "help": "bridge: integrate across with the ω model; split: restart each segment from the reference "
@@ -480,8 +480,8 @@ class TimingPolicy:
             raise ConfigError(f"gap_factor {self.gap_factor}: expected a number > 1", param="gap_factor")
         for f in fields(self):
             if f.name != "gap_factor":
-                # Strings become members here, so a policy built from text compares by identity later.
-                object.__setattr__(self, f.name, _policy_choice(f.type, getattr(self, f.name), f.name))
+                # Text becomes members here (the fields accept either), so the policy compares by identity later.
+                object.__setattr__(self, f.name, _policy_choice(getattr(self, f.name), f.name))
 
     @classmethod
     def from_options(cls, options: dict[str, Any] | None) -> TimingPolicy:
@@ -497,15 +497,15 @@ class TimingPolicy:
 
 
 _POLICY_ENUMS: dict[str, type[StrEnum]] = {
-    "OnBackwards": OnBackwards,
-    "OnDuplicate": OnDuplicate,
-    "OnNonfinite": OnNonfinite,
-    "OnGap": OnGap,
+    "on_backwards": OnBackwards,
+    "on_duplicate": OnDuplicate,
+    "on_nonfinite": OnNonfinite,
+    "on_gap": OnGap,
 }
 
 
-def _policy_choice(type_name: object, value: object, name: str) -> StrEnum:
-    enum = _POLICY_ENUMS[str(type_name)]
+def _policy_choice(value: object, name: str) -> StrEnum:
+    enum = _POLICY_ENUMS[name]
     try:
         return enum(str(value))
     except ValueError:

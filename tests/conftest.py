@@ -10,11 +10,18 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING, TypeAlias, TypedDict, cast
 
 import numpy as np
 import pytest
+from numpy.typing import ArrayLike
 
 from imuprop.model import GyroStream
+
+if TYPE_CHECKING:
+    from rosbags.typesys.stores import ros1_noetic, ros2_humble
+
+    ImuMessage: TypeAlias = ros1_noetic.sensor_msgs__msg__Imu | ros2_humble.sensor_msgs__msg__Imu
 
 REALDATA = Path(__file__).resolve().parents[1].parent / "shared" / "realdata"
 
@@ -71,3 +78,48 @@ def synthetic_stream(
         accel=accel,
         alt_t_ns=t + delay_ns + jitter,
     )
+
+
+class BagOptions(TypedDict, total=False):
+    """The keyword options of ``write_bag`` that tests choose per case."""
+
+    storage: str
+    profile: str
+    compression: str
+    big_endian: bool
+
+
+class ReadKeywords(TypedDict, total=False):
+    """The keyword options of ``imuprop.read`` that tests choose per case."""
+
+    topic: str | None
+    time_source: str | None
+    time_col: str | None
+    gyro_cols: tuple[str, str, str] | None
+    gyro_unit: str | None
+    time_unit: str | None
+    delimiter: str | None
+    progress: bool
+
+
+class IntegrateOptions(TypedDict, total=False):
+    """The keyword options of ``integrate`` that tests choose per case."""
+
+    method: str
+    solver: str
+    omega: str
+    omega_frame: str
+    bias: str | ArrayLike | None
+    initial: str | ArrayLike | None
+    renormalize: str | int
+    gimbal_margin_deg: float
+
+
+def as_imu_message(message: object) -> ImuMessage:
+    """A deserialized message known to be a sensor_msgs/Imu, typed as one.
+
+    rosbags' deserializers return ``object``. The message is an instance of the
+    ROS 1 (Noetic) or ROS 2 (Humble) class, or, from ``AnyReader`` on a ROS 1 bag,
+    of a class built from the bag's own definition, which has the same fields.
+    """
+    return cast("ImuMessage", message)

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from numpy.typing import NDArray
 
 import imuprop
 from imuprop import simulate, so3
@@ -18,7 +19,7 @@ BIAS = np.array([0.012, -0.021, 0.0304])  # rad/s, of the size real MEMS gyros s
 G = 9.81
 
 
-def _gravity_in_body(quat_wxyz: np.ndarray) -> np.ndarray:
+def _gravity_in_body(quat_wxyz: NDArray[np.float64]) -> NDArray[np.float64]:
     """Specific force of a body that only rotates: R_ibᵀ·(0, 0, g)."""
     return so3.rotate(so3.quat_conjugate(quat_wxyz), np.array([0.0, 0.0, G]))
 
@@ -91,6 +92,7 @@ def test_fit_recovers_an_injected_bias_to_1e6(name: str, frame: str) -> None:
     info = fit_bias(stream, ref, initial_wxyz=m.quat_wxyz[0], omega="cubic", omega_frame=frame)
     assert info.mode == "fit"
     np.testing.assert_allclose(info.rad_s, BIAS, atol=1e-6)
+    assert info.rms_deg is not None
     assert info.rms_deg < 1e-4
     assert info.samples == len(m)
 

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 import imuprop
@@ -73,6 +74,7 @@ def test_drift_figures_match_an_independent_computation() -> None:
     assert d.max_deg == pytest.approx(err.max(), rel=1e-6)
     assert d.rms_deg == pytest.approx(np.sqrt(np.mean(err**2)), rel=1e-6)
     assert d.rate_deg_per_min == pytest.approx(err[-1] / (10.0 / 60.0), rel=1e-6)
+    assert out.error_deg is not None
     np.testing.assert_allclose(out.error_deg, err, rtol=1e-6, atol=1e-12)
 
 
@@ -302,7 +304,7 @@ def test_compare_takes_the_command_lines_words(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="policy: unknown field"):
         imuprop.compare(bare, policy={"on_gaps": "split"})
     with pytest.raises(ConfigError, match="reference: expected an OrientationSeries, a file or a topic"):
-        imuprop.compare(bare, reference=m.quat_wxyz)
+        imuprop.compare(bare, reference=m.quat_wxyz)  # type: ignore[arg-type]  # the wrong type on purpose
 
 
 def test_a_topic_of_the_streams_own_bag_is_a_reference(tmp_path: Path) -> None:
@@ -386,7 +388,7 @@ def test_the_compare_text_lists_the_streams_anomalies_but_not_the_runs_events() 
 # --- the EuRoC excerpt against its 200 Hz ground truth ------------------------------------------
 
 EUROC = "euroc-v1_02"
-Euroc = tuple[GyroStream, OrientationSeries, np.ndarray]
+Euroc = tuple[GyroStream, OrientationSeries, NDArray[np.float64]]
 
 
 @pytest.fixture(scope="module")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import subprocess
+import sys
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
@@ -23,7 +24,6 @@ from imuprop.errors import ImuPropError, OutputError
 from imuprop.model import Event, OrientationSeries
 from imuprop.pipeline import PipelineResult, run
 from imuprop.rerun import command as rerun_command
-from imuprop.rerun import viewer as rerun_viewer
 
 RUNS = ("quat/exp/linear", "quat/rk4/linear", "quat/forward/zoh")
 
@@ -412,7 +412,7 @@ def test_view_save_needs_rrd_suffix(tmp_path: Path, result: PipelineResult) -> N
 def _no_display(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
-    monkeypatch.setattr(rerun_viewer.sys, "platform", "linux")
+    monkeypatch.setattr(sys, "platform", "linux")
 
 
 def test_spawn_without_display_says_how_to_save(monkeypatch: pytest.MonkeyPatch, result: PipelineResult) -> None:

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
+from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 from imuprop import integrate, so3
@@ -12,7 +15,7 @@ from imuprop.errors import ConfigError
 from imuprop.simulate import DEFAULT_RAMP_S, MOTIONS, motion, time_warp, to_stream
 
 
-def _midpoint_rates(t_ns: np.ndarray, q: np.ndarray) -> np.ndarray:
+def _midpoint_rates(t_ns: NDArray[np.int64], q: NDArray[np.float64]) -> NDArray[np.float64]:
     """Rotation vector of each interval divided by its length: ≈ ω at the midpoint (error O(h²))."""
     d = so3.quat_log(so3.quat_multiply(so3.quat_conjugate(q[:-1]), q[1:]))
     return d / (np.diff(t_ns) * 1e-9)[:, None]
@@ -127,7 +130,7 @@ def test_to_stream_carries_the_truth() -> None:
         ("constant", {"bias_rad_s": (1, 2)}),
     ],
 )
-def test_bad_parameters_are_config_errors(name: str, params: dict[str, object]) -> None:
+def test_bad_parameters_are_config_errors(name: str, params: dict[str, Any]) -> None:
     with pytest.raises(ConfigError):
         motion(name, duration_s=1.0, **params)
 
@@ -150,7 +153,7 @@ def test_ramp_default_and_the_warp_closed_form() -> None:
     h = 1e-3
     for edge, value in ((0.0, 0.0), (ramp, 1.0)):
         # One-sided differences from the ramp side: value, and three derivatives vanishing to O(h).
-        x = edge + (h if edge == 0.0 else -h) * np.arange(5)
+        x = edge + (h if edge == 0.0 else -h) * np.arange(5.0)
         v = time_warp(x, ramp)[1]
         assert v[0] == pytest.approx(value, abs=1e-15)
         for order in (1, 2, 3):

@@ -7,6 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from conftest import as_imu_message
+from numpy.typing import NDArray
 
 import imuprop
 from imuprop.cli import cli
@@ -24,7 +26,7 @@ def by_kind(events: list[Event], kind: str) -> list[Event]:
     return [e for e in events if e.kind == kind]
 
 
-def deserialized(path: Path, topic: str) -> tuple[np.ndarray, np.ndarray]:
+def deserialized(path: Path, topic: str) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
     """Header stamps and angular velocity by rosbags' own deserializer, message by message."""
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
@@ -33,7 +35,7 @@ def deserialized(path: Path, topic: str) -> tuple[np.ndarray, np.ndarray]:
     with AnyReader([path], default_typestore=get_typestore(Stores.ROS1_NOETIC)) as reader:
         conns = [c for c in reader.connections if c.topic == topic]
         for conn, _, raw in reader.messages(connections=conns):
-            msg = reader.deserialize(raw, conn.msgtype)
+            msg = as_imu_message(reader.deserialize(raw, conn.msgtype))
             stamps.append(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
             omega.append((msg.angular_velocity.x, msg.angular_velocity.y, msg.angular_velocity.z))
     return np.array(stamps, dtype=np.int64), np.array(omega)
