@@ -1,7 +1,7 @@
 """``imuprop info``: what a log holds, as a human table or as JSON.
 
 For bags and MCAP files: every topic with its type and count, and for each
-``sensor_msgs/Imu`` topic the DESIGN §5 ``stream`` block (rate, dt range,
+``sensor_msgs/Imu`` topic the report's ``stream`` block (rate, dt range,
 duration, gap/duplicate/backwards/non-finite/saturated counts from
 :func:`imuprop.quality.detect`), the |ω| range, whether the log's own
 orientation is a valid reference, the frame ids and the transport delay
@@ -85,7 +85,7 @@ def build_info(
     Returns:
         ``schema_version``, ``imuprop_version``, ``input``, ``topics`` (bags),
         ``table`` (CSV), ``streams`` (one entry per IMU topic, each with its
-        §5 ``stream`` block), ``stream`` (the block itself when there is one
+        report's ``stream`` block), ``stream`` (the block itself when there is one
         stream) and ``events`` (container damage).
     """
     from imuprop.readers import describe, find_reader, read

@@ -1,6 +1,6 @@
 """Orientation propagation: the public entry point :func:`integrate`.
 
-Three formulations of the same kinematics (DESIGN conventions, ``docs/kinematics.md``):
+Three formulations of the same kinematics (conventions in ``docs/design.md``, maths in ``docs/kinematics.md``):
 
 * ``quat``: q̇ = ½ q ⊗ (0, ω_b) = ½ (0, ω_i) ⊗ q;
 * ``matrix``: Ṙ = R·S(ω_b) = S(ω_i)·R;

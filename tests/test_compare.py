@@ -88,7 +88,7 @@ def test_constant_rate_is_integrated_exactly() -> None:
 
 @pytest.mark.parametrize(("spec", "order"), [("quat/exp/zoh", 1), ("quat/exp/linear", 2), ("quat/exp/cubic", 4)])
 def test_best_run_error_is_its_discretisation_error(spec: str, order: int) -> None:
-    # Halving the step divides the error by 2^order, the ω model's order (DESIGN §2, §7).
+    # Halving the step divides the error by 2^order, the ω model's order (docs/kinematics.md).
     errors = []
     for rate in (200.0, 400.0):
         _, stream = _sim(duration_s=20.0, rate_hz=rate)
@@ -128,7 +128,7 @@ def test_zero_order_hold_error_matches_an_independent_scipy_integration() -> Non
     err = np.degrees((truth.inv() * Rotation.concatenate(held)).magnitude())
     assert d.max_deg == pytest.approx(err.max(), rel=1e-9)
     assert d.final_deg == pytest.approx(err[-1], rel=1e-9)
-    assert d.max_deg > 1.0  # first order at 200 Hz: far above round-off (DESIGN §7: 1.89° over 60 s)
+    assert d.max_deg > 1.0  # first order at 200 Hz: far above round-off
 
 
 def test_fit_bias_in_the_pipeline_recovers_the_injected_bias() -> None:

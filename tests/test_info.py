@@ -1,4 +1,4 @@
-"""``imuprop info``: the topic table and the §5 stream block, for bags, MCAP and CSV."""
+"""``imuprop info``: the topic table and the report's stream block, for bags, MCAP and CSV."""
 
 from __future__ import annotations
 

@@ -75,7 +75,7 @@ def test_cubic_weights_reproduce_cubics_on_uneven_nodes() -> None:
 
 
 def test_euler_rates_invert_the_rate_map() -> None:
-    # ė = E_b·ω_b inverts ω_b = E_b⁻¹·ė, and ė = E_i·ω_i inverts DESIGN's ω_i = M·ė.
+    # ė = E_b·ω_b inverts ω_b = E_b⁻¹·ė, and ė = E_i·ω_i inverts ω_i = M·ė (docs/kinematics.md).
     a, b, g = 0.3, -0.7, 2.1
     edot = np.array([0.2, -0.5, 1.1])
     sa, ca, sb, cb, sg, cg = np.sin(a), np.cos(a), np.sin(b), np.cos(b), np.sin(g), np.cos(g)

@@ -1,4 +1,4 @@
-"""The JSON report (DESIGN §5, schema_version 1). NaN and infinities are written as null."""
+"""The JSON report (schema_version 1, ``docs/design.md``). NaN and infinities are written as null."""
 
 from __future__ import annotations
 
