@@ -8,16 +8,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from rosbags.typesys import Stores, get_typestore
 
-from imuprop.readers.imu_codec import (
-    Deserializer,
-    ImuArrays,
-    RawBatch,
-    compact,
-    decode_batches,
-    decode_imu,
-    gather_rows,
-    valid_orientation,
-)
+from imuprop.readers.batches import RawBatch, compact, decode_batches
+from imuprop.readers.definitions import Deserializer
+from imuprop.readers.imu_codec import ImuArrays, decode_imu, gather_rows, valid_orientation
 from imuprop.writers.bag import encode_imu
 
 IMU = "sensor_msgs/msg/Imu"
@@ -351,7 +344,7 @@ def test_a_chunk_expanding_past_its_header_is_refused_without_expanding_it(compr
     import lz4.frame
     import zstandard
 
-    from imuprop.readers.imu_codec import MAX_CHUNK_BYTES, decompress
+    from imuprop.readers.storage import MAX_CHUNK_BYTES, decompress
 
     zeros = bytes(50_000_000)  # 50 MB of zeros: a few kB compressed
     packed = {
@@ -374,7 +367,7 @@ def test_a_cut_chunk_expands_to_at_most_the_cap(compression: str, monkeypatch: p
     import lz4.frame
     import zstandard
 
-    from imuprop.readers import imu_codec
+    from imuprop.readers import storage as imu_codec
 
     data = np.random.default_rng(0).integers(0, 4, 8_000_000, dtype=np.uint8).tobytes()
     packed = {
@@ -392,7 +385,7 @@ def test_a_cut_chunk_expands_to_at_most_the_cap(compression: str, monkeypatch: p
 def test_bz2_data_of_several_streams_expands_through_all_of_them() -> None:
     import bz2
 
-    from imuprop.readers.imu_codec import decompress, decompress_prefix
+    from imuprop.readers.storage import decompress, decompress_prefix
 
     rng = np.random.default_rng(1)
     a, b = rng.integers(0, 8, 60_000, dtype=np.uint8).tobytes(), rng.integers(0, 8, 50_000, dtype=np.uint8).tobytes()

@@ -203,7 +203,7 @@ def test_gap_factor_is_the_same_option_as_for_integrate(tmp_path: Path) -> None:
 
 
 def test_topic_rates_in_the_table_are_the_topic_info_rates(tmp_path: Path) -> None:
-    from imuprop.readers.imu_codec import TopicInfo
+    from imuprop.readers.container import TopicInfo
 
     path = write_bag(tmp_path / "log.mcap", _gappy())
     info = build_info(path)

@@ -18,8 +18,7 @@ from rosbags.typesys import Stores, get_typestore
 import imuprop
 from imuprop.errors import ConfigError, ImuPropError, InputError
 from imuprop.model import GyroStream, OrientationSeries
-from imuprop.readers import ros2
-from imuprop.readers.imu_codec import read_orientation_topic
+from imuprop.readers import read_orientation_topic, ros2
 from imuprop.writers.bag import FillerTopic, ImuTopic, write_bag
 
 T0 = 1_700_000_000_123_456_789
@@ -517,7 +516,7 @@ def test_not_a_ros1_bag(tmp_path: Path, content: bytes, match: str) -> None:
 
 def test_ros2_missing_metadata_yaml_reads_the_lone_db3(tmp_path: Path) -> None:
     from imuprop.readers import ReadOptions
-    from imuprop.readers.ros2 import describe
+    from imuprop.readers.container import describe
 
     # rosbag2 writes metadata.yaml when the recording ends: a crashed recorder leaves the .db3 alone.
     stream = _stream()
@@ -1064,7 +1063,7 @@ def test_metadata_yaml_missing_key_is_named_where_it_is_needed(tmp_path: Path) -
     k = lines.index("  starting_time:\n")
     meta.write_text("".join(lines[:k] + lines[k + 2 :]))
     from imuprop.readers import ReadOptions
-    from imuprop.readers.ros2 import describe
+    from imuprop.readers.container import describe
 
     # Neither reading nor describing an uncompressed sqlite3 bag needs the key: both go on.
     assert [t["count"] for t in describe(folder, ReadOptions())["topics"]] == [50]
@@ -1081,7 +1080,7 @@ def test_metadata_yaml_missing_key_is_named_where_it_is_needed(tmp_path: Path) -
 
 def test_ros2_mcap_folder_cut_short_recovers_like_the_lone_file(tmp_path: Path) -> None:
     from imuprop.readers import ReadOptions
-    from imuprop.readers.ros2 import describe
+    from imuprop.readers.container import describe
 
     stream = _stream(n=12000)  # several of the storage's 1 MB chunks
     folder = write_bag(tmp_path / "bag", stream, storage="mcap")

@@ -13,7 +13,7 @@ from rosbags.typesys import Stores, get_typestore
 import imuprop
 from imuprop.errors import InputError
 from imuprop.model import GyroStream, OrientationSeries
-from imuprop.readers.imu_codec import read_orientation_topic
+from imuprop.readers import read_orientation_topic
 from imuprop.writers.bag import FillerTopic, ImuTopic, write_bag
 
 T0 = 1_650_000_000_000_000_017

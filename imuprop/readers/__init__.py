@@ -1,6 +1,9 @@
-"""Readers: one module per container, chosen by a registry keyed by suffix or directory.
+"""Readers, chosen by a registry keyed by suffix or directory shape.
 
-Each reader module provides two functions:
+Bags and MCAP files are containers: the registry names the class of each
+(:class:`imuprop.readers.container.Container`), and one shared reading
+(:mod:`imuprop.readers.container`) serves them all. Tables are read by
+:mod:`imuprop.readers.tabular`. Either way the reading module provides:
 
 * ``read(path: Path, options: ReadOptions) -> GyroStream`` — the gyro stream as
   recorded (no sorting, no dropping: :mod:`imuprop.timing` does that by policy);
@@ -17,10 +20,13 @@ import importlib
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from imuprop.errors import ConfigError, InputError
-from imuprop.model import GyroStream
+from imuprop.model import GyroStream, OrientationSeries
+
+if TYPE_CHECKING:
+    from imuprop.readers.container import Container
 
 
 @dataclass(frozen=True)
@@ -53,24 +59,45 @@ class ReadOptions:
 
 @dataclass(frozen=True)
 class ReaderSpec:
-    """A registry entry: which paths a reader module claims."""
+    """A registry entry: which paths a format claims, and what opens them.
+
+    Attributes:
+        module: the module of the container class, or of a table reader.
+        format: ``csv``, ``ros1``, ``ros2`` or ``mcap``.
+        suffixes: file name endings claimed.
+        directory: whether the format is a directory (a ROS 2 bag).
+        container: the container class in ``module`` (its ``open(path)`` opens
+            one); ``None`` for a table, whose module reads it itself.
+    """
 
     module: str
     format: str
     suffixes: tuple[str, ...] = ()
     directory: bool = False
+    container: str | None = None
 
     def load(self) -> ModuleType:
-        """Import the reader module."""
-        return importlib.import_module(self.module)
+        """The module with ``read(path, options)`` and ``describe(path, options)`` for this format."""
+        return importlib.import_module("imuprop.readers.container" if self.container else self.module)
+
+    def open(self, path: Path) -> Container:
+        """The container at ``path``, opened.
+
+        Raises:
+            InputError: a table, or a file the container class cannot open.
+        """
+        if self.container is None:
+            raise InputError(f"{path}: expected a bag or MCAP file, found a table")
+        opener = getattr(importlib.import_module(self.module), self.container).open
+        return opener(path)  # type: ignore[no-any-return]
 
 
 REGISTRY: tuple[ReaderSpec, ...] = (
     ReaderSpec("imuprop.readers.tabular", "csv", (".csv", ".tsv", ".txt", ".dat")),
     # .bag.active: what a ROS 1 recorder that crashed leaves, without its index section.
-    ReaderSpec("imuprop.readers.ros1", "ros1", (".bag", ".bag.active")),
-    ReaderSpec("imuprop.readers.ros2", "ros2", (".db3",), directory=True),
-    ReaderSpec("imuprop.readers.mcap", "mcap", (".mcap",)),
+    ReaderSpec("imuprop.readers.ros1", "ros1", (".bag", ".bag.active"), container="Ros1Bag"),
+    ReaderSpec("imuprop.readers.ros2", "ros2", (".db3",), directory=True, container="Ros2Bag"),
+    ReaderSpec("imuprop.readers.mcap", "mcap", (".mcap",), container="McapFile"),
 )
 
 
@@ -126,6 +153,22 @@ def describe(path: str | Path, **options: Any) -> dict[str, Any]:
     return spec.load().describe(path, check_options(path, spec, ReadOptions(**options)))  # type: ignore[no-any-return]
 
 
+def read_orientation_topic(path: str | Path, topic: str, **options: Any) -> OrientationSeries:
+    """Read an orientation topic of any bag or MCAP as an :class:`~imuprop.model.OrientationSeries`.
+
+    Args:
+        path: ``.bag``, ``.db3``, ROS 2 bag directory or ``.mcap``.
+        topic: a PoseStamped, QuaternionStamped, Odometry or Imu topic.
+        **options: fields of :class:`ReadOptions` (``time_source``).
+    """
+    path = Path(path)
+    if find_reader(path).container is None:
+        raise InputError(f"{path}: expected a bag or MCAP file to read topic {topic} from, found a table")
+    from imuprop.readers.container import read_orientation
+
+    return read_orientation(path, topic, ReadOptions(**options))
+
+
 #: Options that mean something only for tables, and only for bags and MCAP files.
 TABLE_OPTIONS = {
     "time_col": "--time-col",
@@ -156,4 +199,13 @@ def check_options(path: Path, spec: ReaderSpec, options: ReadOptions) -> ReadOpt
     return options
 
 
-__all__ = ["REGISTRY", "ReadOptions", "ReaderSpec", "check_options", "describe", "find_reader", "read"]
+__all__ = [
+    "REGISTRY",
+    "ReadOptions",
+    "ReaderSpec",
+    "check_options",
+    "describe",
+    "find_reader",
+    "read",
+    "read_orientation_topic",
+]

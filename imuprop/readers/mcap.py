@@ -30,24 +30,14 @@ except ImportError:  # pragma: no cover - a platform without its wheels
     from zlib import crc32
 
 from imuprop.errors import InputError
-from imuprop.model import Event, GyroStream, OrientationSeries
+from imuprop.model import Event
 from imuprop.progress import Progress
-from imuprop.readers import ReadOptions
-from imuprop.readers.imu_codec import (
-    Deserializer,
-    RawBatch,
-    TopicInfo,
-    assemble_stream,
-    check_time_source,
-    choose_imu_topic,
-    damage_event,
-    decode_batches,
-    decompress,
-    decompress_prefix,
-    gather_rows,
-    orientation_series,
-    release_pages,
-)
+from imuprop.readers.batches import RawBatch
+from imuprop.readers.container import TopicInfo
+from imuprop.readers.definitions import Deserializer
+from imuprop.readers.events import damage_event
+from imuprop.readers.imu_codec import gather_rows
+from imuprop.readers.storage import decompress, decompress_prefix, release_pages
 
 _U8 = NDArray[np.uint8]
 _I64 = NDArray[np.int64]
@@ -1076,69 +1066,57 @@ def _deserializer(ch: Channel) -> Deserializer:
     return Deserializer(_msgtype(ch), ENCODINGS[ch.encoding], text, fmt, ros1=ros1)
 
 
-def read(path: Path, options: ReadOptions) -> GyroStream:
-    """The IMU stream of a standalone MCAP file (either ROS profile).
+class McapFile:
+    """A standalone MCAP file (either ROS profile) as a :class:`~imuprop.readers.container.Container`."""
 
-    Raises:
-        InputError: not an MCAP file, an undecodable message encoding, no or
-            several IMU topics, nothing readable.
-    """
-    check_time_source(options.time_source)
-    index = open_index(path)
-    chosen = choose_imu_topic(str(path), topics(index), options.topic)
-    ch = _channel_of(index, chosen.name)
-    des = _deserializer(ch)
-    all_events = list(index.events)
-    batches = topic_batches(index, chosen.name, options.progress, all_events)
-    arrays, log_ns, failed = decode_batches(batches, ENCODINGS[ch.encoding], des)
-    return assemble_stream(
-        str(path),
-        fmt="mcap",
-        topic=chosen.name,
-        arrays=arrays,
-        log_ns=log_ns,
-        time_source=options.time_source,
-        events=all_events,
-        meta={"types": des.source, "profile": index.profile, "encoding": ch.encoding},
-        failed_log_ns=failed,
-        listed=chosen.count if index.counted else None,
-        listed_by="the summary statistics",
-        gyro_unit=options.gyro_unit,
-    )
+    format = "mcap"
+    listed_by = "the summary statistics"
 
+    def __init__(self, index: McapIndex) -> None:
+        self._index = index
+        self.source = str(index.path)
 
-def read_orientation(path: Path, topic: str, options: ReadOptions) -> OrientationSeries:
-    """An orientation topic (PoseStamped, QuaternionStamped, Odometry, Imu) of an MCAP file."""
-    index = open_index(path)
-    info = next((t for t in topics(index) if t.name == topic), None)
-    if info is None:
-        raise InputError(f"{path}: expected topic {topic!r}, found {', '.join(t.name for t in topics(index))}")
-    des = _deserializer(_channel_of(index, topic))
-    events = list(index.events)
-    batches = topic_batches(index, topic, options.progress, events)
-    if not index.counted:
-        info = TopicInfo(info.name, info.msgtype, 0, info.t0_ns, info.t1_ns, info.encoding)  # nothing to compare
-    return orientation_series(
-        str(path),
-        topic=info,
-        batches=batches,
-        deserialize=des,
-        time_source=options.time_source,
-        events=events,
-        listed_by="the summary statistics",
-    )
+    @classmethod
+    def open(cls, path: Path) -> McapFile:
+        """Open the file (see :func:`open_index`)."""
+        return cls(open_index(path))
 
+    def streams(self) -> list[TopicInfo]:
+        """The topics, with spans (see :func:`topics`)."""
+        return topics(self._index)
 
-def describe(path: Path, options: ReadOptions) -> dict[str, Any]:
-    """Topics of an MCAP file (name, type, count, encoding), for ``imuprop info``."""
-    index = open_index(path)
-    return {
-        "path": str(path),
-        "format": "mcap",
-        "profile": index.profile,
-        "topics": [t.describe() for t in topics(index)],
-        "events": [e.to_dict() for e in index.events],
-    }
+    def spanned(self, topic: TopicInfo) -> TopicInfo:
+        """``topic`` as listed: it has its span already."""
+        return topic
+
+    def listed(self, topic: TopicInfo) -> int | None:
+        """Messages of ``topic`` the summary's statistics record lists (``None`` without one)."""
+        return topic.count if self._index.counted else None
+
+    def deserializer(self, topic: TopicInfo) -> Deserializer:
+        """The decoder of ``topic``'s channels (see :func:`_channel_of`)."""
+        return _deserializer(_channel_of(self._index, topic.name))
+
+    def damage(self, topic: str | None) -> list[Event]:
+        """The damage found on opening the file."""
+        return list(self._index.events)
+
+    def batches(
+        self, topic: TopicInfo, events: list[Event], *, progress: bool, deserializer: Deserializer | None = None
+    ) -> Iterator[RawBatch]:
+        """Raw payloads of ``topic`` (see :func:`topic_batches`)."""
+        return topic_batches(self._index, topic.name, progress, events)
+
+    def meta(self, topic: TopicInfo) -> dict[str, Any]:
+        """The file's profile and the topic's message encoding."""
+        return {"profile": self._index.profile, "encoding": _channel_of(self._index, topic.name).encoding}
+
+    def facts(self) -> dict[str, Any]:
+        """The file's profile."""
+        return {"profile": self._index.profile}
+
+    def close(self) -> None:
+        """Nothing to let go of: the mapping closes with the index."""
 
 
-__all__ = ["describe", "open_index", "read", "read_orientation", "topic_batches", "topics"]
+__all__ = ["McapFile", "open_index", "topic_batches", "topics"]

@@ -22,26 +22,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from imuprop.errors import InputError
-from imuprop.model import Event, GyroStream, OrientationSeries
+from imuprop.model import Event
 from imuprop.progress import Progress
-from imuprop.readers import ReadOptions
-from imuprop.readers.imu_codec import (
-    ROS1_IMU_MD5,
-    Deserializer,
-    RawBatch,
-    TopicInfo,
-    assemble_stream,
-    check_time_source,
-    choose_imu_topic,
-    damage_as_input_error,
-    damage_event,
-    decode_batches,
-    decompress,
-    decompress_prefix,
-    gather_rows,
-    orientation_series,
-    release_pages,
-)
+from imuprop.readers.batches import RawBatch
+from imuprop.readers.container import TopicInfo
+from imuprop.readers.definitions import Deserializer
+from imuprop.readers.events import damage_event
+from imuprop.readers.imu_codec import ROS1_IMU_MD5, gather_rows
+from imuprop.readers.storage import decompress, decompress_prefix, release_pages
 
 _U8 = NDArray[np.uint8]
 _I64 = NDArray[np.int64]
@@ -727,8 +715,8 @@ def _ros1_prepare(bag: _Ros1Bag) -> None:
         raise InputError(f"{bag.path}: expected connection records describing the topics, found none ({detail})")
 
 
-def _ros1_deserializer(path: Path, conns: Sequence[_Conn]) -> tuple[Deserializer, bool]:
-    """The deserializer of a topic's connections and whether the fixed layout may be trusted.
+def _ros1_deserializer(path: Path, conns: Sequence[_Conn]) -> Deserializer:
+    """The deserializer of a topic's connections; their md5 sum says whether the fixed layout may be trusted.
 
     Raises:
         InputError: connections that define the topic's type differently (one decoder cannot read them all).
@@ -740,101 +728,73 @@ def _ros1_deserializer(path: Path, conns: Sequence[_Conn]) -> tuple[Deserializer
             f"definition, found {len(kinds)} different ones"
         )
     conn = conns[0]
-    return Deserializer(conn.msgtype, "ros1", conn.definition, "msg", ros1=True), conn.md5sum in ("", ROS1_IMU_MD5)
+    standard = conn.md5sum in ("", ROS1_IMU_MD5)
+    return Deserializer(conn.msgtype, "ros1", conn.definition, "msg", ros1=True, standard=standard)
 
 
+class Ros1Bag:
+    """A ROS 1 bag as a :class:`~imuprop.readers.container.Container`."""
 
-# --- the reader interface ---------------------------------------------------------
+    format = "ros1"
+    listed_by = "the bag's index"
 
+    def __init__(self, bag: _Ros1Bag) -> None:
+        self._bag = bag
+        self.source = str(bag.path)
 
-@damage_as_input_error
-def read(path: Path, options: ReadOptions) -> GyroStream:
-    """The IMU stream of a ROS 1 bag.
+    @classmethod
+    def open(cls, path: Path) -> Ros1Bag:
+        """Open the bag and learn its connections (from its chunks when the index section is missing).
 
-    Args:
-        path: the bag.
-        options: ``topic``, ``time_source``, ``gyro_unit`` and ``progress`` apply.
+        Raises:
+            InputError: not a ROS 1 bag, or no connection records in it.
+        """
+        bag = _open_ros1(path)
+        _ros1_prepare(bag)
+        return cls(bag)
 
-    Returns:
-        The stream in recorded order with header stamps (or record times) in
-        ``t_ns``, the other clock in ``alt_t_ns`` and events for damaged parts
-        and for messages the bag's index lists but the bag does not hold.
+    def _conns(self, topic: str) -> list[_Conn]:
+        return [c for c in self._bag.conns.values() if c.topic == topic]
 
-    Raises:
-        InputError: not a bag, no (or several) IMU topics, nothing readable.
-    """
-    check_time_source(options.time_source)
-    bag = _open_ros1(path)
-    _ros1_prepare(bag)
-    chosen = choose_imu_topic(str(path), _ros1_topics(bag), options.topic)
-    conns = [c for c in bag.conns.values() if c.topic == chosen.name]
-    ids = {c.conn for c in conns}
-    des, trusted = _ros1_deserializer(path, conns)
-    events = bag.events(ids, chosen.name)
-    batches = _ros1_batches(bag, ids, options.progress, chosen.name, events)
-    arrays, log_ns, failed = decode_batches(batches, "ros1", des, trusted)
-    return assemble_stream(
-        str(path),
-        fmt="ros1",
-        topic=chosen.name,
-        arrays=arrays,
-        log_ns=log_ns,
-        time_source=options.time_source,
-        events=events,
-        meta={"types": des.source, "md5sum": conns[0].md5sum},
-        failed_log_ns=failed,
-        listed=bag.listed(ids),
-        listed_by="the bag's index",
-        gyro_unit=options.gyro_unit,
-    )
+    def _ids(self, topic: str) -> set[int]:
+        return {c.conn for c in self._conns(topic)}
 
+    def streams(self) -> list[TopicInfo]:
+        """The topics, with counts and spans from the index (section or records)."""
+        return _ros1_topics(self._bag)
 
-@damage_as_input_error
-def read_orientation(path: Path, topic: str, options: ReadOptions) -> OrientationSeries:
-    """An orientation topic (PoseStamped, QuaternionStamped, Odometry, Imu) of a ROS 1 bag.
+    def spanned(self, topic: TopicInfo) -> TopicInfo:
+        """``topic`` as listed: it has its span already."""
+        return topic
 
-    Args:
-        path: the bag.
-        topic: the topic name.
-        options: ``time_source`` (``header`` stamps or ``log`` record times).
+    def listed(self, topic: TopicInfo) -> int | None:
+        """Messages of ``topic`` the index section lists (``None`` without one)."""
+        return self._bag.listed(self._ids(topic.name))
 
-    Returns:
-        The series, with the bag's damage events for this topic on its clock.
-    """
-    bag = _open_ros1(path)
-    _ros1_prepare(bag)
-    info = next((t for t in _ros1_topics(bag) if t.name == topic), None)
-    if info is None:
-        raise InputError(f"{path}: expected topic {topic!r}, found {', '.join(t.name for t in _ros1_topics(bag))}")
-    conns = [c for c in bag.conns.values() if c.topic == topic]
-    ids = {c.conn for c in conns}
-    des, _ = _ros1_deserializer(path, conns)
-    events = bag.events(ids, topic)
-    batches = _ros1_batches(bag, ids, options.progress, topic, events)
-    if bag.listed(ids) is None:
-        info = TopicInfo(info.name, info.msgtype, 0, info.t0_ns, info.t1_ns, info.encoding)  # nothing to compare
-    return orientation_series(
-        str(path),
-        topic=info,
-        batches=batches,
-        deserialize=des,
-        time_source=options.time_source,
-        events=events,
-        listed_by="the bag's index",
-    )
+    def deserializer(self, topic: TopicInfo) -> Deserializer:
+        """The decoder of ``topic`` (see :func:`_ros1_deserializer`)."""
+        return _ros1_deserializer(self._bag.path, self._conns(topic.name))
+
+    def damage(self, topic: str | None) -> list[Event]:
+        """One event per damaged range of the bag touching ``topic`` (any, when ``None``)."""
+        return self._bag.events(None if topic is None else self._ids(topic), topic or "any topic")
+
+    def batches(
+        self, topic: TopicInfo, events: list[Event], *, progress: bool, deserializer: Deserializer | None = None
+    ) -> Iterator[RawBatch]:
+        """Raw payloads of ``topic``, chunk by chunk (see :func:`_ros1_batches`)."""
+        return _ros1_batches(self._bag, self._ids(topic.name), progress, topic.name, events)
+
+    def meta(self, topic: TopicInfo) -> dict[str, Any]:
+        """The md5 sum of ``topic``'s type as the bag gives it."""
+        return {"md5sum": self._conns(topic.name)[0].md5sum}
+
+    def facts(self) -> dict[str, Any]:
+        """Nothing beyond the topics and events."""
+        return {}
+
+    def close(self) -> None:
+        """Nothing to let go of: the mapping closes with the bag."""
 
 
-@damage_as_input_error
-def describe(path: Path, options: ReadOptions) -> dict[str, Any]:
-    """Topics of a ROS 1 bag (name, type, count, encoding, span, rate) and its damage, for ``imuprop info``."""
-    bag = _open_ros1(path)
-    _ros1_prepare(bag)
-    return {
-        "path": str(path),
-        "format": "ros1",
-        "topics": [t.describe() for t in _ros1_topics(bag)],
-        "events": [e.to_dict() for e in bag.events(None, "any topic")],
-    }
-
-
-__all__ = ["describe", "read", "read_orientation"]
+__all__ = ["Ros1Bag"]

@@ -15,33 +15,20 @@ from __future__ import annotations
 
 import itertools
 import re
-import sys
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from types import ModuleType
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from imuprop.errors import InputError
-from imuprop.model import Event, GyroStream, OrientationSeries
+from imuprop.model import Event
 from imuprop.progress import Progress
-from imuprop.readers import ReadOptions
-from imuprop.readers.imu_codec import (
-    DecodedBatch,
-    Deserializer,
-    RawBatch,
-    TopicInfo,
-    assemble_stream,
-    check_time_source,
-    choose_imu_topic,
-    damage_as_input_error,
-    decode_batch,
-    decode_batches,
-    orientation_series,
-)
+from imuprop.readers.batches import DecodedBatch, RawBatch, decode_batch
+from imuprop.readers.container import Container, TopicInfo
+from imuprop.readers.definitions import Deserializer
 
 _U8 = NDArray[np.uint8]
 _I64 = NDArray[np.int64]
@@ -59,24 +46,58 @@ class _Sqlite:
 
 
 @dataclass
-class _SqliteBag:
-    """A ROS 2 sqlite3 bag (directory or bare ``.db3``) on the fast path.
+class SqliteBag:
+    """An uncompressed ROS 2 sqlite3 bag (directory or bare ``.db3``) opened directly, as a container.
 
     Opened here rather than by rosbags, whose reader counts every topic's rows
-    (a scan of the whole table) before the first message is read.
+    (a scan of the whole table) before the first message is read. See
+    :class:`~imuprop.readers.container.Container` for the methods.
     """
 
     path: Path
     files: list[_Sqlite]
     topics: list[TopicInfo]  # counts from metadata.yaml; 0 for a bare .db3 (nothing lists them)
     definitions: dict[str, tuple[str, str]]  # msgtype → (text, msg|idl)
-    listed: bool
+    counted: bool  # metadata.yaml lists the counts
+    format = "ros2"
+    listed_by = "metadata.yaml"
 
-    def close(self) -> None:
+    @property
+    def source(self) -> str:  # noqa: D102
+        return str(self.path)
+
+    def streams(self) -> list[TopicInfo]:  # noqa: D102
+        return self.topics
+
+    def listed(self, topic: TopicInfo) -> int | None:  # noqa: D102
+        return topic.count if self.counted else None
+
+    def deserializer(self, topic: TopicInfo) -> Deserializer:  # noqa: D102
+        text, dfmt = self.definitions.get(topic.msgtype, ("", ""))
+        return Deserializer(topic.msgtype, "cdr", text, dfmt)
+
+    def damage(self, topic: str | None) -> list[Event]:  # noqa: D102
+        return []
+
+    def batches(
+        self, topic: TopicInfo, events: list[Event], *, progress: bool, deserializer: Deserializer | None = None
+    ) -> Iterator[RawBatch | DecodedBatch]:
+        """Payloads of ``topic`` (:func:`_sqlite_decoded`), decoded in the query threads given a ``deserializer``."""
+        des = deserializer
+        decode = None if des is None else lambda b: decode_batch(b, "cdr", des)
+        return _sqlite_decoded(self, topic.name, progress, decode)
+
+    def meta(self, topic: TopicInfo) -> dict[str, Any]:  # noqa: D102
+        return {}
+
+    def facts(self) -> dict[str, Any]:  # noqa: D102
+        return {}
+
+    def close(self) -> None:  # noqa: D102
         for f in self.files:
             f.db.close()
 
-    def detailed(self, topic: TopicInfo) -> TopicInfo:
+    def spanned(self, topic: TopicInfo) -> TopicInfo:
         """``topic`` with its record-time span (and its count, when nothing lists it): a scan of the table."""
         count, t0, t1 = 0, None, None
         for f in self.files:
@@ -87,7 +108,7 @@ class _SqliteBag:
                 if lo is not None and hi is not None:
                     t0 = lo if t0 is None else min(t0, lo)
                     t1 = hi if t1 is None else max(t1, hi)
-        return TopicInfo(topic.name, topic.msgtype, topic.count if self.listed else count, t0, t1, "cdr")
+        return TopicInfo(topic.name, topic.msgtype, topic.count if self.counted else count, t0, t1, "cdr")
 
 
 def _sqlite_metadata(path: Path) -> tuple[list[Path], dict[str, TopicInfo]] | None:
@@ -180,7 +201,7 @@ def _sqlite_file(file: Path, topics: dict[str, TopicInfo] | None, definitions: d
     return out
 
 
-def _sqlite_fast(path: Path) -> _SqliteBag | None:
+def _sqlite_fast(path: Path) -> SqliteBag | None:
     """Open an uncompressed sqlite3 bag directly; ``None`` when rosbags' reader should (anything unusual).
 
     Everything refused here (compression, other storage, old schemas, damaged
@@ -204,7 +225,7 @@ def _sqlite_fast(path: Path) -> _SqliteBag | None:
         if isinstance(exc, InputError):
             raise  # a write-ahead log that cannot be read: rosbags' reader would not see its rows either
         return None
-    return _SqliteBag(path, opened, sorted(topics.values(), key=lambda t: t.name), definitions, path.is_dir())
+    return SqliteBag(path, opened, sorted(topics.values(), key=lambda t: t.name), definitions, path.is_dir())
 
 
 def normalize_type(msgtype: str) -> str:
@@ -219,9 +240,9 @@ _ROWID_RANGE = "USING INTEGER PRIMARY KEY"
 
 
 def _sqlite_decoded(
-    bag: _SqliteBag, topic: str, progress: bool, decode: Callable[[RawBatch], DecodedBatch]
-) -> Iterator[DecodedBatch]:
-    """The topic's messages decoded, :data:`_SQL_RANGE` row ids at a time, each range fetched as one blob.
+    bag: SqliteBag, topic: str, progress: bool, decode: Callable[[RawBatch], DecodedBatch] | None
+) -> Iterator[RawBatch | DecodedBatch]:
+    """The topic's messages, :data:`_SQL_RANGE` row ids at a time, each range fetched as one blob and decoded.
 
     sqlite concatenates the payloads (and writes their record times as
     decimal text) itself, so no Python object is made per message. The rows of
@@ -231,7 +252,7 @@ def _sqlite_decoded(
     that holds other lengths is fetched again with them. :data:`_SQL_THREADS`
     threads, with a connection each, query and ``decode`` ranges in turn (sqlite
     and numpy's loops let go of the interpreter while they work); the ranges
-    are yielded in order.
+    are yielded in order (raw, without ``decode``).
     """
     import apsw
 
@@ -245,9 +266,9 @@ def _sqlite_decoded(
         raise InputError(f"{bag.path}: the sqlite3 database is damaged: {exc}") from None
     threads = min(_SQL_THREADS, len(jobs))
 
-    def work(db: Any, q: _SqlQueries, first: int, last: int) -> DecodedBatch | None:
+    def work(db: Any, q: _SqlQueries, first: int, last: int) -> RawBatch | DecodedBatch | None:
         batch = _range_batch(bag, q, (first, last), topic, _sql_range(db, q, first, last))
-        return None if batch is None else decode(batch)
+        return batch if batch is None or decode is None else decode(batch)
 
     workers = [_SqlWorker(jobs[k::threads], work, own_connection=k > 0) for k in range(threads)]
     read = 0
@@ -264,7 +285,7 @@ def _sqlite_decoded(
                 if kind == "raise":
                     raise value
                 if value is not None:
-                    read += value.size
+                    read += value.size if isinstance(value, DecodedBatch) else int(value.starts.size)
                     yield value
     finally:
         for w in workers:
@@ -289,7 +310,7 @@ def _id_ranges(db: Any, lo: int, hi: int) -> list[tuple[int, int]]:
 
 
 def _range_batch(
-    bag: _SqliteBag, q: _SqlQueries, span: tuple[int, int], topic: str, fetched: _Fetched
+    bag: SqliteBag, q: _SqlQueries, span: tuple[int, int], topic: str, fetched: _Fetched
 ) -> RawBatch | None:
     """The payloads :func:`_sql_range` fetched as a batch (``None``: the range holds none of the topic).
 
@@ -465,19 +486,6 @@ class _SqlWorker:
         self._thread.join()
 
 
-def _sqlite_fast_read(bag: _SqliteBag, options: ReadOptions) -> tuple[Any, ...]:
-    """``chosen, arrays, log_ns, failed, types`` of the IMU topic of a bag opened by :func:`_sqlite_fast`."""
-    topics = bag.topics
-    if options.topic is None and sum(t.is_imu for t in topics) > 1:
-        topics = [bag.detailed(t) if t.is_imu else t for t in topics]  # the error names each one's rate
-    chosen = choose_imu_topic(str(bag.path), topics, options.topic)
-    text, dfmt = bag.definitions.get(chosen.msgtype, ("", ""))
-    des = Deserializer(chosen.msgtype, "cdr", text, dfmt)
-    batches = _sqlite_decoded(bag, chosen.name, options.progress, lambda b: decode_batch(b, "cdr", des))
-    arrays, log_ns, failed = decode_batches(batches, "cdr", des)
-    return chosen, arrays, log_ns, failed, des.source
-
-
 def _topic_span(bag: Path, file: Path, db: Any, ids: list[int], topic: str) -> tuple[int, int | None, int | None]:
     """Rows of ``topic`` in one storage file, and their first and last record time (a scan of the table).
 
@@ -596,16 +604,6 @@ def _open_or_lone(path: Path) -> Any:
     return reader
 
 
-def _lone_reader(lone: Path) -> ModuleType:
-    """The module reading a lone storage file: this one for a ``.db3``, the MCAP reader for an ``.mcap``.
-
-    The MCAP reader recovers what a cut or unindexed file holds.
-    """
-    import imuprop.readers.mcap as mcap_reader
-
-    return sys.modules[__name__] if lone.suffix == ".db3" else mcap_reader
-
-
 def _bad_utf8_yaml(path: Path) -> bool:
     try:
         (path / "metadata.yaml").read_bytes().decode("utf-8")
@@ -655,32 +653,26 @@ def _ros2_storages(reader: Any) -> list[Any]:
     return list(getattr(storage, "storages", [storage]))
 
 
-def _ros2_topics(reader: Any, times: bool = True) -> list[TopicInfo]:
-    """Topics of an open ROS 2 bag; ``times`` adds each topic's first and last record time (a query each)."""
-    out = []
-    for name, info in sorted(reader.topics.items()):
-        t0 = t1 = None
-        for storage in _ros2_storages(reader) if times else ():
-            db = getattr(storage, "dbconn", None)
-            if db is None:
-                import imuprop.readers.mcap as mcap_reader
+def _ros2_topic(reader: Any, name: str, times: bool) -> TopicInfo:
+    """A topic of an open ROS 2 bag; ``times`` adds its first and last record time (a query per storage)."""
+    t0 = t1 = None
+    for storage in _ros2_storages(reader) if times else ():
+        db = getattr(storage, "dbconn", None)
+        if db is None:
+            from imuprop.readers.mcap import open_index, topics
 
-                for t in mcap_reader.topics(mcap_reader.open_index(Path(storage.path))):
-                    if t.name == name and t.t0_ns is not None and t.t1_ns is not None:
-                        t0 = t.t0_ns if t0 is None else min(t0, t.t0_ns)
-                        t1 = t.t1_ns if t1 is None else max(t1, t.t1_ns)
-                continue
+            spans = [(t.t0_ns, t.t1_ns) for t in topics(open_index(Path(storage.path))) if t.name == name]
+        else:
             ids = [c.id for c in storage.connections if c.topic == name]
-            if not ids:
-                continue
-            _, lo, hi = _topic_span(Path(reader.path), Path(storage.path), db, ids, name)
+            spans = [_topic_span(Path(reader.path), Path(storage.path), db, ids, name)[1:]] if ids else []
+        for lo, hi in spans:
             if lo is not None and hi is not None:
                 t0 = lo if t0 is None else min(t0, lo)
                 t1 = hi if t1 is None else max(t1, hi)
-        if t0 is None and reader.message_count and times:
-            t0, t1 = reader.start_time, reader.end_time - 1
-        out.append(TopicInfo(name, info.msgtype or "?", int(info.msgcount), t0, t1, "cdr"))
-    return out
+    if t0 is None and reader.message_count and times:
+        t0, t1 = reader.start_time, reader.end_time - 1
+    info = reader.topics[name]
+    return TopicInfo(name, info.msgtype or "?", int(info.msgcount), t0, t1, "cdr")
 
 
 def _sqlite_batches(path: Path, reader: Any, topic: str, progress: bool) -> Iterator[RawBatch]:
@@ -745,137 +737,80 @@ def _ros2_batches(path: Path, reader: Any, topic: str, progress: bool, events: l
         yield from mcap_reader.topic_batches(index, topic, progress, events)
 
 
-def _ros2_connection(path: Path, reader: Any, topic: str) -> Any:
+def _ros2_connection(path: Path, reader: Any, topic: str) -> tuple[str, str]:
+    """The definition text of ``topic`` and its format (``msg``, ``idl``, or ``""`` with no text)."""
     conns = [c for c in reader.connections if c.topic == topic]
     if not conns:
         raise InputError(f"{path}: expected topic {topic!r}, found {', '.join(sorted(reader.topics)) or 'none'}")
     conn = conns[0]
     fmt = getattr(conn.msgdef.format, "name", "NONE").lower()
-    text = conn.msgdef.data if fmt in ("msg", "idl") else ""
-    return conn, text, fmt
+    return (conn.msgdef.data if fmt in ("msg", "idl") else ""), fmt
 
 
+class Ros2Bag:
+    """A ROS 2 bag opened by rosbags' reader (compressed, MCAP storage, old schemas), as a container.
 
-# --- the reader interface ---------------------------------------------------------
-
-
-@damage_as_input_error
-def read(path: Path, options: ReadOptions) -> GyroStream:
-    """The IMU stream of a ROS 2 bag directory or bare ``.db3``.
-
-    Args:
-        path: the bag.
-        options: ``topic``, ``time_source``, ``gyro_unit`` and ``progress`` apply.
-
-    Returns:
-        The stream in recorded order with header stamps (or record times) in
-        ``t_ns``, the other clock in ``alt_t_ns`` and events for damaged parts
-        and for messages the bag lists but does not hold.
-
-    Raises:
-        InputError: not a bag, no (or several) IMU topics, nothing readable.
+    See :class:`~imuprop.readers.container.Container` for the methods.
     """
-    check_time_source(options.time_source)
-    source = str(path)
-    events: list[Event] = []
-    if (fast := _sqlite_fast(path)) is not None:
-        try:
-            chosen, arrays, log_ns, failed, types = _sqlite_fast_read(fast, options)
-        finally:
-            fast.close()
-        listed, listed_by = chosen.count if fast.listed else None, "metadata.yaml"
-        meta: dict[str, Any] = {"types": types}
-    else:
+
+    format = "ros2"
+
+    def __init__(self, path: Path, reader: Any) -> None:
+        self._path = path
+        self._reader = reader
+        self.source = str(path)
+        self.listed_by = "metadata.yaml" if path.is_dir() else "the database's topics table"
+
+    @classmethod
+    def open(cls, path: Path) -> Container:
+        """The bag at ``path``: opened directly when it is an uncompressed sqlite3 bag, else by rosbags.
+
+        A folder rosbags cannot open whose one storage file stands in for it
+        (see :func:`_lone_storage`) is that file, opened on its own.
+
+        Raises:
+            InputError: nothing readable as a ROS 2 bag.
+        """
+        if (fast := _sqlite_fast(path)) is not None:
+            return fast
         reader = _open_or_lone(path)
-        if isinstance(reader, Path):
-            return _lone_reader(reader).read(reader, options)  # type: ignore[no-any-return]
-        try:
-            topics = _ros2_topics(reader, times=False)
-            if options.topic is None and sum(t.is_imu for t in topics) > 1:
-                topics = _ros2_topics(reader)  # the error names each topic's rate
-            chosen = choose_imu_topic(source, topics, options.topic)
-            _conn, text, dfmt = _ros2_connection(path, reader, chosen.name)
-            des = Deserializer(chosen.msgtype, "cdr", text, dfmt)
-            batches = _ros2_batches(path, reader, chosen.name, options.progress, events)
-            arrays, log_ns, failed = decode_batches(batches, "cdr", des)
-        finally:
-            reader.close()
-        listed, listed_by = chosen.count, _ros2_lister(path)
-        meta = {"types": des.source}
-    return assemble_stream(
-        source,
-        fmt="ros2",
-        topic=chosen.name,
-        arrays=arrays,
-        log_ns=log_ns,
-        time_source=options.time_source,
-        events=events,
-        meta=meta,
-        failed_log_ns=failed,
-        listed=listed,
-        listed_by=listed_by,
-        gyro_unit=options.gyro_unit,
-    )
+        if not isinstance(reader, Path):
+            return cls(path, reader)
+        if reader.suffix == ".db3":
+            return cls.open(reader)
+        from imuprop.readers.mcap import McapFile  # it recovers what a cut or unindexed file holds
+
+        return McapFile.open(reader)
+
+    def streams(self) -> list[TopicInfo]:  # noqa: D102
+        return [_ros2_topic(self._reader, name, times=False) for name in sorted(self._reader.topics)]
+
+    def spanned(self, topic: TopicInfo) -> TopicInfo:  # noqa: D102
+        return _ros2_topic(self._reader, topic.name, times=True)
+
+    def listed(self, topic: TopicInfo) -> int | None:  # noqa: D102
+        return topic.count
+
+    def deserializer(self, topic: TopicInfo) -> Deserializer:  # noqa: D102
+        return Deserializer(topic.msgtype, "cdr", *_ros2_connection(self._path, self._reader, topic.name))
+
+    def damage(self, topic: str | None) -> list[Event]:  # noqa: D102
+        return []
+
+    def batches(
+        self, topic: TopicInfo, events: list[Event], *, progress: bool, deserializer: Deserializer | None = None
+    ) -> Iterator[RawBatch]:
+        """Payloads of ``topic`` (see :func:`_ros2_batches`)."""
+        return _ros2_batches(self._path, self._reader, topic.name, progress, events)
+
+    def meta(self, topic: TopicInfo) -> dict[str, Any]:  # noqa: D102
+        return {}
+
+    def facts(self) -> dict[str, Any]:  # noqa: D102
+        return {}
+
+    def close(self) -> None:  # noqa: D102
+        self._reader.close()
 
 
-def _ros2_lister(path: Path) -> str:
-    return "metadata.yaml" if path.is_dir() else "the database's topics table"
-
-
-@damage_as_input_error
-def read_orientation(path: Path, topic: str, options: ReadOptions) -> OrientationSeries:
-    """An orientation topic (PoseStamped, QuaternionStamped, Odometry, Imu) of a ROS 2 bag.
-
-    Args:
-        path: a ROS 2 bag directory or ``.db3``.
-        topic: the topic name.
-        options: ``time_source`` (``header`` stamps or ``log`` record times).
-
-    Returns:
-        The series, with the bag's damage events for this topic on its clock.
-    """
-    source = str(path)
-    reader = _open_or_lone(path)
-    if isinstance(reader, Path):
-        return _lone_reader(reader).read_orientation(reader, topic, options)  # type: ignore[no-any-return]
-    try:
-        info = next((t for t in _ros2_topics(reader) if t.name == topic), None)
-        if info is None:
-            raise InputError(f"{path}: expected topic {topic!r}, found {', '.join(sorted(reader.topics))}")
-        _, text, dfmt = _ros2_connection(path, reader, topic)
-        des = Deserializer(info.msgtype, "cdr", text, dfmt)
-        found: list[Event] = []
-        batches = _ros2_batches(path, reader, topic, options.progress, found)
-        return orientation_series(
-            source,
-            topic=info,
-            batches=batches,
-            deserialize=des,
-            time_source=options.time_source,
-            events=found,
-            listed_by=_ros2_lister(path),
-        )
-    finally:
-        reader.close()
-
-
-@damage_as_input_error
-def describe(path: Path, options: ReadOptions) -> dict[str, Any]:
-    """Topics of a ROS 2 bag (name, type, count, encoding, span, rate), for ``imuprop info``."""
-    if (fast := _sqlite_fast(path)) is not None:
-        try:
-            topics = [fast.detailed(t) for t in fast.topics]
-        finally:
-            fast.close()
-    else:
-        reader = _open_or_lone(path)
-        if isinstance(reader, Path):
-            return {**_lone_reader(reader).describe(reader, options), "path": str(path), "format": "ros2"}
-        try:
-            topics = _ros2_topics(reader)
-        finally:
-            reader.close()
-    return {"path": str(path), "format": "ros2", "topics": [t.describe() for t in topics], "events": []}
-
-
-__all__ = ["describe", "read", "read_orientation"]
+__all__ = ["Ros2Bag", "SqliteBag"]
