@@ -12,11 +12,12 @@ orientation topic; :func:`describe` lists what is inside. The registry
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Protocol, cast
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -113,8 +114,12 @@ def choose_imu_topic(source: str, topics: Sequence[TopicInfo], wanted: str | Non
     return imu[0]
 
 
-class Container(Protocol):
+class Container(ABC):
     """An opened bag or MCAP file: what :func:`read`, :func:`read_orientation` and :func:`describe` need.
+
+    Subclasses set :attr:`source`, :attr:`format` and :attr:`listed_by` and
+    implement the abstract methods; the others have defaults for a file that
+    has nothing more to say.
 
     Attributes:
         source: the file a stream read from it names (for a ROS 2 folder read
@@ -123,39 +128,35 @@ class Container(Protocol):
         listed_by: what states the message counts, for the sentence of a ``truncated`` event.
     """
 
-    @property
-    def source(self) -> str: ...  # noqa: D102
+    source: str
+    format: str
+    listed_by: str
 
-    @property
-    def format(self) -> str: ...  # noqa: D102
-
-    @property
-    def listed_by(self) -> str: ...  # noqa: D102
-
+    @abstractmethod
     def streams(self) -> list[TopicInfo]:
         """The topics, sorted by name, as the file lists them (spans may be missing where they cost a scan)."""
-        ...
 
     def spanned(self, topic: TopicInfo) -> TopicInfo:
-        """``topic`` with its record-time span (and its count, when nothing lists it)."""
-        ...
+        """``topic`` with its record-time span (and its count, when nothing lists it); by default as listed."""
+        return topic
 
+    @abstractmethod
     def listed(self, topic: TopicInfo) -> int | None:
         """Messages of ``topic`` the file's own listing states (``None``: it states none)."""
-        ...
 
+    @abstractmethod
     def deserializer(self, topic: TopicInfo) -> Deserializer:
         """The decoder of ``topic``'s messages, from the file's own definition when it has one.
 
         Raises:
             InputError: connections or channels of the topic that define it differently.
         """
-        ...
 
     def damage(self, topic: str | None) -> list[Event]:
         """Damage found on opening that touches ``topic`` (any topic when ``None``), on record times."""
-        ...
+        return []
 
+    @abstractmethod
     def batches(
         self, topic: TopicInfo, events: list[Event], *, progress: bool, deserializer: Deserializer | None = None
     ) -> Iterator[RawBatch | DecodedBatch]:
@@ -164,19 +165,17 @@ class Container(Protocol):
         Given the ``deserializer`` of a ``sensor_msgs/Imu`` topic, a container may
         yield batches it decoded itself (in threads of its own).
         """
-        ...
 
     def meta(self, topic: TopicInfo) -> dict[str, Any]:
         """Facts about ``topic`` kept in a stream's ``meta``."""
-        ...
+        return {}
 
     def facts(self) -> dict[str, Any]:
         """Facts about the file for :func:`describe` (JSON-safe)."""
-        ...
+        return {}
 
-    def close(self) -> None:
+    def close(self) -> None:  # noqa: B027 - most containers hold nothing that needs closing
         """Let go of the file."""
-        ...
 
 
 @contextmanager

@@ -33,7 +33,7 @@ from imuprop.errors import InputError
 from imuprop.model import Event
 from imuprop.progress import Progress
 from imuprop.readers.batches import RawBatch
-from imuprop.readers.container import TopicInfo
+from imuprop.readers.container import Container, TopicInfo
 from imuprop.readers.definitions import Deserializer
 from imuprop.readers.events import damage_event
 from imuprop.readers.imu_codec import gather_rows
@@ -1066,7 +1066,7 @@ def _deserializer(ch: Channel) -> Deserializer:
     return Deserializer(_msgtype(ch), ENCODINGS[ch.encoding], text, fmt, ros1=ros1)
 
 
-class McapFile:
+class McapFile(Container):
     """A standalone MCAP file (either ROS profile) as a :class:`~imuprop.readers.container.Container`."""
 
     format = "mcap"
@@ -1084,10 +1084,6 @@ class McapFile:
     def streams(self) -> list[TopicInfo]:
         """The topics, with spans (see :func:`topics`)."""
         return topics(self._index)
-
-    def spanned(self, topic: TopicInfo) -> TopicInfo:
-        """``topic`` as listed: it has its span already."""
-        return topic
 
     def listed(self, topic: TopicInfo) -> int | None:
         """Messages of ``topic`` the summary's statistics record lists (``None`` without one)."""
@@ -1114,9 +1110,6 @@ class McapFile:
     def facts(self) -> dict[str, Any]:
         """The file's profile."""
         return {"profile": self._index.profile}
-
-    def close(self) -> None:
-        """Nothing to let go of: the mapping closes with the index."""
 
 
 __all__ = ["McapFile", "open_index", "topic_batches", "topics"]

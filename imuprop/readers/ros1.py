@@ -25,7 +25,7 @@ from imuprop.errors import InputError
 from imuprop.model import Event
 from imuprop.progress import Progress
 from imuprop.readers.batches import RawBatch
-from imuprop.readers.container import TopicInfo
+from imuprop.readers.container import Container, TopicInfo
 from imuprop.readers.definitions import Deserializer
 from imuprop.readers.events import damage_event
 from imuprop.readers.imu_codec import ROS1_IMU_MD5, gather_rows
@@ -732,7 +732,7 @@ def _ros1_deserializer(path: Path, conns: Sequence[_Conn]) -> Deserializer:
     return Deserializer(conn.msgtype, "ros1", conn.definition, "msg", ros1=True, standard=standard)
 
 
-class Ros1Bag:
+class Ros1Bag(Container):
     """A ROS 1 bag as a :class:`~imuprop.readers.container.Container`."""
 
     format = "ros1"
@@ -763,10 +763,6 @@ class Ros1Bag:
         """The topics, with counts and spans from the index (section or records)."""
         return _ros1_topics(self._bag)
 
-    def spanned(self, topic: TopicInfo) -> TopicInfo:
-        """``topic`` as listed: it has its span already."""
-        return topic
-
     def listed(self, topic: TopicInfo) -> int | None:
         """Messages of ``topic`` the index section lists (``None`` without one)."""
         return self._bag.listed(self._ids(topic.name))
@@ -788,13 +784,6 @@ class Ros1Bag:
     def meta(self, topic: TopicInfo) -> dict[str, Any]:
         """The md5 sum of ``topic``'s type as the bag gives it."""
         return {"md5sum": self._conns(topic.name)[0].md5sum}
-
-    def facts(self) -> dict[str, Any]:
-        """Nothing beyond the topics and events."""
-        return {}
-
-    def close(self) -> None:
-        """Nothing to let go of: the mapping closes with the bag."""
 
 
 __all__ = ["Ros1Bag"]

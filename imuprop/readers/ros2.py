@@ -46,7 +46,7 @@ class _Sqlite:
 
 
 @dataclass
-class SqliteBag:
+class SqliteBag(Container):
     """An uncompressed ROS 2 sqlite3 bag (directory or bare ``.db3``) opened directly, as a container.
 
     Opened here rather than by rosbags, whose reader counts every topic's rows
@@ -62,22 +62,21 @@ class SqliteBag:
     format = "ros2"
     listed_by = "metadata.yaml"
 
-    @property
-    def source(self) -> str:  # noqa: D102
-        return str(self.path)
+    def __post_init__(self) -> None:
+        self.source = str(self.path)
 
-    def streams(self) -> list[TopicInfo]:  # noqa: D102
+    def streams(self) -> list[TopicInfo]:
+        """The topics, with counts from metadata.yaml (0 in a bare ``.db3``) and no spans."""
         return self.topics
 
-    def listed(self, topic: TopicInfo) -> int | None:  # noqa: D102
+    def listed(self, topic: TopicInfo) -> int | None:
+        """Messages of ``topic`` metadata.yaml lists (``None`` for a bare ``.db3``)."""
         return topic.count if self.counted else None
 
-    def deserializer(self, topic: TopicInfo) -> Deserializer:  # noqa: D102
+    def deserializer(self, topic: TopicInfo) -> Deserializer:
+        """The decoder of ``topic``, from the definitions the storage files embed."""
         text, dfmt = self.definitions.get(topic.msgtype, ("", ""))
         return Deserializer(topic.msgtype, "cdr", text, dfmt)
-
-    def damage(self, topic: str | None) -> list[Event]:  # noqa: D102
-        return []
 
     def batches(
         self, topic: TopicInfo, events: list[Event], *, progress: bool, deserializer: Deserializer | None = None
@@ -87,13 +86,8 @@ class SqliteBag:
         decode = None if des is None else lambda b: decode_batch(b, "cdr", des)
         return _sqlite_decoded(self, topic.name, progress, decode)
 
-    def meta(self, topic: TopicInfo) -> dict[str, Any]:  # noqa: D102
-        return {}
-
-    def facts(self) -> dict[str, Any]:  # noqa: D102
-        return {}
-
-    def close(self) -> None:  # noqa: D102
+    def close(self) -> None:
+        """Close the storage files."""
         for f in self.files:
             f.db.close()
 
@@ -747,7 +741,7 @@ def _ros2_connection(path: Path, reader: Any, topic: str) -> tuple[str, str]:
     return (conn.msgdef.data if fmt in ("msg", "idl") else ""), fmt
 
 
-class Ros2Bag:
+class Ros2Bag(Container):
     """A ROS 2 bag opened by rosbags' reader (compressed, MCAP storage, old schemas), as a container.
 
     See :class:`~imuprop.readers.container.Container` for the methods.
@@ -782,20 +776,21 @@ class Ros2Bag:
 
         return McapFile.open(reader)
 
-    def streams(self) -> list[TopicInfo]:  # noqa: D102
+    def streams(self) -> list[TopicInfo]:
+        """The topics, with counts from the bag and no spans."""
         return [_ros2_topic(self._reader, name, times=False) for name in sorted(self._reader.topics)]
 
-    def spanned(self, topic: TopicInfo) -> TopicInfo:  # noqa: D102
+    def spanned(self, topic: TopicInfo) -> TopicInfo:
+        """``topic`` with its first and last record time (a query per storage file)."""
         return _ros2_topic(self._reader, topic.name, times=True)
 
-    def listed(self, topic: TopicInfo) -> int | None:  # noqa: D102
+    def listed(self, topic: TopicInfo) -> int | None:
+        """Messages of ``topic`` the bag lists."""
         return topic.count
 
-    def deserializer(self, topic: TopicInfo) -> Deserializer:  # noqa: D102
+    def deserializer(self, topic: TopicInfo) -> Deserializer:
+        """The decoder of ``topic``, from the definition of its first connection."""
         return Deserializer(topic.msgtype, "cdr", *_ros2_connection(self._path, self._reader, topic.name))
-
-    def damage(self, topic: str | None) -> list[Event]:  # noqa: D102
-        return []
 
     def batches(
         self, topic: TopicInfo, events: list[Event], *, progress: bool, deserializer: Deserializer | None = None
@@ -803,13 +798,8 @@ class Ros2Bag:
         """Payloads of ``topic`` (see :func:`_ros2_batches`)."""
         return _ros2_batches(self._path, self._reader, topic.name, progress, events)
 
-    def meta(self, topic: TopicInfo) -> dict[str, Any]:  # noqa: D102
-        return {}
-
-    def facts(self) -> dict[str, Any]:  # noqa: D102
-        return {}
-
-    def close(self) -> None:  # noqa: D102
+    def close(self) -> None:
+        """Close rosbags' reader."""
         self._reader.close()
 
 

@@ -460,7 +460,7 @@ def time_column(header: TableHeader, spec: str | None) -> Column:
     if found:
         return found[0]
     raise InputError(
-        f"{header.path}: no time column recognised (expected t, time, timestamp or --time-col); "
+        f"{header.path}: no time column recognised (expected t, time, timestamp or one named by time_col); "
         f"columns: {', '.join(header.names)}"
     )
 
@@ -475,14 +475,16 @@ def resolve_time_unit(header: TableHeader, col: Column, option: str | None) -> s
             )
         if option is not None and _TIME_UNIT_ALIASES.get(option, option) != unit:
             raise UnitsError(
-                f"{header.path}: --time-unit {option} contradicts the header's {col.name!r}; drop one of them"
+                f"time_unit {option!r} contradicts the header of {header.path}, whose time column is {col.name!r}; "
+                "drop one of them",
+                param="time_unit",
             )
         return unit
     if option is None:
         raise UnitsError(f"{header.path}: time column {col.name!r} states no unit; pass --time-unit s|ms|us|ns")
     unit = _TIME_UNIT_ALIASES.get(option.lower())
     if unit is None:
-        raise UnitsError(f"--time-unit {option}: expected s, ms, us or ns")
+        raise UnitsError(f"time_unit {option!r}: expected s, ms, us or ns", param="time_unit")
     return unit
 
 
@@ -499,7 +501,9 @@ def resolve_gyro_unit(header: TableHeader, cols: Sequence[Column], option: str |
         unit = units.pop()
         assert unit is not None
         if option is not None and _GYRO_UNIT_ALIASES.get(option, option) != unit:
-            raise UnitsError(f"{header.path}: --gyro-unit {option} contradicts the header, which says {unit}")
+            raise UnitsError(
+                f"gyro_unit {option!r} contradicts the header of {header.path}, which says {unit}", param="gyro_unit"
+            )
         return unit, "header"
     if option is None:
         raise UnitsError(
@@ -507,7 +511,7 @@ def resolve_gyro_unit(header: TableHeader, cols: Sequence[Column], option: str |
         )
     unit = _GYRO_UNIT_ALIASES.get(option.lower())
     if unit is None:
-        raise UnitsError(f"--gyro-unit {option}: expected rad/s or deg/s")
+        raise UnitsError(f"gyro_unit {option!r}: expected rad/s or deg/s", param="gyro_unit")
     return unit, "option"
 
 
@@ -538,7 +542,8 @@ def recognise(header: TableHeader, options: ReadOptions) -> Layout:
         gyro = [_pick(header, s, "gyro column") for s in options.gyro_cols]
         if len({c.index for c in gyro}) != 3:
             raise InputError(
-                f"{header.path}: --gyro-cols {','.join(options.gyro_cols)}: expected three different columns"
+                f"gyro_cols {','.join(options.gyro_cols)}: expected three different columns of {header.path}",
+                param="gyro_cols",
             )
     else:
         found = _axis_columns(header, _GYRO_NAME, "xyz", "gyro-col")
