@@ -97,6 +97,16 @@ def _reference(
     return OrientationSeries(t_ns[rows], q, f"{source}:{topic}:orientation")
 
 
+def _frame_meta(arrays: ImuArrays) -> dict[str, Any]:
+    """The ``frame_id`` values (with counts when several) and how many rows the deserializer decoded."""
+    meta: dict[str, Any] = {"frame_ids": list(arrays.frame_ids)}
+    if len(arrays.frame_ids) > 1:
+        counts = np.bincount(arrays.frame_index, minlength=len(arrays.frame_ids))
+        meta["frame_id_counts"] = {f: int(c) for f, c in zip(arrays.frame_ids, counts, strict=True)}
+    meta["decoded_by_deserializer"] = arrays.slow
+    return meta
+
+
 def assemble_stream(
     source: str,
     fmt: str,
@@ -158,11 +168,7 @@ def assemble_stream(
     scale, unit_meta, unit_events = _gyro_unit(source, topic, gyro_unit, t_ns)
     meta.update(unit_meta)
     events += unit_events
-    meta["frame_ids"] = list(arrays.frame_ids)
-    if len(arrays.frame_ids) > 1:
-        counts = np.bincount(arrays.frame_index, minlength=len(arrays.frame_ids))
-        meta["frame_id_counts"] = {f: int(c) for f, c in zip(arrays.frame_ids, counts, strict=True)}
-    meta["decoded_by_deserializer"] = arrays.slow
+    meta.update(_frame_meta(arrays))
     reference = _reference(source, topic, arrays, t_ns, meta)
     return GyroStream(
         t_ns=t_ns,

@@ -82,6 +82,10 @@ def merge(batches: Sequence[RawBatch]) -> RawBatch:
     )
 
 
+#: Messages of uncompressed chunks located in one numpy pass over a file's mapping, at most.
+LOCATE_GROUP = 65536
+#: Bytes of the file one such pass spans, at most (bounds what the mapping holds in memory).
+GROUP_BYTES = 16 << 20
 #: Messages decoded per numpy pass; smaller batches (chunks) are joined up to this.
 DECODE_GROUP = 65536
 #: Dense batches (:attr:`RawBatch.dense`) of at least this many messages are decoded without joining.
@@ -191,6 +195,8 @@ def decode_batches(
 __all__ = [
     "DECODE_GROUP",
     "DENSE_GROUP",
+    "GROUP_BYTES",
+    "LOCATE_GROUP",
     "Decoded",
     "DecodedBatch",
     "RawBatch",

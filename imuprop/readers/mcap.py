@@ -32,7 +32,7 @@ except ImportError:  # pragma: no cover - a platform without its wheels
 from imuprop.errors import InputError
 from imuprop.model import Event
 from imuprop.progress import Progress
-from imuprop.readers.batches import RawBatch
+from imuprop.readers.batches import GROUP_BYTES, LOCATE_GROUP, RawBatch
 from imuprop.readers.container import Container, TopicInfo
 from imuprop.readers.definitions import Deserializer
 from imuprop.readers.events import damage_event
@@ -644,7 +644,7 @@ def topic_batches(
                     yield one.batch(index, ids, topic, events, sums)
                     continue
                 group.add(buf, chunk, offsets, log_ns, base=base, end=end, crc=crc, distrust=distrust)
-                if group.size >= _LOCATE_GROUP or group.span >= _GROUP_BYTES:
+                if group.size >= LOCATE_GROUP or group.span >= GROUP_BYTES:
                     yield from _yield_group(index, group, sums, ids=ids, topic=topic, events=events)
                     group = _Group()
         if group.size:
@@ -747,10 +747,6 @@ def _listed(index: McapIndex, chunk: Any, ids: set[int]) -> tuple[_I64 | None, _
     return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts]), ""
 
 
-#: Messages of uncompressed chunks located in one numpy pass, at most.
-_LOCATE_GROUP = 65536
-#: Bytes of the file one such pass spans, at most (bounds what the mapping holds in memory).
-_GROUP_BYTES = 16 << 20
 #: How far ahead of the last batch consumed the CRC thread may read.
 _CRC_LEAD_BYTES = 32 << 20
 

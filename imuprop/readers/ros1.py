@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 from imuprop.errors import InputError
 from imuprop.model import Event
 from imuprop.progress import Progress
-from imuprop.readers.batches import RawBatch
+from imuprop.readers.batches import GROUP_BYTES, LOCATE_GROUP, RawBatch
 from imuprop.readers.container import Container, TopicInfo
 from imuprop.readers.definitions import Deserializer
 from imuprop.readers.events import damage_event
@@ -532,10 +532,6 @@ class _Located:
         return self.chunks[-1].data_start + self.chunks[-1].data_len - self.chunks[0].data_start if self.chunks else 0
 
 
-#: Messages of uncompressed chunks located in one numpy pass, at most.
-_LOCATE_GROUP = 65536
-#: Bytes of the file one such pass spans, at most (bounds what the mapping holds in memory).
-_GROUP_BYTES = 16 << 20
 
 
 def _ros1_batches(
@@ -555,7 +551,7 @@ def _ros1_batches(
             index = [v for k, v in chunk.index.items() if k in conn_ids]
             mapped = chunk.indexed and chunk.compression == "none" and chunk.data_len == chunk.size
             if mapped and (not index or group.add(chunk, index, chunk.data_start, chunk.data_start + chunk.data_len)):
-                if group.size >= _LOCATE_GROUP or group.span >= _GROUP_BYTES:
+                if group.size >= LOCATE_GROUP or group.span >= GROUP_BYTES:
                     yield from _mapped_group(whole, group, bag=bag, label=label, events=events)
                     group = _Located()
                 continue
