@@ -13,7 +13,7 @@ orientation topic; :func:`describe` lists what is inside. The registry
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -79,6 +79,30 @@ class TopicInfo:
             "rate_hz": rate if np.isfinite(rate) else None,
             "is_imu": self.is_imu,
         }
+
+
+def join_spans(spans: Iterable[tuple[int | None, int | None]]) -> tuple[int | None, int | None]:
+    """The ``(first, last)`` record times covering every known span; ``(None, None)`` when none is known."""
+    known = [(lo, hi) for lo, hi in spans if lo is not None and hi is not None]
+    if not known:
+        return None, None
+    return min(lo for lo, _ in known), max(hi for _, hi in known)
+
+
+def by_topic(parts: Iterable[TopicInfo]) -> list[TopicInfo]:
+    """One entry per topic name, sorted: counts added, spans joined, type and encoding of the first part.
+
+    Args:
+        parts: one entry per connection or channel (several may share a topic).
+    """
+    per: dict[str, list[TopicInfo]] = {}
+    for part in parts:
+        per.setdefault(part.name, []).append(part)
+    out = []
+    for name, group in sorted(per.items()):
+        t0, t1 = join_spans((p.t0_ns, p.t1_ns) for p in group)
+        out.append(TopicInfo(name, group[0].msgtype, sum(p.count for p in group), t0, t1, group[0].encoding))
+    return out
 
 
 def _topic_line(t: TopicInfo) -> str:
@@ -289,4 +313,15 @@ def describe(path: Path, options: ReadOptions) -> dict[str, Any]:
         }
 
 
-__all__ = ["Container", "TopicInfo", "choose_imu_topic", "describe", "opened", "read", "read_imu", "read_orientation"]
+__all__ = [
+    "Container",
+    "TopicInfo",
+    "by_topic",
+    "choose_imu_topic",
+    "describe",
+    "join_spans",
+    "opened",
+    "read",
+    "read_imu",
+    "read_orientation",
+]

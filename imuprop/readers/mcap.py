@@ -33,7 +33,7 @@ from imuprop.errors import InputError
 from imuprop.model import Event
 from imuprop.progress import Progress
 from imuprop.readers.batches import GROUP_BYTES, LOCATE_GROUP, RawBatch
-from imuprop.readers.container import Container, TopicInfo
+from imuprop.readers.container import Container, TopicInfo, by_topic, join_spans
 from imuprop.readers.definitions import Deserializer
 from imuprop.readers.events import damage_event
 from imuprop.readers.imu_codec import gather_rows
@@ -477,19 +477,16 @@ def _cut_chunk_event(path: Path, size: int, start: int, cut: _CutChunk, *, befor
 
 def topics(index: McapIndex) -> list[TopicInfo]:
     """One entry per topic (channels of the same topic are merged)."""
-    per: dict[str, list[Any]] = {}
+    parts = []
     for ch in index.channels.values():
-        entry = per.setdefault(ch.topic, [_msgtype(ch), 0, None, None, ch.encoding])
-        entry[1] += int(index.counts.get(ch.id, 0))
         if index.walked is not None:
             times = [t for t, _ in index.walked.get(ch.id, [])]
             spans = [(min(times), max(times))] if times else []
         else:
             spans = [_span(index, c, ch.id) for c in index.chunks if ch.id in c.message_index_offsets]
-        for lo, hi in spans:
-            entry[2] = lo if entry[2] is None else min(entry[2], lo)
-            entry[3] = hi if entry[3] is None else max(entry[3], hi)
-    return [TopicInfo(n, t, c, t0, t1, e) for n, (t, c, t0, t1, e) in sorted(per.items())]
+        count = int(index.counts.get(ch.id, 0))
+        parts.append(TopicInfo(ch.topic, _msgtype(ch), count, *join_spans(spans), encoding=ch.encoding))
+    return by_topic(parts)
 
 
 def _span(index: McapIndex, chunk: Any, channel_id: int) -> tuple[int, int]:

@@ -25,7 +25,7 @@ from imuprop.errors import InputError
 from imuprop.model import Event
 from imuprop.progress import Progress
 from imuprop.readers.batches import GROUP_BYTES, LOCATE_GROUP, RawBatch
-from imuprop.readers.container import Container, TopicInfo
+from imuprop.readers.container import Container, TopicInfo, by_topic, join_spans
 from imuprop.readers.definitions import Deserializer
 from imuprop.readers.events import damage_event
 from imuprop.readers.imu_codec import ROS1_IMU_MD5, gather_rows
@@ -484,21 +484,14 @@ def _locate(buf: _U8, offsets: _I64, limit: _I64) -> tuple[_I64, _I64, NDArray[n
 
 def _ros1_topics(bag: _Ros1Bag) -> list[TopicInfo]:
     """Topics with their counts (from the index section when it was read, else from the chunks' indexes)."""
-    per: dict[str, list[Any]] = {}
+    parts = []
     for c in bag.conns.values():
-        entry = per.setdefault(c.topic, [c.msgtype, 0, None, None])
+        times = [chunk.index[c.conn][0] for chunk in bag.chunks if c.conn in chunk.index]
         listed = bag.listed({c.conn})
-        if listed is not None:
-            entry[1] += listed
-        for chunk in bag.chunks:
-            if c.conn in chunk.index:
-                log_ns = chunk.index[c.conn][0]
-                entry[1] += int(log_ns.size) if listed is None else 0
-                if log_ns.size:
-                    lo, hi = int(log_ns.min()), int(log_ns.max())
-                    entry[2] = lo if entry[2] is None else min(entry[2], lo)
-                    entry[3] = hi if entry[3] is None else max(entry[3], hi)
-    return [TopicInfo(name, t, n, t0, t1, "ros1") for name, (t, n, t0, t1) in sorted(per.items())]
+        count = listed if listed is not None else sum(int(t.size) for t in times)
+        t0, t1 = join_spans((int(t.min()), int(t.max())) for t in times if t.size)
+        parts.append(TopicInfo(c.topic, c.msgtype, count, t0, t1, "ros1"))
+    return by_topic(parts)
 
 
 @dataclass

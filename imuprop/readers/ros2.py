@@ -27,7 +27,7 @@ from imuprop.errors import InputError
 from imuprop.model import Event
 from imuprop.progress import Progress
 from imuprop.readers.batches import DecodedBatch, RawBatch, decode_batch
-from imuprop.readers.container import Container, TopicInfo
+from imuprop.readers.container import Container, TopicInfo, join_spans
 from imuprop.readers.definitions import Deserializer
 
 _U8 = NDArray[np.uint8]
@@ -93,15 +93,13 @@ class SqliteBag(Container):
 
     def spanned(self, topic: TopicInfo) -> TopicInfo:
         """``topic`` with its record-time span (and its count, when nothing lists it): a scan of the table."""
-        count, t0, t1 = 0, None, None
-        for f in self.files:
-            ids = f.topic_ids.get(topic.name, [])
-            if ids:
-                n, lo, hi = _topic_span(self.path, f.path, f.db, ids, topic.name)
-                count += n
-                if lo is not None and hi is not None:
-                    t0 = lo if t0 is None else min(t0, lo)
-                    t1 = hi if t1 is None else max(t1, hi)
+        rows = [
+            _topic_span(self.path, f.path, f.db, ids, topic.name)
+            for f in self.files
+            if (ids := f.topic_ids.get(topic.name, []))
+        ]
+        count = sum(n for n, _, _ in rows)
+        t0, t1 = join_spans((lo, hi) for _, lo, hi in rows)
         return TopicInfo(topic.name, topic.msgtype, topic.count if self.counted else count, t0, t1, "cdr")
 
 
@@ -649,20 +647,16 @@ def _ros2_storages(reader: Any) -> list[Any]:
 
 def _ros2_topic(reader: Any, name: str, times: bool) -> TopicInfo:
     """A topic of an open ROS 2 bag; ``times`` adds its first and last record time (a query per storage)."""
-    t0 = t1 = None
+    spans: list[tuple[int | None, int | None]] = []
     for storage in _ros2_storages(reader) if times else ():
         db = getattr(storage, "dbconn", None)
         if db is None:
             from imuprop.readers.mcap import open_index, topics
 
-            spans = [(t.t0_ns, t.t1_ns) for t in topics(open_index(Path(storage.path))) if t.name == name]
-        else:
-            ids = [c.id for c in storage.connections if c.topic == name]
-            spans = [_topic_span(Path(reader.path), Path(storage.path), db, ids, name)[1:]] if ids else []
-        for lo, hi in spans:
-            if lo is not None and hi is not None:
-                t0 = lo if t0 is None else min(t0, lo)
-                t1 = hi if t1 is None else max(t1, hi)
+            spans += [(t.t0_ns, t.t1_ns) for t in topics(open_index(Path(storage.path))) if t.name == name]
+        elif ids := [c.id for c in storage.connections if c.topic == name]:
+            spans.append(_topic_span(Path(reader.path), Path(storage.path), db, ids, name)[1:])
+    t0, t1 = join_spans(spans)
     if t0 is None and reader.message_count and times:
         t0, t1 = reader.start_time, reader.end_time - 1
     info = reader.topics[name]
