@@ -47,7 +47,6 @@ class RawBatch:
         return self.buf[self.starts[i] : self.starts[i] + self.lengths[i]].tobytes()
 
 
-
 def compact(batch: RawBatch) -> RawBatch:
     """The same payloads copied into a buffer of their own (payloads of one length side by side).
 

@@ -356,7 +356,6 @@ def concat(parts: Sequence[ImuArrays], offsets: Sequence[int]) -> ImuArrays:
     )
 
 
-
 #: ‖q‖ must be within this of 1 for ``Imu.orientation`` to count as a reference.
 UNIT_NORM_TOLERANCE = 1e-3
 

@@ -525,8 +525,6 @@ class _Located:
         return self.chunks[-1].data_start + self.chunks[-1].data_len - self.chunks[0].data_start if self.chunks else 0
 
 
-
-
 def _ros1_batches(
     bag: _Ros1Bag, conn_ids: set[int], progress: bool, label: str, events: list[Event]
 ) -> Iterator[RawBatch]:
