@@ -180,8 +180,7 @@ def main() -> None:
                 f"{fmt:13s} {r_ours:14,.0f} {r_base:15,.0f} {r_ours / r_base:5.1f}x "
                 f"{c_ours:10,.0f} {c_base:10,.0f} {c_ours / c_base:5.1f}x "
                 f"{ours['rss_mb']:9.0f} MB {ours['file_mb']:5.0f} MB {base['rss_mb']:10.0f} MB "
-                f"{ours['spread']:6.2f}x  "
-                + ("met" if not missed else "missed: " + ", ".join(missed))
+                f"{ours['spread']:6.2f}x  " + ("met" if not missed else "missed: " + ", ".join(missed))
             )
 
 

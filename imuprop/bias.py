@@ -22,7 +22,6 @@ from numpy.typing import ArrayLike, NDArray
 
 from imuprop import so3
 from imuprop.errors import ConfigError, InputError, ReferenceDataError
-from imuprop.integration import integrate
 from imuprop.model import BiasInfo, GyroStream
 from imuprop.options import DEFAULT_OMEGA, BiasMode, OmegaFrame, RunSpec, parse_bias
 from imuprop.reference import Alignment
@@ -277,17 +276,16 @@ def fit_bias(
         raise ReferenceDataError(
             f"{stream.source}: bias='fit': expected at least 2 reference samples inside the gyro span, found {n_ok}"
         )
-    ref_inv = so3.quat_conjugate(reference_wxyz[ok])
-    q0 = np.asarray(initial_wxyz, dtype=np.float64)
-    spec = RunSpec(method, solver, omega)
+    ref_inv, q0, spec = (
+        so3.quat_conjugate(reference_wxyz[ok]),
+        np.asarray(initial_wxyz, dtype=np.float64),
+        RunSpec(method, solver, omega),
+    )
+
+    pieces = [slice(0, len(stream))] if parts is None else parts
 
     def residual(b: FloatArray) -> FloatArray:
-        if parts is not None and len(parts) > 1:
-            traj = integrate_segments(stream, parts, q0, reference_wxyz, spec=spec, omega_frame=omega_frame, bias=b)
-        else:
-            traj = integrate(
-                stream, bias=b, initial=q0, method=method, solver=solver, omega=omega, omega_frame=omega_frame
-            )
+        traj = integrate_segments(stream, pieces, q0, reference_wxyz, spec=spec, omega_frame=omega_frame, bias=b)
         r = so3.quat_log(so3.quat_multiply(ref_inv, traj.quat_wxyz[ok]))
         return np.asarray(r.reshape(-1), dtype=np.float64)
 
@@ -297,12 +295,11 @@ def fit_bias(
         else np.asarray(start_rad_s, dtype=np.float64).reshape(3)
     )
     b, cost, iterations = _gauss_newton(residual, b0, max_iterations=max_iterations, tol=tol_rad_s)
-    rms_deg = float(np.degrees(np.sqrt(cost / n_ok)))
     return BiasInfo(
         mode="fit",
         rad_s=(float(b[0]), float(b[1]), float(b[2])),
         iterations=iterations,
-        rms_deg=rms_deg,
+        rms_deg=float(np.degrees(np.sqrt(cost / n_ok))),
         samples=n_ok,
         fit_run=spec.label,
     )

@@ -228,18 +228,8 @@ def integrate(
         check_stream(t_ns, w, stream.source)
 
     bias_arr = np.zeros(3) if b is None else np.ascontiguousarray(b)
-    out = _run_method(
-        m,
-        s,
-        o,
-        frame,
-        t_ns=t_ns,
-        w=w,
-        bias_arr=bias_arr,
-        q0=q0,
-        every=every,
-        screen=gimbal.screen_threshold(gimbal_margin_deg),
-    )
+    screen = gimbal.screen_threshold(gimbal_margin_deg)
+    out = _run_method(m, s, o, frame, t_ns=t_ns, w=w, bias_arr=bias_arr, q0=q0, every=every, screen=screen)
     if out.bad >= 0:
         check_stream(t_ns, w, stream.source)  # names the first offending sample, as before integration
         raise TimingError(
@@ -247,12 +237,10 @@ def integrate(
         )
     quat, euler, floored = out.quat, out.euler, out.floored
     screened = gimbal.screened_samples(out.n_runs, out.runs, quat, gimbal_margin_deg)
-    events = (
-        gimbal.flag_euler_output(quat, t_ns, gimbal_margin_deg, m, screened)
-        if euler is None or floored is None
-        else gimbal.euler_events(euler, t_ns, gimbal_margin_deg, floored, screened)
-    )
-
+    if euler is None or floored is None:
+        events = gimbal.flag_euler_output(quat, t_ns, gimbal_margin_deg, m, screened)
+    else:
+        events = gimbal.euler_events(euler, t_ns, gimbal_margin_deg, floored, screened)
     return Trajectory(
         t_ns=stream.t_ns,
         quat_wxyz=quat,

@@ -476,9 +476,11 @@ def test_one_topic_on_channels_of_different_definitions_is_refused(tmp_path: Pat
     store = get_typestore(Stores.ROS2_HUMBLE)
     imu = "sensor_msgs/msg/Imu"
     standard = store.generate_msgdef(imu)[0]
-    swapped = standard.replace("angular_velocity\n", "tmp_vector\n").replace(
-        "linear_acceleration\n", "angular_velocity\n"
-    ).replace("tmp_vector\n", "linear_acceleration\n")
+    swapped = (
+        standard.replace("angular_velocity\n", "tmp_vector\n")
+        .replace("linear_acceleration\n", "angular_velocity\n")
+        .replace("tmp_vector\n", "linear_acceleration\n")
+    )
     assert swapped != standard
     path = tmp_path / "two.mcap"
     with path.open("wb") as f:

@@ -145,7 +145,7 @@ def test_time_source_log_swaps_the_clocks(tmp_path: Path) -> None:
     assert np.array_equal(log.alt_t_ns, stream.t_ns)
     assert log.time_source == "log"
     assert header.time_source == "header"
-    with pytest.raises(ConfigError, match="--time-source"):
+    with pytest.raises(ConfigError, match="time_source"):
         imuprop.read(path, time_source="wall")
 
 
@@ -188,7 +188,7 @@ def test_several_imu_topics_are_listed_and_topic_selects(tmp_path: Path, name: s
     text = str(err.value)
     assert "/imu/a (200 messages, 200.0 Hz)" in text
     assert "/imu/b (100 messages, 100.0 Hz)" in text
-    assert "--topic" in text
+    assert "topic=NAME" in text
     got = imuprop.read(path, topic="/imu/b")
     assert len(got) == 100
     assert got.omega_b.tobytes() == _stream(n=100, seed=2, dt_ns=10_000_000).omega_b.tobytes()
@@ -967,17 +967,17 @@ def test_gyro_unit_deg_s_converts_a_bag_and_says_so(tmp_path: Path, name: str, k
     same = imuprop.read(path, gyro_unit="rad/s")
     assert same.omega_b.tobytes() == as_is.omega_b.tobytes()
     assert same.events == ()
-    with pytest.raises(ConfigError, match="--gyro-unit"):
+    with pytest.raises(ConfigError, match="gyro_unit"):
         imuprop.read(path, gyro_unit="rpm")
 
 
 @pytest.mark.parametrize(
     ("option", "flag"),
     [
-        ({"time_col": "t"}, "--time-col"),
-        ({"gyro_cols": ("a", "b", "c")}, "--gyro-cols"),
-        ({"time_unit": "ms"}, "--time-unit"),
-        ({"delimiter": ";"}, "--delimiter"),
+        ({"time_col": "t"}, "time_col"),
+        ({"gyro_cols": ("a", "b", "c")}, "gyro_cols"),
+        ({"time_unit": "ms"}, "time_unit"),
+        ({"delimiter": ";"}, "delimiter"),
     ],
 )
 def test_csv_options_on_a_bag_are_refused(tmp_path: Path, option: ReadKeywords, flag: str) -> None:
@@ -985,7 +985,7 @@ def test_csv_options_on_a_bag_are_refused(tmp_path: Path, option: ReadKeywords, 
 
     cases: tuple[tuple[str, BagOptions], ...] = (("log.bag", {}), ("bag", {"storage": "sqlite3"}), ("log.mcap", {}))
     for name, kw in cases:
-        path = write_bag(tmp_path / f"{flag[2:]}-{name}", _stream(n=50), **kw)
+        path = write_bag(tmp_path / f"{flag}-{name}", _stream(n=50), **kw)
         with pytest.raises(ConfigError, match=re.escape(flag)) as err:
             imuprop.read(path, **option)
         assert str(path) in str(err.value)
@@ -1010,21 +1010,21 @@ def test_bag_options_on_a_csv_are_refused(tmp_path: Path) -> None:
     assert len(imuprop.read(path)) == 100  # the time-source default is not an option given
     assert len(imuprop.read(path, time_source=None)) == 100
     cases: tuple[tuple[ReadKeywords, str], ...] = (
-        ({"topic": "/imu"}, "--topic"),
-        ({"time_source": "log"}, "--time-source"),
+        ({"topic": "/imu"}, "topic"),
+        ({"time_source": "log"}, "time_source"),
     )
     for option, flag in cases:
         with pytest.raises(ConfigError, match=re.escape(flag)) as err:
             imuprop.read(path, **option)
         assert str(path) in str(err.value)
-    with pytest.raises(ConfigError, match="--topic, --time-source apply to bag and MCAP logs only"):
+    with pytest.raises(ConfigError, match="topic, time_source: apply to bag and MCAP logs only"):
         imuprop.read(path, topic="/imu", time_source="header")
     out = tmp_path / "out.csv"
     ok = CliRunner().invoke(cli, ["integrate", str(path), "-o", str(out)])
     assert ok.exit_code == 0, ok.output
     refused = CliRunner().invoke(cli, ["integrate", str(path), "-o", str(tmp_path / "x.csv"), "--time-source", "log"])
     assert refused.exit_code == 1
-    assert "--time-source applies to bag and MCAP logs only" in refused.output
+    assert "--time-source: applies to bag and MCAP logs only" in refused.output
     assert "Traceback" not in refused.output
     info = CliRunner().invoke(cli, ["info", str(path), "--topic", "/imu"])
     assert info.exit_code == 1
@@ -1032,7 +1032,7 @@ def test_bag_options_on_a_csv_are_refused(tmp_path: Path) -> None:
     bag = write_bag(tmp_path / "log.bag", _stream(n=50))
     refused = CliRunner().invoke(cli, ["info", str(bag), "--delimiter", ";"])
     assert refused.exit_code == 1
-    assert "--delimiter applies to CSV logs only" in refused.output
+    assert "--delimiter: applies to CSV logs only" in refused.output
 
 
 def test_ros1_damaged_message_in_an_uncompressed_chunk(tmp_path: Path) -> None:
@@ -1162,7 +1162,7 @@ def test_all_header_stamps_equal_suggests_the_record_time(tmp_path: Path, name: 
     good = _stream(n=200)
     zero = replace(good, t_ns=np.zeros(200, np.int64))  # a driver that never sets the header
     path = write_bag(tmp_path / name, zero)
-    with pytest.raises(TimingError, match=r"all 200 samples sharing one header stamp \(t_ns=0\).*--time-source log"):
+    with pytest.raises(TimingError, match=r"all 200 samples sharing one header stamp \(t_ns=0\).*time_source='log'"):
         imuprop.read(path)
     by_log = imuprop.read(path, time_source="log")
     assert good.alt_t_ns is not None

@@ -120,7 +120,7 @@ def test_reference_from_orientation_and_time_source(tmp_path: Path) -> None:
 def test_several_imu_channels_are_listed(tmp_path: Path) -> None:
     a, b = _stream(n=100, seed=1), _stream(n=50, seed=2)
     path = write_bag(tmp_path / "log.mcap", [ImuTopic("/left", a), ImuTopic("/right", b)])
-    with pytest.raises(InputError, match="--topic") as err:
+    with pytest.raises(InputError, match="topic=NAME") as err:
         imuprop.read(path)
     assert "/left (100 messages, 250.0 Hz)" in str(err.value)
     assert "/right (50 messages, 250.0 Hz)" in str(err.value)

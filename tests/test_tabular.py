@@ -116,9 +116,9 @@ def test_rostopic_echo_layout(tmp_path: Path) -> None:
 
 def test_units_missing_asks_for_options(tmp_path: Path) -> None:
     path = write(tmp_path / "plain.csv", "t,gx,gy,gz\n0.0,1,2,3\n0.01,1,2,3\n")
-    with pytest.raises(UnitsError, match="--time-unit"):
+    with pytest.raises(UnitsError, match="time_unit="):
         imuprop.read(path)
-    with pytest.raises(UnitsError, match="--gyro-unit"):
+    with pytest.raises(UnitsError, match="gyro_unit="):
         imuprop.read(path, time_unit="s")
     stream = imuprop.read(path, time_unit="s", gyro_unit="deg/s")
     np.testing.assert_array_equal(stream.t_ns, [0, 10_000_000])
@@ -235,8 +235,8 @@ def test_a_short_row_inside_the_table_is_refused_with_its_line(tmp_path: Path) -
 @pytest.mark.parametrize(
     ("header", "message"),
     [
-        ("t_ns,gx_rad_s,gy_rad_s,gz_rad_s,wx_rad_s,wy_rad_s,wz_rad_s", "several column sets.*--gyro-cols"),
-        ("t_ns,timestamp_ns,gx_rad_s,gy_rad_s,gz_rad_s", "several columns could be the time.*--time-col"),
+        ("t_ns,gx_rad_s,gy_rad_s,gz_rad_s,wx_rad_s,wy_rad_s,wz_rad_s", "several column sets.*gyro_cols="),
+        ("t_ns,timestamp_ns,gx_rad_s,gy_rad_s,gz_rad_s", "several columns could be the time.*time_col="),
     ],
 )
 def test_ambiguous_columns_are_refused_not_guessed(tmp_path: Path, header: str, message: str) -> None:
@@ -257,7 +257,7 @@ def test_bad_delimiter_option(tmp_path: Path, delimiter: str) -> None:
     from imuprop.errors import ConfigError
 
     path = write(tmp_path / "log.csv", "t_ns,gx_rad_s,gy_rad_s,gz_rad_s\n0,1,2,3\n1,1,2,3\n")
-    with pytest.raises(ConfigError, match="--delimiter"):
+    with pytest.raises(ConfigError, match="delimiter"):
         imuprop.read(path, delimiter=delimiter)
 
 

@@ -150,9 +150,7 @@ def test_dropped_duplicates_give_the_clean_stream_and_its_integration(clean: Gyr
     assert np.array_equal(repaired.t_ns, clean.t_ns)
     assert np.array_equal(repaired.omega_b, clean.omega_b)
     assert [e.data["samples_touched"] for e in events] == [1, 1, 2]
-    assert list(summarize(s, events).repairs) == [
-        {"kind": "duplicate", "action": "dropped", "events": 3, "samples": 4}
-    ]
+    assert list(summarize(s, events).repairs) == [{"kind": "duplicate", "action": "dropped", "events": 3, "samples": 4}]
     a = integrate(repaired, method="quat", solver="exp", omega="cubic")
     b = integrate(clean, method="quat", solver="exp", omega="cubic")
     assert np.array_equal(a.quat_wxyz, b.quat_wxyz)

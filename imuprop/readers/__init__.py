@@ -170,31 +170,27 @@ def read_orientation_topic(path: str | Path, topic: str, **options: Any) -> Orie
 
 
 #: Options that mean something only for tables, and only for bags and MCAP files.
-TABLE_OPTIONS = {
-    "time_col": "--time-col",
-    "gyro_cols": "--gyro-cols",
-    "time_unit": "--time-unit",
-    "delimiter": "--delimiter",
-}
-CONTAINER_OPTIONS = {"topic": "--topic", "time_source": "--time-source"}
+TABLE_OPTIONS = ("time_col", "gyro_cols", "time_unit", "delimiter")
+CONTAINER_OPTIONS = ("topic", "time_source")
 
 
 def check_options(path: Path, spec: ReaderSpec, options: ReadOptions) -> ReadOptions:
     """``options``, refused when one given does not apply to the format of ``path``.
 
     Raises:
-        ConfigError: a CSV option (``--time-col``, ``--gyro-cols``, ``--time-unit``,
-            ``--delimiter``) for a bag or MCAP file, or a bag option (``--topic``,
-            ``--time-source``) for a table.
+        ConfigError: a CSV option (``time_col``, ``gyro_cols``, ``time_unit``,
+            ``delimiter``) for a bag or MCAP file, or a bag option (``topic``,
+            ``time_source``) for a table.
     """
     table = spec.format == "csv"
     wrong = TABLE_OPTIONS if not table else CONTAINER_OPTIONS
-    given = [flag for name, flag in wrong.items() if getattr(options, name) is not None]
+    given = [name for name in wrong if getattr(options, name) is not None]
     if given:
         kind = "bag and MCAP" if table else "CSV"
         raise ConfigError(
-            f"{path}: {', '.join(given)} {'applies' if len(given) == 1 else 'apply'} to {kind} logs only; "
-            f"this is a {'table' if table else spec.format} log"
+            f"{', '.join(given)}: {'applies' if len(given) == 1 else 'apply'} to {kind} logs only; "
+            f"{path} is a {'table' if table else spec.format} log",
+            param=given[0],
         )
     return options
 

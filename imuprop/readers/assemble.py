@@ -33,7 +33,7 @@ def _gyro_unit(source: str, topic: str, unit: str | None, t_ns: _I64) -> tuple[f
     if unit is None:
         return 1.0, {"gyro_unit": "rad/s", "gyro_unit_from": "convention"}, []
     if unit not in GYRO_UNITS:
-        raise ConfigError(f"--gyro-unit {unit}: expected one of {', '.join(GYRO_UNITS)}")
+        raise ConfigError(f"gyro_unit {unit}: expected one of {', '.join(GYRO_UNITS)}", param="gyro_unit")
     meta = {"gyro_unit": unit, "gyro_unit_from": "option"}
     if unit == "rad/s":
         return 1.0, meta, []
@@ -51,7 +51,7 @@ def _gyro_unit(source: str, topic: str, unit: str | None, t_ns: _I64) -> tuple[f
 def check_time_source(time_source: str | None) -> None:
     """Refuse anything but ``header``, ``log`` and ``None`` (the default, ``header``)."""
     if time_source not in ("header", "log", None):
-        raise ConfigError(f"--time-source: expected header or log, found {time_source!r}")
+        raise ConfigError(f"time_source: expected header or log, found {time_source!r}", param="time_source")
 
 
 def _clocks(source: str, topic: str, arrays: ImuArrays, log_ns: _I64, time_source: str) -> tuple[_I64, _I64]:
@@ -66,7 +66,7 @@ def _clocks(source: str, topic: str, arrays: ImuArrays, log_ns: _I64, time_sourc
         raise TimingError(
             f"{source}: topic {topic}: expected header stamps that advance, found all {t_ns.size} samples "
             f"sharing one header stamp (t_ns={int(t_ns[0])}) while their record times span "
-            f"{(int(log_ns.max()) - int(log_ns.min())) * 1e-9:.3f} s; use --time-source log for the record times"
+            f"{(int(log_ns.max()) - int(log_ns.min())) * 1e-9:.3f} s; use time_source='log' for the record times"
         )
     return t_ns, alt
 

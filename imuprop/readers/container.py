@@ -134,7 +134,7 @@ def choose_imu_topic(source: str, topics: Sequence[TopicInfo], wanted: str | Non
         raise InputError(f"{source}: expected a sensor_msgs/Imu topic, found {listed}")
     if len(imu) > 1:
         listed = ", ".join(_topic_line(t) for t in imu)
-        raise InputError(f"{source}: found {len(imu)} sensor_msgs/Imu topics: {listed}; choose one with --topic")
+        raise InputError(f"{source}: found {len(imu)} sensor_msgs/Imu topics: {listed}; choose one with topic=NAME")
     return imu[0]
 
 

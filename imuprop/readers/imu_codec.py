@@ -171,9 +171,7 @@ def _frame_ids(buf: _U8, pos: _I64, lengths: _I64, names: dict[bytes, int]) -> N
     return out
 
 
-def _fast(
-    buf: _U8, starts: _I64, lengths: _I64, encoding: str
-) -> tuple[_I64, _I64, _F64, _I64, _I64]:
+def _fast(buf: _U8, starts: _I64, lengths: _I64, encoding: str) -> tuple[_I64, _I64, _F64, _I64, _I64]:
     """Positions that fit the layout (ascending) and their stamps, kept tail doubles and frame_id slices.
 
     The first 16 bytes of every payload (ROS 1: seq, sec, nsec, frame_id
@@ -201,7 +199,13 @@ def _fast(
     if not np.all(fits):
         keep = np.flatnonzero(fits)
         cand, s_c, l_c, head, words, n, big = (
-            cand[keep], s_c[keep], l_c[keep], head[keep], words[keep], n[keep], big[keep]
+            cand[keep],
+            s_c[keep],
+            l_c[keep],
+            head[keep],
+            words[keep],
+            n[keep],
+            big[keep],
         )
     sec = words[:, 1].view("<i4").astype(np.int64)  # the same offsets in both layouts
     nsec = words[:, 2].astype(np.int64)

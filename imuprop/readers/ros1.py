@@ -595,9 +595,7 @@ def _doubled_index_event(bag: _Ros1Bag, chunk: _Chunk, index: Sequence[tuple[_I6
     )
 
 
-def _mapped_group(
-    whole: _U8, group: _Located, *, bag: _Ros1Bag, label: str, events: list[Event]
-) -> Iterator[RawBatch]:
+def _mapped_group(whole: _U8, group: _Located, *, bag: _Ros1Bag, label: str, events: list[Event]) -> Iterator[RawBatch]:
     """:func:`_indexed_batch` of uncompressed chunks read in the file's mapping, whose pages are let go after.
 
     The batch is not :attr:`RawBatch.mapped`, so it is compacted (copied) as soon

@@ -36,6 +36,7 @@ _SQL_BATCH = 65536
 #: Row ids per aggregated query: results of a few MB stay in cache (16 k rows read ~1.5x faster than 64 k).
 _SQL_RANGE = 16384
 
+
 @dataclass
 class _Sqlite:
     """One sqlite3 storage file opened directly, without counting its rows."""

@@ -167,8 +167,8 @@ def _delimiter_option(text: str) -> str | None:
         return named[text.lower()]
     if text.isspace() and text:
         return None if text != "\t" else "\t"
-    if len(text) != 1 or text in "\"\r\n":
-        raise ConfigError(f"--delimiter {text!r}: expected one character, tab or whitespace")
+    if len(text) != 1 or text in '"\r\n':
+        raise ConfigError(f"delimiter {text!r}: expected one character, tab or whitespace", param="delimiter")
     return text
 
 
@@ -428,7 +428,10 @@ def _axis_columns(header: TableHeader, pattern: re.Pattern[str], axes: str, what
     complete = [f for f in families.values() if all(a in f for a in axes)]
     if len(complete) > 1 and what:
         sets = "; ".join(",".join(f[a].name for a in axes) for f in complete)
-        raise InputError(f"{header.path}: several column sets could be the {what}s ({sets}); name one with --{what}s")
+        raise InputError(
+            f"{header.path}: several column sets could be the {what.replace('_cols', '')} columns ({sets}); "
+            f"name one with {what}=X,Y,Z"
+        )
     return [complete[0][a] for a in axes] if complete else None
 
 
@@ -455,7 +458,7 @@ def time_column(header: TableHeader, spec: str | None) -> Column:
     if len(found) > 1:
         raise InputError(
             f"{header.path}: several columns could be the time ({', '.join(c.name for c in found)}); "
-            "name one with --time-col"
+            "name one with time_col=NAME"
         )
     if found:
         return found[0]
@@ -481,7 +484,7 @@ def resolve_time_unit(header: TableHeader, col: Column, option: str | None) -> s
             )
         return unit
     if option is None:
-        raise UnitsError(f"{header.path}: time column {col.name!r} states no unit; pass --time-unit s|ms|us|ns")
+        raise UnitsError(f"{header.path}: time column {col.name!r} states no unit; pass time_unit='s|ms|us|ns'")
     unit = _TIME_UNIT_ALIASES.get(option.lower())
     if unit is None:
         raise UnitsError(f"time_unit {option!r}: expected s, ms, us or ns", param="time_unit")
@@ -507,7 +510,7 @@ def resolve_gyro_unit(header: TableHeader, cols: Sequence[Column], option: str |
         return unit, "header"
     if option is None:
         raise UnitsError(
-            f"{header.path}: gyro columns {', '.join(c.name for c in cols)} state no unit; pass --gyro-unit rad/s|deg/s"
+            f"{header.path}: gyro columns {', '.join(c.name for c in cols)} state no unit; pass gyro_unit='rad/s|deg/s'"
         )
     unit = _GYRO_UNIT_ALIASES.get(option.lower())
     if unit is None:
@@ -546,11 +549,11 @@ def recognise(header: TableHeader, options: ReadOptions) -> Layout:
                 param="gyro_cols",
             )
     else:
-        found = _axis_columns(header, _GYRO_NAME, "xyz", "gyro-col")
+        found = _axis_columns(header, _GYRO_NAME, "xyz", "gyro_cols")
         if found is None:
             raise InputError(
                 f"{header.path}: no gyro columns recognised (expected e.g. gx,gy,gz / wx,wy,wz / gyro_x… or "
-                f"--gyro-cols X,Y,Z); columns: {', '.join(header.names)}"
+                f"gyro_cols='X,Y,Z'); columns: {', '.join(header.names)}"
             )
         gyro = found
     time_unit = resolve_time_unit(header, tcol, options.time_unit)
