@@ -23,7 +23,7 @@ from numpy.typing import ArrayLike, NDArray
 from imuprop import so3
 from imuprop.errors import ConfigError, InputError, ReferenceDataError
 from imuprop.model import BiasInfo, GyroStream
-from imuprop.options import DEFAULT_OMEGA, BiasMode, OmegaFrame, RunSpec, parse_bias
+from imuprop.options import DEFAULT_METHOD, DEFAULT_OMEGA, DEFAULT_SOLVER, BiasMode, OmegaFrame, RunSpec, parse_bias
 from imuprop.reference import Alignment
 from imuprop.segments import integrate_segments
 
@@ -229,8 +229,8 @@ def fit_bias(
     reference_wxyz: FloatArray,
     *,
     initial_wxyz: ArrayLike,
-    method: str = "quat",
-    solver: str = "exp",
+    method: str = DEFAULT_METHOD,
+    solver: str = DEFAULT_SOLVER,
     omega: str = DEFAULT_OMEGA,
     omega_frame: str = OmegaFrame.BODY,
     parts: Sequence[slice] | None = None,
