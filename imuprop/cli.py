@@ -65,6 +65,17 @@ def flag_message(exc: ImuPropError, flags: Mapping[str, str]) -> str:
     return _PARAM_VALUE.sub(spell, text)
 
 
+def _cli_error(exc: ImuPropError, aliases: Mapping[str, str] | None = None) -> click.ClickException:
+    """``exc`` as click's one-line error, its parameters spelled as the running command's flags.
+
+    ``aliases`` names library parameters whose flag differs from their name at
+    that call (``columns`` is ``--reference-cols``).
+    """
+    command = click.get_current_context().command
+    flags = {p.name: max(p.opts, key=len) for p in command.params if isinstance(p, click.Option) and p.name}
+    return click.ClickException(flag_message(exc, {**flags, **(aliases or {})}))
+
+
 class ImuPropCommand(click.Command):
     """A command that turns :class:`ImuPropError` into a one-line exit 1 naming its own flags."""
 
@@ -73,8 +84,7 @@ class ImuPropCommand(click.Command):
         try:
             return super().invoke(ctx)
         except ImuPropError as exc:
-            flags = {p.name: max(p.opts, key=len) for p in self.params if isinstance(p, click.Option) and p.name}
-            raise click.ClickException(flag_message(exc, flags | getattr(exc, "flags", {}))) from None
+            raise _cli_error(exc) from None
 
 
 class ImuPropGroup(click.Group):
@@ -84,13 +94,12 @@ class ImuPropGroup(click.Group):
 
 
 @contextmanager
-def _named(**flags: str) -> Iterator[None]:
+def _named(**aliases: str) -> Iterator[None]:
     """Errors raised inside name these library parameters by these flags (``columns`` is ``--reference-cols``)."""
     try:
         yield
     except ImuPropError as exc:
-        exc.flags = {**getattr(exc, "flags", {}), **flags}  # type: ignore[attr-defined]
-        raise
+        raise _cli_error(exc, aliases) from None
 
 
 def _choice(enum: type[StrEnum]) -> click.Choice[str]:

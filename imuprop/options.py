@@ -11,6 +11,7 @@ that need it, so the command line can build its options without it.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
 from decimal import ROUND_HALF_UP, Context, Decimal, InvalidOperation
 from enum import StrEnum
@@ -131,8 +132,8 @@ def choice(enum: type[E], value: object, param: str) -> E:
     try:
         return enum(str(value).strip().lower())
     except ValueError:
-        names = "|".join(e.value for e in enum)
-        raise ConfigError(f"{param} {value!r}: unknown; expected {names}", param=param) from None
+        allowed = ", ".join(e.value for e in enum)
+        raise ConfigError(f"{param} {value}: expected one of {allowed}", param=param) from None
 
 
 def default_solver(method: str) -> Solver:
@@ -240,7 +241,7 @@ def parse_runs(text: str) -> tuple[RunSpec, ...]:
     return tuple(dict.fromkeys(out))
 
 
-def run_specs(runs: RunSpec | str | tuple[RunSpec | str, ...] | list[RunSpec | str]) -> tuple[RunSpec, ...]:
+def run_specs(runs: RunSpec | str | Sequence[RunSpec | str]) -> tuple[RunSpec, ...]:
     """Runs given as specs, ``method[/solver[/omega]]`` strings, or runs-list text (:func:`parse_runs`)."""
     if isinstance(runs, RunSpec):
         return (runs,)
@@ -481,7 +482,7 @@ class TimingPolicy:
         for f in fields(self):
             if f.name != "gap_factor":
                 # Text becomes members here (the fields accept either), so the policy compares by identity later.
-                object.__setattr__(self, f.name, _policy_choice(getattr(self, f.name), f.name))
+                object.__setattr__(self, f.name, choice(_POLICY_ENUMS[f.name], getattr(self, f.name), f.name))
 
     @classmethod
     def from_options(cls, options: dict[str, Any] | None) -> TimingPolicy:
@@ -502,15 +503,6 @@ _POLICY_ENUMS: dict[str, type[StrEnum]] = {
     "on_nonfinite": OnNonfinite,
     "on_gap": OnGap,
 }
-
-
-def _policy_choice(value: object, name: str) -> StrEnum:
-    enum = _POLICY_ENUMS[name]
-    try:
-        return enum(str(value))
-    except ValueError:
-        allowed = ", ".join(e.value for e in enum)
-        raise ConfigError(f"{name} {value}: expected one of {allowed}", param=name) from None
 
 
 __all__ = [

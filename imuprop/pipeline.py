@@ -105,7 +105,7 @@ def run(
         ReferenceDataError: the reference does not overlap the stream.
         ConfigError: contradicting or unknown options.
     """
-    specs = run_specs(list(runs) if isinstance(runs, Sequence) and not isinstance(runs, str) else runs)
+    specs = run_specs(runs)
     pol = policy if isinstance(policy, TimingPolicy) else TimingPolicy.from_options(dict(policy or {}))
     loaded = association.resolve_reference(reference, stream)  # before any work: a bad path fails fast
     prepared = quality.prepare(stream, pol)

@@ -836,7 +836,7 @@ def _repair_gaps(
     return [_mark(e, action, 0, **({} if (e.t0_ns, e.t1_ns) in in_raw else {"opened_by_repair": True})) for e in gaps]
 
 
-def repair(stream: GyroStream, policy: TimingPolicy | None = None, **_: Any) -> tuple[GyroStream, list[Event]]:
+def repair(stream: GyroStream, policy: TimingPolicy | None = None) -> tuple[GyroStream, list[Event]]:
     """Detect anomalies and repair the stream by ``policy``.
 
     Steps, in order: non-finite rows, backward steps, duplicates, gaps. Each
