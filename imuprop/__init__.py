@@ -77,6 +77,7 @@ def integrate(
     initial: str | ArrayLike | None = None,
     renormalize: str | int = DEFAULT_RENORMALIZE,
     gimbal_margin_deg: float = DEFAULT_GIMBAL_MARGIN_DEG,
+    progress: bool = False,
 ) -> Trajectory:
     """Integrate one run over a stream (see :func:`imuprop.integration.integrate` for every argument)."""
     from imuprop.integration import integrate as _integrate
@@ -91,6 +92,7 @@ def integrate(
         initial=initial,
         renormalize=renormalize,
         gimbal_margin_deg=gimbal_margin_deg,
+        progress=progress,
     )
 
 
@@ -107,6 +109,7 @@ def compare(
     gimbal_margin_deg: float = DEFAULT_GIMBAL_MARGIN_DEG,
     time_offset_ns: int = 0,
     policy: TimingPolicy | Mapping[str, Any] | None = None,
+    progress: bool = False,
 ) -> Report:
     """Run several integrations and measure their drift (see :func:`imuprop.pipeline.run` for every argument).
 
@@ -128,6 +131,7 @@ def compare(
         gimbal_margin_deg=gimbal_margin_deg,
         time_offset_ns=time_offset_ns,
         policy=policy,
+        progress=progress,
     ).report
 
 

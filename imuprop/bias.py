@@ -24,6 +24,7 @@ from imuprop import so3
 from imuprop.errors import ConfigError, InputError, ReferenceDataError
 from imuprop.model import BiasInfo, GyroStream
 from imuprop.options import DEFAULT_METHOD, DEFAULT_OMEGA, DEFAULT_SOLVER, BiasMode, OmegaFrame, RunSpec, parse_bias
+from imuprop.progress import Progress
 from imuprop.reference import Alignment
 from imuprop.segments import integrate_segments
 
@@ -224,6 +225,29 @@ def _gauss_newton(
     return b, cost, iterations
 
 
+@dataclass(frozen=True)
+class _FitResidual:
+    """b ↦ the stacked rotation vectors log(q_ref⁻¹ ⊗ q(b)) at the reference's samples, q(b) integrated for ω − b."""
+
+    stream: GyroStream
+    pieces: Sequence[slice]
+    q0: FloatArray
+    reference_wxyz: FloatArray
+    ok: NDArray[np.bool_]  # the samples the reference has
+    spec: RunSpec
+    omega_frame: str
+    bar: Progress
+
+    def __call__(self, b: FloatArray) -> FloatArray:
+        traj = integrate_segments(
+            self.stream, self.pieces, self.q0, self.reference_wxyz, spec=self.spec, omega_frame=self.omega_frame, bias=b
+        )
+        ref_inv = so3.quat_conjugate(self.reference_wxyz[self.ok])
+        r = so3.quat_log(so3.quat_multiply(ref_inv, traj.quat_wxyz[self.ok]))
+        self.bar.advance()
+        return np.asarray(r.reshape(-1), dtype=np.float64)
+
+
 def fit_bias(
     stream: GyroStream,
     reference_wxyz: FloatArray,
@@ -237,6 +261,7 @@ def fit_bias(
     start_rad_s: ArrayLike | None = None,
     max_iterations: int = 20,
     tol_rad_s: float = 1e-11,
+    progress: bool = False,
 ) -> BiasInfo:
     """The constant bias minimising Σ‖log(q_ref⁻¹ ⊗ q(b))‖² over the reference's samples.
 
@@ -262,6 +287,8 @@ def fit_bias(
         start_rad_s: first guess instead of the rate-difference estimate.
         max_iterations: Gauss–Newton iterations at most.
         tol_rad_s: stop when a step is smaller than this.
+        progress: a progress bar on a terminal, by integration of the fit
+            (the bar's end is an upper bound: the fit usually stops before).
 
     Returns:
         ``BiasInfo(mode="fit")`` with ``iterations``, ``rms_deg``
@@ -276,32 +303,24 @@ def fit_bias(
         raise ReferenceDataError(
             f"{stream.source}: bias='fit': expected at least 2 reference samples inside the gyro span, found {n_ok}"
         )
-    ref_inv, q0, spec = (
-        so3.quat_conjugate(reference_wxyz[ok]),
-        np.asarray(initial_wxyz, dtype=np.float64),
-        RunSpec(method, solver, omega),
-    )
-
+    q0 = np.asarray(initial_wxyz, dtype=np.float64)
     pieces = [slice(0, len(stream))] if parts is None else parts
-
-    def residual(b: FloatArray) -> FloatArray:
-        traj = integrate_segments(stream, pieces, q0, reference_wxyz, spec=spec, omega_frame=omega_frame, bias=b)
-        r = so3.quat_log(so3.quat_multiply(ref_inv, traj.quat_wxyz[ok]))
-        return np.asarray(r.reshape(-1), dtype=np.float64)
-
+    bar = Progress(4 * max_iterations + 1, "fitting the bias", enabled=progress)
+    fit = _FitResidual(stream, pieces, q0, reference_wxyz, ok, RunSpec(method, solver, omega), omega_frame, bar)
     b0 = (
         _rate_initial_guess(stream.t_ns, stream.omega_b, reference_wxyz, omega_frame)
         if start_rad_s is None
         else np.asarray(start_rad_s, dtype=np.float64).reshape(3)
     )
-    b, cost, iterations = _gauss_newton(residual, b0, max_iterations=max_iterations, tol=tol_rad_s)
+    with bar:
+        b, cost, iterations = _gauss_newton(fit, b0, max_iterations=max_iterations, tol=tol_rad_s)
     return BiasInfo(
         mode="fit",
         rad_s=(float(b[0]), float(b[1]), float(b[2])),
         iterations=iterations,
         rms_deg=float(np.degrees(np.sqrt(cost / n_ok))),
         samples=n_ok,
-        fit_run=spec.label,
+        fit_run=fit.spec.label,
     )
 
 
@@ -320,6 +339,7 @@ def estimate(
     alignment: Alignment,
     omega_frame: str = OmegaFrame.BODY,
     parts: Sequence[slice] | None = None,
+    progress: bool = False,
 ) -> BiasInfo:
     """The bias stage: ``none``, ``static`` (over the whole repaired stream), ``fit`` or a given ``X,Y,Z``.
 
@@ -330,6 +350,7 @@ def estimate(
         alignment: what is integrated and the reference there (``fit`` needs one).
         omega_frame: ``body`` or ``world``.
         parts: segments integrated on their own (``on_gap="split"``).
+        progress: a progress bar on a terminal for the fit.
 
     Raises:
         ConfigError: ``fit`` without a reference.
@@ -344,7 +365,12 @@ def estimate(
     if alignment.reference_wxyz is None:
         raise ConfigError("bias 'fit': expected a reference to fit against, found none", param="bias")
     return fit_bias(
-        alignment.work, alignment.reference_wxyz, initial_wxyz=alignment.q0_wxyz, omega_frame=omega_frame, parts=parts
+        alignment.work,
+        alignment.reference_wxyz,
+        initial_wxyz=alignment.q0_wxyz,
+        omega_frame=omega_frame,
+        parts=parts,
+        progress=progress,
     )
 
 

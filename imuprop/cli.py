@@ -32,6 +32,7 @@ from imuprop.options import (
     TimeSource,
     TimingPolicy,
 )
+from imuprop.progress import Stopwatch
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -124,7 +125,29 @@ def _triple(_ctx: click.Context, _param: click.Parameter, value: str | None) -> 
     return parts
 
 
+def _set_quiet(ctx: click.Context, _param: click.Parameter, value: bool) -> None:
+    if value:
+        ctx.meta["imuprop.quiet"] = True
+
+
+quiet_option = click.option(
+    "-q",
+    "--quiet",
+    is_flag=True,
+    expose_value=False,
+    is_eager=True,
+    callback=_set_quiet,
+    help="No progress bars or compile notices (they only ever show on a terminal).",
+)
+
+
+def _progress() -> bool:
+    """Whether progress bars and notices may show (they still need stderr to be a terminal)."""
+    return not click.get_current_context().meta.get("imuprop.quiet", False)
+
+
 read_options = _stack(
+    quiet_option,
     click.option("--topic", help="IMU topic or channel (chosen automatically when there is only one)."),
     click.option(
         "--time-source",
@@ -222,7 +245,7 @@ def _read(log: str, kw: dict[str, Any]) -> Any:
         gyro_unit=kw.get("gyro_unit"),
         time_unit=kw.get("time_unit"),
         delimiter=kw.get("delimiter"),
-        progress=sys.stderr.isatty(),
+        progress=_progress() and sys.stderr.isatty(),
     )
 
 
@@ -271,15 +294,19 @@ def _reference(log: str, stream: Any, kw: dict[str, Any]) -> Any:
         )
 
 
-def _pipeline(log: str, kw: dict[str, Any], runs: list[Any]) -> Any:
+def _pipeline(log: str, kw: dict[str, Any], runs: list[Any], watch: Stopwatch | None = None) -> Any:
     from imuprop.options import parse_time_offset_ns
     from imuprop.pipeline import run
 
-    stream = _read(log, kw)
+    watch = watch if watch is not None else Stopwatch()
+    with watch.stage("read"):
+        stream = _read(log, kw)
+    with watch.stage("reference"):
+        reference = _reference(log, stream, kw)
     return run(
         stream,
         runs=runs,
-        reference=_reference(log, stream, kw),
+        reference=reference,
         bias=kw["bias"],
         initial=kw["initial"],
         omega_frame=kw["omega_frame"],
@@ -288,11 +315,14 @@ def _pipeline(log: str, kw: dict[str, Any], runs: list[Any]) -> Any:
         time_offset_ns=parse_time_offset_ns(kw.get("time_offset") or "0"),
         align=kw.get("align") or "auto",
         policy=_policy(kw),
+        progress=_progress(),
+        stopwatch=watch,
     )
 
 
 @click.group(cls=ImuPropGroup, context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 110})
 @click.version_option(__version__, prog_name="imuprop")
+@quiet_option
 def cli() -> None:
     """Turn recorded gyroscope streams into orientation, and say how far it drifts."""
 
@@ -318,21 +348,27 @@ def integrate(log: str, outputs: tuple[str, ...], report_path: str | None, **kw:
         raise click.UsageError("expected at least one -o OUT or --report FILE.json")
     for out in (*outputs, *([report_path] if report_path and report_path != "-" else [])):
         writers.check_output(out, inputs=(log, kw.get("reference")))
-    result = _pipeline(log, kw, [_run_spec(kw)])
+    watch = Stopwatch()
+    result = _pipeline(log, kw, [_run_spec(kw)], watch)
     for out in outputs:
-        for path in writers.write(out, result):
+        with watch.stage(f"write {out}"):
+            written = writers.write(out, result, progress=_progress())
+        for path in written:
             click.echo(f"wrote {path}", err=True)
     if report_path:
-        _write_report(report_path, result)
+        _write_report(report_path, result, watch)
     from imuprop.textreport import format_integrate
 
     click.echo(format_integrate(result), err=report_path == "-")
 
 
-def _write_report(report_path: str, result: Any) -> None:
+def _write_report(report_path: str, result: Any, watch: Stopwatch) -> None:
+    """Write the JSON report, its ``timings_s`` up to this point (every other writer has run)."""
     from imuprop import writers
+    from imuprop.pipeline import with_timings
     from imuprop.writers.report import dumps
 
+    result = with_timings(result, watch)
     if report_path == "-":
         click.echo(dumps(result.report), nl=False)
     else:
@@ -377,13 +413,16 @@ def compare(log: str, runs: str, report_path: str | None, rrd_path: str | None, 
         if out and out != "-":
             writers.check_output(out, inputs=(log, kw.get("reference")))
     specs = list(parse_runs(runs))
-    result = _pipeline(log, kw, specs)
+    watch = Stopwatch()
+    result = _pipeline(log, kw, specs, watch)
     click.echo(format_compare(result.report), err=report_path == "-")
-    if report_path:
-        _write_report(report_path, result)
     if rrd_path:
-        for path in writers.write(rrd_path, result):
+        with watch.stage(f"write {rrd_path}"):
+            written = writers.write(rrd_path, result, progress=_progress())
+        for path in written:
             click.echo(f"wrote {path}", err=True)
+    if report_path:
+        _write_report(report_path, result, watch)
 
 
 @cli.command()
@@ -475,7 +514,7 @@ def info(log: str, json_path: str | None, gap_factor: float | None, **kw: Any) -
         topic=kw.get("topic"),
         time_source=kw["time_source"],
         gap_factor=gap_factor,
-        progress=sys.stderr.isatty(),
+        progress=_progress() and sys.stderr.isatty(),
         **options,
     )
     if json_path is None:

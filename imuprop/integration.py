@@ -8,23 +8,19 @@ Three formulations of the same kinematics (conventions in ``docs/design.md``, ma
 
 Each is stepped by a solver (``exp``, ``rk4``, ``forward``) under an assumption on
 how ω varies between samples (``zoh``, ``linear``, ``cubic``). The sequential
-loops live in :mod:`imuprop.kernels` (numba); that module is imported on the
-first integration only, so importing :mod:`imuprop` stays fast.
+loops live in :mod:`imuprop.kernels` (numba), driven block by block by
+:mod:`imuprop.propagate`; they are imported on the first integration only, so
+importing :mod:`imuprop` stays fast.
 """
 
 from __future__ import annotations
 
-import time
-from collections.abc import Sequence
-from dataclasses import dataclass
-from typing import Any
-
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from imuprop import gimbal, so3
+from imuprop import gimbal, propagate, so3
 from imuprop.errors import ConfigError, TimingError
-from imuprop.model import GyroStream, Trajectory
+from imuprop.model import Event, GyroStream, Trajectory
 from imuprop.options import (
     DEFAULT_GIMBAL_MARGIN_DEG,
     DEFAULT_METHOD,
@@ -83,26 +79,6 @@ def _bias(bias: str | ArrayLike | None) -> FloatArray | None:
     return choice_
 
 
-def _run_kernel(
-    kernel: Any, n: int, args: Sequence[Any], outs: Sequence[NDArray[Any]], runs: IntArray
-) -> tuple[float, int, int]:
-    """Run ``kernel(*args, *outs, runs)``.
-
-    A two-sample call first compiles the kernel or loads it from numba's cache,
-    so the rate measured is the loop, not the compiler.
-
-    Returns:
-        (samples per second of the compiled loop alone, first sample failing the
-        kernel's checks or −1, number of screened runs).
-    """
-    t_small, w_small = args[0][:2], args[1][:2]
-    kernel(t_small, w_small, *args[2:], *(o[:2] for o in outs), runs)
-    start = time.perf_counter()
-    bad, n_runs = kernel(*args, *outs, runs)
-    elapsed = time.perf_counter() - start
-    return (n / elapsed if elapsed > 0 else float("inf")), int(bad), int(n_runs)
-
-
 def _parse_run(method: str, solver: str, omega: str, omega_frame: str) -> tuple[Method, Solver, OmegaModel, str]:
     """The run's method, solver, ω model and frame, or the ConfigError saying what is wrong."""
     m = choice(Method, method, "method")
@@ -113,22 +89,6 @@ def _parse_run(method: str, solver: str, omega: str, omega_frame: str) -> tuple[
     if why is not None:
         raise ConfigError(why, param="solver")
     return m, s, o, frame.value
-
-
-@dataclass
-class _KernelOutput:
-    """What one kernel run wrote and returned (see :func:`_run_kernel`)."""
-
-    quat: FloatArray
-    runs: IntArray
-    rate: float = float("nan")
-    bad: int = -1
-    n_runs: int = 0
-    norm_error: FloatArray | None = None
-    orth_error: FloatArray | None = None
-    det_error: FloatArray | None = None
-    euler: FloatArray | None = None
-    floored: NDArray[np.uint8] | None = None
 
 
 def _run_method(
@@ -143,39 +103,25 @@ def _run_method(
     q0: FloatArray,
     every: int,
     screen: float,
-) -> _KernelOutput:
-    """Allocate the outputs of the method's kernel and run it over the whole stream.
+    progress: bool,
+) -> propagate.Output:
+    """Run the combination's kernels over the whole stream (:mod:`imuprop.propagate`).
 
-    The kernels check the stream, subtract the bias and screen for gimbal lock in their one pass.
+    The kernels check the stream, subtract the bias and screen for gimbal lock as they go.
     """
-    from imuprop import kernels as kn
+    p = propagate.plan(m, s, o)
+    e0 = np.ascontiguousarray(so3.quat_to_euler_zyx(q0)) if m is Method.EULER else np.zeros(3)
+    x = propagate.Inputs(t_ns, w, bias_arr, q0, e0, 0 if frame == OmegaFrame.BODY else 1, every, screen)
+    out = propagate.allocate(p, t_ns.size, gimbal.MAX_SCREENED_RUNS)
+    return propagate.run(p, x, out, label=f"{m.value}/{s.value}/{o.value}", progress=progress)
 
-    model = {OmegaModel.ZOH: kn.ZOH, OmegaModel.LINEAR: kn.LINEAR, OmegaModel.CUBIC: kn.CUBIC}[o]
-    fr = kn.BODY if frame == OmegaFrame.BODY else kn.WORLD
-    sv = {Solver.EXP: kn.EXP, Solver.RK4: kn.RK4, Solver.FORWARD: kn.FORWARD}[s]
-    n = t_ns.size
-    out = _KernelOutput(np.empty((n, 4)), np.empty((gimbal.MAX_SCREENED_RUNS, 2), dtype=np.int64))
-    if m is Method.QUAT:
-        out.norm_error = np.empty(n)
-        outs: tuple[NDArray[Any], ...] = (out.quat, out.norm_error)
-        if s is Solver.EXP:
-            args: tuple[Any, ...] = (t_ns, w, bias_arr, q0, model, fr, every, screen)
-            out.rate, out.bad, out.n_runs = _run_kernel(kn.quat_exp_run, n, args, outs, out.runs)
-        else:
-            args = (t_ns, w, bias_arr, q0, model, fr, every, sv, screen)
-            out.rate, out.bad, out.n_runs = _run_kernel(kn.quat_ode_run, n, args, outs, out.runs)
-    elif m is Method.MATRIX:
-        out.orth_error, out.det_error = np.empty(n), np.empty(n)
-        args = (t_ns, w, bias_arr, q0, model, fr, every, sv, screen)
-        outs = (out.quat, out.orth_error, out.det_error)
-        out.rate, out.bad, out.n_runs = _run_kernel(kn.matrix_integrate_run, n, args, outs, out.runs)
-    else:
-        out.euler, out.floored = np.empty((n, 3)), np.empty(n, dtype=np.uint8)
-        e0 = np.ascontiguousarray(so3.quat_to_euler_zyx(q0))
-        args = (t_ns, w, bias_arr, e0, model, fr, sv, screen)
-        outs = (out.euler, out.quat, out.floored)
-        out.rate, out.bad, out.n_runs = _run_kernel(kn.euler_integrate_run, n, args, outs, out.runs)
-    return out
+
+def _gimbal_events(out: propagate.Output, t_ns: IntArray, margin_deg: float, m: Method) -> tuple[Event, ...]:
+    """The run's gimbal-lock events, from the samples the kernels screened."""
+    screened = gimbal.screened_samples(out.n_runs, out.runs, out.quat, margin_deg)
+    if out.euler is None or out.floored is None:
+        return tuple(gimbal.flag_euler_output(out.quat, t_ns, margin_deg, m, screened))
+    return tuple(gimbal.euler_events(out.euler, t_ns, margin_deg, out.floored, screened))
 
 
 def integrate(
@@ -189,6 +135,7 @@ def integrate(
     initial: str | ArrayLike | None = None,
     renormalize: str | int = DEFAULT_RENORMALIZE,
     gimbal_margin_deg: float = DEFAULT_GIMBAL_MARGIN_DEG,
+    progress: bool = False,
 ) -> Trajectory:
     """Integrate ``stream.omega_b`` to orientation.
 
@@ -206,6 +153,8 @@ def integrate(
         renormalize: ``every``, ``never`` or N (every N-th step) for the quaternion
             norm / matrix orthonormality; no effect on ``euler``.
         gimbal_margin_deg: |cos pitch| < sin(margin) is reported as gimbal lock.
+        progress: on a terminal, say before compiling the kernels and draw a
+            progress bar when the run lasts.
 
     Returns:
         The trajectory at every sample of the stream, numerical-drift arrays,
@@ -229,21 +178,17 @@ def integrate(
 
     bias_arr = np.zeros(3) if b is None else np.ascontiguousarray(b)
     screen = gimbal.screen_threshold(gimbal_margin_deg)
-    out = _run_method(m, s, o, frame, t_ns=t_ns, w=w, bias_arr=bias_arr, q0=q0, every=every, screen=screen)
+    out = _run_method(
+        m, s, o, frame, t_ns=t_ns, w=w, bias_arr=bias_arr, q0=q0, every=every, screen=screen, progress=progress
+    )
     if out.bad >= 0:
         check_stream(t_ns, w, stream.source)  # names the first offending sample, as before integration
         raise TimingError(
             f"{stream.source}: expected increasing timestamps and finite rates, not so at sample {out.bad}"
         )
-    quat, euler, floored = out.quat, out.euler, out.floored
-    screened = gimbal.screened_samples(out.n_runs, out.runs, quat, gimbal_margin_deg)
-    if euler is None or floored is None:
-        events = gimbal.flag_euler_output(quat, t_ns, gimbal_margin_deg, m, screened)
-    else:
-        events = gimbal.euler_events(euler, t_ns, gimbal_margin_deg, floored, screened)
     return Trajectory(
         t_ns=stream.t_ns,
-        quat_wxyz=quat,
+        quat_wxyz=out.quat,
         method=m.value,
         solver=s.value,
         omega_model=o.value,
@@ -252,8 +197,8 @@ def integrate(
         norm_error=out.norm_error,
         orthogonality_error=out.orth_error,
         det_error=out.det_error,
-        euler_rpy_rad=euler,
-        events=tuple(events),
+        euler_rpy_rad=out.euler,
+        events=_gimbal_events(out, t_ns, gimbal_margin_deg, m),
         samples_per_s=out.rate,
     )
 

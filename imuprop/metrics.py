@@ -41,6 +41,7 @@ from imuprop.errors import ReferenceDataError
 from imuprop.gimbal import gimbal_departures
 from imuprop.model import Drift, RunResult, Trajectory
 from imuprop.options import Method
+from imuprop.progress import Progress
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -220,6 +221,8 @@ def score(
     trajectories: Sequence[Trajectory],
     reference_wxyz: FloatArray | None,
     drift_mask: NDArray[np.bool_] | None = None,
+    *,
+    progress: bool = False,
 ) -> Scoring:
     """Measure every run's drift and numerical drift: the scoring stage.
 
@@ -232,6 +235,7 @@ def score(
         trajectories: runs over the same samples.
         reference_wxyz: ``(N, 4)`` the reference at those samples, NaN where it has none.
         drift_mask: ``(N,)`` the samples drift is measured at, or ``None`` for all.
+        progress: a progress bar on a terminal, by run, when scoring lasts.
     """
     runs = with_departures(trajectories)
     yard_q, against, yard_index, note = reference_wxyz, "reference" if reference_wxyz is not None else None, None, None
@@ -243,29 +247,44 @@ def score(
             "(highest-order ω model and solver); these figures are differences between methods, not errors"
         )
     outputs = []
-    for i, traj in enumerate(runs):
-        err = attitude_error(traj.quat_wxyz, yard_q) if yard_q is not None else None
-        measured = err if err is None or drift_mask is None or reference_wxyz is None else _masked(err, drift_mask)
-        numerical = numerical_drift(traj)
-        result = RunResult(
-            method=traj.method,
-            solver=traj.solver,
-            omega=traj.omega_model,
-            samples_per_s=traj.samples_per_s,
-            final_quat_wxyz=(
-                float(traj.quat_wxyz[-1, 0]),
-                float(traj.quat_wxyz[-1, 1]),
-                float(traj.quat_wxyz[-1, 2]),
-                float(traj.quat_wxyz[-1, 3]),
-            ),
-            drift=drift(measured, traj.t_ns, against) if measured is not None and against is not None else None,
-            max_norm_error=numerical["max_norm_error"],
-            max_orthogonality_error=numerical["max_orthogonality_error"],
-            events=traj.events,
-            yardstick=i == yard_index,
-        )
-        outputs.append(RunOutput(traj, result, None if err is None else np.degrees(err.total_rad), err))
+    with Progress(len(runs), "measuring drift", enabled=progress) as bar:
+        for i, traj in enumerate(runs):
+            outputs.append(_score_run(traj, yard_q, against, reference_wxyz, drift_mask, yardstick=i == yard_index))
+            bar.advance()
     return Scoring(tuple(outputs), against, yard_index, note)
+
+
+def _score_run(
+    traj: Trajectory,
+    yard_q: FloatArray | None,
+    against: str | None,
+    reference_wxyz: FloatArray | None,
+    drift_mask: NDArray[np.bool_] | None,
+    *,
+    yardstick: bool,
+) -> RunOutput:
+    """One run's drift against the yardstick ``yard_q`` and its numerical drift."""
+    err = attitude_error(traj.quat_wxyz, yard_q) if yard_q is not None else None
+    measured = err if err is None or drift_mask is None or reference_wxyz is None else _masked(err, drift_mask)
+    numerical = numerical_drift(traj)
+    result = RunResult(
+        method=traj.method,
+        solver=traj.solver,
+        omega=traj.omega_model,
+        samples_per_s=traj.samples_per_s,
+        final_quat_wxyz=(
+            float(traj.quat_wxyz[-1, 0]),
+            float(traj.quat_wxyz[-1, 1]),
+            float(traj.quat_wxyz[-1, 2]),
+            float(traj.quat_wxyz[-1, 3]),
+        ),
+        drift=drift(measured, traj.t_ns, against) if measured is not None and against is not None else None,
+        max_norm_error=numerical["max_norm_error"],
+        max_orthogonality_error=numerical["max_orthogonality_error"],
+        events=traj.events,
+        yardstick=yardstick,
+    )
+    return RunOutput(traj, result, None if err is None else np.degrees(err.total_rad), err)
 
 
 __all__ = [

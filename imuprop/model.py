@@ -520,6 +520,8 @@ class Report:
         alignment: where the runs started.
         drift_against: ``reference``, ``run:LABEL`` (the yardstick) or ``None``.
         drift_note: what the drift figures mean when they are not errors.
+        timings_s: wall-clock seconds per stage (read, quality, bias, each
+            run's integration, metrics, each writer), when they were measured.
     """
 
     input: InputInfo
@@ -531,6 +533,7 @@ class Report:
     alignment: AlignmentInfo | None = None
     drift_against: str | None = None
     drift_note: str | None = None
+    timings_s: Mapping[str, float] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """The whole report as a JSON-safe dict."""
@@ -549,4 +552,6 @@ class Report:
         out["drift_against"] = self.drift_against
         if self.drift_note is not None:
             out["drift_note"] = self.drift_note
+        if self.timings_s is not None:
+            out["timings_s"] = {k: round(v, 6) for k, v in self.timings_s.items()}
         return out

@@ -17,6 +17,7 @@ the report, so that writers (files, Rerun) need not compute anything again.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,7 +30,7 @@ from imuprop import bias as bias_stage
 from imuprop import metrics, quality, report, segments
 from imuprop import reference as association
 from imuprop.metrics import RunOutput
-from imuprop.model import GyroStream, OrientationSeries, Report
+from imuprop.model import GyroStream, OrientationSeries, Report, Trajectory
 from imuprop.options import (
     DEFAULT_GIMBAL_MARGIN_DEG,
     DEFAULT_RENORMALIZE,
@@ -41,6 +42,7 @@ from imuprop.options import (
     TimingPolicy,
     run_specs,
 )
+from imuprop.progress import Stopwatch
 
 FloatArray = NDArray[np.float64]
 
@@ -75,6 +77,8 @@ def run(
     gimbal_margin_deg: float = DEFAULT_GIMBAL_MARGIN_DEG,
     time_offset_ns: int = 0,
     policy: TimingPolicy | Mapping[str, Any] | None = None,
+    progress: bool = False,
+    stopwatch: Stopwatch | None = None,
 ) -> PipelineResult:
     """Repair the stream, associate the reference, estimate the bias, integrate every run, measure drift.
 
@@ -100,6 +104,10 @@ def run(
             (:func:`imuprop.options.parse_time_offset_ns` reads it from seconds text).
         policy: timing repair policy, or its fields by name
             (``{"on_gap": "split", "gap_factor": 3}``).
+        progress: on a terminal, progress bars for the long stages and a line
+            before the integrators compile.
+        stopwatch: times every stage into the report's ``timings_s``; stages
+            timed on it before (reading) come first.
 
     Raises:
         ReferenceDataError: the reference does not overlap the stream.
@@ -107,17 +115,44 @@ def run(
     """
     specs = run_specs(runs)
     pol = policy if isinstance(policy, TimingPolicy) else TimingPolicy.from_options(dict(policy or {}))
-    loaded = association.resolve_reference(reference, stream)  # before any work: a bad path fails fast
-    prepared = quality.prepare(stream, pol)
+    watch = stopwatch if stopwatch is not None else Stopwatch()
+    with watch.stage("reference"):
+        loaded = association.resolve_reference(reference, stream)  # before any work: a bad path fails fast
+    with watch.stage("quality"):
+        prepared = quality.prepare(stream, pol)
     ref = loaded if reference is not None else prepared.stream.reference
-    alignment = association.align(prepared.stream, ref, align=align, initial=initial, time_offset_ns=time_offset_ns)
-    parts = segments.split_points(alignment.work, prepared.events, pol)
-    bias_info = bias_stage.estimate(
-        bias, repaired=prepared.stream, alignment=alignment, omega_frame=omega_frame, parts=parts
-    )
+    with watch.stage("align"):
+        alignment = association.align(prepared.stream, ref, align=align, initial=initial, time_offset_ns=time_offset_ns)
+        parts = segments.split_points(alignment.work, prepared.events, pol)
+    with watch.stage("bias"):
+        bias_info = bias_stage.estimate(
+            bias, repaired=prepared.stream, alignment=alignment, omega_frame=omega_frame, parts=parts, progress=progress
+        )
     bias_rad_s = np.array(bias_info.rad_s, dtype=np.float64)
     trajectories = [
-        segments.integrate_run(
+        _integrate_run(spec, alignment, parts, bias_rad_s, watch, omega_frame, renormalize, gimbal_margin_deg, progress)
+        for spec in specs
+    ]
+    with watch.stage("metrics"):
+        scoring = metrics.score(trajectories, alignment.reference_wxyz, alignment.drift_mask, progress=progress)
+    with watch.stage("report"):
+        built = report.build(stream, prepared, alignment, bias_info, scoring)
+    built = dataclasses.replace(built, timings_s=dict(watch.seconds))
+    return PipelineResult(alignment.work, scoring.runs, ref, alignment.reference_wxyz, bias_rad_s, built)
+
+
+def _integrate_run(
+    spec: RunSpec,
+    alignment: association.Alignment,
+    parts: list[slice],
+    bias_rad_s: FloatArray,
+    watch: Stopwatch,
+    *options: Any,
+) -> Trajectory:
+    """One run's integration stage, timed as ``integrate LABEL``; ``options`` as :func:`run` passes them."""
+    omega_frame, renormalize, gimbal_margin_deg, progress = options
+    with watch.stage(f"integrate {spec.label}"):
+        return segments.integrate_run(
             alignment.work,
             parts,
             alignment.q0_wxyz,
@@ -127,12 +162,13 @@ def run(
             bias_rad_s=bias_rad_s,
             renormalize=renormalize,
             gimbal_margin_deg=gimbal_margin_deg,
+            progress=progress,
         )
-        for spec in specs
-    ]
-    scoring = metrics.score(trajectories, alignment.reference_wxyz, alignment.drift_mask)
-    built = report.build(stream, prepared, alignment, bias_info, scoring)
-    return PipelineResult(alignment.work, scoring.runs, ref, alignment.reference_wxyz, bias_rad_s, built)
+
+
+def with_timings(result: PipelineResult, stopwatch: Stopwatch) -> PipelineResult:
+    """``result`` with its report's ``timings_s`` brought up to date (stages timed after :func:`run`: writers)."""
+    return dataclasses.replace(result, report=dataclasses.replace(result.report, timings_s=dict(stopwatch.seconds)))
 
 
 def compare(stream: GyroStream, **options: Any) -> Report:
@@ -141,4 +177,4 @@ def compare(stream: GyroStream, **options: Any) -> Report:
     return run(stream, **options).report
 
 
-__all__ = ["PipelineResult", "RunOutput", "compare", "run"]
+__all__ = ["PipelineResult", "RunOutput", "compare", "run", "with_timings"]

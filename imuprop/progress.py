@@ -1,7 +1,7 @@
-"""A progress bar for long reads: drawn on a terminal only, and only after about a second.
+"""Progress bars and notices for long stages: drawn on a terminal only, a bar only after about a second.
 
 Piped or redirected output (``stderr`` not a terminal) never sees it, so logs
-and test output stay clean. Readers use it as::
+and test output stay clean. Readers, the integrator and the other long stages use it as::
 
     with Progress(total_steps, "reading /imu", enabled=options.progress) as bar:
         for piece in pieces:
@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import sys
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from types import TracebackType
 from typing import TextIO
 
@@ -29,7 +31,7 @@ class Progress:
         label: shown before the bar.
         enabled: ``False`` makes every call a no-op.
         stream: where to draw (``sys.stderr`` by default).
-        delay_s: seconds before the bar first appears.
+        delay_s: seconds before the bar first appears (default :data:`DELAY_S`).
     """
 
     def __init__(
@@ -38,13 +40,13 @@ class Progress:
         label: str,
         enabled: bool = True,
         stream: TextIO | None = None,
-        delay_s: float = DELAY_S,
+        delay_s: float | None = None,
     ) -> None:
         self.total = max(int(total), 1)
         self.label = label
         self.stream = stream if stream is not None else sys.stderr
         self.enabled = bool(enabled) and _is_terminal(self.stream)
-        self.delay_s = delay_s
+        self.delay_s = DELAY_S if delay_s is None else delay_s
         self.done = 0
         self.drawn = False
         self._start = time.monotonic()
@@ -86,6 +88,34 @@ class Progress:
         self.stream.flush()
 
 
+class Stopwatch:
+    """Wall-clock seconds per stage, in the order the stages first ran (the report's ``timings_s``).
+
+    Stages are timed one after the other, never nested, so their sum is at most
+    the wall time of the whole command.
+    """
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = {}
+
+    @contextmanager
+    def stage(self, name: str) -> Iterator[None]:
+        """Time the ``with`` block as stage ``name`` (added to its earlier time when it ran before)."""
+        start = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.seconds[name] = self.seconds.get(name, 0.0) + time.perf_counter() - start
+
+
+def notice(text: str, enabled: bool = True, stream: TextIO | None = None) -> None:
+    """Write ``text`` as one line on a terminal (``sys.stderr`` by default); nothing when piped or disabled."""
+    out = stream if stream is not None else sys.stderr
+    if enabled and _is_terminal(out):
+        out.write(text + "\n")
+        out.flush()
+
+
 def _is_terminal(stream: TextIO) -> bool:
     try:
         return bool(stream.isatty())
@@ -93,4 +123,4 @@ def _is_terminal(stream: TextIO) -> bool:
         return False
 
 
-__all__ = ["DELAY_S", "Progress"]
+__all__ = ["DELAY_S", "Progress", "Stopwatch", "notice"]

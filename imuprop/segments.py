@@ -123,6 +123,7 @@ def integrate_segments(
     bias: ArrayLike | None = None,
     renormalize: str | int = DEFAULT_RENORMALIZE,
     gimbal_margin_deg: float = DEFAULT_GIMBAL_MARGIN_DEG,
+    progress: bool = False,
 ) -> Trajectory:
     """Integrate each segment on its own (``on_gap="split"``) and join the results.
 
@@ -143,6 +144,7 @@ def integrate_segments(
         bias: ``(3,)`` rad/s subtracted from every rate, or ``None``.
         renormalize: see :func:`imuprop.integration.integrate`.
         gimbal_margin_deg: see :func:`imuprop.integration.integrate`.
+        progress: see :func:`imuprop.integration.integrate`.
 
     Returns:
         One trajectory over the whole stream.
@@ -171,6 +173,7 @@ def integrate_segments(
                     initial=q,
                     renormalize=renormalize,
                     gimbal_margin_deg=gimbal_margin_deg,
+                    progress=progress,
                 )
             )
         else:
@@ -204,6 +207,7 @@ def integrate_run(
     bias_rad_s: FloatArray,
     renormalize: str | int = DEFAULT_RENORMALIZE,
     gimbal_margin_deg: float = DEFAULT_GIMBAL_MARGIN_DEG,
+    progress: bool = False,
 ) -> Trajectory:
     """The integration stage for one run: :func:`integrate_segments`, then :func:`check_finite`.
 
@@ -220,6 +224,7 @@ def integrate_run(
         bias=bias_rad_s,
         renormalize=renormalize,
         gimbal_margin_deg=gimbal_margin_deg,
+        progress=progress,
     )
     check_finite(traj, work, bias_rad_s)
     return traj

@@ -1,4 +1,4 @@
-"""What the kernels do in their one pass besides integrating: checks, bias and the gimbal screen."""
+"""What the kernels do as they integrate besides: checks, bias and the gimbal screen, block after block."""
 
 from __future__ import annotations
 
@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from conftest import IntegrateOptions
 
-from imuprop import integrate, so3
-from imuprop import kernels as kn
+from imuprop import integrate, propagate, so3
 from imuprop.errors import TimingError
 from imuprop.gimbal import gimbal_intervals
+from imuprop.kernels import euler as ke
 from imuprop.model import GyroStream
 from imuprop.simulate import motion, to_stream
 
@@ -23,14 +23,14 @@ COMBOS = [("quat", "exp", "cubic"), ("quat", "rk4", "linear"), ("matrix", "rk4",
 
 @pytest.mark.parametrize("combo", [*COMBOS, ("quat", "exp", "zoh"), ("euler", "forward", "zoh")], ids="/".join)
 def test_bad_samples_past_the_first_block_are_named(combo: tuple[str, str, str]) -> None:
-    n = 3 * kn._BLOCK + 17
+    n = 3 * propagate.BLOCK + 17
     t = np.arange(n, dtype=np.int64) * 5_000_000
     w = np.full((n, 3), 0.1)
     method, solver, omega = combo
     kw: IntegrateOptions = {"method": method, "solver": solver, "omega": omega}
     w_bad = w.copy()
-    w_bad[2 * kn._BLOCK + 3, 2] = np.inf
-    with pytest.raises(TimingError, match=rf"found \[0.1, 0.1, inf\] at sample {2 * kn._BLOCK + 3}$"):
+    w_bad[2 * propagate.BLOCK + 3, 2] = np.inf
+    with pytest.raises(TimingError, match=rf"found \[0.1, 0.1, inf\] at sample {2 * propagate.BLOCK + 3}$"):
         integrate(GyroStream(t, w_bad, "log.csv", "csv"), **kw)
     # The zero-order hold never uses the last rate; it is still checked.
     w_last = w.copy()
@@ -39,9 +39,9 @@ def test_bad_samples_past_the_first_block_are_named(combo: tuple[str, str, str])
         integrate(GyroStream(t, w_last, "log.csv", "csv"), **kw)
     # A timestamp problem is named first, wherever the first non-finite rate is.
     t_bad = t.copy()
-    t_bad[kn._BLOCK + 1] = t_bad[kn._BLOCK]
+    t_bad[propagate.BLOCK + 1] = t_bad[propagate.BLOCK]
     w_bad[5] = np.nan
-    with pytest.raises(TimingError, match=rf"t_ns\[{kn._BLOCK + 1}\]={t_bad[kn._BLOCK]} after"):
+    with pytest.raises(TimingError, match=rf"t_ns\[{propagate.BLOCK + 1}\]={t_bad[propagate.BLOCK]} after"):
         integrate(GyroStream(t_bad, w_bad, "log.csv", "csv"), **kw)
 
 
@@ -94,10 +94,10 @@ def test_angle_addition_steps_match_libm(d: float) -> None:
     # The reference in extended precision: angle + d rounded to float64 would lose d's last digits at 250 rad.
     assert np.finfo(np.longdouble).eps < 1e-18
     for angle in (0.3, -1.2, 1.5707963267948966, 3.0, 250.0):
-        s, c = kn._sincos_step(math.sin(angle), math.cos(angle), angle, d)
+        s, c = ke.sincos_step(math.sin(angle), math.cos(angle), angle, d)
         exact = np.longdouble(angle) + np.longdouble(d)
         tol = 4e-16 if abs(d) < 0.125 else 4e-14  # beyond, libm of the rounded sum
         assert abs(np.longdouble(s) - np.sin(exact)) < tol
         assert abs(np.longdouble(c) - np.cos(exact)) < tol
     sh, ch = math.sin(0.35), math.cos(0.35)
-    assert kn._double_angle(sh, ch) == pytest.approx((math.sin(0.7), math.cos(0.7)), rel=0, abs=3e-16)
+    assert ke.double_angle(sh, ch) == pytest.approx((math.sin(0.7), math.cos(0.7)), rel=0, abs=3e-16)

@@ -15,6 +15,10 @@ from scipy.spatial.transform import Rotation
 
 from imuprop import kernels as kn
 from imuprop import so3
+from imuprop.kernels import euler as ke
+from imuprop.kernels import matrix as km
+from imuprop.kernels import omega as ko
+from imuprop.kernels import quat as kq
 
 # Around the switch from the polynomial to sin/cos (0.5 rad) and at the extremes.
 ANGLES = [0.0, 1e-12, 1e-6, 1e-3, 0.1, 0.4999999, 0.5, 0.5000001, 1.0, 3.0, 3.14159, 6.0]
@@ -24,7 +28,7 @@ ANGLES = [0.0, 1e-12, 1e-6, 1e-3, 0.1, 0.4999999, 0.5, 0.5000001, 1.0, 3.0, 3.14
 def test_quaternion_exponential(angle: float) -> None:
     axis = np.array([0.48, -0.6, 0.64])
     v = angle * axis
-    got = np.array(kn._qexp(*v))
+    got = np.array(kq.qexp(*v))
     expected = np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * axis])
     np.testing.assert_allclose(got, expected, rtol=0, atol=3e-16)
 
@@ -33,7 +37,7 @@ def test_quaternion_exponential(angle: float) -> None:
 def test_rodrigues_matches_scipy(angle: float) -> None:
     v = angle * np.array([0.48, -0.6, 0.64])
     out = np.empty((3, 3))
-    kn._rodrigues(v[0], v[1], v[2], out)
+    km.rodrigues(v[0], v[1], v[2], out)
     np.testing.assert_allclose(out, Rotation.from_rotvec(v).as_matrix(), rtol=0, atol=1e-15)
 
 
@@ -43,11 +47,11 @@ def test_matrix_to_quaternion_and_back() -> None:
     # Include half turns about each axis, where the trace-based formula alone fails.
     mats = np.concatenate([mats, Rotation.from_rotvec(np.pi * np.eye(3)).as_matrix()])
     for m in mats:
-        q = np.array(kn._matrix_to_quat(np.ascontiguousarray(m)))
+        q = np.array(km.matrix_to_quat(np.ascontiguousarray(m)))
         assert q[0] >= 0.0
         assert so3.geodesic_angle(q, so3.matrix_to_quat(m)) < 1e-15
         back = np.empty((3, 3))
-        kn._quat_to_matrix(q[0], q[1], q[2], q[3], back)
+        km.quat_to_matrix(q[0], q[1], q[2], q[3], back)
         np.testing.assert_allclose(back, m, atol=1e-15)
 
 
@@ -57,10 +61,10 @@ def test_orthonormalize_is_the_polar_factor(size: float) -> None:
     r = Rotation.random(random_state=5).as_matrix() + size * rng.normal(size=(3, 3))
     expected, _ = polar(r)
     got = np.ascontiguousarray(r)
-    err = kn._orth_error(got)
-    kn._orthonormalize(got, np.empty((3, 3)), np.empty((3, 3)), err)
-    assert kn._orth_error(got) < 1e-15
-    assert abs(kn._det(got) - 1.0) < 1e-15
+    err = km.orth_error(got)
+    km.orthonormalize(got, np.empty((3, 3)), np.empty((3, 3)), err)
+    assert km.orth_error(got) < 1e-15
+    assert abs(km.det(got) - 1.0) < 1e-15
     if err <= 0.5:  # beyond that the state is first projected through its quaternion
         np.testing.assert_allclose(got, expected, atol=1e-14)
 
@@ -69,7 +73,7 @@ def test_cubic_weights_reproduce_cubics_on_uneven_nodes() -> None:
     nodes = np.array([-0.013, 0.0, 0.0041, 0.011])
     coef = np.array([0.7, -2.0, 30.0, 500.0])
     for x in (0.0, 0.001, 0.0041 * (0.5 - np.sqrt(3) / 6), 0.003):
-        weights = np.array(kn._lagrange4(nodes[0], nodes[1], nodes[2], nodes[3], x))
+        weights = np.array(ko.lagrange4(nodes[0], nodes[1], nodes[2], nodes[3], x))
         assert weights @ np.polyval(coef, nodes) == pytest.approx(np.polyval(coef, x), rel=1e-13)
         assert weights.sum() == pytest.approx(1.0, abs=1e-14)
 
@@ -83,12 +87,12 @@ def test_euler_rates_invert_the_rate_map() -> None:
     omega_i = np.array([[cb * cg, -sg, 0], [cb * sg, cg, 0], [-sb, 0, 1]]) @ edot
     np.testing.assert_allclose(so3.rotate(so3.euler_zyx_to_quat([a, b, g]), omega_b), omega_i, atol=1e-15)
     np.testing.assert_allclose(
-        kn._euler_rate(a, b, g, omega_b[0], omega_b[1], omega_b[2], kn.BODY)[:3], edot, atol=1e-15
+        ke.euler_rate(a, b, g, omega_b[0], omega_b[1], omega_b[2], kn.BODY)[:3], edot, atol=1e-15
     )
     np.testing.assert_allclose(
-        kn._euler_rate(a, b, g, omega_i[0], omega_i[1], omega_i[2], kn.WORLD)[:3], edot, atol=1e-15
+        ke.euler_rate(a, b, g, omega_i[0], omega_i[1], omega_i[2], kn.WORLD)[:3], edot, atol=1e-15
     )
-    *rates, floored = kn._euler_rate(0.1, np.pi / 2, 0.0, 0.1, 0.2, 0.3, kn.BODY)
+    *rates, floored = ke.euler_rate(0.1, np.pi / 2, 0.0, 0.1, 0.2, 0.3, kn.BODY)
     assert floored
     assert np.all(np.isfinite(rates))
 
@@ -99,14 +103,13 @@ from pathlib import Path
 import numpy as np
 real_access = os.access
 if sys.argv[1] == "readonly":
-    os.access = lambda p, mode, **kw: False if Path(p).name == "imuprop" else real_access(p, mode, **kw)
-import imuprop.kernels as kn
+    os.access = lambda p, mode, **kw: False if Path(p).name == "kernels" else real_access(p, mode, **kw)
+from imuprop.kernels import quat as kq
 from numba.core import config
-t = np.array([0, 1000], dtype=np.int64)
 if sys.argv[2] == "call":
-    kn.quat_exp(t, np.zeros((2, 3)), np.array([1.0, 0, 0, 0]), 0, 0, 1, np.empty((2, 4)), np.empty(2))
+    kq.exp_increments(np.zeros((2, 3)), 2, np.empty((2, 4)))
 print(json.dumps({"env": os.environ.get("NUMBA_CACHE_DIR"), "config": config.CACHE_DIR,
-                  "hits": sum(kn.quat_exp.stats.cache_hits.values())}))
+                  "hits": sum(kq.exp_increments.stats.cache_hits.values())}))
 """
 
 
@@ -125,7 +128,7 @@ def test_cache_goes_to_the_user_cache_when_the_package_is_read_only(tmp_path: Pa
     assert first["env"] == expected
     assert first["config"] == expected
     assert first["hits"] == 0
-    assert any((tmp_path / "imuprop" / "numba").rglob("kernels.quat_exp-*.nbi"))
+    assert any((tmp_path / "imuprop" / "numba").rglob("quat.exp_increments-*.nbi"))
     second = _probe("readonly", env)
     assert second["hits"] == 1  # loaded from that cache, not compiled again
 

@@ -21,6 +21,7 @@ from imuprop.rerun.layout import APPLICATION_ID, MAX_TRANSFORMS, REFERENCE, Reco
 if TYPE_CHECKING:
     from imuprop.model import Event
     from imuprop.pipeline import PipelineResult
+    from imuprop.progress import Progress
 
 
 def _own_events(result: PipelineResult, index: int) -> list[Event]:
@@ -34,6 +35,7 @@ def log_result(
     result: PipelineResult,
     *,
     max_transforms: int = MAX_TRANSFORMS,
+    bar: Progress | None = None,
 ) -> RecordingLayout:
     """Log everything of ``result`` into an open recording stream.
 
@@ -41,6 +43,7 @@ def log_result(
         rec: the recording stream (its sink already set).
         result: what :func:`imuprop.pipeline.run` returned.
         max_transforms: decimation threshold of the orientation rows, per entity.
+        bar: advanced once per run logged.
 
     Returns:
         The layout written (entity names and row counts).
@@ -76,6 +79,8 @@ def log_result(
                 t0_ns=t0_ns,
                 color=color,
             )
+        if bar is not None:
+            bar.advance()
     event_rows = entities.log_events(rec, list(result.report.events), t0_ns=t0_ns)
     return RecordingLayout(names, transform_rows, stride, drift_rows, event_rows)
 
@@ -93,6 +98,7 @@ def save(
     *,
     max_transforms: int = MAX_TRANSFORMS,
     recording_id: str | None = None,
+    bar: Progress | None = None,
 ) -> RecordingLayout:
     """Write ``result`` to an ``.rrd`` file, blueprint included.
 
@@ -101,6 +107,7 @@ def save(
         result: what :func:`imuprop.pipeline.run` returned.
         max_transforms: decimation threshold of the orientation rows, per entity.
         recording_id: the recording's id (default: a fresh UUID).
+        bar: advanced once per run logged.
 
     Returns:
         The layout written.
@@ -112,7 +119,7 @@ def save(
     rec = new_recording(result, recording_id)
     try:
         rec.save(path, default_blueprint=blueprint(result))
-        layout = log_result(rec, result, max_transforms=max_transforms)
+        layout = log_result(rec, result, max_transforms=max_transforms, bar=bar)
         rec.flush()
     except RuntimeError as exc:  # the SDK reports sink failures (no space, unwritable file) this way
         raise OutputError(f"{path}: cannot write the recording: {' '.join(str(exc).split())}") from None

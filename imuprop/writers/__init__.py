@@ -1,6 +1,8 @@
 """Writers: one module per output format, chosen by the output path's suffix.
 
-Each module provides ``write(path: Path, result: PipelineResult) -> None``.
+Each module provides ``write(path: Path, result: PipelineResult, bar: Progress) -> list[Path]``,
+advancing ``bar`` once per run it has written (the bar shows on a terminal when
+writing lasts).
 Trajectory formats (CSV, TUM, Parquet) write one file per run: the path as
 given when there is one run, ``<stem>.<method>-<solver>-<omega><suffix>``
 beside it when there are several.
@@ -16,6 +18,7 @@ from typing import TYPE_CHECKING
 from imuprop import outputs
 from imuprop.errors import OutputError
 from imuprop.outputs import run_paths
+from imuprop.progress import Progress
 
 if TYPE_CHECKING:
     from imuprop.pipeline import PipelineResult
@@ -52,12 +55,16 @@ def check_output(
     return outputs.check_output(path, suffixes=allowed, inputs=inputs, option=option)
 
 
-def write(path: str | Path, result: PipelineResult) -> list[Path]:
-    """Write ``result`` to ``path`` in the format its suffix names; returns the files written."""
+def write(path: str | Path, result: PipelineResult, *, progress: bool = False) -> list[Path]:
+    """Write ``result`` to ``path`` in the format its suffix names; returns the files written.
+
+    ``progress`` draws a bar by run on a terminal when writing lasts.
+    """
     path = check_output(path)
     module = importlib.import_module(WRITERS[path.suffix.lower()])
     try:
-        written: list[Path] = module.write(path, result)
+        with Progress(len(result.runs), f"writing {path.name}", enabled=progress) as bar:
+            written: list[Path] = module.write(path, result, bar)
     except OSError as exc:
         raise OutputError(f"{path}: cannot write: {exc.strerror or exc}") from None
     return written

@@ -20,6 +20,7 @@ from imuprop.writers import run_paths
 
 if TYPE_CHECKING:
     from imuprop.pipeline import PipelineResult
+    from imuprop.progress import Progress
 
 HEADER = ["t_ns", "qw", "qx", "qy", "qz", "roll_deg", "pitch_deg", "yaw_deg", "near_gimbal_lock"]
 
@@ -51,9 +52,10 @@ def write_columns(path: Path, cols: TrajectoryColumns) -> None:
             fh.write("\n".join(lines.tolist()) + "\n")
 
 
-def write(path: Path, result: PipelineResult) -> list[Path]:
+def write(path: Path, result: PipelineResult, bar: Progress) -> list[Path]:
     """Write every run of ``result`` (see :func:`imuprop.writers.run_paths`)."""
     paths = run_paths(path, [r.trajectory.label for r in result.runs])
     for p, run in zip(paths, result.runs, strict=True):
         write_columns(p, columns(run.trajectory, run.error_deg))
+        bar.advance()
     return paths

@@ -11,9 +11,10 @@ from imuprop.writers import run_paths
 
 if TYPE_CHECKING:
     from imuprop.pipeline import PipelineResult
+    from imuprop.progress import Progress
 
 
-def write(path: Path, result: PipelineResult) -> list[Path]:
+def write(path: Path, result: PipelineResult, bar: Progress) -> list[Path]:
     """Write every run of ``result`` (see :func:`imuprop.writers.run_paths`)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
@@ -34,4 +35,5 @@ def write(path: Path, result: PipelineResult) -> list[Path]:
         meta = {"method": traj.method, "solver": traj.solver, "omega": traj.omega_model, "frame": "q_ib body->world"}
         table = pa.table(data).replace_schema_metadata({"imuprop": json.dumps(meta)})
         pq.write_table(table, p)
+        bar.advance()
     return paths

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     from imuprop.model import Report
     from imuprop.pipeline import PipelineResult
+    from imuprop.progress import Progress
 
 
 def json_safe(value: Any) -> Any:
@@ -30,7 +31,7 @@ def dumps(report: Report) -> str:
     return json.dumps(json_safe(report.to_dict()), indent=2, allow_nan=False) + "\n"
 
 
-def write(path: Path, result: PipelineResult) -> list[Path]:
-    """Write ``result.report``."""
+def write(path: Path, result: PipelineResult, bar: Progress) -> list[Path]:
+    """Write ``result.report`` (``bar`` is not advanced: one short write)."""
     path.write_text(dumps(result.report), encoding="utf-8")
     return [path]

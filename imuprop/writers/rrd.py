@@ -9,9 +9,10 @@ from imuprop.rerun.recording import save
 
 if TYPE_CHECKING:
     from imuprop.pipeline import PipelineResult
+    from imuprop.progress import Progress
 
 
-def write(path: Path, result: PipelineResult) -> list[Path]:
+def write(path: Path, result: PipelineResult, bar: Progress) -> list[Path]:
     """Write ``result`` to ``path`` as a Rerun recording, blueprint included; returns ``[path]``."""
-    save(path, result)
+    save(path, result, bar=bar)
     return [Path(path)]

@@ -17,9 +17,10 @@ from imuprop.writers import run_paths
 
 if TYPE_CHECKING:
     from imuprop.pipeline import PipelineResult
+    from imuprop.progress import Progress
 
 
-def write(path: Path, result: PipelineResult) -> list[Path]:
+def write(path: Path, result: PipelineResult, bar: Progress) -> list[Path]:
     """Write every run of ``result`` (see :func:`imuprop.writers.run_paths`)."""
     paths = run_paths(path, [r.trajectory.label for r in result.runs])
     for p, run in zip(paths, result.runs, strict=True):
@@ -31,4 +32,5 @@ def write(path: Path, result: PipelineResult) -> list[Path]:
             fh.write(f"# imuprop {traj.label}: t_s tx ty tz qx qy qz qw (q_ib, body to world)\n")
             for i, t in enumerate(seconds):
                 fh.write(f"{t} 0 0 0 {quat[0][i]} {quat[1][i]} {quat[2][i]} {quat[3][i]}\n")
+        bar.advance()
     return paths

@@ -1,0 +1,72 @@
+"""Compiled loops of the integrators (numba, ``cache=True``), in small pieces compiled only when used.
+
+A run is three kinds of kernel applied block by block (:mod:`imuprop.propagate`
+drives them):
+
+* an **ω kernel** per ω model (:mod:`.omega`): from the samples alone, the
+  rotation vector of each interval (the Magnus expansion, for ``exp`` and
+  ``forward``) or the rates at the RK4 stage times; it subtracts the bias and
+  checks the block's timestamps and rates on the way;
+* an **increment kernel** per representation and solver (:mod:`.quat`,
+  :mod:`.matrix`): each interval's step as a quaternion or a matrix, which
+  depends on the input only, since both kinematics ODEs are linear in the state;
+* a **running product** per representation: the one sequential part.
+
+The Euler-angle ODE is not linear in its state, so it has a stepper per solver
+(:mod:`.euler`) fed by the ω kernel's stage rates. Every kernel writes into
+arrays the caller allocated. The update formulas are derived in
+``docs/kinematics.md``.
+
+Importing this package imports numba; :mod:`imuprop.propagate` imports it only
+when an integration actually runs.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+
+def _configure_numba_cache() -> None:
+    """Point numba's cache at a user cache directory when the package directory is read-only.
+
+    Numba reads ``NUMBA_CACHE_DIR`` when it is first imported, so this runs
+    before ``import numba``. A value the user set is left alone.
+    """
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return
+    package_dir = Path(__file__).resolve().parent
+    if os.access(package_dir, os.W_OK):
+        return
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    os.environ["NUMBA_CACHE_DIR"] = str(Path(base) / "imuprop" / "numba")
+    if "numba" in sys.modules:
+        from numba.core import config
+
+        config.reload_config()  # type: ignore[no-untyped-call]
+
+
+_configure_numba_cache()
+
+from imuprop.kernels.common import (  # noqa: E402
+    BODY,
+    COS_PITCH_FLOOR,
+    CUBIC_SPREAD,
+    SCREEN_OFF,
+    WORLD,
+    is_cached,
+    screen_block,
+    sin_pitch,
+)
+
+__all__ = [
+    "BODY",
+    "COS_PITCH_FLOOR",
+    "CUBIC_SPREAD",
+    "SCREEN_OFF",
+    "WORLD",
+    "is_cached",
+    "screen_block",
+    "sin_pitch",
+]

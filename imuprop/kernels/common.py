@@ -1,0 +1,168 @@
+"""What every kernel shares: the decorators, constants, the quaternion product and the gimbal screen."""
+
+# Compiled kernels take their scalars and arrays positionally: numba dispatch is fastest that way.
+# ruff: noqa: PLR0917
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+BODY, WORLD = 0, 1
+
+# Taylor coefficients: _Cn = 1/n! (cosine terms), _Sn = 1/n! (sine terms).
+C2, C4, C6, C8 = 1.0 / 2, 1.0 / 24, 1.0 / 720, 1.0 / 40320
+C10, C12, C14, C16 = 1.0 / 3628800, 1.0 / 479001600, 1.0 / 87178291200, 1.0 / 20922789888000
+S3, S5, S7, S9 = 1.0 / 6, 1.0 / 120, 1.0 / 5040, 1.0 / 362880
+S11, S13, S15 = 1.0 / 39916800, 1.0 / 6227020800, 1.0 / 1307674368000
+# 1/cos β in the Euler-rate matrices is evaluated with |cos β| at least this, so the run stays finite.
+COS_PITCH_FLOOR = 1e-12
+# The cubic ω model uses the first-order hold on intervals whose nodes are spaced more unevenly than this.
+CUBIC_SPREAD = 4
+# A gimbal screen threshold no state reaches: |sin pitch| ≤ 1 < SCREEN_OFF, and for Euler |cos pitch| ≥ 0.
+SCREEN_OFF = 2.0
+
+jit = numba.njit(cache=True, fastmath=False, nogil=True)
+# Helpers are inlined at numba's IR level: left to LLVM they stay calls, which halves the loops' speed.
+inline = numba.njit(cache=True, fastmath=False, nogil=True, inline="always")
+
+
+def is_cached(kernel: Any) -> bool:
+    """Whether ``kernel`` runs without compiling: compiled in this process, or in numba's cache.
+
+    A cache index that is missing, of another numba version or older than the
+    source counts as not cached. Anything unexpected counts as cached, so that
+    no one is told of a compile that does not happen.
+    """
+    if kernel.signatures:
+        return True
+    try:
+        return bool(kernel._cache._cache_file._load_index())
+    except Exception:
+        return True
+
+
+def cache_dir(kernel: Any) -> str:
+    """The folder numba caches ``kernel`` in."""
+    return str(kernel._cache.cache_path)
+
+
+@inline
+def qmul(
+    aw: float, ax: float, ay: float, az: float, bw: float, bx: float, by: float, bz: float
+) -> tuple[float, float, float, float]:
+    """The Hamilton product a ⊗ b."""
+    return (
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    )
+
+
+@inline
+def inv_sqrt(n2: float) -> float:
+    """1/√n2; near 1 by one Newton step, 1 − δ/2 with δ = n2 − 1 (error 3δ²/8 < 1e-16 for |δ| < 1e-8).
+
+    The state's norm is on the running product's critical path: a multiply-add
+    is much quicker than a square root and a division there.
+    """
+    d = n2 - 1.0
+    if abs(d) < 1e-8:
+        return 1.0 - 0.5 * d
+    return 1.0 / math.sqrt(n2)
+
+
+@inline
+def _track(near: bool, k: int, in_run: bool, n_runs: int, runs: IntArray) -> tuple[bool, int]:
+    """Record sample k's screen result into ``runs`` (first, last index per run); counts runs past capacity."""
+    if near:
+        if not in_run:
+            if n_runs < runs.shape[0]:
+                runs[n_runs, 0] = k
+                runs[n_runs, 1] = k
+            return True, n_runs + 1
+        if n_runs <= runs.shape[0]:
+            runs[n_runs - 1, 1] = k
+        return True, n_runs
+    return False, n_runs
+
+
+@inline
+def _quat_near(qw: float, qx: float, qy: float, qz: float, screen: float) -> bool:
+    """|sin pitch| = |2(wy − xz)|/‖q‖² > screen, without the division."""
+    return abs(2.0 * (qw * qy - qx * qz)) > screen * (qw * qw + qx * qx + qy * qy + qz * qz)
+
+
+@numba.njit(cache=True, fastmath=True, nogil=True)
+def _any_near(q: FloatArray, k0: int, k1: int, screen: float) -> bool:
+    """Whether any quaternion of samples [k0, k1) passes the screen: a vectorised first look.
+
+    Fast-math is sound here: the rates of the block were checked finite before,
+    and a state that overflowed has no pitch to flag either way; samples it
+    passes are screened again exactly by :func:`screen_block`.
+    """
+    top = -1.0
+    for k in range(k0, k1):
+        qw, qx, qy, qz = q[k, 0], q[k, 1], q[k, 2], q[k, 3]
+        v = abs(2.0 * (qw * qy - qx * qz)) - screen * (qw * qw + qx * qx + qy * qy + qz * qz)
+        top = v if v > top else top
+    return top > 0.0
+
+
+@jit
+def screen_block(
+    q: FloatArray, k0: int, k1: int, screen: float, in_run: bool, n_runs: int, runs: IntArray
+) -> tuple[bool, int]:
+    """Screen the quaternions of samples [k0, k1) for |sin pitch| > screen and record their runs.
+
+    Args:
+        q: ``(N, 4)`` the run's output so far.
+        k0: first sample of the block.
+        k1: one past its last.
+        screen: the threshold on |sin pitch|.
+        in_run: whether sample k0 − 1 passed the screen.
+        n_runs: runs recorded so far.
+        runs: ``(M, 2)`` first and last index of the first M runs.
+
+    Returns:
+        (whether sample k1 − 1 passed, runs recorded so far).
+    """
+    if not _any_near(q, k0, k1, screen):
+        return False, n_runs
+    for k in range(k0, k1):
+        near = _quat_near(q[k, 0], q[k, 1], q[k, 2], q[k, 3], screen)
+        in_run, n_runs = _track(near, k, in_run, n_runs, runs)
+    return in_run, n_runs
+
+
+@jit
+def sin_pitch(quat_wxyz: FloatArray, out: FloatArray) -> None:
+    """ZYX sin(pitch) = 2(wy − xz)/‖q‖² of ``(N, 4)`` quaternions into ``(N,)``, in one pass."""
+    for k in range(quat_wxyz.shape[0]):
+        w, x, y, z = quat_wxyz[k, 0], quat_wxyz[k, 1], quat_wxyz[k, 2], quat_wxyz[k, 3]
+        out[k] = 2.0 * (w * y - x * z) / (w * w + x * x + y * y + z * z)
+
+
+__all__ = [
+    "BODY",
+    "COS_PITCH_FLOOR",
+    "CUBIC_SPREAD",
+    "SCREEN_OFF",
+    "WORLD",
+    "cache_dir",
+    "inline",
+    "inv_sqrt",
+    "is_cached",
+    "jit",
+    "qmul",
+    "screen_block",
+    "sin_pitch",
+]

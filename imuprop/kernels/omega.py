@@ -1,0 +1,240 @@
+"""ω kernels, one per ω model: each interval's rotation vector, or the rates at the RK4 stage times.
+
+They depend on the samples alone. Each fills rows ``0 .. k1 − k0 − 1`` of its
+output for the intervals ``[t_k, t_k+1]``, k in ``[k0, k1)``, subtracts the bias
+as it reads ω, and checks on the way that the block's timestamps increase and
+its rates are finite: it returns ``False`` when they do not (the caller then
+names the sample). Inside the loop the check only accumulates, off the critical
+path, the smallest step and a sum that is NaN when a rate is not finite
+(x − x is NaN for ±inf and NaN).
+"""
+
+# ruff: noqa: PLR0917
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from imuprop.kernels.common import CUBIC_SPREAD, FloatArray, IntArray, inline, jit
+
+_GAUSS = math.sqrt(3.0) / 6.0
+_MAGNUS = math.sqrt(3.0) / 12.0
+
+
+@inline
+def _nonfinite(w: FloatArray, k: int) -> float:
+    """0 when the three rates of sample k are finite, NaN otherwise."""
+    v: float = (w[k, 0] - w[k, 0]) + (w[k, 1] - w[k, 1]) + (w[k, 2] - w[k, 2])
+    return v
+
+
+@inline
+def _block_ok(dt_min: np.int64, nonfinite: float) -> bool:
+    """Whether every step of the block was positive and every rate finite."""
+    return bool(dt_min > 0) and nonfinite == 0.0
+
+
+@inline
+def lagrange4(x0: float, x1: float, x2: float, x3: float, x: float) -> tuple[float, float, float, float]:
+    """Lagrange weights at x of the cubic through the nodes x0..x3 (any spacing)."""
+    d0, d1, d2, d3 = x - x0, x - x1, x - x2, x - x3
+    l0 = d1 * d2 * d3 / ((x0 - x1) * (x0 - x2) * (x0 - x3))
+    l1 = d0 * d2 * d3 / ((x1 - x0) * (x1 - x2) * (x1 - x3))
+    l2 = d0 * d1 * d3 / ((x2 - x0) * (x2 - x1) * (x2 - x3))
+    l3 = d0 * d1 * d2 / ((x3 - x0) * (x3 - x1) * (x3 - x2))
+    return l0, l1, l2, l3
+
+
+@inline
+def _cubic_at(
+    t_ns: IntArray, w: FloatArray, k: int, u1: float, u2: float, b0: float, b1: float, b2: float
+) -> tuple[float, ...]:
+    """ω − b at t_k + u1·h and t_k + u2·h from the cubic through samples k−1..k+2.
+
+    The four nodes are shifted inwards at the ends of the log; abscissae are
+    seconds relative to t_k from integer differences, so large epochs lose nothing.
+    """
+    n = t_ns.size
+    s = min(max(k - 1, 0), n - 4)
+    tk = t_ns[k]
+    x0 = (t_ns[s] - tk) * 1e-9
+    x1 = (t_ns[s + 1] - tk) * 1e-9
+    x2 = (t_ns[s + 2] - tk) * 1e-9
+    x3 = (t_ns[s + 3] - tk) * 1e-9
+    h = (t_ns[k + 1] - tk) * 1e-9
+    a0, a1, a2, a3 = lagrange4(x0, x1, x2, x3, u1 * h)
+    c0, c1, c2, c3 = lagrange4(x0, x1, x2, x3, u2 * h)
+    w0x, w0y, w0z = w[s, 0] - b0, w[s, 1] - b1, w[s, 2] - b2
+    w1x, w1y, w1z = w[s + 1, 0] - b0, w[s + 1, 1] - b1, w[s + 1, 2] - b2
+    w2x, w2y, w2z = w[s + 2, 0] - b0, w[s + 2, 1] - b1, w[s + 2, 2] - b2
+    w3x, w3y, w3z = w[s + 3, 0] - b0, w[s + 3, 1] - b1, w[s + 3, 2] - b2
+    ax = a0 * w0x + a1 * w1x + a2 * w2x + a3 * w3x
+    ay = a0 * w0y + a1 * w1y + a2 * w2y + a3 * w3y
+    az = a0 * w0z + a1 * w1z + a2 * w2z + a3 * w3z
+    bx = c0 * w0x + c1 * w1x + c2 * w2x + c3 * w3x
+    by = c0 * w0y + c1 * w1y + c2 * w2y + c3 * w3y
+    bz = c0 * w0z + c1 * w1z + c2 * w2z + c3 * w3z
+    return ax, ay, az, bx, by, bz
+
+
+@inline
+def _cubic_ok(t_ns: IntArray, k: int) -> bool:
+    """False where the four cubic nodes of interval k are spaced more unevenly than 1:CUBIC_SPREAD.
+
+    A cubic through two close pairs either side of a gap takes its slopes from
+    the close pairs and bulges across the gap by the noise those slopes carry;
+    there the first-order hold is the honest assumption.
+    """
+    n = t_ns.size
+    if n < 4:
+        return False
+    s = min(max(k - 1, 0), n - 4)
+    d0 = t_ns[s + 1] - t_ns[s]
+    d1 = t_ns[s + 2] - t_ns[s + 1]
+    d2 = t_ns[s + 3] - t_ns[s + 2]
+    ok: bool = max(d0, d1, d2) <= CUBIC_SPREAD * min(d0, d1, d2)
+    return ok
+
+
+@inline
+def _magnus(
+    h: float, c: float, ax: float, ay: float, az: float, bx: float, by: float, bz: float
+) -> tuple[float, float, float]:
+    """½h(a + b) + c·(a × b): the two-point Magnus rotation vector with its commutator term."""
+    return (
+        0.5 * h * (ax + bx) + c * (ay * bz - az * by),
+        0.5 * h * (ay + by) + c * (az * bx - ax * bz),
+        0.5 * h * (az + bz) + c * (ax * by - ay * bx),
+    )
+
+
+@inline
+def _linear_rotvec(
+    t_ns: IntArray, w: FloatArray, k: int, sign: float, b0: float, b1: float, b2: float
+) -> tuple[float, float, float]:
+    h = (t_ns[k + 1] - t_ns[k]) * 1e-9
+    ax, ay, az = w[k, 0] - b0, w[k, 1] - b1, w[k, 2] - b2
+    bx, by, bz = w[k + 1, 0] - b0, w[k + 1, 1] - b1, w[k + 1, 2] - b2
+    return _magnus(h, sign * h * h / 12.0, ax, ay, az, bx, by, bz)
+
+
+@jit
+def rotvec_zoh(t_ns: IntArray, w: FloatArray, bias: FloatArray, sign: float, k0: int, k1: int, out: FloatArray) -> bool:
+    """θ_k = h·(ω_k − b): the zero-order hold. Arguments as the module says; ``sign`` is unused."""
+    b0, b1, b2 = bias[0], bias[1], bias[2]
+    dt_min = np.int64(1)
+    nonfinite = 0.0
+    for k in range(k0, k1):
+        dt = t_ns[k + 1] - t_ns[k]
+        dt_min = min(dt_min, dt)
+        nonfinite += _nonfinite(w, k + 1)
+        h = dt * 1e-9
+        j = k - k0
+        out[j, 0], out[j, 1], out[j, 2] = h * (w[k, 0] - b0), h * (w[k, 1] - b1), h * (w[k, 2] - b2)
+    return _block_ok(dt_min, nonfinite)
+
+
+@jit
+def rotvec_linear(
+    t_ns: IntArray, w: FloatArray, bias: FloatArray, sign: float, k0: int, k1: int, out: FloatArray
+) -> bool:
+    """θ_k of ω linear between samples (Magnus, fourth order in h, with its commutator).
+
+    ``sign`` is +1 for body rates (q ← q ⊗ exp θ) and −1 for world rates
+    (q ← exp θ ⊗ q): the commutator term changes sign with the side.
+    """
+    b0, b1, b2 = bias[0], bias[1], bias[2]
+    dt_min = np.int64(1)
+    nonfinite = 0.0
+    for k in range(k0, k1):
+        dt_min = min(dt_min, t_ns[k + 1] - t_ns[k])
+        nonfinite += _nonfinite(w, k + 1)
+        j = k - k0
+        out[j, 0], out[j, 1], out[j, 2] = _linear_rotvec(t_ns, w, k, sign, b0, b1, b2)
+    return _block_ok(dt_min, nonfinite)
+
+
+@jit
+def rotvec_cubic(
+    t_ns: IntArray, w: FloatArray, bias: FloatArray, sign: float, k0: int, k1: int, out: FloatArray
+) -> bool:
+    """θ_k of the cubic through samples k−1..k+2 (Magnus at the Gauss points), linear where it is uneven."""
+    b0, b1, b2 = bias[0], bias[1], bias[2]
+    dt_min = np.int64(1)
+    nonfinite = 0.0
+    for k in range(k0, k1):
+        dt_min = min(dt_min, t_ns[k + 1] - t_ns[k])
+        nonfinite += _nonfinite(w, k + 1)
+        j = k - k0
+        if _cubic_ok(t_ns, k):
+            h = (t_ns[k + 1] - t_ns[k]) * 1e-9
+            ax, ay, az, bx, by, bz = _cubic_at(t_ns, w, k, 0.5 - _GAUSS, 0.5 + _GAUSS, b0, b1, b2)
+            out[j, 0], out[j, 1], out[j, 2] = _magnus(h, sign * _MAGNUS * h * h, ax, ay, az, bx, by, bz)
+        else:
+            out[j, 0], out[j, 1], out[j, 2] = _linear_rotvec(t_ns, w, k, sign, b0, b1, b2)
+    return _block_ok(dt_min, nonfinite)
+
+
+@inline
+def _store9(out: FloatArray, j: int, ax: float, ay: float, az: float, mx: float, my: float, mz: float,
+            bx: float, by: float, bz: float) -> None:  # fmt: skip
+    out[j, 0], out[j, 1], out[j, 2] = ax, ay, az
+    out[j, 3], out[j, 4], out[j, 5] = mx, my, mz
+    out[j, 6], out[j, 7], out[j, 8] = bx, by, bz
+
+
+@jit
+def rates_zoh(t_ns: IntArray, w: FloatArray, bias: FloatArray, sign: float, k0: int, k1: int, out: FloatArray) -> bool:
+    """ω_k − b at the start, middle and end of interval k (all three the same), 9 numbers a row."""
+    b0, b1, b2 = bias[0], bias[1], bias[2]
+    dt_min = np.int64(1)
+    nonfinite = 0.0
+    for k in range(k0, k1):
+        dt_min = min(dt_min, t_ns[k + 1] - t_ns[k])
+        nonfinite += _nonfinite(w, k + 1)
+        ax, ay, az = w[k, 0] - b0, w[k, 1] - b1, w[k, 2] - b2
+        _store9(out, k - k0, ax, ay, az, ax, ay, az, ax, ay, az)
+    return _block_ok(dt_min, nonfinite)
+
+
+@jit
+def rates_linear(
+    t_ns: IntArray, w: FloatArray, bias: FloatArray, sign: float, k0: int, k1: int, out: FloatArray
+) -> bool:
+    """ω − b at the start, middle and end of interval k, linear between samples."""
+    b0, b1, b2 = bias[0], bias[1], bias[2]
+    dt_min = np.int64(1)
+    nonfinite = 0.0
+    for k in range(k0, k1):
+        dt_min = min(dt_min, t_ns[k + 1] - t_ns[k])
+        nonfinite += _nonfinite(w, k + 1)
+        ax, ay, az = w[k, 0] - b0, w[k, 1] - b1, w[k, 2] - b2
+        bx, by, bz = w[k + 1, 0] - b0, w[k + 1, 1] - b1, w[k + 1, 2] - b2
+        _store9(out, k - k0, ax, ay, az, 0.5 * (ax + bx), 0.5 * (ay + by), 0.5 * (az + bz), bx, by, bz)
+    return _block_ok(dt_min, nonfinite)
+
+
+@jit
+def rates_cubic(
+    t_ns: IntArray, w: FloatArray, bias: FloatArray, sign: float, k0: int, k1: int, out: FloatArray
+) -> bool:
+    """ω − b at the start, middle and end of interval k; the middle from the cubic, linear where it is uneven."""
+    b0, b1, b2 = bias[0], bias[1], bias[2]
+    dt_min = np.int64(1)
+    nonfinite = 0.0
+    for k in range(k0, k1):
+        dt_min = min(dt_min, t_ns[k + 1] - t_ns[k])
+        nonfinite += _nonfinite(w, k + 1)
+        ax, ay, az = w[k, 0] - b0, w[k, 1] - b1, w[k, 2] - b2
+        bx, by, bz = w[k + 1, 0] - b0, w[k + 1, 1] - b1, w[k + 1, 2] - b2
+        if _cubic_ok(t_ns, k):
+            mx, my, mz, _, _, _ = _cubic_at(t_ns, w, k, 0.5, 0.5, b0, b1, b2)
+        else:
+            mx, my, mz = 0.5 * (ax + bx), 0.5 * (ay + by), 0.5 * (az + bz)
+        _store9(out, k - k0, ax, ay, az, mx, my, mz, bx, by, bz)
+    return _block_ok(dt_min, nonfinite)
+
+
+__all__ = ["lagrange4", "rates_cubic", "rates_linear", "rates_zoh", "rotvec_cubic", "rotvec_linear", "rotvec_zoh"]

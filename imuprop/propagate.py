@@ -1,0 +1,213 @@
+"""One run's kernels, block by block: the ω kernel, the increments, the running product, the screen.
+
+A run compiles only the kernels its method, solver and ω model use
+(:func:`plan`), each small, so a first run compiles in seconds; it says so on a
+terminal before compiling, and draws a progress bar when it lasts. The blocks
+are sized so that their intermediate arrays stay in cache; memory is the
+outputs plus those few blocks.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from imuprop import so3
+from imuprop.options import Method, OmegaModel, Solver
+from imuprop.progress import Progress, notice
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+#: Intervals per block.
+BLOCK = 16384
+
+
+@dataclass(frozen=True)
+class Plan:
+    """The kernels of one (method, solver, ω model): what is compiled for it, and nothing else."""
+
+    method: Method
+    solver: Solver
+    omega_kernel: Any  # ω model → rotation vectors (exp, forward) or stage rates (rk4)
+    increments: Any  # rotation vectors or rates → quaternion / matrix steps; None for Euler
+    step: Any  # the running product, or the Euler stepper
+    finish: Any  # the matrix states' outputs; None otherwise
+    start: Any  # writes row 0 of the Euler outputs; None otherwise
+    width: tuple[int, ...]  # shape of one row of the ω kernel's block
+    inc_shape: tuple[int, ...]  # shape of one row of the increments' block
+
+    @property
+    def kernels(self) -> tuple[Any, ...]:
+        """Every compiled function the run calls."""
+        from imuprop import kernels
+
+        own = (self.omega_kernel, self.increments, self.step, self.finish, self.start)
+        return (*(k for k in own if k is not None), kernels.screen_block)
+
+
+def plan(method: Method, solver: Solver, omega: OmegaModel) -> Plan:
+    """The kernels of a valid combination (:func:`imuprop.options.combination_error` says which are)."""
+    from imuprop.kernels import euler, matrix, quat
+    from imuprop.kernels import omega as om
+
+    rotvec = {OmegaModel.ZOH: om.rotvec_zoh, OmegaModel.LINEAR: om.rotvec_linear, OmegaModel.CUBIC: om.rotvec_cubic}
+    rates = {OmegaModel.ZOH: om.rates_zoh, OmegaModel.LINEAR: om.rates_linear, OmegaModel.CUBIC: om.rates_cubic}
+    if method is Method.EULER:
+        step = euler.rk4 if solver is Solver.RK4 else euler.forward
+        return Plan(method, solver, rates[omega], None, step, None, euler.start, (9,), ())
+    mod: Any = quat if method is Method.QUAT else matrix
+    inc_shape = (4,) if method is Method.QUAT else (3, 3)
+    finish = None if method is Method.QUAT else matrix.outputs
+    if solver is Solver.RK4:
+        return Plan(method, solver, rates[omega], mod.rk4_increments, mod.chain, finish, None, (9,), inc_shape)
+    increments = mod.exp_increments if solver is Solver.EXP else mod.forward_increments
+    return Plan(method, solver, rotvec[omega], increments, mod.chain, finish, None, (3,), inc_shape)
+
+
+@dataclass
+class Output:
+    """What one run wrote: the per-sample arrays, the screened runs, the loop's rate, the first bad sample."""
+
+    quat: FloatArray
+    runs: IntArray
+    rate: float = float("nan")
+    bad: int = -1
+    n_runs: int = 0
+    norm_error: FloatArray | None = None
+    orth_error: FloatArray | None = None
+    det_error: FloatArray | None = None
+    euler: FloatArray | None = None
+    floored: NDArray[np.uint8] | None = None
+
+
+def allocate(p: Plan, n: int, max_runs: int) -> Output:
+    """The output arrays of ``n`` samples for the plan's method."""
+    out = Output(np.empty((n, 4)), np.empty((max_runs, 2), dtype=np.int64))
+    if p.method is Method.QUAT:
+        out.norm_error = np.empty(n)
+    elif p.method is Method.MATRIX:
+        out.orth_error, out.det_error = np.empty(n), np.empty(n)
+    else:
+        out.euler, out.floored = np.empty((n, 3)), np.empty(n, dtype=np.uint8)
+    return out
+
+
+def _state(p: Plan, q0: FloatArray, e0: FloatArray, out: Output, states: FloatArray) -> FloatArray:
+    """The state before the first step, with row 0 of the outputs written."""
+    if p.method is Method.QUAT:
+        out.quat[0] = q0
+        assert out.norm_error is not None
+        out.norm_error[0] = float(np.sqrt(q0 @ q0)) - 1.0
+        return q0.copy()
+    if p.method is Method.MATRIX:
+        r = np.ascontiguousarray(so3.quat_to_matrix(q0))
+        states[0] = r
+        p.finish(states, 1, -1, out.quat, out.orth_error, out.det_error)
+        return r
+    state = np.empty(9)
+    p.start(e0, state, out.euler, out.quat)
+    assert out.floored is not None
+    out.floored[0] = 0
+    return state
+
+
+@dataclass(frozen=True)
+class Inputs:
+    """The checked-as-it-goes input of one run, in the kernels' dtypes."""
+
+    t_ns: IntArray
+    w: FloatArray
+    bias: FloatArray
+    q0: FloatArray
+    e0: FloatArray
+    frame: int
+    every: int
+    screen: float
+
+
+def _step_block(
+    p: Plan, x: Inputs, k0: int, k1: int, *, bufs: tuple[FloatArray, ...], state: Any, left: int, out: Output
+) -> tuple[bool, int]:
+    """Intervals [k0, k1): the ω kernel, the increments and the product. Returns (input ok, countdown)."""
+    omega_buf, inc_buf, states = bufs
+    n = k1 - k0
+    sign = 1.0 if x.frame == 0 else -1.0
+    if not p.omega_kernel(x.t_ns, x.w, x.bias, sign, k0, k1, omega_buf):
+        return False, left
+    if p.method is Method.EULER:
+        p.step(x.t_ns, k0, omega_buf, n, x.frame, state, out.euler, out.quat, out.floored)
+        return True, left
+    if p.solver is Solver.RK4:
+        p.increments(x.t_ns, k0, omega_buf, n, x.frame, inc_buf)
+    else:
+        p.increments(omega_buf, n, inc_buf)
+    if p.method is Method.QUAT:
+        left = p.step(inc_buf, n, x.frame, x.every, left, state, k0, out.quat, out.norm_error)
+    else:
+        left = p.step(inc_buf, n, x.frame, x.every, left, state, states)
+        p.finish(states, n, k0, out.quat, out.orth_error, out.det_error)
+    return True, int(left)
+
+
+def _loop(p: Plan, x: Inputs, out: Output, progress: Progress | None) -> None:
+    """Every block of the stream, the screen after each; stops at the first block with bad input."""
+    from imuprop.kernels import screen_block
+
+    n = x.t_ns.size
+    size = min(BLOCK, max(n - 1, 1))
+    inc = np.empty((size, *p.inc_shape)) if p.inc_shape else np.empty((0,))
+    bufs = (np.empty((size, *p.width)), inc, np.empty_like(inc) if p.finish is not None else inc)
+    state = _state(p, x.q0, x.e0, out, bufs[2])
+    in_run, n_runs = screen_block(out.quat, 0, 1, x.screen, False, 0, out.runs)
+    left = x.every
+    for k0 in range(0, n - 1, size):
+        k1 = min(k0 + size, n - 1)
+        ok, left = _step_block(p, x, k0, k1, bufs=bufs, state=state, left=left, out=out)
+        if not ok:
+            out.bad = _first_bad(x.t_ns, x.w, k0 + 1, k1 + 1)
+            break
+        in_run, n_runs = screen_block(out.quat, k0 + 1, k1 + 1, x.screen, in_run, n_runs, out.runs)
+        if progress is not None:
+            progress.advance(k1 - k0)
+    out.n_runs = int(n_runs)
+
+
+def _first_bad(t_ns: IntArray, w: FloatArray, k0: int, k1: int) -> int:
+    """The first sample in [k0, k1) whose stamp does not increase or whose rates are not finite."""
+    bad = (t_ns[k0:k1] <= t_ns[k0 - 1 : k1 - 1]) | ~np.isfinite(w[k0:k1]).all(axis=1)
+    return k0 + int(np.argmax(bad))
+
+
+def run(p: Plan, x: Inputs, out: Output, *, label: str, progress: bool = False) -> Output:
+    """Integrate the whole stream into ``out``; ``out.rate`` is the compiled loop's samples per second.
+
+    The kernels are first run on the stream's first interval, which compiles
+    them or loads them from numba's cache (saying so on a terminal when it
+    compiles), so the rate measured is the loop's, not the compiler's.
+    """
+    from imuprop.kernels import is_cached
+    from imuprop.kernels.common import cache_dir
+
+    n = x.t_ns.size
+    if not np.isfinite(x.w[0]).all():
+        out.bad = 0
+        return out
+    missing = [k for k in p.kernels if not is_cached(k)]
+    if missing:
+        notice(f"compiling the {label} integrator once; cached in {cache_dir(missing[0])}", enabled=progress)
+    small = Inputs(x.t_ns[:2], x.w[:2], x.bias, x.q0, x.e0, x.frame, x.every, x.screen)
+    _loop(p, small, allocate(p, 2, 1), None)
+    start = time.perf_counter()
+    with Progress(n, f"integrating {label}", enabled=progress) as bar:
+        _loop(p, x, out, bar)
+    elapsed = time.perf_counter() - start
+    out.rate = n / elapsed if elapsed > 0 else float("inf")
+    return out
+
+
+__all__ = ["BLOCK", "Inputs", "Output", "Plan", "allocate", "plan", "run"]

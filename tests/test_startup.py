@@ -1,0 +1,143 @@
+"""The first minute: help without the numerical libraries, a notice before compiling, timings in the report."""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import pty
+import select
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+HEAVY = ("numpy", "numba", "rosbags", "mcap", "rerun", "pyarrow")
+# Runs the CLI, then prints which heavy modules were imported when it exited (click exits through SystemExit).
+_WRAPPER = """
+import atexit, sys
+atexit.register(lambda: print("LOADED", sorted(m for m in {heavy!r} if m in sys.modules)))
+from imuprop.cli import main
+sys.argv = ["imuprop", *sys.argv[1:]]
+main()
+"""
+
+
+@pytest.mark.parametrize(
+    "args", [["--help"], ["integrate", "--help"], ["compare", "--help"], ["view", "--help"], ["--version"]]
+)
+def test_help_and_version_load_no_numerical_library(args: list[str]) -> None:
+    code = _WRAPPER.format(heavy=HEAVY)
+    done = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, check=True, cwd=ROOT)
+    assert done.stdout.strip().splitlines()[-1] == "LOADED []"
+    assert "Usage" in done.stdout or "version" in done.stdout
+
+
+def _run_on_terminal(args: list[str], env: dict[str, str]) -> tuple[int, str]:
+    """Run the CLI with stderr on a pseudo-terminal; returns (exit code, what the terminal showed)."""
+    master, slave = pty.openpty()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "imuprop.cli", *args],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=slave,
+        cwd=ROOT,
+        env=env,
+    )
+    os.close(slave)
+    shown = b""
+    deadline = time.monotonic() + 600
+    while time.monotonic() < deadline:
+        ready, _, _ = select.select([master], [], [], 0.5)
+        if ready:
+            try:
+                chunk = os.read(master, 4096)
+            except OSError:  # the terminal closed with the process
+                break
+            if not chunk:
+                break
+            shown += chunk
+        elif proc.poll() is not None:
+            break
+    os.close(master)
+    return proc.wait(), shown.decode("utf-8", "replace")
+
+
+@pytest.fixture
+def empty_cache(tmp_path: Path) -> dict[str, str]:
+    return {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba-cache")}
+
+
+def test_a_compile_is_announced_on_a_terminal(tmp_path: Path, empty_cache: dict[str, str]) -> None:
+    args = ["integrate", "sample_data/coning.csv", "--report", str(tmp_path / "r.json")]
+    code, shown = _run_on_terminal(args, empty_cache)
+    assert code == 0, shown
+    assert f"compiling the quat/exp/cubic integrator once; cached in {tmp_path / 'numba-cache'}" in shown
+    # Now cached: said no more.
+    code, shown = _run_on_terminal(args, empty_cache)
+    assert code == 0, shown
+    assert "compiling" not in shown
+
+
+def test_no_notice_when_piped_or_quiet(tmp_path: Path, empty_cache: dict[str, str]) -> None:
+    args = ["integrate", "sample_data/coning.csv", "--method", "euler", "--report", str(tmp_path / "r.json")]
+    command = [sys.executable, "-m", "imuprop.cli", *args]
+    piped = subprocess.run(command, check=False, capture_output=True, text=True, cwd=ROOT, env=empty_cache)
+    assert piped.returncode == 0, piped.stderr
+    assert "compiling" not in piped.stderr
+    for quiet in (["--quiet", *args], [*args, "-q"]):
+        code, shown = _run_on_terminal(quiet, {**empty_cache, "NUMBA_CACHE_DIR": str(tmp_path / "other")})
+        assert code == 0, shown
+        assert "compiling" not in shown
+        assert "[" not in shown  # nor any progress bar
+
+
+def test_the_report_times_every_stage_within_the_wall_time(tmp_path: Path) -> None:
+    report = tmp_path / "r.json"
+    out = tmp_path / "t.csv"
+    args = ["integrate", "sample_data/coning.csv", "-o", str(out), "--report", str(report)]
+    start = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "imuprop.cli", *args], check=True, capture_output=True, cwd=ROOT)
+    wall = time.perf_counter() - start
+    timings = json.loads(report.read_text())["timings_s"]
+    stages = ["read", "reference", "quality", "align", "bias", "integrate quat/exp/cubic", "metrics", "report"]
+    assert list(timings) == [*stages, f"write {out}"]
+    assert all(v >= 0.0 for v in timings.values())
+    assert sum(timings.values()) <= wall
+
+
+def test_compare_times_each_run(tmp_path: Path) -> None:
+    report = tmp_path / "r.json"
+    args = ["compare", "sample_data/euler_sine.csv", "--runs", "quat,euler/forward", "--report", str(report)]
+    subprocess.run([sys.executable, "-m", "imuprop.cli", *args], check=True, capture_output=True, cwd=ROOT)
+    timings = json.loads(report.read_text())["timings_s"]
+    assert {"integrate quat/exp/cubic", "integrate euler/forward/zoh"} <= set(timings)
+
+
+class _Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_a_long_integration_draws_a_bar_on_a_terminal(monkeypatch: pytest.MonkeyPatch) -> None:
+    import numpy as np
+
+    from imuprop import integrate, progress, propagate
+    from imuprop.model import GyroStream
+
+    terminal = _Terminal()
+    monkeypatch.setattr(sys, "stderr", terminal)
+    monkeypatch.setattr(progress, "DELAY_S", 0.0)
+    monkeypatch.setattr(propagate, "BLOCK", 1000)
+    n = 200_000
+    stream = GyroStream(np.arange(n, dtype=np.int64) * 5_000_000, np.full((n, 3), 0.1), "log.csv", "csv")
+    integrate(stream, method="matrix", solver="rk4", omega="linear", progress=True)
+    assert "integrating matrix/rk4/linear [" in terminal.getvalue()
+    assert "100%" in terminal.getvalue()
+    silent = _Terminal()
+    monkeypatch.setattr(sys, "stderr", silent)
+    integrate(stream, method="matrix", solver="rk4", omega="linear")
+    assert silent.getvalue() == ""
