@@ -172,19 +172,15 @@ def forward_increments(rotvec: FloatArray, n: int, out: FloatArray) -> None:
 
 
 @inline
-def _skew(x: float, y: float, z: float, out: FloatArray) -> None:
-    out[0, 0], out[0, 1], out[0, 2] = 0.0, -z, y
-    out[1, 0], out[1, 1], out[1, 2] = z, 0.0, -x
-    out[2, 0], out[2, 1], out[2, 2] = -y, x, 0.0
-
-
-@inline
-def _prod(a: FloatArray, b: FloatArray, frame: int, out: FloatArray) -> None:
-    """A·B for body rates, B·A for world rates."""
-    if frame == BODY:
-        _matmul(a, b, out)
-    else:
-        _matmul(b, a, out)
+def _skew_rc(x: float, y: float, z: float, r: int, c: int) -> float:
+    """Entry (r, c) of S((x, y, z))."""
+    if r == c:
+        return 0.0
+    if r == 0:
+        return -z if c == 1 else y
+    if r == 1:
+        return z if c == 0 else -x
+    return -y if c == 0 else x
 
 
 @jit
@@ -192,36 +188,99 @@ def rk4_increments(t_ns: IntArray, k0: int, rates: FloatArray, n: int, frame: in
     """The classic RK4 step of Ṙ = R·S(ω(t)) as one matrix M_k (S(ω)·R: every product reversed).
 
     With A, M, B = S(ω) at the start, middle and end of the interval, the stages
-    are K1 = A, K2 = M + ½h·AM, K3 = M + ½h·M² + ¼h²·AM², K4 = B + h·MB + ½h²·M²B + ¼h³·AM²B,
-    and M_k = I + h/6·(K1 + 2K2 + 2K3 + K4). Arguments as :func:`imuprop.kernels.quat.rk4_increments`,
-    ``out`` ``(B, 3, 3)``.
+    sum to M_k = I + h/6·[A + 4M + B + h(AM + M² + MB) + ½h²(AM² + M²B) + ¼h³·AM²B].
+    Products of skew matrices have closed forms, S(x)S(y) = y xᵀ − (x·y) I, so
+    AM² = (a×m) mᵀ − |m|² A, M²B = m (m×b)ᵀ − |m|² B and
+    AM²B = (a×m)(m×b)ᵀ − |m|² (b aᵀ − (a·b) I). For world rates, the increment
+    with every product reversed is the transpose of the body one for −ω.
+    Arguments as :func:`imuprop.kernels.quat.rk4_increments`, ``out`` ``(B, 3, 3)``.
     """
-    a, m, b = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
-    am, mm, amm = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
-    mb, mmb, ammb = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
+    sgn = 1.0 if frame == BODY else -1.0
+    a, m, b = np.empty(3), np.empty(3), np.empty(3)
+    am, mb = np.empty(3), np.empty(3)
     for j in range(n):
         h = (t_ns[k0 + j + 1] - t_ns[k0 + j]) * 1e-9
-        _skew(rates[j, 0], rates[j, 1], rates[j, 2], a)
-        _skew(rates[j, 3], rates[j, 4], rates[j, 5], m)
-        _skew(rates[j, 6], rates[j, 7], rates[j, 8], b)
-        _prod(a, m, frame, am)
-        _matmul(m, m, mm)
-        _prod(a, mm, frame, amm)
-        _prod(m, b, frame, mb)
-        _prod(mm, b, frame, mmb)
-        _prod(amm, b, frame, ammb)
-        h6, hh = h / 6.0, 0.5 * h
+        for i in range(3):
+            a[i], m[i], b[i] = sgn * rates[j, i], sgn * rates[j, 3 + i], sgn * rates[j, 6 + i]
+        am[0], am[1], am[2] = a[1] * m[2] - a[2] * m[1], a[2] * m[0] - a[0] * m[2], a[0] * m[1] - a[1] * m[0]
+        mb[0], mb[1], mb[2] = m[1] * b[2] - m[2] * b[1], m[2] * b[0] - m[0] * b[2], m[0] * b[1] - m[1] * b[0]
+        a_m = a[0] * m[0] + a[1] * m[1] + a[2] * m[2]
+        m_m = m[0] * m[0] + m[1] * m[1] + m[2] * m[2]
+        m_b = m[0] * b[0] + m[1] * b[1] + m[2] * b[2]
+        a_b = a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+        h6, h2, h3 = h / 6.0, 0.5 * h * h, 0.25 * h * h * h
+        sx, sy, sz = a[0] + 4.0 * m[0] + b[0], a[1] + 4.0 * m[1] + b[1], a[2] + 4.0 * m[2] + b[2]
         for r in range(3):
             for c in range(3):
-                k2 = m[r, c] + hh * am[r, c]
-                k3 = m[r, c] + hh * mm[r, c] + hh * hh * amm[r, c]
-                k4 = b[r, c] + h * mb[r, c] + h * hh * mmb[r, c] + h * hh * hh * ammb[r, c]
-                out[j, r, c] = (1.0 if r == c else 0.0) + h6 * (a[r, c] + 2.0 * (k2 + k3) + k4)
+                d = 1.0 if r == c else 0.0
+                second = m[r] * a[c] + m[r] * m[c] + b[r] * m[c] - (a_m + m_m + m_b) * d
+                ska, skb = _skew_rc(a[0], a[1], a[2], r, c), _skew_rc(b[0], b[1], b[2], r, c)
+                third = am[r] * m[c] + m[r] * mb[c] - m_m * (ska + skb)
+                fourth = am[r] * mb[c] - m_m * (b[r] * a[c] - a_b * d)
+                v = d + h6 * (_skew_rc(sx, sy, sz, r, c) + h * second + h2 * third + h3 * fourth)
+                if frame == BODY:
+                    out[j, r, c] = v
+                else:
+                    out[j, c, r] = v
+
+
+@inline
+def _mul_right(
+    r: tuple[float, ...], inc: FloatArray, j: int
+) -> tuple[float, float, float, float, float, float, float, float, float]:
+    """R·M_j with R as nine numbers (row by row)."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = r
+    return (
+        r00 * inc[j, 0, 0] + r01 * inc[j, 1, 0] + r02 * inc[j, 2, 0],
+        r00 * inc[j, 0, 1] + r01 * inc[j, 1, 1] + r02 * inc[j, 2, 1],
+        r00 * inc[j, 0, 2] + r01 * inc[j, 1, 2] + r02 * inc[j, 2, 2],
+        r10 * inc[j, 0, 0] + r11 * inc[j, 1, 0] + r12 * inc[j, 2, 0],
+        r10 * inc[j, 0, 1] + r11 * inc[j, 1, 1] + r12 * inc[j, 2, 1],
+        r10 * inc[j, 0, 2] + r11 * inc[j, 1, 2] + r12 * inc[j, 2, 2],
+        r20 * inc[j, 0, 0] + r21 * inc[j, 1, 0] + r22 * inc[j, 2, 0],
+        r20 * inc[j, 0, 1] + r21 * inc[j, 1, 1] + r22 * inc[j, 2, 1],
+        r20 * inc[j, 0, 2] + r21 * inc[j, 1, 2] + r22 * inc[j, 2, 2],
+    )
+
+
+@inline
+def _mul_left(
+    r: tuple[float, ...], inc: FloatArray, j: int
+) -> tuple[float, float, float, float, float, float, float, float, float]:
+    """M_j·R with R as nine numbers (row by row)."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = r
+    return (
+        inc[j, 0, 0] * r00 + inc[j, 0, 1] * r10 + inc[j, 0, 2] * r20,
+        inc[j, 0, 0] * r01 + inc[j, 0, 1] * r11 + inc[j, 0, 2] * r21,
+        inc[j, 0, 0] * r02 + inc[j, 0, 1] * r12 + inc[j, 0, 2] * r22,
+        inc[j, 1, 0] * r00 + inc[j, 1, 1] * r10 + inc[j, 1, 2] * r20,
+        inc[j, 1, 0] * r01 + inc[j, 1, 1] * r11 + inc[j, 1, 2] * r21,
+        inc[j, 1, 0] * r02 + inc[j, 1, 1] * r12 + inc[j, 1, 2] * r22,
+        inc[j, 2, 0] * r00 + inc[j, 2, 1] * r10 + inc[j, 2, 2] * r20,
+        inc[j, 2, 0] * r01 + inc[j, 2, 1] * r11 + inc[j, 2, 2] * r21,
+        inc[j, 2, 0] * r02 + inc[j, 2, 1] * r12 + inc[j, 2, 2] * r22,
+    )
+
+
+@inline
+def _orth_error2(r: tuple[float, ...]) -> float:
+    """‖RᵀR − I‖_F² of R as nine numbers (row by row)."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = r
+    g00 = r00 * r00 + r10 * r10 + r20 * r20 - 1.0
+    g11 = r01 * r01 + r11 * r11 + r21 * r21 - 1.0
+    g22 = r02 * r02 + r12 * r12 + r22 * r22 - 1.0
+    g01 = r00 * r01 + r10 * r11 + r20 * r21
+    g02 = r00 * r02 + r10 * r12 + r20 * r22
+    g12 = r01 * r02 + r11 * r12 + r21 * r22
+    return g00 * g00 + g11 * g11 + g22 * g22 + 2.0 * (g01 * g01 + g02 * g02 + g12 * g12)
 
 
 @jit
 def chain(inc: FloatArray, n: int, frame: int, every: int, left: int, r: FloatArray, states: FloatArray) -> int:
     """The running product over one block: R ← R·M_j (body) or M_j·R (world), j < n.
+
+    The state is held in nine scalars: through an array, every step would wait
+    on its own stores.
 
     Args:
         inc: ``(B, 3, 3)`` the block's increments.
@@ -237,17 +296,21 @@ def chain(inc: FloatArray, n: int, frame: int, every: int, left: int, r: FloatAr
     """
     tmp = np.empty((3, 3))
     tmp2 = np.empty((3, 3))
+    x = (r[0, 0], r[0, 1], r[0, 2], r[1, 0], r[1, 1], r[1, 2], r[2, 0], r[2, 1], r[2, 2])
     for j in range(n):
-        if frame == BODY:
-            _matmul(r, inc[j], tmp)
-        else:
-            _matmul(inc[j], r, tmp)
-        _copy(tmp, r)
-        _copy(r, states[j])
+        x = _mul_right(x, inc, j) if frame == BODY else _mul_left(x, inc, j)
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = x
+        states[j, 0, 0], states[j, 0, 1], states[j, 0, 2] = r00, r01, r02
+        states[j, 1, 0], states[j, 1, 1], states[j, 1, 2] = r10, r11, r12
+        states[j, 2, 0], states[j, 2, 1], states[j, 2, 2] = r20, r21, r22
         left -= 1
         if left == 0:
             left = every
-            orthonormalize(r, tmp, tmp2, orth_error(r))
+            if _orth_error2(x) >= 1e-30:  # else orthonormalize would return at once
+                _copy(states[j], r)
+                orthonormalize(r, tmp, tmp2, orth_error(r))
+                x = (r[0, 0], r[0, 1], r[0, 2], r[1, 0], r[1, 1], r[1, 2], r[2, 0], r[2, 1], r[2, 2])
+    r[0, 0], r[0, 1], r[0, 2], r[1, 0], r[1, 1], r[1, 2], r[2, 0], r[2, 1], r[2, 2] = x
     return left
 
 

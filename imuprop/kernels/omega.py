@@ -48,6 +48,14 @@ def lagrange4(x0: float, x1: float, x2: float, x3: float, x: float) -> tuple[flo
 
 
 @inline
+def _weights(x0: float, x1: float, x2: float, x3: float, x: float, r0: float, r1: float, r2: float, r3: float
+             ) -> tuple[float, float, float, float]:  # fmt: skip
+    """:func:`lagrange4` with the reciprocals of its four denominators given."""
+    d0, d1, d2, d3 = x - x0, x - x1, x - x2, x - x3
+    return d1 * d2 * d3 * r0, d0 * d2 * d3 * r1, d0 * d1 * d3 * r2, d0 * d1 * d2 * r3
+
+
+@inline
 def _cubic_at(
     t_ns: IntArray, w: FloatArray, k: int, u1: float, u2: float, b0: float, b1: float, b2: float
 ) -> tuple[float, ...]:
@@ -55,6 +63,7 @@ def _cubic_at(
 
     The four nodes are shifted inwards at the ends of the log; abscissae are
     seconds relative to t_k from integer differences, so large epochs lose nothing.
+    Both points share the weights' denominators, and those one division.
     """
     n = t_ns.size
     s = min(max(k - 1, 0), n - 4)
@@ -64,8 +73,15 @@ def _cubic_at(
     x2 = (t_ns[s + 2] - tk) * 1e-9
     x3 = (t_ns[s + 3] - tk) * 1e-9
     h = (t_ns[k + 1] - tk) * 1e-9
-    a0, a1, a2, a3 = lagrange4(x0, x1, x2, x3, u1 * h)
-    c0, c1, c2, c3 = lagrange4(x0, x1, x2, x3, u2 * h)
+    e0 = (x0 - x1) * (x0 - x2) * (x0 - x3)
+    e1 = (x1 - x0) * (x1 - x2) * (x1 - x3)
+    e2 = (x2 - x0) * (x2 - x1) * (x2 - x3)
+    e3 = (x3 - x0) * (x3 - x1) * (x3 - x2)
+    e01, e23 = e0 * e1, e2 * e3
+    inv = 1.0 / (e01 * e23)
+    r0, r1, r2, r3 = e1 * e23 * inv, e0 * e23 * inv, e3 * e01 * inv, e2 * e01 * inv
+    a0, a1, a2, a3 = _weights(x0, x1, x2, x3, u1 * h, r0, r1, r2, r3)
+    c0, c1, c2, c3 = _weights(x0, x1, x2, x3, u2 * h, r0, r1, r2, r3)
     w0x, w0y, w0z = w[s, 0] - b0, w[s, 1] - b1, w[s, 2] - b2
     w1x, w1y, w1z = w[s + 1, 0] - b0, w[s + 1, 1] - b1, w[s + 1, 2] - b2
     w2x, w2y, w2z = w[s + 2, 0] - b0, w[s + 2, 1] - b1, w[s + 2, 2] - b2
