@@ -96,6 +96,29 @@ def _cubic_at(
 
 
 @inline
+def _cubic_mid(t_ns: IntArray, w: FloatArray, k: int, b0: float, b1: float, b2: float) -> tuple[float, float, float]:
+    """ω − b at the middle of interval k from the cubic through samples k−1..k+2 (nodes as :func:`_cubic_at`).
+
+    The Euler-angle stepper is chaotic through gimbal lock, so its rates are
+    kept to the last bit as they always were: the weights by :func:`lagrange4`.
+    """
+    n = t_ns.size
+    s = min(max(k - 1, 0), n - 4)
+    tk = t_ns[k]
+    x0 = (t_ns[s] - tk) * 1e-9
+    x1 = (t_ns[s + 1] - tk) * 1e-9
+    x2 = (t_ns[s + 2] - tk) * 1e-9
+    x3 = (t_ns[s + 3] - tk) * 1e-9
+    h = (t_ns[k + 1] - tk) * 1e-9
+    a0, a1, a2, a3 = lagrange4(x0, x1, x2, x3, 0.5 * h)
+    return (
+        a0 * (w[s, 0] - b0) + a1 * (w[s + 1, 0] - b0) + a2 * (w[s + 2, 0] - b0) + a3 * (w[s + 3, 0] - b0),
+        a0 * (w[s, 1] - b1) + a1 * (w[s + 1, 1] - b1) + a2 * (w[s + 2, 1] - b1) + a3 * (w[s + 3, 1] - b1),
+        a0 * (w[s, 2] - b2) + a1 * (w[s + 1, 2] - b2) + a2 * (w[s + 2, 2] - b2) + a3 * (w[s + 3, 2] - b2),
+    )
+
+
+@inline
 def _cubic_ok(t_ns: IntArray, k: int) -> bool:
     """False where the four cubic nodes of interval k are spaced more unevenly than 1:CUBIC_SPREAD.
 
@@ -246,7 +269,7 @@ def rates_cubic(
         ax, ay, az = w[k, 0] - b0, w[k, 1] - b1, w[k, 2] - b2
         bx, by, bz = w[k + 1, 0] - b0, w[k + 1, 1] - b1, w[k + 1, 2] - b2
         if _cubic_ok(t_ns, k):
-            mx, my, mz, _, _, _ = _cubic_at(t_ns, w, k, 0.5, 0.5, b0, b1, b2)
+            mx, my, mz = _cubic_mid(t_ns, w, k, b0, b1, b2)
         else:
             mx, my, mz = 0.5 * (ax + bx), 0.5 * (ay + by), 0.5 * (az + bz)
         _store9(out, k - k0, ax, ay, az, mx, my, mz, bx, by, bz)
