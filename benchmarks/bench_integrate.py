@@ -1,22 +1,28 @@
-"""Integration throughput, compile time and memory, against a pure-Python loop in the same run.
+"""Integration throughput, compile time, memory and bandwidth, against baselines measured in the same run.
 
 Run from the repository root:
 
     python benchmarks/bench_integrate.py            # 10⁷ samples, every method × solver × ω model
     python benchmarks/bench_integrate.py --samples 1000000 --repeat 1
 
-For every valid combination it prints the compiled loop's rate (``Trajectory.samples_per_s``), the
-rate of the whole ``integrate()`` call (allocation, checks and the gimbal scan included) and its
-share of the loop's rate, both rates as multiples of a pure-Python quaternion-exponential loop
-timed here on fewer samples, and the peak
-memory ``integrate()`` allocated as a multiple of its input and output arrays. Numba compile time is
-measured in fresh processes with an empty cache (first run) and again with that cache filled.
+Compile time: CPU seconds of one ``integrate()`` call (numba and the package already imported) in a
+fresh process with an empty numba cache
+(a temporary ``NUMBA_CACHE_DIR``), for the default combination, for every other one on its own and
+for all of them in one process, beside the compile time of a trivial 20-line quaternion loop in a
+fresh process of its own; then the default again with the cache filled.
+
+Throughput: for every valid combination the compiled loop's rate (``Trajectory.samples_per_s``) and
+the rate of the whole ``integrate()`` call on CPU time, as multiples of a pure-Python
+quaternion-exponential loop timed here on fewer samples (targets are such multiples: absolute rates
+depend on the machine and its load); the results against the former kernels' within 1e-12 rad are
+checked by ``tests/test_integrate_reference.py``. Memory: the peak ``integrate()`` allocated
+(tracemalloc) over its input and output arrays. Bandwidth: the bytes in and out per second of the
+call's wall time against a numpy copy of arrays of the same size, in the same run.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import subprocess
@@ -24,6 +30,7 @@ import sys
 import tempfile
 import time
 import tracemalloc
+from pathlib import Path
 
 import numpy as np
 
@@ -32,7 +39,11 @@ from imuprop.model import GyroStream
 from imuprop.options import VALID_COMBINATIONS
 from imuprop.simulate import motion
 
-TARGETS = {("quat", "exp", "zoh"): 30e6, ("quat", "exp", "cubic"): 10e6, ("euler", "rk4", "zoh"): 5e6}
+# Multiples of the pure-Python loop's rate (CPU time), and CPU seconds of compiling.
+TARGETS = {("quat", "exp", "zoh"): 100.0, ("quat", "exp", "cubic"): 60.0, ("euler", "rk4", "zoh"): 25.0}
+TARGETS |= {c: 40.0 for c in VALID_COMBINATIONS if c[0] == "matrix"}
+TARGETS |= {c: 25.0 for c in VALID_COMBINATIONS if c[:2] == ("euler", "rk4")}
+COMPILE_DEFAULT_S, COMPILE_ONE_S, COMPILE_ALL_S = 2.0, 3.0, 20.0
 
 
 def varied_stream(n: int, rate_hz: float = 200.0) -> GyroStream:
@@ -75,40 +86,101 @@ def python_loop(t_ns: list[int], omega: list[tuple[float, float, float]]) -> tup
     return qw, qx, qy, qz
 
 
-_COMPILE_PROBE = """
-import json, time
+_TRIVIAL_LOOP = """
+import time
+c0 = time.process_time()
+import numba
 import numpy as np
-t0 = time.perf_counter()
-import imuprop.kernels as kn
-out = {"import numba + kernels": time.perf_counter() - t0}
-t = np.array([0, 1000, 2000, 3000], dtype=np.int64)
-w = np.zeros((4, 3)); b = np.zeros(3); q0 = np.array([1.0, 0, 0, 0]); e0 = np.zeros(3)
-runs = np.empty((4, 2), dtype=np.int64)
-calls = {
-    "quat_exp_run": lambda: kn.quat_exp_run(t, w, b, q0, 0, 0, 1, 0.9, np.empty((4, 4)), np.empty(4), runs),
-    "quat_ode_run": lambda: kn.quat_ode_run(t, w, b, q0, 0, 0, 1, 0, 0.9, np.empty((4, 4)), np.empty(4), runs),
-    "matrix_integrate_run": lambda: kn.matrix_integrate_run(t, w, b, q0, 0, 0, 1, 0, 0.9, np.empty((4, 4)),
-                                                            np.empty(4), np.empty(4), runs),
-    "euler_integrate_run": lambda: kn.euler_integrate_run(t, w, b, e0, 0, 0, 0, 0.9, np.empty((4, 3)),
-                                                          np.empty((4, 4)), np.empty(4, dtype=np.uint8), runs),
-}
-for name, call in calls.items():
-    t0 = time.perf_counter(); call(); out[name] = time.perf_counter() - t0
-print(json.dumps(out))
+
+@numba.njit(cache=True)
+def loop(t, w, out):
+    qw, qx, qy, qz = 1.0, 0.0, 0.0, 0.0
+    for k in range(t.size - 1):
+        h = (t[k + 1] - t[k]) * 1e-9
+        x, y, z = 0.5 * h * w[k, 0], 0.5 * h * w[k, 1], 0.5 * h * w[k, 2]
+        qw, qx, qy, qz = (
+            qw - qx * x - qy * y - qz * z,
+            qx + qw * x + qy * z - qz * y,
+            qy + qw * y - qx * z + qz * x,
+            qz + qw * z + qx * y - qy * x,
+        )
+        f = 1.0 / np.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+        qw, qx, qy, qz = qw * f, qx * f, qy * f, qz * f
+        out[k + 1, 0], out[k + 1, 1], out[k + 1, 2], out[k + 1, 3] = qw, qx, qy, qz
+    return qw
+
+c1 = time.process_time()
+loop(np.arange(4, dtype=np.int64), np.zeros((4, 3)), np.zeros((4, 4)))
+print(time.process_time() - c1)
+"""
+
+_COMPILE_PROBE = """
+import sys, time
+import numpy as np
+import numba
+import imuprop.propagate, imuprop.kernels.quat, imuprop.kernels.matrix, imuprop.kernels.euler, imuprop.kernels.omega
+from imuprop import integrate
+from imuprop.model import GyroStream
+t = np.arange(8, dtype=np.int64) * 5_000_000
+stream = GyroStream(t, np.full((8, 3), 0.1), "probe", "sim")
+c0 = time.process_time()
+for combo in sys.argv[1:]:
+    m, s, o = combo.split("/")
+    integrate(stream, method=m, solver=s, omega=o)
+print(time.process_time() - c0)
 """
 
 
-def compile_times() -> tuple[dict[str, float], dict[str, float]]:
-    """Kernel compile (empty cache) and load (filled cache) times in fresh processes."""
+def _cpu_s(code: str, args: list[str], cache: str) -> float:
+    """The CPU seconds ``code`` prints, run from a file (numba caches only functions from files)."""
+    script = Path(cache) / "probe.py"
+    script.write_text(code, encoding="utf-8")
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(Path(cache) / "numba"))
+    res = subprocess.run([sys.executable, str(script), *args], env=env, capture_output=True, text=True, check=True)
+    return float(res.stdout.strip().splitlines()[-1])
+
+
+def compile_times() -> dict[str, float]:
+    """CPU seconds of compiling, each in a fresh process with an empty cache (a filled one for ``cached``)."""
+    out: dict[str, float] = {}
     with tempfile.TemporaryDirectory() as cache:
-        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
-        runs = []
-        for _ in range(2):
-            res = subprocess.run(
-                [sys.executable, "-c", _COMPILE_PROBE], env=env, capture_output=True, text=True, check=True
-            )
-            runs.append(json.loads(res.stdout.strip().splitlines()[-1]))
-    return runs[0], runs[1]
+        out["trivial 20-line quaternion loop"] = _cpu_s(_TRIVIAL_LOOP, [], cache)
+    default = "quat/exp/cubic"
+    for combo in ["/".join(c) for c in VALID_COMBINATIONS]:
+        with tempfile.TemporaryDirectory() as cache:
+            out[combo] = _cpu_s(_COMPILE_PROBE, [combo], cache)
+            if combo == default:
+                out["default, cache filled"] = _cpu_s(_COMPILE_PROBE, [combo], cache)
+    with tempfile.TemporaryDirectory() as cache:
+        out["all 18 in one process"] = _cpu_s(_COMPILE_PROBE, ["/".join(c) for c in VALID_COMBINATIONS], cache)
+    return out
+
+
+def print_compile_times(times: dict[str, float]) -> None:
+    trivial = times["trivial 20-line quaternion loop"]
+    print("\nnumba compile, CPU s, fresh process, empty cache (÷trivial: over the trivial loop's compile)")
+    for name, sec in times.items():
+        if name in ("all 18 in one process", "default, cache filled") or name == "trivial 20-line quaternion loop":
+            continue
+        limit = COMPILE_DEFAULT_S if name == "quat/exp/cubic" else COMPILE_ONE_S
+        verdict = "met" if sec <= limit else "MISSED"
+        print(f"  {name:34s} {sec:6.2f} s  ÷trivial {sec / trivial:5.1f}   target ≤ {limit:.0f} s {verdict}")
+    for name in ("all 18 in one process", "default, cache filled", "trivial 20-line quaternion loop"):
+        verdict = f"   target ≤ {COMPILE_ALL_S:.0f} s {'met' if times[name] <= COMPILE_ALL_S else 'MISSED'}"
+        tail = verdict if name.startswith("all") else ""
+        print(f"  {name:34s} {times[name]:6.2f} s  ÷trivial {times[name] / trivial:5.1f}{tail}")
+
+
+def copy_bandwidth(n_bytes_in: int, n_bytes_out: int, repeat: int = 3) -> float:
+    """Bytes per second of a numpy copy of arrays of the given sizes (read plus written)."""
+    src = np.ones(max((n_bytes_in + n_bytes_out) // 8, 1))
+    dst = np.empty_like(src)
+    best = float("inf")
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        np.copyto(dst, src)
+        best = min(best, time.perf_counter() - t0)
+    return 2.0 * src.nbytes / best
 
 
 def measure(stream: GyroStream, combo: tuple[str, str, str], repeat: int) -> tuple[float, float, float, float]:
@@ -149,48 +221,41 @@ def main() -> None:
 
     print(
         f"python {sys.version.split()[0]}, numpy {np.__version__}, cpus {os.cpu_count()}, "
-        f"load average {os.getloadavg()[0]:.2f}"
+        f"load average {' '.join(f'{v:.2f}' for v in os.getloadavg())}"
     )
     if not args.no_compile:
-        first, cached = compile_times()
-        print("\nnumba compile time, s (fresh process, empty cache → same cache filled)")
-        for name in first:
-            print(f"  {name:24s} {first[name]:7.2f} → {cached[name]:6.3f}")
+        print_compile_times(compile_times())
 
     stream = varied_stream(args.samples)
     n_py = min(args.python_samples, args.samples)
     t_list = stream.t_ns[:n_py].tolist()
     w_list = [tuple(r) for r in stream.omega_b[:n_py].tolist()]
-    t0, c0 = time.perf_counter(), time.process_time()
+    c0 = time.process_time()
     python_loop(t_list, w_list)
-    py_rate = n_py / (time.perf_counter() - t0)
     py_cpu = n_py / (time.process_time() - c0)
-    io_bytes_in = stream.t_ns.nbytes + stream.omega_b.nbytes
+    in_bytes = stream.t_ns.nbytes + stream.omega_b.nbytes
+    print(f"\nbaseline: pure-Python quaternion exp + zoh loop, {n_py} samples: {py_cpu / 1e6:.3f} M samples/s (CPU)")
+    print(f"{args.samples} samples of varied motion, best of {args.repeat}, load average {os.getloadavg()[0]:.2f}")
     print(
-        f"\nbaseline: pure-Python quaternion exp + zoh loop, {n_py} samples: {py_rate / 1e6:.3f} M samples/s "
-        f"(wall), {py_cpu / 1e6:.3f} M/s (CPU time)"
-    )
-    print(f"{args.samples} samples of varied motion, best of {args.repeat}")
-    print(
-        f"{'method/solver/omega':22s} {'loop M/s':>9s} {'×python':>8s} {'call M/s':>9s} {'×python':>8s} "
-        f"{'÷loop':>6s} {'cpu M/s':>8s} {'×python':>8s} {'peak MB':>8s} {'÷(in+out)':>9s}  target (on the CPU rate)"
+        f"{'method/solver/omega':22s} {'loop M/s':>9s} {'cpu M/s':>8s} {'×python':>8s} {'peak÷(in+out)':>13s} "
+        f"{'bandwidth':>9s}  target ×python (CPU rate)"
     )
     for combo in VALID_COMBINATIONS:
         kernel, total, cpu, peak = measure(stream, combo, args.repeat)
         method = combo[0]
         out_bytes = args.samples * (32 + (8 if method == "quat" else 16 if method == "matrix" else 25))
+        bandwidth = total * (in_bytes + out_bytes) / args.samples / copy_bandwidth(in_bytes, out_bytes)
         target = TARGETS.get(combo)
-        verdict = "" if target is None else f"≥ {target / 1e6:.0f} M/s {'met' if cpu >= target else 'MISSED'}"
+        verdict = "" if target is None else f"≥ {target:.0f}× {'met' if cpu / py_cpu >= target else 'MISSED'}"
         print(
-            f"{'/'.join(combo):22s} {kernel / 1e6:9.2f} {kernel / py_rate:8.0f} {total / 1e6:9.2f} "
-            f"{total / py_rate:8.0f} {total / kernel:6.2f} {cpu / 1e6:8.2f} {cpu / py_cpu:8.0f} {peak / 1e6:8.0f} "
-            f"{peak / (io_bytes_in + out_bytes):9.2f}  {verdict}"
+            f"{'/'.join(combo):22s} {kernel / 1e6:9.2f} {cpu / 1e6:8.2f} {cpu / py_cpu:8.0f} "
+            f"{peak / (in_bytes + out_bytes):13.2f} {bandwidth:9.1%}  {verdict}"
         )
     print(
-        "\nloop: the compiled loop alone, wall clock; call: the whole integrate() call, wall clock (÷loop: its share"
-        " of the loop's rate); cpu: that call"
-        " on CPU time (the fair figure on a shared machine).\npeak MB: memory integrate() allocated (tracemalloc),"
-        " its own output included; ÷(in+out): that peak over the input arrays plus the trajectory's arrays."
+        "\nloop: the compiled loop alone, wall clock; cpu: the whole integrate() call on CPU time (the fair figure"
+        " on a shared machine), ×python its multiple of the baseline.\npeak÷(in+out): memory integrate() allocated"
+        " (tracemalloc, its own output included) over the input plus the trajectory's arrays (target ≤ 1.0)."
+        "\nbandwidth: the call's bytes in and out per second (wall clock) over a numpy copy's in the same run."
     )
 
 
