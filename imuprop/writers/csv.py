@@ -4,7 +4,7 @@ The numerical columns are ``norm_error`` (quaternion method) or
 ``orthogonality_error,det_error`` (matrix method); see
 :func:`imuprop.columns.numerical_columns`.
 
-Floats are written with 17 significant digits, so they read back bit for bit;
+Floats are written in their shortest form that reads back bit for bit;
 ``t_ns`` is the exact integer.
 """
 
@@ -12,8 +12,6 @@ from __future__ import annotations
 
 from pathlib import Path
 from typing import TYPE_CHECKING
-
-import numpy as np
 
 from imuprop.columns import TrajectoryColumns, columns
 from imuprop.writers import run_paths
@@ -26,30 +24,23 @@ HEADER = ["t_ns", "qw", "qx", "qy", "qz", "roll_deg", "pitch_deg", "yaw_deg", "n
 
 
 def write_columns(path: Path, cols: TrajectoryColumns) -> None:
-    """Write one run's columns."""
+    """Write one run's columns (by Arrow's CSV writer: shortest round-trip floats, in C++)."""
+    import pyarrow as pa
+    import pyarrow.csv as pacsv
+
     names = list(HEADER)
-    floats = [cols.quat_wxyz, cols.rpy_deg]
+    arrays = [pa.array(cols.t_ns, pa.int64())]
+    arrays += [pa.array(cols.quat_wxyz[:, k]) for k in range(4)] + [pa.array(cols.rpy_deg[:, k]) for k in range(3)]
+    arrays.append(pa.array(cols.near_gimbal_lock, pa.int8()))
     if cols.error_deg is not None:
         names.append("error_deg")
+        arrays.append(pa.array(cols.error_deg))
     names += list(cols.numerical)
-    with path.open("w", encoding="utf-8", newline="") as fh:
-        fh.write(",".join(names) + "\n")
-        block = 65536
-        for start in range(0, cols.t_ns.size, block):
-            sl = slice(start, start + block)
-            body = np.hstack([f[sl] for f in floats])
-            parts = [
-                cols.t_ns[sl].astype(str),
-                *[np.char.mod("%.17g", body[:, k]) for k in range(body.shape[1])],
-                cols.near_gimbal_lock[sl].astype(str),
-            ]
-            if cols.error_deg is not None:
-                parts.append(np.char.mod("%.17g", cols.error_deg[sl]))
-            parts += [np.char.mod("%.17g", v[sl]) for v in cols.numerical.values()]
-            lines = parts[0]
-            for p in parts[1:]:
-                lines = np.char.add(np.char.add(lines, ","), p)
-            fh.write("\n".join(lines.tolist()) + "\n")
+    arrays += [pa.array(v) for v in cols.numerical.values()]
+    table = pa.table(arrays, names=names)
+    with path.open("wb") as fh:
+        fh.write((",".join(names) + "\n").encode("utf-8"))
+        pacsv.write_csv(table, fh, pacsv.WriteOptions(include_header=False, quoting_style="none"))
 
 
 def write(path: Path, result: PipelineResult, bar: Progress) -> list[Path]:

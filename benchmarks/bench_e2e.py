@@ -1,0 +1,131 @@
+"""Where a command's time goes: ``imuprop integrate`` and ``compare`` on 10⁶-sample logs, stage by stage.
+
+Run from the repository root:
+
+    python benchmarks/bench_e2e.py                  # 10⁶ samples: CSV, ROS 2 sqlite3 bag, MCAP
+    python benchmarks/bench_e2e.py --samples 200000
+
+For each log it runs both commands in a fresh process (numba's cache filled by a first run), takes
+the report's ``timings_s`` and prints each stage's share of the command's wall time (target: no
+stage but reading the input and writing the output over 30 %). Then, in this process and the same
+run: reading the CSV against ``pyarrow.csv.read_csv`` of the same file (target: at least as fast,
+with the exact ns stamps), and writing the CSV trajectory against ``numpy.savetxt`` of the same
+columns (target: at least 3× as fast).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+import imuprop
+from imuprop.columns import columns
+from imuprop.simulate import motion, to_stream
+from imuprop.simulate.logs import write_log
+from imuprop.writers.csv import HEADER, write_columns
+
+STAGE_SHARE = 0.30
+
+
+def make_logs(folder: Path, samples: int) -> dict[str, Path]:
+    """A coning log of ``samples`` samples at 200 Hz as CSV, ROS 2 sqlite3 bag and MCAP."""
+    m = motion("coning", rate_hz=200.0, duration_s=(samples - 1) / 200.0)
+    out = {}
+    kinds = (("csv", "log.csv", "sqlite3"), ("ros2", "ros2_bag", "sqlite3"), ("mcap", "log.mcap", "mcap"))
+    for name, target, storage in kinds:
+        path = folder / target
+        t0 = time.perf_counter()
+        write_log(str(path), to_stream(m, source=str(path)), storage=storage)
+        print(f"  wrote {name:5s} {samples} samples in {time.perf_counter() - t0:5.1f} s")
+        out[name] = path
+    return out
+
+
+def run_command(args: list[str], report: Path) -> tuple[float, dict[str, float]]:
+    """Wall seconds of ``imuprop ARGS --report REPORT`` in a fresh process, and its ``timings_s``."""
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "imuprop.cli", *args, "--report", str(report), "-q"], check=True,
+                   capture_output=True)  # fmt: skip
+    wall = time.perf_counter() - t0
+    return wall, json.loads(report.read_text())["timings_s"]
+
+
+def print_shares(label: str, wall: float, timings: dict[str, float]) -> None:
+    print(f"\n{label}: {wall:.2f} s wall, stages sum to {sum(timings.values()):.2f} s")
+    for stage, sec in sorted(timings.items(), key=lambda kv: -kv[1]):
+        share = sec / wall
+        io = stage == "read" or stage.startswith("write")
+        verdict = "" if io else f"  ≤ {STAGE_SHARE:.0%} {'met' if share <= STAGE_SHARE else 'MISSED'}"
+        print(f"  {stage:32s} {sec:7.3f} s {share:6.1%}{verdict}")
+    rest = wall - sum(timings.values())
+    print(f"  {'(start-up, imports, printing)':32s} {rest:7.3f} s {rest / wall:6.1%}")
+
+
+def bench_csv_read(path: Path, repeat: int) -> None:
+    import pyarrow.csv as pacsv
+
+    ours, theirs = float("inf"), float("inf")
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        stream = imuprop.read(path)
+        ours = min(ours, time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        table = pacsv.read_csv(path)
+        theirs = min(theirs, time.perf_counter() - t0)
+    exact = np.array_equal(stream.t_ns, table.column("t_ns").to_numpy())
+    verdict = "met" if ours <= theirs and exact else "MISSED"
+    size = path.stat().st_size / 1e6
+    print(f"\nCSV read, {size:.0f} MB: imuprop.read {ours:.3f} s, pyarrow.csv.read_csv {theirs:.3f} s"
+          f" → {theirs / ours:.2f}× pyarrow; ns stamps exact: {exact}; target ≥ 1× {verdict}")  # fmt: skip
+
+
+def bench_csv_write(path: Path, folder: Path, repeat: int) -> None:
+    stream = imuprop.read(path)
+    traj = imuprop.integrate(stream)
+    cols = columns(traj, None)
+    table = np.column_stack([cols.t_ns, cols.quat_wxyz, cols.rpy_deg, cols.near_gimbal_lock, *cols.numerical.values()])
+    ours, theirs = float("inf"), float("inf")
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        write_columns(folder / "ours.csv", cols)
+        ours = min(ours, time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        header = ",".join([*HEADER, *cols.numerical])
+        np.savetxt(folder / "savetxt.csv", table, fmt="%.17g", delimiter=",", header=header, comments="")
+        theirs = min(theirs, time.perf_counter() - t0)
+    verdict = "met" if theirs / ours >= 3.0 else "MISSED"
+    print(f"CSV write, {len(traj)} rows: imuprop {ours:.3f} s, numpy.savetxt {theirs:.3f} s → {theirs / ours:.2f}×;"
+          f" target ≥ 3× {verdict}")  # fmt: skip
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--samples", type=int, default=1_000_000)
+    parser.add_argument("--repeat", type=int, default=2)
+    args = parser.parse_args()
+    print(f"python {sys.version.split()[0]}, load average {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        logs = make_logs(folder, args.samples)
+        for name, log in logs.items():
+            integrate = ["integrate", str(log), "-o", str(folder / f"{name}_out.csv")]
+            compare = ["compare", str(log)]
+            run_command(integrate, folder / "warm.json")  # fills numba's cache
+            for label, cmd in ((f"integrate {name}", integrate), (f"compare {name}", compare)):
+                wall, timings = run_command(cmd, folder / f"{name}.json")
+                print_shares(label, wall, timings)
+        bench_csv_read(logs["csv"], args.repeat)
+        bench_csv_write(logs["csv"], folder, args.repeat)
+    print(f"\nload average at the end {os.getloadavg()[0]:.2f}")
+
+
+if __name__ == "__main__":
+    main()

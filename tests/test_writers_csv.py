@@ -1,0 +1,33 @@
+"""The CSV trajectory reads back bit for bit, by an independent reader (numpy)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from imuprop import integrate
+from imuprop.columns import columns
+from imuprop.model import GyroStream
+from imuprop.writers.csv import HEADER, write_columns
+
+
+def test_csv_columns_read_back_exactly(tmp_path: Path) -> None:
+    rng = np.random.default_rng(3)
+    n = 500
+    t_ns = 1_400_000_000_000_000_000 + np.cumsum(rng.integers(4_000_000, 6_000_000, n)).astype(np.int64)
+    traj = integrate(GyroStream(t_ns, rng.normal(0.0, 2.0, (n, 3)), "x.csv", "csv"), method="matrix")
+    cols = columns(traj, rng.normal(size=n) * 1e-9)
+    path = tmp_path / "out.csv"
+    write_columns(path, cols)
+    lines = path.read_text().splitlines()
+    assert lines[0].split(",") == [*HEADER, "error_deg", "orthogonality_error", "det_error"]
+    back = np.loadtxt(path, delimiter=",", skiprows=1, dtype=np.float64)
+    np.testing.assert_array_equal(np.array([int(ln.split(",", 1)[0]) for ln in lines[1:]]), cols.t_ns)
+    np.testing.assert_array_equal(back[:, 1:5], cols.quat_wxyz)
+    np.testing.assert_array_equal(back[:, 5:8], cols.rpy_deg)
+    np.testing.assert_array_equal(back[:, 8], cols.near_gimbal_lock)
+    assert cols.error_deg is not None
+    np.testing.assert_array_equal(back[:, 9], cols.error_deg)
+    np.testing.assert_array_equal(back[:, 10], cols.numerical["orthogonality_error"])
+    np.testing.assert_array_equal(back[:, 11], cols.numerical["det_error"])
