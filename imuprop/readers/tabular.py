@@ -218,7 +218,8 @@ class Columns:
     """The text of the chosen columns, and the partial last row dropped, if any.
 
     Attributes:
-        text: one ``(M,)`` str array per chosen column, for every data row.
+        text: one ``(M,)`` str array per chosen column, for every data row (or the
+            columns already parsed, by :func:`load_typed_columns`).
         partial_last: ``(line number, text)`` of a final line cut short (a logger
             stopped mid-write), which is dropped rather than refusing the table.
     """
@@ -330,12 +331,46 @@ def _load_columns_arrow(header: TableHeader, indices: Sequence[int]) -> tuple[li
     return [by_name[names[i]] for i in indices], bad
 
 
-def parse_float(values: StrArray, path: Path, column: str) -> NDArray[np.float64]:
+def load_typed_columns(header: TableHeader, indices: Sequence[int], time_unit: str) -> list[NDArray[Any]] | None:
+    """The chosen columns parsed by Arrow in C++ (the first as int64 ns, the rest as float64), or ``None``.
+
+    The fast path for the common table: integer nanosecond stamps and plain
+    numbers, every row whole. Anything else (seconds, spaces around numbers,
+    text, empty stamps, a cut-short row) returns ``None``, and the table is read
+    as text, exactly and with messages naming the row.
+    """
+    import pyarrow as pa
+    from pyarrow import csv as pa_csv
+
+    if header.delimiter is None or time_unit != "ns" or len(set(indices)) != len(indices):
+        return None
+    names = [f"c{i}" for i in range(len(header.columns))]
+    wanted = [names[i] for i in indices]
+    types = {name: pa.int64() if k == 0 else pa.float64() for k, name in enumerate(wanted)}
+    try:
+        table = pa_csv.read_csv(
+            header.path,
+            read_options=pa_csv.ReadOptions(skip_rows=header.data_line, column_names=names, block_size=1 << 22),
+            parse_options=pa_csv.ParseOptions(delimiter=header.delimiter, ignore_empty_lines=True),
+            convert_options=pa_csv.ConvertOptions(column_types=types, include_columns=wanted),
+        )
+    except (pa.ArrowInvalid, OSError, UnicodeDecodeError):
+        return None
+    if table.column(wanted[0]).null_count:
+        return None
+    return [table.column(name).to_numpy() for name in wanted]
+
+
+def parse_float(values: StrArray | NDArray[np.float64], path: Path, column: str) -> NDArray[np.float64]:
     """Parse a text column to float64; empty cells become NaN (reported later as non-finite).
+
+    A column already parsed (by :func:`load_typed_columns`) is returned as it is.
 
     Raises:
         InputError: a cell that is not a number (its row named).
     """
+    if values.dtype.kind == "f":
+        return values.astype(np.float64, copy=False)
     cells = np.where(values == "", "nan", values)
     try:
         return cells.astype(np.float64)
@@ -346,17 +381,20 @@ def parse_float(values: StrArray, path: Path, column: str) -> NDArray[np.float64
         ) from None
 
 
-def parse_time_ns(values: StrArray, unit: str, path: Path, column: str) -> NDArray[np.int64]:
+def parse_time_ns(values: StrArray | NDArray[np.int64], unit: str, path: Path, column: str) -> NDArray[np.int64]:
     """Parse decimal time text in ``unit`` (s, ms, us, ns) exactly to int64 ns.
 
     Digits beyond a nanosecond are rounded half up. Exponent notation is parsed
-    exactly too (through :class:`decimal.Decimal`, row by row).
+    exactly too (through :class:`decimal.Decimal`, row by row). Integers already
+    parsed (by :func:`load_typed_columns`, ``ns`` only) are returned as they are.
 
     Raises:
         InputError: an empty or non-numeric cell (its row named), or a value out of range.
     """
+    if values.dtype.kind == "i" and unit == "ns":
+        return values.astype(np.int64, copy=False)
     digits = TIME_SCALE_DIGITS[unit]
-    text = np.char.strip(values)
+    text = np.char.strip(np.asarray(values, dtype=str))
     negative = np.char.startswith(text, "-")
     body = np.char.lstrip(text, "+-")
     has_exp = np.char.find(np.char.lower(body), "e") >= 0
@@ -566,8 +604,19 @@ def recognise(header: TableHeader, options: ReadOptions) -> Layout:
     return Layout(header, tcol, time_unit, gyro, gyro_unit, source, accel, scale, quaternion_columns(header))
 
 
+def _check_unit(norm: NDArray[np.float64], rows: NDArray[np.intp], path: Path, names: Sequence[str]) -> None:
+    """Raise InputError naming the first row (of ``rows``, the rows ``norm`` is of) not unit to 1e-3."""
+    off = np.abs(norm - 1.0) > 1e-3
+    if np.any(off):
+        i = int(rows[np.argmax(off)])
+        raise InputError(
+            f"{path}: quaternion columns {', '.join(names)}: expected unit quaternions, found norm "
+            f"{norm[np.argmax(off)]:.6g} in data row {i + 1}"
+        )
+
+
 def orientation_from_columns(
-    t_ns: NDArray[np.int64], quat_text: Sequence[StrArray], path: Path, names: Sequence[str], source: str
+    t_ns: NDArray[np.int64], quat_text: Sequence[NDArray[Any]], path: Path, names: Sequence[str], source: str
 ) -> OrientationSeries | None:
     """An :class:`OrientationSeries` from w, x, y, z text columns; NaN rows skipped and counted.
 
@@ -581,14 +630,14 @@ def orientation_from_columns(
     finite = np.all(np.isfinite(quat), axis=1)
     if not np.any(finite):
         return None
+    every = bool(finite.all())
+    if every and (t_ns.size < 2 or bool(np.all(t_ns[1:] > t_ns[:-1]))):  # the common case: nothing to drop
+        norm = np.sqrt(np.einsum("ij,ij->i", quat, quat))
+        _check_unit(norm, np.arange(norm.size), path, names)
+        quat /= norm[:, None]
+        return OrientationSeries(t_ns, quat, source=source)
     norm = np.linalg.norm(quat[finite], axis=1)
-    off = np.abs(norm - 1.0) > 1e-3
-    if np.any(off):
-        i = int(np.flatnonzero(finite)[np.argmax(off)])
-        raise InputError(
-            f"{path}: quaternion columns {', '.join(names)}: expected unit quaternions, found norm "
-            f"{norm[np.argmax(off)]:.6g} in data row {i + 1}"
-        )
+    _check_unit(norm, np.flatnonzero(finite), path, names)
     q = quat[finite] / norm[:, None]
     t = t_ns[finite]
     # Stamps as recorded may repeat or step back; a reference needs them strictly
@@ -612,7 +661,8 @@ def read(path: Path, options: ReadOptions) -> GyroStream:
     header = read_header(path, options.delimiter)
     lay = recognise(header, options)
     cols = [lay.time, *lay.gyro, *(lay.accel or []), *(lay.quat or [])]
-    loaded = load_table_columns(header, [c.index for c in cols])
+    typed = load_typed_columns(header, [c.index for c in cols], lay.time_unit)
+    loaded = Columns(typed) if typed is not None else load_table_columns(header, [c.index for c in cols])
     text = loaded.text
     if text[0].size == 0:
         raise InputError(f"{path}: expected data rows after the header, found none")
