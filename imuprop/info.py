@@ -6,7 +6,9 @@ duration, gap/duplicate/backwards/non-finite/saturated counts from
 :func:`imuprop.quality.detect`), the |ω| range, whether the log's own
 orientation is a valid reference, the frame ids and the transport delay
 (record time − header stamp). For tables: the columns and the units
-recognised, and the same stream block.
+recognised, and the same stream block. For PX4 ULog files: the topics, the
+hardware and software versions from the log's info messages, and the stream
+block of each gyro topic.
 """
 
 from __future__ import annotations
@@ -83,8 +85,9 @@ def build_info(
         **options: further :class:`~imuprop.readers.ReadOptions` fields (CSV options, ``progress``).
 
     Returns:
-        ``schema_version``, ``imuprop_version``, ``input``, ``topics`` (bags),
-        ``table`` (CSV), ``streams`` (one entry per IMU topic, each with its
+        ``schema_version``, ``imuprop_version``, ``input``, ``topics`` (bags,
+        ULog), ``table`` (CSV), ``log_info`` (ULog: hardware and software
+        versions), ``streams`` (one entry per IMU topic, each with its
         report's ``stream`` block), ``stream`` (the block itself when there is one
         stream) and ``events`` (container damage).
     """
@@ -102,6 +105,8 @@ def build_info(
         "input": {"path": str(p), "format": fmt, "topic": topic, "time_source": time_source or "header"},
     }
     streams: list[dict[str, Any]] = []
+    if described.get("log_info"):
+        out["log_info"] = described["log_info"]
     if "topics" in described:
         topics = described["topics"]
         out["topics"] = [{k: t[k] for k in ("name", "type", "count", "encoding", "rate_hz")} for t in topics]
@@ -146,6 +151,8 @@ def render(info: dict[str, Any]) -> str:
 
 def _render_container(info: dict[str, Any]) -> list[str]:
     lines: list[str] = []
+    for label, value in info.get("log_info", {}).items():
+        lines.append(f"  {label + ':':<18}{value}")
     if "topics" in info:
         width = max([len("topic"), *(len(t["name"]) for t in info["topics"])])
         twidth = max([len("type"), *(len(t["type"]) for t in info["topics"])])

@@ -255,7 +255,7 @@ def load_reference(
         )
     if path.is_file() and stream_format(path) == "csv":
         return read_reference_file(path, cols=cols, time_col=time_col, time_unit=time_unit)
-    if log is not None and stream_format(Path(log)) in ("ros1", "ros2", "mcap") and not path.exists():
+    if log is not None and stream_format(Path(log)) in ("ros1", "ros2", "mcap", "ulog") and not path.exists():
         from imuprop.readers import read_orientation_topic
 
         return read_orientation_topic(log, text, **dict(topic_options or {}))

@@ -3,12 +3,15 @@
 Bags and MCAP files are containers: the registry names the class of each
 (:class:`imuprop.readers.container.Container`), and one shared reading
 (:mod:`imuprop.readers.container`) serves them all. Tables are read by
-:mod:`imuprop.readers.tabular`. Either way the reading module provides:
+:mod:`imuprop.readers.tabular`, PX4 ULog files by :mod:`imuprop.readers.ulog`.
+Either way the reading module provides:
 
 * ``read(path: Path, options: ReadOptions) -> GyroStream`` — the gyro stream as
   recorded (no sorting, no dropping: :mod:`imuprop.quality` does that by policy);
 * ``describe(path: Path, options: ReadOptions) -> dict`` — what is in the file
-  for ``imuprop info`` (JSON-safe).
+  for ``imuprop info`` (JSON-safe);
+* for formats with orientation topics, ``read_orientation(path, topic, options)
+  -> OrientationSeries``.
 
 Modules are imported only when a file of theirs is opened, so that the
 command line starts fast and a missing optional dependency hurts only its format.
@@ -34,9 +37,11 @@ class ReadOptions:
     """Options every reader accepts; each uses those that apply to its format.
 
     Attributes:
-        topic: the IMU topic or channel (bags, MCAP); ``None`` picks the only one.
+        topic: the IMU topic or channel (bags, MCAP), ``NAME[:INSTANCE]`` (ULog);
+            ``None`` picks the only one (ULog: ``sensor_combined`` first).
         time_source: ``header`` (message stamps) or ``log`` (record time), bags
-            and MCAP only; ``None`` (not given) is ``header``.
+            and MCAP; ``None`` (not given) is ``header``. ULog: ``log`` is
+            ``timestamp``, the default, ``header`` is ``timestamp_sample``.
         time_col: CSV column holding time, by name or 0-based index.
         gyro_cols: CSV columns holding ω x, y, z, by name or index.
         gyro_unit: ``rad/s`` or ``deg/s``: for CSV files whose header does not
@@ -63,7 +68,7 @@ class ReaderSpec:
 
     Attributes:
         module: the module of the container class, or of a table reader.
-        format: ``csv``, ``ros1``, ``ros2`` or ``mcap``.
+        format: ``csv``, ``ros1``, ``ros2``, ``mcap`` or ``ulog``.
         suffixes: file name endings claimed.
         directory: whether the format is a directory (a ROS 2 bag).
         container: the container class in ``module`` (its ``open(path)`` opens
@@ -98,6 +103,7 @@ REGISTRY: tuple[ReaderSpec, ...] = (
     ReaderSpec("imuprop.readers.ros1", "ros1", (".bag", ".bag.active"), container="Ros1Bag"),
     ReaderSpec("imuprop.readers.ros2", "ros2", (".db3",), directory=True, container="Ros2Bag"),
     ReaderSpec("imuprop.readers.mcap", "mcap", (".mcap",), container="McapFile"),
+    ReaderSpec("imuprop.readers.ulog", "ulog", (".ulg",)),
 )
 
 
@@ -135,7 +141,7 @@ def read(path: str | Path, **options: Any) -> GyroStream:
 
     Args:
         path: a ``.csv``/``.tsv``/``.txt`` table, ``.bag`` (ROS 1), ``.db3`` or a
-            ROS 2 bag directory, or ``.mcap``.
+            ROS 2 bag directory, ``.mcap``, or ``.ulg`` (PX4 ULog).
         **options: fields of :class:`ReadOptions`.
 
     Returns:
@@ -157,19 +163,18 @@ def read_orientation_topic(path: str | Path, topic: str, **options: Any) -> Orie
     """Read an orientation topic of any bag or MCAP as an :class:`~imuprop.model.OrientationSeries`.
 
     Args:
-        path: ``.bag``, ``.db3``, ROS 2 bag directory or ``.mcap``.
-        topic: a PoseStamped, QuaternionStamped, Odometry or Imu topic.
+        path: ``.bag``, ``.db3``, ROS 2 bag directory, ``.mcap`` or ``.ulg``.
+        topic: a PoseStamped, QuaternionStamped, Odometry or Imu topic (ULog: ``vehicle_attitude``).
         **options: fields of :class:`ReadOptions` (``time_source``).
     """
     path = Path(path)
-    if find_reader(path).container is None:
-        raise InputError(f"{path}: expected a bag or MCAP file to read topic {topic} from, found a table")
-    from imuprop.readers.container import read_orientation
+    module = find_reader(path).load()
+    if not hasattr(module, "read_orientation"):
+        raise InputError(f"{path}: expected a bag, MCAP or ULog file to read topic {topic} from, found a table")
+    return module.read_orientation(path, topic, ReadOptions(**options))  # type: ignore[no-any-return]
 
-    return read_orientation(path, topic, ReadOptions(**options))
 
-
-#: Options that mean something only for tables, and only for bags and MCAP files.
+#: Options that mean something only for tables, and only for bags, MCAP and ULog files.
 TABLE_OPTIONS = ("time_col", "gyro_cols", "time_unit", "delimiter")
 CONTAINER_OPTIONS = ("topic", "time_source")
 
@@ -186,7 +191,7 @@ def check_options(path: Path, spec: ReaderSpec, options: ReadOptions) -> ReadOpt
     wrong = TABLE_OPTIONS if not table else CONTAINER_OPTIONS
     given = [name for name in wrong if getattr(options, name) is not None]
     if given:
-        kind = "bag and MCAP" if table else "CSV"
+        kind = "bag, MCAP and ULog" if table else "CSV"
         raise ConfigError(
             f"{', '.join(given)}: {'applies' if len(given) == 1 else 'apply'} to {kind} logs only; "
             f"{path} is a {'table' if table else spec.format} log",

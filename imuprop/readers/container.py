@@ -105,7 +105,8 @@ def by_topic(parts: Iterable[TopicInfo]) -> list[TopicInfo]:
     return out
 
 
-def _topic_line(t: TopicInfo) -> str:
+def topic_line(t: TopicInfo) -> str:
+    """``name (N messages, R Hz)``, the rate left out when unknown."""
     rate = t.rate_hz
     return f"{t.name} ({t.count} messages, {rate:.1f} Hz)" if np.isfinite(rate) else f"{t.name} ({t.count} messages)"
 
@@ -124,7 +125,7 @@ def choose_imu_topic(source: str, topics: Sequence[TopicInfo], wanted: str | Non
     if wanted is not None:
         match = [t for t in topics if t.name == wanted]
         if not match:
-            listed = ", ".join(_topic_line(t) for t in (imu or topics)) or "none"
+            listed = ", ".join(topic_line(t) for t in (imu or topics)) or "none"
             raise InputError(f"{source}: expected topic {wanted!r}, found {listed}")
         if not match[0].is_imu:
             raise InputError(f"{source}: topic {wanted}: expected sensor_msgs/Imu, found {match[0].msgtype}")
@@ -133,7 +134,7 @@ def choose_imu_topic(source: str, topics: Sequence[TopicInfo], wanted: str | Non
         listed = ", ".join(f"{t.name} [{t.msgtype}]" for t in topics) or "no topics at all"
         raise InputError(f"{source}: expected a sensor_msgs/Imu topic, found {listed}")
     if len(imu) > 1:
-        listed = ", ".join(_topic_line(t) for t in imu)
+        listed = ", ".join(topic_line(t) for t in imu)
         raise InputError(f"{source}: found {len(imu)} sensor_msgs/Imu topics: {listed}; choose one with topic=NAME")
     return imu[0]
 
@@ -324,4 +325,5 @@ __all__ = [
     "read",
     "read_imu",
     "read_orientation",
+    "topic_line",
 ]

@@ -58,6 +58,7 @@ _EVENT_LEVELS = {
     "gimbal_lock": "WARN",
     "truncated": "ERROR",
     "corrupt": "ERROR",
+    "dropout": "WARN",
 }
 
 
