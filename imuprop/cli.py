@@ -125,12 +125,17 @@ def _triple(_ctx: click.Context, _param: click.Parameter, value: str | None) -> 
 
 
 read_options = _stack(
-    click.option("--topic", help="IMU topic or channel (chosen automatically when there is only one)."),
+    click.option(
+        "--topic",
+        help="IMU topic or channel (chosen automatically when there is only one); "
+        "ULog: NAME[:INSTANCE] (sensor_combined first).",
+    ),
     click.option(
         "--time-source",
         type=_choice(TimeSource),
         default=None,
-        help="Bags, MCAP: message header stamps [default], or the record time.",
+        help="Bags, MCAP: message header stamps [default], or the record time. "
+        "ULog: timestamp_sample, or timestamp [default].",
     ),
     click.option("--time-col", help="CSV: the time column, by name or 0-based index."),
     click.option("--gyro-cols", callback=_triple, help="CSV: the gyro columns X,Y,Z, by name or index."),

@@ -319,9 +319,16 @@ def read(path: Path, options: ReadOptions) -> GyroStream:
     t_ns, alt = _clocks(source, chosen, time_source)
     logged = t_ns if time_source == "log" else alt
     assert logged is not None
-    omega = np.stack([chosen.data[f].astype(np.float64) for f in GYRO_FIELDS[chosen.topic]], axis=1)
-    accel_fields = ACCEL_FIELDS.get(chosen.topic)
-    accel = np.stack([chosen.data[f].astype(np.float64) for f in accel_fields], axis=1) if accel_fields else None
+    fields = GYRO_FIELDS[chosen.topic]
+    if any(f not in chosen.data for f in fields):
+        raise InputError(
+            f"{source}: topic {chosen.name}: expected gyro fields {', '.join(fields)}, found {', '.join(chosen.data)}"
+        )
+    omega = np.stack([chosen.data[f].astype(np.float64) for f in fields], axis=1)
+    accel_fields = [f for f in ACCEL_FIELDS.get(chosen.topic, ()) if f in chosen.data]
+    accel = (
+        np.stack([chosen.data[f].astype(np.float64) for f in accel_fields], axis=1) if len(accel_fields) == 3 else None
+    )
     events = on_stream_clock(_events(source, log, marks, cut_at), logged, t_ns)
     meta = {
         "gyro_unit": "rad/s",
