@@ -48,9 +48,10 @@ def read(
     gyro_unit: str | None = None,
     time_unit: str | None = None,
     delimiter: str | None = None,
+    skip_rows: int | None = None,
     progress: bool = False,
 ) -> GyroStream:
-    """Read a gyro stream from a CSV, MCAP, ROS 1 bag or ROS 2 bag (see :class:`imuprop.readers.ReadOptions`)."""
+    """Read a gyro stream from a CSV, MCAP, ROS 1 or 2 bag or PX4 ULog (see :class:`imuprop.readers.ReadOptions`)."""
     from imuprop.readers import read as _read
 
     return _read(
@@ -62,6 +63,7 @@ def read(
         gyro_unit=gyro_unit,
         time_unit=time_unit,
         delimiter=delimiter,
+        skip_rows=skip_rows,
         progress=progress,
     )
 

@@ -148,6 +148,12 @@ read_options = _stack(
         "--time-unit", type=click.Choice(["s", "ms", "us", "ns"]), help="CSV: time unit when the header does not say."
     ),
     click.option("--delimiter", help="CSV delimiter (default: detect , ; tab or whitespace)."),
+    click.option(
+        "--skip-rows",
+        type=click.IntRange(min=0),
+        default=None,
+        help="CSV: lines before the header to ignore (e.g. the first line of a two-line header).",
+    ),
 )
 
 
@@ -227,6 +233,7 @@ def _read(log: str, kw: dict[str, Any]) -> Any:
         gyro_unit=kw.get("gyro_unit"),
         time_unit=kw.get("time_unit"),
         delimiter=kw.get("delimiter"),
+        skip_rows=kw.get("skip_rows"),
         progress=sys.stderr.isatty(),
     )
 

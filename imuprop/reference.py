@@ -47,7 +47,7 @@ from imuprop.errors import ConfigError, InputError, ReferenceDataError, UnitsErr
 from imuprop.model import GyroStream, OrientationSeries, ReferenceInfo
 from imuprop.options import AlignMode, check_time_offset_ns, choice, parse_initial
 from imuprop.quality import take
-from imuprop.readers import find_reader, tabular
+from imuprop.readers import compressed, find_reader, tabular
 
 FloatArray = NDArray[np.float64]
 _INT64 = np.iinfo(np.int64)
@@ -61,16 +61,15 @@ _NS_MAGNITUDE = 10**17
 
 def _first_data_fields(path: Path) -> list[str]:
     """Fields of the first line that is neither blank nor a ``#`` comment (whitespace-split)."""
-    with path.open(encoding="utf-8", errors="replace") as fh:
-        for line in fh:
-            text = line.strip()
-            if text and not text.startswith("#"):
-                return text.split()
+    for line in compressed.text_lines(path):
+        text = line.strip()
+        if text and not text.startswith("#"):
+            return text.split()
     return []
 
 
 def _is_tum(path: Path, header: tabular.TableHeader) -> bool:
-    if path.suffix.lower() == ".tum":
+    if compressed.plain_suffix(path) == ".tum":
         return True
     if header.delimiter not in (None, "\t"):
         return False
@@ -88,7 +87,7 @@ def _tum_header(path: Path) -> tabular.TableHeader:
 
 def _time_unit(header: tabular.TableHeader, col: tabular.Column, text: np.ndarray, option: str | None) -> str:
     """The time column's unit: header, option, or ns for integer epoch stamps (EuRoC writes ``#timestamp``)."""
-    if col.unit is not None or option is not None:
+    if col.unit is not None or option is not None or tabular.layout_time_unit(header, col) is not None:
         return tabular.resolve_time_unit(header, col, option)
     sample = text[: min(text.size, 1000)]
     if sample.size and all(v.isdigit() for v in sample) and int(sample[0]) >= _NS_MAGNITUDE:
@@ -268,8 +267,8 @@ def load_reference(
 
 
 def stream_format(path: Path) -> str:
-    """``csv`` for any table (``.tum`` included), else the registry's format of a log."""
-    if path.suffix.lower() == ".tum":
+    """``csv`` for any table (``.tum`` and compressed ones included), else the registry's format of a log."""
+    if compressed.plain_suffix(path) == ".tum":
         return "csv"
     try:
         return find_reader(path).format

@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING, Any
 
 from imuprop.errors import ConfigError, InputError
 from imuprop.model import GyroStream, OrientationSeries
+from imuprop.readers.compressed import compressed_suffixes
 
 if TYPE_CHECKING:
     from imuprop.readers.container import Container
@@ -49,6 +50,7 @@ class ReadOptions:
             and is reported as a ``units`` event.
         time_unit: ``s``, ``ms``, ``us`` or ``ns`` for CSV files whose header does not say.
         delimiter: CSV delimiter; ``None`` detects ``,`` ``;`` tab or whitespace.
+        skip_rows: CSV lines before the header to ignore (``None``: none).
         progress: show a progress bar on a terminal for long reads.
     """
 
@@ -59,6 +61,7 @@ class ReadOptions:
     gyro_unit: str | None = None
     time_unit: str | None = None
     delimiter: str | None = None
+    skip_rows: int | None = None
     progress: bool = False
 
 
@@ -97,8 +100,9 @@ class ReaderSpec:
         return opener(path)  # type: ignore[no-any-return]
 
 
+_TABLES = (".csv", ".tsv", ".txt", ".dat")
 REGISTRY: tuple[ReaderSpec, ...] = (
-    ReaderSpec("imuprop.readers.tabular", "csv", (".csv", ".tsv", ".txt", ".dat")),
+    ReaderSpec("imuprop.readers.tabular", "csv", (*_TABLES, *compressed_suffixes(_TABLES))),
     # .bag.active: what a ROS 1 recorder that crashed leaves, without its index section.
     ReaderSpec("imuprop.readers.ros1", "ros1", (".bag", ".bag.active"), container="Ros1Bag"),
     ReaderSpec("imuprop.readers.ros2", "ros2", (".db3",), directory=True, container="Ros2Bag"),
@@ -175,7 +179,7 @@ def read_orientation_topic(path: str | Path, topic: str, **options: Any) -> Orie
 
 
 #: Options that mean something only for tables, and only for bags, MCAP and ULog files.
-TABLE_OPTIONS = ("time_col", "gyro_cols", "time_unit", "delimiter")
+TABLE_OPTIONS = ("time_col", "gyro_cols", "time_unit", "delimiter", "skip_rows")
 CONTAINER_OPTIONS = ("topic", "time_source")
 
 

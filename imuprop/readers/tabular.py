@@ -6,14 +6,24 @@ Recognised layouts (names are matched case-insensitively, units read from
 * EuRoC/ASL: ``#timestamp [ns],w_RS_S_x [rad s^-1],…,a_RS_S_x [m s^-2],…``
 * x-io: ``Time (s),Gyroscope X (deg/s),…,Accelerometer X (g),…``
 * ``rostopic echo -p``: ``%time,field.header.stamp,…,field.angular_velocity.x,…``
+* PX4's ``ulog2csv`` export: ``timestamp`` (µs since boot), indexed vector
+  components ``gyro_rad[0]``, ``gyro_rad[1]``, ``gyro_rad[2]`` (rad/s),
+  ``accelerometer_m_s2[0..2]`` and ``q[0]``…``q[3]`` (w, x, y, z);
+* RepoIMU: ``;``-separated with a two-line header and a trailing ``;``
+  (``skip_rows=1`` skips the group line; the columns are then named by index);
 * generic: time ``t``/``time``/``timestamp``/``stamp`` (``t_ns``, ``time [s]`` …),
   gyro ``gx,gy,gz`` / ``wx,wy,wz`` / ``gyro_x`` / ``omega_x`` / ``angular_velocity_x`` …,
   optional accelerometer and quaternion columns (``qw,qx,qy,qz`` in any order,
   ``q_RS_w``, ``W,X,Y,Z`` …), the latter becoming the stream's reference.
 
-Units come from the header; otherwise from ``--gyro-unit``/``--time-unit``;
-otherwise the reader stops and asks. Time is parsed from its decimal text
-straight to int64 nanoseconds, never through float.
+An index in brackets (``[0]``) is a vector component, never a unit. Units
+come from the header (or the layout, for PX4's export); otherwise from
+``--gyro-unit``/``--time-unit``; otherwise the reader stops and asks for every
+missing unit at once. Time is parsed from its decimal text straight to int64
+nanoseconds, never through float. A header or row ending in one empty field
+(a trailing delimiter) is read without it. Files compressed with gzip, bzip2,
+xz or zstd (``.csv.gz`` …) are read as decompressing streams
+(:mod:`imuprop.readers.compressed`).
 """
 
 from __future__ import annotations
@@ -21,6 +31,7 @@ from __future__ import annotations
 import csv
 import re
 from collections.abc import Sequence
+from contextlib import nullcontext
 from dataclasses import dataclass
 from decimal import Decimal, InvalidOperation
 from pathlib import Path
@@ -31,7 +42,7 @@ from numpy.typing import NDArray
 
 from imuprop.errors import ConfigError, InputError, UnitsError
 from imuprop.model import Event, GyroStream, OrientationSeries
-from imuprop.readers import ReadOptions
+from imuprop.readers import ReadOptions, compressed
 
 StrArray = NDArray[np.str_]
 
@@ -63,8 +74,11 @@ _SUFFIX_UNITS = (
     ("_rad_s", "rad/s"), ("_rads", "rad/s"), ("_deg_s", "deg/s"), ("_dps", "deg/s"),
     ("_m_s2", "m/s^2"), ("_mps2", "m/s^2"), ("_ns", "ns"), ("_us", "us"), ("_ms", "ms"), ("_s", "s"),
 )  # fmt: skip
+# ``gyro_rad[0]``: a vector component; PX4 names rates ``…_rad`` (rad/s).
+_INDEXED = re.compile(r"^(?P<base>.*\S)\[(?P<index>\d+)\]$")
+_INDEXED_UNITS = (*_SUFFIX_UNITS, ("_rad", "rad/s"))
 _TIME_BASES = {"t", "time", "timestamp", "stamp", "ts", "%time", "field.header.stamp", "header.stamp", "time_stamp"}
-_AXIS = r"[ _.\-]?(?P<axis>[xyz])"
+_AXIS = r"(?:[ _.\-]?(?P<axis>[xyz])|\[(?P<index>[0-2])\])"
 _GYRO_NAME = re.compile(
     r"^(?:g|w|omega|gyr|gyro|gyroscope|rate|ang_vel|angvel|angular_velocity|angular_rate|"
     r"field\.angular_velocity|w_rs_s|omega_b|gyro_b)" + _AXIS + r"$"
@@ -72,8 +86,10 @@ _GYRO_NAME = re.compile(
 _ACCEL_NAME = re.compile(
     r"^(?:a|acc|accel|accelerometer|linear_acceleration|field\.linear_acceleration|a_rs_s|acc_b)" + _AXIS + r"$"
 )
+# PX4's q[0..3] is w, x, y, z.
 _QUAT_NAME = re.compile(
-    r"^(?:q|quat|quaternion|orientation|field\.orientation|q_rs|opt_q|q_ib|true_q)[ _.\-]?(?P<axis>[wxyz])$"
+    r"^(?:(?:q|quat|quaternion|orientation|field\.orientation|q_rs|opt_q|q_ib|true_q)[ _.\-]?(?P<axis>[wxyz])"
+    r"|q\[(?P<index>[0-3])\])$"
 )
 
 
@@ -104,8 +120,18 @@ class TableHeader:
 
 
 def split_unit(name: str) -> tuple[str, str | None]:
-    """``"Gyroscope X (deg/s)"`` → ``("gyroscope x", "deg/s")``; base lower-cased, ``#`` removed."""
+    """``"Gyroscope X (deg/s)"`` → ``("gyroscope x", "deg/s")``; base lower-cased, ``#`` removed.
+
+    A bracketed index is a vector component: ``"gyro_rad[0]"`` → ``("gyro[0]", "rad/s")``.
+    """
     text = name.strip().lstrip("#").strip()
+    indexed = _INDEXED.match(text)
+    if indexed:
+        low, index = indexed.group("base").lower(), indexed.group("index")
+        for suffix, unit in _INDEXED_UNITS:
+            if low.endswith(suffix) and len(low) > len(suffix):
+                return f"{low[: -len(suffix)]}[{index}]", unit
+        return f"{low}[{index}]", None
     m = _BRACKET_UNIT.match(text)
     if m:
         unit = (m.group("u1") if m.group("u1") is not None else m.group("u2")).strip()
@@ -118,10 +144,7 @@ def split_unit(name: str) -> tuple[str, str | None]:
 
 
 def _read_head(path: Path) -> str:
-    try:
-        raw = path.read_bytes()[:_SNIFF_BYTES] if path.stat().st_size <= _SNIFF_BYTES else _read_prefix(path)
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    raw = compressed.read_prefix(path, _SNIFF_BYTES)
     if b"\x00" in raw:
         raise InputError(f"{path}: expected a text table, found binary data (NUL bytes)")
     try:
@@ -130,11 +153,6 @@ def _read_head(path: Path) -> str:
         if exc.start >= len(raw) - 4:  # a multi-byte character cut by the sniff window
             return raw[: exc.start].decode("utf-8-sig")
         raise InputError(f"{path}: expected UTF-8 text, found undecodable bytes at offset {exc.start}") from None
-
-
-def _read_prefix(path: Path) -> bytes:
-    with path.open("rb") as fh:
-        return fh.read(_SNIFF_BYTES)
 
 
 def _detect_delimiter(line: str) -> str | None:
@@ -172,21 +190,24 @@ def _delimiter_option(text: str) -> str | None:
     return text
 
 
-def read_header(path: Path, delimiter: str | None = None) -> TableHeader:
+def read_header(path: Path, delimiter: str | None = None, skip_rows: int = 0) -> TableHeader:
     r"""Sniff a table's delimiter and header from its first lines.
 
     Args:
         path: the file.
         delimiter: force ``,`` ``;`` ``\\t`` or ``" "`` (whitespace); ``None`` detects.
+        skip_rows: lines before the header to ignore (a title, the first line
+            of a two-line header); line numbers in errors still count them.
 
     Raises:
         InputError: empty, binary, or a header with no data rows.
     """
     text = _read_head(path)
     lines = text.splitlines()
-    content = [i for i, ln in enumerate(lines) if ln.strip()]
+    content = [i for i, ln in enumerate(lines) if ln.strip() and i >= skip_rows]
     if not content:
-        raise InputError(f"{path}: expected a header line and data rows, found an empty file")
+        found = f"only {len(lines)} line(s) before skipping {skip_rows}" if skip_rows else "an empty file"
+        raise InputError(f"{path}: expected a header line and data rows, found {found}")
     first = content[0]
     sep = _detect_delimiter(lines[first]) if delimiter is None else _delimiter_option(delimiter)
     # Leading "# ..." lines are comments unless they have the table's shape (EuRoC's "#timestamp,..." header).
@@ -198,7 +219,7 @@ def read_header(path: Path, delimiter: str | None = None) -> TableHeader:
         first = content[k + 1]
         if delimiter is None:
             sep = _detect_delimiter(nxt)
-    cells = _split(lines[first], sep)
+    cells = _trailing_field(_split(lines[first], sep), lines, content, first, sep)
     has_header = not all(_is_number(c) for c in cells if c)
     if has_header:
         columns = tuple(Column(i, c, *split_unit(c)) for i, c in enumerate(cells))
@@ -211,6 +232,23 @@ def read_header(path: Path, delimiter: str | None = None) -> TableHeader:
             f"{path}: expected data rows after the header, found none (columns: {', '.join(c.name for c in columns)})"
         )
     return TableHeader(path, sep, columns, has_header, data_line)
+
+
+def _trailing_field(cells: list[str], lines: list[str], content: list[int], first: int, sep: str | None) -> list[str]:
+    """Header cells matched to the first row's width where one of them ends in an empty field (a trailing ``;``).
+
+    A header ending in an empty field over rows one field shorter loses it; a
+    header over rows ending in one more, empty, field gains an unnamed column.
+    """
+    after = [i for i in content if i > first]
+    if sep is None or not after:
+        return cells
+    row = _split(lines[after[0]], sep)
+    if len(cells) > 1 and cells[-1] == "" and len(row) == len(cells) - 1:
+        return cells[:-1]
+    if len(row) == len(cells) + 1 and row[-1] == "":
+        return [*cells, ""]
+    return cells
 
 
 @dataclass(frozen=True)
@@ -282,12 +320,7 @@ def load_table_columns(header: TableHeader, indices: Sequence[int]) -> Columns:
 
 
 def _read_lines(path: Path) -> list[str]:
-    try:
-        return path.read_text(encoding="utf-8-sig").splitlines()
-    except UnicodeDecodeError as exc:
-        raise InputError(f"{path}: expected UTF-8 text, found undecodable bytes at offset {exc.start}") from None
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    return compressed.read_text(path).splitlines()
 
 
 def _load_columns_arrow(header: TableHeader, indices: Sequence[int]) -> tuple[list[StrArray], list[str]]:
@@ -306,19 +339,22 @@ def _load_columns_arrow(header: TableHeader, indices: Sequence[int]) -> tuple[li
     names = [f"c{i}" for i in range(len(header.columns))]
     wanted = list(dict.fromkeys(names[i] for i in indices))
     try:
-        table = pa_csv.read_csv(
-            header.path,
-            read_options=pa_csv.ReadOptions(skip_rows=header.data_line, column_names=names, block_size=1 << 22),
-            parse_options=pa_csv.ParseOptions(
-                delimiter=header.delimiter or ",", ignore_empty_lines=True, invalid_row_handler=invalid_row
-            ),
-            convert_options=pa_csv.ConvertOptions(
-                column_types=dict.fromkeys(wanted, pa.string()),
-                include_columns=wanted,
-                strings_can_be_null=False,
-                quoted_strings_can_be_null=False,
-            ),
-        )
+        # pyarrow reads a plain file itself, a compressed one from the decompressing stream.
+        plain = compressed.compression(header.path) is None
+        with nullcontext(header.path) if plain else compressed.opened(header.path) as source:
+            table = pa_csv.read_csv(
+                source,
+                read_options=pa_csv.ReadOptions(skip_rows=header.data_line, column_names=names, block_size=1 << 22),
+                parse_options=pa_csv.ParseOptions(
+                    delimiter=header.delimiter or ",", ignore_empty_lines=True, invalid_row_handler=invalid_row
+                ),
+                convert_options=pa_csv.ConvertOptions(
+                    column_types=dict.fromkeys(wanted, pa.string()),
+                    include_columns=wanted,
+                    strings_can_be_null=False,
+                    quoted_strings_can_be_null=False,
+                ),
+            )
     except pa.ArrowInvalid as exc:
         msg = str(exc).splitlines()[0]
         if "UTF8" in msg or "utf8" in msg.lower():
@@ -423,8 +459,11 @@ def _axis_columns(header: TableHeader, pattern: re.Pattern[str], axes: str, what
     for c in header.columns:
         m = pattern.match(c.base)
         if m:
-            family = c.base[: m.start("axis")] + "*" + c.base[m.end("axis") :]
-            families.setdefault(family, {}).setdefault(m.group("axis"), c)
+            # An indexed component (gyro[0]) is the axis of its position in ``axes``.
+            group = "axis" if m.group("axis") is not None else "index"
+            axis = m.group("axis") or axes[int(m.group("index"))]
+            family = c.base[: m.start(group)] + "*" + c.base[m.end(group) :]
+            families.setdefault(family, {}).setdefault(axis, c)
     complete = [f for f in families.values() if all(a in f for a in axes)]
     if len(complete) > 1 and what:
         sets = "; ".join(",".join(f[a].name for a in axes) for f in complete)
@@ -439,14 +478,20 @@ def quaternion_columns(header: TableHeader) -> list[Column] | None:
     """The w, x, y, z quaternion columns named in the header, in that order, if all four are there.
 
     Recognises ``qw…qz`` / ``q_w`` / ``q_RS_w`` / ``opt_qw`` / ``orientation_w`` in any
-    order, and bare ``W,X,Y,Z`` (any order).
+    order, PX4's ``q[0]…q[3]`` (w first), and bare ``W,X,Y,Z`` (any order, or a
+    ``W`` followed by ``X, Y, Z`` where other ``X, Y, Z`` columns follow).
     """
     cols = _axis_columns(header, _QUAT_NAME, "wxyz")
     if cols is not None:
         return cols
-    bare = {c.base: c for c in header.columns if c.base in ("w", "x", "y", "z")}
-    if len(bare) == 4:
-        return [bare[a] for a in "wxyz"]
+    bare = [c for c in header.columns if c.base in ("w", "x", "y", "z")]
+    if len({c.base for c in bare}) == 4 and len(bare) == 4:
+        return sorted(bare, key=lambda c: "wxyz".index(c.base))
+    # RepoIMU's W;X;Y;Z;X;Y;Z;…: the W column and the three after it.
+    ws = [c.index for c in bare if c.base == "w"]
+    every = header.columns
+    if len(ws) == 1 and ws[0] + 3 < len(every) and [c.base for c in every[ws[0] + 1 : ws[0] + 4]] == ["x", "y", "z"]:
+        return list(every[ws[0] : ws[0] + 4])
     return None
 
 
@@ -468,8 +513,19 @@ def time_column(header: TableHeader, spec: str | None) -> Column:
     )
 
 
+def layout_time_unit(header: TableHeader, col: Column) -> str | None:
+    """The time unit a known layout implies for ``col``: ``us`` for PX4's export, else ``None``.
+
+    PX4's ``ulog2csv`` writes ``timestamp`` (µs since boot, no unit in the
+    header) beside indexed columns (``gyro_rad[0]``, ``q[0]``).
+    """
+    if col.name == "timestamp" and any(_INDEXED.match(c.name) for c in header.columns):
+        return "us"
+    return None
+
+
 def resolve_time_unit(header: TableHeader, col: Column, option: str | None) -> str:
-    """The time unit from the header, else ``option``, else an error asking for ``--time-unit``."""
+    """The time unit from the header, else ``option``, else the layout's, else an error asking for ``--time-unit``."""
     if col.unit is not None:
         unit = _TIME_UNIT_ALIASES.get(col.unit)
         if unit is None:
@@ -484,6 +540,9 @@ def resolve_time_unit(header: TableHeader, col: Column, option: str | None) -> s
             )
         return unit
     if option is None:
+        implied = layout_time_unit(header, col)
+        if implied is not None:
+            return implied
         raise UnitsError(f"{header.path}: time column {col.name!r} states no unit; pass time_unit='s|ms|us|ns'")
     unit = _TIME_UNIT_ALIASES.get(option.lower())
     if unit is None:
@@ -516,6 +575,20 @@ def resolve_gyro_unit(header: TableHeader, cols: Sequence[Column], option: str |
     if unit is None:
         raise UnitsError(f"gyro_unit {option!r}: expected rad/s or deg/s", param="gyro_unit")
     return unit, "option"
+
+
+def _check_units_stated(header: TableHeader, tcol: Column, gyro: Sequence[Column], options: ReadOptions) -> None:
+    """Refuse, in one message, a table missing both its time unit and its gyro unit.
+
+    One missing unit alone is refused by :func:`resolve_time_unit` or :func:`resolve_gyro_unit`.
+    """
+    time_missing = tcol.unit is None and options.time_unit is None and layout_time_unit(header, tcol) is None
+    gyro_missing = any(c.unit is None for c in gyro) and options.gyro_unit is None
+    if time_missing and gyro_missing:
+        raise UnitsError(
+            f"{header.path}: time column {tcol.name!r} and gyro columns {', '.join(c.name for c in gyro)} "
+            "state no unit; pass time_unit='s|ms|us|ns' and gyro_unit='rad/s|deg/s'"
+        )
 
 
 @dataclass(frozen=True)
@@ -556,6 +629,7 @@ def recognise(header: TableHeader, options: ReadOptions) -> Layout:
                 f"gyro_cols='X,Y,Z'); columns: {', '.join(header.names)}"
             )
         gyro = found
+    _check_units_stated(header, tcol, gyro, options)
     time_unit = resolve_time_unit(header, tcol, options.time_unit)
     gyro_unit, source = resolve_gyro_unit(header, gyro, options.gyro_unit)
     accel = _axis_columns(header, _ACCEL_NAME, "xyz")
@@ -609,7 +683,7 @@ def orientation_from_columns(
 
 def read(path: Path, options: ReadOptions) -> GyroStream:
     """Read a gyro table (see the module docstring for the layouts recognised)."""
-    header = read_header(path, options.delimiter)
+    header = read_header(path, options.delimiter, options.skip_rows or 0)
     lay = recognise(header, options)
     cols = [lay.time, *lay.gyro, *(lay.accel or []), *(lay.quat or [])]
     loaded = load_table_columns(header, [c.index for c in cols])
@@ -681,7 +755,7 @@ def read(path: Path, options: ReadOptions) -> GyroStream:
 
 def describe(path: Path, options: ReadOptions) -> dict[str, Any]:
     """Columns and units recognised, for ``imuprop info``."""
-    header = read_header(path, options.delimiter)
+    header = read_header(path, options.delimiter, options.skip_rows or 0)
     lay = recognise(header, options)
     return {
         "format": "csv",
