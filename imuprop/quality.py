@@ -657,6 +657,7 @@ def summarize(stream: GyroStream, events: tuple[Event, ...] | list[Event] = ()) 
 _KIND_ORDER = ("gap", "duplicate", "backwards", "nonfinite", "implausible", "saturation", "units", "jitter")
 _SIZE_KEY = {
     "gap": "dt_ns",
+    "dropout": "duration_ms",
     "duplicate": "count",
     "backwards": "back_ns",
     "nonfinite": "count",

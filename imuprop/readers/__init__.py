@@ -120,15 +120,9 @@ def find_reader(path: Path) -> ReaderSpec:
     if not path.exists():
         raise InputError(f"{path}: no such file or directory")
     if path.is_dir():
-        # One .mcap or .db3 without metadata.yaml: a ROS 2 recorder that crashed before writing it.
-        storages = [*path.glob("*.mcap"), *path.glob("*.db3")]
-        if (path / "metadata.yaml").is_file() or len(storages) == 1:
+        if (path / "metadata.yaml").is_file() or _lone_storage(path) is not None:
             return next(s for s in REGISTRY if s.directory)
-        holding = f" and {len(storages)} storage files to join" if storages else ""
-        raise InputError(
-            f"{path}: expected a file or a ROS 2 bag directory with metadata.yaml, found a directory without one"
-            + holding
-        )
+        raise InputError(_not_a_bag(path))
     suffix = path.suffix.lower()
     name = path.name.lower()
     for spec in REGISTRY:
@@ -137,6 +131,66 @@ def find_reader(path: Path) -> ReaderSpec:
     known = ", ".join(sorted({s for spec in REGISTRY for s in spec.suffixes}))
     raise InputError(
         f"{path}: unknown log format {suffix or '(no suffix)'!r}; expected one of {known} or a bag directory"
+    )
+
+
+#: Files of a ROS 2 bag's storage: MCAP or sqlite3 (with the sqlite3 side files of an open database).
+STORAGE_SUFFIXES = (".mcap", ".db3")
+_SIDE_FILES = ("-shm", "-wal", "-journal")
+
+
+def _entries(path: Path) -> list[Path]:
+    """A folder's entries, hidden ones left out, sorted."""
+    return sorted(e for e in path.iterdir() if not e.name.startswith("."))
+
+
+def _lone_storage(path: Path) -> Path | None:
+    """The one storage file of a folder without ``metadata.yaml`` that holds nothing else, or ``None``.
+
+    Such a folder is what a ROS 2 recorder that crashed before writing its
+    metadata leaves; a folder holding other files too is not taken for a bag.
+    """
+    entries = _entries(path)
+    storages = [e for e in entries if e.is_file() and e.suffix.lower() in STORAGE_SUFFIXES]
+    sides = {s.name + side for s in storages for side in _SIDE_FILES}
+    others = [e for e in entries if e not in storages and e.name not in sides]
+    return storages[0] if len(storages) == 1 and not others else None
+
+
+def _is_bag_folder(path: Path) -> bool:
+    return path.is_dir() and ((path / "metadata.yaml").is_file() or _lone_storage(path) is not None)
+
+
+def _not_a_bag(path: Path) -> str:
+    """Why a folder without ``metadata.yaml`` is no bag: the bags it holds, its storage files, or its other files."""
+    entries = _entries(path)
+    bags = [e.name for e in entries if _is_bag_folder(e)]
+    if bags:
+        return (
+            f"{path}: expected a file or a ROS 2 bag directory, found a directory of {len(bags)} bag(s): "
+            f"{', '.join(bags)}; name one of them"
+        )
+    storages = [e.name for e in entries if e.is_file() and e.suffix.lower() in STORAGE_SUFFIXES]
+    found = "a directory without one"
+    if len(storages) > 1:
+        found += f" and {len(storages)} storage files to join ({', '.join(storages)})"
+    elif storages:
+        others = [e.name for e in entries if e.name != storages[0] and not e.name.startswith(storages[0] + "-")]
+        shown = ", ".join(others[:5]) + (f" and {len(others) - 5} more" if len(others) > 5 else "")
+        found += f" holding {storages[0]} among other files ({shown}); name the file to read"
+    return f"{path}: expected a file or a ROS 2 bag directory with metadata.yaml, found {found}"
+
+
+def folder_notice(path: Path) -> str | None:
+    """The notice for a folder read as a bag without ``metadata.yaml`` (from its only storage file), else ``None``."""
+    if not path.is_dir() or (path / "metadata.yaml").is_file():
+        return None
+    lone = _lone_storage(path)
+    if lone is None:
+        return None
+    return (
+        f"{path}: no metadata.yaml; read as a ROS 2 bag from {lone.name}, the only file in the folder "
+        "(what a recorder that stopped before writing its metadata leaves)"
     )
 
 
@@ -211,6 +265,7 @@ __all__ = [
     "check_options",
     "describe",
     "find_reader",
+    "folder_notice",
     "read",
     "read_orientation_topic",
 ]

@@ -12,6 +12,7 @@ orientation topic; :func:`describe` lists what is inside. The registry
 
 from __future__ import annotations
 
+import dataclasses
 from abc import ABC, abstractmethod
 from collections.abc import Iterable, Iterator, Sequence
 from contextlib import contextmanager
@@ -231,14 +232,22 @@ def read(path: Path, options: ReadOptions) -> GyroStream:
     Returns:
         The stream in recorded order with header stamps (or record times) in
         ``t_ns``, the other clock in ``alt_t_ns`` and events for damaged parts
-        and for messages the file lists but does not hold.
+        and for messages the file lists but does not hold; a ``notice`` event
+        when a folder without ``metadata.yaml`` was read as a bag.
 
     Raises:
         InputError: not a bag, no (or several) IMU topics, nothing readable.
     """
+    from imuprop.readers import folder_notice
+
     check_time_source(options.time_source)
     with opened(path) as container:
-        return read_imu(container, options)
+        stream = read_imu(container, options)
+    notice = folder_notice(path)
+    if notice is None:
+        return stream
+    event = Event("notice", int(stream.t_ns[0]), int(stream.t_ns[0]), notice, {"folder": str(path)})
+    return dataclasses.replace(stream, events=(*stream.events, event))
 
 
 def read_imu(container: Container, options: ReadOptions) -> GyroStream:
@@ -300,6 +309,13 @@ def read_orientation(path: Path, topic: str, options: ReadOptions) -> Orientatio
         )
 
 
+def _notice(path: Path) -> list[dict[str, Any]]:
+    from imuprop.readers import folder_notice
+
+    notice = folder_notice(path)
+    return [] if notice is None else [Event("notice", 0, 0, notice, {"folder": str(path)}).to_dict()]
+
+
 def describe(path: Path, options: ReadOptions) -> dict[str, Any]:
     """Topics of a bag or MCAP file (name, type, count, encoding, span, rate) and its damage, for ``imuprop info``."""
     from imuprop.readers import find_reader
@@ -310,7 +326,7 @@ def describe(path: Path, options: ReadOptions) -> dict[str, Any]:
             "format": find_reader(path).format,
             **container.facts(),
             "topics": [container.spanned(t).describe() for t in container.streams()],
-            "events": [e.to_dict() for e in container.damage(None)],
+            "events": [e.to_dict() for e in container.damage(None)] + _notice(path),
         }
 
 

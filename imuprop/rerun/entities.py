@@ -59,6 +59,7 @@ _EVENT_LEVELS = {
     "truncated": "ERROR",
     "corrupt": "ERROR",
     "dropout": "WARN",
+    "notice": "INFO",
 }
 
 
