@@ -58,11 +58,24 @@ def flag_message(exc: ImuPropError, flags: Mapping[str, str]) -> str:
                 value = f" {lead.group(1)}" if lead.group(1) is not None else ""
                 text = flags[exc.param] + value + text[lead.end() :]
 
+    return spell_flags(text, flags)
+
+
+def spell_flags(text: str, flags: Mapping[str, str]) -> str:
+    """Every ``name='value'`` mention in ``text`` whose name ``flags`` knows, spelled ``--flag value``."""
+
     def spell(m: re.Match[str]) -> str:
         flag = flags.get(m.group(1))
         return m.group(0) if flag is None else f"{flag} {m.group(2) if m.group(2) is not None else m.group(3)}"
 
     return _PARAM_VALUE.sub(spell, text)
+
+
+def _flags(aliases: Mapping[str, str] | None = None) -> dict[str, str]:
+    """The running command's flag for each library parameter of the same name, plus ``aliases``."""
+    command = click.get_current_context().command
+    flags = {p.name: max(p.opts, key=len) for p in command.params if isinstance(p, click.Option) and p.name}
+    return {**flags, **(aliases or {})}
 
 
 def _cli_error(exc: ImuPropError, aliases: Mapping[str, str] | None = None) -> click.ClickException:
@@ -71,9 +84,7 @@ def _cli_error(exc: ImuPropError, aliases: Mapping[str, str] | None = None) -> c
     ``aliases`` names library parameters whose flag differs from their name at
     that call (``columns`` is ``--reference-cols``).
     """
-    command = click.get_current_context().command
-    flags = {p.name: max(p.opts, key=len) for p in command.params if isinstance(p, click.Option) and p.name}
-    return click.ClickException(flag_message(exc, {**flags, **(aliases or {})}))
+    return click.ClickException(flag_message(exc, _flags(aliases)))
 
 
 class ImuPropCommand(click.Command):
@@ -91,6 +102,10 @@ class ImuPropGroup(click.Group):
     """The ``imuprop`` group: every command is an :class:`ImuPropCommand`."""
 
     command_class = ImuPropCommand
+
+
+# The reference's reading options, whose flags carry a prefix their library parameters do not.
+_REFERENCE_FLAGS = {"columns": "--reference-cols", "time_col": "--reference-time-col", "time_unit": "--reference-time-unit"}
 
 
 @contextmanager
@@ -254,7 +269,7 @@ def _run_spec(kw: dict[str, Any]) -> Any:
 def _reference(log: str, stream: Any, kw: dict[str, Any]) -> Any:
     from imuprop.reference import check_reference_options, load_reference
 
-    with _named(columns="--reference-cols", time_col="--reference-time-col", time_unit="--reference-time-unit"):
+    with _named(**_REFERENCE_FLAGS):
         if not kw.get("reference"):
             check_reference_options(
                 None, kw.get("reference_cols"), kw.get("reference_time_col"), kw.get("reference_time_unit")
@@ -326,7 +341,7 @@ def integrate(log: str, outputs: tuple[str, ...], report_path: str | None, **kw:
         _write_report(report_path, result)
     from imuprop.textreport import format_integrate
 
-    click.echo(format_integrate(result), err=report_path == "-")
+    click.echo(spell_flags(format_integrate(result), _flags(_REFERENCE_FLAGS)), err=report_path == "-")
 
 
 def _write_report(report_path: str, result: Any) -> None:
@@ -378,7 +393,7 @@ def compare(log: str, runs: str, report_path: str | None, rrd_path: str | None, 
             writers.check_output(out, inputs=(log, kw.get("reference")))
     specs = list(parse_runs(runs))
     result = _pipeline(log, kw, specs)
-    click.echo(format_compare(result.report), err=report_path == "-")
+    click.echo(spell_flags(format_compare(result.report), _flags(_REFERENCE_FLAGS)), err=report_path == "-")
     if report_path:
         _write_report(report_path, result)
     if rrd_path:

@@ -15,13 +15,14 @@ that importing this module does not load the compiler.
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import TypedDict
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from imuprop import so3
 from imuprop.errors import ConfigError
+from imuprop.eventdata import GimbalData, payload
 from imuprop.model import Event, Trajectory
 from imuprop.options import Method, check_gimbal_margin
 
@@ -30,7 +31,7 @@ IntArray = NDArray[np.int64]
 
 
 def gimbal_intervals(
-    pitch_rad: ArrayLike, t_ns: ArrayLike, margin_deg: float = 1.0, *, action: str = "", **data: Any
+    pitch_rad: ArrayLike, t_ns: ArrayLike, margin_deg: float = 1.0, *, action: str = "", method: str | None = None
 ) -> list[Event]:
     """Intervals where the ZYX Euler angles are near their singularity, |cos β| < sin(margin).
 
@@ -39,20 +40,21 @@ def gimbal_intervals(
         t_ns: ``(N,)`` int64 sample times.
         margin_deg: distance from ±90° pitch, in degrees, that counts as locked.
         action: what the integrator did there, stored as ``data["action"]``.
-        **data: further JSON-safe entries added to every event's data.
+        method: the run's method, stored as ``data["method"]`` when given.
 
     Returns:
         One ``gimbal_lock`` event per maximal run of samples inside the margin,
         t0_ns/t1_ns the first and last such sample, with ``min_abs_cos_pitch``,
-        ``t_min_ns`` (where it is reached), ``samples`` and the first/last indices.
+        ``t_min_ns`` (where it is reached), ``samples`` and the first/last indices
+        (:class:`~imuprop.eventdata.GimbalData`).
     """
     beta = np.asarray(pitch_rad, dtype=np.float64)
     t = np.asarray(t_ns, dtype=np.int64)
-    return _gimbal_events(np.arange(beta.size), beta, t, margin_deg, action=action, data=data)
+    return _gimbal_events(np.arange(beta.size), beta, t, margin_deg, action=action, method=method)
 
 
 def _gimbal_events(
-    idx: IntArray, pitch: FloatArray, t_ns: IntArray, margin_deg: float, *, action: str, data: dict[str, Any]
+    idx: IntArray, pitch: FloatArray, t_ns: IntArray, margin_deg: float, *, action: str, method: str | None
 ) -> list[Event]:
     """:func:`gimbal_intervals` over the samples ``idx`` (increasing) of a run, ``pitch`` at those samples.
 
@@ -73,17 +75,18 @@ def _gimbal_events(
         at = inside[a : b + 1]
         j = int(at[int(np.argmin(abs_cos[at]))])
         i0, i1 = int(sample[a]), int(sample[b])
-        info: dict[str, Any] = {
-            "min_abs_cos_pitch": float(abs_cos[j]),
-            "t_min_ns": int(t_ns[idx[j]]),
-            "samples": i1 - i0 + 1,
-            "index0": i0,
-            "index1": i1,
-            "margin_deg": float(margin_deg),
-        }
+        info = GimbalData(
+            min_abs_cos_pitch=float(abs_cos[j]),
+            t_min_ns=int(t_ns[idx[j]]),
+            samples=i1 - i0 + 1,
+            index0=i0,
+            index1=i1,
+            margin_deg=float(margin_deg),
+        )
+        if method is not None:
+            info["method"] = method
         if action:
             info["action"] = action
-        info.update(data)
         detail = (
             f"pitch within {margin_deg:g}° of ±90° for {i1 - i0 + 1} samples "
             f"(min |cos pitch| {abs_cos[j]:.3g}): roll and yaw are ill-defined here"
@@ -94,7 +97,20 @@ def _gimbal_events(
     return events
 
 
-def departure_after_events(euler_traj: Trajectory, quat_traj: Trajectory) -> list[dict[str, Any]]:
+class Departure(TypedDict):
+    """How far an Euler run left another run around one ``gimbal_lock`` event (degrees, geodesic)."""
+
+    t0_ns: int
+    t1_ns: int
+    against: str
+    before_deg: float
+    after_deg: float
+    jump_deg: float
+    max_after_deg: float
+    end_deg: float
+
+
+def departure_after_events(euler_traj: Trajectory, quat_traj: Trajectory) -> list[Departure]:
     """How far an Euler-method run departs from a quaternion (or matrix) run around each gimbal event.
 
     Both runs must share ``t_ns``. For every ``gimbal_lock`` event of
@@ -119,16 +135,16 @@ def departure_after_events(euler_traj: Trajectory, quat_traj: Trajectory) -> lis
         before = float(angle[max(i0 - 1, 0)])
         after = float(angle[min(i1 + 1, n - 1)])
         out.append(
-            {
-                "t0_ns": e.t0_ns,
-                "t1_ns": e.t1_ns,
-                "against": quat_traj.label,
-                "before_deg": before,
-                "after_deg": after,
-                "jump_deg": after - before,
-                "max_after_deg": float(angle[i0 : stop + 1].max()),
-                "end_deg": float(angle[stop]),
-            }
+            Departure(
+                t0_ns=e.t0_ns,
+                t1_ns=e.t1_ns,
+                against=quat_traj.label,
+                before_deg=before,
+                after_deg=after,
+                jump_deg=after - before,
+                max_after_deg=float(angle[i0 : stop + 1].max()),
+                end_deg=float(angle[stop]),
+            )
         )
     return out
 
@@ -179,7 +195,7 @@ def flag_euler_output(
     sin_p = np.empty(samples.size)
     kernels.sin_pitch(np.ascontiguousarray(quat[samples]), sin_p)
     pitch = np.arcsin(np.clip(sin_p, -1.0, 1.0))
-    return _gimbal_events(samples, pitch, t_ns, margin_deg, action=FLAG_ACTION, data={"method": method.value})
+    return _gimbal_events(samples, pitch, t_ns, margin_deg, action=FLAG_ACTION, method=method.value)
 
 
 def euler_events(
@@ -191,10 +207,11 @@ def euler_events(
     if samples.size == 0:
         return []
     pitch = euler[samples, 1]
-    events = _gimbal_events(samples, pitch, t_ns, margin_deg, action="", data={"method": Method.EULER.value})
+    events = _gimbal_events(samples, pitch, t_ns, margin_deg, action="", method=Method.EULER.value)
     out = []
     for e in events:
-        i0, i1 = int(e.data["index0"]), int(e.data["index1"])
+        lock = payload(e, "gimbal_lock")
+        i0, i1 = lock["index0"], lock["index1"]
         # A step's floor flag is stored at its end sample: the steps into, through and out of the interval.
         hits = int(floored[i0 : min(i1 + 2, floored.size)].sum())
         action = (
@@ -202,7 +219,7 @@ def euler_events(
             + (f"; |cos pitch| floored at {kernels.COS_PITCH_FLOOR:g} in {hits} steps" if hits else "")
             + "); expect it to depart from the quaternion and matrix runs from here"
         )
-        data = {**e.data, "action": action, "floored_steps": hits}
+        data: GimbalData = {**lock, "action": action, "floored_steps": hits}
         out.append(Event(e.kind, e.t0_ns, e.t1_ns, f"{e.detail}; {action}", data))
     return out
 
@@ -229,8 +246,15 @@ def gimbal_departures(euler: Trajectory, baseline: Trajectory) -> tuple[Event, .
             out.append(event)
             continue
         found = next(figures)
-        data: dict[str, Any] = dict(event.data)
-        data.update({k: v for k, v in found.items() if k not in ("t0_ns", "t1_ns")})
+        data: GimbalData = {
+            **payload(event, "gimbal_lock"),
+            "against": found["against"],
+            "before_deg": found["before_deg"],
+            "after_deg": found["after_deg"],
+            "jump_deg": found["jump_deg"],
+            "max_after_deg": found["max_after_deg"],
+            "end_deg": found["end_deg"],
+        }
         out.append(Event(event.kind, event.t0_ns, event.t1_ns, event.detail, data))
     return tuple(out)
 

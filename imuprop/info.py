@@ -79,7 +79,7 @@ def build_info(
         topic: only this IMU topic (bags, MCAP); default every IMU topic.
         time_source: ``header`` or ``log`` (bags, MCAP); ``None`` is the default, ``header``.
         gap_factor: a gap is an interval above this × the median interval, as
-            for ``integrate --gap-factor``; ``None`` is :class:`~imuprop.options.TimingPolicy`'s default.
+            when integrating; ``None`` is :class:`~imuprop.options.TimingPolicy`'s default.
         **options: further :class:`~imuprop.readers.ReadOptions` fields (CSV options, ``progress``).
 
     Returns:

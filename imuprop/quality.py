@@ -52,6 +52,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from imuprop.errors import TimingError
+from imuprop.eventdata import (
+    BackwardsData,
+    DuplicateData,
+    GapData,
+    ImplausibleData,
+    NonfiniteData,
+    SaturationData,
+    payload,
+)
 from imuprop.model import Event, GyroStream, StreamSummary
 from imuprop.options import IMPLAUSIBLE_RATE_RAD_S, TimingPolicy
 
@@ -422,14 +431,14 @@ def _gap_events(stream: GyroStream, median_ns: int, factor: float, index_of: Int
                 int(t[i]),
                 f"no sample for {d * 1e-9:.6g} s before sample {raw_i}: {d / median_ns:.3g} × the median interval "
                 f"{median_ns * 1e-6:.4g} ms",
-                {
-                    "index": raw_i,
-                    "dt_ns": d,
-                    "median_dt_ns": median_ns,
-                    "factor": d / median_ns,
-                    "missing": max(round(d / median_ns) - 1, 0),
-                    "count": 1,
-                },
+                GapData(
+                    index=raw_i,
+                    dt_ns=d,
+                    median_dt_ns=median_ns,
+                    factor=d / median_ns,
+                    missing=max(round(d / median_ns) - 1, 0),
+                    count=1,
+                ),
             )
         )
     return events
@@ -462,7 +471,7 @@ def _duplicate_events(stream: GyroStream, index_of: IntArray | None = None) -> l
                 stamp,
                 f"{count + 1} samples share t_ns={stamp} (samples {', '.join(map(str, raw[:4]))}"
                 f"{', …' if len(raw) > 4 else ''}), {'same' if equal else 'different'} rates",
-                {"index": raw[1], "first_index": raw[0], "count": count, "values_equal": equal},
+                DuplicateData(index=raw[1], first_index=raw[0], count=count, values_equal=equal),
             )
         )
     return events
@@ -488,7 +497,7 @@ def _backwards_events(stream: GyroStream, index_of: IntArray | None = None) -> l
                 t_hi,
                 f"sample {raw} (t_ns={int(t[i0])}) is {back * 1e-9:.6g} s earlier than sample {prev}"
                 + (f", and {i1 - i0 - 1} more step(s) back after it" if i1 - i0 > 1 else ""),
-                {"index": raw, "previous_index": prev, "step_ns": int(dt[s]), "back_ns": back, "count": int(e - s)},
+                BackwardsData(index=raw, previous_index=prev, step_ns=int(dt[s]), back_ns=back, count=int(e - s)),
             )
         )
     return events
@@ -507,7 +516,7 @@ def _nonfinite_events(stream: GyroStream, index_of: IntArray | None = None) -> l
                 int(t[s:e].min()),
                 int(t[s:e].max()),
                 f"samples {first}..{last} ({e - s}) hold non-finite rates",
-                {"index": first, "count": e - s},
+                NonfiniteData(index=first, count=e - s),
             )
         )
     return events
@@ -528,7 +537,7 @@ def _implausible_events(stream: GyroStream, index_of: IntArray | None = None) ->
                 int(t[s:e].max()),
                 f"samples {first}..{last} ({e - s}) hold rates up to {peak:.6g} rad/s, beyond the "
                 f"±{IMPLAUSIBLE_RATE_RAD_S:g} rad/s any gyro can measure (corrupted values)",
-                {"index": first, "count": e - s, "max_abs_rad_s": peak, "limit_rad_s": IMPLAUSIBLE_RATE_RAD_S},
+                ImplausibleData(index=first, count=e - s, max_abs_rad_s=peak, limit_rad_s=IMPLAUSIBLE_RATE_RAD_S),
             )
         )
     return events
@@ -546,13 +555,7 @@ def _saturation_events(stream: GyroStream) -> list[Event]:
                 int(t[s:e].max()),
                 f"axis {'xyz'[axis]} pinned at {float(values[0]):+.6g} rad/s (full scale ±{level:.6g}) for "
                 f"{e - s} sample(s) from sample {s}",
-                {
-                    "index": s,
-                    "axis": "xyz"[axis],
-                    "level_rad_s": level,
-                    "value_rad_s": float(values[0]),
-                    "count": e - s,
-                },
+                SaturationData(index=s, axis="xyz"[axis], level_rad_s=level, value_rad_s=float(values[0]), count=e - s),
             )
         )
     return events
@@ -626,13 +629,14 @@ def summarize(stream: GyroStream, events: tuple[Event, ...] | list[Event] = ()) 
     counts: dict[str, int] = {}
     repairs: dict[tuple[str, str], dict[str, Any]] = {}
     for e in events:
-        counts[e.kind] = counts.get(e.kind, 0) + int(e.data.get("count", 1))
-        action = e.data.get("action")
+        common = payload(e)
+        counts[e.kind] = counts.get(e.kind, 0) + int(common.get("count", 1))
+        action = common.get("action")
         if action is not None and action != "kept":
             blank = {"kind": e.kind, "action": action, "events": 0, "samples": 0}
             rec = repairs.setdefault((e.kind, str(action)), blank)
             rec["events"] += 1
-            rec["samples"] += int(e.data.get("samples_touched", 0))
+            rec["samples"] += int(common.get("samples_touched", 0))
     return StreamSummary(
         samples=int(t.size),
         t0_ns=int(t[0]) if t.size else 0,
@@ -688,13 +692,13 @@ def summary_lines(events: Iterable[Event], limit: int = 3, t0_ns: int | None = N
     lines = []
     for kind in kinds:
         group = by_kind[kind]
-        total = sum(int(1 if e.data.get("count") is None else e.data["count"]) for e in group)
+        total = sum(int(payload(e).get("count", 1)) for e in group)
         head = f"{kind}: {len(group)} event(s)"
         if kind == "gap":
-            head += f", {sum(int(e.data.get('dt_ns', e.t1_ns - e.t0_ns)) for e in group) * 1e-9:.4g} s without samples"
+            head += f", {sum(payload(e, 'gap')['dt_ns'] for e in group) * 1e-9:.4g} s without samples"
         elif total != len(group):
             head += f", {total} {'steps' if kind == 'backwards' else 'samples'}"
-        actions = sorted({str(e.data["action"]) for e in group if "action" in e.data} - {"kept"})
+        actions = sorted({str(a) for e in group if (a := payload(e).get("action")) is not None} - {"kept"})
         if actions:
             head += f" ({', '.join(actions)})"
         lines.append(head)
@@ -708,6 +712,11 @@ def summary_lines(events: Iterable[Event], limit: int = 3, t0_ns: int | None = N
 
 
 # --- repair --------------------------------------------------------------------------------
+
+
+def _index(event: Event) -> int:
+    """The raw index of an event's first offending sample (every detected kind but units and jitter)."""
+    return int(event.data["index"])
 
 
 def _mark(event: Event, action: str, touched: int, **more: Any) -> Event:
@@ -738,16 +747,16 @@ def _repair_nonfinite(raw: GyroStream, cur: GyroStream, index_of: IntArray, poli
     if not events:
         return cur, index_of, []
     if policy.on_nonfinite == "error":
-        first = min(int(e.data["index"]) for e in events)
+        first = min(_index(e) for e in events)
         values = ", ".join(f"{float(v):g}" for v in raw.omega_b[first])
         what = "non-finite" if not np.all(np.isfinite(raw.omega_b[first])) else "implausible"
         raise TimingError(
             f"{raw.source}: {_sample(raw, first)} has {what} rates ({values}); expected finite values within "
             f"±{IMPLAUSIBLE_RATE_RAD_S:g} rad/s (on_nonfinite='drop' removes such rows)"
         )
-    events.sort(key=lambda e: int(e.data["index"]))
+    events.sort(key=_index)
     keep = np.flatnonzero(plausible_rows(cur.omega_b))
-    return take(cur, keep), index_of[keep], [_mark(e, "dropped", int(e.data["count"])) for e in events]
+    return take(cur, keep), index_of[keep], [_mark(e, "dropped", payload(e).get("count", 1)) for e in events]
 
 
 def _repair_backwards(
@@ -756,11 +765,12 @@ def _repair_backwards(
     events = _backwards_events(cur, index_of)
     if not events:
         return cur, index_of, []
-    first, prev = int(events[0].data["index"]), int(events[0].data["previous_index"])
+    head = payload(events[0], "backwards")
+    first, prev = head["index"], head["previous_index"]
     where = f"{_sample(raw, first)} is earlier than sample {prev} (t_ns={int(raw.t_ns[prev])})"
     mode: str = policy.on_backwards
     if mode == "auto":
-        why = _auto_sort_refusal(cur, max(int(e.data["back_ns"]) for e in events), median_ns, policy)
+        why = _auto_sort_refusal(cur, max(payload(e, "backwards")["back_ns"] for e in events), median_ns, policy)
         if why is not None:
             raise TimingError(
                 f"{raw.source}: {where}; not sorted automatically because {why}; choose on_backwards='sort|drop'"
@@ -778,7 +788,7 @@ def _repair_backwards(
         order = np.flatnonzero(keep_mask)
         action = "dropped"
     # Each touched sample is booked on the latest backward step at or before it (raw order).
-    step_at = np.array([int(e.data["index"]) for e in events], dtype=np.int64)
+    step_at = np.array([payload(e, "backwards")["index"] for e in events], dtype=np.int64)
     owner = np.clip(np.searchsorted(step_at, touched_raw, side="right") - 1, 0, len(events) - 1)
     touched = np.bincount(owner, minlength=len(events))
     marked = [_mark(e, action, int(n)) for e, n in zip(events, touched, strict=True)]
@@ -790,7 +800,7 @@ def _repair_duplicates(raw: GyroStream, cur: GyroStream, index_of: IntArray, pol
     if not events:
         return cur, index_of, []
     if policy.on_duplicate == "error":
-        first = min(int(e.data["index"]) for e in events)
+        first = min(payload(e, "duplicate")["index"] for e in events)
         raise TimingError(
             f"{raw.source}: {_sample(raw, first)} repeats the timestamp of an earlier sample; expected strictly "
             "increasing timestamps (on_duplicate='drop|average')"
@@ -805,10 +815,10 @@ def _repair_duplicates(raw: GyroStream, cur: GyroStream, index_of: IntArray, pol
             accel=None if cur.accel is None else np.add.reduceat(cur.accel, head, axis=0) / sizes,
             alt_t_ns=None if cur.alt_t_ns is None else cur.alt_t_ns[head],
         )
-        marked = [_mark(e, "averaged", int(e.data["count"]) + 1) for e in events]
+        marked = [_mark(e, "averaged", payload(e, "duplicate")["count"] + 1) for e in events]
     else:
         cur = take(cur, head)
-        marked = [_mark(e, "dropped", int(e.data["count"])) for e in events]
+        marked = [_mark(e, "dropped", payload(e).get("count", 1)) for e in events]
     return cur, index_of[head], marked
 
 
@@ -817,15 +827,15 @@ def _repair_gaps(
 ) -> list[Event]:
     gaps = _gap_events(cur, median_ns, policy.gap_factor, index_of)
     if gaps and policy.on_gap == "error":
-        g = gaps[0].data
+        g = payload(gaps[0], "gap")
         raise TimingError(
             f"{raw.source}: {_sample(raw, int(g['index']))} follows the previous sample after "
             f"{g['dt_ns'] * 1e-9:.6g} s, {g['factor']:.3g} × the median interval (gap_factor="
             f"{policy.gap_factor:g}); expected no gaps (on_gap='bridge|split')"
         )
-    jumps = [e for e in gaps if int(e.data["dt_ns"]) > CLOCK_JUMP_NS]
+    jumps = [e for e in gaps if payload(e, "gap")["dt_ns"] > CLOCK_JUMP_NS]
     if jumps and policy.on_gap == "bridge":
-        g = jumps[0].data
+        g = payload(jumps[0], "gap")
         raise TimingError(
             f"{raw.source}: {_sample(raw, int(g['index']))} follows the previous sample after "
             f"{g['dt_ns'] * 1e-9:.6g} s, a clock jump (a gap over {CLOCK_JUMP_NS * 1e-9:g} s) that bridging "

@@ -19,6 +19,7 @@ import math
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
+from imuprop.eventdata import payload
 from imuprop.metrics import accuracy_rank
 from imuprop.model import Event, Report, RunResult
 from imuprop.quality import summary_lines
@@ -52,7 +53,7 @@ def _gimbal(run: RunResult) -> str:
     locks = [e for e in run.events if e.kind == "gimbal_lock"]
     if not locks:
         return "0"
-    jumps = [float(e.data["jump_deg"]) for e in locks if "jump_deg" in e.data]
+    jumps = [jump for e in locks if (jump := payload(e, "gimbal_lock").get("jump_deg")) is not None]
     if not jumps:
         return str(len(locks))
     worst = max(jumps, key=abs)
@@ -133,7 +134,7 @@ def _bias_line(report: Report) -> str:
     b = report.bias
     vec = "(" + ", ".join(f"{v:.6g}" for v in b.rad_s) + ") rad/s"
     if b.mode == "none":
-        return "bias: none subtracted (--bias none)"
+        return "bias: none subtracted (bias='none')"
     if b.mode == "static":
         seconds = sum(t1 - t0 for t0, t1 in b.still_intervals_ns) * 1e-9
         n = len(b.still_intervals_ns)
@@ -217,16 +218,19 @@ def _warnings(report: Report) -> list[str]:
         f"{worst.label} ends {d.final_deg:.1f}° off {d.against} after {duration:.1f} s ({d.rate_deg_per_min:.1f}°/min)"
     )
     if d.against != "reference":
-        return [f"WARNING: {off}: the methods disagree; check the rates, units and --omega-frame"]
+        return [
+            f"WARNING: {off}: the methods disagree; check the rates, their unit and their frame "
+            "(omega_frame='world' for rates in the world frame)"
+        ]
     if report.bias.mode == "none":
         return [
             f"WARNING: {off} with no bias correction.",
-            "WARNING: a constant gyro bias is the usual cause: rerun with --bias fit (fitted to the reference) "
-            "or --bias static (mean over still intervals).",
+            "WARNING: a constant gyro bias is the usual cause: rerun with bias='fit' (fitted to the reference) "
+            "or bias='static' (mean over still intervals).",
         ]
     return [
-        f"WARNING: {off} even with bias {report.bias.mode}: check --time-offset, the reference's frame "
-        "and its quaternion order (--reference-cols W,X,Y,Z)."
+        f"WARNING: {off} even with bias {report.bias.mode}: check the offset between the clocks "
+        "(time_offset='SECONDS'), the reference's frame and its quaternion order (columns='W,X,Y,Z')."
     ]
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ast
+import re
 import subprocess
 import sys
 import tomllib
@@ -98,14 +99,19 @@ def test_an_error_about_a_parameter_starts_with_its_name() -> None:
 
 
 def test_library_messages_name_no_flags() -> None:
-    """Error texts in the library say ``on_gap='split'``, never ``--on-gap split``: the CLI names flags."""
+    """Library texts say ``on_gap='split'``, never ``--on-gap split``: the CLI names flags.
+
+    Error messages everywhere, and every string of the modules whose text the
+    CLI prints (the summary, ``info``), are checked.
+    """
     found = []
     for path in sorted(PACKAGE.rglob("*.py")):
-        if path.name in ("cli.py", "textreport.py") or "rerun" in path.parts or path.name == "render.py":
+        if path.name == "cli.py" or "rerun" in path.parts:
             continue
+        printed = path.name in ("textreport.py", "info.py")
         for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
-            if isinstance(node, ast.Call) and getattr(node.func, "id", "").endswith("Error"):
-                text = ast.unparse(node)
-                if " --" in text or "'--" in text or '"--' in text:
-                    found.append(f"{path.relative_to(PACKAGE.parent)}:{node.lineno}")
+            error = isinstance(node, ast.Call) and getattr(node.func, "id", "").endswith("Error")
+            text = isinstance(node, ast.Constant) and isinstance(node.value, str) and printed
+            if (error or text) and re.search(r"(^|[\s'\"(])--[a-z]", ast.unparse(node)):
+                found.append(f"{path.relative_to(PACKAGE.parent)}:{getattr(node, 'lineno', '?')}")
     assert found == []

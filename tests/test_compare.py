@@ -356,7 +356,8 @@ def test_table_is_aligned_and_a_large_uncorrected_drift_is_flagged() -> None:
     text = format_compare(report)
     assert "WARNING" in text
     assert "with no bias correction" in text
-    assert "--bias fit" in text
+    assert "bias='fit'" in text  # the library's spelling; the CLI prints --bias fit
+    assert "--" not in text
     fitted = format_compare(run(stream, runs=DEFAULT_RUNS, bias="fit").report)
     assert "WARNING" not in fitted
     assert "bias: fitted to the reference" in fitted
@@ -453,7 +454,7 @@ def test_euroc_without_bias_is_105_deg_off_and_says_so(
         if r.drift is not None and f"{r.drift.final_deg:.4g}" == f"{farthest:.4g}"
     }
     assert warning[0] in expected
-    assert "--bias fit" in warning[1]
+    assert "bias='fit'" in warning[1]
 
 
 @pytest.mark.realdata

@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from imuprop.eventdata import DAMAGE_KINDS, payload
 from imuprop.model import Event
 
 _I64 = NDArray[np.int64]
@@ -66,15 +67,16 @@ def on_stream_clock(events: Iterable[Event], log_ns: _I64, t_ns: _I64) -> list[E
         return min(max(t - int(delay[k]), lo), hi)
 
     for e in events:
-        if "log_t0_ns" not in e.data or not log_ns.size:
+        damage = payload(e, "truncated") if e.kind in DAMAGE_KINDS else None
+        if damage is None or "log_t0_ns" not in damage or not log_ns.size:
             out.append(e)
             continue
-        t0_log, t1_log = e.data["log_t0_ns"], e.data["log_t1_ns"]
+        t0_log, t1_log = damage["log_t0_ns"], damage.get("log_t1_ns")
         if t0_log is None:
             # Unknown time: at the end for a cut-off file, else at the start.
             t0 = t1 = hi if e.kind == "truncated" else lo
         else:
-            t0, t1 = move(int(t0_log)), move(int(t1_log))
+            t0, t1 = move(int(t0_log)), move(int(t0_log if t1_log is None else t1_log))
         out.append(Event(e.kind, t0, max(t0, t1), e.detail, e.data))
     return out
 
@@ -142,7 +144,7 @@ def shortfall_event(
 
 def reported_lost(events: Iterable[Event]) -> int:
     """Messages already counted as lost by ``truncated``/``corrupt`` events (``data["count"]``)."""
-    return sum(int(e.data.get("count") or 0) for e in events if e.kind in ("truncated", "corrupt"))
+    return sum(payload(e, "truncated").get("count", 0) for e in events if e.kind in ("truncated", "corrupt"))
 
 
 __all__ = ["damage_event", "failed_event", "on_stream_clock", "reported_lost", "shortfall_event"]
