@@ -105,7 +105,11 @@ class ImuPropGroup(click.Group):
 
 
 # The reference's reading options, whose flags carry a prefix their library parameters do not.
-_REFERENCE_FLAGS = {"columns": "--reference-cols", "time_col": "--reference-time-col", "time_unit": "--reference-time-unit"}
+_REFERENCE_FLAGS = {
+    "columns": "--reference-cols",
+    "time_col": "--reference-time-col",
+    "time_unit": "--reference-time-unit",
+}
 
 
 @contextmanager

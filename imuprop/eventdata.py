@@ -9,7 +9,6 @@ the kind's constructor (``GapData(index=…, …)``). The keys are the report's
 (``docs/design.md``, "Events").
 """
 
-
 from collections.abc import Mapping
 from typing import Any, Literal, NotRequired, Protocol, TypedDict, overload
 
