@@ -114,13 +114,13 @@ class GimbalData(Common, total=False):
 
 
 class DamageData(Common, total=False):
-    """``truncated`` / ``corrupt`` / ``listing``: damage in the file, on the record (log) clock.
+    """``truncated`` / ``corrupt`` / ``listing`` / ``dropout``: damage in the file, on the record (log) clock.
 
     ``log_t0_ns``/``log_t1_ns`` are the record times affected (``None`` when
     not known); ``byte`` and ``resumed_at`` the byte offsets where the damage
     starts and reading resumed; ``line`` the text line of a cut CSV row;
     ``listed`` and ``read`` the messages a container's listing states and
-    those found.
+    those found; ``duration_ms`` how long a logger that says so (PX4 ULog) lost data for.
     """
 
     log_t0_ns: int | None
@@ -132,6 +132,7 @@ class DamageData(Common, total=False):
     recovered: int
     listed: int
     read: int
+    duration_ms: int
 
 
 class _Carries(Protocol):
@@ -156,7 +157,7 @@ def payload(event: _Carries, kind: Literal["saturation"]) -> SaturationData: ...
 @overload
 def payload(event: _Carries, kind: Literal["gimbal_lock"]) -> GimbalData: ...
 @overload
-def payload(event: _Carries, kind: Literal["truncated", "corrupt", "listing"]) -> DamageData: ...
+def payload(event: _Carries, kind: Literal["truncated", "corrupt", "listing", "dropout"]) -> DamageData: ...
 @overload
 def payload(event: _Carries, kind: None = None) -> Common: ...
 def payload(event: _Carries, kind: str | None = None) -> Mapping[str, Any]:
@@ -176,7 +177,7 @@ def payload(event: _Carries, kind: str | None = None) -> Mapping[str, Any]:
     return event.data
 
 
-DAMAGE_KINDS = ("truncated", "corrupt", "listing")
+DAMAGE_KINDS = ("truncated", "corrupt", "listing", "dropout")
 """Kinds whose data is :class:`DamageData` (record-time intervals of a damaged file)."""
 
 __all__ = [

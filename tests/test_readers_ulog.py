@@ -223,7 +223,7 @@ def test_corrupted_message_gives_corrupt_event(tmp_path: Path) -> None:
             b.raw("D", b"\x00\x00" + b"\xff" * 7)  # a data message too short for its format
     stream = imuprop.read(b.write(tmp_path / "bad.ulg"))
     (event,) = [e for e in stream.events if e.kind == "corrupt"]
-    assert event.data["marks"] == 1
+    assert event.data["count"] == 1
     assert event.data["log_t0_ns"] == (1000 + 4000 * 9) * 1000  # after the last good message
     assert len(stream) == 20
     code, out = run_cli("info", str(tmp_path / "bad.ulg"))

@@ -245,7 +245,7 @@ def _events(source: str, log: ULog, marks: Sequence[int], cut_at: int | None) ->
                 f"{source}: pyulog found {len(marks)} corrupted message(s) and skipped them (log times {lo}..{hi} ns)",
                 lo,
                 hi,
-                marks=len(marks),
+                count=len(marks),
             )
         )
     if cut_at is not None:
