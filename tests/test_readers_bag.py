@@ -1017,14 +1017,14 @@ def test_bag_options_on_a_csv_are_refused(tmp_path: Path) -> None:
         with pytest.raises(ConfigError, match=re.escape(flag)) as err:
             imuprop.read(path, **option)
         assert str(path) in str(err.value)
-    with pytest.raises(ConfigError, match="topic, time_source: apply to bag and MCAP logs only"):
+    with pytest.raises(ConfigError, match="topic, time_source: apply to bag, MCAP and ULog logs only"):
         imuprop.read(path, topic="/imu", time_source="header")
     out = tmp_path / "out.csv"
     ok = CliRunner().invoke(cli, ["integrate", str(path), "-o", str(out)])
     assert ok.exit_code == 0, ok.output
     refused = CliRunner().invoke(cli, ["integrate", str(path), "-o", str(tmp_path / "x.csv"), "--time-source", "log"])
     assert refused.exit_code == 1
-    assert "--time-source: applies to bag and MCAP logs only" in refused.output
+    assert "--time-source: applies to bag, MCAP and ULog logs only" in refused.output
     assert "Traceback" not in refused.output
     info = CliRunner().invoke(cli, ["info", str(path), "--topic", "/imu"])
     assert info.exit_code == 1
