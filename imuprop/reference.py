@@ -35,6 +35,7 @@ Association and alignment (the pipeline's ``align`` stage, :func:`align`):
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from contextlib import closing
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -61,10 +62,11 @@ _NS_MAGNITUDE = 10**17
 
 def _first_data_fields(path: Path) -> list[str]:
     """Fields of the first line that is neither blank nor a ``#`` comment (whitespace-split)."""
-    for line in compressed.text_lines(path):
-        text = line.strip()
-        if text and not text.startswith("#"):
-            return text.split()
+    with closing(compressed.text_lines(path)) as lines:
+        for line in lines:
+            text = line.strip()
+            if text and not text.startswith("#"):
+                return text.split()
     return []
 
 

@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING, Any
 
 from imuprop.errors import ConfigError, InputError
 from imuprop.model import GyroStream, OrientationSeries
-from imuprop.readers.compressed import compressed_suffixes
+from imuprop.readers.compressed import OPENERS, compressed_suffixes, compression
 
 if TYPE_CHECKING:
     from imuprop.readers.container import Container
@@ -128,9 +128,10 @@ def find_reader(path: Path) -> ReaderSpec:
     for spec in REGISTRY:
         if suffix in spec.suffixes or any(name.endswith(s) for s in spec.suffixes if s.count(".") > 1):
             return spec
-    known = ", ".join(sorted({s for spec in REGISTRY for s in spec.suffixes}))
+    known = ", ".join(sorted({s for spec in REGISTRY for s in spec.suffixes if compression(Path(s)) is None}))
     raise InputError(
-        f"{path}: unknown log format {suffix or '(no suffix)'!r}; expected one of {known} or a bag directory"
+        f"{path}: unknown log format {suffix or '(no suffix)'!r}; expected one of {known} "
+        f"(tables also as {'/'.join(OPENERS)}) or a bag directory"
     )
 
 

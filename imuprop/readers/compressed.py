@@ -13,7 +13,7 @@ import gzip
 import io
 import lzma
 import zlib
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Generator, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import IO, cast
@@ -110,7 +110,7 @@ def read_text(path: Path) -> str:
         raise InputError(f"{path}: expected UTF-8 text, found undecodable bytes at offset {exc.start}") from None
 
 
-def text_lines(path: Path) -> Iterator[str]:
+def text_lines(path: Path) -> Generator[str, None, None]:
     """The lines of the (decompressed) file, read as a stream (undecodable bytes replaced)."""
     with opened(path) as fh:
         yield from io.TextIOWrapper(fh, encoding="utf-8-sig", errors="replace")
