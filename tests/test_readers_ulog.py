@@ -208,6 +208,7 @@ def test_cut_file_gives_truncated_event(tmp_path: Path) -> None:
     truncated = [e for e in stream.events if e.kind == "truncated"]
     assert len(truncated) == 1
     assert f"ends at byte {len(whole) - 7} inside a message" in truncated[0].detail
+    assert "it was cut short" in truncated[0].detail
     assert len(stream) in (99, 100)  # the last sample of sensor_combined, or of vehicle_attitude, is the one cut
     np.testing.assert_array_equal(stream.t_ns, full.t_ns[: len(stream)])
     assert not [e for e in full.events if e.kind == "truncated"]
@@ -240,6 +241,10 @@ def test_not_a_ulog_is_one_line(tmp_path: Path) -> None:
     code, out = run_cli("compare", str(bad))
     assert code == 1
     assert out.count("\n") == 1
+    early = tmp_path / "early.ulg"
+    early.write_bytes(gyro_log(tmp_path / "a.ulg", 10).read_bytes()[:60])  # inside the definitions
+    with pytest.raises(InputError, match=r"expected logged data, found none before the file ends at byte 60"):
+        imuprop.read(early)
     header_only = tmp_path / "empty.ulg"
     header_only.write_bytes(ULogBuilder().bytes())
     with pytest.raises(InputError, match="expected a gyro topic"):

@@ -67,20 +67,36 @@ INFO_KEYS = {
 _US_LIMIT = np.iinfo(np.int64).max // 1000
 
 
-class _TrackedFile(io.BufferedReader):
-    """The log file, noting where a read last came back short: a file cut inside a message."""
+@dataclass(frozen=True)
+class _Cut:
+    """Where the last read came back short: the file ends inside a message.
 
-    short_at: int | None = None
+    Attributes:
+        start: byte the read started at (the message, or its 3-byte header).
+        end: byte the file ends at.
+        wanted: bytes the read asked for.
+    """
+
+    start: int
+    end: int
+    wanted: int
+
+
+class _TrackedFile(io.BufferedReader):
+    """The log file, noting where a read last came back short: a file that ends inside a message."""
+
+    cut: _Cut | None = None
 
     def read(self, size: int | None = -1, /) -> bytes:
         pos = self.tell()
         data = super().read(size)
         if data:
-            self.short_at = pos + len(data) if size is not None and 0 <= len(data) < size else None
+            short = size is not None and 0 <= len(data) < size
+            self.cut = _Cut(pos, pos + len(data), int(size or 0)) if short else None
         return data
 
 
-def _parse(path: Path) -> tuple[ULog, list[int], int | None]:
+def _parse(path: Path) -> tuple[ULog, list[int], _Cut | None]:
     """The parsed log, the log times (µs) where pyulog marked damage, and the byte a cut file ends at.
 
     pyulog only says whether a file is corrupt; a subclass notes the log time
@@ -121,7 +137,7 @@ def _parse(path: Path) -> tuple[ULog, list[int], int | None]:
         raise InputError(f"{path}: expected a readable PX4 ULog file, found {type(exc).__name__}: {exc}") from None
     finally:
         handle.close()
-    return log, marks, handle.short_at
+    return log, marks, handle.cut
 
 
 @dataclass(frozen=True)
@@ -223,7 +239,7 @@ def _clocks(source: str, d: _Dataset, time_source: str) -> tuple[_I64, _I64 | No
     return sampled, logged
 
 
-def _events(source: str, log: ULog, marks: Sequence[int], cut_at: int | None) -> list[Event]:
+def _events(source: str, log: ULog, marks: Sequence[int], cut: _Cut | None) -> list[Event]:
     """``dropout``, ``truncated`` and ``corrupt`` events of the whole log, on its ``timestamp`` clock (ns)."""
     events = []
     for drop in log.dropouts:
@@ -248,19 +264,27 @@ def _events(source: str, log: ULog, marks: Sequence[int], cut_at: int | None) ->
                 count=len(marks),
             )
         )
-    if cut_at is not None:
+    if cut is not None:
         t = int(log.last_timestamp) * 1000
         events.append(
             damage_event(
                 "truncated",
-                f"{source}: the file ends at byte {cut_at} inside a message: it was cut short "
-                "and what followed is lost",
+                f"{source}: {_cut_text(cut)}; what followed is lost",
                 t,
                 t,
-                byte=cut_at,
+                byte=cut.start,
             )
         )
     return events
+
+
+def _cut_text(cut: _Cut) -> str:
+    """What a short last read means: the file cut short, or a damaged length that ran past its end."""
+    return (
+        f"the file ends at byte {cut.end} inside a message read from byte {cut.start} "
+        f"({cut.wanted} bytes wanted, {cut.end - cut.start} there): it was cut short, "
+        "or a damaged message length ran past its end"
+    )
 
 
 def _reference(source: str, sets: Sequence[_Dataset], time_source: str) -> OrientationSeries | None:
@@ -311,8 +335,10 @@ def read(path: Path, options: ReadOptions) -> GyroStream:
         raise ConfigError(
             f"gyro_unit {options.gyro_unit}: PX4 logs ω in rad/s; expected rad/s or nothing", param="gyro_unit"
         )
-    log, marks, cut_at = _parse(path)
+    log, marks, cut = _parse(path)
     sets = _datasets(log)
+    if not sets and cut is not None:
+        raise InputError(f"{source}: expected logged data, found none before {_cut_text(cut)}")
     chosen = choose(source, sets, options.topic)
     if not chosen.data["timestamp"].size:
         raise InputError(f"{source}: topic {chosen.name}: expected messages, found none")
@@ -329,7 +355,7 @@ def read(path: Path, options: ReadOptions) -> GyroStream:
     accel = (
         np.stack([chosen.data[f].astype(np.float64) for f in accel_fields], axis=1) if len(accel_fields) == 3 else None
     )
-    events = on_stream_clock(_events(source, log, marks, cut_at), logged, t_ns)
+    events = on_stream_clock(_events(source, log, marks, cut), logged, t_ns)
     meta = {
         "gyro_unit": "rad/s",
         "gyro_unit_from": "convention",
@@ -392,13 +418,13 @@ def _described_topics(sets: Sequence[_Dataset]) -> Iterator[dict[str, Any]]:
 
 def describe(path: Path, options: ReadOptions) -> dict[str, Any]:
     """Topics (name, count, span, rate, whether a gyro topic), info messages and damage, for ``imuprop info``."""
-    log, marks, cut_at = _parse(path)
+    log, marks, cut = _parse(path)
     return {
         "path": str(path),
         "format": "ulog",
         **log_facts(log),
         "topics": list(_described_topics(_datasets(log))),
-        "events": [e.to_dict() for e in _events(str(path), log, marks, cut_at)],
+        "events": [e.to_dict() for e in _events(str(path), log, marks, cut)],
     }
 
 
