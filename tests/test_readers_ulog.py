@@ -257,3 +257,20 @@ def test_csv_options_and_gyro_unit_are_refused(tmp_path: Path) -> None:
         imuprop.read(path, time_col="t")
     with pytest.raises(ConfigError, match="PX4 logs ω in rad/s"):
         imuprop.read(path, gyro_unit="deg/s")
+
+
+def test_vehicle_angular_velocity_reads_its_xyz(tmp_path: Path) -> None:
+    fields = [("uint64_t", "timestamp"), ("uint64_t", "timestamp_sample"), ("float[3]", "xyz")]
+    b = ULogBuilder()
+    b.format("vehicle_angular_velocity", fields)
+    b.subscribe("vehicle_angular_velocity", 0, 3, fields)
+    for i in range(30):
+        b.sample(3, 10_000 + 5000 * i, 9_000 + 5000 * i, 0.5, -0.25, float(i))
+    stream = imuprop.read(b.write(tmp_path / "v.ulg"))  # the only gyro topic: chosen
+    assert stream.topic == "vehicle_angular_velocity"
+    np.testing.assert_array_equal(stream.omega_b[:, 2], np.arange(30.0))
+    np.testing.assert_array_equal(stream.omega_b[:, :2], np.tile([0.5, -0.25], (30, 1)))
+    assert stream.reference is None
+    assert stream.accel is None
+    sampled = imuprop.read(tmp_path / "v.ulg", time_source="header")
+    np.testing.assert_array_equal(sampled.t_ns, (9_000 + 5000 * np.arange(30)) * 1000)
