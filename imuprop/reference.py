@@ -159,6 +159,8 @@ def read_reference_file(
     if text[0].size == 0:
         raise ReferenceDataError(f"{p}: expected reference rows, found none")
     unit = "s" if fmt == "tum" and time_unit is None else _time_unit(header, tcol, text[0], time_unit)
+    if fmt == "csv" and time_unit is None:
+        tabular.check_layout_time(header, tcol, text[0], unit)
     t_ns = tabular.parse_time_ns(text[0], unit, p, tcol.name)
     names = [c.name for c in qcols]
     series = tabular.orientation_from_columns(t_ns, text[1:], p, names, source=str(p))

@@ -102,6 +102,12 @@ def test_indexed_columns_are_components_not_units(tmp_path: Path) -> None:
     with pytest.raises(UnitsError, match=r"gyro columns w\[0\], w\[1\], w\[2\] state no unit; pass gyro_unit="):
         imuprop.read(bare)
     assert imuprop.read(bare, gyro_unit="deg/s").meta["time_unit"] == "us"
+    # A decimal timestamp is not PX4's integer µs: asked for, not read as µs.
+    seconds = tmp_path / "seconds.csv"
+    seconds.write_text("timestamp,gyro_rad[0],gyro_rad[1],gyro_rad[2]\n0.000,1,2,3\n0.004,1,2,3\n")
+    with pytest.raises(UnitsError, match=r"expected the integer µs of PX4's export.*found '0.000' in data row 1"):
+        imuprop.read(seconds)
+    np.testing.assert_array_equal(imuprop.read(seconds, time_unit="s").t_ns, [0, 4_000_000])
 
 
 # --- compressed logs ----------------------------------------------------------------

@@ -524,6 +524,23 @@ def layout_time_unit(header: TableHeader, col: Column) -> str | None:
     return None
 
 
+def check_layout_time(header: TableHeader, col: Column, text: StrArray, unit: str) -> None:
+    """Refuse a time column read in µs because of PX4's layout whose cells are not the integers PX4 writes.
+
+    Raises:
+        UnitsError: a ``timestamp`` the layout says is µs holding a decimal point or an exponent.
+    """
+    if col.unit is not None or unit != layout_time_unit(header, col):
+        return
+    bad = ~np.char.isdigit(np.char.lstrip(text, "+-"))
+    if np.any(bad):
+        row = int(np.argmax(bad))
+        raise UnitsError(
+            f"{header.path}: time column {col.name!r}: expected the integer µs of PX4's export beside its indexed "
+            f"columns, found {str(text[row])!r} in data row {row + 1}; pass time_unit='s|ms|us|ns'"
+        )
+
+
 def resolve_time_unit(header: TableHeader, col: Column, option: str | None) -> str:
     """The time unit from the header, else ``option``, else the layout's, else an error asking for ``--time-unit``."""
     if col.unit is not None:
@@ -690,6 +707,8 @@ def read(path: Path, options: ReadOptions) -> GyroStream:
     text = loaded.text
     if text[0].size == 0:
         raise InputError(f"{path}: expected data rows after the header, found none")
+    if options.time_unit is None:
+        check_layout_time(header, lay.time, text[0], lay.time_unit)
     t_ns = parse_time_ns(text[0], lay.time_unit, path, lay.time.name)
     omega = np.stack([parse_float(text[1 + k], path, lay.gyro[k].name) for k in range(3)], axis=1)
     omega *= GYRO_TO_RAD_S[lay.gyro_unit]
