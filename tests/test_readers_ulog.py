@@ -274,3 +274,16 @@ def test_vehicle_angular_velocity_reads_its_xyz(tmp_path: Path) -> None:
     assert stream.accel is None
     sampled = imuprop.read(tmp_path / "v.ulg", time_source="header")
     np.testing.assert_array_equal(sampled.t_ns, (9_000 + 5000 * np.arange(30)) * 1000)
+
+
+def test_info_shows_the_release_version(tmp_path: Path) -> None:
+    b = ULogBuilder()
+    b.format("sensor_gyro", SENSOR_GYRO)
+    b.info("ver_hw", "PX4_FMU_V5")
+    b.info_uint32("ver_sw_release", 0x010E02FF)  # v1.14.2, a release
+    b.subscribe("sensor_gyro", 0, 0, SENSOR_GYRO)
+    for i in range(5):
+        b.sample(0, 1000 + 4000 * i, 900 + 4000 * i, 0.0, 0.0, 0.1)
+    code, out = run_cli("info", str(b.write(tmp_path / "r.ulg")), "--json", "-")
+    assert code == 0, out
+    assert json.loads(out)["log_info"] == {"hardware": "PX4_FMU_V5", "software release": "v1.14.2"}

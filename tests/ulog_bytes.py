@@ -44,6 +44,11 @@ class ULogBuilder:
         type_key = f"char[{len(raw)}] {key}".encode()
         self.definitions += message("I", bytes([len(type_key)]) + type_key + raw)
 
+    def info_uint32(self, key: str, value: int) -> None:
+        """A ``uint32_t`` info message (``ver_sw_release``)."""
+        type_key = f"uint32_t {key}".encode()
+        self.definitions += message("I", bytes([len(type_key)]) + type_key + struct.pack("<I", value))
+
     def subscribe(self, name: str, multi_id: int, msg_id: int, fields: Sequence[tuple[str, str]]) -> None:
         """An ``A`` message for topic ``name`` (whose format was given) under ``msg_id``."""
         code = "<"
