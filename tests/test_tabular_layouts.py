@@ -209,6 +209,20 @@ def test_repoimu_layout_with_skip_rows(tmp_path: Path) -> None:
     assert json.loads((tmp_path / "r.json").read_text())["runs"][0]["drift"]["max_deg"] < 1e-5
 
 
+def test_repoimu_rows_without_motion_capture_are_skipped(tmp_path: Path) -> None:
+    rows = [f"{0.01 * (i + 1):.2f};{'1;0;0;0' if i % 3 else '0;0;0;0'};0;0;9.8;0.1;0.2;0.3;0;0;0" for i in range(30)]
+    path = tmp_path / "gaps.csv"
+    path.write_text(REPOIMU + "\n".join(rows) + "\n")
+    stream = imuprop.read(path, skip_rows=1, time_col="0", time_unit="s", gyro_cols=("8", "9", "10"), gyro_unit="rad/s")
+    assert stream.reference is not None
+    assert len(stream.reference) == 20
+    assert stream.reference.skipped_nonfinite == 10
+    still = tmp_path / "static.csv"
+    still.write_text(REPOIMU + "\n".join(r.replace("1;0;0;0", "0;0;0;0") for r in rows) + "\n")
+    assert imuprop.read(still, skip_rows=1, time_col="0", time_unit="s", gyro_cols=("8", "9", "10"),
+                        gyro_unit="rad/s").reference is None  # fmt: skip
+
+
 def test_trailing_empty_field_in_every_row(tmp_path: Path) -> None:
     path = tmp_path / "trail.csv"
     path.write_text("t_s;gx_rad_s;gy_rad_s;gz_rad_s\n0;1;2;3;\n0.01;4;5;6;\n")

@@ -660,16 +660,18 @@ def recognise(header: TableHeader, options: ReadOptions) -> Layout:
 def orientation_from_columns(
     t_ns: NDArray[np.int64], quat_text: Sequence[StrArray], path: Path, names: Sequence[str], source: str
 ) -> OrientationSeries | None:
-    """An :class:`OrientationSeries` from w, x, y, z text columns; NaN rows skipped and counted.
+    """An :class:`OrientationSeries` from w, x, y, z text columns; NaN and all-zero rows skipped and counted.
 
-    Rows whose quaternion is not unit to 1e-3 are refused (the file is not a
+    An all-zero row is a tracker's "no value" (RepoIMU writes ``0;0;0;0`` where
+    the motion capture lost the body), counted with the non-finite rows. Other
+    rows whose quaternion is not unit to 1e-3 are refused (the file is not a
     quaternion in the stated order), rather than normalised silently. Rows are
     put in time order and the first of each stamp kept; how many places stepped
     back and how many rows repeated a stamp are counted (``unsorted``,
     ``dropped_duplicates``).
     """
     quat = np.stack([parse_float(v, path, n) for v, n in zip(quat_text, names, strict=True)], axis=1)
-    finite = np.all(np.isfinite(quat), axis=1)
+    finite = np.all(np.isfinite(quat), axis=1) & np.any(quat != 0.0, axis=1)
     if not np.any(finite):
         return None
     norm = np.linalg.norm(quat[finite], axis=1)
