@@ -24,7 +24,6 @@ from imuprop._version import __version__
 from imuprop.options import (
     DEFAULT_GIMBAL_MARGIN_DEG,
     DEFAULT_METHOD,
-    DEFAULT_OMEGA,
     DEFAULT_RENORMALIZE,
     DEFAULT_SOLVER,
     AlignMode,
@@ -49,6 +48,7 @@ def read(
     time_unit: str | None = None,
     delimiter: str | None = None,
     progress: bool = False,
+    input: str | None = None,
 ) -> GyroStream:
     """Read a gyro stream from a CSV, MCAP, ROS 1 bag or ROS 2 bag (see :class:`imuprop.readers.ReadOptions`)."""
     from imuprop.readers import read as _read
@@ -63,6 +63,7 @@ def read(
         time_unit=time_unit,
         delimiter=delimiter,
         progress=progress,
+        input=input,
     )
 
 
@@ -71,7 +72,7 @@ def integrate(
     *,
     method: str = DEFAULT_METHOD,
     solver: str = DEFAULT_SOLVER,
-    omega: str = DEFAULT_OMEGA,
+    omega: str | None = None,
     omega_frame: str = OmegaFrame.BODY,
     bias: str | ArrayLike | None = None,
     initial: str | ArrayLike | None = None,

@@ -23,7 +23,16 @@ from numpy.typing import ArrayLike, NDArray
 from imuprop import so3
 from imuprop.errors import ConfigError, InputError, ReferenceDataError
 from imuprop.model import BiasInfo, GyroStream
-from imuprop.options import DEFAULT_METHOD, DEFAULT_OMEGA, DEFAULT_SOLVER, BiasMode, OmegaFrame, RunSpec, parse_bias
+from imuprop.options import (
+    DEFAULT_METHOD,
+    DEFAULT_OMEGA,
+    DEFAULT_SOLVER,
+    BiasMode,
+    OmegaFrame,
+    RunSpec,
+    for_increments,
+    parse_bias,
+)
 from imuprop.reference import Alignment
 from imuprop.segments import integrate_segments
 
@@ -281,7 +290,7 @@ def fit_bias(
         np.asarray(initial_wxyz, dtype=np.float64),
         RunSpec(method, solver, omega),
     )
-
+    spec = spec if stream.dtheta_b is None else for_increments((spec,))[0]
     pieces = [slice(0, len(stream))] if parts is None else parts
 
     def residual(b: FloatArray) -> FloatArray:

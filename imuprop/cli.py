@@ -155,13 +155,20 @@ read_options = _stack(
     click.option("--gyro-cols", callback=_triple, help="CSV: the gyro columns X,Y,Z, by name or index."),
     click.option(
         "--gyro-unit",
-        type=click.Choice(["rad/s", "deg/s"]),
-        help="Gyro unit. CSV: when the header does not say. Bags, MCAP (rad/s by ROS convention): deg/s converts.",
+        type=click.Choice(["rad/s", "deg/s", "rad", "deg"]),
+        help="Gyro unit. CSV: when the header does not say (rad or deg for rotation increments). Bags, MCAP "
+        "(rad/s by ROS convention): deg/s converts.",
     ),
     click.option(
         "--time-unit", type=click.Choice(["s", "ms", "us", "ns"]), help="CSV: time unit when the header does not say."
     ),
     click.option("--delimiter", help="CSV delimiter (default: detect , ; tab or whitespace)."),
+    click.option(
+        "--input",
+        type=click.Choice(["rate", "delta-angle"]),
+        help="CSV: the gyro columns hold rates or rotation increments (default: by their names, "
+        "dtheta_x… / delta_angle_x… are increments).",
+    ),
 )
 
 
@@ -181,7 +188,13 @@ timing_options = _stack(*(_policy_option(f.name) for f in fields(TimingPolicy)))
 integration_options = _stack(
     click.option("--method", type=_choice(Method), default=None, help="Kinematics ODE."),
     click.option("--solver", type=_choice(Solver), default=None, help="Step of one interval."),
-    click.option("--omega", type=_choice(OmegaModel), default=None, help="ω between samples."),
+    click.option(
+        "--omega",
+        type=_choice(OmegaModel),
+        default=None,
+        help="ω between samples: zoh, linear, cubic [default] for rates; delta or coning [default] for "
+        "rotation increments.",
+    ),
     click.option("--omega-frame", type=_choice(OmegaFrame), default=OmegaFrame.BODY.value, show_default=True),
     click.option("--bias", default="none", show_default=True, help="none, static, fit or X,Y,Z in rad/s."),
     click.option(
@@ -242,6 +255,7 @@ def _read(log: str, kw: dict[str, Any]) -> Any:
         time_unit=kw.get("time_unit"),
         delimiter=kw.get("delimiter"),
         progress=sys.stderr.isatty(),
+        input=kw.get("input"),
     )
 
 
@@ -524,8 +538,20 @@ def info(log: str, json_path: str | None, gap_factor: float | None, **kw: Any) -
     default=None,
     help="Storage of a ROS 2 bag folder (an OUT without suffix; default sqlite3).",
 )
+@click.option(
+    "--delta-angle",
+    is_flag=True,
+    help="CSV: write rotation increments dtheta_x… (the exact ∫ω dt over each interval) instead of rates.",
+)
 def simulate(
-    motion: str, output: str, *, rate_hz: float, duration_s: float, params: tuple[str, ...], storage: str | None
+    motion: str,
+    output: str,
+    *,
+    rate_hz: float,
+    duration_s: float,
+    params: tuple[str, ...],
+    storage: str | None,
+    delta_angle: bool,
 ) -> None:
     """Write a synthetic log of MOTION with its true orientation beside it."""
     from imuprop import simulate as sim
@@ -546,7 +572,11 @@ def simulate(
         raise click.BadParameter(
             f"applies to a ROS 2 bag folder (OUT without suffix), not {output!r}", param_hint="--storage"
         )
-    path = write_log(output, sim.to_stream(m, source=output), storage=storage or "sqlite3")
+    if delta_angle and Path(output).suffix.lower() != ".csv":
+        raise click.BadParameter(
+            f"writes CSV logs only (Imu messages hold rates), not {output!r}", param_hint="--delta-angle"
+        )
+    path = write_log(output, sim.to_stream(m, source=output, increments=delta_angle), storage=storage or "sqlite3")
     click.echo(f"wrote {path}: {motion}, {len(m)} samples at {rate_hz:g} Hz, {duration_s:g} s")
 
 

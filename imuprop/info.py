@@ -162,6 +162,7 @@ def _render_container(info: dict[str, Any]) -> list[str]:
         lines.append(
             f"  gyro: {', '.join(map(str, gyro.get('columns', [])))} [{gyro.get('unit')}"
             + (f", from {gyro['unit_from']}]" if gyro.get("unit_from") else "]")
+            + (" rotation increments (delta angles)" if gyro.get("input") == "delta-angle" else "")
         )
         for key in ("accel", "quaternion"):
             if table.get(key):

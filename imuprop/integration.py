@@ -24,13 +24,15 @@ from numpy.typing import ArrayLike, NDArray
 
 from imuprop import gimbal, so3
 from imuprop.errors import ConfigError, TimingError
-from imuprop.model import GyroStream, Trajectory
+from imuprop.model import Event, GyroStream, Trajectory
 from imuprop.options import (
     DEFAULT_GIMBAL_MARGIN_DEG,
+    DEFAULT_INCREMENT,
     DEFAULT_METHOD,
     DEFAULT_OMEGA,
     DEFAULT_RENORMALIZE,
     DEFAULT_SOLVER,
+    INCREMENT_MODELS,
     BiasMode,
     Method,
     OmegaFrame,
@@ -101,6 +103,22 @@ def _run_kernel(
     bad, n_runs = kernel(*args, *outs, runs)
     elapsed = time.perf_counter() - start
     return (n / elapsed if elapsed > 0 else float("inf")), int(bad), int(n_runs)
+
+
+def _check_input_kind(stream: GyroStream, o: OmegaModel) -> None:
+    """Refuse a rate model on a stream of increments and an increment model on a stream of rates."""
+    if stream.dtheta_b is not None and o not in INCREMENT_MODELS:
+        raise ConfigError(
+            f"omega '{o}': {stream.source} holds rotation increments (delta angles), not rates; "
+            "expected omega='coning' or omega='delta'",
+            param="omega",
+        )
+    if stream.dtheta_b is None and o in INCREMENT_MODELS:
+        raise ConfigError(
+            f"omega '{o}' combines rotation increments, but {stream.source} holds rates; "
+            "expected omega='zoh', omega='linear' or omega='cubic'",
+            param="omega",
+        )
 
 
 def _parse_run(method: str, solver: str, omega: str, omega_frame: str) -> tuple[Method, Solver, OmegaModel, str]:
@@ -178,25 +196,64 @@ def _run_method(
     return out
 
 
+def _run_increments(
+    m: Method, o: OmegaModel, frame: str, *, t_ns: IntArray, dtheta: FloatArray, bias_arr: FloatArray,
+    q0: FloatArray, every: int,
+) -> _KernelOutput:  # fmt: skip
+    """The quaternion or matrix product over a stream of rotation increments (:mod:`imuprop.increments`)."""
+    from imuprop import increments as inc
+    from imuprop import kernels as kn
+
+    world = frame == OmegaFrame.WORLD
+    theta = inc.rotation_vectors(t_ns, dtheta, bias_rad_s=bias_arr, coning=o is OmegaModel.CONING, world=world)
+    fr = kn.WORLD if world else kn.BODY
+    n = t_ns.size
+    # No screen inside the product loop: one pass over the output finds the samples near gimbal lock.
+    out = _KernelOutput(np.empty((n, 4)), np.empty((0, 2), dtype=np.int64), n_runs=1)
+    if m is Method.QUAT:
+        out.norm_error = np.empty(n)
+        kernel: Any = inc.quat_product
+        outs: tuple[NDArray[Any], ...] = (out.quat, out.norm_error)
+    else:
+        out.orth_error, out.det_error = np.empty(n), np.empty(n)
+        kernel = inc.matrix_product
+        outs = (out.quat, out.orth_error, out.det_error)
+    kernel(theta[:1], q0, fr, every, *(a[:2] for a in outs))  # compile or load from the cache first
+    start = time.perf_counter()
+    kernel(theta, q0, fr, every, *outs)
+    elapsed = time.perf_counter() - start
+    out.rate = n / elapsed if elapsed > 0 else float("inf")
+    return out
+
+
+def _gimbal_events(out: _KernelOutput, t_ns: IntArray, margin_deg: float, m: Method) -> list[Event]:
+    """The run's ``gimbal_lock`` events, from the samples the kernel's screen passed."""
+    screened = gimbal.screened_samples(out.n_runs, out.runs, out.quat, margin_deg)
+    if out.euler is None or out.floored is None:
+        return gimbal.flag_euler_output(out.quat, t_ns, margin_deg, m, screened)
+    return gimbal.euler_events(out.euler, t_ns, margin_deg, out.floored, screened)
+
+
 def integrate(
     stream: GyroStream,
     *,
     method: str = DEFAULT_METHOD,
     solver: str = DEFAULT_SOLVER,
-    omega: str = DEFAULT_OMEGA,
+    omega: str | None = None,
     omega_frame: str = OmegaFrame.BODY,
     bias: str | ArrayLike | None = None,
     initial: str | ArrayLike | None = None,
     renormalize: str | int = DEFAULT_RENORMALIZE,
     gimbal_margin_deg: float = DEFAULT_GIMBAL_MARGIN_DEG,
 ) -> Trajectory:
-    """Integrate ``stream.omega_b`` to orientation.
+    """Integrate ``stream.omega_b`` (or its rotation increments ``dtheta_b``) to orientation.
 
     Args:
         stream: ``t_ns`` strictly increasing, ``omega_b`` finite rad/s ``(N, 3)``.
         method: ``quat``, ``matrix`` or ``euler``.
         solver: ``exp`` (not with ``euler``), ``rk4`` or ``forward`` (``zoh`` only).
-        omega: ω between samples: ``zoh``, ``linear`` or ``cubic``.
+        omega: ``zoh``, ``linear`` or ``cubic`` (``None``: cubic) for rates; ``delta`` or ``coning``
+            (``None``: coning) for rotation increments, ``stream.dtheta_b`` (:mod:`imuprop.increments`).
         omega_frame: ``body`` (ω_b, the default) or ``world`` (the array holds ω_i).
         bias: ``(3,)`` rad/s (or ``"X,Y,Z"`` text) subtracted from every rate, or
             ``None``/``"none"``; estimated biases (``static``, ``fit``) need
@@ -215,6 +272,8 @@ def integrate(
         ConfigError: an unknown name or an invalid combination.
         TimingError: timestamps not strictly increasing, or non-finite rates.
     """
+    if omega is None:
+        omega = DEFAULT_INCREMENT if stream.dtheta_b is not None else DEFAULT_OMEGA
     m, s, o, frame = _parse_run(method, solver, omega, omega_frame)
     every = parse_renormalize(renormalize)
     check_gimbal_margin(gimbal_margin_deg)
@@ -223,27 +282,25 @@ def integrate(
 
     t_ns = np.ascontiguousarray(stream.t_ns, dtype=np.int64)
     w = np.ascontiguousarray(stream.omega_b, dtype=np.float64)
-    n = t_ns.size
-    if n < 2:
+    if t_ns.size < 2:
         check_stream(t_ns, w, stream.source)
-
     bias_arr = np.zeros(3) if b is None else np.ascontiguousarray(b)
-    screen = gimbal.screen_threshold(gimbal_margin_deg)
-    out = _run_method(m, s, o, frame, t_ns=t_ns, w=w, bias_arr=bias_arr, q0=q0, every=every, screen=screen)
+    _check_input_kind(stream, o)
+    if stream.dtheta_b is not None:
+        dtheta = np.ascontiguousarray(stream.dtheta_b, dtype=np.float64)
+        check_stream(t_ns, dtheta, stream.source)
+        out = _run_increments(m, o, frame, t_ns=t_ns, dtheta=dtheta, bias_arr=bias_arr, q0=q0, every=every)
+    else:
+        screen = gimbal.screen_threshold(gimbal_margin_deg)
+        out = _run_method(m, s, o, frame, t_ns=t_ns, w=w, bias_arr=bias_arr, q0=q0, every=every, screen=screen)
     if out.bad >= 0:
         check_stream(t_ns, w, stream.source)  # names the first offending sample, as before integration
         raise TimingError(
             f"{stream.source}: expected increasing timestamps and finite rates, not so at sample {out.bad}"
         )
-    quat, euler, floored = out.quat, out.euler, out.floored
-    screened = gimbal.screened_samples(out.n_runs, out.runs, quat, gimbal_margin_deg)
-    if euler is None or floored is None:
-        events = gimbal.flag_euler_output(quat, t_ns, gimbal_margin_deg, m, screened)
-    else:
-        events = gimbal.euler_events(euler, t_ns, gimbal_margin_deg, floored, screened)
     return Trajectory(
         t_ns=stream.t_ns,
-        quat_wxyz=quat,
+        quat_wxyz=out.quat,
         method=m.value,
         solver=s.value,
         omega_model=o.value,
@@ -252,8 +309,8 @@ def integrate(
         norm_error=out.norm_error,
         orthogonality_error=out.orth_error,
         det_error=out.det_error,
-        euler_rpy_rad=euler,
-        events=tuple(events),
+        euler_rpy_rad=out.euler,
+        events=tuple(_gimbal_events(out, t_ns, gimbal_margin_deg, m)),
         samples_per_s=out.rate,
     )
 

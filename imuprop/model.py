@@ -166,6 +166,12 @@ class GyroStream:
         accel: ``(N, 3) float64`` specific force in m/s² when the log has it.
         alt_t_ns: ``(N,) int64`` the other clock (record time when reading header
             stamps and vice versa), kept so the transport delay can be inspected.
+        dtheta_b: ``(N, 3) float64`` rotation increments in rad when the log
+            holds delta angles: row k is ∫ω dt over [t_{k-1}, t_k] as the sensor
+            integrated it (row 0 covers the interval before the first stamp and
+            is not used). ``omega_b`` then holds each interval's mean rate,
+            Δθ_k / (t_k − t_{k-1}) (row 0 repeats row 1), for the checks and views;
+            integration uses the increments themselves.
         events: anomalies found while reading (``truncated``, ``corrupt``, ``units``).
         meta: reader-specific facts for ``imuprop info`` (columns, units, counts).
     """
@@ -182,6 +188,7 @@ class GyroStream:
     alt_t_ns: IntArray | None = None
     events: tuple[Event, ...] = ()
     meta: Mapping[str, Any] = field(default_factory=dict)
+    dtheta_b: FloatArray | None = None
 
     def __post_init__(self) -> None:
         t_ns = as_time_ns(self.t_ns, f"{self.source}: t_ns")
@@ -194,6 +201,9 @@ class GyroStream:
             if alt.size != t_ns.size:
                 raise InputError(f"{self.source}: alt_t_ns: expected {t_ns.size} stamps, found {alt.size}")
             object.__setattr__(self, "alt_t_ns", alt)
+        if self.dtheta_b is not None:
+            dtheta = as_float_array(self.dtheta_b, 3, f"{self.source}: dtheta_b", t_ns.size)
+            object.__setattr__(self, "dtheta_b", dtheta)
         object.__setattr__(self, "events", tuple(self.events))
 
     def __len__(self) -> int:
@@ -202,6 +212,24 @@ class GyroStream:
     def replace(self, **changes: Any) -> GyroStream:
         """A copy with some fields changed (validated again)."""
         return dataclasses.replace(self, **changes)
+
+
+def mean_rates(t_ns: IntArray, dtheta_b: FloatArray) -> FloatArray:
+    """Each interval's mean rate Δθ_k / (t_k − t_{k-1}) in rad/s, ``(N, 3)``; row 0 repeats row 1.
+
+    What :attr:`GyroStream.omega_b` holds for a stream of rotation increments.
+    A non-positive interval gives a non-finite rate there, which the quality
+    stage reports with the stamps.
+    """
+    d = np.asarray(dtheta_b, dtype=np.float64)
+    out = np.empty_like(d)
+    if d.shape[0] < 2:
+        out[:] = np.nan
+        return out
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out[1:] = d[1:] / (np.diff(np.asarray(t_ns, dtype=np.int64)).astype(np.float64) * 1e-9)[:, None]
+    out[0] = out[1]
+    return out
 
 
 @dataclass(frozen=True)

@@ -45,11 +45,23 @@ class Solver(StrEnum):
 
 
 class OmegaModel(StrEnum):
-    """How ω is assumed to vary between samples."""
+    """How ω is assumed to vary between samples, or how a stream's rotation increments are combined.
+
+    ``zoh``, ``linear`` and ``cubic`` are for rate streams. ``delta`` and
+    ``coning`` are for streams of rotation increments (delta angles, integrated
+    by the sensor): ``delta`` takes each increment's exponential as it is,
+    ``coning`` adds the two-sample coning correction (``docs/kinematics.md``).
+    """
 
     ZOH = "zoh"
     LINEAR = "linear"
     CUBIC = "cubic"
+    DELTA = "delta"
+    CONING = "coning"
+
+
+INCREMENT_MODELS = frozenset({OmegaModel.DELTA, OmegaModel.CONING})
+"""The ω models of streams of rotation increments; the others are for rates."""
 
 
 class OmegaFrame(StrEnum):
@@ -117,6 +129,7 @@ class OnGap(StrEnum):
 DEFAULT_METHOD = Method.QUAT
 DEFAULT_SOLVER = Solver.EXP
 DEFAULT_OMEGA = OmegaModel.CUBIC
+DEFAULT_INCREMENT = OmegaModel.CONING
 DEFAULT_GIMBAL_MARGIN_DEG = 1.0
 DEFAULT_RENORMALIZE = "every"
 
@@ -153,6 +166,12 @@ def default_omega(solver: str) -> OmegaModel:
 
 def combination_error(method: Method, solver: Solver, omega: OmegaModel) -> str | None:
     """Why (method, solver, ω model) cannot be integrated, or ``None`` when it can."""
+    if omega in INCREMENT_MODELS and (method is Method.EULER or solver is not Solver.EXP):
+        return (
+            f"rotation increments (omega '{omega}') are integrated by each increment's exponential: expected "
+            "solver='exp' with method='quat' or method='matrix' (the Euler-rate ODE and the Runge-Kutta and "
+            "forward steps need rates, not increments)"
+        )
     if method is Method.EULER and solver is Solver.EXP:
         return "solver 'exp' is undefined for method='euler' (Euler angles have no exponential map); use rk4 or forward"
     if solver is Solver.FORWARD and omega is not OmegaModel.ZOH:
@@ -169,9 +188,14 @@ VALID_COMBINATIONS: tuple[tuple[str, str, str], ...] = tuple(
     for m in Method
     for s in Solver
     for o in OmegaModel
-    if combination_error(m, s, o) is None
+    if o not in INCREMENT_MODELS and combination_error(m, s, o) is None
 )
-"""Every (method, solver, ω model) that the integrator accepts."""
+"""Every (method, solver, ω model) that the integrator accepts for a rate stream."""
+
+INCREMENT_COMBINATIONS: tuple[tuple[str, str, str], ...] = tuple(
+    (m.value, Solver.EXP.value, o.value) for m in (Method.QUAT, Method.MATRIX) for o in sorted(INCREMENT_MODELS)
+)
+"""Every (method, solver, ω model) that the integrator accepts for a stream of rotation increments."""
 
 
 @dataclass(frozen=True)
@@ -251,6 +275,43 @@ def run_specs(runs: RunSpec | str | Sequence[RunSpec | str]) -> tuple[RunSpec, .
     if not specs:
         raise ConfigError("runs: expected at least one run", param="runs")
     return specs
+
+
+def for_increments(specs: Sequence[RunSpec]) -> tuple[RunSpec, ...]:
+    """The runs ``specs`` name, for a stream of rotation increments.
+
+    Rates cannot be interpolated where the log holds increments, so a run
+    whose ω model was left at its default (``quat``, ``matrix/exp``,
+    ``quat/exp/cubic``) takes :data:`DEFAULT_INCREMENT` instead, the default
+    runs are the quaternion and matrix methods with it, and ``all`` is
+    :data:`INCREMENT_COMBINATIONS`.
+
+    Raises:
+        ConfigError: a run that needs rates (the Euler method, ``rk4``,
+            ``forward``, or an ω model named for rates other than the default).
+    """
+    if tuple(specs) == DEFAULT_RUNS:
+        return tuple(RunSpec(m.value, Solver.EXP.value, DEFAULT_INCREMENT.value) for m in (Method.QUAT, Method.MATRIX))
+    if {(s.method, s.solver, s.omega) for s in specs} == set(VALID_COMBINATIONS):
+        return tuple(RunSpec(*c) for c in INCREMENT_COMBINATIONS)
+    out = []
+    for given in specs:
+        spec = given
+        if spec.omega not in INCREMENT_MODELS and spec == RunSpec.with_defaults(spec.method, spec.solver):
+            spec = RunSpec(spec.method, spec.solver, DEFAULT_INCREMENT.value)
+        if spec.omega not in INCREMENT_MODELS:
+            why: str | None = (
+                f"the stream holds rotation increments (delta angles), not rates: omega '{spec.omega}' of run "
+                f"{spec.label} has no rates to model; expected omega='coning' or omega='delta'"
+            )
+        else:
+            m, s = choice(Method, spec.method, "method"), choice(Solver, spec.solver, "solver")
+            why = combination_error(m, s, OmegaModel(spec.omega))
+        if why is not None:
+            named = given.label if spec.omega == given.omega else f"{given.method}/{given.solver}"
+            raise ConfigError(f"runs {named}: {why}", param="runs")
+        out.append(spec)
+    return tuple(dict.fromkeys(out))
 
 
 def parse_renormalize(value: str | int) -> int:
@@ -507,6 +568,7 @@ _POLICY_ENUMS: dict[str, type[StrEnum]] = {
 
 __all__ = [
     "DEFAULT_GIMBAL_MARGIN_DEG",
+    "DEFAULT_INCREMENT",
     "DEFAULT_METHOD",
     "DEFAULT_OMEGA",
     "DEFAULT_RENORMALIZE",
@@ -514,6 +576,8 @@ __all__ = [
     "DEFAULT_RUNS",
     "DEFAULT_SOLVER",
     "IMPLAUSIBLE_RATE_RAD_S",
+    "INCREMENT_COMBINATIONS",
+    "INCREMENT_MODELS",
     "MAX_INITIAL_DEG",
     "VALID_COMBINATIONS",
     "AlignMode",
@@ -535,6 +599,7 @@ __all__ = [
     "combination_error",
     "default_omega",
     "default_solver",
+    "for_increments",
     "parse_bias",
     "parse_initial",
     "parse_renormalize",

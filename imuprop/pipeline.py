@@ -39,6 +39,7 @@ from imuprop.options import (
     OmegaFrame,
     RunSpec,
     TimingPolicy,
+    for_increments,
     run_specs,
 )
 
@@ -106,6 +107,8 @@ def run(
         ConfigError: contradicting or unknown options.
     """
     specs = run_specs(runs)
+    if stream.dtheta_b is not None:
+        specs = for_increments(specs)
     pol = policy if isinstance(policy, TimingPolicy) else TimingPolicy.from_options(dict(policy or {}))
     loaded = association.resolve_reference(reference, stream)  # before any work: a bad path fails fast
     prepared = quality.prepare(stream, pol)

@@ -181,6 +181,7 @@ def take(stream: GyroStream, index: IntArray | slice) -> GyroStream:
         omega_b=stream.omega_b[index],
         accel=None if stream.accel is None else stream.accel[index],
         alt_t_ns=None if stream.alt_t_ns is None else stream.alt_t_ns[index],
+        dtheta_b=None if stream.dtheta_b is None else stream.dtheta_b[index],
     )
 
 
@@ -814,6 +815,8 @@ def _repair_duplicates(raw: GyroStream, cur: GyroStream, index_of: IntArray, pol
             omega_b=np.add.reduceat(cur.omega_b, head, axis=0) / sizes,
             accel=None if cur.accel is None else np.add.reduceat(cur.accel, head, axis=0) / sizes,
             alt_t_ns=None if cur.alt_t_ns is None else cur.alt_t_ns[head],
+            # Like the rates: a repeated message is the same increment sent twice, not two increments.
+            dtheta_b=None if cur.dtheta_b is None else np.add.reduceat(cur.dtheta_b, head, axis=0) / sizes,
         )
         marked = [_mark(e, "averaged", payload(e, "duplicate")["count"] + 1) for e in events]
     else:

@@ -45,6 +45,8 @@ class ReadOptions:
         time_unit: ``s``, ``ms``, ``us`` or ``ns`` for CSV files whose header does not say.
         delimiter: CSV delimiter; ``None`` detects ``,`` ``;`` tab or whitespace.
         progress: show a progress bar on a terminal for long reads.
+        input: ``rate`` or ``delta-angle``: what a CSV's gyro columns hold when
+            their names do not say; ``None`` goes by the names.
     """
 
     topic: str | None = None
@@ -55,6 +57,7 @@ class ReadOptions:
     time_unit: str | None = None
     delimiter: str | None = None
     progress: bool = False
+    input: str | None = None
 
 
 @dataclass(frozen=True)
@@ -170,7 +173,7 @@ def read_orientation_topic(path: str | Path, topic: str, **options: Any) -> Orie
 
 
 #: Options that mean something only for tables, and only for bags and MCAP files.
-TABLE_OPTIONS = ("time_col", "gyro_cols", "time_unit", "delimiter")
+TABLE_OPTIONS = ("time_col", "gyro_cols", "time_unit", "delimiter", "input")
 CONTAINER_OPTIONS = ("topic", "time_source")
 
 
@@ -184,6 +187,8 @@ def check_options(path: Path, spec: ReaderSpec, options: ReadOptions) -> ReadOpt
     """
     table = spec.format == "csv"
     wrong = TABLE_OPTIONS if not table else CONTAINER_OPTIONS
+    if options.input not in (None, "rate", "delta-angle"):
+        raise ConfigError(f"input {options.input!r}: expected rate or delta-angle", param="input")
     given = [name for name in wrong if getattr(options, name) is not None]
     if given:
         kind = "bag and MCAP" if table else "CSV"

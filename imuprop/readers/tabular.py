@@ -6,6 +6,9 @@ Recognised layouts (names are matched case-insensitively, units read from
 * EuRoC/ASL: ``#timestamp [ns],w_RS_S_x [rad s^-1],…,a_RS_S_x [m s^-2],…``
 * x-io: ``Time (s),Gyroscope X (deg/s),…,Accelerometer X (g),…``
 * ``rostopic echo -p``: ``%time,field.header.stamp,…,field.angular_velocity.x,…``
+* delta angles: ``dtheta_x…`` / ``delta_angle_x…`` (``_rad``, ``_deg`` or ``[rad]``), the
+  rotation increment over each interval ending at the row's stamp
+  (``GyroStream.dtheta_b``); ``input='delta-angle'`` says so for other names.
 * generic: time ``t``/``time``/``timestamp``/``stamp`` (``t_ns``, ``time [s]`` …),
   gyro ``gx,gy,gz`` / ``wx,wy,wz`` / ``gyro_x`` / ``omega_x`` / ``angular_velocity_x`` …,
   optional accelerometer and quaternion columns (``qw,qx,qy,qz`` in any order,
@@ -30,7 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from imuprop.errors import ConfigError, InputError, UnitsError
-from imuprop.model import Event, GyroStream, OrientationSeries
+from imuprop.model import Event, GyroStream, OrientationSeries, mean_rates
 from imuprop.readers import ReadOptions
 
 StrArray = NDArray[np.str_]
@@ -40,6 +43,7 @@ _G = 9.80665  # standard gravity, m/s² per g
 
 TIME_SCALE_DIGITS = {"s": 9, "ms": 6, "us": 3, "ns": 0}
 GYRO_TO_RAD_S = {"rad/s": 1.0, "deg/s": float(np.pi / 180.0)}
+DELTA_TO_RAD = {"rad": 1.0, "deg": float(np.pi / 180.0)}
 
 _TIME_UNIT_ALIASES = {
     "s": "s", "sec": "s", "secs": "s", "second": "s", "seconds": "s",
@@ -53,6 +57,7 @@ _GYRO_UNIT_ALIASES = {
     "deg/s": "deg/s", "deg s^-1": "deg/s", "deg_s": "deg/s", "dps": "deg/s", "°/s": "deg/s",
     "deg/sec": "deg/s", "degps": "deg/s", "degrees/s": "deg/s", "deg s-1": "deg/s",
 }  # fmt: skip
+_DELTA_UNIT_ALIASES = {"rad": "rad", "radian": "rad", "radians": "rad", "deg": "deg", "degree": "deg", "degrees": "deg"}
 _ACCEL_UNIT_ALIASES = {
     "m/s^2": 1.0, "m s^-2": 1.0, "m/s2": 1.0, "m_s2": 1.0, "mps2": 1.0, "m s-2": 1.0, "m/s²": 1.0,
     "g": _G,
@@ -62,6 +67,7 @@ _BRACKET_UNIT = re.compile(r"^(?P<base>.*?)\s*(?:\[(?P<u1>[^\]]*)\]|\((?P<u2>[^)
 _SUFFIX_UNITS = (
     ("_rad_s", "rad/s"), ("_rads", "rad/s"), ("_deg_s", "deg/s"), ("_dps", "deg/s"),
     ("_m_s2", "m/s^2"), ("_mps2", "m/s^2"), ("_ns", "ns"), ("_us", "us"), ("_ms", "ms"), ("_s", "s"),
+    ("_rad", "rad"), ("_deg", "deg"),
 )  # fmt: skip
 _TIME_BASES = {"t", "time", "timestamp", "stamp", "ts", "%time", "field.header.stamp", "header.stamp", "time_stamp"}
 _AXIS = r"[ _.\-]?(?P<axis>[xyz])"
@@ -69,6 +75,8 @@ _GYRO_NAME = re.compile(
     r"^(?:g|w|omega|gyr|gyro|gyroscope|rate|ang_vel|angvel|angular_velocity|angular_rate|"
     r"field\.angular_velocity|w_rs_s|omega_b|gyro_b)" + _AXIS + r"$"
 )
+# Rotation increments (delta angles) over each sample interval, as high-grade IMUs report them.
+_DELTA_NAME = re.compile(r"^(?:dtheta|delta_theta|delta_angle|dangle|d_theta|dtheta_b)" + _AXIS + r"$")
 _ACCEL_NAME = re.compile(
     r"^(?:a|acc|accel|accelerometer|linear_acceleration|field\.linear_acceleration|a_rs_s|acc_b)" + _AXIS + r"$"
 )
@@ -531,6 +539,56 @@ class Layout:
     accel: list[Column] | None
     accel_scale: float | None
     quat: list[Column] | None
+    increments: bool = False
+
+
+def resolve_delta_unit(header: TableHeader, cols: Sequence[Column], option: str | None) -> tuple[str, str]:
+    """The unit of delta-angle columns (``rad`` or ``deg``) and where it came from (``header`` or ``option``)."""
+    stated = {c.unit for c in cols}
+    names = ", ".join(c.name for c in cols)
+    if None not in stated:
+        units = {_DELTA_UNIT_ALIASES.get(u or "") for u in stated}
+        if None in units or len(units) != 1:
+            found = sorted(u or "" for u in stated)
+            raise UnitsError(f"{header.path}: delta-angle columns {names} state units {found}; expected rad or deg")
+        unit = units.pop()
+        assert unit is not None
+        if option is not None and _DELTA_UNIT_ALIASES.get(option.lower()) != unit:
+            raise UnitsError(
+                f"gyro_unit {option!r} contradicts the header of {header.path}, which says {unit}", param="gyro_unit"
+            )
+        return unit, "header"
+    unit = _DELTA_UNIT_ALIASES.get((option or "").lower())
+    if unit is None:
+        raise UnitsError(
+            f"{header.path}: delta-angle columns {names} state no unit; expected gyro_unit='rad|deg'"
+            + (f", found {option!r}" if option else "")
+        )
+    return unit, "option"
+
+
+def _gyro_columns(header: TableHeader, options: ReadOptions) -> tuple[list[Column], bool]:
+    """The three gyro (or delta-angle) columns and whether they hold increments."""
+    if options.gyro_cols is not None:
+        gyro = [_pick(header, s, "gyro column") for s in options.gyro_cols]
+        if len({c.index for c in gyro}) != 3:
+            raise InputError(
+                f"gyro_cols {','.join(options.gyro_cols)}: expected three different columns of {header.path}",
+                param="gyro_cols",
+            )
+        named = _axis_columns(header, _DELTA_NAME, "xyz") or []
+        return gyro, options.input == "delta-angle" or {c.index for c in gyro} == {c.index for c in named}
+    rates = _axis_columns(header, _GYRO_NAME, "xyz", "gyro_cols")
+    deltas = _axis_columns(header, _DELTA_NAME, "xyz", "gyro_cols")
+    if rates is not None and options.input != "delta-angle":
+        return rates, False
+    if deltas is not None and options.input != "rate":
+        return deltas, True
+    raise InputError(
+        f"{header.path}: no {'delta-angle' if options.input == 'delta-angle' else 'gyro'} columns recognised "
+        "(expected e.g. gx,gy,gz / wx,wy,wz / gyro_x… for rates, dtheta_x / delta_angle_x… for increments, or "
+        f"gyro_cols='X,Y,Z'); columns: {', '.join(header.names)}"
+    )
 
 
 def recognise(header: TableHeader, options: ReadOptions) -> Layout:
@@ -541,29 +599,18 @@ def recognise(header: TableHeader, options: ReadOptions) -> Layout:
         UnitsError: a unit missing from both the header and the options.
     """
     tcol = time_column(header, options.time_col)
-    if options.gyro_cols is not None:
-        gyro = [_pick(header, s, "gyro column") for s in options.gyro_cols]
-        if len({c.index for c in gyro}) != 3:
-            raise InputError(
-                f"gyro_cols {','.join(options.gyro_cols)}: expected three different columns of {header.path}",
-                param="gyro_cols",
-            )
-    else:
-        found = _axis_columns(header, _GYRO_NAME, "xyz", "gyro_cols")
-        if found is None:
-            raise InputError(
-                f"{header.path}: no gyro columns recognised (expected e.g. gx,gy,gz / wx,wy,wz / gyro_x… or "
-                f"gyro_cols='X,Y,Z'); columns: {', '.join(header.names)}"
-            )
-        gyro = found
+    gyro, increments = _gyro_columns(header, options)
     time_unit = resolve_time_unit(header, tcol, options.time_unit)
-    gyro_unit, source = resolve_gyro_unit(header, gyro, options.gyro_unit)
+    resolve = resolve_delta_unit if increments else resolve_gyro_unit
+    gyro_unit, source = resolve(header, gyro, options.gyro_unit)
     accel = _axis_columns(header, _ACCEL_NAME, "xyz")
     scale = None
     if accel is not None:
         units = {c.unit for c in accel}
         scale = _ACCEL_UNIT_ALIASES.get(units.pop() or "") if len(units) == 1 else None
-    return Layout(header, tcol, time_unit, gyro, gyro_unit, source, accel, scale, quaternion_columns(header))
+    return Layout(
+        header, tcol, time_unit, gyro, gyro_unit, source, accel, scale, quaternion_columns(header), increments
+    )
 
 
 def orientation_from_columns(
@@ -618,7 +665,12 @@ def read(path: Path, options: ReadOptions) -> GyroStream:
         raise InputError(f"{path}: expected data rows after the header, found none")
     t_ns = parse_time_ns(text[0], lay.time_unit, path, lay.time.name)
     omega = np.stack([parse_float(text[1 + k], path, lay.gyro[k].name) for k in range(3)], axis=1)
-    omega *= GYRO_TO_RAD_S[lay.gyro_unit]
+    dtheta = None
+    if lay.increments:
+        dtheta = omega * DELTA_TO_RAD[lay.gyro_unit]
+        omega = mean_rates(t_ns, dtheta)
+    else:
+        omega *= GYRO_TO_RAD_S[lay.gyro_unit]
     accel = None
     events: list[Event] = []
     if loaded.partial_last is not None:
@@ -661,6 +713,7 @@ def read(path: Path, options: ReadOptions) -> GyroStream:
         "time_column": lay.time.name,
         "time_unit": lay.time_unit,
         "gyro_columns": [c.name for c in lay.gyro],
+        "gyro_input": "delta-angle" if lay.increments else "rate",
         "gyro_unit": lay.gyro_unit,
         "gyro_unit_from": lay.gyro_unit_from,
         "accel_columns": [c.name for c in lay.accel] if lay.accel else None,
@@ -676,6 +729,7 @@ def read(path: Path, options: ReadOptions) -> GyroStream:
         accel=accel,
         events=tuple(events),
         meta=meta,
+        dtheta_b=dtheta,
     )
 
 
@@ -689,7 +743,12 @@ def describe(path: Path, options: ReadOptions) -> dict[str, Any]:
         "delimiter": header.delimiter or "whitespace",
         "has_header": header.has_header,
         "time": {"column": lay.time.name, "unit": lay.time_unit},
-        "gyro": {"columns": [c.name for c in lay.gyro], "unit": lay.gyro_unit, "unit_from": lay.gyro_unit_from},
+        "gyro": {
+            "columns": [c.name for c in lay.gyro],
+            "input": "delta-angle" if lay.increments else "rate",
+            "unit": lay.gyro_unit,
+            "unit_from": lay.gyro_unit_from,
+        },
         "accel": [c.name for c in lay.accel] if lay.accel else None,
         "quaternion": [c.name for c in lay.quat] if lay.quat else None,
     }

@@ -15,9 +15,19 @@ from imuprop.simulate.motions import (
     MOTIONS,
     MotionSpec,
     SimulatedMotion,
+    delta_angles,
     motion,
     time_warp,
     to_stream,
 )
 
-__all__ = ["DEFAULT_RAMP_S", "MOTIONS", "MotionSpec", "SimulatedMotion", "motion", "time_warp", "to_stream"]
+__all__ = [
+    "DEFAULT_RAMP_S",
+    "MOTIONS",
+    "MotionSpec",
+    "SimulatedMotion",
+    "delta_angles",
+    "motion",
+    "time_warp",
+    "to_stream",
+]

@@ -1,7 +1,8 @@
 """Gyro logs written out (what ``imuprop simulate`` produces), keyed by suffix.
 
 ``.csv`` is written here: ``t_ns,wx_rad_s,wy_rad_s,wz_rad_s[,qw,qx,qy,qz]``, the
-quaternion columns holding the true q_ib so that the log is its own reference.
+quaternion columns holding the true q_ib so that the log is its own reference;
+a stream of rotation increments is written ``t_ns,dtheta_x_rad,dtheta_y_rad,dtheta_z_rad[,…]``.
 ``.bag``, ``.mcap`` and ROS 2 bag directories are written by
 :mod:`imuprop.simulate.bag`.
 """
@@ -16,13 +17,14 @@ from imuprop.errors import OutputError
 from imuprop.model import GyroStream
 
 CSV_GYRO_HEADER = ["t_ns", "wx_rad_s", "wy_rad_s", "wz_rad_s"]
+CSV_DELTA_HEADER = ["t_ns", "dtheta_x_rad", "dtheta_y_rad", "dtheta_z_rad"]
 CSV_QUAT_HEADER = ["qw", "qx", "qy", "qz"]
 
 
 def write_csv_log(path: Path, stream: GyroStream) -> None:
     """Write a stream (and its reference at the same stamps, if it has one) as CSV."""
-    names = list(CSV_GYRO_HEADER)
-    floats = [stream.omega_b]
+    names = list(CSV_GYRO_HEADER if stream.dtheta_b is None else CSV_DELTA_HEADER)
+    floats = [stream.omega_b if stream.dtheta_b is None else stream.dtheta_b]
     if stream.reference is not None:
         ref = stream.reference
         if ref.t_ns.shape != stream.t_ns.shape or not np.array_equal(ref.t_ns, stream.t_ns):

@@ -56,7 +56,7 @@ from numpy.typing import NDArray
 
 from imuprop import so3
 from imuprop.errors import ConfigError
-from imuprop.model import GyroStream, OrientationSeries
+from imuprop.model import GyroStream, OrientationSeries, mean_rates
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -363,6 +363,54 @@ def _check_common(name: str, p: dict[str, Any], rate_hz: float, duration_s: floa
     p["ramp_s"] = ramp_s
 
 
+def _truth(spec: MotionSpec, p: Mapping[str, Any], since_start_s: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """True q_ib and noise-free, bias-free rates (in ``p["frame"]``) at seconds since the motion starts."""
+    resting = since_start_s < 0.0
+    warped, sdot = time_warp(np.maximum(since_start_s, 0.0), float(p["ramp_s"]))
+    m, mdot = spec.fn(warped, p)
+    mdot = np.where(resting[:, None], 0.0, mdot * sdot[:, None])  # dq/dτ = dq/ds · ṡ
+    omega_b = 2.0 * so3.quat_multiply(so3.quat_conjugate(m), mdot)[:, 1:] / np.sum(m * m, axis=1, keepdims=True)
+    if spec.euler_initial:
+        q = so3.quat_canonical(m)
+    else:
+        q0 = so3.euler_zyx_to_quat(np.radians(_vec3(p["initial_rpy_deg"], "initial_rpy_deg")))
+        q = so3.quat_canonical(so3.quat_multiply(q0, m))
+    return q, (so3.rotate(q, omega_b) if p["frame"] == "world" else omega_b)
+
+
+# Gauss–Legendre nodes on [0, 1] and their weights: exact for polynomials of degree 15.
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(8)
+_GL_X, _GL_W = 0.5 * (_GL_X + 1.0), 0.5 * _GL_W
+
+
+def delta_angles(m: SimulatedMotion) -> FloatArray:
+    """The rotation increments a delta-angle gyro would report for ``m``: Δθ_k = ∫ω dt over [t_{k-1}, t_k].
+
+    The integral of the closed-form rate by 8-point Gauss–Legendre quadrature
+    per interval (error far below 1e-12 rad at the rates simulated), plus
+    ``bias_rad_s``·h_k, plus ``noise_rad_s``·h_k·N(0, 1) when noise is asked
+    for (a rate noise held over each interval). Row 0 covers the interval of
+    the same length before the first stamp.
+
+    Returns:
+        ``(N, 3)`` rad, in the frame of ``m.omega_frame``.
+    """
+    p = dict(m.params)
+    spec = MOTIONS[m.name]
+    t = (m.t_ns - m.t_ns[0]).astype(np.float64) * 1e-9 - float(p["still_s"])
+    h = np.diff(t)
+    h = np.concatenate([h[:1], h])
+    start = t - h
+    nodes = start[:, None] + h[:, None] * _GL_X[None, :]
+    _, rates = _truth(spec, p, nodes.reshape(-1))
+    out = np.einsum("j,kjc->kc", _GL_W, rates.reshape(t.size, _GL_X.size, 3)) * h[:, None]
+    out += h[:, None] * _vec3(p["bias_rad_s"], "bias_rad_s")[None, :]
+    if float(p["noise_rad_s"]) > 0:
+        rng = np.random.default_rng([int(p["seed"]), 1])
+        out += h[:, None] * rng.normal(0.0, float(p["noise_rad_s"]), size=out.shape)
+    return np.asarray(out, dtype=np.float64)
+
+
 def motion(name: str, *, rate_hz: float = 200.0, duration_s: float = 10.0, **params: Any) -> SimulatedMotion:
     """Simulate a motion (a key of :data:`MOTIONS`).
 
@@ -395,17 +443,7 @@ def motion(name: str, *, rate_hz: float = 200.0, duration_s: float = 10.0, **par
     t_ns = _timestamps(n, float(rate_hz), jitter, int(p["t0_ns"]), jitter_rng)
     # Seconds since the motion starts, from integer differences (exact to ~1e-16 relative).
     since_start = (t_ns - t_ns[0]).astype(np.float64) * 1e-9 - still_s
-    resting = since_start < 0.0
-    warped, sdot = time_warp(np.maximum(since_start, 0.0), ramp_s)
-    m, mdot = spec.fn(warped, p)
-    mdot = np.where(resting[:, None], 0.0, mdot * sdot[:, None])  # dq/dτ = dq/ds · ṡ
-    omega_b = 2.0 * so3.quat_multiply(so3.quat_conjugate(m), mdot)[:, 1:] / np.sum(m * m, axis=1, keepdims=True)
-    if spec.euler_initial:
-        q = so3.quat_canonical(m)
-    else:
-        q0 = so3.euler_zyx_to_quat(np.radians(_vec3(p["initial_rpy_deg"], "initial_rpy_deg")))
-        q = so3.quat_canonical(so3.quat_multiply(q0, m))
-    rates = so3.rotate(q, omega_b) if p["frame"] == "world" else omega_b
+    q, rates = _truth(spec, p, since_start)
     rates = rates + _vec3(p["bias_rad_s"], "bias_rad_s")
     noise = float(p["noise_rad_s"])
     if noise > 0:
@@ -418,11 +456,17 @@ def motion(name: str, *, rate_hz: float = 200.0, duration_s: float = 10.0, **par
     return SimulatedMotion(name, t_ns, rates, q, str(p["frame"]), out_params)
 
 
-def to_stream(m: SimulatedMotion, source: str = "sim") -> GyroStream:
-    """The simulated log as a :class:`GyroStream` (format ``sim``) carrying its truth as reference."""
+def to_stream(m: SimulatedMotion, source: str = "sim", *, increments: bool = False) -> GyroStream:
+    """The simulated log as a :class:`GyroStream` (format ``sim``) carrying its truth as reference.
+
+    With ``increments``, the stream holds :func:`delta_angles` (``dtheta_b``) and
+    ``omega_b`` their mean rates, as a delta-angle reader gives them.
+    """
+    dtheta = delta_angles(m) if increments else None
     return GyroStream(
         t_ns=m.t_ns,
-        omega_b=m.omega_b,
+        omega_b=m.omega_b if dtheta is None else mean_rates(m.t_ns, dtheta),
+        dtheta_b=dtheta,
         source=source,
         format="sim",
         time_source="file",
@@ -431,4 +475,13 @@ def to_stream(m: SimulatedMotion, source: str = "sim") -> GyroStream:
     )
 
 
-__all__ = ["DEFAULT_RAMP_S", "MOTIONS", "MotionSpec", "SimulatedMotion", "motion", "time_warp", "to_stream"]
+__all__ = [
+    "DEFAULT_RAMP_S",
+    "MOTIONS",
+    "MotionSpec",
+    "SimulatedMotion",
+    "delta_angles",
+    "motion",
+    "time_warp",
+    "to_stream",
+]
