@@ -24,7 +24,6 @@ from imuprop._version import __version__
 from imuprop.options import (
     DEFAULT_GIMBAL_MARGIN_DEG,
     DEFAULT_METHOD,
-    DEFAULT_OMEGA,
     DEFAULT_RENORMALIZE,
     DEFAULT_SOLVER,
     AlignMode,
@@ -50,6 +49,7 @@ def read(
     delimiter: str | None = None,
     skip_rows: int | None = None,
     progress: bool = False,
+    input: str | None = None,
 ) -> GyroStream:
     """Read a gyro stream from a CSV, MCAP, ROS 1 or 2 bag or PX4 ULog (see :class:`imuprop.readers.ReadOptions`)."""
     from imuprop.readers import read as _read
@@ -65,6 +65,7 @@ def read(
         delimiter=delimiter,
         skip_rows=skip_rows,
         progress=progress,
+        input=input,
     )
 
 
@@ -73,7 +74,7 @@ def integrate(
     *,
     method: str = DEFAULT_METHOD,
     solver: str = DEFAULT_SOLVER,
-    omega: str = DEFAULT_OMEGA,
+    omega: str | None = None,
     omega_frame: str = OmegaFrame.BODY,
     bias: str | ArrayLike | None = None,
     initial: str | ArrayLike | None = None,

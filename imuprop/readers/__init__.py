@@ -52,6 +52,8 @@ class ReadOptions:
         delimiter: CSV delimiter; ``None`` detects ``,`` ``;`` tab or whitespace.
         skip_rows: CSV lines before the header to ignore (``None``: none).
         progress: show a progress bar on a terminal for long reads.
+        input: ``rate`` or ``delta-angle``: what a CSV's gyro columns hold when
+            their names do not say; ``None`` goes by the names.
     """
 
     topic: str | None = None
@@ -63,6 +65,7 @@ class ReadOptions:
     delimiter: str | None = None
     skip_rows: int | None = None
     progress: bool = False
+    input: str | None = None
 
 
 @dataclass(frozen=True)
@@ -234,7 +237,7 @@ def read_orientation_topic(path: str | Path, topic: str, **options: Any) -> Orie
 
 
 #: Options that mean something only for tables, and only for bags, MCAP and ULog files.
-TABLE_OPTIONS = ("time_col", "gyro_cols", "time_unit", "delimiter", "skip_rows")
+TABLE_OPTIONS = ("time_col", "gyro_cols", "time_unit", "delimiter", "skip_rows", "input")
 CONTAINER_OPTIONS = ("topic", "time_source")
 
 
@@ -248,6 +251,8 @@ def check_options(path: Path, spec: ReaderSpec, options: ReadOptions) -> ReadOpt
     """
     table = spec.format == "csv"
     wrong = TABLE_OPTIONS if not table else CONTAINER_OPTIONS
+    if options.input not in (None, "rate", "delta-angle"):
+        raise ConfigError(f"input {options.input!r}: expected rate or delta-angle", param="input")
     given = [name for name in wrong if getattr(options, name) is not None]
     if given:
         kind = "bag, MCAP and ULog" if table else "CSV"
