@@ -144,12 +144,17 @@ def _triple(_ctx: click.Context, _param: click.Parameter, value: str | None) -> 
 
 
 read_options = _stack(
-    click.option("--topic", help="IMU topic or channel (chosen automatically when there is only one)."),
+    click.option(
+        "--topic",
+        help="IMU topic or channel (chosen automatically when there is only one); "
+        "ULog: NAME[:INSTANCE] (sensor_combined first).",
+    ),
     click.option(
         "--time-source",
         type=_choice(TimeSource),
         default=None,
-        help="Bags, MCAP: message header stamps [default], or the record time.",
+        help="Bags, MCAP: message header stamps [default], or the record time. "
+        "ULog: timestamp_sample, or timestamp [default].",
     ),
     click.option("--time-col", help="CSV: the time column, by name or 0-based index."),
     click.option("--gyro-cols", callback=_triple, help="CSV: the gyro columns X,Y,Z, by name or index."),
@@ -163,6 +168,12 @@ read_options = _stack(
         "--time-unit", type=click.Choice(["s", "ms", "us", "ns"]), help="CSV: time unit when the header does not say."
     ),
     click.option("--delimiter", help="CSV delimiter (default: detect , ; tab or whitespace)."),
+    click.option(
+        "--skip-rows",
+        type=click.IntRange(min=0),
+        default=None,
+        help="CSV: lines before the header to ignore (e.g. the first line of a two-line header).",
+    ),
     click.option(
         "--input",
         type=click.Choice(["rate", "delta-angle"]),
@@ -254,6 +265,7 @@ def _read(log: str, kw: dict[str, Any]) -> Any:
         gyro_unit=kw.get("gyro_unit"),
         time_unit=kw.get("time_unit"),
         delimiter=kw.get("delimiter"),
+        skip_rows=kw.get("skip_rows"),
         progress=sys.stderr.isatty(),
         input=kw.get("input"),
     )

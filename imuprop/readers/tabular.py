@@ -6,6 +6,11 @@ Recognised layouts (names are matched case-insensitively, units read from
 * EuRoC/ASL: ``#timestamp [ns],w_RS_S_x [rad s^-1],…,a_RS_S_x [m s^-2],…``
 * x-io: ``Time (s),Gyroscope X (deg/s),…,Accelerometer X (g),…``
 * ``rostopic echo -p``: ``%time,field.header.stamp,…,field.angular_velocity.x,…``
+* PX4's ``ulog2csv`` export: ``timestamp`` (µs since boot), indexed vector
+  components ``gyro_rad[0]``, ``gyro_rad[1]``, ``gyro_rad[2]`` (rad/s),
+  ``accelerometer_m_s2[0..2]`` and ``q[0]``…``q[3]`` (w, x, y, z);
+* RepoIMU: ``;``-separated with a two-line header and a trailing ``;``
+  (``skip_rows=1`` skips the group line; the columns are then named by index);
 * delta angles: ``dtheta_x…`` / ``delta_angle_x…`` (``_rad``, ``_deg`` or ``[rad]``), the
   rotation increment over each interval ending at the row's stamp
   (``GyroStream.dtheta_b``); ``input='delta-angle'`` says so for other names.
@@ -14,9 +19,14 @@ Recognised layouts (names are matched case-insensitively, units read from
   optional accelerometer and quaternion columns (``qw,qx,qy,qz`` in any order,
   ``q_RS_w``, ``W,X,Y,Z`` …), the latter becoming the stream's reference.
 
-Units come from the header; otherwise from ``--gyro-unit``/``--time-unit``;
-otherwise the reader stops and asks. Time is parsed from its decimal text
-straight to int64 nanoseconds, never through float.
+An index in brackets (``[0]``) is a vector component, never a unit. Units
+come from the header (or the layout, for PX4's export); otherwise from
+``--gyro-unit``/``--time-unit``; otherwise the reader stops and asks for every
+missing unit at once. Time is parsed from its decimal text straight to int64
+nanoseconds, never through float. A header or row ending in one empty field
+(a trailing delimiter) is read without it. Files compressed with gzip, bzip2,
+xz or zstd (``.csv.gz`` …) are read as decompressing streams
+(:mod:`imuprop.readers.compressed`).
 """
 
 from __future__ import annotations
@@ -24,6 +34,7 @@ from __future__ import annotations
 import csv
 import re
 from collections.abc import Sequence
+from contextlib import nullcontext
 from dataclasses import dataclass
 from decimal import Decimal, InvalidOperation
 from pathlib import Path
@@ -34,7 +45,7 @@ from numpy.typing import NDArray
 
 from imuprop.errors import ConfigError, InputError, UnitsError
 from imuprop.model import Event, GyroStream, OrientationSeries, mean_rates
-from imuprop.readers import ReadOptions
+from imuprop.readers import ReadOptions, compressed
 
 StrArray = NDArray[np.str_]
 
@@ -69,8 +80,11 @@ _SUFFIX_UNITS = (
     ("_m_s2", "m/s^2"), ("_mps2", "m/s^2"), ("_ns", "ns"), ("_us", "us"), ("_ms", "ms"), ("_s", "s"),
     ("_rad", "rad"), ("_deg", "deg"),
 )  # fmt: skip
+# ``gyro_rad[0]``: a vector component; PX4's ``gyro_rad`` is in rad/s.
+_INDEXED = re.compile(r"^(?P<base>.*\S)\[(?P<index>\d+)\]$")
+_PX4_RATES = {"gyro_rad": "gyro"}
 _TIME_BASES = {"t", "time", "timestamp", "stamp", "ts", "%time", "field.header.stamp", "header.stamp", "time_stamp"}
-_AXIS = r"[ _.\-]?(?P<axis>[xyz])"
+_AXIS = r"(?:[ _.\-]?(?P<axis>[xyz])|\[(?P<index>[0-2])\])"
 _GYRO_NAME = re.compile(
     r"^(?:g|w|omega|gyr|gyro|gyroscope|rate|ang_vel|angvel|angular_velocity|angular_rate|"
     r"field\.angular_velocity|w_rs_s|omega_b|gyro_b)" + _AXIS + r"$"
@@ -80,8 +94,10 @@ _DELTA_NAME = re.compile(r"^(?:dtheta|delta_theta|delta_angle|dangle|d_theta|dth
 _ACCEL_NAME = re.compile(
     r"^(?:a|acc|accel|accelerometer|linear_acceleration|field\.linear_acceleration|a_rs_s|acc_b)" + _AXIS + r"$"
 )
+# PX4's q[0..3] is w, x, y, z.
 _QUAT_NAME = re.compile(
-    r"^(?:q|quat|quaternion|orientation|field\.orientation|q_rs|opt_q|q_ib|true_q)[ _.\-]?(?P<axis>[wxyz])$"
+    r"^(?:(?:q|quat|quaternion|orientation|field\.orientation|q_rs|opt_q|q_ib|true_q)[ _.\-]?(?P<axis>[wxyz])"
+    r"|q\[(?P<index>[0-3])\])$"
 )
 
 
@@ -112,8 +128,20 @@ class TableHeader:
 
 
 def split_unit(name: str) -> tuple[str, str | None]:
-    """``"Gyroscope X (deg/s)"`` → ``("gyroscope x", "deg/s")``; base lower-cased, ``#`` removed."""
+    """``"Gyroscope X (deg/s)"`` → ``("gyroscope x", "deg/s")``; base lower-cased, ``#`` removed.
+
+    A bracketed index is a vector component: ``"gyro_rad[0]"`` → ``("gyro[0]", "rad/s")``.
+    """
     text = name.strip().lstrip("#").strip()
+    indexed = _INDEXED.match(text)
+    if indexed:
+        low, index = indexed.group("base").lower(), indexed.group("index")
+        if low in _PX4_RATES:
+            return f"{_PX4_RATES[low]}[{index}]", "rad/s"
+        for suffix, unit in _SUFFIX_UNITS:
+            if low.endswith(suffix) and len(low) > len(suffix):
+                return f"{low[: -len(suffix)]}[{index}]", unit
+        return f"{low}[{index}]", None
     m = _BRACKET_UNIT.match(text)
     if m:
         unit = (m.group("u1") if m.group("u1") is not None else m.group("u2")).strip()
@@ -126,10 +154,7 @@ def split_unit(name: str) -> tuple[str, str | None]:
 
 
 def _read_head(path: Path) -> str:
-    try:
-        raw = path.read_bytes()[:_SNIFF_BYTES] if path.stat().st_size <= _SNIFF_BYTES else _read_prefix(path)
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    raw = compressed.read_prefix(path, _SNIFF_BYTES)
     if b"\x00" in raw:
         raise InputError(f"{path}: expected a text table, found binary data (NUL bytes)")
     try:
@@ -138,11 +163,6 @@ def _read_head(path: Path) -> str:
         if exc.start >= len(raw) - 4:  # a multi-byte character cut by the sniff window
             return raw[: exc.start].decode("utf-8-sig")
         raise InputError(f"{path}: expected UTF-8 text, found undecodable bytes at offset {exc.start}") from None
-
-
-def _read_prefix(path: Path) -> bytes:
-    with path.open("rb") as fh:
-        return fh.read(_SNIFF_BYTES)
 
 
 def _detect_delimiter(line: str) -> str | None:
@@ -180,21 +200,24 @@ def _delimiter_option(text: str) -> str | None:
     return text
 
 
-def read_header(path: Path, delimiter: str | None = None) -> TableHeader:
+def read_header(path: Path, delimiter: str | None = None, skip_rows: int = 0) -> TableHeader:
     r"""Sniff a table's delimiter and header from its first lines.
 
     Args:
         path: the file.
         delimiter: force ``,`` ``;`` ``\\t`` or ``" "`` (whitespace); ``None`` detects.
+        skip_rows: lines before the header to ignore (a title, the first line
+            of a two-line header); line numbers in errors still count them.
 
     Raises:
         InputError: empty, binary, or a header with no data rows.
     """
     text = _read_head(path)
     lines = text.splitlines()
-    content = [i for i, ln in enumerate(lines) if ln.strip()]
+    content = [i for i, ln in enumerate(lines) if ln.strip() and i >= skip_rows]
     if not content:
-        raise InputError(f"{path}: expected a header line and data rows, found an empty file")
+        found = f"only {len(lines)} line(s) before skipping {skip_rows}" if skip_rows else "an empty file"
+        raise InputError(f"{path}: expected a header line and data rows, found {found}")
     first = content[0]
     sep = _detect_delimiter(lines[first]) if delimiter is None else _delimiter_option(delimiter)
     # Leading "# ..." lines are comments unless they have the table's shape (EuRoC's "#timestamp,..." header).
@@ -206,7 +229,7 @@ def read_header(path: Path, delimiter: str | None = None) -> TableHeader:
         first = content[k + 1]
         if delimiter is None:
             sep = _detect_delimiter(nxt)
-    cells = _split(lines[first], sep)
+    cells = _trailing_field(_split(lines[first], sep), lines, content, first, sep)
     has_header = not all(_is_number(c) for c in cells if c)
     if has_header:
         columns = tuple(Column(i, c, *split_unit(c)) for i, c in enumerate(cells))
@@ -219,6 +242,23 @@ def read_header(path: Path, delimiter: str | None = None) -> TableHeader:
             f"{path}: expected data rows after the header, found none (columns: {', '.join(c.name for c in columns)})"
         )
     return TableHeader(path, sep, columns, has_header, data_line)
+
+
+def _trailing_field(cells: list[str], lines: list[str], content: list[int], first: int, sep: str | None) -> list[str]:
+    """Header cells matched to the first row's width where one of them ends in an empty field (a trailing ``;``).
+
+    A header ending in an empty field over rows one field shorter loses it; a
+    header over rows ending in one more, empty, field gains an unnamed column.
+    """
+    after = [i for i in content if i > first]
+    if sep is None or not after:
+        return cells
+    row = _split(lines[after[0]], sep)
+    if len(cells) > 1 and cells[-1] == "" and len(row) == len(cells) - 1:
+        return cells[:-1]
+    if len(row) == len(cells) + 1 and row[-1] == "":
+        return [*cells, ""]
+    return cells
 
 
 @dataclass(frozen=True)
@@ -290,12 +330,7 @@ def load_table_columns(header: TableHeader, indices: Sequence[int]) -> Columns:
 
 
 def _read_lines(path: Path) -> list[str]:
-    try:
-        return path.read_text(encoding="utf-8-sig").splitlines()
-    except UnicodeDecodeError as exc:
-        raise InputError(f"{path}: expected UTF-8 text, found undecodable bytes at offset {exc.start}") from None
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    return compressed.read_text(path).splitlines()
 
 
 def _load_columns_arrow(header: TableHeader, indices: Sequence[int]) -> tuple[list[StrArray], list[str]]:
@@ -314,19 +349,22 @@ def _load_columns_arrow(header: TableHeader, indices: Sequence[int]) -> tuple[li
     names = [f"c{i}" for i in range(len(header.columns))]
     wanted = list(dict.fromkeys(names[i] for i in indices))
     try:
-        table = pa_csv.read_csv(
-            header.path,
-            read_options=pa_csv.ReadOptions(skip_rows=header.data_line, column_names=names, block_size=1 << 22),
-            parse_options=pa_csv.ParseOptions(
-                delimiter=header.delimiter or ",", ignore_empty_lines=True, invalid_row_handler=invalid_row
-            ),
-            convert_options=pa_csv.ConvertOptions(
-                column_types=dict.fromkeys(wanted, pa.string()),
-                include_columns=wanted,
-                strings_can_be_null=False,
-                quoted_strings_can_be_null=False,
-            ),
-        )
+        # pyarrow reads a plain file itself, a compressed one from the decompressing stream.
+        plain = compressed.compression(header.path) is None
+        with nullcontext(header.path) if plain else compressed.opened(header.path) as source:
+            table = pa_csv.read_csv(
+                source,
+                read_options=pa_csv.ReadOptions(skip_rows=header.data_line, column_names=names, block_size=1 << 22),
+                parse_options=pa_csv.ParseOptions(
+                    delimiter=header.delimiter or ",", ignore_empty_lines=True, invalid_row_handler=invalid_row
+                ),
+                convert_options=pa_csv.ConvertOptions(
+                    column_types=dict.fromkeys(wanted, pa.string()),
+                    include_columns=wanted,
+                    strings_can_be_null=False,
+                    quoted_strings_can_be_null=False,
+                ),
+            )
     except pa.ArrowInvalid as exc:
         msg = str(exc).splitlines()[0]
         if "UTF8" in msg or "utf8" in msg.lower():
@@ -431,8 +469,11 @@ def _axis_columns(header: TableHeader, pattern: re.Pattern[str], axes: str, what
     for c in header.columns:
         m = pattern.match(c.base)
         if m:
-            family = c.base[: m.start("axis")] + "*" + c.base[m.end("axis") :]
-            families.setdefault(family, {}).setdefault(m.group("axis"), c)
+            # An indexed component (gyro[0]) is the axis of its position in ``axes``.
+            group = "axis" if m.group("axis") is not None else "index"
+            axis = m.group("axis") or axes[int(m.group("index"))]
+            family = c.base[: m.start(group)] + "*" + c.base[m.end(group) :]
+            families.setdefault(family, {}).setdefault(axis, c)
     complete = [f for f in families.values() if all(a in f for a in axes)]
     if len(complete) > 1 and what:
         sets = "; ".join(",".join(f[a].name for a in axes) for f in complete)
@@ -447,14 +488,20 @@ def quaternion_columns(header: TableHeader) -> list[Column] | None:
     """The w, x, y, z quaternion columns named in the header, in that order, if all four are there.
 
     Recognises ``qw…qz`` / ``q_w`` / ``q_RS_w`` / ``opt_qw`` / ``orientation_w`` in any
-    order, and bare ``W,X,Y,Z`` (any order).
+    order, PX4's ``q[0]…q[3]`` (w first), and bare ``W,X,Y,Z`` (any order, or a
+    ``W`` followed by ``X, Y, Z`` where other ``X, Y, Z`` columns follow).
     """
     cols = _axis_columns(header, _QUAT_NAME, "wxyz")
     if cols is not None:
         return cols
-    bare = {c.base: c for c in header.columns if c.base in ("w", "x", "y", "z")}
-    if len(bare) == 4:
-        return [bare[a] for a in "wxyz"]
+    bare = [c for c in header.columns if c.base in ("w", "x", "y", "z")]
+    if len({c.base for c in bare}) == 4 and len(bare) == 4:
+        return sorted(bare, key=lambda c: "wxyz".index(c.base))
+    # RepoIMU's W;X;Y;Z;X;Y;Z;…: the W column and the three after it.
+    ws = [c.index for c in bare if c.base == "w"]
+    every = header.columns
+    if len(ws) == 1 and ws[0] + 3 < len(every) and [c.base for c in every[ws[0] + 1 : ws[0] + 4]] == ["x", "y", "z"]:
+        return list(every[ws[0] : ws[0] + 4])
     return None
 
 
@@ -476,8 +523,36 @@ def time_column(header: TableHeader, spec: str | None) -> Column:
     )
 
 
+def layout_time_unit(header: TableHeader, col: Column) -> str | None:
+    """The time unit a known layout implies for ``col``: ``us`` for PX4's export, else ``None``.
+
+    PX4's ``ulog2csv`` writes ``timestamp`` (µs since boot, no unit in the
+    header) beside indexed columns (``gyro_rad[0]``, ``q[0]``).
+    """
+    if col.name == "timestamp" and any(_INDEXED.match(c.name) for c in header.columns):
+        return "us"
+    return None
+
+
+def check_layout_time(header: TableHeader, col: Column, text: StrArray, unit: str) -> None:
+    """Refuse a time column read in µs because of PX4's layout whose cells are not the integers PX4 writes.
+
+    Raises:
+        UnitsError: a ``timestamp`` the layout says is µs holding a decimal point or an exponent.
+    """
+    if col.unit is not None or unit != layout_time_unit(header, col):
+        return
+    bad = ~np.char.isdigit(np.char.lstrip(text, "+-"))
+    if np.any(bad):
+        row = int(np.argmax(bad))
+        raise UnitsError(
+            f"{header.path}: time column {col.name!r}: expected the integer µs of PX4's export beside its indexed "
+            f"columns, found {str(text[row])!r} in data row {row + 1}; pass time_unit='s|ms|us|ns'"
+        )
+
+
 def resolve_time_unit(header: TableHeader, col: Column, option: str | None) -> str:
-    """The time unit from the header, else ``option``, else an error asking for ``--time-unit``."""
+    """The time unit from the header, else ``option``, else the layout's, else an error asking for ``--time-unit``."""
     if col.unit is not None:
         unit = _TIME_UNIT_ALIASES.get(col.unit)
         if unit is None:
@@ -492,6 +567,9 @@ def resolve_time_unit(header: TableHeader, col: Column, option: str | None) -> s
             )
         return unit
     if option is None:
+        implied = layout_time_unit(header, col)
+        if implied is not None:
+            return implied
         raise UnitsError(f"{header.path}: time column {col.name!r} states no unit; pass time_unit='s|ms|us|ns'")
     unit = _TIME_UNIT_ALIASES.get(option.lower())
     if unit is None:
@@ -524,6 +602,24 @@ def resolve_gyro_unit(header: TableHeader, cols: Sequence[Column], option: str |
     if unit is None:
         raise UnitsError(f"gyro_unit {option!r}: expected rad/s or deg/s", param="gyro_unit")
     return unit, "option"
+
+
+def _check_units_stated(
+    header: TableHeader, tcol: Column, gyro: Sequence[Column], options: ReadOptions, increments: bool
+) -> None:
+    """Refuse, in one message, a table missing both its time unit and its gyro (or delta-angle) unit.
+
+    One missing unit alone is refused by :func:`resolve_time_unit`, :func:`resolve_gyro_unit`
+    or :func:`resolve_delta_unit`.
+    """
+    time_missing = tcol.unit is None and options.time_unit is None and layout_time_unit(header, tcol) is None
+    gyro_missing = any(c.unit is None for c in gyro) and options.gyro_unit is None
+    if time_missing and gyro_missing:
+        what, units = ("delta-angle", "rad|deg") if increments else ("gyro", "rad/s|deg/s")
+        raise UnitsError(
+            f"{header.path}: time column {tcol.name!r} and {what} columns {', '.join(c.name for c in gyro)} "
+            f"state no unit; pass time_unit='s|ms|us|ns' and gyro_unit='{units}'"
+        )
 
 
 @dataclass(frozen=True)
@@ -600,6 +696,7 @@ def recognise(header: TableHeader, options: ReadOptions) -> Layout:
     """
     tcol = time_column(header, options.time_col)
     gyro, increments = _gyro_columns(header, options)
+    _check_units_stated(header, tcol, gyro, options, increments)
     time_unit = resolve_time_unit(header, tcol, options.time_unit)
     resolve = resolve_delta_unit if increments else resolve_gyro_unit
     gyro_unit, source = resolve(header, gyro, options.gyro_unit)
@@ -616,16 +713,18 @@ def recognise(header: TableHeader, options: ReadOptions) -> Layout:
 def orientation_from_columns(
     t_ns: NDArray[np.int64], quat_text: Sequence[StrArray], path: Path, names: Sequence[str], source: str
 ) -> OrientationSeries | None:
-    """An :class:`OrientationSeries` from w, x, y, z text columns; NaN rows skipped and counted.
+    """An :class:`OrientationSeries` from w, x, y, z text columns; NaN and all-zero rows skipped and counted.
 
-    Rows whose quaternion is not unit to 1e-3 are refused (the file is not a
+    An all-zero row is a tracker's "no value" (RepoIMU writes ``0;0;0;0`` where
+    the motion capture lost the body), counted with the non-finite rows. Other
+    rows whose quaternion is not unit to 1e-3 are refused (the file is not a
     quaternion in the stated order), rather than normalised silently. Rows are
     put in time order and the first of each stamp kept; how many places stepped
     back and how many rows repeated a stamp are counted (``unsorted``,
     ``dropped_duplicates``).
     """
     quat = np.stack([parse_float(v, path, n) for v, n in zip(quat_text, names, strict=True)], axis=1)
-    finite = np.all(np.isfinite(quat), axis=1)
+    finite = np.all(np.isfinite(quat), axis=1) & np.any(quat != 0.0, axis=1)
     if not np.any(finite):
         return None
     norm = np.linalg.norm(quat[finite], axis=1)
@@ -656,13 +755,15 @@ def orientation_from_columns(
 
 def read(path: Path, options: ReadOptions) -> GyroStream:
     """Read a gyro table (see the module docstring for the layouts recognised)."""
-    header = read_header(path, options.delimiter)
+    header = read_header(path, options.delimiter, options.skip_rows or 0)
     lay = recognise(header, options)
     cols = [lay.time, *lay.gyro, *(lay.accel or []), *(lay.quat or [])]
     loaded = load_table_columns(header, [c.index for c in cols])
     text = loaded.text
     if text[0].size == 0:
         raise InputError(f"{path}: expected data rows after the header, found none")
+    if options.time_unit is None:
+        check_layout_time(header, lay.time, text[0], lay.time_unit)
     t_ns = parse_time_ns(text[0], lay.time_unit, path, lay.time.name)
     omega = np.stack([parse_float(text[1 + k], path, lay.gyro[k].name) for k in range(3)], axis=1)
     dtheta = None
@@ -735,7 +836,7 @@ def read(path: Path, options: ReadOptions) -> GyroStream:
 
 def describe(path: Path, options: ReadOptions) -> dict[str, Any]:
     """Columns and units recognised, for ``imuprop info``."""
-    header = read_header(path, options.delimiter)
+    header = read_header(path, options.delimiter, options.skip_rows or 0)
     lay = recognise(header, options)
     return {
         "format": "csv",
