@@ -146,14 +146,20 @@ read_options = _stack(
 )
 
 
+# Policy fields whose flag is not their name.
+_POLICY_FLAGS = {"full_scale_rad_s": "--full-scale"}
+
+
 def _policy_option(name: str) -> Callable[[F], F]:
     """The click option of one :class:`TimingPolicy` field: its choices, default and help come from the field."""
     f = next(f for f in fields(TimingPolicy) if f.name == name)
     default = f.default
-    kind: Any = float if name == "gap_factor" else _choice(type(default))  # type: ignore[arg-type]
-    shown = default.value if isinstance(default, StrEnum) else default
+    flag = _POLICY_FLAGS.get(name, "--" + name.replace("_", "-"))
+    if not isinstance(default, StrEnum):
+        shown = "" if default is None else f" [default: {default}]"
+        return click.option(flag, name, type=float, default=None, help=f"{f.metadata['help']}{shown}")
     return click.option(
-        "--" + name.replace("_", "-"), type=kind, default=None, help=f"{f.metadata['help']} [default: {shown}]"
+        flag, name, type=_choice(type(default)), default=None, help=f"{f.metadata['help']} [default: {default.value}]"
     )
 
 
@@ -460,8 +466,9 @@ def view(log: str, runs: str | None, **kw: Any) -> None:
 @click.option(
     "--gap-factor", type=float, default=None, help="A gap is dt above this × the median dt [default: 5], as integrate."
 )
+@_policy_option("full_scale_rad_s")
 @read_options
-def info(log: str, json_path: str | None, gap_factor: float | None, **kw: Any) -> None:
+def info(log: str, json_path: str | None, gap_factor: float | None, full_scale_rad_s: float | None, **kw: Any) -> None:
     """What is in LOG: topics, types and counts; for each IMU stream its rate, gaps and |ω| range."""
     from imuprop import writers
     from imuprop.info import build_info, render
@@ -475,6 +482,7 @@ def info(log: str, json_path: str | None, gap_factor: float | None, **kw: Any) -
         topic=kw.get("topic"),
         time_source=kw["time_source"],
         gap_factor=gap_factor,
+        full_scale_rad_s=full_scale_rad_s,
         progress=sys.stderr.isatty(),
         **options,
     )

@@ -26,8 +26,7 @@ from imuprop.quality import summary_lines
 EVENTS_PER_KIND = 3
 
 
-def _stream_entry(stream: GyroStream, gap_factor: float | None = None) -> dict[str, Any]:
-    policy = TimingPolicy() if gap_factor is None else TimingPolicy(gap_factor=gap_factor)
+def _stream_entry(stream: GyroStream, policy: TimingPolicy) -> dict[str, Any]:
     events = quality.detect(stream, policy)
     block = quality.summarize(stream, events).to_dict()
     omega_range = quality.abs_omega_range(stream.omega_b)  # every finite row, spikes included
@@ -70,6 +69,7 @@ def build_info(
     topic: str | None = None,
     time_source: str | None = None,
     gap_factor: float | None = None,
+    full_scale_rad_s: float | None = None,
     **options: Any,
 ) -> dict[str, Any]:
     """Everything ``imuprop info`` shows, JSON-safe.
@@ -79,7 +79,9 @@ def build_info(
         topic: only this IMU topic (bags, MCAP); default every IMU topic.
         time_source: ``header`` or ``log`` (bags, MCAP); ``None`` is the default, ``header``.
         gap_factor: a gap is an interval above this × the median interval, as
-            for ``integrate --gap-factor``; ``None`` is :class:`~imuprop.options.TimingPolicy`'s default.
+            for ``integrate``; ``None`` is :class:`~imuprop.options.TimingPolicy`'s default.
+        full_scale_rad_s: the gyro's full scale in rad/s, for the saturation
+            check (``TimingPolicy.full_scale_rad_s``).
         **options: further :class:`~imuprop.readers.ReadOptions` fields (CSV options, ``progress``).
 
     Returns:
@@ -92,6 +94,7 @@ def build_info(
 
     p = Path(path)
     spec = find_reader(p)
+    policy = TimingPolicy.from_options({"gap_factor": gap_factor, "full_scale_rad_s": full_scale_rad_s})
     if time_source is not None:
         options["time_source"] = time_source
     described = describe(p, topic=topic, **options)
@@ -110,7 +113,7 @@ def build_info(
             names = [topic]
         for name in names:
             stream = read(p, topic=name, **options)
-            streams.append(_stream_entry(stream, gap_factor))
+            streams.append(_stream_entry(stream, policy))
             n_read = int(stream.meta.get("messages_read", 0))
             for t, d in zip(out["topics"], topics, strict=True):
                 if t["name"] == name and n_read > int(t["count"] or 0):
@@ -121,7 +124,7 @@ def build_info(
         out["events"] = described.get("events", [])
     else:
         out["table"] = described
-        streams.append(_stream_entry(read(p, **options), gap_factor))
+        streams.append(_stream_entry(read(p, **options), policy))
         out["events"] = []
     out["streams"] = streams
     if len(streams) == 1:

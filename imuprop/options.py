@@ -453,6 +453,10 @@ class TimingPolicy:
             flagged; a gap over an hour is a clock jump and an error), ``split``
             (integrate each segment between gaps separately, re-initialised from
             the reference where there is one) or ``error``.
+        full_scale_rad_s: the gyro's full scale, rad/s, when known: every
+            sample at it is saturated. ``None``: the converter's last code
+            when the values show one, else only a largest value held over
+            consecutive samples (:func:`imuprop.quality.saturation_runs`).
     """
 
     gap_factor: float = field(default=5.0, metadata={"help": "A gap is dt above this × the median dt."})
@@ -476,11 +480,22 @@ class TimingPolicy:
         },
     )
 
+    full_scale_rad_s: float | None = field(
+        default=None,
+        metadata={
+            "help": "The gyro's full scale, rad/s: samples at it are saturated. Default: the converter's last code "
+            "when the values show one, else a largest value held over consecutive samples."
+        },
+    )
+
     def __post_init__(self) -> None:
         if not (isinstance(self.gap_factor, (int, float)) and math.isfinite(self.gap_factor) and self.gap_factor > 1):
             raise ConfigError(f"gap_factor {self.gap_factor}: expected a number > 1", param="gap_factor")
+        fs = self.full_scale_rad_s
+        if fs is not None and not (isinstance(fs, (int, float)) and math.isfinite(fs) and fs > 0):
+            raise ConfigError(f"full_scale_rad_s {fs}: expected a number > 0 (rad/s)", param="full_scale_rad_s")
         for f in fields(self):
-            if f.name != "gap_factor":
+            if f.name in _POLICY_ENUMS:
                 # Text becomes members here (the fields accept either), so the policy compares by identity later.
                 object.__setattr__(self, f.name, choice(_POLICY_ENUMS[f.name], getattr(self, f.name), f.name))
 

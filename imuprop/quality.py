@@ -20,8 +20,10 @@ every anomaly into an :class:`~imuprop.model.Event`:
   a corrupted sample (a flipped exponent bit), not a rotation, and integrating
   it overflows the whole trajectory to NaN. They are repaired by the non-finite
   policy (``--on-nonfinite drop|error``) exactly like NaN rows.
-* ``saturation``: samples pinned at an axis's full scale (see
-  :func:`saturation_runs`); one event per run, ``count`` samples.
+* ``saturation``: samples pinned at an axis's full scale: the one given
+  (``TimingPolicy.full_scale_rad_s``), the converter's last code, or the
+  axis's largest value held over consecutive samples, never one sample at the
+  log's maximum (see :func:`saturation_runs`); one event per run, ``count`` samples.
 * ``units``: rates that do not fit the unit the reader assumed: |ω| too large
   for rad/s, or too small for the tilt the accelerometer sees (see
   :func:`units_check`); or a median sample rate outside 0.1 Hz … 100 kHz,
@@ -46,7 +48,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 from dataclasses import asdict, dataclass, replace
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -89,15 +91,26 @@ TILT_MIN_PAIRS = 3
 TILT_LAGS = (1, 2, 4, 8, 16)
 TILT_RATIO_LIMIT = 0.2
 
-# Saturation: samples within this fraction of an axis's largest |ω| sit at the
-# level (one LSB of a 12-bit or finer converter, so the +full-scale and
-# −full-scale codes count as one level) ...
+# Saturation: samples within this fraction of an axis's full scale sit at it (one
+# LSB of a 12-bit or finer converter, so the +full-scale and −full-scale codes
+# count as one level).
 SATURATION_LEVEL_TOL = 1e-3
-# ... and the band this far below the level must hold no more samples than the
-# level itself: clipping piles samples up at full scale, a free signal thins out
-# towards its extreme (a sinusoid has ~5× more samples in the band than at its crest).
+# Without a full scale given or read from the converter's codes, an axis is taken
+# as clipped at its largest |ω| only when that level is held for this many
+# consecutive samples (one sample, or several apart, at the maximum is merely the
+# log's peak) ...
+SATURATION_MIN_RUN = 2
+# ... and the band this far below the level holds no more samples than the level
+# itself: clipping piles samples up at full scale, a free signal thins out towards
+# its extreme (a sinusoid has ~5× more samples in the band than at its crest).
 SATURATION_BAND = 0.02
-SATURATION_MIN_SAMPLES = 2
+# The converter's codes: an axis whose values are all integer multiples of one
+# step (to this fraction of it), over at least this many distinct magnitudes, and
+# whose largest magnitude is 2^(b−1) or 2^(b−1) − 1 steps for a b-bit converter
+# (b from 12 up), is at that converter's last code.
+CODE_STEP_TOL = 1e-3
+CODE_MIN_LEVELS = 32
+CODE_MIN_BITS = 12
 
 # Jitter is reported when more than JITTER_FRACTION of the intervals lie more
 # than JITTER_REL from the median.
@@ -214,41 +227,101 @@ def jitter_stats(t_ns: IntArray) -> dict[str, Any]:
     return out
 
 
-def saturation_runs(omega_b: FloatArray) -> list[tuple[int, int, int, float]]:
+class SaturationRun(NamedTuple):
+    """A run of consecutive samples at an axis's full scale.
+
+    Attributes:
+        start: first sample (index in the stream as given).
+        stop: one past the last sample.
+        axis: 0, 1 or 2 (x, y, z).
+        level_rad_s: the full scale, rad/s.
+        basis: how the full scale is known: ``given`` (``full_scale_rad_s``),
+            ``codes`` (the converter's last code, :func:`converter_step`) or
+            ``held`` (the axis's largest |ω|, held for consecutive samples).
+    """
+
+    start: int
+    stop: int
+    axis: int
+    level_rad_s: float
+    basis: str
+
+
+def converter_step(magnitudes: FloatArray) -> float | None:
+    """The step of the converter behind one axis, when its values show one.
+
+    Args:
+        magnitudes: ``(N,)`` finite |ω| of one axis, rad/s.
+
+    Returns:
+        The smallest spacing of the distinct magnitudes (zero included), in
+        rad/s, when every magnitude is an integer multiple of it and there are
+        at least ``CODE_MIN_LEVELS`` of them; else ``None`` (unquantised values).
+    """
+    levels = np.unique(magnitudes[magnitudes > 0])
+    if levels.size < CODE_MIN_LEVELS:
+        return None
+    step = float(np.min(np.diff(np.concatenate(([0.0], levels)))))
+    codes = levels / step
+    if float(np.max(np.abs(codes - np.round(codes)))) > CODE_STEP_TOL:
+        return None
+    return step
+
+
+def _axis_full_scale(a: FloatArray, full_scale_rad_s: float | None) -> tuple[float, str] | None:
+    """The full scale of one axis of |ω| and how it is known, or ``None`` when it shows no clipping."""
+    if full_scale_rad_s is not None:
+        return float(full_scale_rad_s), "given"
+    level = float(a.max()) if a.size else 0.0
+    if level <= 0.0:
+        return None
+    step = converter_step(a)
+    if step is not None:
+        code = round(level / step)
+        if code >= 2 ** (CODE_MIN_BITS - 1) - 1 and ((code + 1) & code == 0 or code & (code - 1) == 0):
+            return level, "codes"
+    pinned = a >= level * (1.0 - SATURATION_LEVEL_TOL)
+    at = int(np.count_nonzero(pinned))
+    if 2 * at >= a.size:
+        return None  # constant, or nearly: not clipped
+    band = int(np.count_nonzero(a >= level * (1.0 - SATURATION_BAND))) - at
+    starts, stops = _runs(pinned)
+    if band > at or int(np.max(stops - starts)) < SATURATION_MIN_RUN:
+        return None
+    return level, "held"
+
+
+def saturation_runs(omega_b: FloatArray, full_scale_rad_s: float | None = None) -> list[SaturationRun]:
     """Runs of samples pinned at an axis's full scale.
 
-    An axis is taken as clipped at level L, its largest |ω|, when at least two
-    samples lie within 0.1 % of L (so the +full-scale and −full-scale codes of
-    a 12-bit or finer converter count as one level), those samples are fewer
-    than half of all, and the band [0.98 L, L) below holds no more samples than
-    the level: clipping piles samples up at the full scale, a free signal thins
-    out towards its extreme. A stream constant on an axis is not clipped.
+    The full scale of an axis is ``full_scale_rad_s`` when given; else the
+    converter's last code, when the axis's values are codes of a 12-bit or
+    finer converter and its largest |ω| is the last one (:func:`converter_step`);
+    else its largest |ω| L, only when L is held for at least two consecutive
+    samples, the samples at L (within 0.1 %, so the +full-scale and −full-scale
+    codes count as one level) are fewer than half of all, and the band
+    [0.98 L, L) below holds no more samples than L: clipping piles samples up
+    at the full scale, a free signal thins out towards its extreme. One sample
+    at the log's largest value, or several apart, is not saturation.
 
     Args:
         omega_b: ``(N, 3)`` rates; non-finite entries are ignored.
+        full_scale_rad_s: the gyro's full scale, rad/s, when known; every
+            sample at or beyond it is saturated.
 
     Returns:
-        ``(start, stop, axis, level)`` per run of consecutive pinned samples,
-        ``stop`` exclusive, ``level`` the largest |ω| in rad/s on that axis.
+        One :class:`SaturationRun` per run of consecutive pinned samples, in order.
     """
-    out: list[tuple[int, int, int, float]] = []
+    out: list[SaturationRun] = []
     mag = np.abs(np.asarray(omega_b, dtype=np.float64))
     mag = np.where(np.isfinite(mag), mag, 0.0)
-    n = mag.shape[0]
     for axis in range(mag.shape[1] if mag.ndim == 2 else 0):
-        a = mag[:, axis]
-        level = float(a.max()) if n else 0.0
-        if level <= 0.0:
+        found = _axis_full_scale(mag[:, axis], full_scale_rad_s)
+        if found is None:
             continue
-        pinned = a >= level * (1.0 - SATURATION_LEVEL_TOL)
-        at = int(np.count_nonzero(pinned))
-        if at < SATURATION_MIN_SAMPLES or 2 * at >= n:
-            continue
-        band = int(np.count_nonzero(a >= level * (1.0 - SATURATION_BAND))) - at
-        if band > at:
-            continue
-        starts, stops = _runs(pinned)
-        out.extend((int(s), int(e), axis, level) for s, e in zip(starts, stops, strict=True))
+        level, basis = found
+        starts, stops = _runs(mag[:, axis] >= level * (1.0 - SATURATION_LEVEL_TOL))
+        out.extend(SaturationRun(int(s), int(e), axis, level, basis) for s, e in zip(starts, stops, strict=True))
     return sorted(out)
 
 
@@ -534,22 +607,30 @@ def _implausible_events(stream: GyroStream, index_of: IntArray | None = None) ->
     return events
 
 
-def _saturation_events(stream: GyroStream) -> list[Event]:
+_FULL_SCALE_BASIS = {
+    "given": "as given",
+    "codes": "the converter's last code",
+    "held": "the axis's largest value, held over consecutive samples",
+}
+
+
+def _saturation_events(stream: GyroStream, full_scale_rad_s: float | None = None) -> list[Event]:
     t = stream.t_ns
     events = []
-    for s, e, axis, level in saturation_runs(stream.omega_b):
+    for s, e, axis, level, basis in saturation_runs(stream.omega_b, full_scale_rad_s):
         values = stream.omega_b[s:e, axis]
         events.append(
             Event(
                 "saturation",
                 int(t[s:e].min()),
                 int(t[s:e].max()),
-                f"axis {'xyz'[axis]} pinned at {float(values[0]):+.6g} rad/s (full scale ±{level:.6g}) for "
-                f"{e - s} sample(s) from sample {s}",
+                f"axis {'xyz'[axis]} pinned at {float(values[0]):+.6g} rad/s (full scale ±{level:.6g}: "
+                f"{_FULL_SCALE_BASIS[basis]}) for {e - s} sample(s) from sample {s}",
                 {
                     "index": s,
                     "axis": "xyz"[axis],
                     "level_rad_s": level,
+                    "full_scale_from": basis,
                     "value_rad_s": float(values[0]),
                     "count": e - s,
                 },
@@ -593,7 +674,7 @@ def detect(stream: GyroStream, policy: TimingPolicy | None = None) -> list[Event
     events += _backwards_events(stream)
     events += _nonfinite_events(stream)
     events += _implausible_events(stream)
-    events += _saturation_events(stream)
+    events += _saturation_events(stream, policy.full_scale_rad_s)
     for check in (units_check(stream), rate_check(stream)):
         if check is not None:
             events.append(check)
@@ -875,7 +956,7 @@ def repair(stream: GyroStream, policy: TimingPolicy | None = None) -> tuple[Gyro
     out += _repair_gaps(stream, cur, index_of, policy, median_ns)
     units = units_check(stream)
     jitter = _jitter_event(stream, jitter_stats(ordered))
-    kept = (*_saturation_events(stream), units, rate_check(stream), jitter)
+    kept = (*_saturation_events(stream, policy.full_scale_rad_s), units, rate_check(stream), jitter)
     out += [_mark(e, "kept", 0) for e in kept if e is not None]
     if len(cur) < 2:
         raise TimingError(f"{stream.source}: expected at least 2 gyro samples after repair, found {len(cur)}")
@@ -913,7 +994,9 @@ def prepare(stream: GyroStream, policy: TimingPolicy | None = None) -> Prepared:
 
 __all__ = [
     "Prepared",
+    "SaturationRun",
     "TimingPolicy",
+    "converter_step",
     "detect",
     "jitter_stats",
     "median_dt_ns",

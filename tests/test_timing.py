@@ -4,13 +4,16 @@ from __future__ import annotations
 
 import json
 from collections.abc import Iterable
+from pathlib import Path
 
 import numpy as np
 import pytest
+from click.testing import CliRunner
 from numpy.typing import NDArray
 
 from imuprop import simulate as sim
 from imuprop import so3
+from imuprop.cli import cli
 from imuprop.errors import ConfigError, TimingError
 from imuprop.integration import integrate
 from imuprop.model import Event, GyroStream
@@ -299,7 +302,8 @@ def test_clipped_axis_reports_every_pinned_run(clean: GyroStream) -> None:
     edges = np.diff(np.r_[0, pinned.astype(int), 0])
     expected = list(zip(np.flatnonzero(edges == 1).tolist(), np.flatnonzero(edges == -1).tolist(), strict=True))
     assert len(expected) > 4
-    assert [(a, b) for a, b, axis, _ in saturation_runs(omega)] == expected
+    assert [(r.start, r.stop) for r in saturation_runs(omega)] == expected
+    assert {r.basis for r in saturation_runs(omega)} == {"held"}
     sat = [e for e in detect(s) if e.kind == "saturation"]
     assert [(e.data["index"], e.data["index"] + e.data["count"]) for e in sat] == expected
     assert {e.data["axis"] for e in sat} == {"x"}
@@ -311,6 +315,66 @@ def test_clipped_axis_reports_every_pinned_run(clean: GyroStream) -> None:
 def test_constant_axis_is_not_saturation(clean: GyroStream) -> None:
     m = sim.motion("constant", rate_hz=100.0, duration_s=2.0)
     assert saturation_runs(m.omega_b) == []
+
+
+def _noise_with_two_peaks(step_rad_s: float | None) -> tuple[NDArray[np.float64], float]:
+    """Seeded noise whose z maximum is reached at two samples far apart (the EuRoC V1_01 pattern):
+    quantised to ``step_rad_s`` when given (EuRoC's ADIS16448 steps 0.04 °/s), and the peak value."""
+    rng = np.random.default_rng(3)
+    omega = rng.normal(scale=0.1, size=(4000, 3))
+    peak = np.deg2rad(48.0)
+    if step_rad_s is not None:
+        omega = np.round(omega / step_rad_s) * step_rad_s
+        peak = round(peak / step_rad_s) * step_rad_s
+    omega[1000, 2] = peak
+    omega[2500, 2] = -peak
+    return omega, peak
+
+
+@pytest.mark.parametrize("step_rad_s", [None, float(np.deg2rad(0.04))])
+def test_largest_value_at_separate_samples_is_not_saturation(clean: GyroStream, step_rad_s: float | None) -> None:
+    omega, peak = _noise_with_two_peaks(step_rad_s)
+    assert np.count_nonzero(np.abs(omega[:, 2]) == peak) == 2  # the peak, at two separate samples
+    assert saturation_runs(omega) == []
+    s = with_samples(clean, T0_NS + np.arange(len(omega), dtype=np.int64) * DT_NS, omega)
+    assert not [e for e in detect(s) if e.kind == "saturation"]
+    # A full scale given makes both samples saturated, each a run of one.
+    runs = saturation_runs(omega, full_scale_rad_s=peak)
+    assert [(r.start, r.stop, r.axis, r.basis) for r in runs] == [(1000, 1001, 2, "given"), (2500, 2501, 2, "given")]
+    sat = [e for e in detect(s, TimingPolicy(full_scale_rad_s=peak)) if e.kind == "saturation"]
+    assert [e.data["index"] for e in sat] == [1000, 2500]
+    assert all("as given" in e.detail and e.data["full_scale_from"] == "given" for e in sat)
+    assert summarize(s, sat).saturated == 2
+
+
+def test_largest_value_held_over_consecutive_samples_is_saturation() -> None:
+    omega, peak = _noise_with_two_peaks(None)
+    omega[1001, 2] = peak  # the first peak now lasts two samples
+    assert [(r.start, r.stop, r.basis) for r in saturation_runs(omega)] == [(1000, 1002, "held"), (2500, 2501, "held")]
+
+
+def test_the_converters_last_code_is_saturation_even_for_one_sample() -> None:
+    step = float(np.deg2rad(1 / 14.375))  # a 16-bit gyro at 14.375 LSB per °/s: full scale ±39.785 rad/s
+    rng = np.random.default_rng(5)
+    codes = np.clip(np.round(rng.normal(scale=3000.0, size=(3000, 3))), -30000, 30000)
+    codes[[700, 1500], 1] = [32767, -32768]
+    omega = codes * step
+    runs = saturation_runs(omega)
+    assert [(r.start, r.stop, r.axis, r.basis) for r in runs] == [(700, 701, 1, "codes"), (1500, 1501, 1, "codes")]
+    assert runs[0].level_rad_s == pytest.approx(39.785, abs=1e-3)
+    # One code short of the last one is merely the largest value.
+    codes[[700, 1500], 1] = [32766, -32766]
+    assert saturation_runs(codes * step) == []
+
+
+def test_full_scale_must_be_positive(clean: GyroStream, tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match=r"^full_scale_rad_s -1.0: expected a number > 0"):
+        TimingPolicy(full_scale_rad_s=-1.0)
+    log = tmp_path / "coning.csv"
+    CliRunner().invoke(cli, ["simulate", "coning", "-o", str(log), "--duration", "1"])
+    res = CliRunner().invoke(cli, ["info", str(log), "--full-scale", "0"])
+    assert res.exit_code == 1
+    assert "--full-scale 0.0: expected a number > 0" in res.output
 
 
 # --- units ----------------------------------------------------------------------------------------------

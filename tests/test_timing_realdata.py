@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +15,7 @@ import imuprop
 from imuprop.cli import cli
 from imuprop.model import Event, GyroStream
 from imuprop.options import TimingPolicy
-from imuprop.quality import detect, repair, summarize, tilt_consistency
+from imuprop.quality import detect, repair, saturation_runs, summarize, tilt_consistency
 
 pytestmark = pytest.mark.realdata
 
@@ -90,6 +91,7 @@ def test_sparkfun_saturates_at_its_full_scale(sparkfun: GyroStream, realdata: Pa
     assert {e.data["axis"] for e in sat} == {"y"}
     for e in sat:
         assert abs(e.data["value_rad_s"]) == pytest.approx(39.785, abs=2e-3)  # README: ±39.785 rad/s
+        assert e.data["full_scale_from"] == "codes"  # ±32768 steps of 1/14.375 °/s; each clip lasts one sample
     # Independently: every deserialized sample at |ω_y| ≥ 39.78 rad/s is in a saturation event.
     _, omega = deserialized(realdata / BAGS / "sparkfun_razor.bag", "/imu/data_raw")
     clipped = np.flatnonzero(np.abs(omega[:, 1]) >= 39.78).tolist()
@@ -157,6 +159,26 @@ def test_clean_recordings_have_no_gap_or_units_events(realdata: Path) -> None:
     assert detect(euroc) == []  # README: 200 Hz, 7 999 rows
     phidgets = imuprop.read(realdata / BAGS / "phidgets_imu_upside_down.bag")
     assert [e.kind for e in detect(phidgets)] == ["jitter"]
+
+
+def test_euroc_peaks_are_not_saturation(realdata: Path, tmp_path: Path) -> None:
+    path = realdata / "euroc-v1_02/imu_excerpt/mav0/imu0/data.csv"
+    res = CliRunner().invoke(cli, ["info", str(path), "--json", "-"])
+    assert res.exit_code == 0, res.output
+    found = json.loads(res.output)
+    assert found["stream"]["saturated"] == 0
+    assert not [e for e in found["streams"][0]["events"] if e["kind"] == "saturation"]
+    # The V1_01 pattern on this log: its largest |ω_z| reached again at a second, separate sample.
+    euroc = imuprop.read(path)
+    omega = euroc.omega_b.copy()
+    z = np.abs(omega[:, 2])
+    first = int(np.argmax(z))
+    second = (first + len(z) // 2) % len(z)
+    omega[second, 2] = omega[first, 2]
+    assert not saturation_runs(omega)
+    # With the full scale given, both samples are saturated.
+    given = saturation_runs(omega, full_scale_rad_s=float(z[first]))
+    assert sorted(r.start for r in given) == sorted([first, second])
 
 
 def test_cli_error_policy_exits_1_naming_the_first_duplicate(realdata: Path, tmp_path: Path) -> None:
