@@ -22,6 +22,9 @@ from imuprop.model import SCHEMA_VERSION, Event, GyroStream
 from imuprop.options import TimingPolicy
 from imuprop.quality import summary_lines
 
+#: What the rates in ``info``'s topic table are: one definition, the report's.
+RATE_NOTE = "1 / median interval, as in the stream block and the report; ~ not read: (count - 1) / listed span"
+
 #: Events of each kind listed in the table, largest first.
 EVENTS_PER_KIND = 3
 
@@ -63,6 +66,23 @@ def _stream_entry(stream: GyroStream, policy: TimingPolicy) -> dict[str, Any]:
     return entry
 
 
+def ros_type_name(msgtype: str, encoding: str) -> str:
+    """A message type as its ROS version spells it: ``sensor_msgs/Imu`` in ROS 1, ``sensor_msgs/msg/Imu`` in ROS 2."""
+    return msgtype.replace("/msg/", "/", 1) if encoding == "ros1" else msgtype
+
+
+def _topic_entry(t: dict[str, Any]) -> dict[str, Any]:
+    """A topic of the container's listing; its rate is the listing's mean until the stream is read."""
+    return {
+        "name": t["name"],
+        "type": ros_type_name(t["type"], t["encoding"]),
+        "count": t["count"],
+        "encoding": t["encoding"],
+        "rate_hz": t["rate_hz"],
+        "rate_from": "listing_mean",
+    }
+
+
 def build_info(
     path: str | Path,
     *,
@@ -85,7 +105,11 @@ def build_info(
         **options: further :class:`~imuprop.readers.ReadOptions` fields (CSV options, ``progress``).
 
     Returns:
-        ``schema_version``, ``imuprop_version``, ``input``, ``topics`` (bags),
+        ``schema_version``, ``imuprop_version``, ``input``, ``topics`` (bags:
+        name, type in its ROS version's spelling, count, encoding, ``rate_hz``
+        and ``rate_from``: ``median_interval`` for an IMU topic read, the
+        stream block's ``rate_hz`` = 1 / median interval, else
+        ``listing_mean`` = (count − 1) / span of the listed record times),
         ``table`` (CSV), ``streams`` (one entry per IMU topic, each with its
         report's ``stream`` block), ``stream`` (the block itself when there is one
         stream) and ``events`` (container damage).
@@ -107,7 +131,7 @@ def build_info(
     streams: list[dict[str, Any]] = []
     if "topics" in described:
         topics = described["topics"]
-        out["topics"] = [{k: t[k] for k in ("name", "type", "count", "encoding", "rate_hz")} for t in topics]
+        out["topics"] = [_topic_entry(t) for t in topics]
         names = [t["name"] for t in topics if t["is_imu"] and t["count"] != 0]  # empty ones stay listed
         if topic is not None:
             names = [topic]
@@ -115,12 +139,11 @@ def build_info(
             stream = read(p, topic=name, **options)
             streams.append(_stream_entry(stream, policy))
             n_read = int(stream.meta.get("messages_read", 0))
-            for t, d in zip(out["topics"], topics, strict=True):
-                if t["name"] == name and n_read > int(t["count"] or 0):
-                    # A stale listing counts fewer (see its event): show what was read, and its rate.
-                    t["count"] = n_read
-                    span = (d["t1_ns"] - d["t0_ns"]) if d["t0_ns"] is not None and d["t1_ns"] is not None else 0
-                    t["rate_hz"] = (n_read - 1) * 1e9 / span if span > 0 else None
+            for t in out["topics"]:
+                if t["name"] == name:
+                    if n_read > int(t["count"] or 0):
+                        t["count"] = n_read  # a stale listing counts fewer (see its event): show what was read
+                    t["rate_hz"], t["rate_from"] = streams[-1]["stream"]["rate_hz"], "median_interval"
         out["events"] = described.get("events", [])
     else:
         out["table"] = described
@@ -152,10 +175,12 @@ def _render_container(info: dict[str, Any]) -> list[str]:
     if "topics" in info:
         width = max([len("topic"), *(len(t["name"]) for t in info["topics"])])
         twidth = max([len("type"), *(len(t["type"]) for t in info["topics"])])
-        lines.append(f"  {'topic':<{width}}  {'type':<{twidth}}  {'count':>8}  {'rate':>9}")
+        lines.append(f"  {'topic':<{width}}  {'type':<{twidth}}  {'count':>8}  {'rate':>12}")
         for t in info["topics"]:
-            rate = f"{t['rate_hz']:.1f} Hz" if t["rate_hz"] is not None else "-"
-            lines.append(f"  {t['name']:<{width}}  {t['type']:<{twidth}}  {t['count']:>8}  {rate:>9}")
+            rate = "-" if t["rate_hz"] is None else f"{t['rate_hz']:.3f} Hz"
+            mark = "~" if t["rate_hz"] is not None and t["rate_from"] == "listing_mean" else ""
+            lines.append(f"  {t['name']:<{width}}  {t['type']:<{twidth}}  {t['count']:>8}  {mark + rate:>12}")
+        lines.append(f"  rate: {RATE_NOTE}")
     if "table" in info:
         table = info["table"]
         lines.append(f"  columns: {', '.join(map(str, table.get('columns', [])))}")
@@ -211,4 +236,4 @@ def _render_stream(s: dict[str, Any]) -> list[str]:
     return lines
 
 
-__all__ = ["build_info", "render"]
+__all__ = ["RATE_NOTE", "build_info", "render", "ros_type_name"]

@@ -50,8 +50,8 @@ def test_bag_info_json_block_from_the_command_line(tmp_path: Path) -> None:
     assert info["schema_version"] == 1
     assert info["input"] == {"path": str(path), "format": "ros1", "topic": "/imu", "time_source": "header"}
     assert {t["name"]: (t["type"], t["count"]) for t in info["topics"]} == {
-        "/imu": ("sensor_msgs/msg/Imu", 1000),
-        "/camera/image_raw": ("sensor_msgs/msg/Image", 100),
+        "/imu": ("sensor_msgs/Imu", 1000),  # a ROS 1 bag: ROS 1 spelling
+        "/camera/image_raw": ("sensor_msgs/Image", 100),
     }
     block = info["stream"]
     assert set(block) >= STREAM_KEYS
@@ -204,16 +204,39 @@ def test_gap_factor_is_the_same_option_as_for_integrate(tmp_path: Path) -> None:
     assert "--gap-factor" in bad.output
 
 
-def test_topic_rates_in_the_table_are_the_topic_info_rates(tmp_path: Path) -> None:
-    from imuprop.readers.container import TopicInfo
-
+def test_topic_rate_is_the_stream_blocks_median_rate(tmp_path: Path) -> None:
     path = write_bag(tmp_path / "log.mcap", _gappy())
     info = build_info(path)
     (topic,) = info["topics"]
     n, t = info["stream"]["samples"], _gappy().alt_t_ns
     assert t is not None
-    assert topic["rate_hz"] == TopicInfo("x", "y", n, int(t[0]), int(t[-1])).rate_hz
-    assert topic["rate_hz"] == pytest.approx((n - 1) * 1e9 / (t[-1] - t[0]))
+    # One definition, 1 / median interval: the gap makes the mean over the span differ.
+    assert topic["rate_hz"] == info["stream"]["rate_hz"] == pytest.approx(1e9 / float(np.median(np.diff(t))))
+    assert topic["rate_from"] == "median_interval"
+    assert (n - 1) * 1e9 / (t[-1] - t[0]) < 0.9 * topic["rate_hz"]
+    assert topic["type"] == "sensor_msgs/msg/Imu"  # an MCAP file in the ROS 2 profile: ROS 2 spelling
+    text = render(info)
+    assert f"{topic['rate_hz']:.3f} Hz" in text.splitlines()[2]
+    assert text.count(f"{topic['rate_hz']:.3f} Hz") == 2  # the topic table and the stream block agree
+    assert "1 / median interval" in text
+
+
+def test_realdata_rates_agree_and_ros1_types_are_spelled_as_ros1(realdata: Path) -> None:
+    info = build_info(realdata / "ros1-imu_tools" / "phidgets_imu_upside_down.bag")
+    topics = {t["name"]: t for t in info["topics"]}
+    assert {n: t["type"] for n, t in topics.items()} == {
+        "/imu/data_raw": "sensor_msgs/Imu",
+        "/imu/mag": "sensor_msgs/MagneticField",
+    }
+    imu = topics["/imu/data_raw"]
+    assert imu["rate_hz"] == info["stream"]["rate_hz"] == pytest.approx(250.0, rel=1e-3)  # README: 250 Hz
+    assert topics["/imu/mag"]["rate_from"] == "listing_mean"
+    lines = render(info).splitlines()
+    assert any(line.split()[:2] == ["/imu/data_raw", "sensor_msgs/Imu"] and "250.007 Hz" in line for line in lines)
+    assert "  rate         250.007 Hz" in "\n".join(lines)
+    assert any("~248.277 Hz" in line for line in lines if "/imu/mag" in line)
+    ros2 = build_info(realdata / "ros2-imu_tools" / "phidgets_imu_upside_down_mcap")
+    assert ros2["topics"][0]["type"] == "sensor_msgs/msg/Imu"
 
 
 @pytest.mark.parametrize("listed", [300, 900])
