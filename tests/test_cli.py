@@ -291,3 +291,48 @@ def test_huge_renormalize_interval_means_never(constant_log: Path, tmp_path: Pat
     assert invoke("integrate", str(constant_log), "-o", str(a), "--renormalize", "99999999999999999999999")[0] == 0
     assert invoke("integrate", str(constant_log), "-o", str(b), "--renormalize", "never")[0] == 0
     assert a.read_text() == b.read_text()
+
+
+def test_parquet_holds_a_boolean_gimbal_column_and_the_whole_run_configuration(tmp_path: Path) -> None:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    import imuprop
+
+    log = tmp_path / "gimbal.csv"
+    assert invoke("simulate", "gimbal-pass", "-o", str(log), "--rate", "100", "--duration", "6")[0] == 0
+    out_pq, out_csv, out_json = tmp_path / "o.parquet", tmp_path / "o.csv", tmp_path / "o.json"
+    code, _, err = invoke(
+        "integrate", str(log), "-o", str(out_pq), "-o", str(out_csv), "--report", str(out_json),
+        "--method", "euler", "--bias", "fit", "--time-offset", "0.002", "--renormalize", "never",
+    )  # fmt: skip
+    assert code == 0, err
+    table = pq.read_table(out_pq)
+    assert table.schema.field("near_gimbal_lock").type == pa.bool_()
+    flags = np.asarray(table.column("near_gimbal_lock"))
+    header = out_csv.read_text().splitlines()[0].split(",")
+    csv_flags = np.loadtxt(out_csv, delimiter=",", skiprows=1, usecols=header.index("near_gimbal_lock"))
+    np.testing.assert_array_equal(flags, csv_flags == 1)
+    assert flags.any()  # the pass through pitch 90°
+    assert not flags.all()
+    meta = json.loads(table.schema.metadata[b"imuprop"])
+    report = json.loads(out_json.read_text())
+    assert meta["imuprop_version"] == imuprop.__version__
+    assert meta["run"] == {
+        "label": "euler/rk4/cubic",
+        "method": "euler",
+        "solver": "rk4",
+        "omega": "cubic",
+        "omega_frame": "body",
+        "renormalize": "never",
+        "frame": "q_ib body->world",
+    }
+    assert meta["bias"] == report["bias"]
+    assert meta["bias"]["mode"] == "fit"
+    assert meta["fit"] == {k: report["bias"][k] for k in ("iterations", "rms_deg", "samples", "fit_run")}
+    assert meta["reference"] == report["reference"]
+    assert meta["time_offset_ns"] == 2_000_000
+    assert meta["input"] == report["input"]
+    assert meta["alignment"] == report["alignment"]
+    assert meta["policy"] == report["stream"]["policy"]
+    assert meta["drift_against"] == "reference"
