@@ -23,7 +23,10 @@ from imuprop._version import __version__
 from imuprop.errors import ImuPropError
 from imuprop.options import (
     DEFAULT_GIMBAL_MARGIN_DEG,
+    DEFAULT_METHOD,
+    DEFAULT_OMEGA,
     DEFAULT_RENORMALIZE,
+    DEFAULT_SOLVER,
     AlignMode,
     Method,
     OmegaFrame,
@@ -31,6 +34,8 @@ from imuprop.options import (
     Solver,
     TimeSource,
     TimingPolicy,
+    default_omega,
+    default_solver,
 )
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -91,6 +96,36 @@ class ImuPropGroup(click.Group):
     """The ``imuprop`` group: every command is an :class:`ImuPropCommand`."""
 
     command_class = ImuPropCommand
+
+    def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        """The commands with their whole first sentence, wrapped rather than cut off."""
+        rows = []
+        for name in self.list_commands(ctx):
+            cmd = self.get_command(ctx, name)
+            if cmd is not None and not cmd.hidden:
+                rows.append((name, cmd.get_short_help_str(limit=1_000)))
+        if rows:
+            with formatter.section("Commands"):
+                formatter.write_dl(rows)
+
+
+class SimulateCommand(ImuPropCommand):
+    """``simulate``: its help ends with every motion and its parameters (read only when help is shown)."""
+
+    def format_epilog(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        """The motions, each with its own parameters and their defaults, then the parameters they share."""
+        from imuprop.simulate.motions import COMMON_DEFAULTS, DEFAULT_RAMP_S, MOTIONS
+
+        def spelled(params: Mapping[str, Any]) -> str:
+            return "  ".join(f"{k}={_param_text(v)}" for k, v in params.items())
+
+        with formatter.section("Motions (--param KEY=VALUE, defaults shown)"):
+            formatter.write_dl(
+                [(name, f"{spec.description.rstrip('.')}. {spelled(spec.defaults)}") for name, spec in MOTIONS.items()]
+            )
+        common = {**COMMON_DEFAULTS, "ramp_s": DEFAULT_RAMP_S}
+        with formatter.section("Parameters of every motion"):
+            formatter.write_text(spelled(common))
 
 
 @contextmanager
@@ -166,9 +201,19 @@ def _policy_option(name: str) -> Callable[[F], F]:
 timing_options = _stack(*(_policy_option(f.name) for f in fields(TimingPolicy)))
 
 integration_options = _stack(
-    click.option("--method", type=_choice(Method), default=None, help="Kinematics ODE."),
-    click.option("--solver", type=_choice(Solver), default=None, help="Step of one interval."),
-    click.option("--omega", type=_choice(OmegaModel), default=None, help="ω between samples."),
+    click.option("--method", type=_choice(Method), default=None, help=f"Kinematics ODE. [default: {DEFAULT_METHOD}]"),
+    click.option(
+        "--solver",
+        type=_choice(Solver),
+        default=None,
+        help=f"Step of one interval. [default: {DEFAULT_SOLVER}; {default_solver(Method.EULER)} for euler]",
+    ),
+    click.option(
+        "--omega",
+        type=_choice(OmegaModel),
+        default=None,
+        help=f"ω between samples. [default: {DEFAULT_OMEGA}; {default_omega(Solver.FORWARD)} for forward]",
+    ),
     click.option("--omega-frame", type=_choice(OmegaFrame), default=OmegaFrame.BODY.value, show_default=True),
     click.option("--bias", default="none", show_default=True, help="none, static, fit or X,Y,Z in rad/s."),
     click.option(
@@ -236,6 +281,13 @@ def _policy(kw: dict[str, Any]) -> TimingPolicy:
     return TimingPolicy.from_options({f.name: kw.get(f.name) for f in fields(TimingPolicy)})
 
 
+def _param_text(value: Any) -> str:
+    """A motion parameter's default as ``--param`` takes it: ``1,0,0`` for a vector."""
+    if isinstance(value, (tuple, list)):
+        return ",".join(_param_text(v) for v in value)
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
 def _param_value(text: str) -> Any:
     """``3`` → 3, ``0.5`` → 0.5, ``1,0,0`` → [1, 0, 0], anything else stays text."""
     parts = [p.strip() for p in text.split(",")]
@@ -297,7 +349,10 @@ def _pipeline(log: str, kw: dict[str, Any], runs: list[Any]) -> Any:
     )
 
 
-@click.group(cls=ImuPropGroup, context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 110})
+@click.group(
+    cls=ImuPropGroup,
+    context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100, "show_default": True},
+)
 @click.version_option(__version__, prog_name="imuprop")
 def cli() -> None:
     """Turn recorded gyroscope streams into orientation, and say how far it drifts."""
@@ -499,7 +554,7 @@ def info(log: str, json_path: str | None, gap_factor: float | None, full_scale_r
         raise click.ClickException(f"{json_path}: cannot write the JSON: {exc.strerror or exc}") from None
 
 
-@cli.command()
+@cli.command(cls=SimulateCommand)
 @click.argument("motion")
 @click.option(
     "-o", "--output", required=True, type=click.Path(path_type=str), help=".csv, .bag, .mcap or a ROS 2 bag folder."

@@ -41,7 +41,7 @@ def run_configuration(result: PipelineResult, run: RunOutput) -> dict[str, Any]:
     traj = run.trajectory
     bias = report["bias"]
     reference = report["reference"]
-    return json_safe(
+    config: dict[str, Any] = json_safe(
         {
             "imuprop_version": __version__,
             "schema_version": SCHEMA_VERSION,
@@ -64,6 +64,7 @@ def run_configuration(result: PipelineResult, run: RunOutput) -> dict[str, Any]:
             "drift_against": report["drift_against"],
         }
     )
+    return config
 
 
 def write(path: Path, result: PipelineResult) -> list[Path]:
