@@ -367,19 +367,30 @@ def cli() -> None:
     type=click.Path(dir_okay=False, allow_dash=True, path_type=str),
     help="Also write the JSON report (- for stdout).",
 )
+@click.option(
+    "--reference-out",
+    "reference_out",
+    type=click.Path(dir_okay=False, path_type=str),
+    help="Also write the reference as associated with the run (.tum or .csv): the run's stamps where drift is "
+    "measured, for evo_ape tum REF.tum RUN.tum.",
+)
 @read_options
 @timing_options
 @integration_options
 @reference_options
-def integrate(log: str, outputs: tuple[str, ...], report_path: str | None, **kw: Any) -> None:
+def integrate(
+    log: str, outputs: tuple[str, ...], report_path: str | None, reference_out: str | None, **kw: Any
+) -> None:
     """Integrate one run and write it (.csv .tum .parquet .json .rrd)."""
     from imuprop import writers
 
-    if not outputs and not report_path:
+    if not outputs and not report_path and not reference_out:
         raise click.UsageError("expected at least one -o OUT or --report FILE.json")
     for out in (*outputs, *([report_path] if report_path and report_path != "-" else [])):
         writers.check_output(out, inputs=(log, kw.get("reference")))
+    _check_reference_out(reference_out, log, kw)
     result = _pipeline(log, kw, [_run_spec(kw)])
+    _write_reference_out(reference_out, result)
     for out in outputs:
         for path in writers.write(out, result):
             click.echo(f"wrote {path}", err=True)
@@ -388,6 +399,24 @@ def integrate(log: str, outputs: tuple[str, ...], report_path: str | None, **kw:
     from imuprop.textreport import format_integrate
 
     click.echo(format_integrate(result), err=report_path == "-")
+
+
+def _check_reference_out(reference_out: str | None, log: str, kw: dict[str, Any]) -> None:
+    from imuprop import writers
+    from imuprop.writers.associated import SUFFIXES
+
+    if reference_out:
+        writers.check_output(
+            reference_out, inputs=(log, kw.get("reference")), suffixes=SUFFIXES, option="--reference-out"
+        )
+
+
+def _write_reference_out(reference_out: str | None, result: Any) -> None:
+    """Write the associated reference first: a run without one fails before any other file is written."""
+    from imuprop import writers
+
+    if reference_out:
+        click.echo(f"wrote {writers.write_reference(reference_out, result)}", err=True)
 
 
 def _write_report(report_path: str, result: Any) -> None:
@@ -417,11 +446,19 @@ def _write_report(report_path: str, result: Any) -> None:
     help="Write the JSON report (- for stdout, the table then goes to stderr).",
 )
 @click.option("--rrd", "rrd_path", type=click.Path(dir_okay=False, path_type=str), help="Write a Rerun recording.")
+@click.option(
+    "--reference-out",
+    "reference_out",
+    type=click.Path(dir_okay=False, path_type=str),
+    help="Write the reference as associated with the runs (.tum or .csv), for evo_ape against their TUM files.",
+)
 @read_options
 @timing_options
 @integration_options
 @reference_options
-def compare(log: str, runs: str, report_path: str | None, rrd_path: str | None, **kw: Any) -> None:
+def compare(
+    log: str, runs: str, report_path: str | None, rrd_path: str | None, reference_out: str | None, **kw: Any
+) -> None:
     """Run several integrations of LOG side by side and print how far each drifts."""
     from imuprop import writers
     from imuprop.options import parse_runs
@@ -437,8 +474,10 @@ def compare(log: str, runs: str, report_path: str | None, rrd_path: str | None, 
     for out in (report_path, rrd_path):
         if out and out != "-":
             writers.check_output(out, inputs=(log, kw.get("reference")))
+    _check_reference_out(reference_out, log, kw)
     specs = list(parse_runs(runs))
     result = _pipeline(log, kw, specs)
+    _write_reference_out(reference_out, result)
     click.echo(format_compare(result.report), err=report_path == "-")
     if report_path:
         _write_report(report_path, result)

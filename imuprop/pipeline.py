@@ -51,7 +51,9 @@ class PipelineResult:
 
     ``stream`` is the repaired stream the runs were integrated over: with
     ``align="initial"`` it starts at the first sample the reference covers.
-    ``reference_wxyz`` is the reference at its samples (NaN where it has none).
+    ``reference_wxyz`` is the reference at its samples (NaN where it has none);
+    ``drift_mask`` the samples drift is measured at for a sparse reference
+    (``None``: wherever the reference has a value).
     """
 
     stream: GyroStream
@@ -60,6 +62,7 @@ class PipelineResult:
     reference_wxyz: FloatArray | None
     bias_rad_s: FloatArray
     report: Report
+    drift_mask: NDArray[np.bool_] | None = None
 
 
 def run(
@@ -132,7 +135,9 @@ def run(
     ]
     scoring = metrics.score(trajectories, alignment.reference_wxyz, alignment.drift_mask)
     built = report.build(stream, prepared, alignment, bias_info, scoring)
-    return PipelineResult(alignment.work, scoring.runs, ref, alignment.reference_wxyz, bias_rad_s, built)
+    return PipelineResult(
+        alignment.work, scoring.runs, ref, alignment.reference_wxyz, bias_rad_s, built, alignment.drift_mask
+    )
 
 
 def compare(stream: GyroStream, **options: Any) -> Report:

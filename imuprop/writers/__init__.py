@@ -1,6 +1,8 @@
 """Writers: one module per output format, chosen by the output path's suffix.
 
-Each module provides ``write(path: Path, result: PipelineResult) -> None``.
+Each module provides ``write(path: Path, result: PipelineResult) -> None``;
+:func:`write_reference` writes the reference as associated with the runs
+(:mod:`imuprop.writers.associated`).
 Trajectory formats (CSV, TUM, Parquet) write one file per run: the path as
 given when there is one run, ``<stem>.<method>-<solver>-<omega><suffix>``
 beside it when there are several.
@@ -63,4 +65,19 @@ def write(path: str | Path, result: PipelineResult) -> list[Path]:
     return written
 
 
-__all__ = ["WRITERS", "check_output", "run_paths", "write"]
+def write_reference(path: str | Path, result: PipelineResult) -> Path:
+    """Write the reference as associated with the runs to ``path`` (``.tum`` or ``.csv``).
+
+    See :mod:`imuprop.writers.associated`.
+    """
+    from imuprop.writers.associated import SUFFIXES
+    from imuprop.writers.associated import write_reference as write_associated
+
+    path = check_output(path, suffixes=SUFFIXES, option="the reference")
+    try:
+        return write_associated(path, result)
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot write: {exc.strerror or exc}") from None
+
+
+__all__ = ["WRITERS", "check_output", "run_paths", "write", "write_reference"]

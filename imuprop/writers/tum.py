@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import NDArray
 
 from imuprop.columns import format_seconds
 from imuprop.writers import run_paths
@@ -19,16 +20,19 @@ if TYPE_CHECKING:
     from imuprop.pipeline import PipelineResult
 
 
+def write_rows(path: Path, t_ns: NDArray[np.int64], quat_wxyz: NDArray[np.float64], title: str) -> None:
+    """Write ``(N,)`` stamps and ``(N, 4)`` scalar-first quaternions as TUM lines under a ``# imuprop TITLE`` line."""
+    seconds = format_seconds(t_ns)
+    quat = [np.char.mod("%.17g", quat_wxyz[:, k]) for k in (1, 2, 3, 0)]
+    with path.open("w", encoding="utf-8") as fh:
+        fh.write(f"# imuprop {title}: t_s tx ty tz qx qy qz qw (q_ib, body to world)\n")
+        for i, t in enumerate(seconds):
+            fh.write(f"{t} 0 0 0 {quat[0][i]} {quat[1][i]} {quat[2][i]} {quat[3][i]}\n")
+
+
 def write(path: Path, result: PipelineResult) -> list[Path]:
     """Write every run of ``result`` (see :func:`imuprop.writers.run_paths`)."""
     paths = run_paths(path, [r.trajectory.label for r in result.runs])
     for p, run in zip(paths, result.runs, strict=True):
-        traj = run.trajectory
-        seconds = format_seconds(traj.t_ns)
-        q = traj.quat_wxyz
-        quat = [np.char.mod("%.17g", q[:, k]) for k in (1, 2, 3, 0)]
-        with p.open("w", encoding="utf-8") as fh:
-            fh.write(f"# imuprop {traj.label}: t_s tx ty tz qx qy qz qw (q_ib, body to world)\n")
-            for i, t in enumerate(seconds):
-                fh.write(f"{t} 0 0 0 {quat[0][i]} {quat[1][i]} {quat[2][i]} {quat[3][i]}\n")
+        write_rows(p, run.trajectory.t_ns, run.trajectory.quat_wxyz, run.trajectory.label)
     return paths
