@@ -101,3 +101,33 @@ def test_readme_python_example_runs(monkeypatch: pytest.MonkeyPatch) -> None:
     report = namespace["report"]
     assert [r.label for r in report.runs] == ["quat/exp/cubic", "euler/rk4/linear"]  # type: ignore[attr-defined]
     assert report.runs[0].drift.max_deg < 1e-5  # type: ignore[attr-defined]
+
+
+def first_two_commands() -> list[str]:
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    block = readme.split("```sh\n", 1)[1].split("```", 1)[0]
+    return [ln for ln in block.splitlines() if ln.strip()]
+
+
+def test_ci_runs_the_readmes_first_two_commands_verbatim() -> None:
+    install, test = first_two_commands()
+    assert install.startswith("pip install -e '.[test]' && imuprop ")
+    assert test == "python -m pytest -q"
+    ci = (ROOT / ".ci" / "run").read_text(encoding="utf-8").splitlines()
+    assert install in ci
+    assert test in ci
+    assert ci.index(install) < ci.index(test)
+
+
+def test_the_first_command_runs_the_main_job_on_a_bundled_log() -> None:
+    install, _ = first_two_commands()
+    args = shlex.split(install.split(" && ", 1)[1])
+    assert args[:2] == ["imuprop", "compare"]
+    assert (ROOT / args[2]).parent == SAMPLE
+    proc = subprocess.run(
+        [sys.executable, "-m", "imuprop.cli", *args[1:]], cwd=ROOT, capture_output=True, text=True, check=False
+    )
+    assert proc.returncode == 0, proc.stderr
+    for label in ("quat/exp/cubic", "matrix/exp/cubic", "euler/rk4/cubic"):
+        assert label in proc.stdout
+    assert "least drift:" in proc.stdout
