@@ -11,7 +11,10 @@ mkdir -p "$out/expected"
   --param axis=0.2,-0.4,1 --param rate_rad_s=1.5
 "${imuprop[@]}" simulate coning -o "$out/coning.csv" --rate 200 --duration 5
 "${imuprop[@]}" simulate euler-sine -o "$out/euler_sine.csv" --rate 200 --duration 10
-"${imuprop[@]}" simulate gimbal-pass -o "$out/gimbal_pass.csv" --rate 200 --duration 9
+# Pitch sweeps through 90° at 60 °/s, halfway between two samples: the Euler-rate ODE's 1/cos(pitch)
+# makes that run depart from the truth by degrees, while the quaternion run stays exact.
+"${imuprop[@]}" simulate gimbal-pass -o "$out/gimbal_pass.csv" --rate 100 --duration 5 \
+  --param pitch_rate_deg_s=60 --param cross_s=2.505
 "${imuprop[@]}" simulate euler-sine -o "$out/biased_still_start.csv" --rate 200 --duration 12 \
   --param still_s=2 --param bias_rad_s=0.004,-0.011,0.0075 --param noise_rad_s=0.002 --param seed=7
 # The coning log again in the two robot containers, for the bag and MCAP quick start

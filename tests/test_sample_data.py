@@ -15,6 +15,7 @@ import pytest
 
 import imuprop
 from imuprop import so3
+from imuprop.pipeline import run
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLE = ROOT / "sample_data"
@@ -131,3 +132,22 @@ def test_the_first_command_runs_the_main_job_on_a_bundled_log() -> None:
     for label in ("quat/exp/cubic", "matrix/exp/cubic", "euler/rk4/cubic"):
         assert label in proc.stdout
     assert "least drift:" in proc.stdout
+
+
+def test_gimbal_pass_shows_the_euler_run_departing_where_the_readme_says() -> None:
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    assert "the Euler-rate run departs from the truth by 3.3°" in readme
+    stream = imuprop.read(SAMPLE / "gimbal_pass.csv")
+    result = run(stream, runs=["quat", "euler"])
+    quat, euler = result.runs
+    assert quat.result.drift is not None
+    assert euler.result.drift is not None
+    assert quat.result.drift.max_deg < 1e-6
+    assert euler.result.drift.max_deg == pytest.approx(3.3, abs=0.05)
+    (lock,) = [e for e in euler.trajectory.events if e.kind == "gimbal_lock"]
+    err = euler.error_deg
+    assert err is not None
+    t = euler.trajectory.t_ns
+    # The departure happens at the pass through pitch 90°: nothing before it, degrees after it.
+    assert np.nanmax(err[t < lock.t0_ns]) < 1e-4
+    assert np.nanmin(err[t > lock.t1_ns]) > 1.0
