@@ -55,7 +55,7 @@ def test_the_report_records_the_timing_policy(tmp_path: Path, log: Path) -> None
     assert _compare(log, "--runs", "quat", "--report", default).exit_code == 0
     res = _compare(
         log, "--runs", "quat", "--report", chosen, "--gap-factor", "3", "--on-gap", "split",
-        "--on-duplicate", "average", "--on-nonfinite", "error", "--on-backwards", "drop",
+        "--on-duplicate", "average", "--on-nonfinite", "error", "--on-backwards", "drop", "--full-scale", "34.9",
     )  # fmt: skip
     assert res.exit_code == 0, res.output
     from imuprop.options import TimingPolicy
@@ -67,6 +67,7 @@ def test_the_report_records_the_timing_policy(tmp_path: Path, log: Path) -> None
         "on_duplicate": expected.on_duplicate,
         "on_nonfinite": expected.on_nonfinite,
         "on_gap": expected.on_gap,
+        "full_scale_rad_s": None,
     }
     assert json.loads(chosen.read_text())["stream"]["policy"] == {
         "gap_factor": 3.0,
@@ -74,6 +75,7 @@ def test_the_report_records_the_timing_policy(tmp_path: Path, log: Path) -> None
         "on_duplicate": "average",
         "on_nonfinite": "error",
         "on_gap": "split",
+        "full_scale_rad_s": 34.9,
     }
 
 
