@@ -99,7 +99,7 @@ def build_info(
         topic: only this IMU topic (bags, MCAP); default every IMU topic.
         time_source: ``header`` or ``log`` (bags, MCAP); ``None`` is the default, ``header``.
         gap_factor: a gap is an interval above this × the median interval, as
-            for ``integrate``; ``None`` is :class:`~imuprop.options.TimingPolicy`'s default.
+            when integrating; ``None`` is :class:`~imuprop.options.TimingPolicy`'s default.
         full_scale_rad_s: the gyro's full scale in rad/s, for the saturation
             check (``TimingPolicy.full_scale_rad_s``).
         **options: further :class:`~imuprop.readers.ReadOptions` fields (CSV options, ``progress``).
