@@ -404,7 +404,7 @@ def integrate(
     from imuprop import writers
 
     if not outputs and not report_path and not reference_out:
-        raise click.UsageError("expected at least one -o OUT or --report FILE.json")
+        raise click.UsageError("expected at least one -o OUT, --report FILE.json or --reference-out FILE.tum")
     for out in (*outputs, *([report_path] if report_path and report_path != "-" else [])):
         writers.check_output(out, inputs=(log, kw.get("reference")))
     _check_reference_out(reference_out, log, kw)
