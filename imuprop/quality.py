@@ -120,6 +120,8 @@ SATURATION_BAND = 0.02
 CODE_STEP_TOL = 1e-3
 CODE_MIN_LEVELS = 32
 CODE_MIN_BITS = 12
+# The step is read from this many samples spread over the log (every value is then checked against it).
+CODE_SAMPLE = 65_536
 
 # Jitter is reported when more than JITTER_FRACTION of the intervals lie more
 # than JITTER_REL from the median.
@@ -259,19 +261,24 @@ class SaturationRun(NamedTuple):
 def converter_step(magnitudes: FloatArray) -> float | None:
     """The step of the converter behind one axis, when its values show one.
 
+    The step is the smallest spacing of the distinct magnitudes (zero included)
+    among up to ``CODE_SAMPLE`` samples spread over the axis; every magnitude
+    of the axis must then be an integer multiple of it.
+
     Args:
         magnitudes: ``(N,)`` finite |ω| of one axis, rad/s.
 
     Returns:
-        The smallest spacing of the distinct magnitudes (zero included), in
-        rad/s, when every magnitude is an integer multiple of it and there are
-        at least ``CODE_MIN_LEVELS`` of them; else ``None`` (unquantised values).
+        The step in rad/s, when every magnitude is an integer multiple of it and
+        the samples hold at least ``CODE_MIN_LEVELS`` distinct magnitudes; else
+        ``None`` (unquantised values).
     """
-    levels = np.unique(magnitudes[magnitudes > 0])
+    spread = magnitudes[:: max(1, magnitudes.size // CODE_SAMPLE)]
+    levels = np.unique(spread[spread > 0])
     if levels.size < CODE_MIN_LEVELS:
         return None
     step = float(np.min(np.diff(np.concatenate(([0.0], levels)))))
-    codes = levels / step
+    codes = magnitudes / step
     if float(np.max(np.abs(codes - np.round(codes)))) > CODE_STEP_TOL:
         return None
     return step
