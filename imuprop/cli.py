@@ -23,6 +23,7 @@ from imuprop._version import __version__
 from imuprop.errors import ImuPropError
 from imuprop.options import (
     DEFAULT_GIMBAL_MARGIN_DEG,
+    DEFAULT_INCREMENT,
     DEFAULT_METHOD,
     DEFAULT_OMEGA,
     DEFAULT_RENORMALIZE,
@@ -190,13 +191,20 @@ read_options = _stack(
     click.option("--gyro-cols", callback=_triple, help="CSV: the gyro columns X,Y,Z, by name or index."),
     click.option(
         "--gyro-unit",
-        type=click.Choice(["rad/s", "deg/s"]),
-        help="Gyro unit. CSV: when the header does not say. Bags, MCAP (rad/s by ROS convention): deg/s converts.",
+        type=click.Choice(["rad/s", "deg/s", "rad", "deg"]),
+        help="Gyro unit. CSV: when the header does not say (rad or deg for rotation increments). Bags, MCAP "
+        "(rad/s by ROS convention): deg/s converts.",
     ),
     click.option(
         "--time-unit", type=click.Choice(["s", "ms", "us", "ns"]), help="CSV: time unit when the header does not say."
     ),
     click.option("--delimiter", help="CSV delimiter (default: detect , ; tab or whitespace)."),
+    click.option(
+        "--input",
+        type=click.Choice(["rate", "delta-angle"]),
+        help="CSV: the gyro columns hold rates or rotation increments (default: by their names, "
+        "dtheta_x… / delta_angle_x… are increments).",
+    ),
 )
 
 
@@ -231,7 +239,8 @@ integration_options = _stack(
         "--omega",
         type=_choice(OmegaModel),
         default=None,
-        help=f"ω between samples. [default: {DEFAULT_OMEGA}; {default_omega(Solver.FORWARD)} for forward]",
+        help=f"ω between samples: zoh, linear, cubic for rates; delta or coning for rotation increments. "
+        f"[default: {DEFAULT_OMEGA} ({default_omega(Solver.FORWARD)} for forward); {DEFAULT_INCREMENT} for increments]",
     ),
     click.option("--omega-frame", type=_choice(OmegaFrame), default=OmegaFrame.BODY.value, show_default=True),
     click.option("--bias", default="none", show_default=True, help="none, static, fit or X,Y,Z in rad/s."),
@@ -293,6 +302,7 @@ def _read(log: str, kw: dict[str, Any]) -> Any:
         time_unit=kw.get("time_unit"),
         delimiter=kw.get("delimiter"),
         progress=sys.stderr.isatty(),
+        input=kw.get("input"),
     )
 
 
@@ -626,8 +636,20 @@ def info(log: str, json_path: str | None, gap_factor: float | None, full_scale_r
     default=None,
     help="Storage of a ROS 2 bag folder (an OUT without suffix; default sqlite3).",
 )
+@click.option(
+    "--delta-angle",
+    is_flag=True,
+    help="CSV: write rotation increments dtheta_x… (the exact ∫ω dt over each interval) instead of rates.",
+)
 def simulate(
-    motion: str, output: str, *, rate_hz: float, duration_s: float, params: tuple[str, ...], storage: str | None
+    motion: str,
+    output: str,
+    *,
+    rate_hz: float,
+    duration_s: float,
+    params: tuple[str, ...],
+    storage: str | None,
+    delta_angle: bool,
 ) -> None:
     """Write a synthetic log of MOTION with its true orientation beside it."""
     from imuprop import simulate as sim
@@ -648,7 +670,11 @@ def simulate(
         raise click.BadParameter(
             f"applies to a ROS 2 bag folder (OUT without suffix), not {output!r}", param_hint="--storage"
         )
-    path = write_log(output, sim.to_stream(m, source=output), storage=storage or "sqlite3")
+    if delta_angle and Path(output).suffix.lower() != ".csv":
+        raise click.BadParameter(
+            f"writes CSV logs only (Imu messages hold rates), not {output!r}", param_hint="--delta-angle"
+        )
+    path = write_log(output, sim.to_stream(m, source=output, increments=delta_angle), storage=storage or "sqlite3")
     click.echo(f"wrote {path}: {motion}, {len(m)} samples at {rate_hz:g} Hz, {duration_s:g} s")
 
 

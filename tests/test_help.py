@@ -68,7 +68,7 @@ def test_run_options_show_their_defaults() -> None:
     text = " ".join(help_text("integrate", columns=200).split())
     assert "Kinematics ODE. [default: quat]" in text
     assert "[default: exp; rk4 for euler]" in text
-    assert "[default: cubic; zoh for forward]" in text
+    assert "[default: cubic (zoh for forward); coning for increments]" in text
     assert "[default: 5.0]" in text  # --gap-factor, a policy field
 
 
