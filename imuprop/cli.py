@@ -23,7 +23,11 @@ from imuprop._version import __version__
 from imuprop.errors import ImuPropError
 from imuprop.options import (
     DEFAULT_GIMBAL_MARGIN_DEG,
+    DEFAULT_INCREMENT,
+    DEFAULT_METHOD,
+    DEFAULT_OMEGA,
     DEFAULT_RENORMALIZE,
+    DEFAULT_SOLVER,
     AlignMode,
     Method,
     OmegaFrame,
@@ -31,6 +35,8 @@ from imuprop.options import (
     Solver,
     TimeSource,
     TimingPolicy,
+    default_omega,
+    default_solver,
 )
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -102,6 +108,36 @@ class ImuPropGroup(click.Group):
     """The ``imuprop`` group: every command is an :class:`ImuPropCommand`."""
 
     command_class = ImuPropCommand
+
+    def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        """The commands with their whole first sentence, wrapped rather than cut off."""
+        rows = []
+        for name in self.list_commands(ctx):
+            cmd = self.get_command(ctx, name)
+            if cmd is not None and not cmd.hidden:
+                rows.append((name, cmd.get_short_help_str(limit=1_000)))
+        if rows:
+            with formatter.section("Commands"):
+                formatter.write_dl(rows)
+
+
+class SimulateCommand(ImuPropCommand):
+    """``simulate``: its help ends with every motion and its parameters (read only when help is shown)."""
+
+    def format_epilog(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        """The motions, each with its own parameters and their defaults, then the parameters they share."""
+        from imuprop.simulate.motions import COMMON_DEFAULTS, DEFAULT_RAMP_S, MOTIONS
+
+        def spelled(params: Mapping[str, Any]) -> str:
+            return "  ".join(f"{k}={_param_text(v)}" for k, v in params.items())
+
+        with formatter.section("Motions (--param KEY=VALUE, defaults shown)"):
+            formatter.write_dl(
+                [(name, f"{spec.description.rstrip('.')}. {spelled(spec.defaults)}") for name, spec in MOTIONS.items()]
+            )
+        common = {**COMMON_DEFAULTS, "ramp_s": DEFAULT_RAMP_S}
+        with formatter.section("Parameters of every motion"):
+            formatter.write_text(spelled(common))
 
 
 # The reference's reading options, whose flags carry a prefix their library parameters do not.
@@ -183,28 +219,39 @@ read_options = _stack(
 )
 
 
+# Policy fields whose flag is not their name.
+_POLICY_FLAGS = {"full_scale_rad_s": "--full-scale"}
+
+
 def _policy_option(name: str) -> Callable[[F], F]:
     """The click option of one :class:`TimingPolicy` field: its choices, default and help come from the field."""
     f = next(f for f in fields(TimingPolicy) if f.name == name)
     default = f.default
-    kind: Any = float if name == "gap_factor" else _choice(type(default))  # type: ignore[arg-type]
-    shown = default.value if isinstance(default, StrEnum) else default
+    flag = _POLICY_FLAGS.get(name, "--" + name.replace("_", "-"))
+    if not isinstance(default, StrEnum):
+        shown = "" if default is None else f" [default: {default}]"
+        return click.option(flag, name, type=float, default=None, help=f"{f.metadata['help']}{shown}")
     return click.option(
-        "--" + name.replace("_", "-"), type=kind, default=None, help=f"{f.metadata['help']} [default: {shown}]"
+        flag, name, type=_choice(type(default)), default=None, help=f"{f.metadata['help']} [default: {default.value}]"
     )
 
 
 timing_options = _stack(*(_policy_option(f.name) for f in fields(TimingPolicy)))
 
 integration_options = _stack(
-    click.option("--method", type=_choice(Method), default=None, help="Kinematics ODE."),
-    click.option("--solver", type=_choice(Solver), default=None, help="Step of one interval."),
+    click.option("--method", type=_choice(Method), default=None, help=f"Kinematics ODE. [default: {DEFAULT_METHOD}]"),
+    click.option(
+        "--solver",
+        type=_choice(Solver),
+        default=None,
+        help=f"Step of one interval. [default: {DEFAULT_SOLVER}; {default_solver(Method.EULER)} for euler]",
+    ),
     click.option(
         "--omega",
         type=_choice(OmegaModel),
         default=None,
-        help="ω between samples: zoh, linear, cubic [default] for rates; delta or coning [default] for "
-        "rotation increments.",
+        help=f"ω between samples: zoh, linear, cubic for rates; delta or coning for rotation increments. "
+        f"[default: {DEFAULT_OMEGA} ({default_omega(Solver.FORWARD)} for forward); {DEFAULT_INCREMENT} for increments]",
     ),
     click.option("--omega-frame", type=_choice(OmegaFrame), default=OmegaFrame.BODY.value, show_default=True),
     click.option("--bias", default="none", show_default=True, help="none, static, fit or X,Y,Z in rad/s."),
@@ -275,6 +322,13 @@ def _policy(kw: dict[str, Any]) -> TimingPolicy:
     return TimingPolicy.from_options({f.name: kw.get(f.name) for f in fields(TimingPolicy)})
 
 
+def _param_text(value: Any) -> str:
+    """A motion parameter's default as ``--param`` takes it: ``1,0,0`` for a vector."""
+    if isinstance(value, (tuple, list)):
+        return ",".join(_param_text(v) for v in value)
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
 def _param_value(text: str) -> Any:
     """``3`` → 3, ``0.5`` → 0.5, ``1,0,0`` → [1, 0, 0], anything else stays text."""
     parts = [p.strip() for p in text.split(",")]
@@ -336,7 +390,10 @@ def _pipeline(log: str, kw: dict[str, Any], runs: list[Any]) -> Any:
     )
 
 
-@click.group(cls=ImuPropGroup, context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 110})
+@click.group(
+    cls=ImuPropGroup,
+    context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100, "show_default": True},
+)
 @click.version_option(__version__, prog_name="imuprop")
 def cli() -> None:
     """Turn recorded gyroscope streams into orientation, and say how far it drifts."""
@@ -351,19 +408,30 @@ def cli() -> None:
     type=click.Path(dir_okay=False, allow_dash=True, path_type=str),
     help="Also write the JSON report (- for stdout).",
 )
+@click.option(
+    "--reference-out",
+    "reference_out",
+    type=click.Path(dir_okay=False, path_type=str),
+    help="Also write the reference as associated with the run (.tum or .csv): the run's stamps where drift is "
+    "measured, for evo_ape tum REF.tum RUN.tum.",
+)
 @read_options
 @timing_options
 @integration_options
 @reference_options
-def integrate(log: str, outputs: tuple[str, ...], report_path: str | None, **kw: Any) -> None:
+def integrate(
+    log: str, outputs: tuple[str, ...], report_path: str | None, reference_out: str | None, **kw: Any
+) -> None:
     """Integrate one run and write it (.csv .tum .parquet .json .rrd)."""
     from imuprop import writers
 
-    if not outputs and not report_path:
-        raise click.UsageError("expected at least one -o OUT or --report FILE.json")
+    if not outputs and not report_path and not reference_out:
+        raise click.UsageError("expected at least one -o OUT, --report FILE.json or --reference-out FILE.tum")
     for out in (*outputs, *([report_path] if report_path and report_path != "-" else [])):
         writers.check_output(out, inputs=(log, kw.get("reference")))
+    _check_reference_out(reference_out, log, kw)
     result = _pipeline(log, kw, [_run_spec(kw)])
+    _write_reference_out(reference_out, result)
     for out in outputs:
         for path in writers.write(out, result):
             click.echo(f"wrote {path}", err=True)
@@ -372,6 +440,24 @@ def integrate(log: str, outputs: tuple[str, ...], report_path: str | None, **kw:
     from imuprop.textreport import format_integrate
 
     click.echo(spell_flags(format_integrate(result), _flags(_REFERENCE_FLAGS)), err=report_path == "-")
+
+
+def _check_reference_out(reference_out: str | None, log: str, kw: dict[str, Any]) -> None:
+    from imuprop import writers
+    from imuprop.writers.associated import SUFFIXES
+
+    if reference_out:
+        writers.check_output(
+            reference_out, inputs=(log, kw.get("reference")), suffixes=SUFFIXES, option="--reference-out"
+        )
+
+
+def _write_reference_out(reference_out: str | None, result: Any) -> None:
+    """Write the associated reference first: a run without one fails before any other file is written."""
+    from imuprop import writers
+
+    if reference_out:
+        click.echo(f"wrote {writers.write_reference(reference_out, result)}", err=True)
 
 
 def _write_report(report_path: str, result: Any) -> None:
@@ -401,11 +487,19 @@ def _write_report(report_path: str, result: Any) -> None:
     help="Write the JSON report (- for stdout, the table then goes to stderr).",
 )
 @click.option("--rrd", "rrd_path", type=click.Path(dir_okay=False, path_type=str), help="Write a Rerun recording.")
+@click.option(
+    "--reference-out",
+    "reference_out",
+    type=click.Path(dir_okay=False, path_type=str),
+    help="Write the reference as associated with the runs (.tum or .csv), for evo_ape against their TUM files.",
+)
 @read_options
 @timing_options
 @integration_options
 @reference_options
-def compare(log: str, runs: str, report_path: str | None, rrd_path: str | None, **kw: Any) -> None:
+def compare(
+    log: str, runs: str, report_path: str | None, rrd_path: str | None, reference_out: str | None, **kw: Any
+) -> None:
     """Run several integrations of LOG side by side and print how far each drifts."""
     from imuprop import writers
     from imuprop.options import parse_runs
@@ -421,8 +515,10 @@ def compare(log: str, runs: str, report_path: str | None, rrd_path: str | None, 
     for out in (report_path, rrd_path):
         if out and out != "-":
             writers.check_output(out, inputs=(log, kw.get("reference")))
+    _check_reference_out(reference_out, log, kw)
     specs = list(parse_runs(runs))
     result = _pipeline(log, kw, specs)
+    _write_reference_out(reference_out, result)
     click.echo(spell_flags(format_compare(result.report), _flags(_REFERENCE_FLAGS)), err=report_path == "-")
     if report_path:
         _write_report(report_path, result)
@@ -505,8 +601,9 @@ def view(log: str, runs: str | None, **kw: Any) -> None:
 @click.option(
     "--gap-factor", type=float, default=None, help="A gap is dt above this × the median dt [default: 5], as integrate."
 )
+@_policy_option("full_scale_rad_s")
 @read_options
-def info(log: str, json_path: str | None, gap_factor: float | None, **kw: Any) -> None:
+def info(log: str, json_path: str | None, gap_factor: float | None, full_scale_rad_s: float | None, **kw: Any) -> None:
     """What is in LOG: topics, types and counts; for each IMU stream its rate, gaps and |ω| range."""
     from imuprop import writers
     from imuprop.info import build_info, render
@@ -520,6 +617,7 @@ def info(log: str, json_path: str | None, gap_factor: float | None, **kw: Any) -
         topic=kw.get("topic"),
         time_source=kw["time_source"],
         gap_factor=gap_factor,
+        full_scale_rad_s=full_scale_rad_s,
         progress=sys.stderr.isatty(),
         **options,
     )
@@ -536,7 +634,7 @@ def info(log: str, json_path: str | None, gap_factor: float | None, **kw: Any) -
         raise click.ClickException(f"{json_path}: cannot write the JSON: {exc.strerror or exc}") from None
 
 
-@cli.command()
+@cli.command(cls=SimulateCommand)
 @click.argument("motion")
 @click.option(
     "-o", "--output", required=True, type=click.Path(path_type=str), help=".csv, .bag, .mcap or a ROS 2 bag folder."

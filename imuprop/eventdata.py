@@ -81,11 +81,17 @@ class ImplausibleData(Common):
 
 
 class SaturationData(Common):
-    """``saturation``: axis ``axis`` (``x``/``y``/``z``) pinned at ``value_rad_s``, full scale ``level_rad_s``."""
+    """``saturation``: axis ``axis`` (``x``/``y``/``z``) pinned at ``value_rad_s``, full scale ``level_rad_s``.
+
+    ``full_scale_from`` says how the full scale is known: ``given``, ``codes``
+    (the converter's last code) or ``held`` (the largest value, held over
+    consecutive samples); see :func:`imuprop.quality.saturation_runs`.
+    """
 
     index: int
     axis: str
     level_rad_s: float
+    full_scale_from: str
     value_rad_s: float
 
 
