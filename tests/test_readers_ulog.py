@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 from numpy.typing import NDArray
-from ulog_bytes import SENSOR_COMBINED, SENSOR_GYRO, VEHICLE_ATTITUDE, ULogBuilder
+from ulog_bytes import SENSOR_COMBINED, SENSOR_GYRO, VEHICLE_ATTITUDE, VEHICLE_IMU, ULogBuilder
 
 import imuprop
 from imuprop.cli import cli
@@ -287,3 +287,32 @@ def test_info_shows_the_release_version(tmp_path: Path) -> None:
     code, out = run_cli("info", str(b.write(tmp_path / "r.ulg")), "--json", "-")
     assert code == 0, out
     assert json.loads(out)["log_info"] == {"hardware": "PX4_FMU_V5", "software release": "v1.14.2"}
+
+
+def test_vehicle_imu_delta_angles_are_integrated_as_increments(tmp_path: Path) -> None:
+    """vehicle_imu holds ∫ω dt over delta_angle_dt: read as increments, with the coning correction by default."""
+    from imuprop import simulate as sim
+
+    m = sim.motion("coning", rate_hz=250.0, duration_s=4.0, half_angle_deg=20.0, coning_rate_rad_s=10.0)
+    dtheta = sim.delta_angles(m).astype(np.float32)
+    t_us = 1_000_000 + (m.t_ns - m.t_ns[0]) // 1000
+    b = ULogBuilder()
+    b.format("vehicle_imu", VEHICLE_IMU)
+    b.format("vehicle_attitude", VEHICLE_ATTITUDE)
+    b.subscribe("vehicle_imu", 0, 0, VEHICLE_IMU)
+    b.subscribe("vehicle_attitude", 0, 1, VEHICLE_ATTITUDE)
+    for k in range(len(m)):
+        b.sample(0, int(t_us[k]) + 300, int(t_us[k]), *dtheta[k], 0.0, 0.0, -0.04, 4000, 4000)
+        b.sample(1, int(t_us[k]), *m.quat_wxyz[k])  # the attitude of the sample instant
+    log = b.write(tmp_path / "imu.ulg")
+    stream = imuprop.read(log, time_source="header")
+    assert stream.topic == "vehicle_imu"
+    assert stream.dtheta_b is not None
+    np.testing.assert_array_equal(stream.dtheta_b, dtheta.astype(np.float64))
+    np.testing.assert_array_equal(stream.t_ns, t_us * 1000)
+    np.testing.assert_allclose(stream.omega_b, dtheta / 4e-3, rtol=1e-6)  # over the stated delta_angle_dt
+    code, out = run_cli("compare", str(log), "--time-source", "header", "--runs", "quat/exp/delta,quat/exp/coning")
+    assert code == 0, out
+    final = {line.split()[0]: float(line.split()[1]) for line in out.splitlines() if line.startswith("quat/")}
+    assert final["quat/exp/delta"] > 0.02
+    assert final["quat/exp/coning"] < final["quat/exp/delta"] / 100

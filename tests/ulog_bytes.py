@@ -16,7 +16,10 @@ from collections.abc import Sequence
 from pathlib import Path
 
 MAGIC = b"ULog\x01\x12\x35"
-_CODES = {"uint64_t": "Q", "int64_t": "q", "uint32_t": "I", "int32_t": "i", "float": "f", "double": "d", "uint8_t": "B"}
+_CODES = {
+    "uint64_t": "Q", "int64_t": "q", "uint32_t": "I", "uint16_t": "H", "int32_t": "i",
+    "float": "f", "double": "d", "uint8_t": "B",
+}  # fmt: skip
 
 
 def message(kind: str, payload: bytes) -> bytes:
@@ -89,3 +92,11 @@ SENSOR_GYRO = [
 ]
 SENSOR_COMBINED = [("uint64_t", "timestamp"), ("float[3]", "gyro_rad"), ("float", "gyro_integral_dt")]
 VEHICLE_ATTITUDE = [("uint64_t", "timestamp"), ("float[4]", "q")]
+VEHICLE_IMU = [
+    ("uint64_t", "timestamp"),
+    ("uint64_t", "timestamp_sample"),
+    ("float[3]", "delta_angle"),
+    ("float[3]", "delta_velocity"),
+    ("uint16_t", "delta_angle_dt"),
+    ("uint16_t", "delta_velocity_dt"),
+]

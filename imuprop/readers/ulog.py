@@ -2,7 +2,9 @@
 
 Gyro topics: ``sensor_combined`` (``gyro_rad[0..2]``), ``sensor_gyro`` (``x, y,
 z``, one stream per instance) and ``vehicle_angular_velocity`` (``xyz[0..2]``),
-all rad/s in the body FRD frame. A topic with several instances is named
+all rad/s in the body FRD frame, and ``vehicle_imu``, whose ``delta_angle[0..2]``
+are rotation increments in rad (``GyroStream.dtheta_b``: integrated as increments,
+never as rates; its ``omega_b`` is each increment over its ``delta_angle_dt``). A topic with several instances is named
 ``NAME:INSTANCE`` (``sensor_gyro:1``); ``NAME`` alone is instance 0 when it is
 the only one. Without ``topic``, ``sensor_combined`` is read (PX4's primary
 gyro at sensor rate), else the only gyro topic holding data.
@@ -31,7 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from imuprop.errors import ConfigError, InputError
-from imuprop.model import Event, GyroStream, OrientationSeries
+from imuprop.model import Event, GyroStream, OrientationSeries, mean_rates
 from imuprop.readers.assemble import check_time_source
 from imuprop.readers.container import TopicInfo, topic_line
 from imuprop.readers.events import damage_event, on_stream_clock
@@ -49,7 +51,10 @@ GYRO_FIELDS = {
     "sensor_combined": ("gyro_rad[0]", "gyro_rad[1]", "gyro_rad[2]"),
     "sensor_gyro": ("x", "y", "z"),
     "vehicle_angular_velocity": ("xyz[0]", "xyz[1]", "xyz[2]"),
+    "vehicle_imu": ("delta_angle[0]", "delta_angle[1]", "delta_angle[2]"),
 }
+#: Topics whose gyro fields are rotation increments (rad over ``delta_angle_dt`` µs), not rates.
+INCREMENT_TOPICS = {"vehicle_imu": "delta_angle_dt"}
 ACCEL_FIELDS = {"sensor_combined": ("accelerometer_m_s2[0]", "accelerometer_m_s2[1]", "accelerometer_m_s2[2]")}
 #: The topic read when none is named and it holds data.
 PREFERRED = "sensor_combined"
@@ -350,14 +355,15 @@ def read(path: Path, options: ReadOptions) -> GyroStream:
         raise InputError(
             f"{source}: topic {chosen.name}: expected gyro fields {', '.join(fields)}, found {', '.join(chosen.data)}"
         )
-    omega = np.stack([chosen.data[f].astype(np.float64) for f in fields], axis=1)
+    omega, dtheta = _gyro(chosen, fields, t_ns)
     accel_fields = [f for f in ACCEL_FIELDS.get(chosen.topic, ()) if f in chosen.data]
     accel = (
         np.stack([chosen.data[f].astype(np.float64) for f in accel_fields], axis=1) if len(accel_fields) == 3 else None
     )
     events = on_stream_clock(_events(source, log, marks, cut), logged, t_ns)
     meta = {
-        "gyro_unit": "rad/s",
+        "gyro_input": "rate" if dtheta is None else "delta-angle",
+        "gyro_unit": "rad/s" if dtheta is None else "rad",
         "gyro_unit_from": "convention",
         "gyro_fields": list(GYRO_FIELDS[chosen.topic]),
         "instance": chosen.instance,
@@ -377,7 +383,26 @@ def read(path: Path, options: ReadOptions) -> GyroStream:
         alt_t_ns=alt,
         events=tuple(events),
         meta=meta,
+        dtheta_b=dtheta,
     )
+
+
+def _gyro(d: _Dataset, fields: Sequence[str], t_ns: _I64) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
+    """``omega_b`` and, for an increment topic, ``dtheta_b`` (rad), from the dataset's gyro fields.
+
+    An increment's rate is the increment over the interval the sensor states
+    (``delta_angle_dt``, µs); where that is missing or zero, over the stamps' interval.
+    """
+    values = np.stack([d.data[f].astype(np.float64) for f in fields], axis=1)
+    dt_field = INCREMENT_TOPICS.get(d.topic)
+    if dt_field is None:
+        return values, None
+    omega = mean_rates(t_ns, values)
+    if dt_field in d.data:
+        dt_s = d.data[dt_field].astype(np.float64) * 1e-6
+        stated = dt_s > 0
+        omega[stated] = values[stated] / dt_s[stated, None]
+    return omega, values
 
 
 def read_orientation(path: Path, topic: str, options: ReadOptions) -> OrientationSeries:
