@@ -23,7 +23,16 @@ from numpy.typing import ArrayLike, NDArray
 from imuprop import so3
 from imuprop.errors import ConfigError, InputError, ReferenceDataError
 from imuprop.model import BiasInfo, GyroStream
-from imuprop.options import DEFAULT_METHOD, DEFAULT_OMEGA, DEFAULT_SOLVER, BiasMode, OmegaFrame, RunSpec, parse_bias
+from imuprop.options import (
+    DEFAULT_METHOD,
+    DEFAULT_OMEGA,
+    DEFAULT_SOLVER,
+    BiasMode,
+    OmegaFrame,
+    RunSpec,
+    for_increments,
+    parse_bias,
+)
 from imuprop.progress import Progress
 from imuprop.reference import Alignment
 from imuprop.segments import integrate_segments
@@ -303,10 +312,11 @@ def fit_bias(
         raise ReferenceDataError(
             f"{stream.source}: bias='fit': expected at least 2 reference samples inside the gyro span, found {n_ok}"
         )
-    q0 = np.asarray(initial_wxyz, dtype=np.float64)
+    q0, spec = np.asarray(initial_wxyz, dtype=np.float64), RunSpec(method, solver, omega)
+    spec = spec if stream.dtheta_b is None else for_increments((spec,))[0]
     pieces = [slice(0, len(stream))] if parts is None else parts
     bar = Progress(4 * max_iterations + 1, "fitting the bias", enabled=progress)
-    fit = _FitResidual(stream, pieces, q0, reference_wxyz, ok, RunSpec(method, solver, omega), omega_frame, bar)
+    fit = _FitResidual(stream, pieces, q0, reference_wxyz, ok, spec, omega_frame, bar)
     b0 = (
         _rate_initial_guess(stream.t_ns, stream.omega_b, reference_wxyz, omega_frame)
         if start_rad_s is None

@@ -40,6 +40,7 @@ from imuprop.options import (
     OmegaFrame,
     RunSpec,
     TimingPolicy,
+    for_increments,
     run_specs,
 )
 from imuprop.progress import Stopwatch
@@ -53,7 +54,9 @@ class PipelineResult:
 
     ``stream`` is the repaired stream the runs were integrated over: with
     ``align="initial"`` it starts at the first sample the reference covers.
-    ``reference_wxyz`` is the reference at its samples (NaN where it has none).
+    ``reference_wxyz`` is the reference at its samples (NaN where it has none);
+    ``drift_mask`` the samples drift is measured at for a sparse reference
+    (``None``: wherever the reference has a value).
     """
 
     stream: GyroStream
@@ -62,6 +65,7 @@ class PipelineResult:
     reference_wxyz: FloatArray | None
     bias_rad_s: FloatArray
     report: Report
+    drift_mask: NDArray[np.bool_] | None = None
 
 
 def run(
@@ -114,6 +118,8 @@ def run(
         ConfigError: contradicting or unknown options.
     """
     specs = run_specs(runs)
+    if stream.dtheta_b is not None:
+        specs = for_increments(specs)
     pol = policy if isinstance(policy, TimingPolicy) else TimingPolicy.from_options(dict(policy or {}))
     watch = stopwatch if stopwatch is not None else Stopwatch()
     with watch.stage("reference"):
@@ -138,7 +144,9 @@ def run(
     with watch.stage("report"):
         built = report.build(stream, prepared, alignment, bias_info, scoring)
     built = dataclasses.replace(built, timings_s=dict(watch.seconds))
-    return PipelineResult(alignment.work, scoring.runs, ref, alignment.reference_wxyz, bias_rad_s, built)
+    return PipelineResult(
+        alignment.work, scoring.runs, ref, alignment.reference_wxyz, bias_rad_s, built, alignment.drift_mask
+    )
 
 
 def _integrate_run(

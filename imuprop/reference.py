@@ -35,6 +35,7 @@ Association and alignment (the pipeline's ``align`` stage, :func:`align`):
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from contextlib import closing
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -47,7 +48,7 @@ from imuprop.errors import ConfigError, InputError, ReferenceDataError, UnitsErr
 from imuprop.model import GyroStream, OrientationSeries, ReferenceInfo
 from imuprop.options import AlignMode, check_time_offset_ns, choice, parse_initial
 from imuprop.quality import take
-from imuprop.readers import find_reader, tabular
+from imuprop.readers import compressed, find_reader, tabular
 
 FloatArray = NDArray[np.float64]
 _INT64 = np.iinfo(np.int64)
@@ -61,8 +62,8 @@ _NS_MAGNITUDE = 10**17
 
 def _first_data_fields(path: Path) -> list[str]:
     """Fields of the first line that is neither blank nor a ``#`` comment (whitespace-split)."""
-    with path.open(encoding="utf-8", errors="replace") as fh:
-        for line in fh:
+    with closing(compressed.text_lines(path)) as lines:
+        for line in lines:
             text = line.strip()
             if text and not text.startswith("#"):
                 return text.split()
@@ -70,7 +71,7 @@ def _first_data_fields(path: Path) -> list[str]:
 
 
 def _is_tum(path: Path, header: tabular.TableHeader) -> bool:
-    if path.suffix.lower() == ".tum":
+    if compressed.plain_suffix(path) == ".tum":
         return True
     if header.delimiter not in (None, "\t"):
         return False
@@ -88,7 +89,7 @@ def _tum_header(path: Path) -> tabular.TableHeader:
 
 def _time_unit(header: tabular.TableHeader, col: tabular.Column, text: np.ndarray, option: str | None) -> str:
     """The time column's unit: header, option, or ns for integer epoch stamps (EuRoC writes ``#timestamp``)."""
-    if col.unit is not None or option is not None:
+    if col.unit is not None or option is not None or tabular.layout_time_unit(header, col) is not None:
         return tabular.resolve_time_unit(header, col, option)
     sample = text[: min(text.size, 1000)]
     if sample.size and all(v.isdigit() for v in sample) and int(sample[0]) >= _NS_MAGNITUDE:
@@ -158,6 +159,8 @@ def read_reference_file(
     if text[0].size == 0:
         raise ReferenceDataError(f"{p}: expected reference rows, found none")
     unit = "s" if fmt == "tum" and time_unit is None else _time_unit(header, tcol, text[0], time_unit)
+    if fmt == "csv" and time_unit is None:
+        tabular.check_layout_time(header, tcol, text[0], unit)
     t_ns = tabular.parse_time_ns(text[0], unit, p, tcol.name)
     names = [c.name for c in qcols]
     series = tabular.orientation_from_columns(t_ns, text[1:], p, names, source=str(p))
@@ -255,7 +258,7 @@ def load_reference(
         )
     if path.is_file() and stream_format(path) == "csv":
         return read_reference_file(path, cols=cols, time_col=time_col, time_unit=time_unit)
-    if log is not None and stream_format(Path(log)) in ("ros1", "ros2", "mcap") and not path.exists():
+    if log is not None and stream_format(Path(log)) in ("ros1", "ros2", "mcap", "ulog") and not path.exists():
         from imuprop.readers import read_orientation_topic
 
         return read_orientation_topic(log, text, **dict(topic_options or {}))
@@ -268,8 +271,8 @@ def load_reference(
 
 
 def stream_format(path: Path) -> str:
-    """``csv`` for any table (``.tum`` included), else the registry's format of a log."""
-    if path.suffix.lower() == ".tum":
+    """``csv`` for any table (``.tum`` and compressed ones included), else the registry's format of a log."""
+    if compressed.plain_suffix(path) == ".tum":
         return "csv"
     try:
         return find_reader(path).format
