@@ -778,7 +778,7 @@ def orientation_from_columns(
         return None
     every = bool(finite.all())
     if every and (t_ns.size < 2 or bool(np.all(t_ns[1:] > t_ns[:-1]))):  # the common case: nothing to drop
-        norm = np.sqrt(np.einsum("ij,ij->i", quat, quat))
+        norm = np.linalg.norm(quat, axis=1)
         _check_unit(norm, np.arange(norm.size), path, names)
         quat /= norm[:, None]
         return OrientationSeries(t_ns, quat, source=source)
