@@ -130,6 +130,7 @@ def _report(tmp_path: Path, log: Path, ref: Path, name: str) -> dict[str, object
     report["reference"].pop("source")
     for run in report["runs"]:
         run.pop("samples_per_s")  # a speed, measured
+    report.pop("timings_s")  # times, measured
     return report  # type: ignore[no-any-return]
 
 
