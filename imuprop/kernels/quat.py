@@ -128,37 +128,6 @@ def _step(
     return qw, qx, qy, qz, n2
 
 
-@inline
-def _unit_step(
-    q: tuple[float, float, float, float], inc: FloatArray, j: int, frame: int, k: int,
-    out_q: FloatArray, out_norm_err: FloatArray,
-) -> tuple[float, float, float, float]:  # fmt: skip
-    """:func:`_step`, re-normalised and written at row k."""
-    qw, qx, qy, qz, n2 = _step(q, inc, j, frame, k, out_norm_err)
-    f = inv_sqrt(n2)
-    qw, qx, qy, qz = qw * f, qx * f, qy * f, qz * f
-    out_q[k, 0], out_q[k, 1], out_q[k, 2], out_q[k, 3] = qw, qx, qy, qz
-    return qw, qx, qy, qz
-
-
-# Independent partial products of one block, stepped side by side: one product alone waits on the latency
-# of each multiply, four keep the multipliers busy.
-_CHAINS = 4
-
-
-@inline
-def _fix_up(s: tuple[float, float, float, float], j0: int, j1: int, frame: int, k0: int, out_q: FloatArray) -> None:
-    """Rows of steps [j0, j1), partial products from the identity, turned into states: s ⊗ P (body), P ⊗ s."""
-    sw, sx, sy, sz = s
-    for j in range(j0, j1):
-        k = k0 + j + 1
-        pw, px, py, pz = out_q[k, 0], out_q[k, 1], out_q[k, 2], out_q[k, 3]
-        if frame == BODY:
-            out_q[k, 0], out_q[k, 1], out_q[k, 2], out_q[k, 3] = qmul(sw, sx, sy, sz, pw, px, py, pz)
-        else:
-            out_q[k, 0], out_q[k, 1], out_q[k, 2], out_q[k, 3] = qmul(pw, px, py, pz, sw, sx, sy, sz)
-
-
 @jit
 def chain(
     inc: FloatArray, n: int, frame: int, every: int, left: int, state: FloatArray, k0: int,
@@ -166,11 +135,10 @@ def chain(
 ) -> int:  # fmt: skip
     """The running product over one block: q ← q ⊗ E_j (body) or E_j ⊗ q (world), j < n.
 
-    Re-normalised after every step (``every`` = 1), the block is split into
-    four runs of steps whose products are taken side by side, the first from
-    the state, the others from the identity, and then joined by one multiply
-    per sample (re-normalisation commutes with the product). Otherwise the
-    countdown is followed step by step.
+    One product is bound by the latency of a multiply. Four partial products
+    of a block interleaved in one loop and joined by one multiply per sample
+    measured 1.6 times as fast here, but took 2.6 s more CPU to compile: about
+    6 ns a sample against seconds on every first run, so the product stays one.
 
     Args:
         inc: ``(B, 4)`` the block's increments.
@@ -187,24 +155,6 @@ def chain(
         The countdown after the block.
     """
     q = (state[0], state[1], state[2], state[3])
-    if every == 1 and n >= 16 * _CHAINS:
-        size = n // _CHAINS
-        one = (1.0, 0.0, 0.0, 0.0)
-        p1, p2, p3 = one, one, one
-        for i in range(size):
-            q = _unit_step(q, inc, i, frame, k0 + i + 1, out_q, out_norm_err)
-            p1 = _unit_step(p1, inc, size + i, frame, k0 + size + i + 1, out_q, out_norm_err)
-            p2 = _unit_step(p2, inc, 2 * size + i, frame, k0 + 2 * size + i + 1, out_q, out_norm_err)
-            p3 = _unit_step(p3, inc, 3 * size + i, frame, k0 + 3 * size + i + 1, out_q, out_norm_err)
-        for j in range(_CHAINS * size, n):
-            p3 = _unit_step(p3, inc, j, frame, k0 + j + 1, out_q, out_norm_err)
-        for c in range(1, _CHAINS):
-            last = k0 + c * size
-            _fix_up((out_q[last, 0], out_q[last, 1], out_q[last, 2], out_q[last, 3]),
-                    c * size, n if c == _CHAINS - 1 else (c + 1) * size, frame, k0, out_q)  # fmt: skip
-        last = k0 + n
-        state[0], state[1], state[2], state[3] = out_q[last, 0], out_q[last, 1], out_q[last, 2], out_q[last, 3]
-        return left
     for j in range(n):
         k = k0 + j + 1
         qw, qx, qy, qz, n2 = _step(q, inc, j, frame, k, out_norm_err)
