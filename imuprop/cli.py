@@ -6,6 +6,7 @@ stderr, no traceback); 2 bad usage (click's own).
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import re
@@ -32,6 +33,7 @@ from imuprop.options import (
     TimeSource,
     TimingPolicy,
 )
+from imuprop.outputs import atomic_write_text, check_outputs
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -100,6 +102,27 @@ def _named(**aliases: str) -> Iterator[None]:
         yield
     except ImuPropError as exc:
         raise _cli_error(exc, aliases) from None
+
+
+def _stream_failure(exc: OSError, err: bool) -> click.ClickException:
+    """A failed write to stdout or stderr as one line; a closed pipe stops further writes to it."""
+    name = "stderr" if err else "stdout"
+    if exc.errno == errno.EPIPE:
+        why = "the reading end of the pipe was closed (broken pipe)"
+        setattr(sys, name, open(os.devnull, "w", encoding="utf-8"))  # noqa: SIM115 - kept for the process's life
+    elif exc.errno == errno.ENOSPC:
+        why = "no space left on the device"
+    else:
+        why = exc.strerror or str(exc)
+    return click.ClickException(f"{name}: cannot write the output: {why}; it is incomplete")
+
+
+def _out(text: str, *, nl: bool = True, err: bool = False) -> None:
+    """``click.echo``, a full disk or a closed pipe being a one-line error rather than a traceback."""
+    try:
+        click.echo(text, nl=nl, err=err)
+    except OSError as exc:
+        raise _stream_failure(exc, err) from None
 
 
 def _choice(enum: type[StrEnum]) -> click.Choice[str]:
@@ -316,17 +339,19 @@ def integrate(log: str, outputs: tuple[str, ...], report_path: str | None, **kw:
 
     if not outputs and not report_path:
         raise click.UsageError("expected at least one -o OUT or --report FILE.json")
-    for out in (*outputs, *([report_path] if report_path and report_path != "-" else [])):
-        writers.check_output(out, inputs=(log, kw.get("reference")))
+    wanted = [(out, tuple(writers.WRITERS), "--output") for out in outputs]
+    if report_path and report_path != "-":
+        wanted.append((report_path, (".json",), "--report"))
+    check_outputs(wanted, inputs=(log, kw.get("reference")))
     result = _pipeline(log, kw, [_run_spec(kw)])
     for out in outputs:
         for path in writers.write(out, result):
-            click.echo(f"wrote {path}", err=True)
+            _out(f"wrote {path}", err=True)
     if report_path:
         _write_report(report_path, result)
     from imuprop.textreport import format_integrate
 
-    click.echo(format_integrate(result), err=report_path == "-")
+    _out(format_integrate(result), err=report_path == "-")
 
 
 def _write_report(report_path: str, result: Any) -> None:
@@ -334,10 +359,10 @@ def _write_report(report_path: str, result: Any) -> None:
     from imuprop.writers.report import dumps
 
     if report_path == "-":
-        click.echo(dumps(result.report), nl=False)
+        _out(dumps(result.report), nl=False)
     else:
         writers.write(report_path, result)
-        click.echo(f"wrote {report_path}", err=True)
+        _out(f"wrote {report_path}", err=True)
 
 
 @cli.command()
@@ -373,17 +398,20 @@ def compare(log: str, runs: str, report_path: str | None, rrd_path: str | None, 
     for out, suffix, option in ((report_path, ".json", "--report"), (rrd_path, ".rrd", "--rrd")):
         if out and out != "-" and not out.lower().endswith(suffix):
             raise click.BadParameter(f"expected a {suffix} file, found {out!r}", param_hint=option)
-    for out in (report_path, rrd_path):
-        if out and out != "-":
-            writers.check_output(out, inputs=(log, kw.get("reference")))
+    wanted = [
+        (out, (suffix,), option)
+        for out, suffix, option in ((report_path, ".json", "--report"), (rrd_path, ".rrd", "--rrd"))
+        if out and out != "-"
+    ]
+    check_outputs(wanted, inputs=(log, kw.get("reference")))
     specs = list(parse_runs(runs))
     result = _pipeline(log, kw, specs)
-    click.echo(format_compare(result.report), err=report_path == "-")
+    _out(format_compare(result.report), err=report_path == "-")
     if report_path:
         _write_report(report_path, result)
     if rrd_path:
         for path in writers.write(rrd_path, result):
-            click.echo(f"wrote {path}", err=True)
+            _out(f"wrote {path}", err=True)
 
 
 @cli.command()
@@ -436,7 +464,7 @@ def view(log: str, runs: str | None, **kw: Any) -> None:
         raise click.UsageError("--at needs --screenshot FILE.png")
     save_to = Path(save_path) if save_path else None
     screenshot = Path(screenshot_path) if screenshot_path else None
-    rerun_view.check_view_outputs(save_to, screenshot, spawn_viewer=spawn)
+    rerun_view.check_view_outputs(save_to, screenshot, spawn_viewer=spawn, inputs=(log, kw.get("reference")))
     if runs is None and any(kw.get(k) for k in ("method", "solver", "omega")):
         specs = [_run_spec(kw)]
     else:
@@ -446,7 +474,7 @@ def view(log: str, runs: str | None, **kw: Any) -> None:
         result, save_to=save_to, spawn_viewer=spawn, screenshot=screenshot, at_s=at_s, max_transforms=max_transforms
     )
     for line in outcome.messages:
-        click.echo(line, err=True)
+        _out(line, err=True)
 
 
 @cli.command()
@@ -463,12 +491,11 @@ def view(log: str, runs: str | None, **kw: Any) -> None:
 @read_options
 def info(log: str, json_path: str | None, gap_factor: float | None, **kw: Any) -> None:
     """What is in LOG: topics, types and counts; for each IMU stream its rate, gaps and |ω| range."""
-    from imuprop import writers
     from imuprop.info import build_info, render
     from imuprop.writers.report import json_safe
 
     if json_path and json_path != "-":
-        writers.check_output(json_path, inputs=(log,), suffixes=(".json",), option="--json")
+        check_outputs([(json_path, (".json",), "--json")], inputs=(log,))
     options = {k: v for k, v in kw.items() if v is not None and k not in ("topic", "time_source")}
     found = build_info(
         log,
@@ -479,16 +506,13 @@ def info(log: str, json_path: str | None, gap_factor: float | None, **kw: Any) -
         **options,
     )
     if json_path is None:
-        click.echo(render(found), nl=False)
+        _out(render(found), nl=False)
         return
     text = json.dumps(json_safe(found), indent=2, allow_nan=False) + "\n"
     if json_path == "-":
-        click.echo(text, nl=False)
+        _out(text, nl=False)
         return
-    try:
-        Path(json_path).write_text(text, encoding="utf-8")
-    except OSError as exc:
-        raise click.ClickException(f"{json_path}: cannot write the JSON: {exc.strerror or exc}") from None
+    atomic_write_text(json_path, text)
 
 
 @cli.command()
@@ -528,12 +552,28 @@ def simulate(
             f"applies to a ROS 2 bag folder (OUT without suffix), not {output!r}", param_hint="--storage"
         )
     path = write_log(output, sim.to_stream(m, source=output), storage=storage or "sqlite3")
-    click.echo(f"wrote {path}: {motion}, {len(m)} samples at {rate_hz:g} Hz, {duration_s:g} s")
+    _out(f"wrote {path}: {motion}, {len(m)} samples at {rate_hz:g} Hz, {duration_s:g} s")
+
+
+def _terminate(signum: int, _frame: Any) -> None:
+    # A SIGTERM unwinds like an interrupt, so an output half written is removed and the old one stays.
+    raise SystemExit(128 + signum)
 
 
 def main() -> None:
     """Console-script entry point."""
-    cli(prog_name="imuprop")
+    import signal
+
+    signal.signal(signal.SIGTERM, _terminate)
+    try:
+        cli(prog_name="imuprop")
+    finally:
+        try:
+            sys.stdout.flush()
+        except OSError as exc:  # what was still buffered when the command ended
+            sys.stdout = open(os.devnull, "w", encoding="utf-8")  # noqa: SIM115
+            click.echo(f"Error: {_stream_failure(exc, err=False).message}", err=True)
+            raise SystemExit(1) from None
 
 
 if __name__ == "__main__":  # pragma: no cover

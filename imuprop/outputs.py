@@ -1,17 +1,72 @@
-"""Output paths checked before any work is done, and the per-run paths of several runs.
+"""Output paths checked before any work is done, atomic writes, and the per-run paths of several runs.
 
-Pure path checks: nothing is written here. The result writers (:mod:`imuprop.writers`)
-and the Rerun recording (:mod:`imuprop.rerun`) both refuse a bad output with these
-before the pipeline runs.
+Every path the tool writes goes through :func:`check_output` (or
+:func:`check_outputs` for all of a command's outputs at once) before the
+pipeline runs: an output may not be an input, by resolved path or by device
+and inode (so neither a symlink nor a hard link to an input gets through),
+may not lie inside a folder that is read (a bag), and may not be named twice.
+
+Every file is then written through :func:`atomic_path` / :func:`atomic_open`:
+into a temporary file in the target's own folder, flushed and fsynced, and
+renamed over the target. A write that fails or is interrupted leaves the
+previous file as it was and no partial file; of two commands writing one path
+at once, the file holds one of them whole.
 """
 
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+import tempfile
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
+from typing import IO
 
 from imuprop.errors import OutputError
+
+#: Files a ROS 2 bag folder holds that are read with it (a storage file given alone has its folder read too).
+_BAG_MARKERS = ("metadata.yaml",)
+
+
+def _inode(path: Path) -> tuple[int, int] | None:
+    """``(st_dev, st_ino)`` of what ``path`` names after symlinks, ``None`` when nothing is there."""
+    try:
+        st = path.stat()
+    except OSError:
+        return None
+    return st.st_dev, st.st_ino
+
+
+def _read_places(given: str | Path) -> list[Path]:
+    """The input itself and, for a file in a bag folder, the folder it is read with."""
+    source = Path(given)
+    places = [source]
+    if source.is_file() and any((source.parent / m).is_file() for m in _BAG_MARKERS):
+        places.append(source.parent)
+    return places
+
+
+def _collides(path: Path, place: Path) -> bool:
+    """Whether writing ``path`` would touch ``place`` (a file read, or a folder read whole)."""
+    target, source = path.resolve(), place.resolve()
+    if target == source or (place.is_dir() and source in target.parents):
+        return True
+    here = _inode(place)
+    if here is None:
+        return False
+    if _inode(path) == here:  # a hard link, or a symlink the resolution above could not see through
+        return True
+    return place.is_dir() and any(_inode(parent) == here for parent in target.parents)
+
+
+def _check_inputs(path: Path, inputs: Sequence[str | Path | None]) -> None:
+    for given in inputs:
+        if given is None or str(given) == "-":
+            continue
+        for place in _read_places(given):
+            if _collides(path, place):
+                what = "the input" if place == Path(given) else f"the bag folder {place} of the input"
+                raise OutputError(f"{path}: refusing to overwrite {what} {given}; choose another output path")
 
 
 def check_output(
@@ -20,34 +75,37 @@ def check_output(
     suffixes: Sequence[str],
     inputs: Sequence[str | Path | None] = (),
     option: str = "the output",
+    taken: Sequence[str | Path] = (),
 ) -> Path:
     """Validate an output path before any work is done.
 
     Args:
         path: the output file.
-        suffixes: the suffixes allowed (lower case, with the dot: ``.rrd``).
+        suffixes: the suffixes allowed (lower case, with the dot: ``.rrd``); empty allows any.
         inputs: files or bag folders the command reads; an output that is one of
-            them, or lies inside one, is refused rather than overwriting data.
+            them (by resolved path, or by device and inode through symlinks and
+            hard links), or lies inside one, is refused rather than overwriting
+            data. A file of a bag folder protects the folder too.
         option: what the path was given for, in the message about a wrong suffix.
+        taken: outputs of the same command already checked; the same file again is refused.
 
     Returns:
         ``path`` as a :class:`~pathlib.Path`.
 
     Raises:
         OutputError: a wrong suffix, a missing folder, a folder where the file
-            should be, no permission to write, or an input in the way.
+            should be, no permission to write, an input in the way, or an
+            output given twice.
     """
     path = Path(path)
-    target = path.resolve()
-    for given in inputs:
-        if given is None:
-            continue
-        source = Path(given).resolve()
-        same_file = target.exists() and source.exists() and os.path.samefile(target, source)  # hard links too
-        if same_file or target == source or source in target.parents:
-            raise OutputError(f"{path}: refusing to overwrite the input {given}; choose another output path")
+    _check_inputs(path, inputs)
+    for other in taken:
+        if Path(other).resolve() == path.resolve() or (
+            _inode(path) is not None and _inode(path) == _inode(Path(other))
+        ):
+            raise OutputError(f"{path}: given twice as an output (also as {other}); each output needs its own path")
     allowed = tuple(suffixes)
-    if path.suffix.lower() not in allowed:
+    if allowed and path.suffix.lower() not in allowed:
         found = path.suffix or "(none)"
         if len(allowed) == 1:
             raise OutputError(f"{path}: expected a {allowed[0]} file for {option}, found suffix {found!r}")
@@ -56,9 +114,102 @@ def check_output(
         raise OutputError(f"{path}: folder {path.parent} does not exist")
     if path.is_dir():
         raise OutputError(f"{path}: expected a file path for {option}, found a folder")
-    if not os.access(path if path.exists() else path.parent, os.W_OK):
+    if path.exists() and not path.is_file():
+        raise OutputError(f"{path}: expected a regular file for {option}, found a special file")
+    if not os.access(path if path.exists() else path.parent, os.W_OK) or not os.access(path.resolve().parent, os.W_OK):
         raise OutputError(f"{path}: cannot write {option}: permission denied")
     return path
+
+
+def check_outputs(
+    outputs: Sequence[tuple[str | Path, Sequence[str], str]],
+    *,
+    inputs: Sequence[str | Path | None] = (),
+) -> list[Path]:
+    """:func:`check_output` over all of a command's outputs: each ``(path, suffixes, option)``.
+
+    Raises:
+        OutputError: as :func:`check_output`, or one file named by two outputs.
+    """
+    checked: list[Path] = []
+    for path, suffixes, option in outputs:
+        checked.append(check_output(path, suffixes=suffixes, inputs=inputs, option=option, taken=checked))
+    return checked
+
+
+def _file_mode(target: Path) -> int:
+    """The permission bits a new file gets (the umask's), or those of the file being replaced."""
+    try:
+        return target.stat().st_mode & 0o7777
+    except OSError:
+        umask = os.umask(0)
+        os.umask(umask)
+        return 0o666 & ~umask
+
+
+def _fsync_dir(folder: Path) -> None:
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+@contextmanager
+def atomic_path(path: str | Path) -> Iterator[Path]:
+    """A temporary path to write ``path``'s content to; renamed over ``path`` when the block succeeds.
+
+    The temporary file lies in the target's folder (after symlinks, so a
+    symlinked output keeps its link) and has the target's suffix. On success it
+    is fsynced and renamed over the target; on any failure, an interrupt
+    included, it is removed and the target is left as it was.
+
+    Raises:
+        OutputError: the folder cannot be written or the file cannot be completed.
+    """
+    target = Path(path).resolve()
+    try:
+        fd, name = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=f".part{target.suffix}", dir=target.parent)
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot write: {exc.strerror or exc}") from None
+    os.close(fd)
+    tmp = Path(name)
+    try:
+        yield tmp
+        os.chmod(tmp, _file_mode(target))
+        with tmp.open("rb+") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, target)
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot write: {exc.strerror or exc}") from None
+    finally:
+        tmp.unlink(missing_ok=True)
+    _fsync_dir(target.parent)
+
+
+@contextmanager
+def atomic_open(path: str | Path, mode: str = "w") -> Iterator[IO[str]]:
+    """``open(path, mode)`` written atomically (see :func:`atomic_path`); text, UTF-8, Unix line ends."""
+    with atomic_path(path) as tmp, tmp.open(mode, encoding="utf-8", newline="") as fh:
+        yield fh
+        fh.flush()
+
+
+def atomic_write_bytes(path: str | Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically (see :func:`atomic_path`)."""
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(data)
+
+
+def atomic_write_text(path: str | Path, text: str) -> None:
+    """Write ``text`` (UTF-8) to ``path`` atomically (see :func:`atomic_path`)."""
+    with atomic_open(path) as fh:
+        fh.write(text)
 
 
 def run_paths(path: Path, labels: list[str]) -> list[Path]:
@@ -72,4 +223,12 @@ def run_paths(path: Path, labels: list[str]) -> list[Path]:
     return [path.with_name(f"{path.stem}.{label.replace('/', '-')}{path.suffix}") for label in labels]
 
 
-__all__ = ["check_output", "run_paths"]
+__all__ = [
+    "atomic_open",
+    "atomic_path",
+    "atomic_write_bytes",
+    "atomic_write_text",
+    "check_output",
+    "check_outputs",
+    "run_paths",
+]

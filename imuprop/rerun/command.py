@@ -8,11 +8,12 @@ what it did in one line each.
 from __future__ import annotations
 
 import tempfile
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from imuprop.outputs import check_output
+from imuprop.outputs import check_outputs
 from imuprop.rerun.layout import MAX_TRANSFORMS
 from imuprop.rerun.recording import save
 from imuprop.rerun.render import screenshot as render_screenshot
@@ -62,15 +63,26 @@ def check_view_outputs(
     screenshot: Path | None = None,
     *,
     spawn_viewer: bool | None = None,
+    inputs: Sequence[str | Path | None] = (),
 ) -> None:
     """Refuse, before any work is done, what :func:`view` could not deliver.
 
+    Args:
+        save_to: the ``.rrd`` to write, if any.
+        screenshot: the PNG to write, if any.
+        spawn_viewer: as :func:`view`.
+        inputs: the files and folders read, never to be written (see :func:`imuprop.outputs.check_output`).
+
     Raises:
-        OutputError: a wrong suffix, a missing folder, or ``spawn_viewer=True`` without a display.
+        OutputError: a wrong suffix, a missing folder, an input in the way, one path
+            for both outputs, or ``spawn_viewer=True`` without a display.
     """
-    for given, suffix, option in ((save_to, ".rrd", "--save"), (screenshot, ".png", "--screenshot")):
-        if given is not None:
-            check_output(given, suffixes=(suffix,), option=option)
+    wanted = [
+        (given, (suffix,), option)
+        for given, suffix, option in ((save_to, ".rrd", "--save"), (screenshot, ".png", "--screenshot"))
+        if given is not None
+    ]
+    check_outputs(wanted, inputs=inputs)
     if spawn_viewer and not display_available():
         raise no_display_error()
 
@@ -112,7 +124,7 @@ def view(
         folder: where the recording goes when nothing else was asked for and there is
             no display (default: the current folder).
     """
-    check_view_outputs(save_to, screenshot, spawn_viewer=spawn_viewer)
+    check_view_outputs(save_to, screenshot, spawn_viewer=spawn_viewer, inputs=(result.stream.source,))
     messages: list[str] = []
     saved: Path | None = None
     if save_to is not None:

@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING
 import rerun as rr
 
 from imuprop.errors import OutputError
-from imuprop.outputs import check_output
+from imuprop.outputs import atomic_path, check_output
 from imuprop.rerun import entities
 from imuprop.rerun.blueprint import blueprint
 from imuprop.rerun.layout import APPLICATION_ID, MAX_TRANSFORMS, REFERENCE, RecordingLayout, decimation, run_names
@@ -109,16 +109,17 @@ def save(
         OutputError: the folder is missing or the file cannot be written.
     """
     path = check_output(path, suffixes=(".rrd",), option="the recording")
-    rec = new_recording(result, recording_id)
-    try:
-        rec.save(path, default_blueprint=blueprint(result))
-        layout = log_result(rec, result, max_transforms=max_transforms)
-        rec.flush()
-    except RuntimeError as exc:  # the SDK reports sink failures (no space, unwritable file) this way
-        raise OutputError(f"{path}: cannot write the recording: {' '.join(str(exc).split())}") from None
-    finally:
-        # Closing the sink writes the file's footer (its chunk manifest).
-        rec.disconnect()
+    with atomic_path(path) as tmp:
+        rec = new_recording(result, recording_id)
+        try:
+            rec.save(tmp, default_blueprint=blueprint(result))
+            layout = log_result(rec, result, max_transforms=max_transforms)
+            rec.flush()
+        except RuntimeError as exc:  # the SDK reports sink failures (no space, unwritable file) this way
+            raise OutputError(f"{path}: cannot write the recording: {' '.join(str(exc).split())}") from None
+        finally:
+            # Closing the sink writes the file's footer (its chunk manifest) before the file is renamed.
+            rec.disconnect()
     return layout
 
 

@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from imuprop.errors import ConfigError, OutputError
+from imuprop.outputs import atomic_write_bytes
 from imuprop.rerun.layout import TIMELINE_ELAPSED
 from imuprop.rerun.viewer import free_port, viewer_command, viewer_env, wait_for_port
 
@@ -218,8 +219,5 @@ def screenshots(
         finally:
             _stop(proc)
     for png, picture in pictures:
-        try:
-            png.write_bytes(picture)
-        except OSError as exc:
-            raise OutputError(f"{png}: cannot write the screenshot: {exc.strerror or exc}") from None
+        atomic_write_bytes(png, picture)
     return shown

@@ -14,6 +14,7 @@ import numpy as np
 
 from imuprop.errors import OutputError
 from imuprop.model import GyroStream
+from imuprop.outputs import atomic_open
 
 CSV_GYRO_HEADER = ["t_ns", "wx_rad_s", "wy_rad_s", "wz_rad_s"]
 CSV_QUAT_HEADER = ["qw", "qx", "qy", "qz"]
@@ -30,7 +31,7 @@ def write_csv_log(path: Path, stream: GyroStream) -> None:
         names += CSV_QUAT_HEADER
         floats.append(ref.quat_wxyz)
     body = np.hstack(floats)
-    with path.open("w", encoding="utf-8", newline="") as fh:
+    with atomic_open(path) as fh:
         fh.write(",".join(names) + "\n")
         for t, row in zip(stream.t_ns.tolist(), body.tolist(), strict=True):
             fh.write(f"{t}," + ",".join(repr(v) for v in row) + "\n")

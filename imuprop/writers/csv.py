@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from imuprop.columns import TrajectoryColumns, columns
+from imuprop.outputs import atomic_open
 from imuprop.writers import run_paths
 
 if TYPE_CHECKING:
@@ -31,7 +32,7 @@ def write_columns(path: Path, cols: TrajectoryColumns) -> None:
     if cols.error_deg is not None:
         names.append("error_deg")
     names += list(cols.numerical)
-    with path.open("w", encoding="utf-8", newline="") as fh:
+    with atomic_open(path) as fh:
         fh.write(",".join(names) + "\n")
         block = 65536
         for start in range(0, cols.t_ns.size, block):

@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from imuprop.columns import columns
+from imuprop.outputs import atomic_path
 from imuprop.writers import run_paths
 
 if TYPE_CHECKING:
@@ -33,5 +34,6 @@ def write(path: Path, result: PipelineResult) -> list[Path]:
         data.update({name: pa.array(values) for name, values in cols.numerical.items()})
         meta = {"method": traj.method, "solver": traj.solver, "omega": traj.omega_model, "frame": "q_ib body->world"}
         table = pa.table(data).replace_schema_metadata({"imuprop": json.dumps(meta)})
-        pq.write_table(table, p)
+        with atomic_path(p) as tmp:
+            pq.write_table(table, tmp)
     return paths

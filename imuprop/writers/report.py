@@ -7,6 +7,8 @@ import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from imuprop.outputs import atomic_write_text
+
 if TYPE_CHECKING:
     from imuprop.model import Report
     from imuprop.pipeline import PipelineResult
@@ -32,5 +34,5 @@ def dumps(report: Report) -> str:
 
 def write(path: Path, result: PipelineResult) -> list[Path]:
     """Write ``result.report``."""
-    path.write_text(dumps(result.report), encoding="utf-8")
+    atomic_write_text(path, dumps(result.report))
     return [path]

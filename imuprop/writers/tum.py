@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from imuprop.columns import format_seconds
+from imuprop.outputs import atomic_open
 from imuprop.writers import run_paths
 
 if TYPE_CHECKING:
@@ -27,7 +28,7 @@ def write(path: Path, result: PipelineResult) -> list[Path]:
         seconds = format_seconds(traj.t_ns)
         q = traj.quat_wxyz
         quat = [np.char.mod("%.17g", q[:, k]) for k in (1, 2, 3, 0)]
-        with p.open("w", encoding="utf-8") as fh:
+        with atomic_open(p) as fh:
             fh.write(f"# imuprop {traj.label}: t_s tx ty tz qx qy qz qw (q_ib, body to world)\n")
             for i, t in enumerate(seconds):
                 fh.write(f"{t} 0 0 0 {quat[0][i]} {quat[1][i]} {quat[2][i]} {quat[3][i]}\n")
