@@ -39,6 +39,9 @@ def _frozen(array: NDArray[Any]) -> NDArray[Any]:
     return view
 
 
+_INT64_MAX = 2**63 - 1
+
+
 def as_time_ns(values: Any, name: str = "t_ns") -> IntArray:
     """Check and freeze a 1-D int64 nanosecond time array.
 
@@ -55,7 +58,15 @@ def as_time_ns(values: Any, name: str = "t_ns") -> IntArray:
         raise InputError(f"{name}: expected a 1-D array of int64 nanoseconds, found shape {array.shape}")
     if array.size and not np.issubdtype(array.dtype, np.integer):
         raise InputError(f"{name}: expected int64 nanoseconds, found dtype {array.dtype}")
-    return _frozen(array.astype(np.int64, copy=False))
+    if array.size and np.issubdtype(array.dtype, np.unsignedinteger) and int(array.max()) > _INT64_MAX:
+        raise InputError(f"{name}: expected stamps within int64 nanoseconds, found {int(array.max())}")
+    array = array.astype(np.int64, copy=False)
+    if array.size and int(array.max()) - int(array.min()) > _INT64_MAX:
+        # Every difference of two stamps must fit int64 too, or dt would wrap.
+        raise InputError(
+            f"{name}: expected stamps spanning less than 2^63 ns, found {int(array.min())}..{int(array.max())}"
+        )
+    return _frozen(array)
 
 
 def as_float_array(values: Any, width: int | None, name: str, length: int | None = None) -> FloatArray:

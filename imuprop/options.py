@@ -11,6 +11,7 @@ that need it, so the command line can build its options without it.
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
 from decimal import ROUND_HALF_UP, Context, Decimal, InvalidOperation
@@ -380,6 +381,8 @@ def parse_initial(initial: str | ArrayLike) -> FloatArray:
 
 # The int64 range, without numpy.
 _INT64_MIN, _INT64_MAX = -(2**63), 2**63 - 1
+#: A decimal number as text: one sign at most, ASCII digits, an exponent of at most four digits.
+_DECIMAL = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d{1,4})?", re.ASCII)
 
 
 def parse_time_offset_ns(text: str) -> int:
@@ -393,8 +396,9 @@ def parse_time_offset_ns(text: str) -> int:
         ConfigError: not a finite number, or outside the int64 nanosecond range
             (the message names ``time_offset``).
     """
+    stripped = str(text).strip()
     try:
-        value = Decimal(str(text).strip())
+        value = Decimal(stripped) if len(stripped) <= 64 and _DECIMAL.fullmatch(stripped) else Decimal("NaN")
     except InvalidOperation:
         value = Decimal("NaN")
     if not value.is_finite():

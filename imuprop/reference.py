@@ -47,7 +47,7 @@ from imuprop.errors import ConfigError, InputError, ReferenceDataError, UnitsErr
 from imuprop.model import GyroStream, OrientationSeries, ReferenceInfo
 from imuprop.options import AlignMode, check_time_offset_ns, choice, parse_initial
 from imuprop.quality import take
-from imuprop.readers import find_reader, tabular
+from imuprop.readers import find_reader, stamps, tabular
 
 FloatArray = NDArray[np.float64]
 _INT64 = np.iinfo(np.int64)
@@ -158,7 +158,7 @@ def read_reference_file(
     if text[0].size == 0:
         raise ReferenceDataError(f"{p}: expected reference rows, found none")
     unit = "s" if fmt == "tum" and time_unit is None else _time_unit(header, tcol, text[0], time_unit)
-    t_ns = tabular.parse_time_ns(text[0], unit, p, tcol.name)
+    t_ns = stamps.parse_time_ns(text[0], unit, p, tcol.name)
     names = [c.name for c in qcols]
     series = tabular.orientation_from_columns(t_ns, text[1:], p, names, source=str(p))
     if series is None:
@@ -305,7 +305,7 @@ def associate(
             slerps across any interval.
     """
     off = check_time_offset_ns(time_offset_ns)
-    lo_ns, hi_ns = int(reference.t_ns[0]) + off, int(reference.t_ns[-1]) + off
+    lo_ns, hi_ns = int(reference.t_ns.min()) + off, int(reference.t_ns.max()) + off
     if lo_ns < _INT64.min or hi_ns > _INT64.max:
         raise ConfigError(
             f"{reference.source}: a time offset of {off} ns moves the reference stamps {reference.t_ns[0]}.."

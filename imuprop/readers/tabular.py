@@ -22,7 +22,6 @@ import csv
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass
-from decimal import Decimal, InvalidOperation
 from pathlib import Path
 from typing import Any
 
@@ -32,13 +31,13 @@ from numpy.typing import NDArray
 from imuprop.errors import ConfigError, InputError, UnitsError
 from imuprop.model import Event, GyroStream, OrientationSeries
 from imuprop.readers import ReadOptions
+from imuprop.readers.stamps import parse_time_ns
 
 StrArray = NDArray[np.str_]
 
 _SNIFF_BYTES = 65536
 _G = 9.80665  # standard gravity, m/s² per g
 
-TIME_SCALE_DIGITS = {"s": 9, "ms": 6, "us": 3, "ns": 0}
 GYRO_TO_RAD_S = {"rad/s": 1.0, "deg/s": float(np.pi / 180.0)}
 
 _TIME_UNIT_ALIASES = {
@@ -344,62 +343,6 @@ def parse_float(values: StrArray, path: Path, column: str) -> NDArray[np.float64
         raise InputError(
             f"{path}: column {column!r}: expected numbers, found {str(cells[bad])!r} in data row {bad + 1}"
         ) from None
-
-
-def parse_time_ns(values: StrArray, unit: str, path: Path, column: str) -> NDArray[np.int64]:
-    """Parse decimal time text in ``unit`` (s, ms, us, ns) exactly to int64 ns.
-
-    Digits beyond a nanosecond are rounded half up. Exponent notation is parsed
-    exactly too (through :class:`decimal.Decimal`, row by row).
-
-    Raises:
-        InputError: an empty or non-numeric cell (its row named), or a value out of range.
-    """
-    digits = TIME_SCALE_DIGITS[unit]
-    text = np.char.strip(values)
-    negative = np.char.startswith(text, "-")
-    body = np.char.lstrip(text, "+-")
-    has_exp = np.char.find(np.char.lower(body), "e") >= 0
-    ip, _, fp = (np.char.partition(body, ".")[..., k] for k in range(3))
-    ok = (np.char.isdigit(ip) | ((ip == "") & (fp != ""))) & (np.char.isdigit(fp) | (fp == ""))
-    bad = ~ok & ~has_exp
-    if np.any(bad):
-        i = int(np.argmax(bad))
-        raise InputError(
-            f"{path}: time column {column!r}: expected a number, found {str(values[i])!r} in data row {i + 1}"
-        )
-    ip = np.where((ip == "") | has_exp, "0", ip)
-    fp = np.where(has_exp, "", fp)
-    padded = np.char.ljust(fp, digits + 1, "0")
-    whole = np.char.add(ip, np.array([s[:digits] for s in padded]) if digits else "")
-    try:
-        t_ns = whole.astype(np.int64)
-    except (ValueError, OverflowError):
-        raise InputError(f"{path}: time column {column!r}: values out of the int64 nanosecond range") from None
-    round_up = np.array([s[digits] >= "5" for s in padded]) if padded.size else np.zeros(0, bool)
-    out: NDArray[np.int64] = np.where(negative, -(t_ns + round_up), t_ns + round_up).astype(np.int64)
-    for i in np.flatnonzero(has_exp).tolist():
-        out[i] = _decimal_to_ns(str(values[i]), digits, path, column, i)
-    return out
-
-
-def _decimal_to_ns(text: str, digits: int, path: Path, column: str, row: int) -> int:
-    try:
-        value = Decimal(text.strip()).scaleb(digits)
-    except InvalidOperation:
-        raise InputError(
-            f"{path}: time column {column!r}: expected a number, found {text!r} in data row {row + 1}"
-        ) from None
-    if not value.is_finite():
-        raise InputError(
-            f"{path}: time column {column!r}: expected a finite time, found {text!r} in data row {row + 1}"
-        )
-    ns = int(value.to_integral_value())
-    if not -(2**63) <= ns < 2**63:
-        raise InputError(
-            f"{path}: time column {column!r}: {text!r} in data row {row + 1} is outside the int64 ns range"
-        )
-    return ns
 
 
 def _pick(header: TableHeader, spec: str, what: str) -> Column:

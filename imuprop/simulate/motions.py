@@ -346,6 +346,8 @@ def _check_common(name: str, p: dict[str, Any], rate_hz: float, duration_s: floa
         raise ConfigError(f"simulate {name}: expected a seed >= 0, found {p['seed']}")
     if not -(2**62) <= p["t0_ns"] <= 2**62:
         raise ConfigError(f"simulate {name}: expected |t0_ns| <= 2^62 so stamps fit int64, found {p['t0_ns']}")
+    if abs(p["t0_ns"]) + duration_s * 1e9 * 2 >= 2**63:
+        raise ConfigError(f"simulate {name}: t0_ns + {duration_s:g} s does not fit int64 nanoseconds; expected less")
     jitter = float(p["jitter"])
     if not 0.0 <= jitter < 1.0:
         raise ConfigError(f"simulate {name}: expected 0 <= jitter < 1, found {jitter}")
