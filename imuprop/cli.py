@@ -87,6 +87,11 @@ class ImuPropCommand(click.Command):
             return super().invoke(ctx)
         except ImuPropError as exc:
             raise _cli_error(exc) from None
+        except MemoryError as exc:  # past the readers (which name their file): the run over the log
+            needed = " ".join(str(exc).split()) or "an allocation of unknown size failed"
+            raise click.ClickException(
+                f"{ctx.params.get('log', 'imuprop')}: ran out of memory processing it: {needed}"
+            ) from None
 
 
 class ImuPropGroup(click.Group):

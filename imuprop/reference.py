@@ -47,7 +47,7 @@ from imuprop.errors import ConfigError, InputError, ReferenceDataError, UnitsErr
 from imuprop.model import GyroStream, OrientationSeries, ReferenceInfo
 from imuprop.options import AlignMode, check_time_offset_ns, choice, parse_initial
 from imuprop.quality import take
-from imuprop.readers import find_reader, stamps, tabular
+from imuprop.readers import check_regular_file, find_reader, stamps, tabular
 
 FloatArray = NDArray[np.float64]
 _INT64 = np.iinfo(np.int64)
@@ -244,6 +244,10 @@ def load_reference(
         )
     text = str(spec)
     path = Path(text)
+    if path.exists() and not path.is_dir():
+        check_regular_file(path, "reference")
+    if path.is_dir() and stream_format(path) == "unknown":
+        raise InputError(f"{path}: reference: expected a table file, found a folder")
     if log is not None and _same_path(text, log) and cols is None and time_col is None:
         if stream is not None and stream.reference is not None:
             return stream.reference

@@ -16,6 +16,7 @@ command line starts fast and a missing optional dependency hurts only its format
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 from dataclasses import dataclass
 from pathlib import Path
@@ -101,6 +102,33 @@ REGISTRY: tuple[ReaderSpec, ...] = (
 )
 
 
+def _kind(mode: int) -> str:
+    import stat
+
+    kinds = ((stat.S_ISFIFO, "a named pipe (FIFO)"), (stat.S_ISCHR, "a character device"),
+             (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket"), (stat.S_ISDIR, "a folder"))  # fmt: skip
+    return next((name for test, name in kinds if test(mode)), "not a regular file")
+
+
+def check_regular_file(path: Path, what: str = "log") -> None:
+    """Refuse anything but a regular file (after symlinks) where a file is read.
+
+    A named pipe would block or be read once only, a device (``/dev/zero``)
+    never ends; neither has a size to bound the reading by.
+
+    Raises:
+        InputError: ``path`` is missing, a folder, a FIFO, a device or a socket.
+    """
+    import stat
+
+    try:
+        mode = path.stat().st_mode
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read the {what}: {exc.strerror or exc}") from None
+    if not stat.S_ISREG(mode):
+        raise InputError(f"{path}: expected the {what} as a regular file, found {_kind(mode)}")
+
+
 def find_reader(path: Path) -> ReaderSpec:
     """The registry entry for ``path``.
 
@@ -112,6 +140,8 @@ def find_reader(path: Path) -> ReaderSpec:
     if path.is_dir():
         # One .mcap or .db3 without metadata.yaml: a ROS 2 recorder that crashed before writing it.
         storages = [*path.glob("*.mcap"), *path.glob("*.db3")]
+        for part in [*storages, *([path / "metadata.yaml"] if (path / "metadata.yaml").exists() else [])]:
+            check_regular_file(part, "bag file")
         if (path / "metadata.yaml").is_file() or len(storages) == 1:
             return next(s for s in REGISTRY if s.directory)
         holding = f" and {len(storages)} storage files to join" if storages else ""
@@ -119,6 +149,7 @@ def find_reader(path: Path) -> ReaderSpec:
             f"{path}: expected a file or a ROS 2 bag directory with metadata.yaml, found a directory without one"
             + holding
         )
+    check_regular_file(path)
     suffix = path.suffix.lower()
     name = path.name.lower()
     for spec in REGISTRY:
@@ -128,6 +159,15 @@ def find_reader(path: Path) -> ReaderSpec:
     raise InputError(
         f"{path}: unknown log format {suffix or '(no suffix)'!r}; expected one of {known} or a bag directory"
     )
+
+
+def out_of_memory(path: str | Path, exc: MemoryError) -> InputError:
+    """A memory error while reading ``path`` as one line: the file, its size, and what could not be had."""
+    size = ""
+    with contextlib.suppress(OSError):
+        size = f" ({Path(path).stat().st_size / 2**20:.1f} MiB on disk)"
+    needed = " ".join(str(exc).split()) or "an allocation of unknown size failed"
+    return InputError(f"{path}{size}: ran out of memory reading it: {needed}; free memory or read a smaller part")
 
 
 def read(path: str | Path, **options: Any) -> GyroStream:
@@ -143,14 +183,20 @@ def read(path: str | Path, **options: Any) -> GyroStream:
     """
     path = Path(path)
     spec = find_reader(path)
-    return spec.load().read(path, check_options(path, spec, ReadOptions(**options)))  # type: ignore[no-any-return]
+    try:
+        return spec.load().read(path, check_options(path, spec, ReadOptions(**options)))  # type: ignore[no-any-return]
+    except MemoryError as exc:
+        raise out_of_memory(path, exc) from None
 
 
 def describe(path: str | Path, **options: Any) -> dict[str, Any]:
     """What a log holds, for ``imuprop info`` (JSON-safe)."""
     path = Path(path)
     spec = find_reader(path)
-    return spec.load().describe(path, check_options(path, spec, ReadOptions(**options)))  # type: ignore[no-any-return]
+    try:
+        return spec.load().describe(path, check_options(path, spec, ReadOptions(**options)))  # type: ignore[no-any-return]
+    except MemoryError as exc:
+        raise out_of_memory(path, exc) from None
 
 
 def read_orientation_topic(path: str | Path, topic: str, **options: Any) -> OrientationSeries:
@@ -200,8 +246,10 @@ __all__ = [
     "ReadOptions",
     "ReaderSpec",
     "check_options",
+    "check_regular_file",
     "describe",
     "find_reader",
+    "out_of_memory",
     "read",
     "read_orientation_topic",
 ]

@@ -23,7 +23,7 @@ import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 from numpy.typing import NDArray
@@ -31,6 +31,7 @@ from numpy.typing import NDArray
 from imuprop.errors import ConfigError, InputError, UnitsError
 from imuprop.model import Event, GyroStream, OrientationSeries
 from imuprop.readers import ReadOptions
+from imuprop.readers.lines import MAX_CELL_CHARS, MAX_LINE_BYTES, first_problem
 from imuprop.readers.stamps import parse_time_ns
 
 StrArray = NDArray[np.str_]
@@ -197,6 +198,11 @@ def read_header(path: Path, delimiter: str | None = None) -> TableHeader:
         first = content[k + 1]
         if delimiter is None:
             sep = _detect_delimiter(nxt)
+    if first == len(lines) - 1 and len(text.encode("utf-8")) >= _SNIFF_BYTES - 4:
+        raise InputError(
+            f"{path}: line {first + 1}: expected the header line within the first {_SNIFF_BYTES} bytes, "
+            "found it longer (a table this wide is not supported)"
+        )
     cells = _split(lines[first], sep)
     has_header = not all(_is_number(c) for c in cells if c)
     if has_header:
@@ -291,10 +297,14 @@ def _read_lines(path: Path) -> list[str]:
 
 def _load_columns_arrow(header: TableHeader, indices: Sequence[int]) -> tuple[list[StrArray], list[str]]:
     """The chosen columns by pyarrow, and the text of rows with the wrong field count (comments skipped)."""
+    import sys
+
     import pyarrow as pa
+    import pyarrow.compute as pc
     from pyarrow import csv as pa_csv
 
     bad: list[str] = []
+    unraisable: list[object] = []
 
     def invalid_row(row: Any) -> str:
         text = str(row.text)
@@ -304,10 +314,11 @@ def _load_columns_arrow(header: TableHeader, indices: Sequence[int]) -> tuple[li
 
     names = [f"c{i}" for i in range(len(header.columns))]
     wanted = list(dict.fromkeys(names[i] for i in indices))
+    hook, sys.unraisablehook = sys.unraisablehook, unraisable.append  # pyarrow's row callback fails on non-UTF-8
     try:
         table = pa_csv.read_csv(
             header.path,
-            read_options=pa_csv.ReadOptions(skip_rows=header.data_line, column_names=names, block_size=1 << 22),
+            read_options=pa_csv.ReadOptions(skip_rows=header.data_line, column_names=names, block_size=MAX_LINE_BYTES),
             parse_options=pa_csv.ParseOptions(
                 delimiter=header.delimiter or ",", ignore_empty_lines=True, invalid_row_handler=invalid_row
             ),
@@ -319,14 +330,29 @@ def _load_columns_arrow(header: TableHeader, indices: Sequence[int]) -> tuple[li
             ),
         )
     except pa.ArrowInvalid as exc:
-        msg = str(exc).splitlines()[0]
-        if "UTF8" in msg or "utf8" in msg.lower():
-            raise InputError(f"{header.path}: expected UTF-8 text, found invalid bytes ({msg})") from None
-        raise InputError(f"{header.path}: expected {len(names)} fields per row as in the header, {msg}") from None
+        _refuse_table(header, indices, str(exc))
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(f"{header.path}: cannot read the table: {exc}") from None
+    finally:
+        sys.unraisablehook = hook
+    longest = max((pc.max(pc.utf8_length(table.column(n))).as_py() or 0 for n in wanted), default=0)
+    if unraisable or longest > MAX_CELL_CHARS:
+        _refuse_table(header, indices, "undecodable bytes" if unraisable else "an overlong cell")
     by_name = {name: np.char.strip(table.column(name).to_numpy(zero_copy_only=False).astype(str)) for name in wanted}
     return [by_name[names[i]] for i in indices], bad
+
+
+def _refuse_table(header: TableHeader, indices: Sequence[int], why: str) -> NoReturn:
+    """Raise the InputError of a table the parser refused, naming the first line at fault."""
+    found = first_problem(
+        header.path, data_line=header.data_line, width=len(header.columns), delimiter=header.delimiter, indices=indices
+    )
+    if found is not None:
+        raise InputError(f"{header.path}: {found}")
+    msg = why.splitlines()[0][:120].encode("unicode_escape").decode("ascii")
+    if "UTF8" in msg or "utf8" in msg.lower():
+        raise InputError(f"{header.path}: expected UTF-8 text, found invalid bytes ({msg})")
+    raise InputError(f"{header.path}: expected {len(header.columns)} fields per row as in the header, {msg}")
 
 
 def parse_float(values: StrArray, path: Path, column: str) -> NDArray[np.float64]:

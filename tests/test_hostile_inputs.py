@@ -1,0 +1,139 @@
+"""Inputs that once hung, ran out of memory or ended in a traceback: each a one-line error naming its line."""
+
+from __future__ import annotations
+
+import os
+import resource
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from imuprop.readers.lines import MAX_CELL_CHARS, MAX_LINE_BYTES
+
+ROOT = Path(__file__).resolve().parents[1]
+CLI = [sys.executable, "-c", "from imuprop.cli import main; main()"]
+HEADER = "t_s,gx_rad_s,gy_rad_s,gz_rad_s\n"
+
+
+def rows(n: int) -> str:
+    return "".join(f"{k * 0.01:.2f},0.1,0.2,0.3\n" for k in range(n))
+
+
+def run(*args: str | Path, timeout: float = 120, limit_bytes: int | None = None) -> subprocess.CompletedProcess[str]:
+    def limit() -> None:
+        if limit_bytes is not None:
+            resource.setrlimit(resource.RLIMIT_AS, (limit_bytes, limit_bytes))
+
+    return subprocess.run(
+        [*CLI, *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=timeout,  # a hang fails the test instead of blocking the suite
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        preexec_fn=limit,
+        stdin=subprocess.DEVNULL,
+        check=False,
+    )
+
+
+def one_line_error(proc: subprocess.CompletedProcess[str]) -> str:
+    assert proc.returncode == 1, proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert "Exception ignored" not in proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    return lines[0]
+
+
+@pytest.fixture
+def log(tmp_path: Path) -> Path:
+    path = tmp_path / "log.csv"
+    path.write_text(HEADER + rows(50))
+    return path
+
+
+@pytest.mark.parametrize("command", ["info", "integrate"])
+def test_a_named_pipe_is_refused_without_reading_it(tmp_path: Path, command: str) -> None:
+    fifo = tmp_path / "pipe.csv"
+    os.mkfifo(fifo)
+    extra = ["--report", str(tmp_path / "r.json")] if command == "integrate" else []
+    line = one_line_error(run(command, fifo, *extra, timeout=60))
+    assert line == f"Error: {fifo}: expected the log as a regular file, found a named pipe (FIFO)"
+
+
+def test_dev_zero_is_refused_as_a_log_and_as_a_reference(log: Path, tmp_path: Path) -> None:
+    assert one_line_error(run("info", "/dev/zero", timeout=60)).endswith("found a character device")
+    line = one_line_error(run("integrate", log, "--reference", "/dev/zero", "--report", tmp_path / "r.json"))
+    assert line == "Error: /dev/zero: expected the reference as a regular file, found a character device"
+
+
+def test_a_folder_where_a_file_is_expected(log: Path, tmp_path: Path) -> None:
+    folder = tmp_path / "folder.csv"
+    folder.mkdir()
+    assert "found a directory without one" in one_line_error(run("info", folder))
+    line = one_line_error(run("integrate", log, "--reference", folder, "--report", tmp_path / "r.json"))
+    assert line == f"Error: {folder}: reference: expected a table file, found a folder"
+
+
+def test_a_named_pipe_inside_a_bag_folder_is_refused(tmp_path: Path) -> None:
+    bag = tmp_path / "bag"
+    bag.mkdir()
+    os.mkfifo(bag / "metadata.yaml")
+    (bag / "bag_0.db3").write_bytes(b"")
+    line = one_line_error(run("info", bag, timeout=60))
+    assert line.endswith("metadata.yaml: expected the bag file as a regular file, found a named pipe (FIFO)")
+
+
+def test_a_line_longer_than_a_block_is_named(tmp_path: Path) -> None:
+    path = tmp_path / "long.csv"
+    path.write_text(HEADER + rows(100) + "1," + "9" * (MAX_LINE_BYTES + 10) + ",0,0\n" + rows(10))
+    line = one_line_error(run("info", path))
+    assert line == f"Error: {path}: line 102: expected lines of at most {MAX_LINE_BYTES} bytes, found a longer one"
+
+
+def test_a_row_of_ten_million_fields_is_named(tmp_path: Path) -> None:
+    path = tmp_path / "wide.csv"
+    path.write_text(HEADER + rows(30) + ",".join(["0"] * 10**7) + "\n")
+    assert one_line_error(run("info", path)).startswith(f"Error: {path}: line 32: expected lines of at most")
+
+
+def test_a_huge_cell_is_named_by_its_line(tmp_path: Path) -> None:
+    path = tmp_path / "cell.csv"
+    path.write_text(HEADER + rows(20) + "0.3," + "1" * (MAX_CELL_CHARS + 1) + ",0,0\n" + rows(5))
+    line = one_line_error(run("info", path))
+    assert line == (
+        f"Error: {path}: line 22: expected a number of at most {MAX_CELL_CHARS} characters in field 2, "
+        f"found {MAX_CELL_CHARS + 1}"
+    )
+
+
+def test_binary_garbage_after_valid_rows_is_named_without_a_traceback(tmp_path: Path) -> None:
+    path = tmp_path / "garbage.csv"
+    rng = np.random.default_rng(5)
+    noise = rng.integers(128, 256, 50_000, dtype=np.uint8).tobytes()  # never UTF-8: no byte below 0x80 leads
+    path.write_bytes((HEADER + rows(10_000)).encode() + noise)
+    line = one_line_error(run("info", path))
+    assert line == f"Error: {path}: line 10002: expected UTF-8 text, found undecodable bytes at byte 1 of the line"
+    assert line.isascii()
+
+
+def test_a_header_wider_than_the_sniff_window_says_so(tmp_path: Path) -> None:
+    path = tmp_path / "header.csv"
+    width = 20_000
+    path.write_text(",".join(f"c{i}" for i in range(width)) + "\n" + ",".join(["0"] * width) + "\n")
+    line = one_line_error(run("info", path))
+    assert "line 1: expected the header line within the first 65536 bytes, found it longer" in line
+
+
+def test_a_csv_under_a_memory_limit_is_a_one_line_error(tmp_path: Path) -> None:
+    path = tmp_path / "big.csv"
+    t = np.arange(1_000_000, dtype=np.int64) * 5_000_000
+    with path.open("w") as fh:
+        fh.write("t_ns,gx_rad_s,gy_rad_s,gz_rad_s\n")
+        fh.write("\n".join(f"{v},0.125,-0.25,0.5" for v in t.tolist()) + "\n")
+    line = one_line_error(run("info", path, limit_bytes=1200 << 20))
+    assert line.startswith(f"Error: {path} (")
+    assert "ran out of memory reading it" in line
