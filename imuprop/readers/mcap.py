@@ -12,14 +12,13 @@ use the same machinery (see :mod:`imuprop.readers.ros2`).
 from __future__ import annotations
 
 import dataclasses
-import io
 import mmap
 import struct
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
-from typing import Any
+from typing import IO, Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -37,7 +36,7 @@ from imuprop.readers.container import Container, TopicInfo, by_topic, join_spans
 from imuprop.readers.definitions import Deserializer
 from imuprop.readers.events import damage_event
 from imuprop.readers.imu_codec import gather_rows
-from imuprop.readers.storage import decompress, decompress_prefix, release_pages
+from imuprop.readers.storage import decompress, decompress_prefix, release_pages, zero_run_end, zero_span_event
 
 _U8 = NDArray[np.uint8]
 _I64 = NDArray[np.int64]
@@ -169,12 +168,12 @@ def _walk(path: Path, data: Any, problem: str, profile: str) -> McapIndex:
 
     found = _Found()
     events: list[Event] = []
-    stream = io.BytesIO(data)
+    stream = _RecordStream(data)
     complete = False
     start = len(_MAGIC)  # where the record being read begins
 
     try:
-        for record in StreamReader(stream, skip_magic=False, emit_chunks=True).records:
+        for record in StreamReader(cast("IO[bytes]", stream), skip_magic=False, emit_chunks=True).records:
             if isinstance(record, Chunk):
                 try:
                     found.take(_chunk_content(record))
@@ -196,10 +195,13 @@ def _walk(path: Path, data: Any, problem: str, profile: str) -> McapIndex:
             else:
                 found.take([record])
             start = stream.tell()
+            stream.last_ns = found.last_t or None
     except read_errors as exc:
         count = sum(len(v) for v in found.walked.values())
         at = _failing_record(data, start)
-        if _ends_inside_chunk(data, at):
+        if at >= len(data) and stream.zeros and stream.zeros[-1][1] >= len(data):
+            pass  # the file ends in zeros: their event below says so
+        elif _ends_inside_chunk(data, at):
             cut = _cut_chunk(data, at)
             found.take(cut.records)
             events.append(_cut_chunk_event(path, len(data), at, cut, before=count, last_ns=found.last_t or None))
@@ -215,6 +217,7 @@ def _walk(path: Path, data: Any, problem: str, profile: str) -> McapIndex:
                     file_size=len(data),
                 )
             )
+    events += [zero_span_event(path, a, b, len(data), last_ns) for a, b, last_ns in stream.zeros]
     if not complete and not events:
         events.append(
             damage_event("truncated", f"{path} has no summary and no end record ({problem})", found.last_t or None)
@@ -277,14 +280,62 @@ class _CutChunk:
         return sum(isinstance(r, Message) for r in self.records)
 
 
+class _RecordStream:
+    """The file mapping read as a stream by mcap's stream reader, without copying it whole.
+
+    A run of zeros where a record should begin (opcode 0 is no record: only a
+    crashed recorder's preallocated tail, or damage, puts zeros there) is
+    crossed at memory speed rather than nine bytes a record, and kept in
+    :attr:`zeros` as ``(start, stop, last record time before it)``. Pages read
+    are let go behind the reader.
+    """
+
+    def __init__(self, data: Any) -> None:
+        self._data = data
+        self._pos = 0
+        self._released = 0
+        self.last_ns: int | None = None
+        self.zeros: list[tuple[int, int, int | None]] = []
+
+    def tell(self) -> int:
+        """The position in the file."""
+        return self._pos
+
+    def read(self, size: int = -1) -> bytes:
+        """The next ``size`` bytes (fewer at the end); an opcode read at a run of zeros skips the run."""
+        data, pos = self._data, self._pos
+        if size == 1 and data[pos : pos + 9] == _EMPTY_RECORD:
+            end = zero_run_end(data, pos)
+            self.zeros.append((pos, end, self.last_ns))
+            pos = end
+        stop = len(data) if size < 0 else min(pos + size, len(data))
+        out = bytes(data[pos:stop])
+        self._pos = stop
+        if stop - self._released > _RELEASE_BYTES:
+            release_pages(data, self._released, stop - _MAX_HELD)
+            self._released = max(self._released, stop - _MAX_HELD)
+        return out
+
+
+#: A top-level MCAP record of opcode 0 and length 0: zeros, never a record.
+_EMPTY_RECORD = bytes(9)
+#: How far the stream reads past the pages it lets go, and how often it lets them go.
+_RELEASE_BYTES = 64 << 20
+_MAX_HELD = 16 << 20
+
+
 def _failing_record(data: Any, start: int) -> int:
     """Where the record the stream reader failed on begins.
 
     That is ``start`` (the end of the last record it returned) unless records
-    it passes over unseen (opcodes it does not know) lie in between.
+    it passes over unseen (opcodes it does not know) or runs of zeros lie in
+    between.
     """
     pos, size = start, len(data)
     while pos + 9 <= size and data[pos] not in _READ_OPS:
+        if data[pos : pos + 9] == _EMPTY_RECORD:
+            pos = zero_run_end(data, pos)
+            continue
         end = pos + 9 + int.from_bytes(data[pos + 1 : pos + 9], "little")
         if end > size:
             break

@@ -29,7 +29,7 @@ from imuprop.readers.container import Container, TopicInfo, by_topic, join_spans
 from imuprop.readers.definitions import Deserializer
 from imuprop.readers.events import damage_event
 from imuprop.readers.imu_codec import ROS1_IMU_MD5, gather_rows
-from imuprop.readers.storage import decompress, decompress_prefix, release_pages
+from imuprop.readers.storage import decompress, decompress_prefix, release_pages, zero_run_end, zero_span_event
 
 _U8 = NDArray[np.uint8]
 _I64 = NDArray[np.int64]
@@ -94,6 +94,8 @@ class _Ros1Bag:
     damage: list[_Damage]
     complete: bool  # the index section was found and read
     infos: list[_ChunkInfo] = field(default_factory=list)
+    #: Events of what was skipped whole: runs of zeros, records on connections nothing defines.
+    skipped: list[Event] = field(default_factory=list)
 
     def listed(self, conn_ids: set[int]) -> int | None:
         """Messages of ``conn_ids`` the index section lists (``None`` without one)."""
@@ -103,7 +105,10 @@ class _Ros1Bag:
 
     def events(self, conn_ids: set[int] | None, label: str) -> list[Event]:
         """One event per damaged range that touches ``conn_ids`` (every connection when ``None``)."""
-        return [e for d in self.damage if (e := _damage_event(self, d, conn_ids, label)) is not None]
+        return [
+            *(e for d in self.damage if (e := _damage_event(self, d, conn_ids, label)) is not None),
+            *self.skipped,
+        ]
 
 
 def _damage_event(bag: _Ros1Bag, d: _Damage, conn_ids: set[int] | None, label: str) -> Event | None:
@@ -327,10 +332,19 @@ def _open_ros1(path: Path) -> _Ros1Bag:
     if not _walk(bag, pos, index_pos if complete else size) and not complete and not bag.damage:
         # No index section at all, yet every record whole: a recorder stopped between two
         # chunks (a .bag.active). What it had not yet written is lost, how much is unknown.
-        with_index = [c for c in bag.chunks if c.index]
-        last = [int(v[0].max()) for v in with_index[-1].index.values() if v[0].size] if with_index else []
-        bag.damage.append(_Damage("truncated", size, size, _NO_INDEX, [], max(last) if last else None))
+        bag.damage.append(_Damage("truncated", size, size, _NO_INDEX, [], _last_ns(bag.chunks)))
     return bag
+
+
+#: A top-level record of no header and no data: zeros, never what a recorder writes.
+_EMPTY_RECORD = bytes(8)
+
+
+def _last_ns(chunks: list[_Chunk]) -> int | None:
+    """The last record time indexed in the last chunk that has an index, ``None`` before any."""
+    with_index = [c for c in chunks if c.index]
+    last = [int(v[0].max()) for v in with_index[-1].index.values() if v[0].size] if with_index else []
+    return max(last) if last else None
 
 
 def _walk(bag: _Ros1Bag, pos: int, end: int) -> bool:
@@ -344,6 +358,10 @@ def _walk(bag: _Ros1Bag, pos: int, end: int) -> bool:
     data, chunks = bag.data, bag.chunks
     while pos < end:
         start = pos
+        if data[pos : pos + 8] == _EMPTY_RECORD:  # no record is empty: a run of zeros, crossed at memory speed
+            pos = zero_run_end(data, pos, end)
+            bag.skipped.append(zero_span_event(bag.path, start, pos, len(data), _last_ns(chunks)))
+            continue
         try:
             op, pos = _take(data, pos, end, conns=bag.conns, chunks=chunks)
             if op == _OP_CHUNKINFO and not bag.complete:

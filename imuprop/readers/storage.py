@@ -15,6 +15,8 @@ from pathlib import Path
 from typing import Any
 
 from imuprop.errors import InputError
+from imuprop.model import Event
+from imuprop.readers.events import damage_event
 
 
 def release_pages(data: Any, start: int, end: int) -> None:
@@ -31,6 +33,46 @@ def release_pages(data: Any, start: int, end: int) -> None:
     lo, hi = -(-start // page) * page, end // page * page
     if hi > lo:
         data.madvise(mmap.MADV_DONTNEED, lo, hi - lo)
+
+
+#: Bytes examined at a time when looking for the end of a run of zeros.
+_ZERO_BLOCK = 1 << 20
+
+
+def zero_run_end(data: Any, start: int, end: int | None = None) -> int:
+    """The first byte at or after ``start`` that is not zero (``end`` when there is none).
+
+    Vectorised over blocks of :data:`_ZERO_BLOCK` bytes, so a zero-filled tail
+    (what a recorder that crashed leaves on a filesystem that preallocates) is
+    crossed at memory speed; the pages of a file mapping are let go behind it.
+    """
+    import numpy as np
+
+    end = len(data) if end is None else min(end, len(data))
+    pos = start
+    while pos < end:
+        n = min(_ZERO_BLOCK, end - pos)
+        block = np.frombuffer(data, np.uint8, n, pos)
+        nonzero = block != 0
+        del block
+        if nonzero.any():
+            return pos + int(nonzero.argmax())
+        release_pages(data, pos, pos + n)
+        pos += n
+    return end
+
+
+def zero_span_event(path: Path | str, start: int, stop: int, size: int, last_ns: int | None) -> Event:
+    """The ``truncated`` (to the end of the file) or ``corrupt`` event of bytes ``start..stop`` that are all zeros."""
+    n = stop - start
+    if stop >= size:
+        detail = (
+            f"{path}: its last {n} bytes (from byte {start}) are zeros, what a recorder that crashed leaves on a "
+            "filesystem that preallocates; they were skipped, messages recorded after that point are missing"
+        )
+        return damage_event("truncated", detail, last_ns, byte=start, zero_bytes=n, file_size=size)
+    detail = f"{path}: bytes {start}..{stop} are zeros ({n} bytes); they were skipped and reading went on after them"
+    return damage_event("corrupt", detail, last_ns, byte=start, zero_bytes=n, resumed_at=stop)
 
 
 class _Bz2Streams:
@@ -179,4 +221,12 @@ def damage_as_input_error(path: Path | str) -> Iterator[None]:
         raise InputError(f"{path}: expected UTF-8 text in the bag's records, found {exc.reason} ({exc})") from None
 
 
-__all__ = ["MAX_CHUNK_BYTES", "damage_as_input_error", "decompress", "decompress_prefix", "release_pages"]
+__all__ = [
+    "MAX_CHUNK_BYTES",
+    "damage_as_input_error",
+    "decompress",
+    "decompress_prefix",
+    "release_pages",
+    "zero_run_end",
+    "zero_span_event",
+]
