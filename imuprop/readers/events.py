@@ -140,9 +140,42 @@ def shortfall_event(
     )
 
 
+def undefined_event(source: str, what: str, counts: dict[int, int | None], log_ns: int | None = None) -> Event | None:
+    """One ``skipped`` event for the records on ``what`` ids (connections, channels) that nothing defines.
+
+    Such records belong to no topic, so they are skipped; the event says how many, per id.
+
+    Args:
+        source: the file.
+        what: ``connection`` or ``channel``.
+        counts: id → records on it (``None`` when the file does not say).
+        log_ns: a record time to place the event at (the first, when known).
+    """
+    if not counts:
+        return None
+    known = [n for n in counts.values() if n is not None]
+    total = sum(known) if len(known) == len(counts) else None
+    ids = ", ".join(str(k) for k in sorted(counts))
+    many = f"{total} record(s)" if total is not None else "records"
+    return damage_event(
+        "skipped",
+        f"{source}: {many} on {what} id(s) {ids}, which no {what} record defines, were skipped",
+        log_ns,
+        count=total,
+        ids={str(k): n for k, n in sorted(counts.items())},
+    )
+
+
 def reported_lost(events: Iterable[Event]) -> int:
     """Messages already counted as lost by ``truncated``/``corrupt`` events (``data["count"]``)."""
     return sum(int(e.data.get("count") or 0) for e in events if e.kind in ("truncated", "corrupt"))
 
 
-__all__ = ["damage_event", "failed_event", "on_stream_clock", "reported_lost", "shortfall_event"]
+__all__ = [
+    "damage_event",
+    "failed_event",
+    "on_stream_clock",
+    "reported_lost",
+    "shortfall_event",
+    "undefined_event",
+]

@@ -34,7 +34,7 @@ from imuprop.progress import Progress
 from imuprop.readers.batches import GROUP_BYTES, LOCATE_GROUP, RawBatch
 from imuprop.readers.container import Container, TopicInfo, by_topic, join_spans
 from imuprop.readers.definitions import Deserializer
-from imuprop.readers.events import damage_event
+from imuprop.readers.events import damage_event, undefined_event
 from imuprop.readers.imu_codec import gather_rows
 from imuprop.readers.storage import decompress, decompress_prefix, release_pages, zero_run_end, zero_span_event
 
@@ -146,6 +146,10 @@ def open_index(path: Path) -> McapIndex:
                     count=0,
                 )
             )
+        ids = {cid for c in chunks for cid in c.message_index_offsets} | set(counts)
+        lost = {cid: counts.get(cid) for cid in ids - set(channels)}
+        if (event := undefined_event(str(path), "channel", lost)) is not None:
+            index.events.append(event)
         return index
     return _walk(path, data, problem, profile)
 
@@ -227,6 +231,10 @@ def _walk(path: Path, data: Any, problem: str, profile: str) -> McapIndex:
         detail = "; ".join(e.detail for e in events) or problem or "no channel records"
         raise InputError(f"{path}: expected MCAP channels, found none readable ({detail})")
     counts = {cid: len(v) for cid, v in found.walked.items()}
+    lost: dict[int, int | None] = {cid: n for cid, n in counts.items() if cid not in channels}
+    first = min((v[0][0] for cid, v in found.walked.items() if cid in lost and v), default=None)
+    if (event := undefined_event(str(path), "channel", lost, first)) is not None:
+        events.append(event)
     return McapIndex(path, data, channels, [], counts, events, found.walked, profile)
 
 

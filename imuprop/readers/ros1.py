@@ -27,7 +27,7 @@ from imuprop.progress import Progress
 from imuprop.readers.batches import GROUP_BYTES, LOCATE_GROUP, RawBatch
 from imuprop.readers.container import Container, TopicInfo, by_topic, join_spans
 from imuprop.readers.definitions import Deserializer
-from imuprop.readers.events import damage_event
+from imuprop.readers.events import damage_event, undefined_event
 from imuprop.readers.imu_codec import ROS1_IMU_MD5, gather_rows
 from imuprop.readers.storage import decompress, decompress_prefix, release_pages, zero_run_end, zero_span_event
 
@@ -105,10 +105,25 @@ class _Ros1Bag:
 
     def events(self, conn_ids: set[int] | None, label: str) -> list[Event]:
         """One event per damaged range that touches ``conn_ids`` (every connection when ``None``)."""
+        undefined = undefined_event(str(self.path), "connection", self.undefined())
         return [
             *(e for d in self.damage if (e := _damage_event(self, d, conn_ids, label)) is not None),
             *self.skipped,
+            *([undefined] if undefined is not None else []),
         ]
+
+    def undefined(self) -> dict[int, int | None]:
+        """Records per connection id that no connection record defines (from the chunks' indexes)."""
+        counts: dict[int, int | None] = {}
+        for chunk in self.chunks:
+            for conn, (log_ns, _) in chunk.index.items():
+                if conn not in self.conns:
+                    counts[conn] = (counts.get(conn) or 0) + int(log_ns.size)
+        for info in self.infos:
+            for conn, n in info.counts.items():
+                if conn not in self.conns and conn not in counts:
+                    counts[conn] = n
+        return counts
 
 
 def _damage_event(bag: _Ros1Bag, d: _Damage, conn_ids: set[int] | None, label: str) -> Event | None:
