@@ -31,11 +31,12 @@ except ImportError:  # pragma: no cover - a platform without its wheels
 from imuprop.errors import InputError
 from imuprop.model import Event
 from imuprop.progress import Progress
+from imuprop.readers.assemble import ORIENTATION_TYPES
 from imuprop.readers.batches import GROUP_BYTES, LOCATE_GROUP, RawBatch
 from imuprop.readers.container import Container, TopicInfo, by_topic, join_spans
 from imuprop.readers.definitions import Deserializer
 from imuprop.readers.events import damage_event, undefined_event
-from imuprop.readers.imu_codec import gather_rows
+from imuprop.readers.imu_codec import IMU_TYPES, gather_rows
 from imuprop.readers.storage import decompress, decompress_prefix, release_pages, zero_run_end, zero_span_event
 
 _U8 = NDArray[np.uint8]
@@ -238,6 +239,10 @@ def _walk(path: Path, data: Any, problem: str, profile: str) -> McapIndex:
     return McapIndex(path, data, channels, [], counts, events, found.walked, profile)
 
 
+#: Message types whose payloads a walk keeps: what the readers decode.
+_DECODED_TYPES = IMU_TYPES | ORIENTATION_TYPES
+
+
 @dataclass
 class _Found:
     """What a walk through an MCAP file has read so far."""
@@ -248,6 +253,18 @@ class _Found:
     walked: dict[int, list[tuple[int, bytes]]] = field(default_factory=dict)
     #: the latest record time (ns) of the messages read, 0 before any
     last_t: int = 0
+    #: channel id → whether its payloads are kept (see :meth:`_decoded`)
+    keep: dict[int, bool] = field(default_factory=dict)
+
+    def _decoded(self, channel_id: int) -> bool:
+        """Whether messages of the channel may be decoded (an IMU or orientation type, or not yet known)."""
+        keep = self.keep.get(channel_id)
+        if keep is None:
+            ch = self.channels.get(channel_id)
+            if ch is None:
+                return True
+            keep = self.keep[channel_id] = _msgtype(_channel(ch, self.schemas)) in _DECODED_TYPES
+        return keep
 
     def take(self, records: Any) -> None:
         """Keep the Schema, Channel and Message records among ``records`` (mcap.records objects)."""
@@ -260,7 +277,9 @@ class _Found:
             elif isinstance(r, ChannelRecord):
                 self.channels[r.id] = r
             elif isinstance(r, Message):
-                self.walked.setdefault(r.channel_id, []).append((r.log_time, bytes(r.data)))
+                # Payloads no reader decodes (images, point clouds) are counted and timed, not kept.
+                payload = bytes(r.data) if self._decoded(r.channel_id) else b""
+                self.walked.setdefault(r.channel_id, []).append((r.log_time, payload))
                 self.last_t = max(self.last_t, r.log_time)
 
 
