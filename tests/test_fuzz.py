@@ -1,0 +1,233 @@
+"""Property-based fuzzing of the readers: any input gives a stream or one ImuPropError line, never anything else.
+
+Bounded in the normal suite (a few dozen derandomised examples per property);
+``IMUPROP_FUZZ=1`` runs each property for ``IMUPROP_FUZZ_EXAMPLES`` (default
+5000) random examples, a longer run that ``.ci/run`` does not make. The
+minimised failures found are replayed from ``tests/fuzz_corpus.py``.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import tempfile
+from decimal import ROUND_HALF_UP, Context, Decimal, InvalidOperation
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fuzz_corpus import CORPUS, Entry
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from rosbags.typesys import Stores, get_typestore
+
+import imuprop
+from imuprop.errors import ImuPropError, InputError
+from imuprop.model import GyroStream
+from imuprop.readers.imu_codec import decode_imu
+from imuprop.readers.stamps import MAX_EXPONENT_DIGITS, MAX_NUMBER_CHARS, TIME_SCALE_DIGITS, parse_time_ns
+from imuprop.simulate.bag import encode_imu
+
+LONG_RUN = os.environ.get("IMUPROP_FUZZ") == "1"
+EXAMPLES = int(os.environ.get("IMUPROP_FUZZ_EXAMPLES", "5000")) if LONG_RUN else 30
+fuzz = settings(
+    max_examples=EXAMPLES,
+    deadline=None,
+    derandomize=not LONG_RUN,  # the normal suite sees the same examples every run
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
+)
+INT64 = (-(2**63), 2**63 - 1)
+ORACLE = Context(prec=20_000, rounding=ROUND_HALF_UP, Emax=10**7, Emin=-(10**7))
+
+
+def read_or_refuse(path: Path) -> GyroStream | None:
+    """The stream read, or ``None`` after checking that the refusal is one ImuPropError line."""
+    message = None
+    try:
+        return imuprop.read(path)
+    except ImuPropError as exc:
+        message = str(exc)
+    assert message
+    assert "\n" not in message
+    return None
+
+
+def in_tmp(name: str, data: bytes) -> Path:
+    folder = Path(tempfile.mkdtemp(prefix="imuprop-fuzz-"))
+    path = folder / name
+    path.write_bytes(data)
+    return path
+
+
+# --- the stamp parser -----------------------------------------------------------------------------
+
+decimal_text = st.builds(
+    lambda sign, whole, point, frac, exp: f"{sign}{whole}{point}{frac}{exp}",
+    st.sampled_from(["", "-", "+"]),
+    st.text("0123456789", max_size=22),
+    st.sampled_from(["", "."]),
+    st.text("0123456789", max_size=14),
+    st.one_of(
+        st.just(""),
+        st.builds(lambda e, s, d: f"{e}{s}{d}", st.sampled_from("eE"), st.sampled_from(["", "+", "-"]),
+                  st.integers(0, 10**MAX_EXPONENT_DIGITS - 1).map(str)),
+    ),
+)  # fmt: skip
+
+
+def oracle_ns(text: str, unit: str) -> int | None:
+    """What the text means in int64 ns, by Decimal at full precision; ``None`` outside int64."""
+    value = Decimal(text).scaleb(TIME_SCALE_DIGITS[unit], context=ORACLE)
+    ns = int(value.quantize(Decimal(1), context=ORACLE))
+    return ns if INT64[0] <= ns <= INT64[1] else None
+
+
+@fuzz
+@given(texts=st.lists(decimal_text, min_size=1, max_size=6), unit=st.sampled_from(sorted(TIME_SCALE_DIGITS)))
+def test_well_formed_stamps_parse_to_the_exact_value_or_are_refused(texts: list[str], unit: str) -> None:
+    well_formed = [t for t in texts if any(c.isdigit() for c in t.partition("e")[0].partition("E")[0])]
+    if not well_formed:
+        return
+    expected = [oracle_ns(t, unit) for t in well_formed]
+    if None in expected:
+        with pytest.raises(InputError, match="outside the int64 ns range"):
+            parse_time_ns(np.array(well_formed), unit, Path("f.csv"), "t")
+        return
+    assert parse_time_ns(np.array(well_formed), unit, Path("f.csv"), "t").tolist() == expected
+
+
+@fuzz
+@given(text=st.text(max_size=MAX_NUMBER_CHARS + 8), unit=st.sampled_from(sorted(TIME_SCALE_DIGITS)))
+def test_any_text_is_a_stamp_only_when_it_is_a_decimal(text: str, unit: str) -> None:
+    try:
+        got = parse_time_ns(np.array([text]), unit, Path("f.csv"), "t").tolist()[0]
+    except InputError:
+        return
+    # Accepted: it must be a plain ASCII decimal that Decimal reads to the same value.
+    stripped = text.strip()
+    assert stripped.isascii()
+    assert "_" not in stripped
+    assert stripped.lower().count("e") <= 1
+    try:
+        assert got == oracle_ns(stripped, unit)
+    except InvalidOperation:
+        pytest.fail(f"{text!r} was accepted as {got} but is not a decimal")
+
+
+# --- the CSV reader -------------------------------------------------------------------------------
+
+cell = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True).map(repr),
+    st.integers(-(2**64), 2**64).map(str),
+    st.text("0123456789+-.eE", max_size=12),
+    st.text(max_size=8),
+    st.sampled_from(["", "nan", "1e999999", "+-1", '"1,2"', "#", "\x00", "\ufeff1"]),
+)
+table = st.builds(
+    lambda head, rows, sep, end: (head + "\n" + "\n".join(sep.join(r) for r in rows)).encode("utf-8", "replace") + end,
+    st.sampled_from(["t_s,gx_rad_s,gy_rad_s,gz_rad_s", "t_ns;wx;wy;wz", "#timestamp [ns],w_RS_S_x [rad s^-1],"
+                     "w_RS_S_y [rad s^-1],w_RS_S_z [rad s^-1]", "time gx gy gz", "a,b,c,d"]),
+    st.lists(st.lists(cell, min_size=0, max_size=6), max_size=12),
+    st.sampled_from([",", ";", " ", "\t"]),
+    st.one_of(st.just(b""), st.just(b"\n"), st.binary(max_size=64)),
+)  # fmt: skip
+
+
+@fuzz
+@given(data=table)
+def test_any_table_is_read_or_refused_in_one_line(data: bytes) -> None:
+    stream = read_or_refuse(in_tmp("fuzz.csv", data))
+    if stream is not None:
+        assert stream.t_ns.dtype == np.int64
+        assert stream.omega_b.shape == (stream.t_ns.size, 3)
+
+
+# --- the Imu codec --------------------------------------------------------------------------------
+
+
+@cache
+def _deserialize_cdr() -> object:
+    return get_typestore(Stores.ROS2_HUMBLE).deserialize_cdr
+
+
+@fuzz
+@given(
+    frames=st.lists(st.text(max_size=6), min_size=1, max_size=5),
+    cuts=st.lists(st.tuples(st.integers(0, 400), st.integers(0, 255)), max_size=6),
+    trim=st.integers(0, 8),
+)
+def test_damaged_imu_payloads_are_decoded_or_reported_never_lost(
+    frames: list[str], cuts: list[tuple[int, int]], trim: int
+) -> None:
+    stamps = np.arange(len(frames), dtype=np.int64) * 1000
+    tail = np.zeros((len(frames), 37))
+    payloads = [bytearray(p) for p in encode_imu(stamps, tail, frames, "cdr")]
+    for k, (at, value) in enumerate(cuts):  # overwrite bytes of some payloads
+        p = payloads[k % len(payloads)]
+        p[at % len(p)] = value
+    if trim:
+        payloads[-1] = payloads[-1][:-trim]
+    buf = b"".join(payloads)
+    lengths = np.array([len(p) for p in payloads], np.int64)
+    starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
+    store_deserialize = _deserialize_cdr()
+
+    def deserialize(raw: bytes) -> object:
+        return store_deserialize(raw, "sensor_msgs/msg/Imu")  # type: ignore[operator]
+
+    out = decode_imu(buf, starts, lengths, "cdr", deserialize)
+    assert sorted([*out.index.tolist(), *out.failed.tolist()]) == list(range(len(payloads)))
+    assert len(out.failed_reasons) == out.failed.size
+
+
+# --- each container's chunk walk ------------------------------------------------------------------
+
+
+@cache
+def _clean(suffix: str) -> bytes:
+    entry = next(e for e in CORPUS if e.name.endswith(f"zero-tail{suffix}"))
+    return entry.build()[: -(1 << 20)]  # the crashed recording, without its zeros: every chunk walked
+
+
+mutation = st.tuples(st.sampled_from(["flip", "zeros", "cut", "garbage"]), st.floats(0, 1), st.integers(1, 5000))
+
+
+@fuzz
+@given(suffix=st.sampled_from([".mcap", ".bag"]), mutations=st.lists(mutation, min_size=1, max_size=4))
+def test_a_damaged_container_is_read_or_refused_in_one_line(
+    suffix: str, mutations: list[tuple[str, float, int]]
+) -> None:
+    data = bytearray(_clean(suffix))
+    head = 30  # the magic and the first record header stay: otherwise it is simply not this format
+    for kind, where, size in mutations:
+        at = head + int(where * max(len(data) - head - 1, 1))
+        if kind == "flip":
+            data[at] ^= 0xFF
+        elif kind == "zeros":
+            data[at : at + size] = bytes(len(data[at : at + size]))
+        elif kind == "cut":
+            del data[max(at, head) :]
+            break
+        else:
+            data[at:at] = bytes((at * 7 + i * 13) % 256 for i in range(size))
+    stream = read_or_refuse(in_tmp(f"fuzz{suffix}", bytes(data)))
+    if stream is not None:
+        assert stream.t_ns.size <= 200 + 2  # never more than was recorded (a flipped length may split one)
+
+
+# --- the corpus -----------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("entry", CORPUS, ids=[e.name for e in CORPUS])
+def test_corpus_entry(entry: Entry, tmp_path: Path) -> None:
+    path = tmp_path / entry.name
+    path.write_bytes(entry.build())
+    if entry.error is not None:
+        with pytest.raises(ImuPropError, match=re.escape(entry.error)) as info:
+            imuprop.read(path)
+        assert "\n" not in str(info.value)
+        return
+    stream = imuprop.read(path)
+    if entry.event is not None:
+        assert entry.event in {e.kind for e in stream.events}
