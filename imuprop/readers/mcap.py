@@ -232,10 +232,7 @@ def _walk(path: Path, data: Any, problem: str, profile: str) -> McapIndex:
         detail = "; ".join(e.detail for e in events) or problem or "no channel records"
         raise InputError(f"{path}: expected MCAP channels, found none readable ({detail})")
     counts = {cid: len(v) for cid, v in found.walked.items()}
-    lost: dict[int, int | None] = {cid: n for cid, n in counts.items() if cid not in channels}
-    first = min((v[0][0] for cid, v in found.walked.items() if cid in lost and v), default=None)
-    if (event := undefined_event(str(path), "channel", lost, first)) is not None:
-        events.append(event)
+    events += found.orphans(path)
     return McapIndex(path, data, channels, [], counts, events, found.walked, profile)
 
 
@@ -265,6 +262,13 @@ class _Found:
                 return True
             keep = self.keep[channel_id] = _msgtype(_channel(ch, self.schemas)) in _DECODED_TYPES
         return keep
+
+    def orphans(self, path: Path) -> list[Event]:
+        """The ``skipped`` event of the messages read on channels no Channel record defines (none: ``[]``)."""
+        lost: dict[int, int | None] = {cid: len(v) for cid, v in self.walked.items() if cid not in self.channels}
+        first = min((v[0][0] for cid, v in self.walked.items() if cid in lost and v), default=None)
+        event = undefined_event(str(path), "channel", lost, first)
+        return [] if event is None else [event]
 
     def take(self, records: Any) -> None:
         """Keep the Schema, Channel and Message records among ``records`` (mcap.records objects)."""

@@ -536,6 +536,10 @@ def _refuse_null_payload(bag: Path, file: Path, ids: list[int], topic: str, span
     raise InputError(f"{bag}: expected a payload in every message of {topic}, found NULL in {where} of {file.name}")
 
 
+#: The largest metadata.yaml read.
+_MAX_METADATA_BYTES = 16 << 20
+
+
 def _load_metadata(path: Path) -> dict[str, Any]:
     """``rosbag2_bagfile_information`` of a bag directory's metadata.yaml (libyaml's parser when present).
 
@@ -545,7 +549,10 @@ def _load_metadata(path: Path) -> dict[str, Any]:
     import yaml
 
     loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
-    info = yaml.load((path / "metadata.yaml").read_text(), Loader=loader)["rosbag2_bagfile_information"]
+    meta = path / "metadata.yaml"
+    if meta.stat().st_size > _MAX_METADATA_BYTES:  # a few kB normally: more is not a recorder's
+        raise ValueError(f"metadata.yaml is {meta.stat().st_size} bytes, more than the {_MAX_METADATA_BYTES} read")
+    info = yaml.load(meta.read_text(), Loader=loader)["rosbag2_bagfile_information"]
     if not isinstance(info, dict):
         raise TypeError("rosbag2_bagfile_information is not a mapping")
     return info
