@@ -24,7 +24,11 @@ from imuprop._version import __version__
 from imuprop.errors import ImuPropError
 from imuprop.options import (
     DEFAULT_GIMBAL_MARGIN_DEG,
+    DEFAULT_INCREMENT,
+    DEFAULT_METHOD,
+    DEFAULT_OMEGA,
     DEFAULT_RENORMALIZE,
+    DEFAULT_SOLVER,
     AlignMode,
     Method,
     OmegaFrame,
@@ -32,6 +36,8 @@ from imuprop.options import (
     Solver,
     TimeSource,
     TimingPolicy,
+    default_omega,
+    default_solver,
 )
 from imuprop.outputs import atomic_write_text, check_outputs
 
@@ -60,11 +66,24 @@ def flag_message(exc: ImuPropError, flags: Mapping[str, str]) -> str:
                 value = f" {lead.group(1)}" if lead.group(1) is not None else ""
                 text = flags[exc.param] + value + text[lead.end() :]
 
+    return spell_flags(text, flags)
+
+
+def spell_flags(text: str, flags: Mapping[str, str]) -> str:
+    """Every ``name='value'`` mention in ``text`` whose name ``flags`` knows, spelled ``--flag value``."""
+
     def spell(m: re.Match[str]) -> str:
         flag = flags.get(m.group(1))
         return m.group(0) if flag is None else f"{flag} {m.group(2) if m.group(2) is not None else m.group(3)}"
 
     return _PARAM_VALUE.sub(spell, text)
+
+
+def _flags(aliases: Mapping[str, str] | None = None) -> dict[str, str]:
+    """The running command's flag for each library parameter of the same name, plus ``aliases``."""
+    command = click.get_current_context().command
+    flags = {p.name: max(p.opts, key=len) for p in command.params if isinstance(p, click.Option) and p.name}
+    return {**flags, **(aliases or {})}
 
 
 def _cli_error(exc: ImuPropError, aliases: Mapping[str, str] | None = None) -> click.ClickException:
@@ -73,9 +92,7 @@ def _cli_error(exc: ImuPropError, aliases: Mapping[str, str] | None = None) -> c
     ``aliases`` names library parameters whose flag differs from their name at
     that call (``columns`` is ``--reference-cols``).
     """
-    command = click.get_current_context().command
-    flags = {p.name: max(p.opts, key=len) for p in command.params if isinstance(p, click.Option) and p.name}
-    return click.ClickException(flag_message(exc, {**flags, **(aliases or {})}))
+    return click.ClickException(flag_message(exc, _flags(aliases)))
 
 
 class ImuPropCommand(click.Command):
@@ -98,6 +115,44 @@ class ImuPropGroup(click.Group):
     """The ``imuprop`` group: every command is an :class:`ImuPropCommand`."""
 
     command_class = ImuPropCommand
+
+    def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        """The commands with their whole first sentence, wrapped rather than cut off."""
+        rows = []
+        for name in self.list_commands(ctx):
+            cmd = self.get_command(ctx, name)
+            if cmd is not None and not cmd.hidden:
+                rows.append((name, cmd.get_short_help_str(limit=1_000)))
+        if rows:
+            with formatter.section("Commands"):
+                formatter.write_dl(rows)
+
+
+class SimulateCommand(ImuPropCommand):
+    """``simulate``: its help ends with every motion and its parameters (read only when help is shown)."""
+
+    def format_epilog(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        """The motions, each with its own parameters and their defaults, then the parameters they share."""
+        from imuprop.simulate.motions import COMMON_DEFAULTS, DEFAULT_RAMP_S, MOTIONS
+
+        def spelled(params: Mapping[str, Any]) -> str:
+            return "  ".join(f"{k}={_param_text(v)}" for k, v in params.items())
+
+        with formatter.section("Motions (--param KEY=VALUE, defaults shown)"):
+            formatter.write_dl(
+                [(name, f"{spec.description.rstrip('.')}. {spelled(spec.defaults)}") for name, spec in MOTIONS.items()]
+            )
+        common = {**COMMON_DEFAULTS, "ramp_s": DEFAULT_RAMP_S}
+        with formatter.section("Parameters of every motion"):
+            formatter.write_text(spelled(common))
+
+
+# The reference's reading options, whose flags carry a prefix their library parameters do not.
+_REFERENCE_FLAGS = {
+    "columns": "--reference-cols",
+    "time_col": "--reference-time-col",
+    "time_unit": "--reference-time-unit",
+}
 
 
 @contextmanager
@@ -153,44 +208,79 @@ def _triple(_ctx: click.Context, _param: click.Parameter, value: str | None) -> 
 
 
 read_options = _stack(
-    click.option("--topic", help="IMU topic or channel (chosen automatically when there is only one)."),
+    click.option(
+        "--topic",
+        help="IMU topic or channel (chosen automatically when there is only one); "
+        "ULog: NAME[:INSTANCE] (sensor_combined first).",
+    ),
     click.option(
         "--time-source",
         type=_choice(TimeSource),
         default=None,
-        help="Bags, MCAP: message header stamps [default], or the record time.",
+        help="Bags, MCAP: message header stamps [default], or the record time. "
+        "ULog: timestamp_sample, or timestamp [default].",
     ),
     click.option("--time-col", help="CSV: the time column, by name or 0-based index."),
     click.option("--gyro-cols", callback=_triple, help="CSV: the gyro columns X,Y,Z, by name or index."),
     click.option(
         "--gyro-unit",
-        type=click.Choice(["rad/s", "deg/s"]),
-        help="Gyro unit. CSV: when the header does not say. Bags, MCAP (rad/s by ROS convention): deg/s converts.",
+        type=click.Choice(["rad/s", "deg/s", "rad", "deg"]),
+        help="Gyro unit. CSV: when the header does not say (rad or deg for rotation increments). Bags, MCAP "
+        "(rad/s by ROS convention): deg/s converts.",
     ),
     click.option(
         "--time-unit", type=click.Choice(["s", "ms", "us", "ns"]), help="CSV: time unit when the header does not say."
     ),
     click.option("--delimiter", help="CSV delimiter (default: detect , ; tab or whitespace)."),
+    click.option(
+        "--skip-rows",
+        type=click.IntRange(min=0),
+        default=None,
+        help="CSV: lines before the header to ignore (e.g. the first line of a two-line header).",
+    ),
+    click.option(
+        "--input",
+        type=click.Choice(["rate", "delta-angle"]),
+        help="CSV: the gyro columns hold rates or rotation increments (default: by their names, "
+        "dtheta_x… / delta_angle_x… are increments).",
+    ),
 )
+
+
+# Policy fields whose flag is not their name.
+_POLICY_FLAGS = {"full_scale_rad_s": "--full-scale"}
 
 
 def _policy_option(name: str) -> Callable[[F], F]:
     """The click option of one :class:`TimingPolicy` field: its choices, default and help come from the field."""
     f = next(f for f in fields(TimingPolicy) if f.name == name)
     default = f.default
-    kind: Any = float if name == "gap_factor" else _choice(type(default))  # type: ignore[arg-type]
-    shown = default.value if isinstance(default, StrEnum) else default
+    flag = _POLICY_FLAGS.get(name, "--" + name.replace("_", "-"))
+    if not isinstance(default, StrEnum):
+        shown = "" if default is None else f" [default: {default}]"
+        return click.option(flag, name, type=float, default=None, help=f"{f.metadata['help']}{shown}")
     return click.option(
-        "--" + name.replace("_", "-"), type=kind, default=None, help=f"{f.metadata['help']} [default: {shown}]"
+        flag, name, type=_choice(type(default)), default=None, help=f"{f.metadata['help']} [default: {default.value}]"
     )
 
 
 timing_options = _stack(*(_policy_option(f.name) for f in fields(TimingPolicy)))
 
 integration_options = _stack(
-    click.option("--method", type=_choice(Method), default=None, help="Kinematics ODE."),
-    click.option("--solver", type=_choice(Solver), default=None, help="Step of one interval."),
-    click.option("--omega", type=_choice(OmegaModel), default=None, help="ω between samples."),
+    click.option("--method", type=_choice(Method), default=None, help=f"Kinematics ODE. [default: {DEFAULT_METHOD}]"),
+    click.option(
+        "--solver",
+        type=_choice(Solver),
+        default=None,
+        help=f"Step of one interval. [default: {DEFAULT_SOLVER}; {default_solver(Method.EULER)} for euler]",
+    ),
+    click.option(
+        "--omega",
+        type=_choice(OmegaModel),
+        default=None,
+        help=f"ω between samples: zoh, linear, cubic for rates; delta or coning for rotation increments. "
+        f"[default: {DEFAULT_OMEGA} ({default_omega(Solver.FORWARD)} for forward); {DEFAULT_INCREMENT} for increments]",
+    ),
     click.option("--omega-frame", type=_choice(OmegaFrame), default=OmegaFrame.BODY.value, show_default=True),
     click.option("--bias", default="none", show_default=True, help="none, static, fit or X,Y,Z in rad/s."),
     click.option(
@@ -250,12 +340,21 @@ def _read(log: str, kw: dict[str, Any]) -> Any:
         gyro_unit=kw.get("gyro_unit"),
         time_unit=kw.get("time_unit"),
         delimiter=kw.get("delimiter"),
+        skip_rows=kw.get("skip_rows"),
         progress=sys.stderr.isatty(),
+        input=kw.get("input"),
     )
 
 
 def _policy(kw: dict[str, Any]) -> TimingPolicy:
     return TimingPolicy.from_options({f.name: kw.get(f.name) for f in fields(TimingPolicy)})
+
+
+def _param_text(value: Any) -> str:
+    """A motion parameter's default as ``--param`` takes it: ``1,0,0`` for a vector."""
+    if isinstance(value, (tuple, list)):
+        return ",".join(_param_text(v) for v in value)
+    return f"{value:g}" if isinstance(value, float) else str(value)
 
 
 def _param_value(text: str) -> Any:
@@ -282,7 +381,7 @@ def _run_spec(kw: dict[str, Any]) -> Any:
 def _reference(log: str, stream: Any, kw: dict[str, Any]) -> Any:
     from imuprop.reference import check_reference_options, load_reference
 
-    with _named(columns="--reference-cols", time_col="--reference-time-col", time_unit="--reference-time-unit"):
+    with _named(**_REFERENCE_FLAGS):
         if not kw.get("reference"):
             check_reference_options(
                 None, kw.get("reference_cols"), kw.get("reference_time_col"), kw.get("reference_time_unit")
@@ -319,7 +418,10 @@ def _pipeline(log: str, kw: dict[str, Any], runs: list[Any]) -> Any:
     )
 
 
-@click.group(cls=ImuPropGroup, context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 110})
+@click.group(
+    cls=ImuPropGroup,
+    context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100, "show_default": True},
+)
 @click.version_option(__version__, prog_name="imuprop")
 def cli() -> None:
     """Turn recorded gyroscope streams into orientation, and say how far it drifts."""
@@ -334,21 +436,31 @@ def cli() -> None:
     type=click.Path(dir_okay=False, allow_dash=True, path_type=str),
     help="Also write the JSON report (- for stdout).",
 )
+@click.option(
+    "--reference-out",
+    "reference_out",
+    type=click.Path(dir_okay=False, path_type=str),
+    help="Also write the reference as associated with the run (.tum or .csv): the run's stamps where drift is "
+    "measured, for evo_ape tum REF.tum RUN.tum.",
+)
 @read_options
 @timing_options
 @integration_options
 @reference_options
-def integrate(log: str, outputs: tuple[str, ...], report_path: str | None, **kw: Any) -> None:
+def integrate(
+    log: str, outputs: tuple[str, ...], report_path: str | None, reference_out: str | None, **kw: Any
+) -> None:
     """Integrate one run and write it (.csv .tum .parquet .json .rrd)."""
     from imuprop import writers
 
-    if not outputs and not report_path:
-        raise click.UsageError("expected at least one -o OUT or --report FILE.json")
+    if not outputs and not report_path and not reference_out:
+        raise click.UsageError("expected at least one -o OUT, --report FILE.json or --reference-out FILE.tum")
     wanted = [(out, tuple(writers.WRITERS), "--output") for out in outputs]
     if report_path and report_path != "-":
         wanted.append((report_path, (".json",), "--report"))
-    check_outputs(wanted, inputs=(log, kw.get("reference")))
+    _check_outputs(wanted, reference_out, log, kw)
     result = _pipeline(log, kw, [_run_spec(kw)])
+    _write_reference_out(reference_out, result)
     for out in outputs:
         for path in writers.write(out, result):
             _out(f"wrote {path}", err=True)
@@ -356,7 +468,24 @@ def integrate(log: str, outputs: tuple[str, ...], report_path: str | None, **kw:
         _write_report(report_path, result)
     from imuprop.textreport import format_integrate
 
-    _out(format_integrate(result), err=report_path == "-")
+    _out(spell_flags(format_integrate(result), _flags(_REFERENCE_FLAGS)), err=report_path == "-")
+
+
+def _check_outputs(wanted: list[Any], reference_out: str | None, log: str, kw: dict[str, Any]) -> None:
+    """Every output of the command, ``--reference-out`` too, checked at once against the inputs and each other."""
+    from imuprop.writers.associated import SUFFIXES
+
+    if reference_out:
+        wanted = [*wanted, (reference_out, SUFFIXES, "--reference-out")]
+    check_outputs(wanted, inputs=(log, kw.get("reference")))
+
+
+def _write_reference_out(reference_out: str | None, result: Any) -> None:
+    """Write the associated reference first: a run without one fails before any other file is written."""
+    from imuprop import writers
+
+    if reference_out:
+        _out(f"wrote {writers.write_reference(reference_out, result)}", err=True)
 
 
 def _write_report(report_path: str, result: Any) -> None:
@@ -386,11 +515,19 @@ def _write_report(report_path: str, result: Any) -> None:
     help="Write the JSON report (- for stdout, the table then goes to stderr).",
 )
 @click.option("--rrd", "rrd_path", type=click.Path(dir_okay=False, path_type=str), help="Write a Rerun recording.")
+@click.option(
+    "--reference-out",
+    "reference_out",
+    type=click.Path(dir_okay=False, path_type=str),
+    help="Write the reference as associated with the runs (.tum or .csv), for evo_ape against their TUM files.",
+)
 @read_options
 @timing_options
 @integration_options
 @reference_options
-def compare(log: str, runs: str, report_path: str | None, rrd_path: str | None, **kw: Any) -> None:
+def compare(
+    log: str, runs: str, report_path: str | None, rrd_path: str | None, reference_out: str | None, **kw: Any
+) -> None:
     """Run several integrations of LOG side by side and print how far each drifts."""
     from imuprop import writers
     from imuprop.options import parse_runs
@@ -408,10 +545,11 @@ def compare(log: str, runs: str, report_path: str | None, rrd_path: str | None, 
         for out, suffix, option in ((report_path, ".json", "--report"), (rrd_path, ".rrd", "--rrd"))
         if out and out != "-"
     ]
-    check_outputs(wanted, inputs=(log, kw.get("reference")))
+    _check_outputs(wanted, reference_out, log, kw)
     specs = list(parse_runs(runs))
     result = _pipeline(log, kw, specs)
-    _out(format_compare(result.report), err=report_path == "-")
+    _write_reference_out(reference_out, result)
+    _out(spell_flags(format_compare(result.report), _flags(_REFERENCE_FLAGS)), err=report_path == "-")
     if report_path:
         _write_report(report_path, result)
     if rrd_path:
@@ -493,8 +631,9 @@ def view(log: str, runs: str | None, **kw: Any) -> None:
 @click.option(
     "--gap-factor", type=float, default=None, help="A gap is dt above this × the median dt [default: 5], as integrate."
 )
+@_policy_option("full_scale_rad_s")
 @read_options
-def info(log: str, json_path: str | None, gap_factor: float | None, **kw: Any) -> None:
+def info(log: str, json_path: str | None, gap_factor: float | None, full_scale_rad_s: float | None, **kw: Any) -> None:
     """What is in LOG: topics, types and counts; for each IMU stream its rate, gaps and |ω| range."""
     from imuprop.info import build_info, render
     from imuprop.writers.report import json_safe
@@ -507,6 +646,7 @@ def info(log: str, json_path: str | None, gap_factor: float | None, **kw: Any) -
         topic=kw.get("topic"),
         time_source=kw["time_source"],
         gap_factor=gap_factor,
+        full_scale_rad_s=full_scale_rad_s,
         progress=sys.stderr.isatty(),
         **options,
     )
@@ -520,7 +660,7 @@ def info(log: str, json_path: str | None, gap_factor: float | None, **kw: Any) -
     atomic_write_text(json_path, text)
 
 
-@cli.command()
+@cli.command(cls=SimulateCommand)
 @click.argument("motion")
 @click.option(
     "-o", "--output", required=True, type=click.Path(path_type=str), help=".csv, .bag, .mcap or a ROS 2 bag folder."
@@ -534,8 +674,20 @@ def info(log: str, json_path: str | None, gap_factor: float | None, **kw: Any) -
     default=None,
     help="Storage of a ROS 2 bag folder (an OUT without suffix; default sqlite3).",
 )
+@click.option(
+    "--delta-angle",
+    is_flag=True,
+    help="CSV: write rotation increments dtheta_x… (the exact ∫ω dt over each interval) instead of rates.",
+)
 def simulate(
-    motion: str, output: str, *, rate_hz: float, duration_s: float, params: tuple[str, ...], storage: str | None
+    motion: str,
+    output: str,
+    *,
+    rate_hz: float,
+    duration_s: float,
+    params: tuple[str, ...],
+    storage: str | None,
+    delta_angle: bool,
 ) -> None:
     """Write a synthetic log of MOTION with its true orientation beside it."""
     from imuprop import simulate as sim
@@ -556,7 +708,11 @@ def simulate(
         raise click.BadParameter(
             f"applies to a ROS 2 bag folder (OUT without suffix), not {output!r}", param_hint="--storage"
         )
-    path = write_log(output, sim.to_stream(m, source=output), storage=storage or "sqlite3")
+    if delta_angle and Path(output).suffix.lower() != ".csv":
+        raise click.BadParameter(
+            f"writes CSV logs only (Imu messages hold rates), not {output!r}", param_hint="--delta-angle"
+        )
+    path = write_log(output, sim.to_stream(m, source=output, increments=delta_angle), storage=storage or "sqlite3")
     _out(f"wrote {path}: {motion}, {len(m)} samples at {rate_hz:g} Hz, {duration_s:g} s")
 
 

@@ -46,11 +46,23 @@ class Solver(StrEnum):
 
 
 class OmegaModel(StrEnum):
-    """How ω is assumed to vary between samples."""
+    """How ω is assumed to vary between samples, or how a stream's rotation increments are combined.
+
+    ``zoh``, ``linear`` and ``cubic`` are for rate streams. ``delta`` and
+    ``coning`` are for streams of rotation increments (delta angles, integrated
+    by the sensor): ``delta`` takes each increment's exponential as it is,
+    ``coning`` adds the two-sample coning correction (``docs/kinematics.md``).
+    """
 
     ZOH = "zoh"
     LINEAR = "linear"
     CUBIC = "cubic"
+    DELTA = "delta"
+    CONING = "coning"
+
+
+INCREMENT_MODELS = frozenset({OmegaModel.DELTA, OmegaModel.CONING})
+"""The ω models of streams of rotation increments; the others are for rates."""
 
 
 class OmegaFrame(StrEnum):
@@ -118,6 +130,7 @@ class OnGap(StrEnum):
 DEFAULT_METHOD = Method.QUAT
 DEFAULT_SOLVER = Solver.EXP
 DEFAULT_OMEGA = OmegaModel.CUBIC
+DEFAULT_INCREMENT = OmegaModel.CONING
 DEFAULT_GIMBAL_MARGIN_DEG = 1.0
 DEFAULT_RENORMALIZE = "every"
 
@@ -154,6 +167,12 @@ def default_omega(solver: str) -> OmegaModel:
 
 def combination_error(method: Method, solver: Solver, omega: OmegaModel) -> str | None:
     """Why (method, solver, ω model) cannot be integrated, or ``None`` when it can."""
+    if omega in INCREMENT_MODELS and (method is Method.EULER or solver is not Solver.EXP):
+        return (
+            f"rotation increments (omega '{omega}') are integrated by each increment's exponential: expected "
+            "solver='exp' with method='quat' or method='matrix' (the Euler-rate ODE and the Runge-Kutta and "
+            "forward steps need rates, not increments)"
+        )
     if method is Method.EULER and solver is Solver.EXP:
         return "solver 'exp' is undefined for method='euler' (Euler angles have no exponential map); use rk4 or forward"
     if solver is Solver.FORWARD and omega is not OmegaModel.ZOH:
@@ -170,9 +189,14 @@ VALID_COMBINATIONS: tuple[tuple[str, str, str], ...] = tuple(
     for m in Method
     for s in Solver
     for o in OmegaModel
-    if combination_error(m, s, o) is None
+    if o not in INCREMENT_MODELS and combination_error(m, s, o) is None
 )
-"""Every (method, solver, ω model) that the integrator accepts."""
+"""Every (method, solver, ω model) that the integrator accepts for a rate stream."""
+
+INCREMENT_COMBINATIONS: tuple[tuple[str, str, str], ...] = tuple(
+    (m.value, Solver.EXP.value, o.value) for m in (Method.QUAT, Method.MATRIX) for o in sorted(INCREMENT_MODELS)
+)
+"""Every (method, solver, ω model) that the integrator accepts for a stream of rotation increments."""
 
 
 @dataclass(frozen=True)
@@ -252,6 +276,43 @@ def run_specs(runs: RunSpec | str | Sequence[RunSpec | str]) -> tuple[RunSpec, .
     if not specs:
         raise ConfigError("runs: expected at least one run", param="runs")
     return specs
+
+
+def for_increments(specs: Sequence[RunSpec]) -> tuple[RunSpec, ...]:
+    """The runs ``specs`` name, for a stream of rotation increments.
+
+    Rates cannot be interpolated where the log holds increments, so a run
+    whose ω model was left at its default (``quat``, ``matrix/exp``,
+    ``quat/exp/cubic``) takes :data:`DEFAULT_INCREMENT` instead, the default
+    runs are the quaternion and matrix methods with it, and ``all`` is
+    :data:`INCREMENT_COMBINATIONS`.
+
+    Raises:
+        ConfigError: a run that needs rates (the Euler method, ``rk4``,
+            ``forward``, or an ω model named for rates other than the default).
+    """
+    if tuple(specs) == DEFAULT_RUNS:
+        return tuple(RunSpec(m.value, Solver.EXP.value, DEFAULT_INCREMENT.value) for m in (Method.QUAT, Method.MATRIX))
+    if {(s.method, s.solver, s.omega) for s in specs} == set(VALID_COMBINATIONS):
+        return tuple(RunSpec(*c) for c in INCREMENT_COMBINATIONS)
+    out = []
+    for given in specs:
+        spec = given
+        if spec.omega not in INCREMENT_MODELS and spec == RunSpec.with_defaults(spec.method, spec.solver):
+            spec = RunSpec(spec.method, spec.solver, DEFAULT_INCREMENT.value)
+        if spec.omega not in INCREMENT_MODELS:
+            why: str | None = (
+                f"the stream holds rotation increments (delta angles), not rates: omega '{spec.omega}' of run "
+                f"{spec.label} has no rates to model; expected omega='coning' or omega='delta'"
+            )
+        else:
+            m, s = choice(Method, spec.method, "method"), choice(Solver, spec.solver, "solver")
+            why = combination_error(m, s, OmegaModel(spec.omega))
+        if why is not None:
+            named = given.label if spec.omega == given.omega else f"{given.method}/{given.solver}"
+            raise ConfigError(f"runs {named}: {why}", param="runs")
+        out.append(spec)
+    return tuple(dict.fromkeys(out))
 
 
 def parse_renormalize(value: str | int) -> int:
@@ -457,6 +518,10 @@ class TimingPolicy:
             flagged; a gap over an hour is a clock jump and an error), ``split``
             (integrate each segment between gaps separately, re-initialised from
             the reference where there is one) or ``error``.
+        full_scale_rad_s: the gyro's full scale, rad/s, when known: every
+            sample at it is saturated. ``None``: the converter's last code
+            when the values show one, else only a largest value held over
+            consecutive samples (:func:`imuprop.quality.saturation_runs`).
     """
 
     gap_factor: float = field(default=5.0, metadata={"help": "A gap is dt above this × the median dt."})
@@ -480,11 +545,22 @@ class TimingPolicy:
         },
     )
 
+    full_scale_rad_s: float | None = field(
+        default=None,
+        metadata={
+            "help": "The gyro's full scale, rad/s: samples at it are saturated. Default: the converter's last code "
+            "when the values show one, else a largest value held over consecutive samples."
+        },
+    )
+
     def __post_init__(self) -> None:
         if not (isinstance(self.gap_factor, (int, float)) and math.isfinite(self.gap_factor) and self.gap_factor > 1):
             raise ConfigError(f"gap_factor {self.gap_factor}: expected a number > 1", param="gap_factor")
+        fs = self.full_scale_rad_s
+        if fs is not None and not (isinstance(fs, (int, float)) and math.isfinite(fs) and fs > 0):
+            raise ConfigError(f"full_scale_rad_s {fs}: expected a number > 0 (rad/s)", param="full_scale_rad_s")
         for f in fields(self):
-            if f.name != "gap_factor":
+            if f.name in _POLICY_ENUMS:
                 # Text becomes members here (the fields accept either), so the policy compares by identity later.
                 object.__setattr__(self, f.name, choice(_POLICY_ENUMS[f.name], getattr(self, f.name), f.name))
 
@@ -511,6 +587,7 @@ _POLICY_ENUMS: dict[str, type[StrEnum]] = {
 
 __all__ = [
     "DEFAULT_GIMBAL_MARGIN_DEG",
+    "DEFAULT_INCREMENT",
     "DEFAULT_METHOD",
     "DEFAULT_OMEGA",
     "DEFAULT_RENORMALIZE",
@@ -518,6 +595,8 @@ __all__ = [
     "DEFAULT_RUNS",
     "DEFAULT_SOLVER",
     "IMPLAUSIBLE_RATE_RAD_S",
+    "INCREMENT_COMBINATIONS",
+    "INCREMENT_MODELS",
     "MAX_INITIAL_DEG",
     "VALID_COMBINATIONS",
     "AlignMode",
@@ -539,6 +618,7 @@ __all__ = [
     "combination_error",
     "default_omega",
     "default_solver",
+    "for_increments",
     "parse_bias",
     "parse_initial",
     "parse_renormalize",

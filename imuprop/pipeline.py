@@ -39,6 +39,7 @@ from imuprop.options import (
     OmegaFrame,
     RunSpec,
     TimingPolicy,
+    for_increments,
     run_specs,
 )
 
@@ -51,7 +52,9 @@ class PipelineResult:
 
     ``stream`` is the repaired stream the runs were integrated over: with
     ``align="initial"`` it starts at the first sample the reference covers.
-    ``reference_wxyz`` is the reference at its samples (NaN where it has none).
+    ``reference_wxyz`` is the reference at its samples (NaN where it has none);
+    ``drift_mask`` the samples drift is measured at for a sparse reference
+    (``None``: wherever the reference has a value).
     """
 
     stream: GyroStream
@@ -60,6 +63,7 @@ class PipelineResult:
     reference_wxyz: FloatArray | None
     bias_rad_s: FloatArray
     report: Report
+    drift_mask: NDArray[np.bool_] | None = None
 
 
 def run(
@@ -106,6 +110,8 @@ def run(
         ConfigError: contradicting or unknown options.
     """
     specs = run_specs(runs)
+    if stream.dtheta_b is not None:
+        specs = for_increments(specs)
     pol = policy if isinstance(policy, TimingPolicy) else TimingPolicy.from_options(dict(policy or {}))
     loaded = association.resolve_reference(reference, stream)  # before any work: a bad path fails fast
     prepared = quality.prepare(stream, pol)
@@ -132,7 +138,9 @@ def run(
     ]
     scoring = metrics.score(trajectories, alignment.reference_wxyz, alignment.drift_mask)
     built = report.build(stream, prepared, alignment, bias_info, scoring)
-    return PipelineResult(alignment.work, scoring.runs, ref, alignment.reference_wxyz, bias_rad_s, built)
+    return PipelineResult(
+        alignment.work, scoring.runs, ref, alignment.reference_wxyz, bias_rad_s, built, alignment.drift_mask
+    )
 
 
 def compare(stream: GyroStream, **options: Any) -> Report:

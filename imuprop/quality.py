@@ -20,8 +20,10 @@ every anomaly into an :class:`~imuprop.model.Event`:
   a corrupted sample (a flipped exponent bit), not a rotation, and integrating
   it overflows the whole trajectory to NaN. They are repaired by the non-finite
   policy (``--on-nonfinite drop|error``) exactly like NaN rows.
-* ``saturation``: samples pinned at an axis's full scale (see
-  :func:`saturation_runs`); one event per run, ``count`` samples.
+* ``saturation``: samples pinned at an axis's full scale: the one given
+  (``TimingPolicy.full_scale_rad_s``), the converter's last code, or the
+  axis's largest value held over consecutive samples, never one sample at the
+  log's maximum (see :func:`saturation_runs`); one event per run, ``count`` samples.
 * ``units``: rates that do not fit the unit the reader assumed: |ω| too large
   for rad/s, or too small for the tilt the accelerometer sees (see
   :func:`units_check`); or a median sample rate outside 0.1 Hz … 100 kHz,
@@ -46,12 +48,21 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 from dataclasses import asdict, dataclass, replace
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
 from imuprop.errors import TimingError
+from imuprop.eventdata import (
+    BackwardsData,
+    DuplicateData,
+    GapData,
+    ImplausibleData,
+    NonfiniteData,
+    SaturationData,
+    payload,
+)
 from imuprop.model import Event, GyroStream, StreamSummary
 from imuprop.options import IMPLAUSIBLE_RATE_RAD_S, TimingPolicy
 
@@ -89,15 +100,28 @@ TILT_MIN_PAIRS = 3
 TILT_LAGS = (1, 2, 4, 8, 16)
 TILT_RATIO_LIMIT = 0.2
 
-# Saturation: samples within this fraction of an axis's largest |ω| sit at the
-# level (one LSB of a 12-bit or finer converter, so the +full-scale and
-# −full-scale codes count as one level) ...
+# Saturation: samples within this fraction of an axis's full scale sit at it (one
+# LSB of a 12-bit or finer converter, so the +full-scale and −full-scale codes
+# count as one level).
 SATURATION_LEVEL_TOL = 1e-3
-# ... and the band this far below the level must hold no more samples than the
-# level itself: clipping piles samples up at full scale, a free signal thins out
-# towards its extreme (a sinusoid has ~5× more samples in the band than at its crest).
+# Without a full scale given or read from the converter's codes, an axis is taken
+# as clipped at its largest |ω| only when that level is held for this many
+# consecutive samples (one sample, or several apart, at the maximum is merely the
+# log's peak) ...
+SATURATION_MIN_RUN = 2
+# ... and the band this far below the level holds no more samples than the level
+# itself: clipping piles samples up at full scale, a free signal thins out towards
+# its extreme (a sinusoid has ~5× more samples in the band than at its crest).
 SATURATION_BAND = 0.02
-SATURATION_MIN_SAMPLES = 2
+# The converter's codes: an axis whose values are all integer multiples of one
+# step (to this fraction of it), over at least this many distinct magnitudes, and
+# whose largest magnitude is 2^(b−1) or 2^(b−1) − 1 steps for a b-bit converter
+# (b from 12 up), is at that converter's last code.
+CODE_STEP_TOL = 1e-3
+CODE_MIN_LEVELS = 32
+CODE_MIN_BITS = 12
+# The step is read from this many samples spread over the log (every value is then checked against it).
+CODE_SAMPLE = 65_536
 
 # Jitter is reported when more than JITTER_FRACTION of the intervals lie more
 # than JITTER_REL from the median.
@@ -172,6 +196,7 @@ def take(stream: GyroStream, index: IntArray | slice) -> GyroStream:
         omega_b=stream.omega_b[index],
         accel=None if stream.accel is None else stream.accel[index],
         alt_t_ns=None if stream.alt_t_ns is None else stream.alt_t_ns[index],
+        dtheta_b=None if stream.dtheta_b is None else stream.dtheta_b[index],
     )
 
 
@@ -214,41 +239,106 @@ def jitter_stats(t_ns: IntArray) -> dict[str, Any]:
     return out
 
 
-def saturation_runs(omega_b: FloatArray) -> list[tuple[int, int, int, float]]:
+class SaturationRun(NamedTuple):
+    """A run of consecutive samples at an axis's full scale.
+
+    Attributes:
+        start: first sample (index in the stream as given).
+        stop: one past the last sample.
+        axis: 0, 1 or 2 (x, y, z).
+        level_rad_s: the full scale, rad/s.
+        basis: how the full scale is known: ``given`` (``full_scale_rad_s``),
+            ``codes`` (the converter's last code, :func:`converter_step`) or
+            ``held`` (the axis's largest |ω|, held for consecutive samples).
+    """
+
+    start: int
+    stop: int
+    axis: int
+    level_rad_s: float
+    basis: str
+
+
+def converter_step(magnitudes: FloatArray) -> float | None:
+    """The step of the converter behind one axis, when its values show one.
+
+    The step is the smallest spacing of the distinct magnitudes (zero included)
+    among up to ``CODE_SAMPLE`` samples spread over the axis; every magnitude
+    of the axis must then be an integer multiple of it.
+
+    Args:
+        magnitudes: ``(N,)`` finite |ω| of one axis, rad/s.
+
+    Returns:
+        The step in rad/s, when every magnitude is an integer multiple of it and
+        the samples hold at least ``CODE_MIN_LEVELS`` distinct magnitudes; else
+        ``None`` (unquantised values).
+    """
+    spread = magnitudes[:: max(1, magnitudes.size // CODE_SAMPLE)]
+    levels = np.unique(spread[spread > 0])
+    if levels.size < CODE_MIN_LEVELS:
+        return None
+    step = float(np.min(np.diff(np.concatenate(([0.0], levels)))))
+    codes = magnitudes / step
+    if float(np.max(np.abs(codes - np.round(codes)))) > CODE_STEP_TOL:
+        return None
+    return step
+
+
+def _axis_full_scale(a: FloatArray, full_scale_rad_s: float | None) -> tuple[float, str] | None:
+    """The full scale of one axis of |ω| and how it is known, or ``None`` when it shows no clipping."""
+    if full_scale_rad_s is not None:
+        return float(full_scale_rad_s), "given"
+    level = float(a.max()) if a.size else 0.0
+    if level <= 0.0:
+        return None
+    step = converter_step(a)
+    if step is not None:
+        code = round(level / step)
+        if code >= 2 ** (CODE_MIN_BITS - 1) - 1 and ((code + 1) & code == 0 or code & (code - 1) == 0):
+            return level, "codes"
+    pinned = a >= level * (1.0 - SATURATION_LEVEL_TOL)
+    at = int(np.count_nonzero(pinned))
+    if 2 * at >= a.size:
+        return None  # constant, or nearly: not clipped
+    band = int(np.count_nonzero(a >= level * (1.0 - SATURATION_BAND))) - at
+    starts, stops = _runs(pinned)
+    if band > at or int(np.max(stops - starts)) < SATURATION_MIN_RUN:
+        return None
+    return level, "held"
+
+
+def saturation_runs(omega_b: FloatArray, full_scale_rad_s: float | None = None) -> list[SaturationRun]:
     """Runs of samples pinned at an axis's full scale.
 
-    An axis is taken as clipped at level L, its largest |ω|, when at least two
-    samples lie within 0.1 % of L (so the +full-scale and −full-scale codes of
-    a 12-bit or finer converter count as one level), those samples are fewer
-    than half of all, and the band [0.98 L, L) below holds no more samples than
-    the level: clipping piles samples up at the full scale, a free signal thins
-    out towards its extreme. A stream constant on an axis is not clipped.
+    The full scale of an axis is ``full_scale_rad_s`` when given; else the
+    converter's last code, when the axis's values are codes of a 12-bit or
+    finer converter and its largest |ω| is the last one (:func:`converter_step`);
+    else its largest |ω| L, only when L is held for at least two consecutive
+    samples, the samples at L (within 0.1 %, so the +full-scale and −full-scale
+    codes count as one level) are fewer than half of all, and the band
+    [0.98 L, L) below holds no more samples than L: clipping piles samples up
+    at the full scale, a free signal thins out towards its extreme. One sample
+    at the log's largest value, or several apart, is not saturation.
 
     Args:
         omega_b: ``(N, 3)`` rates; non-finite entries are ignored.
+        full_scale_rad_s: the gyro's full scale, rad/s, when known; every
+            sample at or beyond it is saturated.
 
     Returns:
-        ``(start, stop, axis, level)`` per run of consecutive pinned samples,
-        ``stop`` exclusive, ``level`` the largest |ω| in rad/s on that axis.
+        One :class:`SaturationRun` per run of consecutive pinned samples, in order.
     """
-    out: list[tuple[int, int, int, float]] = []
+    out: list[SaturationRun] = []
     mag = np.abs(np.asarray(omega_b, dtype=np.float64))
     mag = np.where(np.isfinite(mag), mag, 0.0)
-    n = mag.shape[0]
     for axis in range(mag.shape[1] if mag.ndim == 2 else 0):
-        a = mag[:, axis]
-        level = float(a.max()) if n else 0.0
-        if level <= 0.0:
+        found = _axis_full_scale(mag[:, axis], full_scale_rad_s)
+        if found is None:
             continue
-        pinned = a >= level * (1.0 - SATURATION_LEVEL_TOL)
-        at = int(np.count_nonzero(pinned))
-        if at < SATURATION_MIN_SAMPLES or 2 * at >= n:
-            continue
-        band = int(np.count_nonzero(a >= level * (1.0 - SATURATION_BAND))) - at
-        if band > at:
-            continue
-        starts, stops = _runs(pinned)
-        out.extend((int(s), int(e), axis, level) for s, e in zip(starts, stops, strict=True))
+        level, basis = found
+        starts, stops = _runs(mag[:, axis] >= level * (1.0 - SATURATION_LEVEL_TOL))
+        out.extend(SaturationRun(int(s), int(e), axis, level, basis) for s, e in zip(starts, stops, strict=True))
     return sorted(out)
 
 
@@ -422,14 +512,14 @@ def _gap_events(stream: GyroStream, median_ns: int, factor: float, index_of: Int
                 int(t[i]),
                 f"no sample for {d * 1e-9:.6g} s before sample {raw_i}: {d / median_ns:.3g} × the median interval "
                 f"{median_ns * 1e-6:.4g} ms",
-                {
-                    "index": raw_i,
-                    "dt_ns": d,
-                    "median_dt_ns": median_ns,
-                    "factor": d / median_ns,
-                    "missing": max(round(d / median_ns) - 1, 0),
-                    "count": 1,
-                },
+                GapData(
+                    index=raw_i,
+                    dt_ns=d,
+                    median_dt_ns=median_ns,
+                    factor=d / median_ns,
+                    missing=max(round(d / median_ns) - 1, 0),
+                    count=1,
+                ),
             )
         )
     return events
@@ -462,7 +552,7 @@ def _duplicate_events(stream: GyroStream, index_of: IntArray | None = None) -> l
                 stamp,
                 f"{count + 1} samples share t_ns={stamp} (samples {', '.join(map(str, raw[:4]))}"
                 f"{', …' if len(raw) > 4 else ''}), {'same' if equal else 'different'} rates",
-                {"index": raw[1], "first_index": raw[0], "count": count, "values_equal": equal},
+                DuplicateData(index=raw[1], first_index=raw[0], count=count, values_equal=equal),
             )
         )
     return events
@@ -488,7 +578,7 @@ def _backwards_events(stream: GyroStream, index_of: IntArray | None = None) -> l
                 t_hi,
                 f"sample {raw} (t_ns={int(t[i0])}) is {back * 1e-9:.6g} s earlier than sample {prev}"
                 + (f", and {i1 - i0 - 1} more step(s) back after it" if i1 - i0 > 1 else ""),
-                {"index": raw, "previous_index": prev, "step_ns": int(dt[s]), "back_ns": back, "count": int(e - s)},
+                BackwardsData(index=raw, previous_index=prev, step_ns=int(dt[s]), back_ns=back, count=int(e - s)),
             )
         )
     return events
@@ -507,7 +597,7 @@ def _nonfinite_events(stream: GyroStream, index_of: IntArray | None = None) -> l
                 int(t[s:e].min()),
                 int(t[s:e].max()),
                 f"samples {first}..{last} ({e - s}) hold non-finite rates",
-                {"index": first, "count": e - s},
+                NonfiniteData(index=first, count=e - s),
             )
         )
     return events
@@ -528,31 +618,39 @@ def _implausible_events(stream: GyroStream, index_of: IntArray | None = None) ->
                 int(t[s:e].max()),
                 f"samples {first}..{last} ({e - s}) hold rates up to {peak:.6g} rad/s, beyond the "
                 f"±{IMPLAUSIBLE_RATE_RAD_S:g} rad/s any gyro can measure (corrupted values)",
-                {"index": first, "count": e - s, "max_abs_rad_s": peak, "limit_rad_s": IMPLAUSIBLE_RATE_RAD_S},
+                ImplausibleData(index=first, count=e - s, max_abs_rad_s=peak, limit_rad_s=IMPLAUSIBLE_RATE_RAD_S),
             )
         )
     return events
 
 
-def _saturation_events(stream: GyroStream) -> list[Event]:
+_FULL_SCALE_BASIS = {
+    "given": "as given",
+    "codes": "the converter's last code",
+    "held": "the axis's largest value, held over consecutive samples",
+}
+
+
+def _saturation_events(stream: GyroStream, full_scale_rad_s: float | None = None) -> list[Event]:
     t = stream.t_ns
     events = []
-    for s, e, axis, level in saturation_runs(stream.omega_b):
+    for s, e, axis, level, basis in saturation_runs(stream.omega_b, full_scale_rad_s):
         values = stream.omega_b[s:e, axis]
         events.append(
             Event(
                 "saturation",
                 int(t[s:e].min()),
                 int(t[s:e].max()),
-                f"axis {'xyz'[axis]} pinned at {float(values[0]):+.6g} rad/s (full scale ±{level:.6g}) for "
-                f"{e - s} sample(s) from sample {s}",
-                {
-                    "index": s,
-                    "axis": "xyz"[axis],
-                    "level_rad_s": level,
-                    "value_rad_s": float(values[0]),
-                    "count": e - s,
-                },
+                f"axis {'xyz'[axis]} pinned at {float(values[0]):+.6g} rad/s (full scale ±{level:.6g}: "
+                f"{_FULL_SCALE_BASIS[basis]}) for {e - s} sample(s) from sample {s}",
+                SaturationData(
+                    index=s,
+                    axis="xyz"[axis],
+                    level_rad_s=level,
+                    full_scale_from=basis,
+                    value_rad_s=float(values[0]),
+                    count=e - s,
+                ),
             )
         )
     return events
@@ -593,7 +691,7 @@ def detect(stream: GyroStream, policy: TimingPolicy | None = None) -> list[Event
     events += _backwards_events(stream)
     events += _nonfinite_events(stream)
     events += _implausible_events(stream)
-    events += _saturation_events(stream)
+    events += _saturation_events(stream, policy.full_scale_rad_s)
     for check in (units_check(stream), rate_check(stream)):
         if check is not None:
             events.append(check)
@@ -626,13 +724,14 @@ def summarize(stream: GyroStream, events: tuple[Event, ...] | list[Event] = ()) 
     counts: dict[str, int] = {}
     repairs: dict[tuple[str, str], dict[str, Any]] = {}
     for e in events:
-        counts[e.kind] = counts.get(e.kind, 0) + int(e.data.get("count", 1))
-        action = e.data.get("action")
+        common = payload(e)
+        counts[e.kind] = counts.get(e.kind, 0) + int(common.get("count", 1))
+        action = common.get("action")
         if action is not None and action != "kept":
             blank = {"kind": e.kind, "action": action, "events": 0, "samples": 0}
             rec = repairs.setdefault((e.kind, str(action)), blank)
             rec["events"] += 1
-            rec["samples"] += int(e.data.get("samples_touched", 0))
+            rec["samples"] += int(common.get("samples_touched", 0))
     return StreamSummary(
         samples=int(t.size),
         t0_ns=int(t[0]) if t.size else 0,
@@ -657,6 +756,7 @@ def summarize(stream: GyroStream, events: tuple[Event, ...] | list[Event] = ()) 
 _KIND_ORDER = ("gap", "duplicate", "backwards", "nonfinite", "implausible", "saturation", "units", "jitter")
 _SIZE_KEY = {
     "gap": "dt_ns",
+    "dropout": "duration_ms",
     "duplicate": "count",
     "backwards": "back_ns",
     "nonfinite": "count",
@@ -688,13 +788,13 @@ def summary_lines(events: Iterable[Event], limit: int = 3, t0_ns: int | None = N
     lines = []
     for kind in kinds:
         group = by_kind[kind]
-        total = sum(int(1 if e.data.get("count") is None else e.data["count"]) for e in group)
+        total = sum(int(payload(e).get("count", 1)) for e in group)
         head = f"{kind}: {len(group)} event(s)"
         if kind == "gap":
-            head += f", {sum(int(e.data.get('dt_ns', e.t1_ns - e.t0_ns)) for e in group) * 1e-9:.4g} s without samples"
+            head += f", {sum(payload(e, 'gap')['dt_ns'] for e in group) * 1e-9:.4g} s without samples"
         elif total != len(group):
             head += f", {total} {'steps' if kind == 'backwards' else 'samples'}"
-        actions = sorted({str(e.data["action"]) for e in group if "action" in e.data} - {"kept"})
+        actions = sorted({str(a) for e in group if (a := payload(e).get("action")) is not None} - {"kept"})
         if actions:
             head += f" ({', '.join(actions)})"
         lines.append(head)
@@ -708,6 +808,11 @@ def summary_lines(events: Iterable[Event], limit: int = 3, t0_ns: int | None = N
 
 
 # --- repair --------------------------------------------------------------------------------
+
+
+def _index(event: Event) -> int:
+    """The raw index of an event's first offending sample (every detected kind but units and jitter)."""
+    return int(event.data["index"])
 
 
 def _mark(event: Event, action: str, touched: int, **more: Any) -> Event:
@@ -738,16 +843,16 @@ def _repair_nonfinite(raw: GyroStream, cur: GyroStream, index_of: IntArray, poli
     if not events:
         return cur, index_of, []
     if policy.on_nonfinite == "error":
-        first = min(int(e.data["index"]) for e in events)
+        first = min(_index(e) for e in events)
         values = ", ".join(f"{float(v):g}" for v in raw.omega_b[first])
         what = "non-finite" if not np.all(np.isfinite(raw.omega_b[first])) else "implausible"
         raise TimingError(
             f"{raw.source}: {_sample(raw, first)} has {what} rates ({values}); expected finite values within "
             f"±{IMPLAUSIBLE_RATE_RAD_S:g} rad/s (on_nonfinite='drop' removes such rows)"
         )
-    events.sort(key=lambda e: int(e.data["index"]))
+    events.sort(key=_index)
     keep = np.flatnonzero(plausible_rows(cur.omega_b))
-    return take(cur, keep), index_of[keep], [_mark(e, "dropped", int(e.data["count"])) for e in events]
+    return take(cur, keep), index_of[keep], [_mark(e, "dropped", payload(e).get("count", 1)) for e in events]
 
 
 def _repair_backwards(
@@ -756,11 +861,12 @@ def _repair_backwards(
     events = _backwards_events(cur, index_of)
     if not events:
         return cur, index_of, []
-    first, prev = int(events[0].data["index"]), int(events[0].data["previous_index"])
+    head = payload(events[0], "backwards")
+    first, prev = head["index"], head["previous_index"]
     where = f"{_sample(raw, first)} is earlier than sample {prev} (t_ns={int(raw.t_ns[prev])})"
     mode: str = policy.on_backwards
     if mode == "auto":
-        why = _auto_sort_refusal(cur, max(int(e.data["back_ns"]) for e in events), median_ns, policy)
+        why = _auto_sort_refusal(cur, max(payload(e, "backwards")["back_ns"] for e in events), median_ns, policy)
         if why is not None:
             raise TimingError(
                 f"{raw.source}: {where}; not sorted automatically because {why}; choose on_backwards='sort|drop'"
@@ -778,7 +884,7 @@ def _repair_backwards(
         order = np.flatnonzero(keep_mask)
         action = "dropped"
     # Each touched sample is booked on the latest backward step at or before it (raw order).
-    step_at = np.array([int(e.data["index"]) for e in events], dtype=np.int64)
+    step_at = np.array([payload(e, "backwards")["index"] for e in events], dtype=np.int64)
     owner = np.clip(np.searchsorted(step_at, touched_raw, side="right") - 1, 0, len(events) - 1)
     touched = np.bincount(owner, minlength=len(events))
     marked = [_mark(e, action, int(n)) for e, n in zip(events, touched, strict=True)]
@@ -790,7 +896,7 @@ def _repair_duplicates(raw: GyroStream, cur: GyroStream, index_of: IntArray, pol
     if not events:
         return cur, index_of, []
     if policy.on_duplicate == "error":
-        first = min(int(e.data["index"]) for e in events)
+        first = min(payload(e, "duplicate")["index"] for e in events)
         raise TimingError(
             f"{raw.source}: {_sample(raw, first)} repeats the timestamp of an earlier sample; expected strictly "
             "increasing timestamps (on_duplicate='drop|average')"
@@ -804,11 +910,13 @@ def _repair_duplicates(raw: GyroStream, cur: GyroStream, index_of: IntArray, pol
             omega_b=np.add.reduceat(cur.omega_b, head, axis=0) / sizes,
             accel=None if cur.accel is None else np.add.reduceat(cur.accel, head, axis=0) / sizes,
             alt_t_ns=None if cur.alt_t_ns is None else cur.alt_t_ns[head],
+            # Like the rates: a repeated message is the same increment sent twice, not two increments.
+            dtheta_b=None if cur.dtheta_b is None else np.add.reduceat(cur.dtheta_b, head, axis=0) / sizes,
         )
-        marked = [_mark(e, "averaged", int(e.data["count"]) + 1) for e in events]
+        marked = [_mark(e, "averaged", payload(e, "duplicate")["count"] + 1) for e in events]
     else:
         cur = take(cur, head)
-        marked = [_mark(e, "dropped", int(e.data["count"])) for e in events]
+        marked = [_mark(e, "dropped", payload(e).get("count", 1)) for e in events]
     return cur, index_of[head], marked
 
 
@@ -817,15 +925,15 @@ def _repair_gaps(
 ) -> list[Event]:
     gaps = _gap_events(cur, median_ns, policy.gap_factor, index_of)
     if gaps and policy.on_gap == "error":
-        g = gaps[0].data
+        g = payload(gaps[0], "gap")
         raise TimingError(
             f"{raw.source}: {_sample(raw, int(g['index']))} follows the previous sample after "
             f"{g['dt_ns'] * 1e-9:.6g} s, {g['factor']:.3g} × the median interval (gap_factor="
             f"{policy.gap_factor:g}); expected no gaps (on_gap='bridge|split')"
         )
-    jumps = [e for e in gaps if int(e.data["dt_ns"]) > CLOCK_JUMP_NS]
+    jumps = [e for e in gaps if payload(e, "gap")["dt_ns"] > CLOCK_JUMP_NS]
     if jumps and policy.on_gap == "bridge":
-        g = jumps[0].data
+        g = payload(jumps[0], "gap")
         raise TimingError(
             f"{raw.source}: {_sample(raw, int(g['index']))} follows the previous sample after "
             f"{g['dt_ns'] * 1e-9:.6g} s, a clock jump (a gap over {CLOCK_JUMP_NS * 1e-9:g} s) that bridging "
@@ -875,7 +983,7 @@ def repair(stream: GyroStream, policy: TimingPolicy | None = None) -> tuple[Gyro
     out += _repair_gaps(stream, cur, index_of, policy, median_ns)
     units = units_check(stream)
     jitter = _jitter_event(stream, jitter_stats(ordered))
-    kept = (*_saturation_events(stream), units, rate_check(stream), jitter)
+    kept = (*_saturation_events(stream, policy.full_scale_rad_s), units, rate_check(stream), jitter)
     out += [_mark(e, "kept", 0) for e in kept if e is not None]
     if len(cur) < 2:
         raise TimingError(f"{stream.source}: expected at least 2 gyro samples after repair, found {len(cur)}")
@@ -913,7 +1021,9 @@ def prepare(stream: GyroStream, policy: TimingPolicy | None = None) -> Prepared:
 
 __all__ = [
     "Prepared",
+    "SaturationRun",
     "TimingPolicy",
+    "converter_step",
     "detect",
     "jitter_stats",
     "median_dt_ns",

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pytest
 from conftest import synthetic_stream
+from test_eventdata import check_typed
 
 import imuprop
 from imuprop.model import Event
@@ -37,6 +38,7 @@ def data_end(mcap: bytes) -> int:
 
 
 def skipped(events: tuple[Event, ...] | list[Event]) -> list[Event]:
+    check_typed(events)
     return [e for e in events if e.kind == "skipped"]
 
 
@@ -118,6 +120,7 @@ def test_a_zero_filled_tail_of_64_mib_is_one_event_and_loses_nothing(tmp_path: P
     stream = imuprop.read(crashed)
     expected = imuprop.read(clean)
     assert stream.t_ns.tolist() == expected.t_ns.tolist()
+    check_typed(stream.events)
     (zeros,) = [e for e in stream.events if "zero_bytes" in e.data]
     assert zeros.kind == "truncated"
     assert zeros.data["zero_bytes"] == ZERO_TAIL

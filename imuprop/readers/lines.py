@@ -12,6 +12,8 @@ import csv
 from collections.abc import Sequence
 from pathlib import Path
 
+from imuprop.readers import compressed
+
 #: The longest line a table may have: the table parser's block size.
 MAX_LINE_BYTES = 1 << 22
 #: The longest cell read from a numeric column.
@@ -45,7 +47,7 @@ def first_problem(
         max_line_bytes: the longest line allowed.
         max_cell_chars: the longest cell allowed in the columns read.
     """
-    with path.open("rb") as fh:
+    with compressed.opened(path) as fh:
         lineno = 0
         while raw := fh.readline(max_line_bytes + 1):
             lineno += 1
