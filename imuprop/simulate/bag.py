@@ -29,6 +29,7 @@ from numpy.typing import NDArray
 
 from imuprop.errors import OutputError
 from imuprop.model import GyroStream, OrientationSeries
+from imuprop.outputs import atomic_path
 
 IMU_TYPE = "sensor_msgs/msg/Imu"
 IMAGE_TYPE = "sensor_msgs/msg/Image"
@@ -298,7 +299,7 @@ def _write_mcap(
         text, _ = typestore.generate_msgdef(msgtype, ros_version=2)
         return int(writer.register_schema(msgtype, "ros2msg", text.encode()))
 
-    with path.open("wb") as f:
+    with atomic_path(path) as tmp, tmp.open("wb") as f:
         writer = Writer(f, chunk_size=chunk_bytes, compression=kinds[compression])
         writer.start(profile=profile, library="imuprop")
         encoding = "ros1" if ros1 else "cdr"
