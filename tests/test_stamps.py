@@ -142,3 +142,11 @@ def test_an_offset_that_moves_the_reference_out_of_int64_is_an_error(tmp_path: P
 def test_simulated_stamps_that_would_overflow_are_refused() -> None:
     with pytest.raises(ConfigError, match="does not fit int64"):
         motion("constant", rate_hz=1e-6, duration_s=5e9, t0_ns=2**62)
+
+
+def test_rows_past_the_first_block_are_named_by_their_own_number() -> None:
+    cells = ["1"] * 100_000
+    cells[70_001] = "+-1"
+    with pytest.raises(InputError, match=r"in data row 70002$"):
+        parse(cells)
+    assert parse(["5"] * 100_000) == [5] * 100_000

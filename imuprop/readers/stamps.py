@@ -28,6 +28,8 @@ _INT64_MAX = 2**63 - 1
 _STRICT = Context(prec=MAX_NUMBER_CHARS + 30, rounding=ROUND_HALF_UP, Emax=10**6, Emin=-(10**6))
 
 StrArray = NDArray[np.str_]
+#: Rows parsed at a time.
+_BLOCK_ROWS = 1 << 15
 
 
 def _first(mask: NDArray[np.bool_]) -> int | None:
@@ -63,19 +65,26 @@ def parse_time_ns(values: StrArray, unit: str, path: Path, column: str) -> NDArr
         InputError: an empty, overlong or malformed cell, or a value outside the
             int64 nanosecond range (its data row named).
     """
-    digits = TIME_SCALE_DIGITS[unit]
     where = f"{path}: time column {column!r}"
+    digits = TIME_SCALE_DIGITS[unit]
+    # In blocks, so that the text arrays made on the way stay a fixed size whatever the column's length.
+    parts = [_parse_block(values[k : k + _BLOCK_ROWS], digits, where, k) for k in range(0, values.size, _BLOCK_ROWS)]
+    return np.concatenate(parts) if parts else np.zeros(0, np.int64)
+
+
+def _parse_block(values: StrArray, digits: int, where: str, first: int) -> NDArray[np.int64]:
+    """:func:`parse_time_ns` of the rows ``first..`` in ``values``; errors name their data rows."""
     text = np.char.strip(values)
     long = _first(np.char.str_len(text) > MAX_NUMBER_CHARS)
     if long is not None:
         raise InputError(
             f"{where}: expected a number of at most {MAX_NUMBER_CHARS} characters, found "
-            f"{len(str(text[long]))} characters {str(text[long])[:20]!r}… in data row {long + 1}"
+            f"{len(str(text[long]))} characters {str(text[long])[:20]!r}… in data row {first + long + 1}"
         )
     bad, negative, ip, fp, exponent = _grammar(text)
     i = _first(bad)
     if i is not None:
-        raise InputError(f"{where}: expected a number, found {str(values[i])!r} in data row {i + 1}")
+        raise InputError(f"{where}: expected a number, found {str(values[i])!r} in data row {first + i + 1}")
     has_exp = exponent != ""
     ip = np.where((ip == "") | has_exp, "0", ip)
     padded = np.char.ljust(np.where(has_exp, "", fp), digits + 1, "0")
@@ -92,10 +101,10 @@ def parse_time_ns(values: StrArray, unit: str, path: Path, column: str) -> NDArr
     over |= magnitude > np.where(negative, np.uint64(2**63), np.uint64(_INT64_MAX))
     i = _first(over & ~has_exp)
     if i is not None:
-        raise InputError(f"{where}: {str(values[i])!r} in data row {i + 1} is outside the int64 ns range")
+        raise InputError(f"{where}: {str(values[i])!r} in data row {first + i + 1} is outside the int64 ns range")
     out: NDArray[np.int64] = np.where(negative, (np.uint64(0) - magnitude), magnitude).view(np.int64)
     for k in np.flatnonzero(has_exp).tolist():
-        out[k] = decimal_to_ns(str(text[k]), digits, where, f" in data row {k + 1}")
+        out[k] = decimal_to_ns(str(text[k]), digits, where, f" in data row {first + k + 1}")
     return out
 
 
