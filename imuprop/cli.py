@@ -436,15 +436,17 @@ def view(log: str, runs: str | None, **kw: Any) -> None:
         raise click.UsageError("--at needs --screenshot FILE.png")
     save_to = Path(save_path) if save_path else None
     screenshot = Path(screenshot_path) if screenshot_path else None
-    rerun_view.check_view_outputs(save_to, screenshot, spawn_viewer=spawn)
+    with _named(save_to="--save", screenshot="--screenshot"):
+        rerun_view.check_view_outputs(save_to, screenshot, spawn_viewer=spawn)
     if runs is None and any(kw.get(k) for k in ("method", "solver", "omega")):
         specs = [_run_spec(kw)]
     else:
         specs = list(parse_runs(runs or "default"))
     result = _pipeline(log, kw, specs)
-    outcome = rerun_view.view(
-        result, save_to=save_to, spawn_viewer=spawn, screenshot=screenshot, at_s=at_s, max_transforms=max_transforms
-    )
+    with _named(save_to="--save", screenshot="--screenshot"):
+        outcome = rerun_view.view(
+            result, save_to=save_to, spawn_viewer=spawn, screenshot=screenshot, at_s=at_s, max_transforms=max_transforms
+        )
     for line in outcome.messages:
         click.echo(line, err=True)
 

@@ -20,6 +20,7 @@ def check_output(
     suffixes: Sequence[str],
     inputs: Sequence[str | Path | None] = (),
     option: str = "the output",
+    param: str | None = None,
 ) -> Path:
     """Validate an output path before any work is done.
 
@@ -29,6 +30,8 @@ def check_output(
         inputs: files or bag folders the command reads; an output that is one of
             them, or lies inside one, is refused rather than overwriting data.
         option: what the path was given for, in the message about a wrong suffix.
+        param: the caller's parameter the path was given as (``save_to``): the
+            messages then start with it (``save_to 'x.png': …``) and carry it.
 
     Returns:
         ``path`` as a :class:`~pathlib.Path`.
@@ -38,6 +41,11 @@ def check_output(
             should be, no permission to write, or an input in the way.
     """
     path = Path(path)
+    head = str(path) if param is None else f"{param} {str(path)!r}"
+
+    def refuse(message: str) -> OutputError:
+        return OutputError(f"{head}: {message}", param=param)
+
     target = path.resolve()
     for given in inputs:
         if given is None:
@@ -45,19 +53,19 @@ def check_output(
         source = Path(given).resolve()
         same_file = target.exists() and source.exists() and os.path.samefile(target, source)  # hard links too
         if same_file or target == source or source in target.parents:
-            raise OutputError(f"{path}: refusing to overwrite the input {given}; choose another output path")
+            raise refuse(f"refusing to overwrite the input {given}; choose another output path")
     allowed = tuple(suffixes)
     if path.suffix.lower() not in allowed:
         found = path.suffix or "(none)"
         if len(allowed) == 1:
-            raise OutputError(f"{path}: expected a {allowed[0]} file for {option}, found suffix {found!r}")
-        raise OutputError(f"{path}: unknown output suffix {found!r}; expected one of {', '.join(allowed)}")
+            raise refuse(f"expected a {allowed[0]} file for {option}, found suffix {found!r}")
+        raise refuse(f"unknown output suffix {found!r}; expected one of {', '.join(allowed)}")
     if not path.parent.is_dir():
-        raise OutputError(f"{path}: folder {path.parent} does not exist")
+        raise refuse(f"folder {path.parent} does not exist")
     if path.is_dir():
-        raise OutputError(f"{path}: expected a file path for {option}, found a folder")
+        raise refuse(f"expected a file path for {option}, found a folder")
     if not os.access(path if path.exists() else path.parent, os.W_OK):
-        raise OutputError(f"{path}: cannot write {option}: permission denied")
+        raise refuse(f"cannot write {option}: permission denied")
     return path
 
 

@@ -101,7 +101,7 @@ def test_library_messages_name_no_flags() -> None:
     """Error texts in the library say ``on_gap='split'``, never ``--on-gap split``: the CLI names flags."""
     found = []
     for path in sorted(PACKAGE.rglob("*.py")):
-        if path.name in ("cli.py", "textreport.py") or "rerun" in path.parts or path.name == "render.py":
+        if path.name in ("cli.py", "textreport.py"):
             continue
         for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
             if isinstance(node, ast.Call) and getattr(node.func, "id", "").endswith("Error"):

@@ -130,6 +130,7 @@ def test_missing_vulkan_is_an_error_saying_what_to_install(tmp_path: Path, monke
         render.screenshot(rrd, tmp_path / "x.png")
     message = str(info.value)
     assert "\n" not in message
+    assert message.startswith(f"{tmp_path / 'x.png'}: headless rendering needs Vulkan")
     assert "apt-get install mesa-vulkan-drivers" in message
     assert not (tmp_path / "x.png").exists()
 
@@ -143,7 +144,7 @@ def test_time_outside_the_recording_is_refused(tmp_path: Path) -> None:
     _require_renderer()
     rrd = tmp_path / "x.rrd"
     rrw.save(rrd, _result())
-    with pytest.raises(ConfigError, match=r"--at 9: expected seconds within 0\.\.8 of x\.rrd"):
+    with pytest.raises(ConfigError, match=r"^at_s 9: expected seconds within 0\.\.8 of x\.rrd"):
         render.screenshot(rrd, tmp_path / "x.png", at_s=9.0)
     assert not (tmp_path / "x.png").exists()
 

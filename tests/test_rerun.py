@@ -420,7 +420,7 @@ def test_spawn_without_display_says_how_to_save(monkeypatch: pytest.MonkeyPatch,
     assert not rrw.display_available()
     with pytest.raises(OutputError) as info:
         rrw.view(result, spawn_viewer=True)
-    assert "--save FILE.rrd" in _one_line(info.value)
+    assert "save_to='FILE.rrd'" in _one_line(info.value)
 
 
 def test_view_without_display_saves_and_says_how_to_open(

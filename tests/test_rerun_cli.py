@@ -116,10 +116,10 @@ def test_view_without_display_saves_beside_and_says_how_to_open(
 @pytest.mark.parametrize(
     ("args", "code", "message"),
     [
-        (["--save", "x.png"], 1, "expected a .rrd file for --save"),
-        (["--screenshot", "x.jpg"], 1, "expected a .png file for --screenshot"),
-        (["--save", "missing/x.rrd"], 1, "does not exist"),
-        (["--spawn"], 1, "expected a display"),
+        (["--save", "x.png"], 1, "--save x.png: expected a .rrd file for the recording"),
+        (["--screenshot", "x.jpg"], 1, "--screenshot x.jpg: expected a .png file for the screenshot"),
+        (["--save", "missing/x.rrd"], 1, "--save missing/x.rrd: folder missing does not exist"),
+        (["--spawn"], 1, "expected a display ($DISPLAY or $WAYLAND_DISPLAY), found none; use --save FILE.rrd"),
         (["--at", "1"], 2, "--at needs --screenshot"),
     ],
 )
@@ -135,6 +135,43 @@ def test_view_refuses_before_any_work(
     if code == 1:
         assert len(err.strip().splitlines()) == 1
     assert sorted(p.name for p in tmp_path.iterdir() if p.suffix in (".rrd", ".png")) == []
+
+
+def test_screenshot_without_vulkan_is_refused_before_any_work_naming_the_png(
+    log: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import sys
+
+    from imuprop import pipeline
+    from imuprop.rerun import render
+
+    monkeypatch.setattr(sys, "platform", "linux")
+    monkeypatch.setattr(render, "VULKAN_ICD_DIRS", (str(tmp_path / "icd.d"),))
+    monkeypatch.delenv("VK_ICD_FILENAMES", raising=False)
+    monkeypatch.delenv("VK_DRIVER_FILES", raising=False)
+    ran: list[object] = []
+    monkeypatch.setattr(pipeline, "run", lambda *a, **k: ran.append(a))
+    png = tmp_path / "shot.png"
+    code, _, err = invoke("view", str(log), "--screenshot", str(png))
+    assert code == 1
+    assert err.startswith(f"Error: {png}: headless rendering needs Vulkan")
+    assert "mesa-vulkan-drivers" in err
+    assert ".rrd" not in err
+    assert ran == []
+    assert not png.exists()
+
+
+def test_screenshot_time_outside_the_log_names_the_flag_and_the_log(
+    log: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from imuprop.rerun import render
+
+    monkeypatch.setattr(render, "renderer_problem", lambda: None)  # refused before the renderer would start
+    png = tmp_path / "shot.png"
+    code, _, err = invoke("view", str(log), "--runs", "quat/exp/linear", "--screenshot", str(png), "--at", "9")
+    assert code == 1
+    assert "--at 9: expected seconds within 0..3 of constant.csv" in err
+    assert sorted(p.name for p in tmp_path.iterdir() if p.is_file()) == ["constant.csv"]
 
 
 @pytest.mark.realdata

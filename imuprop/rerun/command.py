@@ -12,9 +12,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from imuprop.errors import ConfigError
 from imuprop.outputs import check_output
 from imuprop.rerun.layout import MAX_TRANSFORMS
 from imuprop.rerun.recording import save
+from imuprop.rerun.render import check_renderer
 from imuprop.rerun.render import screenshot as render_screenshot
 from imuprop.rerun.viewer import display_available, no_display_error, spawn
 
@@ -66,13 +68,28 @@ def check_view_outputs(
     """Refuse, before any work is done, what :func:`view` could not deliver.
 
     Raises:
-        OutputError: a wrong suffix, a missing folder, or ``spawn_viewer=True`` without a display.
+        OutputError: a wrong suffix, a missing folder, a screenshot where the
+            headless renderer is missing, or ``spawn_viewer=True`` without a display.
     """
-    for given, suffix, option in ((save_to, ".rrd", "--save"), (screenshot, ".png", "--screenshot")):
+    for given, suffix, param, what in (
+        (save_to, ".rrd", "save_to", "the recording"),
+        (screenshot, ".png", "screenshot", "the screenshot"),
+    ):
         if given is not None:
-            check_output(given, suffixes=(suffix,), option=option)
+            check_output(given, suffixes=(suffix,), option=what, param=param)
+    if screenshot is not None:
+        check_renderer(Path(screenshot))
     if spawn_viewer and not display_available():
         raise no_display_error()
+
+
+def _check_at(result: PipelineResult, at_s: float) -> None:
+    """Refuse, before anything is written, a screenshot time outside the stream."""
+    t_ns = result.stream.t_ns
+    end = float(t_ns[-1] - t_ns[0]) / 1e9 if t_ns.size else 0.0
+    if not 0.0 <= at_s <= end:
+        name = Path(result.stream.source).name or str(result.stream.source)
+        raise ConfigError(f"at_s {at_s:g}: expected seconds within 0..{end:g} of {name}", param="at_s")
 
 
 def _screenshot(
@@ -113,6 +130,8 @@ def view(
             no display (default: the current folder).
     """
     check_view_outputs(save_to, screenshot, spawn_viewer=spawn_viewer)
+    if screenshot is not None and at_s is not None:
+        _check_at(result, at_s)
     messages: list[str] = []
     saved: Path | None = None
     if save_to is not None:

@@ -50,6 +50,17 @@ def renderer_problem() -> str | None:
     return f"no Vulkan driver found in {', '.join(VULKAN_ICD_DIRS)}"
 
 
+def check_renderer(png: Path) -> None:
+    """Refuse, before any work is done, a screenshot ``png`` where headless rendering cannot work.
+
+    Raises:
+        OutputError: no Vulkan driver; the message names ``png`` and says what to install.
+    """
+    problem = renderer_problem()
+    if problem is not None:
+        raise OutputError(f"{png}: headless rendering needs Vulkan: {problem}; {INSTALL_HINT}")
+
+
 def _log_tail(log: IO[bytes], lines: int = 3) -> str:
     log.flush()
     log.seek(0)
@@ -58,7 +69,7 @@ def _log_tail(log: IO[bytes], lines: int = 3) -> str:
     return " | ".join(kept[-lines:])
 
 
-def _wait_loaded(client: Any, proc: subprocess.Popen[bytes], rrd: Path, timeout_s: float) -> Any:
+def _wait_loaded(client: Any, proc: subprocess.Popen[bytes], png: Path, timeout_s: float) -> Any:
     """The viewer's state once it shows a recording and has finished loading it."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
@@ -68,7 +79,7 @@ def _wait_loaded(client: Any, proc: subprocess.Popen[bytes], rrd: Path, timeout_
         if state.recordings and not state.loading:
             return state
         time.sleep(0.1)
-    raise OutputError(f"{rrd}: expected the viewer to load the recording within {timeout_s:g} s, found it did not")
+    raise OutputError(f"{png}: expected the viewer to load the recording within {timeout_s:g} s, found it did not")
 
 
 def _elapsed_range_s(state: Any, rrd: Path) -> tuple[float, float]:
@@ -98,20 +109,21 @@ def _start_viewer(rrd: Path, window_size: tuple[int, int], log: IO[bytes]) -> tu
     return proc, port
 
 
-def _connect(proc: subprocess.Popen[bytes], port: int, rrd: Path, log: IO[bytes], timeout_s: float) -> tuple[Any, Any]:
+def _connect(proc: subprocess.Popen[bytes], port: int, png: Path, log: IO[bytes], timeout_s: float) -> tuple[Any, Any]:
+    """The viewer's client and its state once loaded; failures name ``png``, the picture asked for."""
     from rerun.experimental import ViewerClient
 
     try:
         wait_for_port(port, proc, timeout_s)
         client = ViewerClient.connect(f"rerun+http://127.0.0.1:{port}/proxy")
-        return client, _wait_loaded(client, proc, rrd, timeout_s)
+        return client, _wait_loaded(client, proc, png, timeout_s)
     except (OutputError, RuntimeError, ConnectionError) as exc:
         tail = _log_tail(log)
         if "adapter" in tail.lower() or "vulkan" in tail.lower():
             raise OutputError(
-                f"{rrd}: the headless viewer found no graphics adapter ({tail}); {INSTALL_HINT}"
+                f"{png}: the headless viewer found no graphics adapter ({tail}); {INSTALL_HINT}"
             ) from None
-        raise OutputError(f"{rrd}: the headless viewer failed: {exc}{' (' + tail + ')' if tail else ''}") from None
+        raise OutputError(f"{png}: the headless viewer failed: {exc}{' (' + tail + ')' if tail else ''}") from None
 
 
 def _capture(client: Any, t_s: float, view_id: str | None, png: Path) -> bytes:
@@ -161,8 +173,8 @@ def screenshot(
         The time shown, in seconds since the first sample.
 
     Raises:
-        OutputError: the renderer is unavailable (the message says what to install),
-            or the viewer failed.
+        OutputError: the renderer is unavailable (the message names ``png`` and says
+            what to install), or the viewer failed.
         ConfigError: ``at_s`` outside the recording, or an unknown view.
     """
     return screenshots(rrd, [(png, at_s)], view=view, window_size=window_size, timeout_s=timeout_s)[0]
@@ -198,21 +210,23 @@ def screenshots(
     for png, _ in shots:
         if not png.parent.is_dir():
             raise OutputError(f"{png}: folder {png.parent} does not exist")
-    problem = renderer_problem()
-    if problem is not None:
-        raise OutputError(f"{rrd}: headless rendering needs Vulkan: {problem}; {INSTALL_HINT}")
+    if not shots:
+        return []
+    check_renderer(shots[0][0])
     pictures: list[tuple[Path, bytes]] = []
     shown: list[float] = []
     with tempfile.TemporaryFile(prefix="imuprop-viewer-") as log:
         proc, port = _start_viewer(rrd, window_size, log)
         try:
-            client, state = _connect(proc, port, rrd, log, timeout_s)
+            client, state = _connect(proc, port, shots[0][0], log, timeout_s)
             start, end = _elapsed_range_s(state, rrd)
             view_id = _view_id(state, view, rrd) if view is not None else None
             for png, at_s in shots:
                 t = end if at_s is None else float(at_s)
                 if not start <= t <= end:
-                    raise ConfigError(f"--at {t:g}: expected seconds within {start:g}..{end:g} of {rrd.name}")
+                    raise ConfigError(
+                        f"at_s {t:g}: expected seconds within {start:g}..{end:g} of {rrd.name}", param="at_s"
+                    )
                 pictures.append((png, _capture(client, t, view_id, png)))
                 shown.append(t)
         finally:

@@ -38,7 +38,7 @@ def no_display_error() -> OutputError:
     """The error of a viewer asked for where no window can open, saying what to do instead."""
     return OutputError(
         "rerun viewer: expected a display ($DISPLAY or $WAYLAND_DISPLAY), found none; "
-        "use --save FILE.rrd and open it with `rerun FILE.rrd` where there is one"
+        "use save_to='FILE.rrd' and open it with `rerun FILE.rrd` where there is one"
     )
 
 
