@@ -71,6 +71,27 @@ def columns(traj: Trajectory, error_deg: NDArray[np.float64] | None) -> Trajecto
     return TrajectoryColumns(traj.t_ns, traj.quat_wxyz, rpy_deg, gimbal_mask(traj), error_deg, numerical_columns(traj))
 
 
+def break_wraps(
+    t_ns: NDArray[np.int64], angle_deg: NDArray[np.float64], *, jump_deg: float = 180.0
+) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+    """An angle series with a NaN row between samples where it jumps across ±180°, so plots break the line.
+
+    Args:
+        t_ns: ``(N,)`` increasing stamps, int64 ns.
+        angle_deg: ``(N,)`` wrapped angles in degrees.
+        jump_deg: a step larger than this between neighbours is a wrap, not motion.
+
+    Returns:
+        ``(t_ns, angle_deg)`` of length N + (number of wraps): the samples as
+        given, and a NaN at the midpoint (integer ns) of each wrapped interval.
+    """
+    jumps = np.flatnonzero(np.abs(np.diff(angle_deg)) > jump_deg)
+    if jumps.size == 0:
+        return t_ns, angle_deg
+    mid = t_ns[jumps] + (t_ns[jumps + 1] - t_ns[jumps]) // 2
+    return np.insert(t_ns, jumps + 1, mid), np.insert(angle_deg, jumps + 1, np.nan)
+
+
 def format_seconds(t_ns: NDArray[np.int64]) -> list[str]:
     """Exact decimal seconds with 9 decimals from int64 ns (no float rounding)."""
     sign = np.where(t_ns < 0, "-", "")

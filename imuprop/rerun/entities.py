@@ -1,53 +1,51 @@
 """The entity groups of a recording, each logged by one function.
 
-Entities (``<run>`` is the run's entity name, see :func:`imuprop.rerun.layout.run_names`):
+Entities (``<run>`` is the run's entity name, see :func:`imuprop.rerun.layout.run_names`;
+run i is drawn in :func:`imuprop.palette.run_color` ``(i)`` everywhere):
 
 * ``world/<run>``: a box and its axes, rotated per sample by the run's q_ib
   (``Transform3D`` quaternions, scalar last as Rerun expects, float32);
-* ``world/reference``: the reference the same way (a wireframe box), at the stream's
-  sample times where the reference covers them;
-* ``plots/euler/<run>``, ``plots/euler/reference``: (roll, pitch, yaw) in degrees, ZYX;
+* ``world/reference``: the reference the same way (a labelled wireframe box), at the
+  stream's sample times where the reference covers them;
+* ``plots/euler/<angle>/<run>``, ``plots/euler/<angle>/reference`` for ``roll``,
+  ``pitch`` and ``yaw``: the angle in degrees, ZYX, at the orientation rows, with a
+  NaN row (a break in the line) where it wraps across ±180°;
 * ``plots/gyro``: ω_b per axis in rad/s as recorded (before bias subtraction);
-* ``plots/numerical/<run>``: ‖q‖ − 1, or ‖RᵀR − I‖_F and det R − 1, per sample
-  (never decimated; absent for the Euler method);
+* ``plots/numerical/<run>``: ‖q‖ − 1, or ‖RᵀR − I‖_F and det R − 1, per sample, in
+  units of machine epsilon (:data:`imuprop.rerun.layout.NUMERICAL_UNIT`; never
+  decimated; absent for the Euler method);
 * ``plots/drift/<run>``: geodesic error in degrees against what the report names;
 * ``plots/drift/<run>/events``: one marker per event, on the drift curve;
-* ``events``: one text-log row per report event, at its start time.
+* ``events``: one text-log row per report event, at its start time;
+* ``legend/<entry>``: the colour key, one swatch and label per run, the reference
+  and the ω axes (the plots show no legend of their own, so none covers a line).
 
-Every row is on two timelines: ``stamp`` (the log's own int64 ns stamps, a Rerun
-timestamp) and ``elapsed`` (time since the stream's first sample, a duration).
+Every temporal row is on two timelines: ``stamp`` (the log's own int64 ns stamps, a
+Rerun timestamp) and ``elapsed`` (time since the stream's first sample, a duration).
 """
 
 from __future__ import annotations
 
+import re
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import rerun as rr
 from numpy.typing import NDArray
 
 from imuprop import so3
-from imuprop.columns import euler_rpy_rad, numerical_columns
+from imuprop.columns import break_wraps, euler_rpy_rad, numerical_columns
 from imuprop.model import Event, GyroStream, Trajectory
-from imuprop.rerun.layout import REFERENCE, TIMELINE_ELAPSED, TIMELINE_STAMP
-
-Color = tuple[int, int, int]
+from imuprop.palette import AXIS_COLORS, REFERENCE_ON_DARK, Color, run_color, tint
+from imuprop.rerun.layout import EULER_ANGLES, NUMERICAL_UNIT, REFERENCE, TIMELINE_ELAPSED, TIMELINE_STAMP
 
 # Half sizes (m, arbitrary scale) of the body drawn for each run: a flat board,
 # long along x, so that roll, pitch and yaw are all visible.
 _BOX_HALF_SIZES = (0.5, 0.3, 0.08)
 _AXIS_LENGTH = 0.8
-RUN_COLORS: tuple[Color, ...] = (
-    (230, 120, 40),
-    (60, 160, 230),
-    (120, 200, 80),
-    (200, 90, 200),
-    (230, 200, 60),
-    (90, 210, 200),
-)
-"""Colour of run i (cycled): its body, and its drift curve and event markers."""
-_REFERENCE_COLOR = (220, 220, 220)
-_AXIS_COLORS = ((230, 80, 80), (80, 200, 80), (90, 130, 240))
+_LINE_WIDTH = 2.0
+_WIDTH_STEP = 1.25
 _EVENT_LEVELS = {
     "gap": "WARN",
     "duplicate": "WARN",
@@ -59,6 +57,9 @@ _EVENT_LEVELS = {
     "truncated": "ERROR",
     "corrupt": "ERROR",
 }
+NUMERICAL_NAMES = {"norm_error": "|q| - 1", "orthogonality_error": "|R^T R - I|_F", "det_error": "det R - 1"}
+"""How each numerical-drift column is named in the plot (the viewer's font has no ‖ or ᵀ)."""
+OMEGA_NAMES = ("ω x", "ω y", "ω z")
 
 
 def time_columns(t_ns: NDArray[np.int64], t0_ns: int) -> list[rr.TimeColumn]:
@@ -77,8 +78,10 @@ def _log_body(
     *,
     t0_ns: int,
     color: Color,
-    wireframe: bool,
+    label: str | None = None,
 ) -> None:
+    """A solid box in ``color`` (a run), or a labelled wireframe (the reference, ``label`` given)."""
+    wireframe = label is not None
     rec.log(
         path,
         rr.Boxes3D(
@@ -87,6 +90,8 @@ def _log_body(
             half_sizes=[tuple(h * (1.15 if wireframe else 1.0) for h in _BOX_HALF_SIZES)],
             colors=[color],
             fill_mode="MajorWireframe" if wireframe else "Solid",
+            labels=[label] if label is not None else None,
+            show_labels=wireframe,
         ),
         rr.TransformAxes3D(_AXIS_LENGTH * (1.25 if wireframe else 1.0)),
         static=True,
@@ -108,22 +113,31 @@ def _log_series(
     t0_ns: int,
     names: Sequence[str],
     colors: Sequence[Color],
+    below: int = 0,
 ) -> None:
-    rec.log(path, rr.SeriesLines(names=list(names), colors=list(colors)), static=True)
+    """Series in their colours; ``below`` series drawn over them widen them, so that equal curves all show."""
+    rec.log(
+        path,
+        rr.SeriesLines(names=list(names), colors=list(colors), widths=[_LINE_WIDTH + _WIDTH_STEP * below] * len(names)),
+        static=True,
+    )
     if t_ns.size:
         rec.send_columns(path, indexes=time_columns(t_ns, t0_ns), columns=rr.Scalars.columns(scalars=values))
+
+
+def _log_euler(
+    rec: rr.RecordingStream, name: str, label: str, t_ns: NDArray[np.int64], rpy_deg: NDArray[np.float64], **style: Any
+) -> None:
+    """``plots/euler/<angle>/<name>`` for roll, pitch and yaw: one series each, broken where it wraps."""
+    for k, angle in enumerate(EULER_ANGLES):
+        t, values = break_wraps(t_ns, rpy_deg[:, k])
+        _log_series(rec, f"plots/euler/{angle}/{name}", t, values, names=[label], **style)
 
 
 def log_gyro(rec: rr.RecordingStream, stream: GyroStream, *, t0_ns: int) -> None:
     """``plots/gyro``: ω_b ``(N, 3)`` rad/s at every sample, as recorded."""
     _log_series(
-        rec,
-        "plots/gyro",
-        stream.t_ns,
-        stream.omega_b,
-        t0_ns=t0_ns,
-        names=["ω x (rad/s)", "ω y (rad/s)", "ω z (rad/s)"],
-        colors=_AXIS_COLORS,
+        rec, "plots/gyro", stream.t_ns, stream.omega_b, t0_ns=t0_ns, names=list(OMEGA_NAMES), colors=AXIS_COLORS
     )
 
 
@@ -134,8 +148,9 @@ def log_reference(
     keep: NDArray[np.int64],
     *,
     t0_ns: int,
+    below: int = 0,
 ) -> int:
-    """``world/reference`` and ``plots/euler/reference`` at the kept samples the reference covers.
+    """``world/reference`` and ``plots/euler/<angle>/reference`` at the kept samples the reference covers.
 
     Args:
         rec: the recording stream.
@@ -143,52 +158,53 @@ def log_reference(
         reference_wxyz: ``(N, 4)`` the reference at those stamps, NaN where it has none.
         keep: the decimated sample indices (:func:`imuprop.rerun.layout.decimation`).
         t0_ns: the stream's first stamp.
+        below: how many series the viewer draws over the reference's (its line widens by as many steps).
 
     Returns:
         The number of transform rows written.
     """
     ok: NDArray[np.bool_] = np.asarray(np.isfinite(reference_wxyz).all(axis=1))
     ref_keep = keep[ok[keep]]
-    _log_body(
-        rec,
-        f"world/{REFERENCE}",
-        t_ns[ref_keep],
-        reference_wxyz[ref_keep],
-        t0_ns=t0_ns,
-        color=_REFERENCE_COLOR,
-        wireframe=True,
-    )
-    _log_series(
-        rec,
-        f"plots/euler/{REFERENCE}",
-        t_ns[ref_keep],
-        np.degrees(so3.quat_to_euler_zyx(so3.quat_normalize(reference_wxyz[ref_keep]))),
-        t0_ns=t0_ns,
-        names=["reference roll (deg)", "reference pitch (deg)", "reference yaw (deg)"],
-        colors=_AXIS_COLORS,
-    )
+    t_ref, q_ref = t_ns[ref_keep], reference_wxyz[ref_keep]
+    _log_body(rec, f"world/{REFERENCE}", t_ref, q_ref, t0_ns=t0_ns, color=REFERENCE_ON_DARK, label=REFERENCE)
+    rpy = np.degrees(so3.quat_to_euler_zyx(so3.quat_normalize(q_ref)))
+    _log_euler(rec, REFERENCE, REFERENCE, t_ref, rpy, t0_ns=t0_ns, colors=[REFERENCE_ON_DARK], below=below)
     return int(ref_keep.size)
 
 
 def log_orientation(
-    rec: rr.RecordingStream, name: str, traj: Trajectory, keep: NDArray[np.int64], *, t0_ns: int, color: Color
+    rec: rr.RecordingStream,
+    name: str,
+    traj: Trajectory,
+    keep: NDArray[np.int64],
+    *,
+    t0_ns: int,
+    color: Color,
+    below: int = 0,
 ) -> int:
-    """``world/<run>`` and ``plots/euler/<run>`` at the kept samples; returns the transform rows written."""
-    _log_body(rec, f"world/{name}", traj.t_ns[keep], traj.quat_wxyz[keep], t0_ns=t0_ns, color=color, wireframe=False)
-    _log_series(
+    """``world/<run>`` and ``plots/euler/<angle>/<run>`` at the kept samples; returns the transform rows written."""
+    _log_body(rec, f"world/{name}", traj.t_ns[keep], traj.quat_wxyz[keep], t0_ns=t0_ns, color=color)
+    # The Euler method's own angles, as the CSV writes them.
+    _log_euler(
         rec,
-        f"plots/euler/{name}",
+        name,
+        traj.label,
         traj.t_ns[keep],
-        np.degrees(euler_rpy_rad(traj)[keep]),  # the Euler method's own angles, as the CSV writes them
+        np.degrees(euler_rpy_rad(traj)[keep]),
         t0_ns=t0_ns,
-        names=[f"{traj.label} roll (deg)", f"{traj.label} pitch (deg)", f"{traj.label} yaw (deg)"],
-        colors=_AXIS_COLORS,
+        colors=[color],
+        below=below,
     )
     return int(keep.size)
 
 
-def log_numerical(rec: rr.RecordingStream, name: str, traj: Trajectory, *, t0_ns: int) -> None:
-    """``plots/numerical/<run>``: the state's departure from its manifold, every sample (none for Euler)."""
+def log_numerical(
+    rec: rr.RecordingStream, name: str, traj: Trajectory, *, t0_ns: int, color: Color, below: int = 0
+) -> None:
+    """``plots/numerical/<run>``: the state's departure from its manifold, every sample (none for Euler).
+
+    The first quantity is drawn in the run's colour, a second (det R − 1) in a tint of it.
+    """
     numerical = numerical_columns(traj)
     if not numerical:
         return
@@ -196,11 +212,31 @@ def log_numerical(rec: rr.RecordingStream, name: str, traj: Trajectory, *, t0_ns
         rec,
         f"plots/numerical/{name}",
         traj.t_ns,
-        np.stack(list(numerical.values()), axis=1),
+        np.stack(list(numerical.values()), axis=1) / NUMERICAL_UNIT,
         t0_ns=t0_ns,
-        names=[f"{traj.label} {key}" for key in numerical],
-        colors=_AXIS_COLORS[: len(numerical)],
+        names=[f"{traj.label} {NUMERICAL_NAMES[key]}" for key in numerical],
+        colors=[color, tint(color)][: len(numerical)],
+        below=below,
     )
+
+
+def log_legend(rec: rr.RecordingStream, labels: Sequence[str], *, reference: bool) -> list[str]:
+    """``legend/<i>``: the colour key, left to right (2 units apart): the runs, the reference, ω x, y, z.
+
+    Returns:
+        The entries' labels, in order.
+    """
+    entries = [(label, run_color(i)) for i, label in enumerate(labels)]
+    if reference:
+        entries.append((REFERENCE, REFERENCE_ON_DARK))
+    entries += list(zip(OMEGA_NAMES, AXIS_COLORS, strict=True))
+    for row, (label, color) in enumerate(entries):
+        rec.log(
+            f"legend/{row}",
+            rr.Points2D([(2.0 * row, 0.0)], radii=[0.12], colors=[color], labels=[label], show_labels=True),
+            static=True,
+        )
+    return [label for label, _ in entries]
 
 
 def log_drift(
@@ -213,6 +249,7 @@ def log_drift(
     against: str,
     t0_ns: int,
     color: Color,
+    below: int = 0,
 ) -> int:
     """``plots/drift/<run>`` where the error is finite, and the run's events on it.
 
@@ -225,6 +262,7 @@ def log_drift(
         against: what the error is measured against, for the series name.
         t0_ns: the stream's first stamp.
         color: the run's colour.
+        below: how many series the viewer draws over this one.
 
     Returns:
         The number of drift samples written.
@@ -232,7 +270,9 @@ def log_drift(
     ok = np.isfinite(error_deg)
     path = f"plots/drift/{name}"
     t_ok, error_ok = traj.t_ns[ok], error_deg[ok]
-    _log_series(rec, path, t_ok, error_ok, t0_ns=t0_ns, names=[f"{traj.label} vs {against} (deg)"], colors=[color])
+    _log_series(
+        rec, path, t_ok, error_ok, t0_ns=t0_ns, names=[f"{traj.label} vs {against}"], colors=[color], below=below
+    )
     _log_event_markers(rec, f"{path}/events", events, t_ns=t_ok, error_deg=error_ok, t0_ns=t0_ns, color=color)
     return int(np.count_nonzero(ok))
 
@@ -253,38 +293,68 @@ def _log_event_markers(
     # The marker sits on the drift curve at the event's start (held at the ends).
     y = np.interp((ev_t - t0_ns).astype(np.float64), (t_ns - t0_ns).astype(np.float64), error_deg)
     rec.log(
-        path, rr.SeriesPoints(names=["events"], colors=[color], markers=["diamond"], marker_sizes=[6.0]), static=True
+        path, rr.SeriesPoints(names=["events"], colors=[color], markers=["diamond"], marker_sizes=[7.0]), static=True
     )
     rec.send_columns(path, indexes=time_columns(ev_t, t0_ns), columns=rr.Scalars.columns(scalars=y))
 
 
-def _event_text(event: Event, t0_ns: int) -> str:
-    start = (event.t0_ns - t0_ns) / 1e9
+_CONTINUED = "    "
+
+
+_ROW_CHARS = 150
+
+
+def event_lines(event: Event, label: str | None = None) -> list[str]:
+    """An event as text-log rows short enough to read whole in a window-wide view.
+
+    The first row is ``kind [run] for S s: detail``; a detail longer than a row
+    continues on indented rows, broken between its clauses (after ``;`` or ``:``).
+    """
     span = (event.t1_ns - event.t0_ns) / 1e9
-    return f"{event.kind} at {start:.6f} s for {span:.6f} s: {event.detail}"
+    who = f" [{label}]" if label else ""
+    clauses = re.split(r"(?<=[;:]) ", f"{event.kind}{who} for {span:.6g} s: {event.detail}")
+    rows = [clauses[0]]
+    for clause in clauses[1:]:
+        if len(rows[-1]) + 1 + len(clause) <= _ROW_CHARS:
+            rows[-1] += " " + clause
+        else:
+            rows.append(_CONTINUED + clause)
+    return rows
 
 
-def log_events(rec: rr.RecordingStream, events: Sequence[Event], *, t0_ns: int) -> int:
-    """``events``: one text-log row per event at its start, levelled by kind; returns the rows written."""
+def log_events(rec: rr.RecordingStream, events: Sequence[Event], *, t0_ns: int, owners: Sequence[str | None]) -> int:
+    """``events``: each event's rows (:func:`event_lines`) at its start, levelled by kind.
+
+    Args:
+        rec: the recording stream.
+        events: the report's events.
+        t0_ns: the stream's first stamp.
+        owners: per event, the label of the run it belongs to, or ``None`` for the stream's.
+
+    Returns:
+        The number of events logged.
+    """
     if not events:
         return 0
-    ev_t = np.array([e.t0_ns for e in events], dtype=np.int64)
+    rows = [(e, line) for e, owner in zip(events, owners, strict=True) for line in event_lines(e, owner)]
     rec.send_columns(
         "events",
-        indexes=time_columns(ev_t, t0_ns),
+        indexes=time_columns(np.array([e.t0_ns for e, _ in rows], dtype=np.int64), t0_ns),
         columns=rr.TextLog.columns(
-            text=[_event_text(e, t0_ns) for e in events],
-            level=[_EVENT_LEVELS.get(e.kind, "INFO") for e in events],
+            text=[line for _, line in rows], level=[_EVENT_LEVELS.get(e.kind, "INFO") for e, _ in rows]
         ),
     )
     return len(events)
 
 
 __all__ = [
-    "RUN_COLORS",
+    "NUMERICAL_NAMES",
+    "OMEGA_NAMES",
+    "event_lines",
     "log_drift",
     "log_events",
     "log_gyro",
+    "log_legend",
     "log_numerical",
     "log_orientation",
     "log_reference",

@@ -25,6 +25,11 @@ MAX_TRANSFORMS = 100_000
 """Per entity, the number of orientation rows (3D transforms, Euler plots) above which they are decimated."""
 
 REFERENCE = "reference"
+WINDOW_SIZE = (1400, 900)
+"""Viewer size in logical points the layout is made for (and the headless screenshots' size in pixels)."""
+NUMERICAL_UNIT = float(np.finfo(np.float64).eps)
+"""Numerical drift is plotted in units of float64's machine epsilon (2.2e-16), so that its axis has labels."""
+EULER_ANGLES = ("roll", "pitch", "yaw")
 
 
 @dataclass(frozen=True)
@@ -37,7 +42,8 @@ class RecordingLayout:
             (the ``plots/euler/...`` entities have the same counts).
         stride: the decimation step k of the orientation rows (1: none).
         drift_rows: ``plots/drift/<run>`` → number of drift samples written.
-        event_rows: number of rows in the ``events`` text log.
+        event_rows: number of events in the ``events`` text log (one or more rows each, see
+            :func:`imuprop.rerun.entities.event_lines`).
     """
 
     runs: tuple[str, ...]
@@ -85,14 +91,75 @@ def decimation(n: int, max_rows: int = MAX_TRANSFORMS) -> NDArray[np.int64]:
     return idx
 
 
+def padded_range(*arrays: NDArray[np.float64], pad: float = 0.08) -> tuple[float, float] | None:
+    """An axis range showing every finite value of ``arrays`` with ``pad`` of the span either side.
+
+    ``None`` when there is no finite value; a constant gets a span of its own
+    (10 % of its magnitude, or ±1 around zero) so that the axis still has ticks.
+    """
+    finite = [a[np.isfinite(a)] for a in (np.asarray(x, dtype=np.float64).ravel() for x in arrays)]
+    values = np.concatenate(finite) if finite else np.empty(0)
+    if values.size == 0:
+        return None
+    lo, hi = float(values.min()), float(values.max())
+    span = hi - lo
+    if span <= 0.0:
+        half = 0.1 * abs(hi) if hi != 0.0 else 1.0
+        return lo - half, hi + half
+    return lo - pad * span, hi + pad * span
+
+
+def labelled_range(lo: float, hi: float, *, length_px: float, label_px: float) -> tuple[float, float]:
+    """``[lo, hi]`` widened, if need be, so that an axis ``length_px`` long shows at least two labelled ticks.
+
+    The viewer labels ticks at multiples of a power of ten, and only those at
+    least ``label_px`` apart; a span just under a power of ten on a short axis
+    would otherwise show a single label.
+    """
+    for _ in range(4):
+        span = hi - lo
+        step = 10.0 ** math.ceil(math.log10(span * label_px / max(length_px, 1.0)))
+        first, last = math.ceil(lo / step), math.floor(hi / step)
+        if last - first >= 1:
+            break
+        # The next multiple above, else the one below too: the least widening.
+        hi = math.ceil(hi / step) * step if last < math.ceil(hi / step) else hi + step
+        if math.floor(hi / step) - math.ceil(lo / step) < 1:
+            lo = math.floor(lo / step) * step
+    # Ticks on the very edge go unlabelled: keep a margin beyond them.
+    margin = 0.1 * (hi - lo)
+    return lo - margin, hi + margin
+
+
+def grid_rows(n: int, per_row: int | None = None) -> list[int]:
+    """How many cells each row holds so that ``n`` views fill a grid with no empty cell.
+
+    With ``per_row`` the rows hold that many and the last the rest; without it
+    the grid is as square as can be, taller than wide (⌈√n⌉ rows), its rows
+    differing by at most one cell: 1 → [1], 2 → [1, 1], 3 → [2, 1], 5 → [2, 2, 1].
+    """
+    if n <= 0:
+        return []
+    if per_row is not None:
+        return [per_row] * (n // per_row) + ([n % per_row] if n % per_row else [])
+    rows = math.ceil(math.sqrt(n))
+    return [n // rows + (1 if i < n % rows else 0) for i in range(rows)]
+
+
 __all__ = [
     "APPLICATION_ID",
+    "EULER_ANGLES",
     "MAX_TRANSFORMS",
+    "NUMERICAL_UNIT",
     "REFERENCE",
     "TIMELINE_ELAPSED",
     "TIMELINE_STAMP",
+    "WINDOW_SIZE",
     "RecordingLayout",
     "decimation",
     "entity_name",
+    "grid_rows",
+    "labelled_range",
+    "padded_range",
     "run_names",
 ]

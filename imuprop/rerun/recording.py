@@ -14,6 +14,7 @@ import rerun as rr
 
 from imuprop.errors import OutputError
 from imuprop.outputs import check_output
+from imuprop.palette import run_color
 from imuprop.rerun import entities
 from imuprop.rerun.blueprint import blueprint
 from imuprop.rerun.layout import APPLICATION_ID, MAX_TRANSFORMS, REFERENCE, RecordingLayout, decimation, run_names
@@ -27,6 +28,14 @@ def _own_events(result: PipelineResult, index: int) -> list[Event]:
     """The report's events that concern run ``index``: all but other runs' own events."""
     others = [e for j, o in enumerate(result.runs) if j != index for e in o.trajectory.events]
     return [e for e in result.report.events if not any(e is o for o in others)]
+
+
+def _owners(result: PipelineResult) -> list[str | None]:
+    """Per report event, the label of the run whose own event it is, or ``None`` for the stream's."""
+    return [
+        next((o.trajectory.label for o in result.runs if any(e is own for own in o.trajectory.events)), None)
+        for e in result.report.events
+    ]
 
 
 def log_result(
@@ -53,17 +62,21 @@ def log_result(
     transform_rows: dict[str, int] = {}
     drift_rows: dict[str, int] = {}
 
+    # The viewer draws a plot's series in entity-path order: each is widened by the
+    # number drawn over it, so that runs that agree still all show.
+    series = [*names, *([REFERENCE] if result.reference_wxyz is not None else [])]
+    below = {n: sum(m > n for m in series) for n in series}
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     entities.log_gyro(rec, result.stream, t0_ns=t0_ns)
     if result.reference_wxyz is not None:
-        rows = entities.log_reference(rec, t_ns, result.reference_wxyz, keep, t0_ns=t0_ns)
+        rows = entities.log_reference(rec, t_ns, result.reference_wxyz, keep, t0_ns=t0_ns, below=below[REFERENCE])
         transform_rows[f"world/{REFERENCE}"] = rows
     for i, (name, out) in enumerate(zip(names, result.runs, strict=True)):
-        color = entities.RUN_COLORS[i % len(entities.RUN_COLORS)]
+        color = run_color(i)
         transform_rows[f"world/{name}"] = entities.log_orientation(
-            rec, name, out.trajectory, keep, t0_ns=t0_ns, color=color
+            rec, name, out.trajectory, keep, t0_ns=t0_ns, color=color, below=below[name]
         )
-        entities.log_numerical(rec, name, out.trajectory, t0_ns=t0_ns)
+        entities.log_numerical(rec, name, out.trajectory, t0_ns=t0_ns, color=color, below=below[name])
         if out.error_deg is not None:
             against = out.result.drift.against if out.result.drift is not None else "reference"
             drift_rows[f"plots/drift/{name}"] = entities.log_drift(
@@ -75,8 +88,10 @@ def log_result(
                 against=against,
                 t0_ns=t0_ns,
                 color=color,
+                below=below[name],
             )
-    event_rows = entities.log_events(rec, list(result.report.events), t0_ns=t0_ns)
+    event_rows = entities.log_events(rec, list(result.report.events), t0_ns=t0_ns, owners=_owners(result))
+    entities.log_legend(rec, [o.trajectory.label for o in result.runs], reference=result.reference_wxyz is not None)
     return RecordingLayout(names, transform_rows, stride, drift_rows, event_rows)
 
 

@@ -20,11 +20,8 @@ from pathlib import Path
 from typing import IO, Any
 
 from imuprop.errors import ConfigError, OutputError
-from imuprop.rerun.layout import TIMELINE_ELAPSED
+from imuprop.rerun.layout import TIMELINE_ELAPSED, WINDOW_SIZE
 from imuprop.rerun.viewer import free_port, viewer_command, viewer_env, wait_for_port
-
-WINDOW_SIZE = (1400, 900)
-"""Viewer size in logical points; the PNG has this many pixels."""
 
 VULKAN_ICD_DIRS = ("/usr/share/vulkan/icd.d", "/etc/vulkan/icd.d", "/usr/local/share/vulkan/icd.d")
 INSTALL_HINT = (
