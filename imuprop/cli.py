@@ -311,7 +311,7 @@ def cli() -> None:
 @integration_options
 @reference_options
 def integrate(log: str, outputs: tuple[str, ...], report_path: str | None, **kw: Any) -> None:
-    """Integrate one run and write it (.csv .tum .parquet .json .rrd)."""
+    """Integrate one run and write it (.csv .tum .parquet .json .rrd, figures .png .pdf .svg)."""
     from imuprop import writers
 
     if not outputs and not report_path:
@@ -356,11 +356,19 @@ def _write_report(report_path: str, result: Any) -> None:
     help="Write the JSON report (- for stdout, the table then goes to stderr).",
 )
 @click.option("--rrd", "rrd_path", type=click.Path(dir_okay=False, path_type=str), help="Write a Rerun recording.")
+@click.option(
+    "--plot",
+    "plot_path",
+    type=click.Path(dir_okay=False, path_type=str),
+    help="Write a figure (.png .pdf .svg): drift with tilt/heading and events, Euler angles, ω.",
+)
 @read_options
 @timing_options
 @integration_options
 @reference_options
-def compare(log: str, runs: str, report_path: str | None, rrd_path: str | None, **kw: Any) -> None:
+def compare(
+    log: str, runs: str, report_path: str | None, rrd_path: str | None, plot_path: str | None, **kw: Any
+) -> None:
     """Run several integrations of LOG side by side and print how far each drifts."""
     from imuprop import writers
     from imuprop.options import parse_runs
@@ -370,10 +378,14 @@ def compare(log: str, runs: str, report_path: str | None, rrd_path: str | None, 
         raise click.UsageError(
             "compare takes --runs METHOD/SOLVER/OMEGA,…; --method, --solver and --omega are for integrate"
         )
-    for out, suffix, option in ((report_path, ".json", "--report"), (rrd_path, ".rrd", "--rrd")):
-        if out and out != "-" and not out.lower().endswith(suffix):
-            raise click.BadParameter(f"expected a {suffix} file, found {out!r}", param_hint=option)
-    for out in (report_path, rrd_path):
+    for out, suffixes, option in (
+        (report_path, (".json",), "--report"),
+        (rrd_path, (".rrd",), "--rrd"),
+        (plot_path, (".png", ".pdf", ".svg"), "--plot"),
+    ):
+        if out and out != "-" and not out.lower().endswith(suffixes):
+            raise click.BadParameter(f"expected a {' or '.join(suffixes)} file, found {out!r}", param_hint=option)
+    for out in (report_path, rrd_path, plot_path):
         if out and out != "-":
             writers.check_output(out, inputs=(log, kw.get("reference")))
     specs = list(parse_runs(runs))
@@ -381,9 +393,10 @@ def compare(log: str, runs: str, report_path: str | None, rrd_path: str | None, 
     click.echo(format_compare(result.report), err=report_path == "-")
     if report_path:
         _write_report(report_path, result)
-    if rrd_path:
-        for path in writers.write(rrd_path, result):
-            click.echo(f"wrote {path}", err=True)
+    for out in (rrd_path, plot_path):
+        if out:
+            for path in writers.write(out, result):
+                click.echo(f"wrote {path}", err=True)
 
 
 @cli.command()

@@ -101,11 +101,12 @@ def test_one_recording_of_application_imuprop(rrd: Path) -> None:
 
 def test_entity_paths(rrd: Path, result: PipelineResult) -> None:
     names = ["quat_exp_linear", "quat_rk4_linear", "quat_forward_zoh"]
-    expected = {"plots/gyro", "world/reference", "plots/euler/reference", "events"}
+    angles = ("roll", "pitch", "yaw")
+    expected = {"plots/gyro", "world/reference", "events", *(f"plots/euler/{a}/reference" for a in angles)}
     for n in names:
+        expected |= {f"plots/euler/{a}/{n}" for a in angles}
         expected |= {
             f"world/{n}",
-            f"plots/euler/{n}",
             f"plots/drift/{n}",
             f"plots/drift/{n}/events",
             f"plots/numerical/{n}",
@@ -179,7 +180,8 @@ def test_numerical_drift_series_is_the_trajectory_norm_error(rrd: Path, result: 
         t, values = _rows(chunks[f"plots/numerical/{name}"], "Scalars:scalars", 1)
         assert out.trajectory.norm_error is not None
         np.testing.assert_array_equal(t, out.trajectory.t_ns)  # never decimated
-        np.testing.assert_array_equal(values[:, 0], out.trajectory.norm_error)
+        # In units of machine epsilon, so that the plot's axis has labelled ticks.
+        np.testing.assert_array_equal(values[:, 0] * np.finfo(np.float64).eps, out.trajectory.norm_error)
 
 
 def test_drift_series_is_the_geodesic_error_in_degrees(rrd: Path, result: PipelineResult) -> None:
@@ -202,14 +204,43 @@ def test_drift_series_is_the_geodesic_error_in_degrees(rrd: Path, result: Pipeli
     assert after.min() > 1.0
 
 
+def _euler(chunks: dict[str, list[pa.RecordBatch]], name: str) -> tuple[np.ndarray, np.ndarray, int]:
+    """(t, roll/pitch/yaw (N, 3)) at the orientation rows, and the NaN rows that break the lines."""
+    columns, breaks = [], 0
+    for angle in ("roll", "pitch", "yaw"):
+        t, v = _rows(chunks[f"plots/euler/{angle}/{name}"], "Scalars:scalars", 1)
+        ok = np.isfinite(v[:, 0])
+        breaks += int(np.count_nonzero(~ok))
+        columns.append((t[ok], v[ok, 0]))
+    for t, _ in columns[1:]:
+        np.testing.assert_array_equal(t, columns[0][0])
+    return columns[0][0], np.stack([v for _, v in columns], axis=1), breaks
+
+
 def test_euler_plots_are_zyx_roll_pitch_yaw_in_degrees(rrd: Path, result: PipelineResult) -> None:
     chunks = _chunks(rrd)
     traj = result.runs[0].trajectory
-    t, rpy = _rows(chunks["plots/euler/quat_exp_linear"], "Scalars:scalars", 3)
+    t, rpy, _ = _euler(chunks, "quat_exp_linear")
     np.testing.assert_array_equal(t, traj.t_ns)
     ypr = Rotation.from_quat(so3.wxyz_to_xyzw(traj.quat_wxyz)).as_euler("ZYX", degrees=True)
     diff = (rpy - ypr[:, ::-1] + 180.0) % 360.0 - 180.0
     np.testing.assert_allclose(diff, 0.0, atol=1e-7)
+
+
+def test_euler_lines_break_where_an_angle_wraps(tmp_path: Path) -> None:
+    # A constant 1 rad/s yaw for 10 s wraps across ±180° at t = π and 3π s.
+    m = sim.motion("constant", rate_hz=50.0, duration_s=10.0, axis=(0.0, 0.0, 1.0), rate_rad_s=1.0)
+    res = run(sim.to_stream(m), runs=["quat/exp/linear"])
+    path = tmp_path / "spin.rrd"
+    rrw.save(path, res)
+    t, yaw = _rows(_chunks(path)["plots/euler/yaw/quat_exp_linear"], "Scalars:scalars", 1)
+    gaps = np.flatnonzero(np.isnan(yaw[:, 0]))
+    assert len(gaps) == 2
+    assert np.all(np.abs(t[gaps] * 1e-9 - t[0] * 1e-9 - np.array([np.pi, 3 * np.pi])) < 0.02)
+    finite = yaw[np.isfinite(yaw[:, 0]), 0]
+    assert np.max(np.abs(np.diff(finite))) > 300  # the wraps are there, between the pieces
+    pieces = np.split(yaw[:, 0], gaps)
+    assert all(np.max(np.abs(np.diff(p[np.isfinite(p)]))) < 5 for p in pieces)
 
 
 def test_an_event_row_for_each_report_event(rrd: Path, result: PipelineResult) -> None:
@@ -281,7 +312,7 @@ def test_decimation_of_orientation_above_the_stated_count_never_of_rates_drift_o
         np.testing.assert_array_equal(xyzw, so3.wxyz_to_xyzw(out.trajectory.quat_wxyz[keep]).astype(np.float32))
         assert t[-1] == result.stream.t_ns[-1]
         # The Euler plots show the same orientation rows as the 3D view.
-        t_e, rpy = _rows(chunks[f"plots/euler/{name}"], "Scalars:scalars", 3)
+        t_e, rpy, _ = _euler(chunks, name)
         np.testing.assert_array_equal(t_e, result.stream.t_ns[keep])
         np.testing.assert_allclose(rpy, np.degrees(so3.quat_to_euler_zyx(out.trajectory.quat_wxyz[keep])), atol=1e-9)
         assert len(_rows(chunks[f"plots/drift/{name}"], "Scalars:scalars", 1)[0]) == n
@@ -333,8 +364,12 @@ def test_blueprint_opens_on_3d_views_beside_the_plots_named_after_the_input(rrd:
                 containers += [r[0] for r in b.column("ContainerBlueprint:display_name").to_pylist() if r]
     for label in RUNS:
         assert views[label] == ("3D", "world")
-    assert views["drift (deg)"] == ("TimeSeries", "plots/drift")
-    assert views["events"][0] == "TextLog"
+    assert views["drift vs reference (deg)"] == ("TimeSeries", "plots/drift")
+    for angle in ("roll", "pitch", "yaw"):
+        assert views[f"{angle} (deg, ZYX)"] == ("TimeSeries", f"plots/euler/{angle}")
+    assert views["ω_b as recorded (rad/s)"] == ("TimeSeries", "plots/gyro")
+    assert views["legend"] == ("2D", "legend")
+    assert views["events (time since the first sample)"][0] == "TextLog"
     assert "flight_07.csv" in containers
     props = [b for b in _chunks(rrd).get("__properties!static", []) if "RecordingInfo:name" in b.schema.names]
     assert props[0].column("RecordingInfo:name").to_pylist() == [["flight_07.csv"]]
@@ -366,7 +401,7 @@ def test_single_run_without_reference_has_no_drift(tmp_path: Path) -> None:
     assert keys == {
         "plots/gyro",
         "world/quat_exp_linear",
-        "plots/euler/quat_exp_linear",
+        *(f"plots/euler/{a}/quat_exp_linear" for a in ("roll", "pitch", "yaw")),
         "plots/numerical/quat_exp_linear",
     }
 

@@ -191,7 +191,8 @@ def test_real_deg_s_table_reaches_rerun_in_rad_s_with_every_event(realdata: Path
     np.testing.assert_allclose(omega, np.radians(raw[:, 1:4]), rtol=1e-12, atol=1e-15)
     np.testing.assert_allclose((t - t[0]) * 1e-9, raw[:, 0] - raw[0, 0], atol=1e-9)
     assert np.abs(omega).max() > np.radians(300)  # |ω| up to 365 deg/s
-    n_events = sum(len(b) for b in chunks.get("events", []))
+    texts = [r[0] for b in chunks.get("events", []) for r in b.column("TextLog:text").to_pylist()]
+    n_events = sum(not text.startswith(" ") for text in texts)  # a long detail continues on indented rows
     assert n_events == layout.event_rows == len(result.report.events)
     assert layout.transform_rows["world/quat_exp_linear"] == 13_514
 

@@ -1,6 +1,7 @@
 """Writers: one module per output format, chosen by the output path's suffix.
 
-Each module provides ``write(path: Path, result: PipelineResult) -> None``.
+Each module provides ``write(path: Path, result: PipelineResult) -> list[Path]``.
+Figures (``.png``, ``.pdf``, ``.svg``, :mod:`imuprop.writers.plots`) show every run in one file.
 Trajectory formats (CSV, TUM, Parquet) write one file per run: the path as
 given when there is one run, ``<stem>.<method>-<solver>-<omega><suffix>``
 beside it when there are several.
@@ -26,6 +27,9 @@ WRITERS: dict[str, str] = {
     ".parquet": "imuprop.writers.parquet",
     ".json": "imuprop.writers.report",
     ".rrd": "imuprop.writers.rrd",
+    ".png": "imuprop.writers.plots",
+    ".pdf": "imuprop.writers.plots",
+    ".svg": "imuprop.writers.plots",
 }
 
 

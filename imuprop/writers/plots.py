@@ -1,0 +1,157 @@
+"""Static figures for papers: ``.png``, ``.pdf`` or ``.svg``, drawn with matplotlib.
+
+One figure, four rows, every axis labelled with its unit:
+
+1. drift of each run against time (total solid, tilt dashed, heading dotted),
+   the report's events shaded, against what the report names;
+2. roll, pitch and yaw (ZYX, degrees), one panel each, runs as series and the
+   reference in black, lines broken where an angle wraps across ±180°;
+3. ω_b per axis in rad/s, as recorded;
+
+Each run has its colour of :mod:`imuprop.palette` (the viewer's). The data drawn
+are the pipeline's own arrays (the report's per-sample error, the runs' angles,
+the stream's rates): :func:`figure` returns the figure before it is saved, so
+that what it draws can be read back. A predicted noise envelope is drawn around
+each run's drift when the run carries one (:func:`predicted_envelope`).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from imuprop import so3
+from imuprop.columns import break_wraps, euler_rpy_rad
+from imuprop.palette import AXIS_COLORS, REFERENCE_ON_LIGHT, hex_color, run_color
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+    from imuprop.metrics import RunOutput
+    from imuprop.pipeline import PipelineResult
+
+SUFFIXES = (".png", ".pdf", ".svg")
+DPI = 200
+_ANGLES = ("roll", "pitch", "yaw")
+_STYLE = {
+    "font.size": 9,
+    "axes.titlesize": 9,
+    "axes.labelsize": 9,
+    "legend.fontsize": 8,
+    "axes.grid": True,
+    "grid.alpha": 0.3,
+    "lines.linewidth": 1.2,
+}
+
+
+def _seconds(t_ns: NDArray[np.int64], t0_ns: int) -> NDArray[np.float64]:
+    return np.asarray((t_ns - np.int64(t0_ns)) * 1e-9, dtype=np.float64)
+
+
+def predicted_envelope(out: RunOutput) -> tuple[NDArray[np.int64], NDArray[np.float64]] | None:
+    """A run's predicted drift envelope ``(t_ns, bound_deg)`` from a noise model, or ``None``.
+
+    This is where a noise model's prediction enters the figure: a run whose
+    result carries ``predicted_drift`` (an object with ``t_ns`` and ``bound_deg``)
+    gets it shaded around its drift. Without one nothing is drawn.
+    """
+    predicted = getattr(out.result, "predicted_drift", None)
+    if predicted is None:
+        return None
+    return np.asarray(predicted.t_ns, dtype=np.int64), np.asarray(predicted.bound_deg, dtype=np.float64)
+
+
+def _shade_events(ax: Axes, result: PipelineResult, t0_ns: int) -> None:
+    for k, event in enumerate(result.report.events):
+        t0, t1 = (event.t0_ns - t0_ns) * 1e-9, (event.t1_ns - t0_ns) * 1e-9
+        ax.axvspan(t0, max(t1, t0 + 1e-3), color="0.6", alpha=0.25, lw=0, label="events" if k == 0 else None)
+
+
+def _drift(ax: Axes, result: PipelineResult, t0_ns: int) -> None:
+    against = result.report.drift_against or "nothing"
+    for i, out in enumerate(result.runs):
+        if out.error_deg is None:
+            continue
+        color, t = hex_color(run_color(i)), _seconds(out.trajectory.t_ns, t0_ns)
+        label = out.trajectory.label
+        ax.plot(t, out.error_deg, color=color, label=f"{label} total", gid=f"drift/{label}")
+        if out.error is not None:
+            ax.plot(t, np.degrees(out.error.tilt_rad), color=color, ls="--", label="tilt", gid=f"tilt/{label}")
+            ax.plot(t, np.degrees(out.error.heading_rad), color=color, ls=":", label="heading", gid=f"heading/{label}")
+        envelope = predicted_envelope(out)
+        if envelope is not None:
+            ax.fill_between(_seconds(envelope[0], t0_ns), 0.0, envelope[1], color=color, alpha=0.15, lw=0)
+    _shade_events(ax, result, t0_ns)
+    ax.set_title(f"drift against {against} (total, tilt --, heading ··)")
+    ax.set_xlabel("time since the first sample (s)")
+    ax.set_ylabel("error (deg)")
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+
+
+def _euler(axes: list[Axes], result: PipelineResult, t0_ns: int) -> None:
+    series: list[tuple[str, str, NDArray[np.int64], NDArray[np.float64]]] = [
+        (o.trajectory.label, hex_color(run_color(i)), o.trajectory.t_ns, np.degrees(euler_rpy_rad(o.trajectory)))
+        for i, o in enumerate(result.runs)
+    ]
+    if result.reference_wxyz is not None:
+        ok = np.isfinite(result.reference_wxyz).all(axis=1)
+        rpy = np.degrees(so3.quat_to_euler_zyx(so3.quat_normalize(result.reference_wxyz[ok])))
+        series.append(("reference", hex_color(REFERENCE_ON_LIGHT), result.stream.t_ns[ok], rpy))
+    for k, (ax, angle) in enumerate(zip(axes, _ANGLES, strict=True)):
+        for label, color, t_ns, rpy_deg in series:
+            t, values = break_wraps(t_ns, rpy_deg[:, k])
+            ax.plot(_seconds(t, t0_ns), values, color=color, label=label, gid=f"{angle}/{label}")
+        ax.set_title(f"{angle} (ZYX)")
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel(f"{angle} (deg)")
+    axes[-1].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+
+
+def _omega(axes: list[Axes], result: PipelineResult, t0_ns: int) -> None:
+    t = _seconds(result.stream.t_ns, t0_ns)
+    for k, (ax, axis) in enumerate(zip(axes, "xyz", strict=True)):
+        ax.plot(t, result.stream.omega_b[:, k], color=hex_color(AXIS_COLORS[k]), gid=f"omega/{axis}")
+        ax.set_title(f"ω_b {axis} as recorded")
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel(f"ω {axis} (rad/s)")
+
+
+def figure(result: PipelineResult) -> Figure:
+    """The figure of ``result`` (module docstring), not yet saved; its lines carry ``gid`` names.
+
+    ``drift/<run>``, ``tilt/<run>``, ``heading/<run>`` (degrees), ``<angle>/<run>``
+    and ``<angle>/reference`` (degrees, NaN at wraps), ``omega/<axis>`` (rad/s);
+    x in seconds since the stream's first sample.
+    """
+    from matplotlib import rc_context
+    from matplotlib.figure import Figure
+
+    t_ns = result.stream.t_ns
+    t0_ns = int(t_ns[0]) if t_ns.size else 0
+    has_drift = any(o.error_deg is not None for o in result.runs)
+    with rc_context(_STYLE):
+        fig = Figure(figsize=(11.0, 9.5 if has_drift else 6.5), layout="constrained")
+        grid = fig.add_gridspec(3 if has_drift else 2, 3)
+        row = 0
+        if has_drift:
+            _drift(fig.add_subplot(grid[0, :]), result, t0_ns)
+            row = 1
+        _euler([fig.add_subplot(grid[row, k]) for k in range(3)], result, t0_ns)
+        _omega([fig.add_subplot(grid[row + 1, k]) for k in range(3)], result, t0_ns)
+        fig.suptitle(Path(result.stream.source).name or str(result.stream.source))
+    return fig
+
+
+def write(path: Path, result: PipelineResult) -> list[Path]:
+    """Save :func:`figure` of ``result`` to ``path`` (``.png``, ``.pdf`` or ``.svg``, by suffix)."""
+    fig = figure(result)
+    options: dict[str, Any] = {"dpi": DPI} if path.suffix.lower() == ".png" else {}
+    fig.savefig(path, **options)
+    return [path]
+
+
+__all__ = ["SUFFIXES", "figure", "predicted_envelope", "write"]

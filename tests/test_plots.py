@@ -1,0 +1,145 @@
+"""Static figures (-o FILE.png|.pdf|.svg, compare --plot): what they draw is the pipeline's own data."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from PIL import Image
+
+from imuprop import simulate as sim
+from imuprop.cli import cli
+from imuprop.columns import euler_rpy_rad
+from imuprop.palette import hex_color, run_color
+from imuprop.pipeline import PipelineResult, run
+from imuprop.writers import plots
+
+RUNS = ("quat/exp/linear", "matrix/forward/zoh", "euler/rk4/linear")
+
+
+@pytest.fixture(scope="module")
+def result() -> PipelineResult:
+    """Coning at 50 Hz with its truth as reference and a 0.3 s gap (an event to shade)."""
+    m = sim.motion("coning", rate_hz=50.0, duration_s=6.0)
+    stream = sim.to_stream(m, source="/data/cone.csv")
+    keep = np.r_[0:100, 115 : len(stream)]
+    stream = stream.replace(t_ns=stream.t_ns[keep], omega_b=stream.omega_b[keep])
+    return run(stream, runs=list(RUNS))
+
+
+def _lines(fig: object) -> dict[str, tuple[np.ndarray, np.ndarray, str]]:
+    out = {}
+    for ax in fig.axes:  # type: ignore[attr-defined]
+        for line in ax.get_lines():
+            if line.get_gid():
+                out[line.get_gid()] = (
+                    np.asarray(line.get_xdata(), dtype=float),
+                    np.asarray(line.get_ydata(), dtype=float),
+                    line.get_color(),
+                )
+    return out
+
+
+def test_the_figure_draws_the_reports_drift_split_into_tilt_and_heading(result: PipelineResult) -> None:
+    lines = _lines(plots.figure(result))
+    t0 = result.stream.t_ns[0]
+    for i, (label, out) in enumerate(zip(RUNS, result.runs, strict=True)):
+        assert out.error_deg is not None
+        assert out.error is not None
+        assert out.result.drift is not None
+        x, y, color = lines[f"drift/{label}"]
+        np.testing.assert_array_equal(x, (out.trajectory.t_ns - t0) * 1e-9)
+        np.testing.assert_array_equal(y, out.error_deg)
+        assert color == hex_color(run_color(i))
+        # The report's figures are those of the curve drawn.
+        ok = np.isfinite(y)
+        assert y[ok][-1] == pytest.approx(out.result.drift.final_deg, rel=1e-12)
+        assert np.max(y[ok]) == pytest.approx(out.result.drift.max_deg, rel=1e-12)
+        _, tilt, tilt_color = lines[f"tilt/{label}"]
+        _, heading, _ = lines[f"heading/{label}"]
+        assert tilt_color == color
+        assert np.max(tilt[ok]) == pytest.approx(out.result.drift.tilt["max_deg"], rel=1e-12)
+        assert heading[ok][-1] == pytest.approx(out.result.drift.heading["final_deg"], rel=1e-12)
+        # cos(total/2) = cos(tilt/2)·cos(heading/2) (imuprop.metrics).
+        np.testing.assert_allclose(
+            np.cos(np.radians(y[ok]) / 2), np.cos(np.radians(tilt[ok]) / 2) * np.cos(np.radians(heading[ok]) / 2),
+            atol=1e-12,
+        )  # fmt: skip
+    assert not any(out.error_deg is not None and out.trajectory.label not in RUNS for out in result.runs)
+
+
+def test_the_figure_shades_every_event(result: PipelineResult) -> None:
+    fig = plots.figure(result)
+    drift_ax = next(ax for ax in fig.axes if ax.get_title().startswith("drift"))
+    shaded = [p for p in drift_ax.patches]
+    assert len(shaded) == len(result.report.events) >= 1
+    gap = next(e for e in result.report.events if e.kind == "gap")
+    x0, x1 = shaded[0].get_x(), shaded[0].get_x() + shaded[0].get_width()  # type: ignore[attr-defined]
+    t0 = result.stream.t_ns[0]
+    assert (x0, x1) == pytest.approx(((gap.t0_ns - t0) * 1e-9, (gap.t1_ns - t0) * 1e-9))
+    assert drift_ax.get_xlabel() == "time since the first sample (s)"
+    assert drift_ax.get_ylabel() == "error (deg)"
+    assert drift_ax.get_legend() is not None
+
+
+def test_the_figure_draws_the_euler_angles_and_the_rates(result: PipelineResult) -> None:
+    lines = _lines(plots.figure(result))
+    for label, out in zip(RUNS, result.runs, strict=True):
+        rpy = np.degrees(euler_rpy_rad(out.trajectory))
+        for k, angle in enumerate(("roll", "pitch", "yaw")):
+            x, y, _ = lines[f"{angle}/{label}"]
+            ok = np.isfinite(y)  # NaN only where the angle wraps across ±180°
+            assert np.count_nonzero(~ok) == np.count_nonzero(np.abs(np.diff(rpy[:, k])) > 180)
+            np.testing.assert_array_equal(y[ok], rpy[:, k])
+    assert {f"{a}/reference" for a in ("roll", "pitch", "yaw")} <= set(lines)
+    for k, axis in enumerate("xyz"):
+        x, y, _ = lines[f"omega/{axis}"]
+        np.testing.assert_array_equal(y, result.stream.omega_b[:, k])
+        np.testing.assert_array_equal(x, (result.stream.t_ns - result.stream.t_ns[0]) * 1e-9)
+
+
+def test_no_envelope_is_drawn_without_a_noise_model(result: PipelineResult) -> None:
+    assert all(plots.predicted_envelope(out) is None for out in result.runs)
+    fig = plots.figure(result)
+    drift_ax = next(ax for ax in fig.axes if ax.get_title().startswith("drift"))
+    assert list(drift_ax.collections) == []
+
+
+@pytest.mark.parametrize("suffix", [".png", ".pdf", ".svg"])
+def test_integrate_writes_a_non_blank_figure(tmp_path: Path, suffix: str) -> None:
+    log, out = tmp_path / "cone.csv", tmp_path / f"cone{suffix}"
+    runner = CliRunner()
+    done = runner.invoke(cli, ["simulate", "coning", "-o", str(log), "--rate", "50", "--duration", "3"])
+    assert done.exit_code == 0, done.stderr
+    done = runner.invoke(cli, ["integrate", str(log), "-o", str(out)])
+    assert done.exit_code == 0, done.stderr
+    assert f"wrote {out}" in done.stderr
+    data = out.read_bytes()
+    assert len(data) > 5_000
+    if suffix == ".png":
+        with Image.open(out) as img:
+            rgb = np.asarray(img.convert("RGB"), dtype=np.int16)
+        assert rgb.shape[1] >= 2000  # 11 in at 200 dpi
+        assert rgb.std() > 10.0
+        assert np.mean(rgb.min(axis=-1) < 200) > 0.01  # ink, not a white page
+    elif suffix == ".pdf":
+        assert data.startswith(b"%PDF")
+    else:
+        assert b"<svg" in data[:2000]
+        assert data.count(b"<path") > 20
+
+
+def test_compare_plot_writes_the_figure_and_refuses_a_wrong_suffix(tmp_path: Path) -> None:
+    log = tmp_path / "cone.csv"
+    runner = CliRunner()
+    assert runner.invoke(cli, ["simulate", "coning", "-o", str(log), "--rate", "50", "--duration", "3"]).exit_code == 0
+    out = tmp_path / "cmp.svg"
+    done = runner.invoke(cli, ["compare", str(log), "--plot", str(out)])
+    assert done.exit_code == 0, done.stderr
+    assert out.stat().st_size > 5_000
+    done = runner.invoke(cli, ["compare", str(log), "--plot", str(tmp_path / "x.jpg")])
+    assert done.exit_code == 2
+    assert "expected a .png or .pdf or .svg file" in done.stderr
+    assert not (tmp_path / "x.jpg").exists()
