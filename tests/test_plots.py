@@ -73,7 +73,7 @@ def test_the_figure_draws_the_reports_drift_split_into_tilt_and_heading(result: 
 def test_the_figure_shades_every_event(result: PipelineResult) -> None:
     fig = plots.figure(result)
     drift_ax = next(ax for ax in fig.axes if ax.get_title().startswith("drift"))
-    shaded = [p for p in drift_ax.patches]
+    shaded = list(drift_ax.patches)
     assert len(shaded) == len(result.report.events) >= 1
     gap = next(e for e in result.report.events if e.kind == "gap")
     x0, x1 = shaded[0].get_x(), shaded[0].get_x() + shaded[0].get_width()  # type: ignore[attr-defined]

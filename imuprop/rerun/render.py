@@ -182,10 +182,11 @@ def screenshots(
     shots: Sequence[tuple[Path, float | None]],
     *,
     view: str | None = None,
+    views: Sequence[str | None] | None = None,
     window_size: tuple[int, int] = WINDOW_SIZE,
     timeout_s: float = 60.0,
 ) -> list[float]:
-    """Render ``rrd`` at several times in one viewer session, one PNG each.
+    """Render ``rrd`` at several times or of several views in one viewer session, one PNG each.
 
     Each picture is taken again until two consecutive renders agree, so that data
     still streaming into the viewer is not caught half drawn.
@@ -193,7 +194,9 @@ def screenshots(
     Args:
         rrd: a recording written by :func:`imuprop.rerun.recording.save`.
         shots: ``(png path, seconds since the first sample or None for the end)`` pairs.
-        view: as :func:`screenshot`.
+        view: as :func:`screenshot`, for every picture.
+        views: per picture, the name of the view to capture (``None``: the whole
+            viewer); overrides ``view``.
         window_size: as :func:`screenshot`.
         timeout_s: as :func:`screenshot`.
 
@@ -202,6 +205,9 @@ def screenshots(
     """
     rrd = Path(rrd)
     shots = [(Path(p), at) for p, at in shots]
+    names = list(views) if views is not None else [view] * len(shots)
+    if len(names) != len(shots):
+        raise ValueError(f"expected one view per shot, found {len(names)} views for {len(shots)} shots")
     if not rrd.is_file():
         raise OutputError(f"{rrd}: expected a .rrd recording to render, found no such file")
     for png, _ in shots:
@@ -217,8 +223,8 @@ def screenshots(
         try:
             client, state = _connect(proc, port, shots[0][0], log, timeout_s)
             start, end = _elapsed_range_s(state, rrd)
-            view_id = _view_id(state, view, rrd) if view is not None else None
-            for png, at_s in shots:
+            for (png, at_s), name in zip(shots, names, strict=True):
+                view_id = _view_id(state, name, rrd) if name is not None else None
                 t = end if at_s is None else float(at_s)
                 if not start <= t <= end:
                     raise ConfigError(
@@ -234,3 +240,6 @@ def screenshots(
         except OSError as exc:
             raise OutputError(f"{png}: cannot write the screenshot: {exc.strerror or exc}") from None
     return shown
+
+
+__all__ = ["INSTALL_HINT", "WINDOW_SIZE", "check_renderer", "renderer_problem", "screenshot", "screenshots"]

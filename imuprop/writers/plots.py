@@ -37,7 +37,7 @@ if TYPE_CHECKING:
 SUFFIXES = (".png", ".pdf", ".svg")
 DPI = 200
 _ANGLES = ("roll", "pitch", "yaw")
-_STYLE = {
+_STYLE: Any = {  # matplotlib types its rc keys as a Literal; these are all valid keys
     "font.size": 9,
     "axes.titlesize": 9,
     "axes.labelsize": 9,
