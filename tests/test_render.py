@@ -217,3 +217,144 @@ def test_spawned_viewer_receives_the_recording_and_its_blueprint(
         assert viewer.port in {addr.port for addr in listening}
     finally:
         os.kill(viewer.pid, signal.SIGTERM)
+
+
+# --- The whole layout for 1, 3 and 6 runs, view by view --------------------------
+
+LAYOUT_RUNS = {
+    1: ("quat/exp/linear",),
+    3: ("quat/exp/linear", "matrix/forward/zoh", "euler/rk4/linear"),
+    6: (
+        "quat/exp/linear",
+        "quat/forward/zoh",
+        "matrix/exp/linear",
+        "matrix/forward/zoh",
+        "euler/rk4/linear",
+        "euler/forward/zoh",
+    ),
+}
+
+
+def _color_pixels(rgb: NDArray[np.int16], color: tuple[int, int, int], tol: int = 30) -> NDArray[np.bool_]:
+    """Pixels within ``tol`` levels of ``color`` on every channel (a line's core)."""
+    return np.asarray(np.abs(rgb - np.array(color, dtype=np.int16)).max(axis=-1) <= tol)
+
+
+def _shaded_pixels(rgb: NDArray[np.int16], color: tuple[int, int, int]) -> NDArray[np.bool_]:
+    """Pixels that are ``color`` lit more or less brightly (a solid 3D body): s·color for s in [0.35, 1.3]."""
+    c = np.array(color, dtype=np.float64)
+    s = (rgb.astype(np.float64) @ c) / (c @ c)
+    residual = np.abs(rgb - s[..., None] * c).max(axis=-1)
+    return np.asarray((s > 0.35) & (s < 1.3) & (residual < 22) & (rgb.max(axis=-1) > 50))
+
+
+@pytest.fixture(scope="module")
+def layout_shots(tmp_path_factory: pytest.TempPathFactory) -> dict[int, tuple[PipelineResult, dict[str | None, Path]]]:
+    """Per run count: the result and a PNG of every view by name (``None``: the whole window)."""
+    from imuprop.rerun.blueprint import EVENTS_VIEW, LEGEND_VIEW, view_titles
+
+    _require_renderer()
+    folder = tmp_path_factory.mktemp("layout")
+    env = {var: str(folder / var.lower()) for var in ("HOME", "XDG_CONFIG_HOME", "XDG_DATA_HOME", "XDG_CACHE_HOME")}
+    saved = {var: os.environ.get(var) for var in env}
+    os.environ.update(env)
+    out: dict[int, tuple[PipelineResult, dict[str | None, Path]]] = {}
+    try:
+        for n, runs in LAYOUT_RUNS.items():
+            m = sim.motion("coning", rate_hz=50.0, duration_s=6.0)
+            result = run(sim.to_stream(m, source="cone.csv"), runs=list(runs))
+            rrd = folder / f"cone{n}.rrd"
+            rrw.save(rrd, result)
+            names: list[str | None] = [None, *runs, *view_titles(result).values(), LEGEND_VIEW, EVENTS_VIEW]
+            paths = {name: folder / f"{n}-{k}.png" for k, name in enumerate(names)}
+            render.screenshots(rrd, [(paths[name], None) for name in names], views=names)
+            out[n] = (result, paths)
+    finally:
+        for var, value in saved.items():
+            if value is None:
+                os.environ.pop(var, None)
+            else:
+                os.environ[var] = value
+    return out
+
+
+@pytest.mark.parametrize("n", sorted(LAYOUT_RUNS))
+def test_no_view_is_blank_and_the_views_fill_the_window(
+    layout_shots: dict[int, tuple[PipelineResult, dict[str | None, Path]]], n: int
+) -> None:
+    _, paths = layout_shots[n]
+    area = 0
+    title_px = 24  # a view's picture leaves out its title bar
+    for name, path in paths.items():
+        rgb = _pixels(path)
+        packed = (rgb[..., 0].astype(np.int32) << 16) | (rgb[..., 1].astype(np.int32) << 8) | rgb[..., 2]
+        assert rgb.std() > 8.0, name
+        assert len(np.unique(packed)) > 40, name
+        if name is not None:
+            area += (rgb.shape[0] + title_px) * rgb.shape[1]
+    # No empty cell: the views cover the window but its top bar and time panel.
+    width, height = render.WINDOW_SIZE
+    assert area > 0.9 * width * (height - 70)
+
+
+@pytest.mark.parametrize("n", sorted(LAYOUT_RUNS))
+def test_each_3d_view_shows_its_run_in_its_colour_and_no_other(
+    layout_shots: dict[int, tuple[PipelineResult, dict[str | None, Path]]], n: int
+) -> None:
+    from imuprop.palette import run_color
+
+    result, paths = layout_shots[n]
+    for i, out in enumerate(result.runs):
+        rgb = _pixels(paths[out.trajectory.label])
+        assert _shaded_pixels(rgb, run_color(i)).mean() > 0.003, out.trajectory.label
+        for j in range(len(result.runs)):
+            if j != i:
+                assert _shaded_pixels(rgb, run_color(j)).mean() < 0.0005, (out.trajectory.label, j)
+
+
+@pytest.mark.parametrize("n", sorted(LAYOUT_RUNS))
+def test_every_run_shows_in_its_colour_across_each_plot(
+    layout_shots: dict[int, tuple[PipelineResult, dict[str | None, Path]]], n: int
+) -> None:
+    """Each run's line is seen in each plot, at its start and at its end: nothing covers it."""
+    from imuprop.palette import AXIS_COLORS, run_color
+    from imuprop.rerun.blueprint import view_titles
+
+    result, paths = layout_shots[n]
+    titles = view_titles(result)
+    for origin, title in titles.items():
+        rgb = _pixels(paths[title])
+        width = rgb.shape[1]
+        if origin == "plots/gyro":
+            colors = list(AXIS_COLORS)
+        else:
+            colors = [
+                run_color(i)
+                for i, o in enumerate(result.runs)
+                if origin != "plots/numerical" or o.trajectory.method != "euler"
+            ]
+        for color in colors:
+            mask = _color_pixels(rgb, color)
+            assert mask.sum() > 30, (title, color)
+            columns = np.flatnonzero(mask.any(axis=0))
+            assert columns.min() < 0.2 * width, (title, color)
+            assert columns.max() > 0.85 * width, (title, color)
+
+
+@pytest.mark.parametrize("n", sorted(LAYOUT_RUNS))
+def test_the_colour_key_names_every_run_the_reference_and_the_axes_in_order(
+    layout_shots: dict[int, tuple[PipelineResult, dict[str | None, Path]]], n: int
+) -> None:
+    from imuprop.palette import AXIS_COLORS, REFERENCE_ON_DARK, run_color
+    from imuprop.rerun.blueprint import LEGEND_VIEW
+
+    result, paths = layout_shots[n]
+    rgb = _pixels(paths[LEGEND_VIEW])
+    entries = [run_color(i) for i in range(len(result.runs))] + [REFERENCE_ON_DARK, *AXIS_COLORS]
+    centres = []
+    for color in entries:
+        mask = _shaded_pixels(rgb, color) if color != REFERENCE_ON_DARK else _color_pixels(rgb, color, 20)
+        assert mask.sum() > 20, color
+        centres.append(float(np.flatnonzero(mask.any(axis=0)).mean()))
+    assert centres == sorted(centres)
+    assert np.min(np.diff(centres)) > 60  # far enough apart for the labels not to overlap

@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 import pytest
+import rerun.blueprint as rrb
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from rerun.chunk import RrdReader
@@ -479,3 +480,50 @@ def test_view_save_writes_only_the_file(
     assert outcome.saved == tmp_path / "v.rrd"
     assert called == []
     assert outcome.messages == (f"wrote {tmp_path / 'v.rrd'}",)
+
+
+POOL = (
+    "quat/exp/linear",
+    "quat/rk4/linear",
+    "quat/forward/zoh",
+    "matrix/exp/linear",
+    "matrix/forward/zoh",
+    "euler/rk4/linear",
+    "euler/forward/zoh",
+)
+
+
+def _walk(node: Any, views: list[Any], containers: list[Any]) -> None:
+    if isinstance(node, rrb.Container):
+        containers.append(node)
+        for child in node.contents:
+            _walk(child, views, containers)
+    else:
+        views.append(node)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 4, 5, 6, 7])
+def test_the_layout_has_no_empty_cell_and_every_view_titled(n: int) -> None:
+    from imuprop.rerun.blueprint import EVENTS_VIEW, LEGEND_VIEW, blueprint, view_titles
+
+    m = sim.motion("constant", rate_hz=100.0, duration_s=1.0)
+    res = run(sim.to_stream(m, source="spin.csv"), runs=list(POOL[:n]))
+    views: list[Any] = []
+    containers: list[Any] = []
+    _walk(blueprint(res).root_container, views, containers)
+    # Rows and columns only, each filled: a grid would leave empty cells for some counts.
+    assert {c.kind.name for c in containers} <= {"Horizontal", "Vertical"}
+    assert all(len(c.contents) >= 1 for c in containers)
+    names = [v.name for v in views]
+    titles = view_titles(res)
+    assert sorted(names) == sorted([*POOL[:n], *titles.values(), LEGEND_VIEW, EVENTS_VIEW])
+    # Each plot names its quantity and unit.
+    assert all(t.endswith(("(deg)", "(deg, ZYX)", "(rad/s)")) or "units of" in t for t in titles.values())
+    assert list(titles) == [
+        "plots/drift",
+        "plots/euler/roll",
+        "plots/euler/pitch",
+        "plots/euler/yaw",
+        "plots/gyro",
+        *(["plots/numerical"] if any(not s.startswith("euler") for s in POOL[:n]) else []),
+    ]

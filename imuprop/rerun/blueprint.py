@@ -1,7 +1,7 @@
 """The layout the viewer opens a recording on.
 
-The window is four rows: the 3D views (one per run, side by side, in two rows
-from five runs on, never an empty cell); the plots, two to a row, each titled
+The window is four rows: the 3D views (one per run, up to six side by side,
+never an empty cell); the plots, two to a row, each titled
 with its quantity and unit (half the window wide, so that the time axis has
 room for labelled ticks); the colour key; the event log, the window's width.
 The plots draw no legend of their own (a legend inside a plot covers its
@@ -169,14 +169,15 @@ def blueprint(result: PipelineResult) -> rrb.Blueprint:
     ] or [rrb.Spatial3DView(origin="world", name="orientation", eye_controls=_EYE)]
     plots = _plots(result)
     plot_rows = grid_rows(len(plots), per_row=2)
-    top = _rows(bodies, [len(bodies)] if len(bodies) <= 4 else grid_rows(len(bodies), per_row=-(-len(bodies) // 2)))
+    # Up to six bodies side by side; more in rows of at most six, the top row the fullest.
+    top = _rows(bodies, grid_rows(len(bodies), per_row=-(-len(bodies) // -(-len(bodies) // 6))))
     return rrb.Blueprint(
         rrb.Vertical(
             rrb.Vertical(*top, name="orientation") if len(top) > 1 else top[0],
             rrb.Vertical(*_rows(plots, plot_rows), name="plots"),
             _legend(result),
             _events(),
-            row_shares=[_SHARES[0], _SHARES[1] * len(plot_rows), _SHARES[2], _SHARES[3]],
+            row_shares=[_SHARES[0] * len(top) ** 0.5, _SHARES[1] * len(plot_rows), _SHARES[2], _SHARES[3]],
             name=title,
         ),
         rrb.BlueprintPanel(state="collapsed"),

@@ -45,7 +45,7 @@ from imuprop.rerun.layout import EULER_ANGLES, NUMERICAL_UNIT, REFERENCE, TIMELI
 _BOX_HALF_SIZES = (0.5, 0.3, 0.08)
 _AXIS_LENGTH = 0.8
 _LINE_WIDTH = 2.0
-_WIDTH_STEP = 1.25
+_WIDTH_STEP = 1.0
 _EVENT_LEVELS = {
     "gap": "WARN",
     "duplicate": "WARN",
