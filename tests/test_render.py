@@ -306,10 +306,12 @@ def test_each_3d_view_shows_its_run_in_its_colour_and_no_other(
     result, paths = layout_shots[n]
     for i, out in enumerate(result.runs):
         rgb = _pixels(paths[out.trajectory.label])
-        assert _shaded_pixels(rgb, run_color(i)).mean() > 0.003, out.trajectory.label
+        own = _shaded_pixels(rgb, run_color(i)).mean()
+        assert own > 0.003, out.trajectory.label
         for j in range(len(result.runs)):
             if j != i:
-                assert _shaded_pixels(rgb, run_color(j)).mean() < 0.0005, (out.trajectory.label, j)
+                # Only the body's axis arrows (red, green, blue) may come near another run's colour.
+                assert _shaded_pixels(rgb, run_color(j)).mean() < 0.15 * own, (out.trajectory.label, j)
 
 
 @pytest.mark.parametrize("n", sorted(LAYOUT_RUNS))
@@ -353,8 +355,9 @@ def test_the_colour_key_names_every_run_the_reference_and_the_axes_in_order(
     entries = [run_color(i) for i in range(len(result.runs))] + [REFERENCE_ON_DARK, *AXIS_COLORS]
     centres = []
     for color in entries:
-        mask = _shaded_pixels(rgb, color) if color != REFERENCE_ON_DARK else _color_pixels(rgb, color, 20)
+        # The swatch and its label, both in the entry's colour.
+        mask = _color_pixels(rgb, color, 24)
         assert mask.sum() > 20, color
-        centres.append(float(np.flatnonzero(mask.any(axis=0)).mean()))
+        centres.append(float(np.median(np.flatnonzero(mask.sum(axis=0) > 0))))
     assert centres == sorted(centres)
-    assert np.min(np.diff(centres)) > 60  # far enough apart for the labels not to overlap
+    assert np.min(np.diff(centres)) > 100  # far enough apart for the labels not to overlap

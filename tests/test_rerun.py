@@ -181,8 +181,10 @@ def test_numerical_drift_series_is_the_trajectory_norm_error(rrd: Path, result: 
         t, values = _rows(chunks[f"plots/numerical/{name}"], "Scalars:scalars", 1)
         assert out.trajectory.norm_error is not None
         np.testing.assert_array_equal(t, out.trajectory.t_ns)  # never decimated
-        # In units of machine epsilon, so that the plot's axis has labelled ticks.
-        np.testing.assert_array_equal(values[:, 0] * np.finfo(np.float64).eps, out.trajectory.norm_error)
+        # Orders of magnitude above machine epsilon, so that 1e-16 and 1e-3 show on one axis.
+        eps = np.finfo(np.float64).eps
+        expected = np.log10(np.maximum(np.abs(out.trajectory.norm_error) / eps, 1.0))
+        np.testing.assert_allclose(values[:, 0], expected, rtol=1e-15, atol=0)
 
 
 def test_drift_series_is_the_geodesic_error_in_degrees(rrd: Path, result: PipelineResult) -> None:
@@ -518,7 +520,7 @@ def test_the_layout_has_no_empty_cell_and_every_view_titled(n: int) -> None:
     titles = view_titles(res)
     assert sorted(names) == sorted([*POOL[:n], *titles.values(), LEGEND_VIEW, EVENTS_VIEW])
     # Each plot names its quantity and unit.
-    assert all(t.endswith(("(deg)", "(deg, ZYX)", "(rad/s)")) or "units of" in t for t in titles.values())
+    assert all(t.endswith(("(deg)", "(deg, ZYX)", "(rad/s)")) or "log10(|x| / 2.2e-16)" in t for t in titles.values())
     assert list(titles) == [
         "plots/drift",
         "plots/euler/roll",

@@ -25,10 +25,10 @@ from imuprop import so3
 from imuprop.columns import euler_rpy_rad, numerical_columns
 from imuprop.rerun.layout import (
     EULER_ANGLES,
-    NUMERICAL_UNIT,
     REFERENCE,
     TIMELINE_ELAPSED,
     WINDOW_SIZE,
+    eps_orders,
     grid_rows,
     labelled_range,
     padded_range,
@@ -41,12 +41,12 @@ if TYPE_CHECKING:
 # A fixed camera: the default one re-frames the scene as the body turns, which
 # would hide the rotation it is meant to show.
 _EYE = rrb.EyeControls3D(
-    kind="Orbital", position=(1.3, -1.6, 0.95), look_target=(0.0, 0.0, 0.0), eye_up=(0.0, 0.0, 1.0)
+    kind="Orbital", position=(1.0, -1.25, 0.75), look_target=(0.0, 0.0, 0.0), eye_up=(0.0, 0.0, 1.0)
 )
 _NO_LEGEND = rrb.PlotLegend(visible=False)
 LEGEND_VIEW = "legend"
 # Row shares of the window: 3D views, one row of plots (times the rows), the key, the event log.
-_SHARES = (1.9, 1.9, 0.75, 1.7)
+_SHARES = (2.2, 1.9, 0.9, 1.5)
 # Points of a plot's row that are not its value axis (title bar, time-axis labels), and
 # the spacing the viewer needs between two labelled value ticks.
 _PLOT_CHROME_PX = 48.0
@@ -64,7 +64,7 @@ def view_titles(result: PipelineResult) -> dict[str, str]:
         titles[f"plots/euler/{angle}"] = f"{angle} (deg, ZYX)"
     titles["plots/gyro"] = "ω_b as recorded (rad/s)"
     if any(o.trajectory.method != "euler" for o in result.runs):
-        titles["plots/numerical"] = "numerical drift in units of 2.2e-16: |q| - 1, |R^T R - I|_F, det R - 1"
+        titles["plots/numerical"] = "numerical drift, log10(|x| / 2.2e-16): x = |q| - 1, |R^T R - I|_F, det R - 1"
     return titles
 
 
@@ -75,7 +75,7 @@ def _values(result: PipelineResult, origin: str) -> list[NDArray[np.float64]]:
     if origin == "plots/gyro":
         return [result.stream.omega_b]
     if origin == "plots/numerical":
-        return [v / NUMERICAL_UNIT for o in result.runs for v in numerical_columns(o.trajectory).values()]
+        return [eps_orders(v) for o in result.runs for v in numerical_columns(o.trajectory).values()]
     k = EULER_ANGLES.index(origin.rsplit("/", 1)[1])
     out = [np.degrees(euler_rpy_rad(o.trajectory)[:, k]) for o in result.runs]
     if result.reference_wxyz is not None:
@@ -139,7 +139,7 @@ def _legend(result: PipelineResult) -> rrb.Spatial2DView:
     return rrb.Spatial2DView(
         origin="legend",
         name=LEGEND_VIEW,
-        visual_bounds=rrb.VisualBounds2D(x_range=[-1.0, 2.0 * max(entries, 9) - 1.0], y_range=[-0.1, 0.32]),
+        visual_bounds=rrb.VisualBounds2D(x_range=[-1.0, 2.0 * max(entries, 9) - 1.0], y_range=[-0.15, 0.3]),
     )
 
 

@@ -11,9 +11,9 @@ run i is drawn in :func:`imuprop.palette.run_color` ``(i)`` everywhere):
   ``pitch`` and ``yaw``: the angle in degrees, ZYX, at the orientation rows, with a
   NaN row (a break in the line) where it wraps across ±180°;
 * ``plots/gyro``: ω_b per axis in rad/s as recorded (before bias subtraction);
-* ``plots/numerical/<run>``: ‖q‖ − 1, or ‖RᵀR − I‖_F and det R − 1, per sample, in
-  units of machine epsilon (:data:`imuprop.rerun.layout.NUMERICAL_UNIT`; never
-  decimated; absent for the Euler method);
+* ``plots/numerical/<run>``: ‖q‖ − 1, or ‖RᵀR − I‖_F and det R − 1, per sample, as
+  orders of magnitude above machine epsilon (:func:`imuprop.rerun.layout.eps_orders`;
+  never decimated; absent for the Euler method);
 * ``plots/drift/<run>``: geodesic error in degrees against what the report names;
 * ``plots/drift/<run>/events``: one marker per event, on the drift curve;
 * ``events``: one text-log row per report event, at its start time;
@@ -38,14 +38,14 @@ from imuprop import so3
 from imuprop.columns import break_wraps, euler_rpy_rad, numerical_columns
 from imuprop.model import Event, GyroStream, Trajectory
 from imuprop.palette import AXIS_COLORS, REFERENCE_ON_DARK, Color, run_color, tint
-from imuprop.rerun.layout import EULER_ANGLES, NUMERICAL_UNIT, REFERENCE, TIMELINE_ELAPSED, TIMELINE_STAMP
+from imuprop.rerun.layout import EULER_ANGLES, REFERENCE, TIMELINE_ELAPSED, TIMELINE_STAMP, eps_orders
 
 # Half sizes (m, arbitrary scale) of the body drawn for each run: a flat board,
 # long along x, so that roll, pitch and yaw are all visible.
 _BOX_HALF_SIZES = (0.5, 0.3, 0.08)
 _AXIS_LENGTH = 0.8
-_LINE_WIDTH = 2.0
-_WIDTH_STEP = 1.0
+_LINE_WIDTH = 1.5
+_WIDTH_STEP = 2.0
 _EVENT_LEVELS = {
     "gap": "WARN",
     "duplicate": "WARN",
@@ -115,12 +115,14 @@ def _log_series(
     colors: Sequence[Color],
     below: int = 0,
 ) -> None:
-    """Series in their colours; ``below`` series drawn over them widen them, so that equal curves all show."""
-    rec.log(
-        path,
-        rr.SeriesLines(names=list(names), colors=list(colors), widths=[_LINE_WIDTH + _WIDTH_STEP * below] * len(names)),
-        static=True,
-    )
+    """Series in their colours; ``below`` series drawn over them widen them, so that equal curves all show.
+
+    A second series of one entity (det R − 1 beside ‖RᵀR − I‖_F) is drawn a step
+    thinner, so that it never hides the first.
+    """
+    width = _LINE_WIDTH + _WIDTH_STEP * below
+    widths = [max(width - _WIDTH_STEP * k, _LINE_WIDTH) for k in range(len(names))]
+    rec.log(path, rr.SeriesLines(names=list(names), colors=list(colors), widths=widths), static=True)
     if t_ns.size:
         rec.send_columns(path, indexes=time_columns(t_ns, t0_ns), columns=rr.Scalars.columns(scalars=values))
 
@@ -212,7 +214,7 @@ def log_numerical(
         rec,
         f"plots/numerical/{name}",
         traj.t_ns,
-        np.stack(list(numerical.values()), axis=1) / NUMERICAL_UNIT,
+        eps_orders(np.stack(list(numerical.values()), axis=1)),
         t0_ns=t0_ns,
         names=[f"{traj.label} {NUMERICAL_NAMES[key]}" for key in numerical],
         colors=[color, tint(color)][: len(numerical)],

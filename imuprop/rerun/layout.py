@@ -28,7 +28,7 @@ REFERENCE = "reference"
 WINDOW_SIZE = (1400, 900)
 """Viewer size in logical points the layout is made for (and the headless screenshots' size in pixels)."""
 NUMERICAL_UNIT = float(np.finfo(np.float64).eps)
-"""Numerical drift is plotted in units of float64's machine epsilon (2.2e-16), so that its axis has labels."""
+"""Numerical drift is plotted in orders of magnitude above float64's machine epsilon (2.2e-16)."""
 EULER_ANGLES = ("roll", "pitch", "yaw")
 
 
@@ -89,6 +89,15 @@ def decimation(n: int, max_rows: int = MAX_TRANSFORMS) -> NDArray[np.int64]:
     if idx[-1] != n - 1:
         idx = np.append(idx, np.int64(n - 1))
     return idx
+
+
+def eps_orders(values: NDArray[np.float64]) -> NDArray[np.float64]:
+    """log10(|x| / ε), 0 at or below one machine epsilon: numerical drift on an axis that spans 1e-16 to 1.
+
+    A state that stays on its manifold sits at 0..1; one that leaves it (forward
+    Euler, no re-normalisation) climbs to 10 and beyond, and both show on one plot.
+    """
+    return np.asarray(np.log10(np.maximum(np.abs(values) / NUMERICAL_UNIT, 1.0)), dtype=np.float64)
 
 
 def padded_range(*arrays: NDArray[np.float64], pad: float = 0.08) -> tuple[float, float] | None:
@@ -158,6 +167,7 @@ __all__ = [
     "RecordingLayout",
     "decimation",
     "entity_name",
+    "eps_orders",
     "grid_rows",
     "labelled_range",
     "padded_range",
