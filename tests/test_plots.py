@@ -81,7 +81,9 @@ def test_the_figure_shades_every_event(result: PipelineResult) -> None:
     assert (x0, x1) == pytest.approx(((gap.t0_ns - t0) * 1e-9, (gap.t1_ns - t0) * 1e-9))
     assert drift_ax.get_xlabel() == "time since the first sample (s)"
     assert drift_ax.get_ylabel() == "error (deg)"
-    assert drift_ax.get_legend() is not None
+    legend = drift_ax.get_legend()
+    assert legend is not None
+    assert [t.get_text() for t in legend.get_texts()] == [*RUNS, "events", "total", "tilt", "heading"]
 
 
 def test_the_figure_draws_the_euler_angles_and_the_rates(result: PipelineResult) -> None:

@@ -72,24 +72,31 @@ def _shade_events(ax: Axes, result: PipelineResult, t0_ns: int) -> None:
 
 
 def _drift(ax: Axes, result: PipelineResult, t0_ns: int) -> None:
+    from matplotlib.lines import Line2D
+
     against = result.report.drift_against or "nothing"
     for i, out in enumerate(result.runs):
         if out.error_deg is None:
             continue
         color, t = hex_color(run_color(i)), _seconds(out.trajectory.t_ns, t0_ns)
         label = out.trajectory.label
-        ax.plot(t, out.error_deg, color=color, label=f"{label} total", gid=f"drift/{label}")
+        ax.plot(t, out.error_deg, color=color, label=label, gid=f"drift/{label}")
         if out.error is not None:
-            ax.plot(t, np.degrees(out.error.tilt_rad), color=color, ls="--", label="tilt", gid=f"tilt/{label}")
-            ax.plot(t, np.degrees(out.error.heading_rad), color=color, ls=":", label="heading", gid=f"heading/{label}")
+            ax.plot(t, np.degrees(out.error.tilt_rad), color=color, ls="--", gid=f"tilt/{label}")
+            ax.plot(t, np.degrees(out.error.heading_rad), color=color, ls=":", gid=f"heading/{label}")
         envelope = predicted_envelope(out)
         if envelope is not None:
             ax.fill_between(_seconds(envelope[0], t0_ns), 0.0, envelope[1], color=color, alpha=0.15, lw=0)
     _shade_events(ax, result, t0_ns)
-    ax.set_title(f"drift against {against} (total, tilt --, heading ··)")
+    ax.set_title(f"drift against {against}")
     ax.set_xlabel("time since the first sample (s)")
     ax.set_ylabel("error (deg)")
-    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+    # One entry per run (its colour), then what the line styles mean.
+    handles, labels = ax.get_legend_handles_labels()
+    for style, name in (("-", "total"), ("--", "tilt"), (":", "heading")):
+        handles.append(Line2D([], [], color="0.3", ls=style))
+        labels.append(name)
+    ax.legend(handles, labels, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
 
 
 def _euler(axes: list[Axes], result: PipelineResult, t0_ns: int) -> None:
