@@ -3,12 +3,15 @@
 Bags and MCAP files are containers: the registry names the class of each
 (:class:`imuprop.readers.container.Container`), and one shared reading
 (:mod:`imuprop.readers.container`) serves them all. Tables are read by
-:mod:`imuprop.readers.tabular`. Either way the reading module provides:
+:mod:`imuprop.readers.tabular`, PX4 ULog files by :mod:`imuprop.readers.ulog`.
+Either way the reading module provides:
 
 * ``read(path: Path, options: ReadOptions) -> GyroStream`` — the gyro stream as
   recorded (no sorting, no dropping: :mod:`imuprop.quality` does that by policy);
 * ``describe(path: Path, options: ReadOptions) -> dict`` — what is in the file
-  for ``imuprop info`` (JSON-safe).
+  for ``imuprop info`` (JSON-safe);
+* for formats with orientation topics, ``read_orientation(path, topic, options)
+  -> OrientationSeries``.
 
 Modules are imported only when a file of theirs is opened, so that the
 command line starts fast and a missing optional dependency hurts only its format.
@@ -24,6 +27,7 @@ from typing import TYPE_CHECKING, Any
 
 from imuprop.errors import ConfigError, InputError
 from imuprop.model import GyroStream, OrientationSeries
+from imuprop.readers.compressed import OPENERS, compressed_suffixes, compression
 
 if TYPE_CHECKING:
     from imuprop.readers.container import Container
@@ -34,9 +38,11 @@ class ReadOptions:
     """Options every reader accepts; each uses those that apply to its format.
 
     Attributes:
-        topic: the IMU topic or channel (bags, MCAP); ``None`` picks the only one.
+        topic: the IMU topic or channel (bags, MCAP), ``NAME[:INSTANCE]`` (ULog);
+            ``None`` picks the only one (ULog: ``sensor_combined`` first).
         time_source: ``header`` (message stamps) or ``log`` (record time), bags
-            and MCAP only; ``None`` (not given) is ``header``.
+            and MCAP; ``None`` (not given) is ``header``. ULog: ``log`` is
+            ``timestamp``, the default, ``header`` is ``timestamp_sample``.
         time_col: CSV column holding time, by name or 0-based index.
         gyro_cols: CSV columns holding ω x, y, z, by name or index.
         gyro_unit: ``rad/s`` or ``deg/s``: for CSV files whose header does not
@@ -44,7 +50,10 @@ class ReadOptions:
             and is reported as a ``units`` event.
         time_unit: ``s``, ``ms``, ``us`` or ``ns`` for CSV files whose header does not say.
         delimiter: CSV delimiter; ``None`` detects ``,`` ``;`` tab or whitespace.
+        skip_rows: CSV lines before the header to ignore (``None``: none).
         progress: show a progress bar on a terminal for long reads.
+        input: ``rate`` or ``delta-angle``: what a CSV's gyro columns hold when
+            their names do not say; ``None`` goes by the names.
     """
 
     topic: str | None = None
@@ -54,7 +63,9 @@ class ReadOptions:
     gyro_unit: str | None = None
     time_unit: str | None = None
     delimiter: str | None = None
+    skip_rows: int | None = None
     progress: bool = False
+    input: str | None = None
 
 
 @dataclass(frozen=True)
@@ -63,7 +74,7 @@ class ReaderSpec:
 
     Attributes:
         module: the module of the container class, or of a table reader.
-        format: ``csv``, ``ros1``, ``ros2`` or ``mcap``.
+        format: ``csv``, ``ros1``, ``ros2``, ``mcap`` or ``ulog``.
         suffixes: file name endings claimed.
         directory: whether the format is a directory (a ROS 2 bag).
         container: the container class in ``module`` (its ``open(path)`` opens
@@ -92,12 +103,14 @@ class ReaderSpec:
         return opener(path)  # type: ignore[no-any-return]
 
 
+_TABLES = (".csv", ".tsv", ".txt", ".dat")
 REGISTRY: tuple[ReaderSpec, ...] = (
-    ReaderSpec("imuprop.readers.tabular", "csv", (".csv", ".tsv", ".txt", ".dat")),
+    ReaderSpec("imuprop.readers.tabular", "csv", (*_TABLES, *compressed_suffixes(_TABLES))),
     # .bag.active: what a ROS 1 recorder that crashed leaves, without its index section.
     ReaderSpec("imuprop.readers.ros1", "ros1", (".bag", ".bag.active"), container="Ros1Bag"),
     ReaderSpec("imuprop.readers.ros2", "ros2", (".db3",), directory=True, container="Ros2Bag"),
     ReaderSpec("imuprop.readers.mcap", "mcap", (".mcap",), container="McapFile"),
+    ReaderSpec("imuprop.readers.ulog", "ulog", (".ulg",)),
 )
 
 
@@ -110,23 +123,78 @@ def find_reader(path: Path) -> ReaderSpec:
     if not path.exists():
         raise InputError(f"{path}: no such file or directory")
     if path.is_dir():
-        # One .mcap or .db3 without metadata.yaml: a ROS 2 recorder that crashed before writing it.
-        storages = [*path.glob("*.mcap"), *path.glob("*.db3")]
-        if (path / "metadata.yaml").is_file() or len(storages) == 1:
+        if (path / "metadata.yaml").is_file() or _lone_storage(path) is not None:
             return next(s for s in REGISTRY if s.directory)
-        holding = f" and {len(storages)} storage files to join" if storages else ""
-        raise InputError(
-            f"{path}: expected a file or a ROS 2 bag directory with metadata.yaml, found a directory without one"
-            + holding
-        )
+        raise InputError(_not_a_bag(path))
     suffix = path.suffix.lower()
     name = path.name.lower()
     for spec in REGISTRY:
         if suffix in spec.suffixes or any(name.endswith(s) for s in spec.suffixes if s.count(".") > 1):
             return spec
-    known = ", ".join(sorted({s for spec in REGISTRY for s in spec.suffixes}))
+    known = ", ".join(sorted({s for spec in REGISTRY for s in spec.suffixes if compression(Path(s)) is None}))
     raise InputError(
-        f"{path}: unknown log format {suffix or '(no suffix)'!r}; expected one of {known} or a bag directory"
+        f"{path}: unknown log format {suffix or '(no suffix)'!r}; expected one of {known} "
+        f"(tables also as {'/'.join(OPENERS)}) or a bag directory"
+    )
+
+
+#: Files of a ROS 2 bag's storage: MCAP or sqlite3 (with the sqlite3 side files of an open database).
+STORAGE_SUFFIXES = (".mcap", ".db3")
+_SIDE_FILES = ("-shm", "-wal", "-journal")
+
+
+def _entries(path: Path) -> list[Path]:
+    """A folder's entries, hidden ones left out, sorted."""
+    return sorted(e for e in path.iterdir() if not e.name.startswith("."))
+
+
+def _lone_storage(path: Path) -> Path | None:
+    """The one storage file of a folder without ``metadata.yaml`` that holds nothing else, or ``None``.
+
+    Such a folder is what a ROS 2 recorder that crashed before writing its
+    metadata leaves; a folder holding other files too is not taken for a bag.
+    """
+    entries = _entries(path)
+    storages = [e for e in entries if e.is_file() and e.suffix.lower() in STORAGE_SUFFIXES]
+    sides = {s.name + side for s in storages for side in _SIDE_FILES}
+    others = [e for e in entries if e not in storages and e.name not in sides]
+    return storages[0] if len(storages) == 1 and not others else None
+
+
+def _is_bag_folder(path: Path) -> bool:
+    return path.is_dir() and ((path / "metadata.yaml").is_file() or _lone_storage(path) is not None)
+
+
+def _not_a_bag(path: Path) -> str:
+    """Why a folder without ``metadata.yaml`` is no bag: the bags it holds, its storage files, or its other files."""
+    entries = _entries(path)
+    bags = [e.name for e in entries if _is_bag_folder(e)]
+    if bags:
+        return (
+            f"{path}: expected a file or a ROS 2 bag directory, found a directory of {len(bags)} bag(s): "
+            f"{', '.join(bags)}; name one of them"
+        )
+    storages = [e.name for e in entries if e.is_file() and e.suffix.lower() in STORAGE_SUFFIXES]
+    found = "a directory without one"
+    if len(storages) > 1:
+        found += f" and {len(storages)} storage files to join ({', '.join(storages)})"
+    elif storages:
+        others = [e.name for e in entries if e.name != storages[0] and not e.name.startswith(storages[0] + "-")]
+        shown = ", ".join(others[:5]) + (f" and {len(others) - 5} more" if len(others) > 5 else "")
+        found += f" holding {storages[0]} among other files ({shown}); name the file to read"
+    return f"{path}: expected a file or a ROS 2 bag directory with metadata.yaml, found {found}"
+
+
+def folder_notice(path: Path) -> str | None:
+    """The notice for a folder read as a bag without ``metadata.yaml`` (from its only storage file), else ``None``."""
+    if not path.is_dir() or (path / "metadata.yaml").is_file():
+        return None
+    lone = _lone_storage(path)
+    if lone is None:
+        return None
+    return (
+        f"{path}: no metadata.yaml; read as a ROS 2 bag from {lone.name}, the only file in the folder "
+        "(what a recorder that stopped before writing its metadata leaves)"
     )
 
 
@@ -135,7 +203,7 @@ def read(path: str | Path, **options: Any) -> GyroStream:
 
     Args:
         path: a ``.csv``/``.tsv``/``.txt`` table, ``.bag`` (ROS 1), ``.db3`` or a
-            ROS 2 bag directory, or ``.mcap``.
+            ROS 2 bag directory, ``.mcap``, or ``.ulg`` (PX4 ULog).
         **options: fields of :class:`ReadOptions`.
 
     Returns:
@@ -157,20 +225,19 @@ def read_orientation_topic(path: str | Path, topic: str, **options: Any) -> Orie
     """Read an orientation topic of any bag or MCAP as an :class:`~imuprop.model.OrientationSeries`.
 
     Args:
-        path: ``.bag``, ``.db3``, ROS 2 bag directory or ``.mcap``.
-        topic: a PoseStamped, QuaternionStamped, Odometry or Imu topic.
+        path: ``.bag``, ``.db3``, ROS 2 bag directory, ``.mcap`` or ``.ulg``.
+        topic: a PoseStamped, QuaternionStamped, Odometry or Imu topic (ULog: ``vehicle_attitude``).
         **options: fields of :class:`ReadOptions` (``time_source``).
     """
     path = Path(path)
-    if find_reader(path).container is None:
-        raise InputError(f"{path}: expected a bag or MCAP file to read topic {topic} from, found a table")
-    from imuprop.readers.container import read_orientation
+    module = find_reader(path).load()
+    if not hasattr(module, "read_orientation"):
+        raise InputError(f"{path}: expected a bag, MCAP or ULog file to read topic {topic} from, found a table")
+    return module.read_orientation(path, topic, ReadOptions(**options))  # type: ignore[no-any-return]
 
-    return read_orientation(path, topic, ReadOptions(**options))
 
-
-#: Options that mean something only for tables, and only for bags and MCAP files.
-TABLE_OPTIONS = ("time_col", "gyro_cols", "time_unit", "delimiter")
+#: Options that mean something only for tables, and only for bags, MCAP and ULog files.
+TABLE_OPTIONS = ("time_col", "gyro_cols", "time_unit", "delimiter", "skip_rows", "input")
 CONTAINER_OPTIONS = ("topic", "time_source")
 
 
@@ -184,9 +251,11 @@ def check_options(path: Path, spec: ReaderSpec, options: ReadOptions) -> ReadOpt
     """
     table = spec.format == "csv"
     wrong = TABLE_OPTIONS if not table else CONTAINER_OPTIONS
+    if options.input not in (None, "rate", "delta-angle"):
+        raise ConfigError(f"input {options.input!r}: expected rate or delta-angle", param="input")
     given = [name for name in wrong if getattr(options, name) is not None]
     if given:
-        kind = "bag and MCAP" if table else "CSV"
+        kind = "bag, MCAP and ULog" if table else "CSV"
         raise ConfigError(
             f"{', '.join(given)}: {'applies' if len(given) == 1 else 'apply'} to {kind} logs only; "
             f"{path} is a {'table' if table else spec.format} log",
@@ -202,6 +271,7 @@ __all__ = [
     "check_options",
     "describe",
     "find_reader",
+    "folder_notice",
     "read",
     "read_orientation_topic",
 ]

@@ -56,6 +56,8 @@ _EVENT_LEVELS = {
     "gimbal_lock": "WARN",
     "truncated": "ERROR",
     "corrupt": "ERROR",
+    "dropout": "WARN",
+    "notice": "INFO",
 }
 NUMERICAL_NAMES = {"norm_error": "|q| - 1", "orthogonality_error": "|R^T R - I|_F", "det_error": "det R - 1"}
 """How each numerical-drift column is named in the plot (the viewer's font has no ‖ or ᵀ)."""
