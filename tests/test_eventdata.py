@@ -96,18 +96,9 @@ def test_payload_refuses_another_kind(damaged: GyroStream) -> None:
 
 
 def test_ulog_damage_and_dropouts_are_typed(tmp_path: Path) -> None:
-    from ulog_bytes import SENSOR_GYRO, ULogBuilder
+    from ulog_bytes import sensor_gyro_log
 
-    b = ULogBuilder()
-    b.format("sensor_gyro", SENSOR_GYRO)
-    b.subscribe("sensor_gyro", 0, 0, SENSOR_GYRO)
-    for i in range(10):
-        b.sample(0, 1000 + 4000 * i, 900 + 4000 * i, 0.0, 0.0, 0.1)
-        if i == 3:
-            b.dropout(20)
-        if i == 6:
-            b.raw("D", b"\x00\x00" + b"\xff" * 7)
-    raw = b.bytes()
+    raw = sensor_gyro_log(10, dropouts={3: 20}, short_after=(6,)).bytes()
     log = tmp_path / "damaged.ulg"
     log.write_bytes(raw[:-5])
     assert check_typed(imuprop.read(log).events) == {"dropout", "corrupt", "truncated"}

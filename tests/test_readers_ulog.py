@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 from numpy.typing import NDArray
-from ulog_bytes import SENSOR_COMBINED, SENSOR_GYRO, VEHICLE_ATTITUDE, VEHICLE_IMU, ULogBuilder
+from ulog_bytes import SENSOR_COMBINED, SENSOR_GYRO, VEHICLE_ATTITUDE, VEHICLE_IMU, ULogBuilder, sensor_gyro_log
 
 import imuprop
 from imuprop.cli import cli
@@ -184,14 +184,7 @@ def test_timestamp_sample_missing_is_one_line(tmp_path: Path) -> None:
 
 
 def test_dropout_becomes_event(tmp_path: Path) -> None:
-    b = ULogBuilder()
-    b.format("sensor_gyro", SENSOR_GYRO)
-    b.subscribe("sensor_gyro", 0, 0, SENSOR_GYRO)
-    for i in range(10):
-        b.sample(0, 1000 + 4000 * i, 900 + 4000 * i, 0.0, 0.0, 0.1)
-        if i == 4:
-            b.dropout(35)
-    stream = imuprop.read(b.write(tmp_path / "d.ulg"))
+    stream = imuprop.read(sensor_gyro_log(10, dropouts={4: 35}).write(tmp_path / "d.ulg"))
     (event,) = stream.events
     assert event.kind == "dropout"
     assert event.data["duration_ms"] == 35
@@ -215,14 +208,7 @@ def test_cut_file_gives_truncated_event(tmp_path: Path) -> None:
 
 
 def test_corrupted_message_gives_corrupt_event(tmp_path: Path) -> None:
-    b = ULogBuilder()
-    b.format("sensor_gyro", SENSOR_GYRO)
-    b.subscribe("sensor_gyro", 0, 0, SENSOR_GYRO)
-    for i in range(20):
-        b.sample(0, 1000 + 4000 * i, 900 + 4000 * i, 0.0, 0.0, 0.1)
-        if i == 9:
-            b.raw("D", b"\x00\x00" + b"\xff" * 7)  # a data message too short for its format
-    stream = imuprop.read(b.write(tmp_path / "bad.ulg"))
+    stream = imuprop.read(sensor_gyro_log(20, short_after=(9,)).write(tmp_path / "bad.ulg"))
     (event,) = [e for e in stream.events if e.kind == "corrupt"]
     assert event.data["count"] == 1
     assert event.data["log_t0_ns"] == (1000 + 4000 * 9) * 1000  # after the last good message

@@ -12,7 +12,7 @@ The few message types a gyro log needs, laid out as pyulog parses them: the
 from __future__ import annotations
 
 import struct
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 MAGIC = b"ULog\x01\x12\x35"
@@ -100,3 +100,23 @@ VEHICLE_IMU = [
     ("uint16_t", "delta_angle_dt"),
     ("uint16_t", "delta_velocity_dt"),
 ]
+
+
+def sensor_gyro_log(
+    n: int, *, dropouts: Mapping[int, int] | None = None, short_after: Sequence[int] = ()
+) -> ULogBuilder:
+    """``n`` sensor_gyro samples at 250 Hz (``timestamp`` 1000 + 4000·i µs, sampled 100 µs earlier), ω = (0, 0, 0.1).
+
+    After sample i: a dropout of ``dropouts[i]`` ms, and where i is in
+    ``short_after`` a data message too short for its format.
+    """
+    b = ULogBuilder()
+    b.format("sensor_gyro", SENSOR_GYRO)
+    b.subscribe("sensor_gyro", 0, 0, SENSOR_GYRO)
+    for i in range(n):
+        b.sample(0, 1000 + 4000 * i, 900 + 4000 * i, 0.0, 0.0, 0.1)
+        if dropouts and i in dropouts:
+            b.dropout(dropouts[i])
+        if i in short_after:
+            b.raw("D", b"\x00\x00" + b"\xff" * 7)
+    return b
