@@ -450,7 +450,7 @@ def cli() -> None:
 def integrate(
     log: str, outputs: tuple[str, ...], report_path: str | None, reference_out: str | None, **kw: Any
 ) -> None:
-    """Integrate one run and write it (.csv .tum .parquet .json .rrd)."""
+    """Integrate one run and write it (.csv .tum .parquet .json .rrd, figures .png .pdf .svg)."""
     from imuprop import writers
 
     if not outputs and not report_path and not reference_out:
@@ -516,6 +516,12 @@ def _write_report(report_path: str, result: Any) -> None:
 )
 @click.option("--rrd", "rrd_path", type=click.Path(dir_okay=False, path_type=str), help="Write a Rerun recording.")
 @click.option(
+    "--plot",
+    "plot_path",
+    type=click.Path(dir_okay=False, path_type=str),
+    help="Write a figure (.png .pdf .svg): drift with tilt/heading and events, Euler angles, ω.",
+)
+@click.option(
     "--reference-out",
     "reference_out",
     type=click.Path(dir_okay=False, path_type=str),
@@ -526,7 +532,14 @@ def _write_report(report_path: str, result: Any) -> None:
 @integration_options
 @reference_options
 def compare(
-    log: str, runs: str, report_path: str | None, rrd_path: str | None, reference_out: str | None, **kw: Any
+    log: str,
+    *,
+    runs: str,
+    report_path: str | None,
+    rrd_path: str | None,
+    plot_path: str | None,
+    reference_out: str | None,
+    **kw: Any,
 ) -> None:
     """Run several integrations of LOG side by side and print how far each drifts."""
     from imuprop import writers
@@ -537,24 +550,24 @@ def compare(
         raise click.UsageError(
             "compare takes --runs METHOD/SOLVER/OMEGA,…; --method, --solver and --omega are for integrate"
         )
-    for out, suffix, option in ((report_path, ".json", "--report"), (rrd_path, ".rrd", "--rrd")):
-        if out and out != "-" and not out.lower().endswith(suffix):
-            raise click.BadParameter(f"expected a {suffix} file, found {out!r}", param_hint=option)
-    wanted = [
-        (out, (suffix,), option)
-        for out, suffix, option in ((report_path, ".json", "--report"), (rrd_path, ".rrd", "--rrd"))
-        if out and out != "-"
-    ]
-    _check_outputs(wanted, reference_out, log, kw)
+    plots = (".png", ".pdf", ".svg")
+    outs = ((report_path, (".json",), "--report"), (rrd_path, (".rrd",), "--rrd"), (plot_path, plots, "--plot"))
+    for out, suffixes, option in outs:
+        if out and out != "-" and not out.lower().endswith(suffixes):
+            raise click.BadParameter(f"expected a {' or '.join(suffixes)} file, found {out!r}", param_hint=option)
+    _check_outputs(
+        [(out, suffixes, option) for out, suffixes, option in outs if out and out != "-"], reference_out, log, kw
+    )
     specs = list(parse_runs(runs))
     result = _pipeline(log, kw, specs)
     _write_reference_out(reference_out, result)
     _out(spell_flags(format_compare(result.report), _flags(_REFERENCE_FLAGS)), err=report_path == "-")
     if report_path:
         _write_report(report_path, result)
-    if rrd_path:
-        for path in writers.write(rrd_path, result):
-            _out(f"wrote {path}", err=True)
+    for out in (rrd_path, plot_path):
+        if out:
+            for path in writers.write(out, result):
+                _out(f"wrote {path}", err=True)
 
 
 @cli.command()
@@ -607,15 +620,17 @@ def view(log: str, runs: str | None, **kw: Any) -> None:
         raise click.UsageError("--at needs --screenshot FILE.png")
     save_to = Path(save_path) if save_path else None
     screenshot = Path(screenshot_path) if screenshot_path else None
-    rerun_view.check_view_outputs(save_to, screenshot, spawn_viewer=spawn, inputs=(log, kw.get("reference")))
+    with _named(save_to="--save", screenshot="--screenshot"):
+        rerun_view.check_view_outputs(save_to, screenshot, spawn_viewer=spawn, inputs=(log, kw.get("reference")))
     if runs is None and any(kw.get(k) for k in ("method", "solver", "omega")):
         specs = [_run_spec(kw)]
     else:
         specs = list(parse_runs(runs or "default"))
     result = _pipeline(log, kw, specs)
-    outcome = rerun_view.view(
-        result, save_to=save_to, spawn_viewer=spawn, screenshot=screenshot, at_s=at_s, max_transforms=max_transforms
-    )
+    with _named(save_to="--save", screenshot="--screenshot"):
+        outcome = rerun_view.view(
+            result, save_to=save_to, spawn_viewer=spawn, screenshot=screenshot, at_s=at_s, max_transforms=max_transforms
+        )
     for line in outcome.messages:
         _out(line, err=True)
 

@@ -59,14 +59,16 @@ def _collides(path: Path, place: Path) -> bool:
     return place.is_dir() and any(_inode(parent) == here for parent in target.parents)
 
 
-def _check_inputs(path: Path, inputs: Sequence[str | Path | None]) -> None:
+def _input_clash(path: Path, inputs: Sequence[str | Path | None]) -> str | None:
+    """Why writing ``path`` would overwrite one of ``inputs``, or ``None``."""
     for given in inputs:
         if given is None or str(given) == "-":
             continue
         for place in _read_places(given):
             if _collides(path, place):
                 what = "the input" if place == Path(given) else f"the bag folder {place} of the input"
-                raise OutputError(f"{path}: refusing to overwrite {what} {given}; choose another output path")
+                return f"refusing to overwrite {what} {given}; choose another output path"
+    return None
 
 
 def check_output(
@@ -76,6 +78,7 @@ def check_output(
     inputs: Sequence[str | Path | None] = (),
     option: str = "the output",
     taken: Sequence[str | Path] = (),
+    param: str | None = None,
 ) -> Path:
     """Validate an output path before any work is done.
 
@@ -88,6 +91,8 @@ def check_output(
             data. A file of a bag folder protects the folder too.
         option: what the path was given for, in the message about a wrong suffix.
         taken: outputs of the same command already checked; the same file again is refused.
+        param: the caller's parameter the path was given as (``save_to``): the
+            messages then start with it (``save_to 'x.png': …``) and carry it.
 
     Returns:
         ``path`` as a :class:`~pathlib.Path`.
@@ -98,42 +103,53 @@ def check_output(
             output given twice.
     """
     path = Path(path)
-    _check_inputs(path, inputs)
+    head = str(path) if param is None else f"{param} {str(path)!r}"
+
+    def refuse(message: str) -> OutputError:
+        return OutputError(f"{head}: {message}", param=param)
+
+    clash = _input_clash(path, inputs)
+    if clash is not None:
+        raise refuse(clash)
     for other in taken:
         if Path(other).resolve() == path.resolve() or (
             _inode(path) is not None and _inode(path) == _inode(Path(other))
         ):
-            raise OutputError(f"{path}: given twice as an output (also as {other}); each output needs its own path")
+            raise refuse(f"given twice as an output (also as {other}); each output needs its own path")
     allowed = tuple(suffixes)
     if allowed and path.suffix.lower() not in allowed:
         found = path.suffix or "(none)"
         if len(allowed) == 1:
-            raise OutputError(f"{path}: expected a {allowed[0]} file for {option}, found suffix {found!r}")
-        raise OutputError(f"{path}: unknown output suffix {found!r}; expected one of {', '.join(allowed)}")
+            raise refuse(f"expected a {allowed[0]} file for {option}, found suffix {found!r}")
+        raise refuse(f"unknown output suffix {found!r}; expected one of {', '.join(allowed)}")
     if not path.parent.is_dir():
-        raise OutputError(f"{path}: folder {path.parent} does not exist")
+        raise refuse(f"folder {path.parent} does not exist")
     if path.is_dir():
-        raise OutputError(f"{path}: expected a file path for {option}, found a folder")
+        raise refuse(f"expected a file path for {option}, found a folder")
     if path.exists() and not path.is_file():
-        raise OutputError(f"{path}: expected a regular file for {option}, found a special file")
+        raise refuse(f"expected a regular file for {option}, found a special file")
     if not os.access(path if path.exists() else path.parent, os.W_OK) or not os.access(path.resolve().parent, os.W_OK):
-        raise OutputError(f"{path}: cannot write {option}: permission denied")
+        raise refuse(f"cannot write {option}: permission denied")
     return path
 
 
 def check_outputs(
-    outputs: Sequence[tuple[str | Path, Sequence[str], str]],
+    outputs: Sequence[tuple[str | Path, Sequence[str], str] | tuple[str | Path, Sequence[str], str, str | None]],
     *,
     inputs: Sequence[str | Path | None] = (),
 ) -> list[Path]:
-    """:func:`check_output` over all of a command's outputs: each ``(path, suffixes, option)``.
+    """:func:`check_output` over all of a command's outputs: each ``(path, suffixes, option[, param])``.
 
     Raises:
         OutputError: as :func:`check_output`, or one file named by two outputs.
     """
     checked: list[Path] = []
-    for path, suffixes, option in outputs:
-        checked.append(check_output(path, suffixes=suffixes, inputs=inputs, option=option, taken=checked))
+    for path, suffixes, option, *param in outputs:
+        checked.append(
+            check_output(
+                path, suffixes=suffixes, inputs=inputs, option=option, taken=checked, param=param[0] if param else None
+            )
+        )
     return checked
 
 

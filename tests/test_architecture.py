@@ -106,7 +106,7 @@ def test_library_messages_name_no_flags() -> None:
     """
     found = []
     for path in sorted(PACKAGE.rglob("*.py")):
-        if path.name == "cli.py" or "rerun" in path.parts:
+        if path.name == "cli.py":
             continue
         printed = path.name in ("textreport.py", "info.py")
         for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):

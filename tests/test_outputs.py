@@ -54,6 +54,10 @@ OUTPUT_OPTIONS: dict[str, Callable[[Path, Path], list[str | Path]]] = {
     "view --save": lambda log, out: ["view", log, "--save", out.with_suffix(".rrd"), "--no-spawn"],
     "view --screenshot": lambda log, out: ["view", log, "--screenshot", out.with_suffix(".png"), "--no-spawn"],
     "info --json": lambda log, out: ["info", log, "--json", out.with_suffix(".json")],
+    "integrate -o .png": lambda log, out: ["integrate", log, "-o", out.with_suffix(".png")],
+    "compare --plot": lambda log, out: ["compare", log, "--plot", out.with_suffix(".svg")],
+    "integrate --reference-out": lambda log, out: ["integrate", log, "--reference-out", out.with_suffix(".tum")],
+    "compare --reference-out": lambda log, out: ["compare", log, "--reference-out", out.with_suffix(".csv")],
 }
 
 
@@ -105,6 +109,7 @@ def test_nothing_is_written_inside_a_bag_folder_that_is_read(tmp_path: Path) -> 
         ["-o", "x.json", "--report", "x.json"],
         ["-o", "x.csv", "-o", "sub/../x.csv"],
         ["-o", "x.csv", "-o", "link.csv"],
+        ["-o", "x.csv", "--reference-out", "x.csv"],
     ],
 )
 def test_an_output_given_twice_is_refused_before_any_work(log: Path, tmp_path: Path, outputs: list[str]) -> None:

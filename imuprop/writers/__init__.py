@@ -1,8 +1,9 @@
 """Writers: one module per output format, chosen by the output path's suffix.
 
-Each module provides ``write(path: Path, result: PipelineResult) -> None``;
+Each module provides ``write(path: Path, result: PipelineResult) -> list[Path]``;
 :func:`write_reference` writes the reference as associated with the runs
-(:mod:`imuprop.writers.associated`).
+(:mod:`imuprop.writers.associated`). Figures (``.png``, ``.pdf``, ``.svg``,
+:mod:`imuprop.writers.plots`) show every run in one file.
 Trajectory formats (CSV, TUM, Parquet) write one file per run: the path as
 given when there is one run, ``<stem>.<method>-<solver>-<omega><suffix>``
 beside it when there are several.
@@ -28,6 +29,9 @@ WRITERS: dict[str, str] = {
     ".parquet": "imuprop.writers.parquet",
     ".json": "imuprop.writers.report",
     ".rrd": "imuprop.writers.rrd",
+    ".png": "imuprop.writers.plots",
+    ".pdf": "imuprop.writers.plots",
+    ".svg": "imuprop.writers.plots",
 }
 
 
