@@ -728,6 +728,8 @@ def _ros1_prepare(bag: _Ros1Bag) -> None:
                     bag.conns.setdefault(c.conn, c)
         except (OSError, ValueError, EOFError, RuntimeError, KeyError, IndexError):
             continue
+        finally:
+            release_pages(bag.data, chunk.data_start, chunk.data_start + chunk.data_len)  # read once, let go
     if not bag.conns:
         detail = "; ".join(d.reason for d in bag.damage) or "no connection records"
         raise InputError(f"{bag.path}: expected connection records describing the topics, found none ({detail})")
