@@ -129,11 +129,15 @@ def test_a_header_wider_than_the_sniff_window_says_so(tmp_path: Path) -> None:
 
 
 def test_a_csv_under_a_memory_limit_is_a_one_line_error(tmp_path: Path) -> None:
-    path = tmp_path / "big.csv"
     t = np.arange(1_000_000, dtype=np.int64) * 5_000_000
-    with path.open("w") as fh:
-        fh.write("t_ns,gx_rad_s,gy_rad_s,gz_rad_s\n")
-        fh.write("\n".join(f"{v},0.125,-0.25,0.5" for v in t.tolist()) + "\n")
-    line = one_line_error(run("info", path, limit_bytes=1200 << 20))
-    assert line.startswith(f"Error: {path} (")
+    big, small = tmp_path / "big.csv", tmp_path / "small.csv"
+    for path, n in ((big, t.size), (small, 100)):
+        with path.open("w") as fh:
+            fh.write("t_ns,gx_rad_s,gy_rad_s,gz_rad_s\n")
+            fh.write("\n".join(f"{v},0.125,-0.25,0.5" for v in t[:n].tolist()) + "\n")
+    # 600 MB of address space: the small table reads in about 450, the big one needs about 900.
+    limit = 600 << 20
+    assert run("info", small, limit_bytes=limit).returncode == 0
+    line = one_line_error(run("info", big, limit_bytes=limit))
+    assert line.startswith(f"Error: {big} (")
     assert "ran out of memory reading it" in line

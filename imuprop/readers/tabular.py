@@ -379,6 +379,8 @@ def _load_columns_arrow(header: TableHeader, indices: Sequence[int]) -> tuple[li
             )
     except pa.ArrowInvalid as exc:
         _refuse_table(header, indices, str(exc))
+    except pa.ArrowException as exc:  # not the table's fault: no memory, no thread to parse with
+        raise MemoryError(f"reading the table: {' '.join(str(exc).split())}") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(f"{header.path}: cannot read the table: {exc}") from None
     finally:
@@ -386,7 +388,10 @@ def _load_columns_arrow(header: TableHeader, indices: Sequence[int]) -> tuple[li
     longest = max((pc.max(pc.utf8_length(table.column(n))).as_py() or 0 for n in wanted), default=0)
     if unraisable or longest > MAX_CELL_CHARS:
         _refuse_table(header, indices, "undecodable bytes" if unraisable else "an overlong cell")
-    by_name = {name: np.char.strip(table.column(name).to_numpy(zero_copy_only=False).astype(str)) for name in wanted}
+    try:
+        by_name = {n: np.char.strip(table.column(n).to_numpy(zero_copy_only=False).astype(str)) for n in wanted}
+    except pa.ArrowException as exc:  # valid text that cannot become Python strings: memory ran out
+        raise MemoryError(f"converting the columns' text: {exc}") from None
     return [by_name[names[i]] for i in indices], bad
 
 
