@@ -24,6 +24,29 @@ every motion (see :func:`motion`):
   but ``euler-sine`` and ``gimbal-pass``, whose Euler angles are the motion.
 * ``t0_ns``: first timestamp.
 
+Sensor and reference errors, each with its analytic truth (the gyro reads
+ω_m = M·ω_b + b(t) + n, with ω_b the true body rate):
+
+* ``scale`` ``(3,)``: the diagonal of M (per-axis scale factors);
+* ``misalignment`` ``(3,)``: M's upper off-diagonal (m_xy, m_xz, m_yz), so
+  M = [[s_x, m_xy, m_xz], [0, s_y, m_yz], [0, 0, s_z]];
+* ``bias_rate_rad_s2`` ``(3,)``: b grows linearly, b(t) = b_0 + ḃ·t (t since
+  the first sample);
+* ``bias_walk_rad_s2``: rate random walk K, rad/s/√s: b performs a Wiener
+  process with increments of standard deviation K·√Δt on every axis;
+* ``arw_rad_sqrt_s``: angle random walk N, rad/√s: white rate noise of
+  standard deviation N/√Δt per sample (Δt the nominal interval);
+* ``time_offset_s``: the reference's clock is off by this: the row stamped t
+  holds the true orientation at t + time_offset_s, so ``time_offset`` of
+  exactly this value aligns it;
+* ``frame_rpy_deg``: the reference's body frame is rotated from the IMU
+  frame by q_bs = ZYX(roll, pitch, yaw) (p_b = R_bs·p_s): it reports
+  q_ib = q_is ⊗ q_bs⁻¹, and ``frame_rotation`` of exactly these angles
+  brings it back to the IMU frame.
+
+``SimulatedMotion.quat_wxyz`` is always the IMU's own truth q_is at its
+samples; ``reference_wxyz`` is what the reference reports at the same stamps.
+
 The log spans ``duration_s`` seconds in total (still period included) with
 samples at ``rate_hz``; timestamps are integer nanoseconds and the truth is
 evaluated at exactly those instants.
@@ -78,6 +101,10 @@ class SimulatedMotion:
         omega_frame: ``body`` or ``world``.
         params: every parameter used (defaults filled in) plus facts of the
             motion (e.g. ``t_cross_ns`` for ``gimbal-pass``); JSON-safe.
+        reference_wxyz: ``(N, 4)`` what the reference reports at ``t_ns``
+            (``time_offset_s`` and ``frame_rpy_deg`` applied); ``None`` when
+            it is ``quat_wxyz`` itself.
+        bias_true_rad_s: ``(N, 3)`` the bias b(t) added at each sample.
     """
 
     name: str
@@ -86,6 +113,8 @@ class SimulatedMotion:
     quat_wxyz: FloatArray
     omega_frame: str
     params: dict[str, Any] = field(default_factory=dict)
+    reference_wxyz: FloatArray | None = None
+    bias_true_rad_s: FloatArray | None = None
 
     def __len__(self) -> int:
         return int(self.t_ns.size)
@@ -115,6 +144,13 @@ COMMON_DEFAULTS: Mapping[str, Any] = {
     "frame": "body",
     "initial_rpy_deg": (0.0, 0.0, 0.0),
     "t0_ns": 0,
+    "scale": (1.0, 1.0, 1.0),
+    "misalignment": (0.0, 0.0, 0.0),
+    "bias_rate_rad_s2": (0.0, 0.0, 0.0),
+    "bias_walk_rad_s2": 0.0,
+    "arw_rad_sqrt_s": 0.0,
+    "time_offset_s": 0.0,
+    "frame_rpy_deg": (0.0, 0.0, 0.0),
 }
 
 
@@ -340,8 +376,9 @@ def _check_common(name: str, p: dict[str, Any], rate_hz: float, duration_s: floa
             f"simulate {name}: {duration_s:g} s at {rate_hz:g} Hz is {duration_s * rate_hz:.3g} samples; "
             f"expected at most {MAX_SAMPLES:.0e}"
         )
-    if not p["noise_rad_s"] >= 0:
-        raise ConfigError(f"simulate {name}: expected noise_rad_s >= 0, found {p['noise_rad_s']}")
+    for key in ("noise_rad_s", "bias_walk_rad_s2", "arw_rad_sqrt_s"):
+        if not p[key] >= 0:
+            raise ConfigError(f"simulate {name}: expected {key} >= 0, found {p[key]}")
     if p["seed"] < 0:
         raise ConfigError(f"simulate {name}: expected a seed >= 0, found {p['seed']}")
     if not -(2**62) <= p["t0_ns"] <= 2**62:
@@ -390,32 +427,90 @@ def motion(name: str, *, rate_hz: float = 200.0, duration_s: float = 10.0, **par
     _check_common(name, p, rate_hz, duration_s)
     jitter, still_s, ramp_s = float(p["jitter"]), float(p["still_s"]), float(p["ramp_s"])
 
-    jitter_rng, noise_rng = np.random.default_rng(int(p["seed"])).spawn(2)
+    jitter_rng, noise_rng, walk_rng = np.random.default_rng(int(p["seed"])).spawn(3)
     n = max(2, round(duration_s * rate_hz) + 1)
     t_ns = _timestamps(n, float(rate_hz), jitter, int(p["t0_ns"]), jitter_rng)
-    # Seconds since the motion starts, from integer differences (exact to ~1e-16 relative).
-    since_start = (t_ns - t_ns[0]).astype(np.float64) * 1e-9 - still_s
-    resting = since_start < 0.0
-    warped, sdot = time_warp(np.maximum(since_start, 0.0), ramp_s)
-    m, mdot = spec.fn(warped, p)
-    mdot = np.where(resting[:, None], 0.0, mdot * sdot[:, None])  # dq/dτ = dq/ds · ṡ
-    omega_b = 2.0 * so3.quat_multiply(so3.quat_conjugate(m), mdot)[:, 1:] / np.sum(m * m, axis=1, keepdims=True)
-    if spec.euler_initial:
-        q = so3.quat_canonical(m)
-    else:
-        q0 = so3.euler_zyx_to_quat(np.radians(_vec3(p["initial_rpy_deg"], "initial_rpy_deg")))
-        q = so3.quat_canonical(so3.quat_multiply(q0, m))
+    # Seconds since the first sample, from integer differences (exact to ~1e-16 relative).
+    t_s = (t_ns - t_ns[0]).astype(np.float64) * 1e-9
+    q, omega_b = _truth(spec, p, t_s, still_s, ramp_s)
     rates = so3.rotate(q, omega_b) if p["frame"] == "world" else omega_b
-    rates = rates + _vec3(p["bias_rad_s"], "bias_rad_s")
+    rates = _sensor(rates, p)
+    bias_t = _bias_track(t_s, p, float(rate_hz), walk_rng)
+    rates = rates + bias_t
     noise = float(p["noise_rad_s"])
     if noise > 0:
         rates = rates + noise_rng.normal(0.0, noise, size=rates.shape)
+    arw = float(p["arw_rad_sqrt_s"])
+    if arw > 0:
+        rates = rates + noise_rng.normal(0.0, arw * math.sqrt(rate_hz), size=rates.shape)
 
     out_params = {k: (list(v) if isinstance(v, tuple | list | np.ndarray) else v) for k, v in p.items()}
     out_params.update(rate_hz=float(rate_hz), duration_s=float(duration_s))
     if name == "gimbal-pass":
         out_params["t_cross_ns"] = int(t_ns[0] + round((still_s + _unwarp(float(p["cross_s"]), ramp_s)) * 1e9))
-    return SimulatedMotion(name, t_ns, rates, q, str(p["frame"]), out_params)
+    reference = _reference(spec, p, t_s, q, still_s, ramp_s)
+    return SimulatedMotion(name, t_ns, rates, q, str(p["frame"]), out_params, reference, bias_t)
+
+
+def _truth(
+    spec: MotionSpec, p: Mapping[str, Any], t_s: FloatArray, still_s: float, ramp_s: float
+) -> tuple[FloatArray, FloatArray]:
+    """The true q_is ``(M, 4)`` and body rate ω_b ``(M, 3)`` at ``t_s`` seconds since the first sample."""
+    since_start = t_s - still_s
+    if still_s == 0.0 and ramp_s == 0.0:
+        # No rest to start from: the closed form holds before the first sample too (a reference ahead of it).
+        resting = np.zeros(t_s.size, dtype=bool)
+        warped, sdot = since_start, np.ones_like(since_start)
+    else:
+        resting = since_start < 0.0
+        warped, sdot = time_warp(np.maximum(since_start, 0.0), ramp_s)
+    m, mdot = spec.fn(warped, p)
+    mdot = np.where(resting[:, None], 0.0, mdot * sdot[:, None])  # dq/dτ = dq/ds · ṡ
+    omega_b = 2.0 * so3.quat_multiply(so3.quat_conjugate(m), mdot)[:, 1:] / np.sum(m * m, axis=1, keepdims=True)
+    if spec.euler_initial:
+        return so3.quat_canonical(m), omega_b
+    q0 = so3.euler_zyx_to_quat(np.radians(_vec3(p["initial_rpy_deg"], "initial_rpy_deg")))
+    return so3.quat_canonical(so3.quat_multiply(q0, m)), omega_b
+
+
+def sensor_matrix(scale: Any, misalignment: Any) -> FloatArray:
+    """M ``(3, 3)`` of ω_m = M·ω + b: ``scale`` on the diagonal, ``misalignment`` (m_xy, m_xz, m_yz) above it."""
+    s, m = _vec3(scale, "scale"), _vec3(misalignment, "misalignment")
+    return np.array([[s[0], m[0], m[1]], [0.0, s[1], m[2]], [0.0, 0.0, s[2]]])
+
+
+def _sensor(rates: FloatArray, p: Mapping[str, Any]) -> FloatArray:
+    """M·ω per sample; the identity leaves the rates bit for bit as they are."""
+    mat = sensor_matrix(p["scale"], p["misalignment"])
+    if np.array_equal(mat, np.eye(3)):
+        return rates
+    return np.asarray(rates @ mat.T, dtype=np.float64)
+
+
+def _bias_track(t_s: FloatArray, p: Mapping[str, Any], rate_hz: float, rng: np.random.Generator) -> FloatArray:
+    """b(t) ``(M, 3)``: constant, plus the linear drift, plus the rate random walk."""
+    bias = np.broadcast_to(_vec3(p["bias_rad_s"], "bias_rad_s"), (t_s.size, 3)).copy()
+    slope = _vec3(p["bias_rate_rad_s2"], "bias_rate_rad_s2")
+    if np.any(slope != 0.0):
+        bias += t_s[:, None] * slope
+    walk = float(p["bias_walk_rad_s2"])
+    if walk > 0:
+        steps = rng.normal(0.0, 1.0, size=(t_s.size, 3)) * walk * np.sqrt(np.diff(t_s, prepend=t_s[0]))[:, None]
+        bias += np.cumsum(steps, axis=0)
+    return bias
+
+
+def _reference(
+    spec: MotionSpec, p: Mapping[str, Any], t_s: FloatArray, q: FloatArray, still_s: float, ramp_s: float
+) -> FloatArray | None:
+    """What the reference reports at ``t_s`` (its clock offset and frame applied), or ``None`` when it is ``q``."""
+    offset = float(p["time_offset_s"])
+    rpy = _vec3(p["frame_rpy_deg"], "frame_rpy_deg")
+    if offset == 0.0 and not np.any(rpy != 0.0):
+        return None
+    ref = _truth(spec, p, t_s + offset, still_s, ramp_s)[0] if offset != 0.0 else q
+    q_bs = so3.euler_zyx_to_quat(np.radians(rpy))
+    return so3.quat_canonical(so3.quat_multiply(ref, so3.quat_conjugate(q_bs)))
 
 
 def to_stream(m: SimulatedMotion, source: str = "sim") -> GyroStream:
@@ -426,9 +521,20 @@ def to_stream(m: SimulatedMotion, source: str = "sim") -> GyroStream:
         source=source,
         format="sim",
         time_source="file",
-        reference=OrientationSeries(m.t_ns, m.quat_wxyz, source=source),
+        reference=OrientationSeries(
+            m.t_ns, m.quat_wxyz if m.reference_wxyz is None else m.reference_wxyz, source=source
+        ),
         meta={"motion": m.name, "omega_frame": m.omega_frame, "params": dict(m.params)},
     )
 
 
-__all__ = ["DEFAULT_RAMP_S", "MOTIONS", "MotionSpec", "SimulatedMotion", "motion", "time_warp", "to_stream"]
+__all__ = [
+    "DEFAULT_RAMP_S",
+    "MOTIONS",
+    "MotionSpec",
+    "SimulatedMotion",
+    "motion",
+    "sensor_matrix",
+    "time_warp",
+    "to_stream",
+]
