@@ -24,7 +24,9 @@ from imuprop.errors import ImuPropError
 from imuprop.options import (
     DEFAULT_GIMBAL_MARGIN_DEG,
     DEFAULT_RENORMALIZE,
+    DEFAULT_MAX_TIME_OFFSET_S,
     AlignMode,
+    FitModel,
     Method,
     OmegaFrame,
     OmegaModel,
@@ -175,6 +177,31 @@ integration_options = _stack(
         "--renormalize", default=DEFAULT_RENORMALIZE, show_default=True, help="every, never or every N samples."
     ),
     click.option(
+        "--fit",
+        type=_choice(FitModel),
+        default=FitModel.BIAS.value,
+        show_default=True,
+        help="With --bias fit: the calibration model: bias, bias+scale (per-axis scale factors) or full "
+        "(bias and a 3×3 scale-and-misalignment matrix). Each model is also fitted on the first 70 % of the "
+        "overlap and scored on the rest.",
+    ),
+    click.option(
+        "--bias-drift",
+        "bias_drift_s",
+        type=float,
+        default=None,
+        help="With --bias fit: the bias is piecewise-linear in time, with knots this many seconds apart.",
+    ),
+    click.option(
+        "--noise",
+        "noise_path",
+        type=click.Path(exists=True, dir_okay=False, path_type=str),
+        help="Noise model (the JSON of 'imuprop noise'): the drift is set against the error it predicts.",
+    ),
+    click.option("--arw", type=float, default=None, help="Angle random walk N, rad/√s (instead of --noise)."),
+    click.option("--bias-instability", type=float, default=None, help="Bias instability B, rad/s."),
+    click.option("--rate-random-walk", type=float, default=None, help="Rate random walk K, rad/s/√s."),
+    click.option(
         "--gimbal-margin",
         "gimbal_margin_deg",
         type=float,
@@ -198,7 +225,21 @@ reference_options = _stack(
         default="0",
         show_default=True,
         help="Seconds added to the reference's stamps (decimal, read to the ns): a reference stamped 0.25 s "
-        "after the gyro for the same instant needs -0.25.",
+        "after the gyro for the same instant needs -0.25; auto estimates it (cross-correlation of the rates, "
+        "then a joint fit with the bias).",
+    ),
+    click.option(
+        "--max-time-offset",
+        type=click.FloatRange(min=0.0, min_open=True),
+        default=DEFAULT_MAX_TIME_OFFSET_S,
+        show_default=True,
+        help="--time-offset auto searches ± this many seconds.",
+    ),
+    click.option(
+        "--frame-rotation",
+        default=None,
+        help="The reference's body frame relative to the IMU frame: auto (estimated from the rates, refined by "
+        "the orientation fit) or ROLL,PITCH,YAW in degrees (ZYX).",
     ),
     click.option(
         "--align",
@@ -271,10 +312,30 @@ def _reference(log: str, stream: Any, kw: dict[str, Any]) -> Any:
         )
 
 
-def _pipeline(log: str, kw: dict[str, Any], runs: list[Any]) -> Any:
+def _noise(kw: dict[str, Any]) -> Any:
+    given = {k: kw.get(k) for k in ("arw", "bias_instability", "rate_random_walk") if kw.get(k) is not None}
+    if kw.get("noise_path") and given:
+        raise click.UsageError("--noise FILE.json or --arw/--bias-instability/--rate-random-walk, not both")
+    if kw.get("noise_path"):
+        return kw["noise_path"]
+    if not given:
+        return None
+    from imuprop.envelope import noise_model
+
+    return noise_model(**given)
+
+
+def _time_offset(kw: dict[str, Any]) -> int | str:
     from imuprop.options import parse_time_offset_ns
+
+    text = str(kw.get("time_offset") or "0")
+    return "auto" if text.strip().lower() == "auto" else parse_time_offset_ns(text)
+
+
+def _pipeline(log: str, kw: dict[str, Any], runs: list[Any]) -> Any:
     from imuprop.pipeline import run
 
+    noise = _noise(kw)
     stream = _read(log, kw)
     return run(
         stream,
@@ -285,9 +346,14 @@ def _pipeline(log: str, kw: dict[str, Any], runs: list[Any]) -> Any:
         omega_frame=kw["omega_frame"],
         renormalize=kw["renormalize"],
         gimbal_margin_deg=kw["gimbal_margin_deg"],
-        time_offset_ns=parse_time_offset_ns(kw.get("time_offset") or "0"),
+        time_offset_ns=_time_offset(kw),
         align=kw.get("align") or "auto",
         policy=_policy(kw),
+        max_time_offset_ns=round(kw["max_time_offset"] * 1e9),
+        frame_rotation=kw.get("frame_rotation"),
+        fit=kw["fit"],
+        bias_drift_s=kw.get("bias_drift_s"),
+        noise=noise,
     )
 
 

@@ -375,6 +375,63 @@ class BiasInfo:
         return out | _without_none(fit)
 
 
+def _block(value: Any) -> Any:
+    """A typed block as JSON-safe values: dataclasses as dicts without their ``None`` entries, tuples as lists."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return _without_none({f.name: _block(getattr(value, f.name)) for f in dataclasses.fields(value)})
+    if isinstance(value, tuple | list):
+        return [_block(v) for v in value]
+    return value
+
+
+@dataclass(frozen=True)
+class TimeOffsetInfo:
+    """The ``reference.time_offset`` block: how ``time_offset_ns`` was estimated (``time_offset="auto"``).
+
+    Attributes:
+        mode: ``auto``.
+        coarse_ns: the cross-correlation's offset, ns.
+        correlation: the correlation of the rate magnitudes at its peak (−1 … 1).
+        motion_rad_s: RMS rate magnitude the reference implies: how much motion supported it.
+        max_ns: the ± range searched, ns.
+        refined: whether the joint fit refined it (``time_offset_ns`` is then the fit's value).
+        standard_error_ns: the joint fit's standard error of the offset, ns.
+        note: why the coarse value was kept, when it was.
+    """
+
+    mode: str
+    coarse_ns: int
+    correlation: float
+    motion_rad_s: float
+    max_ns: int
+    refined: bool = False
+    standard_error_ns: float | None = None
+    note: str | None = None
+
+
+@dataclass(frozen=True)
+class FrameRotationInfo:
+    """The ``reference.frame_rotation`` block: q_bs, the reference's body frame relative to the IMU frame.
+
+    The reference's q_ib is compared as q_ib ⊗ q_bs (p_b = R_bs·p_s).
+
+    Attributes:
+        mode: ``auto`` (estimated) or ``given``.
+        rpy_deg: q_bs as ZYX (roll, pitch, yaw), degrees.
+        quat_wxyz: q_bs, scalar first.
+        rate_fit_rpy_deg: ``auto``: the rate-pair (Kabsch) estimate before the orientation fit refined it.
+        rate_pairs: ``auto``: reference intervals the rate fit used.
+        standard_error_deg: ``auto``: the joint fit's standard error per axis of the rotation vector, degrees.
+    """
+
+    mode: str
+    rpy_deg: tuple[float, float, float]
+    quat_wxyz: tuple[float, float, float, float]
+    rate_fit_rpy_deg: tuple[float, float, float] | None = None
+    rate_pairs: int | None = None
+    standard_error_deg: tuple[float, float, float] | None = None
+
+
 @dataclass(frozen=True)
 class ReferenceInfo:
     """The ``reference`` block: what the drift was measured against.
@@ -408,10 +465,17 @@ class ReferenceInfo:
     drift_at: str = "gyro_samples"
     drift_samples: int = 0
     spacing_ratio: float | None = None
+    time_offset: TimeOffsetInfo | None = None
+    frame_rotation: FrameRotationInfo | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        """This block as a JSON-safe dict, keys as in ``docs/design.md``."""
-        return dataclasses.asdict(self)
+        """This block as a JSON-safe dict, keys as in ``docs/design.md`` (the estimate blocks only when present)."""
+        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        for name in ("time_offset", "frame_rotation"):
+            value = out.pop(name)
+            if value is not None:
+                out[name] = _block(value)
+        return out
 
 
 @dataclass(frozen=True)
@@ -513,6 +577,123 @@ class AlignmentInfo:
 
 
 @dataclass(frozen=True)
+class FitParameter:
+    """One fitted parameter: its value and its standard error from the fit's Jacobian."""
+
+    name: str
+    value: float
+    standard_error: float
+    unit: str
+
+
+@dataclass(frozen=True)
+class ModelScore:
+    """A calibration model fitted on the first part of the overlap and scored on both parts.
+
+    Attributes:
+        model: ``bias``, ``bias+scale`` or ``full``, with ``, drift N s``.
+        parameters: parameters fitted.
+        knots: knots of its bias (1: a constant bias).
+        in_sample_rms_deg: RMS error over the rows it was fitted on.
+        in_sample_max_deg: largest error there.
+        out_of_sample_rms_deg: RMS error over the rows after them, which it never saw.
+        out_of_sample_max_deg: largest error there.
+    """
+
+    model: str
+    parameters: int
+    knots: int
+    in_sample_rms_deg: float
+    in_sample_max_deg: float
+    out_of_sample_rms_deg: float
+    out_of_sample_max_deg: float
+
+
+@dataclass(frozen=True)
+class CalibrationInfo:
+    """The ``calibration`` block: the gyro model fitted to the reference, and how well models predict.
+
+    Attributes:
+        fit: ``bias``, ``bias+scale`` or ``full``.
+        bias_drift_s: knot spacing of the piecewise-linear bias, s (``None``: constant).
+        knots: knots of the bias.
+        parameters: every parameter with its standard error.
+        rms_deg: RMS error at the fit over the whole overlap.
+        max_deg: largest error there.
+        samples: samples the error was measured at.
+        iterations: Gauss–Newton iterations.
+        train_fraction: share of the overlap the scored fits saw.
+        scores: every candidate model, fitted on that share and scored on the rest.
+        best_out_of_sample: the model with the least RMS error out of sample.
+    """
+
+    fit: str
+    bias_drift_s: float | None
+    knots: int
+    parameters: tuple[FitParameter, ...]
+    rms_deg: float
+    max_deg: float
+    samples: int
+    iterations: int
+    train_fraction: float
+    scores: tuple[ModelScore, ...] = ()
+    best_out_of_sample: str | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """This block as a JSON-safe dict."""
+        out: dict[str, Any] = _block(self)
+        out["bias_drift_s"] = self.bias_drift_s
+        return out
+
+
+@dataclass(frozen=True)
+class NoiseModel:
+    """Gyro noise coefficients (per axis, or one value for all axes).
+
+    Attributes:
+        arw_rad_sqrt_s: angle random walk N, rad/√s (white rate noise density).
+        bias_instability_rad_s: bias instability B, rad/s (flicker floor / 0.664).
+        rate_random_walk: rate random walk K, rad/s/√s.
+        source: where the figures came from (a file, or ``options``).
+    """
+
+    arw_rad_sqrt_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    bias_instability_rad_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rate_random_walk: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    source: str = "options"
+
+
+@dataclass(frozen=True)
+class EnvelopeInfo:
+    """The ``envelope`` block: the orientation error the noise model predicts over the run, and the drift left.
+
+    Attributes:
+        noise: the coefficients used.
+        duration_s: the span the envelope is evaluated over.
+        sigma1_deg: the 1σ angle error at its end, degrees.
+        sigma3_deg: 3σ.
+        run: the run whose drift is judged.
+        final_deg: its error at the end, after the bias model.
+        verdict: ``inside 1σ``, ``inside 3σ`` or ``outside 3σ``.
+        statement: one sentence saying so.
+    """
+
+    noise: NoiseModel
+    duration_s: float
+    sigma1_deg: float
+    sigma3_deg: float
+    run: str
+    final_deg: float
+    verdict: str
+    statement: str
+
+    def to_dict(self) -> dict[str, Any]:
+        """This block as a JSON-safe dict."""
+        out: dict[str, Any] = _block(self)
+        return out
+
+
+@dataclass(frozen=True)
 class Report:
     """Everything one command found, in the report schema of ``docs/design.md`` (version 1).
 
@@ -531,6 +712,8 @@ class Report:
     alignment: AlignmentInfo | None = None
     drift_against: str | None = None
     drift_note: str | None = None
+    calibration: CalibrationInfo | None = None
+    envelope: EnvelopeInfo | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """The whole report as a JSON-safe dict."""
@@ -549,4 +732,8 @@ class Report:
         out["drift_against"] = self.drift_against
         if self.drift_note is not None:
             out["drift_note"] = self.drift_note
+        if self.calibration is not None:
+            out["calibration"] = self.calibration.to_dict()
+        if self.envelope is not None:
+            out["envelope"] = self.envelope.to_dict()
         return out

@@ -114,6 +114,14 @@ class OnGap(StrEnum):
     ERROR = "error"
 
 
+class FitModel(StrEnum):
+    """Calibration model fitted with ``bias='fit'``: ω = M⁻¹·(ω_m − b)."""
+
+    BIAS = "bias"
+    BIAS_SCALE = "bias+scale"
+    FULL = "full"
+
+
 DEFAULT_METHOD = Method.QUAT
 DEFAULT_SOLVER = Solver.EXP
 DEFAULT_OMEGA = OmegaModel.CUBIC
@@ -410,6 +418,45 @@ def parse_time_offset_ns(text: str) -> int:
             param="time_offset",
         )
     return ns
+
+
+DEFAULT_MAX_TIME_OFFSET_S = 0.5
+"""``time_offset='auto'`` searches ±this many seconds."""
+
+
+def parse_frame_rotation(value: str | ArrayLike | None) -> str | FloatArray | None:
+    """``None``, ``auto``, or q_bs ``(4,)`` from ``"ROLL,PITCH,YAW"`` degrees (ZYX) or a wxyz quaternion.
+
+    Raises:
+        ConfigError: anything else (the message names ``frame_rotation``).
+    """
+    import numpy as np
+
+    from imuprop import so3
+
+    if value is None:
+        return None
+    if isinstance(value, str):
+        text = value.strip().lower()
+        if text in ("", "none"):
+            return None
+        if text == "auto":
+            return "auto"
+        try:
+            return so3.euler_zyx_to_quat(so3.parse_rpy_deg(text))
+        except ValueError:
+            raise ConfigError(
+                f"frame_rotation {value}: expected auto or ROLL,PITCH,YAW in degrees", param="frame_rotation"
+            ) from None
+    q = np.asarray(value, dtype=np.float64).reshape(-1)
+    if q.shape == (3,) and np.all(np.isfinite(q)):
+        return so3.euler_zyx_to_quat(np.radians(q))
+    if q.shape != (4,) or not np.all(np.isfinite(q)) or not np.linalg.norm(q) > 0:
+        raise ConfigError(
+            f"frame_rotation: expected auto, ROLL,PITCH,YAW degrees or a wxyz quaternion, found {value!r}",
+            param="frame_rotation",
+        )
+    return so3.quat_normalize(q)
 
 
 def check_time_offset_ns(time_offset_ns: object) -> int:

@@ -10,6 +10,11 @@
 5. :func:`imuprop.metrics.score` measures drift (``Scoring``);
 6. :func:`imuprop.report.build` gathers the report (``Report``).
 
+Where asked, :mod:`imuprop.calibrate` estimates the reference's clock offset
+(before association) and body frame, and fits a calibration model jointly with
+them (after it, associating again at the estimates); :mod:`imuprop.envelope`
+sets the drift against what the gyro's noise predicts.
+
 A new stage is one more call here and one more field in :class:`PipelineResult`
 or the report. The result holds the trajectories and per-sample errors beside
 the report, so that writers (files, Rerun) need not compute anything again.
@@ -18,7 +23,7 @@ the report, so that writers (files, Rerun) need not compute anything again.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -26,19 +31,39 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from imuprop import bias as bias_stage
-from imuprop import metrics, quality, report, segments
+from imuprop import calibrate, metrics, quality, report, segments
+from imuprop import envelope as noise_envelope
 from imuprop import reference as association
+from imuprop.errors import ConfigError
 from imuprop.metrics import RunOutput
-from imuprop.model import GyroStream, OrientationSeries, Report
+from imuprop.model import (
+    BiasInfo,
+    CalibrationInfo,
+    FrameRotationInfo,
+    GyroStream,
+    NoiseModel,
+    OrientationSeries,
+    Report,
+    TimeOffsetInfo,
+)
 from imuprop.options import (
     DEFAULT_GIMBAL_MARGIN_DEG,
+    DEFAULT_MAX_TIME_OFFSET_S,
+    DEFAULT_METHOD,
+    DEFAULT_OMEGA,
     DEFAULT_RENORMALIZE,
     DEFAULT_RUN,
     DEFAULT_RUNS,
+    DEFAULT_SOLVER,
     AlignMode,
+    BiasMode,
+    FitModel,
     OmegaFrame,
     RunSpec,
     TimingPolicy,
+    choice,
+    parse_bias,
+    parse_frame_rotation,
     run_specs,
 )
 
@@ -62,6 +87,163 @@ class PipelineResult:
     report: Report
 
 
+@dataclass(frozen=True)
+class Explanation:
+    """What the offset, frame and calibration estimates found (each ``None`` when not asked for)."""
+
+    alignment: association.Alignment
+    parts: list[slice]
+    bias: BiasInfo
+    calibration: calibrate.Calibration | None = None
+    info: CalibrationInfo | None = None
+
+
+@dataclass(frozen=True)
+class _Asked:
+    """The estimates asked for, and the model to fit."""
+
+    offset_ns: int
+    offset_auto: bool
+    max_offset_ns: int
+    frame: str | FloatArray | None
+    model: calibrate.ModelSpec
+    omega_frame: str
+    align: str
+    initial: str | ArrayLike
+
+
+def _offset_and_frame(
+    asked: _Asked, repaired: GyroStream, ref: OrientationSeries
+) -> tuple[int, TimeOffsetInfo | None, FloatArray | None, FrameRotationInfo | None]:
+    """The coarse time offset and the rate-pair frame rotation (or the given ones)."""
+    offset, coarse = asked.offset_ns, None
+    if asked.offset_auto:
+        coarse = calibrate.coarse_time_offset(repaired, ref, max_offset_ns=asked.max_offset_ns)
+        offset = coarse.coarse_ns
+    if asked.frame is None:
+        return offset, coarse, None, None
+    if isinstance(asked.frame, str):
+        q_bs, _, pairs = calibrate.rate_frame_rotation(repaired, ref, offset)
+        rate_rpy = calibrate.frame_info("auto", q_bs).rpy_deg
+        return offset, coarse, q_bs, calibrate.frame_info("auto", q_bs, rate_fit_rpy_deg=rate_rpy, rate_pairs=pairs)
+    return offset, coarse, asked.frame, calibrate.frame_info("given", asked.frame)
+
+
+def _aligned(
+    asked: _Asked,
+    repaired: GyroStream,
+    ref: OrientationSeries | None,
+    offset: int,
+    q_bs: FloatArray | None,
+    **blocks: Any,
+) -> association.Alignment:
+    """The align stage over the reference in the IMU frame, its report block carrying the estimates."""
+    in_imu = ref if ref is None or q_bs is None else calibrate.rotate_reference(ref, q_bs)
+    alignment = association.align(repaired, in_imu, align=asked.align, initial=asked.initial, time_offset_ns=offset)
+    if alignment.info is None or not blocks:
+        return alignment
+    return replace(alignment, info=replace(alignment.info, **blocks))
+
+
+def explain(
+    asked: _Asked, bias: str | ArrayLike, prepared: quality.Prepared, ref: OrientationSeries | None, pol: TimingPolicy
+) -> Explanation:
+    """Offset, frame, alignment, bias and calibration model: the stages between quality and integration."""
+    fit_bias = parse_bias(bias) is BiasMode.FIT
+    modelled = asked.model.fit is not FitModel.BIAS or asked.model.drift_s is not None
+    if modelled and not fit_bias:
+        raise ConfigError(f"fit {asked.model.label}: expected together with bias='fit'", param="fit")
+    if ref is None and (asked.offset_auto or asked.frame is not None):
+        raise ConfigError("time_offset 'auto' and frame_rotation: expected a reference", param="frame_rotation")
+    repaired = prepared.stream
+    coarse, frame, q_bs, offset = None, None, None, asked.offset_ns
+    if ref is not None:
+        offset, coarse, q_bs, frame = _offset_and_frame(asked, repaired, ref)
+    alignment = _aligned(asked, repaired, ref, offset, q_bs, time_offset=coarse, frame_rotation=frame)
+    parts = segments.split_points(alignment.work, prepared.events, pol)
+    refine_offset = coarse is not None and coarse.note is None
+    joint = (fit_bias and modelled) or refine_offset or (frame is not None and frame.mode == "auto")
+    if not joint or ref is None:
+        bias_info = bias_stage.estimate(
+            bias, repaired=repaired, alignment=alignment, omega_frame=asked.omega_frame, parts=parts
+        )
+        return Explanation(alignment, parts, bias_info)
+    return _joint(
+        asked,
+        bias,
+        prepared,
+        ref,
+        pol,
+        alignment=alignment,
+        parts=parts,
+        coarse=coarse,
+        frame=frame,
+        q_bs=q_bs,
+        offset=offset,
+        refine_offset=refine_offset,
+    )
+
+
+def _joint(
+    asked: _Asked,
+    bias: str | ArrayLike,
+    prepared: quality.Prepared,
+    ref: OrientationSeries,
+    pol: TimingPolicy,
+    *,
+    alignment: association.Alignment,
+    parts: list[slice],
+    coarse: TimeOffsetInfo | None,
+    frame: FrameRotationInfo | None,
+    q_bs: FloatArray | None,
+    offset: int,
+    refine_offset: bool,
+) -> Explanation:
+    """The joint fit of the model with the offset and frame, then the align stage again at its estimates."""
+    if asked.omega_frame != OmegaFrame.BODY:
+        raise ConfigError("omega_frame 'world': the calibration fit models body-frame rates", param="omega_frame")
+    fit_bias = parse_bias(bias) is BiasMode.FIT
+    model = asked.model
+    if not fit_bias:
+        fixed = bias_stage.estimate(bias, repaired=prepared.stream, alignment=alignment, parts=parts)
+        model = calibrate.ModelSpec(FitModel.BIAS, None, fixed.rad_s)
+    spec = RunSpec(DEFAULT_METHOD, DEFAULT_SOLVER, DEFAULT_OMEGA)
+    q0 = None if alignment.mode is AlignMode.INITIAL else alignment.q0_wxyz
+    problem = calibrate.make_problem(
+        alignment.work, parts, ref, offset_ns=offset, q_bs=q_bs, spec=spec, drift_mask=alignment.drift_mask, q0_wxyz=q0
+    )
+    rotate = frame is not None and frame.mode == "auto"
+    fitted = calibrate.fit_model(problem, model, offset=refine_offset, rotation=rotate)
+    cal = fitted.calibration
+    if coarse is not None and refine_offset:
+        coarse = replace(coarse, refined=True, standard_error_ns=fitted.offset_se_ns)
+    if frame is not None and rotate:
+        frame = calibrate.frame_info(
+            "auto",
+            cal.q_bs,
+            rate_fit_rpy_deg=frame.rate_fit_rpy_deg,
+            rate_pairs=frame.rate_pairs,
+            standard_error_deg=fitted.rotation_se_deg,
+        )
+    final_q = cal.q_bs if q_bs is not None else None
+    alignment = _aligned(asked, prepared.stream, ref, cal.offset_ns, final_q, time_offset=coarse, frame_rotation=frame)
+    parts = segments.split_points(alignment.work, prepared.events, pol)
+    if not fit_bias:
+        return Explanation(alignment, parts, fixed, cal)
+    mean_bias = cal.bias_at(alignment.work.t_ns).mean(axis=0)
+    bias_info = BiasInfo(
+        mode="fit",
+        rad_s=(float(mean_bias[0]), float(mean_bias[1]), float(mean_bias[2])),
+        iterations=fitted.iterations,
+        rms_deg=fitted.rms_deg,
+        samples=fitted.samples,
+        fit_run=spec.label,
+    )
+    scored = replace(problem, offset_ns=cal.offset_ns, q_bs=cal.q_bs)
+    scores = calibrate.score_models(scored, calibrate.candidate_models(model))
+    return Explanation(alignment, parts, bias_info, cal, calibrate.calibration_info(fitted, scores))
+
+
 def run(
     stream: GyroStream,
     *,
@@ -73,8 +255,13 @@ def run(
     omega_frame: str = OmegaFrame.BODY,
     renormalize: str | int = DEFAULT_RENORMALIZE,
     gimbal_margin_deg: float = DEFAULT_GIMBAL_MARGIN_DEG,
-    time_offset_ns: int = 0,
+    time_offset_ns: int | str = 0,
     policy: TimingPolicy | Mapping[str, Any] | None = None,
+    max_time_offset_ns: int = round(DEFAULT_MAX_TIME_OFFSET_S * 1e9),
+    frame_rotation: str | ArrayLike | None = None,
+    fit: str = FitModel.BIAS,
+    bias_drift_s: float | None = None,
+    noise: NoiseModel | str | Path | None = None,
 ) -> PipelineResult:
     """Repair the stream, associate the reference, estimate the bias, integrate every run, measure drift.
 
@@ -97,9 +284,14 @@ def run(
         gimbal_margin_deg: Euler singularity margin.
         time_offset_ns: added to the reference's stamps: a reference stamped
             0.25 s after the gyro for the same instant needs ``-250_000_000``
-            (:func:`imuprop.options.parse_time_offset_ns` reads it from seconds text).
+            (:func:`imuprop.options.parse_time_offset_ns` reads seconds); ``"auto"`` estimates it.
         policy: timing repair policy, or its fields by name
             (``{"on_gap": "split", "gap_factor": 3}``).
+        max_time_offset_ns: ``auto`` searches ±this.
+        frame_rotation: ``auto``, ``"ROLL,PITCH,YAW"`` degrees or a wxyz q_bs (reference body → IMU frame).
+        fit: calibration model with ``bias="fit"``: ``bias``, ``bias+scale`` or ``full``.
+        bias_drift_s: knot spacing of a piecewise-linear bias, s.
+        noise: a noise model (or the JSON of ``imuprop noise``) for the drift envelope.
 
     Raises:
         ReferenceDataError: the reference does not overlap the stream.
@@ -107,32 +299,83 @@ def run(
     """
     specs = run_specs(runs)
     pol = policy if isinstance(policy, TimingPolicy) else TimingPolicy.from_options(dict(policy or {}))
+    asked = _asked(
+        time_offset_ns=time_offset_ns,
+        max_time_offset_ns=max_time_offset_ns,
+        frame_rotation=frame_rotation,
+        fit=fit,
+        bias_drift_s=bias_drift_s,
+        omega_frame=omega_frame,
+        align=align,
+        initial=initial,
+    )
+    noise_model = noise_envelope.load_noise(noise) if isinstance(noise, (str, Path)) else noise
     loaded = association.resolve_reference(reference, stream)  # before any work: a bad path fails fast
     prepared = quality.prepare(stream, pol)
     ref = loaded if reference is not None else prepared.stream.reference
-    alignment = association.align(prepared.stream, ref, align=align, initial=initial, time_offset_ns=time_offset_ns)
-    parts = segments.split_points(alignment.work, prepared.events, pol)
-    bias_info = bias_stage.estimate(
-        bias, repaired=prepared.stream, alignment=alignment, omega_frame=omega_frame, parts=parts
-    )
-    bias_rad_s = np.array(bias_info.rad_s, dtype=np.float64)
+    ex = explain(asked, bias, prepared, ref, pol)
+    alignment = ex.alignment
+    bias_rad_s = np.array(ex.bias.rad_s, dtype=np.float64)
     trajectories = [
-        segments.integrate_run(
-            alignment.work,
-            parts,
-            alignment.q0_wxyz,
-            alignment.reference_wxyz,
-            spec,
-            omega_frame=omega_frame,
-            bias_rad_s=bias_rad_s,
-            renormalize=renormalize,
-            gimbal_margin_deg=gimbal_margin_deg,
-        )
+        _integrate(ex, spec, omega_frame=omega_frame, renormalize=renormalize, gimbal_margin_deg=gimbal_margin_deg)
         for spec in specs
     ]
     scoring = metrics.score(trajectories, alignment.reference_wxyz, alignment.drift_mask)
-    built = report.build(stream, prepared, alignment, bias_info, scoring)
+    env = None if noise_model is None else noise_envelope.envelope(noise_model, scoring.runs[0].result)
+    built = report.build(stream, prepared, alignment, ex.bias, scoring, calibration=ex.info, envelope=env)
     return PipelineResult(alignment.work, scoring.runs, ref, alignment.reference_wxyz, bias_rad_s, built)
+
+
+def _integrate(
+    ex: Explanation, spec: RunSpec, *, omega_frame: str, renormalize: str | int, gimbal_margin_deg: float
+) -> Any:
+    """One run over the aligned stream: the bias subtracted, or the calibration model's rates integrated."""
+    alignment = ex.alignment
+    work, run_bias = alignment.work, np.array(ex.bias.rad_s, dtype=np.float64)
+    if ex.calibration is not None and not ex.calibration.is_constant_bias:
+        work, run_bias = work.replace(omega_b=ex.calibration.correct(work)), np.zeros(3)
+    return segments.integrate_run(
+        work,
+        ex.parts,
+        alignment.q0_wxyz,
+        alignment.reference_wxyz,
+        spec,
+        omega_frame=omega_frame,
+        bias_rad_s=run_bias,
+        renormalize=renormalize,
+        gimbal_margin_deg=gimbal_margin_deg,
+    )
+
+
+def _asked(
+    *,
+    time_offset_ns: int | str,
+    max_time_offset_ns: int,
+    frame_rotation: str | ArrayLike | None,
+    fit: str,
+    bias_drift_s: float | None,
+    omega_frame: str,
+    align: str,
+    initial: str | ArrayLike,
+) -> _Asked:
+    """The estimates asked for, checked."""
+    auto = isinstance(time_offset_ns, str)
+    if auto and str(time_offset_ns).strip().lower() != "auto":
+        raise ConfigError(f"time_offset_ns {time_offset_ns!r}: expected nanoseconds or 'auto'", param="time_offset")
+    if not max_time_offset_ns > 0:
+        raise ConfigError(f"max_time_offset {max_time_offset_ns}: expected > 0", param="max_time_offset")
+    if bias_drift_s is not None and not (np.isfinite(bias_drift_s) and bias_drift_s > 0):
+        raise ConfigError(f"bias_drift_s {bias_drift_s}: expected seconds > 0", param="bias_drift_s")
+    return _Asked(
+        offset_ns=0 if auto else int(time_offset_ns),
+        offset_auto=auto,
+        max_offset_ns=int(max_time_offset_ns),
+        frame=parse_frame_rotation(frame_rotation),
+        model=calibrate.ModelSpec(choice(FitModel, fit, "fit"), bias_drift_s),
+        omega_frame=omega_frame,
+        align=align,
+        initial=initial,
+    )
 
 
 def compare(stream: GyroStream, **options: Any) -> Report:
@@ -141,4 +384,4 @@ def compare(stream: GyroStream, **options: Any) -> Report:
     return run(stream, **options).report
 
 
-__all__ = ["PipelineResult", "RunOutput", "compare", "run"]
+__all__ = ["Explanation", "PipelineResult", "RunOutput", "compare", "explain", "run"]

@@ -3,12 +3,21 @@
 from __future__ import annotations
 
 from imuprop.metrics import Scoring
-from imuprop.model import AlignmentInfo, BiasInfo, Event, GyroStream, InputInfo, Report
+from imuprop.model import AlignmentInfo, BiasInfo, CalibrationInfo, EnvelopeInfo, Event, GyroStream, InputInfo, Report
 from imuprop.quality import Prepared
 from imuprop.reference import Alignment
 
 
-def build(stream: GyroStream, prepared: Prepared, alignment: Alignment, bias: BiasInfo, scoring: Scoring) -> Report:
+def build(
+    stream: GyroStream,
+    prepared: Prepared,
+    alignment: Alignment,
+    bias: BiasInfo,
+    scoring: Scoring,
+    *,
+    calibration: CalibrationInfo | None = None,
+    envelope: EnvelopeInfo | None = None,
+) -> Report:
     """The report of one pipeline run.
 
     Events are listed as found: the reader's, the repairs', the reference's,
@@ -20,6 +29,8 @@ def build(stream: GyroStream, prepared: Prepared, alignment: Alignment, bias: Bi
         alignment: the alignment stage's result.
         bias: the bias stage's result.
         scoring: the scoring stage's result.
+        calibration: the calibration fit's block, when one was fitted.
+        envelope: the noise envelope's block, when a noise model was given.
     """
     events: list[Event] = [*stream.events, *prepared.events]
     if alignment.reference is not None:
@@ -42,6 +53,8 @@ def build(stream: GyroStream, prepared: Prepared, alignment: Alignment, bias: Bi
         ),
         drift_against=scoring.against,
         drift_note=scoring.note,
+        calibration=calibration,
+        envelope=envelope,
     )
 
 

@@ -196,6 +196,7 @@ def format_summary(report: Report) -> str:
     else:
         lines.append("no reference and a single run: no drift figures")
     lines.append(_bias_line(report))
+    lines.extend(explain_lines(report))
     best = _best(report)
     if best is not None and best.drift is not None:
         d = best.drift
@@ -205,6 +206,78 @@ def format_summary(report: Report) -> str:
         )
     lines.extend(_warnings(report))
     return "\n".join(lines)
+
+
+def _offset_lines(report: Report) -> list[str]:
+    ref = report.reference
+    if ref is None or ref.time_offset is None:
+        return []
+    t = ref.time_offset
+    support = f"correlation {t.correlation:.3f}, RMS rate {t.motion_rad_s:.3g} rad/s"
+    if t.refined:
+        se = f" ± {t.standard_error_ns * 1e-6:.3g}" if t.standard_error_ns is not None else ""
+        return [
+            f"time offset: {ref.time_offset_ns * 1e-6:.4g}{se} ms added to the reference's stamps "
+            f"(cross-correlation {t.coarse_ns * 1e-6:.4g} ms, {support}; refined with the bias fit)"
+        ]
+    return [
+        f"time offset: {ref.time_offset_ns * 1e-6:.4g} ms from the cross-correlation ({support})",
+        *([f"WARNING: time offset: {t.note}; the coarse value is kept"] if t.note else []),
+    ]
+
+
+def _frame_line(report: Report) -> list[str]:
+    ref = report.reference
+    if ref is None or ref.frame_rotation is None:
+        return []
+    f = ref.frame_rotation
+    r, p, y = f.rpy_deg
+    se = ""
+    if f.standard_error_deg is not None:
+        se = f" (± {max(f.standard_error_deg):.2g}°)"
+    how = "estimated from the rates and the orientation fit" if f.mode == "auto" else "given"
+    q = f.quat_wxyz
+    return [
+        f"frame rotation (reference body → IMU, {how}): roll {r:.4g}°, pitch {p:.4g}°, yaw {y:.4g}°{se}, "
+        f"q_wxyz [{q[0]:.6f}, {q[1]:.6f}, {q[2]:.6f}, {q[3]:.6f}]"
+    ]
+
+
+def _calibration_lines(report: Report) -> list[str]:
+    c = report.calibration
+    if c is None:
+        return []
+    model = c.fit + ("" if c.bias_drift_s is None else f", drift {c.bias_drift_s:g} s ({c.knots} knots)")
+    shown = [p for p in c.parameters if not p.name.startswith("bias_") or c.knots == 1]
+    params = ", ".join(f"{p.name} {p.value:.6g} ± {p.standard_error:.2g}" for p in shown)
+    lines = [f"calibration {model}: RMS {c.rms_deg:.3g}°, max {c.max_deg:.3g}°; {params}"]
+    if c.scores:
+        pct = round(100 * c.train_fraction)
+        scores = "; ".join(
+            f"{s.model}: {s.in_sample_rms_deg:.3g}° in, {s.out_of_sample_rms_deg:.3g}° out" for s in c.scores
+        )
+        lines.append(f"fitted on the first {pct} % and scored on the last {100 - pct} % (RMS): {scores}")
+    best = next((s for s in c.scores if s.model == c.best_out_of_sample), None)
+    if best is not None:
+        lines.append(
+            f"the model that explains the drift best out of sample: {best.model} "
+            f"({best.out_of_sample_rms_deg:.3g}° RMS on data it never saw)"
+        )
+        for s in c.scores:
+            if s.in_sample_rms_deg < best.in_sample_rms_deg and s.out_of_sample_rms_deg > best.out_of_sample_rms_deg:
+                lines.append(
+                    f"{s.model} fits the first part better ({s.in_sample_rms_deg:.3g}°) but predicts the rest worse "
+                    f"({s.out_of_sample_rms_deg:.3g}°): it memorises rather than explains"
+                )
+    return lines
+
+
+def explain_lines(report: Report) -> list[str]:
+    """The time offset, frame rotation, calibration model and noise envelope, where estimated."""
+    lines = [*_offset_lines(report), *_frame_line(report), *_calibration_lines(report)]
+    if report.envelope is not None:
+        lines.append(f"noise envelope ({report.envelope.run}): {report.envelope.statement}")
+    return lines
 
 
 def _warnings(report: Report) -> list[str]:
@@ -259,6 +332,7 @@ def format_integrate(result: PipelineResult) -> str:
 __all__ = [
     "LARGE_DRIFT_DEG",
     "data_quality_lines",
+    "explain_lines",
     "format_compare",
     "format_integrate",
     "format_summary",

@@ -448,7 +448,7 @@ def motion(name: str, *, rate_hz: float = 200.0, duration_s: float = 10.0, **par
     out_params.update(rate_hz=float(rate_hz), duration_s=float(duration_s))
     if name == "gimbal-pass":
         out_params["t_cross_ns"] = int(t_ns[0] + round((still_s + _unwarp(float(p["cross_s"]), ramp_s)) * 1e9))
-    reference = _reference(spec, p, t_s, q, still_s, ramp_s)
+    reference = _reference(spec, p, t_s, q, still_s=still_s, ramp_s=ramp_s)
     return SimulatedMotion(name, t_ns, rates, q, str(p["frame"]), out_params, reference, bias_t)
 
 
@@ -501,7 +501,7 @@ def _bias_track(t_s: FloatArray, p: Mapping[str, Any], rate_hz: float, rng: np.r
 
 
 def _reference(
-    spec: MotionSpec, p: Mapping[str, Any], t_s: FloatArray, q: FloatArray, still_s: float, ramp_s: float
+    spec: MotionSpec, p: Mapping[str, Any], t_s: FloatArray, q: FloatArray, *, still_s: float, ramp_s: float
 ) -> FloatArray | None:
     """What the reference reports at ``t_s`` (its clock offset and frame applied), or ``None`` when it is ``q``."""
     offset = float(p["time_offset_s"])

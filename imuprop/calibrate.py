@@ -1,0 +1,695 @@
+"""Explaining drift: the reference's clock offset and body frame, and calibration models of the gyro.
+
+Each estimate is derived in ``docs/kinematics.md`` §6:
+
+* :func:`coarse_time_offset` cross-correlates |ω| of the gyro with the rate
+  magnitude the reference's orientation implies, over ±``max_offset_ns``;
+* :func:`rate_frame_rotation` is the constant rotation R_bs with
+  ω_ref,b = R_bs·(ω_s − b), a weighted Kabsch fit over rate pairs;
+* :func:`fit_model` is the joint Gauss–Newton fit of a calibration model
+  (bias, piecewise-linear bias, per-axis scale or a full 3 × 3 matrix) with,
+  where asked, the time offset and the frame rotation, to the orientation
+  error; its standard errors come from the fit's Jacobian;
+* :func:`score_models` fits each model on the first 70 % of the overlap and
+  scores it on the last 30 %.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from imuprop import so3
+from imuprop.errors import ConfigError, ReferenceDataError
+from imuprop.model import (
+    CalibrationInfo,
+    FitParameter,
+    FrameRotationInfo,
+    GyroStream,
+    ModelScore,
+    OrientationSeries,
+    TimeOffsetInfo,
+)
+from imuprop.options import FitModel, RunSpec
+from imuprop.reference import REFERENCE_GAP_FACTOR, associate, reference_gap_ns
+from imuprop.segments import integrate_segments
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+MIN_MOTION_RAD_S = 0.05
+"""Below this RMS rate magnitude (about 3°/s) the reference's motion cannot pin a clock offset."""
+MIN_CORRELATION = 0.3
+"""A correlation peak below this says nothing about the offset."""
+MAX_JACOBIAN_ENTRIES = 20_000_000
+"""Residuals × parameters of one fit at most (160 MB of float64)."""
+TRAIN_FRACTION = 0.7
+"""Share of the overlap (in time) the out-of-sample fits see."""
+_FIT_MARGIN_NS = 50_000_000  # rows this close to the reference's ends stay covered while the offset moves
+
+
+# --- the reference's own rates ---------------------------------------------------------
+
+
+def reference_rates(ref: OrientationSeries, offset_ns: int = 0) -> tuple[IntArray, FloatArray, FloatArray]:
+    """Body rates between consecutive reference rows: (t_mid_ns ``(M,)``, ω_b ``(M, 3)`` rad/s, dt ``(M,)`` s).
+
+    The stamps are shifted by ``offset_ns``; intervals longer than
+    ``REFERENCE_GAP_FACTOR`` × the median spacing (holes) are left out.
+    """
+    if len(ref) < 2:
+        return np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros(0)
+    steps = np.diff(ref.t_ns)
+    keep = steps <= REFERENCE_GAP_FACTOR * float(np.median(steps))
+    q0, q1 = ref.quat_wxyz[:-1][keep], ref.quat_wxyz[1:][keep]
+    dt = steps[keep].astype(np.float64) * 1e-9
+    rot = so3.quat_log(so3.quat_multiply(so3.quat_conjugate(q0), q1))
+    t_mid = ref.t_ns[:-1][keep] + steps[keep] // 2 + np.int64(offset_ns)
+    return t_mid, rot / dt[:, None], dt
+
+
+def _box_mean(t_ns: IntArray, x: FloatArray, width_ns: int) -> FloatArray:
+    """Mean of ``x`` ``(N,)`` over ±``width_ns``/2 around each sample."""
+    lo = np.searchsorted(t_ns, t_ns - width_ns // 2, side="left")
+    hi = np.searchsorted(t_ns, t_ns + width_ns // 2, side="right")
+    csum = np.concatenate([[0.0], np.cumsum(x)])
+    out: FloatArray = (csum[hi] - csum[lo]) / (hi - lo)
+    return out
+
+
+def _correlation(a: FloatArray, b: FloatArray) -> float:
+    a, b = a - a.mean(), b - b.mean()
+    den = math.sqrt(float(a @ a) * float(b @ b))
+    return float(a @ b) / den if den > 0 else 0.0
+
+
+def coarse_time_offset(
+    work: GyroStream, ref: OrientationSeries, *, max_offset_ns: int, base_offset_ns: int = 0
+) -> TimeOffsetInfo:
+    """The offset maximising the correlation of |ω_gyro| and |ω_ref| (``docs/kinematics.md`` §6.1).
+
+    Lags are tried at every gyro interval within ±``max_offset_ns`` of
+    ``base_offset_ns``, and the peak is refined by a parabola through its
+    neighbours. The gyro's |ω| is first averaged over the reference's spacing,
+    so both signals see the same bandwidth.
+
+    Returns:
+        ``TimeOffsetInfo`` with ``refined=False``; ``note`` says why when the
+        motion or the correlation is too weak to tell.
+    """
+    t_mid, rate, _ = reference_rates(ref, base_offset_ns)
+    if t_mid.size < 4 or len(work) < 4:
+        raise ReferenceDataError(f"{ref.source}: time_offset='auto': expected 4 or more reference intervals")
+    dt_ns = max(int(np.median(np.diff(work.t_ns))), 1)
+    spacing = int(np.median(np.diff(ref.t_ns)))
+    gyro = _box_mean(work.t_ns, np.linalg.norm(work.omega_b, axis=1), max(spacing, dt_ns))
+    mag = np.linalg.norm(rate, axis=1)
+    t_g = (work.t_ns - work.t_ns[0]).astype(np.float64)
+    t_r = (t_mid - work.t_ns[0]).astype(np.float64)
+    n_lag = max_offset_ns // dt_ns
+    lags = np.arange(-n_lag, n_lag + 1) * dt_ns
+    corr = np.full(lags.size, -np.inf)
+    for i, lag in enumerate(lags):
+        inside = (t_g >= t_r[0] + lag) & (t_g <= t_r[-1] + lag)
+        if np.count_nonzero(inside) >= max(8, len(work) // 4):
+            corr[i] = _correlation(gyro[inside], np.interp(t_g[inside], t_r + lag, mag))
+    if not np.any(np.isfinite(corr)):
+        raise ReferenceDataError(
+            f"{ref.source}: time_offset='auto': the reference overlaps the gyro log too little to correlate"
+        )
+    k = int(np.argmax(corr))
+    shift = 0.0
+    if 0 < k < lags.size - 1 and np.all(np.isfinite(corr[k - 1 : k + 2])):
+        c0, c1, c2 = corr[k - 1], corr[k], corr[k + 1]
+        den = c0 - 2.0 * c1 + c2
+        shift = 0.5 * (c0 - c2) / den if den < 0 else 0.0
+    offset = base_offset_ns + round(float(lags[k]) + shift * dt_ns)
+    motion = float(np.sqrt(np.mean(mag * mag)))
+    note = None
+    if motion < MIN_MOTION_RAD_S:
+        note = f"too little rotation to tell the offset (RMS rate {motion:.3g} rad/s)"
+    elif corr[k] < MIN_CORRELATION:
+        note = f"the rate magnitudes hardly correlate (peak {corr[k]:.2f})"
+    elif k in (0, lags.size - 1):
+        note = f"the correlation peaks at the edge of ±{max_offset_ns * 1e-9:g} s; widen max_time_offset"
+    return TimeOffsetInfo(
+        mode="auto",
+        coarse_ns=offset,
+        correlation=float(corr[k]),
+        motion_rad_s=motion,
+        max_ns=int(max_offset_ns),
+        refined=False,
+        note=note,
+    )
+
+
+def _rate_pairs(work: GyroStream, ref: OrientationSeries, offset_ns: int) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Per reference interval inside the gyro span: (gyro mean rate ``(M, 3)``, reference body rate, dt s)."""
+    t_mid, rate, dt = reference_rates(ref, offset_ns)
+    half = np.rint(0.5e9 * dt).astype(np.int64)
+    a, b = t_mid - half, t_mid + half
+    inside = (a >= work.t_ns[0]) & (b <= work.t_ns[-1])
+    t = (work.t_ns - work.t_ns[0]).astype(np.float64) * 1e-9
+    h = np.diff(t)
+    cum = np.concatenate([np.zeros((1, 3)), np.cumsum(0.5 * (work.omega_b[1:] + work.omega_b[:-1]) * h[:, None], 0)])
+    ta = (a[inside] - work.t_ns[0]).astype(np.float64) * 1e-9
+    tb = (b[inside] - work.t_ns[0]).astype(np.float64) * 1e-9
+    gyro = np.stack([(np.interp(tb, t, cum[:, i]) - np.interp(ta, t, cum[:, i])) for i in range(3)], axis=1)
+    return gyro / np.maximum(tb - ta, 1e-12)[:, None], rate[inside], dt[inside]
+
+
+def rate_frame_rotation(work: GyroStream, ref: OrientationSeries, offset_ns: int) -> tuple[FloatArray, FloatArray, int]:
+    """R_bs from rate pairs: ω_ref,b = R_bs·(ω_s − b) by a weighted Kabsch fit (``docs/kinematics.md`` §6.2).
+
+    Each reference interval gives the body rate it implies and the gyro's mean
+    rate over the same interval (from the running integral of ω). Centring
+    both sets removes the unknown bias; the SVD of their cross-covariance gives
+    the rotation.
+
+    Returns:
+        (q_bs ``(4,)`` wxyz, the bias this implies ``(3,)`` rad/s, pairs used).
+    """
+    x, y, w = _rate_pairs(work, ref, offset_ns)
+    if w.size < 3:
+        raise ReferenceDataError(f"{ref.source}: frame_rotation='auto': expected 3 or more reference intervals")
+    xm, ym = (w @ x) / w.sum(), (w @ y) / w.sum()
+    cross = ((x - xm) * w[:, None]).T @ (y - ym)
+    u, _, vt = np.linalg.svd(cross)
+    d = np.sign(np.linalg.det(vt.T @ u.T)) or 1.0
+    r_bs = vt.T @ np.diag([1.0, 1.0, d]) @ u.T
+    bias = xm - r_bs.T @ ym
+    return so3.matrix_to_quat(r_bs), bias, int(w.size)
+
+
+def rotate_reference(ref: OrientationSeries, q_bs: FloatArray) -> OrientationSeries:
+    """The reference in the IMU frame: q_is = q_ib ⊗ q_bs at every row."""
+    return replace(ref, quat_wxyz=so3.quat_normalize(so3.quat_multiply(ref.quat_wxyz, q_bs)))
+
+
+def frame_info(mode: str, q_bs: FloatArray, **extra: object) -> FrameRotationInfo:
+    """The report's ``frame_rotation`` block of q_bs (degrees ZYX and the quaternion)."""
+    q = so3.quat_canonical(so3.quat_normalize(q_bs))
+    rpy = np.degrees(so3.quat_to_euler_zyx(q))
+    return FrameRotationInfo(
+        mode=mode,
+        rpy_deg=(float(rpy[0]), float(rpy[1]), float(rpy[2])),
+        quat_wxyz=(float(q[0]), float(q[1]), float(q[2]), float(q[3])),
+        **extra,  # type: ignore[arg-type]
+    )
+
+
+# --- calibration models: the joint fit --------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    """A calibration model: ω = M⁻¹·(ω_m − b(t)).
+
+    Attributes:
+        fit: ``bias`` (M = I), ``bias+scale`` (M diagonal) or ``full`` (M any 3 × 3).
+        drift_s: knot spacing of a piecewise-linear b(t), s; ``None`` is a constant b.
+        fixed_bias: when not ``None``, b is held at this ``(3,)`` rad/s and not fitted.
+    """
+
+    fit: FitModel = FitModel.BIAS
+    drift_s: float | None = None
+    fixed_bias: tuple[float, float, float] | None = None
+
+    @property
+    def label(self) -> str:
+        """``bias``, ``bias+scale``, ``full``, with ``, drift N s`` for a piecewise-linear bias."""
+        return self.fit.value + ("" if self.drift_s is None else f", drift {self.drift_s:g} s")
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """A fitted model, applicable to any stream on the gyro's clock.
+
+    Attributes:
+        model: what was fitted.
+        knots_ns: ``(K,)`` knot times of b(t) (one knot: a constant bias).
+        bias_knots: ``(K, 3)`` b at the knots, rad/s; linear between them and beyond the ends.
+        matrix: ``(3, 3)`` M.
+        offset_ns: the reference's time offset.
+        q_bs: ``(4,)`` the reference's body frame relative to the IMU frame.
+    """
+
+    model: ModelSpec
+    knots_ns: IntArray
+    bias_knots: FloatArray
+    matrix: FloatArray
+    offset_ns: int
+    q_bs: FloatArray
+
+    def bias_at(self, t_ns: IntArray) -> FloatArray:
+        """b(t) ``(N, 3)`` rad/s."""
+        return _knot_weights(t_ns, self.knots_ns) @ self.bias_knots
+
+    def correct(self, stream: GyroStream) -> FloatArray:
+        """The calibrated rates M⁻¹·(ω_m − b(t)) ``(N, 3)`` of ``stream``."""
+        out: FloatArray = (stream.omega_b - self.bias_at(stream.t_ns)) @ np.linalg.inv(self.matrix).T
+        return out
+
+    @property
+    def is_constant_bias(self) -> bool:
+        """True when the model is a constant bias with M = I (plain bias subtraction)."""
+        return self.knots_ns.size == 1 and bool(np.array_equal(self.matrix, np.eye(3)))
+
+
+@dataclass(frozen=True)
+class FitProblem:
+    """What one fit integrates and compares.
+
+    Attributes:
+        stream: the gyro samples integrated (starting where the reference covers
+            them with a margin for the offset to move).
+        parts: segments of ``stream`` integrated on their own.
+        reference: the reference as read (its own frame and clock).
+        offset_ns: the time offset the fit starts from.
+        q_bs: ``(4,)`` the frame rotation it starts from.
+        rows: ``(m,)`` indices of ``stream`` where the error is measured.
+        spec: the run integrated.
+        q0_wxyz: the fixed start orientation, or ``None`` to start from the reference.
+    """
+
+    stream: GyroStream
+    parts: Sequence[slice]
+    reference: OrientationSeries
+    offset_ns: int
+    q_bs: FloatArray
+    rows: IntArray
+    spec: RunSpec
+    q0_wxyz: FloatArray | None = None
+
+
+def _knot_weights(t_ns: IntArray, knots_ns: IntArray) -> FloatArray:
+    """``(N, K)`` weights of a piecewise-linear function through the knots, linear beyond the ends."""
+    if knots_ns.size == 1:
+        return np.ones((t_ns.size, 1))
+    t = (t_ns - knots_ns[0]).astype(np.float64)
+    k = (knots_ns - knots_ns[0]).astype(np.float64)
+    idx = np.clip(np.searchsorted(k, t, side="right") - 1, 0, k.size - 2)
+    u = (t - k[idx]) / (k[idx + 1] - k[idx])
+    w = np.zeros((t_ns.size, k.size))
+    ar = np.arange(t_ns.size)
+    w[ar, idx] = 1.0 - u
+    w[ar, idx + 1] = u
+    return w
+
+
+def _knots(t0_ns: int, t1_ns: int, drift_s: float | None) -> IntArray:
+    if drift_s is None:
+        return np.array([t0_ns], dtype=np.int64)
+    step = round(drift_s * 1e9)
+    count = max(2, math.ceil((t1_ns - t0_ns) / step) + 1)
+    return np.int64(t0_ns) + step * np.arange(count, dtype=np.int64)
+
+
+@dataclass(frozen=True)
+class _Layout:
+    """Where each parameter sits in θ: bias knots, matrix entries, offset (s), rotation (rad)."""
+
+    knots_ns: IntArray
+    model: ModelSpec
+    offset: bool
+    rotation: bool
+
+    @property
+    def n_bias(self) -> int:
+        return 0 if self.model.fixed_bias is not None else 3 * self.knots_ns.size
+
+    @property
+    def entries(self) -> list[tuple[int, int]]:
+        """M's fitted entries (row, column): none, the diagonal, or all of them.
+
+        With the frame rotation fitted too, ``full`` fits M's upper triangle: a
+        rotation of M is the frame rotation itself (M = Q·U), so the two
+        together would not be determined.
+        """
+        if self.model.fit is FitModel.BIAS:
+            return []
+        if self.model.fit is FitModel.BIAS_SCALE:
+            return [(0, 0), (1, 1), (2, 2)]
+        return [(r, c) for r in range(3) for c in range(3) if c >= r or not self.rotation]
+
+    @property
+    def n_matrix(self) -> int:
+        return len(self.entries)
+
+    def matrix_theta(self, matrix: FloatArray) -> FloatArray:
+        """The fitted entries of M as they sit in θ."""
+        return np.array([matrix[r, c] for r, c in self.entries], dtype=np.float64)
+
+    @property
+    def size(self) -> int:
+        return self.n_bias + self.n_matrix + int(self.offset) + 3 * int(self.rotation)
+
+    def unpack(self, theta: FloatArray, problem: FitProblem) -> tuple[FloatArray, FloatArray, int, FloatArray]:
+        """(bias knots ``(K, 3)``, M, offset ns, q_bs) of θ."""
+        i = self.n_bias
+        fixed = self.model.fixed_bias
+        knots = theta[:i].reshape(-1, 3) if fixed is None else np.array([fixed], dtype=np.float64)
+        matrix = np.eye(3) if self.n_matrix == 0 else np.zeros((3, 3))
+        for (r, c), v in zip(self.entries, theta[i : i + self.n_matrix], strict=True):
+            matrix[r, c] = v
+        i += self.n_matrix
+        offset = problem.offset_ns + (round(float(theta[i]) * 1e9) if self.offset else 0)
+        i += int(self.offset)
+        q_bs = problem.q_bs if not self.rotation else so3.quat_multiply(problem.q_bs, so3.quat_exp(theta[i : i + 3]))
+        return knots, matrix, offset, q_bs
+
+    def start(self, bias0: FloatArray) -> FloatArray:
+        parts = [np.tile(bias0, self.knots_ns.size) if self.model.fixed_bias is None else np.zeros(0)]
+        parts.append(self.matrix_theta(np.eye(3)))
+        parts.append(np.zeros(int(self.offset) + 3 * int(self.rotation)))
+        return np.concatenate(parts)
+
+    def names(self) -> list[tuple[str, str]]:
+        out = [(f"bias_{a}@{k}", "rad/s") for k in range(self.n_bias // 3) for a in "xyz"]
+        if self.model.fit is FitModel.BIAS_SCALE:
+            out += [(f"scale_{a}", "1") for a in "xyz"]
+        else:
+            out += [(f"M_{'xyz'[r]}{'xyz'[c]}", "1") for r, c in self.entries]
+        out += [("time_offset", "s")] if self.offset else []
+        return out + ([(f"frame_rotation_{a}", "rad") for a in "xyz"] if self.rotation else [])
+
+
+@dataclass(frozen=True)
+class _Eval:
+    """One evaluation of the fit at θ."""
+
+    residual: FloatArray  # (m, 3) rad
+    quat_wxyz: FloatArray  # (N, 4) the integrated run
+    omega: FloatArray  # (N, 3) calibrated rates
+    matrix: FloatArray
+
+
+def _evaluate(theta: FloatArray, layout: _Layout, problem: FitProblem) -> _Eval:
+    knots, matrix, offset, q_bs = layout.unpack(theta, problem)
+    stream = problem.stream
+    series = problem.reference if not np.any(q_bs[1:]) else rotate_reference(problem.reference, q_bs)
+    ref = associate(series, stream.t_ns, offset, reference_gap_ns(problem.reference))
+    q0 = problem.q0_wxyz if problem.q0_wxyz is not None else so3.quat_normalize(ref[0])
+    omega = (stream.omega_b - _knot_weights(stream.t_ns, layout.knots_ns) @ knots) @ np.linalg.inv(matrix).T
+    traj = integrate_segments(stream.replace(omega_b=omega), problem.parts, q0, ref, spec=problem.spec)
+    rows = problem.rows
+    r = so3.quat_log(so3.quat_multiply(so3.quat_conjugate(ref[rows]), traj.quat_wxyz[rows]))
+    return _Eval(np.nan_to_num(r, nan=math.pi), traj.quat_wxyz, omega, matrix)
+
+
+def _rate_jacobian(ev: _Eval, layout: _Layout, problem: FitProblem) -> FloatArray:
+    """∂r/∂(bias, M) ``(3m, P_ω)`` from the first-order propagation of rate errors (``docs/kinematics.md`` §6.3).
+
+    A rate error δω_j over interval j turns the orientation at every later
+    measured sample k by R_kᵀ·R_j·δω_j·h_j (body frame at k); summed per
+    segment, since each segment restarts from the reference.
+    """
+    stream, rows = problem.stream, problem.rows
+    n_b, n_m, k = layout.n_bias, layout.n_matrix, layout.knots_ns.size
+    rot = so3.quat_to_matrix(so3.quat_normalize(ev.quat_wxyz))
+    h = np.diff(stream.t_ns).astype(np.float64) * 1e-9
+    q_j = -np.einsum("nab,bc->nac", rot[:-1], np.linalg.inv(ev.matrix)) * h[:, None, None]  # (N-1, 3, 3)
+    jac = np.zeros((rows.size, 3, n_b + n_m))
+    weights = _knot_weights(stream.t_ns[:-1], layout.knots_ns)
+    for part in problem.parts:
+        a, b = int(part.start or 0), int(part.stop or len(stream))
+        mine = np.flatnonzero((rows >= a) & (rows < b))
+        if mine.size == 0 or b - a < 2:
+            continue
+        j = np.arange(a, b - 1)
+        bucket = np.searchsorted(rows[mine], j + 1, side="left")
+        if n_b:
+            acc = np.zeros((mine.size + 1, k, 3, 3))
+            for col in range(k):
+                w = weights[j, col]
+                nz = w != 0.0
+                np.add.at(acc, (bucket[nz], col), w[nz, None, None] * q_j[j[nz]])
+            cum = np.cumsum(acc, axis=0)[: mine.size]
+            jac[mine, :, :n_b] = np.einsum("qab,qiac->qbic", rot[rows[mine]], cum).reshape(mine.size, 3, n_b)
+        if n_m:
+            om, qj = ev.omega[j], q_j[j]
+            contrib = np.stack([qj[:, :, r] * om[:, c, None] for r, c in layout.entries], axis=2)
+            acc_m = np.zeros((mine.size + 1, 3, n_m))
+            np.add.at(acc_m, bucket, contrib)
+            cum_m = np.cumsum(acc_m, axis=0)[: mine.size]
+            jac[mine, :, n_b:] = np.einsum("qab,qap->qbp", rot[rows[mine]], cum_m)
+    return jac.reshape(rows.size * 3, n_b + n_m)
+
+
+def _jacobian(theta: FloatArray, ev: _Eval, layout: _Layout, problem: FitProblem) -> FloatArray:
+    """The rate parameters' columns analytically, the offset's and the rotation's by forward differences."""
+    cols = [_rate_jacobian(ev, layout, problem)]
+    base = ev.residual.reshape(-1)
+    first = layout.n_bias + layout.n_matrix
+    steps = ([2e-5] if layout.offset else []) + ([1e-5] * 3 if layout.rotation else [])
+    for i, step in enumerate(steps):
+        t = theta.copy()
+        t[first + i] += step
+        cols.append(((_evaluate(t, layout, problem).residual.reshape(-1) - base) / step)[:, None])
+    return np.concatenate(cols, axis=1)
+
+
+@dataclass(frozen=True)
+class _Solution:
+    theta: FloatArray
+    evaluation: _Eval
+    jacobian: FloatArray
+    cost: float
+    iterations: int
+
+
+def _gauss_newton(theta: FloatArray, layout: _Layout, problem: FitProblem, max_iterations: int = 12) -> _Solution:
+    """Minimise ‖r(θ)‖²: least-squares steps on column-scaled Jacobians, halved until the cost falls."""
+    ev = _evaluate(theta, layout, problem)
+    cost = float(np.sum(ev.residual**2))
+    jac = _jacobian(theta, ev, layout, problem)
+    iterations = 0
+    for iterations in range(1, max_iterations + 1):  # noqa: B007 - the count is reported
+        norms = np.linalg.norm(jac, axis=0)
+        norms[norms == 0.0] = 1.0
+        step = np.linalg.lstsq(jac / norms, -ev.residual.reshape(-1), rcond=None)[0] / norms
+        for _ in range(12):
+            trial = _evaluate(theta + step, layout, problem)
+            trial_cost = float(np.sum(trial.residual**2))
+            if trial_cost < cost:
+                break
+            step = 0.5 * step
+        else:
+            break
+        theta, ev, improvement = theta + step, trial, (cost - trial_cost) / max(cost, 1e-300)
+        cost = trial_cost
+        jac = _jacobian(theta, ev, layout, problem)
+        if improvement < 1e-9:
+            break
+    return _Solution(theta, ev, jac, cost, iterations)
+
+
+def _standard_errors(sol: _Solution) -> FloatArray:
+    """√diag(σ²·(JᵀJ)⁺) with σ² the residual variance per degree of freedom."""
+    m, p = sol.jacobian.shape
+    sigma2 = sol.cost / max(m - p, 1)
+    norms = np.linalg.norm(sol.jacobian, axis=0)
+    norms[norms == 0.0] = 1.0
+    js = sol.jacobian / norms
+    cov = np.linalg.pinv(js.T @ js) * sigma2
+    out: FloatArray = np.sqrt(np.maximum(np.diag(cov), 0.0)) / norms
+    return out
+
+
+@dataclass(frozen=True)
+class FitResult:
+    """A fitted model, the fit's figures and every parameter with its standard error."""
+
+    calibration: Calibration
+    parameters: tuple[FitParameter, ...]
+    rms_deg: float
+    max_deg: float
+    samples: int
+    iterations: int
+    offset_se_ns: float | None
+    rotation_se_deg: tuple[float, float, float] | None
+    residual_deg: FloatArray  # (m,) the error at each measured row at the fit
+
+
+def make_problem(
+    work: GyroStream,
+    parts: Sequence[slice],
+    reference: OrientationSeries,
+    *,
+    offset_ns: int,
+    q_bs: FloatArray | None,
+    spec: RunSpec,
+    drift_mask: NDArray[np.bool_] | None,
+    q0_wxyz: FloatArray | None = None,
+) -> FitProblem:
+    """The fit over ``work`` from the first sample the reference covers with a margin, where it has rows.
+
+    Raises:
+        ReferenceDataError: fewer than 4 samples to measure the error at.
+    """
+    lo = int(reference.t_ns[0]) + offset_ns + (_FIT_MARGIN_NS if q0_wxyz is None else 0)
+    hi = int(reference.t_ns[-1]) + offset_ns - _FIT_MARGIN_NS
+    start = int(np.searchsorted(work.t_ns, lo, side="left"))
+    stream = work if start == 0 else work.replace(t_ns=work.t_ns[start:], omega_b=work.omega_b[start:], accel=None)
+    shifted = [slice(max(int(p.start or 0) - start, 0), int(p.stop or len(work)) - start) for p in parts]
+    shifted = [p for p in shifted if p.stop > p.start]
+    ref = associate(reference, stream.t_ns, offset_ns, reference_gap_ns(reference))
+    ok = np.isfinite(ref[:, 0]) & (stream.t_ns <= hi)
+    if drift_mask is not None:
+        ok &= drift_mask[start:]
+    ok[0] = False
+    rows = np.flatnonzero(ok)
+    if rows.size < 4:
+        raise ReferenceDataError(
+            f"{reference.source}: expected 4 or more reference samples to fit a calibration model at, found {rows.size}"
+        )
+    q_start = np.array([1.0, 0.0, 0.0, 0.0]) if q_bs is None else np.asarray(q_bs, dtype=np.float64)
+    return FitProblem(stream, shifted, reference, offset_ns, q_start, rows, spec, q0_wxyz)
+
+
+def _bias_start(problem: FitProblem) -> FloatArray:
+    """Mean gyro rate minus the mean rate the reference implies (in the IMU frame at the start rotation)."""
+    series = rotate_reference(problem.reference, problem.q_bs)
+    x, y, w = _rate_pairs(problem.stream, series, problem.offset_ns)
+    if w.size == 0:
+        return np.zeros(3)
+    return np.asarray((w @ (x - y)) / w.sum(), dtype=np.float64)
+
+
+def fit_model(
+    problem: FitProblem,
+    model: ModelSpec,
+    *,
+    offset: bool = False,
+    rotation: bool = False,
+    train_until_ns: int | None = None,
+) -> FitResult:
+    """Fit ``model`` (and the offset and frame rotation where asked) to the orientation error.
+
+    Args:
+        problem: what is integrated and compared.
+        model: the calibration model.
+        offset: fit the time offset too.
+        rotation: fit the frame rotation too.
+        train_until_ns: fit only on the rows before this time (the knots span them).
+
+    Raises:
+        ConfigError: more residuals × parameters than :data:`MAX_JACOBIAN_ENTRIES`.
+    """
+    t = problem.stream.t_ns
+    rows = problem.rows if train_until_ns is None else problem.rows[t[problem.rows] < train_until_ns]
+    sub = replace(problem, rows=rows)
+    layout = _Layout(_knots(int(t[0]), int(t[rows[-1]]), model.drift_s), model, offset, rotation)
+    if rows.size * 3 * layout.size > MAX_JACOBIAN_ENTRIES:
+        raise ConfigError(
+            f"bias_drift_s {model.drift_s:g}: {layout.size} parameters over {rows.size} samples is beyond "
+            f"{MAX_JACOBIAN_ENTRIES:.0e} Jacobian entries; expected knots further apart",
+            param="bias_drift_s",
+        )
+    sol = _gauss_newton(layout.start(_bias_start(sub)), layout, sub)
+    se = _standard_errors(sol)
+    knots, matrix, offset_ns, q_bs = layout.unpack(sol.theta, sub)
+    cal = Calibration(model, layout.knots_ns, knots, matrix, offset_ns, q_bs)
+    # The offset and the rotation are fitted as steps from where the fit started; reported whole.
+    values = sol.theta.copy()
+    first = layout.n_bias + layout.n_matrix
+    if offset:
+        values[first] = offset_ns * 1e-9
+    if rotation:
+        values[first + int(offset) : first + int(offset) + 3] = so3.quat_log(q_bs)
+    params = tuple(
+        FitParameter(name, float(v), float(e), unit)
+        for (name, unit), v, e in zip(layout.names(), values, se, strict=True)
+    )
+    err = np.degrees(np.linalg.norm(sol.evaluation.residual, axis=1))
+    return FitResult(
+        calibration=cal,
+        parameters=params,
+        rms_deg=float(np.sqrt(np.mean(err**2))),
+        max_deg=float(err.max()),
+        samples=int(rows.size),
+        iterations=sol.iterations,
+        offset_se_ns=float(se[first] * 1e9) if offset else None,
+        rotation_se_deg=tuple(float(v) for v in np.degrees(se[first + int(offset) : first + int(offset) + 3]))  # type: ignore[arg-type]
+        if rotation
+        else None,
+        residual_deg=err,
+    )
+
+
+def _score(problem: FitProblem, model: ModelSpec, split_ns: int) -> ModelScore:
+    """Fit on the rows before ``split_ns``; the error on both sides of it."""
+    fitted = fit_model(problem, model, train_until_ns=split_ns)
+    cal = fitted.calibration
+    k = cal.knots_ns.size
+    layout = _Layout(cal.knots_ns, model, False, False)
+    bias_theta = cal.bias_knots.reshape(-1) if model.fixed_bias is None else np.zeros(0)
+    theta = np.concatenate([bias_theta, layout.matrix_theta(cal.matrix)])
+    err = np.degrees(np.linalg.norm(_evaluate(theta, layout, problem).residual, axis=1))
+    test = problem.stream.t_ns[problem.rows] >= split_ns
+    return ModelScore(
+        model=model.label,
+        parameters=layout.size if model.fixed_bias is None else layout.n_matrix,
+        knots=k,
+        in_sample_rms_deg=float(np.sqrt(np.mean(err[~test] ** 2))),
+        in_sample_max_deg=float(err[~test].max()),
+        out_of_sample_rms_deg=float(np.sqrt(np.mean(err[test] ** 2))) if np.any(test) else math.nan,
+        out_of_sample_max_deg=float(err[test].max()) if np.any(test) else math.nan,
+    )
+
+
+def score_models(problem: FitProblem, models: Sequence[ModelSpec]) -> tuple[ModelScore, ...]:
+    """Each model fitted on the first :data:`TRAIN_FRACTION` of the measured span, scored on the rest."""
+    t = problem.stream.t_ns[problem.rows]
+    split = int(t[0] + round(TRAIN_FRACTION * float(t[-1] - t[0])))
+    if np.count_nonzero(t < split) < 4 or np.count_nonzero(t >= split) < 1:
+        return ()
+    return tuple(_score(problem, m, split) for m in models)
+
+
+def candidate_models(chosen: ModelSpec) -> list[ModelSpec]:
+    """The models scored against each other: every ``fit`` choice, with and without the chosen drift."""
+    drifts: list[float | None] = [None] if chosen.drift_s is None else [None, chosen.drift_s]
+    return [ModelSpec(f, d, chosen.fixed_bias) for d in drifts for f in FitModel]
+
+
+def calibration_info(fitted: FitResult, scores: Sequence[ModelScore]) -> CalibrationInfo:
+    """The report's ``calibration`` block."""
+    scored = [s for s in scores if math.isfinite(s.out_of_sample_rms_deg)]
+    best = min(scored, key=lambda s: s.out_of_sample_rms_deg).model if scored else None
+    model = fitted.calibration.model
+    return CalibrationInfo(
+        fit=model.fit.value,
+        bias_drift_s=model.drift_s,
+        knots=int(fitted.calibration.knots_ns.size),
+        parameters=fitted.parameters,
+        rms_deg=fitted.rms_deg,
+        max_deg=fitted.max_deg,
+        samples=fitted.samples,
+        iterations=fitted.iterations,
+        train_fraction=TRAIN_FRACTION,
+        scores=tuple(scores),
+        best_out_of_sample=best,
+    )
+
+
+__all__ = [
+    "Calibration",
+    "FitProblem",
+    "FitResult",
+    "ModelSpec",
+    "calibration_info",
+    "candidate_models",
+    "coarse_time_offset",
+    "fit_model",
+    "frame_info",
+    "make_problem",
+    "rate_frame_rotation",
+    "reference_rates",
+    "rotate_reference",
+    "score_models",
+]
