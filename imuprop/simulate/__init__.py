@@ -16,8 +16,18 @@ from imuprop.simulate.motions import (
     MotionSpec,
     SimulatedMotion,
     motion,
+    sensor_matrix,
     time_warp,
     to_stream,
 )
 
-__all__ = ["DEFAULT_RAMP_S", "MOTIONS", "MotionSpec", "SimulatedMotion", "motion", "time_warp", "to_stream"]
+__all__ = [
+    "DEFAULT_RAMP_S",
+    "MOTIONS",
+    "MotionSpec",
+    "SimulatedMotion",
+    "motion",
+    "sensor_matrix",
+    "time_warp",
+    "to_stream",
+]
