@@ -23,8 +23,8 @@ from imuprop._version import __version__
 from imuprop.errors import ImuPropError
 from imuprop.options import (
     DEFAULT_GIMBAL_MARGIN_DEG,
-    DEFAULT_RENORMALIZE,
     DEFAULT_MAX_TIME_OFFSET_S,
+    DEFAULT_RENORMALIZE,
     AlignMode,
     FitModel,
     Method,
@@ -313,7 +313,9 @@ def _reference(log: str, stream: Any, kw: dict[str, Any]) -> Any:
 
 
 def _noise(kw: dict[str, Any]) -> Any:
-    given = {k: kw.get(k) for k in ("arw", "bias_instability", "rate_random_walk") if kw.get(k) is not None}
+    given: dict[str, float] = {
+        k: kw[k] for k in ("arw", "bias_instability", "rate_random_walk") if kw.get(k) is not None
+    }
     if kw.get("noise_path") and given:
         raise click.UsageError("--noise FILE.json or --arw/--bias-instability/--rate-random-walk, not both")
     if kw.get("noise_path"):
@@ -322,7 +324,11 @@ def _noise(kw: dict[str, Any]) -> Any:
         return None
     from imuprop.envelope import noise_model
 
-    return noise_model(**given)
+    return noise_model(
+        arw=given.get("arw"),
+        bias_instability=given.get("bias_instability"),
+        rate_random_walk=given.get("rate_random_walk"),
+    )
 
 
 def _time_offset(kw: dict[str, Any]) -> int | str:

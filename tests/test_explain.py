@@ -66,21 +66,26 @@ def test_simulated_scale_misalignment_and_drift_enter_the_rates_as_stated() -> N
 def test_time_offset_auto_recovers_a_known_offset_within_half_a_millisecond(offset_s: float) -> None:
     _, stream = _sim(noise_rad_s=1e-3, time_offset_s=offset_s)
     report = run(stream, bias="fit", time_offset_ns="auto").report
-    assert report.reference is not None and report.reference.time_offset is not None
+    assert report.reference is not None
+    assert report.reference.time_offset is not None
     found = report.reference.time_offset
-    assert found.refined and found.note is None
+    assert found.refined
+    assert found.note is None
     assert abs(report.reference.time_offset_ns - offset_s * 1e9) < 0.5e6
     assert abs(found.coarse_ns - offset_s * 1e9) < 5e6  # the cross-correlation alone: within one gyro interval
-    assert found.correlation > 0.9 and found.standard_error_ns is not None
+    assert found.correlation > 0.9
+    assert found.standard_error_ns is not None
     np.testing.assert_allclose(report.bias.rad_s, BIAS, atol=2e-4)
     run0 = report.runs[0].drift
-    assert run0 is not None and run0.max_deg < 0.1  # down to the noise's level (1σ 0.022° after 30 s)
+    assert run0 is not None
+    assert run0.max_deg < 0.1
 
 
 def test_time_offset_auto_on_a_still_log_warns_and_keeps_the_coarse_value() -> None:
     m = simulate.motion("still", duration_s=20.0, noise_rad_s=1e-3, bias_rad_s=BIAS)
     report = run(simulate.to_stream(m), bias="static", time_offset_ns="auto").report
-    assert report.reference is not None and report.reference.time_offset is not None
+    assert report.reference is not None
+    assert report.reference.time_offset is not None
     assert not report.reference.time_offset.refined
     assert "too little rotation" in (report.reference.time_offset.note or "")
     assert report.reference.time_offset_ns == report.reference.time_offset.coarse_ns
@@ -91,7 +96,8 @@ def test_time_offset_auto_without_bias_fit_refines_the_offset_with_the_given_bia
     report = run(stream, bias=",".join(map(str, BIAS)), time_offset_ns="auto").report
     assert report.reference is not None
     assert abs(report.reference.time_offset_ns - 21e6) < 0.5e6
-    assert report.bias.mode == "given" and report.calibration is None
+    assert report.bias.mode == "given"
+    assert report.calibration is None
 
 
 # --- frame rotation -------------------------------------------------------------------------------
@@ -101,25 +107,31 @@ def test_frame_rotation_auto_recovers_the_rotation_within_005_degrees() -> None:
     rpy = (10.0, -20.0, 35.0)
     _, stream = _sim(noise_rad_s=1e-3, frame_rpy_deg=rpy)
     report = run(stream, bias="fit", frame_rotation="auto").report
-    assert report.reference is not None and report.reference.frame_rotation is not None
+    assert report.reference is not None
+    assert report.reference.frame_rotation is not None
     frame = report.reference.frame_rotation
     truth = so3.euler_zyx_to_quat(np.radians(rpy))
     assert _rotation_error_deg(frame.quat_wxyz, truth) < 0.05
     np.testing.assert_allclose(frame.rpy_deg, rpy, atol=0.05)
-    assert frame.rate_fit_rpy_deg is not None and frame.rate_pairs
+    assert frame.rate_fit_rpy_deg is not None
+    assert frame.rate_pairs
     assert _rotation_error_deg(so3.euler_zyx_to_quat(np.radians(frame.rate_fit_rpy_deg)), truth) < 1.0
     run0 = report.runs[0].drift
-    assert run0 is not None and run0.max_deg < 0.1
+    assert run0 is not None
+    assert run0.max_deg < 0.1
 
 
 def test_a_given_frame_rotation_is_applied_before_the_comparison() -> None:
     _, stream = _sim(10.0, frame_rpy_deg=(0.0, 0.0, 90.0))
     plain = run(stream, bias="fit").report.runs[0].drift
     rotated = run(stream, bias="fit", frame_rotation="0,0,90").report
-    assert plain is not None and plain.max_deg > 10
+    assert plain is not None
+    assert plain.max_deg > 10
     drift = rotated.runs[0].drift
-    assert drift is not None and drift.max_deg < 1e-3
-    assert rotated.reference is not None and rotated.reference.frame_rotation is not None
+    assert drift is not None
+    assert drift.max_deg < 1e-3
+    assert rotated.reference is not None
+    assert rotated.reference.frame_rotation is not None
     assert rotated.reference.frame_rotation.mode == "given"
 
 
@@ -142,7 +154,8 @@ def test_bias_scale_recovers_per_axis_scale_factors_within_1e3() -> None:
     assert all(q.standard_error > 0 for q in report.calibration.parameters)
     assert report.calibration.best_out_of_sample in ("bias+scale", "full")
     drift = report.runs[0].drift
-    assert drift is not None and drift.max_deg < 0.1
+    assert drift is not None
+    assert drift.max_deg < 0.1
 
 
 def test_full_recovers_misalignment_with_a_rotated_reference() -> None:
@@ -155,11 +168,13 @@ def test_full_recovers_misalignment_with_a_rotated_reference() -> None:
         name = f"M_{'xyz'[r]}{'xyz'[c]}"
         if c >= r:
             assert abs(p[name] - v) < 1e-3, name
-    assert report.reference is not None and report.reference.frame_rotation is not None
+    assert report.reference is not None
+    assert report.reference.frame_rotation is not None
     truth_q = so3.euler_zyx_to_quat(np.radians((10.0, -20.0, 35.0)))
     assert _rotation_error_deg(report.reference.frame_rotation.quat_wxyz, truth_q) < 0.05
     drift = report.runs[0].drift
-    assert drift is not None and drift.max_deg < 0.1
+    assert drift is not None
+    assert drift.max_deg < 0.1
 
 
 def test_bias_drift_follows_a_linear_bias_and_predicts_out_of_sample() -> None:
@@ -168,9 +183,11 @@ def test_bias_drift_follows_a_linear_bias_and_predicts_out_of_sample() -> None:
     constant = run(stream, bias="fit").report
     drifting = run(stream, bias="fit", bias_drift_s=15.0).report
     d_const, d_drift = constant.runs[0].drift, drifting.runs[0].drift
-    assert d_const is not None and d_drift is not None
+    assert d_const is not None
+    assert d_drift is not None
     assert d_drift.max_deg < 0.1 < d_const.max_deg
-    assert drifting.calibration is not None and drifting.calibration.knots == 3
+    assert drifting.calibration is not None
+    assert drifting.calibration.knots == 3
     assert drifting.calibration.best_out_of_sample == "bias, drift 15 s"
     p = _params(drifting)
     assert m.bias_true_rad_s is not None
@@ -210,7 +227,8 @@ def test_compare_cli_reports_and_summarises_every_estimate(tmp_path: Path) -> No
     assert abs(data["reference"]["time_offset_ns"] - 37.5e6) < 0.5e6
     assert set(data["reference"]["time_offset"]) >= {"coarse_ns", "correlation", "motion_rad_s", "standard_error_ns"}
     assert set(data["reference"]["frame_rotation"]) >= {"rpy_deg", "quat_wxyz", "standard_error_deg"}
-    assert data["calibration"]["fit"] == "bias+scale" and data["calibration"]["scores"]
+    assert data["calibration"]["fit"] == "bias+scale"
+    assert data["calibration"]["scores"]
     assert data["envelope"]["verdict"] in ("inside 1σ", "inside 3σ")
     for phrase in ("time offset: 37.5", "frame rotation", "best out of sample", "noise envelope"):
         assert phrase in res.output, phrase
@@ -221,7 +239,9 @@ def test_fit_without_bias_fit_is_one_line_naming_the_flag(tmp_path: Path) -> Non
     write_log(path, simulate.to_stream(simulate.motion("euler-sine", duration_s=3.0), source=str(path)))
     res = CliRunner().invoke(cli, ["compare", str(path), "--reference", str(path), "--fit", "full"])
     assert res.exit_code == 1
-    assert res.output.count("\n") == 1 and "--fit" in res.output and "--bias fit" in res.output
+    assert res.output.count("\n") == 1
+    assert "--fit" in res.output
+    assert "--bias fit" in res.output
 
 
 # --- real data: EuRoC V1_02 ---------------------------------------------------------------------------
@@ -238,7 +258,8 @@ def euroc(realdata: Path) -> tuple[Any, OrientationSeries]:
 def test_euroc_ground_truth_is_on_the_imu_clock_within_2_ms(euroc: tuple[Any, OrientationSeries]) -> None:
     stream, gt = euroc
     report = run(stream, reference=gt, bias="fit", time_offset_ns="auto").report
-    assert report.reference is not None and report.reference.time_offset is not None
+    assert report.reference is not None
+    assert report.reference.time_offset is not None
     assert report.reference.time_offset.refined
     assert abs(report.reference.time_offset_ns) < 2e6
     # The ground truth's own bias estimate (README): the joint fit lands beside it.
@@ -252,7 +273,8 @@ def test_euroc_ground_truth_shifted_by_a_known_amount_is_recovered(euroc: tuple[
     shift_ns = 80_000_000  # the ground truth stamped 80 ms late: it needs -80 ms
     late = dataclasses.replace(gt, t_ns=gt.t_ns + shift_ns)
     report = run(stream, reference=late, bias="fit", time_offset_ns="auto").report
-    assert base is not None and report.reference is not None
+    assert base is not None
+    assert report.reference is not None
     assert abs(report.reference.time_offset_ns - (base.time_offset_ns - shift_ns)) < 1e6
     assert abs(report.reference.time_offset_ns + shift_ns) < 2e6
 
@@ -261,14 +283,17 @@ def test_euroc_ground_truth_shifted_by_a_known_amount_is_recovered(euroc: tuple[
 def test_euroc_ground_truth_in_a_rotated_frame_is_rotated_back(euroc: tuple[Any, OrientationSeries]) -> None:
     stream, gt = euroc
     own = run(stream, reference=gt, bias="fit", frame_rotation="auto").report.reference
-    assert own is not None and own.frame_rotation is not None
+    assert own is not None
+    assert own.frame_rotation is not None
     # The ground truth's body frame is the IMU's to within a fraction of a degree.
     assert _rotation_error_deg(own.frame_rotation.quat_wxyz, [1.0, 0.0, 0.0, 0.0]) < 0.5
     q_bs = so3.euler_zyx_to_quat(np.radians((3.0, -8.0, 120.0)))
     rotated = dataclasses.replace(gt, quat_wxyz=so3.quat_multiply(gt.quat_wxyz, so3.quat_conjugate(q_bs)))
     report = run(stream, reference=rotated, bias="fit", frame_rotation="auto").report
-    assert report.reference is not None and report.reference.frame_rotation is not None
+    assert report.reference is not None
+    assert report.reference.frame_rotation is not None
     expected = so3.quat_multiply(q_bs, np.asarray(own.frame_rotation.quat_wxyz))
     assert _rotation_error_deg(report.reference.frame_rotation.quat_wxyz, expected) < 0.05
     drift = report.runs[0].drift
-    assert drift is not None and drift.max_deg < 0.5
+    assert drift is not None
+    assert drift.max_deg < 0.5
