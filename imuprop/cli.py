@@ -564,6 +564,49 @@ def info(log: str, json_path: str | None, gap_factor: float | None, **kw: Any) -
 
 
 @cli.command()
+@click.argument("log", type=click.Path(exists=True, path_type=str))
+@click.option(
+    "--interval",
+    default="all",
+    show_default=True,
+    help="all, still (the longest still interval) or T0,T1 in seconds from the first sample.",
+)
+@click.option("--json", "json_path", type=click.Path(dir_okay=False, path_type=str), help="Write the figures.")
+@click.option("--csv", "csv_path", type=click.Path(dir_okay=False, path_type=str), help="Write the Allan curve.")
+@click.option(
+    "--png", "png_path", type=click.Path(dir_okay=False, path_type=str), help="Plot it log-log with the fitted slopes."
+)
+@read_options
+@timing_options
+def noise(
+    log: str, interval: str, json_path: str | None, csv_path: str | None, png_path: str | None, **kw: Any
+) -> None:
+    """Noise of a still LOG: Allan deviation per axis, angle random walk, bias instability, rate random walk."""
+    from imuprop import noise as noise_stage
+    from imuprop.outputs import check_output
+    from imuprop.quality import prepare
+
+    for out, suffix, option in (
+        (json_path, ".json", "--json"),
+        (csv_path, ".csv", "--csv"),
+        (png_path, ".png", "--png"),
+    ):
+        if out:
+            check_output(out, suffixes=(suffix,), inputs=(log,), option=option)
+    stream = prepare(_read(log, kw), _policy(kw)).stream
+    result = noise_stage.characterise(noise_stage.select_interval(stream, interval))
+    for line in noise_stage.summary_lines(result):
+        click.echo(line)
+    for out, write in (
+        (json_path, noise_stage.write_json),
+        (csv_path, noise_stage.write_csv),
+        (png_path, noise_stage.write_png),
+    ):
+        if out:
+            click.echo(f"wrote {write(out, result)}", err=True)
+
+
+@cli.command()
 @click.argument("motion")
 @click.option(
     "-o", "--output", required=True, type=click.Path(path_type=str), help=".csv, .bag, .mcap or a ROS 2 bag folder."

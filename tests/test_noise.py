@@ -1,0 +1,132 @@
+"""`imuprop noise`: Allan deviation coefficients recovered from simulated still logs of known noise,
+the outputs, the warnings, a real recording's still start, and the drift envelope in `compare`."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from imuprop import simulate
+from imuprop.cli import cli
+from imuprop.envelope import load_noise, noise_model, sigma_deg
+from imuprop.noise import characterise, select_interval
+from imuprop.pipeline import run
+from imuprop.readers import read
+from imuprop.simulate.logs import write_log
+
+ARW, RRW = 1e-3, 1e-3  # rad/√s, rad/s/√s: they cross at τ = √3·N/K ≈ 1.7 s
+
+
+@pytest.fixture(scope="module")
+def long_still() -> simulate.SimulatedMotion:
+    """Two hours at 20 Hz of white rate noise plus a random-walking bias."""
+    return simulate.motion("still", rate_hz=20.0, duration_s=7200.0, arw_rad_sqrt_s=ARW, bias_walk_rad_s2=RRW, seed=1)
+
+
+def test_arw_and_rate_random_walk_are_recovered_within_10_percent(long_still: simulate.SimulatedMotion) -> None:
+    result = characterise(simulate.to_stream(long_still))
+    n = np.array([a.arw_rad_sqrt_s for a in result.axes])
+    k = np.array([a.rate_random_walk_rad_s_sqrt_s for a in result.axes])
+    np.testing.assert_allclose(n, ARW, rtol=0.05)
+    # K rests on the few long clusters of one realisation: each axis is one sample of it.
+    assert abs(k.mean() / RRW - 1.0) < 0.10
+    np.testing.assert_allclose(k, RRW, rtol=0.2)
+    assert result.warnings == ()
+    # The Allan deviation at τ = 1 s of white noise alone would be N; here K adds √(1/3)·K.
+    at_1s = int(np.argmin(np.abs(result.tau_s - 1.0)))
+    expected = math.sqrt(ARW**2 / result.tau_s[at_1s] + RRW**2 * result.tau_s[at_1s] / 3.0)
+    np.testing.assert_allclose(result.adev_rad_s[:, at_1s], expected, rtol=0.1)
+
+
+def test_white_noise_alone_has_no_rate_random_walk_and_a_floor_below_n() -> None:
+    m = simulate.motion("still", rate_hz=100.0, duration_s=600.0, arw_rad_sqrt_s=3e-4, seed=4)
+    result = characterise(simulate.to_stream(m))
+    for a in result.axes:
+        assert abs(a.arw_rad_sqrt_s / 3e-4 - 1.0) < 0.05
+        assert a.rate_random_walk_rad_s_sqrt_s < 0.1 * 3e-4
+    assert any("short" in w for w in result.warnings)
+
+
+def test_noise_cli_writes_json_csv_and_png_and_warns_on_motion(tmp_path: Path) -> None:
+    log = tmp_path / "moving.csv"
+    m = simulate.motion("euler-sine", duration_s=30.0, arw_rad_sqrt_s=1e-3, seed=2)
+    write_log(log, simulate.to_stream(m, source=str(log)))
+    out = {s: tmp_path / f"noise.{s}" for s in ("json", "csv", "png")}
+    args = ["noise", str(log), "--json", str(out["json"]), "--csv", str(out["csv"]), "--png", str(out["png"])]
+    res = CliRunner().invoke(cli, args, catch_exceptions=False)
+    assert res.exit_code == 0, res.output
+    assert "not still" in res.output
+    data = json.loads(out["json"].read_text())
+    assert len(data["arw_rad_sqrt_s"]) == 3
+    np.testing.assert_allclose(data["arw_deg_sqrt_h"], np.degrees(data["arw_rad_sqrt_s"]) * 60.0)
+    rows = list(csv.reader(out["csv"].open()))
+    assert rows[0][:4] == ["tau_s", "adev_x_rad_s", "adev_y_rad_s", "adev_z_rad_s"]
+    assert len(rows) > 10
+    assert out["png"].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    bad = CliRunner().invoke(cli, ["noise", str(log), "--png", str(tmp_path / "x.jpg")])
+    assert bad.exit_code == 1
+
+
+def test_uneven_rate_is_warned() -> None:
+    m = simulate.motion("still", rate_hz=100.0, duration_s=60.0, arw_rad_sqrt_s=1e-3, jitter=0.3, seed=3)
+    assert any("uneven" in w for w in characterise(simulate.to_stream(m)).warnings)
+
+
+@pytest.mark.realdata
+def test_noise_of_the_still_start_of_a_real_mems_recording(realdata: Path) -> None:
+    stream = read(realdata / "x-io-fusion" / "sensor_data.csv")
+    result = characterise(select_interval(stream, "0.6,12.6"))
+    for a in result.axes:
+        # A consumer MEMS gyro: angle random walk of 0.1 … 3 °/√h (3e-5 … 9e-4 rad/√s).
+        assert 3e-5 < a.arw_rad_sqrt_s < 9e-4
+        assert a.bias_instability_rad_s < 5e-3
+    assert any("uneven" in w for w in result.warnings)
+    assert any("short" in w for w in result.warnings)
+
+
+# --- the envelope -----------------------------------------------------------------------------------
+
+
+def test_envelope_is_the_sum_of_the_three_random_walks() -> None:
+    model = noise_model(arw=1e-3, bias_instability=1e-4, rate_random_walk=1e-5)
+    t = np.array([1.0, 100.0])
+    var = 3 * (1e-6 * t + (0.664 * 1e-4 * t) ** 2 + 1e-10 * t**3 / 3.0)
+    np.testing.assert_allclose(sigma_deg(model, t), np.degrees(np.sqrt(var)), rtol=1e-3)
+
+
+def test_envelope_matches_the_spread_of_simulated_runs() -> None:
+    # White rate noise alone: the angle error's RMS over many runs is N·√(3T).
+    finals = []
+    for seed in range(40):
+        m = simulate.motion("still", rate_hz=100.0, duration_s=20.0, arw_rad_sqrt_s=2e-3, seed=seed)
+        finals.append(run(simulate.to_stream(m)).report.runs[0].drift.final_deg)  # type: ignore[union-attr]
+    rms = math.sqrt(float(np.mean(np.square(finals))))
+    predicted = float(sigma_deg(noise_model(arw=2e-3), [20.0])[0])
+    assert abs(rms / predicted - 1.0) < 0.25
+
+
+def test_compare_sets_the_drift_against_the_envelope_of_a_noise_file(tmp_path: Path) -> None:
+    still = tmp_path / "still.csv"
+    write_log(still, simulate.to_stream(simulate.motion("still", duration_s=60.0, arw_rad_sqrt_s=2e-3, seed=8)))
+    noise_json = tmp_path / "noise.json"
+    assert CliRunner().invoke(cli, ["noise", str(still), "--json", str(noise_json)]).exit_code == 0
+    assert load_noise(noise_json).arw_rad_sqrt_s[0] == pytest.approx(2e-3, rel=0.1)
+    log = tmp_path / "sine.csv"
+    m = simulate.motion("euler-sine", duration_s=20.0, arw_rad_sqrt_s=2e-3, bias_rad_s=(0.01, 0, 0), seed=9)
+    write_log(log, simulate.to_stream(m, source=str(log)))
+    report = tmp_path / "r.json"
+    args = ["compare", str(log), "--reference", str(log), "--bias", "fit", "--noise", str(noise_json)]
+    res = CliRunner().invoke(cli, [*args, "--report", str(report)], catch_exceptions=False)
+    assert res.exit_code == 0, res.output
+    env = json.loads(report.read_text())["envelope"]
+    assert env["verdict"] in ("inside 1σ", "inside 3σ")
+    assert env["sigma3_deg"] == pytest.approx(3 * env["sigma1_deg"])
+    assert "envelope" in res.output
+    both = CliRunner().invoke(cli, [*args, "--arw", "1e-3"])
+    assert both.exit_code == 2
