@@ -236,6 +236,11 @@ def characterise(stream: GyroStream) -> NoiseResult:
         counts.append(n)
     tau = np.asarray(tau, dtype=np.float64)
     adev_all = np.array(curves, dtype=np.float64)
+    if tau.size < 3 or not np.all(adev_all > 0):
+        raise InputError(
+            f"{stream.source}: noise: expected rates that vary from sample to sample over 3 or more τ, "
+            f"found {tau.size} τ and {'no ' if not np.any(adev_all > 0) else ''}noise"
+        )
     axes = tuple(_fit_axis(tau, adev_all[i], np.asarray(counts[i], dtype=np.float64)) for i in range(3))
     return NoiseResult(
         source=stream.source,
