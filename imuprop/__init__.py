@@ -23,18 +23,20 @@ from typing import TYPE_CHECKING, Any
 from imuprop._version import __version__
 from imuprop.options import (
     DEFAULT_GIMBAL_MARGIN_DEG,
+    DEFAULT_MAX_TIME_OFFSET_S,
     DEFAULT_METHOD,
     DEFAULT_OMEGA,
     DEFAULT_RENORMALIZE,
     DEFAULT_SOLVER,
     AlignMode,
+    FitModel,
     OmegaFrame,
 )
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike
 
-    from imuprop.model import GyroStream, OrientationSeries, Report, Trajectory
+    from imuprop.model import GyroStream, NoiseModel, OrientationSeries, Report, Trajectory
     from imuprop.options import RunSpec, TimingPolicy
 
 
@@ -105,8 +107,13 @@ def compare(
     omega_frame: str = OmegaFrame.BODY,
     renormalize: str | int = DEFAULT_RENORMALIZE,
     gimbal_margin_deg: float = DEFAULT_GIMBAL_MARGIN_DEG,
-    time_offset_ns: int = 0,
+    time_offset_ns: int | str = 0,
     policy: TimingPolicy | Mapping[str, Any] | None = None,
+    max_time_offset_ns: int = round(DEFAULT_MAX_TIME_OFFSET_S * 1e9),
+    frame_rotation: str | ArrayLike | None = None,
+    fit: str = FitModel.BIAS,
+    bias_drift_s: float | None = None,
+    noise: NoiseModel | str | os.PathLike[str] | None = None,
 ) -> Report:
     """Run several integrations and measure their drift (see :func:`imuprop.pipeline.run` for every argument).
 
@@ -128,6 +135,11 @@ def compare(
         gimbal_margin_deg=gimbal_margin_deg,
         time_offset_ns=time_offset_ns,
         policy=policy,
+        max_time_offset_ns=max_time_offset_ns,
+        frame_rotation=frame_rotation,
+        fit=fit,
+        bias_drift_s=bias_drift_s,
+        noise=Path(noise) if isinstance(noise, os.PathLike) else noise,
     ).report
 
 

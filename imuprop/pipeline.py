@@ -61,6 +61,7 @@ from imuprop.options import (
     OmegaFrame,
     RunSpec,
     TimingPolicy,
+    check_time_offset_ns,
     choice,
     parse_bias,
     parse_frame_rotation,
@@ -367,7 +368,7 @@ def _asked(
     if bias_drift_s is not None and not (np.isfinite(bias_drift_s) and bias_drift_s > 0):
         raise ConfigError(f"bias_drift_s {bias_drift_s}: expected seconds > 0", param="bias_drift_s")
     return _Asked(
-        offset_ns=0 if auto else int(time_offset_ns),
+        offset_ns=0 if auto else check_time_offset_ns(time_offset_ns),
         offset_auto=auto,
         max_offset_ns=int(max_time_offset_ns),
         frame=parse_frame_rotation(frame_rotation),

@@ -317,16 +317,18 @@ def format_integrate(result: PipelineResult) -> str:
     The first line names the run, the samples integrated, the final q_wxyz and,
     with a yardstick, the final and largest error. Anomalies of the stream
     follow, the largest of each kind (:func:`data_quality_lines`); a clean
-    stream adds nothing.
+    stream adds nothing. Estimates of the offset, frame, calibration and noise
+    envelope follow where asked for (:func:`explain_lines`).
     """
     run = result.runs[0].result
     q = run.final_quat_wxyz
     line = f"{run.label}: {len(result.stream)} samples, final q_wxyz = [{q[0]:.6f}, {q[1]:.6f}, {q[2]:.6f}, {q[3]:.6f}]"
     if run.drift is not None:
         line += f", final error {run.drift.final_deg:.4g}° (max {run.drift.max_deg:.4g}°) against {run.drift.against}"
+    explained = explain_lines(result.report)
     if not stream_events(result.report):
-        return line
-    return "\n".join([line, *data_quality_lines(result.report, limit=1)])
+        return "\n".join([line, *explained])
+    return "\n".join([line, *data_quality_lines(result.report, limit=1), *explained])
 
 
 __all__ = [
