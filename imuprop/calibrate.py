@@ -469,9 +469,7 @@ def _gauss_newton(theta: FloatArray, layout: _Layout, problem: FitProblem, max_i
     jac = _jacobian(theta, ev, layout, problem)
     iterations = 0
     for iterations in range(1, max_iterations + 1):  # noqa: B007 - the count is reported
-        norms = np.linalg.norm(jac, axis=0)
-        norms[norms == 0.0] = 1.0
-        step = np.linalg.lstsq(jac / norms, -ev.residual.reshape(-1), rcond=None)[0] / norms
+        step = _step(jac, ev.residual.reshape(-1))
         for _ in range(12):
             trial = _evaluate(theta + step, layout, problem)
             trial_cost = float(np.sum(trial.residual**2))
@@ -483,20 +481,46 @@ def _gauss_newton(theta: FloatArray, layout: _Layout, problem: FitProblem, max_i
         theta, ev, improvement = theta + step, trial, (cost - trial_cost) / max(cost, 1e-300)
         cost = trial_cost
         jac = _jacobian(theta, ev, layout, problem)
-        if improvement < 1e-9:
+        if improvement < 1e-5:  # 5e-6 of the RMS error: converged for any figure reported
             break
     return _Solution(theta, ev, jac, cost, iterations)
 
 
+def _step(jac: FloatArray, r: FloatArray) -> FloatArray:
+    """The least-squares step −J⁺·r on the column-scaled J, by the smaller of the two normal systems.
+
+    With more parameters than residuals (knots closer than the reference's rows) the
+    minimum-norm step Jᵀ(JJᵀ)⁻¹·(−r); otherwise (JᵀJ)⁻¹Jᵀ·(−r). A relative 1e-12 on the
+    diagonal keeps either solvable where parameters are not determined.
+    """
+    norms = np.linalg.norm(jac, axis=0)
+    norms[norms == 0.0] = 1.0
+    js = jac / norms
+    if js.shape[1] > js.shape[0]:
+        gram = js @ js.T
+        gram[np.diag_indices_from(gram)] += 1e-12 * max(float(np.trace(gram)) / gram.shape[0], 1e-300)
+        out: FloatArray = (js.T @ np.linalg.solve(gram, -r)) / norms
+        return out
+    normal = js.T @ js
+    normal[np.diag_indices_from(normal)] += 1e-12 * max(float(np.trace(normal)) / normal.shape[0], 1e-300)
+    out = np.linalg.solve(normal, -(js.T @ r)) / norms
+    return out
+
+
 def _standard_errors(sol: _Solution) -> FloatArray:
-    """√diag(σ²·(JᵀJ)⁺) with σ² the residual variance per degree of freedom."""
+    """√diag(σ²·(JᵀJ)⁺) with σ² the residual variance per degree of freedom (NaN when underdetermined)."""
     m, p = sol.jacobian.shape
-    sigma2 = sol.cost / max(m - p, 1)
+    if p >= m:
+        return np.full(p, np.nan)  # more parameters than residuals: none of them is determined alone
+    sigma2 = sol.cost / (m - p)
     norms = np.linalg.norm(sol.jacobian, axis=0)
     norms[norms == 0.0] = 1.0
     js = sol.jacobian / norms
-    cov = np.linalg.pinv(js.T @ js) * sigma2
-    out: FloatArray = np.sqrt(np.maximum(np.diag(cov), 0.0)) / norms
+    # diag((JᵀJ)⁺) from the eigen-decomposition of the symmetric JᵀJ (cheaper than an SVD of J).
+    values, vectors = np.linalg.eigh(js.T @ js)
+    keep = values > 1e-12 * max(float(values.max()), 1e-300)
+    inv_diag = (vectors[:, keep] ** 2) @ (1.0 / values[keep])
+    out: FloatArray = np.sqrt(np.maximum(inv_diag * sigma2, 0.0)) / norms
     return out
 
 
@@ -567,6 +591,7 @@ def fit_model(
     offset: bool = False,
     rotation: bool = False,
     train_until_ns: int | None = None,
+    errors: bool = True,
 ) -> FitResult:
     """Fit ``model`` (and the offset and frame rotation where asked) to the orientation error.
 
@@ -576,6 +601,7 @@ def fit_model(
         offset: fit the time offset too.
         rotation: fit the frame rotation too.
         train_until_ns: fit only on the rows before this time (the knots span them).
+        errors: compute the standard errors (NaN otherwise).
 
     Raises:
         ConfigError: more residuals × parameters than :data:`MAX_JACOBIAN_ENTRIES`.
@@ -591,7 +617,7 @@ def fit_model(
             param="bias_drift_s",
         )
     sol = _gauss_newton(layout.start(_bias_start(sub)), layout, sub)
-    se = _standard_errors(sol)
+    se = _standard_errors(sol) if errors else np.full(sol.theta.size, np.nan)
     knots, matrix, offset_ns, q_bs = layout.unpack(sol.theta, sub)
     cal = Calibration(model, layout.knots_ns, knots, matrix, offset_ns, q_bs)
     # The offset and the rotation are fitted as steps from where the fit started; reported whole.
@@ -623,7 +649,7 @@ def fit_model(
 
 def _score(problem: FitProblem, model: ModelSpec, split_ns: int) -> ModelScore:
     """Fit on the rows before ``split_ns``; the error on both sides of it."""
-    fitted = fit_model(problem, model, train_until_ns=split_ns)
+    fitted = fit_model(problem, model, train_until_ns=split_ns, errors=False)
     cal = fitted.calibration
     k = cal.knots_ns.size
     layout = _Layout(cal.knots_ns, model, False, False)

@@ -14,11 +14,13 @@ from click.testing import CliRunner
 
 from imuprop import simulate, so3
 from imuprop.cli import cli
+from imuprop.envelope import noise_model
 from imuprop.model import OrientationSeries, Report
 from imuprop.pipeline import run
 from imuprop.readers import read
 from imuprop.reference import read_reference_file
 from imuprop.simulate.logs import write_log
+from imuprop.textreport import format_summary
 
 BIAS = (0.01, -0.02, 0.005)  # rad/s
 
@@ -146,7 +148,11 @@ def _params(report: Report) -> dict[str, float]:
 def test_bias_scale_recovers_per_axis_scale_factors_within_1e3() -> None:
     scale = (1.01, 0.995, 1.003)
     _, stream = _sim(noise_rad_s=1e-3, scale=scale)
-    report = run(stream, bias="fit", fit="bias+scale").report
+    # 1e-3 rad/s per sample at 200 Hz is white rate noise of density 1e-3/√200 rad/√s.
+    noise = noise_model(arw=1e-3 / np.sqrt(200.0))
+    report = run(stream, bias="fit", fit="bias+scale", noise=noise).report
+    assert report.envelope is not None
+    assert report.envelope.verdict != "outside 3σ"  # the error left is what the noise explains
     p = _params(report)
     np.testing.assert_allclose([p["scale_x"], p["scale_y"], p["scale_z"]], scale, atol=1e-3)
     np.testing.assert_allclose([p["bias_x@0"], p["bias_y@0"], p["bias_z@0"]], BIAS, atol=2e-4)
@@ -205,8 +211,10 @@ def test_knots_closer_than_the_reference_spacing_score_worse_out_of_sample() -> 
     assert overfit.in_sample_rms_deg < plain.in_sample_rms_deg
     assert overfit.out_of_sample_rms_deg > 2 * plain.out_of_sample_rms_deg
     assert report.calibration.best_out_of_sample != "bias, drift 0.05 s"
-    result = CliRunner().invoke(cli, ["compare", "--help"])
-    assert "--bias-drift" in result.output
+    summary = format_summary(report)
+    assert "the model that explains the drift best out of sample: bias" in summary
+    assert "bias, drift 0.05 s fits the first part better" in summary
+    assert "memorises rather than explains" in summary
 
 
 # --- the command line -------------------------------------------------------------------------------
@@ -297,3 +305,13 @@ def test_euroc_ground_truth_in_a_rotated_frame_is_rotated_back(euroc: tuple[Any,
     drift = report.runs[0].drift
     assert drift is not None
     assert drift.max_deg < 0.5
+
+
+def test_integrate_prints_the_estimated_offset(tmp_path: Path) -> None:
+    path = tmp_path / "sine.csv"
+    m = simulate.motion("euler-sine", duration_s=10.0, bias_rad_s=BIAS, time_offset_s=-0.05, seed=1)
+    write_log(path, simulate.to_stream(m, source=str(path)))
+    args = ["integrate", str(path), "-o", str(tmp_path / "out.csv"), "--bias", "fit", "--time-offset", "auto"]
+    res = CliRunner().invoke(cli, args, catch_exceptions=False)
+    assert res.exit_code == 0, res.output
+    assert "time offset: -50" in res.output
