@@ -503,8 +503,8 @@ def _step(jac: FloatArray, r: FloatArray) -> FloatArray:
         return out
     normal = js.T @ js
     normal[np.diag_indices_from(normal)] += 1e-12 * max(float(np.trace(normal)) / normal.shape[0], 1e-300)
-    out = np.linalg.solve(normal, -(js.T @ r)) / norms
-    return out
+    step: FloatArray = np.linalg.solve(normal, -(js.T @ r)) / norms
+    return step
 
 
 def _standard_errors(sol: _Solution) -> FloatArray:
