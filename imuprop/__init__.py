@@ -25,7 +25,6 @@ from imuprop.options import (
     DEFAULT_GIMBAL_MARGIN_DEG,
     DEFAULT_MAX_TIME_OFFSET_S,
     DEFAULT_METHOD,
-    DEFAULT_OMEGA,
     DEFAULT_RENORMALIZE,
     DEFAULT_SOLVER,
     AlignMode,
@@ -50,9 +49,11 @@ def read(
     gyro_unit: str | None = None,
     time_unit: str | None = None,
     delimiter: str | None = None,
+    skip_rows: int | None = None,
     progress: bool = False,
+    input: str | None = None,
 ) -> GyroStream:
-    """Read a gyro stream from a CSV, MCAP, ROS 1 bag or ROS 2 bag (see :class:`imuprop.readers.ReadOptions`)."""
+    """Read a gyro stream from a CSV, MCAP, ROS 1 or 2 bag or PX4 ULog (see :class:`imuprop.readers.ReadOptions`)."""
     from imuprop.readers import read as _read
 
     return _read(
@@ -64,7 +65,9 @@ def read(
         gyro_unit=gyro_unit,
         time_unit=time_unit,
         delimiter=delimiter,
+        skip_rows=skip_rows,
         progress=progress,
+        input=input,
     )
 
 
@@ -73,7 +76,7 @@ def integrate(
     *,
     method: str = DEFAULT_METHOD,
     solver: str = DEFAULT_SOLVER,
-    omega: str = DEFAULT_OMEGA,
+    omega: str | None = None,
     omega_frame: str = OmegaFrame.BODY,
     bias: str | ArrayLike | None = None,
     initial: str | ArrayLike | None = None,

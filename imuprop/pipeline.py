@@ -63,6 +63,7 @@ from imuprop.options import (
     TimingPolicy,
     check_time_offset_ns,
     choice,
+    for_increments,
     parse_bias,
     parse_frame_rotation,
     run_specs,
@@ -77,7 +78,9 @@ class PipelineResult:
 
     ``stream`` is the repaired stream the runs were integrated over: with
     ``align="initial"`` it starts at the first sample the reference covers.
-    ``reference_wxyz`` is the reference at its samples (NaN where it has none).
+    ``reference_wxyz`` is the reference at its samples (NaN where it has none);
+    ``drift_mask`` the samples drift is measured at for a sparse reference
+    (``None``: wherever the reference has a value).
     """
 
     stream: GyroStream
@@ -86,6 +89,7 @@ class PipelineResult:
     reference_wxyz: FloatArray | None
     bias_rad_s: FloatArray
     report: Report
+    drift_mask: NDArray[np.bool_] | None = None
 
 
 @dataclass(frozen=True)
@@ -111,6 +115,7 @@ class _Asked:
     omega_frame: str
     align: str
     initial: str | ArrayLike
+    noise: NoiseModel | None = None
 
 
 def _offset_and_frame(
@@ -203,6 +208,12 @@ def _joint(
     """The joint fit of the model with the offset and frame, then the align stage again at its estimates."""
     if asked.omega_frame != OmegaFrame.BODY:
         raise ConfigError("omega_frame 'world': the calibration fit models body-frame rates", param="omega_frame")
+    if prepared.stream.dtheta_b is not None:
+        raise ConfigError(
+            f"{prepared.stream.source}: the calibration fit (fit, bias_drift_s, time_offset 'auto', "
+            "frame_rotation 'auto') models gyro rates; expected rates, found delta angles",
+            param="fit",
+        )
     fit_bias = parse_bias(bias) is BiasMode.FIT
     model = asked.model
     if not fit_bias:
@@ -288,8 +299,8 @@ def run(
             (:func:`imuprop.options.parse_time_offset_ns` reads seconds); ``"auto"`` estimates it.
         policy: timing repair policy, or its fields by name
             (``{"on_gap": "split", "gap_factor": 3}``).
-        max_time_offset_ns: ``auto`` searches ±this.
         frame_rotation: ``auto``, ``"ROLL,PITCH,YAW"`` degrees or a wxyz q_bs (reference body → IMU frame).
+        max_time_offset_ns: ``auto`` searches ±this.
         fit: calibration model with ``bias="fit"``: ``bias``, ``bias+scale`` or ``full``.
         bias_drift_s: knot spacing of a piecewise-linear bias, s.
         noise: a noise model (or the JSON of ``imuprop noise``) for the drift envelope.
@@ -298,7 +309,7 @@ def run(
         ReferenceDataError: the reference does not overlap the stream.
         ConfigError: contradicting or unknown options.
     """
-    specs = run_specs(runs)
+    specs = for_increments(run_specs(runs)) if stream.dtheta_b is not None else run_specs(runs)
     pol = policy if isinstance(policy, TimingPolicy) else TimingPolicy.from_options(dict(policy or {}))
     asked = _asked(
         time_offset_ns=time_offset_ns,
@@ -309,22 +320,36 @@ def run(
         omega_frame=omega_frame,
         align=align,
         initial=initial,
+        noise=noise,
     )
-    noise_model = noise_envelope.load_noise(noise) if isinstance(noise, (str, Path)) else noise
     loaded = association.resolve_reference(reference, stream)  # before any work: a bad path fails fast
     prepared = quality.prepare(stream, pol)
     ref = loaded if reference is not None else prepared.stream.reference
     ex = explain(asked, bias, prepared, ref, pol)
+    opts = {"omega_frame": omega_frame, "renormalize": renormalize, "gimbal_margin_deg": gimbal_margin_deg}
+    return _runs(stream, prepared, ref, ex, specs, noise=asked.noise, **opts)
+
+
+def _runs(
+    stream: GyroStream,
+    prepared: quality.Prepared,
+    ref: OrientationSeries | None,
+    ex: Explanation,
+    specs: Sequence[RunSpec],
+    *,
+    noise: NoiseModel | None,
+    **opts: Any,
+) -> PipelineResult:
+    """Integrate every run, score it, set it against the noise envelope and build the report."""
     alignment = ex.alignment
     bias_rad_s = np.array(ex.bias.rad_s, dtype=np.float64)
-    trajectories = [
-        _integrate(ex, spec, omega_frame=omega_frame, renormalize=renormalize, gimbal_margin_deg=gimbal_margin_deg)
-        for spec in specs
-    ]
+    trajectories = [_integrate(ex, spec, **opts) for spec in specs]
     scoring = metrics.score(trajectories, alignment.reference_wxyz, alignment.drift_mask)
-    env = None if noise_model is None else noise_envelope.envelope(noise_model, scoring.runs[0].result)
+    env = None if noise is None else noise_envelope.envelope(noise, scoring.runs[0].result)
     built = report.build(stream, prepared, alignment, ex.bias, scoring, calibration=ex.info, envelope=env)
-    return PipelineResult(alignment.work, scoring.runs, ref, alignment.reference_wxyz, bias_rad_s, built)
+    return PipelineResult(
+        alignment.work, scoring.runs, ref, alignment.reference_wxyz, bias_rad_s, built, alignment.drift_mask
+    )
 
 
 def _integrate(
@@ -358,6 +383,7 @@ def _asked(
     omega_frame: str,
     align: str,
     initial: str | ArrayLike,
+    noise: NoiseModel | str | Path | None,
 ) -> _Asked:
     """The estimates asked for, checked."""
     auto = isinstance(time_offset_ns, str)
@@ -376,6 +402,7 @@ def _asked(
         omega_frame=omega_frame,
         align=align,
         initial=initial,
+        noise=noise_envelope.load_noise(noise) if isinstance(noise, (str, Path)) else noise,
     )
 
 

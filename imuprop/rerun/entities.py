@@ -58,6 +58,8 @@ _EVENT_LEVELS = {
     "gimbal_lock": "WARN",
     "truncated": "ERROR",
     "corrupt": "ERROR",
+    "dropout": "WARN",
+    "notice": "INFO",
 }
 
 
