@@ -158,9 +158,15 @@ def explain(
     fit_bias = parse_bias(bias) is BiasMode.FIT
     modelled = asked.model.fit is not FitModel.BIAS or asked.model.drift_s is not None
     if modelled and not fit_bias:
-        raise ConfigError(f"fit {asked.model.label}: expected together with bias='fit'", param="fit")
-    if ref is None and (asked.offset_auto or asked.frame is not None):
-        raise ConfigError("time_offset 'auto' and frame_rotation: expected a reference", param="frame_rotation")
+        if asked.model.drift_s is not None:
+            raise ConfigError(
+                f"bias_drift_s {asked.model.drift_s:g}: expected together with bias='fit'", param="bias_drift_s"
+            )
+        raise ConfigError(f"fit {asked.model.fit.value}: expected together with bias='fit'", param="fit")
+    if ref is None and asked.offset_auto:
+        raise ConfigError("time_offset 'auto': expected a reference to estimate it against", param="time_offset")
+    if ref is None and asked.frame is not None:
+        raise ConfigError("frame_rotation: expected a reference whose frame it rotates", param="frame_rotation")
     repaired = prepared.stream
     coarse, frame, q_bs, offset = None, None, None, asked.offset_ns
     if ref is not None:

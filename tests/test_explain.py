@@ -315,3 +315,22 @@ def test_integrate_prints_the_estimated_offset(tmp_path: Path) -> None:
     res = CliRunner().invoke(cli, args, catch_exceptions=False)
     assert res.exit_code == 0, res.output
     assert "time offset: -50" in res.output
+
+
+@pytest.mark.parametrize(
+    ("args", "flag"),
+    [
+        (["--bias-drift", "5"], "--bias-drift 5: expected together with --bias fit"),
+        (["--time-offset", "auto", "--align", "none"], "--time-offset auto: expected a reference"),
+        (["--frame-rotation", "1,2,3"], "--frame-rotation: expected a reference"),
+        (["--frame-rotation", "sideways"], "--frame-rotation sideways: expected auto or ROLL,PITCH,YAW"),
+    ],
+)
+def test_explain_options_errors_name_their_flags(tmp_path: Path, args: list[str], flag: str) -> None:
+    path = tmp_path / "still.csv"
+    m = simulate.motion("euler-sine", duration_s=3.0)
+    write_log(path, simulate.to_stream(m, source=str(path)).replace(reference=None))
+    res = CliRunner().invoke(cli, ["compare", str(path), *args])
+    assert res.exit_code == 1, res.output
+    assert flag in res.output
+    assert res.output.count("\n") == 1
