@@ -47,6 +47,8 @@ MIN_CORRELATION = 0.3
 """A correlation peak below this says nothing about the offset."""
 MAX_JACOBIAN_ENTRIES = 20_000_000
 """Residuals × parameters of one fit at most (160 MB of float64)."""
+MAX_FIT_ROWS = 20_000
+"""Samples the error is measured at in one fit at most (evenly spread over the overlap)."""
 TRAIN_FRACTION = 0.7
 """Share of the overlap (in time) the out-of-sample fits see."""
 _FIT_MARGIN_NS = 50_000_000  # rows this close to the reference's ends stay covered while the offset moves
@@ -247,7 +249,7 @@ class Calibration:
 
     def bias_at(self, t_ns: IntArray) -> FloatArray:
         """b(t) ``(N, 3)`` rad/s."""
-        return _knot_weights(t_ns, self.knots_ns) @ self.bias_knots
+        return _knot_values(t_ns, self.knots_ns, self.bias_knots)
 
     def correct(self, stream: GyroStream) -> FloatArray:
         """The calibrated rates M⁻¹·(ω_m − b(t)) ``(N, 3)`` of ``stream``."""
@@ -286,19 +288,21 @@ class FitProblem:
     q0_wxyz: FloatArray | None = None
 
 
-def _knot_weights(t_ns: IntArray, knots_ns: IntArray) -> FloatArray:
-    """``(N, K)`` weights of a piecewise-linear function through the knots, linear beyond the ends."""
-    if knots_ns.size == 1:
-        return np.ones((t_ns.size, 1))
+def _knot_index(t_ns: IntArray, knots_ns: IntArray) -> tuple[IntArray, FloatArray]:
+    """The knot interval of each time and the fraction into it (below 0 or above 1 beyond the ends)."""
     t = (t_ns - knots_ns[0]).astype(np.float64)
     k = (knots_ns - knots_ns[0]).astype(np.float64)
     idx = np.clip(np.searchsorted(k, t, side="right") - 1, 0, k.size - 2)
-    u = (t - k[idx]) / (k[idx + 1] - k[idx])
-    w = np.zeros((t_ns.size, k.size))
-    ar = np.arange(t_ns.size)
-    w[ar, idx] = 1.0 - u
-    w[ar, idx + 1] = u
-    return w
+    return idx, (t - k[idx]) / (k[idx + 1] - k[idx])
+
+
+def _knot_values(t_ns: IntArray, knots_ns: IntArray, values: FloatArray) -> FloatArray:
+    """``(N, 3)`` the piecewise-linear function through ``values`` ``(K, 3)`` at the knots, linear beyond the ends."""
+    if knots_ns.size == 1:
+        return np.broadcast_to(values[0], (t_ns.size, 3)).copy()
+    idx, u = _knot_index(t_ns, knots_ns)
+    out: FloatArray = (1.0 - u)[:, None] * values[idx] + u[:, None] * values[idx + 1]
+    return out
 
 
 def _knots(t0_ns: int, t1_ns: int, drift_s: float | None) -> IntArray:
@@ -394,7 +398,8 @@ def _evaluate(theta: FloatArray, layout: _Layout, problem: FitProblem) -> _Eval:
     series = problem.reference if not np.any(q_bs[1:]) else rotate_reference(problem.reference, q_bs)
     ref = associate(series, stream.t_ns, offset, reference_gap_ns(problem.reference))
     q0 = problem.q0_wxyz if problem.q0_wxyz is not None else so3.quat_normalize(ref[0])
-    omega = (stream.omega_b - _knot_weights(stream.t_ns, layout.knots_ns) @ knots) @ np.linalg.inv(matrix).T
+    bias = _knot_values(stream.t_ns, layout.knots_ns if knots.shape[0] > 1 else layout.knots_ns[:1], knots)
+    omega = (stream.omega_b - bias) @ np.linalg.inv(matrix).T
     traj = integrate_segments(stream.replace(omega_b=omega), problem.parts, q0, ref, spec=problem.spec)
     rows = problem.rows
     r = so3.quat_log(so3.quat_multiply(so3.quat_conjugate(ref[rows]), traj.quat_wxyz[rows]))
@@ -414,7 +419,7 @@ def _rate_jacobian(ev: _Eval, layout: _Layout, problem: FitProblem) -> FloatArra
     h = np.diff(stream.t_ns).astype(np.float64) * 1e-9
     q_j = -np.einsum("nab,bc->nac", rot[:-1], np.linalg.inv(ev.matrix)) * h[:, None, None]  # (N-1, 3, 3)
     jac = np.zeros((rows.size, 3, n_b + n_m))
-    weights = _knot_weights(stream.t_ns[:-1], layout.knots_ns)
+    idx, u = _knot_index(stream.t_ns[:-1], layout.knots_ns) if k > 1 else (None, None)
     for part in problem.parts:
         a, b = int(part.start or 0), int(part.stop or len(stream))
         mine = np.flatnonzero((rows >= a) & (rows < b))
@@ -424,10 +429,11 @@ def _rate_jacobian(ev: _Eval, layout: _Layout, problem: FitProblem) -> FloatArra
         bucket = np.searchsorted(rows[mine], j + 1, side="left")
         if n_b:
             acc = np.zeros((mine.size + 1, k, 3, 3))
-            for col in range(k):
-                w = weights[j, col]
-                nz = w != 0.0
-                np.add.at(acc, (bucket[nz], col), w[nz, None, None] * q_j[j[nz]])
+            if idx is None or u is None:
+                np.add.at(acc[:, 0], bucket, q_j[j])
+            else:
+                np.add.at(acc, (bucket, idx[j]), (1.0 - u[j])[:, None, None] * q_j[j])
+                np.add.at(acc, (bucket, idx[j] + 1), u[j][:, None, None] * q_j[j])
             cum = np.cumsum(acc, axis=0)[: mine.size]
             jac[mine, :, :n_b] = np.einsum("qab,qiac->qbic", rot[rows[mine]], cum).reshape(mine.size, 3, n_b)
         if n_m:
@@ -567,6 +573,8 @@ def make_problem(
         ok &= drift_mask[start:]
     ok[0] = False
     rows = np.flatnonzero(ok)
+    if rows.size > MAX_FIT_ROWS:  # evenly thinned: the fit needs the error's shape, not every sample of it
+        rows = np.unique(rows[np.linspace(0, rows.size - 1, MAX_FIT_ROWS).astype(np.int64)])
     if rows.size < 4:
         raise ReferenceDataError(
             f"{reference.source}: expected 4 or more reference samples to fit a calibration model at, found {rows.size}"
