@@ -192,7 +192,14 @@ def rotate_reference(ref: OrientationSeries, q_bs: FloatArray) -> OrientationSer
     return replace(ref, quat_wxyz=so3.quat_normalize(so3.quat_multiply(ref.quat_wxyz, q_bs)))
 
 
-def frame_info(mode: str, q_bs: FloatArray, **extra: object) -> FrameRotationInfo:
+def frame_info(
+    mode: str,
+    q_bs: FloatArray,
+    *,
+    rate_fit_rpy_deg: tuple[float, float, float] | None = None,
+    rate_pairs: int | None = None,
+    standard_error_deg: tuple[float, float, float] | None = None,
+) -> FrameRotationInfo:
     """The report's ``frame_rotation`` block of q_bs (degrees ZYX and the quaternion)."""
     q = so3.quat_canonical(so3.quat_normalize(q_bs))
     rpy = np.degrees(so3.quat_to_euler_zyx(q))
@@ -200,7 +207,9 @@ def frame_info(mode: str, q_bs: FloatArray, **extra: object) -> FrameRotationInf
         mode=mode,
         rpy_deg=(float(rpy[0]), float(rpy[1]), float(rpy[2])),
         quat_wxyz=(float(q[0]), float(q[1]), float(q[2]), float(q[3])),
-        **extra,  # type: ignore[arg-type]
+        rate_fit_rpy_deg=rate_fit_rpy_deg,
+        rate_pairs=rate_pairs,
+        standard_error_deg=standard_error_deg,
     )
 
 
@@ -640,6 +649,7 @@ def fit_model(
         for (name, unit), v, e in zip(layout.names(), values, se, strict=True)
     )
     err = np.degrees(np.linalg.norm(sol.evaluation.residual, axis=1))
+    rot_se = np.degrees(se[first + int(offset) : first + int(offset) + 3])
     return FitResult(
         calibration=cal,
         parameters=params,
@@ -648,9 +658,7 @@ def fit_model(
         samples=int(rows.size),
         iterations=sol.iterations,
         offset_se_ns=float(se[first] * 1e9) if offset else None,
-        rotation_se_deg=tuple(float(v) for v in np.degrees(se[first + int(offset) : first + int(offset) + 3]))  # type: ignore[arg-type]
-        if rotation
-        else None,
+        rotation_se_deg=(float(rot_se[0]), float(rot_se[1]), float(rot_se[2])) if rotation else None,
         residual_deg=err,
     )
 

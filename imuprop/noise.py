@@ -241,7 +241,7 @@ def characterise(stream: GyroStream) -> NoiseResult:
             f"{stream.source}: noise: expected rates that vary from sample to sample over 3 or more τ, "
             f"found {tau.size} τ and {'no ' if not np.any(adev_all > 0) else ''}noise"
         )
-    axes = tuple(_fit_axis(tau, adev_all[i], np.asarray(counts[i], dtype=np.float64)) for i in range(3))
+    x, y, z = (_fit_axis(tau, adev_all[i], np.asarray(counts[i], dtype=np.float64)) for i in range(3))
     return NoiseResult(
         source=stream.source,
         samples=len(stream),
@@ -250,7 +250,7 @@ def characterise(stream: GyroStream) -> NoiseResult:
         t0_ns=int(stream.t_ns[0]),
         tau_s=tau,
         adev_rad_s=adev_all,
-        axes=axes,  # type: ignore[arg-type]
+        axes=(x, y, z),
         warnings=tuple(_warnings(stream, duration, dt)),
     )
 
