@@ -115,9 +115,11 @@ def coarse_time_offset(
     n_lag = max_offset_ns // dt_ns
     lags = np.arange(-n_lag, n_lag + 1) * dt_ns
     corr = np.full(lags.size, -np.inf)
+    # A lag counts when it keeps at least half the overlap there is without one.
+    enough = max(8, int(np.count_nonzero((t_g >= t_r[0]) & (t_g <= t_r[-1]))) // 2)
     for i, lag in enumerate(lags):
         inside = (t_g >= t_r[0] + lag) & (t_g <= t_r[-1] + lag)
-        if np.count_nonzero(inside) >= max(8, len(work) // 4):
+        if np.count_nonzero(inside) >= enough:
             corr[i] = _correlation(gyro[inside], np.interp(t_g[inside], t_r + lag, mag))
     if not np.any(np.isfinite(corr)):
         raise ReferenceDataError(

@@ -334,3 +334,13 @@ def test_explain_options_errors_name_their_flags(tmp_path: Path, args: list[str]
     assert res.exit_code == 1, res.output
     assert flag in res.output
     assert res.output.count("\n") == 1
+
+
+def test_time_offset_auto_with_a_reference_over_part_of_the_log() -> None:
+    m, stream = _sim(40.0, time_offset_s=0.03)
+    assert m.reference_wxyz is not None
+    part = slice(2000, 4000)  # 10 s of the 40 s
+    ref = OrientationSeries(m.t_ns[part], m.reference_wxyz[part], source="part")
+    report = run(stream, reference=ref, bias="fit", time_offset_ns="auto").report
+    assert report.reference is not None
+    assert abs(report.reference.time_offset_ns - 30e6) < 0.5e6
