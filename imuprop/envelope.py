@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from imuprop.errors import ConfigError, InputError
-from imuprop.model import EnvelopeInfo, NoiseModel, RunResult
+from imuprop.model import EnvelopeInfo, NoiseModel, PredictedDrift, RunResult
 
 FloatArray = NDArray[np.float64]
 
@@ -85,6 +85,12 @@ def sigma_deg(noise: NoiseModel, t_s: ArrayLike) -> FloatArray:
     return out
 
 
+def predicted_drift(noise: NoiseModel, t_ns: NDArray[np.int64]) -> PredictedDrift:
+    """The 3σ envelope at every stamp of a run ``t_ns`` ``(N,)``, from its first sample on."""
+    t_s = (t_ns - t_ns[0]).astype(np.float64) * 1e-9
+    return PredictedDrift(t_ns, 3.0 * sigma_deg(noise, t_s))
+
+
 def envelope(noise: NoiseModel, run: RunResult) -> EnvelopeInfo | None:
     """The envelope over ``run``'s drift span and where its final error lies; ``None`` without drift figures."""
     if run.drift is None or run.drift.against != "reference":
@@ -103,4 +109,4 @@ def envelope(noise: NoiseModel, run: RunResult) -> EnvelopeInfo | None:
     return EnvelopeInfo(noise, d.duration_s, s1, 3 * s1, run.label, d.final_deg, verdict, statement)
 
 
-__all__ = ["FLICKER_FLOOR", "envelope", "load_noise", "noise_model", "sigma_deg"]
+__all__ = ["FLICKER_FLOOR", "envelope", "load_noise", "noise_model", "predicted_drift", "sigma_deg"]

@@ -535,11 +535,25 @@ class Drift:
 
 
 @dataclass(frozen=True)
+class PredictedDrift:
+    """The orientation error a noise model predicts over a run: ``bound_deg`` ``(N,)`` (3σ) at ``t_ns`` ``(N,)``."""
+
+    t_ns: IntArray
+    bound_deg: FloatArray
+
+    def __post_init__(self) -> None:
+        t_ns = as_time_ns(self.t_ns, "predicted drift t_ns")
+        object.__setattr__(self, "t_ns", t_ns)
+        object.__setattr__(self, "bound_deg", as_float_array(self.bound_deg, None, "predicted drift", t_ns.size))
+
+
+@dataclass(frozen=True)
 class RunResult:
     """One entry of ``runs``: a trajectory summarised.
 
     ``yardstick`` marks the run the others were measured against when there is
-    no reference.
+    no reference. ``predicted_drift`` is the noise envelope over the run (with
+    a noise model), for figures; the JSON carries the ``envelope`` block instead.
     """
 
     method: str
@@ -552,6 +566,7 @@ class RunResult:
     max_orthogonality_error: float | None = None
     events: tuple[Event, ...] = ()
     yardstick: bool = False
+    predicted_drift: PredictedDrift | None = None
 
     @property
     def label(self) -> str:

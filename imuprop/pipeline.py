@@ -351,11 +351,20 @@ def _runs(
     bias_rad_s = np.array(ex.bias.rad_s, dtype=np.float64)
     trajectories = [_integrate(ex, spec, **opts) for spec in specs]
     scoring = metrics.score(trajectories, alignment.reference_wxyz, alignment.drift_mask)
-    env = None if noise is None else noise_envelope.envelope(noise, scoring.runs[0].result)
+    env = None
+    if noise is not None:
+        scoring = replace(scoring, runs=tuple(_with_envelope(o, noise) for o in scoring.runs))
+        env = noise_envelope.envelope(noise, scoring.runs[0].result)
     built = report.build(stream, prepared, alignment, ex.bias, scoring, calibration=ex.info, envelope=env)
     return PipelineResult(
         alignment.work, scoring.runs, ref, alignment.reference_wxyz, bias_rad_s, built, alignment.drift_mask
     )
+
+
+def _with_envelope(out: RunOutput, noise: NoiseModel) -> RunOutput:
+    """The run with the noise envelope over its samples (``RunResult.predicted_drift``, drawn by the figures)."""
+    predicted = noise_envelope.predicted_drift(noise, out.trajectory.t_ns)
+    return replace(out, result=replace(out.result, predicted_drift=predicted))
 
 
 def _integrate(

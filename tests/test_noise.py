@@ -130,3 +130,21 @@ def test_compare_sets_the_drift_against_the_envelope_of_a_noise_file(tmp_path: P
     assert "envelope" in res.output
     both = CliRunner().invoke(cli, [*args, "--arw", "1e-3"])
     assert both.exit_code == 2
+
+
+def test_each_run_carries_the_envelope_for_the_figures() -> None:
+    from imuprop.writers.plots import predicted_envelope
+
+    m = simulate.motion("euler-sine", duration_s=10.0, arw_rad_sqrt_s=1e-3, seed=2)
+    result = run(simulate.to_stream(m), runs="quat,euler", noise=noise_model(arw=1e-3))
+    for out in result.runs:
+        shaded = predicted_envelope(out)
+        assert shaded is not None
+        t_ns, bound = shaded
+        np.testing.assert_array_equal(t_ns, out.trajectory.t_ns)
+        assert bound[0] == 0.0
+        t_end = (t_ns[-1] - t_ns[0]) * 1e-9
+        assert bound[-1] == pytest.approx(3 * np.degrees(1e-3 * math.sqrt(3 * t_end)))
+    assert result.report.envelope is not None
+    assert result.report.envelope.sigma3_deg == pytest.approx(bound[-1], rel=1e-6)
+    assert "predicted_drift" not in json.dumps(result.report.to_dict())
