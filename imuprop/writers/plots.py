@@ -65,6 +65,11 @@ def predicted_envelope(out: RunOutput) -> tuple[NDArray[np.int64], NDArray[np.fl
     return np.asarray(predicted.t_ns, dtype=np.int64), np.asarray(predicted.bound_deg, dtype=np.float64)
 
 
+def _width(i: int, n: int) -> float:
+    """Line width of run ``i`` of ``n``: each wider than those drawn after it, so runs that agree all show."""
+    return 1.2 + 1.3 * (n - 1 - i)
+
+
 def _shade_events(ax: Axes, result: PipelineResult, t0_ns: int) -> None:
     for k, event in enumerate(result.report.events):
         t0, t1 = (event.t0_ns - t0_ns) * 1e-9, (event.t1_ns - t0_ns) * 1e-9
@@ -80,7 +85,8 @@ def _drift(ax: Axes, result: PipelineResult, t0_ns: int) -> None:
             continue
         color, t = hex_color(run_color(i)), _seconds(out.trajectory.t_ns, t0_ns)
         label = out.trajectory.label
-        ax.plot(t, out.error_deg, color=color, label=label, gid=f"drift/{label}")
+        width = _width(i, len(result.runs))
+        ax.plot(t, out.error_deg, color=color, lw=width, label=label, gid=f"drift/{label}")
         if out.error is not None:
             ax.plot(t, np.degrees(out.error.tilt_rad), color=color, ls="--", gid=f"tilt/{label}")
             ax.plot(t, np.degrees(out.error.heading_rad), color=color, ls=":", gid=f"heading/{label}")
@@ -104,14 +110,18 @@ def _euler(axes: list[Axes], result: PipelineResult, t0_ns: int) -> None:
         (o.trajectory.label, hex_color(run_color(i)), o.trajectory.t_ns, np.degrees(euler_rpy_rad(o.trajectory)))
         for i, o in enumerate(result.runs)
     ]
+    widths = [_width(i, len(series)) for i in range(len(series))]
     if result.reference_wxyz is not None:
         ok = np.isfinite(result.reference_wxyz).all(axis=1)
         rpy = np.degrees(so3.quat_to_euler_zyx(so3.quat_normalize(result.reference_wxyz[ok])))
+        # Under the runs, wide and faint: a run that follows it stays visible on top.
         series.append(("reference", hex_color(REFERENCE_ON_LIGHT), result.stream.t_ns[ok], rpy))
+        widths.append(max(widths, default=1.0) + 3.0)
     for k, (ax, angle) in enumerate(zip(axes, _ANGLES, strict=True)):
-        for label, color, t_ns, rpy_deg in series:
+        for j, (label, color, t_ns, rpy_deg) in enumerate(series):
             t, values = break_wraps(t_ns, rpy_deg[:, k])
-            ax.plot(_seconds(t, t0_ns), values, color=color, label=label, gid=f"{angle}/{label}")
+            faint = {"alpha": 0.3, "zorder": 1} if label == "reference" else {"zorder": 2 + j}
+            ax.plot(_seconds(t, t0_ns), values, color=color, lw=widths[j], label=label, gid=f"{angle}/{label}", **faint)
         ax.set_title(f"{angle} (ZYX)")
         ax.set_xlabel("time (s)")
         ax.set_ylabel(f"{angle} (deg)")
