@@ -17,6 +17,7 @@ from imuprop.simulate.motions import (
     SimulatedMotion,
     delta_angles,
     motion,
+    sensor_matrix,
     time_warp,
     to_stream,
 )
@@ -28,6 +29,7 @@ __all__ = [
     "SimulatedMotion",
     "delta_angles",
     "motion",
+    "sensor_matrix",
     "time_warp",
     "to_stream",
 ]
