@@ -767,27 +767,21 @@ def noise(
 ) -> None:
     """Noise of a still LOG: Allan deviation per axis, angle random walk, bias instability, rate random walk."""
     from imuprop import noise as noise_stage
-    from imuprop.outputs import check_output
     from imuprop.quality import prepare
 
-    for out, suffix, option in (
-        (json_path, ".json", "--json"),
-        (csv_path, ".csv", "--csv"),
-        (png_path, ".png", "--png"),
-    ):
-        if out:
-            check_output(out, suffixes=(suffix,), inputs=(log,), option=option)
+    wanted = [(json_path, (".json",), "--json"), (csv_path, (".csv",), "--csv"), (png_path, (".png",), "--png")]
+    check_outputs([(out, suffixes, option) for out, suffixes, option in wanted if out], inputs=(log,))
     stream = prepare(_read(log, kw), _policy(kw)).stream
     result = noise_stage.characterise(noise_stage.select_interval(stream, interval))
     for line in noise_stage.summary_lines(result):
-        click.echo(line)
+        _out(line)
     for out, write in (
         (json_path, noise_stage.write_json),
         (csv_path, noise_stage.write_csv),
         (png_path, noise_stage.write_png),
     ):
         if out:
-            click.echo(f"wrote {write(out, result)}", err=True)
+            _out(f"wrote {write(out, result)}", err=True)
 
 
 @cli.command(cls=SimulateCommand)

@@ -30,8 +30,9 @@ from numpy.typing import NDArray
 
 from imuprop.bias import still_mask
 from imuprop.envelope import FLICKER_FLOOR
-from imuprop.errors import ConfigError, InputError, OutputError
+from imuprop.errors import ConfigError, InputError
 from imuprop.model import GyroStream
+from imuprop.outputs import atomic_path, atomic_write_text
 from imuprop.quality import take
 
 FloatArray = NDArray[np.float64]
@@ -300,19 +301,15 @@ def write_png(path: str | Path, result: NoiseResult) -> Path:
     ax.legend()
     fig.tight_layout()
     try:
-        fig.savefig(p)
-    except OSError as exc:
-        raise OutputError(f"{p}: cannot write the plot: {exc.strerror or exc}") from None
+        with atomic_path(p) as tmp:
+            fig.savefig(tmp, format="png")
     finally:
         plt.close(fig)
     return p
 
 
 def _write(path: Path, text: str) -> None:
-    try:
-        path.write_text(text, encoding="utf-8")
-    except OSError as exc:
-        raise OutputError(f"{path}: cannot write: {exc.strerror or exc}") from None
+    atomic_write_text(path, text)
 
 
 def summary_lines(result: NoiseResult) -> list[str]:

@@ -58,6 +58,9 @@ OUTPUT_OPTIONS: dict[str, Callable[[Path, Path], list[str | Path]]] = {
     "compare --plot": lambda log, out: ["compare", log, "--plot", out.with_suffix(".svg")],
     "integrate --reference-out": lambda log, out: ["integrate", log, "--reference-out", out.with_suffix(".tum")],
     "compare --reference-out": lambda log, out: ["compare", log, "--reference-out", out.with_suffix(".csv")],
+    "noise --json": lambda log, out: ["noise", log, "--json", out.with_suffix(".json")],
+    "noise --csv": lambda log, out: ["noise", log, "--csv", out.with_suffix(".csv")],
+    "noise --png": lambda log, out: ["noise", log, "--png", out.with_suffix(".png")],
 }
 
 

@@ -358,6 +358,14 @@ def _timestamps(n: int, rate_hz: float, jitter: float, t0_ns: int, rng: np.rando
     return out
 
 
+def _check_t0(name: str, t0_ns: Any, duration_s: float) -> None:
+    """Refuse a first stamp from which the log's stamps would not fit int64 nanoseconds."""
+    if not -(2**62) <= t0_ns <= 2**62:
+        raise ConfigError(f"simulate {name}: expected |t0_ns| <= 2^62 so stamps fit int64, found {t0_ns}")
+    if abs(t0_ns) + duration_s * 1e9 * 2 >= 2**63:
+        raise ConfigError(f"simulate {name}: t0_ns + {duration_s:g} s does not fit int64 nanoseconds; expected less")
+
+
 def _check_common(name: str, p: dict[str, Any], rate_hz: float, duration_s: float) -> None:
     """Range checks of the common parameters; fills in the default ``ramp_s``.
 
@@ -381,10 +389,7 @@ def _check_common(name: str, p: dict[str, Any], rate_hz: float, duration_s: floa
             raise ConfigError(f"simulate {name}: expected {key} >= 0, found {p[key]}")
     if p["seed"] < 0:
         raise ConfigError(f"simulate {name}: expected a seed >= 0, found {p['seed']}")
-    if not -(2**62) <= p["t0_ns"] <= 2**62:
-        raise ConfigError(f"simulate {name}: expected |t0_ns| <= 2^62 so stamps fit int64, found {p['t0_ns']}")
-    if abs(p["t0_ns"]) + duration_s * 1e9 * 2 >= 2**63:
-        raise ConfigError(f"simulate {name}: t0_ns + {duration_s:g} s does not fit int64 nanoseconds; expected less")
+    _check_t0(name, p["t0_ns"], duration_s)
     jitter = float(p["jitter"])
     if not 0.0 <= jitter < 1.0:
         raise ConfigError(f"simulate {name}: expected 0 <= jitter < 1, found {jitter}")
