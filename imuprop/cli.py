@@ -6,6 +6,7 @@ stderr, no traceback); 2 bad usage (click's own).
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import re
@@ -40,6 +41,7 @@ from imuprop.options import (
     default_omega,
     default_solver,
 )
+from imuprop.outputs import atomic_write_text, check_outputs
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -104,6 +106,11 @@ class ImuPropCommand(click.Command):
             return super().invoke(ctx)
         except ImuPropError as exc:
             raise _cli_error(exc) from None
+        except MemoryError as exc:  # past the readers (which name their file): the run over the log
+            needed = " ".join(str(exc).split()) or "an allocation of unknown size failed"
+            raise click.ClickException(
+                f"{ctx.params.get('log', 'imuprop')}: ran out of memory processing it: {needed}"
+            ) from None
 
 
 class ImuPropGroup(click.Group):
@@ -157,6 +164,27 @@ def _named(**aliases: str) -> Iterator[None]:
         yield
     except ImuPropError as exc:
         raise _cli_error(exc, aliases) from None
+
+
+def _stream_failure(exc: OSError, err: bool) -> click.ClickException:
+    """A failed write to stdout or stderr as one line; a closed pipe stops further writes to it."""
+    name = "stderr" if err else "stdout"
+    if exc.errno == errno.EPIPE:
+        why = "the reading end of the pipe was closed (broken pipe)"
+        setattr(sys, name, open(os.devnull, "w", encoding="utf-8"))  # noqa: SIM115 - kept for the process's life
+    elif exc.errno == errno.ENOSPC:
+        why = "no space left on the device"
+    else:
+        why = exc.strerror or str(exc)
+    return click.ClickException(f"{name}: cannot write the output: {why}; it is incomplete")
+
+
+def _out(text: str, *, nl: bool = True, err: bool = False) -> None:
+    """``click.echo``, a full disk or a closed pipe being a one-line error rather than a traceback."""
+    try:
+        click.echo(text, nl=nl, err=err)
+    except OSError as exc:
+        raise _stream_failure(exc, err) from None
 
 
 def _choice(enum: type[StrEnum]) -> click.Choice[str]:
@@ -499,29 +527,29 @@ def integrate(
 
     if not outputs and not report_path and not reference_out:
         raise click.UsageError("expected at least one -o OUT, --report FILE.json or --reference-out FILE.tum")
-    for out in (*outputs, *([report_path] if report_path and report_path != "-" else [])):
-        writers.check_output(out, inputs=(log, kw.get("reference")))
-    _check_reference_out(reference_out, log, kw)
+    wanted = [(out, tuple(writers.WRITERS), "--output") for out in outputs]
+    if report_path and report_path != "-":
+        wanted.append((report_path, (".json",), "--report"))
+    _check_outputs(wanted, reference_out, log, kw)
     result = _pipeline(log, kw, [_run_spec(kw)])
     _write_reference_out(reference_out, result)
     for out in outputs:
         for path in writers.write(out, result):
-            click.echo(f"wrote {path}", err=True)
+            _out(f"wrote {path}", err=True)
     if report_path:
         _write_report(report_path, result)
     from imuprop.textreport import format_integrate
 
-    click.echo(spell_flags(format_integrate(result), _flags(_REFERENCE_FLAGS)), err=report_path == "-")
+    _out(spell_flags(format_integrate(result), _flags(_REFERENCE_FLAGS)), err=report_path == "-")
 
 
-def _check_reference_out(reference_out: str | None, log: str, kw: dict[str, Any]) -> None:
-    from imuprop import writers
+def _check_outputs(wanted: list[Any], reference_out: str | None, log: str, kw: dict[str, Any]) -> None:
+    """Every output of the command, ``--reference-out`` too, checked at once against the inputs and each other."""
     from imuprop.writers.associated import SUFFIXES
 
     if reference_out:
-        writers.check_output(
-            reference_out, inputs=(log, kw.get("reference")), suffixes=SUFFIXES, option="--reference-out"
-        )
+        wanted = [*wanted, (reference_out, SUFFIXES, "--reference-out")]
+    check_outputs(wanted, inputs=(log, kw.get("reference")))
 
 
 def _write_reference_out(reference_out: str | None, result: Any) -> None:
@@ -529,7 +557,7 @@ def _write_reference_out(reference_out: str | None, result: Any) -> None:
     from imuprop import writers
 
     if reference_out:
-        click.echo(f"wrote {writers.write_reference(reference_out, result)}", err=True)
+        _out(f"wrote {writers.write_reference(reference_out, result)}", err=True)
 
 
 def _write_report(report_path: str, result: Any) -> None:
@@ -537,10 +565,10 @@ def _write_report(report_path: str, result: Any) -> None:
     from imuprop.writers.report import dumps
 
     if report_path == "-":
-        click.echo(dumps(result.report), nl=False)
+        _out(dumps(result.report), nl=False)
     else:
         writers.write(report_path, result)
-        click.echo(f"wrote {report_path}", err=True)
+        _out(f"wrote {report_path}", err=True)
 
 
 @cli.command()
@@ -594,27 +622,24 @@ def compare(
         raise click.UsageError(
             "compare takes --runs METHOD/SOLVER/OMEGA,…; --method, --solver and --omega are for integrate"
         )
-    for out, suffixes, option in (
-        (report_path, (".json",), "--report"),
-        (rrd_path, (".rrd",), "--rrd"),
-        (plot_path, (".png", ".pdf", ".svg"), "--plot"),
-    ):
+    plots = (".png", ".pdf", ".svg")
+    outs = ((report_path, (".json",), "--report"), (rrd_path, (".rrd",), "--rrd"), (plot_path, plots, "--plot"))
+    for out, suffixes, option in outs:
         if out and out != "-" and not out.lower().endswith(suffixes):
             raise click.BadParameter(f"expected a {' or '.join(suffixes)} file, found {out!r}", param_hint=option)
-    for out in (report_path, rrd_path, plot_path):
-        if out and out != "-":
-            writers.check_output(out, inputs=(log, kw.get("reference")))
-    _check_reference_out(reference_out, log, kw)
+    _check_outputs(
+        [(out, suffixes, option) for out, suffixes, option in outs if out and out != "-"], reference_out, log, kw
+    )
     specs = list(parse_runs(runs))
     result = _pipeline(log, kw, specs)
     _write_reference_out(reference_out, result)
-    click.echo(spell_flags(format_compare(result.report), _flags(_REFERENCE_FLAGS)), err=report_path == "-")
+    _out(spell_flags(format_compare(result.report), _flags(_REFERENCE_FLAGS)), err=report_path == "-")
     if report_path:
         _write_report(report_path, result)
     for out in (rrd_path, plot_path):
         if out:
             for path in writers.write(out, result):
-                click.echo(f"wrote {path}", err=True)
+                _out(f"wrote {path}", err=True)
 
 
 @cli.command()
@@ -668,7 +693,7 @@ def view(log: str, runs: str | None, **kw: Any) -> None:
     save_to = Path(save_path) if save_path else None
     screenshot = Path(screenshot_path) if screenshot_path else None
     with _named(save_to="--save", screenshot="--screenshot"):
-        rerun_view.check_view_outputs(save_to, screenshot, spawn_viewer=spawn)
+        rerun_view.check_view_outputs(save_to, screenshot, spawn_viewer=spawn, inputs=(log, kw.get("reference")))
     if runs is None and any(kw.get(k) for k in ("method", "solver", "omega")):
         specs = [_run_spec(kw)]
     else:
@@ -679,7 +704,7 @@ def view(log: str, runs: str | None, **kw: Any) -> None:
             result, save_to=save_to, spawn_viewer=spawn, screenshot=screenshot, at_s=at_s, max_transforms=max_transforms
         )
     for line in outcome.messages:
-        click.echo(line, err=True)
+        _out(line, err=True)
 
 
 @cli.command()
@@ -697,12 +722,11 @@ def view(log: str, runs: str | None, **kw: Any) -> None:
 @read_options
 def info(log: str, json_path: str | None, gap_factor: float | None, full_scale_rad_s: float | None, **kw: Any) -> None:
     """What is in LOG: topics, types and counts; for each IMU stream its rate, gaps and |ω| range."""
-    from imuprop import writers
     from imuprop.info import build_info, render
     from imuprop.writers.report import json_safe
 
     if json_path and json_path != "-":
-        writers.check_output(json_path, inputs=(log,), suffixes=(".json",), option="--json")
+        check_outputs([(json_path, (".json",), "--json")], inputs=(log,))
     options = {k: v for k, v in kw.items() if v is not None and k not in ("topic", "time_source")}
     found = build_info(
         log,
@@ -714,16 +738,13 @@ def info(log: str, json_path: str | None, gap_factor: float | None, full_scale_r
         **options,
     )
     if json_path is None:
-        click.echo(render(found), nl=False)
+        _out(render(found), nl=False)
         return
     text = json.dumps(json_safe(found), indent=2, allow_nan=False) + "\n"
     if json_path == "-":
-        click.echo(text, nl=False)
+        _out(text, nl=False)
         return
-    try:
-        Path(json_path).write_text(text, encoding="utf-8")
-    except OSError as exc:
-        raise click.ClickException(f"{json_path}: cannot write the JSON: {exc.strerror or exc}") from None
+    atomic_write_text(json_path, text)
 
 
 @cli.command()
@@ -746,27 +767,21 @@ def noise(
 ) -> None:
     """Noise of a still LOG: Allan deviation per axis, angle random walk, bias instability, rate random walk."""
     from imuprop import noise as noise_stage
-    from imuprop.outputs import check_output
     from imuprop.quality import prepare
 
-    for out, suffix, option in (
-        (json_path, ".json", "--json"),
-        (csv_path, ".csv", "--csv"),
-        (png_path, ".png", "--png"),
-    ):
-        if out:
-            check_output(out, suffixes=(suffix,), inputs=(log,), option=option)
+    wanted = [(json_path, (".json",), "--json"), (csv_path, (".csv",), "--csv"), (png_path, (".png",), "--png")]
+    check_outputs([(out, suffixes, option) for out, suffixes, option in wanted if out], inputs=(log,))
     stream = prepare(_read(log, kw), _policy(kw)).stream
     result = noise_stage.characterise(noise_stage.select_interval(stream, interval))
     for line in noise_stage.summary_lines(result):
-        click.echo(line)
+        _out(line)
     for out, write in (
         (json_path, noise_stage.write_json),
         (csv_path, noise_stage.write_csv),
         (png_path, noise_stage.write_png),
     ):
         if out:
-            click.echo(f"wrote {write(out, result)}", err=True)
+            _out(f"wrote {write(out, result)}", err=True)
 
 
 @cli.command(cls=SimulateCommand)
@@ -822,12 +837,28 @@ def simulate(
             f"writes CSV logs only (Imu messages hold rates), not {output!r}", param_hint="--delta-angle"
         )
     path = write_log(output, sim.to_stream(m, source=output, increments=delta_angle), storage=storage or "sqlite3")
-    click.echo(f"wrote {path}: {motion}, {len(m)} samples at {rate_hz:g} Hz, {duration_s:g} s")
+    _out(f"wrote {path}: {motion}, {len(m)} samples at {rate_hz:g} Hz, {duration_s:g} s")
+
+
+def _terminate(signum: int, _frame: Any) -> None:
+    # A SIGTERM unwinds like an interrupt, so an output half written is removed and the old one stays.
+    raise SystemExit(128 + signum)
 
 
 def main() -> None:
     """Console-script entry point."""
-    cli(prog_name="imuprop")
+    import signal
+
+    signal.signal(signal.SIGTERM, _terminate)
+    try:
+        cli(prog_name="imuprop")
+    finally:
+        try:
+            sys.stdout.flush()
+        except OSError as exc:  # what was still buffered when the command ended
+            sys.stdout = open(os.devnull, "w", encoding="utf-8")  # noqa: SIM115
+            click.echo(f"Error: {_stream_failure(exc, err=False).message}", err=True)
+            raise SystemExit(1) from None
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -139,6 +139,20 @@ class DamageData(Common, total=False):
     listed: int
     read: int
     duration_ms: int
+    zero_bytes: int
+    file_size: int
+
+
+class SkippedData(Common, total=False):
+    """``skipped``: records on connections or channels that nothing in the file defines.
+
+    ``ids`` maps each such id (as text) to its records (``None`` when the file
+    does not say); ``count`` is their sum when every id's is known.
+    """
+
+    log_t0_ns: int | None
+    log_t1_ns: int | None
+    ids: dict[str, int | None]
 
 
 class _Carries(Protocol):
@@ -164,6 +178,8 @@ def payload(event: _Carries, kind: Literal["saturation"]) -> SaturationData: ...
 def payload(event: _Carries, kind: Literal["gimbal_lock"]) -> GimbalData: ...
 @overload
 def payload(event: _Carries, kind: Literal["truncated", "corrupt", "listing", "dropout"]) -> DamageData: ...
+@overload
+def payload(event: _Carries, kind: Literal["skipped"]) -> SkippedData: ...
 @overload
 def payload(event: _Carries, kind: None = None) -> Common: ...
 def payload(event: _Carries, kind: str | None = None) -> Mapping[str, Any]:
@@ -197,5 +213,6 @@ __all__ = [
     "ImplausibleData",
     "NonfiniteData",
     "SaturationData",
+    "SkippedData",
     "payload",
 ]

@@ -28,6 +28,7 @@ TYPED: Mapping[str, Any] = {
     "corrupt": eventdata.DamageData,
     "listing": eventdata.DamageData,
     "dropout": eventdata.DamageData,
+    "skipped": eventdata.SkippedData,
 }
 
 

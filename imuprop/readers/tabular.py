@@ -36,9 +36,8 @@ import re
 from collections.abc import Sequence
 from contextlib import nullcontext
 from dataclasses import dataclass
-from decimal import Decimal, InvalidOperation
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 from numpy.typing import NDArray
@@ -46,13 +45,14 @@ from numpy.typing import NDArray
 from imuprop.errors import ConfigError, InputError, UnitsError
 from imuprop.model import Event, GyroStream, OrientationSeries, mean_rates
 from imuprop.readers import ReadOptions, compressed
+from imuprop.readers.lines import MAX_CELL_CHARS, MAX_LINE_BYTES, first_problem
+from imuprop.readers.stamps import parse_time_ns
 
 StrArray = NDArray[np.str_]
 
 _SNIFF_BYTES = 65536
 _G = 9.80665  # standard gravity, m/s² per g
 
-TIME_SCALE_DIGITS = {"s": 9, "ms": 6, "us": 3, "ns": 0}
 GYRO_TO_RAD_S = {"rad/s": 1.0, "deg/s": float(np.pi / 180.0)}
 DELTA_TO_RAD = {"rad": 1.0, "deg": float(np.pi / 180.0)}
 
@@ -229,6 +229,11 @@ def read_header(path: Path, delimiter: str | None = None, skip_rows: int = 0) ->
         first = content[k + 1]
         if delimiter is None:
             sep = _detect_delimiter(nxt)
+    if first == len(lines) - 1 and len(text.encode("utf-8")) >= _SNIFF_BYTES - 4:
+        raise InputError(
+            f"{path}: line {first + 1}: expected the header line within the first {_SNIFF_BYTES} bytes, "
+            "found it longer (a table this wide is not supported)"
+        )
     cells = _trailing_field(_split(lines[first], sep), lines, content, first, sep)
     has_header = not all(_is_number(c) for c in cells if c)
     if has_header:
@@ -335,10 +340,14 @@ def _read_lines(path: Path) -> list[str]:
 
 def _load_columns_arrow(header: TableHeader, indices: Sequence[int]) -> tuple[list[StrArray], list[str]]:
     """The chosen columns by pyarrow, and the text of rows with the wrong field count (comments skipped)."""
+    import sys
+
     import pyarrow as pa
+    import pyarrow.compute as pc
     from pyarrow import csv as pa_csv
 
     bad: list[str] = []
+    unraisable: list[object] = []
 
     def invalid_row(row: Any) -> str:
         text = str(row.text)
@@ -348,13 +357,16 @@ def _load_columns_arrow(header: TableHeader, indices: Sequence[int]) -> tuple[li
 
     names = [f"c{i}" for i in range(len(header.columns))]
     wanted = list(dict.fromkeys(names[i] for i in indices))
+    hook, sys.unraisablehook = sys.unraisablehook, unraisable.append  # pyarrow's row callback fails on non-UTF-8
     try:
         # pyarrow reads a plain file itself, a compressed one from the decompressing stream.
         plain = compressed.compression(header.path) is None
         with nullcontext(header.path) if plain else compressed.opened(header.path) as source:
             table = pa_csv.read_csv(
                 source,
-                read_options=pa_csv.ReadOptions(skip_rows=header.data_line, column_names=names, block_size=1 << 22),
+                read_options=pa_csv.ReadOptions(
+                    skip_rows=header.data_line, column_names=names, block_size=MAX_LINE_BYTES
+                ),
                 parse_options=pa_csv.ParseOptions(
                     delimiter=header.delimiter or ",", ignore_empty_lines=True, invalid_row_handler=invalid_row
                 ),
@@ -366,14 +378,34 @@ def _load_columns_arrow(header: TableHeader, indices: Sequence[int]) -> tuple[li
                 ),
             )
     except pa.ArrowInvalid as exc:
-        msg = str(exc).splitlines()[0]
-        if "UTF8" in msg or "utf8" in msg.lower():
-            raise InputError(f"{header.path}: expected UTF-8 text, found invalid bytes ({msg})") from None
-        raise InputError(f"{header.path}: expected {len(names)} fields per row as in the header, {msg}") from None
+        _refuse_table(header, indices, str(exc))
+    except pa.ArrowException as exc:  # not the table's fault: no memory, no thread to parse with
+        raise MemoryError(f"reading the table: {' '.join(str(exc).split())}") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(f"{header.path}: cannot read the table: {exc}") from None
-    by_name = {name: np.char.strip(table.column(name).to_numpy(zero_copy_only=False).astype(str)) for name in wanted}
+    finally:
+        sys.unraisablehook = hook
+    longest = max((pc.max(pc.utf8_length(table.column(n))).as_py() or 0 for n in wanted), default=0)
+    if unraisable or longest > MAX_CELL_CHARS:
+        _refuse_table(header, indices, "undecodable bytes" if unraisable else "an overlong cell")
+    try:
+        by_name = {n: np.char.strip(table.column(n).to_numpy(zero_copy_only=False).astype(str)) for n in wanted}
+    except pa.ArrowException as exc:  # valid text that cannot become Python strings: memory ran out
+        raise MemoryError(f"converting the columns' text: {exc}") from None
     return [by_name[names[i]] for i in indices], bad
+
+
+def _refuse_table(header: TableHeader, indices: Sequence[int], why: str) -> NoReturn:
+    """Raise the InputError of a table the parser refused, naming the first line at fault."""
+    found = first_problem(
+        header.path, data_line=header.data_line, width=len(header.columns), delimiter=header.delimiter, indices=indices
+    )
+    if found is not None:
+        raise InputError(f"{header.path}: {found}")
+    msg = why.splitlines()[0][:120].encode("unicode_escape").decode("ascii")
+    if "UTF8" in msg or "utf8" in msg.lower():
+        raise InputError(f"{header.path}: expected UTF-8 text, found invalid bytes ({msg})")
+    raise InputError(f"{header.path}: expected {len(header.columns)} fields per row as in the header, {msg}")
 
 
 def parse_float(values: StrArray, path: Path, column: str) -> NDArray[np.float64]:
@@ -390,62 +422,6 @@ def parse_float(values: StrArray, path: Path, column: str) -> NDArray[np.float64
         raise InputError(
             f"{path}: column {column!r}: expected numbers, found {str(cells[bad])!r} in data row {bad + 1}"
         ) from None
-
-
-def parse_time_ns(values: StrArray, unit: str, path: Path, column: str) -> NDArray[np.int64]:
-    """Parse decimal time text in ``unit`` (s, ms, us, ns) exactly to int64 ns.
-
-    Digits beyond a nanosecond are rounded half up. Exponent notation is parsed
-    exactly too (through :class:`decimal.Decimal`, row by row).
-
-    Raises:
-        InputError: an empty or non-numeric cell (its row named), or a value out of range.
-    """
-    digits = TIME_SCALE_DIGITS[unit]
-    text = np.char.strip(values)
-    negative = np.char.startswith(text, "-")
-    body = np.char.lstrip(text, "+-")
-    has_exp = np.char.find(np.char.lower(body), "e") >= 0
-    ip, _, fp = (np.char.partition(body, ".")[..., k] for k in range(3))
-    ok = (np.char.isdigit(ip) | ((ip == "") & (fp != ""))) & (np.char.isdigit(fp) | (fp == ""))
-    bad = ~ok & ~has_exp
-    if np.any(bad):
-        i = int(np.argmax(bad))
-        raise InputError(
-            f"{path}: time column {column!r}: expected a number, found {str(values[i])!r} in data row {i + 1}"
-        )
-    ip = np.where((ip == "") | has_exp, "0", ip)
-    fp = np.where(has_exp, "", fp)
-    padded = np.char.ljust(fp, digits + 1, "0")
-    whole = np.char.add(ip, np.array([s[:digits] for s in padded]) if digits else "")
-    try:
-        t_ns = whole.astype(np.int64)
-    except (ValueError, OverflowError):
-        raise InputError(f"{path}: time column {column!r}: values out of the int64 nanosecond range") from None
-    round_up = np.array([s[digits] >= "5" for s in padded]) if padded.size else np.zeros(0, bool)
-    out: NDArray[np.int64] = np.where(negative, -(t_ns + round_up), t_ns + round_up).astype(np.int64)
-    for i in np.flatnonzero(has_exp).tolist():
-        out[i] = _decimal_to_ns(str(values[i]), digits, path, column, i)
-    return out
-
-
-def _decimal_to_ns(text: str, digits: int, path: Path, column: str, row: int) -> int:
-    try:
-        value = Decimal(text.strip()).scaleb(digits)
-    except InvalidOperation:
-        raise InputError(
-            f"{path}: time column {column!r}: expected a number, found {text!r} in data row {row + 1}"
-        ) from None
-    if not value.is_finite():
-        raise InputError(
-            f"{path}: time column {column!r}: expected a finite time, found {text!r} in data row {row + 1}"
-        )
-    ns = int(value.to_integral_value())
-    if not -(2**63) <= ns < 2**63:
-        raise InputError(
-            f"{path}: time column {column!r}: {text!r} in data row {row + 1} is outside the int64 ns range"
-        )
-    return ns
 
 
 def _pick(header: TableHeader, spec: str, what: str) -> Column:

@@ -8,12 +8,13 @@ what it did in one line each.
 from __future__ import annotations
 
 import tempfile
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from imuprop.errors import ConfigError
-from imuprop.outputs import check_output
+from imuprop.outputs import check_outputs
 from imuprop.rerun.layout import MAX_TRANSFORMS
 from imuprop.rerun.recording import save
 from imuprop.rerun.render import check_renderer
@@ -64,19 +65,30 @@ def check_view_outputs(
     screenshot: Path | None = None,
     *,
     spawn_viewer: bool | None = None,
+    inputs: Sequence[str | Path | None] = (),
 ) -> None:
     """Refuse, before any work is done, what :func:`view` could not deliver.
 
+    Args:
+        save_to: the ``.rrd`` to write, if any.
+        screenshot: the PNG to write, if any.
+        spawn_viewer: as :func:`view`.
+        inputs: the files and folders read, never to be written (see :func:`imuprop.outputs.check_output`).
+
     Raises:
-        OutputError: a wrong suffix, a missing folder, a screenshot where the
-            headless renderer is missing, or ``spawn_viewer=True`` without a display.
+        OutputError: a wrong suffix, a missing folder, an input in the way, one path
+            for both outputs, a screenshot where the headless renderer is missing, or
+            ``spawn_viewer=True`` without a display.
     """
-    for given, suffix, param, what in (
-        (save_to, ".rrd", "save_to", "the recording"),
-        (screenshot, ".png", "screenshot", "the screenshot"),
-    ):
-        if given is not None:
-            check_output(given, suffixes=(suffix,), option=what, param=param)
+    wanted = [
+        (given, (suffix,), what, param)
+        for given, suffix, param, what in (
+            (save_to, ".rrd", "save_to", "the recording"),
+            (screenshot, ".png", "screenshot", "the screenshot"),
+        )
+        if given is not None
+    ]
+    check_outputs(wanted, inputs=inputs)
     if screenshot is not None:
         check_renderer(Path(screenshot))
     if spawn_viewer and not display_available():
@@ -129,7 +141,7 @@ def view(
         folder: where the recording goes when nothing else was asked for and there is
             no display (default: the current folder).
     """
-    check_view_outputs(save_to, screenshot, spawn_viewer=spawn_viewer)
+    check_view_outputs(save_to, screenshot, spawn_viewer=spawn_viewer, inputs=(result.stream.source,))
     if screenshot is not None and at_s is not None:
         _check_at(result, at_s)
     messages: list[str] = []

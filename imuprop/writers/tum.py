@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from imuprop.columns import format_seconds
+from imuprop.outputs import atomic_open
 from imuprop.writers import run_paths
 
 if TYPE_CHECKING:
@@ -24,7 +25,7 @@ def write_rows(path: Path, t_ns: NDArray[np.int64], quat_wxyz: NDArray[np.float6
     """Write ``(N,)`` stamps and ``(N, 4)`` scalar-first quaternions as TUM lines under a ``# imuprop TITLE`` line."""
     seconds = format_seconds(t_ns)
     quat = [np.char.mod("%.17g", quat_wxyz[:, k]) for k in (1, 2, 3, 0)]
-    with path.open("w", encoding="utf-8") as fh:
+    with atomic_open(path) as fh:
         fh.write(f"# imuprop {title}: t_s tx ty tz qx qy qz qw (q_ib, body to world)\n")
         for i, t in enumerate(seconds):
             fh.write(f"{t} 0 0 0 {quat[0][i]} {quat[1][i]} {quat[2][i]} {quat[3][i]}\n")
