@@ -6,6 +6,7 @@ stderr, no traceback); 2 bad usage (click's own).
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import re
@@ -24,11 +25,13 @@ from imuprop.errors import ImuPropError
 from imuprop.options import (
     DEFAULT_GIMBAL_MARGIN_DEG,
     DEFAULT_INCREMENT,
+    DEFAULT_MAX_TIME_OFFSET_S,
     DEFAULT_METHOD,
     DEFAULT_OMEGA,
     DEFAULT_RENORMALIZE,
     DEFAULT_SOLVER,
     AlignMode,
+    FitModel,
     Method,
     OmegaFrame,
     OmegaModel,
@@ -38,6 +41,7 @@ from imuprop.options import (
     default_omega,
     default_solver,
 )
+from imuprop.outputs import atomic_write_text, check_outputs
 from imuprop.progress import Stopwatch
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -103,6 +107,11 @@ class ImuPropCommand(click.Command):
             return super().invoke(ctx)
         except ImuPropError as exc:
             raise _cli_error(exc) from None
+        except MemoryError as exc:  # past the readers (which name their file): the run over the log
+            needed = " ".join(str(exc).split()) or "an allocation of unknown size failed"
+            raise click.ClickException(
+                f"{ctx.params.get('log', 'imuprop')}: ran out of memory processing it: {needed}"
+            ) from None
 
 
 class ImuPropGroup(click.Group):
@@ -156,6 +165,27 @@ def _named(**aliases: str) -> Iterator[None]:
         yield
     except ImuPropError as exc:
         raise _cli_error(exc, aliases) from None
+
+
+def _stream_failure(exc: OSError, err: bool) -> click.ClickException:
+    """A failed write to stdout or stderr as one line; a closed pipe stops further writes to it."""
+    name = "stderr" if err else "stdout"
+    if exc.errno == errno.EPIPE:
+        why = "the reading end of the pipe was closed (broken pipe)"
+        setattr(sys, name, open(os.devnull, "w", encoding="utf-8"))  # noqa: SIM115 - kept for the process's life
+    elif exc.errno == errno.ENOSPC:
+        why = "no space left on the device"
+    else:
+        why = exc.strerror or str(exc)
+    return click.ClickException(f"{name}: cannot write the output: {why}; it is incomplete")
+
+
+def _out(text: str, *, nl: bool = True, err: bool = False) -> None:
+    """``click.echo``, a full disk or a closed pipe being a one-line error rather than a traceback."""
+    try:
+        click.echo(text, nl=nl, err=err)
+    except OSError as exc:
+        raise _stream_failure(exc, err) from None
 
 
 def _choice(enum: type[StrEnum]) -> click.Choice[str]:
@@ -288,6 +318,31 @@ integration_options = _stack(
         "--renormalize", default=DEFAULT_RENORMALIZE, show_default=True, help="every, never or every N samples."
     ),
     click.option(
+        "--fit",
+        type=_choice(FitModel),
+        default=FitModel.BIAS.value,
+        show_default=True,
+        help="With --bias fit: the calibration model: bias, bias+scale (per-axis scale factors) or full "
+        "(bias and a 3×3 scale-and-misalignment matrix). Each model is also fitted on the first 70 % of the "
+        "overlap and scored on the rest.",
+    ),
+    click.option(
+        "--bias-drift",
+        "bias_drift_s",
+        type=float,
+        default=None,
+        help="With --bias fit: the bias is piecewise-linear in time, with knots this many seconds apart.",
+    ),
+    click.option(
+        "--noise",
+        "noise_path",
+        type=click.Path(exists=True, dir_okay=False, path_type=str),
+        help="Noise model (the JSON of 'imuprop noise'): the drift is set against the error it predicts.",
+    ),
+    click.option("--arw", type=float, default=None, help="Angle random walk N, rad/√s (instead of --noise)."),
+    click.option("--bias-instability", type=float, default=None, help="Bias instability B, rad/s."),
+    click.option("--rate-random-walk", type=float, default=None, help="Rate random walk K, rad/s/√s."),
+    click.option(
         "--gimbal-margin",
         "gimbal_margin_deg",
         type=float,
@@ -311,7 +366,21 @@ reference_options = _stack(
         default="0",
         show_default=True,
         help="Seconds added to the reference's stamps (decimal, read to the ns): a reference stamped 0.25 s "
-        "after the gyro for the same instant needs -0.25.",
+        "after the gyro for the same instant needs -0.25; auto estimates it (cross-correlation of the rates, "
+        "then a joint fit with the bias).",
+    ),
+    click.option(
+        "--max-time-offset",
+        type=click.FloatRange(min=0.0, min_open=True),
+        default=DEFAULT_MAX_TIME_OFFSET_S,
+        show_default=True,
+        help="--time-offset auto searches ± this many seconds.",
+    ),
+    click.option(
+        "--frame-rotation",
+        default=None,
+        help="The reference's body frame relative to the IMU frame: auto (estimated from the rates, refined by "
+        "the orientation fit) or ROLL,PITCH,YAW in degrees (ZYX).",
     ),
     click.option(
         "--align",
@@ -393,11 +462,37 @@ def _reference(log: str, stream: Any, kw: dict[str, Any]) -> Any:
         )
 
 
-def _pipeline(log: str, kw: dict[str, Any], runs: list[Any], watch: Stopwatch | None = None) -> Any:
+def _noise(kw: dict[str, Any]) -> Any:
+    given: dict[str, float] = {
+        k: kw[k] for k in ("arw", "bias_instability", "rate_random_walk") if kw.get(k) is not None
+    }
+    if kw.get("noise_path") and given:
+        raise click.UsageError("--noise FILE.json or --arw/--bias-instability/--rate-random-walk, not both")
+    if kw.get("noise_path"):
+        return kw["noise_path"]
+    if not given:
+        return None
+    from imuprop.envelope import noise_model
+
+    return noise_model(
+        arw=given.get("arw"),
+        bias_instability=given.get("bias_instability"),
+        rate_random_walk=given.get("rate_random_walk"),
+    )
+
+
+def _time_offset(kw: dict[str, Any]) -> int | str:
     from imuprop.options import parse_time_offset_ns
+
+    text = str(kw.get("time_offset") or "0")
+    return "auto" if text.strip().lower() == "auto" else parse_time_offset_ns(text)
+
+
+def _pipeline(log: str, kw: dict[str, Any], runs: list[Any], watch: Stopwatch | None = None) -> Any:
     from imuprop.pipeline import run
 
     watch = watch if watch is not None else Stopwatch()
+    noise = _noise(kw)
     with watch.stage("read"):
         stream = _read(log, kw)
     with watch.stage("reference"):
@@ -411,9 +506,14 @@ def _pipeline(log: str, kw: dict[str, Any], runs: list[Any], watch: Stopwatch | 
         omega_frame=kw["omega_frame"],
         renormalize=kw["renormalize"],
         gimbal_margin_deg=kw["gimbal_margin_deg"],
-        time_offset_ns=parse_time_offset_ns(kw.get("time_offset") or "0"),
+        time_offset_ns=_time_offset(kw),
         align=kw.get("align") or "auto",
         policy=_policy(kw),
+        max_time_offset_ns=round(kw["max_time_offset"] * 1e9),
+        frame_rotation=kw.get("frame_rotation"),
+        fit=kw["fit"],
+        bias_drift_s=kw.get("bias_drift_s"),
+        noise=noise,
         progress=_progress(),
         stopwatch=watch,
     )
@@ -452,14 +552,15 @@ def cli() -> None:
 def integrate(
     log: str, outputs: tuple[str, ...], report_path: str | None, reference_out: str | None, **kw: Any
 ) -> None:
-    """Integrate one run and write it (.csv .tum .parquet .json .rrd)."""
+    """Integrate one run and write it (.csv .tum .parquet .json .rrd, figures .png .pdf .svg)."""
     from imuprop import writers
 
     if not outputs and not report_path and not reference_out:
         raise click.UsageError("expected at least one -o OUT, --report FILE.json or --reference-out FILE.tum")
-    for out in (*outputs, *([report_path] if report_path and report_path != "-" else [])):
-        writers.check_output(out, inputs=(log, kw.get("reference")))
-    _check_reference_out(reference_out, log, kw)
+    wanted = [(out, tuple(writers.WRITERS), "--output") for out in outputs]
+    if report_path and report_path != "-":
+        wanted.append((report_path, (".json",), "--report"))
+    _check_outputs(wanted, reference_out, log, kw)
     watch = Stopwatch()
     result = _pipeline(log, kw, [_run_spec(kw)], watch)
     _write_reference_out(reference_out, result, watch)
@@ -467,22 +568,21 @@ def integrate(
         with watch.stage(f"write {out}"):
             written = writers.write(out, result, progress=_progress())
         for path in written:
-            click.echo(f"wrote {path}", err=True)
+            _out(f"wrote {path}", err=True)
     if report_path:
         _write_report(report_path, result, watch)
     from imuprop.textreport import format_integrate
 
-    click.echo(spell_flags(format_integrate(result), _flags(_REFERENCE_FLAGS)), err=report_path == "-")
+    _out(spell_flags(format_integrate(result), _flags(_REFERENCE_FLAGS)), err=report_path == "-")
 
 
-def _check_reference_out(reference_out: str | None, log: str, kw: dict[str, Any]) -> None:
-    from imuprop import writers
+def _check_outputs(wanted: list[Any], reference_out: str | None, log: str, kw: dict[str, Any]) -> None:
+    """Every output of the command, ``--reference-out`` too, checked at once against the inputs and each other."""
     from imuprop.writers.associated import SUFFIXES
 
     if reference_out:
-        writers.check_output(
-            reference_out, inputs=(log, kw.get("reference")), suffixes=SUFFIXES, option="--reference-out"
-        )
+        wanted = [*wanted, (reference_out, SUFFIXES, "--reference-out")]
+    check_outputs(wanted, inputs=(log, kw.get("reference")))
 
 
 def _write_reference_out(reference_out: str | None, result: Any, watch: Stopwatch) -> None:
@@ -492,7 +592,7 @@ def _write_reference_out(reference_out: str | None, result: Any, watch: Stopwatc
     if reference_out:
         with watch.stage(f"write {reference_out}"):
             written = writers.write_reference(reference_out, result)
-        click.echo(f"wrote {written}", err=True)
+        _out(f"wrote {written}", err=True)
 
 
 def _write_report(report_path: str, result: Any, watch: Stopwatch) -> None:
@@ -503,10 +603,10 @@ def _write_report(report_path: str, result: Any, watch: Stopwatch) -> None:
 
     result = with_timings(result, watch)
     if report_path == "-":
-        click.echo(dumps(result.report), nl=False)
+        _out(dumps(result.report), nl=False)
     else:
         writers.write(report_path, result)
-        click.echo(f"wrote {report_path}", err=True)
+        _out(f"wrote {report_path}", err=True)
 
 
 @cli.command()
@@ -526,6 +626,12 @@ def _write_report(report_path: str, result: Any, watch: Stopwatch) -> None:
 )
 @click.option("--rrd", "rrd_path", type=click.Path(dir_okay=False, path_type=str), help="Write a Rerun recording.")
 @click.option(
+    "--plot",
+    "plot_path",
+    type=click.Path(dir_okay=False, path_type=str),
+    help="Write a figure (.png .pdf .svg): drift with tilt/heading and events, Euler angles, ω.",
+)
+@click.option(
     "--reference-out",
     "reference_out",
     type=click.Path(dir_okay=False, path_type=str),
@@ -536,7 +642,14 @@ def _write_report(report_path: str, result: Any, watch: Stopwatch) -> None:
 @integration_options
 @reference_options
 def compare(
-    log: str, runs: str, report_path: str | None, rrd_path: str | None, reference_out: str | None, **kw: Any
+    log: str,
+    *,
+    runs: str,
+    report_path: str | None,
+    rrd_path: str | None,
+    plot_path: str | None,
+    reference_out: str | None,
+    **kw: Any,
 ) -> None:
     """Run several integrations of LOG side by side and print how far each drifts."""
     from imuprop import writers
@@ -547,23 +660,25 @@ def compare(
         raise click.UsageError(
             "compare takes --runs METHOD/SOLVER/OMEGA,…; --method, --solver and --omega are for integrate"
         )
-    for out, suffix, option in ((report_path, ".json", "--report"), (rrd_path, ".rrd", "--rrd")):
-        if out and out != "-" and not out.lower().endswith(suffix):
-            raise click.BadParameter(f"expected a {suffix} file, found {out!r}", param_hint=option)
-    for out in (report_path, rrd_path):
-        if out and out != "-":
-            writers.check_output(out, inputs=(log, kw.get("reference")))
-    _check_reference_out(reference_out, log, kw)
+    plots = (".png", ".pdf", ".svg")
+    outs = ((report_path, (".json",), "--report"), (rrd_path, (".rrd",), "--rrd"), (plot_path, plots, "--plot"))
+    for out, suffixes, option in outs:
+        if out and out != "-" and not out.lower().endswith(suffixes):
+            raise click.BadParameter(f"expected a {' or '.join(suffixes)} file, found {out!r}", param_hint=option)
+    _check_outputs(
+        [(out, suffixes, option) for out, suffixes, option in outs if out and out != "-"], reference_out, log, kw
+    )
     specs = list(parse_runs(runs))
     watch = Stopwatch()
     result = _pipeline(log, kw, specs, watch)
     _write_reference_out(reference_out, result, watch)
-    click.echo(spell_flags(format_compare(result.report), _flags(_REFERENCE_FLAGS)), err=report_path == "-")
-    if rrd_path:
-        with watch.stage(f"write {rrd_path}"):
-            written = writers.write(rrd_path, result, progress=_progress())
-        for path in written:
-            click.echo(f"wrote {path}", err=True)
+    _out(spell_flags(format_compare(result.report), _flags(_REFERENCE_FLAGS)), err=report_path == "-")
+    for out in (rrd_path, plot_path):
+        if out:
+            with watch.stage(f"write {out}"):
+                written = writers.write(out, result, progress=_progress())
+            for path in written:
+                _out(f"wrote {path}", err=True)
     if report_path:
         _write_report(report_path, result, watch)
 
@@ -618,17 +733,19 @@ def view(log: str, runs: str | None, **kw: Any) -> None:
         raise click.UsageError("--at needs --screenshot FILE.png")
     save_to = Path(save_path) if save_path else None
     screenshot = Path(screenshot_path) if screenshot_path else None
-    rerun_view.check_view_outputs(save_to, screenshot, spawn_viewer=spawn)
+    with _named(save_to="--save", screenshot="--screenshot"):
+        rerun_view.check_view_outputs(save_to, screenshot, spawn_viewer=spawn, inputs=(log, kw.get("reference")))
     if runs is None and any(kw.get(k) for k in ("method", "solver", "omega")):
         specs = [_run_spec(kw)]
     else:
         specs = list(parse_runs(runs or "default"))
     result = _pipeline(log, kw, specs)
-    outcome = rerun_view.view(
-        result, save_to=save_to, spawn_viewer=spawn, screenshot=screenshot, at_s=at_s, max_transforms=max_transforms
-    )
+    with _named(save_to="--save", screenshot="--screenshot"):
+        outcome = rerun_view.view(
+            result, save_to=save_to, spawn_viewer=spawn, screenshot=screenshot, at_s=at_s, max_transforms=max_transforms
+        )
     for line in outcome.messages:
-        click.echo(line, err=True)
+        _out(line, err=True)
 
 
 @cli.command()
@@ -646,12 +763,11 @@ def view(log: str, runs: str | None, **kw: Any) -> None:
 @read_options
 def info(log: str, json_path: str | None, gap_factor: float | None, full_scale_rad_s: float | None, **kw: Any) -> None:
     """What is in LOG: topics, types and counts; for each IMU stream its rate, gaps and |ω| range."""
-    from imuprop import writers
     from imuprop.info import build_info, render
     from imuprop.writers.report import json_safe
 
     if json_path and json_path != "-":
-        writers.check_output(json_path, inputs=(log,), suffixes=(".json",), option="--json")
+        check_outputs([(json_path, (".json",), "--json")], inputs=(log,))
     options = {k: v for k, v in kw.items() if v is not None and k not in ("topic", "time_source")}
     found = build_info(
         log,
@@ -663,16 +779,50 @@ def info(log: str, json_path: str | None, gap_factor: float | None, full_scale_r
         **options,
     )
     if json_path is None:
-        click.echo(render(found), nl=False)
+        _out(render(found), nl=False)
         return
     text = json.dumps(json_safe(found), indent=2, allow_nan=False) + "\n"
     if json_path == "-":
-        click.echo(text, nl=False)
+        _out(text, nl=False)
         return
-    try:
-        Path(json_path).write_text(text, encoding="utf-8")
-    except OSError as exc:
-        raise click.ClickException(f"{json_path}: cannot write the JSON: {exc.strerror or exc}") from None
+    atomic_write_text(json_path, text)
+
+
+@cli.command()
+@click.argument("log", type=click.Path(exists=True, path_type=str))
+@click.option(
+    "--interval",
+    default="all",
+    show_default=True,
+    help="all, still (the longest still interval) or T0,T1 in seconds from the first sample.",
+)
+@click.option("--json", "json_path", type=click.Path(dir_okay=False, path_type=str), help="Write the figures.")
+@click.option("--csv", "csv_path", type=click.Path(dir_okay=False, path_type=str), help="Write the Allan curve.")
+@click.option(
+    "--png", "png_path", type=click.Path(dir_okay=False, path_type=str), help="Plot it log-log with the fitted slopes."
+)
+@read_options
+@timing_options
+def noise(
+    log: str, interval: str, json_path: str | None, csv_path: str | None, png_path: str | None, **kw: Any
+) -> None:
+    """Noise of a still LOG: Allan deviation per axis, angle random walk, bias instability, rate random walk."""
+    from imuprop import noise as noise_stage
+    from imuprop.quality import prepare
+
+    wanted = [(json_path, (".json",), "--json"), (csv_path, (".csv",), "--csv"), (png_path, (".png",), "--png")]
+    check_outputs([(out, suffixes, option) for out, suffixes, option in wanted if out], inputs=(log,))
+    stream = prepare(_read(log, kw), _policy(kw)).stream
+    result = noise_stage.characterise(noise_stage.select_interval(stream, interval))
+    for line in noise_stage.summary_lines(result):
+        _out(line)
+    for out, write in (
+        (json_path, noise_stage.write_json),
+        (csv_path, noise_stage.write_csv),
+        (png_path, noise_stage.write_png),
+    ):
+        if out:
+            _out(f"wrote {write(out, result)}", err=True)
 
 
 @cli.command(cls=SimulateCommand)
@@ -728,12 +878,28 @@ def simulate(
             f"writes CSV logs only (Imu messages hold rates), not {output!r}", param_hint="--delta-angle"
         )
     path = write_log(output, sim.to_stream(m, source=output, increments=delta_angle), storage=storage or "sqlite3")
-    click.echo(f"wrote {path}: {motion}, {len(m)} samples at {rate_hz:g} Hz, {duration_s:g} s")
+    _out(f"wrote {path}: {motion}, {len(m)} samples at {rate_hz:g} Hz, {duration_s:g} s")
+
+
+def _terminate(signum: int, _frame: Any) -> None:
+    # A SIGTERM unwinds like an interrupt, so an output half written is removed and the old one stays.
+    raise SystemExit(128 + signum)
 
 
 def main() -> None:
     """Console-script entry point."""
-    cli(prog_name="imuprop")
+    import signal
+
+    signal.signal(signal.SIGTERM, _terminate)
+    try:
+        cli(prog_name="imuprop")
+    finally:
+        try:
+            sys.stdout.flush()
+        except OSError as exc:  # what was still buffered when the command ended
+            sys.stdout = open(os.devnull, "w", encoding="utf-8")  # noqa: SIM115
+            click.echo(f"Error: {_stream_failure(exc, err=False).message}", err=True)
+            raise SystemExit(1) from None
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -11,6 +11,7 @@ that need it, so the command line can build its options without it.
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
 from decimal import ROUND_HALF_UP, Context, Decimal, InvalidOperation
@@ -124,6 +125,14 @@ class OnGap(StrEnum):
     BRIDGE = "bridge"
     SPLIT = "split"
     ERROR = "error"
+
+
+class FitModel(StrEnum):
+    """Calibration model fitted with ``bias='fit'``: ω = M⁻¹·(ω_m − b)."""
+
+    BIAS = "bias"
+    BIAS_SCALE = "bias+scale"
+    FULL = "full"
 
 
 DEFAULT_METHOD = Method.QUAT
@@ -441,6 +450,8 @@ def parse_initial(initial: str | ArrayLike) -> FloatArray:
 
 # The int64 range, without numpy.
 _INT64_MIN, _INT64_MAX = -(2**63), 2**63 - 1
+#: A decimal number as text: one sign at most, ASCII digits, an exponent of at most four digits.
+_DECIMAL = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d{1,4})?", re.ASCII)
 
 
 def parse_time_offset_ns(text: str) -> int:
@@ -454,8 +465,9 @@ def parse_time_offset_ns(text: str) -> int:
         ConfigError: not a finite number, or outside the int64 nanosecond range
             (the message names ``time_offset``).
     """
+    stripped = str(text).strip()
     try:
-        value = Decimal(str(text).strip())
+        value = Decimal(stripped) if len(stripped) <= 64 and _DECIMAL.fullmatch(stripped) else Decimal("NaN")
     except InvalidOperation:
         value = Decimal("NaN")
     if not value.is_finite():
@@ -471,6 +483,45 @@ def parse_time_offset_ns(text: str) -> int:
             param="time_offset",
         )
     return ns
+
+
+DEFAULT_MAX_TIME_OFFSET_S = 0.5
+"""``time_offset='auto'`` searches ±this many seconds."""
+
+
+def parse_frame_rotation(value: str | ArrayLike | None) -> str | FloatArray | None:
+    """``None``, ``auto``, or q_bs ``(4,)`` from ``"ROLL,PITCH,YAW"`` degrees (ZYX) or a wxyz quaternion.
+
+    Raises:
+        ConfigError: anything else (the message names ``frame_rotation``).
+    """
+    import numpy as np
+
+    from imuprop import so3
+
+    if value is None:
+        return None
+    if isinstance(value, str):
+        text = value.strip().lower()
+        if text in ("", "none"):
+            return None
+        if text == "auto":
+            return "auto"
+        try:
+            return so3.euler_zyx_to_quat(so3.parse_rpy_deg(text))
+        except ValueError:
+            raise ConfigError(
+                f"frame_rotation {value}: expected auto or ROLL,PITCH,YAW in degrees", param="frame_rotation"
+            ) from None
+    q = np.asarray(value, dtype=np.float64).reshape(-1)
+    if q.shape == (3,) and np.all(np.isfinite(q)):
+        return so3.euler_zyx_to_quat(np.radians(q))
+    if q.shape != (4,) or not np.all(np.isfinite(q)) or not np.linalg.norm(q) > 0:
+        raise ConfigError(
+            f"frame_rotation: expected auto, ROLL,PITCH,YAW degrees or a wxyz quaternion, found {value!r}",
+            param="frame_rotation",
+        )
+    return so3.quat_normalize(q)
 
 
 def check_time_offset_ns(time_offset_ns: object) -> int:

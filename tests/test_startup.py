@@ -103,7 +103,7 @@ def test_the_report_times_every_stage_within_the_wall_time(tmp_path: Path) -> No
     subprocess.run([sys.executable, "-m", "imuprop.cli", *args], check=True, capture_output=True, cwd=ROOT)
     wall = time.perf_counter() - start
     timings = json.loads(report.read_text())["timings_s"]
-    stages = ["read", "reference", "quality", "align", "bias", "integrate quat/exp/cubic", "metrics", "report"]
+    stages = ["read", "reference", "quality", "align and bias", "integrate quat/exp/cubic", "metrics", "report"]
     assert list(timings) == [*stages, f"write {out}"]
     assert all(v >= 0.0 for v in timings.values())
     assert sum(timings.values()) <= wall

@@ -12,7 +12,8 @@ import pytest
 import imuprop
 from imuprop.errors import InputError, UnitsError
 from imuprop.readers import tabular
-from imuprop.readers.tabular import parse_time_ns, split_unit
+from imuprop.readers.stamps import parse_time_ns
+from imuprop.readers.tabular import split_unit
 
 
 def write(path: Path, text: str) -> Path:

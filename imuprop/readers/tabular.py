@@ -36,9 +36,8 @@ import re
 from collections.abc import Sequence
 from contextlib import nullcontext
 from dataclasses import dataclass
-from decimal import Decimal, InvalidOperation
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 from numpy.typing import NDArray
@@ -46,13 +45,14 @@ from numpy.typing import NDArray
 from imuprop.errors import ConfigError, InputError, UnitsError
 from imuprop.model import Event, GyroStream, OrientationSeries, mean_rates
 from imuprop.readers import ReadOptions, compressed
+from imuprop.readers.lines import MAX_CELL_CHARS, MAX_LINE_BYTES, first_problem
+from imuprop.readers.stamps import parse_time_ns
 
 StrArray = NDArray[np.str_]
 
 _SNIFF_BYTES = 65536
 _G = 9.80665  # standard gravity, m/s² per g
 
-TIME_SCALE_DIGITS = {"s": 9, "ms": 6, "us": 3, "ns": 0}
 GYRO_TO_RAD_S = {"rad/s": 1.0, "deg/s": float(np.pi / 180.0)}
 DELTA_TO_RAD = {"rad": 1.0, "deg": float(np.pi / 180.0)}
 
@@ -229,6 +229,11 @@ def read_header(path: Path, delimiter: str | None = None, skip_rows: int = 0) ->
         first = content[k + 1]
         if delimiter is None:
             sep = _detect_delimiter(nxt)
+    if first == len(lines) - 1 and len(text.encode("utf-8")) >= _SNIFF_BYTES - 4:
+        raise InputError(
+            f"{path}: line {first + 1}: expected the header line within the first {_SNIFF_BYTES} bytes, "
+            "found it longer (a table this wide is not supported)"
+        )
     cells = _trailing_field(_split(lines[first], sep), lines, content, first, sep)
     has_header = not all(_is_number(c) for c in cells if c)
     if has_header:
@@ -266,8 +271,7 @@ class Columns:
     """The text of the chosen columns, and the partial last row dropped, if any.
 
     Attributes:
-        text: one ``(M,)`` str array per chosen column, for every data row (or the
-            columns already parsed, by :func:`load_typed_columns`).
+        text: one ``(M,)`` str array per chosen column, for every data row.
         partial_last: ``(line number, text)`` of a final line cut short (a logger
             stopped mid-write), which is dropped rather than refusing the table.
     """
@@ -336,10 +340,14 @@ def _read_lines(path: Path) -> list[str]:
 
 def _load_columns_arrow(header: TableHeader, indices: Sequence[int]) -> tuple[list[StrArray], list[str]]:
     """The chosen columns by pyarrow, and the text of rows with the wrong field count (comments skipped)."""
+    import sys
+
     import pyarrow as pa
+    import pyarrow.compute as pc
     from pyarrow import csv as pa_csv
 
     bad: list[str] = []
+    unraisable: list[object] = []
 
     def invalid_row(row: Any) -> str:
         text = str(row.text)
@@ -349,13 +357,16 @@ def _load_columns_arrow(header: TableHeader, indices: Sequence[int]) -> tuple[li
 
     names = [f"c{i}" for i in range(len(header.columns))]
     wanted = list(dict.fromkeys(names[i] for i in indices))
+    hook, sys.unraisablehook = sys.unraisablehook, unraisable.append  # pyarrow's row callback fails on non-UTF-8
     try:
         # pyarrow reads a plain file itself, a compressed one from the decompressing stream.
         plain = compressed.compression(header.path) is None
         with nullcontext(header.path) if plain else compressed.opened(header.path) as source:
             table = pa_csv.read_csv(
                 source,
-                read_options=pa_csv.ReadOptions(skip_rows=header.data_line, column_names=names, block_size=1 << 22),
+                read_options=pa_csv.ReadOptions(
+                    skip_rows=header.data_line, column_names=names, block_size=MAX_LINE_BYTES
+                ),
                 parse_options=pa_csv.ParseOptions(
                     delimiter=header.delimiter or ",", ignore_empty_lines=True, invalid_row_handler=invalid_row
                 ),
@@ -367,56 +378,42 @@ def _load_columns_arrow(header: TableHeader, indices: Sequence[int]) -> tuple[li
                 ),
             )
     except pa.ArrowInvalid as exc:
-        msg = str(exc).splitlines()[0]
-        if "UTF8" in msg or "utf8" in msg.lower():
-            raise InputError(f"{header.path}: expected UTF-8 text, found invalid bytes ({msg})") from None
-        raise InputError(f"{header.path}: expected {len(names)} fields per row as in the header, {msg}") from None
+        _refuse_table(header, indices, str(exc))
+    except pa.ArrowException as exc:  # not the table's fault: no memory, no thread to parse with
+        raise MemoryError(f"reading the table: {' '.join(str(exc).split())}") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(f"{header.path}: cannot read the table: {exc}") from None
-    by_name = {name: np.char.strip(table.column(name).to_numpy(zero_copy_only=False).astype(str)) for name in wanted}
+    finally:
+        sys.unraisablehook = hook
+    longest = max((pc.max(pc.utf8_length(table.column(n))).as_py() or 0 for n in wanted), default=0)
+    if unraisable or longest > MAX_CELL_CHARS:
+        _refuse_table(header, indices, "undecodable bytes" if unraisable else "an overlong cell")
+    try:
+        by_name = {n: np.char.strip(table.column(n).to_numpy(zero_copy_only=False).astype(str)) for n in wanted}
+    except pa.ArrowException as exc:  # valid text that cannot become Python strings: memory ran out
+        raise MemoryError(f"converting the columns' text: {exc}") from None
     return [by_name[names[i]] for i in indices], bad
 
 
-def load_typed_columns(header: TableHeader, indices: Sequence[int], time_unit: str) -> list[NDArray[Any]] | None:
-    """The chosen columns parsed by Arrow in C++ (the first as int64 ns, the rest as float64), or ``None``.
-
-    The fast path for the common table: integer nanosecond stamps and plain
-    numbers, every row whole. Anything else (seconds, spaces around numbers,
-    text, empty stamps, a cut-short row) returns ``None``, and the table is read
-    as text, exactly and with messages naming the row.
-    """
-    import pyarrow as pa
-    from pyarrow import csv as pa_csv
-
-    if header.delimiter is None or time_unit != "ns" or len(set(indices)) != len(indices):
-        return None
-    names = [f"c{i}" for i in range(len(header.columns))]
-    wanted = [names[i] for i in indices]
-    types = {name: pa.int64() if k == 0 else pa.float64() for k, name in enumerate(wanted)}
-    try:
-        table = pa_csv.read_csv(
-            header.path,
-            read_options=pa_csv.ReadOptions(skip_rows=header.data_line, column_names=names, block_size=1 << 22),
-            parse_options=pa_csv.ParseOptions(delimiter=header.delimiter, ignore_empty_lines=True),
-            convert_options=pa_csv.ConvertOptions(column_types=types, include_columns=wanted),
-        )
-    except (pa.ArrowInvalid, OSError, UnicodeDecodeError):
-        return None
-    if table.column(wanted[0]).null_count:
-        return None
-    return [table.column(name).to_numpy() for name in wanted]
+def _refuse_table(header: TableHeader, indices: Sequence[int], why: str) -> NoReturn:
+    """Raise the InputError of a table the parser refused, naming the first line at fault."""
+    found = first_problem(
+        header.path, data_line=header.data_line, width=len(header.columns), delimiter=header.delimiter, indices=indices
+    )
+    if found is not None:
+        raise InputError(f"{header.path}: {found}")
+    msg = why.splitlines()[0][:120].encode("unicode_escape").decode("ascii")
+    if "UTF8" in msg or "utf8" in msg.lower():
+        raise InputError(f"{header.path}: expected UTF-8 text, found invalid bytes ({msg})")
+    raise InputError(f"{header.path}: expected {len(header.columns)} fields per row as in the header, {msg}")
 
 
-def parse_float(values: StrArray | NDArray[np.float64], path: Path, column: str) -> NDArray[np.float64]:
+def parse_float(values: StrArray, path: Path, column: str) -> NDArray[np.float64]:
     """Parse a text column to float64; empty cells become NaN (reported later as non-finite).
-
-    A column already parsed (by :func:`load_typed_columns`) is returned as it is.
 
     Raises:
         InputError: a cell that is not a number (its row named).
     """
-    if values.dtype.kind == "f":
-        return values.astype(np.float64, copy=False)
     cells = np.where(values == "", "nan", values)
     try:
         return cells.astype(np.float64)
@@ -425,65 +422,6 @@ def parse_float(values: StrArray | NDArray[np.float64], path: Path, column: str)
         raise InputError(
             f"{path}: column {column!r}: expected numbers, found {str(cells[bad])!r} in data row {bad + 1}"
         ) from None
-
-
-def parse_time_ns(values: StrArray | NDArray[np.int64], unit: str, path: Path, column: str) -> NDArray[np.int64]:
-    """Parse decimal time text in ``unit`` (s, ms, us, ns) exactly to int64 ns.
-
-    Digits beyond a nanosecond are rounded half up. Exponent notation is parsed
-    exactly too (through :class:`decimal.Decimal`, row by row). Integers already
-    parsed (by :func:`load_typed_columns`, ``ns`` only) are returned as they are.
-
-    Raises:
-        InputError: an empty or non-numeric cell (its row named), or a value out of range.
-    """
-    if values.dtype.kind == "i" and unit == "ns":
-        return values.astype(np.int64, copy=False)
-    digits = TIME_SCALE_DIGITS[unit]
-    text = np.char.strip(np.asarray(values, dtype=str))
-    negative = np.char.startswith(text, "-")
-    body = np.char.lstrip(text, "+-")
-    has_exp = np.char.find(np.char.lower(body), "e") >= 0
-    ip, _, fp = (np.char.partition(body, ".")[..., k] for k in range(3))
-    ok = (np.char.isdigit(ip) | ((ip == "") & (fp != ""))) & (np.char.isdigit(fp) | (fp == ""))
-    bad = ~ok & ~has_exp
-    if np.any(bad):
-        i = int(np.argmax(bad))
-        raise InputError(
-            f"{path}: time column {column!r}: expected a number, found {str(values[i])!r} in data row {i + 1}"
-        )
-    ip = np.where((ip == "") | has_exp, "0", ip)
-    fp = np.where(has_exp, "", fp)
-    padded = np.char.ljust(fp, digits + 1, "0")
-    whole = np.char.add(ip, np.array([s[:digits] for s in padded]) if digits else "")
-    try:
-        t_ns = whole.astype(np.int64)
-    except (ValueError, OverflowError):
-        raise InputError(f"{path}: time column {column!r}: values out of the int64 nanosecond range") from None
-    round_up = np.array([s[digits] >= "5" for s in padded]) if padded.size else np.zeros(0, bool)
-    out: NDArray[np.int64] = np.where(negative, -(t_ns + round_up), t_ns + round_up).astype(np.int64)
-    for i in np.flatnonzero(has_exp).tolist():
-        out[i] = _decimal_to_ns(str(values[i]), digits, path, column, i)
-    return out
-
-
-def _decimal_to_ns(text: str, digits: int, path: Path, column: str, row: int) -> int:
-    try:
-        value = Decimal(text.strip()).scaleb(digits)
-    except InvalidOperation:
-        raise InputError(
-            f"{path}: time column {column!r}: expected a number, found {text!r} in data row {row + 1}"
-        ) from None
-    if not value.is_finite():
-        raise InputError(
-            f"{path}: time column {column!r}: expected a finite time, found {text!r} in data row {row + 1}"
-        )
-    ns = int(value.to_integral_value())
-    if not -(2**63) <= ns < 2**63:
-        raise InputError(
-            f"{path}: time column {column!r}: {text!r} in data row {row + 1} is outside the int64 ns range"
-        )
-    return ns
 
 
 def _pick(header: TableHeader, spec: str, what: str) -> Column:
@@ -748,19 +686,8 @@ def recognise(header: TableHeader, options: ReadOptions) -> Layout:
     )
 
 
-def _check_unit(norm: NDArray[np.float64], rows: NDArray[np.intp], path: Path, names: Sequence[str]) -> None:
-    """Raise InputError naming the first row (of ``rows``, the rows ``norm`` is of) not unit to 1e-3."""
-    off = np.abs(norm - 1.0) > 1e-3
-    if np.any(off):
-        i = int(rows[np.argmax(off)])
-        raise InputError(
-            f"{path}: quaternion columns {', '.join(names)}: expected unit quaternions, found norm "
-            f"{norm[np.argmax(off)]:.6g} in data row {i + 1}"
-        )
-
-
 def orientation_from_columns(
-    t_ns: NDArray[np.int64], quat_text: Sequence[NDArray[Any]], path: Path, names: Sequence[str], source: str
+    t_ns: NDArray[np.int64], quat_text: Sequence[StrArray], path: Path, names: Sequence[str], source: str
 ) -> OrientationSeries | None:
     """An :class:`OrientationSeries` from w, x, y, z text columns; NaN and all-zero rows skipped and counted.
 
@@ -776,14 +703,14 @@ def orientation_from_columns(
     finite = np.all(np.isfinite(quat), axis=1) & np.any(quat != 0.0, axis=1)
     if not np.any(finite):
         return None
-    every = bool(finite.all())
-    if every and (t_ns.size < 2 or bool(np.all(t_ns[1:] > t_ns[:-1]))):  # the common case: nothing to drop
-        norm = np.linalg.norm(quat, axis=1)
-        _check_unit(norm, np.arange(norm.size), path, names)
-        quat /= norm[:, None]
-        return OrientationSeries(t_ns, quat, source=source)
     norm = np.linalg.norm(quat[finite], axis=1)
-    _check_unit(norm, np.flatnonzero(finite), path, names)
+    off = np.abs(norm - 1.0) > 1e-3
+    if np.any(off):
+        i = int(np.flatnonzero(finite)[np.argmax(off)])
+        raise InputError(
+            f"{path}: quaternion columns {', '.join(names)}: expected unit quaternions, found norm "
+            f"{norm[np.argmax(off)]:.6g} in data row {i + 1}"
+        )
     q = quat[finite] / norm[:, None]
     t = t_ns[finite]
     # Stamps as recorded may repeat or step back; a reference needs them strictly
@@ -807,8 +734,7 @@ def read(path: Path, options: ReadOptions) -> GyroStream:
     header = read_header(path, options.delimiter, options.skip_rows or 0)
     lay = recognise(header, options)
     cols = [lay.time, *lay.gyro, *(lay.accel or []), *(lay.quat or [])]
-    typed = load_typed_columns(header, [c.index for c in cols], lay.time_unit)
-    loaded = Columns(typed) if typed is not None else load_table_columns(header, [c.index for c in cols])
+    loaded = load_table_columns(header, [c.index for c in cols])
     text = loaded.text
     if text[0].size == 0:
         raise InputError(f"{path}: expected data rows after the header, found none")

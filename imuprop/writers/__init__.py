@@ -3,7 +3,8 @@
 Each module provides ``write(path: Path, result: PipelineResult, bar: Progress) -> list[Path]``,
 advancing ``bar`` once per run it has written (the bar shows on a terminal when
 writing lasts); :func:`write_reference` writes the reference as associated with
-the runs (:mod:`imuprop.writers.associated`).
+the runs (:mod:`imuprop.writers.associated`). Figures (``.png``, ``.pdf``, ``.svg``,
+:mod:`imuprop.writers.plots`) show every run in one file.
 Trajectory formats (CSV, TUM, Parquet) write one file per run: the path as
 given when there is one run, ``<stem>.<method>-<solver>-<omega><suffix>``
 beside it when there are several.
@@ -30,6 +31,9 @@ WRITERS: dict[str, str] = {
     ".parquet": "imuprop.writers.parquet",
     ".json": "imuprop.writers.report",
     ".rrd": "imuprop.writers.rrd",
+    ".png": "imuprop.writers.plots",
+    ".pdf": "imuprop.writers.plots",
+    ".svg": "imuprop.writers.plots",
 }
 
 

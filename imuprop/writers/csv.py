@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from imuprop.columns import TrajectoryColumns, columns
+from imuprop.outputs import atomic_path
 from imuprop.writers import run_paths
 
 if TYPE_CHECKING:
@@ -38,7 +39,7 @@ def write_columns(path: Path, cols: TrajectoryColumns) -> None:
     names += list(cols.numerical)
     arrays += [pa.array(v) for v in cols.numerical.values()]
     table = pa.table(arrays, names=names)
-    with path.open("wb") as fh:
+    with atomic_path(path) as tmp, tmp.open("wb") as fh:
         fh.write((",".join(names) + "\n").encode("utf-8"))
         pacsv.write_csv(table, fh, pacsv.WriteOptions(include_header=False, quoting_style="none"))
 
