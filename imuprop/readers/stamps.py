@@ -65,6 +65,8 @@ def parse_time_ns(values: StrArray, unit: str, path: Path, column: str) -> NDArr
         InputError: an empty, overlong or malformed cell, or a value outside the
             int64 nanosecond range (its data row named).
     """
+    if values.dtype.kind == "i" and unit == "ns":  # integers Arrow parsed (imuprop.readers.tabular)
+        return values.astype(np.int64, copy=False)
     where = f"{path}: time column {column!r}"
     digits = TIME_SCALE_DIGITS[unit]
     # In blocks, so that the text arrays made on the way stay a fixed size whatever the column's length.

@@ -37,7 +37,7 @@ from collections.abc import Sequence
 from contextlib import nullcontext
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any, NoReturn, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -408,12 +408,48 @@ def _refuse_table(header: TableHeader, indices: Sequence[int], why: str) -> NoRe
     raise InputError(f"{header.path}: expected {len(header.columns)} fields per row as in the header, {msg}")
 
 
+def load_typed_columns(header: TableHeader, indices: Sequence[int], time_unit: str) -> list[StrArray] | None:
+    """The chosen columns parsed by Arrow in C++ (the first as int64 ns, the rest as float64), or ``None``.
+
+    The fast path for the common table: integer nanosecond stamps and plain
+    numbers, every row whole. Anything else (seconds, spaces around numbers,
+    text, empty stamps, a cut-short or overlong row) returns ``None``, and the
+    table is read as text, strictly and with messages naming the row. The
+    arrays are typed as the text columns they stand for: :func:`parse_float`
+    and :func:`imuprop.readers.stamps.parse_time_ns` pass them through.
+    """
+    import pyarrow as pa
+    from pyarrow import csv as pa_csv
+
+    if header.delimiter is None or time_unit != "ns" or len(set(indices)) != len(indices):
+        return None
+    names = [f"c{i}" for i in range(len(header.columns))]
+    wanted = [names[i] for i in indices]
+    types = {name: pa.int64() if k == 0 else pa.float64() for k, name in enumerate(wanted)}
+    try:
+        table = pa_csv.read_csv(
+            header.path,
+            read_options=pa_csv.ReadOptions(skip_rows=header.data_line, column_names=names, block_size=1 << 22),
+            parse_options=pa_csv.ParseOptions(delimiter=header.delimiter, ignore_empty_lines=True),
+            convert_options=pa_csv.ConvertOptions(column_types=types, include_columns=wanted),
+        )
+    except (pa.ArrowInvalid, OSError, UnicodeDecodeError):
+        return None
+    if table.column(wanted[0]).null_count:
+        return None
+    return [cast("StrArray", table.column(name).to_numpy()) for name in wanted]
+
+
 def parse_float(values: StrArray, path: Path, column: str) -> NDArray[np.float64]:
     """Parse a text column to float64; empty cells become NaN (reported later as non-finite).
+
+    A column Arrow already parsed (:func:`load_typed_columns`) is returned as it is.
 
     Raises:
         InputError: a cell that is not a number (its row named).
     """
+    if values.dtype.kind == "f":
+        return cast("NDArray[np.float64]", values)
     cells = np.where(values == "", "nan", values)
     try:
         return cells.astype(np.float64)
@@ -734,11 +770,12 @@ def read(path: Path, options: ReadOptions) -> GyroStream:
     header = read_header(path, options.delimiter, options.skip_rows or 0)
     lay = recognise(header, options)
     cols = [lay.time, *lay.gyro, *(lay.accel or []), *(lay.quat or [])]
-    loaded = load_table_columns(header, [c.index for c in cols])
+    typed = load_typed_columns(header, [c.index for c in cols], lay.time_unit)
+    loaded = Columns(typed) if typed is not None else load_table_columns(header, [c.index for c in cols])
     text = loaded.text
     if text[0].size == 0:
         raise InputError(f"{path}: expected data rows after the header, found none")
-    if options.time_unit is None:
+    if options.time_unit is None and typed is None:  # integers, as Arrow parsed them, pass the check
         check_layout_time(header, lay.time, text[0], lay.time_unit)
     t_ns = parse_time_ns(text[0], lay.time_unit, path, lay.time.name)
     omega = np.stack([parse_float(text[1 + k], path, lay.gyro[k].name) for k in range(3)], axis=1)
