@@ -10,8 +10,7 @@ import json
 import os
 import re
 import sys
-from collections.abc import Callable, Iterator, Mapping
-from contextlib import contextmanager
+from collections.abc import Callable, Mapping
 from dataclasses import fields
 from enum import StrEnum
 from pathlib import Path
@@ -91,15 +90,6 @@ class ImuPropGroup(click.Group):
     """The ``imuprop`` group: every command is an :class:`ImuPropCommand`."""
 
     command_class = ImuPropCommand
-
-
-@contextmanager
-def _named(**aliases: str) -> Iterator[None]:
-    """Errors raised inside name these library parameters by these flags (``columns`` is ``--reference-cols``)."""
-    try:
-        yield
-    except ImuPropError as exc:
-        raise _cli_error(exc, aliases) from None
 
 
 def _choice(enum: type[StrEnum]) -> click.Choice[str]:
@@ -210,26 +200,6 @@ reference_options = _stack(
 )
 
 
-def _read(log: str, kw: dict[str, Any]) -> Any:
-    import imuprop
-
-    return imuprop.read(
-        log,
-        topic=kw.get("topic"),
-        time_source=kw.get("time_source"),
-        time_col=kw.get("time_col"),
-        gyro_cols=kw.get("gyro_cols"),
-        gyro_unit=kw.get("gyro_unit"),
-        time_unit=kw.get("time_unit"),
-        delimiter=kw.get("delimiter"),
-        progress=sys.stderr.isatty(),
-    )
-
-
-def _policy(kw: dict[str, Any]) -> TimingPolicy:
-    return TimingPolicy.from_options({f.name: kw.get(f.name) for f in fields(TimingPolicy)})
-
-
 def _param_value(text: str) -> Any:
     """``3`` → 3, ``0.5`` → 0.5, ``1,0,0`` → [1, 0, 0], anything else stays text."""
     parts = [p.strip() for p in text.split(",")]
@@ -245,50 +215,47 @@ def _param_value(text: str) -> Any:
     return numbers if len(numbers) > 1 else numbers[0]
 
 
+def _log_options(kw: dict[str, Any]) -> Any:
+    from imuprop.logrun import LogOptions
+
+    return LogOptions.from_options(kw)
+
+
+def _run_log(log: str, kw: dict[str, Any], runs: list[Any]) -> Any:
+    from imuprop.logrun import run_log
+
+    return run_log(log, _log_options(kw), runs, progress=sys.stderr.isatty())
+
+
+def _plan(
+    logs: tuple[str, ...], reference: str | None, suffixes: Mapping[str, tuple[str, ...]], **given: list[str]
+) -> list[dict[str, list[str]]]:
+    """Every log's outputs from the templates given, each checked before any work (``-`` is stdout)."""
+    from imuprop import writers
+    from imuprop.naming import plan
+
+    command = click.get_current_context().command
+    flags = {p.name: max(p.opts, key=len) for p in command.params if isinstance(p, click.Option) and p.name}
+    planned = plan(given, logs)
+    for per_log in planned:
+        for param, paths in per_log.items():
+            for out in paths:
+                if out != "-":
+                    writers.check_output(
+                        out, inputs=(*logs, reference), suffixes=suffixes.get(param), option=flags[param]
+                    )
+    return planned
+
+
+def _heading(logs: tuple[str, ...], log: str, err: bool) -> None:
+    if len(logs) > 1:
+        click.echo(f"== {log}", err=err)
+
+
 def _run_spec(kw: dict[str, Any]) -> Any:
     from imuprop.options import RunSpec
 
     return RunSpec.with_defaults(kw.get("method"), kw.get("solver"), kw.get("omega"))
-
-
-def _reference(log: str, stream: Any, kw: dict[str, Any]) -> Any:
-    from imuprop.reference import check_reference_options, load_reference
-
-    with _named(columns="--reference-cols", time_col="--reference-time-col", time_unit="--reference-time-unit"):
-        if not kw.get("reference"):
-            check_reference_options(
-                None, kw.get("reference_cols"), kw.get("reference_time_col"), kw.get("reference_time_unit")
-            )
-            return None
-        return load_reference(
-            kw["reference"],
-            log=log,
-            stream=stream,
-            columns=kw.get("reference_cols"),
-            time_col=kw.get("reference_time_col"),
-            time_unit=kw.get("reference_time_unit"),
-            topic_options={"time_source": kw.get("time_source")},
-        )
-
-
-def _pipeline(log: str, kw: dict[str, Any], runs: list[Any]) -> Any:
-    from imuprop.options import parse_time_offset_ns
-    from imuprop.pipeline import run
-
-    stream = _read(log, kw)
-    return run(
-        stream,
-        runs=runs,
-        reference=_reference(log, stream, kw),
-        bias=kw["bias"],
-        initial=kw["initial"],
-        omega_frame=kw["omega_frame"],
-        renormalize=kw["renormalize"],
-        gimbal_margin_deg=kw["gimbal_margin_deg"],
-        time_offset_ns=parse_time_offset_ns(kw.get("time_offset") or "0"),
-        align=kw.get("align") or "auto",
-        policy=_policy(kw),
-    )
 
 
 @click.group(cls=ImuPropGroup, context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 110})
@@ -297,36 +264,54 @@ def cli() -> None:
     """Turn recorded gyroscope streams into orientation, and say how far it drifts."""
 
 
+_LOGS = click.argument("logs", metavar="LOG...", nargs=-1, required=True, type=click.Path(exists=True, path_type=str))
+
+_TEMPLATES = "With several LOGs, a template naming each log's own: {stem}, {name} or {parent} of the log."
+
+
 @cli.command()
-@click.argument("log", type=click.Path(exists=True, path_type=str))
-@click.option("-o", "--output", "outputs", multiple=True, help="Output file (repeatable); its suffix picks the format.")
+@_LOGS
+@click.option(
+    "-o",
+    "--output",
+    "outputs",
+    multiple=True,
+    help=f"Output file (repeatable); its suffix picks the format. {_TEMPLATES}",
+)
 @click.option(
     "--report",
     "report_path",
     type=click.Path(dir_okay=False, allow_dash=True, path_type=str),
-    help="Also write the JSON report (- for stdout).",
+    help=f"Also write the JSON report (- for stdout). {_TEMPLATES}",
 )
 @read_options
 @timing_options
 @integration_options
 @reference_options
-def integrate(log: str, outputs: tuple[str, ...], report_path: str | None, **kw: Any) -> None:
-    """Integrate one run and write it (.csv .tum .parquet .json .rrd)."""
+def integrate(logs: tuple[str, ...], outputs: tuple[str, ...], report_path: str | None, **kw: Any) -> None:
+    """Integrate one run of each LOG and write it (.csv .tum .parquet .json .rrd)."""
     from imuprop import writers
+    from imuprop.textreport import format_integrate
 
     if not outputs and not report_path:
         raise click.UsageError("expected at least one -o OUT or --report FILE.json")
-    for out in (*outputs, *([report_path] if report_path and report_path != "-" else [])):
-        writers.check_output(out, inputs=(log, kw.get("reference")))
-    result = _pipeline(log, kw, [_run_spec(kw)])
-    for out in outputs:
-        for path in writers.write(out, result):
-            click.echo(f"wrote {path}", err=True)
-    if report_path:
-        _write_report(report_path, result)
-    from imuprop.textreport import format_integrate
-
-    click.echo(format_integrate(result), err=report_path == "-")
+    planned = _plan(
+        logs,
+        kw.get("reference"),
+        {"report_path": (".json",)},
+        outputs=list(outputs),
+        report_path=[report_path] if report_path else [],
+    )
+    spec = [_run_spec(kw)]
+    for log, outs in zip(logs, planned, strict=True):
+        result = _run_log(log, kw, spec)
+        for out in outs["outputs"]:
+            for path in writers.write(out, result):
+                click.echo(f"wrote {path}", err=True)
+        for out in outs["report_path"]:
+            _write_report(out, result)
+        _heading(logs, log, err=report_path == "-")
+        click.echo(format_integrate(result), err=report_path == "-")
 
 
 def _write_report(report_path: str, result: Any) -> None:
@@ -340,50 +325,70 @@ def _write_report(report_path: str, result: Any) -> None:
         click.echo(f"wrote {report_path}", err=True)
 
 
-@cli.command()
-@click.argument("log", type=click.Path(exists=True, path_type=str))
-@click.option(
-    "--runs",
-    default="default",
-    show_default=True,
-    help="METHOD[/SOLVER[/OMEGA]],… to run; default: every method with its default solver and ω model; "
-    "all: every valid combination.",
+#: Every option of ``compare`` but its outputs; ``batch`` takes the same.
+compare_options = _stack(
+    click.option(
+        "--runs",
+        default="default",
+        show_default=True,
+        help="METHOD[/SOLVER[/OMEGA]],… to run; default: every method with its default solver and ω model; "
+        "all: every valid combination.",
+    ),
+    read_options,
+    timing_options,
+    integration_options,
+    reference_options,
 )
-@click.option(
-    "--report",
-    "report_path",
-    type=click.Path(dir_okay=False, allow_dash=True, path_type=str),
-    help="Write the JSON report (- for stdout, the table then goes to stderr).",
-)
-@click.option("--rrd", "rrd_path", type=click.Path(dir_okay=False, path_type=str), help="Write a Rerun recording.")
-@read_options
-@timing_options
-@integration_options
-@reference_options
-def compare(log: str, runs: str, report_path: str | None, rrd_path: str | None, **kw: Any) -> None:
-    """Run several integrations of LOG side by side and print how far each drifts."""
-    from imuprop import writers
+
+
+def _compare_runs(runs: str, kw: Mapping[str, Any]) -> list[Any]:
+    """The runs of ``--runs``; ``--method``, ``--solver`` and ``--omega`` are refused."""
     from imuprop.options import parse_runs
-    from imuprop.textreport import format_compare
 
     if any(kw.get(k) for k in ("method", "solver", "omega")):
         raise click.UsageError(
             "compare takes --runs METHOD/SOLVER/OMEGA,…; --method, --solver and --omega are for integrate"
         )
+    return list(parse_runs(runs))
+
+
+@cli.command()
+@_LOGS
+@click.option(
+    "--report",
+    "report_path",
+    type=click.Path(dir_okay=False, allow_dash=True, path_type=str),
+    help=f"Write the JSON report (- for stdout, the table then goes to stderr). {_TEMPLATES}",
+)
+@click.option(
+    "--rrd", "rrd_path", type=click.Path(dir_okay=False, path_type=str), help=f"Write a Rerun recording. {_TEMPLATES}"
+)
+@compare_options
+def compare(logs: tuple[str, ...], runs: str, report_path: str | None, rrd_path: str | None, **kw: Any) -> None:
+    """Run several integrations of each LOG side by side and print how far each drifts."""
+    from imuprop import writers
+    from imuprop.textreport import format_compare
+
+    specs = _compare_runs(runs, kw)
     for out, suffix, option in ((report_path, ".json", "--report"), (rrd_path, ".rrd", "--rrd")):
         if out and out != "-" and not out.lower().endswith(suffix):
             raise click.BadParameter(f"expected a {suffix} file, found {out!r}", param_hint=option)
-    for out in (report_path, rrd_path):
-        if out and out != "-":
-            writers.check_output(out, inputs=(log, kw.get("reference")))
-    specs = list(parse_runs(runs))
-    result = _pipeline(log, kw, specs)
-    click.echo(format_compare(result.report), err=report_path == "-")
-    if report_path:
-        _write_report(report_path, result)
-    if rrd_path:
-        for path in writers.write(rrd_path, result):
-            click.echo(f"wrote {path}", err=True)
+    planned = _plan(
+        logs,
+        kw.get("reference"),
+        {"report_path": (".json",), "rrd_path": (".rrd",)},
+        report_path=[report_path] if report_path else [],
+        rrd_path=[rrd_path] if rrd_path else [],
+    )
+    for log, outs in zip(logs, planned, strict=True):
+        result = _run_log(log, kw, specs)
+        _heading(logs, log, err=report_path == "-")
+        click.echo(format_compare(result.report), err=report_path == "-")
+        for out in outs["report_path"]:
+            _write_report(out, result)
+        for out in outs["rrd_path"]:
+            for path in writers.write(out, result):
+                click.echo(f"wrote {path}", err=True)
 
 
 @cli.command()
@@ -441,7 +446,7 @@ def view(log: str, runs: str | None, **kw: Any) -> None:
         specs = [_run_spec(kw)]
     else:
         specs = list(parse_runs(runs or "default"))
-    result = _pipeline(log, kw, specs)
+    result = _run_log(log, kw, specs)
     outcome = rerun_view.view(
         result, save_to=save_to, spawn_viewer=spawn, screenshot=screenshot, at_s=at_s, max_transforms=max_transforms
     )
@@ -450,45 +455,46 @@ def view(log: str, runs: str | None, **kw: Any) -> None:
 
 
 @cli.command()
-@click.argument("log", type=click.Path(exists=True, path_type=str))
+@_LOGS
 @click.option(
     "--json",
     "json_path",
     type=click.Path(dir_okay=False, allow_dash=True, path_type=str),
-    help="Write the JSON (the stream block per IMU topic) to FILE, or - for stdout.",
+    help=f"Write the JSON (the stream block per IMU topic) to FILE, or - for stdout. {_TEMPLATES}",
 )
 @click.option(
     "--gap-factor", type=float, default=None, help="A gap is dt above this × the median dt [default: 5], as integrate."
 )
 @read_options
-def info(log: str, json_path: str | None, gap_factor: float | None, **kw: Any) -> None:
-    """What is in LOG: topics, types and counts; for each IMU stream its rate, gaps and |ω| range."""
-    from imuprop import writers
+def info(logs: tuple[str, ...], json_path: str | None, gap_factor: float | None, **kw: Any) -> None:
+    """What is in each LOG: topics, types and counts; for each IMU stream its rate, gaps and |ω| range."""
     from imuprop.info import build_info, render
     from imuprop.writers.report import json_safe
 
-    if json_path and json_path != "-":
-        writers.check_output(json_path, inputs=(log,), suffixes=(".json",), option="--json")
+    planned = _plan(logs, None, {"json_path": (".json",)}, json_path=[json_path] if json_path else [])
     options = {k: v for k, v in kw.items() if v is not None and k not in ("topic", "time_source")}
-    found = build_info(
-        log,
-        topic=kw.get("topic"),
-        time_source=kw["time_source"],
-        gap_factor=gap_factor,
-        progress=sys.stderr.isatty(),
-        **options,
-    )
-    if json_path is None:
-        click.echo(render(found), nl=False)
-        return
-    text = json.dumps(json_safe(found), indent=2, allow_nan=False) + "\n"
-    if json_path == "-":
-        click.echo(text, nl=False)
-        return
-    try:
-        Path(json_path).write_text(text, encoding="utf-8")
-    except OSError as exc:
-        raise click.ClickException(f"{json_path}: cannot write the JSON: {exc.strerror or exc}") from None
+    for log, outs in zip(logs, planned, strict=True):
+        found = build_info(
+            log,
+            topic=kw.get("topic"),
+            time_source=kw["time_source"],
+            gap_factor=gap_factor,
+            progress=sys.stderr.isatty(),
+            **options,
+        )
+        if not outs["json_path"]:
+            _heading(logs, log, err=False)
+            click.echo(render(found), nl=False)
+            continue
+        text = json.dumps(json_safe(found), indent=2, allow_nan=False) + "\n"
+        (out,) = outs["json_path"]
+        if out == "-":
+            click.echo(text, nl=False)
+            continue
+        try:
+            Path(out).write_text(text, encoding="utf-8")
+        except OSError as exc:
+            raise click.ClickException(f"{out}: cannot write the JSON: {exc.strerror or exc}") from None
 
 
 @cli.command()

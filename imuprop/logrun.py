@@ -1,0 +1,160 @@
+"""One log through the whole pipeline, from the options ``integrate``, ``compare`` and ``batch`` share.
+
+:class:`LogOptions` holds every option of reading, timing repair, integration
+and the reference, by the names the command line gives them; :func:`run_log`
+reads the log, loads its reference and runs :func:`imuprop.pipeline.run`. It
+is what each command does per log, and what a batch worker does per log.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+from imuprop.errors import ImuPropError
+from imuprop.options import (
+    DEFAULT_GIMBAL_MARGIN_DEG,
+    DEFAULT_RENORMALIZE,
+    OmegaFrame,
+    RunSpec,
+    TimingPolicy,
+    parse_time_offset_ns,
+)
+from imuprop.pipeline import PipelineResult, run
+from imuprop.readers import read
+from imuprop.reference import check_reference_options, load_reference
+
+# The reference reader's parameters, as this module names them.
+_REFERENCE_PARAMS = {"columns": "reference_cols", "time_col": "reference_time_col", "time_unit": "reference_time_unit"}
+_MENTION = re.compile(r"\b([a-z][a-z0-9_]*)=")
+
+
+@dataclass(frozen=True)
+class LogOptions:
+    """Every option of one log's pipeline (see :class:`imuprop.readers.ReadOptions` and :func:`imuprop.pipeline.run`).
+
+    ``policy`` holds the :class:`~imuprop.options.TimingPolicy` fields given
+    (by name, as text or numbers); ``time_offset`` is seconds as decimal text;
+    ``reference_cols``, ``reference_time_col`` and ``reference_time_unit``
+    describe a reference table.
+    """
+
+    topic: str | None = None
+    time_source: str | None = None
+    time_col: str | None = None
+    gyro_cols: tuple[str, str, str] | None = None
+    gyro_unit: str | None = None
+    time_unit: str | None = None
+    delimiter: str | None = None
+    policy: tuple[tuple[str, Any], ...] = ()
+    omega_frame: str = OmegaFrame.BODY.value
+    bias: str = "none"
+    initial: str = "auto"
+    renormalize: str = DEFAULT_RENORMALIZE
+    gimbal_margin_deg: float = DEFAULT_GIMBAL_MARGIN_DEG
+    reference: str | None = None
+    reference_cols: str | None = None
+    reference_time_col: str | None = None
+    reference_time_unit: str | None = None
+    time_offset: str = "0"
+    align: str | None = None
+
+    @classmethod
+    def from_options(cls, options: Mapping[str, Any]) -> LogOptions:
+        """The options found in ``options`` (a command's keyword arguments); others are ignored.
+
+        ``None`` keeps a field's default; the timing policy's fields are
+        gathered into ``policy``.
+        """
+        names = {f.name for f in fields(cls)} - {"policy"}
+        given = {k: v for k, v in options.items() if k in names and v is not None}
+        policy = tuple((f.name, options[f.name]) for f in fields(TimingPolicy) if options.get(f.name) is not None)
+        return cls(**given, policy=policy)
+
+    def timing_policy(self) -> TimingPolicy:
+        """The timing policy these options name."""
+        return TimingPolicy.from_options(dict(self.policy))
+
+
+def _renamed(exc: ImuPropError, names: Mapping[str, str]) -> ImuPropError:
+    """``exc`` with the parameters it names (leading, or ``name='value'``) renamed by ``names``."""
+    text, param = str(exc), exc.param
+    if param is not None and param in names:
+        head, sep, rest = text.partition(":")
+        leading = [n.strip() for n in head.split(",")]
+        if sep and all(n in names for n in leading):
+            text = ", ".join(names[n] for n in leading) + sep + rest
+        else:
+            text = names[param] + text[len(param) :]
+        param = names[param]
+    text = _MENTION.sub(lambda m: names.get(m.group(1), m.group(1)) + "=", text)
+    return type(exc)(text, param=param)
+
+
+def load_log_reference(log: str | Path, stream: Any, options: LogOptions) -> Any:
+    """The reference ``options`` name for ``log`` (``None`` for the log's own), read before any work.
+
+    Errors about the reference table name ``reference_cols``,
+    ``reference_time_col`` and ``reference_time_unit``.
+    """
+    try:
+        if not options.reference:
+            check_reference_options(
+                None, options.reference_cols, options.reference_time_col, options.reference_time_unit
+            )
+            return None
+        return load_reference(
+            options.reference,
+            log=log,
+            stream=stream,
+            columns=options.reference_cols,
+            time_col=options.reference_time_col,
+            time_unit=options.reference_time_unit,
+            topic_options={"time_source": options.time_source},
+        )
+    except ImuPropError as exc:
+        raise _renamed(exc, _REFERENCE_PARAMS) from None
+
+
+def run_log(log: str | Path, options: LogOptions, runs: Sequence[RunSpec], *, progress: bool = False) -> PipelineResult:
+    """Read ``log``, load its reference and run every run of ``runs`` over it.
+
+    Args:
+        log: a log file or ROS 2 bag folder.
+        options: how to read it, repair it, integrate it and what to measure against.
+        runs: the runs to integrate.
+        progress: a progress bar for long reads, on a terminal only.
+
+    Raises:
+        ImuPropError: anything wrong with the log, the reference or the options.
+    """
+    stream = read(
+        Path(log),
+        topic=options.topic,
+        time_source=options.time_source,
+        time_col=options.time_col,
+        gyro_cols=options.gyro_cols,
+        gyro_unit=options.gyro_unit,
+        time_unit=options.time_unit,
+        delimiter=options.delimiter,
+        progress=progress,
+    )
+    return run(
+        stream,
+        runs=list(runs),
+        reference=load_log_reference(log, stream, options),
+        bias=options.bias,
+        initial=options.initial,
+        omega_frame=options.omega_frame,
+        renormalize=options.renormalize,
+        gimbal_margin_deg=options.gimbal_margin_deg,
+        time_offset_ns=parse_time_offset_ns(options.time_offset or "0"),
+        align=options.align or "auto",
+        policy=options.timing_policy(),
+    )
+
+
+__all__ = ["LogOptions", "load_log_reference", "run_log"]
