@@ -392,6 +392,80 @@ def compare(logs: tuple[str, ...], runs: str, report_path: str | None, rrd_path:
 
 
 @cli.command()
+@click.argument("inputs", metavar="LOG|DIR|GLOB...", nargs=-1, required=True)
+@click.option(
+    "--table",
+    required=True,
+    type=click.Path(dir_okay=False, path_type=str),
+    help="The results table (.parquet): one row per log and run; a failed log's row holds its error.",
+)
+@click.option(
+    "--out-dir",
+    type=click.Path(file_okay=False, path_type=str),
+    help="Also write each log's JSON report into DIR (created when missing).",
+)
+@click.option("--out-name", default="{stem}", show_default=True, help="Name of each log's files in --out-dir.")
+@click.option("--with-rrd", "rrd", is_flag=True, help="Also write each log's Rerun recording into --out-dir.")
+@click.option(
+    "--workers",
+    type=click.IntRange(min=1),
+    default=None,
+    help="Worker processes of the embedded local Dask cluster [default: one per core].",
+)
+@click.option(
+    "--scheduler", help="Run on an existing Dask cluster at ADDRESS (tcp://HOST:PORT); its workers see the same paths."
+)
+@click.option("--resume", is_flag=True, help="Skip the logs the table (or an interrupted batch) already holds.")
+@compare_options
+def batch(
+    inputs: tuple[str, ...],
+    *,
+    table: str,
+    out_dir: str | None,
+    out_name: str,
+    rrd: bool,
+    workers: int | None,
+    scheduler: str | None,
+    resume: bool,
+    runs: str,
+    **kw: Any,
+) -> None:
+    """Run compare over many logs on Dask and gather the results into one Parquet table."""
+    from imuprop import batch as batches
+    from imuprop import writers
+
+    specs = _compare_runs(runs, kw)
+    logs = batches.find_logs(inputs)
+    table_path = writers.check_output(table, inputs=logs, suffixes=(".parquet",), option="--table")
+    if out_dir:
+        Path(out_dir).mkdir(parents=True, exist_ok=True)
+    outputs = batches.plan_outputs(logs, Path(out_dir) if out_dir else None, name=out_name, rrd=rrd)
+    command = click.get_current_context().command
+    flags = {p.name: max(p.opts, key=len) for p in command.params if isinstance(p, click.Option) and p.name}
+    summary = batches.run_batch(
+        logs,
+        table_path,
+        options=_log_options(kw),
+        runs=specs,
+        outputs=outputs,
+        workers=workers,
+        scheduler=scheduler,
+        resume=resume,
+        progress=sys.stderr.isatty(),
+        describe=lambda message, param: flag_message(ImuPropError(message, param=param), flags),
+    )
+    for path, message in summary.failed:
+        click.echo(f"failed: {message if message.startswith(path) else f'{path}: {message}'}", err=True)
+    skipped = f", {summary.skipped} already in the table" if summary.skipped else ""
+    click.echo(
+        f"{summary.logs} logs: {summary.succeeded} done, {len(summary.failed)} failed{skipped}; "
+        f"{summary.rows} rows in {table_path} ({summary.wall_s:.1f} s)"
+    )
+    if summary.failed and not summary.succeeded and not summary.skipped:
+        raise click.ClickException(f"every one of {len(summary.failed)} logs failed; see {table_path}")
+
+
+@cli.command()
 @click.argument("log", type=click.Path(exists=True, path_type=str))
 @click.option(
     "--runs",

@@ -46,6 +46,8 @@ class Progress:
         self.enabled = bool(enabled) and _is_terminal(self.stream)
         self.delay_s = delay_s
         self.done = 0
+        #: Text drawn after the bar (``3 done, 1 failed, 6 left``), set by the caller.
+        self.note = ""
         self.drawn = False
         self._start = time.monotonic()
         self._last = 0.0
@@ -82,7 +84,8 @@ class Progress:
         frac = min(self.done / self.total, 1.0)
         fill = round(frac * _WIDTH)
         elapsed = now - self._start
-        self.stream.write(f"\r{self.label} [{'#' * fill}{'.' * (_WIDTH - fill)}] {frac:4.0%} {elapsed:5.1f} s")
+        note = f" {self.note}" if self.note else ""
+        self.stream.write(f"\r{self.label} [{'#' * fill}{'.' * (_WIDTH - fill)}] {frac:4.0%} {elapsed:5.1f} s{note}")
         self.stream.flush()
 
 

@@ -1,0 +1,533 @@
+"""Many logs through ``compare``'s pipeline on a Dask cluster, their results streamed into one Parquet table.
+
+:func:`process_log` is the work of one log (it runs on a Dask worker): the
+pipeline of :func:`imuprop.logrun.run_log`, the per-log outputs, and the rows
+of the table, or the error that stopped the log. :func:`run_batch` finds the
+logs, submits them to an embedded :class:`distributed.LocalCluster` (one
+single-threaded worker process per core) or to an existing scheduler, and
+writes each log's rows as it finishes into a part file beside the table
+(``<table>.parts/``), so an interrupted batch keeps what was done; at the end
+the parts and any earlier table (``resume``) are consolidated into the table.
+
+The table has one row per log and run (:data:`SCHEMA`); a log that failed has
+one row with its ``error`` and no run.
+"""
+
+from __future__ import annotations
+
+import glob
+import logging
+import os
+import shutil
+import time
+import traceback
+import uuid
+from collections import Counter
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from imuprop import writers
+from imuprop.errors import ConfigError, ImuPropError, InputError
+from imuprop.logrun import LogOptions, run_log
+from imuprop.naming import plan
+from imuprop.options import RunSpec
+from imuprop.progress import Progress
+from imuprop.readers import REGISTRY, find_reader
+
+if TYPE_CHECKING:
+    import pyarrow as pa
+
+#: Event kinds counted in their own ``events_<kind>`` column; any other kind counts in ``events_other``.
+EVENT_KINDS = (
+    "gap",
+    "duplicate",
+    "backwards",
+    "nonfinite",
+    "implausible",
+    "saturation",
+    "units",
+    "jitter",
+    "truncated",
+    "corrupt",
+    "listing",
+    "gimbal_lock",
+)
+
+_INT, _FLOAT, _TEXT = "int64", "float64", "string"
+#: The table's columns and their Arrow types, in order.
+COLUMNS: tuple[tuple[str, str], ...] = (
+    ("path", _TEXT),
+    ("format", _TEXT),
+    ("topic", _TEXT),
+    ("time_source", _TEXT),
+    ("run", _TEXT),
+    ("method", _TEXT),
+    ("solver", _TEXT),
+    ("omega", _TEXT),
+    ("samples", _INT),
+    ("t0_ns", _INT),
+    ("t1_ns", _INT),
+    ("duration_s", _FLOAT),
+    ("rate_hz", _FLOAT),
+    ("gaps", _INT),
+    ("duplicates", _INT),
+    ("backwards", _INT),
+    ("nonfinite", _INT),
+    ("saturated", _INT),
+    ("implausible", _INT),
+    ("bias_mode", _TEXT),
+    ("bias_x_rad_s", _FLOAT),
+    ("bias_y_rad_s", _FLOAT),
+    ("bias_z_rad_s", _FLOAT),
+    ("bias_fit_iterations", _INT),
+    ("bias_fit_rms_deg", _FLOAT),
+    ("bias_fit_samples", _INT),
+    ("bias_fit_run", _TEXT),
+    ("reference", _TEXT),
+    ("time_offset_ns", _INT),
+    ("drift_against", _TEXT),
+    ("drift_final_deg", _FLOAT),
+    ("drift_max_deg", _FLOAT),
+    ("drift_rms_deg", _FLOAT),
+    ("drift_rate_deg_per_min", _FLOAT),
+    ("tilt_final_deg", _FLOAT),
+    ("heading_final_deg", _FLOAT),
+    ("max_norm_error", _FLOAT),
+    ("max_orthogonality_error", _FLOAT),
+    ("samples_per_s", _FLOAT),
+    *((f"events_{kind}", _INT) for kind in EVENT_KINDS),
+    ("events_other", _INT),
+    ("wall_s", _FLOAT),
+    ("error", _TEXT),
+)
+
+
+def schema() -> pa.Schema:
+    """The table's Arrow schema (:data:`COLUMNS`)."""
+    import pyarrow as pa
+
+    return pa.schema([(name, getattr(pa, kind)()) for name, kind in COLUMNS])
+
+
+@dataclass(frozen=True)
+class LogOutcome:
+    """What one log gave: its table rows, or the error that stopped it.
+
+    Attributes:
+        path: the log, as found.
+        rows: one per run (empty when the log failed).
+        error: the error's one line, naming library parameters; ``None`` on success.
+        error_param: the parameter the error is about, if any.
+        format: the log's format, where a reader claimed it.
+        wall_s: seconds the log took on its worker.
+    """
+
+    path: str
+    rows: tuple[dict[str, Any], ...] = ()
+    error: str | None = None
+    error_param: str | None = None
+    format: str | None = None
+    wall_s: float = 0.0
+
+
+def _reader_suffixes() -> tuple[str, ...]:
+    return tuple(s for spec in REGISTRY for s in spec.suffixes)
+
+
+def _is_bag_folder(path: Path) -> bool:
+    return (path / "metadata.yaml").is_file()
+
+
+def _logs_in(folder: Path) -> list[Path]:
+    """Logs under ``folder``: files a reader claims by suffix, and ROS 2 bag folders (not what is inside them)."""
+    suffixes = _reader_suffixes()
+    found: list[Path] = []
+    for root, dirs, files in os.walk(folder):
+        here = Path(root)
+        bags = sorted(d for d in dirs if _is_bag_folder(here / d))
+        found.extend(here / d for d in bags)
+        dirs[:] = sorted(d for d in dirs if d not in bags)
+        found.extend(here / f for f in sorted(files) if f.lower().endswith(suffixes))
+    return found
+
+
+def find_logs(specs: Sequence[str | Path]) -> list[Path]:
+    """The logs that files, folders and glob patterns name, each once, in the order given.
+
+    A folder is searched recursively for files whose suffix a reader claims
+    and for ROS 2 bag folders; a ROS 2 bag folder is one log.
+
+    Raises:
+        InputError: a name that is neither a file, a folder nor a pattern matching something,
+            or nothing found at all.
+    """
+    found: list[Path] = []
+    for spec in specs:
+        path = Path(spec)
+        if path.is_dir() and not _is_bag_folder(path):
+            found.extend(_logs_in(path))
+        elif path.exists():
+            found.append(path)
+        elif glob.has_magic(str(spec)):
+            matches = sorted(glob.glob(str(spec), recursive=True))
+            if not matches:
+                raise InputError(f"{spec}: expected a pattern matching logs, found none")
+            found.extend(find_logs(matches))
+        else:
+            raise InputError(f"{spec}: no such file, folder or pattern")
+    unique = list(dict.fromkeys(found))
+    if not unique:
+        raise InputError(f"{', '.join(map(str, specs))}: expected logs, found none")
+    return unique
+
+
+def _flat_log(path: str, report: Mapping[str, Any]) -> dict[str, Any]:
+    """The columns a log's rows share, from its JSON report."""
+    source, stream, bias = report["input"], report["stream"], report["bias"]
+    ref = report.get("reference") or {}
+    counts = ("samples", "t0_ns", "t1_ns", "duration_s", "rate_hz")
+    anomalies = ("gaps", "duplicates", "backwards", "nonfinite", "saturated", "implausible")
+    return {
+        "path": path,
+        **{k: source.get(k) for k in ("format", "topic", "time_source")},
+        **{k: stream.get(k) for k in (*counts, *anomalies)},
+        "bias_mode": bias["mode"],
+        **dict(zip(("bias_x_rad_s", "bias_y_rad_s", "bias_z_rad_s"), bias["rad_s"], strict=True)),
+        **{f"bias_fit_{k}": bias.get(k) for k in ("iterations", "rms_deg", "samples")},
+        "bias_fit_run": bias.get("fit_run"),
+        "reference": ref.get("source"),
+        "time_offset_ns": ref.get("time_offset_ns"),
+        "drift_against": report.get("drift_against"),
+    }
+
+
+def _event_counts(kinds: Counter[str]) -> dict[str, int]:
+    counts = {f"events_{kind}": kinds.get(kind, 0) for kind in EVENT_KINDS}
+    counts["events_other"] = sum(n for kind, n in kinds.items() if kind not in EVENT_KINDS)
+    return counts
+
+
+def report_rows(path: str, report: Mapping[str, Any], wall_s: float) -> list[dict[str, Any]]:
+    """One table row per run of a JSON report (:meth:`imuprop.model.Report.to_dict`)."""
+    shared = _flat_log(path, report)
+    runs = report["runs"]
+    run_kinds: Counter[str] = Counter(e["kind"] for run in runs for e in run.get("events", ()))
+    log_kinds = Counter(e["kind"] for e in report["events"]) - run_kinds
+    rows = []
+    for run in runs:
+        drift, numerical = run["drift"], run["numerical"]
+        kinds = log_kinds + Counter(e["kind"] for e in run.get("events", ()))
+        rows.append(
+            {
+                **shared,
+                "run": f"{run['method']}/{run['solver']}/{run['omega']}",
+                **{k: run[k] for k in ("method", "solver", "omega", "samples_per_s")},
+                **{f"drift_{k}": drift.get(k) for k in ("final_deg", "max_deg", "rms_deg", "rate_deg_per_min")},
+                "tilt_final_deg": (drift.get("tilt") or {}).get("final_deg"),
+                "heading_final_deg": (drift.get("heading") or {}).get("final_deg"),
+                **{k: numerical.get(k) for k in ("max_norm_error", "max_orthogonality_error")},
+                **_event_counts(kinds),
+                "wall_s": wall_s,
+            }
+        )
+    return rows
+
+
+def process_log(path: str, options: LogOptions, runs: Sequence[RunSpec], outputs: Sequence[str] = ()) -> LogOutcome:
+    """One log's work: the pipeline, its outputs (``.json`` report, ``.rrd``) and its rows; never raises.
+
+    Args:
+        path: the log.
+        options: as for :func:`imuprop.logrun.run_log`.
+        runs: the runs to integrate.
+        outputs: files to write the result to (their suffix picks the writer).
+
+    Returns:
+        The rows, or the error (an unexpected one is named with its type).
+    """
+    from imuprop.writers.report import json_safe
+
+    start = time.perf_counter()
+    try:
+        fmt: str | None = find_reader(Path(path)).format
+    except ImuPropError:
+        fmt = None
+    try:
+        result = run_log(path, options, runs)
+        for out in outputs:
+            writers.write(out, result)
+        report = json_safe(result.report.to_dict())
+    except ImuPropError as exc:
+        return LogOutcome(path, error=str(exc), error_param=exc.param, format=fmt, wall_s=time.perf_counter() - start)
+    except Exception as exc:  # a failed log never stops the batch; the table says why
+        where = traceback.extract_tb(exc.__traceback__)[-1]
+        text = " ".join(
+            f"unexpected {type(exc).__name__}: {exc} (at {Path(where.filename).name}:{where.lineno})".split()
+        )
+        return LogOutcome(path, error=text, format=fmt, wall_s=time.perf_counter() - start)
+    wall_s = time.perf_counter() - start
+    return LogOutcome(path, rows=tuple(report_rows(path, report, wall_s)), format=fmt, wall_s=wall_s)
+
+
+def _error_row(outcome: LogOutcome, message: str) -> dict[str, Any]:
+    return {"path": outcome.path, "format": outcome.format, "wall_s": outcome.wall_s, "error": message}
+
+
+def parts_folder(table: Path) -> Path:
+    """Where a running batch keeps each finished log's rows: ``<table>.parts/``."""
+    return table.with_name(table.name + ".parts")
+
+
+class TableSink:
+    """Rows streamed into part files as logs finish, consolidated into the table at the end.
+
+    Args:
+        table: the Parquet table.
+        resume: keep the table's rows and any parts an interrupted batch left.
+
+    Raises:
+        ConfigError: parts of an interrupted batch are there and ``resume`` is not set.
+    """
+
+    def __init__(self, table: Path, *, resume: bool) -> None:
+        self.table = table
+        self.parts = parts_folder(table)
+        if self.parts.exists() and not resume:
+            raise ConfigError(
+                f"resume not set: an interrupted batch left its results in {self.parts}; expected resume "
+                "to keep them, or the folder removed",
+                param="resume",
+            )
+        self.resume = resume
+        self.parts.mkdir(exist_ok=True)
+
+    def done(self) -> set[Path]:
+        """The logs the table and the parts already hold, resolved (empty without ``resume``)."""
+        import pyarrow.parquet as pq
+
+        if not self.resume:
+            return set()
+        sources = [p for p in (self.table, *sorted(self.parts.glob("*.parquet"))) if p.is_file()]
+        return {
+            Path(p).resolve() for src in sources for p in pq.read_table(src, columns=["path"]).column(0).to_pylist()
+        }
+
+    def add(self, rows: Sequence[Mapping[str, Any]]) -> None:
+        """Write one log's rows as a part file of their own, atomically."""
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        name = f"{time.time_ns():020d}-{uuid.uuid4().hex[:8]}.parquet"
+        partial = self.parts / f".{name}.partial"
+        pq.write_table(pa.Table.from_pylist(list(rows), schema=schema()), partial)
+        os.replace(partial, self.parts / name)
+
+    def consolidate(self) -> int:
+        """Gather the earlier table (``resume``) and every part into the table, sorted by path; returns its rows."""
+        import pyarrow as pa
+        import pyarrow.compute as pc
+        import pyarrow.parquet as pq
+
+        sources = sorted(self.parts.glob("*.parquet"))
+        if self.resume and self.table.is_file():
+            sources.insert(0, self.table)
+        tables = [pq.read_table(src).select([n for n, _ in COLUMNS]).cast(schema()) for src in sources]
+        merged = pa.concat_tables(tables) if tables else schema().empty_table()
+        merged = merged.take(pc.sort_indices(merged, sort_keys=[("path", "ascending")]))
+        partial = self.table.with_name(f".{self.table.name}.partial")
+        pq.write_table(merged, partial)
+        os.replace(partial, self.table)
+        shutil.rmtree(self.parts)
+        return int(merged.num_rows)
+
+
+@dataclass
+class BatchSummary:
+    """How a batch went.
+
+    Attributes:
+        logs: logs found.
+        skipped: logs the table already held (``resume``).
+        succeeded: logs whose runs are in the table.
+        failed: ``(path, message)`` of each log that failed.
+        rows: rows in the consolidated table.
+        wall_s: seconds the batch took.
+    """
+
+    logs: int = 0
+    skipped: int = 0
+    succeeded: int = 0
+    failed: list[tuple[str, str]] = field(default_factory=list)
+    rows: int = 0
+    wall_s: float = 0.0
+
+
+@contextmanager
+def dask_client(*, workers: int | None = None, scheduler: str | None = None) -> Iterator[Any]:
+    """A :class:`distributed.Client` of an existing scheduler, or of an embedded local cluster.
+
+    Args:
+        workers: worker processes of the local cluster (one thread each); default one per core.
+        scheduler: the address of an existing scheduler (``tcp://host:8786``), whose
+            workers see the same paths.
+
+    Raises:
+        ConfigError: both given, or the scheduler cannot be reached.
+    """
+    from distributed import Client, LocalCluster
+
+    if scheduler is not None:
+        if workers is not None:
+            raise ConfigError("workers: applies to the local cluster, not to scheduler=ADDRESS", param="workers")
+        try:
+            client = Client(scheduler, timeout=10)  # type: ignore[no-untyped-call]
+        except (OSError, TimeoutError) as exc:
+            raise ConfigError(f"scheduler {scheduler!r}: cannot connect: {exc}", param="scheduler") from None
+        with client:
+            yield client
+        return
+    n = workers or os.cpu_count() or 1
+    cluster = LocalCluster(  # type: ignore[no-untyped-call]
+        n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=logging.ERROR
+    )
+    with cluster, Client(cluster) as client:  # type: ignore[no-untyped-call]
+        yield client
+
+
+def _note(bar: Progress, summary: BatchSummary, total: int) -> None:
+    done = summary.succeeded + len(summary.failed)
+    bar.note = f"{summary.succeeded} done, {len(summary.failed)} failed, {total - done} left"
+    bar.advance()
+
+
+def run_batch(
+    logs: Sequence[Path],
+    table: Path,
+    *,
+    options: LogOptions,
+    runs: Sequence[RunSpec],
+    outputs: Sequence[Sequence[str]] | None = None,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    resume: bool = False,
+    progress: bool = False,
+    describe: Callable[[str, str | None], str] | None = None,
+) -> BatchSummary:
+    """Run every log through the pipeline on Dask, streaming rows into ``table`` as logs finish.
+
+    Args:
+        logs: the logs (:func:`find_logs`).
+        table: the Parquet table, checked by the caller.
+        options: as for :func:`imuprop.logrun.run_log`, the same for every log.
+        runs: the runs of every log.
+        outputs: per log (in order), the files its result is written to.
+        workers: see :func:`dask_client`.
+        scheduler: see :func:`dask_client`.
+        resume: skip the logs the table (or an interrupted batch's parts) already holds.
+        progress: a bar of logs done, failed and left, on a terminal only.
+        describe: turns an error's message and parameter into the text the table keeps.
+
+    Returns:
+        The summary; failed logs are in the table with their error, never raised.
+    """
+    started = time.perf_counter()
+    sink = TableSink(table, resume=resume)
+    done = sink.done()
+    todo = [(log, outs) for log, outs in zip(logs, outputs or [()] * len(logs), strict=True)]
+    todo = [(log, outs) for log, outs in todo if log.resolve() not in done]
+    summary = BatchSummary(logs=len(logs), skipped=len(logs) - len(todo))
+    if todo:
+        _submit_all(
+            todo,
+            sink,
+            summary,
+            options=options,
+            runs=runs,
+            workers=workers,
+            scheduler=scheduler,
+            progress=progress,
+            describe=describe,
+        )
+    summary.rows = sink.consolidate()
+    summary.wall_s = time.perf_counter() - started
+    return summary
+
+
+def _submit_all(
+    todo: Sequence[tuple[Path, Sequence[str]]],
+    sink: TableSink,
+    summary: BatchSummary,
+    *,
+    options: LogOptions,
+    runs: Sequence[RunSpec],
+    workers: int | None,
+    scheduler: str | None,
+    progress: bool,
+    describe: Callable[[str, str | None], str] | None,
+) -> None:
+    """Submit every log, and write each one's rows as it finishes."""
+    from distributed import as_completed
+
+    with (
+        dask_client(workers=workers, scheduler=scheduler) as client,
+        Progress(len(todo), "batch", enabled=progress) as bar,
+    ):
+        futures = {
+            client.submit(process_log, str(log), options, tuple(runs), tuple(outs), pure=False): str(log)
+            for log, outs in todo
+        }
+        for future in as_completed(futures):  # type: ignore[no-untyped-call]
+            try:
+                outcome: LogOutcome = future.result()
+            except Exception as exc:  # a worker lost with its log: the log failed, not the batch
+                outcome = LogOutcome(futures[future], error=" ".join(f"{type(exc).__name__}: {exc}".split()))
+            future.release()
+            if outcome.error is None:
+                sink.add(outcome.rows)
+                summary.succeeded += 1
+            else:
+                message = describe(outcome.error, outcome.error_param) if describe else outcome.error
+                sink.add([_error_row(outcome, message)])
+                summary.failed.append((outcome.path, message))
+            _note(bar, summary, len(todo))
+
+
+def plan_outputs(
+    logs: Sequence[Path], out_dir: Path | None, *, name: str = "{stem}", rrd: bool = False
+) -> list[list[str]]:
+    """Per log, its report (and ``.rrd``) in ``out_dir`` named by the template ``name``; checked before any work.
+
+    Raises:
+        ConfigError: two logs whose outputs would be the same file, or ``rrd`` without ``out_dir``.
+        OutputError: an output that cannot be written (:func:`imuprop.outputs.check_output`).
+    """
+    if out_dir is None:
+        if rrd:
+            raise ConfigError("rrd: expected together with out_dir=DIR, which is not given", param="rrd")
+        return [[] for _ in logs]
+    templates = {"out_name": [str(out_dir / f"{name}.json"), *([str(out_dir / f"{name}.rrd")] if rrd else [])]}
+    planned = [per_log["out_name"] for per_log in plan(templates, logs)]
+    for paths in planned:
+        for out in paths:
+            writers.check_output(out, inputs=logs, option="out_dir")
+    return planned
+
+
+__all__ = [
+    "COLUMNS",
+    "EVENT_KINDS",
+    "BatchSummary",
+    "LogOutcome",
+    "TableSink",
+    "dask_client",
+    "find_logs",
+    "parts_folder",
+    "plan_outputs",
+    "process_log",
+    "report_rows",
+    "run_batch",
+    "schema",
+]
