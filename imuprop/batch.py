@@ -302,7 +302,6 @@ class TableSink:
                 param="resume",
             )
         self.resume = resume
-        self.parts.mkdir(exist_ok=True)
 
     def done(self) -> set[Path]:
         """The logs the table and the parts already hold, resolved (empty without ``resume``)."""
@@ -310,7 +309,7 @@ class TableSink:
 
         if not self.resume:
             return set()
-        sources = [p for p in (self.table, *sorted(self.parts.glob("*.parquet"))) if p.is_file()]
+        sources = [p for p in (self.table, *sorted(self.parts.glob("*.parquet"))) if p.is_file()]  # glob of none: []
         return {
             Path(p).resolve() for src in sources for p in pq.read_table(src, columns=["path"]).column(0).to_pylist()
         }
@@ -320,6 +319,7 @@ class TableSink:
         import pyarrow as pa
         import pyarrow.parquet as pq
 
+        self.parts.mkdir(exist_ok=True)
         name = f"{time.time_ns():020d}-{uuid.uuid4().hex[:8]}.parquet"
         partial = self.parts / f".{name}.partial"
         pq.write_table(pa.Table.from_pylist(list(rows), schema=schema()), partial)
@@ -331,7 +331,7 @@ class TableSink:
         import pyarrow.compute as pc
         import pyarrow.parquet as pq
 
-        sources = sorted(self.parts.glob("*.parquet"))
+        sources = sorted(self.parts.glob("*.parquet")) if self.parts.is_dir() else []
         if self.resume and self.table.is_file():
             sources.insert(0, self.table)
         tables = [pq.read_table(src).select([n for n, _ in COLUMNS]).cast(schema()) for src in sources]
@@ -340,7 +340,7 @@ class TableSink:
         partial = self.table.with_name(f".{self.table.name}.partial")
         pq.write_table(merged, partial)
         os.replace(partial, self.table)
-        shutil.rmtree(self.parts)
+        shutil.rmtree(self.parts, ignore_errors=True)
         return int(merged.num_rows)
 
 
