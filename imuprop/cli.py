@@ -284,17 +284,26 @@ _TEMPLATES = "With several LOGs, a template naming each log's own: {stem}, {name
     type=click.Path(dir_okay=False, allow_dash=True, path_type=str),
     help=f"Also write the JSON report (- for stdout). {_TEMPLATES}",
 )
+@click.option(
+    "--with-input",
+    is_flag=True,
+    help="Copy the input log's own messages into the .mcap or ROS 2 bag output, beside the results.",
+)
 @read_options
 @timing_options
 @integration_options
 @reference_options
-def integrate(logs: tuple[str, ...], outputs: tuple[str, ...], report_path: str | None, **kw: Any) -> None:
-    """Integrate one run of each LOG and write it (.csv .tum .parquet .json .rrd)."""
+def integrate(
+    logs: tuple[str, ...], outputs: tuple[str, ...], report_path: str | None, with_input: bool, **kw: Any
+) -> None:
+    """Integrate one run of each LOG and write it (.csv .tum .parquet .json .rrd .mcap, or a ROS 2 bag folder)."""
     from imuprop import writers
     from imuprop.textreport import format_integrate
 
     if not outputs and not report_path:
         raise click.UsageError("expected at least one -o OUT or --report FILE.json")
+    if with_input:
+        writers.check_with_input(outputs, logs)
     planned = _plan(
         logs,
         kw.get("reference"),
@@ -306,7 +315,8 @@ def integrate(logs: tuple[str, ...], outputs: tuple[str, ...], report_path: str 
     for log, outs in zip(logs, planned, strict=True):
         result = _run_log(log, kw, spec)
         for out in outs["outputs"]:
-            for path in writers.write(out, result):
+            copy = with_input and Path(out).suffix.lower() in writers.WITH_INPUT
+            for path in writers.write(out, result, with_input=copy):
                 click.echo(f"wrote {path}", err=True)
         for out in outs["report_path"]:
             _write_report(out, result)

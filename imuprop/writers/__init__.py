@@ -1,6 +1,8 @@
 """Writers: one module per output format, chosen by the output path's suffix.
 
-Each module provides ``write(path: Path, result: PipelineResult) -> None``.
+Each module provides ``write(path: Path, result: PipelineResult) -> list[Path]``
+(the files written). A path without a suffix is a ROS 2 bag folder, written by
+:mod:`imuprop.writers.ros` like ``.mcap``; only that writer takes ``with_input``.
 Trajectory formats (CSV, TUM, Parquet) write one file per run: the path as
 given when there is one run, ``<stem>.<method>-<solver>-<omega><suffix>``
 beside it when there are several.
@@ -14,7 +16,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from imuprop import outputs
-from imuprop.errors import OutputError
+from imuprop.errors import ConfigError, OutputError
 from imuprop.outputs import run_paths
 
 if TYPE_CHECKING:
@@ -26,7 +28,12 @@ WRITERS: dict[str, str] = {
     ".parquet": "imuprop.writers.parquet",
     ".json": "imuprop.writers.report",
     ".rrd": "imuprop.writers.rrd",
+    ".mcap": "imuprop.writers.ros",
 }
+#: The writer of an output without a suffix: a ROS 2 bag folder.
+FOLDER_WRITER = "imuprop.writers.ros"
+#: The writers that can copy the input log's own messages beside the results.
+WITH_INPUT = frozenset({".mcap", ""})
 
 
 def check_output(
@@ -48,19 +55,46 @@ def check_output(
         OutputError: a wrong suffix, a missing folder, a folder where the file
             should be, no permission to write, or an input in the way.
     """
+    if suffixes is None and not Path(path).suffix:
+        return outputs.check_output(path, suffixes=("",), inputs=inputs, option="a ROS 2 bag folder")
     allowed = tuple(WRITERS) if suffixes is None else tuple(suffixes)
     return outputs.check_output(path, suffixes=allowed, inputs=inputs, option=option)
 
 
-def write(path: str | Path, result: PipelineResult) -> list[Path]:
-    """Write ``result`` to ``path`` in the format its suffix names; returns the files written."""
+def check_with_input(paths: Sequence[str | Path], logs: Sequence[str | Path]) -> None:
+    """Refuse ``with_input`` unless an output can copy the input's messages and every log has messages.
+
+    Raises:
+        ConfigError: no ``.mcap`` output nor ROS 2 bag folder among ``paths``, or a log that is a table.
+    """
+    if not any(Path(p).suffix.lower() in WITH_INPUT for p in paths):
+        raise ConfigError(
+            f"with_input: applies to .mcap outputs and ROS 2 bag folders, found {', '.join(map(str, paths)) or 'none'}",
+            param="with_input",
+        )
+    from imuprop.writers.ros import check_input
+
+    for log in logs:
+        check_input(log)
+
+
+def write(path: str | Path, result: PipelineResult, *, with_input: bool = False) -> list[Path]:
+    """Write ``result`` to ``path`` in the format its suffix names; returns the files written.
+
+    ``with_input`` also copies the input log's own messages (``.mcap`` and ROS 2 bag folders).
+    """
     path = check_output(path)
-    module = importlib.import_module(WRITERS[path.suffix.lower()])
+    suffix = path.suffix.lower()
+    module = importlib.import_module(WRITERS[suffix] if suffix else FOLDER_WRITER)
     try:
-        written: list[Path] = module.write(path, result)
+        if with_input:
+            check_with_input([path], [])
+            written: list[Path] = module.write(path, result, with_input=True)
+        else:
+            written = module.write(path, result)
     except OSError as exc:
         raise OutputError(f"{path}: cannot write: {exc.strerror or exc}") from None
     return written
 
 
-__all__ = ["WRITERS", "check_output", "run_paths", "write"]
+__all__ = ["FOLDER_WRITER", "WITH_INPUT", "WRITERS", "check_output", "check_with_input", "run_paths", "write"]
