@@ -1,0 +1,198 @@
+"""Results as ROS 2 messages (``-o out.mcap``, ``-o out_bag/``), read back by mcap's and rosbags' own readers."""
+
+from __future__ import annotations
+
+import json
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from numpy.typing import NDArray
+
+from imuprop import simulate as sim
+from imuprop.cli import cli
+from imuprop.simulate.bag import FillerTopic, ImuTopic, write_bag
+
+T0_NS = 1_700_000_000_123_456_789
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def invoke(*args: str) -> tuple[int, str, str]:
+    result = CliRunner().invoke(cli, list(args), catch_exceptions=False)
+    return result.exit_code, result.stdout, result.stderr
+
+
+def make_log(path: Path, **options: Any) -> Path:
+    """A jittered coning log with its truth as ``Imu.orientation`` and an image topic beside it."""
+    m = sim.motion("coning", rate_hz=200.0, duration_s=2.0, jitter=0.2, seed=3, t0_ns=T0_NS)
+    stream = sim.to_stream(m, source=str(path))
+    filler = FillerTopic(payload_bytes=300, every=25)
+    return write_bag(path, [ImuTopic("/imu/data", stream, stream.reference)], filler=filler, **options)
+
+
+@pytest.fixture(params=["mcap", "bag", "ros2"])
+def log(request: pytest.FixtureRequest, tmp_path: Path) -> Path:
+    name = {"mcap": "in.mcap", "bag": "in.bag", "ros2": "in_bag"}[request.param]
+    return make_log(tmp_path / name)
+
+
+def csv_columns(path: Path) -> dict[str, NDArray[Any]]:
+    names = path.read_text().splitlines()[0].split(",")
+    data = np.loadtxt(path, delimiter=",", skiprows=1, dtype=str)
+    out: dict[str, NDArray[Any]] = {n: data[:, k].astype(np.float64) for k, n in enumerate(names)}
+    out["t_ns"] = data[:, 0].astype(np.int64)
+    return out
+
+
+def mcap_messages(path: Path) -> dict[str, list[tuple[int, Any, Any]]]:
+    """Per topic: (log time, decoded message or None, raw message record), with mcap's ROS 2 decoder."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    out: dict[str, list[tuple[int, Any, Any]]] = {}
+    decoders: dict[int, Any] = {}
+    with path.open("rb") as fh:
+        for schema, channel, message in make_reader(fh).iter_messages():
+            decoded = None
+            if channel.message_encoding == "cdr":
+                assert schema is not None
+                assert schema.encoding == "ros2msg"
+                if schema.id not in decoders:
+                    decoders[schema.id] = DecoderFactory().decoder_for("cdr", schema)
+                decoded = decoders[schema.id](message.data)
+            out.setdefault(channel.topic, []).append((message.log_time, decoded, message))
+    return out
+
+
+def bag_messages(path: Path) -> dict[str, list[tuple[int, Any, bytes]]]:
+    """Per topic: (record time, deserialised message, raw CDR), with rosbags' reader."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    out: dict[str, list[tuple[int, Any, bytes]]] = {}
+    store = get_typestore(Stores.ROS1_NOETIC if path.suffix == ".bag" else Stores.ROS2_HUMBLE)
+    with AnyReader([path], default_typestore=store) as reader:
+        for conn, t, raw in reader.messages():
+            out.setdefault(conn.topic, []).append((t, reader.deserialize(raw, conn.msgtype), bytes(raw)))
+    return out
+
+
+def input_messages(path: Path) -> dict[str, list[tuple[int, bytes]]]:
+    if path.suffix == ".mcap":
+        return {k: [(t, m.data) for t, _, m in v] for k, v in mcap_messages(path).items()}
+    return {k: [(t, raw) for t, _, raw in v] for k, v in bag_messages(path).items()}
+
+
+def stamp_ns(header: Any) -> int:
+    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+
+
+def quat_wxyz(msg: Any) -> list[float]:
+    q = msg.quaternion
+    return [q.w, q.x, q.y, q.z]
+
+
+def integrate(log: Path, out: Path, tmp_path: Path, *extra: str) -> dict[str, NDArray[Any]]:
+    csv = tmp_path / "out.csv"
+    code, _, err = invoke("integrate", str(log), "-o", str(out), "-o", str(csv), *extra)
+    assert code == 0, err
+    return csv_columns(csv)
+
+
+def check_orientation(messages: list[tuple[int, Any, Any]], cols: dict[str, NDArray[Any]]) -> None:
+    stamps = np.array([stamp_ns(m.header) for _, m, _ in messages], np.int64)
+    assert np.array_equal(stamps, cols["t_ns"])
+    assert np.array_equal(np.array([t for t, _, _ in messages], np.int64), cols["t_ns"])
+    q = np.array([quat_wxyz(m) for _, m, _ in messages])
+    expected = np.column_stack([cols[c] for c in ("qw", "qx", "qy", "qz")])
+    assert np.max(np.abs(q - expected)) <= 1e-12
+    assert {m.header.frame_id for _, m, _ in messages} == {"world"}
+
+
+def test_mcap_output_read_back_with_the_mcap_ros2_decoder(log: Path, tmp_path: Path) -> None:
+    out = tmp_path / "out.mcap"
+    cols = integrate(log, out, tmp_path, "--with-input")
+    got = mcap_messages(out)
+    check_orientation(got["/imuprop/quat_exp_cubic/orientation"], cols)
+    drift = got["/imuprop/quat_exp_cubic/drift_deg"]
+    assert np.array_equal([t for t, _, _ in drift], cols["t_ns"])
+    assert np.max(np.abs(np.array([m.data for _, m, _ in drift]) - cols["error_deg"])) <= 1e-12
+    reference = got["/imuprop/reference/orientation"]
+    assert np.array_equal([stamp_ns(m.header) for _, m, _ in reference], cols["t_ns"])
+    imu = mcap_messages(log)["/imu/data"] if log.suffix == ".mcap" else bag_messages(log)["/imu/data"]
+    truth = {stamp_ns(m.header): m.orientation for _, m, _ in imu}  # the log's own Imu.orientation
+    for _, msg, _ in reference:
+        q = truth[stamp_ns(msg.header)]
+        assert quat_wxyz(msg) == pytest.approx([q.w, q.x, q.y, q.z], abs=1e-12)
+    recorded = input_messages(log)
+    for topic, messages in recorded.items():  # every input message, as recorded
+        assert Counter((t, m.data) for t, _, m in got[topic]) == Counter(messages)
+    assert {"/imu/data", "/camera/image_raw"} <= set(recorded)
+
+
+def test_ros2_bag_output_read_back_with_rosbags(log: Path, tmp_path: Path) -> None:
+    out = tmp_path / "out_bag"
+    cols = integrate(log, out, tmp_path, "--with-input")
+    got = bag_messages(out)
+    check_orientation(got["/imuprop/quat_exp_cubic/orientation"], cols)
+    drift = got["/imuprop/quat_exp_cubic/drift_deg"]
+    assert np.max(np.abs(np.array([m.data for _, m, _ in drift]) - cols["error_deg"])) <= 1e-12
+    recorded = bag_messages(log) if log.suffix != ".mcap" else None
+    source = input_messages(log)
+    for topic, messages in source.items():
+        assert [t for t, _, _ in got[topic]] == [t for t, _ in messages]
+    if recorded is not None:  # ROS 1 messages become ROS 2 ones: the same fields but Header.seq
+        for (_, a, _), (_, b, _) in zip(got["/imu/data"], recorded["/imu/data"], strict=True):
+            assert stamp_ns(a.header) == stamp_ns(b.header)
+            assert (a.angular_velocity.x, a.angular_velocity.z) == (b.angular_velocity.x, b.angular_velocity.z)
+    else:
+        assert [raw for _, _, raw in got["/imu/data"]] == [m for _, m in source["/imu/data"]]
+
+
+def test_without_input_only_the_results_are_written(tmp_path: Path) -> None:
+    log = make_log(tmp_path / "in.mcap")
+    out = tmp_path / "out.mcap"
+    integrate(log, out, tmp_path)
+    assert set(mcap_messages(out)) == {
+        "/imuprop/quat_exp_cubic/orientation",
+        "/imuprop/quat_exp_cubic/drift_deg",
+        "/imuprop/reference/orientation",
+        "/imuprop/events",  # the jitter event
+    }
+
+
+def test_events_are_json_strings_at_their_start(tmp_path: Path) -> None:
+    out, report = tmp_path / "gimbal.mcap", tmp_path / "gimbal.json"
+    code, _, err = invoke(
+        "integrate", str(ROOT / "sample_data" / "gimbal_pass.csv"), "-o", str(out), "--report", str(report)
+    )
+    assert code == 0, err
+    events = json.loads(report.read_text())["events"]
+    assert events
+    got = mcap_messages(out)["/imuprop/events"]
+    assert [json.loads(m.data) for _, m, _ in got] == events
+    assert [t for t, _, _ in got] == [e["t0_ns"] for e in events]
+
+
+def test_with_input_is_refused_for_a_table_or_outputs_that_cannot_hold_it(tmp_path: Path) -> None:
+    csv_log = ROOT / "sample_data" / "coning.csv"
+    code, _, err = invoke("integrate", str(csv_log), "-o", str(tmp_path / "o.mcap"), "--with-input")
+    assert code == 1
+    assert err.startswith("Error: --with-input:")
+    assert "csv table" in err
+    log = make_log(tmp_path / "in.mcap")
+    code, _, err = invoke("integrate", str(log), "-o", str(tmp_path / "o.csv"), "--with-input")
+    assert code == 1
+    assert ".mcap outputs and ROS 2 bag folders" in err
+    assert not (tmp_path / "o.csv").exists()
+
+
+def test_an_existing_folder_is_not_overwritten(tmp_path: Path) -> None:
+    log = make_log(tmp_path / "in.mcap")
+    (tmp_path / "taken").mkdir()
+    code, _, err = invoke("integrate", str(log), "-o", str(tmp_path / "taken"))
+    assert code == 1
+    assert "taken" in err
