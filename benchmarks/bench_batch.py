@@ -1,0 +1,84 @@
+"""Many logs through ``compare``'s pipeline on the embedded Dask cluster, against one after another in one process.
+
+    python benchmarks/bench_batch.py [--logs 200] [--samples 100000] [--workers N] [--distinct 8]
+
+``--distinct`` simulated CSV logs (coning and Euler-sinusoid motions with their
+truth, jittered, each of ``--samples`` samples) are hard-linked to ``--logs``
+paths in a temporary folder, so that 200 logs need the disk of 8. The baseline
+runs :func:`imuprop.batch.process_log` over every path in this process, one
+after another (after one warm-up log, so numba's loading is not counted);
+``run_batch`` then does the same work on a local cluster of ``--workers``
+processes (default one per core), cluster start, table writing and
+consolidation included. Printed: both wall times, the speed-up, and the
+per-log overhead: the cluster's worker-seconds beyond the baseline's, per log.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import tempfile
+import time
+from pathlib import Path
+
+
+def make_logs(folder: Path, *, logs: int, distinct: int, samples: int) -> list[Path]:
+    from imuprop import simulate
+    from imuprop.simulate.logs import write_log
+
+    sources = []
+    for k in range(distinct):
+        name = ("coning", "euler-sine")[k % 2]
+        m = simulate.motion(name, rate_hz=200.0, duration_s=(samples - 1) / 200.0, jitter=0.01, seed=k)
+        path = folder / f"source_{k}.csv"
+        write_log(path, simulate.to_stream(m, source=str(path)))
+        sources.append(path)
+    paths = []
+    for i in range(logs):
+        link = folder / "logs" / f"log_{i:04d}.csv"
+        link.parent.mkdir(exist_ok=True)
+        os.link(sources[i % distinct], link)
+        paths.append(link)
+    return paths
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--logs", type=int, default=200)
+    parser.add_argument("--samples", type=int, default=100_000)
+    parser.add_argument("--distinct", type=int, default=8)
+    parser.add_argument("--workers", type=int, default=None)
+    args = parser.parse_args()
+
+    from imuprop.batch import process_log, run_batch
+    from imuprop.logrun import LogOptions
+    from imuprop.options import DEFAULT_RUNS
+
+    workers = args.workers or os.cpu_count() or 1
+    options = LogOptions()
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        start = time.perf_counter()
+        paths = make_logs(folder, logs=args.logs, distinct=min(args.distinct, args.logs), samples=args.samples)
+        print(f"{len(paths)} logs of {args.samples} samples ({time.perf_counter() - start:.1f} s to write)")
+
+        process_log(str(paths[0]), options, DEFAULT_RUNS)  # warm-up: numba's compiled loops loaded
+        start = time.perf_counter()
+        failed = sum(process_log(str(p), options, DEFAULT_RUNS).error is not None for p in paths)
+        sequential = time.perf_counter() - start
+        assert failed == 0, f"{failed} logs failed in the baseline"
+
+        start = time.perf_counter()
+        summary = run_batch(paths, folder / "results.parquet", options=options, runs=DEFAULT_RUNS, workers=workers)
+        cluster = time.perf_counter() - start
+        assert not summary.failed, summary.failed[:3]
+
+    n = len(paths)
+    print(f"one process, one after another: {sequential:8.2f} s  ({sequential / n * 1e3:7.1f} ms per log)")
+    print(f"local cluster, {workers} workers:     {cluster:8.2f} s  ({cluster / n * 1e3:7.1f} ms per log)")
+    print(f"speed-up: {sequential / cluster:.2f}x (target >= 1.7x on 2 cores)")
+    print(f"per-log overhead: {(cluster * workers - sequential) / n * 1e3:.1f} ms of worker time per log")
+
+
+if __name__ == "__main__":
+    main()
