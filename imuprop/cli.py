@@ -57,11 +57,24 @@ def flag_message(exc: ImuPropError, flags: Mapping[str, str]) -> str:
                 value = f" {lead.group(1)}" if lead.group(1) is not None else ""
                 text = flags[exc.param] + value + text[lead.end() :]
 
+    return spell_flags(text, flags)
+
+
+def spell_flags(text: str, flags: Mapping[str, str]) -> str:
+    """Every ``name='value'`` mention in ``text`` whose name ``flags`` knows, spelled ``--flag value``."""
+
     def spell(m: re.Match[str]) -> str:
         flag = flags.get(m.group(1))
         return m.group(0) if flag is None else f"{flag} {m.group(2) if m.group(2) is not None else m.group(3)}"
 
     return _PARAM_VALUE.sub(spell, text)
+
+
+def _flags(aliases: Mapping[str, str] | None = None) -> dict[str, str]:
+    """The running command's flag for each library parameter of the same name, plus ``aliases``."""
+    command = click.get_current_context().command
+    flags = {p.name: max(p.opts, key=len) for p in command.params if isinstance(p, click.Option) and p.name}
+    return {**flags, **(aliases or {})}
 
 
 def _cli_error(exc: ImuPropError, aliases: Mapping[str, str] | None = None) -> click.ClickException:
@@ -70,9 +83,7 @@ def _cli_error(exc: ImuPropError, aliases: Mapping[str, str] | None = None) -> c
     ``aliases`` names library parameters whose flag differs from their name at
     that call (``columns`` is ``--reference-cols``).
     """
-    command = click.get_current_context().command
-    flags = {p.name: max(p.opts, key=len) for p in command.params if isinstance(p, click.Option) and p.name}
-    return click.ClickException(flag_message(exc, {**flags, **(aliases or {})}))
+    return click.ClickException(flag_message(exc, _flags(aliases)))
 
 
 class ImuPropCommand(click.Command):
@@ -90,6 +101,14 @@ class ImuPropGroup(click.Group):
     """The ``imuprop`` group: every command is an :class:`ImuPropCommand`."""
 
     command_class = ImuPropCommand
+
+
+# The reference's reading options, whose flags carry a prefix their library parameters do not.
+_REFERENCE_FLAGS = {
+    "columns": "--reference-cols",
+    "time_col": "--reference-time-col",
+    "time_unit": "--reference-time-unit",
+}
 
 
 def _choice(enum: type[StrEnum]) -> click.Choice[str]:
@@ -234,8 +253,7 @@ def _plan(
     from imuprop import writers
     from imuprop.naming import plan
 
-    command = click.get_current_context().command
-    flags = {p.name: max(p.opts, key=len) for p in command.params if isinstance(p, click.Option) and p.name}
+    flags = _flags()
     planned = plan(given, logs)
     for per_log in planned:
         for param, paths in per_log.items():
@@ -321,7 +339,7 @@ def integrate(
         for out in outs["report_path"]:
             _write_report(out, result)
         _heading(logs, log, err=report_path == "-")
-        click.echo(format_integrate(result), err=report_path == "-")
+        click.echo(spell_flags(format_integrate(result), _flags(_REFERENCE_FLAGS)), err=report_path == "-")
 
 
 def _write_report(report_path: str, result: Any) -> None:
@@ -393,7 +411,7 @@ def compare(logs: tuple[str, ...], runs: str, report_path: str | None, rrd_path:
     for log, outs in zip(logs, planned, strict=True):
         result = _run_log(log, kw, specs)
         _heading(logs, log, err=report_path == "-")
-        click.echo(format_compare(result.report), err=report_path == "-")
+        click.echo(spell_flags(format_compare(result.report), _flags(_REFERENCE_FLAGS)), err=report_path == "-")
         for out in outs["report_path"]:
             _write_report(out, result)
         for out in outs["rrd_path"]:
@@ -450,8 +468,7 @@ def batch(
     if out_dir:
         Path(out_dir).mkdir(parents=True, exist_ok=True)
     outputs = batches.plan_outputs(logs, Path(out_dir) if out_dir else None, name=out_name, rrd=rrd)
-    command = click.get_current_context().command
-    flags = {p.name: max(p.opts, key=len) for p in command.params if isinstance(p, click.Option) and p.name}
+    flags = _flags()
     summary = batches.run_batch(
         logs,
         table_path,
