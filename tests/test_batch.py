@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import json
 import math
 import os
@@ -21,6 +22,7 @@ from imuprop import batch
 from imuprop.cli import cli
 from imuprop.logrun import LogOptions, run_log
 from imuprop.options import parse_runs
+from imuprop.progress import Progress
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLE_DATA = ROOT / "sample_data"
@@ -256,3 +258,22 @@ def test_an_unreachable_scheduler_is_one_line(tmp_path: Path) -> None:
     assert err.count("\n") == 1
     assert not (tmp_path / "t.parquet").exists()
     assert not batch.parts_folder(tmp_path / "t.parquet").exists()
+
+
+class _Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_the_progress_bar_counts_logs_done_failed_and_left() -> None:
+    screen = _Terminal()
+    summary = batch.BatchSummary(logs=4)
+    with Progress(4, "batch", stream=screen, delay_s=0.0) as bar:
+        summary.succeeded = 2
+        summary.failed.append(("x.csv", "bad"))
+        batch._note(bar, summary, 4)
+    assert "2 done, 1 failed, 1 left" in screen.getvalue()
+    piped = io.StringIO()
+    with Progress(4, "batch", stream=piped, delay_s=0.0) as bar:
+        batch._note(bar, summary, 4)
+    assert piped.getvalue() == ""
