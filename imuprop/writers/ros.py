@@ -202,7 +202,9 @@ def _bag_input(log: Path) -> tuple[list[Topic], Iterator[Message], Any]:
     from rosbags.highlevel import AnyReader
     from rosbags.interfaces import MessageDefinitionFormat
 
-    reader = AnyReader([log], default_typestore=_typestore(ros1=log.suffix.lower() != "" and not log.is_dir()))
+    from imuprop.readers import find_reader
+
+    reader = AnyReader([log], default_typestore=_typestore(ros1=find_reader(log).format == "ros1"))
     reader.open()
     topics: list[Topic] = []
     index: dict[int, int] = {}
@@ -332,6 +334,7 @@ def write_bag(path: Path, result: PipelineResult, *, with_input: bool = False) -
 
 def write(path: Path, result: PipelineResult, *, with_input: bool = False) -> list[Path]:
     """``.mcap``: one MCAP file; any path without a suffix: a new ROS 2 bag folder. Returns ``[path]``."""
+    from rosbags.highlevel import AnyReaderError
     from rosbags.rosbag1 import ReaderError as Bag1Error
     from rosbags.rosbag2 import ReaderError, WriterError
     from rosbags.serde import SerdeError
@@ -341,7 +344,7 @@ def write(path: Path, result: PipelineResult, *, with_input: bool = False) -> li
             write_mcap(path, result, with_input=with_input)
         else:
             write_bag(path, result, with_input=with_input)
-    except (KeyError, ValueError, SerdeError, ReaderError, WriterError, Bag1Error) as exc:
+    except (KeyError, ValueError, SerdeError, ReaderError, WriterError, Bag1Error, AnyReaderError) as exc:
         raise OutputError(f"{path}: cannot write ROS messages: {exc}") from None
     return [path]
 
