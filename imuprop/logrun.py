@@ -49,6 +49,7 @@ class LogOptions:
     gyro_unit: str | None = None
     time_unit: str | None = None
     delimiter: str | None = None
+    input: str | None = None
     policy: tuple[tuple[str, Any], ...] = ()
     omega_frame: str = OmegaFrame.BODY.value
     bias: str = "none"
@@ -141,6 +142,7 @@ def run_log(log: str | Path, options: LogOptions, runs: Sequence[RunSpec], *, pr
         time_unit=options.time_unit,
         delimiter=options.delimiter,
         progress=progress,
+        input=options.input,
     )
     return run(
         stream,
