@@ -8,9 +8,11 @@ paths in a temporary folder, so that 200 logs need the disk of 8. The baseline
 runs :func:`imuprop.batch.process_log` over every path in this process, one
 after another (after one warm-up log, so numba's loading is not counted);
 ``run_batch`` then does the same work on a local cluster of ``--workers``
-processes (default one per core), cluster start, table writing and
-consolidation included. Printed: both wall times, the speed-up, and the
-per-log overhead: the cluster's worker-seconds beyond the baseline's, per log.
+processes (default one per core), warmed up the same way, table writing and
+consolidation included (the cluster's start is printed apart). Printed: both
+wall times, the speed-up, and the per-log overhead: the workers' CPU seconds
+beyond the baseline's, per log, which other load on the machine does not
+change; the load average beside them says how free the cores were.
 """
 
 from __future__ import annotations
@@ -42,6 +44,10 @@ def make_logs(folder: Path, *, logs: int, distinct: int, samples: int) -> list[P
     return paths
 
 
+def _cpu_s() -> float:
+    return time.process_time()
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--logs", type=int, default=200)
@@ -50,12 +56,13 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=None)
     args = parser.parse_args()
 
-    from imuprop.batch import process_log, run_batch
+    from imuprop.batch import dask_client, process_log, run_batch
     from imuprop.logrun import LogOptions
     from imuprop.options import DEFAULT_RUNS
 
     workers = args.workers or os.cpu_count() or 1
     options = LogOptions()
+    print(f"load average at the start: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         start = time.perf_counter()
@@ -63,21 +70,39 @@ def main() -> None:
         print(f"{len(paths)} logs of {args.samples} samples ({time.perf_counter() - start:.1f} s to write)")
 
         process_log(str(paths[0]), options, DEFAULT_RUNS)  # warm-up: numba's compiled loops loaded
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), _cpu_s()
         failed = sum(process_log(str(p), options, DEFAULT_RUNS).error is not None for p in paths)
-        sequential = time.perf_counter() - start
+        sequential, sequential_cpu = time.perf_counter() - start, _cpu_s() - cpu
         assert failed == 0, f"{failed} logs failed in the baseline"
 
         start = time.perf_counter()
-        summary = run_batch(paths, folder / "results.parquet", options=options, runs=DEFAULT_RUNS, workers=workers)
-        cluster = time.perf_counter() - start
+        with dask_client(workers=workers) as client:
+            started = time.perf_counter() - start
+            client.run(process_log, str(paths[0]), options, DEFAULT_RUNS)  # the same warm-up on every worker
+            before = client.run(_cpu_s)
+            start = time.perf_counter()
+            summary = run_batch(
+                paths,
+                folder / "results.parquet",
+                options=options,
+                runs=DEFAULT_RUNS,
+                scheduler=client.scheduler.address,
+            )
+            cluster = time.perf_counter() - start
+            after = client.run(_cpu_s)
         assert not summary.failed, summary.failed[:3]
+        cluster_cpu = sum(after[w] - before[w] for w in after)
 
     n = len(paths)
     print(f"one process, one after another: {sequential:8.2f} s  ({sequential / n * 1e3:7.1f} ms per log)")
     print(f"local cluster, {workers} workers:     {cluster:8.2f} s  ({cluster / n * 1e3:7.1f} ms per log)")
     print(f"speed-up: {sequential / cluster:.2f}x (target >= 1.7x on 2 cores)")
-    print(f"per-log overhead: {(cluster * workers - sequential) / n * 1e3:.1f} ms of worker time per log")
+    print(f"cluster start: {started:.1f} s (once per batch, not in the figures above)")
+    print(
+        f"per-log overhead: {(cluster_cpu - sequential_cpu) / n * 1e3:.1f} ms of CPU per log "
+        f"({cluster_cpu / n * 1e3:.1f} ms on the workers against {sequential_cpu / n * 1e3:.1f} ms in one process)"
+    )
+    print(f"load average at the end: {os.getloadavg()[0]:.1f} (the speed-up needs the cores free of other work)")
 
 
 if __name__ == "__main__":
