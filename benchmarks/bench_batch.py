@@ -102,6 +102,7 @@ def main() -> None:
         f"per-log overhead: {(cluster_cpu - sequential_cpu) / n * 1e3:.1f} ms of CPU per log "
         f"({cluster_cpu / n * 1e3:.1f} ms on the workers against {sequential_cpu / n * 1e3:.1f} ms in one process)"
     )
+    print(f"speed-up the CPU figures allow on {workers} free cores: {workers * sequential_cpu / cluster_cpu:.2f}x")
     print(f"load average at the end: {os.getloadavg()[0]:.1f} (the speed-up needs the cores free of other work)")
 
 
