@@ -10,7 +10,8 @@ import json
 import os
 import re
 import sys
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import contextmanager
 from dataclasses import fields
 from enum import StrEnum
 from pathlib import Path
@@ -22,7 +23,11 @@ from imuprop._version import __version__
 from imuprop.errors import ImuPropError
 from imuprop.options import (
     DEFAULT_GIMBAL_MARGIN_DEG,
+    DEFAULT_INCREMENT,
+    DEFAULT_METHOD,
+    DEFAULT_OMEGA,
     DEFAULT_RENORMALIZE,
+    DEFAULT_SOLVER,
     AlignMode,
     Method,
     OmegaFrame,
@@ -30,6 +35,8 @@ from imuprop.options import (
     Solver,
     TimeSource,
     TimingPolicy,
+    default_omega,
+    default_solver,
 )
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -102,6 +109,36 @@ class ImuPropGroup(click.Group):
 
     command_class = ImuPropCommand
 
+    def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        """The commands with their whole first sentence, wrapped rather than cut off."""
+        rows = []
+        for name in self.list_commands(ctx):
+            cmd = self.get_command(ctx, name)
+            if cmd is not None and not cmd.hidden:
+                rows.append((name, cmd.get_short_help_str(limit=1_000)))
+        if rows:
+            with formatter.section("Commands"):
+                formatter.write_dl(rows)
+
+
+class SimulateCommand(ImuPropCommand):
+    """``simulate``: its help ends with every motion and its parameters (read only when help is shown)."""
+
+    def format_epilog(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        """The motions, each with its own parameters and their defaults, then the parameters they share."""
+        from imuprop.simulate.motions import COMMON_DEFAULTS, DEFAULT_RAMP_S, MOTIONS
+
+        def spelled(params: Mapping[str, Any]) -> str:
+            return "  ".join(f"{k}={_param_text(v)}" for k, v in params.items())
+
+        with formatter.section("Motions (--param KEY=VALUE, defaults shown)"):
+            formatter.write_dl(
+                [(name, f"{spec.description.rstrip('.')}. {spelled(spec.defaults)}") for name, spec in MOTIONS.items()]
+            )
+        common = {**COMMON_DEFAULTS, "ramp_s": DEFAULT_RAMP_S}
+        with formatter.section("Parameters of every motion"):
+            formatter.write_text(spelled(common))
+
 
 # The reference's reading options, whose flags carry a prefix their library parameters do not.
 _REFERENCE_FLAGS = {
@@ -109,6 +146,15 @@ _REFERENCE_FLAGS = {
     "time_col": "--reference-time-col",
     "time_unit": "--reference-time-unit",
 }
+
+
+@contextmanager
+def _named(**aliases: str) -> Iterator[None]:
+    """Errors raised inside name these library parameters by these flags (``columns`` is ``--reference-cols``)."""
+    try:
+        yield
+    except ImuPropError as exc:
+        raise _cli_error(exc, aliases) from None
 
 
 def _choice(enum: type[StrEnum]) -> click.Choice[str]:
@@ -134,12 +180,17 @@ def _triple(_ctx: click.Context, _param: click.Parameter, value: str | None) -> 
 
 
 read_options = _stack(
-    click.option("--topic", help="IMU topic or channel (chosen automatically when there is only one)."),
+    click.option(
+        "--topic",
+        help="IMU topic or channel (chosen automatically when there is only one); "
+        "ULog: NAME[:INSTANCE] (sensor_combined first).",
+    ),
     click.option(
         "--time-source",
         type=_choice(TimeSource),
         default=None,
-        help="Bags, MCAP: message header stamps [default], or the record time.",
+        help="Bags, MCAP: message header stamps [default], or the record time. "
+        "ULog: timestamp_sample, or timestamp [default].",
     ),
     click.option("--time-col", help="CSV: the time column, by name or 0-based index."),
     click.option("--gyro-cols", callback=_triple, help="CSV: the gyro columns X,Y,Z, by name or index."),
@@ -154,6 +205,12 @@ read_options = _stack(
     ),
     click.option("--delimiter", help="CSV delimiter (default: detect , ; tab or whitespace)."),
     click.option(
+        "--skip-rows",
+        type=click.IntRange(min=0),
+        default=None,
+        help="CSV: lines before the header to ignore (e.g. the first line of a two-line header).",
+    ),
+    click.option(
         "--input",
         type=click.Choice(["rate", "delta-angle"]),
         help="CSV: the gyro columns hold rates or rotation increments (default: by their names, "
@@ -162,28 +219,39 @@ read_options = _stack(
 )
 
 
+# Policy fields whose flag is not their name.
+_POLICY_FLAGS = {"full_scale_rad_s": "--full-scale"}
+
+
 def _policy_option(name: str) -> Callable[[F], F]:
     """The click option of one :class:`TimingPolicy` field: its choices, default and help come from the field."""
     f = next(f for f in fields(TimingPolicy) if f.name == name)
     default = f.default
-    kind: Any = float if name == "gap_factor" else _choice(type(default))  # type: ignore[arg-type]
-    shown = default.value if isinstance(default, StrEnum) else default
+    flag = _POLICY_FLAGS.get(name, "--" + name.replace("_", "-"))
+    if not isinstance(default, StrEnum):
+        shown = "" if default is None else f" [default: {default}]"
+        return click.option(flag, name, type=float, default=None, help=f"{f.metadata['help']}{shown}")
     return click.option(
-        "--" + name.replace("_", "-"), type=kind, default=None, help=f"{f.metadata['help']} [default: {shown}]"
+        flag, name, type=_choice(type(default)), default=None, help=f"{f.metadata['help']} [default: {default.value}]"
     )
 
 
 timing_options = _stack(*(_policy_option(f.name) for f in fields(TimingPolicy)))
 
 integration_options = _stack(
-    click.option("--method", type=_choice(Method), default=None, help="Kinematics ODE."),
-    click.option("--solver", type=_choice(Solver), default=None, help="Step of one interval."),
+    click.option("--method", type=_choice(Method), default=None, help=f"Kinematics ODE. [default: {DEFAULT_METHOD}]"),
+    click.option(
+        "--solver",
+        type=_choice(Solver),
+        default=None,
+        help=f"Step of one interval. [default: {DEFAULT_SOLVER}; {default_solver(Method.EULER)} for euler]",
+    ),
     click.option(
         "--omega",
         type=_choice(OmegaModel),
         default=None,
-        help="ω between samples: zoh, linear, cubic [default] for rates; delta or coning [default] for "
-        "rotation increments.",
+        help=f"ω between samples: zoh, linear, cubic for rates; delta or coning for rotation increments. "
+        f"[default: {DEFAULT_OMEGA} ({default_omega(Solver.FORWARD)} for forward); {DEFAULT_INCREMENT} for increments]",
     ),
     click.option("--omega-frame", type=_choice(OmegaFrame), default=OmegaFrame.BODY.value, show_default=True),
     click.option("--bias", default="none", show_default=True, help="none, static, fit or X,Y,Z in rad/s."),
@@ -230,6 +298,13 @@ reference_options = _stack(
         "orientation there; none: integrate the whole log from --initial.",
     ),
 )
+
+
+def _param_text(value: Any) -> str:
+    """A motion parameter's default as ``--param`` takes it: ``1,0,0`` for a vector."""
+    if isinstance(value, (tuple, list)):
+        return ",".join(_param_text(v) for v in value)
+    return f"{value:g}" if isinstance(value, float) else str(value)
 
 
 def _param_value(text: str) -> Any:
@@ -289,7 +364,10 @@ def _run_spec(kw: dict[str, Any]) -> Any:
     return RunSpec.with_defaults(kw.get("method"), kw.get("solver"), kw.get("omega"))
 
 
-@click.group(cls=ImuPropGroup, context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 110})
+@click.group(
+    cls=ImuPropGroup,
+    context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100, "show_default": True},
+)
 @click.version_option(__version__, prog_name="imuprop")
 def cli() -> None:
     """Turn recorded gyroscope streams into orientation, and say how far it drifts."""
@@ -316,6 +394,13 @@ _TEMPLATES = "With several LOGs, a template naming each log's own: {stem}, {name
     help=f"Also write the JSON report (- for stdout). {_TEMPLATES}",
 )
 @click.option(
+    "--reference-out",
+    "reference_out",
+    type=click.Path(dir_okay=False, path_type=str),
+    help="Also write the reference as associated with the run (.tum or .csv): the run's stamps where drift is "
+    f"measured, for evo_ape tum REF.tum RUN.tum. {_TEMPLATES}",
+)
+@click.option(
     "--with-input",
     is_flag=True,
     help="Copy the input log's own messages into the .mcap or ROS 2 bag output, beside the results.",
@@ -325,26 +410,36 @@ _TEMPLATES = "With several LOGs, a template naming each log's own: {stem}, {name
 @integration_options
 @reference_options
 def integrate(
-    logs: tuple[str, ...], outputs: tuple[str, ...], report_path: str | None, with_input: bool, **kw: Any
+    logs: tuple[str, ...],
+    *,
+    outputs: tuple[str, ...],
+    report_path: str | None,
+    reference_out: str | None,
+    with_input: bool,
+    **kw: Any,
 ) -> None:
-    """Integrate one run of each LOG and write it (.csv .tum .parquet .json .rrd .mcap, or a ROS 2 bag folder)."""
+    """Integrate one run of each LOG and write it (.csv .tum .parquet .json .rrd .mcap .png .pdf .svg, a bag folder)."""
     from imuprop import writers
     from imuprop.textreport import format_integrate
+    from imuprop.writers.associated import SUFFIXES
 
-    if not outputs and not report_path:
-        raise click.UsageError("expected at least one -o OUT or --report FILE.json")
+    if not outputs and not report_path and not reference_out:
+        raise click.UsageError("expected at least one -o OUT, --report FILE.json or --reference-out FILE.tum")
     if with_input:
         writers.check_with_input(outputs, logs)
     planned = _plan(
         logs,
         kw.get("reference"),
-        {"report_path": (".json",)},
+        {"report_path": (".json",), "reference_out": SUFFIXES},
         outputs=list(outputs),
         report_path=[report_path] if report_path else [],
+        reference_out=[reference_out] if reference_out else [],
     )
     spec = [_run_spec(kw)]
     for log, outs in zip(logs, planned, strict=True):
         result = _run_log(log, kw, spec)
+        for out in outs["reference_out"]:  # first: a run without a reference fails before any other file
+            _write_reference_out(out, result)
         for out in outs["outputs"]:
             copy = with_input and Path(out).suffix.lower() in writers.WITH_INPUT
             for path in writers.write(out, result, with_input=copy):
@@ -353,6 +448,14 @@ def integrate(
             _write_report(out, result)
         _heading(logs, log, err=report_path == "-")
         click.echo(spell_flags(format_integrate(result), _flags(_REFERENCE_FLAGS)), err=report_path == "-")
+
+
+def _write_reference_out(reference_out: str | None, result: Any) -> None:
+    """Write the associated reference first: a run without one fails before any other file is written."""
+    from imuprop import writers
+
+    if reference_out:
+        click.echo(f"wrote {writers.write_reference(reference_out, result)}", err=True)
 
 
 def _write_report(report_path: str, result: Any) -> None:
@@ -404,30 +507,60 @@ def _compare_runs(runs: str, kw: Mapping[str, Any]) -> list[Any]:
 @click.option(
     "--rrd", "rrd_path", type=click.Path(dir_okay=False, path_type=str), help=f"Write a Rerun recording. {_TEMPLATES}"
 )
+@click.option(
+    "--plot",
+    "plot_path",
+    type=click.Path(dir_okay=False, path_type=str),
+    help=f"Write a figure (.png .pdf .svg): drift with tilt/heading and events, Euler angles, ω. {_TEMPLATES}",
+)
+@click.option(
+    "--reference-out",
+    "reference_out",
+    type=click.Path(dir_okay=False, path_type=str),
+    help="Write the reference as associated with the runs (.tum or .csv), for evo_ape against their TUM files. "
+    + _TEMPLATES,
+)
 @compare_options
-def compare(logs: tuple[str, ...], runs: str, report_path: str | None, rrd_path: str | None, **kw: Any) -> None:
+def compare(
+    logs: tuple[str, ...],
+    *,
+    runs: str,
+    report_path: str | None,
+    rrd_path: str | None,
+    plot_path: str | None,
+    reference_out: str | None,
+    **kw: Any,
+) -> None:
     """Run several integrations of each LOG side by side and print how far each drifts."""
     from imuprop import writers
     from imuprop.textreport import format_compare
+    from imuprop.writers.associated import SUFFIXES
 
     specs = _compare_runs(runs, kw)
-    for out, suffix, option in ((report_path, ".json", "--report"), (rrd_path, ".rrd", "--rrd")):
-        if out and out != "-" and not out.lower().endswith(suffix):
-            raise click.BadParameter(f"expected a {suffix} file, found {out!r}", param_hint=option)
+    figures = (".png", ".pdf", ".svg")
+    for out, suffixes, option in (
+        (report_path, (".json",), "--report"),
+        (rrd_path, (".rrd",), "--rrd"),
+        (plot_path, figures, "--plot"),
+    ):
+        if out and out != "-" and not out.lower().endswith(suffixes):
+            raise click.BadParameter(f"expected a {' or '.join(suffixes)} file, found {out!r}", param_hint=option)
+    given = {"report_path": report_path, "rrd_path": rrd_path, "plot_path": plot_path, "reference_out": reference_out}
     planned = _plan(
         logs,
         kw.get("reference"),
-        {"report_path": (".json",), "rrd_path": (".rrd",)},
-        report_path=[report_path] if report_path else [],
-        rrd_path=[rrd_path] if rrd_path else [],
+        {"report_path": (".json",), "rrd_path": (".rrd",), "plot_path": figures, "reference_out": SUFFIXES},
+        **{k: [v] if v else [] for k, v in given.items()},
     )
     for log, outs in zip(logs, planned, strict=True):
         result = _run_log(log, kw, specs)
+        for out in outs["reference_out"]:
+            _write_reference_out(out, result)
         _heading(logs, log, err=report_path == "-")
         click.echo(spell_flags(format_compare(result.report), _flags(_REFERENCE_FLAGS)), err=report_path == "-")
         for out in outs["report_path"]:
             _write_report(out, result)
-        for out in outs["rrd_path"]:
+        for out in (*outs["rrd_path"], *outs["plot_path"]):
             for path in writers.write(out, result):
                 click.echo(f"wrote {path}", err=True)
 
@@ -555,15 +688,17 @@ def view(log: str, runs: str | None, **kw: Any) -> None:
         raise click.UsageError("--at needs --screenshot FILE.png")
     save_to = Path(save_path) if save_path else None
     screenshot = Path(screenshot_path) if screenshot_path else None
-    rerun_view.check_view_outputs(save_to, screenshot, spawn_viewer=spawn)
+    with _named(save_to="--save", screenshot="--screenshot"):
+        rerun_view.check_view_outputs(save_to, screenshot, spawn_viewer=spawn)
     if runs is None and any(kw.get(k) for k in ("method", "solver", "omega")):
         specs = [_run_spec(kw)]
     else:
         specs = list(parse_runs(runs or "default"))
     result = _run_log(log, kw, specs)
-    outcome = rerun_view.view(
-        result, save_to=save_to, spawn_viewer=spawn, screenshot=screenshot, at_s=at_s, max_transforms=max_transforms
-    )
+    with _named(save_to="--save", screenshot="--screenshot"):
+        outcome = rerun_view.view(
+            result, save_to=save_to, spawn_viewer=spawn, screenshot=screenshot, at_s=at_s, max_transforms=max_transforms
+        )
     for line in outcome.messages:
         click.echo(line, err=True)
 
@@ -579,8 +714,11 @@ def view(log: str, runs: str | None, **kw: Any) -> None:
 @click.option(
     "--gap-factor", type=float, default=None, help="A gap is dt above this × the median dt [default: 5], as integrate."
 )
+@_policy_option("full_scale_rad_s")
 @read_options
-def info(logs: tuple[str, ...], json_path: str | None, gap_factor: float | None, **kw: Any) -> None:
+def info(
+    logs: tuple[str, ...], json_path: str | None, gap_factor: float | None, full_scale_rad_s: float | None, **kw: Any
+) -> None:
     """What is in each LOG: topics, types and counts; for each IMU stream its rate, gaps and |ω| range."""
     from imuprop.info import build_info, render
     from imuprop.writers.report import json_safe
@@ -593,6 +731,7 @@ def info(logs: tuple[str, ...], json_path: str | None, gap_factor: float | None,
             topic=kw.get("topic"),
             time_source=kw["time_source"],
             gap_factor=gap_factor,
+            full_scale_rad_s=full_scale_rad_s,
             progress=sys.stderr.isatty(),
             **options,
         )
@@ -611,7 +750,7 @@ def info(logs: tuple[str, ...], json_path: str | None, gap_factor: float | None,
             raise click.ClickException(f"{out}: cannot write the JSON: {exc.strerror or exc}") from None
 
 
-@cli.command()
+@cli.command(cls=SimulateCommand)
 @click.argument("motion")
 @click.option(
     "-o", "--output", required=True, type=click.Path(path_type=str), help=".csv, .bag, .mcap or a ROS 2 bag folder."

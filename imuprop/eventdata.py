@@ -81,11 +81,17 @@ class ImplausibleData(Common):
 
 
 class SaturationData(Common):
-    """``saturation``: axis ``axis`` (``x``/``y``/``z``) pinned at ``value_rad_s``, full scale ``level_rad_s``."""
+    """``saturation``: axis ``axis`` (``x``/``y``/``z``) pinned at ``value_rad_s``, full scale ``level_rad_s``.
+
+    ``full_scale_from`` says how the full scale is known: ``given``, ``codes``
+    (the converter's last code) or ``held`` (the largest value, held over
+    consecutive samples); see :func:`imuprop.quality.saturation_runs`.
+    """
 
     index: int
     axis: str
     level_rad_s: float
+    full_scale_from: str
     value_rad_s: float
 
 
@@ -114,13 +120,13 @@ class GimbalData(Common, total=False):
 
 
 class DamageData(Common, total=False):
-    """``truncated`` / ``corrupt`` / ``listing``: damage in the file, on the record (log) clock.
+    """``truncated`` / ``corrupt`` / ``listing`` / ``dropout``: damage in the file, on the record (log) clock.
 
     ``log_t0_ns``/``log_t1_ns`` are the record times affected (``None`` when
     not known); ``byte`` and ``resumed_at`` the byte offsets where the damage
     starts and reading resumed; ``line`` the text line of a cut CSV row;
     ``listed`` and ``read`` the messages a container's listing states and
-    those found.
+    those found; ``duration_ms`` how long a logger that says so (PX4 ULog) lost data for.
     """
 
     log_t0_ns: int | None
@@ -132,6 +138,7 @@ class DamageData(Common, total=False):
     recovered: int
     listed: int
     read: int
+    duration_ms: int
 
 
 class _Carries(Protocol):
@@ -156,7 +163,7 @@ def payload(event: _Carries, kind: Literal["saturation"]) -> SaturationData: ...
 @overload
 def payload(event: _Carries, kind: Literal["gimbal_lock"]) -> GimbalData: ...
 @overload
-def payload(event: _Carries, kind: Literal["truncated", "corrupt", "listing"]) -> DamageData: ...
+def payload(event: _Carries, kind: Literal["truncated", "corrupt", "listing", "dropout"]) -> DamageData: ...
 @overload
 def payload(event: _Carries, kind: None = None) -> Common: ...
 def payload(event: _Carries, kind: str | None = None) -> Mapping[str, Any]:
@@ -176,7 +183,7 @@ def payload(event: _Carries, kind: str | None = None) -> Mapping[str, Any]:
     return event.data
 
 
-DAMAGE_KINDS = ("truncated", "corrupt", "listing")
+DAMAGE_KINDS = ("truncated", "corrupt", "listing", "dropout")
 """Kinds whose data is :class:`DamageData` (record-time intervals of a damaged file)."""
 
 __all__ = [

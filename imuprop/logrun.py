@@ -49,6 +49,7 @@ class LogOptions:
     gyro_unit: str | None = None
     time_unit: str | None = None
     delimiter: str | None = None
+    skip_rows: int | None = None
     input: str | None = None
     policy: tuple[tuple[str, Any], ...] = ()
     omega_frame: str = OmegaFrame.BODY.value
@@ -141,6 +142,7 @@ def run_log(log: str | Path, options: LogOptions, runs: Sequence[RunSpec], *, pr
         gyro_unit=options.gyro_unit,
         time_unit=options.time_unit,
         delimiter=options.delimiter,
+        skip_rows=options.skip_rows,
         progress=progress,
         input=options.input,
     )

@@ -27,6 +27,7 @@ TYPED: Mapping[str, Any] = {
     "truncated": eventdata.DamageData,
     "corrupt": eventdata.DamageData,
     "listing": eventdata.DamageData,
+    "dropout": eventdata.DamageData,
 }
 
 
@@ -92,3 +93,12 @@ def test_payload_refuses_another_kind(damaged: GyroStream) -> None:
         payload(gap, "duplicate")
     damage = Event("listing", 0, 0, "stale listing", {"listed": 3, "read": 4})
     assert payload(damage, "truncated").get("read") == 4
+
+
+def test_ulog_damage_and_dropouts_are_typed(tmp_path: Path) -> None:
+    from ulog_bytes import sensor_gyro_log
+
+    raw = sensor_gyro_log(10, dropouts={3: 20}, short_after=(6,)).bytes()
+    log = tmp_path / "damaged.ulg"
+    log.write_bytes(raw[:-5])
+    assert check_typed(imuprop.read(log).events) == {"dropout", "corrupt", "truncated"}

@@ -12,6 +12,7 @@ orientation topic; :func:`describe` lists what is inside. The registry
 
 from __future__ import annotations
 
+import dataclasses
 from abc import ABC, abstractmethod
 from collections.abc import Iterable, Iterator, Sequence
 from contextlib import contextmanager
@@ -105,7 +106,8 @@ def by_topic(parts: Iterable[TopicInfo]) -> list[TopicInfo]:
     return out
 
 
-def _topic_line(t: TopicInfo) -> str:
+def topic_line(t: TopicInfo) -> str:
+    """``name (N messages, R Hz)``, the rate left out when unknown."""
     rate = t.rate_hz
     return f"{t.name} ({t.count} messages, {rate:.1f} Hz)" if np.isfinite(rate) else f"{t.name} ({t.count} messages)"
 
@@ -124,7 +126,7 @@ def choose_imu_topic(source: str, topics: Sequence[TopicInfo], wanted: str | Non
     if wanted is not None:
         match = [t for t in topics if t.name == wanted]
         if not match:
-            listed = ", ".join(_topic_line(t) for t in (imu or topics)) or "none"
+            listed = ", ".join(topic_line(t) for t in (imu or topics)) or "none"
             raise InputError(f"{source}: expected topic {wanted!r}, found {listed}")
         if not match[0].is_imu:
             raise InputError(f"{source}: topic {wanted}: expected sensor_msgs/Imu, found {match[0].msgtype}")
@@ -133,7 +135,7 @@ def choose_imu_topic(source: str, topics: Sequence[TopicInfo], wanted: str | Non
         listed = ", ".join(f"{t.name} [{t.msgtype}]" for t in topics) or "no topics at all"
         raise InputError(f"{source}: expected a sensor_msgs/Imu topic, found {listed}")
     if len(imu) > 1:
-        listed = ", ".join(_topic_line(t) for t in imu)
+        listed = ", ".join(topic_line(t) for t in imu)
         raise InputError(f"{source}: found {len(imu)} sensor_msgs/Imu topics: {listed}; choose one with topic=NAME")
     return imu[0]
 
@@ -230,14 +232,22 @@ def read(path: Path, options: ReadOptions) -> GyroStream:
     Returns:
         The stream in recorded order with header stamps (or record times) in
         ``t_ns``, the other clock in ``alt_t_ns`` and events for damaged parts
-        and for messages the file lists but does not hold.
+        and for messages the file lists but does not hold; a ``notice`` event
+        when a folder without ``metadata.yaml`` was read as a bag.
 
     Raises:
         InputError: not a bag, no (or several) IMU topics, nothing readable.
     """
+    from imuprop.readers import folder_notice
+
     check_time_source(options.time_source)
     with opened(path) as container:
-        return read_imu(container, options)
+        stream = read_imu(container, options)
+    notice = folder_notice(path)
+    if notice is None:
+        return stream
+    event = Event("notice", int(stream.t_ns[0]), int(stream.t_ns[0]), notice, {"folder": str(path)})
+    return dataclasses.replace(stream, events=(*stream.events, event))
 
 
 def read_imu(container: Container, options: ReadOptions) -> GyroStream:
@@ -299,6 +309,13 @@ def read_orientation(path: Path, topic: str, options: ReadOptions) -> Orientatio
         )
 
 
+def _notice(path: Path) -> list[dict[str, Any]]:
+    from imuprop.readers import folder_notice
+
+    notice = folder_notice(path)
+    return [] if notice is None else [Event("notice", 0, 0, notice, {"folder": str(path)}).to_dict()]
+
+
 def describe(path: Path, options: ReadOptions) -> dict[str, Any]:
     """Topics of a bag or MCAP file (name, type, count, encoding, span, rate) and its damage, for ``imuprop info``."""
     from imuprop.readers import find_reader
@@ -309,7 +326,7 @@ def describe(path: Path, options: ReadOptions) -> dict[str, Any]:
             "format": find_reader(path).format,
             **container.facts(),
             "topics": [container.spanned(t).describe() for t in container.streams()],
-            "events": [e.to_dict() for e in container.damage(None)],
+            "events": [e.to_dict() for e in container.damage(None)] + _notice(path),
         }
 
 
@@ -324,4 +341,5 @@ __all__ = [
     "read",
     "read_imu",
     "read_orientation",
+    "topic_line",
 ]

@@ -1,8 +1,11 @@
 """Writers: one module per output format, chosen by the output path's suffix.
 
 Each module provides ``write(path: Path, result: PipelineResult) -> list[Path]``
-(the files written). A path without a suffix is a ROS 2 bag folder, written by
-:mod:`imuprop.writers.ros` like ``.mcap``; only that writer takes ``with_input``.
+(the files written); :func:`write_reference` writes the reference as associated
+with the runs (:mod:`imuprop.writers.associated`). Figures (``.png``, ``.pdf``,
+``.svg``, :mod:`imuprop.writers.plots`) show every run in one file. A path
+without a suffix is a ROS 2 bag folder, written by :mod:`imuprop.writers.ros`
+like ``.mcap``; only that writer takes ``with_input``.
 Trajectory formats (CSV, TUM, Parquet) write one file per run: the path as
 given when there is one run, ``<stem>.<method>-<solver>-<omega><suffix>``
 beside it when there are several.
@@ -28,6 +31,9 @@ WRITERS: dict[str, str] = {
     ".parquet": "imuprop.writers.parquet",
     ".json": "imuprop.writers.report",
     ".rrd": "imuprop.writers.rrd",
+    ".png": "imuprop.writers.plots",
+    ".pdf": "imuprop.writers.plots",
+    ".svg": "imuprop.writers.plots",
     ".mcap": "imuprop.writers.ros",
 }
 #: The writer of an output without a suffix: a ROS 2 bag folder.
@@ -97,4 +103,28 @@ def write(path: str | Path, result: PipelineResult, *, with_input: bool = False)
     return written
 
 
-__all__ = ["FOLDER_WRITER", "WITH_INPUT", "WRITERS", "check_output", "check_with_input", "run_paths", "write"]
+def write_reference(path: str | Path, result: PipelineResult) -> Path:
+    """Write the reference as associated with the runs to ``path`` (``.tum`` or ``.csv``).
+
+    See :mod:`imuprop.writers.associated`.
+    """
+    from imuprop.writers.associated import SUFFIXES
+    from imuprop.writers.associated import write_reference as write_associated
+
+    path = check_output(path, suffixes=SUFFIXES, option="the reference")
+    try:
+        return write_associated(path, result)
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot write: {exc.strerror or exc}") from None
+
+
+__all__ = [
+    "FOLDER_WRITER",
+    "WITH_INPUT",
+    "WRITERS",
+    "check_output",
+    "check_with_input",
+    "run_paths",
+    "write",
+    "write_reference",
+]
