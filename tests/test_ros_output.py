@@ -182,7 +182,7 @@ def test_with_input_is_refused_for_a_table_or_outputs_that_cannot_hold_it(tmp_pa
     code, _, err = invoke("integrate", str(csv_log), "-o", str(tmp_path / "o.mcap"), "--with-input")
     assert code == 1
     assert err.startswith("Error: --with-input:")
-    assert "csv table" in err
+    assert "csv log, not a bag or MCAP file" in err
     log = make_log(tmp_path / "in.mcap")
     code, _, err = invoke("integrate", str(log), "-o", str(tmp_path / "o.csv"), "--with-input")
     assert code == 1

@@ -183,7 +183,7 @@ def check_input(log: str | Path) -> None:
     fmt = find_reader(Path(log)).format
     if fmt not in INPUT_FORMATS:
         raise ConfigError(
-            f"with_input: {log} is a {fmt} table, not a bag or MCAP log; expected a log whose messages to copy",
+            f"with_input: {log} is a {fmt} log, not a bag or MCAP file; expected ROS messages to copy",
             param="with_input",
         )
 
