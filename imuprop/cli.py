@@ -24,11 +24,13 @@ from imuprop.errors import ImuPropError
 from imuprop.options import (
     DEFAULT_GIMBAL_MARGIN_DEG,
     DEFAULT_INCREMENT,
+    DEFAULT_MAX_TIME_OFFSET_S,
     DEFAULT_METHOD,
     DEFAULT_OMEGA,
     DEFAULT_RENORMALIZE,
     DEFAULT_SOLVER,
     AlignMode,
+    FitModel,
     Method,
     OmegaFrame,
     OmegaModel,
@@ -265,6 +267,31 @@ integration_options = _stack(
         "--renormalize", default=DEFAULT_RENORMALIZE, show_default=True, help="every, never or every N samples."
     ),
     click.option(
+        "--fit",
+        type=_choice(FitModel),
+        default=FitModel.BIAS.value,
+        show_default=True,
+        help="With --bias fit: the calibration model: bias, bias+scale (per-axis scale factors) or full "
+        "(bias and a 3×3 scale-and-misalignment matrix). Each model is also fitted on the first 70 % of the "
+        "overlap and scored on the rest.",
+    ),
+    click.option(
+        "--bias-drift",
+        "bias_drift_s",
+        type=float,
+        default=None,
+        help="With --bias fit: the bias is piecewise-linear in time, with knots this many seconds apart.",
+    ),
+    click.option(
+        "--noise",
+        "noise_path",
+        type=click.Path(exists=True, dir_okay=False, path_type=str),
+        help="Noise model (the JSON of 'imuprop noise'): the drift is set against the error it predicts.",
+    ),
+    click.option("--arw", type=float, default=None, help="Angle random walk N, rad/√s (instead of --noise)."),
+    click.option("--bias-instability", type=float, default=None, help="Bias instability B, rad/s."),
+    click.option("--rate-random-walk", type=float, default=None, help="Rate random walk K, rad/s/√s."),
+    click.option(
         "--gimbal-margin",
         "gimbal_margin_deg",
         type=float,
@@ -288,7 +315,21 @@ reference_options = _stack(
         default="0",
         show_default=True,
         help="Seconds added to the reference's stamps (decimal, read to the ns): a reference stamped 0.25 s "
-        "after the gyro for the same instant needs -0.25.",
+        "after the gyro for the same instant needs -0.25; auto estimates it (cross-correlation of the rates, "
+        "then a joint fit with the bias).",
+    ),
+    click.option(
+        "--max-time-offset",
+        type=click.FloatRange(min=0.0, min_open=True),
+        default=DEFAULT_MAX_TIME_OFFSET_S,
+        show_default=True,
+        help="--time-offset auto searches ± this many seconds.",
+    ),
+    click.option(
+        "--frame-rotation",
+        default=None,
+        help="The reference's body frame relative to the IMU frame: auto (estimated from the rates, refined by "
+        "the orientation fit) or ROLL,PITCH,YAW in degrees (ZYX).",
     ),
     click.option(
         "--align",
@@ -298,6 +339,28 @@ reference_options = _stack(
         "orientation there; none: integrate the whole log from --initial.",
     ),
 )
+
+
+def _read(log: str, kw: dict[str, Any]) -> Any:
+    import imuprop
+
+    return imuprop.read(
+        log,
+        topic=kw.get("topic"),
+        time_source=kw.get("time_source"),
+        time_col=kw.get("time_col"),
+        gyro_cols=kw.get("gyro_cols"),
+        gyro_unit=kw.get("gyro_unit"),
+        time_unit=kw.get("time_unit"),
+        delimiter=kw.get("delimiter"),
+        skip_rows=kw.get("skip_rows"),
+        progress=sys.stderr.isatty(),
+        input=kw.get("input"),
+    )
+
+
+def _policy(kw: dict[str, Any]) -> TimingPolicy:
+    return TimingPolicy.from_options({f.name: kw.get(f.name) for f in fields(TimingPolicy)})
 
 
 def _param_text(value: Any) -> str:
@@ -748,6 +811,49 @@ def info(
             Path(out).write_text(text, encoding="utf-8")
         except OSError as exc:
             raise click.ClickException(f"{out}: cannot write the JSON: {exc.strerror or exc}") from None
+
+
+@cli.command()
+@click.argument("log", type=click.Path(exists=True, path_type=str))
+@click.option(
+    "--interval",
+    default="all",
+    show_default=True,
+    help="all, still (the longest still interval) or T0,T1 in seconds from the first sample.",
+)
+@click.option("--json", "json_path", type=click.Path(dir_okay=False, path_type=str), help="Write the figures.")
+@click.option("--csv", "csv_path", type=click.Path(dir_okay=False, path_type=str), help="Write the Allan curve.")
+@click.option(
+    "--png", "png_path", type=click.Path(dir_okay=False, path_type=str), help="Plot it log-log with the fitted slopes."
+)
+@read_options
+@timing_options
+def noise(
+    log: str, interval: str, json_path: str | None, csv_path: str | None, png_path: str | None, **kw: Any
+) -> None:
+    """Noise of a still LOG: Allan deviation per axis, angle random walk, bias instability, rate random walk."""
+    from imuprop import noise as noise_stage
+    from imuprop.outputs import check_output
+    from imuprop.quality import prepare
+
+    for out, suffix, option in (
+        (json_path, ".json", "--json"),
+        (csv_path, ".csv", "--csv"),
+        (png_path, ".png", "--png"),
+    ):
+        if out:
+            check_output(out, suffixes=(suffix,), inputs=(log,), option=option)
+    stream = prepare(_read(log, kw), _policy(kw)).stream
+    result = noise_stage.characterise(noise_stage.select_interval(stream, interval))
+    for line in noise_stage.summary_lines(result):
+        click.echo(line)
+    for out, write in (
+        (json_path, noise_stage.write_json),
+        (csv_path, noise_stage.write_csv),
+        (png_path, noise_stage.write_png),
+    ):
+        if out:
+            click.echo(f"wrote {write(out, result)}", err=True)
 
 
 @cli.command(cls=SimulateCommand)

@@ -14,10 +14,12 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
-from imuprop.errors import ImuPropError
+from imuprop.errors import ConfigError, ImuPropError
 from imuprop.options import (
     DEFAULT_GIMBAL_MARGIN_DEG,
+    DEFAULT_MAX_TIME_OFFSET_S,
     DEFAULT_RENORMALIZE,
+    FitModel,
     OmegaFrame,
     RunSpec,
     TimingPolicy,
@@ -37,9 +39,11 @@ class LogOptions:
     """Every option of one log's pipeline (see :class:`imuprop.readers.ReadOptions` and :func:`imuprop.pipeline.run`).
 
     ``policy`` holds the :class:`~imuprop.options.TimingPolicy` fields given
-    (by name, as text or numbers); ``time_offset`` is seconds as decimal text;
-    ``reference_cols``, ``reference_time_col`` and ``reference_time_unit``
-    describe a reference table.
+    (by name, as text or numbers); ``time_offset`` is seconds as decimal text
+    or ``auto`` (searched within ± ``max_time_offset`` s); ``reference_cols``,
+    ``reference_time_col`` and ``reference_time_unit`` describe a reference
+    table; the noise model is a file (``noise_path``) or its ``arw``,
+    ``bias_instability`` and ``rate_random_walk``.
     """
 
     topic: str | None = None
@@ -62,7 +66,15 @@ class LogOptions:
     reference_time_col: str | None = None
     reference_time_unit: str | None = None
     time_offset: str = "0"
+    max_time_offset: float = DEFAULT_MAX_TIME_OFFSET_S
+    frame_rotation: str | None = None
     align: str | None = None
+    fit: str = FitModel.BIAS.value
+    bias_drift_s: float | None = None
+    noise_path: str | None = None
+    arw: float | None = None
+    bias_instability: float | None = None
+    rate_random_walk: float | None = None
 
     @classmethod
     def from_options(cls, options: Mapping[str, Any]) -> LogOptions:
@@ -79,6 +91,30 @@ class LogOptions:
     def timing_policy(self) -> TimingPolicy:
         """The timing policy these options name."""
         return TimingPolicy.from_options(dict(self.policy))
+
+    def time_offset_ns(self) -> int | str:
+        """The reference's time offset, ns, or ``auto``."""
+        text = str(self.time_offset or "0")
+        return "auto" if text.strip().lower() == "auto" else parse_time_offset_ns(text)
+
+    def noise(self) -> Any:
+        """The noise model these options name: a file, a model of the figures given, or ``None``.
+
+        Raises:
+            ConfigError: both a file and figures.
+        """
+        given = {k: getattr(self, k) for k in ("arw", "bias_instability", "rate_random_walk")}
+        given = {k: v for k, v in given.items() if v is not None}
+        if self.noise_path and given:
+            raise ConfigError(
+                "noise_path: expected noise_path=FILE.json or arw=N bias_instability=B rate_random_walk=K, not both",
+                param="noise_path",
+            )
+        if self.noise_path or not given:
+            return self.noise_path
+        from imuprop.envelope import noise_model
+
+        return noise_model(**given)
 
 
 def _renamed(exc: ImuPropError, names: Mapping[str, str]) -> ImuPropError:
@@ -133,6 +169,7 @@ def run_log(log: str | Path, options: LogOptions, runs: Sequence[RunSpec], *, pr
     Raises:
         ImuPropError: anything wrong with the log, the reference or the options.
     """
+    noise = options.noise()  # before any work: both a file and figures is refused
     stream = read(
         Path(log),
         topic=options.topic,
@@ -155,9 +192,14 @@ def run_log(log: str | Path, options: LogOptions, runs: Sequence[RunSpec], *, pr
         omega_frame=options.omega_frame,
         renormalize=options.renormalize,
         gimbal_margin_deg=options.gimbal_margin_deg,
-        time_offset_ns=parse_time_offset_ns(options.time_offset or "0"),
+        time_offset_ns=options.time_offset_ns(),
         align=options.align or "auto",
         policy=options.timing_policy(),
+        max_time_offset_ns=round(options.max_time_offset * 1e9),
+        frame_rotation=options.frame_rotation,
+        fit=options.fit,
+        bias_drift_s=options.bias_drift_s,
+        noise=noise,
     )
 
 
