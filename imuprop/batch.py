@@ -16,6 +16,7 @@ one row with its ``error`` and no run.
 from __future__ import annotations
 
 import glob
+import json
 import logging
 import os
 import shutil
@@ -88,6 +89,12 @@ COLUMNS: tuple[tuple[str, str], ...] = (
     ("bias_fit_run", _TEXT),
     ("reference", _TEXT),
     ("time_offset_ns", _INT),
+    ("time_offset_mode", _TEXT),
+    ("time_offset_standard_error_ns", _FLOAT),
+    ("calibration_model", _TEXT),
+    ("calibration_rms_deg", _FLOAT),
+    ("calibration_best_out_of_sample", _TEXT),
+    ("calibration_parameters", _TEXT),
     ("drift_against", _TEXT),
     ("drift_final_deg", _FLOAT),
     ("drift_max_deg", _FLOAT),
@@ -200,7 +207,23 @@ def _flat_log(path: str, report: Mapping[str, Any]) -> dict[str, Any]:
         "bias_fit_run": bias.get("fit_run"),
         "reference": ref.get("source"),
         "time_offset_ns": ref.get("time_offset_ns"),
+        "time_offset_mode": (ref.get("time_offset") or {}).get("mode"),
+        "time_offset_standard_error_ns": (ref.get("time_offset") or {}).get("standard_error_ns"),
+        **_calibration(report.get("calibration")),
         "drift_against": report.get("drift_against"),
+    }
+
+
+def _calibration(block: Mapping[str, Any] | None) -> dict[str, Any]:
+    """The calibration columns: the model, its RMS, the best model out of sample, and each parameter as JSON."""
+    if not block:
+        return {}
+    parameters = {p["name"]: p["value"] for p in block.get("parameters", ())}
+    return {
+        "calibration_model": block.get("fit"),
+        "calibration_rms_deg": block.get("rms_deg"),
+        "calibration_best_out_of_sample": block.get("best_out_of_sample"),
+        "calibration_parameters": json.dumps(parameters, allow_nan=False),
     }
 
 

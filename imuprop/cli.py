@@ -388,6 +388,8 @@ def _param_value(text: str) -> Any:
 def _log_options(kw: dict[str, Any]) -> Any:
     from imuprop.logrun import LogOptions
 
+    if kw.get("noise_path") and any(kw.get(k) is not None for k in ("arw", "bias_instability", "rate_random_walk")):
+        raise click.UsageError("--noise FILE.json or --arw/--bias-instability/--rate-random-walk, not both")
     return LogOptions.from_options(kw)
 
 

@@ -97,6 +97,7 @@ def test_local_cluster_over_sample_data_and_a_damaged_log(tmp_path: Path, damage
             assert row["bias_x_rad_s"] == expected["bias"]["rad_s"][0]
             assert row["format"] == expected["input"]["format"]
             assert row["bias_fit_iterations"] == expected["bias"]["iterations"] > 0
+            assert (row["calibration_model"] is None) == ("calibration" not in expected)
             assert math.isfinite(row["wall_s"])
             assert row["events_gimbal_lock"] == sum(e["kind"] == "gimbal_lock" for e in run["events"])
         written = json.loads((out_dir / f"{log.name}.json").read_text())
@@ -109,6 +110,22 @@ def test_local_cluster_over_sample_data_and_a_damaged_log(tmp_path: Path, damage
     assert "line 3" in bad["error"]
     assert f"failed: {bad['error']}" in err
     assert not batch.parts_folder(table).exists()
+
+
+def test_a_calibration_fit_and_a_time_offset_are_columns_of_the_rows() -> None:
+    log = SAMPLE_DATA / "biased_still_start.csv"
+    options = LogOptions(bias="fit", fit="bias+scale", time_offset="auto")
+    outcome = batch.process_log(str(log), options, parse_runs("quat"))
+    assert outcome.error is None
+    (row,) = outcome.rows
+    report = run_log(log, options, parse_runs("quat")).report.to_dict()
+    fitted = {p["name"]: p["value"] for p in report["calibration"]["parameters"]}
+    assert json.loads(row["calibration_parameters"]) == fitted
+    assert {"scale_x", "time_offset"} <= {name.split("@")[0] for name in fitted}
+    assert row["calibration_model"] == "bias+scale"
+    assert row["time_offset_mode"] == "auto"
+    assert row["time_offset_ns"] == report["reference"]["time_offset_ns"]
+    assert row["time_offset_standard_error_ns"] == report["reference"]["time_offset"]["standard_error_ns"]
 
 
 def test_every_log_failing_exits_1_with_the_table_written(tmp_path: Path, damaged: Path) -> None:
