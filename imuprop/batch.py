@@ -35,6 +35,7 @@ from imuprop.errors import ConfigError, ImuPropError, InputError
 from imuprop.logrun import LogOptions, run_log
 from imuprop.naming import plan
 from imuprop.options import RunSpec
+from imuprop.outputs import atomic_path
 from imuprop.progress import Progress
 from imuprop.readers import REGISTRY, find_reader
 
@@ -332,10 +333,16 @@ class TableSink:
 
         if not self.resume:
             return set()
-        sources = [p for p in (self.table, *sorted(self.parts.glob("*.parquet"))) if p.is_file()]  # glob of none: []
+        sources = [p for p in (self.table, *self._parts()) if p.is_file()]
         return {
             Path(p).resolve() for src in sources for p in pq.read_table(src, columns=["path"]).column(0).to_pylist()
         }
+
+    def _parts(self) -> list[Path]:
+        """The finished parts, in the order written (a part being written is a hidden temporary file)."""
+        if not self.parts.is_dir():
+            return []
+        return sorted(p for p in self.parts.glob("*.parquet") if not p.name.startswith("."))
 
     def add(self, rows: Sequence[Mapping[str, Any]]) -> None:
         """Write one log's rows as a part file of their own, atomically."""
@@ -344,9 +351,8 @@ class TableSink:
 
         self.parts.mkdir(exist_ok=True)
         name = f"{time.time_ns():020d}-{uuid.uuid4().hex[:8]}.parquet"
-        partial = self.parts / f".{name}.partial"
-        pq.write_table(pa.Table.from_pylist(list(rows), schema=schema()), partial)
-        os.replace(partial, self.parts / name)
+        with atomic_path(self.parts / name) as tmp:
+            pq.write_table(pa.Table.from_pylist(list(rows), schema=schema()), tmp)
 
     def consolidate(self) -> int:
         """Gather the earlier table (``resume``) and every part into the table, sorted by path; returns its rows."""
@@ -354,15 +360,14 @@ class TableSink:
         import pyarrow.compute as pc
         import pyarrow.parquet as pq
 
-        sources = sorted(self.parts.glob("*.parquet")) if self.parts.is_dir() else []
+        sources = self._parts()
         if self.resume and self.table.is_file():
             sources.insert(0, self.table)
         tables = [pq.read_table(src).select([n for n, _ in COLUMNS]).cast(schema()) for src in sources]
         merged = pa.concat_tables(tables) if tables else schema().empty_table()
         merged = merged.take(pc.sort_indices(merged, sort_keys=[("path", "ascending")]))
-        partial = self.table.with_name(f".{self.table.name}.partial")
-        pq.write_table(merged, partial)
-        os.replace(partial, self.table)
+        with atomic_path(self.table) as tmp:
+            pq.write_table(merged, tmp)
         shutil.rmtree(self.parts, ignore_errors=True)
         return int(merged.num_rows)
 

@@ -6,6 +6,7 @@ stderr, no traceback); 2 bad usage (click's own).
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import re
@@ -40,6 +41,7 @@ from imuprop.options import (
     default_omega,
     default_solver,
 )
+from imuprop.outputs import atomic_write_text, check_outputs
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -104,6 +106,11 @@ class ImuPropCommand(click.Command):
             return super().invoke(ctx)
         except ImuPropError as exc:
             raise _cli_error(exc) from None
+        except MemoryError as exc:  # past the readers (which name their file): the run over the log
+            needed = " ".join(str(exc).split()) or "an allocation of unknown size failed"
+            raise click.ClickException(
+                f"{ctx.params.get('log', 'imuprop')}: ran out of memory processing it: {needed}"
+            ) from None
 
 
 class ImuPropGroup(click.Group):
@@ -157,6 +164,27 @@ def _named(**aliases: str) -> Iterator[None]:
         yield
     except ImuPropError as exc:
         raise _cli_error(exc, aliases) from None
+
+
+def _stream_failure(exc: OSError, err: bool) -> click.ClickException:
+    """A failed write to stdout or stderr as one line; a closed pipe stops further writes to it."""
+    name = "stderr" if err else "stdout"
+    if exc.errno == errno.EPIPE:
+        why = "the reading end of the pipe was closed (broken pipe)"
+        setattr(sys, name, open(os.devnull, "w", encoding="utf-8"))  # noqa: SIM115 - kept for the process's life
+    elif exc.errno == errno.ENOSPC:
+        why = "no space left on the device"
+    else:
+        why = exc.strerror or str(exc)
+    return click.ClickException(f"{name}: cannot write the output: {why}; it is incomplete")
+
+
+def _out(text: str, *, nl: bool = True, err: bool = False) -> None:
+    """``click.echo``, a full disk or a closed pipe being a one-line error rather than a traceback."""
+    try:
+        click.echo(text, nl=nl, err=err)
+    except OSError as exc:
+        raise _stream_failure(exc, err) from None
 
 
 def _choice(enum: type[StrEnum]) -> click.Choice[str]:
@@ -402,25 +430,27 @@ def _run_log(log: str, kw: dict[str, Any], runs: list[Any]) -> Any:
 def _plan(
     logs: tuple[str, ...], reference: str | None, suffixes: Mapping[str, tuple[str, ...]], **given: list[str]
 ) -> list[dict[str, list[str]]]:
-    """Every log's outputs from the templates given, each checked before any work (``-`` is stdout)."""
+    """Every log's outputs from the templates given, all checked at once before any work (``-`` is stdout)."""
     from imuprop import writers
     from imuprop.naming import plan
 
     flags = _flags()
     planned = plan(given, logs)
+    wanted = []
     for per_log in planned:
         for param, paths in per_log.items():
             for out in paths:
-                if out != "-":
-                    writers.check_output(
-                        out, inputs=(*logs, reference), suffixes=suffixes.get(param), option=flags[param]
-                    )
+                if out == "-":
+                    continue
+                allowed = suffixes.get(param) or (tuple(writers.WRITERS) if Path(out).suffix else ("",))
+                wanted.append((out, allowed, flags[param]))
+    check_outputs(wanted, inputs=(*logs, reference))
     return planned
 
 
 def _heading(logs: tuple[str, ...], log: str, err: bool) -> None:
     if len(logs) > 1:
-        click.echo(f"== {log}", err=err)
+        _out(f"== {log}", err=err)
 
 
 def _run_spec(kw: dict[str, Any]) -> Any:
@@ -508,11 +538,11 @@ def integrate(
         for out in outs["outputs"]:
             copy = with_input and Path(out).suffix.lower() in writers.WITH_INPUT
             for path in writers.write(out, result, with_input=copy):
-                click.echo(f"wrote {path}", err=True)
+                _out(f"wrote {path}", err=True)
         for out in outs["report_path"]:
             _write_report(out, result)
         _heading(logs, log, err=report_path == "-")
-        click.echo(spell_flags(format_integrate(result), _flags(_REFERENCE_FLAGS)), err=report_path == "-")
+        _out(spell_flags(format_integrate(result), _flags(_REFERENCE_FLAGS)), err=report_path == "-")
 
 
 def _write_reference_out(reference_out: str | None, result: Any) -> None:
@@ -520,7 +550,7 @@ def _write_reference_out(reference_out: str | None, result: Any) -> None:
     from imuprop import writers
 
     if reference_out:
-        click.echo(f"wrote {writers.write_reference(reference_out, result)}", err=True)
+        _out(f"wrote {writers.write_reference(reference_out, result)}", err=True)
 
 
 def _write_report(report_path: str, result: Any) -> None:
@@ -528,10 +558,10 @@ def _write_report(report_path: str, result: Any) -> None:
     from imuprop.writers.report import dumps
 
     if report_path == "-":
-        click.echo(dumps(result.report), nl=False)
+        _out(dumps(result.report), nl=False)
     else:
         writers.write(report_path, result)
-        click.echo(f"wrote {report_path}", err=True)
+        _out(f"wrote {report_path}", err=True)
 
 
 #: Every option of ``compare`` but its outputs; ``batch`` takes the same.
@@ -622,12 +652,12 @@ def compare(
         for out in outs["reference_out"]:
             _write_reference_out(out, result)
         _heading(logs, log, err=report_path == "-")
-        click.echo(spell_flags(format_compare(result.report), _flags(_REFERENCE_FLAGS)), err=report_path == "-")
+        _out(spell_flags(format_compare(result.report), _flags(_REFERENCE_FLAGS)), err=report_path == "-")
         for out in outs["report_path"]:
             _write_report(out, result)
         for out in (*outs["rrd_path"], *outs["plot_path"]):
             for path in writers.write(out, result):
-                click.echo(f"wrote {path}", err=True)
+                _out(f"wrote {path}", err=True)
 
 
 @cli.command()
@@ -693,9 +723,9 @@ def batch(
         describe=lambda message, param: flag_message(ImuPropError(message, param=param), flags),
     )
     for path, message in summary.failed:
-        click.echo(f"failed: {message if message.startswith(path) else f'{path}: {message}'}", err=True)
+        _out(f"failed: {message if message.startswith(path) else f'{path}: {message}'}", err=True)
     skipped = f", {summary.skipped} already in the table" if summary.skipped else ""
-    click.echo(
+    _out(
         f"{summary.logs} logs: {summary.succeeded} done, {len(summary.failed)} failed{skipped}; "
         f"{summary.rows} rows in {table_path} ({summary.wall_s:.1f} s)"
     )
@@ -754,7 +784,7 @@ def view(log: str, runs: str | None, **kw: Any) -> None:
     save_to = Path(save_path) if save_path else None
     screenshot = Path(screenshot_path) if screenshot_path else None
     with _named(save_to="--save", screenshot="--screenshot"):
-        rerun_view.check_view_outputs(save_to, screenshot, spawn_viewer=spawn)
+        rerun_view.check_view_outputs(save_to, screenshot, spawn_viewer=spawn, inputs=(log, kw.get("reference")))
     if runs is None and any(kw.get(k) for k in ("method", "solver", "omega")):
         specs = [_run_spec(kw)]
     else:
@@ -765,7 +795,7 @@ def view(log: str, runs: str | None, **kw: Any) -> None:
             result, save_to=save_to, spawn_viewer=spawn, screenshot=screenshot, at_s=at_s, max_transforms=max_transforms
         )
     for line in outcome.messages:
-        click.echo(line, err=True)
+        _out(line, err=True)
 
 
 @cli.command()
@@ -802,17 +832,14 @@ def info(
         )
         if not outs["json_path"]:
             _heading(logs, log, err=False)
-            click.echo(render(found), nl=False)
+            _out(render(found), nl=False)
             continue
         text = json.dumps(json_safe(found), indent=2, allow_nan=False) + "\n"
         (out,) = outs["json_path"]
         if out == "-":
-            click.echo(text, nl=False)
+            _out(text, nl=False)
             continue
-        try:
-            Path(out).write_text(text, encoding="utf-8")
-        except OSError as exc:
-            raise click.ClickException(f"{out}: cannot write the JSON: {exc.strerror or exc}") from None
+        atomic_write_text(out, text)
 
 
 @cli.command()
@@ -835,27 +862,21 @@ def noise(
 ) -> None:
     """Noise of a still LOG: Allan deviation per axis, angle random walk, bias instability, rate random walk."""
     from imuprop import noise as noise_stage
-    from imuprop.outputs import check_output
     from imuprop.quality import prepare
 
-    for out, suffix, option in (
-        (json_path, ".json", "--json"),
-        (csv_path, ".csv", "--csv"),
-        (png_path, ".png", "--png"),
-    ):
-        if out:
-            check_output(out, suffixes=(suffix,), inputs=(log,), option=option)
+    wanted = [(json_path, (".json",), "--json"), (csv_path, (".csv",), "--csv"), (png_path, (".png",), "--png")]
+    check_outputs([(out, suffixes, option) for out, suffixes, option in wanted if out], inputs=(log,))
     stream = prepare(_read(log, kw), _policy(kw)).stream
     result = noise_stage.characterise(noise_stage.select_interval(stream, interval))
     for line in noise_stage.summary_lines(result):
-        click.echo(line)
+        _out(line)
     for out, write in (
         (json_path, noise_stage.write_json),
         (csv_path, noise_stage.write_csv),
         (png_path, noise_stage.write_png),
     ):
         if out:
-            click.echo(f"wrote {write(out, result)}", err=True)
+            _out(f"wrote {write(out, result)}", err=True)
 
 
 @cli.command(cls=SimulateCommand)
@@ -911,12 +932,28 @@ def simulate(
             f"writes CSV logs only (Imu messages hold rates), not {output!r}", param_hint="--delta-angle"
         )
     path = write_log(output, sim.to_stream(m, source=output, increments=delta_angle), storage=storage or "sqlite3")
-    click.echo(f"wrote {path}: {motion}, {len(m)} samples at {rate_hz:g} Hz, {duration_s:g} s")
+    _out(f"wrote {path}: {motion}, {len(m)} samples at {rate_hz:g} Hz, {duration_s:g} s")
+
+
+def _terminate(signum: int, _frame: Any) -> None:
+    # A SIGTERM unwinds like an interrupt, so an output half written is removed and the old one stays.
+    raise SystemExit(128 + signum)
 
 
 def main() -> None:
     """Console-script entry point."""
-    cli(prog_name="imuprop")
+    import signal
+
+    signal.signal(signal.SIGTERM, _terminate)
+    try:
+        cli(prog_name="imuprop")
+    finally:
+        try:
+            sys.stdout.flush()
+        except OSError as exc:  # what was still buffered when the command ended
+            sys.stdout = open(os.devnull, "w", encoding="utf-8")  # noqa: SIM115
+            click.echo(f"Error: {_stream_failure(exc, err=False).message}", err=True)
+            raise SystemExit(1) from None
 
 
 if __name__ == "__main__":  # pragma: no cover

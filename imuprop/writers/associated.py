@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from imuprop.errors import ConfigError
+from imuprop.outputs import atomic_open
 from imuprop.writers import tum
 
 if TYPE_CHECKING:
@@ -49,7 +50,7 @@ def write_reference(path: str | Path, result: PipelineResult) -> Path:
         info = result.report.reference
         tum.write_rows(path, t_ns, quat_wxyz, "reference" if info is None else f"reference {info.source}")
         return path
-    with path.open("w", encoding="utf-8", newline="") as fh:
+    with atomic_open(path) as fh:
         fh.write("t_ns,qw,qx,qy,qz\n")
         values = [np.char.mod("%.17g", quat_wxyz[:, k]) for k in range(4)]
         for i, t in enumerate(t_ns.tolist()):

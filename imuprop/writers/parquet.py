@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any
 from imuprop._version import __version__
 from imuprop.columns import columns
 from imuprop.model import SCHEMA_VERSION
+from imuprop.outputs import atomic_path
 from imuprop.writers import run_paths
 from imuprop.writers.report import json_safe
 
@@ -85,5 +86,6 @@ def write(path: Path, result: PipelineResult) -> list[Path]:
             data["error_deg"] = pa.array(cols.error_deg)
         data.update({name: pa.array(values) for name, values in cols.numerical.items()})
         meta = json.dumps(run_configuration(result, run), allow_nan=False)
-        pq.write_table(pa.table(data).replace_schema_metadata({"imuprop": meta}), p)
+        with atomic_path(p) as tmp:
+            pq.write_table(pa.table(data).replace_schema_metadata({"imuprop": meta}), tmp)
     return paths

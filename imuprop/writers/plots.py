@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 
 from imuprop import so3
 from imuprop.columns import break_wraps, euler_rpy_rad
+from imuprop.outputs import atomic_path
 from imuprop.palette import AXIS_COLORS, REFERENCE_ON_LIGHT, hex_color, run_color
 
 if TYPE_CHECKING:
@@ -167,7 +168,8 @@ def write(path: Path, result: PipelineResult) -> list[Path]:
     """Save :func:`figure` of ``result`` to ``path`` (``.png``, ``.pdf`` or ``.svg``, by suffix)."""
     fig = figure(result)
     options: dict[str, Any] = {"dpi": DPI} if path.suffix.lower() == ".png" else {}
-    fig.savefig(path, **options)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format=path.suffix.lower()[1:], **options)
     return [path]
 
 

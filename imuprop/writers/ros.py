@@ -24,7 +24,9 @@ from __future__ import annotations
 
 import heapq
 import json
+import os
 import struct
+import tempfile
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,6 +36,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from imuprop.errors import ConfigError, OutputError
+from imuprop.outputs import atomic_path
 
 if TYPE_CHECKING:
     from imuprop.pipeline import PipelineResult
@@ -280,7 +283,7 @@ def write_mcap(path: Path, result: PipelineResult, *, with_input: bool = False) 
     from mcap.writer import CompressionType, Writer
 
     topics, messages, _, _ = _all_messages(result, with_input)
-    with path.open("wb") as fh:
+    with atomic_path(path) as tmp, tmp.open("wb") as fh:
         writer = Writer(fh, compression=CompressionType.ZSTD)
         writer.start(profile="ros2" if all(t.encoding == "cdr" for t in topics) else "", library="imuprop")
         schemas: dict[tuple[str, str, str], int] = {}
@@ -311,10 +314,20 @@ def write_bag(path: Path, result: PipelineResult, *, with_input: bool = False) -
 
     ROS 1 messages of the input become their ROS 2 types (rosbags' migration: ``Header.seq`` dropped).
     """
+    topics, messages, store, n_input = _all_messages(result, with_input)
+    # Staged in a folder beside the target and renamed into place: a bag is whole or absent.
+    with tempfile.TemporaryDirectory(prefix=f".{path.name}.", dir=path.parent) as tmp:
+        staged = Path(tmp) / path.name
+        _write_bag_messages(staged, topics, messages, store, n_input)
+        os.rename(staged, path)
+
+
+def _write_bag_messages(
+    path: Path, topics: Sequence[Topic], messages: Iterator[Message], store: Any, n_input: int
+) -> None:
     from rosbags.convert.converter import migrate_bytes
     from rosbags.rosbag2 import Writer
 
-    topics, messages, store, n_input = _all_messages(result, with_input)
     own = _typestore()  # the results' types are ROS 2's
     ros1 = [t.encoding == "ros1" for t in topics]
     target = _ros2_store(store) if any(ros1) else store
