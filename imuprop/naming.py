@@ -70,7 +70,9 @@ def plan(outputs: Mapping[str, Sequence[str]], logs: Sequence[str | Path]) -> li
 
     Raises:
         ConfigError: an output without a template (or ``-``) given for several
-            logs, an unknown field, or two outputs that come to one path.
+            logs, an unknown field, or outputs of two logs that come to one path
+            (one log's outputs coming to one path are left to
+            :func:`imuprop.outputs.check_outputs`).
     """
     for param, given in outputs.items():
         for text in given:
@@ -90,7 +92,7 @@ def plan(outputs: Mapping[str, Sequence[str]], logs: Sequence[str | Path]) -> li
                 if path == "-":
                     continue
                 key = Path(path).resolve()
-                if key in seen:
+                if key in seen and seen[key][0] != str(log):  # one log's own twice: the output check says so
                     first_log, first_text = seen[key]
                     raise ConfigError(
                         f"{param} {text!r}: {first_log} ({first_text}) and {log} ({text}) both come to {path}; "

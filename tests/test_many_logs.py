@@ -113,7 +113,7 @@ def test_a_report_and_a_trajectory_coming_to_one_file_are_refused(two_logs: tupl
         "integrate", str(a), str(b), "-o", str(tmp_path / "{stem}.json"), "--report", str(tmp_path / "{stem}.json")
     )
     assert code == 1
-    assert "both come to" in err
+    assert "given twice as an output" in err
 
 
 def test_an_unknown_template_field_is_refused(two_logs: tuple[Path, Path], tmp_path: Path) -> None:
