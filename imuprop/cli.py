@@ -413,81 +413,50 @@ def _param_value(text: str) -> Any:
     return numbers if len(numbers) > 1 else numbers[0]
 
 
+def _log_options(kw: dict[str, Any]) -> Any:
+    from imuprop.logrun import LogOptions
+
+    if kw.get("noise_path") and any(kw.get(k) is not None for k in ("arw", "bias_instability", "rate_random_walk")):
+        raise click.UsageError("--noise FILE.json or --arw/--bias-instability/--rate-random-walk, not both")
+    return LogOptions.from_options(kw)
+
+
+def _run_log(log: str, kw: dict[str, Any], runs: list[Any]) -> Any:
+    from imuprop.logrun import run_log
+
+    return run_log(log, _log_options(kw), runs, progress=sys.stderr.isatty())
+
+
+def _plan(
+    logs: tuple[str, ...], reference: str | None, suffixes: Mapping[str, tuple[str, ...]], **given: list[str]
+) -> list[dict[str, list[str]]]:
+    """Every log's outputs from the templates given, all checked at once before any work (``-`` is stdout)."""
+    from imuprop import writers
+    from imuprop.naming import plan
+
+    flags = _flags()
+    planned = plan(given, logs)
+    wanted = []
+    for per_log in planned:
+        for param, paths in per_log.items():
+            for out in paths:
+                if out == "-":
+                    continue
+                allowed = suffixes.get(param) or (tuple(writers.WRITERS) if Path(out).suffix else ("",))
+                wanted.append((out, allowed, flags[param]))
+    check_outputs(wanted, inputs=(*logs, reference))
+    return planned
+
+
+def _heading(logs: tuple[str, ...], log: str, err: bool) -> None:
+    if len(logs) > 1:
+        _out(f"== {log}", err=err)
+
+
 def _run_spec(kw: dict[str, Any]) -> Any:
     from imuprop.options import RunSpec
 
     return RunSpec.with_defaults(kw.get("method"), kw.get("solver"), kw.get("omega"))
-
-
-def _reference(log: str, stream: Any, kw: dict[str, Any]) -> Any:
-    from imuprop.reference import check_reference_options, load_reference
-
-    with _named(**_REFERENCE_FLAGS):
-        if not kw.get("reference"):
-            check_reference_options(
-                None, kw.get("reference_cols"), kw.get("reference_time_col"), kw.get("reference_time_unit")
-            )
-            return None
-        return load_reference(
-            kw["reference"],
-            log=log,
-            stream=stream,
-            columns=kw.get("reference_cols"),
-            time_col=kw.get("reference_time_col"),
-            time_unit=kw.get("reference_time_unit"),
-            topic_options={"time_source": kw.get("time_source")},
-        )
-
-
-def _noise(kw: dict[str, Any]) -> Any:
-    given: dict[str, float] = {
-        k: kw[k] for k in ("arw", "bias_instability", "rate_random_walk") if kw.get(k) is not None
-    }
-    if kw.get("noise_path") and given:
-        raise click.UsageError("--noise FILE.json or --arw/--bias-instability/--rate-random-walk, not both")
-    if kw.get("noise_path"):
-        return kw["noise_path"]
-    if not given:
-        return None
-    from imuprop.envelope import noise_model
-
-    return noise_model(
-        arw=given.get("arw"),
-        bias_instability=given.get("bias_instability"),
-        rate_random_walk=given.get("rate_random_walk"),
-    )
-
-
-def _time_offset(kw: dict[str, Any]) -> int | str:
-    from imuprop.options import parse_time_offset_ns
-
-    text = str(kw.get("time_offset") or "0")
-    return "auto" if text.strip().lower() == "auto" else parse_time_offset_ns(text)
-
-
-def _pipeline(log: str, kw: dict[str, Any], runs: list[Any]) -> Any:
-    from imuprop.pipeline import run
-
-    noise = _noise(kw)
-    stream = _read(log, kw)
-    return run(
-        stream,
-        runs=runs,
-        reference=_reference(log, stream, kw),
-        bias=kw["bias"],
-        initial=kw["initial"],
-        omega_frame=kw["omega_frame"],
-        renormalize=kw["renormalize"],
-        gimbal_margin_deg=kw["gimbal_margin_deg"],
-        time_offset_ns=_time_offset(kw),
-        align=kw.get("align") or "auto",
-        policy=_policy(kw),
-        max_time_offset_ns=round(kw["max_time_offset"] * 1e9),
-        frame_rotation=kw.get("frame_rotation"),
-        fit=kw["fit"],
-        bias_drift_s=kw.get("bias_drift_s"),
-        noise=noise,
-    )
 
 
 @click.group(
@@ -499,57 +468,81 @@ def cli() -> None:
     """Turn recorded gyroscope streams into orientation, and say how far it drifts."""
 
 
+_LOGS = click.argument("logs", metavar="LOG...", nargs=-1, required=True, type=click.Path(exists=True, path_type=str))
+
+_TEMPLATES = "With several LOGs, a template naming each log's own: {stem}, {name} or {parent} of the log."
+
+
 @cli.command()
-@click.argument("log", type=click.Path(exists=True, path_type=str))
-@click.option("-o", "--output", "outputs", multiple=True, help="Output file (repeatable); its suffix picks the format.")
+@_LOGS
+@click.option(
+    "-o",
+    "--output",
+    "outputs",
+    multiple=True,
+    help=f"Output file (repeatable); its suffix picks the format. {_TEMPLATES}",
+)
 @click.option(
     "--report",
     "report_path",
     type=click.Path(dir_okay=False, allow_dash=True, path_type=str),
-    help="Also write the JSON report (- for stdout).",
+    help=f"Also write the JSON report (- for stdout). {_TEMPLATES}",
 )
 @click.option(
     "--reference-out",
     "reference_out",
     type=click.Path(dir_okay=False, path_type=str),
     help="Also write the reference as associated with the run (.tum or .csv): the run's stamps where drift is "
-    "measured, for evo_ape tum REF.tum RUN.tum.",
+    f"measured, for evo_ape tum REF.tum RUN.tum. {_TEMPLATES}",
+)
+@click.option(
+    "--with-input",
+    is_flag=True,
+    help="Copy the input log's own messages into the .mcap or ROS 2 bag output, beside the results.",
 )
 @read_options
 @timing_options
 @integration_options
 @reference_options
 def integrate(
-    log: str, outputs: tuple[str, ...], report_path: str | None, reference_out: str | None, **kw: Any
+    logs: tuple[str, ...],
+    *,
+    outputs: tuple[str, ...],
+    report_path: str | None,
+    reference_out: str | None,
+    with_input: bool,
+    **kw: Any,
 ) -> None:
-    """Integrate one run and write it (.csv .tum .parquet .json .rrd, figures .png .pdf .svg)."""
+    """Integrate one run of each LOG and write it (.csv .tum .parquet .json .rrd .mcap .png .pdf .svg, a bag folder)."""
     from imuprop import writers
+    from imuprop.textreport import format_integrate
+    from imuprop.writers.associated import SUFFIXES
 
     if not outputs and not report_path and not reference_out:
         raise click.UsageError("expected at least one -o OUT, --report FILE.json or --reference-out FILE.tum")
-    wanted = [(out, tuple(writers.WRITERS), "--output") for out in outputs]
-    if report_path and report_path != "-":
-        wanted.append((report_path, (".json",), "--report"))
-    _check_outputs(wanted, reference_out, log, kw)
-    result = _pipeline(log, kw, [_run_spec(kw)])
-    _write_reference_out(reference_out, result)
-    for out in outputs:
-        for path in writers.write(out, result):
-            _out(f"wrote {path}", err=True)
-    if report_path:
-        _write_report(report_path, result)
-    from imuprop.textreport import format_integrate
-
-    _out(spell_flags(format_integrate(result), _flags(_REFERENCE_FLAGS)), err=report_path == "-")
-
-
-def _check_outputs(wanted: list[Any], reference_out: str | None, log: str, kw: dict[str, Any]) -> None:
-    """Every output of the command, ``--reference-out`` too, checked at once against the inputs and each other."""
-    from imuprop.writers.associated import SUFFIXES
-
-    if reference_out:
-        wanted = [*wanted, (reference_out, SUFFIXES, "--reference-out")]
-    check_outputs(wanted, inputs=(log, kw.get("reference")))
+    if with_input:
+        writers.check_with_input(outputs, logs)
+    planned = _plan(
+        logs,
+        kw.get("reference"),
+        {"report_path": (".json",), "reference_out": SUFFIXES},
+        outputs=list(outputs),
+        report_path=[report_path] if report_path else [],
+        reference_out=[reference_out] if reference_out else [],
+    )
+    spec = [_run_spec(kw)]
+    for log, outs in zip(logs, planned, strict=True):
+        result = _run_log(log, kw, spec)
+        for out in outs["reference_out"]:  # first: a run without a reference fails before any other file
+            _write_reference_out(out, result)
+        for out in outs["outputs"]:
+            copy = with_input and Path(out).suffix.lower() in writers.WITH_INPUT
+            for path in writers.write(out, result, with_input=copy):
+                _out(f"wrote {path}", err=True)
+        for out in outs["report_path"]:
+            _write_report(out, result)
+        _heading(logs, log, err=report_path == "-")
+        _out(spell_flags(format_integrate(result), _flags(_REFERENCE_FLAGS)), err=report_path == "-")
 
 
 def _write_reference_out(reference_out: str | None, result: Any) -> None:
@@ -571,40 +564,60 @@ def _write_report(report_path: str, result: Any) -> None:
         _out(f"wrote {report_path}", err=True)
 
 
-@cli.command()
-@click.argument("log", type=click.Path(exists=True, path_type=str))
-@click.option(
-    "--runs",
-    default="default",
-    show_default=True,
-    help="METHOD[/SOLVER[/OMEGA]],… to run; default: every method with its default solver and ω model; "
-    "all: every valid combination.",
+#: Every option of ``compare`` but its outputs; ``batch`` takes the same.
+compare_options = _stack(
+    click.option(
+        "--runs",
+        default="default",
+        show_default=True,
+        help="METHOD[/SOLVER[/OMEGA]],… to run; default: every method with its default solver and ω model; "
+        "all: every valid combination.",
+    ),
+    read_options,
+    timing_options,
+    integration_options,
+    reference_options,
 )
+
+
+def _compare_runs(runs: str, kw: Mapping[str, Any]) -> list[Any]:
+    """The runs of ``--runs``; ``--method``, ``--solver`` and ``--omega`` are refused."""
+    from imuprop.options import parse_runs
+
+    if any(kw.get(k) for k in ("method", "solver", "omega")):
+        raise click.UsageError(
+            "compare takes --runs METHOD/SOLVER/OMEGA,…; --method, --solver and --omega are for integrate"
+        )
+    return list(parse_runs(runs))
+
+
+@cli.command()
+@_LOGS
 @click.option(
     "--report",
     "report_path",
     type=click.Path(dir_okay=False, allow_dash=True, path_type=str),
-    help="Write the JSON report (- for stdout, the table then goes to stderr).",
+    help=f"Write the JSON report (- for stdout, the table then goes to stderr). {_TEMPLATES}",
 )
-@click.option("--rrd", "rrd_path", type=click.Path(dir_okay=False, path_type=str), help="Write a Rerun recording.")
+@click.option(
+    "--rrd", "rrd_path", type=click.Path(dir_okay=False, path_type=str), help=f"Write a Rerun recording. {_TEMPLATES}"
+)
 @click.option(
     "--plot",
     "plot_path",
     type=click.Path(dir_okay=False, path_type=str),
-    help="Write a figure (.png .pdf .svg): drift with tilt/heading and events, Euler angles, ω.",
+    help=f"Write a figure (.png .pdf .svg): drift with tilt/heading and events, Euler angles, ω. {_TEMPLATES}",
 )
 @click.option(
     "--reference-out",
     "reference_out",
     type=click.Path(dir_okay=False, path_type=str),
-    help="Write the reference as associated with the runs (.tum or .csv), for evo_ape against their TUM files.",
+    help="Write the reference as associated with the runs (.tum or .csv), for evo_ape against their TUM files. "
+    + _TEMPLATES,
 )
-@read_options
-@timing_options
-@integration_options
-@reference_options
+@compare_options
 def compare(
-    log: str,
+    logs: tuple[str, ...],
     *,
     runs: str,
     report_path: str | None,
@@ -613,33 +626,111 @@ def compare(
     reference_out: str | None,
     **kw: Any,
 ) -> None:
-    """Run several integrations of LOG side by side and print how far each drifts."""
+    """Run several integrations of each LOG side by side and print how far each drifts."""
     from imuprop import writers
-    from imuprop.options import parse_runs
     from imuprop.textreport import format_compare
+    from imuprop.writers.associated import SUFFIXES
 
-    if any(kw.get(k) for k in ("method", "solver", "omega")):
-        raise click.UsageError(
-            "compare takes --runs METHOD/SOLVER/OMEGA,…; --method, --solver and --omega are for integrate"
-        )
-    plots = (".png", ".pdf", ".svg")
-    outs = ((report_path, (".json",), "--report"), (rrd_path, (".rrd",), "--rrd"), (plot_path, plots, "--plot"))
-    for out, suffixes, option in outs:
+    specs = _compare_runs(runs, kw)
+    figures = (".png", ".pdf", ".svg")
+    for out, suffixes, option in (
+        (report_path, (".json",), "--report"),
+        (rrd_path, (".rrd",), "--rrd"),
+        (plot_path, figures, "--plot"),
+    ):
         if out and out != "-" and not out.lower().endswith(suffixes):
             raise click.BadParameter(f"expected a {' or '.join(suffixes)} file, found {out!r}", param_hint=option)
-    _check_outputs(
-        [(out, suffixes, option) for out, suffixes, option in outs if out and out != "-"], reference_out, log, kw
+    given = {"report_path": report_path, "rrd_path": rrd_path, "plot_path": plot_path, "reference_out": reference_out}
+    planned = _plan(
+        logs,
+        kw.get("reference"),
+        {"report_path": (".json",), "rrd_path": (".rrd",), "plot_path": figures, "reference_out": SUFFIXES},
+        **{k: [v] if v else [] for k, v in given.items()},
     )
-    specs = list(parse_runs(runs))
-    result = _pipeline(log, kw, specs)
-    _write_reference_out(reference_out, result)
-    _out(spell_flags(format_compare(result.report), _flags(_REFERENCE_FLAGS)), err=report_path == "-")
-    if report_path:
-        _write_report(report_path, result)
-    for out in (rrd_path, plot_path):
-        if out:
+    for log, outs in zip(logs, planned, strict=True):
+        result = _run_log(log, kw, specs)
+        for out in outs["reference_out"]:
+            _write_reference_out(out, result)
+        _heading(logs, log, err=report_path == "-")
+        _out(spell_flags(format_compare(result.report), _flags(_REFERENCE_FLAGS)), err=report_path == "-")
+        for out in outs["report_path"]:
+            _write_report(out, result)
+        for out in (*outs["rrd_path"], *outs["plot_path"]):
             for path in writers.write(out, result):
                 _out(f"wrote {path}", err=True)
+
+
+@cli.command()
+@click.argument("inputs", metavar="LOG|DIR|GLOB...", nargs=-1, required=True)
+@click.option(
+    "--table",
+    required=True,
+    type=click.Path(dir_okay=False, path_type=str),
+    help="The results table (.parquet): one row per log and run; a failed log's row holds its error.",
+)
+@click.option(
+    "--out-dir",
+    type=click.Path(file_okay=False, path_type=str),
+    help="Also write each log's JSON report into DIR (created when missing).",
+)
+@click.option("--out-name", default="{stem}", show_default=True, help="Name of each log's files in --out-dir.")
+@click.option("--with-rrd", "rrd", is_flag=True, help="Also write each log's Rerun recording into --out-dir.")
+@click.option(
+    "--workers",
+    type=click.IntRange(min=1),
+    default=None,
+    help="Worker processes of the embedded local Dask cluster [default: one per core].",
+)
+@click.option(
+    "--scheduler", help="Run on an existing Dask cluster at ADDRESS (tcp://HOST:PORT); its workers see the same paths."
+)
+@click.option("--resume", is_flag=True, help="Skip the logs the table (or an interrupted batch) already holds.")
+@compare_options
+def batch(
+    inputs: tuple[str, ...],
+    *,
+    table: str,
+    out_dir: str | None,
+    out_name: str,
+    rrd: bool,
+    workers: int | None,
+    scheduler: str | None,
+    resume: bool,
+    runs: str,
+    **kw: Any,
+) -> None:
+    """Run compare over many logs on Dask and gather the results into one Parquet table."""
+    from imuprop import batch as batches
+    from imuprop import writers
+
+    specs = _compare_runs(runs, kw)
+    logs = batches.find_logs(inputs)
+    table_path = writers.check_output(table, inputs=logs, suffixes=(".parquet",), option="--table")
+    if out_dir:
+        Path(out_dir).mkdir(parents=True, exist_ok=True)
+    outputs = batches.plan_outputs(logs, Path(out_dir) if out_dir else None, name=out_name, rrd=rrd)
+    flags = _flags()
+    summary = batches.run_batch(
+        logs,
+        table_path,
+        options=_log_options(kw),
+        runs=specs,
+        outputs=outputs,
+        workers=workers,
+        scheduler=scheduler,
+        resume=resume,
+        progress=sys.stderr.isatty(),
+        describe=lambda message, param: flag_message(ImuPropError(message, param=param), flags),
+    )
+    for path, message in summary.failed:
+        _out(f"failed: {message if message.startswith(path) else f'{path}: {message}'}", err=True)
+    skipped = f", {summary.skipped} already in the table" if summary.skipped else ""
+    _out(
+        f"{summary.logs} logs: {summary.succeeded} done, {len(summary.failed)} failed{skipped}; "
+        f"{summary.rows} rows in {table_path} ({summary.wall_s:.1f} s)"
+    )
+    if summary.failed and not summary.succeeded and not summary.skipped:
+        raise click.ClickException(f"every one of {len(summary.failed)} logs failed; see {table_path}")
 
 
 @cli.command()
@@ -698,7 +789,7 @@ def view(log: str, runs: str | None, **kw: Any) -> None:
         specs = [_run_spec(kw)]
     else:
         specs = list(parse_runs(runs or "default"))
-    result = _pipeline(log, kw, specs)
+    result = _run_log(log, kw, specs)
     with _named(save_to="--save", screenshot="--screenshot"):
         outcome = rerun_view.view(
             result, save_to=save_to, spawn_viewer=spawn, screenshot=screenshot, at_s=at_s, max_transforms=max_transforms
@@ -708,43 +799,47 @@ def view(log: str, runs: str | None, **kw: Any) -> None:
 
 
 @cli.command()
-@click.argument("log", type=click.Path(exists=True, path_type=str))
+@_LOGS
 @click.option(
     "--json",
     "json_path",
     type=click.Path(dir_okay=False, allow_dash=True, path_type=str),
-    help="Write the JSON (the stream block per IMU topic) to FILE, or - for stdout.",
+    help=f"Write the JSON (the stream block per IMU topic) to FILE, or - for stdout. {_TEMPLATES}",
 )
 @click.option(
     "--gap-factor", type=float, default=None, help="A gap is dt above this × the median dt [default: 5], as integrate."
 )
 @_policy_option("full_scale_rad_s")
 @read_options
-def info(log: str, json_path: str | None, gap_factor: float | None, full_scale_rad_s: float | None, **kw: Any) -> None:
-    """What is in LOG: topics, types and counts; for each IMU stream its rate, gaps and |ω| range."""
+def info(
+    logs: tuple[str, ...], json_path: str | None, gap_factor: float | None, full_scale_rad_s: float | None, **kw: Any
+) -> None:
+    """What is in each LOG: topics, types and counts; for each IMU stream its rate, gaps and |ω| range."""
     from imuprop.info import build_info, render
     from imuprop.writers.report import json_safe
 
-    if json_path and json_path != "-":
-        check_outputs([(json_path, (".json",), "--json")], inputs=(log,))
+    planned = _plan(logs, None, {"json_path": (".json",)}, json_path=[json_path] if json_path else [])
     options = {k: v for k, v in kw.items() if v is not None and k not in ("topic", "time_source")}
-    found = build_info(
-        log,
-        topic=kw.get("topic"),
-        time_source=kw["time_source"],
-        gap_factor=gap_factor,
-        full_scale_rad_s=full_scale_rad_s,
-        progress=sys.stderr.isatty(),
-        **options,
-    )
-    if json_path is None:
-        _out(render(found), nl=False)
-        return
-    text = json.dumps(json_safe(found), indent=2, allow_nan=False) + "\n"
-    if json_path == "-":
-        _out(text, nl=False)
-        return
-    atomic_write_text(json_path, text)
+    for log, outs in zip(logs, planned, strict=True):
+        found = build_info(
+            log,
+            topic=kw.get("topic"),
+            time_source=kw["time_source"],
+            gap_factor=gap_factor,
+            full_scale_rad_s=full_scale_rad_s,
+            progress=sys.stderr.isatty(),
+            **options,
+        )
+        if not outs["json_path"]:
+            _heading(logs, log, err=False)
+            _out(render(found), nl=False)
+            continue
+        text = json.dumps(json_safe(found), indent=2, allow_nan=False) + "\n"
+        (out,) = outs["json_path"]
+        if out == "-":
+            _out(text, nl=False)
+            continue
+        atomic_write_text(out, text)
 
 
 @cli.command()
