@@ -529,3 +529,17 @@ def test_the_layout_has_no_empty_cell_and_every_view_titled(n: int) -> None:
         "plots/gyro",
         *(["plots/numerical"] if any(not s.startswith("euler") for s in POOL[:n]) else []),
     ]
+
+
+def test_value_axis_is_widened_for_labels_but_never_squashes_the_data() -> None:
+    from imuprop.rerun.layout import labelled_range
+
+    # A span just under a power of ten on a short axis: widened to the next multiple, a second label.
+    lo, hi = labelled_range(0.05, 0.95, length_px=60.0, label_px=26.0)
+    assert lo <= 0.0
+    assert hi >= 1.0
+    # Wrapped angles over ±190°: widening to a 1000° axis would leave the data a band of it.
+    lo, hi = labelled_range(-190.0, 190.0, length_px=100.0, label_px=26.0)
+    assert (hi - lo) <= 1.5 * 380.0 * 1.2
+    assert lo <= -190.0
+    assert hi >= 190.0

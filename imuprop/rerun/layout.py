@@ -123,8 +123,10 @@ def labelled_range(lo: float, hi: float, *, length_px: float, label_px: float) -
 
     The viewer labels ticks at multiples of a power of ten, and only those at
     least ``label_px`` apart; a span just under a power of ten on a short axis
-    would otherwise show a single label.
+    would otherwise show a single label. A widening beyond 1.5 × the span would
+    squash the data into a band of the plot; the data's own range is kept then.
     """
+    span0 = (lo, hi)
     for _ in range(4):
         span = hi - lo
         step = 10.0 ** math.ceil(math.log10(span * label_px / max(length_px, 1.0)))
@@ -135,6 +137,8 @@ def labelled_range(lo: float, hi: float, *, length_px: float, label_px: float) -
         hi = math.ceil(hi / step) * step if last < math.ceil(hi / step) else hi + step
         if math.floor(hi / step) - math.ceil(lo / step) < 1:
             lo = math.floor(lo / step) * step
+    if hi - lo > 1.5 * (span0[1] - span0[0]):
+        lo, hi = span0
     # Ticks on the very edge go unlabelled: keep a margin beyond them.
     margin = 0.1 * (hi - lo)
     return lo - margin, hi + margin
