@@ -131,10 +131,11 @@ def test_a_header_wider_than_the_sniff_window_says_so(tmp_path: Path) -> None:
 def test_a_csv_under_a_memory_limit_is_a_one_line_error(tmp_path: Path) -> None:
     t = np.arange(1_000_000, dtype=np.int64) * 5_000_000
     big, small = tmp_path / "big.csv", tmp_path / "small.csv"
+    # Decimal seconds: read as text (integer-ns tables take Arrow's typed path, which needs far less).
     for path, n in ((big, t.size), (small, 100)):
         with path.open("w") as fh:
-            fh.write("t_ns,gx_rad_s,gy_rad_s,gz_rad_s\n")
-            fh.write("\n".join(f"{v},0.125,-0.25,0.5" for v in t[:n].tolist()) + "\n")
+            fh.write("t_s,gx_rad_s,gy_rad_s,gz_rad_s\n")
+            fh.write("\n".join(f"{v // 10**9}.{v % 10**9:09d},0.125,-0.25,0.5" for v in t[:n].tolist()) + "\n")
     # 600 MB of address space: the small table reads in about 450, the big one needs about 900.
     limit = 600 << 20
     assert run("info", small, limit_bytes=limit).returncode == 0

@@ -433,7 +433,7 @@ def load_typed_columns(header: TableHeader, indices: Sequence[int], time_unit: s
             parse_options=pa_csv.ParseOptions(delimiter=header.delimiter, ignore_empty_lines=True),
             convert_options=pa_csv.ConvertOptions(column_types=types, include_columns=wanted),
         )
-    except (pa.ArrowInvalid, OSError, UnicodeDecodeError):
+    except (pa.ArrowInvalid, MemoryError, OSError, UnicodeDecodeError):  # the text path says what is wrong
         return None
     if table.column(wanted[0]).null_count:
         return None
