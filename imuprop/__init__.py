@@ -82,6 +82,7 @@ def integrate(
     initial: str | ArrayLike | None = None,
     renormalize: str | int = DEFAULT_RENORMALIZE,
     gimbal_margin_deg: float = DEFAULT_GIMBAL_MARGIN_DEG,
+    progress: bool = False,
 ) -> Trajectory:
     """Integrate one run over a stream (see :func:`imuprop.integration.integrate` for every argument)."""
     from imuprop.integration import integrate as _integrate
@@ -96,6 +97,7 @@ def integrate(
         initial=initial,
         renormalize=renormalize,
         gimbal_margin_deg=gimbal_margin_deg,
+        progress=progress,
     )
 
 
@@ -117,6 +119,7 @@ def compare(
     fit: str = FitModel.BIAS,
     bias_drift_s: float | None = None,
     noise: NoiseModel | str | os.PathLike[str] | None = None,
+    progress: bool = False,
 ) -> Report:
     """Run several integrations and measure their drift (see :func:`imuprop.pipeline.run` for every argument).
 
@@ -143,6 +146,7 @@ def compare(
         fit=fit,
         bias_drift_s=bias_drift_s,
         noise=Path(noise) if isinstance(noise, os.PathLike) else noise,
+        progress=progress,
     ).report
 
 

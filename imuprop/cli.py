@@ -42,6 +42,7 @@ from imuprop.options import (
     default_solver,
 )
 from imuprop.outputs import atomic_write_text, check_outputs
+from imuprop.progress import Stopwatch
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -209,7 +210,29 @@ def _triple(_ctx: click.Context, _param: click.Parameter, value: str | None) -> 
     return parts
 
 
+def _set_quiet(ctx: click.Context, _param: click.Parameter, value: bool) -> None:
+    if value:
+        ctx.meta["imuprop.quiet"] = True
+
+
+quiet_option = click.option(
+    "-q",
+    "--quiet",
+    is_flag=True,
+    expose_value=False,
+    is_eager=True,
+    callback=_set_quiet,
+    help="No progress bars or compile notices (they only ever show on a terminal).",
+)
+
+
+def _progress() -> bool:
+    """Whether progress bars and notices may show (they still need stderr to be a terminal)."""
+    return not click.get_current_context().meta.get("imuprop.quiet", False)
+
+
 read_options = _stack(
+    quiet_option,
     click.option(
         "--topic",
         help="IMU topic or channel (chosen automatically when there is only one); "
@@ -382,7 +405,7 @@ def _read(log: str, kw: dict[str, Any]) -> Any:
         time_unit=kw.get("time_unit"),
         delimiter=kw.get("delimiter"),
         skip_rows=kw.get("skip_rows"),
-        progress=sys.stderr.isatty(),
+        progress=_progress() and sys.stderr.isatty(),
         input=kw.get("input"),
     )
 
@@ -421,10 +444,10 @@ def _log_options(kw: dict[str, Any]) -> Any:
     return LogOptions.from_options(kw)
 
 
-def _run_log(log: str, kw: dict[str, Any], runs: list[Any]) -> Any:
+def _run_log(log: str, kw: dict[str, Any], runs: list[Any], watch: Stopwatch | None = None) -> Any:
     from imuprop.logrun import run_log
 
-    return run_log(log, _log_options(kw), runs, progress=sys.stderr.isatty())
+    return run_log(log, _log_options(kw), runs, progress=_progress(), stopwatch=watch)
 
 
 def _plan(
@@ -464,6 +487,7 @@ def _run_spec(kw: dict[str, Any]) -> Any:
     context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100, "show_default": True},
 )
 @click.version_option(__version__, prog_name="imuprop")
+@quiet_option
 def cli() -> None:
     """Turn recorded gyroscope streams into orientation, and say how far it drifts."""
 
@@ -532,31 +556,39 @@ def integrate(
     )
     spec = [_run_spec(kw)]
     for log, outs in zip(logs, planned, strict=True):
-        result = _run_log(log, kw, spec)
+        watch = Stopwatch()
+        result = _run_log(log, kw, spec, watch)
         for out in outs["reference_out"]:  # first: a run without a reference fails before any other file
-            _write_reference_out(out, result)
+            _write_reference_out(out, result, watch)
         for out in outs["outputs"]:
             copy = with_input and Path(out).suffix.lower() in writers.WITH_INPUT
-            for path in writers.write(out, result, with_input=copy):
+            with watch.stage(f"write {out}"):
+                written = writers.write(out, result, with_input=copy, progress=_progress())
+            for path in written:
                 _out(f"wrote {path}", err=True)
         for out in outs["report_path"]:
-            _write_report(out, result)
+            _write_report(out, result, watch)
         _heading(logs, log, err=report_path == "-")
         _out(spell_flags(format_integrate(result), _flags(_REFERENCE_FLAGS)), err=report_path == "-")
 
 
-def _write_reference_out(reference_out: str | None, result: Any) -> None:
+def _write_reference_out(reference_out: str | None, result: Any, watch: Stopwatch) -> None:
     """Write the associated reference first: a run without one fails before any other file is written."""
     from imuprop import writers
 
     if reference_out:
-        _out(f"wrote {writers.write_reference(reference_out, result)}", err=True)
+        with watch.stage(f"write {reference_out}"):
+            written = writers.write_reference(reference_out, result)
+        _out(f"wrote {written}", err=True)
 
 
-def _write_report(report_path: str, result: Any) -> None:
+def _write_report(report_path: str, result: Any, watch: Stopwatch) -> None:
+    """Write the JSON report, its ``timings_s`` up to this point (every writer before it has run)."""
     from imuprop import writers
+    from imuprop.pipeline import with_timings
     from imuprop.writers.report import dumps
 
+    result = with_timings(result, watch)
     if report_path == "-":
         _out(dumps(result.report), nl=False)
     else:
@@ -648,16 +680,19 @@ def compare(
         **{k: [v] if v else [] for k, v in given.items()},
     )
     for log, outs in zip(logs, planned, strict=True):
-        result = _run_log(log, kw, specs)
+        watch = Stopwatch()
+        result = _run_log(log, kw, specs, watch)
         for out in outs["reference_out"]:
-            _write_reference_out(out, result)
+            _write_reference_out(out, result, watch)
         _heading(logs, log, err=report_path == "-")
         _out(spell_flags(format_compare(result.report), _flags(_REFERENCE_FLAGS)), err=report_path == "-")
-        for out in outs["report_path"]:
-            _write_report(out, result)
         for out in (*outs["rrd_path"], *outs["plot_path"]):
-            for path in writers.write(out, result):
+            with watch.stage(f"write {out}"):
+                written = writers.write(out, result, progress=_progress())
+            for path in written:
                 _out(f"wrote {path}", err=True)
+        for out in outs["report_path"]:
+            _write_report(out, result, watch)
 
 
 @cli.command()
@@ -719,7 +754,7 @@ def batch(
         workers=workers,
         scheduler=scheduler,
         resume=resume,
-        progress=sys.stderr.isatty(),
+        progress=_progress() and sys.stderr.isatty(),
         describe=lambda message, param: flag_message(ImuPropError(message, param=param), flags),
     )
     for path, message in summary.failed:
@@ -827,7 +862,7 @@ def info(
             time_source=kw["time_source"],
             gap_factor=gap_factor,
             full_scale_rad_s=full_scale_rad_s,
-            progress=sys.stderr.isatty(),
+            progress=_progress() and sys.stderr.isatty(),
             **options,
         )
         if not outs["json_path"]:

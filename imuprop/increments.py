@@ -16,11 +16,11 @@ the increments directly and composed with the exponential map
   interval of a stream or segment has no previous increment and gets none.
 
 The bias b (rad/s) is subtracted as b·h_k before the correction. The running
-product is a compiled loop over the precomputed θ, sharing the exponential and
-product helpers of :mod:`imuprop.kernels`.
+product is that of the rate integrators (:mod:`imuprop.kernels.quat`,
+:mod:`imuprop.kernels.matrix`), fed the precomputed θ block by block.
 """
 
-# Compiled kernels take their scalars and arrays positionally, as in imuprop.kernels.
+# The products take their scalars and arrays positionally, as the kernels they drive.
 # ruff: noqa: PLR0917
 
 from __future__ import annotations
@@ -29,8 +29,6 @@ import math
 
 import numpy as np
 from numpy.typing import NDArray
-
-from imuprop import kernels as kn
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -61,46 +59,44 @@ def rotation_vectors(
     return theta
 
 
-@kn._jit
 def quat_product(
     theta: FloatArray, q0: FloatArray, frame: int, every: int, out_q: FloatArray, out_norm_err: FloatArray
 ) -> None:
     """q_k = q_{k-1} ⊗ exp(θ_k) (body) or exp(θ_k) ⊗ q_{k-1} (world), re-normalised every ``every`` steps.
+
+    The quaternion kernels of the rate integrators, block by block: their
+    exponential increments and running product, fed the rotation vectors.
 
     Args:
         theta: ``(N − 1, 3)`` rotation vectors, rad.
         q0: ``(4,)`` wxyz at the first sample.
         frame: ``kernels.BODY`` or ``kernels.WORLD``.
         every: steps between re-normalisations; 0 never.
-        out_q: ``(N, 4)`` written with the state.
-        out_norm_err: ``(N,)`` written with ‖q‖ − 1 before re-normalisation.
+        out_q: ``(N, 4)`` the states.
+        out_norm_err: ``(N,)`` ‖q‖ − 1 before re-normalisation.
     """
-    qw, qx, qy, qz = q0[0], q0[1], q0[2], q0[3]
-    out_q[0, 0], out_q[0, 1], out_q[0, 2], out_q[0, 3] = qw, qx, qy, qz
-    out_norm_err[0] = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz) - 1.0
+    from imuprop.kernels import quat
+
+    state = np.ascontiguousarray(q0, dtype=np.float64).copy()
+    out_q[0] = state
+    out_norm_err[0] = math.sqrt(float(state @ state)) - 1.0
+    n = theta.shape[0]
+    size = max(min(_BLOCK, n), 1)
+    inc = np.empty((size, 4))
     left = every
-    for k in range(theta.shape[0]):
-        ew, ex, ey, ez = kn._qexp(theta[k, 0], theta[k, 1], theta[k, 2])
-        if frame == kn.BODY:
-            qw, qx, qy, qz = kn._qmul(qw, qx, qy, qz, ew, ex, ey, ez)
-        else:
-            qw, qx, qy, qz = kn._qmul(ew, ex, ey, ez, qw, qx, qy, qz)
-        n2 = qw * qw + qx * qx + qy * qy + qz * qz
-        out_norm_err[k + 1] = math.sqrt(n2) - 1.0
-        left -= 1
-        if left == 0:
-            left = every
-            f = kn._inv_sqrt(n2)
-            qw, qx, qy, qz = qw * f, qx * f, qy * f, qz * f
-        out_q[k + 1, 0], out_q[k + 1, 1], out_q[k + 1, 2], out_q[k + 1, 3] = qw, qx, qy, qz
+    for k0 in range(0, n, size):
+        k1 = min(k0 + size, n)
+        quat.exp_increments(theta[k0:k1], k1 - k0, inc)
+        left = quat.chain(inc, k1 - k0, frame, every, left, state, k0, out_q, out_norm_err)
 
 
-@kn._jit
 def matrix_product(
     theta: FloatArray, q0: FloatArray, frame: int, every: int, out_q: FloatArray, out_orth: FloatArray,
     out_det: FloatArray,
 ) -> None:  # fmt: skip
     """R_k = R_{k-1}·Exp(S(θ_k)) (body) or Exp(S(θ_k))·R_{k-1} (world), re-orthonormalised every ``every`` steps.
+
+    The matrix kernels of the rate integrators, block by block, fed the rotation vectors.
 
     Args:
         theta: ``(N − 1, 3)`` rotation vectors, rad.
@@ -111,24 +107,25 @@ def matrix_product(
         out_orth: ``(N,)`` ‖RᵀR − I‖_F before re-orthonormalisation.
         out_det: ``(N,)`` det R − 1 before re-orthonormalisation.
     """
-    r = np.empty((3, 3))
-    e = np.empty((3, 3))
-    tmp = np.empty((3, 3))
-    kn._quat_to_matrix(q0[0], q0[1], q0[2], q0[3], r)
-    kn._matrix_outputs(0, r, out_q, out_orth, out_det)
+    from imuprop import so3
+    from imuprop.kernels import matrix
+
+    n = theta.shape[0]
+    size = max(min(_BLOCK, n), 1)
+    inc, states = np.empty((size, 3, 3)), np.empty((size, 3, 3))
+    r = np.ascontiguousarray(so3.quat_to_matrix(q0))
+    states[0] = r
+    matrix.outputs(states, 1, -1, out_q, out_orth, out_det)
     left = every
-    for k in range(theta.shape[0]):
-        kn._rodrigues(theta[k, 0], theta[k, 1], theta[k, 2], e)
-        if frame == kn.BODY:
-            kn._matmul(r, e, tmp)
-        else:
-            kn._matmul(e, r, tmp)
-        r[:, :] = tmp
-        err = kn._matrix_outputs(k + 1, r, out_q, out_orth, out_det)
-        left -= 1
-        if left == 0:
-            left = every
-            kn._orthonormalize(r, tmp, e, err)
+    for k0 in range(0, n, size):
+        k1 = min(k0 + size, n)
+        matrix.exp_increments(theta[k0:k1], k1 - k0, inc)
+        left = matrix.chain(inc, k1 - k0, frame, every, left, r, states)
+        matrix.outputs(states, k1 - k0, k0, out_q, out_orth, out_det)
+
+
+# Rotation vectors per block: the intermediate arrays stay in cache.
+_BLOCK = 16384
 
 
 __all__ = ["matrix_product", "quat_product", "rotation_vectors"]

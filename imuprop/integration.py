@@ -8,21 +8,20 @@ Three formulations of the same kinematics (conventions in ``docs/design.md``, ma
 
 Each is stepped by a solver (``exp``, ``rk4``, ``forward``) under an assumption on
 how ω varies between samples (``zoh``, ``linear``, ``cubic``). The sequential
-loops live in :mod:`imuprop.kernels` (numba); that module is imported on the
-first integration only, so importing :mod:`imuprop` stays fast.
+loops live in :mod:`imuprop.kernels` (numba), driven block by block by
+:mod:`imuprop.propagate`; they are imported on the first integration only, so
+importing :mod:`imuprop` stays fast.
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from imuprop import gimbal, so3
+from imuprop import gimbal, propagate, so3
 from imuprop.errors import ConfigError, TimingError
 from imuprop.model import Event, GyroStream, Trajectory
 from imuprop.options import (
@@ -85,26 +84,6 @@ def _bias(bias: str | ArrayLike | None) -> FloatArray | None:
     return choice_
 
 
-def _run_kernel(
-    kernel: Any, n: int, args: Sequence[Any], outs: Sequence[NDArray[Any]], runs: IntArray
-) -> tuple[float, int, int]:
-    """Run ``kernel(*args, *outs, runs)``.
-
-    A two-sample call first compiles the kernel or loads it from numba's cache,
-    so the rate measured is the loop, not the compiler.
-
-    Returns:
-        (samples per second of the compiled loop alone, first sample failing the
-        kernel's checks or −1, number of screened runs).
-    """
-    t_small, w_small = args[0][:2], args[1][:2]
-    kernel(t_small, w_small, *args[2:], *(o[:2] for o in outs), runs)
-    start = time.perf_counter()
-    bad, n_runs = kernel(*args, *outs, runs)
-    elapsed = time.perf_counter() - start
-    return (n / elapsed if elapsed > 0 else float("inf")), int(bad), int(n_runs)
-
-
 def _check_input_kind(stream: GyroStream, o: OmegaModel) -> None:
     """Refuse a rate model on a stream of increments and an increment model on a stream of rates."""
     if stream.dtheta_b is not None and o not in INCREMENT_MODELS:
@@ -133,22 +112,6 @@ def _parse_run(method: str, solver: str, omega: str, omega_frame: str) -> tuple[
     return m, s, o, frame.value
 
 
-@dataclass
-class _KernelOutput:
-    """What one kernel run wrote and returned (see :func:`_run_kernel`)."""
-
-    quat: FloatArray
-    runs: IntArray
-    rate: float = float("nan")
-    bad: int = -1
-    n_runs: int = 0
-    norm_error: FloatArray | None = None
-    orth_error: FloatArray | None = None
-    det_error: FloatArray | None = None
-    euler: FloatArray | None = None
-    floored: NDArray[np.uint8] | None = None
-
-
 def _run_method(
     m: Method,
     s: Solver,
@@ -160,46 +123,25 @@ def _run_method(
     bias_arr: FloatArray,
     q0: FloatArray,
     every: int,
-    screen: float,
-) -> _KernelOutput:
-    """Allocate the outputs of the method's kernel and run it over the whole stream.
+    margin_deg: float,
+    progress: bool,
+) -> propagate.Output:
+    """Run the combination's kernels over the whole stream (:mod:`imuprop.propagate`).
 
-    The kernels check the stream, subtract the bias and screen for gimbal lock in their one pass.
+    The kernels check the stream, subtract the bias and screen for gimbal lock as they go.
     """
-    from imuprop import kernels as kn
-
-    model = {OmegaModel.ZOH: kn.ZOH, OmegaModel.LINEAR: kn.LINEAR, OmegaModel.CUBIC: kn.CUBIC}[o]
-    fr = kn.BODY if frame == OmegaFrame.BODY else kn.WORLD
-    sv = {Solver.EXP: kn.EXP, Solver.RK4: kn.RK4, Solver.FORWARD: kn.FORWARD}[s]
-    n = t_ns.size
-    out = _KernelOutput(np.empty((n, 4)), np.empty((gimbal.MAX_SCREENED_RUNS, 2), dtype=np.int64))
-    if m is Method.QUAT:
-        out.norm_error = np.empty(n)
-        outs: tuple[NDArray[Any], ...] = (out.quat, out.norm_error)
-        if s is Solver.EXP:
-            args: tuple[Any, ...] = (t_ns, w, bias_arr, q0, model, fr, every, screen)
-            out.rate, out.bad, out.n_runs = _run_kernel(kn.quat_exp_run, n, args, outs, out.runs)
-        else:
-            args = (t_ns, w, bias_arr, q0, model, fr, every, sv, screen)
-            out.rate, out.bad, out.n_runs = _run_kernel(kn.quat_ode_run, n, args, outs, out.runs)
-    elif m is Method.MATRIX:
-        out.orth_error, out.det_error = np.empty(n), np.empty(n)
-        args = (t_ns, w, bias_arr, q0, model, fr, every, sv, screen)
-        outs = (out.quat, out.orth_error, out.det_error)
-        out.rate, out.bad, out.n_runs = _run_kernel(kn.matrix_integrate_run, n, args, outs, out.runs)
-    else:
-        out.euler, out.floored = np.empty((n, 3)), np.empty(n, dtype=np.uint8)
-        e0 = np.ascontiguousarray(so3.quat_to_euler_zyx(q0))
-        args = (t_ns, w, bias_arr, e0, model, fr, sv, screen)
-        outs = (out.euler, out.quat, out.floored)
-        out.rate, out.bad, out.n_runs = _run_kernel(kn.euler_integrate_run, n, args, outs, out.runs)
-    return out
+    p = propagate.plan(m, s, o)
+    e0 = np.ascontiguousarray(so3.quat_to_euler_zyx(q0)) if m is Method.EULER else np.zeros(3)
+    screen = gimbal.screen_threshold(margin_deg)
+    x = propagate.Inputs(t_ns, w, bias_arr, q0, e0, 0 if frame == OmegaFrame.BODY else 1, every, screen)
+    out = propagate.allocate(p, t_ns.size, gimbal.MAX_SCREENED_RUNS)
+    return propagate.run(p, x, out, label=f"{m.value}/{s.value}/{o.value}", progress=progress)
 
 
 def _run_increments(
     m: Method, o: OmegaModel, frame: str, *, t_ns: IntArray, dtheta: FloatArray, bias_arr: FloatArray,
     q0: FloatArray, every: int,
-) -> _KernelOutput:  # fmt: skip
+) -> propagate.Output:  # fmt: skip
     """The quaternion or matrix product over a stream of rotation increments (:mod:`imuprop.increments`)."""
     from imuprop import increments as inc
     from imuprop import kernels as kn
@@ -209,7 +151,7 @@ def _run_increments(
     fr = kn.WORLD if world else kn.BODY
     n = t_ns.size
     # No screen inside the product loop: one pass over the output finds the samples near gimbal lock.
-    out = _KernelOutput(np.empty((n, 4)), np.empty((0, 2), dtype=np.int64), n_runs=1)
+    out = propagate.Output(np.empty((n, 4)), np.empty((0, 2), dtype=np.int64), n_runs=1)
     if m is Method.QUAT:
         out.norm_error = np.empty(n)
         kernel: Any = inc.quat_product
@@ -226,7 +168,7 @@ def _run_increments(
     return out
 
 
-def _gimbal_events(out: _KernelOutput, t_ns: IntArray, margin_deg: float, m: Method) -> list[Event]:
+def _gimbal_events(out: propagate.Output, t_ns: IntArray, margin_deg: float, m: Method) -> list[Event]:
     """The run's ``gimbal_lock`` events, from the samples the kernel's screen passed."""
     screened = gimbal.screened_samples(out.n_runs, out.runs, out.quat, margin_deg)
     if out.euler is None or out.floored is None:
@@ -245,6 +187,7 @@ def integrate(
     initial: str | ArrayLike | None = None,
     renormalize: str | int = DEFAULT_RENORMALIZE,
     gimbal_margin_deg: float = DEFAULT_GIMBAL_MARGIN_DEG,
+    progress: bool = False,
 ) -> Trajectory:
     """Integrate ``stream.omega_b`` (or its rotation increments ``dtheta_b``) to orientation.
 
@@ -263,6 +206,7 @@ def integrate(
         renormalize: ``every``, ``never`` or N (every N-th step) for the quaternion
             norm / matrix orthonormality; no effect on ``euler``.
         gimbal_margin_deg: |cos pitch| < sin(margin) is reported as gimbal lock.
+        progress: on a terminal, a line before compiling and a bar when the run lasts.
 
     Returns:
         The trajectory at every sample of the stream, numerical-drift arrays,
@@ -279,7 +223,6 @@ def integrate(
     check_gimbal_margin(gimbal_margin_deg)
     q0 = np.array([1.0, 0.0, 0.0, 0.0]) if initial is None else parse_initial(initial)
     b = _bias(bias)
-
     t_ns = np.ascontiguousarray(stream.t_ns, dtype=np.int64)
     w = np.ascontiguousarray(stream.omega_b, dtype=np.float64)
     if t_ns.size < 2:
@@ -291,13 +234,12 @@ def integrate(
         check_stream(t_ns, dtheta, stream.source)
         out = _run_increments(m, o, frame, t_ns=t_ns, dtheta=dtheta, bias_arr=bias_arr, q0=q0, every=every)
     else:
-        screen = gimbal.screen_threshold(gimbal_margin_deg)
-        out = _run_method(m, s, o, frame, t_ns=t_ns, w=w, bias_arr=bias_arr, q0=q0, every=every, screen=screen)
+        out = _run_method(m, s, o, frame, t_ns=t_ns, w=w, bias_arr=bias_arr, q0=q0, every=every,
+                          margin_deg=gimbal_margin_deg, progress=progress)  # fmt: skip
     if out.bad >= 0:
         check_stream(t_ns, w, stream.source)  # names the first offending sample, as before integration
-        raise TimingError(
-            f"{stream.source}: expected increasing timestamps and finite rates, not so at sample {out.bad}"
-        )
+        msg = f"{stream.source}: expected increasing timestamps and finite rates, not so at sample {out.bad}"
+        raise TimingError(msg)
     return Trajectory(
         t_ns=stream.t_ns,
         quat_wxyz=out.quat,

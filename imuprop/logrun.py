@@ -26,6 +26,7 @@ from imuprop.options import (
     parse_time_offset_ns,
 )
 from imuprop.pipeline import PipelineResult, run
+from imuprop.progress import Stopwatch
 from imuprop.readers import read
 from imuprop.reference import check_reference_options, load_reference
 
@@ -157,36 +158,36 @@ def load_log_reference(log: str | Path, stream: Any, options: LogOptions) -> Any
         raise _renamed(exc, _REFERENCE_PARAMS) from None
 
 
-def run_log(log: str | Path, options: LogOptions, runs: Sequence[RunSpec], *, progress: bool = False) -> PipelineResult:
+def run_log(
+    log: str | Path,
+    options: LogOptions,
+    runs: Sequence[RunSpec],
+    *,
+    progress: bool = False,
+    stopwatch: Stopwatch | None = None,
+) -> PipelineResult:
     """Read ``log``, load its reference and run every run of ``runs`` over it.
 
     Args:
         log: a log file or ROS 2 bag folder.
         options: how to read it, repair it, integrate it and what to measure against.
         runs: the runs to integrate.
-        progress: a progress bar for long reads, on a terminal only.
+        progress: progress bars for the long stages and a line before compiling, on a terminal only.
+        stopwatch: times reading, the reference and every stage into the report's ``timings_s``.
 
     Raises:
         ImuPropError: anything wrong with the log, the reference or the options.
     """
     noise = options.noise()  # before any work: both a file and figures is refused
-    stream = read(
-        Path(log),
-        topic=options.topic,
-        time_source=options.time_source,
-        time_col=options.time_col,
-        gyro_cols=options.gyro_cols,
-        gyro_unit=options.gyro_unit,
-        time_unit=options.time_unit,
-        delimiter=options.delimiter,
-        skip_rows=options.skip_rows,
-        progress=progress,
-        input=options.input,
-    )
+    watch = stopwatch if stopwatch is not None else Stopwatch()
+    with watch.stage("read"):
+        stream = _read(log, options, progress)
+    with watch.stage("reference"):
+        reference = load_log_reference(log, stream, options)
     return run(
         stream,
         runs=list(runs),
-        reference=load_log_reference(log, stream, options),
+        reference=reference,
         bias=options.bias,
         initial=options.initial,
         omega_frame=options.omega_frame,
@@ -200,6 +201,25 @@ def run_log(log: str | Path, options: LogOptions, runs: Sequence[RunSpec], *, pr
         fit=options.fit,
         bias_drift_s=options.bias_drift_s,
         noise=noise,
+        progress=progress,
+        stopwatch=watch,
+    )
+
+
+def _read(log: str | Path, options: LogOptions, progress: bool) -> Any:
+    """The log's stream, read with the options that concern reading."""
+    return read(
+        Path(log),
+        topic=options.topic,
+        time_source=options.time_source,
+        time_col=options.time_col,
+        gyro_cols=options.gyro_cols,
+        gyro_unit=options.gyro_unit,
+        time_unit=options.time_unit,
+        delimiter=options.delimiter,
+        skip_rows=options.skip_rows,
+        progress=progress,
+        input=options.input,
     )
 
 

@@ -755,6 +755,8 @@ class Report:
         alignment: where the runs started.
         drift_against: ``reference``, ``run:LABEL`` (the yardstick) or ``None``.
         drift_note: what the drift figures mean when they are not errors.
+        timings_s: wall-clock seconds per stage (read, quality, bias, each
+            run's integration, metrics, each writer), when they were measured.
     """
 
     input: InputInfo
@@ -768,6 +770,7 @@ class Report:
     drift_note: str | None = None
     calibration: CalibrationInfo | None = None
     envelope: EnvelopeInfo | None = None
+    timings_s: Mapping[str, float] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """The whole report as a JSON-safe dict."""
@@ -790,4 +793,6 @@ class Report:
             out["calibration"] = self.calibration.to_dict()
         if self.envelope is not None:
             out["envelope"] = self.envelope.to_dict()
+        if self.timings_s is not None:
+            out["timings_s"] = {k: round(v, 6) for k, v in self.timings_s.items()}
         return out

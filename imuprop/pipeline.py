@@ -68,6 +68,7 @@ from imuprop.options import (
     parse_frame_rotation,
     run_specs,
 )
+from imuprop.progress import Stopwatch
 
 FloatArray = NDArray[np.float64]
 
@@ -280,6 +281,8 @@ def run(
     fit: str = FitModel.BIAS,
     bias_drift_s: float | None = None,
     noise: NoiseModel | str | Path | None = None,
+    progress: bool = False,
+    stopwatch: Stopwatch | None = None,
 ) -> PipelineResult:
     """Repair the stream, associate the reference, estimate the bias, integrate every run, measure drift.
 
@@ -310,6 +313,8 @@ def run(
         fit: calibration model with ``bias="fit"``: ``bias``, ``bias+scale`` or ``full``.
         bias_drift_s: knot spacing of a piecewise-linear bias, s.
         noise: a noise model (or the JSON of ``imuprop noise``) for the drift envelope.
+        progress: on a terminal, progress bars for the long stages and a line before compiling.
+        stopwatch: times the stages into the report's ``timings_s``, after those timed on it already.
 
     Raises:
         ReferenceDataError: the reference does not overlap the stream.
@@ -328,12 +333,15 @@ def run(
         initial=initial,
         noise=noise,
     )
-    loaded = association.resolve_reference(reference, stream)  # before any work: a bad path fails fast
-    prepared = quality.prepare(stream, pol)
-    ref = loaded if reference is not None else prepared.stream.reference
-    ex = explain(asked, bias, prepared, ref, pol)
+    watch = stopwatch if stopwatch is not None else Stopwatch()
+    with watch.stage("reference"):
+        loaded = association.resolve_reference(reference, stream)  # before any work: a bad path fails fast
+    with watch.stage("quality"):
+        prepared = quality.prepare(stream, pol)
+    with watch.stage("align and bias"):
+        ex = explain(asked, bias, prepared, ref := loaded if reference is not None else prepared.stream.reference, pol)
     opts = {"omega_frame": omega_frame, "renormalize": renormalize, "gimbal_margin_deg": gimbal_margin_deg}
-    return _runs(stream, prepared, ref, ex, specs, noise=asked.noise, **opts)
+    return _runs(stream, prepared, ref, ex, specs, noise=asked.noise, watch=watch, progress=progress, **opts)
 
 
 def _runs(
@@ -344,18 +352,26 @@ def _runs(
     specs: Sequence[RunSpec],
     *,
     noise: NoiseModel | None,
+    watch: Stopwatch,
+    progress: bool,
     **opts: Any,
 ) -> PipelineResult:
-    """Integrate every run, score it, set it against the noise envelope and build the report."""
+    """Integrate every run, score it, set it against the noise envelope and build the report, timing each."""
     alignment = ex.alignment
     bias_rad_s = np.array(ex.bias.rad_s, dtype=np.float64)
-    trajectories = [_integrate(ex, spec, **opts) for spec in specs]
-    scoring = metrics.score(trajectories, alignment.reference_wxyz, alignment.drift_mask)
-    env = None
-    if noise is not None:
-        scoring = replace(scoring, runs=tuple(_with_envelope(o, noise) for o in scoring.runs))
-        env = noise_envelope.envelope(noise, scoring.runs[0].result)
-    built = report.build(stream, prepared, alignment, ex.bias, scoring, calibration=ex.info, envelope=env)
+    trajectories = []
+    for spec in specs:
+        with watch.stage(f"integrate {spec.label}"):
+            trajectories.append(_integrate(ex, spec, progress=progress, **opts))
+    with watch.stage("metrics"):
+        scoring = metrics.score(trajectories, alignment.reference_wxyz, alignment.drift_mask, progress=progress)
+        env = None
+        if noise is not None:
+            scoring = replace(scoring, runs=tuple(_with_envelope(o, noise) for o in scoring.runs))
+            env = noise_envelope.envelope(noise, scoring.runs[0].result)
+    with watch.stage("report"):
+        built = report.build(stream, prepared, alignment, ex.bias, scoring, calibration=ex.info, envelope=env)
+    built = replace(built, timings_s=dict(watch.seconds))
     return PipelineResult(
         alignment.work, scoring.runs, ref, alignment.reference_wxyz, bias_rad_s, built, alignment.drift_mask
     )
@@ -368,7 +384,13 @@ def _with_envelope(out: RunOutput, noise: NoiseModel) -> RunOutput:
 
 
 def _integrate(
-    ex: Explanation, spec: RunSpec, *, omega_frame: str, renormalize: str | int, gimbal_margin_deg: float
+    ex: Explanation,
+    spec: RunSpec,
+    *,
+    omega_frame: str,
+    renormalize: str | int,
+    gimbal_margin_deg: float,
+    progress: bool = False,
 ) -> Any:
     """One run over the aligned stream: the bias subtracted, or the calibration model's rates integrated."""
     alignment = ex.alignment
@@ -385,6 +407,7 @@ def _integrate(
         bias_rad_s=run_bias,
         renormalize=renormalize,
         gimbal_margin_deg=gimbal_margin_deg,
+        progress=progress,
     )
 
 
@@ -421,10 +444,15 @@ def _asked(
     )
 
 
+def with_timings(result: PipelineResult, stopwatch: Stopwatch) -> PipelineResult:
+    """``result`` with its report's ``timings_s`` brought up to date (stages timed after :func:`run`: writers)."""
+    return replace(result, report=replace(result.report, timings_s=dict(stopwatch.seconds)))
+
+
 def compare(stream: GyroStream, **options: Any) -> Report:
     """:func:`run` over :data:`imuprop.options.DEFAULT_RUNS` (unless ``runs`` is given); only the report."""
     options.setdefault("runs", DEFAULT_RUNS)
     return run(stream, **options).report
 
 
-__all__ = ["Explanation", "PipelineResult", "RunOutput", "compare", "explain", "run"]
+__all__ = ["Explanation", "PipelineResult", "RunOutput", "compare", "explain", "run", "with_timings"]

@@ -1,11 +1,12 @@
 """Writers: one module per output format, chosen by the output path's suffix.
 
-Each module provides ``write(path: Path, result: PipelineResult) -> list[Path]``
-(the files written); :func:`write_reference` writes the reference as associated
-with the runs (:mod:`imuprop.writers.associated`). Figures (``.png``, ``.pdf``,
-``.svg``, :mod:`imuprop.writers.plots`) show every run in one file. A path
-without a suffix is a ROS 2 bag folder, written by :mod:`imuprop.writers.ros`
-like ``.mcap``; only that writer takes ``with_input``.
+Each module provides ``write(path: Path, result: PipelineResult, bar: Progress) -> list[Path]``
+(the files written), advancing ``bar`` once per run it has written (the bar
+shows on a terminal when writing lasts); :func:`write_reference` writes the
+reference as associated with the runs (:mod:`imuprop.writers.associated`).
+Figures (``.png``, ``.pdf``, ``.svg``, :mod:`imuprop.writers.plots`) show every
+run in one file. A path without a suffix is a ROS 2 bag folder, written by
+:mod:`imuprop.writers.ros` like ``.mcap``; only that writer takes ``with_input``.
 Trajectory formats (CSV, TUM, Parquet) write one file per run: the path as
 given when there is one run, ``<stem>.<method>-<solver>-<omega><suffix>``
 beside it when there are several.
@@ -21,6 +22,7 @@ from typing import TYPE_CHECKING
 from imuprop import outputs
 from imuprop.errors import ConfigError, OutputError
 from imuprop.outputs import run_paths
+from imuprop.progress import Progress
 
 if TYPE_CHECKING:
     from imuprop.pipeline import PipelineResult
@@ -84,20 +86,22 @@ def check_with_input(paths: Sequence[str | Path], logs: Sequence[str | Path]) ->
         check_input(log)
 
 
-def write(path: str | Path, result: PipelineResult, *, with_input: bool = False) -> list[Path]:
+def write(path: str | Path, result: PipelineResult, *, with_input: bool = False, progress: bool = False) -> list[Path]:
     """Write ``result`` to ``path`` in the format its suffix names; returns the files written.
 
-    ``with_input`` also copies the input log's own messages (``.mcap`` and ROS 2 bag folders).
+    ``with_input`` also copies the input log's own messages (``.mcap`` and ROS 2 bag folders);
+    ``progress`` draws a bar by run on a terminal when writing lasts.
     """
     path = check_output(path)
     suffix = path.suffix.lower()
     module = importlib.import_module(WRITERS[suffix] if suffix else FOLDER_WRITER)
     try:
-        if with_input:
-            check_with_input([path], [])
-            written: list[Path] = module.write(path, result, with_input=True)
-        else:
-            written = module.write(path, result)
+        with Progress(len(result.runs), f"writing {path.name}", enabled=progress) as bar:
+            if with_input:
+                check_with_input([path], [])
+                written: list[Path] = module.write(path, result, bar, with_input=True)
+            else:
+                written = module.write(path, result, bar)
     except OSError as exc:
         raise OutputError(f"{path}: cannot write: {exc.strerror or exc}") from None
     return written

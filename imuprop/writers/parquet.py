@@ -23,6 +23,7 @@ from imuprop.writers.report import json_safe
 if TYPE_CHECKING:
     from imuprop.metrics import RunOutput
     from imuprop.pipeline import PipelineResult
+    from imuprop.progress import Progress
 
 #: The bias block's keys that describe its fit to the reference (``bias="fit"``).
 _FIT_KEYS = ("iterations", "rms_deg", "samples", "fit_run")
@@ -68,7 +69,7 @@ def run_configuration(result: PipelineResult, run: RunOutput) -> dict[str, Any]:
     return config
 
 
-def write(path: Path, result: PipelineResult) -> list[Path]:
+def write(path: Path, result: PipelineResult, bar: Progress) -> list[Path]:
     """Write every run of ``result`` (see :func:`imuprop.writers.run_paths`)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
@@ -88,4 +89,5 @@ def write(path: Path, result: PipelineResult) -> list[Path]:
         meta = json.dumps(run_configuration(result, run), allow_nan=False)
         with atomic_path(p) as tmp:
             pq.write_table(pa.table(data).replace_schema_metadata({"imuprop": meta}), tmp)
+        bar.advance()
     return paths

@@ -34,6 +34,7 @@ if TYPE_CHECKING:
 
     from imuprop.metrics import RunOutput
     from imuprop.pipeline import PipelineResult
+    from imuprop.progress import Progress
 
 SUFFIXES = (".png", ".pdf", ".svg")
 DPI = 200
@@ -164,8 +165,11 @@ def figure(result: PipelineResult) -> Figure:
     return fig
 
 
-def write(path: Path, result: PipelineResult) -> list[Path]:
-    """Save :func:`figure` of ``result`` to ``path`` (``.png``, ``.pdf`` or ``.svg``, by suffix)."""
+def write(path: Path, result: PipelineResult, bar: Progress) -> list[Path]:
+    """Save :func:`figure` of ``result`` to ``path`` (``.png``, ``.pdf`` or ``.svg``, by suffix); one figure.
+
+    ``bar`` is not advanced: the figure is drawn in one piece.
+    """
     fig = figure(result)
     options: dict[str, Any] = {"dpi": DPI} if path.suffix.lower() == ".png" else {}
     with atomic_path(path) as tmp:

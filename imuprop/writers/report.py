@@ -12,6 +12,7 @@ from imuprop.outputs import atomic_write_text
 if TYPE_CHECKING:
     from imuprop.model import Report
     from imuprop.pipeline import PipelineResult
+    from imuprop.progress import Progress
 
 
 def json_safe(value: Any) -> Any:
@@ -32,7 +33,7 @@ def dumps(report: Report) -> str:
     return json.dumps(json_safe(report.to_dict()), indent=2, allow_nan=False) + "\n"
 
 
-def write(path: Path, result: PipelineResult) -> list[Path]:
-    """Write ``result.report``."""
+def write(path: Path, result: PipelineResult, bar: Progress) -> list[Path]:
+    """Write ``result.report`` (``bar`` is not advanced: one short write)."""
     atomic_write_text(path, dumps(result.report))
     return [path]

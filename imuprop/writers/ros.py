@@ -40,6 +40,7 @@ from imuprop.outputs import atomic_path
 
 if TYPE_CHECKING:
     from imuprop.pipeline import PipelineResult
+    from imuprop.progress import Progress
 
 QUATERNION_TYPE = "geometry_msgs/msg/QuaternionStamped"
 FLOAT_TYPE = "std_msgs/msg/Float64"
@@ -345,8 +346,11 @@ def _write_bag_messages(
             writer.write(conns[k], log_ns, raw)
 
 
-def write(path: Path, result: PipelineResult, *, with_input: bool = False) -> list[Path]:
-    """``.mcap``: one MCAP file; any path without a suffix: a new ROS 2 bag folder. Returns ``[path]``."""
+def write(path: Path, result: PipelineResult, bar: Progress, *, with_input: bool = False) -> list[Path]:
+    """``.mcap``: one MCAP file; any path without a suffix: a new ROS 2 bag folder. Returns ``[path]``.
+
+    ``bar`` is not advanced: the runs are written as the messages of one file.
+    """
     from rosbags.highlevel import AnyReaderError
     from rosbags.rosbag1 import ReaderError as Bag1Error
     from rosbags.rosbag2 import ReaderError, WriterError

@@ -19,6 +19,7 @@ from imuprop.writers import run_paths
 
 if TYPE_CHECKING:
     from imuprop.pipeline import PipelineResult
+    from imuprop.progress import Progress
 
 
 def write_rows(path: Path, t_ns: NDArray[np.int64], quat_wxyz: NDArray[np.float64], title: str) -> None:
@@ -31,9 +32,10 @@ def write_rows(path: Path, t_ns: NDArray[np.int64], quat_wxyz: NDArray[np.float6
             fh.write(f"{t} 0 0 0 {quat[0][i]} {quat[1][i]} {quat[2][i]} {quat[3][i]}\n")
 
 
-def write(path: Path, result: PipelineResult) -> list[Path]:
+def write(path: Path, result: PipelineResult, bar: Progress) -> list[Path]:
     """Write every run of ``result`` (see :func:`imuprop.writers.run_paths`)."""
     paths = run_paths(path, [r.trajectory.label for r in result.runs])
     for p, run in zip(paths, result.runs, strict=True):
         write_rows(p, run.trajectory.t_ns, run.trajectory.quat_wxyz, run.trajectory.label)
+        bar.advance()
     return paths
