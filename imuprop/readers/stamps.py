@@ -29,7 +29,7 @@ _STRICT = Context(prec=MAX_NUMBER_CHARS + 30, rounding=ROUND_HALF_UP, Emax=10**6
 
 StrArray = NDArray[np.str_]
 #: Rows parsed at a time.
-_BLOCK_ROWS = 1 << 15
+_BLOCK_ROWS = 1 << 13
 
 
 def _first(mask: NDArray[np.bool_]) -> int | None:
@@ -54,7 +54,7 @@ def _grammar(text: StrArray) -> tuple[NDArray[np.bool_], NDArray[np.bool_], StrA
     return ~ok, negative, ip, fp, np.where(has_exp, exponent, "")
 
 
-def parse_time_ns(values: StrArray, unit: str, path: Path, column: str) -> NDArray[np.int64]:
+def parse_time_ns(values: StrArray, unit: str, path: Path, column: str, first_row: int = 0) -> NDArray[np.int64]:
     """Parse decimal time text in ``unit`` (s, ms, us, ns) exactly to int64 ns.
 
     Digits beyond a nanosecond round half away from zero. Exponent notation is
@@ -63,14 +63,18 @@ def parse_time_ns(values: StrArray, unit: str, path: Path, column: str) -> NDArr
 
     Raises:
         InputError: an empty, overlong or malformed cell, or a value outside the
-            int64 nanosecond range (its data row named).
+            int64 nanosecond range (its data row named, counting ``first_row`` rows
+            before ``values``: a table read block by block names rows of the table).
     """
     if values.dtype.kind == "i" and unit == "ns":  # integers Arrow parsed (imuprop.readers.tabular)
         return values.astype(np.int64, copy=False)
     where = f"{path}: time column {column!r}"
     digits = TIME_SCALE_DIGITS[unit]
     # In blocks, so that the text arrays made on the way stay a fixed size whatever the column's length.
-    parts = [_parse_block(values[k : k + _BLOCK_ROWS], digits, where, k) for k in range(0, values.size, _BLOCK_ROWS)]
+    parts = [
+        _parse_block(values[k : k + _BLOCK_ROWS], digits, where, first_row + k)
+        for k in range(0, values.size, _BLOCK_ROWS)
+    ]
     return np.concatenate(parts) if parts else np.zeros(0, np.int64)
 
 

@@ -33,8 +33,8 @@ from __future__ import annotations
 
 import csv
 import re
-from collections.abc import Sequence
-from contextlib import nullcontext
+from collections.abc import Generator, Iterator, Sequence
+from contextlib import closing, nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NoReturn, cast
@@ -303,16 +303,13 @@ def load_table_columns(header: TableHeader, indices: Sequence[int]) -> Columns:
     Raises:
         InputError: any other row with a different number of fields (its line named).
     """
-    path = header.path
     width = len(header.columns)
     if header.delimiter is not None:
         data, bad = _load_columns_arrow(header, indices)
-        if not bad:
-            return Columns(data)
     else:
         bad = []
         rows: list[list[str]] = []
-        for line in _read_lines(path)[header.data_line :]:
+        for line in _read_lines(header.path)[header.data_line :]:
             if not line.strip() or line.lstrip().startswith("#"):
                 continue
             fields = line.split()
@@ -322,77 +319,133 @@ def load_table_columns(header: TableHeader, indices: Sequence[int]) -> Columns:
             rows.append(fields)
         table = np.array(rows, dtype=str).reshape(-1, width)
         data = [table[:, i] for i in indices]
-    if not bad:
-        return Columns(data)
-    lines = _read_lines(path)  # only now: the line numbers are wanted for the message
+    return Columns(data, _partial_last(header, bad) if bad else None)
+
+
+def _partial_last(header: TableHeader, bad: Sequence[str]) -> tuple[int, str]:
+    """``(line number, text)`` of the one row of the wrong width when it is the file's last line.
+
+    Raises:
+        InputError: any other row of the wrong width (the first one's line named).
+    """
+    lines = _read_lines(header.path)  # only now: the line numbers are wanted for the message
     last = max((i for i, ln in enumerate(lines) if ln.strip()), default=-1)
     if len(bad) == 1 and last >= 0 and bad[0].strip() == lines[last].strip():
-        return Columns(data, (last + 1, lines[last]))
+        return last + 1, lines[last]
     first = bad[0].strip()
     lineno = next((i + 1 for i in range(header.data_line, len(lines)) if lines[i].strip() == first), 0)
     found = len(_split(first, header.delimiter))
-    raise InputError(f"{path}: line {lineno}: expected {width} fields as in the header, found {found}: {first[:40]!r}")
+    width = len(header.columns)
+    raise InputError(
+        f"{header.path}: line {lineno}: expected {width} fields as in the header, found {found}: {first[:40]!r}"
+    )
 
 
 def _read_lines(path: Path) -> list[str]:
     return compressed.read_text(path).splitlines()
 
 
-def _load_columns_arrow(header: TableHeader, indices: Sequence[int]) -> tuple[list[StrArray], list[str]]:
-    """The chosen columns by pyarrow, and the text of rows with the wrong field count (comments skipped)."""
-    import sys
+def _batches(
+    header: TableHeader, wanted: Sequence[str], types: dict[str, Any], invalid_row: Any = None
+) -> Iterator[Any]:
+    """The chosen columns as Arrow record batches of at most :data:`MAX_LINE_BYTES` of the file each.
 
-    import pyarrow as pa
-    import pyarrow.compute as pc
+    Only one block is held at a time (read without threads), so reading costs
+    a fixed multiple of the block whatever the file's length.
+    """
     from pyarrow import csv as pa_csv
 
-    bad: list[str] = []
-    unraisable: list[object] = []
+    names = [f"c{i}" for i in range(len(header.columns))]
+    # pyarrow reads a plain file itself, a compressed one from the decompressing stream.
+    plain = compressed.compression(header.path) is None
+    with nullcontext(header.path) if plain else compressed.opened(header.path) as source:
+        reader = pa_csv.open_csv(
+            source,
+            read_options=pa_csv.ReadOptions(
+                skip_rows=header.data_line, column_names=names, block_size=MAX_LINE_BYTES, use_threads=False
+            ),
+            parse_options=pa_csv.ParseOptions(
+                delimiter=header.delimiter or ",", ignore_empty_lines=True, invalid_row_handler=invalid_row
+            ),
+            convert_options=pa_csv.ConvertOptions(
+                column_types=types,
+                include_columns=list(wanted),
+                strings_can_be_null=False,
+                quoted_strings_can_be_null=False,
+            ),
+        )
+        yield from reader
 
-    def invalid_row(row: Any) -> str:
+
+class _TextBlocks:
+    """The chosen columns of a delimited table as Arrow string blocks, with the rows of the wrong width.
+
+    Comment rows of the wrong width are skipped; the others are collected in
+    ``bad``. Iterating yields ``(first data row, {name: string array})``; the
+    table's faults (not UTF-8, overlong cells, unparseable) raise the
+    :class:`InputError` naming their line.
+    """
+
+    def __init__(self, header: TableHeader, indices: Sequence[int]) -> None:
+        self.header, self.indices = header, indices
+        self.names = [f"c{i}" for i in indices]
+        self.bad: list[str] = []
+
+    def _invalid_row(self, row: Any) -> str:
         text = str(row.text)
         if not text.lstrip().startswith("#"):
-            bad.append(text)
+            self.bad.append(text)
         return "skip"
 
-    names = [f"c{i}" for i in range(len(header.columns))]
-    wanted = list(dict.fromkeys(names[i] for i in indices))
-    hook, sys.unraisablehook = sys.unraisablehook, unraisable.append  # pyarrow's row callback fails on non-UTF-8
+    def __iter__(self) -> Generator[tuple[int, dict[str, Any]], None, None]:
+        import sys
+
+        import pyarrow as pa
+        import pyarrow.compute as pc
+
+        wanted = list(dict.fromkeys(self.names))
+        unraisable: list[object] = []
+        hook, sys.unraisablehook = sys.unraisablehook, unraisable.append  # pyarrow's row callback fails on non-UTF-8
+        rows = 0
+        try:
+            for batch in _batches(self.header, wanted, dict.fromkeys(wanted, pa.string()), self._invalid_row):
+                cols = {n: batch.column(n) for n in wanted}
+                longest = max((pc.max(pc.utf8_length(c)).as_py() or 0 for c in cols.values()), default=0)
+                if unraisable or longest > MAX_CELL_CHARS:
+                    _refuse_table(self.header, self.indices, "undecodable bytes" if unraisable else "an overlong cell")
+                yield rows, cols
+                rows += batch.num_rows
+        except pa.ArrowInvalid as exc:
+            _refuse_table(self.header, self.indices, str(exc))
+        except pa.ArrowException as exc:  # not the table's fault: no memory, no thread to parse with
+            raise MemoryError(f"reading the table: {' '.join(str(exc).split())}") from None
+        except (OSError, UnicodeDecodeError) as exc:
+            raise InputError(f"{self.header.path}: cannot read the table: {exc}") from None
+        finally:
+            sys.unraisablehook = hook
+        if unraisable:
+            _refuse_table(self.header, self.indices, "undecodable bytes")
+
+
+def _as_text(column: Any) -> StrArray:
+    """An Arrow string array as a stripped numpy str array (one block: fixed-width text costs 4 bytes a character)."""
+    import pyarrow as pa
+
     try:
-        # pyarrow reads a plain file itself, a compressed one from the decompressing stream.
-        plain = compressed.compression(header.path) is None
-        with nullcontext(header.path) if plain else compressed.opened(header.path) as source:
-            table = pa_csv.read_csv(
-                source,
-                read_options=pa_csv.ReadOptions(
-                    skip_rows=header.data_line, column_names=names, block_size=MAX_LINE_BYTES
-                ),
-                parse_options=pa_csv.ParseOptions(
-                    delimiter=header.delimiter or ",", ignore_empty_lines=True, invalid_row_handler=invalid_row
-                ),
-                convert_options=pa_csv.ConvertOptions(
-                    column_types=dict.fromkeys(wanted, pa.string()),
-                    include_columns=wanted,
-                    strings_can_be_null=False,
-                    quoted_strings_can_be_null=False,
-                ),
-            )
-    except pa.ArrowInvalid as exc:
-        _refuse_table(header, indices, str(exc))
-    except pa.ArrowException as exc:  # not the table's fault: no memory, no thread to parse with
-        raise MemoryError(f"reading the table: {' '.join(str(exc).split())}") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"{header.path}: cannot read the table: {exc}") from None
-    finally:
-        sys.unraisablehook = hook
-    longest = max((pc.max(pc.utf8_length(table.column(n))).as_py() or 0 for n in wanted), default=0)
-    if unraisable or longest > MAX_CELL_CHARS:
-        _refuse_table(header, indices, "undecodable bytes" if unraisable else "an overlong cell")
-    try:
-        by_name = {n: np.char.strip(table.column(n).to_numpy(zero_copy_only=False).astype(str)) for n in wanted}
+        return np.char.strip(column.to_numpy(zero_copy_only=False).astype(str))
     except pa.ArrowException as exc:  # valid text that cannot become Python strings: memory ran out
         raise MemoryError(f"converting the columns' text: {exc}") from None
-    return [by_name[names[i]] for i in indices], bad
+
+
+def _load_columns_arrow(header: TableHeader, indices: Sequence[int]) -> tuple[list[StrArray], list[str]]:
+    """The chosen columns by pyarrow, and the text of rows with the wrong field count (comments skipped)."""
+    blocks = _TextBlocks(header, indices)
+    parts: list[list[StrArray]] = [[] for _ in indices]
+    with closing(iter(blocks)) as it:
+        for _, cols in it:
+            for k, name in enumerate(blocks.names):
+                parts[k].append(_as_text(cols[name]))
+    return [np.concatenate(p) if p else np.zeros(0, dtype=str) for p in parts], blocks.bad
 
 
 def _refuse_table(header: TableHeader, indices: Sequence[int], why: str) -> NoReturn:
@@ -408,45 +461,128 @@ def _refuse_table(header: TableHeader, indices: Sequence[int], why: str) -> NoRe
     raise InputError(f"{header.path}: expected {len(header.columns)} fields per row as in the header, {msg}")
 
 
-def load_typed_columns(header: TableHeader, indices: Sequence[int], time_unit: str) -> list[StrArray] | None:
+@dataclass(frozen=True)
+class Parsed:
+    """A table's chosen columns parsed: the time as int64 ns, the others as float64.
+
+    Attributes:
+        t_ns: ``(M,)`` stamps, int64 ns.
+        values: one ``(M,)`` float64 array per other chosen column.
+        partial_last: ``(line number, text)`` of a cut-short last line, dropped.
+    """
+
+    t_ns: NDArray[np.int64]
+    values: list[NDArray[np.float64]]
+    partial_last: tuple[int, str] | None = None
+
+
+def _joined(parts: list[NDArray[Any]], dtype: type) -> NDArray[Any]:
+    return np.concatenate(parts) if parts else np.zeros(0, dtype=dtype)
+
+
+def load_typed_columns(header: TableHeader, indices: Sequence[int], time_unit: str) -> Parsed | None:
     """The chosen columns parsed by Arrow in C++ (the first as int64 ns, the rest as float64), or ``None``.
 
     The fast path for the common table: integer nanosecond stamps and plain
     numbers, every row whole. Anything else (seconds, spaces around numbers,
     text, empty stamps, a cut-short or overlong row) returns ``None``, and the
-    table is read as text, strictly and with messages naming the row. The
-    arrays are typed as the text columns they stand for: :func:`parse_float`
-    and :func:`imuprop.readers.stamps.parse_time_ns` pass them through.
+    table is read as text (:func:`load_parsed_columns`), strictly and with
+    messages naming the row. Read block by block: the peak is the output
+    arrays (twice, while the blocks are joined) and a fixed multiple of a block.
     """
     import pyarrow as pa
-    from pyarrow import csv as pa_csv
 
     if header.delimiter is None or time_unit != "ns" or len(set(indices)) != len(indices):
         return None
-    names = [f"c{i}" for i in range(len(header.columns))]
-    wanted = [names[i] for i in indices]
+    wanted = [f"c{i}" for i in indices]
     types = {name: pa.int64() if k == 0 else pa.float64() for k, name in enumerate(wanted)}
+    parts: list[list[NDArray[Any]]] = [[] for _ in wanted]
     try:
-        table = pa_csv.read_csv(
-            header.path,
-            read_options=pa_csv.ReadOptions(skip_rows=header.data_line, column_names=names, block_size=1 << 22),
-            parse_options=pa_csv.ParseOptions(delimiter=header.delimiter, ignore_empty_lines=True),
-            convert_options=pa_csv.ConvertOptions(column_types=types, include_columns=wanted),
-        )
+        for batch in _batches(header, wanted, types):
+            if batch.column(wanted[0]).null_count:
+                return None
+            for k, name in enumerate(wanted):
+                parts[k].append(batch.column(name).to_numpy(zero_copy_only=False))
     except (pa.ArrowInvalid, MemoryError, OSError, UnicodeDecodeError):  # the text path says what is wrong
         return None
-    if table.column(wanted[0]).null_count:
-        return None
-    return [cast("StrArray", table.column(name).to_numpy()) for name in wanted]
+    return Parsed(_joined(parts[0], np.int64), [_joined(p, np.float64) for p in parts[1:]])
 
 
-def parse_float(values: StrArray, path: Path, column: str) -> NDArray[np.float64]:
-    """Parse a text column to float64; empty cells become NaN (reported later as non-finite).
+def load_parsed_columns(header: TableHeader, cols: Sequence[Column], time_unit: str, check_layout: bool) -> Parsed:
+    """The columns ``cols`` (time first) of a delimited table, parsed from their text block by block.
 
-    A column Arrow already parsed (:func:`load_typed_columns`) is returned as it is.
+    Each block's text is parsed into int64 ns (:func:`parse_time_ns`, exact) and
+    float64 (:func:`parse_arrow_float`) before the next is read, so the peak is
+    the output arrays (twice, while the blocks are joined) and a fixed multiple
+    of a block. ``check_layout`` applies :func:`check_layout_time` to the stamps.
 
     Raises:
-        InputError: a cell that is not a number (its row named).
+        InputError: as :func:`load_table_columns`, :func:`parse_time_ns` and
+            :func:`parse_float`; a row of the wrong width is named before a
+            cell that is not a number in the same block.
+    """
+    blocks = _TextBlocks(header, [c.index for c in cols])
+    times: list[NDArray[np.int64]] = []
+    floats: list[list[NDArray[np.float64]]] = [[] for _ in cols[1:]]
+    with closing(iter(blocks)) as it:
+        for first, arrays in it:
+            try:
+                t, vs = _parse_block(header, cols, time_unit, check_layout, first, [arrays[n] for n in blocks.names])
+            except InputError:
+                if blocks.bad:
+                    _partial_last(header, blocks.bad)  # a row of the wrong width is the first fault
+                raise
+            times.append(t)
+            for part, v in zip(floats, vs, strict=True):
+                part.append(v)
+    partial = _partial_last(header, blocks.bad) if blocks.bad else None
+    return Parsed(_joined(times, np.int64), [_joined(p, np.float64) for p in floats], partial)
+
+
+def _parse_block(  # noqa: PLR0917
+    header: TableHeader, cols: Sequence[Column], time_unit: str, check_layout: bool, first: int, arrays: list[Any]
+) -> tuple[NDArray[np.int64], list[NDArray[np.float64]]]:
+    """One block of :func:`load_parsed_columns` (data rows ``first..``): its stamps and its numbers."""
+    text = _as_text(arrays[0])
+    if check_layout:
+        check_layout_time(header, cols[0], text, time_unit, first)
+    t_ns = parse_time_ns(text, time_unit, header.path, cols[0].name, first)
+    del text  # the block's fixed-width text goes before the next column is parsed
+    return t_ns, [parse_arrow_float(a, header.path, c.name, first) for a, c in zip(arrays[1:], cols[1:], strict=True)]
+
+
+def parse_arrow_float(column: Any, path: Path, name: str, first_row: int = 0) -> NDArray[np.float64]:
+    """An Arrow string array parsed to float64 as :func:`parse_float` parses its text, without numpy text.
+
+    Arrow's string to double is correctly rounded, as Python's ``float`` is;
+    what Arrow refuses (or reads as NaN without saying ``nan``) goes through
+    :func:`parse_float`, which accepts what Python accepts and names the row
+    of anything else.
+    """
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    trimmed = pc.utf8_trim_whitespace(column)
+    try:
+        out = pc.cast(pc.if_else(pc.equal(trimmed, ""), pa.scalar("nan"), trimmed), pa.float64())
+    except pa.ArrowInvalid:
+        return parse_float(_as_text(trimmed), path, name, first_row)
+    nan = pc.is_nan(out)
+    if pc.any(nan).as_py():
+        said = pc.is_in(pc.utf8_lower(pc.filter(trimmed, nan)), value_set=pa.array(["", "nan", "+nan", "-nan"]))
+        if not pc.all(said).as_py():  # Arrow reads "nan(1)" too; Python does not
+            return parse_float(_as_text(trimmed), path, name, first_row)
+    return cast("NDArray[np.float64]", out.to_numpy(zero_copy_only=False))
+
+
+def parse_float(values: NDArray[Any], path: Path, column: str, first_row: int = 0) -> NDArray[np.float64]:
+    """Parse a text column to float64; empty cells become NaN (reported later as non-finite).
+
+    A column already parsed (float64) is returned as it is.
+
+    Raises:
+        InputError: a cell that is not a number (its data row named, counting
+            ``first_row`` rows before ``values``).
     """
     if values.dtype.kind == "f":
         return cast("NDArray[np.float64]", values)
@@ -456,7 +592,7 @@ def parse_float(values: StrArray, path: Path, column: str) -> NDArray[np.float64
     except ValueError:
         bad = next(i for i, v in enumerate(cells) if not _is_number(v))
         raise InputError(
-            f"{path}: column {column!r}: expected numbers, found {str(cells[bad])!r} in data row {bad + 1}"
+            f"{path}: column {column!r}: expected numbers, found {str(cells[bad])!r} in data row {first_row + bad + 1}"
         ) from None
 
 
@@ -546,7 +682,7 @@ def layout_time_unit(header: TableHeader, col: Column) -> str | None:
     return None
 
 
-def check_layout_time(header: TableHeader, col: Column, text: StrArray, unit: str) -> None:
+def check_layout_time(header: TableHeader, col: Column, text: StrArray, unit: str, first_row: int = 0) -> None:
     """Refuse a time column read in µs because of PX4's layout whose cells are not the integers PX4 writes.
 
     Raises:
@@ -559,7 +695,7 @@ def check_layout_time(header: TableHeader, col: Column, text: StrArray, unit: st
         row = int(np.argmax(bad))
         raise UnitsError(
             f"{header.path}: time column {col.name!r}: expected the integer µs of PX4's export beside its indexed "
-            f"columns, found {str(text[row])!r} in data row {row + 1}; pass time_unit='s|ms|us|ns'"
+            f"columns, found {str(text[row])!r} in data row {first_row + row + 1}; pass time_unit='s|ms|us|ns'"
         )
 
 
@@ -723,7 +859,7 @@ def recognise(header: TableHeader, options: ReadOptions) -> Layout:
 
 
 def orientation_from_columns(
-    t_ns: NDArray[np.int64], quat_text: Sequence[StrArray], path: Path, names: Sequence[str], source: str
+    t_ns: NDArray[np.int64], quat_text: Sequence[NDArray[Any]], path: Path, names: Sequence[str], source: str
 ) -> OrientationSeries | None:
     """An :class:`OrientationSeries` from w, x, y, z text columns; NaN and all-zero rows skipped and counted.
 
@@ -765,20 +901,34 @@ def orientation_from_columns(
     )
 
 
+def _load_parsed(header: TableHeader, lay: Layout, cols: Sequence[Column], options: ReadOptions) -> Parsed:
+    """The chosen columns parsed: Arrow's typed path, else block by block from text, else (whitespace) whole."""
+    indices = [c.index for c in cols]
+    typed = load_typed_columns(header, indices, lay.time_unit)
+    if typed is not None:  # integers, as Arrow parsed them, pass the layout check
+        return typed
+    check = options.time_unit is None
+    if header.delimiter is not None:
+        return load_parsed_columns(header, cols, lay.time_unit, check)
+    loaded = load_table_columns(header, indices)
+    text = loaded.text
+    if check and text[0].size:
+        check_layout_time(header, lay.time, text[0], lay.time_unit)
+    t_ns = parse_time_ns(text[0], lay.time_unit, header.path, lay.time.name)
+    values = [parse_float(v, header.path, c.name) for v, c in zip(text[1:], cols[1:], strict=True)]
+    return Parsed(t_ns, values, loaded.partial_last)
+
+
 def read(path: Path, options: ReadOptions) -> GyroStream:
     """Read a gyro table (see the module docstring for the layouts recognised)."""
     header = read_header(path, options.delimiter, options.skip_rows or 0)
     lay = recognise(header, options)
     cols = [lay.time, *lay.gyro, *(lay.accel or []), *(lay.quat or [])]
-    typed = load_typed_columns(header, [c.index for c in cols], lay.time_unit)
-    loaded = Columns(typed) if typed is not None else load_table_columns(header, [c.index for c in cols])
-    text = loaded.text
-    if text[0].size == 0:
+    parsed = _load_parsed(header, lay, cols, options)
+    t_ns, values = parsed.t_ns, parsed.values
+    if t_ns.size == 0:
         raise InputError(f"{path}: expected data rows after the header, found none")
-    if options.time_unit is None and typed is None:  # integers, as Arrow parsed them, pass the check
-        check_layout_time(header, lay.time, text[0], lay.time_unit)
-    t_ns = parse_time_ns(text[0], lay.time_unit, path, lay.time.name)
-    omega = np.stack([parse_float(text[1 + k], path, lay.gyro[k].name) for k in range(3)], axis=1)
+    omega = np.stack(values[0:3], axis=1)
     dtheta = None
     if lay.increments:
         dtheta = omega * DELTA_TO_RAD[lay.gyro_unit]
@@ -787,8 +937,8 @@ def read(path: Path, options: ReadOptions) -> GyroStream:
         omega *= GYRO_TO_RAD_S[lay.gyro_unit]
     accel = None
     events: list[Event] = []
-    if loaded.partial_last is not None:
-        line, row = loaded.partial_last
+    if parsed.partial_last is not None:
+        line, row = parsed.partial_last
         t_last = int(t_ns[-1]) if t_ns.size else 0
         events.append(
             Event(
@@ -800,7 +950,7 @@ def read(path: Path, options: ReadOptions) -> GyroStream:
             )
         )
     if lay.accel is not None:
-        accel = np.stack([parse_float(text[4 + k], path, lay.accel[k].name) for k in range(3)], axis=1)
+        accel = np.stack(values[3:6], axis=1)
         scale = lay.accel_scale
         if scale is None:
             # No unit stated: |a| at rest is ~1 in g and ~9.8 in m/s².
@@ -818,9 +968,9 @@ def read(path: Path, options: ReadOptions) -> GyroStream:
         accel = accel * scale
     reference = None
     if lay.quat is not None:
-        n0 = 1 + 3 + (3 if lay.accel is not None else 0)
+        n0 = 3 + (3 if lay.accel is not None else 0)
         names = [c.name for c in lay.quat]
-        reference = orientation_from_columns(t_ns, text[n0 : n0 + 4], path, names, source=f"{path}:{','.join(names)}")
+        reference = orientation_from_columns(t_ns, values[n0 : n0 + 4], path, names, source=f"{path}:{','.join(names)}")
     meta: dict[str, Any] = {
         "columns": list(header.names),
         "delimiter": header.delimiter or "whitespace",
