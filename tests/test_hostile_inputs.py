@@ -129,15 +129,16 @@ def test_a_header_wider_than_the_sniff_window_says_so(tmp_path: Path) -> None:
 
 
 def test_a_csv_under_a_memory_limit_is_a_one_line_error(tmp_path: Path) -> None:
-    t = np.arange(1_000_000, dtype=np.int64) * 5_000_000
+    t = np.arange(2_000_000, dtype=np.int64) * 5_000_000
     big, small = tmp_path / "big.csv", tmp_path / "small.csv"
-    # Decimal seconds: read as text (integer-ns tables take Arrow's typed path, which needs far less).
+    # Decimal seconds, read as text; gyro, accelerometer and a reference, so that reading needs the most.
     for path, n in ((big, t.size), (small, 100)):
         with path.open("w") as fh:
-            fh.write("t_s,gx_rad_s,gy_rad_s,gz_rad_s\n")
-            fh.write("\n".join(f"{v // 10**9}.{v % 10**9:09d},0.125,-0.25,0.5" for v in t[:n].tolist()) + "\n")
-    # 600 MB of address space: the small table reads in about 450, the big one needs about 900.
-    limit = 600 << 20
+            fh.write("t_s,gx_rad_s,gy_rad_s,gz_rad_s,ax_m_s2,ay_m_s2,az_m_s2,qw,qx,qy,qz\n")
+            rows = (f"{v // 10**9}.{v % 10**9:09d},0.125,-0.25,0.5,0,0,9.8,1,0,0,0" for v in t[:n].tolist())
+            fh.write("\n".join(rows) + "\n")
+    # 450 MB of address space: the small table reads in about 280, the big one needs about 970.
+    limit = 450 << 20
     assert run("info", small, limit_bytes=limit).returncode == 0
     line = one_line_error(run("info", big, limit_bytes=limit))
     assert line.startswith(f"Error: {big} (")

@@ -33,9 +33,10 @@ from __future__ import annotations
 
 import csv
 import re
-from collections.abc import Generator, Iterator, Sequence
-from contextlib import closing, nullcontext
+from collections.abc import Generator, Sequence
+from contextlib import closing
 from dataclasses import dataclass
+from itertools import pairwise
 from pathlib import Path
 from typing import Any, NoReturn, cast
 
@@ -345,36 +346,60 @@ def _read_lines(path: Path) -> list[str]:
     return compressed.read_text(path).splitlines()
 
 
+#: Bytes of the file parsed at a time (whole lines: a block is extended to the end of its last line).
+BLOCK_BYTES = 1 << 18
+
+
+class _OverlongLineError(Exception):
+    """A line longer than :data:`MAX_LINE_BYTES`."""
+
+
+def _chunks(header: TableHeader) -> Generator[bytes, None, None]:
+    """The (decompressed) file in pieces of about :data:`BLOCK_BYTES`, each ending at a line's end.
+
+    Arrow's own streaming reader reads up to 32 blocks ahead of the one
+    parsed; cutting the file here holds one block at a time.
+
+    Raises:
+        _OverlongLineError: a line longer than :data:`MAX_LINE_BYTES`.
+    """
+    rest = b""
+    with compressed.opened(header.path) as fh:
+        while data := fh.read(BLOCK_BYTES):
+            buf = rest + data
+            cut = max(buf.rfind(b"\n"), buf.rfind(b"\r")) + 1
+            if cut == 0 and len(buf) > MAX_LINE_BYTES:
+                raise _OverlongLineError
+            rest = buf[cut:]
+            if cut:
+                yield buf[:cut]
+    if rest:
+        yield rest
+
+
 def _batches(
     header: TableHeader, wanted: Sequence[str], types: dict[str, Any], invalid_row: Any = None
-) -> Iterator[Any]:
-    """The chosen columns as Arrow record batches of at most :data:`MAX_LINE_BYTES` of the file each.
+) -> Generator[Any, None, None]:
+    """The chosen columns as Arrow tables, one per :func:`_chunks` block.
 
-    Only one block is held at a time (read without threads), so reading costs
-    a fixed multiple of the block whatever the file's length.
+    Raises:
+        _OverlongLineError: as :func:`_chunks`; pyarrow's errors as they come.
     """
+    import pyarrow as pa
     from pyarrow import csv as pa_csv
 
     names = [f"c{i}" for i in range(len(header.columns))]
-    # pyarrow reads a plain file itself, a compressed one from the decompressing stream.
-    plain = compressed.compression(header.path) is None
-    with nullcontext(header.path) if plain else compressed.opened(header.path) as source:
-        reader = pa_csv.open_csv(
-            source,
-            read_options=pa_csv.ReadOptions(
-                skip_rows=header.data_line, column_names=names, block_size=MAX_LINE_BYTES, use_threads=False
-            ),
-            parse_options=pa_csv.ParseOptions(
-                delimiter=header.delimiter or ",", ignore_empty_lines=True, invalid_row_handler=invalid_row
-            ),
-            convert_options=pa_csv.ConvertOptions(
-                column_types=types,
-                include_columns=list(wanted),
-                strings_can_be_null=False,
-                quoted_strings_can_be_null=False,
-            ),
-        )
-        yield from reader
+    parse = pa_csv.ParseOptions(
+        delimiter=header.delimiter or ",", ignore_empty_lines=True, invalid_row_handler=invalid_row
+    )
+    convert = pa_csv.ConvertOptions(
+        column_types=types, include_columns=list(wanted), strings_can_be_null=False, quoted_strings_can_be_null=False
+    )
+    skip = header.data_line
+    for chunk in _chunks(header):
+        read = pa_csv.ReadOptions(skip_rows=skip, column_names=names, block_size=len(chunk) + 1, use_threads=False)
+        skip = 0
+        yield pa_csv.read_csv(pa.BufferReader(chunk), read_options=read, parse_options=parse, convert_options=convert)
 
 
 class _TextBlocks:
@@ -408,13 +433,16 @@ class _TextBlocks:
         hook, sys.unraisablehook = sys.unraisablehook, unraisable.append  # pyarrow's row callback fails on non-UTF-8
         rows = 0
         try:
-            for batch in _batches(self.header, wanted, dict.fromkeys(wanted, pa.string()), self._invalid_row):
+            types = dict.fromkeys(wanted, pa.string())
+            for batch in _batches(self.header, wanted, types, self._invalid_row):
                 cols = {n: batch.column(n) for n in wanted}
                 longest = max((pc.max(pc.utf8_length(c)).as_py() or 0 for c in cols.values()), default=0)
                 if unraisable or longest > MAX_CELL_CHARS:
                     _refuse_table(self.header, self.indices, "undecodable bytes" if unraisable else "an overlong cell")
                 yield rows, cols
                 rows += batch.num_rows
+        except _OverlongLineError:
+            _refuse_table(self.header, self.indices, "an overlong line")
         except pa.ArrowInvalid as exc:
             _refuse_table(self.header, self.indices, str(exc))
         except pa.ArrowException as exc:  # not the table's fault: no memory, no thread to parse with
@@ -463,58 +491,112 @@ def _refuse_table(header: TableHeader, indices: Sequence[int], why: str) -> NoRe
 
 @dataclass(frozen=True)
 class Parsed:
-    """A table's chosen columns parsed: the time as int64 ns, the others as float64.
+    """A table's chosen columns parsed: the time as int64 ns, the others as float64 groups.
 
     Attributes:
         t_ns: ``(M,)`` stamps, int64 ns.
-        values: one ``(M,)`` float64 array per other chosen column.
+        groups: one ``(M, w)`` float64 array per group of the other columns, in order
+            (the gyro's three, the accelerometer's three, the quaternion's four).
         partial_last: ``(line number, text)`` of a cut-short last line, dropped.
     """
 
     t_ns: NDArray[np.int64]
-    values: list[NDArray[np.float64]]
+    groups: list[NDArray[np.float64]]
     partial_last: tuple[int, str] | None = None
 
 
-def _joined(parts: list[NDArray[Any]], dtype: type) -> NDArray[Any]:
-    return np.concatenate(parts) if parts else np.zeros(0, dtype=dtype)
+def _row_bound(header: TableHeader) -> int:
+    """At most how many data rows a plain file has (its lines after the header); a guess for a compressed one."""
+    if compressed.compression(header.path) is not None:
+        return 1 << 16
+    lines = 1
+    with header.path.open("rb") as fh:
+        while chunk := fh.read(1 << 20):
+            lines += chunk.count(b"\n")
+    return max(lines - header.data_line, 1)
 
 
-def load_typed_columns(header: TableHeader, indices: Sequence[int], time_unit: str) -> Parsed | None:
-    """The chosen columns parsed by Arrow in C++ (the first as int64 ns, the rest as float64), or ``None``.
+class _Outputs:
+    r"""The output arrays, allocated once at :func:`_row_bound` rows and filled block by block.
+
+    A bound too small (lines ending in a bare ``\\r``, a compressed file) grows the
+    arrays in place, doubling; the rows left unused are cut off at the end.
+    """
+
+    def __init__(self, header: TableHeader, widths: Sequence[int]) -> None:
+        rows = _row_bound(header)
+        self.rows = 0
+        self.t_ns = np.empty(rows, np.int64)
+        self.groups = [np.empty((rows, w), np.float64) for w in widths]
+        self.slots = [(g, j) for g, w in enumerate(widths) for j in range(w)]
+
+    def _fit(self, rows: int) -> None:
+        if self.rows + rows > self.t_ns.size:
+            size = max(self.rows + rows, 2 * self.t_ns.size)
+            self.t_ns.resize(size, refcheck=False)  # nothing else refers to the arrays
+            for g in self.groups:
+                g.resize((size, g.shape[1]), refcheck=False)
+
+    def put(self, t_ns: NDArray[np.int64], values: Sequence[NDArray[np.float64]]) -> None:
+        """Append one block: its stamps and one ``(n,)`` array per float column."""
+        n = t_ns.size
+        self._fit(n)
+        self.t_ns[self.rows : self.rows + n] = t_ns
+        for (g, j), v in zip(self.slots, values, strict=True):
+            self.groups[g][self.rows : self.rows + n, j] = v
+        self.rows += n
+
+    def done(self, partial_last: tuple[int, str] | None = None) -> Parsed:
+        """The arrays cut to the rows read (in place)."""
+        self.t_ns.resize(self.rows, refcheck=False)
+        for g in self.groups:
+            g.resize((self.rows, g.shape[1]), refcheck=False)
+        return Parsed(self.t_ns, self.groups, partial_last)
+
+
+def load_typed_columns(
+    header: TableHeader, cols: Sequence[Column], time_unit: str, widths: Sequence[int]
+) -> Parsed | None:
+    """The columns ``cols`` parsed by Arrow in C++ (the first as int64 ns, the rest as float64), or ``None``.
 
     The fast path for the common table: integer nanosecond stamps and plain
     numbers, every row whole. Anything else (seconds, spaces around numbers,
     text, empty stamps, a cut-short or overlong row) returns ``None``, and the
     table is read as text (:func:`load_parsed_columns`), strictly and with
-    messages naming the row. Read block by block: the peak is the output
-    arrays (twice, while the blocks are joined) and a fixed multiple of a block.
+    messages naming the row. Read block by block into the output arrays
+    (``widths`` columns per group, see :class:`Parsed`): the peak is those
+    arrays and a fixed multiple of a block.
     """
     import pyarrow as pa
 
+    indices = [c.index for c in cols]
     if header.delimiter is None or time_unit != "ns" or len(set(indices)) != len(indices):
         return None
     wanted = [f"c{i}" for i in indices]
     types = {name: pa.int64() if k == 0 else pa.float64() for k, name in enumerate(wanted)}
-    parts: list[list[NDArray[Any]]] = [[] for _ in wanted]
+    out = _Outputs(header, widths)
     try:
-        for batch in _batches(header, wanted, types):
-            if batch.column(wanted[0]).null_count:
-                return None
-            for k, name in enumerate(wanted):
-                parts[k].append(batch.column(name).to_numpy(zero_copy_only=False))
-    except (pa.ArrowInvalid, MemoryError, OSError, UnicodeDecodeError):  # the text path says what is wrong
-        return None
-    return Parsed(_joined(parts[0], np.int64), [_joined(p, np.float64) for p in parts[1:]])
+        with closing(_batches(header, wanted, types)) as batches:
+            for batch in batches:
+                if batch.column(wanted[0]).null_count:
+                    return None
+                arrays = [batch.column(name).to_numpy(zero_copy_only=False) for name in wanted]
+                out.put(arrays[0], arrays[1:])
+    except (pa.ArrowInvalid, MemoryError, OSError, UnicodeDecodeError, InputError, _OverlongLineError):
+        return None  # the text path says what is wrong
+    return out.done()
 
 
-def load_parsed_columns(header: TableHeader, cols: Sequence[Column], time_unit: str, check_layout: bool) -> Parsed:
+def load_parsed_columns(
+    header: TableHeader, cols: Sequence[Column], time_unit: str, widths: Sequence[int], check_layout: bool
+) -> Parsed:
     """The columns ``cols`` (time first) of a delimited table, parsed from their text block by block.
 
     Each block's text is parsed into int64 ns (:func:`parse_time_ns`, exact) and
-    float64 (:func:`parse_arrow_float`) before the next is read, so the peak is
-    the output arrays (twice, while the blocks are joined) and a fixed multiple
-    of a block. ``check_layout`` applies :func:`check_layout_time` to the stamps.
+    float64 (:func:`parse_arrow_float`) and written into the output arrays
+    (``widths`` columns per group, see :class:`Parsed`) before the next block is
+    read, so the peak is those arrays and a fixed multiple of a block.
+    ``check_layout`` applies :func:`check_layout_time` to the stamps.
 
     Raises:
         InputError: as :func:`load_table_columns`, :func:`parse_time_ns` and
@@ -522,21 +604,19 @@ def load_parsed_columns(header: TableHeader, cols: Sequence[Column], time_unit: 
             cell that is not a number in the same block.
     """
     blocks = _TextBlocks(header, [c.index for c in cols])
-    times: list[NDArray[np.int64]] = []
-    floats: list[list[NDArray[np.float64]]] = [[] for _ in cols[1:]]
+    out = _Outputs(header, widths)
     with closing(iter(blocks)) as it:
         for first, arrays in it:
             try:
-                t, vs = _parse_block(header, cols, time_unit, check_layout, first, [arrays[n] for n in blocks.names])
+                t, values = _parse_block(
+                    header, cols, time_unit, check_layout, first, [arrays[n] for n in blocks.names]
+                )
             except InputError:
                 if blocks.bad:
                     _partial_last(header, blocks.bad)  # a row of the wrong width is the first fault
                 raise
-            times.append(t)
-            for part, v in zip(floats, vs, strict=True):
-                part.append(v)
-    partial = _partial_last(header, blocks.bad) if blocks.bad else None
-    return Parsed(_joined(times, np.int64), [_joined(p, np.float64) for p in floats], partial)
+            out.put(t, values)
+    return out.done(_partial_last(header, blocks.bad) if blocks.bad else None)
 
 
 def _parse_block(  # noqa: PLR0917
@@ -903,20 +983,22 @@ def orientation_from_columns(
 
 def _load_parsed(header: TableHeader, lay: Layout, cols: Sequence[Column], options: ReadOptions) -> Parsed:
     """The chosen columns parsed: Arrow's typed path, else block by block from text, else (whitespace) whole."""
-    indices = [c.index for c in cols]
-    typed = load_typed_columns(header, indices, lay.time_unit)
+    widths = [3] + ([3] if lay.accel is not None else []) + ([4] if lay.quat is not None else [])
+    typed = load_typed_columns(header, cols, lay.time_unit, widths)
     if typed is not None:  # integers, as Arrow parsed them, pass the layout check
         return typed
     check = options.time_unit is None
     if header.delimiter is not None:
-        return load_parsed_columns(header, cols, lay.time_unit, check)
-    loaded = load_table_columns(header, indices)
+        return load_parsed_columns(header, cols, lay.time_unit, widths, check)
+    loaded = load_table_columns(header, [c.index for c in cols])
     text = loaded.text
     if check and text[0].size:
         check_layout_time(header, lay.time, text[0], lay.time_unit)
     t_ns = parse_time_ns(text[0], lay.time_unit, header.path, lay.time.name)
     values = [parse_float(v, header.path, c.name) for v, c in zip(text[1:], cols[1:], strict=True)]
-    return Parsed(t_ns, values, loaded.partial_last)
+    bounds = np.cumsum([0, *widths])
+    groups = [np.stack(values[i:j], axis=1) for i, j in pairwise(bounds)]
+    return Parsed(t_ns, groups, loaded.partial_last)
 
 
 def read(path: Path, options: ReadOptions) -> GyroStream:
@@ -925,10 +1007,10 @@ def read(path: Path, options: ReadOptions) -> GyroStream:
     lay = recognise(header, options)
     cols = [lay.time, *lay.gyro, *(lay.accel or []), *(lay.quat or [])]
     parsed = _load_parsed(header, lay, cols, options)
-    t_ns, values = parsed.t_ns, parsed.values
+    t_ns, groups = parsed.t_ns, parsed.groups
     if t_ns.size == 0:
         raise InputError(f"{path}: expected data rows after the header, found none")
-    omega = np.stack(values[0:3], axis=1)
+    omega = groups[0]
     dtheta = None
     if lay.increments:
         dtheta = omega * DELTA_TO_RAD[lay.gyro_unit]
@@ -950,7 +1032,7 @@ def read(path: Path, options: ReadOptions) -> GyroStream:
             )
         )
     if lay.accel is not None:
-        accel = np.stack(values[3:6], axis=1)
+        accel = groups[1]
         scale = lay.accel_scale
         if scale is None:
             # No unit stated: |a| at rest is ~1 in g and ~9.8 in m/s².
@@ -968,9 +1050,9 @@ def read(path: Path, options: ReadOptions) -> GyroStream:
         accel = accel * scale
     reference = None
     if lay.quat is not None:
-        n0 = 3 + (3 if lay.accel is not None else 0)
         names = [c.name for c in lay.quat]
-        reference = orientation_from_columns(t_ns, values[n0 : n0 + 4], path, names, source=f"{path}:{','.join(names)}")
+        quat = [groups[-1][:, k] for k in range(4)]
+        reference = orientation_from_columns(t_ns, quat, path, names, source=f"{path}:{','.join(names)}")
     meta: dict[str, Any] = {
         "columns": list(header.names),
         "delimiter": header.delimiter or "whitespace",
