@@ -1,0 +1,142 @@
+"""CSV tables read block by block: memory bounded by the outputs, floats as Python parses them, rows named."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import imuprop
+from imuprop.errors import InputError
+from imuprop.readers import tabular
+from imuprop.readers.tabular import parse_arrow_float
+
+ROOT = Path(__file__).resolve().parents[1]
+
+_MEASURE = """
+import json, sys, tracemalloc
+import pyarrow as pa
+import imuprop
+from imuprop.readers import tabular
+tracemalloc.start()
+stream = imuprop.read(sys.argv[1])
+peak = tracemalloc.get_traced_memory()[1]
+out = stream.t_ns.nbytes + stream.omega_b.nbytes + stream.accel.nbytes
+print(json.dumps({"peak": peak, "arrow": pa.default_memory_pool().max_memory(), "out": out,
+                  "block": tabular.BLOCK_BYTES, "rows": int(stream.t_ns.size)}))
+"""
+
+
+def _write_table(path: Path, rows: int, seconds: bool) -> None:
+    rng = np.random.default_rng(1)
+    t = 1_700_000_000_000_000_000 + np.arange(rows, dtype=np.int64) * 2_500_000
+    values = rng.normal(size=(rows, 6)).tolist()
+    unit = "s" if seconds else "ns"
+    with path.open("w") as fh:
+        fh.write(f"time [{unit}],gx [rad/s],gy [rad/s],gz [rad/s],ax [m/s^2],ay [m/s^2],az [m/s^2]\n")
+        for ti, row in zip(t.tolist(), values, strict=True):
+            stamp = f"{ti // 10**9}.{ti % 10**9:09d}" if seconds else str(ti)
+            fh.write(stamp + "," + ",".join(map(repr, row)) + "\n")
+
+
+@pytest.mark.parametrize("seconds", [True, False], ids=["decimal-seconds", "integer-ns"])
+def test_reading_a_csv_peaks_at_its_outputs_and_a_few_blocks(tmp_path: Path, seconds: bool) -> None:
+    # Both the text path (decimal seconds) and Arrow's typed path (integer ns).
+    path = tmp_path / "log.csv"
+    _write_table(path, 100_000, seconds)
+    proc = subprocess.run(
+        [sys.executable, "-c", _MEASURE, str(path)],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        check=True,
+        timeout=300,
+    )
+    got = json.loads(proc.stdout)
+    assert got["rows"] == 100_000
+    # Python and numpy allocations, and Arrow's (which tracemalloc does not see): twice the outputs
+    # (the stream checks its stamps) and 16 blocks at most. The file is about 14 MB and the outputs
+    # 5.6 MB; the file's text as numpy strings (4 bytes a character) would be 4 times the file.
+    bound = 2 * got["out"] + 16 * got["block"]
+    assert got["peak"] + got["arrow"] < bound, got
+    assert bound < 1.2 * path.stat().st_size
+
+
+def test_a_table_read_in_blocks_is_the_table(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    path = tmp_path / "log.csv"
+    _write_table(path, 3000, seconds=True)
+    whole = imuprop.read(path)
+    monkeypatch.setattr(tabular, "BLOCK_BYTES", 1000)  # about eight rows a block
+    blocks = imuprop.read(path)
+    np.testing.assert_array_equal(blocks.t_ns, whole.t_ns)
+    np.testing.assert_array_equal(blocks.omega_b, whole.omega_b)
+    expected = 1_700_000_000_000_000_000 + np.arange(3000, dtype=np.int64) * 2_500_000
+    np.testing.assert_array_equal(blocks.t_ns, expected)
+
+
+def _table_with(path: Path, row: int, line: str) -> None:
+    lines = [f"{1000 + k}.5,0.1,0.2,0.3" for k in range(2000)]
+    lines[row - 1] = line
+    path.write_text("t [s],gx [rad/s],gy [rad/s],gz [rad/s]\n" + "\n".join(lines) + "\n")
+
+
+@pytest.mark.parametrize(
+    ("line", "expected"),
+    [
+        ("1500.5,0.1,zero,0.3", "column 'gy [rad/s]': expected numbers, found 'zero' in data row 1500"),
+        ("15x0.5,0.1,0.2,0.3", "time column 't [s]': expected a number, found '15x0.5' in data row 1500"),
+        ("1500.5,0.1,0.2", "line 1501: expected 4 fields as in the header, found 3"),
+    ],
+)
+def test_a_fault_in_a_later_block_names_its_row(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, line: str, expected: str
+) -> None:
+    path = tmp_path / "log.csv"
+    _table_with(path, 1500, line)
+    monkeypatch.setattr(tabular, "BLOCK_BYTES", 512)
+    with pytest.raises(InputError, match=expected.replace("[", r"\[").replace("]", r"\]")):
+        imuprop.read(path)
+
+
+def _bits(values: np.ndarray) -> list[int]:
+    return values.astype(np.float64).view(np.int64).tolist()  # type: ignore[no-any-return]
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.floats(allow_nan=False), min_size=1, max_size=50))
+def test_arrow_floats_are_pythons_to_the_bit(values: list[float]) -> None:
+    texts = [repr(v) for v in values] + [f"{v:.25e}" for v in values] + [f"{v:.3g}" for v in values]
+    got = parse_arrow_float(pa.array(texts), Path("x.csv"), "g")
+    assert _bits(got) == _bits(np.array([float(t) for t in texts]))
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    st.lists(
+        st.tuples(st.integers(0, 10**30), st.integers(0, 10**30), st.integers(-330, 310), st.sampled_from("+- ")),
+        min_size=1,
+        max_size=30,
+    )
+)
+def test_long_decimals_round_as_python_rounds(parts: list[tuple[int, int, int, str]]) -> None:
+    # Digits beyond double precision, halfway cases and subnormals: correctly rounded on both sides.
+    texts = [f"{sign.strip()}{i}.{f}e{e}" for i, f, e, sign in parts]
+    got = parse_arrow_float(pa.array(texts), Path("x.csv"), "g")
+    assert _bits(got) == _bits(np.array([float(t) for t in texts]))
+
+
+def test_what_arrow_reads_differently_goes_the_python_way() -> None:
+    got = parse_arrow_float(pa.array(["1_000", " 2.5 ", "", "NaN", "-inf"]), Path("x.csv"), "g")
+    assert got[:2].tolist() == [1000.0, 2.5]
+    assert np.isnan(got[2:4]).all()
+    assert got[4] == -np.inf
+    with pytest.raises(InputError, match=r"found 'nan\(1\)' in data row 12"):
+        parse_arrow_float(pa.array(["1", "nan(1)"]), Path("x.csv"), "g", first_row=10)
