@@ -15,8 +15,9 @@ log itself when it ends (page cache, not allocations); and whether the targets
 are met: at least 4x the baseline in every format, and at least 1 M messages/s
 for ROS 2 sqlite3 and both MCAP forms.
 
-Then, for every format (CSV included), imuprop's peak memory against the
-file's size: the peak resident set above that of the interpreter with the
+Then, for every format (CSV with integer-ns stamps, which Arrow parses as
+typed columns, and CSV with decimal seconds, parsed from text), imuprop's peak
+memory against the file's size: the peak resident set above that of the interpreter with the
 libraries imported (measured in the same run), and its ratio to the file size.
 Last, the zero-tail case: the MCAP file and the ROS 1 bag cut as a recorder that
 crashed leaves them (no summary or index section) with ``--zero-tail-mib`` of
@@ -38,6 +39,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, TypeAlias, cast
 
 if TYPE_CHECKING:
+    import numpy as np
+    from numpy.typing import NDArray
     from rosbags.typesys.stores import ros1_noetic, ros2_humble
 
     ImuMessage: TypeAlias = ros1_noetic.sensor_msgs__msg__Imu | ros2_humble.sensor_msgs__msg__Imu
@@ -76,8 +79,18 @@ def _write(folder: Path, n: int, image_bytes: int, every: int) -> dict[str, Path
 
     paths["csv"] = folder / "log.csv"
     write_csv_log(paths["csv"], stream)
+    paths["csv-seconds"] = folder / "log_s.csv"
+    _write_seconds_csv(paths["csv-seconds"], stream.t_ns, stream.omega_b)
     os.sync()  # the kernel writing the new files back to disk would slow whichever reader runs meanwhile
     return paths
+
+
+def _write_seconds_csv(path: Path, t_ns: NDArray[np.int64], omega_b: NDArray[np.float64]) -> None:
+    """The CSV log with decimal-second stamps (``time [s]``), which the reader parses from text, not Arrow's types."""
+    with path.open("w") as fh:
+        fh.write("time [s],gx [rad/s],gy [rad/s],gz [rad/s]\n")
+        for t, row in zip(t_ns.tolist(), omega_b.tolist(), strict=True):
+            fh.write(f"{t // 10**9}.{t % 10**9:09d}," + ",".join(repr(v) for v in row) + "\n")
 
 
 def _baseline(path: str) -> tuple[int, float]:
@@ -240,7 +253,7 @@ def main() -> None:
         )
         measured: dict[str, dict[str, float]] = {}
         for fmt, path in paths.items():
-            if fmt == "csv":
+            if fmt.startswith("csv"):
                 continue  # no baseline reader: in the memory table only
             ours = measured[fmt] = _median_run("imuprop", path, args.repeat)
             base = _median_run("baseline", path, args.repeat)
