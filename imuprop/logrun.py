@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, fields
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -27,7 +27,7 @@ from imuprop.options import (
 )
 from imuprop.pipeline import PipelineResult, run
 from imuprop.progress import Stopwatch
-from imuprop.readers import read
+from imuprop.readers import ReadOptions, read
 from imuprop.reference import check_reference_options, load_reference
 
 # The reference reader's parameters, as this module names them.
@@ -39,6 +39,7 @@ _MENTION = re.compile(r"\b([a-z][a-z0-9_]*)=")
 class LogOptions:
     """Every option of one log's pipeline (see :class:`imuprop.readers.ReadOptions` and :func:`imuprop.pipeline.run`).
 
+    ``read`` holds how the log is read (its ``progress`` is set per call);
     ``policy`` holds the :class:`~imuprop.options.TimingPolicy` fields given
     (by name, as text or numbers); ``time_offset`` is seconds as decimal text
     or ``auto`` (searched within ± ``max_time_offset`` s); ``reference_cols``,
@@ -47,15 +48,7 @@ class LogOptions:
     ``bias_instability`` and ``rate_random_walk``.
     """
 
-    topic: str | None = None
-    time_source: str | None = None
-    time_col: str | None = None
-    gyro_cols: tuple[str, str, str] | None = None
-    gyro_unit: str | None = None
-    time_unit: str | None = None
-    delimiter: str | None = None
-    skip_rows: int | None = None
-    input: str | None = None
+    read: ReadOptions = field(default_factory=ReadOptions)
     policy: tuple[tuple[str, Any], ...] = ()
     omega_frame: str = OmegaFrame.BODY.value
     bias: str = "none"
@@ -84,10 +77,13 @@ class LogOptions:
         ``None`` keeps a field's default; the timing policy's fields are
         gathered into ``policy``.
         """
-        names = {f.name for f in fields(cls)} - {"policy"}
-        given = {k: v for k, v in options.items() if k in names and v is not None}
+
+        def given(names: set[str]) -> dict[str, Any]:
+            return {k: v for k, v in options.items() if k in names and v is not None}
+
+        reading = ReadOptions(**given({f.name for f in fields(ReadOptions)} - {"progress"}))
         policy = tuple((f.name, options[f.name]) for f in fields(TimingPolicy) if options.get(f.name) is not None)
-        return cls(**given, policy=policy)
+        return cls(**given({f.name for f in fields(cls)} - {"read", "policy"}), read=reading, policy=policy)
 
     def timing_policy(self) -> TimingPolicy:
         """The timing policy these options name."""
@@ -152,7 +148,7 @@ def load_log_reference(log: str | Path, stream: Any, options: LogOptions) -> Any
             columns=options.reference_cols,
             time_col=options.reference_time_col,
             time_unit=options.reference_time_unit,
-            topic_options={"time_source": options.time_source},
+            topic_options={"time_source": options.read.time_source},
         )
     except ImuPropError as exc:
         raise _renamed(exc, _REFERENCE_PARAMS) from None
@@ -208,19 +204,7 @@ def run_log(
 
 def _read(log: str | Path, options: LogOptions, progress: bool) -> Any:
     """The log's stream, read with the options that concern reading."""
-    return read(
-        Path(log),
-        topic=options.topic,
-        time_source=options.time_source,
-        time_col=options.time_col,
-        gyro_cols=options.gyro_cols,
-        gyro_unit=options.gyro_unit,
-        time_unit=options.time_unit,
-        delimiter=options.delimiter,
-        skip_rows=options.skip_rows,
-        progress=progress,
-        input=options.input,
-    )
+    return read(Path(log), **{**asdict(options.read), "progress": progress})
 
 
 __all__ = ["LogOptions", "load_log_reference", "run_log"]
