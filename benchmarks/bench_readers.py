@@ -134,6 +134,8 @@ def _measure(which: str, path: str) -> None:
     # Libraries are imported before the clock starts, on both sides: the figure is file → arrays.
     import mcap.reader  # noqa: F401
     import numpy  # noqa: F401
+    import pyarrow.compute
+    import pyarrow.csv  # noqa: F401  (the CSV reader's, imported when it first reads)
     import rosbags.highlevel
     import rosbags.rosbag2
     import rosbags.typesys  # noqa: F401
