@@ -15,9 +15,6 @@ importing :mod:`imuprop` stays fast.
 
 from __future__ import annotations
 
-import time
-from typing import Any
-
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -138,36 +135,6 @@ def _run_method(
     return propagate.run(p, x, out, label=f"{m.value}/{s.value}/{o.value}", progress=progress)
 
 
-def _run_increments(
-    m: Method, o: OmegaModel, frame: str, *, t_ns: IntArray, dtheta: FloatArray, bias_arr: FloatArray,
-    q0: FloatArray, every: int,
-) -> propagate.Output:  # fmt: skip
-    """The quaternion or matrix product over a stream of rotation increments (:mod:`imuprop.increments`)."""
-    from imuprop import increments as inc
-    from imuprop import kernels as kn
-
-    world = frame == OmegaFrame.WORLD
-    theta = inc.rotation_vectors(t_ns, dtheta, bias_rad_s=bias_arr, coning=o is OmegaModel.CONING, world=world)
-    fr = kn.WORLD if world else kn.BODY
-    n = t_ns.size
-    # No screen inside the product loop: one pass over the output finds the samples near gimbal lock.
-    out = propagate.Output(np.empty((n, 4)), np.empty((0, 2), dtype=np.int64), n_runs=1)
-    if m is Method.QUAT:
-        out.norm_error = np.empty(n)
-        kernel: Any = inc.quat_product
-        outs: tuple[NDArray[Any], ...] = (out.quat, out.norm_error)
-    else:
-        out.orth_error, out.det_error = np.empty(n), np.empty(n)
-        kernel = inc.matrix_product
-        outs = (out.quat, out.orth_error, out.det_error)
-    kernel(theta[:1], q0, fr, every, *(a[:2] for a in outs))  # compile or load from the cache first
-    start = time.perf_counter()
-    kernel(theta, q0, fr, every, *outs)
-    elapsed = time.perf_counter() - start
-    out.rate = n / elapsed if elapsed > 0 else float("inf")
-    return out
-
-
 def _gimbal_events(out: propagate.Output, t_ns: IntArray, margin_deg: float, m: Method) -> list[Event]:
     """The run's ``gimbal_lock`` events, from the samples the kernel's screen passed."""
     screened = gimbal.screened_samples(out.n_runs, out.runs, out.quat, margin_deg)
@@ -196,7 +163,7 @@ def integrate(
         method: ``quat``, ``matrix`` or ``euler``.
         solver: ``exp`` (not with ``euler``), ``rk4`` or ``forward`` (``zoh`` only).
         omega: ``zoh``, ``linear`` or ``cubic`` (``None``: cubic) for rates; ``delta`` or ``coning``
-            (``None``: coning) for rotation increments, ``stream.dtheta_b`` (:mod:`imuprop.increments`).
+            (``None``: coning) for rotation increments, ``stream.dtheta_b`` (:mod:`imuprop.kernels.omega`).
         omega_frame: ``body`` (ω_b, the default) or ``world`` (the array holds ω_i).
         bias: ``(3,)`` rad/s (or ``"X,Y,Z"`` text) subtracted from every rate, or
             ``None``/``"none"``; estimated biases (``static``, ``fit``) need
@@ -229,13 +196,10 @@ def integrate(
         check_stream(t_ns, w, stream.source)
     bias_arr = np.zeros(3) if b is None else np.ascontiguousarray(b)
     _check_input_kind(stream, o)
-    if stream.dtheta_b is not None:
-        dtheta = np.ascontiguousarray(stream.dtheta_b, dtype=np.float64)
-        check_stream(t_ns, dtheta, stream.source)
-        out = _run_increments(m, o, frame, t_ns=t_ns, dtheta=dtheta, bias_arr=bias_arr, q0=q0, every=every)
-    else:
-        out = _run_method(m, s, o, frame, t_ns=t_ns, w=w, bias_arr=bias_arr, q0=q0, every=every,
-                          margin_deg=gimbal_margin_deg, progress=progress)  # fmt: skip
+    if stream.dtheta_b is not None:  # the increments are what the ω kernels of delta and coning read
+        w = np.ascontiguousarray(stream.dtheta_b, dtype=np.float64)
+    out = _run_method(m, s, o, frame, t_ns=t_ns, w=w, bias_arr=bias_arr, q0=q0, every=every,
+                      margin_deg=gimbal_margin_deg, progress=progress)  # fmt: skip
     if out.bad >= 0:
         check_stream(t_ns, w, stream.source)  # names the first offending sample, as before integration
         msg = f"{stream.source}: expected increasing timestamps and finite rates, not so at sample {out.bad}"

@@ -55,7 +55,13 @@ def plan(method: Method, solver: Solver, omega: OmegaModel) -> Plan:
     from imuprop.kernels import euler, matrix, quat
     from imuprop.kernels import omega as om
 
-    rotvec = {OmegaModel.ZOH: om.rotvec_zoh, OmegaModel.LINEAR: om.rotvec_linear, OmegaModel.CUBIC: om.rotvec_cubic}
+    rotvec = {
+        OmegaModel.ZOH: om.rotvec_zoh,
+        OmegaModel.LINEAR: om.rotvec_linear,
+        OmegaModel.CUBIC: om.rotvec_cubic,
+        OmegaModel.DELTA: om.rotvec_delta,
+        OmegaModel.CONING: om.rotvec_coning,
+    }
     rates = {OmegaModel.ZOH: om.rates_zoh, OmegaModel.LINEAR: om.rates_linear, OmegaModel.CUBIC: om.rates_cubic}
     if method is Method.EULER:
         step = euler.rk4 if solver is Solver.RK4 else euler.forward

@@ -1,5 +1,9 @@
 """ω kernels, one per ω model: each interval's rotation vector, or the rates at the RK4 stage times.
 
+For a stream of rotation increments (``delta``, ``coning``) the samples are
+the increments themselves and the kernels give each interval's rotation vector
+from them, never through rates.
+
 They depend on the samples alone. Each fills rows ``0 .. k1 − k0 − 1`` of its
 output for the intervals ``[t_k, t_k+1]``, k in ``[k0, k1)``, subtracts the bias
 as it reads ω, and checks on the way that the block's timestamps increase and
@@ -172,6 +176,62 @@ def rotvec_zoh(t_ns: IntArray, w: FloatArray, bias: FloatArray, sign: float, k0:
         h = dt * 1e-9
         j = k - k0
         out[j, 0], out[j, 1], out[j, 2] = h * (w[k, 0] - b0), h * (w[k, 1] - b1), h * (w[k, 2] - b2)
+    return _block_ok(dt_min, nonfinite)
+
+
+@jit
+def rotvec_delta(
+    t_ns: IntArray, w: FloatArray, bias: FloatArray, sign: float, k0: int, k1: int, out: FloatArray
+) -> bool:
+    """θ_k = Δθ_{k+1} − b·h: a stream of rotation increments, ``w`` holding Δθ (rad) over [t_k, t_k+1].
+
+    Exact for a fixed axis; without the coning term the run is second order
+    (``docs/kinematics.md``, "Rotation increments"). ``sign`` is unused.
+    """
+    b0, b1, b2 = bias[0], bias[1], bias[2]
+    dt_min = np.int64(1)
+    nonfinite = 0.0
+    for k in range(k0, k1):
+        dt = t_ns[k + 1] - t_ns[k]
+        dt_min = min(dt_min, dt)
+        nonfinite += _nonfinite(w, k + 1)
+        h = dt * 1e-9
+        j = k - k0
+        out[j, 0], out[j, 1], out[j, 2] = w[k + 1, 0] - h * b0, w[k + 1, 1] - h * b1, w[k + 1, 2] - h * b2
+    return _block_ok(dt_min, nonfinite)
+
+
+@jit
+def rotvec_coning(
+    t_ns: IntArray, w: FloatArray, bias: FloatArray, sign: float, k0: int, k1: int, out: FloatArray
+) -> bool:
+    """:func:`rotvec_delta` plus the two-sample coning correction ``sign``·c·(d_k × d_k+1).
+
+    d are the bias-corrected increments, c = h₂² / (6 h₁ (h₁ + h₂)) with h₁, h₂
+    the previous and this interval (1/12 on a regular clock): exact for a rate
+    linear over the pair, so the run is third order. The stream's first
+    interval has no previous increment and takes none; ``sign`` is −1 for
+    world-frame increments.
+    """
+    b0, b1, b2 = bias[0], bias[1], bias[2]
+    dt_min = np.int64(1)
+    nonfinite = 0.0
+    for k in range(k0, k1):
+        dt = t_ns[k + 1] - t_ns[k]
+        dt_min = min(dt_min, dt)
+        nonfinite += _nonfinite(w, k + 1)
+        h2 = dt * 1e-9
+        x, y, z = w[k + 1, 0] - h2 * b0, w[k + 1, 1] - h2 * b1, w[k + 1, 2] - h2 * b2
+        j = k - k0
+        out[j, 0], out[j, 1], out[j, 2] = x, y, z
+        if k == 0:
+            continue
+        h1 = (t_ns[k] - t_ns[k - 1]) * 1e-9
+        c = sign * (h2 * h2 / (6.0 * h1 * (h1 + h2)))
+        px, py, pz = w[k, 0] - h1 * b0, w[k, 1] - h1 * b1, w[k, 2] - h1 * b2
+        out[j, 0] += c * (py * z - pz * y)
+        out[j, 1] += c * (pz * x - px * z)
+        out[j, 2] += c * (px * y - py * x)
     return _block_ok(dt_min, nonfinite)
 
 
