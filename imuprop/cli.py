@@ -495,6 +495,13 @@ def cli() -> None:
 _LOGS = click.argument("logs", metavar="LOG...", nargs=-1, required=True, type=click.Path(exists=True, path_type=str))
 
 _TEMPLATES = "With several LOGs, a template naming each log's own: {stem}, {name} or {parent} of the log."
+reference_out_option = click.option(
+    "--reference-out",
+    "reference_out",
+    type=click.Path(dir_okay=False, path_type=str),
+    help="Also write the reference as associated with the runs (.tum or .csv): the runs' stamps where drift is "
+    f"measured, for evo_ape tum REF.tum RUN.tum. {_TEMPLATES}",
+)
 
 
 @cli.command()
@@ -512,13 +519,7 @@ _TEMPLATES = "With several LOGs, a template naming each log's own: {stem}, {name
     type=click.Path(dir_okay=False, allow_dash=True, path_type=str),
     help=f"Also write the JSON report (- for stdout). {_TEMPLATES}",
 )
-@click.option(
-    "--reference-out",
-    "reference_out",
-    type=click.Path(dir_okay=False, path_type=str),
-    help="Also write the reference as associated with the run (.tum or .csv): the run's stamps where drift is "
-    f"measured, for evo_ape tum REF.tum RUN.tum. {_TEMPLATES}",
-)
+@reference_out_option
 @click.option(
     "--with-input",
     is_flag=True,
@@ -640,13 +641,7 @@ def _compare_runs(runs: str, kw: Mapping[str, Any]) -> list[Any]:
     type=click.Path(dir_okay=False, path_type=str),
     help=f"Write a figure (.png .pdf .svg): drift with tilt/heading and events, Euler angles, ω. {_TEMPLATES}",
 )
-@click.option(
-    "--reference-out",
-    "reference_out",
-    type=click.Path(dir_okay=False, path_type=str),
-    help="Write the reference as associated with the runs (.tum or .csv), for evo_ape against their TUM files. "
-    + _TEMPLATES,
-)
+@reference_out_option
 @compare_options
 def compare(
     logs: tuple[str, ...],
