@@ -66,9 +66,13 @@ def plan(method: Method, solver: Solver, omega: OmegaModel) -> Plan:
     if method is Method.EULER:
         step = euler.rk4 if solver is Solver.RK4 else euler.forward
         return Plan(method, solver, rates[omega], None, step, None, euler.start, (9,), ())
-    mod: Any = quat if method is Method.QUAT else matrix
-    inc_shape = (4,) if method is Method.QUAT else (3, 3)
-    finish = None if method is Method.QUAT else matrix.outputs
+    if method is Method.QUAT:
+        if solver is Solver.RK4:
+            return Plan(method, solver, rates[omega], None, quat.chain_rk4, None, None, (9,), ())
+        return Plan(method, solver, rotvec[omega], None, quat.chain_rotvec, None, None, (3,), ())
+    mod: Any = matrix
+    inc_shape = (3, 3)
+    finish = matrix.outputs
     if solver is Solver.RK4:
         return Plan(method, solver, rates[omega], mod.rk4_increments, mod.chain, finish, None, (9,), inc_shape)
     increments = mod.exp_increments if solver is Solver.EXP else mod.forward_increments
@@ -148,6 +152,13 @@ def _step_block(
     if p.method is Method.EULER:
         p.step(x.t_ns, k0, omega_buf, n, x.frame, state, out.euler, out.quat, out.floored)
         return True, left
+    if p.method is Method.QUAT:
+        if p.solver is Solver.RK4:
+            left = p.step(x.t_ns, omega_buf, n, x.frame, x.every, left, state, k0, out.quat, out.norm_error)
+        else:
+            exact = p.solver is Solver.EXP
+            left = p.step(omega_buf, n, exact, x.frame, x.every, left, state, k0, out.quat, out.norm_error)
+        return True, int(left)
     if p.solver is Solver.RK4:
         p.increments(x.t_ns, k0, omega_buf, n, x.frame, inc_buf)
     else:

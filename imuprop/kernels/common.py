@@ -58,13 +58,19 @@ def cache_dir(kernel: Any) -> str:
 def qmul(
     aw: float, ax: float, ay: float, az: float, bw: float, bx: float, by: float, bz: float
 ) -> tuple[float, float, float, float]:
-    """The Hamilton product a ⊗ b."""
+    """The Hamilton product a ⊗ b, each sum as two pairs: in a running product it is on the critical path."""
     return (
-        aw * bw - ax * bx - ay * by - az * bz,
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
+        (aw * bw - ax * bx) - (ay * by + az * bz),
+        (aw * bx + ax * bw) + (ay * bz - az * by),
+        (aw * by - ax * bz) + (ay * bw + az * bx),
+        (aw * bz + ax * by) + (az * bw - ay * bx),
     )
+
+
+@inline
+def norm2(w: float, x: float, y: float, z: float) -> float:
+    """w² + x² + y² + z², summed in pairs."""
+    return (w * w + x * x) + (y * y + z * z)
 
 
 @inline
@@ -162,6 +168,7 @@ __all__ = [
     "inv_sqrt",
     "is_cached",
     "jit",
+    "norm2",
     "qmul",
     "screen_block",
     "sin_pitch",

@@ -3,8 +3,8 @@
 q̇ = ½ q ⊗ (0, ω_b) is linear in q, so every solver's step is a right
 multiplication by a quaternion that depends on ω alone (a left one,
 E_k ⊗ q, for world rates): the exponential exp(θ_k); forward Euler
-1 + ½(0, θ_k); RK4 its stage polynomial (:func:`rk4_increments`). Only the
-product is sequential.
+1 + ½(0, θ_k); RK4 its stage polynomial (:func:`rk4_increment`). Only the
+product is sequential, and each increment is made in the product's loop.
 """
 
 # ruff: noqa: PLR0917
@@ -33,6 +33,7 @@ from imuprop.kernels.common import (
     inline,
     inv_sqrt,
     jit,
+    norm2,
     qmul,
 )
 
@@ -41,33 +42,22 @@ from imuprop.kernels.common import (
 def qexp(x: float, y: float, z: float) -> tuple[float, float, float, float]:
     """(cos(t/2), sin(t/2)/t · θ), t = ‖θ‖.
 
-    Below t = 0.5 rad (100 rad/s at 200 Hz) both factors are Horner polynomials
-    in u = t²/4 whose truncation error is below 1e-19: no sqrt, sin or cos in
-    the common case.
+    Below t = 0.5 rad (100 rad/s at 200 Hz) both factors are polynomials in
+    u = t²/4 whose truncation error is below 1e-19: no sqrt, sin or cos in the
+    common case. They are summed in Estrin's order, a tree of pairs: in the
+    running product's loop a Horner chain's latency would hold up the product.
     """
     t2 = x * x + y * y + z * z
     if t2 < 0.25:
         u = 0.25 * t2
-        c = 1.0 - u * (C2 - u * (C4 - u * (C6 - u * (C8 - u * (C10 - u * (C12 - u * C14))))))
-        k = 0.5 * (1.0 - u * (S3 - u * (S5 - u * (S7 - u * (S9 - u * (S11 - u * S13))))))
+        u2 = u * u
+        u4 = u2 * u2
+        c = ((1.0 - u * C2) + u2 * (C4 - u * C6)) + u4 * ((C8 - u * C10) + u2 * (C12 - u * C14))
+        k = 0.5 * (((1.0 - u * S3) + u2 * (S5 - u * S7)) + u4 * ((S9 - u * S11) + u2 * S13))
         return c, k * x, k * y, k * z
     t = math.sqrt(t2)
     k = math.sin(0.5 * t) / t
     return math.cos(0.5 * t), k * x, k * y, k * z
-
-
-@jit
-def exp_increments(rotvec: FloatArray, n: int, out: FloatArray) -> None:
-    """E_k = exp(θ_k) of rows ``0 .. n − 1`` of ``rotvec`` ``(B, 3)`` into ``out`` ``(B, 4)``."""
-    for j in range(n):
-        out[j, 0], out[j, 1], out[j, 2], out[j, 3] = qexp(rotvec[j, 0], rotvec[j, 1], rotvec[j, 2])
-
-
-@jit
-def forward_increments(rotvec: FloatArray, n: int, out: FloatArray) -> None:
-    """Forward Euler, q + h·½ q ⊗ (0, ω): E_k = (1, θ_k/2) from the zero-order hold's θ_k = h·ω_k."""
-    for j in range(n):
-        out[j, 0], out[j, 1], out[j, 2], out[j, 3] = 1.0, 0.5 * rotvec[j, 0], 0.5 * rotvec[j, 1], 0.5 * rotvec[j, 2]
 
 
 @inline
@@ -78,76 +68,81 @@ def _pmul(ax: float, ay: float, az: float, bx: float, by: float, bz: float, fram
     return qmul(0.0, bx, by, bz, 0.0, ax, ay, az)
 
 
-@jit
-def rk4_increments(t_ns: IntArray, k0: int, rates: FloatArray, n: int, frame: int, out: FloatArray) -> None:
-    """The classic RK4 step of q̇ = q ⊗ Ω(t), Ω = ½(0, ω), as one quaternion E_k.
+@inline
+def rk4_increment(h: float, rates: FloatArray, j: int, frame: int) -> tuple[float, float, float, float]:
+    """The classic RK4 step of q̇ = q ⊗ Ω(t), Ω = ½(0, ω), over one interval of h s as one quaternion E.
 
     With A, M, B the half rates at the start, middle and end of the interval
-    and m² = ‖M‖² (so M ⊗ M = −m²), the four stages sum to
+    (row j of ``rates`` ``(B, 9)``) and m² = ‖M‖² (so M ⊗ M = −m²), the four
+    stages sum to
     E = 1 + h/6·[(A + B)(1 − h²m²/2) + 4M + h(AM + MB) − h·m² − h³m²/4·AB];
     for world rates every product is reversed.
-
-    Args:
-        t_ns: ``(N,)`` ns, the interval of row j is [t_{k0+j}, t_{k0+j+1}].
-        k0: the block's first interval.
-        rates: ``(B, 9)`` ω − b at the start, middle and end of each interval.
-        n: rows to fill.
-        frame: BODY or WORLD.
-        out: ``(B, 4)`` the increments.
     """
-    for j in range(n):
-        h = (t_ns[k0 + j + 1] - t_ns[k0 + j]) * 1e-9
-        ax, ay, az = 0.5 * rates[j, 0], 0.5 * rates[j, 1], 0.5 * rates[j, 2]
-        mx, my, mz = 0.5 * rates[j, 3], 0.5 * rates[j, 4], 0.5 * rates[j, 5]
-        bx, by, bz = 0.5 * rates[j, 6], 0.5 * rates[j, 7], 0.5 * rates[j, 8]
-        m2 = mx * mx + my * my + mz * mz
-        amw, amx, amy, amz = _pmul(ax, ay, az, mx, my, mz, frame)
-        mbw, mbx, mby, mbz = _pmul(mx, my, mz, bx, by, bz, frame)
-        abw, abx, aby, abz = _pmul(ax, ay, az, bx, by, bz, frame)
-        f = 1.0 - 0.5 * h * h * m2
-        g = 0.25 * h * h * h * m2
-        h6 = h / 6.0
-        out[j, 0] = 1.0 + h6 * (h * (amw + mbw) - h * m2 - g * abw)
-        out[j, 1] = h6 * (f * (ax + bx) + 4.0 * mx + h * (amx + mbx) - g * abx)
-        out[j, 2] = h6 * (f * (ay + by) + 4.0 * my + h * (amy + mby) - g * aby)
-        out[j, 3] = h6 * (f * (az + bz) + 4.0 * mz + h * (amz + mbz) - g * abz)
+    ax, ay, az = 0.5 * rates[j, 0], 0.5 * rates[j, 1], 0.5 * rates[j, 2]
+    mx, my, mz = 0.5 * rates[j, 3], 0.5 * rates[j, 4], 0.5 * rates[j, 5]
+    bx, by, bz = 0.5 * rates[j, 6], 0.5 * rates[j, 7], 0.5 * rates[j, 8]
+    m2 = mx * mx + my * my + mz * mz
+    amw, amx, amy, amz = _pmul(ax, ay, az, mx, my, mz, frame)
+    mbw, mbx, mby, mbz = _pmul(mx, my, mz, bx, by, bz, frame)
+    abw, abx, aby, abz = _pmul(ax, ay, az, bx, by, bz, frame)
+    f = 1.0 - 0.5 * h * h * m2
+    g = 0.25 * h * h * h * m2
+    h6 = h / 6.0
+    return (
+        1.0 + h6 * (h * (amw + mbw) - h * m2 - g * abw),
+        h6 * (f * (ax + bx) + 4.0 * mx + h * (amx + mbx) - g * abx),
+        h6 * (f * (ay + by) + 4.0 * my + h * (amy + mby) - g * aby),
+        h6 * (f * (az + bz) + 4.0 * mz + h * (amz + mbz) - g * abz),
+    )
 
 
 @inline
-def _step(
-    q: tuple[float, float, float, float], inc: FloatArray, j: int, frame: int, k: int, out_norm_err: FloatArray
-) -> tuple[float, float, float, float, float]:
-    """The product q ⊗ E_j (body) or E_j ⊗ q (world), its ‖·‖ − 1 written at row k; with its squared norm."""
+def _advance(
+    q: tuple[float, float, float, float], e: tuple[float, float, float, float], frame: int, every: int, left: int,
+    k: int, out_q: FloatArray, out_norm_err: FloatArray,
+) -> tuple[tuple[float, float, float, float], int]:  # fmt: skip
+    """One step of the running product: q ⊗ E (body) or E ⊗ q (world) written at row k, with ‖·‖ − 1.
+
+    The re-normalisation divides by ‖q‖·‖E‖, which equals ‖q ⊗ E‖ but is
+    known before the product is: the square root is off the critical path,
+    which is one product and one scaling a step. Returns (the state, the countdown).
+    """
     qw, qx, qy, qz = q
+    ew, ex, ey, ez = e
+    n2q = norm2(qw, qx, qy, qz) * norm2(ew, ex, ey, ez)
     if frame == BODY:
-        qw, qx, qy, qz = qmul(qw, qx, qy, qz, inc[j, 0], inc[j, 1], inc[j, 2], inc[j, 3])
+        pw, px, py, pz = qmul(qw, qx, qy, qz, ew, ex, ey, ez)
     else:
-        qw, qx, qy, qz = qmul(inc[j, 0], inc[j, 1], inc[j, 2], inc[j, 3], qw, qx, qy, qz)
-    n2 = qw * qw + qx * qx + qy * qy + qz * qz
-    out_norm_err[k] = math.sqrt(n2) - 1.0
-    return qw, qx, qy, qz, n2
+        pw, px, py, pz = qmul(ew, ex, ey, ez, qw, qx, qy, qz)
+    out_norm_err[k] = math.sqrt(norm2(pw, px, py, pz)) - 1.0
+    left -= 1
+    if left == 0:
+        left = every
+        f = inv_sqrt(n2q)
+        pw, px, py, pz = pw * f, px * f, py * f, pz * f
+    out_q[k, 0], out_q[k, 1], out_q[k, 2], out_q[k, 3] = pw, px, py, pz
+    return (pw, px, py, pz), left
 
 
 @jit
-def chain(
-    inc: FloatArray, n: int, frame: int, every: int, left: int, state: FloatArray, k0: int,
+def chain_rotvec(
+    rotvec: FloatArray, n: int, exact: bool, frame: int, every: int, left: int, state: FloatArray, k0: int,
     out_q: FloatArray, out_norm_err: FloatArray,
 ) -> int:  # fmt: skip
-    """The running product over one block: q ← q ⊗ E_j (body) or E_j ⊗ q (world), j < n.
+    """The running product over one block of rotation vectors ``(B, 3)``: q ← q ⊗ E_j (body) or E_j ⊗ q (world).
 
-    One product is bound by the latency of a multiply. Four partial products
-    of a block interleaved in one loop and joined by one multiply per sample
-    measured 1.6 times as fast here, but took 2.6 s more CPU to compile: about
-    6 ns a sample against seconds on every first run, so the product stays one.
+    E_j is exp(θ_j) when ``exact``, else forward Euler's (1, θ_j/2) from the
+    zero-order hold's θ_j = h·ω_j (q + h·½ q ⊗ (0, ω)). Each increment is made
+    in the loop that multiplies it in: it depends on the input alone, so the
+    processor computes it while the product waits on its multiplies.
 
     Args:
-        inc: ``(B, 4)`` the block's increments.
-        n: increments to apply.
+        n: intervals to apply.
         frame: BODY or WORLD.
         every: re-normalise after every ``every``-th step; 0 never.
         left: steps until the next re-normalisation (a countdown: no division in the loop).
         state: ``(4,)`` q before the block, replaced by q after it.
-        k0: the output row of the state before the block; rows k0 + 1 .. k0 + n are written.
+        k0: the block's first interval, the output row of the state before it; rows k0 + 1 .. k0 + n are written.
         out_q: ``(N, 4)`` the states.
         out_norm_err: ``(N,)`` ‖q‖ − 1 before re-normalisation.
 
@@ -156,17 +151,30 @@ def chain(
     """
     q = (state[0], state[1], state[2], state[3])
     for j in range(n):
-        k = k0 + j + 1
-        qw, qx, qy, qz, n2 = _step(q, inc, j, frame, k, out_norm_err)
-        left -= 1
-        if left == 0:
-            left = every
-            f = inv_sqrt(n2)
-            qw, qx, qy, qz = qw * f, qx * f, qy * f, qz * f
-        out_q[k, 0], out_q[k, 1], out_q[k, 2], out_q[k, 3] = qw, qx, qy, qz
-        q = (qw, qx, qy, qz)
+        x, y, z = rotvec[j, 0], rotvec[j, 1], rotvec[j, 2]
+        e = qexp(x, y, z) if exact else (1.0, 0.5 * x, 0.5 * y, 0.5 * z)
+        q, left = _advance(q, e, frame, every, left, k0 + j + 1, out_q, out_norm_err)
     state[0], state[1], state[2], state[3] = q
     return left
 
 
-__all__ = ["chain", "exp_increments", "forward_increments", "qexp", "rk4_increments"]
+@jit
+def chain_rk4(
+    t_ns: IntArray, rates: FloatArray, n: int, frame: int, every: int, left: int, state: FloatArray, k0: int,
+    out_q: FloatArray, out_norm_err: FloatArray,
+) -> int:  # fmt: skip
+    """The running product over one block of RK4 steps (:func:`rk4_increment`), from stage rates ``(B, 9)``.
+
+    ``t_ns`` ``(N,)``: the interval of row j is [t_{k0+j}, t_{k0+j+1}]; the other arguments as
+    :func:`chain_rotvec`'s.
+    """
+    q = (state[0], state[1], state[2], state[3])
+    for j in range(n):
+        h = (t_ns[k0 + j + 1] - t_ns[k0 + j]) * 1e-9
+        e = rk4_increment(h, rates, j, frame)
+        q, left = _advance(q, e, frame, every, left, k0 + j + 1, out_q, out_norm_err)
+    state[0], state[1], state[2], state[3] = q
+    return left
+
+
+__all__ = ["chain_rk4", "chain_rotvec", "qexp", "rk4_increment"]
