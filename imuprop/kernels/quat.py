@@ -137,7 +137,9 @@ def chain_rotvec(
     processor computes it while the product waits on its multiplies.
 
     Args:
+        rotvec: ``(B, 3)`` the block's rotation vectors θ_j (rad).
         n: intervals to apply.
+        exact: the exponential (``exp``); else forward Euler.
         frame: BODY or WORLD.
         every: re-normalise after every ``every``-th step; 0 never.
         left: steps until the next re-normalisation (a countdown: no division in the loop).
