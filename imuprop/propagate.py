@@ -34,19 +34,16 @@ class Plan:
     method: Method
     solver: Solver
     omega_kernel: Any  # ω model → rotation vectors (exp, forward) or stage rates (rk4)
-    increments: Any  # rotation vectors or rates → quaternion / matrix steps; None for Euler
-    step: Any  # the running product, or the Euler stepper
-    finish: Any  # the matrix states' outputs; None otherwise
+    step: Any  # the running product with its increments (quat, matrix), or the Euler stepper
     start: Any  # writes row 0 of the Euler outputs; None otherwise
-    width: tuple[int, ...]  # shape of one row of the ω kernel's block
-    inc_shape: tuple[int, ...]  # shape of one row of the increments' block
+    width: int  # numbers in one row of the ω kernel's block
 
     @property
     def kernels(self) -> tuple[Any, ...]:
         """Every compiled function the run calls."""
         from imuprop import kernels
 
-        own = (self.omega_kernel, self.increments, self.step, self.finish, self.start)
+        own = (self.omega_kernel, self.step, self.start)
         return (*(k for k in own if k is not None), kernels.screen_block)
 
 
@@ -65,18 +62,11 @@ def plan(method: Method, solver: Solver, omega: OmegaModel) -> Plan:
     rates = {OmegaModel.ZOH: om.rates_zoh, OmegaModel.LINEAR: om.rates_linear, OmegaModel.CUBIC: om.rates_cubic}
     if method is Method.EULER:
         step = euler.rk4 if solver is Solver.RK4 else euler.forward
-        return Plan(method, solver, rates[omega], None, step, None, euler.start, (9,), ())
-    if method is Method.QUAT:
-        if solver is Solver.RK4:
-            return Plan(method, solver, rates[omega], None, quat.chain_rk4, None, None, (9,), ())
-        return Plan(method, solver, rotvec[omega], None, quat.chain_rotvec, None, None, (3,), ())
-    mod: Any = matrix
-    inc_shape = (3, 3)
-    finish = matrix.outputs
+        return Plan(method, solver, rates[omega], step, euler.start, 9)
+    mod: Any = quat if method is Method.QUAT else matrix
     if solver is Solver.RK4:
-        return Plan(method, solver, rates[omega], mod.rk4_increments, mod.chain, finish, None, (9,), inc_shape)
-    increments = mod.exp_increments if solver is Solver.EXP else mod.forward_increments
-    return Plan(method, solver, rotvec[omega], increments, mod.chain, finish, None, (3,), inc_shape)
+        return Plan(method, solver, rates[omega], mod.chain_rk4, None, 9)
+    return Plan(method, solver, rotvec[omega], mod.chain_rotvec, None, 3)
 
 
 @dataclass
@@ -107,7 +97,7 @@ def allocate(p: Plan, n: int, max_runs: int) -> Output:
     return out
 
 
-def _state(p: Plan, q0: FloatArray, e0: FloatArray, out: Output, states: FloatArray) -> FloatArray:
+def _state(p: Plan, q0: FloatArray, e0: FloatArray, out: Output) -> FloatArray:
     """The state before the first step, with row 0 of the outputs written."""
     if p.method is Method.QUAT:
         out.quat[0] = q0
@@ -115,9 +105,12 @@ def _state(p: Plan, q0: FloatArray, e0: FloatArray, out: Output, states: FloatAr
         out.norm_error[0] = float(np.sqrt(q0 @ q0)) - 1.0
         return q0.copy()
     if p.method is Method.MATRIX:
+        assert out.orth_error is not None
+        assert out.det_error is not None
         r = np.ascontiguousarray(so3.quat_to_matrix(q0))
-        states[0] = r
-        p.finish(states, 1, -1, out.quat, out.orth_error, out.det_error)
+        out.quat[0] = so3.matrix_to_quat(r)
+        out.orth_error[0] = float(np.linalg.norm(r.T @ r - np.eye(3)))
+        out.det_error[0] = float(np.linalg.det(r)) - 1.0
         return r
     state = np.empty(9)
     p.start(e0, state, out.euler, out.quat)
@@ -140,34 +133,21 @@ class Inputs:
     screen: float
 
 
-def _step_block(
-    p: Plan, x: Inputs, k0: int, k1: int, *, bufs: tuple[FloatArray, ...], state: Any, left: int, out: Output
-) -> tuple[bool, int]:
-    """Intervals [k0, k1): the ω kernel, the increments and the product. Returns (input ok, countdown)."""
-    omega_buf, inc_buf, states = bufs
+def _step_block(p: Plan, x: Inputs, k0: int, k1: int, *, buf: FloatArray, state: Any, left: int, out: Output
+                ) -> tuple[bool, int]:  # fmt: skip
+    """Intervals [k0, k1): the ω kernel, then the product or the stepper. Returns (input ok, countdown)."""
     n = k1 - k0
     sign = 1.0 if x.frame == 0 else -1.0
-    if not p.omega_kernel(x.t_ns, x.w, x.bias, sign, k0, k1, omega_buf):
+    if not p.omega_kernel(x.t_ns, x.w, x.bias, sign, k0, k1, buf):
         return False, left
     if p.method is Method.EULER:
-        p.step(x.t_ns, k0, omega_buf, n, x.frame, state, out.euler, out.quat, out.floored)
+        p.step(x.t_ns, k0, buf, n, x.frame, state, out.euler, out.quat, out.floored)
         return True, left
-    if p.method is Method.QUAT:
-        if p.solver is Solver.RK4:
-            left = p.step(x.t_ns, omega_buf, n, x.frame, x.every, left, state, k0, out.quat, out.norm_error)
-        else:
-            exact = p.solver is Solver.EXP
-            left = p.step(omega_buf, n, exact, x.frame, x.every, left, state, k0, out.quat, out.norm_error)
-        return True, int(left)
+    outs = (out.quat, out.norm_error) if p.method is Method.QUAT else (out.quat, out.orth_error, out.det_error)
     if p.solver is Solver.RK4:
-        p.increments(x.t_ns, k0, omega_buf, n, x.frame, inc_buf)
+        left = p.step(x.t_ns, buf, n, x.frame, x.every, left, state, k0, *outs)
     else:
-        p.increments(omega_buf, n, inc_buf)
-    if p.method is Method.QUAT:
-        left = p.step(inc_buf, n, x.frame, x.every, left, state, k0, out.quat, out.norm_error)
-    else:
-        left = p.step(inc_buf, n, x.frame, x.every, left, state, states)
-        p.finish(states, n, k0, out.quat, out.orth_error, out.det_error)
+        left = p.step(buf, n, p.solver is Solver.EXP, x.frame, x.every, left, state, k0, *outs)
     return True, int(left)
 
 
@@ -177,14 +157,13 @@ def _loop(p: Plan, x: Inputs, out: Output, progress: Progress | None) -> None:
 
     n = x.t_ns.size
     size = min(BLOCK, max(n - 1, 1))
-    inc = np.empty((size, *p.inc_shape)) if p.inc_shape else np.empty((0,))
-    bufs = (np.empty((size, *p.width)), inc, np.empty_like(inc) if p.finish is not None else inc)
-    state = _state(p, x.q0, x.e0, out, bufs[2])
+    buf = np.empty((size, p.width))
+    state = _state(p, x.q0, x.e0, out)
     in_run, n_runs = screen_block(out.quat, 0, 1, x.screen, False, 0, out.runs)
     left = x.every
     for k0 in range(0, n - 1, size):
         k1 = min(k0 + size, n - 1)
-        ok, left = _step_block(p, x, k0, k1, bufs=bufs, state=state, left=left, out=out)
+        ok, left = _step_block(p, x, k0, k1, buf=buf, state=state, left=left, out=out)
         if not ok:
             out.bad = _first_bad(x.t_ns, x.w, k0 + 1, k1 + 1)
             break

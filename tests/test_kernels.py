@@ -36,8 +36,7 @@ def test_quaternion_exponential(angle: float) -> None:
 @pytest.mark.parametrize("angle", ANGLES)
 def test_rodrigues_matches_scipy(angle: float) -> None:
     v = angle * np.array([0.48, -0.6, 0.64])
-    out = np.empty((3, 3))
-    km.rodrigues(v[0], v[1], v[2], out)
+    out = np.reshape(km.rodrigues(v[0], v[1], v[2]), (3, 3))
     np.testing.assert_allclose(out, Rotation.from_rotvec(v).as_matrix(), rtol=0, atol=1e-15)
 
 
@@ -47,11 +46,10 @@ def test_matrix_to_quaternion_and_back() -> None:
     # Include half turns about each axis, where the trace-based formula alone fails.
     mats = np.concatenate([mats, Rotation.from_rotvec(np.pi * np.eye(3)).as_matrix()])
     for m in mats:
-        q = np.array(km.matrix_to_quat(np.ascontiguousarray(m)))
+        q = np.array(km.matrix_to_quat(tuple(m.ravel())))
         assert q[0] >= 0.0
         assert so3.geodesic_angle(q, so3.matrix_to_quat(m)) < 1e-15
-        back = np.empty((3, 3))
-        km.quat_to_matrix(q[0], q[1], q[2], q[3], back)
+        back = np.reshape(km.quat_to_matrix(q[0], q[1], q[2], q[3]), (3, 3))
         np.testing.assert_allclose(back, m, atol=1e-15)
 
 
@@ -60,11 +58,11 @@ def test_orthonormalize_is_the_polar_factor(size: float) -> None:
     rng = np.random.default_rng(4)
     r = Rotation.random(random_state=5).as_matrix() + size * rng.normal(size=(3, 3))
     expected, _ = polar(r)
-    got = np.ascontiguousarray(r)
-    err = km.orth_error(got)
-    km.orthonormalize(got, np.empty((3, 3)), np.empty((3, 3)), err)
-    assert km.orth_error(got) < 1e-15
-    assert abs(km.det(got) - 1.0) < 1e-15
+    err = km.orth_error(tuple(r.ravel()))
+    flat = km.orthonormalize(tuple(r.ravel()), err, km.matrix_to_quat(tuple(r.ravel())))
+    assert km.orth_error(flat) < 1e-15
+    assert abs(km.det(flat) - 1.0) < 1e-15
+    got = np.reshape(flat, (3, 3))
     if err <= 0.5:  # beyond that the state is first projected through its quaternion
         np.testing.assert_allclose(got, expected, atol=1e-14)
 

@@ -2,8 +2,13 @@
 
 Ṙ = R·S(ω_b) = S(ω_i)·R is linear in R, so every solver's step is a
 multiplication by a matrix of ω alone: the Rodrigues exponential of θ_k;
-forward Euler I + S(θ_k); RK4 its stage polynomial (:func:`rk4_increments`).
-Only the product, with the outputs of each state, is sequential.
+forward Euler I + S(θ_k); RK4 its stage polynomial (:func:`rk4_increment`).
+Only the product is sequential; each increment is made, and each state's
+outputs written, in the product's loop.
+
+Every 3×3 matrix here is nine scalars, row by row (:data:`M9`): held in
+registers, where a small array would make each step wait on its own stores,
+and compiled as a few arithmetic expressions instead of loops over indices.
 """
 
 # ruff: noqa: PLR0917
@@ -11,8 +16,6 @@ Only the product, with the outputs of each state, is sequential.
 from __future__ import annotations
 
 import math
-
-import numpy as np
 
 from imuprop.kernels.common import (
     BODY,
@@ -36,305 +39,297 @@ from imuprop.kernels.common import (
     jit,
 )
 
+#: A 3×3 matrix as nine numbers, row by row.
+M9 = tuple[float, float, float, float, float, float, float, float, float]
+
 
 @inline
-def rodrigues(x: float, y: float, z: float, out: FloatArray) -> None:
-    """Exp(S(θ)) = I + A·S(θ) + B·(θθᵀ − ‖θ‖²·I), A = sin t / t, B = (1 − cos t)/t², into ``out`` (3, 3)."""
+def rodrigues(x: float, y: float, z: float) -> M9:
+    """Exp(S(θ)) = I + A·S(θ) + B·(θθᵀ − ‖θ‖²·I), A = sin t / t, B = (1 − cos t)/t², t = ‖θ‖."""
     t2 = x * x + y * y + z * z
     if t2 < 0.25:
-        # Horner polynomials in t², truncation error below 1e-20 (see quat.qexp).
-        a = 1.0 - t2 * (S3 - t2 * (S5 - t2 * (S7 - t2 * (S9 - t2 * (S11 - t2 * (S13 - t2 * S15))))))
-        b = 0.5 - t2 * (C4 - t2 * (C6 - t2 * (C8 - t2 * (C10 - t2 * (C12 - t2 * (C14 - t2 * C16))))))
+        # Polynomials in t², truncation error below 1e-20, in Estrin's order (see quat.qexp).
+        t4 = t2 * t2
+        t8 = t4 * t4
+        a = ((1.0 - t2 * S3) + t4 * (S5 - t2 * S7)) + t8 * ((S9 - t2 * S11) + t4 * (S13 - t2 * S15))
+        b = ((0.5 - t2 * C4) + t4 * (C6 - t2 * C8)) + t8 * ((C10 - t2 * C12) + t4 * (C14 - t2 * C16))
     else:
         t = math.sqrt(t2)
         a = math.sin(t) / t
         b = (1.0 - math.cos(t)) / t2
-    out[0, 0] = 1.0 + b * (x * x - t2)
-    out[0, 1] = -a * z + b * x * y
-    out[0, 2] = a * y + b * x * z
-    out[1, 0] = a * z + b * x * y
-    out[1, 1] = 1.0 + b * (y * y - t2)
-    out[1, 2] = -a * x + b * y * z
-    out[2, 0] = -a * y + b * x * z
-    out[2, 1] = a * x + b * y * z
-    out[2, 2] = 1.0 + b * (z * z - t2)
+    bx, by = b * x, b * y
+    return (
+        1.0 + b * (x * x - t2), bx * y - a * z, bx * z + a * y,
+        bx * y + a * z, 1.0 + b * (y * y - t2), by * z - a * x,
+        bx * z - a * y, by * z + a * x, 1.0 + b * (z * z - t2),
+    )  # fmt: skip
 
 
 @inline
-def _matmul(a: FloatArray, b: FloatArray, out: FloatArray) -> None:
-    for i in range(3):
-        a0, a1, a2 = a[i, 0], a[i, 1], a[i, 2]
-        for j in range(3):
-            out[i, j] = a0 * b[0, j] + a1 * b[1, j] + a2 * b[2, j]
+def forward_increment(x: float, y: float, z: float) -> M9:
+    """Forward Euler, R + h·R·S(ω): I + S(θ) from the zero-order hold's θ = h·ω."""
+    return 1.0, -z, y, z, 1.0, -x, -y, x, 1.0
 
 
 @inline
-def _copy(src: FloatArray, dst: FloatArray) -> None:
-    for i in range(3):
-        for j in range(3):
-            dst[i, j] = src[i, j]
+def _outer(mr: float, ur: float, pr: float, br: float, qc: float, mc: float, wc: float, vc: float) -> float:
+    """Entry (r, c) of m qᵀ + u mᵀ + p wᵀ − b vᵀ, from the r-th entries of m, u, p, b and the c-th of q, m, w, v."""
+    return (mr * qc + ur * mc) + (pr * wc - br * vc)
 
 
 @inline
-def orth_error(r: FloatArray) -> float:
-    """‖RᵀR − I‖_F."""
-    acc = 0.0
-    for i in range(3):
-        for j in range(3):
-            g = r[0, i] * r[0, j] + r[1, i] * r[1, j] + r[2, i] * r[2, j]
-            if i == j:
-                g -= 1.0
-            acc += g * g
-    return math.sqrt(acc)
+def rk4_increment(h: float, rates: FloatArray, j: int, sg: float) -> M9:
+    """The classic RK4 step of Ṙ = R·S(ω(t)) over one interval of h s as one matrix M (S(ω)·R: every product reversed).
 
-
-@inline
-def det(r: FloatArray) -> float:
-    """The determinant of a (3, 3) array."""
-    d: float = (
-        r[0, 0] * (r[1, 1] * r[2, 2] - r[1, 2] * r[2, 1])
-        - r[0, 1] * (r[1, 0] * r[2, 2] - r[1, 2] * r[2, 0])
-        + r[0, 2] * (r[1, 0] * r[2, 1] - r[1, 1] * r[2, 0])
+    With A, M, B = S(a), S(m), S(b) the rates at the start, middle and end of
+    the interval (row j of ``rates`` ``(B, 9)``), the stages sum to
+    M = I + h/6·[A + 4M + B + h(AM + M² + MB) + ½h²(AM² + M²B) + ¼h³·AM²B].
+    Products of skew matrices have closed forms, S(x)S(y) = y xᵀ − (x·y) I, so
+    AM² = (a×m) mᵀ − |m|² A, M²B = m (m×b)ᵀ − |m|² B and
+    AM²B = (a×m)(m×b)ᵀ − |m|² (b aᵀ − (a·b) I); gathered, M = d·I + h/6·[S(s) + m qᵀ + u mᵀ + p wᵀ − b vᵀ]
+    with s = a + 4m + b − ½h²|m|²(a + b), q = h(a + m) + ½h²(m×b), u = h·b + ½h²(a×m),
+    p = a×m, w = ¼h³(m×b), v = ¼h³|m|² a and d = 1 − h/6·[h(a·m + |m|² + m·b) − ¼h³|m|²(a·b)].
+    ``sg`` multiplies the rates: −1 gives the transpose of the world-rate increment (see :func:`chain_rotvec`).
+    """
+    a0, a1, a2 = sg * rates[j, 0], sg * rates[j, 1], sg * rates[j, 2]
+    m0, m1, m2 = sg * rates[j, 3], sg * rates[j, 4], sg * rates[j, 5]
+    b0, b1, b2 = sg * rates[j, 6], sg * rates[j, 7], sg * rates[j, 8]
+    p0, p1, p2 = a1 * m2 - a2 * m1, a2 * m0 - a0 * m2, a0 * m1 - a1 * m0
+    n0, n1, n2 = m1 * b2 - m2 * b1, m2 * b0 - m0 * b2, m0 * b1 - m1 * b0
+    mm = m0 * m0 + m1 * m1 + m2 * m2
+    h6, h2, h3 = h / 6.0, 0.5 * h * h, 0.25 * h * h * h
+    d = 1.0 - h6 * (h * ((a0 * m0 + a1 * m1 + a2 * m2) + mm + (m0 * b0 + m1 * b1 + m2 * b2))
+                    - h3 * mm * (a0 * b0 + a1 * b1 + a2 * b2))  # fmt: skip
+    g = h2 * mm
+    s0, s1, s2 = (
+        a0 + 4.0 * m0 + b0 - g * (a0 + b0),
+        a1 + 4.0 * m1 + b1 - g * (a1 + b1),
+        a2 + 4.0 * m2 + b2 - g * (a2 + b2),
     )
+    q0, q1, q2 = h * (a0 + m0) + h2 * n0, h * (a1 + m1) + h2 * n1, h * (a2 + m2) + h2 * n2
+    u0, u1, u2 = h * b0 + h2 * p0, h * b1 + h2 * p1, h * b2 + h2 * p2
+    w0, w1, w2 = h3 * n0, h3 * n1, h3 * n2
+    v0, v1, v2 = h3 * mm * a0, h3 * mm * a1, h3 * mm * a2
+    r00 = d + h6 * _outer(m0, u0, p0, b0, q0, m0, w0, v0)
+    r01 = h6 * (_outer(m0, u0, p0, b0, q1, m1, w1, v1) - s2)
+    r02 = h6 * (_outer(m0, u0, p0, b0, q2, m2, w2, v2) + s1)
+    r10 = h6 * (_outer(m1, u1, p1, b1, q0, m0, w0, v0) + s2)
+    r11 = d + h6 * _outer(m1, u1, p1, b1, q1, m1, w1, v1)
+    r12 = h6 * (_outer(m1, u1, p1, b1, q2, m2, w2, v2) - s0)
+    r20 = h6 * (_outer(m2, u2, p2, b2, q0, m0, w0, v0) - s1)
+    r21 = h6 * (_outer(m2, u2, p2, b2, q1, m1, w1, v1) + s0)
+    r22 = d + h6 * _outer(m2, u2, p2, b2, q2, m2, w2, v2)
+    return r00, r01, r02, r10, r11, r12, r20, r21, r22
+
+
+@inline
+def mul(a: M9, b: M9) -> M9:
+    """The product a·b."""
+    a00, a01, a02, a10, a11, a12, a20, a21, a22 = a
+    b00, b01, b02, b10, b11, b12, b20, b21, b22 = b
+    return (
+        a00 * b00 + a01 * b10 + a02 * b20, a00 * b01 + a01 * b11 + a02 * b21, a00 * b02 + a01 * b12 + a02 * b22,
+        a10 * b00 + a11 * b10 + a12 * b20, a10 * b01 + a11 * b11 + a12 * b21, a10 * b02 + a11 * b12 + a12 * b22,
+        a20 * b00 + a21 * b10 + a22 * b20, a20 * b01 + a21 * b11 + a22 * b21, a20 * b02 + a21 * b12 + a22 * b22,
+    )  # fmt: skip
+
+
+@inline
+def _gram(r: M9) -> tuple[float, float, float, float, float, float]:
+    """RᵀR − I as its diagonal and its entries (0, 1), (0, 2), (1, 2)."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = r
+    return (
+        r00 * r00 + r10 * r10 + r20 * r20 - 1.0,
+        r01 * r01 + r11 * r11 + r21 * r21 - 1.0,
+        r02 * r02 + r12 * r12 + r22 * r22 - 1.0,
+        r00 * r01 + r10 * r11 + r20 * r21,
+        r00 * r02 + r10 * r12 + r20 * r22,
+        r01 * r02 + r11 * r12 + r21 * r22,
+    )
+
+
+@inline
+def _gram_error(g: tuple[float, float, float, float, float, float]) -> float:
+    """‖RᵀR − I‖_F from :func:`_gram`."""
+    g00, g11, g22, g01, g02, g12 = g
+    return math.sqrt((g00 * g00 + g11 * g11 + g22 * g22) + 2.0 * (g01 * g01 + g02 * g02 + g12 * g12))
+
+
+@inline
+def orth_error(r: M9) -> float:
+    """‖RᵀR − I‖_F."""
+    return _gram_error(_gram(r))
+
+
+@inline
+def det(r: M9) -> float:
+    """The determinant."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = r
+    d: float = r00 * (r11 * r22 - r12 * r21) - r01 * (r10 * r22 - r12 * r20) + r02 * (r10 * r21 - r11 * r20)
     return d
 
 
 @inline
-def matrix_to_quat(r: FloatArray) -> tuple[float, float, float, float]:
+def matrix_to_quat(r: M9) -> tuple[float, float, float, float]:
     """Unit quaternion (w ≥ 0) of a (nearly) orthonormal R, Shepperd's branch choice."""
-    tr = r[0, 0] + r[1, 1] + r[2, 2]
-    if tr >= r[0, 0] and tr >= r[1, 1] and tr >= r[2, 2]:
-        w, x, y, z = 1.0 + tr, r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]
-    elif r[0, 0] >= r[1, 1] and r[0, 0] >= r[2, 2]:
-        w, x, y, z = r[2, 1] - r[1, 2], 1.0 + r[0, 0] - r[1, 1] - r[2, 2], r[0, 1] + r[1, 0], r[0, 2] + r[2, 0]
-    elif r[1, 1] >= r[2, 2]:
-        w, x, y, z = r[0, 2] - r[2, 0], r[0, 1] + r[1, 0], 1.0 - r[0, 0] + r[1, 1] - r[2, 2], r[1, 2] + r[2, 1]
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = r
+    tr = r00 + r11 + r22
+    if tr >= r00 and tr >= r11 and tr >= r22:
+        w, x, y, z = 1.0 + tr, r21 - r12, r02 - r20, r10 - r01
+    elif r00 >= r11 and r00 >= r22:
+        w, x, y, z = r21 - r12, 1.0 + r00 - r11 - r22, r01 + r10, r02 + r20
+    elif r11 >= r22:
+        w, x, y, z = r02 - r20, r01 + r10, 1.0 - r00 + r11 - r22, r12 + r21
     else:
-        w, x, y, z = r[1, 0] - r[0, 1], r[0, 2] + r[2, 0], r[1, 2] + r[2, 1], 1.0 - r[0, 0] - r[1, 1] + r[2, 2]
-    norm = math.sqrt(w * w + x * x + y * y + z * z)
+        w, x, y, z = r10 - r01, r02 + r20, r12 + r21, 1.0 - r00 - r11 + r22
+    f = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
     if w < 0.0:
-        norm = -norm
-    return w / norm, x / norm, y / norm, z / norm
+        f = -f
+    return w * f, x * f, y * f, z * f
 
 
 @inline
-def quat_to_matrix(w: float, x: float, y: float, z: float, out: FloatArray) -> None:
-    """R(q) of a unit wxyz quaternion into ``out`` (3, 3)."""
-    out[0, 0] = 1.0 - 2.0 * (y * y + z * z)
-    out[0, 1] = 2.0 * (x * y - w * z)
-    out[0, 2] = 2.0 * (x * z + w * y)
-    out[1, 0] = 2.0 * (x * y + w * z)
-    out[1, 1] = 1.0 - 2.0 * (x * x + z * z)
-    out[1, 2] = 2.0 * (y * z - w * x)
-    out[2, 0] = 2.0 * (x * z - w * y)
-    out[2, 1] = 2.0 * (y * z + w * x)
-    out[2, 2] = 1.0 - 2.0 * (x * x + y * y)
+def quat_to_matrix(w: float, x: float, y: float, z: float) -> M9:
+    """R(q) of a unit wxyz quaternion."""
+    return (
+        1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y),
+        2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x),
+        2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y),
+    )  # fmt: skip
 
 
-@jit
-def orthonormalize(r: FloatArray, tmp: FloatArray, tmp2: FloatArray, err: float) -> None:
-    """Replace R by its polar factor R·(RᵀR)^(−½) (Newton–Schulz: R ← ½·R·(3I − RᵀR)), in place.
+@inline
+def orthonormalize(r: M9, err: float, q: tuple[float, float, float, float]) -> M9:
+    """The polar factor R·(RᵀR)^(−½) of R (Newton–Schulz: R ← R·(3I − RᵀR)/2, six steps at most).
 
-    Newton–Schulz converges quadratically when ‖RᵀR − I‖ < 1; a state further
-    off is first projected through its quaternion.
+    ``err`` is ‖RᵀR − I‖_F and ``q`` :func:`matrix_to_quat` of R. Newton–Schulz
+    converges quadratically when ‖RᵀR − I‖ < 1; a state further off is first
+    projected through its quaternion.
     """
     if err > 0.5:
-        w, x, y, z = matrix_to_quat(r)
-        quat_to_matrix(w, x, y, z, r)
+        r = quat_to_matrix(q[0], q[1], q[2], q[3])
         err = orth_error(r)
-    for _ in range(6):
-        if err < 1e-15:
-            return
-        for i in range(3):
-            for j in range(3):
-                g = r[0, i] * r[0, j] + r[1, i] * r[1, j] + r[2, i] * r[2, j]
-                tmp[i, j] = (1.5 if i == j else 0.0) - 0.5 * g
-        _matmul(r, tmp, tmp2)
-        _copy(tmp2, r)
+    steps = 0
+    while err >= 1e-15 and steps < 6:
+        g00, g11, g22, g01, g02, g12 = _gram(r)
+        r = mul(r, (1.0 - 0.5 * g00, -0.5 * g01, -0.5 * g02, -0.5 * g01, 1.0 - 0.5 * g11, -0.5 * g12,
+                    -0.5 * g02, -0.5 * g12, 1.0 - 0.5 * g22))  # fmt: skip
         err = orth_error(r)
-
-
-@jit
-def exp_increments(rotvec: FloatArray, n: int, out: FloatArray) -> None:
-    """M_k = Exp(S(θ_k)) of rows ``0 .. n − 1`` of ``rotvec`` ``(B, 3)`` into ``out`` ``(B, 3, 3)``."""
-    for j in range(n):
-        rodrigues(rotvec[j, 0], rotvec[j, 1], rotvec[j, 2], out[j])
-
-
-@jit
-def forward_increments(rotvec: FloatArray, n: int, out: FloatArray) -> None:
-    """Forward Euler, R + h·R·S(ω): M_k = I + S(θ_k) from the zero-order hold's θ_k = h·ω_k."""
-    for j in range(n):
-        x, y, z = rotvec[j, 0], rotvec[j, 1], rotvec[j, 2]
-        out[j, 0, 0], out[j, 0, 1], out[j, 0, 2] = 1.0, -z, y
-        out[j, 1, 0], out[j, 1, 1], out[j, 1, 2] = z, 1.0, -x
-        out[j, 2, 0], out[j, 2, 1], out[j, 2, 2] = -y, x, 1.0
+        steps += 1
+    return r
 
 
 @inline
-def _skew_rc(x: float, y: float, z: float, r: int, c: int) -> float:
-    """Entry (r, c) of S((x, y, z))."""
-    if r == c:
-        return 0.0
-    if r == 0:
-        return -z if c == 1 else y
-    if r == 1:
-        return z if c == 0 else -x
-    return -y if c == 0 else x
+def _advance(
+    r: M9, m: M9, sg: float, every: int, left: int, k: int,
+    out_q: FloatArray, out_orth: FloatArray, out_det: FloatArray,
+) -> tuple[M9, int]:  # fmt: skip
+    """One step of the running product R·M, its outputs written at row k (``sg`` −1: R is the transposed state).
 
-
-@jit
-def rk4_increments(t_ns: IntArray, k0: int, rates: FloatArray, n: int, frame: int, out: FloatArray) -> None:
-    """The classic RK4 step of Ṙ = R·S(ω(t)) as one matrix M_k (S(ω)·R: every product reversed).
-
-    With A, M, B = S(ω) at the start, middle and end of the interval, the stages
-    sum to M_k = I + h/6·[A + 4M + B + h(AM + M² + MB) + ½h²(AM² + M²B) + ¼h³·AM²B].
-    Products of skew matrices have closed forms, S(x)S(y) = y xᵀ − (x·y) I, so
-    AM² = (a×m) mᵀ − |m|² A, M²B = m (m×b)ᵀ − |m|² B and
-    AM²B = (a×m)(m×b)ᵀ − |m|² (b aᵀ − (a·b) I). For world rates, the increment
-    with every product reversed is the transpose of the body one for −ω.
-    Arguments as :func:`imuprop.kernels.quat.rk4_increments`, ``out`` ``(B, 3, 3)``.
+    The outputs are of the state before re-orthonormalisation: ‖RᵀR − I‖_F and
+    det R are the transpose's, its quaternion the conjugate. Returns (the state, the countdown).
     """
-    sgn = 1.0 if frame == BODY else -1.0
-    a, m, b = np.empty(3), np.empty(3), np.empty(3)
-    am, mb = np.empty(3), np.empty(3)
-    for j in range(n):
-        h = (t_ns[k0 + j + 1] - t_ns[k0 + j]) * 1e-9
-        for i in range(3):
-            a[i], m[i], b[i] = sgn * rates[j, i], sgn * rates[j, 3 + i], sgn * rates[j, 6 + i]
-        am[0], am[1], am[2] = a[1] * m[2] - a[2] * m[1], a[2] * m[0] - a[0] * m[2], a[0] * m[1] - a[1] * m[0]
-        mb[0], mb[1], mb[2] = m[1] * b[2] - m[2] * b[1], m[2] * b[0] - m[0] * b[2], m[0] * b[1] - m[1] * b[0]
-        a_m = a[0] * m[0] + a[1] * m[1] + a[2] * m[2]
-        m_m = m[0] * m[0] + m[1] * m[1] + m[2] * m[2]
-        m_b = m[0] * b[0] + m[1] * b[1] + m[2] * b[2]
-        a_b = a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-        h6, h2, h3 = h / 6.0, 0.5 * h * h, 0.25 * h * h * h
-        sx, sy, sz = a[0] + 4.0 * m[0] + b[0], a[1] + 4.0 * m[1] + b[1], a[2] + 4.0 * m[2] + b[2]
-        for r in range(3):
-            for c in range(3):
-                d = 1.0 if r == c else 0.0
-                second = m[r] * a[c] + m[r] * m[c] + b[r] * m[c] - (a_m + m_m + m_b) * d
-                ska, skb = _skew_rc(a[0], a[1], a[2], r, c), _skew_rc(b[0], b[1], b[2], r, c)
-                third = am[r] * m[c] + m[r] * mb[c] - m_m * (ska + skb)
-                fourth = am[r] * mb[c] - m_m * (b[r] * a[c] - a_b * d)
-                v = d + h6 * (_skew_rc(sx, sy, sz, r, c) + h * second + h2 * third + h3 * fourth)
-                if frame == BODY:
-                    out[j, r, c] = v
-                else:
-                    out[j, c, r] = v
+    r = mul(r, m)
+    err = orth_error(r)
+    out_orth[k] = err
+    out_det[k] = det(r) - 1.0
+    q = matrix_to_quat(r)
+    out_q[k, 0], out_q[k, 1], out_q[k, 2], out_q[k, 3] = q[0], sg * q[1], sg * q[2], sg * q[3]
+    left -= 1
+    if left == 0:
+        left = every
+        r = orthonormalize(r, err, q)
+    return r, left
 
 
 @inline
-def _mul_right(
-    r: tuple[float, ...], inc: FloatArray, j: int
-) -> tuple[float, float, float, float, float, float, float, float, float]:
-    """R·M_j with R as nine numbers (row by row)."""
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = r
-    return (
-        r00 * inc[j, 0, 0] + r01 * inc[j, 1, 0] + r02 * inc[j, 2, 0],
-        r00 * inc[j, 0, 1] + r01 * inc[j, 1, 1] + r02 * inc[j, 2, 1],
-        r00 * inc[j, 0, 2] + r01 * inc[j, 1, 2] + r02 * inc[j, 2, 2],
-        r10 * inc[j, 0, 0] + r11 * inc[j, 1, 0] + r12 * inc[j, 2, 0],
-        r10 * inc[j, 0, 1] + r11 * inc[j, 1, 1] + r12 * inc[j, 2, 1],
-        r10 * inc[j, 0, 2] + r11 * inc[j, 1, 2] + r12 * inc[j, 2, 2],
-        r20 * inc[j, 0, 0] + r21 * inc[j, 1, 0] + r22 * inc[j, 2, 0],
-        r20 * inc[j, 0, 1] + r21 * inc[j, 1, 1] + r22 * inc[j, 2, 1],
-        r20 * inc[j, 0, 2] + r21 * inc[j, 1, 2] + r22 * inc[j, 2, 2],
-    )
+def _load(state: FloatArray, frame: int) -> M9:
+    """The (3, 3) state as nine numbers; transposed for world rates."""
+    if frame == BODY:
+        return (state[0, 0], state[0, 1], state[0, 2], state[1, 0], state[1, 1], state[1, 2],
+                state[2, 0], state[2, 1], state[2, 2])  # fmt: skip
+    return (state[0, 0], state[1, 0], state[2, 0], state[0, 1], state[1, 1], state[2, 1],
+            state[0, 2], state[1, 2], state[2, 2])  # fmt: skip
 
 
 @inline
-def _mul_left(
-    r: tuple[float, ...], inc: FloatArray, j: int
-) -> tuple[float, float, float, float, float, float, float, float, float]:
-    """M_j·R with R as nine numbers (row by row)."""
+def _store(r: M9, frame: int, state: FloatArray) -> None:
+    """:func:`_load` undone."""
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = r
-    return (
-        inc[j, 0, 0] * r00 + inc[j, 0, 1] * r10 + inc[j, 0, 2] * r20,
-        inc[j, 0, 0] * r01 + inc[j, 0, 1] * r11 + inc[j, 0, 2] * r21,
-        inc[j, 0, 0] * r02 + inc[j, 0, 1] * r12 + inc[j, 0, 2] * r22,
-        inc[j, 1, 0] * r00 + inc[j, 1, 1] * r10 + inc[j, 1, 2] * r20,
-        inc[j, 1, 0] * r01 + inc[j, 1, 1] * r11 + inc[j, 1, 2] * r21,
-        inc[j, 1, 0] * r02 + inc[j, 1, 1] * r12 + inc[j, 1, 2] * r22,
-        inc[j, 2, 0] * r00 + inc[j, 2, 1] * r10 + inc[j, 2, 2] * r20,
-        inc[j, 2, 0] * r01 + inc[j, 2, 1] * r11 + inc[j, 2, 2] * r21,
-        inc[j, 2, 0] * r02 + inc[j, 2, 1] * r12 + inc[j, 2, 2] * r22,
-    )
-
-
-@inline
-def _orth_error2(r: tuple[float, ...]) -> float:
-    """‖RᵀR − I‖_F² of R as nine numbers (row by row)."""
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = r
-    g00 = r00 * r00 + r10 * r10 + r20 * r20 - 1.0
-    g11 = r01 * r01 + r11 * r11 + r21 * r21 - 1.0
-    g22 = r02 * r02 + r12 * r12 + r22 * r22 - 1.0
-    g01 = r00 * r01 + r10 * r11 + r20 * r21
-    g02 = r00 * r02 + r10 * r12 + r20 * r22
-    g12 = r01 * r02 + r11 * r12 + r21 * r22
-    return g00 * g00 + g11 * g11 + g22 * g22 + 2.0 * (g01 * g01 + g02 * g02 + g12 * g12)
+    if frame != BODY:
+        r01, r02, r10, r12, r20, r21 = r10, r20, r01, r21, r02, r12
+    state[0, 0], state[0, 1], state[0, 2] = r00, r01, r02
+    state[1, 0], state[1, 1], state[1, 2] = r10, r11, r12
+    state[2, 0], state[2, 1], state[2, 2] = r20, r21, r22
 
 
 @jit
-def chain(inc: FloatArray, n: int, frame: int, every: int, left: int, r: FloatArray, states: FloatArray) -> int:
-    """The running product over one block: R ← R·M_j (body) or M_j·R (world), j < n.
+def chain_rotvec(
+    rotvec: FloatArray, n: int, exact: bool, frame: int, every: int, left: int, state: FloatArray, k0: int,
+    out_q: FloatArray, out_orth: FloatArray, out_det: FloatArray,
+) -> int:  # fmt: skip
+    """The running product over one block of rotation vectors: R ← R·M_j (body) or M_j·R (world).
 
-    The state is held in nine scalars: through an array, every step would wait
-    on its own stores.
+    M_j is the Rodrigues exponential of θ_j when ``exact``, else forward Euler's I + S(θ_j).
+    World rates are run as body rates on the transpose, Rᵀ ← Rᵀ·M_jᵀ, where
+    M_jᵀ is the increment of −θ_j: one product in the loop instead of two.
 
     Args:
-        inc: ``(B, 3, 3)`` the block's increments.
-        n: increments to apply.
+        rotvec: ``(B, 3)`` the block's rotation vectors θ_j (rad).
+        n: intervals to apply.
+        exact: the exponential (``exp``); else forward Euler.
         frame: BODY or WORLD.
         every: re-orthonormalise after every ``every``-th step; 0 never.
         left: steps until the next re-orthonormalisation.
-        r: ``(3, 3)`` R before the block, replaced by R after it.
-        states: ``(B, 3, 3)`` written with each R before re-orthonormalisation (for :func:`outputs`).
+        state: ``(3, 3)`` R before the block, replaced by R after it.
+        k0: the block's first interval, the output row of the state before it; rows k0 + 1 .. k0 + n are written.
+        out_q: ``(N, 4)`` the unit quaternion of each state.
+        out_orth: ``(N,)`` ‖RᵀR − I‖_F before re-orthonormalisation.
+        out_det: ``(N,)`` det R − 1 before re-orthonormalisation.
 
     Returns:
         The countdown after the block.
     """
-    tmp = np.empty((3, 3))
-    tmp2 = np.empty((3, 3))
-    x = (r[0, 0], r[0, 1], r[0, 2], r[1, 0], r[1, 1], r[1, 2], r[2, 0], r[2, 1], r[2, 2])
+    sg = 1.0 if frame == BODY else -1.0
+    r = _load(state, frame)
     for j in range(n):
-        x = _mul_right(x, inc, j) if frame == BODY else _mul_left(x, inc, j)
-        r00, r01, r02, r10, r11, r12, r20, r21, r22 = x
-        states[j, 0, 0], states[j, 0, 1], states[j, 0, 2] = r00, r01, r02
-        states[j, 1, 0], states[j, 1, 1], states[j, 1, 2] = r10, r11, r12
-        states[j, 2, 0], states[j, 2, 1], states[j, 2, 2] = r20, r21, r22
-        left -= 1
-        if left == 0:
-            left = every
-            if _orth_error2(x) >= 1e-30:  # else orthonormalize would return at once
-                _copy(states[j], r)
-                orthonormalize(r, tmp, tmp2, orth_error(r))
-                x = (r[0, 0], r[0, 1], r[0, 2], r[1, 0], r[1, 1], r[1, 2], r[2, 0], r[2, 1], r[2, 2])
-    r[0, 0], r[0, 1], r[0, 2], r[1, 0], r[1, 1], r[1, 2], r[2, 0], r[2, 1], r[2, 2] = x
+        x, y, z = sg * rotvec[j, 0], sg * rotvec[j, 1], sg * rotvec[j, 2]
+        m = rodrigues(x, y, z) if exact else forward_increment(x, y, z)
+        r, left = _advance(r, m, sg, every, left, k0 + j + 1, out_q, out_orth, out_det)
+    _store(r, frame, state)
     return left
 
 
 @jit
-def outputs(states: FloatArray, n: int, k0: int, out_q: FloatArray, out_orth: FloatArray, out_det: FloatArray) -> None:
-    """Rows k0 + 1 .. k0 + n: ‖RᵀR − I‖_F, det R − 1 and the unit quaternion of the states ``(B, 3, 3)``."""
+def chain_rk4(
+    t_ns: IntArray, rates: FloatArray, n: int, frame: int, every: int, left: int, state: FloatArray, k0: int,
+    out_q: FloatArray, out_orth: FloatArray, out_det: FloatArray,
+) -> int:  # fmt: skip
+    """The running product over one block of RK4 steps (:func:`rk4_increment`), from stage rates ``(B, 9)``.
+
+    ``t_ns`` ``(N,)``: the interval of row j is [t_{k0+j}, t_{k0+j+1}]; the other arguments as
+    :func:`chain_rotvec`'s.
+    """
+    sg = 1.0 if frame == BODY else -1.0
+    r = _load(state, frame)
     for j in range(n):
-        r = states[j]
-        k = k0 + j + 1
-        out_orth[k] = orth_error(r)
-        out_det[k] = det(r) - 1.0
-        out_q[k, 0], out_q[k, 1], out_q[k, 2], out_q[k, 3] = matrix_to_quat(r)
+        h = (t_ns[k0 + j + 1] - t_ns[k0 + j]) * 1e-9
+        r, left = _advance(r, rk4_increment(h, rates, j, sg), sg, every, left, k0 + j + 1, out_q, out_orth, out_det)
+    _store(r, frame, state)
+    return left
 
 
 __all__ = [
-    "chain",
+    "M9",
+    "chain_rk4",
+    "chain_rotvec",
     "det",
-    "exp_increments",
-    "forward_increments",
+    "forward_increment",
     "matrix_to_quat",
+    "mul",
     "orth_error",
     "orthonormalize",
-    "outputs",
     "quat_to_matrix",
-    "rk4_increments",
+    "rk4_increment",
     "rodrigues",
 ]
