@@ -1,4 +1,4 @@
-"""One run's kernels, block by block: the ω kernel, the increments, the running product, the screen.
+"""One run's kernels, block by block: the ω kernel, then the running product (or Euler stepper) that screens.
 
 A run compiles only the kernels its method, solver and ω model use
 (:func:`plan`), each small, so a first run compiles in seconds; it says so on a
@@ -41,10 +41,7 @@ class Plan:
     @property
     def kernels(self) -> tuple[Any, ...]:
         """Every compiled function the run calls."""
-        from imuprop import kernels
-
-        own = (self.omega_kernel, self.step, self.start)
-        return (*(k for k in own if k is not None), kernels.screen_block)
+        return tuple(k for k in (self.omega_kernel, self.step, self.start) if k is not None)
 
 
 def plan(method: Method, solver: Solver, omega: OmegaModel) -> Plan:
@@ -133,44 +130,51 @@ class Inputs:
     screen: float
 
 
-def _step_block(p: Plan, x: Inputs, k0: int, k1: int, *, buf: FloatArray, state: Any, left: int, out: Output
-                ) -> tuple[bool, int]:  # fmt: skip
+def _step_block(p: Plan, x: Inputs, k0: int, k1: int, *, buf: FloatArray, state: Any, left: int, out: Output,
+                track: IntArray) -> tuple[bool, int]:  # fmt: skip
     """Intervals [k0, k1): the ω kernel, then the product or the stepper. Returns (input ok, countdown)."""
     n = k1 - k0
     sign = 1.0 if x.frame == 0 else -1.0
     if not p.omega_kernel(x.t_ns, x.w, x.bias, sign, k0, k1, buf):
         return False, left
+    screen = (x.screen, track, out.runs)
     if p.method is Method.EULER:
-        p.step(x.t_ns, k0, buf, n, x.frame, state, out.euler, out.quat, out.floored)
+        p.step(x.t_ns, k0, buf, n, x.frame, state, out.euler, out.quat, out.floored, *screen)
         return True, left
     outs = (out.quat, out.norm_error) if p.method is Method.QUAT else (out.quat, out.orth_error, out.det_error)
     if p.solver is Solver.RK4:
-        left = p.step(x.t_ns, buf, n, x.frame, x.every, left, state, k0, *outs)
+        left = p.step(x.t_ns, buf, n, x.frame, x.every, left, state, k0, *outs, *screen)
     else:
-        left = p.step(buf, n, p.solver is Solver.EXP, x.frame, x.every, left, state, k0, *outs)
+        left = p.step(buf, n, p.solver is Solver.EXP, x.frame, x.every, left, state, k0, *outs, *screen)
     return True, int(left)
 
 
-def _loop(p: Plan, x: Inputs, out: Output, progress: Progress | None) -> None:
-    """Every block of the stream, the screen after each; stops at the first block with bad input."""
-    from imuprop.kernels import screen_block
+def _screen_start(q: FloatArray, screen: float, runs: IntArray) -> IntArray:
+    """The screen's ``track`` (in a run, runs recorded) after row 0, whose run it records; as the kernels screen."""
+    w, x, y, z = (float(v) for v in q)
+    near = abs(2.0 * (w * y - x * z)) > screen * (w * w + x * x + y * y + z * z)
+    if near and runs.shape[0] > 0:
+        runs[0] = 0
+    return np.array([int(near), int(near)], dtype=np.int64)
 
+
+def _loop(p: Plan, x: Inputs, out: Output, progress: Progress | None) -> None:
+    """Every block of the stream, screened as it is written; stops at the first block with bad input."""
     n = x.t_ns.size
     size = min(BLOCK, max(n - 1, 1))
     buf = np.empty((size, p.width))
     state = _state(p, x.q0, x.e0, out)
-    in_run, n_runs = screen_block(out.quat, 0, 1, x.screen, False, 0, out.runs)
+    track = _screen_start(out.quat[0], x.screen, out.runs)
     left = x.every
     for k0 in range(0, n - 1, size):
         k1 = min(k0 + size, n - 1)
-        ok, left = _step_block(p, x, k0, k1, buf=buf, state=state, left=left, out=out)
+        ok, left = _step_block(p, x, k0, k1, buf=buf, state=state, left=left, out=out, track=track)
         if not ok:
             out.bad = _first_bad(x.t_ns, x.w, k0 + 1, k1 + 1)
             break
-        in_run, n_runs = screen_block(out.quat, k0 + 1, k1 + 1, x.screen, in_run, n_runs, out.runs)
         if progress is not None:
             progress.advance(k1 - k0)
-    out.n_runs = int(n_runs)
+    out.n_runs = int(track[1])
 
 
 def _first_bad(t_ns: IntArray, w: FloatArray, k0: int, k1: int) -> int:

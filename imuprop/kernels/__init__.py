@@ -56,7 +56,6 @@ from imuprop.kernels.common import (  # noqa: E402
     SCREEN_OFF,
     WORLD,
     is_cached,
-    screen_block,
     sin_pitch,
 )
 
@@ -67,6 +66,5 @@ __all__ = [
     "SCREEN_OFF",
     "WORLD",
     "is_cached",
-    "screen_block",
     "sin_pitch",
 ]

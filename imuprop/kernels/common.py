@@ -1,4 +1,4 @@
-"""What every kernel shares: the decorators, constants, the quaternion product and the gimbal screen."""
+"""What every kernel shares: the decorators, constants, the quaternion product and the gimbal screen of a sample."""
 
 # Compiled kernels take their scalars and arrays positionally: numba dispatch is fastest that way.
 # ruff: noqa: PLR0917
@@ -107,46 +107,27 @@ def _quat_near(qw: float, qx: float, qy: float, qz: float, screen: float) -> boo
     return abs(2.0 * (qw * qy - qx * qz)) > screen * (qw * qw + qx * qx + qy * qy + qz * qz)
 
 
-@numba.njit(cache=True, fastmath=True, nogil=True)
-def _any_near(q: FloatArray, k0: int, k1: int, screen: float) -> bool:
-    """Whether any quaternion of samples [k0, k1) passes the screen: a vectorised first look.
-
-    Fast-math is sound here: the rates of the block were checked finite before,
-    and a state that overflowed has no pitch to flag either way; samples it
-    passes are screened again exactly by :func:`screen_block`.
-    """
-    top = -1.0
-    for k in range(k0, k1):
-        qw, qx, qy, qz = q[k, 0], q[k, 1], q[k, 2], q[k, 3]
-        v = abs(2.0 * (qw * qy - qx * qz)) - screen * (qw * qw + qx * qx + qy * qy + qz * qz)
-        top = v if v > top else top
-    return top > 0.0
-
-
-@jit
-def screen_block(
-    q: FloatArray, k0: int, k1: int, screen: float, in_run: bool, n_runs: int, runs: IntArray
+@inline
+def screen_sample(
+    q: tuple[float, float, float, float], k: int, screen: float, in_run: bool, n_runs: int, runs: IntArray
 ) -> tuple[bool, int]:
-    """Screen the quaternions of samples [k0, k1) for |sin pitch| > screen and record their runs.
+    """The gimbal screen of the state q written at sample k, |sin pitch| > screen, recorded into ``runs``.
+
+    Run in the loop that writes the state, where q is in registers and the
+    test is off the critical path.
 
     Args:
-        q: ``(N, 4)`` the run's output so far.
-        k0: first sample of the block.
-        k1: one past its last.
+        q: the state as wxyz (any norm).
+        k: its sample.
         screen: the threshold on |sin pitch|.
-        in_run: whether sample k0 − 1 passed the screen.
+        in_run: whether sample k − 1 passed the screen.
         n_runs: runs recorded so far.
         runs: ``(M, 2)`` first and last index of the first M runs.
 
     Returns:
-        (whether sample k1 − 1 passed, runs recorded so far).
+        (whether sample k passed, runs recorded so far).
     """
-    if not _any_near(q, k0, k1, screen):
-        return False, n_runs
-    for k in range(k0, k1):
-        near = _quat_near(q[k, 0], q[k, 1], q[k, 2], q[k, 3], screen)
-        in_run, n_runs = _track(near, k, in_run, n_runs, runs)
-    return in_run, n_runs
+    return _track(_quat_near(q[0], q[1], q[2], q[3], screen), k, in_run, n_runs, runs)
 
 
 @jit
@@ -170,6 +151,6 @@ __all__ = [
     "jit",
     "norm2",
     "qmul",
-    "screen_block",
+    "screen_sample",
     "sin_pitch",
 ]

@@ -35,6 +35,7 @@ from imuprop.kernels.common import (
     IntArray,
     inline,
     jit,
+    screen_sample,
 )
 
 
@@ -108,7 +109,8 @@ def outputs(
 @jit
 def rk4(
     t_ns: IntArray, k0: int, rates: FloatArray, n: int, frame: int, state: FloatArray,
-    out_e: FloatArray, out_q: FloatArray, out_floored: NDArray[np.uint8],
+    out_e: FloatArray, out_q: FloatArray, out_floored: NDArray[np.uint8], screen: float, track: IntArray,
+    runs: IntArray,
 ) -> None:  # fmt: skip
     """Classic RK4 over one block of intervals k0 .. k0 + n − 1.
 
@@ -123,9 +125,15 @@ def rk4(
         out_e: ``(N, 3)`` the unwrapped state.
         out_q: ``(N, 4)`` the state as a quaternion.
         out_floored: ``(N,)`` 1 where a stage of the step ending there hit |cos β| < COS_PITCH_FLOOR.
+        screen: the gimbal screen's threshold on |sin pitch| of the quaternion written
+            (:func:`~imuprop.kernels.common.screen_sample`).
+        track: ``(2,)`` whether the state before the block passed the screen, and the runs recorded so far;
+            replaced by those after it.
+        runs: ``(M, 2)`` first and last sample of the first M runs that passed.
     """
     a, b, g = state[0], state[1], state[2]
     sr, cr, sp, cp, sy, cy = state[3], state[4], state[5], state[6], state[7], state[8]
+    in_run, n_runs = track[0] != 0, track[1]
     for j in range(n):
         k = k0 + j
         h = (t_ns[k + 1] - t_ns[k]) * 1e-9
@@ -154,18 +162,23 @@ def rk4(
         g += h6 * (g1 + 2.0 * (g2 + g3) + g4)
         out_floored[k + 1] = 1 if (f1 or f2 or f3 or f4) else 0
         sr, cr, sp, cp, sy, cy = outputs(k + 1, a, b, g, out_e, out_q)
+        q = (out_q[k + 1, 0], out_q[k + 1, 1], out_q[k + 1, 2], out_q[k + 1, 3])
+        in_run, n_runs = screen_sample(q, k + 1, screen, in_run, n_runs, runs)
     state[0], state[1], state[2] = a, b, g
     state[3], state[4], state[5], state[6], state[7], state[8] = sr, cr, sp, cp, sy, cy
+    track[0], track[1] = in_run, n_runs
 
 
 @jit
 def forward(
     t_ns: IntArray, k0: int, rates: FloatArray, n: int, frame: int, state: FloatArray,
-    out_e: FloatArray, out_q: FloatArray, out_floored: NDArray[np.uint8],
+    out_e: FloatArray, out_q: FloatArray, out_floored: NDArray[np.uint8], screen: float, track: IntArray,
+    runs: IntArray,
 ) -> None:  # fmt: skip
     """Forward Euler over one block, from the rates at each interval's start; arguments as :func:`rk4`."""
     a, b, g = state[0], state[1], state[2]
     sr, cr, sp, cp, sy, cy = state[3], state[4], state[5], state[6], state[7], state[8]
+    in_run, n_runs = track[0] != 0, track[1]
     for j in range(n):
         k = k0 + j
         h = (t_ns[k + 1] - t_ns[k]) * 1e-9
@@ -175,8 +188,11 @@ def forward(
         a, b, g = a + h * da, b + h * db, g + h * dg
         out_floored[k + 1] = 1 if f1 else 0
         sr, cr, sp, cp, sy, cy = outputs(k + 1, a, b, g, out_e, out_q)
+        q = (out_q[k + 1, 0], out_q[k + 1, 1], out_q[k + 1, 2], out_q[k + 1, 3])
+        in_run, n_runs = screen_sample(q, k + 1, screen, in_run, n_runs, runs)
     state[0], state[1], state[2] = a, b, g
     state[3], state[4], state[5], state[6], state[7], state[8] = sr, cr, sp, cp, sy, cy
+    track[0], track[1] = in_run, n_runs
 
 
 @jit

@@ -37,6 +37,7 @@ from imuprop.kernels.common import (
     IntArray,
     inline,
     jit,
+    screen_sample,
 )
 
 #: A 3×3 matrix as nine numbers, row by row.
@@ -223,23 +224,25 @@ def orthonormalize(r: M9, err: float, q: tuple[float, float, float, float]) -> M
 def _advance(
     r: M9, m: M9, sg: float, every: int, left: int, k: int,
     out_q: FloatArray, out_orth: FloatArray, out_det: FloatArray,
-) -> tuple[M9, int]:  # fmt: skip
+) -> tuple[M9, int, tuple[float, float, float, float]]:  # fmt: skip
     """One step of the running product R·M, its outputs written at row k (``sg`` −1: R is the transposed state).
 
     The outputs are of the state before re-orthonormalisation: ‖RᵀR − I‖_F and
-    det R are the transpose's, its quaternion the conjugate. Returns (the state, the countdown).
+    det R are the transpose's, its quaternion the conjugate. Returns (the state,
+    the countdown, the quaternion written).
     """
     r = mul(r, m)
     err = orth_error(r)
     out_orth[k] = err
     out_det[k] = det(r) - 1.0
     q = matrix_to_quat(r)
-    out_q[k, 0], out_q[k, 1], out_q[k, 2], out_q[k, 3] = q[0], sg * q[1], sg * q[2], sg * q[3]
+    written = (q[0], sg * q[1], sg * q[2], sg * q[3])
+    out_q[k, 0], out_q[k, 1], out_q[k, 2], out_q[k, 3] = written
     left -= 1
     if left == 0:
         left = every
         r = orthonormalize(r, err, q)
-    return r, left
+    return r, left, written
 
 
 @inline
@@ -266,7 +269,8 @@ def _store(r: M9, frame: int, state: FloatArray) -> None:
 @jit
 def chain_rotvec(
     rotvec: FloatArray, n: int, exact: bool, frame: int, every: int, left: int, state: FloatArray, k0: int,
-    out_q: FloatArray, out_orth: FloatArray, out_det: FloatArray,
+    out_q: FloatArray, out_orth: FloatArray, out_det: FloatArray, screen: float, track: IntArray,
+    runs: IntArray,
 ) -> int:  # fmt: skip
     """The running product over one block of rotation vectors: R ← R·M_j (body) or M_j·R (world).
 
@@ -286,24 +290,32 @@ def chain_rotvec(
         out_q: ``(N, 4)`` the unit quaternion of each state.
         out_orth: ``(N,)`` ‖RᵀR − I‖_F before re-orthonormalisation.
         out_det: ``(N,)`` det R − 1 before re-orthonormalisation.
+        screen: the gimbal screen's threshold on |sin pitch| (:func:`~imuprop.kernels.common.screen_sample`).
+        track: ``(2,)`` whether the state before the block passed the screen, and the runs recorded so far;
+            replaced by those after it.
+        runs: ``(M, 2)`` first and last sample of the first M runs that passed.
 
     Returns:
         The countdown after the block.
     """
     sg = 1.0 if frame == BODY else -1.0
     r = _load(state, frame)
+    in_run, n_runs = track[0] != 0, track[1]
     for j in range(n):
         x, y, z = sg * rotvec[j, 0], sg * rotvec[j, 1], sg * rotvec[j, 2]
         m = rodrigues(x, y, z) if exact else forward_increment(x, y, z)
-        r, left = _advance(r, m, sg, every, left, k0 + j + 1, out_q, out_orth, out_det)
+        r, left, q = _advance(r, m, sg, every, left, k0 + j + 1, out_q, out_orth, out_det)
+        in_run, n_runs = screen_sample(q, k0 + j + 1, screen, in_run, n_runs, runs)
     _store(r, frame, state)
+    track[0], track[1] = in_run, n_runs
     return left
 
 
 @jit
 def chain_rk4(
     t_ns: IntArray, rates: FloatArray, n: int, frame: int, every: int, left: int, state: FloatArray, k0: int,
-    out_q: FloatArray, out_orth: FloatArray, out_det: FloatArray,
+    out_q: FloatArray, out_orth: FloatArray, out_det: FloatArray, screen: float, track: IntArray,
+    runs: IntArray,
 ) -> int:  # fmt: skip
     """The running product over one block of RK4 steps (:func:`rk4_increment`), from stage rates ``(B, 9)``.
 
@@ -312,10 +324,14 @@ def chain_rk4(
     """
     sg = 1.0 if frame == BODY else -1.0
     r = _load(state, frame)
+    in_run, n_runs = track[0] != 0, track[1]
     for j in range(n):
         h = (t_ns[k0 + j + 1] - t_ns[k0 + j]) * 1e-9
-        r, left = _advance(r, rk4_increment(h, rates, j, sg), sg, every, left, k0 + j + 1, out_q, out_orth, out_det)
+        m = rk4_increment(h, rates, j, sg)
+        r, left, q = _advance(r, m, sg, every, left, k0 + j + 1, out_q, out_orth, out_det)
+        in_run, n_runs = screen_sample(q, k0 + j + 1, screen, in_run, n_runs, runs)
     _store(r, frame, state)
+    track[0], track[1] = in_run, n_runs
     return left
 
 

@@ -259,20 +259,28 @@ def rotvec_linear(
 def rotvec_cubic(
     t_ns: IntArray, w: FloatArray, bias: FloatArray, sign: float, k0: int, k1: int, out: FloatArray
 ) -> bool:
-    """θ_k of the cubic through samples k−1..k+2 (Magnus at the Gauss points), linear where it is uneven."""
+    """θ_k of the cubic through samples k−1..k+2 (Magnus at the Gauss points), linear where it is uneven.
+
+    Both are the two-point Magnus formula: at the Gauss points with √3/12, or
+    at the interval's ends with 1/12 (ω linear between samples).
+    """
     b0, b1, b2 = bias[0], bias[1], bias[2]
     dt_min = np.int64(1)
     nonfinite = 0.0
     for k in range(k0, k1):
-        dt_min = min(dt_min, t_ns[k + 1] - t_ns[k])
+        dt = t_ns[k + 1] - t_ns[k]
+        dt_min = min(dt_min, dt)
         nonfinite += _nonfinite(w, k + 1)
-        j = k - k0
+        h = dt * 1e-9
         if _cubic_ok(t_ns, k):
-            h = (t_ns[k + 1] - t_ns[k]) * 1e-9
             ax, ay, az, bx, by, bz = _cubic_at(t_ns, w, k, 0.5 - _GAUSS, 0.5 + _GAUSS, b0, b1, b2)
-            out[j, 0], out[j, 1], out[j, 2] = _magnus(h, sign * _MAGNUS * h * h, ax, ay, az, bx, by, bz)
+            c = _MAGNUS
         else:
-            out[j, 0], out[j, 1], out[j, 2] = _linear_rotvec(t_ns, w, k, sign, b0, b1, b2)
+            ax, ay, az = w[k, 0] - b0, w[k, 1] - b1, w[k, 2] - b2
+            bx, by, bz = w[k + 1, 0] - b0, w[k + 1, 1] - b1, w[k + 1, 2] - b2
+            c = 1.0 / 12.0
+        j = k - k0
+        out[j, 0], out[j, 1], out[j, 2] = _magnus(h, sign * c * h * h, ax, ay, az, bx, by, bz)
     return _block_ok(dt_min, nonfinite)
 
 
