@@ -91,19 +91,35 @@ def double_angle(s_half: float, c_half: float) -> tuple[float, float]:
 
 
 @inline
-def outputs(
-    k: int, a: float, b: float, g: float, out_e: FloatArray, out_q: FloatArray
-) -> tuple[float, float, float, float, float, float]:
-    """Write the state and its quaternion at sample k; returns the half-angle sines and cosines."""
+def _write(
+    k: int, a: float, b: float, g: float, half: tuple[float, float, float, float, float, float],
+    out_e: FloatArray, out_q: FloatArray,
+) -> tuple[float, float, float, float]:  # fmt: skip
+    """Write the state and its quaternion at sample k from the sines and cosines of its half angles; returns q."""
+    sr, cr, sp, cp, sy, cy = half
     out_e[k, 0], out_e[k, 1], out_e[k, 2] = a, b, g
-    cr, sr = math.cos(0.5 * a), math.sin(0.5 * a)
-    cp, sp = math.cos(0.5 * b), math.sin(0.5 * b)
-    cy, sy = math.cos(0.5 * g), math.sin(0.5 * g)
-    out_q[k, 0] = cy * cp * cr + sy * sp * sr
-    out_q[k, 1] = cy * cp * sr - sy * sp * cr
-    out_q[k, 2] = cy * sp * cr + sy * cp * sr
-    out_q[k, 3] = sy * cp * cr - cy * sp * sr
-    return sr, cr, sp, cp, sy, cy
+    q = (
+        cy * cp * cr + sy * sp * sr,
+        cy * cp * sr - sy * sp * cr,
+        cy * sp * cr + sy * cp * sr,
+        sy * cp * cr - cy * sp * sr,
+    )
+    out_q[k, 0], out_q[k, 1], out_q[k, 2], out_q[k, 3] = q
+    return q
+
+
+@inline
+def _halves(a: float, b: float, g: float) -> tuple[float, float, float, float, float, float]:
+    """(sin, cos) of a/2, b/2 and g/2 from libm.
+
+    They feed the next step's rates too, and the stepper is chaotic through
+    gimbal lock: values a few ulp off, from angle addition, change where it
+    goes after the singular step.
+    """
+    return (
+        math.sin(0.5 * a), math.cos(0.5 * a), math.sin(0.5 * b), math.cos(0.5 * b),
+        math.sin(0.5 * g), math.cos(0.5 * g),
+    )  # fmt: skip
 
 
 @jit
@@ -114,6 +130,9 @@ def rk4(
 ) -> None:  # fmt: skip
     """Classic RK4 over one block of intervals k0 .. k0 + n − 1.
 
+    Stages 2–4 are one loop: each moves the angles from the step's start by a
+    fraction of the step (h/2, h/2, h) along the stage before's rates.
+
     Args:
         t_ns: ``(N,)`` ns.
         k0: the block's first interval; rows k0 + 1 .. k0 + n of the outputs are written.
@@ -121,7 +140,7 @@ def rk4(
         n: intervals to step.
         frame: BODY (E_b) or WORLD (E_i).
         state: ``(9,)`` (roll, pitch, yaw) and the sines and cosines of their halves
-            (as :func:`outputs` returns them) before the block, replaced by those after it.
+            (sin, cos of roll/2, of pitch/2, of yaw/2) before the block, replaced by those after it.
         out_e: ``(N, 3)`` the unwrapped state.
         out_q: ``(N, 4)`` the state as a quaternion.
         out_floored: ``(N,)`` 1 where a stage of the step ending there hit |cos β| < COS_PITCH_FLOOR.
@@ -132,40 +151,38 @@ def rk4(
         runs: ``(M, 2)`` first and last sample of the first M runs that passed.
     """
     a, b, g = state[0], state[1], state[2]
-    sr, cr, sp, cp, sy, cy = state[3], state[4], state[5], state[6], state[7], state[8]
+    half = (state[3], state[4], state[5], state[6], state[7], state[8])
     in_run, n_runs = track[0] != 0, track[1]
     for j in range(n):
         k = k0 + j
         h = (t_ns[k + 1] - t_ns[k]) * 1e-9
+        sr, cr, sp, cp, sy, cy = half
         sb, cb = double_angle(sp, cp)
         # The other angle of the rate matrix: roll for body rates, yaw for world rates.
-        if frame == BODY:
-            o = a
-            so, co = double_angle(sr, cr)
-        else:
-            o = g
-            so, co = double_angle(sy, cy)
-        hh = 0.5 * h
-        a1, b1, g1, f1 = _euler_rate_sc(so, co, sb, cb, rates[j, 0], rates[j, 1], rates[j, 2], frame)
-        so2, co2 = sincos_step(so, co, o, hh * (a1 if frame == BODY else g1))
-        sb2, cb2 = sincos_step(sb, cb, b, hh * b1)
-        a2, b2, g2, f2 = _euler_rate_sc(so2, co2, sb2, cb2, rates[j, 3], rates[j, 4], rates[j, 5], frame)
-        so3, co3 = sincos_step(so, co, o, hh * (a2 if frame == BODY else g2))
-        sb3, cb3 = sincos_step(sb, cb, b, hh * b2)
-        a3, b3, g3, f3 = _euler_rate_sc(so3, co3, sb3, cb3, rates[j, 3], rates[j, 4], rates[j, 5], frame)
-        so4, co4 = sincos_step(so, co, o, h * (a3 if frame == BODY else g3))
-        sb4, cb4 = sincos_step(sb, cb, b, h * b3)
-        a4, b4, g4, f4 = _euler_rate_sc(so4, co4, sb4, cb4, rates[j, 6], rates[j, 7], rates[j, 8], frame)
+        o = a if frame == BODY else g
+        so, co = double_angle(sr, cr) if frame == BODY else double_angle(sy, cy)
+        a1, b1, g1, floored = _euler_rate_sc(so, co, sb, cb, rates[j, 0], rates[j, 1], rates[j, 2], frame)
+        da, db, dg = a1, b1, g1
+        ma, mb, mg = 0.0, 0.0, 0.0  # stages 2 + 3
+        for stage in range(3):
+            d = 0.5 * h if stage < 2 else h
+            c = 3 if stage < 2 else 6
+            so_s, co_s = sincos_step(so, co, o, d * (da if frame == BODY else dg))
+            sb_s, cb_s = sincos_step(sb, cb, b, d * db)
+            da, db, dg, f = _euler_rate_sc(so_s, co_s, sb_s, cb_s, rates[j, c], rates[j, c + 1], rates[j, c + 2], frame)
+            floored = floored or f
+            if stage < 2:
+                ma, mb, mg = ma + da, mb + db, mg + dg
         h6 = h / 6.0
-        a += h6 * (a1 + 2.0 * (a2 + a3) + a4)
-        b += h6 * (b1 + 2.0 * (b2 + b3) + b4)
-        g += h6 * (g1 + 2.0 * (g2 + g3) + g4)
-        out_floored[k + 1] = 1 if (f1 or f2 or f3 or f4) else 0
-        sr, cr, sp, cp, sy, cy = outputs(k + 1, a, b, g, out_e, out_q)
-        q = (out_q[k + 1, 0], out_q[k + 1, 1], out_q[k + 1, 2], out_q[k + 1, 3])
+        a += h6 * (a1 + 2.0 * ma + da)
+        b += h6 * (b1 + 2.0 * mb + db)
+        g += h6 * (g1 + 2.0 * mg + dg)
+        out_floored[k + 1] = 1 if floored else 0
+        half = _halves(a, b, g)
+        q = _write(k + 1, a, b, g, half, out_e, out_q)
         in_run, n_runs = screen_sample(q, k + 1, screen, in_run, n_runs, runs)
     state[0], state[1], state[2] = a, b, g
-    state[3], state[4], state[5], state[6], state[7], state[8] = sr, cr, sp, cp, sy, cy
+    state[3], state[4], state[5], state[6], state[7], state[8] = half
     track[0], track[1] = in_run, n_runs
 
 
@@ -177,29 +194,32 @@ def forward(
 ) -> None:  # fmt: skip
     """Forward Euler over one block, from the rates at each interval's start; arguments as :func:`rk4`."""
     a, b, g = state[0], state[1], state[2]
-    sr, cr, sp, cp, sy, cy = state[3], state[4], state[5], state[6], state[7], state[8]
+    half = (state[3], state[4], state[5], state[6], state[7], state[8])
     in_run, n_runs = track[0] != 0, track[1]
     for j in range(n):
         k = k0 + j
         h = (t_ns[k + 1] - t_ns[k]) * 1e-9
+        sr, cr, sp, cp, sy, cy = half
         sb, cb = double_angle(sp, cp)
         so, co = double_angle(sr, cr) if frame == BODY else double_angle(sy, cy)
         da, db, dg, f1 = _euler_rate_sc(so, co, sb, cb, rates[j, 0], rates[j, 1], rates[j, 2], frame)
         a, b, g = a + h * da, b + h * db, g + h * dg
         out_floored[k + 1] = 1 if f1 else 0
-        sr, cr, sp, cp, sy, cy = outputs(k + 1, a, b, g, out_e, out_q)
-        q = (out_q[k + 1, 0], out_q[k + 1, 1], out_q[k + 1, 2], out_q[k + 1, 3])
+        half = _halves(a, b, g)
+        q = _write(k + 1, a, b, g, half, out_e, out_q)
         in_run, n_runs = screen_sample(q, k + 1, screen, in_run, n_runs, runs)
     state[0], state[1], state[2] = a, b, g
-    state[3], state[4], state[5], state[6], state[7], state[8] = sr, cr, sp, cp, sy, cy
+    state[3], state[4], state[5], state[6], state[7], state[8] = half
     track[0], track[1] = in_run, n_runs
 
 
 @jit
 def start(e0: FloatArray, state: FloatArray, out_e: FloatArray, out_q: FloatArray) -> None:
     """Write row 0 of the outputs from ``e0`` ``(3,)`` and fill ``state`` ``(9,)`` for the first block."""
+    half = _halves(e0[0], e0[1], e0[2])
+    _write(0, e0[0], e0[1], e0[2], half, out_e, out_q)
     state[0], state[1], state[2] = e0[0], e0[1], e0[2]
-    state[3], state[4], state[5], state[6], state[7], state[8] = outputs(0, e0[0], e0[1], e0[2], out_e, out_q)
+    state[3], state[4], state[5], state[6], state[7], state[8] = half
 
 
-__all__ = ["double_angle", "euler_rate", "forward", "outputs", "rk4", "sincos_step", "start"]
+__all__ = ["double_angle", "euler_rate", "forward", "rk4", "sincos_step", "start"]
