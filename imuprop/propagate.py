@@ -1,4 +1,4 @@
-"""One run's kernels, block by block: the ω kernel, then the running product (or Euler stepper) that screens.
+"""One run's kernels, block by block: the ω kernel, the running product (or Euler stepper), the gimbal screen.
 
 A run compiles only the kernels its method, solver and ω model use
 (:func:`plan`), each small, so a first run compiles in seconds; it says so on a
@@ -131,50 +131,77 @@ class Inputs:
 
 
 def _step_block(p: Plan, x: Inputs, k0: int, k1: int, *, buf: FloatArray, state: Any, left: int, out: Output,
-                track: IntArray) -> tuple[bool, int]:  # fmt: skip
+                top: FloatArray) -> tuple[bool, int]:  # fmt: skip
     """Intervals [k0, k1): the ω kernel, then the product or the stepper. Returns (input ok, countdown)."""
     n = k1 - k0
     sign = 1.0 if x.frame == 0 else -1.0
     if not p.omega_kernel(x.t_ns, x.w, x.bias, sign, k0, k1, buf):
         return False, left
-    screen = (x.screen, track, out.runs)
     if p.method is Method.EULER:
-        p.step(x.t_ns, k0, buf, n, x.frame, state, out.euler, out.quat, out.floored, *screen)
+        p.step(x.t_ns, k0, buf, n, x.frame, state, out.euler, out.quat, out.floored, x.screen, top)
         return True, left
     outs = (out.quat, out.norm_error) if p.method is Method.QUAT else (out.quat, out.orth_error, out.det_error)
     if p.solver is Solver.RK4:
-        left = p.step(x.t_ns, buf, n, x.frame, x.every, left, state, k0, *outs, *screen)
+        left = p.step(x.t_ns, buf, n, x.frame, x.every, left, state, k0, *outs, x.screen, top)
     else:
-        left = p.step(buf, n, p.solver is Solver.EXP, x.frame, x.every, left, state, k0, *outs, *screen)
+        left = p.step(buf, n, p.solver is Solver.EXP, x.frame, x.every, left, state, k0, *outs, x.screen, top)
     return True, int(left)
 
 
-def _screen_start(q: FloatArray, screen: float, runs: IntArray) -> IntArray:
-    """The screen's ``track`` (in a run, runs recorded) after row 0, whose run it records; as the kernels screen."""
-    w, x, y, z = (float(v) for v in q)
-    near = abs(2.0 * (w * y - x * z)) > screen * (w * w + x * x + y * y + z * z)
-    if near and runs.shape[0] > 0:
-        runs[0] = 0
-    return np.array([int(near), int(near)], dtype=np.int64)
+def screen_rows(
+    quat: FloatArray, first: int, screen: float, *, in_run: bool, n_runs: int, runs: IntArray
+) -> tuple[bool, int]:
+    """Screen states ``(B, 4)``, samples first .. first + B − 1, for |sin pitch| > screen; record their runs.
+
+    The arithmetic is :func:`imuprop.kernels.common.screen_margin`'s, so a
+    block whose margin was positive has a sample that passes here. ``runs``
+    ``(M, 2)`` holds the first and last sample of the first M runs; ``n_runs``
+    counts every run, past M too. Returns (whether the last state passed, runs so far).
+    """
+    w, x, y, z = quat[:, 0], quat[:, 1], quat[:, 2], quat[:, 3]
+    near = np.abs(2.0 * (w * y - x * z)) > screen * (w * w + x * x + y * y + z * z)
+    idx = np.flatnonzero(near)
+    if idx.size == 0:
+        return False, n_runs
+    breaks = np.flatnonzero(np.diff(idx) != 1)
+    starts = first + idx[np.concatenate([[0], breaks + 1])]
+    ends = first + idx[np.concatenate([breaks, [idx.size - 1]])]
+    if in_run and idx[0] == 0:  # the run of the sample before goes on
+        if n_runs <= runs.shape[0]:
+            runs[n_runs - 1, 1] = ends[0]
+        starts, ends = starts[1:], ends[1:]
+    room = max(0, min(runs.shape[0] - n_runs, starts.size))
+    runs[n_runs : n_runs + room, 0] = starts[:room]
+    runs[n_runs : n_runs + room, 1] = ends[:room]
+    return bool(near[-1]), n_runs + int(starts.size)
 
 
 def _loop(p: Plan, x: Inputs, out: Output, progress: Progress | None) -> None:
-    """Every block of the stream, screened as it is written; stops at the first block with bad input."""
+    """Every block of the stream; a block whose states came near the screen is screened sample by sample.
+
+    Stops at the first block with bad input.
+    """
     n = x.t_ns.size
     size = min(BLOCK, max(n - 1, 1))
     buf = np.empty((size, p.width))
+    top = np.empty(1)
     state = _state(p, x.q0, x.e0, out)
-    track = _screen_start(out.quat[0], x.screen, out.runs)
+    in_run, n_runs = screen_rows(out.quat[:1], 0, x.screen, in_run=False, n_runs=0, runs=out.runs)
     left = x.every
     for k0 in range(0, n - 1, size):
         k1 = min(k0 + size, n - 1)
-        ok, left = _step_block(p, x, k0, k1, buf=buf, state=state, left=left, out=out, track=track)
+        ok, left = _step_block(p, x, k0, k1, buf=buf, state=state, left=left, out=out, top=top)
         if not ok:
             out.bad = _first_bad(x.t_ns, x.w, k0 + 1, k1 + 1)
             break
+        if top[0] > 0.0:
+            rows = out.quat[k0 + 1 : k1 + 1]
+            in_run, n_runs = screen_rows(rows, k0 + 1, x.screen, in_run=in_run, n_runs=n_runs, runs=out.runs)
+        else:
+            in_run = False
         if progress is not None:
             progress.advance(k1 - k0)
-    out.n_runs = int(track[1])
+    out.n_runs = n_runs
 
 
 def _first_bad(t_ns: IntArray, w: FloatArray, k0: int, k1: int) -> int:
@@ -210,4 +237,4 @@ def run(p: Plan, x: Inputs, out: Output, *, label: str, progress: bool = False) 
     return out
 
 
-__all__ = ["BLOCK", "Inputs", "Output", "Plan", "allocate", "plan", "run"]
+__all__ = ["BLOCK", "Inputs", "Output", "Plan", "allocate", "plan", "run", "screen_rows"]

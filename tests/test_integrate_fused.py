@@ -89,6 +89,28 @@ def test_screened_events_are_the_events_of_the_whole_run(method: str, monkeypatc
     assert again.events == traj.events
 
 
+@pytest.mark.parametrize("capacity", [0, 1, 3, 50])
+def test_screen_rows_block_by_block_records_the_runs_of_the_whole(capacity: int) -> None:
+    # Pitch ±90° at random samples, runs of 1..6 samples, some across block boundaries.
+    rng = np.random.default_rng(7)
+    near = np.zeros(400, dtype=bool)
+    for start in rng.choice(400, 25, replace=False):
+        near[start : start + rng.integers(1, 7)] = True
+    pitch = np.where(near, np.pi / 2, 0.3)
+    quat = so3.euler_zyx_to_quat(np.column_stack([np.zeros(400), pitch, np.zeros(400)]))
+    runs = np.full((capacity, 2), -1, dtype=np.int64)
+    in_run, n_runs = False, 0
+    for k0 in range(0, 400, 37):
+        rows = quat[k0 : k0 + 37]
+        in_run, n_runs = propagate.screen_rows(rows, k0, 0.99, in_run=in_run, n_runs=n_runs, runs=runs)
+        assert in_run == near[min(k0 + 36, 399)]
+    # Independently: the maximal runs of consecutive True.
+    edges = np.diff(np.concatenate([[0], near.astype(int), [0]]))
+    expected = np.column_stack([np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1])
+    assert n_runs == len(expected)
+    np.testing.assert_array_equal(runs[: min(capacity, n_runs)], expected[:capacity])
+
+
 @pytest.mark.parametrize("d", [0.0, 1e-9, -3e-4, 0.01, -0.05, 0.1249999, -0.125, 0.2, 1.5])
 def test_angle_addition_steps_match_libm(d: float) -> None:
     # The reference in extended precision: angle + d rounded to float64 would lose d's last digits at 250 rad.

@@ -87,47 +87,15 @@ def inv_sqrt(n2: float) -> float:
 
 
 @inline
-def _track(near: bool, k: int, in_run: bool, n_runs: int, runs: IntArray) -> tuple[bool, int]:
-    """Record sample k's screen result into ``runs`` (first, last index per run); counts runs past capacity."""
-    if near:
-        if not in_run:
-            if n_runs < runs.shape[0]:
-                runs[n_runs, 0] = k
-                runs[n_runs, 1] = k
-            return True, n_runs + 1
-        if n_runs <= runs.shape[0]:
-            runs[n_runs - 1, 1] = k
-        return True, n_runs
-    return False, n_runs
+def screen_margin(q: tuple[float, float, float, float], screen: float) -> float:
+    """|2(wy − xz)| − screen·‖q‖² of a wxyz state: positive where |sin pitch| > screen (the gimbal screen).
 
-
-@inline
-def _quat_near(qw: float, qx: float, qy: float, qz: float, screen: float) -> bool:
-    """|sin pitch| = |2(wy − xz)|/‖q‖² > screen, without the division."""
-    return abs(2.0 * (qw * qy - qx * qz)) > screen * (qw * qw + qx * qx + qy * qy + qz * qz)
-
-
-@inline
-def screen_sample(
-    q: tuple[float, float, float, float], k: int, screen: float, in_run: bool, n_runs: int, runs: IntArray
-) -> tuple[bool, int]:
-    """The gimbal screen of the state q written at sample k, |sin pitch| > screen, recorded into ``runs``.
-
-    Run in the loop that writes the state, where q is in registers and the
-    test is off the critical path.
-
-    Args:
-        q: the state as wxyz (any norm).
-        k: its sample.
-        screen: the threshold on |sin pitch|.
-        in_run: whether sample k − 1 passed the screen.
-        n_runs: runs recorded so far.
-        runs: ``(M, 2)`` first and last index of the first M runs.
-
-    Returns:
-        (whether sample k passed, runs recorded so far).
+    The kernels keep the largest over a block, in the loop that writes the
+    states; a block where it is positive is screened sample by sample
+    afterwards, by the same arithmetic (:func:`imuprop.propagate.screen_rows`).
     """
-    return _track(_quat_near(q[0], q[1], q[2], q[3], screen), k, in_run, n_runs, runs)
+    w, x, y, z = q
+    return abs(2.0 * (w * y - x * z)) - screen * (w * w + x * x + y * y + z * z)
 
 
 @jit
@@ -151,6 +119,6 @@ __all__ = [
     "jit",
     "norm2",
     "qmul",
-    "screen_sample",
+    "screen_margin",
     "sin_pitch",
 ]

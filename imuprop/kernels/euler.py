@@ -35,7 +35,7 @@ from imuprop.kernels.common import (
     IntArray,
     inline,
     jit,
-    screen_sample,
+    screen_margin,
 )
 
 
@@ -125,8 +125,7 @@ def _halves(a: float, b: float, g: float) -> tuple[float, float, float, float, f
 @jit
 def rk4(
     t_ns: IntArray, k0: int, rates: FloatArray, n: int, frame: int, state: FloatArray,
-    out_e: FloatArray, out_q: FloatArray, out_floored: NDArray[np.uint8], screen: float, track: IntArray,
-    runs: IntArray,
+    out_e: FloatArray, out_q: FloatArray, out_floored: NDArray[np.uint8], screen: float, top: FloatArray,
 ) -> None:  # fmt: skip
     """Classic RK4 over one block of intervals k0 .. k0 + n − 1.
 
@@ -145,14 +144,12 @@ def rk4(
         out_q: ``(N, 4)`` the state as a quaternion.
         out_floored: ``(N,)`` 1 where a stage of the step ending there hit |cos β| < COS_PITCH_FLOOR.
         screen: the gimbal screen's threshold on |sin pitch| of the quaternion written
-            (:func:`~imuprop.kernels.common.screen_sample`).
-        track: ``(2,)`` whether the state before the block passed the screen, and the runs recorded so far;
-            replaced by those after it.
-        runs: ``(M, 2)`` first and last sample of the first M runs that passed.
+            (:func:`~imuprop.kernels.common.screen_margin`).
+        top: ``(1,)`` written with the block's largest :func:`~imuprop.kernels.common.screen_margin`.
     """
     a, b, g = state[0], state[1], state[2]
     half = (state[3], state[4], state[5], state[6], state[7], state[8])
-    in_run, n_runs = track[0] != 0, track[1]
+    top_v = -1.0
     for j in range(n):
         k = k0 + j
         h = (t_ns[k + 1] - t_ns[k]) * 1e-9
@@ -180,22 +177,22 @@ def rk4(
         out_floored[k + 1] = 1 if floored else 0
         half = _halves(a, b, g)
         q = _write(k + 1, a, b, g, half, out_e, out_q)
-        in_run, n_runs = screen_sample(q, k + 1, screen, in_run, n_runs, runs)
+        v = screen_margin(q, screen)
+        top_v = v if v > top_v else top_v
     state[0], state[1], state[2] = a, b, g
     state[3], state[4], state[5], state[6], state[7], state[8] = half
-    track[0], track[1] = in_run, n_runs
+    top[0] = top_v
 
 
 @jit
 def forward(
     t_ns: IntArray, k0: int, rates: FloatArray, n: int, frame: int, state: FloatArray,
-    out_e: FloatArray, out_q: FloatArray, out_floored: NDArray[np.uint8], screen: float, track: IntArray,
-    runs: IntArray,
+    out_e: FloatArray, out_q: FloatArray, out_floored: NDArray[np.uint8], screen: float, top: FloatArray,
 ) -> None:  # fmt: skip
     """Forward Euler over one block, from the rates at each interval's start; arguments as :func:`rk4`."""
     a, b, g = state[0], state[1], state[2]
     half = (state[3], state[4], state[5], state[6], state[7], state[8])
-    in_run, n_runs = track[0] != 0, track[1]
+    top_v = -1.0
     for j in range(n):
         k = k0 + j
         h = (t_ns[k + 1] - t_ns[k]) * 1e-9
@@ -207,10 +204,11 @@ def forward(
         out_floored[k + 1] = 1 if f1 else 0
         half = _halves(a, b, g)
         q = _write(k + 1, a, b, g, half, out_e, out_q)
-        in_run, n_runs = screen_sample(q, k + 1, screen, in_run, n_runs, runs)
+        v = screen_margin(q, screen)
+        top_v = v if v > top_v else top_v
     state[0], state[1], state[2] = a, b, g
     state[3], state[4], state[5], state[6], state[7], state[8] = half
-    track[0], track[1] = in_run, n_runs
+    top[0] = top_v
 
 
 @jit

@@ -37,7 +37,7 @@ from imuprop.kernels.common import (
     IntArray,
     inline,
     jit,
-    screen_sample,
+    screen_margin,
 )
 
 #: A 3×3 matrix as nine numbers, row by row.
@@ -269,8 +269,7 @@ def _store(r: M9, frame: int, state: FloatArray) -> None:
 @jit
 def chain_rotvec(
     rotvec: FloatArray, n: int, exact: bool, frame: int, every: int, left: int, state: FloatArray, k0: int,
-    out_q: FloatArray, out_orth: FloatArray, out_det: FloatArray, screen: float, track: IntArray,
-    runs: IntArray,
+    out_q: FloatArray, out_orth: FloatArray, out_det: FloatArray, screen: float, top: FloatArray,
 ) -> int:  # fmt: skip
     """The running product over one block of rotation vectors: R ← R·M_j (body) or M_j·R (world).
 
@@ -290,32 +289,30 @@ def chain_rotvec(
         out_q: ``(N, 4)`` the unit quaternion of each state.
         out_orth: ``(N,)`` ‖RᵀR − I‖_F before re-orthonormalisation.
         out_det: ``(N,)`` det R − 1 before re-orthonormalisation.
-        screen: the gimbal screen's threshold on |sin pitch| (:func:`~imuprop.kernels.common.screen_sample`).
-        track: ``(2,)`` whether the state before the block passed the screen, and the runs recorded so far;
-            replaced by those after it.
-        runs: ``(M, 2)`` first and last sample of the first M runs that passed.
+        screen: the gimbal screen's threshold on |sin pitch| (:func:`~imuprop.kernels.common.screen_margin`).
+        top: ``(1,)`` written with the block's largest :func:`~imuprop.kernels.common.screen_margin`.
 
     Returns:
         The countdown after the block.
     """
     sg = 1.0 if frame == BODY else -1.0
     r = _load(state, frame)
-    in_run, n_runs = track[0] != 0, track[1]
+    top_v = -1.0
     for j in range(n):
         x, y, z = sg * rotvec[j, 0], sg * rotvec[j, 1], sg * rotvec[j, 2]
         m = rodrigues(x, y, z) if exact else forward_increment(x, y, z)
         r, left, q = _advance(r, m, sg, every, left, k0 + j + 1, out_q, out_orth, out_det)
-        in_run, n_runs = screen_sample(q, k0 + j + 1, screen, in_run, n_runs, runs)
+        v = screen_margin(q, screen)
+        top_v = v if v > top_v else top_v
     _store(r, frame, state)
-    track[0], track[1] = in_run, n_runs
+    top[0] = top_v
     return left
 
 
 @jit
 def chain_rk4(
     t_ns: IntArray, rates: FloatArray, n: int, frame: int, every: int, left: int, state: FloatArray, k0: int,
-    out_q: FloatArray, out_orth: FloatArray, out_det: FloatArray, screen: float, track: IntArray,
-    runs: IntArray,
+    out_q: FloatArray, out_orth: FloatArray, out_det: FloatArray, screen: float, top: FloatArray,
 ) -> int:  # fmt: skip
     """The running product over one block of RK4 steps (:func:`rk4_increment`), from stage rates ``(B, 9)``.
 
@@ -324,14 +321,15 @@ def chain_rk4(
     """
     sg = 1.0 if frame == BODY else -1.0
     r = _load(state, frame)
-    in_run, n_runs = track[0] != 0, track[1]
+    top_v = -1.0
     for j in range(n):
         h = (t_ns[k0 + j + 1] - t_ns[k0 + j]) * 1e-9
         m = rk4_increment(h, rates, j, sg)
         r, left, q = _advance(r, m, sg, every, left, k0 + j + 1, out_q, out_orth, out_det)
-        in_run, n_runs = screen_sample(q, k0 + j + 1, screen, in_run, n_runs, runs)
+        v = screen_margin(q, screen)
+        top_v = v if v > top_v else top_v
     _store(r, frame, state)
-    track[0], track[1] = in_run, n_runs
+    top[0] = top_v
     return left
 
 

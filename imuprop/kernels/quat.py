@@ -35,7 +35,7 @@ from imuprop.kernels.common import (
     jit,
     norm2,
     qmul,
-    screen_sample,
+    screen_margin,
 )
 
 
@@ -128,7 +128,7 @@ def _advance(
 @jit
 def chain_rotvec(
     rotvec: FloatArray, n: int, exact: bool, frame: int, every: int, left: int, state: FloatArray, k0: int,
-    out_q: FloatArray, out_norm_err: FloatArray, screen: float, track: IntArray, runs: IntArray,
+    out_q: FloatArray, out_norm_err: FloatArray, screen: float, top: FloatArray,
 ) -> int:  # fmt: skip
     """The running product over one block of rotation vectors ``(B, 3)``: q ← q ⊗ E_j (body) or E_j ⊗ q (world).
 
@@ -148,30 +148,29 @@ def chain_rotvec(
         k0: the block's first interval, the output row of the state before it; rows k0 + 1 .. k0 + n are written.
         out_q: ``(N, 4)`` the states.
         out_norm_err: ``(N,)`` ‖q‖ − 1 before re-normalisation.
-        screen: the gimbal screen's threshold on |sin pitch| (:func:`~imuprop.kernels.common.screen_sample`).
-        track: ``(2,)`` whether the state before the block passed the screen, and the runs recorded so far;
-            replaced by those after it.
-        runs: ``(M, 2)`` first and last sample of the first M runs that passed.
+        screen: the gimbal screen's threshold on |sin pitch| (:func:`~imuprop.kernels.common.screen_margin`).
+        top: ``(1,)`` written with the block's largest :func:`~imuprop.kernels.common.screen_margin`.
 
     Returns:
         The countdown after the block.
     """
     q = (state[0], state[1], state[2], state[3])
-    in_run, n_runs = track[0] != 0, track[1]
+    top_v = -1.0
     for j in range(n):
         x, y, z = rotvec[j, 0], rotvec[j, 1], rotvec[j, 2]
         e = qexp(x, y, z) if exact else (1.0, 0.5 * x, 0.5 * y, 0.5 * z)
         q, left = _advance(q, e, frame, every, left, k0 + j + 1, out_q, out_norm_err)
-        in_run, n_runs = screen_sample(q, k0 + j + 1, screen, in_run, n_runs, runs)
+        v = screen_margin(q, screen)
+        top_v = v if v > top_v else top_v
     state[0], state[1], state[2], state[3] = q
-    track[0], track[1] = in_run, n_runs
+    top[0] = top_v
     return left
 
 
 @jit
 def chain_rk4(
     t_ns: IntArray, rates: FloatArray, n: int, frame: int, every: int, left: int, state: FloatArray, k0: int,
-    out_q: FloatArray, out_norm_err: FloatArray, screen: float, track: IntArray, runs: IntArray,
+    out_q: FloatArray, out_norm_err: FloatArray, screen: float, top: FloatArray,
 ) -> int:  # fmt: skip
     """The running product over one block of RK4 steps (:func:`rk4_increment`), from stage rates ``(B, 9)``.
 
@@ -179,14 +178,15 @@ def chain_rk4(
     :func:`chain_rotvec`'s.
     """
     q = (state[0], state[1], state[2], state[3])
-    in_run, n_runs = track[0] != 0, track[1]
+    top_v = -1.0
     for j in range(n):
         h = (t_ns[k0 + j + 1] - t_ns[k0 + j]) * 1e-9
         e = rk4_increment(h, rates, j, frame)
         q, left = _advance(q, e, frame, every, left, k0 + j + 1, out_q, out_norm_err)
-        in_run, n_runs = screen_sample(q, k0 + j + 1, screen, in_run, n_runs, runs)
+        v = screen_margin(q, screen)
+        top_v = v if v > top_v else top_v
     state[0], state[1], state[2], state[3] = q
-    track[0], track[1] = in_run, n_runs
+    top[0] = top_v
     return left
 
 
