@@ -2,9 +2,10 @@
 
 q̇ = ½ q ⊗ (0, ω_b) is linear in q, so every solver's step is a right
 multiplication by a quaternion that depends on ω alone (a left one,
-E_k ⊗ q, for world rates): the exponential exp(θ_k); forward Euler
-1 + ½(0, θ_k); RK4 its stage polynomial (:func:`rk4_increment`). Only the
-product is sequential, and each increment is made in the product's loop.
+E_k ⊗ q, for world rates, run as a right one on the conjugate): the
+exponential exp(θ_k); forward Euler 1 + ½(0, θ_k); RK4 its stage polynomial
+(:func:`rk4_increment`). Only the product is sequential, and each increment
+is made in the product's loop.
 """
 
 # ruff: noqa: PLR0917
@@ -62,30 +63,21 @@ def qexp(x: float, y: float, z: float) -> tuple[float, float, float, float]:
 
 
 @inline
-def _pmul(ax: float, ay: float, az: float, bx: float, by: float, bz: float, frame: int) -> tuple[float, ...]:
-    """A ⊗ b of pure quaternions (0, a), (0, b) for body rates, b ⊗ a for world rates."""
-    if frame == BODY:
-        return qmul(0.0, ax, ay, az, 0.0, bx, by, bz)
-    return qmul(0.0, bx, by, bz, 0.0, ax, ay, az)
-
-
-@inline
-def rk4_increment(h: float, rates: FloatArray, j: int, frame: int) -> tuple[float, float, float, float]:
+def rk4_increment(h: float, rates: FloatArray, j: int, sg: float) -> tuple[float, float, float, float]:
     """The classic RK4 step of q̇ = q ⊗ Ω(t), Ω = ½(0, ω), over one interval of h s as one quaternion E.
 
     With A, M, B the half rates at the start, middle and end of the interval
-    (row j of ``rates`` ``(B, 9)``) and m² = ‖M‖² (so M ⊗ M = −m²), the four
-    stages sum to
-    E = 1 + h/6·[(A + B)(1 − h²m²/2) + 4M + h(AM + MB) − h·m² − h³m²/4·AB];
-    for world rates every product is reversed.
+    (row j of ``rates`` ``(B, 9)``, times ``sg``) and m² = ‖M‖² (so M ⊗ M = −m²),
+    the four stages sum to
+    E = 1 + h/6·[(A + B)(1 − h²m²/2) + 4M + h(AM + MB) − h·m² − h³m²/4·AB].
     """
-    ax, ay, az = 0.5 * rates[j, 0], 0.5 * rates[j, 1], 0.5 * rates[j, 2]
-    mx, my, mz = 0.5 * rates[j, 3], 0.5 * rates[j, 4], 0.5 * rates[j, 5]
-    bx, by, bz = 0.5 * rates[j, 6], 0.5 * rates[j, 7], 0.5 * rates[j, 8]
+    ax, ay, az = 0.5 * sg * rates[j, 0], 0.5 * sg * rates[j, 1], 0.5 * sg * rates[j, 2]
+    mx, my, mz = 0.5 * sg * rates[j, 3], 0.5 * sg * rates[j, 4], 0.5 * sg * rates[j, 5]
+    bx, by, bz = 0.5 * sg * rates[j, 6], 0.5 * sg * rates[j, 7], 0.5 * sg * rates[j, 8]
     m2 = mx * mx + my * my + mz * mz
-    amw, amx, amy, amz = _pmul(ax, ay, az, mx, my, mz, frame)
-    mbw, mbx, mby, mbz = _pmul(mx, my, mz, bx, by, bz, frame)
-    abw, abx, aby, abz = _pmul(ax, ay, az, bx, by, bz, frame)
+    amw, amx, amy, amz = qmul(0.0, ax, ay, az, 0.0, mx, my, mz)
+    mbw, mbx, mby, mbz = qmul(0.0, mx, my, mz, 0.0, bx, by, bz)
+    abw, abx, aby, abz = qmul(0.0, ax, ay, az, 0.0, bx, by, bz)
     f = 1.0 - 0.5 * h * h * m2
     g = 0.25 * h * h * h * m2
     h6 = h / 6.0
@@ -99,30 +91,29 @@ def rk4_increment(h: float, rates: FloatArray, j: int, frame: int) -> tuple[floa
 
 @inline
 def _advance(
-    q: tuple[float, float, float, float], e: tuple[float, float, float, float], frame: int, every: int, left: int,
+    q: tuple[float, float, float, float], e: tuple[float, float, float, float], sg: float, every: int, left: int,
     k: int, out_q: FloatArray, out_norm_err: FloatArray,
-) -> tuple[tuple[float, float, float, float], int]:  # fmt: skip
-    """One step of the running product: q ⊗ E (body) or E ⊗ q (world) written at row k, with ‖·‖ − 1.
+) -> tuple[tuple[float, float, float, float], int, tuple[float, float, float, float]]:  # fmt: skip
+    """One step of the running product q ⊗ E, written at row k with its ‖·‖ − 1 (``sg`` −1: q is the conjugate).
 
     The re-normalisation divides by ‖q‖·‖E‖, which equals ‖q ⊗ E‖ but is
     known before the product is: the square root is off the critical path,
-    which is one product and one scaling a step. Returns (the state, the countdown).
+    which is one product and one scaling a step. Returns (the state, the
+    countdown, the quaternion written).
     """
     qw, qx, qy, qz = q
     ew, ex, ey, ez = e
     n2q = norm2(qw, qx, qy, qz) * norm2(ew, ex, ey, ez)
-    if frame == BODY:
-        pw, px, py, pz = qmul(qw, qx, qy, qz, ew, ex, ey, ez)
-    else:
-        pw, px, py, pz = qmul(ew, ex, ey, ez, qw, qx, qy, qz)
+    pw, px, py, pz = qmul(qw, qx, qy, qz, ew, ex, ey, ez)
     out_norm_err[k] = math.sqrt(norm2(pw, px, py, pz)) - 1.0
     left -= 1
     if left == 0:
         left = every
         f = inv_sqrt(n2q)
         pw, px, py, pz = pw * f, px * f, py * f, pz * f
-    out_q[k, 0], out_q[k, 1], out_q[k, 2], out_q[k, 3] = pw, px, py, pz
-    return (pw, px, py, pz), left
+    written = (pw, sg * px, sg * py, sg * pz)
+    out_q[k, 0], out_q[k, 1], out_q[k, 2], out_q[k, 3] = written
+    return (pw, px, py, pz), left, written
 
 
 @jit
@@ -135,7 +126,9 @@ def chain_rotvec(
     E_j is exp(θ_j) when ``exact``, else forward Euler's (1, θ_j/2) from the
     zero-order hold's θ_j = h·ω_j (q + h·½ q ⊗ (0, ω)). Each increment is made
     in the loop that multiplies it in: it depends on the input alone, so the
-    processor computes it while the product waits on its multiplies.
+    processor computes it while the product waits on its multiplies. World
+    rates are run as body rates on the conjugate, q* ← q* ⊗ E_j*, where E_j*
+    is the increment of −θ_j: one product in the loop instead of two.
 
     Args:
         rotvec: ``(B, 3)`` the block's rotation vectors θ_j (rad).
@@ -154,15 +147,16 @@ def chain_rotvec(
     Returns:
         The countdown after the block.
     """
-    q = (state[0], state[1], state[2], state[3])
+    sg = 1.0 if frame == BODY else -1.0
+    q = (state[0], sg * state[1], sg * state[2], sg * state[3])
     top_v = -1.0
     for j in range(n):
-        x, y, z = rotvec[j, 0], rotvec[j, 1], rotvec[j, 2]
+        x, y, z = sg * rotvec[j, 0], sg * rotvec[j, 1], sg * rotvec[j, 2]
         e = qexp(x, y, z) if exact else (1.0, 0.5 * x, 0.5 * y, 0.5 * z)
-        q, left = _advance(q, e, frame, every, left, k0 + j + 1, out_q, out_norm_err)
-        v = screen_margin(q, screen)
+        q, left, written = _advance(q, e, sg, every, left, k0 + j + 1, out_q, out_norm_err)
+        v = screen_margin(written, screen)
         top_v = v if v > top_v else top_v
-    state[0], state[1], state[2], state[3] = q
+    state[0], state[1], state[2], state[3] = q[0], sg * q[1], sg * q[2], sg * q[3]
     top[0] = top_v
     return left
 
@@ -174,18 +168,20 @@ def chain_rk4(
 ) -> int:  # fmt: skip
     """The running product over one block of RK4 steps (:func:`rk4_increment`), from stage rates ``(B, 9)``.
 
+    For world rates every product of the RK4 stages is reversed; on the conjugate that is the body step of −ω.
+
     ``t_ns`` ``(N,)``: the interval of row j is [t_{k0+j}, t_{k0+j+1}]; the other arguments as
     :func:`chain_rotvec`'s.
     """
-    q = (state[0], state[1], state[2], state[3])
+    sg = 1.0 if frame == BODY else -1.0
+    q = (state[0], sg * state[1], sg * state[2], sg * state[3])
     top_v = -1.0
     for j in range(n):
         h = (t_ns[k0 + j + 1] - t_ns[k0 + j]) * 1e-9
-        e = rk4_increment(h, rates, j, frame)
-        q, left = _advance(q, e, frame, every, left, k0 + j + 1, out_q, out_norm_err)
-        v = screen_margin(q, screen)
+        q, left, written = _advance(q, rk4_increment(h, rates, j, sg), sg, every, left, k0 + j + 1, out_q, out_norm_err)
+        v = screen_margin(written, screen)
         top_v = v if v > top_v else top_v
-    state[0], state[1], state[2], state[3] = q
+    state[0], state[1], state[2], state[3] = q[0], sg * q[1], sg * q[2], sg * q[3]
     top[0] = top_v
     return left
 
