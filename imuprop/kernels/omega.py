@@ -56,31 +56,36 @@ def _weights(x0: float, x1: float, x2: float, x3: float, x: float, r0: float, r1
              ) -> tuple[float, float, float, float]:  # fmt: skip
     """:func:`lagrange4` with the reciprocals of its four denominators given."""
     d0, d1, d2, d3 = x - x0, x - x1, x - x2, x - x3
-    return d1 * d2 * d3 * r0, d0 * d2 * d3 * r1, d0 * d1 * d3 * r2, d0 * d1 * d2 * r3
+    p01, p23 = d0 * d1, d2 * d3
+    return d1 * p23 * r0, d0 * p23 * r1, p01 * d3 * r2, p01 * d2 * r3
+
+
+@inline
+def _first_node(n: int, k: int) -> int:
+    """The first of the cubic's four nodes for interval k of n samples: k − 1, shifted inwards at the ends."""
+    s = k - 1 if k > 0 else 0
+    return s if s < n - 4 else n - 4
 
 
 @inline
 def _cubic_at(
-    t_ns: IntArray, w: FloatArray, k: int, u1: float, u2: float, b0: float, b1: float, b2: float
+    t_ns: IntArray, w: FloatArray, k: int, s: int, u1: float, u2: float, b0: float, b1: float, b2: float
 ) -> tuple[float, ...]:
-    """ω − b at t_k + u1·h and t_k + u2·h from the cubic through samples k−1..k+2.
+    """ω − b at t_k + u1·h and t_k + u2·h from the cubic through samples s..s+3 (:func:`_first_node`).
 
-    The four nodes are shifted inwards at the ends of the log; abscissae are
-    seconds relative to t_k from integer differences, so large epochs lose nothing.
-    Both points share the weights' denominators, and those one division.
+    Abscissae are ns relative to t_k, integer differences (exact as floats
+    below 2⁵³ ns), so large epochs lose nothing; the weights do not depend on
+    the unit. Both points share the weights' denominators, and those one
+    division; the weights sum to one, so the bias is subtracted from the sums.
     """
-    n = t_ns.size
-    s = min(max(k - 1, 0), n - 4)
     tk = t_ns[k]
-    x0 = (t_ns[s] - tk) * 1e-9
-    x1 = (t_ns[s + 1] - tk) * 1e-9
-    x2 = (t_ns[s + 2] - tk) * 1e-9
-    x3 = (t_ns[s + 3] - tk) * 1e-9
-    h = (t_ns[k + 1] - tk) * 1e-9
-    e0 = (x0 - x1) * (x0 - x2) * (x0 - x3)
-    e1 = (x1 - x0) * (x1 - x2) * (x1 - x3)
-    e2 = (x2 - x0) * (x2 - x1) * (x2 - x3)
-    e3 = (x3 - x0) * (x3 - x1) * (x3 - x2)
+    x0 = float(t_ns[s] - tk)
+    x1 = float(t_ns[s + 1] - tk)
+    x2 = float(t_ns[s + 2] - tk)
+    x3 = float(t_ns[s + 3] - tk)
+    h = float(t_ns[k + 1] - tk)
+    d01, d02, d03, d12, d13, d23 = x0 - x1, x0 - x2, x0 - x3, x1 - x2, x1 - x3, x2 - x3
+    e0, e1, e2, e3 = d01 * d02 * d03, -(d01 * d12 * d13), d02 * d12 * d23, -(d03 * d13 * d23)
     e01, e23 = e0 * e1, e2 * e3
     inv = 1.0 / (e01 * e23)
     r0, r1, r2, r3 = e1 * e23 * inv, e0 * e23 * inv, e3 * e01 * inv, e2 * e01 * inv
@@ -90,24 +95,26 @@ def _cubic_at(
     w1x, w1y, w1z = w[s + 1, 0] - b0, w[s + 1, 1] - b1, w[s + 1, 2] - b2
     w2x, w2y, w2z = w[s + 2, 0] - b0, w[s + 2, 1] - b1, w[s + 2, 2] - b2
     w3x, w3y, w3z = w[s + 3, 0] - b0, w[s + 3, 1] - b1, w[s + 3, 2] - b2
-    ax = a0 * w0x + a1 * w1x + a2 * w2x + a3 * w3x
-    ay = a0 * w0y + a1 * w1y + a2 * w2y + a3 * w3y
-    az = a0 * w0z + a1 * w1z + a2 * w2z + a3 * w3z
-    bx = c0 * w0x + c1 * w1x + c2 * w2x + c3 * w3x
-    by = c0 * w0y + c1 * w1y + c2 * w2y + c3 * w3y
-    bz = c0 * w0z + c1 * w1z + c2 * w2z + c3 * w3z
-    return ax, ay, az, bx, by, bz
+    return (
+        a0 * w0x + a1 * w1x + a2 * w2x + a3 * w3x,
+        a0 * w0y + a1 * w1y + a2 * w2y + a3 * w3y,
+        a0 * w0z + a1 * w1z + a2 * w2z + a3 * w3z,
+        c0 * w0x + c1 * w1x + c2 * w2x + c3 * w3x,
+        c0 * w0y + c1 * w1y + c2 * w2y + c3 * w3y,
+        c0 * w0z + c1 * w1z + c2 * w2z + c3 * w3z,
+    )
 
 
 @inline
-def _cubic_mid(t_ns: IntArray, w: FloatArray, k: int, b0: float, b1: float, b2: float) -> tuple[float, float, float]:
-    """ω − b at the middle of interval k from the cubic through samples k−1..k+2 (nodes as :func:`_cubic_at`).
+def _cubic_mid(
+    t_ns: IntArray, w: FloatArray, k: int, s: int, b0: float, b1: float, b2: float
+) -> tuple[float, float, float]:
+    """ω − b at the middle of interval k from the cubic through samples s..s+3 (:func:`_first_node`).
 
     The Euler-angle stepper is chaotic through gimbal lock, so its rates are
-    kept to the last bit as they always were: the weights by :func:`lagrange4`.
+    kept to the last bit as they always were: the weights by :func:`lagrange4`,
+    in seconds.
     """
-    n = t_ns.size
-    s = min(max(k - 1, 0), n - 4)
     tk = t_ns[k]
     x0 = (t_ns[s] - tk) * 1e-9
     x1 = (t_ns[s + 1] - tk) * 1e-9
@@ -123,21 +130,23 @@ def _cubic_mid(t_ns: IntArray, w: FloatArray, k: int, b0: float, b1: float, b2: 
 
 
 @inline
-def _cubic_ok(t_ns: IntArray, k: int) -> bool:
-    """False where the four cubic nodes of interval k are spaced more unevenly than 1:CUBIC_SPREAD.
+def _cubic_ok(t_ns: IntArray, s: int) -> bool:
+    """False where the four cubic nodes s..s+3 are spaced more unevenly than 1:CUBIC_SPREAD (or there are not four).
 
     A cubic through two close pairs either side of a gap takes its slopes from
     the close pairs and bulges across the gap by the noise those slopes carry;
     there the first-order hold is the honest assumption.
     """
-    n = t_ns.size
-    if n < 4:
+    if t_ns.size < 4:
         return False
-    s = min(max(k - 1, 0), n - 4)
     d0 = t_ns[s + 1] - t_ns[s]
     d1 = t_ns[s + 2] - t_ns[s + 1]
     d2 = t_ns[s + 3] - t_ns[s + 2]
-    ok: bool = max(d0, d1, d2) <= CUBIC_SPREAD * min(d0, d1, d2)
+    hi = d0 if d0 > d1 else d1
+    lo = d0 if d0 < d1 else d1
+    hi = hi if hi > d2 else d2
+    lo = lo if lo < d2 else d2
+    ok: bool = hi <= CUBIC_SPREAD * lo
     return ok
 
 
@@ -171,7 +180,7 @@ def rotvec_zoh(t_ns: IntArray, w: FloatArray, bias: FloatArray, sign: float, k0:
     nonfinite = 0.0
     for k in range(k0, k1):
         dt = t_ns[k + 1] - t_ns[k]
-        dt_min = min(dt_min, dt)
+        dt_min = dt if dt < dt_min else dt_min
         nonfinite += _nonfinite(w, k + 1)
         h = dt * 1e-9
         j = k - k0
@@ -193,7 +202,7 @@ def rotvec_delta(
     nonfinite = 0.0
     for k in range(k0, k1):
         dt = t_ns[k + 1] - t_ns[k]
-        dt_min = min(dt_min, dt)
+        dt_min = dt if dt < dt_min else dt_min
         nonfinite += _nonfinite(w, k + 1)
         h = dt * 1e-9
         j = k - k0
@@ -218,7 +227,7 @@ def rotvec_coning(
     nonfinite = 0.0
     for k in range(k0, k1):
         dt = t_ns[k + 1] - t_ns[k]
-        dt_min = min(dt_min, dt)
+        dt_min = dt if dt < dt_min else dt_min
         nonfinite += _nonfinite(w, k + 1)
         h2 = dt * 1e-9
         x, y, z = w[k + 1, 0] - h2 * b0, w[k + 1, 1] - h2 * b1, w[k + 1, 2] - h2 * b2
@@ -248,7 +257,8 @@ def rotvec_linear(
     dt_min = np.int64(1)
     nonfinite = 0.0
     for k in range(k0, k1):
-        dt_min = min(dt_min, t_ns[k + 1] - t_ns[k])
+        dt = t_ns[k + 1] - t_ns[k]
+        dt_min = dt if dt < dt_min else dt_min
         nonfinite += _nonfinite(w, k + 1)
         j = k - k0
         out[j, 0], out[j, 1], out[j, 2] = _linear_rotvec(t_ns, w, k, sign, b0, b1, b2)
@@ -269,11 +279,12 @@ def rotvec_cubic(
     nonfinite = 0.0
     for k in range(k0, k1):
         dt = t_ns[k + 1] - t_ns[k]
-        dt_min = min(dt_min, dt)
+        dt_min = dt if dt < dt_min else dt_min
         nonfinite += _nonfinite(w, k + 1)
         h = dt * 1e-9
-        if _cubic_ok(t_ns, k):
-            ax, ay, az, bx, by, bz = _cubic_at(t_ns, w, k, 0.5 - _GAUSS, 0.5 + _GAUSS, b0, b1, b2)
+        s = _first_node(t_ns.size, k)
+        if _cubic_ok(t_ns, s):
+            ax, ay, az, bx, by, bz = _cubic_at(t_ns, w, k, s, 0.5 - _GAUSS, 0.5 + _GAUSS, b0, b1, b2)
             c = _MAGNUS
         else:
             ax, ay, az = w[k, 0] - b0, w[k, 1] - b1, w[k, 2] - b2
@@ -299,7 +310,8 @@ def rates_zoh(t_ns: IntArray, w: FloatArray, bias: FloatArray, sign: float, k0: 
     dt_min = np.int64(1)
     nonfinite = 0.0
     for k in range(k0, k1):
-        dt_min = min(dt_min, t_ns[k + 1] - t_ns[k])
+        dt = t_ns[k + 1] - t_ns[k]
+        dt_min = dt if dt < dt_min else dt_min
         nonfinite += _nonfinite(w, k + 1)
         ax, ay, az = w[k, 0] - b0, w[k, 1] - b1, w[k, 2] - b2
         _store9(out, k - k0, ax, ay, az, ax, ay, az, ax, ay, az)
@@ -315,7 +327,8 @@ def rates_linear(
     dt_min = np.int64(1)
     nonfinite = 0.0
     for k in range(k0, k1):
-        dt_min = min(dt_min, t_ns[k + 1] - t_ns[k])
+        dt = t_ns[k + 1] - t_ns[k]
+        dt_min = dt if dt < dt_min else dt_min
         nonfinite += _nonfinite(w, k + 1)
         ax, ay, az = w[k, 0] - b0, w[k, 1] - b1, w[k, 2] - b2
         bx, by, bz = w[k + 1, 0] - b0, w[k + 1, 1] - b1, w[k + 1, 2] - b2
@@ -332,12 +345,14 @@ def rates_cubic(
     dt_min = np.int64(1)
     nonfinite = 0.0
     for k in range(k0, k1):
-        dt_min = min(dt_min, t_ns[k + 1] - t_ns[k])
+        dt = t_ns[k + 1] - t_ns[k]
+        dt_min = dt if dt < dt_min else dt_min
         nonfinite += _nonfinite(w, k + 1)
         ax, ay, az = w[k, 0] - b0, w[k, 1] - b1, w[k, 2] - b2
         bx, by, bz = w[k + 1, 0] - b0, w[k + 1, 1] - b1, w[k + 1, 2] - b2
-        if _cubic_ok(t_ns, k):
-            mx, my, mz = _cubic_mid(t_ns, w, k, b0, b1, b2)
+        s = _first_node(t_ns.size, k)
+        if _cubic_ok(t_ns, s):
+            mx, my, mz = _cubic_mid(t_ns, w, k, s, b0, b1, b2)
         else:
             mx, my, mz = 0.5 * (ax + bx), 0.5 * (ay + by), 0.5 * (az + bz)
         _store9(out, k - k0, ax, ay, az, mx, my, mz, bx, by, bz)
