@@ -7,9 +7,10 @@ where its ODE's 1/cos β blows up; for the quaternion and matrix methods only
 the Euler angles written from their state are ill-defined there.
 
 The integration kernels screen every sample in the same pass that integrates
-(:func:`screen_threshold`); the events are built here from the screened samples.
-:mod:`imuprop.kernels` (numba) is imported by the functions that call it, so
-that importing this module does not load the compiler.
+(:func:`screen_threshold`); the events are built here from the screened samples,
+in numpy: nothing here is compiled, and :mod:`imuprop.kernels` is imported
+only inside the function that reads its constant, so importing this module
+does not load numba.
 """
 
 from __future__ import annotations
@@ -150,7 +151,7 @@ def departure_after_events(euler_traj: Trajectory, quat_traj: Trajectory) -> lis
 
 
 FLAG_ACTION = "the run itself is unaffected; the Euler angles written from it are ill-defined here"
-# Runs of screened samples the kernels record; more than this are found again by one pass over the output.
+# Runs of screened samples a run records; more than this are found again by one pass over the output.
 MAX_SCREENED_RUNS = 1 << 16
 
 
@@ -163,18 +164,28 @@ def screen_threshold(margin_deg: float) -> float:
     return 0.999 * math.cos(math.radians(margin_deg))
 
 
+def sin_pitch(quat_wxyz: FloatArray) -> FloatArray:
+    """ZYX sin(pitch) = 2(wy − xz)/‖q‖² of ``(N, 4)`` quaternions, ``(N,)``, in blocks of 2²⁰ rows.
+
+    The arithmetic, left to right, is the kernels' screen's (:func:`imuprop.kernels.common.screen_margin`).
+    """
+    out = np.empty(quat_wxyz.shape[0])
+    step = 1 << 20
+    for i in range(0, quat_wxyz.shape[0], step):
+        q = quat_wxyz[i : i + step]
+        w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+        out[i : i + step] = 2.0 * (w * y - x * z) / (w * w + x * x + y * y + z * z)
+    return out
+
+
 def screened_samples(n_runs: int, recorded: IntArray, quat: FloatArray, margin_deg: float) -> IntArray:
     """Indices of the samples that passed a kernel's screen, from the runs it recorded.
 
     When there were more runs than the kernel could hold, the screen is run
-    again over the whole output (one compiled pass).
+    again over the whole output.
     """
-    from imuprop import kernels
-
     if n_runs > recorded.shape[0]:
-        sin_p = np.empty(quat.shape[0])
-        kernels.sin_pitch(quat, sin_p)
-        found: IntArray = np.flatnonzero(np.abs(sin_p) > screen_threshold(margin_deg))
+        found: IntArray = np.flatnonzero(np.abs(sin_pitch(quat)) > screen_threshold(margin_deg))
         return found
     runs = recorded[:n_runs]
     lengths = runs[:, 1] - runs[:, 0] + 1
@@ -188,13 +199,9 @@ def flag_euler_output(
     quat: FloatArray, t_ns: IntArray, margin_deg: float, method: Method, samples: IntArray
 ) -> list[Event]:
     """Gimbal intervals of the Euler angles written from a quaternion or matrix run, on the screened samples."""
-    from imuprop import kernels
-
     if samples.size == 0:
         return []
-    sin_p = np.empty(samples.size)
-    kernels.sin_pitch(np.ascontiguousarray(quat[samples]), sin_p)
-    pitch = np.arcsin(np.clip(sin_p, -1.0, 1.0))
+    pitch = np.arcsin(np.clip(sin_pitch(quat[samples]), -1.0, 1.0))
     return _gimbal_events(samples, pitch, t_ns, margin_deg, action=FLAG_ACTION, method=method.value)
 
 

@@ -102,12 +102,12 @@ import numpy as np
 real_access = os.access
 if sys.argv[1] == "readonly":
     os.access = lambda p, mode, **kw: False if Path(p).name == "kernels" else real_access(p, mode, **kw)
-from imuprop.kernels import common as kc
+from imuprop.kernels import euler as ke
 from numba.core import config
 if sys.argv[2] == "call":
-    kc.sin_pitch(np.ones((2, 4)), np.empty(2))
+    ke.start(np.zeros(3), np.empty(9), np.empty((1, 3)), np.empty((1, 4)))
 print(json.dumps({"env": os.environ.get("NUMBA_CACHE_DIR"), "config": config.CACHE_DIR,
-                  "hits": sum(kc.sin_pitch.stats.cache_hits.values())}))
+                  "hits": sum(ke.start.stats.cache_hits.values())}))
 """
 
 
@@ -126,7 +126,7 @@ def test_cache_goes_to_the_user_cache_when_the_package_is_read_only(tmp_path: Pa
     assert first["env"] == expected
     assert first["config"] == expected
     assert first["hits"] == 0
-    assert any((tmp_path / "imuprop" / "numba").rglob("common.sin_pitch-*.nbi"))
+    assert any((tmp_path / "imuprop" / "numba").rglob("euler.start-*.nbi"))
     second = _probe("readonly", env)
     assert second["hits"] == 1  # loaded from that cache, not compiled again
 

@@ -1,21 +1,23 @@
 """Compiled loops of the integrators (numba, ``cache=True``), in small pieces compiled only when used.
 
-A run is three kinds of kernel applied block by block (:mod:`imuprop.propagate`
+A run is two kinds of kernel applied block by block (:mod:`imuprop.propagate`
 drives them):
 
 * an **ω kernel** per ω model (:mod:`.omega`): from the samples alone, the
   rotation vector of each interval (the Magnus expansion, for ``exp`` and
   ``forward``) or the rates at the RK4 stage times; it subtracts the bias and
   checks the block's timestamps and rates on the way;
-* an **increment kernel** per representation and solver (:mod:`.quat`,
+* a **running product** per representation and kind of solver (:mod:`.quat`,
   :mod:`.matrix`): each interval's step as a quaternion or a matrix, which
-  depends on the input only, since both kinematics ODEs are linear in the state;
-* a **running product** per representation: the one sequential part.
+  depends on the input only, since both kinematics ODEs are linear in the
+  state, made in the loop that multiplies it into the state: the one
+  sequential part.
 
 The Euler-angle ODE is not linear in its state, so it has a stepper per solver
-(:mod:`.euler`) fed by the ω kernel's stage rates. Every kernel writes into
-arrays the caller allocated. The update formulas are derived in
-``docs/kinematics.md``.
+(:mod:`.euler`) fed by the ω kernel's stage rates. The products and steppers
+write each state's outputs and keep the block's largest gimbal-screen margin
+(:func:`.common.screen_margin`). Every kernel writes into arrays the caller
+allocated. The update formulas are derived in ``docs/kinematics.md``.
 
 Importing this package imports numba; :mod:`imuprop.propagate` imports it only
 when an integration actually runs.
@@ -56,7 +58,6 @@ from imuprop.kernels.common import (  # noqa: E402
     SCREEN_OFF,
     WORLD,
     is_cached,
-    sin_pitch,
 )
 
 __all__ = [
@@ -66,5 +67,4 @@ __all__ = [
     "SCREEN_OFF",
     "WORLD",
     "is_cached",
-    "sin_pitch",
 ]

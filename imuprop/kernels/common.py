@@ -98,14 +98,6 @@ def screen_margin(q: tuple[float, float, float, float], screen: float) -> float:
     return abs(2.0 * (w * y - x * z)) - screen * (w * w + x * x + y * y + z * z)
 
 
-@jit
-def sin_pitch(quat_wxyz: FloatArray, out: FloatArray) -> None:
-    """ZYX sin(pitch) = 2(wy − xz)/‖q‖² of ``(N, 4)`` quaternions into ``(N,)``, in one pass."""
-    for k in range(quat_wxyz.shape[0]):
-        w, x, y, z = quat_wxyz[k, 0], quat_wxyz[k, 1], quat_wxyz[k, 2], quat_wxyz[k, 3]
-        out[k] = 2.0 * (w * y - x * z) / (w * w + x * x + y * y + z * z)
-
-
 __all__ = [
     "BODY",
     "COS_PITCH_FLOOR",
@@ -120,5 +112,4 @@ __all__ = [
     "norm2",
     "qmul",
     "screen_margin",
-    "sin_pitch",
 ]
