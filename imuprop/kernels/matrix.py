@@ -36,7 +36,7 @@ from imuprop.kernels.common import (
     FloatArray,
     IntArray,
     inline,
-    jit,
+    jit_fma,
     screen_margin,
 )
 
@@ -266,7 +266,7 @@ def _store(r: M9, frame: int, state: FloatArray) -> None:
     state[2, 0], state[2, 1], state[2, 2] = r20, r21, r22
 
 
-@jit
+@jit_fma
 def chain_rotvec(
     rotvec: FloatArray, n: int, exact: bool, frame: int, every: int, left: int, state: FloatArray, k0: int,
     out_q: FloatArray, out_orth: FloatArray, out_det: FloatArray, screen: float, top: FloatArray,
@@ -309,7 +309,7 @@ def chain_rotvec(
     return left
 
 
-@jit
+@jit_fma
 def chain_rk4(
     t_ns: IntArray, rates: FloatArray, n: int, frame: int, every: int, left: int, state: FloatArray, k0: int,
     out_q: FloatArray, out_orth: FloatArray, out_det: FloatArray, screen: float, top: FloatArray,
