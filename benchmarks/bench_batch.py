@@ -80,7 +80,7 @@ def main() -> None:
             started = time.perf_counter() - start
             client.run(process_log, str(paths[0]), options, DEFAULT_RUNS)  # the same warm-up on every worker
             before = client.run(_cpu_s)
-            start = time.perf_counter()
+            start, client_cpu = time.perf_counter(), _cpu_s()
             summary = run_batch(
                 paths,
                 folder / "results.parquet",
@@ -88,7 +88,7 @@ def main() -> None:
                 runs=DEFAULT_RUNS,
                 scheduler=client.scheduler.address,
             )
-            cluster = time.perf_counter() - start
+            cluster, client_cpu = time.perf_counter() - start, _cpu_s() - client_cpu
             after = client.run(_cpu_s)
         assert not summary.failed, summary.failed[:3]
         cluster_cpu = sum(after[w] - before[w] for w in after)
@@ -101,6 +101,10 @@ def main() -> None:
     print(
         f"per-log overhead: {(cluster_cpu - sequential_cpu) / n * 1e3:.1f} ms of CPU per log "
         f"({cluster_cpu / n * 1e3:.1f} ms on the workers against {sequential_cpu / n * 1e3:.1f} ms in one process)"
+    )
+    print(
+        f"this process meanwhile (scheduler, nannies, table): {client_cpu / n * 1e3:.1f} ms of CPU per log, "
+        "on the same cores as the workers"
     )
     print(f"speed-up the CPU figures allow on {workers} free cores: {workers * sequential_cpu / cluster_cpu:.2f}x")
     print(f"load average at the end: {os.getloadavg()[0]:.1f} (the speed-up needs the cores free of other work)")

@@ -308,17 +308,27 @@ def parts_folder(table: Path) -> Path:
 class TableSink:
     """Rows streamed into part files as logs finish, consolidated into the table at the end.
 
+    The rows of the logs that finished within ``flush_s`` of each other go
+    into one part: a part costs the batch's process a Parquet write and two
+    fsyncs, on the cores the workers need. :meth:`flush` writes what is held;
+    the driver calls it when the batch ends or is interrupted, so only a
+    process killed outright loses rows, those of its last ``flush_s``.
+
     Args:
         table: the Parquet table.
         resume: keep the table's rows and any parts an interrupted batch left.
+        flush_s: seconds between part files, at most.
 
     Raises:
         ConfigError: parts of an interrupted batch are there and ``resume`` is not set.
     """
 
-    def __init__(self, table: Path, *, resume: bool) -> None:
+    def __init__(self, table: Path, *, resume: bool, flush_s: float = 1.0) -> None:
         self.table = table
         self.parts = parts_folder(table)
+        self.flush_s = flush_s
+        self._held: list[Mapping[str, Any]] = []
+        self._flushed = time.monotonic()
         if self.parts.exists() and not resume:
             raise ConfigError(
                 f"resume not set: an interrupted batch left its results in {self.parts}; expected resume "
@@ -345,14 +355,24 @@ class TableSink:
         return sorted(p for p in self.parts.glob("*.parquet") if not p.name.startswith("."))
 
     def add(self, rows: Sequence[Mapping[str, Any]]) -> None:
-        """Write one log's rows as a part file of their own, atomically."""
+        """Hold one log's rows; write what is held when ``flush_s`` has passed since the last part."""
+        self._held.extend(rows)
+        if time.monotonic() - self._flushed >= self.flush_s:
+            self.flush()
+
+    def flush(self) -> None:
+        """Write the rows held as one part file, atomically."""
         import pyarrow as pa
         import pyarrow.parquet as pq
 
+        self._flushed = time.monotonic()
+        if not self._held:
+            return
         self.parts.mkdir(exist_ok=True)
         name = f"{time.time_ns():020d}-{uuid.uuid4().hex[:8]}.parquet"
         with atomic_path(self.parts / name) as tmp:
-            pq.write_table(pa.Table.from_pylist(list(rows), schema=schema()), tmp)
+            pq.write_table(pa.Table.from_pylist(self._held, schema=schema()), tmp)
+        self._held = []
 
     def consolidate(self) -> int:
         """Gather the earlier table (``resume``) and every part into the table, sorted by path; returns its rows."""
@@ -360,6 +380,7 @@ class TableSink:
         import pyarrow.compute as pc
         import pyarrow.parquet as pq
 
+        self.flush()
         sources = self._parts()
         if self.resume and self.table.is_file():
             sources.insert(0, self.table)
@@ -393,6 +414,16 @@ class BatchSummary:
     wall_s: float = 0.0
 
 
+#: The embedded cluster's workers run one log at a time with the GIL held: no stack sampling every
+#: 10 ms, and the event loop's health checks and monitors at the pace of logs, not of milliseconds.
+_QUIET_WORKERS = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
+
+
 @contextmanager
 def dask_client(*, workers: int | None = None, scheduler: str | None = None) -> Iterator[Any]:
     """A :class:`distributed.Client` of an existing scheduler, or of an embedded local cluster.
@@ -424,12 +455,22 @@ def dask_client(*, workers: int | None = None, scheduler: str | None = None) -> 
     # every large array is then mapped and unmapped afresh, and the readers' parsing runs twice as long.
     environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
     environ.pop("MALLOC_TRIM_THRESHOLD_", None)
-    with dask.config.set({"distributed.nanny.pre-spawn-environ": environ}):
-        cluster = LocalCluster(  # type: ignore[no-untyped-call]
-            n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=logging.ERROR
-        )
-    with cluster, Client(cluster) as client:  # type: ignore[no-untyped-call]
-        yield client
+    # A task runs in a worker thread, and glibc gives threads arenas of their own whose heaps it unmaps
+    # when they empty: each log then faults its pages in afresh, ~50 % more faults and ~10 % more CPU
+    # than the same log in a main thread. One arena for the process, as a plain run has.
+    # (A value the user set wins: Dask takes the process's environment over its configuration.)
+    environ["MALLOC_ARENA_MAX"] = "1"
+    saved = dict(os.environ)  # the nannies run here, and put their workers' variables into os.environ
+    try:
+        with dask.config.set({"distributed.nanny.pre-spawn-environ": environ, **_QUIET_WORKERS}):
+            cluster = LocalCluster(  # type: ignore[no-untyped-call]
+                n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=logging.ERROR
+            )
+        with cluster, Client(cluster) as client:  # type: ignore[no-untyped-call]
+            yield client
+    finally:
+        os.environ.clear()
+        os.environ.update(saved)
 
 
 def _note(bar: Progress, summary: BatchSummary, total: int) -> None:
@@ -514,20 +555,23 @@ def _submit_all(
             client.submit(process_log, str(log), options, tuple(runs), tuple(outs), pure=False): str(log)
             for log, outs in todo
         }
-        for future in as_completed(futures):  # type: ignore[no-untyped-call]
-            try:
-                outcome: LogOutcome = future.result()
-            except Exception as exc:  # a worker lost with its log: the log failed, not the batch
-                outcome = LogOutcome(futures[future], error=" ".join(f"{type(exc).__name__}: {exc}".split()))
-            future.release()
-            if outcome.error is None:
-                sink.add(outcome.rows)
-                summary.succeeded += 1
-            else:
-                message = describe(outcome.error, outcome.error_param) if describe else outcome.error
-                sink.add([_error_row(outcome, message)])
-                summary.failed.append((outcome.path, message))
-            _note(bar, summary, len(todo))
+        try:
+            for future in as_completed(futures):  # type: ignore[no-untyped-call]
+                try:
+                    outcome: LogOutcome = future.result()
+                except Exception as exc:  # a worker lost with its log: the log failed, not the batch
+                    outcome = LogOutcome(futures[future], error=" ".join(f"{type(exc).__name__}: {exc}".split()))
+                future.release()
+                if outcome.error is None:
+                    sink.add(outcome.rows)
+                    summary.succeeded += 1
+                else:
+                    message = describe(outcome.error, outcome.error_param) if describe else outcome.error
+                    sink.add([_error_row(outcome, message)])
+                    summary.failed.append((outcome.path, message))
+                _note(bar, summary, len(todo))
+        finally:  # an interrupted batch keeps every log that finished
+            sink.flush()
 
 
 def plan_outputs(

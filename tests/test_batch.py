@@ -192,6 +192,25 @@ def test_resume_after_an_interrupted_run_keeps_what_was_done(
     assert pq.read_table(table).num_rows == 4
 
 
+def test_rows_finishing_together_share_one_part_and_a_flush_keeps_them(tmp_path: Path) -> None:
+    table = tmp_path / "results.parquet"
+    rows = [{"path": f"log_{i}.csv", "wall_s": float(i), "error": "x"} for i in range(5)]
+    sink = batch.TableSink(table, resume=False, flush_s=3600.0)
+    for row in rows[:3]:
+        sink.add([row])
+    parts = batch.parts_folder(table)
+    assert not parts.exists()  # held: a process killed now loses only these
+    sink.flush()
+    assert len(list(parts.glob("*.parquet"))) == 1
+    assert [r["path"] for r in pq.read_table(parts).to_pylist()] == ["log_0.csv", "log_1.csv", "log_2.csv"]
+    every = batch.TableSink(table, resume=True, flush_s=0.0)
+    for row in rows[3:]:
+        every.add([row])
+    assert len(list(parts.glob("*.parquet"))) == 3
+    assert every.consolidate() == 5
+    assert sorted(pq.read_table(table).column("path").to_pylist()) == [r["path"] for r in rows]
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
