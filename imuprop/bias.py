@@ -25,7 +25,6 @@ from imuprop.errors import ConfigError, InputError, ReferenceDataError
 from imuprop.model import BiasInfo, GyroStream
 from imuprop.options import (
     DEFAULT_METHOD,
-    DEFAULT_OMEGA,
     DEFAULT_SOLVER,
     BiasMode,
     OmegaFrame,
@@ -264,7 +263,7 @@ def fit_bias(
     initial_wxyz: ArrayLike,
     method: str = DEFAULT_METHOD,
     solver: str = DEFAULT_SOLVER,
-    omega: str = DEFAULT_OMEGA,
+    omega: str | None = None,
     omega_frame: str = OmegaFrame.BODY,
     parts: Sequence[slice] | None = None,
     start_rad_s: ArrayLike | None = None,
@@ -289,7 +288,7 @@ def fit_bias(
         initial_wxyz: ``(4,)`` orientation at ``stream.t_ns[0]``.
         method: integration method used for the fit.
         solver: its solver.
-        omega: its ω model.
+        omega: its ω model; ``None`` the solver's default, for rates or for increments as the stream holds.
         omega_frame: ``body`` or ``world``.
         parts: segments integrated on their own (``on_gap='split'``, see
             :func:`imuprop.segments.integrate_segments`); ``None`` is one segment.
@@ -312,7 +311,7 @@ def fit_bias(
         raise ReferenceDataError(
             f"{stream.source}: bias='fit': expected at least 2 reference samples inside the gyro span, found {n_ok}"
         )
-    q0, spec = np.asarray(initial_wxyz, dtype=np.float64), RunSpec(method, solver, omega)
+    q0, spec = np.asarray(initial_wxyz, dtype=np.float64), RunSpec.with_defaults(method, solver, omega)
     spec = spec if stream.dtheta_b is None else for_increments((spec,))[0]
     pieces = [slice(0, len(stream))] if parts is None else parts
     bar = Progress(4 * max_iterations + 1, "fitting the bias", enabled=progress)

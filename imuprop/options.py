@@ -209,11 +209,18 @@ INCREMENT_COMBINATIONS: tuple[tuple[str, str, str], ...] = tuple(
 
 @dataclass(frozen=True)
 class RunSpec:
-    """One (method, solver, ω model) combination to run."""
+    """One (method, solver, ω model) combination to run.
+
+    ``omega_given`` is false when the ω model was left out and took the
+    solver's default for rates: a stream of rotation increments then takes
+    its own default instead (:func:`for_increments`). It does not count in
+    comparisons.
+    """
 
     method: str
     solver: str
     omega: str
+    omega_given: bool = field(default=True, compare=False, repr=False)
 
     @property
     def label(self) -> str:
@@ -246,7 +253,7 @@ class RunSpec:
         """
         m = method or DEFAULT_METHOD.value
         s = solver or default_solver(m).value
-        return cls(m, s, omega or default_omega(s).value)
+        return cls(m, s, omega or default_omega(s).value, omega_given=bool(omega))
 
 
 DEFAULT_RUN = RunSpec.with_defaults()
@@ -290,23 +297,23 @@ def for_increments(specs: Sequence[RunSpec]) -> tuple[RunSpec, ...]:
     """The runs ``specs`` name, for a stream of rotation increments.
 
     Rates cannot be interpolated where the log holds increments, so a run
-    whose ω model was left at its default (``quat``, ``matrix/exp``,
-    ``quat/exp/cubic``) takes :data:`DEFAULT_INCREMENT` instead, the default
+    whose ω model was left out (``quat``, ``matrix/exp``; see
+    :attr:`RunSpec.omega_given`) takes :data:`DEFAULT_INCREMENT`, the default
     runs are the quaternion and matrix methods with it, and ``all`` is
     :data:`INCREMENT_COMBINATIONS`.
 
     Raises:
         ConfigError: a run that needs rates (the Euler method, ``rk4``,
-            ``forward``, or an ω model named for rates other than the default).
+            ``forward``, or an ω model of rates named, such as ``quat/exp/cubic``).
     """
-    if tuple(specs) == DEFAULT_RUNS:
+    if tuple(specs) == DEFAULT_RUNS and not any(s.omega_given for s in specs):
         return tuple(RunSpec(m.value, Solver.EXP.value, DEFAULT_INCREMENT.value) for m in (Method.QUAT, Method.MATRIX))
     if {(s.method, s.solver, s.omega) for s in specs} == set(VALID_COMBINATIONS):
         return tuple(RunSpec(*c) for c in INCREMENT_COMBINATIONS)
     out = []
     for given in specs:
         spec = given
-        if spec.omega not in INCREMENT_MODELS and spec == RunSpec.with_defaults(spec.method, spec.solver):
+        if spec.omega not in INCREMENT_MODELS and not spec.omega_given:
             spec = RunSpec(spec.method, spec.solver, DEFAULT_INCREMENT.value)
         if spec.omega not in INCREMENT_MODELS:
             why: str | None = (

@@ -16,7 +16,7 @@ from imuprop.cli import cli
 from imuprop.errors import ConfigError, UnitsError
 from imuprop.integration import integrate
 from imuprop.model import GyroStream
-from imuprop.options import TimingPolicy
+from imuprop.options import RunSpec, TimingPolicy
 
 CONING = {"half_angle_deg": 20.0, "coning_rate_rad_s": 10.0}
 
@@ -137,6 +137,16 @@ def test_rate_models_are_refused_on_increments_and_increment_models_on_rates() -
         integrate(sim.to_stream(m), omega="coning")
     with pytest.raises(ConfigError, match=r"runs euler/rk4: .* expected solver='exp'"):
         imuprop.compare(sim.to_stream(m, increments=True), runs="euler")
+
+
+def test_a_rate_model_named_is_refused_on_increments_and_one_left_out_takes_theirs() -> None:
+    increments = sim.to_stream(sim.motion("constant", rate_hz=100.0, duration_s=1.0), increments=True)
+    with pytest.raises(ConfigError, match=r"runs quat/exp/cubic: .* omega 'cubic' .* has no rates to model"):
+        imuprop.compare(increments, runs="quat/exp/cubic")
+    report = imuprop.compare(increments, runs="quat,matrix/exp")
+    assert [r.label for r in report.runs] == ["quat/exp/coning", "matrix/exp/coning"]
+    report = imuprop.compare(increments, runs=[RunSpec.with_defaults("quat", "exp", "delta")])
+    assert [r.label for r in report.runs] == ["quat/exp/delta"]
 
 
 def write(path: Path, text: str) -> Path:
