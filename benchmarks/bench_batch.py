@@ -12,7 +12,9 @@ processes (default one per core), warmed up the same way, table writing and
 consolidation included (the cluster's start is printed apart). Printed: both
 wall times, the speed-up, and the per-log overhead: the workers' CPU seconds
 beyond the baseline's, per log, which other load on the machine does not
-change; the load average beside them says how free the cores were.
+change; the CPU this process spent meanwhile (the scheduler, the nannies and
+the table), on the same cores; and the load average, which says how free the
+cores were.
 """
 
 from __future__ import annotations
