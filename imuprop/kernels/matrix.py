@@ -207,16 +207,16 @@ def orthonormalize(r: M9, err: float, q: tuple[float, float, float, float]) -> M
     converges quadratically when ‖RᵀR − I‖ < 1; a state further off is first
     projected through its quaternion.
     """
+    if err < 1e-15:
+        return r
     if err > 0.5:
         r = quat_to_matrix(q[0], q[1], q[2], q[3])
-        err = orth_error(r)
-    steps = 0
-    while err >= 1e-15 and steps < 6:
-        g00, g11, g22, g01, g02, g12 = _gram(r)
+    for _ in range(6):
+        g00, g11, g22, g01, g02, g12 = g = _gram(r)
+        if _gram_error(g) < 1e-15:
+            break
         r = mul(r, (1.0 - 0.5 * g00, -0.5 * g01, -0.5 * g02, -0.5 * g01, 1.0 - 0.5 * g11, -0.5 * g12,
                     -0.5 * g02, -0.5 * g12, 1.0 - 0.5 * g22))  # fmt: skip
-        err = orth_error(r)
-        steps += 1
     return r
 
 

@@ -11,6 +11,11 @@ its rates are finite: it returns ``False`` when they do not (the caller then
 names the sample). Inside the loop the check only accumulates, off the critical
 path, the smallest step and a sum that is NaN when a rate is not finite
 (x − x is NaN for ±inf and NaN).
+
+They run on one core: the cubic's kernel with ``prange`` over both cores of
+the machine it was measured on ran 1.9 times as fast while the other core was
+idle and 20 times as slow while another process held it, and took 1.8 s more
+CPU to compile.
 """
 
 # ruff: noqa: PLR0917

@@ -126,7 +126,11 @@ def chain_rotvec(
     E_j is exp(θ_j) when ``exact``, else forward Euler's (1, θ_j/2) from the
     zero-order hold's θ_j = h·ω_j (q + h·½ q ⊗ (0, ω)). Each increment is made
     in the loop that multiplies it in: it depends on the input alone, so the
-    processor computes it while the product waits on its multiplies. World
+    processor computes it while the product waits on its multiplies (with it
+    the loop is bound by its arithmetic more than by the product's latency:
+    four partial products of a block interleaved in one loop and joined by a
+    multiply per sample measured 18.2 ns a sample here against this loop's
+    16.0, and would make a run's rounding depend on the block size). World
     rates are run as body rates on the conjugate, q* ← q* ⊗ E_j*, where E_j*
     is the increment of −θ_j: one product in the loop instead of two.
 
