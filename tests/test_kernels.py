@@ -136,3 +136,48 @@ def test_a_cache_dir_the_user_chose_is_kept(tmp_path: Path) -> None:
     result = _probe("readonly", env, call=False)
     assert result["config"] == str(tmp_path / "mine")
     assert not (tmp_path / "xdg").exists()
+
+
+_PLAN_PROBE = """
+import json, sys
+import numpy as np
+from numba.core.registry import CPUDispatcher
+from imuprop import integrate, propagate
+from imuprop.kernels import common, euler, matrix, omega, quat
+from imuprop.model import GyroStream
+from imuprop.options import Method, OmegaModel, Solver
+
+def compiled():
+    found = set()
+    for mod in (common, euler, matrix, omega, quat):
+        for name, obj in vars(mod).items():
+            if isinstance(obj, CPUDispatcher) and obj.signatures:
+                found.add(obj.py_func.__module__ + "." + name)
+    return found
+
+stream = GyroStream(np.arange(40, dtype=np.int64) * 5_000_000, np.full((40, 3), 0.1), "probe", "sim")
+out = {}
+for combo in sys.argv[1:]:
+    m, s, o = combo.split("/")
+    before = compiled()
+    integrate(stream, method=m, solver=s, omega=o, gimbal_margin_deg=89.0)  # every sample passes the screen
+    p = propagate.plan(Method(m), Solver(s), OmegaModel(o))
+    out[combo] = {"new": sorted(compiled() - before),
+                  "plan": sorted(k.py_func.__module__ + "." + k.py_func.__name__ for k in p.kernels)}
+print(json.dumps(out))
+"""
+
+
+def test_a_run_compiles_exactly_its_plans_kernels(tmp_path: Path) -> None:
+    """The compile notice lists ``Plan.kernels``: a first run compiles those and nothing else."""
+    combos = ["quat/exp/cubic", "matrix/rk4/linear", "euler/rk4/zoh", "quat/forward/zoh"]
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
+    res = subprocess.run(
+        [sys.executable, "-c", _PLAN_PROBE, *combos], env=env, capture_output=True, text=True, check=True
+    )
+    seen = json.loads(res.stdout.strip().splitlines()[-1])
+    for combo in combos[:3]:  # nothing of theirs compiled before
+        assert seen[combo]["new"] == seen[combo]["plan"], combo
+    # quat/forward/zoh shares its product with quat/exp/cubic: only its ω kernel is new.
+    assert seen["quat/forward/zoh"]["new"] == ["imuprop.kernels.omega.rotvec_zoh"]
+    assert "imuprop.kernels.quat.chain_rotvec" in seen["quat/forward/zoh"]["plan"]
