@@ -136,30 +136,23 @@ def mul(a: M9, b: M9) -> M9:
 
 
 @inline
-def _gram(r: M9) -> tuple[float, float, float, float, float, float]:
-    """RᵀR − I as its diagonal and its entries (0, 1), (0, 2), (1, 2)."""
+def _gram(r: M9) -> tuple[float, float, float, float, float, float, float]:
+    """‖RᵀR − I‖_F, then RᵀR − I as its diagonal and its entries (0, 1), (0, 2), (1, 2)."""
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = r
-    return (
-        r00 * r00 + r10 * r10 + r20 * r20 - 1.0,
-        r01 * r01 + r11 * r11 + r21 * r21 - 1.0,
-        r02 * r02 + r12 * r12 + r22 * r22 - 1.0,
-        r00 * r01 + r10 * r11 + r20 * r21,
-        r00 * r02 + r10 * r12 + r20 * r22,
-        r01 * r02 + r11 * r12 + r21 * r22,
-    )
-
-
-@inline
-def _gram_error(g: tuple[float, float, float, float, float, float]) -> float:
-    """‖RᵀR − I‖_F from :func:`_gram`."""
-    g00, g11, g22, g01, g02, g12 = g
-    return math.sqrt((g00 * g00 + g11 * g11 + g22 * g22) + 2.0 * (g01 * g01 + g02 * g02 + g12 * g12))
+    g00 = r00 * r00 + r10 * r10 + r20 * r20 - 1.0
+    g11 = r01 * r01 + r11 * r11 + r21 * r21 - 1.0
+    g22 = r02 * r02 + r12 * r12 + r22 * r22 - 1.0
+    g01 = r00 * r01 + r10 * r11 + r20 * r21
+    g02 = r00 * r02 + r10 * r12 + r20 * r22
+    g12 = r01 * r02 + r11 * r12 + r21 * r22
+    err = math.sqrt((g00 * g00 + g11 * g11 + g22 * g22) + 2.0 * (g01 * g01 + g02 * g02 + g12 * g12))
+    return err, g00, g11, g22, g01, g02, g12
 
 
 @inline
 def orth_error(r: M9) -> float:
     """‖RᵀR − I‖_F."""
-    return _gram_error(_gram(r))
+    return _gram(r)[0]
 
 
 @inline
@@ -212,8 +205,8 @@ def orthonormalize(r: M9, err: float, q: tuple[float, float, float, float]) -> M
     if err > 0.5:
         r = quat_to_matrix(q[0], q[1], q[2], q[3])
     for _ in range(6):
-        g00, g11, g22, g01, g02, g12 = g = _gram(r)
-        if _gram_error(g) < 1e-15:
+        err, g00, g11, g22, g01, g02, g12 = _gram(r)
+        if err < 1e-15:
             break
         r = mul(r, (1.0 - 0.5 * g00, -0.5 * g01, -0.5 * g02, -0.5 * g01, 1.0 - 0.5 * g11, -0.5 * g12,
                     -0.5 * g02, -0.5 * g12, 1.0 - 0.5 * g22))  # fmt: skip
@@ -232,7 +225,7 @@ def _advance(
     the countdown, the quaternion written).
     """
     r = mul(r, m)
-    err = orth_error(r)
+    err = _gram(r)[0]
     out_orth[k] = err
     out_det[k] = det(r) - 1.0
     q = matrix_to_quat(r)

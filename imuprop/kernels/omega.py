@@ -57,15 +57,6 @@ def lagrange4(x0: float, x1: float, x2: float, x3: float, x: float) -> tuple[flo
 
 
 @inline
-def _weights(x0: float, x1: float, x2: float, x3: float, x: float, r0: float, r1: float, r2: float, r3: float
-             ) -> tuple[float, float, float, float]:  # fmt: skip
-    """:func:`lagrange4` with the reciprocals of its four denominators given."""
-    d0, d1, d2, d3 = x - x0, x - x1, x - x2, x - x3
-    p01, p23 = d0 * d1, d2 * d3
-    return d1 * p23 * r0, d0 * p23 * r1, p01 * d3 * r2, p01 * d2 * r3
-
-
-@inline
 def _first_node(n: int, k: int) -> int:
     """The first of the cubic's four nodes for interval k of n samples: k − 1, shifted inwards at the ends."""
     s = k - 1 if k > 0 else 0
@@ -94,8 +85,13 @@ def _cubic_at(
     e01, e23 = e0 * e1, e2 * e3
     inv = 1.0 / (e01 * e23)
     r0, r1, r2, r3 = e1 * e23 * inv, e0 * e23 * inv, e3 * e01 * inv, e2 * e01 * inv
-    a0, a1, a2, a3 = _weights(x0, x1, x2, x3, u1 * h, r0, r1, r2, r3)
-    c0, c1, c2, c3 = _weights(x0, x1, x2, x3, u2 * h, r0, r1, r2, r3)
+    # The Lagrange weights at both points (as lagrange4, with the denominators' reciprocals shared).
+    x, y = u1 * h, u2 * h
+    p0, p1, p2, p3 = x - x0, x - x1, x - x2, x - x3
+    q0, q1, q2, q3 = y - x0, y - x1, y - x2, y - x3
+    p01, p23, q01, q23 = p0 * p1, p2 * p3, q0 * q1, q2 * q3
+    a0, a1, a2, a3 = p1 * p23 * r0, p0 * p23 * r1, p01 * p3 * r2, p01 * p2 * r3
+    c0, c1, c2, c3 = q1 * q23 * r0, q0 * q23 * r1, q01 * q3 * r2, q01 * q2 * r3
     w0x, w0y, w0z = w[s, 0] - b0, w[s, 1] - b1, w[s, 2] - b2
     w1x, w1y, w1z = w[s + 1, 0] - b0, w[s + 1, 1] - b1, w[s + 1, 2] - b2
     w2x, w2y, w2z = w[s + 2, 0] - b0, w[s + 2, 1] - b1, w[s + 2, 2] - b2
