@@ -94,7 +94,7 @@ def allocate(p: Plan, n: int, max_runs: int) -> Output:
     return out
 
 
-def _state(p: Plan, q0: FloatArray, e0: FloatArray, out: Output) -> FloatArray:
+def _state(p: Plan, q0: FloatArray, e0: FloatArray, frame: int, out: Output) -> FloatArray:
     """The state before the first step, with row 0 of the outputs written."""
     if p.method is Method.QUAT:
         out.quat[0] = q0
@@ -104,11 +104,12 @@ def _state(p: Plan, q0: FloatArray, e0: FloatArray, out: Output) -> FloatArray:
     if p.method is Method.MATRIX:
         assert out.orth_error is not None
         assert out.det_error is not None
-        r = np.ascontiguousarray(so3.quat_to_matrix(q0))
+        r = so3.quat_to_matrix(q0)
         out.quat[0] = so3.matrix_to_quat(r)
         out.orth_error[0] = float(np.linalg.norm(r.T @ r - np.eye(3)))
         out.det_error[0] = float(np.linalg.det(r)) - 1.0
-        return r
+        # The kernels hold world-rate states transposed (imuprop.kernels.matrix.chain_rotvec).
+        return np.ascontiguousarray(r if frame == 0 else r.T).reshape(9)
     state = np.empty(9)
     p.start(e0, state, out.euler, out.quat)
     assert out.floored is not None
@@ -185,7 +186,7 @@ def _loop(p: Plan, x: Inputs, out: Output, progress: Progress | None) -> None:
     size = min(BLOCK, max(n - 1, 1))
     buf = np.empty((size, p.width))
     top = np.empty(1)
-    state = _state(p, x.q0, x.e0, out)
+    state = _state(p, x.q0, x.e0, x.frame, out)
     in_run, n_runs = screen_rows(out.quat[:1], 0, x.screen, in_run=False, n_runs=0, runs=out.runs)
     left = x.every
     for k0 in range(0, n - 1, size):

@@ -238,27 +238,6 @@ def _advance(
     return r, left, written
 
 
-@inline
-def _load(state: FloatArray, frame: int) -> M9:
-    """The (3, 3) state as nine numbers; transposed for world rates."""
-    if frame == BODY:
-        return (state[0, 0], state[0, 1], state[0, 2], state[1, 0], state[1, 1], state[1, 2],
-                state[2, 0], state[2, 1], state[2, 2])  # fmt: skip
-    return (state[0, 0], state[1, 0], state[2, 0], state[0, 1], state[1, 1], state[2, 1],
-            state[0, 2], state[1, 2], state[2, 2])  # fmt: skip
-
-
-@inline
-def _store(r: M9, frame: int, state: FloatArray) -> None:
-    """:func:`_load` undone."""
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = r
-    if frame != BODY:
-        r01, r02, r10, r12, r20, r21 = r10, r20, r01, r21, r02, r12
-    state[0, 0], state[0, 1], state[0, 2] = r00, r01, r02
-    state[1, 0], state[1, 1], state[1, 2] = r10, r11, r12
-    state[2, 0], state[2, 1], state[2, 2] = r20, r21, r22
-
-
 @jit_fma
 def chain_rotvec(
     rotvec: FloatArray, n: int, exact: bool, frame: int, every: int, left: int, state: FloatArray, k0: int,
@@ -277,7 +256,7 @@ def chain_rotvec(
         frame: BODY or WORLD.
         every: re-orthonormalise after every ``every``-th step; 0 never.
         left: steps until the next re-orthonormalisation.
-        state: ``(3, 3)`` R before the block, replaced by R after it.
+        state: ``(9,)`` R before the block row by row (Rᵀ for world rates), replaced by the one after it.
         k0: the block's first interval, the output row of the state before it; rows k0 + 1 .. k0 + n are written.
         out_q: ``(N, 4)`` the unit quaternion of each state.
         out_orth: ``(N,)`` ‖RᵀR − I‖_F before re-orthonormalisation.
@@ -289,7 +268,7 @@ def chain_rotvec(
         The countdown after the block.
     """
     sg = 1.0 if frame == BODY else -1.0
-    r = _load(state, frame)
+    r = (state[0], state[1], state[2], state[3], state[4], state[5], state[6], state[7], state[8])
     top_v = -1.0
     for j in range(n):
         x, y, z = sg * rotvec[j, 0], sg * rotvec[j, 1], sg * rotvec[j, 2]
@@ -297,7 +276,7 @@ def chain_rotvec(
         r, left, q = _advance(r, m, sg, every, left, k0 + j + 1, out_q, out_orth, out_det)
         v = screen_margin(q, screen)
         top_v = v if v > top_v else top_v
-    _store(r, frame, state)
+    state[0], state[1], state[2], state[3], state[4], state[5], state[6], state[7], state[8] = r
     top[0] = top_v
     return left
 
@@ -313,7 +292,7 @@ def chain_rk4(
     :func:`chain_rotvec`'s.
     """
     sg = 1.0 if frame == BODY else -1.0
-    r = _load(state, frame)
+    r = (state[0], state[1], state[2], state[3], state[4], state[5], state[6], state[7], state[8])
     top_v = -1.0
     for j in range(n):
         h = (t_ns[k0 + j + 1] - t_ns[k0 + j]) * 1e-9
@@ -321,7 +300,7 @@ def chain_rk4(
         r, left, q = _advance(r, m, sg, every, left, k0 + j + 1, out_q, out_orth, out_det)
         v = screen_margin(q, screen)
         top_v = v if v > top_v else top_v
-    _store(r, frame, state)
+    state[0], state[1], state[2], state[3], state[4], state[5], state[6], state[7], state[8] = r
     top[0] = top_v
     return left
 
