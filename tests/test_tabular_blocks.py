@@ -26,6 +26,7 @@ import json, sys, tracemalloc
 import pyarrow as pa
 import imuprop
 from imuprop.readers import tabular
+tabular.BLOCK_BYTES = 1 << 18  # small beside the file, so that a bound of a few blocks says something
 tracemalloc.start()
 stream = imuprop.read(sys.argv[1])
 peak = tracemalloc.get_traced_memory()[1]
@@ -35,23 +36,29 @@ print(json.dumps({"peak": peak, "arrow": pa.default_memory_pool().max_memory(), 
 """
 
 
-def _write_table(path: Path, rows: int, seconds: bool) -> None:
+def _write_table(path: Path, rows: int, seconds: bool, extra_digit: bool = False) -> None:
+    """Stamps in integer ns or decimal seconds (with a tenth decimal, rounded off, when ``extra_digit``)."""
     rng = np.random.default_rng(1)
     t = 1_700_000_000_000_000_000 + np.arange(rows, dtype=np.int64) * 2_500_000
     values = rng.normal(size=(rows, 6)).tolist()
     unit = "s" if seconds else "ns"
+    tail = "1" if extra_digit else ""
     with path.open("w") as fh:
         fh.write(f"time [{unit}],gx [rad/s],gy [rad/s],gz [rad/s],ax [m/s^2],ay [m/s^2],az [m/s^2]\n")
         for ti, row in zip(t.tolist(), values, strict=True):
-            stamp = f"{ti // 10**9}.{ti % 10**9:09d}" if seconds else str(ti)
+            stamp = f"{ti // 10**9}.{ti % 10**9:09d}{tail}" if seconds else str(ti)
             fh.write(stamp + "," + ",".join(map(repr, row)) + "\n")
 
 
-@pytest.mark.parametrize("seconds", [True, False], ids=["decimal-seconds", "integer-ns"])
-def test_reading_a_csv_peaks_at_its_outputs_and_a_few_blocks(tmp_path: Path, seconds: bool) -> None:
-    # Both the text path (decimal seconds) and Arrow's typed path (integer ns).
+@pytest.mark.parametrize(
+    ("seconds", "extra_digit"),
+    [(True, True), (True, False), (False, False)],
+    ids=["text-path", "decimal-seconds", "integer-ns"],
+)
+def test_reading_a_csv_peaks_at_its_outputs_and_a_few_blocks(tmp_path: Path, seconds: bool, extra_digit: bool) -> None:
+    # Arrow's typed path (integer ns, decimal seconds) and the text path (a digit beyond the ns).
     path = tmp_path / "log.csv"
-    _write_table(path, 100_000, seconds)
+    _write_table(path, 100_000, seconds, extra_digit)
     proc = subprocess.run(
         [sys.executable, "-c", _MEASURE, str(path)],
         capture_output=True,

@@ -33,9 +33,11 @@ from __future__ import annotations
 
 import csv
 import re
-from collections.abc import Generator, Sequence
+from collections import deque
+from collections.abc import Callable, Generator, Sequence
 from contextlib import closing
 from dataclasses import dataclass
+from functools import partial
 from itertools import pairwise
 from pathlib import Path
 from typing import Any, NoReturn, cast
@@ -47,11 +49,13 @@ from imuprop.errors import ConfigError, InputError, UnitsError
 from imuprop.model import Event, GyroStream, OrientationSeries, mean_rates
 from imuprop.readers import ReadOptions, compressed
 from imuprop.readers.lines import MAX_CELL_CHARS, MAX_LINE_BYTES, first_problem
-from imuprop.readers.stamps import parse_time_ns
+from imuprop.readers.stamps import MAX_NUMBER_CHARS, TIME_SCALE_DIGITS, parse_time_ns
 
 StrArray = NDArray[np.str_]
 
 _SNIFF_BYTES = 65536
+#: How far from 1 a quaternion's norm may be before its table is refused as not quaternions.
+UNIT_TOLERANCE = 1e-3
 _G = 9.80665  # standard gravity, m/s² per g
 
 GYRO_TO_RAD_S = {"rad/s": 1.0, "deg/s": float(np.pi / 180.0)}
@@ -347,40 +351,59 @@ def _read_lines(path: Path) -> list[str]:
 
 
 #: Bytes of the file parsed at a time (whole lines: a block is extended to the end of its last line).
-BLOCK_BYTES = 1 << 18
+#: Large enough that Arrow's fixed cost per parse is small beside the parse itself.
+BLOCK_BYTES = 1 << 22
+#: Blocks parsed at once, each on its own thread (Arrow releases the GIL while it parses).
+PARSE_THREADS = 2
 
 
 class _OverlongLineError(Exception):
     """A line longer than :data:`MAX_LINE_BYTES`."""
 
 
-def _chunks(header: TableHeader) -> Generator[bytes, None, None]:
+def _chunks(header: TableHeader) -> Generator[memoryview, None, None]:
     """The (decompressed) file in pieces of about :data:`BLOCK_BYTES`, each ending at a line's end.
 
     Arrow's own streaming reader reads up to 32 blocks ahead of the one
-    parsed; cutting the file here holds one block at a time.
+    parsed; cutting the file here holds only the blocks being parsed. A plain
+    file is read again from the start of a block's unfinished last line, so a
+    block is never copied to be joined to the next.
 
     Raises:
         _OverlongLineError: a line longer than :data:`MAX_LINE_BYTES`.
     """
     rest = b""
+    plain = compressed.compression(header.path) is None
     with compressed.opened(header.path) as fh:
         while data := fh.read(BLOCK_BYTES):
-            buf = rest + data
+            buf = rest + data if rest else data
             cut = max(buf.rfind(b"\n"), buf.rfind(b"\r")) + 1
             if cut == 0 and len(buf) > MAX_LINE_BYTES:
                 raise _OverlongLineError
-            rest = buf[cut:]
+            if plain and cut:
+                fh.seek(cut - len(buf), 1)
+                rest = b""
+            else:
+                rest = buf[cut:]
             if cut:
-                yield buf[:cut]
+                yield memoryview(buf)[:cut]
     if rest:
-        yield rest
+        yield memoryview(rest)
 
 
 def _batches(
-    header: TableHeader, wanted: Sequence[str], types: dict[str, Any], invalid_row: Any = None
+    header: TableHeader,
+    wanted: Sequence[str],
+    types: dict[str, Any],
+    invalid_row: Any = None,
+    finish: Callable[[Any], Any] | None = None,
 ) -> Generator[Any, None, None]:
-    """The chosen columns as Arrow tables, one per :func:`_chunks` block.
+    """The chosen columns as Arrow tables, one per :func:`_chunks` block, in the file's order.
+
+    Without ``invalid_row`` (a Python callback, called in order), up to
+    :data:`PARSE_THREADS` blocks are parsed at once on threads of their own,
+    and ``finish``, when given, runs on the block's thread: what it returns
+    for each table is yielded instead.
 
     Raises:
         _OverlongLineError: as :func:`_chunks`; pyarrow's errors as they come.
@@ -393,13 +416,37 @@ def _batches(
         delimiter=header.delimiter or ",", ignore_empty_lines=True, invalid_row_handler=invalid_row
     )
     convert = pa_csv.ConvertOptions(
-        column_types=types, include_columns=list(wanted), strings_can_be_null=False, quoted_strings_can_be_null=False
+        column_types=types,
+        include_columns=list(wanted),
+        null_values=[""],
+        strings_can_be_null=False,
+        quoted_strings_can_be_null=False,
     )
-    skip = header.data_line
-    for chunk in _chunks(header):
+
+    def parse_block(chunk: memoryview, skip: int) -> Any:
         read = pa_csv.ReadOptions(skip_rows=skip, column_names=names, block_size=len(chunk) + 1, use_threads=False)
-        skip = 0
-        yield pa_csv.read_csv(pa.BufferReader(chunk), read_options=read, parse_options=parse, convert_options=convert)
+        source = pa.BufferReader(pa.py_buffer(chunk))
+        table = pa_csv.read_csv(source, read_options=read, parse_options=parse, convert_options=convert)
+        return table if finish is None else finish(table)
+
+    chunks = enumerate(_chunks(header))
+    if invalid_row is not None or PARSE_THREADS < 2:
+        for k, chunk in chunks:
+            yield parse_block(chunk, header.data_line if k == 0 else 0)
+        return
+    from concurrent.futures import Future, ThreadPoolExecutor
+
+    pool = ThreadPoolExecutor(PARSE_THREADS, thread_name_prefix="imuprop-csv")
+    pending: deque[Future[Any]] = deque()
+    try:
+        for k, chunk in chunks:
+            pending.append(pool.submit(parse_block, chunk, header.data_line if k == 0 else 0))
+            if len(pending) == PARSE_THREADS:
+                yield pending.popleft().result()
+        while pending:
+            yield pending.popleft().result()
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 class _TextBlocks:
@@ -498,47 +545,63 @@ class Parsed:
         groups: one ``(M, w)`` float64 array per group of the other columns, in order
             (the gyro's three, the accelerometer's three, the quaternion's four).
         partial_last: ``(line number, text)`` of a cut-short last line, dropped.
+        unit_last: every row of the last group is a finite quaternion of norm 1 to 1e-3,
+            already divided by its norm (see :func:`orientation_from_quat`).
     """
 
     t_ns: NDArray[np.int64]
     groups: list[NDArray[np.float64]]
     partial_last: tuple[int, str] | None = None
+    unit_last: bool = False
 
 
-def _row_bound(header: TableHeader) -> int:
-    """At most how many data rows a plain file has (its lines after the header); a guess for a compressed one."""
+#: Bytes at the start of a plain file whose lines set the estimate of its row count.
+_SAMPLE_BYTES = 1 << 20
+
+
+def _row_estimate(header: TableHeader) -> int:
+    """About how many data rows a table has: its size over the line length of its first MiB, plus 5 %.
+
+    The whole file when it is that short (an exact bound); a guess for a
+    compressed one. A low estimate costs the outputs growing (:class:`_Outputs`),
+    not a pass over the file to count its lines.
+    """
     if compressed.compression(header.path) is not None:
         return 1 << 16
-    lines = 1
+    size = header.path.stat().st_size
     with header.path.open("rb") as fh:
-        while chunk := fh.read(1 << 20):
-            lines += chunk.count(b"\n")
-    return max(lines - header.data_line, 1)
+        sample = fh.read(_SAMPLE_BYTES)
+    lines = sample.count(b"\n") + 1
+    if len(sample) >= size:
+        return max(lines - header.data_line, 1)
+    return max(int(lines * 1.05 * size / max(len(sample), 1)) - header.data_line, 1)
 
 
 class _Outputs:
-    r"""The output arrays, allocated once at :func:`_row_bound` rows and filled block by block.
+    r"""The output arrays, allocated once at :func:`_row_estimate` rows and filled block by block.
 
-    A bound too small (lines ending in a bare ``\\r``, a compressed file) grows the
-    arrays in place, doubling; the rows left unused are cut off at the end.
+    An estimate too small (shorter lines further on, a compressed file) grows the
+    arrays in place by half again; the rows left unused are cut off at the end.
     """
 
     def __init__(self, header: TableHeader, widths: Sequence[int]) -> None:
-        rows = _row_bound(header)
+        rows = _row_estimate(header)
         self.rows = 0
         self.t_ns = np.empty(rows, np.int64)
         self.groups = [np.empty((rows, w), np.float64) for w in widths]
         self.slots = [(g, j) for g, w in enumerate(widths) for j in range(w)]
+        self.unit_last = True
 
     def _fit(self, rows: int) -> None:
         if self.rows + rows > self.t_ns.size:
-            size = max(self.rows + rows, 2 * self.t_ns.size)
+            size = max(self.rows + rows, self.t_ns.size + self.t_ns.size // 2)
             self.t_ns.resize(size, refcheck=False)  # nothing else refers to the arrays
             for g in self.groups:
                 g.resize((size, g.shape[1]), refcheck=False)
 
-    def put(self, t_ns: NDArray[np.int64], values: Sequence[NDArray[np.float64]]) -> None:
-        """Append one block: its stamps and one ``(n,)`` array per float column."""
+    def put(self, t_ns: NDArray[np.int64], values: Sequence[NDArray[np.float64]], unit_last: bool = False) -> None:
+        """Append one block: its stamps and one ``(n,)`` array per float column (``unit_last`` as :class:`Parsed`)."""
+        self.unit_last &= unit_last
         n = t_ns.size
         self._fit(n)
         self.t_ns[self.rows : self.rows + n] = t_ns
@@ -551,40 +614,127 @@ class _Outputs:
         self.t_ns.resize(self.rows, refcheck=False)
         for g in self.groups:
             g.resize((self.rows, g.shape[1]), refcheck=False)
-        return Parsed(self.t_ns, self.groups, partial_last)
+        return Parsed(self.t_ns, self.groups, partial_last, self.unit_last and self.rows > 0)
 
 
-def load_typed_columns(
-    header: TableHeader, cols: Sequence[Column], time_unit: str, widths: Sequence[int]
+def load_typed_columns(  # noqa: PLR0917
+    header: TableHeader,
+    cols: Sequence[Column],
+    time_unit: str,
+    widths: Sequence[int],
+    integer_stamps: bool = False,
+    quat_last: bool = False,
 ) -> Parsed | None:
-    """The columns ``cols`` parsed by Arrow in C++ (the first as int64 ns, the rest as float64), or ``None``.
+    """The columns ``cols`` parsed by Arrow in C++ (the first as exact int64 ns, the rest as float64), or ``None``.
 
-    The fast path for the common table: integer nanosecond stamps and plain
-    numbers, every row whole. Anything else (seconds, spaces around numbers,
-    text, empty stamps, a cut-short or overlong row) returns ``None``, and the
-    table is read as text (:func:`load_parsed_columns`), strictly and with
-    messages naming the row. Read block by block into the output arrays
-    (``widths`` columns per group, see :class:`Parsed`): the peak is those
-    arrays and a fixed multiple of a block.
+    The fast path for the common table: plain decimal stamps (integer ns, or
+    seconds, ms, µs with at most the digits of a nanosecond) and numbers, every
+    row whole, no NaN. Anything else (exponents, more digits than a nanosecond,
+    text, empty or NaN cells, a cut-short or overlong row) returns ``None``, and
+    the table is read as text (:func:`load_parsed_columns`), strictly and with
+    messages naming the row. ``integer_stamps`` takes only integers in
+    ``time_unit`` (the layout check of :func:`check_layout_time`); with
+    ``quat_last`` the last four columns are a quaternion, divided by its norm
+    on the block's thread where every row is unit (:attr:`Parsed.unit_last`).
+    Read block by block into the output arrays (``widths`` columns per group,
+    see :class:`Parsed`), several blocks at once: the peak is those arrays and
+    a fixed multiple of a block.
     """
     import pyarrow as pa
 
     indices = [c.index for c in cols]
-    if header.delimiter is None or time_unit != "ns" or len(set(indices)) != len(indices):
+    if header.delimiter is None or len(set(indices)) != len(indices):
         return None
     wanted = [f"c{i}" for i in indices]
-    types = {name: pa.int64() if k == 0 else pa.float64() for k, name in enumerate(wanted)}
+    digits = TIME_SCALE_DIGITS[time_unit]
+    stamps = pa.int64() if digits == 0 or integer_stamps else pa.string()
+    types = {name: stamps if k == 0 else pa.float64() for k, name in enumerate(wanted)}
     out = _Outputs(header, widths)
     try:
-        with closing(_batches(header, wanted, types)) as batches:
-            for batch in batches:
-                if batch.column(wanted[0]).null_count:
+        finish = partial(_typed_block, wanted=wanted, digits=digits, quat_last=quat_last)
+        with closing(_batches(header, wanted, types, finish=finish)) as blocks:
+            for block in blocks:
+                if block is None:
                     return None
-                arrays = [batch.column(name).to_numpy(zero_copy_only=False) for name in wanted]
-                out.put(arrays[0], arrays[1:])
+                arrays, unit = block
+                out.put(arrays[0], arrays[1:], unit)
     except (pa.ArrowInvalid, MemoryError, OSError, UnicodeDecodeError, InputError, _OverlongLineError):
         return None  # the text path says what is wrong
     return out.done()
+
+
+def _typed_block(
+    table: Any, wanted: Sequence[str], digits: int, quat_last: bool
+) -> tuple[list[NDArray[Any]], bool] | None:
+    """One block of :func:`load_typed_columns`: stamps in int64 ns and the float64 columns; ``None`` to read as text.
+
+    Runs on the block's parsing thread (Arrow and numpy release the GIL).
+    With ``quat_last``, the last four columns are divided by their norm when
+    every row is unit to 1e-3, and the flag returned says so.
+    """
+    import pyarrow as pa
+
+    stamps = table.column(wanted[0]).combine_chunks()
+    if stamps.type == pa.string():
+        t_ns = _decimal_ns(stamps, digits)
+    elif stamps.null_count:
+        t_ns = None
+    else:
+        t_ns = _scaled_ns(stamps.to_numpy(), digits)
+    if t_ns is None:
+        return None
+    floats = [table.column(n).to_numpy() for n in wanted[1:]]
+    # An empty cell is NaN as the text path makes it, but Arrow also reads "nan(1)", which Python refuses.
+    if any(np.isnan(f).any() for f in floats):
+        return None
+    unit = False
+    if quat_last:
+        w, x, y, z = floats[-4:]
+        norm = np.sqrt(w * w + x * x + y * y + z * z)  # np.linalg.norm's order, as orientation_from_quat
+        unit = bool(np.all(np.abs(norm - 1.0) <= UNIT_TOLERANCE))
+        if unit:
+            floats[-4:] = [c / norm for c in (w, x, y, z)]
+    return [t_ns, *floats], unit
+
+
+def _scaled_ns(values: NDArray[np.int64], digits: int) -> NDArray[np.int64] | None:
+    """Integer stamps times ``10**digits``; ``None`` if one of them would leave int64."""
+    if digits == 0:
+        return values
+    limit = np.iinfo(np.int64).max // 10**digits
+    if values.size and (values.max() > limit or values.min() < -limit):
+        return None
+    return values * np.int64(10**digits)
+
+
+def _decimal_ns(text: Any, digits: int) -> NDArray[np.int64] | None:
+    """Plain decimal stamps (an Arrow string array) times ``10**digits``, exactly, by Arrow's decimal parse.
+
+    ``None`` for anything the strict parser (:func:`parse_time_ns`) might read
+    differently: an exponent, a cell longer than :data:`MAX_NUMBER_CHARS`, more
+    than ``digits`` decimals, a value outside int64 ns. Arrow's decimal is the
+    exact integer ``value * 10**digits``; its low 64 bits are the stamp when the
+    high 64 bits only extend their sign.
+    """
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    if len(text) == 0:
+        return np.zeros(0, np.int64)
+    if (
+        pc.max(pc.binary_length(text)).as_py() > MAX_NUMBER_CHARS
+        or pc.any(pc.match_substring(text, "e", ignore_case=True)).as_py()
+    ):
+        return None
+    try:
+        scaled = pc.cast(text, pa.decimal128(38, digits))
+    except pa.ArrowInvalid:  # not a plain decimal, or more digits than a nanosecond
+        return None
+    words = np.frombuffer(scaled.buffers()[1], np.int64).reshape(-1, 2)[scaled.offset : scaled.offset + len(scaled)]
+    low, high = words[:, 0], words[:, 1]
+    if not np.array_equal(high, low >> 63):
+        return None
+    return low
 
 
 def load_parsed_columns(
@@ -941,7 +1091,20 @@ def recognise(header: TableHeader, options: ReadOptions) -> Layout:
 def orientation_from_columns(
     t_ns: NDArray[np.int64], quat_text: Sequence[NDArray[Any]], path: Path, names: Sequence[str], source: str
 ) -> OrientationSeries | None:
-    """An :class:`OrientationSeries` from w, x, y, z text columns; NaN and all-zero rows skipped and counted.
+    """:func:`orientation_from_quat` of w, x, y, z text columns (each parsed by :func:`parse_float`)."""
+    quat = np.stack([parse_float(v, path, n) for v, n in zip(quat_text, names, strict=True)], axis=1)
+    return orientation_from_quat(t_ns, quat, path, names, source)
+
+
+def orientation_from_quat(  # noqa: PLR0917
+    t_ns: NDArray[np.int64],
+    quat_wxyz: NDArray[np.float64],
+    path: Path,
+    names: Sequence[str],
+    source: str,
+    normalised: bool = False,
+) -> OrientationSeries | None:
+    """An :class:`OrientationSeries` from ``(M, 4)`` w, x, y, z rows; NaN and all-zero rows skipped and counted.
 
     An all-zero row is a tracker's "no value" (RepoIMU writes ``0;0;0;0`` where
     the motion capture lost the body), counted with the non-finite rows. Other
@@ -949,21 +1112,30 @@ def orientation_from_columns(
     quaternion in the stated order), rather than normalised silently. Rows are
     put in time order and the first of each stamp kept; how many places stepped
     back and how many rows repeated a stamp are counted (``unsorted``,
-    ``dropped_duplicates``).
+    ``dropped_duplicates``). ``normalised`` says every row is already a finite
+    unit quaternion divided by its norm (:attr:`Parsed.unit_last`).
     """
-    quat = np.stack([parse_float(v, path, n) for v, n in zip(quat_text, names, strict=True)], axis=1)
+    quat = quat_wxyz
+    increasing = bool(np.all(t_ns[1:] > t_ns[:-1]))
+    if normalised and increasing:
+        return OrientationSeries(t_ns.copy(), quat, source=source)
+    # Summed in the order np.linalg.norm sums a row, so the normalised rows are the same to the bit.
+    w, x, y, z = (quat[:, k] for k in range(4))
+    norm = np.sqrt(w * w + x * x + y * y + z * z)
+    if increasing and np.all(np.abs(norm - 1.0) <= UNIT_TOLERANCE):
+        # Every row finite, non-zero and unit (a NaN or inf fails the test), stamps increasing: all kept as they are.
+        return OrientationSeries(t_ns.copy(), quat / norm[:, None], source=source)
     finite = np.all(np.isfinite(quat), axis=1) & np.any(quat != 0.0, axis=1)
     if not np.any(finite):
         return None
-    norm = np.linalg.norm(quat[finite], axis=1)
-    off = np.abs(norm - 1.0) > 1e-3
+    off = np.abs(norm[finite] - 1.0) > UNIT_TOLERANCE
     if np.any(off):
         i = int(np.flatnonzero(finite)[np.argmax(off)])
         raise InputError(
             f"{path}: quaternion columns {', '.join(names)}: expected unit quaternions, found norm "
-            f"{norm[np.argmax(off)]:.6g} in data row {i + 1}"
+            f"{norm[i]:.6g} in data row {i + 1}"
         )
-    q = quat[finite] / norm[:, None]
+    q = quat[finite] / norm[finite, None]
     t = t_ns[finite]
     # Stamps as recorded may repeat or step back; a reference needs them strictly
     # increasing, so it keeps the first row of each stamp in time order.
@@ -984,10 +1156,12 @@ def orientation_from_columns(
 def _load_parsed(header: TableHeader, lay: Layout, cols: Sequence[Column], options: ReadOptions) -> Parsed:
     """The chosen columns parsed: Arrow's typed path, else block by block from text, else (whitespace) whole."""
     widths = [3] + ([3] if lay.accel is not None else []) + ([4] if lay.quat is not None else [])
-    typed = load_typed_columns(header, cols, lay.time_unit, widths)
-    if typed is not None:  # integers, as Arrow parsed them, pass the layout check
-        return typed
     check = options.time_unit is None
+    # PX4's layout says µs because its stamps are integers: Arrow reads only integers there.
+    integers = check and lay.time.unit is None and layout_time_unit(header, lay.time) == lay.time_unit
+    typed = load_typed_columns(header, cols, lay.time_unit, widths, integers, lay.quat is not None)
+    if typed is not None:
+        return typed
     if header.delimiter is not None:
         return load_parsed_columns(header, cols, lay.time_unit, widths, check)
     loaded = load_table_columns(header, [c.index for c in cols])
@@ -1051,8 +1225,8 @@ def read(path: Path, options: ReadOptions) -> GyroStream:
     reference = None
     if lay.quat is not None:
         names = [c.name for c in lay.quat]
-        quat = [groups[-1][:, k] for k in range(4)]
-        reference = orientation_from_columns(t_ns, quat, path, names, source=f"{path}:{','.join(names)}")
+        source = f"{path}:{','.join(names)}"
+        reference = orientation_from_quat(t_ns, groups[-1], path, names, source, parsed.unit_last)
     meta: dict[str, Any] = {
         "columns": list(header.names),
         "delimiter": header.delimiter or "whitespace",
