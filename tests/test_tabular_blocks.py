@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -11,13 +12,16 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 import imuprop
 from imuprop.errors import InputError
 from imuprop.readers import tabular
+from imuprop.readers.stamps import parse_time_ns
 from imuprop.readers.tabular import parse_arrow_float
+from imuprop.simulate import motion, to_stream
+from imuprop.simulate.logs import write_log
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -77,16 +81,109 @@ def test_reading_a_csv_peaks_at_its_outputs_and_a_few_blocks(tmp_path: Path, sec
     assert bound < 1.2 * path.stat().st_size
 
 
-def test_a_table_read_in_blocks_is_the_table(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+@pytest.mark.parametrize("seconds", [True, False], ids=["decimal-seconds", "integer-ns"])
+def test_a_table_read_in_blocks_is_the_table(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, seconds: bool) -> None:
     path = tmp_path / "log.csv"
-    _write_table(path, 3000, seconds=True)
+    _write_table(path, 3000, seconds=seconds)
     whole = imuprop.read(path)
-    monkeypatch.setattr(tabular, "BLOCK_BYTES", 1000)  # about eight rows a block
+    monkeypatch.setattr(tabular, "BLOCK_BYTES", 1000)  # about eight rows a block, parsed on two threads
     blocks = imuprop.read(path)
     np.testing.assert_array_equal(blocks.t_ns, whole.t_ns)
     np.testing.assert_array_equal(blocks.omega_b, whole.omega_b)
     expected = 1_700_000_000_000_000_000 + np.arange(3000, dtype=np.int64) * 2_500_000
     np.testing.assert_array_equal(blocks.t_ns, expected)
+    monkeypatch.setattr(tabular, "load_typed_columns", lambda *args, **kwargs: None)
+    text = imuprop.read(path)  # the strict text path, block by block
+    np.testing.assert_array_equal(text.t_ns, expected)
+    np.testing.assert_array_equal(text.omega_b, blocks.omega_b)
+    np.testing.assert_array_equal(text.accel, blocks.accel)
+
+
+def test_arrows_quaternions_are_the_text_paths(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # Normalised on the parsing threads (typed) or at the end (text): the same reference to the bit.
+    path = tmp_path / "log.csv"
+    write_log(path, to_stream(motion("coning", rate_hz=200.0, duration_s=20.0), source=str(path)))
+    monkeypatch.setattr(tabular, "BLOCK_BYTES", 1 << 14)
+    typed = imuprop.read(path)
+    monkeypatch.setattr(tabular, "load_typed_columns", lambda *args, **kwargs: None)
+    text = imuprop.read(path)
+    assert typed.reference is not None
+    assert text.reference is not None
+    np.testing.assert_array_equal(typed.reference.t_ns, text.reference.t_ns)
+    np.testing.assert_array_equal(typed.reference.quat_wxyz, text.reference.quat_wxyz)
+    np.testing.assert_allclose(np.linalg.norm(typed.reference.quat_wxyz, axis=1), 1.0, rtol=0, atol=1e-15)
+
+
+def test_a_low_row_estimate_grows_the_outputs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # Long lines first, short ones after: the estimate from the first lines is too small.
+    path = tmp_path / "log.csv"
+    rows = [f"{k},{0.1:.70f},0.2,0.3" for k in range(100)] + [f"{k},1,2,3" for k in range(100, 6000)]
+    path.write_text("t_ns,gx_rad_s,gy_rad_s,gz_rad_s\n" + "\n".join(rows) + "\n")
+    monkeypatch.setattr(tabular, "_SAMPLE_BYTES", 4096)
+    monkeypatch.setattr(tabular, "BLOCK_BYTES", 4096)
+    assert tabular._row_estimate(tabular.read_header(path)) < 6000
+    stream = imuprop.read(path)
+    np.testing.assert_array_equal(stream.t_ns, np.arange(6000))
+    assert stream.omega_b[0].tolist() == [0.1, 0.2, 0.3]
+    assert stream.omega_b[-1].tolist() == [1.0, 2.0, 3.0]
+
+
+@pytest.mark.parametrize("cell", ["nan(1)", "NA", "1_0.5"])
+def test_a_number_arrow_reads_as_python_does_not_is_the_text_paths_call(tmp_path: Path, cell: str) -> None:
+    # Arrow's typed columns read nan(1) as NaN; Python refuses it, so the table is read as text.
+    path = tmp_path / "log.csv"
+    lines = [f"{k},0.1,{cell if k == 1499 else '0.2'},0.3" for k in range(2000)]
+    path.write_text("t_ns,gx_rad_s,gy_rad_s,gz_rad_s\n" + "\n".join(lines) + "\n")
+    if cell == "1_0.5":
+        assert imuprop.read(path).omega_b[1499, 1] == 10.5  # Python's float reads digit groups
+        return
+    with pytest.raises(
+        InputError, match=rf"column 'gy_rad_s': expected numbers, found '{re.escape(cell)}' in data row 1500"
+    ):
+        imuprop.read(path)
+
+
+stamp_text = st.one_of(
+    st.builds(
+        lambda sign, whole, frac: f"{sign}{whole}.{frac}",
+        st.sampled_from(["", "-", "+"]),
+        st.one_of(st.integers(0, 10**11).map(str), st.text("0", max_size=70)),
+        st.text("0123456789", max_size=12),
+    ),
+    st.text("0123456789.+-eE ", min_size=1, max_size=70),
+)
+
+
+@settings(max_examples=300, deadline=None)
+@given(stamps=st.lists(stamp_text, min_size=1, max_size=12), unit=st.sampled_from(["s", "ms", "us"]))
+# Arrow reads these; the strict parse refuses the first two (a long exponent, a long cell) and the third (int64).
+@example(stamps=["1.5", "1e00003"], unit="s")
+@example(stamps=["0" * 70 + "1.5"], unit="s")
+@example(stamps=["9223372036.854775808"], unit="s")
+@example(stamps=["-9223372036.854775808", "1.000000000", "2.0000000000"], unit="s")
+def test_arrows_decimal_stamps_are_the_strict_parse_or_left_to_it(
+    tmp_path_factory: pytest.TempPathFactory, stamps: list[str], unit: str
+) -> None:
+    path = tmp_path_factory.mktemp("stamps") / "log.csv"
+    path.write_text(f"t [{unit}],gx [rad/s],gy [rad/s],gz [rad/s]\n" + "".join(f"{t},0.1,0.2,0.3\n" for t in stamps))
+    header = tabular.read_header(path)
+    cols = [header.columns[k] for k in range(4)]
+    typed = tabular.load_typed_columns(header, cols, unit, [3])
+    if typed is None:
+        return  # the text path reads it, strictly
+    expected = parse_time_ns(np.array(stamps), unit, path, "t")  # raises if Arrow took what the strict parse refuses
+    assert typed.t_ns.tolist() == expected.tolist()
+
+
+def test_px4_integer_stamps_are_scaled_exactly(tmp_path: Path) -> None:
+    path = tmp_path / "LOG_sensor_combined_0.csv"
+    top = 2**63 // 1000
+    rows = [f"{t},0.1,0.2,0.3" for t in (0, 5, top - 1)]
+    path.write_text("timestamp,gyro_rad[0],gyro_rad[1],gyro_rad[2]\n" + "\n".join(rows) + "\n")
+    assert imuprop.read(path).t_ns.tolist() == [0, 5000, (top - 1) * 1000]
+    path.write_text(path.read_text() + f"{top + 1},0.1,0.2,0.3\n")
+    with pytest.raises(InputError, match="outside the int64 ns range"):
+        imuprop.read(path)
 
 
 def _table_with(path: Path, row: int, line: str) -> None:
