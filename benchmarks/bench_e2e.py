@@ -9,8 +9,10 @@ For each log it runs both commands in a fresh process (numba's cache filled by a
 the report's ``timings_s`` and prints each stage's share of the command's wall time (target: no
 stage but reading the input and writing the output over 30 %). Then, in this process and the same
 run: reading the CSV against ``pyarrow.csv.read_csv`` of the same file (target: at least as fast,
-with the exact ns stamps), and writing the CSV trajectory against ``numpy.savetxt`` of the same
-columns (target: at least 3× as fast).
+with the exact ns stamps), the same for the CSV with its stamps in decimal seconds (``t_s``, read
+exactly to the ns; pyarrow reads them as float64 seconds, which loses ns: no target, the ratio is
+the figure), and writing the CSV trajectory against ``numpy.savetxt`` of the same columns (target:
+at least 3× as fast). Both sides of a ratio take the fastest of ``--repeat`` runs, alternated.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import NDArray
 
 import imuprop
 from imuprop.columns import columns
@@ -69,7 +72,11 @@ def print_shares(label: str, wall: float, timings: dict[str, float]) -> None:
     print(f"  {'(start-up, imports, printing)':32s} {rest:7.3f} s {rest / wall:6.1%}")
 
 
-def bench_csv_read(path: Path, repeat: int) -> None:
+def bench_csv_read(path: Path, repeat: int, t_ns: NDArray[np.int64] | None = None) -> None:
+    """``imuprop.read`` against ``pyarrow.csv.read_csv`` of ``path``; the stamps checked against ``t_ns``.
+
+    Without ``t_ns``, the table's own integer ``t_ns`` column is the truth.
+    """
     import pyarrow.csv as pacsv
 
     ours, theirs = float("inf"), float("inf")
@@ -80,11 +87,29 @@ def bench_csv_read(path: Path, repeat: int) -> None:
         t0 = time.perf_counter()
         table = pacsv.read_csv(path)
         theirs = min(theirs, time.perf_counter() - t0)
-    exact = np.array_equal(stream.t_ns, table.column("t_ns").to_numpy())
-    verdict = "met" if ours <= theirs and exact else "MISSED"
+    exact = np.array_equal(stream.t_ns, table.column("t_ns").to_numpy() if t_ns is None else t_ns)
     size = path.stat().st_size / 1e6
-    print(f"\nCSV read, {size:.0f} MB: imuprop.read {ours:.3f} s, pyarrow.csv.read_csv {theirs:.3f} s"
-          f" → {theirs / ours:.2f}× pyarrow; ns stamps exact: {exact}; target ≥ 1× {verdict}")  # fmt: skip
+    if t_ns is None:
+        verdict = "; target ≥ 1× " + ("met" if ours <= theirs and exact else "MISSED")
+        what = "CSV read"
+    else:
+        verdict = ""
+        what = "CSV read, decimal seconds"
+    print(f"\n{what}, {size:.0f} MB: imuprop.read {ours:.3f} s, pyarrow.csv.read_csv {theirs:.3f} s"
+          f" → {theirs / ours:.2f}× pyarrow; ns stamps exact: {exact}{verdict}")  # fmt: skip
+
+
+def write_seconds_csv(source: Path, target: Path) -> NDArray[np.int64]:
+    """``source`` (integer ``t_ns`` first) with its stamps as decimal seconds (``t_s``); the stamps in ns."""
+    t_ns = []
+    with source.open() as src, target.open("w") as dst:
+        dst.write("t_s," + src.readline().split(",", 1)[1])
+        for line in src:
+            stamp, rest = line.split(",", 1)
+            t = int(stamp)
+            t_ns.append(t)
+            dst.write(f"{'-' if t < 0 else ''}{abs(t) // 10**9}.{abs(t) % 10**9:09d},{rest}")
+    return np.array(t_ns, dtype=np.int64)
 
 
 def bench_csv_write(path: Path, folder: Path, repeat: int) -> None:
@@ -123,6 +148,8 @@ def main() -> None:
                 wall, timings = run_command(cmd, folder / f"{name}.json")
                 print_shares(label, wall, timings)
         bench_csv_read(logs["csv"], args.repeat)
+        seconds = folder / "log_s.csv"
+        bench_csv_read(seconds, args.repeat, write_seconds_csv(logs["csv"], seconds))
         bench_csv_write(logs["csv"], folder, args.repeat)
     print(f"\nload average at the end {os.getloadavg()[0]:.2f}")
 

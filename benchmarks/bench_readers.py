@@ -16,7 +16,7 @@ are met: at least 4x the baseline in every format, and at least 1 M messages/s
 for ROS 2 sqlite3 and both MCAP forms.
 
 Then, for every format (CSV with integer-ns stamps, which Arrow parses as
-typed columns, and CSV with decimal seconds, parsed from text), imuprop's peak
+int64, and CSV with decimal seconds, which Arrow parses as exact decimals), imuprop's peak
 memory against the file's size: the peak resident set above that of the interpreter with the
 libraries imported (measured in the same run), and its ratio to the file size.
 Last, the zero-tail case: the MCAP file and the ROS 1 bag cut as a recorder that
@@ -86,7 +86,7 @@ def _write(folder: Path, n: int, image_bytes: int, every: int) -> dict[str, Path
 
 
 def _write_seconds_csv(path: Path, t_ns: NDArray[np.int64], omega_b: NDArray[np.float64]) -> None:
-    """The CSV log with decimal-second stamps (``time [s]``), which the reader parses from text, not Arrow's types."""
+    """The CSV log with decimal-second stamps (``time [s]``), which the reader parses as Arrow's exact decimals."""
     with path.open("w") as fh:
         fh.write("time [s],gx [rad/s],gy [rad/s],gz [rad/s]\n")
         for t, row in zip(t_ns.tolist(), omega_b.tolist(), strict=True):

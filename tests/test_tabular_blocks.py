@@ -114,6 +114,28 @@ def test_arrows_quaternions_are_the_text_paths(tmp_path: Path, monkeypatch: pyte
     np.testing.assert_allclose(np.linalg.norm(typed.reference.quat_wxyz, axis=1), 1.0, rtol=0, atol=1e-15)
 
 
+@pytest.mark.parametrize(("sep", "typed"), [(" ", True), ("  ", False), (" \t", True)], ids=["space", "two", "tab"])
+def test_a_whitespace_table_reads_as_its_text_path_reads_it(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, sep: str, typed: bool
+) -> None:
+    # Single spaces are Arrow's typed columns (a tab after one is blank around a number, as float() reads it);
+    # runs of spaces are left to the text path.
+    path = tmp_path / "log.txt"
+    rows = [sep.join([f"{k}.{k:09d}", repr(0.1 * k), "0.2", "-0.3"]) for k in range(3000)]
+    path.write_text("t_s gx_rad_s gy_rad_s gz_rad_s\n" + "\n".join(rows) + "\n")
+    header = tabular.read_header(path)
+    assert header.delimiter is None
+    got = tabular.load_typed_columns(header, [header.columns[k] for k in range(4)], "s", [3])
+    assert (got is not None) == typed
+    fast = imuprop.read(path, time_unit="s") if typed else None
+    monkeypatch.setattr(tabular, "load_typed_columns", lambda *args, **kwargs: None)
+    text = imuprop.read(path, time_unit="s")
+    np.testing.assert_array_equal(text.t_ns, np.arange(3000) * 1_000_000_001)
+    if fast is not None:
+        np.testing.assert_array_equal(fast.t_ns, text.t_ns)
+        np.testing.assert_array_equal(fast.omega_b, text.omega_b)
+
+
 def test_a_low_row_estimate_grows_the_outputs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     # Long lines first, short ones after: the estimate from the first lines is too small.
     path = tmp_path / "log.csv"

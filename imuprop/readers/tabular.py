@@ -403,7 +403,9 @@ def _batches(
     Without ``invalid_row`` (a Python callback, called in order), up to
     :data:`PARSE_THREADS` blocks are parsed at once on threads of their own,
     and ``finish``, when given, runs on the block's thread: what it returns
-    for each table is yielded instead.
+    for each table is yielded instead. A whitespace table is split at single
+    spaces, quotes taken as they are (its text path splits at runs of blanks
+    and reads no quotes: Arrow refuses what would read differently).
 
     Raises:
         _OverlongLineError: as :func:`_chunks`; pyarrow's errors as they come.
@@ -413,7 +415,10 @@ def _batches(
 
     names = [f"c{i}" for i in range(len(header.columns))]
     parse = pa_csv.ParseOptions(
-        delimiter=header.delimiter or ",", ignore_empty_lines=True, invalid_row_handler=invalid_row
+        delimiter=header.delimiter or " ",
+        quote_char='"' if header.delimiter is not None else False,
+        ignore_empty_lines=True,
+        invalid_row_handler=invalid_row,
     )
     convert = pa_csv.ConvertOptions(
         column_types=types,
@@ -441,7 +446,7 @@ def _batches(
     try:
         for k, chunk in chunks:
             pending.append(pool.submit(parse_block, chunk, header.data_line if k == 0 else 0))
-            if len(pending) == PARSE_THREADS:
+            if len(pending) > PARSE_THREADS:  # one more read and waiting, so no thread waits for it
                 yield pending.popleft().result()
         while pending:
             yield pending.popleft().result()
@@ -629,8 +634,9 @@ def load_typed_columns(  # noqa: PLR0917
 
     The fast path for the common table: plain decimal stamps (integer ns, or
     seconds, ms, µs with at most the digits of a nanosecond) and numbers, every
-    row whole, no NaN. Anything else (exponents, more digits than a nanosecond,
-    text, empty or NaN cells, a cut-short or overlong row) returns ``None``, and
+    row whole, no NaN, single spaces between the cells of a whitespace table.
+    Anything else (exponents, more digits than a nanosecond, text, empty or
+    NaN cells, runs of blanks, a cut-short or overlong row) returns ``None``, and
     the table is read as text (:func:`load_parsed_columns`), strictly and with
     messages naming the row. ``integer_stamps`` takes only integers in
     ``time_unit`` (the layout check of :func:`check_layout_time`); with
@@ -643,7 +649,7 @@ def load_typed_columns(  # noqa: PLR0917
     import pyarrow as pa
 
     indices = [c.index for c in cols]
-    if header.delimiter is None or len(set(indices)) != len(indices):
+    if len(set(indices)) != len(indices):
         return None
     wanted = [f"c{i}" for i in indices]
     digits = TIME_SCALE_DIGITS[time_unit]
