@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gzip
 import json
 import os
 import re
@@ -162,6 +163,27 @@ def test_a_number_arrow_reads_as_python_does_not_is_the_text_paths_call(tmp_path
     with pytest.raises(
         InputError, match=rf"column 'gy_rad_s': expected numbers, found '{re.escape(cell)}' in data row 1500"
     ):
+        imuprop.read(path)
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".csv.gz"])
+@pytest.mark.parametrize(
+    ("cell", "message"),
+    [
+        ("1" * 2000, "line 1501: expected a number of at most 1024 characters in field 3"),
+        ("9" * (5 << 20), "line 1501: expected lines of at most"),
+    ],
+    ids=["long-cell", "long-line"],
+)
+def test_an_integer_ns_table_refuses_an_overlong_cell_or_line(
+    tmp_path: Path, suffix: str, cell: str, message: str
+) -> None:
+    # As the text path does: Arrow would read the cell as a number (inf).
+    lines = [f"{k},0.1,{cell if k == 1499 else '0.2'},0.3" for k in range(2000)]
+    text = ("t_ns,gx_rad_s,gy_rad_s,gz_rad_s\n" + "\n".join(lines) + "\n").encode()
+    path = tmp_path / f"log{suffix}"
+    path.write_bytes(gzip.compress(text, compresslevel=1) if suffix.endswith(".gz") else text)
+    with pytest.raises(InputError, match=message):
         imuprop.read(path)
 
 

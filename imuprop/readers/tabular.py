@@ -378,7 +378,7 @@ def _chunks(header: TableHeader) -> Generator[memoryview, None, None]:
         while data := fh.read(BLOCK_BYTES):
             buf = rest + data if rest else data
             cut = max(buf.rfind(b"\n"), buf.rfind(b"\r")) + 1
-            if cut == 0 and len(buf) > MAX_LINE_BYTES:
+            if (cut == 0 and len(buf) > MAX_LINE_BYTES) or (rest and _first_line_end(buf) > MAX_LINE_BYTES):
                 raise _OverlongLineError
             if plain and cut:
                 fh.seek(cut - len(buf), 1)
@@ -391,19 +391,28 @@ def _chunks(header: TableHeader) -> Generator[memoryview, None, None]:
         yield memoryview(rest)
 
 
+def _first_line_end(data: bytes) -> int:
+    r"""Bytes of ``data``'s first line, its end (``\n`` or ``\r``) included; the whole of it without one."""
+    end = data.find(b"\n")
+    end = len(data) if end < 0 else end + 1
+    cr = data.find(b"\r", 0, end)
+    return end if cr < 0 else cr + 1
+
+
 def _batches(
     header: TableHeader,
     wanted: Sequence[str],
     types: dict[str, Any],
     invalid_row: Any = None,
-    finish: Callable[[Any], Any] | None = None,
+    finish: Callable[[Any, memoryview], Any] | None = None,
 ) -> Generator[Any, None, None]:
     """The chosen columns as Arrow tables, one per :func:`_chunks` block, in the file's order.
 
     Without ``invalid_row`` (a Python callback, called in order), up to
     :data:`PARSE_THREADS` blocks are parsed at once on threads of their own,
     and ``finish``, when given, runs on the block's thread: what it returns
-    for each table is yielded instead. A whitespace table is split at single
+    for each table (and the piece of the file it was parsed from) is yielded
+    instead. A whitespace table is split at single
     spaces, quotes taken as they are (its text path splits at runs of blanks
     and reads no quotes: Arrow refuses what would read differently).
 
@@ -432,7 +441,7 @@ def _batches(
         read = pa_csv.ReadOptions(skip_rows=skip, column_names=names, block_size=len(chunk) + 1, use_threads=False)
         source = pa.BufferReader(pa.py_buffer(chunk))
         table = pa_csv.read_csv(source, read_options=read, parse_options=parse, convert_options=convert)
-        return table if finish is None else finish(table)
+        return table if finish is None else finish(table, chunk)
 
     chunks = enumerate(_chunks(header))
     if invalid_row is not None or PARSE_THREADS < 2:
@@ -670,15 +679,20 @@ def load_typed_columns(  # noqa: PLR0917
 
 
 def _typed_block(
-    table: Any, wanted: Sequence[str], digits: int, quat_last: bool
+    table: Any, chunk: memoryview, wanted: Sequence[str], digits: int, quat_last: bool
 ) -> tuple[list[NDArray[Any]], bool] | None:
     """One block of :func:`load_typed_columns`: stamps in int64 ns and the float64 columns; ``None`` to read as text.
 
     Runs on the block's parsing thread (Arrow and numpy release the GIL).
-    With ``quat_last``, the last four columns are divided by their norm when
-    every row is unit to 1e-3, and the flag returned says so.
+    A block that might have a line longer than :data:`MAX_CELL_CHARS` might
+    hold a cell the text path refuses, and goes there. With ``quat_last``, the last four
+    columns are divided by their norm when every row is unit to 1e-3, and the
+    flag returned says so.
     """
     import pyarrow as pa
+
+    if not _short_lines(chunk, MAX_CELL_CHARS):
+        return None
 
     stamps = table.column(wanted[0]).combine_chunks()
     if stamps.type == pa.string():
@@ -701,6 +715,21 @@ def _typed_block(
         if unit:
             floats[-4:] = [c / norm for c in (w, x, y, z)]
     return [t_ns, *floats], unit
+
+
+def _short_lines(chunk: memoryview, limit: int) -> bool:
+    r"""Whether every line of ``chunk`` is surely shorter than ``limit`` bytes (lines end at ``\n``).
+
+    Each piece of ``limit // 2`` bytes holding a line end is enough, and
+    cheaper to see than where each line ends: a line of ``limit // 2`` bytes
+    or more may fail the test.
+    """
+    step = limit // 2
+    data = np.frombuffer(chunk, np.uint8)
+    whole = len(data) // step * step
+    if whole == 0:
+        return len(data) < limit
+    return bool(np.any(data[:whole].reshape(-1, step) == ord("\n"), axis=1).all())
 
 
 def _scaled_ns(values: NDArray[np.int64], digits: int) -> NDArray[np.int64] | None:
