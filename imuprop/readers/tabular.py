@@ -412,9 +412,9 @@ def _batches(
     :data:`PARSE_THREADS` blocks are parsed at once on threads of their own,
     and ``finish``, when given, runs on the block's thread: what it returns
     for each table (and the piece of the file it was parsed from) is yielded
-    instead. A whitespace table is split at single
-    spaces, quotes taken as they are (its text path splits at runs of blanks
-    and reads no quotes: Arrow refuses what would read differently).
+    instead. A whitespace table is split at single spaces, quotes taken as
+    they are (its text path splits at runs of blanks and reads no quotes:
+    Arrow refuses what would read differently).
 
     Raises:
         _OverlongLineError: as :func:`_chunks`; pyarrow's errors as they come.
@@ -684,8 +684,8 @@ def _typed_block(
     """One block of :func:`load_typed_columns`: stamps in int64 ns and the float64 columns; ``None`` to read as text.
 
     Runs on the block's parsing thread (Arrow and numpy release the GIL).
-    A block that might have a line longer than :data:`MAX_CELL_CHARS` might
-    hold a cell the text path refuses, and goes there. With ``quat_last``, the last four
+    A block that may have a line of :data:`MAX_CELL_CHARS` bytes, and so a
+    cell the text path refuses, goes there. With ``quat_last``, the last four
     columns are divided by their norm when every row is unit to 1e-3, and the
     flag returned says so.
     """
@@ -693,7 +693,6 @@ def _typed_block(
 
     if not _short_lines(chunk, MAX_CELL_CHARS):
         return None
-
     stamps = table.column(wanted[0]).combine_chunks()
     if stamps.type == pa.string():
         t_ns = _decimal_ns(stamps, digits)
