@@ -755,10 +755,9 @@ def _decimal_ns(text: Any, digits: int) -> NDArray[np.int64] | None:
 
     if len(text) == 0:
         return np.zeros(0, np.int64)
-    if (
-        pc.max(pc.binary_length(text)).as_py() > MAX_NUMBER_CHARS
-        or pc.any(pc.match_substring(text, "e", ignore_case=True)).as_py()
-    ):
+    offsets = np.frombuffer(text.buffers()[1], np.int32)[text.offset : text.offset + len(text) + 1]
+    cells = bytes(memoryview(text.buffers()[2])[offsets[0] : offsets[-1]])  # every cell's text, one after another
+    if pc.max(pc.binary_length(text)).as_py() > MAX_NUMBER_CHARS or b"e" in cells or b"E" in cells:
         return None
     try:
         scaled = pc.cast(text, pa.decimal128(38, digits))
