@@ -12,7 +12,8 @@ run: reading the CSV against ``pyarrow.csv.read_csv`` of the same file (target: 
 with the exact ns stamps), the same for the CSV with its stamps in decimal seconds (``t_s``, read
 exactly to the ns; pyarrow reads them as float64 seconds, which loses ns: no target, the ratio is
 the figure), and writing the CSV trajectory against ``numpy.savetxt`` of the same columns (target:
-at least 3× as fast). Both sides of a ratio take the fastest of ``--repeat`` runs, alternated.
+at least 3× as fast). Both sides of a ratio take the fastest of ``--repeat`` runs, alternated; the
+reads also print their CPU time (every thread's), which neighbours on a shared machine disturb less.
 """
 
 from __future__ import annotations
@@ -80,13 +81,14 @@ def bench_csv_read(path: Path, repeat: int, t_ns: NDArray[np.int64] | None = Non
     import pyarrow.csv as pacsv
 
     ours, theirs = float("inf"), float("inf")
+    ours_cpu, theirs_cpu = float("inf"), float("inf")
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         stream = imuprop.read(path)
-        ours = min(ours, time.perf_counter() - t0)
-        t0 = time.perf_counter()
+        ours, ours_cpu = min(ours, time.perf_counter() - t0), min(ours_cpu, time.process_time() - c0)
+        t0, c0 = time.perf_counter(), time.process_time()
         table = pacsv.read_csv(path)
-        theirs = min(theirs, time.perf_counter() - t0)
+        theirs, theirs_cpu = min(theirs, time.perf_counter() - t0), min(theirs_cpu, time.process_time() - c0)
     exact = np.array_equal(stream.t_ns, table.column("t_ns").to_numpy() if t_ns is None else t_ns)
     size = path.stat().st_size / 1e6
     if t_ns is None:
@@ -96,7 +98,9 @@ def bench_csv_read(path: Path, repeat: int, t_ns: NDArray[np.int64] | None = Non
         verdict = ""
         what = "CSV read, decimal seconds"
     print(f"\n{what}, {size:.0f} MB: imuprop.read {ours:.3f} s, pyarrow.csv.read_csv {theirs:.3f} s"
-          f" → {theirs / ours:.2f}× pyarrow; ns stamps exact: {exact}{verdict}")  # fmt: skip
+          f" → {theirs / ours:.2f}× pyarrow; ns stamps exact: {exact}{verdict}\n"
+          f"  CPU time of every thread: imuprop.read {ours_cpu:.3f} s, pyarrow {theirs_cpu:.3f} s"
+          f" → {theirs_cpu / ours_cpu:.2f}×")  # fmt: skip
 
 
 def write_seconds_csv(source: Path, target: Path) -> NDArray[np.int64]:
