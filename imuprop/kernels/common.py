@@ -30,9 +30,6 @@ CUBIC_SPREAD = 4
 SCREEN_OFF = 2.0
 
 jit = numba.njit(cache=True, fastmath=False, nogil=True)
-# Kernels whose multiplies and adds may fuse (FMA: one rounding instead of two, fewer instructions); never
-# the Euler steppers or their rates, which are chaotic through gimbal lock and kept to the bit.
-jit_fma = numba.njit(cache=True, fastmath={"contract"}, nogil=True)
 # Helpers are inlined at numba's IR level: left to LLVM they stay calls, which halves the loops' speed.
 inline = numba.njit(cache=True, fastmath=False, nogil=True, inline="always")
 
@@ -112,7 +109,6 @@ __all__ = [
     "inv_sqrt",
     "is_cached",
     "jit",
-    "jit_fma",
     "norm2",
     "qmul",
     "screen_margin",

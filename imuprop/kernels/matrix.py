@@ -36,7 +36,7 @@ from imuprop.kernels.common import (
     FloatArray,
     IntArray,
     inline,
-    jit_fma,
+    jit,
     screen_margin,
 )
 
@@ -238,7 +238,7 @@ def _advance(
     return r, left, written
 
 
-@jit_fma
+@jit
 def chain_rotvec(
     rotvec: FloatArray, n: int, exact: bool, frame: int, every: int, left: int, state: FloatArray, k0: int,
     out_q: FloatArray, out_orth: FloatArray, out_det: FloatArray, screen: float, top: FloatArray,
@@ -281,7 +281,7 @@ def chain_rotvec(
     return left
 
 
-@jit_fma
+@jit
 def chain_rk4(
     t_ns: IntArray, rates: FloatArray, n: int, frame: int, every: int, left: int, state: FloatArray, k0: int,
     out_q: FloatArray, out_orth: FloatArray, out_det: FloatArray, screen: float, top: FloatArray,

@@ -26,7 +26,7 @@ import math
 
 import numpy as np
 
-from imuprop.kernels.common import CUBIC_SPREAD, FloatArray, IntArray, inline, jit, jit_fma
+from imuprop.kernels.common import CUBIC_SPREAD, FloatArray, IntArray, inline, jit
 
 _GAUSS = math.sqrt(3.0) / 6.0
 _MAGNUS = math.sqrt(3.0) / 12.0
@@ -173,7 +173,7 @@ def _linear_rotvec(
     return _magnus(h, sign * h * h / 12.0, ax, ay, az, bx, by, bz)
 
 
-@jit_fma
+@jit
 def rotvec_zoh(t_ns: IntArray, w: FloatArray, bias: FloatArray, sign: float, k0: int, k1: int, out: FloatArray) -> bool:
     """θ_k = h·(ω_k − b): the zero-order hold. Arguments as the module says; ``sign`` is unused."""
     b0, b1, b2 = bias[0], bias[1], bias[2]
@@ -189,7 +189,7 @@ def rotvec_zoh(t_ns: IntArray, w: FloatArray, bias: FloatArray, sign: float, k0:
     return _block_ok(dt_min, nonfinite)
 
 
-@jit_fma
+@jit
 def rotvec_delta(
     t_ns: IntArray, w: FloatArray, bias: FloatArray, sign: float, k0: int, k1: int, out: FloatArray
 ) -> bool:
@@ -211,7 +211,7 @@ def rotvec_delta(
     return _block_ok(dt_min, nonfinite)
 
 
-@jit_fma
+@jit
 def rotvec_coning(
     t_ns: IntArray, w: FloatArray, bias: FloatArray, sign: float, k0: int, k1: int, out: FloatArray
 ) -> bool:
@@ -245,7 +245,7 @@ def rotvec_coning(
     return _block_ok(dt_min, nonfinite)
 
 
-@jit_fma
+@jit
 def rotvec_linear(
     t_ns: IntArray, w: FloatArray, bias: FloatArray, sign: float, k0: int, k1: int, out: FloatArray
 ) -> bool:
@@ -266,7 +266,7 @@ def rotvec_linear(
     return _block_ok(dt_min, nonfinite)
 
 
-@jit_fma
+@jit
 def rotvec_cubic(
     t_ns: IntArray, w: FloatArray, bias: FloatArray, sign: float, k0: int, k1: int, out: FloatArray
 ) -> bool:

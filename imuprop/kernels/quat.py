@@ -33,7 +33,7 @@ from imuprop.kernels.common import (
     IntArray,
     inline,
     inv_sqrt,
-    jit_fma,
+    jit,
     norm2,
     qmul,
     screen_margin,
@@ -116,7 +116,7 @@ def _advance(
     return (pw, px, py, pz), left, written
 
 
-@jit_fma
+@jit
 def chain_rotvec(
     rotvec: FloatArray, n: int, exact: bool, frame: int, every: int, left: int, state: FloatArray, k0: int,
     out_q: FloatArray, out_norm_err: FloatArray, screen: float, top: FloatArray,
@@ -165,7 +165,7 @@ def chain_rotvec(
     return left
 
 
-@jit_fma
+@jit
 def chain_rk4(
     t_ns: IntArray, rates: FloatArray, n: int, frame: int, every: int, left: int, state: FloatArray, k0: int,
     out_q: FloatArray, out_norm_err: FloatArray, screen: float, top: FloatArray,
