@@ -100,6 +100,24 @@ def test_a_table_read_in_blocks_is_the_table(tmp_path: Path, monkeypatch: pytest
     np.testing.assert_array_equal(text.accel, blocks.accel)
 
 
+def test_one_arrow_thread_parses_in_the_readers_thread(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import concurrent.futures
+
+    path = tmp_path / "log.csv"
+    _write_table(path, 3000, seconds=False)
+    monkeypatch.setattr(tabular, "BLOCK_BYTES", 1000)
+    threaded = imuprop.read(path)
+
+    def no_pool(*args: object, **kwargs: object) -> None:
+        raise AssertionError("a thread pool was started")
+
+    monkeypatch.setattr(pa, "cpu_count", lambda: 1)  # as in a Dask worker, OMP_NUM_THREADS=1
+    monkeypatch.setattr(concurrent.futures, "ThreadPoolExecutor", no_pool)
+    inline = imuprop.read(path)
+    np.testing.assert_array_equal(inline.t_ns, threaded.t_ns)
+    np.testing.assert_array_equal(inline.omega_b, threaded.omega_b)
+
+
 def test_arrows_quaternions_are_the_text_paths(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     # Normalised on the parsing threads (typed) or at the end (text): the same reference to the bit.
     path = tmp_path / "log.csv"

@@ -353,7 +353,9 @@ def _read_lines(path: Path) -> list[str]:
 #: Bytes of the file parsed at a time (whole lines: a block is extended to the end of its last line).
 #: Large enough that Arrow's fixed cost per parse is small beside the parse itself.
 BLOCK_BYTES = 1 << 22
-#: Blocks parsed at once, each on its own thread (Arrow releases the GIL while it parses).
+#: Blocks parsed at once at most, each on its own thread (Arrow releases the GIL while it parses); no more
+#: than Arrow's own pool has (``pyarrow.cpu_count()``, which honours ``OMP_NUM_THREADS``: a Dask worker,
+#: one of a process per core, parses on its own thread).
 PARSE_THREADS = 2
 
 
@@ -409,7 +411,7 @@ def _batches(
     """The chosen columns as Arrow tables, one per :func:`_chunks` block, in the file's order.
 
     Without ``invalid_row`` (a Python callback, called in order), up to
-    :data:`PARSE_THREADS` blocks are parsed at once on threads of their own,
+    :data:`PARSE_THREADS` blocks (and no more than ``pyarrow.cpu_count()``) are parsed at once on threads of their own,
     and ``finish``, when given, runs on the block's thread: what it returns
     for each table (and the piece of the file it was parsed from) is yielded
     instead. A whitespace table is split at single spaces, quotes taken as
@@ -444,18 +446,19 @@ def _batches(
         return table if finish is None else finish(table, chunk)
 
     chunks = enumerate(_chunks(header))
-    if invalid_row is not None or PARSE_THREADS < 2:
+    threads = min(PARSE_THREADS, pa.cpu_count())
+    if invalid_row is not None or threads < 2:
         for k, chunk in chunks:
             yield parse_block(chunk, header.data_line if k == 0 else 0)
         return
     from concurrent.futures import Future, ThreadPoolExecutor
 
-    pool = ThreadPoolExecutor(PARSE_THREADS, thread_name_prefix="imuprop-csv")
+    pool = ThreadPoolExecutor(threads, thread_name_prefix="imuprop-csv")
     pending: deque[Future[Any]] = deque()
     try:
         for k, chunk in chunks:
             pending.append(pool.submit(parse_block, chunk, header.data_line if k == 0 else 0))
-            if len(pending) > PARSE_THREADS:  # one more read and waiting, so no thread waits for it
+            if len(pending) > threads:  # one more read and waiting, so no thread waits for it
                 yield pending.popleft().result()
         while pending:
             yield pending.popleft().result()
