@@ -1,4 +1,4 @@
-"""One run's kernels, block by block: the ω kernel, the increments, the running product, the screen.
+"""One run's kernels, block by block: the ω kernel, the running product (or Euler stepper), the gimbal screen.
 
 A run compiles only the kernels its method, solver and ω model use
 (:func:`plan`), each small, so a first run compiles in seconds; it says so on a
@@ -34,20 +34,14 @@ class Plan:
     method: Method
     solver: Solver
     omega_kernel: Any  # ω model → rotation vectors (exp, forward) or stage rates (rk4)
-    increments: Any  # rotation vectors or rates → quaternion / matrix steps; None for Euler
-    step: Any  # the running product, or the Euler stepper
-    finish: Any  # the matrix states' outputs; None otherwise
+    step: Any  # the running product with its increments (quat, matrix), or the Euler stepper
     start: Any  # writes row 0 of the Euler outputs; None otherwise
-    width: tuple[int, ...]  # shape of one row of the ω kernel's block
-    inc_shape: tuple[int, ...]  # shape of one row of the increments' block
+    width: int  # numbers in one row of the ω kernel's block
 
     @property
     def kernels(self) -> tuple[Any, ...]:
         """Every compiled function the run calls."""
-        from imuprop import kernels
-
-        own = (self.omega_kernel, self.increments, self.step, self.finish, self.start)
-        return (*(k for k in own if k is not None), kernels.screen_block)
+        return tuple(k for k in (self.omega_kernel, self.step, self.start) if k is not None)
 
 
 def plan(method: Method, solver: Solver, omega: OmegaModel) -> Plan:
@@ -65,14 +59,11 @@ def plan(method: Method, solver: Solver, omega: OmegaModel) -> Plan:
     rates = {OmegaModel.ZOH: om.rates_zoh, OmegaModel.LINEAR: om.rates_linear, OmegaModel.CUBIC: om.rates_cubic}
     if method is Method.EULER:
         step = euler.rk4 if solver is Solver.RK4 else euler.forward
-        return Plan(method, solver, rates[omega], None, step, None, euler.start, (9,), ())
+        return Plan(method, solver, rates[omega], step, euler.start, 9)
     mod: Any = quat if method is Method.QUAT else matrix
-    inc_shape = (4,) if method is Method.QUAT else (3, 3)
-    finish = None if method is Method.QUAT else matrix.outputs
     if solver is Solver.RK4:
-        return Plan(method, solver, rates[omega], mod.rk4_increments, mod.chain, finish, None, (9,), inc_shape)
-    increments = mod.exp_increments if solver is Solver.EXP else mod.forward_increments
-    return Plan(method, solver, rotvec[omega], increments, mod.chain, finish, None, (3,), inc_shape)
+        return Plan(method, solver, rates[omega], mod.chain_rk4, None, 9)
+    return Plan(method, solver, rotvec[omega], mod.chain_rotvec, None, 3)
 
 
 @dataclass
@@ -103,7 +94,7 @@ def allocate(p: Plan, n: int, max_runs: int) -> Output:
     return out
 
 
-def _state(p: Plan, q0: FloatArray, e0: FloatArray, out: Output, states: FloatArray) -> FloatArray:
+def _state(p: Plan, q0: FloatArray, e0: FloatArray, frame: int, out: Output) -> FloatArray:
     """The state before the first step, with row 0 of the outputs written."""
     if p.method is Method.QUAT:
         out.quat[0] = q0
@@ -111,10 +102,14 @@ def _state(p: Plan, q0: FloatArray, e0: FloatArray, out: Output, states: FloatAr
         out.norm_error[0] = float(np.sqrt(q0 @ q0)) - 1.0
         return q0.copy()
     if p.method is Method.MATRIX:
-        r = np.ascontiguousarray(so3.quat_to_matrix(q0))
-        states[0] = r
-        p.finish(states, 1, -1, out.quat, out.orth_error, out.det_error)
-        return r
+        assert out.orth_error is not None
+        assert out.det_error is not None
+        r = so3.quat_to_matrix(q0)
+        out.quat[0] = so3.matrix_to_quat(r)
+        out.orth_error[0] = float(np.linalg.norm(r.T @ r - np.eye(3)))
+        out.det_error[0] = float(np.linalg.det(r)) - 1.0
+        # The kernels hold world-rate states transposed (imuprop.kernels.matrix.chain_rotvec).
+        return np.ascontiguousarray(r if frame == 0 else r.T).reshape(9)
     state = np.empty(9)
     p.start(e0, state, out.euler, out.quat)
     assert out.floored is not None
@@ -136,51 +131,78 @@ class Inputs:
     screen: float
 
 
-def _step_block(
-    p: Plan, x: Inputs, k0: int, k1: int, *, bufs: tuple[FloatArray, ...], state: Any, left: int, out: Output
-) -> tuple[bool, int]:
-    """Intervals [k0, k1): the ω kernel, the increments and the product. Returns (input ok, countdown)."""
-    omega_buf, inc_buf, states = bufs
+def _step_block(p: Plan, x: Inputs, k0: int, k1: int, *, buf: FloatArray, state: Any, left: int, out: Output,
+                top: FloatArray) -> tuple[bool, int]:  # fmt: skip
+    """Intervals [k0, k1): the ω kernel, then the product or the stepper. Returns (input ok, countdown)."""
     n = k1 - k0
     sign = 1.0 if x.frame == 0 else -1.0
-    if not p.omega_kernel(x.t_ns, x.w, x.bias, sign, k0, k1, omega_buf):
+    if not p.omega_kernel(x.t_ns, x.w, x.bias, sign, k0, k1, buf):
         return False, left
     if p.method is Method.EULER:
-        p.step(x.t_ns, k0, omega_buf, n, x.frame, state, out.euler, out.quat, out.floored)
+        p.step(x.t_ns, k0, buf, n, x.frame, state, out.euler, out.quat, out.floored, x.screen, top)
         return True, left
+    outs = (out.quat, out.norm_error) if p.method is Method.QUAT else (out.quat, out.orth_error, out.det_error)
     if p.solver is Solver.RK4:
-        p.increments(x.t_ns, k0, omega_buf, n, x.frame, inc_buf)
+        left = p.step(x.t_ns, buf, n, x.frame, x.every, left, state, k0, *outs, x.screen, top)
     else:
-        p.increments(omega_buf, n, inc_buf)
-    if p.method is Method.QUAT:
-        left = p.step(inc_buf, n, x.frame, x.every, left, state, k0, out.quat, out.norm_error)
-    else:
-        left = p.step(inc_buf, n, x.frame, x.every, left, state, states)
-        p.finish(states, n, k0, out.quat, out.orth_error, out.det_error)
+        left = p.step(buf, n, p.solver is Solver.EXP, x.frame, x.every, left, state, k0, *outs, x.screen, top)
     return True, int(left)
 
 
-def _loop(p: Plan, x: Inputs, out: Output, progress: Progress | None) -> None:
-    """Every block of the stream, the screen after each; stops at the first block with bad input."""
-    from imuprop.kernels import screen_block
+def screen_rows(
+    quat: FloatArray, first: int, screen: float, *, in_run: bool, n_runs: int, runs: IntArray
+) -> tuple[bool, int]:
+    """Screen states ``(B, 4)``, samples first .. first + B − 1, for |sin pitch| > screen; record their runs.
 
+    The arithmetic is :func:`imuprop.kernels.common.screen_margin`'s, so a
+    block whose margin was positive has a sample that passes here. ``runs``
+    ``(M, 2)`` holds the first and last sample of the first M runs; ``n_runs``
+    counts every run, past M too. Returns (whether the last state passed, runs so far).
+    """
+    w, x, y, z = quat[:, 0], quat[:, 1], quat[:, 2], quat[:, 3]
+    near = np.abs(2.0 * (w * y - x * z)) > screen * (w * w + x * x + y * y + z * z)
+    idx = np.flatnonzero(near)
+    if idx.size == 0:
+        return False, n_runs
+    breaks = np.flatnonzero(np.diff(idx) != 1)
+    starts = first + idx[np.concatenate([[0], breaks + 1])]
+    ends = first + idx[np.concatenate([breaks, [idx.size - 1]])]
+    if in_run and idx[0] == 0:  # the run of the sample before goes on
+        if n_runs <= runs.shape[0]:
+            runs[n_runs - 1, 1] = ends[0]
+        starts, ends = starts[1:], ends[1:]
+    room = max(0, min(runs.shape[0] - n_runs, starts.size))
+    runs[n_runs : n_runs + room, 0] = starts[:room]
+    runs[n_runs : n_runs + room, 1] = ends[:room]
+    return bool(near[-1]), n_runs + int(starts.size)
+
+
+def _loop(p: Plan, x: Inputs, out: Output, progress: Progress | None) -> None:
+    """Every block of the stream; a block whose states came near the screen is screened sample by sample.
+
+    Stops at the first block with bad input.
+    """
     n = x.t_ns.size
     size = min(BLOCK, max(n - 1, 1))
-    inc = np.empty((size, *p.inc_shape)) if p.inc_shape else np.empty((0,))
-    bufs = (np.empty((size, *p.width)), inc, np.empty_like(inc) if p.finish is not None else inc)
-    state = _state(p, x.q0, x.e0, out, bufs[2])
-    in_run, n_runs = screen_block(out.quat, 0, 1, x.screen, False, 0, out.runs)
+    buf = np.empty((size, p.width))
+    top = np.empty(1)
+    state = _state(p, x.q0, x.e0, x.frame, out)
+    in_run, n_runs = screen_rows(out.quat[:1], 0, x.screen, in_run=False, n_runs=0, runs=out.runs)
     left = x.every
     for k0 in range(0, n - 1, size):
         k1 = min(k0 + size, n - 1)
-        ok, left = _step_block(p, x, k0, k1, bufs=bufs, state=state, left=left, out=out)
+        ok, left = _step_block(p, x, k0, k1, buf=buf, state=state, left=left, out=out, top=top)
         if not ok:
             out.bad = _first_bad(x.t_ns, x.w, k0 + 1, k1 + 1)
             break
-        in_run, n_runs = screen_block(out.quat, k0 + 1, k1 + 1, x.screen, in_run, n_runs, out.runs)
+        if top[0] > 0.0:
+            rows = out.quat[k0 + 1 : k1 + 1]
+            in_run, n_runs = screen_rows(rows, k0 + 1, x.screen, in_run=in_run, n_runs=n_runs, runs=out.runs)
+        else:
+            in_run = False
         if progress is not None:
             progress.advance(k1 - k0)
-    out.n_runs = int(n_runs)
+    out.n_runs = n_runs
 
 
 def _first_bad(t_ns: IntArray, w: FloatArray, k0: int, k1: int) -> int:
@@ -216,4 +238,4 @@ def run(p: Plan, x: Inputs, out: Output, *, label: str, progress: bool = False) 
     return out
 
 
-__all__ = ["BLOCK", "Inputs", "Output", "Plan", "allocate", "plan", "run"]
+__all__ = ["BLOCK", "Inputs", "Output", "Plan", "allocate", "plan", "run", "screen_rows"]

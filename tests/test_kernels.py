@@ -36,8 +36,7 @@ def test_quaternion_exponential(angle: float) -> None:
 @pytest.mark.parametrize("angle", ANGLES)
 def test_rodrigues_matches_scipy(angle: float) -> None:
     v = angle * np.array([0.48, -0.6, 0.64])
-    out = np.empty((3, 3))
-    km.rodrigues(v[0], v[1], v[2], out)
+    out = np.reshape(km.rodrigues(v[0], v[1], v[2]), (3, 3))
     np.testing.assert_allclose(out, Rotation.from_rotvec(v).as_matrix(), rtol=0, atol=1e-15)
 
 
@@ -47,11 +46,10 @@ def test_matrix_to_quaternion_and_back() -> None:
     # Include half turns about each axis, where the trace-based formula alone fails.
     mats = np.concatenate([mats, Rotation.from_rotvec(np.pi * np.eye(3)).as_matrix()])
     for m in mats:
-        q = np.array(km.matrix_to_quat(np.ascontiguousarray(m)))
+        q = np.array(km.matrix_to_quat(tuple(m.ravel())))
         assert q[0] >= 0.0
         assert so3.geodesic_angle(q, so3.matrix_to_quat(m)) < 1e-15
-        back = np.empty((3, 3))
-        km.quat_to_matrix(q[0], q[1], q[2], q[3], back)
+        back = np.reshape(km.quat_to_matrix(q[0], q[1], q[2], q[3]), (3, 3))
         np.testing.assert_allclose(back, m, atol=1e-15)
 
 
@@ -60,11 +58,11 @@ def test_orthonormalize_is_the_polar_factor(size: float) -> None:
     rng = np.random.default_rng(4)
     r = Rotation.random(random_state=5).as_matrix() + size * rng.normal(size=(3, 3))
     expected, _ = polar(r)
-    got = np.ascontiguousarray(r)
-    err = km.orth_error(got)
-    km.orthonormalize(got, np.empty((3, 3)), np.empty((3, 3)), err)
-    assert km.orth_error(got) < 1e-15
-    assert abs(km.det(got) - 1.0) < 1e-15
+    err = km.orth_error(tuple(r.ravel()))
+    flat = km.orthonormalize(tuple(r.ravel()), err, km.matrix_to_quat(tuple(r.ravel())))
+    assert km.orth_error(flat) < 1e-15
+    assert abs(km.det(flat) - 1.0) < 1e-15
+    got = np.reshape(flat, (3, 3))
     if err <= 0.5:  # beyond that the state is first projected through its quaternion
         np.testing.assert_allclose(got, expected, atol=1e-14)
 
@@ -104,12 +102,12 @@ import numpy as np
 real_access = os.access
 if sys.argv[1] == "readonly":
     os.access = lambda p, mode, **kw: False if Path(p).name == "kernels" else real_access(p, mode, **kw)
-from imuprop.kernels import quat as kq
+from imuprop.kernels import euler as ke
 from numba.core import config
 if sys.argv[2] == "call":
-    kq.exp_increments(np.zeros((2, 3)), 2, np.empty((2, 4)))
+    ke.start(np.zeros(3), np.empty(9), np.empty((1, 3)), np.empty((1, 4)))
 print(json.dumps({"env": os.environ.get("NUMBA_CACHE_DIR"), "config": config.CACHE_DIR,
-                  "hits": sum(kq.exp_increments.stats.cache_hits.values())}))
+                  "hits": sum(ke.start.stats.cache_hits.values())}))
 """
 
 
@@ -128,7 +126,7 @@ def test_cache_goes_to_the_user_cache_when_the_package_is_read_only(tmp_path: Pa
     assert first["env"] == expected
     assert first["config"] == expected
     assert first["hits"] == 0
-    assert any((tmp_path / "imuprop" / "numba").rglob("quat.exp_increments-*.nbi"))
+    assert any((tmp_path / "imuprop" / "numba").rglob("euler.start-*.nbi"))
     second = _probe("readonly", env)
     assert second["hits"] == 1  # loaded from that cache, not compiled again
 
@@ -138,3 +136,48 @@ def test_a_cache_dir_the_user_chose_is_kept(tmp_path: Path) -> None:
     result = _probe("readonly", env, call=False)
     assert result["config"] == str(tmp_path / "mine")
     assert not (tmp_path / "xdg").exists()
+
+
+_PLAN_PROBE = """
+import json, sys
+import numpy as np
+from numba.core.registry import CPUDispatcher
+from imuprop import integrate, propagate
+from imuprop.kernels import common, euler, matrix, omega, quat
+from imuprop.model import GyroStream
+from imuprop.options import Method, OmegaModel, Solver
+
+def compiled():
+    found = set()
+    for mod in (common, euler, matrix, omega, quat):
+        for name, obj in vars(mod).items():
+            if isinstance(obj, CPUDispatcher) and obj.signatures:
+                found.add(obj.py_func.__module__ + "." + name)
+    return found
+
+stream = GyroStream(np.arange(40, dtype=np.int64) * 5_000_000, np.full((40, 3), 0.1), "probe", "sim")
+out = {}
+for combo in sys.argv[1:]:
+    m, s, o = combo.split("/")
+    before = compiled()
+    integrate(stream, method=m, solver=s, omega=o, gimbal_margin_deg=89.0)  # every sample passes the screen
+    p = propagate.plan(Method(m), Solver(s), OmegaModel(o))
+    out[combo] = {"new": sorted(compiled() - before),
+                  "plan": sorted(k.py_func.__module__ + "." + k.py_func.__name__ for k in p.kernels)}
+print(json.dumps(out))
+"""
+
+
+def test_a_run_compiles_exactly_its_plans_kernels(tmp_path: Path) -> None:
+    """The compile notice lists ``Plan.kernels``: a first run compiles those and nothing else."""
+    combos = ["quat/exp/cubic", "matrix/rk4/linear", "euler/rk4/zoh", "quat/forward/zoh"]
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
+    res = subprocess.run(
+        [sys.executable, "-c", _PLAN_PROBE, *combos], env=env, capture_output=True, text=True, check=True
+    )
+    seen = json.loads(res.stdout.strip().splitlines()[-1])
+    for combo in combos[:3]:  # nothing of theirs compiled before
+        assert seen[combo]["new"] == seen[combo]["plan"], combo
+    # quat/forward/zoh shares its product with quat/exp/cubic: only its ω kernel is new.
+    assert seen["quat/forward/zoh"]["new"] == ["imuprop.kernels.omega.rotvec_zoh"]
+    assert "imuprop.kernels.quat.chain_rotvec" in seen["quat/forward/zoh"]["plan"]

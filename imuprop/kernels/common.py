@@ -1,4 +1,4 @@
-"""What every kernel shares: the decorators, constants, the quaternion product and the gimbal screen."""
+"""What every kernel shares: the decorators, constants, the quaternion product and the gimbal screen of a sample."""
 
 # Compiled kernels take their scalars and arrays positionally: numba dispatch is fastest that way.
 # ruff: noqa: PLR0917
@@ -58,13 +58,19 @@ def cache_dir(kernel: Any) -> str:
 def qmul(
     aw: float, ax: float, ay: float, az: float, bw: float, bx: float, by: float, bz: float
 ) -> tuple[float, float, float, float]:
-    """The Hamilton product a ⊗ b."""
+    """The Hamilton product a ⊗ b, each sum as two pairs: in a running product it is on the critical path."""
     return (
-        aw * bw - ax * bx - ay * by - az * bz,
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
+        (aw * bw - ax * bx) - (ay * by + az * bz),
+        (aw * bx + ax * bw) + (ay * bz - az * by),
+        (aw * by - ax * bz) + (ay * bw + az * bx),
+        (aw * bz + ax * by) + (az * bw - ay * bx),
     )
+
+
+@inline
+def norm2(w: float, x: float, y: float, z: float) -> float:
+    """w² + x² + y² + z², summed in pairs."""
+    return (w * w + x * x) + (y * y + z * z)
 
 
 @inline
@@ -81,74 +87,15 @@ def inv_sqrt(n2: float) -> float:
 
 
 @inline
-def _track(near: bool, k: int, in_run: bool, n_runs: int, runs: IntArray) -> tuple[bool, int]:
-    """Record sample k's screen result into ``runs`` (first, last index per run); counts runs past capacity."""
-    if near:
-        if not in_run:
-            if n_runs < runs.shape[0]:
-                runs[n_runs, 0] = k
-                runs[n_runs, 1] = k
-            return True, n_runs + 1
-        if n_runs <= runs.shape[0]:
-            runs[n_runs - 1, 1] = k
-        return True, n_runs
-    return False, n_runs
+def screen_margin(q: tuple[float, float, float, float], screen: float) -> float:
+    """|2(wy − xz)| − screen·‖q‖² of a wxyz state: positive where |sin pitch| > screen (the gimbal screen).
 
-
-@inline
-def _quat_near(qw: float, qx: float, qy: float, qz: float, screen: float) -> bool:
-    """|sin pitch| = |2(wy − xz)|/‖q‖² > screen, without the division."""
-    return abs(2.0 * (qw * qy - qx * qz)) > screen * (qw * qw + qx * qx + qy * qy + qz * qz)
-
-
-@numba.njit(cache=True, fastmath=True, nogil=True)
-def _any_near(q: FloatArray, k0: int, k1: int, screen: float) -> bool:
-    """Whether any quaternion of samples [k0, k1) passes the screen: a vectorised first look.
-
-    Fast-math is sound here: the rates of the block were checked finite before,
-    and a state that overflowed has no pitch to flag either way; samples it
-    passes are screened again exactly by :func:`screen_block`.
+    The kernels keep the largest over a block, in the loop that writes the
+    states; a block where it is positive is screened sample by sample
+    afterwards, by the same arithmetic (:func:`imuprop.propagate.screen_rows`).
     """
-    top = -1.0
-    for k in range(k0, k1):
-        qw, qx, qy, qz = q[k, 0], q[k, 1], q[k, 2], q[k, 3]
-        v = abs(2.0 * (qw * qy - qx * qz)) - screen * (qw * qw + qx * qx + qy * qy + qz * qz)
-        top = v if v > top else top
-    return top > 0.0
-
-
-@jit
-def screen_block(
-    q: FloatArray, k0: int, k1: int, screen: float, in_run: bool, n_runs: int, runs: IntArray
-) -> tuple[bool, int]:
-    """Screen the quaternions of samples [k0, k1) for |sin pitch| > screen and record their runs.
-
-    Args:
-        q: ``(N, 4)`` the run's output so far.
-        k0: first sample of the block.
-        k1: one past its last.
-        screen: the threshold on |sin pitch|.
-        in_run: whether sample k0 − 1 passed the screen.
-        n_runs: runs recorded so far.
-        runs: ``(M, 2)`` first and last index of the first M runs.
-
-    Returns:
-        (whether sample k1 − 1 passed, runs recorded so far).
-    """
-    if not _any_near(q, k0, k1, screen):
-        return False, n_runs
-    for k in range(k0, k1):
-        near = _quat_near(q[k, 0], q[k, 1], q[k, 2], q[k, 3], screen)
-        in_run, n_runs = _track(near, k, in_run, n_runs, runs)
-    return in_run, n_runs
-
-
-@jit
-def sin_pitch(quat_wxyz: FloatArray, out: FloatArray) -> None:
-    """ZYX sin(pitch) = 2(wy − xz)/‖q‖² of ``(N, 4)`` quaternions into ``(N,)``, in one pass."""
-    for k in range(quat_wxyz.shape[0]):
-        w, x, y, z = quat_wxyz[k, 0], quat_wxyz[k, 1], quat_wxyz[k, 2], quat_wxyz[k, 3]
-        out[k] = 2.0 * (w * y - x * z) / (w * w + x * x + y * y + z * z)
+    w, x, y, z = q
+    return abs(2.0 * (w * y - x * z)) - screen * (w * w + x * x + y * y + z * z)
 
 
 __all__ = [
@@ -162,7 +109,7 @@ __all__ = [
     "inv_sqrt",
     "is_cached",
     "jit",
+    "norm2",
     "qmul",
-    "screen_block",
-    "sin_pitch",
+    "screen_margin",
 ]
