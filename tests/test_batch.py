@@ -284,6 +284,21 @@ def test_batch_on_an_existing_scheduler(tmp_path: Path, dask_cluster: str, damag
     assert "--workers" in err
 
 
+def _worker_settings() -> tuple[str | None, bool, str]:
+    import dask
+
+    profile = bool(dask.config.get("distributed.worker.profile.enabled"))
+    return os.environ.get("MALLOC_ARENA_MAX"), profile, str(dask.config.get("distributed.admin.tick.interval"))
+
+
+def test_the_embedded_clusters_workers_run_one_arena_and_no_profiler() -> None:
+    before = dict(os.environ)
+    with batch.dask_client(workers=1) as client:
+        (settings,) = client.run(_worker_settings).values()
+    assert settings == ("1", False, "1s")
+    assert dict(os.environ) == before  # the nannies' variables are not left in the caller's environment
+
+
 def test_an_unreachable_scheduler_is_one_line(tmp_path: Path) -> None:
     address = f"tcp://127.0.0.1:{_free_port()}"
     code, _, err = invoke(
