@@ -14,7 +14,8 @@ fresh process of its own; then the default again with the cache filled.
 Throughput: for every valid combination the compiled loop's rate (``Trajectory.samples_per_s``) and
 the rate of the whole ``integrate()`` call on CPU time, as multiples of a pure-Python
 quaternion-exponential loop timed here on fewer samples (targets are such multiples: absolute rates
-depend on the machine and its load); the results against the former kernels' within 1e-12 rad are
+depend on the machine and its load), and beside them that same loop compiled by numba, writing the
+outputs a quaternion run writes but checking nothing; the results against the former kernels' within 1e-12 rad are
 checked by ``tests/test_integrate_reference.py``. Memory: the peak ``integrate()`` allocated
 (tracemalloc) over its input and output arrays. Bandwidth: the bytes in and out per second of the
 call's wall time against a numpy copy of arrays of the same size, in the same run.
@@ -84,6 +85,45 @@ def python_loop(t_ns: list[int], omega: list[tuple[float, float, float]]) -> tup
         norm = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
         qw, qx, qy, qz = qw / norm, qx / norm, qy / norm, qz / norm
     return qw, qx, qy, qz
+
+
+def compiled_loop_rate(stream: GyroStream, repeat: int) -> float:
+    """Samples per CPU second of :func:`python_loop`'s arithmetic compiled by numba, writing fresh outputs.
+
+    The outputs are what a quaternion run writes: ``(N, 4)`` states and ``(N,)`` ‖q‖ − 1; no input
+    checks, no bias, no gimbal screen. What the baseline's arithmetic gives once compiled, beside
+    which the targets' multiples of the baseline can be read.
+    """
+    import numba
+
+    @numba.njit(nogil=True)
+    def lean(t: np.ndarray, w: np.ndarray, out_q: np.ndarray, out_norm: np.ndarray) -> None:
+        qw, qx, qy, qz = 1.0, 0.0, 0.0, 0.0
+        for k in range(t.size - 1):
+            h = (t[k + 1] - t[k]) * 1e-9
+            x, y, z = w[k, 0] * h, w[k, 1] * h, w[k, 2] * h
+            a = math.sqrt(x * x + y * y + z * z)
+            s = math.sin(0.5 * a) / a if a > 1e-12 else 0.5
+            ew, ex, ey, ez = math.cos(0.5 * a), s * x, s * y, s * z
+            qw, qx, qy, qz = (
+                qw * ew - qx * ex - qy * ey - qz * ez,
+                qw * ex + qx * ew + qy * ez - qz * ey,
+                qw * ey - qx * ez + qy * ew + qz * ex,
+                qw * ez + qx * ey - qy * ex + qz * ew,
+            )
+            norm = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+            out_norm[k + 1] = norm - 1.0
+            qw, qx, qy, qz = qw / norm, qx / norm, qy / norm, qz / norm
+            out_q[k + 1, 0], out_q[k + 1, 1], out_q[k + 1, 2], out_q[k + 1, 3] = qw, qx, qy, qz
+
+    n = len(stream)
+    lean(stream.t_ns[:4], stream.omega_b[:4], np.empty((4, 4)), np.empty(4))
+    best = float("inf")
+    for _ in range(repeat):
+        c0 = time.process_time()
+        lean(stream.t_ns, stream.omega_b, np.empty((n, 4)), np.empty(n))
+        best = min(best, time.process_time() - c0)
+    return n / best
 
 
 _TRIVIAL_LOOP = """
@@ -235,6 +275,11 @@ def main() -> None:
     py_cpu = n_py / (time.process_time() - c0)
     in_bytes = stream.t_ns.nbytes + stream.omega_b.nbytes
     print(f"\nbaseline: pure-Python quaternion exp + zoh loop, {n_py} samples: {py_cpu / 1e6:.3f} M samples/s (CPU)")
+    lean = compiled_loop_rate(stream, args.repeat)
+    print(
+        f"the baseline's loop compiled by numba (libm sin, cos, a division; writing states and norms, no checks):"
+        f" {lean / 1e6:.2f} M/s, {lean / py_cpu:.0f}× python"
+    )
     print(f"{args.samples} samples of varied motion, best of {args.repeat}, load average {os.getloadavg()[0]:.2f}")
     print(
         f"{'method/solver/omega':22s} {'loop M/s':>9s} {'cpu M/s':>8s} {'×python':>8s} {'peak÷(in+out)':>13s} "
