@@ -9,7 +9,8 @@ Compile time: CPU seconds of one ``integrate()`` call (numba and the package alr
 fresh process with an empty numba cache
 (a temporary ``NUMBA_CACHE_DIR``), for the default combination, for every other one on its own and
 for all of them in one process, beside the compile time of a trivial 20-line quaternion loop in a
-fresh process of its own; then the default again with the cache filled.
+fresh process of its own; then the default again with the cache filled. Each figure is the least of
+``--compile-repeat`` measurements (3).
 
 Throughput: for every valid combination the compiled loop's rate (``Trajectory.samples_per_s``) and
 the rate of the whole ``integrate()`` call on CPU time, as multiples of a pure-Python
@@ -180,25 +181,36 @@ def _cpu_s(code: str, args: list[str], cache: str) -> float:
     return float(res.stdout.strip().splitlines()[-1])
 
 
-def compile_times() -> dict[str, float]:
-    """CPU seconds of compiling, each in a fresh process with an empty cache (a filled one for ``cached``)."""
+def compile_times(repeat: int) -> dict[str, float]:
+    """CPU seconds of compiling, each in a fresh process with an empty cache (a filled one for ``cached``).
+
+    Each figure is the least of ``repeat`` measurements: a shared machine's neighbours only ever add
+    to a compile's CPU time (through the caches and the clock), by a quarter and more at times.
+    """
     out: dict[str, float] = {}
-    with tempfile.TemporaryDirectory() as cache:
-        out["trivial 20-line quaternion loop"] = _cpu_s(_TRIVIAL_LOOP, [], cache)
-    default = "quat/exp/cubic"
+
+    def least(name: str, code: str, args: list[str], filled: str | None = None) -> None:
+        for _ in range(repeat):
+            with tempfile.TemporaryDirectory() as cache:
+                sec = _cpu_s(code, args, cache)
+                out[name] = min(out.get(name, sec), sec)
+                if filled is not None:
+                    sec = _cpu_s(code, args, cache)
+                    out[filled] = min(out.get(filled, sec), sec)
+
+    least("trivial 20-line quaternion loop", _TRIVIAL_LOOP, [])
     for combo in ["/".join(c) for c in VALID_COMBINATIONS]:
-        with tempfile.TemporaryDirectory() as cache:
-            out[combo] = _cpu_s(_COMPILE_PROBE, [combo], cache)
-            if combo == default:
-                out["default, cache filled"] = _cpu_s(_COMPILE_PROBE, [combo], cache)
-    with tempfile.TemporaryDirectory() as cache:
-        out["all 18 in one process"] = _cpu_s(_COMPILE_PROBE, ["/".join(c) for c in VALID_COMBINATIONS], cache)
+        least(combo, _COMPILE_PROBE, [combo], "default, cache filled" if combo == "quat/exp/cubic" else None)
+    least("all 18 in one process", _COMPILE_PROBE, ["/".join(c) for c in VALID_COMBINATIONS])
     return out
 
 
 def print_compile_times(times: dict[str, float]) -> None:
     trivial = times["trivial 20-line quaternion loop"]
-    print("\nnumba compile, CPU s, fresh process, empty cache (÷trivial: over the trivial loop's compile)")
+    print(
+        "\nnumba compile, CPU s, fresh process, empty cache, least of the repeats "
+        "(÷trivial: over the trivial loop's compile)"
+    )
     for name, sec in times.items():
         if name in ("all 18 in one process", "default, cache filled") or name == "trivial 20-line quaternion loop":
             continue
@@ -257,6 +269,7 @@ def main() -> None:
     parser.add_argument("--python-samples", type=int, default=200_000)
     parser.add_argument("--repeat", type=int, default=2)
     parser.add_argument("--no-compile", action="store_true", help="skip the compile-time measurement")
+    parser.add_argument("--compile-repeat", type=int, default=3, help="compiles measured per figure (the least kept)")
     args = parser.parse_args()
 
     print(
@@ -264,7 +277,7 @@ def main() -> None:
         f"load average {' '.join(f'{v:.2f}' for v in os.getloadavg())}"
     )
     if not args.no_compile:
-        print_compile_times(compile_times())
+        print_compile_times(compile_times(args.compile_repeat))
 
     stream = varied_stream(args.samples)
     n_py = min(args.python_samples, args.samples)
