@@ -5,8 +5,10 @@
 ``--distinct`` simulated CSV logs (coning and Euler-sinusoid motions with their
 truth, jittered, each of ``--samples`` samples) are hard-linked to ``--logs``
 paths in a temporary folder, so that 200 logs need the disk of 8. The baseline
-runs :func:`imuprop.batch.process_log` over every path in this process, one
-after another (after one warm-up log, so numba's loading is not counted);
+runs :func:`imuprop.batch.process_log` over every path one after another in a
+fresh process (after one warm-up log, so numba's loading is not counted), half
+of them before the cluster's run and half after, so that a machine whose speed
+drifts (a shared one does) moves both figures alike;
 ``run_batch`` then does the same work on a local cluster of ``--workers``
 processes (default one per core), warmed up the same way, table writing and
 consolidation included (the cluster's start is printed apart). Printed: both
@@ -21,6 +23,8 @@ from __future__ import annotations
 
 import argparse
 import os
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -50,6 +54,33 @@ def _cpu_s() -> float:
     return time.process_time()
 
 
+_BASELINE = """
+import sys, time
+from imuprop.batch import process_log
+from imuprop.logrun import LogOptions
+from imuprop.options import DEFAULT_RUNS
+paths = sys.argv[1:]
+process_log(paths[0], LogOptions(), DEFAULT_RUNS)  # warm-up: numba's compiled loops loaded
+start, cpu = time.perf_counter(), time.process_time()
+failed = sum(process_log(p, LogOptions(), DEFAULT_RUNS).error is not None for p in paths)
+print(time.perf_counter() - start, time.process_time() - cpu, failed)
+"""
+
+
+def _one_after_another(paths: list[Path]) -> tuple[float, float]:
+    """Wall and CPU seconds of :func:`imuprop.batch.process_log` over ``paths``, one after another in a fresh process.
+
+    A process of its own, so that the cluster's run leaves nothing behind in it (this process hosts the
+    scheduler and the nannies, and runs a few per cent slower after them).
+    """
+    res = subprocess.run(
+        [sys.executable, "-c", _BASELINE, *map(str, paths)], capture_output=True, text=True, check=True
+    )
+    wall, cpu, failed = res.stdout.split()
+    assert int(failed) == 0, f"{failed} logs failed in the baseline"
+    return float(wall), float(cpu)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--logs", type=int, default=200)
@@ -71,11 +102,9 @@ def main() -> None:
         paths = make_logs(folder, logs=args.logs, distinct=min(args.distinct, args.logs), samples=args.samples)
         print(f"{len(paths)} logs of {args.samples} samples ({time.perf_counter() - start:.1f} s to write)")
 
-        process_log(str(paths[0]), options, DEFAULT_RUNS)  # warm-up: numba's compiled loops loaded
-        start, cpu = time.perf_counter(), _cpu_s()
-        failed = sum(process_log(str(p), options, DEFAULT_RUNS).error is not None for p in paths)
-        sequential, sequential_cpu = time.perf_counter() - start, _cpu_s() - cpu
-        assert failed == 0, f"{failed} logs failed in the baseline"
+        process_log(str(paths[0]), options, DEFAULT_RUNS)  # numba's compiled loops cached before any timing
+        half = len(paths) // 2
+        first = _one_after_another(paths[:half])
 
         start = time.perf_counter()
         with dask_client(workers=workers) as client:
@@ -94,9 +123,14 @@ def main() -> None:
             after = client.run(_cpu_s)
         assert not summary.failed, summary.failed[:3]
         cluster_cpu = sum(after[w] - before[w] for w in after)
+        second = _one_after_another(paths[half:])
 
     n = len(paths)
-    print(f"one process, one after another: {sequential:8.2f} s  ({sequential / n * 1e3:7.1f} ms per log)")
+    sequential, sequential_cpu = first[0] + second[0], first[1] + second[1]
+    print(
+        f"one process, one after another: {sequential:8.2f} s  ({sequential / n * 1e3:7.1f} ms per log; "
+        f"{first[0] / max(half, 1) * 1e3:.1f} before the cluster, {second[0] / (n - half) * 1e3:.1f} after)"
+    )
     print(f"local cluster, {workers} workers:     {cluster:8.2f} s  ({cluster / n * 1e3:7.1f} ms per log)")
     print(f"speed-up: {sequential / cluster:.2f}x (target >= 1.7x on 2 cores)")
     print(f"cluster start: {started:.1f} s (once per batch, not in the figures above)")
