@@ -411,10 +411,10 @@ def _batches(
     """The chosen columns as Arrow tables, one per :func:`_chunks` block, in the file's order.
 
     Without ``invalid_row`` (a Python callback, called in order), up to
-    :data:`PARSE_THREADS` blocks (and no more than ``pyarrow.cpu_count()``) are parsed at once on threads of their own,
-    and ``finish``, when given, runs on the block's thread: what it returns
-    for each table (and the piece of the file it was parsed from) is yielded
-    instead. A whitespace table is split at single spaces, quotes taken as
+    :data:`PARSE_THREADS` blocks (no more than ``pyarrow.cpu_count()``) are
+    parsed at once on threads of their own, and ``finish``, when given, runs
+    on the block's thread: what it returns for each table (and the piece of
+    the file it was parsed from) is yielded instead. A whitespace table is split at single spaces, quotes taken as
     they are (its text path splits at runs of blanks and reads no quotes:
     Arrow refuses what would read differently).
 
@@ -711,12 +711,23 @@ def _typed_block(
         return None
     unit = False
     if quat_last:
-        w, x, y, z = floats[-4:]
-        norm = np.sqrt(w * w + x * x + y * y + z * z)  # np.linalg.norm's order, as orientation_from_quat
+        norm = _quat_norm(*floats[-4:])
         unit = bool(np.all(np.abs(norm - 1.0) <= UNIT_TOLERANCE))
         if unit:
-            floats[-4:] = [c / norm for c in (w, x, y, z)]
+            floats[-4:] = [c / norm for c in floats[-4:]]
     return [t_ns, *floats], unit
+
+
+def _quat_norm(
+    w: NDArray[np.float64], x: NDArray[np.float64], y: NDArray[np.float64], z: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """‖q‖ of each row from its four components, summed in the order np.linalg.norm sums a row.
+
+    That order makes the rows divided by it here the same to the bit wherever they are
+    divided (:func:`_typed_block` on its thread, :func:`orientation_from_quat`).
+    """
+    norm: NDArray[np.float64] = np.sqrt(w * w + x * x + y * y + z * z)
+    return norm
 
 
 def _short_lines(chunk: memoryview, limit: int) -> bool:
@@ -1155,9 +1166,7 @@ def orientation_from_quat(  # noqa: PLR0917
     increasing = bool(np.all(t_ns[1:] > t_ns[:-1]))
     if normalised and increasing:
         return OrientationSeries(t_ns.copy(), quat, source=source)
-    # Summed in the order np.linalg.norm sums a row, so the normalised rows are the same to the bit.
-    w, x, y, z = (quat[:, k] for k in range(4))
-    norm = np.sqrt(w * w + x * x + y * y + z * z)
+    norm = _quat_norm(*(quat[:, k] for k in range(4)))
     if increasing and np.all(np.abs(norm - 1.0) <= UNIT_TOLERANCE):
         # Every row finite, non-zero and unit (a NaN or inf fails the test), stamps increasing: all kept as they are.
         return OrientationSeries(t_ns.copy(), quat / norm[:, None], source=source)
