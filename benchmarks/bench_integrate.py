@@ -6,20 +6,23 @@ Run from the repository root:
     python benchmarks/bench_integrate.py --samples 1000000 --repeat 1
 
 Compile time: CPU seconds of one ``integrate()`` call (numba and the package already imported) in a
-fresh process with an empty numba cache
-(a temporary ``NUMBA_CACHE_DIR``), for the default combination, for every other one on its own and
-for all of them in one process, beside the compile time of a trivial 20-line quaternion loop in a
-fresh process of its own; then the default again with the cache filled. Each figure is the least of
-``--compile-repeat`` measurements (3).
+fresh process with an empty numba cache (a temporary ``NUMBA_CACHE_DIR``), for the default
+combination, for every other one on its own and for all of them in one process, beside the compile
+time of a trivial 20-line quaternion loop in a fresh process of its own; then the default on a
+stream long enough to run in segments (its join compiled too, and 2.6e5 samples integrated), and
+the default again with the cache filled. Each figure is the least of ``--compile-repeat``
+measurements (3).
 
-Throughput: for every valid combination the compiled loop's rate (``Trajectory.samples_per_s``) and
-the rate of the whole ``integrate()`` call on CPU time, as multiples of a pure-Python
-quaternion-exponential loop timed here on fewer samples (targets are such multiples: absolute rates
-depend on the machine and its load), and beside them that same loop compiled by numba, writing the
-outputs a quaternion run writes but checking nothing; the results against the former kernels' within 1e-12 rad are
-checked by ``tests/test_integrate_reference.py``. Memory: the peak ``integrate()`` allocated
-(tracemalloc) over its input and output arrays. Bandwidth: the bytes in and out per second of the
-call's wall time against a numpy copy of arrays of the same size, in the same run.
+Throughput: for every valid combination the compiled loops' rate (``Trajectory.samples_per_s``)
+and the rate of the whole ``integrate()`` call, on the wall clock (what a user waits for: a long
+run's segments run on threads of their own) and on CPU time, as multiples of a pure-Python
+quaternion-exponential loop timed here on fewer samples (targets are multiples of its wall-clock
+rate: absolute rates depend on the machine and its load), and beside them that same loop compiled
+by numba, writing the outputs a quaternion run writes but checking nothing; the results against a
+slow reference within 1e-12 rad are checked by ``tests/test_integrate_reference.py`` and
+``tests/test_integrate_segments.py``. Memory: the peak ``integrate()`` allocated (tracemalloc) over
+its input and output arrays. Bandwidth: the bytes in and out per second of the call's wall time
+against a numpy copy of arrays of the same size, in the same run.
 """
 
 from __future__ import annotations
@@ -36,16 +39,24 @@ from pathlib import Path
 
 import numpy as np
 
-from imuprop import integrate
+from imuprop import integrate, propagate
 from imuprop.model import GyroStream
-from imuprop.options import VALID_COMBINATIONS
+from imuprop.options import (
+    DEFAULT_RENORMALIZE,
+    VALID_COMBINATIONS,
+    Method,
+    OmegaModel,
+    Solver,
+    parse_renormalize,
+)
 from imuprop.simulate import motion
 
-# Multiples of the pure-Python loop's rate (CPU time), and CPU seconds of compiling.
+# Multiples of the pure-Python loop's rate (wall clock), and CPU seconds of compiling.
 TARGETS = {("quat", "exp", "zoh"): 100.0, ("quat", "exp", "cubic"): 60.0, ("euler", "rk4", "zoh"): 25.0}
 TARGETS |= {c: 40.0 for c in VALID_COMBINATIONS if c[0] == "matrix"}
 TARGETS |= {c: 25.0 for c in VALID_COMBINATIONS if c[:2] == ("euler", "rk4")}
 COMPILE_DEFAULT_S, COMPILE_ONE_S, COMPILE_ALL_S = 2.0, 3.0, 20.0
+SPLIT_DEFAULT = "quat/exp/cubic, 2.6e5 samples, split"
 
 
 def varied_stream(n: int, rate_hz: float = 200.0) -> GyroStream:
@@ -162,10 +173,14 @@ import numba
 import imuprop.propagate, imuprop.kernels.quat, imuprop.kernels.matrix, imuprop.kernels.euler, imuprop.kernels.omega
 from imuprop import integrate
 from imuprop.model import GyroStream
-t = np.arange(8, dtype=np.int64) * 5_000_000
-stream = GyroStream(t, np.full((8, 3), 0.1), "probe", "sim")
+combos = sys.argv[1:]
+n = 8
+if combos[0] == "split":  # long enough to run in segments: the join is compiled too
+    combos, n = combos[1:], 2 * imuprop.propagate.SEGMENT_BLOCKS * imuprop.propagate.BLOCK + 1
+t = np.arange(n, dtype=np.int64) * 5_000_000
+stream = GyroStream(t, np.full((n, 3), 0.1), "probe", "sim")
 c0 = time.process_time()
-for combo in sys.argv[1:]:
+for combo in combos:
     m, s, o = combo.split("/")
     integrate(stream, method=m, solver=s, omega=o)
 print(time.process_time() - c0)
@@ -201,6 +216,7 @@ def compile_times(repeat: int) -> dict[str, float]:
     least("trivial 20-line quaternion loop", _TRIVIAL_LOOP, [])
     for combo in ["/".join(c) for c in VALID_COMBINATIONS]:
         least(combo, _COMPILE_PROBE, [combo], "default, cache filled" if combo == "quat/exp/cubic" else None)
+    least(SPLIT_DEFAULT, _COMPILE_PROBE, ["split", "quat/exp/cubic"])
     least("all 18 in one process", _COMPILE_PROBE, ["/".join(c) for c in VALID_COMBINATIONS])
     return out
 
@@ -214,13 +230,13 @@ def print_compile_times(times: dict[str, float]) -> None:
     for name, sec in times.items():
         if name in ("all 18 in one process", "default, cache filled") or name == "trivial 20-line quaternion loop":
             continue
-        limit = COMPILE_DEFAULT_S if name == "quat/exp/cubic" else COMPILE_ONE_S
+        limit = COMPILE_DEFAULT_S if name in ("quat/exp/cubic", SPLIT_DEFAULT) else COMPILE_ONE_S
         verdict = "met" if sec <= limit else "MISSED"
-        print(f"  {name:34s} {sec:6.2f} s  ÷trivial {sec / trivial:5.1f}   target ≤ {limit:.0f} s {verdict}")
+        print(f"  {name:38s} {sec:6.2f} s  ÷trivial {sec / trivial:5.1f}   target ≤ {limit:.0f} s {verdict}")
     for name in ("all 18 in one process", "default, cache filled", "trivial 20-line quaternion loop"):
         verdict = f"   target ≤ {COMPILE_ALL_S:.0f} s {'met' if times[name] <= COMPILE_ALL_S else 'MISSED'}"
         tail = verdict if name.startswith("all") else ""
-        print(f"  {name:34s} {times[name]:6.2f} s  ÷trivial {times[name] / trivial:5.1f}{tail}")
+        print(f"  {name:38s} {times[name]:6.2f} s  ÷trivial {times[name] / trivial:5.1f}{tail}")
 
 
 def copy_bandwidth(n_bytes_in: int, n_bytes_out: int, repeat: int = 3) -> float:
@@ -238,7 +254,8 @@ def copy_bandwidth(n_bytes_in: int, n_bytes_out: int, repeat: int = 3) -> float:
 def measure(stream: GyroStream, combo: tuple[str, str, str], repeat: int) -> tuple[float, float, float, float]:
     """Best of ``repeat``: kernel samples/s, integrate() samples/s (wall clock, then CPU time), peak bytes.
 
-    CPU time is the fair figure on a machine shared with other work: wall-clock rates fall with the load.
+    The wall clock is what a user waits for, and falls when another process holds a core; CPU time
+    is steadier on a shared machine, but adds up the threads of a run in segments.
     The peak is taken in one more call of its own: tracing allocations slows Python code down.
     """
     method, solver, omega = combo
@@ -283,20 +300,26 @@ def main() -> None:
     n_py = min(args.python_samples, args.samples)
     t_list = stream.t_ns[:n_py].tolist()
     w_list = [tuple(r) for r in stream.omega_b[:n_py].tolist()]
-    c0 = time.process_time()
+    t0, c0 = time.perf_counter(), time.process_time()
     python_loop(t_list, w_list)
-    py_cpu = n_py / (time.process_time() - c0)
+    py_cpu, py_wall = n_py / (time.process_time() - c0), n_py / (time.perf_counter() - t0)
     in_bytes = stream.t_ns.nbytes + stream.omega_b.nbytes
-    print(f"\nbaseline: pure-Python quaternion exp + zoh loop, {n_py} samples: {py_cpu / 1e6:.3f} M samples/s (CPU)")
+    print(
+        f"\nbaseline: pure-Python quaternion exp + zoh loop, {n_py} samples: {py_wall / 1e6:.3f} M samples/s"
+        f" (wall clock), {py_cpu / 1e6:.3f} M/s (CPU)"
+    )
     lean = compiled_loop_rate(stream, args.repeat)
     print(
         f"the baseline's loop compiled by numba (libm sin, cos, a division; writing states and norms, no checks):"
         f" {lean / 1e6:.2f} M/s, {lean / py_cpu:.0f}× python"
     )
-    print(f"{args.samples} samples of varied motion, best of {args.repeat}, load average {os.getloadavg()[0]:.2f}")
     print(
-        f"{'method/solver/omega':22s} {'loop M/s':>9s} {'cpu M/s':>8s} {'×python':>8s} {'peak÷(in+out)':>13s} "
-        f"{'bandwidth':>9s}  target ×python (CPU rate)"
+        f"{args.samples} samples of varied motion, best of {args.repeat}, load average {os.getloadavg()[0]:.2f},"
+        f" {propagate.threads()} threads"
+    )
+    print(
+        f"{'method/solver/omega':22s} {'segs':>4s} {'loop M/s':>9s} {'M/s':>6s} {'×python':>8s} {'cpu M/s':>8s}"
+        f" {'×python':>8s} {'peak÷(in+out)':>13s} {'bandwidth':>9s}  target ×python (wall clock)"
     )
     for combo in VALID_COMBINATIONS:
         kernel, total, cpu, peak = measure(stream, combo, args.repeat)
@@ -304,14 +327,19 @@ def main() -> None:
         out_bytes = args.samples * (32 + (8 if method == "quat" else 16 if method == "matrix" else 25))
         bandwidth = total * (in_bytes + out_bytes) / args.samples / copy_bandwidth(in_bytes, out_bytes)
         target = TARGETS.get(combo)
-        verdict = "" if target is None else f"≥ {target:.0f}× {'met' if cpu / py_cpu >= target else 'MISSED'}"
+        verdict = "" if target is None else f"≥ {target:.0f}× {'met' if total / py_wall >= target else 'MISSED'}"
+        p = propagate.plan(Method(combo[0]), Solver(combo[1]), OmegaModel(combo[2]))
+        segs = len(propagate.segments(p, args.samples - 1, parse_renormalize(DEFAULT_RENORMALIZE)))
         print(
-            f"{'/'.join(combo):22s} {kernel / 1e6:9.2f} {cpu / 1e6:8.2f} {cpu / py_cpu:8.0f} "
-            f"{peak / (in_bytes + out_bytes):13.2f} {bandwidth:9.1%}  {verdict}"
+            f"{'/'.join(combo):22s} {segs:4d} {kernel / 1e6:9.2f} {total / 1e6:6.2f} {total / py_wall:8.0f}"
+            f" {cpu / 1e6:8.2f} {cpu / py_cpu:8.0f} {peak / (in_bytes + out_bytes):13.2f} {bandwidth:9.1%}  {verdict}"
         )
     print(
-        "\nloop: the compiled loop alone, wall clock; cpu: the whole integrate() call on CPU time (the fair figure"
-        " on a shared machine), ×python its multiple of the baseline.\npeak÷(in+out): memory integrate() allocated"
+        "\nsegs: the segments the run is cut into, run on threads of their own and joined (imuprop.propagate)."
+        "\nloop: the compiled loops alone, wall clock; M/s: the whole integrate() call, wall clock, and ×python"
+        " its multiple of the baseline's wall-clock rate\n(what a user waits for; it falls when another process"
+        " holds a core); cpu: the same call on CPU time, which threads raise, over the baseline's CPU rate."
+        "\npeak÷(in+out): memory integrate() allocated"
         " (tracemalloc, its own output included) over the input plus the trajectory's arrays (target ≤ 1.0)."
         "\nbandwidth: the call's bytes in and out per second (wall clock) over a numpy copy's in the same run."
     )

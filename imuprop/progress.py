@@ -11,6 +11,7 @@ and test output stay clean. Readers, the integrator and the other long stages us
 from __future__ import annotations
 
 import sys
+import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -53,6 +54,7 @@ class Progress:
         self.drawn = False
         self._start = time.monotonic()
         self._last = 0.0
+        self._lock = threading.Lock()
 
     def __enter__(self) -> Progress:
         self._start = time.monotonic()
@@ -73,12 +75,13 @@ class Progress:
 
     def advance(self, steps: int = 1) -> None:
         """Count ``steps`` more and redraw at most every 0.1 s."""
-        self.done += steps
-        if not self.enabled:
-            return
-        now = time.monotonic()
-        if now - self._start >= self.delay_s and now - self._last >= _REFRESH_S:
-            self._draw(now)
+        with self._lock:  # a run's segments advance it from threads of their own
+            self.done += steps
+            if not self.enabled:
+                return
+            now = time.monotonic()
+            if now - self._start >= self.delay_s and now - self._last >= _REFRESH_S:
+                self._draw(now)
 
     def _draw(self, now: float) -> None:
         self._last = now

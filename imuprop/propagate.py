@@ -9,6 +9,7 @@ outputs plus those few blocks.
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -25,6 +26,10 @@ IntArray = NDArray[np.int64]
 
 #: Intervals per block.
 BLOCK = 16384
+#: Blocks per segment at least: a shorter stream is one segment.
+SEGMENT_BLOCKS = 8
+#: Segments at most.
+MAX_SEGMENTS = 2
 
 
 @dataclass(frozen=True)
@@ -37,17 +42,24 @@ class Plan:
     step: Any  # the running product with its increments (quat, matrix), or the Euler stepper
     start: Any  # writes row 0 of the Euler outputs; None otherwise
     width: int  # numbers in one row of the ω kernel's block
+    join: Any = None  # joins a segment run from the identity to the state before it; None for Euler
 
     @property
     def kernels(self) -> tuple[Any, ...]:
-        """Every compiled function the run calls."""
+        """Every compiled function a run of one segment calls (a longer one: :meth:`used`)."""
         return tuple(k for k in (self.omega_kernel, self.step, self.start) if k is not None)
+
+    def used(self, n_intervals: int, every: int) -> tuple[Any, ...]:
+        """Every compiled function a run of ``n_intervals`` calls: :attr:`kernels`, and the join if it splits."""
+        split = len(segments(self, n_intervals, every)) > 1
+        return self.kernels + ((self.join,) if split else ())
 
 
 def plan(method: Method, solver: Solver, omega: OmegaModel) -> Plan:
     """The kernels of a valid combination (:func:`imuprop.options.combination_error` says which are)."""
     from imuprop.kernels import euler, matrix, quat
     from imuprop.kernels import omega as om
+    from imuprop.kernels.common import join
 
     rotvec = {
         OmegaModel.ZOH: om.rotvec_zoh,
@@ -62,8 +74,8 @@ def plan(method: Method, solver: Solver, omega: OmegaModel) -> Plan:
         return Plan(method, solver, rates[omega], step, euler.start, 9)
     mod: Any = quat if method is Method.QUAT else matrix
     if solver is Solver.RK4:
-        return Plan(method, solver, rates[omega], mod.chain_rk4, None, 9)
-    return Plan(method, solver, rotvec[omega], mod.chain_rotvec, None, 3)
+        return Plan(method, solver, rates[omega], mod.chain_rk4, None, 9, join)
+    return Plan(method, solver, rotvec[omega], mod.chain_rotvec, None, 3, join)
 
 
 @dataclass
@@ -177,32 +189,127 @@ def screen_rows(
     return bool(near[-1]), n_runs + int(starts.size)
 
 
-def _loop(p: Plan, x: Inputs, out: Output, progress: Progress | None) -> None:
-    """Every block of the stream; a block whose states came near the screen is screened sample by sample.
+def segments(p: Plan, n_intervals: int, every: int) -> list[tuple[int, int]]:
+    """The stream's segments: intervals [a, b), whole blocks, one per thread's share of the work.
 
-    Stops at the first block with bad input.
+    Only a running product splits (the Euler-angle ODE is not linear in its
+    state). A matrix product splits only with the exponential, re-orthonormalised
+    every step: then its states are rotations to 1e-15, a segment's
+    ‖RᵀR − I‖ and det R − 1 from the identity are the whole product's within
+    that, and the quaternion of a product is the product of the quaternions.
+    The other solvers' steps are not rotations (RK4's by its truncation error,
+    1e-9 and more a step), and the quaternion of R_s·P is then not q_s ⊗ q(P)
+    by as much. The segments depend on the stream alone, not on the machine:
+    a run's rounding is the same everywhere.
     """
-    n = x.t_ns.size
-    size = min(BLOCK, max(n - 1, 1))
-    buf = np.empty((size, p.width))
-    top = np.empty(1)
-    state = _state(p, x.q0, x.e0, x.frame, out)
-    in_run, n_runs = screen_rows(out.quat[:1], 0, x.screen, in_run=False, n_runs=0, runs=out.runs)
-    left = x.every
-    for k0 in range(0, n - 1, size):
-        k1 = min(k0 + size, n - 1)
-        ok, left = _step_block(p, x, k0, k1, buf=buf, state=state, left=left, out=out, top=top)
+    count = min(MAX_SEGMENTS, n_intervals // (SEGMENT_BLOCKS * BLOCK))
+    rotations = p.method is Method.QUAT or (p.method is Method.MATRIX and p.solver is Solver.EXP and every == 1)
+    if count < 2 or not rotations:
+        return [(0, n_intervals)]
+    size = -(-n_intervals // (count * BLOCK)) * BLOCK
+    return [(a, min(a + size, n_intervals)) for a in range(0, n_intervals, size)]
+
+
+def _countdown(every: int, steps: int) -> int:
+    """The re-normalisation countdown after ``steps`` steps from its start at ``every``."""
+    return -steps if every == 0 else every - steps % every
+
+
+def _segment(p: Plan, x: Inputs, seg: tuple[int, int], state: FloatArray, *, out: Output, tops: FloatArray,
+             progress: Progress | None) -> int:  # fmt: skip
+    """Blocks [a, b) of one segment from ``state``; ``tops`` gets each block's screen margin.
+
+    Returns the first bad sample, or −1.
+    """
+    a, b = seg
+    buf = np.empty((min(BLOCK, b - a), p.width))
+    left = _countdown(x.every, a)
+    for k0 in range(a, b, BLOCK):
+        k1 = min(k0 + BLOCK, b)
+        block = k0 // BLOCK
+        ok, left = _step_block(p, x, k0, k1, buf=buf, state=state, left=left, out=out, top=tops[block : block + 1])
         if not ok:
-            out.bad = _first_bad(x.t_ns, x.w, k0 + 1, k1 + 1)
-            break
-        if top[0] > 0.0:
-            rows = out.quat[k0 + 1 : k1 + 1]
+            return _first_bad(x.t_ns, x.w, k0 + 1, k1 + 1)
+        if progress is not None:
+            progress.advance(k1 - k0)
+    return -1
+
+
+def _join_args(p: Plan, x: Inputs, a: int, out: Output) -> tuple[int, bool, int, FloatArray]:
+    """:func:`imuprop.kernels.common.join`'s frame, canonical flag, re-normalised row and norm errors for row a."""
+    if p.method is Method.QUAT:
+        assert out.norm_error is not None
+        first = a + _countdown(x.every, a) if x.every > 0 else out.quat.shape[0]
+        return x.frame, False, first, out.norm_error
+    return x.frame, True, -1, np.empty(0)
+
+
+def _join(p: Plan, x: Inputs, segs: list[tuple[int, int]], *, out: Output, tops: FloatArray, pool: Any) -> None:
+    """Join every segment after the first to the state before it (:func:`imuprop.kernels.common.join`)."""
+    from imuprop.kernels.common import SCREEN_OFF, join
+
+    starts = [np.ascontiguousarray(out.quat[segs[0][1]])]
+    for a, b in segs[1:-1]:  # each segment's last state joined: the next one's start
+        frame, canonical, first, norm = _join_args(p, x, a, out)
+        last = out.quat[b : b + 1].copy()
+        join(starts[-1], frame, canonical, first - b, 0, 1, last, norm[b : b + 1].copy(), SCREEN_OFF, np.empty(1))
+        starts.append(last[0])
+    jobs = []
+    for (a, b), qs in zip(segs[1:], starts, strict=True):
+        frame, canonical, first, norm = _join_args(p, x, a, out)
+        for k0 in range(a, b, BLOCK):
+            k1 = min(k0 + BLOCK, b)
+            top = tops[k0 // BLOCK : k0 // BLOCK + 1]
+            args = (qs, frame, canonical, first, k0 + 1, k1 + 1, out.quat, norm, x.screen, top)
+            jobs.append(pool.submit(join, *args))
+    for job in jobs:
+        job.result()
+
+
+def _loop(p: Plan, x: Inputs, out: Output, progress: Progress | None) -> None:
+    """Every segment on a thread of its own, joined; then the blocks that came near the screen, sample by sample.
+
+    Stops at the first bad sample.
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
+    n = x.t_ns.size
+    segs = segments(p, n - 1, x.every)
+    tops = np.full(-(-(n - 1) // BLOCK) + 1, -1.0)
+    states = [_state(p, x.q0, x.e0, x.frame, out)] + [_identity(p) for _ in segs[1:]]
+    if len(segs) == 1:
+        out.bad = _segment(p, x, segs[0], states[0], out=out, tops=tops, progress=progress)
+    else:
+        with ThreadPoolExecutor(min(len(segs), threads())) as pool:
+            jobs = [
+                pool.submit(_segment, p, x, seg, st, out=out, tops=tops, progress=progress)
+                for seg, st in zip(segs, states, strict=True)
+            ]
+            out.bad = next((k for k in (job.result() for job in jobs) if k >= 0), -1)
+            if out.bad < 0:
+                _join(p, x, segs, out=out, tops=tops, pool=pool)
+    if out.bad >= 0:
+        return
+    in_run, n_runs = screen_rows(out.quat[:1], 0, x.screen, in_run=False, n_runs=0, runs=out.runs)
+    for block, k0 in enumerate(range(0, n - 1, BLOCK)):
+        if tops[block] > 0.0:
+            rows = out.quat[k0 + 1 : min(k0 + BLOCK, n - 1) + 1]
             in_run, n_runs = screen_rows(rows, k0 + 1, x.screen, in_run=in_run, n_runs=n_runs, runs=out.runs)
         else:
             in_run = False
-        if progress is not None:
-            progress.advance(k1 - k0)
     out.n_runs = n_runs
+
+
+def _identity(p: Plan) -> FloatArray:
+    """The identity state of a segment after the first: a quaternion, or a matrix row by row."""
+    return np.array([1.0, 0.0, 0.0, 0.0]) if p.method is Method.QUAT else np.eye(3).reshape(9)
+
+
+def threads() -> int:
+    """The threads a run may use: the cores this process may run on, no more than ``OMP_NUM_THREADS`` when set."""
+    n = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    limit = os.environ.get("OMP_NUM_THREADS", "")
+    return max(1, min(n, int(limit))) if limit.isdigit() and int(limit) > 0 else max(1, n)
 
 
 def _first_bad(t_ns: IntArray, w: FloatArray, k0: int, k1: int) -> int:
@@ -225,11 +332,14 @@ def run(p: Plan, x: Inputs, out: Output, *, label: str, progress: bool = False) 
     if not np.isfinite(x.w[0]).all():
         out.bad = 0
         return out
-    missing = [k for k in p.kernels if not is_cached(k)]
+    used = p.used(n - 1, x.every)
+    missing = [k for k in used if not is_cached(k)]
     if missing:
         notice(f"compiling the {label} integrator once; cached in {cache_dir(missing[0])}", enabled=progress)
     small = Inputs(x.t_ns[:2], x.w[:2], x.bias, x.q0, x.e0, x.frame, x.every, x.screen)
     _loop(p, small, allocate(p, 2, 1), None)
+    if p.join in used:  # no rows: compiled or loaded, nothing joined
+        p.join(x.q0, x.frame, False, -1, 0, 0, np.empty((0, 4)), np.empty(0), x.screen, np.empty(1))
     start = time.perf_counter()
     with Progress(n, f"integrating {label}", enabled=progress) as bar:
         _loop(p, x, out, bar)

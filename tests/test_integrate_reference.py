@@ -43,6 +43,7 @@ def test_blocks_change_nothing(combo: tuple[str, str, str], monkeypatch: pytest.
     method, solver, omega = combo
     whole = integrate(stream, method=method, solver=solver, omega=omega, renormalize=5)
     monkeypatch.setattr(propagate, "BLOCK", 7)
+    monkeypatch.setattr(propagate, "MAX_SEGMENTS", 1)
     blocked = integrate(stream, method=method, solver=solver, omega=omega, renormalize=5)
     np.testing.assert_array_equal(blocked.quat_wxyz, whole.quat_wxyz)
     for name in ("norm_error", "orthogonality_error", "det_error", "euler_rpy_rad"):

@@ -181,3 +181,33 @@ def test_a_run_compiles_exactly_its_plans_kernels(tmp_path: Path) -> None:
     # quat/forward/zoh shares its product with quat/exp/cubic: only its ω kernel is new.
     assert seen["quat/forward/zoh"]["new"] == ["imuprop.kernels.omega.rotvec_zoh"]
     assert "imuprop.kernels.quat.chain_rotvec" in seen["quat/forward/zoh"]["plan"]
+
+
+_SPLIT_PROBE = """
+import json
+import numpy as np
+from numba.core.registry import CPUDispatcher
+from imuprop import integrate, propagate
+from imuprop.kernels import common, omega, quat
+from imuprop.model import GyroStream
+from imuprop.options import Method, OmegaModel, Solver
+
+n = 2 * propagate.SEGMENT_BLOCKS * propagate.BLOCK + 1
+stream = GyroStream(np.arange(n, dtype=np.int64) * 5_000_000, np.full((n, 3), 0.1), "probe", "sim")
+integrate(stream, method="quat", solver="exp", omega="zoh")
+p = propagate.plan(Method.QUAT, Solver.EXP, OmegaModel.ZOH)
+found = sorted(m.__name__ + "." + k for m in (common, omega, quat) for k, v in vars(m).items()
+               if isinstance(v, CPUDispatcher) and v.signatures)
+print(json.dumps({"new": found, "used": sorted(k.py_func.__module__ + "." + k.py_func.__name__
+                                               for k in p.used(n - 1, 1)), "short": len(p.kernels)}))
+"""
+
+
+def test_a_long_run_compiles_its_join_and_says_so(tmp_path: Path) -> None:
+    """A stream long enough to be split also runs the join: ``Plan.used`` lists it, and the run compiles it."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
+    res = subprocess.run([sys.executable, "-c", _SPLIT_PROBE], env=env, capture_output=True, text=True, check=True)
+    seen = json.loads(res.stdout.strip().splitlines()[-1])
+    assert seen["new"] == seen["used"]
+    assert "imuprop.kernels.common.join" in seen["used"]
+    assert seen["short"] == len(seen["used"]) - 1

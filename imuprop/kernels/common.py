@@ -98,6 +98,54 @@ def screen_margin(q: tuple[float, float, float, float], screen: float) -> float:
     return abs(2.0 * (w * y - x * z)) - screen * (w * w + x * x + y * y + z * z)
 
 
+@jit
+def join(
+    qs: FloatArray, frame: int, canonical: bool, renorm_row: int, k0: int, k1: int, out_q: FloatArray,
+    out_norm_err: FloatArray, screen: float, top: FloatArray,
+) -> None:  # fmt: skip
+    """Rows k0 .. k1 − 1 of a segment run from the identity made the stream's: q_s ⊗ P_k (body) or P_k ⊗ q_s (world).
+
+    The running product is associative, so a segment that starts at row s can
+    be run from the identity beside the segments before it and joined to the
+    state there, q_s, once that is known (:mod:`imuprop.propagate`). The
+    segment's products were re-normalised from row ``renorm_row`` on, so from
+    there q_s is taken at unit norm, and before there (and at it, whose norm
+    is taken before re-normalisation) each ‖P_k‖ − 1 in ``out_norm_err`` becomes
+    ‖q_s‖·‖P_k‖ − 1, summed as e + d + e·d with d = ‖q_s‖ − 1 to keep its digits.
+    ``canonical`` turns each result to w ≥ 0 (a rotation matrix's quaternion).
+
+    Args:
+        qs: ``(4,)`` the stream's state at row s, wxyz.
+        frame: BODY or WORLD: the side the segment's products multiply on.
+        canonical: give each result w ≥ 0.
+        renorm_row: the segment's first re-normalised row; below 0 for none to adjust.
+        k0: first row to join.
+        k1: one past the last.
+        out_q: ``(N, 4)`` the states, rows k0 .. k1 − 1 replaced.
+        out_norm_err: ``(N,)`` ‖q‖ − 1 before re-normalisation, adjusted up to ``renorm_row``.
+        screen: the gimbal screen's threshold on |sin pitch| (:func:`screen_margin`).
+        top: ``(1,)`` written with the rows' largest :func:`screen_margin`.
+    """
+    n2 = norm2(qs[0], qs[1], qs[2], qs[3])
+    d = math.sqrt(n2) - 1.0
+    f = inv_sqrt(n2)
+    top_v = -1.0
+    for k in range(k0, k1):
+        g = f if k >= renorm_row else 1.0
+        aw, ax, ay, az = g * qs[0], g * qs[1], g * qs[2], g * qs[3]
+        pw, px, py, pz = out_q[k, 0], out_q[k, 1], out_q[k, 2], out_q[k, 3]
+        r = qmul(aw, ax, ay, az, pw, px, py, pz) if frame == BODY else qmul(pw, px, py, pz, aw, ax, ay, az)
+        if canonical and r[0] < 0.0:
+            r = (-r[0], -r[1], -r[2], -r[3])
+        out_q[k, 0], out_q[k, 1], out_q[k, 2], out_q[k, 3] = r
+        if k <= renorm_row:
+            e = out_norm_err[k]
+            out_norm_err[k] = e + d + e * d
+        v = screen_margin(r, screen)
+        top_v = v if v > top_v else top_v
+    top[0] = top_v
+
+
 __all__ = [
     "BODY",
     "COS_PITCH_FLOOR",
@@ -109,6 +157,7 @@ __all__ = [
     "inv_sqrt",
     "is_cached",
     "jit",
+    "join",
     "norm2",
     "qmul",
     "screen_margin",

@@ -1,0 +1,167 @@
+"""A long run in segments on threads, each from the identity and joined: the same run as one segment."""
+
+from __future__ import annotations
+
+from itertools import pairwise
+from typing import Any
+
+import numpy as np
+import pytest
+import slow_reference
+
+from imuprop import integrate, propagate, so3
+from imuprop.errors import TimingError
+from imuprop.model import GyroStream, Trajectory
+from imuprop.options import VALID_COMBINATIONS, Method, OmegaModel, Solver
+from imuprop.simulate import motion
+
+PRODUCTS = [c for c in VALID_COMBINATIONS if c[0] == "quat" or c[:2] == ("matrix", "exp")]
+
+
+def _random_stream(n: int, seed: int) -> GyroStream:
+    """Rates wandering up to a few rad/s, steps of 3–7 ms and one 40 ms gap."""
+    rng = np.random.default_rng(seed)
+    dt = rng.integers(3_000_000, 7_000_000, n - 1)
+    dt[n // 3] = 40_000_000
+    t_ns = 1_400_000_000_000_000_000 + np.concatenate([[0], np.cumsum(dt)]).astype(np.int64)
+    omega = np.cumsum(rng.normal(0.0, 0.3, (n, 3)), axis=0) * 0.3 + rng.normal(0.0, 0.1, (n, 3))
+    return GyroStream(t_ns, omega, "random.csv", "csv")
+
+
+@pytest.fixture
+def small_segments(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Blocks of 7 intervals and segments of 2 blocks at least: a stream of a few hundred samples splits."""
+    monkeypatch.setattr(propagate, "BLOCK", 7)
+    monkeypatch.setattr(propagate, "SEGMENT_BLOCKS", 2)
+
+
+def _whole(stream: GyroStream, monkeypatch: pytest.MonkeyPatch, **kw: Any) -> Trajectory:
+    with monkeypatch.context() as m:
+        m.setattr(propagate, "MAX_SEGMENTS", 1)
+        return integrate(stream, **kw)
+
+
+def test_segments_are_whole_blocks_covering_the_stream() -> None:
+    quat = propagate.plan(Method.QUAT, Solver.EXP, OmegaModel.CUBIC)
+    block, least = propagate.BLOCK, propagate.SEGMENT_BLOCKS * propagate.BLOCK
+    assert propagate.segments(quat, least * 2 - 1, 1) == [(0, least * 2 - 1)]
+    n = 5 * least + 3
+    segs = propagate.segments(quat, n, 0)
+    assert len(segs) == propagate.MAX_SEGMENTS
+    assert segs[0][0] == 0
+    assert segs[-1][1] == n
+    assert all(b == c for (_, b), (c, _) in pairwise(segs))
+    assert all(a % block == 0 for a, _ in segs)
+    # The Euler ODE is not a product; a matrix product splits only when re-orthonormalised every step.
+    euler = propagate.plan(Method.EULER, Solver.RK4, OmegaModel.CUBIC)
+    matrix = propagate.plan(Method.MATRIX, Solver.EXP, OmegaModel.CUBIC)
+    assert propagate.segments(euler, n, 1) == [(0, n)]
+    assert propagate.segments(matrix, n, 5) == [(0, n)]
+    assert len(propagate.segments(matrix, n, 1)) == propagate.MAX_SEGMENTS
+    for solver in (Solver.RK4, Solver.FORWARD):  # their steps are not rotations
+        assert propagate.segments(propagate.plan(Method.MATRIX, solver, OmegaModel.ZOH), n, 1) == [(0, n)]
+
+
+@pytest.mark.usefixtures("small_segments")
+@pytest.mark.parametrize("frame", ["body", "world"])
+@pytest.mark.parametrize("combo", PRODUCTS, ids="/".join)
+def test_a_run_in_segments_equals_the_slow_reference(combo: tuple[str, str, str], frame: str) -> None:
+    stream = _random_stream(400, seed=11)
+    plan = propagate.plan(Method(combo[0]), Solver(combo[1]), OmegaModel(combo[2]))
+    assert len(propagate.segments(plan, 399, 1)) == 2
+    bias = np.array([0.012, -0.034, 0.0056])
+    q0 = so3.euler_zyx_to_quat([0.2, 0.3, -0.5])
+    method, solver, omega = combo
+    got = integrate(stream, method=method, solver=solver, omega=omega, omega_frame=frame, bias=bias, initial=q0)
+    expected = slow_reference.integrate(
+        stream.t_ns, stream.omega_b, q0, method=method, solver=solver, omega=omega, frame=frame, bias=bias
+    )
+    assert float(np.max(so3.geodesic_angle(got.quat_wxyz, expected))) < 1e-12
+
+
+@pytest.mark.usefixtures("small_segments")
+@pytest.mark.parametrize("renormalize", ["every", "never", 5])
+@pytest.mark.parametrize("frame", ["body", "world"])
+@pytest.mark.parametrize("combo", [("quat", "exp", "cubic"), ("quat", "rk4", "linear"), ("quat", "forward", "zoh")])
+def test_joined_quaternions_keep_the_whole_runs_norm_errors(
+    combo: tuple[str, str, str], frame: str, renormalize: str | int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """‖q‖ − 1 before re-normalisation, the method's own invariant, as one segment gives it, to its last digits."""
+    stream = _random_stream(300, seed=3)
+    method, solver, omega = combo
+    kw: dict[str, Any] = {"method": method, "solver": solver, "omega": omega, "omega_frame": frame}
+    kw["renormalize"] = renormalize
+    split = integrate(stream, **kw)
+    whole = _whole(stream, monkeypatch, **kw)
+    assert float(np.max(so3.geodesic_angle(split.quat_wxyz, whole.quat_wxyz))) < 1e-14
+    np.testing.assert_allclose(split.quat_wxyz, whole.quat_wxyz, rtol=0, atol=1e-14)
+    assert split.norm_error is not None
+    assert whole.norm_error is not None
+    # Never re-normalised, forward Euler's norm grows ~θ²/8 a step: joined, it goes on growing, not from 0 again.
+    np.testing.assert_allclose(split.norm_error, whole.norm_error, rtol=1e-12, atol=2e-15)
+    if renormalize == "never" and solver == "forward":
+        assert float(whole.norm_error[-1]) > 1e-4
+
+
+@pytest.mark.usefixtures("small_segments")
+@pytest.mark.parametrize("frame", ["body", "world"])
+@pytest.mark.parametrize("omega", ["zoh", "cubic"])
+def test_joined_matrices_keep_the_whole_runs_invariants(
+    omega: str, frame: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Re-orthonormalised every step, ‖RᵀR − I‖ and det R − 1 of a segment are the whole run's within 1e-15."""
+    stream = _random_stream(300, seed=4)
+    kw: dict[str, Any] = {"method": "matrix", "solver": "exp", "omega": omega, "omega_frame": frame}
+    split = integrate(stream, **kw)
+    whole = _whole(stream, monkeypatch, **kw)
+    np.testing.assert_allclose(split.quat_wxyz, whole.quat_wxyz, rtol=0, atol=1e-14)
+    assert np.all(split.quat_wxyz[:, 0] >= 0.0)  # the matrix's quaternion, w ≥ 0, joined or not
+    for name in ("orthogonality_error", "det_error"):
+        np.testing.assert_allclose(getattr(split, name), getattr(whole, name), rtol=0, atol=2e-15)
+    # Re-orthonormalised less often the run is not split: the same run to the bit.
+    kw["renormalize"] = 5
+    np.testing.assert_array_equal(integrate(stream, **kw).quat_wxyz, _whole(stream, monkeypatch, **kw).quat_wxyz)
+
+
+@pytest.mark.usefixtures("small_segments")
+@pytest.mark.parametrize("combo", [("quat", "exp", "cubic"), ("matrix", "exp", "linear")], ids="/".join)
+def test_segments_do_not_depend_on_the_threads(combo: tuple[str, str, str], monkeypatch: pytest.MonkeyPatch) -> None:
+    """One thread runs the same segments one after the other: the run is the same to the bit."""
+    stream = _random_stream(300, seed=8)
+    method, solver, omega = combo
+    two = integrate(stream, method=method, solver=solver, omega=omega)
+    monkeypatch.setattr(propagate, "threads", lambda: 1)
+    one = integrate(stream, method=method, solver=solver, omega=omega)
+    np.testing.assert_array_equal(one.quat_wxyz, two.quat_wxyz)
+
+
+@pytest.mark.parametrize("method", ["quat", "matrix"])
+def test_gimbal_events_across_a_join_are_the_whole_runs(method: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Pitch through ±90° eight times in 20 s, the second half in a joined segment: the same events."""
+    m = motion("constant", duration_s=20.0, axis=(0.0, 1.0, 0.0), rate_rad_s=1.3, noise_rad_s=0.01, seed=2)
+    stream = GyroStream(m.t_ns, m.omega_b, "passes.csv", "csv")
+    monkeypatch.setattr(propagate, "BLOCK", 64)
+    monkeypatch.setattr(propagate, "SEGMENT_BLOCKS", 4)
+    kw: dict[str, Any] = {"method": method, "solver": "exp", "omega": "cubic", "gimbal_margin_deg": 2.0}
+    split = integrate(stream, **kw)
+    whole = _whole(stream, monkeypatch, **kw)
+    assert len(whole.events) >= 8
+    assert len(split.events) == len(whole.events)
+    for ours, full in zip(split.events, whole.events, strict=True):
+        assert (ours.t0_ns, ours.t1_ns) == (full.t0_ns, full.t1_ns)
+        a, b = dict(ours.data), dict(full.data)
+        cos_ours, cos_full = a.pop("min_abs_cos_pitch"), b.pop("min_abs_cos_pitch")
+        assert a == b
+        assert cos_ours == pytest.approx(cos_full, rel=0, abs=2e-12)  # the runs' rounding, 1e-16 a step
+    assert float(np.max(so3.geodesic_angle(split.quat_wxyz, whole.quat_wxyz))) < 1e-12
+
+
+@pytest.mark.usefixtures("small_segments")
+@pytest.mark.parametrize("bad_at", [[250], [40, 250]])
+def test_the_first_bad_sample_is_named_whichever_segment_it_is_in(bad_at: list[int]) -> None:
+    n = 300
+    t = np.arange(n, dtype=np.int64) * 5_000_000
+    w = np.full((n, 3), 0.1)
+    w[bad_at, 1] = np.nan
+    with pytest.raises(TimingError, match=f"at sample {bad_at[0]}$"):
+        integrate(GyroStream(t, w, "bad.csv", "csv"), method="quat", solver="exp", omega="cubic")
