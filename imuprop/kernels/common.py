@@ -126,22 +126,25 @@ def join(
         screen: the gimbal screen's threshold on |sin pitch| (:func:`screen_margin`).
         top: ``(1,)`` written with the rows' largest :func:`screen_margin`.
     """
-    n2 = norm2(qs[0], qs[1], qs[2], qs[3])
-    d = math.sqrt(n2) - 1.0
-    f = inv_sqrt(n2)
+    sw, sx, sy, sz = qs[0], qs[1], qs[2], qs[3]
+    norm = math.sqrt((sw * sw + sx * sx) + (sy * sy + sz * sz))
+    d, f = norm - 1.0, 1.0 / norm
+    body = frame == BODY
     top_v = -1.0
     for k in range(k0, k1):
         g = f if k >= renorm_row else 1.0
-        aw, ax, ay, az = g * qs[0], g * qs[1], g * qs[2], g * qs[3]
         pw, px, py, pz = out_q[k, 0], out_q[k, 1], out_q[k, 2], out_q[k, 3]
-        r = qmul(aw, ax, ay, az, pw, px, py, pz) if frame == BODY else qmul(pw, px, py, pz, aw, ax, ay, az)
-        if canonical and r[0] < 0.0:
-            r = (-r[0], -r[1], -r[2], -r[3])
-        out_q[k, 0], out_q[k, 1], out_q[k, 2], out_q[k, 3] = r
+        # a ⊗ b with (a, b) = (q_s, P_k) in the body frame, (P_k, q_s) in the world frame: one product
+        aw, ax, ay, az = (g * sw, g * sx, g * sy, g * sz) if body else (pw, px, py, pz)
+        bw, bx, by, bz = (pw, px, py, pz) if body else (g * sw, g * sx, g * sy, g * sz)
+        r = qmul(aw, ax, ay, az, bw, bx, by, bz)
+        c = -1.0 if canonical and r[0] < 0.0 else 1.0
+        rw, rx, ry, rz = c * r[0], c * r[1], c * r[2], c * r[3]
+        out_q[k, 0], out_q[k, 1], out_q[k, 2], out_q[k, 3] = rw, rx, ry, rz
         if k <= renorm_row:
             e = out_norm_err[k]
             out_norm_err[k] = e + d + e * d
-        v = screen_margin(r, screen)
+        v = screen_margin((rw, rx, ry, rz), screen)
         top_v = v if v > top_v else top_v
     top[0] = top_v
 
