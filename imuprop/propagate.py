@@ -216,19 +216,25 @@ def _countdown(every: int, steps: int) -> int:
 
 
 def _segment(p: Plan, x: Inputs, seg: tuple[int, int], state: FloatArray, *, out: Output, tops: FloatArray,
-             progress: Progress | None) -> int:  # fmt: skip
+             progress: Progress | None, index: int = 0, halt: list[int] | None = None) -> int:  # fmt: skip
     """Blocks [a, b) of one segment from ``state``; ``tops`` gets each block's screen margin.
 
-    Returns the first bad sample, or −1.
+    Segment ``index`` stops before its next block once ``halt[0]`` is below
+    it: an earlier segment met a bad sample (which is then the first), or the
+    run was interrupted (−1). Returns the first bad sample, or −1.
     """
     a, b = seg
     buf = np.empty((min(BLOCK, b - a), p.width))
     left = _countdown(x.every, a)
     for k0 in range(a, b, BLOCK):
+        if halt is not None and halt[0] < index:
+            return -1
         k1 = min(k0 + BLOCK, b)
         block = k0 // BLOCK
         ok, left = _step_block(p, x, k0, k1, buf=buf, state=state, left=left, out=out, top=tops[block : block + 1])
         if not ok:
+            if halt is not None:
+                halt[0] = min(halt[0], index)
             return _first_bad(x.t_ns, x.w, k0 + 1, k1 + 1)
         if progress is not None:
             progress.advance(k1 - k0)
@@ -280,12 +286,17 @@ def _loop(p: Plan, x: Inputs, out: Output, progress: Progress | None) -> None:
     if len(segs) == 1:
         out.bad = _segment(p, x, segs[0], states[0], out=out, tops=tops, progress=progress)
     else:
+        halt = [len(segs)]
         with ThreadPoolExecutor(min(len(segs), threads())) as pool:
-            jobs = [
-                pool.submit(_segment, p, x, seg, st, out=out, tops=tops, progress=progress)
-                for seg, st in zip(segs, states, strict=True)
-            ]
-            out.bad = next((k for k in (job.result() for job in jobs) if k >= 0), -1)
+            try:
+                jobs = [
+                    pool.submit(_segment, p, x, seg, st, out=out, tops=tops, progress=progress, index=i, halt=halt)
+                    for i, (seg, st) in enumerate(zip(segs, states, strict=True))
+                ]
+                out.bad = next((k for k in (job.result() for job in jobs) if k >= 0), -1)
+            except BaseException:  # Ctrl-C: the threads stop at their next block
+                halt[0] = -1
+                raise
             if out.bad < 0:
                 _join(p, x, segs, out=out, tops=tops, pool=pool)
     if out.bad >= 0:
