@@ -13,10 +13,21 @@ import numpy as np
 from numpy.typing import NDArray
 
 from imuprop import so3
+from imuprop.model import GyroStream
 
 FloatArray = NDArray[np.float64]
 CUBIC_SPREAD = 4
 GAUSS = math.sqrt(3.0) / 6.0
+
+
+def random_stream(n: int, seed: int) -> GyroStream:
+    """Rates wandering up to a few rad/s, steps of 3–7 ms and one 40 ms gap (the cubic's fallback there)."""
+    rng = np.random.default_rng(seed)
+    dt = rng.integers(3_000_000, 7_000_000, n - 1)
+    dt[n // 3] = 40_000_000
+    t_ns = 1_400_000_000_000_000_000 + np.concatenate([[0], np.cumsum(dt)]).astype(np.int64)
+    omega = np.cumsum(rng.normal(0.0, 0.3, (n, 3)), axis=0) * 0.3 + rng.normal(0.0, 0.1, (n, 3))
+    return GyroStream(t_ns, omega, "random.csv", "csv")
 
 
 def _cubic(t_ns: list[int], w: FloatArray, k: int, u: float) -> FloatArray:

@@ -7,27 +7,26 @@ import pytest
 import slow_reference
 
 from imuprop import integrate, propagate, so3
-from imuprop.model import GyroStream
-from imuprop.options import VALID_COMBINATIONS
+from imuprop.options import VALID_COMBINATIONS, Method, OmegaModel, Solver
 
 
-def _random_stream(n: int, seed: int) -> GyroStream:
-    """Rates wandering up to a few rad/s, steps of 3–7 ms and one 40 ms gap (the cubic's fallback there)."""
-    rng = np.random.default_rng(seed)
-    dt = rng.integers(3_000_000, 7_000_000, n - 1)
-    dt[n // 3] = 40_000_000
-    t_ns = 1_400_000_000_000_000_000 + np.concatenate([[0], np.cumsum(dt)]).astype(np.int64)
-    omega = np.cumsum(rng.normal(0.0, 0.3, (n, 3)), axis=0) * 0.3 + rng.normal(0.0, 0.1, (n, 3))
-    return GyroStream(t_ns, omega, "random.csv", "csv")
-
-
+@pytest.mark.parametrize("split", [False, True], ids=["whole", "split"])
 @pytest.mark.parametrize("frame", ["body", "world"])
 @pytest.mark.parametrize("combo", VALID_COMBINATIONS, ids="/".join)
-def test_every_combination_equals_the_slow_reference(combo: tuple[str, str, str], frame: str) -> None:
-    stream = _random_stream(400, seed=11)
+def test_every_combination_equals_the_slow_reference(
+    combo: tuple[str, str, str], frame: str, split: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """In one segment, and cut into segments where the run splits (blocks of 7, segments of 2 blocks at least)."""
+    stream = slow_reference.random_stream(400, seed=11)
+    method, solver, omega = combo
+    if split:
+        monkeypatch.setattr(propagate, "BLOCK", 7)
+        monkeypatch.setattr(propagate, "SEGMENT_BLOCKS", 2)
+        plan = propagate.plan(Method(method), Solver(solver), OmegaModel(omega))
+        rotations = method == "quat" or (method, solver) == ("matrix", "exp")
+        assert (len(propagate.segments(plan, stream.t_ns.size - 1, 1)) == 2) == rotations
     bias = np.array([0.012, -0.034, 0.0056])
     q0 = so3.euler_zyx_to_quat([0.2, 0.3, -0.5])
-    method, solver, omega = combo
     got = integrate(stream, method=method, solver=solver, omega=omega, omega_frame=frame, bias=bias, initial=q0)
     expected = slow_reference.integrate(
         stream.t_ns, stream.omega_b, q0, method=method, solver=solver, omega=omega, frame=frame, bias=bias
@@ -39,7 +38,7 @@ def test_every_combination_equals_the_slow_reference(combo: tuple[str, str, str]
 @pytest.mark.parametrize("combo", [("quat", "exp", "cubic"), ("matrix", "rk4", "linear"), ("euler", "rk4", "cubic")])
 def test_blocks_change_nothing(combo: tuple[str, str, str], monkeypatch: pytest.MonkeyPatch) -> None:
     """The running product carries its state across blocks: a block of 7 intervals gives the same run."""
-    stream = _random_stream(300, seed=5)
+    stream = slow_reference.random_stream(300, seed=5)
     method, solver, omega = combo
     whole = integrate(stream, method=method, solver=solver, omega=omega, renormalize=5)
     monkeypatch.setattr(propagate, "BLOCK", 7)

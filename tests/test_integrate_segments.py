@@ -12,20 +12,8 @@ import slow_reference
 from imuprop import integrate, propagate, so3
 from imuprop.errors import TimingError
 from imuprop.model import GyroStream, Trajectory
-from imuprop.options import VALID_COMBINATIONS, Method, OmegaModel, Solver
+from imuprop.options import Method, OmegaModel, Solver
 from imuprop.simulate import motion
-
-PRODUCTS = [c for c in VALID_COMBINATIONS if c[0] == "quat" or c[:2] == ("matrix", "exp")]
-
-
-def _random_stream(n: int, seed: int) -> GyroStream:
-    """Rates wandering up to a few rad/s, steps of 3–7 ms and one 40 ms gap."""
-    rng = np.random.default_rng(seed)
-    dt = rng.integers(3_000_000, 7_000_000, n - 1)
-    dt[n // 3] = 40_000_000
-    t_ns = 1_400_000_000_000_000_000 + np.concatenate([[0], np.cumsum(dt)]).astype(np.int64)
-    omega = np.cumsum(rng.normal(0.0, 0.3, (n, 3)), axis=0) * 0.3 + rng.normal(0.0, 0.1, (n, 3))
-    return GyroStream(t_ns, omega, "random.csv", "csv")
 
 
 @pytest.fixture
@@ -63,23 +51,6 @@ def test_segments_are_whole_blocks_covering_the_stream() -> None:
 
 
 @pytest.mark.usefixtures("small_segments")
-@pytest.mark.parametrize("frame", ["body", "world"])
-@pytest.mark.parametrize("combo", PRODUCTS, ids="/".join)
-def test_a_run_in_segments_equals_the_slow_reference(combo: tuple[str, str, str], frame: str) -> None:
-    stream = _random_stream(400, seed=11)
-    plan = propagate.plan(Method(combo[0]), Solver(combo[1]), OmegaModel(combo[2]))
-    assert len(propagate.segments(plan, 399, 1)) == 2
-    bias = np.array([0.012, -0.034, 0.0056])
-    q0 = so3.euler_zyx_to_quat([0.2, 0.3, -0.5])
-    method, solver, omega = combo
-    got = integrate(stream, method=method, solver=solver, omega=omega, omega_frame=frame, bias=bias, initial=q0)
-    expected = slow_reference.integrate(
-        stream.t_ns, stream.omega_b, q0, method=method, solver=solver, omega=omega, frame=frame, bias=bias
-    )
-    assert float(np.max(so3.geodesic_angle(got.quat_wxyz, expected))) < 1e-12
-
-
-@pytest.mark.usefixtures("small_segments")
 @pytest.mark.parametrize("renormalize", ["every", "never", 5])
 @pytest.mark.parametrize("frame", ["body", "world"])
 @pytest.mark.parametrize("combo", [("quat", "exp", "cubic"), ("quat", "rk4", "linear"), ("quat", "forward", "zoh")])
@@ -87,7 +58,7 @@ def test_joined_quaternions_keep_the_whole_runs_norm_errors(
     combo: tuple[str, str, str], frame: str, renormalize: str | int, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """‖q‖ − 1 before re-normalisation, the method's own invariant, as one segment gives it, to its last digits."""
-    stream = _random_stream(300, seed=3)
+    stream = slow_reference.random_stream(300, seed=3)
     method, solver, omega = combo
     kw: dict[str, Any] = {"method": method, "solver": solver, "omega": omega, "omega_frame": frame}
     kw["renormalize"] = renormalize
@@ -110,7 +81,7 @@ def test_joined_matrices_keep_the_whole_runs_invariants(
     omega: str, frame: str, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """Re-orthonormalised every step, ‖RᵀR − I‖ and det R − 1 of a segment are the whole run's within 1e-15."""
-    stream = _random_stream(300, seed=4)
+    stream = slow_reference.random_stream(300, seed=4)
     kw: dict[str, Any] = {"method": "matrix", "solver": "exp", "omega": omega, "omega_frame": frame}
     split = integrate(stream, **kw)
     whole = _whole(stream, monkeypatch, **kw)
@@ -127,7 +98,7 @@ def test_joined_matrices_keep_the_whole_runs_invariants(
 @pytest.mark.parametrize("combo", [("quat", "exp", "cubic"), ("matrix", "exp", "linear")], ids="/".join)
 def test_segments_do_not_depend_on_the_threads(combo: tuple[str, str, str], monkeypatch: pytest.MonkeyPatch) -> None:
     """One thread runs the same segments one after the other: the run is the same to the bit."""
-    stream = _random_stream(300, seed=8)
+    stream = slow_reference.random_stream(300, seed=8)
     method, solver, omega = combo
     two = integrate(stream, method=method, solver=solver, omega=omega)
     monkeypatch.setattr(propagate, "threads", lambda: 1)
