@@ -12,10 +12,12 @@ names the sample). Inside the loop the check only accumulates, off the critical
 path, the smallest step and a sum that is NaN when a rate is not finite
 (x − x is NaN for ±inf and NaN).
 
-They run on one core: the cubic's kernel with ``prange`` over both cores of
-the machine it was measured on ran 1.9 times as fast while the other core was
-idle and 20 times as slow while another process held it, and took 1.8 s more
-CPU to compile.
+Each call runs on one thread; a long run's segments call them on threads of
+their own (:func:`imuprop.propagate.segments`). The cubic's kernel with
+``prange`` over both cores of the machine it was measured on ran 1.9 times as
+fast while the other core was idle and 20 times as slow while another process
+held it, and took 1.8 s more CPU to compile; the threads of a run's segments
+never wait for one another.
 """
 
 # ruff: noqa: PLR0917
