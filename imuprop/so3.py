@@ -34,20 +34,31 @@ def _f64(a: ArrayLike) -> FloatArray:
     return np.asarray(a, dtype=np.float64)
 
 
+#: Rows of a long ``(N, 4)`` product made at a time: its temporaries stay in cache, not fresh pages.
+_ROWS = 8192
+
+
 def quat_multiply(p: ArrayLike, q: ArrayLike) -> FloatArray:
     """Hamilton product p ⊗ q of ``(..., 4)`` wxyz quaternions (broadcasting)."""
     p, q = _f64(p), _f64(q)
+    shape = np.broadcast_shapes(p.shape, q.shape)
+    out = np.empty(shape)
+    if len(shape) != 2 or shape[0] <= _ROWS:
+        _quat_multiply_into(p, q, out)
+        return out
+    p, q = np.broadcast_to(p, shape), np.broadcast_to(q, shape)
+    for k in range(0, shape[0], _ROWS):
+        _quat_multiply_into(p[k : k + _ROWS], q[k : k + _ROWS], out[k : k + _ROWS])
+    return out
+
+
+def _quat_multiply_into(p: FloatArray, q: FloatArray, out: FloatArray) -> None:
     pw, px, py, pz = p[..., 0], p[..., 1], p[..., 2], p[..., 3]
     qw, qx, qy, qz = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    return np.stack(
-        [
-            pw * qw - px * qx - py * qy - pz * qz,
-            pw * qx + px * qw + py * qz - pz * qy,
-            pw * qy - px * qz + py * qw + pz * qx,
-            pw * qz + px * qy - py * qx + pz * qw,
-        ],
-        axis=-1,
-    )
+    out[..., 0] = pw * qw - px * qx - py * qy - pz * qz
+    out[..., 1] = pw * qx + px * qw + py * qz - pz * qy
+    out[..., 2] = pw * qy - px * qz + py * qw + pz * qx
+    out[..., 3] = pw * qz + px * qy - py * qx + pz * qw
 
 
 def quat_conjugate(q: ArrayLike) -> FloatArray:
