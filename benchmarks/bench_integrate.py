@@ -99,6 +99,21 @@ def python_loop(t_ns: list[int], omega: list[tuple[float, float, float]]) -> tup
     return qw, qx, qy, qz
 
 
+def python_rates(t_list: list[int], w_list: list[tuple[float, float, float]], repeat: int) -> tuple[float, float]:
+    """Samples per second of :func:`python_loop`, wall clock and CPU time, each the best of ``repeat``.
+
+    A neighbour on a shared machine only ever slows the loop down (by half at times), and a slow
+    baseline would flatter every multiple of it.
+    """
+    wall, cpu = 0.0, 0.0
+    for _ in range(repeat):
+        t0, c0 = time.perf_counter(), time.process_time()
+        python_loop(t_list, w_list)
+        wall = max(wall, len(t_list) / (time.perf_counter() - t0))
+        cpu = max(cpu, len(t_list) / (time.process_time() - c0))
+    return wall, cpu
+
+
 def compiled_loop_rate(stream: GyroStream, repeat: int) -> float:
     """Samples per CPU second of :func:`python_loop`'s arithmetic compiled by numba, writing fresh outputs.
 
@@ -300,15 +315,23 @@ def main() -> None:
     n_py = min(args.python_samples, args.samples)
     t_list = stream.t_ns[:n_py].tolist()
     w_list = [tuple(r) for r in stream.omega_b[:n_py].tolist()]
-    t0, c0 = time.perf_counter(), time.process_time()
-    python_loop(t_list, w_list)
-    py_cpu, py_wall = n_py / (time.process_time() - c0), n_py / (time.perf_counter() - t0)
+    py_wall, py_cpu = python_rates(t_list, w_list, args.repeat)
     in_bytes = stream.t_ns.nbytes + stream.omega_b.nbytes
-    print(
-        f"\nbaseline: pure-Python quaternion exp + zoh loop, {n_py} samples: {py_wall / 1e6:.3f} M samples/s"
-        f" (wall clock), {py_cpu / 1e6:.3f} M/s (CPU)"
-    )
     lean = compiled_loop_rate(stream, args.repeat)
+    rows = []
+    for combo in VALID_COMBINATIONS:
+        kernel, total, cpu, peak = measure(stream, combo, args.repeat)
+        method = combo[0]
+        out_bytes = args.samples * (32 + (8 if method == "quat" else 16 if method == "matrix" else 25))
+        bandwidth = total * (in_bytes + out_bytes) / args.samples / copy_bandwidth(in_bytes, out_bytes)
+        rows.append((combo, kernel, total, cpu, peak / (in_bytes + out_bytes), bandwidth))
+    after_wall, after_cpu = python_rates(t_list, w_list, args.repeat)
+    print(
+        f"\nbaseline: pure-Python quaternion exp + zoh loop, {n_py} samples, best of {args.repeat} before the table"
+        f" and after it: {py_wall / 1e6:.3f} and {after_wall / 1e6:.3f} M samples/s (wall clock),"
+        f" {py_cpu / 1e6:.3f} and {after_cpu / 1e6:.3f} M/s (CPU); the faster is the baseline"
+    )
+    py_wall, py_cpu = max(py_wall, after_wall), max(py_cpu, after_cpu)
     print(
         f"the baseline's loop compiled by numba (libm sin, cos, a division; writing states and norms, no checks):"
         f" {lean / 1e6:.2f} M/s, {lean / py_cpu:.0f}× python"
@@ -321,18 +344,14 @@ def main() -> None:
         f"{'method/solver/omega':22s} {'segs':>4s} {'loop M/s':>9s} {'M/s':>6s} {'×python':>8s} {'cpu M/s':>8s}"
         f" {'×python':>8s} {'peak÷(in+out)':>13s} {'bandwidth':>9s}  target ×python (wall clock)"
     )
-    for combo in VALID_COMBINATIONS:
-        kernel, total, cpu, peak = measure(stream, combo, args.repeat)
-        method = combo[0]
-        out_bytes = args.samples * (32 + (8 if method == "quat" else 16 if method == "matrix" else 25))
-        bandwidth = total * (in_bytes + out_bytes) / args.samples / copy_bandwidth(in_bytes, out_bytes)
+    for combo, kernel, total, cpu, peak_ratio, bandwidth in rows:
         target = TARGETS.get(combo)
         verdict = "" if target is None else f"≥ {target:.0f}× {'met' if total / py_wall >= target else 'MISSED'}"
         p = propagate.plan(Method(combo[0]), Solver(combo[1]), OmegaModel(combo[2]))
         segs = len(propagate.segments(p, args.samples - 1, parse_renormalize(DEFAULT_RENORMALIZE)))
         print(
             f"{'/'.join(combo):22s} {segs:4d} {kernel / 1e6:9.2f} {total / 1e6:6.2f} {total / py_wall:8.0f}"
-            f" {cpu / 1e6:8.2f} {cpu / py_cpu:8.0f} {peak / (in_bytes + out_bytes):13.2f} {bandwidth:9.1%}  {verdict}"
+            f" {cpu / 1e6:8.2f} {cpu / py_cpu:8.0f} {peak_ratio:13.2f} {bandwidth:9.1%}  {verdict}"
         )
     print(
         "\nsegs: the segments the run is cut into, run on threads of their own and joined (imuprop.propagate)."
