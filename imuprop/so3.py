@@ -35,7 +35,7 @@ def _f64(a: ArrayLike) -> FloatArray:
 
 
 #: Rows of a long ``(N, 4)`` product made at a time: its temporaries stay in cache, not fresh pages.
-_ROWS = 8192
+BLOCK_ROWS = 8192
 
 
 def quat_multiply(p: ArrayLike, q: ArrayLike) -> FloatArray:
@@ -43,12 +43,12 @@ def quat_multiply(p: ArrayLike, q: ArrayLike) -> FloatArray:
     p, q = _f64(p), _f64(q)
     shape = np.broadcast_shapes(p.shape, q.shape)
     out = np.empty(shape)
-    if len(shape) != 2 or shape[0] <= _ROWS:
+    if len(shape) != 2 or shape[0] <= BLOCK_ROWS:
         _quat_multiply_into(p, q, out)
         return out
     p, q = np.broadcast_to(p, shape), np.broadcast_to(q, shape)
-    for k in range(0, shape[0], _ROWS):
-        _quat_multiply_into(p[k : k + _ROWS], q[k : k + _ROWS], out[k : k + _ROWS])
+    for k in range(0, shape[0], BLOCK_ROWS):
+        _quat_multiply_into(p[k : k + BLOCK_ROWS], q[k : k + BLOCK_ROWS], out[k : k + BLOCK_ROWS])
     return out
 
 

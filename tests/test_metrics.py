@@ -26,9 +26,10 @@ def _wxyz(r: Rotation) -> NDArray[np.float64]:
     return so3.xyzw_to_wxyz(r.as_quat())
 
 
-def test_pure_heading_error_has_no_tilt() -> None:
-    ref = Rotation.random(50, random_state=1)
-    psi = np.linspace(-3.0, 3.0, 50)
+@pytest.mark.parametrize("n", [50, 2 * so3.BLOCK_ROWS + 5], ids=["short", "blocks"])
+def test_pure_heading_error_has_no_tilt(n: int) -> None:
+    ref = Rotation.random(n, random_state=1)
+    psi = np.linspace(-3.0, 3.0, n)
     est = Rotation.from_rotvec(psi[:, None] * Z) * ref  # turned about the world vertical
     err = attitude_error(_wxyz(est), _wxyz(ref))
     np.testing.assert_allclose(err.heading_rad, psi, atol=1e-12)

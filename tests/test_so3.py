@@ -40,6 +40,19 @@ def test_product_matches_scipy_composition() -> None:
     np.testing.assert_allclose(so3.quat_to_matrix(so3.quat_multiply(p, q)), expected, atol=1e-14)
 
 
+def test_a_long_product_block_by_block_matches_scipy_and_broadcasts() -> None:
+    """Longer than a block (``so3.BLOCK_ROWS``), against one quaternion or a row each: scipy's composition."""
+    n = 2 * so3.BLOCK_ROWS + 17
+    p, q = random_quats(n, 3), random_quats(n, 4)
+    expected = (scipy_rot(p) * scipy_rot(q)).as_matrix()
+    np.testing.assert_allclose(so3.quat_to_matrix(so3.quat_multiply(p, q)), expected, atol=1e-14)
+    one = (scipy_rot(p) * scipy_rot(q[5])).as_matrix()
+    np.testing.assert_allclose(so3.quat_to_matrix(so3.quat_multiply(p, q[5])), one, atol=1e-14)
+    np.testing.assert_allclose(
+        so3.quat_to_matrix(so3.quat_multiply(q[5], p)), (scipy_rot(q[5]) * scipy_rot(p)).as_matrix(), atol=1e-14
+    )
+
+
 def test_hamilton_basis_products() -> None:
     i, j, k = np.eye(4)[1], np.eye(4)[2], np.eye(4)[3]
     np.testing.assert_array_equal(so3.quat_multiply(i, j), k)
