@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from itertools import pairwise
 from typing import Any
 
@@ -136,3 +137,13 @@ def test_the_first_bad_sample_is_named_whichever_segment_it_is_in(bad_at: list[i
     w[bad_at, 1] = np.nan
     with pytest.raises(TimingError, match=f"at sample {bad_at[0]}$"):
         integrate(GyroStream(t, w, "bad.csv", "csv"), method="quat", solver="exp", omega="cubic")
+
+
+def test_omp_num_threads_caps_the_threads(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("OMP_NUM_THREADS", "1")
+    assert propagate.threads() == 1
+    monkeypatch.delenv("OMP_NUM_THREADS")
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    assert propagate.threads() == cores
+    monkeypatch.setenv("OMP_NUM_THREADS", "not a number")  # not a count: no limit
+    assert propagate.threads() == cores
