@@ -45,6 +45,18 @@ def test_bad_samples_past_the_first_block_are_named(combo: tuple[str, str, str])
         integrate(GyroStream(t_bad, w_bad, "log.csv", "csv"), **kw)
 
 
+@pytest.mark.parametrize("omega", ["delta", "coning"])
+def test_a_repeated_stamp_in_increments_is_named_not_divided_by(omega: str) -> None:
+    """The coning term divides by the previous step: a zero step is bad input, named, not a ZeroDivisionError."""
+    n = 100
+    t = np.arange(n, dtype=np.int64) * 5_000_000
+    t[50] = t[49]
+    dtheta = np.full((n, 3), 0.001)
+    stream = GyroStream(t, dtheta / 0.005, "log.csv", "csv", dtheta_b=dtheta)
+    with pytest.raises(TimingError, match=rf"t_ns\[50\]={t[49]} after {t[49]}$"):
+        integrate(stream, method="quat", solver="exp", omega=omega)
+
+
 @pytest.mark.parametrize("combo", COMBOS, ids="/".join)
 def test_bias_subtracted_in_the_loop_is_the_subtraction(combo: tuple[str, str, str]) -> None:
     bias = np.array([0.0123, -0.0456, 0.00789])

@@ -29,9 +29,12 @@ CUBIC_SPREAD = 4
 # A gimbal screen threshold no state reaches: |sin pitch| ≤ 1 < SCREEN_OFF, and for Euler |cos pitch| ≥ 0.
 SCREEN_OFF = 2.0
 
-jit = numba.njit(cache=True, fastmath=False, nogil=True)
+# Division by zero gives ±inf or NaN, as in numpy, not an exception: the check numba puts before every
+# division otherwise is a branch that keeps LLVM from vectorising a loop, and a zero step is bad input
+# the kernels report by its sample (a ZeroDivisionError named none).
+jit = numba.njit(cache=True, fastmath=False, nogil=True, error_model="numpy")
 # Helpers are inlined at numba's IR level: left to LLVM they stay calls, which halves the loops' speed.
-inline = numba.njit(cache=True, fastmath=False, nogil=True, inline="always")
+inline = numba.njit(cache=True, fastmath=False, nogil=True, error_model="numpy", inline="always")
 
 
 def is_cached(kernel: Any) -> bool:
