@@ -270,11 +270,23 @@ def quat_slerp(q0: ArrayLike, q1: ArrayLike, u: ArrayLike) -> FloatArray:
         q1: ``(..., 4)`` unit quaternions.
         u: ``(...)`` fractions, usually in [0, 1].
     """
-    q0, q1 = _f64(q0), _f64(q1)
+    q0, q1, u = _f64(q0), _f64(q1), _f64(u)
+    shape = np.broadcast_shapes(q0.shape, q1.shape, (*u.shape, 1))
+    if len(shape) != 2 or shape[0] <= BLOCK_ROWS:
+        return _slerp(q0, q1, u)
+    q0, q1, u = np.broadcast_to(q0, shape), np.broadcast_to(q1, shape), np.broadcast_to(u, shape[:1])
+    out = np.empty(shape)
+    for k in range(0, shape[0], BLOCK_ROWS):  # the temporaries stay in cache
+        rows = slice(k, k + BLOCK_ROWS)
+        out[rows] = _slerp(q0[rows], q1[rows], u[rows])
+    return out
+
+
+def _slerp(q0: FloatArray, q1: FloatArray, u: FloatArray) -> FloatArray:
     dot = np.sum(q0 * q1, axis=-1, keepdims=True)
     q1 = np.where(dot < 0.0, -q1, q1)
     delta = quat_log(quat_multiply(quat_conjugate(q0), q1))
-    return quat_normalize(quat_multiply(q0, quat_exp(_f64(u)[..., None] * delta)))
+    return quat_normalize(quat_multiply(q0, quat_exp(u[..., None] * delta)))
 
 
 def skew(v: ArrayLike) -> FloatArray:

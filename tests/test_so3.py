@@ -148,6 +148,23 @@ def test_slerp_matches_scipy() -> None:
     np.testing.assert_allclose(so3.quat_to_matrix(got), expected, atol=1e-13)
 
 
+def test_a_long_slerp_block_by_block_matches_scipy(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Row by row between different pairs, longer than a block: q0 ⊗ exp(u · log(q0* ⊗ q1)) by scipy."""
+    n = 2 * so3.BLOCK_ROWS + 7
+    q0, q1 = random_quats(n, 10), random_quats(n, 11)
+    u = np.random.default_rng(12).uniform(0.0, 1.0, n)
+    r0 = scipy_rot(q0)
+    expected = (r0 * Rotation.from_rotvec(u[:, None] * (r0.inv() * scipy_rot(q1)).as_rotvec())).as_matrix()
+    np.testing.assert_allclose(so3.quat_to_matrix(so3.quat_slerp(q0, q1, u)), expected, atol=1e-12)
+    # One start for every row: the same as the start repeated. In blocks or not: the same bits.
+    one = so3.quat_slerp(q0[3], q1, u)
+    np.testing.assert_array_equal(one, so3.quat_slerp(np.tile(q0[3], (n, 1)), q1, u))
+    blocks = so3.quat_slerp(q0, q1, u), so3.quat_multiply(q0, q1)
+    monkeypatch.setattr(so3, "BLOCK_ROWS", n)
+    np.testing.assert_array_equal(so3.quat_slerp(q0, q1, u), blocks[0])
+    np.testing.assert_array_equal(so3.quat_multiply(q0, q1), blocks[1])
+
+
 def test_skew_is_cross_product() -> None:
     v, p = np.random.default_rng(6).normal(size=(2, 50, 3))
     np.testing.assert_allclose(np.einsum("nij,nj->ni", so3.skew(v), p), np.cross(v, p), atol=1e-15)
