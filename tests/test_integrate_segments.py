@@ -52,14 +52,21 @@ def test_segments_are_whole_blocks_covering_the_stream() -> None:
 
 
 @pytest.mark.usefixtures("small_segments")
+@pytest.mark.parametrize("most", [2, 4], ids=["2 segments", "4 segments"])
 @pytest.mark.parametrize("renormalize", ["every", "never", 5])
 @pytest.mark.parametrize("frame", ["body", "world"])
 @pytest.mark.parametrize("combo", [("quat", "exp", "cubic"), ("quat", "rk4", "linear"), ("quat", "forward", "zoh")])
 def test_joined_quaternions_keep_the_whole_runs_norm_errors(
-    combo: tuple[str, str, str], frame: str, renormalize: str | int, monkeypatch: pytest.MonkeyPatch
+    combo: tuple[str, str, str], frame: str, renormalize: str | int, most: int, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """‖q‖ − 1 before re-normalisation, the method's own invariant, as one segment gives it, to its last digits."""
+    """‖q‖ − 1 before re-normalisation, the method's own invariant, as one segment gives it, to its last digits.
+
+    With more than two segments each one's start is the one before joined to its own start.
+    """
+    monkeypatch.setattr(propagate, "MAX_SEGMENTS", most)
     stream = slow_reference.random_stream(300, seed=3)
+    plan = propagate.plan(Method(combo[0]), Solver(combo[1]), OmegaModel(combo[2]))
+    assert len(propagate.segments(plan, 299, 1)) == most
     method, solver, omega = combo
     kw: dict[str, Any] = {"method": method, "solver": solver, "omega": omega, "omega_frame": frame}
     kw["renormalize"] = renormalize
@@ -76,12 +83,14 @@ def test_joined_quaternions_keep_the_whole_runs_norm_errors(
 
 
 @pytest.mark.usefixtures("small_segments")
+@pytest.mark.parametrize("most", [2, 4], ids=["2 segments", "4 segments"])
 @pytest.mark.parametrize("frame", ["body", "world"])
 @pytest.mark.parametrize("omega", ["zoh", "cubic"])
 def test_joined_matrices_keep_the_whole_runs_invariants(
-    omega: str, frame: str, monkeypatch: pytest.MonkeyPatch
+    omega: str, frame: str, most: int, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """Re-orthonormalised every step, ‖RᵀR − I‖ and det R − 1 of a segment are the whole run's within 1e-15."""
+    monkeypatch.setattr(propagate, "MAX_SEGMENTS", most)
     stream = slow_reference.random_stream(300, seed=4)
     kw: dict[str, Any] = {"method": "matrix", "solver": "exp", "omega": omega, "omega_frame": frame}
     split = integrate(stream, **kw)
