@@ -35,10 +35,16 @@ _MAGNUS = math.sqrt(3.0) / 12.0
 
 
 @inline
-def _nonfinite(w: FloatArray, k: int) -> float:
-    """0 when the three rates of sample k are finite, NaN otherwise."""
-    v: float = (w[k, 0] - w[k, 0]) + (w[k, 1] - w[k, 1]) + (w[k, 2] - w[k, 2])
-    return v
+def _checked(
+    t_ns: IntArray, w: FloatArray, k: int, dt_min: np.int64, nonfinite: float
+) -> tuple[np.int64, np.int64, float]:
+    """Interval k's step (ns), with the block's smallest step and its NaN sum taken on to sample k + 1.
+
+    The sum gains 0 when the three rates of sample k + 1 are finite, NaN otherwise.
+    """
+    dt = t_ns[k + 1] - t_ns[k]
+    nan = (w[k + 1, 0] - w[k + 1, 0]) + (w[k + 1, 1] - w[k + 1, 1]) + (w[k + 1, 2] - w[k + 1, 2])
+    return dt, (dt if dt < dt_min else dt_min), nonfinite + nan
 
 
 @inline
@@ -182,9 +188,7 @@ def rotvec_zoh(t_ns: IntArray, w: FloatArray, bias: FloatArray, sign: float, k0:
     dt_min = np.int64(1)
     nonfinite = 0.0
     for k in range(k0, k1):
-        dt = t_ns[k + 1] - t_ns[k]
-        dt_min = dt if dt < dt_min else dt_min
-        nonfinite += _nonfinite(w, k + 1)
+        dt, dt_min, nonfinite = _checked(t_ns, w, k, dt_min, nonfinite)
         h = dt * 1e-9
         j = k - k0
         out[j, 0], out[j, 1], out[j, 2] = h * (w[k, 0] - b0), h * (w[k, 1] - b1), h * (w[k, 2] - b2)
@@ -204,9 +208,7 @@ def rotvec_delta(
     dt_min = np.int64(1)
     nonfinite = 0.0
     for k in range(k0, k1):
-        dt = t_ns[k + 1] - t_ns[k]
-        dt_min = dt if dt < dt_min else dt_min
-        nonfinite += _nonfinite(w, k + 1)
+        dt, dt_min, nonfinite = _checked(t_ns, w, k, dt_min, nonfinite)
         h = dt * 1e-9
         j = k - k0
         out[j, 0], out[j, 1], out[j, 2] = w[k + 1, 0] - h * b0, w[k + 1, 1] - h * b1, w[k + 1, 2] - h * b2
@@ -229,9 +231,7 @@ def rotvec_coning(
     dt_min = np.int64(1)
     nonfinite = 0.0
     for k in range(k0, k1):
-        dt = t_ns[k + 1] - t_ns[k]
-        dt_min = dt if dt < dt_min else dt_min
-        nonfinite += _nonfinite(w, k + 1)
+        dt, dt_min, nonfinite = _checked(t_ns, w, k, dt_min, nonfinite)
         h2 = dt * 1e-9
         x, y, z = w[k + 1, 0] - h2 * b0, w[k + 1, 1] - h2 * b1, w[k + 1, 2] - h2 * b2
         j = k - k0
@@ -260,9 +260,7 @@ def rotvec_linear(
     dt_min = np.int64(1)
     nonfinite = 0.0
     for k in range(k0, k1):
-        dt = t_ns[k + 1] - t_ns[k]
-        dt_min = dt if dt < dt_min else dt_min
-        nonfinite += _nonfinite(w, k + 1)
+        _dt, dt_min, nonfinite = _checked(t_ns, w, k, dt_min, nonfinite)
         j = k - k0
         out[j, 0], out[j, 1], out[j, 2] = _linear_rotvec(t_ns, w, k, sign, b0, b1, b2)
     return _block_ok(dt_min, nonfinite)
@@ -281,9 +279,7 @@ def rotvec_cubic(
     dt_min = np.int64(1)
     nonfinite = 0.0
     for k in range(k0, k1):
-        dt = t_ns[k + 1] - t_ns[k]
-        dt_min = dt if dt < dt_min else dt_min
-        nonfinite += _nonfinite(w, k + 1)
+        dt, dt_min, nonfinite = _checked(t_ns, w, k, dt_min, nonfinite)
         h = dt * 1e-9
         s = _first_node(t_ns.size, k)
         if _cubic_ok(t_ns, s):
@@ -313,9 +309,7 @@ def rates_zoh(t_ns: IntArray, w: FloatArray, bias: FloatArray, sign: float, k0: 
     dt_min = np.int64(1)
     nonfinite = 0.0
     for k in range(k0, k1):
-        dt = t_ns[k + 1] - t_ns[k]
-        dt_min = dt if dt < dt_min else dt_min
-        nonfinite += _nonfinite(w, k + 1)
+        _dt, dt_min, nonfinite = _checked(t_ns, w, k, dt_min, nonfinite)
         ax, ay, az = w[k, 0] - b0, w[k, 1] - b1, w[k, 2] - b2
         _store9(out, k - k0, ax, ay, az, ax, ay, az, ax, ay, az)
     return _block_ok(dt_min, nonfinite)
@@ -330,9 +324,7 @@ def rates_linear(
     dt_min = np.int64(1)
     nonfinite = 0.0
     for k in range(k0, k1):
-        dt = t_ns[k + 1] - t_ns[k]
-        dt_min = dt if dt < dt_min else dt_min
-        nonfinite += _nonfinite(w, k + 1)
+        _dt, dt_min, nonfinite = _checked(t_ns, w, k, dt_min, nonfinite)
         ax, ay, az = w[k, 0] - b0, w[k, 1] - b1, w[k, 2] - b2
         bx, by, bz = w[k + 1, 0] - b0, w[k + 1, 1] - b1, w[k + 1, 2] - b2
         _store9(out, k - k0, ax, ay, az, 0.5 * (ax + bx), 0.5 * (ay + by), 0.5 * (az + bz), bx, by, bz)
@@ -348,9 +340,7 @@ def rates_cubic(
     dt_min = np.int64(1)
     nonfinite = 0.0
     for k in range(k0, k1):
-        dt = t_ns[k + 1] - t_ns[k]
-        dt_min = dt if dt < dt_min else dt_min
-        nonfinite += _nonfinite(w, k + 1)
+        _dt, dt_min, nonfinite = _checked(t_ns, w, k, dt_min, nonfinite)
         ax, ay, az = w[k, 0] - b0, w[k, 1] - b1, w[k, 2] - b2
         bx, by, bz = w[k + 1, 0] - b0, w[k + 1, 1] - b1, w[k + 1, 2] - b2
         s = _first_node(t_ns.size, k)
