@@ -165,16 +165,15 @@ def screen_threshold(margin_deg: float) -> float:
 
 
 def sin_pitch(quat_wxyz: FloatArray) -> FloatArray:
-    """ZYX sin(pitch) = 2(wy − xz)/‖q‖² of ``(N, 4)`` quaternions, ``(N,)``, in blocks of 2²⁰ rows.
+    """ZYX sin(pitch) = 2(wy − xz)/‖q‖² of ``(N, 4)`` quaternions, ``(N,)``, a block of rows at a time.
 
     The arithmetic, left to right, is the kernels' screen's (:func:`imuprop.kernels.common.screen_margin`).
     """
     out = np.empty(quat_wxyz.shape[0])
-    step = 1 << 20
-    for i in range(0, quat_wxyz.shape[0], step):
-        q = quat_wxyz[i : i + step]
+    for rows in so3.row_blocks(quat_wxyz.shape[0]):
+        q = quat_wxyz[rows]
         w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-        out[i : i + step] = 2.0 * (w * y - x * z) / (w * w + x * x + y * y + z * z)
+        out[rows] = 2.0 * (w * y - x * z) / (w * w + x * x + y * y + z * z)
     return out
 
 

@@ -81,10 +81,9 @@ def attitude_error(q_est_wxyz: ArrayLike, q_ref_wxyz: ArrayLike) -> AttitudeErro
     delta = so3.quat_multiply(q_est_wxyz, so3.quat_conjugate(q_ref_wxyz))
     if delta.ndim != 2 or delta.shape[0] <= so3.BLOCK_ROWS:
         total, tilt, heading = _error_angles(delta)
-    else:  # a block at a time, its temporaries in cache
+    else:
         total, tilt, heading = (np.empty(delta.shape[0]) for _ in range(3))
-        for k in range(0, delta.shape[0], so3.BLOCK_ROWS):
-            rows = slice(k, k + so3.BLOCK_ROWS)
+        for rows in so3.row_blocks(delta.shape[0]):
             total[rows], tilt[rows], heading[rows] = _error_angles(delta[rows])
     return AttitudeError(total, tilt, heading)
 

@@ -277,8 +277,6 @@ def _loop(p: Plan, x: Inputs, out: Output, progress: Progress | None) -> None:
 
     Stops at the first bad sample.
     """
-    from concurrent.futures import ThreadPoolExecutor
-
     n = x.t_ns.size
     segs = segments(p, n - 1, x.every)
     tops = np.full(-(-(n - 1) // BLOCK) + 1, -1.0)
@@ -286,6 +284,8 @@ def _loop(p: Plan, x: Inputs, out: Output, progress: Progress | None) -> None:
     if len(segs) == 1:
         out.bad = _segment(p, x, segs[0], states[0], out=out, tops=tops, progress=progress)
     else:
+        from concurrent.futures import ThreadPoolExecutor
+
         halt = [len(segs)]
         with ThreadPoolExecutor(min(len(segs), threads())) as pool:
             try:
@@ -359,4 +359,4 @@ def run(p: Plan, x: Inputs, out: Output, *, label: str, progress: bool = False) 
     return out
 
 
-__all__ = ["BLOCK", "Inputs", "Output", "Plan", "allocate", "plan", "run", "screen_rows"]
+__all__ = ["BLOCK", "Inputs", "Output", "Plan", "allocate", "plan", "run", "screen_rows", "segments", "threads"]

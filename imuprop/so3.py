@@ -18,6 +18,7 @@ Inputs are not re-normalised unless the docstring says so.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -34,8 +35,17 @@ def _f64(a: ArrayLike) -> FloatArray:
     return np.asarray(a, dtype=np.float64)
 
 
-#: Rows of a long ``(N, 4)`` product made at a time: its temporaries stay in cache, not fresh pages.
+#: Rows of a long array worked at a time (:func:`row_blocks`).
 BLOCK_ROWS = 8192
+
+
+def row_blocks(n: int) -> Iterator[slice]:
+    """Slices of :data:`BLOCK_ROWS` rows covering ``n`` rows.
+
+    Elementwise work on a long array done a block at a time keeps its
+    temporaries in cache instead of on fresh pages, and gives the same bits.
+    """
+    return (slice(k, k + BLOCK_ROWS) for k in range(0, n, BLOCK_ROWS))
 
 
 def quat_multiply(p: ArrayLike, q: ArrayLike) -> FloatArray:
@@ -47,8 +57,8 @@ def quat_multiply(p: ArrayLike, q: ArrayLike) -> FloatArray:
         _quat_multiply_into(p, q, out)
         return out
     p, q = np.broadcast_to(p, shape), np.broadcast_to(q, shape)
-    for k in range(0, shape[0], BLOCK_ROWS):
-        _quat_multiply_into(p[k : k + BLOCK_ROWS], q[k : k + BLOCK_ROWS], out[k : k + BLOCK_ROWS])
+    for rows in row_blocks(shape[0]):
+        _quat_multiply_into(p[rows], q[rows], out[rows])
     return out
 
 
@@ -276,8 +286,7 @@ def quat_slerp(q0: ArrayLike, q1: ArrayLike, u: ArrayLike) -> FloatArray:
         return _slerp(q0, q1, u)
     q0, q1, u = np.broadcast_to(q0, shape), np.broadcast_to(q1, shape), np.broadcast_to(u, shape[:1])
     out = np.empty(shape)
-    for k in range(0, shape[0], BLOCK_ROWS):  # the temporaries stay in cache
-        rows = slice(k, k + BLOCK_ROWS)
+    for rows in row_blocks(shape[0]):
         out[rows] = _slerp(q0[rows], q1[rows], u[rows])
     return out
 
