@@ -29,9 +29,8 @@ CUBIC_SPREAD = 4
 # A gimbal screen threshold no state reaches: |sin pitch| ≤ 1 < SCREEN_OFF, and for Euler |cos pitch| ≥ 0.
 SCREEN_OFF = 2.0
 
-# Division by zero gives ±inf or NaN, as in numpy, not an exception: the check numba puts before every
-# division otherwise is a branch that keeps LLVM from vectorising a loop, and a zero step is bad input
-# the kernels report by its sample (a ZeroDivisionError named none).
+# Division by zero gives ±inf or NaN, as in numpy, not an exception: a zero step is bad input the
+# kernels report by its sample, where a ZeroDivisionError would name none.
 jit = numba.njit(cache=True, fastmath=False, nogil=True, error_model="numpy")
 # Helpers are inlined at numba's IR level: left to LLVM they stay calls, which halves the loops' speed.
 inline = numba.njit(cache=True, fastmath=False, nogil=True, error_model="numpy", inline="always")
@@ -130,7 +129,7 @@ def join(
         top: ``(1,)`` written with the rows' largest :func:`screen_margin`.
     """
     sw, sx, sy, sz = qs[0], qs[1], qs[2], qs[3]
-    norm = math.sqrt((sw * sw + sx * sx) + (sy * sy + sz * sz))
+    norm = math.sqrt(norm2(sw, sx, sy, sz))
     d, f = norm - 1.0, 1.0 / norm
     body = frame == BODY
     top_v = -1.0
