@@ -54,17 +54,23 @@ def test_matrix_to_quaternion_and_back() -> None:
 
 
 @pytest.mark.parametrize("size", [1e-9, 1e-4, 0.02, 0.9])
-def test_orthonormalize_is_the_polar_factor(size: float) -> None:
+def test_the_projected_product_is_the_polar_factor(size: float) -> None:
     rng = np.random.default_rng(4)
     r = Rotation.random(random_state=5).as_matrix() + size * rng.normal(size=(3, 3))
-    expected, _ = polar(r)
-    err = km.orth_error(tuple(r.ravel()))
-    flat = km.orthonormalize(tuple(r.ravel()), err, km.matrix_to_quat(tuple(r.ravel())))
-    assert km.orth_error(flat) < 1e-15
-    assert abs(km.det(flat) - 1.0) < 1e-15
+    f = Rotation.random(random_state=6).as_matrix()
+    rf = r @ f
+    expected, _ = polar(rf)
+    flat, err, det, q = km.product(tuple(r.ravel()), tuple(f.ravel()), True)
+    assert err == pytest.approx(np.linalg.norm(rf.T @ rf - np.eye(3)), rel=1e-12)
+    assert det == pytest.approx(np.linalg.det(rf), rel=1e-12)
+    assert q == km.matrix_to_quat(km.mul(tuple(r.ravel()), tuple(f.ravel())))  # of R·F, before projection
     got = np.reshape(flat, (3, 3))
-    if err <= 0.5:  # beyond that the state is first projected through its quaternion
+    assert np.linalg.norm(got.T @ got - np.eye(3)) < 1e-15
+    assert abs(np.linalg.det(got) - 1.0) < 1e-15
+    if err <= 0.5:  # beyond that the product is projected through its quaternion
         np.testing.assert_allclose(got, expected, atol=1e-14)
+    unprojected, *_ = km.product(tuple(r.ravel()), tuple(f.ravel()), False)
+    assert unprojected == km.mul(tuple(r.ravel()), tuple(f.ravel()))
 
 
 def test_cubic_weights_reproduce_cubics_on_uneven_nodes() -> None:

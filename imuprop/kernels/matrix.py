@@ -150,12 +150,6 @@ def _gram(r: M9) -> tuple[float, float, float, float, float, float, float]:
 
 
 @inline
-def orth_error(r: M9) -> float:
-    """‖RᵀR − I‖_F."""
-    return _gram(r)[0]
-
-
-@inline
 def det(r: M9) -> float:
     """The determinant."""
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = r
@@ -192,25 +186,34 @@ def quat_to_matrix(w: float, x: float, y: float, z: float) -> M9:
     )  # fmt: skip
 
 
-@inline
-def orthonormalize(r: M9, err: float, q: tuple[float, float, float, float]) -> M9:
-    """The polar factor R·(RᵀR)^(−½) of R (Newton–Schulz: R ← R·(3I − RᵀR)/2, six steps at most).
+#: The identity, as nine numbers.
+EYE: M9 = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
 
-    ``err`` is ‖RᵀR − I‖_F and ``q`` :func:`matrix_to_quat` of R. Newton–Schulz
-    converges quadratically when ‖RᵀR − I‖ < 1; a state further off is first
-    projected through its quaternion.
+
+@inline
+def product(r: M9, f: M9, project: bool) -> tuple[M9, float, float, tuple[float, float, float, float]]:
+    """R·F with its ‖(RF)ᵀ(RF) − I‖_F, det(RF) and :func:`matrix_to_quat`; with ``project``, R·F's polar factor.
+
+    The polar factor is (RF)·((RF)ᵀ(RF))^(−½), by Newton–Schulz: P ← P·(3I − PᵀP)/2,
+    six steps at most after the product itself, through the same multiply.
+    Newton–Schulz converges quadratically when ‖PᵀP − I‖ < 1; a product
+    further off (> 0.5) is first projected through its quaternion. The
+    figures returned are of R·F, before any projection.
     """
-    if err < 1e-15:
-        return r
-    if err > 0.5:
-        r = quat_to_matrix(q[0], q[1], q[2], q[3])
-    for _ in range(6):
+    err0, det0, q0 = 0.0, 0.0, (1.0, 0.0, 0.0, 0.0)
+    for it in range(7):
+        r = mul(r, f)
         err, g00, g11, g22, g01, g02, g12 = _gram(r)
-        if err < 1e-15:
+        if it == 0:
+            err0, det0, q0 = err, det(r), matrix_to_quat(r)
+            if project and err > 0.5:
+                r, f = quat_to_matrix(q0[0], q0[1], q0[2], q0[3]), EYE  # Newton–Schulz goes on from there
+                continue
+        if not project or err < 1e-15:
             break
-        r = mul(r, (1.0 - 0.5 * g00, -0.5 * g01, -0.5 * g02, -0.5 * g01, 1.0 - 0.5 * g11, -0.5 * g12,
-                    -0.5 * g02, -0.5 * g12, 1.0 - 0.5 * g22))  # fmt: skip
-    return r
+        f = (1.0 - 0.5 * g00, -0.5 * g01, -0.5 * g02, -0.5 * g01, 1.0 - 0.5 * g11, -0.5 * g12,
+             -0.5 * g02, -0.5 * g12, 1.0 - 0.5 * g22)  # fmt: skip
+    return r, err0, det0, q0
 
 
 @inline
@@ -224,17 +227,15 @@ def _advance(
     det R are the transpose's, its quaternion the conjugate. Returns (the state,
     the countdown, the quaternion written).
     """
-    r = mul(r, m)
-    err = _gram(r)[0]
+    left -= 1
+    project = left == 0
+    if project:
+        left = every
+    r, err, d, q = product(r, m, project)
     out_orth[k] = err
-    out_det[k] = det(r) - 1.0
-    q = matrix_to_quat(r)
+    out_det[k] = d - 1.0
     written = (q[0], sg * q[1], sg * q[2], sg * q[3])
     out_q[k, 0], out_q[k, 1], out_q[k, 2], out_q[k, 3] = written
-    left -= 1
-    if left == 0:
-        left = every
-        r = orthonormalize(r, err, q)
     return r, left, written
 
 
@@ -306,6 +307,7 @@ def chain_rk4(
 
 
 __all__ = [
+    "EYE",
     "M9",
     "chain_rk4",
     "chain_rotvec",
@@ -313,8 +315,7 @@ __all__ = [
     "forward_increment",
     "matrix_to_quat",
     "mul",
-    "orth_error",
-    "orthonormalize",
+    "product",
     "quat_to_matrix",
     "rk4_increment",
     "rodrigues",
