@@ -336,7 +336,7 @@ integration_options = _stack(
     click.option(
         "--noise",
         "noise_path",
-        type=click.Path(exists=True, dir_okay=False, path_type=str),
+        type=click.Path(path_type=str),
         help="Noise model (the JSON of 'imuprop noise'): the drift is set against the error it predicts.",
     ),
     click.option("--arw", type=float, default=None, help="Angle random walk N, rad/√s (instead of --noise)."),
@@ -492,13 +492,13 @@ def cli() -> None:
     """Turn recorded gyroscope streams into orientation, and say how far it drifts."""
 
 
-_LOGS = click.argument("logs", metavar="LOG...", nargs=-1, required=True, type=click.Path(exists=True, path_type=str))
+_LOGS = click.argument("logs", metavar="LOG...", nargs=-1, required=True, type=click.Path(path_type=str))
 
 _TEMPLATES = "With several LOGs, a template naming each log's own: {stem}, {name} or {parent} of the log."
 reference_out_option = click.option(
     "--reference-out",
     "reference_out",
-    type=click.Path(dir_okay=False, path_type=str),
+    type=click.Path(path_type=str),
     help="Also write the reference as associated with the runs (.tum or .csv): the runs' stamps where drift is "
     f"measured, for evo_ape tum REF.tum RUN.tum. {_TEMPLATES}",
 )
@@ -516,7 +516,7 @@ reference_out_option = click.option(
 @click.option(
     "--report",
     "report_path",
-    type=click.Path(dir_okay=False, allow_dash=True, path_type=str),
+    type=click.Path(allow_dash=True, path_type=str),
     help=f"Also write the JSON report (- for stdout). {_TEMPLATES}",
 )
 @reference_out_option
@@ -629,16 +629,14 @@ def _compare_runs(runs: str, kw: Mapping[str, Any]) -> list[Any]:
 @click.option(
     "--report",
     "report_path",
-    type=click.Path(dir_okay=False, allow_dash=True, path_type=str),
+    type=click.Path(allow_dash=True, path_type=str),
     help=f"Write the JSON report (- for stdout, the table then goes to stderr). {_TEMPLATES}",
 )
-@click.option(
-    "--rrd", "rrd_path", type=click.Path(dir_okay=False, path_type=str), help=f"Write a Rerun recording. {_TEMPLATES}"
-)
+@click.option("--rrd", "rrd_path", type=click.Path(path_type=str), help=f"Write a Rerun recording. {_TEMPLATES}")
 @click.option(
     "--plot",
     "plot_path",
-    type=click.Path(dir_okay=False, path_type=str),
+    type=click.Path(path_type=str),
     help=f"Write a figure (.png .pdf .svg): drift with tilt/heading and events, Euler angles, ω. {_TEMPLATES}",
 )
 @reference_out_option
@@ -660,13 +658,6 @@ def compare(
 
     specs = _compare_runs(runs, kw)
     figures = (".png", ".pdf", ".svg")
-    for out, suffixes, option in (
-        (report_path, (".json",), "--report"),
-        (rrd_path, (".rrd",), "--rrd"),
-        (plot_path, figures, "--plot"),
-    ):
-        if out and out != "-" and not out.lower().endswith(suffixes):
-            raise click.BadParameter(f"expected a {' or '.join(suffixes)} file, found {out!r}", param_hint=option)
     given = {"report_path": report_path, "rrd_path": rrd_path, "plot_path": plot_path, "reference_out": reference_out}
     planned = _plan(
         logs,
@@ -695,7 +686,7 @@ def compare(
 @click.option(
     "--table",
     required=True,
-    type=click.Path(dir_okay=False, path_type=str),
+    type=click.Path(path_type=str),
     help="The results table (.parquet): one row per log and run; a failed log's row holds its error.",
 )
 @click.option(
@@ -764,16 +755,14 @@ def batch(
 
 
 @cli.command()
-@click.argument("log", type=click.Path(exists=True, path_type=str))
+@click.argument("log", type=click.Path(path_type=str))
 @click.option(
     "--runs",
     default=None,
     help="METHOD[/SOLVER[/OMEGA]],… as for compare; default: compare's runs, or the one run that "
     "--method/--solver/--omega name.",
 )
-@click.option(
-    "--save", "save_path", type=click.Path(dir_okay=False, path_type=str), help="Write the recording to FILE.rrd."
-)
+@click.option("--save", "save_path", type=click.Path(path_type=str), help="Write the recording to FILE.rrd.")
 @click.option(
     "--spawn/--no-spawn",
     default=None,
@@ -782,7 +771,7 @@ def batch(
 @click.option(
     "--screenshot",
     "screenshot_path",
-    type=click.Path(dir_okay=False, path_type=str),
+    type=click.Path(path_type=str),
     help="Render the recording with Rerun's viewer, headless, to FILE.png.",
 )
 @click.option(
@@ -833,7 +822,7 @@ def view(log: str, runs: str | None, **kw: Any) -> None:
 @click.option(
     "--json",
     "json_path",
-    type=click.Path(dir_okay=False, allow_dash=True, path_type=str),
+    type=click.Path(allow_dash=True, path_type=str),
     help=f"Write the JSON (the stream block per IMU topic) to FILE, or - for stdout. {_TEMPLATES}",
 )
 @click.option(
@@ -873,18 +862,16 @@ def info(
 
 
 @cli.command()
-@click.argument("log", type=click.Path(exists=True, path_type=str))
+@click.argument("log", type=click.Path(path_type=str))
 @click.option(
     "--interval",
     default="all",
     show_default=True,
     help="all, still (the longest still interval) or T0,T1 in seconds from the first sample.",
 )
-@click.option("--json", "json_path", type=click.Path(dir_okay=False, path_type=str), help="Write the figures.")
-@click.option("--csv", "csv_path", type=click.Path(dir_okay=False, path_type=str), help="Write the Allan curve.")
-@click.option(
-    "--png", "png_path", type=click.Path(dir_okay=False, path_type=str), help="Plot it log-log with the fitted slopes."
-)
+@click.option("--json", "json_path", type=click.Path(path_type=str), help="Write the figures.")
+@click.option("--csv", "csv_path", type=click.Path(path_type=str), help="Write the Allan curve.")
+@click.option("--png", "png_path", type=click.Path(path_type=str), help="Plot it log-log with the fitted slopes.")
 @read_options
 @timing_options
 def noise(

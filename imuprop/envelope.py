@@ -61,14 +61,18 @@ def load_noise(path: str | Path) -> NoiseModel:
     """
     p = Path(path)
     try:
-        data = json.loads(p.read_text(encoding="utf-8"))
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise InputError(f"{p}: noise: {(exc.strerror or str(exc)).lower()}") from None
+    try:
+        data = json.loads(text)
         return noise_model(
             arw=data["arw_rad_sqrt_s"],
             bias_instability=[v or 0.0 for v in data["bias_instability_rad_s"]],
             rate_random_walk=[v or 0.0 for v in data["rate_random_walk_rad_s_sqrt_s"]],
             source=str(p),
         )
-    except (OSError, ValueError, KeyError, TypeError, ConfigError) as exc:
+    except (ValueError, KeyError, TypeError, ConfigError) as exc:
         raise InputError(
             f"{p}: noise: expected the JSON of 'imuprop noise' (arw_rad_sqrt_s, bias_instability_rad_s, "
             f"rate_random_walk_rad_s_sqrt_s), found {type(exc).__name__}: {exc}"

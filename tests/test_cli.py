@@ -141,6 +141,33 @@ def test_bad_input_exits_1_with_one_line(tmp_path: Path, content: bytes, message
     assert "Traceback" not in err
 
 
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["info", "{log}"],
+        ["integrate", "{log}", "-o", "{tmp}/out.csv"],
+        ["compare", "{log}"],
+        ["view", "{log}", "--save", "{tmp}/out.rrd"],
+        ["noise", "{log}"],
+        ["batch", "{log}", "--table", "{tmp}/t.parquet"],
+    ],
+    ids=lambda a: a[0],
+)
+def test_a_missing_log_is_the_inputs_fault_not_usage(tmp_path: Path, args: list[str]) -> None:
+    missing = tmp_path / "nope.csv"
+    code, _, err = invoke(*(a.format(log=missing, tmp=tmp_path) for a in args))
+    assert code == 1
+    assert err.count("\n") == 1, err
+    assert err.startswith(f"Error: {missing}: no such file")
+
+
+def test_a_missing_or_folder_noise_model_is_named(constant_log: Path, tmp_path: Path) -> None:
+    for target, found in ((tmp_path / "nope.json", "no such file or directory"), (tmp_path, "is a directory")):
+        code, _, err = invoke("compare", str(constant_log), "--noise", str(target))
+        assert code == 1
+        assert err == f"Error: {target}: noise: {found}\n"
+
+
 def test_unknown_output_suffix_is_refused_before_reading(constant_log: Path, tmp_path: Path) -> None:
     code, _, err = invoke("integrate", str(constant_log), "-o", str(tmp_path / "out.xyz"))
     assert code == 1

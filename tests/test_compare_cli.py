@@ -140,8 +140,12 @@ def test_compare_error_contract(tmp_path: Path, log: Path) -> None:
     assert "unknown method 'quaternion'" in res.stderr
     res = _compare(log, "--method", "quat")
     assert res.exit_code == 2
-    res = _compare(log, "--report", tmp_path / "report.txt")
-    assert res.exit_code == 2
+    for option, target in (("--report", "report.txt"), ("--rrd", "run.txt"), ("--plot", "plot.txt"), ("--report", "")):
+        res = _compare(log, option, tmp_path / target)  # a wrong suffix, or a folder: the value is at fault
+        assert res.exit_code == 1
+        assert res.stderr.count("\n") == 1
+        assert str(tmp_path / target) in res.stderr
+        assert "expected" in res.stderr
     res = _compare(log, "--reference", log, "--initial", "0,10,0", "--align", "initial")
     assert res.exit_code == 1
     assert "--align none" in res.stderr
