@@ -331,8 +331,8 @@ class TableSink:
         self._flushed = time.monotonic()
         if self.parts.exists() and not resume:
             raise ConfigError(
-                f"resume not set: an interrupted batch left its results in {self.parts}; expected resume "
-                "to keep them, or the folder removed",
+                f"resume not set: an interrupted batch left its results in {self.parts}; set it to keep "
+                "them, or remove the folder",
                 param="resume",
             )
         self.resume = resume

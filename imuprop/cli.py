@@ -886,7 +886,7 @@ def noise(
     stream = prepare(_read(log, kw), _policy(kw)).stream
     result = noise_stage.characterise(noise_stage.select_interval(stream, interval))
     for line in noise_stage.summary_lines(result):
-        _out(line)
+        _out(spell_flags(line, _flags()))
     for out, write in (
         (json_path, noise_stage.write_json),
         (csv_path, noise_stage.write_csv),

@@ -189,7 +189,7 @@ def select_interval(stream: GyroStream, interval: str | None) -> GyroStream:
     return take(stream, slice(lo, hi))
 
 
-def _warnings(stream: GyroStream, duration_s: float, dt: NDArray[np.int64]) -> list[str]:
+def _warnings(stream: GyroStream, duration_s: float, dt: NDArray[np.int64], tau_max_s: float) -> list[str]:
     out: list[str] = []
     still = still_mask(stream.t_ns, stream.omega_b, stream.accel)
     # The mask never judges the first and last second (incomplete windows).
@@ -203,7 +203,7 @@ def _warnings(stream: GyroStream, duration_s: float, dt: NDArray[np.int64]) -> l
         )
     if duration_s < MIN_CLUSTERS * WANT_TAU_S:
         out.append(
-            f"{duration_s:.3g} s is short: τ reaches {duration_s / MIN_CLUSTERS:.3g} s; the bias instability and "
+            f"{duration_s:.3g} s is short: τ reaches {tau_max_s:.3g} s; the bias instability and "
             f"rate random walk need τ of {WANT_TAU_S:g} s and more ({MIN_CLUSTERS * WANT_TAU_S:g} s of log)"
         )
     spread = float(np.std(dt) / np.median(dt))
@@ -252,7 +252,7 @@ def characterise(stream: GyroStream) -> NoiseResult:
         tau_s=tau,
         adev_rad_s=adev_all,
         axes=(x, y, z),
-        warnings=tuple(_warnings(stream, duration, dt)),
+        warnings=tuple(_warnings(stream, duration, dt, float(tau[-1]))),
     )
 
 

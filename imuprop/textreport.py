@@ -29,15 +29,24 @@ if TYPE_CHECKING:
 
 LARGE_DRIFT_DEG = 10.0
 """A final error beyond this is not integration error: the summary warns about it."""
+FAST_DRIFT_DEG_PER_MIN = 1.0
+"""A final error past :data:`FAST_DRIFT_MIN_DEG` that grew faster than this (60°/h) is warned about too.
+
+It is no integrator's error, and faster than the bias instability of any gyro
+worth integrating: an uncorrected turn-on bias, or rates in the wrong unit or frame.
+"""
+FAST_DRIFT_MIN_DEG = 1.0
+"""Below this final error a short log's drift rate is not warned about, however fast."""
 
 
 def _num(value: float | None, digits: int = 3) -> str:
+    """``digits`` decimals, more below 0.1 so that ``digits`` significant digits show; e-notation outside 1e-3 … 1e5."""
     if value is None or (isinstance(value, float) and math.isnan(value)):
         return "-"
     if value == 0.0:
         return "0"
     if 10.0 ** (-digits) <= abs(value) < 1e5:
-        return f"{value:.{digits}f}"
+        return f"{value:.{max(digits, digits - 1 - math.floor(math.log10(abs(value))))}f}"
     return f"{value:.2e}"
 
 
@@ -283,9 +292,12 @@ def explain_lines(report: Report) -> list[str]:
 
 def _warnings(report: Report) -> list[str]:
     worst = _worst_final(report)
-    if worst is None or worst.drift is None or worst.drift.final_deg <= LARGE_DRIFT_DEG:
+    if worst is None or worst.drift is None:
         return []
     d = worst.drift
+    fast = d.final_deg > FAST_DRIFT_MIN_DEG and d.rate_deg_per_min > FAST_DRIFT_DEG_PER_MIN
+    if d.final_deg <= LARGE_DRIFT_DEG and not fast:
+        return []
     duration = d.duration_s
     off = (
         f"{worst.label} ends {d.final_deg:.1f}° off {d.against} after {duration:.1f} s ({d.rate_deg_per_min:.1f}°/min)"
@@ -336,6 +348,8 @@ def format_integrate(result: PipelineResult) -> str:
 
 
 __all__ = [
+    "FAST_DRIFT_DEG_PER_MIN",
+    "FAST_DRIFT_MIN_DEG",
     "LARGE_DRIFT_DEG",
     "data_quality_lines",
     "explain_lines",

@@ -175,6 +175,7 @@ def test_resume_after_an_interrupted_run_keeps_what_was_done(
     code, _, err = invoke(*args)
     assert code == 1
     assert "--resume not set" in err
+    assert err.rstrip().endswith("set it to keep them, or remove the folder")
 
     code, stdout, err = invoke(*args, "--resume")
     assert code == 0, err

@@ -16,7 +16,7 @@ from imuprop.model import GyroStream, OrientationSeries
 from imuprop.options import DEFAULT_RUNS, RunSpec, parse_runs, parse_time_offset_ns
 from imuprop.pipeline import run
 from imuprop.reference import load_reference, read_reference_file
-from imuprop.textreport import format_compare, format_table
+from imuprop.textreport import LARGE_DRIFT_DEG, format_compare, format_table
 
 BIAS = np.array([-0.0022, 0.0207, 0.0758])  # rad/s: the EuRoC excerpt's, documented
 SEC = 1_000_000_000
@@ -361,6 +361,20 @@ def test_table_is_aligned_and_a_large_uncorrected_drift_is_flagged() -> None:
     fitted = format_compare(run(stream, runs=DEFAULT_RUNS, bias="fit").report)
     assert "WARNING" not in fitted
     assert "bias: fitted to the reference" in fitted
+
+
+@pytest.mark.parametrize(
+    ("bias_rad_s", "duration_s", "warned"), [(0.004, 30.0, True), (0.004, 2.0, False), (0.0004, 30.0, False)]
+)
+def test_a_fast_drift_short_of_large_is_flagged_too(bias_rad_s: float, duration_s: float, warned: bool) -> None:
+    # 0.004 rad/s is 13.8°/min: 6.9° after 30 s is short of LARGE_DRIFT_DEG but grows past 1°/min; after 2 s it
+    # is 0.46°, under FAST_DRIFT_MIN_DEG; a tenth of the bias grows at 1.4°/min but ends 0.69° off.
+    _, stream = _sim(duration_s=duration_s, bias_rad_s=(0.0, 0.0, bias_rad_s))
+    report = run(stream, runs=DEFAULT_RUNS).report
+    finals = [r.drift.final_deg for r in report.runs if r.drift is not None]
+    assert max(finals) < LARGE_DRIFT_DEG
+    text = format_compare(report)
+    assert ("with no bias correction" in text) is warned
 
 
 def test_the_compare_text_lists_the_streams_anomalies_but_not_the_runs_events() -> None:

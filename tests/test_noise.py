@@ -50,7 +50,8 @@ def test_white_noise_alone_has_no_rate_random_walk_and_a_floor_below_n() -> None
     for a in result.axes:
         assert abs(a.arw_rad_sqrt_s / 3e-4 - 1.0) < 0.05
         assert a.rate_random_walk_rad_s_sqrt_s < 0.1 * 3e-4
-    assert any("short" in w for w in result.warnings)
+    (short,) = [w for w in result.warnings if "short" in w]
+    assert f"τ reaches {result.tau_s[-1]:.3g} s;" in short  # the curve's own last τ, as the summary says
 
 
 def test_noise_cli_writes_json_csv_and_png_and_warns_on_motion(tmp_path: Path) -> None:
@@ -62,6 +63,7 @@ def test_noise_cli_writes_json_csv_and_png_and_warns_on_motion(tmp_path: Path) -
     res = CliRunner().invoke(cli, args, catch_exceptions=False)
     assert res.exit_code == 0, res.output
     assert "not still" in res.output
+    assert "--interval still" in res.output  # the command's flag, not the library's parameter
     data = json.loads(out["json"].read_text())
     assert len(data["arw_rad_sqrt_s"]) == 3
     np.testing.assert_allclose(data["arw_deg_sqrt_h"], np.degrees(data["arw_rad_sqrt_s"]) * 60.0)
@@ -87,7 +89,8 @@ def test_noise_of_the_still_start_of_a_real_mems_recording(realdata: Path) -> No
         assert 3e-5 < a.arw_rad_sqrt_s < 9e-4
         assert a.bias_instability_rad_s < 5e-3
     assert any("uneven" in w for w in result.warnings)
-    assert any("short" in w for w in result.warnings)
+    (short,) = [w for w in result.warnings if "short" in w]
+    assert f"τ reaches {result.tau_s[-1]:.3g} s;" in short  # the curve's own last τ, as the summary says
 
 
 # --- the envelope -----------------------------------------------------------------------------------

@@ -381,6 +381,7 @@ def test_ros1_bag_of_one_cut_chunk_is_read_up_to_the_cut(tmp_path: Path, compres
     assert got.omega_b.tobytes() == stream.omega_b[:n].tobytes()
     (trunc,) = [e for e in got.events if e.kind == "truncated"]
     assert trunc.data["recovered"] == n
+    assert f"ends inside this {'uncompressed' if compression == 'none' else compression} chunk" in trunc.detail
 
 
 @pytest.mark.parametrize("compression", ["none", "lz4"])

@@ -298,6 +298,11 @@ _CHUNK_OP_REACH = 64
 _CHUNK_OP = b"\x04\x00\x00\x00op=\x05"
 
 
+def _chunk_kind(compression: str) -> str:
+    """A chunk's compression as a message names it: ``bz2``, ``lz4`` or ``uncompressed`` (the format's ``none``)."""
+    return "uncompressed" if compression == "none" else compression
+
+
 def _next_chunk(data: Any, after: int, end: int, infos: list[_ChunkInfo]) -> int | None:
     """Where the next readable chunk record after byte ``after`` starts (``None``: none).
 
@@ -392,7 +397,8 @@ def _walk(bag: _Ros1Bag, pos: int, end: int) -> bool:
             if cut and (chunk := _cut_chunk(bag, start, end)) is not None:
                 expanded = 0 if chunk.prefix is None else chunk.prefix.size
                 damage.reason += (
-                    f"; the file ends inside this {chunk.compression} chunk, {expanded} of its {chunk.size} bytes "
+                    f"; the file ends inside this {_chunk_kind(chunk.compression)} chunk, {expanded} of its "
+                    f"{chunk.size} bytes "
                     "could be read"
                 )
                 chunks.append(chunk)
