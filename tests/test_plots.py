@@ -142,6 +142,7 @@ def test_compare_plot_writes_the_figure_and_refuses_a_wrong_suffix(tmp_path: Pat
     assert done.exit_code == 0, done.stderr
     assert out.stat().st_size > 5_000
     done = runner.invoke(cli, ["compare", str(log), "--plot", str(tmp_path / "x.jpg")])
-    assert done.exit_code == 2
-    assert "expected a .png or .pdf or .svg file" in done.stderr
+    assert done.exit_code == 1
+    expected = "unknown output suffix '.jpg'; expected one of .png, .pdf, .svg"
+    assert done.stderr == f"Error: {tmp_path / 'x.jpg'}: {expected}\n"
     assert not (tmp_path / "x.jpg").exists()
