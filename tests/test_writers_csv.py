@@ -5,14 +5,19 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from imuprop import integrate
 from imuprop.columns import columns
 from imuprop.model import GyroStream
+from imuprop.writers import csv as csv_writer
 from imuprop.writers.csv import HEADER, write_columns
 
 
-def test_csv_columns_read_back_exactly(tmp_path: Path) -> None:
+@pytest.mark.parametrize("rows", [csv_writer.FORMAT_ROWS, 7, 1])
+def test_csv_columns_read_back_exactly(tmp_path: Path, rows: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    # 500 rows in one slice, in 72 slices of 7 (the last short) formatted on two threads, and one row a slice.
+    monkeypatch.setattr(csv_writer, "FORMAT_ROWS", rows)
     rng = np.random.default_rng(3)
     n = 500
     t_ns = 1_400_000_000_000_000_000 + np.cumsum(rng.integers(4_000_000, 6_000_000, n)).astype(np.int64)
@@ -31,3 +36,16 @@ def test_csv_columns_read_back_exactly(tmp_path: Path) -> None:
     np.testing.assert_array_equal(back[:, 9], cols.error_deg)
     np.testing.assert_array_equal(back[:, 10], cols.numerical["orthogonality_error"])
     np.testing.assert_array_equal(back[:, 11], cols.numerical["det_error"])
+
+
+def test_slices_on_threads_write_the_bytes_of_one_slice(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    rng = np.random.default_rng(5)
+    n = 3001
+    traj = integrate(GyroStream(np.arange(n, dtype=np.int64) * 5_000_000, rng.normal(size=(n, 3)), "x.csv", "csv"))
+    cols = columns(traj, None)
+    write_columns(tmp_path / "whole.csv", cols)
+    monkeypatch.setattr(csv_writer, "FORMAT_ROWS", 64)
+    write_columns(tmp_path / "sliced.csv", cols)
+    whole = (tmp_path / "whole.csv").read_bytes()
+    assert whole.count(b"\n") == n + 1
+    assert (tmp_path / "sliced.csv").read_bytes() == whole

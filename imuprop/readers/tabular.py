@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import csv
 import re
-from collections import deque
 from collections.abc import Callable, Generator, Sequence
 from contextlib import closing
 from dataclasses import dataclass
@@ -47,6 +46,7 @@ from numpy.typing import NDArray
 
 from imuprop.errors import ConfigError, InputError, UnitsError
 from imuprop.model import Event, GyroStream, OrientationSeries, mean_rates
+from imuprop.ordered import in_order
 from imuprop.readers import ReadOptions, compressed
 from imuprop.readers.lines import MAX_CELL_CHARS, MAX_LINE_BYTES, first_problem
 from imuprop.readers.stamps import MAX_NUMBER_CHARS, TIME_SCALE_DIGITS, parse_time_ns
@@ -439,31 +439,17 @@ def _batches(
         quoted_strings_can_be_null=False,
     )
 
-    def parse_block(chunk: memoryview, skip: int) -> Any:
+    def parse_block(piece: tuple[int, memoryview]) -> Any:
+        k, chunk = piece
+        skip = header.data_line if k == 0 else 0
         read = pa_csv.ReadOptions(skip_rows=skip, column_names=names, block_size=len(chunk) + 1, use_threads=False)
         source = pa.BufferReader(pa.py_buffer(chunk))
         table = pa_csv.read_csv(source, read_options=read, parse_options=parse, convert_options=convert)
         return table if finish is None else finish(table, chunk)
 
-    chunks = enumerate(_chunks(header))
-    threads = min(PARSE_THREADS, pa.cpu_count())
-    if invalid_row is not None or threads < 2:
-        for k, chunk in chunks:
-            yield parse_block(chunk, header.data_line if k == 0 else 0)
-        return
-    from concurrent.futures import Future, ThreadPoolExecutor
-
-    pool = ThreadPoolExecutor(threads, thread_name_prefix="imuprop-csv")
-    pending: deque[Future[Any]] = deque()
-    try:
-        for k, chunk in chunks:
-            pending.append(pool.submit(parse_block, chunk, header.data_line if k == 0 else 0))
-            if len(pending) > threads:  # one more read and waiting, so no thread waits for it
-                yield pending.popleft().result()
-        while pending:
-            yield pending.popleft().result()
-    finally:
-        pool.shutdown(wait=True, cancel_futures=True)
+    threads = 1 if invalid_row is not None else min(PARSE_THREADS, pa.cpu_count())
+    with closing(in_order(parse_block, enumerate(_chunks(header)), threads, "imuprop-csv")) as blocks:
+        yield from blocks
 
 
 class _TextBlocks:

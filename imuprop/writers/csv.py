@@ -10,10 +10,12 @@ Floats are written in their shortest form that reads back bit for bit;
 
 from __future__ import annotations
 
+from contextlib import closing
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from imuprop.columns import TrajectoryColumns, columns
+from imuprop.ordered import in_order
 from imuprop.outputs import atomic_path
 from imuprop.writers import run_paths
 
@@ -22,10 +24,20 @@ if TYPE_CHECKING:
     from imuprop.progress import Progress
 
 HEADER = ["t_ns", "qw", "qx", "qy", "qz", "roll_deg", "pitch_deg", "yaw_deg", "near_gimbal_lock"]
+#: Rows formatted at a time: their text (about 3 MB) stays in cache, and Arrow's cost per call is small beside it.
+FORMAT_ROWS = 1 << 14
+#: Slices formatted at once at most, each on its own thread (Arrow releases the GIL while it formats);
+#: no more than ``pyarrow.cpu_count()``, which honours ``OMP_NUM_THREADS``.
+FORMAT_THREADS = 2
 
 
 def write_columns(path: Path, cols: TrajectoryColumns) -> None:
-    """Write one run's columns (by Arrow's CSV writer: shortest round-trip floats, in C++)."""
+    """Write one run's columns (by Arrow's CSV writer: shortest round-trip floats, in C++).
+
+    The table is formatted :data:`FORMAT_ROWS` rows at a time, up to
+    :data:`FORMAT_THREADS` slices at once, and written in order: the text in
+    memory is a few slices, not the file.
+    """
     import pyarrow as pa
     import pyarrow.csv as pacsv
 
@@ -39,9 +51,20 @@ def write_columns(path: Path, cols: TrajectoryColumns) -> None:
     names += list(cols.numerical)
     arrays += [pa.array(v) for v in cols.numerical.values()]
     table = pa.table(arrays, names=names)
+    options = pacsv.WriteOptions(include_header=False, quoting_style="none")
+
+    def text(start: int) -> Any:
+        sink = pa.BufferOutputStream()
+        pacsv.write_csv(table.slice(start, FORMAT_ROWS), sink, options)
+        return sink.getvalue()
+
+    threads = min(FORMAT_THREADS, pa.cpu_count())
     with atomic_path(path) as tmp, tmp.open("wb") as fh:
         fh.write((",".join(names) + "\n").encode("utf-8"))
-        pacsv.write_csv(table, fh, pacsv.WriteOptions(include_header=False, quoting_style="none"))
+        slices = in_order(text, range(0, table.num_rows, FORMAT_ROWS), threads, "imuprop-csv-write")
+        with closing(slices):
+            for piece in slices:
+                fh.write(piece)
 
 
 def write(path: Path, result: PipelineResult, bar: Progress) -> list[Path]:

@@ -1,0 +1,48 @@
+"""A function over a sequence of pieces on a few threads, the results in the pieces' order.
+
+For work that releases the GIL (Arrow parsing or formatting a block of a
+table): a piece is taken only when the one ``threads`` places before it is
+done, so memory holds a fixed number of pieces, however long the sequence.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Callable, Generator, Iterable
+from typing import TYPE_CHECKING, TypeVar
+
+if TYPE_CHECKING:
+    from concurrent.futures import Future
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+
+def in_order(fn: Callable[[T], R], pieces: Iterable[T], threads: int, name: str) -> Generator[R, None, None]:
+    """``fn(piece)`` for each piece, yielded in order, up to ``threads`` at once on threads called ``name``.
+
+    With ``threads`` below 2 each piece is done in the calling thread when its
+    result is asked for. Otherwise ``threads + 1`` pieces are in hand at most:
+    one more than the threads, so that no thread waits while the caller takes a
+    result. Closing the iterator (or an exception from ``fn``, raised where its
+    result is yielded) cancels the pieces not started and waits for the others.
+    """
+    if threads < 2:
+        yield from map(fn, pieces)
+        return
+    from concurrent.futures import ThreadPoolExecutor
+
+    pool = ThreadPoolExecutor(threads, thread_name_prefix=name)
+    pending: deque[Future[R]] = deque()
+    try:
+        for piece in pieces:
+            pending.append(pool.submit(fn, piece))
+            if len(pending) > threads:
+                yield pending.popleft().result()
+        while pending:
+            yield pending.popleft().result()
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+__all__ = ["in_order"]
