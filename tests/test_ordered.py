@@ -4,10 +4,15 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Iterator
 
 import pytest
 
 from imuprop.ordered import in_order
+
+
+def same(k: int) -> int:
+    return k
 
 
 @pytest.mark.parametrize("threads", [1, 2, 3])
@@ -28,12 +33,12 @@ def test_results_come_in_the_pieces_order_whatever_order_they_finish_in(threads:
 def test_no_more_than_threads_plus_one_pieces_are_taken_ahead() -> None:
     taken: list[int] = []
 
-    def pieces() -> object:
+    def pieces() -> Iterator[int]:
         for k in range(100):
             taken.append(k)
             yield k
 
-    results = in_order(lambda k: k, pieces(), 2, "probe")
+    results = in_order(same, pieces(), 2, "probe")
     for k, r in enumerate(results):
         assert r == k
         assert len(taken) - (k + 1) <= 2  # the piece yielded and at most two behind it in hand
@@ -43,7 +48,7 @@ def test_no_more_than_threads_plus_one_pieces_are_taken_ahead() -> None:
 def test_an_error_is_raised_in_order_and_closing_stops_taking_pieces() -> None:
     taken: list[int] = []
 
-    def pieces() -> object:
+    def pieces() -> Iterator[int]:
         for k in range(1000):
             taken.append(k)
             yield k
@@ -58,7 +63,7 @@ def test_an_error_is_raised_in_order_and_closing_stops_taking_pieces() -> None:
     with pytest.raises(ValueError, match="piece 5"):
         next(results)
     assert len(taken) <= 8
-    early = in_order(lambda k: k, pieces(), 2, "probe")
+    early = in_order(same, pieces(), 2, "probe")
     assert next(early) == 0
     early.close()
     assert not any(t.name.startswith("probe") and t.is_alive() for t in threading.enumerate())
