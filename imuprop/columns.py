@@ -90,10 +90,3 @@ def break_wraps(
         return t_ns, angle_deg
     mid = t_ns[jumps] + (t_ns[jumps + 1] - t_ns[jumps]) // 2
     return np.insert(t_ns, jumps + 1, mid), np.insert(angle_deg, jumps + 1, np.nan)
-
-
-def format_seconds(t_ns: NDArray[np.int64]) -> list[str]:
-    """Exact decimal seconds with 9 decimals from int64 ns (no float rounding)."""
-    sign = np.where(t_ns < 0, "-", "")
-    sec, frac = np.divmod(np.abs(t_ns), 1_000_000_000)
-    return [f"{s}{a}.{b:09d}" for s, a, b in zip(sign, sec.tolist(), frac.tolist(), strict=True)]

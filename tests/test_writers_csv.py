@@ -49,3 +49,27 @@ def test_slices_on_threads_write_the_bytes_of_one_slice(tmp_path: Path, monkeypa
     whole = (tmp_path / "whole.csv").read_bytes()
     assert whole.count(b"\n") == n + 1
     assert (tmp_path / "sliced.csv").read_bytes() == whole
+
+
+def test_tum_lines_hold_every_stamp_to_the_ns_and_every_quaternion_to_the_bit(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from decimal import Decimal
+
+    from imuprop.writers.tum import write_rows
+
+    monkeypatch.setattr(csv_writer, "FORMAT_ROWS", 5)  # several slices, on two threads
+    rng = np.random.default_rng(8)
+    extremes = [np.iinfo(np.int64).min, -1_500_000_001, -1, 0, 1, 999_999_999, np.iinfo(np.int64).max]
+    t_ns = np.r_[np.array(extremes, dtype=np.int64), 1_700_000_000_000_000_000 + rng.integers(0, 10**12, 20)]
+    quat = rng.normal(size=(t_ns.size, 4))
+    path = tmp_path / "run.tum"
+    write_rows(path, t_ns, quat, "quat/exp/cubic")
+    lines = path.read_text().splitlines()
+    assert lines[0] == "# imuprop quat/exp/cubic: t_s tx ty tz qx qy qz qw (q_ib, body to world)"
+    rows = [ln.split(" ") for ln in lines[1:]]
+    assert all(len(r) == 8 and r[1:4] == ["0", "0", "0"] for r in rows)
+    assert all(len(r[0].split(".")[1]) == 9 for r in rows)  # nine decimals, never an exponent
+    assert [int(Decimal(r[0]) * 10**9) for r in rows] == t_ns.tolist()
+    back = np.array([[float(v) for v in r[4:]] for r in rows])
+    np.testing.assert_array_equal(back, quat[:, [1, 2, 3, 0]])

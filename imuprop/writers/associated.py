@@ -15,8 +15,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from imuprop.errors import ConfigError
-from imuprop.outputs import atomic_open
 from imuprop.writers import tum
+from imuprop.writers.csv import write_table
 
 if TYPE_CHECKING:
     from imuprop.pipeline import PipelineResult
@@ -50,11 +50,9 @@ def write_reference(path: str | Path, result: PipelineResult) -> Path:
         info = result.report.reference
         tum.write_rows(path, t_ns, quat_wxyz, "reference" if info is None else f"reference {info.source}")
         return path
-    with atomic_open(path) as fh:
-        fh.write("t_ns,qw,qx,qy,qz\n")
-        values = [np.char.mod("%.17g", quat_wxyz[:, k]) for k in range(4)]
-        for i, t in enumerate(t_ns.tolist()):
-            fh.write(f"{t},{values[0][i]},{values[1][i]},{values[2][i]},{values[3][i]}\n")
+    import pyarrow as pa
+
+    write_table(path, "t_ns,qw,qx,qy,qz", [pa.array(t_ns, pa.int64()), *(pa.array(quat_wxyz[:, k]) for k in range(4))])
     return path
 
 

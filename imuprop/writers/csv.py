@@ -31,15 +31,38 @@ FORMAT_ROWS = 1 << 14
 FORMAT_THREADS = 2
 
 
-def write_columns(path: Path, cols: TrajectoryColumns) -> None:
-    """Write one run's columns (by Arrow's CSV writer: shortest round-trip floats, in C++).
+def write_table(path: Path, first_line: str, arrays: list[Any], delimiter: str = ",") -> None:
+    """Write ``first_line``, then one line per row of the Arrow ``arrays`` (columns), atomically.
 
-    The table is formatted :data:`FORMAT_ROWS` rows at a time, up to
-    :data:`FORMAT_THREADS` slices at once, and written in order: the text in
-    memory is a few slices, not the file.
+    Arrow's CSV writer in C++: integers as they are, floats in their shortest
+    form that reads back bit for bit, decimals with every digit of their scale,
+    nothing quoted. The table is formatted :data:`FORMAT_ROWS` rows at a time,
+    up to :data:`FORMAT_THREADS` slices at once, and written in order: the text
+    in memory is a few slices, not the file.
     """
     import pyarrow as pa
     import pyarrow.csv as pacsv
+
+    table = pa.table(arrays, names=[f"c{k}" for k in range(len(arrays))])
+    options = pacsv.WriteOptions(include_header=False, delimiter=delimiter, quoting_style="none")
+
+    def text(start: int) -> Any:
+        sink = pa.BufferOutputStream()
+        pacsv.write_csv(table.slice(start, FORMAT_ROWS), sink, options)
+        return sink.getvalue()
+
+    threads = min(FORMAT_THREADS, pa.cpu_count())
+    with atomic_path(path) as tmp, tmp.open("wb") as fh:
+        fh.write((first_line + "\n").encode("utf-8"))
+        slices = in_order(text, range(0, table.num_rows, FORMAT_ROWS), threads, "imuprop-csv-write")
+        with closing(slices):
+            for piece in slices:
+                fh.write(piece)
+
+
+def write_columns(path: Path, cols: TrajectoryColumns) -> None:
+    """Write one run's columns under their names (:func:`write_table`)."""
+    import pyarrow as pa
 
     names = list(HEADER)
     arrays = [pa.array(cols.t_ns, pa.int64())]
@@ -50,21 +73,7 @@ def write_columns(path: Path, cols: TrajectoryColumns) -> None:
         arrays.append(pa.array(cols.error_deg))
     names += list(cols.numerical)
     arrays += [pa.array(v) for v in cols.numerical.values()]
-    table = pa.table(arrays, names=names)
-    options = pacsv.WriteOptions(include_header=False, quoting_style="none")
-
-    def text(start: int) -> Any:
-        sink = pa.BufferOutputStream()
-        pacsv.write_csv(table.slice(start, FORMAT_ROWS), sink, options)
-        return sink.getvalue()
-
-    threads = min(FORMAT_THREADS, pa.cpu_count())
-    with atomic_path(path) as tmp, tmp.open("wb") as fh:
-        fh.write((",".join(names) + "\n").encode("utf-8"))
-        slices = in_order(text, range(0, table.num_rows, FORMAT_ROWS), threads, "imuprop-csv-write")
-        with closing(slices):
-            for piece in slices:
-                fh.write(piece)
+    write_table(path, ",".join(names), arrays)
 
 
 def write(path: Path, result: PipelineResult, bar: Progress) -> list[Path]:
