@@ -15,6 +15,13 @@ def same(k: int) -> int:
     return k
 
 
+def counted(n: int, taken: list[int]) -> Iterator[int]:
+    """0 .. n − 1, each noted in ``taken`` as it is taken."""
+    for k in range(n):
+        taken.append(k)
+        yield k
+
+
 @pytest.mark.parametrize("threads", [1, 2, 3])
 def test_results_come_in_the_pieces_order_whatever_order_they_finish_in(threads: int) -> None:
     def slow_first(k: int) -> tuple[int, str]:
@@ -32,13 +39,7 @@ def test_results_come_in_the_pieces_order_whatever_order_they_finish_in(threads:
 
 def test_no_more_than_threads_plus_one_pieces_are_taken_ahead() -> None:
     taken: list[int] = []
-
-    def pieces() -> Iterator[int]:
-        for k in range(100):
-            taken.append(k)
-            yield k
-
-    results = in_order(same, pieces(), 2, "probe")
+    results = in_order(same, counted(100, taken), 2, "probe")
     for k, r in enumerate(results):
         assert r == k
         assert len(taken) - (k + 1) <= 2  # the piece yielded and at most two behind it in hand
@@ -48,22 +49,17 @@ def test_no_more_than_threads_plus_one_pieces_are_taken_ahead() -> None:
 def test_an_error_is_raised_in_order_and_closing_stops_taking_pieces() -> None:
     taken: list[int] = []
 
-    def pieces() -> Iterator[int]:
-        for k in range(1000):
-            taken.append(k)
-            yield k
-
     def fails_at_5(k: int) -> int:
         if k == 5:
             raise ValueError(f"piece {k}")
         return k
 
-    results = in_order(fails_at_5, pieces(), 2, "probe")
+    results = in_order(fails_at_5, counted(1000, taken), 2, "probe")
     assert [next(results) for _ in range(5)] == [0, 1, 2, 3, 4]
     with pytest.raises(ValueError, match="piece 5"):
         next(results)
     assert len(taken) <= 8
-    early = in_order(same, pieces(), 2, "probe")
+    early = in_order(same, counted(1000, []), 2, "probe")
     assert next(early) == 0
     early.close()
     assert not any(t.name.startswith("probe") and t.is_alive() for t in threading.enumerate())
