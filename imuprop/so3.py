@@ -221,17 +221,29 @@ def quat_to_euler_zyx(q: ArrayLike) -> FloatArray:
     Pitch is computed as atan2(sin, cos) so that it stays accurate near ±π/2.
     """
     q = _f64(q)
+    out = np.empty((*q.shape[:-1], 3))
+    if q.ndim != 2 or q.shape[0] <= BLOCK_ROWS:
+        _quat_to_euler_into(q, out)
+        return out
+    for rows in row_blocks(q.shape[0]):
+        _quat_to_euler_into(q[rows], out[rows])
+    return out
+
+
+def _quat_to_euler_into(q: FloatArray, out: FloatArray) -> None:
     w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     sin_p = 2.0 * (w * y - x * z)
     r21, r22 = 2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)
     r10, r00 = 2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)
     cos_p = np.hypot(r21, r22)
-    pitch = np.arctan2(sin_p, cos_p)
+    out[..., 1] = np.arctan2(sin_p, cos_p)
+    out[..., 0] = np.arctan2(r21, r22)
+    out[..., 2] = np.arctan2(r10, r00)
     locked = cos_p < 1e-12
-    roll = np.where(locked, 0.0, np.arctan2(r21, r22))
-    r01, r11 = 2.0 * (x * y - w * z), 1.0 - 2.0 * (x * x + z * z)
-    yaw = np.where(locked, np.arctan2(-r01, r11), np.arctan2(r10, r00))
-    return np.stack([roll, pitch, yaw], axis=-1)
+    if np.any(locked):
+        r01, r11 = 2.0 * (x * y - w * z), 1.0 - 2.0 * (x * x + z * z)
+        out[locked, 0] = 0.0
+        out[locked, 2] = np.arctan2(-r01[locked], r11[locked])
 
 
 def euler_zyx_to_matrix(rpy: ArrayLike) -> FloatArray:

@@ -123,6 +123,23 @@ def test_euler_at_gimbal_lock_keeps_the_rotation(pitch: float) -> None:
     np.testing.assert_allclose(so3.geodesic_angle(so3.euler_zyx_to_quat(back), q), 0.0, atol=1e-7)
 
 
+def test_long_euler_angles_block_by_block_match_scipy_and_keep_gimbal_lock(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Longer than a block, with rows locked at ±90° pitch in two of the blocks: scipy's, and one block's bits."""
+    n = 2 * so3.BLOCK_ROWS + 11
+    q = random_quats(n, 13)
+    locked = [5, so3.BLOCK_ROWS + 3, n - 1]
+    q[locked] = so3.euler_zyx_to_quat(
+        np.array([[0.4, np.pi / 2, -1.1], [-2.0, -np.pi / 2, 0.3], [1.0, np.pi / 2, 0.0]])
+    )
+    rpy = so3.quat_to_euler_zyx(q)
+    free = np.setdiff1d(np.arange(n), locked)
+    np.testing.assert_allclose(rpy[free][:, ::-1], scipy_rot(q[free]).as_euler("ZYX"), atol=1e-12)
+    np.testing.assert_array_equal(rpy[locked, 0], 0.0)
+    np.testing.assert_allclose(so3.geodesic_angle(so3.euler_zyx_to_quat(rpy[locked]), q[locked]), 0.0, atol=1e-7)
+    monkeypatch.setattr(so3, "BLOCK_ROWS", n)
+    np.testing.assert_array_equal(so3.quat_to_euler_zyx(q), rpy)
+
+
 def test_geodesic_angle_matches_scipy_magnitude_and_is_exact_when_small() -> None:
     p, q = random_quats(400, 3), random_quats(400, 4)
     expected = (scipy_rot(p).inv() * scipy_rot(q)).magnitude()

@@ -68,8 +68,17 @@ def view_titles(result: PipelineResult) -> dict[str, str]:
     return titles
 
 
-def _values(result: PipelineResult, origin: str) -> list[NDArray[np.float64]]:
-    """The values the plot at ``origin`` draws, for its value axis."""
+def _euler_deg(result: PipelineResult) -> list[NDArray[np.float64]]:
+    """(roll, pitch, yaw) ``(N, 3)`` in degrees of each run, then of the reference where it has a value."""
+    out = [np.degrees(euler_rpy_rad(o.trajectory)) for o in result.runs]
+    if result.reference_wxyz is not None:
+        ok = np.isfinite(result.reference_wxyz).all(axis=1)
+        out.append(np.degrees(so3.quat_to_euler_zyx(so3.quat_normalize(result.reference_wxyz[ok]))))
+    return out
+
+
+def _values(result: PipelineResult, origin: str, euler_deg: list[NDArray[np.float64]]) -> list[NDArray[np.float64]]:
+    """The values the plot at ``origin`` draws, for its value axis (``euler_deg`` as :func:`_euler_deg`)."""
     if origin == "plots/drift":
         return [o.error_deg for o in result.runs if o.error_deg is not None]
     if origin == "plots/gyro":
@@ -77,11 +86,7 @@ def _values(result: PipelineResult, origin: str) -> list[NDArray[np.float64]]:
     if origin == "plots/numerical":
         return [eps_orders(v) for o in result.runs for v in numerical_columns(o.trajectory).values()]
     k = EULER_ANGLES.index(origin.rsplit("/", 1)[1])
-    out = [np.degrees(euler_rpy_rad(o.trajectory)[:, k]) for o in result.runs]
-    if result.reference_wxyz is not None:
-        ok = np.isfinite(result.reference_wxyz).all(axis=1)
-        out.append(np.degrees(so3.quat_to_euler_zyx(so3.quat_normalize(result.reference_wxyz[ok]))[:, k]))
-    return out
+    return [e[:, k] for e in euler_deg]
 
 
 def _time_axis(result: PipelineResult) -> rrb.TimeAxis:
@@ -106,8 +111,9 @@ def _plots(result: PipelineResult) -> list[rrb.View]:
     views: list[rrb.View] = []
     titles = view_titles(result)
     height = _plot_height_px(len(grid_rows(len(titles), per_row=2)))
+    euler_deg = _euler_deg(result)  # the three angle plots share it
     for origin, title in titles.items():
-        span = padded_range(*_values(result, origin))
+        span = padded_range(*_values(result, origin, euler_deg))
         if span is not None:
             span = labelled_range(*span, length_px=height, label_px=_LABEL_PX)
         views.append(
