@@ -88,6 +88,7 @@ def write(path: Path, result: PipelineResult, bar: Progress) -> list[Path]:
         data.update({name: pa.array(values) for name, values in cols.numerical.items()})
         meta = json.dumps(run_configuration(result, run), allow_nan=False)
         with atomic_path(p) as tmp:
-            pq.write_table(pa.table(data).replace_schema_metadata({"imuprop": meta}), tmp)
+            # Dictionary pages pay off for repeated values; a trajectory's floats and stamps have none.
+            pq.write_table(pa.table(data).replace_schema_metadata({"imuprop": meta}), tmp, use_dictionary=False)
         bar.advance()
     return paths
