@@ -143,8 +143,12 @@ def _runs(mask: BoolArray) -> tuple[IntArray, IntArray]:
 def finite_rows(values: FloatArray) -> BoolArray:
     """``(N,)`` True where every entry of the ``(N, k)`` row is finite."""
     # A row sum is non-finite whenever an entry is; only those rows need a closer look
-    # (a sum can also overflow to inf with all entries finite).
-    ok: BoolArray = np.isfinite(values.sum(axis=1))
+    # (a sum can also overflow to inf with all entries finite). Summed column by column:
+    # numpy's reductions along a short last axis are several times slower.
+    total = values[:, 0].copy()
+    for j in range(1, values.shape[1]):
+        total += values[:, j]
+    ok: BoolArray = np.isfinite(total)
     suspect = np.flatnonzero(~ok)
     if suspect.size:
         ok[suspect] = np.all(np.isfinite(values[suspect]), axis=1)
@@ -154,8 +158,10 @@ def finite_rows(values: FloatArray) -> BoolArray:
 def plausible_rows(values: FloatArray) -> BoolArray:
     """``(N,)`` True where every entry of the ``(N, 3)`` rate row is finite and within ±10⁴ rad/s."""
     with np.errstate(invalid="ignore"):
-        big = np.abs(values) > IMPLAUSIBLE_RATE_RAD_S
-    ok: BoolArray = finite_rows(values) & ~np.any(big, axis=1)
+        big = np.abs(values[:, 0]) > IMPLAUSIBLE_RATE_RAD_S
+        for j in range(1, values.shape[1]):
+            big |= np.abs(values[:, j]) > IMPLAUSIBLE_RATE_RAD_S
+    ok: BoolArray = finite_rows(values) & ~big
     return ok
 
 

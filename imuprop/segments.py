@@ -29,7 +29,7 @@ from imuprop.options import (
     RunSpec,
     TimingPolicy,
 )
-from imuprop.quality import take
+from imuprop.quality import finite_rows, take
 
 FloatArray = NDArray[np.float64]
 
@@ -183,7 +183,7 @@ def integrate_segments(
 
 def check_finite(traj: Trajectory, work: GyroStream, bias_vec: FloatArray) -> None:
     """Raise InputError when the run's orientation is not finite: NaN must never read as a small drift."""
-    bad = np.flatnonzero(~np.all(np.isfinite(traj.quat_wxyz), axis=1))
+    bad = np.flatnonzero(~finite_rows(traj.quat_wxyz))
     if bad.size == 0:
         return
     k = int(bad[0])
