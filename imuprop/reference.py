@@ -329,14 +329,31 @@ def associate(
         out[inside] = reference.quat_wxyz[0]
         return out
     lo = hi - 1
-    # Fractions from integer differences: exact at every sample, no float epoch.
-    u = (tq - t_ref[lo]).astype(np.float64) / (t_ref[hi] - t_ref[lo]).astype(np.float64)
-    values = so3.quat_slerp(reference.quat_wxyz[lo], reference.quat_wxyz[hi], u)
+    if tq.size == t_ref.size and np.array_equal(tq, t_ref):
+        values = _own_rows(reference.quat_wxyz)
+    else:
+        # Fractions from integer differences: exact at every sample, no float epoch.
+        u = (tq - t_ref[lo]).astype(np.float64) / (t_ref[hi] - t_ref[lo]).astype(np.float64)
+        values = so3.quat_slerp(reference.quat_wxyz[lo], reference.quat_wxyz[hi], u)
     if max_gap_ns is not None:
         hole = ((t_ref[hi] - t_ref[lo]) > max_gap_ns) & (tq != t_ref[lo]) & (tq != t_ref[hi])
         values[hole] = np.nan
     out[inside] = values
     return out
+
+
+def _own_rows(quat_wxyz: FloatArray) -> FloatArray:
+    """The reference ``(N, 4)`` at its own stamps: what the slerp gives there, without it.
+
+    Row k ≥ 1 is reached from row k − 1 at u = 1 along the short arc, so it takes the sign that
+    makes its dot product with row k − 1 non-negative; row 0 is itself. The slerp would return
+    the same rows, to rounding (about 1e-16), at ten times the cost: a log that carries its own
+    reference (a simulated one, a CSV with an estimator's quaternion) has a row at every sample.
+    """
+    q = so3.quat_normalize(quat_wxyz)
+    dot = sum(quat_wxyz[:-1, j] * quat_wxyz[1:, j] for j in range(4))
+    q[1:][dot < 0.0] *= -1.0
+    return q
 
 
 def reference_gap_ns(reference: OrientationSeries, factor: float = REFERENCE_GAP_FACTOR) -> int | None:

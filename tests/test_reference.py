@@ -207,3 +207,26 @@ def test_a_topic_of_the_log(realdata: Path) -> None:
     assert len(ref) + ref.skipped_nonfinite <= 4308
     assert len(ref) > 4000
     np.testing.assert_allclose(np.linalg.norm(ref.quat_wxyz, axis=1), 1.0, atol=1e-9)
+
+
+def test_a_reference_at_its_own_stamps_is_its_rows_with_the_slerps_signs(truth: Truth) -> None:
+    from imuprop import so3
+    from imuprop.model import OrientationSeries
+    from imuprop.reference import associate
+
+    t_ns, q = truth
+    q = q.copy()
+    q[7] *= -1.0  # the other of a row's two quaternions: the short arc from row 6 flips it back
+    q[20] *= 1.0 + 1e-9  # a row a little off unit
+    ref = OrientationSeries(t_ns, q, "ref.csv")
+    got = associate(ref, t_ns)
+    # What the slerp between neighbouring rows gives at each row's stamp: u = 0 at the first, 1 after.
+    lo, hi = np.r_[0, np.arange(t_ns.size - 1)], np.r_[1, np.arange(1, t_ns.size)]
+    slerped = so3.quat_slerp(q[lo], q[hi], np.r_[0.0, np.ones(t_ns.size - 1)])
+    np.testing.assert_allclose(got, slerped, rtol=0, atol=2e-16)
+    np.testing.assert_allclose(got[7], -q[7], rtol=0, atol=2e-16)
+    np.testing.assert_array_equal(np.abs(np.linalg.norm(got, axis=1) - 1.0) < 2e-16, True)
+    # Stamps between the rows are slerped as before.
+    mid = t_ns[:-1] + (t_ns[1:] - t_ns[:-1]) // 2
+    halves = associate(ref, mid)
+    np.testing.assert_allclose(halves, so3.quat_slerp(q[:-1], q[1:], (mid - t_ns[:-1]) / (t_ns[1:] - t_ns[:-1])))
