@@ -169,11 +169,12 @@ def sin_pitch(quat_wxyz: FloatArray) -> FloatArray:
 
     The arithmetic, left to right, is the kernels' screen's (:func:`imuprop.kernels.common.screen_margin`).
     """
-    out = np.empty(quat_wxyz.shape[0])
-    for rows in so3.row_blocks(quat_wxyz.shape[0]):
-        q = quat_wxyz[rows]
-        w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-        out[rows] = 2.0 * (w * y - x * z) / (w * w + x * x + y * y + z * z)
+    return so3.blockwise(_sin_pitch, quat_wxyz)
+
+
+def _sin_pitch(q: FloatArray) -> FloatArray:
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    out: FloatArray = 2.0 * (w * y - x * z) / (w * w + x * x + y * y + z * z)
     return out
 
 

@@ -79,22 +79,18 @@ def attitude_error(q_est_wxyz: ArrayLike, q_ref_wxyz: ArrayLike) -> AttitudeErro
         The three ``(N,)`` error angles in rad.
     """
     delta = so3.quat_multiply(q_est_wxyz, so3.quat_conjugate(q_ref_wxyz))
-    if delta.ndim != 2 or delta.shape[0] <= so3.BLOCK_ROWS:
-        total, tilt, heading = _error_angles(delta)
-    else:
-        total, tilt, heading = (np.empty(delta.shape[0]) for _ in range(3))
-        for rows in so3.row_blocks(delta.shape[0]):
-            total[rows], tilt[rows], heading[rows] = _error_angles(delta[rows])
+    total, tilt, heading = np.moveaxis(so3.blockwise(_error_angles, delta), -1, 0).copy()
     return AttitudeError(total, tilt, heading)
 
 
-def _error_angles(delta: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Total, tilt and heading angle of error quaternions ``(..., 4)`` (:func:`attitude_error`)."""
+def _error_angles(delta: FloatArray) -> FloatArray:
+    """Total, tilt and heading angle ``(..., 3)`` of error quaternions ``(..., 4)`` (:func:`attitude_error`)."""
     w, x, y, z = delta[..., 0], delta[..., 1], delta[..., 2], delta[..., 3]
-    total = 2.0 * np.arctan2(np.sqrt(x * x + y * y + z * z), np.abs(w))
-    tilt = 2.0 * np.arctan2(np.hypot(x, y), np.hypot(w, z))
-    heading = np.angle(np.exp(2j * np.arctan2(z, w)))
-    return total, tilt, heading
+    out = np.empty((*delta.shape[:-1], 3))
+    out[..., 0] = 2.0 * np.arctan2(np.sqrt(x * x + y * y + z * z), np.abs(w))
+    out[..., 1] = 2.0 * np.arctan2(np.hypot(x, y), np.hypot(w, z))
+    out[..., 2] = np.angle(np.exp(2j * np.arctan2(z, w)))
+    return out
 
 
 def _summary(error_deg: FloatArray, signed_final: bool = False) -> dict[str, float]:

@@ -18,7 +18,7 @@ Inputs are not re-normalised unless the docstring says so.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -35,40 +35,46 @@ def _f64(a: ArrayLike) -> FloatArray:
     return np.asarray(a, dtype=np.float64)
 
 
-#: Rows of a long array worked at a time (:func:`row_blocks`).
+#: Rows of a long array worked at a time (:func:`blockwise`).
 BLOCK_ROWS = 8192
 
 
-def row_blocks(n: int) -> Iterator[slice]:
-    """Slices of :data:`BLOCK_ROWS` rows covering ``n`` rows.
+def blockwise(fn: Callable[..., FloatArray], *arrays: FloatArray) -> FloatArray:
+    """``fn(*arrays)`` for arrays of the same rows along their first axis, :data:`BLOCK_ROWS` rows at a time.
 
-    Elementwise work on a long array done a block at a time keeps its
-    temporaries in cache instead of on fresh pages, and gives the same bits.
+    ``fn`` works row by row. Elementwise work on a long array done a block at
+    a time keeps its temporaries in cache instead of on fresh pages, and gives
+    the same bits. Arrays of one row (a single quaternion) go to ``fn`` whole.
     """
-    return (slice(k, k + BLOCK_ROWS) for k in range(0, n, BLOCK_ROWS))
+    if arrays[0].ndim < 2 or arrays[0].shape[0] <= BLOCK_ROWS:
+        return fn(*arrays)
+    n = arrays[0].shape[0]
+    out: FloatArray | None = None
+    for k in range(0, n, BLOCK_ROWS):
+        part = fn(*(a[k : k + BLOCK_ROWS] for a in arrays))
+        if out is None:
+            out = np.empty((n, *part.shape[1:]), dtype=part.dtype)
+        out[k : k + BLOCK_ROWS] = part
+    assert out is not None
+    return out
 
 
 def quat_multiply(p: ArrayLike, q: ArrayLike) -> FloatArray:
     """Hamilton product p ⊗ q of ``(..., 4)`` wxyz quaternions (broadcasting)."""
     p, q = _f64(p), _f64(q)
     shape = np.broadcast_shapes(p.shape, q.shape)
-    out = np.empty(shape)
-    if len(shape) != 2 or shape[0] <= BLOCK_ROWS:
-        _quat_multiply_into(p, q, out)
-        return out
-    p, q = np.broadcast_to(p, shape), np.broadcast_to(q, shape)
-    for rows in row_blocks(shape[0]):
-        _quat_multiply_into(p[rows], q[rows], out[rows])
-    return out
+    return blockwise(_quat_multiply, np.broadcast_to(p, shape), np.broadcast_to(q, shape))
 
 
-def _quat_multiply_into(p: FloatArray, q: FloatArray, out: FloatArray) -> None:
+def _quat_multiply(p: FloatArray, q: FloatArray) -> FloatArray:
     pw, px, py, pz = p[..., 0], p[..., 1], p[..., 2], p[..., 3]
     qw, qx, qy, qz = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    out = np.empty(p.shape)
     out[..., 0] = pw * qw - px * qx - py * qy - pz * qz
     out[..., 1] = pw * qx + px * qw + py * qz - pz * qy
     out[..., 2] = pw * qy - px * qz + py * qw + pz * qx
     out[..., 3] = pw * qz + px * qy - py * qx + pz * qw
+    return out
 
 
 def quat_conjugate(q: ArrayLike) -> FloatArray:
@@ -220,17 +226,11 @@ def quat_to_euler_zyx(q: ArrayLike) -> FloatArray:
     to 0 and the whole rotation about the vertical goes into yaw, as scipy does.
     Pitch is computed as atan2(sin, cos) so that it stays accurate near ±π/2.
     """
-    q = _f64(q)
+    return blockwise(_quat_to_euler, _f64(q))
+
+
+def _quat_to_euler(q: FloatArray) -> FloatArray:
     out = np.empty((*q.shape[:-1], 3))
-    if q.ndim != 2 or q.shape[0] <= BLOCK_ROWS:
-        _quat_to_euler_into(q, out)
-        return out
-    for rows in row_blocks(q.shape[0]):
-        _quat_to_euler_into(q[rows], out[rows])
-    return out
-
-
-def _quat_to_euler_into(q: FloatArray, out: FloatArray) -> None:
     w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     sin_p = 2.0 * (w * y - x * z)
     r21, r22 = 2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)
@@ -244,6 +244,7 @@ def _quat_to_euler_into(q: FloatArray, out: FloatArray) -> None:
         r01, r11 = 2.0 * (x * y - w * z), 1.0 - 2.0 * (x * x + z * z)
         out[locked, 0] = 0.0
         out[locked, 2] = np.arctan2(-r01[locked], r11[locked])
+    return out
 
 
 def euler_zyx_to_matrix(rpy: ArrayLike) -> FloatArray:
@@ -294,13 +295,7 @@ def quat_slerp(q0: ArrayLike, q1: ArrayLike, u: ArrayLike) -> FloatArray:
     """
     q0, q1, u = _f64(q0), _f64(q1), _f64(u)
     shape = np.broadcast_shapes(q0.shape, q1.shape, (*u.shape, 1))
-    if len(shape) != 2 or shape[0] <= BLOCK_ROWS:
-        return _slerp(q0, q1, u)
-    q0, q1, u = np.broadcast_to(q0, shape), np.broadcast_to(q1, shape), np.broadcast_to(u, shape[:1])
-    out = np.empty(shape)
-    for rows in row_blocks(shape[0]):
-        out[rows] = _slerp(q0[rows], q1[rows], u[rows])
-    return out
+    return blockwise(_slerp, np.broadcast_to(q0, shape), np.broadcast_to(q1, shape), np.broadcast_to(u, shape[:-1]))
 
 
 def _slerp(q0: FloatArray, q1: FloatArray, u: FloatArray) -> FloatArray:
