@@ -39,7 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
-from imuprop import integrate, propagate
+from imuprop import integrate, ordered, propagate
 from imuprop.model import GyroStream
 from imuprop.options import (
     DEFAULT_RENORMALIZE,
@@ -338,7 +338,7 @@ def main() -> None:
     )
     print(
         f"{args.samples} samples of varied motion, best of {args.repeat}, load average {os.getloadavg()[0]:.2f},"
-        f" {propagate.threads()} threads"
+        f" {ordered.threads()} threads"
     )
     print(
         f"{'method/solver/omega':22s} {'segs':>4s} {'loop M/s':>9s} {'M/s':>6s} {'×python':>8s} {'cpu M/s':>8s}"

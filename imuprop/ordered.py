@@ -1,4 +1,4 @@
-"""A function over a sequence of pieces on a few threads, the results in the pieces' order.
+"""A function over a sequence of pieces on a few threads, the results in the pieces' order; how many threads.
 
 For work that releases the GIL (Arrow parsing or formatting a block of a
 table): a piece is taken only when the one ``threads`` places before it is
@@ -7,6 +7,7 @@ done, so memory holds a fixed number of pieces, however long the sequence.
 
 from __future__ import annotations
 
+import os
 from collections import deque
 from collections.abc import Callable, Generator, Iterable
 from typing import TYPE_CHECKING, TypeVar
@@ -16,6 +17,16 @@ if TYPE_CHECKING:
 
 T = TypeVar("T")
 R = TypeVar("R")
+
+
+def threads() -> int:
+    """The threads this process may use: the cores it may run on, no more than ``OMP_NUM_THREADS`` when set.
+
+    One process per core (a Dask worker) sets ``OMP_NUM_THREADS=1``, and then works on one thread.
+    """
+    n = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    limit = os.environ.get("OMP_NUM_THREADS", "")
+    return max(1, min(n, int(limit))) if limit.isdigit() and int(limit) > 0 else max(1, n)
 
 
 def in_order(fn: Callable[[T], R], pieces: Iterable[T], threads: int, name: str) -> Generator[R, None, None]:
@@ -45,4 +56,4 @@ def in_order(fn: Callable[[T], R], pieces: Iterable[T], threads: int, name: str)
         pool.shutdown(wait=True, cancel_futures=True)
 
 
-__all__ = ["in_order"]
+__all__ = ["in_order", "threads"]

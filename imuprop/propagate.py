@@ -9,7 +9,6 @@ outputs plus those few blocks.
 
 from __future__ import annotations
 
-import os
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -19,6 +18,7 @@ from numpy.typing import NDArray
 
 from imuprop import so3
 from imuprop.options import Method, OmegaModel, Solver
+from imuprop.ordered import threads
 from imuprop.progress import Progress, notice
 
 FloatArray = NDArray[np.float64]
@@ -316,13 +316,6 @@ def _identity(p: Plan) -> FloatArray:
     return np.array([1.0, 0.0, 0.0, 0.0]) if p.method is Method.QUAT else np.eye(3).reshape(9)
 
 
-def threads() -> int:
-    """The threads a run may use: the cores this process may run on, no more than ``OMP_NUM_THREADS`` when set."""
-    n = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
-    limit = os.environ.get("OMP_NUM_THREADS", "")
-    return max(1, min(n, int(limit))) if limit.isdigit() and int(limit) > 0 else max(1, n)
-
-
 def _first_bad(t_ns: IntArray, w: FloatArray, k0: int, k1: int) -> int:
     """The first sample in [k0, k1) whose stamp does not increase or whose rates are not finite."""
     bad = (t_ns[k0:k1] <= t_ns[k0 - 1 : k1 - 1]) | ~np.isfinite(w[k0:k1]).all(axis=1)
@@ -359,4 +352,4 @@ def run(p: Plan, x: Inputs, out: Output, *, label: str, progress: bool = False) 
     return out
 
 
-__all__ = ["BLOCK", "Inputs", "Output", "Plan", "allocate", "plan", "run", "screen_rows", "segments", "threads"]
+__all__ = ["BLOCK", "Inputs", "Output", "Plan", "allocate", "plan", "run", "screen_rows", "segments"]

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import slow_reference
 
-from imuprop import integrate, propagate, so3
+from imuprop import integrate, ordered, propagate, so3
 from imuprop.errors import TimingError
 from imuprop.model import GyroStream, Trajectory
 from imuprop.options import Method, OmegaModel, Solver
@@ -150,9 +150,9 @@ def test_the_first_bad_sample_is_named_whichever_segment_it_is_in(bad_at: list[i
 
 def test_omp_num_threads_caps_the_threads(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("OMP_NUM_THREADS", "1")
-    assert propagate.threads() == 1
+    assert ordered.threads() == 1
     monkeypatch.delenv("OMP_NUM_THREADS")
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
-    assert propagate.threads() == cores
+    assert ordered.threads() == cores
     monkeypatch.setenv("OMP_NUM_THREADS", "not a number")  # not a count: no limit
-    assert propagate.threads() == cores
+    assert ordered.threads() == cores

@@ -111,7 +111,7 @@ def test_one_arrow_thread_parses_in_the_readers_thread(tmp_path: Path, monkeypat
     def no_pool(*args: object, **kwargs: object) -> None:
         raise AssertionError("a thread pool was started")
 
-    monkeypatch.setattr(pa, "cpu_count", lambda: 1)  # as in a Dask worker, OMP_NUM_THREADS=1
+    monkeypatch.setenv("OMP_NUM_THREADS", "1")  # as in a Dask worker
     monkeypatch.setattr(concurrent.futures, "ThreadPoolExecutor", no_pool)
     inline = imuprop.read(path)
     np.testing.assert_array_equal(inline.t_ns, threaded.t_ns)

@@ -44,9 +44,9 @@ from typing import Any, NoReturn, cast
 import numpy as np
 from numpy.typing import NDArray
 
+from imuprop import ordered
 from imuprop.errors import ConfigError, InputError, UnitsError
 from imuprop.model import Event, GyroStream, OrientationSeries, mean_rates
-from imuprop.ordered import in_order
 from imuprop.readers import ReadOptions, compressed
 from imuprop.readers.lines import MAX_CELL_CHARS, MAX_LINE_BYTES, first_problem
 from imuprop.readers.stamps import MAX_NUMBER_CHARS, TIME_SCALE_DIGITS, parse_time_ns
@@ -354,8 +354,7 @@ def _read_lines(path: Path) -> list[str]:
 #: Large enough that Arrow's fixed cost per parse is small beside the parse itself.
 BLOCK_BYTES = 1 << 22
 #: Blocks parsed at once at most, each on its own thread (Arrow releases the GIL while it parses); no more
-#: than Arrow's own pool has (``pyarrow.cpu_count()``, which honours ``OMP_NUM_THREADS``: a Dask worker,
-#: one of a process per core, parses on its own thread).
+#: than :func:`imuprop.ordered.threads` (a Dask worker, one of a process per core, parses on its own thread).
 PARSE_THREADS = 2
 
 
@@ -411,7 +410,7 @@ def _batches(
     """The chosen columns as Arrow tables, one per :func:`_chunks` block, in the file's order.
 
     Without ``invalid_row`` (a Python callback, called in order), up to
-    :data:`PARSE_THREADS` blocks (no more than ``pyarrow.cpu_count()``) are
+    :data:`PARSE_THREADS` blocks (no more than :func:`~imuprop.ordered.threads`) are
     parsed at once on threads of their own, and ``finish``, when given, runs
     on the block's thread: what it returns for each table (and the piece of
     the file it was parsed from) is yielded instead. A whitespace table is split at single spaces, quotes taken as
@@ -447,8 +446,8 @@ def _batches(
         table = pa_csv.read_csv(source, read_options=read, parse_options=parse, convert_options=convert)
         return table if finish is None else finish(table, chunk)
 
-    threads = 1 if invalid_row is not None else min(PARSE_THREADS, pa.cpu_count())
-    with closing(in_order(parse_block, enumerate(_chunks(header)), threads, "imuprop-csv")) as blocks:
+    threads = 1 if invalid_row is not None else min(PARSE_THREADS, ordered.threads())
+    with closing(ordered.in_order(parse_block, enumerate(_chunks(header)), threads, "imuprop-csv")) as blocks:
         yield from blocks
 
 

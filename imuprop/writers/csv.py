@@ -14,8 +14,8 @@ from contextlib import closing
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from imuprop import ordered
 from imuprop.columns import TrajectoryColumns, columns
-from imuprop.ordered import in_order
 from imuprop.outputs import atomic_path
 from imuprop.writers import run_paths
 
@@ -27,7 +27,7 @@ HEADER = ["t_ns", "qw", "qx", "qy", "qz", "roll_deg", "pitch_deg", "yaw_deg", "n
 #: Rows formatted at a time: their text (about 3 MB) stays in cache, and Arrow's cost per call is small beside it.
 FORMAT_ROWS = 1 << 14
 #: Slices formatted at once at most, each on its own thread (Arrow releases the GIL while it formats);
-#: no more than ``pyarrow.cpu_count()``, which honours ``OMP_NUM_THREADS``.
+#: no more than :func:`imuprop.ordered.threads`.
 FORMAT_THREADS = 2
 
 
@@ -51,10 +51,10 @@ def write_table(path: Path, first_line: str, arrays: list[Any], delimiter: str =
         pacsv.write_csv(table.slice(start, FORMAT_ROWS), sink, options)
         return sink.getvalue()
 
-    threads = min(FORMAT_THREADS, pa.cpu_count())
+    threads = min(FORMAT_THREADS, ordered.threads())
     with atomic_path(path) as tmp, tmp.open("wb") as fh:
         fh.write((first_line + "\n").encode("utf-8"))
-        slices = in_order(text, range(0, table.num_rows, FORMAT_ROWS), threads, "imuprop-csv-write")
+        slices = ordered.in_order(text, range(0, table.num_rows, FORMAT_ROWS), threads, "imuprop-csv-write")
         with closing(slices):
             for piece in slices:
                 fh.write(piece)
