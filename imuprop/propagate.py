@@ -43,11 +43,12 @@ class Plan:
     start: Any  # writes row 0 of the Euler outputs; None otherwise
     width: int  # numbers in one row of the ω kernel's block
     join: Any = None  # joins a segment run from the identity to the state before it; None for Euler
+    increments: Any = None  # makes a block's increments for the product (quat); None where the step makes them
 
     @property
     def kernels(self) -> tuple[Any, ...]:
         """Every compiled function a run of one segment calls (a longer one: :meth:`used`)."""
-        return tuple(k for k in (self.omega_kernel, self.step, self.start) if k is not None)
+        return tuple(k for k in (self.omega_kernel, self.increments, self.step, self.start) if k is not None)
 
     def used(self, n_intervals: int, every: int) -> tuple[Any, ...]:
         """Every compiled function a run of ``n_intervals`` calls: :attr:`kernels`, and the join if it splits."""
@@ -72,10 +73,14 @@ def plan(method: Method, solver: Solver, omega: OmegaModel) -> Plan:
     if method is Method.EULER:
         step = euler.rk4 if solver is Solver.RK4 else euler.forward
         return Plan(method, solver, rates[omega], step, euler.start, 9)
-    mod: Any = quat if method is Method.QUAT else matrix
+    if method is Method.QUAT:
+        if solver is Solver.RK4:
+            return Plan(method, solver, rates[omega], quat.product, None, 9, join, quat.increments_rk4)
+        inc = quat.increments_exp if solver is Solver.EXP else quat.increments_forward
+        return Plan(method, solver, rotvec[omega], quat.product, None, 3, join, inc)
     if solver is Solver.RK4:
-        return Plan(method, solver, rates[omega], mod.chain_rk4, None, 9, join)
-    return Plan(method, solver, rotvec[omega], mod.chain_rotvec, None, 3, join)
+        return Plan(method, solver, rates[omega], matrix.chain_rk4, None, 9, join)
+    return Plan(method, solver, rotvec[omega], matrix.chain_rotvec, None, 3, join)
 
 
 @dataclass
@@ -143,17 +148,29 @@ class Inputs:
     screen: float
 
 
-def _step_block(p: Plan, x: Inputs, k0: int, k1: int, *, buf: FloatArray, state: Any, left: int, out: Output,
-                top: FloatArray) -> tuple[bool, int]:  # fmt: skip
-    """Intervals [k0, k1): the ω kernel, then the product or the stepper. Returns (input ok, countdown)."""
+def _step_block(p: Plan, x: Inputs, k0: int, k1: int, *, buf: FloatArray, work: FloatArray, state: Any, left: int,
+                out: Output, top: FloatArray) -> tuple[bool, int]:  # fmt: skip
+    """Intervals [k0, k1): the ω kernel, the increments, then the product or the stepper.
+
+    Returns (input ok, countdown).
+    """
     n = k1 - k0
     sign = 1.0 if x.frame == 0 else -1.0
     if not p.omega_kernel(x.t_ns, x.w, x.bias, sign, k0, k1, buf):
         return False, left
+    if p.increments is not None:  # they read the ω kernel's (B, k) rows as one run of numbers
+        if p.solver is Solver.RK4:
+            p.increments(x.t_ns, buf.reshape(-1), n, k0, x.frame, work)
+        elif p.increments(buf.reshape(-1), n, x.frame, work) and p.solver is Solver.EXP:  # rows past the series
+            from imuprop.kernels.quat import exp_large
+
+            exp_large(buf[:n], x.frame, work)
+        left = p.step(work, n, x.frame, x.every, left, state, k0, out.quat, out.norm_error, x.screen, top)
+        return True, int(left)
     if p.method is Method.EULER:
         p.step(x.t_ns, k0, buf, n, x.frame, state, out.euler, out.quat, out.floored, x.screen, top)
         return True, left
-    outs = (out.quat, out.norm_error) if p.method is Method.QUAT else (out.quat, out.orth_error, out.det_error)
+    outs = (out.quat, out.orth_error, out.det_error)
     if p.solver is Solver.RK4:
         left = p.step(x.t_ns, buf, n, x.frame, x.every, left, state, k0, *outs, x.screen, top)
     else:
@@ -225,13 +242,15 @@ def _segment(p: Plan, x: Inputs, seg: tuple[int, int], state: FloatArray, *, out
     """
     a, b = seg
     buf = np.empty((min(BLOCK, b - a), p.width))
+    work = np.empty((5, buf.shape[0]) if p.increments is not None else (0, 0))
     left = _countdown(x.every, a)
     for k0 in range(a, b, BLOCK):
         if halt is not None and halt[0] < index:
             return -1
         k1 = min(k0 + BLOCK, b)
         block = k0 // BLOCK
-        ok, left = _step_block(p, x, k0, k1, buf=buf, state=state, left=left, out=out, top=tops[block : block + 1])
+        top = tops[block : block + 1]
+        ok, left = _step_block(p, x, k0, k1, buf=buf, work=work, state=state, left=left, out=out, top=top)
         if not ok:
             if halt is not None:
                 halt[0] = min(halt[0], index)

@@ -50,3 +50,25 @@ def test_blocks_change_nothing(combo: tuple[str, str, str], monkeypatch: pytest.
         assert (a is None) == (b is None)
         if a is not None:
             np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("frame", ["body", "world"])
+@pytest.mark.parametrize("combo", [c for c in VALID_COMBINATIONS if c[1] == "exp"], ids="/".join)
+def test_rotations_past_the_series_equal_the_slow_reference(combo: tuple[str, str, str], frame: str) -> None:
+    """Every fifth interval turns by 0.5–6 rad, past the exponential's series: those are made by sin and cos."""
+    stream = slow_reference.random_stream(300, seed=7)
+    h_s = np.diff(stream.t_ns)[:, None] * 1e-9
+    turn = np.random.default_rng(8).uniform(0.5, 6.0, (stream.t_ns.size - 1, 1))
+    unit = stream.omega_b[:-1] / np.linalg.norm(stream.omega_b[:-1], axis=1, keepdims=True)
+    omega = stream.omega_b.copy()
+    omega[:-1:5] = (unit * turn / h_s)[::5]
+    fast = type(stream)(stream.t_ns, omega, "fast.csv", "csv")
+    method, solver, omega_model = combo
+    got = integrate(fast, method=method, solver=solver, omega=omega_model, omega_frame=frame)
+    expected = slow_reference.integrate(
+        fast.t_ns, fast.omega_b, np.array([1.0, 0.0, 0.0, 0.0]), method=method, solver=solver, omega=omega_model,
+        frame=frame,
+    )  # fmt: skip
+    if omega_model == "zoh":  # the held rate alone decides the turn
+        assert np.count_nonzero(np.linalg.norm(omega[:-1] * h_s, axis=1) >= 0.5) >= 50
+    assert float(np.max(so3.geodesic_angle(got.quat_wxyz, expected))) < 1e-12

@@ -184,9 +184,12 @@ def test_a_run_compiles_exactly_its_plans_kernels(tmp_path: Path) -> None:
     seen = json.loads(res.stdout.strip().splitlines()[-1])
     for combo in combos[:3]:  # nothing of theirs compiled before
         assert seen[combo]["new"] == seen[combo]["plan"], combo
-    # quat/forward/zoh shares its product with quat/exp/cubic: only its ω kernel is new.
-    assert seen["quat/forward/zoh"]["new"] == ["imuprop.kernels.omega.rotvec_zoh"]
-    assert "imuprop.kernels.quat.chain_rotvec" in seen["quat/forward/zoh"]["plan"]
+    # quat/forward/zoh shares its product with quat/exp/cubic: only its ω kernel and increments are new.
+    assert seen["quat/forward/zoh"]["new"] == [
+        "imuprop.kernels.omega.rotvec_zoh",
+        "imuprop.kernels.quat.increments_forward",
+    ]
+    assert "imuprop.kernels.quat.product" in seen["quat/forward/zoh"]["plan"]
 
 
 _SPLIT_PROBE = """

@@ -89,6 +89,18 @@ def inv_sqrt(n2: float) -> float:
 
 
 @inline
+def unit_scale(half: float) -> float:
+    """:func:`inv_sqrt` of 2·``half``, to the bit, one operation sooner on the running product's critical path.
+
+    Near 1, 1 − ½(n2 − 1) and 1.5 − half are the one rounding of the same
+    exact number (n2 − 1 and ½·n2 are exact there).
+    """
+    if abs(2.0 * half - 1.0) < 1e-8:
+        return 1.5 - half
+    return 1.0 / math.sqrt(2.0 * half)
+
+
+@inline
 def screen_margin(q: tuple[float, float, float, float], screen: float) -> float:
     """|2(wy − xz)| − screen·‖q‖² of a wxyz state: positive where |sin pitch| > screen (the gimbal screen).
 
@@ -166,4 +178,5 @@ __all__ = [
     "norm2",
     "qmul",
     "screen_margin",
+    "unit_scale",
 ]

@@ -4,8 +4,12 @@ q̇ = ½ q ⊗ (0, ω_b) is linear in q, so every solver's step is a right
 multiplication by a quaternion that depends on ω alone (a left one,
 E_k ⊗ q, for world rates, run as a right one on the conjugate): the
 exponential exp(θ_k); forward Euler 1 + ½(0, θ_k); RK4 its stage polynomial
-(:func:`rk4_increment`). Only the product is sequential, and each increment
-is made in the product's loop.
+(:func:`rk4_increment`). A block's increments are made first, in a loop
+over independent rows that the compiler vectorises (:func:`increments_exp`,
+:func:`increments_forward`, :func:`increments_rk4`), into a work array
+``(5, B)``: rows 0–3 E_j (wxyz) and row 4 ½‖E_j‖², one row per number so
+that the loops read and write it at unit stride. Only the product is
+sequential (:func:`product`).
 """
 
 # ruff: noqa: PLR0917
@@ -13,6 +17,8 @@ is made in the product's loop.
 from __future__ import annotations
 
 import math
+
+import numpy as np
 
 from imuprop.kernels.common import (
     BODY,
@@ -32,34 +38,104 @@ from imuprop.kernels.common import (
     FloatArray,
     IntArray,
     inline,
-    inv_sqrt,
     jit,
     norm2,
     qmul,
     screen_margin,
+    unit_scale,
 )
+
+
+@inline
+def _qexp_series(t2: float) -> tuple[float, float]:
+    """cos(t/2) and sin(t/2)/t for t² = ``t2`` < 0.25 as polynomials in u = t²/4 (truncation error below 1e-19).
+
+    They are summed in Estrin's order, a tree of pairs, which is shorter than
+    a Horner chain and vectorises as well.
+    """
+    u = 0.25 * t2
+    u2 = u * u
+    u4 = u2 * u2
+    c = ((1.0 - u * C2) + u2 * (C4 - u * C6)) + u4 * ((C8 - u * C10) + u2 * (C12 - u * C14))
+    k = 0.5 * (((1.0 - u * S3) + u2 * (S5 - u * S7)) + u4 * ((S9 - u * S11) + u2 * S13))
+    return c, k
+
+
+@inline
+def _qexp_large(x: float, y: float, z: float, t2: float) -> tuple[float, float, float, float]:
+    """exp(θ) by sin and cos, for t² = ``t2`` ≥ 0.25."""
+    t = math.sqrt(t2)
+    k = math.sin(0.5 * t) / t
+    return math.cos(0.5 * t), k * x, k * y, k * z
 
 
 @inline
 def qexp(x: float, y: float, z: float) -> tuple[float, float, float, float]:
     """(cos(t/2), sin(t/2)/t · θ), t = ‖θ‖.
 
-    Below t = 0.5 rad (100 rad/s at 200 Hz) both factors are polynomials in
-    u = t²/4 whose truncation error is below 1e-19: no sqrt, sin or cos in the
-    common case. They are summed in Estrin's order, a tree of pairs: in the
-    running product's loop a Horner chain's latency would hold up the product.
+    Below t = 0.5 rad (100 rad/s at 200 Hz) both factors are
+    :func:`_qexp_series`: no sqrt, sin or cos in the common case.
     """
     t2 = x * x + y * y + z * z
     if t2 < 0.25:
-        u = 0.25 * t2
-        u2 = u * u
-        u4 = u2 * u2
-        c = ((1.0 - u * C2) + u2 * (C4 - u * C6)) + u4 * ((C8 - u * C10) + u2 * (C12 - u * C14))
-        k = 0.5 * (((1.0 - u * S3) + u2 * (S5 - u * S7)) + u4 * ((S9 - u * S11) + u2 * S13))
+        c, k = _qexp_series(t2)
         return c, k * x, k * y, k * z
-    t = math.sqrt(t2)
-    k = math.sin(0.5 * t) / t
-    return math.cos(0.5 * t), k * x, k * y, k * z
+    return _qexp_large(x, y, z, t2)
+
+
+@inline
+def _put(work: FloatArray, j: int, e: tuple[float, float, float, float]) -> None:
+    """Column j of the work array ``(5, B)``: E_j and ½‖E_j‖²."""
+    ew, ex, ey, ez = e
+    work[0, j], work[1, j], work[2, j], work[3, j] = ew, ex, ey, ez
+    work[4, j] = 0.5 * norm2(ew, ex, ey, ez)
+
+
+@jit
+def increments_exp(rotvec: FloatArray, n: int, frame: int, work: FloatArray) -> int:
+    """exp(±θ_j) of n rotation vectors into ``work`` ``(5, B)`` by the series; −θ_j for ``frame`` WORLD.
+
+    ``rotvec`` holds the block's θ_j ``(B, 3)`` (rad) as one run of 3B numbers,
+    so that the loop reads at a constant stride and is vectorised. The
+    series (:func:`_qexp_series`) is taken on every row; the rows past its
+    range (t ≥ 0.5 rad), which it returns the number of, are left to
+    :func:`exp_large`.
+    """
+    sg = 1.0 if frame == BODY else -1.0
+    large = 0
+    for j in range(n):
+        x, y, z = sg * rotvec[3 * j], sg * rotvec[3 * j + 1], sg * rotvec[3 * j + 2]
+        t2 = x * x + y * y + z * z
+        c, k = _qexp_series(t2)
+        _put(work, j, (c, k * x, k * y, k * z))
+        large += t2 >= 0.25
+    return large
+
+
+def exp_large(rotvec: FloatArray, frame: int, work: FloatArray) -> None:
+    """The rows of ``work`` whose rotation vector (``(n, 3)``, rad) is past the series' range, by sin and cos.
+
+    :func:`qexp`'s arithmetic in numpy, row for row the same operations, for
+    the few rows that need it: a loop of its own in the compiled kernel
+    would cost a first run as much compiling as the series does.
+    """
+    th = rotvec if frame == BODY else -1.0 * rotvec
+    x, y, z = th[:, 0], th[:, 1], th[:, 2]
+    rows = np.flatnonzero(x * x + y * y + z * z >= 0.25)
+    x, y, z = x[rows], y[rows], z[rows]
+    t = np.sqrt(x * x + y * y + z * z)
+    k = np.sin(0.5 * t) / t
+    w, x, y, z = np.cos(0.5 * t), k * x, k * y, k * z
+    work[0, rows], work[1, rows], work[2, rows], work[3, rows] = w, x, y, z
+    work[4, rows] = 0.5 * ((w * w + x * x) + (y * y + z * z))
+
+
+@jit
+def increments_forward(rotvec: FloatArray, n: int, frame: int, work: FloatArray) -> None:
+    """Forward Euler's 1 + ½(0, ±θ_j) (q + h·½ q ⊗ (0, ω), θ_j = h·ω_j) into ``work``; as :func:`increments_exp`."""
+    sg = 1.0 if frame == BODY else -1.0
+    for j in range(n):
+        _put(work, j, (1.0, 0.5 * (sg * rotvec[3 * j]), 0.5 * (sg * rotvec[3 * j + 1]), 0.5 * (sg * rotvec[3 * j + 2])))
 
 
 @inline
@@ -67,13 +143,13 @@ def rk4_increment(h: float, rates: FloatArray, j: int, sg: float) -> tuple[float
     """The classic RK4 step of q̇ = q ⊗ Ω(t), Ω = ½(0, ω), over one interval of h s as one quaternion E.
 
     With A, M, B the half rates at the start, middle and end of the interval
-    (row j of ``rates`` ``(B, 9)``, times ``sg``) and m² = ‖M‖² (so M ⊗ M = −m²),
-    the four stages sum to
+    (numbers 9j .. 9j + 8 of ``rates``, times ``sg``) and m² = ‖M‖² (so M ⊗ M = −m²), the four stages sum to
     E = 1 + h/6·[(A + B)(1 − h²m²/2) + 4M + h(AM + MB) − h·m² − h³m²/4·AB].
     """
-    ax, ay, az = 0.5 * sg * rates[j, 0], 0.5 * sg * rates[j, 1], 0.5 * sg * rates[j, 2]
-    mx, my, mz = 0.5 * sg * rates[j, 3], 0.5 * sg * rates[j, 4], 0.5 * sg * rates[j, 5]
-    bx, by, bz = 0.5 * sg * rates[j, 6], 0.5 * sg * rates[j, 7], 0.5 * sg * rates[j, 8]
+    r = 9 * j
+    ax, ay, az = 0.5 * sg * rates[r], 0.5 * sg * rates[r + 1], 0.5 * sg * rates[r + 2]
+    mx, my, mz = 0.5 * sg * rates[r + 3], 0.5 * sg * rates[r + 4], 0.5 * sg * rates[r + 5]
+    bx, by, bz = 0.5 * sg * rates[r + 6], 0.5 * sg * rates[r + 7], 0.5 * sg * rates[r + 8]
     m2 = mx * mx + my * my + mz * mz
     amw, amx, amy, amz = qmul(0.0, ax, ay, az, 0.0, mx, my, mz)
     mbw, mbx, mby, mbz = qmul(0.0, mx, my, mz, 0.0, bx, by, bz)
@@ -89,27 +165,41 @@ def rk4_increment(h: float, rates: FloatArray, j: int, sg: float) -> tuple[float
     )
 
 
+@jit
+def increments_rk4(t_ns: IntArray, rates: FloatArray, n: int, k0: int, frame: int, work: FloatArray) -> None:
+    """E_j of n RK4 steps (:func:`rk4_increment`) into ``work`` ``(5, B)``.
+
+    ``rates`` holds the stage rates ``(B, 9)`` as one run of 9B numbers. The
+    interval of row j is [t_{k0+j}, t_{k0+j+1}] of ``t_ns`` ``(N,)``. For
+    world rates every product of the RK4 stages is reversed; on the conjugate
+    that is the body step of −ω.
+    """
+    sg = 1.0 if frame == BODY else -1.0
+    for j in range(n):
+        h = (t_ns[k0 + j + 1] - t_ns[k0 + j]) * 1e-9
+        _put(work, j, rk4_increment(h, rates, j, sg))
+
+
 @inline
 def _advance(
-    q: tuple[float, float, float, float], e: tuple[float, float, float, float], sg: float, every: int, left: int,
-    k: int, out_q: FloatArray, out_norm_err: FloatArray,
+    q: tuple[float, float, float, float], work: FloatArray, j: int, sg: float, every: int, left: int, k: int,
+    out_q: FloatArray, out_norm_err: FloatArray,
 ) -> tuple[tuple[float, float, float, float], int, tuple[float, float, float, float]]:  # fmt: skip
-    """One step of the running product q ⊗ E, written at row k with its ‖·‖ − 1 (``sg`` −1: q is the conjugate).
+    """One step of the running product q ⊗ E_j, written at row k with its ‖·‖ − 1 (``sg`` −1: q is the conjugate).
 
     The re-normalisation divides by ‖q‖·‖E‖, which equals ‖q ⊗ E‖ but is
     known before the product is: the square root is off the critical path,
-    which is one product and one scaling a step. Returns (the state, the
-    countdown, the quaternion written).
+    which is one product and one scaling a step (:func:`~imuprop.kernels.common.unit_scale`).
+    Returns (the state, the countdown, the quaternion written).
     """
     qw, qx, qy, qz = q
-    ew, ex, ey, ez = e
-    n2q = norm2(qw, qx, qy, qz) * norm2(ew, ex, ey, ez)
-    pw, px, py, pz = qmul(qw, qx, qy, qz, ew, ex, ey, ez)
+    half = norm2(qw, qx, qy, qz) * work[4, j]  # ½‖q‖²‖E‖², exactly half of their product
+    pw, px, py, pz = qmul(qw, qx, qy, qz, work[0, j], work[1, j], work[2, j], work[3, j])
     out_norm_err[k] = math.sqrt(norm2(pw, px, py, pz)) - 1.0
     left -= 1
     if left == 0:
         left = every
-        f = inv_sqrt(n2q)
+        f = unit_scale(half)
         pw, px, py, pz = pw * f, px * f, py * f, pz * f
     written = (pw, sg * px, sg * py, sg * pz)
     out_q[k, 0], out_q[k, 1], out_q[k, 2], out_q[k, 3] = written
@@ -117,27 +207,20 @@ def _advance(
 
 
 @jit
-def chain_rotvec(
-    rotvec: FloatArray, n: int, exact: bool, frame: int, every: int, left: int, state: FloatArray, k0: int,
-    out_q: FloatArray, out_norm_err: FloatArray, screen: float, top: FloatArray,
+def product(
+    work: FloatArray, n: int, frame: int, every: int, left: int, state: FloatArray, k0: int, out_q: FloatArray,
+    out_norm_err: FloatArray, screen: float, top: FloatArray,
 ) -> int:  # fmt: skip
-    """The running product over one block of rotation vectors ``(B, 3)``: q ← q ⊗ E_j (body) or E_j ⊗ q (world).
+    """The running product over one block of increments: q ← q ⊗ E_j (body) or E_j ⊗ q (world).
 
-    E_j is exp(θ_j) when ``exact``, else forward Euler's (1, θ_j/2) from the
-    zero-order hold's θ_j = h·ω_j (q + h·½ q ⊗ (0, ω)). Each increment is made
-    in the loop that multiplies it in: it depends on the input alone, so the
-    processor computes it while the product waits on its multiplies (with it
-    the loop is bound by its arithmetic more than by the product's latency:
-    four partial products of a block interleaved in one loop and joined by a
-    multiply per sample measured 18.2 ns a sample here against this loop's
-    16.0, and would make a run's rounding depend on the block size). World
-    rates are run as body rates on the conjugate, q* ← q* ⊗ E_j*, where E_j*
-    is the increment of −θ_j: one product in the loop instead of two.
+    World rates are run as body rates on the conjugate, q* ← q* ⊗ E_j*, where
+    E_j* is the increment of −θ_j: one product in the loop instead of two.
+    The loop is bound by the latency of a step, and the norm, the stores and
+    the screen's margin fill the time it waits.
 
     Args:
-        rotvec: ``(B, 3)`` the block's rotation vectors θ_j (rad).
+        work: ``(5, B)`` the block's increments (:func:`increments_exp` and the others).
         n: intervals to apply.
-        exact: the exponential (``exp``); else forward Euler.
         frame: BODY or WORLD.
         every: re-normalise after every ``every``-th step; 0 never.
         left: steps until the next re-normalisation (a countdown: no division in the loop).
@@ -155,9 +238,7 @@ def chain_rotvec(
     q = (state[0], sg * state[1], sg * state[2], sg * state[3])
     top_v = -1.0
     for j in range(n):
-        x, y, z = sg * rotvec[j, 0], sg * rotvec[j, 1], sg * rotvec[j, 2]
-        e = qexp(x, y, z) if exact else (1.0, 0.5 * x, 0.5 * y, 0.5 * z)
-        q, left, written = _advance(q, e, sg, every, left, k0 + j + 1, out_q, out_norm_err)
+        q, left, written = _advance(q, work, j, sg, every, left, k0 + j + 1, out_q, out_norm_err)
         v = screen_margin(written, screen)
         top_v = v if v > top_v else top_v
     state[0], state[1], state[2], state[3] = q[0], sg * q[1], sg * q[2], sg * q[3]
@@ -165,29 +246,4 @@ def chain_rotvec(
     return left
 
 
-@jit
-def chain_rk4(
-    t_ns: IntArray, rates: FloatArray, n: int, frame: int, every: int, left: int, state: FloatArray, k0: int,
-    out_q: FloatArray, out_norm_err: FloatArray, screen: float, top: FloatArray,
-) -> int:  # fmt: skip
-    """The running product over one block of RK4 steps (:func:`rk4_increment`), from stage rates ``(B, 9)``.
-
-    For world rates every product of the RK4 stages is reversed; on the conjugate that is the body step of −ω.
-
-    ``t_ns`` ``(N,)``: the interval of row j is [t_{k0+j}, t_{k0+j+1}]; the other arguments as
-    :func:`chain_rotvec`'s.
-    """
-    sg = 1.0 if frame == BODY else -1.0
-    q = (state[0], sg * state[1], sg * state[2], sg * state[3])
-    top_v = -1.0
-    for j in range(n):
-        h = (t_ns[k0 + j + 1] - t_ns[k0 + j]) * 1e-9
-        q, left, written = _advance(q, rk4_increment(h, rates, j, sg), sg, every, left, k0 + j + 1, out_q, out_norm_err)
-        v = screen_margin(written, screen)
-        top_v = v if v > top_v else top_v
-    state[0], state[1], state[2], state[3] = q[0], sg * q[1], sg * q[2], sg * q[3]
-    top[0] = top_v
-    return left
-
-
-__all__ = ["chain_rk4", "chain_rotvec", "qexp", "rk4_increment"]
+__all__ = ["exp_large", "increments_exp", "increments_forward", "increments_rk4", "product", "qexp", "rk4_increment"]
