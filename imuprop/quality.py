@@ -146,8 +146,9 @@ def finite_rows(values: FloatArray) -> BoolArray:
     # (a sum can also overflow to inf with all entries finite). Summed column by column:
     # numpy's reductions along a short last axis are several times slower.
     total = values[:, 0].copy()
-    for j in range(1, values.shape[1]):
-        total += values[:, j]
+    with np.errstate(over="ignore", invalid="ignore"):  # inf and inf − inf are what is looked for
+        for j in range(1, values.shape[1]):
+            total += values[:, j]
     ok: BoolArray = np.isfinite(total)
     suspect = np.flatnonzero(~ok)
     if suspect.size:

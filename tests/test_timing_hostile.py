@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +16,7 @@ from imuprop.cli import cli
 from imuprop.errors import ConfigError, InputError, TimingError
 from imuprop.model import GyroStream
 from imuprop.options import IMPLAUSIBLE_RATE_RAD_S, TimingPolicy, parse_bias
-from imuprop.quality import abs_omega_range, detect, repair
+from imuprop.quality import abs_omega_range, detect, finite_rows, repair
 
 DT_NS = 5_000_000
 OMEGA = np.array([0.1, 0.2, 0.3])  # rad/s, constant: the orientation after T s is exp(T·ω) exactly
@@ -89,6 +90,15 @@ def test_integrate_with_a_spike_ends_where_the_clean_stream_minus_that_sample_en
     assert np.allclose(q, expect, atol=1e-12)
     assert [e["kind"] for e in doc["events"]].count("implausible") == 1
     assert "implausible" in result.output
+
+
+def test_rows_whose_sum_overflows_are_finite_and_say_nothing() -> None:
+    """Entries near the largest float sum to inf: the rows are checked again, and numpy prints no warning."""
+    values = np.array([[1.7e308, 1.7e308, 0.0], [1.7e308, -1.7e308, np.inf], [-1.7e308, -1.7e308, 1.0]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        ok = finite_rows(values)
+    assert ok.tolist() == [True, False, True]
 
 
 def test_a_bias_beyond_any_gyro_range_is_refused() -> None:
