@@ -189,7 +189,8 @@ def screen_rows(
     counts every run, past M too. Returns (whether the last state passed, runs so far).
     """
     w, x, y, z = quat[:, 0], quat[:, 1], quat[:, 2], quat[:, 3]
-    near = np.abs(2.0 * (w * y - x * z)) > screen * (w * w + x * x + y * y + z * z)
+    with np.errstate(over="ignore", invalid="ignore"):  # a diverging run's states: not near, and said elsewhere
+        near = np.abs(2.0 * (w * y - x * z)) > screen * (w * w + x * x + y * y + z * z)
     idx = np.flatnonzero(near)
     if idx.size == 0:
         return False, n_runs

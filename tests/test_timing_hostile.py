@@ -16,6 +16,7 @@ from imuprop.cli import cli
 from imuprop.errors import ConfigError, InputError, TimingError
 from imuprop.model import GyroStream
 from imuprop.options import IMPLAUSIBLE_RATE_RAD_S, TimingPolicy, parse_bias
+from imuprop.propagate import screen_rows
 from imuprop.quality import abs_omega_range, detect, finite_rows, repair
 
 DT_NS = 5_000_000
@@ -99,6 +100,17 @@ def test_rows_whose_sum_overflows_are_finite_and_say_nothing() -> None:
         warnings.simplefilter("error")
         ok = finite_rows(values)
     assert ok.tolist() == [True, False, True]
+
+
+def test_the_gimbal_screen_of_a_diverging_run_says_nothing() -> None:
+    """States of a forward-Euler run left to diverge square to inf: they are not near gimbal lock, silently."""
+    quat = np.array([[1e200, 1e200, 1e200, 1e200], [np.inf, 0.0, np.inf, 0.0], [0.6, 0.0, 0.8, 0.0]])
+    runs = np.zeros((4, 2), dtype=np.int64)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        last, n_runs = screen_rows(quat, 10, 0.9, in_run=False, n_runs=0, runs=runs)
+    assert (last, n_runs) == (True, 1)  # |sin pitch| = 0.96 on the last row only
+    assert runs[0].tolist() == [12, 12]
 
 
 def test_a_bias_beyond_any_gyro_range_is_refused() -> None:
