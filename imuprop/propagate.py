@@ -161,7 +161,7 @@ def _step_block(p: Plan, x: Inputs, k0: int, k1: int, *, buf: FloatArray, work: 
     if p.increments is not None:  # they read the ω kernel's (B, k) rows as one run of numbers
         if p.solver is Solver.RK4:
             p.increments(x.t_ns, buf.reshape(-1), n, k0, x.frame, work)
-        elif p.increments(buf.reshape(-1), n, x.frame, work) and p.solver is Solver.EXP:  # rows past the series
+        elif p.increments(buf.reshape(-1), n, x.frame, work):  # the exponential's rows past its series
             from imuprop.kernels.quat import exp_large
 
             exp_large(buf[:n], x.frame, work)

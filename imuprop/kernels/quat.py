@@ -131,11 +131,15 @@ def exp_large(rotvec: FloatArray, frame: int, work: FloatArray) -> None:
 
 
 @jit
-def increments_forward(rotvec: FloatArray, n: int, frame: int, work: FloatArray) -> None:
-    """Forward Euler's 1 + ½(0, ±θ_j) (q + h·½ q ⊗ (0, ω), θ_j = h·ω_j) into ``work``; as :func:`increments_exp`."""
+def increments_forward(rotvec: FloatArray, n: int, frame: int, work: FloatArray) -> int:
+    """Forward Euler's 1 + ½(0, ±θ_j) (q + h·½ q ⊗ (0, ω), θ_j = h·ω_j) into ``work``; as :func:`increments_exp`.
+
+    Returns 0: no row is left to :func:`exp_large`.
+    """
     sg = 1.0 if frame == BODY else -1.0
     for j in range(n):
         _put(work, j, (1.0, 0.5 * (sg * rotvec[3 * j]), 0.5 * (sg * rotvec[3 * j + 1]), 0.5 * (sg * rotvec[3 * j + 2])))
+    return 0
 
 
 @inline
