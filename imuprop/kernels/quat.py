@@ -119,7 +119,7 @@ def exp_large(rotvec: FloatArray, frame: int, work: FloatArray) -> None:
     the few rows that need it: a loop of its own in the compiled kernel
     would cost a first run as much compiling as the series does. numpy's
     sin and cos are the C library's, as numba's are, except where numpy
-    dispatches to its own vectorised ones (AVX-512), which agree to an ulp.
+    dispatches to its own vectorised ones (AVX-512), within a few ulp of them.
     """
     th = rotvec if frame == BODY else -1.0 * rotvec
     x, y, z = th[:, 0], th[:, 1], th[:, 2]
