@@ -19,6 +19,7 @@ from imuprop.kernels import euler as ke
 from imuprop.kernels import matrix as km
 from imuprop.kernels import omega as ko
 from imuprop.kernels import quat as kq
+from imuprop.kernels.common import BODY
 
 # Around the switch from the polynomial to sin/cos (0.5 rad) and at the extremes.
 ANGLES = [0.0, 1e-12, 1e-6, 1e-3, 0.1, 0.4999999, 0.5, 0.5000001, 1.0, 3.0, 3.14159, 6.0]
@@ -28,7 +29,10 @@ ANGLES = [0.0, 1e-12, 1e-6, 1e-3, 0.1, 0.4999999, 0.5, 0.5000001, 1.0, 3.0, 3.14
 def test_quaternion_exponential(angle: float) -> None:
     axis = np.array([0.48, -0.6, 0.64])
     v = angle * axis
-    got = np.array(kq.qexp(*v))
+    work = np.empty((5, 1))
+    if kq.increments_exp(v, 1, BODY, work):  # past the series: by sin and cos
+        kq.exp_large(v.reshape(1, 3), BODY, work)
+    got = work[:4, 0]
     expected = np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * axis])
     np.testing.assert_allclose(got, expected, rtol=0, atol=3e-16)
 

@@ -76,24 +76,13 @@ def norm2(w: float, x: float, y: float, z: float) -> float:
 
 
 @inline
-def inv_sqrt(n2: float) -> float:
-    """1/√n2; near 1 by one Newton step, 1 − δ/2 with δ = n2 − 1 (error 3δ²/8 < 1e-16 for |δ| < 1e-8).
-
-    The state's norm is on the running product's critical path: a multiply-add
-    is much quicker than a square root and a division there.
-    """
-    d = n2 - 1.0
-    if abs(d) < 1e-8:
-        return 1.0 - 0.5 * d
-    return 1.0 / math.sqrt(n2)
-
-
-@inline
 def unit_scale(half: float) -> float:
-    """:func:`inv_sqrt` of 2·``half``, to the bit, one operation sooner on the running product's critical path.
+    """1/√n2 of n2 = 2·``half``; near 1 by one Newton step, 1.5 − half = 1 − δ/2 with δ = n2 − 1.
 
-    Near 1, 1 − ½(n2 − 1) and 1.5 − half are the one rounding of the same
-    exact number (n2 − 1 and ½·n2 are exact there).
+    The error is 3δ²/8 < 1e-16 for |δ| < 1e-8. The state's norm is on the
+    running product's critical path: a multiply-add is much quicker than a
+    square root and a division there, and taking ½n2 (exact) as the argument
+    saves the subtraction of 1 before it.
     """
     if abs(2.0 * half - 1.0) < 1e-8:
         return 1.5 - half
@@ -171,7 +160,6 @@ __all__ = [
     "WORLD",
     "cache_dir",
     "inline",
-    "inv_sqrt",
     "is_cached",
     "jit",
     "join",

@@ -49,7 +49,7 @@ def rodrigues(x: float, y: float, z: float) -> M9:
     """Exp(S(θ)) = I + A·S(θ) + B·(θθᵀ − ‖θ‖²·I), A = sin t / t, B = (1 − cos t)/t², t = ‖θ‖."""
     t2 = x * x + y * y + z * z
     if t2 < 0.25:
-        # Polynomials in t², truncation error below 1e-20, in Estrin's order (see quat.qexp).
+        # Polynomials in t², truncation error below 1e-20, in Estrin's order (see quat._qexp_series).
         t4 = t2 * t2
         t8 = t4 * t4
         a = ((1.0 - t2 * S3) + t4 * (S5 - t2 * S7)) + t8 * ((S9 - t2 * S11) + t4 * (S13 - t2 * S15))

@@ -62,28 +62,6 @@ def _qexp_series(t2: float) -> tuple[float, float]:
 
 
 @inline
-def _qexp_large(x: float, y: float, z: float, t2: float) -> tuple[float, float, float, float]:
-    """exp(θ) by sin and cos, for t² = ``t2`` ≥ 0.25."""
-    t = math.sqrt(t2)
-    k = math.sin(0.5 * t) / t
-    return math.cos(0.5 * t), k * x, k * y, k * z
-
-
-@inline
-def qexp(x: float, y: float, z: float) -> tuple[float, float, float, float]:
-    """(cos(t/2), sin(t/2)/t · θ), t = ‖θ‖.
-
-    Below t = 0.5 rad (100 rad/s at 200 Hz) both factors are
-    :func:`_qexp_series`: no sqrt, sin or cos in the common case.
-    """
-    t2 = x * x + y * y + z * z
-    if t2 < 0.25:
-        c, k = _qexp_series(t2)
-        return c, k * x, k * y, k * z
-    return _qexp_large(x, y, z, t2)
-
-
-@inline
 def _put(work: FloatArray, j: int, e: tuple[float, float, float, float]) -> None:
     """Column j of the work array ``(5, B)``: E_j and ½‖E_j‖²."""
     ew, ex, ey, ez = e
@@ -113,19 +91,20 @@ def increments_exp(rotvec: FloatArray, n: int, frame: int, work: FloatArray) -> 
 
 
 def exp_large(rotvec: FloatArray, frame: int, work: FloatArray) -> None:
-    """The rows of ``work`` whose rotation vector (``(n, 3)``, rad) is past the series' range, by sin and cos.
+    """The rows of ``work`` whose rotation vector (``(n, 3)``, rad) is past the series' range: exp(±θ) by sin and cos.
 
-    :func:`qexp`'s arithmetic in numpy, row for row the same operations, for
-    the few rows that need it: a loop of its own in the compiled kernel
-    would cost a first run as much compiling as the series does. numpy's
-    sin and cos are the C library's, as numba's are, except where numpy
-    dispatches to its own vectorised ones (AVX-512), within a few ulp of them.
+    In numpy, for the few rows that need it: a loop of its own in the
+    compiled kernel would cost a first run 60 % more compiling than the
+    series does. numpy's sin and cos are the C library's, as numba's are,
+    except where numpy dispatches to its own vectorised ones (AVX-512),
+    within a few ulp of them.
     """
-    th = rotvec if frame == BODY else -1.0 * rotvec
-    x, y, z = th[:, 0], th[:, 1], th[:, 2]
-    rows = np.flatnonzero(x * x + y * y + z * z >= 0.25)
-    x, y, z = x[rows], y[rows], z[rows]
-    t = np.sqrt(x * x + y * y + z * z)
+    x, y, z = rotvec[:, 0], rotvec[:, 1], rotvec[:, 2]
+    t2 = x * x + y * y + z * z  # the same for −θ
+    rows = np.flatnonzero(t2 >= 0.25)
+    sg = 1.0 if frame == BODY else -1.0
+    x, y, z, t2 = sg * x[rows], sg * y[rows], sg * z[rows], t2[rows]
+    t = np.sqrt(t2)
     k = np.sin(0.5 * t) / t
     w, x, y, z = np.cos(0.5 * t), k * x, k * y, k * z
     work[0, rows], work[1, rows], work[2, rows], work[3, rows] = w, x, y, z
@@ -252,4 +231,4 @@ def product(
     return left
 
 
-__all__ = ["exp_large", "increments_exp", "increments_forward", "increments_rk4", "product", "qexp", "rk4_increment"]
+__all__ = ["exp_large", "increments_exp", "increments_forward", "increments_rk4", "product", "rk4_increment"]
