@@ -260,7 +260,9 @@ def report_rows(path: str, report: Mapping[str, Any], wall_s: float) -> list[dic
     return rows
 
 
-def process_log(path: str, options: LogOptions, runs: Sequence[RunSpec], outputs: Sequence[str] = ()) -> LogOutcome:
+def process_log(
+    path: str, options: LogOptions, runs: Sequence[RunSpec], outputs: Sequence[str] = (), *, own_process: bool = False
+) -> LogOutcome:
     """One log's work: the pipeline, its outputs (``.json`` report, ``.rrd``) and its rows; never raises.
 
     Args:
@@ -268,12 +270,18 @@ def process_log(path: str, options: LogOptions, runs: Sequence[RunSpec], outputs
         options: as for :func:`imuprop.logrun.run_log`.
         runs: the runs to integrate.
         outputs: files to write the result to (their suffix picks the writer).
+        own_process: the process runs nothing but imuprop's work (a worker of the embedded
+            cluster): numba may skip its BLAS probe (:data:`imuprop.propagate.SKIP_BLAS_PROBE`).
 
     Returns:
         The rows, or the error (an unexpected one is named with its type).
     """
     from imuprop.writers.report import json_safe
 
+    if own_process:
+        from imuprop import propagate
+
+        propagate.SKIP_BLAS_PROBE = True
     start = time.perf_counter()
     try:
         fmt: str | None = find_reader(Path(path)).format
@@ -552,7 +560,9 @@ def _submit_all(
         Progress(len(todo), "batch", enabled=progress) as bar,
     ):
         futures = {
-            client.submit(process_log, str(log), options, tuple(runs), tuple(outs), pure=False): str(log)
+            client.submit(
+                process_log, str(log), options, tuple(runs), tuple(outs), own_process=scheduler is None, pure=False
+            ): str(log)
             for log, outs in todo
         }
         try:

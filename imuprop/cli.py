@@ -445,8 +445,10 @@ def _log_options(kw: dict[str, Any]) -> Any:
 
 
 def _run_log(log: str, kw: dict[str, Any], runs: list[Any], watch: Stopwatch | None = None) -> Any:
+    from imuprop import propagate
     from imuprop.logrun import run_log
 
+    propagate.SKIP_BLAS_PROBE = True  # this process is the command's own
     return run_log(log, _log_options(kw), runs, progress=_progress(), stopwatch=watch)
 
 

@@ -117,6 +117,63 @@ def test_compare_times_each_run(tmp_path: Path) -> None:
     assert {"integrate quat/exp/cubic", "integrate euler/forward/zoh"} <= set(timings)
 
 
+# Runs the CLI (or, with LIBRARY, the same run through the library) after PRELUDE, then says whether
+# scipy.linalg was imported and what numba's registry learnt of BLAS.
+_BLAS_WRAPPER = """
+import atexit, sys
+{prelude}
+def said():
+    import numba.np.arraymath
+    print("BLAS", "scipy.linalg" in sys.modules, numba.np.arraymath._HAVE_BLAS)
+atexit.register(said)
+if sys.argv[1] == "LIBRARY":
+    import imuprop
+    imuprop.integrate(imuprop.read(sys.argv[2]))
+elif sys.argv[1] == "WORKER":  # as a worker of the embedded cluster runs a log
+    from imuprop.batch import process_log
+    from imuprop.logrun import LogOptions
+    from imuprop.options import parse_runs
+    assert process_log(sys.argv[2], LogOptions(), parse_runs("quat"), own_process=True).error is None
+else:
+    from imuprop.cli import main
+    sys.argv = ["imuprop", *sys.argv[1:]]
+    main()
+"""
+
+
+@pytest.mark.parametrize(
+    ("prelude", "mode", "expected"),
+    [
+        ("", "cli", "BLAS False False"),  # the command line: numba's registry without scipy.linalg
+        ("import scipy.linalg", "cli", "BLAS True True"),  # already imported: the probe costs nothing
+        ("", "WORKER", "BLAS False False"),  # a worker of the embedded cluster: imuprop's own process
+        ("", "LIBRARY", "BLAS True True"),  # the library leaves numba as it is
+    ],
+)
+def test_the_command_line_skips_numbas_blas_probe_and_the_library_does_not(
+    tmp_path: Path, prelude: str, mode: str, expected: str
+) -> None:
+    pytest.importorskip("scipy.linalg")  # without SciPy there is no probe to skip
+    log = "sample_data/coning.csv"
+    args = ["integrate", log, "-q", "-o", str(tmp_path / "t.csv")] if mode == "cli" else [mode, log]
+    code = _BLAS_WRAPPER.format(prelude=prelude)
+    done = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, check=True, cwd=ROOT)
+    assert done.stdout.strip().splitlines()[-1] == expected
+
+
+def test_skipping_the_blas_probe_changes_no_output(tmp_path: Path) -> None:
+    pytest.importorskip("scipy.linalg")
+    written: list[bytes] = []
+    for prelude in ("", "import scipy.linalg"):
+        out = tmp_path / f"t{len(written)}.csv"
+        args = ["integrate", "sample_data/coning.csv", "--method", "matrix", "-q", "-o", str(out)]
+        code = _BLAS_WRAPPER.format(prelude=prelude)
+        subprocess.run([sys.executable, "-c", code, *args], capture_output=True, check=True, cwd=ROOT)
+        written.append(out.read_bytes())
+    assert written[0] == written[1]
+    assert written[0].count(b"\n") > 1000
+
+
 class _Terminal(io.StringIO):
     def isatty(self) -> bool:
         return True

@@ -67,4 +67,29 @@ __all__ = [
     "SCREEN_OFF",
     "WORLD",
     "is_cached",
+    "skip_blas_probe",
 ]
+
+
+def skip_blas_probe() -> None:
+    """Let numba load its registries without importing ``scipy.linalg``, for the rest of this process.
+
+    The first kernel a process compiles or loads from the cache makes numba
+    import its NumPy registries, and one of them imports ``scipy.linalg`` (when
+    SciPy is installed) to learn whether ``np.correlate`` and ``np.convolve``
+    may call BLAS. That import costs as much as loading every kernel of a run
+    (about 0.5 s of a 2-s ``imuprop integrate`` on a small log), and no kernel
+    here calls BLAS. Hiding ``scipy.linalg`` while the registry is imported
+    makes the answer "no BLAS": in this process numba's ``np.correlate`` and
+    ``np.convolve`` then take their own loop. So only a process imuprop owns
+    calls this (the command line, before its first run); the library leaves
+    numba as it is. Nothing happens when the registry or ``scipy.linalg`` is
+    already imported.
+    """
+    if "numba.np.arraymath" in sys.modules or "scipy.linalg" in sys.modules:
+        return
+    sys.modules["scipy.linalg"] = None  # type: ignore[assignment]  # import scipy.linalg now raises ImportError
+    try:
+        import numba.np.arraymath  # noqa: F401
+    finally:
+        del sys.modules["scipy.linalg"]
