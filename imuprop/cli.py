@@ -20,7 +20,6 @@ from typing import Any, TypeVar
 
 import click
 
-from imuprop._version import __version__
 from imuprop.errors import ImuPropError
 from imuprop.options import (
     DEFAULT_GIMBAL_MARGIN_DEG,
@@ -484,11 +483,28 @@ def _run_spec(kw: dict[str, Any]) -> Any:
     return RunSpec.with_defaults(kw.get("method"), kw.get("solver"), kw.get("omega"))
 
 
+def _print_version(ctx: click.Context, _param: click.Parameter, value: bool) -> None:
+    """``--version``, with the package's metadata read only then (it costs a sixth of ``--help``)."""
+    if not value or ctx.resilient_parsing:
+        return
+    from imuprop._version import __version__
+
+    click.echo(f"imuprop, version {__version__}")
+    ctx.exit()
+
+
 @click.group(
     cls=ImuPropGroup,
     context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100, "show_default": True},
 )
-@click.version_option(__version__, prog_name="imuprop")
+@click.option(
+    "--version",
+    is_flag=True,
+    expose_value=False,
+    is_eager=True,
+    callback=_print_version,
+    help="Show the version and exit.",
+)
 @quiet_option
 def cli() -> None:
     """Turn recorded gyroscope streams into orientation, and say how far it drifts."""

@@ -36,6 +36,19 @@ def test_help_and_version_load_no_numerical_library(args: list[str]) -> None:
     assert "Usage" in done.stdout or "version" in done.stdout
 
 
+def test_version_is_the_installed_packages() -> None:
+    from importlib.metadata import version
+
+    import imuprop
+
+    command = [sys.executable, "-m", "imuprop.cli", "--version"]
+    done = subprocess.run(command, capture_output=True, text=True, check=True)
+    assert done.stdout == f"imuprop, version {version('imuprop')}\n"
+    assert imuprop.__version__ == version("imuprop")
+    with pytest.raises(AttributeError, match="no attribute 'versoin'"):
+        _ = imuprop.versoin
+
+
 def _run_on_terminal(args: list[str], env: dict[str, str]) -> tuple[int, str]:
     """Run the CLI with stderr on a pseudo-terminal; returns (exit code, what the terminal showed)."""
     master, slave = pty.openpty()
