@@ -10,8 +10,11 @@ fresh process with an empty numba cache (a temporary ``NUMBA_CACHE_DIR``), for t
 combination, for every other one on its own and for all of them in one process, beside the compile
 time of a trivial 20-line quaternion loop in a fresh process of its own; then the default on a
 stream long enough to run in segments (its join compiled too, and 2.6e5 samples integrated), and
-the default again with the cache filled. Each figure is the least of ``--compile-repeat``
-measurements (3).
+the default again with the cache filled. The default, the split default and the trivial loop are
+measured twice: as the library compiles them, and as the command line does, whose process skips
+numba's BLAS probe (``imuprop.kernels.skip_blas_probe``: 0.3-0.5 s of importing ``scipy.linalg``
+when numba's registries first load, which every figure of the library includes). Each figure is
+the least of ``--compile-repeat`` measurements (3).
 
 Throughput: for every valid combination the compiled loops' rate (``Trajectory.samples_per_s``)
 and the rate of the whole ``integrate()`` call, on the wall clock (what a user waits for: a long
@@ -57,6 +60,10 @@ TARGETS |= {c: 40.0 for c in VALID_COMBINATIONS if c[0] == "matrix"}
 TARGETS |= {c: 25.0 for c in VALID_COMBINATIONS if c[:2] == ("euler", "rk4")}
 COMPILE_DEFAULT_S, COMPILE_ONE_S, COMPILE_ALL_S = 2.0, 3.0, 20.0
 SPLIT_DEFAULT = "quat/exp/cubic, 2.6e5 samples, split"
+_CLI = ", command line (no BLAS probe)"
+DEFAULT_CLI, SPLIT_CLI = "quat/exp/cubic" + _CLI, "split" + _CLI
+TRIVIAL_CLI = "trivial loop" + _CLI
+DEFAULTS = ("quat/exp/cubic", SPLIT_DEFAULT, DEFAULT_CLI, SPLIT_CLI)  # the default path's compile target
 
 
 def varied_stream(n: int, rate_hz: float = 200.0) -> GyroStream:
@@ -154,10 +161,14 @@ def compiled_loop_rate(stream: GyroStream, repeat: int) -> float:
 
 
 _TRIVIAL_LOOP = """
-import time
+import sys, time
 c0 = time.process_time()
 import numba
 import numpy as np
+if sys.argv[1:] == ["cli"]:  # numba's registries without its BLAS probe, as imuprop's command line loads them
+    sys.modules["scipy.linalg"] = None
+    import numba.np.arraymath
+    del sys.modules["scipy.linalg"]
 
 @numba.njit(cache=True)
 def loop(t, w, out):
@@ -190,6 +201,8 @@ from imuprop import integrate
 from imuprop.model import GyroStream
 combos = sys.argv[1:]
 n = 8
+if combos[0] == "cli":  # as the command line runs it (imuprop.kernels.skip_blas_probe)
+    combos, imuprop.propagate.SKIP_BLAS_PROBE = combos[1:], True
 if combos[0] == "split":  # long enough to run in segments: the join is compiled too
     combos, n = combos[1:], 2 * imuprop.propagate.SEGMENT_BLOCKS * imuprop.propagate.BLOCK + 1
 t = np.arange(n, dtype=np.int64) * 5_000_000
@@ -229,9 +242,12 @@ def compile_times(repeat: int) -> dict[str, float]:
                     out[filled] = min(out.get(filled, sec), sec)
 
     least("trivial 20-line quaternion loop", _TRIVIAL_LOOP, [])
+    least(TRIVIAL_CLI, _TRIVIAL_LOOP, ["cli"])
     for combo in ["/".join(c) for c in VALID_COMBINATIONS]:
         least(combo, _COMPILE_PROBE, [combo], "default, cache filled" if combo == "quat/exp/cubic" else None)
+    least(DEFAULT_CLI, _COMPILE_PROBE, ["cli", "quat/exp/cubic"])
     least(SPLIT_DEFAULT, _COMPILE_PROBE, ["split", "quat/exp/cubic"])
+    least(SPLIT_CLI, _COMPILE_PROBE, ["cli", "split", "quat/exp/cubic"])
     least("all 18 in one process", _COMPILE_PROBE, ["/".join(c) for c in VALID_COMBINATIONS])
     return out
 
@@ -242,16 +258,19 @@ def print_compile_times(times: dict[str, float]) -> None:
         "\nnumba compile, CPU s, fresh process, empty cache, least of the repeats "
         "(÷trivial: over the trivial loop's compile)"
     )
+    untargeted = ("all 18 in one process", "default, cache filled", "trivial 20-line quaternion loop", TRIVIAL_CLI)
     for name, sec in times.items():
-        if name in ("all 18 in one process", "default, cache filled") or name == "trivial 20-line quaternion loop":
+        if name in untargeted:
             continue
-        limit = COMPILE_DEFAULT_S if name in ("quat/exp/cubic", SPLIT_DEFAULT) else COMPILE_ONE_S
+        base = times[TRIVIAL_CLI] if name in (DEFAULT_CLI, SPLIT_CLI) else trivial
+        limit = COMPILE_DEFAULT_S if name in DEFAULTS else COMPILE_ONE_S
         verdict = "met" if sec <= limit else "MISSED"
-        print(f"  {name:38s} {sec:6.2f} s  ÷trivial {sec / trivial:5.1f}   target ≤ {limit:.0f} s {verdict}")
-    for name in ("all 18 in one process", "default, cache filled", "trivial 20-line quaternion loop"):
+        print(f"  {name:52s} {sec:6.2f} s  ÷trivial {sec / base:5.1f}   target ≤ {limit:.0f} s {verdict}")
+    for name in untargeted:
         verdict = f"   target ≤ {COMPILE_ALL_S:.0f} s {'met' if times[name] <= COMPILE_ALL_S else 'MISSED'}"
         tail = verdict if name.startswith("all") else ""
-        print(f"  {name:38s} {times[name]:6.2f} s  ÷trivial {times[name] / trivial:5.1f}{tail}")
+        print(f"  {name:52s} {times[name]:6.2f} s  ÷trivial {times[name] / trivial:5.1f}{tail}")
+    print("  (the command line's figures ÷ the trivial loop's without the probe)")
 
 
 def copy_bandwidth(n_bytes_in: int, n_bytes_out: int, repeat: int = 3) -> float:
