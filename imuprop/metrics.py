@@ -78,19 +78,36 @@ def attitude_error(q_est_wxyz: ArrayLike, q_ref_wxyz: ArrayLike) -> AttitudeErro
     Returns:
         The three ``(N,)`` error angles in rad.
     """
-    delta = so3.quat_multiply(q_est_wxyz, so3.quat_conjugate(q_ref_wxyz))
-    total, tilt, heading = np.moveaxis(so3.blockwise(_error_angles, delta), -1, 0).copy()
+    est, ref = np.asarray(q_est_wxyz, dtype=np.float64), np.asarray(q_ref_wxyz, dtype=np.float64)
+    shape = np.broadcast_shapes(est.shape, ref.shape)
+    est, ref = np.broadcast_to(est, shape).reshape(-1, 4), np.broadcast_to(ref, shape).reshape(-1, 4)
+    out = np.empty((3, est.shape[0]))
+    for k in range(0, est.shape[0], so3.BLOCK_ROWS):  # a block at a time: temporaries in cache (so3.blockwise)
+        part = slice(k, k + so3.BLOCK_ROWS)
+        _error_angles(est[part], ref[part], out[:, part])
+    total, tilt, heading = out.reshape(3, *shape[:-1])
     return AttitudeError(total, tilt, heading)
 
 
-def _error_angles(delta: FloatArray) -> FloatArray:
-    """Total, tilt and heading angle ``(..., 3)`` of error quaternions ``(..., 4)`` (:func:`attitude_error`)."""
-    w, x, y, z = delta[..., 0], delta[..., 1], delta[..., 2], delta[..., 3]
-    out = np.empty((*delta.shape[:-1], 3))
-    out[..., 0] = 2.0 * np.arctan2(np.sqrt(x * x + y * y + z * z), np.abs(w))
-    out[..., 1] = 2.0 * np.arctan2(np.hypot(x, y), np.hypot(w, z))
-    out[..., 2] = np.angle(np.exp(2j * np.arctan2(z, w)))
-    return out
+def _error_angles(est: FloatArray, ref: FloatArray, out: FloatArray) -> None:
+    """Total, tilt and heading angle of δ = est ⊗ ref⁻¹ ``(M, 4)`` into ``out`` ``(3, M)`` (:func:`attitude_error`).
+
+    δ is :func:`imuprop.so3.quat_multiply` of ``est`` and ``ref``'s conjugate, to
+    the bit: the same products and sums, the conjugate's signs taken into them.
+    The heading is 2·atan2(z, w) wrapped to (−π, π] as one atan2 of the
+    double angle, atan2(2zw, w² − z²).
+    """
+    pw, px, py, pz = est[..., 0], est[..., 1], est[..., 2], est[..., 3]
+    qw, qx, qy, qz = ref[..., 0], ref[..., 1], ref[..., 2], ref[..., 3]
+    w = pw * qw + px * qx + py * qy + pz * qz
+    x = px * qw - pw * qx - py * qz + pz * qy
+    y = px * qz - pw * qy + py * qw - pz * qx
+    z = py * qx - (pw * qz + px * qy) + pz * qw
+    xy2, z2 = x * x + y * y, z * z
+    np.arctan2(np.sqrt(xy2 + z2), np.abs(w), out=out[0])
+    np.arctan2(np.sqrt(xy2), np.sqrt(w * w + z2), out=out[1])
+    out[:2] *= 2.0
+    np.arctan2(2.0 * z * w, (w - z) * (w + z), out=out[2])
 
 
 def _summary(error_deg: FloatArray, signed_final: bool = False) -> dict[str, float]:

@@ -37,6 +37,27 @@ def test_pure_heading_error_has_no_tilt(n: int) -> None:
     np.testing.assert_allclose(err.total_rad, np.abs(psi), atol=1e-12)
 
 
+def test_heading_is_wrapped_to_a_half_turn_either_way() -> None:
+    ref = Rotation.random(6, random_state=4)
+    psi = np.array([np.pi - 1e-9, -(np.pi - 1e-9), 3.5, -3.5, 6.0, -6.0])
+    est = Rotation.from_rotvec(psi[:, None] * Z) * ref
+    err = attitude_error(_wxyz(est), _wxyz(ref))
+    wrapped = (psi + np.pi) % (2 * np.pi) - np.pi
+    np.testing.assert_allclose(err.heading_rad, wrapped, atol=1e-9)
+    np.testing.assert_allclose(err.total_rad, np.abs(wrapped), atol=1e-9)
+    assert np.all(np.abs(err.heading_rad) <= np.pi)
+
+
+def test_one_orientation_against_many_broadcasts() -> None:
+    ref = Rotation.random(30, random_state=5)
+    est = Rotation.from_rotvec([0.2, -0.1, 0.4])
+    many = attitude_error(_wxyz(est), _wxyz(ref))
+    one_by_one = [attitude_error(_wxyz(est), _wxyz(r)) for r in ref]
+    assert many.total_rad.shape == (30,)
+    np.testing.assert_array_equal(many.heading_rad, [e.heading_rad for e in one_by_one])
+    np.testing.assert_array_equal(many.tilt_rad, [e.tilt_rad for e in one_by_one])
+
+
 def test_body_roll_of_a_level_orientation_is_pure_tilt() -> None:
     yaw = np.linspace(-3.0, 3.0, 40)
     ref = Rotation.from_euler("z", yaw[:, None])
