@@ -123,8 +123,10 @@ def departure_after_events(euler_traj: Trajectory, quat_traj: Trajectory) -> lis
     """
     if euler_traj.t_ns.shape != quat_traj.t_ns.shape or not np.array_equal(euler_traj.t_ns, quat_traj.t_ns):
         raise ConfigError("departure_after_events: expected two runs over the same samples")
-    angle = np.degrees(so3.geodesic_angle(euler_traj.quat_wxyz, quat_traj.quat_wxyz))
     events = [e for e in euler_traj.events if e.kind == "gimbal_lock"]
+    if not events:  # nothing to measure: the angle over a long run is the costly part
+        return []
+    angle = np.degrees(so3.geodesic_angle(euler_traj.quat_wxyz, quat_traj.quat_wxyz))
     n = angle.size
     out = []
     for idx, e in enumerate(events):

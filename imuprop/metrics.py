@@ -137,9 +137,10 @@ def drift(error: AttitudeError, t_ns: IntArray, against: str) -> Drift:
     Raises:
         ReferenceDataError: no sample has a finite error.
     """
-    ok = np.isfinite(error.total_rad)
-    if not np.any(ok):
+    finite = np.isfinite(error.total_rad)
+    if not np.any(finite):
         raise ReferenceDataError(f"drift against {against}: expected overlapping samples, found none")
+    ok = slice(None) if finite.all() else finite  # every sample, as a view rather than copies
     t = t_ns[ok]
     total = _summary(np.degrees(error.total_rad[ok]))
     minutes = float(t[-1] - t[0]) / 60e9
@@ -151,7 +152,7 @@ def drift(error: AttitudeError, t_ns: IntArray, against: str) -> Drift:
         rate_deg_per_min=total["final_deg"] / minutes if minutes > 0 else float("nan"),
         tilt=_summary(np.degrees(error.tilt_rad[ok])),
         heading=_summary(np.degrees(error.heading_rad[ok]), signed_final=True),
-        samples=int(np.count_nonzero(ok)),
+        samples=int(np.count_nonzero(finite)),
         duration_s=float(t[-1] - t[0]) * 1e-9,
     )
 
