@@ -3,7 +3,8 @@
 
 Then the whole-process CPU of ``imuprop integrate`` on a bundled log (cached kernels) against the
 same command with ``scipy.linalg`` imported first, as numba's BLAS probe would import it without
-``imuprop.kernels.skip_blas_probe``; and ``python -c "import numba"`` for scale.
+``imuprop.kernels.skip_blas_probe``, and against it ending with the interpreter's teardown, which
+``imuprop.cli`` skips once the command is done; and ``python -c "import numba"`` for scale.
 
 Run from the repository root:
 
@@ -17,6 +18,7 @@ import resource
 import subprocess
 import sys
 import tempfile
+import time
 
 TARGET = 2.0
 COMMANDS = [["--help"], ["integrate", "--help"], ["compare", "--help"], ["view", "--help"], ["--version"]]
@@ -26,13 +28,19 @@ _CLI = "import sys{prelude}; from imuprop.cli import main; sys.argv = ['imuprop'
 
 def child_cpu_s(args: list[str], repeat: int) -> float:
     """The least whole-process CPU seconds (user + system) of ``python ARGS`` over ``repeat`` runs."""
-    best = float("inf")
+    return child_times(args, repeat)[0]
+
+
+def child_times(args: list[str], repeat: int) -> tuple[float, float]:
+    """The least whole-process CPU seconds and the least wall seconds of ``python ARGS`` over ``repeat`` runs."""
+    cpu, wall = float("inf"), float("inf")
     for _ in range(repeat):
-        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        before, t0 = resource.getrusage(resource.RUSAGE_CHILDREN), time.perf_counter()
         subprocess.run([sys.executable, *args], check=True, capture_output=True)
-        after = resource.getrusage(resource.RUSAGE_CHILDREN)
-        best = min(best, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime))
-    return best
+        after, t1 = resource.getrusage(resource.RUSAGE_CHILDREN), time.perf_counter()
+        cpu = min(cpu, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime))
+        wall = min(wall, t1 - t0)
+    return cpu, wall
 
 
 def main() -> None:
@@ -51,18 +59,24 @@ def main() -> None:
 
 
 def bench_integrate(repeat: int) -> None:
-    """``imuprop integrate`` on a bundled log with numba's BLAS probe skipped and with it made, in turn."""
+    """``imuprop integrate`` on a bundled log as shipped, with numba's BLAS probe, and with the usual exit, in turn."""
     with tempfile.TemporaryDirectory() as tmp:
         args = ["integrate", "sample_data/coning.csv", "-q", "-o", os.path.join(tmp, "t.csv")]
         child_cpu_s(["-c", _CLI.format(prelude=""), *args], 1)  # fills numba's cache if it is empty
-        skip, probe = float("inf"), float("inf")
-        for _ in range(repeat):
-            skip = min(skip, child_cpu_s(["-c", _CLI.format(prelude=""), *args], 1))
-            probe = min(probe, child_cpu_s(["-c", _CLI.format(prelude=", scipy.linalg"), *args], 1))
+        teardown = ", imuprop.cli; imuprop.cli._leave = lambda exc: sys.exit(exc.code)"
+        variants = {"as shipped": "", "with numba's BLAS probe (scipy.linalg imported first)": ", scipy.linalg",
+                    "ending with the interpreter's teardown": teardown}  # fmt: skip
+        best = dict.fromkeys(variants, (float("inf"), float("inf")))
+        for _ in range(repeat):  # in turn, so that a neighbour's load falls on all of them
+            for name, prelude in variants.items():
+                cpu, wall = child_times(["-c", _CLI.format(prelude=prelude), *args], 1)
+                best[name] = (min(best[name][0], cpu), min(best[name][1], wall))
         numba_s = child_cpu_s(["-c", "import numba"], repeat)
-    print(f"\nimuprop integrate sample_data/coning.csv: {skip:.3f} s CPU; with scipy.linalg imported as numba's"
-          f" BLAS probe does: {probe:.3f} s → {probe / skip:.2f}× ({probe - skip:.3f} s saved);"
-          f" python -c 'import numba': {numba_s:.3f} s")  # fmt: skip
+    cpu0, wall0 = best["as shipped"]
+    print(f"\nimuprop integrate sample_data/coning.csv, best of {repeat}:")
+    for name, (cpu, wall) in best.items():
+        print(f"  {name:55s} {cpu:6.3f} s CPU ({cpu / cpu0:4.2f}×)  {wall:6.3f} s wall ({wall / wall0:4.2f}×)")
+    print(f"  python -c 'import numba': {numba_s:.3f} s CPU")
 
 
 if __name__ == "__main__":

@@ -12,11 +12,11 @@ import os
 import re
 import sys
 from collections.abc import Callable, Iterator, Mapping
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from dataclasses import fields
 from enum import StrEnum
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, NoReturn, TypeVar
 
 import click
 
@@ -975,20 +975,48 @@ def _terminate(signum: int, _frame: Any) -> None:
     raise SystemExit(128 + signum)
 
 
+def _leave(exc: SystemExit) -> NoReturn:
+    """Exit with ``exc``'s status, without the interpreter's teardown when nothing is left to finish.
+
+    Once numba has loaded kernels, freeing every object at exit takes about
+    0.5 s, a quarter of ``imuprop integrate`` on a small log. Every output is
+    written and closed before a command returns, so once the exit handlers
+    have run (Rerun's, Dask's, the logging module's) and the streams are
+    flushed, the process ends there. With a thread other than a daemon still
+    running, or a status that is not a number, the interpreter's own exit
+    does the rest.
+    """
+    import atexit
+    import threading
+
+    status = exc.code
+    running = [t for t in threading.enumerate() if t is not threading.current_thread() and not t.daemon]
+    if running or not (status is None or isinstance(status, int)):
+        raise exc
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        with suppress(OSError, ValueError):  # a closed pipe: what it could take was said before
+            stream.flush()
+    os._exit(status or 0)
+
+
 def main() -> None:
     """Console-script entry point."""
     import signal
 
     signal.signal(signal.SIGTERM, _terminate)
     try:
-        cli(prog_name="imuprop")
-    finally:
         try:
-            sys.stdout.flush()
-        except OSError as exc:  # what was still buffered when the command ended
-            sys.stdout = open(os.devnull, "w", encoding="utf-8")  # noqa: SIM115
-            click.echo(f"Error: {_stream_failure(exc, err=False).message}", err=True)
-            raise SystemExit(1) from None
+            cli(prog_name="imuprop")
+        finally:
+            try:
+                sys.stdout.flush()
+            except OSError as exc:  # what was still buffered when the command ended
+                sys.stdout = open(os.devnull, "w", encoding="utf-8")  # noqa: SIM115
+                click.echo(f"Error: {_stream_failure(exc, err=False).message}", err=True)
+                raise SystemExit(1) from None
+    except SystemExit as exc:  # click's standalone mode always ends in one
+        _leave(exc)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -187,6 +187,54 @@ def test_skipping_the_blas_probe_changes_no_output(tmp_path: Path) -> None:
     assert written[0].count(b"\n") > 1000
 
 
+# Runs the CLI with an exit handler and an object whose finaliser speaks, and (THREAD FILE) a
+# thread still running when the command returns: it ends 0.5 s after FILE appears.
+_EXIT_WRAPPER = """
+import atexit, os, sys, threading, time
+class Tell:
+    def __del__(self):
+        sys.stderr.write("FINALIZED\\n")
+keep = Tell()
+atexit.register(lambda: sys.stderr.write("ATEXIT\\n"))
+def outlast(path):
+    deadline = time.monotonic() + 60
+    while not os.path.exists(path) and time.monotonic() < deadline:
+        time.sleep(0.01)
+    time.sleep(0.5)
+    sys.stderr.write("JOINED\\n")
+if sys.argv[1] == "THREAD":
+    threading.Thread(target=outlast, args=(sys.argv[2],)).start()
+    del sys.argv[1:3]
+from imuprop.cli import main
+sys.argv = ["imuprop", *sys.argv[1:]]
+main()
+"""
+
+
+@pytest.mark.parametrize("thread", [False, True], ids=["alone", "with-a-thread"])
+def test_the_command_line_exits_after_its_handlers_without_the_teardown(tmp_path: Path, thread: bool) -> None:
+    def run(*args: str) -> subprocess.CompletedProcess[str]:
+        command = [sys.executable, "-c", _EXIT_WRAPPER, *args]
+        return subprocess.run(command, capture_output=True, text=True, check=False, cwd=ROOT)
+
+    out = tmp_path / "t.csv"
+    outlast = ["THREAD", str(out)] if thread else []
+    done = run(*outlast, "integrate", "sample_data/coning.csv", "-q", "-o", str(out))
+    assert done.returncode == 0, done.stderr
+    assert len(out.read_text().splitlines()) == 1002  # the header and every sample
+    assert "ATEXIT" in done.stderr
+    # A thread still running is waited for, and the interpreter then exits as usual.
+    assert ("FINALIZED" in done.stderr) is thread
+    assert ("JOINED" in done.stderr) is thread
+    bad = run("integrate", str(tmp_path / "missing.csv"), "-o", str(out))
+    assert bad.returncode == 1
+    assert f"Error: {tmp_path / 'missing.csv'}: no such file or directory" in bad.stderr
+    assert "ATEXIT" in bad.stderr
+    usage = run("integrate", "--bogus")
+    assert usage.returncode == 2
+    assert "No such option '--bogus'" in usage.stderr
+
+
 class _Terminal(io.StringIO):
     def isatty(self) -> bool:
         return True
