@@ -68,20 +68,28 @@ class StillConfig:
     min_duration_s: float = 0.5
 
 
-def _window_mean(t_ns: IntArray, x: FloatArray, half_ns: int) -> FloatArray:
-    """Mean of ``x`` ``(N, k)`` over the samples within ±``half_ns`` of each sample."""
+def _window_bounds(t_ns: IntArray, half_ns: int) -> tuple[IntArray, IntArray]:
+    """For each sample, the first and one past the last sample within ±``half_ns`` of it."""
     lo = np.searchsorted(t_ns, t_ns - half_ns, side="left")
     hi = np.searchsorted(t_ns, t_ns + half_ns, side="right")
+    return lo, hi
+
+
+def _window_mean(bounds: tuple[IntArray, IntArray], x: FloatArray) -> FloatArray:
+    """Mean of ``x`` ``(N, k)`` over each sample's window (:func:`_window_bounds`), column by column."""
+    lo, hi = bounds
     csum = np.concatenate([np.zeros((1, x.shape[1])), np.cumsum(x, axis=0)])
-    out: FloatArray = (csum[hi] - csum[lo]) / (hi - lo)[:, None]
+    out: FloatArray = (np.take(csum, hi, axis=0) - np.take(csum, lo, axis=0)) / (hi - lo)[:, None]  # take: 2x [idx]
     return out
 
 
-def _window_std(t_ns: IntArray, x: FloatArray, half_ns: int) -> FloatArray:
+def _window_std(bounds: tuple[IntArray, IntArray], x: FloatArray) -> FloatArray:
     # Centre first: the running sums of squares would otherwise cancel badly.
     xc = x - x.mean(axis=0)
-    mean = _window_mean(t_ns, xc, half_ns)
-    var = _window_mean(t_ns, xc * xc, half_ns) - mean * mean
+    k = x.shape[1]
+    both = _window_mean(bounds, np.concatenate([xc, xc * xc], axis=1))  # one pass for the two sums
+    mean = both[:, :k]
+    var = both[:, k:] - mean * mean
     return np.sqrt(np.maximum(var, 0.0))
 
 
@@ -109,14 +117,15 @@ def still_mask(
     if accel is not None:
         finite &= np.all(np.isfinite(accel), axis=1)
     omega = np.where(finite[:, None], omega_b, 0.0)
-    smooth = _window_mean(t_ns, omega, half_s)
-    still = np.all(_window_std(t_ns, smooth, half_w) <= cfg.gyro_std_max, axis=1)
-    still &= np.linalg.norm(_window_mean(t_ns, smooth, half_w), axis=1) <= cfg.gyro_mean_max
+    smoothing, window = _window_bounds(t_ns, half_s), _window_bounds(t_ns, half_w)
+    smooth = _window_mean(smoothing, omega)
+    still = np.all(_window_std(window, smooth) <= cfg.gyro_std_max, axis=1)
+    still &= np.linalg.norm(_window_mean(window, smooth), axis=1) <= cfg.gyro_mean_max
     if accel is not None:
-        a = _window_mean(t_ns, np.where(finite[:, None], accel, 0.0), half_s)
-        still &= np.all(_window_std(t_ns, a, half_w) <= cfg.accel_std_max, axis=1)
+        a = _window_mean(smoothing, np.where(finite[:, None], accel, 0.0))
+        still &= np.all(_window_std(window, a) <= cfg.accel_std_max, axis=1)
     # A window holding a non-finite sample or an incomplete window judges nothing.
-    bad = _window_mean(t_ns, (~finite).astype(np.float64)[:, None], half_w + half_s)[:, 0] > 0
+    bad = _window_mean(_window_bounds(t_ns, half_w + half_s), (~finite).astype(np.float64)[:, None])[:, 0] > 0
     margin = half_w + half_s
     inside = (t_ns - t_ns[0] >= margin) & (t_ns[-1] - t_ns >= margin)
     mask: NDArray[np.bool_] = still & ~bad & inside
