@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -191,7 +192,7 @@ def _rate_initial_guess(
         return np.zeros(3)
     q0, q1 = reference_wxyz[:-1][pair], reference_wxyz[1:][pair]
     dt = np.diff(t_ns)[pair].astype(np.float64) * 1e-9
-    rot_b = so3.quat_log(so3.quat_multiply(so3.quat_conjugate(q0), q1))  # body-frame rotation vector
+    rot_b = so3.rotvec_between(q0, q1)  # body-frame rotation vector
     rot = so3.rotate(q0, rot_b) if omega_frame == "world" else rot_b
     # Midpoint-rate measurement over each interval, weighted by its length.
     meas = 0.5 * (omega_b[:-1][pair] + omega_b[1:][pair]) * dt[:, None]
@@ -255,12 +256,21 @@ class _FitResidual:
     omega_frame: str
     bar: Progress
 
+    @cached_property
+    def _rows(self) -> slice | NDArray[np.bool_]:
+        """The samples compared: every one as a slice (views, not copies) when the reference has them all."""
+        return slice(None) if self.ok.all() else self.ok
+
+    @cached_property
+    def _reference(self) -> FloatArray:
+        """q_ref at those samples: the same at every evaluation."""
+        return self.reference_wxyz[self._rows]
+
     def __call__(self, b: FloatArray) -> FloatArray:
         traj = integrate_segments(
             self.stream, self.pieces, self.q0, self.reference_wxyz, spec=self.spec, omega_frame=self.omega_frame, bias=b
         )
-        ref_inv = so3.quat_conjugate(self.reference_wxyz[self.ok])
-        r = so3.quat_log(so3.quat_multiply(ref_inv, traj.quat_wxyz[self.ok]))
+        r = so3.rotvec_between(self._reference, traj.quat_wxyz[self._rows])
         self.bar.advance()
         return np.asarray(r.reshape(-1), dtype=np.float64)
 

@@ -69,7 +69,7 @@ def reference_rates(ref: OrientationSeries, offset_ns: int = 0) -> tuple[IntArra
     keep = steps <= REFERENCE_GAP_FACTOR * float(np.median(steps))
     q0, q1 = ref.quat_wxyz[:-1][keep], ref.quat_wxyz[1:][keep]
     dt = steps[keep].astype(np.float64) * 1e-9
-    rot = so3.quat_log(so3.quat_multiply(so3.quat_conjugate(q0), q1))
+    rot = so3.rotvec_between(q0, q1)
     t_mid = ref.t_ns[:-1][keep] + steps[keep] // 2 + np.int64(offset_ns)
     return t_mid, rot / dt[:, None], dt
 
@@ -413,7 +413,7 @@ def _evaluate(theta: FloatArray, layout: _Layout, problem: FitProblem) -> _Eval:
     omega = (stream.omega_b - bias) @ np.linalg.inv(matrix).T
     traj = integrate_segments(stream.replace(omega_b=omega), problem.parts, q0, ref, spec=problem.spec)
     rows = problem.rows
-    r = so3.quat_log(so3.quat_multiply(so3.quat_conjugate(ref[rows]), traj.quat_wxyz[rows]))
+    r = so3.rotvec_between(ref[rows], traj.quat_wxyz[rows])
     return _Eval(np.nan_to_num(r, nan=math.pi), traj.quat_wxyz, omega, matrix)
 
 

@@ -125,14 +125,28 @@ def quat_log(q: ArrayLike) -> FloatArray:
     Returns:
         ``(..., 3)`` axis × angle in rad.
     """
-    q = quat_canonical(q)
-    w, v = q[..., 0], q[..., 1:]
-    s = np.linalg.norm(v, axis=-1)
+    return blockwise(_quat_log, _f64(q))
+
+
+def _quat_log(q: FloatArray) -> FloatArray:
+    """:func:`quat_log` of a block; the canonical row's sign (w ≥ 0) is taken into the factor k.
+
+    k·(−v) and (−k)·v are the same number, and ‖v‖ is summed in the order
+    ``np.linalg.norm`` sums a row, column by column: the same bits as
+    negating the rows first, without their copy.
+    """
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    negative = w < 0.0
+    w = np.where(negative, -w, w)
+    s = np.sqrt(x * x + y * y + z * z)
     angle = 2.0 * np.arctan2(s, w)
     small = s < 1e-12
     # angle/s → 2/w near zero, where atan2(s, w) ≈ s/w.
     k = np.where(small, 2.0 / np.where(w == 0, 1.0, w), angle / np.where(small, 1.0, s))
-    return k[..., None] * v
+    k = np.where(negative, -k, k)
+    out = np.empty((*q.shape[:-1], 3))
+    out[..., 0], out[..., 1], out[..., 2] = k * x, k * y, k * z
+    return out
 
 
 def quat_to_matrix(q: ArrayLike) -> FloatArray:
@@ -285,6 +299,26 @@ def rotate(q: ArrayLike, v: ArrayLike) -> FloatArray:
     return v + w * t + np.cross(u, t)
 
 
+def rotvec_between(q_a: ArrayLike, q_b: ArrayLike) -> FloatArray:
+    """The rotation vector from q_a to q_b in q_a's own frame, log(q_a⁻¹ ⊗ q_b), in rad (broadcasting).
+
+    Args:
+        q_a: ``(..., 4)`` wxyz unit quaternions.
+        q_b: ``(..., 4)`` wxyz unit quaternions.
+
+    Returns:
+        ``(..., 3)``: the same bits as ``quat_log(quat_multiply(quat_conjugate(q_a), q_b))``,
+        a block at a time (:func:`blockwise`), without the whole product in memory.
+    """
+    q_a, q_b = _f64(q_a), _f64(q_b)
+    shape = np.broadcast_shapes(q_a.shape, q_b.shape)
+    return blockwise(_rotvec_between, np.broadcast_to(q_a, shape), np.broadcast_to(q_b, shape))
+
+
+def _rotvec_between(q_a: FloatArray, q_b: FloatArray) -> FloatArray:
+    return _quat_log(_quat_multiply(quat_conjugate(q_a), q_b))
+
+
 def quat_slerp(q0: ArrayLike, q1: ArrayLike, u: ArrayLike) -> FloatArray:
     """Spherical linear interpolation from q0 (u = 0) to q1 (u = 1) along the short arc.
 
@@ -301,7 +335,7 @@ def quat_slerp(q0: ArrayLike, q1: ArrayLike, u: ArrayLike) -> FloatArray:
 def _slerp(q0: FloatArray, q1: FloatArray, u: FloatArray) -> FloatArray:
     dot = np.sum(q0 * q1, axis=-1, keepdims=True)
     q1 = np.where(dot < 0.0, -q1, q1)
-    delta = quat_log(quat_multiply(quat_conjugate(q0), q1))
+    delta = rotvec_between(q0, q1)
     return quat_normalize(quat_multiply(q0, quat_exp(u[..., None] * delta)))
 
 

@@ -182,6 +182,21 @@ def test_a_long_slerp_block_by_block_matches_scipy(monkeypatch: pytest.MonkeyPat
     np.testing.assert_array_equal(so3.quat_multiply(q0, q1), blocks[1])
 
 
+def test_rotvec_between_is_scipys_relative_rotation_in_blocks_or_not(monkeypatch: pytest.MonkeyPatch) -> None:
+    n = 2 * so3.BLOCK_ROWS + 5
+    q_a, q_b = random_quats(n, 13), random_quats(n, 14)
+    q_a[::3] *= -1.0  # the other sign of the same rotations
+    got = so3.rotvec_between(q_a, q_b)
+    expected = (scipy_rot(q_a).inv() * scipy_rot(q_b)).as_rotvec()
+    inside = np.linalg.norm(expected, axis=1) < np.pi - 1e-6  # at π both ±axis are the rotation
+    np.testing.assert_allclose(got[inside], expected[inside], atol=1e-12)
+    # The same bits as the log of the whole product, and one q_a against many as it repeated.
+    np.testing.assert_array_equal(got, so3.quat_log(so3.quat_multiply(so3.quat_conjugate(q_a), q_b)))
+    np.testing.assert_array_equal(so3.rotvec_between(q_a[2], q_b), so3.rotvec_between(np.tile(q_a[2], (n, 1)), q_b))
+    monkeypatch.setattr(so3, "BLOCK_ROWS", n)
+    np.testing.assert_array_equal(so3.rotvec_between(q_a, q_b), got)
+
+
 def test_skew_is_cross_product() -> None:
     v, p = np.random.default_rng(6).normal(size=(2, 50, 3))
     np.testing.assert_allclose(np.einsum("nij,nj->ni", so3.skew(v), p), np.cross(v, p), atol=1e-15)
