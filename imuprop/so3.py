@@ -135,7 +135,11 @@ def _quat_log(q: FloatArray) -> FloatArray:
     ``np.linalg.norm`` sums a row, column by column: the same bits as
     negating the rows first, without their copy.
     """
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    return _log_of(q[..., 0], q[..., 1], q[..., 2], q[..., 3])
+
+
+def _log_of(w: FloatArray, x: FloatArray, y: FloatArray, z: FloatArray) -> FloatArray:
+    """:func:`_quat_log` of the quaternions whose components are w, x, y, z."""
     negative = w < 0.0
     w = np.where(negative, -w, w)
     s = np.sqrt(x * x + y * y + z * z)
@@ -144,7 +148,7 @@ def _quat_log(q: FloatArray) -> FloatArray:
     # angle/s → 2/w near zero, where atan2(s, w) ≈ s/w.
     k = np.where(small, 2.0 / np.where(w == 0, 1.0, w), angle / np.where(small, 1.0, s))
     k = np.where(negative, -k, k)
-    out = np.empty((*q.shape[:-1], 3))
+    out = np.empty((*w.shape, 3))
     out[..., 0], out[..., 1], out[..., 2] = k * x, k * y, k * z
     return out
 
@@ -316,7 +320,15 @@ def rotvec_between(q_a: ArrayLike, q_b: ArrayLike) -> FloatArray:
 
 
 def _rotvec_between(q_a: FloatArray, q_b: FloatArray) -> FloatArray:
-    return _quat_log(_quat_multiply(quat_conjugate(q_a), q_b))
+    # _quat_multiply(quat_conjugate(q_a), q_b) with the conjugate's signs taken into its sums:
+    # x + (−y) is x − y and x − (−y) is x + y, so these are its bits.
+    aw, ax, ay, az = q_a[..., 0], q_a[..., 1], q_a[..., 2], q_a[..., 3]
+    bw, bx, by, bz = q_b[..., 0], q_b[..., 1], q_b[..., 2], q_b[..., 3]
+    w = aw * bw + ax * bx + ay * by + az * bz
+    x = aw * bx - ax * bw - ay * bz + az * by
+    y = aw * by + ax * bz - ay * bw - az * bx
+    z = aw * bz - ax * by + ay * bx - az * bw
+    return _log_of(w, x, y, z)
 
 
 def quat_slerp(q0: ArrayLike, q1: ArrayLike, u: ArrayLike) -> FloatArray:
