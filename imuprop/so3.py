@@ -61,9 +61,14 @@ def blockwise(fn: Callable[..., FloatArray], *arrays: FloatArray) -> FloatArray:
 
 def quat_multiply(p: ArrayLike, q: ArrayLike) -> FloatArray:
     """Hamilton product p ⊗ q of ``(..., 4)`` wxyz quaternions (broadcasting)."""
-    p, q = _f64(p), _f64(q)
-    shape = np.broadcast_shapes(p.shape, q.shape)
-    return blockwise(_quat_multiply, np.broadcast_to(p, shape), np.broadcast_to(q, shape))
+    return _blockwise_pair(_quat_multiply, p, q)
+
+
+def _blockwise_pair(fn: Callable[[FloatArray, FloatArray], FloatArray], a: ArrayLike, b: ArrayLike) -> FloatArray:
+    """``fn`` of two ``(..., 4)`` arrays broadcast to one shape, :func:`blockwise`."""
+    a, b = _f64(a), _f64(b)
+    shape = np.broadcast_shapes(a.shape, b.shape)
+    return blockwise(fn, np.broadcast_to(a, shape), np.broadcast_to(b, shape))
 
 
 def _quat_multiply(p: FloatArray, q: FloatArray) -> FloatArray:
@@ -314,9 +319,7 @@ def rotvec_between(q_a: ArrayLike, q_b: ArrayLike) -> FloatArray:
         ``(..., 3)``: the same bits as ``quat_log(quat_multiply(quat_conjugate(q_a), q_b))``,
         a block at a time (:func:`blockwise`), without the whole product in memory.
     """
-    q_a, q_b = _f64(q_a), _f64(q_b)
-    shape = np.broadcast_shapes(q_a.shape, q_b.shape)
-    return blockwise(_rotvec_between, np.broadcast_to(q_a, shape), np.broadcast_to(q_b, shape))
+    return _blockwise_pair(_rotvec_between, q_a, q_b)
 
 
 def _rotvec_between(q_a: FloatArray, q_b: FloatArray) -> FloatArray:
