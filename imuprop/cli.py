@@ -978,8 +978,9 @@ def _terminate(signum: int, _frame: Any) -> None:
 def _leave(exc: SystemExit) -> NoReturn:
     """Exit with ``exc``'s status, without the interpreter's teardown when nothing is left to finish.
 
-    Once numba has loaded kernels, freeing every object at exit takes about
-    0.5 s, a quarter of ``imuprop integrate`` on a small log. Every output is
+    Once numba and Arrow are loaded, the interpreter's teardown (freeing every
+    object, joining native thread pools) takes 0.3–0.45 s of wall time, a
+    quarter of ``imuprop integrate`` on a small log. Every output is
     written and closed before a command returns, so once the exit handlers
     have run (Rerun's, Dask's, the logging module's) and the streams are
     flushed, the process ends there. With a thread other than a daemon still

@@ -77,10 +77,10 @@ def skip_blas_probe() -> None:
     The first kernel a process compiles or loads from the cache makes numba
     import its NumPy registries, and one of them imports ``scipy.linalg`` (when
     SciPy is installed) to learn whether ``np.correlate`` and ``np.convolve``
-    may call BLAS. That import costs as much as loading every kernel of a run
-    (about 0.5 s of a 2-s ``imuprop integrate`` on a small log), and no kernel
-    here calls BLAS. Hiding ``scipy.linalg`` while the registry is imported
-    makes the answer "no BLAS": in this process numba's ``np.correlate`` and
+    may call BLAS. That import costs about 0.4 s of CPU, a fifth of
+    ``imuprop integrate`` on a small log, and no kernel here calls BLAS.
+    Hiding ``scipy.linalg`` while the registry is imported makes the answer
+    "no BLAS": in this process numba's ``np.correlate`` and
     ``np.convolve`` then take their own loop. So only a process imuprop owns
     calls this (the command line, before its first run); the library leaves
     numba as it is. Nothing happens when the registry or ``scipy.linalg`` is
