@@ -448,7 +448,7 @@ def _run_log(log: str, kw: dict[str, Any], runs: list[Any], watch: Stopwatch | N
     from imuprop.logrun import run_log
 
     propagate.SKIP_BLAS_PROBE = True  # this process is the command's own
-    return run_log(log, _log_options(kw), runs, progress=_progress(), stopwatch=watch)
+    return run_log(log, _log_options(kw), runs, progress=_progress(), stopwatch=watch, compile_ahead=True)
 
 
 def _plan(

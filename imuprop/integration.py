@@ -15,6 +15,10 @@ importing :mod:`imuprop` stays fast.
 
 from __future__ import annotations
 
+import subprocess
+import sys
+from collections.abc import Sequence
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -221,4 +225,89 @@ def integrate(
     )
 
 
-__all__ = ["check_stream", "integrate"]
+#: The step of the synthetic streams :func:`compile_runs` integrates (200 Hz).
+_COMPILE_STEP_NS = 5_000_000
+# The second process is imuprop's own: numba's BLAS probe is skipped there too.
+_COMPILE_CHILD = (
+    "import sys; from imuprop import propagate; propagate.SKIP_BLAS_PROBE = True; "
+    "from imuprop.integration import compile_runs; compile_runs(sys.argv[1:])"
+)
+
+
+#: Kernels a second process's start costs about as much as compiling (python, numba and its registries).
+_SECOND_PROCESS_KERNELS = 1
+
+
+def compile_shares(labels: Sequence[str], n_intervals: int, renormalize: str | int) -> tuple[list[str], list[str]]:
+    """The runs of ``labels`` (``method/solver/omega``) that need compiling, in two shares: (here, elsewhere).
+
+    Runs that share a kernel to compile stay in one share, so no kernel is
+    compiled twice; the groups go to the lighter share in turn, counting the
+    kernels each compiles, with the second share's start counted as
+    :data:`_SECOND_PROCESS_KERNELS`. Both shares are empty when nothing needs
+    compiling; the second is empty when the runs cannot be split. A run of
+    ``n_intervals`` long enough to be split needs its join, and comes back as
+    ``method/solver/omega/split``.
+    """
+    from imuprop.kernels import is_cached
+
+    every = parse_renormalize(renormalize)
+    groups: list[tuple[list[str], set[int]]] = []  # runs, and the ids of the kernels they compile
+    for label in dict.fromkeys(labels):
+        m, s, o = label.split("/")
+        p = propagate.plan(Method(m), Solver(s), OmegaModel(o))
+        used = p.used(n_intervals, every)
+        todo = {id(k) for k in used if not is_cached(k)}
+        if not todo:
+            continue
+        run = [label + ("/split" if p.join in used else "")]
+        for shared in [g for g in groups if g[1] & todo]:  # merge every group it shares a kernel with
+            groups.remove(shared)
+            run, todo = shared[0] + run, shared[1] | todo
+        groups.append((run, todo))
+    here: list[str] = []
+    elsewhere: list[str] = []
+    loads = [0, _SECOND_PROCESS_KERNELS]
+    for runs, kernels in sorted(groups, key=lambda g: -len(g[1])):
+        side = 0 if loads[0] <= loads[1] else 1
+        (here if side == 0 else elsewhere).extend(runs)
+        loads[side] += len(kernels)
+    return here, elsewhere
+
+
+def compile_runs(labels: Sequence[str], *, progress: bool = False) -> None:
+    """Compile (or load) the kernels of each ``method/solver/omega[/split]`` run, integrating a short stream.
+
+    The stream is made as the pipeline makes its own (a :class:`GyroStream`,
+    whose arrays are read-only), so the kernels get the argument types of a
+    log's run; ``split`` makes it long enough for two segments, and the join.
+    """
+    for label in labels:
+        m, s, o, *split = label.split("/")
+        n = 2 * propagate.SEGMENT_BLOCKS * propagate.BLOCK + 1 if split else 8
+        t_ns = np.arange(n, dtype=np.int64) * _COMPILE_STEP_NS
+        samples = np.full((n, 3), 1e-3)
+        increments = OmegaModel(o) in INCREMENT_MODELS
+        stream = GyroStream(t_ns, samples, "compile", "sim", dtheta_b=samples if increments else None)
+        integrate(stream, method=m, solver=s, omega=o, bias=np.zeros(3), initial=np.array([1.0, 0, 0, 0]),
+                  progress=progress)  # fmt: skip
+
+
+def start_compile(labels: Sequence[str]) -> subprocess.Popen[bytes] | None:
+    """A second process running :func:`compile_runs` over ``labels``; ``None`` where it cannot start.
+
+    It fills numba's cache (the ``NUMBA_CACHE_DIR`` of this process, if set)
+    and says nothing; if it fails, the runs compile here as usual.
+    """
+    try:
+        return subprocess.Popen(
+            [sys.executable, "-c", _COMPILE_CHILD, *labels],
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+    except OSError:
+        return None
+
+
+__all__ = ["check_stream", "compile_runs", "compile_shares", "integrate", "start_compile"]

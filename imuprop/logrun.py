@@ -161,6 +161,7 @@ def run_log(
     *,
     progress: bool = False,
     stopwatch: Stopwatch | None = None,
+    compile_ahead: bool = False,
 ) -> PipelineResult:
     """Read ``log``, load its reference and run every run of ``runs`` over it.
 
@@ -170,6 +171,7 @@ def run_log(
         runs: the runs to integrate.
         progress: progress bars for the long stages and a line before compiling, on a terminal only.
         stopwatch: times reading, the reference and every stage into the report's ``timings_s``.
+        compile_ahead: as for :func:`imuprop.pipeline.run`.
 
     Raises:
         ImuPropError: anything wrong with the log, the reference or the options.
@@ -199,6 +201,7 @@ def run_log(
         noise=noise,
         progress=progress,
         stopwatch=watch,
+        compile_ahead=compile_ahead,
     )
 
 

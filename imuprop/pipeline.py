@@ -22,7 +22,9 @@ the report, so that writers (files, Rerun) need not compute anything again.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+import subprocess
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -31,7 +33,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from imuprop import bias as bias_stage
-from imuprop import calibrate, metrics, quality, report, segments
+from imuprop import calibrate, integration, metrics, quality, report, segments
 from imuprop import envelope as noise_envelope
 from imuprop import reference as association
 from imuprop.errors import ConfigError
@@ -68,7 +70,8 @@ from imuprop.options import (
     parse_frame_rotation,
     run_specs,
 )
-from imuprop.progress import Stopwatch
+from imuprop.ordered import threads
+from imuprop.progress import Stopwatch, notice
 
 FloatArray = NDArray[np.float64]
 
@@ -283,6 +286,7 @@ def run(
     noise: NoiseModel | str | Path | None = None,
     progress: bool = False,
     stopwatch: Stopwatch | None = None,
+    compile_ahead: bool = False,
 ) -> PipelineResult:
     """Repair the stream, associate the reference, estimate the bias, integrate every run, measure drift.
 
@@ -315,6 +319,9 @@ def run(
         noise: a noise model (or the JSON of ``imuprop noise``) for the drift envelope.
         progress: on a terminal, progress bars for the long stages and a line before compiling.
         stopwatch: times the stages into the report's ``timings_s``, after those timed on it already.
+        compile_ahead: where two runs or more need compiling, compile half of them in a
+            second process while this one repairs, aligns and compiles the rest (the
+            command line's choice: a library call starts no process).
 
     Raises:
         ReferenceDataError: the reference does not overlap the stream.
@@ -336,12 +343,65 @@ def run(
     watch = stopwatch if stopwatch is not None else Stopwatch()
     with watch.stage("reference"):
         loaded = association.resolve_reference(reference, stream)  # before any work: a bad path fails fast
-    with watch.stage("quality"):
-        prepared = quality.prepare(stream, pol)
-    with watch.stage("align and bias"):
-        ex = explain(asked, bias, prepared, ref := loaded if reference is not None else prepared.stream.reference, pol)
-    opts = {"omega_frame": omega_frame, "renormalize": renormalize, "gimbal_margin_deg": gimbal_margin_deg}
-    return _runs(stream, prepared, ref, ex, specs, noise=asked.noise, watch=watch, progress=progress, **opts)
+    ahead = compile_ahead and len(stream) > 1
+    with _compiling_ahead(ahead, specs, len(stream) - 1, renormalize, watch=watch, progress=progress) as compiled:
+        with watch.stage("quality"):
+            prepared = quality.prepare(stream, pol)
+        with watch.stage("align and bias"):
+            ref = loaded if reference is not None else prepared.stream.reference
+            ex = explain(asked, bias, prepared, ref, pol)
+        compiled()
+        opts = {"omega_frame": omega_frame, "renormalize": renormalize, "gimbal_margin_deg": gimbal_margin_deg}
+        return _runs(stream, prepared, ref, ex, specs, noise=asked.noise, watch=watch, progress=progress, **opts)
+
+
+@contextmanager
+def _compiling_ahead(
+    enabled: bool,
+    specs: Sequence[RunSpec],
+    n_intervals: int,
+    renormalize: str | int,
+    *,
+    watch: Stopwatch,
+    progress: bool,
+) -> Iterator[Callable[[], None]]:
+    """Runs to compile shared with a second process: yields the function that finishes it.
+
+    The runs that need compiling are split in two shares that compile no
+    kernel twice (:func:`imuprop.integration.compile_shares`). The second goes
+    to a second process (:func:`imuprop.integration.start_compile`), started
+    before the stream is repaired and aligned, so that it compiles while this
+    process does that; the function yielded compiles the first share here and
+    waits for the second process. Without ``enabled``, with one core, or when
+    the runs cannot be split, it does nothing, and each run compiles as it
+    starts. A second process still running on the way out is stopped.
+    """
+    child: subprocess.Popen[bytes] | None = None
+    mine: list[str] = []
+    labels = list(dict.fromkeys(spec.label for spec in specs))
+    if enabled and len(labels) > 1 and threads() > 1:
+        with watch.stage("compile"):
+            mine, theirs = integration.compile_shares(labels, n_intervals, renormalize)
+            if theirs:
+                child = integration.start_compile(theirs)
+        if child is not None:
+            runs = ", ".join(label.removesuffix("/split") for label in theirs)
+            notice(f"compiling the {runs} integrator{'s' if len(theirs) > 1 else ''} once, in a second process",
+                   enabled=progress)  # fmt: skip
+
+    def finish() -> None:
+        if child is None:
+            return
+        with watch.stage("compile"):
+            integration.compile_runs(mine, progress=progress)
+            child.wait()
+
+    try:
+        yield finish
+    finally:
+        if child is not None and child.poll() is None:
+            child.terminate()
+            child.wait()
 
 
 def _runs(

@@ -49,11 +49,13 @@ def test_version_is_the_installed_packages() -> None:
         _ = imuprop.versoin
 
 
-def _run_on_terminal(args: list[str], env: dict[str, str]) -> tuple[int, str]:
-    """Run the CLI with stderr on a pseudo-terminal; returns (exit code, what the terminal showed)."""
+def _run_on_terminal(
+    args: list[str], env: dict[str, str], cli: tuple[str, ...] = ("-m", "imuprop.cli")
+) -> tuple[int, str]:
+    """Run ``python CLI ARGS`` with stderr on a pseudo-terminal; returns (exit code, what the terminal showed)."""
     master, slave = pty.openpty()
     proc = subprocess.Popen(
-        [sys.executable, "-m", "imuprop.cli", *args],
+        [sys.executable, *cli, *args],
         stdin=subprocess.DEVNULL,
         stdout=subprocess.DEVNULL,
         stderr=slave,
@@ -93,6 +95,73 @@ def test_a_compile_is_announced_on_a_terminal(tmp_path: Path, empty_cache: dict[
     code, shown = _run_on_terminal(args, empty_cache)
     assert code == 0, shown
     assert "compiling" not in shown
+
+
+# The CLI, and on exit how numba came by the Euler and quaternion kernels in this process.
+_STATS_WRAPPER = """
+import atexit, sys
+def said():
+    from imuprop.kernels import euler, quat
+    for name, k in (("euler", euler.forward), ("quat", quat.product)):
+        hits, misses = sum(k.stats.cache_hits.values()), sum(k.stats.cache_misses.values())
+        sys.stderr.write(f"{name} hits={hits} misses={misses}\\n")
+atexit.register(said)
+from imuprop.cli import main
+sys.argv = ["imuprop", *sys.argv[1:]]
+main()
+"""
+
+
+def test_runs_with_no_kernel_in_common_compile_in_two_processes(tmp_path: Path, empty_cache: dict[str, str]) -> None:
+    report = tmp_path / "r.json"
+    args = ["compare", "sample_data/coning.csv", "--runs", "quat/exp/zoh,euler/forward/zoh", "--report", str(report)]
+    code, shown = _run_on_terminal(args, empty_cache, ("-c", _STATS_WRAPPER))
+    assert code == 0, shown
+    assert f"compiling the quat/exp/zoh integrator once; cached in {tmp_path / 'numba-cache'}" in shown
+    assert "compiling the euler/forward/zoh integrator once, in a second process" in shown
+    # This process compiled the quaternion's kernels and loaded the Euler ones the other compiled.
+    assert "quat hits=0 misses=1" in shown
+    assert "euler hits=1 misses=0" in shown
+    first = json.loads(report.read_text())
+    assert first["timings_s"]["compile"] > 0
+    # Everything cached now: nothing compiled, nothing said, the same figures.
+    code, shown = _run_on_terminal(args, empty_cache, ("-c", _STATS_WRAPPER))
+    assert code == 0, shown
+    assert "compiling" not in shown
+    assert "euler hits=1 misses=0" in shown
+    assert "quat hits=1 misses=0" in shown
+    assert [r["drift"] for r in json.loads(report.read_text())["runs"]] == [r["drift"] for r in first["runs"]]
+
+
+def test_a_second_process_that_fails_leaves_the_compile_here(tmp_path: Path, empty_cache: dict[str, str]) -> None:
+    report = tmp_path / "r.json"
+    args = ["compare", "sample_data/coning.csv", "--runs", "quat/exp/zoh,euler/forward/zoh", "--report", str(report)]
+    failing = _STATS_WRAPPER.replace(
+        "from imuprop.cli import main", "sys.executable = '/bin/false'\nfrom imuprop.cli import main"
+    )
+    code, shown = _run_on_terminal(args, empty_cache, ("-c", failing))
+    assert code == 0, shown
+    assert "euler hits=0 misses=1" in shown  # compiled here after all, and said so
+    assert f"compiling the euler/forward/zoh integrator once; cached in {tmp_path / 'numba-cache'}" in shown
+    labels = [f"{r['method']}/{r['solver']}/{r['omega']}" for r in json.loads(report.read_text())["runs"]]
+    assert labels == ["quat/exp/zoh", "euler/forward/zoh"]
+
+
+def test_the_shares_of_a_compile_have_no_kernel_in_common(empty_cache: dict[str, str]) -> None:
+    code = (
+        "from imuprop.integration import compile_shares as s\n"
+        "print(s(['quat/exp/cubic', 'matrix/exp/cubic', 'euler/rk4/cubic'], 2000, 'every'))\n"
+        "print(s(['quat/exp/cubic', 'quat/rk4/cubic'], 2000, 'every'))\n"  # the product in common
+        "print(s(['quat/exp/zoh', 'euler/rk4/zoh'], 300_000, 'every'))\n"  # long enough to split: the join too
+        "print(s(['quat/exp/zoh', 'euler/rk4/zoh'], 300_000, 'never'))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=empty_cache)
+    assert done.stdout.splitlines() == [
+        "(['quat/exp/cubic', 'matrix/exp/cubic'], ['euler/rk4/cubic'])",
+        "(['quat/exp/cubic', 'quat/rk4/cubic'], [])",
+        "(['quat/exp/zoh/split'], ['euler/rk4/zoh'])",
+        "(['quat/exp/zoh/split'], ['euler/rk4/zoh'])",
+    ]
 
 
 def test_no_notice_when_piped_or_quiet(tmp_path: Path, empty_cache: dict[str, str]) -> None:
