@@ -319,9 +319,7 @@ def run(
         noise: a noise model (or the JSON of ``imuprop noise``) for the drift envelope.
         progress: on a terminal, progress bars for the long stages and a line before compiling.
         stopwatch: times the stages into the report's ``timings_s``, after those timed on it already.
-        compile_ahead: where two runs or more need compiling, compile half of them in a
-            second process while this one repairs, aligns and compiles the rest (the
-            command line's choice: a library call starts no process).
+        compile_ahead: share the runs to compile with a second process (the command line's choice).
 
     Raises:
         ReferenceDataError: the reference does not overlap the stream.
@@ -343,16 +341,31 @@ def run(
     watch = stopwatch if stopwatch is not None else Stopwatch()
     with watch.stage("reference"):
         loaded = association.resolve_reference(reference, stream)  # before any work: a bad path fails fast
-    ahead = compile_ahead and len(stream) > 1
-    with _compiling_ahead(ahead, specs, len(stream) - 1, renormalize, watch=watch, progress=progress) as compiled:
-        with watch.stage("quality"):
-            prepared = quality.prepare(stream, pol)
-        with watch.stage("align and bias"):
-            ref = loaded if reference is not None else prepared.stream.reference
-            ex = explain(asked, bias, prepared, ref, pol)
-        compiled()
-        opts = {"omega_frame": omega_frame, "renormalize": renormalize, "gimbal_margin_deg": gimbal_margin_deg}
-        return _runs(stream, prepared, ref, ex, specs, noise=asked.noise, watch=watch, progress=progress, **opts)
+    with _compiling_ahead(compile_ahead, specs, len(stream) - 1, renormalize, watch=watch, progress=progress) as ahead:
+        prepared, ref, ex = _repair_and_explain(stream, loaded, reference is not None, asked, bias, pol, watch)
+        ahead()
+    opts = {"omega_frame": omega_frame, "renormalize": renormalize, "gimbal_margin_deg": gimbal_margin_deg}
+    return _runs(stream, prepared, ref, ex, specs, noise=asked.noise, watch=watch, progress=progress, **opts)
+
+
+def _repair_and_explain(  # noqa: PLR0917
+    stream: GyroStream,
+    loaded: OrientationSeries | None,
+    given: bool,
+    asked: _Asked,
+    bias: str | ArrayLike,
+    pol: TimingPolicy,
+    watch: Stopwatch,
+) -> tuple[quality.Prepared, OrientationSeries | None, Explanation]:
+    """The quality and "align and bias" stages: the repaired stream, its reference and the estimates.
+
+    The reference drift is measured against is ``loaded`` where one was ``given``, else the stream's own.
+    """
+    with watch.stage("quality"):
+        prepared = quality.prepare(stream, pol)
+    with watch.stage("align and bias"):
+        ref = loaded if given else prepared.stream.reference
+        return prepared, ref, explain(asked, bias, prepared, ref, pol)
 
 
 @contextmanager
@@ -379,7 +392,7 @@ def _compiling_ahead(
     child: subprocess.Popen[bytes] | None = None
     mine: list[str] = []
     labels = list(dict.fromkeys(spec.label for spec in specs))
-    if enabled and len(labels) > 1 and threads() > 1:
+    if enabled and n_intervals > 0 and len(labels) > 1 and threads() > 1:
         with watch.stage("compile"):
             mine, theirs = integration.compile_shares(labels, n_intervals, renormalize)
             if theirs:
