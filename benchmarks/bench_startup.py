@@ -6,6 +6,10 @@ same command with ``scipy.linalg`` imported first, as numba's BLAS probe would i
 ``imuprop.kernels.skip_blas_probe``, and against it ending with the interpreter's teardown, which
 ``imuprop.cli`` skips once the command is done; and ``python -c "import numba"`` for scale.
 
+Last, the README's first command (``imuprop compare sample_data/euler_sine.csv``, three runs) on an
+empty numba cache, its runs compiled in two processes as shipped against one after another
+(``pipeline.run(compile_ahead=False)``), in turn, ``--first-repeat`` times each (2; 0 skips it).
+
 Run from the repository root:
 
     python benchmarks/bench_startup.py
@@ -13,6 +17,7 @@ Run from the repository root:
 
 from __future__ import annotations
 
+import argparse
 import os
 import resource
 import subprocess
@@ -44,6 +49,9 @@ def child_times(args: list[str], repeat: int) -> tuple[float, float]:
 
 
 def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--first-repeat", type=int, default=2, help="empty-cache runs of the first command, each way")
+    options = parser.parse_args()
     repeat = 7
     print(f"python {sys.version.split()[0]}, load average {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
     click_s = child_cpu_s(["-c", "import click"], repeat)
@@ -56,6 +64,8 @@ def main() -> None:
               f"target ≤ {TARGET:.0f}× {verdict}")  # fmt: skip
     print(f"best of {repeat} runs each")
     bench_integrate(repeat)
+    if options.first_repeat > 0:
+        bench_first_command(options.first_repeat)
 
 
 def bench_integrate(repeat: int) -> None:
@@ -77,6 +87,32 @@ def bench_integrate(repeat: int) -> None:
     for name, (cpu, wall) in best.items():
         print(f"  {name:55s} {cpu:6.3f} s CPU ({cpu / cpu0:4.2f}×)  {wall:6.3f} s wall ({wall / wall0:4.2f}×)")
     print(f"  python -c 'import numba': {numba_s:.3f} s CPU")
+
+
+# After "import sys" in _CLI: the pipeline made to compile every run here, one after another.
+_SERIAL = ", imuprop.logrun as lr; run = lr.run; lr.run = lambda *a, **k: run(*a, **{**k, 'compile_ahead': False})"
+
+
+def bench_first_command(repeat: int) -> None:
+    """The README's first command on an empty cache: runs compiled in two processes against one after another."""
+    best = {
+        "two processes (as shipped)": (float("inf"), float("inf")),
+        "one after another": (float("inf"), float("inf")),
+    }
+    args = ["compare", "sample_data/euler_sine.csv"]
+    for _ in range(repeat):
+        for name, prelude in zip(best, ("", _SERIAL), strict=True):
+            with tempfile.TemporaryDirectory() as cache:
+                os.environ["NUMBA_CACHE_DIR"] = cache
+                try:
+                    cpu, wall = child_times(["-c", _CLI.format(prelude=prelude), *args], 1)
+                finally:
+                    del os.environ["NUMBA_CACHE_DIR"]
+            best[name] = (min(best[name][0], cpu), min(best[name][1], wall))
+    cpu0, wall0 = best["one after another"]
+    print(f"\nimuprop compare sample_data/euler_sine.csv on an empty cache, best of {repeat}:")
+    for name, (cpu, wall) in best.items():
+        print(f"  {name:28s} {wall:6.2f} s wall ({wall0 / wall:4.2f}× faster)  {cpu:6.2f} s CPU ({cpu / cpu0:4.2f}×)")
 
 
 if __name__ == "__main__":
