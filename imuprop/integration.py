@@ -234,7 +234,7 @@ _COMPILE_CHILD = (
 )
 
 
-#: Kernels a second process's start costs about as much as compiling (python, numba and its registries).
+#: What starting the second process costs (python, numba and its registries), in kernels compiled.
 _SECOND_PROCESS_KERNELS = 1
 
 
