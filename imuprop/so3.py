@@ -90,9 +90,14 @@ def quat_conjugate(q: ArrayLike) -> FloatArray:
 
 
 def quat_normalize(q: ArrayLike) -> FloatArray:
-    """Scale ``(..., 4)`` quaternions to unit norm."""
+    """Scale ``(..., 4)`` quaternions to unit norm.
+
+    The norm is summed column by column, in the order ``np.linalg.norm`` sums a
+    row (the same bits), at about half its cost: numpy reduces a short last axis slowly.
+    """
     q = _f64(q)
-    out: FloatArray = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    out: FloatArray = q / np.sqrt(w * w + x * x + y * y + z * z)[..., None]
     return out
 
 

@@ -197,6 +197,13 @@ def test_rotvec_between_is_scipys_relative_rotation_in_blocks_or_not(monkeypatch
     np.testing.assert_array_equal(so3.rotvec_between(q_a, q_b), got)
 
 
+def test_normalize_is_numpys_norm_to_the_bit() -> None:
+    q = np.random.default_rng(15).normal(size=(1000, 4)) * np.logspace(-150, 150, 1000)[:, None]
+    np.testing.assert_array_equal(so3.quat_normalize(q), q / np.linalg.norm(q, axis=-1, keepdims=True))
+    np.testing.assert_array_equal(so3.quat_normalize(q[3]), q[3] / np.linalg.norm(q[3]))
+    np.testing.assert_allclose(np.linalg.norm(so3.quat_normalize(q), axis=-1), 1.0, rtol=1e-15)
+
+
 def test_skew_is_cross_product() -> None:
     v, p = np.random.default_rng(6).normal(size=(2, 50, 3))
     np.testing.assert_allclose(np.einsum("nij,nj->ni", so3.skew(v), p), np.cross(v, p), atol=1e-15)
