@@ -12,8 +12,8 @@ time of a trivial 20-line quaternion loop in a fresh process of its own; then th
 stream long enough to run in segments (its join compiled too, and 2.6e5 samples integrated), and
 the default again with the cache filled. The default, the split default and the trivial loop are
 measured twice: as the library compiles them, and as the command line does, whose process skips
-numba's BLAS probe (``imuprop.kernels.skip_blas_probe``: 0.3-0.5 s of importing ``scipy.linalg``
-when numba's registries first load, which every figure of the library includes). Each figure is
+numba's probes (``imuprop.kernels.skip_probes``: 0.3-0.5 s of importing ``scipy.linalg`` and
+``cffi`` when numba's registries first load, which every figure of the library includes). Each figure is
 the least of ``--compile-repeat`` measurements (3).
 
 Throughput: for every valid combination the compiled loops' rate (``Trajectory.samples_per_s``)
@@ -60,7 +60,7 @@ TARGETS |= {c: 40.0 for c in VALID_COMBINATIONS if c[0] == "matrix"}
 TARGETS |= {c: 25.0 for c in VALID_COMBINATIONS if c[:2] == ("euler", "rk4")}
 COMPILE_DEFAULT_S, COMPILE_ONE_S, COMPILE_ALL_S = 2.0, 3.0, 20.0
 SPLIT_DEFAULT = "quat/exp/cubic, 2.6e5 samples, split"
-_CLI = ", command line (no BLAS probe)"
+_CLI = ", command line (no probes)"
 DEFAULT_CLI, SPLIT_CLI = "quat/exp/cubic" + _CLI, "split" + _CLI
 TRIVIAL_CLI = "trivial loop" + _CLI
 DEFAULTS = ("quat/exp/cubic", SPLIT_DEFAULT, DEFAULT_CLI, SPLIT_CLI)  # the default path's compile target
@@ -165,10 +165,10 @@ import sys, time
 c0 = time.process_time()
 import numba
 import numpy as np
-if sys.argv[1:] == ["cli"]:  # numba's registries without its BLAS probe, as imuprop's command line loads them
-    sys.modules["scipy.linalg"] = None
-    import numba.np.arraymath
-    del sys.modules["scipy.linalg"]
+if sys.argv[1:] == ["cli"]:  # numba's registries without its probes, as imuprop's command line loads them
+    sys.modules["scipy.linalg"] = sys.modules["cffi"] = None
+    import numba.np.arraymath, numba.core.typing.cffi_utils
+    del sys.modules["scipy.linalg"], sys.modules["cffi"]
 
 @numba.njit(cache=True)
 def loop(t, w, out):
@@ -201,8 +201,8 @@ from imuprop import integrate
 from imuprop.model import GyroStream
 combos = sys.argv[1:]
 n = 8
-if combos[0] == "cli":  # as the command line runs it (imuprop.kernels.skip_blas_probe)
-    combos, imuprop.propagate.SKIP_BLAS_PROBE = combos[1:], True
+if combos[0] == "cli":  # as the command line runs it (imuprop.kernels.skip_probes)
+    combos, imuprop.propagate.SKIP_NUMBA_PROBES = combos[1:], True
 if combos[0] == "split":  # long enough to run in segments: the join is compiled too
     combos, n = combos[1:], 2 * imuprop.propagate.SEGMENT_BLOCKS * imuprop.propagate.BLOCK + 1
 t = np.arange(n, dtype=np.int64) * 5_000_000

@@ -2,8 +2,8 @@
 ``python -c "import click"``, measured in the same run (target: at most 2× that).
 
 Then the whole-process CPU of ``imuprop integrate`` on a bundled log (cached kernels) against the
-same command with ``scipy.linalg`` imported first, as numba's BLAS probe would import it without
-``imuprop.kernels.skip_blas_probe``, and against it ending with the interpreter's teardown, which
+same command with ``scipy.linalg`` and ``cffi`` imported first, as numba's probes would import them
+without ``imuprop.kernels.skip_probes``, and against it ending with the interpreter's teardown, which
 ``imuprop.cli`` skips once the command is done; and ``python -c "import numba"`` for scale.
 
 Last, the README's first command (``imuprop compare sample_data/euler_sine.csv``, three runs) on an
@@ -69,12 +69,12 @@ def main() -> None:
 
 
 def bench_integrate(repeat: int) -> None:
-    """``imuprop integrate`` on a bundled log as shipped, with numba's BLAS probe, and with the usual exit, in turn."""
+    """``imuprop integrate`` on a bundled log as shipped, with numba's probes, and with the usual exit, in turn."""
     with tempfile.TemporaryDirectory() as tmp:
         args = ["integrate", "sample_data/coning.csv", "-q", "-o", os.path.join(tmp, "t.csv")]
         child_cpu_s(["-c", _CLI.format(prelude=""), *args], 1)  # fills numba's cache if it is empty
         teardown = ", imuprop.cli; imuprop.cli._leave = lambda exc: sys.exit(exc.code)"
-        variants = {"as shipped": "", "with numba's BLAS probe (scipy.linalg imported first)": ", scipy.linalg",
+        variants = {"as shipped": "", "with numba's probes (scipy.linalg, cffi imported first)": ", scipy.linalg, cffi",
                     "ending with the interpreter's teardown": teardown}  # fmt: skip
         best = dict.fromkeys(variants, (float("inf"), float("inf")))
         for _ in range(repeat):  # in turn, so that a neighbour's load falls on all of them

@@ -30,9 +30,9 @@ BLOCK = 16384
 SEGMENT_BLOCKS = 8
 #: Segments at most.
 MAX_SEGMENTS = 2
-#: Whether the first plan has numba skip its BLAS probe (:func:`imuprop.kernels.skip_blas_probe`);
-#: the command line sets it, since its process is its own.
-SKIP_BLAS_PROBE = False
+#: Whether the first plan has numba skip its probes of SciPy's BLAS and of cffi
+#: (:func:`imuprop.kernels.skip_probes`); the command line sets it, since its process is its own.
+SKIP_NUMBA_PROBES = False
 
 
 @dataclass(frozen=True)
@@ -61,12 +61,12 @@ class Plan:
 
 def plan(method: Method, solver: Solver, omega: OmegaModel) -> Plan:
     """The kernels of a valid combination (:func:`imuprop.options.combination_error` says which are)."""
-    from imuprop.kernels import euler, matrix, quat, skip_blas_probe
+    from imuprop.kernels import euler, matrix, quat, skip_probes
     from imuprop.kernels import omega as om
     from imuprop.kernels.common import join
 
-    if SKIP_BLAS_PROBE:
-        skip_blas_probe()
+    if SKIP_NUMBA_PROBES:
+        skip_probes()
     rotvec = {
         OmegaModel.ZOH: om.rotvec_zoh,
         OmegaModel.LINEAR: om.rotvec_linear,

@@ -200,13 +200,15 @@ def test_compare_times_each_run(tmp_path: Path) -> None:
 
 
 # Runs the CLI (or, with LIBRARY, the same run through the library) after PRELUDE, then says whether
-# scipy.linalg was imported and what numba's registry learnt of BLAS.
-_BLAS_WRAPPER = """
+# scipy.linalg and cffi were imported and what numba's registries learnt of BLAS and of CFFI.
+_PROBE_WRAPPER = """
 import atexit, sys
 {prelude}
 def said():
     import numba.np.arraymath
-    print("BLAS", "scipy.linalg" in sys.modules, numba.np.arraymath._HAVE_BLAS)
+    from numba.core.typing import cffi_utils
+    print("BLAS", "scipy.linalg" in sys.modules, numba.np.arraymath._HAVE_BLAS,
+          "CFFI", "cffi" in sys.modules, cffi_utils.SUPPORTED)
 atexit.register(said)
 if sys.argv[1] == "LIBRARY":
     import imuprop
@@ -226,30 +228,32 @@ else:
 @pytest.mark.parametrize(
     ("prelude", "mode", "expected"),
     [
-        ("", "cli", "BLAS False False"),  # the command line: numba's registry without scipy.linalg
-        ("import scipy.linalg", "cli", "BLAS True True"),  # already imported: the probe costs nothing
-        ("", "WORKER", "BLAS False False"),  # a worker of the embedded cluster: imuprop's own process
-        ("", "LIBRARY", "BLAS True True"),  # the library leaves numba as it is
+        ("", "cli", "BLAS False False CFFI False False"),  # the command line: numba's registries without either
+        ("import scipy.linalg", "cli", "BLAS True True CFFI False False"),  # already imported: that probe is free
+        ("import cffi", "cli", "BLAS False False CFFI True True"),
+        ("", "WORKER", "BLAS False False CFFI False False"),  # a worker of the embedded cluster: imuprop's own
+        ("", "LIBRARY", "BLAS True True CFFI True True"),  # the library leaves numba as it is
     ],
 )
-def test_the_command_line_skips_numbas_blas_probe_and_the_library_does_not(
+def test_the_command_line_skips_numbas_probes_and_the_library_does_not(
     tmp_path: Path, prelude: str, mode: str, expected: str
 ) -> None:
-    pytest.importorskip("scipy.linalg")  # without SciPy there is no probe to skip
+    pytest.importorskip("scipy.linalg")  # without SciPy or cffi there is no probe to skip
+    pytest.importorskip("cffi")
     log = "sample_data/coning.csv"
     args = ["integrate", log, "-q", "-o", str(tmp_path / "t.csv")] if mode == "cli" else [mode, log]
-    code = _BLAS_WRAPPER.format(prelude=prelude)
+    code = _PROBE_WRAPPER.format(prelude=prelude)
     done = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, check=True, cwd=ROOT)
     assert done.stdout.strip().splitlines()[-1] == expected
 
 
-def test_skipping_the_blas_probe_changes_no_output(tmp_path: Path) -> None:
+def test_skipping_the_probes_changes_no_output(tmp_path: Path) -> None:
     pytest.importorskip("scipy.linalg")
     written: list[bytes] = []
-    for prelude in ("", "import scipy.linalg"):
+    for prelude in ("", "import scipy.linalg, cffi"):
         out = tmp_path / f"t{len(written)}.csv"
         args = ["integrate", "sample_data/coning.csv", "--method", "matrix", "-q", "-o", str(out)]
-        code = _BLAS_WRAPPER.format(prelude=prelude)
+        code = _PROBE_WRAPPER.format(prelude=prelude)
         subprocess.run([sys.executable, "-c", code, *args], capture_output=True, check=True, cwd=ROOT)
         written.append(out.read_bytes())
     assert written[0] == written[1]

@@ -25,6 +25,7 @@ when an integration actually runs.
 
 from __future__ import annotations
 
+import importlib
 import os
 import sys
 from pathlib import Path
@@ -67,29 +68,32 @@ __all__ = [
     "SCREEN_OFF",
     "WORLD",
     "is_cached",
-    "skip_blas_probe",
+    "skip_probes",
 ]
 
 
-def skip_blas_probe() -> None:
-    """Let numba load its registries without importing ``scipy.linalg``, for the rest of this process.
+def skip_probes() -> None:
+    """Let numba load its registries without importing ``scipy.linalg`` or ``cffi``, for the rest of this process.
 
     The first kernel a process compiles or loads from the cache makes numba
-    import its NumPy registries, and one of them imports ``scipy.linalg`` (when
-    SciPy is installed) to learn whether ``np.correlate`` and ``np.convolve``
-    may call BLAS. That import costs about 0.4 s of CPU, a fifth of
-    ``imuprop integrate`` on a small log, and no kernel here calls BLAS.
-    Hiding ``scipy.linalg`` while the registry is imported makes the answer
-    "no BLAS": in this process numba's ``np.correlate`` and
-    ``np.convolve`` then take their own loop. So only a process imuprop owns
-    calls this (the command line, before its first run); the library leaves
-    numba as it is. Nothing happens when the registry or ``scipy.linalg`` is
-    already imported.
+    import its registries, and two of them import a package only to probe it:
+    one imports ``scipy.linalg`` (when SciPy is installed) to learn whether
+    ``np.correlate`` and ``np.convolve`` may call BLAS, about 0.4 s of CPU, a
+    fifth of ``imuprop integrate`` on a small log; another imports ``cffi``
+    (when installed) and builds an ``FFI``, about 0.04 s, to type CFFI
+    functions. No kernel here calls BLAS or a CFFI function. Hiding the
+    package while its registry is imported makes the answer "no": in this
+    process numba's ``np.correlate`` and ``np.convolve`` then take their own
+    loop, and CFFI functions cannot be called from compiled code. So only a
+    process imuprop owns calls this (the command line, before its first run);
+    the library leaves numba as it is. A probe whose registry or package is
+    already imported is left alone.
     """
-    if "numba.np.arraymath" in sys.modules or "scipy.linalg" in sys.modules:
-        return
-    sys.modules["scipy.linalg"] = None  # type: ignore[assignment]  # import scipy.linalg now raises ImportError
-    try:
-        import numba.np.arraymath  # noqa: F401
-    finally:
-        del sys.modules["scipy.linalg"]
+    for registry, package in (("numba.np.arraymath", "scipy.linalg"), ("numba.core.typing.cffi_utils", "cffi")):
+        if registry in sys.modules or package in sys.modules:
+            continue
+        sys.modules[package] = None  # type: ignore[assignment]  # importing it now raises ImportError
+        try:
+            importlib.import_module(registry)
+        finally:
+            del sys.modules[package]
