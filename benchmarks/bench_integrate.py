@@ -10,11 +10,13 @@ fresh process with an empty numba cache (a temporary ``NUMBA_CACHE_DIR``), for t
 combination, for every other one on its own and for all of them in one process, beside the compile
 time of a trivial 20-line quaternion loop in a fresh process of its own; then the default on a
 stream long enough to run in segments (its join compiled too, and 2.6e5 samples integrated), and
-the default again with the cache filled. The default, the split default and the trivial loop are
-measured twice: as the library compiles them, and as the command line does, whose process skips
-numba's probes (``imuprop.kernels.skip_probes``: 0.3-0.5 s of importing ``scipy.linalg`` and
-``cffi`` when numba's registries first load, which every figure of the library includes). Each figure is
-the least of ``--compile-repeat`` measurements (3).
+the default again with the cache filled. The default, the split default, the slowest single
+combination, all 18 and the trivial loop are measured twice: as the library compiles them, and as
+the command line does (``imuprop.propagate.own_process``), whose process skips numba's probes
+(0.3-0.5 s of importing ``scipy.linalg`` and ``cffi`` when numba's registries first load, which
+every figure of the library includes) and the colours of the messages of the typing errors numba
+raises and catches as it compiles (0.1 s of the default's compile). Each figure is the least of
+``--compile-repeat`` measurements (3).
 
 Throughput: for every valid combination the compiled loops' rate (``Trajectory.samples_per_s``)
 and the rate of the whole ``integrate()`` call, on the wall clock (what a user waits for: a long
@@ -60,9 +62,11 @@ TARGETS |= {c: 40.0 for c in VALID_COMBINATIONS if c[0] == "matrix"}
 TARGETS |= {c: 25.0 for c in VALID_COMBINATIONS if c[:2] == ("euler", "rk4")}
 COMPILE_DEFAULT_S, COMPILE_ONE_S, COMPILE_ALL_S = 2.0, 3.0, 20.0
 SPLIT_DEFAULT = "quat/exp/cubic, 2.6e5 samples, split"
-_CLI = ", command line (no probes)"
+_CLI = ", command line"
 DEFAULT_CLI, SPLIT_CLI = "quat/exp/cubic" + _CLI, "split" + _CLI
 TRIVIAL_CLI = "trivial loop" + _CLI
+WORST = "matrix/rk4/cubic"  # the slowest single combination to compile
+ALL_18 = "all 18 in one process"
 DEFAULTS = ("quat/exp/cubic", SPLIT_DEFAULT, DEFAULT_CLI, SPLIT_CLI)  # the default path's compile target
 
 
@@ -161,11 +165,13 @@ def compiled_loop_rate(stream: GyroStream, repeat: int) -> float:
 
 
 _TRIVIAL_LOOP = """
-import sys, time
+import os, sys, time
 c0 = time.process_time()
+if sys.argv[1:] == ["cli"]:  # numba as imuprop's command line has it: no probes, no colours (propagate.own_process)
+    os.environ["NUMBA_DISABLE_ERROR_MESSAGE_HIGHLIGHTING"] = "1"
 import numba
 import numpy as np
-if sys.argv[1:] == ["cli"]:  # numba's registries without its probes, as imuprop's command line loads them
+if sys.argv[1:] == ["cli"]:
     sys.modules["scipy.linalg"] = sys.modules["cffi"] = None
     import numba.np.arraymath, numba.core.typing.cffi_utils
     del sys.modules["scipy.linalg"], sys.modules["cffi"]
@@ -195,14 +201,16 @@ print(time.process_time() - c1)
 _COMPILE_PROBE = """
 import sys, time
 import numpy as np
-import numba
-import imuprop.propagate, imuprop.kernels.quat, imuprop.kernels.matrix, imuprop.kernels.euler, imuprop.kernels.omega
-from imuprop import integrate
-from imuprop.model import GyroStream
+import imuprop.propagate
 combos = sys.argv[1:]
 n = 8
-if combos[0] == "cli":  # as the command line runs it (imuprop.kernels.skip_probes)
-    combos, imuprop.propagate.SKIP_NUMBA_PROBES = combos[1:], True
+if combos[0] == "cli":  # as the command line runs it (imuprop.propagate.own_process), before numba's import
+    combos = combos[1:]
+    imuprop.propagate.own_process()
+import numba
+import imuprop.kernels.quat, imuprop.kernels.matrix, imuprop.kernels.euler, imuprop.kernels.omega
+from imuprop import integrate
+from imuprop.model import GyroStream
 if combos[0] == "split":  # long enough to run in segments: the join is compiled too
     combos, n = combos[1:], 2 * imuprop.propagate.SEGMENT_BLOCKS * imuprop.propagate.BLOCK + 1
 t = np.arange(n, dtype=np.int64) * 5_000_000
@@ -248,7 +256,9 @@ def compile_times(repeat: int) -> dict[str, float]:
     least(DEFAULT_CLI, _COMPILE_PROBE, ["cli", "quat/exp/cubic"])
     least(SPLIT_DEFAULT, _COMPILE_PROBE, ["split", "quat/exp/cubic"])
     least(SPLIT_CLI, _COMPILE_PROBE, ["cli", "split", "quat/exp/cubic"])
-    least("all 18 in one process", _COMPILE_PROBE, ["/".join(c) for c in VALID_COMBINATIONS])
+    least(WORST + _CLI, _COMPILE_PROBE, ["cli", WORST])
+    least(ALL_18, _COMPILE_PROBE, ["/".join(c) for c in VALID_COMBINATIONS])
+    least(ALL_18 + _CLI, _COMPILE_PROBE, ["cli", *("/".join(c) for c in VALID_COMBINATIONS)])
     return out
 
 
@@ -258,19 +268,20 @@ def print_compile_times(times: dict[str, float]) -> None:
         "\nnumba compile, CPU s, fresh process, empty cache, least of the repeats "
         "(÷trivial: over the trivial loop's compile)"
     )
-    untargeted = ("all 18 in one process", "default, cache filled", "trivial 20-line quaternion loop", TRIVIAL_CLI)
+    untargeted = (ALL_18, ALL_18 + _CLI, "default, cache filled", "trivial 20-line quaternion loop", TRIVIAL_CLI)
     for name, sec in times.items():
         if name in untargeted:
             continue
-        base = times[TRIVIAL_CLI] if name in (DEFAULT_CLI, SPLIT_CLI) else trivial
+        base = times[TRIVIAL_CLI] if name.endswith(_CLI) else trivial
         limit = COMPILE_DEFAULT_S if name in DEFAULTS else COMPILE_ONE_S
         verdict = "met" if sec <= limit else "MISSED"
         print(f"  {name:52s} {sec:6.2f} s  ÷trivial {sec / base:5.1f}   target ≤ {limit:.0f} s {verdict}")
     for name in untargeted:
         verdict = f"   target ≤ {COMPILE_ALL_S:.0f} s {'met' if times[name] <= COMPILE_ALL_S else 'MISSED'}"
-        tail = verdict if name.startswith("all") else ""
-        print(f"  {name:52s} {times[name]:6.2f} s  ÷trivial {times[name] / trivial:5.1f}{tail}")
-    print("  (the command line's figures ÷ the trivial loop's without the probe)")
+        tail = verdict if name.startswith(ALL_18) else ""
+        base = times[TRIVIAL_CLI] if name.endswith(_CLI) else trivial
+        print(f"  {name:52s} {times[name]:6.2f} s  ÷trivial {times[name] / base:5.1f}{tail}")
+    print("  (the command line's figures ÷ the trivial loop's as the command line compiles it)")
 
 
 def copy_bandwidth(n_bytes_in: int, n_bytes_out: int, repeat: int = 3) -> float:

@@ -271,7 +271,7 @@ def process_log(
         runs: the runs to integrate.
         outputs: files to write the result to (their suffix picks the writer).
         own_process: the process runs nothing but imuprop's work (a worker of the embedded
-            cluster): numba may skip its probes (:data:`imuprop.propagate.SKIP_NUMBA_PROBES`).
+            cluster): numba may skip its probes (:func:`imuprop.propagate.own_process`).
 
     Returns:
         The rows, or the error (an unexpected one is named with its type).
@@ -281,7 +281,7 @@ def process_log(
     if own_process:
         from imuprop import propagate
 
-        propagate.SKIP_NUMBA_PROBES = True
+        propagate.own_process()
     start = time.perf_counter()
     try:
         fmt: str | None = find_reader(Path(path)).format

@@ -447,7 +447,7 @@ def _run_log(log: str, kw: dict[str, Any], runs: list[Any], watch: Stopwatch | N
     from imuprop import propagate
     from imuprop.logrun import run_log
 
-    propagate.SKIP_NUMBA_PROBES = True  # this process is the command's own
+    propagate.own_process()
     return run_log(log, _log_options(kw), runs, progress=_progress(), stopwatch=watch, compile_ahead=True)
 
 

@@ -227,9 +227,9 @@ def integrate(
 
 #: The step of the synthetic streams :func:`compile_runs` integrates (200 Hz).
 _COMPILE_STEP_NS = 5_000_000
-# The second process is imuprop's own: numba's probes are skipped there too.
+# The second process is imuprop's own (numba's probes skipped, its messages uncoloured).
 _COMPILE_CHILD = (
-    "import sys; from imuprop import propagate; propagate.SKIP_NUMBA_PROBES = True; "
+    "import sys; from imuprop import propagate; propagate.own_process(); "
     "from imuprop.integration import compile_runs; compile_runs(sys.argv[1:])"
 )
 

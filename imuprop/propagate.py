@@ -9,6 +9,8 @@ outputs plus those few blocks.
 
 from __future__ import annotations
 
+import os
+import sys
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -31,8 +33,25 @@ SEGMENT_BLOCKS = 8
 #: Segments at most.
 MAX_SEGMENTS = 2
 #: Whether the first plan has numba skip its probes of SciPy's BLAS and of cffi
-#: (:func:`imuprop.kernels.skip_probes`); the command line sets it, since its process is its own.
+#: (:func:`imuprop.kernels.skip_probes`): set by :func:`own_process`.
 SKIP_NUMBA_PROBES = False
+
+
+def own_process() -> None:
+    """Say that this process is imuprop's own: the command line, a worker of its cluster, its compiling process.
+
+    Numba then skips its probes on the first plan (:data:`SKIP_NUMBA_PROBES`)
+    and, when it is not imported yet, leaves uncoloured the messages of the
+    typing errors it raises and catches while compiling: it colours each with
+    colorama (about 25 µs; 4114 of them, 0.1 s, for the default run's kernels)
+    unless ``NUMBA_DISABLE_ERROR_MESSAGE_HIGHLIGHTING`` is set when it is
+    imported. The processes this one starts inherit that setting. The library
+    leaves both alone: they are the caller's process's.
+    """
+    global SKIP_NUMBA_PROBES  # noqa: PLW0603  (a process-wide switch, set once)
+    SKIP_NUMBA_PROBES = True
+    if "numba" not in sys.modules:
+        os.environ.setdefault("NUMBA_DISABLE_ERROR_MESSAGE_HIGHLIGHTING", "1")
 
 
 @dataclass(frozen=True)
@@ -377,4 +396,4 @@ def run(p: Plan, x: Inputs, out: Output, *, label: str, progress: bool = False) 
     return out
 
 
-__all__ = ["BLOCK", "Inputs", "Output", "Plan", "allocate", "plan", "run", "screen_rows", "segments"]
+__all__ = ["BLOCK", "Inputs", "Output", "Plan", "allocate", "own_process", "plan", "run", "screen_rows", "segments"]

@@ -200,15 +200,17 @@ def test_compare_times_each_run(tmp_path: Path) -> None:
 
 
 # Runs the CLI (or, with LIBRARY, the same run through the library) after PRELUDE, then says whether
-# scipy.linalg and cffi were imported and what numba's registries learnt of BLAS and of CFFI.
+# scipy.linalg and cffi were imported, what numba's registries learnt of BLAS and of CFFI, and
+# whether numba colours its error messages.
 _PROBE_WRAPPER = """
 import atexit, sys
 {prelude}
 def said():
     import numba.np.arraymath
+    from numba.core import errors
     from numba.core.typing import cffi_utils
     print("BLAS", "scipy.linalg" in sys.modules, numba.np.arraymath._HAVE_BLAS,
-          "CFFI", "cffi" in sys.modules, cffi_utils.SUPPORTED)
+          "CFFI", "cffi" in sys.modules, cffi_utils.SUPPORTED, type(errors.termcolor()).__name__)
 atexit.register(said)
 if sys.argv[1] == "LIBRARY":
     import imuprop
@@ -228,22 +230,27 @@ else:
 @pytest.mark.parametrize(
     ("prelude", "mode", "expected"),
     [
-        ("", "cli", "BLAS False False CFFI False False"),  # the command line: numba's registries without either
-        ("import scipy.linalg", "cli", "BLAS True True CFFI False False"),  # already imported: that probe is free
-        ("import cffi", "cli", "BLAS False False CFFI True True"),
-        ("", "WORKER", "BLAS False False CFFI False False"),  # a worker of the embedded cluster: imuprop's own
-        ("", "LIBRARY", "BLAS True True CFFI True True"),  # the library leaves numba as it is
+        ("", "cli", "BLAS False False CFFI False False NOPColorScheme"),  # the command line: neither probe, no colour
+        ("import scipy.linalg", "cli", "BLAS True True CFFI False False NOPColorScheme"),  # imported: that probe is free
+        ("import cffi", "cli", "BLAS False False CFFI True True NOPColorScheme"),
+        ("import numba", "cli", "BLAS False False CFFI False False HighlightColorScheme"),  # numba as it was imported
+        ("", "WORKER", "BLAS False False CFFI False False NOPColorScheme"),  # a worker of the embedded cluster
+        ("", "LIBRARY", "BLAS True True CFFI True True HighlightColorScheme"),  # the library leaves numba as it is
     ],
 )
 def test_the_command_line_skips_numbas_probes_and_the_library_does_not(
     tmp_path: Path, prelude: str, mode: str, expected: str
 ) -> None:
-    pytest.importorskip("scipy.linalg")  # without SciPy or cffi there is no probe to skip
+    pytest.importorskip("scipy.linalg")  # without SciPy, cffi or colorama there is nothing to skip
     pytest.importorskip("cffi")
+    pytest.importorskip("colorama")
     log = "sample_data/coning.csv"
     args = ["integrate", log, "-q", "-o", str(tmp_path / "t.csv")] if mode == "cli" else [mode, log]
     code = _PROBE_WRAPPER.format(prelude=prelude)
-    done = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, check=True, cwd=ROOT)
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_DISABLE_ERROR_MESSAGE_HIGHLIGHTING"}
+    done = subprocess.run(
+        [sys.executable, "-c", code, *args], capture_output=True, text=True, check=True, cwd=ROOT, env=env
+    )
     assert done.stdout.strip().splitlines()[-1] == expected
 
 
