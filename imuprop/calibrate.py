@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -287,6 +287,8 @@ class FitProblem:
         rows: ``(m,)`` indices of ``stream`` where the error is measured.
         spec: the run integrated.
         q0_wxyz: the fixed start orientation, or ``None`` to start from the reference.
+        associated: the reference at ``stream``'s stamps at the start offset and rotation,
+            once a fit has slerped it (:func:`_associated`).
     """
 
     stream: GyroStream
@@ -297,6 +299,7 @@ class FitProblem:
     rows: IntArray
     spec: RunSpec
     q0_wxyz: FloatArray | None = None
+    associated: dict[str, FloatArray] = field(default_factory=dict, compare=False, repr=False)
 
 
 def _knot_index(t_ns: IntArray, knots_ns: IntArray) -> tuple[IntArray, FloatArray]:
@@ -406,8 +409,7 @@ class _Eval:
 def _evaluate(theta: FloatArray, layout: _Layout, problem: FitProblem) -> _Eval:
     knots, matrix, offset, q_bs = layout.unpack(theta, problem)
     stream = problem.stream
-    series = problem.reference if not np.any(q_bs[1:]) else rotate_reference(problem.reference, q_bs)
-    ref = associate(series, stream.t_ns, offset, reference_gap_ns(problem.reference))
+    ref = _associated(problem, offset, q_bs)
     q0 = problem.q0_wxyz if problem.q0_wxyz is not None else so3.quat_normalize(ref[0])
     bias = _knot_values(stream.t_ns, layout.knots_ns if knots.shape[0] > 1 else layout.knots_ns[:1], knots)
     omega = (stream.omega_b - bias) @ np.linalg.inv(matrix).T
@@ -417,12 +419,31 @@ def _evaluate(theta: FloatArray, layout: _Layout, problem: FitProblem) -> _Eval:
     return _Eval(np.nan_to_num(r, nan=math.pi), traj.quat_wxyz, omega, matrix)
 
 
+def _associated(problem: FitProblem, offset_ns: int, q_bs: FloatArray) -> FloatArray:
+    """``(N, 4)`` the reference at the stream's stamps, shifted by ``offset_ns`` and rotated by ``q_bs``.
+
+    The problem's own offset and rotation, where a fit that fits neither
+    evaluates it every time, is slerped once and kept (read-only).
+    """
+    start = offset_ns == problem.offset_ns and bool(np.array_equal(q_bs, problem.q_bs))
+    if start and "start" in problem.associated:
+        return problem.associated["start"]
+    series = problem.reference if not np.any(q_bs[1:]) else rotate_reference(problem.reference, q_bs)
+    ref = associate(series, problem.stream.t_ns, offset_ns, reference_gap_ns(problem.reference))
+    if start:
+        ref.flags.writeable = False
+        problem.associated["start"] = ref
+    return ref
+
+
 def _rate_jacobian(ev: _Eval, layout: _Layout, problem: FitProblem) -> FloatArray:
     """∂r/∂(bias, M) ``(3m, P_ω)`` from the first-order propagation of rate errors (``docs/kinematics.md`` §6.3).
 
     A rate error δω_j over interval j turns the orientation at every later
     measured sample k by R_kᵀ·R_j·δω_j·h_j (body frame at k); summed per
-    segment, since each segment restarts from the reference.
+    segment, since each segment restarts from the reference. The sums over
+    the intervals before each measured sample are differences of running sums
+    (:func:`_sums_before`).
     """
     stream, rows = problem.stream, problem.rows
     n_b, n_m, k = layout.n_bias, layout.n_matrix, layout.knots_ns.size
@@ -431,30 +452,56 @@ def _rate_jacobian(ev: _Eval, layout: _Layout, problem: FitProblem) -> FloatArra
     q_j = -np.einsum("nab,bc->nac", rot[:-1], np.linalg.inv(ev.matrix)) * h[:, None, None]  # (N-1, 3, 3)
     jac = np.zeros((rows.size, 3, n_b + n_m))
     idx, u = _knot_index(stream.t_ns[:-1], layout.knots_ns) if k > 1 else (None, None)
+    entries = np.array(layout.entries, dtype=np.int64).reshape(-1, 2)  # M's fitted (row, column)
     for part in problem.parts:
         a, b = int(part.start or 0), int(part.stop or len(stream))
         mine = np.flatnonzero((rows >= a) & (rows < b))
         if mine.size == 0 or b - a < 2:
             continue
-        j = np.arange(a, b - 1)
-        bucket = np.searchsorted(rows[mine], j + 1, side="left")
+        ends = rows[mine]  # the intervals a .. end − 1 come before each measured sample
+        r_k = rot[ends]
         if n_b:
-            acc = np.zeros((mine.size + 1, k, 3, 3))
-            if idx is None or u is None:
-                np.add.at(acc[:, 0], bucket, q_j[j])
-            else:
-                np.add.at(acc, (bucket, idx[j]), (1.0 - u[j])[:, None, None] * q_j[j])
-                np.add.at(acc, (bucket, idx[j] + 1), u[j][:, None, None] * q_j[j])
-            cum = np.cumsum(acc, axis=0)[: mine.size]
-            jac[mine, :, :n_b] = np.einsum("qab,qiac->qbic", rot[rows[mine]], cum).reshape(mine.size, 3, n_b)
+            shares = None if idx is None or u is None else (idx[a : b - 1], u[a : b - 1])
+            cum = _knot_sums(q_j[a : b - 1], ends - a, shares, k)
+            jac[mine, :, :n_b] = np.einsum("qab,qiac->qbic", r_k, cum).reshape(mine.size, 3, n_b)
         if n_m:
-            om, qj = ev.omega[j], q_j[j]
-            contrib = np.stack([qj[:, :, r] * om[:, c, None] for r, c in layout.entries], axis=2)
-            acc_m = np.zeros((mine.size + 1, 3, n_m))
-            np.add.at(acc_m, bucket, contrib)
-            cum_m = np.cumsum(acc_m, axis=0)[: mine.size]
-            jac[mine, :, n_b:] = np.einsum("qab,qap->qbp", rot[rows[mine]], cum_m)
+            contrib = q_j[a : b - 1][:, :, entries[:, 0]] * ev.omega[a : b - 1][:, None, entries[:, 1]]  # (j, 3, P_M)
+            jac[mine, :, n_b:] = np.einsum("qab,qap->qbp", r_k, _sums_before(contrib, ends - a))
     return jac.reshape(rows.size * 3, n_b + n_m)
+
+
+def _knot_sums(q: FloatArray, upto: IntArray, shares: tuple[IntArray, FloatArray] | None, k: int) -> FloatArray:
+    """Each of the ``k`` bias knots' share of Σ q[:upto_i] ``(J, 3, 3)``, for each i: ``(Q, K, 3, 3)``.
+
+    Interval j's error moves knots idx_j and idx_j + 1 by (1 − u_j) and u_j
+    (``shares``: idx and u of the intervals; ``None`` for one knot). The
+    intervals of one knot interval are consecutive, so each knot's sum is one
+    range of a running sum.
+    """
+    if shares is None:
+        return _sums_before(q, upto)[:, None]
+    idx, u = shares
+    w = u[:, None, None]
+    first = np.searchsorted(idx, np.arange(k), side="left")  # knot interval κ: intervals first_κ .. first_κ+1 − 1
+    last = np.append(first[1:], q.shape[0])
+    cum = _sums_in((1.0 - w) * q, upto, first, last)
+    cum[:, 1:] += _sums_in(w * q, upto, first[:-1], last[:-1])
+    return cum
+
+
+def _sums_before(x: FloatArray, upto: IntArray) -> FloatArray:
+    """Σ x[:upto_i] for each i: ``x`` ``(J, ...)``, ``upto`` ``(Q,)`` in 0 .. J; ``(Q, ...)``."""
+    running = np.concatenate([np.zeros((1, *x.shape[1:])), np.cumsum(x, axis=0)])
+    out: FloatArray = running[upto]
+    return out
+
+
+def _sums_in(x: FloatArray, upto: IntArray, first: IntArray, last: IntArray) -> FloatArray:
+    """Σ x[first_κ : min(upto_i, last_κ)] for each i and κ ``(Q, K, ...)`` (0 where upto_i ≤ first_κ)."""
+    running = np.concatenate([np.zeros((1, *x.shape[1:])), np.cumsum(x, axis=0)])
+    hi = np.clip(upto[:, None], first[None, :], last[None, :])
+    out: FloatArray = running[hi] - running[first][None]
+    return out
 
 
 def _jacobian(theta: FloatArray, ev: _Eval, layout: _Layout, problem: FitProblem) -> FloatArray:

@@ -231,7 +231,7 @@ else:
     ("prelude", "mode", "expected"),
     [
         ("", "cli", "BLAS False False CFFI False False NOPColorScheme"),  # the command line: neither probe, no colour
-        ("import scipy.linalg", "cli", "BLAS True True CFFI False False NOPColorScheme"),  # imported: that probe is free
+        ("import scipy.linalg", "cli", "BLAS True True CFFI False False NOPColorScheme"),  # imported: a free probe
         ("import cffi", "cli", "BLAS False False CFFI True True NOPColorScheme"),
         ("import numba", "cli", "BLAS False False CFFI False False HighlightColorScheme"),  # numba as it was imported
         ("", "WORKER", "BLAS False False CFFI False False NOPColorScheme"),  # a worker of the embedded cluster

@@ -1,0 +1,118 @@
+"""The calibration fit's analytic Jacobian: against a slow sum-by-sum reference and against finite differences."""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+from typing import Any
+
+import numpy as np
+import pytest
+
+from imuprop import calibrate, simulate, so3
+from imuprop.calibrate import FitProblem, ModelSpec
+from imuprop.options import FitModel, RunSpec
+
+BIAS = (0.01, -0.02, 0.005)  # rad/s
+
+
+def _problem(parts: int, thin: int) -> FitProblem:
+    m = simulate.motion("euler-sine", rate_hz=200.0, duration_s=12.0, bias_rad_s=BIAS, noise_rad_s=1e-3, seed=7)
+    stream = simulate.to_stream(m)
+    assert stream.reference is not None
+    cuts = np.linspace(0, len(stream), parts + 1).astype(int)
+    pieces = [slice(int(a), int(b)) for a, b in itertools.pairwise(cuts)]
+    problem = calibrate.make_problem(
+        stream, pieces, stream.reference, offset_ns=0, q_bs=None, spec=RunSpec.with_defaults(), drift_mask=None
+    )
+    return dataclasses.replace(problem, rows=problem.rows[::thin])
+
+
+def _layout(problem: FitProblem, fit: FitModel, drift_s: float | None) -> Any:
+    t = problem.stream.t_ns
+    knots = calibrate._knots(int(t[0]), int(t[problem.rows[-1]]), drift_s)
+    return calibrate._Layout(knots, ModelSpec(fit, drift_s), False, False)
+
+
+def _theta(layout: Any, seed: int) -> Any:
+    """Near the truth: the simulated bias at every knot, M near I."""
+    rng = np.random.default_rng(seed)
+    theta = layout.start(np.asarray(BIAS))
+    theta[: layout.n_bias] += rng.normal(0.0, 1e-4, layout.n_bias)
+    theta[layout.n_bias :] += rng.normal(0.0, 1e-3, layout.n_matrix)
+    return theta
+
+
+def _jacobian_sum_by_sum(ev: Any, layout: Any, problem: FitProblem) -> Any:
+    """The rate Jacobian accumulated interval by interval into the measured samples after it (np.add.at)."""
+    stream, rows = problem.stream, problem.rows
+    n_b, n_m, k = layout.n_bias, layout.n_matrix, layout.knots_ns.size
+    rot = so3.quat_to_matrix(so3.quat_normalize(ev.quat_wxyz))
+    h = np.diff(stream.t_ns).astype(np.float64) * 1e-9
+    q_j = -np.einsum("nab,bc->nac", rot[:-1], np.linalg.inv(ev.matrix)) * h[:, None, None]
+    jac = np.zeros((rows.size, 3, n_b + n_m))
+    idx, u = calibrate._knot_index(stream.t_ns[:-1], layout.knots_ns) if k > 1 else (None, None)
+    for part in problem.parts:
+        a, b = int(part.start), int(part.stop)
+        mine = np.flatnonzero((rows >= a) & (rows < b))
+        j = np.arange(a, b - 1)
+        bucket = np.searchsorted(rows[mine], j + 1, side="left")  # the first measured sample after interval j
+        if n_b:
+            acc = np.zeros((mine.size + 1, k, 3, 3))
+            if idx is None or u is None:
+                np.add.at(acc[:, 0], bucket, q_j[j])
+            else:
+                np.add.at(acc, (bucket, idx[j]), (1.0 - u[j])[:, None, None] * q_j[j])
+                np.add.at(acc, (bucket, idx[j] + 1), u[j][:, None, None] * q_j[j])
+            cum = np.cumsum(acc, axis=0)[: mine.size]
+            jac[mine, :, :n_b] = np.einsum("qab,qiac->qbic", rot[rows[mine]], cum).reshape(mine.size, 3, n_b)
+        if n_m:
+            contrib = np.stack([q_j[j][:, :, r] * ev.omega[j][:, c, None] for r, c in layout.entries], axis=2)
+            acc_m = np.zeros((mine.size + 1, 3, n_m))
+            np.add.at(acc_m, bucket, contrib)
+            cum_m = np.cumsum(acc_m, axis=0)[: mine.size]
+            jac[mine, :, n_b:] = np.einsum("qab,qap->qbp", rot[rows[mine]], cum_m)
+    return jac.reshape(rows.size * 3, n_b + n_m)
+
+
+@pytest.mark.parametrize(
+    ("fit", "drift_s", "parts", "thin"),
+    [
+        (FitModel.BIAS, None, 1, 1),
+        (FitModel.BIAS, 4.0, 2, 1),  # three knots and two segments
+        (FitModel.BIAS_SCALE, None, 1, 7),  # every 7th sample measured
+        (FitModel.FULL, 3.0, 3, 3),
+    ],
+)
+def test_the_rate_jacobian_equals_the_sum_by_sum_reference(
+    fit: FitModel, drift_s: float | None, parts: int, thin: int
+) -> None:
+    problem = _problem(parts, thin)
+    layout = _layout(problem, fit, drift_s)
+    theta = _theta(layout, seed=parts)
+    ev = calibrate._evaluate(theta, layout, problem)
+    fast = calibrate._rate_jacobian(ev, layout, problem)
+    slow = _jacobian_sum_by_sum(ev, layout, problem)
+    assert fast.shape == slow.shape == (3 * problem.rows.size, layout.size)
+    scale = np.abs(slow).max(axis=0)
+    assert np.all(scale > 0)
+    assert np.abs(fast - slow).max(axis=0) / scale == pytest.approx(0.0, abs=1e-11)
+
+
+@pytest.mark.parametrize(("fit", "drift_s"), [(FitModel.BIAS, 4.0), (FitModel.FULL, None)])
+def test_the_rate_jacobian_matches_central_differences_of_the_residual(fit: FitModel, drift_s: float | None) -> None:
+    problem = _problem(2, 5)
+    layout = _layout(problem, fit, drift_s)
+    theta = _theta(layout, seed=11)
+    jac = calibrate._rate_jacobian(calibrate._evaluate(theta, layout, problem), layout, problem)
+    for i in range(layout.size):
+        step = 1e-6 if i < layout.n_bias else 1e-5
+        plus, minus = theta.copy(), theta.copy()
+        plus[i] += step
+        minus[i] -= step
+        r_plus = calibrate._evaluate(plus, layout, problem).residual.reshape(-1)
+        r_minus = calibrate._evaluate(minus, layout, problem).residual.reshape(-1)
+        column = (r_plus - r_minus) / (2.0 * step)
+        # The propagation is first order in the error (~1e-2 rad here), and so is its distance to the
+        # discrete integrator's differences: a wrong sign, knot or segment would be off by the column itself.
+        assert np.abs(jac[:, i] - column).max() <= 2e-2 * np.abs(column).max(), i
