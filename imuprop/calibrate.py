@@ -35,6 +35,7 @@ from imuprop.model import (
     TimeOffsetInfo,
 )
 from imuprop.options import FitModel, RunSpec
+from imuprop.progress import Progress
 from imuprop.reference import REFERENCE_GAP_FACTOR, associate, reference_gap_ns
 from imuprop.segments import integrate_segments
 
@@ -534,8 +535,21 @@ class _Solution:
     iterations: int
 
 
-def _gauss_newton(theta: FloatArray, layout: _Layout, problem: FitProblem, max_iterations: int = 12) -> _Solution:
-    """Minimise ‖r(θ)‖²: least-squares steps on column-scaled Jacobians, halved until the cost falls."""
+#: Gauss–Newton iterations of one fit at most.
+MAX_ITERATIONS = 12
+
+
+def fit_steps(fits: int) -> int:
+    """The steps a :class:`~imuprop.progress.Progress` bar counts for ``fits`` fits: an upper bound."""
+    return fits * MAX_ITERATIONS
+
+
+def _gauss_newton(theta: FloatArray, layout: _Layout, problem: FitProblem, bar: Progress | None = None) -> _Solution:
+    """Minimise ‖r(θ)‖²: least-squares steps on column-scaled Jacobians, halved until the cost falls.
+
+    ``bar`` advances by one an iteration, and by the ones left when the fit stops early.
+    """
+    max_iterations, done = MAX_ITERATIONS, 0
     ev = _evaluate(theta, layout, problem)
     cost = float(np.sum(ev.residual**2))
     jac = _jacobian(theta, ev, layout, problem)
@@ -553,8 +567,13 @@ def _gauss_newton(theta: FloatArray, layout: _Layout, problem: FitProblem, max_i
         theta, ev, improvement = theta + step, trial, (cost - trial_cost) / max(cost, 1e-300)
         cost = trial_cost
         jac = _jacobian(theta, ev, layout, problem)
+        done += 1
+        if bar is not None:
+            bar.advance()
         if improvement < 1e-5:  # 5e-6 of the RMS error: converged for any figure reported
             break
+    if bar is not None:
+        bar.advance(max_iterations - done)
     return _Solution(theta, ev, jac, cost, iterations)
 
 
@@ -666,6 +685,7 @@ def fit_model(
     rotation: bool = False,
     train_until_ns: int | None = None,
     errors: bool = True,
+    bar: Progress | None = None,
 ) -> FitResult:
     """Fit ``model`` (and the offset and frame rotation where asked) to the orientation error.
 
@@ -676,6 +696,7 @@ def fit_model(
         rotation: fit the frame rotation too.
         train_until_ns: fit only on the rows before this time (the knots span them).
         errors: compute the standard errors (NaN otherwise).
+        bar: advanced by :data:`MAX_ITERATIONS` steps over the fit (:func:`fit_steps`).
 
     Raises:
         ConfigError: more residuals × parameters than :data:`MAX_JACOBIAN_ENTRIES`.
@@ -690,7 +711,7 @@ def fit_model(
             f"{MAX_JACOBIAN_ENTRIES:.0e} Jacobian entries; expected knots further apart",
             param="bias_drift_s",
         )
-    sol = _gauss_newton(layout.start(_bias_start(sub)), layout, sub)
+    sol = _gauss_newton(layout.start(_bias_start(sub)), layout, sub, bar)
     se = _standard_errors(sol) if errors else np.full(sol.theta.size, np.nan)
     knots, matrix, offset_ns, q_bs = layout.unpack(sol.theta, sub)
     cal = Calibration(model, layout.knots_ns, knots, matrix, offset_ns, q_bs)
@@ -720,9 +741,9 @@ def fit_model(
     )
 
 
-def _score(problem: FitProblem, model: ModelSpec, split_ns: int) -> ModelScore:
+def _score(problem: FitProblem, model: ModelSpec, split_ns: int, bar: Progress | None) -> ModelScore:
     """Fit on the rows before ``split_ns``; the error on both sides of it."""
-    fitted = fit_model(problem, model, train_until_ns=split_ns, errors=False)
+    fitted = fit_model(problem, model, train_until_ns=split_ns, errors=False, bar=bar)
     cal = fitted.calibration
     k = cal.knots_ns.size
     layout = _Layout(cal.knots_ns, model, False, False)
@@ -741,13 +762,18 @@ def _score(problem: FitProblem, model: ModelSpec, split_ns: int) -> ModelScore:
     )
 
 
-def score_models(problem: FitProblem, models: Sequence[ModelSpec]) -> tuple[ModelScore, ...]:
-    """Each model fitted on the first :data:`TRAIN_FRACTION` of the measured span, scored on the rest."""
+def score_models(
+    problem: FitProblem, models: Sequence[ModelSpec], bar: Progress | None = None
+) -> tuple[ModelScore, ...]:
+    """Each model fitted on the first :data:`TRAIN_FRACTION` of the measured span, scored on the rest.
+
+    ``bar`` is advanced as :func:`fit_model` advances it, a fit per model.
+    """
     t = problem.stream.t_ns[problem.rows]
     split = int(t[0] + round(TRAIN_FRACTION * float(t[-1] - t[0])))
     if np.count_nonzero(t < split) < 4 or np.count_nonzero(t >= split) < 1:
         return ()
-    return tuple(_score(problem, m, split) for m in models)
+    return tuple(_score(problem, m, split, bar) for m in models)
 
 
 def candidate_models(chosen: ModelSpec) -> list[ModelSpec]:
@@ -777,6 +803,7 @@ def calibration_info(fitted: FitResult, scores: Sequence[ModelScore]) -> Calibra
 
 
 __all__ = [
+    "MAX_ITERATIONS",
     "Calibration",
     "FitProblem",
     "FitResult",
@@ -785,6 +812,7 @@ __all__ = [
     "candidate_models",
     "coarse_time_offset",
     "fit_model",
+    "fit_steps",
     "frame_info",
     "make_problem",
     "rate_frame_rotation",

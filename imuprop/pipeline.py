@@ -71,7 +71,7 @@ from imuprop.options import (
     run_specs,
 )
 from imuprop.ordered import threads
-from imuprop.progress import Stopwatch, notice
+from imuprop.progress import Progress, Stopwatch, notice
 
 FloatArray = NDArray[np.float64]
 
@@ -155,10 +155,18 @@ def _aligned(
     return replace(alignment, info=replace(alignment.info, **blocks))
 
 
-def explain(
-    asked: _Asked, bias: str | ArrayLike, prepared: quality.Prepared, ref: OrientationSeries | None, pol: TimingPolicy
+def explain(  # noqa: PLR0917
+    asked: _Asked,
+    bias: str | ArrayLike,
+    prepared: quality.Prepared,
+    ref: OrientationSeries | None,
+    pol: TimingPolicy,
+    progress: bool = False,
 ) -> Explanation:
-    """Offset, frame, alignment, bias and calibration model: the stages between quality and integration."""
+    """Offset, frame, alignment, bias and calibration model: the stages between quality and integration.
+
+    ``progress`` draws a bar on a terminal while the bias or the calibration model is fitted.
+    """
     fit_bias = parse_bias(bias) is BiasMode.FIT
     modelled = asked.model.fit is not FitModel.BIAS or asked.model.drift_s is not None
     if modelled and not fit_bias:
@@ -181,7 +189,7 @@ def explain(
     joint = (fit_bias and modelled) or refine_offset or (frame is not None and frame.mode == "auto")
     if not joint or ref is None:
         bias_info = bias_stage.estimate(
-            bias, repaired=repaired, alignment=alignment, omega_frame=asked.omega_frame, parts=parts
+            bias, repaired=repaired, alignment=alignment, omega_frame=asked.omega_frame, parts=parts, progress=progress
         )
         return Explanation(alignment, parts, bias_info)
     return _joint(
@@ -197,6 +205,7 @@ def explain(
         q_bs=q_bs,
         offset=offset,
         refine_offset=refine_offset,
+        progress=progress,
     )
 
 
@@ -214,8 +223,14 @@ def _joint(
     q_bs: FloatArray | None,
     offset: int,
     refine_offset: bool,
+    progress: bool,
 ) -> Explanation:
-    """The joint fit of the model with the offset and frame, then the align stage again at its estimates."""
+    """The joint fit of the model with the offset and frame, then the align stage again at its estimates.
+
+    On a terminal one bar counts the Gauss–Newton iterations of every fit, this
+    one and the models scored after it (:func:`imuprop.calibrate.fit_model`):
+    its end is an upper bound, since a fit usually stops before its last one.
+    """
     if asked.omega_frame != OmegaFrame.BODY:
         raise ConfigError("omega_frame 'world': the calibration fit models body-frame rates", param="omega_frame")
     if prepared.stream.dtheta_b is not None:
@@ -235,7 +250,11 @@ def _joint(
         alignment.work, parts, ref, offset_ns=offset, q_bs=q_bs, spec=spec, drift_mask=alignment.drift_mask, q0_wxyz=q0
     )
     rotate = frame is not None and frame.mode == "auto"
-    fitted = calibrate.fit_model(problem, model, offset=refine_offset, rotation=rotate)
+    candidates = calibrate.candidate_models(model) if fit_bias else []
+    with Progress(calibrate.fit_steps(1 + len(candidates)), "fitting the calibration", enabled=progress) as bar:
+        fitted = calibrate.fit_model(problem, model, offset=refine_offset, rotation=rotate, bar=bar)
+        scored = replace(problem, offset_ns=fitted.calibration.offset_ns, q_bs=fitted.calibration.q_bs)
+        scores = calibrate.score_models(scored, candidates, bar=bar)
     cal = fitted.calibration
     if coarse is not None and refine_offset:
         coarse = replace(coarse, refined=True, standard_error_ns=fitted.offset_se_ns)
@@ -261,8 +280,6 @@ def _joint(
         samples=fitted.samples,
         fit_run=spec.label,
     )
-    scored = replace(problem, offset_ns=cal.offset_ns, q_bs=cal.q_bs)
-    scores = calibrate.score_models(scored, calibrate.candidate_models(model))
     return Explanation(alignment, parts, bias_info, cal, calibrate.calibration_info(fitted, scores))
 
 
@@ -342,7 +359,9 @@ def run(
     with watch.stage("reference"):
         loaded = association.resolve_reference(reference, stream)  # before any work: a bad path fails fast
     with _compiling_ahead(compile_ahead, specs, len(stream) - 1, renormalize, watch=watch, progress=progress) as ahead:
-        prepared, ref, ex = _repair_and_explain(stream, loaded, reference is not None, asked, bias, pol, watch)
+        prepared, ref, ex = _repair_and_explain(
+            stream, loaded, reference is not None, asked, bias, pol, watch, progress=progress
+        )
         ahead()
     opts = {"omega_frame": omega_frame, "renormalize": renormalize, "gimbal_margin_deg": gimbal_margin_deg}
     return _runs(stream, prepared, ref, ex, specs, noise=asked.noise, watch=watch, progress=progress, **opts)
@@ -356,6 +375,8 @@ def _repair_and_explain(  # noqa: PLR0917
     bias: str | ArrayLike,
     pol: TimingPolicy,
     watch: Stopwatch,
+    *,
+    progress: bool = False,
 ) -> tuple[quality.Prepared, OrientationSeries | None, Explanation]:
     """The quality and "align and bias" stages: the repaired stream, its reference and the estimates.
 
@@ -365,7 +386,7 @@ def _repair_and_explain(  # noqa: PLR0917
         prepared = quality.prepare(stream, pol)
     with watch.stage("align and bias"):
         ref = loaded if given else prepared.stream.reference
-        return prepared, ref, explain(asked, bias, prepared, ref, pol)
+        return prepared, ref, explain(asked, bias, prepared, ref, pol, progress)
 
 
 @contextmanager

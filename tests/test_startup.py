@@ -339,3 +339,27 @@ def test_a_long_integration_draws_a_bar_on_a_terminal(monkeypatch: pytest.Monkey
     monkeypatch.setattr(sys, "stderr", silent)
     integrate(stream, method="matrix", solver="rk4", omega="linear")
     assert silent.getvalue() == ""
+
+
+@pytest.mark.parametrize(
+    ("fit", "label"), [("bias", "fitting the bias ["), ("bias+scale", "fitting the calibration [")]
+)
+def test_the_bias_and_calibration_fits_draw_a_bar_on_a_terminal(
+    monkeypatch: pytest.MonkeyPatch, fit: str, label: str
+) -> None:
+    from imuprop import progress, simulate
+    from imuprop.pipeline import run
+
+    m = simulate.motion("euler-sine", rate_hz=200.0, duration_s=10.0, bias_rad_s=(0.01, -0.02, 0.005), seed=3)
+    stream = simulate.to_stream(m)
+    monkeypatch.setattr(progress, "DELAY_S", 0.0)
+    for enabled in (True, False):
+        terminal = _Terminal()
+        monkeypatch.setattr(sys, "stderr", terminal)
+        run(stream, bias="fit", fit=fit, progress=enabled)
+        shown = terminal.getvalue()
+        if enabled:
+            assert label in shown
+            assert shown.split(label)[-1].split("\n")[0].count("100%") == 1  # the bar ends full
+        else:
+            assert label not in shown
