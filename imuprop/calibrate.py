@@ -289,7 +289,8 @@ class FitProblem:
         spec: the run integrated.
         q0_wxyz: the fixed start orientation, or ``None`` to start from the reference.
         associated: the reference at ``stream``'s stamps at the start offset and rotation,
-            once a fit has slerped it (:func:`_associated`).
+            once a fit has slerped it (:func:`_associated`); a problem made from this one by
+            :func:`dataclasses.replace` starts without it.
     """
 
     stream: GyroStream
@@ -300,7 +301,7 @@ class FitProblem:
     rows: IntArray
     spec: RunSpec
     q0_wxyz: FloatArray | None = None
-    associated: dict[str, FloatArray] = field(default_factory=dict, compare=False, repr=False)
+    associated: dict[str, FloatArray] = field(default_factory=dict, init=False, compare=False, repr=False)
 
 
 def _knot_index(t_ns: IntArray, knots_ns: IntArray) -> tuple[IntArray, FloatArray]:

@@ -12,6 +12,7 @@ import pytest
 from imuprop import calibrate, simulate, so3
 from imuprop.calibrate import FitProblem, ModelSpec
 from imuprop.options import FitModel, RunSpec
+from imuprop.reference import associate, reference_gap_ns
 
 BIAS = (0.01, -0.02, 0.005)  # rad/s
 
@@ -116,3 +117,18 @@ def test_the_rate_jacobian_matches_central_differences_of_the_residual(fit: FitM
         # The propagation is first order in the error (~1e-2 rad here), and so is its distance to the
         # discrete integrator's differences: a wrong sign, knot or segment would be off by the column itself.
         assert np.abs(jac[:, i] - column).max() <= 2e-2 * np.abs(column).max(), i
+
+
+def test_a_problem_replaced_at_another_offset_slerps_its_own_reference() -> None:
+    problem = _problem(1, 1)
+    layout = _layout(problem, FitModel.BIAS, None)
+    theta = _theta(layout, seed=3)
+    calibrate._evaluate(theta, layout, problem)  # keeps the reference at the problem's offset
+    moved = dataclasses.replace(problem, offset_ns=problem.offset_ns + 7_000_000)
+    assert moved.reference is not None
+    expected = associate(moved.reference, moved.stream.t_ns, moved.offset_ns, reference_gap_ns(moved.reference))
+    got = calibrate._associated(moved, moved.offset_ns, moved.q_bs)
+    finite = np.isfinite(expected[:, 0])
+    assert np.array_equal(np.isfinite(got[:, 0]), finite)
+    np.testing.assert_array_equal(got[finite], expected[finite])
+    assert not np.array_equal(got[finite], calibrate._associated(problem, problem.offset_ns, problem.q_bs)[finite])
