@@ -288,8 +288,10 @@ class FitProblem:
         rows: ``(m,)`` indices of ``stream`` where the error is measured.
         spec: the run integrated.
         q0_wxyz: the fixed start orientation, or ``None`` to start from the reference.
-        associated: the reference at ``stream``'s stamps at the start offset and rotation,
-            once a fit has slerped it (:func:`_associated`); a problem made from this one by
+        kept: what every fit of this problem computes alike, once the first has: the
+            reference at ``stream``'s stamps at the start offset and rotation
+            (:func:`_associated`) and the start bias (:func:`_bias_start`). It does not
+            depend on ``rows`` (:meth:`measured_at` shares it); a problem made by
             :func:`dataclasses.replace` starts without it.
     """
 
@@ -301,7 +303,13 @@ class FitProblem:
     rows: IntArray
     spec: RunSpec
     q0_wxyz: FloatArray | None = None
-    associated: dict[str, FloatArray] = field(default_factory=dict, init=False, compare=False, repr=False)
+    kept: dict[str, FloatArray] = field(default_factory=dict, init=False, compare=False, repr=False)
+
+    def measured_at(self, rows: IntArray) -> FitProblem:
+        """This problem with the error measured at ``rows`` instead, sharing :attr:`kept`."""
+        out = replace(self, rows=rows)
+        object.__setattr__(out, "kept", self.kept)  # frozen: the one field set after the copy
+        return out
 
 
 def _knot_index(t_ns: IntArray, knots_ns: IntArray) -> tuple[IntArray, FloatArray]:
@@ -428,13 +436,13 @@ def _associated(problem: FitProblem, offset_ns: int, q_bs: FloatArray) -> FloatA
     evaluates it every time, is slerped once and kept (read-only).
     """
     start = offset_ns == problem.offset_ns and bool(np.array_equal(q_bs, problem.q_bs))
-    if start and "start" in problem.associated:
-        return problem.associated["start"]
+    if start and "reference" in problem.kept:
+        return problem.kept["reference"]
     series = problem.reference if not np.any(q_bs[1:]) else rotate_reference(problem.reference, q_bs)
     ref = associate(series, problem.stream.t_ns, offset_ns, reference_gap_ns(problem.reference))
     if start:
         ref.flags.writeable = False
-        problem.associated["start"] = ref
+        problem.kept["reference"] = ref
     return ref
 
 
@@ -443,16 +451,17 @@ def _rate_jacobian(ev: _Eval, layout: _Layout, problem: FitProblem) -> FloatArra
 
     A rate error δω_j over interval j turns the orientation at every later
     measured sample k by R_kᵀ·R_j·δω_j·h_j (body frame at k); summed per
-    segment, since each segment restarts from the reference. The sums over
-    the intervals before each measured sample are differences of running sums
-    (:func:`_sums_before`).
+    segment, since each segment restarts from the reference. The sums of
+    h_j·R_j over the intervals before each measured sample (per bias knot, and
+    times ω_j for M) are taken through the quaternion's quadratic terms, of
+    which R_j is linear (:func:`_rotation_sums`): ten running sums over the
+    intervals instead of a matrix for each.
     """
     stream, rows = problem.stream, problem.rows
     n_b, n_m, k = layout.n_bias, layout.n_matrix, layout.knots_ns.size
-    rot = so3.quat_to_matrix(so3.quat_normalize(ev.quat_wxyz))
+    unit = so3.quat_normalize(ev.quat_wxyz)
     h = np.diff(stream.t_ns).astype(np.float64) * 1e-9
-    # einsum's optimize picks a batched product: more than twice as fast on these shapes as its own loop.
-    q_j = -np.einsum("nab,bc->nac", rot[:-1], np.linalg.inv(ev.matrix), optimize=True) * h[:, None, None]  # (N-1, 3, 3)
+    minv = np.linalg.inv(ev.matrix)
     jac = np.zeros((rows.size, 3, n_b + n_m))
     idx, u = _knot_index(stream.t_ns[:-1], layout.knots_ns) if k > 1 else (None, None)
     entries = np.array(layout.entries, dtype=np.int64).reshape(-1, 2)  # M's fitted (row, column)
@@ -462,55 +471,58 @@ def _rate_jacobian(ev: _Eval, layout: _Layout, problem: FitProblem) -> FloatArra
         if mine.size == 0 or b - a < 2:
             continue
         ends = rows[mine]  # the intervals a .. end − 1 come before each measured sample
-        r_k = rot[ends]
+        q, w, upto = unit[a : b - 1], h[a : b - 1], ends - a
+        r_k = so3.quat_to_matrix(unit[ends])
         if n_b:
-            shares = None if idx is None or u is None else (idx[a : b - 1], u[a : b - 1])
-            cum = _knot_sums(q_j[a : b - 1], ends - a, shares, k)
+            if idx is None or u is None:
+                sums = _rotation_sums(q, w, upto)[:, None]  # (Q, 1, 3, 3)
+            else:
+                # Interval j's error moves knots idx_j and idx_j + 1 by (1 − u_j) and u_j; the intervals
+                # of one knot interval are consecutive, so each knot's sum is one range of a running sum.
+                first = np.searchsorted(idx[a : b - 1], np.arange(k), side="left")
+                last = np.append(first[1:], q.shape[0])
+                sums = _rotation_sums(q, w * (1.0 - u[a : b - 1]), upto, (first, last))
+                sums[:, 1:] += _rotation_sums(q, w * u[a : b - 1], upto, (first[:-1], last[:-1]))
+            cum = -(sums @ minv)  # Σ −h_j·R_j·M⁻¹: the rate error's effect before it is rotated to sample k
             jac[mine, :, :n_b] = np.einsum("qab,qiac->qbic", r_k, cum, optimize=True).reshape(mine.size, 3, n_b)
         if n_m:
-            contrib = q_j[a : b - 1][:, :, entries[:, 0]] * ev.omega[a : b - 1][:, None, entries[:, 1]]  # (j, 3, P_M)
-            jac[mine, :, n_b:] = np.einsum("qab,qap->qbp", r_k, _sums_before(contrib, ends - a), optimize=True)
+            omega = ev.omega[a : b - 1]
+            # Σ h_j·R_j[a, β]·ω_j[c], then the entry (r, c) of M moves by −Σ_β …[a, β, c]·M⁻¹[β, r].
+            t_abc = np.stack([_rotation_sums(q, w * omega[:, c], upto) for c in range(3)], axis=-1)
+            cum_m = -np.einsum("qabp,bp->qap", t_abc[..., entries[:, 1]], minv[:, entries[:, 0]], optimize=True)
+            jac[mine, :, n_b:] = np.einsum("qab,qap->qbp", r_k, cum_m, optimize=True)
     return jac.reshape(rows.size * 3, n_b + n_m)
 
 
-def _knot_sums(q: FloatArray, upto: IntArray, shares: tuple[IntArray, FloatArray] | None, k: int) -> FloatArray:
-    """Each of the ``k`` bias knots' share of Σ q[:upto_i] ``(J, 3, 3)``, for each i: ``(Q, K, 3, 3)``.
+def _rotation_sums(
+    q: FloatArray, w: FloatArray, upto: IntArray, ranges: tuple[IntArray, IntArray] | None = None
+) -> FloatArray:
+    """Σ w_j·R(q_j) over j < upto_i for each i ``(Q, 3, 3)``; ``ranges``: also in [first_κ, last_κ) ``(Q, K, 3, 3)``.
 
-    Interval j's error moves knots idx_j and idx_j + 1 by (1 − u_j) and u_j
-    (``shares``: idx and u of the intervals; ``None`` for one knot). The
-    intervals of one knot interval are consecutive, so each knot's sum is one
-    range of a running sum.
+    ``q`` ``(J, 4)`` unit quaternions, ``w`` ``(J,)`` weights, ``upto`` ``(Q,)`` in 0 .. J.
+    R(q) is linear in 1 and the products of q's components (the formula of
+    :func:`imuprop.so3.quat_to_matrix`), so each of those ten, weighted, is
+    summed once along the intervals and the sums are read at the bounds.
     """
-    if shares is None:
-        return _sums_before(q, upto)[:, None]
-    idx, u = shares
-    w = u[:, None, None]
-    first = np.searchsorted(idx, np.arange(k), side="left")  # knot interval κ: intervals first_κ .. first_κ+1 − 1
-    last = np.append(first[1:], q.shape[0])
-    cum = _sums_in((1.0 - w) * q, upto, first, last)
-    cum[:, 1:] += _sums_in(w * q, upto, first[:-1], last[:-1])
-    return cum
-
-
-def _running(x: FloatArray) -> FloatArray:
-    """``(J + 1, ...)`` the running sums of ``x`` ``(J, ...)`` along its first axis, from 0."""
-    running = np.empty((x.shape[0] + 1, *x.shape[1:]))
-    running[0] = 0.0
-    np.cumsum(x, axis=0, out=running[1:])
-    return running
-
-
-def _sums_before(x: FloatArray, upto: IntArray) -> FloatArray:
-    """Σ x[:upto_i] for each i: ``x`` ``(J, ...)``, ``upto`` ``(Q,)`` in 0 .. J; ``(Q, ...)``."""
-    out: FloatArray = _running(x)[upto]
-    return out
-
-
-def _sums_in(x: FloatArray, upto: IntArray, first: IntArray, last: IntArray) -> FloatArray:
-    """Σ x[first_κ : min(upto_i, last_κ)] for each i and κ ``(Q, K, ...)`` (0 where upto_i ≤ first_κ)."""
-    running = _running(x)
-    hi = np.clip(upto[:, None], first[None, :], last[None, :])
-    out: FloatArray = running[hi] - running[first][None]
+    qw, qx, qy, qz = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    wx, wy, wz = w * qx, w * qy, w * qz
+    terms = (w, wx * qx, wy * qy, wz * qz, wx * qy, wx * qz, wy * qz, wx * qw, wy * qw, wz * qw)
+    if ranges is None:
+        at = upto
+    else:
+        first, last = ranges
+        at = np.clip(upto[:, None], first[None, :], last[None, :])
+    sums = []
+    for term in terms:
+        running = np.empty(term.size + 1)
+        running[0] = 0.0
+        np.cumsum(term, out=running[1:])
+        sums.append(running[at] if ranges is None else running[at] - running[ranges[0]][None, :])
+    s1, sxx, syy, szz, sxy, sxz, syz, swx, swy, swz = sums
+    out = np.empty((*s1.shape, 3, 3))
+    out[..., 0, 0], out[..., 0, 1], out[..., 0, 2] = s1 - 2 * (syy + szz), 2 * (sxy - swz), 2 * (sxz + swy)
+    out[..., 1, 0], out[..., 1, 1], out[..., 1, 2] = 2 * (sxy + swz), s1 - 2 * (sxx + szz), 2 * (syz - swx)
+    out[..., 2, 0], out[..., 2, 1], out[..., 2, 2] = 2 * (sxz - swy), 2 * (syz + swx), s1 - 2 * (sxx + syy)
     return out
 
 
@@ -670,12 +682,14 @@ def make_problem(
 
 
 def _bias_start(problem: FitProblem) -> FloatArray:
-    """Mean gyro rate minus the mean rate the reference implies (in the IMU frame at the start rotation)."""
-    series = rotate_reference(problem.reference, problem.q_bs)
-    x, y, w = _rate_pairs(problem.stream, series, problem.offset_ns)
-    if w.size == 0:
-        return np.zeros(3)
-    return np.asarray((w @ (x - y)) / w.sum(), dtype=np.float64)
+    """Mean gyro rate minus the mean rate the reference implies (in the IMU frame at the start rotation); kept."""
+    if "bias" not in problem.kept:
+        series = rotate_reference(problem.reference, problem.q_bs)
+        x, y, w = _rate_pairs(problem.stream, series, problem.offset_ns)
+        bias = np.zeros(3) if w.size == 0 else np.asarray((w @ (x - y)) / w.sum(), dtype=np.float64)
+        bias.flags.writeable = False
+        problem.kept["bias"] = bias
+    return problem.kept["bias"]
 
 
 def fit_model(
@@ -704,7 +718,7 @@ def fit_model(
     """
     t = problem.stream.t_ns
     rows = problem.rows if train_until_ns is None else problem.rows[t[problem.rows] < train_until_ns]
-    sub = replace(problem, rows=rows)
+    sub = problem.measured_at(rows)
     layout = _Layout(_knots(int(t[0]), int(t[rows[-1]]), model.drift_s), model, offset, rotation)
     if rows.size * 3 * layout.size > MAX_JACOBIAN_ENTRIES:
         raise ConfigError(

@@ -132,3 +132,13 @@ def test_a_problem_replaced_at_another_offset_slerps_its_own_reference() -> None
     assert np.array_equal(np.isfinite(got[:, 0]), finite)
     np.testing.assert_array_equal(got[finite], expected[finite])
     assert not np.array_equal(got[finite], calibrate._associated(problem, problem.offset_ns, problem.q_bs)[finite])
+
+
+def test_a_problem_measured_at_other_rows_keeps_what_does_not_depend_on_them() -> None:
+    problem = _problem(1, 1)
+    layout = _layout(problem, FitModel.BIAS, None)
+    calibrate._evaluate(_theta(layout, seed=5), layout, problem)
+    fewer = problem.measured_at(problem.rows[::4])
+    assert fewer.rows.size < problem.rows.size
+    assert fewer.kept["reference"] is problem.kept["reference"]
+    assert "reference" not in dataclasses.replace(problem, rows=problem.rows[::4]).kept
