@@ -12,13 +12,7 @@ in-run baseline and printed with the ratio:
 * the bias fit (``bias.fit_bias``) and still detection against one
   integration of the same log (``quat/exp/cubic``): the fit's cost in integrations;
 * ``pipeline.run`` over the default runs with ``bias="fit"``, against the same
-  integrations alone;
-* the calibration Jacobian's sums Σ h_j·R_j before each measured sample
-  (``calibrate._rotation_sums``, ten running sums of the quaternion's quadratic
-  terms) against the same sums of the 3×3 matrices themselves (``quat_to_matrix``,
-  a running sum of the matrices);
-* ``pipeline.run`` of the default run with the calibration fit
-  (``fit="bias+scale"``, its three models scored), against one integration.
+  integrations alone.
 """
 
 from __future__ import annotations
@@ -36,29 +30,6 @@ def _best(fn: Callable[[], Any], repeat: int = 3) -> float:
         fn()
         best = min(best, time.perf_counter() - start)
     return best
-
-
-def _calibration_rows(stream: Any, ref: Any, est: Any, t_int: float) -> list[tuple[str, float, str, float]]:
-    """The calibration Jacobian's sums against the same sums of matrices, and a calibration fit's cost."""
-    import numpy as np
-
-    from imuprop import calibrate, so3
-    from imuprop.pipeline import run
-
-    unit, h = est[:-1], np.diff(stream.t_ns).astype(np.float64) * 1e-9
-    measured = np.unique(np.linspace(1, len(stream) - 1, calibrate.MAX_FIT_ROWS).astype(np.int64))
-
-    def matrix_sums() -> Any:
-        return np.cumsum(so3.quat_to_matrix(unit) * h[:, None, None], axis=0)[measured - 1]
-
-    fast, slow = calibrate._rotation_sums(unit, h, measured), matrix_sums()
-    assert np.abs(fast - slow).max() <= 1e-9 * np.abs(slow).max()
-    t_sums = _best(lambda: calibrate._rotation_sums(unit, h, measured))
-    t_cal = _best(lambda: run(stream, reference=ref, bias="fit", fit="bias+scale"), repeat=1)
-    return [
-        ("Σ h·R before 2e4 samples (quadratic terms)", t_sums, "the same of the matrices", _best(matrix_sums)),
-        ("pipeline.run, calibration bias+scale", t_cal, "one integration", t_int),
-    ]
 
 
 def main() -> None:
@@ -123,8 +94,6 @@ def main() -> None:
     t_runs = _best(integrations_only, repeat=1)
     t_pipe = _best(lambda: run(stream, runs=DEFAULT_RUNS, reference=ref, bias="fit"), repeat=1)
     rows.append(("pipeline.run, default runs, bias fit", t_pipe, "their integrations alone", t_runs))
-
-    rows += _calibration_rows(stream, ref, est, t_int)
 
     print(f"{'stage':40s} {'s':>8s} {'M samples/s':>12s}  {'baseline':26s} {'s':>8s} {'ratio':>7s}")
     for name, t, base, tb in rows:

@@ -7,6 +7,12 @@ rotated, with scale errors. Each estimate is timed (best of 3) and printed
 beside the in-run baseline, ``pipeline.run`` with a plain constant-bias fit
 (``bias="fit"``, one run), as a ratio; the Allan deviation of a still log of
 the same length is timed against one integration of it.
+
+Last, the calibration Jacobian's sums Σ h_j·R_j before each of the fit's
+measured samples (``calibrate._rotation_sums``: ten running sums of the
+quaternion's quadratic terms) against the same sums of the 3×3 matrices
+(``so3.quat_to_matrix``, then a running sum), on a coning log of
+``--jacobian-samples`` (10⁶) integrated.
 """
 
 from __future__ import annotations
@@ -29,6 +35,7 @@ def _best(fn: Callable[[], Any], repeat: int = 3) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=120.0)
+    parser.add_argument("--jacobian-samples", type=int, default=1_000_000)
     args = parser.parse_args()
 
     from imuprop import simulate
@@ -69,6 +76,29 @@ def main() -> None:
     one = _best(lambda: integrate(still, method="quat", solver="exp", omega="cubic"))
     allan = _best(lambda: characterise(still))
     print(f"{'noise: Allan deviation, 3 axes':<48} {allan:8.3f} s  {allan / one:6.1f}× one integration ({one:.4f} s)")
+    _jacobian_sums(args.jacobian_samples)
+
+
+def _jacobian_sums(n: int) -> None:
+    """The calibration Jacobian's sums of h·R through quadratic terms, against the same sums of matrices."""
+    import numpy as np
+
+    from imuprop import calibrate, simulate, so3
+    from imuprop.integration import integrate
+
+    stream = simulate.to_stream(simulate.motion("coning", rate_hz=200.0, duration_s=(n - 1) / 200.0))
+    unit = integrate(stream, method="quat", solver="exp", omega="cubic").quat_wxyz[:-1]
+    h = np.diff(stream.t_ns).astype(np.float64) * 1e-9
+    measured = np.unique(np.linspace(1, len(stream) - 1, calibrate.MAX_FIT_ROWS).astype(np.int64))
+
+    def matrix_sums() -> Any:
+        return np.cumsum(so3.quat_to_matrix(unit) * h[:, None, None], axis=0)[measured - 1]
+
+    fast, slow = calibrate._rotation_sums(unit, h, measured), matrix_sums()
+    assert np.abs(fast - slow).max() <= 1e-9 * np.abs(slow).max()
+    t_fast, t_slow = _best(lambda: calibrate._rotation_sums(unit, h, measured)), _best(matrix_sums)
+    name = f"Jacobian: Σ h·R of {n} before {measured.size} samples"
+    print(f"{name:<48} {t_fast:8.3f} s  {t_fast / t_slow:6.2f}× the same of the matrices ({t_slow:.3f} s)")
 
 
 if __name__ == "__main__":
