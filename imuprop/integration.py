@@ -238,41 +238,48 @@ _COMPILE_CHILD = (
 _SECOND_PROCESS_KERNELS = 1
 
 
-def compile_shares(labels: Sequence[str], n_intervals: int, renormalize: str | int) -> tuple[list[str], list[str]]:
+def compile_shares(
+    labels: Sequence[str], n_intervals: int, renormalize: str | int, here_anyway: Sequence[str] = ()
+) -> tuple[list[str], list[str]]:
     """The runs of ``labels`` (``method/solver/omega``) that need compiling, in two shares: (here, elsewhere).
 
     Runs that share a kernel to compile stay in one share, so no kernel is
     compiled twice; the groups go to the lighter share in turn, counting the
     kernels each compiles, with the second share's start counted as
-    :data:`_SECOND_PROCESS_KERNELS`. Both shares are empty when nothing needs
-    compiling; the second is empty when the runs cannot be split. A run of
-    ``n_intervals`` long enough to be split needs its join, and comes back as
-    ``method/solver/omega/split``.
+    :data:`_SECOND_PROCESS_KERNELS`. ``here_anyway`` are runs this process
+    integrates in any case before the others (a bias fit's): their kernels
+    count on this side, and a run sharing one stays here; they are not in the
+    shares unless they are in ``labels``. Both shares are empty when nothing
+    needs compiling; the second is empty when the runs cannot be split. A run
+    of ``n_intervals`` long enough to be split needs its join, and comes back
+    as ``method/solver/omega/split``.
     """
     from imuprop.kernels import is_cached
 
     every = parse_renormalize(renormalize)
-    groups: list[tuple[list[str], set[int]]] = []  # runs, and the ids of the kernels they compile
-    for label in dict.fromkeys(labels):
+    pinned = set(here_anyway)
+    groups: list[tuple[list[str], set[int], bool]] = []  # runs, the ids of the kernels they compile, pinned here
+    for label in dict.fromkeys([*here_anyway, *labels]):
         m, s, o = label.split("/")
         p = propagate.plan(Method(m), Solver(s), OmegaModel(o))
         used = p.used(n_intervals, every)
         todo = {id(k) for k in used if not is_cached(k)}
         if not todo:
             continue
-        run = [label + ("/split" if p.join in used else "")]
+        run = [label + ("/split" if p.join in used else "")] if label in labels else []
+        here = label in pinned
         for shared in [g for g in groups if g[1] & todo]:  # merge every group it shares a kernel with
             groups.remove(shared)
-            run, todo = shared[0] + run, shared[1] | todo
-        groups.append((run, todo))
-    here: list[str] = []
+            run, todo, here = shared[0] + run, shared[1] | todo, shared[2] or here
+        groups.append((run, todo, here))
+    mine: list[str] = []
     elsewhere: list[str] = []
     loads = [0, _SECOND_PROCESS_KERNELS]
-    for runs, kernels in sorted(groups, key=lambda g: -len(g[1])):
-        side = 0 if loads[0] <= loads[1] else 1
-        (here if side == 0 else elsewhere).extend(runs)
+    for runs, kernels, here in sorted(groups, key=lambda g: (not g[2], -len(g[1]))):
+        side = 0 if here or loads[0] <= loads[1] else 1
+        (mine if side == 0 else elsewhere).extend(runs)
         loads[side] += len(kernels)
-    return here, elsewhere
+    return mine, elsewhere
 
 
 def compile_runs(labels: Sequence[str], *, progress: bool = False) -> None:

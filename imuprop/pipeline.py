@@ -23,7 +23,7 @@ the report, so that writers (files, Rerun) need not compute anything again.
 from __future__ import annotations
 
 import subprocess
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -358,16 +358,22 @@ def run(
     watch = stopwatch if stopwatch is not None else Stopwatch()
     with watch.stage("reference"):
         loaded = association.resolve_reference(reference, stream)  # before any work: a bad path fails fast
-    with _compiling_ahead(compile_ahead, specs, len(stream) - 1, renormalize, watch=watch, progress=progress) as ahead:
-        prepared, ref, ex = _repair_and_explain(
-            stream, loaded, reference is not None, asked, bias, pol, watch, progress=progress
-        )
-        ahead()
+    fitted = _fitted_run(stream, bias, asked)
+    with _compiling_ahead(compile_ahead, specs, len(stream) - 1, renormalize, fitted, watch, progress):
+        prepared, ref, ex = _explained(stream, loaded, reference is not None, asked, bias, pol, watch, progress)
     opts = {"omega_frame": omega_frame, "renormalize": renormalize, "gimbal_margin_deg": gimbal_margin_deg}
     return _runs(stream, prepared, ref, ex, specs, noise=asked.noise, watch=watch, progress=progress, **opts)
 
 
-def _repair_and_explain(  # noqa: PLR0917
+def _fitted_run(stream: GyroStream, bias: str | ArrayLike, asked: _Asked) -> RunSpec | None:
+    """The run the "align and bias" stage integrates, when it fits the bias, the offset or the rotation."""
+    if parse_bias(bias) is not BiasMode.FIT and not asked.offset_auto and not isinstance(asked.frame, str):
+        return None
+    spec = RunSpec.with_defaults()  # the bias fit's and the calibration fit's (imuprop.bias, pipeline._joint)
+    return for_increments((spec,))[0] if stream.dtheta_b is not None else spec
+
+
+def _explained(  # noqa: PLR0917
     stream: GyroStream,
     loaded: OrientationSeries | None,
     given: bool,
@@ -375,7 +381,6 @@ def _repair_and_explain(  # noqa: PLR0917
     bias: str | ArrayLike,
     pol: TimingPolicy,
     watch: Stopwatch,
-    *,
     progress: bool = False,
 ) -> tuple[quality.Prepared, OrientationSeries | None, Explanation]:
     """The quality and "align and bias" stages: the repaired stream, its reference and the estimates.
@@ -390,22 +395,24 @@ def _repair_and_explain(  # noqa: PLR0917
 
 
 @contextmanager
-def _compiling_ahead(
+def _compiling_ahead(  # noqa: PLR0917
     enabled: bool,
     specs: Sequence[RunSpec],
     n_intervals: int,
     renormalize: str | int,
-    *,
+    fitted: RunSpec | None,
     watch: Stopwatch,
     progress: bool,
-) -> Iterator[Callable[[], None]]:
-    """Runs to compile shared with a second process: yields the function that finishes it.
+) -> Iterator[None]:
+    """Runs to compile shared with a second process, while the ``with`` block runs; finished as it ends.
 
     The runs that need compiling are split in two shares that compile no
-    kernel twice (:func:`imuprop.integration.compile_shares`). The second goes
+    kernel twice (:func:`imuprop.integration.compile_shares`), the run a fit
+    integrates (``fitted``) counted on this side, since the fit compiles it
+    here as it starts. The second goes
     to a second process (:func:`imuprop.integration.start_compile`), started
     before the stream is repaired and aligned, so that it compiles while this
-    process does that; the function yielded compiles the first share here and
+    process does that; as the block ends, this process compiles the first share and
     waits for the second process. Without ``enabled``, with one core, or when
     the runs cannot be split, it does nothing, and each run compiles as it
     starts. A second process still running on the way out is stopped.
@@ -413,9 +420,10 @@ def _compiling_ahead(
     child: subprocess.Popen[bytes] | None = None
     mine: list[str] = []
     labels = list(dict.fromkeys(spec.label for spec in specs))
-    if enabled and n_intervals > 0 and len(labels) > 1 and threads() > 1:
+    anyway = [] if fitted is None else [fitted.label]
+    if enabled and n_intervals > 0 and len({*labels, *anyway}) > 1 and threads() > 1:
         with watch.stage("compile"):
-            mine, theirs = integration.compile_shares(labels, n_intervals, renormalize)
+            mine, theirs = integration.compile_shares(labels, n_intervals, renormalize, here_anyway=anyway)
             if theirs:
                 child = integration.start_compile(theirs)
         if child is not None:
@@ -423,15 +431,12 @@ def _compiling_ahead(
             notice(f"compiling the {runs} integrator{'s' if len(theirs) > 1 else ''} once, in a second process",
                    enabled=progress)  # fmt: skip
 
-    def finish() -> None:
-        if child is None:
-            return
-        with watch.stage("compile"):
-            integration.compile_runs(mine, progress=progress)
-            child.wait()
-
     try:
-        yield finish
+        yield
+        if child is not None:  # the block ran to its end: its runs are integrated next
+            with watch.stage("compile"):
+                integration.compile_runs(mine, progress=progress)
+                child.wait()
     finally:
         if child is not None and child.poll() is None:
             child.terminate()

@@ -133,6 +133,21 @@ def test_runs_with_no_kernel_in_common_compile_in_two_processes(tmp_path: Path, 
     assert [r["drift"] for r in json.loads(report.read_text())["runs"]] == [r["drift"] for r in first["runs"]]
 
 
+def test_a_bias_fit_compiles_its_run_here_while_a_second_process_compiles_the_others(
+    tmp_path: Path, empty_cache: dict[str, str]
+) -> None:
+    report = tmp_path / "r.json"
+    args = ["integrate", "sample_data/coning.csv", "--method", "euler", "--solver", "forward", "--bias", "fit"]
+    code, shown = _run_on_terminal([*args, "-o", str(tmp_path / "t.csv"), "--report", str(report)], empty_cache,
+                                   ("-c", _STATS_WRAPPER))  # fmt: skip
+    assert code == 0, shown
+    # One run only, but the fit integrates quat/exp/cubic first: the Euler run's kernels go to the other process.
+    assert "compiling the euler/forward/zoh integrator once, in a second process" in shown
+    assert "quat hits=0 misses=1" in shown
+    assert "euler hits=1 misses=0" in shown
+    assert json.loads(report.read_text())["bias"]["mode"] == "fit"
+
+
 def test_a_second_process_that_fails_leaves_the_compile_here(tmp_path: Path, empty_cache: dict[str, str]) -> None:
     report = tmp_path / "r.json"
     args = ["compare", "sample_data/coning.csv", "--runs", "quat/exp/zoh,euler/forward/zoh", "--report", str(report)]
@@ -154,6 +169,11 @@ def test_the_shares_of_a_compile_have_no_kernel_in_common(empty_cache: dict[str,
         "print(s(['quat/exp/cubic', 'quat/rk4/cubic'], 2000, 'every'))\n"  # the product in common
         "print(s(['quat/exp/zoh', 'euler/rk4/zoh'], 300_000, 'every'))\n"  # long enough to split: the join too
         "print(s(['quat/exp/zoh', 'euler/rk4/zoh'], 300_000, 'never'))\n"
+        # A bias fit integrates quat/exp/cubic here first: its kernels count here, and so do runs sharing one.
+        "print(s(['euler/rk4/cubic'], 2000, 'every', ['quat/exp/cubic']))\n"
+        "print(s(['matrix/exp/cubic'], 2000, 'every', ['quat/exp/cubic']))\n"
+        "print(s(['euler/rk4/zoh', 'quat/exp/zoh'], 2000, 'every', ['quat/exp/cubic']))\n"
+        "print(s(['euler/rk4/zoh', 'quat/exp/zoh'], 2000, 'every'))\n"
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=empty_cache)
     assert done.stdout.splitlines() == [
@@ -161,6 +181,10 @@ def test_the_shares_of_a_compile_have_no_kernel_in_common(empty_cache: dict[str,
         "(['quat/exp/cubic', 'quat/rk4/cubic'], [])",
         "(['quat/exp/zoh/split'], ['euler/rk4/zoh'])",
         "(['quat/exp/zoh/split'], ['euler/rk4/zoh'])",
+        "([], ['euler/rk4/cubic'])",
+        "(['matrix/exp/cubic'], [])",
+        "(['quat/exp/zoh'], ['euler/rk4/zoh'])",
+        "(['euler/rk4/zoh'], ['quat/exp/zoh'])",
     ]
 
 
