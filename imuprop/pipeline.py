@@ -409,13 +409,13 @@ def _compiling_ahead(  # noqa: PLR0917
     The runs that need compiling are split in two shares that compile no
     kernel twice (:func:`imuprop.integration.compile_shares`), the run a fit
     integrates (``fitted``) counted on this side, since the fit compiles it
-    here as it starts. The second goes
-    to a second process (:func:`imuprop.integration.start_compile`), started
-    before the stream is repaired and aligned, so that it compiles while this
-    process does that; as the block ends, this process compiles the first share and
-    waits for the second process. Without ``enabled``, with one core, or when
-    the runs cannot be split, it does nothing, and each run compiles as it
-    starts. A second process still running on the way out is stopped.
+    here as it starts. The second share goes to a second process
+    (:func:`imuprop.integration.start_compile`), started before the stream is
+    repaired and aligned, so that it compiles while this process does that; as
+    the block ends, this process compiles the first share and waits for the
+    second process. Without ``enabled``, with one core, or when the runs cannot
+    be split, it does nothing, and each run compiles as it starts. A second
+    process still running on the way out (the block failed) is stopped.
     """
     child: subprocess.Popen[bytes] | None = None
     mine: list[str] = []
