@@ -421,8 +421,10 @@ def _evaluate(theta: FloatArray, layout: _Layout, problem: FitProblem) -> _Eval:
     stream = problem.stream
     ref = _associated(problem, offset, q_bs)
     q0 = problem.q0_wxyz if problem.q0_wxyz is not None else so3.quat_normalize(ref[0])
-    bias = _knot_values(stream.t_ns, layout.knots_ns if knots.shape[0] > 1 else layout.knots_ns[:1], knots)
-    omega = (stream.omega_b - bias) @ np.linalg.inv(matrix).T
+    centred = stream.omega_b - (knots[0] if knots.shape[0] == 1 else _knot_values(stream.t_ns, layout.knots_ns, knots))
+    minv = np.linalg.inv(matrix)
+    diagonal = not np.any(minv - np.diag(np.diag(minv)))  # bias, bias+scale: x·d + y·0 + z·0 is x·d, so no product
+    omega = centred * np.diag(minv) if diagonal else centred @ minv.T
     traj = integrate_segments(stream.replace(omega_b=omega), problem.parts, q0, ref, spec=problem.spec)
     rows = problem.rows
     r = so3.rotvec_between(ref[rows], traj.quat_wxyz[rows])
