@@ -142,3 +142,13 @@ def test_a_problem_measured_at_other_rows_keeps_what_does_not_depend_on_them() -
     assert fewer.rows.size < problem.rows.size
     assert fewer.kept["reference"] is problem.kept["reference"]
     assert "reference" not in dataclasses.replace(problem, rows=problem.rows[::4]).kept
+
+
+@pytest.mark.parametrize(
+    "bounds", [[0, 0, 3, 3, 7, 10], [10], [0], [1, 2, 3, 4, 5, 6, 7, 8, 9, 10], [0, 5, 5, 5]], ids=str
+)
+def test_sums_up_to_bounds_equal_a_running_sum_read_at_them(bounds: list[int]) -> None:
+    x = np.random.default_rng(4).normal(size=10)
+    at = np.array(bounds, dtype=np.int64)
+    expected = np.concatenate([[0.0], np.cumsum(x)])[at]
+    np.testing.assert_allclose(calibrate._sums_up_to(x, at), expected, rtol=1e-13, atol=1e-15)
