@@ -94,9 +94,10 @@ def _jacobian_sums(n: int) -> None:
     def matrix_sums() -> Any:
         return np.cumsum(so3.quat_to_matrix(unit) * h[:, None, None], axis=0)[measured - 1]
 
-    fast, slow = calibrate._rotation_sums(unit, h, measured), matrix_sums()
+    fast, slow = calibrate._rotation_sums(calibrate._quadratic_terms(unit), h, measured), matrix_sums()
     assert np.abs(fast - slow).max() <= 1e-9 * np.abs(slow).max()
-    t_fast, t_slow = _best(lambda: calibrate._rotation_sums(unit, h, measured)), _best(matrix_sums)
+    t_fast = _best(lambda: calibrate._rotation_sums(calibrate._quadratic_terms(unit), h, measured))
+    t_slow = _best(matrix_sums)
     name = f"Jacobian: Σ h·R of {n} before {measured.size} samples"
     print(f"{name:<48} {t_fast:8.3f} s  {t_fast / t_slow:6.2f}× the same of the matrices ({t_slow:.3f} s)")
 

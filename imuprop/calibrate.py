@@ -473,52 +473,59 @@ def _rate_jacobian(ev: _Eval, layout: _Layout, problem: FitProblem) -> FloatArra
         if mine.size == 0 or b - a < 2:
             continue
         ends = rows[mine]  # the intervals a .. end − 1 come before each measured sample
-        q, w, upto = unit[a : b - 1], h[a : b - 1], ends - a
+        quad, w, upto = _quadratic_terms(unit[a : b - 1]), h[a : b - 1], ends - a
         r_k = so3.quat_to_matrix(unit[ends])
         if n_b:
             if idx is None or u is None:
-                sums = _rotation_sums(q, w, upto)[:, None]  # (Q, 1, 3, 3)
+                sums = _rotation_sums(quad, w, upto)[:, None]  # (Q, 1, 3, 3)
             else:
                 # Interval j's error moves knots idx_j and idx_j + 1 by (1 − u_j) and u_j; the intervals
                 # of one knot interval are consecutive, so each knot's sum is one range of a running sum.
                 first = np.searchsorted(idx[a : b - 1], np.arange(k), side="left")
-                last = np.append(first[1:], q.shape[0])
-                sums = _rotation_sums(q, w * (1.0 - u[a : b - 1]), upto, (first, last))
-                sums[:, 1:] += _rotation_sums(q, w * u[a : b - 1], upto, (first[:-1], last[:-1]))
+                last = np.append(first[1:], w.size)
+                sums = _rotation_sums(quad, w * (1.0 - u[a : b - 1]), upto, (first, last))
+                sums[:, 1:] += _rotation_sums(quad, w * u[a : b - 1], upto, (first[:-1], last[:-1]))
             cum = -(sums @ minv)  # Σ −h_j·R_j·M⁻¹: the rate error's effect before it is rotated to sample k
             jac[mine, :, :n_b] = np.einsum("qab,qiac->qbic", r_k, cum, optimize=True).reshape(mine.size, 3, n_b)
         if n_m:
             omega = ev.omega[a : b - 1]
             # Σ h_j·R_j[a, β]·ω_j[c], then the entry (r, c) of M moves by −Σ_β …[a, β, c]·M⁻¹[β, r].
-            t_abc = np.stack([_rotation_sums(q, w * omega[:, c], upto) for c in range(3)], axis=-1)
+            t_abc = np.stack([_rotation_sums(quad, w * omega[:, c], upto) for c in range(3)], axis=-1)
             cum_m = -np.einsum("qabp,bp->qap", t_abc[..., entries[:, 1]], minv[:, entries[:, 0]], optimize=True)
             jac[mine, :, n_b:] = np.einsum("qab,qap->qbp", r_k, cum_m, optimize=True)
     return jac.reshape(rows.size * 3, n_b + n_m)
 
 
+def _quadratic_terms(q: FloatArray) -> FloatArray:
+    """``(10, J)`` 1, x², y², z², xy, xz, yz, wx, wy, wz of unit quaternions ``(J, 4)``: R(q) is linear in them."""
+    qw, qx, qy, qz = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    out = np.empty((10, q.shape[0]))
+    out[0] = 1.0
+    out[1], out[2], out[3] = qx * qx, qy * qy, qz * qz
+    out[4], out[5], out[6] = qx * qy, qx * qz, qy * qz
+    out[7], out[8], out[9] = qw * qx, qw * qy, qw * qz
+    return out
+
+
 def _rotation_sums(
-    q: FloatArray, w: FloatArray, upto: IntArray, ranges: tuple[IntArray, IntArray] | None = None
+    quad: FloatArray, w: FloatArray, upto: IntArray, ranges: tuple[IntArray, IntArray] | None = None
 ) -> FloatArray:
     """Σ w_j·R(q_j) over j < upto_i for each i ``(Q, 3, 3)``; ``ranges``: also in [first_κ, last_κ) ``(Q, K, 3, 3)``.
 
-    ``q`` ``(J, 4)`` unit quaternions, ``w`` ``(J,)`` weights, ``upto`` ``(Q,)`` in 0 .. J.
-    R(q) is linear in 1 and the products of q's components (the formula of
-    :func:`imuprop.so3.quat_to_matrix`), so each of those ten, weighted, is
-    summed once along the intervals and the sums are read at the bounds.
+    ``quad`` ``(10, J)`` the :func:`_quadratic_terms` of the unit quaternions
+    q_j, ``w`` ``(J,)`` weights, ``upto`` ``(Q,)`` in 0 .. J. R(q) is linear in
+    those terms (the formula of :func:`imuprop.so3.quat_to_matrix`), so each,
+    weighted, is summed once along the intervals up to the bounds.
     """
-    qw, qx, qy, qz = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    wx, wy, wz = w * qx, w * qy, w * qz
-    terms = (w, wx * qx, wy * qy, wz * qz, wx * qy, wx * qz, wy * qz, wx * qw, wy * qw, wz * qw)
+    terms = quad * w
     if ranges is None:
-        sums = [_sums_up_to(term, upto) for term in terms]
+        sums = _sums_up_to(terms, upto)
     else:
         first, last = ranges
         hi = np.clip(upto[:, None], first[None, :], last[None, :])
         bounds, where = np.unique(np.concatenate([hi.ravel(), first]), return_inverse=True)
-        sums = []
-        for term in terms:
-            at = _sums_up_to(term, bounds)[where]
-            sums.append(at[: hi.size].reshape(hi.shape) - at[hi.size :][None, :])
+        at = _sums_up_to(terms, bounds)[:, where]
+        sums = at[:, : hi.size].reshape(10, *hi.shape) - at[:, hi.size :][:, None, :]
     s1, sxx, syy, szz, sxy, sxz, syz, swx, swy, swz = sums
     out = np.empty((*s1.shape, 3, 3))
     out[..., 0, 0], out[..., 0, 1], out[..., 0, 2] = s1 - 2 * (syy + szz), 2 * (sxy - swz), 2 * (sxz + swy)
@@ -528,18 +535,18 @@ def _rotation_sums(
 
 
 def _sums_up_to(x: FloatArray, bounds: IntArray) -> FloatArray:
-    """Σ x[:bound] for each of ``bounds`` ``(B,)``, non-decreasing in 0 .. len(x).
+    """Σ x[..., :bound] for each of ``bounds`` ``(B,)``, non-decreasing in 0 .. J: ``(..., B)`` of ``x`` ``(..., J)``.
 
     The pieces between consecutive bounds are summed by ``np.add.reduceat``,
     which reads ``x`` once and writes a number a piece (eight times as fast on
     10⁶ numbers as a running sum read at the bounds), then added up.
     """
     lengths = np.diff(bounds, prepend=0)
-    pieces = np.zeros(bounds.size)
+    pieces = np.zeros((*x.shape[:-1], bounds.size))
     filled = lengths > 0
     if np.any(filled):  # consecutive non-empty pieces abut, so each sums up to the next one's start
-        pieces[filled] = np.add.reduceat(x[: bounds[-1]], (bounds - lengths)[filled])
-    out: FloatArray = np.cumsum(pieces)
+        pieces[..., filled] = np.add.reduceat(x[..., : bounds[-1]], (bounds - lengths)[filled], axis=-1)
+    out: FloatArray = np.cumsum(pieces, axis=-1)
     return out
 
 
