@@ -514,8 +514,8 @@ def _rotation_sums(
 
     ``quad`` ``(10, J)`` the :func:`_quadratic_terms` of the unit quaternions
     q_j, ``w`` ``(J,)`` weights, ``upto`` ``(Q,)`` in 0 .. J. R(q) is linear in
-    those terms (the formula of :func:`imuprop.so3.quat_to_matrix`), so each,
-    weighted, is summed once along the intervals up to the bounds.
+    those terms (:func:`imuprop.so3.quadratic_to_matrix`), so each, weighted,
+    is summed once along the intervals up to the bounds.
     """
     terms = quad * w
     if ranges is None:
@@ -526,12 +526,7 @@ def _rotation_sums(
         bounds, where = np.unique(np.concatenate([hi.ravel(), first]), return_inverse=True)
         at = _sums_up_to(terms, bounds)[:, where]
         sums = at[:, : hi.size].reshape(10, *hi.shape) - at[:, hi.size :][:, None, :]
-    s1, sxx, syy, szz, sxy, sxz, syz, swx, swy, swz = sums
-    out = np.empty((*s1.shape, 3, 3))
-    out[..., 0, 0], out[..., 0, 1], out[..., 0, 2] = s1 - 2 * (syy + szz), 2 * (sxy - swz), 2 * (sxz + swy)
-    out[..., 1, 0], out[..., 1, 1], out[..., 1, 2] = 2 * (sxy + swz), s1 - 2 * (sxx + szz), 2 * (syz - swx)
-    out[..., 2, 0], out[..., 2, 1], out[..., 2, 2] = 2 * (sxz - swy), 2 * (syz + swx), s1 - 2 * (sxx + syy)
-    return out
+    return so3.quadratic_to_matrix(*sums)
 
 
 def _sums_up_to(x: FloatArray, bounds: IntArray) -> FloatArray:

@@ -170,10 +170,22 @@ def quat_to_matrix(q: ArrayLike) -> FloatArray:
     xx, yy, zz = x * x, y * y, z * z
     xy, xz, yz = x * y, x * z, y * z
     wx, wy, wz = w * x, w * y, w * z
-    out = np.empty((*w.shape, 3, 3))
-    out[..., 0, 0], out[..., 0, 1], out[..., 0, 2] = 1 - 2 * (yy + zz), 2 * (xy - wz), 2 * (xz + wy)
-    out[..., 1, 0], out[..., 1, 1], out[..., 1, 2] = 2 * (xy + wz), 1 - 2 * (xx + zz), 2 * (yz - wx)
-    out[..., 2, 0], out[..., 2, 1], out[..., 2, 2] = 2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy)
+    return quadratic_to_matrix(1, xx, yy, zz, xy, xz, yz, wx, wy, wz)
+
+
+def quadratic_to_matrix(  # noqa: PLR0917
+    one: float | FloatArray, xx: FloatArray, yy: FloatArray, zz: FloatArray, xy: FloatArray, xz: FloatArray,
+    yz: FloatArray, wx: FloatArray, wy: FloatArray, wz: FloatArray,
+) -> FloatArray:  # fmt: skip
+    """``(..., 3, 3)`` R(q) from a unit quaternion's products of components (``one`` for w² + x² + y² + z²).
+
+    R is linear in them, so the same terms weighted and summed (``one`` the
+    sum of the weights) give the weighted sum of the matrices.
+    """
+    out = np.empty((*np.shape(xx), 3, 3))
+    out[..., 0, 0], out[..., 0, 1], out[..., 0, 2] = one - 2 * (yy + zz), 2 * (xy - wz), 2 * (xz + wy)
+    out[..., 1, 0], out[..., 1, 1], out[..., 1, 2] = 2 * (xy + wz), one - 2 * (xx + zz), 2 * (yz - wx)
+    out[..., 2, 0], out[..., 2, 1], out[..., 2, 2] = 2 * (xz - wy), 2 * (yz + wx), one - 2 * (xx + yy)
     return out
 
 
