@@ -275,6 +275,17 @@ class _FitResidual:
         return np.asarray(r.reshape(-1), dtype=np.float64)
 
 
+def fit_run(
+    stream: GyroStream, method: str = DEFAULT_METHOD, solver: str = DEFAULT_SOLVER, omega: str | None = None
+) -> RunSpec:
+    """The run a fit of ``stream`` integrates, for increments where the stream holds them.
+
+    ``omega`` ``None`` is the solver's default ω model, for rates or for increments.
+    """
+    spec = RunSpec.with_defaults(method, solver, omega)
+    return spec if stream.dtheta_b is None else for_increments((spec,))[0]
+
+
 def fit_bias(
     stream: GyroStream,
     reference_wxyz: FloatArray,
@@ -330,8 +341,7 @@ def fit_bias(
         raise ReferenceDataError(
             f"{stream.source}: bias='fit': expected at least 2 reference samples inside the gyro span, found {n_ok}"
         )
-    q0, spec = np.asarray(initial_wxyz, dtype=np.float64), RunSpec.with_defaults(method, solver, omega)
-    spec = spec if stream.dtheta_b is None else for_increments((spec,))[0]
+    q0, spec = np.asarray(initial_wxyz, dtype=np.float64), fit_run(stream, method, solver, omega)
     pieces = [slice(0, len(stream))] if parts is None else parts
     bar = Progress(4 * max_iterations + 1, "fitting the bias", enabled=progress)
     fit = _FitResidual(stream, pieces, q0, reference_wxyz, ok, spec, omega_frame, bar)
@@ -407,6 +417,7 @@ __all__ = [
     "detect_still",
     "estimate",
     "fit_bias",
+    "fit_run",
     "given_bias",
     "static_bias",
     "still_mask",

@@ -51,12 +51,9 @@ from imuprop.model import (
 from imuprop.options import (
     DEFAULT_GIMBAL_MARGIN_DEG,
     DEFAULT_MAX_TIME_OFFSET_S,
-    DEFAULT_METHOD,
-    DEFAULT_OMEGA,
     DEFAULT_RENORMALIZE,
     DEFAULT_RUN,
     DEFAULT_RUNS,
-    DEFAULT_SOLVER,
     AlignMode,
     BiasMode,
     FitModel,
@@ -244,7 +241,7 @@ def _joint(
     if not fit_bias:
         fixed = bias_stage.estimate(bias, repaired=prepared.stream, alignment=alignment, parts=parts)
         model = calibrate.ModelSpec(FitModel.BIAS, None, fixed.rad_s)
-    spec = RunSpec(DEFAULT_METHOD, DEFAULT_SOLVER, DEFAULT_OMEGA)
+    spec = bias_stage.fit_run(prepared.stream)  # rates: increments were refused above
     q0 = None if alignment.mode is AlignMode.INITIAL else alignment.q0_wxyz
     problem = calibrate.make_problem(
         alignment.work, parts, ref, offset_ns=offset, q_bs=q_bs, spec=spec, drift_mask=alignment.drift_mask, q0_wxyz=q0
@@ -369,8 +366,7 @@ def _fitted_run(stream: GyroStream, bias: str | ArrayLike, asked: _Asked) -> Run
     """The run the "align and bias" stage integrates, when it fits the bias, the offset or the rotation."""
     if parse_bias(bias) is not BiasMode.FIT and not asked.offset_auto and not isinstance(asked.frame, str):
         return None
-    spec = RunSpec.with_defaults()  # the bias fit's and the calibration fit's (imuprop.bias, pipeline._joint)
-    return for_increments((spec,))[0] if stream.dtheta_b is not None else spec
+    return bias_stage.fit_run(stream)  # the bias fit's, and the calibration fit's (_joint)
 
 
 def _explained(  # noqa: PLR0917
