@@ -165,16 +165,16 @@ def compiled_loop_rate(stream: GyroStream, repeat: int) -> float:
 
 
 _TRIVIAL_LOOP = """
-import os, sys, time
+import sys, time
 c0 = time.process_time()
-if sys.argv[1:] == ["cli"]:  # numba as imuprop's command line has it: no probes, no colours (propagate.own_process)
-    os.environ["NUMBA_DISABLE_ERROR_MESSAGE_HIGHLIGHTING"] = "1"
+if sys.argv[1:] == ["cli"]:  # numba as imuprop's command line has it: no probes, no colours
+    from imuprop import propagate
+    propagate.own_process()
 import numba
 import numpy as np
 if sys.argv[1:] == ["cli"]:
-    sys.modules["scipy.linalg"] = sys.modules["cffi"] = None
-    import numba.np.arraymath, numba.core.typing.cffi_utils
-    del sys.modules["scipy.linalg"], sys.modules["cffi"]
+    from imuprop.kernels import skip_probes
+    skip_probes()
 
 @numba.njit(cache=True)
 def loop(t, w, out):
