@@ -306,3 +306,28 @@ def test_what_arrow_reads_differently_goes_the_python_way() -> None:
     assert got[4] == -np.inf
     with pytest.raises(InputError, match=r"found 'nan\(1\)' in data row 12"):
         parse_arrow_float(pa.array(["1", "nan(1)"]), Path("x.csv"), "g", first_row=10)
+
+
+@pytest.mark.parametrize("newline", ["\n", "\r\n", "\r"], ids=["lf", "crlf", "cr"])
+@pytest.mark.parametrize("block", [997, 1 << 22], ids=["small-blocks", "one-block"])
+def test_every_line_ending_is_cut_between_blocks(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, newline: str, block: int
+) -> None:
+    # A block ends at its last line end, \n or \r: a \r\n split between two blocks leaves an empty line.
+    path = tmp_path / "log.csv"
+    rows = [f"{k},{0.001 * k!r},0.2,-0.3" for k in range(3000)]
+    path.write_bytes(newline.join(["t_ns,gx_rad_s,gy_rad_s,gz_rad_s", *rows, ""]).encode())
+    monkeypatch.setattr(tabular, "BLOCK_BYTES", block)
+    stream = imuprop.read(path)
+    np.testing.assert_array_equal(stream.t_ns, np.arange(3000))
+    np.testing.assert_array_equal(stream.omega_b[:, 0], [float(repr(0.001 * k)) for k in range(3000)])
+
+
+@pytest.mark.parametrize("at", [0, 1, 511, 512, 1023, 5000, 6900])
+def test_a_line_of_the_cell_limit_is_seen_wherever_it_falls(at: int) -> None:
+    # Lines of 100 bytes pass; one of 1024 bytes or more (here 1100 and its neighbours' ends) never does.
+    line = b"x" * 99 + b"\n"
+    assert tabular._short_lines(memoryview(line * 80), 1024)
+    data = bytearray(line * 80)
+    data[at : at + 1100] = b"y" * 1100
+    assert not tabular._short_lines(memoryview(bytes(data[:8000])), 1024)

@@ -378,7 +378,8 @@ def _chunks(header: TableHeader) -> Generator[memoryview, None, None]:
     with compressed.opened(header.path) as fh:
         while data := fh.read(BLOCK_BYTES):
             buf = rest + data if rest else data
-            cut = max(buf.rfind(b"\n"), buf.rfind(b"\r")) + 1
+            newline = buf.rfind(b"\n")
+            cut = max(newline, buf.rfind(b"\r", newline + 1)) + 1  # a last \r only after the last \n
             if (cut == 0 and len(buf) > MAX_LINE_BYTES) or (rest and _first_line_end(buf) > MAX_LINE_BYTES):
                 raise _OverlongLineError
             if plain and cut:
@@ -723,11 +724,12 @@ def _short_lines(chunk: memoryview, limit: int) -> bool:
     or more may fail the test.
     """
     step = limit // 2
-    data = np.frombuffer(chunk, np.uint8)
-    whole = len(data) // step * step
+    whole = len(chunk) // step * step
     if whole == 0:
-        return len(data) < limit
-    return bool(np.any(data[:whole].reshape(-1, step) == ord("\n"), axis=1).all())
+        return len(chunk) < limit
+    # Each piece as one bytes item: NumPy's find stops at its first line end (a line end is never a trailing NUL).
+    pieces = np.frombuffer(chunk[:whole], f"S{step}")
+    return bool((np.strings.find(pieces, b"\n") >= 0).all())
 
 
 def _scaled_ns(values: NDArray[np.int64], digits: int) -> NDArray[np.int64] | None:
