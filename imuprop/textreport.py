@@ -125,8 +125,8 @@ def _rank_key(r: RunResult, figure: float) -> tuple[float, tuple[int, int, int]]
     return float(f"{figure:.4g}"), (-rank[0], -rank[1], -rank[2])
 
 
-def _worst_final(report: Report) -> RunResult | None:
-    with_drift = [r for r in report.runs if r.drift is not None]
+def _worst_final(report: Report, leave_out: Sequence[RunResult] = ()) -> RunResult | None:
+    with_drift = [r for r in report.runs if r.drift is not None and all(r is not x for x in leave_out)]
     if not with_drift:
         return None
     return min(with_drift, key=lambda r: _rank_key(r, -r.drift.final_deg if r.drift else 0.0))
@@ -290,19 +290,47 @@ def explain_lines(report: Report) -> list[str]:
     return lines
 
 
-def _warnings(report: Report) -> list[str]:
-    worst = _worst_final(report)
-    if worst is None or worst.drift is None:
-        return []
-    d = worst.drift
+def _gimbal_jump_deg(run: RunResult) -> float:
+    """The summed departure (degrees) of ``run`` across its gimbal-lock events: what its passes cost it; 0 without."""
+    locks = (payload(e, "gimbal_lock") for e in run.events if e.kind == "gimbal_lock")
+    return float(sum(jump for data in locks if (jump := data.get("jump_deg")) is not None))
+
+
+def _off(run: RunResult) -> str | None:
+    """``run`` ends … off …, when its drift is large (or fast) enough to warn about; ``None`` otherwise."""
+    d = run.drift
+    if d is None:
+        return None
     fast = d.final_deg > FAST_DRIFT_MIN_DEG and d.rate_deg_per_min > FAST_DRIFT_DEG_PER_MIN
     if d.final_deg <= LARGE_DRIFT_DEG and not fast:
-        return []
-    duration = d.duration_s
-    off = (
-        f"{worst.label} ends {d.final_deg:.1f}° off {d.against} after {duration:.1f} s ({d.rate_deg_per_min:.1f}°/min)"
-    )
-    if d.against != "reference":
+        return None
+    rate = f"{d.rate_deg_per_min:.1f}°/min"
+    return f"{run.label} ends {d.final_deg:.1f}° off {d.against} after {d.duration_s:.1f} s ({rate})"
+
+
+def _warnings(report: Report) -> list[str]:
+    """The warnings of the summary: the run that ends farthest off, when that is no integrator's error.
+
+    A run whose passes through gimbal lock account for at least half its final
+    error is warned about for that (no bias correction mends it), and the
+    run farthest off among the others is then looked at as well.
+    """
+    lines: list[str] = []
+    locked: list[RunResult] = []
+    while (worst := _worst_final(report, locked)) is not None and worst.drift and (off := _off(worst)):
+        jump = _gimbal_jump_deg(worst)
+        if abs(jump) < 0.5 * worst.drift.final_deg:
+            return lines + _drift_warnings(report, off, worst.drift.against)
+        lines.append(
+            f"WARNING: {off}: its passes through gimbal lock account for {jump:+.1f}° of it. Euler angles lose "
+            "an axis there, which no bias correction mends: method='quat' or method='matrix' has no such singularity."
+        )
+        locked.append(worst)
+    return lines
+
+
+def _drift_warnings(report: Report, off: str, against: str) -> list[str]:
+    if against != "reference":
         return [
             f"WARNING: {off}: the methods disagree; check the rates, their unit and their frame "
             "(omega_frame='world' for rates in the world frame)"

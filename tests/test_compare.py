@@ -490,3 +490,52 @@ def test_euroc_through_a_tum_reference_gives_the_same_numbers(tmp_path: Path, re
         b = run(stream, runs=DEFAULT_RUNS, reference=tum_ref, bias=bias).report.to_dict()
         assert [r["drift"] for r in a["runs"]] == [{**r["drift"]} for r in b["runs"]]
         assert a["bias"]["rad_s"] == b["bias"]["rad_s"]
+
+
+def _gimbal_pass_report() -> tuple[imuprop.model.Report, float]:
+    # As sample_data/gimbal_pass.csv: pitch crosses 90° halfway between two samples at 60°/s.
+    _, stream = _sim("gimbal-pass", duration_s=5.0, rate_hz=100.0, pitch_rate_deg_s=60, cross_s=2.505)
+    report = run(stream, runs=parse_runs("quat,euler")).report
+    euler = report.runs[1]
+    (lock,) = [e for e in euler.events if e.kind == "gimbal_lock"]
+    return report, lock.data["jump_deg"]
+
+
+def test_a_drift_from_gimbal_lock_is_blamed_on_it_and_not_on_a_bias() -> None:
+    report, jump = _gimbal_pass_report()
+    euler = report.runs[1]
+    assert euler.drift is not None
+    assert euler.drift.final_deg > 3.0  # README: "departs from the truth by 3.3°"
+    assert jump >= 0.5 * euler.drift.final_deg
+    warnings = [line for line in format_compare(report).splitlines() if line.startswith("WARNING")]
+    assert warnings == [
+        f"WARNING: {euler.label} ends {euler.drift.final_deg:.1f}° off reference after {euler.drift.duration_s:.1f} s "
+        f"({euler.drift.rate_deg_per_min:.1f}°/min): its passes through gimbal lock account for {jump:+.1f}° of it. "
+        "Euler angles lose an axis there, which no bias correction mends: method='quat' or method='matrix' has no "
+        "such singularity."
+    ]
+
+
+def test_past_a_gimbal_lock_the_next_run_off_is_looked_at() -> None:
+    from dataclasses import replace
+
+    report, jump = _gimbal_pass_report()
+    quat, euler = report.runs
+    assert quat.drift is not None
+    assert euler.drift is not None
+    # The quaternion run made to end 3° off at 36°/min (as with a bias), less than the Euler run: warned about
+    # after the Euler run's gimbal lock.
+    drifting = replace(quat, drift=replace(quat.drift, final_deg=3.0, rate_deg_per_min=36.0))
+    warnings = [ln for ln in format_compare(replace(report, runs=(drifting, euler))).splitlines() if "WARNING" in ln]
+    assert len(warnings) == 3
+    assert warnings[0].startswith(f"WARNING: {euler.label} ends")
+    assert "gimbal lock" in warnings[0]
+    assert warnings[1].startswith(f"WARNING: {quat.label} ends 3.0° off")
+    assert "no bias correction" in warnings[1]
+    assert "bias='fit'" in warnings[2]
+    # An Euler run whose gimbal lock is less than half its error is warned about for the rest.
+    far = replace(euler, drift=replace(euler.drift, final_deg=2.5 * jump))
+    warnings = [ln for ln in format_compare(replace(report, runs=(quat, far))).splitlines() if "WARNING" in ln]
+    assert len(warnings) == 2
+    assert warnings[0].startswith(f"WARNING: {euler.label} ends")
+    assert "no bias correction" in warnings[0]
