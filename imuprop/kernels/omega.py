@@ -66,9 +66,13 @@ def lagrange4(x0: float, x1: float, x2: float, x3: float, x: float) -> tuple[flo
 
 @inline
 def _first_node(n: int, k: int) -> int:
-    """The first of the cubic's four nodes for interval k of n samples: k − 1, shifted inwards at the ends."""
-    s = k - 1 if k > 0 else 0
-    return s if s < n - 4 else n - 4
+    """The first of the cubic's four nodes for interval k of n ≥ 4 samples: k − 1, shifted inwards at the ends.
+
+    Clamped at 0 last, so that the compiler sees it is never negative and
+    indexes with it without wrapping negative indices around (a tenth of the loop).
+    """
+    s = k - 1 if k - 1 < n - 4 else n - 4
+    return s if s > 0 else 0
 
 
 @inline
