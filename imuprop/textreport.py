@@ -356,23 +356,40 @@ def format_compare(report: Report) -> str:
 
 
 def format_integrate(result: PipelineResult) -> str:
-    """What ``imuprop integrate`` prints: the run's final orientation and error, then any data-quality findings.
+    """What ``imuprop integrate`` prints: the run's final orientation and error, gimbal lock, data-quality findings.
 
     The first line names the run, the samples integrated, the final q_wxyz and,
     with a yardstick, the final and largest error. Anomalies of the stream
     follow, the largest of each kind (:func:`data_quality_lines`); a clean
-    stream adds nothing. Estimates of the offset, frame, calibration and noise
-    envelope follow where asked for (:func:`explain_lines`).
+    stream adds nothing. A run that passed near gimbal lock says so first,
+    with what that did to it. Estimates of the offset, frame, calibration and
+    noise envelope follow where asked for (:func:`explain_lines`).
     """
     run = result.runs[0].result
     q = run.final_quat_wxyz
     line = f"{run.label}: {len(result.stream)} samples, final q_wxyz = [{q[0]:.6f}, {q[1]:.6f}, {q[2]:.6f}, {q[3]:.6f}]"
     if run.drift is not None:
         line += f", final error {run.drift.final_deg:.4g}° (max {run.drift.max_deg:.4g}°) against {run.drift.against}"
-    explained = explain_lines(result.report)
-    if not stream_events(result.report):
-        return "\n".join([line, *explained])
-    return "\n".join([line, *data_quality_lines(result.report, limit=1), *explained])
+    lines = [line, *_gimbal_lines(run, result.report.stream.t0_ns)]
+    if stream_events(result.report):
+        lines += data_quality_lines(result.report, limit=1)
+    return "\n".join([*lines, *explain_lines(result.report)])
+
+
+def _gimbal_lines(run: RunResult, t0_ns: int) -> list[str]:
+    """One line for a run that passed near gimbal lock: how often, the first pass, and what that did to the run."""
+    locks = [e for e in run.events if e.kind == "gimbal_lock"]
+    if not locks:
+        return []
+    first = payload(locks[0], "gimbal_lock")
+    count = f"{len(locks)} pass{'es' if len(locks) > 1 else ''}"
+    where = (
+        f"{'the first ' if len(locks) > 1 else ''}at +{(locks[0].t0_ns - t0_ns) * 1e-9:.3f} s for "
+        f"{first['samples']} samples, min |cos pitch| {first['min_abs_cos_pitch']:.3g}"
+    )
+    action = first.get("action")
+    said = f"gimbal lock: {count} within {first['margin_deg']:g}° of pitch ±90° ({where})"
+    return [f"{said}: {action}" if action else said]
 
 
 __all__ = [

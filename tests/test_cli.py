@@ -363,3 +363,26 @@ def test_parquet_holds_a_boolean_gimbal_column_and_the_whole_run_configuration(t
     assert meta["alignment"] == report["alignment"]
     assert meta["policy"] == report["stream"]["policy"]
     assert meta["drift_against"] == "reference"
+
+
+@pytest.mark.parametrize("method", ["euler", "quat"])
+def test_integrate_says_where_the_run_passed_near_gimbal_lock(tmp_path: Path, method: str) -> None:
+    log = Path(__file__).parent.parent / "sample_data" / "gimbal_pass.csv"
+    report = tmp_path / "report.json"
+    args = ["integrate", str(log), "--method", method, "-o", str(tmp_path / "out.csv"), "--report", str(report)]
+    res = CliRunner().invoke(cli, args, catch_exceptions=False)
+    assert res.exit_code == 0, res.output
+    (event,) = json.loads(report.read_text())["runs"][0]["events"]
+    data = event["data"]
+    t0_ns = json.loads(report.read_text())["stream"]["t0_ns"]
+    (line,) = [ln for ln in res.stdout.splitlines() if ln.startswith("gimbal lock:")]
+    assert line == (
+        f"gimbal lock: 1 pass within 1° of pitch ±90° (at +{(event['t0_ns'] - t0_ns) * 1e-9:.3f} s for "
+        f"{data['samples']} samples, min |cos pitch| {data['min_abs_cos_pitch']:.3g}): {data['action']}"
+    )
+    # The Euler run is told it departs from the others there; the quaternion run that it is not affected.
+    assert ("depart" in line) == (method == "euler")
+    assert ("unaffected" in line) == (method == "quat")
+    clean = CliRunner().invoke(cli, ["integrate", str(log.with_name("coning.csv")), "-o", str(tmp_path / "c.csv")])
+    assert clean.exit_code == 0, clean.output
+    assert "gimbal" not in clean.stdout
