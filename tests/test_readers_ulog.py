@@ -183,13 +183,15 @@ def test_timestamp_sample_missing_is_one_line(tmp_path: Path) -> None:
     assert "--time-source log" in out
 
 
-def test_dropout_becomes_event(tmp_path: Path) -> None:
-    stream = imuprop.read(sensor_gyro_log(10, dropouts={4: 35}).write(tmp_path / "d.ulg"))
+@pytest.mark.parametrize(("ms", "said"), [(35, "dropped 35 ms of data"), (0, "dropped under 1 ms of data")])
+def test_dropout_becomes_event(tmp_path: Path, ms: int, said: str) -> None:
+    # A dropout message counts whole milliseconds: 0 is a loss shorter than one.
+    stream = imuprop.read(sensor_gyro_log(10, dropouts={4: ms}).write(tmp_path / "d.ulg"))
     (event,) = stream.events
     assert event.kind == "dropout"
-    assert event.data["duration_ms"] == 35
+    assert event.data["duration_ms"] == ms
     assert event.t0_ns == (1000 + 4000 * 4) * 1000
-    assert "dropped 35 ms" in event.detail
+    assert said in event.detail
 
 
 def test_cut_file_gives_truncated_event(tmp_path: Path) -> None:

@@ -249,10 +249,11 @@ def _events(source: str, log: ULog, marks: Sequence[int], cut: _Cut | None) -> l
     events = []
     for drop in log.dropouts:
         t0 = int(drop.timestamp) * 1000
+        length = f"{int(drop.duration)} ms" if drop.duration else "under 1 ms"  # the message counts whole ms
         events.append(
             damage_event(
                 "dropout",
-                f"{source}: the logger dropped {int(drop.duration)} ms of data after log time {t0 * 1e-9:.6f} s",
+                f"{source}: the logger dropped {length} of data after log time {t0 * 1e-9:.6f} s",
                 t0,
                 t0 + int(drop.duration) * 1_000_000,
                 duration_ms=int(drop.duration),
