@@ -73,6 +73,12 @@ class Progress:
             self.stream.write("\n")
             self.stream.flush()
 
+    def restart(self, note: str) -> None:
+        """Count from 0 again, ``note`` drawn after the bar: a second pass over what was counted."""
+        with self._lock:
+            self.done = 0
+            self.note = note
+
     def advance(self, steps: int = 1) -> None:
         """Count ``steps`` more and redraw at most every 0.1 s."""
         with self._lock:  # a run's segments advance it from threads of their own

@@ -16,22 +16,23 @@ import zlib
 from collections.abc import Callable, Generator, Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import IO, cast
+from typing import IO, BinaryIO, cast
 
 from imuprop.errors import InputError
 
 
-def _zstd(path: Path) -> IO[bytes]:
+def _zstd(raw: IO[bytes]) -> IO[bytes]:
     import zstandard
 
-    return zstandard.open(path, "rb")  # type: ignore[no-any-return]
+    return zstandard.open(cast("BinaryIO", raw), "rb", closefd=False)  # type: ignore[no-any-return]
 
 
-#: Compression suffixes and the opener of each (the caller closes the stream: see :func:`opened`).
-OPENERS: dict[str, Callable[[Path], IO[bytes]]] = {
-    ".gz": lambda p: cast("IO[bytes]", gzip.open(p, "rb")),  # noqa: SIM115
-    ".bz2": lambda p: bz2.open(p, "rb"),  # noqa: SIM115
-    ".xz": lambda p: lzma.open(p, "rb"),  # noqa: SIM115
+#: Compression suffixes and the decompressing stream over the opened file of each (the caller
+#: closes both, the file last: see :func:`opened`).
+OPENERS: dict[str, Callable[[IO[bytes]], IO[bytes]]] = {
+    ".gz": lambda raw: cast("IO[bytes]", gzip.GzipFile(fileobj=raw, mode="rb")),
+    ".bz2": lambda raw: bz2.BZ2File(raw, "rb"),
+    ".xz": lambda raw: lzma.LZMAFile(raw, "rb"),  # noqa: SIM115
     ".zst": _zstd,
 }
 
@@ -70,13 +71,28 @@ def opened(path: Path) -> Iterator[IO[bytes]]:
     Raises:
         InputError: the file cannot be read, or its compressed data is damaged.
     """
+    with opened_measured(path) as (fh, _):
+        yield fh
+
+
+@contextmanager
+def opened_measured(path: Path) -> Iterator[tuple[IO[bytes], Callable[[], int]]]:
+    """:func:`opened`, and a function giving the bytes of the file on disk read so far (compressed ones, if it is).
+
+    For a progress bar over a file whose decompressed size is unknown until its end.
+
+    Raises:
+        InputError: the file cannot be read, or its compressed data is damaged.
+    """
     kind = compression(path)
     try:
-        fh: IO[bytes] = OPENERS[kind](path) if kind else path.open("rb")
+        raw = path.open("rb")
     except OSError as exc:
         raise InputError(f"{path}: cannot read: {exc.strerror or exc}") from None
-    with damaged_as_input_error(path), fh:
-        yield fh
+    with damaged_as_input_error(path), raw:
+        fh = OPENERS[kind](raw) if kind else raw
+        with fh:
+            yield fh, raw.tell
 
 
 @contextmanager
@@ -122,6 +138,7 @@ __all__ = [
     "compression",
     "damaged_as_input_error",
     "opened",
+    "opened_measured",
     "plain_suffix",
     "read_prefix",
     "read_text",

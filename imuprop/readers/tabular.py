@@ -47,6 +47,7 @@ from numpy.typing import NDArray
 from imuprop import ordered
 from imuprop.errors import ConfigError, InputError, UnitsError
 from imuprop.model import Event, GyroStream, OrientationSeries, mean_rates
+from imuprop.progress import Progress
 from imuprop.readers import ReadOptions, compressed
 from imuprop.readers.lines import MAX_CELL_CHARS, MAX_LINE_BYTES, first_problem
 from imuprop.readers.stamps import MAX_NUMBER_CHARS, TIME_SCALE_DIGITS, parse_time_ns
@@ -362,20 +363,22 @@ class _OverlongLineError(Exception):
     """A line longer than :data:`MAX_LINE_BYTES`."""
 
 
-def _chunks(header: TableHeader) -> Generator[memoryview, None, None]:
+def _chunks(header: TableHeader, bar: Progress | None = None) -> Generator[memoryview, None, None]:
     """The (decompressed) file in pieces of about :data:`BLOCK_BYTES`, each ending at a line's end.
 
     Arrow's own streaming reader reads up to 32 blocks ahead of the one
     parsed; cutting the file here holds only the blocks being parsed. A plain
     file is read again from the start of a block's unfinished last line, so a
-    block is never copied to be joined to the next.
+    block is never copied to be joined to the next. ``bar`` counts the bytes
+    of the file on disk read (compressed ones, for a compressed file).
 
     Raises:
         _OverlongLineError: a line longer than :data:`MAX_LINE_BYTES`.
     """
     rest = b""
     plain = compressed.compression(header.path) is None
-    with compressed.opened(header.path) as fh:
+    done = 0
+    with compressed.opened_measured(header.path) as (fh, position):
         while data := fh.read(BLOCK_BYTES):
             buf = rest + data if rest else data
             newline = buf.rfind(b"\n")
@@ -389,6 +392,10 @@ def _chunks(header: TableHeader) -> Generator[memoryview, None, None]:
                 rest = buf[cut:]
             if cut:
                 yield memoryview(buf)[:cut]
+            if bar is not None:
+                now = position()
+                bar.advance(now - done)
+                done = now
     if rest:
         yield memoryview(rest)
 
@@ -405,8 +412,10 @@ def _batches(
     header: TableHeader,
     wanted: Sequence[str],
     types: dict[str, Any],
+    *,
     invalid_row: Any = None,
     finish: Callable[[Any, memoryview], Any] | None = None,
+    bar: Progress | None = None,
 ) -> Generator[Any, None, None]:
     """The chosen columns as Arrow tables, one per :func:`_chunks` block, in the file's order.
 
@@ -448,7 +457,8 @@ def _batches(
         return table if finish is None else finish(table, chunk)
 
     threads = 1 if invalid_row is not None else min(PARSE_THREADS, ordered.threads())
-    with closing(ordered.in_order(parse_block, enumerate(_chunks(header)), threads, "imuprop-csv")) as blocks:
+    pieces = enumerate(_chunks(header, bar))
+    with closing(ordered.in_order(parse_block, pieces, threads, "imuprop-csv")) as blocks:
         yield from blocks
 
 
@@ -461,8 +471,8 @@ class _TextBlocks:
     :class:`InputError` naming their line.
     """
 
-    def __init__(self, header: TableHeader, indices: Sequence[int]) -> None:
-        self.header, self.indices = header, indices
+    def __init__(self, header: TableHeader, indices: Sequence[int], bar: Progress | None = None) -> None:
+        self.header, self.indices, self.bar = header, indices, bar
         self.names = [f"c{i}" for i in indices]
         self.bad: list[str] = []
 
@@ -484,7 +494,7 @@ class _TextBlocks:
         rows = 0
         try:
             types = dict.fromkeys(wanted, pa.string())
-            for batch in _batches(self.header, wanted, types, self._invalid_row):
+            for batch in _batches(self.header, wanted, types, invalid_row=self._invalid_row, bar=self.bar):
                 cols = {n: batch.column(n) for n in wanted}
                 longest = max((pc.max(pc.utf8_length(c)).as_py() or 0 for c in cols.values()), default=0)
                 if unraisable or longest > MAX_CELL_CHARS:
@@ -627,6 +637,7 @@ def load_typed_columns(  # noqa: PLR0917
     widths: Sequence[int],
     integer_stamps: bool = False,
     quat_last: bool = False,
+    bar: Progress | None = None,
 ) -> Parsed | None:
     """The columns ``cols`` parsed by Arrow in C++ (the first as exact int64 ns, the rest as float64), or ``None``.
 
@@ -656,7 +667,7 @@ def load_typed_columns(  # noqa: PLR0917
     out = _Outputs(header, widths)
     try:
         finish = partial(_typed_block, wanted=wanted, digits=digits, quat_last=quat_last)
-        with closing(_batches(header, wanted, types, finish=finish)) as blocks:
+        with closing(_batches(header, wanted, types, finish=finish, bar=bar)) as blocks:
             for block in blocks:
                 if block is None:
                     return None
@@ -771,8 +782,13 @@ def _decimal_ns(text: Any, digits: int) -> NDArray[np.int64] | None:
     return low
 
 
-def load_parsed_columns(
-    header: TableHeader, cols: Sequence[Column], time_unit: str, widths: Sequence[int], check_layout: bool
+def load_parsed_columns(  # noqa: PLR0917
+    header: TableHeader,
+    cols: Sequence[Column],
+    time_unit: str,
+    widths: Sequence[int],
+    check_layout: bool,
+    bar: Progress | None = None,
 ) -> Parsed:
     """The columns ``cols`` (time first) of a delimited table, parsed from their text block by block.
 
@@ -787,7 +803,7 @@ def load_parsed_columns(
             :func:`parse_float`; a row of the wrong width is named before a
             cell that is not a number in the same block.
     """
-    blocks = _TextBlocks(header, [c.index for c in cols])
+    blocks = _TextBlocks(header, [c.index for c in cols], bar)
     out = _Outputs(header, widths)
     with closing(iter(blocks)) as it:
         for first, arrays in it:
@@ -1186,16 +1202,27 @@ def orientation_from_quat(  # noqa: PLR0917
 
 
 def _load_parsed(header: TableHeader, lay: Layout, cols: Sequence[Column], options: ReadOptions) -> Parsed:
-    """The chosen columns parsed: Arrow's typed path, else block by block from text, else (whitespace) whole."""
+    """The chosen columns parsed: Arrow's typed path, else block by block from text, else (whitespace) whole.
+
+    With ``options.progress``, a bar on a terminal counts the bytes of the file read; it starts
+    again for the text path's second pass, and says so.
+    """
+    size = header.path.stat().st_size
+    with Progress(size, f"reading {header.path.name}", enabled=options.progress) as bar:
+        return _parsed(header, lay, cols, options, bar)
+
+
+def _parsed(header: TableHeader, lay: Layout, cols: Sequence[Column], options: ReadOptions, bar: Progress) -> Parsed:
     widths = [3] + ([3] if lay.accel is not None else []) + ([4] if lay.quat is not None else [])
     check = options.time_unit is None
     # PX4's layout says µs because its stamps are integers: Arrow reads only integers there.
     integers = check and lay.time.unit is None and layout_time_unit(header, lay.time) == lay.time_unit
-    typed = load_typed_columns(header, cols, lay.time_unit, widths, integers, lay.quat is not None)
+    typed = load_typed_columns(header, cols, lay.time_unit, widths, integers, lay.quat is not None, bar)
     if typed is not None:
         return typed
+    bar.restart("again, as text")
     if header.delimiter is not None:
-        return load_parsed_columns(header, cols, lay.time_unit, widths, check)
+        return load_parsed_columns(header, cols, lay.time_unit, widths, check, bar)
     loaded = load_table_columns(header, [c.index for c in cols])
     text = loaded.text
     if check and text[0].size:
