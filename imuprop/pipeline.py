@@ -384,7 +384,7 @@ def _explained(  # noqa: PLR0917
     The reference drift is measured against is ``loaded`` where one was ``given``, else the stream's own.
     """
     with watch.stage("quality"):
-        prepared = quality.prepare(stream, pol)
+        prepared = quality.prepare(stream, pol, progress)
     with watch.stage("align and bias"):
         ref = loaded if given else prepared.stream.reference
         return prepared, ref, explain(asked, bias, prepared, ref, pol, progress)

@@ -65,6 +65,7 @@ from imuprop.eventdata import (
 )
 from imuprop.model import Event, GyroStream, StreamSummary
 from imuprop.options import IMPLAUSIBLE_RATE_RAD_S, TimingPolicy
+from imuprop.progress import Progress
 
 IntArray = NDArray[np.int64]
 FloatArray = NDArray[np.float64]
@@ -158,12 +159,17 @@ def finite_rows(values: FloatArray) -> BoolArray:
 
 def plausible_rows(values: FloatArray) -> BoolArray:
     """``(N,)`` True where every entry of the ``(N, 3)`` rate row is finite and within ±10⁴ rad/s."""
+    ok: BoolArray = finite_rows(values) & ~_big_rows(values)
+    return ok
+
+
+def _big_rows(values: FloatArray) -> BoolArray:
+    """``(N,)`` True where an entry of the ``(N, 3)`` rate row is beyond ±10⁴ rad/s (±inf included, NaN not)."""
     with np.errstate(invalid="ignore"):
-        big = np.abs(values[:, 0]) > IMPLAUSIBLE_RATE_RAD_S
+        big: BoolArray = np.abs(values[:, 0]) > IMPLAUSIBLE_RATE_RAD_S
         for j in range(1, values.shape[1]):
             big |= np.abs(values[:, j]) > IMPLAUSIBLE_RATE_RAD_S
-    ok: BoolArray = finite_rows(values) & ~big
-    return ok
+    return big
 
 
 def abs_omega_range(omega_b: FloatArray) -> tuple[float, float] | None:
@@ -190,10 +196,33 @@ def in_time_order(t_ns: IntArray) -> IntArray:
 
 
 def median_dt_ns(t_ns: IntArray) -> int:
-    """Median of the positive intervals of ``t_ns`` in ns (0 when there is none)."""
-    dt = np.diff(t_ns)
-    dt = dt[dt > 0]
+    """Median of the positive intervals of ``t_ns`` in ns, truncated (0 when there is none)."""
+    dt = _positive_steps(t_ns)
     return int(np.median(dt)) if dt.size else 0
+
+
+def _positive_steps(t_ns: IntArray) -> IntArray:
+    steps = np.diff(np.asarray(t_ns, dtype=np.int64))
+    dt: IntArray = steps[steps > 0].astype(np.int64, copy=False)
+    return dt
+
+
+class Intervals(NamedTuple):
+    """:func:`median_dt_ns` and :func:`jitter_stats` of one clock, taken together (:func:`intervals`)."""
+
+    median_ns: int
+    jitter: dict[str, Any]
+
+
+def intervals(t_ns: IntArray) -> Intervals:
+    """The median and the jitter statistics of the positive intervals of ``t_ns`` from one selection.
+
+    The median is the percentiles' 50th (the same number: both average the two
+    middle intervals, exactly for intervals below 2⁵³ ns), truncated to ns as
+    :func:`median_dt_ns`'s. Every check of a stream shares it.
+    """
+    stats, median = _jitter(_positive_steps(t_ns))
+    return Intervals(int(median), stats)
 
 
 def take(stream: GyroStream, index: IntArray | slice) -> GyroStream:
@@ -226,13 +255,16 @@ def jitter_stats(t_ns: IntArray) -> dict[str, Any]:
         ``off_median_fraction``, the fraction of intervals more than 5 % away
         from the median. Empty intervals give zeros.
     """
-    steps = np.diff(np.asarray(t_ns, dtype=np.int64))
-    dt: IntArray = steps[steps > 0].astype(np.int64, copy=False)
+    return _jitter(_positive_steps(t_ns))[0]
+
+
+def _jitter(dt: IntArray) -> tuple[dict[str, Any], float]:
+    """:func:`jitter_stats` of the positive intervals ``dt``, and their median (0 for none)."""
     out: dict[str, Any] = {"intervals": int(dt.size)}
     if dt.size == 0:
         out.update({f"p{p}_ns": 0 for p in JITTER_PERCENTILES})
         out.update(mean_ns=0.0, std_ns=0.0, off_median_fraction=0.0)
-        return out
+        return out, 0.0
     pct = np.percentile(dt, JITTER_PERCENTILES)
     out.update({f"p{p}_ns": round(float(v)) for p, v in zip(JITTER_PERCENTILES, pct, strict=True)})
     med = float(pct[JITTER_PERCENTILES.index(50)])
@@ -243,7 +275,7 @@ def jitter_stats(t_ns: IntArray) -> dict[str, Any]:
     out["std_ns"] = math.sqrt(max(float(np.dot(dev, dev)) / dt.size - (mean - round(mean)) ** 2, 0.0))
     lo, hi = med * (1.0 - JITTER_REL), med * (1.0 + JITTER_REL)
     out["off_median_fraction"] = float(np.count_nonzero((dt < lo) | (dt > hi)) / dt.size)
-    return out
+    return out, med
 
 
 class SaturationRun(NamedTuple):
@@ -286,9 +318,10 @@ def converter_step(magnitudes: FloatArray) -> float | None:
     if levels.size < CODE_MIN_LEVELS:
         return None
     step = float(np.min(np.diff(np.concatenate(([0.0], levels)))))
-    codes = magnitudes / step
-    if float(np.max(np.abs(codes - np.round(codes)))) > CODE_STEP_TOL:
-        return None
+    for values in (spread, magnitudes):  # the spread first: an unquantised axis fails on it, for far less
+        codes = values / step
+        if float(np.max(np.abs(codes - np.round(codes)))) > CODE_STEP_TOL:
+            return None
     return step
 
 
@@ -337,14 +370,18 @@ def saturation_runs(omega_b: FloatArray, full_scale_rad_s: float | None = None) 
         One :class:`SaturationRun` per run of consecutive pinned samples, in order.
     """
     out: list[SaturationRun] = []
-    mag = np.abs(np.asarray(omega_b, dtype=np.float64))
-    mag = np.where(np.isfinite(mag), mag, 0.0)
-    for axis in range(mag.shape[1] if mag.ndim == 2 else 0):
-        found = _axis_full_scale(mag[:, axis], full_scale_rad_s)
+    values = np.asarray(omega_b, dtype=np.float64)
+    if values.ndim != 2:
+        return out
+    mag = np.empty(values.shape[::-1])
+    np.abs(values.T, out=mag)  # an axis a row: every pass below reads at unit stride
+    np.copyto(mag, 0.0, where=~np.isfinite(mag))
+    for axis, a in enumerate(mag):
+        found = _axis_full_scale(a, full_scale_rad_s)
         if found is None:
             continue
         level, basis = found
-        starts, stops = _runs(mag[:, axis] >= level * (1.0 - SATURATION_LEVEL_TOL))
+        starts, stops = _runs(a >= level * (1.0 - SATURATION_LEVEL_TOL))
         out.extend(SaturationRun(int(s), int(e), axis, level, basis) for s, e in zip(starts, stops, strict=True))
     return sorted(out)
 
@@ -461,14 +498,15 @@ def units_check(stream: GyroStream) -> Event | None:
     return Event("units", t0, t1, detail, {**data, **tilt, "suspected": suspected, "test": "tilt"})
 
 
-def rate_check(stream: GyroStream) -> Event | None:
+def rate_check(stream: GyroStream, median_ns: int | None = None) -> Event | None:
     """A ``units`` event (``test: rate``) when the median sample rate is outside 0.1 Hz … 100 kHz.
 
     The evidence is the median interval and rate; when the reader recorded the
     time unit (``meta["time_unit"]``), ``likely_unit`` names the unit that
     would put the rate nearest 200 Hz among those giving 1 Hz … 10 kHz.
+    ``median_ns``, when given, is the stream's :func:`median_dt_ns`, already taken.
     """
-    median = median_dt_ns(in_time_order(stream.t_ns))
+    median = median_dt_ns(in_time_order(stream.t_ns)) if median_ns is None else median_ns
     if median <= 0:
         return None
     rate = 1e9 / median
@@ -611,7 +649,7 @@ def _nonfinite_events(stream: GyroStream, index_of: IntArray | None = None) -> l
 
 
 def _implausible_events(stream: GyroStream, index_of: IntArray | None = None) -> list[Event]:
-    bad = finite_rows(stream.omega_b) & ~plausible_rows(stream.omega_b)
+    bad = finite_rows(stream.omega_b) & _big_rows(stream.omega_b)  # finite, and beyond the plausible
     starts, stops = _runs(bad)
     t = stream.t_ns
     events = []
@@ -693,16 +731,17 @@ def detect(stream: GyroStream, policy: TimingPolicy | None = None) -> list[Event
     # back-stepping log has no gap where its rows merely jump forward); indices stay raw.
     order = None if ordered is stream.t_ns else np.argsort(stream.t_ns, kind="stable")
     in_order = stream if order is None else take(stream, order)
-    events = _gap_events(in_order, median_dt_ns(ordered), policy.gap_factor, index_of=order)
+    clock = intervals(ordered)
+    events = _gap_events(in_order, clock.median_ns, policy.gap_factor, index_of=order)
     events += _duplicate_events(stream)
     events += _backwards_events(stream)
     events += _nonfinite_events(stream)
     events += _implausible_events(stream)
     events += _saturation_events(stream, policy.full_scale_rad_s)
-    for check in (units_check(stream), rate_check(stream)):
+    for check in (units_check(stream), rate_check(stream, clock.median_ns)):
         if check is not None:
             events.append(check)
-    jitter = _jitter_event(stream, jitter_stats(ordered))
+    jitter = _jitter_event(stream, clock.jitter)
     if jitter is not None:
         events.append(jitter)
     return events
@@ -711,7 +750,9 @@ def detect(stream: GyroStream, policy: TimingPolicy | None = None) -> list[Event
 # --- summary -----------------------------------------------------------------------------
 
 
-def summarize(stream: GyroStream, events: tuple[Event, ...] | list[Event] = ()) -> StreamSummary:
+def summarize(
+    stream: GyroStream, events: tuple[Event, ...] | list[Event] = (), clock: Intervals | None = None
+) -> StreamSummary:
     """The report's ``stream`` block for the raw stream and the events found on it.
 
     Counts are sums of ``data["count"]`` over the events of each kind: gaps and
@@ -723,11 +764,12 @@ def summarize(stream: GyroStream, events: tuple[Event, ...] | list[Event] = ()) 
     ``as read``); the anomaly counts are of the raw stream. ``dt_median_ns`` and
     ``rate_hz`` use the positive intervals. ``jitter`` is :func:`jitter_stats`'s,
     and ``repairs`` says per kind and action how many events and samples a
-    repair touched.
+    repair touched. ``clock`` is :func:`intervals` of the stream in time order, when already taken.
     """
     t = in_time_order(stream.t_ns)
     dt = np.diff(t) if t.size > 1 else np.zeros(1, dtype=np.int64)
-    median = median_dt_ns(t)
+    clock = clock or intervals(t)
+    median = clock.median_ns
     counts: dict[str, int] = {}
     repairs: dict[tuple[str, str], dict[str, Any]] = {}
     for e in events:
@@ -753,7 +795,7 @@ def summarize(stream: GyroStream, events: tuple[Event, ...] | list[Event] = ()) 
         backwards=counts.get("backwards", 0),
         nonfinite=counts.get("nonfinite", 0),
         saturated=counts.get("saturation", 0),
-        jitter=jitter_stats(t),
+        jitter=clock.jitter,
         repairs=tuple(repairs.values()),
         implausible=counts.get("implausible", 0),
         time_order="as read" if t is stream.t_ns else "sorted",
@@ -951,7 +993,18 @@ def _repair_gaps(
     return [_mark(e, action, 0, **({} if (e.t0_ns, e.t1_ns) in in_raw else {"opened_by_repair": True})) for e in gaps]
 
 
-def repair(stream: GyroStream, policy: TimingPolicy | None = None) -> tuple[GyroStream, list[Event]]:
+#: The steps :func:`repair` counts on its bar: non-finite rows, backward steps, duplicates, gaps,
+#: saturation, units, and the rate with the jitter.
+REPAIR_STEPS = 7
+
+
+def repair(
+    stream: GyroStream,
+    policy: TimingPolicy | None = None,
+    *,
+    clock: Intervals | None = None,
+    bar: Progress | None = None,
+) -> tuple[GyroStream, list[Event]]:
     """Detect anomalies and repair the stream by ``policy``.
 
     Steps, in order: non-finite rows, backward steps, duplicates, gaps. Each
@@ -966,6 +1019,8 @@ def repair(stream: GyroStream, policy: TimingPolicy | None = None) -> tuple[Gyro
     Args:
         stream: as read.
         policy: defaults to :class:`TimingPolicy`.
+        clock: :func:`intervals` of ``stream``'s clock in time order, when already taken.
+        bar: advanced once a step (:data:`REPAIR_STEPS` in all).
 
     Returns:
         The repaired stream (strictly increasing ``t_ns``, finite ω; gaps are
@@ -979,18 +1034,25 @@ def repair(stream: GyroStream, policy: TimingPolicy | None = None) -> tuple[Gyro
     policy = policy or TimingPolicy()
     if len(stream) < 2:
         raise TimingError(f"{stream.source}: expected at least 2 gyro samples, found {len(stream)}")
-    ordered = in_time_order(stream.t_ns)
-    median_ns = median_dt_ns(ordered)
+    clock = clock or intervals(in_time_order(stream.t_ns))
+    step = (bar or Progress(REPAIR_STEPS, "", enabled=False)).advance
     cur, index_of = stream, np.arange(len(stream), dtype=np.int64)
     cur, index_of, out = _repair_nonfinite(stream, cur, index_of, policy)
-    cur, index_of, events = _repair_backwards(stream, cur, index_of, policy, median_ns)
+    step()
+    cur, index_of, events = _repair_backwards(stream, cur, index_of, policy, clock.median_ns)
     out += events
+    step()
     cur, index_of, events = _repair_duplicates(stream, cur, index_of, policy)
     out += events
-    out += _repair_gaps(stream, cur, index_of, policy, median_ns)
-    units = units_check(stream)
-    jitter = _jitter_event(stream, jitter_stats(ordered))
-    kept = (*_saturation_events(stream, policy.full_scale_rad_s), units, rate_check(stream), jitter)
+    step()
+    out += _repair_gaps(stream, cur, index_of, policy, clock.median_ns)
+    step()
+    kept: list[Event | None] = [*_saturation_events(stream, policy.full_scale_rad_s)]
+    step()
+    kept.append(units_check(stream))
+    step()
+    kept += [rate_check(stream, clock.median_ns), _jitter_event(stream, clock.jitter)]
+    step()
     out += [_mark(e, "kept", 0) for e in kept if e is not None]
     if len(cur) < 2:
         raise TimingError(f"{stream.source}: expected at least 2 gyro samples after repair, found {len(cur)}")
@@ -1014,24 +1076,33 @@ class Prepared:
     summary: StreamSummary
 
 
-def prepare(stream: GyroStream, policy: TimingPolicy | None = None) -> Prepared:
+def prepare(stream: GyroStream, policy: TimingPolicy | None = None, progress: bool = False) -> Prepared:
     """Check the raw stream and repair it by ``policy``: the quality stage.
+
+    With ``progress``, a bar on a terminal counts its steps (:func:`repair`'s, then the summary).
+    The statistics of the stream's intervals are taken once for all of them (:func:`intervals`).
 
     Raises:
         TimingError: an ``error`` policy met its anomaly.
     """
     policy = policy or TimingPolicy()
-    repaired, events = repair(stream, policy)
-    summary = replace(summarize(stream, events), policy=asdict(policy))
+    with Progress(REPAIR_STEPS + 1, "checking the stream", enabled=progress) as bar:
+        clock = intervals(in_time_order(stream.t_ns))
+        repaired, events = repair(stream, policy, clock=clock, bar=bar)
+        summary = replace(summarize(stream, events, clock), policy=asdict(policy))
+        bar.advance()
     return Prepared(repaired, tuple(events), summary)
 
 
 __all__ = [
+    "REPAIR_STEPS",
+    "Intervals",
     "Prepared",
     "SaturationRun",
     "TimingPolicy",
     "converter_step",
     "detect",
+    "intervals",
     "jitter_stats",
     "median_dt_ns",
     "prepare",

@@ -526,3 +526,101 @@ def test_detect_finds_no_gap_in_a_shuffled_but_dense_stream() -> None:
     assert gap.t0_ns == t2[99]
     assert gap.t1_ns == t2[100]
     assert stream2.t_ns[gap.data["index"]] == t2[100]
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_shared_interval_statistics_are_the_median_and_jitter_taken_apart(seed: int) -> None:
+    # Even and odd counts, repeats, steps back and a large epoch: one selection gives both.
+    from imuprop.quality import intervals, jitter_stats, median_dt_ns
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(2, 5000))
+    steps = rng.integers(-3_000_000, 9_000_000, n - 1) if seed % 2 else rng.integers(4_990_000, 5_010_000, n - 1)
+    t_ns = 1_700_000_000_000_000_000 + np.concatenate([[0], np.cumsum(steps)]).astype(np.int64)
+    got = intervals(t_ns)
+    assert got.median_ns == median_dt_ns(t_ns)
+    assert got.jitter == jitter_stats(t_ns)
+    assert intervals(np.array([5, 5, 5], dtype=np.int64)) == (0, jitter_stats(np.array([5, 5, 5], dtype=np.int64)))
+
+
+def test_the_quality_stage_draws_a_bar_that_ends_full(monkeypatch: pytest.MonkeyPatch) -> None:
+    import io
+    import sys
+
+    from imuprop import progress
+    from imuprop.quality import REPAIR_STEPS, prepare
+
+    class Terminal(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+    stream = sim.to_stream(sim.motion("coning", duration_s=5.0))
+    monkeypatch.setattr(progress, "DELAY_S", 0.0)
+    monkeypatch.setattr(progress, "_REFRESH_S", 0.0)
+    for enabled in (True, False):
+        terminal = Terminal()
+        monkeypatch.setattr(sys, "stderr", terminal)
+        prepared = prepare(stream, progress=enabled)
+        drawn = [d.rstrip("\n") for d in terminal.getvalue().split("\r") if d]
+        if enabled:
+            shares = [int(d.split("]")[1].split("%")[0]) for d in drawn]
+            assert all(d.startswith("checking the stream [") for d in drawn)
+            assert len(shares) == REPAIR_STEPS + 2  # a draw a step, and the full bar at the end
+            assert shares == sorted(shares)
+            assert shares[-2:] == [100, 100]
+        else:
+            assert drawn == []
+        assert prepared.summary.samples == len(stream)
+
+
+def _saturation_runs_as_before(omega_b: np.ndarray, full_scale: float | None) -> list[tuple[int, int, int, float]]:
+    # The earlier formulation, column by column of (N, 3), every axis's codes checked whole.
+    from imuprop import quality as q
+
+    mag = np.abs(omega_b)
+    mag = np.where(np.isfinite(mag), mag, 0.0)
+    out = []
+    for axis in range(3):
+        a = mag[:, axis]
+        if full_scale is not None:
+            level = full_scale
+        else:
+            level = float(a.max())
+            spread = a[:: max(1, a.size // q.CODE_SAMPLE)]
+            levels = np.unique(spread[spread > 0])
+            step = None
+            if levels.size >= q.CODE_MIN_LEVELS:
+                step = float(np.min(np.diff(np.concatenate(([0.0], levels)))))
+                codes = a / step
+                step = step if float(np.max(np.abs(codes - np.round(codes)))) <= q.CODE_STEP_TOL else None
+            found = q._axis_full_scale(np.ascontiguousarray(a), None)
+            if found is None:
+                continue
+            level = found[0]
+            if step is not None:
+                code = round(level / step)
+                assert (found[1] == "codes") == (
+                    code >= 2 ** (q.CODE_MIN_BITS - 1) - 1 and ((code + 1) & code == 0 or code & (code - 1) == 0)
+                )
+        starts, stops = q._runs(a >= level * (1.0 - q.SATURATION_LEVEL_TOL))
+        out += [(int(s), int(e), axis, level) for s, e in zip(starts, stops, strict=True)]
+    return sorted(out)
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_saturation_runs_are_as_they_were_found_column_by_column(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    n = 20_000
+    w = rng.normal(0.0, 3.0, (n, 3))
+    if seed % 4 == 1:  # 16-bit codes of ±8 rad/s, clipped
+        step = 8.0 / 32767
+        w = np.clip(np.round(w / step), -32767, 32767) * step
+    elif seed % 4 == 2:  # clipped in floating point, held at the rail
+        w = np.clip(w, -5.0, 5.0)
+    if seed >= 4:
+        w[rng.integers(0, n, 30), rng.integers(0, 3, 30)] = rng.choice([np.nan, np.inf, -np.inf], 30)
+    full = 6.0 if seed == 3 else None
+    got = [(r.start, r.stop, r.axis, r.level_rad_s) for r in saturation_runs(w, full)]
+    assert got == _saturation_runs_as_before(w, full)
+    if seed % 4 in (1, 2):
+        assert got  # the clipped logs do saturate
