@@ -319,6 +319,8 @@ def associate(
             f"{reference.t_ns[-1]} outside the int64 nanosecond range"
         )
     t_ref = reference.t_ns + np.int64(off)
+    if t_ref.size > 1 and t_ns.size == t_ref.size and np.array_equal(t_ns, t_ref):
+        return _own_rows(reference.quat_wxyz)  # a row at every time (the log's own): no search, none in a gap
     out = np.full((t_ns.size, 4), np.nan)
     inside = (t_ns >= t_ref[0]) & (t_ns <= t_ref[-1])
     if not np.any(inside):

@@ -230,3 +230,30 @@ def test_a_reference_at_its_own_stamps_is_its_rows_with_the_slerps_signs(truth: 
     mid = t_ns[:-1] + (t_ns[1:] - t_ns[:-1]) // 2
     halves = associate(ref, mid)
     np.testing.assert_allclose(halves, so3.quat_slerp(q[:-1], q[1:], (mid - t_ns[:-1]) / (t_ns[1:] - t_ns[:-1])))
+
+
+@pytest.mark.parametrize("beyond", [0, 7], ids=["every-sample", "gyro-beyond-both-ends"])
+def test_a_reference_at_its_own_stamps_is_its_rows_the_slerp_would_give(beyond: int) -> None:
+    from imuprop import so3
+    from imuprop.model import OrientationSeries
+    from imuprop.reference import associate
+
+    rng = np.random.default_rng(5)
+    n = 500
+    t_ref = 1_700_000_000_000_000_000 + np.cumsum(rng.integers(4_000_000, 6_000_000, n)).astype(np.int64)
+    q = rng.normal(size=(n, 4))
+    q[::3] *= -1.0  # sign flips between rows: the rows must come back on the short arc, as the slerp takes them
+    ref = OrientationSeries(t_ref, q / np.linalg.norm(q, axis=1, keepdims=True), "ref")
+    step = np.int64(5_000_000)
+    t_ns = np.concatenate(
+        [t_ref[0] - step * np.arange(beyond, 0, -1), t_ref, t_ref[-1] + step * np.arange(1, beyond + 1)]
+    )
+    got = associate(ref, t_ns, max_gap_ns=10**7)
+    inside = got[beyond : beyond + n]
+    assert np.isnan(got[:beyond]).all()
+    assert np.isnan(got[beyond + n :]).all()
+    # The slerp between each row and the next, at u = 0 for the first and u = 1 for the others.
+    lo, hi = np.r_[0, np.arange(n - 1)], np.r_[1, np.arange(1, n)]
+    slerped = so3.quat_slerp(ref.quat_wxyz[lo], ref.quat_wxyz[hi], np.r_[0.0, np.ones(n - 1)])
+    np.testing.assert_allclose(inside, slerped, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(np.abs(inside), np.abs(ref.quat_wxyz), rtol=0, atol=1e-15)
