@@ -163,6 +163,23 @@ def plausible_rows(values: FloatArray) -> BoolArray:
     return ok
 
 
+class _RateRows(NamedTuple):
+    """Rows of ``(N, 3)`` rates: ``finite`` (:func:`finite_rows`) and ``big`` (beyond ±10⁴ rad/s), found once."""
+
+    finite: BoolArray
+    big: BoolArray
+
+    @classmethod
+    def of(cls, values: FloatArray) -> _RateRows:
+        return cls(finite_rows(values), _big_rows(values))
+
+    @property
+    def plausible(self) -> BoolArray:
+        """:func:`plausible_rows`."""
+        ok: BoolArray = self.finite & ~self.big
+        return ok
+
+
 def _big_rows(values: FloatArray) -> BoolArray:
     """``(N,)`` True where an entry of the ``(N, 3)`` rate row is beyond ±10⁴ rad/s (±inf included, NaN not)."""
     with np.errstate(invalid="ignore"):
@@ -437,7 +454,7 @@ def tilt_consistency(t_ns: IntArray, omega_b: FloatArray, accel: FloatArray) -> 
     return {"pairs": int(np.count_nonzero(sel)), "median_ratio": float(np.median(length[sel] / theta[sel]))}
 
 
-def units_check(stream: GyroStream) -> Event | None:
+def units_check(stream: GyroStream, plausible: BoolArray | None = None) -> Event | None:
     """A ``units`` event when |ω| does not fit the unit the reader assumed.
 
     Two independent tests:
@@ -454,10 +471,12 @@ def units_check(stream: GyroStream) -> Event | None:
       read as deg/s from slow motion; without an accelerometer it is not checked.
 
     The label is ``stream.meta["gyro_unit"]`` when the reader recorded one,
-    else rad/s (sensor_msgs/Imu and simulated streams).
+    else rad/s (sensor_msgs/Imu and simulated streams). ``plausible``, when
+    given, is :func:`plausible_rows` of the rates, already found.
     """
     omega = stream.omega_b
-    finite = plausible_rows(omega)  # corrupted values are the implausible events' business
+    # Corrupted values are the implausible events' business.
+    finite = plausible_rows(omega) if plausible is None else plausible
     if np.count_nonzero(finite) < 2:
         return None
     label = str(stream.meta.get("gyro_unit", "rad/s"))
@@ -629,8 +648,10 @@ def _backwards_events(stream: GyroStream, index_of: IntArray | None = None) -> l
     return events
 
 
-def _nonfinite_events(stream: GyroStream, index_of: IntArray | None = None) -> list[Event]:
-    bad = ~finite_rows(stream.omega_b)
+def _nonfinite_events(
+    stream: GyroStream, index_of: IntArray | None = None, rows: _RateRows | None = None
+) -> list[Event]:
+    bad = ~(rows or _RateRows.of(stream.omega_b)).finite
     starts, stops = _runs(bad)
     t = stream.t_ns
     events = []
@@ -648,8 +669,11 @@ def _nonfinite_events(stream: GyroStream, index_of: IntArray | None = None) -> l
     return events
 
 
-def _implausible_events(stream: GyroStream, index_of: IntArray | None = None) -> list[Event]:
-    bad = finite_rows(stream.omega_b) & _big_rows(stream.omega_b)  # finite, and beyond the plausible
+def _implausible_events(
+    stream: GyroStream, index_of: IntArray | None = None, rows: _RateRows | None = None
+) -> list[Event]:
+    rows = rows or _RateRows.of(stream.omega_b)
+    bad = rows.finite & rows.big  # finite, and beyond the plausible
     starts, stops = _runs(bad)
     t = stream.t_ns
     events = []
@@ -735,10 +759,11 @@ def detect(stream: GyroStream, policy: TimingPolicy | None = None) -> list[Event
     events = _gap_events(in_order, clock.median_ns, policy.gap_factor, index_of=order)
     events += _duplicate_events(stream)
     events += _backwards_events(stream)
-    events += _nonfinite_events(stream)
-    events += _implausible_events(stream)
+    rows = _RateRows.of(stream.omega_b)
+    events += _nonfinite_events(stream, rows=rows)
+    events += _implausible_events(stream, rows=rows)
     events += _saturation_events(stream, policy.full_scale_rad_s)
-    for check in (units_check(stream), rate_check(stream, clock.median_ns)):
+    for check in (units_check(stream, rows.plausible), rate_check(stream, clock.median_ns)):
         if check is not None:
             events.append(check)
     jitter = _jitter_event(stream, clock.jitter)
@@ -886,9 +911,11 @@ def _auto_sort_refusal(stream: GyroStream, worst_back_ns: int, median_ns: int, p
 _Step = tuple[GyroStream, IntArray, list[Event]]
 
 
-def _repair_nonfinite(raw: GyroStream, cur: GyroStream, index_of: IntArray, policy: TimingPolicy) -> _Step:
+def _repair_nonfinite(
+    raw: GyroStream, cur: GyroStream, index_of: IntArray, policy: TimingPolicy, rows: _RateRows
+) -> _Step:
     # Implausibly large rates are corrupted values like NaN rows and follow the same policy.
-    events = _nonfinite_events(cur, index_of) + _implausible_events(cur, index_of)
+    events = _nonfinite_events(cur, index_of, rows) + _implausible_events(cur, index_of, rows)
     if not events:
         return cur, index_of, []
     if policy.on_nonfinite == "error":
@@ -900,7 +927,7 @@ def _repair_nonfinite(raw: GyroStream, cur: GyroStream, index_of: IntArray, poli
             f"±{IMPLAUSIBLE_RATE_RAD_S:g} rad/s (on_nonfinite='drop' removes such rows)"
         )
     events.sort(key=_index)
-    keep = np.flatnonzero(plausible_rows(cur.omega_b))
+    keep = np.flatnonzero(rows.plausible)
     return take(cur, keep), index_of[keep], [_mark(e, "dropped", payload(e).get("count", 1)) for e in events]
 
 
@@ -1037,7 +1064,8 @@ def repair(
     clock = clock or intervals(in_time_order(stream.t_ns))
     step = (bar or Progress(REPAIR_STEPS, "", enabled=False)).advance
     cur, index_of = stream, np.arange(len(stream), dtype=np.int64)
-    cur, index_of, out = _repair_nonfinite(stream, cur, index_of, policy)
+    rows = _RateRows.of(stream.omega_b)
+    cur, index_of, out = _repair_nonfinite(stream, cur, index_of, policy, rows)
     step()
     cur, index_of, events = _repair_backwards(stream, cur, index_of, policy, clock.median_ns)
     out += events
@@ -1049,7 +1077,7 @@ def repair(
     step()
     kept: list[Event | None] = [*_saturation_events(stream, policy.full_scale_rad_s)]
     step()
-    kept.append(units_check(stream))
+    kept.append(units_check(stream, rows.plausible))
     step()
     kept += [rate_check(stream, clock.median_ns), _jitter_event(stream, clock.jitter)]
     step()
