@@ -304,3 +304,34 @@ def test_vehicle_imu_delta_angles_are_integrated_as_increments(tmp_path: Path) -
     final = {line.split()[0]: float(line.split()[1]) for line in out.splitlines() if line.startswith("quat/")}
     assert final["quat/exp/delta"] > 0.02
     assert final["quat/exp/coning"] < final["quat/exp/delta"] / 100
+
+
+def test_reading_a_log_draws_a_bar_that_ends_full(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import io
+    import sys
+
+    from imuprop import progress
+    from imuprop.readers import ulog
+
+    class Terminal(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+    path = gyro_log(tmp_path / "flight.ulg", 5000)
+    monkeypatch.setattr(ulog, "BAR_STEP_BYTES", 4096)
+    monkeypatch.setattr(progress, "DELAY_S", 0.0)
+    monkeypatch.setattr(progress, "_REFRESH_S", 0.0)
+    for enabled in (True, False):
+        terminal = Terminal()
+        monkeypatch.setattr(sys, "stderr", terminal)
+        stream = imuprop.read(path, progress=enabled)
+        assert len(stream) == 5000
+        drawn = [d.rstrip("\n") for d in terminal.getvalue().split("\r") if d]
+        if not enabled:
+            assert drawn == []
+            continue
+        assert all(d.startswith("reading flight.ulg [") for d in drawn)
+        shares = [int(d.split("]")[1].split("%")[0]) for d in drawn]
+        assert len(shares) > 3  # drawn as pyulog went through the file
+        assert shares == sorted(shares)
+        assert shares[-1] == 100

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import os
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,6 +35,7 @@ from numpy.typing import NDArray
 
 from imuprop.errors import ConfigError, InputError
 from imuprop.model import Event, GyroStream, OrientationSeries, mean_rates
+from imuprop.progress import Progress
 from imuprop.readers.assemble import check_time_source
 from imuprop.readers.container import TopicInfo, topic_line
 from imuprop.readers.events import damage_event, on_stream_clock
@@ -87,6 +89,10 @@ class _Cut:
     wanted: int
 
 
+#: Bytes read between two advances of the reading bar: pyulog reads a message (or its header) at a time.
+BAR_STEP_BYTES = 1 << 20
+
+
 class _TrackedFile(io.BufferedReader):
     """The log file, noting where a read last came back short: a file that ends inside a message."""
 
@@ -101,13 +107,29 @@ class _TrackedFile(io.BufferedReader):
         return data
 
 
-def _parse(path: Path) -> tuple[ULog, list[int], _Cut | None]:
+class _CountedFile(_TrackedFile):
+    """:class:`_TrackedFile` advancing ``bar`` by the bytes read, every :data:`BAR_STEP_BYTES` (when it is drawn)."""
+
+    bar: Progress
+    counted = 0
+
+    def read(self, size: int | None = -1, /) -> bytes:
+        data = super().read(size)
+        pos = self.tell()
+        if pos - self.counted >= BAR_STEP_BYTES:
+            self.bar.advance(pos - self.counted)
+            self.counted = pos
+        return data
+
+
+def _parse(path: Path, progress: bool = False) -> tuple[ULog, list[int], _Cut | None]:
     """The parsed log, the log times (µs) where pyulog marked damage, and the byte a cut file ends at.
 
     pyulog only says whether a file is corrupt; a subclass notes the log time
     each time it marks damage, so that the event can say where and how often.
     Every topic is parsed: pyulog stamps a dropout with the last log time it
-    read, which a topic filter would make earlier.
+    read, which a topic filter would make earlier. With ``progress``, a bar on
+    a terminal counts the bytes parsed.
 
     Raises:
         InputError: not a ULog file (pyulog's reason given), or unreadable.
@@ -132,9 +154,12 @@ def _parse(path: Path) -> tuple[ULog, list[int], _Cut | None]:
         raw = io.FileIO(path, "r")
     except OSError as exc:
         raise InputError(f"{path}: cannot read: {exc.strerror or exc}") from None
-    handle = _TrackedFile(raw)
+    bar = Progress(os.fstat(raw.fileno()).st_size, f"reading {path.name}", enabled=progress)
+    handle = _CountedFile(raw) if bar.enabled else _TrackedFile(raw)  # no cost a read unless it is drawn
+    if isinstance(handle, _CountedFile):
+        handle.bar = bar
     try:
-        with contextlib.redirect_stdout(io.StringIO()):  # pyulog prints its warnings
+        with bar, contextlib.redirect_stdout(io.StringIO()):  # pyulog prints its warnings
             log = _Marking(handle)
     except ULogException as exc:
         raise InputError(f"{path}: expected a PX4 ULog file, found {exc}") from None
@@ -341,7 +366,7 @@ def read(path: Path, options: ReadOptions) -> GyroStream:
         raise ConfigError(
             f"gyro_unit {options.gyro_unit}: PX4 logs ω in rad/s; expected rad/s or nothing", param="gyro_unit"
         )
-    log, marks, cut = _parse(path)
+    log, marks, cut = _parse(path, options.progress)
     sets = _datasets(log)
     if not sets and cut is not None:
         raise InputError(f"{source}: expected logged data, found none before {_cut_text(cut)}")
