@@ -319,27 +319,27 @@ def associate(
             f"{reference.t_ns[-1]} outside the int64 nanosecond range"
         )
     t_ref = reference.t_ns + np.int64(off)
-    if t_ref.size > 1 and t_ns.size == t_ref.size and np.array_equal(t_ns, t_ref):
-        return _own_rows(reference.quat_wxyz)  # a row at every time (the log's own): no search, none in a gap
-    out = np.full((t_ns.size, 4), np.nan)
     inside = (t_ns >= t_ref[0]) & (t_ns <= t_ref[-1])
-    if not np.any(inside):
-        return out
-    tq = t_ns[inside]
-    hi = np.clip(np.searchsorted(t_ref, tq, side="left"), 1, max(t_ref.size - 1, 1))
+    whole = bool(inside.all())  # every time covered (the log's own reference): no mask, no NaN rows
+    if not whole and not np.any(inside):
+        return np.full((t_ns.size, 4), np.nan)
+    tq = t_ns if whole else t_ns[inside]
     if t_ref.size == 1:
-        out[inside] = reference.quat_wxyz[0]
-        return out
-    lo = hi - 1
-    if tq.size == t_ref.size and np.array_equal(tq, t_ref):
-        values = _own_rows(reference.quat_wxyz)
+        values = np.repeat(reference.quat_wxyz[:1], tq.size, axis=0)
+    elif tq.size == t_ref.size and np.array_equal(tq, t_ref):
+        values = _own_rows(reference.quat_wxyz)  # a row at every time: no search, none in a gap
     else:
+        hi = np.clip(np.searchsorted(t_ref, tq, side="left"), 1, t_ref.size - 1)
+        lo = hi - 1
         # Fractions from integer differences: exact at every sample, no float epoch.
         u = (tq - t_ref[lo]).astype(np.float64) / (t_ref[hi] - t_ref[lo]).astype(np.float64)
         values = so3.quat_slerp(reference.quat_wxyz[lo], reference.quat_wxyz[hi], u)
-    if max_gap_ns is not None:
-        hole = ((t_ref[hi] - t_ref[lo]) > max_gap_ns) & (tq != t_ref[lo]) & (tq != t_ref[hi])
-        values[hole] = np.nan
+        if max_gap_ns is not None:
+            hole = ((t_ref[hi] - t_ref[lo]) > max_gap_ns) & (tq != t_ref[lo]) & (tq != t_ref[hi])
+            values[hole] = np.nan
+    if whole:
+        return values
+    out = np.full((t_ns.size, 4), np.nan)
     out[inside] = values
     return out
 
