@@ -581,12 +581,12 @@ def _gauss_newton(theta: FloatArray, layout: _Layout, problem: FitProblem, bar: 
 
     ``bar`` advances by one an iteration, and by the ones left when the fit stops early.
     """
-    max_iterations, done = MAX_ITERATIONS, 0
+    done = 0
     ev = _evaluate(theta, layout, problem)
     cost = float(np.sum(ev.residual**2))
     jac = _jacobian(theta, ev, layout, problem)
     iterations = 0
-    for iterations in range(1, max_iterations + 1):  # noqa: B007 - the count is reported
+    for iterations in range(1, MAX_ITERATIONS + 1):  # noqa: B007 - the count is reported
         step = _step(jac, ev.residual.reshape(-1))
         for _ in range(12):
             trial = _evaluate(theta + step, layout, problem)
@@ -605,7 +605,7 @@ def _gauss_newton(theta: FloatArray, layout: _Layout, problem: FitProblem, bar: 
         if improvement < 1e-5:  # 5e-6 of the RMS error: converged for any figure reported
             break
     if bar is not None:
-        bar.advance(max_iterations - done)
+        bar.advance(MAX_ITERATIONS - done)
     return _Solution(theta, ev, jac, cost, iterations)
 
 

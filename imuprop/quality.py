@@ -159,8 +159,7 @@ def finite_rows(values: FloatArray) -> BoolArray:
 
 def plausible_rows(values: FloatArray) -> BoolArray:
     """``(N,)`` True where every entry of the ``(N, 3)`` rate row is finite and within ±10⁴ rad/s."""
-    ok: BoolArray = finite_rows(values) & ~_big_rows(values)
-    return ok
+    return _RateRows.of(values).plausible
 
 
 class _RateRows(NamedTuple):

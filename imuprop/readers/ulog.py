@@ -110,8 +110,11 @@ class _TrackedFile(io.BufferedReader):
 class _CountedFile(_TrackedFile):
     """:class:`_TrackedFile` advancing ``bar`` by the bytes read, every :data:`BAR_STEP_BYTES` (when it is drawn)."""
 
-    bar: Progress
     counted = 0
+
+    def __init__(self, raw: io.RawIOBase, bar: Progress) -> None:
+        super().__init__(raw)
+        self.bar = bar
 
     def read(self, size: int | None = -1, /) -> bytes:
         data = super().read(size)
@@ -155,9 +158,7 @@ def _parse(path: Path, progress: bool = False) -> tuple[ULog, list[int], _Cut | 
     except OSError as exc:
         raise InputError(f"{path}: cannot read: {exc.strerror or exc}") from None
     bar = Progress(os.fstat(raw.fileno()).st_size, f"reading {path.name}", enabled=progress)
-    handle = _CountedFile(raw) if bar.enabled else _TrackedFile(raw)  # no cost a read unless it is drawn
-    if isinstance(handle, _CountedFile):
-        handle.bar = bar
+    handle = _CountedFile(raw, bar) if bar.enabled else _TrackedFile(raw)  # no cost a read unless it is drawn
     try:
         with bar, contextlib.redirect_stdout(io.StringIO()):  # pyulog prints its warnings
             log = _Marking(handle)
