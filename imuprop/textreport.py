@@ -58,11 +58,21 @@ def _rate(samples_per_s: float) -> str:
     return f"{samples_per_s / 1e3:.0f} k"
 
 
+def _locks(run: RunResult) -> list[Event]:
+    """The run's ``gimbal_lock`` events."""
+    return [e for e in run.events if e.kind == "gimbal_lock"]
+
+
+def _jumps_deg(run: RunResult) -> list[float]:
+    """The departure (degrees) across each of the run's gimbal-lock events that has one (:mod:`imuprop.gimbal`)."""
+    return [jump for e in _locks(run) if (jump := payload(e, "gimbal_lock").get("jump_deg")) is not None]
+
+
 def _gimbal(run: RunResult) -> str:
-    locks = [e for e in run.events if e.kind == "gimbal_lock"]
+    locks = _locks(run)
     if not locks:
         return "0"
-    jumps = [jump for e in locks if (jump := payload(e, "gimbal_lock").get("jump_deg")) is not None]
+    jumps = _jumps_deg(run)
     if not jumps:
         return str(len(locks))
     worst = max(jumps, key=abs)
@@ -290,12 +300,6 @@ def explain_lines(report: Report) -> list[str]:
     return lines
 
 
-def _gimbal_jump_deg(run: RunResult) -> float:
-    """The summed departure (degrees) of ``run`` across its gimbal-lock events: what its passes cost it; 0 without."""
-    locks = (payload(e, "gimbal_lock") for e in run.events if e.kind == "gimbal_lock")
-    return float(sum(jump for data in locks if (jump := data.get("jump_deg")) is not None))
-
-
 def _off(run: RunResult) -> str | None:
     """``run`` ends … off …, when its drift is large (or fast) enough to warn about; ``None`` otherwise."""
     d = run.drift
@@ -318,7 +322,7 @@ def _warnings(report: Report) -> list[str]:
     lines: list[str] = []
     locked: list[RunResult] = []
     while (worst := _worst_final(report, locked)) is not None and worst.drift and (off := _off(worst)):
-        jump = _gimbal_jump_deg(worst)
+        jump = float(sum(_jumps_deg(worst)))  # what its passes through gimbal lock cost it
         if abs(jump) < 0.5 * worst.drift.final_deg:
             return lines + _drift_warnings(report, off, worst.drift.against)
         lines.append(
@@ -378,7 +382,7 @@ def format_integrate(result: PipelineResult) -> str:
 
 def _gimbal_lines(run: RunResult, t0_ns: int) -> list[str]:
     """One line for a run that passed near gimbal lock: how often, the first pass, and what that did to the run."""
-    locks = [e for e in run.events if e.kind == "gimbal_lock"]
+    locks = _locks(run)
     if not locks:
         return []
     first = payload(locks[0], "gimbal_lock")
