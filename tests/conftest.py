@@ -8,8 +8,11 @@ case a missing folder is a failure.
 
 from __future__ import annotations
 
+import io
 import os
+import re
 from pathlib import Path
+from types import SimpleNamespace
 from typing import TYPE_CHECKING, TypeAlias, TypedDict, cast
 
 import numpy as np
@@ -24,6 +27,44 @@ if TYPE_CHECKING:
     ImuMessage: TypeAlias = ros1_noetic.sensor_msgs__msg__Imu | ros2_humble.sensor_msgs__msg__Imu
 
 REALDATA = Path(__file__).resolve().parents[1].parent / "shared" / "realdata"
+
+
+class Terminal(io.StringIO):
+    """Standard error as a terminal: progress bars are drawn on it (see the ``terminal`` fixture)."""
+
+    def isatty(self) -> bool:
+        return True
+
+    def draws(self) -> list[str]:
+        """Every line drawn, in order: each bar's redraws one by one, without their line ends."""
+        return [d.rstrip("\n") for d in self.getvalue().split("\r") if d.strip()]
+
+    @staticmethod
+    def share(draw: str) -> int:
+        """The percentage a bar's draw shows."""
+        found = re.search(r"\] +(\d+)%", draw)
+        assert found is not None, draw
+        return int(found.group(1))
+
+    def clear(self) -> None:
+        self.seek(0)
+        self.truncate()
+
+
+@pytest.fixture
+def terminal(monkeypatch: pytest.MonkeyPatch) -> Terminal:
+    """A :class:`Terminal` as the standard error bars and notices draw on, from the first step and at every step.
+
+    It replaces the ``sys`` that :mod:`imuprop.progress` sees rather than ``sys.stderr`` itself, which
+    pytest's capture sets again as the test starts.
+    """
+    from imuprop import progress
+
+    out = Terminal()
+    monkeypatch.setattr(progress, "sys", SimpleNamespace(stderr=out))
+    monkeypatch.setattr(progress, "DELAY_S", 0.0)
+    monkeypatch.setattr(progress, "_REFRESH_S", 0.0)
+    return out
 
 
 @pytest.fixture(scope="session")

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from conftest import Terminal
 from numpy.typing import NDArray
 from ulog_bytes import SENSOR_COMBINED, SENSOR_GYRO, VEHICLE_ATTITUDE, VEHICLE_IMU, ULogBuilder, sensor_gyro_log
 
@@ -306,32 +307,23 @@ def test_vehicle_imu_delta_angles_are_integrated_as_increments(tmp_path: Path) -
     assert final["quat/exp/coning"] < final["quat/exp/delta"] / 100
 
 
-def test_reading_a_log_draws_a_bar_that_ends_full(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    import io
-    import sys
-
-    from imuprop import progress
+def test_reading_a_log_draws_a_bar_that_ends_full(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, terminal: Terminal
+) -> None:
     from imuprop.readers import ulog
-
-    class Terminal(io.StringIO):
-        def isatty(self) -> bool:
-            return True
 
     path = gyro_log(tmp_path / "flight.ulg", 5000)
     monkeypatch.setattr(ulog, "BAR_STEP_BYTES", 4096)
-    monkeypatch.setattr(progress, "DELAY_S", 0.0)
-    monkeypatch.setattr(progress, "_REFRESH_S", 0.0)
     for enabled in (True, False):
-        terminal = Terminal()
-        monkeypatch.setattr(sys, "stderr", terminal)
+        terminal.clear()
         stream = imuprop.read(path, progress=enabled)
         assert len(stream) == 5000
-        drawn = [d.rstrip("\n") for d in terminal.getvalue().split("\r") if d]
+        drawn = terminal.draws()
         if not enabled:
             assert drawn == []
             continue
         assert all(d.startswith("reading flight.ulg [") for d in drawn)
-        shares = [int(d.split("]")[1].split("%")[0]) for d in drawn]
+        shares = [terminal.share(d) for d in drawn]
         assert len(shares) > 3  # drawn as pyulog went through the file
         assert shares == sorted(shares)
         assert shares[-1] == 100

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import io
 import json
 import os
 import pty
@@ -13,6 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import Terminal
 
 ROOT = Path(__file__).resolve().parents[1]
 HEAVY = ("numpy", "numba", "rosbags", "mcap", "rerun", "pyarrow")
@@ -339,47 +339,34 @@ def test_the_command_line_exits_after_its_handlers_without_the_teardown(tmp_path
     assert "No such option '--bogus'" in usage.stderr
 
 
-class _Terminal(io.StringIO):
-    def isatty(self) -> bool:
-        return True
-
-
-def test_a_long_integration_draws_a_bar_on_a_terminal(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_a_long_integration_draws_a_bar_on_a_terminal(monkeypatch: pytest.MonkeyPatch, terminal: Terminal) -> None:
     import numpy as np
 
-    from imuprop import integrate, progress, propagate
+    from imuprop import integrate, propagate
     from imuprop.model import GyroStream
 
-    terminal = _Terminal()
-    monkeypatch.setattr(sys, "stderr", terminal)
-    monkeypatch.setattr(progress, "DELAY_S", 0.0)
     monkeypatch.setattr(propagate, "BLOCK", 1000)
     n = 200_000
     stream = GyroStream(np.arange(n, dtype=np.int64) * 5_000_000, np.full((n, 3), 0.1), "log.csv", "csv")
     integrate(stream, method="matrix", solver="rk4", omega="linear", progress=True)
     assert "integrating matrix/rk4/linear [" in terminal.getvalue()
     assert "100%" in terminal.getvalue()
-    silent = _Terminal()
-    monkeypatch.setattr(sys, "stderr", silent)
+    terminal.clear()
     integrate(stream, method="matrix", solver="rk4", omega="linear")
-    assert silent.getvalue() == ""
+    assert terminal.getvalue() == ""
 
 
 @pytest.mark.parametrize(
     ("fit", "label"), [("bias", "fitting the bias ["), ("bias+scale", "fitting the calibration [")]
 )
-def test_the_bias_and_calibration_fits_draw_a_bar_on_a_terminal(
-    monkeypatch: pytest.MonkeyPatch, fit: str, label: str
-) -> None:
-    from imuprop import progress, simulate
+def test_the_bias_and_calibration_fits_draw_a_bar_on_a_terminal(terminal: Terminal, fit: str, label: str) -> None:
+    from imuprop import simulate
     from imuprop.pipeline import run
 
     m = simulate.motion("euler-sine", rate_hz=200.0, duration_s=10.0, bias_rad_s=(0.01, -0.02, 0.005), seed=3)
     stream = simulate.to_stream(m)
-    monkeypatch.setattr(progress, "DELAY_S", 0.0)
     for enabled in (True, False):
-        terminal = _Terminal()
-        monkeypatch.setattr(sys, "stderr", terminal)
+        terminal.clear()
         run(stream, bias="fit", fit=fit, progress=enabled)
         shown = terminal.getvalue()
         if enabled:

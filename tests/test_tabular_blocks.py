@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import gzip
-import io
 import json
 import os
 import re
@@ -14,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 import pytest
+from conftest import Terminal
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
@@ -334,18 +334,11 @@ def test_a_line_of_the_cell_limit_is_seen_wherever_it_falls(at: int) -> None:
     assert not tabular._short_lines(memoryview(bytes(data[:8000])), 1024)
 
 
-class _Terminal(io.StringIO):
-    def isatty(self) -> bool:
-        return True
-
-
 @pytest.mark.parametrize("suffix", [".csv", ".csv.gz", ".csv.zst"])
 @pytest.mark.parametrize("text_path", [False, True], ids=["typed", "read-again-as-text"])
 def test_a_table_read_draws_a_bar_that_ends_full(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, suffix: str, text_path: bool
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, terminal: Terminal, suffix: str, text_path: bool
 ) -> None:
-    from imuprop import progress
-
     rows = [f"{k * 5_000_000},{0.001 * k!r},0.2,-0.3" for k in range(20_000)]
     if text_path:  # an exponent in the last block: Arrow's typed columns leave the table to the text path
         rows[-3] = "9.9985e10,0.1,0.2,-0.3"
@@ -359,13 +352,9 @@ def test_a_table_read_draws_a_bar_that_ends_full(
         body = zstandard.ZstdCompressor().compress(body)
     path.write_bytes(body)
     monkeypatch.setattr(tabular, "BLOCK_BYTES", 1 << 14)
-    monkeypatch.setattr(progress, "DELAY_S", 0.0)
-    monkeypatch.setattr(progress, "_REFRESH_S", 0.0)
-    terminal = _Terminal()
-    monkeypatch.setattr(sys, "stderr", terminal)
     stream = imuprop.read(path, progress=True)
     np.testing.assert_array_equal(stream.t_ns, np.arange(20_000) * 5_000_000)
-    drawn = [d.rstrip("\n") for d in terminal.getvalue().split("\r") if d]
+    drawn = terminal.draws()
     assert all(d.startswith(f"reading {path.name} [") for d in drawn)
     passes = [[d for d in drawn if d.endswith(" s") == first] for first in (True, False)]
     if not text_path:
@@ -373,12 +362,11 @@ def test_a_table_read_draws_a_bar_that_ends_full(
     else:
         assert all(d.endswith(" s again, as text") for d in passes[1])
     for shown in passes if text_path else passes[:1]:
-        shares = [int(re.search(r"(\d+)%", d).group(1)) for d in shown]  # type: ignore[union-attr]
+        shares = [terminal.share(d) for d in shown]
         assert len(shares) > 3  # drawn as it went
         assert shares == sorted(shares)  # never back within a pass
-    assert " 100% " in drawn[-1]  # the last pass ends full
+    assert terminal.share(drawn[-1]) == 100  # the last pass ends full
     assert terminal.getvalue().endswith("\n")
-    silent = _Terminal()
-    monkeypatch.setattr(sys, "stderr", silent)
+    terminal.clear()
     imuprop.read(path)
-    assert silent.getvalue() == ""
+    assert terminal.getvalue() == ""

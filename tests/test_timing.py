@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from conftest import Terminal
 from numpy.typing import NDArray
 
 from imuprop import simulate as sim
@@ -543,27 +544,16 @@ def test_the_shared_interval_statistics_are_the_median_and_jitter_taken_apart(se
     assert intervals(np.array([5, 5, 5], dtype=np.int64)) == (0, jitter_stats(np.array([5, 5, 5], dtype=np.int64)))
 
 
-def test_the_quality_stage_draws_a_bar_that_ends_full(monkeypatch: pytest.MonkeyPatch) -> None:
-    import io
-    import sys
-
-    from imuprop import progress
+def test_the_quality_stage_draws_a_bar_that_ends_full(terminal: Terminal) -> None:
     from imuprop.quality import REPAIR_STEPS, prepare
 
-    class Terminal(io.StringIO):
-        def isatty(self) -> bool:
-            return True
-
     stream = sim.to_stream(sim.motion("coning", duration_s=5.0))
-    monkeypatch.setattr(progress, "DELAY_S", 0.0)
-    monkeypatch.setattr(progress, "_REFRESH_S", 0.0)
     for enabled in (True, False):
-        terminal = Terminal()
-        monkeypatch.setattr(sys, "stderr", terminal)
+        terminal.clear()
         prepared = prepare(stream, progress=enabled)
-        drawn = [d.rstrip("\n") for d in terminal.getvalue().split("\r") if d]
+        drawn = terminal.draws()
         if enabled:
-            shares = [int(d.split("]")[1].split("%")[0]) for d in drawn]
+            shares = [terminal.share(d) for d in drawn]
             assert all(d.startswith("checking the stream [") for d in drawn)
             assert len(shares) == REPAIR_STEPS + 2  # a draw a step, and the full bar at the end
             assert shares == sorted(shares)
