@@ -120,7 +120,7 @@ def test_one_arrow_thread_parses_in_the_readers_thread(tmp_path: Path, monkeypat
 
 
 def test_arrows_quaternions_are_the_text_paths(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    # Normalised on the parsing threads (typed) or at the end (text): the same reference to the bit.
+    # Normalised as each block is copied in (typed) or at the end (text): the same reference to the bit.
     path = tmp_path / "log.csv"
     write_log(path, to_stream(motion("coning", rate_hz=200.0, duration_s=20.0), source=str(path)))
     monkeypatch.setattr(tabular, "BLOCK_BYTES", 1 << 14)

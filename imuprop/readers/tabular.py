@@ -612,14 +612,25 @@ class _Outputs:
             for g in self.groups:
                 g.resize((size, g.shape[1]), refcheck=False)
 
-    def put(self, t_ns: NDArray[np.int64], values: Sequence[NDArray[np.float64]], unit_last: bool = False) -> None:
-        """Append one block: its stamps and one ``(n,)`` array per float column (``unit_last`` as :class:`Parsed`)."""
-        self.unit_last &= unit_last
+    def put(
+        self, t_ns: NDArray[np.int64], values: Sequence[NDArray[np.float64]], norm: NDArray[np.float64] | None = None
+    ) -> None:
+        """Append one block: its stamps and one ``(n,)`` array per float column.
+
+        ``norm``, when given, is the ``(n,)`` norm of the last four columns, every row unit
+        (:attr:`Parsed.unit_last`): they are divided by it as they are copied in.
+        """
+        self.unit_last &= norm is not None
         n = t_ns.size
         self._fit(n)
         self.t_ns[self.rows : self.rows + n] = t_ns
-        for (g, j), v in zip(self.slots, values, strict=True):
-            self.groups[g][self.rows : self.rows + n, j] = v
+        targets = [self.groups[g][self.rows : self.rows + n, j] for g, j in self.slots]
+        copied = len(values) if norm is None else len(values) - 4
+        for target, v in zip(targets[:copied], values[:copied], strict=True):
+            target[...] = v
+        if norm is not None:
+            for target, v in zip(targets[copied:], values[copied:], strict=True):
+                np.divide(v, norm, out=target)
         self.rows += n
 
     def done(self, partial_last: tuple[int, str] | None = None) -> Parsed:
@@ -650,7 +661,7 @@ def load_typed_columns(  # noqa: PLR0917
     messages naming the row. ``integer_stamps`` takes only integers in
     ``time_unit`` (the layout check of :func:`check_layout_time`); with
     ``quat_last`` the last four columns are a quaternion, divided by its norm
-    on the block's thread where every row is unit (:attr:`Parsed.unit_last`).
+    (found on the block's thread) where every row is unit (:attr:`Parsed.unit_last`).
     Read block by block into the output arrays (``widths`` columns per group,
     see :class:`Parsed`), several blocks at once: the peak is those arrays and
     a fixed multiple of a block.
@@ -671,8 +682,8 @@ def load_typed_columns(  # noqa: PLR0917
             for block in blocks:
                 if block is None:
                     return None
-                arrays, unit = block
-                out.put(arrays[0], arrays[1:], unit)
+                arrays, norm = block
+                out.put(arrays[0], arrays[1:], norm)
     except (pa.ArrowInvalid, MemoryError, OSError, UnicodeDecodeError, InputError, _OverlongLineError):
         return None  # the text path says what is wrong
     return out.done()
@@ -680,14 +691,14 @@ def load_typed_columns(  # noqa: PLR0917
 
 def _typed_block(
     table: Any, chunk: memoryview, wanted: Sequence[str], digits: int, quat_last: bool
-) -> tuple[list[NDArray[Any]], bool] | None:
+) -> tuple[list[NDArray[Any]], NDArray[np.float64] | None] | None:
     """One block of :func:`load_typed_columns`: stamps in int64 ns and the float64 columns; ``None`` to read as text.
 
     Runs on the block's parsing thread (Arrow and numpy release the GIL).
     A block that may have a line of :data:`MAX_CELL_CHARS` bytes, and so a
     cell the text path refuses, goes there. With ``quat_last``, the last four
-    columns are divided by their norm when every row is unit to 1e-3, and the
-    flag returned says so.
+    columns' norm is returned beside them when every row is unit to 1e-3
+    (:meth:`_Outputs.put` divides by it as it copies them); ``None`` otherwise.
     """
     import pyarrow as pa
 
@@ -706,13 +717,11 @@ def _typed_block(
     # An empty cell is NaN as the text path makes it, but Arrow also reads "nan(1)", which Python refuses.
     if any(np.isnan(f).any() for f in floats):
         return None
-    unit = False
     if quat_last:
         norm = _quat_norm(*floats[-4:])
-        unit = bool(np.all(np.abs(norm - 1.0) <= UNIT_TOLERANCE))
-        if unit:
-            floats[-4:] = [c / norm for c in floats[-4:]]
-    return [t_ns, *floats], unit
+        if np.all(np.abs(norm - 1.0) <= UNIT_TOLERANCE):
+            return [t_ns, *floats], norm
+    return [t_ns, *floats], None
 
 
 def _quat_norm(
@@ -721,7 +730,7 @@ def _quat_norm(
     """‖q‖ of each row from its four components, summed in the order np.linalg.norm sums a row.
 
     That order makes the rows divided by it here the same to the bit wherever they are
-    divided (:func:`_typed_block` on its thread, :func:`orientation_from_quat`).
+    divided (:meth:`_Outputs.put`, :func:`orientation_from_quat`).
     """
     norm: NDArray[np.float64] = np.sqrt(w * w + x * x + y * y + z * z)
     return norm
@@ -1248,8 +1257,8 @@ def read(path: Path, options: ReadOptions) -> GyroStream:
     if lay.increments:
         dtheta = omega * DELTA_TO_RAD[lay.gyro_unit]
         omega = mean_rates(t_ns, dtheta)
-    else:
-        omega *= GYRO_TO_RAD_S[lay.gyro_unit]
+    elif (to_rad_s := GYRO_TO_RAD_S[lay.gyro_unit]) != 1.0:
+        omega *= to_rad_s
     accel = None
     events: list[Event] = []
     if parsed.partial_last is not None:
