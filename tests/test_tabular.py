@@ -218,6 +218,25 @@ def test_comment_lines_in_a_whitespace_table(tmp_path: Path) -> None:
     np.testing.assert_array_equal(stream.t_ns, [0, 10_000_000])
 
 
+@pytest.mark.parametrize(
+    "head",
+    [
+        "# t_ns gx_rad_s gy_rad_s gz_rad_s",
+        "# an IMU log\n#   t_ns  gx_rad_s gy_rad_s  gz_rad_s",
+        "#t_ns gx_rad_s gy_rad_s gz_rad_s",
+    ],
+    ids=["hash-space", "after-a-comment", "hash-glued"],
+)
+def test_a_whitespace_header_behind_a_hash_names_the_columns(tmp_path: Path, head: str) -> None:
+    # TUM-style "# t wx wy wz": the lone "#" is a cell of its own when split at blanks, not a column.
+    path = write(tmp_path / "log.txt", head + "\n0 1 2 3\n10 4 5 6\n")
+    stream = imuprop.read(path)
+    assert stream.meta["columns"][1:] == ["gx_rad_s", "gy_rad_s", "gz_rad_s"]
+    assert stream.meta["time_column"].lstrip("#") == "t_ns"
+    np.testing.assert_array_equal(stream.t_ns, [0, 10])
+    np.testing.assert_array_equal(stream.omega_b, [[1, 2, 3], [4, 5, 6]])
+
+
 def test_cut_short_last_line_is_dropped_with_an_event(tmp_path: Path) -> None:
     path = write(tmp_path / "cut.csv", "t_ns,gx_rad_s,gy_rad_s,gz_rad_s\n0,0.1,0.2,0.3\n5,0.4,0.5,0.6\n10,0.7")
     stream = imuprop.read(path)

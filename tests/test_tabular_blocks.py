@@ -134,26 +134,70 @@ def test_arrows_quaternions_are_the_text_paths(tmp_path: Path, monkeypatch: pyte
     np.testing.assert_allclose(np.linalg.norm(typed.reference.quat_wxyz, axis=1), 1.0, rtol=0, atol=1e-15)
 
 
-@pytest.mark.parametrize(("sep", "typed"), [(" ", True), ("  ", False), (" \t", True)], ids=["space", "two", "tab"])
+@pytest.mark.parametrize(
+    ("sep", "lead", "tail"),
+    [(" ", "", ""), ("  ", "", ""), (" \t", "", ""), ("\t", "", ""), ("   ", "  ", " \t")],
+    ids=["space", "two", "tab-after-space", "tab", "aligned"],
+)
 def test_a_whitespace_table_reads_as_its_text_path_reads_it(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, sep: str, typed: bool
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, sep: str, lead: str, tail: str
 ) -> None:
-    # Single spaces are Arrow's typed columns (a tab after one is blank around a number, as float() reads it);
-    # runs of spaces are left to the text path.
+    # Single spaces are Arrow's typed columns as they are; runs of blanks, tabs and blanks at a line's ends
+    # are made single spaces first. Either way the text path's numbers, to the bit.
     path = tmp_path / "log.txt"
-    rows = [sep.join([f"{k}.{k:09d}", repr(0.1 * k), "0.2", "-0.3"]) for k in range(3000)]
+    rows = [lead + sep.join([f"{k}.{k:09d}", repr(0.1 * k), "0.2", "-0.3"]) + tail for k in range(3000)]
     path.write_text("t_s gx_rad_s gy_rad_s gz_rad_s\n" + "\n".join(rows) + "\n")
     header = tabular.read_header(path)
     assert header.delimiter is None
     got = tabular.load_typed_columns(header, [header.columns[k] for k in range(4)], "s", [3])
-    assert (got is not None) == typed
-    fast = imuprop.read(path, time_unit="s") if typed else None
+    assert got is not None
+    fast = imuprop.read(path, time_unit="s")
     monkeypatch.setattr(tabular, "load_typed_columns", lambda *args, **kwargs: None)
     text = imuprop.read(path, time_unit="s")
     np.testing.assert_array_equal(text.t_ns, np.arange(3000) * 1_000_000_001)
-    if fast is not None:
-        np.testing.assert_array_equal(fast.t_ns, text.t_ns)
-        np.testing.assert_array_equal(fast.omega_b, text.omega_b)
+    np.testing.assert_array_equal(fast.t_ns, text.t_ns)
+    np.testing.assert_array_equal(fast.omega_b, text.omega_b)
+
+
+@pytest.mark.parametrize("newline", ["\n", "\r\n"], ids=["lf", "crlf"])  # CR alone: the text path (_short_lines)
+def test_an_aligned_table_after_single_spaced_blocks_is_still_arrows(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, newline: str
+) -> None:
+    # The first blocks single-spaced, then printf-aligned columns, lines of blanks and a blank-edged line:
+    # the block Arrow refuses is made single-spaced, and every one after it; the text path is never taken.
+    rng = np.random.default_rng(7)
+    values = rng.normal(size=(4000, 3))
+    lines = ["# an IMU log", "# t_ns wx_rad_s wy_rad_s wz_rad_s"]
+    for k, (x, y, z) in enumerate(values.tolist()):
+        t = 1_000_000 * k
+        lines.append(f"{t} {x!r} {y!r} {z!r}" if k < 1500 else f"{t:>12d} {x:>24.17g}\t{y: .17g}  {z:.17g}  ")
+        if k % 700 == 699:
+            lines.append(" \t ")
+    path = tmp_path / "aligned.txt"
+    path.write_bytes(newline.join(lines).encode() + newline.encode())
+    monkeypatch.setattr(tabular, "BLOCK_BYTES", 1 << 14)
+    calls: list[int] = []
+    single_spaced = tabular._single_spaced
+
+    def counted(chunk: memoryview) -> memoryview:
+        calls.append(len(chunk))
+        return single_spaced(chunk)
+
+    monkeypatch.setattr(tabular, "_single_spaced", counted)
+    monkeypatch.setattr(tabular, "load_table_columns", lambda *args, **kwargs: pytest.fail("read as text"))
+    stream = imuprop.read(path)
+    np.testing.assert_array_equal(stream.t_ns, np.arange(4000) * 1_000_000)
+    np.testing.assert_array_equal(stream.omega_b[:1500], values[:1500])
+    np.testing.assert_array_equal(stream.omega_b[1500:], [[float(f"{v:.17g}") for v in row] for row in values[1500:]])
+    assert 0 < len(calls) < path.stat().st_size // (1 << 14)  # the single-spaced blocks were parsed as they are
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.text(alphabet=" \t\n\r0123456789.-e#x", max_size=300))
+def test_a_block_made_single_spaced_splits_as_str_split_does(text: str) -> None:
+    out = bytes(tabular._single_spaced(memoryview(text.encode()))).decode()
+    lines = re.split(r"\r\n|\r|\n", text)
+    assert re.split(r"\r\n|\r|\n", out) == [" ".join(line.split()) for line in lines]
 
 
 def test_a_low_row_estimate_grows_the_outputs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -309,7 +353,7 @@ def test_what_arrow_reads_differently_goes_the_python_way() -> None:
         parse_arrow_float(pa.array(["1", "nan(1)"]), Path("x.csv"), "g", first_row=10)
 
 
-@pytest.mark.parametrize("newline", ["\n", "\r\n", "\r"], ids=["lf", "crlf", "cr"])
+@pytest.mark.parametrize("newline", ["\n", "\r\n"], ids=["lf", "crlf"])  # CR alone: the text path (_short_lines)
 @pytest.mark.parametrize("block", [997, 1 << 22], ids=["small-blocks", "one-block"])
 def test_every_line_ending_is_cut_between_blocks(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, newline: str, block: int

@@ -226,11 +226,18 @@ def read_header(path: Path, delimiter: str | None = None, skip_rows: int = 0) ->
         raise InputError(f"{path}: expected a header line and data rows, found {found}")
     first = content[0]
     sep = _detect_delimiter(lines[first]) if delimiter is None else _delimiter_option(delimiter)
-    # Leading "# ..." lines are comments unless they have the table's shape (EuRoC's "#timestamp,..." header).
+    # Leading "# ..." lines are comments unless they have the table's shape (EuRoC's "#timestamp,..." header),
+    # or the last of them has it without its lone "#" (a whitespace table's "# t wx wy wz").
+    hash_cell = False
     for k, i in enumerate(content[:-1]):
         nxt = lines[content[k + 1]]
-        if not lines[i].lstrip().startswith("#") or len(_split(lines[i], sep)) == len(_split(nxt, sep)):
+        width = len(_split(nxt, sep))
+        cells = _split(lines[i], sep)
+        if not lines[i].lstrip().startswith("#") or len(cells) == width:
             first = i
+            break
+        if cells[0] == "#" and len(cells) - 1 == width and not nxt.lstrip().startswith("#"):
+            first, hash_cell = i, True
             break
         first = content[k + 1]
         if delimiter is None:
@@ -240,7 +247,7 @@ def read_header(path: Path, delimiter: str | None = None, skip_rows: int = 0) ->
             f"{path}: line {first + 1}: expected the header line within the first {_SNIFF_BYTES} bytes, "
             "found it longer (a table this wide is not supported)"
         )
-    cells = _trailing_field(_split(lines[first], sep), lines, content, first, sep)
+    cells = _trailing_field(_split(lines[first], sep)[hash_cell:], lines, content, first, sep)
     has_header = not all(_is_number(c) for c in cells if c)
     if has_header:
         columns = tuple(Column(i, c, *split_unit(c)) for i, c in enumerate(cells))
@@ -351,6 +358,8 @@ def _read_lines(path: Path) -> list[str]:
     return compressed.read_text(path).splitlines()
 
 
+_SPACE, _TAB, _LF, _CR = (ord(c) for c in " \t\n\r")
+
 #: Bytes of the file parsed at a time (whole lines: a block is extended to the end of its last line).
 #: Large enough that Arrow's fixed cost per parse is small beside the parse itself.
 BLOCK_BYTES = 1 << 22
@@ -400,6 +409,26 @@ def _chunks(header: TableHeader, bar: Progress | None = None) -> Generator[memor
         yield memoryview(rest)
 
 
+def _single_spaced(chunk: memoryview) -> memoryview:
+    """A whitespace table's block with each run of blanks (spaces, tabs) one space, and none at a line's ends.
+
+    What ``str.split()`` splits a line at, as Arrow can read it: split at
+    single spaces, the block gives the same cells as its text path. Lines
+    stay lines (a line of blanks becomes empty, which both skip).
+    """
+    b = np.frombuffer(chunk, np.uint8)
+    blank = (b == _SPACE) | (b == _TAB)
+    # a blank is kept when a cell follows it: the last of a run between cells, or one at a line's start
+    kept = ~blank
+    kept[:-1] |= ~(blank[1:] | (b[1:] == _LF) | (b[1:] == _CR))
+    b = b[kept]
+    lead = (b == _SPACE) | (b == _TAB)
+    lead[1:] &= (b[:-1] == _LF) | (b[:-1] == _CR)
+    b = b[~lead]
+    b[b == _TAB] = _SPACE
+    return memoryview(b)
+
+
 def _first_line_end(data: bytes) -> int:
     r"""Bytes of ``data``'s first line, its end (``\n`` or ``\r``) included; the whole of it without one."""
     end = data.find(b"\n")
@@ -425,7 +454,8 @@ def _batches(
     on the block's thread: what it returns for each table (and the piece of
     the file it was parsed from) is yielded instead. A whitespace table is split at single spaces, quotes taken as
     they are (its text path splits at runs of blanks and reads no quotes:
-    Arrow refuses what would read differently).
+    Arrow refuses what would read differently); once a block of it is refused,
+    it and every later block are parsed :func:`_single_spaced`.
 
     Raises:
         _OverlongLineError: as :func:`_chunks`; pyarrow's errors as they come.
@@ -448,12 +478,28 @@ def _batches(
         quoted_strings_can_be_null=False,
     )
 
+    aligned = [False]  # a block of this whitespace table had runs of blanks: collapse them in every block after it
+
     def parse_block(piece: tuple[int, memoryview]) -> Any:
         k, chunk = piece
         skip = header.data_line if k == 0 else 0
         read = pa_csv.ReadOptions(skip_rows=skip, column_names=names, block_size=len(chunk) + 1, use_threads=False)
-        source = pa.BufferReader(pa.py_buffer(chunk))
-        table = pa_csv.read_csv(source, read_options=read, parse_options=parse, convert_options=convert)
+
+        def table_of(data: memoryview) -> Any:
+            source = pa.BufferReader(pa.py_buffer(data))
+            return pa_csv.read_csv(source, read_options=read, parse_options=parse, convert_options=convert)
+
+        whitespace = header.delimiter is None
+        if whitespace and aligned[0]:
+            chunk = _single_spaced(chunk)
+        try:
+            table = table_of(chunk)
+        except pa.ArrowInvalid:
+            if not whitespace or aligned[0]:
+                raise
+            aligned[0] = True
+            chunk = _single_spaced(chunk)
+            table = table_of(chunk)
         return table if finish is None else finish(table, chunk)
 
     threads = 1 if invalid_row is not None else min(PARSE_THREADS, ordered.threads())
@@ -654,9 +700,10 @@ def load_typed_columns(  # noqa: PLR0917
 
     The fast path for the common table: plain decimal stamps (integer ns, or
     seconds, ms, µs with at most the digits of a nanosecond) and numbers, every
-    row whole, no NaN, single spaces between the cells of a whitespace table.
+    row whole, no NaN; a whitespace table's runs of blanks are made single
+    spaces first where there are any (:func:`_single_spaced`).
     Anything else (exponents, more digits than a nanosecond, text, empty or
-    NaN cells, runs of blanks, a cut-short or overlong row) returns ``None``, and
+    NaN cells, comment lines among the rows, a cut-short or overlong row) returns ``None``, and
     the table is read as text (:func:`load_parsed_columns`), strictly and with
     messages naming the row. ``integer_stamps`` takes only integers in
     ``time_unit`` (the layout check of :func:`check_layout_time`); with
