@@ -11,7 +11,8 @@ stage but reading the input and writing the output over 30 %). Then, in this pro
 run: reading the CSV against ``pyarrow.csv.read_csv`` of the same file (target: at least as fast,
 with the exact ns stamps), the same for the CSV with its stamps in decimal seconds (``t_s``, read
 exactly to the ns; pyarrow reads them as float64 seconds, which loses ns: no target, the ratio is
-the figure), and writing the CSV trajectory against ``numpy.savetxt`` of the same columns (target:
+the figure), the same log as a whitespace table with printf-aligned columns against ``numpy.loadtxt``
+(no target: the figure), and writing the CSV trajectory against ``numpy.savetxt`` of the same columns (target:
 at least 3× as fast). Both sides of a ratio take the fastest of ``--repeat`` runs, alternated; the
 reads also print their CPU time (every thread's), which neighbours on a shared machine disturb less.
 """
@@ -116,6 +117,33 @@ def write_seconds_csv(source: Path, target: Path) -> NDArray[np.int64]:
     return np.array(t_ns, dtype=np.int64)
 
 
+def write_aligned_table(source: Path, target: Path) -> NDArray[np.int64]:
+    """``source`` (integer ``t_ns`` first) as a whitespace table with printf-aligned columns; the stamps in ns."""
+    t_ns = []
+    with source.open() as src, target.open("w") as dst:
+        dst.write("# " + " ".join(src.readline().strip().split(",")) + "\n")
+        for line in src:
+            cells = line.strip().split(",")
+            t_ns.append(int(cells[0]))
+            dst.write(f"{cells[0]:>18s} " + " ".join(f"{c:>24s}" for c in cells[1:]) + "\n")
+    return np.array(t_ns, dtype=np.int64)
+
+
+def bench_aligned_read(path: Path, t_ns: NDArray[np.int64], repeat: int) -> None:
+    """``imuprop.read`` of a printf-aligned whitespace table against ``numpy.loadtxt`` of it (no target)."""
+    ours, theirs = float("inf"), float("inf")
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        stream = imuprop.read(path)
+        ours = min(ours, time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        np.loadtxt(path)
+        theirs = min(theirs, time.perf_counter() - t0)
+    exact = np.array_equal(stream.t_ns, t_ns)
+    print(f"\nwhitespace table, aligned columns, {path.stat().st_size / 1e6:.0f} MB: imuprop.read {ours:.3f} s,"
+          f" numpy.loadtxt {theirs:.3f} s → {theirs / ours:.2f}× numpy.loadtxt; ns stamps exact: {exact}")  # fmt: skip
+
+
 def bench_csv_write(path: Path, folder: Path, repeat: int) -> None:
     stream = imuprop.read(path)
     traj = imuprop.integrate(stream)
@@ -154,6 +182,8 @@ def main() -> None:
         bench_csv_read(logs["csv"], args.repeat)
         seconds = folder / "log_s.csv"
         bench_csv_read(seconds, args.repeat, write_seconds_csv(logs["csv"], seconds))
+        aligned = folder / "log_aligned.txt"
+        bench_aligned_read(aligned, write_aligned_table(logs["csv"], aligned), args.repeat)
         bench_csv_write(logs["csv"], folder, args.repeat)
     print(f"\nload average at the end {os.getloadavg()[0]:.2f}")
 
