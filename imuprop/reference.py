@@ -75,7 +75,7 @@ def _is_tum(path: Path, header: tabular.TableHeader) -> bool:
         return True
     if header.delimiter not in (None, "\t"):
         return False
-    if header.has_header and not header.names[0].startswith("#"):
+    if header.has_header and not header.behind_hash:
         return False
     fields = _first_data_fields(path)
     return len(fields) == _TUM_FIELDS and all(tabular._is_number(f) for f in fields)

@@ -159,7 +159,7 @@ def test_a_whitespace_table_reads_as_its_text_path_reads_it(
     np.testing.assert_array_equal(fast.omega_b, text.omega_b)
 
 
-@pytest.mark.parametrize("newline", ["\n", "\r\n"], ids=["lf", "crlf"])  # CR alone: the text path (_short_lines)
+@pytest.mark.parametrize("newline", ["\n", "\r\n", "\r"], ids=["lf", "crlf", "cr"])
 def test_an_aligned_table_after_single_spaced_blocks_is_still_arrows(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, newline: str
 ) -> None:
@@ -194,10 +194,15 @@ def test_an_aligned_table_after_single_spaced_blocks_is_still_arrows(
 
 @settings(max_examples=200, deadline=None)
 @given(st.text(alphabet=" \t\n\r0123456789.-e#x", max_size=300))
+@example("\r\t\n")
 def test_a_block_made_single_spaced_splits_as_str_split_does(text: str) -> None:
+    # Or, where its lines would not stay lines (a CR and an LF with blanks alone between), is left as it is.
     out = bytes(tabular._single_spaced(memoryview(text.encode()))).decode()
     lines = re.split(r"\r\n|\r|\n", text)
-    assert re.split(r"\r\n|\r|\n", out) == [" ".join(line.split()) for line in lines]
+    if re.search(r"\r[ \t]+\n", text):
+        assert out == text
+    else:
+        assert re.split(r"\r\n|\r|\n", out) == [" ".join(line.split()) for line in lines]
 
 
 def test_a_low_row_estimate_grows_the_outputs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -353,7 +358,7 @@ def test_what_arrow_reads_differently_goes_the_python_way() -> None:
         parse_arrow_float(pa.array(["1", "nan(1)"]), Path("x.csv"), "g", first_row=10)
 
 
-@pytest.mark.parametrize("newline", ["\n", "\r\n"], ids=["lf", "crlf"])  # CR alone: the text path (_short_lines)
+@pytest.mark.parametrize("newline", ["\n", "\r\n", "\r"], ids=["lf", "crlf", "cr"])
 @pytest.mark.parametrize("block", [997, 1 << 22], ids=["small-blocks", "one-block"])
 def test_every_line_ending_is_cut_between_blocks(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, newline: str, block: int
@@ -368,10 +373,11 @@ def test_every_line_ending_is_cut_between_blocks(
     np.testing.assert_array_equal(stream.omega_b[:, 0], [float(repr(0.001 * k)) for k in range(3000)])
 
 
+@pytest.mark.parametrize("end", [b"\n", b"\r"], ids=["lf", "cr"])
 @pytest.mark.parametrize("at", [0, 1, 511, 512, 1023, 5000, 6900])
-def test_a_line_of_the_cell_limit_is_seen_wherever_it_falls(at: int) -> None:
+def test_a_line_of_the_cell_limit_is_seen_wherever_it_falls(at: int, end: bytes) -> None:
     # Lines of 100 bytes pass; one of 1024 bytes or more (here 1100 and its neighbours' ends) never does.
-    line = b"x" * 99 + b"\n"
+    line = b"x" * 99 + end
     assert tabular._short_lines(memoryview(line * 80), 1024)
     data = bytearray(line * 80)
     data[at : at + 1100] = b"y" * 1100

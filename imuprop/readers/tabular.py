@@ -126,6 +126,8 @@ class TableHeader:
     columns: tuple[Column, ...]
     has_header: bool
     data_line: int
+    #: The header line starts with ``#``: EuRoC's ``#timestamp,…``, a whitespace table's ``# t wx wy wz``.
+    behind_hash: bool = False
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -259,7 +261,7 @@ def read_header(path: Path, delimiter: str | None = None, skip_rows: int = 0) ->
         raise InputError(
             f"{path}: expected data rows after the header, found none (columns: {', '.join(c.name for c in columns)})"
         )
-    return TableHeader(path, sep, columns, has_header, data_line)
+    return TableHeader(path, sep, columns, has_header, data_line, has_header and lines[first].lstrip().startswith("#"))
 
 
 def _trailing_field(cells: list[str], lines: list[str], content: list[int], first: int, sep: str | None) -> list[str]:
@@ -414,9 +416,12 @@ def _single_spaced(chunk: memoryview) -> memoryview:
 
     What ``str.split()`` splits a line at, as Arrow can read it: split at
     single spaces, the block gives the same cells as its text path. Lines
-    stay lines (a line of blanks becomes empty, which both skip).
+    stay lines (a line of blanks becomes empty, which both skip); a block where
+    they would not (blanks alone between a CR and an LF, which would become one
+    CRLF) is returned as it is, for the text path.
     """
-    b = np.frombuffer(chunk, np.uint8)
+    raw = np.frombuffer(chunk, np.uint8)
+    b = raw
     blank = (b == _SPACE) | (b == _TAB)
     # a blank is kept when a cell follows it: the last of a run between cells, or one at a line's start
     kept = ~blank
@@ -426,7 +431,16 @@ def _single_spaced(chunk: memoryview) -> memoryview:
     lead[1:] &= (b[:-1] == _LF) | (b[:-1] == _CR)
     b = b[~lead]
     b[b == _TAB] = _SPACE
+    if (raw == _CR).any() and _lines(b) != _lines(raw):
+        return chunk
     return memoryview(b)
+
+
+def _lines(b: NDArray[np.uint8]) -> int:
+    r"""Line ends in ``b``: each ``\n``, ``\r`` and ``\r\n`` once."""
+    cr = b == _CR
+    crlf = np.count_nonzero(cr[:-1] & (b[1:] == _LF))
+    return int(np.count_nonzero(b == _LF) + np.count_nonzero(cr) - crlf)
 
 
 def _first_line_end(data: bytes) -> int:
@@ -784,7 +798,7 @@ def _quat_norm(
 
 
 def _short_lines(chunk: memoryview, limit: int) -> bool:
-    r"""Whether every line of ``chunk`` is surely shorter than ``limit`` bytes (lines end at ``\n``).
+    r"""Whether every line of ``chunk`` is surely shorter than ``limit`` bytes (lines end at ``\n`` or ``\r``).
 
     Each piece of ``limit // 2`` bytes holding a line end is enough, and
     cheaper to see than where each line ends: a line of ``limit // 2`` bytes
@@ -796,7 +810,10 @@ def _short_lines(chunk: memoryview, limit: int) -> bool:
         return len(chunk) < limit
     # Each piece as one bytes item: NumPy's find stops at its first line end (a line end is never a trailing NUL).
     pieces = np.frombuffer(chunk[:whole], f"S{step}")
-    return bool((np.strings.find(pieces, b"\n") >= 0).all())
+    ended = np.strings.find(pieces, b"\n") >= 0
+    if not ended.all():  # a table with CR alone between its lines, or a long line
+        ended[~ended] = np.strings.find(pieces[~ended], b"\r") >= 0
+    return bool(ended.all())
 
 
 def _scaled_ns(values: NDArray[np.int64], digits: int) -> NDArray[np.int64] | None:
