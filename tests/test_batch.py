@@ -17,6 +17,7 @@ from typing import Any
 import pyarrow.parquet as pq
 import pytest
 from click.testing import CliRunner
+from conftest import Terminal
 
 from imuprop import batch
 from imuprop.cli import cli
@@ -312,13 +313,8 @@ def test_an_unreachable_scheduler_is_one_line(tmp_path: Path) -> None:
     assert not batch.parts_folder(tmp_path / "t.parquet").exists()
 
 
-class _Terminal(io.StringIO):
-    def isatty(self) -> bool:
-        return True
-
-
 def test_the_progress_bar_counts_logs_done_failed_and_left() -> None:
-    screen = _Terminal()
+    screen = Terminal()
     summary = batch.BatchSummary(logs=4)
     with Progress(4, "batch", stream=screen, delay_s=0.0) as bar:
         summary.succeeded = 2

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from conftest import Terminal
 
 from imuprop.cli import cli
 from imuprop.info import build_info, render
@@ -123,39 +124,22 @@ def test_info_errors_exit_1(tmp_path: Path) -> None:
     assert "Traceback" not in result.output
 
 
-class _Tty(io.StringIO):
-    def __init__(self, tty: bool) -> None:
-        super().__init__()
-        self.tty = tty
-        self.text = ""
-
-    def isatty(self) -> bool:
-        return self.tty
-
-    def write(self, s: str) -> int:
-        self.text += s
-        return len(s)
-
-    def flush(self) -> None:
-        pass
-
-
 def test_progress_only_on_a_terminal_and_only_after_the_delay() -> None:
-    piped = _Tty(False)
+    piped = io.StringIO()
     with Progress(10, "read", stream=piped, delay_s=0.0) as bar:
         for _ in range(10):
             bar.advance()
-    assert piped.text == ""
-    quick = _Tty(True)
+    assert piped.getvalue() == ""
+    quick = Terminal()
     with Progress(10, "read", stream=quick, delay_s=60.0) as bar:
         bar.advance()
-    assert quick.text == ""
-    slow = _Tty(True)
+    assert quick.getvalue() == ""
+    slow = Terminal()
     with Progress(4, "read", stream=slow, delay_s=0.0) as bar:
         bar.advance()
-    assert "read [" in slow.text
-    assert slow.text.rstrip().endswith("s")
-    assert "100%" in slow.text  # completed on exit
+    assert "read [" in slow.getvalue()
+    assert slow.getvalue().rstrip().endswith("s")
+    assert "100%" in slow.getvalue()  # completed on exit
 
 
 def _many_gaps(n: int = 2000) -> GyroStream:
