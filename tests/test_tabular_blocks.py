@@ -18,6 +18,7 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 import imuprop
+from imuprop import ordered
 from imuprop.errors import InputError
 from imuprop.readers import tabular
 from imuprop.readers.stamps import parse_time_ns
@@ -192,17 +193,72 @@ def test_an_aligned_table_after_single_spaced_blocks_is_still_arrows(
     assert 0 < len(calls) < path.stat().st_size // (1 << 14)  # the single-spaced blocks were parsed as they are
 
 
-@settings(max_examples=200, deadline=None)
+def _split_as_text(text: str) -> list[str]:
+    """Each line of ``text`` as the whitespace text path reads it: cells joined by single spaces, "" for a comment."""
+    lines = re.split(r"\r\n|\r|\n", text)
+    return ["" if line.lstrip().startswith("#") else " ".join(line.split()) for line in lines]
+
+
+@settings(max_examples=300, deadline=None)
 @given(st.text(alphabet=" \t\n\r0123456789.-e#x", max_size=300))
 @example("\r\t\n")
+@example("# c\r\n  #\t1 2\n1  #\n")
+@example("9939-e#3594\n#619 0\r5x##x1926#\r#6\n\t")
 def test_a_block_made_single_spaced_splits_as_str_split_does(text: str) -> None:
-    # Or, where its lines would not stay lines (a CR and an LF with blanks alone between), is left as it is.
+    # Or, where its lines would not stay lines (a CR and an LF with only blanks or a comment between), is
+    # left as it is.
     out = bytes(tabular._single_spaced(memoryview(text.encode()))).decode()
-    lines = re.split(r"\r\n|\r|\n", text)
-    if re.search(r"\r[ \t]+\n", text):
+    if re.search(r"\r(?:[ \t]+|[ \t]*#[^\r\n]*)\n", text):
         assert out == text
     else:
-        assert re.split(r"\r\n|\r|\n", out) == [" ".join(line.split()) for line in lines]
+        assert re.split(r"\r\n|\r|\n", out) == _split_as_text(text)
+
+
+@pytest.mark.parametrize("other", ["\x0b", "\x0c", "\x1c", "\x1d", "\x1e", "\x85", "\u2028", "\u2029"])
+def test_a_comment_python_splits_into_lines_is_left_to_the_text_path(other: str) -> None:
+    # str.splitlines ends a line there, so what follows would be a row: the block is not changed.
+    text = f"1 2\n# a comment{other}3 4\n5  6\n"
+    assert bytes(tabular._single_spaced(memoryview(text.encode()))).decode() == text
+    plain = "1 2\n  # a comment from Zürich\n5  6\n"
+    assert bytes(tabular._single_spaced(memoryview(plain.encode()))).decode() == "1 2\n\n5 6\n"
+
+
+def test_blocks_refused_at_once_on_two_threads_are_each_made_single_spaced(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Every block aligned: the first two fail together, and each is tried again single-spaced, whichever
+    # thread says first that the table is aligned.
+    rng = np.random.default_rng(11)
+    values = rng.normal(size=(20000, 3))
+    path = tmp_path / "aligned.txt"
+    rows = (f"{k:>10d} {x:>24.17g} {y:>24.17g} {z:>24.17g}" for k, (x, y, z) in enumerate(values.tolist()))
+    path.write_text("t_ns wx_rad_s wy_rad_s wz_rad_s\n" + "\n".join(rows) + "\n")
+    monkeypatch.setattr(tabular, "BLOCK_BYTES", 1 << 18)
+    monkeypatch.setattr(tabular, "PARSE_THREADS", 2)
+    monkeypatch.setattr(ordered, "threads", lambda: 2)
+    monkeypatch.setattr(tabular, "load_table_columns", lambda *args, **kwargs: pytest.fail("read as text"))
+    for _ in range(20):
+        stream = imuprop.read(path)
+        np.testing.assert_array_equal(stream.t_ns, np.arange(20000))
+    np.testing.assert_array_equal(stream.omega_b, [[float(f"{v:.17g}") for v in row] for row in values])
+
+
+def test_a_whitespace_table_with_comment_lines_is_arrows(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # Comment lines among the rows (a pause, a header repeated as a comment) no longer send the table to text.
+    rng = np.random.default_rng(3)
+    values = rng.normal(size=(3000, 3))
+    lines = ["# t_ns wx_rad_s wy_rad_s wz_rad_s"]
+    for k, row in enumerate(values.tolist()):
+        lines.append(f"{k * 1000} " + " ".join(map(repr, row)))
+        if k % 1000 == 999:
+            lines.append("  # t_ns wx_rad_s wy_rad_s wz_rad_s (logger restarted)")
+    path = tmp_path / "log.txt"
+    path.write_text("\n".join(lines) + "\n")
+    monkeypatch.setattr(tabular, "BLOCK_BYTES", 1 << 14)
+    monkeypatch.setattr(tabular, "load_table_columns", lambda *args, **kwargs: pytest.fail("read as text"))
+    stream = imuprop.read(path)
+    np.testing.assert_array_equal(stream.t_ns, np.arange(3000) * 1000)
+    np.testing.assert_array_equal(stream.omega_b, values)
 
 
 def test_a_low_row_estimate_grows_the_outputs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

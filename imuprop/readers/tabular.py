@@ -360,7 +360,8 @@ def _read_lines(path: Path) -> list[str]:
     return compressed.read_text(path).splitlines()
 
 
-_SPACE, _TAB, _LF, _CR = (ord(c) for c in " \t\n\r")
+_SPACE, _TAB, _LF, _CR, _HASH = (ord(c) for c in " \t\n\r#")
+_OTHER_LINE_BREAKS = np.array([0x0B, 0x0C, 0x1C, 0x1D, 0x1E, 0x85, 0xA8, 0xA9], np.uint8)
 
 #: Bytes of the file parsed at a time (whole lines: a block is extended to the end of its last line).
 #: Large enough that Arrow's fixed cost per parse is small beside the parse itself.
@@ -412,13 +413,15 @@ def _chunks(header: TableHeader, bar: Progress | None = None) -> Generator[memor
 
 
 def _single_spaced(chunk: memoryview) -> memoryview:
-    """A whitespace table's block with each run of blanks (spaces, tabs) one space, and none at a line's ends.
+    """A whitespace table's block with each run of blanks (spaces, tabs) one space, none at a line's ends, no comments.
 
     What ``str.split()`` splits a line at, as Arrow can read it: split at
-    single spaces, the block gives the same cells as its text path. Lines
-    stay lines (a line of blanks becomes empty, which both skip); a block where
-    they would not (blanks alone between a CR and an LF, which would become one
-    CRLF) is returned as it is, for the text path.
+    single spaces, the block gives the same cells as its text path, and a
+    comment line (``#`` after blanks, which the text path skips) is made
+    empty, which Arrow skips. Lines stay lines; a block where they would not
+    (blanks alone between a CR and an LF, which would become one CRLF), or
+    a comment holding a character Python also ends a line at, is returned as
+    it is, for the text path.
     """
     raw = np.frombuffer(chunk, np.uint8)
     b = raw
@@ -428,12 +431,39 @@ def _single_spaced(chunk: memoryview) -> memoryview:
     kept[:-1] |= ~(blank[1:] | (b[1:] == _LF) | (b[1:] == _CR))
     b = b[kept]
     lead = (b == _SPACE) | (b == _TAB)
-    lead[1:] &= (b[:-1] == _LF) | (b[:-1] == _CR)
-    b = b[~lead]
+    ends = (b == _LF) | (b == _CR)
+    lead[1:] &= ends[:-1]
+    b, ends = b[~lead], ends[~lead]
     b[b == _TAB] = _SPACE
+    if b.size and (b == _HASH).any():
+        comment = _comment_bytes(b, ends)
+        if _breaks_a_line(b[comment]):
+            return chunk
+        b = b[~comment]
     if (raw == _CR).any() and _lines(b) != _lines(raw):
         return chunk
     return memoryview(b)
+
+
+def _comment_bytes(b: NDArray[np.uint8], ends: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """The bytes of the lines of ``b`` that start with ``#``, their line ends left out."""
+    starts = np.empty(b.size, bool)
+    starts[0] = True
+    starts[1:] = ends[:-1]
+    line: NDArray[np.intp] = np.cumsum(ends, dtype=np.intp) - ends  # a line end is on the line it ends
+    commented = np.zeros(int(line[-1]) + 1, bool)
+    commented[line[starts & (b == _HASH)]] = True
+    result: NDArray[np.bool_] = commented[line] & ~ends
+    return result
+
+
+def _breaks_a_line(text: NDArray[np.uint8]) -> bool:
+    r"""Whether UTF-8 ``text`` may hold a line boundary of ``str.splitlines`` other than ``\n`` and ``\r``.
+
+    \v, \f, \x1c–\x1e, and U+0085, U+2028, U+2029 (C2 85, E2 80 A8, E2 80 A9: any 85, A8 or A9
+    byte is taken for one).
+    """
+    return bool(np.isin(text, _OTHER_LINE_BREAKS).any())
 
 
 def _lines(b: NDArray[np.uint8]) -> int:
@@ -504,12 +534,13 @@ def _batches(
             return pa_csv.read_csv(source, read_options=read, parse_options=parse, convert_options=convert)
 
         whitespace = header.delimiter is None
-        if whitespace and aligned[0]:
+        spaced = whitespace and aligned[0]  # read once: another block's thread may set it meanwhile
+        if spaced:
             chunk = _single_spaced(chunk)
         try:
             table = table_of(chunk)
         except pa.ArrowInvalid:
-            if not whitespace or aligned[0]:
+            if not whitespace or spaced:
                 raise
             aligned[0] = True
             chunk = _single_spaced(chunk)
@@ -715,9 +746,10 @@ def load_typed_columns(  # noqa: PLR0917
     The fast path for the common table: plain decimal stamps (integer ns, or
     seconds, ms, µs with at most the digits of a nanosecond) and numbers, every
     row whole, no NaN; a whitespace table's runs of blanks are made single
-    spaces first where there are any (:func:`_single_spaced`).
+    spaces and its comment lines empty first where there are any (:func:`_single_spaced`).
     Anything else (exponents, more digits than a nanosecond, text, empty or
-    NaN cells, comment lines among the rows, a cut-short or overlong row) returns ``None``, and
+    NaN cells, a delimited table's comment lines among its rows, a cut-short or overlong row) returns
+    ``None``, and
     the table is read as text (:func:`load_parsed_columns`), strictly and with
     messages naming the row. ``integer_stamps`` takes only integers in
     ``time_unit`` (the layout check of :func:`check_layout_time`); with
