@@ -160,6 +160,12 @@ def test_a_whitespace_table_reads_as_its_text_path_reads_it(
     np.testing.assert_array_equal(fast.omega_b, text.omega_b)
 
 
+def _never_as_text(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Make reading a table by either text path fail the test."""
+    for path in ("load_parsed_columns", "load_table_columns"):
+        monkeypatch.setattr(tabular, path, lambda *args, **kwargs: pytest.fail("read as text"))
+
+
 @pytest.mark.parametrize("newline", ["\n", "\r\n", "\r"], ids=["lf", "crlf", "cr"])
 def test_an_aligned_table_after_single_spaced_blocks_is_still_arrows(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, newline: str
@@ -180,17 +186,23 @@ def test_an_aligned_table_after_single_spaced_blocks_is_still_arrows(
     calls: list[int] = []
     single_spaced = tabular._single_spaced
 
-    def counted(chunk: memoryview) -> memoryview:
+    def counted(chunk: memoryview) -> memoryview | None:
         calls.append(len(chunk))
         return single_spaced(chunk)
 
     monkeypatch.setattr(tabular, "_single_spaced", counted)
-    monkeypatch.setattr(tabular, "load_table_columns", lambda *args, **kwargs: pytest.fail("read as text"))
+    _never_as_text(monkeypatch)
     stream = imuprop.read(path)
     np.testing.assert_array_equal(stream.t_ns, np.arange(4000) * 1_000_000)
     np.testing.assert_array_equal(stream.omega_b[:1500], values[:1500])
     np.testing.assert_array_equal(stream.omega_b[1500:], [[float(f"{v:.17g}") for v in row] for row in values[1500:]])
     assert 0 < len(calls) < path.stat().st_size // (1 << 14)  # the single-spaced blocks were parsed as they are
+
+
+def _spaced(text: str) -> str | None:
+    """:func:`tabular._single_spaced` of ``text``, as text."""
+    out = tabular._single_spaced(memoryview(text.encode()))
+    return None if out is None else bytes(out).decode()
 
 
 def _split_as_text(text: str) -> list[str]:
@@ -205,22 +217,20 @@ def _split_as_text(text: str) -> list[str]:
 @example("# c\r\n  #\t1 2\n1  #\n")
 @example("9939-e#3594\n#619 0\r5x##x1926#\r#6\n\t")
 def test_a_block_made_single_spaced_splits_as_str_split_does(text: str) -> None:
-    # Or, where its lines would not stay lines (a CR and an LF with only blanks or a comment between), is
-    # left as it is.
-    out = bytes(tabular._single_spaced(memoryview(text.encode()))).decode()
+    # Or, where its lines would not stay lines (a CR and an LF with only blanks or a comment between), None.
+    out = _spaced(text)
     if re.search(r"\r(?:[ \t]+|[ \t]*#[^\r\n]*)\n", text):
-        assert out == text
+        assert out is None
     else:
+        assert out is not None
         assert re.split(r"\r\n|\r|\n", out) == _split_as_text(text)
 
 
 @pytest.mark.parametrize("other", ["\x0b", "\x0c", "\x1c", "\x1d", "\x1e", "\x85", "\u2028", "\u2029"])
 def test_a_comment_python_splits_into_lines_is_left_to_the_text_path(other: str) -> None:
-    # str.splitlines ends a line there, so what follows would be a row: the block is not changed.
-    text = f"1 2\n# a comment{other}3 4\n5  6\n"
-    assert bytes(tabular._single_spaced(memoryview(text.encode()))).decode() == text
-    plain = "1 2\n  # a comment from Zürich\n5  6\n"
-    assert bytes(tabular._single_spaced(memoryview(plain.encode()))).decode() == "1 2\n\n5 6\n"
+    # str.splitlines ends a line there, so what follows would be a row: the block cannot be single-spaced.
+    assert _spaced(f"1 2\n# a comment{other}3 4\n5  6\n") is None
+    assert _spaced("1 2\n  # a comment from Zürich\n5  6\n") == "1 2\n\n5 6\n"
 
 
 def test_blocks_refused_at_once_on_two_threads_are_each_made_single_spaced(
@@ -236,11 +246,99 @@ def test_blocks_refused_at_once_on_two_threads_are_each_made_single_spaced(
     monkeypatch.setattr(tabular, "BLOCK_BYTES", 1 << 18)
     monkeypatch.setattr(tabular, "PARSE_THREADS", 2)
     monkeypatch.setattr(ordered, "threads", lambda: 2)
-    monkeypatch.setattr(tabular, "load_table_columns", lambda *args, **kwargs: pytest.fail("read as text"))
+    _never_as_text(monkeypatch)
     for _ in range(20):
         stream = imuprop.read(path)
         np.testing.assert_array_equal(stream.t_ns, np.arange(20000))
     np.testing.assert_array_equal(stream.omega_b, [[float(f"{v:.17g}") for v in row] for row in values])
+
+
+def _python_split(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Make a whitespace table's text path the one that splits each line with ``str.split``."""
+
+    def refuse(*args: object, **kwargs: object) -> tabular.Parsed:
+        raise tabular._OtherWhitespaceError
+
+    monkeypatch.setattr(tabular, "load_parsed_columns", refuse)
+
+
+def _aligned_rows(values: np.ndarray, nan_every: int = 0) -> list[str]:
+    """printf-aligned rows of ``values`` ``(N, 3)`` after integer-ns stamps, a NaN cell every ``nan_every`` rows."""
+    rows = []
+    for k, row in enumerate(values.tolist()):
+        cells = ["nan" if nan_every and k % nan_every == 3 and j == 1 else f"{v:.17g}" for j, v in enumerate(row)]
+        rows.append(f"{k * 2_500_000:>14d} " + " ".join(f"{c:>24s}" for c in cells) + "  ")
+    return rows
+
+
+def test_an_aligned_table_with_nan_cells_reads_by_blocks_as_python_splits_it(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # NaN cells send the table to its text path; there its blocks are single-spaced for Arrow's string
+    # columns, with the numbers of the path that splits every line in Python, to the bit.
+    values = np.random.default_rng(5).normal(size=(6000, 3))
+    path = tmp_path / "aligned.txt"
+    path.write_text("# t_ns wx_rad_s wy_rad_s wz_rad_s\n" + "\n".join(_aligned_rows(values, 500)) + "\n# end\n")
+    monkeypatch.setattr(tabular, "BLOCK_BYTES", 1 << 15)
+    assert tabular.load_typed_columns(tabular.read_header(path), tabular.read_header(path).columns, "ns", [3]) is None
+    monkeypatch.setattr(tabular, "load_table_columns", lambda *args, **kwargs: pytest.fail("split by Python"))
+    blocks = imuprop.read(path)
+    monkeypatch.undo()
+    _python_split(monkeypatch)
+    python = imuprop.read(path)
+    np.testing.assert_array_equal(blocks.t_ns, np.arange(6000) * 2_500_000)
+    np.testing.assert_array_equal(blocks.t_ns, python.t_ns)
+    np.testing.assert_array_equal(blocks.omega_b, python.omega_b)  # NaN where NaN
+    assert np.isnan(blocks.omega_b[3::500, 1]).all()
+    assert np.isfinite(np.delete(blocks.omega_b, np.s_[3::500], axis=0)).all()
+
+
+@pytest.mark.parametrize("fault", ["short-row", "cut-last", "not-a-number"])
+def test_an_aligned_tables_faults_are_named_as_python_splitting_names_them(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, fault: str
+) -> None:
+    values = np.random.default_rng(6).normal(size=(3000, 3))
+    rows = _aligned_rows(values, 700)
+    if fault == "short-row":
+        rows[2000] = rows[2000][:60]
+    elif fault == "cut-last":
+        rows[-1] = rows[-1][:50]
+    else:
+        rows[2500] = rows[2500].replace("e", "E+", 1).replace(".", "..", 1)
+    path = tmp_path / "aligned.txt"
+    path.write_text("t_ns wx_rad_s wy_rad_s wz_rad_s\n" + "\n".join(rows) + "\n")
+    monkeypatch.setattr(tabular, "BLOCK_BYTES", 1 << 15)
+
+    def outcome() -> str:
+        try:
+            stream = imuprop.read(path)
+        except InputError as exc:
+            return str(exc)
+        return repr([e.detail for e in stream.events]) + repr(stream.omega_b[-3:].tolist())
+
+    blocks = outcome()
+    _python_split(monkeypatch)
+    python = outcome()
+    assert blocks == python
+    if fault == "short-row":
+        assert "line 2002: expected 4 fields as in the header, found 3" in blocks
+    elif fault == "cut-last":
+        assert "the last line (3001) was cut short" in blocks
+    else:
+        assert "in data row 2501" in blocks
+
+
+@pytest.mark.parametrize("other", ["\x1f", "\u00a0", "\u3000"])
+def test_a_whitespace_table_with_whitespace_arrow_does_not_split_at_is_split_by_python(
+    tmp_path: Path, other: str
+) -> None:
+    # str.split splits at these and Arrow does not: the table is read by the path that splits in Python.
+    rows = [f"{k}{other}0.5 nan {k}.25" for k in range(40)]
+    path = tmp_path / "odd.txt"
+    path.write_text("t_ns wx_rad_s wy_rad_s wz_rad_s\n" + "\n".join(rows) + "\n", encoding="utf-8")
+    stream = imuprop.read(path)
+    np.testing.assert_array_equal(stream.t_ns, np.arange(40))
+    np.testing.assert_array_equal(stream.omega_b[:, 2], np.arange(40) + 0.25)
 
 
 def test_a_whitespace_table_with_comment_lines_is_arrows(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -255,7 +353,7 @@ def test_a_whitespace_table_with_comment_lines_is_arrows(tmp_path: Path, monkeyp
     path = tmp_path / "log.txt"
     path.write_text("\n".join(lines) + "\n")
     monkeypatch.setattr(tabular, "BLOCK_BYTES", 1 << 14)
-    monkeypatch.setattr(tabular, "load_table_columns", lambda *args, **kwargs: pytest.fail("read as text"))
+    _never_as_text(monkeypatch)
     stream = imuprop.read(path)
     np.testing.assert_array_equal(stream.t_ns, np.arange(3000) * 1000)
     np.testing.assert_array_equal(stream.omega_b, values)
@@ -441,14 +539,19 @@ def test_a_line_of_the_cell_limit_is_seen_wherever_it_falls(at: int, end: bytes)
 
 
 @pytest.mark.parametrize("suffix", [".csv", ".csv.gz", ".csv.zst"])
-@pytest.mark.parametrize("text_path", [False, True], ids=["typed", "read-again-as-text"])
+@pytest.mark.parametrize(
+    "case",
+    [(False, ","), (True, ","), (False, "   "), (True, "   ")],
+    ids=["typed", "read-again-as-text", "aligned-typed", "aligned-read-again-as-text"],
+)
 def test_a_table_read_draws_a_bar_that_ends_full(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, terminal: Terminal, suffix: str, text_path: bool
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, terminal: Terminal, suffix: str, case: tuple[bool, str]
 ) -> None:
+    text_path, sep = case  # sep: a comma, or the blanks of aligned columns
     rows = [f"{k * 5_000_000},{0.001 * k!r},0.2,-0.3" for k in range(20_000)]
     if text_path:  # an exponent in the last block: Arrow's typed columns leave the table to the text path
         rows[-3] = "9.9985e10,0.1,0.2,-0.3"
-    body = "\n".join(["t_ns,gx_rad_s,gy_rad_s,gz_rad_s", *rows, ""]).encode()
+    body = "\n".join(["t_ns,gx_rad_s,gy_rad_s,gz_rad_s", *rows, ""]).replace(",", sep).encode()
     path = tmp_path / f"log{suffix}"
     if suffix == ".csv.gz":
         body = gzip.compress(body)

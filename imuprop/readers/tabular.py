@@ -344,11 +344,15 @@ def _partial_last(header: TableHeader, bad: Sequence[str]) -> tuple[int, str]:
         InputError: any other row of the wrong width (the first one's line named).
     """
     lines = _read_lines(header.path)  # only now: the line numbers are wanted for the message
+    # A whitespace table's rows come single-spaced from Arrow's text path, as written from the other.
+    same: Callable[[str], str] = str.strip if header.delimiter is not None else lambda line: " ".join(line.split())
     last = max((i for i, ln in enumerate(lines) if ln.strip()), default=-1)
-    if len(bad) == 1 and last >= 0 and bad[0].strip() == lines[last].strip():
+    if len(bad) == 1 and last >= 0 and same(bad[0]) == same(lines[last]):
         return last + 1, lines[last]
-    first = bad[0].strip()
-    lineno = next((i + 1 for i in range(header.data_line, len(lines)) if lines[i].strip() == first), 0)
+    first = same(bad[0])
+    lineno = next((i + 1 for i in range(header.data_line, len(lines)) if same(lines[i]) == first), 0)
+    if lineno:
+        first = lines[lineno - 1].strip()
     found = len(_split(first, header.delimiter))
     width = len(header.columns)
     raise InputError(
@@ -362,6 +366,8 @@ def _read_lines(path: Path) -> list[str]:
 
 _SPACE, _TAB, _LF, _CR, _HASH = (ord(c) for c in " \t\n\r#")
 _OTHER_LINE_BREAKS = np.array([0x0B, 0x0C, 0x1C, 0x1D, 0x1E, 0x85, 0xA8, 0xA9], np.uint8)
+_OTHER_WHITESPACE = np.zeros(256, bool)
+_OTHER_WHITESPACE[[0x0B, 0x0C, 0x1C, 0x1D, 0x1E, 0x1F, *range(0x80, 0x100)]] = True
 
 #: Bytes of the file parsed at a time (whole lines: a block is extended to the end of its last line).
 #: Large enough that Arrow's fixed cost per parse is small beside the parse itself.
@@ -412,16 +418,16 @@ def _chunks(header: TableHeader, bar: Progress | None = None) -> Generator[memor
         yield memoryview(rest)
 
 
-def _single_spaced(chunk: memoryview) -> memoryview:
+def _single_spaced(chunk: memoryview) -> memoryview | None:
     """A whitespace table's block with each run of blanks (spaces, tabs) one space, none at a line's ends, no comments.
 
     What ``str.split()`` splits a line at, as Arrow can read it: split at
     single spaces, the block gives the same cells as its text path, and a
     comment line (``#`` after blanks, which the text path skips) is made
-    empty, which Arrow skips. Lines stay lines; a block where they would not
-    (blanks alone between a CR and an LF, which would become one CRLF), or
-    a comment holding a character Python also ends a line at, is returned as
-    it is, for the text path.
+    empty, which Arrow skips. Lines stay lines: ``None`` for a block where
+    they would not (blanks or a comment alone between a CR and an LF, which
+    would become one CRLF), or a comment holding a character Python also ends
+    a line at.
     """
     raw = np.frombuffer(chunk, np.uint8)
     b = raw
@@ -438,11 +444,23 @@ def _single_spaced(chunk: memoryview) -> memoryview:
     if b.size and (b == _HASH).any():
         comment = _comment_bytes(b, ends)
         if _breaks_a_line(b[comment]):
-            return chunk
+            return None
         b = b[~comment]
     if (raw == _CR).any() and _lines(b) != _lines(raw):
-        return chunk
+        return None
     return memoryview(b)
+
+
+def _other_whitespace(chunk: memoryview) -> bool:
+    r"""Whether ``chunk`` may hold whitespace ``str.split`` or ``str.splitlines`` knows beyond space, tab, LF and CR.
+
+    \v, \f, \x1c–\x1f, and any byte of 0x80 or more (U+0085, U+00A0, U+2000 … in UTF-8).
+    """
+    return bool(_OTHER_WHITESPACE[np.frombuffer(chunk, np.uint8)].any())
+
+
+class _OtherWhitespaceError(Exception):
+    """A whitespace table holds whitespace that only Python's own split reads as it should."""
 
 
 def _comment_bytes(b: NDArray[np.uint8], ends: NDArray[np.bool_]) -> NDArray[np.bool_]:
@@ -499,10 +517,14 @@ def _batches(
     the file it was parsed from) is yielded instead. A whitespace table is split at single spaces, quotes taken as
     they are (its text path splits at runs of blanks and reads no quotes:
     Arrow refuses what would read differently); once a block of it is refused,
-    it and every later block are parsed :func:`_single_spaced`.
+    it and every later block are parsed :func:`_single_spaced`. With
+    ``invalid_row`` (the text path: rows of the wrong width are passed to it,
+    not refused) every block of a whitespace table is.
 
     Raises:
         _OverlongLineError: as :func:`_chunks`; pyarrow's errors as they come.
+        _OtherWhitespaceError: with ``invalid_row``, a whitespace table's block
+            that cannot be made single-spaced as Python splits it.
     """
     import pyarrow as pa
     from pyarrow import csv as pa_csv
@@ -522,7 +544,8 @@ def _batches(
         quoted_strings_can_be_null=False,
     )
 
-    aligned = [False]  # a block of this whitespace table had runs of blanks: collapse them in every block after it
+    # a block of this whitespace table had runs of blanks: collapse them in every block after it
+    aligned = [invalid_row is not None]
 
     def parse_block(piece: tuple[int, memoryview]) -> Any:
         k, chunk = piece
@@ -536,14 +559,14 @@ def _batches(
         whitespace = header.delimiter is None
         spaced = whitespace and aligned[0]  # read once: another block's thread may set it meanwhile
         if spaced:
-            chunk = _single_spaced(chunk)
+            chunk = _spaced_block(chunk, strict=invalid_row is not None)
         try:
             table = table_of(chunk)
         except pa.ArrowInvalid:
             if not whitespace or spaced:
                 raise
             aligned[0] = True
-            chunk = _single_spaced(chunk)
+            chunk = _spaced_block(chunk, strict=False)
             table = table_of(chunk)
         return table if finish is None else finish(table, chunk)
 
@@ -553,10 +576,27 @@ def _batches(
         yield from blocks
 
 
-class _TextBlocks:
-    """The chosen columns of a delimited table as Arrow string blocks, with the rows of the wrong width.
+def _spaced_block(chunk: memoryview, strict: bool) -> memoryview:
+    """:func:`_single_spaced` of ``chunk``, or ``chunk`` as it is for Arrow to refuse.
 
-    Comment rows of the wrong width are skipped; the others are collected in
+    Raises:
+        _OtherWhitespaceError: with ``strict``, where the block holds whitespace
+            Python splits at and Arrow does not, or cannot be made single-spaced.
+    """
+    spaced = None if strict and _other_whitespace(chunk) else _single_spaced(chunk)
+    if spaced is None:
+        if strict:
+            raise _OtherWhitespaceError
+        return chunk
+    return spaced
+
+
+class _TextBlocks:
+    """The chosen columns of a table as Arrow string blocks, with the rows of the wrong width.
+
+    A whitespace table's blocks are made single-spaced, its comment lines
+    empty (:func:`_single_spaced`; :class:`_OtherWhitespaceError` where that
+    cannot be done as Python would split it). Comment rows of the wrong width are skipped; the others are collected in
     ``bad``. Iterating yields ``(first data row, {name: string array})``; the
     table's faults (not UTF-8, overlong cells, unparseable) raise the
     :class:`InputError` naming their line.
@@ -895,7 +935,7 @@ def load_parsed_columns(  # noqa: PLR0917
     check_layout: bool,
     bar: Progress | None = None,
 ) -> Parsed:
-    """The columns ``cols`` (time first) of a delimited table, parsed from their text block by block.
+    """The columns ``cols`` (time first) of a table, parsed from their text block by block.
 
     Each block's text is parsed into int64 ns (:func:`parse_time_ns`, exact) and
     float64 (:func:`parse_arrow_float`) and written into the output arrays
@@ -907,6 +947,7 @@ def load_parsed_columns(  # noqa: PLR0917
         InputError: as :func:`load_table_columns`, :func:`parse_time_ns` and
             :func:`parse_float`; a row of the wrong width is named before a
             cell that is not a number in the same block.
+        _OtherWhitespaceError: a whitespace table only :func:`load_table_columns` reads as Python splits it.
     """
     blocks = _TextBlocks(header, [c.index for c in cols], bar)
     out = _Outputs(header, widths)
@@ -1326,8 +1367,10 @@ def _parsed(header: TableHeader, lay: Layout, cols: Sequence[Column], options: R
     if typed is not None:
         return typed
     bar.restart("again, as text")
-    if header.delimiter is not None:
+    try:
         return load_parsed_columns(header, cols, lay.time_unit, widths, check, bar)
+    except _OtherWhitespaceError:
+        bar.restart("again, as text split by Python")
     loaded = load_table_columns(header, [c.index for c in cols])
     text = loaded.text
     if check and text[0].size:
