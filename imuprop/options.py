@@ -237,10 +237,13 @@ class RunSpec:
         parts = [p.strip().lower() for p in text.strip().split("/")]
         if not 1 <= len(parts) <= 3 or not all(parts):
             raise ConfigError(f"runs {text!r}: expected METHOD/SOLVER/OMEGA such as quat/exp/cubic", param="runs")
-        if parts[0] not in tuple(m.value for m in Method):
-            raise ConfigError(
-                f"runs {text!r}: unknown method {parts[0]!r}; expected quat, matrix or euler", param="runs"
-            )
+        kinds: tuple[tuple[str, type[StrEnum]], ...] = (("method", Method), ("solver", Solver), ("omega", OmegaModel))
+        for (what, enum), part in zip(kinds[: len(parts)], parts, strict=True):
+            allowed = [e.value for e in enum]
+            if part not in allowed:
+                raise ConfigError(
+                    f"runs {text!r}: unknown {what} {part!r}; expected one of {', '.join(allowed)}", param="runs"
+                )
         return cls.with_defaults(*parts)
 
     @classmethod

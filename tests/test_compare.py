@@ -41,6 +41,11 @@ def test_default_runs_are_every_method_with_its_default_solver() -> None:
     assert parse_runs("default") == DEFAULT_RUNS
     with pytest.raises(ConfigError, match="unknown method"):
         parse_runs("quaternion/exp/cubic")
+    # A bad solver or ω model is named as what it is in the runs list, not as an option of its own.
+    with pytest.raises(ConfigError, match=r"runs 'quat/rk5': unknown solver 'rk5'; expected one of exp, rk4, forward"):
+        parse_runs("quat, quat/rk5")
+    with pytest.raises(ConfigError, match=r"runs 'quat/exp/bogus': unknown omega 'bogus'; expected one of zoh,"):
+        parse_runs("quat/exp/bogus")
 
 
 def test_forward_euler_defaults_to_the_zero_order_hold() -> None:
