@@ -101,6 +101,7 @@ COLUMNS: tuple[tuple[str, str], ...] = (
     ("drift_max_deg", _FLOAT),
     ("drift_rms_deg", _FLOAT),
     ("drift_rate_deg_per_min", _FLOAT),
+    ("drift_gaps_deg", _FLOAT),
     ("tilt_final_deg", _FLOAT),
     ("heading_final_deg", _FLOAT),
     ("max_norm_error", _FLOAT),
@@ -111,6 +112,9 @@ COLUMNS: tuple[tuple[str, str], ...] = (
     ("wall_s", _FLOAT),
     ("error", _TEXT),
 )
+
+#: The drift block's figures the table has a column of (``drift_<key>``).
+_DRIFT_KEYS = ("final_deg", "max_deg", "rms_deg", "rate_deg_per_min", "gaps_deg")
 
 
 def schema() -> pa.Schema:
@@ -249,7 +253,7 @@ def report_rows(path: str, report: Mapping[str, Any], wall_s: float) -> list[dic
                 **shared,
                 "run": f"{run['method']}/{run['solver']}/{run['omega']}",
                 **{k: run[k] for k in ("method", "solver", "omega", "samples_per_s")},
-                **{f"drift_{k}": drift.get(k) for k in ("final_deg", "max_deg", "rms_deg", "rate_deg_per_min")},
+                **{f"drift_{k}": drift.get(k) for k in _DRIFT_KEYS},
                 "tilt_final_deg": (drift.get("tilt") or {}).get("final_deg"),
                 "heading_final_deg": (drift.get("heading") or {}).get("final_deg"),
                 **{k: numerical.get(k) for k in ("max_norm_error", "max_orthogonality_error")},

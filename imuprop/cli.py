@@ -588,7 +588,8 @@ def integrate(
         for out in outs["report_path"]:
             _write_report(out, result, watch)
         _heading(logs, log, err=report_path == "-")
-        _out(spell_flags(format_integrate(result), _flags(_REFERENCE_FLAGS)), err=report_path == "-")
+        flags = _flags({**_REFERENCE_FLAGS, "runs": "--runs"})  # the warnings may point at compare's --runs
+        _out(spell_flags(format_integrate(result), flags), err=report_path == "-")
 
 
 def _write_reference_out(reference_out: str | None, result: Any, watch: Stopwatch) -> None:

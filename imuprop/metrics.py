@@ -119,7 +119,7 @@ def _summary(error_deg: FloatArray, signed_final: bool = False) -> dict[str, flo
     }
 
 
-def drift(error: AttitudeError, t_ns: IntArray, against: str) -> Drift:
+def drift(error: AttitudeError, t_ns: IntArray, against: str, gaps_ns: Sequence[tuple[int, int]] = ()) -> Drift:
     """Summarise per-sample errors into the report's ``drift`` block.
 
     Only samples where the yardstick is defined (finite error) count.
@@ -127,12 +127,13 @@ def drift(error: AttitudeError, t_ns: IntArray, against: str) -> Drift:
     first to the last counted sample. ``tilt`` and ``heading`` hold
     blocks (``final_deg``, ``max_deg``, ``rms_deg``; the heading's ``final_deg``
     is signed, its ``max_deg`` is of the magnitude), ``samples`` and
-    ``duration_s`` of the counted span.
+    ``duration_s`` of the counted span; ``gaps_deg`` :func:`gap_cost_deg`.
 
     Args:
         error: from :func:`attitude_error`.
         t_ns: ``(N,)`` the samples' times.
         against: ``reference`` or ``run:LABEL``.
+        gaps_ns: the bridged gaps, each (last stamp before it, first after it).
 
     Raises:
         ReferenceDataError: no sample has a finite error.
@@ -154,7 +155,33 @@ def drift(error: AttitudeError, t_ns: IntArray, against: str) -> Drift:
         heading=_summary(np.degrees(error.heading_rad[ok]), signed_final=True),
         samples=int(np.count_nonzero(finite)),
         duration_s=float(t[-1] - t[0]) * 1e-9,
+        gaps_deg=gap_cost_deg(error.total_rad, t_ns, gaps_ns),
     )
+
+
+def gap_cost_deg(error_rad: FloatArray, t_ns: IntArray, gaps_ns: Sequence[tuple[int, int]]) -> float | None:
+    """What the error grew by across the gaps, in degrees: Σ error(after) − error(before), or ``None``.
+
+    A gap bridged by the ω model leaves out the motion during it, so a jump
+    of the error from the last sample before it to the first after it is its
+    cost. Gaps outside ``t_ns`` or without an error on both sides do not count;
+    ``None`` when none does.
+
+    Args:
+        error_rad: ``(N,)`` the run's error at ``t_ns`` (NaN where it has none).
+        t_ns: ``(N,)`` strictly increasing.
+        gaps_ns: each gap's (last stamp before it, first after it).
+    """
+    if not gaps_ns:
+        return None
+    ends = np.array(gaps_ns, dtype=np.int64).reshape(-1, 2)
+    at = np.searchsorted(t_ns, ends)
+    inside = (at < t_ns.size).all(axis=1)
+    at = at[inside]
+    found = (t_ns[at] == ends[inside]).all(axis=1)
+    jumps = np.diff(error_rad[at[found]], axis=1)[:, 0]
+    jumps = jumps[np.isfinite(jumps)]
+    return float(np.degrees(jumps.sum())) if jumps.size else None
 
 
 def accuracy_rank(method: str, solver: str, omega: str) -> tuple[int, int, int]:
@@ -247,6 +274,7 @@ def score(
     reference_wxyz: FloatArray | None,
     drift_mask: NDArray[np.bool_] | None = None,
     *,
+    gaps_ns: Sequence[tuple[int, int]] = (),
     progress: bool = False,
 ) -> Scoring:
     """Measure every run's drift and numerical drift: the scoring stage.
@@ -260,6 +288,7 @@ def score(
         trajectories: runs over the same samples.
         reference_wxyz: ``(N, 4)`` the reference at those samples, NaN where it has none.
         drift_mask: ``(N,)`` the samples drift is measured at, or ``None`` for all.
+        gaps_ns: the stream's bridged gaps, each (last stamp before it, first after it): ``Drift.gaps_deg``.
         progress: a progress bar on a terminal, by run, when scoring lasts.
     """
     runs = with_departures(trajectories)
@@ -274,7 +303,10 @@ def score(
     outputs = []
     with Progress(len(runs), "measuring drift", enabled=progress) as bar:
         for i, traj in enumerate(runs):
-            outputs.append(_score_run(traj, yard_q, against, reference_wxyz, drift_mask, yardstick=i == yard_index))
+            yardstick = i == yard_index
+            outputs.append(
+                _score_run(traj, yard_q, against, reference_wxyz, drift_mask, gaps_ns=gaps_ns, yardstick=yardstick)
+            )
             bar.advance()
     return Scoring(tuple(outputs), against, yard_index, note)
 
@@ -286,6 +318,7 @@ def _score_run(
     reference_wxyz: FloatArray | None,
     drift_mask: NDArray[np.bool_] | None,
     *,
+    gaps_ns: Sequence[tuple[int, int]],
     yardstick: bool,
 ) -> RunOutput:
     """One run's drift against the yardstick ``yard_q`` and its numerical drift."""
@@ -303,7 +336,7 @@ def _score_run(
             float(traj.quat_wxyz[-1, 2]),
             float(traj.quat_wxyz[-1, 3]),
         ),
-        drift=drift(measured, traj.t_ns, against) if measured is not None and against is not None else None,
+        drift=drift(measured, traj.t_ns, against, gaps_ns) if measured is not None and against is not None else None,
         max_norm_error=numerical["max_norm_error"],
         max_orthogonality_error=numerical["max_orthogonality_error"],
         events=traj.events,
@@ -319,6 +352,7 @@ __all__ = [
     "accuracy_rank",
     "attitude_error",
     "drift",
+    "gap_cost_deg",
     "most_accurate",
     "numerical_drift",
     "score",

@@ -525,7 +525,9 @@ class Drift:
     the run used as the yardstick (``run:quat/exp/cubic``). ``tilt`` and
     ``heading`` hold the same figures for the two parts of the error
     (:func:`imuprop.metrics.attitude_error`); ``samples`` and ``duration_s``
-    are what it was measured over.
+    are what it was measured over. ``gaps_deg`` is what the error grew by
+    across the stream's bridged gaps, summed (from the last sample before each
+    to the first after it), or ``None`` where none was measured across.
     """
 
     against: str
@@ -537,6 +539,7 @@ class Drift:
     heading: Mapping[str, float] = field(default_factory=dict)
     samples: int = 0
     duration_s: float = 0.0
+    gaps_deg: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """This block as a JSON-safe dict, keys as in ``docs/design.md``."""

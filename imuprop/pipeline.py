@@ -458,8 +458,12 @@ def _runs(
     for spec in specs:
         with watch.stage(f"integrate {spec.label}"):
             trajectories.append(_integrate(ex, spec, progress=progress, **opts))
+    # What a gap bridged by the ω model cost each run is measured across it (Drift.gaps_deg).
+    gaps_ns = [(e.t0_ns, e.t1_ns) for e in prepared.events if e.kind == "gap" and e.data.get("action") == "bridged"]
     with watch.stage("metrics"):
-        scoring = metrics.score(trajectories, alignment.reference_wxyz, alignment.drift_mask, progress=progress)
+        scoring = metrics.score(
+            trajectories, alignment.reference_wxyz, alignment.drift_mask, gaps_ns=gaps_ns, progress=progress
+        )
         env = None
         if noise is not None:
             scoring = replace(scoring, runs=tuple(_with_envelope(o, noise) for o in scoring.runs))

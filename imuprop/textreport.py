@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Any
 from imuprop.eventdata import payload
 from imuprop.metrics import accuracy_rank
 from imuprop.model import Event, Report, RunResult
+from imuprop.options import Method
 from imuprop.quality import summary_lines
 
 if TYPE_CHECKING:
@@ -315,22 +316,59 @@ def _off(run: RunResult) -> str | None:
 def _warnings(report: Report) -> list[str]:
     """The warnings of the summary: the run that ends farthest off, when that is no integrator's error.
 
-    A run whose passes through gimbal lock account for at least half its final
-    error is warned about for that (no bias correction mends it), and the
-    run farthest off among the others is then looked at as well.
+    A run whose passes through gimbal lock, or the log's bridged gaps, account
+    for at least half its final error is warned about for that (no bias
+    correction mends it), and the run farthest off among the others is then
+    looked at as well; the gaps are warned about once, for the run farthest
+    off. An Euler run that passed through gimbal lock with no other method run
+    beside it (what a pass cost is measured against one) is warned about
+    without a cause.
     """
     lines: list[str] = []
-    locked: list[RunResult] = []
-    while (worst := _worst_final(report, locked)) is not None and worst.drift and (off := _off(worst)):
-        jump = float(sum(_jumps_deg(worst)))  # what its passes through gimbal lock cost it
-        if abs(jump) < 0.5 * worst.drift.final_deg:
+    explained: list[RunResult] = []
+    gaps_said = False
+    while (worst := _worst_final(report, explained)) is not None and worst.drift and (off := _off(worst)):
+        explained.append(worst)
+        if cause := _gimbal_cause(worst, off):
+            lines.append(cause)
+        elif cause := _gap_cause(report, worst, off):
+            lines += [] if gaps_said else [cause]
+            gaps_said = True
+        else:
             return lines + _drift_warnings(report, off, worst.drift.against)
-        lines.append(
-            f"WARNING: {off}: its passes through gimbal lock account for {jump:+.1f}° of it. Euler angles lose "
-            "an axis there, which no bias correction mends: method='quat' or method='matrix' has no such singularity."
-        )
-        locked.append(worst)
     return lines
+
+
+def _gimbal_cause(run: RunResult, off: str) -> str | None:
+    """The warning of a run whose passes through gimbal lock may account for its error (``off``), or ``None``."""
+    assert run.drift is not None
+    jumps = _jumps_deg(run)  # what its passes through gimbal lock cost it
+    if run.method == Method.EULER and len(jumps) < len(_locks(run)):
+        return (
+            f"WARNING: {off}; it passed through gimbal lock, where Euler angles lose an axis, which may account "
+            "for it: compare runs='quat,euler' measures what each pass cost."
+        )
+    if not jumps or abs(jump := float(sum(jumps))) < 0.5 * run.drift.final_deg:
+        return None
+    return (
+        f"WARNING: {off}: its passes through gimbal lock account for {jump:+.1f}° of it. Euler angles lose an "
+        "axis there, which no bias correction mends: method='quat' or method='matrix' has no such singularity."
+    )
+
+
+def _gap_cause(report: Report, run: RunResult, off: str) -> str | None:
+    """The warning of a run whose error the log's bridged gaps account for half of or more, or ``None``."""
+    assert run.drift is not None
+    cost = run.drift.gaps_deg
+    if cost is None or abs(cost) < 0.5 * run.drift.final_deg:
+        return None
+    gaps = [e for e in stream_events(report) if e.kind == "gap" and payload(e, "gap").get("action") == "bridged"]
+    seconds = sum(payload(e, "gap")["dt_ns"] for e in gaps) * 1e-9
+    return (
+        f"WARNING: {off}: it grew by {cost:+.1f}° across the log's {len(gaps)} bridged gap(s) ({seconds:.3g} s "
+        "without samples), where the ω model stands in for motion the log does not hold, which no bias correction "
+        "mends: on_gap='split' starts each segment again from the reference."
+    )
 
 
 def _drift_warnings(report: Report, off: str, against: str) -> list[str]:
@@ -367,7 +405,9 @@ def format_integrate(result: PipelineResult) -> str:
     follow, the largest of each kind (:func:`data_quality_lines`); a clean
     stream adds nothing. A run that passed near gimbal lock says so first,
     with what that did to it. Estimates of the offset, frame, calibration and
-    noise envelope follow where asked for (:func:`explain_lines`).
+    noise envelope follow where asked for (:func:`explain_lines`), then the
+    warning ``compare`` gives a run that ends far off its reference, with its
+    likely cause.
     """
     run = result.runs[0].result
     q = run.final_quat_wxyz
@@ -377,7 +417,7 @@ def format_integrate(result: PipelineResult) -> str:
     lines = [line, *_gimbal_lines(run, result.report.stream.t0_ns)]
     if stream_events(result.report):
         lines += data_quality_lines(result.report, limit=1)
-    return "\n".join([*lines, *explain_lines(result.report)])
+    return "\n".join([*lines, *explain_lines(result.report), *_warnings(result.report)])
 
 
 def _gimbal_lines(run: RunResult, t0_ns: int) -> list[str]:

@@ -386,3 +386,26 @@ def test_integrate_says_where_the_run_passed_near_gimbal_lock(tmp_path: Path, me
     clean = CliRunner().invoke(cli, ["integrate", str(log.with_name("coning.csv")), "-o", str(tmp_path / "c.csv")])
     assert clean.exit_code == 0, clean.output
     assert "gimbal" not in clean.stdout
+    # Alone, what the Euler run's pass cost is not measured: it is warned about without a bias being blamed.
+    warnings = [ln for ln in res.stdout.splitlines() if ln.startswith("WARNING")]
+    if method == "euler":
+        (warning,) = warnings
+        assert "it passed through gimbal lock" in warning
+        assert warning.endswith("compare --runs quat,euler measures what each pass cost.")
+    else:
+        assert warnings == []
+
+
+def test_integrate_warns_of_a_large_drift_as_compare_does(tmp_path: Path) -> None:
+    # The biased log without a bias correction: 5.6° off after 12 s; the same two lines as compare's summary.
+    log = Path(__file__).parent.parent / "sample_data" / "biased_still_start.csv"
+    out = ["-o", str(tmp_path / "out.csv")]
+    integrate = CliRunner().invoke(cli, ["integrate", str(log), *out], catch_exceptions=False)
+    compare = CliRunner().invoke(cli, ["compare", str(log), "--runs", "quat"], catch_exceptions=False)
+    warned = [[ln for ln in res.stdout.splitlines() if ln.startswith("WARNING")] for res in (integrate, compare)]
+    assert warned[0] == warned[1]
+    assert len(warned[0]) == 2
+    assert "with no bias correction" in warned[0][0]
+    assert "--bias fit" in warned[0][1]
+    fixed = CliRunner().invoke(cli, ["integrate", str(log), *out, "--bias", "static"], catch_exceptions=False)
+    assert "WARNING" not in fixed.stdout

@@ -521,6 +521,21 @@ def test_a_drift_from_gimbal_lock_is_blamed_on_it_and_not_on_a_bias() -> None:
     ]
 
 
+def test_an_euler_run_alone_through_gimbal_lock_is_not_blamed_on_a_bias() -> None:
+    # No other method ran, so the pass's cost is unmeasured: a warning without a cause, not "a constant bias".
+    _, stream = _sim("gimbal-pass", duration_s=5.0, rate_hz=100.0, pitch_rate_deg_s=60, cross_s=2.505)
+    report = run(stream, runs=parse_runs("euler")).report
+    (euler,) = report.runs
+    assert euler.drift is not None
+    assert euler.drift.final_deg > 3.0
+    warnings = [line for line in format_compare(report).splitlines() if line.startswith("WARNING")]
+    assert warnings == [
+        f"WARNING: {euler.label} ends {euler.drift.final_deg:.1f}° off reference after {euler.drift.duration_s:.1f} s "
+        f"({euler.drift.rate_deg_per_min:.1f}°/min); it passed through gimbal lock, where Euler angles lose an axis, "
+        "which may account for it: compare runs='quat,euler' measures what each pass cost."
+    ]
+
+
 def test_past_a_gimbal_lock_the_next_run_off_is_looked_at() -> None:
     from dataclasses import replace
 

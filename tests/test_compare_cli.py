@@ -218,11 +218,19 @@ def test_integrate_says_what_it_bridged_and_nothing_more_on_a_clean_log(tmp_path
     assert len(res.stdout.splitlines()) == 1
     res = CliRunner().invoke(cli, ["integrate", str(gappy), "-o", str(tmp_path / "g.csv")])
     assert res.exit_code == 0, res.output
-    assert res.stdout.splitlines()[1:] == [
+    *said, warning = res.stdout.splitlines()[1:]
+    assert said == [
         "data quality:",
         "  gap: 1 event(s), 0.305 s without samples (bridged)",
         "    +1.995 s: no sample for 0.305 s before sample 400: 61 × the median interval 5 ms",
     ]
+    # The coning motion during the gap is not in the log: what the run's error gained there is its cause.
+    assert warning.startswith("WARNING: quat/exp/cubic ends 5.3° off reference after 6.0 s")
+    assert "it grew by +5.3° across the log's 1 bridged gap(s) (0.305 s without samples)" in warning
+    assert warning.endswith("--on-gap split starts each segment again from the reference.")
+    split = CliRunner().invoke(cli, ["integrate", str(gappy), "-o", str(tmp_path / "s.csv"), "--on-gap", "split"])
+    assert split.exit_code == 0, split.output
+    assert "WARNING" not in split.stdout
 
 
 def _events(report_path: Path, kind: str) -> list[dict[str, object]]:

@@ -7,7 +7,7 @@ import pytest
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
-from imuprop import so3
+from imuprop import metrics, so3
 from imuprop.errors import ReferenceDataError
 from imuprop.gimbal import gimbal_departures
 from imuprop.metrics import (
@@ -194,3 +194,18 @@ def test_gimbal_departures_measure_the_jump_across_each_event() -> None:
     assert second["end_deg"] == pytest.approx(7.0)
     assert second["pitch_deg"] == -89.5  # the integrator's own data is kept
     assert out[2] == events[2]
+
+
+def test_a_gaps_cost_is_the_errors_jump_across_it() -> None:
+    t_ns = np.array([0, 10, 20, 500, 510, 520, 900, 910], dtype=np.int64)
+    err = np.radians([0.0, 0.1, 0.2, 3.2, 3.3, np.nan, 5.0, 5.5])
+    # Across 20 → 500: +3.0°; across 520 → 900 the error is unknown before it: not counted.
+    assert metrics.gap_cost_deg(err, t_ns, [(20, 500), (520, 900)]) == pytest.approx(3.0, abs=1e-12)
+    assert metrics.gap_cost_deg(err, t_ns, [(0, 10), (20, 500)]) == pytest.approx(3.1, abs=1e-12)
+    # A gap outside the run's samples (cut by the alignment), or none at all: no figure.
+    assert metrics.gap_cost_deg(err, t_ns, [(1000, 2000), (15, 25)]) is None
+    assert metrics.gap_cost_deg(err, t_ns, []) is None
+    # Through drift(): the block carries it.
+    error = metrics.AttitudeError(err, err, err)
+    assert metrics.drift(error, t_ns, "reference", [(20, 500)]).gaps_deg == pytest.approx(3.0, abs=1e-12)
+    assert metrics.drift(error, t_ns, "reference").gaps_deg is None
