@@ -441,6 +441,36 @@ def test_arrows_decimal_stamps_are_the_strict_parse_or_left_to_it(
     assert typed.t_ns.tolist() == expected.tolist()
 
 
+@settings(max_examples=300, deadline=None)
+@given(
+    stamps=st.lists(st.one_of(stamp_text, stamp_text.map(lambda t: f" {t}  ")), min_size=1, max_size=12),
+    unit=st.sampled_from(["s", "ms", "us", "ns"]),
+)
+@example(stamps=["1.5", " 2.25 ", "+3", "-4.000000001"], unit="s")
+@example(stamps=["1.5", "2.0000000005"], unit="s")  # a tenth decimal: rounded by the strict parse
+@example(stamps=["12", "1e3", ""], unit="ns")
+def test_the_text_paths_stamps_are_the_strict_parse_whichever_reads_them(
+    tmp_path_factory: pytest.TempPathFactory, stamps: list[str], unit: str
+) -> None:
+    # A NaN cell sends the table to its text path, where Arrow's exact decimal parse takes plain stamps and
+    # leaves the rest to the strict parse: the same stamps, or the same error, as the strict parse alone.
+    path = tmp_path_factory.mktemp("stamps") / "log.csv"
+    rows = "".join(f"{t},nan,0.2,0.3\n" for t in stamps)
+    path.write_text(f"t [{unit}],gx [rad/s],gy [rad/s],gz [rad/s]\n" + rows)
+
+    def outcome() -> object:
+        try:
+            return imuprop.read(path).t_ns.tolist()
+        except InputError as exc:
+            return str(exc)
+
+    both = outcome()
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(tabular, "_decimal_ns", lambda *args: None)
+        strict = outcome()
+    assert both == strict
+
+
 def test_px4_integer_stamps_are_scaled_exactly(tmp_path: Path) -> None:
     path = tmp_path / "LOG_sensor_combined_0.csv"
     top = 2**63 // 1000

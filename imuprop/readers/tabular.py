@@ -968,12 +968,25 @@ def load_parsed_columns(  # noqa: PLR0917
 def _parse_block(  # noqa: PLR0917
     header: TableHeader, cols: Sequence[Column], time_unit: str, check_layout: bool, first: int, arrays: list[Any]
 ) -> tuple[NDArray[np.int64], list[NDArray[np.float64]]]:
-    """One block of :func:`load_parsed_columns` (data rows ``first..``): its stamps and its numbers."""
-    text = _as_text(arrays[0])
-    if check_layout:
-        check_layout_time(header, cols[0], text, time_unit, first)
-    t_ns = parse_time_ns(text, time_unit, header.path, cols[0].name, first)
-    del text  # the block's fixed-width text goes before the next column is parsed
+    """One block of :func:`load_parsed_columns` (data rows ``first..``): its stamps and its numbers.
+
+    Plain decimal stamps are taken by Arrow's exact decimal parse (:func:`_decimal_ns`, which leaves
+    to :func:`parse_time_ns` whatever it might read differently); the others are parsed strictly.
+    """
+    import pyarrow.compute as pc
+
+    layout = check_layout and cols[0].unit is None and time_unit == layout_time_unit(header, cols[0])
+    t_ns = (
+        None
+        if layout
+        else _decimal_ns(pc.utf8_trim_whitespace(arrays[0].combine_chunks()), TIME_SCALE_DIGITS[time_unit])
+    )
+    if t_ns is None:
+        text = _as_text(arrays[0])
+        if check_layout:
+            check_layout_time(header, cols[0], text, time_unit, first)
+        t_ns = parse_time_ns(text, time_unit, header.path, cols[0].name, first)
+        del text  # the block's fixed-width text goes before the next column is parsed
     return t_ns, [parse_arrow_float(a, header.path, c.name, first) for a, c in zip(arrays[1:], cols[1:], strict=True)]
 
 
