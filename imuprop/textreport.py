@@ -360,7 +360,7 @@ def _gap_cause(report: Report, run: RunResult, off: str) -> str | None:
     """The warning of a run whose error the log's bridged gaps account for half of or more, or ``None``."""
     assert run.drift is not None
     cost = run.drift.gaps_deg
-    if cost is None or abs(cost) < 0.5 * run.drift.final_deg:
+    if cost is None or cost < 0.5 * run.drift.final_deg:  # an error the gaps reduced is not their doing
         return None
     gaps = [e for e in stream_events(report) if e.kind == "gap" and payload(e, "gap").get("action") == "bridged"]
     seconds = sum(payload(e, "gap")["dt_ns"] for e in gaps) * 1e-9
