@@ -274,11 +274,13 @@ def _aligned_rows(values: np.ndarray, nan_every: int = 0) -> list[str]:
 def test_an_aligned_table_with_nan_cells_reads_by_blocks_as_python_splits_it(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    # NaN cells send the table to its text path; there its blocks are single-spaced for Arrow's string
-    # columns, with the numbers of the path that splits every line in Python, to the bit.
+    # A stamp with an exponent sends the table to its text path; there its blocks are single-spaced for
+    # Arrow's string columns, with the numbers (NaN cells too) of the path that splits every line in Python.
     values = np.random.default_rng(5).normal(size=(6000, 3))
     path = tmp_path / "aligned.txt"
-    path.write_text("# t_ns wx_rad_s wy_rad_s wz_rad_s\n" + "\n".join(_aligned_rows(values, 500)) + "\n# end\n")
+    rows = _aligned_rows(values, 500)
+    rows[5000] = rows[5000].replace(f"{5000 * 2_500_000:>14d}", f"{'1.25e10':>14s}")
+    path.write_text("# t_ns wx_rad_s wy_rad_s wz_rad_s\n" + "\n".join(rows) + "\n# end\n")
     monkeypatch.setattr(tabular, "BLOCK_BYTES", 1 << 15)
     assert tabular.load_typed_columns(tabular.read_header(path), tabular.read_header(path).columns, "ns", [3]) is None
     monkeypatch.setattr(tabular, "load_table_columns", lambda *args, **kwargs: pytest.fail("split by Python"))
@@ -371,6 +373,33 @@ def test_a_low_row_estimate_grows_the_outputs(tmp_path: Path, monkeypatch: pytes
     np.testing.assert_array_equal(stream.t_ns, np.arange(6000))
     assert stream.omega_b[0].tolist() == [0.1, 0.2, 0.3]
     assert stream.omega_b[-1].tolist() == [1.0, 2.0, 3.0]
+
+
+@pytest.mark.parametrize("sep", [",", "  "], ids=["csv", "aligned"])
+def test_nan_and_empty_cells_are_arrows_and_the_text_paths_nan(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, sep: str
+) -> None:
+    # A sensor's dropouts written as nan (any case or sign), or as empty cells in a CSV: the typed path
+    # takes them as nulls, NaN where the text path reads NaN; the other numbers to the bit.
+    spellings = ["nan", "NaN", "-nan", "+NAN", *([""] if sep == "," else [])]
+    values = np.random.default_rng(9).normal(size=(5000, 3))
+    cells = [[repr(v) for v in row] for row in values.tolist()]
+    for k in range(7, 5000, 211):
+        cells[k][k % 3] = spellings[k % len(spellings)]
+    path = tmp_path / "log.txt"
+    path.write_text(
+        "t_ns,gx_rad_s,gy_rad_s,gz_rad_s\n".replace(",", sep)
+        + "".join(sep.join([str(k * 1000), *row]) + "\n" for k, row in enumerate(cells))
+    )
+    monkeypatch.setattr(tabular, "BLOCK_BYTES", 1 << 15)
+    with monkeypatch.context() as mp:
+        _never_as_text(mp)
+        typed = imuprop.read(path)
+    monkeypatch.setattr(tabular, "load_typed_columns", lambda *args, **kwargs: None)
+    text = imuprop.read(path)
+    np.testing.assert_array_equal(typed.t_ns, text.t_ns)
+    np.testing.assert_array_equal(typed.omega_b, text.omega_b)  # NaN where NaN
+    assert np.isnan(typed.omega_b).sum() == len(range(7, 5000, 211))
 
 
 @pytest.mark.parametrize("cell", ["nan(1)", "NA", "1_0.5"])

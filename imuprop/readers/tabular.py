@@ -37,7 +37,7 @@ from collections.abc import Callable, Generator, Sequence
 from contextlib import closing
 from dataclasses import dataclass
 from functools import partial
-from itertools import pairwise
+from itertools import pairwise, product
 from pathlib import Path
 from typing import Any, NoReturn, cast
 
@@ -364,6 +364,10 @@ def _read_lines(path: Path) -> list[str]:
     return compressed.read_text(path).splitlines()
 
 
+#: The cells the text path reads as NaN (an empty one, and Python's ``float`` spellings, sign and case),
+#: which the typed path takes as nulls: every other cell Arrow reads as NaN leaves the table to the text path.
+NAN_CELLS = ("", *sorted({sign + "".join(c) for sign in ("", "+", "-") for c in product("nN", "aA", "nN")}))
+
 _SPACE, _TAB, _LF, _CR, _HASH = (ord(c) for c in " \t\n\r#")
 _OTHER_LINE_BREAKS = np.array([0x0B, 0x0C, 0x1C, 0x1D, 0x1E, 0x85, 0xA8, 0xA9], np.uint8)
 _OTHER_WHITESPACE = np.zeros(256, bool)
@@ -507,6 +511,7 @@ def _batches(
     invalid_row: Any = None,
     finish: Callable[[Any, memoryview], Any] | None = None,
     bar: Progress | None = None,
+    null_values: Sequence[str] = ("",),
 ) -> Generator[Any, None, None]:
     """The chosen columns as Arrow tables, one per :func:`_chunks` block, in the file's order.
 
@@ -520,6 +525,8 @@ def _batches(
     it and every later block are parsed :func:`_single_spaced`. With
     ``invalid_row`` (the text path: rows of the wrong width are passed to it,
     not refused) every block of a whitespace table is.
+
+    Unquoted cells spelled as one of ``null_values`` are nulls.
 
     Raises:
         _OverlongLineError: as :func:`_chunks`; pyarrow's errors as they come.
@@ -539,7 +546,7 @@ def _batches(
     convert = pa_csv.ConvertOptions(
         column_types=types,
         include_columns=list(wanted),
-        null_values=[""],
+        null_values=list(null_values),
         strings_can_be_null=False,
         quoted_strings_can_be_null=False,
     )
@@ -785,11 +792,12 @@ def load_typed_columns(  # noqa: PLR0917
 
     The fast path for the common table: plain decimal stamps (integer ns, or
     seconds, ms, µs with at most the digits of a nanosecond) and numbers, every
-    row whole, no NaN; a whitespace table's runs of blanks are made single
-    spaces and its comment lines empty first where there are any (:func:`_single_spaced`).
-    Anything else (exponents, more digits than a nanosecond, text, empty or
-    NaN cells, a delimited table's comment lines among its rows, a cut-short or overlong row) returns
-    ``None``, and
+    row whole, NaN only as :data:`NAN_CELLS` spell it (an empty cell, ``nan``);
+    a whitespace table's runs of blanks are made single spaces and its comment
+    lines empty first where there are any (:func:`_single_spaced`).
+    Anything else (exponents, more digits than a nanosecond, text, another NaN
+    such as ``nan(1)``, a delimited table's comment lines among its rows, a
+    cut-short or overlong row) returns ``None``, and
     the table is read as text (:func:`load_parsed_columns`), strictly and with
     messages naming the row. ``integer_stamps`` takes only integers in
     ``time_unit`` (the layout check of :func:`check_layout_time`); with
@@ -811,7 +819,7 @@ def load_typed_columns(  # noqa: PLR0917
     out = _Outputs(header, widths)
     try:
         finish = partial(_typed_block, wanted=wanted, digits=digits, quat_last=quat_last)
-        with closing(_batches(header, wanted, types, finish=finish, bar=bar)) as blocks:
+        with closing(_batches(header, wanted, types, finish=finish, bar=bar, null_values=NAN_CELLS)) as blocks:
             for block in blocks:
                 if block is None:
                     return None
@@ -846,9 +854,10 @@ def _typed_block(
         t_ns = _scaled_ns(stamps.to_numpy(), digits)
     if t_ns is None:
         return None
-    floats = [table.column(n).to_numpy() for n in wanted[1:]]
-    # An empty cell is NaN as the text path makes it, but Arrow also reads "nan(1)", which Python refuses.
-    if any(np.isnan(f).any() for f in floats):
+    columns = [table.column(n) for n in wanted[1:]]
+    floats = [c.to_numpy() for c in columns]  # a null (a cell of NAN_CELLS) is NaN
+    # Arrow also reads "nan(1)" or " nan" as NaN, which the text path refuses or reads otherwise.
+    if any(np.count_nonzero(np.isnan(f)) != c.null_count for f, c in zip(floats, columns, strict=True)):
         return None
     if quat_last:
         norm = _quat_norm(*floats[-4:])
