@@ -446,6 +446,15 @@ stamp_text = st.one_of(
         st.text("0123456789", max_size=12),
     ),
     st.text("0123456789.+-eE ", min_size=1, max_size=70),
+    st.builds(  # exponent notation, numpy's and MATLAB's: the exponent of 1 to 5 digits
+        lambda sign, whole, frac, e, esign, exp: f"{sign}{whole}.{frac}{e}{esign}{exp}",
+        st.sampled_from(["", "-", "+"]),
+        st.integers(0, 10**6).map(str),
+        st.text("0123456789", max_size=20),
+        st.sampled_from(["e", "E"]),
+        st.sampled_from(["", "-", "+"]),
+        st.text("0123456789", min_size=1, max_size=5),
+    ),
 )
 
 
@@ -498,6 +507,30 @@ def test_the_text_paths_stamps_are_the_strict_parse_whichever_reads_them(
         mp.setattr(tabular, "_decimal_ns", lambda *args: None)
         strict = outcome()
     assert both == strict
+
+
+def test_stamps_in_exponent_notation_are_arrows_and_the_strict_parse(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # numpy.savetxt's and MATLAB's %.16e seconds: read by the typed path (the strict parse took 0.5 ms a row).
+    t_ns = 1_400_000_000_000_000_000 + np.arange(3000, dtype=np.int64) * 5_000_100
+    stamps = [f"{t * 1e-9:.16e}" for t in t_ns.tolist()]
+    path = tmp_path / "log.csv"
+    path.write_text("t [s],gx [rad/s],gy [rad/s],gz [rad/s]\n" + "".join(f"{t},0.1,0.2,0.3\n" for t in stamps))
+    with monkeypatch.context() as mp:
+        _never_as_text(mp)
+        typed = imuprop.read(path)
+    strict = parse_time_ns(np.array(stamps), "s", path, "t")
+    np.testing.assert_array_equal(typed.t_ns, strict)
+    assert np.abs(typed.t_ns - t_ns).max() < 1000  # float64 seconds near 1.4e9 s: a quarter µs a step
+    # A stamp that needs rounding (a 10th decimal once scaled) or a 5-digit exponent: the strict parse's.
+    for cell, expected in (("1.4000000000000000001e+09", 1_400_000_000_000_000_000), ("1.5e00001", None)):
+        path.write_text(f"t [s],gx [rad/s],gy [rad/s],gz [rad/s]\n{cell},0.1,0.2,0.3\n2e9,0.1,0.2,0.3\n")
+        if expected is None:
+            with pytest.raises(InputError, match="expected a number"):
+                imuprop.read(path)
+        else:
+            assert imuprop.read(path).t_ns[0] == expected
 
 
 def test_px4_integer_stamps_are_scaled_exactly(tmp_path: Path) -> None:

@@ -50,7 +50,7 @@ from imuprop.model import Event, GyroStream, OrientationSeries, mean_rates
 from imuprop.progress import Progress
 from imuprop.readers import ReadOptions, compressed
 from imuprop.readers.lines import MAX_CELL_CHARS, MAX_LINE_BYTES, first_problem
-from imuprop.readers.stamps import MAX_NUMBER_CHARS, TIME_SCALE_DIGITS, parse_time_ns
+from imuprop.readers.stamps import MAX_EXPONENT_DIGITS, MAX_NUMBER_CHARS, TIME_SCALE_DIGITS, parse_time_ns
 
 StrArray = NDArray[np.str_]
 
@@ -363,6 +363,9 @@ def _partial_last(header: TableHeader, bad: Sequence[str]) -> tuple[int, str]:
 def _read_lines(path: Path) -> list[str]:
     return compressed.read_text(path).splitlines()
 
+
+#: A stamp in the strict grammar of :mod:`imuprop.readers.stamps` (ASCII), exponent and all.
+_EXPONENT_STAMP = rf"^[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]{{1,{MAX_EXPONENT_DIGITS}}})?$"
 
 #: The cells the text path reads as NaN (an empty one, and Python's ``float`` spellings, sign and case),
 #: which the typed path takes as nulls: every other cell Arrow reads as NaN leaves the table to the text path.
@@ -791,11 +794,12 @@ def load_typed_columns(  # noqa: PLR0917
     """The columns ``cols`` parsed by Arrow in C++ (the first as exact int64 ns, the rest as float64), or ``None``.
 
     The fast path for the common table: plain decimal stamps (integer ns, or
-    seconds, ms, µs with at most the digits of a nanosecond) and numbers, every
+    seconds, ms, µs with at most the digits of a nanosecond, in exponent notation
+    too: :func:`_decimal_ns`) and numbers, every
     row whole, NaN only as :data:`NAN_CELLS` spell it (an empty cell, ``nan``);
     a whitespace table's runs of blanks are made single spaces and its comment
     lines empty first where there are any (:func:`_single_spaced`).
-    Anything else (exponents, more digits than a nanosecond, text, another NaN
+    Anything else (an integer-ns stamp with an exponent, more digits than a nanosecond, text, another NaN
     such as ``nan(1)``, a delimited table's comment lines among its rows, a
     cut-short or overlong row) returns ``None``, and
     the table is read as text (:func:`load_parsed_columns`), strictly and with
@@ -911,10 +915,12 @@ def _decimal_ns(text: Any, digits: int) -> NDArray[np.int64] | None:
     """Plain decimal stamps (an Arrow string array) times ``10**digits``, exactly, by Arrow's decimal parse.
 
     ``None`` for anything the strict parser (:func:`parse_time_ns`) might read
-    differently: an exponent, a cell longer than :data:`MAX_NUMBER_CHARS`, more
-    than ``digits`` decimals, a value outside int64 ns. Arrow's decimal is the
-    exact integer ``value * 10**digits``; its low 64 bits are the stamp when the
-    high 64 bits only extend their sign.
+    differently: a cell longer than :data:`MAX_NUMBER_CHARS`, an exponent of more than
+    :data:`MAX_EXPONENT_DIGITS` digits (or a cell its grammar refuses, where one has an
+    exponent), more than ``digits`` decimals once scaled, a value outside int64 ns.
+    Arrow's decimal is the exact integer ``value * 10**digits``, exponent notation
+    (numpy's and MATLAB's ``1.4036e+09``) included; its low 64 bits are the stamp when
+    the high 64 bits only extend their sign.
     """
     import pyarrow as pa
     import pyarrow.compute as pc
@@ -923,7 +929,10 @@ def _decimal_ns(text: Any, digits: int) -> NDArray[np.int64] | None:
         return np.zeros(0, np.int64)
     offsets = np.frombuffer(text.buffers()[1], np.int32)[text.offset : text.offset + len(text) + 1]
     cells = bytes(memoryview(text.buffers()[2])[offsets[0] : offsets[-1]])  # every cell's text, one after another
-    if pc.max(pc.binary_length(text)).as_py() > MAX_NUMBER_CHARS or b"e" in cells or b"E" in cells:
+    if pc.max(pc.binary_length(text)).as_py() > MAX_NUMBER_CHARS:
+        return None
+    # Arrow reads exponents of any length and forms the strict grammar refuses: each cell is held to it.
+    if (b"e" in cells or b"E" in cells) and not pc.all(pc.match_substring_regex(text, _EXPONENT_STAMP)).as_py():
         return None
     try:
         scaled = pc.cast(text, pa.decimal128(38, digits))
