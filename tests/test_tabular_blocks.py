@@ -523,6 +523,14 @@ def test_stamps_in_exponent_notation_are_arrows_and_the_strict_parse(
     strict = parse_time_ns(np.array(stamps), "s", path, "t")
     np.testing.assert_array_equal(typed.t_ns, strict)
     assert np.abs(typed.t_ns - t_ns).max() < 1000  # float64 seconds near 1.4e9 s: a quarter µs a step
+    # numpy.savetxt's default, %.18e: seconds since boot carry 16 decimals, rounded to the ns as the strict
+    # parse rounds them (half away from zero), in decimal arithmetic.
+    since_boot = [f"{t:.18e}" for t in (np.arange(3000) * 0.005 + 123.456).tolist()]
+    path.write_text("t [s],gx [rad/s],gy [rad/s],gz [rad/s]\n" + "".join(f"{t},0.1,0.2,0.3\n" for t in since_boot))
+    with monkeypatch.context() as mp:
+        _never_as_text(mp)
+        typed = imuprop.read(path)
+    np.testing.assert_array_equal(typed.t_ns, parse_time_ns(np.array(since_boot), "s", path, "t"))
     # A stamp that needs rounding (a 10th decimal once scaled) or a 5-digit exponent: the strict parse's.
     for cell, expected in (("1.4000000000000000001e+09", 1_400_000_000_000_000_000), ("1.5e00001", None)):
         path.write_text(f"t [s],gx [rad/s],gy [rad/s],gz [rad/s]\n{cell},0.1,0.2,0.3\n2e9,0.1,0.2,0.3\n")

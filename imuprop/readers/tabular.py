@@ -367,6 +367,9 @@ def _read_lines(path: Path) -> list[str]:
 #: A stamp in the strict grammar of :mod:`imuprop.readers.stamps` (ASCII), exponent and all.
 _EXPONENT_STAMP = rf"^[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]{{1,{MAX_EXPONENT_DIGITS}}})?$"
 
+#: Decimals a stamp may have to be rounded by Arrow (:func:`_rounded`); with more, the strict parse rounds it.
+_ROUND_SCALE = 40
+
 #: The cells the text path reads as NaN (an empty one, and Python's ``float`` spellings, sign and case),
 #: which the typed path takes as nulls: every other cell Arrow reads as NaN leaves the table to the text path.
 NAN_CELLS = ("", *sorted({sign + "".join(c) for sign in ("", "+", "-") for c in product("nN", "aA", "nN")}))
@@ -794,12 +797,12 @@ def load_typed_columns(  # noqa: PLR0917
     """The columns ``cols`` parsed by Arrow in C++ (the first as exact int64 ns, the rest as float64), or ``None``.
 
     The fast path for the common table: plain decimal stamps (integer ns, or
-    seconds, ms, µs with at most the digits of a nanosecond, in exponent notation
-    too: :func:`_decimal_ns`) and numbers, every
+    seconds, ms, µs, in exponent notation too, rounded to the ns as the strict parse
+    rounds: :func:`_decimal_ns`) and numbers, every
     row whole, NaN only as :data:`NAN_CELLS` spell it (an empty cell, ``nan``);
     a whitespace table's runs of blanks are made single spaces and its comment
     lines empty first where there are any (:func:`_single_spaced`).
-    Anything else (an integer-ns stamp with an exponent, more digits than a nanosecond, text, another NaN
+    Anything else (an integer-ns stamp with an exponent, more than 40 decimals, text, another NaN
     such as ``nan(1)``, a delimited table's comment lines among its rows, a
     cut-short or overlong row) returns ``None``, and
     the table is read as text (:func:`load_parsed_columns`), strictly and with
@@ -917,10 +920,11 @@ def _decimal_ns(text: Any, digits: int) -> NDArray[np.int64] | None:
     ``None`` for anything the strict parser (:func:`parse_time_ns`) might read
     differently: a cell longer than :data:`MAX_NUMBER_CHARS`, an exponent of more than
     :data:`MAX_EXPONENT_DIGITS` digits (or a cell its grammar refuses, where one has an
-    exponent), more than ``digits`` decimals once scaled, a value outside int64 ns.
+    exponent), more than :data:`_ROUND_SCALE` decimals, a value outside int64 ns.
     Arrow's decimal is the exact integer ``value * 10**digits``, exponent notation
-    (numpy's and MATLAB's ``1.4036e+09``) included; its low 64 bits are the stamp when
-    the high 64 bits only extend their sign.
+    (numpy's and MATLAB's ``1.4036e+09``) included, rounded half away from zero as the
+    strict parse rounds where the value has more decimals (:func:`_rounded`); its low
+    64 bits are the stamp when the high 64 bits only extend their sign.
     """
     import pyarrow as pa
     import pyarrow.compute as pc
@@ -936,13 +940,32 @@ def _decimal_ns(text: Any, digits: int) -> NDArray[np.int64] | None:
         return None
     try:
         scaled = pc.cast(text, pa.decimal128(38, digits))
-    except pa.ArrowInvalid:  # not a plain decimal, or more digits than a nanosecond
-        return None
+    except pa.ArrowInvalid:  # more digits than a nanosecond (rounded), or not a plain decimal (None)
+        scaled = _rounded(text, digits)
+        if scaled is None:
+            return None
     words = np.frombuffer(scaled.buffers()[1], np.int64).reshape(-1, 2)[scaled.offset : scaled.offset + len(scaled)]
     low, high = words[:, 0], words[:, 1]
     if not np.array_equal(high, low >> 63):
         return None
     return low
+
+
+def _rounded(text: Any, digits: int) -> Any:
+    """Decimal text (an Arrow string array) rounded to ``digits`` decimals half away from zero, as decimal128.
+
+    In decimal arithmetic (no binary floats): read with :data:`_ROUND_SCALE` decimals,
+    rounded as :func:`~imuprop.readers.stamps.parse_time_ns` rounds, narrowed; ``None``
+    where Arrow cannot (more decimals, not a decimal, too large).
+    """
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    try:
+        wide = pc.cast(text, pa.decimal256(76, _ROUND_SCALE))
+        return pc.cast(pc.round(wide, ndigits=digits, round_mode="half_towards_infinity"), pa.decimal128(38, digits))
+    except pa.ArrowInvalid:
+        return None
 
 
 def load_parsed_columns(  # noqa: PLR0917
