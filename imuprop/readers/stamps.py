@@ -109,8 +109,8 @@ def _parse_block(values: StrArray, digits: int, where: str, first: int) -> NDArr
     if i is not None:
         raise InputError(f"{where}: {str(values[i])!r} in data row {first + i + 1} is outside the int64 ns range")
     out: NDArray[np.int64] = np.where(negative, (np.uint64(0) - magnitude), magnitude).view(np.int64)
-    for k in np.flatnonzero(has_exp).tolist():
-        out[k] = decimal_to_ns(str(text[k]), digits, where, f" in data row {first + k + 1}")
+    for k in np.flatnonzero(has_exp).tolist():  # the block's grammar is checked above
+        out[k] = _checked_decimal_to_ns(str(text[k]), digits, where, f" in data row {first + k + 1}")
     return out
 
 
@@ -125,6 +125,11 @@ def decimal_to_ns(text: str, digits: int, where: str, row: str = "") -> int:
         raise InputError(f"{where}: expected a number of at most {MAX_NUMBER_CHARS} characters, found {len(text)}{row}")
     if _grammar(np.array([text]))[0][0]:
         raise InputError(f"{where}: expected a number, found {text!r}{row}")
+    return _checked_decimal_to_ns(text, digits, where, row)
+
+
+def _checked_decimal_to_ns(text: str, digits: int, where: str, row: str) -> int:
+    """:func:`decimal_to_ns` of a stripped ``text`` already held to the grammar and its length."""
     try:
         value = Decimal(text)
     except InvalidOperation:
