@@ -12,9 +12,11 @@ run: reading the CSV against ``pyarrow.csv.read_csv`` of the same file (target: 
 with the exact ns stamps), the same for the CSV with its stamps in decimal seconds (``t_s``, read
 exactly to the ns; pyarrow reads them as float64 seconds, which loses ns: no target, the ratio is
 the figure), the same log as a whitespace table with printf-aligned columns against ``numpy.loadtxt``
-(no target: the figure), and writing the CSV trajectory against ``numpy.savetxt`` of the same columns (target:
-at least 3× as fast). Both sides of a ratio take the fastest of ``--repeat`` runs, alternated; the
-reads also print their CPU time (every thread's), which neighbours on a shared machine disturb less.
+(no target: the figure), a table ``numpy.savetxt`` wrote (exponent stamps with digits past a
+nanosecond) against ``numpy.loadtxt`` (no target), and writing the CSV trajectory against
+``numpy.savetxt`` of the same columns (target: at least 3× as fast). Both sides of a ratio take
+the fastest of ``--repeat`` runs, alternated; the reads also print their CPU time (every thread's),
+which neighbours on a shared machine disturb less.
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ from numpy.typing import NDArray
 
 import imuprop
 from imuprop.columns import columns
+from imuprop.readers.stamps import parse_time_ns
 from imuprop.simulate import motion, to_stream
 from imuprop.simulate.logs import write_log
 from imuprop.writers.csv import HEADER, write_columns
@@ -144,6 +147,32 @@ def bench_aligned_read(path: Path, t_ns: NDArray[np.int64], repeat: int) -> None
           f" numpy.loadtxt {theirs:.3f} s → {theirs / ours:.2f}× numpy.loadtxt; ns stamps exact: {exact}")  # fmt: skip
 
 
+def bench_savetxt_read(folder: Path, samples: int, repeat: int) -> None:
+    """``imuprop.read`` of a table ``numpy.savetxt`` wrote (``%.18e``: seconds since boot, 16 decimals, an
+    exponent) against ``numpy.loadtxt`` of it (no target); the first rows' stamps against the strict parse.
+    """
+    path = folder / "savetxt.csv"
+    t_s = 123.456 + np.arange(samples) * 0.005
+    rates = np.random.default_rng(0).normal(size=(samples, 3))
+    np.savetxt(path, np.column_stack([t_s, rates]), delimiter=",", header="t [s],gx [rad/s],gy [rad/s],gz [rad/s]",
+               comments="")  # fmt: skip
+    ours, theirs = float("inf"), float("inf")
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        stream = imuprop.read(path)
+        ours = min(ours, time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        np.loadtxt(path, delimiter=",", skiprows=1)
+        theirs = min(theirs, time.perf_counter() - t0)
+    with path.open() as fh:
+        first = [next(fh) for _ in range(2001)][1:]
+    strict = parse_time_ns(np.array([line.split(",", 1)[0] for line in first]), "s", path, "t")
+    exact = np.array_equal(stream.t_ns[:2000], strict)
+    print(f"\nnumpy.savetxt table (%.18e), {path.stat().st_size / 1e6:.0f} MB: imuprop.read {ours:.3f} s,"
+          f" numpy.loadtxt {theirs:.3f} s → {theirs / ours:.2f}× numpy.loadtxt; first 2000 stamps as the strict"
+          f" parse: {exact}")  # fmt: skip
+
+
 def bench_csv_write(path: Path, folder: Path, repeat: int) -> None:
     stream = imuprop.read(path)
     traj = imuprop.integrate(stream)
@@ -184,6 +213,7 @@ def main() -> None:
         bench_csv_read(seconds, args.repeat, write_seconds_csv(logs["csv"], seconds))
         aligned = folder / "log_aligned.txt"
         bench_aligned_read(aligned, write_aligned_table(logs["csv"], aligned), args.repeat)
+        bench_savetxt_read(folder, args.samples, args.repeat)
         bench_csv_write(logs["csv"], folder, args.repeat)
     print(f"\nload average at the end {os.getloadavg()[0]:.2f}")
 
