@@ -29,12 +29,14 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 import imuprop
 from imuprop.columns import columns
+from imuprop.model import GyroStream
 from imuprop.readers.stamps import parse_time_ns
 from imuprop.simulate import motion, to_stream
 from imuprop.simulate.logs import write_log
@@ -132,16 +134,25 @@ def write_aligned_table(source: Path, target: Path) -> NDArray[np.int64]:
     return np.array(t_ns, dtype=np.int64)
 
 
-def bench_aligned_read(path: Path, t_ns: NDArray[np.int64], repeat: int) -> None:
-    """``imuprop.read`` of a printf-aligned whitespace table against ``numpy.loadtxt`` of it (no target)."""
+def _read_beside_loadtxt(path: Path, repeat: int, **loadtxt: Any) -> tuple[GyroStream, float, float]:
+    """``imuprop.read``'s stream of ``path``, and the fastest of ``repeat`` alternated reads by it and by numpy.
+
+    ``loadtxt`` is passed to ``numpy.loadtxt``; the times are in seconds.
+    """
     ours, theirs = float("inf"), float("inf")
     for _ in range(repeat):
         t0 = time.perf_counter()
         stream = imuprop.read(path)
         ours = min(ours, time.perf_counter() - t0)
         t0 = time.perf_counter()
-        np.loadtxt(path)
+        np.loadtxt(path, **loadtxt)
         theirs = min(theirs, time.perf_counter() - t0)
+    return stream, ours, theirs
+
+
+def bench_aligned_read(path: Path, t_ns: NDArray[np.int64], repeat: int) -> None:
+    """``imuprop.read`` of a printf-aligned whitespace table against ``numpy.loadtxt`` of it (no target)."""
+    stream, ours, theirs = _read_beside_loadtxt(path, repeat)
     exact = np.array_equal(stream.t_ns, t_ns)
     print(f"\nwhitespace table, aligned columns, {path.stat().st_size / 1e6:.0f} MB: imuprop.read {ours:.3f} s,"
           f" numpy.loadtxt {theirs:.3f} s → {theirs / ours:.2f}× numpy.loadtxt; ns stamps exact: {exact}")  # fmt: skip
@@ -156,14 +167,7 @@ def bench_savetxt_read(folder: Path, samples: int, repeat: int) -> None:
     rates = np.random.default_rng(0).normal(size=(samples, 3))
     np.savetxt(path, np.column_stack([t_s, rates]), delimiter=",", header="t [s],gx [rad/s],gy [rad/s],gz [rad/s]",
                comments="")  # fmt: skip
-    ours, theirs = float("inf"), float("inf")
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        stream = imuprop.read(path)
-        ours = min(ours, time.perf_counter() - t0)
-        t0 = time.perf_counter()
-        np.loadtxt(path, delimiter=",", skiprows=1)
-        theirs = min(theirs, time.perf_counter() - t0)
+    stream, ours, theirs = _read_beside_loadtxt(path, repeat, delimiter=",", skiprows=1)
     with path.open() as fh:
         first = [next(fh) for _ in range(2001)][1:]
     strict = parse_time_ns(np.array([line.split(",", 1)[0] for line in first]), "s", path, "t")
