@@ -459,7 +459,7 @@ def _runs(
         with watch.stage(f"integrate {spec.label}"):
             trajectories.append(_integrate(ex, spec, progress=progress, **opts))
     # What a gap bridged by the ω model cost each run is measured across it (Drift.gaps_deg).
-    gaps_ns = [(e.t0_ns, e.t1_ns) for e in prepared.events if e.kind == "gap" and e.data.get("action") == "bridged"]
+    gaps_ns = [(e.t0_ns, e.t1_ns) for e in quality.bridged_gaps(prepared.events)]
     with watch.stage("metrics"):
         scoring = metrics.score(
             trajectories, alignment.reference_wxyz, alignment.drift_mask, gaps_ns=gaps_ns, progress=progress

@@ -771,6 +771,11 @@ def detect(stream: GyroStream, policy: TimingPolicy | None = None) -> list[Event
     return events
 
 
+def bridged_gaps(events: Iterable[Event]) -> list[Event]:
+    """The ``gap`` events the ω model was integrated across (``on_gap='bridge'``), in order."""
+    return [e for e in events if e.kind == "gap" and payload(e, "gap").get("action") == "bridged"]
+
+
 # --- summary -----------------------------------------------------------------------------
 
 
@@ -1127,6 +1132,7 @@ __all__ = [
     "Prepared",
     "SaturationRun",
     "TimingPolicy",
+    "bridged_gaps",
     "converter_step",
     "detect",
     "intervals",

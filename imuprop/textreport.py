@@ -23,7 +23,7 @@ from imuprop.eventdata import payload
 from imuprop.metrics import accuracy_rank
 from imuprop.model import Event, Report, RunResult
 from imuprop.options import Method
-from imuprop.quality import summary_lines
+from imuprop.quality import bridged_gaps, summary_lines
 
 if TYPE_CHECKING:
     from imuprop.pipeline import PipelineResult
@@ -362,7 +362,7 @@ def _gap_cause(report: Report, run: RunResult, off: str) -> str | None:
     cost = run.drift.gaps_deg
     if cost is None or cost < 0.5 * run.drift.final_deg:  # an error the gaps reduced is not their doing
         return None
-    gaps = [e for e in stream_events(report) if e.kind == "gap" and payload(e, "gap").get("action") == "bridged"]
+    gaps = bridged_gaps(stream_events(report))
     seconds = sum(payload(e, "gap")["dt_ns"] for e in gaps) * 1e-9
     return (
         f"WARNING: {off}: it grew by {cost:+.1f}° across the log's {len(gaps)} bridged gap(s) ({seconds:.3g} s "

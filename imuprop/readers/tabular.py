@@ -375,9 +375,17 @@ _ROUND_SCALE = 40
 NAN_CELLS = ("", *sorted({sign + "".join(c) for sign in ("", "+", "-") for c in product("nN", "aA", "nN")}))
 
 _SPACE, _TAB, _LF, _CR, _HASH = (ord(c) for c in " \t\n\r#")
-_OTHER_LINE_BREAKS = np.array([0x0B, 0x0C, 0x1C, 0x1D, 0x1E, 0x85, 0xA8, 0xA9], np.uint8)
-_OTHER_WHITESPACE = np.zeros(256, bool)
-_OTHER_WHITESPACE[[0x0B, 0x0C, 0x1C, 0x1D, 0x1E, 0x1F, *range(0x80, 0x100)]] = True
+
+
+def _byte_set(codes: Sequence[int]) -> NDArray[np.bool_]:
+    """A ``(256,)`` table, True at ``codes``: ``table[bytes].any()`` says whether any of them is there."""
+    table = np.zeros(256, bool)
+    table[list(codes)] = True
+    return table
+
+
+_OTHER_LINE_BREAKS = _byte_set([0x0B, 0x0C, 0x1C, 0x1D, 0x1E, 0x85, 0xA8, 0xA9])
+_OTHER_WHITESPACE = _byte_set([0x0B, 0x0C, 0x1C, 0x1D, 0x1E, 0x1F, *range(0x80, 0x100)])
 
 #: Bytes of the file parsed at a time (whole lines: a block is extended to the end of its last line).
 #: Large enough that Arrow's fixed cost per parse is small beside the parse itself.
@@ -491,7 +499,7 @@ def _breaks_a_line(text: NDArray[np.uint8]) -> bool:
     \v, \f, \x1c–\x1e, and U+0085, U+2028, U+2029 (C2 85, E2 80 A8, E2 80 A9: any 85, A8 or A9
     byte is taken for one).
     """
-    return bool(np.isin(text, _OTHER_LINE_BREAKS).any())
+    return bool(_OTHER_LINE_BREAKS[text].any())
 
 
 def _lines(b: NDArray[np.uint8]) -> int:
@@ -1016,7 +1024,7 @@ def _parse_block(  # noqa: PLR0917
     """
     import pyarrow.compute as pc
 
-    layout = check_layout and cols[0].unit is None and time_unit == layout_time_unit(header, cols[0])
+    layout = check_layout and read_by_layout(header, cols[0], time_unit)
     t_ns = (
         None
         if layout
@@ -1162,13 +1170,18 @@ def layout_time_unit(header: TableHeader, col: Column) -> str | None:
     return None
 
 
+def read_by_layout(header: TableHeader, col: Column, unit: str) -> bool:
+    """Whether ``col`` is read in ``unit`` only because a known layout implies it (:func:`layout_time_unit`)."""
+    return col.unit is None and unit == layout_time_unit(header, col)
+
+
 def check_layout_time(header: TableHeader, col: Column, text: StrArray, unit: str, first_row: int = 0) -> None:
     """Refuse a time column read in µs because of PX4's layout whose cells are not the integers PX4 writes.
 
     Raises:
         UnitsError: a ``timestamp`` the layout says is µs holding a decimal point or an exponent.
     """
-    if col.unit is not None or unit != layout_time_unit(header, col):
+    if not read_by_layout(header, col, unit):
         return
     bad = ~np.char.isdigit(np.char.lstrip(text, "+-"))
     if np.any(bad):
@@ -1416,7 +1429,7 @@ def _parsed(header: TableHeader, lay: Layout, cols: Sequence[Column], options: R
     widths = [3] + ([3] if lay.accel is not None else []) + ([4] if lay.quat is not None else [])
     check = options.time_unit is None
     # PX4's layout says µs because its stamps are integers: Arrow reads only integers there.
-    integers = check and lay.time.unit is None and layout_time_unit(header, lay.time) == lay.time_unit
+    integers = check and read_by_layout(header, lay.time, lay.time_unit)
     typed = load_typed_columns(header, cols, lay.time_unit, widths, integers, lay.quat is not None, bar)
     if typed is not None:
         return typed
