@@ -13,7 +13,8 @@ with the exact ns stamps), the same for the CSV with its stamps in decimal secon
 exactly to the ns; pyarrow reads them as float64 seconds, which loses ns: no target, the ratio is
 the figure), the same log as a whitespace table with printf-aligned columns against ``numpy.loadtxt``
 (no target: the figure), a table ``numpy.savetxt`` wrote (exponent stamps with digits past a
-nanosecond) against ``numpy.loadtxt`` (no target), and writing the CSV trajectory against
+nanosecond) against ``numpy.loadtxt`` (no target), the CSV with comment rows among its rows against
+the CSV without them (no target: the figure), and writing the CSV trajectory against
 ``numpy.savetxt`` of the same columns (target: at least 3× as fast). Both sides of a ratio take
 the fastest of ``--repeat`` runs, alternated; the reads also print their CPU time (every thread's),
 which neighbours on a shared machine disturb less.
@@ -177,6 +178,27 @@ def bench_savetxt_read(folder: Path, samples: int, repeat: int) -> None:
           f" parse: {exact}")  # fmt: skip
 
 
+def bench_commented_read(path: Path, folder: Path, repeat: int) -> None:
+    """``imuprop.read`` of the CSV with a comment row every 10⁵ rows against the CSV itself (no target)."""
+    commented = folder / "log_commented.csv"
+    with path.open() as src, commented.open("w") as dst:
+        for k, line in enumerate(src):
+            if k % 100_000 == 99_999:
+                dst.write("# logger restarted\n")
+            dst.write(line)
+    ours, plain = float("inf"), float("inf")
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        stream = imuprop.read(commented)
+        ours = min(ours, time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        same = imuprop.read(path)
+        plain = min(plain, time.perf_counter() - t0)
+    equal = np.array_equal(stream.t_ns, same.t_ns) and np.array_equal(stream.omega_b, same.omega_b)
+    print(f"\nCSV with a comment row every 10⁵ rows: imuprop.read {ours:.3f} s, the CSV without them {plain:.3f} s"
+          f" → {plain / ours:.2f}×; the same arrays: {equal}")  # fmt: skip
+
+
 def bench_csv_write(path: Path, folder: Path, repeat: int) -> None:
     stream = imuprop.read(path)
     traj = imuprop.integrate(stream)
@@ -218,6 +240,7 @@ def main() -> None:
         aligned = folder / "log_aligned.txt"
         bench_aligned_read(aligned, write_aligned_table(logs["csv"], aligned), args.repeat)
         bench_savetxt_read(folder, args.samples, args.repeat)
+        bench_commented_read(logs["csv"], folder, args.repeat)
         bench_csv_write(logs["csv"], folder, args.repeat)
     print(f"\nload average at the end {os.getloadavg()[0]:.2f}")
 

@@ -361,6 +361,105 @@ def test_a_whitespace_table_with_comment_lines_is_arrows(tmp_path: Path, monkeyp
     np.testing.assert_array_equal(stream.omega_b, values)
 
 
+def _commented_csv(path: Path, rows: int, comments: dict[int, str], newline: str = "\n") -> np.ndarray:
+    """A CSV of ``rows`` rows (integer ns, three rates) with ``comments[k]`` written before row k; the rates."""
+    values = np.random.default_rng(5).normal(size=(rows, 3))
+    lines = ["# recorded by a logger", "t_ns,wx_rad_s,wy_rad_s,wz_rad_s"]
+    for k, row in enumerate(values.tolist()):
+        if k in comments:
+            lines.append(comments[k])
+        lines.append(f"{k * 1000}," + ",".join(map(repr, row)))
+    path.write_text(newline.join(lines) + newline)
+    return values
+
+
+@pytest.mark.parametrize("newline", ["\n", "\r\n", "\r"], ids=["lf", "crlf", "cr"])
+def test_a_csv_with_comment_rows_among_its_rows_is_arrows(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, newline: str
+) -> None:
+    # A logger's restart, a note, a header repeated as a comment: rows the text path skips, skipped by Arrow too.
+    comments = {5: "# restart", 700: "   #\tnote, with a comma", 1400: "#t_ns,wx,wy", 2100: "#", 2999: "# last,,,,,"}
+    path = tmp_path / "log.csv"
+    values = _commented_csv(path, 3000, comments, newline)
+    monkeypatch.setattr(tabular, "BLOCK_BYTES", 1 << 13)
+    with monkeypatch.context() as m:
+        _never_as_text(m)
+        stream = imuprop.read(path)
+    np.testing.assert_array_equal(stream.t_ns, np.arange(3000) * 1000)
+    np.testing.assert_array_equal(stream.omega_b, values)
+    monkeypatch.setattr(tabular, "load_typed_columns", lambda *args, **kwargs: None)
+    text = imuprop.read(path)
+    np.testing.assert_array_equal(text.t_ns, stream.t_ns)
+    np.testing.assert_array_equal(text.omega_b, stream.omega_b)
+
+
+@pytest.mark.parametrize(
+    "comment",
+    ["#1,2,3,4", "\x0c# form feed first", "# caf\u00e9", '# "quoted"'],
+    ids=["table-width", "other-whitespace", "non-ascii", "quote"],
+)
+def test_a_comment_row_arrow_might_read_otherwise_is_left_to_the_text_path(tmp_path: Path, comment: str) -> None:
+    # Not made empty: the block goes to the text path, which reads or refuses it as it always did.
+    path = tmp_path / "log.csv"
+    _commented_csv(path, 50, {20: comment})
+    assert tabular._uncommented(memoryview(path.read_bytes()), ",", 4, 2) is None
+    if comment == "#1,2,3,4":  # of the table's width: a data row, and not a number
+        with pytest.raises(InputError, match=r"column 't_ns'.*'#1'"):
+            imuprop.read(path)
+    else:
+        stream = imuprop.read(path)
+        assert stream.t_ns.size == 50
+
+
+def test_only_the_comment_rows_of_a_block_are_made_empty() -> None:
+    text = "t,a,b\n# head,1\n1,2,3\n  # c\r\n4,5,6\r#,,,\r7,8,9\n#x,y,z\n# end"
+    bare = tabular._uncommented(memoryview(text.encode()), ",", 3, 2)
+    assert bare is not None
+    # "# head,1" is before the data (line 2) and "#x,y,z" has the table's width: both left; the others emptied,
+    # their line ends kept.
+    assert bytes(bare).decode() == "t,a,b\n# head,1\n1,2,3\n\r\n4,5,6\r\r7,8,9\n#x,y,z\n"
+
+
+def test_a_block_of_many_comment_rows_is_read_as_text(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # Past MAX_COMMENT_ROWS '#' a block is the text path's, which skips its comments as quickly; the same arrays.
+    path = tmp_path / "log.csv"
+    values = _commented_csv(path, 400, {k: f"# note {k}" for k in range(0, 400, 2)})
+    monkeypatch.setattr(tabular, "MAX_COMMENT_ROWS", 150)
+    assert tabular._uncommented(memoryview(path.read_bytes()), ",", 4, 2) is None
+    monkeypatch.setattr(tabular, "MAX_COMMENT_ROWS", 250)
+    assert tabular._uncommented(memoryview(path.read_bytes()), ",", 4, 2) is not None
+    monkeypatch.setattr(tabular, "MAX_COMMENT_ROWS", 150)
+    stream = imuprop.read(path)
+    np.testing.assert_array_equal(stream.omega_b, values)
+
+
+def _lines_of(text: str) -> list[str]:
+    r"""The lines of ``text`` as Arrow and the text path see them: ended by \n, \r or \r\n."""
+    return re.split(r"\r\n|\r|\n", text)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.text(alphabet=",# \t\n\r0123456789x", max_size=300), st.integers(0, 3))
+@example("1,2,3\r# a\n#,,\r\n", 0)
+@example("#\r\n", 1)
+def test_a_blocks_comment_rows_and_only_they_are_made_empty(text: str, first: int) -> None:
+    width = 3
+    lines = _lines_of(text)
+
+    def comment(k: int, line: str) -> bool:
+        return k >= first and line.lstrip(" \t").startswith("#") and line.count(",") + 1 != width
+
+    bare = tabular._uncommented(memoryview(text.encode()), ",", width, first)
+    if bare is None:
+        assert not any(comment(k, line) for k, line in enumerate(lines))
+        return
+    # Arrow skips empty lines: the rows it reads are the lines left, in order. A comment emptied between a
+    # CR and an LF takes its line with it (CR LF is one line end); the lines before ``first`` stay as they were.
+    got = _lines_of(bytes(bare).decode())
+    assert [x for x in got if x] == [x for k, x in enumerate(lines) if x and not comment(k, x)]
+    assert got[:first] == lines[:first]
+
+
 def test_a_low_row_estimate_grows_the_outputs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     # Long lines first, short ones after: the estimate from the first lines is too small.
     path = tmp_path / "log.csv"

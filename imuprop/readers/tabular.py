@@ -387,6 +387,8 @@ def _byte_set(codes: Sequence[int]) -> NDArray[np.bool_]:
 _OTHER_LINE_BREAKS = _byte_set([0x0B, 0x0C, 0x1C, 0x1D, 0x1E, 0x85, 0xA8, 0xA9])
 _OTHER_WHITESPACE = _byte_set([0x0B, 0x0C, 0x1C, 0x1D, 0x1E, 0x1F, *range(0x80, 0x100)])
 
+#: ``#`` in a block at most for its comment rows to be made empty (:func:`_uncommented`) rather than read as text.
+MAX_COMMENT_ROWS = 4096
 #: Bytes of the file parsed at a time (whole lines: a block is extended to the end of its last line).
 #: Large enough that Arrow's fixed cost per parse is small beside the parse itself.
 BLOCK_BYTES = 1 << 22
@@ -493,6 +495,63 @@ def _comment_bytes(b: NDArray[np.uint8], ends: NDArray[np.bool_]) -> NDArray[np.
     return result
 
 
+def _uncommented(chunk: memoryview, delimiter: str, width: int, first: int) -> memoryview | None:
+    """A delimited table's block with its comment rows made empty lines, which Arrow skips, as the text path skips them.
+
+    A comment row is a line whose first byte after spaces and tabs is ``#``
+    and whose field count is not ``width``: the text path is handed it as a
+    row of the wrong width and skips it. One of the table's width is data to
+    both paths (and a fault), and is left. Lines before line ``first`` (the
+    header's, in the file's first block) are left. ``None`` where there is no
+    comment row to empty, or where the text path might read the block
+    otherwise: a quote (a quoted field may hold a line end or a delimiter)
+    or a byte past ASCII in a comment row (not UTF-8, which the text path
+    refuses). Each ``#`` is looked at on its own, some 2 µs each: a block with
+    more than :data:`MAX_COMMENT_ROWS` is left to the text path, which reads it as quickly.
+    """
+    data = bytes(chunk)
+    if b"#" not in data or b'"' in data or data.count(b"#") > MAX_COMMENT_ROWS:
+        return None
+    sep = delimiter.encode()
+    kept, start = [], 0
+    at = _line_start(data, first)
+    while (h := data.find(b"#", at)) >= 0:
+        lf = data.rfind(b"\n", 0, h)
+        begin = max(lf, data.rfind(b"\r", lf + 1, h)) + 1
+        end = _line_end(data, h)
+        at = end
+        line = data[begin:end]
+        if line[: h - begin].strip(b" \t") or line.count(sep) + 1 == width:
+            continue  # a '#' after a cell, or a row of the table's width: data
+        if not line.isascii():
+            return None
+        kept.append(data[start:begin])
+        start = end  # the line end stays: an empty line
+    if not kept:
+        return None
+    kept.append(data[start:])
+    return memoryview(b"".join(kept))
+
+
+def _line_end(data: bytes, at: int) -> int:
+    r"""The offset of the first \n or \r of ``data`` from ``at`` on; ``len(data)`` where there is none."""
+    lf = data.find(b"\n", at)
+    lf = len(data) if lf < 0 else lf
+    cr = data.find(b"\r", at, lf)
+    return lf if cr < 0 else cr
+
+
+def _line_start(data: bytes, line: int) -> int:
+    r"""The offset of line ``line`` (from 0) of ``data``, lines ended by \n, \r or \r\n; ``len(data)`` past the last."""
+    at = 0
+    for _ in range(line):
+        end = _line_end(data, at)
+        if end == len(data):
+            return end
+        at = end + (2 if data[end : end + 2] == b"\r\n" else 1)
+    return at
+
+
 def _breaks_a_line(text: NDArray[np.uint8]) -> bool:
     r"""Whether UTF-8 ``text`` may hold a line boundary of ``str.splitlines`` other than ``\n`` and ``\r``.
 
@@ -535,10 +594,11 @@ def _batches(
     on the block's thread: what it returns for each table (and the piece of
     the file it was parsed from) is yielded instead. A whitespace table is split at single spaces, quotes taken as
     they are (its text path splits at runs of blanks and reads no quotes:
-    Arrow refuses what would read differently); once a block of it is refused,
-    it and every later block are parsed :func:`_single_spaced`. With
-    ``invalid_row`` (the text path: rows of the wrong width are passed to it,
-    not refused) every block of a whitespace table is.
+    Arrow refuses what would read differently). Once a block is refused, it and
+    every later block are parsed :func:`_prepared`: single-spaced, or a delimited
+    table's with its comment rows empty. With ``invalid_row`` (the text path:
+    rows of the wrong width are passed to it, not refused) every block of a
+    whitespace table is single-spaced, a delimited table's parsed as it is.
 
     Unquoted cells spelled as one of ``null_values`` are nulls.
 
@@ -565,8 +625,8 @@ def _batches(
         quoted_strings_can_be_null=False,
     )
 
-    # a block of this whitespace table had runs of blanks: collapse them in every block after it
-    aligned = [invalid_row is not None]
+    # once a block had to be prepared to be parsed (_prepared), every later block is prepared before it is
+    prepare = [header.delimiter is None and invalid_row is not None]
 
     def parse_block(piece: tuple[int, memoryview]) -> Any:
         k, chunk = piece
@@ -577,17 +637,17 @@ def _batches(
             source = pa.BufferReader(pa.py_buffer(data))
             return pa_csv.read_csv(source, read_options=read, parse_options=parse, convert_options=convert)
 
-        whitespace = header.delimiter is None
-        spaced = whitespace and aligned[0]  # read once: another block's thread may set it meanwhile
-        if spaced:
-            chunk = _spaced_block(chunk, strict=invalid_row is not None)
+        ready = prepare[0]  # read once: another block's thread may set it meanwhile
+        if ready and (done := _prepared(header, chunk, skip, strict=invalid_row is not None)) is not None:
+            chunk = done
         try:
             table = table_of(chunk)
         except pa.ArrowInvalid:
-            if not whitespace or spaced:
+            again = None if ready or invalid_row is not None else _prepared(header, chunk, skip, strict=False)
+            if again is None:
                 raise
-            aligned[0] = True
-            chunk = _spaced_block(chunk, strict=False)
+            prepare[0] = True
+            chunk = again
             table = table_of(chunk)
         return table if finish is None else finish(table, chunk)
 
@@ -595,6 +655,17 @@ def _batches(
     pieces = enumerate(_chunks(header, bar))
     with closing(ordered.in_order(parse_block, pieces, threads, "imuprop-csv")) as blocks:
         yield from blocks
+
+
+def _prepared(header: TableHeader, chunk: memoryview, skip: int, strict: bool) -> memoryview | None:
+    """A block as Arrow can read it as the text path does: single-spaced (a whitespace table), its comment rows empty.
+
+    ``None`` where a delimited table's block has no comment row to empty (:func:`_uncommented`); ``skip``
+    lines at its start are left, ``strict`` as :func:`_spaced_block`'s.
+    """
+    if header.delimiter is None:
+        return _spaced_block(chunk, strict)
+    return _uncommented(chunk, header.delimiter, len(header.columns), skip)
 
 
 def _spaced_block(chunk: memoryview, strict: bool) -> memoryview:
@@ -809,9 +880,10 @@ def load_typed_columns(  # noqa: PLR0917
     rounds: :func:`_decimal_ns`) and numbers, every
     row whole, NaN only as :data:`NAN_CELLS` spell it (an empty cell, ``nan``);
     a whitespace table's runs of blanks are made single spaces and its comment
-    lines empty first where there are any (:func:`_single_spaced`).
+    lines empty first where there are any (:func:`_single_spaced`), a delimited
+    table's comment rows empty (:func:`_uncommented`).
     Anything else (an integer-ns stamp with an exponent, more than 40 decimals, text, another NaN
-    such as ``nan(1)``, a delimited table's comment lines among its rows, a
+    such as ``nan(1)``, a comment row in a block with a quote, a
     cut-short or overlong row) returns ``None``, and
     the table is read as text (:func:`load_parsed_columns`), strictly and with
     messages naming the row. ``integer_stamps`` takes only integers in
