@@ -18,6 +18,15 @@ their own (:func:`imuprop.propagate.segments`). The cubic's kernel with
 fast while the other core was idle and 20 times as slow while another process
 held it, and took 1.8 s more CPU to compile; the threads of a run's segments
 never wait for one another.
+
+The loops are scalar. LLVM vectorises a numba loop only over flat arrays
+(constant strides: ``w.reshape(-1)``, index ``3 * k + c``), with every index
+one it can see is never negative (numba wraps negative indices, a branch at
+each load) and no branch but a select; written so, the cubic's kernel ran
+2.0 times as fast to the same bits, and the zoh, linear and increment kernels
+1.4-1.7 times, but the cubic's first compile took 0.5-0.9 s more CPU (a third
+of the default run's), the others' 0.1-0.25 s more, for a few per cent of a
+whole run.
 """
 
 # ruff: noqa: PLR0917
