@@ -29,6 +29,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -135,19 +136,24 @@ def write_aligned_table(source: Path, target: Path) -> NDArray[np.int64]:
     return np.array(t_ns, dtype=np.int64)
 
 
+def _alternated(ours: Callable[[], Any], theirs: Callable[[], Any], repeat: int) -> tuple[Any, float, Any, float]:
+    """What ``ours`` and ``theirs`` return, each beside the fastest of ``repeat`` alternated calls, in seconds."""
+    best = [float("inf"), float("inf")]
+    results: list[Any] = [None, None]
+    for _ in range(repeat):
+        for k, call in enumerate((ours, theirs)):
+            t0 = time.perf_counter()
+            results[k] = call()
+            best[k] = min(best[k], time.perf_counter() - t0)
+    return results[0], best[0], results[1], best[1]
+
+
 def _read_beside_loadtxt(path: Path, repeat: int, **loadtxt: Any) -> tuple[GyroStream, float, float]:
     """``imuprop.read``'s stream of ``path``, and the fastest of ``repeat`` alternated reads by it and by numpy.
 
     ``loadtxt`` is passed to ``numpy.loadtxt``; the times are in seconds.
     """
-    ours, theirs = float("inf"), float("inf")
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        stream = imuprop.read(path)
-        ours = min(ours, time.perf_counter() - t0)
-        t0 = time.perf_counter()
-        np.loadtxt(path, **loadtxt)
-        theirs = min(theirs, time.perf_counter() - t0)
+    stream, ours, _, theirs = _alternated(lambda: imuprop.read(path), lambda: np.loadtxt(path, **loadtxt), repeat)
     return stream, ours, theirs
 
 
@@ -186,14 +192,7 @@ def bench_commented_read(path: Path, folder: Path, repeat: int) -> None:
             if k % 100_000 == 99_999:
                 dst.write("# logger restarted\n")
             dst.write(line)
-    ours, plain = float("inf"), float("inf")
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        stream = imuprop.read(commented)
-        ours = min(ours, time.perf_counter() - t0)
-        t0 = time.perf_counter()
-        same = imuprop.read(path)
-        plain = min(plain, time.perf_counter() - t0)
+    stream, ours, same, plain = _alternated(lambda: imuprop.read(commented), lambda: imuprop.read(path), repeat)
     equal = np.array_equal(stream.t_ns, same.t_ns) and np.array_equal(stream.omega_b, same.omega_b)
     print(f"\nCSV with a comment row every 10⁵ rows: imuprop.read {ours:.3f} s, the CSV without them {plain:.3f} s"
           f" → {plain / ours:.2f}×; the same arrays: {equal}")  # fmt: skip
