@@ -421,7 +421,7 @@ def test_only_the_comment_rows_of_a_block_are_made_empty() -> None:
 
 
 def test_a_block_of_many_comment_rows_is_read_as_text(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    # Past MAX_COMMENT_ROWS '#' a block is the text path's, which skips its comments as quickly; the same arrays.
+    # Past MAX_COMMENT_ROWS comment rows a block is the text path's, which skips them as quickly; the same arrays.
     path = tmp_path / "log.csv"
     values = _commented_csv(path, 400, {k: f"# note {k}" for k in range(0, 400, 2)})
     monkeypatch.setattr(tabular, "MAX_COMMENT_ROWS", 150)

@@ -387,7 +387,7 @@ def _byte_set(codes: Sequence[int]) -> NDArray[np.bool_]:
 _OTHER_LINE_BREAKS = _byte_set([0x0B, 0x0C, 0x1C, 0x1D, 0x1E, 0x85, 0xA8, 0xA9])
 _OTHER_WHITESPACE = _byte_set([0x0B, 0x0C, 0x1C, 0x1D, 0x1E, 0x1F, *range(0x80, 0x100)])
 
-#: ``#`` in a block at most for its comment rows to be made empty (:func:`_uncommented`) rather than read as text.
+#: Comment rows in a block at most for them to be made empty (:func:`_uncommented`) rather than read as text.
 MAX_COMMENT_ROWS = 4096
 #: Bytes of the file parsed at a time (whole lines: a block is extended to the end of its last line).
 #: Large enough that Arrow's fixed cost per parse is small beside the parse itself.
@@ -510,12 +510,15 @@ def _uncommented(chunk: memoryview, delimiter: str, width: int, first: int) -> m
     more than :data:`MAX_COMMENT_ROWS` is left to the text path, which reads it as quickly.
     """
     data = bytes(chunk)
-    if b"#" not in data or b'"' in data or data.count(b"#") > MAX_COMMENT_ROWS:
+    if b"#" not in data or b'"' in data:
         return None
     sep = delimiter.encode()
-    kept, start = [], 0
+    kept: list[bytes] = []
+    start = 0
     at = _line_start(data, first)
     while (h := data.find(b"#", at)) >= 0:
+        if len(kept) == MAX_COMMENT_ROWS:
+            return None
         lf = data.rfind(b"\n", 0, h)
         begin = max(lf, data.rfind(b"\r", lf + 1, h)) + 1
         end = _line_end(data, h)
