@@ -5,7 +5,7 @@ Run from the repository root:
     python benchmarks/bench_e2e.py                  # 10⁶ samples: CSV, ROS 2 sqlite3 bag, MCAP
     python benchmarks/bench_e2e.py --samples 200000
 
-For each log it runs both commands in a fresh process (numba's cache filled by a first run), takes
+For each log it runs both commands in a fresh process (numba's cache filled by a first run of each), takes
 the report's ``timings_s`` and prints each stage's share of the command's wall time (target: no
 stage but reading the input and writing the output over 30 %). Then, in this process and the same
 run: reading the CSV against ``pyarrow.csv.read_csv`` of the same file (target: at least as fast,
@@ -229,7 +229,8 @@ def main() -> None:
         for name, log in logs.items():
             integrate = ["integrate", str(log), "-o", str(folder / f"{name}_out.csv")]
             compare = ["compare", str(log)]
-            run_command(integrate, folder / "warm.json")  # fills numba's cache
+            for warm in (integrate, compare):  # fill numba's cache with every run's kernels
+                run_command(warm, folder / "warm.json")
             for label, cmd in ((f"integrate {name}", integrate), (f"compare {name}", compare)):
                 wall, timings = run_command(cmd, folder / f"{name}.json")
                 print_shares(label, wall, timings)
