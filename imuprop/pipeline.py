@@ -409,19 +409,23 @@ def _compiling_ahead(  # noqa: PLR0917
     (:func:`imuprop.integration.start_compile`), started before the stream is
     repaired and aligned, so that it compiles while this process does that; as
     the block ends, this process compiles the first share and waits for the
-    second process. Without ``enabled``, with one core, or when the runs cannot
-    be split, it does nothing, and each run compiles as it starts. A second
-    process still running on the way out (the block failed) is stopped.
+    second process, in the ``compile`` stage. With one core, or when the runs
+    cannot be split, this process compiles them all there: a run's stage is
+    its integration, not its compile. Without ``enabled`` it does nothing,
+    and each run compiles as it starts. A second process still running on
+    the way out (the block failed) is stopped.
     """
     child: subprocess.Popen[bytes] | None = None
     mine: list[str] = []
     labels = list(dict.fromkeys(spec.label for spec in specs))
     anyway = [] if fitted is None else [fitted.label]
-    if enabled and n_intervals > 0 and len({*labels, *anyway}) > 1 and threads() > 1:
+    if enabled and n_intervals > 0:
         with watch.stage("compile"):
             mine, theirs = integration.compile_shares(labels, n_intervals, renormalize, here_anyway=anyway)
-            if theirs:
+            if theirs and threads() > 1:
                 child = integration.start_compile(theirs)
+            if child is None:
+                mine += theirs
         if child is not None:
             runs = ", ".join(label.removesuffix("/split") for label in theirs)
             notice(f"compiling the {runs} integrator{'s' if len(theirs) > 1 else ''} once, in a second process",
@@ -429,10 +433,11 @@ def _compiling_ahead(  # noqa: PLR0917
 
     try:
         yield
-        if child is not None:  # the block ran to its end: its runs are integrated next
+        if mine or child is not None:  # the block ran to its end: its runs are integrated next
             with watch.stage("compile"):
                 integration.compile_runs(mine, progress=progress)
-                child.wait()
+                if child is not None:
+                    child.wait()
     finally:
         if child is not None and child.poll() is None:
             child.terminate()

@@ -91,6 +91,9 @@ def test_a_compile_is_announced_on_a_terminal(tmp_path: Path, empty_cache: dict[
     code, shown = _run_on_terminal(args, empty_cache)
     assert code == 0, shown
     assert f"compiling the quat/exp/cubic integrator once; cached in {tmp_path / 'numba-cache'}" in shown
+    # The compile is the compile stage's, before the run: the run's stage is its integration alone.
+    timings = json.loads((tmp_path / "r.json").read_text())["timings_s"]
+    assert timings["compile"] > 5 * timings["integrate quat/exp/cubic"]
     # Now cached: said no more.
     code, shown = _run_on_terminal(args, empty_cache)
     assert code == 0, shown
@@ -209,8 +212,9 @@ def test_the_report_times_every_stage_within_the_wall_time(tmp_path: Path) -> No
     subprocess.run([sys.executable, "-m", "imuprop.cli", *args], check=True, capture_output=True, cwd=ROOT)
     wall = time.perf_counter() - start
     timings = json.loads(report.read_text())["timings_s"]
-    stages = ["read", "reference", "quality", "align and bias", "integrate quat/exp/cubic", "metrics", "report"]
-    assert list(timings) == [*stages, f"write {out}"]
+    # The command line looks up its runs' kernels (and compiles what the cache lacks) in a stage of its own.
+    stages = ["read", "reference", "compile", "quality", "align and bias", "integrate quat/exp/cubic", "metrics"]
+    assert list(timings) == [*stages, "report", f"write {out}"]
     assert all(v >= 0.0 for v in timings.values())
     assert sum(timings.values()) <= wall
 
