@@ -361,10 +361,15 @@ def test_a_whitespace_table_with_comment_lines_is_arrows(tmp_path: Path, monkeyp
     np.testing.assert_array_equal(stream.omega_b, values)
 
 
-def _commented_csv(path: Path, rows: int, comments: dict[int, str], newline: str = "\n") -> np.ndarray:
+_RATES_HEADER = "t_ns,wx_rad_s,wy_rad_s,wz_rad_s"
+
+
+def _commented_csv(
+    path: Path, rows: int, comments: dict[int, str], newline: str = "\n", header: str = _RATES_HEADER
+) -> np.ndarray:
     """A CSV of ``rows`` rows (integer ns, three rates) with ``comments[k]`` written before row k; the rates."""
     values = np.random.default_rng(5).normal(size=(rows, 3))
-    lines = ["# recorded by a logger", "t_ns,wx_rad_s,wy_rad_s,wz_rad_s"]
+    lines = ["# recorded by a logger", header]
     for k, row in enumerate(values.tolist()):
         if k in comments:
             lines.append(comments[k])
@@ -411,6 +416,16 @@ def test_a_comment_row_arrow_might_read_otherwise_is_left_to_the_text_path(tmp_p
         assert stream.t_ns.size == 50
 
 
+def test_a_quoted_header_leaves_the_comment_rows_under_it_to_arrow(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    path = tmp_path / "log.csv"
+    values = _commented_csv(path, 300, {100: "# restart"}, header='"t_ns","wx_rad_s","wy_rad_s","wz_rad_s"')
+    _never_as_text(monkeypatch)
+    stream = imuprop.read(path)
+    np.testing.assert_array_equal(stream.omega_b, values)
+
+
 def test_only_the_comment_rows_of_a_block_are_made_empty() -> None:
     text = "t,a,b\n# head,1\n1,2,3\n  # c\r\n4,5,6\r#,,,\r7,8,9\n#x,y,z\n# end"
     bare = tabular._uncommented(memoryview(text.encode()), ",", 3, 2)
@@ -439,7 +454,7 @@ def _lines_of(text: str) -> list[str]:
 
 
 @settings(max_examples=300, deadline=None)
-@given(st.text(alphabet=",# \t\n\r0123456789x", max_size=300), st.integers(0, 3))
+@given(st.text(alphabet=',# \t\n\r0123456789x"', max_size=300), st.integers(0, 3))
 @example("1,2,3\r# a\n#,,\r\n", 0)
 @example("#\r\n", 1)
 def test_a_blocks_comment_rows_and_only_they_are_made_empty(text: str, first: int) -> None:
@@ -450,8 +465,8 @@ def test_a_blocks_comment_rows_and_only_they_are_made_empty(text: str, first: in
         return k >= first and line.lstrip(" \t").startswith("#") and line.count(",") + 1 != width
 
     bare = tabular._uncommented(memoryview(text.encode()), ",", width, first)
-    if bare is None:
-        assert not any(comment(k, line) for k, line in enumerate(lines))
+    if bare is None:  # none to empty, or a quote among the rows, which might join lines
+        assert not any(comment(k, line) for k, line in enumerate(lines)) or '"' in "".join(lines[first:])
         return
     # Arrow skips empty lines: the rows it reads are the lines left, in order. A comment emptied between a
     # CR and an LF takes its line with it (CR LF is one line end); the lines before ``first`` stay as they were.

@@ -504,18 +504,18 @@ def _uncommented(chunk: memoryview, delimiter: str, width: int, first: int) -> m
     both paths (and a fault), and is left. Lines before line ``first`` (the
     header's, in the file's first block) are left. ``None`` where there is no
     comment row to empty, or where the text path might read the block
-    otherwise: a quote (a quoted field may hold a line end or a delimiter)
+    otherwise: a quote among the rows (a quoted field may hold a line end or a delimiter)
     or a byte past ASCII in a comment row (not UTF-8, which the text path
     refuses). Each ``#`` is looked at on its own, some 2 µs each: a block with
     more than :data:`MAX_COMMENT_ROWS` is left to the text path, which reads it as quickly.
     """
     data = bytes(chunk)
-    if b"#" not in data or b'"' in data:
+    at = _line_start(data, first) if b"#" in data else len(data)
+    if data.find(b"#", at) < 0 or data.find(b'"', at) >= 0:  # a quoted header is not a quote among the rows
         return None
     sep = delimiter.encode()
     kept: list[bytes] = []
     start = 0
-    at = _line_start(data, first)
     while (h := data.find(b"#", at)) >= 0:
         if len(kept) == MAX_COMMENT_ROWS:
             return None
