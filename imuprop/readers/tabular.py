@@ -886,7 +886,7 @@ def load_typed_columns(  # noqa: PLR0917
     lines empty first where there are any (:func:`_single_spaced`), a delimited
     table's comment rows empty (:func:`_uncommented`).
     Anything else (an integer-ns stamp with an exponent, more than 40 decimals, text, another NaN
-    such as ``nan(1)``, a comment row in a block with a quote, a
+    such as ``nan(1)``, a comment row in a block with a quote among its rows, a
     cut-short or overlong row) returns ``None``, and
     the table is read as text (:func:`load_parsed_columns`), strictly and with
     messages naming the row. ``integer_stamps`` takes only integers in
