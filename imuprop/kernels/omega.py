@@ -25,7 +25,7 @@ one it can see is never negative (numba wraps negative indices, a branch at
 each load) and no branch but a select; written so, the cubic's kernel ran
 2.0 times as fast to the same bits, and the zoh, linear and increment kernels
 1.4-1.7 times, but the cubic's first compile took 0.5-0.9 s more CPU (a third
-of the default run's), the others' 0.1-0.25 s more, for a few per cent of a
+of the default run's), the others' 0.13-0.26 s more, for a few per cent of a
 whole run.
 """
 
