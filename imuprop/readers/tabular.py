@@ -510,7 +510,7 @@ def _uncommented(chunk: memoryview, delimiter: str, width: int, first: int) -> m
     more than :data:`MAX_COMMENT_ROWS` is left to the text path, which reads it as quickly.
     """
     data = bytes(chunk)
-    at = _line_start(data, first) if b"#" in data else len(data)
+    at = _line_start(data, first)
     if data.find(b"#", at) < 0 or data.find(b'"', at) >= 0:  # a quoted header is not a quote among the rows
         return None
     sep = delimiter.encode()
@@ -573,10 +573,7 @@ def _lines(b: NDArray[np.uint8]) -> int:
 
 def _first_line_end(data: bytes) -> int:
     r"""Bytes of ``data``'s first line, its end (``\n`` or ``\r``) included; the whole of it without one."""
-    end = data.find(b"\n")
-    end = len(data) if end < 0 else end + 1
-    cr = data.find(b"\r", 0, end)
-    return end if cr < 0 else cr + 1
+    return min(_line_end(data, 0) + 1, len(data))
 
 
 def _batches(
