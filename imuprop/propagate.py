@@ -9,6 +9,7 @@ outputs plus those few blocks.
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 import time
@@ -285,33 +286,85 @@ def _segment(p: Plan, x: Inputs, seg: tuple[int, int], state: FloatArray, *, out
     return -1
 
 
-def _join_args(p: Plan, x: Inputs, a: int, out: Output) -> tuple[int, bool, int, FloatArray]:
-    """:func:`imuprop.kernels.common.join`'s frame, canonical flag, re-normalised row and norm errors for row a."""
+def _join_args(p: Plan, x: Inputs, a: int, out: Output) -> tuple[bool, int, FloatArray]:
+    """:class:`Joint`'s canonical flag, re-normalised row and norm errors for the segment starting at row a."""
     if p.method is Method.QUAT:
         assert out.norm_error is not None
         first = a + _countdown(x.every, a) if x.every > 0 else out.quat.shape[0]
-        return x.frame, False, first, out.norm_error
-    return x.frame, True, -1, np.empty(0)
+        return False, first, out.norm_error
+    return True, -1, np.empty(0)
+
+
+@dataclass(frozen=True)
+class Joint:
+    """The state q_s a segment run from the identity is joined to, as :func:`imuprop.kernels.common.join` takes it.
+
+    The segment's products were re-normalised from row ``renorm_row`` on, so from
+    there q_s is taken at unit norm, and before there (and at it, whose norm
+    is taken before re-normalisation) each ‖P_k‖ − 1 becomes ‖q_s‖·‖P_k‖ − 1,
+    summed as e + d + e·d with d = ‖q_s‖ − 1 to keep its digits. ``canonical``
+    turns each result to w ≥ 0 (a rotation matrix's quaternion).
+    """
+
+    kernel: Any  # imuprop.kernels.common.join
+    sg: float  # 1.0 body, −1.0 world
+    flip: float  # 2.0 canonical, 0.0 not
+    d: float
+    left: tuple[FloatArray, FloatArray]  # q_s as it is, and at unit norm: each as the kernel takes it
+    renorm_row: int  # below 0: every row at unit norm, no norm error to adjust
+
+    @classmethod
+    def of(cls, kernel: Any, qs: FloatArray, *, frame: int, canonical: bool, renorm_row: int) -> Joint:
+        """The joint of ``qs`` ``(4,)`` wxyz for products on the side of ``frame`` (BODY or WORLD)."""
+        from imuprop.kernels.common import BODY
+
+        sw, sx, sy, sz = (float(v) for v in qs)
+        norm = math.sqrt((sw * sw + sx * sx) + (sy * sy + sz * sz))  # the kernels' norm2, in its order
+        sg = 1.0 if frame == BODY else -1.0
+        left = tuple(np.array([g * sw, sg * (g * sx), sg * (g * sy), sg * (g * sz)]) for g in (1.0, 1.0 / norm))
+        return cls(kernel, sg, 2.0 if canonical else 0.0, norm - 1.0, (left[0], left[1]), renorm_row)
+
+    def rows(
+        self, k0: int, k1: int, out_q: FloatArray, out_norm_err: FloatArray, *, screen: float, top: FloatArray
+    ) -> None:
+        """Rows k0 .. k1 − 1 of ``out_q`` ``(N, 4)`` made q_s ⊗ P_k (body) or P_k ⊗ q_s (world), in place.
+
+        ``out_norm_err`` ``(N,)`` (‖q‖ − 1 before re-normalisation) is adjusted up to
+        ``renorm_row``; ``top`` ``(1,)`` is written positive if a row passes the
+        gimbal screen's margin (:func:`imuprop.kernels.common.screen_margin` over ``screen``).
+        """
+        split = min(max(self.renorm_row, k0), k1)
+        flag = -1.0
+        for a, b, left in ((k0, split, self.left[0]), (split, k1, self.left[1])):
+            if b > a:
+                self.kernel(left, self.sg, self.flip, out_q[a:b].reshape(-1), screen, top)
+                flag = max(flag, float(top[0]))
+        top[0] = flag
+        adjusted = min(k1, self.renorm_row + 1)
+        if adjusted > k0:
+            e = out_norm_err[k0:adjusted]
+            e[...] = e + self.d + e * self.d
 
 
 def _join(p: Plan, x: Inputs, segs: list[tuple[int, int]], *, out: Output, tops: FloatArray, pool: Any) -> None:
-    """Join every segment after the first to the state before it (:func:`imuprop.kernels.common.join`)."""
-    from imuprop.kernels.common import SCREEN_OFF, join
+    """Join every segment after the first to the state before it (:class:`Joint`)."""
+    from imuprop.kernels.common import SCREEN_OFF
 
     starts = [np.ascontiguousarray(out.quat[segs[0][1]])]
     for a, b in segs[1:-1]:  # each segment's last state joined: the next one's start
-        frame, canonical, first, norm = _join_args(p, x, a, out)
+        canonical, first, norm = _join_args(p, x, a, out)
         last = out.quat[b : b + 1].copy()
-        join(starts[-1], frame, canonical, first - b, 0, 1, last, norm[b : b + 1].copy(), SCREEN_OFF, np.empty(1))
+        joint = Joint.of(p.join, starts[-1], frame=x.frame, canonical=canonical, renorm_row=first - b)
+        joint.rows(0, 1, last, norm[b : b + 1].copy(), screen=SCREEN_OFF, top=np.empty(1))
         starts.append(last[0])
     jobs = []
     for (a, b), qs in zip(segs[1:], starts, strict=True):
-        frame, canonical, first, norm = _join_args(p, x, a, out)
+        canonical, first, norm = _join_args(p, x, a, out)
+        joint = Joint.of(p.join, qs, frame=x.frame, canonical=canonical, renorm_row=first)
         for k0 in range(a, b, BLOCK):
             k1 = min(k0 + BLOCK, b)
             top = tops[k0 // BLOCK : k0 // BLOCK + 1]
-            args = (qs, frame, canonical, first, k0 + 1, k1 + 1, out.quat, norm, x.screen, top)
-            jobs.append(pool.submit(join, *args))
+            jobs.append(pool.submit(joint.rows, k0 + 1, k1 + 1, out.quat, norm, screen=x.screen, top=top))
     for job in jobs:
         job.result()
 
@@ -387,7 +440,7 @@ def run(p: Plan, x: Inputs, out: Output, *, label: str, progress: bool = False) 
     small = Inputs(x.t_ns[:2], x.w[:2], x.bias, x.q0, x.e0, x.frame, x.every, x.screen)
     _loop(p, small, allocate(p, 2, 1), None)
     if p.join in used:  # no rows: compiled or loaded, nothing joined
-        p.join(x.q0, x.frame, False, -1, 0, 0, np.empty((0, 4)), np.empty(0), x.screen, np.empty(1))
+        p.join(np.array([1.0, 0.0, 0.0, 0.0]), 1.0, 0.0, np.empty(0), x.screen, np.empty(1))
     start = time.perf_counter()
     with Progress(n, f"integrating {label}", enabled=progress) as bar:
         _loop(p, x, out, bar)
@@ -396,4 +449,16 @@ def run(p: Plan, x: Inputs, out: Output, *, label: str, progress: bool = False) 
     return out
 
 
-__all__ = ["BLOCK", "Inputs", "Output", "Plan", "allocate", "own_process", "plan", "run", "screen_rows", "segments"]
+__all__ = [
+    "BLOCK",
+    "Inputs",
+    "Joint",
+    "Output",
+    "Plan",
+    "allocate",
+    "own_process",
+    "plan",
+    "run",
+    "screen_rows",
+    "segments",
+]

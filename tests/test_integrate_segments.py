@@ -51,6 +51,57 @@ def test_segments_are_whole_blocks_covering_the_stream() -> None:
         assert propagate.segments(propagate.plan(Method.MATRIX, solver, OmegaModel.ZOH), n, 1) == [(0, n)]
 
 
+def _qmul_pairs(a: tuple[float, ...], b: tuple[float, ...]) -> tuple[float, ...]:
+    """a ⊗ b with each sum as two pairs, as the kernels sum it, in Python floats."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (
+        (aw * bw - ax * bx) - (ay * by + az * bz),
+        (aw * bx + ax * bw) + (ay * bz - az * by),
+        (aw * by - ax * bz) + (ay * bw + az * bx),
+        (aw * bz + ax * by) + (az * bw - ay * bx),
+    )
+
+
+@pytest.mark.parametrize("canonical", [False, True], ids=["as is", "w >= 0"])
+@pytest.mark.parametrize("frame", [0, 1], ids=["body", "world"])
+def test_the_join_is_the_product_on_its_side_to_the_bit(frame: int, canonical: bool) -> None:
+    """q_s ⊗ P (body) and P ⊗ q_s (world), q_s at unit norm from ``renorm_row`` on, each as one product gives it.
+
+    The world join multiplies conj(q_s) ⊗ conj(P) and conjugates the result, which is the
+    same arithmetic; before ``renorm_row`` q_s is taken as it is, and the norm errors up to
+    it are ‖q_s‖·‖P‖ − 1 summed as e + d + e·d.
+    """
+    from imuprop.kernels.common import join
+
+    rng = np.random.default_rng(11 + frame + 2 * canonical)
+    p_rows = rng.normal(size=(41, 4))
+    norm_err = rng.normal(size=41) * 1e-16
+    qs = rng.normal(size=4)
+    qs *= (1.0 + 3e-16) / np.linalg.norm(qs)
+    out, err = p_rows.copy(), norm_err.copy()
+    joint = propagate.Joint.of(join, qs, frame=frame, canonical=canonical, renorm_row=17)
+    top = np.empty(1)
+    joint.rows(3, 40, out, err, screen=0.5, top=top)
+    norm = float(np.sqrt((qs[0] ** 2 + qs[1] ** 2) + (qs[2] ** 2 + qs[3] ** 2)))
+    for k in range(41):
+        if not 3 <= k < 40:
+            assert out[k].tolist() == p_rows[k].tolist()
+            assert err[k] == norm_err[k]
+            continue
+        s = tuple(float(v) * (1.0 / norm if k >= 17 else 1.0) for v in qs)
+        p_k = tuple(float(v) for v in p_rows[k])
+        want = np.array(_qmul_pairs(s, p_k) if frame == 0 else _qmul_pairs(p_k, s))
+        if canonical and want[0] < 0.0:
+            want = -want
+        assert out[k].tolist() == want.tolist(), k
+        e, d = float(norm_err[k]), norm - 1.0
+        assert err[k] == (e + d + e * d if k <= 17 else e), k
+    w, x, y, z = out[3:40].T
+    near = np.abs(2.0 * (w * y - x * z)) > 0.5 * (w * w + x * x + y * y + z * z)
+    assert (top[0] > 0.0) == bool(near.any())
+
+
 @pytest.mark.usefixtures("small_segments")
 @pytest.mark.parametrize("most", [2, 4], ids=["2 segments", "4 segments"])
 @pytest.mark.parametrize("renormalize", ["every", "never", 5])

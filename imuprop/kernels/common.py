@@ -102,54 +102,38 @@ def screen_margin(q: tuple[float, float, float, float], screen: float) -> float:
 
 
 @jit
-def join(
-    qs: FloatArray, frame: int, canonical: bool, renorm_row: int, k0: int, k1: int, out_q: FloatArray,
-    out_norm_err: FloatArray, screen: float, top: FloatArray,
-) -> None:  # fmt: skip
-    """Rows k0 .. k1 − 1 of a segment run from the identity made the stream's: q_s ⊗ P_k (body) or P_k ⊗ q_s (world).
+def join(left: FloatArray, sg: float, flip: float, rows: FloatArray, screen: float, top: FloatArray) -> None:
+    """Rows of a segment run from the identity made the stream's: P ← q_s ⊗ P (body) or P ⊗ q_s (world).
 
     The running product is associative, so a segment that starts at row s can
     be run from the identity beside the segments before it and joined to the
-    state there, q_s, once that is known (:mod:`imuprop.propagate`). The
-    segment's products were re-normalised from row ``renorm_row`` on, so from
-    there q_s is taken at unit norm, and before there (and at it, whose norm
-    is taken before re-normalisation) each ‖P_k‖ − 1 in ``out_norm_err`` becomes
-    ‖q_s‖·‖P_k‖ − 1, summed as e + d + e·d with d = ‖q_s‖ − 1 to keep its digits.
-    ``canonical`` turns each result to w ≥ 0 (a rotation matrix's quaternion).
+    state there, q_s, once that is known (:class:`imuprop.propagate.Joint`
+    says which q_s, at which norm). A world join is conj(conj(q_s) ⊗ conj(P)),
+    whose every product and sum is the one of P ⊗ q_s, so it gives the same
+    bits with the product in one order: ``left`` is q_s for ``sg`` 1 and
+    conj(q_s) for −1, and each row is conjugated on the way in and out by
+    ``sg``. The rows are read as one run of numbers, and the loop has no
+    branch (each result is multiplied by 1 − ``flip``·[w < 0], not
+    chosen), so that it is vectorised.
 
     Args:
-        qs: ``(4,)`` the stream's state at row s, wxyz.
-        frame: BODY or WORLD: the side the segment's products multiply on.
-        canonical: give each result w ≥ 0.
-        renorm_row: the segment's first re-normalised row; below 0 for none to adjust.
-        k0: first row to join.
-        k1: one past the last.
-        out_q: ``(N, 4)`` the states, rows k0 .. k1 − 1 replaced.
-        out_norm_err: ``(N,)`` ‖q‖ − 1 before re-normalisation, adjusted up to ``renorm_row``.
+        left: ``(4,)`` q_s (body) or its conjugate (world), wxyz.
+        sg: 1.0 (body) or −1.0 (world).
+        flip: 2.0 to turn each result to w ≥ 0 (a rotation matrix's quaternion), 0.0 to leave it.
+        rows: ``(4n,)`` the rows P, wxyz each, replaced.
         screen: the gimbal screen's threshold on |sin pitch| (:func:`screen_margin`).
-        top: ``(1,)`` written with the rows' largest :func:`screen_margin`.
+        top: ``(1,)`` written 1.0 if a row's :func:`screen_margin` is positive, −1.0 if none is.
     """
-    sw, sx, sy, sz = qs[0], qs[1], qs[2], qs[3]
-    norm = math.sqrt(norm2(sw, sx, sy, sz))
-    d, f = norm - 1.0, 1.0 / norm
-    body = frame == BODY
-    top_v = -1.0
-    for k in range(k0, k1):
-        g = f if k >= renorm_row else 1.0
-        pw, px, py, pz = out_q[k, 0], out_q[k, 1], out_q[k, 2], out_q[k, 3]
-        # a ⊗ b with (a, b) = (q_s, P_k) in the body frame, (P_k, q_s) in the world frame: one product
-        aw, ax, ay, az = (g * sw, g * sx, g * sy, g * sz) if body else (pw, px, py, pz)
-        bw, bx, by, bz = (pw, px, py, pz) if body else (g * sw, g * sx, g * sy, g * sz)
+    aw, ax, ay, az = left[0], left[1], left[2], left[3]
+    above = 0
+    for i in range(rows.size // 4):
+        bw, bx, by, bz = rows[4 * i], sg * rows[4 * i + 1], sg * rows[4 * i + 2], sg * rows[4 * i + 3]
         r = qmul(aw, ax, ay, az, bw, bx, by, bz)
-        c = -1.0 if canonical and r[0] < 0.0 else 1.0
-        rw, rx, ry, rz = c * r[0], c * r[1], c * r[2], c * r[3]
-        out_q[k, 0], out_q[k, 1], out_q[k, 2], out_q[k, 3] = rw, rx, ry, rz
-        if k <= renorm_row:
-            e = out_norm_err[k]
-            out_norm_err[k] = e + d + e * d
-        v = screen_margin((rw, rx, ry, rz), screen)
-        top_v = v if v > top_v else top_v
-    top[0] = top_v
+        c = 1.0 - flip * (r[0] < 0.0)
+        rw, rx, ry, rz = c * r[0], sg * (c * r[1]), sg * (c * r[2]), sg * (c * r[3])
+        rows[4 * i], rows[4 * i + 1], rows[4 * i + 2], rows[4 * i + 3] = rw, rx, ry, rz
+        above += screen_margin((rw, rx, ry, rz), screen) > 0.0
+    top[0] = 1.0 if above > 0 else -1.0
 
 
 __all__ = [
