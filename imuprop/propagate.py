@@ -14,6 +14,7 @@ import os
 import sys
 import time
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -67,6 +68,13 @@ class Plan:
     width: int  # numbers in one row of the ω kernel's block
     join: Any = None  # joins a segment run from the identity to the state before it; None for Euler
     increments: Any = None  # makes a block's increments for the product (quat); None where the step makes them
+
+    @cached_property
+    def views(self) -> bool:
+        """Whether the ω kernel takes the block's views, not the whole stream (:mod:`imuprop.kernels.omega`)."""
+        from imuprop.kernels.omega import VIEWS
+
+        return self.omega_kernel in VIEWS
 
     @property
     def kernels(self) -> tuple[Any, ...]:
@@ -181,7 +189,11 @@ def _step_block(p: Plan, x: Inputs, k0: int, k1: int, *, buf: FloatArray, work: 
     """
     n = k1 - k0
     sign = 1.0 if x.frame == 0 else -1.0
-    if not p.omega_kernel(x.t_ns, x.w, x.bias, sign, k0, k1, buf):
+    if p.views:
+        ok = p.omega_kernel(x.t_ns[k0 : k1 + 1], x.w[k0 : k1 + 1].reshape(-1), x.bias, sign, n, buf.reshape(-1))
+    else:
+        ok = p.omega_kernel(x.t_ns, x.w, x.bias, sign, k0, k1, buf)
+    if not ok:
         return False, left
     if p.increments is not None:  # they read the ω kernel's (B, k) rows as one run of numbers
         if p.solver is Solver.RK4:

@@ -9,8 +9,16 @@ output for the intervals ``[t_k, t_k+1]``, k in ``[k0, k1)``, subtracts the bias
 as it reads ω, and checks on the way that the block's timestamps increase and
 its rates are finite: it returns ``False`` when they do not (the caller then
 names the sample). Inside the loop the check only accumulates, off the critical
-path, the smallest step and a sum that is NaN when a rate is not finite
-(x − x is NaN for ±inf and NaN).
+path, the smallest step and a sum that is NaN (or a count that is not 0) when
+a rate is not finite (x − x is NaN for ±inf and NaN).
+
+The kernels that read only an interval's two samples (zoh, linear, delta, and
+the zoh and linear RK4 rates: :data:`VIEWS`) take the block's views, made by
+the caller: ``t`` ``(n + 1,)`` the stamps t_k0 .. t_k1, ``w`` ``(3(n + 1),)``
+their samples as one run of numbers, ``n`` the intervals and ``out`` the
+output's rows as one run; their loops are vectorised. The others (cubic,
+coning) reach samples outside the block and take the whole stream:
+``t_ns`` ``(N,)``, ``w`` ``(N, 3)``, ``k0``, ``k1`` and ``out`` ``(B, 3 or 9)``.
 
 Each call runs on one thread; a long run's segments call them on threads of
 their own (:func:`imuprop.propagate.segments`). The cubic's kernel with
@@ -19,14 +27,21 @@ fast while the other core was idle and 20 times as slow while another process
 held it, and took 1.8 s more CPU to compile; the threads of a run's segments
 never wait for one another.
 
-The loops are scalar. LLVM vectorises a numba loop only over flat arrays
-(constant strides: ``w.reshape(-1)``, index ``3 * k + c``), with every index
-one it can see is never negative (numba wraps negative indices, a branch at
-each load) and no branch but a select; written so, the cubic's kernel ran
-2.0 times as fast to the same bits, and the zoh, linear and increment kernels
-1.4-1.7 times, but the cubic's first compile took 0.5-0.9 s more CPU (a third
-of the default run's), the others' 0.13-0.26 s more, for a few per cent of a
-whole run.
+LLVM vectorises a numba loop only over flat arrays (constant strides: index
+``3 * i + c``), with every index one it can see is never negative (numba wraps
+negative indices, a branch at each load: an index ``k0 + i`` with ``k0`` an
+argument is enough to stop it), no branch but a select and no sum of floats
+(held to its order). Where the caller makes the flat views they cost nothing
+to compile (a slice and reshape inside a kernel cost the join 0.4 s of CPU):
+the zoh kernel so written ran 5.0 → 2.7 ns a sample to the same bits in the
+same compile time. The cubic's kernel is scalar: its nodes shift at the
+stream's ends, so its views would split off the first and last interval
+(called apart); written so it gives the same bits, but LLVM's vectoriser then
+needs more run-time checks than it allows by default, and allowed them it
+judges the loop not worth vectorising on AVX2, which has no packed int64 →
+float64 conversion for the nodes' abscissae. An earlier vectorised cubic,
+written with its views made inside the kernel, ran 2.0 times as fast and cost
+the default run's first compile 0.5-0.9 s more CPU (a third of it).
 """
 
 # ruff: noqa: PLR0917
@@ -60,6 +75,15 @@ def _checked(
 def _block_ok(dt_min: np.int64, nonfinite: float) -> bool:
     """Whether every step of the block was positive and every rate finite."""
     return bool(dt_min > 0) and nonfinite == 0.0
+
+
+@inline
+def _nonfinite(x: float, y: float, z: float) -> int:
+    """1 where one of the three is not finite (x − x is NaN for ±inf and NaN), 0 otherwise.
+
+    Counted, not summed as NaN: an integer sum does not hold the loop to its order, so it vectorises.
+    """
+    return int(((x - x) != 0.0) | ((y - y) != 0.0) | ((z - z) != 0.0))
 
 
 @inline
@@ -184,48 +208,41 @@ def _magnus(
     )
 
 
-@inline
-def _linear_rotvec(
-    t_ns: IntArray, w: FloatArray, k: int, sign: float, b0: float, b1: float, b2: float
-) -> tuple[float, float, float]:
-    h = (t_ns[k + 1] - t_ns[k]) * 1e-9
-    ax, ay, az = w[k, 0] - b0, w[k, 1] - b1, w[k, 2] - b2
-    bx, by, bz = w[k + 1, 0] - b0, w[k + 1, 1] - b1, w[k + 1, 2] - b2
-    return _magnus(h, sign * h * h / 12.0, ax, ay, az, bx, by, bz)
-
-
 @jit
-def rotvec_zoh(t_ns: IntArray, w: FloatArray, bias: FloatArray, sign: float, k0: int, k1: int, out: FloatArray) -> bool:
-    """θ_k = h·(ω_k − b): the zero-order hold. Arguments as the module says; ``sign`` is unused."""
+def rotvec_zoh(t: IntArray, w: FloatArray, bias: FloatArray, sign: float, n: int, out: FloatArray) -> bool:
+    """θ_k = h·(ω_k − b): the zero-order hold, over the block's views (the module says which); ``sign`` is unused."""
     b0, b1, b2 = bias[0], bias[1], bias[2]
     dt_min = np.int64(1)
-    nonfinite = 0.0
-    for k in range(k0, k1):
-        dt, dt_min, nonfinite = _checked(t_ns, w, k, dt_min, nonfinite)
+    bad = 0
+    for i in range(n):
+        dt = t[i + 1] - t[i]
+        dt_min = dt if dt < dt_min else dt_min
+        bad += _nonfinite(w[3 * i + 3], w[3 * i + 4], w[3 * i + 5])
         h = dt * 1e-9
-        j = k - k0
-        out[j, 0], out[j, 1], out[j, 2] = h * (w[k, 0] - b0), h * (w[k, 1] - b1), h * (w[k, 2] - b2)
-    return _block_ok(dt_min, nonfinite)
+        out[3 * i] = h * (w[3 * i] - b0)
+        out[3 * i + 1] = h * (w[3 * i + 1] - b1)
+        out[3 * i + 2] = h * (w[3 * i + 2] - b2)
+    return bool(dt_min > 0) and bad == 0
 
 
 @jit
-def rotvec_delta(
-    t_ns: IntArray, w: FloatArray, bias: FloatArray, sign: float, k0: int, k1: int, out: FloatArray
-) -> bool:
+def rotvec_delta(t: IntArray, w: FloatArray, bias: FloatArray, sign: float, n: int, out: FloatArray) -> bool:
     """θ_k = Δθ_{k+1} − b·h: a stream of rotation increments, ``w`` holding Δθ (rad) over [t_k, t_k+1].
 
     Exact for a fixed axis; without the coning term the run is second order
-    (``docs/kinematics.md``, "Rotation increments"). ``sign`` is unused.
+    (``docs/kinematics.md``, "Rotation increments"). Over the block's views; ``sign`` is unused.
     """
     b0, b1, b2 = bias[0], bias[1], bias[2]
     dt_min = np.int64(1)
-    nonfinite = 0.0
-    for k in range(k0, k1):
-        dt, dt_min, nonfinite = _checked(t_ns, w, k, dt_min, nonfinite)
+    bad = 0
+    for i in range(n):
+        dt = t[i + 1] - t[i]
+        dt_min = dt if dt < dt_min else dt_min
+        x, y, z = w[3 * i + 3], w[3 * i + 4], w[3 * i + 5]
+        bad += _nonfinite(x, y, z)
         h = dt * 1e-9
-        j = k - k0
-        out[j, 0], out[j, 1], out[j, 2] = w[k + 1, 0] - h * b0, w[k + 1, 1] - h * b1, w[k + 1, 2] - h * b2
-    return _block_ok(dt_min, nonfinite)
+        out[3 * i], out[3 * i + 1], out[3 * i + 2] = x - h * b0, y - h * b1, z - h * b2
+    return bool(dt_min > 0) and bad == 0
 
 
 @jit
@@ -261,22 +278,25 @@ def rotvec_coning(
 
 
 @jit
-def rotvec_linear(
-    t_ns: IntArray, w: FloatArray, bias: FloatArray, sign: float, k0: int, k1: int, out: FloatArray
-) -> bool:
-    """θ_k of ω linear between samples (Magnus, fourth order in h, with its commutator).
+def rotvec_linear(t: IntArray, w: FloatArray, bias: FloatArray, sign: float, n: int, out: FloatArray) -> bool:
+    """θ_k of ω linear between samples (Magnus, fourth order in h, with its commutator), over the block's views.
 
     ``sign`` is +1 for body rates (q ← q ⊗ exp θ) and −1 for world rates
     (q ← exp θ ⊗ q): the commutator term changes sign with the side.
     """
     b0, b1, b2 = bias[0], bias[1], bias[2]
     dt_min = np.int64(1)
-    nonfinite = 0.0
-    for k in range(k0, k1):
-        _dt, dt_min, nonfinite = _checked(t_ns, w, k, dt_min, nonfinite)
-        j = k - k0
-        out[j, 0], out[j, 1], out[j, 2] = _linear_rotvec(t_ns, w, k, sign, b0, b1, b2)
-    return _block_ok(dt_min, nonfinite)
+    bad = 0
+    for i in range(n):
+        dt = t[i + 1] - t[i]
+        dt_min = dt if dt < dt_min else dt_min
+        bx, by, bz = w[3 * i + 3], w[3 * i + 4], w[3 * i + 5]
+        bad += _nonfinite(bx, by, bz)
+        h = dt * 1e-9
+        ax, ay, az = w[3 * i] - b0, w[3 * i + 1] - b1, w[3 * i + 2] - b2
+        bx, by, bz = bx - b0, by - b1, bz - b2
+        out[3 * i], out[3 * i + 1], out[3 * i + 2] = _magnus(h, sign * h * h / 12.0, ax, ay, az, bx, by, bz)
+    return bool(dt_min > 0) and bad == 0
 
 
 @jit
@@ -315,33 +335,44 @@ def _store9(out: FloatArray, j: int, ax: float, ay: float, az: float, mx: float,
     out[j, 6], out[j, 7], out[j, 8] = bx, by, bz
 
 
-@jit
-def rates_zoh(t_ns: IntArray, w: FloatArray, bias: FloatArray, sign: float, k0: int, k1: int, out: FloatArray) -> bool:
-    """ω_k − b at the start, middle and end of interval k (all three the same), 9 numbers a row."""
-    b0, b1, b2 = bias[0], bias[1], bias[2]
-    dt_min = np.int64(1)
-    nonfinite = 0.0
-    for k in range(k0, k1):
-        _dt, dt_min, nonfinite = _checked(t_ns, w, k, dt_min, nonfinite)
-        ax, ay, az = w[k, 0] - b0, w[k, 1] - b1, w[k, 2] - b2
-        _store9(out, k - k0, ax, ay, az, ax, ay, az, ax, ay, az)
-    return _block_ok(dt_min, nonfinite)
+@inline
+def _store9_flat(out: FloatArray, i: int, ax: float, ay: float, az: float, mx: float, my: float, mz: float,
+                 bx: float, by: float, bz: float) -> None:  # fmt: skip
+    out[9 * i], out[9 * i + 1], out[9 * i + 2] = ax, ay, az
+    out[9 * i + 3], out[9 * i + 4], out[9 * i + 5] = mx, my, mz
+    out[9 * i + 6], out[9 * i + 7], out[9 * i + 8] = bx, by, bz
 
 
 @jit
-def rates_linear(
-    t_ns: IntArray, w: FloatArray, bias: FloatArray, sign: float, k0: int, k1: int, out: FloatArray
-) -> bool:
-    """ω − b at the start, middle and end of interval k, linear between samples."""
+def rates_zoh(t: IntArray, w: FloatArray, bias: FloatArray, sign: float, n: int, out: FloatArray) -> bool:
+    """ω_k − b at the start, middle and end of interval k (all three the same), 9 numbers a row; over the views."""
     b0, b1, b2 = bias[0], bias[1], bias[2]
     dt_min = np.int64(1)
-    nonfinite = 0.0
-    for k in range(k0, k1):
-        _dt, dt_min, nonfinite = _checked(t_ns, w, k, dt_min, nonfinite)
-        ax, ay, az = w[k, 0] - b0, w[k, 1] - b1, w[k, 2] - b2
-        bx, by, bz = w[k + 1, 0] - b0, w[k + 1, 1] - b1, w[k + 1, 2] - b2
-        _store9(out, k - k0, ax, ay, az, 0.5 * (ax + bx), 0.5 * (ay + by), 0.5 * (az + bz), bx, by, bz)
-    return _block_ok(dt_min, nonfinite)
+    bad = 0
+    for i in range(n):
+        dt = t[i + 1] - t[i]
+        dt_min = dt if dt < dt_min else dt_min
+        bad += _nonfinite(w[3 * i + 3], w[3 * i + 4], w[3 * i + 5])
+        ax, ay, az = w[3 * i] - b0, w[3 * i + 1] - b1, w[3 * i + 2] - b2
+        _store9_flat(out, i, ax, ay, az, ax, ay, az, ax, ay, az)
+    return bool(dt_min > 0) and bad == 0
+
+
+@jit
+def rates_linear(t: IntArray, w: FloatArray, bias: FloatArray, sign: float, n: int, out: FloatArray) -> bool:
+    """ω − b at the start, middle and end of interval k, linear between samples; over the block's views."""
+    b0, b1, b2 = bias[0], bias[1], bias[2]
+    dt_min = np.int64(1)
+    bad = 0
+    for i in range(n):
+        dt = t[i + 1] - t[i]
+        dt_min = dt if dt < dt_min else dt_min
+        bx, by, bz = w[3 * i + 3], w[3 * i + 4], w[3 * i + 5]
+        bad += _nonfinite(bx, by, bz)
+        ax, ay, az = w[3 * i] - b0, w[3 * i + 1] - b1, w[3 * i + 2] - b2
+        bx, by, bz = bx - b0, by - b1, bz - b2
+        _store9_flat(out, i, ax, ay, az, 0.5 * (ax + bx), 0.5 * (ay + by), 0.5 * (az + bz), bx, by, bz)
+    return bool(dt_min > 0) and bad == 0
 
 
 @jit
@@ -365,4 +396,16 @@ def rates_cubic(
     return _block_ok(dt_min, nonfinite)
 
 
-__all__ = ["lagrange4", "rates_cubic", "rates_linear", "rates_zoh", "rotvec_cubic", "rotvec_linear", "rotvec_zoh"]
+#: The kernels that take the block's views (the module says how).
+VIEWS = frozenset({rotvec_zoh, rotvec_delta, rotvec_linear, rates_zoh, rates_linear})
+
+__all__ = [
+    "VIEWS",
+    "lagrange4",
+    "rates_cubic",
+    "rates_linear",
+    "rates_zoh",
+    "rotvec_cubic",
+    "rotvec_linear",
+    "rotvec_zoh",
+]
