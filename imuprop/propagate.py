@@ -70,11 +70,11 @@ class Plan:
     increments: Any = None  # makes a block's increments for the product (quat); None where the step makes them
 
     @cached_property
-    def views(self) -> bool:
-        """Whether the ω kernel takes the block's views, not the whole stream (:mod:`imuprop.kernels.omega`)."""
-        from imuprop.kernels.omega import VIEWS
+    def layout(self) -> str:
+        """What the ω kernel takes (imuprop.kernels.omega): the block's ``views``, its nodes' or the ``stream``."""
+        from imuprop.kernels.omega import NODES, VIEWS
 
-        return self.omega_kernel in VIEWS
+        return "views" if self.omega_kernel in VIEWS else "nodes" if self.omega_kernel in NODES else "stream"
 
     @property
     def kernels(self) -> tuple[Any, ...]:
@@ -189,8 +189,12 @@ def _step_block(p: Plan, x: Inputs, k0: int, k1: int, *, buf: FloatArray, work: 
     """
     n = k1 - k0
     sign = 1.0 if x.frame == 0 else -1.0
-    if p.views:
+    if p.layout == "views":
         ok = p.omega_kernel(x.t_ns[k0 : k1 + 1], x.w[k0 : k1 + 1].reshape(-1), x.bias, sign, n, buf.reshape(-1))
+    elif p.layout == "nodes":
+        from imuprop.kernels.omega import over_nodes
+
+        ok = over_nodes(x.t_ns, x.w, x.bias, sign, k0, k1, buf)
     else:
         ok = p.omega_kernel(x.t_ns, x.w, x.bias, sign, k0, k1, buf)
     if not ok:

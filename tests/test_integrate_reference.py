@@ -7,6 +7,7 @@ import pytest
 import slow_reference
 
 from imuprop import integrate, propagate, so3
+from imuprop.model import GyroStream
 from imuprop.options import VALID_COMBINATIONS, Method, OmegaModel, Solver
 
 
@@ -71,4 +72,27 @@ def test_rotations_past_the_series_equal_the_slow_reference(combo: tuple[str, st
     )  # fmt: skip
     if omega_model == "zoh":  # the held rate alone decides the turn
         assert np.count_nonzero(np.linalg.norm(omega[:-1] * h_s, axis=1) >= 0.5) >= 50
+    assert float(np.max(so3.geodesic_angle(got.quat_wxyz, expected))) < 1e-12
+
+
+@pytest.mark.parametrize("where", [0, 1, 50, 97, 98])
+@pytest.mark.parametrize("method", ["quat", "matrix"])
+def test_a_gap_of_more_than_2_53_ns_keeps_the_cubics_abscissae_exact(method: str, where: int) -> None:
+    """Every interval's cubic is the slow reference's before a 208-day gap, across it and after.
+
+    Stamps spanning 2⁵³ ns or more are not all exact as float offsets from one
+    of them, so such a piece of a block is run an interval at a time. The gap's
+    own interval holds zero rates (its turn would be ω times 208 days).
+    """
+    rng = np.random.default_rng(where)
+    dt = rng.integers(3_000_000, 7_000_000, 99)
+    dt[where] = 2**54 + 3
+    t_ns = 1_000_000 + np.concatenate([[0], np.cumsum(dt)]).astype(np.int64)
+    omega = rng.normal(0.0, 1.0, (100, 3))
+    omega[where : where + 2] = 0.0
+    stream = GyroStream(t_ns, omega, "gap.csv", "csv")
+    got = integrate(stream, method=method, solver="exp", omega="cubic")
+    expected = slow_reference.integrate(
+        t_ns, omega, np.array([1.0, 0.0, 0.0, 0.0]), method=method, solver="exp", omega="cubic"
+    )
     assert float(np.max(so3.geodesic_angle(got.quat_wxyz, expected))) < 1e-12

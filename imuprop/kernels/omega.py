@@ -16,9 +16,11 @@ The kernels that read only an interval's two samples (zoh, linear, delta, and
 the zoh and linear RK4 rates: :data:`VIEWS`) take the block's views, made by
 the caller: ``t`` ``(n + 1,)`` the stamps t_k0 .. t_k1, ``w`` ``(3(n + 1),)``
 their samples as one run of numbers, ``n`` the intervals and ``out`` the
-output's rows as one run; their loops are vectorised. The others (cubic,
-coning) reach samples outside the block and take the whole stream:
-``t_ns`` ``(N,)``, ``w`` ``(N, 3)``, ``k0``, ``k1`` and ``out`` ``(B, 3 or 9)``.
+output's rows as one run. The cubic's (:data:`NODES`) takes its nodes' views,
+made by :func:`over_nodes`. All of their loops are vectorised. The others
+(coning, the RK4 rates' cubic) reach samples outside the block and take the
+whole stream: ``t_ns`` ``(N,)``, ``w`` ``(N, 3)``, ``k0``, ``k1`` and ``out``
+``(B, 3 or 9)``.
 
 Each call runs on one thread; a long run's segments call them on threads of
 their own (:func:`imuprop.propagate.segments`). The cubic's kernel with
@@ -30,18 +32,16 @@ never wait for one another.
 LLVM vectorises a numba loop only over flat arrays (constant strides: index
 ``3 * i + c``), with every index one it can see is never negative (numba wraps
 negative indices, a branch at each load: an index ``k0 + i`` with ``k0`` an
-argument is enough to stop it), no branch but a select and no sum of floats
-(held to its order). Where the caller makes the flat views they cost nothing
-to compile (a slice and reshape inside a kernel cost the join 0.4 s of CPU):
-the zoh kernel so written ran 5.0 → 2.7 ns a sample to the same bits in the
-same compile time. The cubic's kernel is scalar: its nodes shift at the
-stream's ends, so its views would split off the first and last interval
-(called apart); written so it gives the same bits, but LLVM's vectoriser then
-needs more run-time checks than it allows by default, and allowed them it
-judges the loop not worth vectorising on AVX2, which has no packed int64 →
-float64 conversion for the nodes' abscissae. An earlier vectorised cubic,
-written with its views made inside the kernel, ran 2.0 times as fast and cost
-the default run's first compile 0.5-0.9 s more CPU (a third of it).
+argument is enough to stop it), no branch but a select, no sum of floats (held
+to its order), few enough arrays for its run-time overlap checks, and no
+int64 → float64 conversion on AVX2 (which has no packed one). Where the caller
+makes the flat views they cost nothing to compile (a slice and reshape inside
+a kernel cost the join 0.4 s of CPU), and a kernel read once as a writable and
+once as a read-only array is compiled twice. So written, to the same bits:
+zoh 3.0 → 2.15 ns a sample, linear 5.3 → 3.4, the cubic 26 → 10-12 (its
+nodes' abscissae from float offsets, its first and last interval in calls of
+their own, the node each interval starts at chosen by selects), for 0.06-0.1 s
+more CPU on the default run's first compile.
 """
 
 # ruff: noqa: PLR0917
@@ -49,8 +49,10 @@ the default run's first compile 0.5-0.9 s more CPU (a third of it).
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from imuprop.kernels.common import CUBIC_SPREAD, FloatArray, IntArray, inline, jit
 
@@ -109,46 +111,27 @@ def _first_node(n: int, k: int) -> int:
 
 
 @inline
-def _cubic_at(
-    t_ns: IntArray, w: FloatArray, k: int, s: int, u1: float, u2: float, b0: float, b1: float, b2: float
-) -> tuple[float, ...]:
-    """ω − b at t_k + u1·h and t_k + u2·h from the cubic through samples s..s+3 (:func:`_first_node`).
+def _gauss_weights(x0: float, x1: float, x2: float, x3: float, h: float) -> tuple[float, ...]:
+    """The Lagrange weights of nodes at x0..x3 at u1·h and u2·h, the Gauss points of an interval [0, h].
 
-    Abscissae are ns relative to t_k, integer differences (exact as floats
-    below 2⁵³ ns), so large epochs lose nothing; the weights do not depend on
-    the unit. Both points share the weights' denominators, and those one
-    division; the weights sum to one, so the bias is subtracted from the sums.
+    Abscissae are ns relative to the interval's start, integer differences
+    (exact as floats below 2⁵³ ns), so large epochs lose nothing; the weights
+    do not depend on the unit. Both points share the weights' denominators,
+    and those one division (as :func:`lagrange4`, with the reciprocals shared).
     """
-    tk = t_ns[k]
-    x0 = float(t_ns[s] - tk)
-    x1 = float(t_ns[s + 1] - tk)
-    x2 = float(t_ns[s + 2] - tk)
-    x3 = float(t_ns[s + 3] - tk)
-    h = float(t_ns[k + 1] - tk)
     d01, d02, d03, d12, d13, d23 = x0 - x1, x0 - x2, x0 - x3, x1 - x2, x1 - x3, x2 - x3
     e0, e1, e2, e3 = d01 * d02 * d03, -(d01 * d12 * d13), d02 * d12 * d23, -(d03 * d13 * d23)
     e01, e23 = e0 * e1, e2 * e3
     inv = 1.0 / (e01 * e23)
     r0, r1, r2, r3 = e1 * e23 * inv, e0 * e23 * inv, e3 * e01 * inv, e2 * e01 * inv
-    # The Lagrange weights at both points (as lagrange4, with the denominators' reciprocals shared).
-    x, y = u1 * h, u2 * h
+    x, y = (0.5 - _GAUSS) * h, (0.5 + _GAUSS) * h
     p0, p1, p2, p3 = x - x0, x - x1, x - x2, x - x3
     q0, q1, q2, q3 = y - x0, y - x1, y - x2, y - x3
     p01, p23, q01, q23 = p0 * p1, p2 * p3, q0 * q1, q2 * q3
-    a0, a1, a2, a3 = p1 * p23 * r0, p0 * p23 * r1, p01 * p3 * r2, p01 * p2 * r3
-    c0, c1, c2, c3 = q1 * q23 * r0, q0 * q23 * r1, q01 * q3 * r2, q01 * q2 * r3
-    w0x, w0y, w0z = w[s, 0] - b0, w[s, 1] - b1, w[s, 2] - b2
-    w1x, w1y, w1z = w[s + 1, 0] - b0, w[s + 1, 1] - b1, w[s + 1, 2] - b2
-    w2x, w2y, w2z = w[s + 2, 0] - b0, w[s + 2, 1] - b1, w[s + 2, 2] - b2
-    w3x, w3y, w3z = w[s + 3, 0] - b0, w[s + 3, 1] - b1, w[s + 3, 2] - b2
     return (
-        a0 * w0x + a1 * w1x + a2 * w2x + a3 * w3x,
-        a0 * w0y + a1 * w1y + a2 * w2y + a3 * w3y,
-        a0 * w0z + a1 * w1z + a2 * w2z + a3 * w3z,
-        c0 * w0x + c1 * w1x + c2 * w2x + c3 * w3x,
-        c0 * w0y + c1 * w1y + c2 * w2y + c3 * w3y,
-        c0 * w0z + c1 * w1z + c2 * w2z + c3 * w3z,
-    )
+        p1 * p23 * r0, p0 * p23 * r1, p01 * p3 * r2, p01 * p2 * r3,
+        q1 * q23 * r0, q0 * q23 * r1, q01 * q3 * r2, q01 * q2 * r3,
+    )  # fmt: skip
 
 
 @inline
@@ -176,18 +159,13 @@ def _cubic_mid(
 
 
 @inline
-def _cubic_ok(t_ns: IntArray, s: int) -> bool:
-    """False where the four cubic nodes s..s+3 are spaced more unevenly than 1:CUBIC_SPREAD (or there are not four).
+def _even(d0: int, d1: int, d2: int) -> bool:
+    """False where the four cubic nodes' steps d0, d1, d2 (ns) are more uneven than 1:CUBIC_SPREAD.
 
     A cubic through two close pairs either side of a gap takes its slopes from
     the close pairs and bulges across the gap by the noise those slopes carry;
     there the first-order hold is the honest assumption.
     """
-    if t_ns.size < 4:
-        return False
-    d0 = t_ns[s + 1] - t_ns[s]
-    d1 = t_ns[s + 2] - t_ns[s + 1]
-    d2 = t_ns[s + 3] - t_ns[s + 2]
     hi = d0 if d0 > d1 else d1
     lo = d0 if d0 < d1 else d1
     hi = hi if hi > d2 else d2
@@ -301,30 +279,102 @@ def rotvec_linear(t: IntArray, w: FloatArray, bias: FloatArray, sign: float, n: 
 
 @jit
 def rotvec_cubic(
-    t_ns: IntArray, w: FloatArray, bias: FloatArray, sign: float, k0: int, k1: int, out: FloatArray
-) -> bool:
-    """θ_k of the cubic through samples k−1..k+2 (Magnus at the Gauss points), linear where it is uneven.
+    t: IntArray, tf: FloatArray, w: FloatArray, bias: FloatArray, sign: float, o: int, cubic: bool, n: int,
+    out: FloatArray,
+) -> bool:  # fmt: skip
+    """θ of n intervals from the cubic through four samples (Magnus at the Gauss points), linear where it is uneven.
 
     Both are the two-point Magnus formula: at the Gauss points with √3/12, or
-    at the interval's ends with 1/12 (ω linear between samples).
+    at the interval's ends with 1/12 (ω linear between samples). Over the
+    nodes' views (:func:`over_nodes` makes them): interval i is [node i + o,
+    node i + o + 1] of the samples i .. i + 3 of ``t`` (int64 ns), ``tf`` (the
+    same as float offsets from ``t[o]``) and ``w`` (their samples, 3 numbers
+    each, as one run); ``o`` is 1 inside the stream (nodes k − 1 .. k + 2), 0
+    for its first interval and 2 for its last, chosen in the loop by selects.
+    ``cubic`` False (fewer than four samples) takes the linear hold throughout.
     """
     b0, b1, b2 = bias[0], bias[1], bias[2]
+    first, inner = o == 0, o == 1
     dt_min = np.int64(1)
-    nonfinite = 0.0
-    for k in range(k0, k1):
-        dt, dt_min, nonfinite = _checked(t_ns, w, k, dt_min, nonfinite)
-        h = dt * 1e-9
-        s = _first_node(t_ns.size, k)
-        if _cubic_ok(t_ns, s):
-            ax, ay, az, bx, by, bz = _cubic_at(t_ns, w, k, s, 0.5 - _GAUSS, 0.5 + _GAUSS, b0, b1, b2)
-            c = _MAGNUS
+    bad = 0
+    for i in range(n):
+        t0, t1, t2, t3 = t[i], t[i + 1], t[i + 2], t[i + 3]
+        d0, d1, d2 = t1 - t0, t2 - t1, t3 - t2
+        dt = d0 if first else (d1 if inner else d2)
+        dt_min = dt if dt < dt_min else dt_min
+        ok = cubic & _even(d0, d1, d2)
+        f0, f1, f2, f3 = tf[i], tf[i + 1], tf[i + 2], tf[i + 3]
+        fa = f0 if first else (f1 if inner else f2)
+        hf = (f1 if first else (f2 if inner else f3)) - fa
+        a0, a1, a2, a3, c0, c1, c2, c3 = _gauss_weights(f0 - fa, f1 - fa, f2 - fa, f3 - fa, hf)
+        w0x, w0y, w0z = w[3 * i] - b0, w[3 * i + 1] - b1, w[3 * i + 2] - b2
+        w1x, w1y, w1z = w[3 * i + 3] - b0, w[3 * i + 4] - b1, w[3 * i + 5] - b2
+        w2x, w2y, w2z = w[3 * i + 6] - b0, w[3 * i + 7] - b1, w[3 * i + 8] - b2
+        w3x, w3y, w3z = w[3 * i + 9] - b0, w[3 * i + 10] - b1, w[3 * i + 11] - b2
+        lbx = w1x if first else (w2x if inner else w3x)  # the interval's end: its sample is checked
+        lby = w1y if first else (w2y if inner else w3y)
+        lbz = w1z if first else (w2z if inner else w3z)
+        bad += _nonfinite(lbx, lby, lbz)
+        ax = a0 * w0x + a1 * w1x + a2 * w2x + a3 * w3x if ok else (w0x if first else (w1x if inner else w2x))
+        ay = a0 * w0y + a1 * w1y + a2 * w2y + a3 * w3y if ok else (w0y if first else (w1y if inner else w2y))
+        az = a0 * w0z + a1 * w1z + a2 * w2z + a3 * w3z if ok else (w0z if first else (w1z if inner else w2z))
+        bx = c0 * w0x + c1 * w1x + c2 * w2x + c3 * w3x if ok else lbx
+        by = c0 * w0y + c1 * w1y + c2 * w2y + c3 * w3y if ok else lby
+        bz = c0 * w0z + c1 * w1z + c2 * w2z + c3 * w3z if ok else lbz
+        h = hf * 1e-9
+        c = _MAGNUS if ok else 1.0 / 12.0
+        out[3 * i], out[3 * i + 1], out[3 * i + 2] = _magnus(h, sign * c * h * h, ax, ay, az, bx, by, bz)
+    return bool(dt_min > 0) and bad == 0
+
+
+def over_nodes(t_ns: IntArray, w: FloatArray, bias: FloatArray, sign: float, k0: int, k1: int, out: FloatArray) -> bool:
+    """Intervals [k0, k1) of the stream by :func:`rotvec_cubic`, over its nodes' views; as the module's kernels.
+
+    The nodes of interval k are k − 1 .. k + 2, but 0 .. 3 for the first and
+    N − 4 .. N − 1 for the last (``o``), so a block is run in up to three calls.
+    The float offsets are taken from the first interval's start, so that every
+    abscissa is the integer difference converted, as :func:`_gauss_weights`
+    has it, while a call's stamps span less than 2⁵³ ns (104 days); a piece of
+    a block that spans more is called an interval at a time. The steps the
+    kernel checks are the integers'. A stream of fewer than four samples is
+    given four (the last repeated), which only the linear hold reads.
+    """
+    size = t_ns.size
+    flat = out.reshape(-1)
+    if size < 4:
+        t4 = np.concatenate([t_ns, np.full(4 - size, t_ns[-1])])
+        w4 = np.concatenate([w, np.zeros((4 - size, 3))]).reshape(-1)
+        return all(_nodes_call(t4, w4, bias, sign, k, False, 1, flat[3 * (k - k0) :]) for k in range(k0, k1))
+    ok = True
+    for a, b, o in ((k0, min(k1, 1), 0), (max(k0, 1), min(k1, size - 2), 1), (max(k0, size - 2), k1, 2)):
+        if b <= a:
+            continue
+        if int(t_ns[b - o + 2]) - int(t_ns[a - o]) < _EXACT_SPAN_NS:
+            ok &= _nodes_call(t_ns[a - o : b - o + 3], w[a - o : b - o + 3].reshape(-1), bias, sign, o, True, b - a,
+                              flat[3 * (a - k0) :])  # fmt: skip
         else:
-            ax, ay, az = w[k, 0] - b0, w[k, 1] - b1, w[k, 2] - b2
-            bx, by, bz = w[k + 1, 0] - b0, w[k + 1, 1] - b1, w[k + 1, 2] - b2
-            c = 1.0 / 12.0
-        j = k - k0
-        out[j, 0], out[j, 1], out[j, 2] = _magnus(h, sign * c * h * h, ax, ay, az, bx, by, bz)
-    return _block_ok(dt_min, nonfinite)
+            for k in range(a, b):
+                ok &= _nodes_call(t_ns[k - o : k - o + 4], w[k - o : k - o + 4].reshape(-1), bias, sign, o, True, 1,
+                                  flat[3 * (k - k0) :])  # fmt: skip
+    return ok
+
+
+#: Stamps spanning less than this are exact as float offsets from any one of them.
+_EXACT_SPAN_NS = 2**53
+
+
+def _nodes_call(t: IntArray, w: FloatArray, bias: FloatArray, sign: float, o: int, cubic: bool, n: int,
+                out: FloatArray) -> bool:  # fmt: skip
+    """:func:`rotvec_cubic` over the views ``t`` and ``w``, with float offsets from the first interval's start."""
+    tf = (t - t[o]).astype(np.float64)
+    return bool(rotvec_cubic(_read_only(t), tf, _read_only(w), bias, sign, o, cubic, n, out))
+
+
+def _read_only(a: NDArray[Any]) -> NDArray[Any]:
+    """A read-only view: numba compiles a kernel once for each of a writable and a read-only array."""
+    view = a.view()
+    view.flags.writeable = False
+    return view
 
 
 @inline
@@ -388,7 +438,7 @@ def rates_cubic(
         ax, ay, az = w[k, 0] - b0, w[k, 1] - b1, w[k, 2] - b2
         bx, by, bz = w[k + 1, 0] - b0, w[k + 1, 1] - b1, w[k + 1, 2] - b2
         s = _first_node(t_ns.size, k)
-        if _cubic_ok(t_ns, s):
+        if t_ns.size >= 4 and _even(t_ns[s + 1] - t_ns[s], t_ns[s + 2] - t_ns[s + 1], t_ns[s + 3] - t_ns[s + 2]):
             mx, my, mz = _cubic_mid(t_ns, w, k, s, b0, b1, b2)
         else:
             mx, my, mz = 0.5 * (ax + bx), 0.5 * (ay + by), 0.5 * (az + bz)
@@ -398,10 +448,14 @@ def rates_cubic(
 
 #: The kernels that take the block's views (the module says how).
 VIEWS = frozenset({rotvec_zoh, rotvec_delta, rotvec_linear, rates_zoh, rates_linear})
+#: The kernels that take their nodes' views (:func:`over_nodes`).
+NODES = frozenset({rotvec_cubic})
 
 __all__ = [
+    "NODES",
     "VIEWS",
     "lagrange4",
+    "over_nodes",
     "rates_cubic",
     "rates_linear",
     "rates_zoh",
