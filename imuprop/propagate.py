@@ -194,7 +194,7 @@ def _step_block(p: Plan, x: Inputs, k0: int, k1: int, *, buf: FloatArray, work: 
     elif p.layout == "nodes":
         from imuprop.kernels.omega import over_nodes
 
-        ok = over_nodes(x.t_ns, x.w, x.bias, sign, k0, k1, buf)
+        ok = over_nodes(p.omega_kernel, x.t_ns, x.w, x.bias, sign, k0, k1, buf)
     else:
         ok = p.omega_kernel(x.t_ns, x.w, x.bias, sign, k0, k1, buf)
     if not ok:

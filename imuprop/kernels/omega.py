@@ -16,11 +16,11 @@ The kernels that read only an interval's two samples (zoh, linear, delta, and
 the zoh and linear RK4 rates: :data:`VIEWS`) take the block's views, made by
 the caller: ``t`` ``(n + 1,)`` the stamps t_k0 .. t_k1, ``w`` ``(3(n + 1),)``
 their samples as one run of numbers, ``n`` the intervals and ``out`` the
-output's rows as one run. The cubic's (:data:`NODES`) takes its nodes' views,
-made by :func:`over_nodes`. All of their loops are vectorised. The others
-(coning, the RK4 rates' cubic) reach samples outside the block and take the
-whole stream: ``t_ns`` ``(N,)``, ``w`` ``(N, 3)``, ``k0``, ``k1`` and ``out``
-``(B, 3 or 9)``.
+output's rows as one run. The cubic's, rotation vectors and RK4 rates
+(:data:`NODES`), take their nodes' views, made by :func:`over_nodes`. All of
+their loops are vectorised. Coning's reaches the interval before the block
+and takes the whole stream: ``t_ns`` ``(N,)``, ``w`` ``(N, 3)``, ``k0``,
+``k1`` and ``out`` ``(B, 3)``.
 
 Each call runs on one thread; a long run's segments call them on threads of
 their own (:func:`imuprop.propagate.segments`). The cubic's kernel with
@@ -38,10 +38,11 @@ int64 → float64 conversion on AVX2 (which has no packed one). Where the caller
 makes the flat views they cost nothing to compile (a slice and reshape inside
 a kernel cost the join 0.4 s of CPU), and a kernel read once as a writable and
 once as a read-only array is compiled twice. So written, to the same bits:
-zoh 3.0 → 2.15 ns a sample, linear 5.3 → 3.4, the cubic 26 → 10-12 (its
+zoh 3.0 → 2.15 ns a sample, linear 5.3 → 3.4, the cubic 24-26 → 10-12 (its
 nodes' abscissae from float offsets, its first and last interval in calls of
 their own, the node each interval starts at chosen by selects), for 0.06-0.1 s
-more CPU on the default run's first compile.
+more CPU on the default run's first compile; the RK4 rates' cubic 16.6 →
+9.5-10.6, for 0.2 s more on its first.
 """
 
 # ruff: noqa: PLR0917
@@ -100,17 +101,6 @@ def lagrange4(x0: float, x1: float, x2: float, x3: float, x: float) -> tuple[flo
 
 
 @inline
-def _first_node(n: int, k: int) -> int:
-    """The first of the cubic's four nodes for interval k of n ≥ 4 samples: k − 1, shifted inwards at the ends.
-
-    Clamped at 0 last, so that the compiler sees it is never negative and
-    indexes with it without wrapping negative indices around (a tenth of the loop).
-    """
-    s = k - 1 if k - 1 < n - 4 else n - 4
-    return s if s > 0 else 0
-
-
-@inline
 def _gauss_weights(x0: float, x1: float, x2: float, x3: float, h: float) -> tuple[float, ...]:
     """The Lagrange weights of nodes at x0..x3 at u1·h and u2·h, the Gauss points of an interval [0, h].
 
@@ -132,30 +122,6 @@ def _gauss_weights(x0: float, x1: float, x2: float, x3: float, h: float) -> tupl
         p1 * p23 * r0, p0 * p23 * r1, p01 * p3 * r2, p01 * p2 * r3,
         q1 * q23 * r0, q0 * q23 * r1, q01 * q3 * r2, q01 * q2 * r3,
     )  # fmt: skip
-
-
-@inline
-def _cubic_mid(
-    t_ns: IntArray, w: FloatArray, k: int, s: int, b0: float, b1: float, b2: float
-) -> tuple[float, float, float]:
-    """ω − b at the middle of interval k from the cubic through samples s..s+3 (:func:`_first_node`).
-
-    The Euler-angle stepper is chaotic through gimbal lock, so its rates are
-    kept to the last bit as they always were: the weights by :func:`lagrange4`,
-    in seconds.
-    """
-    tk = t_ns[k]
-    x0 = (t_ns[s] - tk) * 1e-9
-    x1 = (t_ns[s + 1] - tk) * 1e-9
-    x2 = (t_ns[s + 2] - tk) * 1e-9
-    x3 = (t_ns[s + 3] - tk) * 1e-9
-    h = (t_ns[k + 1] - tk) * 1e-9
-    a0, a1, a2, a3 = lagrange4(x0, x1, x2, x3, 0.5 * h)
-    return (
-        a0 * (w[s, 0] - b0) + a1 * (w[s + 1, 0] - b0) + a2 * (w[s + 2, 0] - b0) + a3 * (w[s + 3, 0] - b0),
-        a0 * (w[s, 1] - b1) + a1 * (w[s + 1, 1] - b1) + a2 * (w[s + 2, 1] - b1) + a3 * (w[s + 3, 1] - b1),
-        a0 * (w[s, 2] - b2) + a1 * (w[s + 1, 2] - b2) + a2 * (w[s + 2, 2] - b2) + a3 * (w[s + 3, 2] - b2),
-    )
 
 
 @inline
@@ -327,8 +293,9 @@ def rotvec_cubic(
     return bool(dt_min > 0) and bad == 0
 
 
-def over_nodes(t_ns: IntArray, w: FloatArray, bias: FloatArray, sign: float, k0: int, k1: int, out: FloatArray) -> bool:
-    """Intervals [k0, k1) of the stream by :func:`rotvec_cubic`, over its nodes' views; as the module's kernels.
+def over_nodes(kernel: Any, t_ns: IntArray, w: FloatArray, bias: FloatArray, sign: float, k0: int, k1: int,
+               out: FloatArray) -> bool:  # fmt: skip
+    """Intervals [k0, k1) of the stream by a kernel of :data:`NODES`, over its nodes' views; as the module's kernels.
 
     The nodes of interval k are k − 1 .. k + 2, but 0 .. 3 for the first and
     N − 4 .. N − 1 for the last (``o``), so a block is run in up to three calls.
@@ -339,23 +306,24 @@ def over_nodes(t_ns: IntArray, w: FloatArray, bias: FloatArray, sign: float, k0:
     kernel checks are the integers'. A stream of fewer than four samples is
     given four (the last repeated), which only the linear hold reads.
     """
-    size = t_ns.size
+    size, width = t_ns.size, out.shape[1]
     flat = out.reshape(-1)
     if size < 4:
         t4 = np.concatenate([t_ns, np.full(4 - size, t_ns[-1])])
         w4 = np.concatenate([w, np.zeros((4 - size, 3))]).reshape(-1)
-        return all(_nodes_call(t4, w4, bias, sign, k, False, 1, flat[3 * (k - k0) :]) for k in range(k0, k1))
+        rows = range(k0, k1)
+        return all(_nodes_call(kernel, t4, w4, bias, sign, k, False, 1, flat[width * (k - k0) :]) for k in rows)
     ok = True
     for a, b, o in ((k0, min(k1, 1), 0), (max(k0, 1), min(k1, size - 2), 1), (max(k0, size - 2), k1, 2)):
         if b <= a:
             continue
         if int(t_ns[b - o + 2]) - int(t_ns[a - o]) < _EXACT_SPAN_NS:
-            ok &= _nodes_call(t_ns[a - o : b - o + 3], w[a - o : b - o + 3].reshape(-1), bias, sign, o, True, b - a,
-                              flat[3 * (a - k0) :])  # fmt: skip
+            ok &= _nodes_call(kernel, t_ns[a - o : b - o + 3], w[a - o : b - o + 3].reshape(-1), bias, sign, o, True,
+                              b - a, flat[width * (a - k0) :])  # fmt: skip
         else:
             for k in range(a, b):
-                ok &= _nodes_call(t_ns[k - o : k - o + 4], w[k - o : k - o + 4].reshape(-1), bias, sign, o, True, 1,
-                                  flat[3 * (k - k0) :])  # fmt: skip
+                ok &= _nodes_call(kernel, t_ns[k - o : k - o + 4], w[k - o : k - o + 4].reshape(-1), bias, sign, o,
+                                  True, 1, flat[width * (k - k0) :])  # fmt: skip
     return ok
 
 
@@ -363,11 +331,11 @@ def over_nodes(t_ns: IntArray, w: FloatArray, bias: FloatArray, sign: float, k0:
 _EXACT_SPAN_NS = 2**53
 
 
-def _nodes_call(t: IntArray, w: FloatArray, bias: FloatArray, sign: float, o: int, cubic: bool, n: int,
+def _nodes_call(kernel: Any, t: IntArray, w: FloatArray, bias: FloatArray, sign: float, o: int, cubic: bool, n: int,
                 out: FloatArray) -> bool:  # fmt: skip
-    """:func:`rotvec_cubic` over the views ``t`` and ``w``, with float offsets from the first interval's start."""
+    """``kernel`` over the views ``t`` and ``w``, with float offsets from the first interval's start."""
     tf = (t - t[o]).astype(np.float64)
-    return bool(rotvec_cubic(_read_only(t), tf, _read_only(w), bias, sign, o, cubic, n, out))
+    return bool(kernel(_read_only(t), tf, _read_only(w), bias, sign, o, cubic, n, out))
 
 
 def _read_only(a: NDArray[Any]) -> NDArray[Any]:
@@ -378,15 +346,7 @@ def _read_only(a: NDArray[Any]) -> NDArray[Any]:
 
 
 @inline
-def _store9(out: FloatArray, j: int, ax: float, ay: float, az: float, mx: float, my: float, mz: float,
-            bx: float, by: float, bz: float) -> None:  # fmt: skip
-    out[j, 0], out[j, 1], out[j, 2] = ax, ay, az
-    out[j, 3], out[j, 4], out[j, 5] = mx, my, mz
-    out[j, 6], out[j, 7], out[j, 8] = bx, by, bz
-
-
-@inline
-def _store9_flat(out: FloatArray, i: int, ax: float, ay: float, az: float, mx: float, my: float, mz: float,
+def _store9(out: FloatArray, i: int, ax: float, ay: float, az: float, mx: float, my: float, mz: float,
                  bx: float, by: float, bz: float) -> None:  # fmt: skip
     out[9 * i], out[9 * i + 1], out[9 * i + 2] = ax, ay, az
     out[9 * i + 3], out[9 * i + 4], out[9 * i + 5] = mx, my, mz
@@ -404,7 +364,7 @@ def rates_zoh(t: IntArray, w: FloatArray, bias: FloatArray, sign: float, n: int,
         dt_min = dt if dt < dt_min else dt_min
         bad += _nonfinite(w[3 * i + 3], w[3 * i + 4], w[3 * i + 5])
         ax, ay, az = w[3 * i] - b0, w[3 * i + 1] - b1, w[3 * i + 2] - b2
-        _store9_flat(out, i, ax, ay, az, ax, ay, az, ax, ay, az)
+        _store9(out, i, ax, ay, az, ax, ay, az, ax, ay, az)
     return bool(dt_min > 0) and bad == 0
 
 
@@ -421,35 +381,64 @@ def rates_linear(t: IntArray, w: FloatArray, bias: FloatArray, sign: float, n: i
         bad += _nonfinite(bx, by, bz)
         ax, ay, az = w[3 * i] - b0, w[3 * i + 1] - b1, w[3 * i + 2] - b2
         bx, by, bz = bx - b0, by - b1, bz - b2
-        _store9_flat(out, i, ax, ay, az, 0.5 * (ax + bx), 0.5 * (ay + by), 0.5 * (az + bz), bx, by, bz)
+        _store9(out, i, ax, ay, az, 0.5 * (ax + bx), 0.5 * (ay + by), 0.5 * (az + bz), bx, by, bz)
     return bool(dt_min > 0) and bad == 0
 
 
 @jit
 def rates_cubic(
-    t_ns: IntArray, w: FloatArray, bias: FloatArray, sign: float, k0: int, k1: int, out: FloatArray
-) -> bool:
-    """ω − b at the start, middle and end of interval k; the middle from the cubic, linear where it is uneven."""
+    t: IntArray, tf: FloatArray, w: FloatArray, bias: FloatArray, sign: float, o: int, cubic: bool, n: int,
+    out: FloatArray,
+) -> bool:  # fmt: skip
+    """ω − b at the start, middle and end of n intervals; the middle from the cubic, linear where it is uneven.
+
+    Over the nodes' views, as :func:`rotvec_cubic`; ``out`` is the rows, 9
+    numbers each, as one run. The Euler-angle stepper is chaotic through
+    gimbal lock, so its rates are kept to the last bit as they always were:
+    the weights by :func:`lagrange4`, in seconds. The interval's ends are
+    written in a loop of their own: nine stores in one loop are more than the
+    vectoriser's run-time checks allow.
+    """
     b0, b1, b2 = bias[0], bias[1], bias[2]
+    first, inner = o == 0, o == 1
     dt_min = np.int64(1)
-    nonfinite = 0.0
-    for k in range(k0, k1):
-        _dt, dt_min, nonfinite = _checked(t_ns, w, k, dt_min, nonfinite)
-        ax, ay, az = w[k, 0] - b0, w[k, 1] - b1, w[k, 2] - b2
-        bx, by, bz = w[k + 1, 0] - b0, w[k + 1, 1] - b1, w[k + 1, 2] - b2
-        s = _first_node(t_ns.size, k)
-        if t_ns.size >= 4 and _even(t_ns[s + 1] - t_ns[s], t_ns[s + 2] - t_ns[s + 1], t_ns[s + 3] - t_ns[s + 2]):
-            mx, my, mz = _cubic_mid(t_ns, w, k, s, b0, b1, b2)
-        else:
-            mx, my, mz = 0.5 * (ax + bx), 0.5 * (ay + by), 0.5 * (az + bz)
-        _store9(out, k - k0, ax, ay, az, mx, my, mz, bx, by, bz)
-    return _block_ok(dt_min, nonfinite)
+    bad = 0
+    for i in range(n):
+        t0, t1, t2, t3 = t[i], t[i + 1], t[i + 2], t[i + 3]
+        d0, d1, d2 = t1 - t0, t2 - t1, t3 - t2
+        dt = d0 if first else (d1 if inner else d2)
+        dt_min = dt if dt < dt_min else dt_min
+        ok = cubic & _even(d0, d1, d2)
+        f0, f1, f2, f3 = tf[i], tf[i + 1], tf[i + 2], tf[i + 3]
+        fa = f0 if first else (f1 if inner else f2)
+        h = ((f1 if first else (f2 if inner else f3)) - fa) * 1e-9
+        l0, l1, l2, l3 = lagrange4((f0 - fa) * 1e-9, (f1 - fa) * 1e-9, (f2 - fa) * 1e-9, (f3 - fa) * 1e-9, 0.5 * h)
+        w0x, w0y, w0z = w[3 * i] - b0, w[3 * i + 1] - b1, w[3 * i + 2] - b2
+        w1x, w1y, w1z = w[3 * i + 3] - b0, w[3 * i + 4] - b1, w[3 * i + 5] - b2
+        w2x, w2y, w2z = w[3 * i + 6] - b0, w[3 * i + 7] - b1, w[3 * i + 8] - b2
+        w3x, w3y, w3z = w[3 * i + 9] - b0, w[3 * i + 10] - b1, w[3 * i + 11] - b2
+        ax = w0x if first else (w1x if inner else w2x)
+        ay = w0y if first else (w1y if inner else w2y)
+        az = w0z if first else (w1z if inner else w2z)
+        bx = w1x if first else (w2x if inner else w3x)
+        by = w1y if first else (w2y if inner else w3y)
+        bz = w1z if first else (w2z if inner else w3z)
+        bad += _nonfinite(bx, by, bz)
+        mx = l0 * w0x + l1 * w1x + l2 * w2x + l3 * w3x if ok else 0.5 * (ax + bx)
+        my = l0 * w0y + l1 * w1y + l2 * w2y + l3 * w3y if ok else 0.5 * (ay + by)
+        mz = l0 * w0z + l1 * w1z + l2 * w2z + l3 * w3z if ok else 0.5 * (az + bz)
+        out[9 * i + 3], out[9 * i + 4], out[9 * i + 5] = mx, my, mz
+    for i in range(n):
+        j = 3 * i if first else (3 * i + 3 if inner else 3 * i + 6)
+        out[9 * i], out[9 * i + 1], out[9 * i + 2] = w[j] - b0, w[j + 1] - b1, w[j + 2] - b2
+        out[9 * i + 6], out[9 * i + 7], out[9 * i + 8] = w[j + 3] - b0, w[j + 4] - b1, w[j + 5] - b2
+    return bool(dt_min > 0) and bad == 0
 
 
 #: The kernels that take the block's views (the module says how).
 VIEWS = frozenset({rotvec_zoh, rotvec_delta, rotvec_linear, rates_zoh, rates_linear})
 #: The kernels that take their nodes' views (:func:`over_nodes`).
-NODES = frozenset({rotvec_cubic})
+NODES = frozenset({rotvec_cubic, rates_cubic})
 
 __all__ = [
     "NODES",
