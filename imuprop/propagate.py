@@ -71,10 +71,10 @@ class Plan:
 
     @cached_property
     def layout(self) -> str:
-        """What the ω kernel takes (imuprop.kernels.omega): the block's ``views``, its nodes' or the ``stream``."""
+        """What the ω kernel takes (imuprop.kernels.omega): the block's ``views``, its ``nodes``' or ``pairs``."""
         from imuprop.kernels.omega import NODES, VIEWS
 
-        return "views" if self.omega_kernel in VIEWS else "nodes" if self.omega_kernel in NODES else "stream"
+        return "views" if self.omega_kernel in VIEWS else "nodes" if self.omega_kernel in NODES else "pairs"
 
     @property
     def kernels(self) -> tuple[Any, ...]:
@@ -191,12 +191,11 @@ def _step_block(p: Plan, x: Inputs, k0: int, k1: int, *, buf: FloatArray, work: 
     sign = 1.0 if x.frame == 0 else -1.0
     if p.layout == "views":
         ok = p.omega_kernel(x.t_ns[k0 : k1 + 1], x.w[k0 : k1 + 1].reshape(-1), x.bias, sign, n, buf.reshape(-1))
-    elif p.layout == "nodes":
-        from imuprop.kernels.omega import over_nodes
-
-        ok = over_nodes(p.omega_kernel, x.t_ns, x.w, x.bias, sign, k0, k1, buf)
     else:
-        ok = p.omega_kernel(x.t_ns, x.w, x.bias, sign, k0, k1, buf)
+        from imuprop.kernels.omega import over_nodes, with_previous
+
+        call = over_nodes if p.layout == "nodes" else with_previous
+        ok = call(p.omega_kernel, x.t_ns, x.w, x.bias, sign, k0, k1, buf)
     if not ok:
         return False, left
     if p.increments is not None:  # they read the ω kernel's (B, k) rows as one run of numbers

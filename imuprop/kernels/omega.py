@@ -9,18 +9,17 @@ output for the intervals ``[t_k, t_k+1]``, k in ``[k0, k1)``, subtracts the bias
 as it reads ω, and checks on the way that the block's timestamps increase and
 its rates are finite: it returns ``False`` when they do not (the caller then
 names the sample). Inside the loop the check only accumulates, off the critical
-path, the smallest step and a sum that is NaN (or a count that is not 0) when
-a rate is not finite (x − x is NaN for ±inf and NaN).
+path, the smallest step and a count of the samples with a rate that is not
+finite (:func:`_nonfinite`).
 
 The kernels that read only an interval's two samples (zoh, linear, delta, and
 the zoh and linear RK4 rates: :data:`VIEWS`) take the block's views, made by
 the caller: ``t`` ``(n + 1,)`` the stamps t_k0 .. t_k1, ``w`` ``(3(n + 1),)``
 their samples as one run of numbers, ``n`` the intervals and ``out`` the
 output's rows as one run. The cubic's, rotation vectors and RK4 rates
-(:data:`NODES`), take their nodes' views, made by :func:`over_nodes`. All of
-their loops are vectorised. Coning's reaches the interval before the block
-and takes the whole stream: ``t_ns`` ``(N,)``, ``w`` ``(N, 3)``, ``k0``,
-``k1`` and ``out`` ``(B, 3)``.
+(:data:`NODES`), take their nodes' views, made by :func:`over_nodes`, and
+coning's (:data:`PAIRS`) views from the sample before the block, made by
+:func:`with_previous`. Every loop is vectorised.
 
 Each call runs on one thread; a long run's segments call them on threads of
 their own (:func:`imuprop.propagate.segments`). The cubic's kernel with
@@ -59,25 +58,6 @@ from imuprop.kernels.common import CUBIC_SPREAD, FloatArray, IntArray, inline, j
 
 _GAUSS = math.sqrt(3.0) / 6.0
 _MAGNUS = math.sqrt(3.0) / 12.0
-
-
-@inline
-def _checked(
-    t_ns: IntArray, w: FloatArray, k: int, dt_min: np.int64, nonfinite: float
-) -> tuple[np.int64, np.int64, float]:
-    """Interval k's step (ns), with the block's smallest step and its NaN sum taken on to sample k + 1.
-
-    The sum gains 0 when the three rates of sample k + 1 are finite, NaN otherwise.
-    """
-    dt = t_ns[k + 1] - t_ns[k]
-    nan = (w[k + 1, 0] - w[k + 1, 0]) + (w[k + 1, 1] - w[k + 1, 1]) + (w[k + 1, 2] - w[k + 1, 2])
-    return dt, (dt if dt < dt_min else dt_min), nonfinite + nan
-
-
-@inline
-def _block_ok(dt_min: np.int64, nonfinite: float) -> bool:
-    """Whether every step of the block was positive and every rate finite."""
-    return bool(dt_min > 0) and nonfinite == 0.0
 
 
 @inline
@@ -190,35 +170,33 @@ def rotvec_delta(t: IntArray, w: FloatArray, bias: FloatArray, sign: float, n: i
 
 
 @jit
-def rotvec_coning(
-    t_ns: IntArray, w: FloatArray, bias: FloatArray, sign: float, k0: int, k1: int, out: FloatArray
-) -> bool:
+def rotvec_coning(t: IntArray, w: FloatArray, bias: FloatArray, sign: float, coned: bool, n: int,
+                  out: FloatArray) -> bool:  # fmt: skip
     """:func:`rotvec_delta` plus the two-sample coning correction ``sign``·c·(d_k × d_k+1).
 
     d are the bias-corrected increments, c = h₂² / (6 h₁ (h₁ + h₂)) with h₁, h₂
     the previous and this interval (1/12 on a regular clock): exact for a rate
-    linear over the pair, so the run is third order. The stream's first
-    interval has no previous increment and takes none; ``sign`` is −1 for
-    world-frame increments.
+    linear over the pair, so the run is third order; ``sign`` is −1 for
+    world-frame increments. Over the views from the sample before the block's
+    first interval (:func:`with_previous` makes them): ``t`` ``(n + 2,)`` and
+    ``w`` ``(3(n + 2),)``. The stream's first interval has no previous increment
+    and takes none (``coned`` False, its previous sample a stand-in).
     """
     b0, b1, b2 = bias[0], bias[1], bias[2]
     dt_min = np.int64(1)
-    nonfinite = 0.0
-    for k in range(k0, k1):
-        dt, dt_min, nonfinite = _checked(t_ns, w, k, dt_min, nonfinite)
+    bad = 0
+    for i in range(n):
+        dt = t[i + 2] - t[i + 1]
+        dt_min = dt if dt < dt_min else dt_min
+        bad += _nonfinite(w[3 * i + 6], w[3 * i + 7], w[3 * i + 8])
         h2 = dt * 1e-9
-        x, y, z = w[k + 1, 0] - h2 * b0, w[k + 1, 1] - h2 * b1, w[k + 1, 2] - h2 * b2
-        j = k - k0
-        out[j, 0], out[j, 1], out[j, 2] = x, y, z
-        if k == 0:
-            continue
-        h1 = (t_ns[k] - t_ns[k - 1]) * 1e-9
+        x, y, z = w[3 * i + 6] - h2 * b0, w[3 * i + 7] - h2 * b1, w[3 * i + 8] - h2 * b2
+        h1 = (t[i + 1] - t[i]) * 1e-9
         c = sign * (h2 * h2 / (6.0 * h1 * (h1 + h2)))
-        px, py, pz = w[k, 0] - h1 * b0, w[k, 1] - h1 * b1, w[k, 2] - h1 * b2
-        out[j, 0] += c * (py * z - pz * y)
-        out[j, 1] += c * (pz * x - px * z)
-        out[j, 2] += c * (px * y - py * x)
-    return _block_ok(dt_min, nonfinite)
+        px, py, pz = w[3 * i + 3] - h1 * b0, w[3 * i + 4] - h1 * b1, w[3 * i + 5] - h1 * b2
+        cx, cy, cz = x + c * (py * z - pz * y), y + c * (pz * x - px * z), z + c * (px * y - py * x)
+        out[3 * i], out[3 * i + 1], out[3 * i + 2] = (cx if coned else x), (cy if coned else y), (cz if coned else z)
+    return bool(dt_min > 0) and bad == 0
 
 
 @jit
@@ -338,6 +316,27 @@ def _nodes_call(kernel: Any, t: IntArray, w: FloatArray, bias: FloatArray, sign:
     return bool(kernel(_read_only(t), tf, _read_only(w), bias, sign, o, cubic, n, out))
 
 
+def with_previous(kernel: Any, t_ns: IntArray, w: FloatArray, bias: FloatArray, sign: float, k0: int, k1: int,
+                  out: FloatArray) -> bool:  # fmt: skip
+    """Intervals [k0, k1) of the stream by a kernel of :data:`PAIRS`, over views from the sample before; as the others.
+
+    The stream's first interval has no sample before it: it is run alone, with
+    its own first sample as the stand-in it does not read.
+    """
+    flat = out.reshape(-1)
+    ok = True
+    a = k0
+    if k0 == 0:
+        t3 = _read_only(np.array([t_ns[0], t_ns[0], t_ns[1]]))
+        w3 = _read_only(np.concatenate([w[0], w[0], w[1]]))
+        ok &= bool(kernel(t3, w3, bias, sign, False, 1, flat))
+        a = 1
+    if k1 > a:
+        view = _read_only(w[a - 1 : k1 + 1].reshape(-1))
+        ok &= bool(kernel(_read_only(t_ns[a - 1 : k1 + 1]), view, bias, sign, True, k1 - a, flat[3 * (a - k0) :]))
+    return ok
+
+
 def _read_only(a: NDArray[Any]) -> NDArray[Any]:
     """A read-only view: numba compiles a kernel once for each of a writable and a read-only array."""
     view = a.view()
@@ -439,9 +438,12 @@ def rates_cubic(
 VIEWS = frozenset({rotvec_zoh, rotvec_delta, rotvec_linear, rates_zoh, rates_linear})
 #: The kernels that take their nodes' views (:func:`over_nodes`).
 NODES = frozenset({rotvec_cubic, rates_cubic})
+#: The kernels that take views from the sample before the block (:func:`with_previous`).
+PAIRS = frozenset({rotvec_coning})
 
 __all__ = [
     "NODES",
+    "PAIRS",
     "VIEWS",
     "lagrange4",
     "over_nodes",
@@ -451,4 +453,5 @@ __all__ = [
     "rotvec_cubic",
     "rotvec_linear",
     "rotvec_zoh",
+    "with_previous",
 ]
