@@ -16,6 +16,7 @@ with a message naming what was expected and what was found.
 from __future__ import annotations
 
 import dataclasses
+import weakref
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -51,8 +52,12 @@ def as_time_ns(values: Any, name: str = "t_ns") -> IntArray:
         name: field name used in the error message.
 
     Returns:
-        A read-only ``(N,) int64`` array.
+        A read-only ``(N,) int64`` array. One this function returned is
+        returned as it is, not checked again (a trajectory's stamps are its
+        stream's): read-only, it holds the values checked.
     """
+    if isinstance(values, np.ndarray) and _CHECKED_TIMES.get(id(values)) is values:
+        return values
     array = np.asarray(values)
     if array.ndim != 1:
         raise InputError(f"{name}: expected a 1-D array of int64 nanoseconds, found shape {array.shape}")
@@ -66,7 +71,13 @@ def as_time_ns(values: Any, name: str = "t_ns") -> IntArray:
         raise InputError(
             f"{name}: expected stamps spanning less than 2^63 ns, found {int(array.min())}..{int(array.max())}"
         )
-    return _frozen(array)
+    frozen = _frozen(array)
+    _CHECKED_TIMES[id(frozen)] = frozen
+    return frozen
+
+
+#: The arrays :func:`as_time_ns` returned, while they live.
+_CHECKED_TIMES: weakref.WeakValueDictionary[int, IntArray] = weakref.WeakValueDictionary()
 
 
 def as_float_array(values: Any, width: int | None, name: str, length: int | None = None) -> FloatArray:

@@ -11,7 +11,7 @@ from click.testing import CliRunner
 
 from imuprop.cli import cli
 from imuprop.errors import ConfigError, InputError
-from imuprop.model import as_time_ns
+from imuprop.model import GyroStream, Trajectory, as_time_ns
 from imuprop.options import parse_time_offset_ns
 from imuprop.readers.stamps import MAX_NUMBER_CHARS, parse_time_ns
 from imuprop.simulate import motion
@@ -126,6 +126,21 @@ def test_stamps_whose_differences_overflow_are_refused() -> None:
     with pytest.raises(InputError, match="within int64"):
         as_time_ns(np.array([0, 2**63], dtype=np.uint64))
     assert as_time_ns(np.array([MAX - 5, MAX])).tolist() == [MAX - 5, MAX]
+
+
+def test_checked_stamps_are_not_checked_again_and_other_arrays_are() -> None:
+    """A trajectory's stamps are its stream's array, returned as it is; an array of the same values is checked."""
+    stamps = np.array([MIN + 5, 0], dtype=np.int64)
+    checked = as_time_ns(stamps)
+    assert as_time_ns(checked) is checked
+    assert not checked.flags.writeable
+    stream = GyroStream(checked, np.zeros((2, 3)), "log.csv", "csv")
+    assert stream.t_ns is checked
+    assert Trajectory(stream.t_ns, np.tile([1.0, 0.0, 0.0, 0.0], (2, 1)), "quat", "exp", "zoh").t_ns is checked
+    assert as_time_ns(stamps) is not checked
+    stamps[1] = MAX  # the caller's own array, written to: a new check refuses it
+    with pytest.raises(InputError, match="spanning less than 2"):
+        as_time_ns(stamps)
 
 
 def test_an_offset_that_moves_the_reference_out_of_int64_is_an_error(tmp_path: Path) -> None:
