@@ -403,6 +403,7 @@ def rates_cubic(
     dt_min = np.int64(1)
     bad = 0
     for i in range(n):
+        # The reads are rotvec_cubic's: an inline helper shared by both cost the default's first compile 0.2 s.
         t0, t1, t2, t3 = t[i], t[i + 1], t[i + 2], t[i + 3]
         d0, d1, d2 = t1 - t0, t2 - t1, t3 - t2
         dt = d0 if first else (d1 if inner else d2)
