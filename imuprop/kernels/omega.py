@@ -19,7 +19,9 @@ their samples as one run of numbers, ``n`` the intervals and ``out`` the
 output's rows as one run. The cubic's, rotation vectors and RK4 rates
 (:data:`NODES`), take their nodes' views, made by :func:`over_nodes`, and
 coning's (:data:`PAIRS`) views from the sample before the block, made by
-:func:`with_previous`. Every loop is vectorised.
+:func:`with_previous`. Their loops are vectorised, but for the zoh RK4 rates'
+and the copy of the cubic rates' interval ends, which LLVM judges not worth
+it (stores of samples, bound by the stores).
 
 Each call runs on one thread; a long run's segments call them on threads of
 their own (:func:`imuprop.propagate.segments`). The cubic's kernel with
@@ -32,8 +34,9 @@ LLVM vectorises a numba loop only over flat arrays (constant strides: index
 ``3 * i + c``), with every index one it can see is never negative (numba wraps
 negative indices, a branch at each load: an index ``k0 + i`` with ``k0`` an
 argument is enough to stop it), no branch but a select, no sum of floats (held
-to its order), few enough arrays for its run-time overlap checks, and no
-int64 → float64 conversion on AVX2 (which has no packed one). Where the caller
+to its order), few enough arrays and stores for its run-time overlap checks,
+and few int64 → float64 conversions on AVX2, which has none packed (the
+cubic's four a row, one per node, kept it scalar). Where the caller
 makes the flat views they cost nothing to compile (a slice and reshape inside
 a kernel cost the join 0.4 s of CPU), and a kernel read once as a writable and
 once as a read-only array is compiled twice. So written, to the same bits:
