@@ -33,8 +33,8 @@ FloatArray = NDArray[np.float64]
 SCHEMA_VERSION = 1
 
 
-def _frozen(array: NDArray[Any]) -> NDArray[Any]:
-    # A read-only view: no copy, and the caller's own array keeps its flags.
+def frozen(array: NDArray[Any]) -> NDArray[Any]:
+    """A read-only C-contiguous view of ``array``: no copy where it is contiguous; the caller's keeps its flags."""
     view = np.ascontiguousarray(array).view()
     view.flags.writeable = False
     return view
@@ -71,9 +71,9 @@ def as_time_ns(values: Any, name: str = "t_ns") -> IntArray:
         raise InputError(
             f"{name}: expected stamps spanning less than 2^63 ns, found {int(array.min())}..{int(array.max())}"
         )
-    frozen = _frozen(array)
-    _CHECKED_TIMES[id(frozen)] = frozen
-    return frozen
+    checked = frozen(array)
+    _CHECKED_TIMES[id(checked)] = checked
+    return checked
 
 
 #: The arrays :func:`as_time_ns` returned, while they live.
@@ -89,7 +89,7 @@ def as_float_array(values: Any, width: int | None, name: str, length: int | None
         raise InputError(f"{name}: expected shape {expected}, found {array.shape}")
     if length is not None and array.shape[0] != length:
         raise InputError(f"{name}: expected {length} rows to match t_ns, found {array.shape[0]}")
-    return _frozen(array)
+    return frozen(array)
 
 
 @dataclass(frozen=True)

@@ -70,11 +70,11 @@ class Plan:
     increments: Any = None  # makes a block's increments for the product (quat); None where the step makes them
 
     @cached_property
-    def layout(self) -> str:
-        """What the ω kernel takes (imuprop.kernels.omega): the block's ``views``, its ``nodes``' or ``pairs``."""
-        from imuprop.kernels.omega import NODES, VIEWS
+    def omega_driver(self) -> Any:
+        """What makes the ω kernel's views and calls it over a block (:data:`imuprop.kernels.omega.DRIVERS`)."""
+        from imuprop.kernels.omega import DRIVERS
 
-        return "views" if self.omega_kernel in VIEWS else "nodes" if self.omega_kernel in NODES else "pairs"
+        return DRIVERS[self.omega_kernel]
 
     @property
     def kernels(self) -> tuple[Any, ...]:
@@ -189,14 +189,7 @@ def _step_block(p: Plan, x: Inputs, k0: int, k1: int, *, buf: FloatArray, work: 
     """
     n = k1 - k0
     sign = 1.0 if x.frame == 0 else -1.0
-    if p.layout == "views":
-        ok = p.omega_kernel(x.t_ns[k0 : k1 + 1], x.w[k0 : k1 + 1].reshape(-1), x.bias, sign, n, buf.reshape(-1))
-    else:
-        from imuprop.kernels.omega import over_nodes, with_previous
-
-        call = over_nodes if p.layout == "nodes" else with_previous
-        ok = call(p.omega_kernel, x.t_ns, x.w, x.bias, sign, k0, k1, buf)
-    if not ok:
+    if not p.omega_driver(p.omega_kernel, x.t_ns, x.w, x.bias, sign, k0, k1, buf):
         return False, left
     if p.increments is not None:  # they read the ω kernel's (B, k) rows as one run of numbers
         if p.solver is Solver.RK4:

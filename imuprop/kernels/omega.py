@@ -14,14 +14,15 @@ finite (:func:`_nonfinite`).
 
 The kernels that read only an interval's two samples (zoh, linear, delta, and
 the zoh and linear RK4 rates: :data:`VIEWS`) take the block's views, made by
-the caller: ``t`` ``(n + 1,)`` the stamps t_k0 .. t_k1, ``w`` ``(3(n + 1),)``
-their samples as one run of numbers, ``n`` the intervals and ``out`` the
-output's rows as one run. The cubic's, rotation vectors and RK4 rates
-(:data:`NODES`), take their nodes' views, made by :func:`over_nodes`, and
-coning's (:data:`PAIRS`) views from the sample before the block, made by
-:func:`with_previous`. Their loops are vectorised, but for the zoh RK4 rates'
-and the copy of the cubic rates' interval ends, which LLVM judges not worth
-it (stores of samples, bound by the stores).
+:func:`over_block`: ``t`` ``(n + 1,)`` the stamps t_k0 .. t_k1, ``w``
+``(3(n + 1),)`` their samples as one run of numbers, ``n`` the intervals and
+``out`` the output's rows as one run. The cubic's, rotation vectors and RK4
+rates (:data:`NODES`), take their nodes' views, made by :func:`over_nodes`,
+and coning's (:data:`PAIRS`) views from the sample before the block, made by
+:func:`with_previous`; :data:`DRIVERS` names each kernel's. Their loops are
+vectorised, but for the zoh RK4 rates' and the copy of the cubic rates'
+interval ends, which LLVM judges not worth it (stores of samples, bound by
+the stores).
 
 Each call runs on one thread; a long run's segments call them on threads of
 their own (:func:`imuprop.propagate.segments`). The cubic's kernel with
@@ -55,9 +56,9 @@ import math
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from imuprop.kernels.common import CUBIC_SPREAD, FloatArray, IntArray, inline, jit
+from imuprop.model import frozen
 
 _GAUSS = math.sqrt(3.0) / 6.0
 _MAGNUS = math.sqrt(3.0) / 12.0
@@ -274,6 +275,12 @@ def rotvec_cubic(
     return bool(dt_min > 0) and bad == 0
 
 
+def over_block(kernel: Any, t_ns: IntArray, w: FloatArray, bias: FloatArray, sign: float, k0: int, k1: int,
+               out: FloatArray) -> bool:  # fmt: skip
+    """Intervals [k0, k1) of the stream by a kernel of :data:`VIEWS`, over the block's views, made here."""
+    return bool(kernel(t_ns[k0 : k1 + 1], w[k0 : k1 + 1].reshape(-1), bias, sign, k1 - k0, out.reshape(-1)))
+
+
 def over_nodes(kernel: Any, t_ns: IntArray, w: FloatArray, bias: FloatArray, sign: float, k0: int, k1: int,
                out: FloatArray) -> bool:  # fmt: skip
     """Intervals [k0, k1) of the stream by a kernel of :data:`NODES`, over its nodes' views; as the module's kernels.
@@ -316,7 +323,7 @@ def _nodes_call(kernel: Any, t: IntArray, w: FloatArray, bias: FloatArray, sign:
                 out: FloatArray) -> bool:  # fmt: skip
     """``kernel`` over the views ``t`` and ``w``, with float offsets from the first interval's start."""
     tf = (t - t[o]).astype(np.float64)
-    return bool(kernel(_read_only(t), tf, _read_only(w), bias, sign, o, cubic, n, out))
+    return bool(kernel(frozen(t), tf, frozen(w), bias, sign, o, cubic, n, out))
 
 
 def with_previous(kernel: Any, t_ns: IntArray, w: FloatArray, bias: FloatArray, sign: float, k0: int, k1: int,
@@ -330,21 +337,14 @@ def with_previous(kernel: Any, t_ns: IntArray, w: FloatArray, bias: FloatArray, 
     ok = True
     a = k0
     if k0 == 0:
-        t3 = _read_only(np.array([t_ns[0], t_ns[0], t_ns[1]]))
-        w3 = _read_only(np.concatenate([w[0], w[0], w[1]]))
+        t3 = frozen(np.array([t_ns[0], t_ns[0], t_ns[1]]))
+        w3 = frozen(np.concatenate([w[0], w[0], w[1]]))
         ok &= bool(kernel(t3, w3, bias, sign, False, 1, flat))
         a = 1
     if k1 > a:
-        view = _read_only(w[a - 1 : k1 + 1].reshape(-1))
-        ok &= bool(kernel(_read_only(t_ns[a - 1 : k1 + 1]), view, bias, sign, True, k1 - a, flat[3 * (a - k0) :]))
+        view = frozen(w[a - 1 : k1 + 1].reshape(-1))
+        ok &= bool(kernel(frozen(t_ns[a - 1 : k1 + 1]), view, bias, sign, True, k1 - a, flat[3 * (a - k0) :]))
     return ok
-
-
-def _read_only(a: NDArray[Any]) -> NDArray[Any]:
-    """A read-only view: numba compiles a kernel once for each of a writable and a read-only array."""
-    view = a.view()
-    view.flags.writeable = False
-    return view
 
 
 @inline
@@ -444,12 +444,20 @@ VIEWS = frozenset({rotvec_zoh, rotvec_delta, rotvec_linear, rates_zoh, rates_lin
 NODES = frozenset({rotvec_cubic, rates_cubic})
 #: The kernels that take views from the sample before the block (:func:`with_previous`).
 PAIRS = frozenset({rotvec_coning})
+#: Each kernel's driver: what makes its views and calls it over a block of the stream.
+DRIVERS: dict[Any, Any] = {
+    **dict.fromkeys(VIEWS, over_block),
+    **dict.fromkeys(NODES, over_nodes),
+    **dict.fromkeys(PAIRS, with_previous),
+}
 
 __all__ = [
+    "DRIVERS",
     "NODES",
     "PAIRS",
     "VIEWS",
     "lagrange4",
+    "over_block",
     "over_nodes",
     "rates_cubic",
     "rates_linear",
