@@ -6,7 +6,8 @@ pipeline runs: an output may not be an input, by resolved path or by device
 and inode (so neither a symlink nor a hard link to an input gets through),
 may not lie inside a folder that is read (a bag), and may not be named twice.
 
-Every file is then written through :func:`atomic_path` / :func:`atomic_open`:
+Every file is then written through :func:`atomic_path` / :func:`atomic_open`
+(a text table through :func:`write_table`):
 into a temporary file in the target's own folder, flushed and fsynced, and
 renamed over the target. A write that fails or is interrupted leaves the
 previous file as it was and no partial file; of two commands writing one path
@@ -18,10 +19,11 @@ from __future__ import annotations
 import os
 import tempfile
 from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
+from contextlib import closing, contextmanager
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
 
+from imuprop import ordered
 from imuprop.errors import OutputError
 
 #: Files a ROS 2 bag folder holds that are read with it (a storage file given alone has its folder read too).
@@ -228,6 +230,42 @@ def atomic_write_text(path: str | Path, text: str) -> None:
         fh.write(text)
 
 
+#: Rows formatted at a time: their text (about 3 MB) stays in cache, and Arrow's cost per call is small beside it.
+FORMAT_ROWS = 1 << 14
+#: Slices formatted at once at most, each on its own thread (Arrow releases the GIL while it formats);
+#: no more than :func:`imuprop.ordered.threads`.
+FORMAT_THREADS = 2
+
+
+def write_table(path: Path, first_line: str, arrays: list[Any], delimiter: str = ",") -> None:
+    """Write ``first_line``, then one line per row of the Arrow ``arrays`` (columns), atomically.
+
+    Arrow's CSV writer in C++: integers as they are, floats in their shortest
+    form that reads back bit for bit, decimals with every digit of their scale,
+    nothing quoted. The table is formatted :data:`FORMAT_ROWS` rows at a time,
+    up to :data:`FORMAT_THREADS` slices at once, and written in order: the text
+    in memory is a few slices, not the file.
+    """
+    import pyarrow as pa
+    import pyarrow.csv as pacsv
+
+    table = pa.table(arrays, names=[f"c{k}" for k in range(len(arrays))])
+    options = pacsv.WriteOptions(include_header=False, delimiter=delimiter, quoting_style="none")
+
+    def text(start: int) -> Any:
+        sink = pa.BufferOutputStream()
+        pacsv.write_csv(table.slice(start, FORMAT_ROWS), sink, options)
+        return sink.getvalue()
+
+    threads = min(FORMAT_THREADS, ordered.threads())
+    with atomic_path(path) as tmp, tmp.open("wb") as fh:
+        fh.write((first_line + "\n").encode("utf-8"))
+        slices = ordered.in_order(text, range(0, table.num_rows, FORMAT_ROWS), threads, "imuprop-csv-write")
+        with closing(slices):
+            for piece in slices:
+                fh.write(piece)
+
+
 def run_paths(path: Path, labels: list[str]) -> list[Path]:
     """One output path per run label.
 
@@ -247,4 +285,5 @@ __all__ = [
     "check_output",
     "check_outputs",
     "run_paths",
+    "write_table",
 ]

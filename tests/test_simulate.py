@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -12,7 +13,9 @@ from scipy.spatial.transform import Rotation
 from imuprop import integrate, so3
 from imuprop.bias import static_bias
 from imuprop.errors import ConfigError
+from imuprop.model import GyroStream, OrientationSeries, mean_rates
 from imuprop.simulate import DEFAULT_RAMP_S, MOTIONS, motion, time_warp, to_stream
+from imuprop.simulate.logs import write_log
 
 
 def _midpoint_rates(t_ns: NDArray[np.int64], q: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -117,6 +120,32 @@ def test_to_stream_carries_the_truth() -> None:
     assert s.reference.source == "demo"
     np.testing.assert_array_equal(s.reference.quat_wxyz, m.quat_wxyz)
     np.testing.assert_array_equal(s.t_ns, m.t_ns)
+
+
+@pytest.mark.parametrize("increments", [False, True])
+def test_csv_log_reads_back_bit_for_bit_by_numpy(tmp_path: Path, increments: bool) -> None:
+    # Awkward floats: signed zeros, subnormals, exponents either way, the extreme int64 stamp.
+    rng = np.random.default_rng(11)
+    n = 40_000
+    t_ns = np.iinfo(np.int64).max - 5_000_000 * np.arange(n, dtype=np.int64)[::-1]
+    values = rng.normal(size=(n, 3)) * 10.0 ** rng.integers(-30, 30, (n, 3))
+    values[:7, 0] = [0.0, -0.0, 5e-324, -1e-310, 1.7976931348623157e300, 1e-5, 123456789.0]
+    quat = so3.quat_normalize(rng.normal(size=(n, 4)))
+    reference = OrientationSeries(t_ns, quat, "truth")
+    if increments:
+        stream = GyroStream(t_ns, mean_rates(t_ns, values), "x", "sim", reference=reference, dtheta_b=values)
+    else:
+        stream = GyroStream(t_ns, values, "x", "sim", reference=reference)
+    path = write_log(tmp_path / "log.csv", stream)
+    header = path.read_text().splitlines()[0].split(",")
+    assert header[:4] == ["t_ns", *(["dtheta_x_rad", "dtheta_y_rad", "dtheta_z_rad"] if increments else
+                                    ["wx_rad_s", "wy_rad_s", "wz_rad_s"])]  # fmt: skip
+    assert header[4:] == ["qw", "qx", "qy", "qz"]
+    back = np.loadtxt(path, delimiter=",", skiprows=1, dtype=np.float64)
+    stamps = np.loadtxt(path, delimiter=",", skiprows=1, usecols=0, dtype=np.int64)
+    np.testing.assert_array_equal(stamps, t_ns)
+    assert back[:, 1:4].tobytes() == values.tobytes()  # -0.0 kept: bytes, not values, compared
+    assert back[:, 4:].tobytes() == quat.tobytes()
 
 
 @pytest.mark.parametrize(

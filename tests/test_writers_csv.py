@@ -7,17 +7,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from imuprop import integrate
+from imuprop import integrate, outputs
 from imuprop.columns import columns
 from imuprop.model import GyroStream
-from imuprop.writers import csv as csv_writer
 from imuprop.writers.csv import HEADER, write_columns
 
 
-@pytest.mark.parametrize("rows", [csv_writer.FORMAT_ROWS, 7, 1])
+@pytest.mark.parametrize("rows", [outputs.FORMAT_ROWS, 7, 1])
 def test_csv_columns_read_back_exactly(tmp_path: Path, rows: int, monkeypatch: pytest.MonkeyPatch) -> None:
     # 500 rows in one slice, in 72 slices of 7 (the last short) formatted on two threads, and one row a slice.
-    monkeypatch.setattr(csv_writer, "FORMAT_ROWS", rows)
+    monkeypatch.setattr(outputs, "FORMAT_ROWS", rows)
     rng = np.random.default_rng(3)
     n = 500
     t_ns = 1_400_000_000_000_000_000 + np.cumsum(rng.integers(4_000_000, 6_000_000, n)).astype(np.int64)
@@ -44,7 +43,7 @@ def test_slices_on_threads_write_the_bytes_of_one_slice(tmp_path: Path, monkeypa
     traj = integrate(GyroStream(np.arange(n, dtype=np.int64) * 5_000_000, rng.normal(size=(n, 3)), "x.csv", "csv"))
     cols = columns(traj, None)
     write_columns(tmp_path / "whole.csv", cols)
-    monkeypatch.setattr(csv_writer, "FORMAT_ROWS", 64)
+    monkeypatch.setattr(outputs, "FORMAT_ROWS", 64)
     write_columns(tmp_path / "sliced.csv", cols)
     whole = (tmp_path / "whole.csv").read_bytes()
     assert whole.count(b"\n") == n + 1
@@ -58,7 +57,7 @@ def test_tum_lines_hold_every_stamp_to_the_ns_and_every_quaternion_to_the_bit(
 
     from imuprop.writers.tum import write_rows
 
-    monkeypatch.setattr(csv_writer, "FORMAT_ROWS", 5)  # several slices, on two threads
+    monkeypatch.setattr(outputs, "FORMAT_ROWS", 5)  # several slices, on two threads
     rng = np.random.default_rng(8)
     extremes = [np.iinfo(np.int64).min, -1_500_000_001, -1, 0, 1, 999_999_999, np.iinfo(np.int64).max]
     t_ns = np.r_[np.array(extremes, dtype=np.int64), 1_700_000_000_000_000_000 + rng.integers(0, 10**12, 20)]

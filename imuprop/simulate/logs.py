@@ -15,7 +15,7 @@ import numpy as np
 
 from imuprop.errors import OutputError
 from imuprop.model import GyroStream
-from imuprop.outputs import atomic_open
+from imuprop.outputs import write_table
 
 CSV_GYRO_HEADER = ["t_ns", "wx_rad_s", "wy_rad_s", "wz_rad_s"]
 CSV_DELTA_HEADER = ["t_ns", "dtheta_x_rad", "dtheta_y_rad", "dtheta_z_rad"]
@@ -23,7 +23,13 @@ CSV_QUAT_HEADER = ["qw", "qx", "qy", "qz"]
 
 
 def write_csv_log(path: Path, stream: GyroStream) -> None:
-    """Write a stream (and its reference at the same stamps, if it has one) as CSV."""
+    """Write a stream (and its reference at the same stamps, if it has one) as CSV.
+
+    By the trajectories' writer (:func:`imuprop.outputs.write_table`): stamps
+    as integers, floats in their shortest form that reads back bit for bit.
+    """
+    import pyarrow as pa
+
     names = list(CSV_GYRO_HEADER if stream.dtheta_b is None else CSV_DELTA_HEADER)
     floats = [stream.omega_b if stream.dtheta_b is None else stream.dtheta_b]
     if stream.reference is not None:
@@ -32,11 +38,10 @@ def write_csv_log(path: Path, stream: GyroStream) -> None:
             raise OutputError(f"{path}: the reference must share the gyro stamps to be written beside them")
         names += CSV_QUAT_HEADER
         floats.append(ref.quat_wxyz)
-    body = np.hstack(floats)
-    with atomic_open(path) as fh:
-        fh.write(",".join(names) + "\n")
-        for t, row in zip(stream.t_ns.tolist(), body.tolist(), strict=True):
-            fh.write(f"{t}," + ",".join(repr(v) for v in row) + "\n")
+    arrays = [pa.array(stream.t_ns, pa.int64())] + [
+        pa.array(np.ascontiguousarray(f[:, k])) for f in floats for k in range(f.shape[1])
+    ]
+    write_table(path, ",".join(names), arrays)
 
 
 def write_log(path: str | Path, stream: GyroStream, *, storage: str = "sqlite3") -> Path:

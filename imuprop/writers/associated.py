@@ -15,8 +15,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from imuprop.errors import ConfigError
+from imuprop.outputs import write_table
 from imuprop.writers import tum
-from imuprop.writers.csv import write_table
 
 if TYPE_CHECKING:
     from imuprop.pipeline import PipelineResult

@@ -14,8 +14,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from imuprop.outputs import write_table
 from imuprop.writers import run_paths
-from imuprop.writers.csv import write_table
 
 if TYPE_CHECKING:
     from imuprop.pipeline import PipelineResult
