@@ -14,8 +14,10 @@ exactly to the ns; pyarrow reads them as float64 seconds, which loses ns: no tar
 the figure), the same log as a whitespace table with printf-aligned columns against ``numpy.loadtxt``
 (no target: the figure), a table ``numpy.savetxt`` wrote (exponent stamps with digits past a
 nanosecond) against ``numpy.loadtxt`` (no target), the CSV with comment rows among its rows against
-the CSV without them (no target: the figure), and writing the CSV trajectory against
-``numpy.savetxt`` of the same columns (target: at least 3× as fast). Both sides of a ratio take
+the CSV without them (no target: the figure), writing the CSV trajectory against
+``numpy.savetxt`` of the same columns (target: at least 3× as fast), and writing the result as MCAP against
+mcap's own ``Writer`` of the same messages (no target: the figure, once: the library's takes about 40 s for
+10⁶ samples; the files are compared byte for byte). Both sides of a ratio take
 the fastest of ``--repeat`` runs, alternated; the reads also print their CPU time (every thread's),
 which neighbours on a shared machine disturb less.
 """
@@ -217,6 +219,55 @@ def bench_csv_write(path: Path, folder: Path, repeat: int) -> None:
           f" target ≥ 3× {verdict}")  # fmt: skip
 
 
+def _library_mcap(path: Path, result: Any) -> None:
+    """The result's messages written by mcap's own ``Writer``, a message a call (the baseline)."""
+    from mcap.writer import CompressionType, Writer
+
+    from imuprop.writers.ros import in_time_order, result_topics
+
+    topics, results = result_topics(result)
+    with path.open("wb") as fh:
+        writer = Writer(fh, compression=CompressionType.ZSTD)
+        writer.start(profile="ros2", library="imuprop")
+        schemas: dict[str, int] = {}
+        channels = []
+        for topic in topics:
+            if topic.schema_name not in schemas:
+                schemas[topic.schema_name] = writer.register_schema(
+                    topic.schema_name, topic.schema_encoding, topic.definition.encode()
+                )
+            channels.append(writer.register_channel(topic.name, topic.encoding, schemas[topic.schema_name]))
+        counts = [0] * len(topics)
+        for batch in in_time_order(iter(()), results):
+            for t, k, data in batch.messages():
+                writer.add_message(channels[k], t, data, t, sequence=counts[k])
+                counts[k] += 1
+        writer.finish()  # type: ignore[no-untyped-call]
+
+
+def bench_mcap_write(path: Path, folder: Path, repeat: int) -> None:
+    """Writing a result to MCAP (``-o out.mcap``) against mcap's own ``Writer`` of the same messages (no target)."""
+    from imuprop.pipeline import run
+    from imuprop.writers.ros import write_mcap
+
+    result = run(imuprop.read(path))
+    write_mcap(folder / "warm.mcap", result)  # the record kernel compiled or loaded from numba's cache
+    ours, theirs = float("inf"), float("inf")
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        write_mcap(folder / "ours.mcap", result)
+        ours = min(ours, time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        _library_mcap(folder / "theirs.mcap", result)
+        theirs = min(theirs, time.perf_counter() - t0)
+    same = (folder / "ours.mcap").read_bytes() == (folder / "theirs.mcap").read_bytes()
+    from imuprop.writers.ros import result_topics
+
+    messages = result_topics(result)[1].t_ns.size
+    print(f"MCAP write, {messages} messages: imuprop {ours:.3f} s, mcap's Writer {theirs:.3f} s → {theirs / ours:.1f}×;"
+          f" the same bytes: {same}")  # fmt: skip
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--samples", type=int, default=1_000_000)
@@ -242,6 +293,7 @@ def main() -> None:
         bench_savetxt_read(folder, args.samples, args.repeat)
         bench_commented_read(logs["csv"], folder, args.repeat)
         bench_csv_write(logs["csv"], folder, args.repeat)
+        bench_mcap_write(logs["csv"], folder, 1)
     print(f"\nload average at the end {os.getloadavg()[0]:.2f}")
 
 

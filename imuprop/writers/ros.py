@@ -22,7 +22,7 @@ the raw data: MCAP keeps each message as recorded (ROS 1 messages with their
 
 from __future__ import annotations
 
-import heapq
+import itertools
 import json
 import os
 import struct
@@ -72,6 +72,65 @@ class Topic:
 
 #: ``(log time ns, topic index, payload)``
 Message = tuple[int, int, bytes]
+#: Messages a :class:`Batch` of a file's messages holds at most when it is written.
+BATCH_MESSAGES = 1 << 16
+
+
+@dataclass(frozen=True)
+class Batch:
+    """Messages as arrays: message i is on topic ``topic[i]`` at ``t_ns[i]`` (log time, ns).
+
+    Its data is ``data[bounds[i, 0]:bounds[i, 1]]`` (``bounds`` ``(n, 2)``).
+    """
+
+    topic: NDArray[np.int64]
+    t_ns: NDArray[np.int64]
+    data: NDArray[np.uint8]
+    bounds: NDArray[np.int64]
+
+    @classmethod
+    def fixed(cls, topic: int, t_ns: NDArray[np.int64], data: NDArray[np.uint8], size: int) -> Batch:
+        """Messages of one topic whose data are ``size`` bytes each, one after another in ``data``."""
+        starts = np.arange(t_ns.size, dtype=np.int64) * size
+        return cls(np.full(t_ns.size, topic, np.int64), t_ns, data, np.column_stack([starts, starts + size]))
+
+    @classmethod
+    def of(cls, messages: Sequence[Message]) -> Batch:
+        """The messages of a list."""
+        lengths = np.array([len(m[2]) for m in messages], np.int64)
+        ends = np.cumsum(lengths)
+        data = np.frombuffer(b"".join(m[2] for m in messages), dtype=np.uint8)
+        topic = np.array([m[1] for m in messages], np.int64)
+        return cls(topic, np.array([m[0] for m in messages], np.int64), data, np.column_stack([ends - lengths, ends]))
+
+    @staticmethod
+    def joined(batches: Sequence[Batch]) -> Batch:
+        """The messages of ``batches``, one batch after another."""
+        shifts = np.cumsum([0] + [b.data.size for b in batches[:-1]])
+        return Batch(
+            np.concatenate([b.topic for b in batches]),
+            np.concatenate([b.t_ns for b in batches]),
+            np.concatenate([b.data for b in batches]),
+            np.concatenate([b.bounds + shift for b, shift in zip(batches, shifts, strict=True)]),
+        )
+
+    def take(self, rows: NDArray[np.int64]) -> Batch:
+        """Messages ``rows``, in that order, their data where it is."""
+        return Batch(self.topic[rows], self.t_ns[rows], self.data, self.bounds[rows])
+
+    def compact(self) -> Batch:
+        """The same messages, their data gathered one after another into a buffer of their own."""
+        lengths = self.bounds[:, 1] - self.bounds[:, 0]
+        ends = np.cumsum(lengths)
+        starts = ends - lengths
+        src = np.arange(int(lengths.sum()), dtype=np.int64) + np.repeat(self.bounds[:, 0] - starts, lengths)
+        return Batch(self.topic, self.t_ns, self.data[src], np.column_stack([starts, ends]))
+
+    def messages(self) -> Iterator[Message]:
+        """One message at a time."""
+        data = self.data.tobytes()
+        for t, k, (a, b) in zip(self.t_ns.tolist(), self.topic.tolist(), self.bounds.tolist(), strict=True):
+            yield t, k, data[a:b]
 
 
 def run_topic(label: str) -> str:
@@ -85,8 +144,13 @@ def _stamps(t_ns: NDArray[np.int64], what: str) -> tuple[NDArray[np.int64], NDAr
     return t_ns // 1_000_000_000, t_ns % 1_000_000_000
 
 
-def encode_quaternions(t_ns: NDArray[np.int64], quat_wxyz: NDArray[np.float64], frame_id: str) -> list[bytes]:
-    """``QuaternionStamped`` CDR payloads (little endian), one per row of ``(N, 4)`` wxyz."""
+def encode_quaternions(
+    t_ns: NDArray[np.int64], quat_wxyz: NDArray[np.float64], frame_id: str
+) -> tuple[NDArray[np.uint8], int]:
+    """``QuaternionStamped`` CDR payloads (little endian), one per row of ``(N, 4)`` wxyz, one after another.
+
+    Returns them and the size of each.
+    """
     frame = frame_id.encode() + b"\0"
     quat_at = 12 + len(frame) + (-(12 + len(frame)) % 8)  # offsets count from the end of the 4-byte header
     layout = np.dtype(
@@ -104,14 +168,16 @@ def encode_quaternions(t_ns: NDArray[np.int64], quat_wxyz: NDArray[np.float64], 
     rows["frame"] = np.void(frame)
     rows["q"] = np.asarray(quat_wxyz, dtype=np.float64)[:, [1, 2, 3, 0]]
     size = 4 + quat_at + 32
-    raw = np.ascontiguousarray(rows).view(np.uint8).reshape(t_ns.size, layout.itemsize)[:, :size].tobytes()
-    return [raw[i * size : (i + 1) * size] for i in range(t_ns.size)]
+    raw = np.ascontiguousarray(rows).view(np.uint8).reshape(t_ns.size, layout.itemsize)[:, :size]
+    return np.ascontiguousarray(raw).reshape(-1), size
 
 
-def encode_floats(values: NDArray[np.float64]) -> list[bytes]:
-    """``Float64`` CDR payloads (little endian)."""
-    raw = np.asarray(values, dtype="<f8").tobytes()
-    return [_CDR_LE + raw[8 * i : 8 * i + 8] for i in range(values.size)]
+def encode_floats(values: NDArray[np.float64]) -> tuple[NDArray[np.uint8], int]:
+    """``Float64`` CDR payloads (little endian), one after another, and the size of each."""
+    rows = np.empty((values.size, 12), dtype=np.uint8)
+    rows[:, :4] = np.frombuffer(_CDR_LE, dtype=np.uint8)
+    rows[:, 4:] = np.asarray(values, dtype="<f8").reshape(-1, 1).view(np.uint8)
+    return rows.reshape(-1), 12
 
 
 def encode_string(text: str) -> bytes:
@@ -126,23 +192,18 @@ def _typestore(ros1: bool = False) -> Any:
     return get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
 
 
-def result_topics(result: PipelineResult) -> tuple[list[Topic], list[Iterator[Message]]]:
-    """The result's topics and, per topic, its messages in time order (topic indices from 0)."""
+def result_topics(result: PipelineResult) -> tuple[list[Topic], Batch]:
+    """The result's topics and their messages, topic after topic, each topic's in time order (topic indices from 0)."""
     from imuprop.writers.report import json_safe
 
     store = _typestore()
-
-    def topic(name: str, msgtype: str) -> Topic:
-        text, _ = store.generate_msgdef(msgtype, ros_version=2)
-        return Topic(name, msgtype, "cdr", "ros2msg", msgtype, text)
-
     topics: list[Topic] = []
-    streams: list[Iterator[Message]] = []
+    batches: list[Batch] = []
 
-    def add(name: str, msgtype: str, t_ns: NDArray[np.int64], payloads: Sequence[bytes]) -> None:
-        k = len(topics)
-        topics.append(topic(name, msgtype))
-        streams.append((int(t), k, p) for t, p in zip(t_ns.tolist(), payloads, strict=True))
+    def add(name: str, msgtype: str, t_ns: NDArray[np.int64], payloads: tuple[NDArray[np.uint8], int]) -> None:
+        text, _ = store.generate_msgdef(msgtype, ros_version=2)
+        batches.append(Batch.fixed(len(topics), t_ns, *payloads))
+        topics.append(Topic(name, msgtype, "cdr", "ros2msg", msgtype, text))
 
     for run in result.runs:
         traj = run.trajectory
@@ -168,8 +229,45 @@ def result_topics(result: PipelineResult) -> tuple[list[Topic], list[Iterator[Me
     events = sorted(result.report.events, key=lambda e: e.t0_ns)
     if events:
         texts = [encode_string(json.dumps(json_safe(e.to_dict()), allow_nan=False)) for e in events]
-        add("/imuprop/events", STRING_TYPE, np.array([max(e.t0_ns, 0) for e in events], np.int64), texts)
-    return topics, streams
+        t_events = [max(e.t0_ns, 0) for e in events]
+        text = store.generate_msgdef(STRING_TYPE, ros_version=2)[0]
+        batches.append(Batch.of([(t, len(topics), p) for t, p in zip(t_events, texts, strict=True)]))
+        topics.append(Topic("/imuprop/events", STRING_TYPE, "cdr", "ros2msg", STRING_TYPE, text))
+    return topics, Batch.joined(batches)
+
+
+def in_time_order(recorded: Iterator[Message], results: Batch) -> Iterator[Batch]:
+    """The recorded messages as they come and the results in time order among them, a batch at a time.
+
+    The results are ordered by time, a topic's before a later topic's at the
+    same time; a recorded message goes before every result not written yet
+    that is not earlier than it (as :func:`heapq.merge` of the recorded
+    messages and the results orders them).
+    """
+    order = np.argsort(results.t_ns, kind="stable")
+    t_sorted = results.t_ns[order]
+    done = 0
+    while group := list(itertools.islice(recorded, BATCH_MESSAGES)):
+        given = Batch.of(group)
+        cut = np.maximum.accumulate(np.maximum(np.searchsorted(t_sorted, given.t_ns, side="left"), done))
+        at = np.arange(cut.size) + (cut - done)  # each recorded message's place among this stretch's messages
+        from_results = np.ones(cut.size + int(cut[-1]) - done, dtype=bool)
+        from_results[at] = False
+        for a in range(0, from_results.size, BATCH_MESSAGES):
+            part = from_results[a : a + BATCH_MESSAGES]
+            before = a - int(np.count_nonzero(from_results[:a]))  # recorded messages before this part
+            n_given = int(part.size - np.count_nonzero(part))
+            rows = order[done + a - before : done + a - before + int(np.count_nonzero(part))]
+            both = Batch.joined(
+                [given.take(np.arange(before, before + n_given)).compact(), results.take(rows).compact()]
+            )
+            place = np.empty(part.size, dtype=np.int64)
+            place[~part] = np.arange(n_given)
+            place[part] = n_given + np.arange(rows.size)
+            yield both.take(place)
+        done = int(cut[-1])
+    for a in range(done, order.size, BATCH_MESSAGES):
+        yield results.take(order[a : a + BATCH_MESSAGES])
 
 
 #: Formats whose messages ``with_input`` copies.
@@ -265,42 +363,38 @@ def _mcap_input(log: Path) -> tuple[list[Topic], Iterator[Message], Any]:
     return topics, messages(), store
 
 
-def _all_messages(result: PipelineResult, with_input: bool) -> tuple[list[Topic], Iterator[Message], Any, int]:
-    """Every topic to write, the messages merged in time order, the input's typestore and its topic count.
+def _all_messages(result: PipelineResult, with_input: bool) -> tuple[list[Topic], Iterator[Batch], Any, int]:
+    """Every topic to write, the messages in time order a batch at a time, the input's typestore and its topic count.
 
-    The input's topics (``with_input``) come first, their messages as recorded.
+    The input's topics (``with_input``) come first, their messages as recorded (:func:`in_time_order`).
     """
-    topics, streams = result_topics(result)
+    topics, results = result_topics(result)
     if not with_input:
-        return topics, heapq.merge(*streams, key=lambda m: m[0]), None, 0
+        return topics, in_time_order(iter(()), results), None, 0
     given, recorded, store = input_topics(Path(result.stream.source))
     shift = len(given)
-    shifted = [((t, k + shift, p) for t, k, p in s) for s in streams]
-    return [*given, *topics], heapq.merge(recorded, *shifted, key=lambda m: m[0]), store, shift
+    shifted = Batch(results.topic + shift, results.t_ns, results.data, results.bounds)
+    return [*given, *topics], in_time_order(recorded, shifted), store, shift
 
 
 def write_mcap(path: Path, result: PipelineResult, *, with_input: bool = False) -> None:
     """The results (and with ``with_input`` the input log's messages) as one MCAP file, schemas embedded."""
-    from mcap.writer import CompressionType, Writer
+    from imuprop.writers.mcapfile import McapFile
 
-    topics, messages, _, _ = _all_messages(result, with_input)
+    topics, batches, _, _ = _all_messages(result, with_input)
     with atomic_path(path) as tmp, tmp.open("wb") as fh:
-        writer = Writer(fh, compression=CompressionType.ZSTD)
-        writer.start(profile="ros2" if all(t.encoding == "cdr" for t in topics) else "", library="imuprop")
+        out = McapFile(fh, profile="ros2" if all(t.encoding == "cdr" for t in topics) else "", library="imuprop")
         schemas: dict[tuple[str, str, str], int] = {}
         channels: list[int] = []
         for topic in topics:
             key = (topic.schema_name, topic.schema_encoding, topic.definition)
             if key not in schemas:
-                schemas[key] = writer.register_schema(
-                    topic.schema_name, topic.schema_encoding, topic.definition.encode()
-                )
-            channels.append(writer.register_channel(topic.name, topic.encoding, schemas[key]))
-        sequence = [0] * len(topics)
-        for log_ns, k, payload in messages:
-            writer.add_message(channels[k], log_ns, payload, log_ns, sequence=sequence[k])
-            sequence[k] += 1
-        writer.finish()  # type: ignore[no-untyped-call]
+                schemas[key] = out.schema(topic.schema_name, topic.schema_encoding, topic.definition.encode())
+            channels.append(out.channel(topic.name, topic.encoding, schemas[key]))
+        channel_of = np.array(channels, dtype=np.int64)
+        for batch in batches:
+            out.messages(channel_of[batch.topic], batch.t_ns, batch.data, batch.bounds)
+        out.finish()
 
 
 def _ros2_store(ros1_store: Any) -> Any:
@@ -324,7 +418,7 @@ def write_bag(path: Path, result: PipelineResult, *, with_input: bool = False) -
 
 
 def _write_bag_messages(
-    path: Path, topics: Sequence[Topic], messages: Iterator[Message], store: Any, n_input: int
+    path: Path, topics: Sequence[Topic], messages: Iterator[Batch], store: Any, n_input: int
 ) -> None:
     from rosbags.convert.converter import migrate_bytes
     from rosbags.rosbag2 import Writer
@@ -338,7 +432,7 @@ def _write_bag_messages(
             writer.add_connection(t.name, t.msgtype, typestore=target if k < n_input else own)
             for k, t in enumerate(topics)
         ]
-        for log_ns, k, payload in messages:
+        for log_ns, k, payload in (m for batch in messages for m in batch.messages()):
             raw = payload
             if ros1[k]:
                 msgtype = topics[k].msgtype
@@ -371,11 +465,13 @@ __all__ = [
     "INPUT_FORMATS",
     "QUATERNION_TYPE",
     "STRING_TYPE",
+    "Batch",
     "Topic",
     "check_input",
     "encode_floats",
     "encode_quaternions",
     "encode_string",
+    "in_time_order",
     "input_topics",
     "result_topics",
     "run_topic",
