@@ -152,6 +152,32 @@ def test_ros2_bag_output_read_back_with_rosbags(log: Path, tmp_path: Path) -> No
         assert [raw for _, _, raw in got["/imu/data"]] == [m for _, m in source["/imu/data"]]
 
 
+def test_bag_rows_and_metadata_are_those_of_rosbags_write_a_message_at_a_time(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import sqlite3
+
+    from imuprop.writers import ros
+
+    log = make_log(tmp_path / "in.bag")  # ROS 1 input: its messages are migrated on the way
+    monkeypatch.setattr(ros, "BATCH_MESSAGES", 300)  # several batches
+    bags = []
+    for name, insert in (("bulk", ros.insert), ("one_by_one", None)):
+        if insert is None:
+            monkeypatch.setattr(ros, "insert", lambda w, conns, rows: [w.write(conns[k], t, d) for t, k, d in rows])
+        (tmp_path / name).mkdir()
+        integrate(log, tmp_path / name / "out_bag", tmp_path, "--with-input")
+        bags.append(tmp_path / name / "out_bag")
+    rows = []
+    for bag in bags:
+        (db,) = bag.glob("*.db3")
+        with sqlite3.connect(db) as con:
+            rows.append(con.execute("SELECT topic_id, timestamp, data FROM messages ORDER BY id").fetchall())
+    assert len(rows[0]) > 1000
+    assert rows[0] == rows[1]
+    assert (bags[0] / "metadata.yaml").read_text() == (bags[1] / "metadata.yaml").read_text()
+
+
 def test_without_input_only_the_results_are_written(tmp_path: Path) -> None:
     log = make_log(tmp_path / "in.mcap")
     out = tmp_path / "out.mcap"

@@ -126,11 +126,12 @@ class Batch:
         src = np.arange(int(lengths.sum()), dtype=np.int64) + np.repeat(self.bounds[:, 0] - starts, lengths)
         return Batch(self.topic, self.t_ns, self.data[src], np.column_stack([starts, ends]))
 
-    def messages(self) -> Iterator[Message]:
-        """One message at a time."""
-        data = self.data.tobytes()
-        for t, k, (a, b) in zip(self.t_ns.tolist(), self.topic.tolist(), self.bounds.tolist(), strict=True):
-            yield t, k, data[a:b]
+    def messages(self) -> list[Message]:
+        """One message after another."""
+        own = self.compact()
+        data = own.data.tobytes()
+        return [(t, k, data[a:b]) for t, k, (a, b) in zip(own.t_ns.tolist(), own.topic.tolist(), own.bounds.tolist(),
+                                                           strict=True)]  # fmt: skip
 
 
 def run_topic(label: str) -> str:
@@ -432,12 +433,36 @@ def _write_bag_messages(
             writer.add_connection(t.name, t.msgtype, typestore=target if k < n_input else own)
             for k, t in enumerate(topics)
         ]
-        for log_ns, k, payload in (m for batch in messages for m in batch.messages()):
-            raw = payload
-            if ros1[k]:
+        for batch in messages:
+            rows = batch.messages()
+            for i in np.flatnonzero(np.array(ros1)[batch.topic]).tolist():
+                log_ns, k, payload = rows[i]
                 msgtype = topics[k].msgtype
-                raw = bytes(migrate_bytes(store, target, msgtype, msgtype, cache, payload, src_is2=False, dst_is2=True))
-            writer.write(conns[k], log_ns, raw)
+                raw = migrate_bytes(store, target, msgtype, msgtype, cache, payload, src_is2=False, dst_is2=True)
+                rows[i] = (log_ns, k, bytes(raw))
+            insert(writer, conns, rows)
+
+
+def insert(writer: Any, conns: Sequence[Any], rows: Sequence[Message]) -> None:
+    """Messages ``(log time ns, topic index, CDR)`` into an open rosbags ``Writer``'s bag, as its ``write`` puts them.
+
+    ``Writer.write`` runs an INSERT a message (about 10 µs: 30 s for the three topics of
+    a 10⁶-sample result); this runs the same INSERT over them all through its
+    storage's cursor, and keeps the message counts and the time range it writes
+    ``metadata.yaml`` from (``tests/test_ros_output.py`` holds the bag to the one
+    ``write`` makes). ``conns`` are the writer's connections, by topic index; no
+    per-message compression.
+    """
+    if not rows:
+        return
+    writer.storage.cursor.executemany(
+        "INSERT INTO messages (topic_id, timestamp, data) VALUES(?, ?, ?)", [(conns[k].id, t, d) for t, k, d in rows]
+    )
+    for k, n in zip(*np.unique([k for _, k, _ in rows], return_counts=True), strict=True):
+        writer.counts[conns[int(k)].id] += int(n)
+    times = np.array([t for t, _, _ in rows], dtype=np.int64)
+    writer.min_timestamp = min(writer.min_timestamp, int(times.min()))
+    writer.max_timestamp = max(writer.max_timestamp, int(times.max()))
 
 
 def write(path: Path, result: PipelineResult, bar: Progress, *, with_input: bool = False) -> list[Path]:
@@ -473,6 +498,7 @@ __all__ = [
     "encode_string",
     "in_time_order",
     "input_topics",
+    "insert",
     "result_topics",
     "run_topic",
     "write",
