@@ -146,3 +146,73 @@ def test_compare_plot_writes_the_figure_and_refuses_a_wrong_suffix(tmp_path: Pat
     expected = "unknown output suffix '.jpg'; expected one of .png, .pdf, .svg"
     assert done.stderr == f"Error: {tmp_path / 'x.jpg'}: {expected}\n"
     assert not (tmp_path / "x.jpg").exists()
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_m4_rows_keep_each_columns_ends_extremes_and_breaks(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    n, bins = 20_000, int(rng.integers(50, 400))
+    t = np.cumsum(rng.uniform(0.5, 1.5, n))
+    y = np.cumsum(rng.normal(size=n))
+    y[rng.integers(0, n, 40)] = np.nan  # breaks: single NaN rows
+    y[5000:5300] = np.nan  # and a long one
+    rows = plots.m4_rows(t, y, bins)
+    assert np.all(np.diff(rows) > 0)
+    assert rows.size <= 4 * bins + 2 * 41 * 2
+    column = np.minimum(((t - t[0]) * (bins / (t[-1] - t[0]))).astype(int), bins - 1)
+    kept = np.zeros(n, bool)
+    kept[rows] = True
+    for c in np.unique(column):
+        in_c = np.flatnonzero(column == c)
+        assert kept[in_c[0]]
+        assert kept[in_c[-1]]
+        finite = in_c[np.isfinite(y[in_c])]
+        if finite.size:
+            assert np.nanmax(y[in_c]) == np.max(y[finite[kept[finite]]])
+            assert np.nanmin(y[in_c]) == np.min(y[finite[kept[finite]]])
+    edges = np.flatnonzero(np.diff(np.isnan(y).astype(int)))
+    assert kept[edges].all()  # every run of NaN starts and ends where it did
+    assert kept[edges + 1].all()
+    np.testing.assert_array_equal(plots.m4_rows(t[:400], y[:400], 100), np.arange(400))
+
+
+def test_a_long_series_draws_the_pixels_of_all_its_samples() -> None:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    rng = np.random.default_rng(7)
+    n = 200_000
+    t = np.arange(n, dtype=np.float64) * 0.005
+    y = np.asarray(np.sin(t / 20.0) + 0.05 * rng.normal(size=n), dtype=np.float64)
+    images = []
+    for reduced in (False, True):
+        fig = Figure(figsize=(plots.WIDTH_IN / 3, 2.0), dpi=plots.DPI)
+        ax = fig.add_axes((0.0, 0.0, 1.0, 1.0))
+        if reduced:
+            plots._plot(ax, t, y, plots.BINS // 3, color="k", lw=1.2)
+        else:
+            ax.plot(t, y, color="k", lw=1.2)
+        canvas = FigureCanvasAgg(fig)
+        canvas.draw()  # type: ignore[no-untyped-call]
+        images.append(np.asarray(canvas.buffer_rgba())[..., :3].astype(int))  # type: ignore[no-untyped-call]
+    assert len(plots.m4_rows(t, y, plots.BINS // 3)) < n / 30
+    differ = np.abs(images[0] - images[1]).max(axis=2)
+    assert (images[0] < 128).mean() > 0.05  # the line covers the panel's band
+    assert (differ > 96).mean() < 0.004
+
+
+def test_a_long_runs_figure_keeps_the_reports_drift_figures() -> None:
+    m = sim.motion("coning", rate_hz=200.0, duration_s=600.0, noise_rad_s=0.01, seed=2)
+    result = run(sim.to_stream(m, source="/data/long.csv"), runs=["quat/exp/zoh"])
+    lines = _lines(plots.figure(result))
+    out = result.runs[0]
+    assert out.error_deg is not None
+    assert out.result.drift is not None
+    x, y, _ = lines["drift/quat/exp/zoh"]
+    assert y.size < out.error_deg.size / 4
+    t = (out.trajectory.t_ns - result.stream.t_ns[0]) * 1e-9
+    rows = np.searchsorted(t, x)
+    np.testing.assert_array_equal(t[rows], x)  # every point drawn is a sample
+    np.testing.assert_array_equal(out.error_deg[rows], y)
+    assert np.nanmax(y) == pytest.approx(out.result.drift.max_deg, rel=1e-12)
+    assert y[np.isfinite(y)][-1] == pytest.approx(out.result.drift.final_deg, rel=1e-12)

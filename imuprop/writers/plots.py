@@ -11,8 +11,15 @@ One figure, four rows, every axis labelled with its unit:
 Each run has its colour of :mod:`imuprop.palette` (the viewer's). The data drawn
 are the pipeline's own arrays (the report's per-sample error, the runs' angles,
 the stream's rates): :func:`figure` returns the figure before it is saved, so
-that what it draws can be read back. A predicted noise envelope is drawn around
-each run's drift when the run carries one (:func:`predicted_envelope`).
+that what it draws can be read back. A series of more than 4·:data:`BINS`
+samples is drawn through its M4 rows (:func:`m4_rows`): the first, last, lowest
+and highest sample of each span of time half as wide as a pixel column of its
+panel at :data:`DPI` (:data:`BINS` spans for the full width). That draws the
+same line but for a few pixels at the edges of a noisy band (a test renders
+both: under 0.4 % of a panel's pixels differ by more than 96 levels of 255),
+and a figure of 10⁶ samples in 5 s instead of 17.
+A predicted noise envelope is drawn around each run's drift when the run
+carries one (:func:`predicted_envelope`).
 """
 
 from __future__ import annotations
@@ -38,6 +45,11 @@ if TYPE_CHECKING:
 
 SUFFIXES = (".png", ".pdf", ".svg")
 DPI = 200
+#: The figure's width in inches.
+WIDTH_IN = 11.0
+#: Spans of time a long series is reduced over (:func:`m4_rows`): two a pixel column of the figure's width at
+#: :data:`DPI`, and a third of them for a panel of a row of three.
+BINS = 2 * round(WIDTH_IN * DPI)
 _ANGLES = ("roll", "pitch", "yaw")
 _STYLE: Any = {  # matplotlib types its rc keys as a Literal; these are all valid keys
     "font.size": 9,
@@ -52,6 +64,40 @@ _STYLE: Any = {  # matplotlib types its rc keys as a Literal; these are all vali
 
 def _seconds(t_ns: NDArray[np.int64], t0_ns: int) -> NDArray[np.float64]:
     return np.asarray((t_ns - np.int64(t0_ns)) * 1e-9, dtype=np.float64)
+
+
+def m4_rows(t: NDArray[np.float64], y: NDArray[np.float64], bins: int = BINS) -> NDArray[np.int64]:
+    """The rows of a series ``(t, y)`` that draw it at ``bins`` columns: M4, with its breaks kept.
+
+    ``t`` ``(N,)`` increasing; ``y`` ``(N,)``, NaN where the line breaks. Every row
+    when N ≤ 4·``bins``; otherwise, for each of ``bins`` equal spans of ``t``,
+    the first and last row and the rows of the lowest and highest finite ``y``,
+    and the first and last row of every run of NaN. Increasing row numbers.
+    """
+    n = t.size
+    if n <= 4 * bins:
+        return np.arange(n, dtype=np.int64)
+    span = float(t[-1] - t[0]) or 1.0
+    column = np.minimum(((t - t[0]) * (bins / span)).astype(np.int64), bins - 1)
+    starts = np.flatnonzero(np.r_[True, column[1:] != column[:-1]])
+    ends = np.r_[starts[1:], n] - 1
+    missing = np.isnan(y)
+    lengths = ends - starts + 1
+    keep = [starts, ends]
+    for fill, reduce in ((np.inf, np.minimum), (-np.inf, np.maximum)):
+        v = np.where(missing, fill, y)
+        best = np.repeat(reduce.reduceat(v, starts), lengths)
+        hits = np.flatnonzero((v == best) & ~missing)
+        keep.append(hits[np.r_[True, column[hits[1:]] != column[hits[:-1]]]] if hits.size else hits)
+    edges = np.flatnonzero(np.diff(missing.astype(np.int8)))  # the last row before each change
+    keep += [edges, edges + 1]
+    return np.unique(np.concatenate(keep))
+
+
+def _plot(ax: Axes, t: NDArray[np.float64], y: NDArray[np.float64], bins: int, **style: Any) -> None:
+    """``ax.plot`` of the series through its :func:`m4_rows` at ``bins`` columns."""
+    rows = m4_rows(t, y, bins)
+    ax.plot(t[rows], y[rows], **style)
 
 
 def predicted_envelope(out: RunOutput) -> tuple[NDArray[np.int64], NDArray[np.float64]] | None:
@@ -88,10 +134,10 @@ def _drift(ax: Axes, result: PipelineResult, t0_ns: int) -> None:
         color, t = hex_color(run_color(i)), _seconds(out.trajectory.t_ns, t0_ns)
         label = out.trajectory.label
         width = _width(i, len(result.runs))
-        ax.plot(t, out.error_deg, color=color, lw=width, label=label, gid=f"drift/{label}")
+        _plot(ax, t, out.error_deg, BINS, color=color, lw=width, label=label, gid=f"drift/{label}")
         if out.error is not None:
-            ax.plot(t, np.degrees(out.error.tilt_rad), color=color, ls="--", gid=f"tilt/{label}")
-            ax.plot(t, np.degrees(out.error.heading_rad), color=color, ls=":", gid=f"heading/{label}")
+            _plot(ax, t, np.degrees(out.error.tilt_rad), BINS, color=color, ls="--", gid=f"tilt/{label}")
+            _plot(ax, t, np.degrees(out.error.heading_rad), BINS, color=color, ls=":", gid=f"heading/{label}")
         envelope = predicted_envelope(out)
         if envelope is not None:
             ax.fill_between(_seconds(envelope[0], t0_ns), 0.0, envelope[1], color=color, alpha=0.15, lw=0)
@@ -123,7 +169,8 @@ def _euler(axes: list[Axes], result: PipelineResult, t0_ns: int) -> None:
         for j, (label, color, t_ns, rpy_deg) in enumerate(series):
             t, values = break_wraps(t_ns, rpy_deg[:, k])
             faint = {"alpha": 0.3, "zorder": 1} if label == "reference" else {"zorder": 2 + j}
-            ax.plot(_seconds(t, t0_ns), values, color=color, lw=widths[j], label=label, gid=f"{angle}/{label}", **faint)
+            style = {"color": color, "lw": widths[j], "label": label, "gid": f"{angle}/{label}", **faint}
+            _plot(ax, _seconds(t, t0_ns), values, BINS // 3, **style)
         ax.set_title(f"{angle} (ZYX)")
         ax.set_xlabel("time (s)")
         ax.set_ylabel(f"{angle} (deg)")
@@ -133,7 +180,7 @@ def _euler(axes: list[Axes], result: PipelineResult, t0_ns: int) -> None:
 def _omega(axes: list[Axes], result: PipelineResult, t0_ns: int) -> None:
     t = _seconds(result.stream.t_ns, t0_ns)
     for k, (ax, axis) in enumerate(zip(axes, "xyz", strict=True)):
-        ax.plot(t, result.stream.omega_b[:, k], color=hex_color(AXIS_COLORS[k]), gid=f"omega/{axis}")
+        _plot(ax, t, result.stream.omega_b[:, k], BINS // 3, color=hex_color(AXIS_COLORS[k]), gid=f"omega/{axis}")
         ax.set_title(f"ω_b {axis} as recorded")
         ax.set_xlabel("time (s)")
         ax.set_ylabel(f"ω {axis} (rad/s)")
@@ -153,7 +200,7 @@ def figure(result: PipelineResult) -> Figure:
     t0_ns = int(t_ns[0]) if t_ns.size else 0
     has_drift = any(o.error_deg is not None for o in result.runs)
     with rc_context(_STYLE):
-        fig = Figure(figsize=(11.0, 9.5 if has_drift else 6.5), layout="constrained")
+        fig = Figure(figsize=(WIDTH_IN, 9.5 if has_drift else 6.5), layout="constrained")
         grid = fig.add_gridspec(3 if has_drift else 2, 3)
         row = 0
         if has_drift:
@@ -177,4 +224,4 @@ def write(path: Path, result: PipelineResult, bar: Progress) -> list[Path]:
     return [path]
 
 
-__all__ = ["SUFFIXES", "figure", "predicted_envelope", "write"]
+__all__ = ["BINS", "SUFFIXES", "figure", "m4_rows", "predicted_envelope", "write"]
