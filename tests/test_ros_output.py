@@ -222,3 +222,35 @@ def test_an_existing_folder_is_not_overwritten(tmp_path: Path) -> None:
     code, _, err = invoke("integrate", str(log), "-o", str(tmp_path / "taken"))
     assert code == 1
     assert "taken" in err
+
+
+@pytest.mark.parametrize("out_name", ["out.mcap", "out_bag"])
+def test_an_input_message_logged_past_int64_is_refused_and_nothing_is_written(tmp_path: Path, out_name: str) -> None:
+    from mcap.reader import make_reader
+    from mcap.writer import CompressionType, Writer
+
+    log = make_log(tmp_path / "in.mcap")
+    late = tmp_path / "late.mcap"
+    with log.open("rb") as fh, late.open("wb") as out:
+        reader = make_reader(fh)
+        summary = reader.get_summary()
+        assert summary is not None
+        writer = Writer(out, compression=CompressionType.ZSTD)
+        writer.start(profile="ros2", library="test")
+        schemas = {k: writer.register_schema(s.name, s.encoding, s.data) for k, s in summary.schemas.items()}
+        channels = {k: writer.register_channel(c.topic, c.message_encoding, schemas[c.schema_id])
+                    for k, c in summary.channels.items()}  # fmt: skip
+        for _, channel, message in reader.iter_messages():
+            writer.add_message(channels[channel.id], message.log_time, message.data, message.publish_time)
+        camera = next(k for k, c in summary.channels.items() if c.topic == "/camera/image_raw")
+        writer.add_message(channels[camera], 2**64 - 5, b"\x00\x01\x00\x00", 2**64 - 5)  # MCAP allows it
+        writer.finish()  # type: ignore[no-untyped-call]
+    target = tmp_path / out_name
+    code, _, err = invoke("integrate", str(late), "-o", str(target), "--with-input")
+    assert code == 1
+    assert err.strip().splitlines()[-1] == (
+        f"Error: {target}: cannot write ROS messages: a message is logged at {2**64 - 5} ns,"
+        " past the 2^63 - 1 ns imuprop's stamps hold"
+    )
+    assert not target.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["in.mcap", "late.mcap"]

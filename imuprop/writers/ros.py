@@ -72,6 +72,7 @@ class Topic:
 
 #: ``(log time ns, topic index, payload)``
 Message = tuple[int, int, bytes]
+_INT64_MAX = 2**63 - 1
 #: Messages a :class:`Batch` of a file's messages holds at most when it is written.
 BATCH_MESSAGES = 1 << 16
 
@@ -96,12 +97,19 @@ class Batch:
 
     @classmethod
     def of(cls, messages: Sequence[Message]) -> Batch:
-        """The messages of a list."""
+        """The messages of a list.
+
+        Raises:
+            ValueError: a log time past 2⁶³ − 1 ns (MCAP's are unsigned 64-bit; imuprop's stamps are int64).
+        """
+        times = [m[0] for m in messages]
+        if times and max(times) > _INT64_MAX:
+            raise ValueError(f"a message is logged at {max(times)} ns, past the 2^63 - 1 ns imuprop's stamps hold")
         lengths = np.array([len(m[2]) for m in messages], np.int64)
         ends = np.cumsum(lengths)
         data = np.frombuffer(b"".join(m[2] for m in messages), dtype=np.uint8)
         topic = np.array([m[1] for m in messages], np.int64)
-        return cls(topic, np.array([m[0] for m in messages], np.int64), data, np.column_stack([ends - lengths, ends]))
+        return cls(topic, np.array(times, np.int64), data, np.column_stack([ends - lengths, ends]))
 
     @staticmethod
     def joined(batches: Sequence[Batch]) -> Batch:
