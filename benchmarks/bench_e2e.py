@@ -205,15 +205,12 @@ def bench_csv_write(path: Path, folder: Path, repeat: int) -> None:
     traj = imuprop.integrate(stream)
     cols = columns(traj, None)
     table = np.column_stack([cols.t_ns, cols.quat_wxyz, cols.rpy_deg, cols.near_gimbal_lock, *cols.numerical.values()])
-    ours, theirs = float("inf"), float("inf")
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        write_columns(folder / "ours.csv", cols)
-        ours = min(ours, time.perf_counter() - t0)
-        t0 = time.perf_counter()
-        header = ",".join([*HEADER, *cols.numerical])
-        np.savetxt(folder / "savetxt.csv", table, fmt="%.17g", delimiter=",", header=header, comments="")
-        theirs = min(theirs, time.perf_counter() - t0)
+    header = ",".join([*HEADER, *cols.numerical])
+    _, ours, _, theirs = _alternated(
+        lambda: write_columns(folder / "ours.csv", cols),
+        lambda: np.savetxt(folder / "savetxt.csv", table, fmt="%.17g", delimiter=",", header=header, comments=""),
+        repeat,
+    )
     verdict = "met" if theirs / ours >= 3.0 else "MISSED"
     print(f"CSV write, {len(traj)} rows: imuprop {ours:.3f} s, numpy.savetxt {theirs:.3f} s → {theirs / ours:.2f}×;"
           f" target ≥ 3× {verdict}")  # fmt: skip
@@ -248,21 +245,14 @@ def _library_mcap(path: Path, result: Any) -> None:
 def bench_mcap_write(path: Path, folder: Path, repeat: int) -> None:
     """Writing a result to MCAP (``-o out.mcap``) against mcap's own ``Writer`` of the same messages (no target)."""
     from imuprop.pipeline import run
-    from imuprop.writers.ros import write_mcap
+    from imuprop.writers.ros import result_topics, write_mcap
 
     result = run(imuprop.read(path))
     write_mcap(folder / "warm.mcap", result)  # the record kernel compiled or loaded from numba's cache
-    ours, theirs = float("inf"), float("inf")
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        write_mcap(folder / "ours.mcap", result)
-        ours = min(ours, time.perf_counter() - t0)
-        t0 = time.perf_counter()
-        _library_mcap(folder / "theirs.mcap", result)
-        theirs = min(theirs, time.perf_counter() - t0)
+    _, ours, _, theirs = _alternated(
+        lambda: write_mcap(folder / "ours.mcap", result), lambda: _library_mcap(folder / "theirs.mcap", result), repeat
+    )
     same = (folder / "ours.mcap").read_bytes() == (folder / "theirs.mcap").read_bytes()
-    from imuprop.writers.ros import result_topics
-
     messages = result_topics(result)[1].t_ns.size
     print(f"MCAP write, {messages} messages: imuprop {ours:.3f} s, mcap's Writer {theirs:.3f} s → {theirs / ours:.1f}×;"
           f" the same bytes: {same}")  # fmt: skip
