@@ -2,8 +2,8 @@
 
 The writers' message records (:mod:`imuprop.writers.mcapfile`) are of several
 sizes in one stream; numpy can only place them byte by byte through index
-arrays eight times their size (about 36 ms for 65 536 messages of 70 bytes,
-against 2 ms here).
+arrays eight times their size (37–39 ms for 65 536 messages of 70 bytes,
+against 6 ms here, measured side by side).
 """
 
 from __future__ import annotations
