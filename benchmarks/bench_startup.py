@@ -24,8 +24,11 @@ import subprocess
 import sys
 import tempfile
 import time
+from pathlib import Path
 
 TARGET = 2.0
+#: The repository: the commands run there, where ``sample_data/`` is, wherever the benchmark is started from.
+ROOT = Path(__file__).resolve().parents[1]
 COMMANDS = [["--help"], ["integrate", "--help"], ["compare", "--help"], ["view", "--help"], ["--version"]]
 # The command line, after PRELUDE.
 _CLI = "import sys{prelude}; from imuprop.cli import main; sys.argv = ['imuprop', *sys.argv[1:]]; main()"
@@ -41,7 +44,7 @@ def child_times(args: list[str], repeat: int) -> tuple[float, float]:
     cpu, wall = float("inf"), float("inf")
     for _ in range(repeat):
         before, t0 = resource.getrusage(resource.RUSAGE_CHILDREN), time.perf_counter()
-        subprocess.run([sys.executable, *args], check=True, capture_output=True)
+        subprocess.run([sys.executable, *args], check=True, capture_output=True, cwd=ROOT)
         after, t1 = resource.getrusage(resource.RUSAGE_CHILDREN), time.perf_counter()
         cpu = min(cpu, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime))
         wall = min(wall, t1 - t0)
