@@ -254,3 +254,31 @@ def test_an_input_message_logged_past_int64_is_refused_and_nothing_is_written(tm
     )
     assert not target.exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["in.mcap", "late.mcap"]
+
+
+def test_the_record_loops_compile_is_announced_on_the_bars_terminal_only(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import io
+
+    import imuprop.kernels
+    from imuprop.pipeline import run
+    from imuprop.progress import Progress
+    from imuprop.writers import ros
+
+    class Terminal(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+    m = sim.motion("coning", rate_hz=100.0, duration_s=1.0)
+    result = run(sim.to_stream(m, source=str(tmp_path / "x.csv")))
+    cached = {"now": False}
+    monkeypatch.setattr(imuprop.kernels, "is_cached", lambda kernel: cached["now"])
+    shown = []
+    for enabled, is_cached in ((True, False), (False, False), (True, True)):
+        cached["now"] = is_cached
+        terminal = Terminal()
+        ros.write(tmp_path / "out.mcap", result, Progress(1, "writing", enabled=enabled, stream=terminal))
+        shown.append(terminal.getvalue())
+    assert shown[0].startswith("compiling the MCAP record writer once; cached in ")
+    assert shown[1:] == ["", ""]  # --quiet (or not a terminal), and a cache that holds it

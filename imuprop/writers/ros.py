@@ -473,6 +473,17 @@ def insert(writer: Any, conns: Sequence[Any], rows: Sequence[Message]) -> None:
     writer.max_timestamp = max(writer.max_timestamp, int(times.max()))
 
 
+def _say_compile(bar: Progress) -> None:
+    """On the bar's terminal, one line before the first MCAP output of a machine compiles its record loop."""
+    from imuprop.kernels import is_cached
+    from imuprop.kernels.common import cache_dir
+    from imuprop.kernels.records import interleave
+    from imuprop.progress import notice
+
+    if bar.enabled and not is_cached(interleave):
+        notice(f"compiling the MCAP record writer once; cached in {cache_dir(interleave)}", stream=bar.stream)
+
+
 def write(path: Path, result: PipelineResult, bar: Progress, *, with_input: bool = False) -> list[Path]:
     """``.mcap``: one MCAP file; any path without a suffix: a new ROS 2 bag folder. Returns ``[path]``.
 
@@ -485,6 +496,7 @@ def write(path: Path, result: PipelineResult, bar: Progress, *, with_input: bool
 
     try:
         if path.suffix.lower() == ".mcap":
+            _say_compile(bar)
             write_mcap(path, result, with_input=with_input)
         else:
             write_bag(path, result, with_input=with_input)
