@@ -56,9 +56,8 @@ class McapFile:
         self._channels: list[Any] = []
         self._chunk_indexes: list[Any] = []
         self._counts: dict[int, int] = {}  # messages per channel
-        self._seen: dict[
-            int, None
-        ] = {}  # the channels in the order of their first message, as the statistics list them
+        # The channels in the order of their first message, as the statistics list them.
+        self._seen: dict[int, None] = {}
         self._span: tuple[int, int] | None = None  # the first and last log time written
         #: Messages not yet in a chunk: channels, log times, records, each record's size and the bytes before it.
         self._pending: list[tuple[NDArray[np.uint16], NDArray[np.uint64], NDArray[np.uint8], NDArray[np.int64],
