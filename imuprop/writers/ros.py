@@ -209,9 +209,10 @@ def result_topics(result: PipelineResult) -> tuple[list[Topic], Batch]:
     topics: list[Topic] = []
     batches: list[Batch] = []
 
-    def add(name: str, msgtype: str, t_ns: NDArray[np.int64], payloads: tuple[NDArray[np.uint8], int]) -> None:
+    def add(name: str, msgtype: str, messages: Batch) -> None:
+        """Topic ``name`` of ``msgtype`` and its messages (their topic index made the new topic's)."""
         text, _ = store.generate_msgdef(msgtype, ros_version=2)
-        batches.append(Batch.fixed(len(topics), t_ns, *payloads))
+        batches.append(Batch(np.full(messages.t_ns.size, len(topics)), messages.t_ns, messages.data, messages.bounds))
         topics.append(Topic(name, msgtype, "cdr", "ros2msg", msgtype, text))
 
     for run in result.runs:
@@ -220,28 +221,24 @@ def result_topics(result: PipelineResult) -> tuple[list[Topic], Batch]:
         add(
             f"{prefix}/orientation",
             QUATERNION_TYPE,
-            traj.t_ns,
-            encode_quaternions(traj.t_ns, traj.quat_wxyz, WORLD_FRAME),
+            Batch.fixed(0, traj.t_ns, *encode_quaternions(traj.t_ns, traj.quat_wxyz, WORLD_FRAME)),
         )
         if run.error_deg is not None:
             ok = np.isfinite(run.error_deg)
-            add(f"{prefix}/drift_deg", FLOAT_TYPE, traj.t_ns[ok], encode_floats(run.error_deg[ok]))
+            add(f"{prefix}/drift_deg", FLOAT_TYPE, Batch.fixed(0, traj.t_ns[ok], *encode_floats(run.error_deg[ok])))
     if result.reference_wxyz is not None:
         ok = np.isfinite(result.reference_wxyz[:, 0])
         t_ref = result.stream.t_ns[ok]
         add(
             "/imuprop/reference/orientation",
             QUATERNION_TYPE,
-            t_ref,
-            encode_quaternions(t_ref, result.reference_wxyz[ok], WORLD_FRAME),
+            Batch.fixed(0, t_ref, *encode_quaternions(t_ref, result.reference_wxyz[ok], WORLD_FRAME)),
         )
     events = sorted(result.report.events, key=lambda e: e.t0_ns)
     if events:
         texts = [encode_string(json.dumps(json_safe(e.to_dict()), allow_nan=False)) for e in events]
         t_events = [max(e.t0_ns, 0) for e in events]
-        text = store.generate_msgdef(STRING_TYPE, ros_version=2)[0]
-        batches.append(Batch.of([(t, len(topics), p) for t, p in zip(t_events, texts, strict=True)]))
-        topics.append(Topic("/imuprop/events", STRING_TYPE, "cdr", "ros2msg", STRING_TYPE, text))
+        add("/imuprop/events", STRING_TYPE, Batch.of([(t, 0, p) for t, p in zip(t_events, texts, strict=True)]))
     return topics, Batch.joined(batches)
 
 
@@ -262,17 +259,16 @@ def in_time_order(recorded: Iterator[Message], results: Batch) -> Iterator[Batch
         at = np.arange(cut.size) + (cut - done)  # each recorded message's place among this stretch's messages
         from_results = np.ones(cut.size + int(cut[-1]) - done, dtype=bool)
         from_results[at] = False
+        given_before = np.concatenate([[0], np.cumsum(~from_results)])  # recorded messages before each place
         for a in range(0, from_results.size, BATCH_MESSAGES):
-            part = from_results[a : a + BATCH_MESSAGES]
-            before = a - int(np.count_nonzero(from_results[:a]))  # recorded messages before this part
-            n_given = int(part.size - np.count_nonzero(part))
-            rows = order[done + a - before : done + a - before + int(np.count_nonzero(part))]
-            both = Batch.joined(
-                [given.take(np.arange(before, before + n_given)).compact(), results.take(rows).compact()]
-            )
-            place = np.empty(part.size, dtype=np.int64)
-            place[~part] = np.arange(n_given)
-            place[part] = n_given + np.arange(rows.size)
+            b = min(a + BATCH_MESSAGES, from_results.size)
+            g0, g1 = int(given_before[a]), int(given_before[b])
+            rows = order[done + a - g0 : done + b - g1]
+            both = Batch.joined([given.take(np.arange(g0, g1)).compact(), results.take(rows).compact()])
+            part = from_results[a:b]
+            place = np.empty(b - a, dtype=np.int64)
+            place[~part] = np.arange(g1 - g0)
+            place[part] = g1 - g0 + np.arange(rows.size)
             yield both.take(place)
         done = int(cut[-1])
     for a in range(done, order.size, BATCH_MESSAGES):
