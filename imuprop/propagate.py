@@ -15,7 +15,7 @@ import sys
 import time
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -24,6 +24,9 @@ from imuprop import so3
 from imuprop.options import Method, OmegaModel, Solver
 from imuprop.ordered import threads
 from imuprop.progress import Progress, notice
+
+if TYPE_CHECKING:
+    from concurrent.futures import Executor
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -67,7 +70,7 @@ class Plan:
     start: Any  # writes row 0 of the Euler outputs; None otherwise
     width: int  # numbers in one row of the ω kernel's block
     join: Any = None  # joins a segment run from the identity to the state before it; None for Euler
-    increments: Any = None  # makes a block's increments for the product (quat); None where the step makes them
+    increments: Any = None  # makes a block's increments for the product; None where the step makes them
 
     @cached_property
     def omega_driver(self) -> Any:
@@ -112,7 +115,7 @@ def plan(method: Method, solver: Solver, omega: OmegaModel) -> Plan:
         inc = quat.increments_exp if solver is Solver.EXP else quat.increments_forward
         return Plan(method, solver, rotvec[omega], quat.product, None, 3, join, inc)
     if solver is Solver.RK4:
-        return Plan(method, solver, rates[omega], matrix.chain_rk4, None, 9, join)
+        return Plan(method, solver, rates[omega], matrix.chain, None, 9, join, matrix.increments_rk4)
     return Plan(method, solver, rotvec[omega], matrix.chain_rotvec, None, 3, join)
 
 
@@ -181,34 +184,50 @@ class Inputs:
     screen: float
 
 
-def _step_block(p: Plan, x: Inputs, k0: int, k1: int, *, buf: FloatArray, work: FloatArray, state: Any, left: int,
-                out: Output, top: FloatArray) -> tuple[bool, int]:  # fmt: skip
-    """Intervals [k0, k1): the ω kernel, the increments, then the product or the stepper.
+def _produce(p: Plan, x: Inputs, k0: int, k1: int, bufs: tuple[FloatArray, FloatArray]) -> bool:
+    """Intervals [k0, k1): the ω kernel into ``bufs[0]``, then the increments into ``bufs[1]`` where made apart.
 
-    Returns (input ok, countdown).
+    Returns whether the block's input is finite.
     """
+    buf, work = bufs
     n = k1 - k0
     sign = 1.0 if x.frame == 0 else -1.0
     if not p.omega_driver(p.omega_kernel, x.t_ns, x.w, x.bias, sign, k0, k1, buf):
-        return False, left
-    if p.increments is not None:  # they read the ω kernel's (B, k) rows as one run of numbers
-        if p.solver is Solver.RK4:
-            p.increments(x.t_ns, buf.reshape(-1), n, k0, x.frame, work)
-        elif p.increments(buf.reshape(-1), n, x.frame, work):  # the exponential's rows past its series
-            from imuprop.kernels.quat import exp_large
+        return False
+    if p.increments is None:
+        return True
+    if p.solver is Solver.RK4:  # they read the ω kernel's (B, 9) rows as one run of numbers
+        p.increments(x.t_ns, buf.reshape(-1), n, k0, x.frame, work)
+    elif p.increments(buf.reshape(-1), n, x.frame, work):  # the exponential's rows past its series
+        from imuprop.kernels.quat import exp_large
 
-            exp_large(buf[:n], x.frame, work)
-        left = p.step(work, n, x.frame, x.every, left, state, k0, out.quat, out.norm_error, x.screen, top)
-        return True, int(left)
+        exp_large(buf[:n], x.frame, work)
+    return True
+
+
+def _consume(
+    p: Plan,
+    x: Inputs,
+    k0: int,
+    k1: int,
+    *,
+    buf: FloatArray,
+    work: FloatArray,
+    state: Any,
+    left: int,
+    out: Output,
+    top: FloatArray,
+) -> int:
+    """Intervals [k0, k1) of what :func:`_produce` made: the product or the stepper. Returns the countdown."""
+    n = k1 - k0
     if p.method is Method.EULER:
         p.step(x.t_ns, k0, buf, n, x.frame, state, out.euler, out.quat, out.floored, x.screen, top)
-        return True, left
-    outs = (out.quat, out.orth_error, out.det_error)
-    if p.solver is Solver.RK4:
-        left = p.step(x.t_ns, buf, n, x.frame, x.every, left, state, k0, *outs, x.screen, top)
-    else:
-        left = p.step(buf, n, p.solver is Solver.EXP, x.frame, x.every, left, state, k0, *outs, x.screen, top)
-    return True, int(left)
+        return left
+    outs = (out.quat, out.norm_error) if p.method is Method.QUAT else (out.quat, out.orth_error, out.det_error)
+    if p.increments is not None:
+        return int(p.step(work, n, x.frame, x.every, left, state, k0, *outs, x.screen, top))
+    exact = p.solver is Solver.EXP
+    return int(p.step(buf, n, exact, x.frame, x.every, left, state, k0, *outs, x.screen, top))
 
 
 def screen_rows(
@@ -267,28 +286,42 @@ def _countdown(every: int, steps: int) -> int:
 
 
 def _segment(p: Plan, x: Inputs, seg: tuple[int, int], state: FloatArray, *, out: Output, tops: FloatArray,
-             progress: Progress | None, index: int = 0, halt: list[int] | None = None) -> int:  # fmt: skip
+             progress: Progress | None, index: int = 0, halt: list[int] | None = None,
+             ahead: Executor | None = None) -> int:  # fmt: skip
     """Blocks [a, b) of one segment from ``state``; ``tops`` gets each block's screen margin.
 
     Segment ``index`` stops before its next block once ``halt[0]`` is below
     it: an earlier segment met a bad sample (which is then the first), or the
-    run was interrupted (−1). Returns the first bad sample, or −1.
+    run was interrupted (−1). With ``ahead`` (one thread), each block's ω
+    kernel and increments are made there while the block before is stepped,
+    into the other of two buffers: the same kernels on the same numbers, a
+    core's work moved off the sequential loop. Returns the first bad sample, or −1.
     """
     a, b = seg
-    buf = np.empty((min(BLOCK, b - a), p.width))
-    work = np.empty((5, buf.shape[0]) if p.increments is not None else (0, 0))
+    rows = min(BLOCK, b - a)
+    width = (5 if p.method is Method.QUAT else 9) if p.increments is not None else 0
+    pairs = [(np.empty((rows, p.width)), np.empty((width, rows))) for _ in range(1 if ahead is None else 2)]
+    starts = range(a, b, BLOCK)
+
+    def make(i: int) -> bool:
+        return _produce(p, x, starts[i], min(starts[i] + BLOCK, b), pairs[i % len(pairs)])
+
+    pending = ahead.submit(make, 0) if ahead is not None else None
     left = _countdown(x.every, a)
-    for k0 in range(a, b, BLOCK):
+    for i, k0 in enumerate(starts):
         if halt is not None and halt[0] < index:
             return -1
         k1 = min(k0 + BLOCK, b)
-        block = k0 // BLOCK
-        top = tops[block : block + 1]
-        ok, left = _step_block(p, x, k0, k1, buf=buf, work=work, state=state, left=left, out=out, top=top)
+        ok = make(i) if pending is None else pending.result()
         if not ok:
             if halt is not None:
                 halt[0] = min(halt[0], index)
             return _first_bad(x.t_ns, x.w, k0 + 1, k1 + 1)
+        if ahead is not None and i + 1 < len(starts):
+            pending = ahead.submit(make, i + 1)
+        buf, work = pairs[i % len(pairs)]
+        top = tops[k0 // BLOCK : k0 // BLOCK + 1]
+        left = _consume(p, x, k0, k1, buf=buf, work=work, state=state, left=left, out=out, top=top)
         if progress is not None:
             progress.advance(k1 - k0)
     return -1
@@ -386,11 +419,14 @@ def _loop(p: Plan, x: Inputs, out: Output, progress: Progress | None) -> None:
     segs = segments(p, n - 1, x.every)
     tops = np.full(-(-(n - 1) // BLOCK) + 1, -1.0)
     states = [_state(p, x.q0, x.e0, x.frame, out)] + [_identity(p) for _ in segs[1:]]
-    if len(segs) == 1:
-        out.bad = _segment(p, x, segs[0], states[0], out=out, tops=tops, progress=progress)
-    else:
-        from concurrent.futures import ThreadPoolExecutor
+    from concurrent.futures import ThreadPoolExecutor
 
+    if len(segs) == 1 and (n - 1 <= BLOCK or threads() < 2):
+        out.bad = _segment(p, x, segs[0], states[0], out=out, tops=tops, progress=progress)
+    elif len(segs) == 1:
+        with ThreadPoolExecutor(1, thread_name_prefix="imuprop-ahead") as ahead:
+            out.bad = _segment(p, x, segs[0], states[0], out=out, tops=tops, progress=progress, ahead=ahead)
+    else:
         halt = [len(segs)]
         with ThreadPoolExecutor(min(len(segs), threads())) as pool:
             try:

@@ -3,8 +3,11 @@
 Ṙ = R·S(ω_b) = S(ω_i)·R is linear in R, so every solver's step is a
 multiplication by a matrix of ω alone: the Rodrigues exponential of θ_k;
 forward Euler I + S(θ_k); RK4 its stage polynomial (:func:`rk4_increment`).
-Only the product is sequential; each increment is made, and each state's
-outputs written, in the product's loop.
+Only the product is sequential. The exponential's and forward Euler's
+increments are made, and each state's outputs written, in the product's loop
+(:func:`chain_rotvec`); RK4's, a step's costliest part, by a kernel of their
+own (:func:`increments_rk4`, then :func:`chain`), so that a run of one segment
+makes them for the next block on another core while the product runs.
 
 Every 3×3 matrix here is nine scalars, row by row (:data:`M9`): held in
 registers, where a small array would make each step wait on its own stores,
@@ -83,7 +86,7 @@ def rk4_increment(h: float, rates: FloatArray, j: int, sg: float) -> M9:
     """The classic RK4 step of Ṙ = R·S(ω(t)) over one interval of h s as one matrix M (S(ω)·R: every product reversed).
 
     With A, M, B = S(a), S(m), S(b) the rates at the start, middle and end of
-    the interval (row j of ``rates`` ``(B, 9)``), the stages sum to
+    the interval (numbers 9j .. 9j + 8 of ``rates``), the stages sum to
     M = I + h/6·[A + 4M + B + h(AM + M² + MB) + ½h²(AM² + M²B) + ¼h³·AM²B].
     Products of skew matrices have closed forms, S(x)S(y) = y xᵀ − (x·y) I, so
     AM² = (a×m) mᵀ − |m|² A, M²B = m (m×b)ᵀ − |m|² B and
@@ -91,10 +94,12 @@ def rk4_increment(h: float, rates: FloatArray, j: int, sg: float) -> M9:
     with s = a + 4m + b − ½h²|m|²(a + b), q = h(a + m) + ½h²(m×b), u = h·b + ½h²(a×m),
     p = a×m, w = ¼h³(m×b), v = ¼h³|m|² a and d = 1 − h/6·[h(a·m + |m|² + m·b) − ¼h³|m|²(a·b)].
     ``sg`` multiplies the rates: −1 gives the transpose of the world-rate increment (see :func:`chain_rotvec`).
+    ``rates`` holds the stage rates ``(B, 9)`` as one run of 9B numbers.
     """
-    a0, a1, a2 = sg * rates[j, 0], sg * rates[j, 1], sg * rates[j, 2]
-    m0, m1, m2 = sg * rates[j, 3], sg * rates[j, 4], sg * rates[j, 5]
-    b0, b1, b2 = sg * rates[j, 6], sg * rates[j, 7], sg * rates[j, 8]
+    k = 9 * j
+    a0, a1, a2 = sg * rates[k], sg * rates[k + 1], sg * rates[k + 2]
+    m0, m1, m2 = sg * rates[k + 3], sg * rates[k + 4], sg * rates[k + 5]
+    b0, b1, b2 = sg * rates[k + 6], sg * rates[k + 7], sg * rates[k + 8]
     p0, p1, p2 = a1 * m2 - a2 * m1, a2 * m0 - a0 * m2, a0 * m1 - a1 * m0
     n0, n1, n2 = m1 * b2 - m2 * b1, m2 * b0 - m0 * b2, m0 * b1 - m1 * b0
     mm = m0 * m0 + m1 * m1 + m2 * m2
@@ -186,11 +191,8 @@ def quat_to_matrix(w: float, x: float, y: float, z: float) -> M9:
     )  # fmt: skip
 
 
-@inline
-def _newton_schulz(g00: float, g11: float, g22: float, g01: float, g02: float, g12: float) -> M9:
-    """Newton–Schulz's right factor (3I − PᵀP)/2 from PᵀP − I's diagonal and entries (0, 1), (0, 2), (1, 2)."""
-    return (1.0 - 0.5 * g00, -0.5 * g01, -0.5 * g02, -0.5 * g01, 1.0 - 0.5 * g11, -0.5 * g12,
-            -0.5 * g02, -0.5 * g12, 1.0 - 0.5 * g22)  # fmt: skip
+#: The identity, as nine numbers.
+EYE: M9 = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
 
 
 @inline
@@ -198,30 +200,24 @@ def product(r: M9, f: M9, project: bool) -> tuple[M9, float, float, tuple[float,
     """R·F with its ‖(RF)ᵀ(RF) − I‖_F, det(RF) and :func:`matrix_to_quat`; with ``project``, R·F's polar factor.
 
     The polar factor is (RF)·((RF)ᵀ(RF))^(−½), by Newton–Schulz: P ← P·(3I − PᵀP)/2,
-    six steps at most. Newton–Schulz converges quadratically when
-    ‖PᵀP − I‖ < 1; a product further off (> 0.5) is first projected through
-    its quaternion, and five steps follow at most. The figures returned are of
-    R·F, before any projection. The product and its figures come first, outside
-    the loop: a step that needs no projection (most of them) runs straight
-    through, 20 % faster than as the loop's first pass.
+    six steps at most after the product itself, through the same multiply.
+    Newton–Schulz converges quadratically when ‖PᵀP − I‖ < 1; a product
+    further off (> 0.5) is first projected through its quaternion. The
+    figures returned are of R·F, before any projection.
     """
-    r = mul(r, f)
-    err0, g00, g11, g22, g01, g02, g12 = _gram(r)
-    det0, q0 = det(r), matrix_to_quat(r)
-    if not project or err0 < 1e-15:
-        return r, err0, det0, q0
-    steps = 6
-    if err0 > 0.5:
-        r = quat_to_matrix(q0[0], q0[1], q0[2], q0[3])
+    err0, det0, q0 = 0.0, 0.0, (1.0, 0.0, 0.0, 0.0)
+    for it in range(7):
+        r = mul(r, f)
         err, g00, g11, g22, g01, g02, g12 = _gram(r)
-        if err < 1e-15:
-            return r, err0, det0, q0
-        steps = 5
-    for _ in range(steps):
-        r = mul(r, _newton_schulz(g00, g11, g22, g01, g02, g12))
-        err, g00, g11, g22, g01, g02, g12 = _gram(r)
-        if err < 1e-15:
+        if it == 0:
+            err0, det0, q0 = err, det(r), matrix_to_quat(r)
+            if project and err > 0.5:
+                r, f = quat_to_matrix(q0[0], q0[1], q0[2], q0[3]), EYE  # Newton–Schulz goes on from there
+                continue
+        if not project or err < 1e-15:
             break
+        f = (1.0 - 0.5 * g00, -0.5 * g01, -0.5 * g02, -0.5 * g01, 1.0 - 0.5 * g11, -0.5 * g12,
+             -0.5 * g02, -0.5 * g12, 1.0 - 0.5 * g22)  # fmt: skip
     return r, err0, det0, q0
 
 
@@ -292,21 +288,38 @@ def chain_rotvec(
 
 
 @jit
-def chain_rk4(
-    t_ns: IntArray, rates: FloatArray, n: int, frame: int, every: int, left: int, state: FloatArray, k0: int,
+def increments_rk4(t_ns: IntArray, rates: FloatArray, n: int, k0: int, frame: int, work: FloatArray) -> None:
+    """M_j of n RK4 steps (:func:`rk4_increment`) into ``work`` ``(9, B)``, one row per entry, row by row.
+
+    ``rates`` holds the stage rates ``(B, 9)`` as one run of 9B numbers. The
+    interval of row j is [t_{k0+j}, t_{k0+j+1}] of ``t_ns`` ``(N,)``. For world
+    rates, the transpose of the increment (see :func:`chain_rotvec`).
+    """
+    sg = 1.0 if frame == BODY else -1.0
+    for j in range(n):
+        h = (t_ns[k0 + j + 1] - t_ns[k0 + j]) * 1e-9
+        m = rk4_increment(h, rates, j, sg)
+        work[0, j], work[1, j], work[2, j], work[3, j], work[4, j] = m[0], m[1], m[2], m[3], m[4]
+        work[5, j], work[6, j], work[7, j], work[8, j] = m[5], m[6], m[7], m[8]
+
+
+@jit
+def chain(
+    work: FloatArray, n: int, frame: int, every: int, left: int, state: FloatArray, k0: int,
     out_q: FloatArray, out_orth: FloatArray, out_det: FloatArray, screen: float, top: FloatArray,
 ) -> int:  # fmt: skip
-    """The running product over one block of RK4 steps (:func:`rk4_increment`), from stage rates ``(B, 9)``.
+    """The running product over one block of increments made apart, ``work`` ``(9, B)`` (:func:`increments_rk4`).
 
-    ``t_ns`` ``(N,)``: the interval of row j is [t_{k0+j}, t_{k0+j+1}]; the other arguments as
-    :func:`chain_rotvec`'s.
+    The other arguments as :func:`chain_rotvec`'s. The increments come from a
+    kernel of their own so that, on a run of one segment, they are made for the
+    next block on another core while this loop runs (:mod:`imuprop.propagate`).
     """
     sg = 1.0 if frame == BODY else -1.0
     r = (state[0], state[1], state[2], state[3], state[4], state[5], state[6], state[7], state[8])
     top_v = -1.0
     for j in range(n):
-        h = (t_ns[k0 + j + 1] - t_ns[k0 + j]) * 1e-9
-        m = rk4_increment(h, rates, j, sg)
+        m = (work[0, j], work[1, j], work[2, j], work[3, j], work[4, j], work[5, j], work[6, j], work[7, j],
+             work[8, j])  # fmt: skip
         r, left, q = _advance(r, m, sg, every, left, k0 + j + 1, out_q, out_orth, out_det)
         v = screen_margin(q, screen)
         top_v = v if v > top_v else top_v
@@ -316,11 +329,13 @@ def chain_rk4(
 
 
 __all__ = [
+    "EYE",
     "M9",
-    "chain_rk4",
+    "chain",
     "chain_rotvec",
     "det",
     "forward_increment",
+    "increments_rk4",
     "matrix_to_quat",
     "mul",
     "product",
