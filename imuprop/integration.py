@@ -259,14 +259,14 @@ def compile_shares(
     every = parse_renormalize(renormalize)
     pinned = set(here_anyway)
     groups: list[tuple[list[str], set[int], bool]] = []  # runs, the ids of the kernels they compile, pinned here
-    for label in dict.fromkeys([*here_anyway, *labels]):
+    candidates = list(dict.fromkeys([*here_anyway, *labels]))
+    for label, as_run in zip(candidates, run_labels(candidates, n_intervals, renormalize), strict=True):
         m, s, o = label.split("/")
-        p = propagate.plan(Method(m), Solver(s), OmegaModel(o))
-        used = p.used(n_intervals, every)
+        used = propagate.plan(Method(m), Solver(s), OmegaModel(o)).used(n_intervals, every)
         todo = {id(k) for k in used if not is_cached(k)}
         if not todo:
             continue
-        run = [label + ("/split" if p.join in used else "")] if label in labels else []
+        run = [as_run] if label in labels else []
         here = label in pinned
         for shared in [g for g in groups if g[1] & todo]:  # merge every group it shares a kernel with
             groups.remove(shared)
@@ -280,6 +280,20 @@ def compile_shares(
         (mine if side == 0 else elsewhere).extend(runs)
         loads[side] += len(kernels)
     return mine, elsewhere
+
+
+def run_labels(labels: Sequence[str], n_intervals: int, renormalize: str | int) -> list[str]:
+    """Each ``method/solver/omega`` of ``labels`` once, as :func:`compile_runs` takes it, for ``n_intervals``.
+
+    ``/split`` is added to a run long enough to be cut in segments: it needs the join.
+    """
+    every = parse_renormalize(renormalize)
+    out = []
+    for label in dict.fromkeys(labels):
+        m, s, o = label.split("/")
+        p = propagate.plan(Method(m), Solver(s), OmegaModel(o))
+        out.append(label + ("/split" if p.join in p.used(n_intervals, every) else ""))
+    return out
 
 
 def compile_runs(labels: Sequence[str], *, progress: bool = False) -> None:
@@ -317,4 +331,4 @@ def start_compile(labels: Sequence[str]) -> subprocess.Popen[bytes] | None:
         return None
 
 
-__all__ = ["check_stream", "compile_runs", "compile_shares", "integrate", "start_compile"]
+__all__ = ["check_stream", "compile_runs", "compile_shares", "integrate", "run_labels", "start_compile"]

@@ -409,9 +409,10 @@ def _compiling_ahead(  # noqa: PLR0917
     (:func:`imuprop.integration.start_compile`), started before the stream is
     repaired and aligned, so that it compiles while this process does that; as
     the block ends, this process compiles the first share and waits for the
-    second process, in the ``compile`` stage. With one core, or when the runs
-    cannot be split, this process compiles them all there: a run's stage is
-    its integration, not its compile. Without ``enabled`` it does nothing,
+    second process, in the ``compile`` stage, and loads there every run's
+    kernels from numba's cache. With one core, or when the runs cannot be
+    split, this process compiles them all there: a run's stage is its
+    integration, not its compile or its load. Without ``enabled`` it does nothing,
     and each run compiles as it starts. A second process still running on
     the way out (the block failed) is stopped.
     """
@@ -433,11 +434,15 @@ def _compiling_ahead(  # noqa: PLR0917
 
     try:
         yield
-        if mine or child is not None:  # the block ran to its end: its runs are integrated next
+        if enabled and n_intervals > 0:  # the block ran to its end: its runs are integrated next
             with watch.stage("compile"):
                 integration.compile_runs(mine, progress=progress)
                 if child is not None:
                     child.wait()
+                # What is cached (by the second process, or by an earlier command) is loaded here too: a
+                # first load in a process costs 0.3-0.5 s, which a run's stage would otherwise show.
+                ready = integration.run_labels(labels, n_intervals, renormalize)
+                integration.compile_runs([r for r in ready if r not in mine], progress=progress)
     finally:
         if child is not None and child.poll() is None:
             child.terminate()
