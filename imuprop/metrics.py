@@ -41,6 +41,7 @@ from imuprop.errors import ReferenceDataError
 from imuprop.gimbal import gimbal_departures
 from imuprop.model import Drift, RunResult, Trajectory
 from imuprop.options import Method
+from imuprop.ordered import in_order, threads
 from imuprop.progress import Progress
 
 FloatArray = NDArray[np.float64]
@@ -300,13 +301,16 @@ def score(
             f"no reference: every run is compared against the most accurate one, {runs[yard_index].label} "
             "(highest-order ω model and solver); these figures are differences between methods, not errors"
         )
+
+    def one(i: int) -> RunOutput:
+        yardstick = i == yard_index
+        return _score_run(runs[i], yard_q, against, reference_wxyz, drift_mask, gaps_ns=gaps_ns, yardstick=yardstick)
+
     outputs = []
     with Progress(len(runs), "measuring drift", enabled=progress) as bar:
-        for i, traj in enumerate(runs):
-            yardstick = i == yard_index
-            outputs.append(
-                _score_run(traj, yard_q, against, reference_wxyz, drift_mask, gaps_ns=gaps_ns, yardstick=yardstick)
-            )
+        # Runs are scored apart, by numpy over blocks that release the GIL: on threads, in order.
+        for output in in_order(one, range(len(runs)), threads() if len(runs) > 1 else 1, "imuprop-metrics"):
+            outputs.append(output)
             bar.advance()
     return Scoring(tuple(outputs), against, yard_index, note)
 

@@ -209,3 +209,42 @@ def test_a_gaps_cost_is_the_errors_jump_across_it() -> None:
     error = metrics.AttitudeError(err, err, err)
     assert metrics.drift(error, t_ns, "reference", [(20, 500)]).gaps_deg == pytest.approx(3.0, abs=1e-12)
     assert metrics.drift(error, t_ns, "reference").gaps_deg is None
+
+
+@pytest.mark.parametrize("with_reference", [True, False], ids=["reference", "most accurate run"])
+def test_runs_scored_on_threads_are_scored_as_on_one_in_their_order(
+    with_reference: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import threading
+
+    n = 3 * so3.BLOCK_ROWS + 11
+    rng = np.random.default_rng(5)
+    t = np.arange(n, dtype=np.int64) * 5_000_000
+    truth = _wxyz(Rotation.from_rotvec(np.cumsum(rng.normal(0, 1e-3, (n, 3)), axis=0)))
+    labels = ["euler/rk4/cubic", "quat/exp/cubic", "matrix/rk4/linear", "quat/exp/zoh", "matrix/exp/cubic"]
+    runs = []
+    for k, label in enumerate(labels):
+        noisy = _wxyz(
+            Rotation.from_quat(so3.wxyz_to_xyzw(truth)) * Rotation.from_rotvec(rng.normal(0, 1e-4 * k, (n, 3)))
+        )
+        m, s, o = label.split("/")
+        runs.append(Trajectory(t, noisy, m, s, o, norm_error=rng.normal(0, 1e-15, n) if m == "quat" else None))
+    reference = truth if with_reference else None
+    seen: set[str] = set()
+    score_run = metrics._score_run
+
+    def recorded(*args: object, **kw: object) -> metrics.RunOutput:
+        seen.add(threading.current_thread().name)
+        return score_run(*args, **kw)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(metrics, "_score_run", recorded)
+    monkeypatch.setattr(metrics, "threads", lambda: 2)
+    on_two = metrics.score(runs, reference)
+    assert any(name.startswith("imuprop-metrics") for name in seen)
+    monkeypatch.setattr(metrics, "threads", lambda: 1)
+    on_one = metrics.score(runs, reference)
+    assert (on_two.against, on_two.yardstick, on_two.note) == (on_one.against, on_one.yardstick, on_one.note)
+    assert [r.result.label for r in on_two.runs] == labels
+    for a, b in zip(on_two.runs, on_one.runs, strict=True):
+        assert a.result == b.result
+        np.testing.assert_array_equal(a.error_deg, b.error_deg)
