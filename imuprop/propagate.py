@@ -4,7 +4,9 @@ A run compiles only the kernels its method, solver and ω model use
 (:func:`plan`), each small, so a first run compiles in seconds; it says so on a
 terminal before compiling, and draws a progress bar when it lasts. The blocks
 are sized so that their intermediate arrays stay in cache; memory is the
-outputs plus those few blocks.
+outputs plus those few blocks. A long run of a product is cut in segments on
+threads, joined after; a run in one piece makes each block's ω kernel and
+increments on a second thread while it steps the block before.
 """
 
 from __future__ import annotations
@@ -66,7 +68,7 @@ class Plan:
     method: Method
     solver: Solver
     omega_kernel: Any  # ω model → rotation vectors (exp, forward) or stage rates (rk4)
-    step: Any  # the running product with its increments (quat, matrix), or the Euler stepper
+    step: Any  # the running product (over the increments, or making them: matrix exp, forward), or the Euler stepper
     start: Any  # writes row 0 of the Euler outputs; None otherwise
     width: int  # numbers in one row of the ω kernel's block
     join: Any = None  # joins a segment run from the identity to the state before it; None for Euler
