@@ -384,7 +384,8 @@ def main() -> None:
             f" {cpu / 1e6:8.2f} {cpu / py_cpu:8.0f} {peak_ratio:13.2f} {bandwidth:9.1%}  {verdict}"
         )
     print(
-        "\nsegs: the segments the run is cut into, run on threads of their own and joined (imuprop.propagate)."
+        "\nsegs: the segments the run is cut into, run on threads of their own and joined (imuprop.propagate);"
+        " a run of one makes each block's ω kernel and increments on a second thread while it steps the one before."
         "\nloop: the compiled loops alone, wall clock; M/s: the whole integrate() call, wall clock, and ×python"
         " its multiple of the baseline's wall-clock rate\n(what a user waits for; it falls when another process"
         " holds a core); cpu: the same call on CPU time, which threads raise, over the baseline's CPU rate."
