@@ -18,6 +18,7 @@ from __future__ import annotations
 import subprocess
 import sys
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -259,10 +260,8 @@ def compile_shares(
     every = parse_renormalize(renormalize)
     pinned = set(here_anyway)
     groups: list[tuple[list[str], set[int], bool]] = []  # runs, the ids of the kernels they compile, pinned here
-    candidates = list(dict.fromkeys([*here_anyway, *labels]))
-    for label, as_run in zip(candidates, run_labels(candidates, n_intervals, renormalize), strict=True):
-        m, s, o = label.split("/")
-        used = propagate.plan(Method(m), Solver(s), OmegaModel(o)).used(n_intervals, every)
+    for label in dict.fromkeys([*here_anyway, *labels]):
+        as_run, used = _run_kernels(label, n_intervals, every)
         todo = {id(k) for k in used if not is_cached(k)}
         if not todo:
             continue
@@ -288,12 +287,15 @@ def run_labels(labels: Sequence[str], n_intervals: int, renormalize: str | int) 
     ``/split`` is added to a run long enough to be cut in segments: it needs the join.
     """
     every = parse_renormalize(renormalize)
-    out = []
-    for label in dict.fromkeys(labels):
-        m, s, o = label.split("/")
-        p = propagate.plan(Method(m), Solver(s), OmegaModel(o))
-        out.append(label + ("/split" if p.join in p.used(n_intervals, every) else ""))
-    return out
+    return [_run_kernels(label, n_intervals, every)[0] for label in dict.fromkeys(labels)]
+
+
+def _run_kernels(label: str, n_intervals: int, every: int) -> tuple[str, tuple[Any, ...]]:
+    """A run ``method/solver/omega`` of ``n_intervals``: its label for :func:`compile_runs`, and the kernels it uses."""
+    m, s, o = label.split("/")
+    p = propagate.plan(Method(m), Solver(s), OmegaModel(o))
+    used = p.used(n_intervals, every)
+    return label + ("/split" if p.join in used else ""), used
 
 
 def compile_runs(labels: Sequence[str], *, progress: bool = False) -> None:

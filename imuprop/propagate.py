@@ -74,6 +74,13 @@ class Plan:
     join: Any = None  # joins a segment run from the identity to the state before it; None for Euler
     increments: Any = None  # makes a block's increments for the product; None where the step makes them
 
+    @property
+    def work_rows(self) -> int:
+        """Rows of the increments' work array ``(rows, B)``: E and ½‖E‖² (quat), M row by row (matrix); 0 without."""
+        if self.increments is None:
+            return 0
+        return 5 if self.method is Method.QUAT else 9
+
     @cached_property
     def omega_driver(self) -> Any:
         """What makes the ω kernel's views and calls it over a block (:data:`imuprop.kernels.omega.DRIVERS`)."""
@@ -301,8 +308,7 @@ def _segment(p: Plan, x: Inputs, seg: tuple[int, int], state: FloatArray, *, out
     """
     a, b = seg
     rows = min(BLOCK, b - a)
-    width = (5 if p.method is Method.QUAT else 9) if p.increments is not None else 0
-    pairs = [(np.empty((rows, p.width)), np.empty((width, rows))) for _ in range(1 if ahead is None else 2)]
+    pairs = [(np.empty((rows, p.width)), np.empty((p.work_rows, rows))) for _ in range(1 if ahead is None else 2)]
     starts = range(a, b, BLOCK)
 
     def make(i: int) -> bool:

@@ -17,7 +17,7 @@ and highest sample of each span of time half as wide as a pixel column of its
 panel at :data:`DPI` (:data:`BINS` spans for the full width). That draws the
 same line but for a few pixels at the edges of a noisy band (a test renders
 both: under 0.4 % of a panel's pixels differ by more than 96 levels of 255),
-and a figure of 10⁶ samples in 5 s instead of 17.
+and the benchmark's 10⁶-sample log's figure in 7.5 s instead of 17.
 A predicted noise envelope is drawn around each run's drift when the run
 carries one (:func:`predicted_envelope`).
 """

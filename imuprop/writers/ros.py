@@ -28,7 +28,7 @@ import os
 import struct
 import tempfile
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -90,10 +90,10 @@ class Batch:
     bounds: NDArray[np.int64]
 
     @classmethod
-    def fixed(cls, topic: int, t_ns: NDArray[np.int64], data: NDArray[np.uint8], size: int) -> Batch:
-        """Messages of one topic whose data are ``size`` bytes each, one after another in ``data``."""
+    def fixed(cls, t_ns: NDArray[np.int64], data: NDArray[np.uint8], size: int) -> Batch:
+        """Messages of topic 0 whose data are ``size`` bytes each, one after another in ``data``."""
         starts = np.arange(t_ns.size, dtype=np.int64) * size
-        return cls(np.full(t_ns.size, topic, np.int64), t_ns, data, np.column_stack([starts, starts + size]))
+        return cls(np.zeros(t_ns.size, np.int64), t_ns, data, np.column_stack([starts, starts + size]))
 
     @classmethod
     def of(cls, messages: Sequence[Message]) -> Batch:
@@ -212,7 +212,7 @@ def result_topics(result: PipelineResult) -> tuple[list[Topic], Batch]:
     def add(name: str, msgtype: str, messages: Batch) -> None:
         """Topic ``name`` of ``msgtype`` and its messages (their topic index made the new topic's)."""
         text, _ = store.generate_msgdef(msgtype, ros_version=2)
-        batches.append(Batch(np.full(messages.t_ns.size, len(topics)), messages.t_ns, messages.data, messages.bounds))
+        batches.append(replace(messages, topic=np.full(messages.t_ns.size, len(topics), np.int64)))
         topics.append(Topic(name, msgtype, "cdr", "ros2msg", msgtype, text))
 
     for run in result.runs:
@@ -221,18 +221,18 @@ def result_topics(result: PipelineResult) -> tuple[list[Topic], Batch]:
         add(
             f"{prefix}/orientation",
             QUATERNION_TYPE,
-            Batch.fixed(0, traj.t_ns, *encode_quaternions(traj.t_ns, traj.quat_wxyz, WORLD_FRAME)),
+            Batch.fixed(traj.t_ns, *encode_quaternions(traj.t_ns, traj.quat_wxyz, WORLD_FRAME)),
         )
         if run.error_deg is not None:
             ok = np.isfinite(run.error_deg)
-            add(f"{prefix}/drift_deg", FLOAT_TYPE, Batch.fixed(0, traj.t_ns[ok], *encode_floats(run.error_deg[ok])))
+            add(f"{prefix}/drift_deg", FLOAT_TYPE, Batch.fixed(traj.t_ns[ok], *encode_floats(run.error_deg[ok])))
     if result.reference_wxyz is not None:
         ok = np.isfinite(result.reference_wxyz[:, 0])
         t_ref = result.stream.t_ns[ok]
         add(
             "/imuprop/reference/orientation",
             QUATERNION_TYPE,
-            Batch.fixed(0, t_ref, *encode_quaternions(t_ref, result.reference_wxyz[ok], WORLD_FRAME)),
+            Batch.fixed(t_ref, *encode_quaternions(t_ref, result.reference_wxyz[ok], WORLD_FRAME)),
         )
     events = sorted(result.report.events, key=lambda e: e.t0_ns)
     if events:
@@ -378,7 +378,7 @@ def _all_messages(result: PipelineResult, with_input: bool) -> tuple[list[Topic]
         return topics, in_time_order(iter(()), results), None, 0
     given, recorded, store = input_topics(Path(result.stream.source))
     shift = len(given)
-    shifted = Batch(results.topic + shift, results.t_ns, results.data, results.bounds)
+    shifted = replace(results, topic=results.topic + shift)
     return [*given, *topics], in_time_order(recorded, shifted), store, shift
 
 
