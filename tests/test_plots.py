@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -39,6 +40,18 @@ def _lines(fig: object) -> dict[str, tuple[np.ndarray, np.ndarray, str]]:
                     np.asarray(line.get_ydata(), dtype=float),
                     line.get_color(),
                 )
+    return out
+
+
+def _band_extremes(fig: object) -> dict[str, tuple[float, float]]:
+    """The lowest and highest value of each line's bands (``<gid>/band``), by the line's gid."""
+    out = {}
+    for ax in fig.axes:  # type: ignore[attr-defined]
+        for band in ax.collections:
+            gid = band.get_gid()
+            if gid and gid.endswith("/band"):
+                y = np.concatenate([path.vertices[:, 1] for path in band.get_paths()])
+                out[gid.removesuffix("/band")] = (float(y.min()), float(y.max()))
     return out
 
 
@@ -176,43 +189,127 @@ def test_m4_rows_keep_each_columns_ends_extremes_and_breaks(seed: int) -> None:
     np.testing.assert_array_equal(plots.m4_rows(t[:400], y[:400], 100), np.arange(400))
 
 
-def test_a_long_series_draws_the_pixels_of_all_its_samples() -> None:
+def _dense_series(kind: str, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """A long series of one kind: noise on a slow wave, a fast oscillation, or a wrapping angle that turns dense."""
+    rng = np.random.default_rng(7)
+    t = np.arange(n, dtype=np.float64) * 0.005
+    if kind == "noisy":
+        return t, np.sin(t / 20.0) + 0.05 * rng.normal(size=n)
+    if kind == "fast":  # 5 Hz coning's angles: several swings in a pixel column
+        return t, 10.0 * np.sin(2 * np.pi * 5.0 * t) + 0.5 * np.sin(t / 30.0)
+    # A heading turning slowly (wrapping at ±180°, NaN at each wrap), then oscillating fast.
+    yaw = np.where(t < t[-1] / 2, 12.0 * t, 12.0 * t[n // 2] + 40.0 * np.sin(2 * np.pi * 3 * t))
+    wrapped = (yaw + 180.0) % 360.0 - 180.0
+    wrapped[1:][np.abs(np.diff(wrapped)) > 180.0] = np.nan
+    return t, wrapped
+
+
+@pytest.mark.parametrize(
+    ("kind", "style"),
+    [
+        ("noisy", {"color": "k", "lw": 1.2}),
+        ("fast", {"color": "#ff7f0e", "lw": 1.2}),
+        ("fast", {"color": "#555555", "lw": 4.2, "alpha": 0.3}),  # the reference: wide and faint
+        ("wrapping", {"color": "k", "lw": 2.5}),
+    ],
+)
+def test_a_long_series_draws_the_pixels_of_all_its_samples(kind: str, style: dict[str, Any]) -> None:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    rng = np.random.default_rng(7)
     n = 200_000
-    t = np.arange(n, dtype=np.float64) * 0.005
-    y = np.asarray(np.sin(t / 20.0) + 0.05 * rng.normal(size=n), dtype=np.float64)
+    t, y = _dense_series(kind, n)
     images = []
     for reduced in (False, True):
         fig = Figure(figsize=(plots.WIDTH_IN / 3, 2.0), dpi=plots.DPI)
         ax = fig.add_axes((0.0, 0.0, 1.0, 1.0))
         if reduced:
-            plots._plot(ax, t, y, plots.BINS // 3, color="k", lw=1.2)
+            plots._draw(ax, plots.BINS // 3, [(t, y, style)])
         else:
-            ax.plot(t, y, color="k", lw=1.2)
+            ax.plot(t, y, **style)
+        ax.set_xlim(t[0], t[-1])
+        ax.set_ylim(np.nanmin(y) - 1.0, np.nanmax(y) + 1.0)
         canvas = FigureCanvasAgg(fig)
         canvas.draw()  # type: ignore[no-untyped-call]
         images.append(np.asarray(canvas.buffer_rgba())[..., :3].astype(int))  # type: ignore[no-untyped-call]
-    assert len(plots.m4_rows(t, y, plots.BINS // 3)) < n / 30
+    drawn = plots.reduce_series(t, y, plots.BINS // 3)
+    assert drawn.line_x.size + sum(b.size for b in drawn.bands) < n / 30
+    assert drawn.bands  # a dense part is a band
     differ = np.abs(images[0] - images[1]).max(axis=2)
-    assert (images[0] < 128).mean() > 0.05  # the line covers the panel's band
+    assert (images[0] < 250).mean() > 0.05  # the line covers the panel's band
     assert (differ > 96).mean() < 0.004
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_what_a_long_series_draws_holds_each_columns_extremes_and_keeps_its_breaks(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    n, bins = 30_000, int(rng.integers(50, 300))
+    t = np.cumsum(rng.uniform(0.5, 1.5, n))
+    # A slow walk with dense noise in some stretches, and NaN breaks.
+    y = np.cumsum(rng.normal(scale=0.05, size=n))
+    for a in rng.integers(0, n - 3000, 3):
+        y[a : a + 3000] += rng.normal(scale=3.0, size=3000)
+    y[rng.integers(0, n, 30)] = np.nan
+    drawn = plots.reduce_series(t, y, bins)
+    assert drawn.bands
+    assert drawn.line_x.size + sum(b.size for b in drawn.bands) < n / 10
+    column = np.minimum(((t - t[0]) * (bins / (t[-1] - t[0]))).astype(int), bins - 1)
+    ok = np.isfinite(drawn.line_x)
+    rows = np.searchsorted(t, drawn.line_x[ok])  # every point of the line is a sample
+    np.testing.assert_array_equal(t[rows], drawn.line_x[ok])
+    np.testing.assert_array_equal(y[rows], drawn.line_y[ok])
+    banded = np.concatenate(drawn.bands)
+    assert not np.isnan(y[np.isin(column, column[banded])]).any()  # a column with a break is never a band
+    for band in drawn.bands:  # its first sample, its tops forward, its last, its bottoms back
+        assert np.all(np.diff(band[: band.size // 2 + 1]) >= 0)
+        assert np.all(np.diff(band[band.size // 2 :]) <= 0)
+        assert band[0] in rows
+        assert band[band.size // 2] in rows  # the line meets it at both ends
+    for c in np.unique(column):
+        values = y[column == c]
+        if not np.isfinite(values).any():
+            continue
+        shown = np.r_[drawn.line_y[ok][column[rows] == c], y[banded[column[banded] == c]]]
+        assert np.nanmax(values) == np.nanmax(shown)
+        assert np.nanmin(values) == np.nanmin(shown)
+    # Each run of NaN breaks the line where it did.
+    edges = np.flatnonzero(np.diff(np.isnan(y).astype(int)))
+    assert np.isin(edges, rows).all()
+    assert np.isin(edges + 1, rows).all()
+    # A column that moves less than TALL of the range, or only one way (a ramp), is a line; a short series, every
+    # sample.
+    slow = np.sin(t / t[-1] * 6.0)
+    assert not plots.reduce_series(t, slow, round(12.0 / plots.TALL)).bands
+    assert not plots.reduce_series(t, slow, round(1.0 / plots.TALL)).bands  # steep in places: ramps
+    assert plots.reduce_series(t, slow + 0.1 * rng.normal(size=n), round(1.0 / plots.TALL)).bands
+    np.testing.assert_array_equal(plots.reduce_series(t[:400], y[:400], 100).line_y, y[:400])
+
+
 def test_a_long_runs_figure_keeps_the_reports_drift_figures() -> None:
-    m = sim.motion("coning", rate_hz=200.0, duration_s=600.0, noise_rad_s=0.01, seed=2)
+    m = sim.motion("coning", rate_hz=200.0, duration_s=600.0, noise_rad_s=0.01, seed=2, coning_rate_rad_s=20 * np.pi)
     result = run(sim.to_stream(m, source="/data/long.csv"), runs=["quat/exp/zoh"])
-    lines = _lines(plots.figure(result))
+    fig = plots.figure(result)
+    lines = _lines(fig)
     out = result.runs[0]
     assert out.error_deg is not None
     assert out.result.drift is not None
     x, y, _ = lines["drift/quat/exp/zoh"]
     assert y.size < out.error_deg.size / 4
     t = (out.trajectory.t_ns - result.stream.t_ns[0]) * 1e-9
-    rows = np.searchsorted(t, x)
-    np.testing.assert_array_equal(t[rows], x)  # every point drawn is a sample
-    np.testing.assert_array_equal(out.error_deg[rows], y)
-    assert np.nanmax(y) == pytest.approx(out.result.drift.max_deg, rel=1e-12)
+    ok = np.isfinite(x)
+    rows = np.searchsorted(t, x[ok])
+    np.testing.assert_array_equal(t[rows], x[ok])  # every point drawn is a sample
+    np.testing.assert_array_equal(out.error_deg[rows], y[ok])
+    bands = _band_extremes(fig)
+    top = max(np.nanmax(y), bands.get("drift/quat/exp/zoh", (np.nan, -np.inf))[1])
+    assert top == pytest.approx(out.result.drift.max_deg, rel=1e-12)
     assert y[np.isfinite(y)][-1] == pytest.approx(out.result.drift.final_deg, rel=1e-12)
+    # 10 Hz coning's angles and rates swing four times a pixel column: drawn as bands, to their extremes.
+    rpy = np.degrees(euler_rpy_rad(out.trajectory))
+    for k, angle in enumerate(("roll", "pitch")):
+        x, y, _ = lines[f"{angle}/quat/exp/zoh"]
+        assert np.isfinite(y).sum() < 50
+        low, high = bands[f"{angle}/quat/exp/zoh"]
+        assert (low, high) == (rpy[:, k].min(), rpy[:, k].max())
+    for k, axis in enumerate("xy"):
+        assert bands[f"omega/{axis}"] == (result.stream.omega_b[:, k].min(), result.stream.omega_b[:, k].max())

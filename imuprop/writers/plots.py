@@ -12,18 +12,24 @@ Each run has its colour of :mod:`imuprop.palette` (the viewer's). The data drawn
 are the pipeline's own arrays (the report's per-sample error, the runs' angles,
 the stream's rates): :func:`figure` returns the figure before it is saved, so
 that what it draws can be read back. A series of more than 4·:data:`BINS`
-samples is drawn through its M4 rows (:func:`m4_rows`): the first, last, lowest
-and highest sample of each span of time half as wide as a pixel column of its
-panel at :data:`DPI` (:data:`BINS` spans for the full width). That draws the
-same line but for a few pixels at the edges of a noisy band (a test renders
-both: under 0.4 % of a panel's pixels differ by more than 96 levels of 255),
-and the benchmark's 10⁶-sample log's figure in 7.5 s instead of 17.
+samples is drawn through what :func:`reduce_series` keeps of it, in spans of
+time half as wide as a pixel column of its panel at :data:`DPI` (:data:`BINS`
+spans for the full width): a span whose samples swing up and down across more
+than :data:`TALL` of the panel's range (a dense oscillation, noise) as part of
+a band from each span's lowest to its highest sample, stroked as the line is;
+every other span through its M4 rows (:func:`m4_rows`: its first, last, lowest
+and highest sample). Either draws the pixels the whole line draws but for a
+few at the edges of a dense band (a test renders both: under 0.4 % of a
+panel's pixels differ by more than 96 levels of 255), and Agg draws a band far
+faster than a zigzag across it: ``benchmarks/bench_figure.py`` has the figures.
 A predicted noise envelope is drawn around each run's drift when the run
 carries one (:func:`predicted_envelope`).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -50,6 +56,10 @@ WIDTH_IN = 11.0
 #: Spans of time a long series is reduced over (:func:`m4_rows`): two a pixel column of the figure's width at
 #: :data:`DPI`, and a third of them for a panel of a row of three.
 BINS = 2 * round(WIDTH_IN * DPI)
+#: The fraction of a series' range a span's values must cover for :func:`reduce_series` to draw it as a band,
+TALL = 1 / 64
+#: and the multiple of that height its samples must travel (up and down: a dense oscillation or noise, not a ramp).
+SWINGS = 2.0
 _ANGLES = ("roll", "pitch", "yaw")
 _STYLE: Any = {  # matplotlib types its rc keys as a Literal; these are all valid keys
     "font.size": 9,
@@ -66,6 +76,37 @@ def _seconds(t_ns: NDArray[np.int64], t0_ns: int) -> NDArray[np.float64]:
     return np.asarray((t_ns - np.int64(t0_ns)) * 1e-9, dtype=np.float64)
 
 
+@dataclass(frozen=True)
+class _Spans:
+    """A long series cut in equal spans of time: each span's first and last row, and its extremes' rows."""
+
+    starts: NDArray[np.int64]  # (K,) of the spans that have rows
+    ends: NDArray[np.int64]
+    lowest: NDArray[np.int64]  # (K,) the first row of each span's lowest finite value; -1 where it has none
+    highest: NDArray[np.int64]
+    broken: NDArray[np.bool_]  # (K,) whether the span has a NaN
+
+
+def _spans(t: NDArray[np.float64], y: NDArray[np.float64], bins: int) -> _Spans:
+    """The spans of ``(t, y)`` at ``bins`` equal spans of ``t`` (:func:`m4_rows`)."""
+    n = t.size
+    span = float(t[-1] - t[0]) or 1.0
+    column = np.minimum(((t - t[0]) * (bins / span)).astype(np.int64), bins - 1)
+    starts = np.flatnonzero(np.r_[True, column[1:] != column[:-1]])
+    ends = np.r_[starts[1:], n] - 1
+    missing = np.isnan(y)
+    extremes = []
+    for fill, reduce in ((np.inf, np.minimum), (-np.inf, np.maximum)):
+        v = np.where(missing, fill, y)
+        hits = np.flatnonzero((v == np.repeat(reduce.reduceat(v, starts), ends - starts + 1)) & ~missing)
+        first = hits[np.r_[True, column[hits[1:]] != column[hits[:-1]]]] if hits.size else hits
+        rows = np.full(starts.size, -1, dtype=np.int64)
+        rows[np.searchsorted(starts, first, side="right") - 1] = first
+        extremes.append(rows)
+    broken = np.maximum.reduceat(missing.astype(np.int8), starts) > 0
+    return _Spans(starts, ends, extremes[0], extremes[1], broken)
+
+
 def m4_rows(t: NDArray[np.float64], y: NDArray[np.float64], bins: int = BINS) -> NDArray[np.int64]:
     """The rows of a series ``(t, y)`` that draw it at ``bins`` columns: M4, with its breaks kept.
 
@@ -74,30 +115,121 @@ def m4_rows(t: NDArray[np.float64], y: NDArray[np.float64], bins: int = BINS) ->
     the first and last row and the rows of the lowest and highest finite ``y``,
     and the first and last row of every run of NaN. Increasing row numbers.
     """
-    n = t.size
-    if n <= 4 * bins:
-        return np.arange(n, dtype=np.int64)
-    span = float(t[-1] - t[0]) or 1.0
-    column = np.minimum(((t - t[0]) * (bins / span)).astype(np.int64), bins - 1)
-    starts = np.flatnonzero(np.r_[True, column[1:] != column[:-1]])
-    ends = np.r_[starts[1:], n] - 1
-    missing = np.isnan(y)
-    lengths = ends - starts + 1
-    keep = [starts, ends]
-    for fill, reduce in ((np.inf, np.minimum), (-np.inf, np.maximum)):
-        v = np.where(missing, fill, y)
-        best = np.repeat(reduce.reduceat(v, starts), lengths)
-        hits = np.flatnonzero((v == best) & ~missing)
-        keep.append(hits[np.r_[True, column[hits[1:]] != column[hits[:-1]]]] if hits.size else hits)
-    edges = np.flatnonzero(np.diff(missing.astype(np.int8)))  # the last row before each change
-    keep += [edges, edges + 1]
-    return np.unique(np.concatenate(keep))
+    if t.size <= 4 * bins:
+        return np.arange(t.size, dtype=np.int64)
+    return _m4(y, _spans(t, y, bins))
 
 
-def _plot(ax: Axes, t: NDArray[np.float64], y: NDArray[np.float64], bins: int, **style: Any) -> None:
-    """``ax.plot`` of the series through its :func:`m4_rows` at ``bins`` columns."""
-    rows = m4_rows(t, y, bins)
-    ax.plot(t[rows], y[rows], **style)
+def _m4(y: NDArray[np.float64], spans: _Spans) -> NDArray[np.int64]:
+    """:func:`m4_rows` of the series of ``spans``."""
+    edges = np.flatnonzero(np.diff(np.isnan(y).astype(np.int8)))  # the last row before each change
+    extremes = [rows[rows >= 0] for rows in (spans.lowest, spans.highest)]
+    return np.unique(np.concatenate([spans.starts, spans.ends, *extremes, edges, edges + 1]))
+
+
+@dataclass(frozen=True)
+class Reduced:
+    """A series as :func:`reduce_series` draws it: a line, and bands over its tall spans.
+
+    ``line_x``, ``line_y`` ``(M,)``: rows of the series, NaN where the line
+    breaks. ``bands``: for each run of adjacent tall spans, the rows of the
+    polygon that is its band, in order around it: the run's first row, each
+    span's highest, the run's last row, each span's lowest back to the first.
+    """
+
+    line_x: NDArray[np.float64]
+    line_y: NDArray[np.float64]
+    bands: tuple[NDArray[np.int64], ...] = ()
+
+
+def reduce_series(
+    t: NDArray[np.float64], y: NDArray[np.float64], bins: int = BINS, span: float | None = None
+) -> Reduced:
+    """What draws the series ``(t, y)`` at ``bins`` columns: its M4 rows, and a band where a span is tall.
+
+    ``t`` ``(N,)`` increasing; ``y`` ``(N,)``, NaN where the line breaks. Every
+    row as the line when N ≤ 4·``bins``. Otherwise a span of :func:`m4_rows`'
+    spans with no NaN whose values range over more than :data:`TALL` of ``span``
+    (the range of the panel's values; by default the series' own) and travel
+    more than :data:`SWINGS` times that range (up and down, as a dense
+    oscillation or noise does) is tall. A run of tall spans is a band: a
+    polygon through the run's first sample, each span's highest sample, its
+    last sample and each span's lowest; the line keeps only the run's first
+    and last row (it meets the band there and breaks between them). Every
+    other span is drawn through its M4 rows. Stroked as the line is, a band
+    covers the pixels of the zigzag it replaces, and Agg draws it in a
+    fraction of the time (module docstring). A ramp stays a line: its band
+    would have no inside, and Agg strokes such a polygon a little wider.
+    """
+    if t.size <= 4 * bins:
+        return Reduced(t, y)
+    spans = _spans(t, y, bins)
+    rows = _m4(y, spans)
+    scale = _span([y]) if span is None else span
+    steps = np.abs(np.diff(y, append=y[-1]))
+    steps[spans.ends] = 0.0  # from a span's last row to the next span's first
+    height = y[spans.highest] - y[spans.lowest]
+    with np.errstate(invalid="ignore"):  # a span with a NaN: broken, never tall
+        swings = np.add.reduceat(steps, spans.starts) > SWINGS * height
+    tall = ~spans.broken & (height > TALL * scale) & swings
+    if not tall.any():
+        return Reduced(t[rows], y[rows])
+    edge = np.diff(np.r_[0, tall.astype(np.int8), 0])
+    first, last = np.flatnonzero(edge == 1), np.flatnonzero(edge == -1) - 1  # spans that start and end each run
+    # The line: every row outside the runs, and each run's first and last row with a break between them.
+    in_tall = np.repeat(tall, spans.ends - spans.starts + 1)[rows]
+    kept = rows[~in_tall | np.isin(rows, np.r_[spans.starts[first], spans.ends[last]])]
+    after = np.searchsorted(kept, spans.starts[first]) + 1
+    line_x, line_y = np.insert(t[kept], after, np.nan), np.insert(y[kept], after, np.nan)
+    bands = tuple(
+        np.r_[spans.starts[a], spans.highest[a : b + 1], spans.ends[b], spans.lowest[a : b + 1][::-1]]
+        for a, b in zip(first, last, strict=True)
+    )
+    return Reduced(line_x, line_y, bands)
+
+
+def _span(ys: Sequence[NDArray[np.float64]]) -> float:
+    """The range of the finite values of every series in ``ys``; 0 without one."""
+    finite = [y for y in ys if y.size and not np.isnan(y).all()]
+    if not finite:
+        return 0.0
+    with np.errstate(invalid="ignore"):  # ±inf: no finite range
+        span = float(max(np.nanmax(y) for y in finite) - min(np.nanmin(y) for y in finite))
+    return span if np.isfinite(span) else 0.0
+
+
+Series = tuple[NDArray[np.float64], NDArray[np.float64], dict[str, Any]]  # t, y, the line's style
+
+
+def _draw(ax: Axes, bins: int, series: Sequence[Series]) -> None:
+    """Each series of a panel through :func:`_plot`, its spans judged tall against the range of them all."""
+    span = _span([y for _, y, _ in series])
+    for t, y, style in series:
+        _plot(ax, t, y, bins, span, **style)
+
+
+def _plot(ax: Axes, t: NDArray[np.float64], y: NDArray[np.float64], bins: int, span: float, **style: Any) -> None:
+    """``ax.plot`` of what :func:`reduce_series` keeps of the series, and its bands (gid ``<gid>/band``).
+
+    A band has the line's colour, width and z-order, and is opaque: a faint
+    line's colour is mixed with the white under it instead, since a band's
+    fill and stroke would otherwise overlap at twice its alpha.
+    """
+    drawn = reduce_series(t, y, bins, span)
+    ax.plot(drawn.line_x, drawn.line_y, **style)
+    if not drawn.bands:
+        return
+    from matplotlib.collections import PolyCollection
+    from matplotlib.colors import to_rgb
+
+    alpha = float(style.get("alpha", 1.0))
+    color = tuple(alpha * c + (1.0 - alpha) for c in to_rgb(style["color"]))
+    gid = style.get("gid")
+    polygons = [np.column_stack([t[rows], y[rows]]) for rows in drawn.bands]
+    stroke = {"linewidths": style.get("lw", 1.2), "joinstyle": "round", "zorder": style.get("zorder", 2)}
+    band = PolyCollection(polygons, facecolors=color, edgecolors=color, **stroke)
+    band.set_gid(None if gid is None else f"{gid}/band")
+    ax.add_collection(band)
 
 
 def predicted_envelope(out: RunOutput) -> tuple[NDArray[np.int64], NDArray[np.float64]] | None:
@@ -128,19 +260,22 @@ def _drift(ax: Axes, result: PipelineResult, t0_ns: int) -> None:
     from matplotlib.lines import Line2D
 
     against = result.report.drift_against or "nothing"
+    series: list[Series] = []
     for i, out in enumerate(result.runs):
         if out.error_deg is None:
             continue
         color, t = hex_color(run_color(i)), _seconds(out.trajectory.t_ns, t0_ns)
         label = out.trajectory.label
         width = _width(i, len(result.runs))
-        _plot(ax, t, out.error_deg, BINS, color=color, lw=width, label=label, gid=f"drift/{label}")
+        series.append((t, out.error_deg, {"color": color, "lw": width, "label": label, "gid": f"drift/{label}"}))
         if out.error is not None:
-            _plot(ax, t, np.degrees(out.error.tilt_rad), BINS, color=color, ls="--", gid=f"tilt/{label}")
-            _plot(ax, t, np.degrees(out.error.heading_rad), BINS, color=color, ls=":", gid=f"heading/{label}")
+            series.append((t, np.degrees(out.error.tilt_rad), {"color": color, "ls": "--", "gid": f"tilt/{label}"}))
+            heading = np.degrees(out.error.heading_rad)
+            series.append((t, heading, {"color": color, "ls": ":", "gid": f"heading/{label}"}))
         envelope = predicted_envelope(out)
         if envelope is not None:
             ax.fill_between(_seconds(envelope[0], t0_ns), 0.0, envelope[1], color=color, alpha=0.15, lw=0)
+    _draw(ax, BINS, series)
     _shade_events(ax, result, t0_ns)
     ax.set_title(f"drift against {against}")
     ax.set_xlabel("time since the first sample (s)")
@@ -166,11 +301,13 @@ def _euler(axes: list[Axes], result: PipelineResult, t0_ns: int) -> None:
         series.append(("reference", hex_color(REFERENCE_ON_LIGHT), result.stream.t_ns[ok], rpy))
         widths.append(max(widths, default=1.0) + 3.0)
     for k, (ax, angle) in enumerate(zip(axes, _ANGLES, strict=True)):
+        lines: list[Series] = []
         for j, (label, color, t_ns, rpy_deg) in enumerate(series):
             t, values = break_wraps(t_ns, rpy_deg[:, k])
             faint = {"alpha": 0.3, "zorder": 1} if label == "reference" else {"zorder": 2 + j}
             style = {"color": color, "lw": widths[j], "label": label, "gid": f"{angle}/{label}", **faint}
-            _plot(ax, _seconds(t, t0_ns), values, BINS // 3, **style)
+            lines.append((_seconds(t, t0_ns), values, style))
+        _draw(ax, BINS // 3, lines)
         ax.set_title(f"{angle} (ZYX)")
         ax.set_xlabel("time (s)")
         ax.set_ylabel(f"{angle} (deg)")
@@ -180,7 +317,11 @@ def _euler(axes: list[Axes], result: PipelineResult, t0_ns: int) -> None:
 def _omega(axes: list[Axes], result: PipelineResult, t0_ns: int) -> None:
     t = _seconds(result.stream.t_ns, t0_ns)
     for k, (ax, axis) in enumerate(zip(axes, "xyz", strict=True)):
-        _plot(ax, t, result.stream.omega_b[:, k], BINS // 3, color=hex_color(AXIS_COLORS[k]), gid=f"omega/{axis}")
+        _draw(
+            ax,
+            BINS // 3,
+            [(t, result.stream.omega_b[:, k], {"color": hex_color(AXIS_COLORS[k]), "gid": f"omega/{axis}"})],
+        )
         ax.set_title(f"ω_b {axis} as recorded")
         ax.set_xlabel("time (s)")
         ax.set_ylabel(f"ω {axis} (rad/s)")
@@ -224,4 +365,15 @@ def write(path: Path, result: PipelineResult, bar: Progress) -> list[Path]:
     return [path]
 
 
-__all__ = ["BINS", "SUFFIXES", "figure", "m4_rows", "predicted_envelope", "write"]
+__all__ = [
+    "BINS",
+    "SUFFIXES",
+    "SWINGS",
+    "TALL",
+    "Reduced",
+    "figure",
+    "m4_rows",
+    "predicted_envelope",
+    "reduce_series",
+    "write",
+]
