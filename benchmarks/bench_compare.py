@@ -12,7 +12,11 @@ in-run baseline and printed with the ratio:
 * the bias fit (``bias.fit_bias``) and still detection against one
   integration of the same log (``quat/exp/cubic``): the fit's cost in integrations;
 * ``pipeline.run`` over the default runs with ``bias="fit"``, against the same
-  integrations alone.
+  integrations alone;
+* ``pipeline.run`` over all 18 runs keeping only their figures (``keep_samples=False``,
+  what ``compare`` without ``--plot`` or ``--rrd`` does) against keeping every run's
+  samples: the wall time, and the peak memory the call allocated (tracemalloc) against
+  the log's own arrays (no target: the figures).
 """
 
 from __future__ import annotations
@@ -98,6 +102,34 @@ def main() -> None:
     print(f"{'stage':40s} {'s':>8s} {'M samples/s':>12s}  {'baseline':26s} {'s':>8s} {'ratio':>7s}")
     for name, t, base, tb in rows:
         print(f"{name:40s} {t:8.3f} {n / t / 1e6:12.1f}  {base:26s} {tb:8.3f} {t / tb:7.2f}")
+    every_run(stream, ref)
+
+
+def every_run(stream: Any, ref: Any) -> None:
+    """``--runs all`` keeping only the figures, against keeping the samples: time and peak memory, alternated."""
+    import tracemalloc
+
+    from imuprop.pipeline import run
+
+    log_bytes = stream.t_ns.nbytes + stream.omega_b.nbytes + ref.t_ns.nbytes + ref.quat_wxyz.nbytes
+    run(stream, runs="all", reference=ref, keep_samples=False)  # every kernel compiled or loaded first
+    figures: dict[bool, tuple[float, int]] = {}
+    for keep in (False, True, False, True):
+        tracemalloc.start()
+        start = time.perf_counter()
+        result = run(stream, runs="all", reference=ref, keep_samples=keep)
+        wall = time.perf_counter() - start
+        peak = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+        del result
+        best = figures.get(keep, (float("inf"), 0))
+        figures[keep] = (min(best[0], wall), peak)
+    (lean_s, lean_b), (kept_s, kept_b) = figures[False], figures[True]
+    print(
+        f"--runs all, figures only: {lean_s:.2f} s, peak {lean_b / 1e6:.0f} MB ({lean_b / log_bytes:.1f}x the log); "
+        f"keeping the samples: {kept_s:.2f} s, peak {kept_b / 1e6:.0f} MB ({kept_b / log_bytes:.1f}x the log); "
+        f"memory {kept_b / lean_b:.1f}x less, time {lean_s / kept_s:.2f}x"
+    )
 
 
 if __name__ == "__main__":

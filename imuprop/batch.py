@@ -292,7 +292,9 @@ def process_log(
     except ImuPropError:
         fmt = None
     try:
-        result = run_log(path, options, runs)
+        # A report alone needs no run's samples (a recording does): the runs are then scored a few at a time.
+        samples = any(Path(out).suffix.lower() != ".json" for out in outputs)
+        result = run_log(path, options, runs, keep_samples=samples)
         for out in outputs:
             writers.write(out, result)
         report = json_safe(result.report.to_dict())

@@ -443,12 +443,22 @@ def _log_options(kw: dict[str, Any]) -> Any:
     return LogOptions.from_options(kw)
 
 
-def _run_log(log: str, kw: dict[str, Any], runs: list[Any], watch: Stopwatch | None = None) -> Any:
+def _run_log(
+    log: str, kw: dict[str, Any], runs: list[Any], watch: Stopwatch | None = None, *, keep_samples: bool = True
+) -> Any:
     from imuprop import propagate
     from imuprop.logrun import run_log
 
     propagate.own_process()
-    return run_log(log, _log_options(kw), runs, progress=_progress(), stopwatch=watch, compile_ahead=True)
+    return run_log(
+        log,
+        _log_options(kw),
+        runs,
+        progress=_progress(),
+        stopwatch=watch,
+        compile_ahead=True,
+        keep_samples=keep_samples,
+    )
 
 
 def _plan(
@@ -686,7 +696,8 @@ def compare(
     )
     for log, outs in zip(logs, planned, strict=True):
         watch = Stopwatch()
-        result = _run_log(log, kw, specs, watch)
+        # Only a recording and a figure draw the runs' samples: without one, compare keeps their figures alone.
+        result = _run_log(log, kw, specs, watch, keep_samples=bool(outs["rrd_path"] or outs["plot_path"]))
         for out in outs["reference_out"]:
             _write_reference_out(out, result, watch)
         _heading(logs, log, err=report_path == "-")

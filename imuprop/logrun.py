@@ -162,6 +162,7 @@ def run_log(
     progress: bool = False,
     stopwatch: Stopwatch | None = None,
     compile_ahead: bool = False,
+    keep_samples: bool = True,
 ) -> PipelineResult:
     """Read ``log``, load its reference and run every run of ``runs`` over it.
 
@@ -172,6 +173,7 @@ def run_log(
         progress: progress bars for the long stages and a line before compiling, on a terminal only.
         stopwatch: times reading, the reference and every stage into the report's ``timings_s``.
         compile_ahead: as for :func:`imuprop.pipeline.run`.
+        keep_samples: as for :func:`imuprop.pipeline.run`.
 
     Raises:
         ImuPropError: anything wrong with the log, the reference or the options.
@@ -202,6 +204,7 @@ def run_log(
         progress=progress,
         stopwatch=watch,
         compile_ahead=compile_ahead,
+        keep_samples=keep_samples,
     )
 
 

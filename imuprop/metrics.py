@@ -30,7 +30,7 @@ about its z axis all the same.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -200,8 +200,47 @@ def most_accurate(trajectories: Sequence[Trajectory]) -> int:
     """Index of the run used as the yardstick when there is no reference (first of equals)."""
     if not trajectories:
         raise ValueError("expected at least one trajectory")
-    keys = [accuracy_rank(t.method, t.solver, t.omega_model) for t in trajectories]
-    return max(range(len(keys)), key=lambda i: (keys[i], -i))
+    return _best([(t.method, t.solver, t.omega_model) for t in trajectories], range(len(trajectories)))
+
+
+def _best(kinds: Sequence[tuple[str, str, str]], among: Sequence[int]) -> int:
+    """The index in ``among`` of the most accurate of ``kinds`` (method, solver, ω model), first of equals."""
+    return max(among, key=lambda i: (accuracy_rank(*kinds[i]), -i))
+
+
+@dataclass(frozen=True)
+class Yardsticks:
+    """What a scoring measures its runs against, chosen from what the runs are before any is integrated.
+
+    Attributes:
+        against: ``reference``, ``run:LABEL`` or ``None`` (one run, no reference).
+        index: the run the others are measured against, without a reference.
+        baseline: the most accurate run not of the Euler-angle ODE, which Euler
+            runs' gimbal-lock events are measured against (:func:`gimbal_departures`).
+        note: what the figures mean when they are differences between methods.
+    """
+
+    against: str | None
+    index: int | None = None
+    baseline: int | None = None
+    note: str | None = None
+
+
+def yardsticks(kinds: Sequence[tuple[str, str, str]], *, reference: bool) -> Yardsticks:
+    """The yardsticks of runs of ``kinds`` (method, solver, ω model), with a reference or without."""
+    others = [i for i, kind in enumerate(kinds) if kind[0] != Method.EULER]
+    baseline = _best(kinds, others) if others else None
+    if reference:
+        return Yardsticks("reference", None, baseline)
+    if len(kinds) < 2:
+        return Yardsticks(None, None, baseline)
+    index = _best(kinds, range(len(kinds)))
+    label = "/".join(kinds[index])
+    note = (
+        f"no reference: every run is compared against the most accurate one, {label} "
+        "(highest-order ω model and solver); these figures are differences between methods, not errors"
+    )
+    return Yardsticks(f"run:{label}", index, baseline, note)
 
 
 def numerical_drift(trajectory: Trajectory) -> dict[str, float | None]:
@@ -222,10 +261,14 @@ def numerical_drift(trajectory: Trajectory) -> dict[str, float | None]:
 
 def with_departures(trajectories: Sequence[Trajectory]) -> list[Trajectory]:
     """Euler runs with each gimbal-lock event measured against the most accurate other run."""
-    others = [t for t in trajectories if t.method != Method.EULER]
-    if not others:
+    baseline = yardsticks([(t.method, t.solver, t.omega_model) for t in trajectories], reference=True).baseline
+    return _departed(trajectories, None if baseline is None else trajectories[baseline])
+
+
+def _departed(trajectories: Sequence[Trajectory], baseline: Trajectory | None) -> list[Trajectory]:
+    """Euler runs with each gimbal-lock event measured against ``baseline``; the others as they are."""
+    if baseline is None:
         return list(trajectories)
-    baseline = others[most_accurate(others)]
     return [
         dataclasses.replace(t, events=gimbal_departures(t, baseline)) if t.method == Method.EULER else t
         for t in trajectories
@@ -263,6 +306,11 @@ class Scoring:
     against: str | None
     yardstick: int | None = None
     note: str | None = None
+    results: tuple[RunResult, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.runs and not self.results:
+            object.__setattr__(self, "results", tuple(o.result for o in self.runs))
 
 
 def _masked(err: AttitudeError, mask: NDArray[np.bool_]) -> AttitudeError:
@@ -292,19 +340,53 @@ def score(
         gaps_ns: the stream's bridged gaps, each (last stamp before it, first after it): ``Drift.gaps_deg``.
         progress: a progress bar on a terminal, by run, when scoring lasts.
     """
-    runs = with_departures(trajectories)
-    yard_q, against, yard_index, note = reference_wxyz, "reference" if reference_wxyz is not None else None, None, None
-    if reference_wxyz is None and len(runs) > 1:
-        yard_index = most_accurate(runs)
-        yard_q, against = runs[yard_index].quat_wxyz, f"run:{runs[yard_index].label}"
-        note = (
-            f"no reference: every run is compared against the most accurate one, {runs[yard_index].label} "
-            "(highest-order ω model and solver); these figures are differences between methods, not errors"
-        )
+    kinds = [(t.method, t.solver, t.omega_model) for t in trajectories]
+    sticks = yardsticks(kinds, reference=reference_wxyz is not None)
+    held = {i: trajectories[i] for i in (sticks.index, sticks.baseline) if i is not None}
+    scored = score_runs(
+        trajectories,
+        range(len(trajectories)),
+        sticks,
+        held,
+        reference_wxyz=reference_wxyz,
+        drift_mask=drift_mask,
+        gaps_ns=gaps_ns,
+        progress=progress,
+    )
+    return Scoring(tuple(scored), sticks.against, sticks.index, sticks.note)
 
-    def one(i: int) -> RunOutput:
-        yardstick = i == yard_index
-        return _score_run(runs[i], yard_q, against, reference_wxyz, drift_mask, gaps_ns=gaps_ns, yardstick=yardstick)
+
+def score_runs(
+    trajectories: Sequence[Trajectory],
+    indices: Sequence[int],
+    sticks: Yardsticks,
+    held: Mapping[int, Trajectory],
+    *,
+    reference_wxyz: FloatArray | None,
+    drift_mask: NDArray[np.bool_] | None = None,
+    gaps_ns: Sequence[tuple[int, int]] = (),
+    progress: bool = False,
+) -> list[RunOutput]:
+    """Some of a scoring's runs, measured as :func:`score` measures them: a scoring run by run.
+
+    Args:
+        trajectories: the runs to measure, runs ``indices`` of the scoring.
+        indices: their places among the scoring's runs.
+        sticks: the scoring's :func:`yardsticks`.
+        held: the trajectories of the runs ``sticks`` names (its ``index`` and ``baseline``), by place.
+        reference_wxyz: as for :func:`score`.
+        drift_mask: as for :func:`score`.
+        gaps_ns: as for :func:`score`.
+        progress: as for :func:`score`.
+    """
+    baseline = None if sticks.baseline is None else held[sticks.baseline]
+    runs = _departed(trajectories, baseline)
+    yard_q = reference_wxyz if sticks.index is None else held[sticks.index].quat_wxyz
+
+    def one(k: int) -> RunOutput:
+        yardstick = indices[k] == sticks.index
+        args = (runs[k], yard_q, sticks.against, reference_wxyz, drift_mask)
+        return _score_run(*args, gaps_ns=gaps_ns, yardstick=yardstick)
 
     outputs = []
     with Progress(len(runs), "measuring drift", enabled=progress) as bar:
@@ -312,7 +394,7 @@ def score(
         for output in in_order(one, range(len(runs)), threads() if len(runs) > 1 else 1, "imuprop-metrics"):
             outputs.append(output)
             bar.advance()
-    return Scoring(tuple(outputs), against, yard_index, note)
+    return outputs
 
 
 def _score_run(
@@ -353,6 +435,7 @@ __all__ = [
     "AttitudeError",
     "RunOutput",
     "Scoring",
+    "Yardsticks",
     "accuracy_rank",
     "attitude_error",
     "drift",
@@ -360,5 +443,7 @@ __all__ = [
     "most_accurate",
     "numerical_drift",
     "score",
+    "score_runs",
     "with_departures",
+    "yardsticks",
 ]

@@ -46,6 +46,7 @@ from imuprop.model import (
     NoiseModel,
     OrientationSeries,
     Report,
+    RunResult,
     TimeOffsetInfo,
 )
 from imuprop.options import (
@@ -301,22 +302,20 @@ def run(
     progress: bool = False,
     stopwatch: Stopwatch | None = None,
     compile_ahead: bool = False,
+    keep_samples: bool = True,
 ) -> PipelineResult:
     """Repair the stream, associate the reference, estimate the bias, integrate every run, measure drift.
 
     Args:
         stream: as read.
-        runs: run specs or ``method[/solver[/omega]]`` strings, or runs-list
-            text (:func:`imuprop.options.parse_runs`).
-        reference: orientation to measure drift against: a series, a file
-            or a topic of the stream's log (:func:`imuprop.reference.resolve_reference`);
-            defaults to the stream's own valid reference.
+        runs: run specs or ``method[/solver[/omega]]`` strings, or runs-list text (:func:`imuprop.options.parse_runs`).
+        reference: orientation to measure drift against: a series, a file or a topic of the stream's log
+            (:func:`imuprop.reference.resolve_reference`); defaults to the stream's own valid reference.
         bias: ``none``, ``static`` (mean over still intervals), ``fit`` (fitted
             to the reference, :func:`imuprop.bias.fit_bias`), ``"X,Y,Z"`` or a
             ``(3,)`` bias in rad/s, subtracted from ω.
-        initial: ``auto`` (the reference where there is one, else identity),
-            ``identity``, ``reference``, ``"ROLL,PITCH,YAW"`` in degrees or a
-            wxyz quaternion.
+        initial: ``auto`` (the reference where there is one, else identity), ``identity``, ``reference``,
+            ``"ROLL,PITCH,YAW"`` in degrees or a wxyz quaternion.
         align: ``initial``, ``none`` or ``auto`` (:func:`imuprop.reference.align`).
         omega_frame: ``body`` or ``world``.
         renormalize: ``every``, ``never`` or an interval N.
@@ -324,8 +323,7 @@ def run(
         time_offset_ns: added to the reference's stamps: a reference stamped
             0.25 s after the gyro for the same instant needs ``-250_000_000``
             (:func:`imuprop.options.parse_time_offset_ns` reads seconds); ``"auto"`` estimates it.
-        policy: timing repair policy, or its fields by name
-            (``{"on_gap": "split", "gap_factor": 3}``).
+        policy: timing repair policy, or its fields by name (``{"on_gap": "split", "gap_factor": 3}``).
         frame_rotation: ``auto``, ``"ROLL,PITCH,YAW"`` degrees or a wxyz q_bs (reference body → IMU frame).
         max_time_offset_ns: ``auto`` searches ±this.
         fit: calibration model with ``bias="fit"``: ``bias``, ``bias+scale`` or ``full``.
@@ -334,6 +332,8 @@ def run(
         progress: on a terminal, progress bars for the long stages and a line before compiling.
         stopwatch: times the stages into the report's ``timings_s``, after those timed on it already.
         compile_ahead: share the runs to compile with a second process (the command line's choice).
+        keep_samples: keep every run's samples (``runs``), for the writers and the view; without, ``runs``
+            is empty and the same report is made from a few runs held at a time (:func:`_scored_in_groups`).
 
     Raises:
         ReferenceDataError: the reference does not overlap the stream.
@@ -358,7 +358,8 @@ def run(
     fitted = _fitted_run(stream, bias, asked)
     with _compiling_ahead(compile_ahead, specs, len(stream) - 1, renormalize, fitted, watch, progress):
         prepared, ref, ex = _explained(stream, loaded, reference is not None, asked, bias, pol, watch, progress)
-    opts = {"omega_frame": omega_frame, "renormalize": renormalize, "gimbal_margin_deg": gimbal_margin_deg}
+    opts: dict[str, Any] = {"omega_frame": omega_frame, "renormalize": renormalize, "keep_samples": keep_samples}
+    opts["gimbal_margin_deg"] = gimbal_margin_deg
     return _runs(stream, prepared, ref, ex, specs, noise=asked.noise, watch=watch, progress=progress, **opts)
 
 
@@ -459,31 +460,83 @@ def _runs(
     noise: NoiseModel | None,
     watch: Stopwatch,
     progress: bool,
+    keep_samples: bool = True,
     **opts: Any,
 ) -> PipelineResult:
     """Integrate every run, score it, set it against the noise envelope and build the report, timing each."""
     alignment = ex.alignment
     bias_rad_s = np.array(ex.bias.rad_s, dtype=np.float64)
-    trajectories = []
-    for spec in specs:
-        with watch.stage(f"integrate {spec.label}"):
-            trajectories.append(_integrate(ex, spec, progress=progress, **opts))
     # What a gap bridged by the ω model cost each run is measured across it (Drift.gaps_deg).
     gaps_ns = [(e.t0_ns, e.t1_ns) for e in quality.bridged_gaps(prepared.events)]
-    with watch.stage("metrics"):
-        scoring = metrics.score(
-            trajectories, alignment.reference_wxyz, alignment.drift_mask, gaps_ns=gaps_ns, progress=progress
-        )
-        env = None
-        if noise is not None:
-            scoring = replace(scoring, runs=tuple(_with_envelope(o, noise) for o in scoring.runs))
-            env = noise_envelope.envelope(noise, scoring.runs[0].result)
+    if not keep_samples:
+        scoring = _scored_in_groups(ex, specs, gaps_ns, watch=watch, progress=progress, **opts)
+    else:
+        trajectories = []
+        for spec in specs:
+            with watch.stage(f"integrate {spec.label}"):
+                trajectories.append(_integrate(ex, spec, progress=progress, **opts))
+        with watch.stage("metrics"):
+            scoring = metrics.score(
+                trajectories, alignment.reference_wxyz, alignment.drift_mask, gaps_ns=gaps_ns, progress=progress
+            )
+            if noise is not None:
+                runs = tuple(_with_envelope(o, noise) for o in scoring.runs)
+                scoring = replace(scoring, runs=runs, results=tuple(o.result for o in runs))
+    env = None if noise is None else noise_envelope.envelope(noise, scoring.results[0])
     with watch.stage("report"):
         built = report.build(stream, prepared, alignment, ex.bias, scoring, calibration=ex.info, envelope=env)
     built = replace(built, timings_s=dict(watch.seconds))
     return PipelineResult(
         alignment.work, scoring.runs, ref, alignment.reference_wxyz, bias_rad_s, built, alignment.drift_mask
     )
+
+
+def _scored_in_groups(
+    ex: Explanation,
+    specs: Sequence[RunSpec],
+    gaps_ns: Sequence[tuple[int, int]],
+    *,
+    watch: Stopwatch,
+    progress: bool,
+    **opts: Any,
+) -> metrics.Scoring:
+    """Every run integrated and scored a few at a time, only its summary kept: the report's figures in little memory.
+
+    The runs the scoring measures others against (:func:`imuprop.metrics.yardsticks`)
+    are integrated first and held to the end; the others, as many at a time
+    as there are threads to score them on, are dropped once scored. The
+    summaries are those :func:`imuprop.metrics.score` gives; the scoring has no
+    per-sample runs.
+    """
+    alignment = ex.alignment
+    kinds = [(spec.method, spec.solver, spec.omega) for spec in specs]
+    sticks = metrics.yardsticks(kinds, reference=alignment.reference_wxyz is not None)
+
+    def integrated(i: int) -> Any:
+        with watch.stage(f"integrate {specs[i].label}"):
+            return _integrate(ex, specs[i], progress=progress, **opts)
+
+    held = {i: integrated(i) for i in dict.fromkeys(k for k in (sticks.index, sticks.baseline) if k is not None)}
+    results: dict[int, RunResult] = {}
+    order = list(range(len(specs)))
+    size = max(1, threads())
+    for group in (order[k : k + size] for k in range(0, len(order), size)):
+        trajectories = [held[i] if i in held else integrated(i) for i in group]
+        with watch.stage("metrics"):
+            scored = metrics.score_runs(
+                trajectories,
+                group,
+                sticks,
+                held,
+                reference_wxyz=alignment.reference_wxyz,
+                drift_mask=alignment.drift_mask,
+                gaps_ns=gaps_ns,
+                progress=progress,
+            )
+        results.update((i, out.result) for i, out in zip(group, scored, strict=True))
+        del trajectories, scored  # the group's samples go before the next group's are made
+    summaries = tuple(results[i] for i in order)
+    return metrics.Scoring((), sticks.against, sticks.index, sticks.note, results=summaries)
 
 
 def _with_envelope(out: RunOutput, noise: NoiseModel) -> RunOutput:
@@ -561,6 +614,7 @@ def with_timings(result: PipelineResult, stopwatch: Stopwatch) -> PipelineResult
 def compare(stream: GyroStream, **options: Any) -> Report:
     """:func:`run` over :data:`imuprop.options.DEFAULT_RUNS` (unless ``runs`` is given); only the report."""
     options.setdefault("runs", DEFAULT_RUNS)
+    options.setdefault("keep_samples", False)
     return run(stream, **options).report
 
 

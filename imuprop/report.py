@@ -35,15 +35,15 @@ def build(
     events: list[Event] = [*stream.events, *prepared.events]
     if alignment.reference is not None:
         events.extend(alignment.reference.events)
-    for run in scoring.runs:
-        events.extend(run.trajectory.events)
+    for result in scoring.results:
+        events.extend(result.events)
     q0 = alignment.q0_wxyz
     return Report(
         input=InputInfo(stream.source, stream.format, stream.topic, stream.time_source),
         stream=prepared.summary,
         bias=bias,
         reference=alignment.info,
-        runs=tuple(o.result for o in scoring.runs),
+        runs=scoring.results,
         events=tuple(events),
         alignment=AlignmentInfo(
             mode=alignment.mode.value,
