@@ -373,47 +373,50 @@ class Joint:
         left = tuple(np.array([g * sw, sg * (g * sx), sg * (g * sy), sg * (g * sz)]) for g in (1.0, 1.0 / norm))
         return cls(kernel, sg, 2.0 if canonical else 0.0, norm - 1.0, (left[0], left[1]), renorm_row)
 
-    def rows(
-        self, k0: int, k1: int, out_q: FloatArray, out_norm_err: FloatArray, *, screen: float, top: FloatArray
-    ) -> None:
-        """Rows k0 .. k1 − 1 of ``out_q`` ``(N, 4)`` made q_s ⊗ P_k (body) or P_k ⊗ q_s (world), in place.
+    def rows(self, first: int, q: FloatArray, norm_err: FloatArray, *, screen: float, tops: FloatArray) -> None:
+        """Rows ``q`` ``(n, 4)`` of the run, from row ``first`` on, made q_s ⊗ P_k (body) or P_k ⊗ q_s (world).
 
-        ``out_norm_err`` ``(N,)`` (‖q‖ − 1 before re-normalisation) is adjusted up to
-        ``renorm_row``; ``top`` ``(1,)`` is written positive if a row passes the
-        gimbal screen's margin (:func:`imuprop.kernels.common.screen_margin` over ``screen``).
+        In place. ``norm_err`` ``(n,)`` (‖q‖ − 1 before re-normalisation) is
+        adjusted up to ``renorm_row``; ``tops`` gets 1.0 for each block of
+        :data:`BLOCK` intervals with a row past the gimbal screen's margin
+        (:func:`imuprop.kernels.common.join`), and is left as it was for the others.
         """
-        split = min(max(self.renorm_row, k0), k1)
-        flag = -1.0
-        for a, b, left in ((k0, split, self.left[0]), (split, k1, self.left[1])):
+        n = q.shape[0]
+        split = min(max(self.renorm_row - first, 0), n)
+        for a, b, left in ((0, split, self.left[0]), (split, n, self.left[1])):
             if b > a:
-                self.kernel(left, self.sg, self.flip, out_q[a:b].reshape(-1), screen, top)
-                flag = max(flag, float(top[0]))
-        top[0] = flag
-        adjusted = min(k1, self.renorm_row + 1)
-        if adjusted > k0:
-            e = out_norm_err[k0:adjusted]
+                self.kernel(left, self.sg, self.flip, q[a:b].reshape(-1), screen, tops, first + a, BLOCK)
+        adjusted = min(n, self.renorm_row + 1 - first)
+        if adjusted > 0:
+            e = norm_err[:adjusted]
             e[...] = e + self.d + e * self.d
 
 
 def _join(p: Plan, x: Inputs, segs: list[tuple[int, int]], *, out: Output, tops: FloatArray, pool: Any) -> None:
-    """Join every segment after the first to the state before it (:class:`Joint`)."""
+    """Join every segment after the first to the state before it (:class:`Joint`), a share of it per thread.
+
+    The segment's own screen margins (of its states from the identity) are
+    dropped first: its blocks' ``tops`` are those of the joined states.
+    """
     from imuprop.kernels.common import SCREEN_OFF
 
     starts = [np.ascontiguousarray(out.quat[segs[0][1]])]
     for a, b in segs[1:-1]:  # each segment's last state joined: the next one's start
         canonical, first, norm = _join_args(p, x, a, out)
         last = out.quat[b : b + 1].copy()
-        joint = Joint.of(p.join, starts[-1], frame=x.frame, canonical=canonical, renorm_row=first - b)
-        joint.rows(0, 1, last, norm[b : b + 1].copy(), screen=SCREEN_OFF, top=np.empty(1))
+        joint = Joint.of(p.join, starts[-1], frame=x.frame, canonical=canonical, renorm_row=first)
+        joint.rows(b, last, norm[b : b + 1].copy(), screen=SCREEN_OFF, tops=np.full(tops.size, -1.0))
         starts.append(last[0])
     jobs = []
+    shares = max(1, threads())
     for (a, b), qs in zip(segs[1:], starts, strict=True):
         canonical, first, norm = _join_args(p, x, a, out)
         joint = Joint.of(p.join, qs, frame=x.frame, canonical=canonical, renorm_row=first)
-        for k0 in range(a, b, BLOCK):
-            k1 = min(k0 + BLOCK, b)
-            top = tops[k0 // BLOCK : k0 // BLOCK + 1]
-            jobs.append(pool.submit(joint.rows, k0 + 1, k1 + 1, out.quat, norm, screen=x.screen, top=top))
+        tops[a // BLOCK : -(-b // BLOCK)] = -1.0
+        size = -(-(b - a) // (shares * BLOCK)) * BLOCK  # whole blocks, so that no two threads share one's top
+        for k0 in range(a, b, size):
+            r0, r1 = k0 + 1, min(k0 + size, b) + 1  # intervals [k0, k0 + size) end at these rows
+            jobs.append(pool.submit(joint.rows, r0, out.quat[r0:r1], norm[r0:r1], screen=x.screen, tops=tops))
     for job in jobs:
         job.result()
 
@@ -492,7 +495,7 @@ def run(p: Plan, x: Inputs, out: Output, *, label: str, progress: bool = False) 
     small = Inputs(x.t_ns[:2], x.w[:2], x.bias, x.q0, x.e0, x.frame, x.every, x.screen)
     _loop(p, small, allocate(p, 2, 1), None)
     if p.join in used:  # no rows: compiled or loaded, nothing joined
-        p.join(np.array([1.0, 0.0, 0.0, 0.0]), 1.0, 0.0, np.empty(0), x.screen, np.empty(1))
+        p.join(np.array([1.0, 0.0, 0.0, 0.0]), 1.0, 0.0, np.empty(0), x.screen, np.empty(1), 1, BLOCK)
     start = time.perf_counter()
     with Progress(n, f"integrating {label}", enabled=progress) as bar:
         _loop(p, x, out, bar)

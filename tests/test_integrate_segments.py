@@ -65,7 +65,9 @@ def _qmul_pairs(a: tuple[float, ...], b: tuple[float, ...]) -> tuple[float, ...]
 
 @pytest.mark.parametrize("canonical", [False, True], ids=["as is", "w >= 0"])
 @pytest.mark.parametrize("frame", [0, 1], ids=["body", "world"])
-def test_the_join_is_the_product_on_its_side_to_the_bit(frame: int, canonical: bool) -> None:
+def test_the_join_is_the_product_on_its_side_to_the_bit(
+    frame: int, canonical: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """q_s ⊗ P (body) and P ⊗ q_s (world), q_s at unit norm from ``renorm_row`` on, each as one product gives it.
 
     The world join multiplies conj(q_s) ⊗ conj(P) and conjugates the result, which is the
@@ -81,8 +83,9 @@ def test_the_join_is_the_product_on_its_side_to_the_bit(frame: int, canonical: b
     qs *= (1.0 + 3e-16) / np.linalg.norm(qs)
     out, err = p_rows.copy(), norm_err.copy()
     joint = propagate.Joint.of(join, qs, frame=frame, canonical=canonical, renorm_row=17)
-    top = np.empty(1)
-    joint.rows(3, 40, out, err, screen=0.5, top=top)
+    monkeypatch.setattr(propagate, "BLOCK", 8)  # rows 3 .. 39 end intervals 2 .. 38: blocks 0 .. 4
+    tops = np.full(6, -1.0)
+    joint.rows(3, out[3:40], err[3:40], screen=0.9, tops=tops)
     norm = float(np.sqrt((qs[0] ** 2 + qs[1] ** 2) + (qs[2] ** 2 + qs[3] ** 2)))
     for k in range(41):
         if not 3 <= k < 40:
@@ -97,9 +100,12 @@ def test_the_join_is_the_product_on_its_side_to_the_bit(frame: int, canonical: b
         assert out[k].tolist() == want.tolist(), k
         e, d = float(norm_err[k]), norm - 1.0
         assert err[k] == (e + d + e * d if k <= 17 else e), k
-    w, x, y, z = out[3:40].T
-    near = np.abs(2.0 * (w * y - x * z)) > 0.5 * (w * w + x * x + y * y + z * z)
-    assert (top[0] > 0.0) == bool(near.any())
+    w, x, y, z = out.T
+    near = np.abs(2.0 * (w * y - x * z)) > 0.9 * (w * w + x * x + y * y + z * z)
+    for block in range(6):  # a block's top is raised where one of its joined rows is near, and left otherwise
+        rows = [k for k in range(3, 40) if (k - 1) // 8 == block]
+        assert (tops[block] > 0.0) == bool(rows and near[rows].any()), block
+    assert 0 < (tops > 0.0).sum() < 5  # the random rows are near in some blocks, not all
 
 
 @pytest.mark.usefixtures("small_segments")

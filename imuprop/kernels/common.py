@@ -102,7 +102,9 @@ def screen_margin(q: tuple[float, float, float, float], screen: float) -> float:
 
 
 @jit
-def join(left: FloatArray, sg: float, flip: float, rows: FloatArray, screen: float, top: FloatArray) -> None:
+def join(
+    left: FloatArray, sg: float, flip: float, rows: FloatArray, screen: float, tops: FloatArray, first: int, block: int
+) -> None:
     """Rows of a segment run from the identity made the stream's: P ← q_s ⊗ P (body) or P ⊗ q_s (world).
 
     The running product is associative, so a segment that starts at row s can
@@ -112,28 +114,38 @@ def join(left: FloatArray, sg: float, flip: float, rows: FloatArray, screen: flo
     whose every product and sum is the one of P ⊗ q_s, so it gives the same
     bits with the product in one order: ``left`` is q_s for ``sg`` 1 and
     conj(q_s) for −1, and each row is conjugated on the way in and out by
-    ``sg``. The rows are read as one run of numbers, and the loop has no
-    branch (each result is multiplied by 1 − ``flip``·[w < 0], not
-    chosen), so that it is vectorised.
+    ``sg``. The rows are read as one run of numbers, and the loop over a
+    block's rows has no branch (each result is multiplied by
+    1 − ``flip``·[w < 0], not chosen), so that it is vectorised.
 
     Args:
         left: ``(4,)`` q_s (body) or its conjugate (world), wxyz.
         sg: 1.0 (body) or −1.0 (world).
         flip: 2.0 to turn each result to w ≥ 0 (a rotation matrix's quaternion), 0.0 to leave it.
-        rows: ``(4n,)`` the rows P, wxyz each, replaced.
+        rows: ``(4n,)`` the rows P, wxyz each, replaced: rows ``first`` .. ``first`` + n − 1 of the run.
         screen: the gimbal screen's threshold on |sin pitch| (:func:`screen_margin`).
-        top: ``(1,)`` written 1.0 if a row's :func:`screen_margin` is positive, −1.0 if none is.
+        tops: ``(M,)`` one per block of ``block`` intervals (row r ≥ 1 ends interval r − 1): set
+            to 1.0 where a row of the block has a positive :func:`screen_margin`, left where none has.
+        first: the run's row number of the first row.
+        block: intervals per block.
     """
     aw, ax, ay, az = left[0], left[1], left[2], left[3]
-    above = 0
-    for i in range(rows.size // 4):
-        bw, bx, by, bz = rows[4 * i], sg * rows[4 * i + 1], sg * rows[4 * i + 2], sg * rows[4 * i + 3]
-        r = qmul(aw, ax, ay, az, bw, bx, by, bz)
-        c = 1.0 - flip * (r[0] < 0.0)
-        rw, rx, ry, rz = c * r[0], sg * (c * r[1]), sg * (c * r[2]), sg * (c * r[3])
-        rows[4 * i], rows[4 * i + 1], rows[4 * i + 2], rows[4 * i + 3] = rw, rx, ry, rz
-        above += screen_margin((rw, rx, ry, rz), screen) > 0.0
-    top[0] = 1.0 if above > 0 else -1.0
+    n = rows.size // 4
+    i = 0
+    while i < n:
+        b = (first + i - 1) // block
+        end = min(n, (b + 1) * block + 1 - first)
+        above = 0
+        for k in range(i, end):
+            bw, bx, by, bz = rows[4 * k], sg * rows[4 * k + 1], sg * rows[4 * k + 2], sg * rows[4 * k + 3]
+            r = qmul(aw, ax, ay, az, bw, bx, by, bz)
+            c = 1.0 - flip * (r[0] < 0.0)
+            rw, rx, ry, rz = c * r[0], sg * (c * r[1]), sg * (c * r[2]), sg * (c * r[3])
+            rows[4 * k], rows[4 * k + 1], rows[4 * k + 2], rows[4 * k + 3] = rw, rx, ry, rz
+            above += screen_margin((rw, rx, ry, rz), screen) > 0.0
+        if above > 0:
+            tops[b] = 1.0
+        i = end
 
 
 __all__ = [
