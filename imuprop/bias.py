@@ -77,10 +77,19 @@ def _window_bounds(t_ns: IntArray, half_ns: int) -> tuple[IntArray, IntArray]:
 
 
 def _window_mean(bounds: tuple[IntArray, IntArray], x: FloatArray) -> FloatArray:
-    """Mean of ``x`` ``(N, k)`` over each sample's window (:func:`_window_bounds`), column by column."""
+    """Mean of ``x`` ``(N, k)`` over each sample's window (:func:`_window_bounds`), column by column.
+
+    Each column's running sum is taken over a contiguous copy: the same additions
+    in the same order as down the strided column of ``x``, and faster.
+    """
     lo, hi = bounds
-    csum = np.concatenate([np.zeros((1, x.shape[1])), np.cumsum(x, axis=0)])
-    out: FloatArray = (np.take(csum, hi, axis=0) - np.take(csum, lo, axis=0)) / (hi - lo)[:, None]  # take: 2x [idx]
+    count = (hi - lo).astype(np.float64)
+    out = np.empty(x.shape)
+    csum = np.empty(x.shape[0] + 1)
+    csum[0] = 0.0
+    for k in range(x.shape[1]):
+        np.cumsum(x[:, k], out=csum[1:])
+        out[:, k] = (csum[hi] - csum[lo]) / count
     return out
 
 
@@ -126,7 +135,9 @@ def still_mask(
         a = _window_mean(smoothing, np.where(finite[:, None], accel, 0.0))
         still &= np.all(_window_std(window, a) <= cfg.accel_std_max, axis=1)
     # A window holding a non-finite sample or an incomplete window judges nothing.
-    bad = _window_mean(_window_bounds(t_ns, half_w + half_s), (~finite).astype(np.float64)[:, None])[:, 0] > 0
+    bad = np.zeros(t_ns.size, dtype=bool)
+    if not finite.all():
+        bad = _window_mean(_window_bounds(t_ns, half_w + half_s), (~finite).astype(np.float64)[:, None])[:, 0] > 0
     margin = half_w + half_s
     inside = (t_ns - t_ns[0] >= margin) & (t_ns[-1] - t_ns >= margin)
     mask: NDArray[np.bool_] = still & ~bad & inside

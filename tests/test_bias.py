@@ -10,7 +10,7 @@ from numpy.typing import NDArray
 
 import imuprop
 from imuprop import simulate, so3
-from imuprop.bias import StillConfig, detect_still, fit_bias, given_bias, static_bias
+from imuprop.bias import StillConfig, detect_still, fit_bias, given_bias, static_bias, still_mask
 from imuprop.errors import ConfigError, InputError, ReferenceDataError
 from imuprop.options import parse_bias
 from imuprop.reference import associate
@@ -22,6 +22,45 @@ G = 9.81
 def _gravity_in_body(quat_wxyz: NDArray[np.float64]) -> NDArray[np.float64]:
     """Specific force of a body that only rotates: R_ibᵀ·(0, 0, g)."""
     return so3.rotate(so3.quat_conjugate(quat_wxyz), np.array([0.0, 0.0, G]))
+
+
+def _slow_still_mask(t_ns: NDArray[np.int64], omega: NDArray[np.float64], cfg: StillConfig) -> NDArray[np.bool_]:
+    """:func:`still_mask` of the gyro sample by sample: each window sliced and averaged on its own."""
+    half_s, half_w = round(cfg.smooth_s * 0.5e9), round(cfg.window_s * 0.5e9)
+    finite: NDArray[np.bool_] = np.asarray(np.isfinite(omega).all(axis=1))
+    w = np.where(finite[:, None], omega, 0.0)
+
+    def window(i: int, half: int) -> slice:
+        return slice(int(np.sum(t_ns < t_ns[i] - half)), int(np.sum(t_ns <= t_ns[i] + half)))
+
+    smooth = np.array([w[window(i, half_s)].mean(axis=0) for i in range(t_ns.size)])
+    mask = np.zeros(t_ns.size, dtype=bool)
+    for i in range(t_ns.size):
+        inside = t_ns[i] - t_ns[0] >= half_w + half_s and t_ns[-1] - t_ns[i] >= half_w + half_s
+        near = window(i, half_w + half_s)
+        part = smooth[window(i, half_w)]
+        steady = bool(np.all(part.std(axis=0) <= cfg.gyro_std_max))
+        slow = bool(np.linalg.norm(part.mean(axis=0)) <= cfg.gyro_mean_max)
+        mask[i] = inside and finite[near].all() and steady and slow
+    return mask
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_the_still_mask_is_each_samples_own_window_judged(seed: int) -> None:
+    """Rest, a slow turn and a shake, with jittered stamps, a gap and NaNs: the windows' mask sample by sample."""
+    rng = np.random.default_rng(seed)
+    n = 1500
+    t_ns = np.cumsum(rng.integers(4_000_000, 6_000_000, n)).astype(np.int64)
+    t_ns[900:] += 400_000_000  # a 0.4 s gap
+    omega = rng.normal(scale=0.002, size=(n, 3))
+    omega[300:500, 2] += 0.3  # turning faster than gyro_mean_max
+    omega[650:720] += rng.normal(scale=0.2, size=(70, 3))  # a shake
+    omega[rng.integers(0, n, 2), rng.integers(0, 3, 2)] = np.nan
+    cfg = StillConfig()
+    got = still_mask(t_ns, omega, None, cfg)
+    want = _slow_still_mask(t_ns, omega, cfg)
+    assert 0.1 < want.mean() < 0.9  # some of it still, some not
+    np.testing.assert_array_equal(got, want)
 
 
 def test_static_bias_is_exact_over_a_noiseless_still_start() -> None:
