@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import tracemalloc
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -17,7 +18,7 @@ from imuprop.cli import cli
 from imuprop.envelope import noise_model
 from imuprop.model import GyroStream
 from imuprop.options import VALID_COMBINATIONS
-from imuprop.pipeline import PipelineResult, run
+from imuprop.pipeline import run
 from imuprop.writers.report import json_safe
 
 
@@ -63,16 +64,12 @@ def test_a_report_without_the_samples_is_the_report_with_them(case: str) -> None
     assert set(lean.report.timings_s) == set(kept.report.timings_s)  # every run's integration, the scoring
 
 
-def test_the_api_compare_keeps_only_the_report() -> None:
-    stream = simulate.to_stream(simulate.motion("coning", duration_s=4.0))
-    assert _figures(imuprop.compare(stream)) == _figures(run(stream, runs=imuprop.options.DEFAULT_RUNS).report)
-
-
-def _peak_bytes(stream: GyroStream, **options: Any) -> tuple[int, PipelineResult]:
-    run(stream, runs="all", **options)  # compiled and cached: the second call allocates only its arrays
+def _peak_bytes(call: Callable[[], Any]) -> tuple[int, Any]:
+    """The peak memory ``call`` allocates (tracemalloc), run once before so that its kernels are loaded."""
+    call()
     tracemalloc.start()
     try:
-        result = run(stream, runs="all", **options)
+        result = call()
         return tracemalloc.get_traced_memory()[1], result
     finally:
         tracemalloc.stop()
@@ -81,13 +78,17 @@ def _peak_bytes(stream: GyroStream, **options: Any) -> tuple[int, PipelineResult
 def test_every_run_of_a_long_log_without_its_samples_holds_a_few_runs_at_a_time() -> None:
     n = 60_000
     stream = simulate.to_stream(simulate.motion("coning", duration_s=(n - 1) / 200.0))
-    kept, with_samples = _peak_bytes(stream)
-    lean, without = _peak_bytes(stream, keep_samples=False)
+    kept, with_samples = _peak_bytes(lambda: run(stream, runs="all"))
+    lean, without = _peak_bytes(lambda: run(stream, runs="all", keep_samples=False))
+    api, report = _peak_bytes(lambda: imuprop.compare(stream, runs="all"))
     assert len(with_samples.runs) == len(VALID_COMBINATIONS) == 18
     # A quaternion run's samples and its errors are 72 bytes a sample; kept, all 18 are held at the end.
     assert kept > 18 * 72 * n
     assert lean < kept / 4
-    assert _figures(without.report) == _figures(with_samples.report)
+    assert api < kept / 4  # the library's compare makes the report alone too
+    assert _figures(without.report) == _figures(with_samples.report) == _figures(report)
+    default = imuprop.compare(stream)
+    assert _figures(default) == _figures(run(stream, runs=imuprop.options.DEFAULT_RUNS).report)
 
 
 def _compare(tmp_path: Path, log: Path, *extra: str) -> dict[str, Any]:
