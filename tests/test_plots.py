@@ -313,3 +313,31 @@ def test_a_long_runs_figure_keeps_the_reports_drift_figures() -> None:
         assert (low, high) == (rpy[:, k].min(), rpy[:, k].max())
     for k, axis in enumerate("xy"):
         assert bands[f"omega/{axis}"] == (result.stream.omega_b[:, k].min(), result.stream.omega_b[:, k].max())
+
+
+def test_the_series_are_reduced_on_threads_and_drawn_as_on_one(
+    result: PipelineResult, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The figure's numpy work goes to the process's threads; what is drawn is what one thread draws."""
+    import threading
+
+    names: list[str] = []
+    reduce = plots.reduce_series
+
+    def seen(*args: Any, **kw: Any) -> plots.Reduced:
+        names.append(threading.current_thread().name)
+        return reduce(*args, **kw)
+
+    monkeypatch.setattr(plots, "reduce_series", seen)
+    monkeypatch.setattr(plots, "threads", lambda: 2)
+    on_two = _lines(plots.figure(result))
+    assert any(name.startswith("imuprop-figure") for name in names)
+    names.clear()
+    monkeypatch.setattr(plots, "threads", lambda: 1)
+    on_one = _lines(plots.figure(result))
+    assert not any(name.startswith("imuprop-figure") for name in names)
+    assert on_two.keys() == on_one.keys()
+    for gid, (x, y, color) in on_one.items():
+        np.testing.assert_array_equal(on_two[gid][0], x)
+        np.testing.assert_array_equal(on_two[gid][1], y)
+        assert on_two[gid][2] == color

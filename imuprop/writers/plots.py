@@ -22,6 +22,9 @@ and highest sample). Either draws the pixels the whole line draws but for a
 few at the edges of a dense band (a test renders both: under 0.4 % of a
 panel's pixels differ by more than 96 levels of 255), and Agg draws a band far
 faster than a zigzag across it: ``benchmarks/bench_figure.py`` has the figures.
+The runs' angles and every series' reduction are numpy over whole arrays, made
+on the process's threads (:func:`imuprop.ordered.in_order`); matplotlib then
+draws them in turn.
 A predicted noise envelope is drawn around each run's drift when the run
 carries one (:func:`predicted_envelope`).
 """
@@ -38,6 +41,7 @@ from numpy.typing import NDArray
 
 from imuprop import so3
 from imuprop.columns import break_wraps, euler_rpy_rad
+from imuprop.ordered import in_order, threads
 from imuprop.outputs import atomic_path
 from imuprop.palette import AXIS_COLORS, REFERENCE_ON_LIGHT, hex_color, run_color
 
@@ -72,8 +76,20 @@ _STYLE: Any = {  # matplotlib types its rc keys as a Literal; these are all vali
 }
 
 
-def _seconds(t_ns: NDArray[np.int64], t0_ns: int) -> NDArray[np.float64]:
-    return np.asarray((t_ns - np.int64(t0_ns)) * 1e-9, dtype=np.float64)
+class _Clock:
+    """Seconds since the stream's first sample, of each stamp array once: the runs share the stream's stamps."""
+
+    def __init__(self, t0_ns: int) -> None:
+        self.t0_ns = t0_ns
+        self._seen: dict[int, tuple[NDArray[np.int64], NDArray[np.float64]]] = {}
+
+    def seconds(self, t_ns: NDArray[np.int64]) -> NDArray[np.float64]:
+        """``t_ns`` ``(N,)`` as float seconds since ``t0_ns``."""
+        seen = self._seen.get(id(t_ns))
+        if seen is None or seen[0] is not t_ns:
+            seen = (t_ns, np.asarray((t_ns - np.int64(self.t0_ns)) * 1e-9, dtype=np.float64))
+            self._seen[id(t_ns)] = seen
+        return seen[1]
 
 
 @dataclass(frozen=True)
@@ -202,20 +218,28 @@ Series = tuple[NDArray[np.float64], NDArray[np.float64], dict[str, Any]]  # t, y
 
 
 def _draw(ax: Axes, bins: int, series: Sequence[Series]) -> None:
-    """Each series of a panel through :func:`_plot`, its spans judged tall against the range of them all."""
+    """Each series of a panel through :func:`_plot`, its spans judged tall against the range of them all.
+
+    The series are reduced on the process's threads (numpy, which releases
+    the GIL over whole arrays), and drawn in turn: matplotlib is not thread-safe.
+    """
     span = _span([y for _, y, _ in series])
-    for t, y, style in series:
-        _plot(ax, t, y, bins, span, **style)
+
+    def reduced(one: Series) -> Reduced:
+        return reduce_series(one[0], one[1], bins, span)
+
+    drawn = in_order(reduced, series, threads() if len(series) > 1 else 1, "imuprop-figure")
+    for (t, y, style), reduction in zip(series, drawn, strict=True):
+        _plot(ax, t, y, reduction, **style)
 
 
-def _plot(ax: Axes, t: NDArray[np.float64], y: NDArray[np.float64], bins: int, span: float, **style: Any) -> None:
-    """``ax.plot`` of what :func:`reduce_series` keeps of the series, and its bands (gid ``<gid>/band``).
+def _plot(ax: Axes, t: NDArray[np.float64], y: NDArray[np.float64], drawn: Reduced, **style: Any) -> None:
+    """``ax.plot`` of what :func:`reduce_series` kept of the series (``drawn``), and its bands (gid ``<gid>/band``).
 
     A band has the line's colour, width and z-order, and is opaque: a faint
     line's colour is mixed with the white under it instead, since a band's
     fill and stroke would otherwise overlap at twice its alpha.
     """
-    drawn = reduce_series(t, y, bins, span)
     ax.plot(drawn.line_x, drawn.line_y, **style)
     if not drawn.bands:
         return
@@ -256,7 +280,7 @@ def _shade_events(ax: Axes, result: PipelineResult, t0_ns: int) -> None:
         ax.axvspan(t0, max(t1, t0 + 1e-3), color="0.6", alpha=0.25, lw=0, label="events" if k == 0 else None)
 
 
-def _drift(ax: Axes, result: PipelineResult, t0_ns: int) -> None:
+def _drift(ax: Axes, result: PipelineResult, clock: _Clock) -> None:
     from matplotlib.lines import Line2D
 
     against = result.report.drift_against or "nothing"
@@ -264,7 +288,7 @@ def _drift(ax: Axes, result: PipelineResult, t0_ns: int) -> None:
     for i, out in enumerate(result.runs):
         if out.error_deg is None:
             continue
-        color, t = hex_color(run_color(i)), _seconds(out.trajectory.t_ns, t0_ns)
+        color, t = hex_color(run_color(i)), clock.seconds(out.trajectory.t_ns)
         label = out.trajectory.label
         width = _width(i, len(result.runs))
         series.append((t, out.error_deg, {"color": color, "lw": width, "label": label, "gid": f"drift/{label}"}))
@@ -274,9 +298,9 @@ def _drift(ax: Axes, result: PipelineResult, t0_ns: int) -> None:
             series.append((t, heading, {"color": color, "ls": ":", "gid": f"heading/{label}"}))
         envelope = predicted_envelope(out)
         if envelope is not None:
-            ax.fill_between(_seconds(envelope[0], t0_ns), 0.0, envelope[1], color=color, alpha=0.15, lw=0)
+            ax.fill_between(clock.seconds(envelope[0]), 0.0, envelope[1], color=color, alpha=0.15, lw=0)
     _draw(ax, BINS, series)
-    _shade_events(ax, result, t0_ns)
+    _shade_events(ax, result, clock.t0_ns)
     ax.set_title(f"drift against {against}")
     ax.set_xlabel("time since the first sample (s)")
     ax.set_ylabel("error (deg)")
@@ -288,10 +312,15 @@ def _drift(ax: Axes, result: PipelineResult, t0_ns: int) -> None:
     ax.legend(handles, labels, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
 
 
-def _euler(axes: list[Axes], result: PipelineResult, t0_ns: int) -> None:
+def _euler(axes: list[Axes], result: PipelineResult, clock: _Clock) -> None:
+    def angles(out: RunOutput) -> NDArray[np.float64]:
+        return np.degrees(euler_rpy_rad(out.trajectory))
+
+    runs = result.runs
+    rpys = in_order(angles, runs, threads() if len(runs) > 1 else 1, "imuprop-figure")  # numpy: on threads
     series: list[tuple[str, str, NDArray[np.int64], NDArray[np.float64]]] = [
-        (o.trajectory.label, hex_color(run_color(i)), o.trajectory.t_ns, np.degrees(euler_rpy_rad(o.trajectory)))
-        for i, o in enumerate(result.runs)
+        (o.trajectory.label, hex_color(run_color(i)), o.trajectory.t_ns, rpy)
+        for i, (o, rpy) in enumerate(zip(runs, rpys, strict=True))
     ]
     widths = [_width(i, len(series)) for i in range(len(series))]
     if result.reference_wxyz is not None:
@@ -306,7 +335,7 @@ def _euler(axes: list[Axes], result: PipelineResult, t0_ns: int) -> None:
             t, values = break_wraps(t_ns, rpy_deg[:, k])
             faint = {"alpha": 0.3, "zorder": 1} if label == "reference" else {"zorder": 2 + j}
             style = {"color": color, "lw": widths[j], "label": label, "gid": f"{angle}/{label}", **faint}
-            lines.append((_seconds(t, t0_ns), values, style))
+            lines.append((clock.seconds(t), values, style))
         _draw(ax, BINS // 3, lines)
         ax.set_title(f"{angle} (ZYX)")
         ax.set_xlabel("time (s)")
@@ -314,8 +343,8 @@ def _euler(axes: list[Axes], result: PipelineResult, t0_ns: int) -> None:
     axes[-1].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
 
 
-def _omega(axes: list[Axes], result: PipelineResult, t0_ns: int) -> None:
-    t = _seconds(result.stream.t_ns, t0_ns)
+def _omega(axes: list[Axes], result: PipelineResult, clock: _Clock) -> None:
+    t = clock.seconds(result.stream.t_ns)
     for k, (ax, axis) in enumerate(zip(axes, "xyz", strict=True)):
         _draw(
             ax,
@@ -338,17 +367,17 @@ def figure(result: PipelineResult) -> Figure:
     from matplotlib.figure import Figure
 
     t_ns = result.stream.t_ns
-    t0_ns = int(t_ns[0]) if t_ns.size else 0
+    clock = _Clock(int(t_ns[0]) if t_ns.size else 0)
     has_drift = any(o.error_deg is not None for o in result.runs)
     with rc_context(_STYLE):
         fig = Figure(figsize=(WIDTH_IN, 9.5 if has_drift else 6.5), layout="constrained")
         grid = fig.add_gridspec(3 if has_drift else 2, 3)
         row = 0
         if has_drift:
-            _drift(fig.add_subplot(grid[0, :]), result, t0_ns)
+            _drift(fig.add_subplot(grid[0, :]), result, clock)
             row = 1
-        _euler([fig.add_subplot(grid[row, k]) for k in range(3)], result, t0_ns)
-        _omega([fig.add_subplot(grid[row + 1, k]) for k in range(3)], result, t0_ns)
+        _euler([fig.add_subplot(grid[row, k]) for k in range(3)], result, clock)
+        _omega([fig.add_subplot(grid[row + 1, k]) for k in range(3)], result, clock)
         fig.suptitle(Path(result.stream.source).name or str(result.stream.source))
     return fig
 
