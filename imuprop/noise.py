@@ -32,6 +32,7 @@ from imuprop.bias import still_mask
 from imuprop.envelope import FLICKER_FLOOR
 from imuprop.errors import ConfigError, InputError
 from imuprop.model import GyroStream
+from imuprop.ordered import in_order, threads
 from imuprop.outputs import atomic_path, atomic_write_text
 from imuprop.quality import take
 
@@ -189,12 +190,17 @@ def select_interval(stream: GyroStream, interval: str | None) -> GyroStream:
     return take(stream, slice(lo, hi))
 
 
-def _warnings(stream: GyroStream, duration_s: float, dt: NDArray[np.int64], tau_max_s: float) -> list[str]:
-    out: list[str] = []
+def _still_share(stream: GyroStream) -> float:
+    """The share of the samples the still mask judges (:func:`imuprop.bias.still_mask`) that are still."""
     still = still_mask(stream.t_ns, stream.omega_b, stream.accel)
     # The mask never judges the first and last second (incomplete windows).
     judged = (stream.t_ns - stream.t_ns[0] >= 0.6e9) & (stream.t_ns[-1] - stream.t_ns >= 0.6e9)
-    share = float(np.mean(still[judged])) if np.any(judged) else 0.0
+    return float(np.mean(still[judged])) if np.any(judged) else 0.0
+
+
+def _warnings(stream: GyroStream, share: float, dt: NDArray[np.int64], tau_max_s: float) -> list[str]:
+    out: list[str] = []
+    duration_s = float(stream.t_ns[-1] - stream.t_ns[0]) * 1e-9
     sensors = "gyro and accelerometer" if stream.accel is not None else "gyro"
     if share < MIN_STILL_SHARE:
         out.append(
@@ -230,12 +236,15 @@ def characterise(stream: GyroStream) -> NoiseResult:
     duration = float(stream.t_ns[-1] - stream.t_ns[0]) * 1e-9
     taus = allantools.tau_generator(stream.omega_b[:, 0], rate, taus="log10")[2]
     taus = taus[taus <= duration / MIN_CLUSTERS]
-    curves, counts = [], []
-    for axis in range(3):
-        tau, adev, _, n = allantools.oadev(stream.omega_b[:, axis], rate=rate, data_type="freq", taus=taus)
-        curves.append(adev)
-        counts.append(n)
-    tau = np.asarray(tau, dtype=np.float64)
+
+    def part(task: int) -> Any:  # an axis's curve (0, 1, 2) or the still share (3): numpy, on threads
+        if task == 3:
+            return _still_share(stream)
+        return allantools.oadev(stream.omega_b[:, task], rate=rate, data_type="freq", taus=taus)
+
+    *axes, share = in_order(part, range(4), threads(), "imuprop-noise")
+    tau = np.asarray(axes[0][0], dtype=np.float64)
+    curves, counts = [a[1] for a in axes], [a[3] for a in axes]
     adev_all = np.array(curves, dtype=np.float64)
     if tau.size < 3 or not np.all(adev_all > 0):
         raise InputError(
@@ -252,7 +261,7 @@ def characterise(stream: GyroStream) -> NoiseResult:
         tau_s=tau,
         adev_rad_s=adev_all,
         axes=(x, y, z),
-        warnings=tuple(_warnings(stream, duration, dt, float(tau[-1]))),
+        warnings=tuple(_warnings(stream, share, dt, float(tau[-1]))),
     )
 
 

@@ -151,3 +151,32 @@ def test_each_run_carries_the_envelope_for_the_figures() -> None:
     assert result.report.envelope is not None
     assert result.report.envelope.sigma3_deg == pytest.approx(bound[-1], rel=1e-6)
     assert "predicted_drift" not in json.dumps(result.report.to_dict())
+
+
+def test_the_axes_and_the_still_share_are_measured_on_threads_as_on_one(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Three Allan curves and the still mask, on the process's threads: the result one thread gives."""
+    import threading
+
+    from imuprop import noise
+
+    m = simulate.motion("still", duration_s=120.0, arw_rad_sqrt_s=1e-3, seed=4)
+    stream = simulate.to_stream(m)
+    turning = stream.omega_b.copy()
+    turning[6000:19000, 2] += 0.5  # a turn over half the log: the still share is below 0.9 and said
+    stream = stream.replace(omega_b=turning)
+    names: list[str] = []
+    share = noise._still_share
+
+    def seen(s: object) -> float:
+        names.append(threading.current_thread().name)
+        return share(s)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(noise, "_still_share", seen)
+    monkeypatch.setattr(noise, "threads", lambda: 2)
+    on_two = characterise(stream)
+    monkeypatch.setattr(noise, "threads", lambda: 1)
+    on_one = characterise(stream)
+    assert names[0].startswith("imuprop-noise")
+    assert names[1] == threading.current_thread().name
+    assert json.dumps(on_two.to_dict(), sort_keys=True) == json.dumps(on_one.to_dict(), sort_keys=True)
+    assert any("not still" in w for w in on_two.warnings)
