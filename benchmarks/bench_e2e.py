@@ -24,18 +24,17 @@ which neighbours on a shared machine disturb less.
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from common import alternated, arguments, machine
 from numpy.typing import NDArray
 
 import imuprop
@@ -138,24 +137,12 @@ def write_aligned_table(source: Path, target: Path) -> NDArray[np.int64]:
     return np.array(t_ns, dtype=np.int64)
 
 
-def _alternated(ours: Callable[[], Any], theirs: Callable[[], Any], repeat: int) -> tuple[Any, float, Any, float]:
-    """What ``ours`` and ``theirs`` return, each beside the fastest of ``repeat`` alternated calls, in seconds."""
-    best = [float("inf"), float("inf")]
-    results: list[Any] = [None, None]
-    for _ in range(repeat):
-        for k, call in enumerate((ours, theirs)):
-            t0 = time.perf_counter()
-            results[k] = call()
-            best[k] = min(best[k], time.perf_counter() - t0)
-    return results[0], best[0], results[1], best[1]
-
-
 def _read_beside_loadtxt(path: Path, repeat: int, **loadtxt: Any) -> tuple[GyroStream, float, float]:
     """``imuprop.read``'s stream of ``path``, and the fastest of ``repeat`` alternated reads by it and by numpy.
 
     ``loadtxt`` is passed to ``numpy.loadtxt``; the times are in seconds.
     """
-    stream, ours, _, theirs = _alternated(lambda: imuprop.read(path), lambda: np.loadtxt(path, **loadtxt), repeat)
+    stream, ours, _, theirs = alternated(lambda: imuprop.read(path), lambda: np.loadtxt(path, **loadtxt), repeat)
     return stream, ours, theirs
 
 
@@ -194,7 +181,7 @@ def bench_commented_read(path: Path, folder: Path, repeat: int) -> None:
             if k % 100_000 == 99_999:
                 dst.write("# logger restarted\n")
             dst.write(line)
-    stream, ours, same, plain = _alternated(lambda: imuprop.read(commented), lambda: imuprop.read(path), repeat)
+    stream, ours, same, plain = alternated(lambda: imuprop.read(commented), lambda: imuprop.read(path), repeat)
     equal = np.array_equal(stream.t_ns, same.t_ns) and np.array_equal(stream.omega_b, same.omega_b)
     print(f"\nCSV with a comment row every 10⁵ rows: imuprop.read {ours:.3f} s, the CSV without them {plain:.3f} s"
           f" → {plain / ours:.2f}×; the same arrays: {equal}")  # fmt: skip
@@ -206,7 +193,7 @@ def bench_csv_write(path: Path, folder: Path, repeat: int) -> None:
     cols = columns(traj, None)
     table = np.column_stack([cols.t_ns, cols.quat_wxyz, cols.rpy_deg, cols.near_gimbal_lock, *cols.numerical.values()])
     header = ",".join([*HEADER, *cols.numerical])
-    _, ours, _, theirs = _alternated(
+    _, ours, _, theirs = alternated(
         lambda: write_columns(folder / "ours.csv", cols),
         lambda: np.savetxt(folder / "savetxt.csv", table, fmt="%.17g", delimiter=",", header=header, comments=""),
         repeat,
@@ -249,7 +236,7 @@ def bench_mcap_write(path: Path, folder: Path, repeat: int) -> None:
 
     result = run(imuprop.read(path))
     write_mcap(folder / "warm.mcap", result)  # the record kernel compiled or loaded from numba's cache
-    _, ours, _, theirs = _alternated(
+    _, ours, _, theirs = alternated(
         lambda: write_mcap(folder / "ours.mcap", result), lambda: _library_mcap(folder / "theirs.mcap", result), repeat
     )
     same = (folder / "ours.mcap").read_bytes() == (folder / "theirs.mcap").read_bytes()
@@ -259,11 +246,8 @@ def bench_mcap_write(path: Path, folder: Path, repeat: int) -> None:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--samples", type=int, default=1_000_000)
-    parser.add_argument("--repeat", type=int, default=2)
-    args = parser.parse_args()
-    print(f"python {sys.version.split()[0]}, load average {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
+    args = arguments(__doc__, samples=1_000_000, repeat=2)
+    print(machine())
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         logs = make_logs(folder, args.samples)

@@ -17,20 +17,15 @@ the whole line's).
 
 from __future__ import annotations
 
-import argparse
 import math
 import os
-import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
-from PIL import Image
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
 from bench_integrate import varied_stream
+from common import alternated, arguments, machine
+from PIL import Image
 
 from imuprop.model import GyroStream
 from imuprop.options import DEFAULT_RUNS
@@ -46,15 +41,13 @@ def coning(samples: int) -> GyroStream:
     return to_stream(m, source="coning.csv")
 
 
-def draw(result: PipelineResult, path: Path, *, bands: bool) -> float:
-    """Seconds to draw and save the figure of ``result`` at ``path``, with bands or M4 lines alone."""
+def draw(result: PipelineResult, path: Path, *, bands: bool) -> None:
+    """Draw and save the figure of ``result`` at ``path``, with bands or M4 lines alone."""
     swings = plots.SWINGS
     plots.SWINGS = swings if bands else math.inf  # no span swings that far: every span a line
     try:
-        t0 = time.perf_counter()
         with Progress(1, "figure", enabled=False) as bar:
             plots.write(path, result, bar)
-        return time.perf_counter() - t0
     finally:
         plots.SWINGS = swings
 
@@ -62,27 +55,23 @@ def draw(result: PipelineResult, path: Path, *, bands: bool) -> float:
 def bench(name: str, stream: GyroStream, folder: Path, repeat: int) -> None:
     """Both figures of ``stream``, alternated; their times, ratio and pixel difference."""
     result = run(stream, runs=DEFAULT_RUNS)
-    best = {True: math.inf, False: math.inf}
-    for _ in range(repeat):
-        for bands in (True, False):
-            best[bands] = min(best[bands], draw(result, folder / f"{name}_{bands}.png", bands=bands))
-    images = [np.asarray(Image.open(folder / f"{name}_{b}.png").convert("RGB"), dtype=np.int16) for b in (True, False)]
-    differ = float((np.abs(images[0] - images[1]).max(axis=2) > 96).mean())
-    print(
-        f"{name:>8} ({len(stream)} samples): bands {best[True]:.2f} s, M4 lines {best[False]:.2f} s "
-        f"({best[False] / best[True]:.2f}x); pixels differing by > 96 levels: {100 * differ:.2f} %"
+    paths = folder / f"{name}_bands.png", folder / f"{name}_lines.png"
+    _, banded, _, lined = alternated(
+        lambda: draw(result, paths[0], bands=True), lambda: draw(result, paths[1], bands=False), repeat
     )
+    images = [np.asarray(Image.open(p).convert("RGB"), dtype=np.int16) for p in paths]
+    differ = float((np.abs(images[0] - images[1]).max(axis=2) > 96).mean())
+    times = f"bands {banded:.2f} s, M4 lines {lined:.2f} s ({lined / banded:.2f}x)"
+    print(f"{name:>8} ({len(stream)} samples): {times}; pixels differing by > 96 levels: {100 * differ:.2f} %")
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--samples", type=int, default=1_000_000)
-    parser.add_argument("--repeat", type=int, default=2)
-    args = parser.parse_args()
-    print(f"python {sys.version.split()[0]}, load average {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
+    args = arguments(__doc__, samples=1_000_000, repeat=2)
+    print(machine())
+    logs = {"coning": coning(args.samples), "varied": varied_stream(args.samples)}
     with tempfile.TemporaryDirectory() as tmp:
-        bench("coning", coning(args.samples), Path(tmp), args.repeat)
-        bench("varied", varied_stream(args.samples), Path(tmp), args.repeat)
+        for name, stream in logs.items():
+            bench(name, stream, Path(tmp), args.repeat)
     print(f"load average at the end {os.getloadavg()[0]:.2f}")
 
 
