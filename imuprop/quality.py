@@ -197,9 +197,12 @@ def abs_omega_range(omega_b: FloatArray) -> tuple[float, float] | None:
     rows = omega_b[finite_rows(omega_b)]
     if rows.shape[0] == 0:
         return None
-    scale = np.max(np.abs(rows), axis=1)
+    # Column by column: numpy reduces rows of three slowly; the same operations in the same order.
+    x, y, z = (np.abs(rows[:, k]) for k in range(3))
+    scale = np.maximum(np.maximum(x, y), z)
     safe = np.where(scale > 0.0, scale, 1.0)
-    norm = scale * np.linalg.norm(rows / safe[:, None], axis=1)
+    x, y, z = x / safe, y / safe, z / safe
+    norm = scale * np.sqrt((x * x + y * y) + z * z)
     return float(norm.min()), float(norm.max())
 
 

@@ -76,6 +76,23 @@ def test_the_omega_range_includes_a_huge_finite_sample_without_overflow() -> Non
     assert hi == pytest.approx(1e200 * np.sqrt(2.0), rel=1e-15)
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_the_omega_range_is_the_smallest_and_largest_row_norm(seed: int) -> None:
+    """Against math.hypot row by row, over rows of every magnitude, zeros, NaN and ±inf."""
+    import math
+
+    rng = np.random.default_rng(seed)
+    omega = rng.normal(size=(2000, 3)) * 10.0 ** rng.uniform(-300, 300, size=(2000, 1))
+    omega[rng.integers(0, 2000, 20)] = 0.0
+    omega[rng.integers(0, 2000, 20), rng.integers(0, 3, 20)] = np.nan
+    omega[rng.integers(0, 2000, 5), 1] = np.inf
+    norms = [math.hypot(*map(float, row)) for row in omega if np.isfinite(row).all()]
+    lo, hi = abs_omega_range(omega)  # type: ignore[misc]
+    assert lo == pytest.approx(min(norms), rel=1e-15, abs=0.0)
+    assert hi == pytest.approx(max(norms), rel=1e-15)
+    assert abs_omega_range(np.full((3, 3), np.nan)) is None
+
+
 def test_integrate_with_a_spike_ends_where_the_clean_stream_minus_that_sample_ends(tmp_path: Path) -> None:
     spiked = constant_csv(tmp_path / "spike.csv", spike=(100, 1e160))
     out, report = tmp_path / "out.csv", tmp_path / "r.json"
