@@ -296,10 +296,13 @@ class Scoring:
     """The scoring stage's result.
 
     Attributes:
-        runs: every run with its summary and error, in the order given.
+        runs: every run with its summary and error, in the order given; empty for a
+            scoring that kept the summaries alone (``pipeline.run(keep_samples=False)``).
         against: ``reference``, ``run:LABEL`` or ``None`` (one run, no reference).
         yardstick: index of the run the others were measured against, without a reference.
         note: what the figures mean when they are differences between methods.
+        results: every run's summary, in the order given: those of ``runs`` whenever
+            there are runs (so a ``dataclasses.replace`` of ``runs`` brings theirs).
     """
 
     runs: tuple[RunOutput, ...]
@@ -309,7 +312,7 @@ class Scoring:
     results: tuple[RunResult, ...] = ()
 
     def __post_init__(self) -> None:
-        if self.runs and not self.results:
+        if self.runs:
             object.__setattr__(self, "results", tuple(o.result for o in self.runs))
 
 

@@ -480,8 +480,7 @@ def _runs(
                 trajectories, alignment.reference_wxyz, alignment.drift_mask, gaps_ns=gaps_ns, progress=progress
             )
             if noise is not None:
-                runs = tuple(_with_envelope(o, noise) for o in scoring.runs)
-                scoring = replace(scoring, runs=runs, results=tuple(o.result for o in runs))
+                scoring = replace(scoring, runs=tuple(_with_envelope(o, noise) for o in scoring.runs))
     env = None if noise is None else noise_envelope.envelope(noise, scoring.results[0])
     with watch.stage("report"):
         built = report.build(stream, prepared, alignment, ex.bias, scoring, calibration=ex.info, envelope=env)

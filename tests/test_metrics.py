@@ -248,3 +248,20 @@ def test_runs_scored_on_threads_are_scored_as_on_one_in_their_order(
     for a, b in zip(on_two.runs, on_one.runs, strict=True):
         assert a.result == b.result
         np.testing.assert_array_equal(a.error_deg, b.error_deg)
+
+
+def test_a_scorings_summaries_are_its_runs_and_follow_them() -> None:
+    """``results`` are the runs' summaries, after a ``dataclasses.replace`` of the runs too; or given, without runs."""
+    import dataclasses
+
+    n = 200
+    t = np.arange(n, dtype=np.int64) * 5_000_000
+    q = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
+    runs = [Trajectory(t, q, "quat", "exp", o, norm_error=np.zeros(n)) for o in ("zoh", "cubic")]
+    scoring = metrics.score(runs, None)
+    assert scoring.results == tuple(o.result for o in scoring.runs)
+    marked = tuple(dataclasses.replace(o, result=dataclasses.replace(o.result, yardstick=True)) for o in scoring.runs)
+    after = dataclasses.replace(scoring, runs=marked)
+    assert [r.yardstick for r in after.results] == [True, True]
+    summaries = metrics.Scoring((), scoring.against, results=scoring.results)
+    assert summaries.results == scoring.results
