@@ -123,14 +123,15 @@ def compare(
     """Run several integrations and measure their drift (see :func:`imuprop.pipeline.run` for every argument).
 
     ``runs`` defaults to every method with its default solver and ω model
-    (:data:`imuprop.options.DEFAULT_RUNS`). Only the report is made: the runs are
-    integrated and scored a few at a time (``keep_samples=False``), so that
-    comparing every run of a long log holds a few runs' samples, not all of them.
+    (:data:`imuprop.options.DEFAULT_RUNS`). Only the report is made
+    (:func:`imuprop.pipeline.compare`): the runs are integrated and scored a few
+    at a time, so that comparing every run of a long log holds a few runs'
+    samples, not all of them.
     """
     from imuprop.options import DEFAULT_RUNS
-    from imuprop.pipeline import run
+    from imuprop.pipeline import compare as report_of
 
-    return run(
+    return report_of(
         stream,
         runs=DEFAULT_RUNS if runs is None else runs,
         reference=Path(reference) if isinstance(reference, os.PathLike) else reference,
@@ -148,8 +149,7 @@ def compare(
         bias_drift_s=bias_drift_s,
         noise=Path(noise) if isinstance(noise, os.PathLike) else noise,
         progress=progress,
-        keep_samples=False,
-    ).report
+    )
 
 
 def __getattr__(name: str) -> Any:

@@ -394,7 +394,7 @@ def score_runs(
     outputs = []
     with Progress(len(runs), "measuring drift", enabled=progress) as bar:
         # Runs are scored apart, by numpy over blocks that release the GIL: on threads, in order.
-        for output in in_order(one, range(len(runs)), threads() if len(runs) > 1 else 1, "imuprop-metrics"):
+        for output in in_order(one, range(len(runs)), threads(), "imuprop-metrics"):
             outputs.append(output)
             bar.advance()
     return outputs

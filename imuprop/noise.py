@@ -22,6 +22,7 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -198,9 +199,10 @@ def _still_share(stream: GyroStream) -> float:
     return float(np.mean(still[judged])) if np.any(judged) else 0.0
 
 
-def _warnings(stream: GyroStream, share: float, dt: NDArray[np.int64], tau_max_s: float) -> list[str]:
+def _warnings(
+    stream: GyroStream, share: float, duration_s: float, dt: NDArray[np.int64], tau_max_s: float
+) -> list[str]:
     out: list[str] = []
-    duration_s = float(stream.t_ns[-1] - stream.t_ns[0]) * 1e-9
     sensors = "gyro and accelerometer" if stream.accel is not None else "gyro"
     if share < MIN_STILL_SHARE:
         out.append(
@@ -237,12 +239,9 @@ def characterise(stream: GyroStream) -> NoiseResult:
     taus = allantools.tau_generator(stream.omega_b[:, 0], rate, taus="log10")[2]
     taus = taus[taus <= duration / MIN_CLUSTERS]
 
-    def part(task: int) -> Any:  # an axis's curve (0, 1, 2) or the still share (3): numpy, on threads
-        if task == 3:
-            return _still_share(stream)
-        return allantools.oadev(stream.omega_b[:, task], rate=rate, data_type="freq", taus=taus)
-
-    *axes, share = in_order(part, range(4), threads(), "imuprop-noise")
+    # Each axis's curve and the still share: numpy over the whole log, on the process's threads.
+    parts = [partial(allantools.oadev, stream.omega_b[:, k], rate=rate, data_type="freq", taus=taus) for k in range(3)]
+    *axes, share = in_order(lambda part: part(), [*parts, partial(_still_share, stream)], threads(), "imuprop-noise")
     tau = np.asarray(axes[0][0], dtype=np.float64)
     curves, counts = [a[1] for a in axes], [a[3] for a in axes]
     adev_all = np.array(curves, dtype=np.float64)
@@ -261,7 +260,7 @@ def characterise(stream: GyroStream) -> NoiseResult:
         tau_s=tau,
         adev_rad_s=adev_all,
         axes=(x, y, z),
-        warnings=tuple(_warnings(stream, share, dt, float(tau[-1]))),
+        warnings=tuple(_warnings(stream, share, duration, dt, float(tau[-1]))),
     )
 
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import os
 from collections import deque
-from collections.abc import Callable, Generator, Iterable
+from collections.abc import Callable, Generator, Iterable, Sized
 from typing import TYPE_CHECKING, TypeVar
 
 if TYPE_CHECKING:
@@ -32,13 +32,14 @@ def threads() -> int:
 def in_order(fn: Callable[[T], R], pieces: Iterable[T], threads: int, name: str) -> Generator[R, None, None]:
     """``fn(piece)`` for each piece, yielded in order, up to ``threads`` at once on threads called ``name``.
 
-    With ``threads`` below 2 each piece is done in the calling thread when its
-    result is asked for. Otherwise ``threads + 1`` pieces are in hand at most:
+    With ``threads`` below 2, or fewer than two pieces (of a sequence whose
+    length is known), each piece is done in the calling thread when its result
+    is asked for. Otherwise ``threads + 1`` pieces are in hand at most:
     one more than the threads, so that no thread waits while the caller takes a
     result. Closing the iterator (or an exception from ``fn``, raised where its
     result is yielded) cancels the pieces not started and waits for the others.
     """
-    if threads < 2:
+    if threads < 2 or (isinstance(pieces, Sized) and len(pieces) < 2):
         yield from map(fn, pieces)
         return
     from concurrent.futures import ThreadPoolExecutor

@@ -516,10 +516,9 @@ def _scored_in_groups(
             return _integrate(ex, specs[i], progress=progress, **opts)
 
     held = {i: integrated(i) for i in dict.fromkeys(k for k in (sticks.index, sticks.baseline) if k is not None)}
-    results: dict[int, RunResult] = {}
-    order = list(range(len(specs)))
-    size = max(1, threads())
-    for group in (order[k : k + size] for k in range(0, len(order), size)):
+    results: list[RunResult] = []
+    size = threads()
+    for group in (range(k, min(k + size, len(specs))) for k in range(0, len(specs), size)):
         trajectories = [held[i] if i in held else integrated(i) for i in group]
         with watch.stage("metrics"):
             scored = metrics.score_runs(
@@ -532,10 +531,9 @@ def _scored_in_groups(
                 gaps_ns=gaps_ns,
                 progress=progress,
             )
-        results.update((i, out.result) for i, out in zip(group, scored, strict=True))
+        results.extend(out.result for out in scored)
         del trajectories, scored  # the group's samples go before the next group's are made
-    summaries = tuple(results[i] for i in order)
-    return metrics.Scoring((), sticks.against, sticks.index, sticks.note, results=summaries)
+    return metrics.Scoring((), sticks.against, sticks.index, sticks.note, results=tuple(results))
 
 
 def _with_envelope(out: RunOutput, noise: NoiseModel) -> RunOutput:

@@ -408,7 +408,7 @@ def _join(p: Plan, x: Inputs, segs: list[tuple[int, int]], *, out: Output, tops:
         joint.rows(b, last, norm[b : b + 1].copy(), screen=SCREEN_OFF, tops=np.full(tops.size, -1.0))
         starts.append(last[0])
     jobs = []
-    shares = max(1, threads())
+    shares = threads()
     for (a, b), qs in zip(segs[1:], starts, strict=True):
         canonical, first, norm = _join_args(p, x, a, out)
         joint = Joint.of(p.join, qs, frame=x.frame, canonical=canonical, renorm_row=first)

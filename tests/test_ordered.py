@@ -63,3 +63,13 @@ def test_an_error_is_raised_in_order_and_closing_stops_taking_pieces() -> None:
     assert next(early) == 0
     early.close()
     assert not any(t.name.startswith("probe") and t.is_alive() for t in threading.enumerate())
+
+
+def test_fewer_than_two_pieces_of_a_sequence_are_done_in_the_calling_thread() -> None:
+    def where(k: int) -> str:
+        return f"{k} {threading.current_thread().name}"
+
+    here = threading.current_thread().name
+    assert list(in_order(where, [7], 4, "imuprop-test")) == [f"7 {here}"]
+    assert list(in_order(where, [], 4, "imuprop-test")) == []
+    assert all("imuprop-test" in r for r in in_order(where, [1, 2], 2, "imuprop-test"))

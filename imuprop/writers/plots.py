@@ -228,7 +228,7 @@ def _draw(ax: Axes, bins: int, series: Sequence[Series]) -> None:
     def reduced(one: Series) -> Reduced:
         return reduce_series(one[0], one[1], bins, span)
 
-    drawn = in_order(reduced, series, threads() if len(series) > 1 else 1, "imuprop-figure")
+    drawn = in_order(reduced, series, threads(), "imuprop-figure")
     for (t, y, style), reduction in zip(series, drawn, strict=True):
         _plot(ax, t, y, reduction, **style)
 
@@ -317,7 +317,7 @@ def _euler(axes: list[Axes], result: PipelineResult, clock: _Clock) -> None:
         return np.degrees(euler_rpy_rad(out.trajectory))
 
     runs = result.runs
-    rpys = in_order(angles, runs, threads() if len(runs) > 1 else 1, "imuprop-figure")  # numpy: on threads
+    rpys = in_order(angles, runs, threads(), "imuprop-figure")  # numpy: on threads
     series: list[tuple[str, str, NDArray[np.int64], NDArray[np.float64]]] = [
         (o.trajectory.label, hex_color(run_color(i)), o.trajectory.t_ns, rpy)
         for i, (o, rpy) in enumerate(zip(runs, rpys, strict=True))
