@@ -15,8 +15,9 @@ combination, all 18 and the trivial loop are measured twice: as the library comp
 the command line does (``imuprop.propagate.own_process``), whose process skips numba's probes
 (0.3-0.5 s of importing ``scipy.linalg`` and ``cffi`` when numba's registries first load, which
 every figure of the library includes) and the colours of the messages of the typing errors numba
-raises and catches as it compiles (0.1 s of the default's compile). Each figure is the least of
-``--compile-repeat`` measurements (3).
+raises and catches as it compiles (0.1 s of the default's compile), and keeps the signatures numba
+types for scalars (``imuprop.kernels.remember_scalar_typing``, 0.7 s of the default's compile).
+Each figure is the least of ``--compile-repeat`` measurements (3).
 
 Throughput: for every valid combination the compiled loops' rate (``Trajectory.samples_per_s``)
 and the rate of the whole ``integrate()`` call, on the wall clock (what a user waits for: a long
@@ -173,8 +174,9 @@ if sys.argv[1:] == ["cli"]:  # numba as imuprop's command line has it: no probes
 import numba
 import numpy as np
 if sys.argv[1:] == ["cli"]:
-    from imuprop.kernels import skip_probes
+    from imuprop.kernels import remember_scalar_typing, skip_probes
     skip_probes()
+    remember_scalar_typing()
 
 @numba.njit(cache=True)
 def loop(t, w, out):

@@ -262,17 +262,20 @@ def test_compare_times_each_run(tmp_path: Path) -> None:
 
 
 # Runs the CLI (or, with LIBRARY, the same run through the library) after PRELUDE, then says whether
-# scipy.linalg and cffi were imported, what numba's registries learnt of BLAS and of CFFI, and
-# whether numba colours its error messages.
+# scipy.linalg and cffi were imported, what numba's registries learnt of BLAS and of CFFI, whether
+# numba colours its error messages, and whose is the method that types a call (numba's, or imuprop's
+# remembering the scalar signatures).
 _PROBE_WRAPPER = """
 import atexit, sys
 {prelude}
 def said():
     import numba.np.arraymath
     from numba.core import errors
+    from numba.core.types.functions import BaseFunction
     from numba.core.typing import cffi_utils
     print("BLAS", "scipy.linalg" in sys.modules, numba.np.arraymath._HAVE_BLAS,
-          "CFFI", "cffi" in sys.modules, cffi_utils.SUPPORTED, type(errors.termcolor()).__name__)
+          "CFFI", "cffi" in sys.modules, cffi_utils.SUPPORTED, type(errors.termcolor()).__name__,
+          BaseFunction.get_call_type.__module__)
 atexit.register(said)
 if sys.argv[1] == "LIBRARY":
     import imuprop
@@ -289,15 +292,19 @@ else:
 """
 
 
+OURS, NUMBAS = "imuprop.kernels", "numba.core.types.functions"  # whose method types a call
+
+
 @pytest.mark.parametrize(
     ("prelude", "mode", "expected"),
     [
-        ("", "cli", "BLAS False False CFFI False False NOPColorScheme"),  # the command line: neither probe, no colour
-        ("import scipy.linalg", "cli", "BLAS True True CFFI False False NOPColorScheme"),  # imported: a free probe
-        ("import cffi", "cli", "BLAS False False CFFI True True NOPColorScheme"),
-        ("import numba", "cli", "BLAS False False CFFI False False HighlightColorScheme"),  # numba as it was imported
-        ("", "WORKER", "BLAS False False CFFI False False NOPColorScheme"),  # a worker of the embedded cluster
-        ("", "LIBRARY", "BLAS True True CFFI True True HighlightColorScheme"),  # the library leaves numba as it is
+        # the command line: neither probe, no colour, the scalar signatures kept
+        ("", "cli", f"BLAS False False CFFI False False NOPColorScheme {OURS}"),
+        ("import scipy.linalg", "cli", f"BLAS True True CFFI False False NOPColorScheme {OURS}"),  # a free probe
+        ("import cffi", "cli", f"BLAS False False CFFI True True NOPColorScheme {OURS}"),
+        ("import numba", "cli", f"BLAS False False CFFI False False HighlightColorScheme {OURS}"),  # colours as set
+        ("", "WORKER", f"BLAS False False CFFI False False NOPColorScheme {OURS}"),  # a worker of the embedded cluster
+        ("", "LIBRARY", f"BLAS True True CFFI True True HighlightColorScheme {NUMBAS}"),  # numba as it is
     ],
 )
 def test_the_command_line_skips_numbas_probes_and_the_library_does_not(

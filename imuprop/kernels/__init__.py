@@ -29,6 +29,7 @@ import importlib
 import os
 import sys
 from pathlib import Path
+from typing import Any
 
 
 def _configure_numba_cache() -> None:
@@ -68,6 +69,7 @@ __all__ = [
     "SCREEN_OFF",
     "WORLD",
     "is_cached",
+    "remember_scalar_typing",
     "skip_probes",
 ]
 
@@ -97,3 +99,43 @@ def skip_probes() -> None:
             importlib.import_module(registry)
         finally:
             del sys.modules[package]
+
+
+# (id of the function type, argument types, id of the typing context) → (the two, the signature)
+_SCALAR_SIGNATURES: dict[tuple[int, tuple[Any, ...], int], tuple[Any, Any, Any]] = {}
+
+
+def remember_scalar_typing() -> None:
+    """Let numba type a builtin function on scalar argument types once, for the rest of this process.
+
+    Numba types every call in a kernel (each ``*``, ``<``, ``abs``) by trying
+    the function's typing templates in turn, and the first it tries for an
+    operator is NumPy's: it finds the ufunc loop for the scalars, then
+    declines, since no argument is an array. It keeps what failed, not what
+    succeeded, so the default run's kernels type 1193 calls of 26 kinds that
+    way, about 0.7 s of their 3.6 s of first compile. A signature of a builtin
+    function type depends on that type and the argument types alone: this
+    keeps each one for scalar arguments (numbers and booleans, literals
+    included) and asks numba for the rest. The compiled code is the same
+    (``tests/test_startup.py`` compares the LLVM IR of every kernel). It
+    changes a method of numba's for the whole process, so, like
+    :func:`skip_probes`, only a process imuprop owns calls this; the library
+    leaves numba as it is.
+    """
+    from numba.core import types
+    from numba.core.types.functions import BaseFunction
+
+    resolve = BaseFunction.get_call_type
+    if getattr(resolve, "__module__", None) == __name__:
+        return
+    scalar = (types.Number, types.Boolean)
+
+    def get_call_type(self: Any, context: Any, args: Any, kws: Any) -> Any:
+        if kws or not all(isinstance(a, scalar) for a in args):
+            return resolve(self, context, args, kws)
+        key = (id(self), tuple(args), id(context))
+        if key not in _SCALAR_SIGNATURES:  # the function type and the context are kept: their ids stay theirs
+            _SCALAR_SIGNATURES[key] = (self, context, resolve(self, context, args, kws))
+        return _SCALAR_SIGNATURES[key][2]
+
+    BaseFunction.get_call_type = get_call_type  # type: ignore[method-assign]
