@@ -16,7 +16,7 @@ import os
 import sys
 import time
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, partial
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -75,6 +75,8 @@ class Plan:
     width: int  # numbers in one row of the ω kernel's block
     join: Any = None  # joins a segment run from the identity to the state before it; None for Euler
     increments: Any = None  # makes a block's increments for the product; None where the step makes them
+    raw_step: Any = None  # matrix forward Euler's step for a later segment, writing each product whole
+    raw_join: Any = None  # joins what raw_step wrote (kernels.matrix.join_raw); None where join joins
 
     @property
     def work_rows(self) -> int:
@@ -95,10 +97,16 @@ class Plan:
         """Every compiled function a run of one segment calls (a longer one: :meth:`used`)."""
         return tuple(k for k in (self.omega_kernel, self.increments, self.step, self.start) if k is not None)
 
+    @property
+    def joins_raw(self) -> bool:
+        """Whether a later segment writes its products whole for :attr:`raw_join` (matrix forward Euler)."""
+        return self.raw_join is not None
+
     def used(self, n_intervals: int, every: int) -> tuple[Any, ...]:
         """Every compiled function a run of ``n_intervals`` calls: :attr:`kernels`, and the join if it splits."""
-        split = len(segments(self, n_intervals, every)) > 1
-        return self.kernels + ((self.join,) if split else ())
+        if len(segments(self, n_intervals, every)) < 2:
+            return self.kernels
+        return self.kernels + ((self.raw_step, self.raw_join) if self.joins_raw else (self.join,))
 
 
 def plan(method: Method, solver: Solver, omega: OmegaModel) -> Plan:
@@ -128,7 +136,10 @@ def plan(method: Method, solver: Solver, omega: OmegaModel) -> Plan:
         return Plan(method, solver, rotvec[omega], quat.product, None, 3, join, inc)
     if solver is Solver.RK4:
         return Plan(method, solver, rates[omega], matrix.chain, None, 9, join, matrix.increments_rk4)
-    return Plan(method, solver, rotvec[omega], matrix.chain_rotvec, None, 3, join)
+    if solver is Solver.EXP:
+        return Plan(method, solver, rotvec[omega], matrix.chain_rotvec, None, 3, join)
+    raw = (None, matrix.chain_forward_raw, matrix.join_raw)
+    return Plan(method, solver, rotvec[omega], matrix.chain_rotvec, None, 3, join, *raw)
 
 
 @dataclass
@@ -229,9 +240,15 @@ def _consume(
     left: int,
     out: Output,
     top: FloatArray,
+    rest: FloatArray | None = None,
 ) -> int:
-    """Intervals [k0, k1) of what :func:`_produce` made: the product or the stepper. Returns the countdown."""
+    """Intervals [k0, k1) of what :func:`_produce` made: the product or the stepper. Returns the countdown.
+
+    With ``rest`` (the block's rows of it), a later segment's :attr:`Plan.raw_step`.
+    """
     n = k1 - k0
+    if rest is not None:
+        return int(p.raw_step(buf, n, x.frame, x.every, left, state, k0, out.quat, out.orth_error, out.det_error, rest))
     if p.method is Method.EULER:
         p.step(x.t_ns, k0, buf, n, x.frame, state, out.euler, out.quat, out.floored, x.screen, top)
         return left
@@ -275,18 +292,24 @@ def segments(p: Plan, n_intervals: int, every: int) -> list[tuple[int, int]]:
     """The stream's segments: intervals [a, b), whole blocks, one per thread's share of the work.
 
     Only a running product splits (the Euler-angle ODE is not linear in its
-    state). A matrix product splits only with the exponential, re-orthonormalised
-    every step: then its states are rotations to 1e-15, a segment's
-    ‖RᵀR − I‖ and det R − 1 from the identity are the whole product's within
-    that, and the quaternion of a product is the product of the quaternions.
-    The other solvers' steps are not rotations (RK4's by its truncation error,
-    1e-9 and more a step), and the quaternion of R_s·P is then not q_s ⊗ q(P)
-    by as much. The segments depend on the stream alone, not on the machine:
-    a run's rounding is the same everywhere.
+    state). A matrix product splits when it is re-orthonormalised every step,
+    with the exponential or forward Euler: Newton–Schulz's step commutes with
+    an orthonormal matrix on the left. The exponential's states are then
+    rotations to 1e-15, a segment's ‖RᵀR − I‖ and det R − 1 from the identity
+    are the whole product's within that, and the quaternion of a product is
+    the product of the quaternions (:attr:`Plan.join`). Forward Euler's steps
+    are off SO(3) by their truncation error, and the quaternion of R_s·P is
+    then not q_s ⊗ q(P) by as much: a later segment writes each P whole and
+    the join makes R_s·P's figures (:attr:`Plan.raw_join`). Re-orthonormalised
+    every few steps, R_s itself is off SO(3) by a few steps' error; never, the
+    product is cheap beside its ω kernel, made on a second thread (as are RK4's
+    increments, a step's costliest part), and a second segment and its join
+    measured no faster. Those runs do not split. The segments depend on the
+    stream alone, not on the machine: a run's rounding is the same everywhere.
     """
     count = min(MAX_SEGMENTS, n_intervals // (SEGMENT_BLOCKS * BLOCK))
-    rotations = p.method is Method.QUAT or (p.method is Method.MATRIX and p.solver is Solver.EXP and every == 1)
-    if count < 2 or not rotations:
+    product = p.method is Method.QUAT or (p.method is Method.MATRIX and p.solver is not Solver.RK4 and every == 1)
+    if count < 2 or not product:
         return [(0, n_intervals)]
     size = -(-n_intervals // (count * BLOCK)) * BLOCK
     return [(a, min(a + size, n_intervals)) for a in range(0, n_intervals, size)]
@@ -299,8 +322,11 @@ def _countdown(every: int, steps: int) -> int:
 
 def _segment(p: Plan, x: Inputs, seg: tuple[int, int], state: FloatArray, *, out: Output, tops: FloatArray,
              progress: Progress | None, index: int = 0, halt: list[int] | None = None,
-             ahead: Executor | None = None) -> int:  # fmt: skip
+             ahead: Executor | None = None, rest: FloatArray | None = None) -> int:  # fmt: skip
     """Blocks [a, b) of one segment from ``state``; ``tops`` gets each block's screen margin.
+
+    With ``rest`` ``(b − a, 3)``, a later segment of a run that writes its
+    products whole (:attr:`Plan.joins_raw`): ``tops`` is left to the join.
 
     Segment ``index`` stops before its next block once ``halt[0]`` is below
     it: an earlier segment met a bad sample (which is then the first), or the
@@ -332,7 +358,8 @@ def _segment(p: Plan, x: Inputs, seg: tuple[int, int], state: FloatArray, *, out
             pending = ahead.submit(make, i + 1)
         buf, work = pairs[i % len(pairs)]
         top = tops[k0 // BLOCK : k0 // BLOCK + 1]
-        left = _consume(p, x, k0, k1, buf=buf, work=work, state=state, left=left, out=out, top=top)
+        mine = None if rest is None else rest[k0 - a : k1 - a]
+        left = _consume(p, x, k0, k1, buf=buf, work=work, state=state, left=left, out=out, top=top, rest=mine)
         if progress is not None:
             progress.advance(k1 - k0)
     return -1
@@ -396,11 +423,7 @@ class Joint:
 
 
 def _join(p: Plan, x: Inputs, segs: list[tuple[int, int]], *, out: Output, tops: FloatArray, pool: Any) -> None:
-    """Join every segment after the first to the state before it (:class:`Joint`), a share of it per thread.
-
-    The segment's own screen margins (of its states from the identity) are
-    dropped first: its blocks' ``tops`` are those of the joined states.
-    """
+    """Join every segment after the first to the state before it (:class:`Joint`), a share of it per thread."""
     from imuprop.kernels.common import SCREEN_OFF
 
     starts = [np.ascontiguousarray(out.quat[segs[0][1]])]
@@ -411,15 +434,55 @@ def _join(p: Plan, x: Inputs, segs: list[tuple[int, int]], *, out: Output, tops:
         joint.rows(b, last, norm[b : b + 1].copy(), screen=SCREEN_OFF, tops=np.full(tops.size, -1.0))
         starts.append(last[0])
     jobs = []
-    shares = threads()
     for (a, b), qs in zip(segs[1:], starts, strict=True):
         canonical, first, norm = _join_args(p, x, a, out)
         joint = Joint.of(p.join, qs, frame=x.frame, canonical=canonical, renorm_row=first)
-        tops[a // BLOCK : -(-b // BLOCK)] = -1.0
-        size = -(-(b - a) // (shares * BLOCK)) * BLOCK  # whole blocks, so that no two threads share one's top
-        for k0 in range(a, b, size):
-            r0, r1 = k0 + 1, min(k0 + size, b) + 1  # intervals [k0, k0 + size) end at these rows
+        for r0, r1 in _shares(a, b, tops):
             jobs.append(pool.submit(joint.rows, r0, out.quat[r0:r1], norm[r0:r1], screen=x.screen, tops=tops))
+    for job in jobs:
+        job.result()
+
+
+def _shares(a: int, b: int, tops: FloatArray) -> list[tuple[int, int]]:
+    """The rows of segment [a, b) in a share per thread, whole blocks each (no two threads share a block's top).
+
+    The segment's own screen margins (of its states from the identity) are
+    dropped: its blocks' ``tops`` are those of the joined states.
+    """
+    tops[a // BLOCK : -(-b // BLOCK)] = -1.0
+    size = -(-(b - a) // (threads() * BLOCK)) * BLOCK
+    return [(k0 + 1, min(k0 + size, b) + 1) for k0 in range(a, b, size)]  # intervals [k0, k0 + size) end at these rows
+
+
+def _mul9(a: FloatArray, b: FloatArray) -> FloatArray:
+    """a·b of two matrices ``(9,)`` row by row, each entry summed as :func:`imuprop.kernels.matrix.mul` sums it."""
+    x, y = [float(v) for v in a], [float(v) for v in b]
+    return np.array([x[i] * y[j] + x[i + 1] * y[j + 3] + x[i + 2] * y[j + 6] for i in (0, 3, 6) for j in (0, 1, 2)])
+
+
+def _join_raw(
+    p: Plan, x: Inputs, segs: list[tuple[int, int]], states: list[FloatArray], rests: list[FloatArray | None], *,
+    out: Output, tops: FloatArray, pool: Any,
+) -> None:  # fmt: skip
+    """Join every later segment of a matrix run that wrote its products whole (:attr:`Plan.raw_join`).
+
+    Segment i starts from R_s, the state before it: segment 0's last state,
+    and for each later one the last before it times that segment's own (from
+    the identity), multiplied as the kernels multiply.
+    """
+    starts = [states[0]]
+    for y in states[1:-1]:
+        starts.append(_mul9(starts[-1], y))
+    sg = 1.0 if x.frame == 0 else -1.0
+    orth, det = out.orth_error, out.det_error
+    assert orth is not None
+    assert det is not None
+    jobs = []
+    for (a, b), rs, rest in zip(segs[1:], starts, rests[1:], strict=True):
+        assert rest is not None
+        for r0, r1 in _shares(a, b, tops):
+            rows = (out.quat[r0:r1], orth[r0:r1], det[r0:r1], rest[r0 - a - 1 : r1 - a - 1])
+            jobs.append(pool.submit(p.raw_join, rs, sg, *rows, x.screen, tops, r0, BLOCK))
     for job in jobs:
         job.result()
 
@@ -433,6 +496,8 @@ def _loop(p: Plan, x: Inputs, out: Output, progress: Progress | None) -> None:
     segs = segments(p, n - 1, x.every)
     tops = np.full(-(-(n - 1) // BLOCK) + 1, -1.0)
     states = [_state(p, x.q0, x.e0, x.frame, out)] + [_identity(p) for _ in segs[1:]]
+    raw = len(segs) > 1 and p.joins_raw
+    rests = [None] + [np.empty((b - a, 3)) if raw else None for a, b in segs[1:]]
     from concurrent.futures import ThreadPoolExecutor
 
     if len(segs) == 1 and (n - 1 <= BLOCK or threads() < 2):
@@ -444,15 +509,18 @@ def _loop(p: Plan, x: Inputs, out: Output, progress: Progress | None) -> None:
         halt = [len(segs)]
         with ThreadPoolExecutor(min(len(segs), threads())) as pool:
             try:
+                run = partial(_segment, p, x, out=out, tops=tops, progress=progress, halt=halt)
                 jobs = [
-                    pool.submit(_segment, p, x, seg, st, out=out, tops=tops, progress=progress, index=i, halt=halt)
-                    for i, (seg, st) in enumerate(zip(segs, states, strict=True))
+                    pool.submit(run, seg, st, index=i, rest=rest)
+                    for i, (seg, st, rest) in enumerate(zip(segs, states, rests, strict=True))
                 ]
                 out.bad = next((k for k in (job.result() for job in jobs) if k >= 0), -1)
             except BaseException:  # Ctrl-C: the threads stop at their next block
                 halt[0] = -1
                 raise
-            if out.bad < 0:
+            if out.bad < 0 and raw:
+                _join_raw(p, x, segs, states, rests, out=out, tops=tops, pool=pool)
+            elif out.bad < 0:
                 _join(p, x, segs, out=out, tops=tops, pool=pool)
     if out.bad >= 0:
         return

@@ -24,8 +24,8 @@ def test_every_combination_equals_the_slow_reference(
         monkeypatch.setattr(propagate, "BLOCK", 7)
         monkeypatch.setattr(propagate, "SEGMENT_BLOCKS", 2)
         plan = propagate.plan(Method(method), Solver(solver), OmegaModel(omega))
-        rotations = method == "quat" or (method, solver) == ("matrix", "exp")
-        assert (len(propagate.segments(plan, stream.t_ns.size - 1, 1)) == 2) == rotations
+        products = method == "quat" or (method == "matrix" and solver != "rk4")  # RK4's increments go ahead instead
+        assert (len(propagate.segments(plan, stream.t_ns.size - 1, 1)) == 2) == products
     bias = np.array([0.012, -0.034, 0.0056])
     q0 = so3.euler_zyx_to_quat([0.2, 0.3, -0.5])
     got = integrate(stream, method=method, solver=solver, omega=omega, omega_frame=frame, bias=bias, initial=q0)

@@ -41,14 +41,18 @@ def test_segments_are_whole_blocks_covering_the_stream() -> None:
     assert segs[-1][1] == n
     assert all(b == c for (_, b), (c, _) in pairwise(segs))
     assert all(a % block == 0 for a, _ in segs)
-    # The Euler ODE is not a product; a matrix product splits only when re-orthonormalised every step.
+    # The Euler ODE is not a product; a matrix product splits when re-orthonormalised every step, but RK4's,
+    # whose increments are made on a second thread beside a run of one segment.
     euler = propagate.plan(Method.EULER, Solver.RK4, OmegaModel.CUBIC)
-    matrix = propagate.plan(Method.MATRIX, Solver.EXP, OmegaModel.CUBIC)
     assert propagate.segments(euler, n, 1) == [(0, n)]
-    assert propagate.segments(matrix, n, 5) == [(0, n)]
-    assert len(propagate.segments(matrix, n, 1)) == propagate.MAX_SEGMENTS
-    for solver in (Solver.RK4, Solver.FORWARD):  # their steps are not rotations
-        assert propagate.segments(propagate.plan(Method.MATRIX, solver, OmegaModel.ZOH), n, 1) == [(0, n)]
+    for solver in Solver:
+        matrix = propagate.plan(Method.MATRIX, solver, OmegaModel.ZOH)
+        assert propagate.segments(matrix, n, 5) == propagate.segments(matrix, n, 0) == [(0, n)]
+        assert propagate.segments(matrix, n, 1) == (segs if solver is not Solver.RK4 else [(0, n)])
+        # the exponential's states are rotations, joined as quaternions; forward Euler's products are joined whole
+        assert matrix.joins_raw is (solver is Solver.FORWARD)
+        assert (matrix.join in matrix.used(n, 1)) is (solver is Solver.EXP)
+        assert (matrix.raw_join in matrix.used(n, 1)) is (solver is Solver.FORWARD)
 
 
 def _qmul_pairs(a: tuple[float, ...], b: tuple[float, ...]) -> tuple[float, ...]:
@@ -162,6 +166,32 @@ def test_joined_matrices_keep_the_whole_runs_invariants(
 
 
 @pytest.mark.usefixtures("small_segments")
+@pytest.mark.parametrize("most", [2, 4], ids=["2 segments", "4 segments"])
+@pytest.mark.parametrize("frame", ["body", "world"])
+def test_joined_forward_euler_products_are_the_whole_run(
+    frame: str, most: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A later segment's products written whole, then R_s·P: the whole run's quaternions, ‖RᵀR − I‖ and det R − 1.
+
+    Forward Euler's steps are off SO(3) by 1e-5 and more here: joined as rotations they would be off by as much.
+    """
+    monkeypatch.setattr(propagate, "MAX_SEGMENTS", most)
+    stream = slow_reference.random_stream(300, seed=5)
+    plan = propagate.plan(Method.MATRIX, Solver.FORWARD, OmegaModel.ZOH)
+    assert len(propagate.segments(plan, 299, 1)) == most
+    kw: dict[str, Any] = {"method": "matrix", "solver": "forward", "omega": "zoh", "omega_frame": frame}
+    split = integrate(stream, **kw)
+    whole = _whole(stream, monkeypatch, **kw)
+    assert float(np.max(so3.geodesic_angle(split.quat_wxyz, whole.quat_wxyz))) < 1e-14
+    np.testing.assert_allclose(split.quat_wxyz, whole.quat_wxyz, rtol=0, atol=1e-14)
+    assert np.all(split.quat_wxyz[:, 0] >= 0.0)
+    for name in ("orthogonality_error", "det_error"):
+        np.testing.assert_allclose(getattr(split, name), getattr(whole, name), rtol=1e-12, atol=2e-15)
+    assert whole.orthogonality_error is not None
+    assert float(np.max(whole.orthogonality_error)) > 1e-5
+
+
+@pytest.mark.usefixtures("small_segments")
 @pytest.mark.parametrize("combo", [("quat", "exp", "cubic"), ("matrix", "exp", "linear")], ids="/".join)
 def test_segments_do_not_depend_on_the_threads(combo: tuple[str, str, str], monkeypatch: pytest.MonkeyPatch) -> None:
     """One thread runs the same segments one after the other: the run is the same to the bit."""
@@ -173,14 +203,17 @@ def test_segments_do_not_depend_on_the_threads(combo: tuple[str, str, str], monk
     np.testing.assert_array_equal(one.quat_wxyz, two.quat_wxyz)
 
 
-@pytest.mark.parametrize("method", ["quat", "matrix"])
-def test_gimbal_events_across_a_join_are_the_whole_runs(method: str, monkeypatch: pytest.MonkeyPatch) -> None:
+@pytest.mark.parametrize(("method", "solver"), [("quat", "exp"), ("matrix", "exp"), ("matrix", "forward")])
+def test_gimbal_events_across_a_join_are_the_whole_runs(
+    method: str, solver: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """Pitch through ±90° eight times in 20 s, the second half in a joined segment: the same events."""
     m = motion("constant", duration_s=20.0, axis=(0.0, 1.0, 0.0), rate_rad_s=1.3, noise_rad_s=0.01, seed=2)
     stream = GyroStream(m.t_ns, m.omega_b, "passes.csv", "csv")
     monkeypatch.setattr(propagate, "BLOCK", 64)
     monkeypatch.setattr(propagate, "SEGMENT_BLOCKS", 4)
-    kw: dict[str, Any] = {"method": method, "solver": "exp", "omega": "cubic", "gimbal_margin_deg": 2.0}
+    omega = "zoh" if solver == "forward" else "cubic"
+    kw: dict[str, Any] = {"method": method, "solver": solver, "omega": omega, "gimbal_margin_deg": 2.0}
     split = integrate(stream, **kw)
     whole = _whole(stream, monkeypatch, **kw)
     assert len(whole.events) >= 8

@@ -101,6 +101,16 @@ def screen_margin(q: tuple[float, float, float, float], screen: float) -> float:
     return abs(2.0 * (w * y - x * z)) - screen * (w * w + x * x + y * y + z * z)
 
 
+@inline
+def block_end(first: int, i: int, n: int, block: int) -> tuple[int, int]:
+    """Of n rows from run row ``first`` on, the block of ``block`` intervals row i is in, and its end (≤ n).
+
+    Row r ≥ 1 ends interval r − 1.
+    """
+    b = (first + i - 1) // block
+    return b, min(n, (b + 1) * block + 1 - first)
+
+
 @jit
 def join(
     left: FloatArray, sg: float, flip: float, rows: FloatArray, screen: float, tops: FloatArray, first: int, block: int
@@ -133,8 +143,7 @@ def join(
     n = rows.size // 4
     i = 0
     while i < n:
-        b = (first + i - 1) // block
-        end = min(n, (b + 1) * block + 1 - first)
+        b, end = block_end(first, i, n, block)
         above = 0
         for k in range(i, end):
             bw, bx, by, bz = rows[4 * k], sg * rows[4 * k + 1], sg * rows[4 * k + 2], sg * rows[4 * k + 3]
@@ -154,6 +163,7 @@ __all__ = [
     "CUBIC_SPREAD",
     "SCREEN_OFF",
     "WORLD",
+    "block_end",
     "cache_dir",
     "inline",
     "is_cached",

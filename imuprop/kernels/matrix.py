@@ -9,6 +9,12 @@ increments are made, and each state's outputs written, in the product's loop
 own (:func:`increments_rk4`, then :func:`chain`), so that a run of one segment
 makes them for the next block on another core while the product runs.
 
+A long forward Euler run splits (:func:`imuprop.propagate.segments`): a
+later segment is run from the identity by the same steps, writing each
+product R·M whole instead of its figures (:func:`chain_forward_raw`), and
+:func:`join_raw` multiplies the state before the segment in and writes the
+figures, once that state is known.
+
 Every 3×3 matrix here is nine scalars, row by row (:data:`M9`): held in
 registers, where a small array would make each step wait on its own stores,
 and compiled as a few arithmetic expressions instead of loops over indices.
@@ -38,6 +44,7 @@ from imuprop.kernels.common import (
     S15,
     FloatArray,
     IntArray,
+    block_end,
     inline,
     jit,
     screen_margin,
@@ -222,6 +229,34 @@ def product(r: M9, f: M9, project: bool) -> tuple[M9, float, float, tuple[float,
 
 
 @inline
+def _count(every: int, left: int) -> tuple[int, bool]:
+    """The countdown after a step, and whether the step re-orthonormalises (it reaches 0: then it starts again)."""
+    left -= 1
+    if left == 0:
+        return every, True
+    return left, False
+
+
+@inline
+def _advance_raw(
+    r: M9, m: M9, every: int, left: int, k: int,
+    out_q: FloatArray, out_orth: FloatArray, out_det: FloatArray, rest: FloatArray, j: int,
+) -> tuple[M9, int]:  # fmt: skip
+    """One step of a later segment's product, R·M written whole at row k for :func:`join_raw`; as :func:`_advance`.
+
+    Entries 0–3 go to ``out_q`` row k, 4 and 5 to ``out_orth`` and ``out_det``, 6–8 to ``rest`` row j.
+    Returns (the state, the countdown).
+    """
+    left, project = _count(every, left)
+    p = mul(r, m)  # product()'s own first multiply, the same bits
+    r, _, _, _ = product(r, m, project)
+    out_q[k, 0], out_q[k, 1], out_q[k, 2], out_q[k, 3] = p[0], p[1], p[2], p[3]
+    out_orth[k], out_det[k] = p[4], p[5]
+    rest[j, 0], rest[j, 1], rest[j, 2] = p[6], p[7], p[8]
+    return r, left
+
+
+@inline
 def _advance(
     r: M9, m: M9, sg: float, every: int, left: int, k: int,
     out_q: FloatArray, out_orth: FloatArray, out_det: FloatArray,
@@ -232,10 +267,7 @@ def _advance(
     det R are the transpose's, its quaternion the conjugate. Returns (the state,
     the countdown, the quaternion written).
     """
-    left -= 1
-    project = left == 0
-    if project:
-        left = every
+    left, project = _count(every, left)
     r, err, d, q = product(r, m, project)
     out_orth[k] = err
     out_det[k] = d - 1.0
@@ -328,14 +360,81 @@ def chain(
     return left
 
 
+@jit
+def chain_forward_raw(
+    rotvec: FloatArray, n: int, frame: int, every: int, left: int, state: FloatArray, k0: int,
+    out_q: FloatArray, out_orth: FloatArray, out_det: FloatArray, rest: FloatArray,
+) -> int:  # fmt: skip
+    """Forward Euler's :func:`chain_rotvec` for a later segment: each R·M written whole (:func:`_advance_raw`).
+
+    ``rest`` ``(n, 3)`` takes entries 6–8 of the block's products; the other arguments as :func:`chain_rotvec`'s.
+    """
+    sg = 1.0 if frame == BODY else -1.0
+    r = (state[0], state[1], state[2], state[3], state[4], state[5], state[6], state[7], state[8])
+    for j in range(n):
+        m = forward_increment(sg * rotvec[j, 0], sg * rotvec[j, 1], sg * rotvec[j, 2])
+        r, left = _advance_raw(r, m, every, left, k0 + j + 1, out_q, out_orth, out_det, rest, j)
+    state[0], state[1], state[2], state[3], state[4], state[5], state[6], state[7], state[8] = r
+    return left
+
+
+@jit
+def join_raw(
+    left: FloatArray, sg: float, out_q: FloatArray, out_orth: FloatArray, out_det: FloatArray, rest: FloatArray,
+    screen: float, tops: FloatArray, first: int, block: int,
+) -> None:  # fmt: skip
+    """Rows a later segment wrote whole (:func:`chain_forward_raw`) made the run's: R_s·P, and each one's figures.
+
+    The product is associative, and Newton–Schulz's step (and the polar
+    factor) commutes with an orthonormal R_s on the left, so a segment
+    re-orthonormalised every step and run from the identity is R_s·P_k row
+    by row, R_s the state before it. Each row's figures are then those of
+    :func:`_advance`: its quaternion (conjugated for ``sg`` −1, the world
+    rates' transposed state), ‖MᵀM − I‖_F and det M − 1.
+
+    Args:
+        left: ``(9,)`` R_s row by row, as the kernels hold the state.
+        sg: 1.0 (body) or −1.0 (world).
+        out_q: ``(n, 4)`` rows ``first`` .. ``first`` + n − 1 of the run: entries 0–3 of P, replaced by the quaternions.
+        out_orth: ``(n,)`` entry 4 of P, replaced by ‖MᵀM − I‖_F.
+        out_det: ``(n,)`` entry 5 of P, replaced by det M − 1.
+        rest: ``(n, 3)`` entries 6–8 of P.
+        screen: the gimbal screen's threshold on |sin pitch| (:func:`~imuprop.kernels.common.screen_margin`).
+        tops: ``(M,)`` one per block of ``block`` intervals, as :func:`~imuprop.kernels.common.join` sets them.
+        first: the run's row number of the first row.
+        block: intervals per block.
+    """
+    s = (left[0], left[1], left[2], left[3], left[4], left[5], left[6], left[7], left[8])
+    n = out_q.shape[0]
+    i = 0
+    while i < n:
+        b, end = block_end(first, i, n, block)
+        above = 0
+        for k in range(i, end):
+            p = (out_q[k, 0], out_q[k, 1], out_q[k, 2], out_q[k, 3], out_orth[k], out_det[k], rest[k, 0], rest[k, 1],
+                 rest[k, 2])  # fmt: skip
+            m = mul(s, p)
+            q = matrix_to_quat(m)
+            written = (q[0], sg * q[1], sg * q[2], sg * q[3])
+            out_q[k, 0], out_q[k, 1], out_q[k, 2], out_q[k, 3] = written
+            out_orth[k] = _gram(m)[0]
+            out_det[k] = det(m) - 1.0
+            above += screen_margin(written, screen) > 0.0
+        if above > 0:
+            tops[b] = 1.0
+        i = end
+
+
 __all__ = [
     "EYE",
     "M9",
     "chain",
+    "chain_forward_raw",
     "chain_rotvec",
     "det",
     "forward_increment",
     "increments_rk4",
+    "join_raw",
     "matrix_to_quat",
     "mul",
     "product",
