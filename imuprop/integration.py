@@ -284,7 +284,7 @@ def compile_shares(
 def run_labels(labels: Sequence[str], n_intervals: int, renormalize: str | int) -> list[str]:
     """Each ``method/solver/omega`` of ``labels`` once, as :func:`compile_runs` takes it, for ``n_intervals``.
 
-    ``/split`` is added to a run long enough to be cut in segments: it needs the join.
+    ``/split`` is added to a run long enough to be cut in segments: it needs the join (or joins).
     """
     every = parse_renormalize(renormalize)
     return [_run_kernels(label, n_intervals, every)[0] for label in dict.fromkeys(labels)]
@@ -294,8 +294,8 @@ def _run_kernels(label: str, n_intervals: int, every: int) -> tuple[str, tuple[A
     """A run ``method/solver/omega`` of ``n_intervals``: its label for :func:`compile_runs`, and the kernels it uses."""
     m, s, o = label.split("/")
     p = propagate.plan(Method(m), Solver(s), OmegaModel(o))
-    used = p.used(n_intervals, every)
-    return label + ("/split" if p.join in used else ""), used
+    split = len(propagate.segments(p, n_intervals, every)) > 1
+    return label + ("/split" if split else ""), p.used(n_intervals, every)
 
 
 def compile_runs(labels: Sequence[str], *, progress: bool = False) -> None:
@@ -303,7 +303,8 @@ def compile_runs(labels: Sequence[str], *, progress: bool = False) -> None:
 
     The stream is made as the pipeline makes its own (a :class:`GyroStream`,
     whose arrays are read-only), so the kernels get the argument types of a
-    log's run; ``split`` makes it long enough for two segments, and the join.
+    log's run; ``split`` makes it long enough for two segments, and the join (re-normalised every step,
+    as a matrix run must be to split: :func:`imuprop.propagate.segments`).
     """
     for label in labels:
         m, s, o, *split = label.split("/")

@@ -219,8 +219,8 @@ def test_the_report_times_every_stage_within_the_wall_time(tmp_path: Path) -> No
     assert sum(timings.values()) <= wall
 
 
-# The CLI, saying as each run's stage starts which of its kernels (the join too: the log is long enough
-# to be split) this process has not loaded yet.
+# The CLI, saying as each run's stage starts which of the kernels it uses on the log's 2.64e5 samples
+# (the joins too: long enough to be split) this process has not loaded yet.
 _LOADED_WRAPPER = """
 import sys
 from imuprop import progress, propagate
@@ -229,7 +229,8 @@ stage = progress.Stopwatch.stage
 def checked(self, name):
     if name.startswith("integrate "):
         p = propagate.plan(*(t(v) for t, v in zip((Method, Solver, OmegaModel), name.split(" ")[1].split("/"))))
-        kernels = p.kernels + ((p.join,) if p.join is not None else ())
+        kernels = p.used(263_999, 1)
+        assert len(kernels) > len(p.kernels) or p.method is Method.EULER  # the runs that can split do
         sys.stderr.write(f"{name}: not loaded {[k.py_func.__name__ for k in kernels if not k.overloads]}\\n")
     return stage(self, name)
 progress.Stopwatch.stage = checked
@@ -244,13 +245,14 @@ def test_a_runs_stage_starts_with_its_kernels_loaded(tmp_path: Path, empty_cache
     log = tmp_path / "long.csv"  # 2.64e5 samples: the quaternion run is split and joined
     simulate = ["simulate", "coning", "--duration", "1320", "-o", str(log)]
     subprocess.run([sys.executable, "-m", "imuprop.cli", *simulate], check=True, capture_output=True)
-    args = ["compare", str(log), "--runs", "quat/exp/cubic,euler/forward/zoh", "--report", str(tmp_path / "r.json")]
+    runs = ["quat/exp/cubic", "matrix/forward/zoh", "euler/forward/zoh"]  # a quaternion join, a matrix one, none
+    args = ["compare", str(log), "--runs", ",".join(runs), "--report", str(tmp_path / "r.json")]
     for _ in ("empty cache", "cache filled"):
         command = [sys.executable, "-c", _LOADED_WRAPPER, *args]
         done = subprocess.run(command, capture_output=True, text=True, env=empty_cache, check=False)
         assert done.returncode == 0, done.stderr
         said = [ln for ln in done.stderr.splitlines() if ": not loaded" in ln]
-        assert said == ["integrate quat/exp/cubic: not loaded []", "integrate euler/forward/zoh: not loaded []"]
+        assert said == [f"integrate {run}: not loaded []" for run in runs]
 
 
 def test_compare_times_each_run(tmp_path: Path) -> None:
