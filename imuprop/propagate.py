@@ -567,6 +567,10 @@ def run(p: Plan, x: Inputs, out: Output, *, label: str, progress: bool = False) 
     _loop(p, small, allocate(p, 2, 1), None)
     if p.join in used:  # no rows: compiled or loaded, nothing joined
         p.join(np.array([1.0, 0.0, 0.0, 0.0]), 1.0, 0.0, np.empty(0), x.screen, np.empty(1), 1, BLOCK)
+    if p.raw_join in used:  # the same, with the arrays' types of a later segment
+        rows, q, z, eye = np.empty((0, 3)), np.empty((0, 4)), np.empty(0), np.eye(3).reshape(9)
+        p.raw_step(rows, 0, x.frame, x.every, 1, eye.copy(), 0, q, z, z, rows)
+        p.raw_join(eye, 1.0, q, z, z, rows, x.screen, np.empty(1), 1, BLOCK)
     start = time.perf_counter()
     with Progress(n, f"integrating {label}", enabled=progress) as bar:
         _loop(p, x, out, bar)

@@ -196,31 +196,50 @@ def test_a_run_compiles_exactly_its_plans_kernels(tmp_path: Path) -> None:
     assert "imuprop.kernels.quat.product" in seen["quat/forward/zoh"]["plan"]
 
 
+# Integrates a stream long enough to split by METHOD/SOLVER/OMEGA in a fresh process, noting at the start
+# of the whole stream's (timed) loop which of the kernels the run uses are not compiled yet.
 _SPLIT_PROBE = """
-import json
+import json, sys
 import numpy as np
 from numba.core.registry import CPUDispatcher
 from imuprop import integrate, propagate
-from imuprop.kernels import common, omega, quat
+from imuprop.kernels import common, matrix, omega, quat
 from imuprop.model import GyroStream
 from imuprop.options import Method, OmegaModel, Solver
 
+m, s, o = sys.argv[1].split("/")
+p = propagate.plan(Method(m), Solver(s), OmegaModel(o))
 n = 2 * propagate.SEGMENT_BLOCKS * propagate.BLOCK + 1
+late = []
+loop = propagate._loop
+def timed(plan, x, out, progress):
+    if x.t_ns.size == n:
+        late.extend(k.py_func.__name__ for k in p.used(n - 1, 1) if not k.signatures)
+    return loop(plan, x, out, progress)
+propagate._loop = timed
 stream = GyroStream(np.arange(n, dtype=np.int64) * 5_000_000, np.full((n, 3), 0.1), "probe", "sim")
-integrate(stream, method="quat", solver="exp", omega="zoh")
-p = propagate.plan(Method.QUAT, Solver.EXP, OmegaModel.ZOH)
-found = sorted(m.__name__ + "." + k for m in (common, omega, quat) for k, v in vars(m).items()
+integrate(stream, method=m, solver=s, omega=o)
+found = sorted(m.__name__ + "." + k for m in (common, matrix, omega, quat) for k, v in vars(m).items()
                if isinstance(v, CPUDispatcher) and v.signatures)
 print(json.dumps({"new": found, "used": sorted(k.py_func.__module__ + "." + k.py_func.__name__
-                                               for k in p.used(n - 1, 1)), "short": len(p.kernels)}))
+                                               for k in p.used(n - 1, 1)), "short": len(p.kernels), "late": late}))
 """
 
 
-def test_a_long_run_compiles_its_join_and_says_so(tmp_path: Path) -> None:
-    """A stream long enough to be split also runs the join: ``Plan.used`` lists it, and the run compiles it."""
+@pytest.mark.parametrize(
+    ("combo", "joins"),
+    [
+        ("quat/exp/zoh", ["imuprop.kernels.common.join"]),
+        ("matrix/forward/zoh", ["imuprop.kernels.matrix.chain_forward_raw", "imuprop.kernels.matrix.join_raw"]),
+    ],
+)
+def test_a_long_run_compiles_its_join_before_its_loop(tmp_path: Path, combo: str, joins: list[str]) -> None:
+    """A stream long enough to be split also runs its join: ``Plan.used`` lists it, compiled before the timed loop."""
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
-    res = subprocess.run([sys.executable, "-c", _SPLIT_PROBE], env=env, capture_output=True, text=True, check=True)
+    command = [sys.executable, "-c", _SPLIT_PROBE, combo]
+    res = subprocess.run(command, env=env, capture_output=True, text=True, check=True)
     seen = json.loads(res.stdout.strip().splitlines()[-1])
     assert seen["new"] == seen["used"]
-    assert "imuprop.kernels.common.join" in seen["used"]
-    assert seen["short"] == len(seen["used"]) - 1
+    assert set(joins) <= set(seen["used"])
+    assert seen["short"] == len(seen["used"]) - len(joins)
+    assert seen["late"] == []
