@@ -192,7 +192,9 @@ def test_joined_forward_euler_products_are_the_whole_run(
 
 
 @pytest.mark.usefixtures("small_segments")
-@pytest.mark.parametrize("combo", [("quat", "exp", "cubic"), ("matrix", "exp", "linear")], ids="/".join)
+@pytest.mark.parametrize(
+    "combo", [("quat", "exp", "cubic"), ("matrix", "exp", "linear"), ("matrix", "forward", "zoh")], ids="/".join
+)
 def test_segments_do_not_depend_on_the_threads(combo: tuple[str, str, str], monkeypatch: pytest.MonkeyPatch) -> None:
     """One thread runs the same segments one after the other: the run is the same to the bit."""
     stream = slow_reference.random_stream(300, seed=8)
@@ -201,6 +203,9 @@ def test_segments_do_not_depend_on_the_threads(combo: tuple[str, str, str], monk
     monkeypatch.setattr(propagate, "threads", lambda: 1)
     one = integrate(stream, method=method, solver=solver, omega=omega)
     np.testing.assert_array_equal(one.quat_wxyz, two.quat_wxyz)
+    for name in ("norm_error", "orthogonality_error", "det_error"):
+        if getattr(one, name) is not None:
+            np.testing.assert_array_equal(getattr(one, name), getattr(two, name))
 
 
 @pytest.mark.parametrize(("method", "solver"), [("quat", "exp"), ("matrix", "exp"), ("matrix", "forward")])
