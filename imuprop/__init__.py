@@ -20,6 +20,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from imuprop._version import __version__
 from imuprop.options import (
     DEFAULT_GIMBAL_MARGIN_DEG,
     DEFAULT_MAX_TIME_OFFSET_S,
@@ -150,15 +151,6 @@ def compare(
         noise=Path(noise) if isinstance(noise, os.PathLike) else noise,
         progress=progress,
     )
-
-
-def __getattr__(name: str) -> Any:
-    """``__version__``, read from the package's metadata when first asked for (not by ``import imuprop``)."""
-    if name == "__version__":
-        from imuprop._version import __version__
-
-        return __version__
-    raise AttributeError(f"module 'imuprop' has no attribute {name!r}")
 
 
 __all__ = ["__version__", "compare", "integrate", "read"]

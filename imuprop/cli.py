@@ -494,10 +494,10 @@ def _run_spec(kw: dict[str, Any]) -> Any:
 
 
 def _print_version(ctx: click.Context, _param: click.Parameter, value: bool) -> None:
-    """``--version``, with the package's metadata read only then (it costs a sixth of ``--help``)."""
+    """``--version``: the package's own (:mod:`imuprop._version`), which the installed metadata is made from."""
     if not value or ctx.resilient_parsing:
         return
-    from imuprop._version import __version__
+    from imuprop import __version__
 
     click.echo(f"imuprop, version {__version__}")
     ctx.exit()

@@ -45,8 +45,6 @@ def test_version_is_the_installed_packages() -> None:
     done = subprocess.run(command, capture_output=True, text=True, check=True)
     assert done.stdout == f"imuprop, version {version('imuprop')}\n"
     assert imuprop.__version__ == version("imuprop")
-    with pytest.raises(AttributeError, match="no attribute 'versoin'"):
-        _ = imuprop.versoin
 
 
 def _run_on_terminal(
