@@ -470,10 +470,12 @@ def _join_raw(
     and for each later one the last before it times that segment's own (from
     the identity), multiplied as the kernels multiply.
     """
+    from imuprop.kernels.common import BODY
+
     starts = [states[0]]
     for y in states[1:-1]:
         starts.append(_mul9(starts[-1], y))
-    sg = 1.0 if x.frame == 0 else -1.0
+    sg = 1.0 if x.frame == BODY else -1.0
     orth, det = out.orth_error, out.det_error
     assert orth is not None
     assert det is not None
