@@ -251,9 +251,11 @@ def compile_shares(
     integrates in any case before the others (a bias fit's): their kernels
     count on this side, and a run sharing one stays here; they are not in the
     shares unless they are in ``labels``. Both shares are empty when nothing
-    needs compiling; the second is empty when the runs cannot be split. A run
-    of ``n_intervals`` long enough to be split needs its join, and comes back
-    as ``method/solver/omega/split``.
+    needs compiling; the second is empty when the runs cannot be split and
+    have no join worth its start (:func:`_joins_elsewhere`). A run of
+    ``n_intervals`` long enough to be split needs its join, and comes back as
+    ``method/solver/omega/split``, or without it and its join in the second
+    share as ``method/solver/omega/join``.
     """
     from imuprop.kernels import is_cached
 
@@ -278,7 +280,35 @@ def compile_shares(
         side = 0 if here or loads[0] <= loads[1] else 1
         (mine if side == 0 else elsewhere).extend(runs)
         loads[side] += len(kernels)
+    if not elsewhere and not pinned:
+        return _joins_elsewhere(mine, n_intervals, every)
     return mine, elsewhere
+
+
+def _joins_elsewhere(mine: list[str], n_intervals: int, every: int) -> tuple[list[str], list[str]]:
+    """``mine``, with its split runs' joins sent to the second process where there is more to compile here.
+
+    A join is a kernel of its own (one or two) that compiles from no rows
+    (:func:`imuprop.propagate.load_joins`): the second process compiles it
+    (``method/solver/omega/join``) while this one compiles the runs, which it
+    then integrates on a short stream, without their joins. Where the runs'
+    other kernels are fewer than the joins and the second process's start, as
+    counted for the shares, everything stays here.
+    """
+    from imuprop.kernels import is_cached
+
+    others: set[int] = set()
+    joins: dict[int, str] = {}
+    for label in mine:
+        m, s, o, *_ = label.split("/")
+        p = propagate.plan(Method(m), Solver(s), OmegaModel(o))
+        others |= {id(k) for k in p.kernels if not is_cached(k)}
+        for k in p.used(n_intervals, every)[len(p.kernels) :]:
+            if not is_cached(k):
+                joins.setdefault(id(k), f"{m}/{s}/{o}/join")
+    if not joins or len(others) <= _SECOND_PROCESS_KERNELS + len(joins):
+        return mine, []
+    return [label.removesuffix("/split") for label in mine], list(dict.fromkeys(joins.values()))
 
 
 def run_labels(labels: Sequence[str], n_intervals: int, renormalize: str | int) -> list[str]:
@@ -304,10 +334,15 @@ def compile_runs(labels: Sequence[str], *, progress: bool = False) -> None:
     The stream is made as the pipeline makes its own (a :class:`GyroStream`,
     whose arrays are read-only), so the kernels get the argument types of a
     log's run; ``split`` makes it long enough for two segments, and the join (re-normalised every step,
-    as a matrix run must be to split: :func:`imuprop.propagate.segments`).
+    as a matrix run must be to split: :func:`imuprop.propagate.segments`). ``join`` compiles the
+    join alone (:func:`imuprop.propagate.load_joins`).
     """
     for label in labels:
         m, s, o, *split = label.split("/")
+        if split == ["join"]:  # the join alone (compile_shares)
+            p = propagate.plan(Method(m), Solver(s), OmegaModel(o))
+            propagate.load_joins(p, frame=0, every=1, screen=2.0)  # body rates; the types are what count
+            continue
         n = 2 * propagate.SEGMENT_BLOCKS * propagate.BLOCK + 1 if split else 8
         t_ns = np.arange(n, dtype=np.int64) * _COMPILE_STEP_NS
         samples = np.full((n, 3), 1e-3)

@@ -411,7 +411,8 @@ def _compiling_ahead(  # noqa: PLR0917
     repaired and aligned, so that it compiles while this process does that; as
     the block ends, this process compiles the first share and waits for the
     second process, in the ``compile`` stage, and loads there every run's
-    kernels from numba's cache. With one core, or when the runs cannot be
+    kernels from numba's cache. Runs that share everything still send their
+    joins there, when long enough to be split. With one core, or when the runs cannot be
     split, this process compiles them all there: a run's stage is its
     integration, not its compile or its load. Without ``enabled`` it does nothing,
     and each run compiles as it starts. A second process still running on
@@ -429,8 +430,9 @@ def _compiling_ahead(  # noqa: PLR0917
             if child is None:
                 mine += theirs
         if child is not None:
-            runs = ", ".join(label.removesuffix("/split") for label in theirs)
-            notice(f"compiling the {runs} integrator{'s' if len(theirs) > 1 else ''} once, in a second process",
+            runs = ", ".join(label.removesuffix("/split").removesuffix("/join") for label in theirs)
+            what = "join" if all(label.endswith("/join") for label in theirs) else "integrator"
+            notice(f"compiling the {runs} {what}{'s' if len(theirs) > 1 else ''} once, in a second process",
                    enabled=progress)  # fmt: skip
 
     try:

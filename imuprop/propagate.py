@@ -547,6 +547,20 @@ def _first_bad(t_ns: IntArray, w: FloatArray, k0: int, k1: int) -> int:
     return k0 + int(np.argmax(bad))
 
 
+def load_joins(p: Plan, *, frame: int, every: int, screen: float) -> None:
+    """Compile or load what a split run of ``p`` adds to :attr:`Plan.kernels`, by calling it on no rows.
+
+    Its join, or a matrix forward run's later-segment product and join, with
+    the argument types of a run's (one signature each).
+    """
+    if p.joins_raw:
+        rows, q, z, eye = np.empty((0, 3)), np.empty((0, 4)), np.empty(0), np.eye(3).reshape(9)
+        p.raw_step(rows, 0, frame, every, 1, eye.copy(), 0, q, z, z, rows)
+        p.raw_join(eye, 1.0, q, z, z, rows, screen, np.empty(1), 1, BLOCK)
+    elif p.join is not None:
+        p.join(np.array([1.0, 0.0, 0.0, 0.0]), 1.0, 0.0, np.empty(0), screen, np.empty(1), 1, BLOCK)
+
+
 def run(p: Plan, x: Inputs, out: Output, *, label: str, progress: bool = False) -> Output:
     """Integrate the whole stream into ``out``; ``out.rate`` is the compiled loop's samples per second.
 
@@ -567,12 +581,8 @@ def run(p: Plan, x: Inputs, out: Output, *, label: str, progress: bool = False) 
         notice(f"compiling the {label} integrator once; cached in {cache_dir(missing[0])}", enabled=progress)
     small = Inputs(x.t_ns[:2], x.w[:2], x.bias, x.q0, x.e0, x.frame, x.every, x.screen)
     _loop(p, small, allocate(p, 2, 1), None)
-    if p.join in used:  # no rows: compiled or loaded, nothing joined
-        p.join(np.array([1.0, 0.0, 0.0, 0.0]), 1.0, 0.0, np.empty(0), x.screen, np.empty(1), 1, BLOCK)
-    if p.raw_join in used:  # the same, with the arrays' types of a later segment
-        rows, q, z, eye = np.empty((0, 3)), np.empty((0, 4)), np.empty(0), np.eye(3).reshape(9)
-        p.raw_step(rows, 0, x.frame, x.every, 1, eye.copy(), 0, q, z, z, rows)
-        p.raw_join(eye, 1.0, q, z, z, rows, x.screen, np.empty(1), 1, BLOCK)
+    if len(used) > len(p.kernels):
+        load_joins(p, frame=x.frame, every=x.every, screen=x.screen)
     start = time.perf_counter()
     with Progress(n, f"integrating {label}", enabled=progress) as bar:
         _loop(p, x, out, bar)
@@ -588,6 +598,7 @@ __all__ = [
     "Output",
     "Plan",
     "allocate",
+    "load_joins",
     "own_process",
     "plan",
     "run",

@@ -175,6 +175,11 @@ def test_the_shares_of_a_compile_have_no_kernel_in_common(empty_cache: dict[str,
         "print(s(['matrix/exp/cubic'], 2000, 'every', ['quat/exp/cubic']))\n"
         "print(s(['euler/rk4/zoh', 'quat/exp/zoh'], 2000, 'every', ['quat/exp/cubic']))\n"
         "print(s(['euler/rk4/zoh', 'quat/exp/zoh'], 2000, 'every'))\n"
+        # Runs that share everything send their join to the second process, where it outweighs its start.
+        "print(s(['quat/exp/zoh'], 300_000, 'every'))\n"
+        "print(s(['quat/exp/cubic', 'quat/rk4/cubic'], 300_000, 'every'))\n"
+        "print(s(['matrix/forward/zoh'], 300_000, 'every'))\n"  # two kernels, and two to join them
+        "print(s(['quat/exp/zoh'], 300_000, 'every', ['quat/exp/zoh']))\n"  # a fit's run: it may split here
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=empty_cache)
     assert done.stdout.splitlines() == [
@@ -186,7 +191,38 @@ def test_the_shares_of_a_compile_have_no_kernel_in_common(empty_cache: dict[str,
         "(['matrix/exp/cubic'], [])",
         "(['quat/exp/zoh'], ['euler/rk4/zoh'])",
         "(['euler/rk4/zoh'], ['quat/exp/zoh'])",
+        "(['quat/exp/zoh'], ['quat/exp/zoh/join'])",
+        "(['quat/exp/cubic', 'quat/rk4/cubic'], ['quat/exp/cubic/join'])",
+        "(['matrix/forward/zoh/split'], [])",
+        "(['quat/exp/zoh/split'], [])",
     ]
+
+
+@pytest.mark.parametrize(
+    ("label", "joins"),
+    [("quat/exp/zoh/join", ["join"]), ("matrix/forward/zoh/join", ["chain_forward_raw", "join_raw"])],
+)
+def test_a_join_alone_is_compiled_for_the_run_that_splits(
+    empty_cache: dict[str, str], label: str, joins: list[str]
+) -> None:
+    """``…/join`` compiles what splitting adds and nothing else; a split run then compiles none of it again."""
+    compile_join = f"from imuprop.integration import compile_runs; compile_runs([{label!r}])"
+    subprocess.run([sys.executable, "-c", compile_join], check=True, env=empty_cache)
+    m, s, o, _ = label.split("/")
+    look = (
+        "from imuprop import propagate\n"
+        "from imuprop.kernels import is_cached\n"
+        "from imuprop.options import Method, OmegaModel, Solver\n"
+        f"p = propagate.plan(Method({m!r}), Solver({s!r}), OmegaModel({o!r}))\n"
+        "print(sorted(k.py_func.__name__ for k in p.used(300_000, 1) if is_cached(k)))\n"
+        "from imuprop.integration import compile_runs\n"
+        f"compile_runs(['{m}/{s}/{o}/split'])\n"
+        "print(sorted(k.py_func.__name__ for k in p.used(300_000, 1)[len(p.kernels) :] if k.stats.cache_misses))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", look], check=True, env=empty_cache, capture_output=True, text=True)
+    cached, compiled_again = done.stdout.splitlines()
+    assert cached == str(sorted(joins))
+    assert compiled_again == "[]"
 
 
 def test_no_notice_when_piped_or_quiet(tmp_path: Path, empty_cache: dict[str, str]) -> None:
@@ -238,12 +274,21 @@ main()
 """
 
 
-def test_a_runs_stage_starts_with_its_kernels_loaded(tmp_path: Path, empty_cache: dict[str, str]) -> None:
+@pytest.mark.parametrize(
+    "runs",
+    [
+        ["quat/exp/cubic", "matrix/forward/zoh", "euler/forward/zoh"],  # a quaternion join, a matrix one, none
+        ["quat/exp/cubic"],  # its join compiled in the second process
+    ],
+    ids=["three runs", "one run"],
+)
+def test_a_runs_stage_starts_with_its_kernels_loaded(
+    tmp_path: Path, empty_cache: dict[str, str], runs: list[str]
+) -> None:
     """Compiled here, in a second process or by an earlier command: loaded in the compile stage, not in the run's."""
     log = tmp_path / "long.csv"  # 2.64e5 samples: the quaternion run is split and joined
     simulate = ["simulate", "coning", "--duration", "1320", "-o", str(log)]
     subprocess.run([sys.executable, "-m", "imuprop.cli", *simulate], check=True, capture_output=True)
-    runs = ["quat/exp/cubic", "matrix/forward/zoh", "euler/forward/zoh"]  # a quaternion join, a matrix one, none
     args = ["compare", str(log), "--runs", ",".join(runs), "--report", str(tmp_path / "r.json")]
     for _ in ("empty cache", "cache filled"):
         command = [sys.executable, "-c", _LOADED_WRAPPER, *args]
