@@ -303,7 +303,7 @@ def _joins_elsewhere(mine: list[str], n_intervals: int, every: int) -> tuple[lis
         m, s, o, *_ = label.split("/")
         p = propagate.plan(Method(m), Solver(s), OmegaModel(o))
         others |= {id(k) for k in p.kernels if not is_cached(k)}
-        for k in p.used(n_intervals, every)[len(p.kernels) :]:
+        for k in p.joins(n_intervals, every):
             if not is_cached(k):
                 joins.setdefault(id(k), f"{m}/{s}/{o}/join")
     if not joins or len(others) <= _SECOND_PROCESS_KERNELS + len(joins):
@@ -324,8 +324,8 @@ def _run_kernels(label: str, n_intervals: int, every: int) -> tuple[str, tuple[A
     """A run ``method/solver/omega`` of ``n_intervals``: its label for :func:`compile_runs`, and the kernels it uses."""
     m, s, o = label.split("/")
     p = propagate.plan(Method(m), Solver(s), OmegaModel(o))
-    split = len(propagate.segments(p, n_intervals, every)) > 1
-    return label + ("/split" if split else ""), p.used(n_intervals, every)
+    joins = p.joins(n_intervals, every)  # a run long enough to split has one
+    return label + ("/split" if joins else ""), p.kernels + joins
 
 
 def compile_runs(labels: Sequence[str], *, progress: bool = False) -> None:

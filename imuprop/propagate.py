@@ -102,11 +102,15 @@ class Plan:
         """Whether a later segment writes its products whole for :attr:`raw_join` (matrix forward Euler)."""
         return self.raw_join is not None
 
-    def used(self, n_intervals: int, every: int) -> tuple[Any, ...]:
-        """Every compiled function a run of ``n_intervals`` calls: :attr:`kernels`, and the join if it splits."""
+    def joins(self, n_intervals: int, every: int) -> tuple[Any, ...]:
+        """What a run of ``n_intervals`` adds to :attr:`kernels` when it splits: its join (or two); none otherwise."""
         if len(segments(self, n_intervals, every)) < 2:
-            return self.kernels
-        return self.kernels + ((self.raw_step, self.raw_join) if self.joins_raw else (self.join,))
+            return ()
+        return (self.raw_step, self.raw_join) if self.joins_raw else (self.join,)
+
+    def used(self, n_intervals: int, every: int) -> tuple[Any, ...]:
+        """Every compiled function a run of ``n_intervals`` calls: :attr:`kernels`, and the joins if it splits."""
+        return self.kernels + self.joins(n_intervals, every)
 
 
 def plan(method: Method, solver: Solver, omega: OmegaModel) -> Plan:
@@ -454,12 +458,6 @@ def _shares(a: int, b: int, tops: FloatArray) -> list[tuple[int, int]]:
     return [(k0 + 1, min(k0 + size, b) + 1) for k0 in range(a, b, size)]  # intervals [k0, k0 + size) end at these rows
 
 
-def _mul9(a: FloatArray, b: FloatArray) -> FloatArray:
-    """a·b of two matrices ``(9,)`` row by row, each entry summed as :func:`imuprop.kernels.matrix.mul` sums it."""
-    x, y = [float(v) for v in a], [float(v) for v in b]
-    return np.array([x[i] * y[j] + x[i + 1] * y[j + 3] + x[i + 2] * y[j + 6] for i in (0, 3, 6) for j in (0, 1, 2)])
-
-
 def _join_raw(
     p: Plan, x: Inputs, segs: list[tuple[int, int]], states: list[FloatArray], rests: list[FloatArray | None], *,
     out: Output, tops: FloatArray, pool: Any,
@@ -468,13 +466,13 @@ def _join_raw(
 
     Segment i starts from R_s, the state before it: segment 0's last state,
     and for each later one the last before it times that segment's own (from
-    the identity), multiplied as the kernels multiply.
+    the identity), each ``(9,)`` row by row.
     """
     from imuprop.kernels.common import BODY
 
     starts = [states[0]]
     for y in states[1:-1]:
-        starts.append(_mul9(starts[-1], y))
+        starts.append((starts[-1].reshape(3, 3) @ y.reshape(3, 3)).reshape(9))
     sg = 1.0 if x.frame == BODY else -1.0
     orth, det = out.orth_error, out.det_error
     assert orth is not None
@@ -581,7 +579,7 @@ def run(p: Plan, x: Inputs, out: Output, *, label: str, progress: bool = False) 
         notice(f"compiling the {label} integrator once; cached in {cache_dir(missing[0])}", enabled=progress)
     small = Inputs(x.t_ns[:2], x.w[:2], x.bias, x.q0, x.e0, x.frame, x.every, x.screen)
     _loop(p, small, allocate(p, 2, 1), None)
-    if len(used) > len(p.kernels):
+    if p.joins(n - 1, x.every):
         load_joins(p, frame=x.frame, every=x.every, screen=x.screen)
     start = time.perf_counter()
     with Progress(n, f"integrating {label}", enabled=progress) as bar:

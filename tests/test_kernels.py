@@ -64,7 +64,8 @@ def test_the_projected_product_is_the_polar_factor(size: float) -> None:
     f = Rotation.random(random_state=6).as_matrix()
     rf = r @ f
     expected, _ = polar(rf)
-    flat, err, det, q = km.product(tuple(r.ravel()), tuple(f.ravel()), True)
+    flat, err, det, q, first = km.product(tuple(r.ravel()), tuple(f.ravel()), True)
+    assert first == km.mul(tuple(r.ravel()), tuple(f.ravel()))  # R·F itself, before projection
     assert err == pytest.approx(np.linalg.norm(rf.T @ rf - np.eye(3)), rel=1e-12)
     assert det == pytest.approx(np.linalg.det(rf), rel=1e-12)
     assert q == km.matrix_to_quat(km.mul(tuple(r.ravel()), tuple(f.ravel())))  # of R·F, before projection

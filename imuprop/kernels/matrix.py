@@ -203,7 +203,7 @@ EYE: M9 = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
 
 
 @inline
-def product(r: M9, f: M9, project: bool) -> tuple[M9, float, float, tuple[float, float, float, float]]:
+def product(r: M9, f: M9, project: bool) -> tuple[M9, float, float, tuple[float, float, float, float], M9]:
     """R·F with its ‖(RF)ᵀ(RF) − I‖_F, det(RF) and :func:`matrix_to_quat`; with ``project``, R·F's polar factor.
 
     The polar factor is (RF)·((RF)ᵀ(RF))^(−½), by Newton–Schulz: P ← P·(3I − PᵀP)/2,
@@ -216,9 +216,9 @@ def product(r: M9, f: M9, project: bool) -> tuple[M9, float, float, tuple[float,
     runs compared with the loop that took it, one (2·10⁶ samples, RK4
     re-orthonormalised every 5th step) stopped a step sooner where rounding
     had put it at 1e-15, and moved by 1.4e-14 rad. The figures returned are
-    of R·F, before any projection.
+    of R·F, before any projection; last, R·F itself.
     """
-    err0, det0, q0 = 0.0, 0.0, (1.0, 0.0, 0.0, 0.0)
+    err0, det0, q0, p0 = 0.0, 0.0, (1.0, 0.0, 0.0, 0.0), EYE
     last = False
     for it in range(7):
         r = mul(r, f)
@@ -226,7 +226,7 @@ def product(r: M9, f: M9, project: bool) -> tuple[M9, float, float, tuple[float,
             break
         err, g00, g11, g22, g01, g02, g12 = _gram(r)
         if it == 0:
-            err0, det0, q0 = err, det(r), matrix_to_quat(r)
+            err0, det0, q0, p0 = err, det(r), matrix_to_quat(r), r
             if project and err > 0.5:
                 r, f = quat_to_matrix(q0[0], q0[1], q0[2], q0[3]), EYE  # Newton–Schulz goes on from there
                 continue
@@ -235,7 +235,7 @@ def product(r: M9, f: M9, project: bool) -> tuple[M9, float, float, tuple[float,
         last = err < 1e-8
         f = (1.0 - 0.5 * g00, -0.5 * g01, -0.5 * g02, -0.5 * g01, 1.0 - 0.5 * g11, -0.5 * g12,
              -0.5 * g02, -0.5 * g12, 1.0 - 0.5 * g22)  # fmt: skip
-    return r, err0, det0, q0
+    return r, err0, det0, q0, p0
 
 
 @inline
@@ -258,8 +258,7 @@ def _advance_raw(
     Returns (the state, the countdown).
     """
     left, project = _count(every, left)
-    p = mul(r, m)  # product()'s own first multiply, the same bits
-    r, _, _, _ = product(r, m, project)
+    r, _, _, _, p = product(r, m, project)
     out_q[k, 0], out_q[k, 1], out_q[k, 2], out_q[k, 3] = p[0], p[1], p[2], p[3]
     out_orth[k], out_det[k] = p[4], p[5]
     rest[j, 0], rest[j, 1], rest[j, 2] = p[6], p[7], p[8]
@@ -278,7 +277,7 @@ def _advance(
     the countdown, the quaternion written).
     """
     left, project = _count(every, left)
-    r, err, d, q = product(r, m, project)
+    r, err, d, q, _ = product(r, m, project)
     out_orth[k] = err
     out_det[k] = d - 1.0
     written = (q[0], sg * q[1], sg * q[2], sg * q[3])
