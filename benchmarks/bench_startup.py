@@ -2,9 +2,10 @@
 ``python -c "import click"``, measured in the same run (target: at most 2× that).
 
 Then the whole-process CPU of ``imuprop integrate`` on a bundled log (cached kernels) against the
-same command with ``scipy.linalg`` and ``cffi`` imported first, as numba's probes would import them
-without ``imuprop.kernels.skip_probes``, and against it ending with the interpreter's teardown, which
-``imuprop.cli`` skips once the command is done; and ``python -c "import numba"`` for scale.
+same command loading numba's registries before the cached kernels, as numba does without
+``imuprop.kernels.load_cached_alone`` (with numba's probes, which import ``scipy.linalg`` and ``cffi``,
+as they do without ``imuprop.kernels.skip_probes``), and against it ending with the interpreter's
+teardown, which ``imuprop.cli`` skips once the command is done; and ``python -c "import numba"`` for scale.
 
 Last, the README's first command (``imuprop compare sample_data/euler_sine.csv``, three runs) on an
 empty numba cache, its runs compiled in two processes as shipped against one after another
@@ -72,12 +73,13 @@ def main() -> None:
 
 
 def bench_integrate(repeat: int) -> None:
-    """``imuprop integrate`` on a bundled log as shipped, with numba's probes, and with the usual exit, in turn."""
+    """``imuprop integrate`` on a bundled log as shipped, with numba's registries, and with the usual exit, in turn."""
     with tempfile.TemporaryDirectory() as tmp:
         args = ["integrate", "sample_data/coning.csv", "-q", "-o", os.path.join(tmp, "t.csv")]
         child_cpu_s(["-c", _CLI.format(prelude=""), *args], 1)  # fills numba's cache if it is empty
         teardown = ", imuprop.cli; imuprop.cli._leave = lambda exc: sys.exit(exc.code)"
-        variants = {"as shipped": "", "with numba's probes (scipy.linalg, cffi imported first)": ", scipy.linalg, cffi",
+        registries = ", imuprop.kernels as k; k.load_cached_alone = k.skip_probes = lambda: None"
+        variants = {"as shipped": "", "loading numba's registries and probes first": registries,
                     "ending with the interpreter's teardown": teardown}  # fmt: skip
         best = dict.fromkeys(variants, (float("inf"), float("inf")))
         for _ in range(repeat):  # in turn, so that a neighbour's load falls on all of them

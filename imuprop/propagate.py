@@ -40,22 +40,24 @@ SEGMENT_BLOCKS = 8
 #: Segments at most.
 MAX_SEGMENTS = 2
 #: Whether the first plan has numba skip its probes of SciPy's BLAS and of cffi
-#: (:func:`imuprop.kernels.skip_probes`) and keep the signatures it types for scalars
-#: (:func:`imuprop.kernels.remember_scalar_typing`): set by :func:`own_process`.
+#: (:func:`imuprop.kernels.skip_probes`), keep the signatures it types for scalars
+#: (:func:`imuprop.kernels.remember_scalar_typing`) and load cached kernels without its
+#: registries (:func:`imuprop.kernels.load_cached_alone`): set by :func:`own_process`.
 OWN_PROCESS = False
 
 
 def own_process() -> None:
     """Say that this process is imuprop's own: the command line, a worker of its cluster, its compiling process.
 
-    From the first plan on (:data:`OWN_PROCESS`) numba then skips its probes
-    and keeps the signatures it types for scalars; and, when it is not imported
+    From the first plan on (:data:`OWN_PROCESS`) numba then skips its probes,
+    keeps the signatures it types for scalars and loads cached kernels without
+    loading its registries; and, when it is not imported
     yet, it leaves uncoloured the messages of the typing errors it raises and
     catches while compiling: it colours each with colorama (about 25 µs; 4114
     of them, 0.1 s, for the default run's kernels) unless
     ``NUMBA_DISABLE_ERROR_MESSAGE_HIGHLIGHTING`` is set when it is imported.
     The processes this one starts inherit that setting. The library leaves all
-    three alone: they are the caller's process's.
+    four alone: they are the caller's process's.
     """
     global OWN_PROCESS  # noqa: PLW0603  (a process-wide switch, set once)
     OWN_PROCESS = True
@@ -115,13 +117,14 @@ class Plan:
 
 def plan(method: Method, solver: Solver, omega: OmegaModel) -> Plan:
     """The kernels of a valid combination (:func:`imuprop.options.combination_error` says which are)."""
-    from imuprop.kernels import euler, matrix, quat, remember_scalar_typing, skip_probes
+    from imuprop.kernels import euler, load_cached_alone, matrix, quat, remember_scalar_typing, skip_probes
     from imuprop.kernels import omega as om
     from imuprop.kernels.common import join
 
     if OWN_PROCESS:
         skip_probes()
         remember_scalar_typing()
+        load_cached_alone()
     rotvec = {
         OmegaModel.ZOH: om.rotvec_zoh,
         OmegaModel.LINEAR: om.rotvec_linear,

@@ -307,29 +307,33 @@ def test_compare_times_each_run(tmp_path: Path) -> None:
 
 
 # Runs the CLI (or, with LIBRARY, the same run through the library) after PRELUDE, then says whether
-# scipy.linalg and cffi were imported, what numba's registries learnt of BLAS and of CFFI, whether
-# numba colours its error messages, and whose is the method that types a call (numba's, or imuprop's
-# remembering the scalar signatures).
+# numba loaded its registries and, if so, whether scipy.linalg and cffi were imported and what they
+# learnt of BLAS and of CFFI; whether numba colours its error messages, and whose is the method that
+# types a call (numba's, or imuprop's remembering the scalar signatures).
 _PROBE_WRAPPER = """
 import atexit, sys
 {prelude}
 def said():
-    import numba.np.arraymath
     from numba.core import errors
     from numba.core.types.functions import BaseFunction
-    from numba.core.typing import cffi_utils
-    print("BLAS", "scipy.linalg" in sys.modules, numba.np.arraymath._HAVE_BLAS,
-          "CFFI", "cffi" in sys.modules, cffi_utils.SUPPORTED, type(errors.termcolor()).__name__,
-          BaseFunction.get_call_type.__module__)
+    loaded = "numba.np.arraymath" in sys.modules
+    if loaded:
+        import numba.np.arraymath
+        from numba.core.typing import cffi_utils
+        probes = ["BLAS", "scipy.linalg" in sys.modules, numba.np.arraymath._HAVE_BLAS,
+                  "CFFI", "cffi" in sys.modules, cffi_utils.SUPPORTED]
+    else:
+        probes = ["no registries"]
+    print(*probes, type(errors.termcolor()).__name__, BaseFunction.get_call_type.__module__)
 atexit.register(said)
 if sys.argv[1] == "LIBRARY":
     import imuprop
-    imuprop.integrate(imuprop.read(sys.argv[2]))
+    imuprop.integrate(imuprop.read(sys.argv[2]), solver="forward", omega="zoh")
 elif sys.argv[1] == "WORKER":  # as a worker of the embedded cluster runs a log
     from imuprop.batch import process_log
     from imuprop.logrun import LogOptions
     from imuprop.options import parse_runs
-    assert process_log(sys.argv[2], LogOptions(), parse_runs("quat"), own_process=True).error is None
+    assert process_log(sys.argv[2], LogOptions(), parse_runs("quat/forward/zoh"), own_process=True).error is None
 else:
     from imuprop.cli import main
     sys.argv = ["imuprop", *sys.argv[1:]]
@@ -338,6 +342,19 @@ else:
 
 
 OURS, NUMBAS = "imuprop.kernels", "numba.core.types.functions"  # whose method types a call
+_RUN = ["--method", "quat", "--solver", "forward", "--omega", "zoh"]  # the cheapest run to compile
+
+
+def _probed(tmp_path: Path, prelude: str, mode: str, env: dict[str, str]) -> str:
+    """What :data:`_PROBE_WRAPPER` says after running ``mode`` (``cli``, ``WORKER``, ``LIBRARY``) on a bundled log."""
+    log = "sample_data/coning.csv"
+    args = ["integrate", log, *_RUN, "-q", "-o", str(tmp_path / "t.csv")] if mode == "cli" else [mode, log]
+    code = _PROBE_WRAPPER.format(prelude=prelude)
+    env = {k: v for k, v in env.items() if k != "NUMBA_DISABLE_ERROR_MESSAGE_HIGHLIGHTING"}
+    done = subprocess.run(
+        [sys.executable, "-c", code, *args], capture_output=True, text=True, check=True, cwd=ROOT, env=env
+    )
+    return done.stdout.strip().splitlines()[-1]
 
 
 @pytest.mark.parametrize(
@@ -353,31 +370,48 @@ OURS, NUMBAS = "imuprop.kernels", "numba.core.types.functions"  # whose method t
     ],
 )
 def test_the_command_line_skips_numbas_probes_and_the_library_does_not(
-    tmp_path: Path, prelude: str, mode: str, expected: str
+    tmp_path: Path, empty_cache: dict[str, str], prelude: str, mode: str, expected: str
 ) -> None:
     pytest.importorskip("scipy.linalg")  # without SciPy, cffi or colorama there is nothing to skip
     pytest.importorskip("cffi")
     pytest.importorskip("colorama")
-    log = "sample_data/coning.csv"
-    args = ["integrate", log, "-q", "-o", str(tmp_path / "t.csv")] if mode == "cli" else [mode, log]
-    code = _PROBE_WRAPPER.format(prelude=prelude)
-    env = {k: v for k, v in os.environ.items() if k != "NUMBA_DISABLE_ERROR_MESSAGE_HIGHLIGHTING"}
-    done = subprocess.run(
-        [sys.executable, "-c", code, *args], capture_output=True, text=True, check=True, cwd=ROOT, env=env
-    )
-    assert done.stdout.strip().splitlines()[-1] == expected
+    assert _probed(tmp_path, prelude, mode, empty_cache) == expected  # an empty cache: the run compiles
 
 
-def test_skipping_the_probes_changes_no_output(tmp_path: Path) -> None:
+@pytest.mark.parametrize(
+    ("mode", "expected"),
+    [
+        ("cli", f"no registries NOPColorScheme {OURS}"),
+        ("WORKER", f"no registries NOPColorScheme {OURS}"),
+        ("LIBRARY", f"BLAS True True CFFI True True HighlightColorScheme {NUMBAS}"),  # numba as it is
+    ],
+)
+def test_the_command_line_loads_cached_kernels_without_numbas_registries(
+    tmp_path: Path, empty_cache: dict[str, str], mode: str, expected: str
+) -> None:
     pytest.importorskip("scipy.linalg")
+    pytest.importorskip("cffi")
+    pytest.importorskip("colorama")
+    first = _probed(tmp_path, "", mode, empty_cache)
+    assert "BLAS" in first  # the first run compiled, so numba loaded its registries
+    assert _probed(tmp_path, "", mode, empty_cache) == expected
+
+
+def test_skipping_the_probes_changes_no_output(tmp_path: Path, empty_cache: dict[str, str]) -> None:
+    pytest.importorskip("scipy.linalg")
+    other = {**empty_cache, "NUMBA_CACHE_DIR": str(tmp_path / "other-cache")}
     written: list[bytes] = []
-    for prelude in ("", "import scipy.linalg, cffi"):
+    # compiled with the probes skipped, then loaded from that cache alone; compiled with numba's probes made
+    for prelude, env in (("", empty_cache), ("", empty_cache), ("import scipy.linalg, cffi", other)):
         out = tmp_path / f"t{len(written)}.csv"
         args = ["integrate", "sample_data/coning.csv", "--method", "matrix", "-q", "-o", str(out)]
         code = _PROBE_WRAPPER.format(prelude=prelude)
-        subprocess.run([sys.executable, "-c", code, *args], capture_output=True, check=True, cwd=ROOT)
+        done = subprocess.run(
+            [sys.executable, "-c", code, *args], capture_output=True, text=True, check=True, cwd=ROOT, env=env
+        )
         written.append(out.read_bytes())
-    assert written[0] == written[1]
+        assert ("no registries" in done.stdout) == (len(written) == 2)
+    assert written[0] == written[1] == written[2]
     assert written[0].count(b"\n") > 1000
 
 

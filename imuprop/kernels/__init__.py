@@ -69,29 +69,18 @@ __all__ = [
     "SCREEN_OFF",
     "WORLD",
     "is_cached",
+    "load_cached_alone",
     "remember_scalar_typing",
     "skip_probes",
 ]
 
 
-def skip_probes() -> None:
-    """Let numba load its registries without importing ``scipy.linalg`` or ``cffi``, for the rest of this process.
+_PROBES = (("numba.np.arraymath", "scipy.linalg"), ("numba.core.typing.cffi_utils", "cffi"))
 
-    The first kernel a process compiles or loads from the cache makes numba
-    import its registries, and two of them import a package only to probe it:
-    one imports ``scipy.linalg`` (when SciPy is installed) to learn whether
-    ``np.correlate`` and ``np.convolve`` may call BLAS, about 0.4 s of CPU, a
-    fifth of ``imuprop integrate`` on a small log; another imports ``cffi``
-    (when installed) and builds an ``FFI``, about 0.04 s, to type CFFI
-    functions. No kernel here calls BLAS or a CFFI function. Hiding the
-    package while its registry is imported makes the answer "no": in this
-    process numba's ``np.correlate`` and ``np.convolve`` then take their own
-    loop, and CFFI functions cannot be called from compiled code. So only a
-    process imuprop owns calls this (the command line, before its first run);
-    the library leaves numba as it is. A probe whose registry or package is
-    already imported is left alone.
-    """
-    for registry, package in (("numba.np.arraymath", "scipy.linalg"), ("numba.core.typing.cffi_utils", "cffi")):
+
+def _import_probing_registries() -> None:
+    """Import the registries of :data:`_PROBES` not imported yet, each with its package hidden."""
+    for registry, package in _PROBES:
         if registry in sys.modules or package in sys.modules:
             continue
         sys.modules[package] = None  # type: ignore[assignment]  # importing it now raises ImportError
@@ -99,6 +88,68 @@ def skip_probes() -> None:
             importlib.import_module(registry)
         finally:
             del sys.modules[package]
+
+
+def skip_probes() -> None:
+    """Let numba load its registries without importing ``scipy.linalg`` or ``cffi``, for the rest of this process.
+
+    Numba imports its registries before its first compile, and two of them
+    import a package only to probe it: one imports ``scipy.linalg`` (when SciPy
+    is installed) to learn whether ``np.correlate`` and ``np.convolve`` may
+    call BLAS, about 0.4 s of CPU, a fifth of ``imuprop integrate`` on a small
+    log; another imports ``cffi`` (when installed) and builds an ``FFI``, about
+    0.04 s, to type CFFI functions. No kernel here calls BLAS or a CFFI
+    function. From now on, numba's typing and target contexts import those two
+    registries with the package hidden when they first load their registries,
+    which makes the answer "no": in this process numba's ``np.correlate`` and
+    ``np.convolve`` then take their own loop, and CFFI functions cannot be
+    called from compiled code. Nothing is imported until numba loads its
+    registries, which a process that only loads cached kernels never does
+    (:func:`load_cached_alone`). So only a process imuprop owns calls this
+    (the command line, before its first run); the library leaves numba as it
+    is. A probe whose registry or package is already imported is left alone.
+    """
+    from numba.core import base
+    from numba.core.typing import context
+
+    for cls in (base.BaseContext, context.BaseContext):
+        refresh = cls.refresh
+        if getattr(refresh, "__module__", None) == __name__:
+            continue
+
+        def hidden_first(self: Any, refresh: Any = refresh) -> None:
+            _import_probing_registries()
+            refresh(self)
+
+        cls.refresh = hidden_first  # type: ignore[method-assign]
+
+
+def load_cached_alone() -> None:
+    """Let numba load a cached kernel without loading its registries first, for the rest of this process.
+
+    Before it loads a kernel from its cache, numba refreshes its typing and
+    target contexts: it imports some sixty modules of typing templates and
+    lowering implementations and installs their thousands of entries, about
+    0.3 s of CPU of every command on a warm cache (a third of ``imuprop
+    compare`` on a small log). Cached code needs none of it, only numba's
+    runtime, which compiled code calls to take in and release arrays: a load
+    now initialises that alone. A compile still loads the registries first, as
+    numba's compiler refreshes both contexts itself. It changes a method of
+    numba's for the whole process, so, like :func:`skip_probes`, only a process
+    imuprop owns calls this; the library leaves numba as it is.
+    """
+    from numba.core import caching
+    from numba.core.runtime.nrt import rtsys
+
+    if getattr(caching.Cache.load_overload, "__module__", None) == __name__:
+        return
+
+    def load_overload(self: Any, sig: Any, target_context: Any) -> Any:
+        rtsys.initialize(target_context)
+        with self._guard_against_spurious_io_errors():
+            return self._load_overload(sig, target_context)
+
+    caching.Cache.load_overload = load_overload  # type: ignore[method-assign]
 
 
 # (id of the function type, argument types, id of the typing context) → (the two, the signature)
