@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import os
 import tempfile
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import closing, contextmanager
 from pathlib import Path
 from typing import IO, Any
@@ -237,14 +237,17 @@ FORMAT_ROWS = 1 << 14
 FORMAT_THREADS = 2
 
 
-def write_table(path: Path, first_line: str, arrays: list[Any], delimiter: str = ",") -> None:
+def write_table(
+    path: Path, first_line: str, arrays: list[Any], delimiter: str = ",", advance: Callable[[int], None] | None = None
+) -> None:
     """Write ``first_line``, then one line per row of the Arrow ``arrays`` (columns), atomically.
 
     Arrow's CSV writer in C++: integers as they are, floats in their shortest
     form that reads back bit for bit, decimals with every digit of their scale,
     nothing quoted. The table is formatted :data:`FORMAT_ROWS` rows at a time,
     up to :data:`FORMAT_THREADS` slices at once, and written in order: the text
-    in memory is a few slices, not the file.
+    in memory is a few slices, not the file. ``advance``, when given, is called with
+    each slice's row count once it is written.
     """
     import pyarrow as pa
     import pyarrow.csv as pacsv
@@ -262,8 +265,10 @@ def write_table(path: Path, first_line: str, arrays: list[Any], delimiter: str =
         fh.write((first_line + "\n").encode("utf-8"))
         slices = ordered.in_order(text, range(0, table.num_rows, FORMAT_ROWS), threads, "imuprop-csv-write")
         with closing(slices):
-            for piece in slices:
+            for start, piece in zip(range(0, table.num_rows, FORMAT_ROWS), slices, strict=True):
                 fh.write(piece)
+                if advance is not None:
+                    advance(min(FORMAT_ROWS, table.num_rows - start))
 
 
 def run_paths(path: Path, labels: list[str]) -> list[Path]:

@@ -175,7 +175,7 @@ def test_a_write_killed_midway_leaves_the_previous_file(log: Path, tmp_path: Pat
         import imuprop.writers.csv as w
         from imuprop.outputs import atomic_open
 
-        def slow(path, cols):
+        def slow(path, cols, advance=None):
             with atomic_open(path) as fh:
                 fh.write("t_ns,partial\\n")
                 fh.flush()

@@ -52,7 +52,7 @@ def log_result(
         rec: the recording stream (its sink already set).
         result: what :func:`imuprop.pipeline.run` returned.
         max_transforms: decimation threshold of the orientation rows, per entity.
-        bar: advanced once per run logged.
+        bar: advanced by each run's samples once it is logged.
 
     Returns:
         The layout written (entity names and row counts).
@@ -94,7 +94,7 @@ def log_result(
                 below=below[name],
             )
         if bar is not None:
-            bar.advance()
+            bar.advance(out.trajectory.t_ns.size)
     event_rows = entities.log_events(rec, list(result.report.events), t0_ns=t0_ns, owners=_owners(result))
     entities.log_legend(rec, [o.trajectory.label for o in result.runs], reference=result.reference_wxyz is not None)
     return RecordingLayout(names, transform_rows, stride, drift_rows, event_rows)
@@ -122,7 +122,7 @@ def save(
         result: what :func:`imuprop.pipeline.run` returned.
         max_transforms: decimation threshold of the orientation rows, per entity.
         recording_id: the recording's id (default: a fresh UUID).
-        bar: advanced once per run logged.
+        bar: advanced by each run's samples once it is logged.
 
     Returns:
         The layout written.

@@ -1,8 +1,10 @@
 """Writers: one module per output format, chosen by the output path's suffix.
 
 Each module provides ``write(path: Path, result: PipelineResult, bar: Progress) -> list[Path]``
-(the files written), advancing ``bar`` once per run it has written (the bar
-shows on a terminal when writing lasts); :func:`write_reference` writes the
+(the files written). ``bar`` counts the runs' samples (:func:`samples`), and a
+writer advances it as it writes them: by the rows of each slice of a text
+table, by a run's samples after each run, by the log's time written for ROS
+messages (the bar shows on a terminal when writing lasts); :func:`write_reference` writes the
 reference as associated with the runs (:mod:`imuprop.writers.associated`).
 Figures (``.png``, ``.pdf``, ``.svg``, :mod:`imuprop.writers.plots`) show every
 run in one file. A path without a suffix is a ROS 2 bag folder, written by
@@ -90,13 +92,13 @@ def write(path: str | Path, result: PipelineResult, *, with_input: bool = False,
     """Write ``result`` to ``path`` in the format its suffix names; returns the files written.
 
     ``with_input`` also copies the input log's own messages (``.mcap`` and ROS 2 bag folders);
-    ``progress`` draws a bar by run on a terminal when writing lasts.
+    ``progress`` draws a bar of the samples written on a terminal when writing lasts.
     """
     path = check_output(path)
     suffix = path.suffix.lower()
     module = importlib.import_module(WRITERS[suffix] if suffix else FOLDER_WRITER)
     try:
-        with Progress(len(result.runs), f"writing {path.name}", enabled=progress) as bar:
+        with Progress(samples(result), f"writing {path.name}", enabled=progress) as bar:
             if with_input:
                 check_with_input([path], [])
                 written: list[Path] = module.write(path, result, bar, with_input=True)
@@ -105,6 +107,11 @@ def write(path: str | Path, result: PipelineResult, *, with_input: bool = False,
     except OSError as exc:
         raise OutputError(f"{path}: cannot write: {exc.strerror or exc}") from None
     return written
+
+
+def samples(result: PipelineResult) -> int:
+    """What a writer's bar counts: the samples of every run of ``result``."""
+    return sum(run.trajectory.t_ns.size for run in result.runs)
 
 
 def write_reference(path: str | Path, result: PipelineResult) -> Path:
@@ -129,6 +136,7 @@ __all__ = [
     "check_output",
     "check_with_input",
     "run_paths",
+    "samples",
     "write",
     "write_reference",
 ]

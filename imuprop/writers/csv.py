@@ -10,6 +10,7 @@ Floats are written in their shortest form that reads back bit for bit;
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -24,8 +25,8 @@ if TYPE_CHECKING:
 HEADER = ["t_ns", "qw", "qx", "qy", "qz", "roll_deg", "pitch_deg", "yaw_deg", "near_gimbal_lock"]
 
 
-def write_columns(path: Path, cols: TrajectoryColumns) -> None:
-    """Write one run's columns under their names (:func:`imuprop.outputs.write_table`)."""
+def write_columns(path: Path, cols: TrajectoryColumns, advance: Callable[[int], None] | None = None) -> None:
+    """Write one run's columns under their names (:func:`imuprop.outputs.write_table`, ``advance`` as there)."""
     import pyarrow as pa
 
     names = list(HEADER)
@@ -37,13 +38,12 @@ def write_columns(path: Path, cols: TrajectoryColumns) -> None:
         arrays.append(pa.array(cols.error_deg))
     names += list(cols.numerical)
     arrays += [pa.array(v) for v in cols.numerical.values()]
-    write_table(path, ",".join(names), arrays)
+    write_table(path, ",".join(names), arrays, advance=advance)
 
 
 def write(path: Path, result: PipelineResult, bar: Progress) -> list[Path]:
     """Write every run of ``result`` (see :func:`imuprop.writers.run_paths`)."""
     paths = run_paths(path, [r.trajectory.label for r in result.runs])
     for p, run in zip(paths, result.runs, strict=True):
-        write_columns(p, columns(run.trajectory, run.error_deg))
-        bar.advance()
+        write_columns(p, columns(run.trajectory, run.error_deg), advance=bar.advance)
     return paths

@@ -90,5 +90,5 @@ def write(path: Path, result: PipelineResult, bar: Progress) -> list[Path]:
         with atomic_path(p) as tmp:
             # Dictionary pages pay off for repeated values; a trajectory's floats and stamps have none.
             pq.write_table(pa.table(data).replace_schema_metadata({"imuprop": meta}), tmp, use_dictionary=False)
-        bar.advance()
+        bar.advance(cols.t_ns.size)
     return paths

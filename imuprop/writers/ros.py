@@ -27,7 +27,7 @@ import json
 import os
 import struct
 import tempfile
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -382,8 +382,13 @@ def _all_messages(result: PipelineResult, with_input: bool) -> tuple[list[Topic]
     return [*given, *topics], in_time_order(recorded, shifted), store, shift
 
 
-def write_mcap(path: Path, result: PipelineResult, *, with_input: bool = False) -> None:
-    """The results (and with ``with_input`` the input log's messages) as one MCAP file, schemas embedded."""
+def write_mcap(
+    path: Path, result: PipelineResult, *, with_input: bool = False, written: Callable[[Batch], None] | None = None
+) -> None:
+    """The results (and with ``with_input`` the input log's messages) as one MCAP file, schemas embedded.
+
+    ``written``, when given, is called with each batch of messages once it is written.
+    """
     from imuprop.writers.mcapfile import McapFile
 
     topics, batches, _, _ = _all_messages(result, with_input)
@@ -399,6 +404,8 @@ def write_mcap(path: Path, result: PipelineResult, *, with_input: bool = False) 
         channel_of = np.array(channels, dtype=np.int64)
         for batch in batches:
             out.messages(channel_of[batch.topic], batch.t_ns, batch.data, batch.bounds)
+            if written is not None:
+                written(batch)
         out.finish()
 
 
@@ -409,21 +416,30 @@ def _ros2_store(ros1_store: Any) -> Any:
     return store
 
 
-def write_bag(path: Path, result: PipelineResult, *, with_input: bool = False) -> None:
+def write_bag(
+    path: Path, result: PipelineResult, *, with_input: bool = False, written: Callable[[Batch], None] | None = None
+) -> None:
     """The results (and with ``with_input`` the input log's messages) as a ROS 2 bag folder (sqlite3).
 
     ROS 1 messages of the input become their ROS 2 types (rosbags' migration: ``Header.seq`` dropped).
+    ``written`` as :func:`write_mcap`'s.
     """
     topics, messages, store, n_input = _all_messages(result, with_input)
     # Staged in a folder beside the target and renamed into place: a bag is whole or absent.
     with tempfile.TemporaryDirectory(prefix=f".{path.name}.", dir=path.parent) as tmp:
         staged = Path(tmp) / path.name
-        _write_bag_messages(staged, topics, messages, store, n_input)
+        _write_bag_messages(staged, topics, messages, store, n_input, written=written)
         os.rename(staged, path)
 
 
 def _write_bag_messages(
-    path: Path, topics: Sequence[Topic], messages: Iterator[Batch], store: Any, n_input: int
+    path: Path,
+    topics: Sequence[Topic],
+    messages: Iterator[Batch],
+    store: Any,
+    n_input: int,
+    *,
+    written: Callable[[Batch], None] | None,
 ) -> None:
     from rosbags.convert.converter import migrate_bytes
     from rosbags.rosbag2 import Writer
@@ -445,6 +461,8 @@ def _write_bag_messages(
                 raw = migrate_bytes(store, target, msgtype, msgtype, cache, payload, src_is2=False, dst_is2=True)
                 rows[i] = (log_ns, k, bytes(raw))
             insert(writer, conns, rows)
+            if written is not None:
+                written(batch)
 
 
 def insert(writer: Any, conns: Sequence[Any], rows: Sequence[Message]) -> None:
@@ -480,10 +498,25 @@ def _say_compile(bar: Progress) -> None:
         notice(f"compiling the MCAP record writer once; cached in {cache_dir(interleave)}", stream=bar.stream)
 
 
+def _advancing(bar: Progress, t_ns: NDArray[np.int64]) -> Callable[[Batch], None]:
+    """What advances ``bar`` to the share of the span of ``t_ns`` (the log's stamps) that the batches written reach."""
+    t0 = int(t_ns[0]) if t_ns.size else 0
+    span = max(int(t_ns[-1]) - t0, 1) if t_ns.size else 1
+
+    def written(batch: Batch) -> None:
+        if batch.t_ns.size:
+            reached = round(bar.total * min(max((int(batch.t_ns.max()) - t0) / span, 0.0), 1.0))
+            if reached > bar.done:
+                bar.advance(reached - bar.done)
+
+    return written
+
+
 def write(path: Path, result: PipelineResult, bar: Progress, *, with_input: bool = False) -> list[Path]:
     """``.mcap``: one MCAP file; any path without a suffix: a new ROS 2 bag folder. Returns ``[path]``.
 
-    ``bar`` is not advanced: the runs are written as the messages of one file.
+    The runs are written as the messages of one file, in time order: ``bar`` is
+    advanced to the share of the log's time span written.
     """
     from rosbags.highlevel import AnyReaderError
     from rosbags.rosbag1 import ReaderError as Bag1Error
@@ -493,9 +526,9 @@ def write(path: Path, result: PipelineResult, bar: Progress, *, with_input: bool
     try:
         if path.suffix.lower() == ".mcap":
             _say_compile(bar)
-            write_mcap(path, result, with_input=with_input)
+            write_mcap(path, result, with_input=with_input, written=_advancing(bar, result.stream.t_ns))
         else:
-            write_bag(path, result, with_input=with_input)
+            write_bag(path, result, with_input=with_input, written=_advancing(bar, result.stream.t_ns))
     except (KeyError, ValueError, SerdeError, ReaderError, WriterError, Bag1Error, AnyReaderError) as exc:
         raise OutputError(f"{path}: cannot write ROS messages: {exc}") from None
     return [path]

@@ -8,6 +8,7 @@ back bit for bit.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -43,19 +44,28 @@ def seconds(t_ns: NDArray[np.int64]) -> Any:
     return pc.if_else(pa.array(negative), pc.binary_join_element_wise("-", text, ""), text) if some else text
 
 
-def write_rows(path: Path, t_ns: NDArray[np.int64], quat_wxyz: NDArray[np.float64], title: str) -> None:
-    """Write ``(N,)`` stamps and ``(N, 4)`` scalar-first quaternions as TUM lines under a ``# imuprop TITLE`` line."""
+def write_rows(
+    path: Path,
+    t_ns: NDArray[np.int64],
+    quat_wxyz: NDArray[np.float64],
+    title: str,
+    advance: Callable[[int], None] | None = None,
+) -> None:
+    """Write ``(N,)`` stamps and ``(N, 4)`` scalar-first quaternions as TUM lines under a ``# imuprop TITLE`` line.
+
+    ``advance`` as :func:`imuprop.outputs.write_table`'s.
+    """
     import pyarrow as pa
 
     zeros = pa.array(np.zeros(t_ns.size, dtype=np.int8))
     arrays = [seconds(t_ns), zeros, zeros, zeros, *(pa.array(quat_wxyz[:, k]) for k in (1, 2, 3, 0))]
-    write_table(path, f"# imuprop {title}: t_s tx ty tz qx qy qz qw (q_ib, body to world)", arrays, delimiter=" ")
+    line = f"# imuprop {title}: t_s tx ty tz qx qy qz qw (q_ib, body to world)"
+    write_table(path, line, arrays, delimiter=" ", advance=advance)
 
 
 def write(path: Path, result: PipelineResult, bar: Progress) -> list[Path]:
     """Write every run of ``result`` (see :func:`imuprop.writers.run_paths`)."""
     paths = run_paths(path, [r.trajectory.label for r in result.runs])
     for p, run in zip(paths, result.runs, strict=True):
-        write_rows(p, run.trajectory.t_ns, run.trajectory.quat_wxyz, run.trajectory.label)
-        bar.advance()
+        write_rows(p, run.trajectory.t_ns, run.trajectory.quat_wxyz, run.trajectory.label, advance=bar.advance)
     return paths
