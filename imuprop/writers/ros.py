@@ -134,12 +134,15 @@ class Batch:
         src = np.arange(int(lengths.sum()), dtype=np.int64) + np.repeat(self.bounds[:, 0] - starts, lengths)
         return Batch(self.topic, self.t_ns, self.data[src], np.column_stack([starts, ends]))
 
-    def messages(self) -> list[Message]:
-        """One message after another."""
+    def payloads(self) -> list[bytes]:
+        """Each message's data, one after another."""
         own = self.compact()
         data = own.data.tobytes()
-        return [(t, k, data[a:b]) for t, k, (a, b) in zip(own.t_ns.tolist(), own.topic.tolist(), own.bounds.tolist(),
-                                                           strict=True)]  # fmt: skip
+        return [data[a:b] for a, b in own.bounds.tolist()]
+
+    def messages(self) -> list[Message]:
+        """One message after another."""
+        return list(zip(self.t_ns.tolist(), self.topic.tolist(), self.payloads(), strict=True))
 
 
 def run_topic(label: str) -> str:
@@ -454,19 +457,18 @@ def _write_bag_messages(
             for k, t in enumerate(topics)
         ]
         for batch in messages:
-            rows = batch.messages()
+            payloads = batch.payloads()
             for i in np.flatnonzero(np.array(ros1)[batch.topic]).tolist():
-                log_ns, k, payload = rows[i]
-                msgtype = topics[k].msgtype
-                raw = migrate_bytes(store, target, msgtype, msgtype, cache, payload, src_is2=False, dst_is2=True)
-                rows[i] = (log_ns, k, bytes(raw))
-            insert(writer, conns, rows)
+                msgtype = topics[int(batch.topic[i])].msgtype
+                raw = migrate_bytes(store, target, msgtype, msgtype, cache, payloads[i], src_is2=False, dst_is2=True)
+                payloads[i] = bytes(raw)
+            insert(writer, conns, batch, payloads)
             if written is not None:
                 written(batch)
 
 
-def insert(writer: Any, conns: Sequence[Any], rows: Sequence[Message]) -> None:
-    """Messages ``(log time ns, topic index, CDR)`` into an open rosbags ``Writer``'s bag, as its ``write`` puts them.
+def insert(writer: Any, conns: Sequence[Any], batch: Batch, payloads: Sequence[bytes]) -> None:
+    """The messages of ``batch`` (their CDR data ``payloads``) into an open rosbags ``Writer``'s bag, as its write does.
 
     ``Writer.write`` runs an INSERT a message (about 10 µs: 30 s for the three topics of
     a 10⁶-sample result); this runs the same INSERT over them all through its
@@ -475,16 +477,17 @@ def insert(writer: Any, conns: Sequence[Any], rows: Sequence[Message]) -> None:
     ``write`` makes). ``conns`` are the writer's connections, by topic index; no
     per-message compression.
     """
-    if not rows:
+    if not batch.t_ns.size:
         return
+    ids = np.array([c.id for c in conns], dtype=np.int64)[batch.topic]
     writer.storage.cursor.executemany(
-        "INSERT INTO messages (topic_id, timestamp, data) VALUES(?, ?, ?)", [(conns[k].id, t, d) for t, k, d in rows]
+        "INSERT INTO messages (topic_id, timestamp, data) VALUES(?, ?, ?)",
+        zip(ids.tolist(), batch.t_ns.tolist(), payloads, strict=True),
     )
-    for k, n in zip(*np.unique([k for _, k, _ in rows], return_counts=True), strict=True):
+    for k, n in zip(*np.unique(batch.topic, return_counts=True), strict=True):
         writer.counts[conns[int(k)].id] += int(n)
-    times = np.array([t for t, _, _ in rows], dtype=np.int64)
-    writer.min_timestamp = min(writer.min_timestamp, int(times.min()))
-    writer.max_timestamp = max(writer.max_timestamp, int(times.max()))
+    writer.min_timestamp = min(writer.min_timestamp, int(batch.t_ns.min()))
+    writer.max_timestamp = max(writer.max_timestamp, int(batch.t_ns.max()))
 
 
 def _say_compile(bar: Progress) -> None:
