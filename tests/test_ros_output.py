@@ -164,7 +164,14 @@ def test_bag_rows_and_metadata_are_those_of_rosbags_write_a_message_at_a_time(
     bags = []
     for name, insert in (("bulk", ros.insert), ("one_by_one", None)):
         if insert is None:
-            monkeypatch.setattr(ros, "insert", lambda w, conns, rows: [w.write(conns[k], t, d) for t, k, d in rows])
+            monkeypatch.setattr(
+                ros,
+                "insert",
+                lambda w, conns, batch, payloads: [
+                    w.write(conns[k], t, d)
+                    for t, k, d in zip(batch.t_ns.tolist(), batch.topic.tolist(), payloads, strict=True)
+                ],
+            )
         (tmp_path / name).mkdir()
         integrate(log, tmp_path / name / "out_bag", tmp_path, "--with-input")
         bags.append(tmp_path / name / "out_bag")
