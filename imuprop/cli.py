@@ -20,7 +20,7 @@ from typing import Any, NoReturn, TypeVar
 
 import click
 
-from imuprop.errors import ImuPropError
+from imuprop.errors import ImuPropError, lack_of_memory
 from imuprop.options import (
     DEFAULT_GIMBAL_MARGIN_DEG,
     DEFAULT_INCREMENT,
@@ -106,8 +106,11 @@ class ImuPropCommand(click.Command):
             return super().invoke(ctx)
         except ImuPropError as exc:
             raise _cli_error(exc) from None
-        except MemoryError as exc:  # past the readers (which name their file): the run over the log
-            needed = " ".join(str(exc).split()) or "an allocation of unknown size failed"
+        except (MemoryError, ImportError) as exc:  # past the readers (which name their file): the run over the log
+            lack = lack_of_memory(exc)
+            if lack is None:
+                raise
+            needed = " ".join(str(lack).split()) or "an allocation of unknown size failed"
             raise click.ClickException(
                 f"{ctx.params.get('log', 'imuprop')}: ran out of memory processing it: {needed}"
             ) from None

@@ -57,6 +57,24 @@ class OutputError(ImuPropError):
     """An output cannot be written (unknown suffix, unwritable path)."""
 
 
+#: What the dynamic loader says when it cannot map a compiled extension into the address space.
+_NO_MEMORY_TO_LOAD = ("failed to map segment from shared object", "cannot allocate memory")
+
+
+def lack_of_memory(exc: BaseException) -> MemoryError | None:
+    """``exc`` as a :class:`MemoryError` when it is one or an import that failed for want of memory, else ``None``.
+
+    A compiled extension (NumPy's, Arrow's) is loaded when first imported, and
+    once the address space is spent the loader cannot map it: Python raises that
+    as an :class:`ImportError`, not a :class:`MemoryError`.
+    """
+    if isinstance(exc, MemoryError):
+        return exc
+    if isinstance(exc, ImportError) and any(s in str(exc).lower() for s in _NO_MEMORY_TO_LOAD):
+        return MemoryError(f"cannot load {exc.name or 'a compiled module'}: {' '.join(str(exc).split())}")
+    return None
+
+
 __all__ = [
     "ConfigError",
     "ImuPropError",
@@ -65,4 +83,5 @@ __all__ = [
     "ReferenceDataError",
     "TimingError",
     "UnitsError",
+    "lack_of_memory",
 ]

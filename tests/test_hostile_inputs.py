@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import resource
 import subprocess
 import sys
 from pathlib import Path
@@ -22,18 +21,32 @@ def rows(n: int) -> str:
     return "".join(f"{k * 0.01:.2f},0.1,0.2,0.3\n" for k in range(n))
 
 
-def run(*args: str | Path, timeout: float = 120, limit_bytes: int | None = None) -> subprocess.CompletedProcess[str]:
-    def limit() -> None:
-        if limit_bytes is not None:
-            resource.setrlimit(resource.RLIMIT_AS, (limit_bytes, limit_bytes))
+# The command line after importing what reading a table loads, its address space then limited to what
+# is mapped plus argv[1] bytes. Limiting the whole process instead made the outcome depend on where the
+# limit fell among the libraries' own reservations (a limit that let a large table fail could stop a
+# small one from loading Arrow, or not, by a few MiB either way).
+_BUDGET_WRAPPER = """
+import resource, sys
+import numpy, pyarrow, pyarrow.compute, pyarrow.csv
+from imuprop.cli import main
+with open("/proc/self/status") as fh:
+    mapped = next(int(line.split()[1]) * 1024 for line in fh if line.startswith("VmSize:"))
+limit = mapped + int(sys.argv.pop(1))
+resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+main()
+"""
 
+
+def run(*args: str | Path, timeout: float = 120, budget_bytes: int | None = None) -> subprocess.CompletedProcess[str]:
+    command = CLI if budget_bytes is None else [sys.executable, "-c", _BUDGET_WRAPPER, str(budget_bytes)]
+    # One malloc arena: a thread's own arena would reserve 64 MiB of address space, counted against the budget.
+    env = {**os.environ, "PYTHONPATH": str(ROOT), **({} if budget_bytes is None else {"MALLOC_ARENA_MAX": "1"})}
     return subprocess.run(
-        [*CLI, *map(str, args)],
+        [*command, *map(str, args)],
         capture_output=True,
         text=True,
         timeout=timeout,  # a hang fails the test instead of blocking the suite
-        env={**os.environ, "PYTHONPATH": str(ROOT)},
-        preexec_fn=limit,
+        env=env,
         stdin=subprocess.DEVNULL,
         check=False,
     )
@@ -137,9 +150,46 @@ def test_a_csv_under_a_memory_limit_is_a_one_line_error(tmp_path: Path) -> None:
             fh.write("t_s,gx_rad_s,gy_rad_s,gz_rad_s,ax_m_s2,ay_m_s2,az_m_s2,qw,qx,qy,qz\n")
             rows = (f"{v // 10**9}.{v % 10**9:09d},0.125,-0.25,0.5,0,0,9.8,1,0,0,0" for v in t[:n].tolist())
             fh.write("\n".join(rows) + "\n")
-    # 450 MB of address space: the small table reads in about 280, the big one needs about 970.
-    limit = 450 << 20
-    assert run("info", small, limit_bytes=limit).returncode == 0
-    line = one_line_error(run("info", big, limit_bytes=limit))
+    # 250 MiB of address space past the libraries': the small table reads in a few, the big one needs about 800.
+    budget = 250 << 20
+    assert run("info", small, budget_bytes=budget).returncode == 0
+    line = one_line_error(run("info", big, budget_bytes=budget))
     assert line.startswith(f"Error: {big} (")
     assert "ran out of memory reading it" in line
+
+
+@pytest.mark.parametrize("command", ["info", "integrate"])
+def test_a_compiled_module_that_cannot_be_loaded_for_memory_is_a_one_line_error(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, command: str
+) -> None:
+    from click.testing import CliRunner
+
+    from imuprop.cli import cli
+    from imuprop.readers import tabular
+
+    log = tmp_path / "log.csv"
+    log.write_text(HEADER + rows(10))
+    # what the loader says when the address space is spent as pyarrow.compute is first imported
+    failed = ImportError(
+        "/site-packages/pyarrow/_compute.cpython-311-x86_64-linux-gnu.so: failed to map segment from shared object",
+        name="pyarrow._compute",
+    )
+
+    def no_memory(*_: object) -> None:
+        raise failed
+
+    monkeypatch.setattr(tabular, "read", no_memory)
+    monkeypatch.setattr(tabular, "describe", no_memory)
+    args = ["info", str(log)] if command == "info" else ["integrate", str(log), "-o", str(tmp_path / "t.csv")]
+    done = CliRunner().invoke(cli, args)
+    assert done.exit_code == 1
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1, done.stderr
+    assert lines[0].startswith(
+        f"Error: {log} (0.0 MiB on disk): ran out of memory reading it: cannot load pyarrow._compute"
+    )
+    assert "failed to map segment" in lines[0]
+    # any other failed import is a bug, and stays one
+    monkeypatch.setattr(tabular, "read", lambda *_: __import__("no_such_module_here"))
+    assert isinstance(CliRunner().invoke(cli, ["integrate", str(log), "-o", str(tmp_path / "t.csv")]).exception,
+                      ModuleNotFoundError)  # fmt: skip
