@@ -52,6 +52,14 @@ def test_a_writer_of_a_run_at_a_time_advances_by_its_samples(
     assert sorted(set(_shares(terminal))) == [50, 100]  # the last run drawn again as the bar ends
 
 
+def test_a_figure_advances_by_its_rows_of_panels_then_its_saving(
+    tmp_path: Path, terminal: Terminal, long_result: PipelineResult
+) -> None:
+    writers.write(tmp_path / "t.png", long_result, progress=True)
+    # the drift row, the Euler angles' and the rates' of 3 + 1 shares, the last for saving
+    assert sorted(set(_shares(terminal))) == [25, 50, 75, 100]
+
+
 def test_the_bar_counts_every_runs_samples(long_result: PipelineResult) -> None:
     sizes = [r.trajectory.t_ns.size for r in long_result.runs]
     assert writers.samples(long_result) == sum(sizes) == 2 * SAMPLES

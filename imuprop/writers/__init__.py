@@ -4,7 +4,8 @@ Each module provides ``write(path: Path, result: PipelineResult, bar: Progress) 
 (the files written). ``bar`` counts the runs' samples (:func:`samples`), and a
 writer advances it as it writes them: by the rows of each slice of a text
 table, by a run's samples after each run, by the log's time written for ROS
-messages (the bar shows on a terminal when writing lasts); :func:`write_reference` writes the
+messages, by a share a row of panels of a figure and one for saving it (the
+bar shows on a terminal when writing lasts); :func:`write_reference` writes the
 reference as associated with the runs (:mod:`imuprop.writers.associated`).
 Figures (``.png``, ``.pdf``, ``.svg``, :mod:`imuprop.writers.plots`) show every
 run in one file. A path without a suffix is a ROS 2 bag folder, written by

@@ -31,7 +31,7 @@ carries one (:func:`predicted_envelope`).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -356,12 +356,13 @@ def _omega(axes: list[Axes], result: PipelineResult, clock: _Clock) -> None:
         ax.set_ylabel(f"ω {axis} (rad/s)")
 
 
-def figure(result: PipelineResult) -> Figure:
+def figure(result: PipelineResult, drawn: Callable[[int, int], None] | None = None) -> Figure:
     """The figure of ``result`` (module docstring), not yet saved; its lines carry ``gid`` names.
 
     ``drift/<run>``, ``tilt/<run>``, ``heading/<run>`` (degrees), ``<angle>/<run>``
     and ``<angle>/reference`` (degrees, NaN at wraps), ``omega/<axis>`` (rad/s);
-    x in seconds since the stream's first sample.
+    x in seconds since the stream's first sample. ``drawn``, when given, is
+    called with (rows drawn, rows) after each row of panels.
     """
     from matplotlib import rc_context
     from matplotlib.figure import Figure
@@ -370,14 +371,21 @@ def figure(result: PipelineResult) -> Figure:
     clock = _Clock(int(t_ns[0]) if t_ns.size else 0)
     has_drift = any(o.error_deg is not None for o in result.runs)
     with rc_context(_STYLE):
+        rows = 3 if has_drift else 2
         fig = Figure(figsize=(WIDTH_IN, 9.5 if has_drift else 6.5), layout="constrained")
-        grid = fig.add_gridspec(3 if has_drift else 2, 3)
+        grid = fig.add_gridspec(rows, 3)
         row = 0
         if has_drift:
             _drift(fig.add_subplot(grid[0, :]), result, clock)
             row = 1
+            if drawn is not None:
+                drawn(row, rows)
         _euler([fig.add_subplot(grid[row, k]) for k in range(3)], result, clock)
+        if drawn is not None:
+            drawn(row + 1, rows)
         _omega([fig.add_subplot(grid[row + 1, k]) for k in range(3)], result, clock)
+        if drawn is not None:
+            drawn(rows, rows)
         fig.suptitle(Path(result.stream.source).name or str(result.stream.source))
     return fig
 
@@ -385,12 +393,20 @@ def figure(result: PipelineResult) -> Figure:
 def write(path: Path, result: PipelineResult, bar: Progress) -> list[Path]:
     """Save :func:`figure` of ``result`` to ``path`` (``.png``, ``.pdf`` or ``.svg``, by suffix); one figure.
 
-    ``bar`` is not advanced: the figure is drawn in one piece.
+    ``bar`` is advanced by a share for each row of panels drawn, and by the last
+    share once the figure is saved (rendering it, in one piece, takes about as long).
     """
-    fig = figure(result)
+
+    def drawn(done: int, rows: int) -> None:
+        reached = bar.total * done // (rows + 1)
+        if reached > bar.done:
+            bar.advance(reached - bar.done)
+
+    fig = figure(result, drawn)
     options: dict[str, Any] = {"dpi": DPI} if path.suffix.lower() == ".png" else {}
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format=path.suffix.lower()[1:], **options)
+    bar.advance(max(bar.total - bar.done, 0))
     return [path]
 
 
