@@ -136,13 +136,16 @@ def load_cached_alone() -> None:
     now initialises that alone. A compile still loads the registries first, as
     numba's compiler refreshes both contexts itself. It changes a method of
     numba's for the whole process, so, like :func:`skip_probes`, only a process
-    imuprop owns calls this; the library leaves numba as it is.
+    imuprop owns calls this; the library leaves numba as it is (and so does
+    this, with a numba whose cache loads its kernels by other methods).
     """
     from numba.core import caching
     from numba.core.runtime.nrt import rtsys
 
     if getattr(caching.Cache.load_overload, "__module__", None) == __name__:
         return
+    if not all(hasattr(caching.Cache, a) for a in ("_load_overload", "_guard_against_spurious_io_errors")):
+        return  # a numba that loads otherwise: left as it is
 
     def load_overload(self: Any, sig: Any, target_context: Any) -> Any:
         rtsys.initialize(target_context)
