@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +18,7 @@ from imuprop.writers.csv import HEADER, write_columns
 
 @pytest.mark.parametrize("rows", [outputs.FORMAT_ROWS, 7, 1])
 def test_csv_columns_read_back_exactly(tmp_path: Path, rows: int, monkeypatch: pytest.MonkeyPatch) -> None:
-    # 500 rows in one slice, in 72 slices of 7 (the last short) formatted on two threads, and one row a slice.
+    # 500 rows in one slice, in 72 slices of 7 (the last short), and one row a slice.
     monkeypatch.setattr(outputs, "FORMAT_ROWS", rows)
     rng = np.random.default_rng(3)
     n = 500
@@ -35,6 +38,30 @@ def test_csv_columns_read_back_exactly(tmp_path: Path, rows: int, monkeypatch: p
     np.testing.assert_array_equal(back[:, 9], cols.error_deg)
     np.testing.assert_array_equal(back[:, 10], cols.numerical["orthogonality_error"])
     np.testing.assert_array_equal(back[:, 11], cols.numerical["det_error"])
+
+
+def test_every_double_reads_back_to_the_bit(tmp_path: Path) -> None:
+    import pyarrow as pa
+
+    rng = np.random.default_rng(11)
+    special = [0.0, -0.0, 5e-324, -5e-324, 2.2250738585072014e-308, 1.7976931348623157e308, np.nan, np.inf, -np.inf,
+               1e-7, 1e-6, 0.1, 1.0, 1e15, 1e16, 1e21, 1e22, 123456789012345678.0]  # fmt: skip
+    # any bit pattern but NaN payloads, and normals over every decade
+    bits = rng.integers(0, 2**64, 200_000, dtype=np.uint64).view(np.float64)
+    values = np.concatenate(
+        [special, bits[~np.isnan(bits)], rng.normal(size=20_000) * 10.0 ** rng.integers(-300, 300, 20_000)]
+    )
+    path = tmp_path / "floats.csv"
+    outputs.write_table(path, "x,k", [pa.array(values), pa.array(np.arange(values.size, dtype=np.int64))])
+    lines = path.read_text().splitlines()[1:]
+    back = np.array([float(line.split(",")[0]) for line in lines])
+    same = (back.view(np.uint64) == values.view(np.uint64)) | (np.isnan(back) & np.isnan(values))
+    assert same.all(), [lines[i] for i in np.flatnonzero(~same)[:5]]
+    assert [int(line.split(",")[1]) for line in lines] == list(range(values.size))
+    # shortest: no text has more digits than Python's repr, the shortest that reads back
+    digits = [sum(c.isdigit() for c in t.split("e")[0].lstrip("-0.")) for t in (ln.split(",")[0] for ln in lines)]
+    shortest = [sum(c.isdigit() for c in repr(float(v)).split("e")[0].lstrip("-0.")) for v in values]
+    assert all(d <= s for d, s in zip(digits, shortest, strict=True))
 
 
 def test_slices_on_threads_write_the_bytes_of_one_slice(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -57,7 +84,7 @@ def test_tum_lines_hold_every_stamp_to_the_ns_and_every_quaternion_to_the_bit(
 
     from imuprop.writers.tum import write_rows
 
-    monkeypatch.setattr(outputs, "FORMAT_ROWS", 5)  # several slices, on two threads
+    monkeypatch.setattr(outputs, "FORMAT_ROWS", 5)  # several slices
     rng = np.random.default_rng(8)
     extremes = [np.iinfo(np.int64).min, -1_500_000_001, -1, 0, 1, 999_999_999, np.iinfo(np.int64).max]
     t_ns = np.r_[np.array(extremes, dtype=np.int64), 1_700_000_000_000_000_000 + rng.integers(0, 10**12, 20)]
@@ -72,3 +99,23 @@ def test_tum_lines_hold_every_stamp_to_the_ns_and_every_quaternion_to_the_bit(
     assert [int(Decimal(r[0]) * 10**9) for r in rows] == t_ns.tolist()
     back = np.array([[float(v) for v in r[4:]] for r in rows])
     np.testing.assert_array_equal(back, quat[:, [1, 2, 3, 0]])
+
+
+@pytest.mark.parametrize(
+    ("env", "pool"), [({"OMP_NUM_THREADS": "1"}, 1), ({"OMP_NUM_THREADS": "1", "POLARS_MAX_THREADS": "2"}, 2)]
+)
+def test_the_writers_threads_are_those_the_process_may_use(tmp_path: Path, env: dict[str, str], pool: int) -> None:
+    # a worker of a cluster of one process per core writes on its one thread, unless told otherwise
+    code = (
+        "import sys; from pathlib import Path; import numpy as np, pyarrow as pa; "
+        "from imuprop.outputs import write_table; "
+        "write_table(Path(sys.argv[1]), 'x', [pa.array(np.zeros(3))]); "
+        "import polars; print(polars.thread_pool_size())"
+    )
+    base = {k: v for k, v in os.environ.items() if k not in ("OMP_NUM_THREADS", "POLARS_MAX_THREADS")}
+    done = subprocess.run(
+        [sys.executable, "-c", code, str(tmp_path / "t.csv")], env={**base, **env}, capture_output=True, text=True,
+        check=True,
+    )  # fmt: skip
+    assert int(done.stdout) == pool
+    assert (tmp_path / "t.csv").read_text() == "x\n0.0\n0.0\n0.0\n"
