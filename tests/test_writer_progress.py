@@ -57,8 +57,8 @@ def test_a_figure_advances_by_its_rows_of_panels_then_its_saving(
     tmp_path: Path, terminal: Terminal, long_result: PipelineResult
 ) -> None:
     writers.write(tmp_path / "t.png", long_result, progress=True)
-    # the drift row, the Euler angles' and the rates' of 3 + 1 shares, the last for saving
-    assert sorted(set(_shares(terminal))) == [25, 50, 75, 100]
+    # the drift row, the Euler angles' and the rates', each a share of 3 + 2, the last two for saving
+    assert sorted(set(_shares(terminal))) == [20, 40, 60, 100]
 
 
 def test_the_bar_counts_every_runs_samples(long_result: PipelineResult) -> None:

@@ -390,16 +390,20 @@ def figure(result: PipelineResult, drawn: Callable[[int, int], None] | None = No
     return fig
 
 
+#: Shares of a figure's bar its saving stands for, where a row of panels drawn stands for one.
+SAVE_SHARES = 2
+
+
 def write(path: Path, result: PipelineResult, bar: Progress) -> list[Path]:
     """Save :func:`figure` of ``result`` to ``path`` (``.png``, ``.pdf`` or ``.svg``, by suffix); one figure.
 
     ``bar`` is advanced by a share for each row of panels drawn, and by the last
-    share once the figure is saved (rendering it, in one piece: for 10⁶ samples
-    about 1.8 s, where a row takes 0.7–1 s).
+    :data:`SAVE_SHARES` shares once the figure is saved (rendering it, in one
+    piece: for 10⁶ samples about 1.8 s, where a row takes 0.7–1 s).
     """
 
     def drawn(done: int, rows: int) -> None:
-        reached = bar.total * done // (rows + 1)
+        reached = bar.total * done // (rows + SAVE_SHARES)
         if reached > bar.done:
             bar.advance(reached - bar.done)
 
@@ -413,6 +417,7 @@ def write(path: Path, result: PipelineResult, bar: Progress) -> list[Path]:
 
 __all__ = [
     "BINS",
+    "SAVE_SHARES",
     "SUFFIXES",
     "SWINGS",
     "TALL",
