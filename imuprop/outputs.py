@@ -255,8 +255,7 @@ def write_table(
         os.environ.setdefault("POLARS_MAX_THREADS", str(ordered.threads()))
     import polars as pl
 
-    frame = pl.from_arrow(pa.table(arrays, names=[f"c{k}" for k in range(len(arrays))]))
-    assert isinstance(frame, pl.DataFrame)  # a table becomes a frame
+    frame = pl.DataFrame(pa.table(arrays, names=[f"c{k}" for k in range(len(arrays))]))
     with atomic_path(path) as tmp, tmp.open("wb") as fh:
         fh.write((first_line + "\n").encode("utf-8"))
         for start in range(0, frame.height, FORMAT_ROWS):

@@ -119,3 +119,32 @@ def test_the_writers_threads_are_those_the_process_may_use(tmp_path: Path, env: 
     )  # fmt: skip
     assert int(done.stdout) == pool
     assert (tmp_path / "t.csv").read_text() == "x\n0.0\n0.0\n0.0\n"
+
+
+def test_a_full_disk_is_the_writers_one_line_error_and_leaves_the_old_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import errno
+
+    import polars as pl
+
+    from imuprop import writers
+    from imuprop.errors import OutputError
+    from imuprop.pipeline import run
+
+    n = 50
+    result = run(GyroStream(np.arange(n, dtype=np.int64) * 5_000_000, np.full((n, 3), 0.1), "x.csv", "csv"))
+    target = tmp_path / "out.csv"
+    target.write_text("previous\n")
+    written = []
+
+    def full(self: pl.DataFrame, file: object, **_: object) -> None:
+        written.append(self.height)
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(pl.DataFrame, "write_csv", full)
+    with pytest.raises(OutputError, match=r"out\.csv: cannot write: No space left on device"):
+        writers.write(target, result)
+    assert written == [n]  # the writer was reached
+    assert target.read_text() == "previous\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.csv"]
