@@ -89,6 +89,11 @@ class Progress:
             if now - self._start >= self.delay_s and now - self._last >= _REFRESH_S:
                 self._draw(now)
 
+    def advance_to(self, done: int) -> None:
+        """Count up to ``done`` steps in all, as :meth:`advance` does; nothing when that many are counted already."""
+        if done > self.done:
+            self.advance(done - self.done)
+
     def _draw(self, now: float) -> None:
         self._last = now
         self.drawn = True

@@ -403,15 +403,13 @@ def write(path: Path, result: PipelineResult, bar: Progress) -> list[Path]:
     """
 
     def drawn(done: int, rows: int) -> None:
-        reached = bar.total * done // (rows + SAVE_SHARES)
-        if reached > bar.done:
-            bar.advance(reached - bar.done)
+        bar.advance_to(bar.total * done // (rows + SAVE_SHARES))
 
     fig = figure(result, drawn)
     options: dict[str, Any] = {"dpi": DPI} if path.suffix.lower() == ".png" else {}
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format=path.suffix.lower()[1:], **options)
-    bar.advance(max(bar.total - bar.done, 0))
+    bar.advance_to(bar.total)
     return [path]
 
 

@@ -508,9 +508,7 @@ def _advancing(bar: Progress, t_ns: NDArray[np.int64]) -> Callable[[Batch], None
 
     def written(batch: Batch) -> None:
         if batch.t_ns.size:
-            reached = round(bar.total * min(max((int(batch.t_ns.max()) - t0) / span, 0.0), 1.0))
-            if reached > bar.done:
-                bar.advance(reached - bar.done)
+            bar.advance_to(round(bar.total * min(max((int(batch.t_ns.max()) - t0) / span, 0.0), 1.0)))
 
     return written
 
