@@ -244,3 +244,56 @@ def test_a_long_run_compiles_its_join_before_its_loop(tmp_path: Path, combo: str
     assert set(joins) <= set(seen["used"])
     assert seen["short"] == len(seen["used"]) - len(joins)
     assert seen["late"] == []
+
+
+# Compiles the quaternion runs named in a fresh process, the stream long enough to split (so the join too),
+# and prints the vector and scalar float multiplies in each kernel's optimised LLVM IR.
+_VECTOR_PROBE = """
+import json, re, sys
+import numpy as np
+from numba.core.registry import CPUDispatcher
+from imuprop import integrate, propagate
+from imuprop.kernels import common, omega, quat
+from imuprop.model import GyroStream
+
+n = 2 * propagate.SEGMENT_BLOCKS * propagate.BLOCK + 1
+t = np.arange(n, dtype=np.int64) * 5_000_000
+stream = GyroStream(t, np.sin(np.arange(3.0 * n).reshape(n, 3) * 1e-3), "probe", "sim")
+for combo in sys.argv[1:]:
+    m, s, o = combo.split("/")
+    integrate(stream, method=m, solver=s, omega=o)
+out = {}
+for mod in (common, omega, quat):
+    for name, d in vars(mod).items():
+        if isinstance(d, CPUDispatcher) and d.signatures:
+            ir = "".join(d.inspect_llvm().values())
+            out[name] = [len(re.findall(r"fmul <\\d+ x double>", ir)), len(re.findall(r"fmul double", ir))]
+print(json.dumps(out))
+"""
+
+# The loops the kernels' documentation says the compiler vectorises (imuprop.kernels.omega and .quat,
+# imuprop.kernels.common.join); the running product is sequential.
+VECTORISED = [
+    "join", "increments_exp", "increments_forward", "increments_rk4",
+    "rotvec_zoh", "rotvec_linear", "rotvec_cubic", "rates_linear", "rates_cubic",
+]  # fmt: skip
+
+
+def test_the_loops_said_to_be_vectorised_are(tmp_path: Path) -> None:
+    """Vector multiplies in the optimised code of each loop over independent rows; none in the running product.
+
+    A signed index from a variable start (numba wraps negative ones) or a float sum held to its order
+    is enough to keep LLVM from vectorising a loop, and nothing else would show it: the results are the same.
+    """
+    combos = ["quat/exp/cubic", "quat/exp/zoh", "quat/exp/linear", "quat/rk4/cubic", "quat/rk4/linear",
+              "quat/forward/zoh"]  # fmt: skip
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))  # numba shows no code it loaded from a cache
+    res = subprocess.run(
+        [sys.executable, "-c", _VECTOR_PROBE, *combos], env=env, capture_output=True, text=True, check=True
+    )
+    found = json.loads(res.stdout.strip().splitlines()[-1])
+    assert set(VECTORISED) <= set(found)
+    for name in VECTORISED:
+        assert found[name][0] > 0, f"{name} is not vectorised"
+    assert found["product"][0] == 0
+    assert found["product"][1] > 0

@@ -141,16 +141,20 @@ def join(
     """
     aw, ax, ay, az = left[0], left[1], left[2], left[3]
     n = rows.size // 4
+    # Unsigned indices: numba wraps a negative signed one, a select at each access, which keeps LLVM from
+    # vectorising (a row index from a variable start is not known to be positive).
+    u0, u1, u2, u3, u4 = np.uint64(0), np.uint64(1), np.uint64(2), np.uint64(3), np.uint64(4)
     i = 0
     while i < n:
         b, end = block_end(first, i, n, block)
         above = 0
-        for k in range(i, end):
-            bw, bx, by, bz = rows[4 * k], sg * rows[4 * k + 1], sg * rows[4 * k + 2], sg * rows[4 * k + 3]
+        for k in range(np.uint64(i), np.uint64(end)):
+            r0 = u4 * k + u0
+            bw, bx, by, bz = rows[r0], sg * rows[r0 + u1], sg * rows[r0 + u2], sg * rows[r0 + u3]
             r = qmul(aw, ax, ay, az, bw, bx, by, bz)
             c = 1.0 - flip * (r[0] < 0.0)
             rw, rx, ry, rz = c * r[0], sg * (c * r[1]), sg * (c * r[2]), sg * (c * r[3])
-            rows[4 * k], rows[4 * k + 1], rows[4 * k + 2], rows[4 * k + 3] = rw, rx, ry, rz
+            rows[r0], rows[r0 + u1], rows[r0 + u2], rows[r0 + u3] = rw, rx, ry, rz
             above += screen_margin((rw, rx, ry, rz), screen) > 0.0
         if above > 0:
             tops[b] = 1.0
