@@ -167,7 +167,7 @@ def increments_rk4(t_ns: IntArray, rates: FloatArray, n: int, k0: int, frame: in
 
 @inline
 def _advance(
-    q: tuple[float, float, float, float], work: FloatArray, j: int, sg: float, every: int, left: int, k: int,
+    q: tuple[float, float, float, float], work: FloatArray, j: int, sg: float, every: int, left: int, k: np.uint64,
     out_q: FloatArray, out_norm_err: FloatArray,
 ) -> tuple[tuple[float, float, float, float], int, tuple[float, float, float, float]]:  # fmt: skip
     """One step of the running product q ⊗ E_j, written at row k with its ‖·‖ − 1 (``sg`` −1: q is the conjugate).
@@ -222,8 +222,9 @@ def product(
     sg = 1.0 if frame == BODY else -1.0
     q = (state[0], sg * state[1], sg * state[2], sg * state[3])
     top_v = -1.0
-    for j in range(n):
-        q, left, written = _advance(q, work, j, sg, every, left, k0 + j + 1, out_q, out_norm_err)
+    row = np.uint64(k0 + 1)  # unsigned: numba wraps a negative signed index, a compare and a move at each store
+    for j in range(np.uint64(n)):
+        q, left, written = _advance(q, work, j, sg, every, left, row + j, out_q, out_norm_err)
         v = screen_margin(written, screen)
         top_v = v if v > top_v else top_v
     state[0], state[1], state[2], state[3] = q[0], sg * q[1], sg * q[2], sg * q[3]
