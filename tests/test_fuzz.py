@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fuzz_corpus import CORPUS, Entry
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from rosbags.typesys import Stores, get_typestore
 
@@ -136,6 +136,7 @@ table = st.builds(
 
 @fuzz
 @given(data=table)
+@example(data=b"t_s,gx_rad_s,gy_rad_s,gz_rad_s\n\r0\n\x80")  # a lone CR inside a line of a refused table
 def test_any_table_is_read_or_refused_in_one_line(data: bytes) -> None:
     stream = read_or_refuse(in_tmp("fuzz.csv", data))
     if stream is not None:
@@ -195,6 +196,7 @@ mutation = st.tuples(st.sampled_from(["flip", "zeros", "cut", "garbage"]), st.fl
 
 @fuzz
 @given(suffix=st.sampled_from([".mcap", ".bag"]), mutations=st.lists(mutation, min_size=1, max_size=4))
+@example(suffix=".mcap", mutations=[("garbage", 0.9200446619896934, 1), ("cut", 0.9375, 1)])  # a log time past 2⁶³
 def test_a_damaged_container_is_read_or_refused_in_one_line(
     suffix: str, mutations: list[tuple[str, float, int]]
 ) -> None:

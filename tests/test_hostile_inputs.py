@@ -123,6 +123,28 @@ def test_a_huge_cell_is_named_by_its_line(tmp_path: Path) -> None:
     )
 
 
+@pytest.mark.parametrize(
+    ("bad", "line"),
+    [
+        ("\r0.9,1,2\n", 23),  # a lone CR inside a line ends it, as it does for Arrow
+        ("0.9,1,2\r\n", 22),  # CR LF is one line end
+        ("\r\r0.9,1,2\r", 24),
+    ],
+    ids=["cr-inside", "crlf", "cr-only"],
+)
+def test_the_line_named_counts_a_lone_cr_as_a_line_end(tmp_path: Path, bad: str, line: int) -> None:
+    """A refused table's lines are counted as the table is read: ended by \\n, \\r\\n or a lone \\r.
+
+    With a byte that is not UTF-8 after it, the table is refused before its rows are checked, and the
+    line at fault is found by reading the file again line by line (``readers.lines.first_problem``).
+    """
+    for tail in (b"", b"\x80"):
+        path = tmp_path / f"cr{len(tail)}.csv"
+        path.write_bytes((HEADER + rows(20)).encode() + bad.encode() + rows(3).encode() + tail)
+        found = one_line_error(run("info", path))
+        assert found == f"Error: {path}: line {line}: expected 4 fields as in the header, found 3: '0.9,1,2'"
+
+
 def test_binary_garbage_after_valid_rows_is_named_without_a_traceback(tmp_path: Path) -> None:
     path = tmp_path / "garbage.csv"
     rng = np.random.default_rng(5)

@@ -652,6 +652,14 @@ def _indexed_span(index: McapIndex, chunk: Any, ids: set[int]) -> tuple[int | No
     return int(log_ns.size), int(log_ns.min()), int(log_ns.max())
 
 
+def _log_times(times: list[int]) -> _I64:
+    """Log times (uint64 ns, as records hold them) as int64, as the message index's are read (:func:`_message_index`).
+
+    A time past 2⁶³ − 1 ns (the year 2262) wraps, as it does there, where a list of Python ints would not convert.
+    """
+    return np.array(times, np.uint64).astype(np.int64)
+
+
 def _scan_records(buf: _U8, ids: set[int]) -> tuple[_I64, _I64]:
     """Log times and offsets of the messages of ``ids`` in a chunk without a usable index.
 
@@ -664,7 +672,7 @@ def _scan_records(buf: _U8, ids: set[int]) -> tuple[_I64, _I64]:
         if op == _OP_MESSAGE and int.from_bytes(raw[start + 9 : start + 11], "little") in ids:
             times.append(int.from_bytes(raw[start + 15 : start + 23], "little"))
             offs.append(start)
-    return np.array(times, np.int64), np.array(offs, np.int64)
+    return _log_times(times), np.array(offs, np.int64)
 
 
 def topic_batches(
@@ -692,7 +700,7 @@ def topic_batches(
             starts = np.zeros(len(rows), np.int64)
             np.cumsum(lengths[:-1], out=starts[1:])
             buf = np.frombuffer(b"".join(p for _, p in rows), np.uint8)
-            yield RawBatch(buf, starts, lengths, np.array([t for t, _ in rows], np.int64))
+            yield RawBatch(buf, starts, lengths, _log_times([t for t, _ in rows]))
         return
     wanted = [c for c in index.chunks if ids & c.message_index_offsets.keys() or not c.message_index_offsets]
     group = _Group()
