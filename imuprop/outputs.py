@@ -17,10 +17,9 @@ at once, the file holds one of them whole.
 from __future__ import annotations
 
 import os
-import sys
 import tempfile
 from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager
+from contextlib import closing, contextmanager
 from pathlib import Path
 from typing import IO, Any
 
@@ -231,9 +230,11 @@ def atomic_write_text(path: str | Path, text: str) -> None:
         fh.write(text)
 
 
-#: Rows formatted at a time: the text in memory is a slice's (about 25 MB), and polars' cost per call is small
-#: beside it (10⁶ rows: 1.1 s in slices of 2¹⁷ rows against 1.0 s in one call, 1.6 s in slices of 2¹⁴).
-FORMAT_ROWS = 1 << 17
+#: Rows formatted at a time: their text (about 3 MB) stays in cache, and Arrow's cost per call is small beside it.
+FORMAT_ROWS = 1 << 14
+#: Slices formatted at once at most, each on its own thread (Arrow releases the GIL while it formats);
+#: no more than :func:`imuprop.ordered.threads`.
+FORMAT_THREADS = 2
 
 
 def write_table(
@@ -241,28 +242,33 @@ def write_table(
 ) -> None:
     """Write ``first_line``, then one line per row of the Arrow ``arrays`` (columns), atomically.
 
-    Polars' CSV writer (Rust, on its own threads): integers as they are, floats
-    in their shortest form that reads back bit for bit (``1.0``, ``1e-7``,
-    ``NaN``, ``inf``), text as it is, nothing quoted. The table is written
-    :data:`FORMAT_ROWS` rows at a time, in order. ``advance``, when given, is
-    called with each slice's row count once it is written. Polars sizes its
-    thread pool when it is first imported: to :func:`imuprop.ordered.threads`
-    here, unless ``POLARS_MAX_THREADS`` says otherwise.
+    Arrow's CSV writer in C++: integers as they are, floats in their shortest
+    form that reads back bit for bit, decimals with every digit of their scale,
+    nothing quoted. The table is formatted :data:`FORMAT_ROWS` rows at a time,
+    up to :data:`FORMAT_THREADS` slices at once, and written in order: the text
+    in memory is a few slices, not the file. ``advance``, when given, is called with
+    each slice's row count once it is written.
     """
     import pyarrow as pa
+    import pyarrow.csv as pacsv
 
-    if "polars" not in sys.modules:
-        os.environ.setdefault("POLARS_MAX_THREADS", str(ordered.threads()))
-    import polars as pl
+    table = pa.table(arrays, names=[f"c{k}" for k in range(len(arrays))])
+    options = pacsv.WriteOptions(include_header=False, delimiter=delimiter, quoting_style="none")
 
-    frame = pl.DataFrame(pa.table(arrays, names=[f"c{k}" for k in range(len(arrays))]))
+    def text(start: int) -> Any:
+        sink = pa.BufferOutputStream()
+        pacsv.write_csv(table.slice(start, FORMAT_ROWS), sink, options)
+        return sink.getvalue()
+
+    threads = min(FORMAT_THREADS, ordered.threads())
     with atomic_path(path) as tmp, tmp.open("wb") as fh:
         fh.write((first_line + "\n").encode("utf-8"))
-        for start in range(0, frame.height, FORMAT_ROWS):
-            piece = frame.slice(start, FORMAT_ROWS)
-            piece.write_csv(fh, include_header=False, separator=delimiter, quote_style="never", line_terminator="\n")
-            if advance is not None:
-                advance(piece.height)
+        slices = ordered.in_order(text, range(0, table.num_rows, FORMAT_ROWS), threads, "imuprop-csv-write")
+        with closing(slices):
+            for start, piece in zip(range(0, table.num_rows, FORMAT_ROWS), slices, strict=True):
+                fh.write(piece)
+                if advance is not None:
+                    advance(min(FORMAT_ROWS, table.num_rows - start))
 
 
 def run_paths(path: Path, labels: list[str]) -> list[Path]:

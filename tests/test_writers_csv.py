@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -101,32 +99,10 @@ def test_tum_lines_hold_every_stamp_to_the_ns_and_every_quaternion_to_the_bit(
     np.testing.assert_array_equal(back, quat[:, [1, 2, 3, 0]])
 
 
-@pytest.mark.parametrize(
-    ("env", "pool"), [({"OMP_NUM_THREADS": "1"}, 1), ({"OMP_NUM_THREADS": "1", "POLARS_MAX_THREADS": "2"}, 2)]
-)
-def test_the_writers_threads_are_those_the_process_may_use(tmp_path: Path, env: dict[str, str], pool: int) -> None:
-    # a worker of a cluster of one process per core writes on its one thread, unless told otherwise
-    code = (
-        "import sys; from pathlib import Path; import numpy as np, pyarrow as pa; "
-        "from imuprop.outputs import write_table; "
-        "write_table(Path(sys.argv[1]), 'x', [pa.array(np.zeros(3))]); "
-        "import polars; print(polars.thread_pool_size())"
-    )
-    base = {k: v for k, v in os.environ.items() if k not in ("OMP_NUM_THREADS", "POLARS_MAX_THREADS")}
-    done = subprocess.run(
-        [sys.executable, "-c", code, str(tmp_path / "t.csv")], env={**base, **env}, capture_output=True, text=True,
-        check=True,
-    )  # fmt: skip
-    assert int(done.stdout) == pool
-    assert (tmp_path / "t.csv").read_text() == "x\n0.0\n0.0\n0.0\n"
-
-
 def test_a_full_disk_is_the_writers_one_line_error_and_leaves_the_old_file(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     import errno
-
-    import polars as pl
 
     from imuprop import writers
     from imuprop.errors import OutputError
@@ -136,15 +112,37 @@ def test_a_full_disk_is_the_writers_one_line_error_and_leaves_the_old_file(
     result = run(GyroStream(np.arange(n, dtype=np.int64) * 5_000_000, np.full((n, 3), 0.1), "x.csv", "csv"))
     target = tmp_path / "out.csv"
     target.write_text("previous\n")
-    written = []
+    written: list[int] = []
+    real_open = Path.open
 
-    def full(self: pl.DataFrame, file: object, **_: object) -> None:
-        written.append(self.height)
-        raise OSError(errno.ENOSPC, "No space left on device")
+    class Full:
+        """The temporary file of a disk that fills after the header line."""
 
-    monkeypatch.setattr(pl.DataFrame, "write_csv", full)
+        def __init__(self, fh: Any) -> None:
+            self.fh = fh
+
+        def write(self, data: bytes) -> int:
+            if written:
+                raise OSError(errno.ENOSPC, "No space left on device")
+            written.append(len(data))
+            return int(self.fh.write(data))
+
+        def __getattr__(self, name: str) -> Any:
+            return getattr(self.fh, name)
+
+        def __enter__(self) -> Full:
+            return self
+
+        def __exit__(self, *exc: object) -> None:
+            self.fh.close()
+
+    def full_open(self: Path, mode: str = "r", *args: Any, **kwargs: Any) -> Any:
+        fh = real_open(self, mode, *args, **kwargs)
+        return Full(fh) if "w" in mode and self.parent == tmp_path and self != target else fh
+
+    monkeypatch.setattr(Path, "open", full_open)
     with pytest.raises(OutputError, match=r"out\.csv: cannot write: No space left on device"):
         writers.write(target, result)
-    assert written == [n]  # the writer was reached
+    assert len(written) == 1  # the header was written, then the disk was full
     assert target.read_text() == "previous\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.csv"]
