@@ -143,13 +143,13 @@ def join(
     n = rows.size // 4
     # Unsigned indices: numba wraps a negative signed one, a select at each access, which keeps LLVM from
     # vectorising (a row index from a variable start is not known to be positive).
-    u0, u1, u2, u3, u4 = np.uint64(0), np.uint64(1), np.uint64(2), np.uint64(3), np.uint64(4)
+    u1, u2, u3, u4 = np.uint64(1), np.uint64(2), np.uint64(3), np.uint64(4)
     i = 0
     while i < n:
         b, end = block_end(first, i, n, block)
         above = 0
         for k in range(np.uint64(i), np.uint64(end)):
-            r0 = u4 * k + u0
+            r0 = u4 * k
             bw, bx, by, bz = rows[r0], sg * rows[r0 + u1], sg * rows[r0 + u2], sg * rows[r0 + u3]
             r = qmul(aw, ax, ay, az, bw, bx, by, bz)
             c = 1.0 - flip * (r[0] < 0.0)
