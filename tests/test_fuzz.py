@@ -200,8 +200,14 @@ mutation = st.tuples(st.sampled_from(["flip", "zeros", "cut", "garbage"]), st.fl
 def test_a_damaged_container_is_read_or_refused_in_one_line(
     suffix: str, mutations: list[tuple[str, float, int]]
 ) -> None:
-    data = bytearray(_clean(suffix))
-    head = 30  # the magic and the first record header stay: otherwise it is simply not this format
+    # the magic and the first record header stay (30 bytes): otherwise it is simply not this format
+    stream = read_or_refuse(in_tmp(f"fuzz{suffix}", _mutated(bytearray(_clean(suffix)), 30, mutations)))
+    if stream is not None:
+        assert stream.t_ns.size <= 200 + 2  # never more than was recorded (a flipped length may split one)
+
+
+def _mutated(data: bytearray, head: int, mutations: list[tuple[str, float, int]]) -> bytes:
+    """``data`` with each mutation applied past its first ``head`` bytes (kept: otherwise it is not the format)."""
     for kind, where, size in mutations:
         at = head + int(where * max(len(data) - head - 1, 1))
         if kind == "flip":
@@ -213,7 +219,25 @@ def test_a_damaged_container_is_read_or_refused_in_one_line(
             break
         else:
             data[at:at] = bytes((at * 7 + i * 13) % 256 for i in range(size))
-    stream = read_or_refuse(in_tmp(f"fuzz{suffix}", bytes(data)))
+    return bytes(data)
+
+
+@cache
+def _clean_ulog() -> bytes:
+    from ulog_bytes import VEHICLE_ATTITUDE, sensor_gyro_log
+
+    b = sensor_gyro_log(200, dropouts={50: 12})
+    b.format("vehicle_attitude", VEHICLE_ATTITUDE)
+    b.subscribe("vehicle_attitude", 0, 1, VEHICLE_ATTITUDE)
+    for i in range(0, 200, 10):
+        b.sample(1, 1000 + 4000 * i, 1.0, 0.0, 0.0, 0.0)
+    return b.bytes()
+
+
+@fuzz
+@given(mutations=st.lists(mutation, min_size=1, max_size=4))
+def test_a_damaged_ulog_is_read_or_refused_in_one_line(mutations: list[tuple[str, float, int]]) -> None:
+    stream = read_or_refuse(in_tmp("fuzz.ulg", _mutated(bytearray(_clean_ulog()), 16, mutations)))
     if stream is not None:
         assert stream.t_ns.size <= 200 + 2  # never more than was recorded (a flipped length may split one)
 
