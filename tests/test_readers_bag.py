@@ -1126,6 +1126,24 @@ def test_metadata_yaml_missing_key_is_named_where_it_is_needed(tmp_path: Path) -
         describe(folder, ReadOptions())
 
 
+@pytest.mark.parametrize("count", ["2a1", "[50]"])
+def test_metadata_yaml_topic_count_not_an_integer_is_named(tmp_path: Path, count: str) -> None:
+    """rosbags sums the topics' counts only when asked for its topics: the wrong type is named at opening."""
+    from imuprop.readers import ReadOptions
+    from imuprop.readers.container import describe
+
+    folder = write_bag(tmp_path / "bag", _stream(n=50))
+    meta = folder / "metadata.yaml"
+    text = meta.read_text()
+    assert text.count("  - message_count: 50\n") == 1  # the topic's, under topics_with_message_count
+    meta.write_text(text.replace("  - message_count: 50\n", f"  - message_count: {count}\n"))
+    pattern = r"expected an integer message_count for topic /imu/data in metadata.yaml, found "
+    for attempt in (lambda: imuprop.read(folder), lambda: describe(folder, ReadOptions())):
+        with pytest.raises(InputError, match=pattern) as err:
+            attempt()
+        assert str(err.value).startswith(f"{folder}: ")
+
+
 def test_ros2_mcap_folder_cut_short_recovers_like_the_lone_file(tmp_path: Path) -> None:
     from imuprop.readers import ReadOptions
     from imuprop.readers.container import describe

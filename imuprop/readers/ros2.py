@@ -645,6 +645,12 @@ def _ros2_open(path: Path) -> Any:
         raise InputError(f"{path}: expected a readable {what}, found a problem: {msg}") from None
     except Exception as exc:
         raise InputError(f"{path}: cannot open the ROS 2 bag: {type(exc).__name__}: {exc}") from None
+    # rosbags sums each topic's count from metadata.yaml only when asked (Reader.topics)
+    if (odd := next((c for c in reader.connections if not isinstance(c.msgcount, int)), None)) is not None:
+        reader.close()
+        raise InputError(
+            f"{path}: expected an integer message_count for topic {odd.topic} in metadata.yaml, found {odd.msgcount!r}"
+        )
     return reader
 
 
