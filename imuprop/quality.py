@@ -53,6 +53,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from imuprop import so3
 from imuprop.errors import TimingError
 from imuprop.eventdata import (
     BackwardsData,
@@ -429,7 +430,7 @@ def tilt_consistency(t_ns: IntArray, omega_b: FloatArray, accel: FloatArray) -> 
     if n < 3 or np.any(np.diff(t_ns) <= 0):
         return None
     a = np.where(np.isfinite(accel), accel, np.nan)
-    static = np.abs(np.linalg.norm(a, axis=1) - STANDARD_GRAVITY) < TILT_STATIC_TOL * STANDARD_GRAVITY
+    static = np.abs(so3.row_norms(a) - STANDARD_GRAVITY) < TILT_STATIC_TOL * STANDARD_GRAVITY
     window = (t_ns - t_ns[0]) // TILT_WINDOW_NS
     starts = np.flatnonzero(np.concatenate(([True], np.diff(window) != 0)))
     sizes = np.diff(np.append(starts, n))

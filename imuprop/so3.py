@@ -89,6 +89,18 @@ def quat_conjugate(q: ArrayLike) -> FloatArray:
     return out
 
 
+def row_norms(v: ArrayLike) -> FloatArray:
+    """‖v_i‖ of each row of ``v`` ``(N, k)``, as ``np.linalg.norm(v, axis=1)``; ``inf`` where the squares overflow.
+
+    For measured values, which may hold any double: a row past about 1e154 is
+    ``inf`` here without numpy's overflow warning (a line on the terminal beside
+    the tool's own), and so fails any tolerance it is held to.
+    """
+    with np.errstate(over="ignore"):
+        out: FloatArray = np.linalg.norm(_f64(v), axis=1)
+    return out
+
+
 def quat_normalize(q: ArrayLike) -> FloatArray:
     """Scale ``(..., 4)`` quaternions to unit norm.
 

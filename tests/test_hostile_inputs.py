@@ -145,6 +145,35 @@ def test_the_line_named_counts_a_lone_cr_as_a_line_end(tmp_path: Path, bad: str,
         assert found == f"Error: {path}: line {line}: expected 4 fields as in the header, found 3: '0.9,1,2'"
 
 
+@pytest.mark.parametrize(
+    ("header", "odd"),
+    [
+        ("t_s,gx_rad_s,gy_rad_s,gz_rad_s,ax_m_s2,ay_m_s2,az_m_s2\n", "1e200,1e200,0"),  # accel with its unit
+        ("t_s,gx_rad_s,gy_rad_s,gz_rad_s,ax,ay,az\n", "1e200,-1e300,inf"),  # accel whose unit is guessed
+        ("t_s,gx_rad_s,gy_rad_s,gz_rad_s,qw,qx,qy,qz\n", "1e200,1e200,0,0"),  # the log's own reference
+    ],
+    ids=["accel", "accel-unitless", "reference"],
+)
+@pytest.mark.parametrize("command", ["info", "compare"])
+def test_values_too_large_to_square_raise_no_numpy_warning(tmp_path: Path, header: str, odd: str, command: str) -> None:
+    """Rows whose squares overflow are read as any other bad row, with no RuntimeWarning printed beside them.
+
+    The command runs with numpy's warnings made errors, so one would be a traceback.
+    """
+    width = header.count(",") - 3
+    normal = "0,0,9.81" if width == 3 else "1,0,0,0"
+
+    log = tmp_path / "odd.csv"
+    log.write_text(header + "".join(f"{k * 0.005:.3f},0,0,0.1,{odd if k == 100 else normal}\n" for k in range(400)))
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "PYTHONWARNINGS": "error::RuntimeWarning"}
+    proc = subprocess.run([*CLI, command, str(log)], capture_output=True, text=True, env=env, timeout=120, check=False)
+    assert "Traceback" not in proc.stderr
+    assert "Warning" not in proc.stderr
+    assert proc.returncode in (0, 1), proc.stderr
+    if proc.returncode == 1:
+        one_line_error(proc)
+
+
 def test_binary_garbage_after_valid_rows_is_named_without_a_traceback(tmp_path: Path) -> None:
     path = tmp_path / "garbage.csv"
     rng = np.random.default_rng(5)

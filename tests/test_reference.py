@@ -257,3 +257,15 @@ def test_a_reference_at_its_own_stamps_is_its_rows_the_slerp_would_give(beyond: 
     slerped = so3.quat_slerp(ref.quat_wxyz[lo], ref.quat_wxyz[hi], np.r_[0.0, np.ones(n - 1)])
     np.testing.assert_allclose(inside, slerped, rtol=0, atol=1e-15)
     np.testing.assert_allclose(np.abs(inside), np.abs(ref.quat_wxyz), rtol=0, atol=1e-15)
+
+
+def test_a_quaternion_too_large_to_square_is_refused_without_a_warning(tmp_path: Path) -> None:
+    """Its norm overflows to inf, which is not unit: the one-line error, and no numpy warning beside it."""
+    import warnings
+
+    path = tmp_path / "big.csv"
+    path.write_text("t_ns,qw,qx,qy,qz\n0,1,0,0,0\n5000000,1e308,1e308,0,0\n10000000,1,0,0,0\n")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a RuntimeWarning (overflow) would be an exception here
+        with pytest.raises(InputError, match=r"expected unit quaternions, found norm inf in data row 2"):
+            read_reference_file(path)

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from imuprop import so3
 from imuprop.errors import ConfigError, InputError, TimingError
 from imuprop.model import Event, GyroStream, OrientationSeries
 from imuprop.readers.batches import Decoded, RawBatch
@@ -279,7 +280,7 @@ def orientation_series(
     )
     if short is not None:
         found.append(short)
-    norm = np.linalg.norm(qa, axis=1)
+    norm = so3.row_norms(qa)
     ok = np.all(np.isfinite(qa), axis=1) & (np.abs(norm - 1.0) <= UNIT_NORM_TOLERANCE)
     if not np.any(ok):
         raise InputError(f"{source}: topic {topic}: expected unit quaternions, found none valid in {t.size}")

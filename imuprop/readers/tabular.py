@@ -44,7 +44,7 @@ from typing import Any, NoReturn, cast
 import numpy as np
 from numpy.typing import NDArray
 
-from imuprop import ordered
+from imuprop import ordered, so3
 from imuprop.errors import ConfigError, InputError, UnitsError
 from imuprop.model import Event, GyroStream, OrientationSeries, mean_rates
 from imuprop.progress import Progress
@@ -961,7 +961,8 @@ def _quat_norm(
     That order makes the rows divided by it here the same to the bit wherever they are
     divided (:meth:`_Outputs.put`, :func:`orientation_from_quat`).
     """
-    norm: NDArray[np.float64] = np.sqrt(w * w + x * x + y * y + z * z)
+    with np.errstate(over="ignore"):  # a norm past 1e154 is inf: not unit, and refused as such
+        norm: NDArray[np.float64] = np.sqrt(w * w + x * x + y * y + z * z)
     return norm
 
 
@@ -1556,7 +1557,7 @@ def read(path: Path, options: ReadOptions) -> GyroStream:
         scale = lay.accel_scale
         if scale is None:
             # No unit stated: |a| at rest is ~1 in g and ~9.8 in m/s².
-            med = float(np.nanmedian(np.linalg.norm(accel, axis=1)))
+            med = float(np.nanmedian(so3.row_norms(accel)))
             scale = _G if med < 3.0 else 1.0
             events.append(
                 Event(
