@@ -187,6 +187,36 @@ def bench_commented_read(path: Path, folder: Path, repeat: int) -> None:
           f" → {plain / ours:.2f}×; the same arrays: {equal}")  # fmt: skip
 
 
+# In a fresh process, after reading and integrating the log as a command does: the CSV output's first
+# write (what it imports on first use included) and a second one.
+_FIRST_WRITE = """
+import sys, time
+from pathlib import Path
+import imuprop
+from imuprop.columns import columns
+from imuprop.writers.csv import write_columns
+cols = columns(imuprop.integrate(imuprop.read(sys.argv[1])), None)
+t0 = time.perf_counter()
+write_columns(Path(sys.argv[2]), cols)
+t1 = time.perf_counter()
+write_columns(Path(sys.argv[2]), cols)
+print(t1 - t0, time.perf_counter() - t1)
+"""
+
+
+def first_write(path: Path, folder: Path, repeat: int) -> tuple[float, float]:
+    """Seconds of the first and of a second CSV write of ``path``'s trajectory in a fresh process (least of each)."""
+    first, again = float("inf"), float("inf")
+    for _ in range(repeat):
+        out = subprocess.run(
+            [sys.executable, "-c", _FIRST_WRITE, str(path), str(folder / "first.csv")],
+            capture_output=True, text=True, check=True,
+        )  # fmt: skip
+        a, b = (float(v) for v in out.stdout.split())
+        first, again = min(first, a), min(again, b)
+    return first, again
+
+
 def bench_csv_write(path: Path, folder: Path, repeat: int) -> None:
     stream = imuprop.read(path)
     traj = imuprop.integrate(stream)
@@ -201,6 +231,9 @@ def bench_csv_write(path: Path, folder: Path, repeat: int) -> None:
     verdict = "met" if theirs / ours >= 3.0 else "MISSED"
     print(f"CSV write, {len(traj)} rows: imuprop {ours:.3f} s, numpy.savetxt {theirs:.3f} s → {theirs / ours:.2f}×;"
           f" target ≥ 3× {verdict}")  # fmt: skip
+    first, again = first_write(path, folder, repeat)
+    print(f"  in a fresh process after the log is read, as a command writes it: the first write {first:.3f} s,"
+          f" a second {again:.3f} s (the writer's first use adds {first - again:.3f} s)")  # fmt: skip
 
 
 def _library_mcap(path: Path, result: Any) -> None:
