@@ -20,7 +20,7 @@ from typing import Any, NoReturn, TypeVar
 
 import click
 
-from imuprop.errors import ImuPropError, lack_of_memory
+from imuprop.errors import ImuPropError, lack_of_memory_as
 from imuprop.options import (
     DEFAULT_GIMBAL_MARGIN_DEG,
     DEFAULT_INCREMENT,
@@ -102,18 +102,17 @@ class ImuPropCommand(click.Command):
 
     def invoke(self, ctx: click.Context) -> Any:
         """Run the command; an ImuPropError becomes click's one-line error."""
+
+        def no_memory(lack: MemoryError) -> click.ClickException:  # past the readers (which name their file)
+            needed = " ".join(str(lack).split()) or "an allocation of unknown size failed"
+            log = ctx.params.get("log", "imuprop")
+            return click.ClickException(f"{log}: ran out of memory processing it: {needed}")
+
         try:
-            return super().invoke(ctx)
+            with lack_of_memory_as(no_memory):
+                return super().invoke(ctx)
         except ImuPropError as exc:
             raise _cli_error(exc) from None
-        except (MemoryError, ImportError) as exc:  # past the readers (which name their file): the run over the log
-            lack = lack_of_memory(exc)
-            if lack is None:
-                raise
-            needed = " ".join(str(lack).split()) or "an allocation of unknown size failed"
-            raise click.ClickException(
-                f"{ctx.params.get('log', 'imuprop')}: ran out of memory processing it: {needed}"
-            ) from None
 
 
 class ImuPropGroup(click.Group):

@@ -9,10 +9,13 @@ The library names its own parameters, never command-line flags. An error about
 one parameter carries its name in :attr:`ImuPropError.param`, and its message
 starts with that name (``on_gap 'error': ...``); the command line swaps that
 leading name for the flag (``--on-gap error: ...``). This module imports
-nothing, so that importing it costs nothing.
+nothing but the standard library's, so that importing it costs nothing.
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 
 
 class ImuPropError(Exception):
@@ -61,7 +64,7 @@ class OutputError(ImuPropError):
 _NO_MEMORY_TO_LOAD = ("failed to map segment from shared object", "cannot allocate memory")
 
 
-def lack_of_memory(exc: BaseException) -> MemoryError | None:
+def _lack_of_memory(exc: BaseException) -> MemoryError | None:
     """``exc`` as a :class:`MemoryError` when it is one or an import that failed for want of memory, else ``None``.
 
     A compiled extension (NumPy's, Arrow's) is loaded when first imported, and
@@ -75,6 +78,21 @@ def lack_of_memory(exc: BaseException) -> MemoryError | None:
     return None
 
 
+@contextmanager
+def lack_of_memory_as(error: Callable[[MemoryError], Exception]) -> Iterator[None]:
+    """Memory running out in the block (an allocation, or loading a compiled module) raised as ``error(it)``.
+
+    Any other failed import escapes as it is: a bug.
+    """
+    try:
+        yield
+    except (MemoryError, ImportError) as exc:
+        lack = _lack_of_memory(exc)
+        if lack is None:
+            raise
+        raise error(lack) from None
+
+
 __all__ = [
     "ConfigError",
     "ImuPropError",
@@ -83,5 +101,5 @@ __all__ = [
     "ReferenceDataError",
     "TimingError",
     "UnitsError",
-    "lack_of_memory",
+    "lack_of_memory_as",
 ]

@@ -8,14 +8,14 @@ import numpy as np
 import pytest
 from conftest import Terminal
 
-from imuprop import outputs, writers
+from imuprop import writers
+from imuprop.outputs import FORMAT_ROWS
 from imuprop.pipeline import PipelineResult, run
 from imuprop.simulate import motion, to_stream
 from imuprop.writers.ros import BATCH_MESSAGES
 
-# Longer than a few batches of ROS messages (three topics a sample), and a few text slices of TEXT_ROWS.
-SAMPLES = BATCH_MESSAGES + 17
-TEXT_ROWS = 1 << 14
+# Longer than a few text slices and a few batches of ROS messages (three topics a sample).
+SAMPLES = 3 * max(FORMAT_ROWS, BATCH_MESSAGES // 3) + 17
 
 
 @pytest.fixture(scope="module")
@@ -30,9 +30,8 @@ def _shares(terminal: Terminal) -> list[int]:
 
 @pytest.mark.parametrize("name", ["t.csv", "t.tum", "t.mcap", "bag"])
 def test_a_long_file_moves_its_bar_while_it_is_written(
-    tmp_path: Path, terminal: Terminal, long_result: PipelineResult, name: str, monkeypatch: pytest.MonkeyPatch
+    tmp_path: Path, terminal: Terminal, long_result: PipelineResult, name: str
 ) -> None:
-    monkeypatch.setattr(outputs, "FORMAT_ROWS", TEXT_ROWS)
     written = writers.write(tmp_path / name, long_result, progress=True)
     assert all(p.exists() for p in written)
     shares = _shares(terminal)

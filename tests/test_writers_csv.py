@@ -16,7 +16,7 @@ from imuprop.writers.csv import HEADER, write_columns
 
 @pytest.mark.parametrize("rows", [outputs.FORMAT_ROWS, 7, 1])
 def test_csv_columns_read_back_exactly(tmp_path: Path, rows: int, monkeypatch: pytest.MonkeyPatch) -> None:
-    # 500 rows in one slice, in 72 slices of 7 (the last short), and one row a slice.
+    # 500 rows in one slice, in 72 slices of 7 (the last short) formatted on two threads, and one row a slice.
     monkeypatch.setattr(outputs, "FORMAT_ROWS", rows)
     rng = np.random.default_rng(3)
     n = 500
@@ -82,7 +82,7 @@ def test_tum_lines_hold_every_stamp_to_the_ns_and_every_quaternion_to_the_bit(
 
     from imuprop.writers.tum import write_rows
 
-    monkeypatch.setattr(outputs, "FORMAT_ROWS", 5)  # several slices
+    monkeypatch.setattr(outputs, "FORMAT_ROWS", 5)  # several slices, on two threads
     rng = np.random.default_rng(8)
     extremes = [np.iinfo(np.int64).min, -1_500_000_001, -1, 0, 1, 999_999_999, np.iinfo(np.int64).max]
     t_ns = np.r_[np.array(extremes, dtype=np.int64), 1_700_000_000_000_000_000 + rng.integers(0, 10**12, 20)]

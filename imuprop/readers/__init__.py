@@ -21,13 +21,13 @@ from __future__ import annotations
 
 import contextlib
 import importlib
-from collections.abc import Iterator
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from types import ModuleType
 from typing import TYPE_CHECKING, Any
 
-from imuprop.errors import ConfigError, InputError, lack_of_memory
+from imuprop.errors import ConfigError, InputError, lack_of_memory_as
 from imuprop.model import GyroStream, OrientationSeries
 from imuprop.readers.compressed import OPENERS, compressed_suffixes, compression
 
@@ -240,18 +240,6 @@ def out_of_memory(path: str | Path, exc: MemoryError) -> InputError:
     return InputError(f"{path}{size}: ran out of memory reading it: {needed}; free memory or read a smaller part")
 
 
-@contextlib.contextmanager
-def _named_when_out_of_memory(path: Path) -> Iterator[None]:
-    """Memory running out in the block (an allocation, or loading a compiled module) as :func:`out_of_memory`."""
-    try:
-        yield
-    except (MemoryError, ImportError) as exc:
-        lack = lack_of_memory(exc)
-        if lack is None:
-            raise
-        raise out_of_memory(path, lack) from None
-
-
 def read(path: str | Path, **options: Any) -> GyroStream:
     """Read the gyro stream of a log file or bag directory.
 
@@ -265,7 +253,7 @@ def read(path: str | Path, **options: Any) -> GyroStream:
     """
     path = Path(path)
     spec = find_reader(path)
-    with _named_when_out_of_memory(path):
+    with lack_of_memory_as(partial(out_of_memory, path)):
         return spec.load().read(path, check_options(path, spec, ReadOptions(**options)))  # type: ignore[no-any-return]
 
 
@@ -273,7 +261,7 @@ def describe(path: str | Path, **options: Any) -> dict[str, Any]:
     """What a log holds, for ``imuprop info`` (JSON-safe)."""
     path = Path(path)
     spec = find_reader(path)
-    with _named_when_out_of_memory(path):
+    with lack_of_memory_as(partial(out_of_memory, path)):
         return spec.load().describe(path, check_options(path, spec, ReadOptions(**options)))  # type: ignore[no-any-return]
 
 

@@ -356,13 +356,17 @@ def _omega(axes: list[Axes], result: PipelineResult, clock: _Clock) -> None:
         ax.set_ylabel(f"ω {axis} (rad/s)")
 
 
-def figure(result: PipelineResult, drawn: Callable[[int, int], None] | None = None) -> Figure:
+def _unseen(done: int, rows: int) -> None:
+    """No one to tell of the rows drawn."""
+
+
+def figure(result: PipelineResult, drawn: Callable[[int, int], None] = _unseen) -> Figure:
     """The figure of ``result`` (module docstring), not yet saved; its lines carry ``gid`` names.
 
     ``drift/<run>``, ``tilt/<run>``, ``heading/<run>`` (degrees), ``<angle>/<run>``
     and ``<angle>/reference`` (degrees, NaN at wraps), ``omega/<axis>`` (rad/s);
-    x in seconds since the stream's first sample. ``drawn``, when given, is
-    called with (rows drawn, rows) after each row of panels.
+    x in seconds since the stream's first sample. ``drawn`` is called with
+    (rows drawn, rows) after each row of panels.
     """
     from matplotlib import rc_context
     from matplotlib.figure import Figure
@@ -378,14 +382,11 @@ def figure(result: PipelineResult, drawn: Callable[[int, int], None] | None = No
         if has_drift:
             _drift(fig.add_subplot(grid[0, :]), result, clock)
             row = 1
-            if drawn is not None:
-                drawn(row, rows)
+            drawn(row, rows)
         _euler([fig.add_subplot(grid[row, k]) for k in range(3)], result, clock)
-        if drawn is not None:
-            drawn(row + 1, rows)
+        drawn(row + 1, rows)
         _omega([fig.add_subplot(grid[row + 1, k]) for k in range(3)], result, clock)
-        if drawn is not None:
-            drawn(rows, rows)
+        drawn(rows, rows)
         fig.suptitle(Path(result.stream.source).name or str(result.stream.source))
     return fig
 
