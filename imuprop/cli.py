@@ -101,7 +101,7 @@ class ImuPropCommand(click.Command):
     """A command that turns :class:`ImuPropError` into a one-line exit 1 naming its own flags."""
 
     def invoke(self, ctx: click.Context) -> Any:
-        """Run the command; an ImuPropError becomes click's one-line error."""
+        """Run the command; an ImuPropError, or the system refusing a path, becomes click's one-line error."""
 
         def no_memory(lack: MemoryError) -> click.ClickException:  # past the readers (which name their file)
             needed = " ".join(str(lack).split()) or "an allocation of unknown size failed"
@@ -113,6 +113,10 @@ class ImuPropCommand(click.Command):
                 return super().invoke(ctx)
         except ImuPropError as exc:
             raise _cli_error(exc) from None
+        except OSError as exc:  # a path the system refuses where it is first probed (a name too long, a loop)
+            if exc.filename is None:
+                raise
+            raise click.ClickException(f"{exc.filename}: cannot use this path: {exc.strerror or exc}") from None
 
 
 class ImuPropGroup(click.Group):
@@ -970,7 +974,10 @@ def simulate(
         key, sep, text = item.partition("=")
         if not sep:
             raise click.BadParameter(f"expected KEY=VALUE, found {item!r}", param_hint="--param")
-        values[key.strip().replace("-", "_")] = _param_value(text)
+        key = key.strip().replace("-", "_")
+        if key in ("rate_hz", "duration_s"):  # motion()'s own arguments
+            raise click.BadParameter(f"{key!r} is not a parameter: use --rate and --duration", param_hint="--param")
+        values[key] = _param_value(text)
     m = sim.motion(motion, rate_hz=rate_hz, duration_s=duration_s, **values)
     if storage is not None and Path(output).suffix:
         raise click.BadParameter(

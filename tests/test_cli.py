@@ -304,6 +304,8 @@ def test_simulate_keeps_integer_stamps_exact(tmp_path: Path) -> None:
         ["--rate", "1e-9"],
         ["--duration", "1e-9"],
         ["--storage", "mcap"],
+        ["--param", "rate_hz=100"],  # motion()'s own argument, not a parameter: a TypeError once
+        ["--param", "duration-s=2"],
     ],
 )
 def test_simulate_refuses_degenerate_requests(tmp_path: Path, args: list[str]) -> None:

@@ -91,6 +91,20 @@ def test_a_folder_where_a_file_is_expected(log: Path, tmp_path: Path) -> None:
     assert line == f"Error: {folder}: reference: expected a table file, found a folder"
 
 
+@pytest.mark.parametrize("where", ["log", "output", "reference", "noise model"])
+def test_a_name_too_long_for_the_system_is_a_one_line_error(log: Path, tmp_path: Path, where: str) -> None:
+    long = tmp_path / ("a" * 300 + ".csv")  # a component past NAME_MAX: stat raises ENAMETOOLONG, not ENOENT
+    args: dict[str, list[str | Path]] = {
+        "log": ["info", long],
+        "output": ["integrate", log, "-o", long],
+        "reference": ["compare", log, "--reference", long],
+        "noise model": ["compare", log, "--noise", long],
+    }
+    line = one_line_error(run(*args[where]))
+    assert line.startswith(f"Error: {long}: ")
+    assert "too long" in line
+
+
 def test_a_named_pipe_inside_a_bag_folder_is_refused(tmp_path: Path) -> None:
     bag = tmp_path / "bag"
     bag.mkdir()
