@@ -114,7 +114,10 @@ def coarse_time_offset(
     t_g = (work.t_ns - work.t_ns[0]).astype(np.float64)
     t_r = (t_mid - work.t_ns[0]).astype(np.float64)
     n_lag = max_offset_ns // dt_ns
-    lags = np.arange(-n_lag, n_lag + 1) * dt_ns
+    # Past these lags the two spans do not overlap at all: a bound far past them costs nothing.
+    first = max(-n_lag, math.floor((t_g[0] - t_r[-1]) / dt_ns) - 1)
+    last = min(n_lag, math.ceil((t_g[-1] - t_r[0]) / dt_ns) + 1)
+    lags = np.arange(first, last + 1) * dt_ns
     corr = np.full(lags.size, -np.inf)
     # A lag counts when it keeps at least half the overlap there is without one.
     enough = max(8, int(np.count_nonzero((t_g >= t_r[0]) & (t_g <= t_r[-1]))) // 2)
@@ -139,7 +142,7 @@ def coarse_time_offset(
         note = f"too little rotation to tell the offset (RMS rate {motion:.3g} rad/s)"
     elif corr[k] < MIN_CORRELATION:
         note = f"the rate magnitudes hardly correlate (peak {corr[k]:.2f})"
-    elif k in (0, lags.size - 1):
+    elif abs(int(lags[k])) == n_lag * dt_ns:
         note = f"the correlation peaks at the edge of ±{max_offset_ns * 1e-9:g} s; widen max_time_offset"
     return TimeOffsetInfo(
         mode="auto",

@@ -105,7 +105,8 @@ class ImuPropCommand(click.Command):
 
         def no_memory(lack: MemoryError) -> click.ClickException:  # past the readers (which name their file)
             needed = " ".join(str(lack).split()) or "an allocation of unknown size failed"
-            log = ctx.params.get("log", "imuprop")
+            logs = ctx.params.get("logs") or (ctx.params.get("log") or "imuprop",)
+            log = logs[0] if len(logs) == 1 else "imuprop"
             return click.ClickException(f"{log}: ran out of memory processing it: {needed}")
 
         try:

@@ -23,6 +23,7 @@ from imuprop.options import (
     OmegaFrame,
     RunSpec,
     TimingPolicy,
+    max_time_offset_ns,
     parse_time_offset_ns,
 )
 from imuprop.pipeline import PipelineResult, run
@@ -196,7 +197,7 @@ def run_log(
         time_offset_ns=options.time_offset_ns(),
         align=options.align or "auto",
         policy=options.timing_policy(),
-        max_time_offset_ns=round(options.max_time_offset * 1e9),
+        max_time_offset_ns=max_time_offset_ns(options.max_time_offset),
         frame_rotation=options.frame_rotation,
         fit=options.fit,
         bias_drift_s=options.bias_drift_s,

@@ -499,6 +499,23 @@ DEFAULT_MAX_TIME_OFFSET_S = 0.5
 """``time_offset='auto'`` searches ±this many seconds."""
 
 
+def max_time_offset_ns(seconds: float) -> int:
+    """The ``auto`` time offset's search bound, ``seconds`` s, as int64 ns.
+
+    Raises:
+        ConfigError: not a positive finite number within the int64 nanosecond range
+            (the message names ``max_time_offset``).
+    """
+    ns = round(seconds * 1e9) if 0 < seconds <= _INT64_MAX / 1e9 else 0  # NaN too
+    if not 0 < ns <= _INT64_MAX:
+        raise ConfigError(
+            f"max_time_offset {seconds:g}: expected seconds from 1e-09 to {_INT64_MAX / 1e9:.4g}"
+            " (a nanosecond at least, within the int64 nanosecond range)",
+            param="max_time_offset",
+        )
+    return ns
+
+
 def parse_frame_rotation(value: str | ArrayLike | None) -> str | FloatArray | None:
     """``None``, ``auto``, or q_bs ``(4,)`` from ``"ROLL,PITCH,YAW"`` degrees (ZYX) or a wxyz quaternion.
 

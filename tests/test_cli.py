@@ -411,3 +411,22 @@ def test_integrate_warns_of_a_large_drift_as_compare_does(tmp_path: Path) -> Non
     assert "--bias fit" in warned[0][1]
     fixed = CliRunner().invoke(cli, ["integrate", str(log), *out, "--bias", "static"], catch_exceptions=False)
     assert "WARNING" not in fixed.stdout
+
+
+@pytest.mark.parametrize("command", ["integrate", "compare"])
+def test_memory_running_out_past_the_reader_names_the_log(
+    constant_log: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, command: str
+) -> None:
+    import imuprop.logrun
+
+    def short_of_memory(*_args: object, **_kwargs: object) -> None:
+        raise MemoryError("Unable to allocate 2.91 TiB for an array with shape (400000000001,) and data type int64")
+
+    monkeypatch.setattr(imuprop.logrun, "run", short_of_memory)
+    out = ["-o", str(tmp_path / "out.csv")] if command == "integrate" else []
+    result = CliRunner().invoke(cli, [command, str(constant_log), *out, "-q"])
+    assert result.exit_code == 1
+    assert result.stderr == (
+        f"Error: {constant_log}: ran out of memory processing it: Unable to allocate 2.91 TiB for an array"
+        " with shape (400000000001,) and data type int64\n"
+    )

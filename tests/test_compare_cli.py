@@ -182,6 +182,14 @@ def test_a_bad_time_offset_is_one_line_exit_1(log: Path, offset: str) -> None:
     assert f"--time-offset {offset}: expected" in res.stderr
 
 
+@pytest.mark.parametrize("bound", ["nan", "inf", "1e300", "1e10", "1e-12"])
+def test_a_bad_search_bound_is_one_line_exit_1(log: Path, bound: str) -> None:
+    res = _compare(log, "--reference", log, "--time-offset", "auto", "--max-time-offset", bound)
+    assert res.exit_code == 1
+    assert res.stderr.count("\n") == 1
+    assert res.stderr.startswith(f"Error: --max-time-offset {float(bound):g}: expected seconds from 1e-09 to 9.223e+09")
+
+
 def test_time_offset_shifts_the_reference_by_the_exact_nanoseconds(tmp_path: Path) -> None:
     # The reference file is stamped 1234567890.123456789 s after the gyro for the same instant
     # (in float64 seconds that is only good to ~240 ns).

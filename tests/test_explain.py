@@ -83,6 +83,21 @@ def test_time_offset_auto_recovers_a_known_offset_within_half_a_millisecond(offs
     assert run0.max_deg < 0.1
 
 
+def test_a_search_bound_far_past_the_logs_finds_the_same_offset() -> None:
+    _, stream = _sim(10.0, time_offset_s=0.0375)
+    near, far = (run(stream, time_offset_ns="auto", max_time_offset_ns=ns).report for ns in (500_000_000, 2**62))
+    assert near.reference is not None
+    assert far.reference is not None  # lags that leave no overlap are not tried: once 2**62 ns of them, out of memory
+    assert far.reference.time_offset_ns == near.reference.time_offset_ns
+    assert near.reference.time_offset is not None
+    assert far.reference.time_offset is not None
+    assert (far.reference.time_offset.coarse_ns, far.reference.time_offset.note) == (
+        near.reference.time_offset.coarse_ns,
+        near.reference.time_offset.note,
+    )
+    assert far.reference.time_offset.max_ns == 2**62
+
+
 def test_time_offset_auto_on_a_still_log_warns_and_keeps_the_coarse_value() -> None:
     m = simulate.motion("still", duration_s=20.0, noise_rad_s=1e-3, bias_rad_s=BIAS)
     report = run(simulate.to_stream(m), bias="static", time_offset_ns="auto").report
