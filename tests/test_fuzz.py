@@ -1,4 +1,5 @@
-"""Property-based fuzzing of the readers: any input gives a stream or one ImuPropError line, never anything else.
+"""Property-based fuzzing of the readers and the command line's options: any input gives a stream (a run) or one
+error line, never anything else.
 
 Bounded in the normal suite (a few dozen derandomised examples per property);
 ``IMUPROP_FUZZ=1`` runs each property for ``IMUPROP_FUZZ_EXAMPLES`` (default
@@ -240,6 +241,93 @@ def test_a_damaged_ulog_is_read_or_refused_in_one_line(mutations: list[tuple[str
     stream = read_or_refuse(in_tmp("fuzz.ulg", _mutated(bytearray(_clean_ulog()), 16, mutations)))
     if stream is not None:
         assert stream.t_ns.size <= 200 + 2  # never more than was recorded (a flipped length may split one)
+
+
+# --- the command line's options ------------------------------------------------------------------
+
+# Values that have been tracebacks or silent wrong answers somewhere, or are near a parser's edge.
+OPTION_TEXTS = [
+    "", " ", "nan", "inf", "-inf", "1e400", "1e300", "-1", "0", "-0", "5e-324", "1", "0.5", "1e9",
+    "9223372036854775807", "9223372036854775808", "1,2", "1,2,3", "a,b,c", "nan,nan,nan", "inf,0,0",
+    "1e308,1e308,1e308", "0,0,0,0", "1,0,0,0", "1,nan,0,0", "1,,2", ",", "1 2 3", "0x10", "1_000", "１", "é",
+    "\x01", "a" * 300, "-", "all", "still", "0,1", "1,0", "quat", "quat,quat", "matrix/rk4/cubic", "static",
+    "fit", "auto", "bias+scale", "0,0,90", "t_ns", "gx,gy,gz", "qw,qx,qy,qz", "x=1", "rate_hz=1", "seed=-1",
+    "bias_rad_s=1e300,0,0", "t0_ns=9223372036854775807", "jitter=2", "frame=up",
+]  # fmt: skip
+OUTPUT_SUFFIXES = ["csv", "tum", "json", "parquet", "mcap", "png", "xyz", ""]
+# Options left out: those that pick kernels (each combination compiles once, seconds on an empty cache),
+# those that reach a cluster or a display, and -q (added to every run).
+UNFUZZED = {"--method", "--solver", "--omega", "--scheduler", "--workers", "-q"}
+PATH_OPTIONS = {"-o", "--report", "--json", "--csv", "--png", "--plot", "--rrd", "--reference-out"}
+
+
+@cache
+def _option_log() -> Path:
+    from imuprop import simulate
+    from imuprop.simulate.logs import write_log
+
+    path = Path(tempfile.mkdtemp(prefix="imuprop-fuzz-")) / "log.csv"
+    m = simulate.motion("euler-sine", rate_hz=100.0, duration_s=2.0, still_s=0.5)
+    write_log(str(path), simulate.to_stream(m, source=str(path)))
+    return path
+
+
+@st.composite
+def command_line(draw: st.DrawFn) -> list[str]:
+    """A command on the small log (or simulate's), with one to three of its options given odd values."""
+    import click
+
+    from imuprop.cli import cli
+
+    name = draw(st.sampled_from(["compare", "integrate", "info", "noise", "simulate"]))
+    cmd = cli.get_command(click.Context(cli), name)
+    assert cmd is not None
+    folder = Path(tempfile.mkdtemp(prefix="imuprop-fuzz-"))
+    args = [name, draw(st.sampled_from(["constant", "still", "coning"])), "-o", str(folder / "sim.csv")]
+    if name != "simulate":
+        args = [name, str(_option_log()), *(["-o", str(folder / "out.csv")] if name == "integrate" else [])]
+    options = [p for p in cmd.params if isinstance(p, click.Option) and p.opts[0] not in UNFUZZED]
+    for p in draw(st.lists(st.sampled_from(options), min_size=1, max_size=3, unique_by=lambda p: p.opts[0])):
+        if p.is_flag:
+            args.append(p.opts[0])
+            continue
+        if p.opts[0] in PATH_OPTIONS:
+            value = str(folder / f"out.{draw(st.sampled_from(OUTPUT_SUFFIXES))}").rstrip(".")
+        elif isinstance(p.type, click.Choice) and draw(st.booleans()):
+            value = draw(st.sampled_from(list(p.type.choices)))
+        else:
+            value = draw(
+                st.one_of(
+                    st.sampled_from(OPTION_TEXTS),
+                    st.floats().map(repr),
+                    st.integers(-(2**70), 2**70).map(str),
+                    st.text(max_size=12),
+                )
+            )
+        args += [p.opts[0], value]
+    return [*args, *([] if name == "simulate" else ["-q"])]
+
+
+@fuzz
+@given(args=command_line())
+@example(args=["compare", "LOG", "--time-offset", "auto", "--max-time-offset", "1e300", "-q"])  # an OverflowError
+@example(args=["simulate", "still", "-o", "OUT.csv", "--param", "rate_hz=1"])  # a TypeError
+@example(args=["info", "a" * 300 + ".csv", "-q"])  # ENAMETOOLONG from Path.exists()
+def test_any_option_value_is_a_run_or_one_line_error(args: list[str]) -> None:
+    from click.testing import CliRunner
+
+    from imuprop.cli import cli
+
+    folder = Path(tempfile.mkdtemp(prefix="imuprop-fuzz-"))
+    args = [str(_option_log()) if a == "LOG" else str(folder / "out.csv") if a == "OUT.csv" else a for a in args]
+    result = CliRunner().invoke(cli, args)
+    if result.exception is not None and not isinstance(result.exception, SystemExit):
+        raise result.exception
+    assert result.exit_code in (0, 1, 2), result.stderr
+    if result.exit_code == 1:
+        lines = result.stderr.strip().splitlines()
+        assert len(lines) == 1, result.stderr
+        assert lines[0].startswith("Error: ")
 
 
 # --- the corpus -----------------------------------------------------------------------------------
