@@ -37,10 +37,17 @@ main()
 """
 
 
-def run(*args: str | Path, timeout: float = 120, budget_bytes: int | None = None) -> subprocess.CompletedProcess[str]:
+def run(
+    *args: str | Path, timeout: float = 120, budget_bytes: int | None = None, env: dict[str, str] | None = None
+) -> subprocess.CompletedProcess[str]:
     command = CLI if budget_bytes is None else [sys.executable, "-c", _BUDGET_WRAPPER, str(budget_bytes)]
     # One malloc arena: a thread's own arena would reserve 64 MiB of address space, counted against the budget.
-    env = {**os.environ, "PYTHONPATH": str(ROOT), **({} if budget_bytes is None else {"MALLOC_ARENA_MAX": "1"})}
+    env = {
+        **os.environ,
+        "PYTHONPATH": str(ROOT),
+        **({} if budget_bytes is None else {"MALLOC_ARENA_MAX": "1"}),
+        **(env or {}),
+    }
     return subprocess.run(
         [*command, *map(str, args)],
         capture_output=True,
@@ -103,6 +110,21 @@ def test_a_name_too_long_for_the_system_is_a_one_line_error(log: Path, tmp_path:
     line = one_line_error(run(*args[where]))
     assert line.startswith(f"Error: {long}: ")
     assert "too long" in line
+
+
+@pytest.mark.parametrize(
+    ("variable", "value", "expected"),
+    [
+        ("NUMBA_NUM_THREADS", "0", "expected a positive number of threads"),  # numba's import raised
+        ("NUMBA_DISABLE_JIT", "1", "imuprop's integration loops need numba's compiler"),  # no dispatchers
+    ],
+)
+def test_a_numba_setting_the_kernels_cannot_run_under_is_a_one_line_error(
+    log: Path, tmp_path: Path, variable: str, value: str, expected: str
+) -> None:
+    proc = run("integrate", log, "-o", tmp_path / "out.csv", env={variable: value})
+    assert one_line_error(proc).startswith(f"Error: {variable}={value}: {expected}")
+    assert not (tmp_path / "out.csv").exists()
 
 
 def test_a_named_pipe_inside_a_bag_folder_is_refused(tmp_path: Path) -> None:

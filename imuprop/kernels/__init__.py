@@ -51,6 +51,30 @@ def _configure_numba_cache() -> None:
         config.reload_config()  # type: ignore[no-untyped-call]
 
 
+def _check_numba_environment() -> None:
+    """Refuse numba settings under which the kernels cannot run, before numba reads them.
+
+    Raises:
+        ConfigError: ``NUMBA_DISABLE_JIT`` set (the kernels are numba's compiled
+            functions, and the runs use them as such), or ``NUMBA_NUM_THREADS``
+            below 1 (numba's import raises).
+    """
+    from imuprop.errors import ConfigError
+
+    def number(name: str) -> int | None:
+        text = os.environ.get(name, "").strip()
+        return int(text) if text.lstrip("+-").isdigit() else None  # anything else numba warns of and ignores
+
+    disabled, threads = number("NUMBA_DISABLE_JIT"), number("NUMBA_NUM_THREADS")
+    if disabled:
+        raise ConfigError(
+            f"NUMBA_DISABLE_JIT={disabled}: imuprop's integration loops need numba's compiler; expected it unset or 0"
+        )
+    if threads is not None and threads < 1:
+        raise ConfigError(f"NUMBA_NUM_THREADS={threads}: expected a positive number of threads, or the variable unset")
+
+
+_check_numba_environment()
 _configure_numba_cache()
 
 from imuprop.kernels.common import (  # noqa: E402
