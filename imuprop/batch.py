@@ -319,6 +319,23 @@ def parts_folder(table: Path) -> Path:
     return table.with_name(table.name + ".parts")
 
 
+def earlier_rows(source: Path) -> pa.Table:
+    """The rows of a batch's table or part file ``source``, in :func:`schema`.
+
+    Raises:
+        InputError: not a Parquet file, or not with the table's columns and types
+            (another table, or one an older imuprop wrote).
+    """
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    try:
+        return pq.read_table(source).select([n for n, _ in COLUMNS]).cast(schema())
+    except (pa.ArrowException, KeyError, OSError) as exc:
+        why = " ".join(str(exc).split()) or type(exc).__name__
+        raise InputError(f"{source}: expected the rows of an earlier batch's table to resume, found: {why}") from None
+
+
 class TableSink:
     """Rows streamed into part files as logs finish, consolidated into the table at the end.
 
@@ -352,15 +369,15 @@ class TableSink:
         self.resume = resume
 
     def done(self) -> set[Path]:
-        """The logs the table and the parts already hold, resolved (empty without ``resume``)."""
-        import pyarrow.parquet as pq
+        """The logs the table and the parts already hold, resolved (empty without ``resume``).
 
+        Raises:
+            InputError: the table or a part is not the rows of a batch (:func:`earlier_rows`).
+        """
         if not self.resume:
             return set()
         sources = [p for p in (self.table, *self._parts()) if p.is_file()]
-        return {
-            Path(p).resolve() for src in sources for p in pq.read_table(src, columns=["path"]).column(0).to_pylist()
-        }
+        return {Path(p).resolve() for src in sources for p in earlier_rows(src).column("path").to_pylist()}
 
     def _parts(self) -> list[Path]:
         """The finished parts, in the order written (a part being written is a hidden temporary file)."""
@@ -398,7 +415,7 @@ class TableSink:
         sources = self._parts()
         if self.resume and self.table.is_file():
             sources.insert(0, self.table)
-        tables = [pq.read_table(src).select([n for n, _ in COLUMNS]).cast(schema()) for src in sources]
+        tables = [earlier_rows(src) for src in sources]
         merged = pa.concat_tables(tables) if tables else schema().empty_table()
         merged = merged.take(pc.sort_indices(merged, sort_keys=[("path", "ascending")]))
         with atomic_path(self.table) as tmp:
@@ -457,7 +474,7 @@ def dask_client(*, workers: int | None = None, scheduler: str | None = None) -> 
             raise ConfigError("workers: applies to the local cluster, not to scheduler=ADDRESS", param="workers")
         try:
             client = Client(scheduler, timeout=10)  # type: ignore[no-untyped-call]
-        except (OSError, TimeoutError) as exc:
+        except (OSError, TimeoutError, ValueError) as exc:  # ValueError: not an address (no port, unknown protocol)
             raise ConfigError(f"scheduler {scheduler!r}: cannot connect: {exc}", param="scheduler") from None
         with client:
             yield client
@@ -591,18 +608,23 @@ def _submit_all(
 
 
 def plan_outputs(
-    logs: Sequence[Path], out_dir: Path | None, *, name: str = "{stem}", rrd: bool = False
+    logs: Sequence[Path], out_dir: Path | None, *, name: str | None = None, rrd: bool = False
 ) -> list[list[str]]:
-    """Per log, its report (and ``.rrd``) in ``out_dir`` named by the template ``name``; checked before any work.
+    """Per log, its report (and ``.rrd``) in ``out_dir`` named by the template ``name`` (``{stem}``); checked first.
 
     Raises:
-        ConfigError: two logs whose outputs would be the same file, or ``rrd`` without ``out_dir``.
+        ConfigError: two logs whose outputs would be the same file, or ``rrd`` or ``name`` without ``out_dir``.
         OutputError: an output that cannot be written (:func:`imuprop.outputs.check_output`).
     """
     if out_dir is None:
-        if rrd:
-            raise ConfigError("rrd: expected together with out_dir=DIR, which is not given", param="rrd")
+        for param, given in (("rrd", rrd), ("out_name", name is not None)):
+            if given:
+                raise ConfigError(f"{param}: expected together with out_dir=DIR, which is not given", param=param)
         return [[] for _ in logs]
+    name = "{stem}" if name is None else name
+    if not Path(name).name.strip() or name.endswith(("/", os.sep)):  # "" or "sub/" would name every report ".json"
+        found = f" {name!r}: expected a file name, such as {{stem}}" if name else ": expected a file name, found none"
+        raise ConfigError(f"out_name{found}", param="out_name")
     templates = {"out_name": [str(out_dir / f"{name}.json"), *([str(out_dir / f"{name}.rrd")] if rrd else [])]}
     planned = [per_log["out_name"] for per_log in plan(templates, logs)]
     for paths in planned:

@@ -731,7 +731,11 @@ def compare(
     type=click.Path(file_okay=False, path_type=str),
     help="Also write each log's JSON report into DIR (created when missing).",
 )
-@click.option("--out-name", default="{stem}", show_default=True, help="Name of each log's files in --out-dir.")
+@click.option(
+    "--out-name",
+    help="Name of each log's files in --out-dir: a template of {stem}, {name} or {parent} of the log"
+    " [default: {stem}].",
+)
 @click.option("--with-rrd", "rrd", is_flag=True, help="Also write each log's Rerun recording into --out-dir.")
 @click.option(
     "--workers",
@@ -749,7 +753,7 @@ def batch(
     *,
     table: str,
     out_dir: str | None,
-    out_name: str,
+    out_name: str | None,
     rrd: bool,
     workers: int | None,
     scheduler: str | None,

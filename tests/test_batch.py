@@ -14,6 +14,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 from click.testing import CliRunner
@@ -311,6 +312,51 @@ def test_an_unreachable_scheduler_is_one_line(tmp_path: Path) -> None:
     assert err.count("\n") == 1
     assert not (tmp_path / "t.parquet").exists()
     assert not batch.parts_folder(tmp_path / "t.parquet").exists()
+
+
+@pytest.mark.parametrize("address", ["garbage", "foo://127.0.0.1:1"])
+def test_a_scheduler_that_is_not_an_address_is_one_line(tmp_path: Path, address: str) -> None:
+    code, _, err = invoke(
+        "batch", str(SAMPLE_DATA / "coning.csv"), "--table", str(tmp_path / "t.parquet"), "--scheduler", address
+    )
+    assert code == 1
+    assert err.startswith(f"Error: --scheduler {address}: cannot connect: ")
+    assert err.count("\n") == 1
+
+
+@pytest.mark.parametrize("earlier", ["not parquet", "another table"])
+def test_resume_refuses_a_table_that_is_not_a_batchs_rows_and_keeps_it(tmp_path: Path, earlier: str) -> None:
+    table = tmp_path / "results.parquet"
+    if earlier == "not parquet":
+        table.write_bytes(b"PAR1 but not a footer")
+    else:
+        pq.write_table(pa.table({"path": [str(SAMPLE_DATA / "coning.csv")], "score": [1.0]}), table)
+    before = table.read_bytes()
+    code, _, err = invoke("batch", str(SAMPLE_DATA / "coning.csv"), "--table", str(table), "--resume")
+    assert code == 1
+    assert err.startswith(f"Error: {table}: expected the rows of an earlier batch's table to resume, found: ")
+    assert err.count("\n") == 1
+    assert table.read_bytes() == before
+    assert not batch.parts_folder(table).exists()
+
+
+@pytest.mark.parametrize(
+    ("extra", "expected"),
+    [
+        (["--out-name", "{parent}"], "Error: --out-name: expected together with --out-dir DIR, which is not given"),
+        (["--out-dir", "OUT", "--out-name", ""], "Error: --out-name: expected a file name, found none"),
+        (["--out-dir", "OUT", "--out-name", "sub/"], "Error: --out-name sub/: expected a file name, such as {stem}"),
+    ],
+)
+def test_output_names_that_name_nothing_are_refused_before_any_work(
+    tmp_path: Path, extra: list[str], expected: str
+) -> None:
+    table = tmp_path / "t.parquet"
+    extra = [str(tmp_path / "out") if a == "OUT" else a for a in extra]
+    code, _, err = invoke("batch", str(SAMPLE_DATA / "coning.csv"), "--table", str(table), *extra)
+    assert (code, err) == (1, expected + "\n")
+    assert not table.exists()
+    assert not (tmp_path / "out" / ".json").exists()
 
 
 def test_the_progress_bar_counts_logs_done_failed_and_left() -> None:
