@@ -320,9 +320,10 @@ def _warnings(report: Report) -> list[str]:
     for at least half its final error is warned about for that (no bias
     correction mends it), and the run farthest off among the others is then
     looked at as well; the gaps are warned about once, for the run farthest
-    off. An Euler run that passed through gimbal lock with no other method run
-    beside it (what a pass cost is measured against one) is warned about
-    without a cause.
+    off. An Euler run off where a quaternion or matrix run is not is warned
+    about as the Euler formulation's error (:func:`_euler_cause`). An Euler
+    run that passed through gimbal lock with no other method run beside it
+    (what a pass cost is measured against one) is warned about without a cause.
     """
     lines: list[str] = []
     explained: list[RunResult] = []
@@ -334,6 +335,8 @@ def _warnings(report: Report) -> list[str]:
         elif cause := _gap_cause(report, worst, off):
             lines += [] if gaps_said else [cause]
             gaps_said = True
+        elif cause := _euler_cause(report, worst, off):
+            return [*lines, cause]
         else:
             return lines + _drift_warnings(report, off, worst.drift.against)
     return lines
@@ -353,6 +356,34 @@ def _gimbal_cause(run: RunResult, off: str) -> str | None:
     return (
         f"WARNING: {off}: its passes through gimbal lock account for {jump:+.1f}° of it. Euler angles lose an "
         "axis there, which no bias correction mends: method='quat' or method='matrix' has no such singularity."
+    )
+
+
+def _euler_cause(report: Report, run: RunResult, off: str) -> str | None:
+    """The warning of an Euler run off where a quaternion or matrix run is not: the formulation's doing, or ``None``.
+
+    The run that is not off is one other than the yardstick (measured against
+    itself, it is never off, whichever of the two is wrong).
+
+    Neither a bias nor the rates' unit or frame tells the methods apart (each
+    integrates the same rates), but the Euler-angle ODE's rates grow as
+    1/cos(pitch): a pass near ±90° pitch that stays outside the gimbal margin
+    raises no event, yet costs its steps their accuracy.
+    """
+    if run.method != Method.EULER:
+        return None
+    others = [r for r in report.runs if r.method != Method.EULER and not r.yardstick]
+    fine = [r for r in others if r.drift is not None and _off(r) is None]
+    if not fine:
+        return None
+    best = min(fine, key=lambda r: r.drift.max_deg if r.drift else 0.0)
+    assert best.drift is not None
+    return (
+        f"WARNING: {off}, where {best.label} stays within {best.drift.max_deg:.3g}°: the Euler-angle ODE alone "
+        "departs. Its rates grow as 1/cos(pitch) near ±90° pitch, so a pass close to gimbal lock, though outside "
+        "the gimbal margin, costs its steps their accuracy, the more so the coarser the sampling: a wider margin "
+        "(gimbal_margin_deg=15) marks such passes and measures what each cost; method='quat' or method='matrix' has "
+        "no such singularity."
     )
 
 

@@ -553,9 +553,63 @@ def test_past_a_gimbal_lock_the_next_run_off_is_looked_at() -> None:
     assert warnings[1].startswith(f"WARNING: {quat.label} ends 3.0° off")
     assert "no bias correction" in warnings[1]
     assert "bias='fit'" in warnings[2]
-    # An Euler run whose gimbal lock is less than half its error is warned about for the rest.
+    # An Euler run whose gimbal lock is less than half its error is warned about for the rest: with the
+    # quaternion run beside it on the truth, the Euler formulation's, not a bias.
     far = replace(euler, drift=replace(euler.drift, final_deg=2.5 * jump))
     warnings = [ln for ln in format_compare(replace(report, runs=(quat, far))).splitlines() if "WARNING" in ln]
+    assert len(warnings) == 1
+    assert warnings[0].startswith(f"WARNING: {euler.label} ends")
+    assert "the Euler-angle ODE alone departs" in warnings[0]
+    # With the quaternion run off too, a bias is the likelier cause of both.
+    warnings = [ln for ln in format_compare(replace(report, runs=(drifting, far))).splitlines() if "WARNING" in ln]
     assert len(warnings) == 2
     assert warnings[0].startswith(f"WARNING: {euler.label} ends")
     assert "no bias correction" in warnings[0]
+
+
+def test_an_euler_run_off_beside_a_quaternion_run_on_the_truth_is_the_formulations_doing() -> None:
+    from dataclasses import replace
+
+    report, _ = _gimbal_pass_report()
+    quat, euler = report.runs
+    assert quat.drift is not None
+    assert euler.drift is not None
+    assert quat.drift.max_deg < 1e-5
+    # Its passes through gimbal lock left out (as a pass just outside the margin raises none): no bias, no
+    # gap and no lock explains an Euler run that departs where the quaternion run on the same rates does not.
+    unlocked = replace(euler, events=tuple(e for e in euler.events if e.kind != "gimbal_lock"))
+    warnings = [ln for ln in format_compare(replace(report, runs=(quat, unlocked))).splitlines() if "WARN" in ln]
+    assert warnings == [
+        f"WARNING: {euler.label} ends {euler.drift.final_deg:.1f}° off reference after {euler.drift.duration_s:.1f} s "
+        f"({euler.drift.rate_deg_per_min:.1f}°/min), where {quat.label} stays within {quat.drift.max_deg:.3g}°: the "
+        "Euler-angle ODE alone departs. Its rates grow as 1/cos(pitch) near ±90° pitch, so a pass close to gimbal "
+        "lock, though outside the gimbal margin, costs its steps their accuracy, the more so the coarser the "
+        "sampling: a wider margin (gimbal_margin_deg=15) marks such passes and measures what each cost; "
+        "method='quat' or method='matrix' has no such singularity."
+    ]
+
+
+@pytest.mark.realdata
+def test_the_euler_run_of_a_fast_real_log_is_blamed_on_its_formulation_and_a_wider_margin_measures_it(
+    realdata: Path,
+) -> None:
+    # sparkfun_razor.bag: |ω| up to the sensor's full scale, ~40 rad/s, at 69 Hz (README): 30° between samples.
+    stream = imuprop.read(realdata / "ros1-imu_tools" / "sparkfun_razor.bag")
+    report = run(stream, runs=DEFAULT_RUNS).report
+    quat, matrix, euler = report.runs
+    assert quat.yardstick
+    assert matrix.drift is not None
+    assert euler.drift is not None
+    assert matrix.drift.max_deg < 1e-9  # the two exponential runs of the same ω model agree
+    assert euler.drift.final_deg > 10.0
+    assert not [e for e in euler.events if e.kind == "gimbal_lock"]  # within 5° of the lock nowhere
+    warnings = [ln for ln in format_compare(report).splitlines() if "WARN" in ln]
+    assert len(warnings) == 1
+    assert warnings[0].startswith(f"WARNING: {euler.label} ends {euler.drift.final_deg:.1f}° off run:{quat.label}")
+    assert f"where {matrix.label} stays within" in warnings[0]
+    # The margin it suggests finds the pass, and the pass accounts for most of the departure.
+    wider = run(stream, runs=DEFAULT_RUNS, gimbal_margin_deg=15.0).report
+    jumps = [e.data["jump_deg"] for e in wider.runs[2].events if e.kind == "gimbal_lock"]
+    assert jumps
+    assert abs(sum(jumps)) > 0.5 * euler.drift.final_deg
+    assert "its passes through gimbal lock account for" in format_compare(wider)
