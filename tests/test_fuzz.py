@@ -245,12 +245,13 @@ def test_a_damaged_ulog_is_read_or_refused_in_one_line(mutations: list[tuple[str
 
 # --- the command line's options ------------------------------------------------------------------
 
-# Values that have been tracebacks or silent wrong answers somewhere, or are near a parser's edge.
+# Values that have been tracebacks or silent wrong answers somewhere, or are near a parser's edge (\udcff:
+# a byte that is not UTF-8 in argv, as Python decodes it).
 OPTION_TEXTS = [
     "", " ", "nan", "inf", "-inf", "1e400", "1e300", "-1", "0", "-0", "5e-324", "1", "0.5", "1e9",
     "9223372036854775807", "9223372036854775808", "1,2", "1,2,3", "a,b,c", "nan,nan,nan", "inf,0,0",
     "1e308,1e308,1e308", "0,0,0,0", "1,0,0,0", "1,nan,0,0", "1,,2", ",", "1 2 3", "0x10", "1_000", "１", "é",
-    "\x01", "a" * 300, "-", "all", "still", "0,1", "1,0", "quat", "quat,quat", "matrix/rk4/cubic", "static",
+    "\x01", "\udcff", "a" * 300, "-", "all", "still", "0,1", "1,0", "quat", "quat,quat", "matrix/rk4/cubic", "static",
     "fit", "auto", "bias+scale", "0,0,90", "t_ns", "gx,gy,gz", "qw,qx,qy,qz", "x=1", "rate_hz=1", "seed=-1",
     "bias_rad_s=1e300,0,0", "t0_ns=9223372036854775807", "jitter=2", "frame=up",
 ]  # fmt: skip
@@ -301,7 +302,7 @@ def command_line(draw: st.DrawFn) -> list[str]:
                     st.sampled_from(OPTION_TEXTS),
                     st.floats().map(repr),
                     st.integers(-(2**70), 2**70).map(str),
-                    st.text(max_size=12),
+                    st.text(st.characters(exclude_characters="\x00"), max_size=12),  # argv cannot hold NUL
                 )
             )
         args += [p.opts[0], value]
