@@ -36,6 +36,7 @@ from imuprop.model import (
 )
 from imuprop.options import FitModel, RunSpec
 from imuprop.progress import Progress
+from imuprop.quality import take
 from imuprop.reference import REFERENCE_GAP_FACTOR, associate, reference_gap_ns
 from imuprop.segments import integrate_segments
 
@@ -684,7 +685,7 @@ def make_problem(
     lo = int(reference.t_ns[0]) + offset_ns + (_FIT_MARGIN_NS if q0_wxyz is None else 0)
     hi = int(reference.t_ns[-1]) + offset_ns - _FIT_MARGIN_NS
     start = int(np.searchsorted(work.t_ns, lo, side="left"))
-    stream = work if start == 0 else work.replace(t_ns=work.t_ns[start:], omega_b=work.omega_b[start:], accel=None)
+    stream = work if start == 0 else take(work, slice(start, None))  # every per-sample array: a bag's other clock too
     shifted = [slice(max(int(p.start or 0) - start, 0), int(p.stop or len(work)) - start) for p in parts]
     shifted = [p for p in shifted if p.stop > p.start]
     ref = associate(reference, stream.t_ns, offset_ns, reference_gap_ns(reference))

@@ -160,6 +160,21 @@ def _params(report: Report) -> dict[str, float]:
     return {p.name: p.value for p in report.calibration.parameters}
 
 
+@pytest.mark.parametrize("suffix", [".bag", ".mcap"])
+def test_a_calibration_fit_of_a_bag_keeps_its_other_clock_with_its_samples(tmp_path: Path, suffix: str) -> None:
+    # A bag's stream carries the record time beside the header stamps: the fit, which starts after the
+    # reference's first sample, once cut the stamps but not that clock, and refused every bag and MCAP log.
+    scale = (1.01, 0.995, 1.003)
+    m, _ = _sim(10.0, scale=scale)
+    log = write_log(str(tmp_path / f"log{suffix}"), simulate.to_stream(m, source=str(tmp_path / f"log{suffix}")))
+    stream = read(log)
+    assert stream.alt_t_ns is not None
+    report = run(stream, bias="fit", fit="bias+scale").report
+    p = _params(report)
+    np.testing.assert_allclose([p["scale_x"], p["scale_y"], p["scale_z"]], scale, atol=1e-6)
+    np.testing.assert_allclose([p["bias_x@0"], p["bias_y@0"], p["bias_z@0"]], BIAS, atol=1e-6)
+
+
 def test_bias_scale_recovers_per_axis_scale_factors_within_1e3() -> None:
     scale = (1.01, 0.995, 1.003)
     _, stream = _sim(noise_rad_s=1e-3, scale=scale)
