@@ -109,8 +109,8 @@ def _parse_run(method: str, solver: str, omega: str, omega_frame: str) -> tuple[
     o = choice(OmegaModel, omega, "omega")
     frame = choice(OmegaFrame, omega_frame, "omega_frame")
     why = combination_error(m, s, o)
-    if why is not None:
-        raise ConfigError(why, param="solver")
+    if why is not None:  # each reason is the solver's with this method and ω model
+        raise ConfigError(why if why.startswith("solver") else f"solver {s.value!r}: {why}", param="solver")
     return m, s, o, frame.value
 
 

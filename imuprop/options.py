@@ -387,7 +387,7 @@ def parse_bias(value: str | ArrayLike) -> BiasMode | FloatArray:
             vec = np.zeros(0)
         if vec.shape != (3,) or not np.all(np.isfinite(vec)):
             raise ConfigError(f"bias {value}: expected none, static, fit or X,Y,Z in rad/s", param="bias")
-        return _rate_in_range(vec, f"bias {value}")
+        return _rate_in_range(vec, f" {value}")
     try:
         vec = np.asarray(value, dtype=np.float64).reshape(-1)
     except (TypeError, ValueError):
@@ -396,16 +396,19 @@ def parse_bias(value: str | ArrayLike) -> BiasMode | FloatArray:
         ) from None
     if vec.shape != (3,) or not np.all(np.isfinite(vec)):
         raise ConfigError(f"bias: expected 3 finite values in rad/s, found {vec.tolist()}", param="bias")
-    return _rate_in_range(vec, "bias")
+    return _rate_in_range(vec, "")
 
 
-def _rate_in_range(vec: FloatArray, what: str) -> FloatArray:
-    """``vec`` when every entry is within the rates a gyro can measure (±10⁴ rad/s), else ConfigError."""
+def _rate_in_range(vec: FloatArray, given: str) -> FloatArray:
+    """The bias ``vec`` when every entry is within the rates a gyro can measure (±10⁴ rad/s), else ConfigError.
+
+    ``given`` follows the parameter's name in the message (the text the bias was given as).
+    """
     import numpy as np
 
     if np.any(np.abs(vec) > IMPLAUSIBLE_RATE_RAD_S):
         raise ConfigError(
-            f"{what}: expected each value within ±{IMPLAUSIBLE_RATE_RAD_S:g} rad/s, found {vec.tolist()}",
+            f"bias{given}: expected each value within ±{IMPLAUSIBLE_RATE_RAD_S:g} rad/s, found {vec.tolist()}",
             param="bias",
         )
     return vec

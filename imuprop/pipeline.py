@@ -232,10 +232,9 @@ def _joint(
     if asked.omega_frame != OmegaFrame.BODY:
         raise ConfigError("omega_frame 'world': the calibration fit models body-frame rates", param="omega_frame")
     if prepared.stream.dtheta_b is not None:
-        raise ConfigError(
-            f"{prepared.stream.source}: the calibration fit (fit, bias_drift_s, time_offset 'auto', "
-            "frame_rotation 'auto') models gyro rates; expected rates, found delta angles",
-            param="fit",
+        raise ConfigError(  # about the log with these options: named by its path, not by one parameter
+            f"{prepared.stream.source}: the calibration fit (fit='bias+scale', fit='full', bias_drift_s=S, "
+            "time_offset='auto', frame_rotation='auto') models gyro rates; expected rates, found delta angles"
         )
     fit_bias = parse_bias(bias) is BiasMode.FIT
     model = asked.model

@@ -98,6 +98,38 @@ def test_an_error_about_a_parameter_starts_with_its_name() -> None:
         ConfigError("expected a number", param="gap_factor")
 
 
+def _message_start(message: ast.expr) -> str | None:
+    """The literal text a message begins with, or ``None`` when it begins with a computed value."""
+    if isinstance(message, ast.Constant) and isinstance(message.value, str):
+        return message.value
+    if isinstance(message, ast.JoinedStr) and message.values and isinstance(message.values[0], ast.Constant):
+        return str(message.values[0].value)
+    return None
+
+
+def test_every_error_named_after_a_parameter_begins_with_it_in_its_text() -> None:
+    """``ConfigError(f"{path}: …", param="fit")`` raises ValueError where it is raised: a traceback.
+
+    Each error whose ``param=`` is a literal and whose message is a literal or
+    an f-string must begin with that literal (a message held in a variable is
+    left to the tests that raise it).
+    """
+    found = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if not (isinstance(node, ast.Call) and node.args and getattr(node.func, "id", "").endswith("Error")):
+                continue
+            param = next((k.value for k in node.keywords if k.arg == "param"), None)
+            if not (isinstance(param, ast.Constant) and isinstance(param.value, str)):
+                continue
+            message = node.args[0]
+            start = _message_start(message)
+            literal = isinstance(message, ast.JoinedStr | ast.Constant)
+            if literal and (start is None or not start.startswith(param.value)):
+                found.append(f"{path.relative_to(PACKAGE.parent)}:{node.lineno}: {ast.unparse(message)[:60]}")
+    assert found == []
+
+
 def test_library_messages_name_no_flags() -> None:
     """Library texts say ``on_gap='split'``, never ``--on-gap split``: the CLI names flags.
 

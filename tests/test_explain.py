@@ -272,6 +272,27 @@ def test_compare_cli_reports_and_summarises_every_estimate(tmp_path: Path) -> No
         assert phrase in res.output, phrase
 
 
+@pytest.mark.parametrize(
+    "asked",
+    [["--bias", "fit", "--fit", "bias+scale"], ["--time-offset", "auto"], ["--frame-rotation", "auto"],
+     ["--bias", "fit", "--bias-drift", "5"]],
+)  # fmt: skip
+def test_a_calibration_fit_of_delta_angles_is_one_line(tmp_path: Path, asked: list[str]) -> None:
+    # Once a ValueError traceback: the refusal was raised as about 'fit' without starting with it.
+    path = tmp_path / "increments.csv"
+    m = simulate.motion("euler-sine", duration_s=5.0, bias_rad_s=BIAS)
+    write_log(str(path), simulate.to_stream(m, source=str(path), increments=True))
+    res = CliRunner().invoke(cli, ["compare", str(path), *asked], catch_exceptions=False)
+    assert res.exit_code == 1
+    assert res.stderr == (
+        f"Error: {path}: the calibration fit (--fit bias+scale, --fit full, --bias-drift S, --time-offset auto, "
+        "--frame-rotation auto) models gyro rates; expected rates, found delta angles\n"
+    )
+    # A constant bias fitted alone is no such fit: the increments are integrated with it subtracted.
+    res = CliRunner().invoke(cli, ["compare", str(path), "--bias", "fit"], catch_exceptions=False)
+    assert res.exit_code == 0, res.stderr
+
+
 def test_fit_without_bias_fit_is_one_line_naming_the_flag(tmp_path: Path) -> None:
     path = tmp_path / "sine.csv"
     write_log(path, simulate.to_stream(simulate.motion("euler-sine", duration_s=3.0), source=str(path)))

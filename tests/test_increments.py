@@ -137,6 +137,9 @@ def test_rate_models_are_refused_on_increments_and_increment_models_on_rates() -
         integrate(sim.to_stream(m), omega="coning")
     with pytest.raises(ConfigError, match=r"runs euler/rk4: .* expected solver='exp'"):
         imuprop.compare(sim.to_stream(m, increments=True), runs="euler")
+    # Once a ValueError: the reason was raised as about the solver without starting with its name.
+    with pytest.raises(ConfigError, match=r"^solver 'rk4': rotation increments .* expected solver='exp'"):
+        integrate(sim.to_stream(m, increments=True), solver="rk4", omega="coning")
 
 
 def test_a_rate_model_named_is_refused_on_increments_and_one_left_out_takes_theirs() -> None:
