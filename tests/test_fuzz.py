@@ -262,20 +262,34 @@ UNFUZZED = {"--method", "--solver", "--omega", "--scheduler", "--workers", "-q"}
 PATH_OPTIONS = {"-o", "--report", "--json", "--csv", "--png", "--plot", "--rrd", "--reference-out"}
 
 
+# What explains a drift, asked for together: a combination the options drawn one by one seldom make.
+SCENARIOS = [
+    [], [], ["--bias", "fit"], ["--bias", "fit", "--fit", "bias+scale"], ["--bias", "fit", "--fit", "full"],
+    ["--bias", "fit", "--bias-drift", "1"], ["--time-offset", "auto"], ["--frame-rotation", "auto", "--bias", "fit"],
+    ["--bias", "static"], ["--on-gap", "split"], ["--reference", "LOG"],
+]  # fmt: skip
+
+
 @cache
-def _option_log() -> Path:
+def _option_logs() -> dict[str, Path]:
+    """The small logs the commands run on: a CSV of rates and one of delta angles, a bag, an MCAP file, a ULog."""
     from imuprop import simulate
     from imuprop.simulate.logs import write_log
 
-    path = Path(tempfile.mkdtemp(prefix="imuprop-fuzz-")) / "log.csv"
+    folder = Path(tempfile.mkdtemp(prefix="imuprop-fuzz-"))
     m = simulate.motion("euler-sine", rate_hz=100.0, duration_s=2.0, still_s=0.5)
-    write_log(str(path), simulate.to_stream(m, source=str(path)))
-    return path
+    logs = {"csv": folder / "log.csv", "increments": folder / "increments.csv"}
+    logs |= {"bag": folder / "log.bag", "mcap": folder / "log.mcap", "ulog": folder / "log.ulg"}
+    for kind in ("csv", "increments", "bag", "mcap"):
+        path = logs[kind]
+        write_log(str(path), simulate.to_stream(m, source=str(path), increments=kind == "increments"))
+    logs["ulog"].write_bytes(_clean_ulog())
+    return logs
 
 
 @st.composite
 def command_line(draw: st.DrawFn) -> list[str]:
-    """A command on the small log (or simulate's), with one to three of its options given odd values."""
+    """A command on a small log (or simulate's), with one to three of its options given odd values."""
     import click
 
     from imuprop.cli import cli
@@ -286,7 +300,10 @@ def command_line(draw: st.DrawFn) -> list[str]:
     folder = Path(tempfile.mkdtemp(prefix="imuprop-fuzz-"))
     args = [name, draw(st.sampled_from(["constant", "still", "coning"])), "-o", str(folder / "sim.csv")]
     if name != "simulate":
-        args = [name, str(_option_log()), *(["-o", str(folder / "out.csv")] if name == "integrate" else [])]
+        log = str(draw(st.sampled_from(sorted(_option_logs().values()))))
+        args = [name, log, *(["-o", str(folder / "out.csv")] if name == "integrate" else [])]
+        if name in ("compare", "integrate"):
+            args += [log if a == "LOG" else a for a in draw(st.sampled_from(SCENARIOS))]
     options = [p for p in cmd.params if isinstance(p, click.Option) and p.opts[0] not in UNFUZZED]
     for p in draw(st.lists(st.sampled_from(options), min_size=1, max_size=3, unique_by=lambda p: p.opts[0])):
         if p.is_flag:
@@ -314,13 +331,15 @@ def command_line(draw: st.DrawFn) -> list[str]:
 @example(args=["compare", "LOG", "--time-offset", "auto", "--max-time-offset", "1e300", "-q"])  # an OverflowError
 @example(args=["simulate", "still", "-o", "OUT.csv", "--param", "rate_hz=1"])  # a TypeError
 @example(args=["info", "a" * 300 + ".csv", "-q"])  # ENAMETOOLONG from Path.exists()
+@example(args=["compare", "INCREMENTS", "--time-offset", "auto", "-q"])  # a ValueError of the refusal's own
 def test_any_option_value_is_a_run_or_one_line_error(args: list[str]) -> None:
     from click.testing import CliRunner
 
     from imuprop.cli import cli
 
     folder = Path(tempfile.mkdtemp(prefix="imuprop-fuzz-"))
-    args = [str(_option_log()) if a == "LOG" else str(folder / "out.csv") if a == "OUT.csv" else a for a in args]
+    logs = {"LOG": _option_logs()["csv"], "INCREMENTS": _option_logs()["increments"]}
+    args = [str(logs[a]) if a in logs else str(folder / "out.csv") if a == "OUT.csv" else a for a in args]
     result = CliRunner().invoke(cli, args)
     if result.exception is not None and not isinstance(result.exception, SystemExit):
         raise result.exception
