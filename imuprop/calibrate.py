@@ -429,6 +429,8 @@ def _evaluate(theta: FloatArray, layout: _Layout, problem: FitProblem) -> _Eval:
     minv = np.linalg.inv(matrix)
     diagonal = not np.any(minv - np.diag(np.diag(minv)))  # bias, bias+scale: x·d + y·0 + z·0 is x·d, so no product
     omega = centred * np.diag(minv) if diagonal else centred @ minv.T
+    if not np.all(np.isfinite(q0)):  # an offset that moves a gap of the reference onto the start: as far off as can be
+        return _Eval(np.full((problem.rows.size, 3), math.pi), np.full((len(stream), 4), np.nan), omega, matrix)
     traj = integrate_segments(stream.replace(omega_b=omega), problem.parts, q0, ref, spec=problem.spec)
     rows = problem.rows
     r = so3.rotvec_between(ref[rows], traj.quat_wxyz[rows])
@@ -679,16 +681,24 @@ def make_problem(
 ) -> FitProblem:
     """The fit over ``work`` from the first sample the reference covers with a margin, where it has rows.
 
+    Starting from the reference, the fit starts at the first such sample that
+    is not in one of its gaps; an offset tried later that moves a gap onto it
+    scores as far off as can be (:func:`_evaluate`).
+
     Raises:
         ReferenceDataError: fewer than 4 samples to measure the error at.
     """
     lo = int(reference.t_ns[0]) + offset_ns + (_FIT_MARGIN_NS if q0_wxyz is None else 0)
     hi = int(reference.t_ns[-1]) + offset_ns - _FIT_MARGIN_NS
     start = int(np.searchsorted(work.t_ns, lo, side="left"))
+    ref = associate(reference, work.t_ns[start:], offset_ns, reference_gap_ns(reference))
+    if q0_wxyz is None:  # the fit starts from the reference: at the first sample it has one at, past any gap
+        covered = np.flatnonzero(np.isfinite(ref[:, 0]))
+        skip = int(covered[0]) if covered.size else 0
+        start, ref = start + skip, ref[skip:]
     stream = work if start == 0 else take(work, slice(start, None))  # every per-sample array: a bag's other clock too
     shifted = [slice(max(int(p.start or 0) - start, 0), int(p.stop or len(work)) - start) for p in parts]
     shifted = [p for p in shifted if p.stop > p.start]
-    ref = associate(reference, stream.t_ns, offset_ns, reference_gap_ns(reference))
     ok = np.isfinite(ref[:, 0]) & (stream.t_ns <= hi)
     if drift_mask is not None:
         ok &= drift_mask[start:]

@@ -237,9 +237,10 @@ def _offset_lines(report: Report) -> list[str]:
     support = f"correlation {t.correlation:.3f}, RMS rate {t.motion_rad_s:.3g} rad/s"
     if t.refined:
         se = f" ± {t.standard_error_ns * 1e-6:.3g}" if t.standard_error_ns is not None else ""
+        held = {"fit": "with the bias fit", "none": "with no bias"}.get(report.bias.mode, "with the bias held")
         return [
             f"time offset: {ref.time_offset_ns * 1e-6:.4g}{se} ms added to the reference's stamps "
-            f"(cross-correlation {t.coarse_ns * 1e-6:.4g} ms, {support}; refined with the bias fit)"
+            f"(cross-correlation {t.coarse_ns * 1e-6:.4g} ms, {support}; refined {held})"
         ]
     return [
         f"time offset: {ref.time_offset_ns * 1e-6:.4g} ms from the cross-correlation ({support})",

@@ -613,3 +613,16 @@ def test_the_euler_run_of_a_fast_real_log_is_blamed_on_its_formulation_and_a_wid
     assert jumps
     assert abs(sum(jumps)) > 0.5 * euler.drift.final_deg
     assert "its passes through gimbal lock account for" in format_compare(wider)
+
+
+@pytest.mark.realdata
+def test_an_auto_offset_on_a_log_with_gaps_in_its_own_reference_is_estimated(realdata: Path) -> None:
+    # ardrone_imu.bag: gaps up to 1.0 s in the one stream of messages that holds both the rates and the onboard
+    # estimate (README). The fit once started, or tried an offset, with a gap on its first sample: a NaN start.
+    stream = imuprop.read(realdata / "ros2-imu_tools" / "ardrone_imu_sqlite3")
+    assert stream.reference is not None
+    report = run(stream, runs=parse_runs("quat"), reference=stream.reference, time_offset_ns="auto").report
+    assert report.reference is not None
+    assert report.reference.time_offset is not None
+    assert report.reference.time_offset.refined
+    assert abs(report.reference.time_offset_ns) < 0.5e9  # within the search's ±0.5 s

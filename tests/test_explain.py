@@ -115,6 +115,34 @@ def test_time_offset_auto_without_bias_fit_refines_the_offset_with_the_given_bia
     assert abs(report.reference.time_offset_ns - 21e6) < 0.5e6
     assert report.bias.mode == "given"
     assert report.calibration is None
+    assert "refined with the bias held)" in format_summary(report)
+    assert "refined with no bias)" in format_summary(run(stream, time_offset_ns="auto").report)
+
+
+def test_a_fit_starts_past_a_gap_of_the_reference_and_refuses_offsets_that_move_one_onto_its_start() -> None:
+    # Once "initial: expected a finite … quaternion, found [nan, …]": the fit started from the reference in its gap.
+    # A gap in the gyro and in the reference alike (one stream of messages carries both, as ardrone_imu.bag's),
+    # from 50 ms in: past the fit's 50 ms margin at the reference's start, where the fit starts.
+    _, whole = _sim(30.0, time_offset_s=0.02)
+    assert whole.reference is not None
+    t = whole.t_ns - whole.t_ns[0]
+    keep = np.flatnonzero((t <= 50_000_000) | (t >= 550_000_000))
+    stream = dataclasses.replace(whole, t_ns=whole.t_ns[keep], omega_b=whole.omega_b[keep], reference=None)
+    ref = OrientationSeries(whole.reference.t_ns[keep], whole.reference.quat_wxyz[keep], source="ref")
+    report = run(stream, reference=ref, bias="fit", time_offset_ns="auto").report
+    assert report.reference is not None
+    assert abs(report.reference.time_offset_ns - 20e6) < 0.5e6
+    assert "refined with the bias fit)" in format_summary(report)
+    # With the bias left in (this one pulls the offset up), the fit tries offsets that move the gap onto its
+    # first sample: each scores as far off as can be and is stepped back from.
+    m = simulate.motion("euler-sine", rate_hz=200.0, duration_s=30.0, bias_rad_s=(-0.05, 0, 0), time_offset_s=0.02)
+    whole = simulate.to_stream(m)
+    stream = dataclasses.replace(whole, t_ns=whole.t_ns[keep], omega_b=whole.omega_b[keep], reference=None)
+    report = run(stream, reference=ref, bias="none", time_offset_ns="auto").report
+    assert report.reference is not None
+    assert report.reference.time_offset is not None
+    assert report.reference.time_offset.refined
+    assert "refined with no bias)" in format_summary(report)
 
 
 # --- frame rotation -------------------------------------------------------------------------------
