@@ -333,11 +333,24 @@ def _knot_values(t_ns: IntArray, knots_ns: IntArray, values: FloatArray) -> Floa
     return out
 
 
-def _knots(t0_ns: int, t1_ns: int, drift_s: float | None) -> IntArray:
+def _knots(t0_ns: int, t1_ns: int, drift_s: float | None, max_count: int | None = None) -> IntArray:
+    """The bias knots over [t0, t1], ``drift_s`` s apart (whole ns), or the one knot of a constant bias.
+
+    Raises:
+        ConfigError: more than ``max_count`` knots, or a spacing below a nanosecond.
+    """
     if drift_s is None:
         return np.array([t0_ns], dtype=np.int64)
     step = round(drift_s * 1e9)
+    if step < 1:
+        raise ConfigError(f"bias_drift_s {drift_s:g}: expected knots a nanosecond apart or more", param="bias_drift_s")
     count = max(2, math.ceil((t1_ns - t0_ns) / step) + 1)
+    if max_count is not None and count > max_count:  # counted before a knot is made
+        raise ConfigError(
+            f"bias_drift_s {drift_s:g}: {count} knots over {(t1_ns - t0_ns) * 1e-9:.6g} s is beyond "
+            f"{MAX_JACOBIAN_ENTRIES:.0e} Jacobian entries; expected knots further apart",
+            param="bias_drift_s",
+        )
     return np.int64(t0_ns) + step * np.arange(count, dtype=np.int64)
 
 
@@ -752,7 +765,8 @@ def fit_model(
     t = problem.stream.t_ns
     rows = problem.rows if train_until_ns is None else problem.rows[t[problem.rows] < train_until_ns]
     sub = problem.measured_at(rows)
-    layout = _Layout(_knots(int(t[0]), int(t[rows[-1]]), model.drift_s), model, offset, rotation)
+    knots_ns = _knots(int(t[0]), int(t[rows[-1]]), model.drift_s, MAX_JACOBIAN_ENTRIES // (9 * max(rows.size, 1)))
+    layout = _Layout(knots_ns, model, offset, rotation)
     if rows.size * 3 * layout.size > MAX_JACOBIAN_ENTRIES:
         raise ConfigError(
             f"bias_drift_s {model.drift_s:g}: {layout.size} parameters over {rows.size} samples is beyond "

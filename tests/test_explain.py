@@ -415,6 +415,24 @@ def test_explain_options_errors_name_their_flags(tmp_path: Path, args: list[str]
     assert res.output.count("\n") == 1
 
 
+@pytest.mark.parametrize(
+    ("drift", "expected"),
+    [
+        ("5e-324", "--bias-drift 4.94066e-324: expected knots a nanosecond apart or more"),  # a ZeroDivisionError
+        ("1e-6", "--bias-drift 1e-06: 2900001 knots over 2.9 s is beyond 2e+07 Jacobian entries"),  # counted first
+    ],
+)
+def test_bias_knots_closer_than_can_be_fitted_are_refused_before_any_is_made(
+    tmp_path: Path, drift: str, expected: str
+) -> None:
+    path = tmp_path / "sine.csv"
+    write_log(path, simulate.to_stream(simulate.motion("euler-sine", duration_s=3.0), source=str(path)))
+    res = CliRunner().invoke(cli, ["compare", str(path), "--bias", "fit", "--bias-drift", drift])
+    assert res.exit_code == 1, res.output
+    assert res.stderr.startswith(f"Error: {expected}")
+    assert res.stderr.count("\n") == 1
+
+
 def test_time_offset_auto_with_a_reference_over_part_of_the_log() -> None:
     m, stream = _sim(40.0, time_offset_s=0.03)
     assert m.reference_wxyz is not None

@@ -332,6 +332,7 @@ def command_line(draw: st.DrawFn) -> list[str]:
 @example(args=["simulate", "still", "-o", "OUT.csv", "--param", "rate_hz=1"])  # a TypeError
 @example(args=["info", "a" * 300 + ".csv", "-q"])  # ENAMETOOLONG from Path.exists()
 @example(args=["compare", "INCREMENTS", "--time-offset", "auto", "-q"])  # a ValueError of the refusal's own
+@example(args=["compare", "LOG", "--bias", "fit", "--bias-drift", "5e-324", "-q"])  # a ZeroDivisionError
 def test_any_option_value_is_a_run_or_one_line_error(args: list[str]) -> None:
     from click.testing import CliRunner
 
