@@ -73,6 +73,22 @@ def _input_clash(path: Path, inputs: Sequence[str | Path | None]) -> str | None:
     return None
 
 
+def check_folder_name(path: str | Path, suffixes: Sequence[str]) -> None:
+    """Refuse a path without a suffix (a ROS 2 bag folder) that reads as a suffix meant: ``out.``, ``.csv``.
+
+    ``Path('out.').suffix`` and ``Path('.csv').suffix`` are empty, so either would name a folder.
+
+    Raises:
+        OutputError: the name ends in a dot, or is one of ``suffixes``.
+    """
+    name = Path(path).name
+    if name.endswith(".") or name.lower() in suffixes:
+        raise OutputError(
+            f"{path}: expected a name with a suffix ({', '.join(suffixes)}) or a ROS 2 bag folder's name, "
+            f"found {name!r}"
+        )
+
+
 def check_output(
     path: str | Path,
     *,

@@ -174,6 +174,25 @@ def test_unknown_output_suffix_is_refused_before_reading(constant_log: Path, tmp
     assert "unknown output suffix '.xyz'" in err
 
 
+@pytest.mark.parametrize("name", ["out.", ".csv", ".MCAP"])
+def test_an_output_name_that_is_only_a_suffix_or_ends_in_a_dot_is_refused(
+    constant_log: Path, tmp_path: Path, name: str
+) -> None:
+    # Path('out.').suffix and Path('.csv').suffix are empty: the name was written as a ROS 2 bag folder.
+    code, _, err = invoke("integrate", str(constant_log), "-o", str(tmp_path / name))
+    assert code == 1
+    assert err.startswith(f"Error: {tmp_path / name}: expected a name with a suffix (.csv, ")
+    assert err.endswith(f"or a ROS 2 bag folder's name, found {name!r}\n")
+    assert not (tmp_path / name).exists()
+    code, _, err = invoke("simulate", "still", "-o", str(tmp_path / name), "--duration", "1")
+    assert code == 1
+    assert err == (
+        f"Error: {tmp_path / name}: expected a name with a suffix (.csv, .bag, .mcap) or a ROS 2 bag folder's name, "
+        f"found {name!r}\n"
+    )
+    assert not (tmp_path / name).exists()
+
+
 def test_usage_errors_exit_2(constant_log: Path) -> None:
     code, _, err = invoke("integrate", str(constant_log), "-o", "x.csv", "--method", "nope")
     assert code == 2

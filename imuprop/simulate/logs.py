@@ -15,7 +15,7 @@ import numpy as np
 
 from imuprop.errors import OutputError
 from imuprop.model import GyroStream
-from imuprop.outputs import write_table
+from imuprop.outputs import check_folder_name, write_table
 
 CSV_GYRO_HEADER = ["t_ns", "wx_rad_s", "wy_rad_s", "wz_rad_s"]
 CSV_DELTA_HEADER = ["t_ns", "dtheta_x_rad", "dtheta_y_rad", "dtheta_z_rad"]
@@ -66,6 +66,9 @@ def write_log(path: str | Path, stream: GyroStream, *, storage: str = "sqlite3")
         return path
     if suffix in (".bag", ".mcap", ""):
         from imuprop.simulate.bag import write_bag
+
+        if not suffix:
+            check_folder_name(path, (".csv", ".bag", ".mcap"))
 
         return write_bag(path, stream, truth=stream.reference, storage=storage)
     raise OutputError(f"{path}: unknown log suffix {suffix!r}; expected .csv, .bag, .mcap or a ROS 2 bag folder")

@@ -64,9 +64,12 @@ def check_output(
 
     Raises:
         OutputError: a wrong suffix, a missing folder, a folder where the file
-            should be, no permission to write, or an input in the way.
+            should be, no permission to write, or an input in the way; a name
+            ending in a dot, or that is only a suffix (``out.``, ``.csv``:
+            without a suffix, a path is a ROS 2 bag folder).
     """
     if suffixes is None and not Path(path).suffix:
+        outputs.check_folder_name(path, tuple(WRITERS))
         return outputs.check_output(path, suffixes=("",), inputs=inputs, option="a ROS 2 bag folder")
     allowed = tuple(WRITERS) if suffixes is None else tuple(suffixes)
     return outputs.check_output(path, suffixes=allowed, inputs=inputs, option=option)
