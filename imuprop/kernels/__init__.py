@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import importlib
 import os
+import re
 import sys
 from pathlib import Path
 from typing import Any
@@ -63,15 +64,19 @@ def _check_numba_environment() -> None:
 
     def number(name: str) -> int | None:
         text = os.environ.get(name, "").strip()
-        return int(text) if text.lstrip("+-").isdigit() else None  # anything else numba warns of and ignores
+        return int(text) if re.fullmatch(r"[+-]?[0-9]+", text) else None  # anything else numba warns of and ignores
 
     disabled, threads = number("NUMBA_DISABLE_JIT"), number("NUMBA_NUM_THREADS")
     if disabled:
         raise ConfigError(
-            f"NUMBA_DISABLE_JIT={disabled}: imuprop's integration loops need numba's compiler; expected it unset or 0"
+            f"NUMBA_DISABLE_JIT={os.environ['NUMBA_DISABLE_JIT'].strip()}: imuprop's integration loops need numba's "
+            "compiler; expected it unset or 0"
         )
     if threads is not None and threads < 1:
-        raise ConfigError(f"NUMBA_NUM_THREADS={threads}: expected a positive number of threads, or the variable unset")
+        raise ConfigError(
+            f"NUMBA_NUM_THREADS={os.environ['NUMBA_NUM_THREADS'].strip()}: expected a positive number of threads, "
+            "or the variable unset"
+        )
 
 
 _check_numba_environment()
