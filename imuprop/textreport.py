@@ -322,7 +322,8 @@ def _warnings(report: Report) -> list[str]:
     correction mends it), and the run farthest off among the others is then
     looked at as well; the gaps are warned about once, for the run farthest
     off. An Euler run off where a quaternion or matrix run is not is warned
-    about as the Euler formulation's error (:func:`_euler_cause`). An Euler
+    about as the Euler formulation's error (:func:`_euler_cause`), and the
+    next run off is looked at too. An Euler
     run that passed through gimbal lock with no other method run beside it
     (what a pass cost is measured against one) is warned about without a cause.
     """
@@ -337,7 +338,7 @@ def _warnings(report: Report) -> list[str]:
             lines += [] if gaps_said else [cause]
             gaps_said = True
         elif cause := _euler_cause(report, worst, off):
-            return [*lines, cause]
+            lines.append(cause)
         else:
             return lines + _drift_warnings(report, off, worst.drift.against)
     return lines
@@ -363,13 +364,12 @@ def _gimbal_cause(run: RunResult, off: str) -> str | None:
 def _euler_cause(report: Report, run: RunResult, off: str) -> str | None:
     """The warning of an Euler run off where a quaternion or matrix run is not: the formulation's doing, or ``None``.
 
-    The run that is not off is one other than the yardstick (measured against
-    itself, it is never off, whichever of the two is wrong).
-
     Neither a bias nor the rates' unit or frame tells the methods apart (each
     integrates the same rates), but the Euler-angle ODE's rates grow as
     1/cos(pitch): a pass near ±90° pitch that stays outside the gimbal margin
-    raises no event, yet costs its steps their accuracy.
+    raises no event, yet costs its steps their accuracy. The run that is not
+    off is one other than the yardstick (measured against itself, it is never
+    off, whichever of the two is wrong).
     """
     if run.method != Method.EULER:
         return None
@@ -404,10 +404,11 @@ def _gap_cause(report: Report, run: RunResult, off: str) -> str | None:
 
 
 def _drift_warnings(report: Report, off: str, against: str) -> list[str]:
-    if against != "reference":
+    if against != "reference":  # on the same rates: the runs part by their ω models and solvers, at large steps
         return [
-            f"WARNING: {off}: the methods disagree; check the rates, their unit and their frame "
-            "(omega_frame='world' for rates in the world frame)"
+            f"WARNING: {off}: the methods disagree, as their ω models and solvers do where the rotation between "
+            "samples is large (omega='cubic' with solver='exp' follows it best); if the rates cannot be that "
+            "fast, check their unit"
         ]
     if report.bias.mode == "none":
         return [

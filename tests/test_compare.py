@@ -626,3 +626,23 @@ def test_an_auto_offset_on_a_log_with_gaps_in_its_own_reference_is_estimated(rea
     assert report.reference.time_offset is not None
     assert report.reference.time_offset.refined
     assert abs(report.reference.time_offset_ns) < 0.5e9  # within the search's ±0.5 s
+
+
+def test_methods_that_disagree_without_a_reference_are_blamed_on_their_models_at_large_steps() -> None:
+    # Coning at 12 rad/s sampled at 20 Hz (0.6 rad between samples): zero-order hold drifts from the cubic
+    # model on the same rates; neither a bias nor the rates' frame parts two runs of one stream.
+    m = simulate.motion("coning", rate_hz=20.0, duration_s=60.0, coning_rate_rad_s=12.0, half_angle_deg=20)
+    report = run(simulate.to_stream(m).replace(reference=None), runs=parse_runs("quat,quat/exp/zoh,matrix")).report
+    cubic, zoh, matrix = report.runs
+    assert cubic.yardstick
+    assert zoh.drift is not None
+    assert matrix.drift is not None
+    assert matrix.drift.max_deg < 1e-9
+    assert zoh.drift.final_deg > LARGE_DRIFT_DEG
+    warnings = [ln for ln in format_compare(report).splitlines() if "WARN" in ln]
+    assert warnings == [
+        f"WARNING: {zoh.label} ends {zoh.drift.final_deg:.1f}° off run:{cubic.label} after "
+        f"{zoh.drift.duration_s:.1f} s ({zoh.drift.rate_deg_per_min:.1f}°/min): the methods disagree, as their ω "
+        "models and solvers do where the rotation between samples is large (omega='cubic' with solver='exp' "
+        "follows it best); if the rates cannot be that fast, check their unit"
+    ]
