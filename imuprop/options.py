@@ -290,7 +290,10 @@ def run_specs(runs: RunSpec | str | Sequence[RunSpec | str]) -> tuple[RunSpec, .
         return (runs,)
     if isinstance(runs, str):
         return parse_runs(runs)
-    specs = tuple(RunSpec.parse(r) if isinstance(r, str) else r for r in runs)
+    items = list(runs) if isinstance(runs, Sequence) else None
+    if items is None or not all(isinstance(r, RunSpec | str) for r in items):
+        raise ConfigError(f"runs {runs!r}: expected run specs or METHOD[/SOLVER[/OMEGA]] text", param="runs")
+    specs = tuple(RunSpec.parse(r) if isinstance(r, str) else r for r in items)
     if not specs:
         raise ConfigError("runs: expected at least one run", param="runs")
     return specs
@@ -351,10 +354,11 @@ def parse_renormalize(value: str | int) -> int:
 
 
 def check_gimbal_margin(margin_deg: float) -> float:
-    """``margin_deg`` when it lies in (0, 90) degrees, else ConfigError."""
-    if not 0.0 < margin_deg < 90.0:
-        raise ConfigError(f"gimbal_margin_deg {margin_deg}: expected degrees in (0, 90)", param="gimbal_margin_deg")
-    return float(margin_deg)
+    """``margin_deg`` as a float when it is a number in (0, 90) degrees, else ConfigError."""
+    margin = check_number(margin_deg, "gimbal_margin_deg", "degrees in (0, 90)")
+    if not 0.0 < margin < 90.0:
+        raise ConfigError(f"gimbal_margin_deg {margin_deg!r}: expected degrees in (0, 90)", param="gimbal_margin_deg")
+    return margin
 
 
 IMPLAUSIBLE_RATE_RAD_S = 1.0e4
@@ -363,6 +367,29 @@ IMPLAUSIBLE_RATE_RAD_S = 1.0e4
 The bound stays far above them even for deg/s numbers read as rad/s (which the
 units check reports), so only corrupted values cross it.
 """
+
+
+def float_vector(value: object, param: str, expected: str) -> FloatArray:
+    """``value`` as a flat float64 array, or the ConfigError ``{param}: expected {expected}, found …``.
+
+    For what a library caller may pass where numbers are meant (a dict, bytes, an object).
+    """
+    import numpy as np
+
+    try:
+        out: FloatArray = np.asarray(value, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{param}: expected {expected}, found {value!r}", param=param) from None
+    return out
+
+
+def check_number(value: object, param: str, expected: str) -> float:
+    """``value`` as a float when it is a real number (not a bool), else the ConfigError naming ``param``."""
+    import numbers
+
+    if isinstance(value, numbers.Real) and not isinstance(value, bool):
+        return float(value)
+    raise ConfigError(f"{param} {value!r}: expected {expected}", param=param)
 
 
 def parse_bias(value: str | ArrayLike) -> BiasMode | FloatArray:
@@ -388,12 +415,7 @@ def parse_bias(value: str | ArrayLike) -> BiasMode | FloatArray:
         if vec.shape != (3,) or not np.all(np.isfinite(vec)):
             raise ConfigError(f"bias {value}: expected none, static, fit or X,Y,Z in rad/s", param="bias")
         return _rate_in_range(vec, f" {value}")
-    try:
-        vec = np.asarray(value, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError):
-        raise ConfigError(
-            f"bias: expected none, static, fit or 3 values in rad/s, found {value!r}", param="bias"
-        ) from None
+    vec = float_vector(value, "bias", "none, static, fit or 3 values in rad/s")
     if vec.shape != (3,) or not np.all(np.isfinite(vec)):
         raise ConfigError(f"bias: expected 3 finite values in rad/s, found {vec.tolist()}", param="bias")
     return _rate_in_range(vec, "")
@@ -452,7 +474,7 @@ def parse_initial(initial: str | ArrayLike) -> FloatArray:
                 param="initial",
             )
         return so3.euler_zyx_to_quat(rpy)
-    q = np.asarray(initial, dtype=np.float64).reshape(-1)
+    q = float_vector(initial, "initial", "a finite non-zero (w, x, y, z) quaternion, ROLL,PITCH,YAW or identity")
     if q.shape != (4,) or not np.all(np.isfinite(q)) or np.linalg.norm(q) == 0.0:
         raise ConfigError(
             f"initial: expected a finite non-zero (w, x, y, z) quaternion, found {q.tolist()}", param="initial"
@@ -543,7 +565,7 @@ def parse_frame_rotation(value: str | ArrayLike | None) -> str | FloatArray | No
             raise ConfigError(
                 f"frame_rotation {value}: expected auto or ROLL,PITCH,YAW in degrees", param="frame_rotation"
             ) from None
-    q = np.asarray(value, dtype=np.float64).reshape(-1)
+    q = float_vector(value, "frame_rotation", "auto, ROLL,PITCH,YAW degrees or a wxyz quaternion")
     if q.shape == (3,) and np.all(np.isfinite(q)):
         return so3.euler_zyx_to_quat(np.radians(q))
     if q.shape != (4,) or not np.all(np.isfinite(q)) or not np.linalg.norm(q) > 0:

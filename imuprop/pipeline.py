@@ -61,6 +61,7 @@ from imuprop.options import (
     OmegaFrame,
     RunSpec,
     TimingPolicy,
+    check_number,
     check_time_offset_ns,
     choice,
     for_increments,
@@ -339,6 +340,8 @@ def run(
         ConfigError: contradicting or unknown options.
     """
     specs = for_increments(run_specs(runs)) if stream.dtheta_b is not None else run_specs(runs)
+    if not (policy is None or isinstance(policy, TimingPolicy | Mapping)):
+        raise ConfigError(f"policy {policy!r}: expected a TimingPolicy or its fields by name", param="policy")
     pol = policy if isinstance(policy, TimingPolicy) else TimingPolicy.from_options(dict(policy or {}))
     asked = _asked(
         time_offset_ns=time_offset_ns,
@@ -587,14 +590,18 @@ def _asked(
     auto = isinstance(time_offset_ns, str)
     if auto and str(time_offset_ns).strip().lower() != "auto":
         raise ConfigError(f"time_offset_ns {time_offset_ns!r}: expected nanoseconds or 'auto'", param="time_offset")
-    if not max_time_offset_ns > 0:
-        raise ConfigError(f"max_time_offset {max_time_offset_ns}: expected > 0", param="max_time_offset")
-    if bias_drift_s is not None and not (np.isfinite(bias_drift_s) and bias_drift_s > 0):
+    bound = check_number(max_time_offset_ns, "max_time_offset", "nanoseconds > 0")
+    if not 0 < bound < 2**63:  # NaN too
+        raise ConfigError(f"max_time_offset {max_time_offset_ns}: expected ns > 0 in int64", param="max_time_offset")
+    drift = None if bias_drift_s is None else check_number(bias_drift_s, "bias_drift_s", "seconds > 0")
+    if drift is not None and not (np.isfinite(drift) and drift > 0):
         raise ConfigError(f"bias_drift_s {bias_drift_s}: expected seconds > 0", param="bias_drift_s")
+    if not (noise is None or isinstance(noise, NoiseModel | str | Path)):
+        raise ConfigError(f"noise {noise!r}: expected a NoiseModel or the path of a noise JSON", param="noise")
     return _Asked(
         offset_ns=0 if auto else check_time_offset_ns(time_offset_ns),
         offset_auto=auto,
-        max_offset_ns=int(max_time_offset_ns),
+        max_offset_ns=max(1, round(bound)),
         frame=parse_frame_rotation(frame_rotation),
         model=calibrate.ModelSpec(choice(FitModel, fit, "fit"), bias_drift_s),
         omega_frame=omega_frame,

@@ -351,6 +351,62 @@ def test_any_option_value_is_a_run_or_one_line_error(args: list[str]) -> None:
         assert lines[0].startswith("Error: ")
 
 
+# --- the library's entry points -------------------------------------------------------------------
+
+# What a caller may pass for an option: right and wrong types, edge numbers, texts of other options.
+LIBRARY_VALUES = [
+    None, True, 0, 1, -1, 2**70, 1.5, float("nan"), float("inf"), 1e300, 5e-324, "", "x", "auto", "none", "fit",
+    "static", "euler", "rk4", "zoh", "world", "never", "identity", "reference", "1,2,3", "1,0,0,0", [1, 2],
+    [1, 0, 0, 0], (1.0, 2.0, 3.0), [[1, 0, 0, 0]], np.array([np.nan, 0.0, 0.0]), np.zeros((2, 2)),
+    {"on_gap": "split"}, {"x": 1}, "bias+scale", "/nonexistent", "quat,matrix", ["quat", "matrix/rk4"], b"bytes",
+]  # fmt: skip
+LIBRARY_OPTIONS = {
+    "integrate": ["method", "solver", "omega", "omega_frame", "bias", "initial", "renormalize", "gimbal_margin_deg"],
+    "compare": ["runs", "reference", "bias", "initial", "align", "omega_frame", "renormalize", "gimbal_margin_deg",
+                "time_offset_ns", "policy", "max_time_offset_ns", "frame_rotation", "fit", "bias_drift_s", "noise"],
+}  # fmt: skip
+
+
+@cache
+def _library_streams() -> tuple[GyroStream, GyroStream]:
+    from imuprop import simulate
+
+    m = simulate.motion("euler-sine", rate_hz=100.0, duration_s=2.0)
+    return simulate.to_stream(m), simulate.to_stream(m, increments=True)
+
+
+@fuzz
+@given(
+    data=st.data(),
+    name=st.sampled_from(sorted(LIBRARY_OPTIONS)),
+    increments=st.booleans(),
+)
+@example(data=None, name="compare", increments=False)  # the pinned calls below
+def test_any_option_value_of_the_library_is_a_result_or_one_imuprop_error(
+    data: st.DataObject | None, name: str, increments: bool
+) -> None:
+    stream = _library_streams()[int(increments)]
+    pinned: list[tuple[str, dict[str, object]]]
+    if data is None:
+        pinned = [  # each once a TypeError, ValueError, AttributeError or OverflowError
+            ("compare", {"max_time_offset_ns": "none"}), ("compare", {"max_time_offset_ns": float("inf")}),
+            ("compare", {"bias_drift_s": [1, 2]}), ("compare", {"noise": 1.5}), ("compare", {"policy": "x"}),
+            ("compare", {"runs": ["quat", 5]}), ("integrate", {"initial": {"x": 1}}),
+            ("integrate", {"gimbal_margin_deg": "5"}), ("compare", {"frame_rotation": b"bytes"}),
+        ]  # fmt: skip
+    else:
+        keys = data.draw(st.lists(st.sampled_from(LIBRARY_OPTIONS[name]), min_size=1, max_size=3, unique=True))
+        pinned = [(name, {k: data.draw(st.sampled_from(LIBRARY_VALUES)) for k in keys})]
+    for call, kwargs in pinned:
+        options: dict[str, object] = {"runs": "quat", **kwargs} if call == "compare" else kwargs
+        message = None
+        try:
+            getattr(imuprop, call)(stream, **options)
+        except ImuPropError as exc:
+            message = str(exc)
+        assert message is None or (message and "\n" not in message)
+
+
 # --- the corpus -----------------------------------------------------------------------------------
 
 
