@@ -407,6 +407,38 @@ def test_any_option_value_of_the_library_is_a_result_or_one_imuprop_error(
         assert message is None or (message and "\n" not in message)
 
 
+READ_OPTIONS = ["topic", "time_source", "time_col", "gyro_cols", "gyro_unit", "time_unit", "delimiter", "skip_rows",
+                "input", "progress"]  # fmt: skip
+
+
+@fuzz
+@given(
+    log=st.sampled_from(["csv", "bag", "mcap", "ulog"]),
+    options=st.dictionaries(st.sampled_from(READ_OPTIONS), st.sampled_from(LIBRARY_VALUES), min_size=1, max_size=3),
+)
+@example(log="csv", options={"skip_rows": "3"})  # each of these once a TypeError or AttributeError
+@example(log="csv", options={"time_unit": 1})
+@example(log="csv", options={"gyro_cols": 5})
+@example(log="mcap", options={"topic": np.zeros((2, 2))})
+@example(log="ulog", options={"topic": True})
+def test_any_reading_option_is_a_stream_or_one_imuprop_error(log: str, options: dict[str, object]) -> None:
+    message = None
+    try:
+        imuprop.read(_option_logs()[log], **options)  # type: ignore[arg-type]
+    except ImuPropError as exc:
+        message = str(exc)
+    assert message is None or (message and "\n" not in message)
+
+
+def test_a_column_may_be_given_by_its_index_and_the_gyro_columns_as_text() -> None:
+    path = _option_logs()["csv"]
+    by_name = imuprop.read(path)
+    for cols in ((1, 2, 3), "wx_rad_s,wy_rad_s,wz_rad_s"):
+        stream = imuprop.read(path, time_col=0, gyro_cols=cols)  # type: ignore[arg-type]
+        np.testing.assert_array_equal(stream.t_ns, by_name.t_ns)
+        np.testing.assert_array_equal(stream.omega_b, by_name.omega_b)
+
+
 # --- the corpus -----------------------------------------------------------------------------------
 
 

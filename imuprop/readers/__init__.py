@@ -69,6 +69,39 @@ class ReadOptions:
     progress: bool = False
     input: str | None = None
 
+    def __post_init__(self) -> None:
+        """Refuse values of the wrong type, as a library caller may pass them; a column index may be an int.
+
+        Raises:
+            ConfigError: naming the field.
+        """
+        for name in ("topic", "time_source", "gyro_unit", "time_unit", "delimiter", "input"):
+            value = getattr(self, name)
+            if value is not None and not isinstance(value, str):
+                raise ConfigError(f"{name} {value!r}: expected text", param=name)
+        if self.time_col is not None:
+            object.__setattr__(self, "time_col", _column(self.time_col, "time_col"))
+        if self.gyro_cols is not None:
+            cols = self.gyro_cols.split(",") if isinstance(self.gyro_cols, str) else self.gyro_cols
+            if not (isinstance(cols, list | tuple) and len(cols) == 3):
+                raise ConfigError(f"gyro_cols {self.gyro_cols!r}: expected three columns X,Y,Z", param="gyro_cols")
+            object.__setattr__(self, "gyro_cols", tuple(_column(c, "gyro_cols") for c in cols))
+        if self.skip_rows is not None and not (
+            isinstance(self.skip_rows, int) and not isinstance(self.skip_rows, bool) and self.skip_rows >= 0
+        ):
+            raise ConfigError(f"skip_rows {self.skip_rows!r}: expected a number of lines, 0 or more", param="skip_rows")
+        if not isinstance(self.progress, bool):
+            raise ConfigError(f"progress {self.progress!r}: expected True or False", param="progress")
+
+
+def _column(value: object, name: str) -> str:
+    """A column named or indexed (an int is taken as its 0-based index, as text), else ConfigError."""
+    if isinstance(value, int) and not isinstance(value, bool) and value >= 0:
+        return str(value)
+    if isinstance(value, str):
+        return value
+    raise ConfigError(f"{name} {value!r}: expected a column name or 0-based index", param=name)
+
 
 @dataclass(frozen=True)
 class ReaderSpec:
