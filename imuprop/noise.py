@@ -191,20 +191,23 @@ def select_interval(stream: GyroStream, interval: str | None) -> GyroStream:
     return take(stream, slice(lo, hi))
 
 
-def _still_share(stream: GyroStream) -> float:
-    """The share of the samples the still mask judges (:func:`imuprop.bias.still_mask`) that are still."""
+def _still_share(stream: GyroStream) -> float | None:
+    """The share of the samples the still mask judges (:func:`imuprop.bias.still_mask`) that are still.
+
+    ``None`` when it judges none: a log shorter than its window and margins (1.2 s).
+    """
     still = still_mask(stream.t_ns, stream.omega_b, stream.accel)
-    # The mask never judges the first and last second (incomplete windows).
+    # The mask never judges the first and last 0.6 s (incomplete windows).
     judged = (stream.t_ns - stream.t_ns[0] >= 0.6e9) & (stream.t_ns[-1] - stream.t_ns >= 0.6e9)
-    return float(np.mean(still[judged])) if np.any(judged) else 0.0
+    return float(np.mean(still[judged])) if np.any(judged) else None
 
 
 def _warnings(
-    stream: GyroStream, share: float, duration_s: float, dt: NDArray[np.int64], tau_max_s: float
+    stream: GyroStream, share: float | None, duration_s: float, dt: NDArray[np.int64], tau_max_s: float
 ) -> list[str]:
     out: list[str] = []
     sensors = "gyro and accelerometer" if stream.accel is not None else "gyro"
-    if share < MIN_STILL_SHARE:
+    if share is not None and share < MIN_STILL_SHARE:  # too short to judge: the next warning says so
         out.append(
             f"the log is not still: {100 * share:.0f} % of it is at rest by the {sensors}; rotation inflates every "
             "figure (choose interval='still' or T0,T1)"

@@ -54,6 +54,19 @@ def test_white_noise_alone_has_no_rate_random_walk_and_a_floor_below_n() -> None
     assert f"τ reaches {result.tau_s[-1]:.3g} s;" in short  # the curve's own last τ, as the summary says
 
 
+def test_a_still_interval_too_short_to_judge_is_not_called_moving(tmp_path: Path) -> None:
+    # The still start of a turning log, 1 s: the still mask judges nothing within 0.6 s of either end, and
+    # "0 % of it is at rest" was said of the interval the command had just found still.
+    log = tmp_path / "still_start.csv"
+    m = simulate.motion("euler-sine", duration_s=12.0, still_s=2.0, bias_rad_s=(0.01, -0.02, 0.005), noise_rad_s=1e-3)
+    write_log(log, simulate.to_stream(m, source=str(log)))
+    res = CliRunner().invoke(cli, ["noise", str(log), "--interval", "still"], catch_exceptions=False)
+    assert res.exit_code == 0, res.output
+    assert "not still" not in res.output
+    assert "is short" in res.output
+    assert "not still" in CliRunner().invoke(cli, ["noise", str(log)], catch_exceptions=False).output
+
+
 def test_noise_cli_writes_json_csv_and_png_and_warns_on_motion(tmp_path: Path) -> None:
     log = tmp_path / "moving.csv"
     m = simulate.motion("euler-sine", duration_s=30.0, arw_rad_sqrt_s=1e-3, seed=2)
@@ -167,7 +180,7 @@ def test_the_axes_and_the_still_share_are_measured_on_threads_as_on_one(monkeypa
     names: list[str] = []
     share = noise._still_share
 
-    def seen(s: object) -> float:
+    def seen(s: object) -> float | None:
         names.append(threading.current_thread().name)
         return share(s)  # type: ignore[arg-type]
 
