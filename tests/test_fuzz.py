@@ -257,9 +257,9 @@ OPTION_TEXTS = [
 ]  # fmt: skip
 OUTPUT_SUFFIXES = ["csv", "tum", "json", "parquet", "mcap", "png", "xyz", ""]
 # Options left out: those that pick kernels (each combination compiles once, seconds on an empty cache),
-# those that reach a cluster or a display, and -q (added to every run).
-UNFUZZED = {"--method", "--solver", "--omega", "--scheduler", "--workers", "-q"}
-PATH_OPTIONS = {"-o", "--report", "--json", "--csv", "--png", "--plot", "--rrd", "--reference-out"}
+# those that reach a cluster, a display or the renderer, and -q (added to every run).
+UNFUZZED = {"--method", "--solver", "--omega", "--scheduler", "--workers", "-q", "--spawn", "--screenshot", "--at"}
+PATH_OPTIONS = {"-o", "--report", "--json", "--csv", "--png", "--plot", "--rrd", "--reference-out", "--save"}
 
 
 # What explains a drift, asked for together: a combination the options drawn one by one seldom make.
@@ -294,15 +294,16 @@ def command_line(draw: st.DrawFn) -> list[str]:
 
     from imuprop.cli import cli
 
-    name = draw(st.sampled_from(["compare", "integrate", "info", "noise", "simulate"]))
+    name = draw(st.sampled_from(["compare", "integrate", "info", "noise", "simulate", "view"]))
     cmd = cli.get_command(click.Context(cli), name)
     assert cmd is not None
     folder = Path(tempfile.mkdtemp(prefix="imuprop-fuzz-"))
     args = [name, draw(st.sampled_from(["constant", "still", "coning"])), "-o", str(folder / "sim.csv")]
     if name != "simulate":
         log = str(draw(st.sampled_from(sorted(_option_logs().values()))))
-        args = [name, log, *(["-o", str(folder / "out.csv")] if name == "integrate" else [])]
-        if name in ("compare", "integrate"):
+        outputs = {"integrate": ["-o", str(folder / "out.csv")], "view": ["--save", str(folder / "out.rrd")]}
+        args = [name, log, *outputs.get(name, [])]
+        if name in ("compare", "integrate", "view"):
             args += [log if a == "LOG" else a for a in draw(st.sampled_from(SCENARIOS))]
     options = [p for p in cmd.params if isinstance(p, click.Option) and p.opts[0] not in UNFUZZED]
     for p in draw(st.lists(st.sampled_from(options), min_size=1, max_size=3, unique_by=lambda p: p.opts[0])):
