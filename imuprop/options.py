@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields
 from decimal import ROUND_HALF_UP, Context, Decimal, InvalidOperation
 from enum import StrEnum
@@ -662,6 +662,15 @@ class TimingPolicy:
             if f.name in _POLICY_ENUMS:
                 # Text becomes members here (the fields accept either), so the policy compares by identity later.
                 object.__setattr__(self, f.name, choice(_POLICY_ENUMS[f.name], getattr(self, f.name), f.name))
+
+    @classmethod
+    def of(cls, policy: TimingPolicy | Mapping[str, Any] | None) -> TimingPolicy:
+        """``policy`` itself, or the policy of its fields by name (:meth:`from_options`); else ConfigError."""
+        if isinstance(policy, TimingPolicy):
+            return policy
+        if not (policy is None or isinstance(policy, Mapping)):
+            raise ConfigError(f"policy {policy!r}: expected a TimingPolicy or its fields by name", param="policy")
+        return cls.from_options(dict(policy or {}))
 
     @classmethod
     def from_options(cls, options: dict[str, Any] | None) -> TimingPolicy:

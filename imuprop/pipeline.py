@@ -340,9 +340,7 @@ def run(
         ConfigError: contradicting or unknown options.
     """
     specs = for_increments(run_specs(runs)) if stream.dtheta_b is not None else run_specs(runs)
-    if not (policy is None or isinstance(policy, TimingPolicy | Mapping)):
-        raise ConfigError(f"policy {policy!r}: expected a TimingPolicy or its fields by name", param="policy")
-    pol = policy if isinstance(policy, TimingPolicy) else TimingPolicy.from_options(dict(policy or {}))
+    pol = TimingPolicy.of(policy)
     asked = _asked(
         time_offset_ns=time_offset_ns,
         max_time_offset_ns=max_time_offset_ns,
