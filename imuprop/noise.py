@@ -13,8 +13,10 @@ clusters behind it); B is read at the curve's minimum, B = σ_min/0.664, with
 the τ where it lies, as is usual.
 
 Warnings: the log is not still (gyro, and the accelerometer where there is
-one, by :func:`imuprop.bias.still_mask`), too short for the τ range that
-would show B and K, or unevenly sampled (the Allan deviation assumes one rate).
+one, by :func:`imuprop.bias.still_mask`), its curve rises faster than noise
+can (:data:`MAX_NOISE_SLOPE`: motion the still share let pass), too short
+for the τ range that would show B and K, or unevenly sampled (the Allan
+deviation assumes one rate).
 """
 
 from __future__ import annotations
@@ -43,6 +45,11 @@ RAD_S_TO_DEG_H = math.degrees(1.0) * 3600.0
 MIN_CLUSTERS = 9
 """The largest τ kept has at least this many clusters (its σ is then within ~25 %)."""
 MIN_STILL_SHARE = 0.9
+#: Steeper than this over a fourfold τ, a curve is not noise: rate random walk rises as τ^0.5 (its curves
+#: measured up to 0.61 at 30 clusters), a rate ramp as τ^1, motion up to τ^1 (real flights and hand-held
+#: logs 0.72–0.87).
+MAX_NOISE_SLOPE = 0.7
+RISE_CLUSTERS = 30
 MAX_JITTER = 0.02
 """Interval spread (std / median) beyond which the rate counts as uneven."""
 WANT_TAU_S = 100.0
@@ -202,15 +209,42 @@ def _still_share(stream: GyroStream) -> float | None:
     return float(np.mean(still[judged])) if np.any(judged) else None
 
 
+def _steepest_rise(tau: FloatArray, adev: FloatArray, duration_s: float) -> tuple[float, int, float, float]:
+    """The steepest log–log slope of any axis's σ(τ) over a fourfold τ: (slope, axis, τ from, τ to).
+
+    Only τ with :data:`RISE_CLUSTERS` clusters or more count, where a curve of
+    noise alone is smooth enough to tell its slope.
+    """
+    best = (-math.inf, 0, 0.0, 0.0)
+    for i in range(tau.size):
+        j = int(np.searchsorted(tau, 4.0 * tau[i]))
+        if j >= tau.size or duration_s / tau[j] < RISE_CLUSTERS:
+            break
+        slopes = np.log(adev[:, j] / adev[:, i]) / math.log(tau[j] / tau[i])
+        k = int(np.argmax(slopes))
+        if slopes[k] > best[0]:
+            best = (float(slopes[k]), k, float(tau[i]), float(tau[j]))
+    return best
+
+
 def _warnings(
-    stream: GyroStream, share: float | None, duration_s: float, dt: NDArray[np.int64], tau_max_s: float
-) -> list[str]:
+    stream: GyroStream, share: float | None, duration_s: float, dt: NDArray[np.int64], *, tau: FloatArray,
+    adev: FloatArray,
+) -> list[str]:  # fmt: skip
     out: list[str] = []
+    tau_max_s = float(tau[-1])
     sensors = "gyro and accelerometer" if stream.accel is not None else "gyro"
     if share is not None and share < MIN_STILL_SHARE:  # too short to judge: the next warning says so
         out.append(
             f"the log is not still: {100 * share:.0f} % of it is at rest by the {sensors}; rotation inflates every "
             "figure (choose interval='still' or T0,T1)"
+        )
+    slope, axis, t0, t1 = _steepest_rise(tau, adev, duration_s)
+    if slope > MAX_NOISE_SLOPE:
+        out.append(
+            f"the Allan deviation of {AXES[axis]} rises as τ^{slope:.2f} from τ {t0:.3g} to {t1:.3g} s, steeper "
+            "than any noise term (rate random walk rises as τ^0.5): motion or a rate ramp dominates it, and "
+            "the figures are not the gyro's noise (choose interval='still' or T0,T1)"
         )
     if duration_s < MIN_CLUSTERS * WANT_TAU_S:
         out.append(
@@ -263,7 +297,7 @@ def characterise(stream: GyroStream) -> NoiseResult:
         tau_s=tau,
         adev_rad_s=adev_all,
         axes=(x, y, z),
-        warnings=tuple(_warnings(stream, share, duration, dt, float(tau[-1]))),
+        warnings=tuple(_warnings(stream, share, duration, dt, tau=tau, adev=adev_all)),
     )
 
 

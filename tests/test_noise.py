@@ -193,3 +193,33 @@ def test_the_axes_and_the_still_share_are_measured_on_threads_as_on_one(monkeypa
     assert names[1] == threading.current_thread().name
     assert json.dumps(on_two.to_dict(), sort_keys=True) == json.dumps(on_one.to_dict(), sort_keys=True)
     assert any("not still" in w for w in on_two.warnings)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_a_curve_rising_faster_than_noise_is_called_motion_and_rate_random_walk_is_not(seed: int) -> None:
+    from imuprop.noise import MAX_NOISE_SLOPE
+
+    walk = simulate.motion(
+        "still", rate_hz=100.0, duration_s=120.0, arw_rad_sqrt_s=1e-6, bias_walk_rad_s2=1e-3, seed=seed
+    )
+    result = characterise(simulate.to_stream(walk))  # σ(τ) rises as τ^0.5: noise
+    assert not [w for w in result.warnings if "rises as" in w]
+    assert all(a.rate_random_walk_rad_s_sqrt_s == pytest.approx(1e-3, rel=0.3) for a in result.axes)
+    moving = simulate.motion("euler-sine", rate_hz=100.0, duration_s=60.0, arw_rad_sqrt_s=1e-3, seed=seed)
+    (rises,) = [w for w in characterise(simulate.to_stream(moving)).warnings if "rises as" in w]
+    slope = float(rises.split("τ^")[1].split()[0])
+    assert slope > MAX_NOISE_SLOPE
+    assert rises.endswith("the figures are not the gyro's noise (choose interval='still' or T0,T1)")
+
+
+@pytest.mark.realdata
+def test_a_flight_log_mostly_at_rest_by_the_still_mask_is_still_called_moving(realdata: Path) -> None:
+    # The PX4 log (|ω| up to 3.29 rad/s, README) is 93 % still by the gyro and accelerometer, above the 90 %
+    # the still share asks, yet its motion makes every figure (N came out 0, B 1700°/h): the curve says so.
+    stream = read(realdata / "px4-ulog" / "sample.ulg")
+    result = characterise(stream)
+    assert not [w for w in result.warnings if "not still" in w]
+    assert [w for w in result.warnings if "rises as" in w]
+    still = characterise(select_interval(stream, "still"))
+    assert not [w for w in still.warnings if "rises as" in w]
+    assert all(0 < a.arw_rad_sqrt_s < 1e-3 for a in still.axes)
