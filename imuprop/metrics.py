@@ -410,8 +410,14 @@ def _score_run(
     gaps_ns: Sequence[tuple[int, int]],
     yardstick: bool,
 ) -> RunOutput:
-    """One run's drift against the yardstick ``yard_q`` and its numerical drift."""
+    """One run's drift against the yardstick ``yard_q`` and its numerical drift.
+
+    The yardstick measured against itself is 0 wherever it is defined, not
+    the rounding of its error rotation's sums (a few 1e-15°).
+    """
     err = attitude_error(traj.quat_wxyz, yard_q) if yard_q is not None else None
+    if yardstick and err is not None:
+        err = AttitudeError(*(np.where(np.isnan(a), a, 0.0) for a in (err.total_rad, err.tilt_rad, err.heading_rad)))
     measured = err if err is None or drift_mask is None or reference_wxyz is None else _masked(err, drift_mask)
     numerical = numerical_drift(traj)
     result = RunResult(

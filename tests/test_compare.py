@@ -646,3 +646,15 @@ def test_methods_that_disagree_without_a_reference_are_blamed_on_their_models_at
         "models and solvers do where the rotation between samples is large (omega='cubic' with solver='exp' "
         "follows it best); if the rates cannot be that fast, check their unit"
     ]
+
+
+def test_the_yardstick_measured_against_itself_is_exactly_zero() -> None:
+    # Not the rounding of its error rotation's sums (3e-15° and the like, shown in its row before).
+    m = simulate.motion("euler-sine", rate_hz=200.0, duration_s=10.0)
+    report = run(simulate.to_stream(m).replace(reference=None), runs=DEFAULT_RUNS).report
+    (stick,) = [r for r in report.runs if r.yardstick]
+    assert stick.drift is not None
+    figures = (stick.drift.final_deg, stick.drift.max_deg, stick.drift.rms_deg, stick.drift.rate_deg_per_min)
+    assert figures == (0.0, 0.0, 0.0, 0.0)
+    others = [r.drift.max_deg for r in report.runs if not r.yardstick and r.drift is not None]
+    assert all(d > 0 for d in others)
