@@ -472,7 +472,12 @@ def dask_client(*, workers: int | None = None, scheduler: str | None = None) -> 
     if scheduler is not None:
         if workers is not None:
             raise ConfigError("workers: applies to the local cluster, not to scheduler=ADDRESS", param="workers")
+        from distributed.comm.addressing import get_address_host_port
+
         try:
+            # Checked before a client is made: one that fails to start on a bad address leaves its event
+            # loop's runner half started, and the next client in the process fails on an assertion.
+            get_address_host_port(scheduler)  # a known scheme and a port
             client = Client(scheduler, timeout=10)  # type: ignore[no-untyped-call]
         except (OSError, TimeoutError, ValueError) as exc:  # ValueError: not an address (no port, unknown protocol)
             raise ConfigError(f"scheduler {scheduler!r}: cannot connect: {exc}", param="scheduler") from None
