@@ -415,9 +415,12 @@ def _score_run(
     The yardstick measured against itself is 0 wherever it is defined, not
     the rounding of its error rotation's sums (a few 1e-15°).
     """
-    err = attitude_error(traj.quat_wxyz, yard_q) if yard_q is not None else None
-    if yardstick and err is not None:
-        err = AttitudeError(*(np.where(np.isnan(a), a, 0.0) for a in (err.total_rad, err.tilt_rad, err.heading_rad)))
+    err = None
+    if yard_q is not None and yardstick:  # NaN where its state is not a number, as against any other run
+        zero = np.where(np.all(np.isfinite(yard_q), axis=1), 0.0, np.nan)
+        err = AttitudeError(zero, zero.copy(), zero.copy())
+    elif yard_q is not None:
+        err = attitude_error(traj.quat_wxyz, yard_q)
     measured = err if err is None or drift_mask is None or reference_wxyz is None else _masked(err, drift_mask)
     numerical = numerical_drift(traj)
     result = RunResult(

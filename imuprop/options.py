@@ -355,10 +355,7 @@ def parse_renormalize(value: str | int) -> int:
 
 def check_gimbal_margin(margin_deg: float) -> float:
     """``margin_deg`` as a float when it is a number in (0, 90) degrees, else ConfigError."""
-    margin = check_number(margin_deg, "gimbal_margin_deg", "degrees in (0, 90)")
-    if not 0.0 < margin < 90.0:
-        raise ConfigError(f"gimbal_margin_deg {margin_deg!r}: expected degrees in (0, 90)", param="gimbal_margin_deg")
-    return margin
+    return check_number(margin_deg, "gimbal_margin_deg", "degrees in (0, 90)", within=(0.0, 90.0))
 
 
 IMPLAUSIBLE_RATE_RAD_S = 1.0e4
@@ -383,12 +380,19 @@ def float_vector(value: object, param: str, expected: str) -> FloatArray:
     return out
 
 
-def check_number(value: object, param: str, expected: str) -> float:
-    """``value`` as a float when it is a real number (not a bool), else the ConfigError naming ``param``."""
+def check_number(
+    value: object, param: str, expected: str, within: tuple[float, float] = (-math.inf, math.inf)
+) -> float:
+    """``value`` as a float when it is a real number (not a bool) inside the open interval ``within``.
+
+    Raises:
+        ConfigError: ``{param} {value!r}: expected {expected}`` (NaN is outside every interval).
+    """
     import numbers
 
-    if isinstance(value, numbers.Real) and not isinstance(value, bool):
-        return float(value)
+    number = float(value) if isinstance(value, numbers.Real) and not isinstance(value, bool) else math.nan
+    if within[0] < number < within[1]:
+        return number
     raise ConfigError(f"{param} {value!r}: expected {expected}", param=param)
 
 

@@ -588,12 +588,9 @@ def _asked(
     auto = isinstance(time_offset_ns, str)
     if auto and str(time_offset_ns).strip().lower() != "auto":
         raise ConfigError(f"time_offset_ns {time_offset_ns!r}: expected nanoseconds or 'auto'", param="time_offset")
-    bound = check_number(max_time_offset_ns, "max_time_offset", "nanoseconds > 0")
-    if not 0 < bound < 2**63:  # NaN too
-        raise ConfigError(f"max_time_offset {max_time_offset_ns}: expected ns > 0 in int64", param="max_time_offset")
-    drift = None if bias_drift_s is None else check_number(bias_drift_s, "bias_drift_s", "seconds > 0")
-    if drift is not None and not (np.isfinite(drift) and drift > 0):
-        raise ConfigError(f"bias_drift_s {bias_drift_s}: expected seconds > 0", param="bias_drift_s")
+    bound = check_number(max_time_offset_ns, "max_time_offset", "nanoseconds > 0 within int64", within=(0, 2**63))
+    if bias_drift_s is not None:
+        check_number(bias_drift_s, "bias_drift_s", "seconds > 0", within=(0.0, float("inf")))
     if not (noise is None or isinstance(noise, NoiseModel | str | Path)):
         raise ConfigError(f"noise {noise!r}: expected a NoiseModel or the path of a noise JSON", param="noise")
     return _Asked(
